@@ -1,0 +1,7 @@
+"""``python -m toolbox``: the same as the ``fivebar-smc`` command."""
+
+import sys
+
+from toolbox.cli import main
+
+sys.exit(main())

@@ -1,0 +1,176 @@
+"""``fivebar-smc derive``: the derivation report, ``reports/derivation.md``.
+
+The equations come from the cached derivation (``report_data.json``), the check
+figures from a second cache entry keyed by the functions, the checking code,
+the parameters and the versions of MuJoCo and the C compiler, so a warm run
+recomputes nothing.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from pathlib import Path
+
+from toolbox.atomic import write_text_atomic
+from toolbox.cache import cached_build, hash_key
+from toolbox.checks import verdicts
+from toolbox.five_bar_model import (
+    SINGULARITY_TOLERANCE,
+    functions_entry,
+    functions_key,
+    load_functions,
+)
+from toolbox.parameters import FiveBarParameters
+from toolbox.provenance import package_version, stamp
+
+_HERE = Path(__file__).resolve().parent
+CHECK_SOURCES = (_HERE / "checks.py", _HERE / "mujoco_five_bar.py", _HERE / "c_export.py")
+
+
+def checks_entry(force: bool = False) -> tuple[Path, bool]:
+    """Cache folder of the check figures (``checks.json``), and whether this call built it."""
+    from toolbox.c_export import c_compiler
+
+    cc = c_compiler()
+    key = hash_key(
+        {
+            "what": "five-bar checks",
+            "functions": functions_key(),
+            "params": FiveBarParameters().as_dict(),
+            "mujoco": package_version("mujoco"),
+            "cc": shutil.which(cc) if cc else None,
+        },
+        CHECK_SOURCES,
+    )
+
+    def build(folder: Path) -> None:
+        from toolbox.checks import run_all
+
+        (folder / "checks.json").write_text(json.dumps(run_all(load_functions()), indent=1))
+
+    return cached_build("five-bar-checks", key, build, force=force)
+
+
+def _checks_table(checks: dict) -> list[str]:
+    out = ["| check | measured | required | verdict |", "|---|---|---|---|"]
+    for v in verdicts(checks):
+        verdict = "not run" if v.passed is None else ("pass" if v.passed else "**FAIL**")
+        out.append(f"| {v.description} | {v.measured} | {v.required} | {verdict} |")
+    return out
+
+
+def _cse_block(block: dict) -> list[str]:
+    lines = ["$$", r"\begin{aligned}"]
+    lines += [f"{sym} &= {expr} \\\\" for sym, expr in block["shared"]]
+    lines += [f"{name} &= {expr} \\\\" for name, expr in block["entries"]]
+    lines += [r"\end{aligned}", "$$"]
+    return lines
+
+
+def render(data: dict, checks: dict, provenance: str) -> str:
+    """The Markdown of the derivation report."""
+    params = FiveBarParameters().as_dict()
+    lines = [
+        "# Five-bar dynamics: symbolic derivation and checks",
+        "",
+        f"{provenance} Regenerate with `fivebar-smc derive` "
+        "(`--force` re-derives). Equations: `derivation/` (sympy); numbers: `toolbox/checks.py`.",
+        "",
+        "## 1. Coordinates",
+        "",
+        "Planar five-bar in the horizontal plane (no gravity), x right, y up; base joints "
+        "A1 = (0, 0), A2 = (l0, 0). Absolute link angles, counter-clockwise from +x:",
+        "",
+        f"$$q = {data['coordinates']}^T, \\qquad \\theta_a = {data['actuated']}^T \\text{{ (actuated)}}, "
+        f"\\qquad {data['passive']}^T \\text{{ (passive)}}.$$",
+        "",
+        "Each link's centre of mass lies on its axis at distance r from its proximal joint; "
+        "Iz is its inertia about the centre of mass. Centre-of-mass positions:",
+        "",
+    ]
+    lines += [f"$$c_{{{name}}} = {pos}$$" for name, pos in data["com_positions"]]
+    lines += [
+        "",
+        "## 2. Lagrangian and mass matrix of the open chains",
+        "",
+        "$$L = T = \\tfrac12 \\dot q^T M(q)\\, \\dot q = " + data["lagrangian"] + "$$",
+        "",
+        "$$M(q) = \\frac{\\partial^2 L}{\\partial \\dot q^2} = " + data["M"] + "$$",
+        "",
+        "C(q, q̇) is formed from the Christoffel symbols of M, "
+        r"$C_{kj} = \sum_i \tfrac12 (\partial_{q_i} M_{kj} + \partial_{q_j} M_{ki} - \partial_{q_k} M_{ij})\,\dot q_i$, "
+        "so that Ṁ − 2C is skew-symmetric.",
+        "",
+        "## 3. Loop closure",
+        "",
+        "The tips of the two chains meet at the end-effector P:",
+        "",
+        "$$\\varphi(q) = B_1 + l_{12} e(\\theta_{12}) - B_2 - l_{22} e(\\theta_{22}) = "
+        + data["phi"]
+        + " = 0$$",
+        "",
+        "$$\\Phi_q = \\frac{\\partial \\varphi}{\\partial q} = " + data["Phi_q"] + "$$",
+        "",
+        "From Φ_q q̇ = 0, the passive rows of W = ∂q/∂θa are −Φ_p⁻¹Φ_a:",
+        "",
+        "$$W_{\\text{passive}} = " + data["W_passive"] + "$$",
+        "",
+        "W's denominator vanishes when the distal links align (type-2 singularity); Ẇ = Σᵢ ∂W/∂qᵢ q̇ᵢ "
+        f"with q̇ = Wθ̇a ({data['W_dot_operations']} operations before cse).",
+        "",
+        "## 4. Reduced dynamics on the actuated joints",
+        "",
+        "$$M_a = W^T M W, \\qquad C_a = W^T (M \\dot W + C W), \\qquad M_a \\ddot\\theta_a + C_a \\dot\\theta_a = \\tau_a$$",
+        "",
+        f"M_a through common subexpressions ({data['M_a']['operations']} operations before cse):",
+        "",
+        *_cse_block(data["M_a"]),
+        "",
+        f"C_a through common subexpressions ({data['C_a']['operations']} operations before cse):",
+        "",
+        *_cse_block(data["C_a"]),
+        "",
+        "## 5. Checks",
+        "",
+        "Random states: the end-effector uniform in a disc of radius 5 cm about the paper's "
+        "circle centre (0.066, 0.17) m, rates uniform in [−5, 5] rad/s, torques in [−2, 2] N m. "
+        f"Configurations with a singularity measure below {SINGULARITY_TOLERANCE} are refused "
+        "everywhere in the toolbox.",
+        "",
+        *_checks_table(checks),
+        "",
+        "MuJoCo's equality constraints are soft (a regularised solve with impedance ≤ 0.9999), "
+        "so plain `mj_forward` can only approximate the rigid loop; the exact solve of the KKT "
+        "system from MuJoCo's own terms isolates that softness from any difference in the model.",
+        "",
+        "## 6. Parameters (Table 1, true plant)",
+        "",
+        "| " + " | ".join(params) + " |",
+        "|" + "---|" * len(params),
+        "| " + " | ".join(f"{v:g}" for v in params.values()) + " |",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def derive(out: Path = Path("reports"), force: bool = False) -> dict[str, object]:
+    """Derive (or load), run (or load) the checks and write ``out/derivation.md``.
+
+    Returns
+    -------
+    dict
+        ``path``, ``seconds``, ``functions_built``, ``checks_built``, ``checks``.
+    """
+    start = time.perf_counter()
+    fentry, fbuilt = functions_entry(force)
+    centry, cbuilt = checks_entry(force)
+    data = json.loads((fentry / "report_data.json").read_text())
+    checks = json.loads((centry / "checks.json").read_text())
+    seconds = time.perf_counter() - start
+    note = "derived and checked afresh" if (fbuilt or cbuilt) else "from the cache"
+    path = Path(out) / "derivation.md"
+    write_text_atomic(path, render(data, checks, stamp(seconds, note)))
+    return {"path": str(path), "seconds": seconds, "functions_built": fbuilt,
+            "checks_built": cbuilt, "checks": checks}  # fmt: skip

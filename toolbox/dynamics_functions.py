@@ -1,0 +1,178 @@
+"""Named CasADi functions generated from the symbolic derivation.
+
+Every function takes the physical parameter vector ``p`` last; for the five-bar
+its order is ``derivation.models.FIVE_BAR_PARAMETER_NAMES`` (see
+:meth:`toolbox.parameters.FiveBarParameters.vector`). Angles are absolute, in
+radians, counter-clockwise from +x; ``theta = (theta11, theta21)`` are the
+actuated base joints. :data:`SIGNATURES` documents each function and is the one
+source of the exported C README.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import casadi as ca
+import sympy as sp
+
+from derivation.linkage import PlanarLinkage
+from derivation.models import FiveBarKinematics
+from toolbox.sympy_casadi import matrix_to_casadi, to_casadi
+
+#: name -> (inputs with shapes, outputs with shapes, one-line meaning).
+SIGNATURES: dict[str, tuple[str, str, str]] = {
+    "fk": (
+        "theta[2], p[17]",
+        "P[2], passive[2], circle_gap",
+        "forward kinematics in the working mode: end-effector P (m), passive angles "
+        "(theta12, theta22); circle_gap < 0 where the distal links cannot meet",
+    ),
+    "ik": ("P[2], p[17]", "theta[2]", "inverse kinematics, elbows out"),
+    "jacobian": ("theta[2], p[17]", "J[2x2]", "end-effector Jacobian, P_dot = J theta_dot"),
+    "loop_closure": (
+        "theta[2], p[17]",
+        "phi[2]",
+        "loop-closure residual B1 + l12 e(theta12) - B2 - l22 e(theta22) at fk(theta)",
+    ),
+    "M_a": ("theta[2], p[17]", "M[2x2]", "reduced mass matrix W^T M W"),
+    "C_a": ("theta[2], dtheta[2], p[17]", "C[2x2]", "reduced Coriolis matrix W^T (M W_dot + C W)"),
+    "forward_dynamics": (
+        "theta[2], dtheta[2], tau[2], f[2], p[17]",
+        "ddtheta[2]",
+        "M_a^-1 (tau - C_a dtheta - f); f is friction or any other resisting torque",
+    ),
+    "kinetic_energy": ("theta[2], dtheta[2], p[17]", "T", "kinetic energy 1/2 dtheta^T M_a dtheta"),
+    "singularity": (
+        "theta[2], p[17]",
+        "type1, type2",
+        "distances to the singularities in [0, 1], 0 singular: type1 = min_i |sin(theta_i2 - "
+        "theta_i1)| (a proximal and distal link aligned), type2 = |sin(theta12 - theta22)| "
+        "(distal links aligned, M_a unbounded)",
+    ),
+}
+
+
+def reduced_dynamics(
+    linkage: PlanarLinkage,
+    q_of_theta: Mapping[sp.Symbol, ca.SX],
+    dtheta: ca.SX,
+    p: ca.SX,
+) -> tuple[ca.SX, ca.SX]:
+    """CasADi expressions of ``M_a`` and ``C_a`` of a derived linkage.
+
+    Parameters
+    ----------
+    linkage : PlanarLinkage
+        A derived linkage.
+    q_of_theta : mapping
+        Every coordinate symbol of ``linkage.q`` -> its CasADi expression in the
+        actuated angles (the passive ones through forward kinematics).
+    dtheta : casadi.SX, shape (n_a, 1)
+        Actuated velocities.
+    p : casadi.SX, shape (n_p, 1)
+        Parameters in the order of ``linkage.parameters``.
+
+    Returns
+    -------
+    M_a, C_a : casadi.SX, shape (n_a, n_a)
+    """
+    symbols = dict(q_of_theta)
+    symbols.update({s: p[i] for i, s in enumerate(linkage.parameters)})
+    symbols.update({s: dtheta[i] for i, s in enumerate(linkage.dtheta_a)})
+    return matrix_to_casadi(linkage.M_a, symbols), matrix_to_casadi(linkage.C_a, symbols)
+
+
+def serial_functions(linkage: PlanarLinkage) -> dict[str, ca.Function]:
+    """``M_a``, ``C_a`` and ``forward_dynamics`` of a derived linkage without closures."""
+    if linkage.closures:
+        raise ValueError("serial_functions needs a linkage without closures")
+    n = len(linkage.q)
+    theta, dtheta = ca.SX.sym("theta", n), ca.SX.sym("dtheta", n)
+    tau, f = ca.SX.sym("tau", n), ca.SX.sym("f", n)
+    p = ca.SX.sym("p", len(linkage.parameters))
+    M, C = reduced_dynamics(linkage, {s: theta[i] for i, s in enumerate(linkage.q)}, dtheta, p)
+    ddtheta = ca.solve(M, tau - C @ dtheta - f)
+    return {
+        "M_a": ca.Function("M_a", [theta, p], [M], ["theta", "p"], ["M"]),
+        "C_a": ca.Function("C_a", [theta, dtheta, p], [C], ["theta", "dtheta", "p"], ["C"]),
+        "forward_dynamics": ca.Function(
+            "forward_dynamics",
+            [theta, dtheta, tau, f, p],
+            [ddtheta],
+            ["theta", "dtheta", "tau", "f", "p"],
+            ["ddtheta"],
+        ),
+    }
+
+
+def five_bar_functions(linkage: PlanarLinkage, kin: FiveBarKinematics) -> dict[str, ca.Function]:
+    """Build every function of :data:`SIGNATURES` for the derived five-bar.
+
+    Parameters
+    ----------
+    linkage : PlanarLinkage
+        ``derivation.models.five_bar()``, derived.
+    kin : FiveBarKinematics
+        ``derivation.models.five_bar_kinematics()``.
+
+    Returns
+    -------
+    dict of str -> casadi.Function
+    """
+    theta, dtheta = ca.SX.sym("theta", 2), ca.SX.sym("dtheta", 2)
+    tau, f = ca.SX.sym("tau", 2), ca.SX.sym("f", 2)
+    p, P = ca.SX.sym("p", len(linkage.parameters)), ca.SX.sym("P", 2)
+    params = {s: p[i] for i, s in enumerate(linkage.parameters)}
+
+    base = dict(params)
+    base.update({kin.theta_a[0]: theta[0], kin.theta_a[1]: theta[1]})
+    passive_end_gap = to_casadi([*kin.passive, *kin.end_effector, kin.circle_gap], base)
+    passive = ca.vertcat(*passive_end_gap[:2])
+    end_effector = ca.vertcat(*passive_end_gap[2:4])
+    gap = passive_end_gap[4]
+
+    names = [s.name for s in linkage.q]
+    q_of_theta = {
+        linkage.q[names.index("theta11")]: theta[0],
+        linkage.q[names.index("theta12")]: passive[0],
+        linkage.q[names.index("theta21")]: theta[1],
+        linkage.q[names.index("theta22")]: passive[1],
+    }
+    M, C = reduced_dynamics(linkage, q_of_theta, dtheta, p)
+    phi = ca.vertcat(*to_casadi(linkage.phi, {**params, **q_of_theta}))
+    ik_theta = ca.vertcat(
+        *to_casadi(kin.inverse, {**params, kin.point[0]: P[0], kin.point[1]: P[1]})
+    )
+    ddtheta = ca.solve(M, tau - C @ dtheta - f)
+    type1 = ca.fmin(ca.fabs(ca.sin(passive[0] - theta[0])), ca.fabs(ca.sin(passive[1] - theta[1])))
+    type2 = ca.fabs(ca.sin(passive[0] - passive[1]))
+    energy = 0.5 * ca.dot(dtheta, M @ dtheta)
+
+    def fn(name: str, ins: dict[str, ca.SX], outs: dict[str, ca.SX]) -> ca.Function:
+        return ca.Function(name, list(ins.values()), list(outs.values()), list(ins), list(outs))
+
+    return {
+        "fk": fn(
+            "fk",
+            {"theta": theta, "p": p},
+            {"P": end_effector, "passive": passive, "circle_gap": gap},
+        ),
+        "ik": fn("ik", {"P": P, "p": p}, {"theta": ik_theta}),
+        "jacobian": fn(
+            "jacobian", {"theta": theta, "p": p}, {"J": ca.jacobian(end_effector, theta)}
+        ),
+        "loop_closure": fn("loop_closure", {"theta": theta, "p": p}, {"phi": phi}),
+        "M_a": fn("M_a", {"theta": theta, "p": p}, {"M": M}),
+        "C_a": fn("C_a", {"theta": theta, "dtheta": dtheta, "p": p}, {"C": C}),
+        "forward_dynamics": fn(
+            "forward_dynamics",
+            {"theta": theta, "dtheta": dtheta, "tau": tau, "f": f, "p": p},
+            {"ddtheta": ddtheta},
+        ),
+        "kinetic_energy": fn(
+            "kinetic_energy", {"theta": theta, "dtheta": dtheta, "p": p}, {"T": energy}
+        ),
+        "singularity": fn(
+            "singularity", {"theta": theta, "p": p}, {"type1": type1, "type2": type2}
+        ),
+    }

@@ -1,0 +1,185 @@
+"""The five-bar's generated functions, loaded from the cache, behind validated calls.
+
+:func:`load_functions` returns the CasADi functions of
+:mod:`toolbox.dynamics_functions`, deriving them (sympy, ~1 s) only when the
+cache holds no valid entry for the current derivation source and library
+versions. :class:`FiveBarModel` binds them to a parameter set and refuses
+unreachable or singular configurations with a clear error.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import sympy as sp
+
+from toolbox.cache import cached_build, hash_key
+from toolbox.dynamics_functions import SIGNATURES
+from toolbox.errors import InputError, SingularConfigurationError, UnreachableConfigurationError
+from toolbox.parameters import FiveBarParameters
+
+#: Below this distance (see the ``singularity`` function) a configuration is refused.
+SINGULARITY_TOLERANCE = 0.05
+
+_PACKAGE_ROOT = Path(__file__).resolve().parent.parent
+#: Source files the generated functions are made from: a change in any rebuilds the cache.
+GENERATION_SOURCES: tuple[Path, ...] = (
+    *sorted((_PACKAGE_ROOT / "derivation").glob("*.py")),
+    _PACKAGE_ROOT / "toolbox" / "sympy_casadi.py",
+    _PACKAGE_ROOT / "toolbox" / "dynamics_functions.py",
+)
+
+
+def functions_key() -> str:
+    """Cache key of the generated functions: derivation sources and library versions."""
+    return hash_key(
+        {"what": "five-bar functions", "sympy": sp.__version__, "casadi": ca.__version__},
+        GENERATION_SOURCES,
+    )
+
+
+def _build_functions(folder: Path) -> None:
+    from derivation.models import five_bar, five_bar_kinematics
+    from derivation.report_data import derivation_report_data
+    from toolbox.dynamics_functions import five_bar_functions
+
+    linkage = five_bar().derive()
+    for name, fn in five_bar_functions(linkage, five_bar_kinematics()).items():
+        fn.save(str(folder / f"{name}.casadi"))
+    (folder / "report_data.json").write_text(json.dumps(derivation_report_data(linkage), indent=1))
+
+
+def functions_entry(force: bool = False) -> tuple[Path, bool]:
+    """The cache folder of the generated functions, and whether this call built it."""
+    return cached_build("five-bar", functions_key(), _build_functions, force=force)
+
+
+def load_functions(force: bool = False) -> dict[str, ca.Function]:
+    """The five-bar's CasADi functions (see :data:`toolbox.dynamics_functions.SIGNATURES`).
+
+    Parameters
+    ----------
+    force : bool
+        Re-derive even if the cache holds a valid entry.
+    """
+    entry, _ = functions_entry(force)
+    return {name: ca.Function.load(str(entry / f"{name}.casadi")) for name in SIGNATURES}
+
+
+def _vector2(name: str, value: object) -> np.ndarray:
+    arr = np.asarray(value, dtype=float).ravel()
+    if arr.shape != (2,):
+        raise InputError(f"{name}={value!r}: needs exactly 2 numbers")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{name}={value!r}: every number must be finite")
+    return arr
+
+
+@dataclass
+class FiveBarModel:
+    """The five-bar with one parameter set bound, evaluated through CasADi.
+
+    Parameters
+    ----------
+    params : FiveBarParameters
+        Physical parameters (default: the true plant of Table 1).
+    functions : dict of str -> casadi.Function, optional
+        Generated functions; loaded from the cache when omitted.
+
+    Examples
+    --------
+    >>> model = FiveBarModel()
+    >>> theta = model.ik([0.066, 0.17])
+    >>> model.M_a(theta).shape
+    (2, 2)
+    """
+
+    params: FiveBarParameters = field(default_factory=FiveBarParameters)
+    functions: dict[str, ca.Function] = field(default_factory=load_functions)
+
+    def __post_init__(self) -> None:
+        self.p = ca.DM(self.params.vector())
+
+    def check_configuration(self, theta: object) -> tuple[np.ndarray, np.ndarray]:
+        """Validate ``theta = (theta11, theta21)`` and return ``(P, passive)``.
+
+        Raises
+        ------
+        InputError
+            Not two finite numbers.
+        UnreachableConfigurationError
+            The distal links cannot meet.
+        SingularConfigurationError
+            A singularity measure is below :data:`SINGULARITY_TOLERANCE`.
+        """
+        th = _vector2("theta", theta)
+        P, passive, gap = self.functions["fk"](th, self.p)
+        if float(gap) < 0:
+            raise UnreachableConfigurationError(
+                f"theta={th.tolist()} rad: the distal links cannot meet (elbow distance exceeds "
+                f"l12 + l22 = {self.params.l12 + self.params.l22} m)"
+            )
+        type1, type2 = (float(v) for v in self.functions["singularity"](th, self.p))
+        worst = min(type1, type2)
+        if worst < SINGULARITY_TOLERANCE or not math.isfinite(worst):
+            kind = (
+                "type-1 (a proximal and distal link aligned)"
+                if type1 <= type2
+                else ("type-2 (distal links aligned)")
+            )
+            raise SingularConfigurationError(
+                f"theta={th.tolist()} rad is {kind} singular: measure {worst:.3g} < "
+                f"allowed minimum {SINGULARITY_TOLERANCE}"
+            )
+        return np.array(P).ravel(), np.array(passive).ravel()
+
+    def fk(self, theta: object) -> np.ndarray:
+        """End-effector position P (m), shape (2,), of a valid configuration."""
+        return self.check_configuration(theta)[0]
+
+    def ik(self, point: object) -> np.ndarray:
+        """Actuated angles (rad), shape (2,), that put the end-effector at ``point``.
+
+        Raises
+        ------
+        UnreachableConfigurationError
+            ``point`` is outside the workspace.
+        SingularConfigurationError
+            The solution is too near a singularity.
+        """
+        P = _vector2("P", point)
+        theta = np.array(self.functions["ik"](P, self.p)).ravel()
+        if not np.all(np.isfinite(theta)):
+            raise UnreachableConfigurationError(f"P={P.tolist()} m is outside the workspace")
+        self.check_configuration(theta)
+        return theta
+
+    def M_a(self, theta: object) -> np.ndarray:
+        """Reduced mass matrix (kg m^2), shape (2, 2)."""
+        self.check_configuration(theta)
+        return np.array(self.functions["M_a"](np.asarray(theta, float), self.p))
+
+    def C_a(self, theta: object, dtheta: object) -> np.ndarray:
+        """Reduced Coriolis matrix (kg m^2 / s), shape (2, 2)."""
+        self.check_configuration(theta)
+        dth = _vector2("dtheta", dtheta)
+        return np.array(self.functions["C_a"](np.asarray(theta, float), dth, self.p))
+
+    def dynamics(self, theta: object, dtheta: object = (0.0, 0.0)) -> dict[str, list]:
+        """Everything DESIGN §8's ``dynamics`` command prints, as plain lists."""
+        th = _vector2("theta", theta)
+        dth = _vector2("dtheta", dtheta)
+        P, passive = self.check_configuration(th)
+        return {
+            "theta": th.tolist(),
+            "dtheta": dth.tolist(),
+            "P": P.tolist(),
+            "M": np.array(self.functions["M_a"](th, self.p)).tolist(),
+            "C": np.array(self.functions["C_a"](th, dth, self.p)).tolist(),
+            "passive": passive.tolist(),
+        }
