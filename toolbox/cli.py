@@ -34,7 +34,7 @@ def _pair(flag: str):
             values = ()
         if len(values) != 2 or not all(math.isfinite(v) for v in values):
             raise argparse.ArgumentTypeError(
-                f"{flag} {text!r}: needs two finite comma-separated numbers, e.g. {flag} 2.46,0.68"
+                f"{text!r}: needs two finite comma-separated numbers, e.g. {flag} 2.46,0.68"
             )
         return values  # type: ignore[return-value]
 
@@ -48,7 +48,9 @@ def _positive(flag: str):
         except ValueError:
             v = float("nan")
         if not math.isfinite(v) or v <= 0:
-            raise argparse.ArgumentTypeError(f"{flag} {text!r}: needs a finite number > 0")
+            raise argparse.ArgumentTypeError(
+                f"{text!r}: needs a finite number > 0, e.g. {flag} 0.9"
+            )
         return v
 
     return parse

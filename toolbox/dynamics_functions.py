@@ -36,6 +36,11 @@ SIGNATURES: dict[str, tuple[str, str, str]] = {
     ),
     "M_a": ("theta[2], p[17]", "M[2x2]", "reduced mass matrix W^T M W"),
     "C_a": ("theta[2], dtheta[2], p[17]", "C[2x2]", "reduced Coriolis matrix W^T (M W_dot + C W)"),
+    "mass_coriolis": (
+        "theta[2], dtheta[2], p[17]",
+        "M[2x2], C[2x2]",
+        "M_a and C_a in one call, sharing their subexpressions",
+    ),
     "forward_dynamics": (
         "theta[2], dtheta[2], tau[2], f[2], p[17]",
         "ddtheta[2]",
@@ -164,6 +169,9 @@ def five_bar_functions(linkage: PlanarLinkage, kin: FiveBarKinematics) -> dict[s
         "loop_closure": fn("loop_closure", {"theta": theta, "p": p}, {"phi": phi}),
         "M_a": fn("M_a", {"theta": theta, "p": p}, {"M": M}),
         "C_a": fn("C_a", {"theta": theta, "dtheta": dtheta, "p": p}, {"C": C}),
+        "mass_coriolis": fn(
+            "mass_coriolis", {"theta": theta, "dtheta": dtheta, "p": p}, {"M": M, "C": C}
+        ),
         "forward_dynamics": fn(
             "forward_dynamics",
             {"theta": theta, "dtheta": dtheta, "tau": tau, "f": f, "p": p},

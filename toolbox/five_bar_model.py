@@ -72,7 +72,10 @@ def load_functions(force: bool = False) -> dict[str, ca.Function]:
 
 
 def _vector2(name: str, value: object) -> np.ndarray:
-    arr = np.asarray(value, dtype=float).ravel()
+    try:
+        arr = np.asarray(value, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise InputError(f"{name}={value!r}: needs exactly 2 numbers") from None
     if arr.shape != (2,):
         raise InputError(f"{name}={value!r}: needs exactly 2 numbers")
     if not np.all(np.isfinite(arr)):
@@ -179,7 +182,8 @@ class FiveBarModel:
             "theta": th.tolist(),
             "dtheta": dth.tolist(),
             "P": P.tolist(),
-            "M": np.array(self.functions["M_a"](th, self.p)).tolist(),
-            "C": np.array(self.functions["C_a"](th, dth, self.p)).tolist(),
+            # "+ 0.0" turns IEEE -0.0 (C_a at rest) into 0.0 for the reader.
+            "M": (np.array(self.functions["M_a"](th, self.p)) + 0.0).tolist(),
+            "C": (np.array(self.functions["C_a"](th, dth, self.p)) + 0.0).tolist(),
             "passive": passive.tolist(),
         }

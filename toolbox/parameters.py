@@ -8,6 +8,7 @@ from dataclasses import asdict, dataclass, fields, replace
 import numpy as np
 
 from derivation.models import FIVE_BAR_PARAMETER_NAMES
+from toolbox.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -41,11 +42,11 @@ class FiveBarParameters:
         for f in fields(self):
             v = getattr(self, f.name)
             if not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
-                raise ValueError(f"parameter {f.name}={v!r}: must be a finite number > 0")
+                raise InputError(f"parameter {f.name}={v!r}: must be a finite number > 0")
         for link in ("11", "12", "21", "22"):
             r, length = getattr(self, f"r{link}"), getattr(self, f"l{link}")
             if r > length:
-                raise ValueError(
+                raise InputError(
                     f"parameter r{link}={r!r}: the centre of mass must lie on the link, "
                     f"0 < r{link} <= l{link}={length!r}"
                 )
@@ -60,7 +61,7 @@ class FiveBarParameters:
         The paper's controllers use ``scale = 0.9`` (r_hat = 0.9 r).
         """
         if not isinstance(scale, int | float) or not math.isfinite(scale) or scale <= 0:
-            raise ValueError(f"r-scale {scale!r}: must be a finite number > 0")
+            raise InputError(f"r-scale {scale!r}: must be a finite number > 0")
         return replace(self, **{n: getattr(self, n) * scale for n in ("r11", "r12", "r21", "r22")})
 
     def as_dict(self) -> dict[str, float]:

@@ -1,0 +1,57 @@
+"""Shared fixtures. The cache lives in a fresh folder per test session, so the
+suite exercises the cold build and never depends on a user's cache."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+os.environ["FIVEBAR_SMC_CACHE"] = tempfile.mkdtemp(prefix="fivebar-smc-test-cache-")
+
+import numpy as np
+import pytest
+
+from derivation.models import five_bar, five_bar_kinematics
+from toolbox.checks import sample_states
+from toolbox.five_bar_model import FiveBarModel, load_functions
+from toolbox.parameters import FiveBarParameters
+
+
+@pytest.fixture(scope="session")
+def functions():
+    return load_functions()
+
+
+@pytest.fixture(scope="session")
+def params():
+    return FiveBarParameters()
+
+
+@pytest.fixture(scope="session")
+def p(params):
+    return params.vector()
+
+
+@pytest.fixture(scope="session")
+def model(functions, params):
+    return FiveBarModel(params, functions)
+
+
+@pytest.fixture(scope="session")
+def states(functions, p):
+    return sample_states(functions, p, n=200, seed=0)
+
+
+@pytest.fixture(scope="session")
+def linkage():
+    return five_bar().derive()
+
+
+@pytest.fixture(scope="session")
+def kinematics():
+    return five_bar_kinematics()
+
+
+@pytest.fixture(scope="session")
+def rng():
+    return np.random.default_rng(12345)

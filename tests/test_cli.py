@@ -1,0 +1,131 @@
+"""The command line: the dynamics contract (DESIGN §8), one-line errors and exit codes (§9)."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from toolbox.cli import main
+
+THETA = "2.4637736044465157,0.6778190491432778"  # ik of the circle centre (0.066, 0.17)
+
+
+def run(capsys, *argv: str) -> tuple[int, str, str]:
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:  # argparse's own exits
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_dynamics_json_contract(capsys, model):
+    code, out, err = run(capsys, "dynamics", "--theta", THETA, "--dtheta", "0.5,-0.2", "--json")
+    assert code == 0 and err == ""
+    d = json.loads(out)  # stdout is one JSON object and nothing else
+    assert list(d) == ["theta", "dtheta", "P", "M", "C", "passive"]
+    np.testing.assert_allclose(d["P"], [0.066, 0.17], atol=1e-12)
+    theta = [float(x) for x in THETA.split(",")]
+    np.testing.assert_allclose(d["M"], model.M_a(theta), rtol=1e-15)
+    np.testing.assert_allclose(d["C"], model.C_a(theta, [0.5, -0.2]), rtol=1e-15)
+    assert len(d["passive"]) == 2 and d["dtheta"] == [0.5, -0.2]
+
+
+def test_dynamics_r_scale_gives_the_estimated_model(capsys, functions):
+    from toolbox.five_bar_model import FiveBarModel
+    from toolbox.parameters import FiveBarParameters
+
+    _, out, _ = run(capsys, "dynamics", "--theta", THETA, "--r-scale", "0.9", "--json")
+    theta = [float(x) for x in THETA.split(",")]
+    est = FiveBarModel(FiveBarParameters().with_com_scale(0.9), functions)
+    np.testing.assert_allclose(json.loads(out)["M"], est.M_a(theta), rtol=1e-15)
+    _, out1, _ = run(capsys, "dynamics", "--theta", THETA, "--json")
+    assert json.loads(out1)["M"] != json.loads(out)["M"]
+
+
+def test_dynamics_human_output(capsys):
+    code, out, _ = run(capsys, "dynamics", "--theta", THETA)
+    assert code == 0 and "M_a" in out and "passive" in out
+
+
+@pytest.mark.parametrize(
+    ("argv", "code", "pattern"),
+    [
+        (["dynamics", "--theta", "a,b"], 2, r"argument --theta: 'a,b': needs two finite"),
+        (["dynamics", "--theta", "1,2,3"], 2, r"--theta: '1,2,3'"),
+        (["dynamics", "--theta", "nan,1"], 2, r"--theta: 'nan,1'"),
+        (["dynamics", "--theta", THETA, "--dtheta", "inf,0"], 2, r"--dtheta: 'inf,0'"),
+        (
+            ["dynamics", "--theta", THETA, "--r-scale", "-1"],
+            2,
+            r"--r-scale: '-1': needs a finite number > 0",
+        ),
+        (["dynamics"], 2, r"--theta"),
+        (["nonsense"], 2, r"invalid choice: 'nonsense'"),
+        # At the type-2 singularity (elbows together) and at full reach (type 1):
+        (["dynamics", "--theta", "0.86718,2.27462"], 1, r"singular: measure"),
+        (["dynamics", "--theta", "1.33805,1.80354"], 1, r"type-1"),
+    ],
+)
+def test_bad_input_is_one_line_with_its_exit_code(capsys, argv, code, pattern):
+    got, out, err = run(capsys, *argv)
+    assert got == code
+    assert out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert re.search(pattern, lines[0]), lines[0]
+    assert "Traceback" not in err
+
+
+def test_exit_codes_through_the_console_script_process():
+    bad = subprocess.run(
+        [sys.executable, "-m", "toolbox", "dynamics", "--theta", "x"],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr and bad.stdout == ""
+    good = subprocess.run(
+        [sys.executable, "-m", "toolbox", "dynamics", "--theta", THETA, "--json"],
+        capture_output=True,
+        text=True,
+    )
+    assert good.returncode == 0 and json.loads(good.stdout)["P"]
+
+
+def test_derive_writes_the_report_with_equations_and_passing_checks(capsys, tmp_path):
+    code, out, err = run(capsys, "derive", "--out", str(tmp_path), "--json")
+    assert code == 0, err
+    result = json.loads(out)
+    assert result["failed_checks"] == []
+    text = (tmp_path / "derivation.md").read_text()
+    for heading in (
+        "## 1. Coordinates",
+        "## 2. Lagrangian",
+        "## 3. Loop closure",
+        "## 4. Reduced dynamics",
+        "## 5. Checks",
+    ):
+        assert heading in text
+    assert "\\theta_{11}" in text and "M_{a,11}" in text and "C_{a,12}" in text
+    assert "**FAIL**" not in text and text.count("| pass |") >= 10
+    assert "mj_forward" in text and "Made by fivebar-smc" in text
+
+
+def test_derive_to_an_unwritable_place_is_an_input_error(capsys, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    code, _, err = run(capsys, "derive", "--out", str(blocker / "sub"))
+    assert code == 2 and "cannot create folder" in err and len(err.strip().splitlines()) == 1
+
+
+def test_export_over_a_file_is_an_input_error(capsys, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    code, _, err = run(capsys, "export", "--out", str(blocker))
+    assert code == 2 and "exists and is not a folder" in err
+    assert blocker.read_text() == "x"
