@@ -65,8 +65,11 @@ def _cmd_derive(args: argparse.Namespace) -> int:
         print(json.dumps({"report": result["path"], "seconds": result["seconds"],
                           "checks": result["checks"], "failed_checks": failed}))  # fmt: skip
     else:
-        built = "derived" if result["functions_built"] else "loaded from cache"
-        print(f"wrote {result['path']} in {result['seconds']:.2f} s ({built})")
+        how = (
+            f"derivation {'derived' if result['functions_built'] else 'from cache'}, "
+            f"checks {'run' if result['checks_built'] else 'from cache'}"
+        )
+        print(f"wrote {result['path']} in {result['seconds']:.2f} s ({how})")
         print("all checks pass" if not failed else f"FAILED checks: {', '.join(failed)}")
     return 1 if failed else 0
 
