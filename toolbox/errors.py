@@ -27,3 +27,31 @@ class UnreachableConfigurationError(ComputationError):
 
 class SingularConfigurationError(ComputationError):
     """The configuration is at, or too near, a type-1 or type-2 singularity."""
+
+
+class TrajectoryError(InputError):
+    """The desired path leaves the workspace or comes near a singularity."""
+
+
+class SimulationDivergedError(ComputationError):
+    """A simulation produced non-finite values or left the workspace.
+
+    Attributes
+    ----------
+    time : float
+        First sample time (s) at which the run was no longer valid.
+    state : list of float
+        The plant state (theta, dtheta) there, or the last finite one.
+    reason : str
+        What went wrong.
+    result : object
+        The result over the valid part of the run (a ``SimulationResult``).
+    """
+
+    def __init__(self, message: str, time: float, state: list, reason: str, result: object) -> None:
+        super().__init__(message)
+        self.time, self.state, self.reason, self.result = time, state, reason, result
+
+
+class TheoryWarning(UserWarning):
+    """A parameter is computable but outside the assumptions of the paper's theorem."""

@@ -1,0 +1,69 @@
+"""The controllers of DESIGN §5, built by name.
+
+>>> from toolbox.controllers import make_controller
+>>> make_controller("ifotsmc", surface="full-order").name
+'ifotsmc'
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+from toolbox.controllers.base import ControlContext, Controller, sig
+from toolbox.controllers.ifotsmc import IFOTSMC, IFOTSMCModel, IFOTSMCModelParams, IFOTSMCParams
+from toolbox.controllers.rbf import RBFNetwork
+from toolbox.controllers.smc import SMC, SMCParams
+from toolbox.controllers.tsmc import TSMC, TSMCParams
+from toolbox.errors import InputError
+
+#: name -> (controller class, parameter class).
+CONTROLLERS = {
+    "ifotsmc": (IFOTSMC, IFOTSMCParams),
+    "smc": (SMC, SMCParams),
+    "tsmc": (TSMC, TSMCParams),
+    "ifotsmc-model": (IFOTSMCModel, IFOTSMCModelParams),
+}
+
+
+def make_controller(name: str, surface: str | None = None, **params: object) -> Controller:
+    """A controller by name with Table-2 defaults, overridden by ``params``.
+
+    Parameters
+    ----------
+    name : {"ifotsmc", "smc", "tsmc", "ifotsmc-model"}
+    surface : {"printed", "full-order"}, optional
+        For the IFOTSMC controllers (default ``"full-order"``); an error for the others.
+    **params
+        Fields of the controller's parameter class.
+
+    Raises
+    ------
+    InputError
+        Unknown controller, surface or parameter, or a value that cannot be computed.
+    """
+    if name not in CONTROLLERS:
+        raise InputError(f"controller {name!r}: allowed {', '.join(CONTROLLERS)}")
+    cls, pcls = CONTROLLERS[name]
+    allowed = {f.name for f in fields(pcls)}
+    if surface is not None:
+        if "surface" not in allowed:
+            raise InputError(
+                f"surface={surface!r}: applies only to ifotsmc and ifotsmc-model, not {name!r}"
+            )
+        params["surface"] = surface
+    unknown = sorted(set(params) - allowed)
+    if unknown:
+        raise InputError(
+            f"{name}: unknown parameter(s) {unknown}; allowed: {', '.join(sorted(allowed))}"
+        )
+    try:
+        return cls(params=pcls(**params))
+    except TypeError as exc:
+        raise InputError(f"{name}: {exc}") from None
+
+
+__all__ = [
+    "CONTROLLERS", "IFOTSMC", "SMC", "TSMC", "ControlContext", "Controller", "IFOTSMCModel",
+    "IFOTSMCModelParams", "IFOTSMCParams", "RBFNetwork", "SMCParams", "TSMCParams",
+    "make_controller", "sig",
+]  # fmt: skip

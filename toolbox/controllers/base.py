@@ -1,0 +1,146 @@
+"""What every controller shares: the signals it sees, signed powers, parameter checks.
+
+A controller is a small frozen object that knows its parameters, its states and
+its law, and nothing about integration or plotting. Its law is written once, in
+CasADi symbols, in two phases so that no algebraic loop arises (DESIGN §5):
+
+1. :meth:`Controller.control` gives the torque ``u`` from the measured state and
+   the controller's own states only;
+2. :meth:`Controller.update` gives the controller's state derivatives and its
+   signals (``s``, ``u_sw`` ...) once the plant's acceleration under that ``u``
+   is known (the full-order surfaces need the acceleration error).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from toolbox.errors import InputError, TheoryWarning
+from toolbox.plant import ControlModel
+
+SX = ca.SX
+
+
+def sig(x: SX, mu: float) -> SX:
+    """Signed power ``x^[mu] = |x|^mu sgn(x)``, elementwise (5)."""
+    return ca.sign(x) * ca.fabs(x) ** mu
+
+
+@dataclass(frozen=True)
+class ControlContext:
+    """The symbols a control law may read.
+
+    Attributes
+    ----------
+    t : SX
+        Time.
+    theta, dtheta : SX, shape (n,)
+        Measured joint angles and rates.
+    theta_d, dtheta_d, ddtheta_d : SX, shape (n,)
+        Desired angles, rates and accelerations.
+    z : SX
+        The controller's own states.
+    model : ControlModel
+        The controller's model of the plant, ``x_ddot = F + Q u``.
+    """
+
+    t: SX
+    theta: SX
+    dtheta: SX
+    theta_d: SX
+    dtheta_d: SX
+    ddtheta_d: SX
+    z: SX
+    model: ControlModel
+
+    @property
+    def e(self) -> SX:
+        """Position error ``theta - theta_d``."""
+        return self.theta - self.theta_d
+
+    @property
+    def de(self) -> SX:
+        """Velocity error ``dtheta - dtheta_d``."""
+        return self.dtheta - self.dtheta_d
+
+
+class Controller(ABC):
+    """Interface of a control law (see the module docstring).
+
+    Subclasses are frozen dataclasses with a ``params`` field.
+    """
+
+    name: str
+    surface: str | None = None
+
+    @abstractmethod
+    def state_sizes(self, n: int) -> dict[str, int]:
+        """Names and sizes of the controller's states for ``n`` joints, in order."""
+
+    def initial_state(self, n: int) -> np.ndarray:
+        """Initial controller states (zeros unless a subclass says otherwise)."""
+        return np.zeros(sum(self.state_sizes(n).values()))
+
+    def split(self, z: SX, n: int) -> dict[str, SX]:
+        """The controller state vector cut into its named parts."""
+        out, k = {}, 0
+        for name, size in self.state_sizes(n).items():
+            out[name] = z[k : k + size]
+            k += size
+        return out
+
+    @abstractmethod
+    def control(self, c: ControlContext) -> SX:
+        """Joint torques ``u``, shape (n,)."""
+
+    @abstractmethod
+    def update(self, c: ControlContext, u: SX, ddtheta: SX) -> tuple[SX, dict[str, SX]]:
+        """State derivatives and named signals (``s``, ``u_sw``, ``F_hat`` and, where the
+        law has them, ``Pi_hat``, ``theta_hat_norm``)."""
+
+
+# --------------------------------------------------------------------- parameter checks
+def require_positive(controller: str, **values: float | tuple[float, ...]) -> None:
+    """Raise :class:`InputError` for any value that is not a finite number > 0."""
+    for key, value in values.items():
+        items = value if isinstance(value, tuple) else (value,)
+        for v in items:
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float)
+                or not math.isfinite(v)
+                or v <= 0
+            ):
+                raise InputError(f"{controller}: {key}={value!r}: must be a finite number > 0")
+
+
+def require_length(controller: str, key: str, value: tuple, n: int) -> None:
+    """Raise :class:`InputError` unless ``value`` has ``n`` entries."""
+    if not isinstance(value, tuple | list) or len(value) != n:
+        raise InputError(f"{controller}: {key}={value!r}: needs {n} numbers, one per joint")
+
+
+def warn_theory(controller: str, message: str) -> None:
+    """A :class:`TheoryWarning`: computable, but outside a theorem's assumptions."""
+    warnings.warn(f"{controller}: {message}", TheoryWarning, stacklevel=4)
+
+
+def check_full_order_exponents(controller: str, mu1: float, mu2: float) -> None:
+    """Warn where (mu1, mu2) leave Feng, Han & Yu's finite-time conditions."""
+    if not 0 < mu1 < 1:
+        warn_theory(
+            controller, f"mu1={mu1!r} is outside (0, 1): finite-time convergence is not guaranteed"
+        )
+    consistent = 2 * mu1 / (1 + mu1)
+    if abs(mu2 - consistent) > 1e-12:
+        warn_theory(
+            controller,
+            f"mu2={mu2!r} differs from 2 mu1 / (1 + mu1) = {consistent:.6g} required by the surface's "
+            "theorem (the paper's Table 2 prints 0.6 for mu1 = 0.5); pass mu2=2/3 for the consistent value",
+        )

@@ -1,0 +1,81 @@
+"""The radial-basis-function network shared by every controller ((15)-(16), DESIGN §5)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from toolbox.errors import InputError
+
+
+@dataclass(frozen=True)
+class RBFNetwork:
+    """Gaussian hidden layer ``Psi_j(z) = exp(-|z - c_j|^2 / (2 d^2))``.
+
+    The paper states neither centres nor widths; our defaults: ``nodes`` centres
+    evenly spaced on ``[-centre_span, centre_span]`` in every input, width ``d``.
+    The weights ``theta_hat`` (nodes x outputs) are controller states.
+
+    Parameters
+    ----------
+    inputs : int
+        Input size; 10 for ``z = (e, de, theta_d, dtheta_d, ddtheta_d)`` of two joints.
+    nodes : int
+        Hidden nodes (the paper: 7).
+    centre_span : float
+        Half-width of the interval of centres.
+    width : float
+        ``d``.
+    """
+
+    inputs: int = 10
+    nodes: int = 7
+    centre_span: float = 1.5
+    width: float = 3.0
+
+    def __post_init__(self) -> None:
+        for key in ("inputs", "nodes"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise InputError(f"rbf: {key}={v!r}: must be a whole number >= 1")
+        if not (np.isfinite(self.width) and self.width > 0):
+            raise InputError(f"rbf: width={self.width!r}: must be a finite number > 0")
+        if not (np.isfinite(self.centre_span) and self.centre_span >= 0):
+            raise InputError(f"rbf: centre_span={self.centre_span!r}: must be a finite number >= 0")
+
+    def centres(self) -> np.ndarray:
+        """Centres, shape (nodes, inputs)."""
+        line = (
+            np.linspace(-self.centre_span, self.centre_span, self.nodes)
+            if self.nodes > 1
+            else np.zeros(1)
+        )
+        return np.repeat(line[:, None], self.inputs, axis=1)
+
+    def activations(self, z: ca.SX) -> ca.SX:
+        """``Psi(z)``, shape (nodes,)."""
+        c = self.centres()
+        return ca.vertcat(
+            *[ca.exp(-ca.sumsqr(z - c[j]) / (2 * self.width**2)) for j in range(self.nodes)]
+        )
+
+    def weights(self, flat: ca.SX, outputs: int) -> ca.SX:
+        """The weight matrix ``theta_hat`` (nodes x outputs) from its column-major state vector."""
+        return ca.reshape(flat, self.nodes, outputs)
+
+    def output(self, flat: ca.SX, z: ca.SX, outputs: int) -> ca.SX:
+        """``theta_hat^T Psi(z)``, shape (outputs,)."""
+        return self.weights(flat, outputs).T @ self.activations(z)
+
+    def weight_rate(self, z: ca.SX, s: ca.SX, kappa: float) -> ca.SX:
+        """The adaptive law ``theta_hat_dot = kappa^-1 Psi s^T`` (26), column-major."""
+        return ca.vec(self.activations(z) @ s.T / kappa)
+
+
+def network_input(
+    theta_e: ca.SX, dtheta_e: ca.SX, theta_d: ca.SX, dtheta_d: ca.SX, ddtheta_d: ca.SX
+) -> ca.SX:
+    """The network's input ``z = (e, de, theta_d, dtheta_d, ddtheta_d)``."""
+    return ca.vertcat(theta_e, dtheta_e, theta_d, dtheta_d, ddtheta_d)

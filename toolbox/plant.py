@@ -1,0 +1,154 @@
+"""Plants and the controllers' models, as CasADi expressions.
+
+A :class:`Plant` gives the true acceleration ``theta_ddot = a(t, theta, dtheta, tau)``;
+a :class:`ControlModel` gives what a controller believes, in the paper's form (1)
+``x_ddot = F(x) + Q(x) u``. Both carry their numeric parameters as a CasADi symbol
+vector with values, so one built simulation serves many parameter sets.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from toolbox.scenario import Friction, Scenario
+
+SX = ca.SX
+
+
+@dataclass(frozen=True)
+class Plant:
+    """The plant a controller acts on.
+
+    Attributes
+    ----------
+    n : int
+        Number of actuated joints.
+    acceleration : callable (t, theta, dtheta, tau) -> SX
+        True joint accelerations.
+    parameters : SX
+        Symbols the expressions depend on; their values are ``values``.
+    values : ndarray
+    margin : callable (theta) -> SX, optional
+        Distance to the workspace boundary/singularities; the run stops where it
+        falls below ``margin_tolerance``.
+    end_effector : callable (theta) -> SX, optional
+        Task-space position, shape (2,).
+    """
+
+    n: int
+    acceleration: Callable[[SX, SX, SX, SX], SX]
+    parameters: SX
+    values: np.ndarray
+    margin: Callable[[SX], SX] | None = None
+    margin_tolerance: float = 0.0
+    end_effector: Callable[[SX], SX] | None = None
+
+
+@dataclass(frozen=True)
+class ControlModel:
+    """A controller's model ``x_ddot = F(x) + Q(x) u`` of the plant.
+
+    Attributes
+    ----------
+    F : callable (theta, dtheta) -> SX
+    Q_inv_times : callable (theta, dtheta, v) -> SX
+        ``Q(x)^-1 v``; for a mechanism ``Q^-1 = M`` so no inverse is formed.
+    parameters : SX
+    values : ndarray
+    """
+
+    F: Callable[[SX, SX], SX]
+    Q_inv_times: Callable[[SX, SX, SX], SX]
+    parameters: SX
+    values: np.ndarray
+
+    @classmethod
+    def from_F_Q(
+        cls, F: Callable, Q: Callable, parameters: SX | None = None, values=None
+    ) -> ControlModel:
+        """From any ``F(theta, dtheta)`` and ``Q(theta, dtheta)`` (the paper's general class)."""
+        return cls(
+            F=F,
+            Q_inv_times=lambda th, dth, v: ca.solve(Q(th, dth), v),
+            parameters=parameters if parameters is not None else SX.zeros(0),
+            values=np.asarray(values if values is not None else [], float),
+        )
+
+    @classmethod
+    def from_mass_coriolis(cls, mass_coriolis: ca.Function, values: np.ndarray) -> ControlModel:
+        """From a mechanism's ``mass_coriolis(theta, dtheta, p) -> (M, C)``:
+        ``F = -M^-1 C dtheta``, ``Q = M^-1``."""
+        p = SX.sym("p_model", len(values))
+
+        def F(th: SX, dth: SX) -> SX:
+            M, C = mass_coriolis(th, dth, p)
+            return -ca.solve(M, C @ dth)
+
+        def Q_inv_times(th: SX, dth: SX, v: SX) -> SX:
+            return mass_coriolis(th, dth, p)[0] @ v
+
+        return cls(F, Q_inv_times, p, np.asarray(values, float))
+
+
+def friction_torque(friction: Friction, dtheta: SX, p_env: SX) -> SX:
+    """``Fc sgn(w) + Fv w`` (model ``sign``), ``Fc tanh(w / eps) + Fv w`` (``tanh``) or 0.
+
+    ``p_env[0:3]`` are ``(Fc, Fv, eps)``.
+    """
+    fc, fv, eps = p_env[0], p_env[1], p_env[2]
+    if friction.model == "sign":
+        return fc * ca.sign(dtheta) + fv * dtheta
+    if friction.model == "tanh":
+        return fc * ca.tanh(dtheta / eps) + fv * dtheta
+    return SX.zeros(dtheta.shape)
+
+
+def five_bar_plant(scenario: Scenario, functions: dict[str, ca.Function]) -> Plant:
+    """The true five-bar of ``scenario``: Table-1 parameters, friction, disturbance step.
+
+    ``M_a theta_ddot + C_a theta_dot + f(theta_dot) = tau + d(t)``, with
+    ``d(t) = torque_Nm`` for ``t >= onset_s``.
+    """
+    from toolbox.five_bar_model import SINGULARITY_TOLERANCE
+
+    p = SX.sym("p_plant", 17)
+    env = SX.sym("p_env", 6)  # Fc, Fv, eps, d1, d2, onset
+    fr, dist = scenario.friction, scenario.disturbance
+    values = np.concatenate(
+        [
+            scenario.plant.vector(),
+            [fr.coulomb_Nm, fr.viscous_Nms, fr.epsilon_rad_s, *dist.torque_Nm, dist.onset_s],
+        ]
+    )
+
+    def acceleration(t: SX, theta: SX, dtheta: SX, tau: SX) -> SX:
+        d = ca.if_else(t >= env[5], env[3:5], SX.zeros(2))
+        return functions["forward_dynamics"](
+            theta, dtheta, tau + d, friction_torque(fr, dtheta, env), p
+        )
+
+    def margin(theta: SX) -> SX:
+        t1, t2 = functions["singularity"](theta, p)
+        gap = functions["fk"](theta, p)[2]
+        return ca.if_else(gap < 0, -1, ca.fmin(t1, t2))
+
+    return Plant(
+        n=2,
+        acceleration=acceleration,
+        parameters=ca.vertcat(p, env),
+        values=values,
+        margin=margin,
+        margin_tolerance=SINGULARITY_TOLERANCE,
+        end_effector=lambda theta: functions["fk"](theta, p)[0],
+    )
+
+
+def five_bar_control_model(scenario: Scenario, functions: dict[str, ca.Function]) -> ControlModel:
+    """The controllers' estimated five-bar (r_hat = ``estimate_com_scale`` r), no friction."""
+    return ControlModel.from_mass_coriolis(
+        functions["mass_coriolis"], scenario.estimated_plant().vector()
+    )

@@ -1,0 +1,190 @@
+"""The result of one closed-loop simulation: named signals over time (DESIGN §6)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from toolbox.atomic import writable_folder
+
+#: Array fields, each of shape (samples,) or (samples, k).
+ARRAYS = ("t", "theta", "dtheta", "theta_d", "dtheta_d", "ddtheta_d", "P", "P_d", "u", "ddtheta",
+          "s", "V", "u_sw", "F_hat", "Pi_hat", "theta_hat_norm")  # fmt: skip
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Named signals of one run, one row per sample.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Time (s).
+    theta, dtheta : ndarray, shape (N, n)
+        Actuated angles (rad) and rates (rad/s).
+    theta_d, dtheta_d, ddtheta_d : ndarray, shape (N, n)
+        Desired angles, rates, accelerations.
+    P, P_d : ndarray, shape (N, 2)
+        End-effector and desired position (m); NaN for plants without one.
+    u : ndarray, shape (N, n)
+        Control torques (N m).
+    ddtheta : ndarray, shape (N, n)
+        Plant accelerations under ``u``.
+    s : ndarray, shape (N, n)
+        Sliding variable.
+    V : ndarray, shape (N,)
+        Lyapunov function ``s^T s / 2``.
+    u_sw, F_hat : ndarray, shape (N, n)
+        Switching term and the controller's estimate of F.
+    Pi_hat : ndarray, shape (N, n)
+        Adaptive switching gain (NaN where the law has none).
+    theta_hat_norm : ndarray, shape (N,)
+        Frobenius norm of the network weights (NaN where there is no network).
+    controller, surface, scenario, integrator : str
+        What ran.
+    wall_s : float
+        Wall time of the rollout (s), excluding the build.
+    diverged_at_s : float or None
+        Where the run stopped being valid; the arrays end before it.
+    divergence_reason : str or None
+    """
+
+    t: np.ndarray
+    theta: np.ndarray
+    dtheta: np.ndarray
+    theta_d: np.ndarray
+    dtheta_d: np.ndarray
+    ddtheta_d: np.ndarray
+    P: np.ndarray
+    P_d: np.ndarray
+    u: np.ndarray
+    ddtheta: np.ndarray
+    s: np.ndarray
+    V: np.ndarray
+    u_sw: np.ndarray
+    F_hat: np.ndarray
+    Pi_hat: np.ndarray
+    theta_hat_norm: np.ndarray
+    n: int = 2
+    controller: str = ""
+    surface: str | None = None
+    scenario: str = ""
+    integrator: str = "rk4"
+    wall_s: float = 0.0
+    diverged_at_s: float | None = None
+    divergence_reason: str | None = None
+
+    @classmethod
+    def from_arrays(
+        cls, t, theta, dtheta, signals: dict, n: int, labels: dict, integrator: str, wall: float
+    ):
+        """Assemble from the simulator's arrays."""
+        s = signals["s"]
+        return cls(
+            t=t, theta=theta, dtheta=dtheta,
+            theta_d=signals["theta_d"], dtheta_d=signals["dtheta_d"], ddtheta_d=signals["ddtheta_d"],
+            P=signals["P"], P_d=signals["P_d"], u=signals["u"], ddtheta=signals["ddtheta"], s=s,
+            V=0.5 * np.sum(s**2, axis=1), u_sw=signals["u_sw"], F_hat=signals["F_hat"],
+            Pi_hat=signals["Pi_hat"], theta_hat_norm=signals["theta_hat_norm"].ravel(), n=n,
+            controller=labels.get("controller", ""), surface=labels.get("surface"),
+            scenario=labels.get("scenario", ""), integrator=integrator, wall_s=wall,
+        )  # fmt: skip
+
+    @property
+    def diverged(self) -> bool:
+        """Whether the run stopped early."""
+        return self.diverged_at_s is not None
+
+    @property
+    def e(self) -> np.ndarray:
+        """Joint position error ``theta - theta_d``, shape (N, n)."""
+        return self.theta - self.theta_d
+
+    @property
+    def ee_error(self) -> np.ndarray:
+        """End-effector error ``P - P_d`` (m), shape (N, 2)."""
+        return self.P - self.P_d
+
+    def truncated(self, k: int, diverged_at_s: float, reason: str) -> SimulationResult:
+        """The first ``k`` samples, marked as diverged there."""
+        arrays = {name: getattr(self, name)[:k] for name in ARRAYS}
+        return replace(self, **arrays, diverged_at_s=diverged_at_s, divergence_reason=reason)
+
+    def metadata(self) -> dict:
+        """The non-array fields."""
+        d = asdict(self)
+        return {k: v for k, v in d.items() if k not in ARRAYS}
+
+    # ------------------------------------------------------------------ export
+    def columns(self) -> dict[str, np.ndarray]:
+        """Flat named columns (``theta_1``, ``u_2``, ...), each shape (N,)."""
+        cols: dict[str, np.ndarray] = {}
+        for name in ARRAYS:
+            a = getattr(self, name)
+            if a.ndim == 1:
+                cols[name] = a
+            else:
+                for j in range(a.shape[1]):
+                    cols[f"{name}_{j + 1}"] = a[:, j]
+        return cols
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write the columns as CSV with a header row; metadata in a ``#`` first line."""
+        path = Path(path)
+        writable_folder(path)
+        cols = self.columns()
+        data = np.column_stack(list(cols.values()))
+        header = "# " + json.dumps(self.metadata()) + "\n" + ",".join(cols)
+        np.savetxt(path, data, delimiter=",", header=header, comments="", fmt="%.17g")
+        return path
+
+    def to_npz(self, path: str | Path) -> Path:
+        """Write every array and the metadata (as JSON) to a NumPy ``.npz``."""
+        path = Path(path)
+        writable_folder(path)
+        np.savez_compressed(
+            path, **{n: getattr(self, n) for n in ARRAYS}, metadata=json.dumps(self.metadata())
+        )
+        return path
+
+    @classmethod
+    def from_npz(cls, path: str | Path) -> SimulationResult:
+        """Read what :meth:`to_npz` wrote."""
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["metadata"]))
+            return cls(**{n: data[n] for n in ARRAYS}, **meta)
+
+    def plot(self, path: str | Path) -> Path:
+        """Joint errors, end-effector path, controls and sliding variables, to ``path`` (PNG)."""
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        path = Path(path)
+        writable_folder(path)
+        fig, ax = plt.subplots(2, 2, figsize=(11, 7), constrained_layout=True)
+        title = (
+            f"{self.controller}"
+            + (f" ({self.surface})" if self.surface else "")
+            + f" — {self.scenario}"
+        )
+        if self.diverged:
+            title += f" — diverged at {self.diverged_at_s:.3g} s"
+        fig.suptitle(title)
+        ax[0, 0].semilogy(self.t, np.abs(self.e) + 1e-16)
+        ax[0, 0].set(xlabel="t (s)", ylabel="|e| (rad)", title="joint errors")
+        ax[0, 1].plot(self.P_d[:, 0], self.P_d[:, 1], "k--", label="desired")
+        ax[0, 1].plot(self.P[:, 0], self.P[:, 1], label="actual")
+        ax[0, 1].set(xlabel="x (m)", ylabel="y (m)", title="end-effector", aspect="equal")
+        ax[0, 1].legend()
+        ax[1, 0].plot(self.t, self.u)
+        ax[1, 0].set(xlabel="t (s)", ylabel="u (N m)", title="control")
+        ax[1, 1].plot(self.t, self.s)
+        ax[1, 1].set(xlabel="t (s)", ylabel="s", title="sliding variable")
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        return path

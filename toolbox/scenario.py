@@ -1,0 +1,229 @@
+"""The experiment's scenario (DESIGN §4): plant, model error, friction, disturbance,
+desired circle, initial state, horizon and step.
+
+Built-in scenarios: ``paper`` (the default), ``nominal`` (no friction, no
+disturbance, still r_hat = 0.9 r) and ``smooth-friction`` (``tanh`` friction,
+the paper's disturbance). Any field can be overridden from a TOML file, which may
+start from a built-in one with ``base = "NAME"``::
+
+    base = "paper"
+    name = "heavier-left-arm"
+    duration_s = 5.0
+    [plant]
+    m11 = 0.9
+    [friction]
+    model = "tanh"
+    [disturbance]
+    torque_Nm = [1.0, 1.0]
+
+Unknown keys and wrong types are :class:`~toolbox.errors.InputError` naming the key.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+import typing
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Literal
+
+from toolbox.errors import InputError
+from toolbox.parameters import FiveBarParameters
+
+
+def _finite(key: str, value: float, positive: bool = False, nonnegative: bool = False) -> None:
+    if not math.isfinite(value):
+        raise InputError(f"{key}={value!r}: must be finite")
+    if positive and value <= 0:
+        raise InputError(f"{key}={value!r}: must be > 0")
+    if nonnegative and value < 0:
+        raise InputError(f"{key}={value!r}: must be >= 0")
+
+
+@dataclass(frozen=True)
+class Friction:
+    """Joint friction on both active joints (39): ``f = Fc sgn(w) + Fv w``.
+
+    ``model``: ``"sign"`` as printed, ``"tanh"`` (``Fc tanh(w / epsilon) + Fv w``)
+    or ``"none"``.
+    """
+
+    model: Literal["sign", "tanh", "none"] = "sign"
+    coulomb_Nm: float = 0.3
+    viscous_Nms: float = 0.7
+    epsilon_rad_s: float = 0.01
+
+    def __post_init__(self) -> None:
+        if self.model not in ("sign", "tanh", "none"):
+            raise InputError(f"friction.model={self.model!r}: allowed 'sign', 'tanh', 'none'")
+        _finite("friction.coulomb_Nm", self.coulomb_Nm, nonnegative=True)
+        _finite("friction.viscous_Nms", self.viscous_Nms, nonnegative=True)
+        _finite("friction.epsilon_rad_s", self.epsilon_rad_s, positive=True)
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """A step of external torque ``torque_Nm`` on the active joints from ``onset_s`` on."""
+
+    torque_Nm: tuple[float, float] = (2.0, 2.0)
+    onset_s: float = 3.0
+
+    def __post_init__(self) -> None:
+        for k, v in enumerate(self.torque_Nm):
+            _finite(f"disturbance.torque_Nm[{k}]", v)
+        _finite("disturbance.onset_s", self.onset_s, nonnegative=True)
+
+
+@dataclass(frozen=True)
+class Circle:
+    """Desired end-effector circle (our choice, DESIGN §4): centre, radius, angular rate
+    (positive: counter-clockwise) and the angle of the start point (pi/2: the top)."""
+
+    centre_m: tuple[float, float] = (0.066, 0.17)
+    radius_m: float = 0.03
+    rate_rad_s: float = math.pi
+    start_angle_rad: float = math.pi / 2
+
+    def __post_init__(self) -> None:
+        for k, v in enumerate(self.centre_m):
+            _finite(f"circle.centre_m[{k}]", v)
+        _finite("circle.radius_m", self.radius_m, positive=True)
+        _finite("circle.rate_rad_s", self.rate_rad_s)
+        _finite("circle.start_angle_rad", self.start_angle_rad)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything one run of the experiment needs except the controller.
+
+    Attributes
+    ----------
+    estimate_com_scale : float
+        The controllers' model uses every centre-of-mass distance times this
+        (the paper: 0.9).
+    initial_position_m, initial_velocity_rad_s
+        The robot starts at rest with the end-effector 1 cm above the circle's top.
+    """
+
+    name: str = "paper"
+    plant: FiveBarParameters = field(default_factory=FiveBarParameters)
+    estimate_com_scale: float = 0.9
+    friction: Friction = field(default_factory=Friction)
+    disturbance: Disturbance = field(default_factory=Disturbance)
+    circle: Circle = field(default_factory=Circle)
+    initial_position_m: tuple[float, float] = (0.066, 0.21)
+    initial_velocity_rad_s: tuple[float, float] = (0.0, 0.0)
+    duration_s: float = 10.0
+    dt_s: float = 0.001
+
+    def __post_init__(self) -> None:
+        _finite("estimate_com_scale", self.estimate_com_scale, positive=True)
+        for k, v in enumerate((*self.initial_position_m, *self.initial_velocity_rad_s)):
+            _finite(f"initial state[{k}]", v)
+        _finite("duration_s", self.duration_s, positive=True)
+        _finite("dt_s", self.dt_s, positive=True)
+        if self.dt_s > self.duration_s:
+            raise InputError(f"dt_s={self.dt_s!r}: must not exceed duration_s={self.duration_s!r}")
+        steps = self.duration_s / self.dt_s
+        if steps > 10_000_000:
+            raise InputError(f"duration_s / dt_s = {steps:.3g} steps: at most 1e7 allowed")
+
+    @property
+    def steps(self) -> int:
+        """Number of fixed steps over the horizon."""
+        return round(self.duration_s / self.dt_s)
+
+    def estimated_plant(self) -> FiveBarParameters:
+        """The controllers' model parameters (r_hat = scale * r)."""
+        return self.plant.with_com_scale(self.estimate_com_scale)
+
+
+BUILTIN: dict[str, Scenario] = {
+    "paper": Scenario(),
+    "nominal": Scenario(
+        name="nominal",
+        friction=Friction(model="none", coulomb_Nm=0.0, viscous_Nms=0.0),
+        disturbance=Disturbance(torque_Nm=(0.0, 0.0)),
+    ),
+    "smooth-friction": Scenario(name="smooth-friction", friction=Friction(model="tanh")),
+}
+
+
+def _coerce(key: str, value: object, hint: object) -> object:
+    """Check one TOML value against a field's type; return it in the field's type."""
+    origin = typing.get_origin(hint)
+    if origin is Literal:
+        allowed = typing.get_args(hint)
+        if value not in allowed:
+            raise InputError(f"{key}={value!r}: allowed {', '.join(map(repr, allowed))}")
+        return value
+    if origin is tuple:
+        n = len(typing.get_args(hint))
+        if not isinstance(value, list) or len(value) != n:
+            raise InputError(f"{key}={value!r}: needs a list of {n} numbers")
+        return tuple(_coerce(f"{key}[{i}]", v, float) for i, v in enumerate(value))
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InputError(f"{key}={value!r}: needs a number")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise InputError(f"{key}={value!r}: needs a string")
+        return value
+    raise InputError(f"{key}: cannot be set from TOML")
+
+
+def _override(obj: object, table: dict, prefix: str) -> object:
+    hints = typing.get_type_hints(type(obj))
+    names = {f.name for f in fields(obj)}
+    changes = {}
+    for key, value in table.items():
+        full = f"{prefix}{key}"
+        if key not in names:
+            raise InputError(f"unknown scenario key {full!r}; allowed: {', '.join(sorted(names))}")
+        current = getattr(obj, key)
+        if hasattr(current, "__dataclass_fields__"):
+            if not isinstance(value, dict):
+                raise InputError(f"{full}={value!r}: needs a table [{full}]")
+            changes[key] = _override(current, value, f"{full}.")
+        else:
+            changes[key] = _coerce(full, value, hints[key])
+    try:
+        return replace(obj, **changes)
+    except InputError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{prefix.rstrip('.') or 'scenario'}: {exc}") from None
+
+
+def scenario_from_toml(path: str | Path) -> Scenario:
+    """Read a scenario from a TOML file (see the module docstring).
+
+    Raises
+    ------
+    InputError
+        The file cannot be read or parsed, names an unknown built-in or key, or
+        gives a value of the wrong type or out of range.
+    """
+    path = Path(path)
+    try:
+        table = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise InputError(f"scenario file {str(path)!r}: cannot be read ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"scenario file {str(path)!r}: not valid TOML ({exc})") from None
+    base_name = table.pop("base", "paper")
+    if base_name not in BUILTIN:
+        raise InputError(f"base={base_name!r}: allowed {', '.join(BUILTIN)}")
+    table.setdefault("name", path.stem)
+    return _override(BUILTIN[base_name], table, "")
+
+
+def load_scenario(name_or_path: str) -> Scenario:
+    """A built-in scenario by name, or a TOML file by path (ending in ``.toml``)."""
+    if name_or_path in BUILTIN:
+        return BUILTIN[name_or_path]
+    if name_or_path.endswith(".toml"):
+        return scenario_from_toml(name_or_path)
+    raise InputError(f"scenario {name_or_path!r}: allowed {', '.join(BUILTIN)} or a FILE.toml")

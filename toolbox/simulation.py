@@ -1,0 +1,255 @@
+"""Closed-loop simulation through CasADi (DESIGN §6).
+
+The plant state ``(theta, dtheta)`` and the controller's states form one ODE.
+Its right-hand side is built once in CasADi symbols: the controller's torque
+``u`` comes from the states alone, the plant's acceleration under ``u`` follows,
+and the controller's state derivatives use that acceleration (the full-order
+surfaces need the acceleration error), so there is no algebraic loop.
+
+Integrators:
+
+* ``"rk4"`` (default): fixed-step classical Runge-Kutta at ``dt``, like
+  Simulink's fixed-step solvers; the whole horizon is one ``mapaccum`` call.
+* ``"cvodes"`` / ``"idas"``: SUNDIALS variable-step with ``rtol``/``atol``, on the
+  same output grid, for checking.
+
+A run that produces non-finite values or leaves the workspace stops with
+:class:`~toolbox.errors.SimulationDivergedError` naming the time and the state;
+its ``result`` holds the valid part of the run.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from toolbox.controllers.base import ControlContext, Controller
+from toolbox.errors import InputError, SimulationDivergedError
+from toolbox.plant import ControlModel, Plant
+from toolbox.result import SimulationResult
+from toolbox.trajectory import JointTrajectory
+
+INTEGRATORS = ("rk4", "cvodes", "idas")
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """The closed loop as CasADi functions.
+
+    Attributes
+    ----------
+    rhs : casadi.Function
+        ``(t, x, p) -> xdot``; ``x = (theta, dtheta, controller states)``,
+        ``p = (plant parameters, model parameters)``.
+    outputs : casadi.Function
+        ``(t, x, p) -> named signals`` (see :data:`SIGNALS`).
+    n : int
+        Joints.
+    parameter_values : ndarray
+        Values of ``p``.
+    """
+
+    rhs: ca.Function
+    outputs: ca.Function
+    n: int
+    parameter_values: np.ndarray
+    n_states: int
+
+
+#: Output signals of every closed loop, in order; absent ones are NaN.
+SIGNALS = ("theta_d", "dtheta_d", "ddtheta_d", "P", "P_d", "u", "ddtheta", "s", "u_sw", "F_hat",
+           "Pi_hat", "theta_hat_norm", "margin")  # fmt: skip
+
+
+def build_closed_loop(
+    plant: Plant, controller: Controller, model: ControlModel, trajectory: JointTrajectory
+) -> ClosedLoop:
+    """Assemble the closed-loop ODE and its output signals."""
+    n = plant.n
+    nz = sum(controller.state_sizes(n).values())
+    t = ca.SX.sym("t")
+    x = ca.SX.sym("x", 2 * n + nz)
+    theta, dtheta, z = x[:n], x[n : 2 * n], x[2 * n :]
+    theta_d, dtheta_d, ddtheta_d, P_d = trajectory(t)
+    ctx = ControlContext(t, theta, dtheta, theta_d, dtheta_d, ddtheta_d, z, model)
+    u = controller.control(ctx)
+    ddtheta = plant.acceleration(t, theta, dtheta, u)
+    zdot, signals = controller.update(ctx, u, ddtheta)
+    p = ca.vertcat(plant.parameters, model.parameters)
+    xdot = ca.vertcat(dtheta, ddtheta, zdot)
+    rhs = ca.Function("closed_loop", [t, x, p], [xdot], ["t", "x", "p"], ["xdot"])
+    nan = ca.SX(np.nan)
+    values = {
+        "theta_d": theta_d, "dtheta_d": dtheta_d, "ddtheta_d": ddtheta_d,
+        "P": plant.end_effector(theta) if plant.end_effector else ca.repmat(nan, 2, 1),
+        "P_d": P_d, "u": u, "ddtheta": ddtheta,
+        "s": signals["s"], "u_sw": signals["u_sw"], "F_hat": signals["F_hat"],
+        "Pi_hat": signals.get("Pi_hat", ca.repmat(nan, n, 1)),
+        "theta_hat_norm": signals.get("theta_hat_norm", nan),
+        "margin": plant.margin(theta) if plant.margin else ca.SX(np.inf),
+    }  # fmt: skip
+    outputs = ca.Function(
+        "outputs", [t, x, p], [values[k] for k in SIGNALS], ["t", "x", "p"], list(SIGNALS)
+    )
+    return ClosedLoop(rhs, outputs, n, np.concatenate([plant.values, model.values]), 2 * n + nz)
+
+
+def rk4_step(rhs: ca.Function, nx: int, n_p: int, dt: float) -> ca.Function:
+    """One classical Runge-Kutta step ``(x, t, p) -> x_next`` of ``rhs``."""
+    x, t, p = ca.SX.sym("x", nx), ca.SX.sym("t"), ca.SX.sym("p", n_p)
+    k1 = rhs(t, x, p)
+    k2 = rhs(t + dt / 2, x + dt / 2 * k1, p)
+    k3 = rhs(t + dt / 2, x + dt / 2 * k2, p)
+    k4 = rhs(t + dt, x + dt * k3, p)
+    return ca.Function(
+        "rk4_step",
+        [x, t, p],
+        [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)],
+        ["x", "t", "p"],
+        ["x_next"],
+    )
+
+
+def rollout_function(loop: ClosedLoop, steps: int, dt: float, integrator: str = "rk4",
+                     rtol: float = 1e-8, atol: float = 1e-10) -> ca.Function:  # fmt: skip
+    """A CasADi function ``(x0, p) -> x[:, 1:steps + 1]`` over the whole horizon."""
+    if integrator not in INTEGRATORS:
+        raise InputError(f"integrator {integrator!r}: allowed {', '.join(INTEGRATORS)}")
+    nx, n_p = loop.n_states, len(loop.parameter_values)
+    # MX, not SX: calling mapaccum/integrator with SX arguments would expand every
+    # step into one enormous expression graph.
+    x0, p = ca.MX.sym("x0", nx), ca.MX.sym("p", n_p)
+    grid = dt * np.arange(1, steps + 1)
+    if integrator == "rk4":
+        roll = rk4_step(loop.rhs, nx, n_p, dt).mapaccum("rollout", steps, [0], [0])
+        xs = roll(x0, ca.DM(grid - dt).T, ca.repmat(p, 1, steps))
+        return ca.Function("rollout", [x0, p], [xs], ["x0", "p"], ["x"])
+    t, x = ca.SX.sym("t"), ca.SX.sym("x", nx)
+    dae = {"t": t, "x": x, "p": p, "ode": loop.rhs(t, x, p)}
+    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 1_000_000}
+    sim = ca.integrator("closed_loop_sim", integrator, dae, 0.0, grid, opts)
+    return ca.Function("rollout", [x0, p], [sim(x0=x0, p=p)["xf"]], ["x0", "p"], ["x"])
+
+
+#: Built loops by structural key, so repeated runs in one process skip the build.
+_BUILT: dict[tuple, tuple] = {}
+_BUILT_MAX = 32
+
+
+def _cached(key: tuple, build) -> tuple:
+    if key not in _BUILT:
+        if len(_BUILT) >= _BUILT_MAX:
+            _BUILT.pop(next(iter(_BUILT)))
+        _BUILT[key] = build()
+    return _BUILT[key]
+
+
+def simulate(
+    plant: Plant,
+    controller: Controller,
+    model: ControlModel,
+    trajectory: JointTrajectory,
+    x0_plant: np.ndarray,
+    duration: float,
+    dt: float,
+    integrator: str = "rk4",
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    on_divergence: str = "raise",
+    labels: dict[str, str] | None = None,
+    cache_key: tuple | None = None,
+) -> SimulationResult:
+    """Simulate the closed loop over ``[0, duration]``.
+
+    Parameters
+    ----------
+    plant, controller, model, trajectory
+        The parts of the loop.
+    x0_plant : ndarray, shape (2 n,)
+        Initial ``(theta, dtheta)``; the controller starts from its ``initial_state``.
+    duration, dt : float
+        Horizon and step (s); ``dt`` is also the output grid of the variable-step solvers.
+    integrator : {"rk4", "cvodes", "idas"}
+    rtol, atol : float
+        Tolerances of the variable-step solvers.
+    on_divergence : {"raise", "return"}
+        Raise :class:`SimulationDivergedError` (default) or return the valid part
+        with ``diverged_at_s`` set.
+    labels : dict, optional
+        ``controller``, ``surface``, ``scenario`` names stored in the result.
+    cache_key : tuple, optional
+        Hashable identity of the loop's structure; with it, the built CasADi
+        functions are reused across calls in this process.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    if on_divergence not in ("raise", "return"):
+        raise InputError(f"on_divergence={on_divergence!r}: allowed 'raise', 'return'")
+    for key, v in (("duration", duration), ("dt", dt)):
+        if not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
+            raise InputError(f"{key}={v!r}: must be a finite number > 0")
+    if dt > duration:
+        raise InputError(f"dt={dt!r}: must not exceed duration={duration!r}")
+    steps = round(duration / dt)
+
+    def build():
+        loop = build_closed_loop(plant, controller, model, trajectory)
+        return (
+            loop,
+            rollout_function(loop, steps, dt, integrator, rtol, atol),
+            loop.outputs.map(steps + 1),
+        )
+
+    key = None if cache_key is None else (*cache_key, steps, dt, integrator, rtol, atol)
+    loop, rollout, outputs = _cached(key, build) if key is not None else build()
+    n = loop.n
+    x0 = np.concatenate([np.asarray(x0_plant, float), controller.initial_state(n)])
+    p = loop.parameter_values
+    start = time.perf_counter()
+    xs = np.hstack([x0[:, None], np.array(rollout(x0, p))])
+    times = dt * np.arange(steps + 1)
+    outs = outputs(times[None, :], xs, p)
+    wall = time.perf_counter() - start
+    signals = {k: np.array(v).T for k, v in zip(SIGNALS, outs, strict=True)}
+    result = SimulationResult.from_arrays(
+        times, xs[:n].T, xs[n : 2 * n].T, signals, n, labels or {}, integrator, wall
+    )
+    return _check_divergence(result, xs, signals, plant.margin_tolerance, on_divergence)
+
+
+def _check_divergence(
+    result: SimulationResult, xs: np.ndarray, signals: dict, tolerance: float, mode: str
+):
+    finite = np.all(np.isfinite(xs), axis=0)
+    for name in ("u", "s", "ddtheta"):
+        finite &= np.all(np.isfinite(signals[name]), axis=1)
+    margin = signals["margin"].ravel()
+    inside = margin >= tolerance
+    bad = ~(finite & inside)
+    if not bad.any():
+        return result
+    k = int(np.argmax(bad))
+    reason = (
+        "non-finite state or signal"
+        if not finite[k]
+        else (f"left the workspace (singularity measure {margin[k]:.3g} < {tolerance})")
+    )
+    # The state where it failed, or the last finite one before a non-finite sample.
+    state = xs[: 2 * result.n, k if finite[k] else max(k - 1, 0)]
+    partial = result.truncated(k, diverged_at_s=float(result.t[k]), reason=reason)
+    if mode == "return":
+        return partial
+    label = f"{result.controller}" + (f" ({result.surface})" if result.surface else "")
+    raise SimulationDivergedError(
+        f"{label} on {result.scenario or 'the plant'} diverged at t = {result.t[k]:.4g} s: {reason}; "
+        f"(theta, dtheta) = {np.round(state, 6).tolist()}",
+        time=float(result.t[k]),
+        state=state.tolist(),
+        reason=reason,
+        result=partial,
+    )
