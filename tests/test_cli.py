@@ -129,3 +129,89 @@ def test_export_over_a_file_is_an_input_error(capsys, tmp_path):
     code, _, err = run(capsys, "export", "--out", str(blocker))
     assert code == 2 and "exists and is not a folder" in err
     assert blocker.read_text() == "x"
+
+
+def test_simulate_json_contract(capsys):
+    code, out, _ = run(
+        capsys,
+        "simulate",
+        "--controller",
+        "ifotsmc",
+        "--scenario",
+        "nominal",
+        "--duration",
+        "3.5",
+        "--json",
+    )
+    assert code == 0
+    d = json.loads(out)
+    for key in ("controller", "surface", "scenario", "diverged", "diverged_at_s", "tracking"):
+        assert key in d
+    assert (d["controller"], d["surface"], d["scenario"], d["diverged"]) == (
+        "ifotsmc",
+        "full-order",
+        "nominal",
+        False,
+    )
+    for window in ("transient", "steady", "disturbed"):
+        w = d["tracking"][window]
+        assert set(w) >= {
+            "max_joint_error_rad",
+            "rms_joint_error_rad",
+            "max_ee_error_m",
+            "rms_ee_error_m",
+        }
+        assert len(w["max_joint_error_rad"]) == 2
+    assert max(d["tracking"]["steady"]["max_joint_error_rad"]) < 1e-5
+
+
+def test_simulate_printed_surface_reports_divergence(capsys):
+    code, out, err = run(
+        capsys, "simulate", "--controller", "ifotsmc", "--surface", "printed", "--json"
+    )
+    d = json.loads(out)
+    assert code == 0 and d["diverged"] is True and 0.5 < d["diverged_at_s"] < 3.0
+    assert "Traceback" not in err
+    code, out, err = run(capsys, "simulate", "--controller", "ifotsmc", "--surface", "printed")
+    assert code == 1 and "diverged at t = " in err and "steady" in out
+
+
+def test_simulate_writes_its_outputs(capsys, tmp_path):
+    out = tmp_path / "run"
+    code, _, _ = run(
+        capsys, "simulate", "--controller", "smc", "--duration", "0.5", "--out", str(out)
+    )
+    assert code == 0
+    assert {p.name for p in out.iterdir()} == {
+        "result.npz",
+        "result.csv",
+        "result.png",
+        "summary.json",
+    }
+
+
+@pytest.mark.parametrize(
+    ("argv", "pattern"),
+    [
+        (["simulate", "--controller", "pid"], r"invalid choice: 'pid'"),
+        (["simulate", "--controller", "smc", "--surface", "printed"], r"applies only to ifotsmc"),
+        (["simulate", "--controller", "smc", "--surface", "flat"], r"invalid choice: 'flat'"),
+        (["simulate", "--controller", "smc", "--dt", "0"], r"--dt: '0': needs a finite number > 0"),
+        (["simulate", "--controller", "smc", "--duration", "-1"], r"--duration: '-1'"),
+        (["simulate", "--controller", "smc", "--duration", "0.0005"], r"must not exceed"),
+        (["simulate", "--controller", "smc", "--scenario", "moon"], r"scenario 'moon': allowed"),
+        (["simulate", "--controller", "smc", "--plant", "simulink"], r"invalid choice: 'simulink'"),
+    ],
+)
+def test_simulate_bad_input(capsys, argv, pattern):
+    code, out, err = run(capsys, *argv)
+    assert code == 2 and out == ""
+    lines = [x for x in err.strip().splitlines() if "warning:" not in x]
+    assert len(lines) == 1 and re.search(pattern, lines[0]), err
+
+
+def test_simulate_bad_toml_is_one_line(capsys, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[friction]\ncoulombb = 1\n")
+    code, _, err = run(capsys, "simulate", "--controller", "smc", "--scenario", str(bad))
+    assert code == 2 and "unknown scenario key 'friction.coulombb'" in err

@@ -23,7 +23,7 @@ import timeit
 import casadi as ca
 import numpy as np
 
-TARGETS = {"derive_cold_s": 60.0, "derive_warm_s": 2.0, "eval_M_C_us": 20.0}
+TARGETS = {"derive_cold_s": 60.0, "derive_warm_s": 2.0, "eval_M_C_us": 20.0, "simulate_10s_s": 1.0}
 
 
 def _derive_process(cache: str, out: str) -> float:
@@ -106,3 +106,49 @@ def bench_derivation(repeats: int = 5) -> dict[str, object]:
         f"(median of {repeats} repeats; warm derive median of {repeats} processes)",
     ]
     return figures
+
+
+def bench_simulation(repeats: int = 5) -> dict[str, object]:
+    """Time one 10 s, 1 ms default (``paper``) simulation of every controller, in-process.
+
+    The first call of each controller includes building its CasADi functions;
+    the figure against the target is the median of ``repeats`` calls after it.
+    """
+    import warnings
+
+    from toolbox.errors import TheoryWarning
+    from toolbox.experiment import run_experiment
+    from toolbox.five_bar_model import load_functions
+
+    functions = load_functions()
+    repeats = max(1, int(repeats))
+    runs = [("ifotsmc", "full-order"), ("ifotsmc", "printed"), ("smc", None), ("tsmc", None),
+            ("ifotsmc-model", "full-order")]  # fmt: skip
+    rows, lines = [], []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TheoryWarning)
+        for name, surface in runs:
+            start = time.perf_counter()
+            run_experiment(
+                name, "paper", surface=surface, functions=functions, on_divergence="return"
+            )
+            first = time.perf_counter() - start
+            times = []
+            for _ in range(repeats):
+                start = time.perf_counter()
+                r = run_experiment(
+                    name, "paper", surface=surface, functions=functions, on_divergence="return"
+                )
+                times.append(time.perf_counter() - start)
+            med = statistics.median(times)
+            label = name + (f" ({surface})" if surface else "")
+            rows.append({"controller": label, "first_s": first, "median_s": med, "rollout_s": r.wall_s,
+                         "ratio_to_target": med / TARGETS["simulate_10s_s"]})  # fmt: skip
+            lines.append(
+                f"{label:26s} first (with build) {first:6.3f} s   then median {med:6.3f} s "
+                f"(rollout {r.wall_s:.3f} s)   target <= {TARGETS['simulate_10s_s']:g} s  ratio {med:.3f}"
+            )
+    lines.append(
+        f"(10 s of the paper scenario at 1 ms, RK4, CasADi virtual machine; median of {repeats})"
+    )
+    return {"simulate_10s": rows, "targets": TARGETS, "repeats": repeats, "lines": lines}

@@ -11,6 +11,7 @@ import json
 import math
 import os
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -108,10 +109,74 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_bench(args: argparse.Namespace) -> int:
-    from toolbox.bench import bench_derivation
+def _simulation_summary(result, integrator: str) -> dict:
+    from analysis.tracking import tracking_errors
 
-    figures = bench_derivation(repeats=args.repeats)
+    return {
+        "controller": result.controller,
+        "surface": result.surface,
+        "scenario": result.scenario,
+        "diverged": result.diverged,
+        "diverged_at_s": result.diverged_at_s,
+        "divergence_reason": result.divergence_reason,
+        "tracking": {k: w.as_dict() for k, w in tracking_errors(result).items()},
+        "integrator": integrator,
+        "simulated_s": float(result.t[-1]) if len(result.t) else 0.0,
+        "wall_s": result.wall_s,
+    }
+
+
+def _write_simulation(out: Path, result, summary: dict) -> None:
+    from toolbox.atomic import publish_folder
+
+    def fill(folder: Path) -> None:
+        result.to_npz(folder / "result.npz")
+        result.to_csv(folder / "result.csv")
+        result.plot(folder / "result.png")
+        (folder / "summary.json").write_text(json.dumps(summary, indent=1))
+
+    publish_folder(out, fill)
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from toolbox.experiment import run_experiment
+
+    result = run_experiment(
+        args.controller, args.scenario, surface=args.surface, duration=args.duration, dt=args.dt,
+        integrator=args.integrator, rtol=args.rtol, atol=args.atol, on_divergence="return",
+    )  # fmt: skip
+    summary = _simulation_summary(result, args.integrator)
+    if args.out:
+        _write_simulation(Path(args.out), result, summary)
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    label = result.controller + (f" ({result.surface})" if result.surface else "")
+    print(
+        f"{label} on {result.scenario}: {summary['simulated_s']:.4g} s simulated in {result.wall_s:.3f} s wall"
+    )
+    for name, w in summary["tracking"].items():
+        mx = ", ".join("-" if v is None else f"{v:.3g}" for v in w["max_joint_error_rad"])
+        ee = "-" if w["max_ee_error_m"] is None else f"{w['max_ee_error_m']:.3g}"
+        print(f"  {name:9s} max |e| = [{mx}] rad, max |P - Pd| = {ee} m")
+    if args.out:
+        print(f"  wrote {args.out}/result.npz, result.csv, result.png, summary.json")
+    if result.diverged:
+        print(
+            f"fivebar-smc simulate: error: diverged at t = {result.diverged_at_s:.4g} s: "
+            f"{result.divergence_reason}",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from toolbox.bench import bench_derivation, bench_simulation
+
+    figures = {"derivation": bench_derivation, "simulation": bench_simulation}[args.target](
+        repeats=args.repeats
+    )
     if args.json:
         print(json.dumps(figures))
     else:
@@ -148,13 +213,43 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
     p.set_defaults(run=_cmd_dynamics)
 
+    from toolbox.controllers import CONTROLLERS
+    from toolbox.controllers.ifotsmc import SURFACES
+    from toolbox.simulation import INTEGRATORS
+
+    p = sub.add_parser("simulate", help="simulate one controller tracking the circle")
+    p.add_argument("--controller", required=True, choices=list(CONTROLLERS))
+    p.add_argument("--surface", choices=list(SURFACES),
+                   help="IFOTSMC sliding surface (default full-order); only for ifotsmc and ifotsmc-model")  # fmt: skip
+    p.add_argument("--scenario", default="paper", metavar="NAME|FILE.toml",
+                   help="built-in paper (default), nominal, smooth-friction, or a TOML file")  # fmt: skip
+    p.add_argument("--plant", default="model", choices=["model"],
+                   help="plant backend (model: our derived dynamics)")  # fmt: skip
+    p.add_argument(
+        "--duration", type=_positive("--duration"), metavar="S", help="override the horizon (s)"
+    )
+    p.add_argument("--dt", type=_positive("--dt"), metavar="S", help="override the step (s)")
+    p.add_argument("--integrator", default="rk4", choices=list(INTEGRATORS),
+                   help="rk4 (fixed step, default) or a variable-step SUNDIALS solver")  # fmt: skip
+    p.add_argument(
+        "--rtol", type=_positive("--rtol"), default=1e-8, help="variable-step relative tolerance"
+    )
+    p.add_argument(
+        "--atol", type=_positive("--atol"), default=1e-10, help="variable-step absolute tolerance"
+    )
+    p.add_argument(
+        "--out", metavar="DIR", help="write result.npz, result.csv, result.png, summary.json"
+    )
+    p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
+    p.set_defaults(run=_cmd_simulate)
+
     p = sub.add_parser("export", help="write C source and header of the dynamics functions")
     p.add_argument("--out", required=True, help="folder to write (replaced atomically)")
     p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
     p.set_defaults(run=_cmd_export)
 
     p = sub.add_parser("bench", help="benchmarks that print figures (not timed tests)")
-    p.add_argument("target", nargs="?", default="derivation", choices=["derivation"],
+    p.add_argument("target", nargs="?", default="derivation", choices=["derivation", "simulation"],
                    help="what to benchmark (default: derivation)")  # fmt: skip
     p.add_argument("--repeats", default=5, type=int, help="repeats of each timing (median)")
     p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
@@ -162,8 +257,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line_warning(message, category, filename, lineno, line=None) -> str:
+    return f"fivebar-smc: warning: {message}\n"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit code."""
+    warnings.formatwarning = _one_line_warning
     args = build_parser().parse_args(argv)
     try:
         return args.run(args)

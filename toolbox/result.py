@@ -83,11 +83,13 @@ class SimulationResult:
     ):
         """Assemble from the simulator's arrays."""
         s = signals["s"]
+        with np.errstate(over="ignore", invalid="ignore"):  # samples past a divergence
+            V = 0.5 * np.sum(s**2, axis=1)
         return cls(
             t=t, theta=theta, dtheta=dtheta,
             theta_d=signals["theta_d"], dtheta_d=signals["dtheta_d"], ddtheta_d=signals["ddtheta_d"],
             P=signals["P"], P_d=signals["P_d"], u=signals["u"], ddtheta=signals["ddtheta"], s=s,
-            V=0.5 * np.sum(s**2, axis=1), u_sw=signals["u_sw"], F_hat=signals["F_hat"],
+            V=V, u_sw=signals["u_sw"], F_hat=signals["F_hat"],
             Pi_hat=signals["Pi_hat"], theta_hat_norm=signals["theta_hat_norm"].ravel(), n=n,
             controller=labels.get("controller", ""), surface=labels.get("surface"),
             scenario=labels.get("scenario", ""), integrator=integrator, wall_s=wall,

@@ -127,8 +127,8 @@ def rollout_function(loop: ClosedLoop, steps: int, dt: float, integrator: str = 
         roll = rk4_step(loop.rhs, nx, n_p, dt).mapaccum("rollout", steps, [0], [0])
         xs = roll(x0, ca.DM(grid - dt).T, ca.repmat(p, 1, steps))
         return ca.Function("rollout", [x0, p], [xs], ["x0", "p"], ["x"])
-    t, x = ca.SX.sym("t"), ca.SX.sym("x", nx)
-    dae = {"t": t, "x": x, "p": p, "ode": loop.rhs(t, x, p)}
+    t, x, q = ca.SX.sym("t"), ca.SX.sym("x", nx), ca.SX.sym("p", n_p)
+    dae = {"t": t, "x": x, "p": q, "ode": loop.rhs(t, x, q)}
     opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 1_000_000}
     sim = ca.integrator("closed_loop_sim", integrator, dae, 0.0, grid, opts)
     return ca.Function("rollout", [x0, p], [sim(x0=x0, p=p)["xf"]], ["x0", "p"], ["x"])

@@ -1,0 +1,114 @@
+"""Scenarios: built-ins, TOML overrides that change only what they name, clear errors."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields
+
+import pytest
+
+from toolbox.errors import InputError
+from toolbox.scenario import BUILTIN, Scenario, load_scenario, scenario_from_toml
+
+
+def test_paper_defaults_are_design_section_4():
+    s = BUILTIN["paper"]
+    assert s.estimate_com_scale == 0.9
+    assert (s.friction.model, s.friction.coulomb_Nm, s.friction.viscous_Nms) == ("sign", 0.3, 0.7)
+    assert s.disturbance.torque_Nm == (2.0, 2.0) and s.disturbance.onset_s == 3.0
+    assert s.circle.centre_m == (0.066, 0.17) and s.circle.radius_m == 0.03
+    assert math.isclose(s.circle.rate_rad_s, math.pi) and math.isclose(
+        s.circle.start_angle_rad, math.pi / 2
+    )
+    assert s.initial_position_m == (0.066, 0.21) and s.initial_velocity_rad_s == (0.0, 0.0)
+    assert (s.duration_s, s.dt_s, s.steps) == (10.0, 0.001, 10000)
+
+
+def test_nominal_and_smooth_friction():
+    n, sm = BUILTIN["nominal"], BUILTIN["smooth-friction"]
+    assert (
+        n.friction.model == "none"
+        and n.disturbance.torque_Nm == (0.0, 0.0)
+        and n.estimate_com_scale == 0.9
+    )
+    assert sm.friction.model == "tanh" and sm.disturbance == BUILTIN["paper"].disturbance
+
+
+def _flat(s: Scenario) -> dict:
+    out = {}
+    for f in fields(s):
+        v = getattr(s, f.name)
+        if hasattr(v, "__dataclass_fields__"):
+            out.update({f"{f.name}.{k}": x for k, x in _flat(v).items()})
+        else:
+            out[f.name] = v
+    return out
+
+
+def test_toml_override_changes_what_it_names_and_nothing_else(tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_text(
+        'base = "paper"\nduration_s = 5\n[plant]\nm11 = 0.9\n[friction]\ncoulomb_Nm = 0.1\n'
+        "[disturbance]\ntorque_Nm = [1.0, -1.0]\n"
+    )
+    s = scenario_from_toml(path)
+    before, after = _flat(BUILTIN["paper"]), _flat(s)
+    changed = {k for k in before if before[k] != after[k]}
+    assert changed == {
+        "name",
+        "duration_s",
+        "plant.m11",
+        "friction.coulomb_Nm",
+        "disturbance.torque_Nm",
+    }
+    assert s.name == "mine" and s.plant.m11 == 0.9 and s.disturbance.torque_Nm == (1.0, -1.0)
+
+
+def test_toml_may_start_from_another_builtin(tmp_path):
+    path = tmp_path / "n.toml"
+    path.write_text('base = "nominal"\nname = "short"\nduration_s = 2.0\n')
+    s = load_scenario(str(path))
+    assert s.friction.model == "none" and s.name == "short" and s.duration_s == 2.0
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("durationn_s = 5", "unknown scenario key 'durationn_s'"),
+        ("[friction]\ncoulomb = 1", "unknown scenario key 'friction.coulomb'"),
+        ("[plant]\nmass = 1", "unknown scenario key 'plant.mass'"),
+        ('duration_s = "ten"', "duration_s='ten': needs a number"),
+        ("duration_s = true", "duration_s=True: needs a number"),
+        (
+            "[friction]\nmodel = 'viscous'",
+            "friction.model='viscous': allowed 'sign', 'tanh', 'none'",
+        ),
+        (
+            "[disturbance]\ntorque_Nm = [1.0]",
+            r"disturbance.torque_Nm=\[1.0\]: needs a list of 2 numbers",
+        ),
+        ("friction = 3", "friction=3: needs a table"),
+        ('base = "papr"', "base='papr': allowed paper, nominal, smooth-friction"),
+        ("dt_s = 0.0", "dt_s=0.0: must be > 0"),
+        ("dt_s = -0.001", "dt_s=-0.001: must be > 0"),
+        ("duration_s = 0.0005", "dt_s=0.001: must not exceed duration_s=0.0005"),
+        ("[plant]\nm11 = -1.0", "parameter m11=-1.0"),
+        ("[circle]\nradius_m = 0", "circle.radius_m=0.0: must be > 0"),
+        ("duration_s = nan", "duration_s=nan: must be finite"),
+        ("duration_s = = 3", "not valid TOML"),
+    ],
+)
+def test_bad_toml_names_the_key(tmp_path, text, match):
+    path = tmp_path / "bad.toml"
+    path.write_text(text + "\n")
+    with pytest.raises(InputError, match=match):
+        scenario_from_toml(path)
+
+
+def test_missing_file_and_unknown_name():
+    with pytest.raises(InputError, match="cannot be read"):
+        load_scenario("/nonexistent/x.toml")
+    with pytest.raises(
+        InputError, match="scenario 'papers': allowed paper, nominal, smooth-friction"
+    ):
+        load_scenario("papers")

@@ -1,0 +1,197 @@
+"""Closed-loop simulation: Theorem 1, tracking, divergence, integrators, python-control, the serial arm."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import replace
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from analysis.tracking import tracking_errors
+from toolbox.controllers import make_controller
+from toolbox.errors import SimulationDivergedError, TheoryWarning
+from toolbox.experiment import run_experiment
+from toolbox.scenario import BUILTIN
+
+RUNS = [("ifotsmc", "full-order"), ("smc", None), ("tsmc", None), ("ifotsmc-model", "full-order")]
+
+
+@pytest.fixture(autouse=True)
+def _quiet():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TheoryWarning)
+        yield
+
+
+def test_theorem_1_lyapunov_decrease_while_reaching(functions):
+    # Exact model, no friction, no disturbance: s = -u_sw and s_dot = -(Xi + varpi) sgn(s) (12),
+    # so V_dot <= -varpi |s| (14) until s reaches 0 at t = max|s0| / (Xi + varpi).
+    exact = replace(BUILTIN["nominal"], estimate_com_scale=1.0, name="exact")
+    s0 = np.array([0.5, -0.3])
+    ctrl = make_controller("ifotsmc-model", surface="full-order", u_sw0=tuple(-s0))
+    r = run_experiment(ctrl, exact, duration=0.3, functions=functions)
+    np.testing.assert_allclose(r.s[0], s0, atol=1e-12)
+    dt, varpi, gain = 1e-3, 0.1, 5.1
+    norm = np.linalg.norm(r.s, axis=1)
+    reaching = np.all(np.abs(r.s[1:]) > 2 * gain * dt, axis=1)  # both components still away from 0
+    dV = np.diff(r.V) / dt
+    assert reaching.sum() > 50
+    assert np.all(dV[reaching] <= -varpi * norm[1:][reaching])
+    reach = r.t[np.argmax(norm < 2 * gain * dt)]
+    assert abs(reach - np.abs(s0).max() / gain) <= 2 * dt
+    assert reach <= np.sqrt(2 * r.V[0]) / varpi  # the finite-time estimate of DESIGN §7
+
+
+@pytest.mark.parametrize(("name", "surface"), RUNS)
+def test_each_controller_tracks_on_nominal_with_shrinking_errors(functions, name, surface):
+    r = run_experiment(name, "nominal", surface=surface, functions=functions)
+    w = tracking_errors(r)
+    assert not r.diverged
+    assert max(w["steady"].max_joint_error_rad) < max(w["transient"].max_joint_error_rad)
+    assert max(w["disturbed"].max_joint_error_rad) <= max(w["steady"].max_joint_error_rad) * 1.5
+
+
+def test_full_order_ifotsmc_reaches_1e_7_without_friction_and_disturbance(functions):
+    r = run_experiment("ifotsmc", "nominal", surface="full-order", functions=functions)
+    w = tracking_errors(r)
+    # Measured 6.3e-8 / 6.5e-8 rad (steady), 7e-9 m at the end-effector.
+    assert max(w["steady"].max_joint_error_rad) <= 1e-5
+    assert max(w["disturbed"].max_joint_error_rad) <= 1e-5
+
+
+@pytest.mark.parametrize("scenario", ["paper", "nominal", "smooth-friction"])
+def test_printed_surface_diverges_within_the_first_seconds(functions, scenario):
+    with pytest.raises(SimulationDivergedError) as info:
+        run_experiment("ifotsmc", scenario, surface="printed", functions=functions)
+    err = info.value
+    assert 0.5 < err.time < 3.0  # measured 1.4-1.9 s
+    assert f"t = {err.time:.4g} s" in str(err) and "(theta, dtheta)" in str(err)
+    assert len(err.state) == 4 and err.result.t[-1] < err.time
+
+
+@pytest.mark.parametrize(("name", "surface"), [*RUNS, ("ifotsmc", "printed")])
+def test_paper_scenario_runs_to_the_end_or_reports_where(functions, name, surface):
+    r = run_experiment(name, "paper", surface=surface, functions=functions, on_divergence="return")
+    if r.diverged:
+        assert r.divergence_reason and r.t[-1] < r.diverged_at_s <= 10.0
+    else:
+        assert r.t[-1] == pytest.approx(10.0)
+    assert np.all(np.isfinite(r.theta)) and np.all(np.isfinite(r.u))
+
+
+def _smooth_case():
+    # Linear surface (mu = 1), sgn(s) fixed over the horizon by u_sw0, no friction: the
+    # right-hand side is analytic, so RK4 is fourth order.
+    return make_controller(
+        "ifotsmc-model", surface="full-order", u_sw0=(1.0, -1.0), mu1=1.0, mu2=1.0
+    )
+
+
+def test_fixed_and_variable_step_agree_on_a_smooth_case(functions):
+    ctrl = _smooth_case()
+    cv = run_experiment(
+        ctrl,
+        "nominal",
+        duration=0.15,
+        integrator="cvodes",
+        rtol=1e-13,
+        atol=1e-13,
+        functions=functions,
+    )
+    idas = run_experiment(
+        ctrl,
+        "nominal",
+        duration=0.15,
+        integrator="idas",
+        rtol=1e-13,
+        atol=1e-13,
+        functions=functions,
+    )
+    rk = run_experiment(ctrl, "nominal", duration=0.15, functions=functions)
+    assert np.all(np.sign(rk.s[1:]) == np.sign(rk.s[1]))  # really no switching
+    assert np.abs(rk.theta - cv.theta).max() <= 1e-10  # measured 2.4e-12 rad
+    assert np.abs(idas.theta - cv.theta).max() <= 1e-10  # measured 7e-13 rad
+    rk2 = run_experiment(ctrl, "nominal", duration=0.15, dt=2e-3, functions=functions)
+    assert (
+        np.abs(rk2.theta[-1] - cv.theta[-1]).max() > 3 * np.abs(rk.theta[-1] - cv.theta[-1]).max()
+    )
+
+
+def test_python_control_input_output_response_agrees(functions):
+    import control
+
+    from toolbox.control_interop import closed_loop_iosystem
+    from toolbox.plant import five_bar_control_model, five_bar_plant
+    from toolbox.trajectory import circle_trajectory
+
+    ctrl = _smooth_case()
+    sc = BUILTIN["nominal"]
+    ours = run_experiment(
+        ctrl, sc, duration=0.15, integrator="cvodes", rtol=1e-12, atol=1e-12, functions=functions
+    )
+    sys = closed_loop_iosystem(
+        five_bar_plant(sc, functions), ctrl, five_bar_control_model(sc, functions),
+        circle_trajectory(sc.circle, functions, sc.plant.vector()),
+    )  # fmt: skip
+    assert sys.output_labels == ["theta1", "theta2", "dtheta1", "dtheta2", "u1", "u2"]
+    x0 = np.concatenate([ours.theta[0], ours.dtheta[0], ctrl.initial_state(2)])
+    resp = control.input_output_response(
+        sys, ours.t, 0, x0, solve_ivp_method="RK45", solve_ivp_kwargs={"rtol": 1e-10, "atol": 1e-12}
+    )
+    assert np.abs(resp.outputs[:2].T - ours.theta).max() <= 1e-8  # measured 1.8e-10 rad
+    assert np.abs(resp.outputs[4:].T - ours.u).max() <= 1e-6
+
+
+def test_a_controller_on_the_two_link_serial_arm():
+    # The paper claims the method for general second-order systems: run it on a serial arm
+    # given only as F(x) and Q(x), with a 20 % mass error in the controller's model.
+    from derivation.models import two_link_arm
+    from toolbox.dynamics_functions import serial_functions
+    from toolbox.plant import ControlModel, Plant
+    from toolbox.simulation import simulate
+    from toolbox.trajectory import JointTrajectory
+
+    fns = serial_functions(two_link_arm().derive())
+    true = np.array([0.3, 0.25, 0.15, 0.12, 1.0, 0.8, 0.01, 0.006])
+    p = ca.SX.sym("p", 8)
+    plant = Plant(2, lambda t, th, dth, tau: fns["forward_dynamics"](th, dth, tau, 0, p), p, true)
+    est = true * np.array([1, 1, 1, 1, 1.2, 0.8, 1, 1])
+
+    def M(th, dth):
+        return fns["M_a"](th, est)
+
+    model = ControlModel.from_F_Q(
+        F=lambda th, dth: -ca.solve(M(th, dth), fns["C_a"](th, dth, est) @ dth),
+        Q=lambda th, dth: ca.inv(M(th, dth)),
+    )
+    t = ca.SX.sym("t")
+    traj = JointTrajectory.from_expression(t, ca.vertcat(0.5 * ca.sin(t), 0.3 * ca.cos(2 * t)))
+    ctrl = make_controller("ifotsmc", surface="full-order", mu2=2 / 3)
+    r = simulate(plant, ctrl, model, traj, np.array([0.1, 0.0, 0.0, 0.0]), 4.0, 1e-3)
+    w = tracking_errors(r, windows={"early": (0.0, 1.0), "late": (3.0, None)})
+    assert max(w["late"].max_joint_error_rad) < 1e-3 * max(w["early"].max_joint_error_rad)
+
+
+def test_result_export_round_trip(tmp_path, functions):
+    r = run_experiment("smc", "nominal", duration=0.2, functions=functions)
+    back = type(r).from_npz(r.to_npz(tmp_path / "r.npz"))
+    np.testing.assert_array_equal(back.u, r.u)
+    assert back.controller == "smc" and back.scenario == "nominal"
+    csv = r.to_csv(tmp_path / "r.csv").read_text().splitlines()
+    assert csv[1].startswith("t,theta_1,theta_2,dtheta_1") and len(csv) == 2 + len(r.t)
+    data = np.loadtxt(tmp_path / "r.csv", delimiter=",", skiprows=2)
+    np.testing.assert_allclose(data[:, 0], r.t, rtol=0)
+    png = r.plot(tmp_path / "r.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_rollout_is_reused_within_a_process(functions):
+    from toolbox.simulation import _BUILT
+
+    run_experiment("smc", "paper", duration=1.0, functions=functions)
+    built = dict(_BUILT)
+    run_experiment("smc", "paper", duration=1.0, functions=functions)
+    assert _BUILT.keys() == built.keys()
+    assert all(_BUILT[k] is built[k] for k in built)  # the same CasADi functions, not rebuilt

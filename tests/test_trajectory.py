@@ -1,0 +1,65 @@
+"""Desired trajectories: exact derivatives, the circle through IK, refusal of bad paths."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from toolbox.errors import TrajectoryError
+from toolbox.scenario import Circle
+from toolbox.trajectory import JointTrajectory, circle_trajectory, validate_five_bar_path
+
+
+def test_derivatives_are_exact_for_a_known_expression():
+    t = ca.SX.sym("t")
+    traj = JointTrajectory.from_expression(t, ca.vertcat(ca.sin(3 * t), t**3))
+    s = traj.sample(np.array([0.0, 0.7]))
+    np.testing.assert_allclose(s["dtheta_d"][1], [3 * np.cos(2.1), 3 * 0.49], rtol=1e-15)
+    np.testing.assert_allclose(s["ddtheta_d"][1], [-9 * np.sin(2.1), 6 * 0.7], rtol=1e-15)
+
+
+def test_circle_starts_at_the_top_and_fk_follows_it(functions, p):
+    traj = circle_trajectory(Circle(), functions, p)
+    times = np.linspace(0, 2, 201)
+    s = traj.sample(times)
+    np.testing.assert_allclose(s["P_d"][0], [0.066, 0.2], atol=1e-15)
+    P = np.array(functions["fk"].map(len(times))(s["theta_d"].T, p)[0]).T
+    np.testing.assert_allclose(P, s["P_d"], atol=1e-13)
+    np.testing.assert_allclose(s["theta_d"][-1], s["theta_d"][0], atol=1e-12)  # period 2 s
+    assert s["P_d"][50, 0] < 0.066  # counter-clockwise: left of centre after a quarter period
+
+
+def test_circle_rates_match_finite_differences(functions, p):
+    traj = circle_trajectory(Circle(), functions, p)
+    h = 1e-5
+    for t0 in (0.1, 0.9, 1.7):
+        s = traj.sample(np.array([t0 - h, t0, t0 + h]))
+        np.testing.assert_allclose(
+            s["dtheta_d"][1], (s["theta_d"][2] - s["theta_d"][0]) / (2 * h), rtol=1e-7, atol=1e-9
+        )
+        np.testing.assert_allclose(
+            s["ddtheta_d"][1], (s["dtheta_d"][2] - s["dtheta_d"][0]) / (2 * h), rtol=1e-6, atol=1e-8
+        )
+
+
+def test_a_circle_outside_the_workspace_is_refused_with_time_and_point(functions, p):
+    traj = circle_trajectory(Circle(radius_m=0.2), functions, p)
+    with pytest.raises(TrajectoryError, match=r"leaves the workspace at t = [0-9.]+ s, P = \("):
+        validate_five_bar_path(traj, functions, p, 2.0, 0.001)
+
+
+def test_a_circle_through_a_singularity_is_refused(functions, p):
+    # A circle whose farthest point from A1 lies 10 um inside the left chain's full reach
+    # l11 + l12 = 0.282 m: reachable everywhere, but type-1 singular there (links aligned).
+    r = 0.01
+    dist = 0.102 + 0.18 - 1e-5 - r
+    traj = circle_trajectory(
+        Circle(centre_m=(0.066, float(np.sqrt(dist**2 - 0.066**2))), radius_m=r), functions, p
+    )
+    with pytest.raises(TrajectoryError, match="singularity at t = "):
+        validate_five_bar_path(traj, functions, p, 2.0, 0.001)
+
+
+def test_the_paper_circle_passes(functions, p):
+    validate_five_bar_path(circle_trajectory(Circle(), functions, p), functions, p, 10.0, 0.001)
