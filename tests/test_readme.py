@@ -16,5 +16,6 @@ def test_readme_has_examples():
 
 
 @pytest.mark.parametrize("index", range(len(BLOCKS)))
-def test_readme_example_runs(index):
+def test_readme_example_runs(index, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # examples may write files; never into the source tree
     exec(compile(BLOCKS[index], f"README.md block {index}", "exec"), {})
