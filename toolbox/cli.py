@@ -109,21 +109,24 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
-def _simulation_summary(result, integrator: str) -> dict:
-    from analysis.tracking import tracking_errors
+def _simulation_summary(result, integrator: str, onset_s: float, reach_threshold: float) -> dict:
+    from analysis.summary import summarize
 
-    return {
+    head = {
         "controller": result.controller,
         "surface": result.surface,
         "scenario": result.scenario,
         "diverged": result.diverged,
         "diverged_at_s": result.diverged_at_s,
         "divergence_reason": result.divergence_reason,
-        "tracking": {k: w.as_dict() for k, w in tracking_errors(result).items()},
+    }
+    metrics = summarize(result, disturbance_onset_s=onset_s, reach_threshold=reach_threshold)
+    tail = {
         "integrator": integrator,
         "simulated_s": float(result.t[-1]) if len(result.t) else 0.0,
         "wall_s": result.wall_s,
     }
+    return {**head, **metrics, **tail}
 
 
 def _write_simulation(out: Path, result, summary: dict) -> None:
@@ -145,7 +148,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         args.controller, args.scenario, surface=args.surface, duration=args.duration, dt=args.dt,
         integrator=args.integrator, rtol=args.rtol, atol=args.atol, on_divergence="return",
     )  # fmt: skip
-    summary = _simulation_summary(result, args.integrator)
+    from toolbox.scenario import load_scenario
+
+    onset = load_scenario(args.scenario).disturbance.onset_s
+    summary = _simulation_summary(result, args.integrator, onset, args.reach_threshold)
     if args.out:
         _write_simulation(Path(args.out), result, summary)
     if args.json:
@@ -168,6 +174,37 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 1
+    return 0
+
+
+def _cmd_analyze(args: argparse.Namespace) -> int:
+    from analysis.saved import SavedResultError, load_saved
+    from analysis.summary import summarize
+    from toolbox.errors import InputError
+
+    try:
+        result = load_saved(args.file)
+        metrics = summarize(result, disturbance_onset_s=args.onset, reach_threshold=args.reach_threshold,
+                            cutoff_hz=args.cutoff)  # fmt: skip
+    except SavedResultError as exc:
+        raise InputError(str(exc)) from None
+    if args.json:
+        print(json.dumps(metrics))
+        return 0
+    ch = metrics["chattering"]
+    print(f"{args.file}:")
+    for name, w in metrics.get("tracking", {}).items():
+        print(
+            f"  tracking {name:9s} max |e| = {w['max_joint_error_rad']} rad, max |P - Pd| = {w['max_ee_error_m']} m"
+        )
+    print(f"  chattering: TV/s = {ch['tv_per_s']}, power above {ch['cutoff_hz']:g} Hz = {ch['hf_power_fraction']}, "
+          f"dominant = {ch['dominant_hf_hz']} Hz")  # fmt: skip
+    print(
+        f"  reaching time = {metrics['reaching_time_s']} s, after the disturbance = {metrics['rereaching_time_s']} s"
+    )
+    ly = metrics["lyapunov"]
+    print(f"  Lyapunov: V(0) = {ly['V0']:.3g}, below {ly['threshold']:g} at {ly['time_below_threshold_s']} s, "
+          f"bound V' <= -varpi|s| holds: {ly['bound_holds']}")  # fmt: skip
     return 0
 
 
@@ -237,11 +274,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--atol", type=_positive("--atol"), default=1e-10, help="variable-step absolute tolerance"
     )
+    p.add_argument("--reach-threshold", type=_positive("--reach-threshold"), default=1e-2, metavar="EPS",
+                   help="band |s| <= EPS for the reaching times (default 0.01)")  # fmt: skip
     p.add_argument(
         "--out", metavar="DIR", help="write result.npz, result.csv, result.png, summary.json"
     )
     p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
     p.set_defaults(run=_cmd_simulate)
+
+    p = sub.add_parser(
+        "analyze",
+        help="metrics of a saved result (NPZ/CSV from simulate --out, or any CSV with t, u…, s…)",
+    )
+    p.add_argument("file", help="result.npz or a CSV file")
+    p.add_argument(
+        "--onset",
+        type=float,
+        default=3.0,
+        metavar="S",
+        help="disturbance onset for re-reaching (s)",
+    )
+    p.add_argument(
+        "--reach-threshold", type=_positive("--reach-threshold"), default=1e-2, metavar="EPS"
+    )
+    p.add_argument(
+        "--cutoff",
+        type=_positive("--cutoff"),
+        default=50.0,
+        metavar="HZ",
+        help="chattering cut-off (Hz)",
+    )
+    p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
+    p.set_defaults(run=_cmd_analyze)
 
     p = sub.add_parser("export", help="write C source and header of the dynamics functions")
     p.add_argument("--out", required=True, help="folder to write (replaced atomically)")

@@ -83,6 +83,11 @@ def run_experiment(
         rtol=rtol,
         atol=atol,
         on_divergence=on_divergence,
-        labels={"controller": ctrl.name, "surface": ctrl.surface, "scenario": sc.name},
+        labels={
+            "controller": ctrl.name,
+            "surface": ctrl.surface,
+            "scenario": sc.name,
+            "varpi": ctrl.lyapunov_varpi,
+        },
         cache_key=("five-bar", ctrl, sc.circle, sc.friction.model, lengths),
     )

@@ -50,6 +50,8 @@ class SimulationResult:
     diverged_at_s : float or None
         Where the run stopped being valid; the arrays end before it.
     divergence_reason : str or None
+    varpi : float or None
+        The constant of the Lyapunov bound the controller claims (None: no claim).
     """
 
     t: np.ndarray
@@ -76,6 +78,7 @@ class SimulationResult:
     wall_s: float = 0.0
     diverged_at_s: float | None = None
     divergence_reason: str | None = None
+    varpi: float | None = None
 
     @classmethod
     def from_arrays(
@@ -93,6 +96,7 @@ class SimulationResult:
             Pi_hat=signals["Pi_hat"], theta_hat_norm=signals["theta_hat_norm"].ravel(), n=n,
             controller=labels.get("controller", ""), surface=labels.get("surface"),
             scenario=labels.get("scenario", ""), integrator=integrator, wall_s=wall,
+            varpi=labels.get("varpi"),
         )  # fmt: skip
 
     @property

@@ -79,6 +79,11 @@ class Controller(ABC):
     name: str
     surface: str | None = None
 
+    @property
+    def lyapunov_varpi(self) -> float | None:
+        """The ``varpi`` of the bound ``V_dot <= -varpi |s|`` this law claims, if any."""
+        return None
+
     @abstractmethod
     def state_sizes(self, n: int) -> dict[str, int]:
         """Names and sizes of the controller's states for ``n`` joints, in order."""

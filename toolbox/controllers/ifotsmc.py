@@ -117,6 +117,11 @@ class _IFOTSMCBase(Controller):
     def surface(self) -> str:  # type: ignore[override]
         return self.params.surface
 
+    @property
+    def lyapunov_varpi(self) -> float:
+        """Theorems 1 and 2 claim ``V_dot <= -varpi |s|`` (14), (34)."""
+        return self.params.varpi
+
     def initial_state(self, n: int) -> np.ndarray:
         z = np.zeros(sum(self.state_sizes(n).values()))
         if self.params.u_sw0:

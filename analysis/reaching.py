@@ -1,0 +1,49 @@
+"""Reaching time of the sliding variable (DESIGN §7).
+
+The reaching time of joint i is the first time after which ``|s_i| <= eps_i``
+for the rest of the window; the re-reaching time is the same measured from the
+disturbance onset. None when ``s`` never stays inside the band.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from analysis.signals import get_time_and, window_mask
+
+
+def reaching_time(
+    result=None,
+    *,
+    t: np.ndarray | None = None,
+    s: np.ndarray | None = None,
+    threshold: float | list[float] = 1e-2,
+    start: float = 0.0,
+    end: float | None = None,
+) -> list[float | None]:
+    """Per-joint time (s, from ``start``) until ``|s|`` stays within ``threshold``.
+
+    Parameters
+    ----------
+    result : SimulationResult, optional
+    t, s : ndarray
+        Time (N,) and sliding variable (N, n), if no result is given.
+    threshold : float or list of float
+        The band ``eps`` (one per joint, or one for all).
+    start, end : float
+        The window; the time is measured from ``start``.
+    """
+    t, s = get_time_and(result, t, "s", s)
+    m = window_mask(t, (start, end))
+    t, s = t[m], s[m]
+    eps = np.broadcast_to(np.asarray(threshold, float), (s.shape[1],))
+    out: list[float | None] = []
+    for j in range(s.shape[1]):
+        outside = np.abs(s[:, j]) > eps[j]
+        if len(t) == 0 or outside[-1]:
+            out.append(None)
+            continue
+        last_out = np.flatnonzero(outside)
+        k = 0 if len(last_out) == 0 else last_out[-1] + 1
+        out.append(float(t[k] - start))
+    return out

@@ -1,0 +1,102 @@
+"""Saved results: what ``simulate --out`` writes (NPZ or CSV), or any CSV with columns
+``t``, ``u…`` and ``s…`` (and optionally ``e…`` or ``theta…``/``theta_d…``), so the
+analysis serves results that did not come from our simulator too."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+class SavedResultError(ValueError):
+    """A file that cannot be read as a result; the message says why."""
+
+
+@dataclass(frozen=True)
+class SavedSignals:
+    """The arrays the metrics read (``None`` where the file has no such columns)."""
+
+    t: np.ndarray
+    u: np.ndarray
+    s: np.ndarray
+    e: np.ndarray | None = None
+    ee_error: np.ndarray | None = None
+    varpi: float | None = None
+    label: str = ""
+
+
+def _columns(names: list[str], prefix: str) -> list[int]:
+    """Indices of ``prefix`` or ``prefix_1, prefix_2 …`` / ``prefix1, prefix2 …``, in order."""
+    if prefix in names:
+        return [names.index(prefix)]
+    found = []
+    for sep in ("_", ""):
+        k = 1
+        while f"{prefix}{sep}{k}" in names:
+            found.append(names.index(f"{prefix}{sep}{k}"))
+            k += 1
+        if found:
+            return found
+    return []
+
+
+def load_csv(path: Path) -> SavedSignals:
+    lines = path.read_text().splitlines()
+    meta = {}
+    if lines and lines[0].startswith("#"):
+        try:
+            meta = json.loads(lines[0][1:])
+        except ValueError:
+            meta = {}
+        lines = lines[1:]
+    if not lines:
+        raise SavedResultError(f"{str(path)!r}: no header row")
+    names = [n.strip() for n in lines[0].split(",")]
+    try:
+        data = np.loadtxt(lines[1:], delimiter=",", ndmin=2)
+    except ValueError as exc:
+        raise SavedResultError(f"{str(path)!r}: not numeric CSV ({exc})") from None
+    if data.shape[0] < 2:
+        raise SavedResultError(f"{str(path)!r}: needs at least 2 rows of data")
+
+    def cols(prefix: str) -> np.ndarray | None:
+        idx = _columns(names, prefix)
+        return data[:, idx] if idx else None
+
+    t, u, s = cols("t"), cols("u"), cols("s")
+    missing = [n for n, v in (("t", t), ("u", u), ("s", s)) if v is None]
+    if missing:
+        raise SavedResultError(f"{str(path)!r}: missing columns {missing}; has {names}")
+    e = cols("e")
+    theta, theta_d = cols("theta"), cols("theta_d")
+    if e is None and theta is not None and theta_d is not None:
+        e = theta - theta_d
+    P, P_d = cols("P"), cols("P_d")
+    ee = P - P_d if P is not None and P_d is not None else None
+    return SavedSignals(t[:, 0], u, s, e, ee, meta.get("varpi"), meta.get("controller", path.stem))
+
+
+def load_saved(path: str | Path):
+    """A result from an NPZ written by ``SimulationResult.to_npz`` or a CSV (see module doc).
+
+    Raises
+    ------
+    SavedResultError
+        Missing file, unknown format, or missing columns.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise SavedResultError(f"{str(path)!r}: no such file")
+    if path.suffix == ".npz":
+        from toolbox.result import SimulationResult
+
+        try:
+            return SimulationResult.from_npz(path)
+        except (OSError, KeyError, ValueError) as exc:
+            raise SavedResultError(f"{str(path)!r}: not a saved result ({exc})") from None
+    if path.suffix == ".csv":
+        return load_csv(path)
+    raise SavedResultError(f"{str(path)!r}: allowed .npz or .csv")

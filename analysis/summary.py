@@ -1,0 +1,60 @@
+"""Every metric of one run, as one JSON-ready dict (the ``simulate --json`` object)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from analysis.chattering import chattering
+from analysis.lyapunov import lyapunov_decay
+from analysis.reaching import reaching_time
+from analysis.tracking import tracking_errors
+
+#: Defaults of the thresholds (the paper gives none).
+REACH_THRESHOLD = 1e-2
+V_THRESHOLD = 1e-6
+
+
+def summarize(
+    result,
+    disturbance_onset_s: float = 3.0,
+    reach_threshold: float = REACH_THRESHOLD,
+    v_threshold: float = V_THRESHOLD,
+    cutoff_hz: float = 50.0,
+) -> dict:
+    """Tracking, chattering, reaching and Lyapunov figures of ``result``.
+
+    ``result`` needs ``t``, ``e`` (or ``theta`` and ``theta_d``), ``u`` and ``s``;
+    ``ee_error`` and ``varpi`` are used where present.
+    """
+    out: dict = {}
+    if getattr(result, "e", None) is not None:
+        out["tracking"] = {k: w.as_dict() for k, w in tracking_errors(result).items()}
+    ch = chattering(result, cutoff_hz=cutoff_hz)
+    out["chattering"] = {
+        k: v for k, v in ch.as_dict().items() if k not in ("cutoff_hz", "duration_s")
+    }
+    out["chattering"]["cutoff_hz"] = cutoff_hz
+    out["reaching_time_s"] = reaching_time(result, threshold=reach_threshold)
+    after = result.t[-1] >= disturbance_onset_s
+    out["rereaching_time_s"] = (
+        reaching_time(result, threshold=reach_threshold, start=disturbance_onset_s)
+        if after
+        else [None] * result.u.shape[1]
+    )
+    out["reach_threshold"] = reach_threshold
+    out["lyapunov"] = lyapunov_decay(result, threshold=v_threshold).as_dict()
+    return _json_clean(out)
+
+
+def _json_clean(v):
+    if isinstance(v, dict):
+        return {k: _json_clean(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_json_clean(x) for x in v]
+    if isinstance(v, float | np.floating):
+        return float(v) if np.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    return v
