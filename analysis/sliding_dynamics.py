@@ -114,7 +114,7 @@ def sliding_dynamics(name: str, surface: sp.Expr, gains: dict[sp.Symbol, float])
     coeffs = [float(c.subs(gains)) for c in poly.all_coeffs()]
     stable, first = routh_hurwitz(coeffs)
     sys = control.tf([1.0], coeffs)
-    wn, zeta, poles = control.damp(sys, doprint=False)
+    _, zeta, _ = control.damp(sys, doprint=False)
     return SlidingDynamics(
         name=name,
         surface_latex=sp.latex(surface),
