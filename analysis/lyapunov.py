@@ -25,6 +25,8 @@ class LyapunovDecay:
         Initial value.
     time_below_threshold_s : float or None
         First time V falls to ``threshold`` or below.
+    settled_below_threshold_s : float or None
+        First time after which V stays at or below ``threshold`` to the end.
     decay_rate_per_s : float or None
         Mean exponential rate ``-ln(V(t1) / V(0)) / t1`` up to that time.
     norm_decay_rate : float or None
@@ -41,6 +43,7 @@ class LyapunovDecay:
 
     V0: float
     time_below_threshold_s: float | None
+    settled_below_threshold_s: float | None
     decay_rate_per_s: float | None
     norm_decay_rate: float | None
     varpi: float | None
@@ -86,6 +89,7 @@ def lyapunov_decay(
     return LyapunovDecay(
         V0=V0,
         time_below_threshold_s=float(t[below[0]] - t[0]) if len(below) else None,
+        settled_below_threshold_s=_settled(t, V, threshold),
         decay_rate_per_s=rate,
         norm_decay_rate=norm_rate,
         varpi=varpi,
@@ -94,3 +98,11 @@ def lyapunov_decay(
         bound_holds=holds,
         threshold=threshold,
     )
+
+
+def _settled(t: np.ndarray, V: np.ndarray, threshold: float) -> float | None:
+    above = np.flatnonzero(V > threshold)
+    if len(above) == 0:
+        return 0.0
+    k = above[-1] + 1
+    return float(t[k] - t[0]) if k < len(t) else None

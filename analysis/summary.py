@@ -9,19 +9,20 @@ from analysis.lyapunov import lyapunov_decay
 from analysis.reaching import reaching_time
 from analysis.tracking import tracking_errors
 
-#: Defaults of the thresholds (the paper gives none).
+#: Default band |s| <= eps of the reaching times (the paper gives none).
 REACH_THRESHOLD = 1e-2
-V_THRESHOLD = 1e-6
 
 
 def summarize(
     result,
     disturbance_onset_s: float = 3.0,
     reach_threshold: float = REACH_THRESHOLD,
-    v_threshold: float = V_THRESHOLD,
+    v_threshold: float | None = None,
     cutoff_hz: float = 50.0,
 ) -> dict:
     """Tracking, chattering, reaching and Lyapunov figures of ``result``.
+
+    ``v_threshold`` defaults to ``n eps^2 / 2``: V inside the reaching band of every joint.
 
     ``result`` needs ``t``, ``e`` (or ``theta`` and ``theta_d``), ``u`` and ``s``;
     ``ee_error`` and ``varpi`` are used where present.
@@ -42,6 +43,8 @@ def summarize(
         else [None] * result.u.shape[1]
     )
     out["reach_threshold"] = reach_threshold
+    if v_threshold is None:
+        v_threshold = 0.5 * result.u.shape[1] * reach_threshold**2
     out["lyapunov"] = lyapunov_decay(result, threshold=v_threshold).as_dict()
     return _json_clean(out)
 

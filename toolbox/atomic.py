@@ -32,6 +32,17 @@ def writable_folder(dest: Path) -> Path:
     return parent
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _public(path: Path, folder: bool) -> None:
+    """tempfile makes private (0600/0700) files; give the result the usual umask mode."""
+    os.chmod(path, (0o777 if folder else 0o666) & ~_umask())
+
+
 def write_text_atomic(path: Path, text: str) -> None:
     """Replace ``path`` with ``text`` in one rename.
 
@@ -48,6 +59,7 @@ def write_text_atomic(path: Path, text: str) -> None:
     try:
         with os.fdopen(fd, "w") as fh:
             fh.write(text)
+        _public(Path(tmp), folder=False)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -73,6 +85,7 @@ def publish_folder(dest: Path, fill: Callable[[Path], object]) -> None:
     old = parent / f".{dest.name}.old-{os.getpid()}"
     try:
         fill(tmp)
+        _public(tmp, folder=True)
         if dest.exists():
             os.replace(dest, old)
         os.replace(tmp, dest)

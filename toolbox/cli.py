@@ -177,6 +177,21 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_report(args: argparse.Namespace) -> int:
+    from toolbox.reproduction_report import build_report
+
+    result = build_report(Path(args.out), duration=args.duration)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(
+            f"wrote {result['path']} and {len(result['figures'])} figures in {result['seconds']:.1f} s"
+        )
+        for c in result["claims"]:
+            print(f"  {c['verdict']:>20.20s} … {c['claim']}")
+    return 0
+
+
 def _cmd_analyze(args: argparse.Namespace) -> int:
     from analysis.saved import SavedResultError, load_saved
     from analysis.summary import summarize
@@ -239,6 +254,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
     p.set_defaults(run=_cmd_derive)
+
+    p = sub.add_parser(
+        "report", help="the main job: run the paper's experiment, analyse, write reports/"
+    )
+    p.add_argument("--out", default="reports", help="folder of the reports (default: reports)")
+    p.add_argument(
+        "--duration",
+        type=_positive("--duration"),
+        metavar="S",
+        help="horizon of every run (default 10 s)",
+    )
+    p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
+    p.set_defaults(run=_cmd_report)
 
     p = sub.add_parser("dynamics", help="M_a, C_a, P and passive angles at one configuration")
     p.add_argument("--theta", required=True, type=_pair("--theta"), metavar="T11,T21",

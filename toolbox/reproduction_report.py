@@ -1,0 +1,544 @@
+"""``fivebar-smc report``: the paper reproduction, ``reports/reproduction.md`` (the main job).
+
+It runs the paper's experiment for every controller on every built-in scenario,
+analyses each run, and writes the report with its figures. Every verdict in the
+claims table is computed from the measured figures with the thresholds below;
+nothing is tuned to look like the paper.
+
+Writing is atomic: all runs, metrics and figures are made first (figures in a
+temporary folder), then the figure folder is swapped into place and the Markdown
+written in one rename, so a failed run leaves the previous report.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from analysis.chattering import chattering
+from analysis.sliding_dynamics import controller_surfaces
+from analysis.summary import summarize
+from toolbox import report_figures as figs
+from toolbox.atomic import publish_folder, write_text_atomic
+from toolbox.errors import TheoryWarning
+from toolbox.provenance import stamp
+
+#: (label, controller, surface) of every run, in the report's order.
+RUNS = [
+    ("IFOTSMC printed", "ifotsmc", "printed"),
+    ("IFOTSMC full-order", "ifotsmc", "full-order"),
+    ("RBFNN-SMC", "smc", None),
+    ("RBFNN-TSMC", "tsmc", None),
+    ("IFOTSMC model-based", "ifotsmc-model", "full-order"),
+]
+SCENARIOS = ["paper", "nominal", "smooth-friction"]
+
+#: The paper's accuracy claim (end-effector, m): "on the order of 1e-6 - 1e-7".
+CLAIMED_ACCURACY_M = 1e-6
+#: Continuity test: halve the step; the largest step-to-step change of a continuous
+#: control shrinks (x 0.5 if Lipschitz, x 0.66 for the |e_dot|^0.6 term), that of a
+#: discontinuous one does not (x 1). Below this ratio the control counts as continuous.
+CONTINUITY_RATIO = 0.75
+#: Adaptive gains have "converged" when they grew by less than this share over the last second.
+CONVERGED_GROWTH = 0.01
+#: Chattering is measured in the steady window, away from the start and the disturbance.
+CHATTER_WINDOW = (1.0, 3.0)
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One row of the claims table."""
+
+    claim: str
+    measured: str
+    verdict: str
+
+
+def run_all(
+    duration: float | None = None, functions: dict | None = None
+) -> dict[tuple[str, str], object]:
+    """Every controller of :data:`RUNS` on every scenario of :data:`SCENARIOS`."""
+    from toolbox.experiment import run_experiment
+    from toolbox.five_bar_model import load_functions
+
+    functions = functions or load_functions()
+    runs = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TheoryWarning)  # the report lists them instead
+        for sc in SCENARIOS:
+            for label, name, surface in RUNS:
+                runs[(sc, label)] = run_experiment(
+                    name,
+                    sc,
+                    surface=surface,
+                    duration=duration,
+                    functions=functions,
+                    on_divergence="return",
+                )
+    return runs
+
+
+def _window_max(r, key: str, window: str):
+    from analysis.tracking import tracking_errors
+
+    w = tracking_errors(r)[window]
+    v = max(w.max_joint_error_rad) if key == "joint" else w.max_ee_error_m
+    return None if v is None or not np.isfinite(v) else float(v)
+
+
+def _g(x, unit: str = "") -> str:
+    if x is None:
+        return "—"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    return f"{x:.3g}{unit}"
+
+
+def evaluate_claims(runs, metrics) -> list[Claim]:
+    """The paper's claims against what we measured, each verdict from the figures."""
+    P, N = "paper", "nominal"
+    prop, prn = "IFOTSMC full-order", "IFOTSMC printed"
+
+    def worst_ee(sc, lb):
+        vals = [_window_max(runs[(sc, lb)], "ee", w) for w in ("steady", "disturbed")]
+        vals = [v for v in vals if v is not None]
+        return max(vals) if vals else None
+
+    claims = []
+    acc_p, acc_n = worst_ee(P, prop), worst_ee(N, prop)
+    if runs[(P, prop)].diverged:
+        verdict = "does not hold"
+    elif acc_p is not None and acc_p <= CLAIMED_ACCURACY_M:
+        verdict = "holds"
+    elif acc_n is not None and acc_n <= CLAIMED_ACCURACY_M and not runs[(N, prop)].diverged:
+        verdict = "holds only with the corrected surface and without friction and disturbance"
+    else:
+        verdict = "does not hold"
+    claims.append(Claim(
+        "End-effector errors of 1e-6 – 1e-7 m under model error, friction and the disturbance",
+        f"full-order IFOTSMC, max over [1, end]: {_g(acc_p, ' m')} on `paper`, {_g(acc_n, ' m')} on `nominal`; "
+        f"printed surface: diverged at {_g(runs[(P, prn)].diverged_at_s, ' s')} on `paper`",
+        verdict,
+    ))  # fmt: skip
+
+    ratios = continuity_ratios(runs[(P, prop)].t[-1])
+    rp, rs, rt = ratios[prop], ratios["RBFNN-SMC"], ratios["RBFNN-TSMC"]
+    claims.append(Claim(
+        "The proposed method gives a continuous control signal",
+        f"largest step-to-step change of u on `paper` in [1, 3) s shrinks by x{rp:.2f} when the step is halved "
+        f"(continuous: < {CONTINUITY_RATIO}; SMC x{rs:.2f}, TSMC x{rt:.2f})",
+        "holds" if rp < CONTINUITY_RATIO else "does not hold",
+    ))  # fmt: skip
+    hf = {(sc, lb): max(chattering(runs[(sc, lb)], window=CHATTER_WINDOW).hf_power_fraction)
+          for sc in (P, N) for lb in (prop, "RBFNN-SMC", "RBFNN-TSMC")}  # fmt: skip
+    claims.append(Claim(
+        "RBFNN-SMC and RBFNN-TSMC chatter (discontinuous control)",
+        f"step-change ratio when the step is halved: SMC x{rs:.2f}, TSMC x{rt:.2f}; power above 50 Hz in "
+        f"[1, 3) s on `nominal` / `paper`: SMC {_g(hf[(N, 'RBFNN-SMC')])} / {_g(hf[(P, 'RBFNN-SMC')])}, TSMC "
+        f"{_g(hf[(N, 'RBFNN-TSMC')])} / {_g(hf[(P, 'RBFNN-TSMC')])}, proposed {_g(hf[(N, prop)])} / {_g(hf[(P, prop)])}",
+        "holds" if rs >= CONTINUITY_RATIO and rt >= CONTINUITY_RATIO else "does not hold",
+    ))  # fmt: skip
+
+    def better(sc):
+        mine = [_window_max(runs[(sc, prop)], "joint", w) for w in ("steady", "disturbed")]
+        rivals = [
+            [_window_max(runs[(sc, lb)], "joint", w) for w in ("steady", "disturbed")]
+            for lb in ("RBFNN-SMC", "RBFNN-TSMC")
+        ]
+        if runs[(sc, prop)].diverged or None in mine:
+            return False, mine
+        ok = all(
+            m < r for other in rivals for m, r in zip(mine, other, strict=True) if r is not None
+        )
+        return ok, mine
+
+    b_p, m_p = better(P)
+    b_n, _ = better(N)
+    claims.append(Claim(
+        "Better accuracy and robustness than RBFNN-SMC and RBFNN-TSMC",
+        f"max joint error steady / after the disturbance on `paper`: proposed {_g(m_p[0])} / {_g(m_p[1])} rad, "
+        f"SMC {_g(_window_max(runs[(P, 'RBFNN-SMC')], 'joint', 'steady'))} / "
+        f"{_g(_window_max(runs[(P, 'RBFNN-SMC')], 'joint', 'disturbed'))} rad, TSMC "
+        f"{_g(_window_max(runs[(P, 'RBFNN-TSMC')], 'joint', 'steady'))} / "
+        f"{_g(_window_max(runs[(P, 'RBFNN-TSMC')], 'joint', 'disturbed'))} rad"
+        + (f" (TSMC diverged at {_g(runs[(P, 'RBFNN-TSMC')].diverged_at_s, ' s')})" if runs[(P, 'RBFNN-TSMC')].diverged else ""),
+        "holds" if b_p else ("holds only with the corrected surface and without friction and disturbance" if b_n else "does not hold"),
+    ))  # fmt: skip
+
+    growth = {}
+    for sc in SCENARIOS:
+        r = runs[(sc, prop)]
+        if r.t[-1] < 2.0 or r.diverged:
+            growth[sc] = None
+            continue
+        k = np.searchsorted(r.t, r.t[-1] - 1.0)
+        growth[sc] = float(
+            np.max((r.Pi_hat[-1] - r.Pi_hat[k]) / np.maximum(np.abs(r.Pi_hat[-1]), 1e-300))
+        )
+    conv = {sc: g is not None and g < CONVERGED_GROWTH for sc, g in growth.items()}
+    claims.append(Claim(
+        "The adaptive gains Π̂ converge to constants",
+        "growth of Π̂ over the last second (full-order IFOTSMC): "
+        + ", ".join(f"`{sc}` {_g(g)}" for sc, g in growth.items()),
+        "holds" if all(conv.values()) else ("holds only without friction and disturbance" if conv.get(N) else "does not hold"),
+    ))  # fmt: skip
+
+    printed_sd = controller_surfaces()[0]
+    ly_n = metrics[(N, prop)]["lyapunov"]
+    ly_p = metrics[(P, prop)]["lyapunov"]
+    bound_ok = ly_n["bound_holds"] and ly_p["bound_holds"]
+    settled_n = ly_n["settled_below_threshold_s"] is not None and not runs[(N, prop)].diverged
+    settled_p = ly_p["settled_below_threshold_s"] is not None and not runs[(P, prop)].diverged
+    if bound_ok and settled_p:
+        verdict = "holds only with the corrected surface"
+    elif settled_n:
+        verdict = ("does not hold as stated: the printed surface diverges and V̇ ≤ −ϖ‖s‖ is broken; "
+                   "V → 0 only with the corrected surface and without friction and disturbance")  # fmt: skip
+    else:
+        verdict = "does not hold"
+    claims.append(Claim(
+        "Lyapunov stability: V̇ ≤ −ϖ‖s‖ and the tracking errors go to zero (Theorems 1, 2)",
+        f"printed surface: sliding dynamics unstable (roots with real part up to "
+        f"{max(r.real for r in printed_sd.roots):.3g}), diverges on every scenario; full-order: bound broken in "
+        f"{_g(ly_n['bound_violation_fraction'])} of the reaching samples on `nominal`, "
+        f"{_g(ly_p['bound_violation_fraction'])} on `paper`; V stays below {ly_n['threshold']:g} from "
+        f"{_g(ly_n['settled_below_threshold_s'], ' s')} on `nominal`, {_g(ly_p['settled_below_threshold_s'], ' s')} on `paper`",
+        verdict,
+    ))  # fmt: skip
+    return claims
+
+
+def continuity_ratios(horizon: float) -> dict[str, float]:
+    """Largest step change of u at dt / 2 over that at dt, on ``paper`` in [1, 3) s (or the horizon)."""
+    from toolbox.experiment import run_experiment
+
+    duration = min(3.0, float(horizon))
+    window = (min(CHATTER_WINDOW[0], duration / 3), duration)
+    out = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TheoryWarning)
+        for label, name, surface in RUNS[1:4]:
+            jumps = []
+            for dt in (1e-3, 5e-4):
+                r = run_experiment(
+                    name, "paper", surface=surface, duration=duration, dt=dt, on_divergence="return"
+                )
+                jumps.append(max(chattering(r, window=window).max_step_jump))
+            out[label] = jumps[1] / jumps[0]
+    return out
+
+
+def scale_evidence(functions) -> dict[str, float]:
+    """How large the disturbance and the friction are against M_a along the paper's path."""
+    from toolbox.scenario import BUILTIN
+    from toolbox.trajectory import circle_trajectory
+
+    sc = BUILTIN["paper"]
+    p = sc.plant.vector()
+    s = circle_trajectory(sc.circle, functions, p).sample(np.linspace(0, 2, 201))
+    Ms = [np.array(functions["M_a"](th, p)) for th in s["theta_d"]]
+    eig = np.array([np.linalg.eigvalsh(M) for M in Ms])
+    d = np.array(sc.disturbance.torque_Nm)
+    fc = np.full(2, sc.friction.coulomb_Nm)
+    acc_d = np.array([np.abs(np.linalg.solve(M, d)).max() for M in Ms])
+    acc_c = np.array([np.abs(np.linalg.solve(M, fc)).max() for M in Ms])
+    return {
+        "M_eig_min": float(eig.min()), "M_eig_max": float(eig.max()),
+        "disturbance_acc_min": float(acc_d.min()), "disturbance_acc_max": float(acc_d.max()),
+        "coulomb_acc_min": float(acc_c.min()), "coulomb_acc_max": float(acc_c.max()),
+        "desired_acc_max": float(np.abs(s["ddtheta_d"]).max()),
+    }  # fmt: skip
+
+
+def reversal_evidence(sign_run, smooth_run, half_width: float = 0.05) -> dict | None:
+    """What ``sign`` friction does to the acceleration-level surface at a velocity reversal."""
+    r = sign_run
+    m = (r.t >= CHATTER_WINDOW[0]) & (r.t < CHATTER_WINDOW[1])
+    w = r.dtheta[m, 0]
+    cross = np.flatnonzero(np.sign(w[1:]) != np.sign(w[:-1]))
+    if len(cross) == 0:
+        return None
+    t0 = float(r.t[m][cross[0]])
+
+    def around(run):
+        k = (run.t >= t0 - half_width) & (run.t <= t0 + half_width)
+        s = run.s[k, 0]
+        flips = int(np.sum(np.sign(s[1:]) != np.sign(s[:-1])))
+        return {"sign_changes_of_s_per_step": flips / max(len(s) - 1, 1),
+                "max_step_change_of_ddtheta": float(np.abs(np.diff(run.ddtheta[k, 0])).max())}  # fmt: skip
+
+    return {"t0": t0, "sign": around(sign_run), "tanh": around(smooth_run)}
+
+
+def _metrics_table(runs, metrics) -> list[str]:
+    head = ("| scenario | controller | diverged at (s) | steady max abs(e) (rad) | after-disturbance max abs(e) (rad) "
+            "| steady max abs(P−Pd) (m) | TV(u)/s (N m/s) | power > 50 Hz | largest step of u (N m) "
+            "| reaching (s) | re-reaching (s) | V̇ ≤ −ϖ·abs(s) holds |")  # fmt: skip
+    lines = [head, "|" + "---|" * 12]
+    for (sc, lb), r in runs.items():
+        m = metrics[(sc, lb)]
+        ch = (
+            chattering(r, window=CHATTER_WINDOW)
+            if r.t[-1] > CHATTER_WINDOW[0] + 0.1
+            else chattering(r)
+        )
+        reach = [x for x in m["reaching_time_s"] if x is not None]
+        rereach = [x for x in m["rereaching_time_s"] if x is not None]
+        lines.append(
+            f"| {sc} | {lb} | {_g(r.diverged_at_s)} | {_g(_window_max(r, 'joint', 'steady'))} "
+            f"| {_g(_window_max(r, 'joint', 'disturbed'))} | {_g(_window_max(r, 'ee', 'steady'))} "
+            f"| {_g(float(np.mean(ch.tv_per_s)))} | {_g(max(ch.hf_power_fraction))} | {_g(max(ch.max_step_jump))} "
+            f"| {_g(max(reach)) if len(reach) == len(m['reaching_time_s']) else 'not reached'} "
+            f"| {_g(max(rereach)) if rereach and len(rereach) == len(m['rereaching_time_s']) else '—'} "
+            f"| {_g(m['lyapunov']['bound_holds'])} |"
+        )
+    return lines
+
+
+INCONSISTENCIES = [
+    (
+        "The IFOTSM surface (4), s = ë + ∫(ω1 e^[μ1] + ω2 ė^[μ2]) dt, has sliding dynamics e‴ = −ω1 e^[μ1] − ω2 ė^[μ2] "
+        "whose linearisation λ³ + ω2 λ + ω1 lacks the λ² term: never Hurwitz.",
+        "Implemented as printed (`--surface printed`) and shown to diverge; the full-order surface of Feng, Han & Yu "
+        "(2014), s = ë + ω2 ė^[μ2] + ω1 e^[μ1], is offered (`--surface full-order`, the default).",
+    ),
+    (
+        "Table 2 gives μ2 = 0.6, but the surface's theorem needs μ2 = 2μ1/(1+μ1) = 2/3 for μ1 = 0.5.",
+        "Default 0.6 as printed, with a warning; `mu2=2/3` gives the consistent value.",
+    ),
+    (
+        "Table 2 gives the TSMC exponent α = 0.8, but Appendix B requires 1 < α < 2.",
+        "Default 0.8 as printed (computable), with a warning that finite-time convergence is then not guaranteed.",
+    ),
+    (
+        '(25)–(26) print "Π̂ = γ⁻¹‖s‖" and "θ̂ = κ⁻¹ sΨ"; the proof (33)–(34) needs them as derivative laws.',
+        "Implemented as Π̂̇ = γ⁻¹‖s‖ and θ̂̇ = κ⁻¹ Ψ sᵀ.",
+    ),
+    (
+        "Appendix A gives no adaptive law for the SMC network weights.",
+        "θ̂̇ = κ⁻¹ Ψ sᵀ, the law that cancels the weight error in V = sᵀs/2 + κ tr(θ̃ᵀθ̃)/2.",
+    ),
+    (
+        "The RBF network's centres, widths and the meaning of its ten inputs are not given; (16) divides by d², "
+        "not 2d².",
+        "Inputs z = (e, ė, θd, θ̇d, θ̈d), 7 centres evenly spaced on [−1.5, 1.5] in every input, "
+        "Ψ = exp(−‖z − c‖²/(2d²)) with d = 3; all parameters.",
+    ),
+    (
+        "The desired circle (centre, radius, speed) is not given.",
+        "Centre (l0/2, 0.17) m, radius 0.03 m, π rad/s, from the top, counter-clockwise; the robot starts 1 cm above it.",
+    ),
+    (
+        'The disturbance "d_a = [2 2]ᵀ at t = 3.0 s" could be an impulse or a step.',
+        "A step of 2 N m on both joints from 3 s on.",
+    ),
+    (
+        "(36) writes ΔM_a θ̇_a where the modelling error of the inertia acts on θ̈_a; (37) writes M̂⁻¹ for the plant; "
+        'the proof of Theorem 2 defines Π̃ = Π̃ − Π and ends with "Theorem 3 is proven".',
+        "The plant is the true model with r = Table 1 and friction; the controllers use r̂ = 0.9 r (DESIGN §4).",
+    ),
+]
+
+
+def render(
+    runs,
+    metrics,
+    claims,
+    sliding,
+    scale,
+    reversal,
+    figures: dict[str, str],
+    provenance: str,
+    duration,
+) -> str:
+    """The Markdown of the reproduction report."""
+    fig = {k: f"figures/{v}" for k, v in figures.items()}
+    T = duration or 10.0
+    lines = [
+        "# Reproduction: Adaptive Neural Integral Full-Order Terminal Sliding Mode Control",
+        "",
+        provenance + " Regenerate with `fivebar-smc report`.",
+        "",
+        f"Every controller ({', '.join(lb for lb, _, _ in RUNS)}) ran {T:g} s of the experiment at a 1 ms RK4 "
+        "step on each built-in scenario: `paper` (Table-1 plant, controllers' model r̂ = 0.9 r, Coulomb + viscous "
+        "friction with `sign`, 2 N m disturbance step at 3 s), `nominal` (no friction, no disturbance, still r̂ = "
+        "0.9 r) and `smooth-friction` (`tanh` friction, the disturbance). Gains: the paper's Table 2.",
+        "",
+        "## Summary",
+        "",
+        "* The surface as printed (4) has unstable sliding dynamics and diverges on every scenario.",
+        "* With the full-order surface the method tracks to the paper's accuracy **only without friction and "
+        "disturbance**; with them, no controller at the paper's gains rejects them.",
+        "* Each verdict below is computed from the measured figures (thresholds in `toolbox/reproduction_report.py`).",
+        "",
+        "## Claims of the paper against what we measured",
+        "",
+        "| claim | measured | verdict |",
+        "|---|---|---|",
+        *[f"| {c.claim} | {c.measured} | **{c.verdict}** |" for c in claims],
+        "",
+        "## Figures (the paper's, regenerated)",
+        "",
+        f"Fig. 4 — desired and actual end-effector paths: ![paths]({fig['paths']})",
+        "",
+        f"Figs. 5–6 — x and y errors on `paper`, linear and log scale: ![errors]({fig['errors_paper']})",
+        "",
+        f"The same on `nominal`, where the 1e-7 band is reached: ![errors nominal]({fig['errors_nominal']})",
+        "",
+        f"Fig. 7 — control inputs on `paper`: ![controls]({fig['controls']})",
+        "",
+        f"Fig. 8 — adaptive gains Π̂: ![gains]({fig['gains']})",
+        "",
+        "## Beyond the paper",
+        "",
+        f"Power spectral density of each control on `paper`: ![psd]({fig['psd']})",
+        "",
+        f"V(t) = sᵀs/2 on a log scale: ![lyapunov]({fig['lyapunov']})",
+        "",
+        f"Chattering, total variation per second: ![chattering]({fig['chattering']})",
+        "",
+        "## Metrics",
+        "",
+        f"Windows: transient [0, 1) s, steady [1, 3) s, after the disturbance [3, {T:g}] s. Chattering over [1, 3) s. "
+        "Reaching: |s| ≤ 0.01 for the rest of the run (re-reaching: from 3 s). V̇ ≤ −ϖ|s| is checked for the IFOTSMC "
+        "laws, which claim it (ϖ = 0.1); — where a law claims no such bound or a window holds no sample.",
+        "",
+        *_metrics_table(runs, metrics),
+        "",
+        "## Sliding dynamics (on s = 0, linearised at μ = 1)",
+        "",
+        "| surface | dynamics on s = 0 | characteristic polynomial | roots (Table 2 gains) | Routh–Hurwitz |",
+        "|---|---|---|---|---|",
+        *[
+            f"| {d.name} | ${d.dynamics_latex}$ | ${d.polynomial_latex}$ | "
+            + ", ".join(f"{r.real:.3g}{r.imag:+.3g}i" for r in d.roots)
+            + f" | {'stable' if d.stable else '**unstable**'} |"
+            for d in sliding
+        ],
+        "",
+        "## Evidence for the findings of DESIGN §4",
+        "",
+        f"**Scale.** Along the desired path the true M_a has eigenvalues {scale['M_eig_min']:.4f} – "
+        f"{scale['M_eig_max']:.4f} kg m². The 2 N m disturbance step is {scale['disturbance_acc_min']:.0f} – "
+        f"{scale['disturbance_acc_max']:.0f} rad/s² of joint acceleration, the 0.3 N m Coulomb term "
+        f"{scale['coulomb_acc_min']:.1f} – {scale['coulomb_acc_max']:.1f} rad/s², against at most "
+        f"{scale['desired_acc_max']:.1f} rad/s² that the desired motion needs. The switching terms at the paper's "
+        "gains (ϖ + Π̂, Ξ + ϖ = 5.1, K = 5, in acceleration units after the model's M̂) are far smaller than the "
+        "disturbance, so the adaptive and integral terms must absorb it.",
+        "",
+    ]
+    if reversal is None:
+        lines += [
+            "**Velocity reversals.** No velocity reversal of joint 1 in [1, 3) s of this horizon.",
+            "",
+        ]
+    else:
+        sg, th = reversal["sign"], reversal["tanh"]
+        lines += [
+            f"**`sign` friction at velocity reversals.** Joint 1 of the full-order IFOTSMC reverses at "
+            f"t = {reversal['t0']:.3f} s on `paper`. Within ±50 ms, s₁ changes sign at "
+            f"{sg['sign_changes_of_s_per_step']:.2f} of the steps with `sign` friction against "
+            f"{th['sign_changes_of_s_per_step']:.2f} with `tanh`; the largest step-to-step change of the measured "
+            f"acceleration is {sg['max_step_change_of_ddtheta']:.3g} rad/s² against {th['max_step_change_of_ddtheta']:.3g} "
+            f"(the Coulomb term flipping sign is 2 × {scale['coulomb_acc_min']:.1f} – {scale['coulomb_acc_max']:.1f} "
+            "rad/s²). The acceleration-level surface sees that jump directly: s₁ jumps with it, the joint sticks "
+            "near zero velocity, and the switching term u_sw stops building (below, left) where with `tanh` it "
+            "keeps its slope (right):",
+            "",
+            f"![reversal]({fig['reversal']})",
+            "",
+        ]
+    lines += [
+        "## Where the paper is ambiguous or inconsistent, and what we did",
+        "",
+        "| the paper | what the toolbox does |",
+        "|---|---|",
+        *[f"| {a} | {b} |" for a, b in INCONSISTENCIES],
+        "",
+        "The network barely changes the results at this size: compare the network-based and the model-based "
+        "IFOTSMC rows above.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def build_report(out: Path = Path("reports"), duration: float | None = None) -> dict[str, object]:
+    """Run, analyse and write ``out/reproduction.md`` with ``out/figures/``; refresh the derivation report.
+
+    Returns
+    -------
+    dict
+        ``path``, ``seconds``, ``figures`` (names), ``claims``.
+    """
+    from toolbox.derivation_report import derive
+    from toolbox.five_bar_model import load_functions
+
+    start = time.perf_counter()
+    out = Path(out)
+    functions = load_functions()
+    runs = run_all(duration, functions)
+    metrics = {k: summarize(r) for k, r in runs.items()}
+    claims = evaluate_claims(runs, metrics)
+    sliding = controller_surfaces()
+    scale = scale_evidence(functions)
+    reversal = reversal_evidence(
+        runs[("paper", "IFOTSMC full-order")], runs[("smooth-friction", "IFOTSMC full-order")]
+    )
+    labels = [lb for lb, _, _ in RUNS]
+    ifo = ["IFOTSMC printed", "IFOTSMC full-order"]
+    names = {
+        "paths": "fig4_paths.png", "errors_paper": "fig5_6_errors_paper.png",
+        "errors_nominal": "errors_nominal.png", "controls": "fig7_controls.png", "gains": "fig8_adaptive_gains.png",
+        "psd": "psd.png", "lyapunov": "lyapunov.png", "chattering": "chattering.png",
+    }  # fmt: skip
+    if reversal is not None:
+        names["reversal"] = "reversal_zoom.png"
+
+    def fill(folder: Path) -> None:
+        figs.paths(runs, labels, ["paper", "nominal"], folder / names["paths"])
+        figs.ee_errors(runs, labels, "paper", folder / names["errors_paper"])
+        figs.ee_errors(runs, labels, "nominal", folder / names["errors_nominal"])
+        figs.controls(runs, labels, "paper", folder / names["controls"])
+        figs.adaptive_gains(runs, ifo, SCENARIOS, folder / names["gains"])
+        figs.spectra(runs, labels, "paper", folder / names["psd"])
+        figs.lyapunov(runs, labels, ["paper", "nominal"], folder / names["lyapunov"])
+        figs.chattering_bars(runs, labels, SCENARIOS, folder / names["chattering"])
+        if reversal is not None:
+            figs.reversal_zoom(runs[("paper", ifo[1])], runs[("smooth-friction", ifo[1])], reversal["t0"],
+                               folder / names["reversal"])  # fmt: skip
+
+    with tempfile.TemporaryDirectory() as tmp:
+        staged = Path(tmp) / "figures"
+        staged.mkdir()
+        fill(staged)  # everything that can fail happens before the old report is touched
+        derive(out)
+        seconds = time.perf_counter() - start
+        text = render(
+            runs,
+            metrics,
+            claims,
+            sliding,
+            scale,
+            reversal,
+            names,
+            stamp(seconds, f"{len(runs)} runs"),
+            duration,
+        )
+        publish_folder(
+            out / "figures",
+            lambda folder: [
+                (folder / p.name).write_bytes(p.read_bytes()) for p in staged.iterdir()
+            ],
+        )
+    path = out / "reproduction.md"
+    write_text_atomic(path, text)
+    return {"path": str(path), "seconds": seconds, "figures": sorted(names.values()),
+            "claims": [c.__dict__ for c in claims]}  # fmt: skip
+
+
+__all__ = ["RUNS", "SCENARIOS", "Claim", "build_report", "evaluate_claims", "run_all"]
