@@ -188,7 +188,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
             f"wrote {result['path']} and {len(result['figures'])} figures in {result['seconds']:.1f} s"
         )
         for c in result["claims"]:
-            print(f"  {c['verdict']:>20.20s} … {c['claim']}")
+            print(f"  {c['claim']}\n      -> {c['verdict']}")
     return 0
 
 
