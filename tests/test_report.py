@@ -40,7 +40,10 @@ def test_report_has_every_section_and_computed_verdicts(report):
     assert len(result["claims"]) == 6
     assert all(c["verdict"].startswith(VERDICTS) for c in result["claims"])
     assert "**unstable**" in text  # the printed surface's sliding dynamics
-    assert text.count("| paper |") == 5 and text.count("| nominal |") == 5
+    # Five controllers in the metrics table, and again in the model-vs-MuJoCo table.
+    assert text.count("| paper |") == 10 and text.count("| nominal |") == 10
+    assert text.count("| smooth-friction |") == 5
+    assert "## The same experiment on an independent plant: MuJoCo" in text
     assert "Made by fivebar-smc" in text and "runs" in text
 
 

@@ -146,7 +146,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     result = run_experiment(
         args.controller, args.scenario, surface=args.surface, duration=args.duration, dt=args.dt,
-        integrator=args.integrator, rtol=args.rtol, atol=args.atol, on_divergence="return",
+        integrator=args.integrator, rtol=args.rtol, atol=args.atol, on_divergence="return", plant=args.plant,
     )  # fmt: skip
     from toolbox.scenario import load_scenario
 
@@ -288,8 +288,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="IFOTSMC sliding surface (default full-order); only for ifotsmc and ifotsmc-model")  # fmt: skip
     p.add_argument("--scenario", default="paper", metavar="NAME|FILE.toml",
                    help="built-in paper (default), nominal, smooth-friction, or a TOML file")  # fmt: skip
-    p.add_argument("--plant", default="model", choices=["model"],
-                   help="plant backend (model: our derived dynamics)")  # fmt: skip
+    p.add_argument("--plant", default="model", choices=["model", "mujoco"],
+                   help="model: our derived dynamics through CasADi (default); mujoco: the five-bar "
+                        "built in MuJoCo, controller sampled at the step")  # fmt: skip
     p.add_argument(
         "--duration", type=_positive("--duration"), metavar="S", help="override the horizon (s)"
     )

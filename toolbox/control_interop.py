@@ -21,8 +21,9 @@ import casadi as ca
 import control
 import numpy as np
 
-from toolbox.controllers.base import ControlContext, Controller
+from toolbox.controllers.base import Controller
 from toolbox.plant import ControlModel, Plant
+from toolbox.simulation import sampled_controller
 from toolbox.trajectory import JointTrajectory
 
 
@@ -74,22 +75,14 @@ def controller_iosystem(
 ) -> control.NonlinearIOSystem:
     """A controller: inputs ``theta``, ``dtheta``, ``ddtheta``; states its own; outputs ``u``."""
     sizes = controller.state_sizes(n)
-    nz = sum(sizes.values())
-    t, y, z = ca.SX.sym("t"), ca.SX.sym("y", 3 * n), ca.SX.sym("z", nz)
-    theta_d, dtheta_d, ddtheta_d, _ = trajectory(t)
-    ctx = ControlContext(t, y[:n], y[n : 2 * n], theta_d, dtheta_d, ddtheta_d, z, model)
-    u = controller.control(ctx)
-    zdot, _ = controller.update(ctx, u, y[2 * n :])
-    values = ca.DM(model.values)
-    f_u = ca.Function("ctrl_u", [t, y, z], [ca.substitute(u, model.parameters, values)])
-    f_z = ca.Function("ctrl_zdot", [t, y, z], [ca.substitute(zdot, model.parameters, values)])
+    sc = sampled_controller(controller, model, trajectory, n)
     state_names = [f"{k}[{i}]" for k, size in sizes.items() for i in range(size)]
 
     def update(t_, z_, y_, params=None):
-        return np.array(f_z(t_, y_, z_)).ravel()
+        return np.array(sc.rates(t_, y_[: 2 * n], z_, y_[2 * n :])[0]).ravel()
 
     def output(t_, z_, y_, params=None):
-        return np.array(f_u(t_, y_, z_)).ravel()
+        return np.array(sc.u(t_, y_[: 2 * n], z_)).ravel()
 
     return control.nlsys(
         update, output, name=name, states=state_names,

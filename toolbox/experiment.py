@@ -13,12 +13,15 @@ from dataclasses import replace
 import numpy as np
 
 from toolbox.controllers import Controller, make_controller
+from toolbox.errors import ComputationError, InputError
 from toolbox.five_bar_model import FiveBarModel, load_functions
 from toolbox.plant import five_bar_control_model, five_bar_plant
 from toolbox.result import SimulationResult
 from toolbox.scenario import Scenario, load_scenario
 from toolbox.simulation import simulate
 from toolbox.trajectory import circle_trajectory, validate_five_bar_path
+
+PLANTS = ("model", "mujoco")
 
 
 def run_experiment(
@@ -32,6 +35,7 @@ def run_experiment(
     atol: float = 1e-10,
     on_divergence: str = "raise",
     functions: dict | None = None,
+    plant: str = "model",
 ) -> SimulationResult:
     """Simulate ``controller`` tracking the scenario's circle.
 
@@ -49,6 +53,9 @@ def run_experiment(
         See :func:`toolbox.simulation.simulate`.
     functions : dict, optional
         The generated five-bar functions (loaded from the cache when omitted).
+    plant : {"model", "mujoco"}
+        Our derived dynamics integrated by CasADi, or the five-bar built in MuJoCo
+        with the controller sampled at the step (``toolbox.mujoco_closed_loop``).
 
     Raises
     ------
@@ -57,6 +64,8 @@ def run_experiment(
     SimulationDivergedError
         With ``on_divergence="raise"``, where the run stops being valid.
     """
+    if plant not in PLANTS:
+        raise InputError(f"plant {plant!r}: allowed {', '.join(PLANTS)}")
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     changes = {k: v for k, v in (("duration_s", duration), ("dt_s", dt)) if v is not None}
     if changes:
@@ -68,7 +77,14 @@ def run_experiment(
     p_true = sc.plant.vector()
     trajectory = circle_trajectory(sc.circle, functions, p_true)
     validate_five_bar_path(trajectory, functions, p_true, sc.duration_s, sc.dt_s)
-    theta0 = FiveBarModel(sc.plant, functions).ik(sc.initial_position_m)
+    try:
+        theta0 = FiveBarModel(sc.plant, functions).ik(sc.initial_position_m)
+    except ComputationError as exc:
+        raise InputError(f"initial_position_m={list(sc.initial_position_m)!r}: {exc}") from None
+    if plant == "mujoco":
+        from toolbox.mujoco_closed_loop import simulate_mujoco
+
+        return simulate_mujoco(sc, ctrl, trajectory, functions, theta0, on_divergence=on_divergence)
     x0 = np.concatenate([theta0, sc.initial_velocity_rad_s])
     lengths = tuple(p_true[:5])
     return simulate(
@@ -88,6 +104,7 @@ def run_experiment(
             "surface": ctrl.surface,
             "scenario": sc.name,
             "varpi": ctrl.lyapunov_varpi,
+            "plant": "model",
         },
         cache_key=("five-bar", ctrl, sc.circle, sc.friction.model, lengths),
     )

@@ -123,6 +123,16 @@ class MujocoFiveBar:
         J = jac[0] - jac[1]
         return (J, jac_dot[0] - jac_dot[1]) if with_dot else J
 
+    def step(self) -> None:
+        """One ``mj_step`` with the torques last applied."""
+        self._mj.mj_step(self.model, self.data)
+
+    def unstable(self) -> bool:
+        """Whether MuJoCo has flagged a bad position, velocity or acceleration (it then resets)."""
+        w = self._mj.mjtWarning
+        bad = (w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC)
+        return any(self.data.warning[int(k)].number > 0 for k in bad)
+
     def _apply(self, tau: np.ndarray) -> None:
         self.data.qfrc_applied[:] = 0.0
         self.data.qfrc_applied[list(self.ACTIVE)] = np.asarray(tau, float)

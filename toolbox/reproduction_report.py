@@ -83,6 +83,43 @@ def run_all(
     return runs
 
 
+#: Scenarios run on both plants for the model-vs-MuJoCo comparison.
+PLANT_SCENARIOS = ["paper", "nominal"]
+
+
+def run_mujoco(duration: float | None, functions: dict) -> dict[tuple[str, str], object] | None:
+    """Every controller on :data:`PLANT_SCENARIOS` against the MuJoCo five-bar (None without MuJoCo)."""
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        return None
+    from toolbox.experiment import run_experiment
+
+    runs = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TheoryWarning)
+        for sc in PLANT_SCENARIOS:
+            for label, name, surface in RUNS:
+                runs[(sc, label)] = run_experiment(name, sc, surface=surface, duration=duration, functions=functions,
+                                                   on_divergence="return", plant="mujoco")  # fmt: skip
+    return runs
+
+
+def _plants_table(runs, mj_runs) -> list[str]:
+    if mj_runs is None:
+        return ["Not run: MuJoCo is not installed (`pip install mujoco`)."]
+    lines = ["| scenario | controller | steady max abs(e), model / MuJoCo (rad) | after-disturbance max abs(e), "
+             "model / MuJoCo (rad) | diverged at, model / MuJoCo (s) |", "|---|---|---|---|---|"]  # fmt: skip
+    for (sc, lb), m in mj_runs.items():
+        r = runs[(sc, lb)]
+        lines.append(
+            f"| {sc} | {lb} | {_g(_window_max(r, 'joint', 'steady'))} / {_g(_window_max(m, 'joint', 'steady'))} "
+            f"| {_g(_window_max(r, 'joint', 'disturbed'))} / {_g(_window_max(m, 'joint', 'disturbed'))} "
+            f"| {_g(r.diverged_at_s)} / {_g(m.diverged_at_s)} |"
+        )
+    return lines
+
+
 def _window_max(r, key: str, window: str):
     from analysis.tracking import tracking_errors
 
@@ -355,6 +392,7 @@ def render(
     figures: dict[str, str],
     provenance: str,
     duration,
+    mj_runs=None,
 ) -> str:
     """The Markdown of the reproduction report."""
     fig = {k: f"figures/{v}" for k, v in figures.items()}
@@ -454,6 +492,15 @@ def render(
             "",
         ]
     lines += [
+        "## The same experiment on an independent plant: MuJoCo",
+        "",
+        "The paper's plant was a SimMechanics model, separate from the controllers' equations. Here every "
+        "controller also ran against the five-bar built in MuJoCo (two hinged chains, the loop closed by an "
+        "equality constraint, gravity off, friction and the disturbance as joint torques), with the controller "
+        "sampled at 1 ms with a zero-order hold (`--plant mujoco`):",
+        "",
+        *_plants_table(runs, mj_runs),
+        "",
         "## Where the paper is ambiguous or inconsistent, and what we did",
         "",
         "| the paper | what the toolbox does |",
@@ -482,6 +529,7 @@ def build_report(out: Path = Path("reports"), duration: float | None = None) -> 
     out = Path(out)
     functions = load_functions()
     runs = run_all(duration, functions)
+    mj_runs = run_mujoco(duration, functions)
     metrics = {k: summarize(r) for k, r in runs.items()}
     claims = evaluate_claims(runs, metrics)
     sliding = controller_surfaces()
@@ -518,17 +566,9 @@ def build_report(out: Path = Path("reports"), duration: float | None = None) -> 
         fill(staged)  # everything that can fail happens before the old report is touched
         derive(out)
         seconds = time.perf_counter() - start
-        text = render(
-            runs,
-            metrics,
-            claims,
-            sliding,
-            scale,
-            reversal,
-            names,
-            stamp(seconds, f"{len(runs)} runs"),
-            duration,
-        )
+        n_runs = len(runs) + (len(mj_runs) if mj_runs else 0)
+        text = render(runs, metrics, claims, sliding, scale, reversal, names, stamp(seconds, f"{n_runs} runs"),
+                      duration, mj_runs)  # fmt: skip
         publish_folder(
             out / "figures",
             lambda folder: [

@@ -52,6 +52,8 @@ class SimulationResult:
     divergence_reason : str or None
     varpi : float or None
         The constant of the Lyapunov bound the controller claims (None: no claim).
+    plant : str
+        ``"model"`` (our derived dynamics) or ``"mujoco"``.
     """
 
     t: np.ndarray
@@ -79,6 +81,7 @@ class SimulationResult:
     diverged_at_s: float | None = None
     divergence_reason: str | None = None
     varpi: float | None = None
+    plant: str = "model"
 
     @classmethod
     def from_arrays(
@@ -96,7 +99,7 @@ class SimulationResult:
             Pi_hat=signals["Pi_hat"], theta_hat_norm=signals["theta_hat_norm"].ravel(), n=n,
             controller=labels.get("controller", ""), surface=labels.get("surface"),
             scenario=labels.get("scenario", ""), integrator=integrator, wall_s=wall,
-            varpi=labels.get("varpi"),
+            varpi=labels.get("varpi"), plant=labels.get("plant", "model"),
         )  # fmt: skip
 
     @property

@@ -97,6 +97,61 @@ def build_closed_loop(
     return ClosedLoop(rhs, outputs, n, np.concatenate([plant.values, model.values]), 2 * n + nz)
 
 
+@dataclass(frozen=True)
+class SampledController:
+    """A controller as two numeric CasADi functions, for loops run outside CasADi.
+
+    Attributes
+    ----------
+    u : casadi.Function
+        ``(t, x, z) -> u``; ``x = (theta, dtheta)``, ``z`` the controller states.
+    rates : casadi.Function
+        ``(t, x, z, ddtheta) -> (zdot, s, u_sw, F_hat, Pi_hat, theta_hat_norm,
+        theta_d, dtheta_d, ddtheta_d, P_d)`` given the plant's acceleration under ``u``.
+    """
+
+    u: ca.Function
+    rates: ca.Function
+    n_states: int
+
+
+def sampled_controller(
+    controller: Controller, model: ControlModel, trajectory: JointTrajectory, n: int
+) -> SampledController:
+    """The controller's law with the model's parameter values bound (see :class:`SampledController`)."""
+    nz = sum(controller.state_sizes(n).values())
+    t, x, z, dd = ca.SX.sym("t"), ca.SX.sym("x", 2 * n), ca.SX.sym("z", nz), ca.SX.sym("ddtheta", n)
+    theta_d, dtheta_d, ddtheta_d, P_d = trajectory(t)
+    ctx = ControlContext(t, x[:n], x[n:], theta_d, dtheta_d, ddtheta_d, z, model)
+    u = controller.control(ctx)
+    zdot, sig = controller.update(ctx, u, dd)
+    nan = ca.SX(np.nan)
+    outs = [zdot, sig["s"], sig["u_sw"], sig["F_hat"], sig.get("Pi_hat", ca.repmat(nan, n, 1)),
+            sig.get("theta_hat_norm", nan), theta_d, dtheta_d, ddtheta_d, P_d]  # fmt: skip
+    values = ca.DM(model.values)
+
+    def bind(e: ca.SX) -> ca.SX:
+        return ca.substitute(e, model.parameters, values) if model.parameters.numel() else e
+
+    u_fn = ca.Function("ctrl_u", [t, x, z], [bind(u)], ["t", "x", "z"], ["u"])
+    names = [
+        "zdot",
+        "s",
+        "u_sw",
+        "F_hat",
+        "Pi_hat",
+        "theta_hat_norm",
+        "theta_d",
+        "dtheta_d",
+        "ddtheta_d",
+        "P_d",
+    ]
+    rates = ca.Function(
+        "ctrl_rates", [t, x, z, dd], [bind(o) for o in outs], ["t", "x", "z", "ddtheta"], names
+    )
+    return SampledController(u_fn, rates, nz)
+
+
 def rk4_step(rhs: ca.Function, nx: int, n_p: int, dt: float) -> ca.Function:
     """One classical Runge-Kutta step ``(x, t, p) -> x_next`` of ``rhs``."""
     x, t, p = ca.SX.sym("x", nx), ca.SX.sym("t"), ca.SX.sym("p", n_p)
@@ -219,12 +274,13 @@ def simulate(
     result = SimulationResult.from_arrays(
         times, xs[:n].T, xs[n : 2 * n].T, signals, n, labels or {}, integrator, wall
     )
-    return _check_divergence(result, xs, signals, plant.margin_tolerance, on_divergence)
+    return check_divergence(result, xs, signals, plant.margin_tolerance, on_divergence)
 
 
-def _check_divergence(
+def check_divergence(
     result: SimulationResult, xs: np.ndarray, signals: dict, tolerance: float, mode: str
 ):
+    """Cut ``result`` at its first non-finite or out-of-workspace sample; raise or return it."""
     finite = np.all(np.isfinite(xs), axis=0)
     for name in ("u", "s", "ddtheta"):
         finite &= np.all(np.isfinite(signals[name]), axis=1)
@@ -234,11 +290,10 @@ def _check_divergence(
     if not bad.any():
         return result
     k = int(np.argmax(bad))
-    reason = (
-        "non-finite state or signal"
-        if not finite[k]
-        else (f"left the workspace (singularity measure {margin[k]:.3g} < {tolerance})")
-    )
+    if np.isfinite(margin[k]) and margin[k] < tolerance:
+        reason = f"left the workspace (singularity measure {margin[k]:.3g} < {tolerance})"
+    else:
+        reason = "non-finite state or signal"
     # The state where it failed, or the last finite one before a non-finite sample.
     state = xs[: 2 * result.n, k if finite[k] else max(k - 1, 0)]
     partial = result.truncated(k, diverged_at_s=float(result.t[k]), reason=reason)
