@@ -57,6 +57,19 @@ def _positive(flag: str):
     return parse
 
 
+def _positive_int(flag: str):
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            v = 0
+        if v < 1:
+            raise argparse.ArgumentTypeError(f"{text!r}: needs a whole number >= 1, e.g. {flag} 5")
+        return v
+
+    return parse
+
+
 def _cmd_derive(args: argparse.Namespace) -> int:
     from toolbox.derivation_report import derive
 
@@ -141,11 +154,53 @@ def _write_simulation(out: Path, result, summary: dict) -> None:
     publish_folder(out, fill)
 
 
+def _controller_settings(items: list[str]) -> dict[str, object]:
+    """``KEY=VALUE`` pairs: numbers, comma-separated number lists, ``rbf.FIELD`` for the network."""
+    from toolbox.controllers import RBFNetwork
+    from toolbox.errors import InputError
+
+    params: dict[str, object] = {}
+    rbf: dict[str, object] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise InputError(f"--set {item!r}: needs KEY=VALUE, e.g. --set mu2=0.6667")
+        try:
+            values = [float(v) for v in text.split(",")]
+        except ValueError:
+            raise InputError(
+                f"--set {item!r}: {text!r} is not a number or a comma-separated list"
+            ) from None
+        if key.startswith("rbf."):
+            name = key[4:]
+            rbf[name] = (
+                int(values[0])
+                if name in ("nodes", "inputs") and values[0].is_integer()
+                else values[0]
+            )
+        else:
+            params[key] = (
+                tuple(values)
+                if len(values) > 1 or key in ("K_V", "beta_inv", "u_sw0")
+                else values[0]
+            )
+    if rbf:
+        try:
+            params["rbf"] = RBFNetwork(**rbf)
+        except TypeError as exc:
+            raise InputError(f"--set rbf.*: {exc}") from None
+    return params
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
+    from toolbox.controllers import make_controller
     from toolbox.experiment import run_experiment
 
+    controller = make_controller(
+        args.controller, surface=args.surface, **_controller_settings(args.set)
+    )
     result = run_experiment(
-        args.controller, args.scenario, surface=args.surface, duration=args.duration, dt=args.dt,
+        controller, args.scenario, duration=args.duration, dt=args.dt,
         integrator=args.integrator, rtol=args.rtol, atol=args.atol, on_divergence="return", plant=args.plant,
     )  # fmt: skip
     from toolbox.scenario import load_scenario
@@ -288,6 +343,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="IFOTSMC sliding surface (default full-order); only for ifotsmc and ifotsmc-model")  # fmt: skip
     p.add_argument("--scenario", default="paper", metavar="NAME|FILE.toml",
                    help="built-in paper (default), nominal, smooth-friction, or a TOML file")  # fmt: skip
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a controller parameter, e.g. --set mu2=0.6667 --set K_V=20,20 --set rbf.width=2 "
+                        "(repeatable)")  # fmt: skip
     p.add_argument("--plant", default="model", choices=["model", "mujoco"],
                    help="model: our derived dynamics through CasADi (default); mujoco: the five-bar "
                         "built in MuJoCo, controller sampled at the step")  # fmt: skip
@@ -344,7 +402,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="benchmarks that print figures (not timed tests)")
     p.add_argument("target", nargs="?", default="derivation", choices=["derivation", "simulation"],
                    help="what to benchmark (default: derivation)")  # fmt: skip
-    p.add_argument("--repeats", default=5, type=int, help="repeats of each timing (median)")
+    p.add_argument(
+        "--repeats",
+        default=5,
+        type=_positive_int("--repeats"),
+        help="repeats of each timing (median)",
+    )
     p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
     p.set_defaults(run=_cmd_bench)
     return parser

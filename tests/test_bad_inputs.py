@@ -1,0 +1,116 @@
+"""Bad input, everywhere a user can give it (CLI flags, scenario TOML, saved files).
+
+Each case: one line on stderr naming the value and what is allowed, exit code 2
+(1 for a computation that fails on valid input), no traceback, nothing on
+stdout, and nothing written.
+"""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from toolbox.cli import main
+
+T = "2.4637736044465157,0.6778190491432778"
+
+TOML = {
+    "unknown_key": ("durationn_s = 5", "unknown scenario key 'durationn_s'"),
+    "mistyped_nested_key": ("[friction]\ncoulomb = 0.3", "unknown scenario key 'friction.coulomb'"),
+    "wrong_type": ('duration_s = "ten"', "duration_s='ten': needs a number"),
+    "wrong_vector_length": ("[disturbance]\ntorque_Nm = [2.0]", "needs a list of 2 numbers"),
+    "does_not_parse": ("duration_s = = 3", "not valid TOML"),
+    "unknown_base": ('base = "papr"', "base='papr': allowed"),
+    "negative_dt": ("dt_s = -0.001", "dt_s=-0.001: must be > 0"),
+    "nan_in_number": ("[circle]\nradius_m = nan", "circle.radius_m=nan: must be finite"),
+    "unreachable_circle": ("[circle]\nradius_m = 0.2", "leaves the workspace at t = "),
+    "circle_through_singularity": (
+        "[circle]\ncentre_m = [0.066, 0.263855]\nradius_m = 0.01", "singularity at t = "),
+    "unreachable_initial_position": ("initial_position_m = [0.5, 0.5]", r"initial_position_m=\[0.5, 0.5\]"),
+    "negative_mass": ("[plant]\nm12 = -1.17", "parameter m12=-1.17"),
+}  # fmt: skip
+
+CASES = {
+    # name: (argv, exit code, pattern on the one error line)
+    "unknown_controller": (["simulate", "--controller", "pid"], 2, r"invalid choice: 'pid'"),
+    "unknown_surface": (["simulate", "--controller", "ifotsmc", "--surface", "flat"], 2, r"invalid choice: 'flat'"),
+    "surface_for_smc": (["simulate", "--controller", "smc", "--surface", "printed"], 2, r"applies only to ifotsmc"),
+    "zero_step": (["simulate", "--controller", "smc", "--dt", "0"], 2, r"--dt: '0': needs a finite number > 0"),
+    "negative_step": (["simulate", "--controller", "smc", "--dt", "-0.001"], 2, r"--dt: '-0.001'"),
+    "duration_shorter_than_step": (["simulate", "--controller", "smc", "--duration", "0.0005"], 2, r"must not exceed"),
+    "nan_duration": (["simulate", "--controller", "smc", "--duration", "nan"], 2, r"--duration: 'nan'"),
+    "inf_duration": (["simulate", "--controller", "smc", "--duration", "inf"], 2, r"--duration: 'inf'"),
+    "zero_rtol": (["simulate", "--controller", "smc", "--rtol", "0"], 2, r"--rtol: '0'"),
+    "unknown_plant": (["simulate", "--controller", "smc", "--plant", "simulink"], 2, r"invalid choice: 'simulink'"),
+    "unknown_scenario": (["simulate", "--controller", "smc", "--scenario", "moon"], 2, r"scenario 'moon': allowed"),
+    "missing_toml": (["simulate", "--controller", "smc", "--scenario", "nope.toml"], 2, r"cannot be read"),
+    "mu_zero": (["simulate", "--controller", "ifotsmc", "--set", "mu1=0"], 2, r"mu1=0.0: must be a finite number > 0"),
+    "mu_negative": (["simulate", "--controller", "ifotsmc", "--set", "mu2=-0.6"], 2, r"mu2=-0.6"),
+    "negative_gain": (["simulate", "--controller", "ifotsmc", "--set", "omega1=-20"], 2, r"omega1=-20.0"),
+    "zero_gain_smc": (["simulate", "--controller", "smc", "--set", "K=0"], 2, r"K=0.0"),
+    "zero_rbf_width": (["simulate", "--controller", "smc", "--set", "rbf.width=0"], 2, r"width=0.0"),
+    "gain_vector_length": (["simulate", "--controller", "smc", "--set", "K_V=20"], 2, r"K_V=.*needs 2 numbers"),
+    "gain_not_a_number": (["simulate", "--controller", "ifotsmc", "--set", "gamma=abc"], 2, r"'abc' is not a number"),
+    "unknown_gain": (["simulate", "--controller", "ifotsmc", "--set", "gama=0.05"], 2, r"unknown parameter\(s\) \['gama'\]"),
+    "set_without_value": (["simulate", "--controller", "ifotsmc", "--set", "gamma"], 2, r"needs KEY=VALUE"),
+    "theta_wrong_length": (["dynamics", "--theta", "1,2,3"], 2, r"--theta: '1,2,3'"),
+    "theta_nan": (["dynamics", "--theta", "nan,1"], 2, r"--theta: 'nan,1'"),
+    "dtheta_one_number": (["dynamics", "--theta", T, "--dtheta", "1"], 2, r"--dtheta: '1'"),
+    "r_scale_zero": (["dynamics", "--theta", T, "--r-scale", "0"], 2, r"--r-scale: '0'"),
+    "singular_configuration": (["dynamics", "--theta", "0.86718,2.27462"], 1, r"type-2 .* singular"),
+    "report_negative_duration": (["report", "--duration", "-1"], 2, r"--duration: '-1'"),
+    "bench_zero_repeats": (["bench", "--repeats", "0"], 2, r"--repeats: '0'"),
+    "analyze_missing_file": (["analyze", "none.npz"], 2, r"'none.npz': no such file"),
+}  # fmt: skip
+
+
+def _check(capsys, argv, code, pattern, tmp_path):
+    before = sorted(p.name for p in tmp_path.iterdir())
+    try:
+        got = main(argv)
+    except SystemExit as exc:
+        got = exc.code
+    out, err = capsys.readouterr()
+    lines = [x for x in err.strip().splitlines() if ": warning:" not in x]
+    assert got == code, err
+    assert out == ""
+    assert "Traceback" not in err
+    assert len(lines) == 1, err
+    assert re.search(pattern, lines[0]), lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing written
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_cli_bad_input(name, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    argv, code, pattern = CASES[name]
+    _check(capsys, argv, code, pattern, tmp_path)
+
+
+@pytest.mark.parametrize("name", sorted(TOML))
+def test_toml_bad_input(name, capsys, tmp_path, monkeypatch):
+    text, pattern = TOML[name]
+    scen = tmp_path / "scen"
+    scen.mkdir()
+    (scen / f"{name}.toml").write_text(text + "\n")
+    monkeypatch.chdir(tmp_path)
+    _check(capsys, ["simulate", "--controller", "smc", "--duration", "1", "--scenario", f"scen/{name}.toml",
+                    "--out", "run"], 2, pattern, tmp_path)  # fmt: skip
+
+
+def test_unwritable_output_folder(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "file").write_text("x")
+    _check(capsys, ["simulate", "--controller", "smc", "--duration", "0.1", "--out", "file/run"], 2,
+           r"cannot create folder", tmp_path)  # fmt: skip
+
+
+def test_analyze_csv_without_sliding_variable(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "r.csv").write_text("t,u1,u2\n0,1,2\n0.001,1,2\n")
+    _check(capsys, ["analyze", "r.csv"], 2, r"missing columns \['s'\]", tmp_path)
+
+
+def test_count_of_distinct_bad_inputs():
+    assert len(CASES) + len(TOML) + 2 >= 25
