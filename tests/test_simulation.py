@@ -91,24 +91,12 @@ def _smooth_case():
 
 def test_fixed_and_variable_step_agree_on_a_smooth_case(functions):
     ctrl = _smooth_case()
-    cv = run_experiment(
-        ctrl,
-        "nominal",
-        duration=0.15,
-        integrator="cvodes",
-        rtol=1e-13,
-        atol=1e-13,
-        functions=functions,
-    )
-    idas = run_experiment(
-        ctrl,
-        "nominal",
-        duration=0.15,
-        integrator="idas",
-        rtol=1e-13,
-        atol=1e-13,
-        functions=functions,
-    )
+
+    def variable_step(integrator):
+        return run_experiment(ctrl, "nominal", duration=0.15, integrator=integrator, rtol=1e-13, atol=1e-13,
+                              functions=functions)  # fmt: skip
+
+    cv, idas = variable_step("cvodes"), variable_step("idas")
     rk = run_experiment(ctrl, "nominal", duration=0.15, functions=functions)
     assert np.all(np.sign(rk.s[1:]) == np.sign(rk.s[1]))  # really no switching
     assert np.abs(rk.theta - cv.theta).max() <= 1e-10  # measured 2.4e-12 rad

@@ -12,8 +12,9 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 
-from toolbox.controllers.base import ControlContext, Controller, require_length, require_positive
-from toolbox.controllers.rbf import RBFNetwork, network_input
+from toolbox.controllers.base import ControlContext, require_positive
+from toolbox.controllers.network_smc import NetworkSlidingController
+from toolbox.controllers.rbf import RBFNetwork
 
 
 @dataclass(frozen=True)
@@ -31,37 +32,17 @@ class SMCParams:
 
 
 @dataclass(frozen=True)
-class SMC(Controller):
+class SMC(NetworkSlidingController):
     """RBFNN-SMC; see the module docstring."""
 
     params: SMCParams = field(default_factory=SMCParams)
     name: str = "smc"
 
-    def state_sizes(self, n: int) -> dict[str, int]:
-        require_length("smc", "K_V", self.params.K_V, n)
-        return {"theta_hat": self.params.rbf.nodes * n}
+    def sliding_variable(self, c: ControlContext) -> ca.SX:
+        return c.de + self.params.alpha * c.e  # (40)
 
-    def _terms(self, c: ControlContext) -> tuple[ca.SX, ca.SX, ca.SX]:
-        n = c.theta.numel()
-        s = c.de + self.params.alpha * c.e
-        zin = network_input(c.e, c.de, c.theta_d, c.dtheta_d, c.ddtheta_d)
-        return s, zin, self.params.rbf.output(self.split(c.z, n)["theta_hat"], zin, n)
+    def velocity_term(self, c: ControlContext) -> ca.SX:
+        return self.params.alpha * c.de  # (44)
 
-    def control(self, c: ControlContext) -> ca.SX:
-        p = self.params
-        s, _, F_hat = self._terms(c)
-        u_sw = p.K * ca.sign(s)
-        v = F_hat - c.ddtheta_d + p.alpha * c.de + ca.DM(p.K_V) * s + u_sw
-        return -c.model.Q_inv_times(c.theta, c.dtheta, v)
-
-    def update(self, c: ControlContext, u: ca.SX, ddtheta: ca.SX) -> tuple[ca.SX, dict[str, ca.SX]]:
-        p = self.params
-        s, zin, F_hat = self._terms(c)
-        theta_hat = self.split(c.z, c.theta.numel())["theta_hat"]
-        signals = {
-            "s": s,
-            "u_sw": p.K * ca.sign(s),
-            "F_hat": F_hat,
-            "theta_hat_norm": ca.norm_fro(theta_hat),
-        }
-        return p.rbf.weight_rate(zin, s, p.kappa), signals
+    def switching(self, s: ca.SX) -> ca.SX:
+        return self.params.K * ca.sign(s)  # (45)

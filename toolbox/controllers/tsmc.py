@@ -16,15 +16,9 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 
-from toolbox.controllers.base import (
-    ControlContext,
-    Controller,
-    require_length,
-    require_positive,
-    sig,
-    warn_theory,
-)
-from toolbox.controllers.rbf import RBFNetwork, network_input
+from toolbox.controllers.base import ControlContext, require_positive, sig, warn_theory
+from toolbox.controllers.network_smc import NetworkSlidingController
+from toolbox.controllers.rbf import RBFNetwork
 
 
 @dataclass(frozen=True)
@@ -54,41 +48,19 @@ class TSMCParams:
 
 
 @dataclass(frozen=True)
-class TSMC(Controller):
+class TSMC(NetworkSlidingController):
     """RBFNN-TSMC; see the module docstring."""
 
     params: TSMCParams = field(default_factory=TSMCParams)
     name: str = "tsmc"
+    vector_gains: tuple[str, ...] = ("K_V", "beta_inv")
 
-    def state_sizes(self, n: int) -> dict[str, int]:
-        require_length("tsmc", "K_V", self.params.K_V, n)
-        require_length("tsmc", "beta_inv", self.params.beta_inv, n)
-        return {"theta_hat": self.params.rbf.nodes * n}
+    def sliding_variable(self, c: ControlContext) -> ca.SX:
+        return c.e + ca.DM(self.params.beta_inv) * sig(c.de, self.params.alpha)  # (47)
 
-    def _terms(self, c: ControlContext) -> tuple[ca.SX, ca.SX, ca.SX]:
-        p, n = self.params, c.theta.numel()
-        s = c.e + ca.DM(p.beta_inv) * sig(c.de, p.alpha)
-        zin = network_input(c.e, c.de, c.theta_d, c.dtheta_d, c.ddtheta_d)
-        return s, zin, p.rbf.output(self.split(c.z, n)["theta_hat"], zin, n)
-
-    def control(self, c: ControlContext) -> ca.SX:
+    def velocity_term(self, c: ControlContext) -> ca.SX:
         p = self.params
-        s, _, F_hat = self._terms(c)
-        beta = 1 / ca.DM(p.beta_inv)
-        v = (
-            F_hat - c.ddtheta_d + beta / p.alpha * sig(c.de, 2 - p.alpha)
-            + ca.DM(p.K_V) * s + (p.Xi + p.varpi) * ca.sign(s)
-        )  # fmt: skip
-        return -c.model.Q_inv_times(c.theta, c.dtheta, v)
+        return (1 / ca.DM(p.beta_inv)) / p.alpha * sig(c.de, 2 - p.alpha)  # (52)
 
-    def update(self, c: ControlContext, u: ca.SX, ddtheta: ca.SX) -> tuple[ca.SX, dict[str, ca.SX]]:
-        p = self.params
-        s, zin, F_hat = self._terms(c)
-        theta_hat = self.split(c.z, c.theta.numel())["theta_hat"]
-        signals = {
-            "s": s,
-            "u_sw": (p.Xi + p.varpi) * ca.sign(s),
-            "F_hat": F_hat,
-            "theta_hat_norm": ca.norm_fro(theta_hat),
-        }
-        return p.rbf.weight_rate(zin, s, p.kappa), signals
+    def switching(self, s: ca.SX) -> ca.SX:
+        return (self.params.Xi + self.params.varpi) * ca.sign(s)  # (53)
