@@ -154,11 +154,15 @@ def _write_simulation(out: Path, result, summary: dict) -> None:
     publish_folder(out, fill)
 
 
-def _controller_settings(items: list[str]) -> dict[str, object]:
-    """``KEY=VALUE`` pairs: numbers, comma-separated number lists, ``rbf.FIELD`` for the network."""
-    from toolbox.controllers import RBFNetwork
+def _controller_settings(controller: str, items: list[str]) -> dict[str, object]:
+    """``KEY=VALUE`` pairs of ``--set``: numbers or comma-separated lists (for the
+    vector-valued fields of the controller's parameter class); ``rbf.FIELD`` for the network."""
+    import typing
+
+    from toolbox.controllers import CONTROLLERS, RBFNetwork
     from toolbox.errors import InputError
 
+    hints = typing.get_type_hints(CONTROLLERS[controller][1])
     params: dict[str, object] = {}
     rbf: dict[str, object] = {}
     for item in items:
@@ -173,17 +177,12 @@ def _controller_settings(items: list[str]) -> dict[str, object]:
             ) from None
         if key.startswith("rbf."):
             name = key[4:]
-            rbf[name] = (
-                int(values[0])
-                if name in ("nodes", "inputs") and values[0].is_integer()
-                else values[0]
-            )
+            whole = name in ("nodes", "inputs") and values[0].is_integer()
+            rbf[name] = int(values[0]) if whole else values[0]
+        elif typing.get_origin(hints.get(key)) is tuple or len(values) > 1:
+            params[key] = tuple(values)
         else:
-            params[key] = (
-                tuple(values)
-                if len(values) > 1 or key in ("K_V", "beta_inv", "u_sw0")
-                else values[0]
-            )
+            params[key] = values[0]
     if rbf:
         try:
             params["rbf"] = RBFNetwork(**rbf)
@@ -195,18 +194,19 @@ def _controller_settings(items: list[str]) -> dict[str, object]:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from toolbox.controllers import make_controller
     from toolbox.experiment import run_experiment
-
-    controller = make_controller(
-        args.controller, surface=args.surface, **_controller_settings(args.set)
-    )
-    result = run_experiment(
-        controller, args.scenario, duration=args.duration, dt=args.dt,
-        integrator=args.integrator, rtol=args.rtol, atol=args.atol, on_divergence="return", plant=args.plant,
-    )  # fmt: skip
     from toolbox.scenario import load_scenario
 
-    onset = load_scenario(args.scenario).disturbance.onset_s
-    summary = _simulation_summary(result, args.integrator, onset, args.reach_threshold)
+    controller = make_controller(
+        args.controller, surface=args.surface, **_controller_settings(args.controller, args.set)
+    )
+    scenario = load_scenario(args.scenario)
+    result = run_experiment(
+        controller, scenario, duration=args.duration, dt=args.dt, integrator=args.integrator,
+        rtol=args.rtol, atol=args.atol, on_divergence="return", plant=args.plant,
+    )  # fmt: skip
+    summary = _simulation_summary(
+        result, args.integrator, scenario.disturbance.onset_s, args.reach_threshold
+    )
     if args.out:
         _write_simulation(Path(args.out), result, summary)
     if args.json:
@@ -224,8 +224,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         print(f"  wrote {args.out}/result.npz, result.csv, result.png, summary.json")
     if result.diverged:
         print(
-            f"fivebar-smc simulate: error: diverged at t = {result.diverged_at_s:.4g} s: "
-            f"{result.divergence_reason}",
+            f"fivebar-smc simulate: error: diverged at t = {result.diverged_at_s:.4g} s: {result.divergence_reason}",
             file=sys.stderr,
         )
         return 1
