@@ -183,3 +183,54 @@ def test_rollout_is_reused_within_a_process(functions):
     run_experiment("smc", "paper", duration=1.0, functions=functions)
     assert _BUILT.keys() == built.keys()
     assert all(_BUILT[k] is built[k] for k in built)  # the same CasADi functions, not rebuilt
+
+
+def test_a_cached_loop_runs_with_each_call_s_own_parameters(functions):
+    # Regression: the build is shared by structure, the parameters must not be.
+    heavy = replace(BUILTIN["paper"], name="heavy", plant=replace(BUILTIN["paper"].plant, m11=1.2))
+    run_experiment("smc", "paper", duration=1.0, functions=functions)
+    cached = run_experiment("smc", heavy, duration=1.0, functions=functions)
+    fresh = run_experiment("smc", heavy, duration=1.0, functions=functions, backend="vm")
+    assert np.array_equal(cached.theta, fresh.theta)
+    light = run_experiment("smc", "paper", duration=1.0, functions=functions)
+    assert not np.array_equal(cached.theta, light.theta)
+
+
+def test_batch_equals_one_by_one_bitwise(functions):
+    from toolbox.experiment import run_batch
+    from toolbox.scenario import Disturbance
+
+    base = replace(BUILTIN["paper"], duration_s=2.0)
+    rng = np.random.default_rng(3)
+    scenarios = [
+        replace(base, name=f"s{k}", plant=replace(base.plant, m11=float(rng.uniform(0.6, 1.0))),
+                friction=replace(base.friction, coulomb_Nm=float(rng.uniform(0, 0.3))),
+                disturbance=Disturbance(torque_Nm=(float(rng.uniform(0, 2)),) * 2, onset_s=1.0))
+        for k in range(5)
+    ]  # fmt: skip
+    batch = run_batch("ifotsmc", scenarios, threads=2, functions=functions)
+    for b, sc in zip(batch, scenarios, strict=True):
+        one = run_experiment("ifotsmc", sc, functions=functions, on_divergence="return")
+        for name in ("theta", "dtheta", "u", "s", "Pi_hat"):
+            assert np.array_equal(getattr(b, name), getattr(one, name)), (sc.name, name)
+    assert len({float(b.theta[-1, 0]) for b in batch}) == 5  # really different plants
+
+
+def test_compiled_and_virtual_machine_agree_bitwise(functions):
+    a = run_experiment("ifotsmc", "paper", duration=2.0, functions=functions, backend="compiled")
+    b = run_experiment("ifotsmc", "paper", duration=2.0, functions=functions, backend="vm")
+    for name in ("theta", "dtheta", "u", "s", "V", "P", "Pi_hat", "F_hat"):
+        assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name
+
+
+def test_without_a_compiler_the_virtual_machine_runs_and_says_so(functions, monkeypatch):
+    import toolbox.compiled as compiled
+
+    monkeypatch.setattr(compiled, "c_compiler", lambda: None)
+    monkeypatch.setattr(compiled, "_warned", False)
+    warnings.simplefilter("default")
+    with pytest.warns(compiled.CompilerMissingWarning, match="no C compiler"):
+        r = run_experiment(
+            "smc", "nominal", duration=0.37, functions=functions
+        )  # a new structure: rebuilt
+    assert r.t[-1] == pytest.approx(0.37)

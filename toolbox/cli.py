@@ -202,7 +202,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     result = run_experiment(
         controller, scenario, duration=args.duration, dt=args.dt, integrator=args.integrator,
-        rtol=args.rtol, atol=args.atol, on_divergence="return", plant=args.plant,
+        rtol=args.rtol, atol=args.atol, on_divergence="return", plant=args.plant, backend=args.backend,
     )  # fmt: skip
     summary = _simulation_summary(
         result, args.integrator, scenario.disturbance.onset_s, args.reach_threshold
@@ -342,6 +342,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="IFOTSMC sliding surface (default full-order); only for ifotsmc and ifotsmc-model")  # fmt: skip
     p.add_argument("--scenario", default="paper", metavar="NAME|FILE.toml",
                    help="built-in paper (default), nominal, smooth-friction, or a TOML file")  # fmt: skip
+    p.add_argument("--backend", default="compiled", choices=["compiled", "vm"],
+                   help="rk4 rollout as compiled C (default, cached; falls back to the VM without a C "
+                        "compiler) or in CasADi's virtual machine; same results to the bit")  # fmt: skip
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a controller parameter, e.g. --set mu2=0.6667 --set K_V=20,20 --set rbf.width=2 "
                         "(repeatable)")  # fmt: skip

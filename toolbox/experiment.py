@@ -36,6 +36,7 @@ def run_experiment(
     on_divergence: str = "raise",
     functions: dict | None = None,
     plant: str = "model",
+    backend: str = "compiled",
 ) -> SimulationResult:
     """Simulate ``controller`` tracking the scenario's circle.
 
@@ -56,6 +57,8 @@ def run_experiment(
     plant : {"model", "mujoco"}
         Our derived dynamics integrated by CasADi, or the five-bar built in MuJoCo
         with the controller sampled at the step (``toolbox.mujoco_closed_loop``).
+    backend : {"compiled", "vm"}
+        See :func:`toolbox.simulation.simulate`.
 
     Raises
     ------
@@ -99,6 +102,7 @@ def run_experiment(
         rtol=rtol,
         atol=atol,
         on_divergence=on_divergence,
+        backend=backend,
         labels={
             "controller": ctrl.name,
             "surface": ctrl.surface,
@@ -108,3 +112,85 @@ def run_experiment(
         },
         cache_key=("five-bar", ctrl, sc.circle, sc.friction.model, lengths),
     )
+
+
+def _structure(sc: Scenario) -> tuple:
+    """What a built rollout depends on; scenarios that share it can run in one batch."""
+    return (sc.circle, sc.friction.model, tuple(sc.plant.vector()[:5]), sc.duration_s, sc.dt_s)
+
+
+def run_batch(
+    controller: Controller | str,
+    scenarios: list[Scenario],
+    surface: str | None = None,
+    threads: int | None = None,
+    functions: dict | None = None,
+) -> list[SimulationResult]:
+    """Simulate one controller on many scenarios at once (CasADi ``map`` over threads).
+
+    The scenarios may differ in everything the rollout takes as parameters (masses,
+    inertias, centre-of-mass distances, the controllers' model, friction and
+    disturbance values, the initial state), not in its structure (circle, friction
+    model, lengths, horizon, step). Each result is bit-for-bit what
+    :func:`run_experiment` gives for that scenario. Divergence is returned, not raised.
+
+    Parameters
+    ----------
+    threads : int, optional
+        Worker threads (default: the number of CPU cores).
+    """
+    import os
+
+    from toolbox.simulation import _BUILT, check_divergence
+
+    if not scenarios:
+        raise InputError("run_batch needs at least one scenario")
+    shapes = {_structure(sc) for sc in scenarios}
+    if len(shapes) != 1:
+        raise InputError(
+            "run_batch: the scenarios differ in circle, friction model, lengths, horizon or step"
+        )
+    ctrl = (
+        make_controller(controller, surface=surface) if isinstance(controller, str) else controller
+    )
+    functions = functions or load_functions()
+    first = scenarios[0]
+    run_experiment(
+        ctrl, first, functions=functions, on_divergence="return"
+    )  # builds and caches the rollout
+    key = ("five-bar", ctrl, first.circle, first.friction.model, tuple(first.plant.vector()[:5]),
+           first.steps, first.dt_s, "rk4", 1e-8, 1e-10, "compiled")  # fmt: skip
+    loop, rollout = _BUILT[key]
+    x0s, ps = [], []
+    for sc in scenarios:
+        try:
+            theta0 = FiveBarModel(sc.plant, functions).ik(sc.initial_position_m)
+        except ComputationError as exc:
+            raise InputError(
+                f"{sc.name}: initial_position_m={list(sc.initial_position_m)!r}: {exc}"
+            ) from None
+        z0 = ctrl.initial_state(2)
+        x0s.append(np.concatenate([theta0, sc.initial_velocity_rad_s, z0]))
+        ps.append(
+            np.concatenate(
+                [five_bar_plant(sc, functions).values, five_bar_control_model(sc, functions).values]
+            )
+        )
+    n = len(scenarios)
+    mapped = rollout.map(n, "thread", threads or os.cpu_count() or 1)
+    xs_all, ys_all = (v.full() for v in mapped(np.array(x0s).T, np.array(ps).T))
+    steps1 = first.steps + 1
+    times = first.dt_s * np.arange(steps1)
+    results = []
+    for k, sc in enumerate(scenarios):
+        xs, ys = xs_all[:, k * steps1 : (k + 1) * steps1], ys_all[:, k * steps1 : (k + 1) * steps1]
+        signals = loop.split(ys)
+        labels = {"controller": ctrl.name, "surface": ctrl.surface, "scenario": sc.name,
+                  "varpi": ctrl.lyapunov_varpi, "plant": "model"}  # fmt: skip
+        r = SimulationResult.from_arrays(times, xs[:2].T, xs[2:4].T, signals, 2, labels, "rk4", 0.0)
+        results.append(
+            check_divergence(
+                r, xs, signals, five_bar_plant(sc, functions).margin_tolerance, "return"
+            )
+        )
+    return results

@@ -27,12 +27,13 @@ import casadi as ca
 import numpy as np
 
 from toolbox.controllers.base import ControlContext, Controller
-from toolbox.errors import InputError, SimulationDivergedError
+from toolbox.errors import ComputationError, InputError, SimulationDivergedError
 from toolbox.plant import ControlModel, Plant
 from toolbox.result import SimulationResult
 from toolbox.trajectory import JointTrajectory
 
 INTEGRATORS = ("rk4", "cvodes", "idas")
+BACKENDS = ("compiled", "vm")
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,34 @@ class ClosedLoop:
     n: int
     parameter_values: np.ndarray
     n_states: int
+
+    @property
+    def output_sizes(self) -> list[int]:
+        """Rows of each signal of :data:`SIGNALS` in the stacked outputs."""
+        return [self.outputs.numel_out(i) for i in range(self.outputs.n_out())]
+
+    def stacked_outputs(self) -> ca.Function:
+        """``(t, x, p) -> y``: every signal of :data:`SIGNALS` stacked in one column."""
+        t, x, p = (
+            ca.SX.sym("t"),
+            ca.SX.sym("x", self.n_states),
+            ca.SX.sym("p", len(self.parameter_values)),
+        )
+        return ca.Function(
+            "stacked_outputs",
+            [t, x, p],
+            [ca.vertcat(*self.outputs(t, x, p))],
+            ["t", "x", "p"],
+            ["y"],
+        )
+
+    def split(self, y: np.ndarray) -> dict[str, np.ndarray]:
+        """Stacked outputs (rows: signals, columns: samples) -> ``{signal: (samples, size)}``."""
+        out, k = {}, 0
+        for name, size in zip(SIGNALS, self.output_sizes, strict=True):
+            out[name] = y[k : k + size].T
+            k += size
+        return out
 
 
 #: Output signals of every closed loop, in order; absent ones are NaN.
@@ -152,25 +181,26 @@ def sampled_controller(
     return SampledController(u_fn, rates, nz)
 
 
-def rk4_step(rhs: ca.Function, nx: int, n_p: int, dt: float) -> ca.Function:
-    """One classical Runge-Kutta step ``(x, t, p) -> x_next`` of ``rhs``."""
+def rk4_step(loop: ClosedLoop, dt: float) -> ca.Function:
+    """One classical Runge-Kutta step ``(x, t, p) -> (x_next, y)`` of the closed loop,
+    with ``y`` the stacked output signals at ``(t, x)`` (they share the first stage)."""
+    nx, n_p = loop.n_states, len(loop.parameter_values)
     x, t, p = ca.SX.sym("x", nx), ca.SX.sym("t"), ca.SX.sym("p", n_p)
+    rhs = loop.rhs
     k1 = rhs(t, x, p)
     k2 = rhs(t + dt / 2, x + dt / 2 * k1, p)
     k3 = rhs(t + dt / 2, x + dt / 2 * k2, p)
     k4 = rhs(t + dt, x + dt * k3, p)
-    return ca.Function(
-        "rk4_step",
-        [x, t, p],
-        [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)],
-        ["x", "t", "p"],
-        ["x_next"],
-    )
+    y = loop.stacked_outputs()(t, x, p)
+    # cse: the stages and the outputs share subexpressions once inlined.
+    return ca.Function("rk4_step", [x, t, p], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), y],
+                       ["x", "t", "p"], ["x_next", "y"], {"cse": True})  # fmt: skip
 
 
 def rollout_function(loop: ClosedLoop, steps: int, dt: float, integrator: str = "rk4",
                      rtol: float = 1e-8, atol: float = 1e-10) -> ca.Function:  # fmt: skip
-    """A CasADi function ``(x0, p) -> x[:, 1:steps + 1]`` over the whole horizon."""
+    """A CasADi function ``(x0, p) -> (x, y)`` over the whole horizon: the states at
+    samples 0 .. steps and the stacked output signals there."""
     if integrator not in INTEGRATORS:
         raise InputError(f"integrator {integrator!r}: allowed {', '.join(INTEGRATORS)}")
     nx, n_p = loop.n_states, len(loop.parameter_values)
@@ -178,15 +208,20 @@ def rollout_function(loop: ClosedLoop, steps: int, dt: float, integrator: str = 
     # step into one enormous expression graph.
     x0, p = ca.MX.sym("x0", nx), ca.MX.sym("p", n_p)
     grid = dt * np.arange(1, steps + 1)
+    final = loop.stacked_outputs()
     if integrator == "rk4":
-        roll = rk4_step(loop.rhs, nx, n_p, dt).mapaccum("rollout", steps, [0], [0])
-        xs = roll(x0, ca.DM(grid - dt).T, ca.repmat(p, 1, steps))
-        return ca.Function("rollout", [x0, p], [xs], ["x0", "p"], ["x"])
-    t, x, q = ca.SX.sym("t"), ca.SX.sym("x", nx), ca.SX.sym("p", n_p)
-    dae = {"t": t, "x": x, "p": q, "ode": loop.rhs(t, x, q)}
-    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 1_000_000}
-    sim = ca.integrator("closed_loop_sim", integrator, dae, 0.0, grid, opts)
-    return ca.Function("rollout", [x0, p], [sim(x0=x0, p=p)["xf"]], ["x0", "p"], ["x"])
+        roll = rk4_step(loop, dt).mapaccum("rollout", steps, [0], [0])
+        xs, ys = roll(x0, ca.DM(grid - dt).T, ca.repmat(p, 1, steps))
+        ys = ca.horzcat(ys, final(steps * dt, xs[:, -1], p))
+    else:
+        t, x, q = ca.SX.sym("t"), ca.SX.sym("x", nx), ca.SX.sym("p", n_p)
+        dae = {"t": t, "x": x, "p": q, "ode": loop.rhs(t, x, q)}
+        opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 1_000_000}
+        xs = ca.integrator("closed_loop_sim", integrator, dae, 0.0, grid, opts)(x0=x0, p=p)["xf"]
+        ys = final.map(steps + 1)(
+            ca.DM(np.concatenate([[0.0], grid])).T, ca.horzcat(x0, xs), ca.repmat(p, 1, steps + 1)
+        )
+    return ca.Function("rollout", [x0, p], [ca.horzcat(x0, xs), ys], ["x0", "p"], ["x", "y"])
 
 
 #: Built loops by structural key, so repeated runs in one process skip the build.
@@ -216,6 +251,7 @@ def simulate(
     on_divergence: str = "raise",
     labels: dict[str, str] | None = None,
     cache_key: tuple | None = None,
+    backend: str = "compiled",
 ) -> SimulationResult:
     """Simulate the closed loop over ``[0, duration]``.
 
@@ -238,11 +274,17 @@ def simulate(
     cache_key : tuple, optional
         Hashable identity of the loop's structure; with it, the built CasADi
         functions are reused across calls in this process.
+    backend : {"compiled", "vm"}
+        With ``rk4``: run the rollout as compiled C (default; cached, bit-for-bit the
+        virtual machine's results, see :mod:`toolbox.compiled`) or in CasADi's
+        virtual machine. The variable-step solvers always run in the virtual machine.
 
     Returns
     -------
     SimulationResult
     """
+    if backend not in BACKENDS:
+        raise InputError(f"backend {backend!r}: allowed {', '.join(BACKENDS)}")
     if on_divergence not in ("raise", "return"):
         raise InputError(f"on_divergence={on_divergence!r}: allowed 'raise', 'return'")
     for key, v in (("duration", duration), ("dt", dt)):
@@ -254,23 +296,31 @@ def simulate(
 
     def build():
         loop = build_closed_loop(plant, controller, model, trajectory)
-        return (
-            loop,
-            rollout_function(loop, steps, dt, integrator, rtol, atol),
-            loop.outputs.map(steps + 1),
-        )
+        rollout = rollout_function(loop, steps, dt, integrator, rtol, atol)
+        if backend == "compiled" and integrator == "rk4":
+            from toolbox.compiled import compile_function
 
-    key = None if cache_key is None else (*cache_key, steps, dt, integrator, rtol, atol)
-    loop, rollout, outputs = _cached(key, build) if key is not None else build()
+            rollout = compile_function(rollout)
+        return loop, rollout
+
+    key = None if cache_key is None else (*cache_key, steps, dt, integrator, rtol, atol, backend)
+    loop, rollout = _cached(key, build) if key is not None else build()
     n = loop.n
     x0 = np.concatenate([np.asarray(x0_plant, float), controller.initial_state(n)])
-    p = loop.parameter_values
+    # This call's parameters: a cached loop is shared by every run of the same structure.
+    p = np.concatenate([plant.values, model.values])
     start = time.perf_counter()
-    xs = np.hstack([x0[:, None], np.array(rollout(x0, p))])
-    times = dt * np.arange(steps + 1)
-    outs = outputs(times[None, :], xs, p)
+    try:
+        xs, ys = (v.full() for v in rollout(x0, p))
+    except RuntimeError as exc:  # SUNDIALS gives up; RK4 cannot fail this way
+        detail = str(exc).strip().splitlines()[-1][:200]
+        raise ComputationError(
+            f"the {integrator} solver gave up ({detail}); a discontinuous right-hand side (sign friction, "
+            "sgn(s)) forces tiny steps: use integrator rk4, or a smoother case"
+        ) from None
     wall = time.perf_counter() - start
-    signals = {k: np.array(v).T for k, v in zip(SIGNALS, outs, strict=True)}
+    times = dt * np.arange(steps + 1)
+    signals = loop.split(ys)
     result = SimulationResult.from_arrays(
         times, xs[:n].T, xs[n : 2 * n].T, signals, n, labels or {}, integrator, wall
     )
