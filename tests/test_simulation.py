@@ -234,3 +234,22 @@ def test_without_a_compiler_the_virtual_machine_runs_and_says_so(functions, monk
             "smc", "nominal", duration=0.37, functions=functions
         )  # a new structure: rebuilt
     assert r.t[-1] == pytest.approx(0.37)
+
+
+@pytest.mark.parametrize("scenario", ["nominal", "paper"])
+def test_independent_numpy_closed_loop_agrees(functions, scenario):
+    # The default loop written from the equations in NumPy (sympy-lambdified dynamics,
+    # the law by hand, a Python RK4 loop) against the CasADi rollout: measured 0 and 1.2e-16 rad.
+    from toolbox.numpy_reference import NumpyClosedLoop, reference_samples
+    from toolbox.trajectory import circle_trajectory
+
+    sc = replace(BUILTIN[scenario], duration_s=1.0)
+    ctrl = make_controller("ifotsmc")
+    r = run_experiment(ctrl, sc, functions=functions)
+    refs = reference_samples(
+        circle_trajectory(sc.circle, functions, sc.plant.vector()), sc.steps, sc.dt_s
+    )
+    x0 = np.concatenate([r.theta[0], r.dtheta[0], ctrl.initial_state(2)])
+    xN = NumpyClosedLoop(sc, ctrl.params).simulate(x0, refs, sc.dt_s)
+    assert np.abs(xN[:2] - r.theta[-1]).max() <= 1e-12
+    assert np.abs(xN[2:4] - r.dtheta[-1]).max() <= 1e-11

@@ -23,7 +23,9 @@ import timeit
 import casadi as ca
 import numpy as np
 
-TARGETS = {"derive_cold_s": 60.0, "derive_warm_s": 2.0, "eval_M_C_us": 20.0, "simulate_10s_s": 1.0}
+TARGETS = {"derive_cold_s": 60.0, "derive_warm_s": 2.0, "eval_M_C_us": 20.0, "simulate_10s_s": 1.0,
+           "compiled_10s_s": 0.015, "ratio_numpy": 150.0, "ratio_pc_discrete": 150.0,
+           "ratio_pc_continuous": 10000.0}  # fmt: skip
 
 
 def _derive_process(cache: str, out: str) -> float:
@@ -152,3 +154,127 @@ def bench_simulation(repeats: int = 5) -> dict[str, object]:
         f"(10 s of the paper scenario at 1 ms, RK4, CasADi virtual machine; median of {repeats})"
     )
     return {"simulate_10s": rows, "targets": TARGETS, "repeats": repeats, "lines": lines}
+
+
+def bench_paths(
+    repeats: int = 5, continuous_horizon: float = 0.02, batch: int = 64
+) -> dict[str, object]:
+    """One 10 s default simulation (ARBFNN-IFOTSMC, full-order, ``paper``) by every path.
+
+    (a) compiled C rollout, (a') CasADi virtual machine, (b) python-control:
+    a discrete system whose update is our RK4 step on the 1 ms grid, and the
+    continuous closed loop with its default solver (RK45) on ``continuous_horizon``
+    seconds, extrapolated linearly to 10 s; (c) the independent NumPy RK4 loop
+    (:mod:`toolbox.numpy_reference`). Also the batched throughput on all cores.
+    """
+    import os
+    import warnings
+    from dataclasses import replace
+
+    import control
+
+    from toolbox.control_interop import closed_loop_iosystem
+    from toolbox.controllers import make_controller
+    from toolbox.errors import TheoryWarning
+    from toolbox.experiment import run_batch, run_experiment
+    from toolbox.five_bar_model import load_functions
+    from toolbox.numpy_reference import NumpyClosedLoop, reference_samples
+    from toolbox.plant import five_bar_control_model, five_bar_plant
+    from toolbox.scenario import BUILTIN
+    from toolbox.simulation import build_closed_loop, rk4_step
+    from toolbox.trajectory import circle_trajectory
+
+    warnings.simplefilter("ignore", TheoryWarning)
+    F = load_functions()
+    sc = BUILTIN["paper"]
+    ctrl = make_controller("ifotsmc")
+    repeats = max(1, int(repeats))
+
+    def timed(backend: str):
+        run_experiment(ctrl, sc, functions=F, backend=backend)  # build / compile / load
+        times, walls = [], []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            r = run_experiment(ctrl, sc, functions=F, backend=backend)
+            times.append(time.perf_counter() - start)
+            walls.append(r.wall_s)
+        return statistics.median(times), statistics.median(walls), r
+
+    compiled_s, compiled_roll, ref = timed("compiled")
+    vm_s, vm_roll, vm_r = timed("vm")
+    x0 = np.concatenate([ref.theta[0], ref.dtheta[0], ctrl.initial_state(2)])
+    plant, model = five_bar_plant(sc, F), five_bar_control_model(sc, F)
+    traj = circle_trajectory(sc.circle, F, sc.plant.vector())
+    p = np.concatenate([plant.values, model.values])
+    grid = sc.dt_s * np.arange(sc.steps + 1)
+
+    step = rk4_step(build_closed_loop(plant, ctrl, model, traj), sc.dt_s)
+    disc = control.nlsys(lambda t, x, u, params=None: np.array(step(x, t, p)[0]).ravel(), None,
+                         states=len(x0), inputs=0, outputs=len(x0), dt=sc.dt_s)  # fmt: skip
+    start = time.perf_counter()
+    pc_disc = control.input_output_response(disc, grid, 0, x0)
+    pc_disc_s = time.perf_counter() - start
+
+    cont = closed_loop_iosystem(plant, ctrl, model, traj)
+    short = grid[grid <= continuous_horizon + 1e-12]
+    start = time.perf_counter()
+    pc_cont = control.input_output_response(cont, short, 0, x0)
+    pc_cont_short = time.perf_counter() - start
+    pc_cont_s = pc_cont_short * sc.duration_s / short[-1]
+
+    numpy_loop = NumpyClosedLoop(sc, ctrl.params)
+    refs = reference_samples(traj, sc.steps, sc.dt_s)
+    start = time.perf_counter()
+    x_np = numpy_loop.simulate(x0, refs, sc.dt_s)
+    numpy_s = time.perf_counter() - start
+
+    rng = np.random.default_rng(0)
+    scenarios = [replace(sc, name=f"mc{k}", plant=replace(sc.plant, m11=float(rng.uniform(0.7, 0.9))),
+                         friction=replace(sc.friction, coulomb_Nm=float(rng.uniform(0, 0.3)))) for k in range(batch)]  # fmt: skip
+    run_batch(ctrl, scenarios[:2], functions=F)
+    start = time.perf_counter()
+    run_batch(ctrl, scenarios, functions=F)
+    batch_s = time.perf_counter() - start
+
+    final = np.concatenate([ref.theta[-1], ref.dtheta[-1]])
+    k_short = len(short) - 1
+    agree = {
+        "casadi_vm": float(np.abs(np.concatenate([vm_r.theta[-1], vm_r.dtheta[-1]]) - final).max()),
+        "python_control_discrete": float(np.abs(pc_disc.states[:4, -1] - final).max()),
+        "numpy_rk4": float(np.abs(x_np[:4] - final).max()),
+        "python_control_continuous_at_horizon": float(
+            np.abs(pc_cont.outputs[:4, -1] - np.concatenate([ref.theta[k_short], ref.dtheta[k_short]])).max()),
+    }  # fmt: skip
+    sim = {"compiled": compiled_s, "casadi_vm": vm_s, "python_control": pc_disc_s,
+           "python_control_continuous_extrapolated": pc_cont_s, "numpy_rk4": numpy_s}  # fmt: skip
+    ratios = {k: v / compiled_s for k, v in sim.items() if k != "compiled"}
+    out = {
+        "simulate_s": sim,
+        "rollout_only_s": {"compiled": compiled_roll, "casadi_vm": vm_roll},
+        "ratios": ratios,
+        "sweep_sims_per_s": batch / batch_s,
+        "sweep": {"samples": batch, "wall_s": batch_s, "threads": os.cpu_count()},
+        "final_state_max_difference": agree,
+        "continuous_horizon_s": float(short[-1]),
+        "targets": {
+            k: TARGETS[k]
+            for k in ("compiled_10s_s", "ratio_numpy", "ratio_pc_discrete", "ratio_pc_continuous")
+        },
+        "repeats": repeats,
+    }
+    out["lines"] = [
+        "One 10 s, 1 ms simulation of ARBFNN-IFOTSMC (full-order) on `paper`, in-process:",
+        f"  (a)  compiled C        {compiled_s * 1e3:9.1f} ms  (rollout alone {compiled_roll * 1e3:.1f} ms; target "
+        f"<= {TARGETS['compiled_10s_s'] * 1e3:g} ms)",
+        f"  (a') CasADi VM         {vm_s * 1e3:9.1f} ms  x{ratios['casadi_vm']:.1f}",
+        f"  (b)  python-control, discrete RK4 update   {pc_disc_s:8.2f} s  x{ratios['python_control']:.0f} "
+        f"(target x{TARGETS['ratio_pc_discrete']:g})",
+        f"  (b)  python-control, continuous RK45       {pc_cont_s:8.0f} s  x{ratios['python_control_continuous_extrapolated']:.0f} "
+        f"(target x{TARGETS['ratio_pc_continuous']:g}; {pc_cont_short:.2f} s for {short[-1]:g} s, extrapolated)",
+        f"  (c)  NumPy RK4 loop                       {numpy_s:8.2f} s  x{ratios['numpy_rk4']:.0f} "
+        f"(target x{TARGETS['ratio_numpy']:g})",
+        f"  batched: {batch} simulations in {batch_s:.2f} s on {os.cpu_count()} cores = {batch / batch_s:.1f} sims/s",
+        "  final states agree with (a): " + ", ".join(f"{k} {v:.2g}" for k, v in agree.items()),
+        f"(median of {repeats} for (a) and (a'); one run each for the others)",
+    ]
+    return out

@@ -278,11 +278,12 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from toolbox.bench import bench_derivation, bench_simulation
+    from toolbox.bench import bench_derivation, bench_paths, bench_simulation
 
-    figures = {"derivation": bench_derivation, "simulation": bench_simulation}[args.target](
-        repeats=args.repeats
-    )
+    run = {"paths": bench_paths, "derivation": bench_derivation, "simulation": bench_simulation}[
+        args.target
+    ]
+    figures = run(repeats=args.repeats)
     if args.json:
         print(json.dumps(figures))
     else:
@@ -402,8 +403,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_cmd_export)
 
     p = sub.add_parser("bench", help="benchmarks that print figures (not timed tests)")
-    p.add_argument("target", nargs="?", default="derivation", choices=["derivation", "simulation"],
-                   help="what to benchmark (default: derivation)")  # fmt: skip
+    p.add_argument("target", nargs="?", default="paths", choices=["paths", "derivation", "simulation"],
+                   help="paths (default): one simulation by every path (DESIGN §8); derivation; "
+                        "simulation: every controller")  # fmt: skip
     p.add_argument(
         "--repeats",
         default=5,
