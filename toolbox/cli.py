@@ -231,6 +231,45 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from toolbox.controllers import make_controller
+    from toolbox.scenario import load_scenario
+    from toolbox.sweep import run_sweep, write_sweep
+
+    controller = make_controller(
+        args.controller, surface=args.surface, **_controller_settings(args.controller, args.set)
+    )
+    scenario = load_scenario(args.scenario)
+
+    def progress(done: int, total: int, elapsed: float) -> None:
+        if not args.quiet:
+            bar = "#" * round(30 * done / total)
+            sys.stderr.write(f"\rsweep [{bar:<30}] {done}/{total} samples, {elapsed:.1f} s")
+            if done == total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+
+    result = run_sweep(controller, scenario, args.samples, seed=args.seed, scheduler=args.scheduler,
+                       chunk=args.chunk, progress=progress)  # fmt: skip
+    if args.out:
+        write_sweep(result, Path(args.out))
+    out = {"samples": result.samples, "seed": result.seed, "wall_s": result.wall_s,
+           "sims_per_s": result.samples / result.wall_s, "metrics": result.summary()}  # fmt: skip
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(
+        f"{result.controller}: {result.samples} samples in {result.wall_s:.2f} s ({out['sims_per_s']:.1f} sims/s)"
+    )
+    print(f"  diverged: {out['metrics']['diverged_fraction']:.1%}")
+    for m, st in out["metrics"].items():
+        if isinstance(st, dict) and st:
+            print(f"  {m:32s} median {st['p50']:.3g}  p95 {st['p95']:.3g}  max {st['max']:.3g}")
+    if args.out:
+        print(f"  wrote {args.out}/samples.csv, summary.json, histograms.png")
+    return 0
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     from toolbox.reproduction_report import build_report
 
@@ -396,6 +435,34 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
     p.set_defaults(run=_cmd_analyze)
+
+    p = sub.add_parser("sweep", help="Monte-Carlo over the scenario's uncertainty ranges")
+    p.add_argument("--controller", required=True, choices=list(CONTROLLERS))
+    p.add_argument(
+        "--surface", choices=list(SURFACES), help="IFOTSMC sliding surface (default full-order)"
+    )
+    p.add_argument("--samples", required=True, type=_positive_int("--samples"), metavar="N")
+    p.add_argument(
+        "--seed", type=int, default=0, help="random seed (default 0): same seed, same samples"
+    )
+    p.add_argument("--scenario", default="paper", metavar="NAME|FILE.toml",
+                   help="the base scenario; its [uncertainty] table gives the ranges (default ranges otherwise)")  # fmt: skip
+    p.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="a controller parameter"
+    )
+    p.add_argument(
+        "--scheduler", metavar="ADDRESS", help="a Dask distributed scheduler, e.g. tcp://host:8786"
+    )
+    p.add_argument(
+        "--chunk",
+        type=_positive_int("--chunk"),
+        default=16,
+        help="samples per batched rollout (memory grows with it)",
+    )
+    p.add_argument("--out", metavar="DIR", help="write samples.csv, summary.json, histograms.png")
+    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
+    p.set_defaults(run=_cmd_sweep)
 
     p = sub.add_parser("export", help="write C source and header of the dynamics functions")
     p.add_argument("--out", required=True, help="folder to write (replaced atomically)")

@@ -116,6 +116,8 @@ class Scenario:
     initial_velocity_rad_s: tuple[float, float] = (0.0, 0.0)
     duration_s: float = 10.0
     dt_s: float = 0.001
+    #: Ranges ``(name, low, high)`` that ``fivebar-smc sweep`` samples (see :mod:`toolbox.sweep`).
+    uncertainty: tuple[tuple[str, float, float], ...] = ()
 
     def __post_init__(self) -> None:
         _finite("estimate_com_scale", self.estimate_com_scale, positive=True)
@@ -183,7 +185,9 @@ def _override(obj: object, table: dict, prefix: str) -> object:
         if key not in names:
             raise InputError(f"unknown scenario key {full!r}; allowed: {', '.join(sorted(names))}")
         current = getattr(obj, key)
-        if hasattr(current, "__dataclass_fields__"):
+        if key == "uncertainty" and isinstance(obj, Scenario):
+            changes[key] = _uncertainty(value)
+        elif hasattr(current, "__dataclass_fields__"):
             if not isinstance(value, dict):
                 raise InputError(f"{full}={value!r}: needs a table [{full}]")
             changes[key] = _override(current, value, f"{full}.")
@@ -195,6 +199,20 @@ def _override(obj: object, table: dict, prefix: str) -> object:
         raise
     except (TypeError, ValueError) as exc:
         raise InputError(f"{prefix.rstrip('.') or 'scenario'}: {exc}") from None
+
+
+def _uncertainty(table: object) -> tuple[tuple[str, float, float], ...]:
+    from toolbox.sweep import check_ranges
+
+    if not isinstance(table, dict):
+        raise InputError(
+            f"uncertainty={table!r}: needs a table [uncertainty] of NAME = [low, high]"
+        )
+    triples = []
+    for name, v in table.items():
+        lo, hi = _coerce(f"uncertainty.{name}", v, tuple[float, float])
+        triples.append((name, lo, hi))
+    return check_ranges(triples)
 
 
 def scenario_from_toml(path: str | Path) -> Scenario:

@@ -59,30 +59,23 @@ class ClosedLoop:
     parameter_values: np.ndarray
     n_states: int
 
-    @property
-    def output_sizes(self) -> list[int]:
-        """Rows of each signal of :data:`SIGNALS` in the stacked outputs."""
-        return [self.outputs.numel_out(i) for i in range(self.outputs.n_out())]
-
-    def stacked_outputs(self) -> ca.Function:
-        """``(t, x, p) -> y``: every signal of :data:`SIGNALS` stacked in one column."""
+    def stacked_outputs(self, names: tuple[str, ...] = ()) -> ca.Function:
+        """``(t, x, p) -> y``: the signals ``names`` (default all of :data:`SIGNALS`) in one column."""
+        names = names or SIGNALS
         t, x, p = (
             ca.SX.sym("t"),
             ca.SX.sym("x", self.n_states),
             ca.SX.sym("p", len(self.parameter_values)),
         )
-        return ca.Function(
-            "stacked_outputs",
-            [t, x, p],
-            [ca.vertcat(*self.outputs(t, x, p))],
-            ["t", "x", "p"],
-            ["y"],
-        )
+        outs = dict(zip(SIGNALS, self.outputs(t, x, p), strict=True))
+        stacked = ca.vertcat(*[outs[k] for k in names])
+        return ca.Function("stacked_outputs", [t, x, p], [stacked], ["t", "x", "p"], ["y"])
 
-    def split(self, y: np.ndarray) -> dict[str, np.ndarray]:
+    def split(self, y: np.ndarray, names: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
         """Stacked outputs (rows: signals, columns: samples) -> ``{signal: (samples, size)}``."""
         out, k = {}, 0
-        for name, size in zip(SIGNALS, self.output_sizes, strict=True):
+        for name in names or SIGNALS:
+            size = self.outputs.numel_out(SIGNALS.index(name))
             out[name] = y[k : k + size].T
             k += size
         return out
@@ -181,7 +174,7 @@ def sampled_controller(
     return SampledController(u_fn, rates, nz)
 
 
-def rk4_step(loop: ClosedLoop, dt: float) -> ca.Function:
+def rk4_step(loop: ClosedLoop, dt: float, names: tuple[str, ...] = ()) -> ca.Function:
     """One classical Runge-Kutta step ``(x, t, p) -> (x_next, y)`` of the closed loop,
     with ``y`` the stacked output signals at ``(t, x)`` (they share the first stage)."""
     nx, n_p = loop.n_states, len(loop.parameter_values)
@@ -191,16 +184,16 @@ def rk4_step(loop: ClosedLoop, dt: float) -> ca.Function:
     k2 = rhs(t + dt / 2, x + dt / 2 * k1, p)
     k3 = rhs(t + dt / 2, x + dt / 2 * k2, p)
     k4 = rhs(t + dt, x + dt * k3, p)
-    y = loop.stacked_outputs()(t, x, p)
+    y = loop.stacked_outputs(names)(t, x, p)
     # cse: the stages and the outputs share subexpressions once inlined.
     return ca.Function("rk4_step", [x, t, p], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), y],
                        ["x", "t", "p"], ["x_next", "y"], {"cse": True})  # fmt: skip
 
 
 def rollout_function(loop: ClosedLoop, steps: int, dt: float, integrator: str = "rk4",
-                     rtol: float = 1e-8, atol: float = 1e-10) -> ca.Function:  # fmt: skip
+                     rtol: float = 1e-8, atol: float = 1e-10, names: tuple[str, ...] = ()) -> ca.Function:  # fmt: skip
     """A CasADi function ``(x0, p) -> (x, y)`` over the whole horizon: the states at
-    samples 0 .. steps and the stacked output signals there."""
+    samples 0 .. steps and the stacked output signals ``names`` (default all) there."""
     if integrator not in INTEGRATORS:
         raise InputError(f"integrator {integrator!r}: allowed {', '.join(INTEGRATORS)}")
     nx, n_p = loop.n_states, len(loop.parameter_values)
@@ -208,9 +201,9 @@ def rollout_function(loop: ClosedLoop, steps: int, dt: float, integrator: str = 
     # step into one enormous expression graph.
     x0, p = ca.MX.sym("x0", nx), ca.MX.sym("p", n_p)
     grid = dt * np.arange(1, steps + 1)
-    final = loop.stacked_outputs()
+    final = loop.stacked_outputs(names)
     if integrator == "rk4":
-        roll = rk4_step(loop, dt).mapaccum("rollout", steps, [0], [0])
+        roll = rk4_step(loop, dt, names).mapaccum("rollout", steps, [0], [0])
         xs, ys = roll(x0, ca.DM(grid - dt).T, ca.repmat(p, 1, steps))
         ys = ca.horzcat(ys, final(steps * dt, xs[:, -1], p))
     else:

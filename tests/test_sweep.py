@@ -1,0 +1,122 @@
+"""Monte-Carlo sweeps: seeded sampling, TOML ranges, bounded outputs, Dask equals local."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from toolbox.cli import main
+from toolbox.controllers import make_controller
+from toolbox.errors import InputError
+from toolbox.scenario import BUILTIN, scenario_from_toml
+from toolbox.sweep import DEFAULT_UNCERTAINTY, METRICS, run_sweep, sample_scenarios, write_sweep
+
+SHORT = replace(BUILTIN["paper"], duration_s=3.5, uncertainty=(("m11", 0.6, 1.0), ("coulomb_Nm", 0.0, 0.3),
+                                                                ("disturbance_Nm", 0.0, 2.0), ("onset_s", 2.5, 3.0)))  # fmt: skip
+
+
+def test_sampling_is_seeded_and_inside_the_ranges():
+    a, va, names = sample_scenarios(SHORT, 50, seed=7)
+    _, vb, _ = sample_scenarios(SHORT, 50, seed=7)
+    _, vc, _ = sample_scenarios(SHORT, 50, seed=8)
+    assert np.array_equal(va, vb) and not np.array_equal(va, vc)
+    assert names == ["m11", "coulomb_Nm", "disturbance_Nm", "onset_s"]
+    assert all(0.6 <= s.plant.m11 <= 1.0 and 0.0 <= s.friction.coulomb_Nm <= 0.3 for s in a)
+    assert all(s.disturbance.torque_Nm[0] == s.disturbance.torque_Nm[1] for s in a)
+    assert [s.plant.m11 for s in a] == list(va[:, 0])
+
+
+def test_default_ranges_cover_masses_inertias_com_friction_and_disturbance():
+    names = {n for n, *_ in DEFAULT_UNCERTAINTY}
+    assert {"m11", "Iz22", "r12", "coulomb_Nm", "viscous_Nms", "disturbance_Nm", "onset_s"} <= names
+    assert not any(n.startswith("l") for n in names)
+
+
+def test_toml_uncertainty_table(tmp_path):
+    path = tmp_path / "u.toml"
+    path.write_text("[uncertainty]\nm11 = [0.7, 0.9]\ncoulomb_Nm = [0, 0.3]\n")
+    assert scenario_from_toml(path).uncertainty == (("m11", 0.7, 0.9), ("coulomb_Nm", 0.0, 0.3))
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [("[uncertainty]\nl11 = [0.1, 0.2]", "lengths change the mechanism"),
+     ("[uncertainty]\nmass = [1, 2]", "uncertainty.mass: allowed"),
+     ("[uncertainty]\nm11 = [0.9, 0.7]", r"needs finite low <= high"),
+     ("[uncertainty]\nm11 = [0.9]", "needs a list of 2 numbers"),
+     ("uncertainty = 3", "needs a table")],
+)  # fmt: skip
+def test_bad_uncertainty_is_an_input_error(tmp_path, text, match):
+    path = tmp_path / "bad.toml"
+    path.write_text(text + "\n")
+    with pytest.raises(InputError, match=match):
+        scenario_from_toml(path)
+
+
+@pytest.fixture(scope="module")
+def local_sweep():
+    return run_sweep(make_controller("smc"), SHORT, samples=12, seed=3, chunk=5)
+
+
+def test_sweep_rows_summary_and_files(local_sweep, tmp_path):
+    assert len(local_sweep.rows) == 12
+    summary = local_sweep.summary()
+    assert 0.0 <= summary["diverged_fraction"] <= 1.0
+    for m in METRICS:
+        assert set(summary[m]) == {"mean", "std", "min", "p50", "p95", "max"}
+    files = {p.name for p in write_sweep(local_sweep, tmp_path / "sw")}
+    assert files == {"samples.csv", "summary.json", "histograms.png"}
+    lines = (tmp_path / "sw" / "samples.csv").read_text().splitlines()
+    assert len(lines) == 13 and lines[0].startswith("sample,m11,coulomb_Nm")
+
+
+def test_sweep_rows_match_single_runs(local_sweep):
+    from toolbox.experiment import run_experiment
+
+    scenarios, _, _ = sample_scenarios(SHORT, 12, seed=3)
+    for k in (0, 7):
+        r = run_experiment("smc", scenarios[k], on_divergence="return")
+        e = np.abs(r.e[(r.t >= 1.0) & (r.t < 3.0)]).max()
+        assert local_sweep.rows[k]["steady_max_joint_error_rad"] == pytest.approx(e, rel=1e-12)
+
+
+def test_dask_local_cluster_gives_the_same_numbers(local_sweep):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        remote = run_sweep(
+            make_controller("smc"),
+            SHORT,
+            samples=12,
+            seed=3,
+            chunk=5,
+            scheduler=cluster.scheduler_address,
+        )
+    # json.dumps compares NaN (an empty window) with NaN as equal; every figure must match exactly.
+    assert json.dumps(remote.rows) == json.dumps(local_sweep.rows)
+
+
+def test_sweep_cli_json(capsys):
+    code = main(
+        [
+            "sweep",
+            "--controller",
+            "smc",
+            "--samples",
+            "4",
+            "--scenario",
+            "nominal",
+            "--quiet",
+            "--json",
+        ]
+    )
+    out = json.loads(capsys.readouterr().out)
+    assert (
+        code == 0
+        and set(out) >= {"samples", "wall_s", "sims_per_s", "metrics"}
+        and out["samples"] == 4
+    )

@@ -1,0 +1,333 @@
+"""Monte-Carlo sweeps over uncertain plants (``fivebar-smc sweep``).
+
+A scenario's ``uncertainty`` holds ranges ``(name, low, high)``, sampled
+uniformly with a seed: any non-length Table-1 parameter of the true plant
+(``m11``, ``Iz12``, ``r21`` …), ``coulomb_Nm``, ``viscous_Nms``,
+``disturbance_Nm`` (both joints) and ``onset_s``. In TOML::
+
+    [uncertainty]
+    m11 = [0.7, 0.9]
+    coulomb_Nm = [0.0, 0.3]
+
+Without ranges, :data:`DEFAULT_UNCERTAINTY` is used. The controllers keep their
+model (r_hat = 0.9 r of the nominal plant): they do not know the sample.
+
+Samples run in chunks through one compiled rollout mapped over threads; each
+chunk is reduced to one row of figures per sample (DESIGN §7 metrics) and its
+signals are dropped, so memory stays bounded. With a Dask scheduler address the
+chunks run on the cluster's workers instead (same figures).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from analysis.chattering import chattering
+from analysis.tracking import tracking_errors
+from toolbox.errors import InputError
+from toolbox.parameters import FiveBarParameters
+from toolbox.scenario import Disturbance, Scenario
+
+_RELATIVE = 0.1
+#: Ranges used when a scenario names none: +-10 % on masses, inertias and centres of mass,
+#: friction and the disturbance over the spans the report's robustness map covers.
+DEFAULT_UNCERTAINTY: tuple[tuple[str, float, float], ...] = (
+    *(
+        (n, v * (1 - _RELATIVE), v * (1 + _RELATIVE))
+        for n, v in FiveBarParameters().as_dict().items()
+        if not n.startswith("l")
+    ),
+    ("coulomb_Nm", 0.0, 0.3),
+    ("viscous_Nms", 0.5, 0.9),
+    ("disturbance_Nm", 0.0, 2.0),
+    ("onset_s", 2.5, 3.5),
+)
+SWEEPABLE = {n for n, *_ in DEFAULT_UNCERTAINTY}
+#: The signals a sweep keeps from each rollout (the rest of the loop is not stored).
+SWEEP_SIGNALS = ("u", "s", "P", "margin")
+METRICS = ("steady_max_joint_error_rad", "disturbed_max_joint_error_rad", "steady_max_ee_error_m",
+           "disturbed_max_ee_error_m", "tv_per_s", "hf_power_fraction")  # fmt: skip
+
+
+def check_ranges(ranges) -> tuple[tuple[str, float, float], ...]:
+    """Validate ``(name, low, high)`` triples; raise :class:`InputError` naming the bad one."""
+    out = []
+    for name, lo, hi in ranges:
+        if name not in SWEEPABLE:
+            what = (
+                "lengths change the mechanism's structure and cannot be swept; "
+                if name.startswith("l")
+                else ""
+            )
+            raise InputError(f"uncertainty.{name}: {what}allowed {', '.join(sorted(SWEEPABLE))}")
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+            raise InputError(f"uncertainty.{name}=[{lo!r}, {hi!r}]: needs finite low <= high")
+        out.append((name, float(lo), float(hi)))
+    return tuple(out)
+
+
+def sample_scenarios(
+    base: Scenario, n: int, seed: int
+) -> tuple[list[Scenario], np.ndarray, list[str]]:
+    """``n`` scenarios drawn from ``base.uncertainty`` (or the default ranges).
+
+    Returns
+    -------
+    scenarios : list of Scenario
+    values : ndarray, shape (n, k)
+        The sampled values, one column per range.
+    names : list of str
+    """
+    if not isinstance(n, int) or n < 1:
+        raise InputError(f"samples={n!r}: needs a whole number >= 1")
+    ranges = check_ranges(base.uncertainty or DEFAULT_UNCERTAINTY)
+    rng = np.random.default_rng(seed)
+    values = np.column_stack([rng.uniform(lo, hi, n) for _, lo, hi in ranges])
+    names = [r[0] for r in ranges]
+    out = []
+    for k in range(n):
+        v = dict(zip(names, values[k], strict=True))
+        plant = replace(
+            base.plant, **{p: float(v[p]) for p in names if p in FiveBarParameters().as_dict()}
+        )
+        friction = replace(
+            base.friction, **{f: float(v[f]) for f in ("coulomb_Nm", "viscous_Nms") if f in v}
+        )
+        d = v.get("disturbance_Nm")
+        disturbance = Disturbance(
+            torque_Nm=(float(d), float(d)) if d is not None else base.disturbance.torque_Nm,
+            onset_s=float(v.get("onset_s", base.disturbance.onset_s)),
+        )
+        out.append(
+            replace(
+                base,
+                name=f"{base.name}#{k}",
+                plant=plant,
+                friction=friction,
+                disturbance=disturbance,
+            )
+        )
+    return out, values, names
+
+
+_LEAN: dict[tuple, tuple] = {}
+_MAPPED: dict[tuple, object] = {}
+
+
+def _lean_rollout(controller, sc: Scenario, functions: dict):
+    """The compiled rollout that keeps only :data:`SWEEP_SIGNALS`, with its desired path."""
+    from toolbox.compiled import compile_function
+    from toolbox.plant import five_bar_control_model, five_bar_plant
+    from toolbox.simulation import build_closed_loop, rollout_function
+    from toolbox.trajectory import circle_trajectory, validate_five_bar_path
+
+    key = (
+        controller,
+        sc.circle,
+        sc.friction.model,
+        tuple(sc.plant.vector()[:5]),
+        sc.steps,
+        sc.dt_s,
+    )
+    if key not in _LEAN:
+        p = sc.plant.vector()
+        traj = circle_trajectory(sc.circle, functions, p)
+        validate_five_bar_path(traj, functions, p, sc.duration_s, sc.dt_s)
+        loop = build_closed_loop(
+            five_bar_plant(sc, functions), controller, five_bar_control_model(sc, functions), traj
+        )
+        full = rollout_function(loop, sc.steps, sc.dt_s, names=SWEEP_SIGNALS)
+        # Keep theta and dtheta only: moving the controller's states out costs more than computing them.
+        x0, p_ = ca.MX.sym("x0", loop.n_states), ca.MX.sym("p", len(loop.parameter_values))
+        xs, ys = full(x0, p_)
+        roll = compile_function(
+            ca.Function("sweep_rollout", [x0, p_], [xs[:4, :], ys], ["x0", "p"], ["x", "y"])
+        )
+        ref = traj.sample(sc.dt_s * np.arange(sc.steps + 1))
+        _LEAN[key] = (loop, roll, ref)
+    return _LEAN[key]
+
+
+def sweep_chunk(controller, scenarios: list[Scenario], threads: int | None = None) -> list[dict]:
+    """One row of figures per scenario (a top-level function, so Dask workers can run it)."""
+    from toolbox.five_bar_model import SINGULARITY_TOLERANCE, FiveBarModel, load_functions
+    from toolbox.plant import five_bar_control_model, five_bar_plant
+
+    functions = load_functions()
+    first = scenarios[0]
+    loop, roll, ref = _lean_rollout(controller, first, functions)
+    x0s, ps = [], []
+    for sc in scenarios:
+        theta0 = FiveBarModel(sc.plant, functions).ik(sc.initial_position_m)
+        x0s.append(np.concatenate([theta0, sc.initial_velocity_rad_s, controller.initial_state(2)]))
+        ps.append(
+            np.concatenate(
+                [five_bar_plant(sc, functions).values, five_bar_control_model(sc, functions).values]
+            )
+        )
+    n, steps1 = len(scenarios), first.steps + 1
+    threads = threads or os.cpu_count() or 1
+    if (roll, n, threads) not in _MAPPED:  # building a map costs about as much as running it
+        _MAPPED[(roll, n, threads)] = roll.map(n, "thread", threads)
+    mapped = _MAPPED[(roll, n, threads)]
+    xs_all, ys_all = (v.full() for v in mapped(np.array(x0s).T, np.array(ps).T))
+    t = first.dt_s * np.arange(steps1)
+    rows = []
+    for k, sc in enumerate(scenarios):
+        xs, ys = xs_all[:, k * steps1 : (k + 1) * steps1], ys_all[:, k * steps1 : (k + 1) * steps1]
+        sig = loop.split(ys, SWEEP_SIGNALS)
+        ok = np.all(np.isfinite(xs), axis=0) & np.all(np.isfinite(sig["u"]), axis=1)
+        ok &= sig["margin"].ravel() >= SINGULARITY_TOLERANCE
+        end = int(np.argmin(ok)) if not ok.all() else steps1
+        e = xs[:2, :end].T - ref["theta_d"][:end]
+        w = (
+            tracking_errors(t=t[:end], e=e, ee_error=sig["P"][:end] - ref["P_d"][:end])
+            if end > 1
+            else None
+        )
+        ch = chattering(t=t[:end], u=sig["u"][:end]) if end > 16 else None
+
+        def worst(window: str, key: str, w=w) -> float:
+            if w is None:
+                return float("nan")
+            v = np.asarray(
+                w[window].max_joint_error_rad if key == "joint" else [w[window].max_ee_error_m],
+                float,
+            )
+            return float(np.nanmax(v)) if np.isfinite(v).any() else float("nan")
+
+        rows.append({
+            "scenario": sc.name, "diverged_at_s": None if end == steps1 else float(t[end]),
+            "steady_max_joint_error_rad": worst("steady", "joint"), "disturbed_max_joint_error_rad": worst("disturbed", "joint"),
+            "steady_max_ee_error_m": worst("steady", "ee"), "disturbed_max_ee_error_m": worst("disturbed", "ee"),
+            "tv_per_s": float(np.mean(ch.tv_per_s)) if ch else float("nan"),
+            "hf_power_fraction": float(max(ch.hf_power_fraction)) if ch else float("nan"),
+        })  # fmt: skip
+    return rows
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """Rows of figures per sample, the sampled values, and their summary."""
+
+    controller: str
+    samples: int
+    seed: int
+    names: list[str]
+    values: np.ndarray
+    rows: list[dict]
+    wall_s: float
+
+    def summary(self) -> dict:
+        """Mean, standard deviation, quantiles and extremes of each metric; the diverged share."""
+        out = {
+            "diverged_fraction": float(np.mean([r["diverged_at_s"] is not None for r in self.rows]))
+        }
+        for m in METRICS:
+            v = np.array([r[m] for r in self.rows], float)
+            v = v[np.isfinite(v)]
+            out[m] = {} if not len(v) else {
+                "mean": float(v.mean()), "std": float(v.std()), "min": float(v.min()),
+                "p50": float(np.median(v)), "p95": float(np.quantile(v, 0.95)), "max": float(v.max()),
+            }  # fmt: skip
+        return out
+
+
+def run_sweep(
+    controller,
+    base: Scenario,
+    samples: int,
+    seed: int = 0,
+    scheduler: str | None = None,
+    chunk: int = 16,
+    progress: Callable[[int, int, float], None] | None = None,
+) -> SweepResult:
+    """Monte-Carlo sweep of one controller over ``base``'s uncertainty (see the module docstring).
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        Address of a Dask distributed scheduler; without it the sweep runs locally.
+    chunk : int
+        Samples per batched rollout (memory grows with it).
+    progress : callable(done, total, elapsed), optional
+    """
+    scenarios, values, names = sample_scenarios(base, samples, seed)
+    chunks = [scenarios[i : i + chunk] for i in range(0, len(scenarios), chunk)]
+    start = time.perf_counter()
+    rows: list[dict] = []
+    if scheduler:
+        try:
+            from distributed import Client, as_completed
+        except ImportError:
+            raise InputError("--scheduler needs Dask: pip install 'dask[distributed]'") from None
+        try:
+            client = Client(scheduler, timeout=10)
+        except OSError as exc:
+            raise InputError(f"--scheduler {scheduler!r}: cannot connect ({exc})") from None
+        with client:
+            futures = [client.submit(sweep_chunk, controller, c, 1, pure=False) for c in chunks]
+            index = {f.key: i for i, f in enumerate(futures)}
+            done: dict[int, list] = {}
+            for f in as_completed(futures):
+                done[index[f.key]] = f.result()
+                if progress:
+                    progress(
+                        sum(len(v) for v in done.values()), samples, time.perf_counter() - start
+                    )
+            for i in range(len(chunks)):
+                rows.extend(done[i])
+    else:
+        for c in chunks:
+            rows.extend(sweep_chunk(controller, c))
+            if progress:
+                progress(len(rows), samples, time.perf_counter() - start)
+    return SweepResult(controller.name + (f" ({controller.surface})" if controller.surface else ""),
+                       samples, seed, names, values, rows, time.perf_counter() - start)  # fmt: skip
+
+
+def write_sweep(result: SweepResult, out: Path) -> list[Path]:
+    """``samples.csv`` (sampled values and figures), ``summary.json`` and ``histograms.png`` into ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from toolbox.atomic import publish_folder
+
+    def fill(folder: Path) -> None:
+        header = ["sample", *result.names, "diverged_at_s", *METRICS]
+        lines = [",".join(header)]
+        for k, r in enumerate(result.rows):
+            vals = [
+                str(k),
+                *(f"{v:.17g}" for v in result.values[k]),
+                "" if r["diverged_at_s"] is None else f"{r['diverged_at_s']:g}",
+            ]
+            vals += [f"{r[m]:.17g}" for m in METRICS]
+            lines.append(",".join(vals))
+        (folder / "samples.csv").write_text("\n".join(lines) + "\n")
+        meta = {"controller": result.controller, "samples": result.samples, "seed": result.seed,
+                "wall_s": result.wall_s, "summary": result.summary()}  # fmt: skip
+        (folder / "summary.json").write_text(json.dumps(meta, indent=1))
+        fig, axes = plt.subplots(2, 3, figsize=(13, 6.5), constrained_layout=True)
+        for ax, m in zip(axes.ravel(), METRICS, strict=True):
+            v = np.array([r[m] for r in result.rows], float)
+            v = v[np.isfinite(v) & (v > 0)]
+            if len(v):
+                ax.hist(np.log10(v), bins=30)
+            ax.set(title=m, xlabel="log10")
+        fig.suptitle(f"{result.controller}: {result.samples} samples, seed {result.seed}")
+        fig.savefig(folder / "histograms.png", dpi=90)
+        plt.close(fig)
+
+    publish_folder(Path(out), fill)
+    return sorted(Path(out).iterdir())
