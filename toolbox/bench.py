@@ -169,19 +169,19 @@ def bench_paths(
     """
     import os
     import warnings
-    from dataclasses import replace
 
     import control
 
     from toolbox.control_interop import closed_loop_iosystem
     from toolbox.controllers import make_controller
     from toolbox.errors import TheoryWarning
-    from toolbox.experiment import run_batch, run_experiment
+    from toolbox.experiment import run_experiment
     from toolbox.five_bar_model import load_functions
     from toolbox.numpy_reference import NumpyClosedLoop, reference_samples
     from toolbox.plant import five_bar_control_model, five_bar_plant
     from toolbox.scenario import BUILTIN
     from toolbox.simulation import build_closed_loop, rk4_step
+    from toolbox.sweep import run_sweep
     from toolbox.trajectory import circle_trajectory
 
     warnings.simplefilter("ignore", TheoryWarning)
@@ -228,12 +228,9 @@ def bench_paths(
     x_np = numpy_loop.simulate(x0, refs, sc.dt_s)
     numpy_s = time.perf_counter() - start
 
-    rng = np.random.default_rng(0)
-    scenarios = [replace(sc, name=f"mc{k}", plant=replace(sc.plant, m11=float(rng.uniform(0.7, 0.9))),
-                         friction=replace(sc.friction, coulomb_Nm=float(rng.uniform(0, 0.3)))) for k in range(batch)]  # fmt: skip
-    run_batch(ctrl, scenarios[:2], functions=F)
+    run_sweep(ctrl, sc, 4, seed=1)  # compiles and loads the sweep's lean rollout
     start = time.perf_counter()
-    run_batch(ctrl, scenarios, functions=F)
+    run_sweep(ctrl, sc, batch, seed=0)
     batch_s = time.perf_counter() - start
 
     final = np.concatenate([ref.theta[-1], ref.dtheta[-1]])
@@ -273,7 +270,8 @@ def bench_paths(
         f"(target x{TARGETS['ratio_pc_continuous']:g}; {pc_cont_short:.2f} s for {short[-1]:g} s, extrapolated)",
         f"  (c)  NumPy RK4 loop                       {numpy_s:8.2f} s  x{ratios['numpy_rk4']:.0f} "
         f"(target x{TARGETS['ratio_numpy']:g})",
-        f"  batched: {batch} simulations in {batch_s:.2f} s on {os.cpu_count()} cores = {batch / batch_s:.1f} sims/s",
+        f"  sweep: {batch} Monte-Carlo simulations in {batch_s:.2f} s on {os.cpu_count()} cores = "
+        f"{batch / batch_s:.1f} sims/s (1000 would take {1000 * batch_s / batch:.0f} s; target 15 s)",
         "  final states agree with (a): " + ", ".join(f"{k} {v:.2g}" for k, v in agree.items()),
         f"(median of {repeats} for (a) and (a'); one run each for the others)",
     ]

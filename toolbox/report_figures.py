@@ -160,3 +160,38 @@ def reversal_zoom(sign_run, smooth_run, t0: float, path: Path, half_width: float
         ax[2, col].plot(r.t[m], r.u_sw[m, 0], ".-", ms=2, lw=0.6)
         ax[2, col].set(ylabel="u_sw,1", xlabel="t (s)")
     return _save(fig, path)
+
+
+def robustness_map(grid: dict, labels: list[str], disturbances, coulombs, path: Path) -> Path:
+    """Heat maps of the steady and after-disturbance max joint errors (log10 rad) over
+    disturbance size x Coulomb friction, one column per controller; hatched: diverged."""
+    fig, axes = plt.subplots(
+        2, len(labels), figsize=(3.2 * len(labels), 6), constrained_layout=True, squeeze=False
+    )
+    for col, lb in enumerate(labels):
+        for row, key in enumerate(("steady_max_joint_error_rad", "disturbed_max_joint_error_rad")):
+            ax = axes[row, col]
+            z = np.array([[grid[(lb, d, c)][key] for d in disturbances] for c in coulombs], float)
+            div = np.array(
+                [
+                    [grid[(lb, d, c)]["diverged_at_s"] is not None for d in disturbances]
+                    for c in coulombs
+                ]
+            )
+            im = ax.imshow(np.log10(np.where(z > 0, z, np.nan)), origin="lower", aspect="auto", vmin=-8, vmax=1,
+                           extent=(disturbances[0], disturbances[-1], coulombs[0], coulombs[-1]), cmap="viridis")  # fmt: skip
+            for (i, j), bad in np.ndenumerate(div):
+                if bad:
+                    ax.text(
+                        disturbances[j],
+                        coulombs[i],
+                        "×",
+                        ha="center",
+                        va="center",
+                        color="red",
+                        fontsize=12,
+                    )
+            ax.set(title=f"{lb}\n{'steady [1,3) s' if row == 0 else 'after the disturbance'}",
+                   xlabel="disturbance (N m)", ylabel="Coulomb Fc (N m)")  # fmt: skip
+    fig.colorbar(im, ax=axes, label="log10 max |e| (rad)", shrink=0.8)
+    return _save(fig, path)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import tempfile
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -103,6 +103,45 @@ def run_mujoco(duration: float | None, functions: dict) -> dict[tuple[str, str],
                 runs[(sc, label)] = run_experiment(name, sc, surface=surface, duration=duration, functions=functions,
                                                    on_divergence="return", plant="mujoco")  # fmt: skip
     return runs
+
+
+#: The robustness map's grid (DESIGN: disturbance 0 - 2 N m x Coulomb friction 0 - 0.3 N m).
+MAP_DISTURBANCES = (0.0, 0.5, 1.0, 1.5, 2.0)
+MAP_COULOMBS = (0.0, 0.1, 0.2, 0.3)
+#: Samples of the report's Monte-Carlo line (default uncertainty ranges, seed 0).
+REPORT_SWEEP_SAMPLES = 64
+
+
+def robustness_grid(duration: float | None) -> dict[tuple[str, float, float], dict]:
+    """Each controller's figures over the disturbance x Coulomb grid, batched per controller."""
+    from toolbox.controllers import make_controller
+    from toolbox.scenario import BUILTIN, Disturbance
+    from toolbox.sweep import sweep_chunk
+
+    base = BUILTIN["paper"] if duration is None else replace(BUILTIN["paper"], duration_s=duration)
+    cells = [(d, c) for d in MAP_DISTURBANCES for c in MAP_COULOMBS]
+    scenarios = [replace(base, name=f"d{d}-c{c}", friction=replace(base.friction, coulomb_Nm=c),
+                         disturbance=Disturbance(torque_Nm=(d, d), onset_s=base.disturbance.onset_s))
+                 for d, c in cells]  # fmt: skip
+    grid = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TheoryWarning)
+        for label, name, surface in RUNS:
+            rows = sweep_chunk(make_controller(name, surface=surface), scenarios)
+            grid.update({(label, d, c): row for (d, c), row in zip(cells, rows, strict=True)})
+    return grid
+
+
+def report_sweep(duration: float | None):
+    """A seeded Monte-Carlo sweep of the proposed method over the default uncertainty."""
+    from toolbox.controllers import make_controller
+    from toolbox.scenario import BUILTIN
+    from toolbox.sweep import run_sweep
+
+    base = BUILTIN["paper"] if duration is None else replace(BUILTIN["paper"], duration_s=duration)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TheoryWarning)
+        return run_sweep(make_controller("ifotsmc"), base, REPORT_SWEEP_SAMPLES, seed=0)
 
 
 def _plants_table(runs, mj_runs) -> list[str]:
@@ -289,6 +328,8 @@ def scale_evidence(functions) -> dict[str, float]:
         "disturbance_acc_min": float(acc_d.min()), "disturbance_acc_max": float(acc_d.max()),
         "coulomb_acc_min": float(acc_c.min()), "coulomb_acc_max": float(acc_c.max()),
         "desired_acc_max": float(np.abs(s["ddtheta_d"]).max()),
+        "viscous_acc_max": float(max(np.abs(np.linalg.solve(M, sc.friction.viscous_Nms * w)).max()
+                                     for M, w in zip(Ms, s["dtheta_d"], strict=True))),
     }  # fmt: skip
 
 
@@ -393,6 +434,8 @@ def render(
     provenance: str,
     duration,
     mj_runs=None,
+    sweep=None,
+    grid=None,
 ) -> str:
     """The Markdown of the reproduction report."""
     fig = {k: f"figures/{v}" for k, v in figures.items()}
@@ -491,6 +534,32 @@ def render(
             f"![reversal]({fig['reversal']})",
             "",
         ]
+    if sweep is not None and grid is not None:
+        st = sweep.summary()
+        sj, dj = st["steady_max_joint_error_rad"], st["disturbed_max_joint_error_rad"]
+        lines += [
+            "## Robustness",
+            "",
+            f"Each controller over a grid of disturbance size {MAP_DISTURBANCES[0]:g} – {MAP_DISTURBANCES[-1]:g} N m × "
+            f"Coulomb friction {MAP_COULOMBS[0]:g} – {MAP_COULOMBS[-1]:g} N m (the rest as `paper`); colour: log10 of "
+            "the max joint error; ×: diverged. The paper's 1e-6 – 1e-7 would be the far blue end of the scale:",
+            "",
+            f"![robustness]({fig['robustness']})",
+            "",
+            f"The viscous friction (0.7 N m s) stays on in every cell, so the corner (0, 0) is not `nominal`: "
+            f"viscous friction alone leaves the full-order IFOTSMC at "
+            f"{_g(grid[('IFOTSMC full-order', 0.0, 0.0)]['steady_max_joint_error_rad'])} rad in [1, 3) s, against "
+            f"{_g(_window_max(runs[('nominal', 'IFOTSMC full-order')], 'joint', 'steady'))} rad on `nominal` "
+            f"(0.7 N m s at the path's joint rates is {scale['viscous_acc_max']:.0f} rad/s² at most).",
+            "",
+            f"Monte-Carlo (`fivebar-smc sweep`, the default ranges: ±10 % on every mass, inertia and centre of mass, "
+            f"Coulomb 0 – 0.3 N m, viscous 0.5 – 0.9 N m s, disturbance 0 – 2 N m from 2.5 – 3.5 s; seed 0): "
+            f"{sweep.samples} samples of the full-order IFOTSMC in {sweep.wall_s:.1f} s; diverged "
+            f"{st['diverged_fraction']:.0%}; max joint error in [1, 3) s median {_g(sj.get('p50'))} rad "
+            f"(95 % below {_g(sj.get('p95'))}), after the disturbance median {_g(dj.get('p50'))} rad "
+            f"(95 % below {_g(dj.get('p95'))}).",
+            "",
+        ]
     lines += [
         "## The same experiment on an independent plant: MuJoCo",
         "",
@@ -530,6 +599,8 @@ def build_report(out: Path = Path("reports"), duration: float | None = None) -> 
     functions = load_functions()
     runs = run_all(duration, functions)
     mj_runs = run_mujoco(duration, functions)
+    grid = robustness_grid(duration)
+    sweep = report_sweep(duration)
     metrics = {k: summarize(r) for k, r in runs.items()}
     claims = evaluate_claims(runs, metrics)
     sliding = controller_surfaces()
@@ -546,6 +617,7 @@ def build_report(out: Path = Path("reports"), duration: float | None = None) -> 
     }  # fmt: skip
     if reversal is not None:
         names["reversal"] = "reversal_zoom.png"
+    names["robustness"] = "robustness_map.png"
 
     def fill(folder: Path) -> None:
         figs.paths(runs, labels, ["paper", "nominal"], folder / names["paths"])
@@ -556,6 +628,9 @@ def build_report(out: Path = Path("reports"), duration: float | None = None) -> 
         figs.spectra(runs, labels, "paper", folder / names["psd"])
         figs.lyapunov(runs, labels, ["paper", "nominal"], folder / names["lyapunov"])
         figs.chattering_bars(runs, labels, SCENARIOS, folder / names["chattering"])
+        figs.robustness_map(
+            grid, labels, MAP_DISTURBANCES, MAP_COULOMBS, folder / names["robustness"]
+        )
         if reversal is not None:
             figs.reversal_zoom(runs[("paper", ifo[1])], runs[("smooth-friction", ifo[1])], reversal["t0"],
                                folder / names["reversal"])  # fmt: skip
@@ -566,9 +641,9 @@ def build_report(out: Path = Path("reports"), duration: float | None = None) -> 
         fill(staged)  # everything that can fail happens before the old report is touched
         derive(out)
         seconds = time.perf_counter() - start
-        n_runs = len(runs) + (len(mj_runs) if mj_runs else 0)
+        n_runs = len(runs) + (len(mj_runs) if mj_runs else 0) + len(grid) + sweep.samples
         text = render(runs, metrics, claims, sliding, scale, reversal, names, stamp(seconds, f"{n_runs} runs"),
-                      duration, mj_runs)  # fmt: skip
+                      duration, mj_runs, sweep, grid)  # fmt: skip
         publish_folder(
             out / "figures",
             lambda folder: [
