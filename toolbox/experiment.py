@@ -119,6 +119,33 @@ def _structure(sc: Scenario) -> tuple:
     return (sc.circle, sc.friction.model, tuple(sc.plant.vector()[:5]), sc.duration_s, sc.dt_s)
 
 
+def batch_inputs(
+    controller: Controller, scenarios: list[Scenario], functions: dict
+) -> tuple[np.ndarray, np.ndarray]:
+    """Initial states and parameter vectors of ``scenarios`` as columns, for a mapped rollout.
+
+    Raises
+    ------
+    InputError
+        A scenario's initial position is unreachable or singular.
+    """
+    x0s, ps = [], []
+    for sc in scenarios:
+        try:
+            theta0 = FiveBarModel(sc.plant, functions).ik(sc.initial_position_m)
+        except ComputationError as exc:
+            raise InputError(
+                f"{sc.name}: initial_position_m={list(sc.initial_position_m)!r}: {exc}"
+            ) from None
+        x0s.append(np.concatenate([theta0, sc.initial_velocity_rad_s, controller.initial_state(2)]))
+        ps.append(
+            np.concatenate(
+                [five_bar_plant(sc, functions).values, five_bar_control_model(sc, functions).values]
+            )
+        )
+    return np.array(x0s).T, np.array(ps).T
+
+
 def run_batch(
     controller: Controller | str,
     scenarios: list[Scenario],
@@ -161,24 +188,10 @@ def run_batch(
     key = ("five-bar", ctrl, first.circle, first.friction.model, tuple(first.plant.vector()[:5]),
            first.steps, first.dt_s, "rk4", 1e-8, 1e-10, "compiled")  # fmt: skip
     loop, rollout = _BUILT[key]
-    x0s, ps = [], []
-    for sc in scenarios:
-        try:
-            theta0 = FiveBarModel(sc.plant, functions).ik(sc.initial_position_m)
-        except ComputationError as exc:
-            raise InputError(
-                f"{sc.name}: initial_position_m={list(sc.initial_position_m)!r}: {exc}"
-            ) from None
-        z0 = ctrl.initial_state(2)
-        x0s.append(np.concatenate([theta0, sc.initial_velocity_rad_s, z0]))
-        ps.append(
-            np.concatenate(
-                [five_bar_plant(sc, functions).values, five_bar_control_model(sc, functions).values]
-            )
-        )
+    x0s, ps = batch_inputs(ctrl, scenarios, functions)
     n = len(scenarios)
     mapped = rollout.map(n, "thread", threads or os.cpu_count() or 1)
-    xs_all, ys_all = (v.full() for v in mapped(np.array(x0s).T, np.array(ps).T))
+    xs_all, ys_all = (v.full() for v in mapped(x0s, ps))
     steps1 = first.steps + 1
     times = first.dt_s * np.arange(steps1)
     results = []

@@ -158,27 +158,19 @@ def _lean_rollout(controller, sc: Scenario, functions: dict):
 
 def sweep_chunk(controller, scenarios: list[Scenario], threads: int | None = None) -> list[dict]:
     """One row of figures per scenario (a top-level function, so Dask workers can run it)."""
-    from toolbox.five_bar_model import SINGULARITY_TOLERANCE, FiveBarModel, load_functions
-    from toolbox.plant import five_bar_control_model, five_bar_plant
+    from toolbox.experiment import batch_inputs
+    from toolbox.five_bar_model import SINGULARITY_TOLERANCE, load_functions
 
     functions = load_functions()
     first = scenarios[0]
     loop, roll, ref = _lean_rollout(controller, first, functions)
-    x0s, ps = [], []
-    for sc in scenarios:
-        theta0 = FiveBarModel(sc.plant, functions).ik(sc.initial_position_m)
-        x0s.append(np.concatenate([theta0, sc.initial_velocity_rad_s, controller.initial_state(2)]))
-        ps.append(
-            np.concatenate(
-                [five_bar_plant(sc, functions).values, five_bar_control_model(sc, functions).values]
-            )
-        )
+    x0s, ps = batch_inputs(controller, scenarios, functions)
     n, steps1 = len(scenarios), first.steps + 1
     threads = threads or os.cpu_count() or 1
     if (roll, n, threads) not in _MAPPED:  # building a map costs about as much as running it
         _MAPPED[(roll, n, threads)] = roll.map(n, "thread", threads)
     mapped = _MAPPED[(roll, n, threads)]
-    xs_all, ys_all = (v.full() for v in mapped(np.array(x0s).T, np.array(ps).T))
+    xs_all, ys_all = (v.full() for v in mapped(x0s, ps))
     t = first.dt_s * np.arange(steps1)
     rows = []
     for k, sc in enumerate(scenarios):
