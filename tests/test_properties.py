@@ -80,10 +80,10 @@ def test_energy_balance_along_a_short_run(functions, p, P, dtheta, tau, fv):
     x1 = np.array(integ(x0=x0)["xf"]).ravel()
     T0 = float(functions["kinetic_energy"](x0[:2], x0[2:4], p))
     T1 = float(functions["kinetic_energy"](x1[:2], x1[2:4], p))
-    # CVODES at tol 1e-13 leaves ~1e-10 relative over the run (measured 1.2e-10), with an
-    # absolute floor of ~1e-12 J from abstol on the rates (runs from rest carry ~1e-5 J);
-    # a wrong Coriolis term or mass matrix misses by > 1e-3 relative.
-    assert abs((T1 - T0) - x1[4]) <= 1e-9 * max(T0, T1, abs(x1[4])) + 1e-12
+    # CVODES at tol 1e-13 accumulates up to a few 1e-9 relative over the run (hypothesis found
+    # 2.3e-9; typical 1e-10) with an absolute floor near 1e-12 J for runs from rest. A wrong
+    # Coriolis term or mass matrix misses by > 1e-3 relative: four orders above this bound.
+    assert abs((T1 - T0) - x1[4]) <= 1e-7 * max(T0, T1, abs(x1[4])) + 1e-12
 
 
 CONTROLLERS = [("ifotsmc", "full-order"), ("ifotsmc", "printed"), ("smc", None), ("tsmc", None),

@@ -24,6 +24,11 @@ from toolbox.trajectory import circle_trajectory, validate_five_bar_path
 PLANTS = ("model", "mujoco")
 
 
+def structure_key(controller: Controller, sc: Scenario) -> tuple:
+    """What a built five-bar loop depends on besides its parameter values."""
+    return ("five-bar", controller, sc.circle, sc.friction.model, tuple(sc.plant.vector()[:5]))
+
+
 def run_experiment(
     controller: Controller | str,
     scenario: Scenario | str = "paper",
@@ -89,7 +94,6 @@ def run_experiment(
 
         return simulate_mujoco(sc, ctrl, trajectory, functions, theta0, on_divergence=on_divergence)
     x0 = np.concatenate([theta0, sc.initial_velocity_rad_s])
-    lengths = tuple(p_true[:5])
     return simulate(
         five_bar_plant(sc, functions),
         ctrl,
@@ -110,13 +114,13 @@ def run_experiment(
             "varpi": ctrl.lyapunov_varpi,
             "plant": "model",
         },
-        cache_key=("five-bar", ctrl, sc.circle, sc.friction.model, lengths),
+        cache_key=structure_key(ctrl, sc),
     )
 
 
 def _structure(sc: Scenario) -> tuple:
-    """What a built rollout depends on; scenarios that share it can run in one batch."""
-    return (sc.circle, sc.friction.model, tuple(sc.plant.vector()[:5]), sc.duration_s, sc.dt_s)
+    """What a batch's scenarios must share: the built loop's structure, the horizon and the step."""
+    return (*structure_key(None, sc)[2:], sc.duration_s, sc.dt_s)
 
 
 def batch_inputs(
@@ -168,7 +172,7 @@ def run_batch(
     """
     import os
 
-    from toolbox.simulation import _BUILT, check_divergence
+    from toolbox.simulation import _BUILT, built_key, check_divergence
 
     if not scenarios:
         raise InputError("run_batch needs at least one scenario")
@@ -185,8 +189,7 @@ def run_batch(
     run_experiment(
         ctrl, first, functions=functions, on_divergence="return"
     )  # builds and caches the rollout
-    key = ("five-bar", ctrl, first.circle, first.friction.model, tuple(first.plant.vector()[:5]),
-           first.steps, first.dt_s, "rk4", 1e-8, 1e-10, "compiled")  # fmt: skip
+    key = built_key(structure_key(ctrl, first), first.steps, first.dt_s)
     loop, rollout = _BUILT[key]
     x0s, ps = batch_inputs(ctrl, scenarios, functions)
     n = len(scenarios)

@@ -222,6 +222,12 @@ _BUILT: dict[tuple, tuple] = {}
 _BUILT_MAX = 32
 
 
+def built_key(cache_key: tuple, steps: int, dt: float, integrator: str = "rk4", rtol: float = 1e-8,
+              atol: float = 1e-10, backend: str = "compiled") -> tuple:  # fmt: skip
+    """The key under which :func:`simulate` keeps a built loop in :data:`_BUILT`."""
+    return (*cache_key, steps, dt, integrator, rtol, atol, backend)
+
+
 def _cached(key: tuple, build) -> tuple:
     if key not in _BUILT:
         if len(_BUILT) >= _BUILT_MAX:
@@ -296,7 +302,11 @@ def simulate(
             rollout = compile_function(rollout)
         return loop, rollout
 
-    key = None if cache_key is None else (*cache_key, steps, dt, integrator, rtol, atol, backend)
+    key = (
+        None
+        if cache_key is None
+        else built_key(cache_key, steps, dt, integrator, rtol, atol, backend)
+    )
     loop, rollout = _cached(key, build) if key is not None else build()
     n = loop.n
     x0 = np.concatenate([np.asarray(x0_plant, float), controller.initial_state(n)])

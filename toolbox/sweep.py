@@ -125,18 +125,12 @@ _MAPPED: dict[tuple, object] = {}
 def _lean_rollout(controller, sc: Scenario, functions: dict):
     """The compiled rollout that keeps only :data:`SWEEP_SIGNALS`, with its desired path."""
     from toolbox.compiled import compile_function
+    from toolbox.experiment import structure_key
     from toolbox.plant import five_bar_control_model, five_bar_plant
     from toolbox.simulation import build_closed_loop, rollout_function
     from toolbox.trajectory import circle_trajectory, validate_five_bar_path
 
-    key = (
-        controller,
-        sc.circle,
-        sc.friction.model,
-        tuple(sc.plant.vector()[:5]),
-        sc.steps,
-        sc.dt_s,
-    )
+    key = (*structure_key(controller, sc), sc.steps, sc.dt_s)
     if key not in _LEAN:
         p = sc.plant.vector()
         traj = circle_trajectory(sc.circle, functions, p)
