@@ -170,9 +170,8 @@ def run_batch(
     threads : int, optional
         Worker threads (default: the number of CPU cores).
     """
-    import os
 
-    from toolbox.simulation import _BUILT, built_key, check_divergence
+    from toolbox.simulation import _BUILT, built_key, check_divergence, thread_map
 
     if not scenarios:
         raise InputError("run_batch needs at least one scenario")
@@ -193,7 +192,7 @@ def run_batch(
     loop, rollout = _BUILT[key]
     x0s, ps = batch_inputs(ctrl, scenarios, functions)
     n = len(scenarios)
-    mapped = rollout.map(n, "thread", threads or os.cpu_count() or 1)
+    mapped = thread_map(rollout, n, threads)
     xs_all, ys_all = (v.full() for v in mapped(x0s, ps))
     steps1 = first.steps + 1
     times = first.dt_s * np.arange(steps1)

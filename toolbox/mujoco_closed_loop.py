@@ -23,7 +23,12 @@ import numpy as np
 
 from toolbox.controllers.base import Controller
 from toolbox.mujoco_five_bar import MujocoFiveBar
-from toolbox.plant import five_bar_control_model, friction_torque
+from toolbox.plant import (
+    disturbance_torque,
+    environment_values,
+    five_bar_control_model,
+    friction_torque,
+)
 from toolbox.result import SimulationResult
 from toolbox.scenario import Scenario
 from toolbox.simulation import SIGNALS, check_divergence, sampled_controller
@@ -33,10 +38,9 @@ from toolbox.trajectory import JointTrajectory
 def _environment(scenario: Scenario) -> ca.Function:
     """``(t, dtheta) -> d(t) - f(dtheta)``, the torques the world adds to the control."""
     t, w = ca.SX.sym("t"), ca.SX.sym("w", 2)
-    fr, dist = scenario.friction, scenario.disturbance
-    env = ca.DM([fr.coulomb_Nm, fr.viscous_Nms, fr.epsilon_rad_s, *dist.torque_Nm, dist.onset_s])
-    d = ca.if_else(t >= env[5], env[3:5], ca.DM.zeros(2))
-    return ca.Function("environment", [t, w], [d - friction_torque(fr, w, env)])
+    env = ca.DM(environment_values(scenario))
+    world = disturbance_torque(t, env) - friction_torque(scenario.friction, w, env)
+    return ca.Function("environment", [t, w], [world])
 
 
 def simulate_mujoco(

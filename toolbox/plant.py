@@ -107,6 +107,19 @@ def friction_torque(friction: Friction, dtheta: SX, p_env: SX) -> SX:
     return SX.zeros(dtheta.shape)
 
 
+def environment_values(scenario: Scenario) -> np.ndarray:
+    """What the world adds to the control, as the vector ``p_env = (Fc, Fv, eps, d1, d2, onset)``."""
+    fr, dist = scenario.friction, scenario.disturbance
+    return np.array(
+        [fr.coulomb_Nm, fr.viscous_Nms, fr.epsilon_rad_s, *dist.torque_Nm, dist.onset_s], float
+    )
+
+
+def disturbance_torque(t: SX, p_env: SX) -> SX:
+    """The disturbance step: ``(d1, d2)`` from ``onset`` on, zero before."""
+    return ca.if_else(t >= p_env[5], p_env[3:5], SX.zeros(2))
+
+
 def five_bar_plant(scenario: Scenario, functions: dict[str, ca.Function]) -> Plant:
     """The true five-bar of ``scenario``: Table-1 parameters, friction, disturbance step.
 
@@ -117,16 +130,11 @@ def five_bar_plant(scenario: Scenario, functions: dict[str, ca.Function]) -> Pla
 
     p = SX.sym("p_plant", 17)
     env = SX.sym("p_env", 6)  # Fc, Fv, eps, d1, d2, onset
-    fr, dist = scenario.friction, scenario.disturbance
-    values = np.concatenate(
-        [
-            scenario.plant.vector(),
-            [fr.coulomb_Nm, fr.viscous_Nms, fr.epsilon_rad_s, *dist.torque_Nm, dist.onset_s],
-        ]
-    )
+    fr = scenario.friction
+    values = np.concatenate([scenario.plant.vector(), environment_values(scenario)])
 
     def acceleration(t: SX, theta: SX, dtheta: SX, tau: SX) -> SX:
-        d = ca.if_else(t >= env[5], env[3:5], SX.zeros(2))
+        d = disturbance_torque(t, env)
         return functions["forward_dynamics"](
             theta, dtheta, tau + d, friction_torque(fr, dtheta, env), p
         )

@@ -222,6 +222,23 @@ _BUILT: dict[tuple, tuple] = {}
 _BUILT_MAX = 32
 
 
+_MAPPED: dict[tuple, ca.Function] = {}
+
+
+def thread_map(fn: ca.Function, n: int, threads: int | None = None) -> ca.Function:
+    """``fn.map(n, "thread", threads)``, built once per (fn, n, threads): building a map costs
+    about as much as running it."""
+    import os
+
+    threads = threads or os.cpu_count() or 1
+    key = (fn, n, threads)
+    if key not in _MAPPED:
+        if len(_MAPPED) >= _BUILT_MAX:
+            _MAPPED.pop(next(iter(_MAPPED)))
+        _MAPPED[key] = fn.map(n, "thread", threads)
+    return _MAPPED[key]
+
+
 def built_key(cache_key: tuple, steps: int, dt: float, integrator: str = "rk4", rtol: float = 1e-8,
               atol: float = 1e-10, backend: str = "compiled") -> tuple:  # fmt: skip
     """The key under which :func:`simulate` keeps a built loop in :data:`_BUILT`."""

@@ -21,7 +21,6 @@ chunks run on the cluster's workers instead (same figures).
 from __future__ import annotations
 
 import json
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -119,7 +118,6 @@ def sample_scenarios(
 
 
 _LEAN: dict[tuple, tuple] = {}
-_MAPPED: dict[tuple, object] = {}
 
 
 def _lean_rollout(controller, sc: Scenario, functions: dict):
@@ -154,16 +152,14 @@ def sweep_chunk(controller, scenarios: list[Scenario], threads: int | None = Non
     """One row of figures per scenario (a top-level function, so Dask workers can run it)."""
     from toolbox.experiment import batch_inputs
     from toolbox.five_bar_model import SINGULARITY_TOLERANCE, load_functions
+    from toolbox.simulation import thread_map
 
     functions = load_functions()
     first = scenarios[0]
     loop, roll, ref = _lean_rollout(controller, first, functions)
     x0s, ps = batch_inputs(controller, scenarios, functions)
     n, steps1 = len(scenarios), first.steps + 1
-    threads = threads or os.cpu_count() or 1
-    if (roll, n, threads) not in _MAPPED:  # building a map costs about as much as running it
-        _MAPPED[(roll, n, threads)] = roll.map(n, "thread", threads)
-    mapped = _MAPPED[(roll, n, threads)]
+    mapped = thread_map(roll, n, threads)
     xs_all, ys_all = (v.full() for v in mapped(x0s, ps))
     t = first.dt_s * np.arange(steps1)
     rows = []
