@@ -147,6 +147,10 @@ class FiveBarKinematics:
         Symbols ``(Px, Py)`` of a target end-effector position.
     inverse : sympy.Matrix, shape(2, 1)
         Actuated angles reaching ``point`` with both elbows out.
+    passive_directions : sympy.Matrix, shape(2, 2)
+        Row i: ``(cos, sin)`` of passive angle i without the angle itself, as the
+        unit vector from elbow i to P, ``(P - B_i) / l_i2`` (for code that needs only
+        the trigonometric functions of the passive angles).
     """
 
     theta_a: sp.Matrix
@@ -155,6 +159,7 @@ class FiveBarKinematics:
     circle_gap: sp.Expr
     point: sp.Matrix
     inverse: sp.Matrix
+    passive_directions: sp.Matrix
 
 
 def five_bar_kinematics() -> FiveBarKinematics:
@@ -202,4 +207,5 @@ def five_bar_kinematics() -> FiveBarKinematics:
         circle_gap=gap,
         point=sp.Matrix([px, py]),
         inverse=inverse,
+        passive_directions=sp.Matrix([[*((p - b1) / l12)], [*((p - b2) / l22)]]),
     )

@@ -11,7 +11,7 @@ import pytest
 
 from analysis.tracking import tracking_errors
 from toolbox.controllers import make_controller
-from toolbox.errors import SimulationDivergedError, TheoryWarning
+from toolbox.errors import InputError, SimulationDivergedError, TheoryWarning
 from toolbox.experiment import run_experiment
 from toolbox.scenario import BUILTIN
 
@@ -253,3 +253,37 @@ def test_independent_numpy_closed_loop_agrees(functions, scenario):
     xN = NumpyClosedLoop(sc, ctrl.params).simulate(x0, refs, sc.dt_s)
     assert np.abs(xN[:2] - r.theta[-1]).max() <= 1e-12
     assert np.abs(xN[2:4] - r.dtheta[-1]).max() <= 1e-11
+
+
+def test_rk4_step_calls_trigonometry_of_the_actuated_angles_only(functions):
+    # The path is data, the passive angles enter through their sines and cosines, and the
+    # plant's and the model's kinematics are one: per stage, sin and cos of theta11 and theta21
+    # only, and no atan2/acos. (A property of the generated step, not a timing.)
+    from collections import Counter
+
+    from toolbox.plant import five_bar_control_model, five_bar_plant
+    from toolbox.simulation import build_closed_loop, rk4_step
+    from toolbox.trajectory import circle_trajectory
+
+    sc = BUILTIN["paper"]
+    ops = {getattr(ca, n): n[3:] for n in dir(ca) if n.startswith("OP_")}
+    loop = build_closed_loop(five_bar_plant(sc, functions), make_controller("ifotsmc"),
+                             five_bar_control_model(sc, functions),
+                             circle_trajectory(sc.circle, functions, sc.plant.vector()))  # fmt: skip
+    step = rk4_step(loop, sc.dt_s, ("u",))
+    count = Counter(ops.get(step.instruction_id(k)) for k in range(step.n_instructions()))
+    assert (count["SIN"], count["COS"]) == (8, 8)
+    assert count["ATAN2"] == count["ACOS"] == 0
+
+
+def test_compiled_rollout_refuses_inputs_of_the_wrong_shape(functions):
+    from toolbox.experiment import structure_key
+    from toolbox.simulation import _BUILT, built_key
+
+    sc = replace(BUILTIN["nominal"], duration_s=0.05)
+    ctrl = make_controller("smc")
+    run_experiment(ctrl, sc, functions=functions)
+    _, rollout = _BUILT[built_key(structure_key(ctrl, sc), sc.steps, sc.dt_s)]
+    assert rollout.backend == "compiled"
+    with pytest.raises(InputError, match=r"'p' has shape \(3,\); allowed \(\d+, 1\)"):
+        rollout(np.zeros(rollout.nx), np.zeros(3), np.zeros((18, sc.steps)), np.zeros(6))

@@ -63,3 +63,26 @@ def test_a_circle_through_a_singularity_is_refused(functions, p):
 
 def test_the_paper_circle_passes(functions, p):
     validate_five_bar_path(circle_trajectory(Circle(), functions, p), functions, p, 10.0, 0.001)
+
+
+def test_stage_reference_is_the_path_at_every_rk4_stage(functions, p):
+    from toolbox.trajectory import stage_reference
+
+    traj = circle_trajectory(Circle(), functions, p)
+    steps, dt = 50, 0.002
+    ref = stage_reference(traj, steps, dt)
+    assert ref.per_step.shape == (steps, 18) and ref.end.shape == (6,)
+    for k in (0, 17, steps - 1):
+        t = k * dt
+        want = [
+            np.concatenate([np.array(v).ravel() for v in traj(s)[:3]])
+            for s in (t, t + dt / 2, t + dt)
+        ]
+        assert np.array_equal(ref.per_step[k], np.concatenate(want))  # same expressions, same bits
+        assert np.array_equal(ref.samples["P_d"][k], np.array(traj(t)[3]).ravel())
+    assert np.array_equal(
+        ref.end, np.concatenate([np.array(v).ravel() for v in traj(steps * dt)[:3]])
+    )
+    assert stage_reference(circle_trajectory(Circle(), functions, p), steps, dt) is ref  # cached
+    with pytest.raises(ValueError):
+        ref.per_step[0, 0] = 1.0  # shared by every run: read-only

@@ -157,15 +157,19 @@ def bench_simulation(repeats: int = 5) -> dict[str, object]:
 
 
 def bench_paths(
-    repeats: int = 5, continuous_horizon: float = 0.02, batch: int = 64
+    repeats: int = 11, continuous_horizon: float = 0.02, batch: int = 1000
 ) -> dict[str, object]:
     """One 10 s default simulation (ARBFNN-IFOTSMC, full-order, ``paper``) by every path.
 
-    (a) compiled C rollout, (a') CasADi virtual machine, (b) python-control:
-    a discrete system whose update is our RK4 step on the 1 ms grid, and the
-    continuous closed loop with its default solver (RK45) on ``continuous_horizon``
-    seconds, extrapolated linearly to 10 s; (c) the independent NumPy RK4 loop
-    (:mod:`toolbox.numpy_reference`). Also the batched throughput on all cores.
+    (a) compiled C rollout, (a') CasADi virtual machine, each the median (and the
+    fastest) of ``repeats`` end-to-end calls after a warm-up; (b) python-control: the
+    closed loop as a ``NonlinearIOSystem`` (:func:`toolbox.control_interop.closed_loop_iosystem`),
+    as a discrete system whose update is an RK4 step over its dynamics on the 1 ms
+    grid, and as a continuous system with the default solver (RK45) on
+    ``continuous_horizon`` seconds, extrapolated linearly to 10 s; (b') a discrete
+    python-control system whose update is our whole RK4 step (python-control's own
+    cost per step); (c) the independent NumPy RK4 loop (:mod:`toolbox.numpy_reference`).
+    Also a ``batch``-sample Monte-Carlo sweep on all cores.
     """
     import os
     import warnings
@@ -182,7 +186,7 @@ def bench_paths(
     from toolbox.scenario import BUILTIN
     from toolbox.simulation import build_closed_loop, rk4_step
     from toolbox.sweep import run_sweep
-    from toolbox.trajectory import circle_trajectory
+    from toolbox.trajectory import circle_trajectory, stage_reference
 
     warnings.simplefilter("ignore", TheoryWarning)
     F = load_functions()
@@ -198,24 +202,47 @@ def bench_paths(
             r = run_experiment(ctrl, sc, functions=F, backend=backend)
             times.append(time.perf_counter() - start)
             walls.append(r.wall_s)
-        return statistics.median(times), statistics.median(walls), r
+        return statistics.median(times), min(times), statistics.median(walls), r
 
-    compiled_s, compiled_roll, ref = timed("compiled")
-    vm_s, vm_roll, vm_r = timed("vm")
+    compiled_s, compiled_min, compiled_roll, ref = timed("compiled")
+    vm_s, _, vm_roll, vm_r = timed("vm")
     x0 = np.concatenate([ref.theta[0], ref.dtheta[0], ctrl.initial_state(2)])
     plant, model = five_bar_plant(sc, F), five_bar_control_model(sc, F)
     traj = circle_trajectory(sc.circle, F, sc.plant.vector())
     p = np.concatenate([plant.values, model.values])
     grid = sc.dt_s * np.arange(sc.steps + 1)
 
-    step = rk4_step(build_closed_loop(plant, ctrl, model, traj), sc.dt_s)
-    disc = control.nlsys(lambda t, x, u, params=None: np.array(step(x, t, p)[0]).ravel(), None,
-                         states=len(x0), inputs=0, outputs=len(x0), dt=sc.dt_s)  # fmt: skip
+    # (b) discrete: the closed-loop NonlinearIOSystem's own dynamics, four calls per RK4 step.
+    cont = closed_loop_iosystem(plant, ctrl, model, traj)
+    h = sc.dt_s
+
+    def rk4_update(t, x, u, params=None):
+        f = cont.dynamics
+        k1 = f(t, x, u)
+        k2 = f(t + h / 2, x + h / 2 * k1, u)
+        k3 = f(t + h / 2, x + h / 2 * k2, u)
+        k4 = f(t + h, x + h * k3, u)
+        return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    disc = control.nlsys(rk4_update, None, states=len(x0), inputs=0, outputs=len(x0), dt=h)
     start = time.perf_counter()
     pc_disc = control.input_output_response(disc, grid, 0, x0)
     pc_disc_s = time.perf_counter() - start
 
-    cont = closed_loop_iosystem(plant, ctrl, model, traj)
+    # (b') the same, with our whole RK4 step (one CasADi VM call) as the update: python-control's
+    # own cost per step.
+    step = rk4_step(build_closed_loop(plant, ctrl, model, traj), h)
+    stages = stage_reference(traj, sc.steps, h).per_step
+    last = len(stages) - 1  # python-control also updates past the final sample
+
+    def step_update(t, x, u, params=None):
+        return np.array(step(x, t, p, stages[min(round(t / h), last)])[0]).ravel()
+
+    disc_step = control.nlsys(step_update, None, states=len(x0), inputs=0, outputs=len(x0), dt=h)
+    start = time.perf_counter()
+    pc_step = control.input_output_response(disc_step, grid, 0, x0)
+    pc_step_s = time.perf_counter() - start
+
     short = grid[grid <= continuous_horizon + 1e-12]
     start = time.perf_counter()
     pc_cont = control.input_output_response(cont, short, 0, x0)
@@ -238,16 +265,19 @@ def bench_paths(
     agree = {
         "casadi_vm": float(np.abs(np.concatenate([vm_r.theta[-1], vm_r.dtheta[-1]]) - final).max()),
         "python_control_discrete": float(np.abs(pc_disc.states[:4, -1] - final).max()),
+        "python_control_discrete_casadi_step": float(np.abs(pc_step.states[:4, -1] - final).max()),
         "numpy_rk4": float(np.abs(x_np[:4] - final).max()),
         "python_control_continuous_at_horizon": float(
             np.abs(pc_cont.outputs[:4, -1] - np.concatenate([ref.theta[k_short], ref.dtheta[k_short]])).max()),
     }  # fmt: skip
     sim = {"compiled": compiled_s, "casadi_vm": vm_s, "python_control": pc_disc_s,
+           "python_control_casadi_step": pc_step_s,
            "python_control_continuous_extrapolated": pc_cont_s, "numpy_rk4": numpy_s}  # fmt: skip
     ratios = {k: v / compiled_s for k, v in sim.items() if k != "compiled"}
     out = {
         "simulate_s": sim,
         "rollout_only_s": {"compiled": compiled_roll, "casadi_vm": vm_roll},
+        "compiled_fastest_s": compiled_min,
         "ratios": ratios,
         "sweep_sims_per_s": batch / batch_s,
         "sweep": {"samples": batch, "wall_s": batch_s, "threads": os.cpu_count()},
@@ -260,19 +290,20 @@ def bench_paths(
         "repeats": repeats,
     }
     out["lines"] = [
-        "One 10 s, 1 ms simulation of ARBFNN-IFOTSMC (full-order) on `paper`, in-process:",
-        f"  (a)  compiled C        {compiled_s * 1e3:9.1f} ms  (rollout alone {compiled_roll * 1e3:.1f} ms; target "
-        f"<= {TARGETS['compiled_10s_s'] * 1e3:g} ms)",
-        f"  (a') CasADi VM         {vm_s * 1e3:9.1f} ms  x{ratios['casadi_vm']:.1f}",
-        f"  (b)  python-control, discrete RK4 update   {pc_disc_s:8.2f} s  x{ratios['python_control']:.0f} "
+        "One 10 s, 1 ms simulation of ARBFNN-IFOTSMC (full-order) on `paper`, in-process, end to end:",
+        f"  (a)  compiled C                           {compiled_s * 1e3:8.1f} ms  (fastest {compiled_min * 1e3:.1f} ms; "
+        f"rollout alone {compiled_roll * 1e3:.1f} ms; target <= {TARGETS['compiled_10s_s'] * 1e3:g} ms)",
+        f"  (a') CasADi VM                            {vm_s * 1e3:8.1f} ms  x{ratios['casadi_vm']:.1f}",
+        f"  (b)  python-control, discrete RK4 update  {pc_disc_s:8.2f} s   x{ratios['python_control']:.0f} "
         f"(target x{TARGETS['ratio_pc_discrete']:g})",
-        f"  (b)  python-control, continuous RK45       {pc_cont_s:8.0f} s  x{ratios['python_control_continuous_extrapolated']:.0f} "
+        f"  (b') python-control, update = our RK4 step {pc_step_s:7.2f} s   x{ratios['python_control_casadi_step']:.0f}",
+        f"  (b)  python-control, continuous RK45      {pc_cont_s:8.0f} s   x{ratios['python_control_continuous_extrapolated']:.0f} "
         f"(target x{TARGETS['ratio_pc_continuous']:g}; {pc_cont_short:.2f} s for {short[-1]:g} s, extrapolated)",
-        f"  (c)  NumPy RK4 loop                       {numpy_s:8.2f} s  x{ratios['numpy_rk4']:.0f} "
+        f"  (c)  NumPy RK4 loop                       {numpy_s:8.2f} s   x{ratios['numpy_rk4']:.0f} "
         f"(target x{TARGETS['ratio_numpy']:g})",
         f"  sweep: {batch} Monte-Carlo simulations in {batch_s:.2f} s on {os.cpu_count()} cores = "
-        f"{batch / batch_s:.1f} sims/s (1000 would take {1000 * batch_s / batch:.0f} s; target 15 s)",
+        f"{batch / batch_s:.1f} sims/s (target: 1000 in 15 s)",
         "  final states agree with (a): " + ", ".join(f"{k} {v:.2g}" for k, v in agree.items()),
-        f"(median of {repeats} for (a) and (a'); one run each for the others)",
+        f"(median of {repeats} for (a) and (a'); one run each for the others; ratios are to (a)'s median)",
     ]
     return out

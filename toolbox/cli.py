@@ -322,7 +322,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     run = {"paths": bench_paths, "derivation": bench_derivation, "simulation": bench_simulation}[
         args.target
     ]
-    figures = run(repeats=args.repeats)
+    figures = run(repeats=args.repeats) if args.repeats else run()
     if args.json:
         print(json.dumps(figures))
     else:
@@ -475,9 +475,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "simulation: every controller")  # fmt: skip
     p.add_argument(
         "--repeats",
-        default=5,
+        default=None,
         type=_positive_int("--repeats"),
-        help="repeats of each timing (median)",
+        help="repeats of each timing (median; default 11 for paths, 5 otherwise)",
     )
     p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
     p.set_defaults(run=_cmd_bench)

@@ -1,29 +1,47 @@
-"""Compiled closed-loop rollouts: CasADi-generated C, compiled once, cached, loaded back.
+"""Rollouts as callables on NumPy arrays: compiled C by default, CasADi's virtual machine otherwise.
 
-The whole-horizon rollout function ``(x0, p) -> x`` (RK4 steps in a ``mapaccum``)
-is written to C by CasADi's code generator, compiled with the system C compiler
-(``-O2``, no fast-math, so results are bit-for-bit those of the CasADi virtual
-machine) and loaded with ``casadi.external``. Libraries are cached under the
-toolbox cache, keyed by a hash of the generated C source, the compiler and its
-flags; a stale or corrupt entry is rebuilt (see :mod:`toolbox.cache`). Without a
-C compiler the virtual machine is used, and a warning says so once.
+Compiled: CasADi's code generator writes C for one RK4 step of the closed loop
+and for the outputs at the last sample; a small hand-written loop
+(``toolbox/c/rollout_driver.c``) calls the step once per step, writing the states
+and output signals straight into NumPy arrays. The C is compiled with the system
+compiler, without fast-math, so results are bit-for-bit those of the virtual
+machine's ``mapaccum`` of the same step (tested). Two things this avoids, each of
+which cost more than the arithmetic: copying outputs through ``casadi.DM``
+(about 70 ns per number) and ``mapaccum``'s copies of its inputs and outputs.
+The foreign call releases the GIL, so :meth:`CompiledRollout.batch` runs
+independent rollouts on threads in parallel.
+
+Libraries are cached under the toolbox cache, keyed by a hash of the C sources,
+the compiler and its flags; a stale or corrupt entry is rebuilt (see
+:mod:`toolbox.cache`). Without a C compiler the virtual machine is used, and a
+warning says so once.
 """
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
+import os
 import shutil
 import tempfile
+import threading
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 from toolbox.c_export import c_compiler, compile_shared
 from toolbox.cache import cached_build
-from toolbox.errors import ComputationError
+from toolbox.errors import ComputationError, InputError
 
-FLAGS = ("-O2",)
+#: No fast-math (results stay those of the virtual machine). Hidden visibility and no
+#: semantic interposition let the compiler inline CasADi's helpers (casadi_sq, casadi_sign ...)
+#: instead of calling them through the PLT; no math errno lets it inline sqrt.
+FLAGS = ("-O2", "-fno-math-errno", "-fvisibility=hidden", "-fno-semantic-interposition")
+DRIVER = Path(__file__).with_name("c") / "rollout_driver.c"
+_INT = ctypes.c_longlong  # CasADi's default casadi_int in generated code
 _warned = False
 
 
@@ -31,48 +49,191 @@ class CompilerMissingWarning(UserWarning):
     """No C compiler: rollouts run in CasADi's virtual machine (slower, same results)."""
 
 
-def compile_function(fn: ca.Function) -> ca.Function:
-    """``fn`` compiled to a shared library (cached), or ``fn`` itself without a compiler.
+def _threads(threads: int | None, runs: int) -> int:
+    return max(1, min(int(threads or os.cpu_count() or 1), runs))
+
+
+def _check(name: str, value, shape: tuple[int, int]) -> np.ndarray:
+    """``value`` as a Fortran-ordered float array of ``shape`` (column vectors may be 1-D)."""
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 1 and shape[1] == 1 and a.size == shape[0]:
+        a = a.reshape(shape)
+    if a.shape != shape:
+        raise InputError(f"rollout input {name!r} has shape {a.shape}; allowed {shape}")
+    return np.asfortranarray(a)
+
+
+class VMRollout:
+    """A rollout function ``(x0, p, ref, ref_end) -> (x, y)`` in CasADi's virtual machine.
 
     Parameters
     ----------
     fn : casadi.Function
-        Any CasADi function (SX or MX, with maps and mapaccums).
-
-    Returns
-    -------
-    casadi.Function
-        An ``external`` function with the same inputs and outputs.
+        From :func:`toolbox.simulation.rollout_function`.
     """
+
+    backend = "vm"
+
+    def __init__(self, fn: ca.Function) -> None:
+        self.casadi = fn
+        self.shapes_in = [fn.size_in(i) for i in range(fn.n_in())]
+
+    def _inputs(self, args) -> list[np.ndarray]:
+        if len(args) != len(self.shapes_in):
+            raise InputError(f"rollout: {len(args)} inputs given; allowed {len(self.shapes_in)}")
+        return [_check(self.casadi.name_in(i), a, s) for i, (a, s) in enumerate(zip(args, self.shapes_in, strict=True))]  # fmt: skip
+
+    def __call__(self, *args) -> tuple[np.ndarray, np.ndarray]:
+        """States ``(nx, steps + 1)`` and stacked outputs ``(ny, steps + 1)``."""
+        xs, ys = self.casadi(*self._inputs(args))
+        return xs.full(), ys.full()
+
+    def batch(self, runs: list[tuple], threads: int | None = None, reduce=None) -> list:
+        """Every argument tuple in ``runs`` as one CasADi ``map`` over threads;
+        each result bit-for-bit what a single call gives (then passed through
+        ``reduce``, if given)."""
+        from toolbox.simulation import thread_map
+
+        if not runs:
+            return []
+        stacked = [np.hstack(col) for col in zip(*(self._inputs(a) for a in runs), strict=True)]
+        outs = [v.full() for v in thread_map(self.casadi, len(runs), _threads(threads, len(runs)))(*stacked)]  # fmt: skip
+        width = [self.casadi.size2_out(i) for i in range(2)]
+        split = [
+            tuple(o[:, j * c : (j + 1) * c] for o, c in zip(outs, width, strict=True))
+            for j in range(len(runs))
+        ]
+        return [reduce(o) for o in split] if reduce else split
+
+
+class CompiledRollout:
+    """An RK4 rollout compiled to C: the generated step called by the C driver loop.
+
+    Called like :class:`VMRollout`; outputs are Fortran-ordered, so ``xs.T`` is a
+    contiguous ``(samples, nx)`` array.
+    """
+
+    backend = "compiled"
+
+    def __init__(self, library: Path, step: ca.Function, final: ca.Function, times: np.ndarray):
+        lib = ctypes.CDLL(str(library))
+        self._loop = lib.rollout_loop
+        self._loop.restype = ctypes.c_int
+        self.nx, self.ny = step.numel_out(0), step.numel_out(1)
+        self.n_p, self.n_r3 = step.numel_in(2), step.numel_in(3)
+        self.steps = len(times) - 1
+        self._times = np.ascontiguousarray(times, dtype=float)
+        sizes = [_INT() for _ in range(4)]
+        if lib.rollout_loop_work(*(ctypes.byref(v) for v in sizes)):
+            raise ComputationError(f"{library}: rollout_loop_work failed")
+        self._sz = [v.value for v in sizes]
+        self._lib = lib  # kept alive with this object
+        self._local = threading.local()
+
+    def _work(self):
+        """This thread's scratch arrays (reused: fresh ones would page-fault every call)."""
+        w = getattr(self._local, "work", None)
+        if w is None:
+            sz_arg, sz_res, sz_iw, sz_w = (max(int(v), 1) for v in self._sz)
+            w = ((ctypes.c_void_p * sz_arg)(), (ctypes.c_void_p * sz_res)(),
+                 np.zeros(sz_iw, dtype=np.int64), np.zeros(sz_w))  # fmt: skip
+            self._local.work = w
+        return w
+
+    def __call__(self, x0, p, ref, ref_end) -> tuple[np.ndarray, np.ndarray]:
+        """States ``(nx, steps + 1)`` and stacked outputs ``(ny, steps + 1)``."""
+        m = self.n_r3 // 3
+        x0 = _check("x0", x0, (self.nx, 1))
+        p = _check("p", p, (self.n_p, 1))
+        ref = _check("ref", ref, (self.n_r3, self.steps))
+        ref_end = _check("ref_end", ref_end, (m, 1))
+        xs = np.empty((self.steps + 1, self.nx)).T
+        ys = np.empty((self.steps + 1, self.ny)).T
+        arg, res, iw, w = self._work()
+        ptr = [a.ctypes.data for a in (x0, p, self._times, ref, ref_end)]
+        status = self._loop(
+            *(ctypes.c_void_p(v) for v in ptr), _INT(self.steps), _INT(self.nx), _INT(self.ny),
+            _INT(m), ctypes.c_void_p(xs.ctypes.data), ctypes.c_void_p(ys.ctypes.data),
+            arg, res, ctypes.c_void_p(iw.ctypes.data), ctypes.c_void_p(w.ctypes.data),
+        )  # fmt: skip
+        if status:
+            raise ComputationError(f"compiled rollout returned status {status}")
+        return xs, ys
+
+    def batch(self, runs: list[tuple], threads: int | None = None, reduce=None) -> list:
+        """Every argument tuple in ``runs`` on a pool of threads; each result bit-for-bit
+        what a single call gives.
+
+        With ``reduce``, each worker passes its result through it at once and keeps
+        only what it returns (one run's signals in memory per thread, and one
+        thread's Python reduction overlaps another's rollout, which holds no GIL).
+        """
+
+        def task(args: tuple):
+            out = self(*args)
+            return reduce(out) if reduce else out
+
+        k = _threads(threads, len(runs))
+        if k == 1:
+            return [task(a) for a in runs]
+        with ThreadPoolExecutor(k) as pool:
+            return list(pool.map(task, runs))
+
+
+def _warn_no_compiler() -> None:
     global _warned
+    if not _warned:
+        warnings.warn(
+            "no C compiler found (set CC, or install cc/gcc/clang): rollouts run in CasADi's "
+            "virtual machine",
+            CompilerMissingWarning,
+            stacklevel=3,
+        )
+        _warned = True
+
+
+def compile_rollout(
+    step: ca.Function, final: ca.Function, times: np.ndarray
+) -> CompiledRollout | None:
+    """Compile an RK4 rollout (cached); ``None``, after one warning, without a C compiler.
+
+    Parameters
+    ----------
+    step : casadi.Function
+        ``rk4_step``: ``(x, t, p, r3) -> (x_next, y)``, from :func:`toolbox.simulation.rk4_step`.
+    final : casadi.Function
+        ``final_outputs``: ``(t, x, p, r) -> y`` at the last sample.
+    times : ndarray
+        The sample times ``t_0 .. t_steps``; step ``k`` starts at ``t_k``.
+    """
     cc = c_compiler()
     if cc is None:
-        if not _warned:
-            warnings.warn(
-                "no C compiler found (set CC, or install cc/gcc/clang): rollouts run in CasADi's "
-                "virtual machine",
-                CompilerMissingWarning,
-                stacklevel=2,
-            )
-            _warned = True
-        return fn
+        _warn_no_compiler()
+        return None
     with tempfile.TemporaryDirectory() as tmp:
-        gen = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
-        gen.add(fn)
+        gen = ca.CodeGenerator("generated.c", {"with_header": False})
+        for fn, name in ((step, "rk4_step"), (final, "final_outputs")):
+            if fn.name() != name:  # the driver calls them by these names
+                raise InputError(f"compile_rollout: function {fn.name()!r} must be named {name!r}")
+            gen.add(fn)
         gen.generate(tmp + "/")
-        source = Path(tmp) / f"{fn.name()}.c"
+        generated = Path(tmp) / "generated.c"
+        shutil.copy(DRIVER, Path(tmp) / "rollout_driver.c")
         identity = f"{shutil.which(cc)} {' '.join(FLAGS)} casadi {ca.__version__}".encode()
-        key = hashlib.sha256(source.read_bytes() + identity).hexdigest()[:20]
+        key = hashlib.sha256(generated.read_bytes() + DRIVER.read_bytes() + identity).hexdigest()[
+            :20
+        ]
 
         def build(folder: Path) -> None:
-            compile_shared(source, folder / "lib.so", FLAGS)
+            shutil.copy(generated, folder / "generated.c")  # kept for readers; never edited
+            compile_shared(Path(tmp) / "rollout_driver.c", folder / "lib.so", FLAGS)
 
-        entry, _ = cached_build(f"rollout-{fn.name()}", key, build)
+        entry, _ = cached_build("rollout", key, build)
         try:
-            return ca.external(fn.name(), str(entry / "lib.so"))
-        except RuntimeError as exc:  # a library that will not load is rebuilt once
-            entry, _ = cached_build(f"rollout-{fn.name()}", key, build, force=True)
+            return CompiledRollout(entry / "lib.so", step, final, times)
+        except (OSError, AttributeError) as exc:  # a library that will not load is rebuilt once
+            entry, _ = cached_build("rollout", key, build, force=True)
             try:
-                return ca.external(fn.name(), str(entry / "lib.so"))
-            except RuntimeError:
+                return CompiledRollout(entry / "lib.so", step, final, times)
+            except (OSError, AttributeError):
                 raise ComputationError(f"compiled rollout {entry} does not load: {exc}") from None

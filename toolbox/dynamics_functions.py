@@ -62,6 +62,7 @@ def reduced_dynamics(
     q_of_theta: Mapping[sp.Symbol, ca.SX],
     dtheta: ca.SX,
     p: ca.SX,
+    angles: Mapping[sp.Symbol, tuple[ca.SX, ca.SX]] | None = None,
 ) -> tuple[ca.SX, ca.SX]:
     """CasADi expressions of ``M_a`` and ``C_a`` of a derived linkage.
 
@@ -76,6 +77,9 @@ def reduced_dynamics(
         Actuated velocities.
     p : casadi.SX, shape (n_p, 1)
         Parameters in the order of ``linkage.parameters``.
+    angles : mapping, optional
+        ``(sin, cos)`` of coordinates, so that no trigonometric function of them is
+        evaluated (see :func:`toolbox.sympy_casadi.to_casadi`).
 
     Returns
     -------
@@ -84,7 +88,10 @@ def reduced_dynamics(
     symbols = dict(q_of_theta)
     symbols.update({s: p[i] for i, s in enumerate(linkage.parameters)})
     symbols.update({s: dtheta[i] for i, s in enumerate(linkage.dtheta_a)})
-    return matrix_to_casadi(linkage.M_a, symbols), matrix_to_casadi(linkage.C_a, symbols)
+    return (
+        matrix_to_casadi(linkage.M_a, symbols, angles),
+        matrix_to_casadi(linkage.C_a, symbols, angles),
+    )
 
 
 def serial_functions(linkage: PlanarLinkage) -> dict[str, ca.Function]:
@@ -131,10 +138,13 @@ def five_bar_functions(linkage: PlanarLinkage, kin: FiveBarKinematics) -> dict[s
 
     base = dict(params)
     base.update({kin.theta_a[0]: theta[0], kin.theta_a[1]: theta[1]})
-    passive_end_gap = to_casadi([*kin.passive, *kin.end_effector, kin.circle_gap], base)
-    passive = ca.vertcat(*passive_end_gap[:2])
-    end_effector = ca.vertcat(*passive_end_gap[2:4])
-    gap = passive_end_gap[4]
+    kinematics = to_casadi(
+        [*kin.passive, *kin.end_effector, kin.circle_gap, *kin.passive_directions], base
+    )
+    passive = ca.vertcat(*kinematics[:2])
+    end_effector = ca.vertcat(*kinematics[2:4])
+    gap = kinematics[4]
+    cos12, sin12, cos22, sin22 = kinematics[5:9]
 
     names = [s.name for s in linkage.q]
     q_of_theta = {
@@ -143,7 +153,15 @@ def five_bar_functions(linkage: PlanarLinkage, kin: FiveBarKinematics) -> dict[s
         linkage.q[names.index("theta21")]: theta[1],
         linkage.q[names.index("theta22")]: passive[1],
     }
-    M, C = reduced_dynamics(linkage, q_of_theta, dtheta, p)
+    # The dynamics read the passive angles through their sines and cosines only, and
+    # those are the elbow-to-P directions: no atan2 and no trigonometric call for them.
+    angles = {
+        linkage.q[names.index("theta11")]: (ca.sin(theta[0]), ca.cos(theta[0])),
+        linkage.q[names.index("theta12")]: (sin12, cos12),
+        linkage.q[names.index("theta21")]: (ca.sin(theta[1]), ca.cos(theta[1])),
+        linkage.q[names.index("theta22")]: (sin22, cos22),
+    }
+    M, C = reduced_dynamics(linkage, q_of_theta, dtheta, p, angles)
     phi = ca.vertcat(*to_casadi(linkage.phi, {**params, **q_of_theta}))
     ik_theta = ca.vertcat(
         *to_casadi(kin.inverse, {**params, kin.point[0]: P[0], kin.point[1]: P[1]})

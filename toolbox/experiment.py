@@ -171,7 +171,8 @@ def run_batch(
         Worker threads (default: the number of CPU cores).
     """
 
-    from toolbox.simulation import _BUILT, built_key, check_divergence, thread_map
+    from toolbox.simulation import _BUILT, built_key, check_divergence, rollout_inputs
+    from toolbox.trajectory import sample_times, stage_reference
 
     if not scenarios:
         raise InputError("run_batch needs at least one scenario")
@@ -187,19 +188,17 @@ def run_batch(
     first = scenarios[0]
     run_experiment(
         ctrl, first, functions=functions, on_divergence="return"
-    )  # builds and caches the rollout
+    )  # builds and caches the rollout, checks the (shared) path
     key = built_key(structure_key(ctrl, first), first.steps, first.dt_s)
     loop, rollout = _BUILT[key]
+    reference = stage_reference(loop.trajectory, first.steps, first.dt_s)
+    ref = rollout_inputs(reference)
     x0s, ps = batch_inputs(ctrl, scenarios, functions)
-    n = len(scenarios)
-    mapped = thread_map(rollout, n, threads)
-    xs_all, ys_all = (v.full() for v in mapped(x0s, ps))
-    steps1 = first.steps + 1
-    times = first.dt_s * np.arange(steps1)
+    outs = rollout.batch([(x0s[:, k], ps[:, k], *ref) for k in range(len(scenarios))], threads)
+    times = sample_times(first.steps, first.dt_s)
     results = []
-    for k, sc in enumerate(scenarios):
-        xs, ys = xs_all[:, k * steps1 : (k + 1) * steps1], ys_all[:, k * steps1 : (k + 1) * steps1]
-        signals = loop.split(ys)
+    for sc, (xs, ys) in zip(scenarios, outs, strict=True):
+        signals = {**reference.samples, **loop.split(ys)}
         labels = {"controller": ctrl.name, "surface": ctrl.surface, "scenario": sc.name,
                   "varpi": ctrl.lyapunov_varpi, "plant": "model"}  # fmt: skip
         r = SimulationResult.from_arrays(times, xs[:2].T, xs[2:4].T, signals, 2, labels, "rk4", 0.0)

@@ -17,6 +17,8 @@ import numpy as np
 from toolbox.scenario import Friction, Scenario
 
 SX = ca.SX
+#: Where the link lengths sit in the five-bar's parameter vector (l0, l11, l12, l21, l22).
+LENGTHS = (0, 1, 2, 3, 4)
 
 
 @dataclass(frozen=True)
@@ -37,6 +39,11 @@ class Plant:
         falls below ``margin_tolerance``.
     end_effector : callable (theta) -> SX, optional
         Task-space position, shape (2,).
+    structural : tuple of int
+        Indices into ``parameters`` that fix the loop's structure (the five-bar's
+        link lengths). A built loop binds them to their values, so that the plant's
+        and the model's kinematics, which then coincide, are computed once per
+        evaluation; a run with other values needs a new build.
     """
 
     n: int
@@ -46,6 +53,7 @@ class Plant:
     margin: Callable[[SX], SX] | None = None
     margin_tolerance: float = 0.0
     end_effector: Callable[[SX], SX] | None = None
+    structural: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -59,12 +67,15 @@ class ControlModel:
         ``Q(x)^-1 v``; for a mechanism ``Q^-1 = M`` so no inverse is formed.
     parameters : SX
     values : ndarray
+    structural : tuple of int
+        As for :class:`Plant`: parameters a built loop binds to their values.
     """
 
     F: Callable[[SX, SX], SX]
     Q_inv_times: Callable[[SX, SX, SX], SX]
     parameters: SX
     values: np.ndarray
+    structural: tuple[int, ...] = ()
 
     @classmethod
     def from_F_Q(
@@ -79,9 +90,11 @@ class ControlModel:
         )
 
     @classmethod
-    def from_mass_coriolis(cls, mass_coriolis: ca.Function, values: np.ndarray) -> ControlModel:
+    def from_mass_coriolis(
+        cls, mass_coriolis: ca.Function, values: np.ndarray, structural: tuple[int, ...] = ()
+    ) -> ControlModel:
         """From a mechanism's ``mass_coriolis(theta, dtheta, p) -> (M, C)``:
-        ``F = -M^-1 C dtheta``, ``Q = M^-1``."""
+        ``F = -M^-1 C dtheta``, ``Q = M^-1``; ``structural`` as in the class."""
         p = SX.sym("p_model", len(values))
 
         def F(th: SX, dth: SX) -> SX:
@@ -91,7 +104,7 @@ class ControlModel:
         def Q_inv_times(th: SX, dth: SX, v: SX) -> SX:
             return mass_coriolis(th, dth, p)[0] @ v
 
-        return cls(F, Q_inv_times, p, np.asarray(values, float))
+        return cls(F, Q_inv_times, p, np.asarray(values, float), tuple(structural))
 
 
 def friction_torque(friction: Friction, dtheta: SX, p_env: SX) -> SX:
@@ -152,11 +165,12 @@ def five_bar_plant(scenario: Scenario, functions: dict[str, ca.Function]) -> Pla
         margin=margin,
         margin_tolerance=SINGULARITY_TOLERANCE,
         end_effector=lambda theta: functions["fk"](theta, p)[0],
+        structural=LENGTHS,
     )
 
 
 def five_bar_control_model(scenario: Scenario, functions: dict[str, ca.Function]) -> ControlModel:
     """The controllers' estimated five-bar (r_hat = ``estimate_com_scale`` r), no friction."""
     return ControlModel.from_mass_coriolis(
-        functions["mass_coriolis"], scenario.estimated_plant().vector()
+        functions["mass_coriolis"], scenario.estimated_plant().vector(), LENGTHS
     )

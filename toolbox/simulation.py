@@ -9,7 +9,10 @@ surfaces need the acceleration error), so there is no algebraic loop.
 Integrators:
 
 * ``"rk4"`` (default): fixed-step classical Runge-Kutta at ``dt``, like
-  Simulink's fixed-step solvers; the whole horizon is one ``mapaccum`` call.
+  Simulink's fixed-step solvers. The whole horizon is one call: compiled C
+  (:mod:`toolbox.compiled`) or, in CasADi's virtual machine, one ``mapaccum``.
+  The desired path enters as data sampled at every stage
+  (:func:`~toolbox.trajectory.stage_reference`).
 * ``"cvodes"`` / ``"idas"``: SUNDIALS variable-step with ``rtol``/``atol``, on the
   same output grid, for checking.
 
@@ -30,7 +33,7 @@ from toolbox.controllers.base import ControlContext, Controller
 from toolbox.errors import ComputationError, InputError, SimulationDivergedError
 from toolbox.plant import ControlModel, Plant
 from toolbox.result import SimulationResult
-from toolbox.trajectory import JointTrajectory
+from toolbox.trajectory import JointTrajectory, StageReference, sample_times, stage_reference
 
 INTEGRATORS = ("rk4", "cvodes", "idas")
 BACKENDS = ("compiled", "vm")
@@ -40,42 +43,57 @@ BACKENDS = ("compiled", "vm")
 class ClosedLoop:
     """The closed loop as CasADi functions.
 
+    The desired path enters as data: ``r = (theta_d, dtheta_d, ddtheta_d)`` at
+    the time of the call, sampled beforehand (:func:`toolbox.trajectory.stage_reference`).
+
     Attributes
     ----------
-    rhs : casadi.Function
-        ``(t, x, p) -> xdot``; ``x = (theta, dtheta, controller states)``,
+    rhs_ref : casadi.Function
+        ``(t, x, p, r) -> xdot``; ``x = (theta, dtheta, controller states)``,
         ``p = (plant parameters, model parameters)``.
+    rhs : casadi.Function
+        ``(t, x, p) -> xdot`` with ``r`` from the trajectory (for variable-step solvers).
     outputs : casadi.Function
-        ``(t, x, p) -> named signals`` (see :data:`SIGNALS`).
+        ``(t, x, p, r) -> named signals`` (see :data:`LOOP_SIGNALS`).
+    trajectory : JointTrajectory
+        The desired path.
     n : int
         Joints.
     parameter_values : ndarray
         Values of ``p``.
+    n_states : int
+        Size of ``x``.
     """
 
+    rhs_ref: ca.Function
     rhs: ca.Function
     outputs: ca.Function
+    trajectory: JointTrajectory
     n: int
     parameter_values: np.ndarray
     n_states: int
 
-    def stacked_outputs(self, names: tuple[str, ...] = ()) -> ca.Function:
-        """``(t, x, p) -> y``: the signals ``names`` (default all of :data:`SIGNALS`) in one column."""
-        names = names or SIGNALS
-        t, x, p = (
+    def stacked_outputs(
+        self, names: tuple[str, ...] = (), name: str = "stacked_outputs"
+    ) -> ca.Function:
+        """``(t, x, p, r) -> y``: the signals ``names`` (default all of :data:`LOOP_SIGNALS`)
+        in one column, as a function called ``name``."""
+        names = names or LOOP_SIGNALS
+        t, x, p, r = (
             ca.SX.sym("t"),
             ca.SX.sym("x", self.n_states),
             ca.SX.sym("p", len(self.parameter_values)),
+            ca.SX.sym("r", 3 * self.n),
         )
-        outs = dict(zip(SIGNALS, self.outputs(t, x, p), strict=True))
+        outs = dict(zip(LOOP_SIGNALS, self.outputs(t, x, p, r), strict=True))
         stacked = ca.vertcat(*[outs[k] for k in names])
-        return ca.Function("stacked_outputs", [t, x, p], [stacked], ["t", "x", "p"], ["y"])
+        return ca.Function(name, [t, x, p, r], [stacked], ["t", "x", "p", "r"], ["y"])
 
     def split(self, y: np.ndarray, names: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
         """Stacked outputs (rows: signals, columns: samples) -> ``{signal: (samples, size)}``."""
         out, k = {}, 0
-        for name in names or SIGNALS:
-            size = self.outputs.numel_out(SIGNALS.index(name))
+        for name in names or LOOP_SIGNALS:
+            size = self.outputs.numel_out(LOOP_SIGNALS.index(name))
             out[name] = y[k : k + size].T
             k += size
         return out
@@ -84,39 +102,56 @@ class ClosedLoop:
 #: Output signals of every closed loop, in order; absent ones are NaN.
 SIGNALS = ("theta_d", "dtheta_d", "ddtheta_d", "P", "P_d", "u", "ddtheta", "s", "u_sw", "F_hat",
            "Pi_hat", "theta_hat_norm", "margin")  # fmt: skip
+#: The signals that come from the desired path, not from the loop.
+REFERENCE_SIGNALS = ("theta_d", "dtheta_d", "ddtheta_d", "P_d")
+#: The signals a rollout computes.
+LOOP_SIGNALS = tuple(k for k in SIGNALS if k not in REFERENCE_SIGNALS)
 
 
 def build_closed_loop(
     plant: Plant, controller: Controller, model: ControlModel, trajectory: JointTrajectory
 ) -> ClosedLoop:
-    """Assemble the closed-loop ODE and its output signals."""
+    """Assemble the closed-loop ODE and its output signals.
+
+    The plant's and the model's ``structural`` parameters (the link lengths) are
+    bound to their values here, so the kinematics they share are computed once.
+    """
     n = plant.n
     nz = sum(controller.state_sizes(n).values())
     t = ca.SX.sym("t")
     x = ca.SX.sym("x", 2 * n + nz)
+    r = ca.SX.sym("r", 3 * n)
     theta, dtheta, z = x[:n], x[n : 2 * n], x[2 * n :]
-    theta_d, dtheta_d, ddtheta_d, P_d = trajectory(t)
+    theta_d, dtheta_d, ddtheta_d = r[:n], r[n : 2 * n], r[2 * n :]
     ctx = ControlContext(t, theta, dtheta, theta_d, dtheta_d, ddtheta_d, z, model)
     u = controller.control(ctx)
     ddtheta = plant.acceleration(t, theta, dtheta, u)
     zdot, signals = controller.update(ctx, u, ddtheta)
     p = ca.vertcat(plant.parameters, model.parameters)
-    xdot = ca.vertcat(dtheta, ddtheta, zdot)
-    rhs = ca.Function("closed_loop", [t, x, p], [xdot], ["t", "x", "p"], ["xdot"])
+    p_values = np.concatenate([plant.values, model.values])
+    fixed = [*plant.structural, *(len(plant.values) + i for i in model.structural)]
+
+    def bind(exprs: list) -> list:
+        if not fixed:
+            return exprs
+        return ca.substitute(exprs, [p[i] for i in fixed], [ca.SX(p_values[i]) for i in fixed])
+
     nan = ca.SX(np.nan)
     values = {
-        "theta_d": theta_d, "dtheta_d": dtheta_d, "ddtheta_d": ddtheta_d,
         "P": plant.end_effector(theta) if plant.end_effector else ca.repmat(nan, 2, 1),
-        "P_d": P_d, "u": u, "ddtheta": ddtheta,
+        "u": u, "ddtheta": ddtheta,
         "s": signals["s"], "u_sw": signals["u_sw"], "F_hat": signals["F_hat"],
         "Pi_hat": signals.get("Pi_hat", ca.repmat(nan, n, 1)),
         "theta_hat_norm": signals.get("theta_hat_norm", nan),
         "margin": plant.margin(theta) if plant.margin else ca.SX(np.inf),
     }  # fmt: skip
-    outputs = ca.Function(
-        "outputs", [t, x, p], [values[k] for k in SIGNALS], ["t", "x", "p"], list(SIGNALS)
-    )
-    return ClosedLoop(rhs, outputs, n, np.concatenate([plant.values, model.values]), 2 * n + nz)
+    xdot, *outs = bind([ca.vertcat(dtheta, ddtheta, zdot), *(values[k] for k in LOOP_SIGNALS)])
+    names = ["t", "x", "p", "r"]
+    rhs_ref = ca.Function("closed_loop_ref", [t, x, p, r], [xdot], names, ["xdot"])
+    rhs = ca.Function("closed_loop", [t, x, p], [rhs_ref(t, x, p, ca.vertcat(*trajectory(t)[:3]))],
+                      names[:3], ["xdot"])  # fmt: skip
+    outputs = ca.Function("outputs", [t, x, p, r], outs, names, list(LOOP_SIGNALS))
+    return ClosedLoop(rhs_ref, rhs, outputs, trajectory, n, p_values, 2 * n + nz)
 
 
 @dataclass(frozen=True)
@@ -175,46 +210,88 @@ def sampled_controller(
 
 
 def rk4_step(loop: ClosedLoop, dt: float, names: tuple[str, ...] = ()) -> ca.Function:
-    """One classical Runge-Kutta step ``(x, t, p) -> (x_next, y)`` of the closed loop,
-    with ``y`` the stacked output signals at ``(t, x)`` (they share the first stage)."""
-    nx, n_p = loop.n_states, len(loop.parameter_values)
-    x, t, p = ca.SX.sym("x", nx), ca.SX.sym("t"), ca.SX.sym("p", n_p)
-    rhs = loop.rhs
-    k1 = rhs(t, x, p)
-    k2 = rhs(t + dt / 2, x + dt / 2 * k1, p)
-    k3 = rhs(t + dt / 2, x + dt / 2 * k2, p)
-    k4 = rhs(t + dt, x + dt * k3, p)
-    y = loop.stacked_outputs(names)(t, x, p)
+    """One classical Runge-Kutta step ``(x, t, p, r3) -> (x_next, y)`` of the closed loop.
+
+    ``r3`` is the desired path at ``t``, ``t + dt/2`` and ``t + dt`` (one row of
+    :attr:`~toolbox.trajectory.StageReference.per_step`); ``y`` the stacked output
+    signals at ``(t, x)`` (they share the first stage)."""
+    nx, n_p, m = loop.n_states, len(loop.parameter_values), 3 * loop.n
+    x, t, p, r3 = ca.SX.sym("x", nx), ca.SX.sym("t"), ca.SX.sym("p", n_p), ca.SX.sym("r3", 3 * m)
+    r0, rh, r1 = r3[:m], r3[m : 2 * m], r3[2 * m :]
+    rhs = loop.rhs_ref
+    k1 = rhs(t, x, p, r0)
+    k2 = rhs(t + dt / 2, x + dt / 2 * k1, p, rh)
+    k3 = rhs(t + dt / 2, x + dt / 2 * k2, p, rh)
+    k4 = rhs(t + dt, x + dt * k3, p, r1)
+    y = loop.stacked_outputs(names)(t, x, p, r0)
     # cse: the stages and the outputs share subexpressions once inlined.
-    return ca.Function("rk4_step", [x, t, p], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), y],
-                       ["x", "t", "p"], ["x_next", "y"], {"cse": True})  # fmt: skip
+    return ca.Function("rk4_step", [x, t, p, r3], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), y],
+                       ["x", "t", "p", "r3"], ["x_next", "y"], {"cse": True})  # fmt: skip
 
 
 def rollout_function(loop: ClosedLoop, steps: int, dt: float, integrator: str = "rk4",
                      rtol: float = 1e-8, atol: float = 1e-10, names: tuple[str, ...] = ()) -> ca.Function:  # fmt: skip
-    """A CasADi function ``(x0, p) -> (x, y)`` over the whole horizon: the states at
-    samples 0 .. steps and the stacked output signals ``names`` (default all) there."""
+    """A CasADi function ``(x0, p, ref, ref_end) -> (x, y)`` over the whole horizon.
+
+    ``ref`` (9 n x steps) and ``ref_end`` (3 n) are the desired path at the RK4
+    stages (:func:`toolbox.trajectory.stage_reference`, transposed); ``x`` the states
+    at samples 0 .. steps and ``y`` the stacked output signals ``names`` (default
+    all of :data:`LOOP_SIGNALS`) there. The variable-step solvers evaluate the path
+    inside their right-hand side and read ``ref`` only for the outputs."""
     if integrator not in INTEGRATORS:
         raise InputError(f"integrator {integrator!r}: allowed {', '.join(INTEGRATORS)}")
-    nx, n_p = loop.n_states, len(loop.parameter_values)
+    nx, n_p, m = loop.n_states, len(loop.parameter_values), 3 * loop.n
     # MX, not SX: calling mapaccum/integrator with SX arguments would expand every
     # step into one enormous expression graph.
     x0, p = ca.MX.sym("x0", nx), ca.MX.sym("p", n_p)
-    grid = dt * np.arange(1, steps + 1)
+    ref, ref_end = ca.MX.sym("ref", 3 * m, steps), ca.MX.sym("ref_end", m)
+    times = sample_times(steps, dt)
     final = loop.stacked_outputs(names)
     if integrator == "rk4":
         roll = rk4_step(loop, dt, names).mapaccum("rollout", steps, [0], [0])
-        xs, ys = roll(x0, ca.DM(grid - dt).T, ca.repmat(p, 1, steps))
-        ys = ca.horzcat(ys, final(steps * dt, xs[:, -1], p))
+        xs, ys = roll(x0, ca.DM(times[:-1]).T, ca.repmat(p, 1, steps), ref)
+        ys = ca.horzcat(ys, final(times[-1], xs[:, -1], p, ref_end))
     else:
         t, x, q = ca.SX.sym("t"), ca.SX.sym("x", nx), ca.SX.sym("p", n_p)
         dae = {"t": t, "x": x, "p": q, "ode": loop.rhs(t, x, q)}
         opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 1_000_000}
-        xs = ca.integrator("closed_loop_sim", integrator, dae, 0.0, grid, opts)(x0=x0, p=p)["xf"]
+        xs = ca.integrator("closed_loop_sim", integrator, dae, 0.0, times[1:], opts)(x0=x0, p=p)[
+            "xf"
+        ]
         ys = final.map(steps + 1)(
-            ca.DM(np.concatenate([[0.0], grid])).T, ca.horzcat(x0, xs), ca.repmat(p, 1, steps + 1)
-        )
-    return ca.Function("rollout", [x0, p], [ca.horzcat(x0, xs), ys], ["x0", "p"], ["x", "y"])
+            ca.DM(times).T, ca.horzcat(x0, xs), ca.repmat(p, 1, steps + 1),
+            ca.horzcat(ref[:m, :], ref_end),
+        )  # fmt: skip
+    return ca.Function("rollout", [x0, p, ref, ref_end], [ca.horzcat(x0, xs), ys],
+                       ["x0", "p", "ref", "ref_end"], ["x", "y"])  # fmt: skip
+
+
+def build_rollout(loop: ClosedLoop, steps: int, dt: float, integrator: str = "rk4",
+                  rtol: float = 1e-8, atol: float = 1e-10, names: tuple[str, ...] = (),
+                  backend: str = "compiled"):  # fmt: skip
+    """The rollout as a callable ``(x0, p, ref, ref_end) -> (x, y)`` on NumPy arrays.
+
+    With ``rk4`` and ``backend="compiled"``: compiled C (:class:`toolbox.compiled.CompiledRollout`),
+    unless no C compiler is found; otherwise :func:`rollout_function` in CasADi's virtual
+    machine (:class:`toolbox.compiled.VMRollout`). Both give the same bits.
+    """
+    from toolbox.compiled import VMRollout, compile_rollout
+
+    if backend not in BACKENDS:
+        raise InputError(f"backend {backend!r}: allowed {', '.join(BACKENDS)}")
+    if backend == "compiled" and integrator == "rk4":
+        compiled = compile_rollout(
+            rk4_step(loop, dt, names), loop.stacked_outputs(names, "final_outputs"),
+            sample_times(steps, dt),
+        )  # fmt: skip
+        if compiled is not None:
+            return compiled
+    return VMRollout(rollout_function(loop, steps, dt, integrator, rtol, atol, names))
+
+
+def rollout_inputs(reference: StageReference) -> tuple[np.ndarray, np.ndarray]:
+    """The ``ref`` and ``ref_end`` inputs of a rollout from a sampled path (no copy)."""
+    return reference.per_step.T, reference.end
 
 
 #: Built loops by structural key, so repeated runs in one process skip the build.
@@ -312,12 +389,7 @@ def simulate(
 
     def build():
         loop = build_closed_loop(plant, controller, model, trajectory)
-        rollout = rollout_function(loop, steps, dt, integrator, rtol, atol)
-        if backend == "compiled" and integrator == "rk4":
-            from toolbox.compiled import compile_function
-
-            rollout = compile_function(rollout)
-        return loop, rollout
+        return loop, build_rollout(loop, steps, dt, integrator, rtol, atol, backend=backend)
 
     key = (
         None
@@ -329,9 +401,10 @@ def simulate(
     x0 = np.concatenate([np.asarray(x0_plant, float), controller.initial_state(n)])
     # This call's parameters: a cached loop is shared by every run of the same structure.
     p = np.concatenate([plant.values, model.values])
+    reference = stage_reference(trajectory, steps, dt)
     start = time.perf_counter()
     try:
-        xs, ys = (v.full() for v in rollout(x0, p))
+        xs, ys = rollout(x0, p, *rollout_inputs(reference))
     except RuntimeError as exc:  # SUNDIALS gives up; RK4 cannot fail this way
         detail = str(exc).strip().splitlines()[-1][:200]
         raise ComputationError(
@@ -339,10 +412,16 @@ def simulate(
             "sgn(s)) forces tiny steps: use integrator rk4, or a smoother case"
         ) from None
     wall = time.perf_counter() - start
-    times = dt * np.arange(steps + 1)
-    signals = loop.split(ys)
+    signals = {**reference.samples, **loop.split(ys)}
     result = SimulationResult.from_arrays(
-        times, xs[:n].T, xs[n : 2 * n].T, signals, n, labels or {}, integrator, wall
+        sample_times(steps, dt),
+        xs[:n].T,
+        xs[n : 2 * n].T,
+        signals,
+        n,
+        labels or {},
+        integrator,
+        wall,
     )
     return check_divergence(result, xs, signals, plant.margin_tolerance, on_divergence)
 
@@ -351,10 +430,13 @@ def check_divergence(
     result: SimulationResult, xs: np.ndarray, signals: dict, tolerance: float, mode: str
 ):
     """Cut ``result`` at its first non-finite or out-of-workspace sample; raise or return it."""
+    checked = (xs, *(signals[name] for name in ("u", "s", "ddtheta")))
+    margin = signals["margin"].ravel()
+    if margin.min() >= tolerance and all(np.isfinite(a).all() for a in checked):
+        return result  # the common case, in whole-array reductions
     finite = np.all(np.isfinite(xs), axis=0)
     for name in ("u", "s", "ddtheta"):
         finite &= np.all(np.isfinite(signals[name]), axis=1)
-    margin = signals["margin"].ravel()
     inside = margin >= tolerance
     bad = ~(finite & inside)
     if not bad.any():

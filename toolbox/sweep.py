@@ -26,11 +26,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
 from analysis.chattering import chattering
 from analysis.tracking import tracking_errors
+from derivation.models import FIVE_BAR_PARAMETER_NAMES
 from toolbox.errors import InputError
 from toolbox.parameters import FiveBarParameters
 from toolbox.scenario import Disturbance, Scenario
@@ -91,12 +91,11 @@ def sample_scenarios(
     rng = np.random.default_rng(seed)
     values = np.column_stack([rng.uniform(lo, hi, n) for _, lo, hi in ranges])
     names = [r[0] for r in ranges]
+    plant_names = [p for p in names if p in FIVE_BAR_PARAMETER_NAMES]
     out = []
     for k in range(n):
         v = dict(zip(names, values[k], strict=True))
-        plant = replace(
-            base.plant, **{p: float(v[p]) for p in names if p in FiveBarParameters().as_dict()}
-        )
+        plant = replace(base.plant, **{p: float(v[p]) for p in plant_names})
         friction = replace(
             base.friction, **{f: float(v[f]) for f in ("coulomb_Nm", "viscous_Nms") if f in v}
         )
@@ -121,12 +120,11 @@ _LEAN: dict[tuple, tuple] = {}
 
 
 def _lean_rollout(controller, sc: Scenario, functions: dict):
-    """The compiled rollout that keeps only :data:`SWEEP_SIGNALS`, with its desired path."""
-    from toolbox.compiled import compile_function
+    """The compiled rollout that keeps only :data:`SWEEP_SIGNALS`, with its sampled path."""
     from toolbox.experiment import structure_key
     from toolbox.plant import five_bar_control_model, five_bar_plant
-    from toolbox.simulation import build_closed_loop, rollout_function
-    from toolbox.trajectory import circle_trajectory, validate_five_bar_path
+    from toolbox.simulation import build_closed_loop, build_rollout
+    from toolbox.trajectory import circle_trajectory, stage_reference, validate_five_bar_path
 
     key = (*structure_key(controller, sc), sc.steps, sc.dt_s)
     if key not in _LEAN:
@@ -136,64 +134,67 @@ def _lean_rollout(controller, sc: Scenario, functions: dict):
         loop = build_closed_loop(
             five_bar_plant(sc, functions), controller, five_bar_control_model(sc, functions), traj
         )
-        full = rollout_function(loop, sc.steps, sc.dt_s, names=SWEEP_SIGNALS)
-        # Keep theta and dtheta only: moving the controller's states out costs more than computing them.
-        x0, p_ = ca.MX.sym("x0", loop.n_states), ca.MX.sym("p", len(loop.parameter_values))
-        xs, ys = full(x0, p_)
-        roll = compile_function(
-            ca.Function("sweep_rollout", [x0, p_], [xs[:4, :], ys], ["x0", "p"], ["x", "y"])
-        )
-        ref = traj.sample(sc.dt_s * np.arange(sc.steps + 1))
-        _LEAN[key] = (loop, roll, ref)
+        roll = build_rollout(loop, sc.steps, sc.dt_s, names=SWEEP_SIGNALS)
+        _LEAN[key] = (loop, roll, stage_reference(traj, sc.steps, sc.dt_s))
     return _LEAN[key]
 
 
+def _figures(xs: np.ndarray, ys: np.ndarray, loop, ref: dict, t: np.ndarray) -> dict:
+    """One sample's DESIGN §7 figures from its rollout (the signals are dropped after this)."""
+    from toolbox.five_bar_model import SINGULARITY_TOLERANCE
+
+    sig = loop.split(ys, SWEEP_SIGNALS)
+    ok = np.all(np.isfinite(xs), axis=0) & np.all(np.isfinite(sig["u"]), axis=1)
+    ok &= sig["margin"].ravel() >= SINGULARITY_TOLERANCE
+    end = int(np.argmin(ok)) if not ok.all() else len(t)
+    e = xs[:2, :end].T - ref["theta_d"][:end]
+    w = (
+        tracking_errors(t=t[:end], e=e, ee_error=sig["P"][:end] - ref["P_d"][:end])
+        if end > 1
+        else None
+    )
+    ch = chattering(t=t[:end], u=sig["u"][:end]) if end > 16 else None
+
+    def worst(window: str, key: str) -> float:
+        if w is None:
+            return float("nan")
+        v = np.asarray(
+            w[window].max_joint_error_rad if key == "joint" else [w[window].max_ee_error_m], float
+        )
+        return float(np.nanmax(v)) if np.isfinite(v).any() else float("nan")
+
+    return {
+        "diverged_at_s": None if end == len(t) else float(t[end]),
+        "steady_max_joint_error_rad": worst("steady", "joint"), "disturbed_max_joint_error_rad": worst("disturbed", "joint"),
+        "steady_max_ee_error_m": worst("steady", "ee"), "disturbed_max_ee_error_m": worst("disturbed", "ee"),
+        "tv_per_s": float(np.mean(ch.tv_per_s)) if ch else float("nan"),
+        "hf_power_fraction": float(max(ch.hf_power_fraction)) if ch else float("nan"),
+    }  # fmt: skip
+
+
 def sweep_chunk(controller, scenarios: list[Scenario], threads: int | None = None) -> list[dict]:
-    """One row of figures per scenario (a top-level function, so Dask workers can run it)."""
+    """One row of figures per scenario (a top-level function, so Dask workers can run it).
+
+    Each worker thread reduces its rollout to figures as soon as it finishes, so one
+    thread's NumPy reduction overlaps another's rollout and no chunk's signals pile up.
+    """
     from toolbox.experiment import batch_inputs
-    from toolbox.five_bar_model import SINGULARITY_TOLERANCE, load_functions
-    from toolbox.simulation import thread_map
+    from toolbox.five_bar_model import load_functions
+    from toolbox.simulation import rollout_inputs
+    from toolbox.trajectory import sample_times
 
     functions = load_functions()
     first = scenarios[0]
-    loop, roll, ref = _lean_rollout(controller, first, functions)
+    loop, roll, reference = _lean_rollout(controller, first, functions)
     x0s, ps = batch_inputs(controller, scenarios, functions)
-    n, steps1 = len(scenarios), first.steps + 1
-    mapped = thread_map(roll, n, threads)
-    xs_all, ys_all = (v.full() for v in mapped(x0s, ps))
-    t = first.dt_s * np.arange(steps1)
-    rows = []
-    for k, sc in enumerate(scenarios):
-        xs, ys = xs_all[:, k * steps1 : (k + 1) * steps1], ys_all[:, k * steps1 : (k + 1) * steps1]
-        sig = loop.split(ys, SWEEP_SIGNALS)
-        ok = np.all(np.isfinite(xs), axis=0) & np.all(np.isfinite(sig["u"]), axis=1)
-        ok &= sig["margin"].ravel() >= SINGULARITY_TOLERANCE
-        end = int(np.argmin(ok)) if not ok.all() else steps1
-        e = xs[:2, :end].T - ref["theta_d"][:end]
-        w = (
-            tracking_errors(t=t[:end], e=e, ee_error=sig["P"][:end] - ref["P_d"][:end])
-            if end > 1
-            else None
-        )
-        ch = chattering(t=t[:end], u=sig["u"][:end]) if end > 16 else None
-
-        def worst(window: str, key: str, w=w) -> float:
-            if w is None:
-                return float("nan")
-            v = np.asarray(
-                w[window].max_joint_error_rad if key == "joint" else [w[window].max_ee_error_m],
-                float,
-            )
-            return float(np.nanmax(v)) if np.isfinite(v).any() else float("nan")
-
-        rows.append({
-            "scenario": sc.name, "diverged_at_s": None if end == steps1 else float(t[end]),
-            "steady_max_joint_error_rad": worst("steady", "joint"), "disturbed_max_joint_error_rad": worst("disturbed", "joint"),
-            "steady_max_ee_error_m": worst("steady", "ee"), "disturbed_max_ee_error_m": worst("disturbed", "ee"),
-            "tv_per_s": float(np.mean(ch.tv_per_s)) if ch else float("nan"),
-            "hf_power_fraction": float(max(ch.hf_power_fraction)) if ch else float("nan"),
-        })  # fmt: skip
-    return rows
+    inputs = rollout_inputs(reference)
+    t = sample_times(first.steps, first.dt_s)
+    rows = roll.batch(
+        [(x0s[:, k], ps[:, k], *inputs) for k in range(len(scenarios))],
+        threads,
+        reduce=lambda out: _figures(*out, loop, reference.samples, t),
+    )
+    return [{"scenario": sc.name, **row} for sc, row in zip(scenarios, rows, strict=True)]
 
 
 @dataclass(frozen=True)

@@ -3,6 +3,14 @@
 This is the only place where the symbolic side (sympy) meets the numeric side
 (CasADi). The translation walks the expression tree after ``sympy.cse``, so each
 shared subexpression is built once in CasADi too.
+
+Optionally, ``angles`` gives the sine and cosine of some angle symbols as
+CasADi expressions (for a closed chain's passive angles, say, read off the
+geometry without an ``atan2``). Then ``sin``/``cos`` of any integer combination
+of those angles, such as ``cos(theta11 - theta12)``, is built from them by the
+angle-addition formulas, and no trigonometric function of them is evaluated at
+all. (In the five-bar's rollout this removes 5 of 7 ``sincos`` and both
+``atan2`` calls per right-hand side, about 40 % of its time.)
 """
 
 from __future__ import annotations
@@ -27,6 +35,43 @@ _UNARY = {
 }
 
 
+Angles = Mapping[sp.Symbol, tuple[ca.SX, ca.SX]]
+
+
+def _sin_cos(arg: sp.Expr, angles: Angles) -> tuple[ca.SX, ca.SX] | None:
+    """``(sin, cos)`` of ``arg`` if it is an integer combination of ``angles``, else None."""
+    terms = arg.as_coefficients_dict()
+    if not terms or any(a not in angles or not k.is_Integer for a, k in terms.items()):
+        return None
+    s, c = None, None
+    for a, k in terms.items():
+        sin_a, cos_a = angles[a]
+        sin_a = sin_a if k > 0 else -sin_a  # sin(-x) = -sin x, cos(-x) = cos x
+        for _ in range(abs(int(k))):
+            if s is None:
+                s, c = sin_a, cos_a
+            else:  # sin(x + a), cos(x + a)
+                s, c = s * cos_a + c * sin_a, c * cos_a - s * sin_a
+    return s, c
+
+
+def _expand_angles(
+    flat: list[sp.Expr], angles: Angles, env: dict[sp.Basic, ca.SX]
+) -> list[sp.Expr]:
+    """Replace every sin/cos of an integer combination of ``angles`` by a new symbol whose
+    CasADi value (from angle addition) goes into ``env``."""
+    pairs: dict[sp.Expr, tuple[ca.SX, ca.SX] | None] = {}
+    replace: dict[sp.Expr, sp.Symbol] = {}
+    for atom in set().union(*(e.atoms(sp.sin, sp.cos) for e in flat)):
+        arg = atom.args[0]
+        if arg not in pairs:
+            pairs[arg] = _sin_cos(arg, angles)
+        if pairs[arg] is not None:
+            replace[atom] = sp.Dummy()
+            env[replace[atom]] = pairs[arg][0 if atom.func is sp.sin else 1]
+    return [e.xreplace(replace) for e in flat]
+
+
 def _translate(expr: sp.Expr, env: dict[sp.Basic, ca.SX]) -> ca.SX:
     if expr in env:
         return env[expr]
@@ -47,6 +92,8 @@ def _translate(expr: sp.Expr, env: dict[sp.Basic, ca.SX]) -> ca.SX:
         exponent = expr.args[1]
         if exponent == sp.Rational(1, 2):
             out = ca.sqrt(args[0])
+        elif exponent == sp.Rational(-1, 2):  # a square root and a division cost a third of pow()
+            out = 1 / ca.sqrt(args[0])
         elif exponent == -1:
             out = 1 / args[0]
         elif exponent.is_Integer:
@@ -64,7 +111,9 @@ def _translate(expr: sp.Expr, env: dict[sp.Basic, ca.SX]) -> ca.SX:
 
 
 def to_casadi(
-    exprs: Sequence[sp.Expr] | sp.Matrix, symbols: Mapping[sp.Symbol, ca.SX]
+    exprs: Sequence[sp.Expr] | sp.Matrix,
+    symbols: Mapping[sp.Symbol, ca.SX],
+    angles: Angles | None = None,
 ) -> list[ca.SX]:
     """Translate sympy expressions into CasADi, sharing common subexpressions.
 
@@ -74,24 +123,31 @@ def to_casadi(
         The expressions (a Matrix is read row by row).
     symbols : mapping sympy.Symbol -> casadi.SX
         Scalar CasADi expression standing for every free symbol.
+    angles : mapping sympy.Symbol -> (casadi.SX, casadi.SX), optional
+        ``(sin, cos)`` of angle symbols: trigonometric functions of integer
+        combinations of them are expanded by angle addition (see the module docstring).
 
     Returns
     -------
     list of casadi.SX
         One scalar expression per input expression, in order.
     """
-    flat = list(exprs)
-    replacements, reduced = sp.cse(flat, symbols=sp.numbered_symbols("_x"))
     env: dict[sp.Basic, ca.SX] = dict(symbols)
+    flat = list(exprs)
+    if angles:
+        flat = _expand_angles(flat, angles, env)
+    replacements, reduced = sp.cse(flat, symbols=sp.numbered_symbols("_x"))
     for sym, sub in replacements:
         env[sym] = _translate(sub, env)
     return [_translate(e, env) for e in reduced]
 
 
-def matrix_to_casadi(matrix: sp.Matrix, symbols: Mapping[sp.Symbol, ca.SX]) -> ca.SX:
-    """Translate a sympy Matrix into a CasADi SX matrix of the same shape."""
+def matrix_to_casadi(
+    matrix: sp.Matrix, symbols: Mapping[sp.Symbol, ca.SX], angles: Angles | None = None
+) -> ca.SX:
+    """Translate a sympy Matrix into a CasADi SX matrix of the same shape (see :func:`to_casadi`)."""
     rows, cols = matrix.shape
-    flat = to_casadi(list(matrix), symbols)
+    flat = to_casadi(list(matrix), symbols, angles)
     out = ca.SX.zeros(rows, cols)
     for k, e in enumerate(flat):
         out[k // cols, k % cols] = e

@@ -27,12 +27,23 @@ class JointTrajectory:
     ----------
     function : casadi.Function
         ``(t) -> (theta_d[n], dtheta_d[n], ddtheta_d[n], P_d[2])``.
+    key : tuple, optional
+        A hashable identity: two trajectories with equal keys are the same path,
+        so their samples (:func:`stage_reference`) are computed once per process.
     """
 
     function: ca.Function
+    key: tuple | None = None
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.function.numel_out(0)
 
     @classmethod
-    def from_expression(cls, t: ca.SX, theta_d: ca.SX, P_d: ca.SX | None = None) -> JointTrajectory:
+    def from_expression(
+        cls, t: ca.SX, theta_d: ca.SX, P_d: ca.SX | None = None, key: tuple | None = None
+    ) -> JointTrajectory:
         """Build from an expression ``theta_d(t)``; derivatives by AD."""
         dtheta_d = ca.jacobian(theta_d, t)
         ddtheta_d = ca.jacobian(dtheta_d, t)
@@ -44,7 +55,7 @@ class JointTrajectory:
             ["t"],
             ["theta_d", "dtheta_d", "ddtheta_d", "P_d"],
         )
-        return cls(fn)
+        return cls(fn, key)
 
     def __call__(self, t: ca.SX | float) -> tuple:
         """``(theta_d, dtheta_d, ddtheta_d, P_d)`` at ``t`` (symbolic or numeric)."""
@@ -70,14 +81,94 @@ def circle_trajectory(
         The five-bar's generated functions (``ik``, ``fk``).
     p : ndarray, shape (17,)
         The geometry used for inverse kinematics (the lengths are known exactly).
+
+    Built once per circle, geometry and ``ik`` function in a process.
     """
+    key = ("circle", circle, tuple(float(v) for v in p))
+    ik = functions["ik"]
+    memo = (key, id(ik))
+    if memo in _CIRCLES:
+        return _CIRCLES[memo][1]
     t = ca.SX.sym("t")
     phi = circle.start_angle_rad + circle.rate_rad_s * t
     P_d = ca.vertcat(
         circle.centre_m[0] + circle.radius_m * ca.cos(phi),
         circle.centre_m[1] + circle.radius_m * ca.sin(phi),
     )
-    return JointTrajectory.from_expression(t, functions["ik"](P_d, p), P_d)
+    traj = JointTrajectory.from_expression(t, ik(P_d, p), P_d, key)
+    if len(_CIRCLES) >= 64:
+        _CIRCLES.pop(next(iter(_CIRCLES)))
+    _CIRCLES[memo] = (ik, traj)  # holding ik keeps its id from being reused
+    return traj
+
+
+_CIRCLES: dict[tuple, tuple] = {}
+
+
+@dataclass(frozen=True)
+class StageReference:
+    """The desired path sampled where a fixed-step RK4 rollout reads it.
+
+    A rollout takes the path as data rather than computing the inverse
+    kinematics and its derivatives inside every stage: the values are the same
+    (the same expressions at the same times), computed once per path.
+
+    Attributes
+    ----------
+    per_step : ndarray, shape (steps, 9 n)
+        Row ``k``: ``r(t_k)``, ``r(t_k + dt/2)``, ``r(t_k + dt)`` with
+        ``r = (theta_d, dtheta_d, ddtheta_d)`` and ``t_k = k dt``.
+    end : ndarray, shape (3 n,)
+        ``r`` at the end of the horizon.
+    samples : dict of ndarray
+        ``theta_d``, ``dtheta_d``, ``ddtheta_d``, ``P_d`` at the output samples
+        ``t_0 .. t_steps``, each of shape (steps + 1, size).
+    """
+
+    per_step: np.ndarray
+    end: np.ndarray
+    samples: dict[str, np.ndarray]
+
+
+def sample_times(steps: int, dt: float) -> np.ndarray:
+    """The output samples ``t_k = k dt``, k = 0 .. steps; step ``k`` starts at ``t_k``."""
+    return dt * np.arange(steps + 1)
+
+
+_STAGES: dict[tuple, StageReference] = {}
+_STAGES_MAX = 8
+_VALID: set[tuple] = set()
+
+
+def stage_reference(trajectory: JointTrajectory, steps: int, dt: float) -> StageReference:
+    """Sample ``trajectory`` at every RK4 stage of ``steps`` steps of ``dt`` (cached by its key)."""
+    key = None if trajectory.key is None else (trajectory.key, steps, dt)
+    if key in _STAGES:
+        return _STAGES[key]
+    grid = sample_times(steps, dt)
+    starts = grid[:-1]
+    times = np.concatenate(
+        [np.stack([starts, starts + dt / 2, starts + dt], axis=1).ravel(), grid[-1:]]
+    )
+    out = [np.asarray(v) for v in trajectory.function.map(len(times))(times[None, :])]
+    n = trajectory.n
+    r = np.vstack(out[:3])  # (3 n, 3 steps + 1)
+    at_samples = np.concatenate([np.arange(0, 3 * steps, 3), [3 * steps]])
+    names = ("theta_d", "dtheta_d", "ddtheta_d", "P_d")
+    ref = StageReference(
+        per_step=np.ascontiguousarray(r[:, : 3 * steps].T.reshape(steps, 9 * n)),
+        end=r[:, -1].copy(),
+        samples={
+            k: np.ascontiguousarray(v[:, at_samples].T) for k, v in zip(names, out, strict=True)
+        },
+    )
+    for a in (ref.per_step, ref.end, *ref.samples.values()):
+        a.flags.writeable = False  # shared by every run of this path
+    if key is not None:
+        if len(_STAGES) >= _STAGES_MAX:
+            _STAGES.pop(next(iter(_STAGES)))
+        _STAGES[key] = ref
+    return ref
 
 
 def validate_five_bar_path(
@@ -89,7 +180,9 @@ def validate_five_bar_path(
 ) -> None:
     """Refuse a path that leaves the workspace or comes near a singularity.
 
-    The path is checked at every step of the horizon.
+    The path is checked at every output sample of the horizon (the samples of
+    :func:`stage_reference`); a path that passed is not checked again in this
+    process.
 
     Raises
     ------
@@ -97,8 +190,14 @@ def validate_five_bar_path(
         Naming the first time and point where the path is unreachable, or where
         a singularity measure falls below ``SINGULARITY_TOLERANCE``.
     """
-    times = np.linspace(0.0, duration, round(duration / dt) + 1)
-    s = trajectory.sample(times)
+    steps = round(duration / dt)
+    memo = (
+        None if trajectory.key is None else (trajectory.key, tuple(np.asarray(p, float)), steps, dt)
+    )
+    if memo in _VALID:
+        return
+    times = sample_times(steps, dt)
+    s = stage_reference(trajectory, steps, dt).samples
     theta, P = s["theta_d"], s["P_d"]
     bad = ~np.all(np.isfinite(theta), axis=1) | ~np.all(np.isfinite(s["ddtheta_d"]), axis=1)
     if bad.any():
@@ -118,3 +217,7 @@ def validate_five_bar_path(
             f"desired path comes near a {kind} singularity at t = {times[k]:.4g} s, "
             f"P = ({P[k, 0]:.4g}, {P[k, 1]:.4g}) m: measure {margin[k]:.3g} < {SINGULARITY_TOLERANCE}"
         )
+    if memo is not None:
+        if len(_VALID) >= 4096:
+            _VALID.clear()
+        _VALID.add(memo)

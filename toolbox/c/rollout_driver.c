@@ -1,0 +1,57 @@
+/* Fixed-step rollout driver (hand-written; see toolbox/compiled.py).
+ *
+ * toolbox/compiled.py writes CasADi's generated C for `rk4_step` (x, t, p, r3) ->
+ * (x_next, y) and `final_outputs` (t, x, p, r) -> y into "generated.c", which is
+ * included here so that both end up in one translation unit. This loop calls the
+ * step once per step, reading the state from and writing the next state and the
+ * outputs straight into the caller's arrays: the same calls, in the same order, on
+ * the same numbers as CasADi's `mapaccum` of the step, without its copies.
+ */
+#include "generated.c"
+
+/* Built with -fvisibility=hidden: only these two are exported. */
+#if defined(__GNUC__)
+#define ROLLOUT_EXPORT __attribute__((visibility("default")))
+#else
+#define ROLLOUT_EXPORT
+#endif
+
+#define ROLLOUT_MAX(a, b) ((a) > (b) ? (a) : (b))
+
+/* Scratch sizes the loop needs: the larger of the two generated functions' needs. */
+ROLLOUT_EXPORT int rollout_loop_work(casadi_int* sz_arg, casadi_int* sz_res,
+                                     casadi_int* sz_iw, casadi_int* sz_w) {
+  casadi_int a[4], b[4];
+  if (rk4_step_work(a, a + 1, a + 2, a + 3)) return 1;
+  if (final_outputs_work(b, b + 1, b + 2, b + 3)) return 1;
+  *sz_arg = ROLLOUT_MAX(a[0], b[0]);
+  *sz_res = ROLLOUT_MAX(a[1], b[1]);
+  *sz_iw = ROLLOUT_MAX(a[2], b[2]);
+  *sz_w = ROLLOUT_MAX(a[3], b[3]);
+  return 0;
+}
+
+ROLLOUT_EXPORT int rollout_loop(
+    const casadi_real* x0, const casadi_real* p, const casadi_real* times,
+    const casadi_real* ref, const casadi_real* ref_end, casadi_int steps, casadi_int nx,
+    casadi_int ny, casadi_int nr, casadi_real* xs, casadi_real* ys,
+    const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w) {
+  /* xs: nx x (steps + 1) and ys: ny x (steps + 1), column-major; ref: 3 nr x steps. */
+  casadi_int k, i;
+  for (i = 0; i < nx; ++i) xs[i] = x0[i];
+  for (k = 0; k < steps; ++k) {
+    arg[0] = xs + k * nx;
+    arg[1] = times + k;
+    arg[2] = p;
+    arg[3] = ref + k * 3 * nr;
+    res[0] = xs + (k + 1) * nx;
+    res[1] = ys + k * ny;
+    if (rk4_step(arg, res, iw, w, 0)) return 1;
+  }
+  arg[0] = times + steps; /* final_outputs takes (t, x, p, r) */
+  arg[1] = xs + steps * nx;
+  arg[2] = p;
+  arg[3] = ref_end;
+  res[0] = ys + steps * ny;
+  return final_outputs(arg, res, iw, w, 0) ? 2 : 0;
+}
