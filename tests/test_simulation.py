@@ -287,3 +287,82 @@ def test_compiled_rollout_refuses_inputs_of_the_wrong_shape(functions):
     assert rollout.backend == "compiled"
     with pytest.raises(InputError, match=r"'p' has shape \(3,\); allowed \(\d+, 1\)"):
         rollout(np.zeros(rollout.nx), np.zeros(3), np.zeros((18, sc.steps)), np.zeros(6))
+
+
+def test_batches_in_the_virtual_machine_and_compiled_agree_bitwise(functions):
+    from toolbox.experiment import batch_inputs
+    from toolbox.plant import five_bar_control_model, five_bar_plant
+    from toolbox.simulation import build_closed_loop, build_rollout, rollout_inputs
+    from toolbox.trajectory import circle_trajectory, stage_reference
+
+    sc = replace(BUILTIN["paper"], duration_s=0.2)
+    ctrl = make_controller("ifotsmc")
+    traj = circle_trajectory(sc.circle, functions, sc.plant.vector())
+    loop = build_closed_loop(five_bar_plant(sc, functions), ctrl,
+                             five_bar_control_model(sc, functions), traj)  # fmt: skip
+    others = [replace(sc, plant=replace(sc.plant, m11=m)) for m in (0.7, 0.8, 0.9)]
+    x0s, ps = batch_inputs(ctrl, others, functions)
+    ref = rollout_inputs(stage_reference(traj, sc.steps, sc.dt_s))
+    runs = [(x0s[:, k], ps[:, k], *ref) for k in range(3)]
+    vm = build_rollout(loop, sc.steps, sc.dt_s, backend="vm")
+    compiled = build_rollout(loop, sc.steps, sc.dt_s)
+    assert (vm.backend, compiled.backend) == ("vm", "compiled")
+    for a, b, one in zip(vm.batch(runs, 2), compiled.batch(runs, 2), runs, strict=True):
+        single = compiled(*one)
+        for k in range(2):
+            assert np.array_equal(a[k], b[k], equal_nan=True)
+            assert np.array_equal(b[k], single[k], equal_nan=True)
+    last = [float(x[0, -1]) for x, _ in compiled.batch(runs, 2)]
+    assert vm.batch(runs, 2, reduce=lambda out: float(out[0][0, -1])) == last
+    assert len(set(last)) == 3  # three different plants
+
+
+def test_a_corrupt_compiled_rollout_is_rebuilt(functions):
+    from toolbox.cache import entry_is_valid
+    from toolbox.compiled import compile_rollout
+    from toolbox.experiment import batch_inputs
+    from toolbox.plant import five_bar_control_model, five_bar_plant
+    from toolbox.simulation import build_closed_loop, rk4_step, rollout_inputs
+    from toolbox.trajectory import circle_trajectory, sample_times, stage_reference
+
+    sc = replace(BUILTIN["nominal"], duration_s=0.03)
+    ctrl = make_controller("smc")
+    traj = circle_trajectory(sc.circle, functions, sc.plant.vector())
+    loop = build_closed_loop(five_bar_plant(sc, functions), ctrl,
+                             five_bar_control_model(sc, functions), traj)  # fmt: skip
+    parts = (rk4_step(loop, sc.dt_s), loop.stacked_outputs((), "final_outputs"),
+             sample_times(sc.steps, sc.dt_s))  # fmt: skip
+    x0s, ps = batch_inputs(ctrl, [sc], functions)
+    args = (x0s[:, 0], ps[:, 0], *rollout_inputs(stage_reference(traj, sc.steps, sc.dt_s)))
+    first = compile_rollout(*parts)
+    entry = first.library.parent
+    (entry / "generated.c").write_text("corrupted")  # the loaded library itself is left alone
+    key = entry.name.split("-", 1)[1]
+    assert not entry_is_valid(entry, key)
+    again = compile_rollout(*parts)
+    assert again.library.parent == entry and entry_is_valid(entry, key)
+    for a, b in zip(first(*args), again(*args), strict=True):
+        assert np.array_equal(a, b, equal_nan=True)  # NaN: the signals SMC does not have
+
+
+def test_a_cached_loop_is_not_reused_for_other_link_lengths(functions):
+    # The lengths are bound as constants when a loop is built; a cache key that leaves them
+    # out must not make a run with other lengths reuse the first build.
+    from toolbox.five_bar_model import FiveBarModel
+    from toolbox.plant import five_bar_control_model, five_bar_plant
+    from toolbox.simulation import simulate
+    from toolbox.trajectory import circle_trajectory
+
+    def run(l0: float, key):
+        sc = replace(BUILTIN["nominal"], plant=replace(BUILTIN["nominal"].plant, l0=l0))
+        ctrl = make_controller("smc")
+        x0 = np.concatenate([FiveBarModel(sc.plant, functions).ik(sc.initial_position_m), [0, 0]])
+        return simulate(five_bar_plant(sc, functions), ctrl, five_bar_control_model(sc, functions),
+                        circle_trajectory(sc.circle, functions, sc.plant.vector()), x0, 0.05,
+                        sc.dt_s, cache_key=key)  # fmt: skip
+
+    run(0.132, ("lengths-left-out",))
+    reused = run(0.134, ("lengths-left-out",))
+    fresh = run(0.134, None)
+    assert np.array_equal(reused.theta, fresh.theta)
+    assert not np.array_equal(reused.theta, run(0.132, None).theta)

@@ -81,7 +81,8 @@ class VMRollout:
     def _inputs(self, args) -> list[np.ndarray]:
         if len(args) != len(self.shapes_in):
             raise InputError(f"rollout: {len(args)} inputs given; allowed {len(self.shapes_in)}")
-        return [_check(self.casadi.name_in(i), a, s) for i, (a, s) in enumerate(zip(args, self.shapes_in, strict=True))]  # fmt: skip
+        names = self.casadi.name_in()
+        return [_check(n, a, s) for n, a, s in zip(names, args, self.shapes_in, strict=True)]
 
     def __call__(self, *args) -> tuple[np.ndarray, np.ndarray]:
         """States ``(nx, steps + 1)`` and stacked outputs ``(ny, steps + 1)``."""
@@ -97,7 +98,8 @@ class VMRollout:
         if not runs:
             return []
         stacked = [np.hstack(col) for col in zip(*(self._inputs(a) for a in runs), strict=True)]
-        outs = [v.full() for v in thread_map(self.casadi, len(runs), _threads(threads, len(runs)))(*stacked)]  # fmt: skip
+        mapped = thread_map(self.casadi, len(runs), _threads(threads, len(runs)))
+        outs = [v.full() for v in mapped(*stacked)]
         width = [self.casadi.size2_out(i) for i in range(2)]
         split = [
             tuple(o[:, j * c : (j + 1) * c] for o, c in zip(outs, width, strict=True))
@@ -110,13 +112,15 @@ class CompiledRollout:
     """An RK4 rollout compiled to C: the generated step called by the C driver loop.
 
     Called like :class:`VMRollout`; outputs are Fortran-ordered, so ``xs.T`` is a
-    contiguous ``(samples, nx)`` array.
+    contiguous ``(samples, nx)`` array. ``library`` is the shared library; its
+    folder also holds the generated C it was compiled from.
     """
 
     backend = "compiled"
 
     def __init__(self, library: Path, step: ca.Function, final: ca.Function, times: np.ndarray):
         lib = ctypes.CDLL(str(library))
+        self.library = library
         self._loop = lib.rollout_loop
         self._loop.restype = ctypes.c_int
         self.nx, self.ny = step.numel_out(0), step.numel_out(1)
@@ -220,9 +224,8 @@ def compile_rollout(
         generated = Path(tmp) / "generated.c"
         shutil.copy(DRIVER, Path(tmp) / "rollout_driver.c")
         identity = f"{shutil.which(cc)} {' '.join(FLAGS)} casadi {ca.__version__}".encode()
-        key = hashlib.sha256(generated.read_bytes() + DRIVER.read_bytes() + identity).hexdigest()[
-            :20
-        ]
+        sources = generated.read_bytes() + DRIVER.read_bytes()
+        key = hashlib.sha256(sources + identity).hexdigest()[:20]
 
         def build(folder: Path) -> None:
             shutil.copy(generated, folder / "generated.c")  # kept for readers; never edited

@@ -63,6 +63,9 @@ class ClosedLoop:
         Values of ``p``.
     n_states : int
         Size of ``x``.
+    bound : tuple of int
+        Entries of ``p`` bound to their values when the loop was built (the plant's
+        and the model's ``structural`` parameters); the functions ignore them in ``p``.
     """
 
     rhs_ref: ca.Function
@@ -72,6 +75,12 @@ class ClosedLoop:
     n: int
     parameter_values: np.ndarray
     n_states: int
+    bound: tuple[int, ...] = ()
+
+    def binds(self, p: np.ndarray) -> bool:
+        """Whether ``p`` agrees with the built loop in every bound entry."""
+        idx = list(self.bound)
+        return bool(np.array_equal(np.asarray(p, float)[idx], self.parameter_values[idx]))
 
     def stacked_outputs(
         self, names: tuple[str, ...] = (), name: str = "stacked_outputs"
@@ -151,7 +160,7 @@ def build_closed_loop(
     rhs = ca.Function("closed_loop", [t, x, p], [rhs_ref(t, x, p, ca.vertcat(*trajectory(t)[:3]))],
                       names[:3], ["xdot"])  # fmt: skip
     outputs = ca.Function("outputs", [t, x, p, r], outs, names, list(LOOP_SIGNALS))
-    return ClosedLoop(rhs_ref, rhs, outputs, trajectory, n, p_values, 2 * n + nz)
+    return ClosedLoop(rhs_ref, rhs, outputs, trajectory, n, p_values, 2 * n + nz, tuple(fixed))
 
 
 @dataclass(frozen=True)
@@ -234,7 +243,8 @@ def rollout_function(loop: ClosedLoop, steps: int, dt: float, integrator: str = 
     """A CasADi function ``(x0, p, ref, ref_end) -> (x, y)`` over the whole horizon.
 
     ``ref`` (9 n x steps) and ``ref_end`` (3 n) are the desired path at the RK4
-    stages (:func:`toolbox.trajectory.stage_reference`, transposed); ``x`` the states
+    stages (:func:`toolbox.trajectory.stage_reference`, transposed); ``p`` is read
+    except in the entries ``loop.bound``; ``x`` the states
     at samples 0 .. steps and ``y`` the stacked output signals ``names`` (default
     all of :data:`LOOP_SIGNALS`) there. The variable-step solvers evaluate the path
     inside their right-hand side and read ``ref`` only for the outputs."""
@@ -366,7 +376,8 @@ def simulate(
         ``controller``, ``surface``, ``scenario`` names stored in the result.
     cache_key : tuple, optional
         Hashable identity of the loop's structure; with it, the built CasADi
-        functions are reused across calls in this process.
+        functions are reused across calls in this process. (A run whose structural
+        parameters, the link lengths, differ from the cached loop's is built anew.)
     backend : {"compiled", "vm"}
         With ``rk4``: run the rollout as compiled C (default; cached, bit-for-bit the
         virtual machine's results, see :mod:`toolbox.compiled`) or in CasADi's
@@ -401,6 +412,8 @@ def simulate(
     x0 = np.concatenate([np.asarray(x0_plant, float), controller.initial_state(n)])
     # This call's parameters: a cached loop is shared by every run of the same structure.
     p = np.concatenate([plant.values, model.values])
+    if key is not None and not loop.binds(p):  # a key that left out a structural parameter
+        loop, rollout = _BUILT[key] = build()
     reference = stage_reference(trajectory, steps, dt)
     start = time.perf_counter()
     try:
