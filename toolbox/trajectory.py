@@ -9,6 +9,7 @@ five-bar's inverse kinematics.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import casadi as ca
@@ -82,27 +83,27 @@ def circle_trajectory(
     p : ndarray, shape (17,)
         The geometry used for inverse kinematics (the lengths are known exactly).
 
-    Built once per circle, geometry and ``ik`` function in a process.
+    Built once per circle, geometry and ``ik`` function in a process; the
+    trajectory's key names all three (the function by a hash of its serialized form).
     """
-    key = ("circle", circle, tuple(float(v) for v in p))
-    ik = functions["ik"]
-    memo = (key, id(ik))
-    if memo in _CIRCLES:
-        return _CIRCLES[memo][1]
+    digest = hashlib.sha256(functions["ik"].serialize().encode()).hexdigest()[:16]
+    key = ("circle", circle, tuple(float(v) for v in p), digest)
+    if key in _CIRCLES:
+        return _CIRCLES[key]
     t = ca.SX.sym("t")
     phi = circle.start_angle_rad + circle.rate_rad_s * t
     P_d = ca.vertcat(
         circle.centre_m[0] + circle.radius_m * ca.cos(phi),
         circle.centre_m[1] + circle.radius_m * ca.sin(phi),
     )
-    traj = JointTrajectory.from_expression(t, ik(P_d, p), P_d, key)
+    traj = JointTrajectory.from_expression(t, functions["ik"](P_d, p), P_d, key)
     if len(_CIRCLES) >= 64:
         _CIRCLES.pop(next(iter(_CIRCLES)))
-    _CIRCLES[memo] = (ik, traj)  # holding ik keeps its id from being reused
+    _CIRCLES[key] = traj
     return traj
 
 
-_CIRCLES: dict[tuple, tuple] = {}
+_CIRCLES: dict[tuple, JointTrajectory] = {}
 
 
 @dataclass(frozen=True)
