@@ -58,3 +58,27 @@ def test_what_is_not_an_integer_combination_keeps_its_trigonometric_call(arg):
     fn = ca.Function("f", [A, B], [out]) if "sa" not in str(out) else None
     assert fn is not None and _ops(fn)["SIN"] == 1
     assert float(fn(0.4, 1.3)) == pytest.approx(float(expr.subs({a: 0.4, b: 1.3})), rel=1e-15)
+
+
+def test_the_generated_dynamics_do_not_depend_on_the_hash_seed():
+    # The angle expansion walks a set of sympy atoms; its order must not follow Python's
+    # per-process string hashing, or two derivations would round differently.
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "from derivation.models import five_bar, five_bar_kinematics\n"
+        "from toolbox.dynamics_functions import five_bar_functions\n"
+        "from toolbox.parameters import FiveBarParameters\n"
+        "F = five_bar_functions(five_bar().derive(), five_bar_kinematics())\n"
+        "p = FiveBarParameters().vector()\n"
+        "M, C = F['mass_coriolis']([2.46, 0.68], [0.5, -0.2], p)\n"
+        "print([float(v).hex() for v in [*M.nonzeros(), *C.nonzeros()]])\n"
+    )
+    outs = {
+        subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True,
+                       env=dict(os.environ, PYTHONHASHSEED=seed)).stdout
+        for seed in ("1", "2")
+    }  # fmt: skip
+    assert len(outs) == 1

@@ -62,12 +62,14 @@ def _expand_angles(
     CasADi value (from angle addition) goes into ``env``."""
     pairs: dict[sp.Expr, tuple[ca.SX, ca.SX] | None] = {}
     replace: dict[sp.Expr, sp.Symbol] = {}
-    for atom in set().union(*(e.atoms(sp.sin, sp.cos) for e in flat)):
+    atoms = set().union(*(e.atoms(sp.sin, sp.cos) for e in flat))
+    # In a fixed order with fixed names, so that every derivation generates the same code.
+    for atom in sorted(atoms, key=sp.default_sort_key):
         arg = atom.args[0]
         if arg not in pairs:
             pairs[arg] = _sin_cos(arg, angles)
         if pairs[arg] is not None:
-            replace[atom] = sp.Dummy()
+            replace[atom] = sp.Symbol(f"_trig{len(replace)}")
             env[replace[atom]] = pairs[arg][0 if atom.func is sp.sin else 1]
     return [e.xreplace(replace) for e in flat]
 
