@@ -261,15 +261,12 @@ def test_rk4_step_calls_trigonometry_of_the_actuated_angles_only(functions):
     # only, and no atan2/acos. (A property of the generated step, not a timing.)
     from collections import Counter
 
-    from toolbox.plant import five_bar_control_model, five_bar_plant
-    from toolbox.simulation import build_closed_loop, rk4_step
-    from toolbox.trajectory import circle_trajectory
+    from toolbox.experiment import five_bar_loop
+    from toolbox.simulation import rk4_step
 
     sc = BUILTIN["paper"]
     ops = {getattr(ca, n): n[3:] for n in dir(ca) if n.startswith("OP_")}
-    loop = build_closed_loop(five_bar_plant(sc, functions), make_controller("ifotsmc"),
-                             five_bar_control_model(sc, functions),
-                             circle_trajectory(sc.circle, functions, sc.plant.vector()))  # fmt: skip
+    loop = five_bar_loop(make_controller("ifotsmc"), sc, functions)
     step = rk4_step(loop, sc.dt_s, ("u",))
     count = Counter(ops.get(step.instruction_id(k)) for k in range(step.n_instructions()))
     assert (count["SIN"], count["COS"]) == (8, 8)
@@ -290,16 +287,14 @@ def test_compiled_rollout_refuses_inputs_of_the_wrong_shape(functions):
 
 
 def test_batches_in_the_virtual_machine_and_compiled_agree_bitwise(functions):
-    from toolbox.experiment import batch_inputs
-    from toolbox.plant import five_bar_control_model, five_bar_plant
-    from toolbox.simulation import build_closed_loop, build_rollout, rollout_inputs
-    from toolbox.trajectory import circle_trajectory, stage_reference
+    from toolbox.experiment import batch_inputs, five_bar_loop
+    from toolbox.simulation import build_rollout, rollout_inputs
+    from toolbox.trajectory import stage_reference
 
     sc = replace(BUILTIN["paper"], duration_s=0.2)
     ctrl = make_controller("ifotsmc")
-    traj = circle_trajectory(sc.circle, functions, sc.plant.vector())
-    loop = build_closed_loop(five_bar_plant(sc, functions), ctrl,
-                             five_bar_control_model(sc, functions), traj)  # fmt: skip
+    loop = five_bar_loop(ctrl, sc, functions)
+    traj = loop.trajectory
     others = [replace(sc, plant=replace(sc.plant, m11=m)) for m in (0.7, 0.8, 0.9)]
     x0s, ps = batch_inputs(ctrl, others, functions)
     ref = rollout_inputs(stage_reference(traj, sc.steps, sc.dt_s))
@@ -320,16 +315,14 @@ def test_batches_in_the_virtual_machine_and_compiled_agree_bitwise(functions):
 def test_a_corrupt_compiled_rollout_is_rebuilt(functions):
     from toolbox.cache import entry_is_valid
     from toolbox.compiled import compile_rollout
-    from toolbox.experiment import batch_inputs
-    from toolbox.plant import five_bar_control_model, five_bar_plant
-    from toolbox.simulation import build_closed_loop, rk4_step, rollout_inputs
-    from toolbox.trajectory import circle_trajectory, sample_times, stage_reference
+    from toolbox.experiment import batch_inputs, five_bar_loop
+    from toolbox.simulation import rk4_step, rollout_inputs
+    from toolbox.trajectory import sample_times, stage_reference
 
     sc = replace(BUILTIN["nominal"], duration_s=0.03)
     ctrl = make_controller("smc")
-    traj = circle_trajectory(sc.circle, functions, sc.plant.vector())
-    loop = build_closed_loop(five_bar_plant(sc, functions), ctrl,
-                             five_bar_control_model(sc, functions), traj)  # fmt: skip
+    loop = five_bar_loop(ctrl, sc, functions)
+    traj = loop.trajectory
     parts = (rk4_step(loop, sc.dt_s), loop.stacked_outputs((), "final_outputs"),
              sample_times(sc.steps, sc.dt_s))  # fmt: skip
     x0s, ps = batch_inputs(ctrl, [sc], functions)

@@ -179,14 +179,14 @@ def bench_paths(
     from toolbox.control_interop import closed_loop_iosystem
     from toolbox.controllers import make_controller
     from toolbox.errors import TheoryWarning
-    from toolbox.experiment import run_experiment
+    from toolbox.experiment import five_bar_loop, run_experiment
     from toolbox.five_bar_model import load_functions
     from toolbox.numpy_reference import NumpyClosedLoop, reference_samples
     from toolbox.plant import five_bar_control_model, five_bar_plant
     from toolbox.scenario import BUILTIN
-    from toolbox.simulation import build_closed_loop, rk4_step
+    from toolbox.simulation import rk4_step
     from toolbox.sweep import run_sweep
-    from toolbox.trajectory import circle_trajectory, stage_reference
+    from toolbox.trajectory import circle_trajectory, sample_times, stage_reference
 
     warnings.simplefilter("ignore", TheoryWarning)
     F = load_functions()
@@ -210,7 +210,7 @@ def bench_paths(
     plant, model = five_bar_plant(sc, F), five_bar_control_model(sc, F)
     traj = circle_trajectory(sc.circle, F, sc.plant.vector())
     p = np.concatenate([plant.values, model.values])
-    grid = sc.dt_s * np.arange(sc.steps + 1)
+    grid = sample_times(sc.steps, sc.dt_s)
 
     # (b) discrete: the closed-loop NonlinearIOSystem's own dynamics, four calls per RK4 step.
     cont = closed_loop_iosystem(plant, ctrl, model, traj)
@@ -231,7 +231,7 @@ def bench_paths(
 
     # (b') the same, with our whole RK4 step (one CasADi VM call) as the update: python-control's
     # own cost per step.
-    step = rk4_step(build_closed_loop(plant, ctrl, model, traj), h)
+    step = rk4_step(five_bar_loop(ctrl, sc, F), h)
     stages = stage_reference(traj, sc.steps, h).per_step
     last = len(stages) - 1  # python-control also updates past the final sample
 

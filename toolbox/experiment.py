@@ -18,7 +18,7 @@ from toolbox.five_bar_model import FiveBarModel, load_functions
 from toolbox.plant import five_bar_control_model, five_bar_plant
 from toolbox.result import SimulationResult
 from toolbox.scenario import Scenario, load_scenario
-from toolbox.simulation import simulate
+from toolbox.simulation import ClosedLoop, build_closed_loop, simulate
 from toolbox.trajectory import circle_trajectory, validate_five_bar_path
 
 PLANTS = ("model", "mujoco")
@@ -116,6 +116,14 @@ def run_experiment(
         },
         cache_key=structure_key(ctrl, sc),
     )
+
+
+def five_bar_loop(controller: Controller, sc: Scenario, functions: dict) -> ClosedLoop:
+    """The closed loop of ``controller`` on the scenario's five-bar, tracking its circle
+    (the loop :func:`run_experiment` simulates; the path is not validated here)."""
+    trajectory = circle_trajectory(sc.circle, functions, sc.plant.vector())
+    return build_closed_loop(five_bar_plant(sc, functions), controller,
+                             five_bar_control_model(sc, functions), trajectory)  # fmt: skip
 
 
 def _structure(sc: Scenario) -> tuple:

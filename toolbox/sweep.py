@@ -121,21 +121,18 @@ _LEAN: dict[tuple, tuple] = {}
 
 def _lean_rollout(controller, sc: Scenario, functions: dict):
     """The compiled rollout that keeps only :data:`SWEEP_SIGNALS`, with its sampled path."""
-    from toolbox.experiment import structure_key
-    from toolbox.plant import five_bar_control_model, five_bar_plant
-    from toolbox.simulation import build_closed_loop, build_rollout
-    from toolbox.trajectory import circle_trajectory, stage_reference, validate_five_bar_path
+    from toolbox.experiment import five_bar_loop, structure_key
+    from toolbox.simulation import build_rollout
+    from toolbox.trajectory import stage_reference, validate_five_bar_path
 
     key = (*structure_key(controller, sc), sc.steps, sc.dt_s)
     if key not in _LEAN:
-        p = sc.plant.vector()
-        traj = circle_trajectory(sc.circle, functions, p)
-        validate_five_bar_path(traj, functions, p, sc.duration_s, sc.dt_s)
-        loop = build_closed_loop(
-            five_bar_plant(sc, functions), controller, five_bar_control_model(sc, functions), traj
+        loop = five_bar_loop(controller, sc, functions)
+        validate_five_bar_path(
+            loop.trajectory, functions, sc.plant.vector(), sc.duration_s, sc.dt_s
         )
         roll = build_rollout(loop, sc.steps, sc.dt_s, names=SWEEP_SIGNALS)
-        _LEAN[key] = (loop, roll, stage_reference(traj, sc.steps, sc.dt_s))
+        _LEAN[key] = (loop, roll, stage_reference(loop.trajectory, sc.steps, sc.dt_s))
     return _LEAN[key]
 
 
