@@ -256,30 +256,43 @@ def rollout_function(
     all of :data:`LOOP_SIGNALS`) there. The variable-step solvers evaluate the path
     inside their right-hand side and read ``ref`` only for the outputs."""
     integrator, dt = integration.method, integration.dt
+    times = sample_times(steps, dt)
+    final = loop.stacked_outputs(names)
+    if integrator == "rk4":
+        return fixed_step_rollout(rk4_step(loop, dt, names), final, times)
     nx, n_p, m = loop.n_states, len(loop.parameter_values), 3 * loop.n
     # MX, not SX: calling mapaccum/integrator with SX arguments would expand every
     # step into one enormous expression graph.
     x0, p = ca.MX.sym("x0", nx), ca.MX.sym("p", n_p)
     ref, ref_end = ca.MX.sym("ref", 3 * m, steps), ca.MX.sym("ref_end", m)
-    times = sample_times(steps, dt)
-    final = loop.stacked_outputs(names)
-    if integrator == "rk4":
-        roll = rk4_step(loop, dt, names).mapaccum("rollout", steps, [0], [0])
-        xs, ys = roll(x0, ca.DM(times[:-1]).T, ca.repmat(p, 1, steps), ref)
-        ys = ca.horzcat(ys, final(times[-1], xs[:, -1], p, ref_end))
-    else:
-        t, x, q = ca.SX.sym("t"), ca.SX.sym("x", nx), ca.SX.sym("p", n_p)
-        dae = {"t": t, "x": x, "p": q, "ode": loop.rhs(t, x, q)}
-        # A law with sgn(s) or sign friction forces ever smaller steps: give up within a
-        # fraction of a second rather than after a million steps (tens of seconds).
-        opts = {"abstol": integration.atol, "reltol": integration.rtol,
-                "max_num_steps": MAX_SOLVER_STEPS}  # fmt: skip
-        xs = ca.integrator("closed_loop_sim", integrator, dae, 0.0, times[1:], opts)(x0=x0, p=p)[
-            "xf"
-        ]
-        ys = final.map(steps + 1)(
-            ca.DM(times).T, ca.horzcat(x0, xs), ca.repmat(p, 1, steps + 1),
-            ca.horzcat(ref[:m, :], ref_end),
-        )  # fmt: skip
+    t, x, q = ca.SX.sym("t"), ca.SX.sym("x", nx), ca.SX.sym("p", n_p)
+    dae = {"t": t, "x": x, "p": q, "ode": loop.rhs(t, x, q)}
+    # A law with sgn(s) or sign friction forces ever smaller steps: give up within a
+    # fraction of a second rather than after a million steps (tens of seconds).
+    opts = {"abstol": integration.atol, "reltol": integration.rtol,
+            "max_num_steps": MAX_SOLVER_STEPS}  # fmt: skip
+    xs = ca.integrator("closed_loop_sim", integrator, dae, 0.0, times[1:], opts)(x0=x0, p=p)["xf"]
+    ys = final.map(steps + 1)(
+        ca.DM(times).T, ca.horzcat(x0, xs), ca.repmat(p, 1, steps + 1),
+        ca.horzcat(ref[:m, :], ref_end),
+    )  # fmt: skip
+    return ca.Function("rollout", [x0, p, ref, ref_end], [ca.horzcat(x0, xs), ys],
+                       ["x0", "p", "ref", "ref_end"], ["x", "y"])  # fmt: skip
+
+
+def fixed_step_rollout(step: ca.Function, final: ca.Function, times: np.ndarray) -> ca.Function:
+    """``(x0, p, ref, ref_end) -> (x, y)``: ``step`` ``(x, t, p, r) -> (x_next, y)`` accumulated
+    over the samples ``times`` (a ``mapaccum``), and ``final`` ``(t, x, p, r) -> y`` at the last.
+
+    The compiled rollout's C driver makes the same calls on the same numbers."""
+    steps = len(times) - 1
+    x0, p = ca.MX.sym("x0", step.numel_in(0)), ca.MX.sym("p", step.numel_in(2))
+    ref, ref_end = (
+        ca.MX.sym("ref", step.numel_in(3), steps),
+        ca.MX.sym("ref_end", final.numel_in(3)),
+    )
+    roll = step.mapaccum("rollout", steps, [0], [0])
+    xs, ys = roll(x0, ca.DM(times[:-1]).T, ca.repmat(p, 1, steps), ref)
+    ys = ca.horzcat(ys, final(times[-1], xs[:, -1], p, ref_end))
     return ca.Function("rollout", [x0, p, ref, ref_end], [ca.horzcat(x0, xs), ys],
                        ["x0", "p", "ref", "ref_end"], ["x", "y"])  # fmt: skip

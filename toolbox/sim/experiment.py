@@ -132,6 +132,7 @@ def run_experiment(
         on_divergence=on_divergence,
         labels={**_labels(ctrl, sc), "provenance": provenance},
         cache_key=structure_key(ctrl, sc),
+        hardware=sc.hardware,
     )
 
 

@@ -16,7 +16,7 @@ from ..storage.atomic import writable_folder
 
 #: Array fields, each of shape (samples,) or (samples, k).
 ARRAYS = ("t", "theta", "dtheta", "theta_d", "dtheta_d", "ddtheta_d", "P", "P_d", "u", "ddtheta",
-          "s", "V", "u_sw", "F_hat", "Pi_hat", "theta_hat_norm")  # fmt: skip
+          "s", "V", "u_sw", "F_hat", "Pi_hat", "theta_hat_norm", "u_cmd")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -34,7 +34,8 @@ class SimulationResult:
     P, P_d : ndarray, shape (N, 2)
         End-effector and desired position (m); NaN for plants without one.
     u : ndarray, shape (N, n)
-        Control torques (N m).
+        Torques at the joints (N m): the law's, or, on a sampled loop with an actuator,
+        the saturated and lagged command.
     ddtheta : ndarray, shape (N, n)
         Plant accelerations under ``u`` (rad/s²).
     s : ndarray, shape (N, n)
@@ -47,6 +48,9 @@ class SimulationResult:
         Adaptive switching gain (NaN where the law has none).
     theta_hat_norm : ndarray, shape (N,)
         Frobenius norm of the network weights (NaN where there is no network).
+    u_cmd : ndarray, shape (N, n)
+        The law's torque command (N m); ``u`` itself (the same array) unless an
+        actuator saturates or lags it.
     n : int
         Number of actuated joints (default 2).
     controller, surface, scenario, integrator : str
@@ -84,6 +88,7 @@ class SimulationResult:
     F_hat: np.ndarray
     Pi_hat: np.ndarray
     theta_hat_norm: np.ndarray
+    u_cmd: np.ndarray
     n: int = 2
     controller: str = ""
     surface: str | None = None
@@ -109,7 +114,8 @@ class SimulationResult:
             theta_d=signals["theta_d"], dtheta_d=signals["dtheta_d"], ddtheta_d=signals["ddtheta_d"],
             P=signals["P"], P_d=signals["P_d"], u=signals["u"], ddtheta=signals["ddtheta"], s=s,
             V=V, u_sw=signals["u_sw"], F_hat=signals["F_hat"],
-            Pi_hat=signals["Pi_hat"], theta_hat_norm=signals["theta_hat_norm"].ravel(), n=n,
+            Pi_hat=signals["Pi_hat"], theta_hat_norm=signals["theta_hat_norm"].ravel(),
+            u_cmd=signals.get("u_cmd", signals["u"]), n=n,
             controller=labels.get("controller", ""), surface=labels.get("surface"),
             scenario=labels.get("scenario", ""), integrator=integrator, wall_s=wall,
             varpi=labels.get("varpi"), plant=labels.get("plant", "model"),
@@ -178,7 +184,9 @@ class SimulationResult:
         """Read what :meth:`to_npz` wrote."""
         with np.load(path, allow_pickle=False) as data:
             meta = json.loads(str(data["metadata"]))
-            return cls(**{n: data[n] for n in ARRAYS}, **meta)
+            arrays = {n: data[n] for n in ARRAYS if n in data}
+            arrays.setdefault("u_cmd", arrays["u"])  # written before the command was kept
+            return cls(**arrays, **meta)
 
     def plot(self, path: str | Path | None = None, ax: Sequence[Axes] | None = None) -> Figure:
         """Joint errors, end-effector path, controls and sliding variables.

@@ -139,7 +139,7 @@ class VMRollout:
 
 
 class CompiledRollout:
-    """An RK4 rollout compiled to C: the generated step called by the C driver loop.
+    """A fixed-step rollout compiled to C: the generated step called by the C driver loop.
 
     Called like :class:`VMRollout`; outputs are Fortran-ordered, so ``xs.T`` is a
     contiguous ``(samples, nx)`` array. ``library`` is the shared library; its
@@ -161,7 +161,7 @@ class CompiledRollout:
         self._loop = lib.rollout_loop
         self._loop.restype = ctypes.c_int
         self.nx, self.ny = step.numel_out(0), step.numel_out(1)
-        self.n_p, self.n_r3 = step.numel_in(2), step.numel_in(3)
+        self.n_p, self.n_w, self.n_w_end = step.numel_in(2), step.numel_in(3), final.numel_in(3)
         self.steps = len(times) - 1
         self.every = check_save_every(every, self.steps)
         self._times = np.ascontiguousarray(times, dtype=float)
@@ -186,11 +186,10 @@ class CompiledRollout:
     def __call__(self, x0, p, ref, ref_end) -> tuple[np.ndarray, np.ndarray]:
         """States ``(nx, kept)`` and stacked outputs ``(ny, kept)`` at the kept samples
         ``0, every, ..., steps`` (``kept = steps / every + 1``)."""
-        m = self.n_r3 // 3
         x0 = _check("x0", x0, (self.nx, 1))
         p = _check("p", p, (self.n_p, 1))
-        ref = _check("ref", ref, (self.n_r3, self.steps))
-        ref_end = _check("ref_end", ref_end, (m, 1))
+        ref = _check("ref", ref, (self.n_w, self.steps))
+        ref_end = _check("ref_end", ref_end, (self.n_w_end, 1))
         kept = self.steps // self.every + 1
         xs = np.empty((kept, self.nx)).T
         ys = np.empty((kept, self.ny)).T
@@ -198,7 +197,7 @@ class CompiledRollout:
         ptr = [a.ctypes.data for a in (x0, p, self._times, ref, ref_end)]
         status = self._loop(
             *(ctypes.c_void_p(v) for v in ptr), _INT(self.steps), _INT(self.nx), _INT(self.ny),
-            _INT(m), _INT(self.every), ctypes.c_void_p(xs.ctypes.data),
+            _INT(self.n_w), _INT(self.every), ctypes.c_void_p(xs.ctypes.data),
             ctypes.c_void_p(ys.ctypes.data), ctypes.c_void_p(scratch.ctypes.data),
             arg, res, ctypes.c_void_p(iw.ctypes.data), ctypes.c_void_p(w.ctypes.data),
         )  # fmt: skip
@@ -244,12 +243,13 @@ def _warn_no_compiler() -> None:
 def compile_rollout(
     step: ca.Function, final: ca.Function, times: np.ndarray, every: int = 1
 ) -> CompiledRollout | None:
-    """Compile an RK4 rollout (cached); ``None``, after one warning, without a C compiler.
+    """Compile a fixed-step rollout (cached); ``None``, after one warning, without a C compiler.
 
     Parameters
     ----------
     step : casadi.Function
-        ``rk4_step``: ``(x, t, p, r3) -> (x_next, y)``, from :func:`fivebar_smc.toolbox.sim.closed_loop.rk4_step`.
+        ``(x, t, p, r) -> (x_next, y)``: :func:`fivebar_smc.toolbox.sim.closed_loop.rk4_step`,
+        or a sampled-data loop's ``sampled_step``.
     final : casadi.Function
         ``final_outputs``: ``(t, x, p, r) -> y`` at the last sample.
     times : ndarray
@@ -263,19 +263,27 @@ def compile_rollout(
         return None
     with tempfile.TemporaryDirectory() as tmp:
         gen = ca.CodeGenerator("generated.c", {"with_header": False})
-        for fn, name in ((step, "rk4_step"), (final, "final_outputs")):
-            if fn.name() != name:  # the driver calls them by these names
-                raise InputError(f"compile_rollout: function {fn.name()!r} must be named {name!r}")
-            gen.add(fn)
+        if final.name() != "final_outputs" or step.name() in ("final_outputs", "rollout_loop"):
+            raise InputError(
+                f"compile_rollout: functions {step.name()!r}, {final.name()!r}: the second must be "
+                "named 'final_outputs', the first otherwise"
+            )
+        gen.add(step)
+        gen.add(final)
         gen.generate(tmp + "/")
         generated = Path(tmp) / "generated.c"
+        names = Path(tmp) / "loop_names.h"  # which generated function the driver calls
+        names.write_text(
+            f"#define LOOP_STEP {step.name()}\n#define LOOP_STEP_WORK {step.name()}_work\n"
+        )
         shutil.copy(DRIVER, Path(tmp) / "rollout_driver.c")
         identity = f"{shutil.which(cc)} {' '.join(FLAGS)} casadi {ca.__version__}".encode()
-        sources = generated.read_bytes() + DRIVER.read_bytes()
+        sources = generated.read_bytes() + names.read_bytes() + DRIVER.read_bytes()
         key = hashlib.sha256(sources + identity).hexdigest()[:20]
 
         def build(folder: Path) -> None:
-            shutil.copy(generated, folder / "generated.c")  # kept for readers; never edited
+            for kept in (generated, names):  # kept for readers; never edited
+                shutil.copy(kept, folder / kept.name)
             compile_shared(Path(tmp) / "rollout_driver.c", folder / "lib.so", FLAGS)
 
         entry, _ = cached_build("rollout", key, build)

@@ -30,7 +30,8 @@ from typing import Literal
 
 from ..dynamics.parameters import FiveBarParameters
 from ..errors import InputError
-from ..storage.records import from_record, to_record
+from ..storage.records import coerce, from_record, to_record
+from .hardware import Actuator, Hardware, Sampling, Sensors
 
 
 def _finite(key: str, value: float, positive: bool = False, nonnegative: bool = False) -> None:
@@ -171,6 +172,9 @@ class Scenario:
     uncertainty : tuple of (str, float, float)
         Ranges ``(name, low, high)`` that a sweep samples uniformly (see
         :mod:`fivebar_smc.toolbox.sim.sweep`); empty: ``DEFAULT_UNCERTAINTY``.
+    sampling, sensors, actuator : Sampling, Sensors, Actuator
+        The controller's clock, the sensors it reads through and the motors it drives
+        (:mod:`fivebar_smc.toolbox.sim.hardware`); ideal by default, as in the paper.
 
     Raises
     ------
@@ -190,6 +194,9 @@ class Scenario:
     dt_s: float = 0.001
     #: Ranges ``(name, low, high)`` that ``fivebar-smc sweep`` samples (see :mod:`fivebar_smc.toolbox.sim.sweep`).
     uncertainty: tuple[tuple[str, float, float], ...] = ()
+    sampling: Sampling = field(default_factory=Sampling)
+    sensors: Sensors = field(default_factory=Sensors)
+    actuator: Actuator = field(default_factory=Actuator)
 
     def __post_init__(self) -> None:
         _finite("estimate_com_scale", self.estimate_com_scale, positive=True)
@@ -202,6 +209,11 @@ class Scenario:
         steps = self.duration_s / self.dt_s
         if steps > 10_000_000:
             raise InputError(f"duration_s / dt_s = {steps:.3g} steps: at most 1e7 allowed")
+
+    @property
+    def hardware(self) -> Hardware:
+        """The sampling, sensors and actuator together."""
+        return Hardware(self.sampling, self.sensors, self.actuator)
 
     @property
     def steps(self) -> int:
@@ -224,30 +236,6 @@ BUILTIN: dict[str, Scenario] = {
 }
 
 
-def _coerce(key: str, value: object, hint: object) -> object:
-    """Check one TOML value against a field's type; return it in the field's type."""
-    origin = typing.get_origin(hint)
-    if origin is Literal:
-        allowed = typing.get_args(hint)
-        if value not in allowed:
-            raise InputError(f"{key}={value!r}: allowed {', '.join(map(repr, allowed))}")
-        return value
-    if origin is tuple:
-        n = len(typing.get_args(hint))
-        if not isinstance(value, list) or len(value) != n:
-            raise InputError(f"{key}={value!r}: needs a list of {n} numbers")
-        return tuple(_coerce(f"{key}[{i}]", v, float) for i, v in enumerate(value))
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise InputError(f"{key}={value!r}: needs a number")
-        return float(value)
-    if hint is str:
-        if not isinstance(value, str):
-            raise InputError(f"{key}={value!r}: needs a string")
-        return value
-    raise InputError(f"{key}: cannot be set from TOML")
-
-
 def _override(obj: object, table: dict, prefix: str) -> object:
     hints = typing.get_type_hints(type(obj))
     names = {f.name for f in fields(obj)}
@@ -264,7 +252,7 @@ def _override(obj: object, table: dict, prefix: str) -> object:
                 raise InputError(f"{full}={value!r}: needs a table [{full}]")
             changes[key] = _override(current, value, f"{full}.")
         else:
-            changes[key] = _coerce(full, value, hints[key])
+            changes[key] = coerce(full, value, hints[key])
     try:
         return replace(obj, **changes)
     except InputError:
@@ -314,7 +302,7 @@ def _uncertainty(table: object) -> tuple[tuple[str, float, float], ...]:
         )
     triples = []
     for name, v in table.items():
-        lo, hi = _coerce(f"uncertainty.{name}", v, tuple[float, float])
+        lo, hi = coerce(f"uncertainty.{name}", v, tuple[float, float])
         triples.append((name, lo, hi))
     return check_ranges(triples)
 

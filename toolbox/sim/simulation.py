@@ -26,11 +26,19 @@ from ..controllers.base import Controller
 from ..controllers.model import ControlModel
 from ..errors import ComputationError, InputError, SimulationDivergedError
 from ..storage.memo import memo
-from .closed_loop import MAX_SOLVER_STEPS, ClosedLoop, build_closed_loop
+from .closed_loop import MAX_SOLVER_STEPS, ClosedLoop, build_closed_loop, fixed_step_rollout
+from .hardware import Hardware
 from .integration import Integration, check_save_every
 from .plant import Plant
 from .result import SimulationResult
-from .rollout import Rollout, build_rollout, rollout_inputs
+from .rollout import Rollout, VMRollout, build_rollout, compile_rollout, rollout_inputs
+from .sampled_loop import (
+    SampledLoop,
+    build_sampled_loop,
+    hardware_values,
+    sampled_initial_state,
+    sampled_inputs,
+)
 from .trajectory import JointTrajectory, sample_times, stage_reference
 
 #: Built loops by structural key, so repeated runs in one process skip the build.
@@ -45,18 +53,22 @@ def loop_and_rollout(
     trajectory: JointTrajectory,
     steps: int,
     integration: Integration,
+    hardware: Hardware | None = None,
     cache_key: tuple | None = None,
-) -> tuple[ClosedLoop, Rollout]:
-    """The closed loop of these parts and its rollout over ``steps`` steps of ``integration.dt``.
+) -> tuple[ClosedLoop | SampledLoop, Rollout]:
+    """The closed loop of these parts and its rollout over ``steps`` steps.
 
     Parameters
     ----------
     plant, controller, model, trajectory
         The parts of the loop.
     steps : int
-        Steps of the horizon.
+        Steps of the horizon: of ``integration.dt``, or control periods of a sampled loop.
     integration : Integration
         Method, step (required here), tolerances and backend.
+    hardware : Hardware, optional
+        Sampling, sensors and actuator; unless ideal, the loop is the sampled-data one
+        (:mod:`fivebar_smc.toolbox.sim.sampled_loop`), integrated by RK4.
     cache_key : tuple, optional
         Hashable identity of the loop's structure; with it, the built pair is kept
         in this process (:func:`~fivebar_smc.toolbox.storage.memo.clear_caches`
@@ -66,24 +78,43 @@ def loop_and_rollout(
 
     Returns
     -------
-    loop : ClosedLoop
+    loop : ClosedLoop or SampledLoop
     rollout : VMRollout or CompiledRollout
         ``(x0, p, ref, ref_end) -> (x, y)`` on NumPy arrays.
     """
+    sampled = hardware is not None and not hardware.ideal
 
-    def build() -> tuple[ClosedLoop, Rollout]:
-        loop = build_closed_loop(plant, controller, model, trajectory=trajectory)
-        return loop, build_rollout(loop, steps, integration=integration)
+    def build() -> tuple[ClosedLoop | SampledLoop, Rollout]:
+        if not sampled:
+            loop = build_closed_loop(plant, controller, model, trajectory=trajectory)
+            return loop, build_rollout(loop, steps, integration=integration)
+        loop = build_sampled_loop(plant, controller, model, trajectory=trajectory,
+                                  hardware=hardware, dt=integration.dt)  # fmt: skip
+        times = sample_times(steps, loop.period)
+        rollout = None
+        if integration.backend == "compiled":
+            rollout = compile_rollout(loop.step, loop.final, times, integration.save_every)
+        if rollout is None:
+            rollout = VMRollout(fixed_step_rollout(loop.step, loop.final, times),
+                                integration.save_every)  # fmt: skip
+        return loop, rollout
 
     if cache_key is None:
         return build()
-    key = (*cache_key, steps, *integration.key())
+    key = (*cache_key, steps, *integration.key(), *(_structure(hardware) if sampled else ()))
     p = np.concatenate([plant.values, model.values])
     # A cached loop is shared by every run of the same structure; one built for other
     # structural values (a key that left one out) is replaced.
     if key not in _BUILT or not _BUILT[key][0].binds(p):
         _BUILT[key] = build()
     return _BUILT[key]
+
+
+def _structure(hardware: Hardware) -> tuple:
+    """What a built sampled loop depends on besides the hardware's parameter values."""
+    sensors, actuator = hardware.sensors, hardware.actuator
+    return ("sampled", hardware.sampling, sensors.estimator, sensors.filter_order,
+            actuator.torque_limit_Nm is not None, actuator.lag_s > 0)  # fmt: skip
 
 
 def simulate(
@@ -98,6 +129,7 @@ def simulate(
     on_divergence: str = "raise",
     labels: dict[str, str] | None = None,
     cache_key: tuple | None = None,
+    hardware: Hardware | None = None,
 ) -> SimulationResult:
     """Simulate the closed loop over ``[0, duration]``.
 
@@ -125,6 +157,11 @@ def simulate(
         ``controller``, ``surface``, ``scenario`` names stored in the result.
     cache_key : tuple, optional
         See :func:`loop_and_rollout`.
+    hardware : Hardware, optional
+        Sampling, sensors and actuator (default: ideal, the continuous loop). Otherwise
+        the loop is sampled-data (:mod:`fivebar_smc.toolbox.sim.sampled_loop`): the
+        result's samples are the controller's, every control period, and the plant is
+        integrated by RK4 at its own step, ``dt`` unless ``hardware`` sets one.
 
     Returns
     -------
@@ -133,7 +170,9 @@ def simulate(
     Raises
     ------
     InputError
-        A horizon or step that is not a finite number > 0, or a step longer than the horizon.
+        A horizon or step that is not a finite number > 0, or a step longer than the
+        horizon; a sampled loop with a variable-step method, or whose horizon is not a
+        whole number of control periods.
     ComputationError
         A variable-step solver gave up.
     SimulationDivergedError
@@ -148,20 +187,32 @@ def simulate(
         raise InputError(f"duration={duration!r}: must be a finite number > 0")
     if dt > duration:
         raise InputError(f"dt={dt!r}: must not exceed duration={duration!r}")
-    steps = round(duration / dt)
+    sampled = hardware is not None and not hardware.ideal
+    period = hardware.control_period(dt) if sampled else dt
+    if sampled:
+        _check_sampled(hardware, integration, duration, period)
+    steps = round(duration / period)
     every = check_save_every(integration.save_every, steps)
     check_memory(signal_rows(controller, plant.n), steps, every)
     loop, rollout = loop_and_rollout(
         plant, controller, model, trajectory=trajectory, steps=steps, integration=integration,
-        cache_key=cache_key,
+        hardware=hardware, cache_key=cache_key,
     )  # fmt: skip
     n = loop.n
-    x0 = np.concatenate([np.asarray(x0, float), controller.initial_state(n)])
-    p = np.concatenate([plant.values, model.values])  # this call's parameters
-    reference = stage_reference(trajectory, steps, dt)
+    if sampled:
+        x0 = sampled_initial_state(loop, controller, hardware, x0[:n], x0[n : 2 * n])
+        p = np.concatenate([plant.values, model.values, hardware_values(hardware, n, loop.period)])
+        w, w_end, desired = sampled_inputs(loop, hardware, steps)
+        inputs = (w, w_end)
+    else:
+        x0 = np.concatenate([np.asarray(x0, float), controller.initial_state(n)])
+        p = np.concatenate([plant.values, model.values])  # this call's parameters
+        reference = stage_reference(trajectory, steps, dt)
+        inputs = rollout_inputs(reference)
+        desired = reference.samples
     start = time.perf_counter()
     try:
-        xs, ys = rollout(x0, p, *rollout_inputs(reference))
+        xs, ys = rollout(x0, p, *inputs)
     except RuntimeError as exc:  # SUNDIALS gives up; RK4 cannot fail this way
         code = re.search(r'"([A-Z_]+)"', str(exc))
         detail = code.group(1) if code else str(exc).strip().splitlines()[-1][:120]
@@ -171,10 +222,9 @@ def simulate(
             "right-hand side discontinuous; use integrator rk4"
         ) from None
     wall = time.perf_counter() - start
-    desired = {k: v[::every] for k, v in reference.samples.items()}
-    signals = {**desired, **loop.split(ys)}
+    signals = {**{k: v[::every] for k, v in desired.items()}, **loop.split(ys)}
     result = SimulationResult.from_arrays(
-        sample_times(steps, dt)[::every],
+        sample_times(steps, period)[::every],
         xs[:n].T,
         xs[n : 2 * n].T,
         signals,
@@ -184,6 +234,23 @@ def simulate(
         wall,
     )
     return check_divergence(result, xs, signals, plant.margin_tolerance, on_divergence)
+
+
+def _check_sampled(
+    hardware: Hardware, integration: Integration, duration: float, period: float
+) -> None:
+    """Refuse a sampled loop that cannot run as asked, naming the value."""
+    if integration.method != "rk4":
+        raise InputError(
+            f"integrator {integration.method!r}: a sampled-data loop (a scenario with [sampling], "
+            "[sensors] or [actuator]) integrates its plant by rk4 at sampling.plant_dt_s"
+        )
+    if period > duration:
+        raise InputError(f"control period {period:g} s: must not exceed the horizon {duration:g} s")
+    if abs(duration / period - round(duration / period)) > 1e-9 * duration / period:
+        raise InputError(
+            f"duration {duration:g} s: needs a whole number of control periods of {period:g} s"
+        )
 
 
 #: Bytes a run holds per step of its horizon (the desired path at the RK4 stages, and

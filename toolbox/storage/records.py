@@ -81,7 +81,7 @@ def from_record(cls: type, data: Any, where: str = "") -> Any:
         raise InputError(
             f"unknown key {where}{unknown[0]!r} for {cls.__name__}; allowed: {', '.join(sorted(names))}"
         )
-    values = {k: _coerce(f"{where}{k}", v, hints[k]) for k, v in data.items()}
+    values = {k: coerce(f"{where}{k}", v, hints[k]) for k, v in data.items()}
     try:
         return cls(**values)
     except InputError:
@@ -90,7 +90,27 @@ def from_record(cls: type, data: Any, where: str = "") -> Any:
         raise InputError(f"{where.rstrip('.') or cls.__name__}: {exc}") from None
 
 
-def _coerce(key: str, value: Any, hint: Any) -> Any:
+def coerce(key: str, value: Any, hint: Any) -> Any:
+    """``value`` checked against the type ``hint`` of field ``key`` and returned in that type.
+
+    Nested dataclasses, ``Literal``, optional (``X | None``), tuples (fixed length, or
+    ``tuple[X, ...]``, which also takes one bare value as a tuple of one), ``float``,
+    ``int`` and ``str`` are checked; anything else passes as it is.
+
+    Parameters
+    ----------
+    key : str
+        The field's name in error messages.
+    value : object
+        As read from JSON or TOML.
+    hint : type
+        The field's type annotation.
+
+    Raises
+    ------
+    InputError
+        Naming ``key``, the value and what is allowed.
+    """
     origin, args = typing.get_origin(hint), typing.get_args(hint)
     if dataclasses.is_dataclass(hint):
         return from_record(hint, value, f"{key}.")
@@ -102,24 +122,26 @@ def _coerce(key: str, value: Any, hint: Any) -> Any:
         if value is None and type(None) in args:
             return None
         inner = [a for a in args if a is not type(None)]
-        return _coerce(key, value, inner[0]) if len(inner) == 1 else value
+        return coerce(key, value, inner[0]) if len(inner) == 1 else value
     if origin is tuple:
+        variadic = len(args) == 2 and args[1] is Ellipsis
+        if variadic and not isinstance(value, list | tuple):
+            value = [value]  # one value for every entry
+        what = " numbers" if float in args else ""
         if not isinstance(value, list | tuple):
-            raise InputError(f"{key}={value!r}: needs a list")
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_coerce(f"{key}[{i}]", v, args[0]) for i, v in enumerate(value))
+            raise InputError(f"{key}={value!r}: needs a list of {len(args)}{what}")
+        if variadic:
+            return tuple(coerce(f"{key}[{i}]", v, args[0]) for i, v in enumerate(value))
         if len(value) != len(args):
-            raise InputError(f"{key}={value!r}: needs a list of {len(args)}")
+            raise InputError(f"{key}={value!r}: needs a list of {len(args)}{what}")
         return tuple(
-            _coerce(f"{key}[{i}]", v, a) for i, (v, a) in enumerate(zip(value, args, strict=True))
+            coerce(f"{key}[{i}]", v, a) for i, (v, a) in enumerate(zip(value, args, strict=True))
         )
     if hint is float:
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not math.isfinite(value)
-        ):
-            raise InputError(f"{key}={value!r}: needs a finite number")
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InputError(f"{key}={value!r}: needs a number")
+        if not math.isfinite(value):
+            raise InputError(f"{key}={value!r}: must be finite")
         return float(value)
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):

@@ -1,0 +1,319 @@
+"""The closed loop as a real controller runs it: sampled, through sensors, into motors (DESIGN §12).
+
+Once every control period ``T`` (sample ``k``, time ``t_k = k T``):
+
+1. the encoders read ``y_k = Q(theta(t_k) + n_k)``: the true angles plus seeded
+   noise, rounded to the encoder's count (:class:`~fivebar_smc.toolbox.sim.hardware.Sensors`);
+2. the estimator gives the law its velocity and acceleration
+   (:mod:`fivebar_smc.toolbox.sim.estimators`); the ideal one passes the plant's
+   exact rate and its exact acceleration under the torque now applied;
+3. the law computes ``u_k`` from ``y_k``, the estimates and its own states, which
+   it then advances by explicit Euler over the period (``z_(k+1) = z_k + T z'``);
+4. the actuator holds ``u_k`` (or ``u_(k-1)`` with a one-sample delay), saturated
+   per joint, over the period, through a first-order lag if one is set;
+5. the plant is integrated over the period by RK4 at its own step (several steps
+   of ``plant_dt_s`` per period), with the held command.
+
+The whole period is one CasADi function ``(x, t, p, w) -> (x_next, y)`` of the
+same shape as :func:`~fivebar_smc.toolbox.sim.closed_loop.rk4_step`, so the
+compiled rollout and the virtual machine run it unchanged. ``x`` is
+``(theta, dtheta, [motor torque], controller states, estimator states, [held u])``;
+``p`` the plant's, the model's and the hardware's parameters (the encoder count, the
+estimator's settings, the torque limits and the lag are values, so one build
+serves every value); ``w`` the desired path at ``t_k`` and the noise ``n_k``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..controllers.base import ControlContext, Controller
+from ..controllers.model import ControlModel
+from ..errors import InputError
+from . import estimators
+from .closed_loop import LOOP_SIGNALS
+from .hardware import Hardware
+from .plant import Plant
+from .trajectory import JointTrajectory, sample_times
+
+SX = ca.SX
+#: The signals a sampled loop computes: those of the continuous loop, ``u`` being the
+#: torque at the joints, and ``u_cmd``, the law's command.
+SAMPLED_SIGNALS = (*LOOP_SIGNALS, "u_cmd")
+#: Most plant steps in one control period (each is unrolled into the period's function).
+MAX_SUBSTEPS = 200
+
+
+@dataclass(frozen=True)
+class SampledLoop:
+    """The sampled-data closed loop as CasADi functions (see the module docstring).
+
+    Attributes
+    ----------
+    step : casadi.Function
+        ``(x, t, p, w) -> (x_next, y)``: one control period from ``t``; ``y`` the
+        stacked signals :data:`SAMPLED_SIGNALS` at ``t``.
+    final : casadi.Function
+        ``(t, x, p, w) -> y`` at the last sample.
+    controller_step : casadi.Function
+        ``(t, y_meas, dtheta, r, c, a_true) -> (u_cmd, c_next)``: the controller alone,
+        ``c`` its states and the estimator's (and the held command); ``dtheta`` and
+        ``a_true`` are read only by the ideal estimator.
+    trajectory : JointTrajectory
+    n : int
+        Joints.
+    period : float
+        Control period (s).
+    substeps : int
+        Plant RK4 steps per period.
+    parameter_values : ndarray
+        Values of ``p``.
+    n_states : int
+        Size of ``x``.
+    layout : dict of str -> slice
+        Where ``theta``, ``dtheta``, ``tau``, ``z``, ``estimator``, ``held`` sit in ``x``.
+    bound : tuple of int
+        Entries of ``p`` bound to their values at build (the structural ones).
+    """
+
+    step: ca.Function
+    final: ca.Function
+    controller_step: ca.Function
+    trajectory: JointTrajectory
+    n: int
+    period: float
+    substeps: int
+    parameter_values: np.ndarray
+    n_states: int
+    layout: dict
+    bound: tuple[int, ...] = ()
+
+    def binds(self, p: np.ndarray) -> bool:
+        """Whether ``p`` agrees with the built loop in every bound entry."""
+        idx = list(self.bound)
+        return bool(np.array_equal(np.asarray(p, float)[idx], self.parameter_values[idx]))
+
+    def split(self, y: np.ndarray, names: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
+        """Stacked outputs (rows: signals, columns: samples) -> ``{signal: (samples, size)}``."""
+        out, k = {}, 0
+        for name in names or SAMPLED_SIGNALS:
+            size = 2 if name == "P" else 1 if name in ("theta_hat_norm", "margin") else self.n
+            out[name] = y[k : k + size].T
+            k += size
+        return out
+
+
+def hardware_values(hardware: Hardware, n: int, period: float) -> np.ndarray:
+    """The hardware's entries of ``p``: encoder quantum (rad), the estimator's settings,
+    the torque limit of each joint (N m) and the motor lag (s)."""
+    return np.concatenate([
+        [hardware.sensors.quantum_rad],
+        estimators.parameter_values(hardware.sensors, period),
+        hardware.actuator.limits(n),
+        [hardware.actuator.lag_s],
+    ])  # fmt: skip
+
+
+def build_sampled_loop(
+    plant: Plant,
+    controller: Controller,
+    model: ControlModel,
+    *,
+    trajectory: JointTrajectory,
+    hardware: Hardware,
+    dt: float,
+) -> SampledLoop:
+    """Assemble the sampled-data closed loop.
+
+    Parameters
+    ----------
+    plant : Plant
+        The true dynamics.
+    controller : Controller
+        The control law.
+    model : ControlModel
+        What the controller believes about the plant.
+    trajectory : JointTrajectory
+        The desired path.
+    hardware : Hardware
+        Sampling, sensors and actuator.
+    dt : float
+        The scenario's step (s): the control period when no rate is set, and the
+        plant's step when none is set and it divides the period.
+
+    Returns
+    -------
+    SampledLoop
+
+    Raises
+    ------
+    InputError
+        A plant step that does not divide the period, more than :data:`MAX_SUBSTEPS`
+        of them, or a torque-limit list of the wrong length.
+    """
+    n = plant.n
+    period = hardware.control_period(dt)
+    h, substeps = hardware.plant_substeps(dt)
+    if substeps > MAX_SUBSTEPS:
+        raise InputError(
+            f"{substeps} plant steps of {h:g} s per control period of {period:g} s: at most "
+            f"{MAX_SUBSTEPS}; raise sampling.plant_dt_s or the control rate"
+        )
+    sensors, actuator = hardware.sensors, hardware.actuator
+    lagged, limited = actuator.lag_s > 0, actuator.torque_limit_Nm is not None
+    delayed = hardware.sampling.delay_samples == 1
+    nz = sum(controller.state_sizes(n).values())
+    ne = estimators.state_size(sensors, n)
+    sizes = {"theta": n, "dtheta": n, "tau": n if lagged else 0, "z": nz, "estimator": ne,
+             "held": n if delayed else 0}  # fmt: skip
+    layout, k = {}, 0
+    for name, size in sizes.items():
+        layout[name] = slice(k, k + size)
+        k += size
+    nx = k
+
+    hw_values = hardware_values(hardware, n, period)
+    p_hw = SX.sym("p_hw", len(hw_values))
+    quantum, settings, limits, lag = p_hw[0], p_hw[1:3], p_hw[3 : 3 + n], p_hw[3 + n]
+
+    # ---- the controller with its sensors: what a deployed controller computes
+    t, y_raw = SX.sym("t"), SX.sym("y", n)
+    r = SX.sym("r", 3 * n)
+    dtheta_true, a_true = SX.sym("dtheta_true", n), SX.sym("a_true", n)
+    c = SX.sym("c", nz + ne + (n if delayed else 0))
+    z, est, held = c[:nz], c[nz : nz + ne], c[nz + ne :]
+    if sensors.estimator == "ideal":
+        v, a, est_next = dtheta_true, a_true, SX.zeros(0)
+    else:
+        v, a, est_next = estimators.estimate(sensors, y_raw, est, period, settings)
+    ctx = ControlContext(t, y_raw, v, r[:n], r[n : 2 * n], r[2 * n :], z, model)
+    u = controller.control(ctx)
+    applied = held if delayed else u
+    command = ca.fmin(ca.fmax(applied, -limits), limits) if limited else applied
+    zdot, signals = controller.update(ctx, u, a)
+    c_next = ca.vertcat(z + period * zdot, est_next, u if delayed else SX.zeros(0))
+
+    # ---- one period of the whole loop
+    x, w, p_pm = SX.sym("x", nx), SX.sym("w", 4 * n), ca.vertcat(plant.parameters, model.parameters)
+    p = ca.vertcat(p_pm, p_hw)
+    theta, dtheta = x[layout["theta"]], x[layout["dtheta"]]
+    y_meas = _quantised(theta + w[3 * n :], quantum)
+    c_in = ca.vertcat(x[layout["z"]], x[layout["estimator"]], x[layout["held"]])
+    # The law's command, and the torque at the joints now (the motor's, with a lag).
+    pieces = {"t": t, "y": y_raw, "dtheta_true": dtheta_true, "r": r, "c": c}
+    values = {"t": t, "y": y_meas, "dtheta_true": dtheta, "r": w[: 3 * n], "c": c_in}
+    subst = lambda e: ca.substitute(e, ca.vertcat(*pieces.values()), ca.vertcat(*values.values()))  # noqa: E731
+    u_k, command_k = subst(u), subst(command)
+    tau_k = x[layout["tau"]] if lagged else command_k
+    accel_k = plant.acceleration(t, theta, dtheta, tau_k)
+
+    def with_accel(e: SX) -> SX:  # the sample's values, the true acceleration for a_true
+        return ca.substitute(subst(e), a_true, accel_k)
+
+    c_next_k = with_accel(c_next)
+    sig = {k: with_accel(v) for k, v in signals.items()}
+
+    def f(tt: SX, xp: SX) -> SX:  # the plant (and motor) under the held command
+        th, dth = xp[:n], xp[n : 2 * n]
+        if lagged:
+            tau = xp[2 * n :]
+            return ca.vertcat(dth, plant.acceleration(tt, th, dth, tau), (command_k - tau) / lag)
+        return ca.vertcat(dth, plant.acceleration(tt, th, dth, command_k))
+
+    xp = ca.vertcat(theta, dtheta, x[layout["tau"]])
+    for j in range(substeps):
+        tj = t + j * h
+        k1 = f(tj, xp)
+        k2 = f(tj + h / 2, xp + h / 2 * k1)
+        k3 = f(tj + h / 2, xp + h / 2 * k2)
+        k4 = f(tj + h, xp + h * k3)
+        xp = xp + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    x_next = ca.vertcat(xp, c_next_k)
+
+    nan = SX(np.nan)
+    outputs = {
+        "P": plant.end_effector(theta) if plant.end_effector else ca.repmat(nan, 2, 1),
+        "u": tau_k, "ddtheta": accel_k, "s": sig["s"], "u_sw": sig["u_sw"], "F_hat": sig["F_hat"],
+        "Pi_hat": sig.get("Pi_hat", ca.repmat(nan, n, 1)),
+        "theta_hat_norm": sig.get("theta_hat_norm", nan),
+        "margin": plant.margin(theta) if plant.margin else SX(np.inf), "u_cmd": u_k,
+    }  # fmt: skip
+    y_out = ca.vertcat(*(outputs[k] for k in SAMPLED_SIGNALS))
+
+    p_values = np.concatenate([plant.values, model.values, hw_values])
+    fixed = [*plant.structural, *(len(plant.values) + i for i in model.structural)]
+
+    def bind(exprs: list) -> list:
+        if not fixed:
+            return exprs
+        return ca.substitute(exprs, [p[i] for i in fixed], [SX(p_values[i]) for i in fixed])
+
+    x_next, y_out = bind([x_next, y_out])
+    # cse: the first plant stage and the ideal acceleration share their dynamics.
+    step = ca.Function("sampled_step", [x, t, p, w], [x_next, y_out], ["x", "t", "p", "w"],
+                       ["x_next", "y"], {"cse": True})  # fmt: skip
+    final = ca.Function("final_outputs", [t, x, p, w], [y_out], ["t", "x", "p", "w"], ["y"],
+                        {"cse": True})  # fmt: skip
+    ctrl = ca.Function(
+        "controller_step",
+        [t, y_raw, dtheta_true, r, c, a_true, ca.vertcat(model.parameters, p_hw)],
+        [command, c_next],
+        ["t", "y", "dtheta_true", "r", "c", "a_true", "p"],
+        ["u", "c_next"],
+        {"cse": True},
+    )
+    return SampledLoop(step, final, ctrl, trajectory, n, period, substeps, p_values, nx, layout,
+                       tuple(fixed))  # fmt: skip
+
+
+def _quantised(y: SX, quantum: SX) -> SX:
+    """``y`` rounded to the nearest multiple of ``quantum`` (``y`` itself where it is 0)."""
+    q = ca.if_else(quantum > 0, quantum, 1)
+    return ca.if_else(quantum > 0, q * ca.floor(y / q + 0.5), y)
+
+
+def sampled_initial_state(
+    loop: SampledLoop, controller: Controller, hardware: Hardware, theta0: np.ndarray,
+    dtheta0: np.ndarray,
+) -> np.ndarray:  # fmt: skip
+    """``x`` at ``t = 0``: the robot at ``(theta0, dtheta0)`` (rad, rad/s), the motors at
+    zero torque, the law at its initial state, the estimator started from the known state."""
+    n = loop.n
+    parts = [np.asarray(theta0, float), np.asarray(dtheta0, float)]
+    if hardware.actuator.lag_s > 0:
+        parts.append(np.zeros(n))
+    parts.append(controller.initial_state(n))
+    parts.append(estimators.initial_state(hardware.sensors, theta0, dtheta0, loop.period))
+    if hardware.sampling.delay_samples:
+        parts.append(np.zeros(n))
+    return np.concatenate(parts)
+
+
+def sampled_inputs(
+    loop: SampledLoop, hardware: Hardware, steps: int
+) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """The rollout's inputs over ``steps`` control periods, and the desired path.
+
+    Returns
+    -------
+    w : ndarray, shape (4 n, steps)
+        Per sample: the desired path at ``t_k`` and the encoder noise (NumPy's
+        ``default_rng(noise_seed)``, standard deviation ``noise_rad``, drawn sample by
+        sample, joint by joint).
+    w_end : ndarray, shape (4 n,)
+        The same at the last sample.
+    desired : dict of str -> ndarray
+        The desired path's samples (``theta_d``, ``dtheta_d``, ``ddtheta_d``, ``P_d``), each
+        ``(steps + 1, size)``.
+    """
+    n = loop.n
+    ref = loop.trajectory.sample(sample_times(steps, loop.period))
+    noise = np.zeros((steps + 1, n))
+    if hardware.sensors.noise_rad > 0:
+        rng = np.random.default_rng(hardware.sensors.noise_seed)
+        noise = hardware.sensors.noise_rad * rng.standard_normal((steps + 1, n))
+    w = np.hstack([ref["theta_d"], ref["dtheta_d"], ref["ddtheta_d"], noise])
+    return np.asfortranarray(w[:-1].T), np.ascontiguousarray(w[-1]), ref
