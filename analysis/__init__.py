@@ -1,4 +1,5 @@
-"""Metrics of a closed-loop run: tracking, chattering, reaching, Lyapunov decay, stability.
+"""Metrics of a closed-loop run: tracking, chattering, reaching, Lyapunov decay, stability,
+actuator usage.
 
 Every metric takes a result object (anything with the attributes it reads:
 ``t``, ``u``, ``s``, ``e`` …, such as ``SimulationResult`` or the
@@ -24,6 +25,7 @@ import lazy_loader as _lazy
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
     submod_attrs={
+        "actuation": ["ActuatorUsage", "actuator_usage"],
         "chatter": ["Chattering", "chattering", "power_spectrum", "total_variation"],
         "lyapunov": ["LyapunovDecay", "lyapunov_decay"],
         "reaching": ["REACH_THRESHOLD", "band_threshold", "reaching_time"],

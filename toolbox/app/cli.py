@@ -155,9 +155,12 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
-def _simulation_summary(result, integrator: str, onset_s: float, reach_threshold: float) -> dict:
+def _simulation_summary(result, scenario, integrator: str, reach_threshold: float) -> dict:
+    from fivebar_smc.analysis.actuation import actuator_usage
     from fivebar_smc.analysis.signals import SignalError
     from fivebar_smc.analysis.summary import summarize
+
+    onset_s = scenario.disturbance.onset_s
 
     head = {
         "controller": result.controller,
@@ -171,6 +174,14 @@ def _simulation_summary(result, integrator: str, onset_s: float, reach_threshold
         metrics = summarize(result, disturbance_onset_s=onset_s, reach_threshold=reach_threshold)
     except SignalError as exc:  # too little of a run (it diverged at once): say so, not a number
         metrics = {"not_measured": str(exc)}
+    try:
+        limits = scenario.actuator.limits(result.n)
+        metrics["actuator"] = {
+            **actuator_usage(result, torque_limit_Nm=limits).as_dict(),
+            "lag_s": scenario.actuator.lag_s,
+        }
+    except SignalError as exc:
+        metrics["actuator"] = {"not_measured": str(exc)}
     tail = {
         "integrator": integrator,
         "simulated_s": float(result.t[-1]) if len(result.t) else 0.0,
@@ -412,9 +423,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     result = run_experiment(controller, scenario, duration=args.duration, integration=integration,
                             on_divergence="return", plant=plant)  # fmt: skip
     progress(2, stages, "metrics")
-    summary = _simulation_summary(
-        result, integration.method, scenario.disturbance.onset_s, args.reach_threshold
-    )
+    summary = _simulation_summary(result, scenario, integration.method, args.reach_threshold)
     if args.out:
         progress(3, stages, f"writing {args.out}")
         _write_simulation(Path(args.out), result, summary)
@@ -431,6 +440,13 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         mx = ", ".join("-" if v is None else f"{v:.3g}" for v in w["max_joint_error_rad"])
         ee = "-" if w["max_ee_error_m"] is None else f"{w['max_ee_error_m']:.3g}"
         print(f"  {name:9s} max |e| = [{mx}] rad, max |P - Pd| = {ee} m")
+    act = summary["actuator"]
+    if "peak_abs_u_Nm" in act:
+        peak = ", ".join(f"{v:.3g}" for v in act["peak_abs_u_Nm"])
+        limit = act["torque_limit_Nm"]
+        at = (", at the limit in " + ", ".join(f"{v:.1%}" for v in act["saturated_fraction"])
+              + " of samples") if limit else " (unlimited)"  # fmt: skip
+        print(f"  actuator  peak |u| = [{peak}] N m{at}")
     if args.out:
         print(f"  wrote {args.out}/result.npz, result.csv, result.png, summary.json")
     if result.diverged:

@@ -23,7 +23,26 @@ from ..controllers.base import ControlContext, Controller
 from ..controllers.model import ControlModel
 from .integration import Integration
 from .plant import Plant
-from .trajectory import JointTrajectory, sample_times
+from .trajectory import JointTrajectory, sample_times, stage_reference
+
+
+@dataclass(frozen=True)
+class LoopInputs:
+    """What a rollout of ``steps`` steps reads besides the initial state and the parameters.
+
+    Attributes
+    ----------
+    args : tuple of ndarray
+        ``(ref, ref_end)``: the per-step inputs (columns) and the last sample's.
+    desired : dict of str -> ndarray
+        The desired path at the samples (``theta_d``, ``dtheta_d``, ``ddtheta_d``, ``P_d``).
+    times : ndarray, shape (steps + 1,)
+        The sample times (s).
+    """
+
+    args: tuple[np.ndarray, np.ndarray]
+    desired: dict[str, np.ndarray]
+    times: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -68,6 +87,29 @@ class ClosedLoop:
         """Whether ``p`` agrees with the built loop in every bound entry."""
         idx = list(self.bound)
         return bool(np.array_equal(np.asarray(p, float)[idx], self.parameter_values[idx]))
+
+    def initial_state(self, controller: Controller, theta0, dtheta0) -> np.ndarray:
+        """``x`` at ``t = 0``: the plant at ``(theta0, dtheta0)`` (rad, rad/s), the law at its
+        initial state."""
+        return np.concatenate(
+            [
+                np.asarray(theta0, float),
+                np.asarray(dtheta0, float),
+                controller.initial_state(self.n),
+            ]
+        )
+
+    def parameters(self, plant_values, model_values, hardware=None) -> np.ndarray:
+        """``p`` of one run: the plant's values, then the model's (``hardware`` is unused:
+        the continuous loop has none)."""
+        return np.concatenate([plant_values, model_values])
+
+    def inputs(self, steps: int, dt: float) -> LoopInputs:
+        """The desired path at the RK4 stages of ``steps`` steps of ``dt`` (s)
+        (:func:`~fivebar_smc.toolbox.sim.trajectory.stage_reference`, not copied)."""
+        reference = stage_reference(self.trajectory, steps, dt)
+        return LoopInputs((reference.per_step.T, reference.end), reference.samples,
+                          sample_times(steps, dt))  # fmt: skip
 
     def stacked_outputs(
         self, names: tuple[str, ...] = (), name: str = "stacked_outputs"

@@ -23,17 +23,18 @@ from .integration import Integration
 from .mujoco_loop import simulate_mujoco
 from .plant import five_bar_control_model, five_bar_plant
 from .result import SimulationResult
-from .rollout import rollout_inputs
+from .sampled_loop import SampledLoop, build_sampled_loop
 from .scenario import Scenario, load_scenario, scenario_from_record, scenario_record
 from .simulation import check_divergence, check_memory, loop_and_rollout, signal_rows, simulate
-from .trajectory import circle_trajectory, sample_times, stage_reference, validate_five_bar_path
+from .trajectory import circle_trajectory, validate_five_bar_path
 
 PLANTS = ("model", "mujoco")
 
 
 def structure_key(controller: Controller, sc: Scenario) -> tuple:
     """What a built five-bar loop depends on besides its parameter values."""
-    return ("five-bar", controller, sc.circle, sc.friction.model, tuple(sc.plant.vector()[:5]))
+    return ("five-bar", controller, sc.circle, sc.friction.model, tuple(sc.plant.vector()[:5]),
+            sc.hardware.structure())  # fmt: skip
 
 
 def run_experiment(
@@ -91,6 +92,11 @@ def run_experiment(
     if plant == "mujoco" and importlib.util.find_spec("mujoco") is None:
         raise InputError("plant 'mujoco' needs MuJoCo, which is not installed: pip install mujoco")
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    if plant == "mujoco" and not sc.hardware.ideal:
+        raise InputError(
+            f"scenario {sc.name!r}: [sampling], [sensors] and [actuator] apply to plant 'model'; "
+            "MuJoCo's loop runs the ideal controller"
+        )
     integration = integration or Integration()
     changes = {
         k: v for k, v in (("duration_s", duration), ("dt_s", integration.dt)) if v is not None
@@ -228,23 +234,36 @@ def parts_of(provenance: dict) -> tuple[Controller, Scenario, Integration, str]:
     )
 
 
-def five_bar_loop(controller: Controller, sc: Scenario, functions: dict) -> ClosedLoop:
+def five_bar_loop(
+    controller: Controller, sc: Scenario, functions: dict, names: tuple[str, ...] = ()
+) -> ClosedLoop | SampledLoop:
     """The closed loop of ``controller`` on the scenario's five-bar, tracking its circle
-    (the loop :func:`run_experiment` simulates; the path is not validated here)."""
+    (the loop :func:`run_experiment` simulates; the path is not validated here): the
+    continuous one, or the sampled-data one when the scenario's hardware is not ideal
+    (then ``names`` are the signals it outputs; a continuous loop picks them at its rollout)."""
     trajectory = circle_trajectory(sc.circle, functions, sc.plant.vector())
-    return build_closed_loop(five_bar_plant(sc, functions), controller,
-                             five_bar_control_model(sc, functions), trajectory=trajectory)  # fmt: skip
+    parts = (five_bar_plant(sc, functions), controller, five_bar_control_model(sc, functions))
+    if sc.hardware.ideal:
+        return build_closed_loop(*parts, trajectory=trajectory)
+    return build_sampled_loop(*parts, trajectory=trajectory, hardware=sc.hardware, dt=sc.dt_s,
+                              names=names)  # fmt: skip
 
 
 def _structure(sc: Scenario) -> tuple:
-    """What a batch's scenarios must share: the built loop's structure, the horizon and the step."""
-    return (*structure_key(None, sc)[2:], sc.duration_s, sc.dt_s)
+    """What a batch's scenarios must share: the built loop's structure, the horizon, the step
+    and the encoder noise (the per-step inputs are shared)."""
+    return (*structure_key(None, sc)[2:], sc.duration_s, sc.dt_s, sc.sensors.noise_rad,
+            sc.sensors.noise_seed)  # fmt: skip
 
 
 def batch_inputs(
-    controller: Controller, scenarios: list[Scenario], functions: dict
+    controller: Controller,
+    scenarios: list[Scenario],
+    functions: dict,
+    loop: ClosedLoop | SampledLoop | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Initial states and parameter vectors of ``scenarios`` as columns, for a mapped rollout.
+    """Initial states and parameter vectors of ``scenarios`` as columns, for a mapped rollout
+    of ``loop`` (default: the continuous loop's layout).
 
     Raises
     ------
@@ -259,12 +278,18 @@ def batch_inputs(
             raise InputError(
                 f"{sc.name}: initial_position_m={list(sc.initial_position_m)!r}: {exc}"
             ) from None
-        x0s.append(np.concatenate([theta0, sc.initial_velocity_rad_s, controller.initial_state(2)]))
-        ps.append(
-            np.concatenate(
-                [five_bar_plant(sc, functions).values, five_bar_control_model(sc, functions).values]
-            )
+        plant, model = (
+            five_bar_plant(sc, functions).values,
+            five_bar_control_model(sc, functions).values,
         )
+        if loop is None:
+            x0s.append(
+                np.concatenate([theta0, sc.initial_velocity_rad_s, controller.initial_state(2)])
+            )
+            ps.append(np.concatenate([plant, model]))
+        else:
+            x0s.append(loop.initial_state(controller, theta0, sc.initial_velocity_rad_s))
+            ps.append(loop.parameters(plant, model, sc.hardware))
     return np.array(x0s).T, np.array(ps).T
 
 
@@ -320,17 +345,18 @@ def run_batch(
     validate_five_bar_path(trajectory, functions, p_true, first.duration_s, first.dt_s)
     loop, rollout = loop_and_rollout(
         five_bar_plant(first, functions), ctrl, five_bar_control_model(first, functions),
-        trajectory=trajectory, steps=first.steps, integration=Integration(dt=first.dt_s),
-        cache_key=structure_key(ctrl, first),
+        trajectory=trajectory, steps=first.loop_steps, integration=Integration(dt=first.dt_s),
+        hardware=first.hardware, cache_key=structure_key(ctrl, first),
     )  # fmt: skip
-    reference = stage_reference(loop.trajectory, first.steps, first.dt_s)
-    ref = rollout_inputs(reference)
-    x0s, ps = batch_inputs(ctrl, scenarios, functions)
-    outs = rollout.batch([(x0s[:, k], ps[:, k], *ref) for k in range(len(scenarios))], threads)
-    times = sample_times(first.steps, first.dt_s)
+    inputs = loop.inputs(first.loop_steps, first.dt_s)
+    x0s, ps = batch_inputs(ctrl, scenarios, functions, loop)
+    outs = rollout.batch(
+        [(x0s[:, k], ps[:, k], *inputs.args) for k in range(len(scenarios))], threads
+    )
+    times = inputs.times
     results = []
     for sc, (xs, ys) in zip(scenarios, outs, strict=True):
-        signals = {**reference.samples, **loop.split(ys)}
+        signals = {**inputs.desired, **loop.split(ys)}
         r = SimulationResult.from_arrays(
             times, xs[:2].T, xs[2:4].T, signals, 2, _labels(ctrl, sc), "rk4", 0.0
         )

@@ -222,6 +222,15 @@ class Hardware:
         """Whether the loop is the paper's continuous one."""
         return self.sampling.ideal and self.sensors.ideal and self.actuator.ideal
 
+    def structure(self) -> tuple:
+        """What a built loop depends on besides the hardware's parameter values (the encoder
+        quantum, the estimator's settings, the limits and the lag are values)."""
+        if self.ideal:
+            return ("continuous",)
+        sensors, actuator = self.sensors, self.actuator
+        return ("sampled", self.sampling, sensors.estimator, sensors.filter_order,
+                actuator.torque_limit_Nm is not None, actuator.lag_s > 0)  # fmt: skip
+
     def control_period(self, dt: float) -> float:
         """The controller's period (s): ``1 / control_rate_hz``, or ``dt`` when no rate is set."""
         rate = self.sampling.control_rate_hz

@@ -39,8 +39,9 @@ from ..dynamics.c_export import c_compiler, compile_shared
 from ..errors import ComputationError, InputError
 from ..storage.cache import cached_build
 from ..storage.memo import memo
-from .closed_loop import ClosedLoop, rk4_step, rollout_function
+from .closed_loop import ClosedLoop, fixed_step_rollout, rk4_step, rollout_function
 from .integration import Integration, check_save_every
+from .sampled_loop import SampledLoop
 from .trajectory import StageReference, sample_times
 
 #: No fast-math (results stay those of the virtual machine). Hidden visibility and no
@@ -311,32 +312,49 @@ def thread_map(fn: ca.Function, n: int, threads: int | None = None) -> ca.Functi
 
 
 def build_rollout(
-    loop: ClosedLoop, steps: int, *, integration: Integration, names: tuple[str, ...] = ()
+    loop: ClosedLoop | SampledLoop,
+    steps: int,
+    *,
+    integration: Integration,
+    names: tuple[str, ...] = (),
 ) -> Rollout:
     """The rollout as a callable ``(x0, p, ref, ref_end) -> (x, y)`` on NumPy arrays.
 
     Parameters
     ----------
-    loop : ClosedLoop
+    loop : ClosedLoop or SampledLoop
         The closed loop to integrate.
     steps : int
-        Steps of ``integration.dt`` in the horizon.
+        Steps of ``integration.dt`` in the horizon (control periods of a sampled loop).
     integration : Integration
         With ``rk4`` and ``backend="compiled"``: compiled C (:class:`CompiledRollout`),
         unless no C compiler is found; otherwise
         :func:`~fivebar_smc.toolbox.sim.closed_loop.rollout_function` in CasADi's
-        virtual machine (:class:`VMRollout`). Both give the same bits.
+        virtual machine (:class:`VMRollout`). Both give the same bits. A sampled loop
+        is always fixed-step (its plant by RK4 at its own step).
     names : tuple of str
-        The output signals kept (default: every one of ``LOOP_SIGNALS``).
+        The output signals kept (default: every one of ``LOOP_SIGNALS``); a sampled
+        loop keeps those it was built with.
     """
+    compiled = integration.method == "rk4" and integration.backend == "compiled"
+    if isinstance(loop, SampledLoop):
+        times = sample_times(steps, loop.period)
+        roll = (
+            compile_rollout(loop.step, loop.final, times, integration.save_every)
+            if compiled
+            else None
+        )
+        return roll or VMRollout(
+            fixed_step_rollout(loop.step, loop.final, times), integration.save_every
+        )
     dt = integration.dt
-    if integration.method == "rk4" and integration.backend == "compiled":
-        compiled = compile_rollout(
+    if compiled:
+        roll = compile_rollout(
             rk4_step(loop, dt, names), loop.stacked_outputs(names, "final_outputs"),
             sample_times(steps, dt), integration.save_every,
         )  # fmt: skip
-        if compiled is not None:
-            return compiled
+        if roll is not None:
+            return roll
     return VMRollout(
         rollout_function(loop, steps, integration=integration, names=names), integration.save_every
     )

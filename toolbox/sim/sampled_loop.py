@@ -34,7 +34,7 @@ from ..controllers.base import ControlContext, Controller
 from ..controllers.model import ControlModel
 from ..errors import InputError
 from . import estimators
-from .closed_loop import LOOP_SIGNALS
+from .closed_loop import LOOP_SIGNALS, LoopInputs
 from .hardware import Hardware
 from .plant import Plant
 from .trajectory import JointTrajectory, sample_times
@@ -75,6 +75,10 @@ class SampledLoop:
         Size of ``x``.
     layout : dict of str -> slice
         Where ``theta``, ``dtheta``, ``tau``, ``z``, ``estimator``, ``held`` sit in ``x``.
+    hardware : Hardware
+        What the loop was built for (its structure; the values of a run may differ).
+    names : tuple of str
+        The signals ``y`` stacks, in order.
     bound : tuple of int
         Entries of ``p`` bound to their values at build (the structural ones).
     """
@@ -89,6 +93,8 @@ class SampledLoop:
     parameter_values: np.ndarray
     n_states: int
     layout: dict
+    hardware: Hardware
+    names: tuple[str, ...] = SAMPLED_SIGNALS
     bound: tuple[int, ...] = ()
 
     def binds(self, p: np.ndarray) -> bool:
@@ -97,13 +103,52 @@ class SampledLoop:
         return bool(np.array_equal(np.asarray(p, float)[idx], self.parameter_values[idx]))
 
     def split(self, y: np.ndarray, names: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
-        """Stacked outputs (rows: signals, columns: samples) -> ``{signal: (samples, size)}``."""
+        """Stacked outputs (rows: signals, columns: samples) -> ``{signal: (samples, size)}``
+        (``names`` must be the loop's own, as for :meth:`ClosedLoop.split`)."""
         out, k = {}, 0
-        for name in names or SAMPLED_SIGNALS:
+        for name in names or self.names:
             size = 2 if name == "P" else 1 if name in ("theta_hat_norm", "margin") else self.n
             out[name] = y[k : k + size].T
             k += size
         return out
+
+    def initial_state(self, controller: Controller, theta0, dtheta0) -> np.ndarray:
+        """``x`` at ``t = 0``: the robot at ``(theta0, dtheta0)`` (rad, rad/s), the motors at
+        zero torque, the law at its initial state, the estimator started from the known state."""
+        n, hw = self.n, self.hardware
+        parts = [np.asarray(theta0, float), np.asarray(dtheta0, float)]
+        if hw.actuator.lag_s > 0:
+            parts.append(np.zeros(n))
+        parts.append(controller.initial_state(n))
+        parts.append(estimators.initial_state(hw.sensors, theta0, dtheta0, self.period))
+        if hw.sampling.delay_samples:
+            parts.append(np.zeros(n))
+        return np.concatenate(parts)
+
+    def parameters(
+        self, plant_values, model_values, hardware: Hardware | None = None
+    ) -> np.ndarray:
+        """``p`` of one run: the plant's values, the model's, and those of ``hardware``
+        (default: the loop's own; one of the same structure may differ in its values)."""
+        hw = hardware_values(hardware or self.hardware, self.n, self.period)
+        return np.concatenate([plant_values, model_values, hw])
+
+    def inputs(self, steps: int, dt: float | None = None) -> LoopInputs:
+        """The desired path at ``t_k`` and the encoder noise over ``steps`` control periods
+        (``dt`` is unused: the period is the loop's).
+
+        The noise is NumPy's ``default_rng(noise_seed)``, standard deviation ``noise_rad``,
+        drawn sample by sample, joint by joint; ``w`` is ``(4 n, steps)``, ``w_end`` ``(4 n,)``.
+        """
+        n, sensors = self.n, self.hardware.sensors
+        times = sample_times(steps, self.period)
+        ref = self.trajectory.sample(times)
+        noise = np.zeros((steps + 1, n))
+        if sensors.noise_rad > 0:
+            rng = np.random.default_rng(sensors.noise_seed)
+            noise = sensors.noise_rad * rng.standard_normal((steps + 1, n))
+        w = np.hstack([ref["theta_d"], ref["dtheta_d"], ref["ddtheta_d"], noise])
+        return LoopInputs((np.asfortranarray(w[:-1].T), np.ascontiguousarray(w[-1])), ref, times)
 
 
 def hardware_values(hardware: Hardware, n: int, period: float) -> np.ndarray:
@@ -125,6 +170,7 @@ def build_sampled_loop(
     trajectory: JointTrajectory,
     hardware: Hardware,
     dt: float,
+    names: tuple[str, ...] = (),
 ) -> SampledLoop:
     """Assemble the sampled-data closed loop.
 
@@ -143,6 +189,8 @@ def build_sampled_loop(
     dt : float
         The scenario's step (s): the control period when no rate is set, and the
         plant's step when none is set and it divides the period.
+    names : tuple of str
+        The signals the loop outputs (default all of :data:`SAMPLED_SIGNALS`).
 
     Returns
     -------
@@ -241,7 +289,8 @@ def build_sampled_loop(
         "theta_hat_norm": sig.get("theta_hat_norm", nan),
         "margin": plant.margin(theta) if plant.margin else SX(np.inf), "u_cmd": u_k,
     }  # fmt: skip
-    y_out = ca.vertcat(*(outputs[k] for k in SAMPLED_SIGNALS))
+    names = names or SAMPLED_SIGNALS
+    y_out = ca.vertcat(*(outputs[k] for k in names))
 
     p_values = np.concatenate([plant.values, model.values, hw_values])
     fixed = [*plant.structural, *(len(plant.values) + i for i in model.structural)]
@@ -266,54 +315,10 @@ def build_sampled_loop(
         {"cse": True},
     )
     return SampledLoop(step, final, ctrl, trajectory, n, period, substeps, p_values, nx, layout,
-                       tuple(fixed))  # fmt: skip
+                       hardware, tuple(names), tuple(fixed))  # fmt: skip
 
 
 def _quantised(y: SX, quantum: SX) -> SX:
     """``y`` rounded to the nearest multiple of ``quantum`` (``y`` itself where it is 0)."""
     q = ca.if_else(quantum > 0, quantum, 1)
     return ca.if_else(quantum > 0, q * ca.floor(y / q + 0.5), y)
-
-
-def sampled_initial_state(
-    loop: SampledLoop, controller: Controller, hardware: Hardware, theta0: np.ndarray,
-    dtheta0: np.ndarray,
-) -> np.ndarray:  # fmt: skip
-    """``x`` at ``t = 0``: the robot at ``(theta0, dtheta0)`` (rad, rad/s), the motors at
-    zero torque, the law at its initial state, the estimator started from the known state."""
-    n = loop.n
-    parts = [np.asarray(theta0, float), np.asarray(dtheta0, float)]
-    if hardware.actuator.lag_s > 0:
-        parts.append(np.zeros(n))
-    parts.append(controller.initial_state(n))
-    parts.append(estimators.initial_state(hardware.sensors, theta0, dtheta0, loop.period))
-    if hardware.sampling.delay_samples:
-        parts.append(np.zeros(n))
-    return np.concatenate(parts)
-
-
-def sampled_inputs(
-    loop: SampledLoop, hardware: Hardware, steps: int
-) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-    """The rollout's inputs over ``steps`` control periods, and the desired path.
-
-    Returns
-    -------
-    w : ndarray, shape (4 n, steps)
-        Per sample: the desired path at ``t_k`` and the encoder noise (NumPy's
-        ``default_rng(noise_seed)``, standard deviation ``noise_rad``, drawn sample by
-        sample, joint by joint).
-    w_end : ndarray, shape (4 n,)
-        The same at the last sample.
-    desired : dict of str -> ndarray
-        The desired path's samples (``theta_d``, ``dtheta_d``, ``ddtheta_d``, ``P_d``), each
-        ``(steps + 1, size)``.
-    """
-    n = loop.n
-    ref = loop.trajectory.sample(sample_times(steps, loop.period))
-    noise = np.zeros((steps + 1, n))
-    if hardware.sensors.noise_rad > 0:
-        rng = np.random.default_rng(hardware.sensors.noise_seed)
-        noise = hardware.sensors.noise_rad * rng.standard_normal((steps + 1, n))
-    w = np.hstack([ref["theta_d"], ref["dtheta_d"], ref["ddtheta_d"], noise])
-    return np.asfortranarray(w[:-1].T), np.ascontiguousarray(w[-1]), ref

@@ -209,6 +209,15 @@ class Scenario:
         steps = self.duration_s / self.dt_s
         if steps > 10_000_000:
             raise InputError(f"duration_s / dt_s = {steps:.3g} steps: at most 1e7 allowed")
+        if not self.hardware.ideal:
+            self.hardware.plant_substeps(self.dt_s)  # a plant step that fits the period
+            period = self.hardware.control_period(self.dt_s)
+            periods = self.duration_s / period
+            if period > self.duration_s or abs(periods - round(periods)) > 1e-9 * periods:
+                raise InputError(
+                    f"duration_s={self.duration_s!r}: needs a whole number of control periods "
+                    f"of {period:g} s (sampling.control_rate_hz={1 / period:g})"
+                )
 
     @property
     def hardware(self) -> Hardware:
@@ -219,6 +228,14 @@ class Scenario:
     def steps(self) -> int:
         """Number of fixed steps over the horizon."""
         return round(self.duration_s / self.dt_s)
+
+    @property
+    def loop_steps(self) -> int:
+        """Steps of the simulated loop over the horizon: :attr:`steps`, or the control
+        periods of a sampled loop (:mod:`fivebar_smc.toolbox.sim.sampled_loop`)."""
+        if self.hardware.ideal:
+            return self.steps
+        return round(self.duration_s / self.hardware.control_period(self.dt_s))
 
     def estimated_plant(self) -> FiveBarParameters:
         """The controllers' model parameters (r_hat = scale * r)."""

@@ -26,20 +26,14 @@ from ..controllers.base import Controller
 from ..controllers.model import ControlModel
 from ..errors import ComputationError, InputError, SimulationDivergedError
 from ..storage.memo import memo
-from .closed_loop import MAX_SOLVER_STEPS, ClosedLoop, build_closed_loop, fixed_step_rollout
+from .closed_loop import MAX_SOLVER_STEPS, ClosedLoop, build_closed_loop
 from .hardware import Hardware
 from .integration import Integration, check_save_every
 from .plant import Plant
 from .result import SimulationResult
-from .rollout import Rollout, VMRollout, build_rollout, compile_rollout, rollout_inputs
-from .sampled_loop import (
-    SampledLoop,
-    build_sampled_loop,
-    hardware_values,
-    sampled_initial_state,
-    sampled_inputs,
-)
-from .trajectory import JointTrajectory, sample_times, stage_reference
+from .rollout import Rollout, build_rollout
+from .sampled_loop import SampledLoop, build_sampled_loop
+from .trajectory import JointTrajectory
 
 #: Built loops by structural key, so repeated runs in one process skip the build.
 _BUILT = memo("built closed loops and their rollouts", 32)
@@ -85,36 +79,22 @@ def loop_and_rollout(
     sampled = hardware is not None and not hardware.ideal
 
     def build() -> tuple[ClosedLoop | SampledLoop, Rollout]:
-        if not sampled:
+        if sampled:
+            loop = build_sampled_loop(plant, controller, model, trajectory=trajectory,
+                                      hardware=hardware, dt=integration.dt)  # fmt: skip
+        else:
             loop = build_closed_loop(plant, controller, model, trajectory=trajectory)
-            return loop, build_rollout(loop, steps, integration=integration)
-        loop = build_sampled_loop(plant, controller, model, trajectory=trajectory,
-                                  hardware=hardware, dt=integration.dt)  # fmt: skip
-        times = sample_times(steps, loop.period)
-        rollout = None
-        if integration.backend == "compiled":
-            rollout = compile_rollout(loop.step, loop.final, times, integration.save_every)
-        if rollout is None:
-            rollout = VMRollout(fixed_step_rollout(loop.step, loop.final, times),
-                                integration.save_every)  # fmt: skip
-        return loop, rollout
+        return loop, build_rollout(loop, steps, integration=integration)
 
     if cache_key is None:
         return build()
-    key = (*cache_key, steps, *integration.key(), *(_structure(hardware) if sampled else ()))
+    key = (*cache_key, steps, *integration.key(), *(hardware.structure() if sampled else ()))
     p = np.concatenate([plant.values, model.values])
     # A cached loop is shared by every run of the same structure; one built for other
     # structural values (a key that left one out) is replaced.
     if key not in _BUILT or not _BUILT[key][0].binds(p):
         _BUILT[key] = build()
     return _BUILT[key]
-
-
-def _structure(hardware: Hardware) -> tuple:
-    """What a built sampled loop depends on besides the hardware's parameter values."""
-    sensors, actuator = hardware.sensors, hardware.actuator
-    return ("sampled", hardware.sampling, sensors.estimator, sensors.filter_order,
-            actuator.torque_limit_Nm is not None, actuator.lag_s > 0)  # fmt: skip
 
 
 def simulate(
@@ -199,20 +179,13 @@ def simulate(
         hardware=hardware, cache_key=cache_key,
     )  # fmt: skip
     n = loop.n
-    if sampled:
-        x0 = sampled_initial_state(loop, controller, hardware, x0[:n], x0[n : 2 * n])
-        p = np.concatenate([plant.values, model.values, hardware_values(hardware, n, loop.period)])
-        w, w_end, desired = sampled_inputs(loop, hardware, steps)
-        inputs = (w, w_end)
-    else:
-        x0 = np.concatenate([np.asarray(x0, float), controller.initial_state(n)])
-        p = np.concatenate([plant.values, model.values])  # this call's parameters
-        reference = stage_reference(trajectory, steps, dt)
-        inputs = rollout_inputs(reference)
-        desired = reference.samples
+    x0 = np.asarray(x0, float)
+    x0 = loop.initial_state(controller, x0[:n], x0[n : 2 * n])
+    p = loop.parameters(plant.values, model.values, hardware)  # this call's parameters
+    inputs = loop.inputs(steps, dt)
     start = time.perf_counter()
     try:
-        xs, ys = rollout(x0, p, *inputs)
+        xs, ys = rollout(x0, p, *inputs.args)
     except RuntimeError as exc:  # SUNDIALS gives up; RK4 cannot fail this way
         code = re.search(r'"([A-Z_]+)"', str(exc))
         detail = code.group(1) if code else str(exc).strip().splitlines()[-1][:120]
@@ -222,9 +195,9 @@ def simulate(
             "right-hand side discontinuous; use integrator rk4"
         ) from None
     wall = time.perf_counter() - start
-    signals = {**{k: v[::every] for k, v in desired.items()}, **loop.split(ys)}
+    signals = {**{k: v[::every] for k, v in inputs.desired.items()}, **loop.split(ys)}
     result = SimulationResult.from_arrays(
-        sample_times(steps, period)[::every],
+        inputs.times[::every],
         xs[:n].T,
         xs[n : 2 * n].T,
         signals,

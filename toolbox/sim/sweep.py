@@ -37,9 +37,9 @@ from ..errors import InputError
 from ..storage.memo import memo
 from .experiment import batch_inputs, five_bar_loop, run_provenance, structure_key
 from .integration import Integration
-from .rollout import build_rollout, rollout_inputs
+from .rollout import build_rollout
 from .scenario import DEFAULT_UNCERTAINTY, Disturbance, Scenario, check_ranges
-from .trajectory import sample_times, stage_reference, validate_five_bar_path
+from .trajectory import validate_five_bar_path
 
 #: The signals a sweep keeps from each rollout (the rest of the loop is not stored).
 SWEEP_SIGNALS = ("u", "s", "P", "margin")
@@ -105,16 +105,17 @@ _LEAN = memo("sweep rollouts", 32)
 def _lean_rollout(controller, sc: Scenario, functions: dict):
     """The compiled rollout that keeps only :data:`SWEEP_SIGNALS`, with its sampled path."""
 
-    key = (*structure_key(controller, sc), sc.steps, sc.dt_s)
+    key = (*structure_key(controller, sc), sc.steps, sc.dt_s, sc.sensors.noise_rad,
+           sc.sensors.noise_seed)  # fmt: skip
     if key not in _LEAN:
-        loop = five_bar_loop(controller, sc, functions)
+        loop = five_bar_loop(controller, sc, functions, SWEEP_SIGNALS)
         validate_five_bar_path(
             loop.trajectory, functions, sc.plant.vector(), sc.duration_s, sc.dt_s
         )
         roll = build_rollout(
-            loop, sc.steps, integration=Integration(dt=sc.dt_s), names=SWEEP_SIGNALS
+            loop, sc.loop_steps, integration=Integration(dt=sc.dt_s), names=SWEEP_SIGNALS
         )
-        _LEAN[key] = (loop, roll, stage_reference(loop.trajectory, sc.steps, sc.dt_s))
+        _LEAN[key] = (loop, roll, loop.inputs(sc.loop_steps, sc.dt_s))
     return _LEAN[key]
 
 
@@ -159,14 +160,12 @@ def sweep_chunk(controller, scenarios: list[Scenario], threads: int | None = Non
 
     functions = load_functions()
     first = scenarios[0]
-    loop, roll, reference = _lean_rollout(controller, first, functions)
-    x0s, ps = batch_inputs(controller, scenarios, functions)
-    inputs = rollout_inputs(reference)
-    t = sample_times(first.steps, first.dt_s)
+    loop, roll, inputs = _lean_rollout(controller, first, functions)
+    x0s, ps = batch_inputs(controller, scenarios, functions, loop)
     rows = roll.batch(
-        [(x0s[:, k], ps[:, k], *inputs) for k in range(len(scenarios))],
+        [(x0s[:, k], ps[:, k], *inputs.args) for k in range(len(scenarios))],
         threads,
-        reduce=lambda out: _figures(*out, loop, reference.samples, t),
+        reduce=lambda out: _figures(*out, loop, inputs.desired, inputs.times),
     )
     return [{"scenario": sc.name, **row} for sc, row in zip(scenarios, rows, strict=True)]
 
