@@ -85,7 +85,7 @@ def actuator_usage(
         limits = np.asarray(torque_limit_Nm, float).ravel()
         if limits.size != n or np.any(np.isnan(limits)) or np.any(limits <= 0):
             raise SignalError(
-                f"torque_limit_Nm={list(np.asarray(torque_limit_Nm).ravel())!r}: needs {n} "
+                f"torque_limit_Nm={np.asarray(torque_limit_Nm, float).ravel().tolist()!r}: needs {n} "
                 "numbers > 0 (inf: unlimited)"
             )
     saturated = np.mean(np.abs(u_cmd) > limits, axis=0)

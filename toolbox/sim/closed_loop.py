@@ -104,9 +104,10 @@ class ClosedLoop:
         the continuous loop has none)."""
         return np.concatenate([plant_values, model_values])
 
-    def inputs(self, steps: int, dt: float) -> LoopInputs:
+    def inputs(self, steps: int, dt: float, hardware=None) -> LoopInputs:
         """The desired path at the RK4 stages of ``steps`` steps of ``dt`` (s)
-        (:func:`~fivebar_smc.toolbox.sim.trajectory.stage_reference`, not copied)."""
+        (:func:`~fivebar_smc.toolbox.sim.trajectory.stage_reference`, not copied;
+        ``hardware`` is unused)."""
         reference = stage_reference(self.trajectory, steps, dt)
         return LoopInputs((reference.per_step.T, reference.end), reference.samples,
                           sample_times(steps, dt))  # fmt: skip

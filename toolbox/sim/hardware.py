@@ -28,6 +28,8 @@ from typing import Literal
 
 from ..errors import InputError
 
+#: Most plant steps in one control period (each is unrolled into the period's function).
+MAX_SUBSTEPS = 200
 #: How a law gets the joint velocity and acceleration it reads.
 ESTIMATORS = ("ideal", "difference", "filtered", "levant")
 
@@ -242,8 +244,8 @@ class Hardware:
         Raises
         ------
         InputError
-            A plant step that does not divide the period, or a filter cut-off at or above
-            half the control rate.
+            A plant step that does not divide the period, more than :data:`MAX_SUBSTEPS` of
+            them, or a filter cut-off at or above half the control rate.
         """
         period = self.control_period(dt)
         step = self.sampling.plant_dt_s
@@ -259,7 +261,13 @@ class Hardware:
                 f"sensors.filter_cutoff_hz={self.sensors.filter_cutoff_hz!r}: must be below half "
                 f"the control rate ({0.5 / period:g} Hz)"
             )
-        return period / round(period / step), round(period / step)
+        substeps = round(period / step)
+        if substeps > MAX_SUBSTEPS:
+            raise InputError(
+                f"{substeps} plant steps of {step:g} s per control period of {period:g} s: at "
+                f"most {MAX_SUBSTEPS}; raise sampling.plant_dt_s or the control rate"
+            )
+        return period / substeps, substeps
 
 
 def _divides(step: float, period: float) -> bool:

@@ -32,7 +32,6 @@ import numpy as np
 
 from ..controllers.base import ControlContext, Controller
 from ..controllers.model import ControlModel
-from ..errors import InputError
 from . import estimators
 from .closed_loop import LOOP_SIGNALS, LoopInputs
 from .hardware import Hardware
@@ -43,8 +42,6 @@ SX = ca.SX
 #: The signals a sampled loop computes: those of the continuous loop, ``u`` being the
 #: torque at the joints, and ``u_cmd``, the law's command.
 SAMPLED_SIGNALS = (*LOOP_SIGNALS, "u_cmd")
-#: Most plant steps in one control period (each is unrolled into the period's function).
-MAX_SUBSTEPS = 200
 
 
 @dataclass(frozen=True)
@@ -133,14 +130,17 @@ class SampledLoop:
         hw = hardware_values(hardware or self.hardware, self.n, self.period)
         return np.concatenate([plant_values, model_values, hw])
 
-    def inputs(self, steps: int, dt: float | None = None) -> LoopInputs:
+    def inputs(
+        self, steps: int, dt: float | None = None, hardware: Hardware | None = None
+    ) -> LoopInputs:
         """The desired path at ``t_k`` and the encoder noise over ``steps`` control periods
         (``dt`` is unused: the period is the loop's).
 
-        The noise is NumPy's ``default_rng(noise_seed)``, standard deviation ``noise_rad``,
-        drawn sample by sample, joint by joint; ``w`` is ``(4 n, steps)``, ``w_end`` ``(4 n,)``.
+        The noise is that of ``hardware`` (default: the loop's own): NumPy's
+        ``default_rng(noise_seed)``, standard deviation ``noise_rad``, drawn sample by
+        sample, joint by joint; ``w`` is ``(4 n, steps)``, ``w_end`` ``(4 n,)``.
         """
-        n, sensors = self.n, self.hardware.sensors
+        n, sensors = self.n, (hardware or self.hardware).sensors
         times = sample_times(steps, self.period)
         ref = self.trajectory.sample(times)
         noise = np.zeros((steps + 1, n))
@@ -199,17 +199,13 @@ def build_sampled_loop(
     Raises
     ------
     InputError
-        A plant step that does not divide the period, more than :data:`MAX_SUBSTEPS`
-        of them, or a torque-limit list of the wrong length.
+        A plant step that does not divide the period, too many of them
+        (:meth:`~fivebar_smc.toolbox.sim.hardware.Hardware.plant_substeps`), or a
+        torque-limit list of the wrong length.
     """
     n = plant.n
     period = hardware.control_period(dt)
     h, substeps = hardware.plant_substeps(dt)
-    if substeps > MAX_SUBSTEPS:
-        raise InputError(
-            f"{substeps} plant steps of {h:g} s per control period of {period:g} s: at most "
-            f"{MAX_SUBSTEPS}; raise sampling.plant_dt_s or the control rate"
-        )
     sensors, actuator = hardware.sensors, hardware.actuator
     lagged, limited = actuator.lag_s > 0, actuator.torque_limit_Nm is not None
     delayed = hardware.sampling.delay_samples == 1

@@ -211,6 +211,7 @@ class Scenario:
             raise InputError(f"duration_s / dt_s = {steps:.3g} steps: at most 1e7 allowed")
         if not self.hardware.ideal:
             self.hardware.plant_substeps(self.dt_s)  # a plant step that fits the period
+            self.actuator.limits(2)  # one limit, or one per active joint
             period = self.hardware.control_period(self.dt_s)
             periods = self.duration_s / period
             if period > self.duration_s or abs(periods - round(periods)) > 1e-9 * periods:

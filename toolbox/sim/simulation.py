@@ -182,7 +182,7 @@ def simulate(
     x0 = np.asarray(x0, float)
     x0 = loop.initial_state(controller, x0[:n], x0[n : 2 * n])
     p = loop.parameters(plant.values, model.values, hardware)  # this call's parameters
-    inputs = loop.inputs(steps, dt)
+    inputs = loop.inputs(steps, dt, hardware)
     start = time.perf_counter()
     try:
         xs, ys = rollout(x0, p, *inputs.args)

@@ -29,6 +29,16 @@ TOML = {
         "[circle]\ncentre_m = [0.066, 0.263855]\nradius_m = 0.01", "singularity at t = "),
     "unreachable_initial_position": ("initial_position_m = [0.5, 0.5]", r"initial_position_m=\[0.5, 0.5\]"),
     "negative_mass": ("[plant]\nm12 = -1.17", "parameter m12=-1.17"),
+    "zero_control_rate": ("[sampling]\ncontrol_rate_hz = 0", r"sampling.control_rate_hz=0.0: must be > 0"),
+    "delay_of_two": ("[sampling]\ndelay_samples = 2", r"sampling.delay_samples=2: allowed 0, 1"),
+    "plant_step_not_dividing": ("[sampling]\ncontrol_rate_hz = 500\nplant_dt_s = 0.0003",
+                                r"plant_dt_s=0.0003: must divide the control period"),
+    "unknown_estimator": ('[sensors]\nestimator = "kalman"', r"sensors.estimator='kalman': allowed 'ideal'"),
+    "fractional_encoder": ("[sensors]\nencoder_counts_per_rev = 4096.5", r"encoder_counts_per_rev=4096.5: needs a whole number"),
+    "filter_above_nyquist": ('[sensors]\nestimator = "filtered"\nfilter_cutoff_hz = 700', r"must be below half the control rate"),
+    "three_torque_limits": ("[actuator]\ntorque_limit_Nm = [5, 5, 5]", r"torque_limit_Nm=\[5.0, 5.0, 5.0\]: needs 1 value"),
+    "negative_lag": ("[actuator]\nlag_s = -0.002", r"actuator.lag_s=-0.002: must be >= 0"),
+    "misspelt_table": ("[sensor]\nnoise_rad = 1e-5", r"unknown scenario key 'sensor'"),
 }  # fmt: skip
 
 CASES = {
@@ -75,6 +85,7 @@ CASES = {
     "report_negative_duration": (["report", "--duration", "-1"], 2, r"--duration: '-1'"),
     "bench_zero_repeats": (["bench", "--repeats", "0"], 2, r"--repeats: '0'"),
     "analyze_missing_file": (["analyze", "none.npz"], 2, r"'none.npz': no such file"),
+    "sampled_loop_variable_step": (["simulate", "--controller", "ctc", "--scenario", "SAMPLED", "--integrator", "cvodes"], 2, r"integrator 'cvodes': a sampled-data loop"),
 }  # fmt: skip
 
 
@@ -100,6 +111,10 @@ def _check(capsys, argv, code, pattern, tmp_path):
 def test_cli_bad_input(name, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     argv, code, pattern = CASES[name]
+    if "SAMPLED" in argv:  # a scenario file outside tmp_path, which must stay empty
+        sampled = tmp_path.parent / f"{tmp_path.name}-sampled.toml"
+        sampled.write_text("[sampling]\ncontrol_rate_hz = 500\n")
+        argv = [str(sampled) if a == "SAMPLED" else a for a in argv]
     _check(capsys, argv, code, pattern, tmp_path)
 
 

@@ -252,3 +252,20 @@ def test_cli_defaults_are_the_api_defaults():
     assert analyze["onset"] == summary["disturbance_onset_s"].default
     assert analyze["cutoff"] == summary["cutoff_hz"].default
     assert inspect.signature(chattering).parameters["cutoff_hz"].default == analyze["cutoff"]
+
+
+def test_simulate_json_reports_the_actuator(capsys, tmp_path):
+    path = tmp_path / "limited.toml"
+    path.write_text('base = "paper"\n[actuator]\ntorque_limit_Nm = [1.5, 1.0]\n')
+    code, out, _ = run(capsys, "simulate", "--controller", "ctc", "--scenario", str(path),
+                       "--duration", "4", "--json")  # fmt: skip
+    act = json.loads(out)["actuator"]
+    assert code == 0 and act["torque_limit_Nm"] == [1.5, 1.0] and act["lag_s"] == 0.0
+    # below the 2 N m disturbance: the motors sit at their limits after 3 s
+    assert act["peak_abs_u_Nm"] == [1.5, 1.0]
+    assert all(0.2 < f < 1 for f in act["saturated_fraction"])
+    assert all(c > u for c, u in zip(act["peak_abs_u_cmd_Nm"], act["peak_abs_u_Nm"], strict=True))
+    code, out, _ = run(capsys, "simulate", "--controller", "ctc", "--duration", "1", "--json")
+    act = json.loads(out)["actuator"]
+    assert act["torque_limit_Nm"] is None and act["saturated_fraction"] == [0.0, 0.0]
+    assert act["peak_abs_u_Nm"] == act["peak_abs_u_cmd_Nm"]

@@ -1,0 +1,195 @@
+"""The sampled-data loop (DESIGN §12): it converges to the continuous loop, and each piece of
+hardware (hold, delay, encoder, noise, saturation, lag) does exactly what it says."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from fivebar_smc.toolbox import Integration, rerun, run_batch, run_experiment
+from fivebar_smc.toolbox.controllers import make_controller
+from fivebar_smc.toolbox.errors import InputError
+from fivebar_smc.toolbox.sim.experiment import batch_inputs, five_bar_loop
+from fivebar_smc.toolbox.sim.hardware import Actuator, Sampling, Sensors
+from fivebar_smc.toolbox.sim.plant import five_bar_plant
+from fivebar_smc.toolbox.sim.rollout import build_rollout
+from fivebar_smc.toolbox.sim.scenario import BUILTIN
+
+pytestmark = pytest.mark.filterwarnings("ignore::fivebar_smc.toolbox.errors.TheoryWarning")
+
+#: Every piece of hardware at once, at 500 Hz with two plant steps a period.
+REAL = {
+    "sampling": Sampling(control_rate_hz=500, delay_samples=1),
+    "sensors": Sensors(encoder_counts_per_rev=2**14, noise_rad=2e-5, estimator="levant"),
+    "actuator": Actuator(torque_limit_Nm=(3.0,), lag_s=0.004),
+}
+
+
+def scenario(name="paper", duration=2.0, **changes):
+    return replace(BUILTIN[name], duration_s=duration, **changes)
+
+
+def max_error(r, start=0.5):
+    return float(np.abs(r.e[r.t >= start]).max())
+
+
+def test_an_ideal_table_is_the_continuous_loop_bit_for_bit():
+    sc = scenario()
+    a = run_experiment("ifotsmc", sc)
+    b = run_experiment(
+        "ifotsmc", replace(sc, sampling=Sampling(), sensors=Sensors(), actuator=Actuator())
+    )
+    np.testing.assert_array_equal(a.theta, b.theta)
+    assert a.u_cmd is a.u  # the continuous loop's command is its torque
+
+
+@pytest.mark.parametrize("controller", ["ctc", "ifotsmc", "sta"])
+def test_the_sampled_loop_converges_to_the_continuous_one_at_first_order(controller):
+    # A zero-order hold and Euler-updated law states are first-order in the period: each
+    # fourfold rate cuts the gap to the continuous loop (at the same plant step) about fourfold.
+    gaps = []
+    for rate in (1000, 4000, 16000):
+        sc = scenario("nominal", 1.0, dt_s=1 / rate)
+        c = run_experiment(controller, sc)
+        s = run_experiment(controller, replace(sc, sampling=Sampling(control_rate_hz=rate)))
+        assert np.all(np.diff(s.t) == pytest.approx(1 / rate))
+        gaps.append(np.abs(c.theta - s.theta).max())
+    assert gaps[0] < 1e-3  # already close at 1 kHz
+    assert gaps[1] < gaps[0] / 3 and gaps[2] < gaps[1] / 3, gaps
+
+
+def test_at_the_scenario_rate_the_smooth_laws_keep_their_figures():
+    # At 1/dt with ideal sensors the figures a reader compares are the continuous loop's
+    # for the laws with a continuous torque (the switching laws chatter at the sample rate).
+    for controller, name, rel in [("ctc", "nominal", 0.01), ("ctc", "paper", 0.01),
+                                  ("ifotsmc", "nominal", 0.01), ("sta", "paper", 0.02)]:  # fmt: skip
+        sc = scenario(name, 4.0)
+        c = run_experiment(controller, sc)
+        s = run_experiment(controller, replace(sc, sampling=Sampling(control_rate_hz=1000)))
+        assert max_error(s, 1.0) == pytest.approx(max_error(c, 1.0), rel=rel), (controller, name)
+
+
+def test_vm_and_compiled_sampled_loops_agree_bit_for_bit():
+    sc = scenario(**REAL)
+    a = run_experiment("ifotsmc", sc)
+    b = run_experiment("ifotsmc", sc, integration=Integration(backend="vm"))
+    for name in ("theta", "dtheta", "u", "u_cmd", "s", "F_hat"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+def test_saturation_clips_the_command_and_nothing_else():
+    sc = scenario(actuator=Actuator(torque_limit_Nm=(0.6, 0.4)))  # the law asks for 0.83 N m
+    r = run_experiment("smc", sc, on_divergence="return")
+    limits = np.array([0.6, 0.4])
+    np.testing.assert_array_equal(r.u, np.clip(r.u_cmd, -limits, limits))
+    assert np.abs(r.u).max(axis=0).tolist() == limits.tolist()  # it did saturate
+    assert (np.abs(r.u_cmd) > limits).any(axis=0).all()
+
+
+def test_a_one_sample_delay_applies_the_previous_command():
+    sc = scenario(sampling=Sampling(control_rate_hz=500, delay_samples=1))
+    r = run_experiment("ctc", sc)
+    np.testing.assert_array_equal(r.u[0], [0.0, 0.0])
+    np.testing.assert_array_equal(r.u[1:], r.u_cmd[:-1])
+    assert np.all(np.diff(r.t) == pytest.approx(2e-3))
+
+
+def test_the_motor_lag_is_first_order():
+    # Over one period the command c is held, so tau(T) = c + (tau(0) - c) exp(-T / lag);
+    # RK4 at h / lag = 0.1 is exact to about (h / lag)^5 / 120 = 1e-7 of |tau - c|.
+    lag, T = 0.01, 1e-3
+    sc = scenario(actuator=Actuator(torque_limit_Nm=(4.0,), lag_s=lag))
+    r = run_experiment("ctc", sc)
+    c = np.clip(r.u_cmd[:-1], -4, 4)
+    want = c + (r.u[:-1] - c) * math.exp(-T / lag)
+    np.testing.assert_allclose(r.u[1:], want, atol=2e-7 * np.abs(r.u[:-1] - c).max())
+    np.testing.assert_array_equal(r.u[0], [0.0, 0.0])  # the motors start at rest
+
+
+def test_the_law_reads_the_quantised_angles(functions):
+    # The controller alone, evaluated at the encoder's reading of each state of a run,
+    # gives the command the loop recorded; at the exact angles it gives another.
+    sc = scenario(
+        duration=0.5, sensors=Sensors(encoder_counts_per_rev=2**10, estimator="difference")
+    )
+    ctrl = make_controller("ctc")
+    loop = five_bar_loop(ctrl, sc, functions)
+    roll = build_rollout(loop, sc.loop_steps, integration=Integration(dt=sc.dt_s))
+    x0s, ps = batch_inputs(ctrl, [sc], functions, loop)
+    inputs = loop.inputs(sc.loop_steps, sc.dt_s)
+    xs, ys = roll(x0s[:, 0], ps[:, 0], *inputs.args)
+    u_cmd = loop.split(ys)["u_cmd"]
+    q = 2 * math.pi / 2**10
+    p_ctrl = ps[len(five_bar_plant(sc, functions).values) :, 0]  # the model's and the hardware's
+    lay = loop.layout
+    for k in (0, 7, 100, 400):
+        theta = xs[lay["theta"], k]
+        c = np.concatenate([xs[lay["z"], k], xs[lay["estimator"], k], xs[lay["held"], k]])
+        r_k = inputs.args[0][:6, k]
+        args = (
+            0.0,
+            q * np.floor(theta / q + 0.5),
+            xs[lay["dtheta"], k],
+            r_k,
+            c,
+            np.zeros(2),
+            p_ctrl,
+        )
+        u, _ = loop.controller_step(*args)
+        np.testing.assert_allclose(np.asarray(u).ravel(), u_cmd[k], rtol=1e-12, atol=1e-12)
+        exact = loop.controller_step(0.0, theta, *args[2:])[0]
+        assert np.abs(np.asarray(exact).ravel() - u_cmd[k]).max() > 1e-9
+
+
+def test_noise_is_seeded():
+    base = scenario(duration=1.0)
+    runs = [run_experiment("ctc", replace(base, sensors=Sensors(noise_rad=1e-4, noise_seed=s,
+                                                                estimator="difference")))
+            for s in (0, 0, 1)]  # fmt: skip
+    np.testing.assert_array_equal(runs[0].theta, runs[1].theta)
+    assert np.abs(runs[0].theta - runs[2].theta).max() > 1e-8
+    quiet = run_experiment("ctc", replace(base, sensors=Sensors(estimator="difference")))
+    assert np.abs(quiet.theta - runs[0].theta).max() > 1e-8
+
+
+def test_estimators_degrade_accuracy_in_the_order_a_reader_expects():
+    # On the nominal plant, the proposed law with an ideal sensor tracks to 1e-7 rad;
+    # differenced 16-bit encoder readings cost it orders of magnitude, and the filter or
+    # Levant's differentiator win much of that back.
+    err = {}
+    for est in ("ideal", "difference", "filtered", "levant"):
+        counts = None if est == "ideal" else 2**16
+        sc = scenario("nominal", 3.0, sensors=Sensors(encoder_counts_per_rev=counts, estimator=est))
+        err[est] = max_error(run_experiment("ifotsmc", sc), 1.0)
+    assert err["ideal"] < 1e-6
+    assert err["difference"] > 100 * err["ideal"]
+    assert err["filtered"] < err["difference"] / 5 and err["levant"] < err["difference"] / 5
+
+
+def test_a_sampled_run_is_rerun_bit_for_bit_from_its_provenance():
+    r = run_experiment("ifotsmc", scenario(**REAL))
+    assert r.provenance["scenario"]["sensors"]["estimator"] == "levant"
+    again = rerun(r.provenance)
+    np.testing.assert_array_equal(r.theta, again.theta)
+    np.testing.assert_array_equal(r.u_cmd, again.u_cmd)
+
+
+def test_a_batch_of_sampled_scenarios_is_each_run_bit_for_bit():
+    # The limits are values of the built loop: one build serves both.
+    scs = [
+        replace(scenario(), name=f"lim{v}", actuator=Actuator(torque_limit_Nm=(v,)))
+        for v in (2.0, 3.5)
+    ]
+    for single, batched in zip([run_experiment("ctc", s) for s in scs], run_batch("ctc", scs),
+                               strict=True):  # fmt: skip
+        np.testing.assert_array_equal(single.theta, batched.theta)
+        np.testing.assert_array_equal(single.u, batched.u)
+    assert np.abs(run_batch("ctc", scs)[0].u).max() <= 2.0
+
+
+def test_sampled_loops_refuse_variable_step_solvers():
+    with pytest.raises(InputError, match=r"integrator 'cvodes': a sampled-data loop"):
+        run_experiment("ctc", scenario(**REAL), integration=Integration(method="cvodes"))
