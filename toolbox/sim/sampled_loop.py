@@ -55,10 +55,18 @@ class SampledLoop:
         stacked signals :data:`SAMPLED_SIGNALS` at ``t``.
     final : casadi.Function
         ``(t, x, p, w) -> y`` at the last sample.
+    measure : casadi.Function
+        ``(theta, noise, p) -> y``: the encoders' reading of the angles (rad).
     controller_step : casadi.Function
-        ``(t, y_meas, dtheta, r, c, a_true) -> (u_cmd, c_next)``: the controller alone,
-        ``c`` its states and the estimator's (and the held command); ``dtheta`` and
-        ``a_true`` are read only by the ideal estimator.
+        ``(t, y, dtheta_true, r, c, a_true, p) -> (u, c_next, u_law, s, u_sw, F_hat,
+        Pi_hat, theta_hat_norm)``: the controller alone at one sample. ``y`` the
+        readings, ``r`` the desired ``(theta_d, dtheta_d, ddtheta_d)``, ``c`` the law's
+        states, then the estimator's, then the held command; ``u`` the (held, saturated)
+        command to the motors, ``u_law`` the law's own torque this sample. ``dtheta_true``
+        and ``a_true`` are read only by the ideal estimator.
+    plant_step : casadi.Function
+        ``(t, x, u, p) -> x_next``: the plant (``theta, dtheta`` and the motor torque
+        with a lag) over one period from ``t`` under the held command ``u``.
     trajectory : JointTrajectory
     n : int
         Joints.
@@ -82,7 +90,9 @@ class SampledLoop:
 
     step: ca.Function
     final: ca.Function
+    measure: ca.Function
     controller_step: ca.Function
+    plant_step: ca.Function
     trajectory: JointTrajectory
     n: int
     period: float
@@ -220,54 +230,53 @@ def build_sampled_loop(
     nx = k
 
     hw_values = hardware_values(hardware, n, period)
+    p_values = np.concatenate([plant.values, model.values, hw_values])
     p_hw = SX.sym("p_hw", len(hw_values))
+    p = ca.vertcat(plant.parameters, model.parameters, p_hw)
     quantum, settings, limits, lag = p_hw[0], p_hw[1:3], p_hw[3 : 3 + n], p_hw[3 + n]
+    t = SX.sym("t")
 
-    # ---- the controller with its sensors: what a deployed controller computes
-    t, y_raw = SX.sym("t"), SX.sym("y", n)
-    r = SX.sym("r", 3 * n)
+    # ---- the encoders: what the controller reads of the angles
+    theta_s, noise_s = SX.sym("theta", n), SX.sym("noise", n)
+    measure = ca.Function("measure", [theta_s, noise_s, p], [_quantised(theta_s + noise_s, quantum)],
+                          ["theta", "noise", "p"], ["y"])  # fmt: skip
+
+    # ---- the controller with its estimator: what a deployed controller computes
+    y, r = SX.sym("y", n), SX.sym("r", 3 * n)
     dtheta_true, a_true = SX.sym("dtheta_true", n), SX.sym("a_true", n)
     c = SX.sym("c", nz + ne + (n if delayed else 0))
     z, est, held = c[:nz], c[nz : nz + ne], c[nz + ne :]
     if sensors.estimator == "ideal":
         v, a, est_next = dtheta_true, a_true, SX.zeros(0)
     else:
-        v, a, est_next = estimators.estimate(sensors, y_raw, est, period, settings)
-    ctx = ControlContext(t, y_raw, v, r[:n], r[n : 2 * n], r[2 * n :], z, model)
+        v, a, est_next = estimators.estimate(sensors, y, est, period, settings)
+    ctx = ControlContext(t, y, v, r[:n], r[n : 2 * n], r[2 * n :], z, model)
     u = controller.control(ctx)
     applied = held if delayed else u
     command = ca.fmin(ca.fmax(applied, -limits), limits) if limited else applied
     zdot, signals = controller.update(ctx, u, a)
     c_next = ca.vertcat(z + period * zdot, est_next, u if delayed else SX.zeros(0))
+    nan = SX(np.nan)
+    law_signals = [signals["s"], signals["u_sw"], signals["F_hat"],
+                   signals.get("Pi_hat", ca.repmat(nan, n, 1)), signals.get("theta_hat_norm", nan)]  # fmt: skip
+    controller_step = ca.Function(
+        "controller_step", [t, y, dtheta_true, r, c, a_true, p],
+        [command, c_next, u, *law_signals],
+        ["t", "y", "dtheta_true", "r", "c", "a_true", "p"],
+        ["u", "c_next", "u_law", "s", "u_sw", "F_hat", "Pi_hat", "theta_hat_norm"],
+    )  # fmt: skip
 
-    # ---- one period of the whole loop
-    x, w, p_pm = SX.sym("x", nx), SX.sym("w", 4 * n), ca.vertcat(plant.parameters, model.parameters)
-    p = ca.vertcat(p_pm, p_hw)
-    theta, dtheta = x[layout["theta"]], x[layout["dtheta"]]
-    y_meas = _quantised(theta + w[3 * n :], quantum)
-    c_in = ca.vertcat(x[layout["z"]], x[layout["estimator"]], x[layout["held"]])
-    # The law's command, and the torque at the joints now (the motor's, with a lag).
-    pieces = {"t": t, "y": y_raw, "dtheta_true": dtheta_true, "r": r, "c": c}
-    values = {"t": t, "y": y_meas, "dtheta_true": dtheta, "r": w[: 3 * n], "c": c_in}
-    subst = lambda e: ca.substitute(e, ca.vertcat(*pieces.values()), ca.vertcat(*values.values()))  # noqa: E731
-    u_k, command_k = subst(u), subst(command)
-    tau_k = x[layout["tau"]] if lagged else command_k
-    accel_k = plant.acceleration(t, theta, dtheta, tau_k)
+    # ---- the plant (and motor) over one period under the held command
+    xp0, held_cmd = SX.sym("xp", 2 * n + (n if lagged else 0)), SX.sym("u", n)
 
-    def with_accel(e: SX) -> SX:  # the sample's values, the true acceleration for a_true
-        return ca.substitute(subst(e), a_true, accel_k)
-
-    c_next_k = with_accel(c_next)
-    sig = {k: with_accel(v) for k, v in signals.items()}
-
-    def f(tt: SX, xp: SX) -> SX:  # the plant (and motor) under the held command
+    def f(tt: SX, xp: SX) -> SX:
         th, dth = xp[:n], xp[n : 2 * n]
         if lagged:
             tau = xp[2 * n :]
-            return ca.vertcat(dth, plant.acceleration(tt, th, dth, tau), (command_k - tau) / lag)
-        return ca.vertcat(dth, plant.acceleration(tt, th, dth, command_k))
+            return ca.vertcat(dth, plant.acceleration(tt, th, dth, tau), (held_cmd - tau) / lag)
+        return ca.vertcat(dth, plant.acceleration(tt, th, dth, held_cmd))
 
-    xp = ca.vertcat(theta, dtheta, x[layout["tau"]])
+    xp = xp0
     for j in range(substeps):
         tj = t + j * h
         k1 = f(tj, xp)
@@ -275,20 +284,32 @@ def build_sampled_loop(
         k3 = f(tj + h / 2, xp + h / 2 * k2)
         k4 = f(tj + h, xp + h * k3)
         xp = xp + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    x_next = ca.vertcat(xp, c_next_k)
+    plant_step = ca.Function("plant_step", [t, xp0, held_cmd, p], [xp], ["t", "x", "u", "p"],
+                             ["x_next"])  # fmt: skip
 
-    nan = SX(np.nan)
+    # ---- one period of the whole loop: the three in turn
+    x, w = SX.sym("x", nx), SX.sym("w", 4 * n)
+    theta, dtheta = x[layout["theta"]], x[layout["dtheta"]]
+    c_in = ca.vertcat(x[layout["z"]], x[layout["estimator"]], x[layout["held"]])
+    y_k = measure(theta, w[3 * n :], p)
+    command_k, c_next_k, u_k, *sig_k = controller_step(t, y_k, dtheta, w[: 3 * n], c_in, a_true, p)
+    tau_k = x[layout["tau"]] if lagged else command_k  # the torque at the joints now
+    accel_k = plant.acceleration(t, theta, dtheta, tau_k)
+    # The ideal estimator reads the true acceleration under that torque (no loop: the
+    # command does not depend on it).
+    c_next_k, *sig_k = ca.substitute([c_next_k, *sig_k], [a_true], [accel_k])
+    sig = dict(zip(("s", "u_sw", "F_hat", "Pi_hat", "theta_hat_norm"), sig_k, strict=True))
+    xp_next = plant_step(t, ca.vertcat(theta, dtheta, x[layout["tau"]]), command_k, p)
+    x_next = ca.vertcat(xp_next, c_next_k)
+
     outputs = {
         "P": plant.end_effector(theta) if plant.end_effector else ca.repmat(nan, 2, 1),
-        "u": tau_k, "ddtheta": accel_k, "s": sig["s"], "u_sw": sig["u_sw"], "F_hat": sig["F_hat"],
-        "Pi_hat": sig.get("Pi_hat", ca.repmat(nan, n, 1)),
-        "theta_hat_norm": sig.get("theta_hat_norm", nan),
+        "u": tau_k, "ddtheta": accel_k, **sig,
         "margin": plant.margin(theta) if plant.margin else SX(np.inf), "u_cmd": u_k,
     }  # fmt: skip
     names = names or SAMPLED_SIGNALS
     y_out = ca.vertcat(*(outputs[k] for k in names))
 
-    p_values = np.concatenate([plant.values, model.values, hw_values])
     fixed = [*plant.structural, *(len(plant.values) + i for i in model.structural)]
 
     def bind(exprs: list) -> list:
@@ -302,16 +323,8 @@ def build_sampled_loop(
                        ["x_next", "y"], {"cse": True})  # fmt: skip
     final = ca.Function("final_outputs", [t, x, p, w], [y_out], ["t", "x", "p", "w"], ["y"],
                         {"cse": True})  # fmt: skip
-    ctrl = ca.Function(
-        "controller_step",
-        [t, y_raw, dtheta_true, r, c, a_true, ca.vertcat(model.parameters, p_hw)],
-        [command, c_next],
-        ["t", "y", "dtheta_true", "r", "c", "a_true", "p"],
-        ["u", "c_next"],
-        {"cse": True},
-    )
-    return SampledLoop(step, final, ctrl, trajectory, n, period, substeps, p_values, nx, layout,
-                       hardware, tuple(names), tuple(fixed))  # fmt: skip
+    return SampledLoop(step, final, measure, controller_step, plant_step, trajectory, n, period,
+                       substeps, p_values, nx, layout, hardware, tuple(names), tuple(fixed))  # fmt: skip
 
 
 def _quantised(y: SX, quantum: SX) -> SX:

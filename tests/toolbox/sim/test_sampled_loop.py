@@ -14,7 +14,6 @@ from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.errors import InputError
 from fivebar_smc.toolbox.sim.experiment import batch_inputs, five_bar_loop
 from fivebar_smc.toolbox.sim.hardware import Actuator, Sampling, Sensors
-from fivebar_smc.toolbox.sim.plant import five_bar_plant
 from fivebar_smc.toolbox.sim.rollout import build_rollout
 from fivebar_smc.toolbox.sim.scenario import BUILTIN
 
@@ -111,7 +110,8 @@ def test_the_motor_lag_is_first_order():
 
 def test_the_law_reads_the_quantised_angles(functions):
     # The controller alone, evaluated at the encoder's reading of each state of a run,
-    # gives the command the loop recorded; at the exact angles it gives another.
+    # gives the command the loop recorded (u_law: no actuator here); at the exact
+    # angles it gives another.
     sc = scenario(
         duration=0.5, sensors=Sensors(encoder_counts_per_rev=2**10, estimator="difference")
     )
@@ -123,24 +123,15 @@ def test_the_law_reads_the_quantised_angles(functions):
     xs, ys = roll(x0s[:, 0], ps[:, 0], *inputs.args)
     u_cmd = loop.split(ys)["u_cmd"]
     q = 2 * math.pi / 2**10
-    p_ctrl = ps[len(five_bar_plant(sc, functions).values) :, 0]  # the model's and the hardware's
     lay = loop.layout
     for k in (0, 7, 100, 400):
         theta = xs[lay["theta"], k]
         c = np.concatenate([xs[lay["z"], k], xs[lay["estimator"], k], xs[lay["held"], k]])
         r_k = inputs.args[0][:6, k]
-        args = (
-            0.0,
-            q * np.floor(theta / q + 0.5),
-            xs[lay["dtheta"], k],
-            r_k,
-            c,
-            np.zeros(2),
-            p_ctrl,
-        )
-        u, _ = loop.controller_step(*args)
+        rest = (xs[lay["dtheta"], k], r_k, c, np.zeros(2), ps[:, 0])
+        u = loop.controller_step(0.0, q * np.floor(theta / q + 0.5), *rest)[0]
         np.testing.assert_allclose(np.asarray(u).ravel(), u_cmd[k], rtol=1e-12, atol=1e-12)
-        exact = loop.controller_step(0.0, theta, *args[2:])[0]
+        exact = loop.controller_step(0.0, theta, *rest)[0]
         assert np.abs(np.asarray(exact).ravel() - u_cmd[k]).max() > 1e-9
 
 
