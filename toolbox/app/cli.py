@@ -146,12 +146,36 @@ def _cmd_dynamics(args: argparse.Namespace) -> int:
 def _cmd_export(args: argparse.Namespace) -> int:
     from ..dynamics.c_export import export_c
     from ..dynamics.model import load_functions
+    from ..errors import InputError
+    from ..interop.c_controller import export_controller
+    from ..sim.scenario import load_scenario
 
-    files = export_c(load_functions(), Path(args.out))
+    summary: dict = {"out": str(args.out)}
+    if args.controller is None:
+        given = [f for f, v in (("--surface", args.surface), ("--set", args.set),
+                                ("--estimator", args.estimator)) if v]  # fmt: skip
+        if given or args.scenario is not None:
+            raise InputError(f"{', '.join(given) or '--scenario'} needs --controller NAME")
+        files = export_c(load_functions(), Path(args.out))
+    else:
+        controller = _controller_of(args)
+        scenario = load_scenario(args.scenario or "paper")
+        exported = export_controller(controller, scenario, Path(args.out), estimator=args.estimator)
+        files = exported.files
+        sc = exported.scenario
+        summary.update({
+            "controller": controller.name, "surface": controller.surface, "scenario": sc.name,
+            "symbol": exported.symbol, "estimator": sc.sensors.estimator,
+            "control_rate_hz": sc.sampling.control_rate_hz, "states": exported.n_states,
+        })  # fmt: skip
+    summary["files"] = [str(f) for f in files]
     if args.json:
-        print(json.dumps({"out": str(args.out), "files": [str(f) for f in files]}))
+        print(json.dumps(summary))
     else:
         print(f"wrote {len(files)} files to {args.out}: " + ", ".join(f.name for f in files))
+        if args.controller is not None:
+            print(f"  {summary['symbol']}_step at {summary['control_rate_hz']:g} Hz, estimator "
+                  f"{summary['estimator']}; README.md has the call sequence")  # fmt: skip
     return 0
 
 
@@ -746,8 +770,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
     p.set_defaults(run=_cmd_sweep)
 
-    p = sub.add_parser("export", help="write C source and header of the dynamics functions")
-    p.add_argument("--out", required=True, help="folder to write (replaced atomically)")
+    p = sub.add_parser("export", help="write C of the dynamics functions, or (--controller) a "
+                                      "deployable C controller with its simulated robot")  # fmt: skip
+    p.add_argument("--out", required=True, help="folder to write (its files replaced atomically)")
+    p.add_argument("--controller", choices=list(CONTROLLERS),
+                   help="export this law as a sampled-data C controller (state struct, init, step)")  # fmt: skip
+    p.add_argument("--surface", choices=list(SURFACES), help="IFOTSMC surface (with --controller)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a controller parameter, as for simulate")  # fmt: skip
+    p.add_argument("--scenario", default=None, metavar="NAME|FILE.toml",
+                   help="the controllers' model, the hardware and the simulated robot (default paper)")  # fmt: skip
+    p.add_argument("--estimator", choices=["difference", "filtered", "levant"],
+                   help="velocity/acceleration estimator inside the controller (default: the "
+                        "scenario's, or difference where its sensors are ideal)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
     p.set_defaults(run=_cmd_export)
 

@@ -54,23 +54,28 @@ def state_size(sensors: Sensors, n: int) -> int:
             "levant": 3}[sensors.estimator] * n  # fmt: skip
 
 
-def initial_state(
-    sensors: Sensors, theta0: np.ndarray, dtheta0: np.ndarray, period: float
-) -> np.ndarray:
-    """The estimator's state at ``t = 0`` for a robot at ``(theta0, dtheta0)`` (rad, rad/s)."""
-    theta0, dtheta0 = np.asarray(theta0, float), np.asarray(dtheta0, float)
-    zero = np.zeros_like(theta0)
-    kind = sensors.estimator
+def initial_state(sensors: Sensors, theta0, dtheta0, period: float):
+    """The estimator's state at ``t = 0`` for a robot at ``(theta0, dtheta0)`` (rad, rad/s).
+
+    Numbers give an ndarray; CasADi symbols give the same expression in SX (for the
+    exported controller's ``init``).
+    """
+    symbolic = isinstance(theta0, SX) or isinstance(dtheta0, SX)
+    if not symbolic:
+        theta0, dtheta0 = np.asarray(theta0, float), np.asarray(dtheta0, float)
+    zero = SX.zeros(theta0.shape[0]) if symbolic else np.zeros_like(theta0)
+    kind, order = sensors.estimator, sensors.filter_order
     if kind == "ideal":
-        return np.zeros(0)
-    if kind == "difference":
+        parts = []
+    elif kind == "difference":
         parts = [theta0 - period * dtheta0, dtheta0]
     elif kind == "filtered":
-        parts = [theta0 - period * dtheta0, *[dtheta0] * sensors.filter_order, dtheta0,
-                 *[zero] * sensors.filter_order]  # fmt: skip
+        parts = [theta0 - period * dtheta0, *[dtheta0] * order, dtheta0, *[zero] * order]
     else:
         parts = [theta0, dtheta0, zero]
-    return np.concatenate(parts)
+    if symbolic:
+        return ca.vertcat(*parts) if parts else SX.zeros(0)
+    return np.concatenate(parts) if parts else np.zeros(0)
 
 
 def parameter_values(sensors: Sensors, period: float) -> np.ndarray:

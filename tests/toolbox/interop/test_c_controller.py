@@ -1,0 +1,118 @@
+"""The deployable C controller (DESIGN §12): a pure-C closed loop of the exported controller
+and the exported plant retraces the Python run, and the C is what a target needs."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fivebar_smc.toolbox import make_controller, run_experiment
+from fivebar_smc.toolbox.dynamics.c_export import c_compiler
+from fivebar_smc.toolbox.errors import InputError
+from fivebar_smc.toolbox.interop.c_controller import deployable_scenario, export_controller
+from fivebar_smc.toolbox.sim.hardware import Actuator, Sampling, Sensors
+from fivebar_smc.toolbox.sim.scenario import BUILTIN
+
+pytestmark = [
+    pytest.mark.skipif(c_compiler() is None, reason="needs a C compiler"),
+    pytest.mark.filterwarnings("ignore::fivebar_smc.toolbox.errors.TheoryWarning"),
+]
+
+
+def c_loop(folder: Path, symbol: str) -> np.ndarray:
+    """Build and run the exported ``closed_loop.c``; its rows ``t, theta..., dtheta...``."""
+    cc = c_compiler()
+    sources = ["closed_loop.c", f"{symbol}.c", f"{symbol}_law.c", "fivebar_plant.c"]
+    subprocess.run([cc, "-O2", *sources, "-o", "closed_loop", "-lm"], cwd=folder, check=True,
+                   capture_output=True)  # fmt: skip
+    out = subprocess.run(["./closed_loop"], cwd=folder, check=True, capture_output=True, text=True)
+    return np.loadtxt(out.stdout.splitlines())
+
+
+@pytest.mark.parametrize(
+    ("name", "estimator", "hardware"),
+    [("ifotsmc", "levant", {}), ("ctc", "difference", {}),
+     ("sta", "filtered", {"sensors": Sensors(encoder_counts_per_rev=2**16),
+                          "actuator": Actuator(torque_limit_Nm=(2.5,), lag_s=0.003)})],
+    ids=["ifotsmc-levant", "ctc-difference", "sta-filtered-encoder-limit-lag"],
+)  # fmt: skip
+def test_the_c_closed_loop_matches_the_python_run(name, estimator, hardware, tmp_path, functions):
+    # The paper's scenario, 10 s at 1 kHz: every sample's state to 1e-12 rad.
+    exported = export_controller(make_controller(name), replace(BUILTIN["paper"], **hardware),
+                                 tmp_path / "c", estimator=estimator, functions=functions)  # fmt: skip
+    c = c_loop(tmp_path / "c", exported.symbol)
+    r = run_experiment(name, exported.scenario, functions=functions)
+    assert c.shape[0] == len(r.t) == 10_001
+    np.testing.assert_array_equal(c[:, 0], r.t)
+    assert np.abs(c[:, 1:3] - r.theta).max() <= 1e-12
+    assert np.abs(c[:, 3:5] - r.dtheta).max() <= 1e-10  # rad/s
+    if "actuator" in hardware:  # the motor's torque is the plant's third state pair
+        assert np.abs(c[:, 5:7] - r.u).max() <= 1e-10
+    assert np.abs(r.e).max() > 1e-4  # a run that moved: nothing trivially equal
+
+
+def test_the_controller_is_self_contained_c(tmp_path, functions):
+    exported = export_controller(make_controller("ifotsmc"), BUILTIN["paper"], tmp_path / "c",
+                                 estimator="levant", functions=functions)  # fmt: skip
+    folder, symbol = tmp_path / "c", exported.symbol
+    assert symbol == "fivebar_ifotsmc"
+    api = (folder / f"{symbol}.h").read_text() + (folder / f"{symbol}.c").read_text()
+    for needed in (f"{symbol}_state", f"int {symbol}_init(", f"int {symbol}_step("):
+        assert needed in api
+    controller_sources = [folder / f"{symbol}.c", folder / f"{symbol}_law.c"]
+    text = "".join(p.read_text() for p in controller_sources)
+    assert not re.search(r"\b(malloc|calloc|realloc|free)\s*\(", text)  # no allocation
+    # The wrapper compiles cleanly as C99; then no mutable global, every symbol prefixed.
+    cc = c_compiler()
+    subprocess.run([cc, "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-c",
+                    f"{symbol}.c"], cwd=folder, check=True, capture_output=True)  # fmt: skip
+    subprocess.run([cc, "-O2", "-c", f"{symbol}_law.c"], cwd=folder, check=True)
+    if shutil.which("nm") is None:
+        pytest.skip("needs nm")
+    table = subprocess.run(["nm", f"{symbol}.o", f"{symbol}_law.o"], cwd=folder, check=True,
+                           capture_output=True, text=True).stdout  # fmt: skip
+    kinds = [line.split()[-2:] for line in table.splitlines() if len(line.split()) >= 2]
+    defined = [(k, s) for k, s in kinds if k not in ("U",) and not s.endswith(".o:")]
+    assert not [s for k, s in defined if k in "BDGSbdgs"], table  # no data, no bss
+    assert all(s.startswith(symbol) for k, s in defined if k.isupper()), table
+    readme = (folder / "README.md").read_text()
+    assert f"{symbol}_init(&ctrl" in readme and f"{symbol}_step(&ctrl" in readme
+    prov = json.loads((folder / "provenance.json").read_text())
+    assert prov["estimator"] == "levant" and prov["controller"]["name"] == "ifotsmc"
+
+
+def test_the_deployed_controller_reads_only_measured_angles():
+    sc = deployable_scenario(BUILTIN["paper"])
+    assert sc.sensors.estimator == "difference" and sc.sampling.control_rate_hz == 1000
+    own = replace(BUILTIN["paper"], sensors=Sensors(estimator="levant"),
+                  sampling=Sampling(control_rate_hz=500))  # fmt: skip
+    sc = deployable_scenario(own)
+    assert sc.sensors.estimator == "levant" and sc.sampling.control_rate_hz == 500
+    with pytest.raises(InputError, match=r"estimator 'ideal' \(it reads the true velocity"):
+        deployable_scenario(own, "ideal")
+
+
+def test_export_controller_cli(tmp_path):
+    out = tmp_path / "ctrl"
+    (tmp_path / "ctrl").mkdir()
+    (out / "mine.txt").write_text("keep")  # not ours: left alone
+    done = subprocess.run(
+        [sys.executable, "-m", "fivebar_smc.toolbox", "export", "--controller", "ctc",
+         "--set", "Kp=400", "--set", "Ki=100", "--out", str(out), "--json"],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    d = json.loads(done.stdout)
+    assert d["symbol"] == "fivebar_ctc" and d["estimator"] == "difference"
+    assert (out / "mine.txt").read_text() == "keep"
+    assert {Path(f).name for f in d["files"]} >= {"fivebar_ctc.h", "closed_loop.c", "README.md"}
+    prov = json.loads((out / "provenance.json").read_text())
+    assert prov["controller"]["params"]["Kp"] == [400.0, 400.0] and d["states"] == 2 + 4

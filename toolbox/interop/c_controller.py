@@ -1,0 +1,418 @@
+"""A deployable controller in C: the sampled law with its estimator, from the graph we simulate.
+
+:func:`export_controller` writes into one folder:
+
+``fivebar_<law>.h``, ``fivebar_<law>.c``
+    the controller a real robot runs once per control period: a state struct, and
+    ``fivebar_<law>_init(state, theta0, dtheta0)`` and ``fivebar_<law>_step(state,
+    theta_meas, theta_d, dtheta_d, ddtheta_d, u)``. No allocation, no mutable globals:
+    every number it keeps, and CasADi's work arrays, live in the caller's struct.
+``fivebar_<law>_law.c``, ``.h``
+    what those two call: CasADi's C of the law with its estimator and its torque
+    limit (``fivebar_<law>_law``), and of its initial state (``fivebar_<law>_initial``).
+``fivebar_plant.c``, ``.h``
+    the scenario's simulated robot, for testing the controller in C: the true five-bar
+    with friction, disturbance and motor over one control period
+    (``fivebar_plant_step``), its encoders (``fivebar_plant_measure``) and the desired
+    path (``fivebar_plant_reference``).
+``closed_loop.c``
+    the whole loop in C: the plant, its encoders and the controller in turn, printing
+    every sample's state (DESIGN §12); ``README.md`` gives the call sequence and builds.
+
+Every function is cut from the same CasADi graph that
+:mod:`fivebar_smc.toolbox.sim.sampled_loop` runs, with the scenario's values bound, so
+the C loop retraces the simulation to rounding (tested to 1e-12 rad, every sample). The
+C is generated: never edit it, export again.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ..controllers import Controller
+from ..dynamics.c_export import PREFIX
+from ..dynamics.model import FiveBarModel, load_functions
+from ..errors import ComputationError, InputError
+from ..sim import estimators
+from ..sim.experiment import five_bar_loop, run_provenance
+from ..sim.hardware import ESTIMATORS
+from ..sim.integration import Integration
+from ..sim.sampled_loop import SampledLoop
+from ..sim.scenario import Scenario
+from ..storage.atomic import publish_folder
+
+SX = ca.SX
+#: Estimators a deployed controller can run (it reads only the measured angles).
+DEPLOYABLE_ESTIMATORS = tuple(e for e in ESTIMATORS if e != "ideal")
+#: Used when the scenario's sensors are ideal and no estimator is named.
+DEFAULT_ESTIMATOR = "difference"
+
+
+@dataclass(frozen=True)
+class ExportedController:
+    """What :func:`export_controller` wrote.
+
+    Attributes
+    ----------
+    folder : Path
+    files : list of Path
+        Every file written, sorted.
+    symbol : str
+        The C prefix of the controller's API, e.g. ``"fivebar_ifotsmc"``.
+    scenario : Scenario
+        The scenario the controller and the plant were cut from (its sensors with the
+        estimator exported, its sampling at the control rate).
+    n_states : int
+        Numbers the controller keeps between samples.
+    provenance : dict
+        How the export was made (as a run's), with ``"estimator"``.
+    """
+
+    folder: Path
+    files: list[Path]
+    symbol: str
+    scenario: Scenario
+    n_states: int
+    provenance: dict
+
+
+def deployable_scenario(scenario: Scenario, estimator: str | None = None) -> Scenario:
+    """``scenario`` as the deployed controller sees it: an estimator that reads only the
+    angles (``estimator``, else the scenario's, else :data:`DEFAULT_ESTIMATOR`), and a
+    control rate (the scenario's, else ``1 / dt_s``).
+
+    Raises
+    ------
+    InputError
+        ``estimator`` is ``"ideal"`` or unknown.
+    """
+    if estimator is not None and estimator not in DEPLOYABLE_ESTIMATORS:
+        why = (
+            " (it reads the true velocity, which a real controller cannot)"
+            if estimator == "ideal"
+            else ""
+        )
+        raise InputError(
+            f"estimator {estimator!r}{why}: allowed {', '.join(DEPLOYABLE_ESTIMATORS)}"
+        )
+    chosen = estimator or (
+        scenario.sensors.estimator if scenario.sensors.estimator != "ideal" else DEFAULT_ESTIMATOR
+    )
+    rate = scenario.sampling.control_rate_hz or 1.0 / scenario.dt_s
+    return replace(
+        scenario,
+        sensors=replace(scenario.sensors, estimator=chosen),
+        sampling=replace(scenario.sampling, control_rate_hz=rate),
+    )
+
+
+def controller_functions(
+    loop: SampledLoop, controller: Controller, symbol: str
+) -> dict[str, ca.Function]:
+    """The law and its initial state with the loop's values bound, as ``symbol + "_law"``
+    ``(y, r, c) -> (u, c_next)`` and ``symbol + "_initial"`` ``(theta0, dtheta0) -> c0``.
+
+    Raises
+    ------
+    InputError
+        The law reads time or the true state (a law the export cannot deploy).
+    """
+    n, fn = loop.n, loop.controller_step
+    t, y, dth, r, c, a, _ = fn.sx_in()
+    u, c_next = fn(t, y, dth, r, c, a, ca.DM(loop.parameter_values))[:2]
+    for sym, what in ((t, "time"), (dth, "the true joint rates"), (a, "the true acceleration")):
+        if any(ca.depends_on(e, sym) for e in (u, c_next)):
+            raise InputError(
+                f"controller {controller.name!r} reads {what}: a deployed controller reads only "
+                "the measured angles and the desired path"
+            )
+    law = ca.Function(f"{symbol}_law", [y, r, c], [u, c_next], ["theta_meas", "r", "c"],
+                      ["u", "c_next"], {"cse": True})  # fmt: skip
+    theta0, dtheta0 = SX.sym("theta0", n), SX.sym("dtheta0", n)
+    parts = [SX(controller.initial_state(n)),
+             estimators.initial_state(loop.hardware.sensors, theta0, dtheta0, loop.period)]  # fmt: skip
+    if loop.hardware.sampling.delay_samples:
+        parts.append(SX.zeros(n))
+    initial = ca.Function(f"{symbol}_initial", [theta0, dtheta0], [ca.vertcat(*parts)],
+                          ["theta0", "dtheta0"], ["c0"])  # fmt: skip
+    return {"law": law, "initial": initial}
+
+
+def plant_functions(loop: SampledLoop) -> dict[str, ca.Function]:
+    """The simulated robot with the loop's values bound: ``fivebar_plant_step``
+    ``(t, x, u) -> x_next`` over one period, ``fivebar_plant_measure`` ``(theta, noise) -> y``
+    and ``fivebar_plant_reference`` ``(t) -> (theta_d, dtheta_d, ddtheta_d)``."""
+    p = ca.DM(loop.parameter_values)
+    t, x, u, _ = loop.plant_step.sx_in()
+    theta, noise, _ = loop.measure.sx_in()
+    ts = SX.sym("t")
+    ref = loop.trajectory(ts)[:3]
+    return {
+        "step": ca.Function(f"{PREFIX}plant_step", [t, x, u], [loop.plant_step(t, x, u, p)],
+                            ["t", "x", "u"], ["x_next"]),
+        "measure": ca.Function(f"{PREFIX}plant_measure", [theta, noise],
+                               [loop.measure(theta, noise, p)], ["theta", "noise"], ["y"]),
+        "reference": ca.Function(f"{PREFIX}plant_reference", [ts], ref, ["t"],
+                                 ["theta_d", "dtheta_d", "ddtheta_d"]),
+    }  # fmt: skip
+
+
+def _generate(functions: list[ca.Function], folder: Path, basename: str, prefix: str) -> None:
+    gen = ca.CodeGenerator(f"{basename}.c", {"with_header": True, "prefix": prefix})
+    for fn in functions:
+        gen.add(fn)
+    gen.generate(str(folder) + os.sep)
+
+
+def _sizes(functions: list[ca.Function]) -> dict[str, int]:
+    return {k: max(1, *(int(getattr(f, f"sz_{k}")()) for f in functions))
+            for k in ("arg", "res", "iw", "w")}  # fmt: skip
+
+
+def _c(x: float) -> str:
+    return repr(float(x))
+
+
+def _wrapper(symbol: str, n: int, nc: int, period: float, sizes: dict[str, int]) -> tuple[str, str]:
+    """The controller's API (header, source): generated from this template, never edited."""
+    up = symbol.upper()
+    header = f"""/* {symbol}.h: a deployable sampled-data controller (generated by fivebar-smc
+ * export --controller; do not edit, export again). See README.md. */
+#ifndef {up}_H
+#define {up}_H
+#include "{symbol}_law.h"
+
+#define {up}_JOINTS {n}
+#define {up}_STATES {nc}
+#define {up}_PERIOD_S {_c(period)}
+
+/* Everything the controller keeps: its states and CasADi's work arrays. */
+typedef struct {{
+  casadi_real c[{nc}];      /* the law's states, then the estimator's */
+  casadi_real c_next[{nc}];
+  casadi_real r[{3 * n}];      /* theta_d, dtheta_d, ddtheta_d */
+  const casadi_real* arg[{sizes["arg"]}];
+  casadi_real* res[{sizes["res"]}];
+  casadi_int iw[{sizes["iw"]}];
+  casadi_real w[{sizes["w"]}];
+}} {symbol}_state;
+
+/* Start at the robot's known angles (rad) and rates (rad/s). 0 on success. */
+int {symbol}_init({symbol}_state* s, const casadi_real theta0[{n}], const casadi_real dtheta0[{n}]);
+
+/* One control period: measured angles (rad) and the desired angles, rates and
+ * accelerations (rad, rad/s, rad/s^2) at this sample in, torques (N m) out, to hold
+ * until the next call. 0 on success. */
+int {symbol}_step({symbol}_state* s, const casadi_real theta_meas[{n}],
+                  const casadi_real theta_d[{n}], const casadi_real dtheta_d[{n}],
+                  const casadi_real ddtheta_d[{n}], casadi_real u[{n}]);
+#endif
+"""
+    source = f"""/* {symbol}.c: generated by fivebar-smc export --controller; do not edit. */
+#include "{symbol}.h"
+
+int {symbol}_init({symbol}_state* s, const casadi_real theta0[{n}], const casadi_real dtheta0[{n}]) {{
+  s->arg[0] = theta0;
+  s->arg[1] = dtheta0;
+  s->res[0] = s->c;
+  return {symbol}_initial(s->arg, s->res, s->iw, s->w, 0);
+}}
+
+int {symbol}_step({symbol}_state* s, const casadi_real theta_meas[{n}],
+                  const casadi_real theta_d[{n}], const casadi_real dtheta_d[{n}],
+                  const casadi_real ddtheta_d[{n}], casadi_real u[{n}]) {{
+  int i;
+  for (i = 0; i < {n}; ++i) {{
+    s->r[i] = theta_d[i];
+    s->r[{n} + i] = dtheta_d[i];
+    s->r[{2 * n} + i] = ddtheta_d[i];
+  }}
+  s->arg[0] = theta_meas;
+  s->arg[1] = s->r;
+  s->arg[2] = s->c;
+  s->res[0] = u;
+  s->res[1] = s->c_next;
+  if ({symbol}_law(s->arg, s->res, s->iw, s->w, 0)) return 1;
+  for (i = 0; i < {nc}; ++i) s->c[i] = s->c_next[i];
+  return 0;
+}}
+"""
+    return header, source
+
+
+def _closed_loop_c(symbol: str, n: int, nxp: int, steps: int, period: float,
+                   x0: np.ndarray, sizes: dict[str, int]) -> str:  # fmt: skip
+    """``closed_loop.c``: the plant, its encoders and the controller in turn, in C."""
+    x0_text = ", ".join(_c(v) for v in x0)
+    return f"""/* closed_loop.c: the exported controller on the exported plant, in C alone
+ * (generated by fivebar-smc export --controller; do not edit).
+ * Build: cc -O2 closed_loop.c {symbol}.c {symbol}_law.c fivebar_plant.c -o closed_loop -lm
+ * Run:   ./closed_loop [samples]   (default {steps}); prints t and the plant state
+ *        (theta, dtheta[, motor torque]) at every sample, as %.17g. */
+#include <stdio.h>
+#include <stdlib.h>
+#include "{symbol}.h"
+#include "fivebar_plant.h"
+
+int main(int argc, char** argv) {{
+  static {symbol}_state ctrl;          /* static: large work arrays, off the stack */
+  casadi_real x[{nxp}] = {{{x0_text}}}, x_next[{nxp}], y[{n}], u[{n}], noise[{n}] = {{0}};
+  casadi_real ref[{3 * n}], t;
+  const casadi_real* arg[{sizes["arg"]}];
+  casadi_real* res[{sizes["res"]}];
+  casadi_int iw[{sizes["iw"]}];
+  static casadi_real w[{sizes["w"]}];
+  long k, i, samples = argc > 1 ? atol(argv[1]) : {steps};
+  if ({symbol}_init(&ctrl, x, x + {n})) return 1;
+  for (k = 0; k <= samples; ++k) {{
+    t = k * {_c(period)};
+    printf("%.17g", t);
+    for (i = 0; i < {nxp}; ++i) printf(" %.17g", x[i]);
+    printf("\\n");
+    if (k == samples) break;
+    arg[0] = x; arg[1] = noise; res[0] = y;                 /* the encoders */
+    if (fivebar_plant_measure(arg, res, iw, w, 0)) return 2;
+    arg[0] = &t; res[0] = ref; res[1] = ref + {n}; res[2] = ref + {2 * n};  /* the path */
+    if (fivebar_plant_reference(arg, res, iw, w, 0)) return 3;
+    if ({symbol}_step(&ctrl, y, ref, ref + {n}, ref + {2 * n}, u)) return 4;
+    arg[0] = &t; arg[1] = x; arg[2] = u; res[0] = x_next;    /* the robot, one period */
+    if (fivebar_plant_step(arg, res, iw, w, 0)) return 5;
+    for (i = 0; i < {nxp}; ++i) x[i] = x_next[i];
+  }}
+  return 0;
+}}
+"""
+
+
+def _readme(exp: dict) -> str:
+    s, n = exp["symbol"], exp["n"]
+    return f"""# {s}: a deployable {exp["controller"]} controller
+
+Generated by `fivebar-smc export --controller {exp["controller"]}` from scenario
+`{exp["scenario"]}` with CasADi {ca.__version__}; do not edit, export again. `provenance.json`
+records everything it was made from.
+
+- Control period **{exp["period"]:g} s** ({1 / exp["period"]:g} Hz): call `{s}_step` once a
+  period and hold its torques until the next call.
+- Estimator **{exp["estimator"]}**: the law's joint velocity and acceleration come from the
+  measured angles alone (DESIGN §12 of fivebar-smc).
+- Torque limit: {exp["limit"]}. Computation delay emulated: {exp["delay"]} sample(s) (set
+  `delay_samples = 0` for a controller whose hardware delays by itself).
+- {exp["nc"]} numbers of state; no allocation, no mutable globals, every symbol starts with
+  `{s}_` (the simulated robot's with `fivebar_plant_`).
+
+## Call sequence
+
+```c
+#include "{s}.h"
+
+{s}_state ctrl;                       /* one per controller; keep it alive */
+{s}_init(&ctrl, theta0, dtheta0);     /* the robot's angles (rad) and rates (rad/s) now */
+for (;;) {{                            /* every {exp["period"]:g} s */
+  read_encoders(theta_meas);           /* rad, {n} joints */
+  desired(t, theta_d, dtheta_d, ddtheta_d);
+  {s}_step(&ctrl, theta_meas, theta_d, dtheta_d, ddtheta_d, u);  /* returns 0 on success */
+  write_motors(u);                     /* N m, held for one period */
+}}
+```
+
+Build with your sources: `cc -O2 -c {s}.c {s}_law.c`. The functions underneath follow
+CasADi's calling convention (`{s}_law(arg, res, iw, w, 0)`: `(theta_meas[{n}], r[{3 * n}],
+c[{exp["nc"]}]) -> (u[{n}], c_next[{exp["nc"]}])`).
+
+## The closed loop in C
+
+`fivebar_plant.c` is the scenario's simulated robot (the true five-bar with its friction,
+disturbance, motor and encoders) and `closed_loop.c` runs the controller on it:
+
+```sh
+cc -O2 closed_loop.c {s}.c {s}_law.c fivebar_plant.c -o closed_loop -lm && ./closed_loop > states.txt
+```
+
+It prints `t theta... dtheta...` at every sample; `fivebar-smc simulate` of the same scenario
+gives the same states to rounding (the test suite checks 1e-12 rad over 10 s).
+"""
+
+
+def export_controller(
+    controller: Controller,
+    scenario: Scenario,
+    out: str | Path,
+    *,
+    estimator: str | None = None,
+    functions: dict | None = None,
+) -> ExportedController:
+    """Write the deployable C controller, the simulated robot and the C closed loop.
+
+    Parameters
+    ----------
+    controller : Controller
+        The law, with its parameters.
+    scenario : Scenario
+        Gives the controllers' model, the hardware (rate, encoder, estimator settings,
+        torque limit, delay) and the simulated robot.
+    out : str or Path
+        The folder; files of other names in it are left alone.
+    estimator : {"difference", "filtered", "levant"}, optional
+        Overrides the scenario's estimator (default: the scenario's, or
+        ``"difference"`` where it is ideal).
+    functions : dict, optional
+        The generated five-bar functions (loaded from the cache when omitted).
+
+    Returns
+    -------
+    ExportedController
+
+    Raises
+    ------
+    InputError
+        An estimator a deployed controller cannot run, or a law that reads time or
+        the true state; ``out`` not writable.
+    """
+    sc = deployable_scenario(scenario, estimator)
+    functions = functions or load_functions()
+    loop = five_bar_loop(controller, sc, functions)
+    symbol = PREFIX + re.sub(r"[^0-9A-Za-z]", "_", controller.name)
+    law = controller_functions(loop, controller, symbol)
+    plant = plant_functions(loop)
+    try:
+        theta0 = FiveBarModel(sc.plant, functions).ik(sc.initial_position_m)
+    except ComputationError as exc:
+        raise InputError(f"initial_position_m={list(sc.initial_position_m)!r}: {exc}") from None
+    nxp = plant["step"].numel_in(1)
+    x0 = np.concatenate([theta0, sc.initial_velocity_rad_s, np.zeros(nxp - 2 * loop.n)])
+    nc = law["law"].numel_in(2)
+    sizes = _sizes(list(law.values()))
+    all_sizes = _sizes([*law.values(), *plant.values()])
+    limit = sc.actuator.torque_limit_Nm
+    info = {"symbol": symbol, "n": loop.n, "nc": nc, "period": loop.period,
+            "controller": controller.name, "scenario": sc.name, "estimator": sc.sensors.estimator,
+            "limit": "none" if limit is None else f"{list(sc.actuator.limits(loop.n))} N m",
+            "delay": sc.sampling.delay_samples}  # fmt: skip
+    provenance = {**run_provenance(controller, sc, Integration(dt=sc.dt_s)),
+                  "estimator": sc.sensors.estimator}  # fmt: skip
+
+    def fill(folder: Path) -> None:
+        _generate(list(law.values()), folder, f"{symbol}_law", symbol)
+        _generate(list(plant.values()), folder, "fivebar_plant", f"{PREFIX}plant")
+        header, source = _wrapper(symbol, loop.n, nc, loop.period, sizes)
+        (folder / f"{symbol}.h").write_text(header)
+        (folder / f"{symbol}.c").write_text(source)
+        (folder / "closed_loop.c").write_text(
+            _closed_loop_c(symbol, loop.n, nxp, sc.loop_steps, loop.period, x0, all_sizes)
+        )
+        (folder / "README.md").write_text(_readme(info))
+        (folder / "provenance.json").write_text(json.dumps(provenance, indent=1))
+
+    out = Path(out)
+    publish_folder(out, fill)
+    names = [f"{symbol}.h", f"{symbol}.c", f"{symbol}_law.c", f"{symbol}_law.h", "fivebar_plant.c",
+             "fivebar_plant.h", "closed_loop.c", "README.md", "provenance.json"]  # fmt: skip
+    return ExportedController(out, sorted(out / f for f in names), symbol, sc, nc, provenance)
