@@ -298,3 +298,31 @@ def robustness_map(grid: dict, labels: list[str], disturbances, coulombs, path: 
     fig.colorbar(im, ax=axes, shrink=0.8,
                  label="max joint error max|e| in the window (rad)" + (", log scale" if log else ""))  # fmt: skip
     return _save(fig, path)
+
+
+def real_robot(
+    table: dict, labels: list[str], factors: dict[str, list[str]], scenario: str, path: Path
+) -> Figure:
+    """ "Toward the real robot": max error and TV(u)/s against each factor's levels.
+
+    ``table[(scenario, label, factor, level)]`` has ``max_error_rad`` and ``tv_per_s``
+    (None where the run diverged: no point is drawn).
+    """
+    fig = Figure(figsize=(4 * len(factors), 6.5), layout="constrained")
+    axes = fig.subplots(2, len(factors), squeeze=False)
+    for j, (factor, levels) in enumerate(factors.items()):
+        x = np.arange(len(levels))
+        for label in labels:
+            cells = [table[(scenario, label, factor, lv)] for lv in levels]
+            for i, key in enumerate(("max_error_rad", "tv_per_s")):
+                y = [np.nan if getattr(c, key) is None else getattr(c, key) for c in cells]
+                axes[i, j].semilogy(x, y, "o-", ms=4, label=label)
+        for i, what in enumerate(("max |e| after 1 s (rad)", "TV(u)/s (N m/s)")):
+            axes[i, j].set_xticks(x, levels, fontsize=8)
+            axes[i, j].set(xlabel=factor, ylabel=what)
+            axes[i, j].grid(alpha=0.3)
+        axes[0, j].set_title(factor)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(f"toward the real robot, {scenario}: one factor at a time from 1 kHz with ideal "
+                 "sensors (no point: the run diverged)")  # fmt: skip
+    return _save(fig, path)

@@ -36,6 +36,7 @@ from ..sim.trajectory import circle_trajectory
 from ..storage.atomic import publish_folder, write_text_atomic
 from ..storage.provenance import stamp
 from . import figures as figs
+from . import real_robot
 from .derivation_report import derive
 from .progress import ProgressFn, no_progress
 
@@ -462,8 +463,10 @@ def render(
     mj_runs=None,
     sweep=None,
     grid=None,
+    robot=None,
 ) -> str:
-    """The Markdown of the reproduction report."""
+    """The Markdown of the reproduction report (``robot``: the matrix of
+    :func:`~fivebar_smc.toolbox.app.real_robot.run_matrix`, its section left out when None)."""
     fig = {k: f"figures/{v}" for k, v in figures.items()}
     T = duration or 10.0
     lines = [
@@ -586,6 +589,10 @@ def render(
             f"(95 % below {_g(dj.get('p95'))}).",
             "",
         ]
+    if robot is not None:
+        lines += real_robot.render(
+            robot, {sc: fig[f"real_robot_{sc}"] for sc in real_robot.SCENARIOS}, duration
+        )
     lines += [
         "## The same experiment on an independent plant: MuJoCo",
         "",
@@ -609,8 +616,9 @@ def render(
     return "\n".join(lines)
 
 
-#: Stages of :func:`build_report` besides the runs of :func:`run_all` and :func:`run_mujoco`:
-#: the dynamics, the robustness map, the sweep, metrics and claims, figures, writing.
+#: Stages of :func:`build_report` besides the runs of :func:`run_all` and :func:`run_mujoco`
+#: and the groups of "Toward the real robot": the dynamics, the robustness map, the sweep,
+#: metrics and claims, figures, writing.
 _OTHER_STAGES = 6
 
 
@@ -652,7 +660,8 @@ def build_report(
     out = Path(out)
     with_mujoco = mujoco_available()
     n_mujoco = len(RUNS) * len(PLANT_SCENARIOS) if with_mujoco else 1
-    n = len(RUNS) * len(SCENARIOS) + n_mujoco + _OTHER_STAGES
+    n_robot = len(real_robot.SCENARIOS) * len(real_robot.CONTROLLERS)
+    n = len(RUNS) * len(SCENARIOS) + n_mujoco + n_robot + _OTHER_STAGES
     done = 0  # stages started
 
     def stage(what: str) -> None:
@@ -675,6 +684,7 @@ def build_report(
     grid = robustness_grid(duration)
     stage("Monte-Carlo sweep")
     sweep = report_sweep(duration)
+    robot = real_robot.run_matrix(duration, progress=run_stage)
     stage("metrics and claims (with the step-halving runs)")
     metrics = {k: summarize(r) for k, r in runs.items()}
     claims = evaluate_claims(runs, metrics)
@@ -693,6 +703,8 @@ def build_report(
     if reversal is not None:
         names["reversal"] = "reversal_zoom.png"
     names["robustness"] = "robustness_map.png"
+    for sc in real_robot.SCENARIOS:
+        names[f"real_robot_{sc}"] = f"real_robot_{sc}.png"
 
     def fill(folder: Path) -> None:
         stage("figures")
@@ -709,6 +721,9 @@ def build_report(
         figs.robustness_map(
             grid, labels, MAP_DISTURBANCES, MAP_COULOMBS, folder / names["robustness"]
         )
+        robot_labels, factors = [lb for lb, _, _ in real_robot.CONTROLLERS], real_robot.factors()
+        for sc in real_robot.SCENARIOS:
+            figs.real_robot(robot, robot_labels, factors, sc, folder / names[f"real_robot_{sc}"])
         if reversal is not None:
             figs.reversal_zoom(runs[("paper", ifo[1])], runs[("smooth-friction", ifo[1])], reversal["t0"],
                                folder / names["reversal"])  # fmt: skip
@@ -720,9 +735,10 @@ def build_report(
         stage("writing the derivation and reproduction reports")
         derive(out)
         seconds = time.perf_counter() - start
-        n_runs = len(runs) + (len(mj_runs) if mj_runs else 0) + len(grid) + sweep.samples
+        n_runs = (len(runs) + (len(mj_runs) if mj_runs else 0) + len(grid) + sweep.samples
+                  + real_robot.run_count())  # fmt: skip
         text = render(runs, metrics, claims, sliding, scale, reversal, names, stamp(seconds, f"{n_runs} runs"),
-                      duration, mj_runs, sweep, grid)  # fmt: skip
+                      duration, mj_runs, sweep, grid, robot)  # fmt: skip
         publish_folder(
             out / "figures",
             lambda folder: [

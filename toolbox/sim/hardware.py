@@ -109,7 +109,11 @@ class Sensors:
         Number of first-order sections, 1 to 4; default 2.
     levant_lipschitz : float
         Levant's ``L``: a bound on the third derivative of the joint angle
-        (rad/s³), > 0; default 1000.
+        (rad/s³), > 0; default 1e4. It must bound the closed loop's jerk, not only the
+        desired path's (about 10 rad/s³ on the paper's circle): with a 16-bit encoder
+        at 1 kHz on ``nominal``, 1e4 is the smallest of 30, 100, ... 1e4 with which
+        none of the SMC, STA, CTC and IFOTSMC laws diverges (the report's "Levant's L"
+        panel shows the trade: a larger L amplifies the quantisation).
     """
 
     encoder_counts_per_rev: int | None = None
@@ -118,7 +122,7 @@ class Sensors:
     estimator: Literal["ideal", "difference", "filtered", "levant"] = "ideal"
     filter_cutoff_hz: float = 50.0
     filter_order: int = 2
-    levant_lipschitz: float = 1000.0
+    levant_lipschitz: float = 1e4
 
     def __post_init__(self) -> None:
         counts = self.encoder_counts_per_rev

@@ -17,7 +17,7 @@ from fivebar_smc.toolbox.app.reproduction_report import CHATTER_WINDOW, build_re
 VERDICTS = ("holds", "does not hold", "holds only")
 #: Every figure function of the report.
 FIGURE_FUNCTIONS = ("paths", "ee_errors", "controls", "adaptive_gains", "spectra", "lyapunov",
-                    "chattering_bars", "reversal_zoom", "robustness_map")  # fmt: skip
+                    "chattering_bars", "reversal_zoom", "robustness_map", "real_robot")  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +77,7 @@ def test_report_has_every_section_and_computed_verdicts(report):
     out, result, _, _ = report
     text = (out / "reproduction.md").read_text()
     for heading in ("## Claims of the paper", "## Metrics", "## Sliding dynamics", "## Evidence for the findings",
-                    "## Where the paper is ambiguous"):  # fmt: skip
+                    "## Toward the real robot", "## Where the paper is ambiguous"):  # fmt: skip
         assert heading in text
     assert len(result["claims"]) == 6
     assert all(c["verdict"].startswith(VERDICTS) for c in result["claims"])

@@ -149,11 +149,13 @@ def test_noise_is_seeded():
 def test_estimators_degrade_accuracy_in_the_order_a_reader_expects():
     # On the nominal plant, the proposed law with an ideal sensor tracks to 1e-7 rad;
     # differenced 16-bit encoder readings cost it orders of magnitude, and the filter or
-    # Levant's differentiator win much of that back.
+    # Levant's differentiator (with an L of 1e3 rad/s³, enough for this law) win much of
+    # that back.
     err = {}
     for est in ("ideal", "difference", "filtered", "levant"):
         counts = None if est == "ideal" else 2**16
-        sc = scenario("nominal", 3.0, sensors=Sensors(encoder_counts_per_rev=counts, estimator=est))
+        sensors = Sensors(encoder_counts_per_rev=counts, estimator=est, levant_lipschitz=1e3)
+        sc = scenario("nominal", 3.0, sensors=sensors)
         err[est] = max_error(run_experiment("ifotsmc", sc), 1.0)
     assert err["ideal"] < 1e-6
     assert err["difference"] > 100 * err["ideal"]

@@ -1,0 +1,82 @@
+"""The report's "Toward the real robot" (DESIGN §12): its matrix, figures and computed verdict."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fivebar_smc.toolbox.app import real_robot as rr
+from fivebar_smc.toolbox.app.real_robot import Cell
+
+
+def synthetic(errors: dict[str, tuple[float | None, float | None]]) -> dict:
+    """A table where each controller has ``(ideal error, 16-bit error)``; TV(u)/s 1 everywhere,
+    except CTC's, which doubles and a half with the real sensor."""
+    table = {}
+    for sc in rr.SCENARIOS:
+        for label, _, _ in rr.CONTROLLERS:
+            ideal, real = errors.get(label, (1e-3, 1e-3))
+            for factor, level, _ in rr.levels():
+                err, tv = ideal, 1.0
+                if factor == "estimator" and level != "ideal":
+                    err, tv = real, 2.5 if label == "CTC" else 1.0
+                cell = Cell(err, None if err is None else tv, 1.5 if err is None else None)
+                table[(sc, label, factor, level)] = cell
+    return table
+
+
+def test_the_verdict_reads_the_figures():
+    table = synthetic({"IFOTSMC full-order": (1e-7, 1e-3), "STA": (1e-5, 2e-5), "CTC": (1e-4, 1e-4),
+                       "IFOTSMC printed": (None, None)})  # fmt: skip
+    v = rr.verdict(table)
+    assert "the most accurate is **STA**: 2e-05 rad" in v[0]
+    assert "goes from 1e-07 to 0.001 rad (×1e+04" in v[0]
+    both = v[0].split("Holding both")[1]
+    assert "STA (at 2e-05 rad)" in both and "CTC" not in both  # CTC's TV grew ×2.5
+    assert "IFOTSMC full-order" not in both and "IFOTSMC printed" not in both
+    st = {s.label: s for s in rr.standings(table, "nominal")}
+    assert st["IFOTSMC printed"].real is None and not st["IFOTSMC printed"].holds_accuracy
+    assert st["CTC"].holds_accuracy and not st["CTC"].holds_smoothness
+
+
+def test_every_level_is_in_the_table_and_recurring_levels_run_once():
+    lv = rr.levels()
+    factors = rr.factors()
+    assert list(factors) == ["rate", "encoder", "estimator", "Levant's L", "torque limit"]
+    assert factors["torque limit"][-1] == "1.5 N m"  # below the 2 N m disturbance
+    assert factors["encoder"] == ["2^12", "2^14", "2^16", "2^18", "2^20", "exact"]
+    assert rr.run_count() < len(rr.SCENARIOS) * len(rr.CONTROLLERS) * len(lv)
+
+
+def test_a_group_measures_each_level(functions):
+    cells = rr.run_group("nominal", "CTC", 2.0)
+    assert set(cells) == {(f, lv) for f, lv, _ in rr.levels()}
+    base = cells[("rate", "1000 Hz")]
+    assert cells[("torque limit", "none")] == base  # the same run
+    coarse, fine = cells[("encoder", "2^12")], cells[("encoder", "2^20")]
+    assert coarse.tv_per_s > 10 * fine.tv_per_s  # quantisation through differences chatters
+    assert cells[("torque limit", "1.5 N m")].saturated_fraction is not None
+    assert base.saturated_fraction is None
+
+
+def test_workers_give_what_one_process_gives(monkeypatch):
+    # Two worker processes against this process, on a short horizon and two groups.
+    monkeypatch.setattr(rr, "SCENARIOS", ("nominal",))
+    monkeypatch.setattr(rr, "CONTROLLERS", [("CTC", "ctc", None), ("STA", "sta", None)])
+    calls = []
+    here = rr.run_matrix(1.5, workers=1)
+    # The groups are the patched ones; each worker (a fresh interpreter) looks their labels up.
+    there = rr.run_matrix(1.5, workers=2, progress=lambda k, n, w: calls.append((k, n)))
+    assert [k for k, _ in calls] == [1, 2]
+    for key, cell in here.items():
+        assert there[key] == cell, key
+    assert np.isfinite(here[("nominal", "CTC", "rate", "1000 Hz")].max_error_rad)
+
+
+def test_a_failing_worker_is_an_error_naming_its_reason(monkeypatch):
+    monkeypatch.setattr(rr, "SCENARIOS", ("nominal",))
+    monkeypatch.setattr(rr, "CONTROLLERS", [("no such law", "pid", None), ("CTC", "ctc", None)])
+    with pytest.raises(
+        rr.ComputationError, match=r"a worker failed: .*no controller labelled 'no such law'"
+    ):
+        rr.run_matrix(1.5, workers=2)

@@ -1,0 +1,396 @@
+"""The report's "Toward the real robot": every controller as a real controller would run it.
+
+From one baseline (the law sampled at 1 kHz with a zero-order hold, ideal sensors,
+unlimited torque) one factor changes at a time (DESIGN §12):
+
+* the control rate: 1000, 500, 200 Hz;
+* the encoder: 2^12 ... 2^20 counts per revolution and exact angles, the velocity and
+  acceleration by backward differences (what a practitioner does first);
+* the estimator, on a 16-bit encoder: ideal (exact rate and acceleration),
+  differences, the filtered differences, Levant's differentiator;
+* a torque limit: none, 10, 5, 2.5 and 1.5 N m (the last below the 2 N m disturbance).
+
+Each run gives the max joint error after the transient and TV(u)/s, both over
+``[1 s, end]``. The matrix spans about 80 loop structures (a rate, an estimator, a
+limit, per controller and friction model), each compiled once and cached; the
+(scenario, controller) groups run in worker processes, one per core, so a cold report
+compiles them in parallel. Processes, not threads: CasADi releases the GIL, and its
+graphs may not be built from two threads at once. Each worker is a fresh interpreter
+(``python -m fivebar_smc.toolbox.app.real_robot``) that reads its groups on stdin and
+writes each group's figures as one JSON line, so nothing depends on how the caller's
+own script is written (multiprocessing's spawn would re-run an unguarded script).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import warnings
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
+
+from fivebar_smc.analysis.chatter import total_variation
+
+from ..errors import ComputationError, InputError, TheoryWarning
+from ..sim.experiment import run_experiment
+from ..sim.hardware import Actuator, Sampling, Sensors
+from ..sim.scenario import BUILTIN, Scenario
+from .progress import ProgressFn, no_progress
+
+#: (label, controller, surface): the report's laws and the two modern baselines.
+CONTROLLERS = [
+    ("IFOTSMC printed", "ifotsmc", "printed"),
+    ("IFOTSMC full-order", "ifotsmc", "full-order"),
+    ("RBFNN-SMC", "smc", None),
+    ("RBFNN-TSMC", "tsmc", None),
+    ("IFOTSMC model-based", "ifotsmc-model", "full-order"),
+    ("STA", "sta", None),
+    ("CTC", "ctc", None),
+]
+SCENARIOS = ("nominal", "paper")
+#: The factors and their levels: (factor, level label, hardware).
+BASE_RATE_HZ = 1000.0
+RATES_HZ = (1000, 500, 200)
+ENCODER_BITS = (12, 14, 16, 18, 20, None)
+ESTIMATOR_BITS = 16
+ESTIMATORS = ("ideal", "difference", "filtered", "levant")
+TORQUE_LIMITS_NM = (None, 10.0, 5.0, 2.5, 1.5)
+#: Levant's L (rad/s³) on the 16-bit encoder: it must bound the closed loop's jerk, not only
+#: the desired path's, and the laws differ in how much they need.
+LEVANT_LIPSCHITZ = (1e3, 3e3, 1e4, 3e4)
+#: The verdict's tolerances: a law "holds" its accuracy within a decade of its ideal-sensor
+#: error, and its smoothness within twice its ideal-sensor TV(u)/s.
+HOLDS_ACCURACY = 10.0
+HOLDS_SMOOTHNESS = 2.0
+#: Where the figures start: after the transient.
+AFTER_S = 1.0
+
+
+def _hardware(rate=BASE_RATE_HZ, counts=None, estimator="ideal", limit=None, **sensors) -> dict:
+    return {
+        "sampling": Sampling(control_rate_hz=float(rate)),
+        "sensors": Sensors(encoder_counts_per_rev=counts, estimator=estimator, **sensors),
+        "actuator": Actuator(torque_limit_Nm=None if limit is None else (limit,)),
+    }
+
+
+def levels() -> list[tuple[str, str, dict]]:
+    """Every (factor, level, hardware) of the matrix, the baseline repeated where it belongs."""
+    out = [("rate", f"{r} Hz", _hardware(rate=r)) for r in RATES_HZ]
+    out += [("encoder", "exact" if b is None else f"2^{b}",
+             _hardware(counts=None if b is None else 2**b, estimator="difference"))
+            for b in ENCODER_BITS]  # fmt: skip
+    out += [("estimator", e, _hardware(counts=2**ESTIMATOR_BITS, estimator=e)) for e in ESTIMATORS]
+    out += [("Levant's L", f"{v:.0e}".replace("e+0", "e"),
+             _hardware(counts=2**ESTIMATOR_BITS, estimator="levant", levant_lipschitz=v))
+            for v in LEVANT_LIPSCHITZ]  # fmt: skip
+    out += [("torque limit", "none" if v is None else f"{v:g} N m", _hardware(limit=v))
+            for v in TORQUE_LIMITS_NM]  # fmt: skip
+    return out
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One run's figures (None: not measured, the run diverged before ``AFTER_S`` or in it)."""
+
+    max_error_rad: float | None
+    tv_per_s: float | None
+    diverged_at_s: float | None
+    saturated_fraction: float | None = None
+
+
+def measure(r, limit: float | None) -> Cell:
+    """Max joint error and mean TV(u)/s over ``[AFTER_S, end]`` of a result."""
+    m = r.t >= AFTER_S
+    if r.diverged or m.sum() < 2:
+        return Cell(None, None, r.diverged_at_s)
+    span = float(r.t[m][-1] - r.t[m][0])
+    tv = float(np.mean(total_variation(r.u[m]))) / span
+    sat = None if limit is None else float(np.mean(np.abs(r.u_cmd[m]) > limit))
+    return Cell(float(np.abs(r.e[m]).max()), tv, None, sat)
+
+
+def run_group(scenario: str, label: str, duration: float | None) -> dict[tuple[str, str], Cell]:
+    """Every level of the matrix for one controller on one scenario: ``{(factor, level): Cell}``
+    (a top-level function, so a worker process can run it)."""
+    found = [(n, s) for lb, n, s in CONTROLLERS if lb == label]
+    if not found:
+        raise InputError(
+            f"no controller labelled {label!r}; allowed: {', '.join(lb for lb, *_ in CONTROLLERS)}"
+        )
+    name, surface = found[0]
+    base: Scenario = BUILTIN[scenario]
+    if duration is not None:
+        base = replace(base, duration_s=duration)
+    cells, done = {}, {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TheoryWarning)
+        for factor, level, hw in levels():
+            key = _key(hw)
+            if key not in done:  # the baseline and 2^16 with differences recur
+                r = run_experiment(
+                    name, replace(base, **hw), surface=surface, on_divergence="return"
+                )
+                limit = hw["actuator"].torque_limit_Nm
+                done[key] = measure(r, None if limit is None else limit[0])
+            cells[(factor, level)] = done[key]
+    return cells
+
+
+def run_matrix(
+    duration: float | None = None, *, workers: int | None = None,
+    progress: ProgressFn = no_progress,
+) -> dict[tuple[str, str, str, str], Cell]:  # fmt: skip
+    """``{(scenario, controller label, factor, level): Cell}`` for the whole matrix.
+
+    Parameters
+    ----------
+    duration : float, optional
+        Horizon of every run (s); the scenarios' own by default.
+    workers : int, optional
+        Worker processes (default: one per core, at most 4); 1 runs in this process.
+    progress : callable ``(k, n, what)``
+        Called as each (scenario, controller) group finishes.
+
+    Raises
+    ------
+    ComputationError
+        A worker failed (its last error line is included).
+    """
+    groups = [(sc, label) for sc in SCENARIOS for label, _, _ in CONTROLLERS]
+    workers = min(workers or min(4, os.cpu_count() or 1), len(groups))
+    table, lock, finished = {}, threading.Lock(), [0]
+
+    def collect(sc: str, label: str, cells: dict) -> None:
+        with lock:
+            table.update({(sc, label, *key): c for key, c in cells.items()})
+            finished[0] += 1
+            progress(finished[0], len(groups), f"toward the real robot: {label} on {sc}")
+
+    if workers == 1:
+        for sc, label in groups:
+            collect(sc, label, run_group(sc, label, duration))
+        return table
+
+    def worker(share: list[tuple[str, str]]) -> None:
+        job = json.dumps({"groups": share, "duration": duration})
+        cmd = [sys.executable, "-m", __name__]
+        with subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) as proc:  # fmt: skip
+            proc.stdin.write(job)
+            proc.stdin.close()
+            for line in proc.stdout:
+                row = json.loads(line)
+                cells = {tuple(k): Cell(**c) for k, c in row["cells"]}
+                collect(row["scenario"], row["label"], cells)
+            err = proc.stderr.read()
+        if proc.returncode:
+            last = err.strip().splitlines()[-1] if err.strip() else f"exit code {proc.returncode}"
+            raise ComputationError(f"toward the real robot: a worker failed: {last}")
+
+    shares = [groups[i::workers] for i in range(workers)]
+    with ThreadPoolExecutor(workers) as pool:
+        for done in [pool.submit(worker, share) for share in shares]:
+            done.result()
+    return table
+
+
+def _worker_main() -> None:
+    """A worker of :func:`run_matrix`: groups on stdin (JSON), one JSON line per group out."""
+    job = json.loads(sys.stdin.read())
+    for sc, label in job["groups"]:
+        cells = run_group(sc, label, job["duration"])
+        row = {"scenario": sc, "label": label,
+               "cells": [[list(k), asdict(c)] for k, c in cells.items()]}  # fmt: skip
+        print(json.dumps(row), flush=True)
+
+
+# ------------------------------------------------------------------ verdict
+@dataclass(frozen=True)
+class Standing:
+    """One controller on one scenario, ideal sensors against a 16-bit encoder."""
+
+    label: str
+    ideal: Cell
+    best_estimator: str | None
+    real: Cell | None
+    holds_accuracy: bool
+    holds_smoothness: bool
+
+
+def standings(table: dict, scenario: str) -> list[Standing]:
+    """Each controller's ideal-sensor cell against its best estimator on a 16-bit encoder."""
+    out = []
+    for label, _, _ in CONTROLLERS:
+        ideal = table[(scenario, label, "rate", f"{RATES_HZ[0]} Hz")]
+        real = {e: table[(scenario, label, "estimator", e)] for e in ESTIMATORS if e != "ideal"}
+        measured = {e: c for e, c in real.items() if c.max_error_rad is not None}
+        best = min(measured, key=lambda e: measured[e].max_error_rad) if measured else None
+        cell = measured.get(best)
+        ok = ideal.max_error_rad is not None and cell is not None
+        acc = ok and cell.max_error_rad <= HOLDS_ACCURACY * ideal.max_error_rad
+        smooth = ok and cell.tv_per_s <= HOLDS_SMOOTHNESS * ideal.tv_per_s
+        out.append(Standing(label, ideal, best, cell, acc, smooth))
+    return out
+
+
+#: The paper's proposed method, named in the verdict whatever its rank.
+PROPOSED = "IFOTSMC full-order"
+
+
+def verdict(table: dict) -> list[str]:
+    """The section's computed verdict, one bullet per finding."""
+    lines = []
+    for sc in SCENARIOS:
+        st = {s.label: s for s in standings(table, sc)}
+        ranked = sorted((s for s in st.values() if s.real is not None),
+                        key=lambda s: s.real.max_error_rad)  # fmt: skip
+        if not ranked:
+            lines.append(f"On `{sc}` every law diverged with every estimator on a 16-bit encoder.")
+            continue
+        top, own = ranked[0], st[PROPOSED]
+        text = (f"On `{sc}`, with a 16-bit encoder at 1 kHz, the most accurate is **{top.label}**: "
+                f"{_e(top.real.max_error_rad)} rad with {top.best_estimator} "
+                f"({_e(top.ideal.max_error_rad)} rad with ideal sensors).")  # fmt: skip
+        if own is not top and own.real is not None and own.ideal.max_error_rad is not None:
+            text += (f" The proposed {PROPOSED} goes from {_e(own.ideal.max_error_rad)} to "
+                     f"{_e(own.real.max_error_rad)} rad (×{own.real.max_error_rad / own.ideal.max_error_rad:.2g}, "
+                     f"best with {own.best_estimator}).")  # fmt: skip
+        both = [f"{s.label} (at {_e(s.real.max_error_rad)} rad)" for s in st.values()
+                if s.holds_accuracy and s.holds_smoothness]  # fmt: skip
+        text += (f" Holding both their accuracy (within ×{HOLDS_ACCURACY:g}) and their smoothness "
+                 f"(TV(u)/s within ×{HOLDS_SMOOTHNESS:g}): " + (", ".join(both) if both else "none") + ".")  # fmt: skip
+        lines.append(text)
+    low = f"{TORQUE_LIMITS_NM[-1]:g} N m"
+    paper = [table[("paper", lb, "torque limit", low)] for lb, _, _ in CONTROLLERS]
+    errs = [c.max_error_rad for c in paper if c.max_error_rad is not None]
+    if errs:
+        lines.append(
+            f"With {low} of torque, below the 2 N m disturbance, no law can reject it on `paper`: "
+            f"the smallest max error is {_e(min(errs))} rad "
+            f"({sum(c.max_error_rad is None for c in paper)} of {len(paper)} runs diverge)."
+        )
+    slow = [lb for lb, _, _ in CONTROLLERS
+            if (x := _ratio(table, "nominal", lb, ("rate", "200 Hz"), ("rate", "1000 Hz"))) is not None
+            and x <= HOLDS_ACCURACY]  # fmt: skip
+    lines.append(
+        f"At 200 Hz on `nominal`, within ×{HOLDS_ACCURACY:g} of their 1 kHz error: "
+        + (", ".join(slow) if slow else "none")
+        + "."
+    )
+    return lines
+
+
+def standings_lines(table: dict, scenario: str) -> list[str]:
+    """Ideal sensors against a 16-bit encoder with each law's best estimator, on ``scenario``."""
+    rows = ["| controller | max \\|e\\| ideal (rad) | max \\|e\\| 16-bit (rad) | best estimator | × "
+            "| TV(u)/s ideal → 16-bit (N m/s) | holds accuracy / smoothness |",
+            "|---|---|---|---|---|---|---|"]  # fmt: skip
+    yes = {True: "yes", False: "no"}
+    for s in standings(table, scenario):
+        i, r = s.ideal, s.real
+        if i.max_error_rad is None:
+            rows.append(f"| {s.label} | {_cell_text(i)} | — | — | — | — | — |")
+        elif r is None:
+            rows.append(f"| {s.label} | {_e(i.max_error_rad)} | every estimator diverged | — | — "
+                        f"| {i.tv_per_s:.3g} → — | no / no |")  # fmt: skip
+        else:
+            rows.append(
+                f"| {s.label} | {_e(i.max_error_rad)} | {_e(r.max_error_rad)} | {s.best_estimator} | "
+                f"{r.max_error_rad / i.max_error_rad:.3g} | {i.tv_per_s:.3g} → {r.tv_per_s:.3g} | "
+                f"{yes[s.holds_accuracy]} / {yes[s.holds_smoothness]} |"
+            )
+    return rows
+
+
+def _ratio(table, sc, label, a, b) -> float | None:
+    x, y = table[(sc, label, *a)].max_error_rad, table[(sc, label, *b)].max_error_rad
+    return None if x is None or y is None or y == 0 else x / y
+
+
+def _e(x: float | None) -> str:
+    return "—" if x is None else f"{x:.2g}"
+
+
+def _cell_text(c: Cell) -> str:
+    if c.max_error_rad is None:
+        return f"div. {c.diverged_at_s:.2g} s" if c.diverged_at_s is not None else "—"
+    return f"{c.max_error_rad:.2g} / {c.tv_per_s:.3g}"
+
+
+# ------------------------------------------------------------------ rendering
+def table_lines(table: dict, scenario: str) -> list[str]:
+    """One Markdown table: a row per controller, a column per level, ``error / TV`` cells."""
+    cols = [(f, lv) for f, lv, _ in levels()]
+    cols = [c for i, c in enumerate(cols) if c not in cols[:i]]
+    head = "| controller | " + " | ".join(f"{f}: {lv}" for f, lv in cols) + " |"
+    rows = [head, "|---" * (len(cols) + 1) + "|"]
+    for label, _, _ in CONTROLLERS:
+        cells = [_cell_text(table[(scenario, label, f, lv)]) for f, lv in cols]
+        rows.append(f"| {label} | " + " | ".join(cells) + " |")
+    return rows
+
+
+def _key(hw: dict) -> tuple:
+    return (hw["sampling"], hw["sensors"], hw["actuator"])
+
+
+def run_count() -> int:
+    """Runs the matrix makes (a level that recurs, the baseline among them, runs once)."""
+    return len(SCENARIOS) * len(CONTROLLERS) * len({_key(hw) for _, _, hw in levels()})
+
+
+def factors() -> dict[str, list[str]]:
+    """Each factor's levels, in order (for the figures)."""
+    out: dict[str, list[str]] = {}
+    for factor, level, _ in levels():
+        out.setdefault(factor, [])
+        if level not in out[factor]:
+            out[factor].append(level)
+    return out
+
+
+def render(table: dict, figures: dict[str, str], duration: float | None) -> list[str]:
+    """The section's Markdown lines; ``figures`` maps each scenario to its figure's path."""
+    T, d = duration or 10.0, Sensors()
+    lines = [
+        "## Toward the real robot",
+        "",
+        "The paper's controllers are continuous, read the exact state and the exact joint acceleration (which its "
+        "full-order surface needs and no robot measures) and have unlimited torque. Here every controller, the two "
+        f"modern baselines included, runs as a sampled-data controller ({T:g} s, DESIGN §12): from 1 kHz with a "
+        "zero-order hold and ideal sensors, one factor changes at a time — the control rate; the encoder "
+        "resolution with the velocity and acceleration by backward differences; the estimator on a 16-bit "
+        f"encoder (ideal, differences, differences through {d.filter_order} first-order {d.filter_cutoff_hz:g} Hz "
+        f"low-passes, Levant's second-order differentiator with L = {d.levant_lipschitz:g} rad/s³); Levant's L; "
+        "a torque limit. Figures over [1 s, end]: the max joint error and TV(u)/s (mean over the joints).",
+        "",
+        "**Verdict** (computed; tolerances in `toolbox/app/real_robot.py`):",
+        "",
+        *[f"* {v}" for v in verdict(table)],
+        "",
+    ]
+    for sc in SCENARIOS:
+        lines += [f"On `{sc}`, ideal sensors against a 16-bit encoder at 1 kHz:", "",
+                  *standings_lines(table, sc), ""]  # fmt: skip
+    for sc in SCENARIOS:
+        lines += [f"![toward the real robot, {sc}]({figures[sc]})", ""]
+    for sc in SCENARIOS:
+        lines += [
+            f"<details><summary>Every figure on <code>{sc}</code>: max |e| (rad) / TV(u)/s (N m/s)</summary>",
+            "",
+            *table_lines(table, sc),
+            "",
+            "</details>",
+            "",
+        ]
+    return lines
+
+
+if __name__ == "__main__":
+    _worker_main()
