@@ -20,19 +20,23 @@ import tempfile
 import time
 import timeit
 import warnings
+from dataclasses import replace
 
 import casadi as ca
 import control
 import numpy as np
 
 from ..controllers import make_controller
+from ..dynamics.c_export import c_compiler
 from ..dynamics.model import load_functions
 from ..dynamics.parameters import FiveBarParameters
 from ..errors import TheoryWarning
+from ..interop.c_controller import export_controller
 from ..interop.numpy_loop import NumpyClosedLoop, reference_samples
 from ..interop.python_control import closed_loop_iosystem
 from ..sim.closed_loop import rk4_step
 from ..sim.experiment import five_bar_loop, run_experiment
+from ..sim.hardware import Actuator, Sampling, Sensors
 from ..sim.integration import Integration
 from ..sim.plant import five_bar_control_model, five_bar_plant
 from ..sim.scenario import BUILTIN
@@ -42,7 +46,52 @@ from .progress import ProgressFn, no_progress
 
 TARGETS = {"derive_cold_s": 60.0, "derive_warm_s": 2.0, "eval_M_C_us": 20.0, "simulate_10s_s": 1.0,
            "compiled_10s_s": 0.015, "ratio_numpy": 150.0, "ratio_pc_discrete": 150.0,
-           "ratio_pc_continuous": 10000.0}  # fmt: skip
+           "ratio_pc_continuous": 10000.0, "ratio_sampled": 2.0, "c_controller_step_us": 5.0}  # fmt: skip
+
+#: The sampled-data runs of :func:`bench_robot`: (label, hardware) on ``paper`` at 1 kHz.
+ROBOT_RUNS = [
+    ("ideal sensors", {}),
+    ("2^16 encoder + differences", {"sensors": Sensors(encoder_counts_per_rev=2**16, estimator="difference")}),
+    ("2^16 encoder + filtered", {"sensors": Sensors(encoder_counts_per_rev=2**16, estimator="filtered")}),
+    ("2^16 encoder + Levant", {"sensors": Sensors(encoder_counts_per_rev=2**16, estimator="levant")}),
+    ("everything: 500 Hz, delay, noise, Levant, 5 N m, 2 ms lag",
+     {"sampling": Sampling(control_rate_hz=500, delay_samples=1),
+      "sensors": Sensors(encoder_counts_per_rev=2**16, noise_rad=1e-5, estimator="levant"),
+      "actuator": Actuator(torque_limit_Nm=(5.0,), lag_s=0.002)}),
+]  # fmt: skip
+
+_TIMING_MAIN = r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include "SYMBOL.h"
+/* Times SYMBOL_step over recorded samples: argv[1] a file of N rows of
+ * theta_meas[n], theta_d[n], dtheta_d[n], ddtheta_d[n] (doubles), argv[2] repeats. */
+static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return t.tv_sec + 1e-9 * t.tv_nsec; }
+int main(int argc, char** argv) {
+  static SYMBOL_state s;
+  FILE* f = fopen(argv[1], "rb");
+  long n = SYMBOL_UP_JOINTS, rows, k, r, repeats = atol(argv[2]);
+  double *data, u[SYMBOL_UP_JOINTS], sink = 0, best = 1e300, t0, t;
+  fseek(f, 0, SEEK_END); rows = ftell(f) / (long)(4 * n * sizeof(double)); fseek(f, 0, SEEK_SET);
+  data = malloc(rows * 4 * n * sizeof(double));
+  if (fread(data, sizeof(double), rows * 4 * n, f) != (size_t)(rows * 4 * n)) return 1;
+  for (r = 0; r < repeats; ++r) {
+    SYMBOL_init(&s, data, data + 2 * n);
+    t0 = now();
+    for (k = 0; k < rows; ++k) {
+      double* row = data + k * 4 * n;
+      if (SYMBOL_step(&s, row, row + n, row + 2 * n, row + 3 * n, u)) return 2;
+      sink += u[0];
+    }
+    t = (now() - t0) / rows;
+    printf("%.9g\n", t);
+    if (t < best) best = t;
+  }
+  fprintf(stderr, "%g\n", sink);  /* keeps the calls */
+  return 0;
+}
+"""
 
 
 def _derive_process(cache: str, out: str) -> float:
@@ -187,12 +236,17 @@ def bench_paths(
     ``continuous_horizon`` seconds, extrapolated linearly to 10 s; (b') a discrete
     python-control system whose update is our whole RK4 step (python-control's own
     cost per step); (c) the independent NumPy RK4 loop (:mod:`fivebar_smc.toolbox.interop.numpy_loop`).
-    Also a ``batch``-sample Monte-Carlo sweep on all cores.
+    Also a ``batch``-sample Monte-Carlo sweep on all cores, and :func:`bench_robot`
+    (its figures under ``"robot"``, its lines after these).
     """
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TheoryWarning)
-        return _bench_paths(repeats, continuous_horizon, batch, progress)
+        out = _bench_paths(repeats, continuous_horizon, batch, progress)
+        robot = _bench_robot(max(1, int(repeats)), no_progress)
+    out["robot"] = {k: v for k, v in robot.items() if k != "lines"}
+    out["lines"] += robot["lines"]
+    return out
 
 
 def _bench_paths(repeats: int, continuous_horizon: float, batch: int, progress: ProgressFn) -> dict:
@@ -322,3 +376,90 @@ def _bench_paths(repeats: int, continuous_horizon: float, batch: int, progress: 
         f"(median of {repeats} for (a) and (a'); one run each for the others; ratios are to (a)'s median)",
     ]
     return out
+
+
+def bench_robot(repeats: int = 11, *, progress: ProgressFn = no_progress) -> dict[str, object]:
+    """The sampled-data loop against the continuous compiled run, and the exported C step.
+
+    Every row is one 10 s ARBFNN-IFOTSMC (full-order) run on ``paper``, in-process, end to
+    end, the median of ``repeats`` after a warm-up, against the continuous compiled run
+    timed the same way in the same call (target: at most ×2). Then the controller exported
+    by ``fivebar-smc export --controller ifotsmc --estimator levant`` is compiled (``-O2``)
+    and its ``step`` timed in C over the 10 000 recorded samples of that run (target: at
+    most 5 µs; min and median of ``repeats``).
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TheoryWarning)
+        return _bench_robot(max(1, int(repeats)), progress)
+
+
+def _median_run(ctrl, sc, F, repeats: int):
+    run_experiment(ctrl, sc, functions=F)  # build (and compile) first
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        r = run_experiment(ctrl, sc, functions=F)
+        times.append(time.perf_counter() - start)
+    return statistics.median(times), r
+
+
+def _bench_robot(repeats: int, progress: ProgressFn) -> dict:
+    F = load_functions()
+    ctrl, base = make_controller("ifotsmc"), BUILTIN["paper"]
+    n = len(ROBOT_RUNS) + 2
+    progress(1, n, "continuous compiled run (the reference)")
+    continuous_s, _ = _median_run(ctrl, base, F, repeats)
+    rows, lines = (
+        [],
+        [
+            f"One 10 s ARBFNN-IFOTSMC (full-order) run on `paper`, end to end, median of {repeats}:",
+            f"  continuous loop, compiled (today's run)      {continuous_s * 1e3:7.2f} ms",
+        ],
+    )
+    for i, (label, hw) in enumerate(ROBOT_RUNS, 2):
+        progress(i, n, f"sampled-data run: {label}")
+        sc = replace(base, **{"sampling": Sampling(control_rate_hz=1000), **hw})
+        med, r = _median_run(ctrl, sc, F, repeats)
+        ratio = med / continuous_s
+        rows.append({"run": label, "median_s": med, "rollout_s": r.wall_s, "ratio": ratio})
+        lines.append(f"  sampled: {label:55s} {med * 1e3:7.2f} ms  x{ratio:.2f} "
+                     f"(target <= x{TARGETS['ratio_sampled']:g})")  # fmt: skip
+    progress(n, n, "exported C controller: step time")
+    step = _c_step_times(ctrl, base, F, repeats)
+    if step is None:
+        lines.append("  exported C controller: skipped (no C compiler)")
+    else:
+        lines.append(
+            f"  exported C controller (fivebar_ifotsmc_step, Levant, 2^16 encoder): "
+            f"{step['min_us']:.2f} us per step (median {step['median_us']:.2f} us; target <= "
+            f"{TARGETS['c_controller_step_us']:g} us)"
+        )
+    return {"continuous_s": continuous_s, "sampled": rows, "c_controller_step": step,
+            "targets": {k: TARGETS[k] for k in ("ratio_sampled", "c_controller_step_us")},
+            "repeats": repeats, "lines": lines}  # fmt: skip
+
+
+def _c_step_times(ctrl, base, F, repeats: int) -> dict | None:
+    """Min and median microseconds of the exported controller's ``step`` in C."""
+    cc = c_compiler()
+    if cc is None:
+        return None
+    sensors = Sensors(encoder_counts_per_rev=2**16, estimator="levant")
+    with tempfile.TemporaryDirectory() as tmp:
+        exp = export_controller(ctrl, replace(base, sensors=sensors), tmp, functions=F)
+        r = run_experiment(ctrl, exp.scenario, functions=F)
+        q = sensors.quantum_rad
+        measured = q * np.floor(r.theta / q + 0.5)  # what the encoders read
+        np.hstack([measured, r.theta_d, r.dtheta_d, r.ddtheta_d]).astype(float).tofile(
+            os.path.join(tmp, "samples.bin")
+        )
+        sym = exp.symbol
+        main = _TIMING_MAIN.replace("SYMBOL_UP", sym.upper()).replace("SYMBOL", sym)
+        with open(os.path.join(tmp, "timing.c"), "w") as fh:
+            fh.write(main)
+        subprocess.run([cc, "-O2", "timing.c", f"{sym}.c", f"{sym}_law.c", "-o", "timing", "-lm"],
+                       cwd=tmp, check=True, capture_output=True)  # fmt: skip
+        out = subprocess.run(["./timing", "samples.bin", str(repeats)], cwd=tmp, check=True,
+                             capture_output=True, text=True).stdout  # fmt: skip
+    times = [float(v) * 1e6 for v in out.split()]
+    return {"min_us": min(times), "median_us": statistics.median(times), "samples": len(r.t)}

@@ -605,12 +605,11 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from .bench import bench_derivation, bench_paths, bench_simulation
+    from .bench import bench_derivation, bench_paths, bench_robot, bench_simulation
     from .progress import stderr_progress
 
-    run = {"paths": bench_paths, "derivation": bench_derivation, "simulation": bench_simulation}[
-        args.target
-    ]
+    run = {"paths": bench_paths, "derivation": bench_derivation, "simulation": bench_simulation,
+           "robot": bench_robot}[args.target]  # fmt: skip
     progress = stderr_progress(f"bench {args.target}", args.quiet)
     figures = run(args.repeats, progress=progress) if args.repeats else run(progress=progress)
     if args.json:
@@ -787,9 +786,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_cmd_export)
 
     p = sub.add_parser("bench", help="benchmarks that print figures (not timed tests)")
-    p.add_argument("target", nargs="?", default="paths", choices=["paths", "derivation", "simulation"],
-                   help="paths (default): one simulation by every path (DESIGN §8); derivation; "
-                        "simulation: every controller")  # fmt: skip
+    p.add_argument("target", nargs="?", default="paths",
+                   choices=["paths", "derivation", "simulation", "robot"],
+                   help="paths (default): one simulation by every path (DESIGN §8), and robot's "
+                        "figures; derivation; simulation: every controller; robot: sampled-data "
+                        "runs against the continuous one, and the exported C controller's step")  # fmt: skip
     p.add_argument(
         "--repeats",
         default=None,

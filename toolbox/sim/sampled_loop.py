@@ -36,7 +36,7 @@ from . import estimators
 from .closed_loop import LOOP_SIGNALS, LoopInputs
 from .hardware import Hardware
 from .plant import Plant
-from .trajectory import JointTrajectory, sample_times
+from .trajectory import JointTrajectory, sample_times, stage_reference
 
 SX = ca.SX
 #: The signals a sampled loop computes: those of the continuous loop, ``u`` being the
@@ -152,7 +152,9 @@ class SampledLoop:
         """
         n, sensors = self.n, (hardware or self.hardware).sensors
         times = sample_times(steps, self.period)
-        ref = self.trajectory.sample(times)
+        # The path at t_k, sampled once per process for every run of it (its RK4-stage
+        # sampling at the control period holds exactly these samples).
+        ref = stage_reference(self.trajectory, steps, self.period).samples
         noise = np.zeros((steps + 1, n))
         if sensors.noise_rad > 0:
             rng = np.random.default_rng(sensors.noise_seed)
