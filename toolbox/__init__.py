@@ -10,10 +10,11 @@ Layers, in data-flow order (each imports only those before it):
 ``controllers``
     the control laws and the model interface they need;
 ``sim``
-    scenarios, trajectories, plants, the closed loop, rollouts (compiled C or
-    CasADi's virtual machine), results, experiments and sweeps;
+    scenarios (with their sampling, sensors and actuators), trajectories, plants, the
+    continuous and the sampled-data closed loops, rollouts (compiled C or CasADi's
+    virtual machine), results, experiments and sweeps;
 ``interop``
-    python-control systems and an independent NumPy loop;
+    python-control systems, an independent NumPy loop, the deployable C controller;
 ``app``
     the command line, reports, figures and benchmarks (imported by no one).
 
@@ -83,12 +84,15 @@ __getattr__, __dir__, _names = _lazy.attach(
         "sim.trajectory": ["JointTrajectory", "circle_trajectory"],
         "sim.plant": ["Plant", "five_bar_control_model", "five_bar_plant"],
         "sim.closed_loop": ["ClosedLoop", "build_closed_loop"],
+        "sim.hardware": ["ESTIMATORS", "Actuator", "Hardware", "Sampling", "Sensors"],
+        "sim.sampled_loop": ["SampledLoop", "build_sampled_loop"],
         "sim.integration": ["BACKENDS", "INTEGRATORS", "Integration"],
         "sim.simulation": ["simulate"],
         "sim.result": ["SimulationResult"],
         "sim.experiment": ["rerun", "run_batch", "run_experiment"],
         "sim.sweep": ["SweepResult", "run_sweep"],
         "interop.python_control": ["closed_loop_iosystem"],
+        "interop.c_controller": ["ExportedController", "export_controller"],
     },
 )
 __all__ = ["__version__", *_names]

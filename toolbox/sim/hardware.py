@@ -217,7 +217,17 @@ class Actuator:
 
 @dataclass(frozen=True)
 class Hardware:
-    """A scenario's sampling, sensors and actuator together (see the module docstring)."""
+    """A scenario's sampling, sensors and actuator together (see the module docstring).
+
+    Attributes
+    ----------
+    sampling : Sampling
+        The controller's clock.
+    sensors : Sensors
+        The encoders and the estimator.
+    actuator : Actuator
+        The motors.
+    """
 
     sampling: Sampling
     sensors: Sensors

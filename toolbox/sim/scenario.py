@@ -16,7 +16,9 @@ start from a built-in one with ``base = "NAME"``::
     [disturbance]
     torque_Nm = [1.0, 1.0]
 
-Unknown keys and wrong types are :class:`~fivebar_smc.toolbox.errors.InputError` naming the key.
+The ``[sampling]``, ``[sensors]`` and ``[actuator]`` tables describe the real robot's
+controller clock, encoders and motors (:mod:`fivebar_smc.toolbox.sim.hardware`); with any
+of them set the loop runs sampled-data. Unknown keys and wrong types are :class:`~fivebar_smc.toolbox.errors.InputError` naming the key.
 """
 
 from __future__ import annotations
