@@ -31,6 +31,11 @@ from .signals import (
     select,
 )
 
+#: Default cut-off of the chattering band (Hz): power above it counts as chattering.
+CUTOFF_HZ = 50.0
+#: Welch segment length (samples) of the spectra.
+SEGMENT = 1024
+
 
 @dataclass(frozen=True)
 class Chattering:
@@ -103,7 +108,7 @@ def total_variation(u: np.ndarray) -> np.ndarray:
 
 
 def power_spectrum(
-    t: np.ndarray, u: np.ndarray, segment: int = 1024
+    t: np.ndarray, u: np.ndarray, segment: int = SEGMENT
 ) -> tuple[np.ndarray, np.ndarray]:
     """One-sided PSD by Welch's method.
 
@@ -140,7 +145,7 @@ def power_spectrum(
     return _spectrum(t, u, segment)
 
 
-def _spectrum(t: np.ndarray, u: np.ndarray, segment: int = 1024):
+def _spectrum(t: np.ndarray, u: np.ndarray, segment: int = SEGMENT):
     whole = isinstance(segment, int | np.integer) and not isinstance(segment, bool)
     if not (whole and segment >= MIN_SPECTRUM_SAMPLES):
         raise SignalError(f"segment={segment!r}: allowed a whole number >= {MIN_SPECTRUM_SAMPLES}",
@@ -162,7 +167,7 @@ def chattering(
     *,
     t: np.ndarray | None = None,
     u: np.ndarray | None = None,
-    cutoff_hz: float = 50.0,
+    cutoff_hz: float = CUTOFF_HZ,
     window: tuple[float, float | None] | None = None,
 ) -> Chattering:
     """Chattering figures of ``u`` (from ``result.u`` or the arrays), over ``window``.

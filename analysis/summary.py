@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .chatter import chattering_of
+from .chatter import CUTOFF_HZ, chattering_of
 from .lyapunov import lyapunov_decay
 from .reaching import REACH_THRESHOLD, band_threshold, reaching_time
 from .signals import get_time_and, number
@@ -17,7 +17,7 @@ def summarize(
     disturbance_onset_s: float = 3.0,
     reach_threshold: float = REACH_THRESHOLD,
     v_threshold: float | None = None,
-    cutoff_hz: float = 50.0,
+    cutoff_hz: float = CUTOFF_HZ,
 ) -> dict:
     """Tracking, chattering, reaching and Lyapunov figures of ``result``.
 

@@ -41,8 +41,11 @@ def c_compiler() -> str | None:
     return None
 
 
-def compile_shared(source: Path, library: Path, flags: tuple[str, ...] = ("-O2",)) -> Path:
-    """Compile ``source`` into the shared library ``library``.
+def compile_shared(
+    source: Path, library: Path, flags: tuple[str, ...] = ("-O2",), libraries: tuple[str, ...] = ()
+) -> Path:
+    """Compile ``source`` into the shared library ``library``, linked with ``-lm`` and
+    ``libraries`` (after the source, where linkers look for them).
 
     Raises
     ------
@@ -52,7 +55,7 @@ def compile_shared(source: Path, library: Path, flags: tuple[str, ...] = ("-O2",
     cc = c_compiler()
     if cc is None:
         raise ComputationError("no C compiler found (set CC, or install cc/gcc/clang)")
-    cmd = [cc, *flags, "-fPIC", "-shared", str(source), "-o", str(library), "-lm"]
+    cmd = [cc, *flags, "-fPIC", "-shared", str(source), "-o", str(library), "-lm", *libraries]
     done = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if done.returncode != 0:
         raise ComputationError(f"{' '.join(cmd)} failed: {done.stderr.strip()[:2000]}")

@@ -41,6 +41,7 @@ from ..storage.cache import cached_build
 from ..storage.memo import memo
 from .closed_loop import ClosedLoop, fixed_step_rollout, rk4_step, rollout_function
 from .integration import Integration, check_save_every
+from .lanes import LaneRollout, compile_lanes
 from .sampled_loop import SampledLoop
 from .trajectory import StageReference, sample_times
 
@@ -358,6 +359,41 @@ def build_rollout(
     return VMRollout(
         rollout_function(loop, steps, integration=integration, names=names), integration.save_every
     )
+
+
+def build_batch_rollout(
+    loop: ClosedLoop | SampledLoop,
+    steps: int,
+    *,
+    integration: Integration,
+    names: tuple[str, ...] = (),
+) -> Rollout | LaneRollout:
+    """A rollout for batches: SIMD lanes (:mod:`fivebar_smc.toolbox.sim.lanes`, several
+    runs per instruction, equal to the scalar path to rounding) where this machine runs
+    them, else :func:`build_rollout`'s. Both have ``batch(runs, threads, reduce)``.
+
+    Parameters
+    ----------
+    loop : ClosedLoop or SampledLoop
+        The closed loop to integrate.
+    steps : int
+        Steps of the horizon (control periods of a sampled loop).
+    integration : Integration
+        RK4 with the compiled backend for the lanes; anything else is the scalar path.
+    names : tuple of str
+        The output signals kept (a sampled loop keeps those it was built with).
+    """
+    if integration.method == "rk4" and integration.backend == "compiled":
+        if isinstance(loop, SampledLoop):
+            step, final, times = loop.step, loop.final, sample_times(steps, loop.period)
+        else:
+            step = rk4_step(loop, integration.dt, names)
+            final = loop.stacked_outputs(names, "final_outputs")
+            times = sample_times(steps, integration.dt)
+        lanes = compile_lanes(step, final, times, integration.save_every)
+        if lanes is not None:
+            return lanes
+    return build_rollout(loop, steps, integration=integration, names=names)
 
 
 def rollout_inputs(reference: StageReference) -> tuple[np.ndarray, np.ndarray]:

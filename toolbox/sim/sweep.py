@@ -27,9 +27,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import scipy.signal as sps
 
-from fivebar_smc.analysis.chatter import chattering
-from fivebar_smc.analysis.tracking import tracking_errors
+from fivebar_smc.analysis.chatter import CUTOFF_HZ, SEGMENT, chattering
+from fivebar_smc.analysis.signals import MIN_SPECTRUM_SAMPLES, nyquist_hz, sampling_rate_hz
+from fivebar_smc.analysis.tracking import WINDOWS, tracking_errors
 from fivebar_smc.derivation.models import FIVE_BAR_PARAMETER_NAMES
 
 from ..dynamics.model import SINGULARITY_TOLERANCE, load_functions
@@ -37,7 +39,8 @@ from ..errors import InputError
 from ..storage.memo import memo
 from .experiment import batch_inputs, five_bar_loop, run_provenance, structure_key
 from .integration import Integration
-from .rollout import build_rollout
+from .lanes import LaneRollout
+from .rollout import build_batch_rollout
 from .scenario import DEFAULT_UNCERTAINTY, Disturbance, Scenario, check_ranges
 from .trajectory import validate_five_bar_path
 
@@ -112,7 +115,7 @@ def _lean_rollout(controller, sc: Scenario, functions: dict):
         validate_five_bar_path(
             loop.trajectory, functions, sc.plant.vector(), sc.duration_s, sc.dt_s
         )
-        roll = build_rollout(
+        roll = build_batch_rollout(
             loop, sc.loop_steps, integration=Integration(dt=sc.dt_s), names=SWEEP_SIGNALS
         )
         _LEAN[key] = (loop, roll, loop.inputs(sc.loop_steps, sc.dt_s))
@@ -151,6 +154,66 @@ def _figures(xs: np.ndarray, ys: np.ndarray, loop, ref: dict, t: np.ndarray) -> 
     }  # fmt: skip
 
 
+def _group_figures(xs: np.ndarray, ys: np.ndarray, loop, ref: dict, t: np.ndarray) -> list[dict]:
+    """:func:`_figures` of a group of runs at once: ``xs`` ``(runs, nx, kept)``, ``ys``
+    ``(runs, ny, kept)``. The runs that stayed valid throughout are reduced with whole-array
+    operations (one Welch call for all their controls); a diverged run, whose valid part has
+    its own length, by :func:`_figures`."""
+    sig = {
+        name: np.stack([loop.split(y, SWEEP_SIGNALS)[name] for y in ys]) for name in SWEEP_SIGNALS
+    }
+    # A state that stops being finite stays so (RK4 carries NaN on), so a finite last state
+    # means finite states throughout; the controls and the margin are checked at every sample.
+    with np.errstate(invalid="ignore"):
+        whole = (np.isfinite(xs[:, :, -1]).all(axis=1) & np.isfinite(sig["u"]).all(axis=(1, 2))
+                 & (sig["margin"][..., 0] >= SINGULARITY_TOLERANCE).all(axis=1))  # fmt: skip
+    rows: list[dict | None] = [None] * len(xs)
+    for k in np.flatnonzero(~whole):
+        rows[k] = _figures(xs[k], ys[k], loop, ref, t)
+    idx = np.flatnonzero(whole)
+    if len(idx):
+        e = np.abs(xs[idx, :2, :].transpose(0, 2, 1) - ref["theta_d"][None])  # (runs, K, 2)
+        ee = np.linalg.norm(sig["P"][idx] - ref["P_d"][None], axis=2)  # (runs, K)
+        u = sig["u"][idx]  # (runs, K, 2)
+        worst = {}
+        for window in ("steady", "disturbed"):
+            a, b = WINDOWS[window]  # [a, b): contiguous samples, so a slice (a view)
+            span = slice(
+                np.searchsorted(t, a, "left"),
+                len(t) if b is None else np.searchsorted(t, b, "left"),
+            )
+            empty = span.start >= span.stop
+            nan = np.full(len(idx), np.nan)
+            worst[window] = (nan if empty else e[:, span].max(axis=(1, 2)),
+                             nan if empty else ee[:, span].max(axis=1))  # fmt: skip
+        tv = np.abs(np.diff(u, axis=1)).sum(axis=1) / (t[-1] - t[0])  # (runs, 2)
+        hf = _hf_fraction(t, u)
+        for j, k in enumerate(idx):
+            rows[k] = {
+                "diverged_at_s": None,
+                "steady_max_joint_error_rad": float(worst["steady"][0][j]),
+                "disturbed_max_joint_error_rad": float(worst["disturbed"][0][j]),
+                "steady_max_ee_error_m": float(worst["steady"][1][j]),
+                "disturbed_max_ee_error_m": float(worst["disturbed"][1][j]),
+                "tv_per_s": float(np.mean(tv[j])),
+                "hf_power_fraction": float(np.max(hf[j])) if hf is not None else float("nan"),
+            }
+    return rows
+
+
+def _hf_fraction(t: np.ndarray, u: np.ndarray) -> np.ndarray | None:
+    """Share of each control's power above the chattering cut-off, ``(runs, joints)``, by one
+    Welch call over every run and joint (as :func:`~fivebar_smc.analysis.chatter.chattering`
+    computes it per run); None where the run is too short or too coarse for it."""
+    if len(t) < MIN_SPECTRUM_SAMPLES or CUTOFF_HZ >= nyquist_hz(t):
+        return None
+    f, psd = sps.welch(u, fs=sampling_rate_hz(t), nperseg=min(SEGMENT, len(t)), axis=1,
+                       detrend="constant", return_onesided=True)  # fmt: skip
+    total = psd.sum(axis=1)
+    high = psd[:, f > CUTOFF_HZ].sum(axis=1)
+    return np.where(total > 0, high / np.where(total > 0, total, 1), 0.0)
+
+
 def sweep_chunk(controller, scenarios: list[Scenario], threads: int | None = None) -> list[dict]:
     """One row of figures per scenario (a top-level function, so Dask workers can run it).
 
@@ -162,11 +225,13 @@ def sweep_chunk(controller, scenarios: list[Scenario], threads: int | None = Non
     first = scenarios[0]
     loop, roll, inputs = _lean_rollout(controller, first, functions)
     x0s, ps = batch_inputs(controller, scenarios, functions, loop)
-    rows = roll.batch(
-        [(x0s[:, k], ps[:, k], *inputs.args) for k in range(len(scenarios))],
-        threads,
-        reduce=lambda out: _figures(*out, loop, inputs.desired, inputs.times),
-    )
+    runs = [(x0s[:, k], ps[:, k], *inputs.args) for k in range(len(scenarios))]
+    if isinstance(roll, LaneRollout):  # a lane group's figures in whole-array operations
+        rows = roll.batch(runs, threads, reduce_group=lambda xs, ys: _group_figures(
+            xs, ys, loop, inputs.desired, inputs.times))  # fmt: skip
+    else:
+        rows = roll.batch(runs, threads,
+                          reduce=lambda out: _figures(*out, loop, inputs.desired, inputs.times))  # fmt: skip
     return [{"scenario": sc.name, **row} for sc, row in zip(scenarios, rows, strict=True)]
 
 
@@ -229,7 +294,7 @@ def run_sweep(
     *,
     seed: int = 0,
     scheduler: str | None = None,
-    chunk: int = 16,
+    chunk: int = 64,
     progress: Callable[[int, int, float], None] | None = None,
 ) -> SweepResult:
     """Monte-Carlo sweep of one controller over ``base``'s uncertainty (see the module docstring).

@@ -1,0 +1,95 @@
+"""SIMD lanes for batches (toolbox/sim/lanes.py): the scalar step's arithmetic, four or eight
+runs per instruction, equal to it to rounding (libmvec's transcendental functions)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fivebar_smc.toolbox import make_controller
+from fivebar_smc.toolbox.sim.closed_loop import rk4_step
+from fivebar_smc.toolbox.sim.experiment import batch_inputs, five_bar_loop
+from fivebar_smc.toolbox.sim.hardware import Actuator, Sampling, Sensors
+from fivebar_smc.toolbox.sim.integration import Integration
+from fivebar_smc.toolbox.sim.lanes import compile_lanes, lane_isa
+from fivebar_smc.toolbox.sim.rollout import build_rollout
+from fivebar_smc.toolbox.sim.scenario import BUILTIN
+from fivebar_smc.toolbox.sim.sweep import SWEEP_SIGNALS, _figures, _group_figures, sample_scenarios
+from fivebar_smc.toolbox.sim.trajectory import sample_times
+
+pytestmark = [
+    pytest.mark.skipif(lane_isa() is None, reason="needs AVX2, libmvec and a C compiler"),
+    pytest.mark.filterwarnings("ignore::fivebar_smc.toolbox.errors.TheoryWarning"),
+]
+
+
+def _pair(controller: str, sc, functions, samples: int, seed: int = 0):
+    """The scalar compiled rollout and the lanes of one loop, with the runs of ``samples`` plants."""
+    ctrl = make_controller(controller)
+    loop = five_bar_loop(ctrl, sc, functions, SWEEP_SIGNALS)
+    steps = sc.loop_steps
+    integration = Integration(dt=sc.dt_s)
+    scalar = build_rollout(loop, steps, integration=integration, names=SWEEP_SIGNALS)
+    if sc.hardware.ideal:
+        step, final = (
+            rk4_step(loop, sc.dt_s, SWEEP_SIGNALS),
+            loop.stacked_outputs(SWEEP_SIGNALS, "final_outputs"),
+        )
+        times = sample_times(steps, sc.dt_s)
+    else:
+        step, final, times = loop.step, loop.final, sample_times(steps, loop.period)
+    lanes = compile_lanes(step, final, times)
+    scenarios = sample_scenarios(sc, samples, seed)[0]
+    x0s, ps = batch_inputs(ctrl, scenarios, functions, loop)
+    inputs = loop.inputs(steps, sc.dt_s)
+    runs = [(x0s[:, k], ps[:, k], *inputs.args) for k in range(samples)]
+    return loop, scalar, lanes, runs, inputs
+
+
+@pytest.mark.parametrize(
+    ("controller", "name", "hardware"),
+    [("ifotsmc", "paper", {}), ("smc", "smooth-friction", {}), ("ctc", "nominal", {}),
+     ("sta", "paper", {"sampling": Sampling(control_rate_hz=500, delay_samples=1),
+                       "sensors": Sensors(encoder_counts_per_rev=2**14, estimator="levant"),
+                       "actuator": Actuator(torque_limit_Nm=(3.0,), lag_s=0.002)})],
+    ids=["ifotsmc-paper", "smc-tanh", "ctc-nominal", "sta-sampled"],
+)  # fmt: skip
+def test_lanes_equal_the_scalar_step_to_rounding(controller, name, hardware, functions):
+    from dataclasses import replace
+
+    sc = replace(BUILTIN[name], duration_s=1.0, **hardware)
+    _, scalar, lanes, runs, _ = _pair(controller, sc, functions, 9)  # two full groups and one lane
+    for (xa, ya), (xb, yb) in zip(scalar.batch(runs), lanes.batch(runs), strict=True):
+        assert xa.shape == xb.shape and ya.shape == yb.shape
+        assert np.abs(xa[:4] - xb[:4]).max() <= 1e-12  # theta, dtheta at every sample
+        np.testing.assert_allclose(yb, ya, rtol=1e-9, atol=1e-11)
+
+
+@pytest.mark.slow
+def test_a_thousand_plants_over_ten_seconds_stay_within_1e_10_rad(functions):
+    # The issue's bound: 10 s of `paper`, 1000 sampled plants, final states only.
+    _, scalar, lanes, runs, _ = _pair("ifotsmc", BUILTIN["paper"], functions, 1000)
+    a = np.array([x[:, -1] for x, _ in scalar.batch(runs)])
+    b = np.array([x[:, -1] for x, _ in lanes.batch(runs, final_only=True)])
+    assert np.abs(a[:, :4] - b[:, :4]).max() <= 1e-10
+    assert np.abs(a[:, :4] - b[:, :4]).max() > 0  # libmvec rounds otherwise: not the scalar code
+
+
+def test_group_figures_are_the_per_run_figures(functions):
+    from dataclasses import replace
+
+    sc = replace(BUILTIN["paper"], duration_s=6.5)  # TSMC leaves the workspace near 5.9 s
+    loop, _, lanes, runs, inputs = _pair("tsmc", sc, functions, 8, seed=3)
+    out = lanes.batch(runs)
+    xs, ys = np.stack([o[0] for o in out]), np.stack([o[1] for o in out])
+    grouped = _group_figures(xs, ys, loop, inputs.desired, inputs.times)
+    single = [
+        _figures(x, y, loop, inputs.desired, inputs.times) for x, y in zip(xs, ys, strict=True)
+    ]
+    for g, s in zip(grouped, single, strict=True):
+        assert g.keys() == s.keys()
+        for k in g:
+            if s[k] is None or (isinstance(s[k], float) and np.isnan(s[k])):
+                assert g[k] is None or np.isnan(g[k]), k
+            else:
+                assert g[k] == pytest.approx(s[k], rel=1e-12), k

@@ -1,0 +1,344 @@
+"""The default closed loop compiled with numba: a peer of our compiled C rollout in the bench.
+
+A port of :mod:`fivebar_smc.toolbox.interop.numpy_loop` (ARBFNN-IFOTSMC with the
+full-order surface on a scenario's five-bar, DESIGN §5) as a numba user would write
+it: the same arithmetic in scalar loops under ``@njit``, fixed RK4 steps over the
+desired path given as data (:func:`~fivebar_smc.toolbox.interop.numpy_loop.reference_samples`).
+The dynamics (the passive angles, ``M_a`` and ``C_a``) are the sympy derivation's
+expressions, printed as Python source after common-subexpression elimination and
+compiled by numba; nothing comes from CasADi.
+
+numba is optional (the ``bench`` extra) and imported only when a loop is built.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import sympy as sp
+from sympy.printing.pycode import PythonCodePrinter
+
+from fivebar_smc.derivation.models import five_bar, five_bar_kinematics
+
+from ..controllers.ifotsmc import IFOTSMCParams
+from ..sim.plant import environment_values
+from ..sim.scenario import Scenario
+
+#: The friction models the plant knows, as the integer the compiled right-hand side branches on.
+FRICTION_CODES = {"none": 0, "sign": 1, "tanh": 2}
+#: Entries of a plant row of :meth:`NumbaClosedLoop.simulate_batch`: 17 parameters, then
+#: (Fc, Fv, epsilon, d1, d2, onset) as in ``five_bar_plant(...).values``.
+N_PARAMETERS, N_PLANT = 17, 23
+
+
+def numba_available() -> bool:
+    """Whether numba can be imported (the ``bench`` extra is installed).
+
+    Returns
+    -------
+    bool
+    """
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _scalar_source(name: str, args: Sequence[str], unpack: Sequence[str], exprs: list) -> str:
+    """Python source of ``def name(*args, p)`` returning ``exprs`` flattened, as floats.
+
+    ``unpack`` names ``p``'s entries in order (the sympy symbols' names); the
+    expressions are reduced by ``sympy.cse`` first, as ``lambdify(cse=True)`` does
+    for the NumPy loop, and printed with ``math`` functions for numba.
+    """
+    printer = PythonCodePrinter({"fully_qualified_modules": True})
+    shared, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_x"))
+    outputs = [e for r in reduced for e in (r if isinstance(r, sp.MatrixBase) else [r])]
+    lines = [f"def {name}({', '.join([*args, 'p'])}):"]
+    lines += [f"    {s} = p[{i}]" for i, s in enumerate(unpack)]
+    lines += [f"    {sym} = {printer.doprint(e)}" for sym, e in shared]
+    lines.append(f"    return ({', '.join(printer.doprint(e) for e in outputs)},)")
+    return "\n".join(lines) + "\n"
+
+
+def _dynamics(njit: Callable) -> dict[str, Callable]:
+    """The five-bar's passive angles, ``M_a`` and ``C_a`` (row-major) as njit functions.
+
+    ``passive(theta11, theta21, p) -> (theta12, theta22)``,
+    ``M_a(theta11, theta12, theta21, theta22, p) -> (M00, M01, M10, M11)``,
+    ``C_a(theta11, theta12, theta21, theta22, dtheta11, dtheta21, p) -> (C00, ..., C11)``;
+    ``p`` the 17 parameters of :data:`fivebar_smc.derivation.FIVE_BAR_PARAMETER_NAMES`.
+    """
+    linkage, kin = five_bar().derive(), five_bar_kinematics()
+    names = [str(s) for s in linkage.parameters]
+    q, dq = [str(s) for s in linkage.q], [str(s) for s in linkage.dtheta_a]
+    sources = {
+        "passive": _scalar_source(
+            "passive", [str(s) for s in kin.theta_a], names, list(kin.passive)
+        ),
+        "M_a": _scalar_source("M_a", q, names, [linkage.M_a]),
+        "C_a": _scalar_source("C_a", [*q, *dq], names, [linkage.C_a]),
+    }
+    out = {}
+    for name, source in sources.items():
+        namespace = {"math": math}
+        exec(compile(source, f"<numba_loop.{name}>", "exec"), namespace)
+        out[name] = njit(namespace[name])
+    return out
+
+
+def _kernels(friction: int) -> dict[str, Callable]:
+    """The compiled closed loop for one friction model: ``simulate`` and ``simulate_batch``.
+
+    Built per loop (the friction model and the dynamics are compile-time constants of
+    the closures); numba compiles each on its first call.
+    """
+    from numba import njit, prange
+
+    dyn = _dynamics(njit)
+    passive, mass, coriolis = dyn["passive"], dyn["M_a"], dyn["C_a"]
+
+    @njit
+    def sig(v, mu):
+        return np.sign(v) * np.abs(v) ** mu
+
+    @njit
+    def rhs(t, x, ref, p, env, p_hat, gains, centres, out):
+        # x = (theta, dtheta, F_hat, theta_hat column-major (k x 2), u_sw, Pi_hat);
+        # ref = (theta_d, dtheta_d, ddtheta_d). Written out per joint in NumpyClosedLoop.rhs's
+        # order of operations, so that the two round alike.
+        omega1, omega2, mu1, mu2, varpi, gamma, kappa, width = gains
+        k = centres.shape[0]
+        sw, pi = 6 + 2 * k, 8 + 2 * k
+        th1, th2, w1, w2 = x[0], x[1], x[2], x[3]
+        e1, e2 = th1 - ref[0], th2 - ref[1]
+        de1, de2 = w1 - ref[2], w2 - ref[3]
+        term1 = omega2 * sig(de1, mu2) + omega1 * sig(e1, mu1)
+        term2 = omega2 * sig(de2, mu2) + omega1 * sig(e2, mu1)
+
+        # (22), (23) full-order: u = -M_hat (F_hat - ddtheta_d + term + u_sw), the model's M_a
+        # at its own passive angles.
+        h12, h22 = passive(th1, th2, p_hat)
+        a00, a01, a10, a11 = mass(th1, h12, th2, h22, p_hat)
+        v1 = x[4] - ref[4] + term1 + x[sw]
+        v2 = x[5] - ref[5] + term2 + x[sw + 1]
+        u1 = -(a00 * v1 + a01 * v2)
+        u2 = -(a10 * v1 + a11 * v2)
+
+        # The plant: M_a dd = tau + d - C_a dtheta - f(dtheta).
+        q12, q22 = passive(th1, th2, p)
+        m00, m01, m10, m11 = mass(th1, q12, th2, q22, p)
+        c00, c01, c10, c11 = coriolis(th1, q12, th2, q22, w1, w2, p)
+        fc, fv, eps = env[0], env[1], env[2]
+        if friction == 1:
+            f1 = fc * np.sign(w1) + fv * w1
+            f2 = fc * np.sign(w2) + fv * w2
+        elif friction == 2:
+            f1 = fc * math.tanh(w1 / eps) + fv * w1
+            f2 = fc * math.tanh(w2 / eps) + fv * w2
+        else:
+            f1 = f2 = 0.0
+        d1, d2 = (env[3], env[4]) if t >= env[5] else (0.0, 0.0)
+        b1 = u1 + d1 - (c00 * w1 + c01 * w2) - f1
+        b2 = u2 + d2 - (c10 * w1 + c11 * w2) - f2
+        det = m00 * m11 - m01 * m10  # a 2 x 2 solve by hand: LAPACK's call costs more
+        dd1 = (m11 * b1 - m01 * b2) / det
+        dd2 = (m00 * b2 - m10 * b1) / det
+
+        s1 = dd1 - ref[4] + term1
+        s2 = dd2 - ref[5] + term2
+        out[0], out[1], out[2], out[3] = w1, w2, dd1, dd2
+        # (18) F_hat_dot = theta_hat^T Psi and (26) theta_hat_dot = Psi s^T / kappa, one node at
+        # a time: Psi_i = exp(-|z - c_i|^2 / (2 width^2)), z = (e, de, theta_d, dtheta_d, ddtheta_d).
+        z = (e1, e2, de1, de2, ref[0], ref[1], ref[2], ref[3], ref[4], ref[5])
+        f_hat1 = f_hat2 = 0.0
+        for i in range(k):
+            r2 = 0.0
+            for j in range(10):
+                r2 += (z[j] - centres[i, j]) ** 2
+            psi = math.exp(-r2 / (2 * width**2))
+            f_hat1 += x[6 + i] * psi
+            f_hat2 += x[6 + k + i] * psi
+            out[6 + i] = psi * s1 / kappa
+            out[6 + k + i] = psi * s2 / kappa
+        out[4], out[5] = f_hat1, f_hat2
+        out[sw] = (x[pi] + varpi) * np.sign(s1)  # (24)
+        out[sw + 1] = (x[pi + 1] + varpi) * np.sign(s2)
+        out[pi] = abs(s1) / gamma  # (25)
+        out[pi + 1] = abs(s2) / gamma
+
+    @njit
+    def simulate(x0, refs, dt, p, env, p_hat, gains, centres):
+        n = x0.size
+        x, xs = x0.copy(), np.empty(n)
+        k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+        for step in range(refs.shape[0]):
+            t = step * dt
+            rhs(t, x, refs[step, 0], p, env, p_hat, gains, centres, k1)
+            for i in range(n):
+                xs[i] = x[i] + dt / 2 * k1[i]
+            rhs(t + dt / 2, xs, refs[step, 1], p, env, p_hat, gains, centres, k2)
+            for i in range(n):
+                xs[i] = x[i] + dt / 2 * k2[i]
+            rhs(t + dt / 2, xs, refs[step, 1], p, env, p_hat, gains, centres, k3)
+            for i in range(n):
+                xs[i] = x[i] + dt * k3[i]
+            rhs(t + dt, xs, refs[step, 2], p, env, p_hat, gains, centres, k4)
+            for i in range(n):
+                x[i] = x[i] + dt / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i])
+        return x
+
+    @njit(parallel=True)
+    def simulate_batch(x0s, plants, models, refs, dt, gains, centres):
+        out = np.empty_like(x0s)
+        for b in prange(x0s.shape[0]):
+            p, env = plants[b, :N_PARAMETERS], plants[b, N_PARAMETERS:]
+            out[b] = simulate(x0s[b], refs, dt, p, env, models[b], gains, centres)
+        return out
+
+    return {"simulate": simulate, "simulate_batch": simulate_batch}
+
+
+class NumbaClosedLoop:
+    """ARBFNN-IFOTSMC (full-order) on the five-bar of ``scenario``, compiled with numba.
+
+    The closed loop of :class:`~fivebar_smc.toolbox.interop.numpy_loop.NumpyClosedLoop`:
+    state ``x = (theta, dtheta, F_hat, theta_hat (k x 2, column-major), u_sw, Pi_hat)``,
+    ``nx = 10 + 2 k`` for ``k`` RBF nodes (rad, rad/s, rad/s², -, rad/s², rad/s³). Building
+    one generates the dynamics' source (about a second); numba compiles each method's
+    kernel on its first call, whose wall time is kept in ``compile_s``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Gives the true plant (``plant``), its friction model and values, the disturbance
+        step and the controller's model (``estimated_plant()``).
+    params : IFOTSMCParams
+        The controller's parameters; the surface must be ``"full-order"`` and the network
+        must take the 10 inputs ``z = (e, de, theta_d, dtheta_d, ddtheta_d)``.
+
+    Attributes
+    ----------
+    compile_s : dict of str -> float
+        Seconds the first call of ``"simulate"`` and of ``"simulate_batch"`` took
+        (compilation and that call's run); filled when each is first called.
+    nx : int
+        Length of the state.
+
+    Raises
+    ------
+    ValueError
+        ``params`` not full-order ARBFNN-IFOTSMC parameters, or a network not of 10 inputs.
+    ImportError
+        numba is not installed.
+    """
+
+    def __init__(self, scenario: Scenario, params: IFOTSMCParams) -> None:
+        if not isinstance(params, IFOTSMCParams) or params.surface != "full-order":
+            raise ValueError("the numba port implements ARBFNN-IFOTSMC with the full-order surface")
+        if params.rbf.inputs != 10:
+            raise ValueError(f"the numba port's network takes 10 inputs, not {params.rbf.inputs}")
+        self.sc, self.cp = scenario, params
+        self._kernels = _kernels(FRICTION_CODES[scenario.friction.model])
+        self.p = scenario.plant.vector()
+        self.env = environment_values(scenario)  # (Fc, Fv, epsilon, d1, d2, onset)
+        self.p_hat = scenario.estimated_plant().vector()
+        # One tuple of floats: numba types it once, whatever the fields' Python types.
+        self.gains = tuple(
+            float(v)
+            for v in (params.omega1, params.omega2, params.mu1, params.mu2, params.varpi,
+                      params.gamma, params.kappa, params.rbf.width)
+        )  # fmt: skip
+        self.centres = np.ascontiguousarray(params.rbf.centres(), float)
+        self.nx = 10 + 2 * params.rbf.nodes
+        self.compile_s: dict[str, float] = {}
+
+    def _call(self, name: str, *args):
+        if name in self.compile_s:
+            return self._kernels[name](*args)
+        start = time.perf_counter()
+        out = self._kernels[name](*args)
+        self.compile_s[name] = time.perf_counter() - start
+        return out
+
+    def _refs(self, refs: np.ndarray) -> np.ndarray:
+        refs = np.ascontiguousarray(refs, float)
+        if refs.ndim != 3 or refs.shape[1:] != (3, 6):
+            raise ValueError(f"refs: shape {refs.shape}, expected (steps, 3, 6)")
+        return refs
+
+    def _states(self, x: np.ndarray, ndim: int) -> np.ndarray:
+        x = np.ascontiguousarray(x, float)
+        if x.ndim != ndim or x.shape[-1] != self.nx:
+            raise ValueError(
+                f"states: shape {x.shape}, expected {'(B, ' if ndim == 2 else '('}{self.nx})"
+            )
+        return x
+
+    def simulate(self, x0: np.ndarray, refs: np.ndarray, dt: float) -> np.ndarray:
+        """The state after ``refs.shape[0]`` fixed RK4 steps from ``x0`` (one compiled loop).
+
+        Parameters
+        ----------
+        x0 : ndarray, shape (nx,)
+            Initial state (see the class).
+        refs : ndarray, shape (steps, 3, 6)
+            ``(theta_d, dtheta_d, ddtheta_d)`` (rad, rad/s, rad/s²) at ``t``, ``t + dt/2`` and
+            ``t + dt`` of every step, from
+            :func:`~fivebar_smc.toolbox.interop.numpy_loop.reference_samples`.
+        dt : float
+            Step (s).
+
+        Returns
+        -------
+        ndarray, shape (nx,)
+            The final state, at ``t = steps * dt``.
+        """
+        x0, refs = self._states(x0, 1), self._refs(refs)
+        return self._call("simulate", x0, refs, float(dt), self.p, self.env, self.p_hat,
+                          self.gains, self.centres)  # fmt: skip
+
+    def simulate_batch(
+        self, x0s: np.ndarray, plants: np.ndarray, models: np.ndarray, refs: np.ndarray, dt: float
+    ) -> np.ndarray:
+        """Final states of ``B`` runs on one desired path, in parallel (``prange`` over the runs).
+
+        The friction model is the scenario's; its values, the disturbance and every
+        parameter come per run.
+
+        Parameters
+        ----------
+        x0s : ndarray, shape (B, nx)
+            Initial states.
+        plants : ndarray, shape (B, 23)
+            Each run's true plant: the 17 parameters of
+            :data:`fivebar_smc.derivation.FIVE_BAR_PARAMETER_NAMES` (m, kg, kg m²), then
+            ``(Fc, Fv, epsilon, d1, d2, onset)`` (N m, N m s, rad/s, N m, N m, s), the layout of
+            ``five_bar_plant(scenario, functions).values``.
+        models : ndarray, shape (B, 17)
+            Each run's controller model parameters (``five_bar_control_model(...).values``).
+        refs : ndarray, shape (steps, 3, 6)
+            The desired path, as for :meth:`simulate`.
+        dt : float
+            Step (s).
+
+        Returns
+        -------
+        ndarray, shape (B, nx)
+            The final states.
+        """
+        x0s, refs = self._states(x0s, 2), self._refs(refs)
+        plants = np.ascontiguousarray(plants, float)
+        models = np.ascontiguousarray(models, float)
+        b = x0s.shape[0]
+        if plants.shape != (b, N_PLANT) or models.shape != (b, N_PARAMETERS):
+            raise ValueError(
+                f"plants {plants.shape} and models {models.shape}: expected ({b}, {N_PLANT}) "
+                f"and ({b}, {N_PARAMETERS})"
+            )
+        return self._call("simulate_batch", x0s, plants, models, refs, float(dt), self.gains,
+                          self.centres)  # fmt: skip

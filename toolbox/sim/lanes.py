@@ -1,0 +1,280 @@
+"""Batches of rollouts four runs per instruction: the step's SX algorithm in SIMD lanes.
+
+A batch of runs shares the step's expression graph and differs in its numbers (the
+initial state, the plant's and the model's parameters). So the step is written once
+more, in C, from CasADi's own instruction list (``Function.instruction_id`` ...), as
+a *structure of arrays*: every work variable holds one value per run (4 with AVX2, 8 with AVX-512),
+and every instruction is a loop over the lanes that the compiler turns into one AVX2
+instruction. The transcendental functions go to glibc's vector math library
+(libmvec: ``_ZGVdN4v_exp`` ...), four values a call.
+
+The lanes compute what the scalar step computes, operation by operation, with two
+differences of rounding only: libmvec's ``exp``, ``sin``, ``cos``, ``pow``, ``tanh`` and
+``atan2`` are accurate to 4 ulp where glibc's scalar ones are below 1, and nothing else
+(no fast-math, no contraction into fused multiply-adds). A test bounds the effect over
+10 s of ``paper`` on 1000 sampled plants. Single runs keep the scalar, bit-exact path
+(:mod:`fivebar_smc.toolbox.sim.rollout`); batches take the lanes where the CPU has
+AVX2 and FMA and a C compiler is found, else the scalar path.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ..dynamics.c_export import c_compiler, compile_shared
+from ..errors import ComputationError, InputError
+from ..storage.cache import cached_build
+from .integration import check_save_every
+
+#: The instruction sets the lanes are written for, in order of preference: CPU flags needed,
+#: doubles a register, the vector type and its load/store, libmvec's name prefix, compiler
+#: flags. AVX2 first: on this project's 2-core Xeon the AVX-512 lanes ran at 250 runs/s
+#: against AVX2's 600 (``FIVEBAR_SMC_LANES=avx512`` picks them).
+ISAS = {
+    "avx2": {"cpu": {"avx2", "fma"}, "lanes": 4, "type": "__m256d", "load": "_mm256_load_pd",
+             "store": "_mm256_store_pd", "mvec": "_ZGVdN4", "flags": ("-mavx2", "-mfma")},
+    "avx512": {"cpu": {"avx512f", "fma"}, "lanes": 8, "type": "__m512d", "load": "_mm512_load_pd",
+               "store": "_mm512_store_pd", "mvec": "_ZGVeN8", "flags": ("-mavx512f", "-mfma")},
+}  # fmt: skip
+#: Vectorised, without fast-math or contraction: the lanes round as the scalar step does
+#: (but libmvec's functions).
+FLAGS = ("-O3", "-ffp-contract=off", "-fno-math-errno", "-fvisibility=hidden")
+DRIVER = Path(__file__).with_name("c") / "lanes_driver.c"
+_INT = ctypes.c_longlong
+
+_OPS = {getattr(ca, n): n[3:] for n in dir(ca) if n.startswith("OP_")}
+#: Elementwise C of each operation on lane ``l`` (``A``, ``B`` the operands), as CasADi's own
+#: code generator writes it.
+_C = {
+    "ADD": "A + B", "SUB": "A - B", "MUL": "A * B", "DIV": "A / B", "NEG": "-A",
+    "SQ": "A * A", "TWICE": "2. * A", "INV": "1. / A", "SQRT": "sqrt(A)", "FABS": "fabs(A)",
+    "SIGN": "(A < 0 ? -1. : (A > 0 ? 1. : A))", "NOT": "!A", "LT": "A < B", "LE": "A <= B",
+    "EQ": "A == B", "NE": "A != B", "AND": "A && B", "OR": "A || B",
+    "IF_ELSE_ZERO": "(A ? B : 0)", "FMIN": "fmin(A, B)", "FMAX": "fmax(A, B)",
+    "FLOOR": "floor(A)", "CEIL": "ceil(A)", "ASSIGN": "A", "COPYSIGN": "copysign(A, B)",
+}  # fmt: skip
+#: Operations through libmvec, four lanes a call: name -> (symbol, operands).
+_VECTOR = {"EXP": ("v_exp", 1), "SIN": ("v_sin", 1), "COS": ("v_cos", 1), "TANH": ("v_tanh", 1),
+           "LOG": ("v_log", 1), "POW": ("vv_pow", 2), "CONSTPOW": ("vv_pow", 2),
+           "ATAN2": ("vv_atan2", 2)}  # fmt: skip
+
+
+def lane_isa() -> str | None:
+    """The first of :data:`ISAS` this machine runs the lanes with (x86-64 Linux with glibc's
+    libmvec and a C compiler), or None. ``FIVEBAR_SMC_LANES=NAME`` picks one (``off``: none)."""
+    try:
+        words = set(Path("/proc/cpuinfo").read_text().split())
+    except OSError:
+        return None
+    if c_compiler() is None or _libmvec() is None:
+        return None
+    wanted = os.environ.get("FIVEBAR_SMC_LANES")
+    for name, isa in ISAS.items():
+        if isa["cpu"] <= words and wanted in (None, "", name):
+            return name
+    return None
+
+
+def _libmvec() -> str | None:
+    for folder in ("/lib/x86_64-linux-gnu", "/usr/lib/x86_64-linux-gnu", "/lib64", "/usr/lib64"):
+        if os.path.exists(os.path.join(folder, "libmvec.so.1")):
+            return folder
+    return None
+
+
+def _number(x: float) -> str:
+    return (
+        repr(float(x))
+        if np.isfinite(x)
+        else ("NAN" if np.isnan(x) else ("INFINITY" if x > 0 else "-INFINITY"))
+    )
+
+
+def lane_source(fn: ca.Function, name: str, shared: set[int], isa: str = "avx2") -> str:
+    """C of ``fn`` (an SX function) over the lanes of ``isa``, as ``static int name(arg, res, w)``.
+
+    Inputs in ``shared`` are one value for every lane (``arg[i][nz]``); the others, and every
+    output, hold lane ``l`` of nonzero ``nz`` at ``[nz * LANES + l]``.
+
+    Raises
+    ------
+    InputError
+        An operation without a lane form (the batch then stays scalar).
+    """
+    spec = ISAS[isa]
+    lanes = spec["lanes"]
+    lines = [
+        f"static int {name}(const double** arg, double** res, double (*w)[{lanes}]) {{",
+        "  int l;",
+    ]
+    for k in range(fn.n_instructions()):
+        op = _OPS[fn.instruction_id(k)]
+        o, i = fn.instruction_output(k), fn.instruction_input(k)
+        if op == "INPUT":
+            src = f"arg[{i[0]}][{i[1]}]" if i[0] in shared else f"arg[{i[0]}][{i[1] * lanes} + l]"
+            lines.append(f"  for (l = 0; l < {lanes}; ++l) w[{o[0]}][l] = {src};")
+        elif op == "OUTPUT":
+            lines.append(
+                f"  for (l = 0; l < {lanes}; ++l) res[{o[0]}][{o[1] * lanes} + l] = w[{i[0]}][l];"
+            )
+        elif op == "CONST":
+            value = _number(fn.instruction_constant(k))
+            lines.append(f"  for (l = 0; l < {lanes}; ++l) w[{o[0]}][l] = {value};")
+        elif op in _VECTOR:
+            symbol, arity = _VECTOR[op]
+            args = ", ".join(f"{spec['load']}(w[{j}])" for j in i[:arity])
+            lines.append(f"  {spec['store']}(w[{o[0]}], {spec['mvec']}{symbol}({args}));")
+        elif op in _C:
+            expr = _C[op].replace("A", f"w[{i[0]}][l]")
+            if len(i) > 1:
+                expr = expr.replace("B", f"w[{i[1]}][l]")
+            lines.append(f"  for (l = 0; l < {lanes}; ++l) w[{o[0]}][l] = {expr};")
+        else:
+            raise InputError(f"{fn.name()}: operation {op} has no lane form")
+    lines += ["  return 0;", "}"]
+    return "\n".join(lines)
+
+
+class LaneRollout:
+    """Fixed-step rollouts of ``lanes`` runs at once, called like a batch of
+    :class:`~fivebar_smc.toolbox.sim.rollout.CompiledRollout` (same inputs, same outputs).
+
+    Parameters
+    ----------
+    library : Path
+        The compiled lanes (from :func:`compile_lanes`).
+    lanes : int
+        Runs per instruction (4 with AVX2, 8 with AVX-512).
+    step, final : casadi.Function
+        The scalar step ``(x, t, p, r) -> (x_next, y)`` and ``final_outputs`` they came from.
+    times : ndarray, shape (steps + 1,)
+        The sample times (s).
+    every : int
+        Keep every ``every``-th sample.
+    """
+
+    backend = "lanes"
+
+    def __init__(self, library: Path, lanes: int, step: ca.Function, final: ca.Function,
+                 times: np.ndarray, every: int = 1) -> None:  # fmt: skip
+        self.lanes = lanes
+        lib = ctypes.CDLL(str(library))
+        self._loop, self._lib, self.library = lib.lanes_loop, lib, library
+        self._loop.restype = ctypes.c_int
+        self.nx, self.ny = step.numel_out(0), step.numel_out(1)
+        self.n_p, self.n_w, self.n_w_end = step.numel_in(2), step.numel_in(3), final.numel_in(3)
+        self.steps = len(times) - 1
+        self.every = check_save_every(every, self.steps)
+        self._times = np.ascontiguousarray(times, dtype=float)
+        self.sz_w = max(step.sz_w(), final.sz_w())
+
+    def run_lanes(self, x0s: np.ndarray, ps: np.ndarray, ref: np.ndarray, ref_end: np.ndarray,
+                  final_only: bool = False) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """Up to ``lanes`` runs sharing ``ref``: states ``(runs, nx, kept)`` and outputs
+        ``(runs, ny, kept)`` (with ``final_only``, the last sample alone)."""
+        runs, LANES = x0s.shape[1], self.lanes
+        if not 1 <= runs <= LANES:
+            raise InputError(f"run_lanes: {runs} runs; allowed 1 to {LANES}")
+        pad = lambda a: np.concatenate([a, np.repeat(a[:, -1:], LANES - runs, 1)], 1)  # noqa: E731
+        x0 = np.ascontiguousarray(pad(np.asarray(x0s, float)))  # (nx, LANES): lane-minor rows
+        p = np.ascontiguousarray(pad(np.asarray(ps, float)))
+        ref = np.asfortranarray(ref, dtype=float)
+        if ref.shape != (self.n_w, self.steps):
+            raise InputError(
+                f"rollout input 'ref' has shape {ref.shape}; allowed {(self.n_w, self.steps)}"
+            )
+        ref_end = np.ascontiguousarray(ref_end, dtype=float).ravel()
+        every = self.steps if final_only else self.every
+        kept = self.steps // every + 1
+        xs = np.empty((kept, self.nx, LANES))
+        ys = np.empty((kept, self.ny, LANES))
+        scratch = np.empty((2 * self.nx + self.ny) * LANES)
+        ptr = lambda a: ctypes.c_void_p(a.ctypes.data)  # noqa: E731
+        status = self._loop(ptr(x0), ptr(p), ptr(self._times), ptr(ref), ptr(ref_end),
+                            _INT(self.steps), _INT(self.nx), _INT(self.ny), _INT(self.n_w),
+                            _INT(every), ptr(xs), ptr(ys), ptr(scratch))  # fmt: skip
+        if status:
+            raise ComputationError(f"lane rollout returned status {status}")
+        if final_only:
+            xs, ys = xs[-1:], ys[-1:]
+        return xs.transpose(2, 1, 0)[:runs], ys.transpose(2, 1, 0)[:runs]
+
+    def batch(self, runs: list[tuple], threads: int | None = None, reduce=None,
+              final_only: bool = False, reduce_group=None) -> list:  # fmt: skip
+        """Every ``(x0, p, ref, ref_end)`` of ``runs``, ``lanes`` at a time on a pool of
+        threads (the call releases the GIL); consecutive runs that share ``ref`` share lanes.
+        Each result is ``(x, y)`` as a scalar rollout gives it (to rounding), passed
+        through ``reduce`` if given; or ``reduce_group`` takes a whole lane group's states
+        ``(runs, nx, kept)`` and outputs ``(runs, ny, kept)`` and returns one result per run
+        (to reduce them with whole-array operations)."""
+        groups, k = [], 0
+        while k < len(runs):
+            j = k + 1
+            while (
+                j < len(runs)
+                and j - k < self.lanes
+                and runs[j][2] is runs[k][2]
+                and runs[j][3] is runs[k][3]
+            ):
+                j += 1
+            groups.append(runs[k:j])
+            k = j
+
+        def task(group: list[tuple]) -> list:
+            x0s = np.column_stack([g[0] for g in group])
+            ps = np.column_stack([g[1] for g in group])
+            xs, ys = self.run_lanes(x0s, ps, group[0][2], group[0][3], final_only)
+            if reduce_group is not None:
+                return reduce_group(xs, ys)
+            out = list(zip(xs, ys, strict=True))
+            return [reduce(o) for o in out] if reduce else out
+
+        k = max(1, min(int(threads or os.cpu_count() or 1), len(groups)))
+        if k == 1:
+            return [r for g in groups for r in task(g)]
+        with ThreadPoolExecutor(k) as pool:
+            return [r for part in pool.map(task, groups) for r in part]
+
+
+def compile_lanes(
+    step: ca.Function, final: ca.Function, times: np.ndarray, every: int = 1
+) -> LaneRollout | None:
+    """The lanes of ``step`` and ``final`` compiled (cached), or None where they cannot run
+    (:func:`lane_isa`) or an operation has no lane form."""
+    isa = lane_isa()
+    if isa is None:
+        return None
+    spec = ISAS[isa]
+    try:
+        body = "\n\n".join([lane_source(step, "lane_step", {1, 3}, isa),
+                            lane_source(final, "lane_final", {0, 3}, isa)])  # fmt: skip
+    except InputError:
+        return None
+    sz_w = max(step.sz_w(), final.sz_w())
+    config = (f"#define LANE_SZ_W {sz_w}\n#define LANES {spec['lanes']}\n"
+              f"#define LANE_VECTOR {spec['type']}\n#define LANE_MVEC_{isa.upper()} 1\n")  # fmt: skip
+    cc = c_compiler()
+    flags = (*FLAGS, *spec["flags"])
+    identity = f"{shutil.which(cc)} {' '.join(flags)} casadi {ca.__version__}".encode()
+    key = hashlib.sha256((config + body).encode() + DRIVER.read_bytes() + identity).hexdigest()[:20]
+
+    def build(folder: Path) -> None:
+        with tempfile.TemporaryDirectory() as tmp:
+            for name, text in (("lanes_config.h", config), ("lanes.c", body)):
+                (Path(tmp) / name).write_text(text)
+                shutil.copy(Path(tmp) / name, folder / name)  # kept for readers; never edited
+            shutil.copy(DRIVER, Path(tmp) / "lanes_driver.c")
+            compile_shared(Path(tmp) / "lanes_driver.c", folder / "lib.so", flags,
+                           (f"-L{_libmvec()}", "-l:libmvec.so.1"))  # fmt: skip
+
+    entry, _ = cached_build("lanes", key, build)
+    return LaneRollout(entry / "lib.so", spec["lanes"], step, final, times, every)
