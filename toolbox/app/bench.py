@@ -32,15 +32,19 @@ from ..dynamics.model import load_functions
 from ..dynamics.parameters import FiveBarParameters
 from ..errors import TheoryWarning
 from ..interop.c_controller import export_controller
+from ..interop.jax_loop import JaxClosedLoop, jax_available
+from ..interop.numba_loop import NumbaClosedLoop, numba_available
 from ..interop.numpy_loop import NumpyClosedLoop, reference_samples
 from ..interop.python_control import closed_loop_iosystem
 from ..sim.closed_loop import rk4_step
-from ..sim.experiment import five_bar_loop, run_experiment
+from ..sim.experiment import batch_inputs, five_bar_loop, run_experiment
 from ..sim.hardware import Actuator, Sampling, Sensors
 from ..sim.integration import Integration
+from ..sim.lanes import lane_isa
 from ..sim.plant import five_bar_control_model, five_bar_plant
+from ..sim.rollout import build_batch_rollout, build_rollout
 from ..sim.scenario import BUILTIN
-from ..sim.sweep import run_sweep
+from ..sim.sweep import run_sweep, sample_scenarios
 from ..sim.trajectory import circle_trajectory, sample_times, stage_reference
 from .progress import ProgressFn, no_progress
 
@@ -236,16 +240,19 @@ def bench_paths(
     ``continuous_horizon`` seconds, extrapolated linearly to 10 s; (b') a discrete
     python-control system whose update is our whole RK4 step (python-control's own
     cost per step); (c) the independent NumPy RK4 loop (:mod:`fivebar_smc.toolbox.interop.numpy_loop`).
-    Also a ``batch``-sample Monte-Carlo sweep on all cores, and :func:`bench_robot`
-    (its figures under ``"robot"``, its lines after these).
+    Also a ``batch``-sample Monte-Carlo sweep on all cores, and :func:`bench_robot` and
+    :func:`bench_peers` (their figures under ``"robot"`` and ``"peers"``, their lines after
+    these).
     """
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TheoryWarning)
         out = _bench_paths(repeats, continuous_horizon, batch, progress)
         robot = _bench_robot(max(1, int(repeats)), no_progress)
-    out["robot"] = {k: v for k, v in robot.items() if k != "lines"}
-    out["lines"] += robot["lines"]
+        peers = _bench_peers(max(1, int(repeats)), batch, no_progress)
+    for name, part in (("robot", robot), ("peers", peers)):
+        out[name] = {k: v for k, v in part.items() if k != "lines"}
+        out["lines"] += part["lines"]
     return out
 
 
@@ -463,3 +470,142 @@ def _c_step_times(ctrl, base, F, repeats: int) -> dict | None:
                              capture_output=True, text=True).stdout  # fmt: skip
     times = [float(v) * 1e6 for v in out.split()]
     return {"min_us": min(times), "median_us": statistics.median(times), "samples": len(r.t)}
+
+
+#: What the peers must reproduce before they are timed: ours to this (rad, on theta).
+PEER_AGREEMENT_RAD = 1e-9
+PEERS = {"numba": (numba_available, NumbaClosedLoop), "jax": (jax_available, JaxClosedLoop)}
+
+
+def bench_peers(
+    repeats: int = 7, *, batch: int = 1000, progress: ProgressFn = no_progress
+) -> dict[str, object]:
+    """Our compiled loop against the tools a user would pick instead: numba and JAX.
+
+    Each peer is an honest port of the same closed loop (full-order ARBFNN-IFOTSMC on
+    ``paper``, 10 s at 1 ms, RK4; :mod:`fivebar_smc.toolbox.interop.numba_loop`,
+    :mod:`~fivebar_smc.toolbox.interop.jax_loop`), verified against our run to
+    :data:`PEER_AGREEMENT_RAD` before it is timed, and skipped (said so) when not installed
+    (``pip install ".[bench]"``). Rows: one run (ours end to end and rollout alone; min and
+    median of ``repeats`` after a warm-up) and a ``batch`` of sampled plants, final states
+    only, on every core (ours: scalar compiled rollouts on threads, and the SIMD lanes).
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TheoryWarning)
+        return _bench_peers(max(1, int(repeats)), batch, progress)
+
+
+def _stats(times: list[float]) -> dict[str, float]:
+    return {"min_s": min(times), "median_s": statistics.median(times)}
+
+
+def _bench_peers(repeats: int, batch: int, progress: ProgressFn) -> dict:
+    n = 3 + len(PEERS)
+    progress(1, n, "ours: one run")
+    F = load_functions()
+    ctrl, sc = make_controller("ifotsmc"), BUILTIN["paper"]
+    run_experiment(ctrl, sc, functions=F)
+    ends, rolls = [], []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        r = run_experiment(ctrl, sc, functions=F)
+        ends.append(time.perf_counter() - start)
+        rolls.append(r.wall_s)
+    x0 = np.concatenate([r.theta[0], r.dtheta[0], ctrl.initial_state(2)])
+    final = np.concatenate([r.theta[-1], r.dtheta[-1]])
+    traj = circle_trajectory(sc.circle, F, sc.plant.vector())
+    refs = reference_samples(traj, sc.steps, sc.dt_s)
+
+    progress(2, n, f"ours: a batch of {batch} sampled plants (scalar, then lanes)")
+    loop = five_bar_loop(ctrl, sc, F)
+    scenarios = sample_scenarios(sc, batch, 0)[0]
+    x0s, ps = batch_inputs(ctrl, scenarios, F, loop)
+    inputs = loop.inputs(sc.steps, sc.dt_s)
+    runs = [(x0s[:, k], ps[:, k], *inputs.args) for k in range(batch)]
+    only_final = Integration(dt=sc.dt_s, save_every=sc.steps)
+    scalar = build_rollout(loop, sc.steps, integration=only_final)
+    scalar.batch(runs[:4])
+    start = time.perf_counter()
+    scalar_out = scalar.batch(runs)
+    scalar_s = time.perf_counter() - start
+    lanes = build_batch_rollout(loop, sc.steps, integration=Integration(dt=sc.dt_s))
+    lanes_s, lane_diff = None, None
+    if lanes.backend == "lanes":
+        lanes.batch(runs[:4], final_only=True)
+        start = time.perf_counter()
+        lane_out = lanes.batch(runs, final_only=True)
+        lanes_s = time.perf_counter() - start
+        lane_diff = max(float(np.abs(a[0][:4, -1] - b[0][:4, -1]).max())
+                        for a, b in zip(scalar_out, lane_out, strict=True))  # fmt: skip
+    ours_batch = [x[:, -1] for x, _ in scalar_out]
+
+    peers = {}
+    for i, (name, (available, port)) in enumerate(PEERS.items(), 3):
+        progress(i, n, f"peer: {name}")
+        if not available():
+            peers[name] = {"skipped": f"{name} is not installed (pip install '.[bench]')"}
+            continue
+        loop_p = port(sc, ctrl.params)
+        got = loop_p.simulate(x0, refs, sc.dt_s)
+        agree = float(np.abs(got[:4] - final).max())
+        row = {"agreement_rad": agree, "compile_s": dict(loop_p.compile_s)}
+        if not agree <= PEER_AGREEMENT_RAD:
+            peers[name] = {**row, "skipped": f"disagrees with ours by {agree:.3g} rad: not timed"}
+            continue
+        times = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            loop_p.simulate(x0, refs, sc.dt_s)
+            times.append(time.perf_counter() - start)
+        plants, models = ps[:23].T, ps[23:40].T
+        loop_p.simulate_batch(x0s[:, :4].T, plants[:4], models[:4], refs, sc.dt_s)  # compile
+        start = time.perf_counter()
+        finals = loop_p.simulate_batch(x0s.T, plants, models, refs, sc.dt_s)
+        batch_s = time.perf_counter() - start
+        batch_agree = max(
+            float(np.abs(f[:4] - o[:4]).max()) for f, o in zip(finals, ours_batch, strict=True)
+        )
+        peers[name] = {**row, "single": _stats(times), "batch_runs_per_s": batch / batch_s,
+                       "batch_agreement_rad": batch_agree, "compile_s": dict(loop_p.compile_s)}  # fmt: skip
+
+    progress(n, n, "ratios")
+    ours = {"single": _stats(ends), "rollout": _stats(rolls), "batch_scalar_runs_per_s": batch / scalar_s,
+            "batch_lanes_runs_per_s": None if lanes_s is None else batch / lanes_s,
+            "lanes": lane_isa(), "lanes_vs_scalar_rad": lane_diff}  # fmt: skip
+    timed = {k: v for k, v in peers.items() if "single" in v}
+    best_single = min((v["single"]["min_s"] for v in timed.values()), default=None)
+    best_batch = max((v["batch_runs_per_s"] for v in timed.values()), default=None)
+    our_batch = ours["batch_lanes_runs_per_s"] or ours["batch_scalar_runs_per_s"]
+    ratios = {
+        "single_vs_fastest_peer": None
+        if best_single is None
+        else best_single / ours["single"]["min_s"],
+        "batch_vs_fastest_peer": None if best_batch is None else our_batch / best_batch,
+    }
+    lines = [
+        f"One 10 s run of ARBFNN-IFOTSMC (full-order) on `paper`, and a batch of {batch} sampled plants "
+        f"(final states only, {os.cpu_count()} cores); min / median of {repeats}:",
+        f"  ours, end to end             {ours['single']['min_s'] * 1e3:7.2f} / {ours['single']['median_s'] * 1e3:7.2f} ms "
+        f"(target <= 7 ms; rollout alone {ours['rollout']['min_s'] * 1e3:.2f} / {ours['rollout']['median_s'] * 1e3:.2f} ms)",
+        f"  ours, batch, scalar C        {ours['batch_scalar_runs_per_s']:7.1f} runs/s",
+    ]
+    if lanes_s is not None:
+        lines.append(f"  ours, batch, {lane_isa()} lanes      {ours['batch_lanes_runs_per_s']:7.1f} runs/s "
+                     f"(target >= 600; within {lane_diff:.2g} rad of the scalar path)")  # fmt: skip
+    for name, v in peers.items():
+        if "single" not in v:
+            lines.append(f"  {name}: skipped: {v['skipped']}")
+            continue
+        compile_text = ", ".join(f"{k} {t:.2f} s" for k, t in v["compile_s"].items())
+        lines.append(
+            f"  {name:5s} one run {v['single']['min_s'] * 1e3:7.2f} / {v['single']['median_s'] * 1e3:7.2f} ms, "
+            f"batch {v['batch_runs_per_s']:7.1f} runs/s (agrees to {v['agreement_rad']:.2g} rad, batch "
+            f"{v['batch_agreement_rad']:.2g}; compile {compile_text})"
+        )
+    if ratios["single_vs_fastest_peer"] is not None:
+        lines.append(
+            f"  ours against the fastest peer: one run x{ratios['single_vs_fastest_peer']:.2f} faster "
+            f"(target >= 1.3), batch x{ratios['batch_vs_fastest_peer']:.2f} (target >= 2)"
+        )
+    return {"ours": ours, "peers": peers, "ratios": ratios, "batch": batch, "repeats": repeats,
+            "lines": lines}  # fmt: skip
