@@ -37,13 +37,14 @@ from .integration import check_save_every
 
 #: The instruction sets the lanes are written for, in order of preference: CPU flags needed,
 #: doubles a register, the vector type and its load/store, libmvec's name prefix, compiler
-#: flags. AVX2 first: on this project's 2-core Xeon the AVX-512 lanes ran at 250 runs/s
-#: against AVX2's 600 (``FIVEBAR_SMC_LANES=avx512`` picks them).
+#: flags. The widest first: on this project's 2-core Xeon, 1000 runs of 10 s took the AVX-512
+#: lanes 720-767 runs/s against AVX2's 440-533, alternating, on an idle machine
+#: (``FIVEBAR_SMC_LANES=avx2`` picks the narrower).
 ISAS = {
-    "avx2": {"cpu": {"avx2", "fma"}, "lanes": 4, "type": "__m256d", "load": "_mm256_load_pd",
-             "store": "_mm256_store_pd", "mvec": "_ZGVdN4", "flags": ("-mavx2", "-mfma")},
     "avx512": {"cpu": {"avx512f", "fma"}, "lanes": 8, "type": "__m512d", "load": "_mm512_load_pd",
                "store": "_mm512_store_pd", "mvec": "_ZGVeN8", "flags": ("-mavx512f", "-mfma")},
+    "avx2": {"cpu": {"avx2", "fma"}, "lanes": 4, "type": "__m256d", "load": "_mm256_load_pd",
+             "store": "_mm256_store_pd", "mvec": "_ZGVdN4", "flags": ("-mavx2", "-mfma")},
 }  # fmt: skip
 #: Vectorised, without fast-math or contraction: the lanes round as the scalar step does
 #: (but libmvec's functions).

@@ -93,3 +93,26 @@ def test_group_figures_are_the_per_run_figures(functions):
                 assert g[k] is None or np.isnan(g[k]), k
             else:
                 assert g[k] == pytest.approx(s[k], rel=1e-12), k
+
+
+def test_the_narrower_instruction_set_gives_the_same_runs(functions, monkeypatch):
+    # The widest ISA this CPU has is taken by default; the other ones must agree too.
+    from dataclasses import replace
+
+    from fivebar_smc.toolbox.sim.lanes import ISAS
+
+    words = set(open("/proc/cpuinfo").read().split())
+    isas = [name for name, spec in ISAS.items() if spec["cpu"] <= words]
+    if len(isas) < 2:
+        pytest.skip("one instruction set only on this CPU")
+    sc = replace(BUILTIN["paper"], duration_s=1.0)
+    results = {}
+    for isa in isas:
+        monkeypatch.setenv("FIVEBAR_SMC_LANES", isa)
+        _, scalar, lanes, runs, _ = _pair("ifotsmc", sc, functions, 5)
+        assert lanes.lanes == ISAS[isa]["lanes"]
+        results[isa] = [x for x, _ in lanes.batch(runs)]
+    reference = [x for x, _ in scalar.batch(runs)]
+    for isa, xs in results.items():
+        for a, b in zip(reference, xs, strict=True):
+            assert np.abs(a[:4] - b[:4]).max() <= 1e-12, isa
