@@ -27,6 +27,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import threading
 import warnings
 from concurrent.futures import ThreadPoolExecutor
@@ -180,17 +181,25 @@ def run_matrix(
     def worker(share: list[tuple[str, str]]) -> None:
         job = json.dumps({"groups": share, "duration": duration})
         cmd = [sys.executable, "-m", __name__]
-        with subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True) as proc:  # fmt: skip
+        # stderr to a file, not a pipe: a worker that warns a lot must not block on a full
+        # pipe while this thread reads its stdout.
+        with (
+            tempfile.TemporaryFile("w+") as err,
+            subprocess.Popen(
+                cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err, text=True
+            ) as proc,
+        ):
             proc.stdin.write(job)
             proc.stdin.close()
             for line in proc.stdout:
                 row = json.loads(line)
                 cells = {tuple(k): Cell(**c) for k, c in row["cells"]}
                 collect(row["scenario"], row["label"], cells)
-            err = proc.stderr.read()
+            proc.wait()
+            err.seek(0)
+            text = err.read().strip()
         if proc.returncode:
-            last = err.strip().splitlines()[-1] if err.strip() else f"exit code {proc.returncode}"
+            last = text.splitlines()[-1] if text else f"exit code {proc.returncode}"
             raise ComputationError(f"toward the real robot: a worker failed: {last}")
 
     shares = [groups[i::workers] for i in range(workers)]
