@@ -185,6 +185,11 @@ class LaneRollout:
         runs, LANES = x0s.shape[1], self.lanes
         if not 1 <= runs <= LANES:
             raise InputError(f"run_lanes: {runs} runs; allowed 1 to {LANES}")
+        for name, a, rows in (("x0", x0s, self.nx), ("p", ps, self.n_p)):
+            if np.shape(a) != (rows, runs):
+                raise InputError(
+                    f"rollout input {name!r} has shape {np.shape(a)}; allowed {(rows, runs)}"
+                )
         pad = lambda a: np.concatenate([a, np.repeat(a[:, -1:], LANES - runs, 1)], 1)  # noqa: E731
         x0 = np.ascontiguousarray(pad(np.asarray(x0s, float)))  # (nx, LANES): lane-minor rows
         p = np.ascontiguousarray(pad(np.asarray(ps, float)))
@@ -194,6 +199,10 @@ class LaneRollout:
                 f"rollout input 'ref' has shape {ref.shape}; allowed {(self.n_w, self.steps)}"
             )
         ref_end = np.ascontiguousarray(ref_end, dtype=float).ravel()
+        if ref_end.size != self.n_w_end:
+            raise InputError(
+                f"rollout input 'ref_end' has {ref_end.size} entries; allowed {self.n_w_end}"
+            )
         every = self.steps if final_only else self.every
         kept = self.steps // every + 1
         xs = np.empty((kept, self.nx, LANES))

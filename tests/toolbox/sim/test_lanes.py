@@ -116,3 +116,21 @@ def test_the_narrower_instruction_set_gives_the_same_runs(functions, monkeypatch
     for isa, xs in results.items():
         for a, b in zip(reference, xs, strict=True):
             assert np.abs(a[:4] - b[:4]).max() <= 1e-12, isa
+
+
+def test_inputs_of_the_wrong_shape_are_refused_before_the_c_reads_them(functions):
+    from dataclasses import replace
+
+    from fivebar_smc.toolbox.errors import InputError
+
+    sc = replace(BUILTIN["nominal"], duration_s=0.1)
+    _, _, lanes, runs, _ = _pair("ctc", sc, functions, 2)
+    x0, p, ref, ref_end = runs[0]
+    with pytest.raises(InputError, match=r"'x0' has shape"):
+        lanes.run_lanes(np.zeros((3, 1)), p[:, None], ref, ref_end)
+    with pytest.raises(InputError, match=r"'p' has shape"):
+        lanes.run_lanes(x0[:, None], p[:-1, None], ref, ref_end)
+    with pytest.raises(InputError, match=r"'ref_end' has"):
+        lanes.run_lanes(x0[:, None], p[:, None], ref, ref_end[:-1])
+    with pytest.raises(InputError, match=r"runs; allowed 1 to"):
+        lanes.run_lanes(np.zeros((len(x0), 0)), np.zeros((len(p), 0)), ref, ref_end)
