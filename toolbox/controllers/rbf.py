@@ -64,10 +64,17 @@ class RBFNetwork:
         return np.repeat(line[:, None], self.inputs, axis=1)
 
     def activations(self, z: ca.SX) -> ca.SX:
-        """``Psi(z)``, shape (nodes,)."""
-        c = self.centres()
+        """``Psi(z)``, shape (nodes,).
+
+        Every node's centre is one value ``c_j`` in every input, so
+        ``|z - c_j|^2 = |z|^2 - 2 c_j sum(z) + n c_j^2``: two reductions of ``z`` shared by
+        the nodes instead of ``nodes x inputs`` differences and squares (DESIGN §5).
+        """
+        line = self.centres()[:, 0]
+        scale = -1.0 / (2 * self.width**2)
+        squares, total, n = ca.sumsqr(z), ca.sum1(z), z.numel()
         return ca.vertcat(
-            *[ca.exp(-ca.sumsqr(z - c[j]) / (2 * self.width**2)) for j in range(self.nodes)]
+            *[ca.exp(scale * (squares - 2 * c * total + n * c * c)) for c in map(float, line)]
         )
 
     def weights(self, flat: ca.SX, outputs: int) -> ca.SX:
