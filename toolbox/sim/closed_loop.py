@@ -26,6 +26,52 @@ from .plant import Plant
 from .trajectory import JointTrajectory, sample_times, stage_reference
 
 
+class BindsStructure:
+    """What both loops share: a built loop binds its ``bound`` entries of ``p`` to the
+    values it was built with (its ``parameter_values``)."""
+
+    bound: tuple[int, ...]
+    parameter_values: np.ndarray
+
+    def binds(self, p: np.ndarray) -> bool:
+        """Whether ``p`` agrees with the built loop in every bound entry."""
+        idx = list(self.bound)
+        return bool(np.array_equal(np.asarray(p, float)[idx], self.parameter_values[idx]))
+
+
+def structural_entries(plant: Plant, model: ControlModel) -> list[int]:
+    """Entries of ``p = (plant parameters, model parameters)`` a built loop binds: the
+    plant's and the model's ``structural`` ones (the link lengths)."""
+    return [*plant.structural, *(len(plant.values) + i for i in model.structural)]
+
+
+def bind_structural(exprs: list, p: ca.SX, values: np.ndarray, fixed: list[int]) -> list:
+    """``exprs`` with the entries ``fixed`` of the symbol ``p`` replaced by their ``values``."""
+    if not fixed:
+        return exprs
+    return ca.substitute(exprs, [p[i] for i in fixed], [ca.SX(values[i]) for i in fixed])
+
+
+#: What every law reports, in order (:meth:`~fivebar_smc.toolbox.controllers.base.Controller.update`).
+LAW_SIGNALS = ("s", "u_sw", "F_hat", "Pi_hat", "theta_hat_norm")
+
+
+def law_signals(signals: dict, n: int) -> list[ca.SX]:
+    """A law's signals in the order of :data:`LAW_SIGNALS`; NaN where it has none (a law
+    without an adaptive gain or a network)."""
+    nan = ca.SX(np.nan)
+    absent = {"Pi_hat": ca.repmat(nan, n, 1), "theta_hat_norm": nan}
+    return [signals[k] if k in signals else absent[k] for k in LAW_SIGNALS]
+
+
+def plant_signals(plant: Plant, theta: ca.SX) -> dict[str, ca.SX]:
+    """The end-effector position ``P`` (NaN without one) and the singularity ``margin``."""
+    return {
+        "P": plant.end_effector(theta) if plant.end_effector else ca.repmat(ca.SX(np.nan), 2, 1),
+        "margin": plant.margin(theta) if plant.margin else ca.SX(np.inf),
+    }
+
+
 @dataclass(frozen=True)
 class LoopInputs:
     """What a rollout of ``steps`` steps reads besides the initial state and the parameters.
@@ -46,7 +92,7 @@ class LoopInputs:
 
 
 @dataclass(frozen=True)
-class ClosedLoop:
+class ClosedLoop(BindsStructure):
     """The closed loop as CasADi functions.
 
     The desired path enters as data: ``r = (theta_d, dtheta_d, ddtheta_d)`` at
@@ -82,11 +128,6 @@ class ClosedLoop:
     parameter_values: np.ndarray
     n_states: int
     bound: tuple[int, ...] = ()
-
-    def binds(self, p: np.ndarray) -> bool:
-        """Whether ``p`` agrees with the built loop in every bound entry."""
-        idx = list(self.bound)
-        return bool(np.array_equal(np.asarray(p, float)[idx], self.parameter_values[idx]))
 
     def initial_state(self, controller: Controller, theta0, dtheta0) -> np.ndarray:
         """``x`` at ``t = 0``: the plant at ``(theta0, dtheta0)`` (rad, rad/s), the law at its
@@ -183,23 +224,11 @@ def build_closed_loop(
     zdot, signals = controller.update(ctx, u, ddtheta)
     p = ca.vertcat(plant.parameters, model.parameters)
     p_values = np.concatenate([plant.values, model.values])
-    fixed = [*plant.structural, *(len(plant.values) + i for i in model.structural)]
-
-    def bind(exprs: list) -> list:
-        if not fixed:
-            return exprs
-        return ca.substitute(exprs, [p[i] for i in fixed], [ca.SX(p_values[i]) for i in fixed])
-
-    nan = ca.SX(np.nan)
-    values = {
-        "P": plant.end_effector(theta) if plant.end_effector else ca.repmat(nan, 2, 1),
-        "u": u, "ddtheta": ddtheta,
-        "s": signals["s"], "u_sw": signals["u_sw"], "F_hat": signals["F_hat"],
-        "Pi_hat": signals.get("Pi_hat", ca.repmat(nan, n, 1)),
-        "theta_hat_norm": signals.get("theta_hat_norm", nan),
-        "margin": plant.margin(theta) if plant.margin else ca.SX(np.inf),
-    }  # fmt: skip
-    xdot, *outs = bind([ca.vertcat(dtheta, ddtheta, zdot), *(values[k] for k in LOOP_SIGNALS)])
+    fixed = structural_entries(plant, model)
+    values = {"u": u, "ddtheta": ddtheta, **plant_signals(plant, theta),
+              **dict(zip(LAW_SIGNALS, law_signals(signals, n), strict=True))}  # fmt: skip
+    exprs = [ca.vertcat(dtheta, ddtheta, zdot), *(values[k] for k in LOOP_SIGNALS)]
+    xdot, *outs = bind_structural(exprs, p, p_values, fixed)
     names = ["t", "x", "p", "r"]
     rhs_ref = ca.Function("closed_loop_ref", [t, x, p, r], [xdot], names, ["xdot"])
     rhs = ca.Function("closed_loop", [t, x, p], [rhs_ref(t, x, p, ca.vertcat(*trajectory(t)[:3]))],
@@ -236,9 +265,7 @@ def sampled_controller(
     ctx = ControlContext(t, x[:n], x[n:], theta_d, dtheta_d, ddtheta_d, z, model)
     u = controller.control(ctx)
     zdot, sig = controller.update(ctx, u, dd)
-    nan = ca.SX(np.nan)
-    outs = [zdot, sig["s"], sig["u_sw"], sig["F_hat"], sig.get("Pi_hat", ca.repmat(nan, n, 1)),
-            sig.get("theta_hat_norm", nan), theta_d, dtheta_d, ddtheta_d, P_d]  # fmt: skip
+    outs = [zdot, *law_signals(sig, n), theta_d, dtheta_d, ddtheta_d, P_d]
     values = ca.DM(model.values)
 
     def bind(e: ca.SX) -> ca.SX:

@@ -33,7 +33,16 @@ import numpy as np
 from ..controllers.base import ControlContext, Controller
 from ..controllers.model import ControlModel
 from . import estimators
-from .closed_loop import LOOP_SIGNALS, LoopInputs
+from .closed_loop import (
+    LAW_SIGNALS,
+    LOOP_SIGNALS,
+    BindsStructure,
+    LoopInputs,
+    bind_structural,
+    law_signals,
+    plant_signals,
+    structural_entries,
+)
 from .hardware import Hardware
 from .plant import Plant
 from .trajectory import JointTrajectory, sample_times, stage_reference
@@ -45,7 +54,7 @@ SAMPLED_SIGNALS = (*LOOP_SIGNALS, "u_cmd")
 
 
 @dataclass(frozen=True)
-class SampledLoop:
+class SampledLoop(BindsStructure):
     """The sampled-data closed loop as CasADi functions (see the module docstring).
 
     Attributes
@@ -103,11 +112,6 @@ class SampledLoop:
     hardware: Hardware
     names: tuple[str, ...] = SAMPLED_SIGNALS
     bound: tuple[int, ...] = ()
-
-    def binds(self, p: np.ndarray) -> bool:
-        """Whether ``p`` agrees with the built loop in every bound entry."""
-        idx = list(self.bound)
-        return bool(np.array_equal(np.asarray(p, float)[idx], self.parameter_values[idx]))
 
     def split(self, y: np.ndarray, names: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
         """Stacked outputs (rows: signals, columns: samples) -> ``{signal: (samples, size)}``
@@ -258,14 +262,11 @@ def build_sampled_loop(
     command = ca.fmin(ca.fmax(applied, -limits), limits) if limited else applied
     zdot, signals = controller.update(ctx, u, a)
     c_next = ca.vertcat(z + period * zdot, est_next, u if delayed else SX.zeros(0))
-    nan = SX(np.nan)
-    law_signals = [signals["s"], signals["u_sw"], signals["F_hat"],
-                   signals.get("Pi_hat", ca.repmat(nan, n, 1)), signals.get("theta_hat_norm", nan)]  # fmt: skip
     controller_step = ca.Function(
         "controller_step", [t, y, dtheta_true, r, c, a_true, p],
-        [command, c_next, u, *law_signals],
+        [command, c_next, u, *law_signals(signals, n)],
         ["t", "y", "dtheta_true", "r", "c", "a_true", "p"],
-        ["u", "c_next", "u_law", "s", "u_sw", "F_hat", "Pi_hat", "theta_hat_norm"],
+        ["u", "c_next", "u_law", *LAW_SIGNALS],
     )  # fmt: skip
 
     # ---- the plant (and motor) over one period under the held command
@@ -300,26 +301,16 @@ def build_sampled_loop(
     # The ideal estimator reads the true acceleration under that torque (no loop: the
     # command does not depend on it).
     c_next_k, *sig_k = ca.substitute([c_next_k, *sig_k], [a_true], [accel_k])
-    sig = dict(zip(("s", "u_sw", "F_hat", "Pi_hat", "theta_hat_norm"), sig_k, strict=True))
+    sig = dict(zip(LAW_SIGNALS, sig_k, strict=True))
     xp_next = plant_step(t, ca.vertcat(theta, dtheta, x[layout["tau"]]), command_k, p)
     x_next = ca.vertcat(xp_next, c_next_k)
 
-    outputs = {
-        "P": plant.end_effector(theta) if plant.end_effector else ca.repmat(nan, 2, 1),
-        "u": tau_k, "ddtheta": accel_k, **sig,
-        "margin": plant.margin(theta) if plant.margin else SX(np.inf), "u_cmd": u_k,
-    }  # fmt: skip
+    outputs = {"u": tau_k, "ddtheta": accel_k, **sig, **plant_signals(plant, theta), "u_cmd": u_k}
     names = names or SAMPLED_SIGNALS
     y_out = ca.vertcat(*(outputs[k] for k in names))
 
-    fixed = [*plant.structural, *(len(plant.values) + i for i in model.structural)]
-
-    def bind(exprs: list) -> list:
-        if not fixed:
-            return exprs
-        return ca.substitute(exprs, [p[i] for i in fixed], [SX(p_values[i]) for i in fixed])
-
-    x_next, y_out = bind([x_next, y_out])
+    fixed = structural_entries(plant, model)
+    x_next, y_out = bind_structural([x_next, y_out], p, p_values, fixed)
     # cse: the first plant stage and the ideal acceleration share their dynamics.
     step = ca.Function("sampled_step", [x, t, p, w], [x_next, y_out], ["x", "t", "p", "w"],
                        ["x_next", "y"], {"cse": True})  # fmt: skip
