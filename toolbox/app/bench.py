@@ -40,9 +40,9 @@ from ..sim.closed_loop import rk4_step
 from ..sim.experiment import batch_inputs, five_bar_loop, run_experiment
 from ..sim.hardware import Actuator, Sampling, Sensors
 from ..sim.integration import Integration
-from ..sim.lanes import lane_isa
+from ..sim.lanes import build_batch_rollout, lane_isa
 from ..sim.plant import five_bar_control_model, five_bar_plant
-from ..sim.rollout import build_batch_rollout, build_rollout
+from ..sim.rollout import build_rollout
 from ..sim.scenario import BUILTIN
 from ..sim.sweep import run_sweep, sample_scenarios
 from ..sim.trajectory import circle_trajectory, sample_times, stage_reference

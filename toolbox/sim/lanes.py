@@ -33,7 +33,11 @@ import numpy as np
 from ..dynamics.c_export import c_compiler, compile_shared
 from ..errors import ComputationError, InputError
 from ..storage.cache import cached_build
-from .integration import check_save_every
+from .closed_loop import ClosedLoop, rk4_step
+from .integration import Integration
+from .rollout import FixedStepRollout, Rollout, build_rollout, check_input, worker_threads
+from .sampled_loop import SampledLoop
+from .trajectory import sample_times
 
 #: The instruction sets the lanes are written for, in order of preference: CPU flags needed,
 #: doubles a register, the vector type and its load/store, libmvec's name prefix, compiler
@@ -145,7 +149,7 @@ def lane_source(fn: ca.Function, name: str, shared: set[int], isa: str = "avx2")
     return "\n".join(lines)
 
 
-class LaneRollout:
+class LaneRollout(FixedStepRollout):
     """Fixed-step rollouts of ``lanes`` runs at once, called like a batch of
     :class:`~fivebar_smc.toolbox.sim.rollout.CompiledRollout` (same inputs, same outputs).
 
@@ -167,42 +171,27 @@ class LaneRollout:
 
     def __init__(self, library: Path, lanes: int, step: ca.Function, final: ca.Function,
                  times: np.ndarray, every: int = 1) -> None:  # fmt: skip
+        super().__init__(step, final, times, every)
         self.lanes = lanes
         lib = ctypes.CDLL(str(library))
         self._loop, self._lib, self.library = lib.lanes_loop, lib, library
         self._loop.restype = ctypes.c_int
-        self.nx, self.ny = step.numel_out(0), step.numel_out(1)
-        self.n_p, self.n_w, self.n_w_end = step.numel_in(2), step.numel_in(3), final.numel_in(3)
-        self.steps = len(times) - 1
-        self.every = check_save_every(every, self.steps)
-        self._times = np.ascontiguousarray(times, dtype=float)
         self.sz_w = max(step.sz_w(), final.sz_w())
 
     def run_lanes(self, x0s: np.ndarray, ps: np.ndarray, ref: np.ndarray, ref_end: np.ndarray,
                   final_only: bool = False) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
         """Up to ``lanes`` runs sharing ``ref``: states ``(runs, nx, kept)`` and outputs
         ``(runs, ny, kept)`` (with ``final_only``, the last sample alone)."""
-        runs, LANES = x0s.shape[1], self.lanes
+        runs, LANES = np.shape(x0s)[1] if np.ndim(x0s) == 2 else 0, self.lanes
         if not 1 <= runs <= LANES:
             raise InputError(f"run_lanes: {runs} runs; allowed 1 to {LANES}")
-        for name, a, rows in (("x0", x0s, self.nx), ("p", ps, self.n_p)):
-            if np.shape(a) != (rows, runs):
-                raise InputError(
-                    f"rollout input {name!r} has shape {np.shape(a)}; allowed {(rows, runs)}"
-                )
+        x0s = check_input("x0", x0s, (self.nx, runs))
+        ps = check_input("p", ps, (self.n_p, runs))
+        ref = check_input("ref", ref, (self.n_w, self.steps))
+        ref_end = np.ascontiguousarray(check_input("ref_end", ref_end, (self.n_w_end, 1))).ravel()
         pad = lambda a: np.concatenate([a, np.repeat(a[:, -1:], LANES - runs, 1)], 1)  # noqa: E731
-        x0 = np.ascontiguousarray(pad(np.asarray(x0s, float)))  # (nx, LANES): lane-minor rows
-        p = np.ascontiguousarray(pad(np.asarray(ps, float)))
-        ref = np.asfortranarray(ref, dtype=float)
-        if ref.shape != (self.n_w, self.steps):
-            raise InputError(
-                f"rollout input 'ref' has shape {ref.shape}; allowed {(self.n_w, self.steps)}"
-            )
-        ref_end = np.ascontiguousarray(ref_end, dtype=float).ravel()
-        if ref_end.size != self.n_w_end:
-            raise InputError(
-                f"rollout input 'ref_end' has {ref_end.size} entries; allowed {self.n_w_end}"
-            )
+        x0 = np.ascontiguousarray(pad(x0s))  # (nx, LANES): lane-minor rows
+        p = np.ascontiguousarray(pad(ps))
         every = self.steps if final_only else self.every
         kept = self.steps // every + 1
         xs = np.empty((kept, self.nx, LANES))
@@ -248,7 +237,7 @@ class LaneRollout:
             out = list(zip(xs, ys, strict=True))
             return [reduce(o) for o in out] if reduce else out
 
-        k = max(1, min(int(threads or os.cpu_count() or 1), len(groups)))
+        k = worker_threads(threads, len(groups))
         if k == 1:
             return [r for g in groups for r in task(g)]
         with ThreadPoolExecutor(k) as pool:
@@ -288,3 +277,38 @@ def compile_lanes(
 
     entry, _ = cached_build("lanes", key, build)
     return LaneRollout(entry / "lib.so", spec["lanes"], step, final, times, every)
+
+
+def build_batch_rollout(
+    loop: ClosedLoop | SampledLoop,
+    steps: int,
+    *,
+    integration: Integration,
+    names: tuple[str, ...] = (),
+) -> Rollout | LaneRollout:
+    """A rollout for batches: SIMD lanes (:mod:`fivebar_smc.toolbox.sim.lanes`, several
+    runs per instruction, equal to the scalar path to rounding) where this machine runs
+    them, else :func:`build_rollout`'s. Both have ``batch(runs, threads, reduce)``.
+
+    Parameters
+    ----------
+    loop : ClosedLoop or SampledLoop
+        The closed loop to integrate.
+    steps : int
+        Steps of the horizon (control periods of a sampled loop).
+    integration : Integration
+        RK4 with the compiled backend for the lanes; anything else is the scalar path.
+    names : tuple of str
+        The output signals kept (a sampled loop keeps those it was built with).
+    """
+    if integration.method == "rk4" and integration.backend == "compiled":
+        if isinstance(loop, SampledLoop):
+            step, final, times = loop.step, loop.final, sample_times(steps, loop.period)
+        else:
+            step = rk4_step(loop, integration.dt, names)
+            final = loop.stacked_outputs(names, "final_outputs")
+            times = sample_times(steps, integration.dt)
+        lanes = compile_lanes(step, final, times, integration.save_every)
+        if lanes is not None:
+            return lanes
+    return build_rollout(loop, steps, integration=integration, names=names)

@@ -41,7 +41,6 @@ from ..storage.cache import cached_build
 from ..storage.memo import memo
 from .closed_loop import ClosedLoop, fixed_step_rollout, rk4_step, rollout_function
 from .integration import Integration, check_save_every
-from .lanes import LaneRollout, compile_lanes
 from .sampled_loop import SampledLoop
 from .trajectory import StageReference, sample_times
 
@@ -58,11 +57,12 @@ class CompilerMissingWarning(UserWarning):
     """No C compiler: rollouts run in CasADi's virtual machine (slower, same results)."""
 
 
-def _threads(threads: int | None, runs: int) -> int:
+def worker_threads(threads: int | None, runs: int) -> int:
+    """Threads for ``runs`` runs: ``threads`` (default: the CPU cores), at most one a run."""
     return max(1, min(int(threads or os.cpu_count() or 1), runs))
 
 
-def _check(name: str, value, shape: tuple[int, int]) -> np.ndarray:
+def check_input(name: str, value, shape: tuple[int, int]) -> np.ndarray:
     """``value`` as a Fortran-ordered float array of ``shape`` (column vectors may be 1-D)."""
     a = np.asarray(value, dtype=float)
     if a.ndim == 1 and shape[1] == 1 and a.size == shape[0]:
@@ -114,7 +114,7 @@ class VMRollout:
         if len(args) != len(self.shapes_in):
             raise InputError(f"rollout: {len(args)} inputs given; allowed {len(self.shapes_in)}")
         names = self.casadi.name_in()
-        return [_check(n, a, s) for n, a, s in zip(names, args, self.shapes_in, strict=True)]
+        return [check_input(n, a, s) for n, a, s in zip(names, args, self.shapes_in, strict=True)]
 
     def __call__(self, *args) -> tuple[np.ndarray, np.ndarray]:
         """States ``(nx, steps + 1)`` and stacked outputs ``(ny, steps + 1)``."""
@@ -130,7 +130,7 @@ class VMRollout:
         if not runs:
             return []
         stacked = [np.hstack(col) for col in zip(*(self._inputs(a) for a in runs), strict=True)]
-        mapped = thread_map(self.casadi, len(runs), _threads(threads, len(runs)))
+        mapped = thread_map(self.casadi, len(runs), worker_threads(threads, len(runs)))
         outs = [v.full() for v in mapped(*stacked)]
         width = [self.casadi.size2_out(i) for i in range(2)]
         split = [
@@ -140,7 +140,30 @@ class VMRollout:
         return [reduce(o) for o in split] if reduce else split
 
 
-class CompiledRollout:
+class FixedStepRollout:
+    """What a compiled fixed-step rollout knows of its functions: the sizes of the state
+    ``nx``, the outputs ``ny``, the parameters ``n_p``, the per-step input ``n_w`` and the last
+    sample's ``n_w_end``; the ``steps`` of the horizon and the kept samples' stride ``every``.
+
+    Parameters
+    ----------
+    step, final : casadi.Function
+        ``(x, t, p, r) -> (x_next, y)`` and ``final_outputs`` ``(t, x, p, r) -> y``.
+    times : ndarray, shape (steps + 1,)
+        The sample times (s).
+    every : int
+        Keep every ``every``-th sample (it must divide the steps).
+    """
+
+    def __init__(self, step: ca.Function, final: ca.Function, times: np.ndarray, every: int = 1):
+        self.nx, self.ny = step.numel_out(0), step.numel_out(1)
+        self.n_p, self.n_w, self.n_w_end = step.numel_in(2), step.numel_in(3), final.numel_in(3)
+        self.steps = len(times) - 1
+        self.every = check_save_every(every, self.steps)
+        self._times = np.ascontiguousarray(times, dtype=float)
+
+
+class CompiledRollout(FixedStepRollout):
     """A fixed-step rollout compiled to C: the generated step called by the C driver loop.
 
     Called like :class:`VMRollout`; outputs are Fortran-ordered, so ``xs.T`` is a
@@ -158,15 +181,11 @@ class CompiledRollout:
         times: np.ndarray,
         every: int = 1,
     ):
+        super().__init__(step, final, times, every)
         lib = ctypes.CDLL(str(library))
         self.library = library
         self._loop = lib.rollout_loop
         self._loop.restype = ctypes.c_int
-        self.nx, self.ny = step.numel_out(0), step.numel_out(1)
-        self.n_p, self.n_w, self.n_w_end = step.numel_in(2), step.numel_in(3), final.numel_in(3)
-        self.steps = len(times) - 1
-        self.every = check_save_every(every, self.steps)
-        self._times = np.ascontiguousarray(times, dtype=float)
         sizes = [_INT() for _ in range(4)]
         if lib.rollout_loop_work(*(ctypes.byref(v) for v in sizes)):
             raise ComputationError(f"{library}: rollout_loop_work failed")
@@ -188,10 +207,10 @@ class CompiledRollout:
     def __call__(self, x0, p, ref, ref_end) -> tuple[np.ndarray, np.ndarray]:
         """States ``(nx, kept)`` and stacked outputs ``(ny, kept)`` at the kept samples
         ``0, every, ..., steps`` (``kept = steps / every + 1``)."""
-        x0 = _check("x0", x0, (self.nx, 1))
-        p = _check("p", p, (self.n_p, 1))
-        ref = _check("ref", ref, (self.n_w, self.steps))
-        ref_end = _check("ref_end", ref_end, (self.n_w_end, 1))
+        x0 = check_input("x0", x0, (self.nx, 1))
+        p = check_input("p", p, (self.n_p, 1))
+        ref = check_input("ref", ref, (self.n_w, self.steps))
+        ref_end = check_input("ref_end", ref_end, (self.n_w_end, 1))
         kept = self.steps // self.every + 1
         xs = np.empty((kept, self.nx)).T
         ys = np.empty((kept, self.ny)).T
@@ -220,7 +239,7 @@ class CompiledRollout:
             out = self(*args)
             return reduce(out) if reduce else out
 
-        k = _threads(threads, len(runs))
+        k = worker_threads(threads, len(runs))
         if k == 1:
             return [task(a) for a in runs]
         with ThreadPoolExecutor(k) as pool:
@@ -359,41 +378,6 @@ def build_rollout(
     return VMRollout(
         rollout_function(loop, steps, integration=integration, names=names), integration.save_every
     )
-
-
-def build_batch_rollout(
-    loop: ClosedLoop | SampledLoop,
-    steps: int,
-    *,
-    integration: Integration,
-    names: tuple[str, ...] = (),
-) -> Rollout | LaneRollout:
-    """A rollout for batches: SIMD lanes (:mod:`fivebar_smc.toolbox.sim.lanes`, several
-    runs per instruction, equal to the scalar path to rounding) where this machine runs
-    them, else :func:`build_rollout`'s. Both have ``batch(runs, threads, reduce)``.
-
-    Parameters
-    ----------
-    loop : ClosedLoop or SampledLoop
-        The closed loop to integrate.
-    steps : int
-        Steps of the horizon (control periods of a sampled loop).
-    integration : Integration
-        RK4 with the compiled backend for the lanes; anything else is the scalar path.
-    names : tuple of str
-        The output signals kept (a sampled loop keeps those it was built with).
-    """
-    if integration.method == "rk4" and integration.backend == "compiled":
-        if isinstance(loop, SampledLoop):
-            step, final, times = loop.step, loop.final, sample_times(steps, loop.period)
-        else:
-            step = rk4_step(loop, integration.dt, names)
-            final = loop.stacked_outputs(names, "final_outputs")
-            times = sample_times(steps, integration.dt)
-        lanes = compile_lanes(step, final, times, integration.save_every)
-        if lanes is not None:
-            return lanes
-    return build_rollout(loop, steps, integration=integration, names=names)
 
 
 def rollout_inputs(reference: StageReference) -> tuple[np.ndarray, np.ndarray]:

@@ -39,8 +39,7 @@ from ..errors import InputError
 from ..storage.memo import memo
 from .experiment import batch_inputs, five_bar_loop, run_provenance, structure_key
 from .integration import Integration
-from .lanes import LaneRollout
-from .rollout import build_batch_rollout
+from .lanes import LaneRollout, build_batch_rollout
 from .scenario import DEFAULT_UNCERTAINTY, Disturbance, Scenario, check_ranges
 from .trajectory import validate_five_bar_path
 
