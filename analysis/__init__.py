@@ -1,5 +1,5 @@
 """Metrics of a closed-loop run: tracking, chattering, reaching, Lyapunov decay, stability,
-actuator usage.
+actuator usage, and the objectives and budgets of gain tuning.
 
 Every metric takes a result object (anything with the attributes it reads:
 ``t``, ``u``, ``s``, ``e`` …, such as ``SimulationResult`` or the
@@ -28,6 +28,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         "actuation": ["ActuatorUsage", "actuator_usage"],
         "chatter": ["Chattering", "chattering", "power_spectrum", "total_variation"],
         "lyapunov": ["LyapunovDecay", "lyapunov_decay"],
+        "objectives": ["OBJECTIVES", "feasible", "tuning_figures"],
         "reaching": ["REACH_THRESHOLD", "band_threshold", "reaching_time"],
         "saved": ["SavedResultError", "SavedSignals", "load_saved"],
         "signals": ["SignalError"],

@@ -527,6 +527,84 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _gain_range(text: str):
+    """``--gain FIELD=LOW:HIGH[:log|linear]`` as a :class:`GainRange`."""
+    from ..controllers.gains import GainRange
+    from ..errors import InputError
+
+    field, _, spec = text.partition("=")
+    parts = spec.split(":")
+    if not field or len(parts) not in (2, 3):
+        raise InputError(f"--gain {text!r}: needs FIELD=LOW:HIGH or FIELD=LOW:HIGH:linear")
+    try:
+        low, high = _number(field, parts[0]), _number(field, parts[1])
+    except ValueError:
+        raise InputError(f"--gain {text!r}: LOW and HIGH must be finite numbers") from None
+    return GainRange(field, low, high, parts[2] if len(parts) == 3 else "log")
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from ..controllers.gains import gain_values, search_space
+    from ..sim.scenario import load_scenario
+    from ..sim.tuning import TuningSettings, tune
+    from ..storage.atomic import publish_folder
+    from .progress import stderr_progress
+
+    controller = _controller_of(args)
+    scenario = load_scenario(args.scenario)
+    if args.duration:
+        scenario = replace(scenario, duration_s=args.duration)
+    space = tuple(_gain_range(g) for g in args.gain) if args.gain else search_space(controller)
+    gain_values(controller, tuple(g.field for g in space))  # every field a gain, before the build
+    settings = TuningSettings(args.objective, args.transient, args.torque_limit, args.tv_limit)
+    result = tune(controller, scenario, space=space, settings=settings, budget=args.budget,
+                  seed=args.seed, population=args.population, scheduler=args.scheduler,
+                  progress=stderr_progress("tune", args.quiet))  # fmt: skip
+    out = result.to_json()
+    if args.out:
+        publish_folder(Path(args.out), lambda folder: (folder / "tuning.json").write_text(
+            json.dumps(out, indent=2) + "\n"))  # fmt: skip
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    rate = result.evaluations / result.wall_s
+    print(f"{result.controller} on {result.scenario}: {result.evaluations} simulations in "
+          f"{result.wall_s:.1f} s ({rate:.0f} sims/s), {result.generations} generations, seed {result.seed}")  # fmt: skip
+    limits = [f"peak |u| <= {settings.torque_limit_Nm:g} N m" if settings.torque_limit_Nm else "",
+              f"TV(u)/s <= {settings.tv_limit_Nm_s:g} N m/s" if settings.tv_limit_Nm_s else ""]  # fmt: skip
+    print(f"  objective: {settings.objective} joint error from {settings.transient_s:g} s (rad); "
+          f"budgets: {', '.join(x for x in limits if x) or 'none'}")  # fmt: skip
+    best = result.best_params or {}
+    print(f"  {'gain':10s} {'baseline':>12s} {'tuned':>12s}   bounds")
+    for g in space:
+        tuned = best.get(g.field)
+        edge = ("  (at a bound)" if tuned is not None and min(abs(g.to_search(tuned) - g.to_search(b))
+                for b in (g.low, g.high)) < 1e-3 * abs(g.to_search(g.high) - g.to_search(g.low))
+                else "")  # fmt: skip
+        shown = "-" if tuned is None else f"{tuned:.5g}"
+        print(f"  {g.field:10s} {result.baseline_params[g.field]:12.5g} {shown:>12s}   "
+              f"[{g.low:g}, {g.high:g}] {g.scale}{edge}")  # fmt: skip
+    for label, fig in (("baseline", result.baseline), ("tuned", result.best)):
+        if fig is None:
+            print(f"  {label:9s} no feasible run within the budgets")
+            continue
+        verdict = "feasible" if fig["feasible"] else "infeasible"
+        print(f"  {label:9s} objective {fig['objective']:.4g} rad, peak |u| {fig['peak_abs_u_Nm']:.3g} N m, "
+              f"TV(u)/s {fig['max_tv_per_s']:.3g} N m/s ({verdict})")  # fmt: skip
+    if best:
+        sets = " ".join(f"--set {k}={v!r}" for k, v in best.items())
+        kept = [x for x in args.set if x.partition("=")[0] not in best]
+        given = [f"--surface {args.surface}" if args.surface else "", *(f"--set {x}" for x in kept),
+                 f"--duration {args.duration!r}" if args.duration else "", sets]  # fmt: skip
+        print(f"  re-run: fivebar-smc simulate --controller {controller.name} --scenario "
+              f"{args.scenario} " + " ".join(x for x in given if x))  # fmt: skip
+    if args.out:
+        print(f"  wrote {args.out}/tuning.json")
+    return 0
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     from .progress import stderr_progress
     from .reproduction_report import build_report
@@ -539,6 +617,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
         print(
             f"wrote {result['path']} and {len(result['figures'])} figures in {result['seconds']:.1f} s"
         )
+        n = result["tuning_recomputed"]
+        print(f"  tuned comparison: {n} tuning run(s) recomputed, the others read from the cache")
         for c in result["claims"]:
             print(f"  {c['claim']}\n      -> {c['verdict']}")
     return 0
@@ -768,6 +848,44 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
     p.set_defaults(run=_cmd_sweep)
+
+    p = sub.add_parser("tune", help="tune a controller's gains on a scenario (differential "
+                                    "evolution over batched compiled runs)")  # fmt: skip
+    p.add_argument("--controller", required=True, choices=list(CONTROLLERS))
+    p.add_argument(
+        "--surface", choices=list(SURFACES), help="IFOTSMC sliding surface (default full-order)"
+    )
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a controller parameter (the tuned gains' values are the baseline)")  # fmt: skip
+    p.add_argument("--scenario", default="paper", metavar="NAME|FILE.toml", help="default paper")
+    p.add_argument("--duration", type=_positive("--duration"), metavar="S",
+                   help="override the scenario's horizon (s)")  # fmt: skip
+    p.add_argument("--gain", action="append", default=[], metavar="FIELD=LOW:HIGH[:linear]",
+                   help="a tuned gain and its bounds, log scale unless ':linear' (repeatable; "
+                        "replaces the controller's declared space)")  # fmt: skip
+    p.add_argument("--objective", choices=["max", "rms"], default="max",
+                   help="largest (default) or RMS joint error after the transient")  # fmt: skip
+    p.add_argument("--transient", type=float, default=1.0, metavar="S",
+                   help="the objective's window starts here (s; default 1)")  # fmt: skip
+    p.add_argument("--torque-limit", type=_positive("--torque-limit"), metavar="NM",
+                   help="infeasible above this peak |u| (N m; default: no limit)")  # fmt: skip
+    p.add_argument("--tv-limit", type=_positive("--tv-limit"), metavar="NM_S",
+                   help="infeasible above this TV(u)/s of either joint (N m/s; default: no limit)")  # fmt: skip
+    p.add_argument("--budget", type=_whole("--budget", example=2000), default=2000, metavar="N",
+                   help="most simulations, the baseline's included (default 2000)")  # fmt: skip
+    p.add_argument("--population", type=_whole("--population", example=10), default=10, metavar="K",
+                   help="runs per generation per tuned gain (default 10)")  # fmt: skip
+    p.add_argument("--seed", type=_whole("--seed", minimum=0, example=7), default=0,
+                   help="seed of the search (default 0)")  # fmt: skip
+    p.add_argument(
+        "--scheduler", metavar="ADDRESS", help="a Dask distributed scheduler, e.g. tcp://host:8786"
+    )
+    p.add_argument(
+        "--out", metavar="DIR", help="write tuning.json (the result with its provenance)"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
+    p.set_defaults(run=_cmd_tune)
 
     p = sub.add_parser("export", help="write C of the dynamics functions, or (--controller) a "
                                       "deployable C controller with its simulated robot")  # fmt: skip

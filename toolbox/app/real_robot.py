@@ -14,34 +14,28 @@ Each run gives the max joint error after the transient and TV(u)/s, both over
 ``[1 s, end]``. The matrix spans about 80 loop structures (a rate, an estimator, a
 limit, per controller and friction model), each compiled once and cached; the
 (scenario, controller) groups run in worker processes, one per core, so a cold report
-compiles them in parallel. Processes, not threads: CasADi releases the GIL, and its
-graphs may not be built from two threads at once. Each worker is a fresh interpreter
-(``python -m fivebar_smc.toolbox.app.real_robot``) that reads its groups on stdin and
-writes each group's figures as one JSON line, so nothing depends on how the caller's
-own script is written (multiprocessing's spawn would re-run an unguarded script).
+compiles them in parallel (:mod:`fivebar_smc.toolbox.app.workers`: fresh
+``python -m fivebar_smc.toolbox.app.real_robot`` interpreters, one JSON line per group).
 """
 
 from __future__ import annotations
 
 import json
-import os
-import subprocess
 import sys
-import tempfile
 import threading
 import warnings
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
 from fivebar_smc.analysis.chatter import total_variation
 
-from ..errors import ComputationError, InputError, TheoryWarning
+from ..errors import InputError, TheoryWarning
 from ..sim.experiment import run_experiment
 from ..sim.hardware import Actuator, Sampling, Sensors
 from ..sim.scenario import BUILTIN, Scenario
 from .progress import ProgressFn, no_progress
+from .workers import run_in_workers, worker_count
 
 #: (label, controller, surface): the report's laws and the two modern baselines.
 CONTROLLERS = [
@@ -164,7 +158,7 @@ def run_matrix(
         A worker failed (its last error line is included).
     """
     groups = [(sc, label) for sc in SCENARIOS for label, _, _ in CONTROLLERS]
-    workers = min(workers or min(4, os.cpu_count() or 1), len(groups))
+    workers = worker_count(len(groups), workers)
     table, lock, finished = {}, threading.Lock(), [0]
 
     def collect(sc: str, label: str, cells: dict) -> None:
@@ -178,34 +172,11 @@ def run_matrix(
             collect(sc, label, run_group(sc, label, duration))
         return table
 
-    def worker(share: list[tuple[str, str]]) -> None:
-        job = json.dumps({"groups": share, "duration": duration})
-        cmd = [sys.executable, "-m", __name__]
-        # stderr to a file, not a pipe: a worker that warns a lot must not block on a full
-        # pipe while this thread reads its stdout.
-        with (
-            tempfile.TemporaryFile("w+") as err,
-            subprocess.Popen(
-                cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err, text=True
-            ) as proc,
-        ):
-            proc.stdin.write(job)
-            proc.stdin.close()
-            for line in proc.stdout:
-                row = json.loads(line)
-                cells = {tuple(k): Cell(**c) for k, c in row["cells"]}
-                collect(row["scenario"], row["label"], cells)
-            proc.wait()
-            err.seek(0)
-            text = err.read().strip()
-        if proc.returncode:
-            last = text.splitlines()[-1] if text else f"exit code {proc.returncode}"
-            raise ComputationError(f"toward the real robot: a worker failed: {last}")
+    def on_row(row: dict) -> None:
+        cells = {tuple(k): Cell(**c) for k, c in row["cells"]}
+        collect(row["scenario"], row["label"], cells)
 
-    shares = [groups[i::workers] for i in range(workers)]
-    with ThreadPoolExecutor(workers) as pool:
-        for done in [pool.submit(worker, share) for share in shares]:
-            done.result()
+    run_in_workers(__name__, groups, {"duration": duration}, on_row, workers)
     return table
 
 

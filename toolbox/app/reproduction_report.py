@@ -35,8 +35,8 @@ from ..sim.sweep import run_sweep, sweep_chunk
 from ..sim.trajectory import circle_trajectory
 from ..storage.atomic import publish_folder, write_text_atomic
 from ..storage.provenance import stamp
+from . import fair_comparison, real_robot
 from . import figures as figs
-from . import real_robot
 from .derivation_report import derive
 from .progress import ProgressFn, no_progress
 
@@ -464,9 +464,12 @@ def render(
     sweep=None,
     grid=None,
     robot=None,
+    fair=None,
 ) -> str:
     """The Markdown of the reproduction report (``robot``: the matrix of
-    :func:`~fivebar_smc.toolbox.app.real_robot.run_matrix`, its section left out when None)."""
+    :func:`~fivebar_smc.toolbox.app.real_robot.run_matrix`; ``fair``: the tuned comparison
+    of :func:`~fivebar_smc.toolbox.app.fair_comparison.run_comparison`; each section left
+    out when None)."""
     fig = {k: f"figures/{v}" for k, v in figures.items()}
     T = duration or 10.0
     lines = [
@@ -593,6 +596,8 @@ def render(
         lines += real_robot.render(
             robot, {sc: fig[f"real_robot_{sc}"] for sc in real_robot.SCENARIOS}, duration
         )
+    if fair is not None:
+        lines += fair_comparison.render(fair, duration)
     lines += [
         "## The same experiment on an independent plant: MuJoCo",
         "",
@@ -661,7 +666,8 @@ def build_report(
     with_mujoco = mujoco_available()
     n_mujoco = len(RUNS) * len(PLANT_SCENARIOS) if with_mujoco else 1
     n_robot = len(real_robot.SCENARIOS) * len(real_robot.CONTROLLERS)
-    n = len(RUNS) * len(SCENARIOS) + n_mujoco + n_robot + _OTHER_STAGES
+    n_fair = fair_comparison.group_count()
+    n = len(RUNS) * len(SCENARIOS) + n_mujoco + n_robot + n_fair + _OTHER_STAGES
     done = 0  # stages started
 
     def stage(what: str) -> None:
@@ -685,6 +691,7 @@ def build_report(
     stage("Monte-Carlo sweep")
     sweep = report_sweep(duration)
     robot = real_robot.run_matrix(duration, progress=run_stage)
+    fair = fair_comparison.run_comparison(duration, progress=run_stage)
     stage("metrics and claims (with the step-halving runs)")
     metrics = {k: summarize(r) for k, r in runs.items()}
     claims = evaluate_claims(runs, metrics)
@@ -736,9 +743,9 @@ def build_report(
         derive(out)
         seconds = time.perf_counter() - start
         n_runs = (len(runs) + (len(mj_runs) if mj_runs else 0) + len(grid) + sweep.samples
-                  + real_robot.run_count())  # fmt: skip
+                  + real_robot.run_count() + fair_comparison.run_count(fair))  # fmt: skip
         text = render(runs, metrics, claims, sliding, scale, reversal, names, stamp(seconds, f"{n_runs} runs"),
-                      duration, mj_runs, sweep, grid, robot)  # fmt: skip
+                      duration, mj_runs, sweep, grid, robot, fair)  # fmt: skip
         publish_folder(
             out / "figures",
             lambda folder: [
@@ -748,7 +755,7 @@ def build_report(
     path = out / "reproduction.md"
     write_text_atomic(path, text)
     return {"path": str(path), "seconds": seconds, "figures": sorted(names.values()),
-            "claims": [c.__dict__ for c in claims]}  # fmt: skip
+            "claims": [c.__dict__ for c in claims], "tuning_recomputed": fair.recomputed}  # fmt: skip
 
 
 __all__ = ["RUNS", "SCENARIOS", "Claim", "build_report", "evaluate_claims", "run_all"]

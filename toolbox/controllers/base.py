@@ -32,6 +32,12 @@ def sig(x: SX, mu: float) -> SX:
     return ca.sign(x) * ca.fabs(x) ** mu
 
 
+def per_joint(values: tuple) -> SX | ca.DM:
+    """A per-joint gain tuple as a column: numbers (a ``DM``) or, in a loop built with
+    runtime gains (:mod:`fivebar_smc.toolbox.controllers.gains`), symbols (an ``SX``)."""
+    return ca.vertcat(*values)
+
+
 @dataclass(frozen=True)
 class ControlContext:
     """The symbols a control law may read.

@@ -69,7 +69,14 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
-from .base import ControlContext, Controller, require_length, require_positive, warn_theory
+from .base import (
+    ControlContext,
+    Controller,
+    per_joint,
+    require_length,
+    require_positive,
+    warn_theory,
+)
 
 #: Natural frequency (rad/s) of the default critically damped error dynamics: 30 rad/s
 #: (4.8 Hz, ~200 samples per period at the 1 ms step; RK4's ``h lambda = 0.03``).
@@ -212,17 +219,17 @@ class CTC(Controller):
     def sliding_variable(self, c: ControlContext) -> ca.SX:
         """``s = e_dot + (Kp e + Ki int e dt) / Kd`` (rad/s), the feedback over ``Kd``."""
         p = self.params
-        feedback = ca.DM(p.Kp) * c.e
+        feedback = per_joint(p.Kp) * c.e
         if p.integral:
-            feedback = feedback + ca.DM(p.Ki) * self.split(c.z, c.theta.numel())["integral"]
-        return c.de + feedback / ca.DM(p.Kd)
+            feedback = feedback + per_joint(p.Ki) * self.split(c.z, c.theta.numel())["integral"]
+        return c.de + feedback / per_joint(p.Kd)
 
     def acceleration(self, c: ControlContext) -> ca.SX:
         """The commanded acceleration ``a = xd_ddot - Kd e_dot - Kp e - Ki int e dt`` (rad/s²)."""
         p = self.params
-        a = c.ddtheta_d - ca.DM(p.Kd) * c.de - ca.DM(p.Kp) * c.e
+        a = c.ddtheta_d - per_joint(p.Kd) * c.de - per_joint(p.Kp) * c.e
         if p.integral:
-            a = a - ca.DM(p.Ki) * self.split(c.z, c.theta.numel())["integral"]
+            a = a - per_joint(p.Ki) * self.split(c.z, c.theta.numel())["integral"]
         return a
 
     def control(self, c: ControlContext) -> ca.SX:

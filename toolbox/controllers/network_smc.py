@@ -11,7 +11,7 @@ from abc import abstractmethod
 
 import casadi as ca
 
-from .base import ControlContext, Controller, require_length
+from .base import ControlContext, Controller, per_joint, require_length
 from .rbf import network_input
 
 
@@ -52,7 +52,7 @@ class NetworkSlidingController(Controller):
             F_hat
             - c.ddtheta_d
             + self.velocity_term(c)
-            + ca.DM(self.params.K_V) * s
+            + per_joint(self.params.K_V) * s
             + self.switching(s)
         )
         return -c.model.Q_inv_times(c.theta, c.dtheta, v)

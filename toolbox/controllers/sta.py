@@ -89,7 +89,14 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
-from .base import ControlContext, Controller, require_length, require_positive, sig
+from .base import (
+    ControlContext,
+    Controller,
+    per_joint,
+    require_length,
+    require_positive,
+    sig,
+)
 
 
 @dataclass(frozen=True)
@@ -191,10 +198,10 @@ class STA(Controller):
         """``s``, ``u_sw``, ``u_eq`` and the model's F at the context's state."""
         p = self.params
         w = self.split(c.z, c.theta.numel())["w"]
-        s = c.de + ca.DM(p.lam) * c.e
-        u_sw = ca.DM(p.k1) * sig(s, 0.5) - w
+        s = c.de + per_joint(p.lam) * c.e
+        u_sw = per_joint(p.k1) * sig(s, 0.5) - w
         F = c.model.F(c.theta, c.dtheta)
-        u_eq = F - c.ddtheta_d + ca.DM(p.lam) * c.de
+        u_eq = F - c.ddtheta_d + per_joint(p.lam) * c.de
         return s, u_sw, u_eq, F
 
     def control(self, c: ControlContext) -> ca.SX:
@@ -204,5 +211,5 @@ class STA(Controller):
 
     def update(self, c: ControlContext, u: ca.SX, ddtheta: ca.SX) -> tuple[ca.SX, dict[str, ca.SX]]:
         s, u_sw, _, F = self._terms(c)
-        w_dot = -ca.DM(self.params.k2) * ca.sign(s)
+        w_dot = -per_joint(self.params.k2) * ca.sign(s)
         return w_dot, {"s": s, "u_sw": u_sw, "F_hat": F}

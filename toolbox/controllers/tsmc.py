@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 
-from .base import ControlContext, require_positive, sig, warn_theory
+from .base import ControlContext, per_joint, require_positive, sig, warn_theory
 from .network_smc import NetworkSlidingController
 from .rbf import RBFNetwork
 
@@ -109,11 +109,11 @@ class TSMC(NetworkSlidingController):
     vector_gains: tuple[str, ...] = ("K_V", "beta_inv")
 
     def sliding_variable(self, c: ControlContext) -> ca.SX:
-        return c.e + ca.DM(self.params.beta_inv) * sig(c.de, self.params.alpha)  # (47)
+        return c.e + per_joint(self.params.beta_inv) * sig(c.de, self.params.alpha)  # (47)
 
     def velocity_term(self, c: ControlContext) -> ca.SX:
         p = self.params
-        return (1 / ca.DM(p.beta_inv)) / p.alpha * sig(c.de, 2 - p.alpha)  # (52)
+        return (1 / per_joint(p.beta_inv)) / p.alpha * sig(c.de, 2 - p.alpha)  # (52)
 
     def switching(self, s: ca.SX) -> ca.SX:
         return (self.params.Xi + self.params.varpi) * ca.sign(s)  # (53)

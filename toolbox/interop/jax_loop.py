@@ -202,6 +202,8 @@ class JaxClosedLoop:
     def __init__(self, scenario: Scenario, params: IFOTSMCParams) -> None:
         if params.surface != "full-order":
             raise ValueError("the JAX port implements the full-order surface")
+        if not scenario.as_torques:
+            raise ValueError("the JAX port applies friction and the disturbance as torques")
         import jax
 
         jax.config.update("jax_enable_x64", True)  # process-wide: see the module docstring

@@ -242,6 +242,8 @@ class NumbaClosedLoop:
             raise ValueError("the numba port implements ARBFNN-IFOTSMC with the full-order surface")
         if params.rbf.inputs != 10:
             raise ValueError(f"the numba port's network takes 10 inputs, not {params.rbf.inputs}")
+        if not scenario.as_torques:
+            raise ValueError("the numba port applies friction and the disturbance as torques")
         self.sc, self.cp = scenario, params
         self._kernels = _kernels(FRICTION_CODES[scenario.friction.model])
         self.p = scenario.plant.vector()

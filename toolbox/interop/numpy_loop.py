@@ -35,6 +35,8 @@ class NumpyClosedLoop:
 
         if params.surface != "full-order":
             raise ValueError("the NumPy reference implements the full-order surface")
+        if not scenario.as_torques:
+            raise ValueError("the NumPy reference applies friction and the disturbance as torques")
         self.sc, self.cp = scenario, params
         self.f = sympy_backend(five_bar().derive(), five_bar_kinematics())
         self.p = scenario.plant.vector()

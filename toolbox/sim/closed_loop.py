@@ -20,6 +20,7 @@ import casadi as ca
 import numpy as np
 
 from ..controllers.base import ControlContext, Controller
+from ..controllers.gains import gain_values, symbolic_gains
 from ..controllers.model import ControlModel
 from .integration import Integration
 from .plant import Plant
@@ -28,15 +29,39 @@ from .trajectory import JointTrajectory, sample_times, stage_reference
 
 class BindsStructure:
     """What both loops share: a built loop binds its ``bound`` entries of ``p`` to the
-    values it was built with (its ``parameter_values``)."""
+    values it was built with (its ``parameter_values``); the gains it was built to take at
+    runtime (``tuned``) are the last entries of ``p``."""
 
     bound: tuple[int, ...]
     parameter_values: np.ndarray
+    tuned: tuple[str, ...]
 
     def binds(self, p: np.ndarray) -> bool:
         """Whether ``p`` agrees with the built loop in every bound entry."""
         idx = list(self.bound)
         return bool(np.array_equal(np.asarray(p, float)[idx], self.parameter_values[idx]))
+
+    @property
+    def gain_slice(self) -> slice:
+        """Where the runtime gains ``tuned`` sit in ``p`` (empty without them)."""
+        n = len(self.parameter_values)
+        return slice(n - len(self.tuned), n)
+
+    def with_default_gains(self, p: np.ndarray) -> np.ndarray:
+        """``p`` without its gains, completed with the gains the loop was built from."""
+        return np.concatenate([p, self.parameter_values[self.gain_slice]])
+
+
+def runtime_gains(
+    controller: Controller, tuned: tuple[str, ...]
+) -> tuple[Controller, ca.SX, np.ndarray]:
+    """The law to build with the gains ``tuned`` as symbols, the symbols and their values
+    (:func:`~fivebar_smc.toolbox.controllers.gains.symbolic_gains`); without ``tuned`` the
+    controller itself and no symbols."""
+    if not tuned:
+        return controller, ca.SX(0, 1), np.zeros(0)
+    law, symbols = symbolic_gains(controller, tuned)
+    return law, symbols, gain_values(controller, tuned)
 
 
 def structural_entries(plant: Plant, model: ControlModel) -> list[int]:
@@ -118,6 +143,9 @@ class ClosedLoop(BindsStructure):
     bound : tuple of int
         Entries of ``p`` bound to their values when the loop was built (the plant's
         and the model's ``structural`` parameters); the functions ignore them in ``p``.
+    tuned : tuple of str
+        The controller's gains that are runtime parameters, the last entries of ``p``
+        (:attr:`gain_slice`); empty: every gain is a constant of the built functions.
     """
 
     rhs_ref: ca.Function
@@ -128,6 +156,7 @@ class ClosedLoop(BindsStructure):
     parameter_values: np.ndarray
     n_states: int
     bound: tuple[int, ...] = ()
+    tuned: tuple[str, ...] = ()
 
     def initial_state(self, controller: Controller, theta0, dtheta0) -> np.ndarray:
         """``x`` at ``t = 0``: the plant at ``(theta0, dtheta0)`` (rad, rad/s), the law at its
@@ -141,9 +170,9 @@ class ClosedLoop(BindsStructure):
         )
 
     def parameters(self, plant_values, model_values, hardware=None) -> np.ndarray:
-        """``p`` of one run: the plant's values, then the model's (``hardware`` is unused:
-        the continuous loop has none)."""
-        return np.concatenate([plant_values, model_values])
+        """``p`` of one run: the plant's values, then the model's, then the built gains
+        (``hardware`` is unused: the continuous loop has none)."""
+        return self.with_default_gains(np.concatenate([plant_values, model_values]))
 
     def inputs(self, steps: int, dt: float, hardware=None) -> LoopInputs:
         """The desired path at the RK4 stages of ``steps`` steps of ``dt`` (s)
@@ -189,7 +218,12 @@ LOOP_SIGNALS = tuple(k for k in SIGNALS if k not in REFERENCE_SIGNALS)
 
 
 def build_closed_loop(
-    plant: Plant, controller: Controller, model: ControlModel, *, trajectory: JointTrajectory
+    plant: Plant,
+    controller: Controller,
+    model: ControlModel,
+    *,
+    trajectory: JointTrajectory,
+    tuned: tuple[str, ...] = (),
 ) -> ClosedLoop:
     """Assemble the closed-loop ODE and its output signals.
 
@@ -206,11 +240,15 @@ def build_closed_loop(
         What the controller believes about the plant.
     trajectory : JointTrajectory
         The desired path.
+    tuned : tuple of str
+        Gains of ``controller`` to take at runtime, after the plant's and the model's
+        parameters in ``p`` (default none: the gains are constants of the functions).
 
     Returns
     -------
     ClosedLoop
     """
+    controller, gains, gain_defaults = runtime_gains(controller, tuned)
     n = plant.n
     nz = sum(controller.state_sizes(n).values())
     t = ca.SX.sym("t")
@@ -222,8 +260,8 @@ def build_closed_loop(
     u = controller.control(ctx)
     ddtheta = plant.acceleration(t, theta, dtheta, u)
     zdot, signals = controller.update(ctx, u, ddtheta)
-    p = ca.vertcat(plant.parameters, model.parameters)
-    p_values = np.concatenate([plant.values, model.values])
+    p = ca.vertcat(plant.parameters, model.parameters, gains)
+    p_values = np.concatenate([plant.values, model.values, gain_defaults])
     fixed = structural_entries(plant, model)
     values = {"u": u, "ddtheta": ddtheta, **plant_signals(plant, theta),
               **dict(zip(LAW_SIGNALS, law_signals(signals, n), strict=True))}  # fmt: skip
@@ -234,7 +272,8 @@ def build_closed_loop(
     rhs = ca.Function("closed_loop", [t, x, p], [rhs_ref(t, x, p, ca.vertcat(*trajectory(t)[:3]))],
                       names[:3], ["xdot"])  # fmt: skip
     outputs = ca.Function("outputs", [t, x, p, r], outs, names, list(LOOP_SIGNALS))
-    return ClosedLoop(rhs_ref, rhs, outputs, trajectory, n, p_values, 2 * n + nz, tuple(fixed))
+    return ClosedLoop(rhs_ref, rhs, outputs, trajectory, n, p_values, 2 * n + nz, tuple(fixed),
+                      tuned)  # fmt: skip
 
 
 @dataclass(frozen=True)

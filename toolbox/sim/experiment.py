@@ -33,8 +33,8 @@ PLANTS = ("model", "mujoco")
 
 def structure_key(controller: Controller, sc: Scenario) -> tuple:
     """What a built five-bar loop depends on besides its parameter values."""
-    return ("five-bar", controller, sc.circle, sc.friction.model, tuple(sc.plant.vector()[:5]),
-            sc.hardware.structure())  # fmt: skip
+    return ("five-bar", controller, sc.circle, sc.friction.model, sc.friction.enters,
+            sc.disturbance.enters, tuple(sc.plant.vector()[:5]), sc.hardware.structure())  # fmt: skip
 
 
 def run_experiment(
@@ -92,6 +92,11 @@ def run_experiment(
     if plant == "mujoco" and importlib.util.find_spec("mujoco") is None:
         raise InputError("plant 'mujoco' needs MuJoCo, which is not installed: pip install mujoco")
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    if plant == "mujoco" and not sc.as_torques:
+        raise InputError(
+            f"scenario {sc.name!r}: friction.enters and disturbance.enters other than 'torque' "
+            "apply to plant 'model'; MuJoCo's model applies them as joint torques"
+        )
     if plant == "mujoco" and not sc.hardware.ideal:
         raise InputError(
             f"scenario {sc.name!r}: [sampling], [sensors] and [actuator] apply to plant 'model'; "
@@ -235,18 +240,23 @@ def parts_of(provenance: dict) -> tuple[Controller, Scenario, Integration, str]:
 
 
 def five_bar_loop(
-    controller: Controller, sc: Scenario, functions: dict, names: tuple[str, ...] = ()
+    controller: Controller,
+    sc: Scenario,
+    functions: dict,
+    names: tuple[str, ...] = (),
+    tuned: tuple[str, ...] = (),
 ) -> ClosedLoop | SampledLoop:
     """The closed loop of ``controller`` on the scenario's five-bar, tracking its circle
     (the loop :func:`run_experiment` simulates; the path is not validated here): the
     continuous one, or the sampled-data one when the scenario's hardware is not ideal
-    (then ``names`` are the signals it outputs; a continuous loop picks them at its rollout)."""
+    (then ``names`` are the signals it outputs; a continuous loop picks them at its rollout).
+    The gains ``tuned`` are runtime parameters, the last entries of ``p``."""
     trajectory = circle_trajectory(sc.circle, functions, sc.plant.vector())
     parts = (five_bar_plant(sc, functions), controller, five_bar_control_model(sc, functions))
     if sc.hardware.ideal:
-        return build_closed_loop(*parts, trajectory=trajectory)
+        return build_closed_loop(*parts, trajectory=trajectory, tuned=tuned)
     return build_sampled_loop(*parts, trajectory=trajectory, hardware=sc.hardware, dt=sc.dt_s,
-                              names=names)  # fmt: skip
+                              names=names, tuned=tuned)  # fmt: skip
 
 
 def _structure(sc: Scenario) -> tuple:

@@ -92,7 +92,8 @@ def five_bar_plant(scenario: Scenario, functions: dict[str, ca.Function]) -> Pla
     """The true five-bar of ``scenario``: Table-1 parameters, friction, disturbance step.
 
     ``M_a theta_ddot + C_a theta_dot + f(theta_dot) = tau + d(t)``, with
-    ``d(t) = torque_Nm`` for ``t >= onset_s``.
+    ``d(t) = torque_Nm`` for ``t >= onset_s``; where the scenario says friction or the
+    disturbance ``enters`` as an acceleration, it is added to ``theta_ddot`` instead.
 
     Parameters
     ----------
@@ -115,11 +116,20 @@ def five_bar_plant(scenario: Scenario, functions: dict[str, ca.Function]) -> Pla
     fr = scenario.friction
     values = np.concatenate([scenario.plant.vector(), environment_values(scenario)])
 
+    by_torque = {"friction": fr.enters == "torque",
+                 "disturbance": scenario.disturbance.enters == "torque"}  # fmt: skip
+
     def acceleration(t: SX, theta: SX, dtheta: SX, tau: SX) -> SX:
-        d = disturbance_torque(t, env)
-        return functions["forward_dynamics"](
-            theta, dtheta, tau + d, friction_torque(fr, dtheta, env), p
-        )
+        d, f = disturbance_torque(t, env), friction_torque(fr, dtheta, env)
+        zero = SX.zeros(2)
+        a = functions["forward_dynamics"](theta, dtheta, tau + d if by_torque["disturbance"] else tau,
+                                          f if by_torque["friction"] else zero, p)  # fmt: skip
+        # The readings of (1) where they act as accelerations, past M^-1 (DESIGN §10).
+        if not by_torque["disturbance"]:
+            a = a + d
+        if not by_torque["friction"]:
+            a = a - f
+        return a
 
     def margin(theta: SX) -> SX:
         t1, t2 = functions["singularity"](theta, p)

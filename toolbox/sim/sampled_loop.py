@@ -41,6 +41,7 @@ from .closed_loop import (
     bind_structural,
     law_signals,
     plant_signals,
+    runtime_gains,
     structural_entries,
 )
 from .hardware import Hardware
@@ -95,6 +96,8 @@ class SampledLoop(BindsStructure):
         The signals ``y`` stacks, in order.
     bound : tuple of int
         Entries of ``p`` bound to their values at build (the structural ones).
+    tuned : tuple of str
+        The controller's gains that are runtime parameters, the last entries of ``p``.
     """
 
     step: ca.Function
@@ -112,6 +115,7 @@ class SampledLoop(BindsStructure):
     hardware: Hardware
     names: tuple[str, ...] = SAMPLED_SIGNALS
     bound: tuple[int, ...] = ()
+    tuned: tuple[str, ...] = ()
 
     def split(self, y: np.ndarray, names: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
         """Stacked outputs (rows: signals, columns: samples) -> ``{signal: (samples, size)}``
@@ -139,10 +143,10 @@ class SampledLoop(BindsStructure):
     def parameters(
         self, plant_values, model_values, hardware: Hardware | None = None
     ) -> np.ndarray:
-        """``p`` of one run: the plant's values, the model's, and those of ``hardware``
-        (default: the loop's own; one of the same structure may differ in its values)."""
+        """``p`` of one run: the plant's values, the model's, those of ``hardware`` (default:
+        the loop's own; one of the same structure may differ in its values), the built gains."""
         hw = hardware_values(hardware or self.hardware, self.n, self.period)
-        return np.concatenate([plant_values, model_values, hw])
+        return self.with_default_gains(np.concatenate([plant_values, model_values, hw]))
 
     def inputs(
         self, steps: int, dt: float | None = None, hardware: Hardware | None = None
@@ -187,6 +191,7 @@ def build_sampled_loop(
     hardware: Hardware,
     dt: float,
     names: tuple[str, ...] = (),
+    tuned: tuple[str, ...] = (),
 ) -> SampledLoop:
     """Assemble the sampled-data closed loop.
 
@@ -207,6 +212,8 @@ def build_sampled_loop(
         plant's step when none is set and it divides the period.
     names : tuple of str
         The signals the loop outputs (default all of :data:`SAMPLED_SIGNALS`).
+    tuned : tuple of str
+        Gains of ``controller`` to take at runtime, the last entries of ``p`` (default none).
 
     Returns
     -------
@@ -219,6 +226,7 @@ def build_sampled_loop(
         (:meth:`~fivebar_smc.toolbox.sim.hardware.Hardware.plant_substeps`), or a
         torque-limit list of the wrong length.
     """
+    controller, gains, gain_defaults = runtime_gains(controller, tuned)
     n = plant.n
     period = hardware.control_period(dt)
     h, substeps = hardware.plant_substeps(dt)
@@ -236,9 +244,9 @@ def build_sampled_loop(
     nx = k
 
     hw_values = hardware_values(hardware, n, period)
-    p_values = np.concatenate([plant.values, model.values, hw_values])
+    p_values = np.concatenate([plant.values, model.values, hw_values, gain_defaults])
     p_hw = SX.sym("p_hw", len(hw_values))
-    p = ca.vertcat(plant.parameters, model.parameters, p_hw)
+    p = ca.vertcat(plant.parameters, model.parameters, p_hw, gains)
     quantum, settings, limits, lag = p_hw[0], p_hw[1:3], p_hw[3 : 3 + n], p_hw[3 + n]
     t = SX.sym("t")
 
@@ -317,7 +325,8 @@ def build_sampled_loop(
     final = ca.Function("final_outputs", [t, x, p, w], [y_out], ["t", "x", "p", "w"], ["y"],
                         {"cse": True})  # fmt: skip
     return SampledLoop(step, final, measure, controller_step, plant_step, trajectory, n, period,
-                       substeps, p_values, nx, layout, hardware, tuple(names), tuple(fixed))  # fmt: skip
+                       substeps, p_values, nx, layout, hardware, tuple(names), tuple(fixed),
+                       tuned)  # fmt: skip
 
 
 def _quantised(y: SX, quantum: SX) -> SX:

@@ -45,6 +45,10 @@ def _finite(key: str, value: float, positive: bool = False, nonnegative: bool = 
         raise InputError(f"{key}={value!r}: must be >= 0")
 
 
+#: How friction and the disturbance may act on the joints (DESIGN §10).
+ENTERS = ("torque", "acceleration")
+
+
 @dataclass(frozen=True)
 class Friction:
     """Joint friction on both active joints (39): ``f = Fc sgn(w) + Fv w``.
@@ -64,16 +68,24 @@ class Friction:
     epsilon_rad_s : float
         Rate scale ``epsilon`` of the ``"tanh"`` law (rad/s), > 0; default 0.01.
         Unused by the other laws.
+    enters : {"torque", "acceleration"}
+        How ``f`` acts (DESIGN §10, the paper's ambiguous units): as a joint torque,
+        through ``M^-1`` (default, ``M theta_ddot = tau - C theta_dot - f``); or as an
+        acceleration added to ``theta_ddot`` (then the coefficients read as rad/s² and
+        1/s, whatever their names say).
     """
 
     model: Literal["sign", "tanh", "none"] = "sign"
     coulomb_Nm: float = 0.3
     viscous_Nms: float = 0.7
     epsilon_rad_s: float = 0.01
+    enters: Literal["torque", "acceleration"] = "torque"
 
     def __post_init__(self) -> None:
         if self.model not in ("sign", "tanh", "none"):
             raise InputError(f"friction.model={self.model!r}: allowed 'sign', 'tanh', 'none'")
+        if self.enters not in ENTERS:
+            raise InputError(f"friction.enters={self.enters!r}: allowed 'torque', 'acceleration'")
         _finite("friction.coulomb_Nm", self.coulomb_Nm, nonnegative=True)
         _finite("friction.viscous_Nms", self.viscous_Nms, nonnegative=True)
         _finite("friction.epsilon_rad_s", self.epsilon_rad_s, positive=True)
@@ -97,12 +109,21 @@ class Disturbance:
         paper's (2, 2).
     onset_s : float
         Time the step starts (s), >= 0; the paper's 3.0. Zero before it.
+    enters : {"torque", "acceleration"}
+        How the step acts (DESIGN §10): as a torque at the active joints, through
+        ``M^-1`` (default); or as an acceleration added to ``theta_ddot``, the ``d`` of
+        the paper's second-order form (1) (then ``torque_Nm`` reads as rad/s²).
     """
 
     torque_Nm: tuple[float, float] = (2.0, 2.0)
     onset_s: float = 3.0
+    enters: Literal["torque", "acceleration"] = "torque"
 
     def __post_init__(self) -> None:
+        if self.enters not in ENTERS:
+            raise InputError(
+                f"disturbance.enters={self.enters!r}: allowed 'torque', 'acceleration'"
+            )
         for k, v in enumerate(self.torque_Nm):
             _finite(f"disturbance.torque_Nm[{k}]", v)
         _finite("disturbance.onset_s", self.onset_s, nonnegative=True)
@@ -221,6 +242,12 @@ class Scenario:
                     f"duration_s={self.duration_s!r}: needs a whole number of control periods "
                     f"of {period:g} s (sampling.control_rate_hz={1 / period:g})"
                 )
+
+    @property
+    def as_torques(self) -> bool:
+        """Whether friction and the disturbance both act as torques (the default reading; the
+        only one MuJoCo's model and the peer ports implement)."""
+        return self.friction.enters == "torque" and self.disturbance.enters == "torque"
 
     @property
     def hardware(self) -> Hardware:

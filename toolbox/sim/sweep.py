@@ -37,6 +37,7 @@ from fivebar_smc.derivation.models import FIVE_BAR_PARAMETER_NAMES
 from ..dynamics.model import SINGULARITY_TOLERANCE, load_functions
 from ..errors import InputError
 from ..storage.memo import memo
+from .chunks import chunk_runner
 from .experiment import batch_inputs, five_bar_loop, run_provenance, structure_key
 from .integration import Integration
 from .lanes import LaneRollout, build_batch_rollout
@@ -332,32 +333,16 @@ def run_sweep(
     chunks = [scenarios[i : i + chunk] for i in range(0, len(scenarios), chunk)]
     start = time.perf_counter()
     rows: list[dict] = []
-    if scheduler:
-        try:
-            from distributed import Client, as_completed
-        except ImportError:
-            raise InputError("--scheduler needs Dask: pip install 'dask[distributed]'") from None
-        try:
-            client = Client(scheduler, timeout=10)
-        except OSError as exc:
-            raise InputError(f"--scheduler {scheduler!r}: cannot connect ({exc})") from None
-        with client:
-            futures = [client.submit(sweep_chunk, controller, c, 1, pure=False) for c in chunks]
-            index = {f.key: i for i, f in enumerate(futures)}
-            done: dict[int, list] = {}
-            for f in as_completed(futures):
-                done[index[f.key]] = f.result()
-                if progress:
-                    progress(
-                        sum(len(v) for v in done.values()), samples, time.perf_counter() - start
-                    )
-            for i in range(len(chunks)):
-                rows.extend(done[i])
-    else:
-        for c in chunks:
-            rows.extend(sweep_chunk(controller, c))
-            if progress:
-                progress(len(rows), samples, time.perf_counter() - start)
+    finished: list[int] = []
+
+    def on_done(k: int) -> None:
+        finished.append(len(chunks[k]))
+        if progress:
+            progress(sum(finished), samples, time.perf_counter() - start)
+
+    with chunk_runner(scheduler) as run:
+        for chunk_rows in run(sweep_chunk, [(controller, c) for c in chunks], on_done):
+            rows.extend(chunk_rows)
     drawn = [list(r) for r in (base.uncertainty or DEFAULT_UNCERTAINTY) if r[0] in names]
     # What one of its runs is made from (the rollout is RK4 at the base's step), and the draw.
     provenance = {**run_provenance(controller, base, Integration(dt=base.dt_s)), "ranges": drawn,

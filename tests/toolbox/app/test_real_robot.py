@@ -7,6 +7,7 @@ import pytest
 
 from fivebar_smc.toolbox.app import real_robot as rr
 from fivebar_smc.toolbox.app.real_robot import Cell
+from fivebar_smc.toolbox.errors import ComputationError
 
 
 def synthetic(errors: dict[str, tuple[float | None, float | None]]) -> dict:
@@ -77,6 +78,6 @@ def test_a_failing_worker_is_an_error_naming_its_reason(monkeypatch):
     monkeypatch.setattr(rr, "SCENARIOS", ("nominal",))
     monkeypatch.setattr(rr, "CONTROLLERS", [("no such law", "pid", None), ("CTC", "ctc", None)])
     with pytest.raises(
-        rr.ComputationError, match=r"a worker failed: .*no controller labelled 'no such law'"
+        ComputationError, match=r"a worker failed: .*no controller labelled 'no such law'"
     ):
         rr.run_matrix(1.5, workers=2)

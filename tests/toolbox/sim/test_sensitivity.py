@@ -1,0 +1,53 @@
+"""Gradients of the tracking surrogate by AD through the rollout, against central differences."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from fivebar_smc.analysis.objectives import tuning_figures
+from fivebar_smc.toolbox.controllers import make_controller
+from fivebar_smc.toolbox.controllers.gains import SEARCH_SPACES, gain_values
+from fivebar_smc.toolbox.sim.experiment import run_experiment
+from fivebar_smc.toolbox.sim.integration import Integration
+from fivebar_smc.toolbox.sim.scenario import load_scenario
+from fivebar_smc.toolbox.sim.sensitivity import sensitivity, surrogate_function
+
+
+@pytest.mark.parametrize(
+    "name, scenario",
+    [("ctc", "nominal"), ("ctc", "smooth-friction"), ("ifotsmc", "smooth-friction"),
+     ("smc", "smooth-friction")],
+)  # fmt: skip
+def test_ad_gradient_matches_central_differences(name, scenario):
+    """Where J is well above its rounding (on `nominal` the adaptive laws track to 1e-7 rad,
+    J ~ 1e-13, and the differences are rounding), AD and central differences agree."""
+    sc = replace(load_scenario(scenario), duration_s=2.0)
+    s = sensitivity(make_controller(name), sc, central_differences=True)
+    assert s.names == tuple(g.field for g in SEARCH_SPACES[name])
+    assert s.surrogate > 0 and np.all(np.isfinite(s.gradient))
+    np.testing.assert_allclose(s.gradient, s.central_differences, rtol=1e-4)
+    assert s.disagreement < 1e-4
+
+
+def test_the_surrogate_is_the_sum_the_tuner_measures():
+    """J from the AD function equals the rectangle-rule sum of |e|^2 over a plain run."""
+    sc = replace(load_scenario("nominal"), duration_s=1.5)
+    c = make_controller("ctc")
+    names = ("Kp", "Kd")
+    gradient, value = surrogate_function(c, sc, names, transient_s=0.5)
+    J, _ = gradient(gain_values(c, names))
+    assert float(value(gain_values(c, names))) == float(J)
+    r = run_experiment(c, sc, integration=Integration(backend="vm"))
+    f = tuning_figures(r.t, r.e[None], r.u[None], valid=np.array([True]), transient_s=0.5)
+    assert float(J) == pytest.approx(f["surrogate"][0], rel=1e-12)
+
+
+def test_a_kink_on_the_path_is_reported_as_disagreement():
+    """STA's |s|^(1/2) has an infinite slope at s = 0: where the run sits on it the AD
+    gradient is not a sensitivity, and the disagreement with differences says so."""
+    sc = replace(load_scenario("smooth-friction"), duration_s=2.0)
+    s = sensitivity(make_controller("sta"), sc, central_differences=True)
+    assert s.disagreement is not None and not s.disagreement < 1e-3  # measured: 1.04

@@ -1,0 +1,209 @@
+"""Tuning gains (``fivebar-smc tune``, DESIGN §14): budgets, seeds, and re-running the result."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from fivebar_smc.analysis import load_saved
+from fivebar_smc.toolbox.app.cli import main
+from fivebar_smc.toolbox.controllers import make_controller
+from fivebar_smc.toolbox.controllers.gains import GainRange, with_gains
+from fivebar_smc.toolbox.errors import InputError, TheoryWarning
+from fivebar_smc.toolbox.sim.experiment import run_experiment
+from fivebar_smc.toolbox.sim.scenario import load_scenario
+from fivebar_smc.toolbox.sim.tuning import (
+    DIVERGED,
+    INFEASIBLE,
+    TuningProblem,
+    TuningSettings,
+    evaluate_gains,
+    rerun_figures,
+    tune,
+)
+
+SHORT = replace(load_scenario("nominal"), duration_s=1.5)
+SETTINGS = TuningSettings(torque_limit_Nm=5.0, tv_limit_Nm_s=40.0)
+
+
+@pytest.fixture(scope="module")
+def ctc_tuned():
+    return tune(make_controller("ctc"), SHORT, settings=SETTINGS, budget=81, seed=4)
+
+
+def run(capsys, *argv: str) -> tuple[int, str, str]:
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_tuning_keeps_to_its_budget_and_beats_or_keeps_the_baseline(ctc_tuned):
+    r = ctc_tuned
+    assert r.evaluations <= 81 and r.evaluations == 1 + 20 * r.generations
+    assert r.best is not None and r.best["feasible"]
+    assert r.best["objective"] <= r.baseline["objective"]  # the baseline is the first member
+    assert r.best["peak_abs_u_Nm"] <= 5.0 and r.best["max_tv_per_s"] <= 40.0
+    for g in r.space:
+        assert g.low <= r.best_params[g.field] <= g.high
+
+
+def test_the_same_seed_gives_the_same_result(ctc_tuned):
+    again = tune(make_controller("ctc"), SHORT, settings=SETTINGS, budget=81, seed=4)
+    assert again.best_params == ctc_tuned.best_params and again.best == ctc_tuned.best
+
+
+def test_the_tuned_figures_are_those_of_a_plain_run_with_those_gains(ctc_tuned):
+    """The batched (SIMD) loop with runtime gains measures what run_experiment's scalar loop
+    with the gains as constants gives, to rounding."""
+    for params, fig in ((ctc_tuned.best_params, ctc_tuned.best),
+                        (ctc_tuned.baseline_params, ctc_tuned.baseline)):  # fmt: skip
+        r = run_experiment(with_gains(make_controller("ctc"), params), SHORT)
+        again = rerun_figures(r, SETTINGS)
+        for key in ("objective", "surrogate", "peak_abs_u_Nm", "max_tv_per_s"):
+            assert again[key] == pytest.approx(fig[key], rel=1e-9), key
+        assert again["feasible"] == fig["feasible"]
+
+
+def test_tuned_gains_rerun_through_simulate_set_give_the_same_objective(capsys, tmp_path):
+    code, out, err = run(capsys, "tune", "--controller", "sta", "--scenario", "nominal",
+                         "--duration", "1.5", "--budget", "61", "--torque-limit", "5",
+                         "--seed", "2", "--json", "--quiet")  # fmt: skip
+    assert code == 0 and err == ""
+    d = json.loads(out)
+    assert set(d) >= {"controller", "scenario", "objective", "best", "baseline", "evaluations",
+                      "wall_s"}  # fmt: skip
+    assert d["controller"] == "sta" and d["objective"] == "max" and d["evaluations"] <= 61
+    sets = [x for k, v in d["best"]["params"].items() for x in ("--set", f"{k}={v!r}")]
+    code, _, _ = run(capsys, "simulate", "--controller", "sta", "--scenario", "nominal",
+                     "--duration", "1.5", *sets, "--out", str(tmp_path / "run"), "--quiet")  # fmt: skip
+    assert code == 0
+    saved = load_saved(tmp_path / "run" / "result.npz")
+    again = rerun_figures(saved, TuningSettings(torque_limit_Nm=5.0))
+    assert again["objective"] == pytest.approx(d["best"]["objective"], rel=1e-9)
+    assert again["peak_abs_u_Nm"] == pytest.approx(d["best"]["peak_abs_u_Nm"], rel=1e-9)
+
+
+def test_diverged_and_infeasible_runs_rank_below_every_feasible_one():
+    problem = TuningProblem(make_controller("ctc"), SHORT, (GainRange("Kp", 10.0, 1e4),),
+                            TuningSettings(torque_limit_Nm=2.0))  # fmt: skip
+    rows = evaluate_gains(problem, np.array([[900.0], [1e4]]))
+    values = problem.penalised(
+        [
+            *rows,
+            {
+                "objective": float("nan"),
+                "feasible": False,
+                "peak_abs_u_Nm": float("nan"),
+                "max_tv_per_s": float("nan"),
+                "surrogate": float("nan"),
+            },
+        ]
+    )
+    assert rows[0]["feasible"] and not rows[1]["feasible"]  # 1e4 needs more than 2 N m
+    assert values[0] == rows[0]["objective"] < 1.0
+    assert INFEASIBLE < values[1] < DIVERGED and values[2] == DIVERGED
+
+
+def test_a_law_outside_the_budget_is_no_best():
+    r = tune(make_controller("ctc"), SHORT, space=(GainRange("Kp", 5e3, 1e4),),
+             settings=TuningSettings(torque_limit_Nm=0.5), budget=11, population=10)  # fmt: skip
+    assert r.best is None and r.best_params is None
+    assert r.to_json()["best"] is None
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"budget": 20}, r"budget=20: needs a whole number >= 21"),
+        ({"budget": 2.5}, r"budget=2.5"),
+        ({"seed": -1}, r"seed=-1"),
+        ({"space": ()}, "search space is empty"),
+        ({"space": (GainRange("Kp", 1, 2), GainRange("Kp", 1, 3))}, "appears twice"),
+        ({"space": (GainRange("Kq", 1, 2),)}, "'Kq' is not a numeric gain"),
+        ({"space": (GainRange("Kp", -1, 2, "linear"),)}, "bound -1 is not allowed"),
+        ({"settings": TuningSettings(transient_s=2.0)}, "must be below the horizon"),
+    ],
+)
+def test_bad_tuning_input_is_refused_before_any_build(kwargs, message, monkeypatch):
+    import fivebar_smc.toolbox.sim.tuning as tuning
+
+    monkeypatch.setattr(tuning, "evaluate_gains", lambda *a, **k: pytest.fail("built"))
+    with pytest.raises(InputError, match=message):
+        tune(make_controller("ctc"), SHORT, **kwargs)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"objective": "median"}, "allowed 'max', 'rms'"),
+        ({"transient_s": -1.0}, "transient_s=-1.0"),
+        ({"torque_limit_Nm": 0.0}, "torque_limit_Nm=0.0"),
+        ({"tv_limit_Nm_s": float("nan")}, "tv_limit_Nm_s=nan"),
+    ],
+)
+def test_bad_settings_are_refused_naming_the_value(kwargs, message):
+    with pytest.raises(InputError, match=message):
+        TuningSettings(**kwargs)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--gain", "Kq=1:2"], "'Kq' is not a numeric gain"),
+        (["--gain", "Kp=5"], "needs FIELD=LOW:HIGH"),
+        (["--gain", "Kp=a:b"], "LOW and HIGH must be finite numbers"),
+        (["--gain", "Kp=2:1"], "need finite low < high"),
+        (["--budget", "5"], "budget=5: needs a whole number >= 21"),
+        (["--transient", "20"], "must be below the horizon"),
+        (["--torque-limit", "-1"], "needs a finite number > 0"),
+        (["--objective", "mean"], "invalid choice"),
+    ],
+)
+def test_tune_cli_refuses_bad_input_in_one_line_with_exit_2(capsys, argv, message):
+    code, out, err = run(capsys, "tune", "--controller", "ctc", *argv)
+    assert code == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1 and message in err
+
+
+def test_tune_cli_prints_the_table_the_budget_figures_and_the_rerun_line(capsys, tmp_path):
+    code, out, _ = run(capsys, "tune", "--controller", "ctc", "--scenario", "nominal",
+                       "--duration", "1.5", "--budget", "41", "--quiet", "--out", str(tmp_path / "t"))  # fmt: skip
+    assert code == 0
+    assert "simulations in" in out and "sims/s" in out
+    assert "re-run: fivebar-smc simulate --controller ctc --scenario nominal --duration 1.5" in out
+    saved = json.loads((tmp_path / "t" / "tuning.json").read_text())
+    assert saved["provenance"]["tuning"]["budget"] == 41
+    assert saved["provenance"]["scenario"]["duration_s"] == 1.5
+
+
+@pytest.mark.dask
+@pytest.mark.slow
+def test_tuning_on_a_dask_cluster_gives_the_same_result(ctc_tuned):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:  # fmt: skip
+        remote = tune(make_controller("ctc"), SHORT, settings=SETTINGS, budget=81, seed=4,
+                      scheduler=cluster.scheduler_address)  # fmt: skip
+    assert remote.best_params == ctc_tuned.best_params and remote.best == ctc_tuned.best
+
+
+def test_a_sampled_data_scenario_tunes_its_sampled_loop():
+    """The tuner runs the loop the scenario describes, hardware included."""
+    from fivebar_smc.toolbox.sim.hardware import Sampling, Sensors
+
+    sc = replace(SHORT, sampling=Sampling(control_rate_hz=500.0),
+                 sensors=Sensors(encoder_counts_per_rev=2**16, estimator="difference"))  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TheoryWarning)
+        r = tune(make_controller("ctc"), sc, budget=21)
+        plain = run_experiment(with_gains(make_controller("ctc"), r.baseline_params), sc)
+    assert rerun_figures(plain, TuningSettings())["objective"] == pytest.approx(
+        r.baseline["objective"], rel=1e-9
+    )

@@ -1,0 +1,79 @@
+"""Report stages spread over fresh worker interpreters, one per core.
+
+A stage whose groups each build and compile their own loops (the real-robot matrix,
+the tuned comparison) runs its groups in ``python -m MODULE`` processes: the workers
+compile in parallel, and CasADi, which releases the GIL and whose graphs may not be
+built from two threads at once, stays in one thread per process. Each worker is a
+fresh interpreter that reads its job on stdin (JSON) and writes one JSON line per
+finished group, so nothing depends on how the caller's own script is written
+(multiprocessing's spawn would re-run an unguarded script).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+
+from ..errors import ComputationError
+
+
+def worker_count(groups: int, workers: int | None = None) -> int:
+    """Worker processes for ``groups`` groups: ``workers``, or one per core, at most 4."""
+    return min(workers or min(4, os.cpu_count() or 1), groups)
+
+
+def run_in_workers(
+    module: str, groups: list, job: dict, collect: Callable[[dict], None], workers: int
+) -> None:
+    """Run ``groups`` in ``workers`` fresh ``python -m module`` processes.
+
+    Parameters
+    ----------
+    module : str
+        The worker's module; its ``__main__`` reads ``{"groups": [...], **job}`` on stdin
+        and prints one JSON object per finished group.
+    groups : list
+        JSON-ready descriptions of the groups, dealt round-robin to the workers.
+    job : dict
+        What every worker also reads (e.g. the horizon).
+    collect : callable(dict)
+        Called with each printed object, from the worker's reader thread.
+    workers : int
+        Worker processes, >= 1.
+
+    Raises
+    ------
+    ComputationError
+        A worker failed (its last error line is included).
+    """
+
+    def worker(share: list) -> None:
+        # stderr to a file, not a pipe: a worker that warns a lot must not block on a full
+        # pipe while this thread reads its stdout.
+        with (
+            tempfile.TemporaryFile("w+") as err,
+            subprocess.Popen(
+                [sys.executable, "-m", module], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                stderr=err, text=True,
+            ) as proc,
+        ):  # fmt: skip
+            proc.stdin.write(json.dumps({"groups": share, **job}))
+            proc.stdin.close()
+            for line in proc.stdout:
+                collect(json.loads(line))
+            proc.wait()
+            err.seek(0)
+            text = err.read().strip()
+        if proc.returncode:
+            last = text.splitlines()[-1] if text else f"exit code {proc.returncode}"
+            raise ComputationError(f"{module}: a worker failed: {last}")
+
+    shares = [groups[i::workers] for i in range(workers)]
+    with ThreadPoolExecutor(workers) as pool:
+        for done in [pool.submit(worker, share) for share in shares if share]:
+            done.result()

@@ -1,0 +1,67 @@
+"""Chunks of runs, here or on a Dask cluster: what the sweep and the tuner share.
+
+:func:`chunk_runner` opens the place the chunks run once (a local loop, or a client of a
+Dask distributed scheduler) and gives a function that runs ``fn(*args)`` for each
+chunk's ``args`` and returns the results in order. On a cluster every chunk runs on
+one worker thread (``threads=1`` is passed), since the cluster spreads the chunks;
+locally each chunk uses every core.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
+from ..errors import InputError
+
+#: ``run(fn, chunks, on_done=None) -> results``: ``on_done(k)`` after chunk ``k`` finishes.
+ChunkRun = Callable[..., list]
+
+
+@contextmanager
+def chunk_runner(scheduler: str | None = None) -> Iterator[ChunkRun]:
+    """A runner of chunks, here (``scheduler`` None) or on the cluster at ``scheduler``.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        Address of a Dask distributed scheduler, e.g. ``"tcp://10.0.0.5:8786"``.
+
+    Raises
+    ------
+    InputError
+        Dask not installed, or a scheduler that cannot be reached.
+    """
+    if not scheduler:
+
+        def run_here(fn: Callable, chunks: list[tuple], on_done=None) -> list:
+            results = []
+            for k, args in enumerate(chunks):
+                results.append(fn(*args))
+                if on_done:
+                    on_done(k)
+            return results
+
+        yield run_here
+        return
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise InputError("--scheduler needs Dask: pip install 'dask[distributed]'") from None
+    try:
+        client = Client(scheduler, timeout=10)
+    except OSError as exc:
+        raise InputError(f"--scheduler {scheduler!r}: cannot connect ({exc})") from None
+
+    def run_there(fn: Callable, chunks: list[tuple], on_done=None) -> list:
+        futures = [client.submit(fn, *args, threads=1, pure=False) for args in chunks]
+        index = {f.key: k for k, f in enumerate(futures)}
+        done: dict[int, object] = {}
+        for f in as_completed(futures):
+            done[index[f.key]] = f.result()
+            if on_done:
+                on_done(index[f.key])
+        return [done[k] for k in range(len(chunks))]
+
+    with client:
+        yield run_there
