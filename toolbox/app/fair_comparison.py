@@ -381,7 +381,8 @@ def render(data: FairComparison, duration: float | None) -> list[str]:
         lines += [f"### `{sc}`", "", *table_lines(data, sc), ""]
     lines += ["**Verdict (computed).**", "", *(f"- {x}" for x in verdict(data)), "",
               "**Which gains matter** (on `smooth-friction`, at the tuned gains; a gradient by CasADi's "
-              "reverse mode through the rollout, checked against central differences in the tests):",
+              "reverse mode through the rollout, checked in this run against central differences with "
+              f"a relative step of 1e-6 and shown where they agree within {GRADIENT_AGREEMENT:g}):",
               "", *sensitivity_lines(data), ""]  # fmt: skip
     lines += ["## Which reading reproduces the paper", "",
               "The proposed law at Table 2's gains on `paper`, under each reading of the paper's "
