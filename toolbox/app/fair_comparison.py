@@ -48,7 +48,8 @@ SCENARIOS = ("smooth-friction", "paper")
 #: (ten times the proposed law's TV(u)/s at Table 2's gains on ``paper``, about 4 N m/s).
 TORQUE_LIMIT_NM = 5.0
 TV_LIMIT_NM_S = 50.0
-BUDGET = 1000
+#: Simulations per tuning: 12 generations of the five-gain laws, 30 of CTC's two.
+BUDGET = 600
 SEED = 0
 POPULATION = 10
 #: The accuracy the paper reports: 1e-6 (joint, rad) and 1e-6 to 1e-7 (end-effector, m).

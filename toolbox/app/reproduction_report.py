@@ -13,8 +13,10 @@ written in one rename, so a failed run leaves the previous report.
 from __future__ import annotations
 
 import tempfile
+import threading
 import time
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -668,94 +670,107 @@ def build_report(
     n_robot = len(real_robot.SCENARIOS) * len(real_robot.CONTROLLERS)
     n_fair = fair_comparison.group_count()
     n = len(RUNS) * len(SCENARIOS) + n_mujoco + n_robot + n_fair + _OTHER_STAGES
-    done = 0  # stages started
+    done, lock = 0, threading.Lock()  # stages started; the tuned comparison reports from its thread
 
     def stage(what: str) -> None:
         nonlocal done
-        done += 1
-        progress(done, n, what)
+        with lock:
+            done += 1
+            progress(done, n, what)
 
     def run_stage(_i: int, _of: int, what: str) -> None:  # one run of run_all / run_mujoco
         stage(what)
 
     stage("deriving the dynamics (or loading them from the cache)")
     functions = load_functions()
-    runs = run_all(duration, functions, progress=run_stage)
-    if with_mujoco:
-        mj_runs = run_mujoco(duration, functions, progress=run_stage)
-    else:
-        stage("MuJoCo comparison: skipped, MuJoCo is not installed")
-        mj_runs = None
-    stage("robustness map")
-    grid = robustness_grid(duration)
-    stage("Monte-Carlo sweep")
-    sweep = report_sweep(duration)
-    robot = real_robot.run_matrix(duration, progress=run_stage)
-    fair = fair_comparison.run_comparison(duration, progress=run_stage)
-    stage("metrics and claims (with the step-halving runs)")
-    metrics = {k: summarize(r) for k, r in runs.items()}
-    claims = evaluate_claims(runs, metrics)
-    sliding = controller_surfaces()
-    scale = scale_evidence(functions)
-    reversal = reversal_evidence(
-        runs[("paper", "IFOTSMC full-order")], runs[("smooth-friction", "IFOTSMC full-order")]
-    )
-    labels = [lb for lb, _, _ in RUNS]
-    ifo = ["IFOTSMC printed", "IFOTSMC full-order"]
-    names = {
-        "paths": "fig4_paths.png", "errors_paper": "fig5_6_errors_paper.png",
-        "errors_nominal": "errors_nominal.png", "controls": "fig7_controls.png", "gains": "fig8_adaptive_gains.png",
-        "psd": "psd.png", "lyapunov": "lyapunov.png", "chattering": "chattering.png",
-    }  # fmt: skip
-    if reversal is not None:
-        names["reversal"] = "reversal_zoom.png"
-    names["robustness"] = "robustness_map.png"
-    for sc in real_robot.SCENARIOS:
-        names[f"real_robot_{sc}"] = f"real_robot_{sc}.png"
-
-    def fill(folder: Path) -> None:
-        stage("figures")
-        figs.paths(runs, labels, ["paper", "nominal"], folder / names["paths"])
-        figs.ee_errors(runs, labels, "paper", folder / names["errors_paper"])
-        figs.ee_errors(runs, labels, "nominal", folder / names["errors_nominal"])
-        figs.controls(runs, labels, "paper", folder / names["controls"])
-        figs.adaptive_gains(runs, ifo, SCENARIOS, folder / names["gains"])
-        figs.spectra(runs, labels, "paper", folder / names["psd"])
-        figs.lyapunov(runs, labels, ["paper", "nominal"], folder / names["lyapunov"])
-        figs.chattering_bars(
-            runs, labels, SCENARIOS, folder / names["chattering"], window=CHATTER_WINDOW
+    # The real-robot matrix's and the tuned comparison's worker processes run beside the
+    # stages below, which leave a core idle much of the time (MuJoCo's Python loop,
+    # single-threaded C builds); they need only the derived dynamics, cached by now.
+    with ThreadPoolExecutor(2) as background:
+        robot_future = background.submit(real_robot.run_matrix, duration, progress=run_stage)
+        fair_future = background.submit(fair_comparison.run_comparison, duration,
+                                        progress=run_stage)  # fmt: skip
+        runs = run_all(duration, functions, progress=run_stage)
+        if with_mujoco:
+            mj_runs = run_mujoco(duration, functions, progress=run_stage)
+        else:
+            stage("MuJoCo comparison: skipped, MuJoCo is not installed")
+            mj_runs = None
+        stage("robustness map")
+        grid = robustness_grid(duration)
+        stage("Monte-Carlo sweep")
+        sweep = report_sweep(duration)
+        robot = robot_future.result()
+        fair = fair_future.result()
+        stage("metrics and claims (with the step-halving runs)")
+        metrics = {k: summarize(r) for k, r in runs.items()}
+        claims = evaluate_claims(runs, metrics)
+        sliding = controller_surfaces()
+        scale = scale_evidence(functions)
+        reversal = reversal_evidence(
+            runs[("paper", "IFOTSMC full-order")], runs[("smooth-friction", "IFOTSMC full-order")]
         )
-        figs.robustness_map(
-            grid, labels, MAP_DISTURBANCES, MAP_COULOMBS, folder / names["robustness"]
-        )
-        robot_labels, factors = [lb for lb, _, _ in real_robot.CONTROLLERS], real_robot.factors()
-        for sc in real_robot.SCENARIOS:
-            figs.real_robot(robot, robot_labels, factors, sc, folder / names[f"real_robot_{sc}"])
+        labels = [lb for lb, _, _ in RUNS]
+        ifo = ["IFOTSMC printed", "IFOTSMC full-order"]
+        names = {
+            "paths": "fig4_paths.png", "errors_paper": "fig5_6_errors_paper.png",
+            "errors_nominal": "errors_nominal.png", "controls": "fig7_controls.png", "gains": "fig8_adaptive_gains.png",
+            "psd": "psd.png", "lyapunov": "lyapunov.png", "chattering": "chattering.png",
+        }  # fmt: skip
         if reversal is not None:
-            figs.reversal_zoom(runs[("paper", ifo[1])], runs[("smooth-friction", ifo[1])], reversal["t0"],
-                               folder / names["reversal"])  # fmt: skip
+            names["reversal"] = "reversal_zoom.png"
+        names["robustness"] = "robustness_map.png"
+        for sc in real_robot.SCENARIOS:
+            names[f"real_robot_{sc}"] = f"real_robot_{sc}.png"
 
-    with tempfile.TemporaryDirectory() as tmp:
-        staged = Path(tmp) / "figures"
-        staged.mkdir()
-        fill(staged)  # everything that can fail happens before the old report is touched
-        stage("writing the derivation and reproduction reports")
-        derive(out)
-        seconds = time.perf_counter() - start
-        n_runs = (len(runs) + (len(mj_runs) if mj_runs else 0) + len(grid) + sweep.samples
-                  + real_robot.run_count() + fair_comparison.run_count(fair))  # fmt: skip
-        text = render(runs, metrics, claims, sliding, scale, reversal, names, stamp(seconds, f"{n_runs} runs"),
-                      duration, mj_runs, sweep, grid, robot, fair)  # fmt: skip
-        publish_folder(
-            out / "figures",
-            lambda folder: [
-                (folder / p.name).write_bytes(p.read_bytes()) for p in staged.iterdir()
-            ],
-        )
-    path = out / "reproduction.md"
-    write_text_atomic(path, text)
-    return {"path": str(path), "seconds": seconds, "figures": sorted(names.values()),
-            "claims": [c.__dict__ for c in claims], "tuning_recomputed": fair.recomputed}  # fmt: skip
+        def fill(folder: Path) -> None:
+            stage("figures")
+            figs.paths(runs, labels, ["paper", "nominal"], folder / names["paths"])
+            figs.ee_errors(runs, labels, "paper", folder / names["errors_paper"])
+            figs.ee_errors(runs, labels, "nominal", folder / names["errors_nominal"])
+            figs.controls(runs, labels, "paper", folder / names["controls"])
+            figs.adaptive_gains(runs, ifo, SCENARIOS, folder / names["gains"])
+            figs.spectra(runs, labels, "paper", folder / names["psd"])
+            figs.lyapunov(runs, labels, ["paper", "nominal"], folder / names["lyapunov"])
+            figs.chattering_bars(
+                runs, labels, SCENARIOS, folder / names["chattering"], window=CHATTER_WINDOW
+            )
+            figs.robustness_map(
+                grid, labels, MAP_DISTURBANCES, MAP_COULOMBS, folder / names["robustness"]
+            )
+            robot_labels, factors = (
+                [lb for lb, _, _ in real_robot.CONTROLLERS],
+                real_robot.factors(),
+            )
+            for sc in real_robot.SCENARIOS:
+                figs.real_robot(
+                    robot, robot_labels, factors, sc, folder / names[f"real_robot_{sc}"]
+                )
+            if reversal is not None:
+                figs.reversal_zoom(runs[("paper", ifo[1])], runs[("smooth-friction", ifo[1])], reversal["t0"],
+                                   folder / names["reversal"])  # fmt: skip
+
+        with tempfile.TemporaryDirectory() as tmp:
+            staged = Path(tmp) / "figures"
+            staged.mkdir()
+            fill(staged)  # everything that can fail happens before the old report is touched
+            stage("writing the derivation and reproduction reports")
+            derive(out)
+            seconds = time.perf_counter() - start
+            n_runs = (len(runs) + (len(mj_runs) if mj_runs else 0) + len(grid) + sweep.samples
+                      + real_robot.run_count() + fair_comparison.run_count(fair))  # fmt: skip
+            text = render(runs, metrics, claims, sliding, scale, reversal, names, stamp(seconds, f"{n_runs} runs"),
+                          duration, mj_runs, sweep, grid, robot, fair)  # fmt: skip
+            publish_folder(
+                out / "figures",
+                lambda folder: [
+                    (folder / p.name).write_bytes(p.read_bytes()) for p in staged.iterdir()
+                ],
+            )
+        path = out / "reproduction.md"
+        write_text_atomic(path, text)
+        return {"path": str(path), "seconds": seconds, "figures": sorted(names.values()),
+                "claims": [c.__dict__ for c in claims], "tuning_recomputed": fair.recomputed}  # fmt: skip
 
 
 __all__ = ["RUNS", "SCENARIOS", "Claim", "build_report", "evaluate_claims", "run_all"]

@@ -298,8 +298,9 @@ class TuningResult:
 
 
 def population_size(space: tuple[GainRange, ...], population: int) -> int:
-    """Runs per generation: ``population`` per tuned gain (SciPy's ``popsize``)."""
-    return population * len(space)
+    """Runs per generation: ``population`` per tuned gain (SciPy's ``popsize``), at least 5
+    (SciPy's own minimum: its mutation strategies draw up to five distinct members)."""
+    return max(5, population * len(space))
 
 
 def tune(
@@ -366,11 +367,13 @@ def tune(
                     raise InputError(
                         f"gain {g.field}: bound {bound!r} is not allowed: {exc}"
                     ) from None
+    if isinstance(population, bool) or not isinstance(population, int) or population < 1:
+        raise InputError(f"population={population!r}: needs a whole number >= 1")
     size = population_size(space, population)
     if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1 + size:
         raise InputError(
             f"budget={budget!r}: needs a whole number >= {1 + size} (the baseline and one "
-            f"generation of {size} runs, {population} per tuned gain)"
+            f"generation of {size} runs: {population} per tuned gain, at least 5)"
         )
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise InputError(f"seed={seed!r}: needs a whole number >= 0")

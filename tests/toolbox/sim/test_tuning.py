@@ -124,6 +124,8 @@ def test_a_law_outside_the_budget_is_no_best():
         ({"budget": 20}, r"budget=20: needs a whole number >= 21"),
         ({"budget": 2.5}, r"budget=2.5"),
         ({"seed": -1}, r"seed=-1"),
+        ({"population": 0}, r"population=0"),
+        ({"population": 1, "budget": 5}, r"budget=5: needs a whole number >= 6"),
         ({"space": ()}, "search space is empty"),
         ({"space": (GainRange("Kp", 1, 2), GainRange("Kp", 1, 3))}, "appears twice"),
         ({"space": (GainRange("Kq", 1, 2),)}, "'Kq' is not a numeric gain"),
@@ -207,3 +209,8 @@ def test_a_sampled_data_scenario_tunes_its_sampled_loop():
     assert rerun_figures(plain, TuningSettings())["objective"] == pytest.approx(
         r.baseline["objective"], rel=1e-9
     )
+
+
+def test_a_small_population_is_scipy_s_minimum_of_five_and_counted_as_run():
+    r = tune(make_controller("ctc"), SHORT, budget=16, population=1)
+    assert r.generations == 3 and r.evaluations == 1 + 5 * 3
