@@ -154,12 +154,46 @@ def _spectrum(t: np.ndarray, u: np.ndarray, segment: int = SEGMENT):
     check_uniform(t)
     fs = sampling_rate_hz(t)
     with np.errstate(over="ignore", invalid="ignore"):  # checked below
-        f, psd = sps.welch(
-            u, fs=fs, nperseg=min(int(segment), len(t)), axis=0, detrend="constant",
-            return_onesided=True,
-        )  # fmt: skip
+        f, psd = welch(u, fs, min(int(segment), len(t)))
     finite_figures("u", u, psd)
     return f, psd
+
+
+def welch(u: np.ndarray, fs: float, segment: int) -> tuple[np.ndarray, np.ndarray]:
+    """Welch's one-sided PSD along the first axis, for any number of columns at once.
+
+    SciPy's ``welch`` with its defaults (periodic Hann window, half-overlapping segments,
+    each segment's mean removed, density scaling, mean of the segments), written as one
+    FFT over every segment of every column: for a batch of runs it is several times
+    faster than SciPy's, which works segment by segment through its STFT class.
+
+    Parameters
+    ----------
+    u : ndarray, shape (N, ...)
+        Samples along the first axis; any trailing shape (joints, runs ...).
+    fs : float
+        Sampling rate (Hz).
+    segment : int
+        Segment length in samples, at most ``N``.
+
+    Returns
+    -------
+    f : ndarray, shape (segment // 2 + 1,)
+        Frequencies (Hz).
+    psd : ndarray, shape (segment // 2 + 1, ...)
+        Power spectral density (units of u squared per Hz).
+    """
+    step = segment - segment // 2
+    count = (len(u) - segment // 2) // step
+    window = sps.get_window("hann", segment)
+    index = np.arange(segment) + step * np.arange(count)[:, None]  # (count, segment)
+    pieces = u[index]  # (count, segment, ...)
+    pieces = pieces - pieces.mean(axis=1, keepdims=True)
+    shape = (1, segment) + (1,) * (u.ndim - 1)
+    spectrum = np.fft.rfft(pieces * window.reshape(shape), axis=1)
+    psd = (spectrum.real**2 + spectrum.imag**2).mean(axis=0) / (fs * (window**2).sum())
+    psd[1 : -1 if segment % 2 == 0 else None] *= 2  # one-sided: all but DC (and Nyquist)
+    return np.fft.rfftfreq(segment, 1.0 / fs), psd
 
 
 def chattering(

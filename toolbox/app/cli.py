@@ -841,8 +841,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--chunk",
         type=_whole("--chunk"),
-        default=16,
-        help="samples per batched rollout (memory grows with it)",
+        default=256,
+        help="samples per batched rollout, and per task on a Dask cluster (default 256; each lane "
+        "group is reduced as it finishes, so memory does not grow with it)",
     )
     p.add_argument("--out", metavar="DIR", help="write samples.csv, summary.json, histograms.png")
     p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")

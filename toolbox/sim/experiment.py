@@ -21,7 +21,7 @@ from ..storage.records import from_record, to_record
 from .closed_loop import ClosedLoop, build_closed_loop
 from .integration import Integration
 from .mujoco_loop import simulate_mujoco
-from .plant import five_bar_control_model, five_bar_plant
+from .plant import five_bar_control_model, five_bar_plant, model_values, plant_values
 from .result import SimulationResult
 from .sampled_loop import SampledLoop, build_sampled_loop
 from .scenario import Scenario, load_scenario, scenario_from_record, scenario_record
@@ -288,10 +288,7 @@ def batch_inputs(
             raise InputError(
                 f"{sc.name}: initial_position_m={list(sc.initial_position_m)!r}: {exc}"
             ) from None
-        plant, model = (
-            five_bar_plant(sc, functions).values,
-            five_bar_control_model(sc, functions).values,
-        )
+        plant, model = plant_values(sc), model_values(sc)
         if loop is None:
             x0s.append(
                 np.concatenate([theta0, sc.initial_velocity_rad_s, controller.initial_state(2)])

@@ -154,63 +154,76 @@ def _figures(xs: np.ndarray, ys: np.ndarray, loop, ref: dict, t: np.ndarray) -> 
     }  # fmt: skip
 
 
+def _rows_of(loop, ny: int) -> dict[str, slice]:
+    """Where each of :data:`SWEEP_SIGNALS` sits in the ``ny`` stacked output rows (read off
+    the loop's own split of the row numbers)."""
+    split = loop.split(np.arange(ny)[:, None], SWEEP_SIGNALS)
+    return {name: slice(int(r[0, 0]), int(r[0, -1]) + 1) for name, r in split.items()}
+
+
 def _group_figures(xs: np.ndarray, ys: np.ndarray, loop, ref: dict, t: np.ndarray) -> list[dict]:
     """:func:`_figures` of a group of runs at once: ``xs`` ``(runs, nx, kept)``, ``ys``
     ``(runs, ny, kept)``. The runs that stayed valid throughout are reduced with whole-array
     operations (one Welch call for all their controls); a diverged run, whose valid part has
-    its own length, by :func:`_figures`."""
-    sig = {
-        name: np.stack([loop.split(y, SWEEP_SIGNALS)[name] for y in ys]) for name in SWEEP_SIGNALS
-    }
+    its own length, by :func:`_figures`.
+
+    The work is done in the lanes' own memory layout, ``(kept, rows, runs)`` (the arrays
+    given are transposed views of it), so every reduction over time reads rows that lie
+    next to each other."""
+    X, Y = xs.transpose(2, 1, 0), ys.transpose(2, 1, 0)  # views: (kept, rows, runs)
+    rows = _rows_of(loop, ys.shape[1])
+    u, P, margin = Y[:, rows["u"]], Y[:, rows["P"]], Y[:, rows["margin"].start]
     # A state that stops being finite stays so (RK4 carries NaN on), so a finite last state
     # means finite states throughout; the controls and the margin are checked at every sample.
     with np.errstate(invalid="ignore"):
-        whole = (np.isfinite(xs[:, :, -1]).all(axis=1) & np.isfinite(sig["u"]).all(axis=(1, 2))
-                 & (sig["margin"][..., 0] >= SINGULARITY_TOLERANCE).all(axis=1))  # fmt: skip
-    rows: list[dict | None] = [None] * len(xs)
+        whole = (np.isfinite(X[-1]).all(axis=0) & np.isfinite(u).all(axis=(0, 1))
+                 & (margin >= SINGULARITY_TOLERANCE).all(axis=0))  # fmt: skip
+    out: list[dict | None] = [None] * len(xs)
     for k in np.flatnonzero(~whole):
-        rows[k] = _figures(xs[k], ys[k], loop, ref, t)
+        out[k] = _figures(xs[k], ys[k], loop, ref, t)
     idx = np.flatnonzero(whole)
-    if len(idx):
-        e = np.abs(xs[idx, :2, :].transpose(0, 2, 1) - ref["theta_d"][None])  # (runs, K, 2)
-        ee = np.linalg.norm(sig["P"][idx] - ref["P_d"][None], axis=2)  # (runs, K)
-        u = sig["u"][idx]  # (runs, K, 2)
-        worst = {}
-        for window in ("steady", "disturbed"):
-            a, b = WINDOWS[window]  # [a, b): contiguous samples, so a slice (a view)
-            span = slice(
-                np.searchsorted(t, a, "left"),
-                len(t) if b is None else np.searchsorted(t, b, "left"),
-            )
-            empty = span.start >= span.stop
-            nan = np.full(len(idx), np.nan)
-            worst[window] = (nan if empty else e[:, span].max(axis=(1, 2)),
-                             nan if empty else ee[:, span].max(axis=1))  # fmt: skip
-        tv = np.abs(np.diff(u, axis=1)).sum(axis=1) / (t[-1] - t[0])  # (runs, 2)
-        hf = _hf_fraction(t, u)
-        for j, k in enumerate(idx):
-            rows[k] = {
-                "diverged_at_s": None,
-                "steady_max_joint_error_rad": float(worst["steady"][0][j]),
-                "disturbed_max_joint_error_rad": float(worst["disturbed"][0][j]),
-                "steady_max_ee_error_m": float(worst["steady"][1][j]),
-                "disturbed_max_ee_error_m": float(worst["disturbed"][1][j]),
-                "tv_per_s": float(np.mean(tv[j])),
-                "hf_power_fraction": float(np.max(hf[j])) if hf is not None else float("nan"),
-            }
-    return rows
+    if not len(idx):
+        return out
+    pick = slice(None) if len(idx) == len(xs) else idx  # a view when every run is whole
+    e = np.abs(X[:, :2, pick] - ref["theta_d"][:, :, None])  # (K, 2, runs)
+    Pd = ref["P_d"]
+    ee = np.hypot(P[:, 0, pick] - Pd[:, :1], P[:, 1, pick] - Pd[:, 1:])  # (K, runs)
+    uw = u[:, :, pick]
+    worst = {}
+    for window in ("steady", "disturbed"):
+        a, b = WINDOWS[window]  # [a, b): contiguous samples, so a slice (a view)
+        span = slice(np.searchsorted(t, a, "left"),
+                     len(t) if b is None else np.searchsorted(t, b, "left"))  # fmt: skip
+        empty = span.start >= span.stop
+        nan = np.full(len(idx), np.nan)
+        worst[window] = (nan if empty else e[span].max(axis=(0, 1)),
+                         nan if empty else ee[span].max(axis=0))  # fmt: skip
+    tv = np.abs(np.diff(uw, axis=0)).sum(axis=0) / (t[-1] - t[0])  # (2, runs)
+    hf = _hf_fraction(t, uw)  # (2, runs)
+    for j, k in enumerate(idx):
+        out[k] = {
+            "diverged_at_s": None,
+            "steady_max_joint_error_rad": float(worst["steady"][0][j]),
+            "disturbed_max_joint_error_rad": float(worst["disturbed"][0][j]),
+            "steady_max_ee_error_m": float(worst["steady"][1][j]),
+            "disturbed_max_ee_error_m": float(worst["disturbed"][1][j]),
+            "tv_per_s": float(np.mean(tv[:, j])),
+            "hf_power_fraction": float(np.max(hf[:, j])) if hf is not None else float("nan"),
+        }
+    return out
 
 
 def _hf_fraction(t: np.ndarray, u: np.ndarray) -> np.ndarray | None:
-    """Share of each control's power above the chattering cut-off, ``(runs, joints)``, by one
-    Welch call over every run and joint (as :func:`~fivebar_smc.analysis.chatter.chattering`
-    computes it per run); None where the run is too short or too coarse for it."""
+    """Share of each control's power above the chattering cut-off, ``(joints, runs)`` of
+    ``u`` ``(samples, joints, runs)``, by one Welch call over every run and joint (as
+    :func:`~fivebar_smc.analysis.chatter.chattering` computes it per run); None where the
+    run is too short or too coarse for it."""
     if len(t) < MIN_SPECTRUM_SAMPLES or CUTOFF_HZ >= nyquist_hz(t):
         return None
-    f, psd = sps.welch(u, fs=sampling_rate_hz(t), nperseg=min(SEGMENT, len(t)), axis=1,
+    f, psd = sps.welch(u, fs=sampling_rate_hz(t), nperseg=min(SEGMENT, len(t)), axis=0,
                        detrend="constant", return_onesided=True)  # fmt: skip
-    total = psd.sum(axis=1)
-    high = psd[:, f > CUTOFF_HZ].sum(axis=1)
+    total = psd.sum(axis=0)
+    high = psd[f > CUTOFF_HZ].sum(axis=0)
     return np.where(total > 0, high / np.where(total > 0, total, 1), 0.0)
 
 
@@ -294,7 +307,7 @@ def run_sweep(
     *,
     seed: int = 0,
     scheduler: str | None = None,
-    chunk: int = 64,
+    chunk: int = 256,
     progress: Callable[[int, int, float], None] | None = None,
 ) -> SweepResult:
     """Monte-Carlo sweep of one controller over ``base``'s uncertainty (see the module docstring).
@@ -314,7 +327,10 @@ def run_sweep(
     scheduler : str, optional
         Address of a Dask distributed scheduler; without it the sweep runs locally.
     chunk : int
-        Samples per batched rollout (memory grows with it).
+        Samples per batched rollout and per Dask task (default 256). Each lane group is
+        reduced to its figures as it finishes, so memory does not grow with it; a larger
+        chunk leaves fewer idle threads at chunk ends (1000 samples: 16 -> 257, 64 -> 313,
+        256 -> 376 runs/s measured).
     progress : callable(done, total, elapsed), optional
         Called after each chunk with the samples done, ``samples`` and the
         elapsed wall time (s).
