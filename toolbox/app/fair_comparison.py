@@ -27,6 +27,7 @@ import sys
 import threading
 import warnings
 from dataclasses import asdict, dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -57,6 +58,13 @@ PAPER_ERROR = 1e-6
 #: The readings' window starts here (the paper's figures show the error after 4 s).
 READING_AFTER_S = 4.0
 PROPOSED = "IFOTSMC full-order"
+#: The code a tuning's numbers come from (the dynamics, the laws, the loops, the lanes, the
+#: measures): part of the key, so a change to any of it recomputes the tunings.
+_ROOT = Path(__file__).resolve().parent.parent
+SIMULATION_SOURCES = tuple(sorted(
+    [*(_ROOT / "dynamics").glob("*.py"), *(_ROOT / "controllers").glob("*.py"),
+     *(_ROOT / "sim").glob("*.py"), *(_ROOT / "sim" / "c").glob("*.c"),
+     _ROOT.parent / "analysis" / "objectives.py"]))  # fmt: skip
 #: The layout of a cached tuning record; part of its key, so a new layout never reads an old one.
 CACHE_FORMAT = 2
 #: A gradient is shown where AD and central differences agree this closely (relative).
@@ -97,7 +105,7 @@ def tuned_group(scenario: str, label: str, duration: float | None) -> dict:
         "settings": asdict(settings()), "space": [asdict(g) for g in space],
         "budget": BUDGET, "seed": SEED, "population": POPULATION, "format": CACHE_FORMAT,
         "software": {k: v for k, v in software().items() if k != "git_commit"},
-    })  # fmt: skip
+    }, SIMULATION_SOURCES)  # fmt: skip
 
     def build(folder) -> None:
         with warnings.catch_warnings():

@@ -24,6 +24,7 @@ from ..controllers.gains import gain_values, symbolic_gains
 from ..controllers.model import ControlModel
 from .integration import Integration
 from .plant import Plant
+from .reciprocals import reciprocal_constants
 from .trajectory import JointTrajectory, sample_times, stage_reference
 
 
@@ -345,8 +346,9 @@ def rk4_step(loop: ClosedLoop, dt: float, names: tuple[str, ...] = ()) -> ca.Fun
     k4 = rhs(t + dt, x + dt * k3, p, r1)
     y = loop.stacked_outputs(names)(t, x, p, r0)
     # cse: the stages and the outputs share subexpressions once inlined.
-    return ca.Function("rk4_step", [x, t, p, r3], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), y],
+    step = ca.Function("rk4_step", [x, t, p, r3], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), y],
                        ["x", "t", "p", "r3"], ["x_next", "y"], {"cse": True})  # fmt: skip
+    return reciprocal_constants(step)
 
 
 #: Most internal steps a variable-step solver may take within one output step ``dt``.

@@ -46,6 +46,7 @@ from .closed_loop import (
 )
 from .hardware import Hardware
 from .plant import Plant
+from .reciprocals import reciprocal_constants
 from .trajectory import JointTrajectory, sample_times, stage_reference
 
 SX = ca.SX
@@ -320,8 +321,8 @@ def build_sampled_loop(
     fixed = structural_entries(plant, model)
     x_next, y_out = bind_structural([x_next, y_out], p, p_values, fixed)
     # cse: the first plant stage and the ideal acceleration share their dynamics.
-    step = ca.Function("sampled_step", [x, t, p, w], [x_next, y_out], ["x", "t", "p", "w"],
-                       ["x_next", "y"], {"cse": True})  # fmt: skip
+    step = reciprocal_constants(ca.Function("sampled_step", [x, t, p, w], [x_next, y_out],
+                                            ["x", "t", "p", "w"], ["x_next", "y"], {"cse": True}))  # fmt: skip
     final = ca.Function("final_outputs", [t, x, p, w], [y_out], ["t", "x", "p", "w"], ["y"],
                         {"cse": True})  # fmt: skip
     return SampledLoop(step, final, measure, controller_step, plant_step, trajectory, n, period,

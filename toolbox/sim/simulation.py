@@ -298,8 +298,12 @@ def check_divergence(
     """Cut ``result`` at its first non-finite or out-of-workspace sample; raise or return it."""
     checked = (xs, *(signals[name] for name in ("u", "s", "ddtheta")))
     margin = signals["margin"].ravel()
-    if margin.min() >= tolerance and all(np.isfinite(a).all() for a in checked):
-        return result  # the common case, in whole-array reductions
+    # The common case in whole-array reductions: a sum is finite only if every term is (a
+    # NaN or an infinity carries through; an overflow of finite terms only sends it to the
+    # exact per-sample check below), and a sum costs a fifth of isfinite().all().
+    with np.errstate(over="ignore", invalid="ignore"):
+        if margin.min() >= tolerance and all(np.isfinite(a.sum()) for a in checked):
+            return result
     finite = np.all(np.isfinite(xs), axis=0)
     for name in ("u", "s", "ddtheta"):
         finite &= np.all(np.isfinite(signals[name]), axis=1)

@@ -70,6 +70,17 @@ class JointTrajectory:
         return {n: np.array(v).T for n, v in zip(names, out, strict=True)}
 
 
+_DIGESTS = memo("function digests", 8)
+
+
+def _digest(fn: ca.Function) -> str:
+    """A hash of ``fn``'s serialized form, kept per function object (serializing costs
+    0.25 ms, a fortieth of a run)."""
+    if id(fn) not in _DIGESTS or _DIGESTS[id(fn)][0] is not fn:
+        _DIGESTS[id(fn)] = (fn, hashlib.sha256(fn.serialize().encode()).hexdigest()[:16])
+    return _DIGESTS[id(fn)][1]
+
+
 def circle_trajectory(
     circle: Circle, functions: dict[str, ca.Function], p: np.ndarray
 ) -> JointTrajectory:
@@ -87,7 +98,7 @@ def circle_trajectory(
     Built once per circle, geometry and ``ik`` function in a process; the
     trajectory's key names all three (the function by a hash of its serialized form).
     """
-    digest = hashlib.sha256(functions["ik"].serialize().encode()).hexdigest()[:16]
+    digest = _digest(functions["ik"])
     key = ("circle", circle, tuple(float(v) for v in p), digest)
     if key in _CIRCLES:
         return _CIRCLES[key]

@@ -41,9 +41,12 @@ def test_every_built_in_controller_declares_a_space_of_its_own_gains():
 
 
 @pytest.mark.parametrize("name", sorted(SEARCH_SPACES))
-def test_a_loop_with_runtime_gains_is_the_constant_loop_bit_for_bit(name, functions):
-    """Built once with symbols, fed random in-bounds gains, the VM rollout gives exactly what
-    the loop built with those gains as constants gives (the same graph, the same operations)."""
+def test_a_loop_with_runtime_gains_is_the_constant_loop_to_rounding(name, functions):
+    """Built once with symbols, fed random in-bounds gains, the VM rollout gives what the loop
+    built with those gains as constants gives: the same graph and operations, except that a
+    division by a constant gain becomes a multiplication by its reciprocal in the constant
+    loop (:mod:`~fivebar_smc.toolbox.sim.reciprocals`) and stays a division with a runtime
+    gain, one rounding apart per step (measured over 0.4 s: 1e-14 relative)."""
     rng = np.random.default_rng(sum(map(ord, name)))
     base = make_controller(name)
     space = SEARCH_SPACES[name]
@@ -64,8 +67,8 @@ def test_a_loop_with_runtime_gains_is_the_constant_loop_bit_for_bit(name, functi
     ref = run_experiment(tuned, SHORT, integration=vm, on_divergence="return")
     k = len(ref.t)
     assert k > 1
-    np.testing.assert_array_equal(xs[:2, :k].T, ref.theta)
-    np.testing.assert_array_equal(xs[2:4, :k].T, ref.dtheta)
+    np.testing.assert_allclose(xs[:2, :k].T, ref.theta, rtol=1e-11, atol=1e-14)
+    np.testing.assert_allclose(xs[2:4, :k].T, ref.dtheta, rtol=1e-11, atol=1e-13)
 
 
 def test_the_default_p_carries_the_built_gains(functions):
