@@ -27,9 +27,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-import scipy.signal as sps
 
-from fivebar_smc.analysis.chatter import CUTOFF_HZ, SEGMENT, chattering
+from fivebar_smc.analysis.chatter import CUTOFF_HZ, SEGMENT, chattering, welch
 from fivebar_smc.analysis.signals import MIN_SPECTRUM_SAMPLES, nyquist_hz, sampling_rate_hz
 from fivebar_smc.analysis.tracking import WINDOWS, tracking_errors
 from fivebar_smc.derivation.models import FIVE_BAR_PARAMETER_NAMES
@@ -175,9 +174,10 @@ def _group_figures(xs: np.ndarray, ys: np.ndarray, loop, ref: dict, t: np.ndarra
     u, P, margin = Y[:, rows["u"]], Y[:, rows["P"]], Y[:, rows["margin"].start]
     # A state that stops being finite stays so (RK4 carries NaN on), so a finite last state
     # means finite states throughout; the controls and the margin are checked at every sample.
-    with np.errstate(invalid="ignore"):
-        whole = (np.isfinite(X[-1]).all(axis=0) & np.isfinite(u).all(axis=(0, 1))
-                 & (margin >= SINGULARITY_TOLERANCE).all(axis=0))  # fmt: skip
+    # A sum is finite only if every term is (an overflow only sends a run to _figures).
+    with np.errstate(invalid="ignore", over="ignore"):
+        whole = (np.isfinite(X[-1]).all(axis=0) & np.isfinite(u.sum(axis=(0, 1)))
+                 & (margin.min(axis=0) >= SINGULARITY_TOLERANCE))  # fmt: skip
     out: list[dict | None] = [None] * len(xs)
     for k in np.flatnonzero(~whole):
         out[k] = _figures(xs[k], ys[k], loop, ref, t)
@@ -187,7 +187,8 @@ def _group_figures(xs: np.ndarray, ys: np.ndarray, loop, ref: dict, t: np.ndarra
     pick = slice(None) if len(idx) == len(xs) else idx  # a view when every run is whole
     e = np.abs(X[:, :2, pick] - ref["theta_d"][:, :, None])  # (K, 2, runs)
     Pd = ref["P_d"]
-    ee = np.hypot(P[:, 0, pick] - Pd[:, :1], P[:, 1, pick] - Pd[:, 1:])  # (K, runs)
+    dx, dy = P[:, 0, pick] - Pd[:, :1], P[:, 1, pick] - Pd[:, 1:]
+    ee2 = dx * dx + dy * dy  # (K, runs): |P - P_d|^2; the square root of its maximum below
     uw = u[:, :, pick]
     worst = {}
     for window in ("steady", "disturbed"):
@@ -197,7 +198,7 @@ def _group_figures(xs: np.ndarray, ys: np.ndarray, loop, ref: dict, t: np.ndarra
         empty = span.start >= span.stop
         nan = np.full(len(idx), np.nan)
         worst[window] = (nan if empty else e[span].max(axis=(0, 1)),
-                         nan if empty else ee[span].max(axis=0))  # fmt: skip
+                         nan if empty else np.sqrt(ee2[span].max(axis=0)))  # fmt: skip
     tv = np.abs(np.diff(uw, axis=0)).sum(axis=0) / (t[-1] - t[0])  # (2, runs)
     hf = _hf_fraction(t, uw)  # (2, runs)
     for j, k in enumerate(idx):
@@ -220,8 +221,7 @@ def _hf_fraction(t: np.ndarray, u: np.ndarray) -> np.ndarray | None:
     run is too short or too coarse for it."""
     if len(t) < MIN_SPECTRUM_SAMPLES or CUTOFF_HZ >= nyquist_hz(t):
         return None
-    f, psd = sps.welch(u, fs=sampling_rate_hz(t), nperseg=min(SEGMENT, len(t)), axis=0,
-                       detrend="constant", return_onesided=True)  # fmt: skip
+    f, psd = welch(u, sampling_rate_hz(t), min(SEGMENT, len(t)))
     total = psd.sum(axis=0)
     high = psd[f > CUTOFF_HZ].sum(axis=0)
     return np.where(total > 0, high / np.where(total > 0, total, 1), 0.0)
