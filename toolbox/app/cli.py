@@ -580,9 +580,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     print(f"  {'gain':10s} {'baseline':>12s} {'tuned':>12s}   bounds")
     for g in space:
         tuned = best.get(g.field)
-        edge = ("  (at a bound)" if tuned is not None and min(abs(g.to_search(tuned) - g.to_search(b))
-                for b in (g.low, g.high)) < 1e-3 * abs(g.to_search(g.high) - g.to_search(g.low))
-                else "")  # fmt: skip
+        edge = "  (at a bound)" if tuned is not None and g.at_bound(tuned, 1e-3) else ""
         shown = "-" if tuned is None else f"{tuned:.5g}"
         print(f"  {g.field:10s} {result.baseline_params[g.field]:12.5g} {shown:>12s}   "
               f"[{g.low:g}, {g.high:g}] {g.scale}{edge}")  # fmt: skip

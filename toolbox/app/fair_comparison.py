@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from ..controllers import controller_record, make_controller
-from ..controllers.gains import search_space, with_gains
+from ..controllers.gains import GainRange, search_space, with_gains
 from ..errors import TheoryWarning
 from ..sim.experiment import run_experiment
 from ..sim.scenario import BUILTIN, scenario_record
@@ -252,15 +252,10 @@ def _gains(params: dict | None, space: list[dict] | None = None) -> str:
     """``k = v`` pairs; with ``space``, a value within 1 % (of the range) of a bound is marked †."""
     if not params:
         return "—"
-    bounds = {g["field"]: g for g in space or []}
+    bounds = {g["field"]: GainRange(**g) for g in space or []}
 
     def mark(k: str, v: float) -> str:
-        g = bounds.get(k)
-        if g is None:
-            return ""
-        to = math.log10 if g["scale"] == "log" else float
-        near = min(abs(to(v) - to(g["low"])), abs(to(v) - to(g["high"])))
-        return " †" if near <= 0.01 * (to(g["high"]) - to(g["low"])) else ""
+        return " †" if k in bounds and bounds[k].at_bound(v, 0.01) else ""
 
     return ", ".join(f"{k} = {v:.3g}{mark(k, v)}" for k, v in params.items())
 

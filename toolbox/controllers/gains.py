@@ -79,6 +79,12 @@ class GainRange:
         """Search coordinates back to gain values."""
         return 10.0 ** np.asarray(x, float) if self.scale == "log" else np.asarray(x, float)
 
+    def at_bound(self, value: float, fraction: float) -> bool:
+        """Whether ``value`` lies within ``fraction`` of the range (in search coordinates)
+        of either bound: a search that ended there wanted more than the range allows."""
+        x, low, high = (self.to_search(v) for v in (value, self.low, self.high))
+        return min(abs(x - low), abs(x - high)) <= fraction * (high - low)
+
 
 _SURFACE = (
     GainRange("omega1", 1.0, 400.0),

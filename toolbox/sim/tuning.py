@@ -181,13 +181,19 @@ def _rows(xs: np.ndarray, ys: np.ndarray, loop, inputs, settings: TuningSettings
     with np.errstate(invalid="ignore"):
         valid = (np.isfinite(xs[:, :, -1]).all(axis=1) & np.isfinite(u).all(axis=(1, 2))
                  & (margin >= SINGULARITY_TOLERANCE).all(axis=1))  # fmt: skip
-    n = loop.n
-    e = xs[:, :n, :].transpose(0, 2, 1) - inputs.desired["theta_d"][None]
-    f = tuning_figures(inputs.times, e, u, valid=valid, transient_s=settings.transient_s,
+    e = xs[:, : loop.n, :].transpose(0, 2, 1) - inputs.desired["theta_d"][None]
+    return _measured(inputs.times, e, u, valid, settings)
+
+
+def _measured(t: np.ndarray, e: np.ndarray, u: np.ndarray, valid: np.ndarray,
+              settings: TuningSettings) -> list[dict]:  # fmt: skip
+    """One row per run of ``e``, ``u`` ``(runs, K, n)``: the figures of :data:`FIGURES` and
+    ``feasible`` under ``settings`` (what both the tuner and :func:`rerun_figures` report)."""
+    f = tuning_figures(t, e, u, valid=valid, transient_s=settings.transient_s,
                        objective=settings.objective)  # fmt: skip
     ok = feasible(f, settings.torque_limit_Nm, settings.tv_limit_Nm_s)
     return [{**{k: float(f[k][j]) for k in FIGURES}, "feasible": bool(ok[j])}
-            for j in range(len(xs))]  # fmt: skip
+            for j in range(len(valid))]  # fmt: skip
 
 
 def evaluate_gains(
@@ -447,7 +453,5 @@ def rerun_figures(result, settings: TuningSettings) -> dict:
         Objective, transient and budgets.
     """
     valid = np.array([getattr(result, "diverged_at_s", None) is None])
-    f = tuning_figures(np.asarray(result.t), np.asarray(result.e)[None], np.asarray(result.u)[None],
-                       valid=valid, transient_s=settings.transient_s, objective=settings.objective)  # fmt: skip
-    ok = feasible(f, settings.torque_limit_Nm, settings.tv_limit_Nm_s)
-    return {**{k: float(f[k][0]) for k in FIGURES}, "feasible": bool(ok[0])}
+    return _measured(np.asarray(result.t), np.asarray(result.e)[None], np.asarray(result.u)[None],
+                     valid, settings)[0]  # fmt: skip

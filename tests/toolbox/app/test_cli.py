@@ -9,19 +9,9 @@ import sys
 
 import numpy as np
 import pytest
-
-from fivebar_smc.toolbox.app.cli import main
+from cli_runs import run
 
 THETA = "2.4637736044465157,0.6778190491432778"  # ik of the circle centre (0.066, 0.17)
-
-
-def run(capsys, *argv: str) -> tuple[int, str, str]:
-    try:
-        code = main(list(argv))
-    except SystemExit as exc:  # argparse's own exits
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def test_dynamics_json_contract(capsys, model):

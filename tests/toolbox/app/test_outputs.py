@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import pytest
-
-from fivebar_smc.toolbox.app.cli import main
+from cli_runs import run
 
 FOREIGN = {"notes.txt": "my notes", "thesis.tex": "my thesis", "data/raw.csv": "1,2,3"}
 
@@ -22,15 +21,6 @@ WRITES = {
 }
 
 
-def _run(capsys, argv):
-    try:
-        code = main(argv)
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
 def _foreign(folder):
     for name, text in FOREIGN.items():
         (folder / name).parent.mkdir(parents=True, exist_ok=True)
@@ -43,7 +33,7 @@ def test_a_folder_holding_foreign_files_keeps_them(command, capsys, tmp_path):
     out.mkdir()
     _foreign(out)
     for _ in range(2):  # the second run replaces only its own files
-        code, _, err = _run(capsys, [*COMMANDS[command], "--out", str(out)])
+        code, _, err = run(capsys, *COMMANDS[command], "--out", str(out))
         assert code == 0, err
         for name, text in FOREIGN.items():
             assert (out / name).read_text() == text, name
@@ -59,7 +49,7 @@ def test_an_unwritable_output_is_refused_before_any_computation(
     monkeypatch.setenv("FIVEBAR_SMC_CACHE", str(cache))
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    code, _, err = _run(capsys, [*COMMANDS[command], "--out", str(blocker / "sub")])
+    code, _, err = run(capsys, *COMMANDS[command], "--out", str(blocker / "sub"))
     assert code == 2 and len(err.strip().splitlines()) == 1 and "output" in err, err
     assert not cache.exists() or not any(cache.iterdir())
     assert blocker.read_text() == "x"

@@ -6,9 +6,9 @@ import json
 
 import numpy as np
 import pytest
+from cli_runs import run
 
 from fivebar_smc.toolbox import SimulationResult
-from fivebar_smc.toolbox.app.cli import main
 
 SCENARIO = """base = "paper"
 duration_s = 1.2
@@ -24,25 +24,16 @@ onset_s = 0.6
 ARRAYS = ("t", "theta", "dtheta", "u", "s", "F_hat", "Pi_hat", "theta_hat_norm")
 
 
-def _run(capsys, *argv):
-    try:
-        code = main(list(argv))
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
 @pytest.fixture
 def original(tmp_path, capsys):
     toml = tmp_path / "mine.toml"
     toml.write_text(SCENARIO)
     out = tmp_path / "first"
-    code, _, err = _run(capsys, "simulate", "--controller", "ifotsmc", "--scenario", str(toml),
+    code, _, err = run(capsys, "simulate", "--controller", "ifotsmc", "--scenario", str(toml),
                         "--set", "mu2=0.6666666666666666", "--set", "K_V=20,20", "--set", "rbf.width=2.5",
                         "--set", "u_sw0=0.1,-0.1", "--out", str(out))  # fmt: skip
     if code and "unknown parameter" in err:  # K_V is not an IFOTSMC gain: drop it
-        code, _, err = _run(capsys, "simulate", "--controller", "ifotsmc", "--scenario", str(toml),
+        code, _, err = run(capsys, "simulate", "--controller", "ifotsmc", "--scenario", str(toml),
                             "--set", "mu2=0.6666666666666666", "--set", "rbf.width=2.5",
                             "--set", "u_sw0=0.1,-0.1", "--out", str(out))  # fmt: skip
     assert code == 0, err
@@ -74,7 +65,7 @@ def test_every_output_records_the_whole_run(original):
 def test_simulate_from_a_result_runs_it_again_bit_for_bit(original, tmp_path, capsys, source):
     path = original if source == "folder" else original / source
     again = tmp_path / "again"
-    code, _, err = _run(capsys, "simulate", "--from", str(path), "--out", str(again))
+    code, _, err = run(capsys, "simulate", "--from", str(path), "--out", str(again))
     assert code == 0, err
     a = SimulationResult.from_npz(original / "result.npz")
     b = SimulationResult.from_npz(again / "result.npz")
@@ -85,16 +76,16 @@ def test_simulate_from_a_result_runs_it_again_bit_for_bit(original, tmp_path, ca
 
 
 def test_from_refuses_what_it_cannot_rerun(original, tmp_path, capsys):
-    code, _, err = _run(capsys, "simulate", "--from", str(original), "--controller", "smc")
+    code, _, err = run(capsys, "simulate", "--from", str(original), "--controller", "smc")
     assert code == 2 and "--from replaces --controller" in err
     stray = tmp_path / "x.json"
     stray.write_text("{}")
-    code, _, err = _run(capsys, "simulate", "--from", str(stray))
+    code, _, err = run(capsys, "simulate", "--from", str(stray))
     assert code == 2 and "no provenance" in err and len(err.strip().splitlines()) == 1
     bad = json.loads((original / "summary.json").read_text())
     bad["provenance"]["controller"]["params"]["omega9"] = 1.0
     stray.write_text(json.dumps(bad))
-    code, _, err = _run(capsys, "simulate", "--from", str(stray))
+    code, _, err = run(capsys, "simulate", "--from", str(stray))
     assert code == 2 and "omega9" in err
-    code, _, err = _run(capsys, "simulate")
+    code, _, err = run(capsys, "simulate")
     assert code == 2 and "--controller" in err

@@ -8,9 +8,9 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from cli_runs import run
 
 from fivebar_smc.analysis import load_saved
-from fivebar_smc.toolbox.app.cli import main
 from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.controllers.gains import GainRange, with_gains
 from fivebar_smc.toolbox.errors import InputError, TheoryWarning
@@ -33,15 +33,6 @@ SETTINGS = TuningSettings(torque_limit_Nm=5.0, tv_limit_Nm_s=40.0)
 @pytest.fixture(scope="module")
 def ctc_tuned():
     return tune(make_controller("ctc"), SHORT, settings=SETTINGS, budget=81, seed=4)
-
-
-def run(capsys, *argv: str) -> tuple[int, str, str]:
-    try:
-        code = main(list(argv))
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def test_tuning_keeps_to_its_budget_and_beats_or_keeps_the_baseline(ctc_tuned):
