@@ -7,24 +7,28 @@ joints, call :meth:`PlanarLinkage.derive`, then read the results (``M``, ``C``,
 
 Conventions
 -----------
-* Every link is a rigid bar in the horizontal plane (no gravity). Its centre of
-  mass lies on the bar's axis at distance ``com`` from the proximal joint, and
-  ``inertia`` is its moment of inertia about that centre of mass.
+* Every link is a rigid bar in the plane. Its centre of mass lies on the bar's
+  axis at distance ``com`` from the proximal joint, and ``inertia`` is its moment
+  of inertia about that centre of mass.
+* ``gravity`` is the acceleration vector of gravity in the plane (default zero,
+  the horizontal plane of the five-bar); the potential energy is
+  ``V = -sum_i m_i g . c_i`` and the Lagrangian ``L = T - V``.
 * A chain's joint coordinates are either *absolute* (each angle measured
   counter-clockwise from +x) or *relative* (each angle measured from the
   previous link's axis, the first one from +x).
-* A closure says that the tips of two chains coincide: two scalar equations
-  ``phi(q) = 0``.
+* A closure says that two points coincide (a revolute joint between them): two
+  scalar equations ``phi(q) = 0``. A point is named by a chain (its tip) or by a
+  link (its distal end).
 * ``q`` stacks the joint coordinates of all chains, chain by chain. The actuated
   coordinates ``theta_a`` are a chosen subset, the others are passive; the
   passive velocities follow from ``Phi_q q_dot = 0``.
 
 The reduced dynamics on the actuated coordinates are (DESIGN §3)::
 
-    M_a = W^T M W,        C_a = W^T (M W_dot + C W),        M_a th_a'' + C_a th_a' = tau_a
+    M_a = W^T M W,   C_a = W^T (M W_dot + C W),   G_a = W^T G,   M_a th_a'' + C_a th_a' + G_a = tau_a
 
 with ``W = dq/dtheta_a`` and ``C`` the Christoffel-consistent Coriolis matrix,
-so that ``M_a_dot - 2 C_a`` is skew-symmetric.
+so that ``M_a_dot - 2 C_a`` is skew-symmetric, and ``G = dV/dq``.
 """
 
 from __future__ import annotations
@@ -101,14 +105,18 @@ class PlanarLinkage:
     chains : sequence of Chain
         The open chains; their joint coordinates, in order, form ``q``.
     closures : sequence of tuple(str, str)
-        Pairs of chain names whose tips coincide. Empty for a serial mechanism.
+        Pairs of points that coincide, each a chain name (its tip) or a link name
+        (its distal end). Empty for a serial mechanism.
     actuated : sequence of str
         Names of the links whose joint coordinates are actuated (``theta_a``).
         With closures, ``len(q) - len(actuated)`` must equal the number of
         closure equations.
     parameters : tuple of sympy.Symbol, optional
         The order of the physical parameters in generated functions. Default:
-        every free symbol of the links and bases, sorted by name.
+        every free symbol of the links, bases and gravity, sorted by name.
+    gravity : tuple of sympy.Expr, shape (2,), optional
+        Acceleration of gravity in the plane (m/s²), e.g. ``(0, -9.81)`` for a
+        vertical plane with y up; default ``(0, 0)``.
 
     Examples
     --------
@@ -124,22 +132,32 @@ class PlanarLinkage:
         closures: list[tuple[str, str]] | tuple[tuple[str, str], ...] = (),
         actuated: list[str] | tuple[str, ...] = (),
         parameters: tuple[sp.Symbol, ...] | None = None,
+        gravity: tuple[sp.Expr, sp.Expr] = (sp.Integer(0), sp.Integer(0)),
     ) -> None:
         self.chains = tuple(chains)
         self.closures = tuple(closures)
+        self.gravity = tuple(sp.sympify(g) for g in gravity)
+        if len(self.gravity) != 2:
+            raise ValueError(f"gravity={gravity!r}: needs 2 components (x, y)")
         by_name = {c.name: c for c in self.chains}
         if len(by_name) != len(self.chains):
             raise ValueError("chain names must be unique")
-        for a, b in self.closures:
-            for n in (a, b):
-                if n not in by_name:
-                    raise ValueError(
-                        f"closure names unknown chain {n!r}; chains: {sorted(by_name)}"
-                    )
         self._links = [lk for c in self.chains for lk in c.links]
         names = [lk.name for lk in self._links]
         if len(set(names)) != len(names):
             raise ValueError("link names must be unique")
+        if set(names) & set(by_name):
+            raise ValueError(
+                f"names {sorted(set(names) & set(by_name))} are both a chain and a link: a "
+                "point's name must say which it is"
+            )
+        for a, b in self.closures:
+            for n in (a, b):
+                if n not in by_name and n not in names:
+                    raise ValueError(
+                        f"closure names unknown point {n!r}; chains: {sorted(by_name)}, "
+                        f"links: {names}"
+                    )
         unknown = [a for a in actuated if a not in names]
         if unknown:
             raise ValueError(f"actuated joints {unknown} are not links; links: {names}")
@@ -185,6 +203,17 @@ class PlanarLinkage:
             points.append(p)
         return points
 
+    def point(self, name: str) -> sp.Matrix:
+        """Position, shape (2, 1), of the tip of chain ``name`` or the distal end of link ``name``."""
+        for chain in self.chains:
+            joints = self.joint_positions(chain)
+            if chain.name == name:
+                return joints[-1]
+            for k, lk in enumerate(chain.links):
+                if lk.name == name:
+                    return joints[k + 1]
+        raise ValueError(f"no chain or link named {name!r}")
+
     def com_positions(self) -> dict[str, sp.Matrix]:
         """Centre-of-mass position of every link, shape (2, 1) each."""
         ang = self.absolute_angles()
@@ -216,18 +245,22 @@ class PlanarLinkage:
                 + sp.Rational(1, 2) * lk.inertia * w[0] ** 2
             )
         self._T = sp.expand(T)
-        self._lagrangian = self._T  # horizontal plane: no potential energy
+        g = sp.Matrix(self.gravity)
+        self._V = sp.expand(-sum((lk.mass * (g.T * coms[lk.name])[0] for lk in self._links),
+                                 sp.Integer(0)))  # fmt: skip
+        self._lagrangian = self._T - self._V
         n = len(q)
         hess = sp.hessian(self._lagrangian, qd)
         # Entries are small (products of two unit vectors): per-entry trigsimp
         # collapses cos a cos b + sin a sin b into cos(a - b).
         self._M = sp.Matrix(n, n, lambda i, j: sp.trigsimp(sp.expand_trig(hess[i, j])))
         self._C = self._christoffel_coriolis(self._M)
+        self._G = sp.Matrix([sp.diff(self._V, qi) for qi in q])
         self._derive_closure()
         # Results are read-only: an assignment into a derived matrix would silently
         # corrupt every later stage and generated function.
-        for name in ("_M", "_C", "_phi", "_Phi_q", "_Jp", "_W", "_W_dot", "_M_a", "_C_a",
-                     "theta_a", "dtheta_a"):  # fmt: skip
+        for name in ("_M", "_C", "_G", "_phi", "_Phi_q", "_Jp", "_W", "_W_dot", "_M_a", "_C_a",
+                     "_G_a", "theta_a", "dtheta_a"):  # fmt: skip
             setattr(self, name, sp.ImmutableMatrix(getattr(self, name)))
         self._derived = True
         return self
@@ -247,12 +280,9 @@ class PlanarLinkage:
 
     def _derive_closure(self) -> None:
         q = self.q
-        by_name = {c.name: c for c in self.chains}
         phi = []
         for a, b in self.closures:
-            tip_a = self.joint_positions(by_name[a])[-1]
-            tip_b = self.joint_positions(by_name[b])[-1]
-            phi.extend(list(tip_a - tip_b))
+            phi.extend(list(self.point(a) - self.point(b)))
         self._phi = sp.Matrix(phi) if phi else sp.zeros(0, 1)
         n, na = len(q), len(self.active_index)
         self.theta_a = sp.Matrix([q[i] for i in self.active_index])
@@ -280,8 +310,14 @@ class PlanarLinkage:
         C_on_manifold = self._C.subs(dict(zip(self.qd, qdot_on_manifold, strict=True)))
         self._M_a = W.T * self._M * W
         self._C_a = W.T * (self._M * self._W_dot + C_on_manifold * W)
+        self._G_a = W.T * self._G
 
     # ------------------------------------------------------------------ results
+    @property
+    def derived(self) -> bool:
+        """Whether :meth:`derive` has run."""
+        return self._derived
+
     def _need(self, value):
         if not self._derived:
             raise NotDerivedError("call derive() before reading the derived results")
@@ -293,8 +329,13 @@ class PlanarLinkage:
         return self._need(getattr(self, "_T", None))
 
     @property
+    def potential_energy(self) -> sp.Expr:
+        """Potential energy of gravity ``V(q) = -sum_i m_i g . c_i`` (0 without gravity)."""
+        return self._need(getattr(self, "_V", None))
+
+    @property
     def lagrangian(self) -> sp.Expr:
-        """Lagrangian ``L = T`` (planar, no gravity)."""
+        """Lagrangian ``L = T - V``."""
         return self._need(getattr(self, "_lagrangian", None))
 
     @property
@@ -306,6 +347,16 @@ class PlanarLinkage:
     def C(self) -> sp.ImmutableMatrix:
         """Christoffel Coriolis matrix of the open chains, ``ImmutableMatrix, shape(n, n)``."""
         return self._need(getattr(self, "_C", None))
+
+    @property
+    def G(self) -> sp.ImmutableMatrix:
+        """Gravity torques of the open chains ``dV/dq``, ``ImmutableMatrix, shape(n, 1)``."""
+        return self._need(getattr(self, "_G", None))
+
+    @property
+    def G_a(self) -> sp.ImmutableMatrix:
+        """Reduced gravity torques ``W^T G``, ``ImmutableMatrix, shape(n_a, 1)``, in ``q``."""
+        return self._need(getattr(self, "_G_a", None))
 
     @property
     def phi(self) -> sp.ImmutableMatrix:
@@ -350,4 +401,6 @@ class PlanarLinkage:
         for c in self.chains:
             for e in c.base:
                 syms |= sp.sympify(e).free_symbols
+        for e in self.gravity:
+            syms |= e.free_symbols
         return syms

@@ -22,7 +22,7 @@ def test_construction_errors_name_the_problem():
     a = sp.Symbol("a", positive=True)
     link = Link("1", a, a / 2, a, a)
     chain = Chain("c", (0, 0), (link,))
-    with pytest.raises(ValueError, match="unknown chain 'nope'"):
+    with pytest.raises(ValueError, match="unknown point 'nope'"):
         PlanarLinkage([chain], closures=[("c", "nope")], actuated=["1"])
     with pytest.raises(ValueError, match="passive coordinates must equal"):
         PlanarLinkage([chain], actuated=[])

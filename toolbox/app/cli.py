@@ -44,6 +44,25 @@ def _pair(flag: str):
     return parse
 
 
+def _numbers(flag: str):
+    """An argparse type: one or more finite comma-separated numbers (their count is checked
+    against the mechanism's joints by the command)."""
+
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            values = tuple(float(x) for x in text.split(","))
+        except ValueError:
+            values = ()
+        if not values or not all(math.isfinite(v) for v in values):
+            raise argparse.ArgumentTypeError(
+                f"{text!r}: needs finite comma-separated numbers, one per actuated joint, "
+                f"e.g. {flag} 2.46,0.68"
+            )
+        return values
+
+    return parse
+
+
 def _positive(flag: str):
     def parse(text: str) -> float:
         try:
@@ -128,24 +147,40 @@ def _failed_checks(checks: dict) -> list[str]:
 
 
 def _cmd_dynamics(args: argparse.Namespace) -> int:
-    from ..dynamics.model import FiveBarModel
+    from ..dynamics.mechanism import load_mechanism
+    from ..dynamics.model import FiveBarModel, MechanismModel
     from ..dynamics.parameters import FiveBarParameters
+    from ..errors import InputError
 
-    model = FiveBarModel(FiveBarParameters().with_com_scale(args.r_scale))
+    mechanism = load_mechanism(args.mechanism)
+    for flag, value in (("--theta", args.theta), ("--dtheta", args.dtheta)):
+        if value is not None and len(value) != mechanism.n:
+            raise InputError(f"{flag} {','.join(map(repr, value))}: {mechanism.name} has "
+                             f"{mechanism.n} actuated joint(s), so {mechanism.n} number(s)")  # fmt: skip
+    if mechanism.is_five_bar:
+        model = FiveBarModel(FiveBarParameters().with_com_scale(args.r_scale))
+    else:
+        p = mechanism.estimated(mechanism.defaults, args.r_scale)
+        model = MechanismModel(mechanism.functions(), p)
     out = model.dynamics(args.theta, args.dtheta)
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"theta   = {out['theta']} rad, dtheta = {out['dtheta']} rad/s")
-        print(f"P       = {out['P']} m, passive (theta12, theta22) = {out['passive']} rad")
+        names = [s.name for s in mechanism.description.linkage.q]
+        passive = [names[i] for i in mechanism.description.linkage.passive_index]
+        print(f"{mechanism.name}: theta = {out['theta']} rad, dtheta = {out['dtheta']} rad/s")
+        print(f"P       = {out['P']} (m; rad for an orientation)")
+        if passive:
+            print(f"passive ({', '.join(passive)}) = {out['passive']} rad")
         print(f"M_a     = {out['M']} kg m^2")
         print(f"C_a     = {out['C']} kg m^2/s")
+        print(f"G_a     = {out['G']} N m")
     return 0
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
     from ..dynamics.c_export import export_c
-    from ..dynamics.model import load_functions
+    from ..dynamics.mechanism import load_mechanism
     from ..errors import InputError
     from ..interop.c_controller import export_controller
     from ..sim.scenario import load_scenario
@@ -156,8 +191,13 @@ def _cmd_export(args: argparse.Namespace) -> int:
                                 ("--estimator", args.estimator)) if v]  # fmt: skip
         if given or args.scenario is not None:
             raise InputError(f"{', '.join(given) or '--scenario'} needs --controller NAME")
-        files = export_c(load_functions(), Path(args.out))
+        mechanism = load_mechanism(args.mechanism or "five-bar")
+        files = export_c(mechanism.exportable_functions(), Path(args.out), mechanism.c_target())
+        summary["mechanism"] = mechanism.name
     else:
+        if args.mechanism not in (None, "five-bar"):
+            raise InputError(f"--mechanism {args.mechanism} with --controller: the deployable C "
+                             "controller is exported for the five-bar only")  # fmt: skip
         controller = _controller_of(args)
         scenario = load_scenario(args.scenario or "paper")
         exported = export_controller(controller, scenario, Path(args.out), estimator=args.estimator)
@@ -731,11 +771,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
     p.set_defaults(run=_cmd_report)
 
-    p = sub.add_parser("dynamics", help="M_a, C_a, P and passive angles at one configuration")
-    p.add_argument("--theta", required=True, type=_pair("--theta"), metavar="T11,T21",
-                   help="actuated angles (rad), absolute, counter-clockwise from +x")  # fmt: skip
-    p.add_argument("--dtheta", default=(0.0, 0.0), type=_pair("--dtheta"), metavar="W11,W21",
-                   help="actuated rates (rad/s), default 0,0")  # fmt: skip
+    mechanism_help = ("five-bar (default), two-link-arm, three-link-arm, four-bar, or a "
+                      "description FILE.toml (docs/mechanisms.md)")  # fmt: skip
+    p = sub.add_parser("dynamics", help="M_a, C_a, G_a, P and passive angles at one configuration")
+    p.add_argument("--mechanism", default="five-bar", metavar="NAME|FILE.toml", help=mechanism_help)
+    p.add_argument("--theta", required=True, type=_numbers("--theta"), metavar="T1,T2,...",
+                   help="actuated angles (rad), one per actuated joint, in the description's "
+                        "convention (the five-bar's: absolute, counter-clockwise from +x)")  # fmt: skip
+    p.add_argument("--dtheta", default=None, type=_numbers("--dtheta"), metavar="W1,W2,...",
+                   help="actuated rates (rad/s), default zeros")  # fmt: skip
     p.add_argument("--r-scale", default=1.0, type=_positive("--r-scale"), metavar="S",
                    help="scale of every centre-of-mass distance (0.9: the controllers' model)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
@@ -889,6 +933,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("export", help="write C of the dynamics functions, or (--controller) a "
                                       "deployable C controller with its simulated robot")  # fmt: skip
     p.add_argument("--out", required=True, help="folder to write (its files replaced atomically)")
+    p.add_argument("--mechanism", default=None, metavar="NAME|FILE.toml",
+                   help="whose dynamics to export: " + mechanism_help)  # fmt: skip
     p.add_argument("--controller", choices=list(CONTROLLERS),
                    help="export this law as a sampled-data C controller (state struct, init, step)")  # fmt: skip
     p.add_argument("--surface", choices=list(SURFACES), help="IFOTSMC surface (with --controller)")

@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+from dataclasses import dataclass, replace
 from itertools import groupby
 from pathlib import Path
 
@@ -73,38 +74,108 @@ def _c_number(x: float) -> str:
     return repr(float(x))
 
 
-def _c_example(prefix: str) -> str:
-    """``example.c``: M_a and C_a at :data:`EXAMPLE_THETA`, :data:`EXAMPLE_DTHETA`."""
+@dataclass(frozen=True)
+class CTarget:
+    """What a C export describes: its file names, symbols, functions and parameters.
+
+    Attributes
+    ----------
+    basename : str
+        ``BASENAME.c`` and ``BASENAME.h``.
+    prefix : str
+        Prefix of every external symbol.
+    title : str
+        Whose dynamics the code is (``"the five-bar"``).
+    signatures : dict of str -> (str, str, str)
+        name -> (inputs, outputs, meaning) of every exported function.
+    parameters : tuple of (str, float, str)
+        ``p``'s entries: name, default value, unit.
+    parameter_note : str
+        What the README says about the parameters.
+    angles_note : str
+        What the README says about the joint coordinates.
+    example_theta, example_dtheta : tuple of float
+        The README example's configuration (rad, rad/s).
+    dynamics_command : str
+        The ``fivebar-smc dynamics`` call that prints the example's M and C.
+    """
+
+    basename: str
+    prefix: str
+    title: str
+    signatures: dict[str, tuple[str, str, str]]
+    parameters: tuple[tuple[str, float, str], ...]
+    parameter_note: str
+    angles_note: str
+    example_theta: tuple[float, ...]
+    example_dtheta: tuple[float, ...]
+    dynamics_command: str = "fivebar-smc dynamics"
+
+
+def five_bar_target() -> CTarget:
+    """The five-bar's export: ``fivebar_dynamics.c``, symbols ``fivebar_*``, Table 1."""
+    values = FiveBarParameters().vector()
+    return CTarget(
+        basename=BASENAME,
+        prefix=PREFIX,
+        title="the five-bar",
+        signatures=SIGNATURES,
+        parameters=tuple(
+            (n, float(v), _unit(n)) for n, v in zip(FIVE_BAR_PARAMETER_NAMES, values, strict=True)
+        ),
+        parameter_note="the values are the paper's Table 1 (`FiveBarParameters()`). Link ij is "
+        "link j of arm i: 11 and 21 the proximal links, 12 and 22 the distal ones; r is the "
+        "centre of mass's distance from the link's proximal joint, Iz the inertia about the "
+        "centre of mass.",
+        angles_note="Angles are absolute, rad, counter-clockwise from +x; theta = (theta11, "
+        "theta21) are the actuated base joints.",
+        example_theta=EXAMPLE_THETA,
+        example_dtheta=EXAMPLE_DTHETA,
+    )
+
+
+def _c_example(target: CTarget) -> str:
+    """``example.c``: M_a and C_a at the target's example configuration."""
+    prefix, n = target.prefix, len(target.example_theta)
     m, c = f"{prefix}M_a", f"{prefix}C_a"
-    values = dict(zip(FIVE_BAR_PARAMETER_NAMES, FiveBarParameters().vector(), strict=True))
-    groups = [list(g) for _, g in groupby(values, key=lambda n: n.rstrip("0123456789"))]
-    cells = [", ".join(_c_number(values[n]) for n in g) for g in groups]
+    names = [name for name, _, _ in target.parameters]
+    values = {name: value for name, value, _ in target.parameters}
+    units = {name: unit for name, _, unit in target.parameters}
+    groups = [list(g) for _, g in groupby(names, key=lambda x: (x.rstrip("0123456789_"), units[x]))]
+    cells = [", ".join(_c_number(values[x]) for x in g) for g in groups]
     width = max(len(cell) for cell in cells) + 1
     rows = []
     for k, (g, cell) in enumerate(zip(groups, cells, strict=True)):
         cell += "," if k < len(groups) - 1 else ""
-        rows.append(f"  {cell:<{width}}  /* {', '.join(g)} ({_unit(g[0])}) */")
-    theta = ", ".join(_c_number(v) for v in EXAMPLE_THETA)
-    dtheta = ", ".join(_c_number(v) for v in EXAMPLE_DTHETA)
+        rows.append(f"  {cell:<{width}}  /* {', '.join(g)} ({units[g[0]]}) */")
+    theta = ", ".join(_c_number(v) for v in target.example_theta)
+    dtheta = ", ".join(_c_number(v) for v in target.example_dtheta)
+    entry = ", ".join("%.17g" for _ in range(n))
+    matrix = ", ".join(f"[{entry}]" for _ in range(n))
+
+    def rows_of(name: str) -> str:  # column-major storage, printed row by row
+        cells = ", ".join(f"{name}[{j * n + i}]" for i in range(n) for j in range(n))
+        return cells
+
     return "\n".join(
         [
-            "/* example.c: M_a and C_a of the five-bar at one configuration.",
-            f" * Build: cc -O2 example.c {BASENAME}.c -o example -lm */",
+            f"/* example.c: M_a and C_a of {target.title} at one configuration.",
+            f" * Build: cc -O2 example.c {target.basename}.c -o example -lm */",
             "#include <stdio.h>",
             "#include <stdlib.h>",
-            f'#include "{BASENAME}.h"',
+            f'#include "{target.basename}.h"',
             "",
-            "/* p[17]: Table 1, in the order of the table above */",
-            "static const casadi_real p[17] = {",
+            f"/* p[{len(names)}]: in the order of the table above */",
+            f"static const casadi_real p[{len(names)}] = {{",
             *rows,
             "};",
             "",
             "static casadi_int max_int(casadi_int a, casadi_int b) { return a > b ? a : b; }",
             "",
             "int main(void) {",
-            f"  const casadi_real theta[2] = {{{theta}}};  /* theta11, theta21 (rad) */",
-            f"  const casadi_real dtheta[2] = {{{dtheta}}};  /* rad/s */",
-            "  casadi_real M[4], C[4];  /* 2x2, column-major */",
+            f"  const casadi_real theta[{n}] = {{{theta}}};  /* rad */",
+            f"  const casadi_real dtheta[{n}] = {{{dtheta}}};  /* rad/s */",
+            f"  casadi_real M[{n * n}], C[{n * n}];  /* {n}x{n}, column-major */",
             "  casadi_int n_arg, n_res, n_iw, n_w, a, r, i, w;",
             "  const casadi_real** arg;",
             "  casadi_real** res;",
@@ -150,8 +221,8 @@ def _c_example(prefix: str) -> str:
             "  if (flag) return 1;",
             "",
             "  /* Row by row, as `fivebar-smc dynamics --json` prints them */",
-            '  printf("M_a = [[%.17g, %.17g], [%.17g, %.17g]]\\n", M[0], M[2], M[1], M[3]);',
-            '  printf("C_a = [[%.17g, %.17g], [%.17g, %.17g]]\\n", C[0], C[2], C[1], C[3]);',
+            f'  printf("M_a = [{matrix}]\\n", {rows_of("M")});',
+            f'  printf("C_a = [{matrix}]\\n", {rows_of("C")});',
             "  free(arg);",
             "  free(res);",
             "  free(iw);",
@@ -162,18 +233,19 @@ def _c_example(prefix: str) -> str:
     )
 
 
-def _readme(functions: dict[str, ca.Function], prefix: str) -> str:
-    theta = ",".join(_c_number(v) for v in EXAMPLE_THETA)
-    dtheta = ",".join(_c_number(v) for v in EXAMPLE_DTHETA)
+def _readme(functions: dict[str, ca.Function], target: CTarget) -> str:
+    prefix, basename = target.prefix, target.basename
+    theta = ",".join(_c_number(v) for v in target.example_theta)
+    dtheta = ",".join(_c_number(v) for v in target.example_dtheta)
     lines = [
-        f"# {BASENAME}: C code of the five-bar's dynamics",
+        f"# {basename}: C code of {target.title}'s dynamics",
         "",
         "Generated by `fivebar-smc export` with CasADi "
         f"{ca.__version__}; do not edit, export again.",
         "",
-        f"Files: `{BASENAME}.c`, `{BASENAME}.h`. Build: "
-        f"`cc -O2 -fPIC -shared {BASENAME}.c -o lib{BASENAME}.so -lm`, or compile "
-        f"`{BASENAME}.c` with your own sources.",
+        f"Files: `{basename}.c`, `{basename}.h`. Build: "
+        f"`cc -O2 -fPIC -shared {basename}.c -o lib{basename}.so -lm`, or compile "
+        f"`{basename}.c` with your own sources.",
         "",
         f"Every symbol the source defines with external linkage starts with `{prefix}`: the "
         f"functions `{prefix}NAME`, their companions `{prefix}NAME_work`, `_incref`, "
@@ -185,8 +257,7 @@ def _readme(functions: dict[str, ca.Function], prefix: str) -> str:
         "outputs). It returns 0 on success. Matrices are column-major. From Python: "
         f'`casadi.external("{prefix}NAME", lib)`.',
         "",
-        "Angles are absolute, rad, counter-clockwise from +x; theta = (theta11, theta21) are "
-        "the actuated base joints.",
+        target.angles_note,
         "",
         "## Functions",
         "",
@@ -194,34 +265,30 @@ def _readme(functions: dict[str, ca.Function], prefix: str) -> str:
         "|---|---|---|---|",
     ]
     for name in functions:
-        ins, outs, meaning = SIGNATURES[name]
+        ins, outs, meaning = target.signatures[name]
         lines.append(f"| `{prefix}{name}` | {ins} | {outs} | {meaning} |")
     lines += [
         "",
-        "## Parameters p[17]",
+        f"## Parameters p[{len(target.parameters)}]",
         "",
-        "Every function takes p last, in this order; the values are the paper's Table 1 "
-        "(`FiveBarParameters()`). Link ij is link j of arm i: 11 and 21 the proximal links, "
-        "12 and 22 the distal ones; r is the centre of mass's distance from the link's "
-        "proximal joint, Iz the inertia about the centre of mass.",
+        f"Every function takes p last, in this order; {target.parameter_note}",
         "",
         "| index | name | value | unit |",
         "|---|---|---|---|",
     ]
-    values = FiveBarParameters().vector()
-    for i, (name, value) in enumerate(zip(FIVE_BAR_PARAMETER_NAMES, values, strict=True)):
-        lines.append(f"| {i} | {name} | {_c_number(value)} | {_unit(name)} |")
+    for i, (name, value, unit) in enumerate(target.parameters):
+        lines.append(f"| {i} | {name} | {_c_number(value)} | {unit} |")
     lines += [
         "",
         "## Example",
         "",
         "M_a and C_a at one configuration, through the generated API with its work arrays. "
-        f"Save as `example.c` beside `{BASENAME}.c`, then "
-        f"`cc -O2 example.c {BASENAME}.c -o example -lm && ./example`; it prints what "
-        f"`fivebar-smc dynamics --theta {theta} --dtheta {dtheta} --json` gives as M and C.",
+        f"Save as `example.c` beside `{basename}.c`, then "
+        f"`cc -O2 example.c {basename}.c -o example -lm && ./example`; it prints what "
+        f"`{target.dynamics_command} --theta {theta} --dtheta {dtheta} --json` gives as M and C.",
         "",
         "```c",
-        _c_example(prefix),
+        _c_example(target),
         "```",
     ]
     return "\n".join(lines) + "\n"
@@ -235,8 +302,14 @@ def _renamed(fn: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, x, fn.call(x), fn.name_in(), fn.name_out())
 
 
-def write_c(functions: dict[str, ca.Function], folder: Path, *, prefix: str = "") -> Path:
-    """Write ``fivebar_dynamics.c``/``.h`` and ``README.md`` into an existing ``folder``.
+def write_c(
+    functions: dict[str, ca.Function],
+    folder: Path,
+    *,
+    prefix: str = "",
+    target: CTarget | None = None,
+) -> Path:
+    """Write ``BASENAME.c``/``.h`` and ``README.md`` into an existing ``folder``.
 
     Parameters
     ----------
@@ -252,24 +325,30 @@ def write_c(functions: dict[str, ca.Function], folder: Path, *, prefix: str = ""
         ... for the empty prefix, the functions' own names (what
         :func:`~fivebar_smc.toolbox.dynamics.checks.compiled_functions` loads).
         :func:`export_c` uses :data:`PREFIX`.
+    target : CTarget, optional
+        File names, signatures and parameters the README describes (default: the
+        five-bar's, :func:`five_bar_target`); its prefix is replaced by ``prefix``.
 
     Returns
     -------
     Path
         The C source file.
     """
+    target = replace(target or five_bar_target(), prefix=prefix)
     opts: dict[str, object] = {"with_header": True}
     if prefix:
         opts["prefix"] = prefix.removesuffix("_")  # CasADi adds the "_" itself
-    gen = ca.CodeGenerator(f"{BASENAME}.c", opts)
+    gen = ca.CodeGenerator(f"{target.basename}.c", opts)
     for name, fn in functions.items():
         gen.add(_renamed(fn, prefix + name))
     gen.generate(str(folder) + os.sep)
-    (folder / "README.md").write_text(_readme(functions, prefix))
-    return folder / f"{BASENAME}.c"
+    (folder / "README.md").write_text(_readme(functions, target))
+    return folder / f"{target.basename}.c"
 
 
-def export_c(functions: dict[str, ca.Function], out: Path) -> list[Path]:
+def export_c(
+    functions: dict[str, ca.Function], out: Path, target: CTarget | None = None
+) -> list[Path]:
     """Write the C export into ``out``, atomically: an interrupted export leaves the old one.
 
     Every symbol of the C source with external linkage starts with ``fivebar_``
@@ -286,6 +365,8 @@ def export_c(functions: dict[str, ca.Function], out: Path) -> list[Path]:
         Destination folder for ``fivebar_dynamics.c``, ``fivebar_dynamics.h`` and
         ``README.md``; its parent is created if needed, and an existing ``out`` is
         replaced as a whole.
+    target : CTarget, optional
+        What is exported (default: the five-bar, :func:`five_bar_target`).
 
     Returns
     -------
@@ -297,5 +378,6 @@ def export_c(functions: dict[str, ca.Function], out: Path) -> list[Path]:
     InputError
         ``out`` exists and is not a folder, or cannot be written.
     """
-    publish_folder(out, lambda tmp: write_c(functions, tmp, prefix=PREFIX))
+    target = target or five_bar_target()
+    publish_folder(out, lambda tmp: write_c(functions, tmp, prefix=target.prefix, target=target))
     return sorted(out.iterdir())

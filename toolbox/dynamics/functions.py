@@ -48,6 +48,12 @@ SIGNATURES: dict[str, tuple[str, str, str]] = {
         "M_a^-1 (tau - C_a dtheta - f); f is friction or any other resisting torque",
     ),
     "kinetic_energy": ("theta[2], dtheta[2], p[17]", "T", "kinetic energy 1/2 dtheta^T M_a dtheta"),
+    "gravity": ("theta[2], p[17]", "G[2]", "reduced gravity torques (zeros: the horizontal plane)"),
+    "potential_energy": (
+        "theta[2], p[17]",
+        "V",
+        "potential energy of gravity (0: the horizontal plane)",
+    ),
     "singularity": (
         "theta[2], p[17]",
         "type1, type2",
@@ -219,6 +225,10 @@ def five_bar_functions(linkage: PlanarLinkage, kin: FiveBarKinematics) -> dict[s
         "kinetic_energy": fn(
             "kinetic_energy", {"theta": theta, "dtheta": dtheta, "p": p}, {"T": energy}
         ),
+        # The five-bar moves in the horizontal plane; these keep its set of functions that of
+        # every described mechanism (mechanism_functions.py).
+        "gravity": fn("gravity", {"theta": theta, "p": p}, {"G": ca.SX.zeros(2)}),
+        "potential_energy": fn("potential_energy", {"theta": theta, "p": p}, {"V": ca.SX(0)}),
         "singularity": fn(
             "singularity", {"theta": theta, "p": p}, {"type1": type1, "type2": type2}
         ),

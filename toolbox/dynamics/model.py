@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
@@ -72,20 +72,132 @@ def load_functions(force: bool = False) -> dict[str, ca.Function]:
     return {name: ca.Function.load(str(entry / f"{name}.casadi")) for name in SIGNATURES}
 
 
-def _vector2(name: str, value: object) -> np.ndarray:
+def _vector(name: str, value: object, size: int) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=float).ravel()
     except (TypeError, ValueError):
-        raise InputError(f"{name}={value!r}: needs exactly 2 numbers") from None
-    if arr.shape != (2,):
-        raise InputError(f"{name}={value!r}: needs exactly 2 numbers")
+        raise InputError(f"{name}={value!r}: needs exactly {size} numbers") from None
+    if arr.shape != (size,):
+        raise InputError(f"{name}={value!r}: needs exactly {size} numbers")
     if not np.all(np.isfinite(arr)):
         raise InputError(f"{name}={value!r}: every number must be finite")
     return arr
 
 
 @dataclass
-class FiveBarModel:
+class MechanismModel:
+    """A mechanism's generated functions with one parameter vector bound, behind validated calls.
+
+    Parameters
+    ----------
+    functions : dict of str -> casadi.Function
+        The generated functions (``fk``, ``singularity``, ``mass_coriolis``, ``gravity``,
+        and ``ik`` where the task space is square), e.g. ``Mechanism.functions()``.
+    p : ndarray, shape (n_p,)
+        The parameter values.
+    """
+
+    functions: dict[str, ca.Function]
+    p: np.ndarray
+
+    @property
+    def n(self) -> int:
+        """Number of actuated joints."""
+        return self.functions["fk"].numel_in(0)
+
+    def _unreachable(self, theta: np.ndarray) -> str:
+        return f"theta={theta.tolist()} rad: the loop cannot close there"
+
+    def _singular_kind(self, type1: float, type2: float) -> str:
+        return ("type-1 (the end-effector Jacobian loses rank)" if type1 <= type2
+                else "type-2 (the passive block of the closure's Jacobian loses rank)")  # fmt: skip
+
+    def check_configuration(self, theta: object) -> tuple[np.ndarray, np.ndarray]:
+        """Validate the actuated angles ``theta`` (rad) and return ``(P, passive)``.
+
+        Raises
+        ------
+        InputError
+            Not ``n`` finite numbers.
+        UnreachableConfigurationError
+            The loop cannot close.
+        SingularConfigurationError
+            A singularity measure is below :data:`SINGULARITY_TOLERANCE`.
+        """
+        th = _vector("theta", theta, self.n)
+        P, passive, gap = self.functions["fk"](th, self.p)
+        if not float(gap) >= 0:
+            raise UnreachableConfigurationError(self._unreachable(th))
+        type1, type2 = (float(v) for v in self.functions["singularity"](th, self.p))
+        worst = min(type1, type2)
+        if worst < SINGULARITY_TOLERANCE or not math.isfinite(worst):
+            raise SingularConfigurationError(
+                f"theta={th.tolist()} rad is {self._singular_kind(type1, type2)} singular: "
+                f"measure {worst:.3g} < allowed minimum {SINGULARITY_TOLERANCE}"
+            )
+        return np.array(P).ravel(), np.array(passive).ravel()
+
+    def fk(self, theta: object) -> np.ndarray:
+        """End-effector position P (m; and the orientation, rad, where the task space has it)
+        of a valid configuration."""
+        return self.check_configuration(theta)[0]
+
+    def ik(self, point: object) -> np.ndarray:
+        """Actuated angles (rad), shape (n,), that put the end-effector at ``point``.
+
+        Raises
+        ------
+        InputError
+            The mechanism's task space is not square (no inverse kinematics).
+        UnreachableConfigurationError
+            ``point`` is outside the workspace.
+        SingularConfigurationError
+            The solution is too near a singularity.
+        """
+        if "ik" not in self.functions:
+            raise InputError("this mechanism's task space is not square: it has no inverse "
+                             "kinematics; give the initial state in joint space")  # fmt: skip
+        size = self.functions["ik"].numel_in(0)
+        P = _vector("P", point, size)
+        theta = np.array(self.functions["ik"](P, self.p)).ravel()
+        reached = np.array(self.functions["fk"](theta, self.p)[0]).ravel()
+        if not np.all(np.isfinite(theta)) or not np.allclose(reached, P, rtol=0, atol=1e-9):
+            raise UnreachableConfigurationError(f"P={P.tolist()} is outside the workspace")
+        self.check_configuration(theta)
+        return theta
+
+    def M_a(self, theta: object) -> np.ndarray:
+        """Reduced mass matrix (kg m^2), shape (n, n)."""
+        self.check_configuration(theta)
+        return np.array(self.functions["M_a"](np.asarray(theta, float), self.p))
+
+    def C_a(self, theta: object, dtheta: object) -> np.ndarray:
+        """Reduced Coriolis matrix (kg m^2 / s), shape (n, n)."""
+        self.check_configuration(theta)
+        dth = _vector("dtheta", dtheta, self.n)
+        return np.array(self.functions["C_a"](np.asarray(theta, float), dth, self.p))
+
+    def dynamics(self, theta: object, dtheta: object = None) -> dict[str, list]:
+        """Everything DESIGN §8's ``dynamics`` command prints, as plain lists: ``theta``,
+        ``dtheta``, ``M``, ``C``, ``G`` (N m, zeros without gravity), ``P``, ``passive``."""
+        th = _vector("theta", theta, self.n)
+        dth = _vector("dtheta", np.zeros(self.n) if dtheta is None else dtheta, self.n)
+        P, passive = self.check_configuration(th)
+        M, C = self.functions["mass_coriolis"](th, dth, self.p)
+        # "+ 0.0" turns IEEE -0.0 (C_a at rest) into 0.0 for the reader.
+        return {
+            "theta": th.tolist(),
+            "dtheta": dth.tolist(),
+            "M": (np.array(M) + 0.0).tolist(),
+            "C": (np.array(C) + 0.0).tolist(),
+            "G": (np.array(self.functions["gravity"](th, self.p)).ravel() + 0.0).tolist(),
+            "P": P.tolist(),
+            "passive": passive.tolist(),
+        }
+
+
+@dataclass(init=False)
+class FiveBarModel(MechanismModel):
     """The five-bar with one parameter set bound, evaluated through CasADi.
 
     Parameters
@@ -104,88 +216,18 @@ class FiveBarModel:
     (2, 2)
     """
 
-    params: FiveBarParameters = field(default_factory=FiveBarParameters)
-    functions: dict[str, ca.Function] = field(default_factory=load_functions)
+    params: FiveBarParameters
 
-    def __post_init__(self) -> None:
-        self.p = ca.DM(self.params.vector())
+    def __init__(
+        self, params: FiveBarParameters | None = None, functions: dict | None = None
+    ) -> None:
+        self.params = params or FiveBarParameters()
+        super().__init__(functions or load_functions(), ca.DM(self.params.vector()))
 
-    def check_configuration(self, theta: object) -> tuple[np.ndarray, np.ndarray]:
-        """Validate ``theta = (theta11, theta21)`` and return ``(P, passive)``.
+    def _unreachable(self, theta: np.ndarray) -> str:
+        return (f"theta={theta.tolist()} rad: the distal links cannot meet (elbow distance "
+                f"exceeds l12 + l22 = {self.params.l12 + self.params.l22} m)")  # fmt: skip
 
-        Raises
-        ------
-        InputError
-            Not two finite numbers.
-        UnreachableConfigurationError
-            The distal links cannot meet.
-        SingularConfigurationError
-            A singularity measure is below :data:`SINGULARITY_TOLERANCE`.
-        """
-        th = _vector2("theta", theta)
-        P, passive, gap = self.functions["fk"](th, self.p)
-        if float(gap) < 0:
-            raise UnreachableConfigurationError(
-                f"theta={th.tolist()} rad: the distal links cannot meet (elbow distance exceeds "
-                f"l12 + l22 = {self.params.l12 + self.params.l22} m)"
-            )
-        type1, type2 = (float(v) for v in self.functions["singularity"](th, self.p))
-        worst = min(type1, type2)
-        if worst < SINGULARITY_TOLERANCE or not math.isfinite(worst):
-            kind = (
-                "type-1 (a proximal and distal link aligned)"
-                if type1 <= type2
-                else ("type-2 (distal links aligned)")
-            )
-            raise SingularConfigurationError(
-                f"theta={th.tolist()} rad is {kind} singular: measure {worst:.3g} < "
-                f"allowed minimum {SINGULARITY_TOLERANCE}"
-            )
-        return np.array(P).ravel(), np.array(passive).ravel()
-
-    def fk(self, theta: object) -> np.ndarray:
-        """End-effector position P (m), shape (2,), of a valid configuration."""
-        return self.check_configuration(theta)[0]
-
-    def ik(self, point: object) -> np.ndarray:
-        """Actuated angles (rad), shape (2,), that put the end-effector at ``point``.
-
-        Raises
-        ------
-        UnreachableConfigurationError
-            ``point`` is outside the workspace.
-        SingularConfigurationError
-            The solution is too near a singularity.
-        """
-        P = _vector2("P", point)
-        theta = np.array(self.functions["ik"](P, self.p)).ravel()
-        if not np.all(np.isfinite(theta)):
-            raise UnreachableConfigurationError(f"P={P.tolist()} m is outside the workspace")
-        self.check_configuration(theta)
-        return theta
-
-    def M_a(self, theta: object) -> np.ndarray:
-        """Reduced mass matrix (kg m^2), shape (2, 2)."""
-        self.check_configuration(theta)
-        return np.array(self.functions["M_a"](np.asarray(theta, float), self.p))
-
-    def C_a(self, theta: object, dtheta: object) -> np.ndarray:
-        """Reduced Coriolis matrix (kg m^2 / s), shape (2, 2)."""
-        self.check_configuration(theta)
-        dth = _vector2("dtheta", dtheta)
-        return np.array(self.functions["C_a"](np.asarray(theta, float), dth, self.p))
-
-    def dynamics(self, theta: object, dtheta: object = (0.0, 0.0)) -> dict[str, list]:
-        """Everything DESIGN §8's ``dynamics`` command prints, as plain lists."""
-        th = _vector2("theta", theta)
-        dth = _vector2("dtheta", dtheta)
-        P, passive = self.check_configuration(th)
-        return {
-            "theta": th.tolist(),
-            "dtheta": dth.tolist(),
-            "P": P.tolist(),
-            # "+ 0.0" turns IEEE -0.0 (C_a at rest) into 0.0 for the reader.
-            "M": (np.array(self.functions["M_a"](th, self.p)) + 0.0).tolist(),
-            "C": (np.array(self.functions["C_a"](th, dth, self.p)) + 0.0).tolist(),
-            "passive": passive.tolist(),
-        }
+    def _singular_kind(self, type1: float, type2: float) -> str:
+        return ("type-1 (a proximal and distal link aligned)" if type1 <= type2
+                else "type-2 (distal links aligned)")  # fmt: skip

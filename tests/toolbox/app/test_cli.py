@@ -18,7 +18,8 @@ def test_dynamics_json_contract(capsys, model):
     code, out, err = run(capsys, "dynamics", "--theta", THETA, "--dtheta", "0.5,-0.2", "--json")
     assert code == 0 and err == ""
     d = json.loads(out)  # stdout is one JSON object and nothing else
-    assert list(d) == ["theta", "dtheta", "P", "M", "C", "passive"]
+    assert list(d) == ["theta", "dtheta", "M", "C", "G", "P", "passive"]
+    assert d["G"] == [0.0, 0.0]  # the horizontal plane
     np.testing.assert_allclose(d["P"], [0.066, 0.17], atol=1e-12)
     theta = [float(x) for x in THETA.split(",")]
     np.testing.assert_allclose(d["M"], model.M_a(theta), rtol=1e-15)
@@ -46,8 +47,16 @@ def test_dynamics_human_output(capsys):
 @pytest.mark.parametrize(
     ("argv", "code", "pattern"),
     [
-        (["dynamics", "--theta", "a,b"], 2, r"argument --theta: 'a,b': needs two finite"),
-        (["dynamics", "--theta", "1,2,3"], 2, r"--theta: '1,2,3'"),
+        (
+            ["dynamics", "--theta", "a,b"],
+            2,
+            r"argument --theta: 'a,b': needs finite comma-separated",
+        ),
+        (
+            ["dynamics", "--theta", "1,2,3"],
+            2,
+            r"--theta 1.0,2.0,3.0: five-bar has 2 actuated joint",
+        ),
         (["dynamics", "--theta", "nan,1"], 2, r"--theta: 'nan,1'"),
         (["dynamics", "--theta", THETA, "--dtheta", "inf,0"], 2, r"--dtheta: 'inf,0'"),
         (

@@ -169,6 +169,7 @@ def test_bad_vectors_are_input_errors(model, bad):
 def test_dynamics_contract_values(model):
     theta = model.ik([0.066, 0.17])
     out = model.dynamics(theta, [0.5, -0.2])
-    assert set(out) == {"theta", "dtheta", "P", "M", "C", "passive"}
+    assert set(out) == {"theta", "dtheta", "P", "M", "C", "G", "passive"}
+    assert out["G"] == [0.0, 0.0]  # the horizontal plane
     np.testing.assert_allclose(out["P"], [0.066, 0.17], atol=1e-14)
     assert np.array(out["M"]).shape == (2, 2) and np.array(out["C"]).shape == (2, 2)

@@ -1,0 +1,465 @@
+"""A planar mechanism described as data (a TOML table), turned into a :class:`PlanarLinkage`.
+
+The description names the mechanism's parameters with numeric defaults, so that
+one derivation serves every parameter set; each link's length, centre of mass,
+mass and inertia is a number, a parameter's name, or an expression of them
+(``"m1 * l1**2 / 12"``). The format, key by key, is documented in
+``docs/mechanisms.md``; a short one::
+
+    name = "two-link-arm"
+    gravity_m_s2 = [0.0, "-g"]
+
+    [parameters]
+    l1 = 0.3
+    l2 = 0.25
+    r1 = 0.15
+    r2 = 0.125
+    m1 = 1.0
+    m2 = 0.8
+    Iz1 = 0.0075
+    Iz2 = 0.0041667
+    g = 9.81
+
+    [[chains]]
+    name = "arm"
+    angles = "relative"
+    links = [
+      { name = "1", length = "l1", com = "r1", mass = "m1", inertia = "Iz1", actuated = true },
+      { name = "2", length = "l2", com = "r2", mass = "m2", inertia = "Iz2", actuated = true },
+    ]
+
+    [end_effector]
+    point = "arm"
+
+Every error is a :class:`DescriptionError` whose message starts with the key it
+is about (``chains[0].links[1].mass: ...``). This module reads tables only (no
+files), with the standard library and sympy.
+"""
+
+from __future__ import annotations
+
+import keyword
+import math
+import re
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import sympy as sp
+
+from .linkage import Chain, Link, PlanarLinkage
+
+#: The keys of each table of a description, and which are required.
+TOP_KEYS = ("name", "summary", "gravity_m_s2", "parameters", "chains", "closures",
+            "end_effector", "assembly")  # fmt: skip
+CHAIN_KEYS = ("name", "base_m", "angles", "links")
+LINK_KEYS = ("name", "length", "com", "mass", "inertia", "actuated")
+CLOSURE_KEYS = ("points", "branch")
+END_EFFECTOR_KEYS = ("point", "orientation")
+ASSEMBLY_KEYS = ("solver", "passive_seed_rad", "ik_seed_rad")
+BRANCHES = ("left", "right")
+SOLVERS = ("auto", "newton")
+_NAME = re.compile(r"^[A-Za-z0-9_]+$")
+
+
+class DescriptionError(ValueError):
+    """A mechanism description that cannot be built; the message names the key."""
+
+
+@dataclass(frozen=True)
+class MechanismDescription:
+    """A mechanism read from its description (see the module docstring).
+
+    Attributes
+    ----------
+    name : str
+        The mechanism's name.
+    summary : str
+        One line about it (may be empty).
+    linkage : PlanarLinkage
+        Its linkage, not yet derived; ``linkage.parameters`` in the order declared.
+    defaults : dict of str -> float
+        Every parameter's default value, in the order of ``linkage.parameters``.
+    geometry : tuple of str
+        Parameters that fix the kinematics (in a link's length, a chain's base or gravity's
+        direction is not one: only lengths and bases), which a built loop binds.
+    com : tuple of str
+        Parameters in a centre-of-mass distance only (what a model's ``r_hat = s r`` scales).
+    roles : dict of str -> frozenset of str
+        Where each parameter appears: ``"geometry"`` (a length or a base), ``"com"``,
+        ``"mass"``, ``"inertia"``, ``"gravity"``.
+    end_effector : str or None
+        The point whose position is the task space (a chain or link name).
+    orientation : bool
+        Whether the task space adds the absolute angle of the end-effector's link.
+    branches : tuple of str
+        Per closure, ``"left"`` or ``"right"``: the side of the directed line from the
+        first point's known joint to the second's on which the closing joint lies
+        (the assembly mode of a closure solved in closed form).
+    solver : {"auto", "newton"}
+        ``"auto"``: closed form where every closure is a dyad (each side ends in one
+        passive link hanging from a joint the actuated angles place), Newton otherwise.
+    passive_seed : tuple of float
+        Newton's starting passive angles (rad), one per passive coordinate; empty
+        without closures.
+    ik_seed : tuple of float
+        The numeric inverse kinematics' starting actuated angles (rad).
+    """
+
+    name: str
+    summary: str
+    linkage: PlanarLinkage
+    defaults: dict[str, float]
+    geometry: tuple[str, ...]
+    com: tuple[str, ...]
+    roles: dict[str, frozenset[str]]
+    end_effector: str | None
+    orientation: bool
+    branches: tuple[Literal["left", "right"], ...]
+    solver: Literal["auto", "newton"]
+    passive_seed: tuple[float, ...]
+    ik_seed: tuple[float, ...]
+
+    @property
+    def n(self) -> int:
+        """Number of actuated joints (degrees of freedom)."""
+        return len(self.linkage.actuated)
+
+    @property
+    def task_size(self) -> int:
+        """Size of the task space: 2 (a point), 3 with the orientation, 0 without an end-effector."""
+        if self.end_effector is None:
+            return 0
+        return 3 if self.orientation else 2
+
+
+def _fail(key: str, message: str) -> DescriptionError:
+    return DescriptionError(f"{key}: {message}")
+
+
+def _check_keys(table: object, allowed: tuple[str, ...], where: str) -> dict:
+    if not isinstance(table, dict):
+        raise _fail(where or "description", f"needs a table, not {table!r}")
+    unknown = [k for k in table if k not in allowed]
+    if unknown:
+        raise _fail(f"{where}.{unknown[0]}" if where else unknown[0],
+                    f"unknown key; allowed: {', '.join(allowed)}")  # fmt: skip
+    return table
+
+
+def _name(key: str, value: object) -> str:
+    if not isinstance(value, str) or not _NAME.match(value):
+        raise _fail(key, f"{value!r}: needs a name of letters, digits and '_'")
+    return value
+
+
+def _number(key: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise _fail(key, f"{value!r}: needs a finite number")
+    return float(value)
+
+
+class _Values:
+    """Reads a link's or base's value: a number, a parameter or an expression of them."""
+
+    def __init__(self, parameters: dict[str, float], positive: set[str]) -> None:
+        self.symbols = {
+            n: sp.Symbol(n, positive=True) if n in positive else sp.Symbol(n, real=True)
+            for n in parameters
+        }
+        self.defaults = parameters
+        self.used: dict[str, set[str]] = {}  # parameter -> roles it appears in
+
+    def read(self, key: str, value: object, role: str) -> sp.Expr:
+        if isinstance(value, bool):
+            raise _fail(key, f"{value!r}: needs a number, a parameter or an expression")
+        if isinstance(value, int | float):
+            return (
+                sp.Float(_number(key, value))
+                if not float(value).is_integer()
+                else sp.Integer(int(value))
+            )
+        if not isinstance(value, str):
+            raise _fail(key, f"{value!r}: needs a number, a parameter or an expression")
+        try:
+            expr = sp.sympify(value, locals=dict(self.symbols), rational=True)
+        except (sp.SympifyError, SyntaxError, TypeError):
+            raise _fail(key, f"{value!r}: not an expression of the parameters") from None
+        unknown = sorted(s.name for s in expr.free_symbols if s.name not in self.symbols)
+        if unknown:
+            raise _fail(key, f"{value!r} names {', '.join(unknown)}, which are not parameters; "
+                        f"parameters: {', '.join(self.symbols) or 'none'}")  # fmt: skip
+        for s in expr.free_symbols:
+            self.used.setdefault(s.name, set()).add(role)
+        return expr
+
+    def default(self, expr: sp.Expr) -> float:
+        return float(expr.subs({self.symbols[n]: v for n, v in self.defaults.items()}))
+
+
+def _positive_roles(chains: list) -> set[str]:
+    """Parameter names written alone in a length, centre of mass, mass or inertia: physically
+    positive, so their symbols carry that assumption."""
+    names = set()
+    for chain in chains if isinstance(chains, list) else []:
+        links = chain.get("links", []) if isinstance(chain, dict) else []
+        for link in links if isinstance(links, list) else []:
+            if isinstance(link, dict):
+                for k in ("length", "com", "mass", "inertia"):
+                    if isinstance(link.get(k), str) and _NAME.match(link[k]):
+                        names.add(link[k])
+    return names
+
+
+def _link(key: str, table: object, values: _Values) -> tuple[Link, bool]:
+    table = _check_keys(table, LINK_KEYS, key)
+    for k in ("name", "length", "com", "mass", "inertia"):
+        if k not in table:
+            raise _fail(f"{key}.{k}", "missing")
+    name = _name(f"{key}.name", table["name"])
+    roles = {"length": "geometry", "com": "com", "mass": "mass", "inertia": "inertia"}
+    fields = {k: values.read(f"{key}.{k}", table[k], role) for k, role in roles.items()}
+    at = {k: values.default(e) for k, e in fields.items()}
+    for k in ("length", "mass", "inertia"):
+        if not at[k] > 0:
+            raise _fail(f"{key}.{k}", f"{table[k]!r} = {at[k]:g} at the defaults: must be > 0")
+    if not 0 <= at["com"] <= at["length"]:
+        raise _fail(f"{key}.com", f"{table['com']!r} = {at['com']:g} at the defaults: the centre "
+                    f"of mass must lie on the link, 0 <= com <= length = {at['length']:g}")  # fmt: skip
+    actuated = table.get("actuated", False)
+    if not isinstance(actuated, bool):
+        raise _fail(f"{key}.actuated", f"{actuated!r}: needs true or false")
+    return Link(name, fields["length"], fields["com"], fields["mass"], fields["inertia"]), actuated
+
+
+def _chain(key: str, table: object, values: _Values) -> tuple[Chain, list[str]]:
+    table = _check_keys(table, CHAIN_KEYS, key)
+    if "name" not in table:
+        raise _fail(f"{key}.name", "missing")
+    name = _name(f"{key}.name", table["name"])
+    base = table.get("base_m", [0.0, 0.0])
+    if not isinstance(base, list) or len(base) != 2:
+        raise _fail(f"{key}.base_m", f"{base!r}: needs [x, y] (m)")
+    base_xy = tuple(values.read(f"{key}.base_m[{i}]", v, "geometry") for i, v in enumerate(base))
+    angles = table.get("angles", "absolute")
+    if angles not in ("absolute", "relative"):
+        raise _fail(f"{key}.angles", f"{angles!r}: allowed 'absolute', 'relative'")
+    links = table.get("links")
+    if not isinstance(links, list) or not links:
+        raise _fail(f"{key}.links", "needs a list of one or more link tables")
+    built = [_link(f"{key}.links[{i}]", lk, values) for i, lk in enumerate(links)]
+    actuated = [lk.name for lk, is_actuated in built if is_actuated]
+    return Chain(name, base_xy, tuple(lk for lk, _ in built), angles), actuated
+
+
+def _default(key: str, value: object, earlier: dict[str, float]) -> float:
+    """A parameter's default: a number, or arithmetic of the parameters declared before it
+    (``"m2 * l2**2 / 12"``), evaluated now; the parameter stays a symbol of its own."""
+    if not isinstance(value, str):
+        return _number(key, value)
+    names = {n: sp.Symbol(n) for n in earlier}
+    try:
+        expr = sp.sympify(value, locals=names)
+    except (sp.SympifyError, SyntaxError, TypeError):
+        raise _fail(
+            key, f"{value!r}: not a number or an expression of earlier parameters"
+        ) from None
+    unknown = sorted(s.name for s in expr.free_symbols if s.name not in earlier)
+    if unknown:
+        raise _fail(key, f"{value!r} names {', '.join(unknown)}: a default may use only the "
+                    f"parameters declared before it ({', '.join(earlier) or 'none'})")  # fmt: skip
+    number = expr.subs({names[n]: v for n, v in earlier.items()})
+    if not number.is_real or not math.isfinite(float(number)):
+        raise _fail(key, f"{value!r} = {number}: needs a finite real number")
+    return float(number)
+
+
+def _angles(key: str, value: object, size: int) -> tuple[float, ...]:
+    if not isinstance(value, list) or len(value) != size:
+        raise _fail(key, f"{value!r}: needs a list of {size} angles (rad)")
+    return tuple(_number(f"{key}[{i}]", v) for i, v in enumerate(value))
+
+
+def description_from_table(table: dict) -> MechanismDescription:
+    """Build a mechanism from its description table (see the module docstring).
+
+    Parameters
+    ----------
+    table : dict
+        The parsed TOML of a description.
+
+    Returns
+    -------
+    MechanismDescription
+
+    Raises
+    ------
+    DescriptionError
+        A missing, unknown or invalid key, naming it.
+    """
+    table = _check_keys(table, TOP_KEYS, "")
+    if "name" not in table:
+        raise _fail("name", "missing")
+    name = table["name"]
+    if not isinstance(name, str) or not re.match(r"^[A-Za-z0-9_.-]+$", name):
+        raise _fail("name", f"{name!r}: needs letters, digits, '-', '_' or '.'")
+    summary = table.get("summary", "")
+    if not isinstance(summary, str):
+        raise _fail("summary", f"{summary!r}: needs a string")
+    params = table.get("parameters", {})
+    if not isinstance(params, dict):
+        raise _fail("parameters", f"{params!r}: needs a table of NAME = default value")
+    defaults: dict[str, float] = {}
+    for p, v in params.items():
+        _name(f"parameters.{p}", p)
+        if keyword.iskeyword(p) or p.startswith(("theta", "dtheta")):
+            raise _fail(f"parameters.{p}", "reserved name (a Python keyword or a joint "
+                        "coordinate's prefix theta/dtheta); choose another")  # fmt: skip
+        defaults[p] = _default(f"parameters.{p}", v, defaults)
+    chains_table = table.get("chains")
+    if not isinstance(chains_table, list) or not chains_table:
+        raise _fail("chains", "needs a list of one or more chain tables ([[chains]])")
+    values = _Values(defaults, _positive_roles(chains_table))
+    chains, actuated = [], []
+    for i, c in enumerate(chains_table):
+        chain, act = _chain(f"chains[{i}]", c, values)
+        chains.append(chain)
+        actuated += act
+    gravity_value = table.get("gravity_m_s2", [0.0, 0.0])
+    if not isinstance(gravity_value, list) or len(gravity_value) != 2:
+        raise _fail("gravity_m_s2", f"{gravity_value!r}: needs [gx, gy] (m/s²)")
+    gravity = tuple(values.read(f"gravity_m_s2[{i}]", v, "gravity")
+                    for i, v in enumerate(gravity_value))  # fmt: skip
+    closures, branches = [], []
+    closures_table = table.get("closures", [])
+    if not isinstance(closures_table, list):
+        raise _fail("closures", "needs a list of closure tables ([[closures]])")
+    for i, c in enumerate(closures_table):
+        key = f"closures[{i}]"
+        c = _check_keys(c, CLOSURE_KEYS, key)
+        points = c.get("points")
+        if not (
+            isinstance(points, list)
+            and len(points) == 2
+            and all(isinstance(p, str) for p in points)
+        ):
+            raise _fail(f"{key}.points", f"{points!r}: needs two point names (a chain: its tip; a "
+                        "link: its distal end)")  # fmt: skip
+        branch = c.get("branch", "left")
+        if branch not in BRANCHES:
+            raise _fail(f"{key}.branch", f"{branch!r}: allowed {', '.join(map(repr, BRANCHES))}")
+        closures.append(tuple(points))
+        branches.append(branch)
+    unused = [p for p in defaults if p not in values.used]
+    if unused:
+        raise _fail(f"parameters.{unused[0]}", "declared but used nowhere")
+    try:
+        linkage = PlanarLinkage(chains, closures=closures, actuated=actuated,
+                                parameters=tuple(values.symbols[p] for p in defaults),
+                                gravity=gravity)  # fmt: skip
+    except ValueError as exc:
+        where = "closures" if str(exc).startswith("closure names") else "chains"
+        raise _fail(where, str(exc)) from None
+    if not actuated:
+        raise _fail("chains", "no link is actuated: mark the driven joints with actuated = true")
+    end = _check_keys(table.get("end_effector", {}), END_EFFECTOR_KEYS, "end_effector")
+    point = end.get("point")
+    if point is not None:
+        try:
+            linkage.point(point)
+        except ValueError:
+            raise _fail("end_effector.point", f"{point!r}: not a chain or link name") from None
+    orientation = end.get("orientation", False)
+    if not isinstance(orientation, bool):
+        raise _fail("end_effector.orientation", f"{orientation!r}: needs true or false")
+    if orientation and point is None:
+        raise _fail("end_effector.orientation", "needs end_effector.point")
+    assembly = _check_keys(table.get("assembly", {}), ASSEMBLY_KEYS, "assembly")
+    solver = assembly.get("solver", "auto")
+    if solver not in SOLVERS:
+        raise _fail("assembly.solver", f"{solver!r}: allowed {', '.join(map(repr, SOLVERS))}")
+    n_passive = len(linkage.passive_index)
+    seed = assembly.get("passive_seed_rad")
+    passive_seed = _angles("assembly.passive_seed_rad", seed, n_passive) if seed is not None else ()
+    if solver == "newton" and n_passive and not passive_seed:
+        raise _fail("assembly.passive_seed_rad", "missing: solver 'newton' starts from it")
+    ik = assembly.get("ik_seed_rad")
+    ik_seed = _angles("assembly.ik_seed_rad", ik, len(actuated)) if ik is not None else ()
+    roles = values.used
+    return MechanismDescription(
+        name=name,
+        summary=summary,
+        linkage=linkage,
+        defaults=defaults,
+        geometry=tuple(p for p in defaults if "geometry" in roles[p]),
+        com=tuple(p for p in defaults if roles[p] == {"com"}),
+        roles={p: frozenset(roles[p]) for p in defaults},
+        end_effector=point,
+        orientation=orientation,
+        branches=tuple(branches),
+        solver=solver,
+        passive_seed=passive_seed,
+        ik_seed=ik_seed,
+    )
+
+
+#: Folder of the built-in mechanisms' descriptions, ``NAME.toml`` each.
+BUILTIN_FOLDER = Path(__file__).resolve().parent / "mechanisms"
+
+
+def builtin_mechanisms() -> tuple[str, ...]:
+    """Names of the built-in mechanisms (``five-bar``, ``two-link-arm`` ...)."""
+    return tuple(sorted(p.stem for p in BUILTIN_FOLDER.glob("*.toml")))
+
+
+def description_text(name_or_path: str | Path) -> tuple[str, str]:
+    """The TOML text of a built-in mechanism by name, or of a file by path, and where it came
+    from (``"built-in NAME"`` or the path).
+
+    Raises
+    ------
+    DescriptionError
+        Neither a built-in name nor a readable ``.toml`` file.
+    """
+    text = str(name_or_path)
+    if text in builtin_mechanisms():
+        return (BUILTIN_FOLDER / f"{text}.toml").read_text(encoding="utf-8"), f"built-in {text}"
+    if not text.endswith(".toml"):
+        raise DescriptionError(f"mechanism {text!r}: allowed {', '.join(builtin_mechanisms())} "
+                               "or a FILE.toml")  # fmt: skip
+    try:
+        return Path(text).read_text(encoding="utf-8"), text
+    except OSError as exc:
+        raise DescriptionError(
+            f"mechanism file {text!r}: cannot be read ({exc.strerror})"
+        ) from None
+    except UnicodeDecodeError as exc:
+        raise DescriptionError(
+            f"mechanism file {text!r}: not UTF-8 text (byte {exc.start})"
+        ) from None
+
+
+def parse_description(text: str, source: str = "description") -> MechanismDescription:
+    """A mechanism from the TOML text of its description.
+
+    Parameters
+    ----------
+    text : str
+        The TOML (see the module docstring and ``docs/mechanisms.md``).
+    source : str
+        Where it came from, for the messages.
+
+    Raises
+    ------
+    DescriptionError
+        Not valid TOML, or a key :func:`description_from_table` refuses (prefixed by ``source``).
+    """
+    try:
+        table = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise DescriptionError(f"{source}: not valid TOML ({exc})") from None
+    try:
+        return description_from_table(table)
+    except DescriptionError as exc:
+        raise DescriptionError(f"{source}: {exc}") from None

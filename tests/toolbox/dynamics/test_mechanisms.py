@@ -1,0 +1,145 @@
+"""Generated functions of described mechanisms: closed form against Newton, against the
+five-bar's dedicated functions, inverse kinematics, singularity measures, the CLI."""
+
+import json
+
+import numpy as np
+import pytest
+
+from fivebar_smc.derivation.description import description_text, parse_description
+from fivebar_smc.toolbox.dynamics.mechanism import load_mechanism
+from fivebar_smc.toolbox.dynamics.mechanism_functions import mechanism_functions
+from fivebar_smc.toolbox.dynamics.model import FiveBarModel, MechanismModel
+from fivebar_smc.toolbox.errors import InputError, SingularConfigurationError
+from tests.cli_runs import run
+
+#: The issue's configurations, one per built-in.
+CONFIGURATIONS = {
+    "three-link-arm": ("0.3,-0.5,0.8", "0.1,0.2,-0.3"),
+    "two-link-arm": ("0.3,-0.5", "0.1,0.2"),
+    "four-bar": ("1.0", "0.5"),
+}
+
+
+@pytest.fixture(scope="module")
+def four_bar():
+    return load_mechanism("four-bar")
+
+
+def test_newton_on_the_closure_equals_the_closed_form(four_bar):
+    FOUR = description_text("four-bar")[0]
+    closed = four_bar.functions()
+    seed = '\n[assembly]\nsolver = "newton"\npassive_seed_rad = [0.6, 1.8]\n'
+    newton = mechanism_functions(parse_description(FOUR + seed))
+    p = four_bar.defaults
+    worst = 0.0
+    for crank in np.linspace(0.2, 1.6, 8):  # within Newton's basin from the seed
+        for name, args in (("fk", ([crank], p)), ("M_a", ([crank], p)),
+                           ("C_a", ([crank], [0.7], p))):  # fmt: skip
+            a = np.array(closed[name](*args)[0] if name == "fk" else closed[name](*args))
+            b = np.array(newton[name](*args)[0] if name == "fk" else newton[name](*args))
+            worst = max(worst, float(np.abs(a - b).max() / np.abs(a).max()))
+        assert float(newton["fk"]([crank], p)[2]) >= 0  # Newton's residual within tolerance
+    assert worst < 1e-12, worst
+
+
+def test_the_generic_generator_reproduces_the_five_bar_s_dedicated_functions(functions):
+    described = load_mechanism("five-bar")
+    generic = mechanism_functions(parse_description(described.text))
+    reference = FiveBarModel(functions=functions)
+    p = described.defaults
+    rng = np.random.default_rng(3)
+    worst = {"M_a": 0.0, "C_a": 0.0, "P": 0.0, "ik": 0.0, "type2": 0.0}
+    for _ in range(20):
+        point = np.array([0.066, 0.17]) + rng.uniform(-0.03, 0.03, 2)
+        theta, dtheta = reference.ik(point), rng.uniform(-3, 3, 2)
+        for name, args in (("M_a", (theta, p)), ("C_a", (theta, dtheta, p))):
+            a, b = np.array(functions[name](*args)), np.array(generic[name](*args))
+            worst[name] = max(worst[name], float(np.abs(a - b).max() / np.abs(a).max()))
+        worst["P"] = max(worst["P"], float(np.abs(np.array(generic["fk"](theta, p)[0]).ravel()
+                                                  - point).max()))  # fmt: skip
+        worst["ik"] = max(worst["ik"], float(np.abs(np.array(generic["ik"](point, p)).ravel()
+                                                    - theta).max()))  # fmt: skip
+        # The Hadamard ratio of the passive block is the five-bar's own type-2 measure.
+        worst["type2"] = max(worst["type2"], abs(float(generic["singularity"](theta, p)[1])
+                                                 - float(functions["singularity"](theta, p)[1])))  # fmt: skip
+    assert max(worst.values()) < 1e-11, worst
+
+
+@pytest.mark.parametrize("name", ["two-link-arm", "three-link-arm"])
+def test_numeric_inverse_kinematics_inverts_forward_kinematics(name):
+    mechanism = load_mechanism(name)
+    model = MechanismModel(mechanism.functions(), mechanism.defaults)
+    theta = np.array(mechanism.example_theta())
+    point = model.fk(theta)
+    np.testing.assert_allclose(model.ik(point), theta, atol=1e-10)
+
+
+def test_a_stretched_arm_is_refused_as_singular():
+    mechanism = load_mechanism("two-link-arm")
+    model = MechanismModel(mechanism.functions(), mechanism.defaults)
+    with pytest.raises(SingularConfigurationError, match="type-1"):
+        model.dynamics([0.3, 0.0])
+    with pytest.raises(InputError, match="needs exactly 2 numbers"):
+        model.dynamics([0.3])
+
+
+@pytest.mark.parametrize("name", sorted(CONFIGURATIONS))
+def test_dynamics_json_of_every_built_in(capsys, name):
+    theta, dtheta = CONFIGURATIONS[name]
+    code, out, err = run(capsys, "dynamics", "--mechanism", name, f"--theta={theta}",
+                         f"--dtheta={dtheta}", "--json")  # fmt: skip
+    assert code == 0 and err == ""
+    d = json.loads(out)
+    assert list(d) == ["theta", "dtheta", "M", "C", "G", "P", "passive"]
+    mechanism = load_mechanism(name)
+    n = mechanism.n
+    M = np.array(d["M"])
+    assert M.shape == (n, n) and np.allclose(M, M.T, rtol=0, atol=1e-15)
+    assert np.all(np.linalg.eigvalsh(M) > 0)
+    assert len(d["G"]) == n and len(d["P"]) == mechanism.task_size
+    assert len(d["passive"]) == len(mechanism.description.linkage.passive_index)
+    gravity = "gravity_m_s2" in mechanism.text
+    assert (np.abs(d["G"]).max() > 0.1) == gravity  # the arms hang in a vertical plane
+
+
+def test_a_user_description_file_works_everywhere(capsys, tmp_path):
+    mine = tmp_path / "my-arm.toml"
+    mine.write_text(description_text("two-link-arm")[0].replace('name = "two-link-arm"',
+                                                                'name = "my-arm"'))  # fmt: skip
+    code, out, _ = run(capsys, "dynamics", "--mechanism", str(mine), "--theta=0.3,-0.5", "--json")
+    assert code == 0
+    builtin = MechanismModel(load_mechanism("two-link-arm").functions(),
+                             load_mechanism("two-link-arm").defaults).dynamics([0.3, -0.5])  # fmt: skip
+    assert json.loads(out)["M"] == builtin["M"]
+    code, out, _ = run(capsys, "export", "--mechanism", str(mine), "--out", str(tmp_path / "c"),
+                       "--json")  # fmt: skip
+    assert code == 0 and {"my_arm_dynamics.c", "my_arm_dynamics.h", "README.md"} <= {
+        p.name for p in (tmp_path / "c").iterdir()}  # fmt: skip
+
+
+def test_bad_mechanism_input_exits_2_naming_it(capsys, tmp_path):
+    code, _, err = run(capsys, "dynamics", "--mechanism", "six-bar", "--theta=1")
+    assert code == 2 and "mechanism 'six-bar': allowed" in err and len(err.splitlines()) == 1
+    bad = tmp_path / "bad.toml"
+    bad.write_text(description_text("four-bar")[0].replace('mass = "m_BC"', "mass = 0"))
+    code, _, err = run(capsys, "dynamics", "--mechanism", str(bad), "--theta=1")
+    assert code == 2 and "chains[0].links[1].mass" in err and len(err.splitlines()) == 1
+
+
+def test_the_c_export_of_a_mechanism_agrees_with_casadi(tmp_path):
+    from fivebar_smc.toolbox.dynamics.c_export import c_compiler, compile_shared, export_c
+
+    if c_compiler() is None:
+        pytest.skip("no C compiler")
+    import casadi as ca
+
+    mechanism = load_mechanism("three-link-arm")
+    target = mechanism.c_target()
+    export_c(mechanism.exportable_functions(), tmp_path / "c", target)
+    lib = compile_shared(tmp_path / "c" / f"{target.basename}.c", tmp_path / "lib.so")
+    F = mechanism.functions()
+    theta, dtheta, p = [0.3, -0.5, 0.8], [0.1, 0.2, -0.3], mechanism.defaults
+    for name, args in (("M_a", (theta, p)), ("C_a", (theta, dtheta, p)), ("gravity", (theta, p))):
+        c = np.array(ca.external(target.prefix + name, str(lib))(*args))
+        np.testing.assert_allclose(c, np.array(F[name](*args)), rtol=1e-13, atol=1e-16)

@@ -1,0 +1,276 @@
+"""Any described mechanism: its generated functions, cached, and its parameters (DESIGN §15).
+
+:func:`load_mechanism` reads a built-in mechanism by name (``five-bar``,
+``two-link-arm``, ``three-link-arm``, ``four-bar``) or a user's description file
+(``FILE.toml``, see ``docs/mechanisms.md``) and returns a :class:`Mechanism`. Its
+:meth:`~Mechanism.functions` are derived (sympy) and generated (CasADi) once per
+description text, derivation source and library versions, then loaded from the
+cache. The five-bar keeps its dedicated closed-form functions
+(:mod:`fivebar_smc.toolbox.dynamics.functions`), so its figures are those of the
+paper reproduction.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import sympy as sp
+
+from fivebar_smc.derivation.description import (
+    DescriptionError,
+    MechanismDescription,
+    builtin_mechanisms,
+    description_text,
+    parse_description,
+)
+from fivebar_smc.derivation.report_data import derivation_report_data
+
+from ..errors import InputError
+from ..storage.cache import cached_build, hash_key
+from ..storage.memo import memo
+from .c_export import CTarget, five_bar_target
+from .mechanism_functions import mechanism_functions, signatures
+from .model import GENERATION_SOURCES, functions_entry, load_functions
+
+_HERE = Path(__file__).resolve().parent
+#: What the generated functions of a described mechanism are made from.
+MECHANISM_SOURCES: tuple[Path, ...] = (*GENERATION_SOURCES, _HERE / "mechanism_functions.py")
+FIVE_BAR = "five-bar"
+
+
+@dataclass(frozen=True)
+class Mechanism:
+    """A mechanism read from its description, with its parameters' defaults and roles.
+
+    Attributes
+    ----------
+    description : MechanismDescription
+        The parsed description (its linkage is derived on the first build).
+    text : str
+        The description's TOML, as read (what the cache key hashes).
+    source : str
+        ``"built-in NAME"`` or the file's path.
+    """
+
+    description: MechanismDescription
+    text: str
+    source: str
+
+    @property
+    def name(self) -> str:
+        """The mechanism's name."""
+        return self.description.name
+
+    @property
+    def n(self) -> int:
+        """Number of actuated joints."""
+        return self.description.n
+
+    @property
+    def task_size(self) -> int:
+        """Size of the end-effector's task space: 2 (a point), 3 (with orientation) or 0."""
+        return self.description.task_size
+
+    @property
+    def is_five_bar(self) -> bool:
+        """Whether this is the built-in five-bar (whose functions are the dedicated ones)."""
+        return self.source == f"built-in {FIVE_BAR}"
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        """The parameters, in the order of every generated function's ``p``."""
+        return tuple(self.description.defaults)
+
+    @property
+    def defaults(self) -> np.ndarray:
+        """The parameters' default values, shape (n_p,)."""
+        return np.array(list(self.description.defaults.values()), dtype=float)
+
+    @property
+    def geometry_index(self) -> tuple[int, ...]:
+        """Indices into ``p`` of the parameters that fix the kinematics (lengths, bases)."""
+        return tuple(self.parameter_names.index(g) for g in self.description.geometry)
+
+    @property
+    def com_index(self) -> tuple[int, ...]:
+        """Indices into ``p`` of the centre-of-mass distances (what ``r_hat = s r`` scales)."""
+        return tuple(self.parameter_names.index(c) for c in self.description.com)
+
+    def values(self, overrides: Mapping[str, float] | None = None) -> np.ndarray:
+        """The parameter vector with ``overrides`` applied, checked where the links need it.
+
+        Parameters
+        ----------
+        overrides : mapping of str -> float, optional
+            New values of named parameters.
+
+        Raises
+        ------
+        InputError
+            An unknown name, a value that is not finite, or a link whose length, mass or
+            inertia is not > 0, or whose centre of mass leaves it, at these values.
+        """
+        values = dict(self.description.defaults)
+        for key, v in (overrides or {}).items():
+            if key not in values:
+                raise InputError(f"parameters.{key}: not a parameter of {self.name}; allowed: "
+                                 f"{', '.join(values)}")  # fmt: skip
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise InputError(f"parameters.{key}={v!r}: must be a finite number")
+            values[key] = float(v)
+        self._check_links(values)
+        return np.array(list(values.values()), dtype=float)
+
+    def _check_links(self, values: dict[str, float]) -> None:
+        subs = {s: values[s.name] for s in self.description.linkage.parameters}
+        for chain in self.description.linkage.chains:
+            for lk in chain.links:
+                at = {k: float(sp.sympify(getattr(lk, k)).subs(subs))
+                      for k in ("length", "com", "mass", "inertia")}  # fmt: skip
+                for k in ("length", "mass", "inertia"):
+                    if not at[k] > 0:
+                        raise InputError(f"link {lk.name}: {k} = {at[k]:g} at these parameters: "
+                                         "must be > 0")  # fmt: skip
+                if not 0 <= at["com"] <= at["length"]:
+                    raise InputError(f"link {lk.name}: com = {at['com']:g}: the centre of mass must "
+                                     f"lie on the link, 0 <= com <= length = {at['length']:g}")  # fmt: skip
+
+    def estimated(self, values: np.ndarray, com_scale: float) -> np.ndarray:
+        """A model's parameters: ``values`` with every centre-of-mass distance times
+        ``com_scale`` (the paper's ``r_hat = 0.9 r``)."""
+        out = np.array(values, dtype=float)
+        out[list(self.com_index)] *= com_scale
+        return out
+
+    def unit(self, parameter: str) -> str:
+        """The SI unit of a parameter, from where the description uses it."""
+        roles = self.description.roles[parameter]
+        for role, unit in (("mass", "kg"), ("inertia", "kg m^2"), ("gravity", "m/s^2")):
+            if roles == {role}:
+                return unit
+        return "m" if roles <= {"geometry", "com"} else "-"
+
+    def example_theta(self) -> tuple[float, ...]:
+        """A valid configuration to show (rad): the description's ``ik_seed_rad``, else 0.5 rad
+        for every actuated joint."""
+        return self.description.ik_seed or (0.5,) * self.n
+
+    def c_target(self) -> CTarget:
+        """What ``fivebar-smc export --mechanism`` writes: ``NAME_dynamics.c``, symbols
+        ``NAME_*`` (the name with ``-`` as ``_``), the parameters' defaults."""
+        if self.is_five_bar:
+            return five_bar_target()
+        stem = re.sub(r"[^0-9A-Za-z]", "_", self.name)
+        flag = self.name if self.source.startswith("built-in") else self.source
+        return CTarget(
+            basename=f"{stem}_dynamics",
+            prefix=f"{stem}_",
+            title=f"the {self.name}",
+            signatures=signatures(self.description),
+            parameters=tuple(
+                (n, float(v), self.unit(n))
+                for n, v in zip(self.parameter_names, self.defaults, strict=True)
+            ),
+            parameter_note=f"the values are the defaults of the description ({self.source}). "
+            "The numeric inverse kinematics is not exported (CasADi generates no code for its "
+            "Newton rootfinder): iterate fk and jacobian.",
+            angles_note=f"Joint coordinates {', '.join(s.name for s in self.description.linkage.q)}"
+            " (rad; each chain's angles absolute, counter-clockwise from +x, or relative to the "
+            "previous link, as its description says); theta = ("
+            + ", ".join(
+                self.description.linkage.q[i].name for i in self.description.linkage.active_index
+            )
+            + ") are the actuated ones.",
+            example_theta=self.example_theta(),
+            example_dtheta=(0.3,) * self.n,
+            dynamics_command=f"fivebar-smc dynamics --mechanism {flag}",
+        )
+
+    def exportable_functions(self) -> dict[str, ca.Function]:
+        """The functions C export can write: all but a numeric inverse kinematics (CasADi
+        cannot generate code for its Newton rootfinder; in C, iterate ``fk`` and ``jacobian``)."""
+        functions = self.functions()
+        if self.is_five_bar:
+            return functions
+        return {k: f for k, f in functions.items() if k != "ik"}
+
+    def functions_key(self) -> str:
+        """Cache key of the generated functions: the description, the sources, the versions."""
+        return hash_key({"what": "mechanism functions", "text": self.text, "sympy": sp.__version__,
+                         "casadi": ca.__version__}, MECHANISM_SOURCES)  # fmt: skip
+
+    def functions_entry(self, force: bool = False) -> tuple[Path, bool]:
+        """The cache folder of the generated functions and report data, and whether this call
+        built it."""
+        if self.is_five_bar:
+            return functions_entry(force)
+
+        def build(folder: Path) -> None:
+            description = parse_description(self.text, self.source)  # a fresh linkage to derive
+            for name, fn in mechanism_functions(description).items():
+                fn.save(str(folder / f"{name}.casadi"))
+            data = derivation_report_data(description.linkage)
+            (folder / "report_data.json").write_text(json.dumps(data, indent=1))
+
+        return cached_build(f"mechanism-{self.name}", self.functions_key(), build, force=force)
+
+    def function_names(self) -> tuple[str, ...]:
+        """The names of the generated functions (``ik`` only where the task space is square)."""
+        return tuple(signatures(self.description))
+
+    def functions(self, force: bool = False) -> dict[str, ca.Function]:
+        """The generated functions (:func:`~fivebar_smc.toolbox.dynamics.mechanism_functions.signatures`),
+        loaded from the cache, built there first if needed.
+
+        Parameters
+        ----------
+        force : bool
+            Re-derive even if the cache holds a valid entry.
+        """
+        if self.is_five_bar:
+            return load_functions(force)
+        key = (self.functions_key(), force)
+        if key not in _LOADED:
+            entry, _ = self.functions_entry(force)
+            _LOADED[key] = {n: ca.Function.load(str(entry / f"{n}.casadi"))
+                            for n in self.function_names()}  # fmt: skip
+        return _LOADED[key]
+
+
+_LOADED = memo("generated functions of described mechanisms", 16)
+
+
+def load_mechanism(name_or_path: str | Path) -> Mechanism:
+    """A built-in mechanism by name, or a description file by path (ending in ``.toml``).
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        One of ``five-bar``, ``two-link-arm``, ``three-link-arm``, ``four-bar``, or a
+        ``.toml`` description (``docs/mechanisms.md``).
+
+    Returns
+    -------
+    Mechanism
+
+    Raises
+    ------
+    InputError
+        Not a built-in name, a file that cannot be read, or a description that names an
+        unknown key or an invalid value (the message names the key).
+    """
+    try:
+        text, source = description_text(name_or_path)
+        return Mechanism(parse_description(text, source), text, source)
+    except DescriptionError as exc:
+        raise InputError(str(exc)) from None
+
+
+BUILTIN_MECHANISMS = builtin_mechanisms()

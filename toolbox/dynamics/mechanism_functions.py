@@ -1,0 +1,304 @@
+"""CasADi functions of any described mechanism, open or closed chain (DESIGN §15).
+
+:func:`mechanism_functions` gives a mechanism from its description
+(:mod:`fivebar_smc.derivation.description`) the functions the five-bar has
+(:data:`~fivebar_smc.toolbox.dynamics.functions.SIGNATURES`), with the same names and
+meanings, for ``n`` actuated joints, ``k`` passive coordinates and a task space of
+size ``m`` (2 for a point, 3 with the orientation):
+
+* the passive angles solve the loop closure. Where every closure is a *dyad* (each
+  side ends in one passive link hanging from a joint the actuated angles place: the
+  five-bar, a four-bar) they come in closed form, as the intersection of two
+  circles on the side of the description's ``branch``; otherwise by Newton's
+  method, a fixed number of steps from the description's seed;
+* the inverse kinematics is numeric (CasADi's Newton rootfinder from the
+  description's ``ik_seed_rad``), its derivatives exact by the implicit function
+  theorem;
+* the singularity measures are Hadamard ratios ``|det A| / prod_j |a_j|`` of the
+  task Jacobian (``type1``, serial) and of the passive block of ``Phi_q``
+  (``type2``, parallel), in [0, 1], 0 singular: the sine of the angle between the
+  columns for a 2 x 2 block (for the five-bar's passive block, its own
+  ``|sin(theta12 - theta22)|``). They need no eigen-solver, so they are CasADi
+  expressions of any size.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from fivebar_smc.derivation.description import MechanismDescription
+from fivebar_smc.derivation.linkage import PlanarLinkage
+
+from .functions import reduced_dynamics
+from .sympy_casadi import to_casadi
+
+#: Newton steps on the loop closure where no closed form applies (quadratic convergence:
+#: from a seed within the branch's basin, 12 steps reach rounding).
+NEWTON_STEPS = 12
+#: A closure residual above this (m) after Newton's steps means the loop cannot close.
+CLOSURE_TOLERANCE = 1e-9
+
+
+def signatures(description: MechanismDescription) -> dict[str, tuple[str, str, str]]:
+    """The functions :func:`mechanism_functions` builds: name -> (inputs, outputs, meaning),
+    with the sizes of ``description``'s mechanism (the exported C README's source)."""
+    n, k, m = description.n, len(description.linkage.passive_index), description.task_size
+    n_p = len(description.defaults)
+    th, p = f"theta[{n}]", f"p[{n_p}]"
+    out = {
+        "fk": (f"{th}, {p}", f"P[{m}], passive[{k}], closure_gap",
+               "forward kinematics in the description's assembly mode: the end-effector P (m, "
+               "and rad for an orientation), the passive angles (rad); closure_gap < 0 where "
+               "the loop cannot close"),
+        "jacobian": (f"{th}, {p}", f"J[{m}x{n}]", "end-effector Jacobian, P_dot = J theta_dot"),
+        "loop_closure": (f"{th}, {p}", f"phi[{2 * len(description.linkage.closures)}]",
+                         "loop-closure residual at fk(theta)"),
+        "M_a": (f"{th}, {p}", f"M[{n}x{n}]", "reduced mass matrix W^T M W"),
+        "C_a": (f"{th}, dtheta[{n}], {p}", f"C[{n}x{n}]",
+                "reduced Coriolis matrix W^T (M W_dot + C W)"),
+        "gravity": (f"{th}, {p}", f"G[{n}]", "reduced gravity torques W^T dV/dq (N m)"),
+        "mass_coriolis": (f"{th}, dtheta[{n}], {p}", f"M[{n}x{n}], C[{n}x{n}]",
+                          "M_a and C_a in one call, sharing their subexpressions"),
+        "forward_dynamics": (f"{th}, dtheta[{n}], tau[{n}], f[{n}], {p}", f"ddtheta[{n}]",
+                             "M_a^-1 (tau - C_a dtheta - G_a - f); f is friction or any other "
+                             "resisting torque"),
+        "kinetic_energy": (f"{th}, dtheta[{n}], {p}", "T", "kinetic energy 1/2 dtheta^T M_a dtheta"),
+        "potential_energy": (f"{th}, {p}", "V", "potential energy of gravity (J)"),
+        "singularity": (f"{th}, {p}", "type1, type2",
+                        "Hadamard ratios |det A| / prod |columns| in [0, 1], 0 singular: type1 "
+                        "of the task Jacobian (an orientation row times the end link's length; 1 where it "
+                        "is not square), type2 of the passive block of Phi_q (1 without "
+                        "closures)"),
+    }  # fmt: skip
+    if m == n:
+        out["ik"] = (f"P[{m}], {p}", f"theta[{n}]",
+                     "numeric inverse kinematics (Newton from the description's ik_seed_rad)")  # fmt: skip
+    return out
+
+
+def _dyads(linkage: PlanarLinkage) -> list[tuple[tuple[str, str], tuple[str, str]]] | None:
+    """Per closure, for each side, ``(passive link, link before it or None)``, where every
+    closure is a dyad covering each passive coordinate once; None otherwise."""
+    names = [s.name.removeprefix("theta") for s in linkage.q]
+    passive = {names[i] for i in linkage.passive_index}
+    out, covered = [], []
+    for a, b in linkage.closures:
+        sides = []
+        for point in (a, b):
+            for chain in linkage.chains:
+                links = [lk.name for lk in chain.links]
+                end = len(links) - 1 if chain.name == point else (
+                    links.index(point) if point in links else None)  # fmt: skip
+                if end is None:
+                    continue
+                before = links[:end]
+                if links[end] not in passive or any(x in passive for x in before):
+                    return None
+                sides.append((links[end], before[-1] if before else None))
+        out.append(tuple(sides))
+        covered += [s[0] for s in sides]
+    if sorted(covered) != sorted(passive):
+        return None
+    return out
+
+
+def _hadamard_ratio(A: ca.SX) -> ca.SX:
+    """``|det A| / prod_j |A[:, j]|`` of a square ``A``: in [0, 1], 0 exactly where ``A`` loses
+    rank, 1 where its columns are orthogonal, and unchanged by scaling a column (so the
+    lengths of the links do not enter). For the five-bar's passive block it is
+    ``|sin(theta12 - theta22)|``, the five-bar's own type-2 measure."""
+    norms = [ca.norm_2(A[:, j]) for j in range(A.shape[1])]
+    product = norms[0]
+    for v in norms[1:]:
+        product = product * v
+    return ca.fabs(ca.det(A)) / ca.fmax(product, 1e-300)
+
+
+def _closure_residual(linkage: PlanarLinkage, symbols: dict) -> ca.SX:
+    return ca.vertcat(*to_casadi(linkage.phi, symbols)) if linkage.closures else ca.SX(0, 1)
+
+
+def mechanism_functions(description: MechanismDescription) -> dict[str, ca.Function]:
+    """Every function of :func:`signatures` for ``description``'s mechanism.
+
+    Parameters
+    ----------
+    description : MechanismDescription
+        The mechanism; its linkage is derived here if it was not.
+
+    Returns
+    -------
+    dict of str -> casadi.Function
+        ``p`` last, in the order of ``description.defaults``.
+    """
+    linkage = description.linkage
+    if not linkage.derived:
+        linkage.derive()
+    n, n_p = description.n, len(linkage.parameters)
+    theta, dtheta = ca.SX.sym("theta", n), ca.SX.sym("dtheta", n)
+    tau, f, p = ca.SX.sym("tau", n), ca.SX.sym("f", n), ca.SX.sym("p", n_p)
+    params = {s: p[i] for i, s in enumerate(linkage.parameters)}
+    q_of = {linkage.q[i]: theta[c] for c, i in enumerate(linkage.active_index)}
+    angles: dict = {}
+    passive_syms = [linkage.q[i] for i in linkage.passive_index]
+    dyads = _dyads(linkage) if description.solver == "auto" else None
+    if not passive_syms:
+        passive, gap = ca.SX(0, 1), ca.SX(1.0)
+    elif dyads is not None:
+        passive, gap, angles = _closed_form(linkage, description, dyads, {**params, **q_of})
+    else:
+        passive, gap = _newton(linkage, description, {**params, **q_of}, passive_syms)
+    q_of.update({s: passive[c] for c, s in enumerate(passive_syms)})
+    for s in linkage.q:  # the actuated angles' sines and cosines, shared with the passive ones'
+        if s not in angles and angles:
+            angles[s] = (ca.sin(q_of[s]), ca.cos(q_of[s]))
+    M, C = reduced_dynamics(linkage, q_of, dtheta, p, angles or None)
+    symbols = {**params, **q_of}
+    G = ca.vertcat(*to_casadi(linkage.G_a, {**symbols}, angles or None))
+    V = to_casadi([linkage.potential_energy], symbols, angles or None)[0]
+    phi = _closure_residual(linkage, symbols)
+    task = _task_point(linkage, description, symbols)
+    J = ca.jacobian(task, theta) if task.numel() else ca.SX(0, n)
+    type2 = ca.SX(1.0)
+    if passive_syms:  # d phi / d q_passive at the solved configuration
+        qp = ca.SX.sym("qp", len(passive_syms))
+        active = {linkage.q[i]: theta[c] for c, i in enumerate(linkage.active_index)}
+        phi_p = _closure_residual(
+            linkage, {**params, **active, **{s: qp[c] for c, s in enumerate(passive_syms)}}
+        )
+        type2 = _hadamard_ratio(ca.substitute(ca.jacobian(phi_p, qp), qp, passive))
+    type1 = ca.SX(1.0)
+    if task.numel() == n:
+        # An orientation row (rad) beside position rows (m): times the end link's length, the
+        # tip's speed per unit of its rate, so that the measure does not depend on the units.
+        scale = ca.vertcat(1, 1, _end_link_length(linkage, description, symbols))[: task.numel()]
+        type1 = _hadamard_ratio(ca.diag(scale) @ J)
+    ddtheta = ca.solve(M, tau - C @ dtheta - G - f)
+    energy = 0.5 * ca.dot(dtheta, M @ dtheta)
+
+    def fn(name: str, ins: dict[str, ca.SX], outs: dict[str, ca.SX]) -> ca.Function:
+        return ca.Function(name, list(ins.values()), list(outs.values()), list(ins), list(outs))
+
+    out = {
+        "fk": fn("fk", {"theta": theta, "p": p},
+                 {"P": task, "passive": passive, "closure_gap": gap}),
+        "jacobian": fn("jacobian", {"theta": theta, "p": p}, {"J": J}),
+        "loop_closure": fn("loop_closure", {"theta": theta, "p": p}, {"phi": phi}),
+        "M_a": fn("M_a", {"theta": theta, "p": p}, {"M": M}),
+        "C_a": fn("C_a", {"theta": theta, "dtheta": dtheta, "p": p}, {"C": C}),
+        "gravity": fn("gravity", {"theta": theta, "p": p}, {"G": G}),
+        "mass_coriolis": fn("mass_coriolis", {"theta": theta, "dtheta": dtheta, "p": p},
+                            {"M": M, "C": C}),
+        "forward_dynamics": fn("forward_dynamics", {"theta": theta, "dtheta": dtheta, "tau": tau,
+                                                    "f": f, "p": p}, {"ddtheta": ddtheta}),
+        "kinetic_energy": fn("kinetic_energy", {"theta": theta, "dtheta": dtheta, "p": p},
+                             {"T": energy}),
+        "potential_energy": fn("potential_energy", {"theta": theta, "p": p}, {"V": V}),
+        "singularity": fn("singularity", {"theta": theta, "p": p},
+                          {"type1": type1, "type2": type2}),
+    }  # fmt: skip
+    if task.numel() == n:
+        out["ik"] = _numeric_ik(out["fk"], description, n, n_p)
+    return out
+
+
+def _task_point(linkage: PlanarLinkage, description: MechanismDescription, symbols: dict) -> ca.SX:
+    """The end-effector's position (and the absolute angle of its link) as CasADi."""
+    if description.end_effector is None:
+        return ca.SX(0, 1)
+    exprs = list(linkage.point(description.end_effector))
+    if description.orientation:
+        link = description.end_effector
+        for chain in linkage.chains:
+            if chain.name == link:
+                link = chain.links[-1].name
+        exprs.append(linkage.absolute_angles()[link])
+    return ca.vertcat(*to_casadi(exprs, symbols))
+
+
+def _end_link_length(
+    linkage: PlanarLinkage, description: MechanismDescription, symbols: dict
+) -> ca.SX:
+    """The length of the end-effector's link (m): the tip's speed per unit of its angular rate."""
+    point = description.end_effector
+    for chain in linkage.chains:
+        names = [lk.name for lk in chain.links]
+        if chain.name == point or point in names:
+            link = chain.links[-1] if chain.name == point else chain.links[names.index(point)]
+            return to_casadi([link.length], symbols)[0]
+    raise ValueError(f"no chain or link named {point!r}")
+
+
+def _closed_form(linkage, description, dyads, symbols):
+    """Passive angles of dyad closures: each closing joint is where two circles meet."""
+    names = [s.name.removeprefix("theta") for s in linkage.q]
+    by_link = {lk.name: (chain, lk) for chain in linkage.chains for lk in chain.links}
+    absolute = linkage.absolute_angles()
+
+    def proximal(link: str) -> ca.SX:  # the joint the passive link hangs from, known
+        chain, _ = by_link[link]
+        joints = linkage.joint_positions(chain)
+        k = [x.name for x in chain.links].index(link)
+        return ca.vertcat(*to_casadi(list(joints[k]), symbols))
+
+    values, gaps, angles = {}, [], {}
+    for (side_a, side_b), branch in zip(dyads, description.branches, strict=True):
+        (la_name, _), (lb_name, _) = side_a, side_b
+        ka, kb = proximal(la_name), proximal(lb_name)
+        la = to_casadi([by_link[la_name][1].length], symbols)[0]
+        lb = to_casadi([by_link[lb_name][1].length], symbols)[0]
+        d = kb - ka
+        dist2 = ca.dot(d, d)
+        dist = ca.sqrt(dist2)
+        a = (la**2 - lb**2 + dist2) / (2 * dist)
+        h = ca.sqrt(ca.fmax(la**2 - a**2, 0))
+        sign = 1.0 if branch == "left" else -1.0
+        perp = ca.vertcat(-d[1], d[0])
+        joint = ka + (a * d + sign * h * perp) / dist
+        gaps += [(la + lb) ** 2 - dist2, dist2 - (la - lb) ** 2]
+        for link, k, length in ((la_name, ka, la), (lb_name, kb, lb)):
+            direction = (joint - k) / length
+            angle = ca.atan2(direction[1], direction[0])
+            chain, _ = by_link[link]
+            sym = linkage.q[names.index(link)]
+            if chain.angles == "relative":
+                before = absolute[link] - sym  # the absolute angle of the link before it
+                angle = angle - to_casadi([before], symbols)[0]
+            else:  # the dynamics read sin/cos of it: the direction, no trigonometric call
+                angles[sym] = (direction[1], direction[0])
+            values[sym] = angle
+    passive = ca.vertcat(*[values[linkage.q[i]] for i in linkage.passive_index])
+    gap = gaps[0]
+    for g in gaps[1:]:
+        gap = ca.fmin(gap, g)
+    return passive, gap, angles
+
+
+def _newton(linkage, description, symbols, passive_syms):
+    """Passive angles by :data:`NEWTON_STEPS` Newton steps on ``phi = 0`` from the seed."""
+    qp = ca.SX.sym("qp", len(passive_syms))
+    phi = _closure_residual(linkage, {**symbols, **{s: qp[c] for c, s in enumerate(passive_syms)}})
+    newton = qp - ca.solve(ca.jacobian(phi, qp), phi)
+    x = ca.SX(ca.DM(description.passive_seed))
+    for _ in range(NEWTON_STEPS):
+        x = ca.substitute(newton, qp, x)
+    residual = ca.substitute(phi, qp, x)
+    return x, CLOSURE_TOLERANCE - ca.mmax(ca.fabs(residual))
+
+
+def _numeric_ik(fk: ca.Function, description: MechanismDescription, n: int, n_p: int):
+    """``ik(P, p) -> theta`` by CasADi's Newton rootfinder on ``fk(theta) = P``."""
+    theta, P, p = ca.SX.sym("theta", n), ca.SX.sym("P", n), ca.SX.sym("p", n_p)
+    solver = ca.rootfinder("ik_newton", "newton", {"x": theta, "p": ca.vertcat(P, p),
+                                                   "g": fk(theta, p)[0] - P},
+                           {"error_on_fail": False, "abstol": 1e-13, "max_iter": 50})  # fmt: skip
+    seed = description.ik_seed or (0.5,) * n
+    Pm, pm = ca.MX.sym("P", n), ca.MX.sym("p", n_p)
+    theta_of = solver(ca.DM(seed), ca.vertcat(Pm, pm))
+    return ca.Function("ik", [Pm, pm], [theta_of], ["P", "p"], ["theta"])
+
+
+def numeric_defaults(description: MechanismDescription) -> np.ndarray:
+    """The defaults of ``description``'s parameters, in the functions' order, shape (n_p,)."""
+    return np.array(list(description.defaults.values()), dtype=float)
