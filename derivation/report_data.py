@@ -26,15 +26,15 @@ def derivation_report_data(linkage: PlanarLinkage) -> dict[str, object]:
     Parameters
     ----------
     linkage : PlanarLinkage
-        A derived linkage with one or more closures.
+        A derived linkage, open or closed.
 
     Returns
     -------
     dict
         Keys ``coordinates``, ``actuated``, ``passive``, ``com_positions``,
-        ``lagrangian``, ``M``, ``phi``, ``Phi_q``, ``W_passive``, ``M_a``, ``C_a``
-        (the last two as cse blocks: ``shared``, ``entries``, ``operations``),
-        ``W_dot_operations``.
+        ``lagrangian`` (the kinetic energy), ``potential``, ``gravity``, ``M``, ``phi``,
+        ``Phi_q``, ``W_passive``, ``M_a``, ``C_a``, ``G_a`` (the last three as cse blocks:
+        ``shared``, ``entries``, ``operations``), ``W_dot_operations``.
     """
     names = _symbol_names(linkage)
 
@@ -76,4 +76,7 @@ def derivation_report_data(linkage: PlanarLinkage) -> dict[str, object]:
             {f"C_{{a,{i + 1}{j + 1}}}": linkage.C_a[i, j] for i, j in entry_names}, "beta"
         ),
         "W_dot_operations": int(sp.count_ops(linkage.W_dot)),
+        "potential": tex(linkage.potential_energy),
+        "gravity": tex(sp.Matrix(linkage.gravity).T),
+        "G_a": tex_cse({f"G_{{a,{i + 1}}}": linkage.G_a[i] for i in range(n_a)}, "gamma"),
     }

@@ -123,10 +123,11 @@ def _cmd_derive(args: argparse.Namespace) -> int:
     from .derivation_report import derive, is_derived
     from .progress import stderr_progress
 
-    cold = args.force or not is_derived()  # a warm derive takes under a second: no progress
-    result = derive(Path(args.out), force=args.force,
+    # A warm derive takes under a second: no progress.
+    cold = args.force or not is_derived(args.mechanism)
+    result = derive(Path(args.out), force=args.force, mechanism=args.mechanism,
                     progress=stderr_progress("derive", args.quiet or not cold))  # fmt: skip
-    failed = _failed_checks(result["checks"])
+    failed = result["failed_checks"]
     if args.json:
         print(json.dumps({"report": result["path"], "seconds": result["seconds"],
                           "checks": result["checks"], "failed_checks": failed}))  # fmt: skip
@@ -138,12 +139,6 @@ def _cmd_derive(args: argparse.Namespace) -> int:
         print(f"wrote {result['path']} in {result['seconds']:.2f} s ({how})")
         print("all checks pass" if not failed else f"FAILED checks: {', '.join(failed)}")
     return 1 if failed else 0
-
-
-def _failed_checks(checks: dict) -> list[str]:
-    from ..dynamics.checks import verdicts
-
-    return [v.name for v in verdicts(checks) if v.passed is False]
 
 
 def _cmd_dynamics(args: argparse.Namespace) -> int:
@@ -750,6 +745,9 @@ def build_parser() -> argparse.ArgumentParser:
         "derive", help="derive (or load) the dynamics, run the checks, write reports/derivation.md"
     )
     p.add_argument("--out", default="reports", help="folder of the report (default: reports)")
+    p.add_argument("--mechanism", default=None, metavar="NAME|FILE.toml",
+                   help="write OUT/mechanisms/NAME.md for this mechanism instead: five-bar, "
+                        "two-link-arm, three-link-arm, four-bar, or a description FILE.toml")  # fmt: skip
     p.add_argument(
         "--force", action="store_true", help="re-derive and re-check, ignoring the cache"
     )

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from ..dynamics.c_export import c_compiler
 from ..dynamics.checks import run_all, verdicts
+from ..dynamics.mechanism import load_mechanism
 from ..dynamics.model import (
     SINGULARITY_TOLERANCE,
     functions_entry,
@@ -25,6 +26,8 @@ from ..dynamics.parameters import FiveBarParameters
 from ..storage.atomic import writable_folder, write_text_atomic
 from ..storage.cache import cached_build, hash_key, is_cached
 from ..storage.provenance import package_version, stamp
+from .mechanism_report import derive_mechanism
+from .mechanism_report import is_derived as mechanism_is_derived
 from .progress import ProgressFn, no_progress
 
 _DYNAMICS = Path(__file__).resolve().parent.parent / "dynamics"
@@ -55,8 +58,11 @@ def checks_entry(force: bool = False) -> tuple[Path, bool]:
     return cached_build("five-bar-checks", _checks_key(), build, force=force)
 
 
-def is_derived() -> bool:
-    """Whether the generated functions and the check figures are both in the cache."""
+def is_derived(mechanism: str | None = None) -> bool:
+    """Whether the generated functions and the check figures of the five-bar (or of
+    ``mechanism``) are both in the cache."""
+    if mechanism is not None and not load_mechanism(mechanism).is_five_bar:
+        return mechanism_is_derived(load_mechanism(mechanism))
     return is_cached("five-bar", functions_key()) and is_cached("five-bar-checks", _checks_key())
 
 
@@ -163,41 +169,59 @@ def render(data: dict, checks: dict, provenance: str) -> str:
 
 
 def derive(
-    out: Path = Path("reports"), force: bool = False, *, progress: ProgressFn = no_progress
+    out: Path = Path("reports"),
+    force: bool = False,
+    *,
+    progress: ProgressFn = no_progress,
+    mechanism: str | None = None,
 ) -> dict[str, object]:
-    """Derive (or load), run (or load) the checks and write ``out/derivation.md``.
+    """Derive (or load), run (or load) the checks and write the derivation report.
 
     Parameters
     ----------
     out : Path
-        Folder of ``derivation.md``.
+        Folder of ``derivation.md`` (the five-bar without ``mechanism``), or of
+        ``mechanisms/NAME.md``.
     force : bool
         Re-derive and re-check, ignoring the cache.
     progress : callable (k, n, what), optional
         Called as each of the three stages starts.
+    mechanism : str, optional
+        A built-in mechanism's name or a description ``FILE.toml``
+        (:func:`~fivebar_smc.toolbox.dynamics.mechanism.load_mechanism`).
 
     Raises
     ------
     InputError
-        ``out`` cannot be written (found before anything is computed).
+        ``out`` cannot be written, or ``mechanism`` is not a valid description (found before
+        anything is computed).
 
     Returns
     -------
     dict
-        ``path``, ``seconds``, ``functions_built``, ``checks_built``, ``checks``.
+        ``path``, ``seconds``, ``functions_built``, ``checks_built``, ``checks``,
+        ``failed_checks``.
     """
-    path = Path(out) / "derivation.md"
-    writable_folder(path)
+    if mechanism is not None:
+        described = load_mechanism(mechanism)
+        path = Path(out) / "mechanisms" / f"{described.name}.md"
+        writable_folder(path)
+        if not described.is_five_bar:
+            return derive_mechanism(described, path, force, progress=progress)
+    else:
+        path = Path(out) / "derivation.md"
+        writable_folder(path)
     start = time.perf_counter()
     progress(1, 3, "generated functions (sympy derivation, ~5 s, unless cached)")
     fentry, fbuilt = functions_entry(force)
     progress(2, 3, "checks (~5 s, unless cached)")
     centry, cbuilt = checks_entry(force)
-    progress(3, 3, f"writing {Path(out) / 'derivation.md'}")
+    progress(3, 3, f"writing {path}")
     data = json.loads((fentry / "report_data.json").read_text())
     checks = json.loads((centry / "checks.json").read_text())
     seconds = time.perf_counter() - start
     note = "derived and checked afresh" if (fbuilt or cbuilt) else "from the cache"
     write_text_atomic(path, render(data, checks, stamp(seconds, note)))
+    failed = [v.name for v in verdicts(checks) if v.passed is False]
     return {"path": str(path), "seconds": seconds, "functions_built": fbuilt,
-            "checks_built": cbuilt, "checks": checks}  # fmt: skip
+            "checks_built": cbuilt, "checks": checks, "failed_checks": failed}  # fmt: skip

@@ -292,7 +292,7 @@ def _numeric_ik(fk: ca.Function, description: MechanismDescription, n: int, n_p:
     theta, P, p = ca.SX.sym("theta", n), ca.SX.sym("P", n), ca.SX.sym("p", n_p)
     solver = ca.rootfinder("ik_newton", "newton", {"x": theta, "p": ca.vertcat(P, p),
                                                    "g": fk(theta, p)[0] - P},
-                           {"error_on_fail": False, "abstol": 1e-13, "max_iter": 50})  # fmt: skip
+                           {"error_on_fail": False, "abstol": 1e-15, "abstolStep": 1e-15, "max_iter": 50})  # fmt: skip
     seed = description.ik_seed or (0.5,) * n
     Pm, pm = ca.MX.sym("P", n), ca.MX.sym("p", n_p)
     theta_of = solver(ca.DM(seed), ca.vertcat(Pm, pm))

@@ -143,3 +143,16 @@ def test_the_c_export_of_a_mechanism_agrees_with_casadi(tmp_path):
     for name, args in (("M_a", (theta, p)), ("C_a", (theta, dtheta, p)), ("gravity", (theta, p))):
         c = np.array(ca.external(target.prefix + name, str(lib))(*args))
         np.testing.assert_allclose(c, np.array(F[name](*args)), rtol=1e-13, atol=1e-16)
+
+
+def test_derive_writes_a_mechanism_s_report_whose_checks_pass(capsys, tmp_path):
+    code, out, _ = run(capsys, "derive", "--mechanism", "four-bar", "--out", str(tmp_path),
+                       "--json", "--quiet")  # fmt: skip
+    result = json.loads(out)
+    assert code == 0 and result["failed_checks"] == []
+    text = (tmp_path / "mechanisms" / "four-bar.md").read_text()
+    for section in ("## 1. The description", "## 4. Loop closure", "G_a", "## 6. Checks"):
+        assert section in text
+    checks = result["checks"]
+    assert checks["kinematics"]["max_loop_closure_m"] < 1e-12
+    assert checks["energy"]["max_relative_drift"] < 1e-8
