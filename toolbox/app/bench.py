@@ -37,7 +37,7 @@ from ..interop.numba_loop import NumbaClosedLoop, numba_available
 from ..interop.numpy_loop import NumpyClosedLoop, reference_samples
 from ..interop.python_control import closed_loop_iosystem
 from ..sim.closed_loop import rk4_step
-from ..sim.experiment import batch_inputs, five_bar_loop, run_experiment
+from ..sim.experiment import batch_inputs, run_experiment, scenario_loop
 from ..sim.hardware import Actuator, Sampling, Sensors
 from ..sim.integration import Integration
 from ..sim.lanes import build_batch_rollout, lane_isa
@@ -303,7 +303,7 @@ def _bench_paths(repeats: int, continuous_horizon: float, batch: int, progress: 
 
     # (b') the same, with our whole RK4 step (one CasADi VM call) as the update: python-control's
     # own cost per step.
-    step = rk4_step(five_bar_loop(ctrl, sc, F), h)
+    step = rk4_step(scenario_loop(ctrl, sc, F), h)
     stages = stage_reference(traj, sc.steps, h).per_step
     last = len(stages) - 1  # python-control also updates past the final sample
 
@@ -517,7 +517,7 @@ def _bench_peers(repeats: int, batch: int, progress: ProgressFn) -> dict:
     refs = reference_samples(traj, sc.steps, sc.dt_s)
 
     progress(2, n, f"ours: a batch of {batch} sampled plants (scalar, then lanes)")
-    loop = five_bar_loop(ctrl, sc, F)
+    loop = scenario_loop(ctrl, sc, F)
     scenarios = sample_scenarios(sc, batch, 0)[0]
     x0s, ps = batch_inputs(ctrl, scenarios, F, loop)
     inputs = loop.inputs(sc.steps, sc.dt_s)

@@ -187,7 +187,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
         if given or args.scenario is not None:
             raise InputError(f"{', '.join(given) or '--scenario'} needs --controller NAME")
         mechanism = load_mechanism(args.mechanism or "five-bar")
-        files = export_c(mechanism.exportable_functions(), Path(args.out), mechanism.c_target())
+        files = export_c(mechanism.functions(), Path(args.out), mechanism.c_target())
         summary["mechanism"] = mechanism.name
     else:
         if args.mechanism not in (None, "five-bar"):
@@ -469,6 +469,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     else:
         controller = _controller_of(args)
         scenario = load_scenario(args.scenario)
+        if args.mechanism is not None:
+            scenario = _with_mechanism(scenario, args.mechanism)
         integration = Integration(method=args.integrator, dt=args.dt, rtol=args.rtol, atol=args.atol,
                                   backend=args.backend, save_every=args.save_every)  # fmt: skip
         plant = args.plant
@@ -515,6 +517,20 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         )
         return 1
     return 0
+
+
+def _with_mechanism(scenario, mechanism: str):
+    """``scenario`` on ``mechanism`` (``--mechanism``), checked now: a five-bar ``[plant]``
+    does not carry over to another mechanism, which starts from its own defaults."""
+    from dataclasses import replace
+
+    from ..dynamics.mechanism import load_mechanism
+    from ..dynamics.parameters import FiveBarParameters
+
+    load_mechanism(mechanism)  # a bad name or file: one line, exit 2, before anything runs
+    if mechanism == scenario.mechanism:
+        return scenario
+    return replace(scenario, mechanism=mechanism, plant=FiveBarParameters(), parameters=())
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -800,6 +816,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="IFOTSMC sliding surface (default full-order); only for ifotsmc and ifotsmc-model")  # fmt: skip
     p.add_argument("--scenario", default="paper", metavar="NAME|FILE.toml",
                    help="built-in paper (default), nominal, smooth-friction, or a TOML file")  # fmt: skip
+    p.add_argument("--mechanism", default=None, metavar="NAME|FILE.toml",
+                   help="run on this mechanism instead of the scenario's: " + mechanism_help)  # fmt: skip
     p.add_argument("--backend", default=defaults.backend, choices=list(BACKENDS),
                    help="rk4 rollout as compiled C (default, cached; falls back to the VM without a C "
                         "compiler) or in CasADi's virtual machine; same results to the bit")  # fmt: skip

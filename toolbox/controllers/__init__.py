@@ -11,7 +11,7 @@ from dataclasses import fields
 
 from ..errors import InputError
 from ..storage.records import from_record, to_record
-from .base import ControlContext, Controller, sig
+from .base import ControlContext, Controller, for_joints, sig
 from .ctc import CTC, CTCParams
 from .ifotsmc import IFOTSMC, IFOTSMCModel, IFOTSMCModelParams, IFOTSMCParams
 from .model import ControlModel
@@ -127,6 +127,7 @@ __all__ = [
     "TSMCParams",
     "controller_from_record",
     "controller_record",
+    "for_joints",
     "make_controller",
     "sig",
 ]  # fmt: skip

@@ -13,6 +13,7 @@ CasADi symbols, in two phases so that no algebraic loop arises (DESIGN §5):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from abc import ABC, abstractmethod
@@ -22,6 +23,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError, TheoryWarning
+from ..storage.records import joint_values
 from .model import ControlModel
 
 SX = ca.SX
@@ -114,6 +116,47 @@ class Controller(ABC):
     def update(self, c: ControlContext, u: SX, ddtheta: SX) -> tuple[SX, dict[str, SX]]:
         """State derivatives and named signals (``s``, ``u_sw``, ``F_hat`` and, where the
         law has them, ``Pi_hat``, ``theta_hat_norm``)."""
+
+
+def for_joints(controller: Controller, n: int) -> Controller:
+    """``controller`` for a mechanism of ``n`` actuated joints (every law is written for the
+    general second-order system (1)): each per-joint gain with one value, or values all
+    equal (Table 2's, written for the five-bar's two joints), repeated for every joint, and
+    the RBF network's input size ``5 n`` (``z = (e, de, theta_d, dtheta_d, ddtheta_d)``).
+
+    Parameters
+    ----------
+    controller : Controller
+        A controller whose ``params`` is a dataclass (a user's without ``params`` is
+        returned as it is).
+    n : int
+        Number of joints.
+
+    Raises
+    ------
+    InputError
+        A per-joint gain of unequal values and another count than ``n``, or a network
+        whose ``inputs`` is neither its default nor ``5 n``; naming it.
+    """
+    params = getattr(controller, "params", None)
+    if params is None or not dataclasses.is_dataclass(params):
+        return controller
+    changes: dict[str, object] = {}
+    for f in dataclasses.fields(params):
+        value = getattr(params, f.name)
+        if isinstance(value, tuple) and value and all(isinstance(v, int | float) for v in value):
+            resized = joint_values(f"{controller.name}: {f.name}", value, n)
+            if resized != value:
+                changes[f.name] = resized
+    rbf = getattr(params, "rbf", None)
+    if rbf is not None and rbf.inputs != 5 * n:
+        if rbf.inputs != type(rbf)().inputs:
+            raise InputError(f"{controller.name}: rbf.inputs={rbf.inputs!r}: the network's input "
+                             f"z = (e, de, theta_d, dtheta_d, ddtheta_d) has 5 n = {5 * n} entries")  # fmt: skip
+        changes["rbf"] = dataclasses.replace(rbf, inputs=5 * n)
+    if not changes:
+        return controller
+    return dataclasses.replace(controller, params=dataclasses.replace(params, **changes))
 
 
 # --------------------------------------------------------------------- parameter checks

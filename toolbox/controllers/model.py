@@ -53,15 +53,22 @@ class ControlModel:
 
     @classmethod
     def from_mass_coriolis(
-        cls, mass_coriolis: ca.Function, values: np.ndarray, structural: tuple[int, ...] = ()
+        cls,
+        mass_coriolis: ca.Function,
+        values: np.ndarray,
+        structural: tuple[int, ...] = (),
+        gravity: ca.Function | None = None,
     ) -> ControlModel:
-        """From a mechanism's ``mass_coriolis(theta, dtheta, p) -> (M, C)``:
-        ``F = -M^-1 C dtheta``, ``Q = M^-1``; ``structural`` as in the class."""
+        """From a mechanism's ``mass_coriolis(theta, dtheta, p) -> (M, C)`` and, where it has
+        gravity, ``gravity(theta, p) -> G``: ``F = -M^-1 (C dtheta + G)``, ``Q = M^-1``;
+        ``structural`` as in the class."""
         p = SX.sym("p_model", len(values))
 
         def F(th: SX, dth: SX) -> SX:
             M, C = mass_coriolis(th, dth, p)
-            return -ca.solve(M, C @ dth)
+            if gravity is None:
+                return -ca.solve(M, C @ dth)
+            return -ca.solve(M, C @ dth + gravity(th, p))
 
         def Q_inv_times(th: SX, dth: SX, v: SX) -> SX:
             return mass_coriolis(th, dth, p)[0] @ v

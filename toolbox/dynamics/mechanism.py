@@ -178,9 +178,7 @@ class Mechanism:
                 (n, float(v), self.unit(n))
                 for n, v in zip(self.parameter_names, self.defaults, strict=True)
             ),
-            parameter_note=f"the values are the defaults of the description ({self.source}). "
-            "The numeric inverse kinematics is not exported (CasADi generates no code for its "
-            "Newton rootfinder): iterate fk and jacobian.",
+            parameter_note=f"the values are the defaults of the description ({self.source}).",
             angles_note=f"Joint coordinates {', '.join(s.name for s in self.description.linkage.q)}"
             " (rad; each chain's angles absolute, counter-clockwise from +x, or relative to the "
             "previous link, as its description says); theta = ("
@@ -192,14 +190,6 @@ class Mechanism:
             example_dtheta=(0.3,) * self.n,
             dynamics_command=f"fivebar-smc dynamics --mechanism {flag}",
         )
-
-    def exportable_functions(self) -> dict[str, ca.Function]:
-        """The functions C export can write: all but a numeric inverse kinematics (CasADi
-        cannot generate code for its Newton rootfinder; in C, iterate ``fk`` and ``jacobian``)."""
-        functions = self.functions()
-        if self.is_five_bar:
-            return functions
-        return {k: f for k, f in functions.items() if k != "ik"}
 
     def functions_key(self) -> str:
         """Cache key of the generated functions: the description, the sources, the versions."""

@@ -151,7 +151,7 @@ def backend_check(mechanism: Mechanism, states: dict[str, np.ndarray]) -> dict[s
                                     "c_vs_casadi": None}  # fmt: skip
     if c_compiler() is None:
         return out
-    exported = mechanism.exportable_functions()
+    exported = mechanism.functions()
     target = mechanism.c_target()
     with tempfile.TemporaryDirectory() as tmp:
         source = write_c(exported, Path(tmp), prefix=target.prefix, target=target)

@@ -11,9 +11,10 @@ size ``m`` (2 for a point, 3 with the orientation):
   five-bar, a four-bar) they come in closed form, as the intersection of two
   circles on the side of the description's ``branch``; otherwise by Newton's
   method, a fixed number of steps from the description's seed;
-* the inverse kinematics is numeric (CasADi's Newton rootfinder from the
-  description's ``ik_seed_rad``), its derivatives exact by the implicit function
-  theorem;
+* the inverse kinematics is numeric: Newton's method on ``fk(theta) = P`` by
+  continuation from the description's ``ik_seed_rad`` (the seed's branch), unrolled into
+  an SX expression, so that a desired path through it is an SX function of time with
+  derivatives by AD;
 * the singularity measures are Hadamard ratios ``|det A| / prod_j |a_j|`` of the
   task Jacobian (``type1``, serial) and of the passive block of ``Phi_q``
   (``type2``, parallel), in [0, 1], 0 singular: the sine of the angle between the
@@ -36,6 +37,12 @@ from .sympy_casadi import to_casadi
 #: Newton steps on the loop closure where no closed form applies (quadratic convergence:
 #: from a seed within the branch's basin, 12 steps reach rounding).
 NEWTON_STEPS = 12
+#: The numeric inverse kinematics' continuation: stages from the seed's point to the target,
+#: Newton steps per stage, and steps at the target (quadratic convergence: about 6 reach
+#: rounding; the rest cost nothing at run time, a path is sampled once).
+IK_STAGES = 8
+IK_STEPS_PER_STAGE = 3
+IK_FINAL_STEPS = 6
 #: A closure residual above this (m) after Newton's steps means the loop cannot close.
 CLOSURE_TOLERANCE = 1e-9
 
@@ -73,7 +80,8 @@ def signatures(description: MechanismDescription) -> dict[str, tuple[str, str, s
     }  # fmt: skip
     if m == n:
         out["ik"] = (f"P[{m}], {p}", f"theta[{n}]",
-                     "numeric inverse kinematics (Newton from the description's ik_seed_rad)")  # fmt: skip
+                     "numeric inverse kinematics (Newton by continuation from the "
+                     "description's ik_seed_rad, its branch; check fk(ik(P)) = P)")  # fmt: skip
     return out
 
 
@@ -288,15 +296,28 @@ def _newton(linkage, description, symbols, passive_syms):
 
 
 def _numeric_ik(fk: ca.Function, description: MechanismDescription, n: int, n_p: int):
-    """``ik(P, p) -> theta`` by CasADi's Newton rootfinder on ``fk(theta) = P``."""
+    """``ik(P, p) -> theta``: Newton's method on ``fk(theta) = P`` by continuation from the
+    description's ``ik_seed_rad``, unrolled into one SX expression.
+
+    The target moves from ``fk(seed)`` to ``P`` in :data:`IK_STAGES` equal steps with
+    :data:`IK_STEPS_PER_STAGE` Newton steps each, then :data:`IK_FINAL_STEPS` at ``P``: so the
+    solution follows the seed's branch along a straight line in task space (plain Newton
+    from a fixed seed converges only near it). A desired path through it is an SX function
+    of time whose derivatives (by AD through the converged steps) are exact to rounding; it
+    runs wherever SX runs and exports to C. Where the line leaves the workspace or crosses a
+    singularity the result does not reach ``P``: callers check ``fk(ik(P)) = P``."""
     theta, P, p = ca.SX.sym("theta", n), ca.SX.sym("P", n), ca.SX.sym("p", n_p)
-    solver = ca.rootfinder("ik_newton", "newton", {"x": theta, "p": ca.vertcat(P, p),
-                                                   "g": fk(theta, p)[0] - P},
-                           {"error_on_fail": False, "abstol": 1e-15, "abstolStep": 1e-15, "max_iter": 50})  # fmt: skip
-    seed = description.ik_seed or (0.5,) * n
-    Pm, pm = ca.MX.sym("P", n), ca.MX.sym("p", n_p)
-    theta_of = solver(ca.DM(seed), ca.vertcat(Pm, pm))
-    return ca.Function("ik", [Pm, pm], [theta_of], ["P", "p"], ["theta"])
+    target = ca.SX.sym("target", n)
+    residual = fk(theta, p)[0] - target
+    newton = theta - ca.solve(ca.jacobian(residual, theta), residual)
+    seed = ca.SX(ca.DM(description.ik_seed or (0.5,) * n))
+    start = fk(seed, p)[0]
+    x = seed
+    stages = [start + (k / IK_STAGES) * (P - start) for k in range(1, IK_STAGES + 1)]
+    for goal, steps in [*((g, IK_STEPS_PER_STAGE) for g in stages), (P, IK_FINAL_STEPS)]:
+        for _ in range(steps):
+            x = ca.substitute(newton, ca.vertcat(theta, target), ca.vertcat(x, goal))
+    return ca.Function("ik", [P, p], [x], ["P", "p"], ["theta"])
 
 
 def numeric_defaults(description: MechanismDescription) -> np.ndarray:

@@ -41,7 +41,7 @@ from ..dynamics.c_export import PREFIX
 from ..dynamics.model import FiveBarModel, load_functions
 from ..errors import ComputationError, InputError
 from ..sim import estimators
-from ..sim.experiment import five_bar_loop, run_provenance
+from ..sim.experiment import run_provenance, scenario_loop
 from ..sim.hardware import ESTIMATORS
 from ..sim.integration import Integration
 from ..sim.sampled_loop import SampledLoop
@@ -378,7 +378,7 @@ def export_controller(
     """
     sc = deployable_scenario(scenario, estimator)
     functions = functions or load_functions()
-    loop = five_bar_loop(controller, sc, functions)
+    loop = scenario_loop(controller, sc, functions)
     symbol = PREFIX + re.sub(r"[^0-9A-Za-z]", "_", controller.name)
     law = controller_functions(loop, controller, symbol)
     plant = plant_functions(loop)

@@ -13,7 +13,13 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..controllers import Controller, controller_from_record, controller_record, make_controller
+from ..controllers import (
+    Controller,
+    controller_from_record,
+    controller_record,
+    for_joints,
+    make_controller,
+)
 from ..dynamics.model import FiveBarModel, load_functions
 from ..errors import ComputationError, InputError, SimulationDivergedError
 from ..storage.provenance import software
@@ -25,16 +31,33 @@ from .plant import five_bar_control_model, five_bar_plant, model_values, plant_v
 from .result import SimulationResult
 from .sampled_loop import SampledLoop, build_sampled_loop
 from .scenario import Scenario, load_scenario, scenario_from_record, scenario_record
+from .setup import run_setup, structure_parts
 from .simulation import check_divergence, check_memory, loop_and_rollout, signal_rows, simulate
-from .trajectory import circle_trajectory, validate_five_bar_path
+from .trajectory import validate_path
 
 PLANTS = ("model", "mujoco")
 
 
 def structure_key(controller: Controller, sc: Scenario) -> tuple:
-    """What a built five-bar loop depends on besides its parameter values."""
-    return ("five-bar", controller, sc.circle, sc.friction.model, sc.friction.enters,
-            sc.disturbance.enters, tuple(sc.plant.vector()[:5]), sc.hardware.structure())  # fmt: skip
+    """What a built loop depends on besides its parameter values: the mechanism, the path, the
+    geometry (:func:`~fivebar_smc.toolbox.sim.setup.structure_parts`), the controller, the
+    friction model, the readings and the hardware's structure."""
+    mechanism, circle, path, geometry = structure_parts(sc)
+    return (mechanism, controller, circle, path, sc.friction.model, sc.friction.enters,
+            sc.disturbance.enters, geometry, sc.hardware.structure())  # fmt: skip
+
+
+def require_five_bar(sc: Scenario, what: str) -> None:
+    """Refuse a scenario of another mechanism for ``what`` (a five-bar-only stage), naming it.
+
+    Raises
+    ------
+    InputError
+        ``sc.mechanism`` is not the five-bar.
+    """
+    if not sc.is_five_bar:
+        raise InputError(f"{what}: scenario {sc.name!r} has mechanism {sc.mechanism!r}; {what} "
+                         "runs on the five-bar only so far (simulate runs any mechanism)")  # fmt: skip
 
 
 def run_experiment(
@@ -112,32 +135,26 @@ def run_experiment(
     ctrl = (
         make_controller(controller, surface=surface) if isinstance(controller, str) else controller
     )
-    functions = functions or load_functions()
-    p_true = sc.plant.vector()
+    setup = run_setup(sc, functions)
+    ctrl = for_joints(ctrl, setup.n)
     # Before the path is sampled and checked over the whole horizon (memory grows with it).
-    check_memory(signal_rows(ctrl, 2), sc.steps, integration.save_every)
-    trajectory = circle_trajectory(sc.circle, functions, p_true)
-    validate_five_bar_path(trajectory, functions, p_true, sc.duration_s, sc.dt_s)
-    try:
-        theta0 = FiveBarModel(sc.plant, functions).ik(sc.initial_position_m)
-    except ComputationError as exc:
-        raise InputError(f"initial_position_m={list(sc.initial_position_m)!r}: {exc}") from None
+    check_memory(signal_rows(ctrl, setup.n), sc.steps, integration.save_every)
+    validate_path(setup.trajectory, setup.functions, setup.p_true, sc.duration_s, sc.dt_s)
+    theta0, dtheta0 = setup.initial_state()
     provenance = run_provenance(ctrl, sc, integration, plant)
     if plant == "mujoco":
         try:
-            result = simulate_mujoco(
-                sc, ctrl, trajectory, functions, theta0, on_divergence=on_divergence
-            )
+            result = simulate_mujoco(setup, ctrl, theta0, dtheta0, on_divergence=on_divergence)
         except SimulationDivergedError as exc:
             exc.result = replace(exc.result, provenance=provenance)
             raise
         return replace(result, provenance=provenance)
     return simulate(
-        five_bar_plant(sc, functions),
+        setup.plant(),
         ctrl,
-        five_bar_control_model(sc, functions),
-        trajectory=trajectory,
-        x0=np.concatenate([theta0, sc.initial_velocity_rad_s]),
+        setup.model(),
+        trajectory=setup.trajectory,
+        x0=np.concatenate([theta0, dtheta0]),
         duration=sc.duration_s,
         integration=integration,
         on_divergence=on_divergence,
@@ -239,24 +256,24 @@ def parts_of(provenance: dict) -> tuple[Controller, Scenario, Integration, str]:
     )
 
 
-def five_bar_loop(
+def scenario_loop(
     controller: Controller,
     sc: Scenario,
-    functions: dict,
+    functions: dict | None = None,
     names: tuple[str, ...] = (),
     tuned: tuple[str, ...] = (),
 ) -> ClosedLoop | SampledLoop:
-    """The closed loop of ``controller`` on the scenario's five-bar, tracking its circle
+    """The closed loop of ``controller`` on the scenario's mechanism, tracking its path
     (the loop :func:`run_experiment` simulates; the path is not validated here): the
     continuous one, or the sampled-data one when the scenario's hardware is not ideal
     (then ``names`` are the signals it outputs; a continuous loop picks them at its rollout).
     The gains ``tuned`` are runtime parameters, the last entries of ``p``."""
-    trajectory = circle_trajectory(sc.circle, functions, sc.plant.vector())
-    parts = (five_bar_plant(sc, functions), controller, five_bar_control_model(sc, functions))
+    setup = run_setup(sc, functions)
+    parts = (setup.plant(), for_joints(controller, setup.n), setup.model())
     if sc.hardware.ideal:
-        return build_closed_loop(*parts, trajectory=trajectory, tuned=tuned)
-    return build_sampled_loop(*parts, trajectory=trajectory, hardware=sc.hardware, dt=sc.dt_s,
-                              names=names, tuned=tuned)  # fmt: skip
+        return build_closed_loop(*parts, trajectory=setup.trajectory, tuned=tuned)
+    return build_sampled_loop(*parts, trajectory=setup.trajectory, hardware=sc.hardware,
+                              dt=sc.dt_s, names=names, tuned=tuned)  # fmt: skip
 
 
 def _structure(sc: Scenario) -> tuple:
@@ -282,6 +299,7 @@ def batch_inputs(
     """
     x0s, ps = [], []
     for sc in scenarios:
+        require_five_bar(sc, "a batch")
         try:
             theta0 = FiveBarModel(sc.plant, functions).ik(sc.initial_position_m)
         except ComputationError as exc:
@@ -347,9 +365,10 @@ def run_batch(
     )
     functions = functions or load_functions()
     first = scenarios[0]
+    require_five_bar(first, "run_batch")
     p_true = first.plant.vector()
-    trajectory = circle_trajectory(first.circle, functions, p_true)
-    validate_five_bar_path(trajectory, functions, p_true, first.duration_s, first.dt_s)
+    trajectory = run_setup(first, functions).trajectory
+    validate_path(trajectory, functions, p_true, first.duration_s, first.dt_s)
     loop, rollout = loop_and_rollout(
         five_bar_plant(first, functions), ctrl, five_bar_control_model(first, functions),
         trajectory=trajectory, steps=first.loop_steps, integration=Integration(dt=first.dt_s),

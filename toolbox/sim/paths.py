@@ -57,7 +57,42 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
-from .scenario import Circle
+from ..storage.records import checked_number
+
+
+@dataclass(frozen=True)
+class Circle:
+    """Desired end-effector circle (our choice, DESIGN §4): centre, radius, angular rate
+    (positive: counter-clockwise) and the angle of the start point (pi/2: the top).
+
+    ``P_d(t) = centre_m + radius_m (cos phi, sin phi)`` with
+    ``phi = start_angle_rad + rate_rad_s t``, in the base frame (origin at A1,
+    +x towards A2).
+
+    Attributes
+    ----------
+    centre_m : tuple of (float, float)
+        Centre (x, y) (m); default (0.066, 0.17), above the middle of the base.
+    radius_m : float
+        Radius (m), > 0; default 0.03.
+    rate_rad_s : float
+        Angular rate of ``phi`` (rad/s); default pi, one turn in 2 s.
+    start_angle_rad : float
+        ``phi`` at t = 0 (rad), from +x; default pi/2.
+    """
+
+    centre_m: tuple[float, float] = (0.066, 0.17)
+    radius_m: float = 0.03
+    rate_rad_s: float = math.pi
+    start_angle_rad: float = math.pi / 2
+
+    def __post_init__(self) -> None:
+        for k, v in enumerate(self.centre_m):
+            checked_number(f"circle.centre_m[{k}]", v)
+        checked_number("circle.radius_m", self.radius_m, positive=True)
+        checked_number("circle.rate_rad_s", self.rate_rad_s)
+        checked_number("circle.start_angle_rad", self.start_angle_rad)
+
 
 #: The kinds of path, and the fields of :class:`Trajectory` each reads (besides ``kind``).
 KIND_FIELDS: dict[str, tuple[str, ...]] = {
@@ -79,19 +114,6 @@ _SINUSOID = ("offset_rad", "amplitude_rad", "frequency_hz", "phase_rad")
 _JOINT_SPLINE = ("points_rad", "duration_s")
 
 
-def _number(key: str, value: object, positive: bool = False, nonnegative: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-        raise InputError(f"{key}={value!r}: needs a number")
-    value = float(value)
-    if not math.isfinite(value):
-        raise InputError(f"{key}={value!r}: must be finite")
-    if positive and value <= 0:
-        raise InputError(f"{key}={value!r}: must be > 0")
-    if nonnegative and value < 0:
-        raise InputError(f"{key}={value!r}: must be >= 0")
-    return value
-
-
 def _vector(key: str, value: object, size: int | None = None, **sign: bool) -> tuple[float, ...]:
     """``value`` as a tuple of finite floats (of ``size`` entries, if given)."""
     if not isinstance(value, list | tuple | np.ndarray):
@@ -100,7 +122,7 @@ def _vector(key: str, value: object, size: int | None = None, **sign: bool) -> t
         )
     if size is not None and len(value) != size:
         raise InputError(f"{key}={value!r}: needs a list of {size} numbers")
-    return tuple(_number(f"{key}[{i}]", v, **sign) for i, v in enumerate(value))
+    return tuple(checked_number(f"{key}[{i}]", v, **sign) for i, v in enumerate(value))
 
 
 def _points(key: str, value: object, size: int | None = None) -> tuple[tuple[float, ...], ...]:
@@ -184,7 +206,7 @@ class Trajectory:
         for name in ("start_m", "end_m", "centre_m", "size_m"):
             set_(self, name, _vector(f"trajectory.{name}", getattr(self, name), 2))
         for name in ("period_s", "duration_s", "orientation_rad"):
-            set_(self, name, _number(f"trajectory.{name}", getattr(self, name)))
+            set_(self, name, checked_number(f"trajectory.{name}", getattr(self, name)))
         for name in _SINUSOID:
             set_(self, name, _vector(f"trajectory.{name}", getattr(self, name)))
         for name, size in (("points_m", 2), ("points_rad", None)):
@@ -210,7 +232,7 @@ class Trajectory:
         pass  # the [circle] table checks itself
 
     def _check_line(self) -> None:
-        _number("trajectory.period_s", self.period_s, positive=True)
+        checked_number("trajectory.period_s", self.period_s, positive=True)
         if self.start_m == self.end_m:
             raise InputError(
                 f"trajectory.end_m={self.end_m!r}: equals trajectory.start_m; the line needs "
@@ -218,7 +240,7 @@ class Trajectory:
             )
 
     def _check_figure_eight(self) -> None:
-        _number("trajectory.period_s", self.period_s, positive=True)
+        checked_number("trajectory.period_s", self.period_s, positive=True)
         _vector("trajectory.size_m", self.size_m, 2, positive=True)
 
     def _check_waypoints(self) -> None:
@@ -226,7 +248,7 @@ class Trajectory:
             raise InputError(
                 "trajectory.points_m=(): trajectory.kind='waypoints' needs at least 2 points"
             )
-        _number("trajectory.duration_s", self.duration_s, positive=True)
+        checked_number("trajectory.duration_s", self.duration_s, positive=True)
 
     def _check_joint(self) -> None:
         sinusoid = [n for n in _SINUSOID if self._given(n)]
@@ -238,7 +260,7 @@ class Trajectory:
                     "trajectory.points_rad (a joint spline); give either sinusoids "
                     f"({', '.join(_SINUSOID)}) or points_rad"
                 )
-            _number("trajectory.duration_s", self.duration_s, positive=True)
+            checked_number("trajectory.duration_s", self.duration_s, positive=True)
             return
         if spline_only:
             name = spline_only[0]

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..controllers.model import ControlModel
 from ..dynamics.model import SINGULARITY_TOLERANCE
+from ..storage.records import joint_values
 from .scenario import Friction, Scenario
 
 SX = ca.SX
@@ -75,53 +76,66 @@ def friction_torque(friction: Friction, dtheta: SX, p_env: SX) -> SX:
     return SX.zeros(dtheta.shape)
 
 
-def environment_values(scenario: Scenario) -> np.ndarray:
-    """What the world adds to the control, as the vector ``p_env = (Fc, Fv, eps, d1, d2, onset)``."""
+def environment_values(scenario: Scenario, n: int = 2) -> np.ndarray:
+    """What the world adds to the control, as the vector
+    ``p_env = (Fc, Fv, eps, d_1 .. d_n, onset)`` for ``n`` actuated joints."""
     fr, dist = scenario.friction, scenario.disturbance
-    return np.array(
-        [fr.coulomb_Nm, fr.viscous_Nms, fr.epsilon_rad_s, *dist.torque_Nm, dist.onset_s], float
-    )
+    d = joint_values("disturbance.torque_Nm", dist.torque_Nm, n)
+    return np.array([fr.coulomb_Nm, fr.viscous_Nms, fr.epsilon_rad_s, *d, dist.onset_s], float)
 
 
 def disturbance_torque(t: SX, p_env: SX) -> SX:
-    """The disturbance step: ``(d1, d2)`` from ``onset`` on, zero before."""
-    return ca.if_else(t >= p_env[5], p_env[3:5], SX.zeros(2))
+    """The disturbance step: ``(d_1 .. d_n)`` from ``onset`` on, zero before."""
+    n = p_env.numel() - 4
+    return ca.if_else(t >= p_env[3 + n], p_env[3 : 3 + n], SX.zeros(n))
 
 
-def five_bar_plant(scenario: Scenario, functions: dict[str, ca.Function]) -> Plant:
-    """The true five-bar of ``scenario``: Table-1 parameters, friction, disturbance step.
+def mechanism_plant(
+    scenario: Scenario,
+    functions: dict[str, ca.Function],
+    values: np.ndarray,
+    structural: tuple[int, ...] = (),
+    serial_margin: bool = False,
+) -> Plant:
+    """The true mechanism of ``scenario``: its parameters ``values``, friction, disturbance step.
 
-    ``M_a theta_ddot + C_a theta_dot + f(theta_dot) = tau + d(t)``, with
+    ``M_a theta_ddot + C_a theta_dot + G_a + f(theta_dot) = tau + d(t)``, with
     ``d(t) = torque_Nm`` for ``t >= onset_s``; where the scenario says friction or the
     disturbance ``enters`` as an acceleration, it is added to ``theta_ddot`` instead.
 
     Parameters
     ----------
     scenario : Scenario
-        Gives the true parameters (``plant``), the friction and the disturbance.
+        Gives the friction and the disturbance.
     functions : dict of str -> casadi.Function
-        The five-bar's generated functions (``forward_dynamics``, ``singularity``,
-        ``fk``), e.g. from :func:`~fivebar_smc.toolbox.dynamics.model.load_functions`.
+        The mechanism's generated functions (``forward_dynamics``, ``singularity``, ``fk``).
+    values : ndarray, shape (n_p,)
+        The true parameters.
+    structural : tuple of int
+        Indices of ``values`` that fix the kinematics (:attr:`Plant.structural`).
+    serial_margin : bool
+        Whether the run also stops near a serial (type-1) singularity. The dynamics stay
+        valid there (only the inverse kinematics does not), so by default a run stops only
+        where they do not: the loop cannot close or a parallel (type-2) singularity, where
+        M_a is unbounded. The five-bar stops at both, its workspace of DESIGN §3.
 
     Returns
     -------
     Plant
-        ``n = 2``; its ``values`` are the 17 Table-1 parameters followed by
-        ``(Fc, Fv, epsilon, d1, d2, onset)``; the margin is the distance to the
-        nearest singularity, -1 where the distal links cannot meet.
+        Its ``values`` are ``values`` followed by ``(Fc, Fv, epsilon, d_1 .. d_n, onset)``;
+        the margin is the singularity measure the run keeps above the tolerance, -1 where
+        the loop cannot close.
     """
-
-    p = SX.sym("p_plant", 17)
-    env = SX.sym("p_env", 6)  # Fc, Fv, eps, d1, d2, onset
+    n = functions["forward_dynamics"].numel_in(0)
+    p = SX.sym("p_plant", len(values))
+    env = SX.sym("p_env", n + 4)  # Fc, Fv, eps, d_1 .. d_n, onset
     fr = scenario.friction
-    values = plant_values(scenario)
-
     by_torque = {"friction": fr.enters == "torque",
                  "disturbance": scenario.disturbance.enters == "torque"}  # fmt: skip
 
     def acceleration(t: SX, theta: SX, dtheta: SX, tau: SX) -> SX:
         d, f = disturbance_torque(t, env), friction_torque(fr, dtheta, env)
-        zero = SX.zeros(2)
+        zero = SX.zeros(n)
         a = functions["forward_dynamics"](theta, dtheta, tau + d if by_torque["disturbance"] else tau,
                                           f if by_torque["friction"] else zero, p)  # fmt: skip
         # The readings of (1) where they act as accelerations, past M^-1 (DESIGN §10).
@@ -134,17 +148,52 @@ def five_bar_plant(scenario: Scenario, functions: dict[str, ca.Function]) -> Pla
     def margin(theta: SX) -> SX:
         t1, t2 = functions["singularity"](theta, p)
         gap = functions["fk"](theta, p)[2]
-        return ca.if_else(gap < 0, -1, ca.fmin(t1, t2))
+        return ca.if_else(gap < 0, -1, ca.fmin(t1, t2) if serial_margin else t2)
 
+    task = functions["fk"].numel_out(0)
     return Plant(
-        n=2,
+        n=n,
         acceleration=acceleration,
         parameters=ca.vertcat(p, env),
-        values=values,
+        values=np.concatenate([values, environment_values(scenario, n)]),
         margin=margin,
         margin_tolerance=SINGULARITY_TOLERANCE,
-        end_effector=lambda theta: functions["fk"](theta, p)[0],
-        structural=LENGTHS,
+        # The position only: an orientation (a 3-DOF arm's) is not a point of the task plane.
+        end_effector=(lambda theta: functions["fk"](theta, p)[0][:2]) if task >= 2 else None,
+        structural=tuple(structural),
+    )
+
+
+def mechanism_control_model(
+    functions: dict[str, ca.Function], values: np.ndarray, structural: tuple[int, ...] = ()
+) -> ControlModel:
+    """A controller's model of a mechanism with parameters ``values``, no friction:
+    ``F = -M_a^-1 (C_a dtheta + G_a)``, ``Q = M_a^-1`` (the paper's (38) without the
+    disturbance term; ``G_a`` is zero without gravity)."""
+    return ControlModel.from_mass_coriolis(functions["mass_coriolis"], values, structural,
+                                           gravity=functions["gravity"])  # fmt: skip
+
+
+def five_bar_plant(scenario: Scenario, functions: dict[str, ca.Function]) -> Plant:
+    """The true five-bar of ``scenario`` (:func:`mechanism_plant` with Table 1's parameters,
+    its link lengths structural).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Gives the true parameters (``plant``), the friction and the disturbance.
+    functions : dict of str -> casadi.Function
+        The five-bar's generated functions, e.g. from
+        :func:`~fivebar_smc.toolbox.dynamics.model.load_functions`.
+
+    Returns
+    -------
+    Plant
+        ``n = 2``; its ``values`` are the 17 Table-1 parameters followed by
+        ``(Fc, Fv, epsilon, d1, d2, onset)``.
+    """
+    return mechanism_plant(
+        scenario, functions, scenario.plant.vector(), LENGTHS, serial_margin=True
     )
 
 

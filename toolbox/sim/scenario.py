@@ -32,18 +32,9 @@ from typing import Literal
 
 from ..dynamics.parameters import FiveBarParameters
 from ..errors import InputError
-from ..storage.records import coerce, from_record, to_record
+from ..storage.records import checked_number, coerce, from_record, to_record
 from .hardware import Actuator, Hardware, Sampling, Sensors
-
-
-def _finite(key: str, value: float, positive: bool = False, nonnegative: bool = False) -> None:
-    if not math.isfinite(value):
-        raise InputError(f"{key}={value!r}: must be finite")
-    if positive and value <= 0:
-        raise InputError(f"{key}={value!r}: must be > 0")
-    if nonnegative and value < 0:
-        raise InputError(f"{key}={value!r}: must be >= 0")
-
+from .paths import Circle, Trajectory
 
 #: How friction and the disturbance may act on the joints (DESIGN §10).
 ENTERS = ("torque", "acceleration")
@@ -86,9 +77,9 @@ class Friction:
             raise InputError(f"friction.model={self.model!r}: allowed 'sign', 'tanh', 'none'")
         if self.enters not in ENTERS:
             raise InputError(f"friction.enters={self.enters!r}: allowed 'torque', 'acceleration'")
-        _finite("friction.coulomb_Nm", self.coulomb_Nm, nonnegative=True)
-        _finite("friction.viscous_Nms", self.viscous_Nms, nonnegative=True)
-        _finite("friction.epsilon_rad_s", self.epsilon_rad_s, positive=True)
+        checked_number("friction.coulomb_Nm", self.coulomb_Nm, nonnegative=True)
+        checked_number("friction.viscous_Nms", self.viscous_Nms, nonnegative=True)
+        checked_number("friction.epsilon_rad_s", self.epsilon_rad_s, positive=True)
         if self.model == "none":
             for key in ("coulomb_Nm", "viscous_Nms"):
                 if getattr(self, key):
@@ -104,9 +95,9 @@ class Disturbance:
 
     Attributes
     ----------
-    torque_Nm : tuple of (float, float)
-        The step ``d_a = (d_a1, d_a2)`` added to the actuator torques (N m); the
-        paper's (2, 2).
+    torque_Nm : tuple of float
+        The step ``d_a = (d_a1, d_a2, ...)`` added to the actuator torques (N m), one
+        value per actuated joint or one for all; the paper's (2, 2).
     onset_s : float
         Time the step starts (s), >= 0; the paper's 3.0. Zero before it.
     enters : {"torque", "acceleration"}
@@ -115,7 +106,7 @@ class Disturbance:
         the paper's second-order form (1) (then ``torque_Nm`` reads as rad/s²).
     """
 
-    torque_Nm: tuple[float, float] = (2.0, 2.0)
+    torque_Nm: tuple[float, ...] = (2.0, 2.0)
     onset_s: float = 3.0
     enters: Literal["torque", "acceleration"] = "torque"
 
@@ -125,42 +116,8 @@ class Disturbance:
                 f"disturbance.enters={self.enters!r}: allowed 'torque', 'acceleration'"
             )
         for k, v in enumerate(self.torque_Nm):
-            _finite(f"disturbance.torque_Nm[{k}]", v)
-        _finite("disturbance.onset_s", self.onset_s, nonnegative=True)
-
-
-@dataclass(frozen=True)
-class Circle:
-    """Desired end-effector circle (our choice, DESIGN §4): centre, radius, angular rate
-    (positive: counter-clockwise) and the angle of the start point (pi/2: the top).
-
-    ``P_d(t) = centre_m + radius_m (cos phi, sin phi)`` with
-    ``phi = start_angle_rad + rate_rad_s t``, in the base frame (origin at A1,
-    +x towards A2).
-
-    Attributes
-    ----------
-    centre_m : tuple of (float, float)
-        Centre (x, y) (m); default (0.066, 0.17), above the middle of the base.
-    radius_m : float
-        Radius (m), > 0; default 0.03.
-    rate_rad_s : float
-        Angular rate of ``phi`` (rad/s); default pi, one turn in 2 s.
-    start_angle_rad : float
-        ``phi`` at t = 0 (rad), from +x; default pi/2.
-    """
-
-    centre_m: tuple[float, float] = (0.066, 0.17)
-    radius_m: float = 0.03
-    rate_rad_s: float = math.pi
-    start_angle_rad: float = math.pi / 2
-
-    def __post_init__(self) -> None:
-        for k, v in enumerate(self.centre_m):
-            _finite(f"circle.centre_m[{k}]", v)
-        _finite("circle.radius_m", self.radius_m, positive=True)
-        _finite("circle.rate_rad_s", self.rate_rad_s)
-        _finite("circle.start_angle_rad", self.start_angle_rad)
+            checked_number(f"disturbance.torque_Nm[{k}]", v)
+        checked_number("disturbance.onset_s", self.onset_s, nonnegative=True)
 
 
 @dataclass(frozen=True)
@@ -181,12 +138,28 @@ class Scenario:
     disturbance : Disturbance
         External torque step (default: (2, 2) N m from 3 s).
     circle : Circle
-        The desired end-effector path.
-    initial_position_m, initial_velocity_rad_s : tuple of (float, float)
+        The desired end-effector circle (the ``circle`` kind of ``trajectory``).
+    trajectory : Trajectory
+        The kind of desired path (:mod:`fivebar_smc.toolbox.sim.paths`): the circle
+        (default), a line, a figure-eight, waypoints, or joint-space sinusoids or points.
+    mechanism : str
+        The mechanism: ``"five-bar"`` (default) or another built-in, or a description
+        ``FILE.toml`` (:func:`~fivebar_smc.toolbox.dynamics.mechanism.load_mechanism`); a
+        relative path in a scenario file is relative to that file.
+    parameters : tuple of (str, float)
+        Values of the mechanism's parameters other than its description's defaults (a
+        ``[parameters]`` table), for a mechanism other than the five-bar, whose
+        parameters are ``plant``.
+    initial_position_m : tuple of (float, float)
         End-effector start (x, y) (m), mapped to the actuated angles by the true
-        plant's inverse kinematics, and the actuated joint rates (rad/s). By
-        default the robot starts at rest with the end-effector 1 cm above the
-        circle's top.
+        plant's inverse kinematics; by default the five-bar starts with the
+        end-effector 1 cm above the circle's top. Another mechanism starts on its
+        desired path unless this is changed or ``initial_theta_rad`` is given.
+    initial_theta_rad : tuple of float
+        Actuated angles at t = 0 (rad), one per joint; empty (default): from
+        ``initial_position_m`` (the five-bar) or the desired path's start.
+    initial_velocity_rad_s : tuple of float
+        Actuated joint rates at t = 0 (rad/s), one per joint or one for all; default 0.
     duration_s : float
         Horizon (s), > 0; default 10.
     dt_s : float
@@ -212,7 +185,7 @@ class Scenario:
     disturbance: Disturbance = field(default_factory=Disturbance)
     circle: Circle = field(default_factory=Circle)
     initial_position_m: tuple[float, float] = (0.066, 0.21)
-    initial_velocity_rad_s: tuple[float, float] = (0.0, 0.0)
+    initial_velocity_rad_s: tuple[float, ...] = (0.0, 0.0)
     duration_s: float = 10.0
     dt_s: float = 0.001
     #: Ranges ``(name, low, high)`` that ``fivebar-smc sweep`` samples (see :mod:`fivebar_smc.toolbox.sim.sweep`).
@@ -220,13 +193,29 @@ class Scenario:
     sampling: Sampling = field(default_factory=Sampling)
     sensors: Sensors = field(default_factory=Sensors)
     actuator: Actuator = field(default_factory=Actuator)
+    trajectory: Trajectory = field(default_factory=Trajectory)
+    mechanism: str = "five-bar"
+    parameters: tuple[tuple[str, float], ...] = ()
+    initial_theta_rad: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
-        _finite("estimate_com_scale", self.estimate_com_scale, positive=True)
-        for k, v in enumerate((*self.initial_position_m, *self.initial_velocity_rad_s)):
-            _finite(f"initial state[{k}]", v)
-        _finite("duration_s", self.duration_s, positive=True)
-        _finite("dt_s", self.dt_s, positive=True)
+        checked_number("estimate_com_scale", self.estimate_com_scale, positive=True)
+        for k, v in enumerate((*self.initial_position_m, *self.initial_velocity_rad_s,
+                               *self.initial_theta_rad)):  # fmt: skip
+            checked_number(f"initial state[{k}]", v)
+        if not isinstance(self.mechanism, str) or not self.mechanism:
+            raise InputError(f"mechanism={self.mechanism!r}: needs a built-in name or a FILE.toml")
+        if not self.is_five_bar:
+            if self.plant != FiveBarParameters():
+                raise InputError(f"plant: the five-bar's parameters; mechanism {self.mechanism!r} "
+                                 "takes its own in a [parameters] table")  # fmt: skip
+            if not self.hardware.ideal:
+                raise InputError(f"mechanism {self.mechanism!r}: [sampling], [sensors] and "
+                                 "[actuator] apply to the five-bar only so far")  # fmt: skip
+        elif self.parameters:
+            raise InputError("parameters: the five-bar's parameters are the [plant] table")
+        checked_number("duration_s", self.duration_s, positive=True)
+        checked_number("dt_s", self.dt_s, positive=True)
         if self.dt_s > self.duration_s:
             raise InputError(f"dt_s={self.dt_s!r}: must not exceed duration_s={self.duration_s!r}")
         steps = self.duration_s / self.dt_s
@@ -242,6 +231,11 @@ class Scenario:
                     f"duration_s={self.duration_s!r}: needs a whole number of control periods "
                     f"of {period:g} s (sampling.control_rate_hz={1 / period:g})"
                 )
+
+    @property
+    def is_five_bar(self) -> bool:
+        """Whether the mechanism is the paper's five-bar (the built-in, by name)."""
+        return self.mechanism == "five-bar"
 
     @property
     def as_torques(self) -> bool:
@@ -294,6 +288,14 @@ def _override(obj: object, table: dict, prefix: str) -> object:
         current = getattr(obj, key)
         if key == "uncertainty" and isinstance(obj, Scenario):
             changes[key] = _uncertainty(value)
+        elif key == "parameters" and isinstance(obj, Scenario):
+            if not isinstance(value, dict):
+                raise InputError(
+                    f"parameters={value!r}: needs a table [parameters] of NAME = value"
+                )
+            changes[key] = tuple(
+                (str(k), coerce(f"parameters.{k}", v, float)) for k, v in value.items()
+            )
         elif hasattr(current, "__dataclass_fields__"):
             if not isinstance(value, dict):
                 raise InputError(f"{full}={value!r}: needs a table [{full}]")
@@ -417,6 +419,13 @@ def scenario_from_toml(path: str | Path) -> Scenario:
     if base_name not in BUILTIN:
         raise InputError(f"base={base_name!r}: allowed {', '.join(BUILTIN)}")
     table.setdefault("name", path.stem)
+    mechanism = table.get("mechanism")
+    if (
+        isinstance(mechanism, str)
+        and mechanism.endswith(".toml")
+        and not Path(mechanism).is_absolute()
+    ):
+        table["mechanism"] = str(path.parent / mechanism)  # relative to the scenario file
     return _override(BUILTIN[base_name], table, "")
 
 

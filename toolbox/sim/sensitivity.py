@@ -27,10 +27,10 @@ from ..controllers import Controller
 from ..controllers.gains import gain_values, search_space
 from ..dynamics.model import load_functions
 from .closed_loop import rk4_step
-from .experiment import batch_inputs, five_bar_loop
+from .experiment import batch_inputs, scenario_loop
 from .sampled_loop import SampledLoop
 from .scenario import Scenario
-from .trajectory import validate_five_bar_path
+from .trajectory import validate_path
 
 
 @dataclass(frozen=True)
@@ -109,8 +109,8 @@ def surrogate_function(
     """
     functions = functions or load_functions()
     sc = scenario
-    loop = five_bar_loop(controller, sc, functions, ("u",), names)
-    validate_five_bar_path(loop.trajectory, functions, sc.plant.vector(), sc.duration_s, sc.dt_s)
+    loop = scenario_loop(controller, sc, functions, ("u",), names)
+    validate_path(loop.trajectory, functions, sc.plant.vector(), sc.duration_s, sc.dt_s)
     inputs = loop.inputs(sc.loop_steps, sc.dt_s)
     x0s, ps = batch_inputs(controller, [sc], functions, loop)
     times = inputs.times

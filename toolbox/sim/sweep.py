@@ -37,11 +37,11 @@ from ..dynamics.model import SINGULARITY_TOLERANCE, load_functions
 from ..errors import InputError
 from ..storage.memo import memo
 from .chunks import chunk_runner
-from .experiment import batch_inputs, five_bar_loop, run_provenance, structure_key
+from .experiment import batch_inputs, run_provenance, scenario_loop, structure_key
 from .integration import Integration
 from .lanes import LaneRollout, build_batch_rollout
 from .scenario import DEFAULT_UNCERTAINTY, Disturbance, Scenario, check_ranges
-from .trajectory import validate_five_bar_path
+from .trajectory import validate_path
 
 #: The signals a sweep keeps from each rollout (the rest of the loop is not stored).
 SWEEP_SIGNALS = ("u", "s", "P", "margin")
@@ -110,10 +110,8 @@ def _lean_rollout(controller, sc: Scenario, functions: dict):
     key = (*structure_key(controller, sc), sc.steps, sc.dt_s, sc.sensors.noise_rad,
            sc.sensors.noise_seed)  # fmt: skip
     if key not in _LEAN:
-        loop = five_bar_loop(controller, sc, functions, SWEEP_SIGNALS)
-        validate_five_bar_path(
-            loop.trajectory, functions, sc.plant.vector(), sc.duration_s, sc.dt_s
-        )
+        loop = scenario_loop(controller, sc, functions, SWEEP_SIGNALS)
+        validate_path(loop.trajectory, functions, sc.plant.vector(), sc.duration_s, sc.dt_s)
         roll = build_batch_rollout(
             loop, sc.loop_steps, integration=Integration(dt=sc.dt_s), names=SWEEP_SIGNALS
         )

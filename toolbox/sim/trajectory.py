@@ -16,9 +16,9 @@ import casadi as ca
 import numpy as np
 
 from ..dynamics.model import SINGULARITY_TOLERANCE
-from ..errors import TrajectoryError
+from ..errors import InputError, TrajectoryError
 from ..storage.memo import memo
-from .scenario import Circle
+from .paths import Circle, Trajectory, is_task_space, joint_path, task_path
 
 
 @dataclass(frozen=True)
@@ -116,6 +116,63 @@ def circle_trajectory(
 _CIRCLES = memo("desired circles", 64)
 
 
+def desired_path(
+    trajectory: Trajectory,
+    circle: Circle,
+    functions: dict[str, ca.Function],
+    p: np.ndarray,
+) -> JointTrajectory:
+    """A scenario's desired path (:mod:`~fivebar_smc.toolbox.sim.paths`) in a mechanism's
+    actuated angles.
+
+    Task-space kinds go through the mechanism's inverse kinematics (``ik``: the five-bar's
+    closed form, or Newton's steps of a described mechanism), with the orientation appended
+    where the task space has one; the joint kind is the path itself, ``P_d`` its image by
+    ``fk``. Derivatives are by AD in both. Built once per path, geometry and functions in
+    a process.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        The kind of path and its settings.
+    circle : Circle
+        The scenario's circle (read by the ``circle`` kind).
+    functions : dict of casadi.Function
+        The mechanism's generated functions (``fk``; ``ik`` for a task-space path).
+    p : ndarray
+        The geometry the kinematics use (the true parameters).
+
+    Raises
+    ------
+    InputError
+        A task-space path for a mechanism without inverse kinematics (a task space that is
+        not square), or joint settings of another length than the joints.
+    """
+    if trajectory.kind == "circle" and functions["fk"].numel_out(0) == 2 and "ik" in functions:
+        return circle_trajectory(circle, functions, p)
+    n, task = functions["fk"].numel_in(0), functions["fk"].numel_out(0)
+    key = ("path", trajectory, circle, tuple(float(v) for v in p),
+           _digest(functions.get("ik", functions["fk"])))  # fmt: skip
+    if key in _CIRCLES:
+        return _CIRCLES[key]
+    t = ca.SX.sym("t")
+    if is_task_space(trajectory):
+        if "ik" not in functions:
+            raise InputError(
+                f"trajectory.kind={trajectory.kind!r}: this mechanism's task space ({task}) is not "
+                f"square with its {n} actuated joint(s), so it has no inverse kinematics; use "
+                "kind = 'joint'"
+            )
+        point = task_path(trajectory, t, circle, size=task)
+        theta_d, P_d = functions["ik"](point, p), point[:2]
+    else:
+        theta_d = joint_path(trajectory, t, n)
+        P_d = functions["fk"](theta_d, p)[0][:2] if task >= 2 else ca.repmat(ca.SX(np.nan), 2, 1)
+    traj = JointTrajectory.from_expression(t, theta_d, P_d, key)
+    _CIRCLES[key] = traj
+    return traj
+
+
 @dataclass(frozen=True)
 class StageReference:
     """The desired path sampled where a fixed-step RK4 rollout reads it.
@@ -160,6 +217,8 @@ def _mapped(fn: ca.Function, n: int) -> ca.Function:
 
 
 _VALID = memo("paths checked against the workspace", 4096)
+#: Farthest (m) ``fk`` of a desired path's angles may be from the desired point.
+REACH_TOLERANCE = 1e-9
 
 
 def stage_reference(trajectory: JointTrajectory, steps: int, dt: float) -> StageReference:
@@ -193,7 +252,7 @@ def stage_reference(trajectory: JointTrajectory, steps: int, dt: float) -> Stage
     return ref
 
 
-def validate_five_bar_path(
+def validate_path(
     trajectory: JointTrajectory,
     functions: dict[str, ca.Function],
     p: np.ndarray,
@@ -203,8 +262,10 @@ def validate_five_bar_path(
     """Refuse a path that leaves the workspace or comes near a singularity.
 
     The path is checked at every output sample of the horizon (the samples of
-    :func:`stage_reference`); a path that passed is not checked again in this
-    process.
+    :func:`stage_reference`): its angles finite, the loop closing, ``fk`` reaching the
+    desired point (a numeric inverse kinematics that did not converge does not), every
+    singularity measure at least ``SINGULARITY_TOLERANCE``. A path that passed is not
+    checked again in this process.
 
     Raises
     ------
@@ -228,13 +289,24 @@ def validate_five_bar_path(
             f"desired path leaves the workspace at t = {times[k]:.4g} s, P = ({P[k, 0]:.4g}, {P[k, 1]:.4g}) m"
         )
     # In chunks: a mapped call's work arrays grow with its length (about 1 kB a sample).
-    gap, t1, t2 = (np.empty(len(times)) for _ in range(3))
+    gap, t1, t2, miss = (np.zeros(len(times)) for _ in range(4))
     for c0 in range(0, len(times), _STAGE_CHUNK):
         c1 = min(c0 + _STAGE_CHUNK, len(times))
         th = theta[c0:c1].T
-        gap[c0:c1] = np.array(_mapped(functions["fk"], c1 - c0)(th, p)[2]).ravel()
+        P_fk, _, g = _mapped(functions["fk"], c1 - c0)(th, p)
+        gap[c0:c1] = np.array(g).ravel()
+        if np.isfinite(P[c0:c1]).all() and functions["fk"].numel_out(0) >= 2:
+            miss[c0:c1] = np.abs(np.array(P_fk)[:2].T - P[c0:c1]).max(axis=1)
         pair = _mapped(functions["singularity"], c1 - c0)(th, p)
         t1[c0:c1], t2[c0:c1] = (np.array(v).ravel() for v in pair)
+    unreached = ~(miss <= REACH_TOLERANCE)
+    if unreached.any():
+        k = int(np.argmax(unreached))
+        raise TrajectoryError(
+            f"desired path leaves the workspace at t = {times[k]:.4g} s, P = ({P[k, 0]:.4g}, "
+            f"{P[k, 1]:.4g}) m: the inverse kinematics misses it by {miss[k]:.3g} m (out of "
+            "reach, or another branch than its seed's)"
+        )
     margin = np.minimum(t1, t2)
     bad = (margin < SINGULARITY_TOLERANCE) | (gap < 0)
     if bad.any():

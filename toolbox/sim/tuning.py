@@ -38,11 +38,11 @@ from ..dynamics.model import SINGULARITY_TOLERANCE, load_functions
 from ..errors import InputError, TheoryWarning
 from ..storage.memo import memo
 from .chunks import chunk_runner
-from .experiment import batch_inputs, five_bar_loop, run_provenance, structure_key
+from .experiment import batch_inputs, run_provenance, scenario_loop, structure_key
 from .integration import Integration
 from .lanes import LaneRollout, build_batch_rollout
 from .scenario import Scenario
-from .trajectory import validate_five_bar_path
+from .trajectory import validate_path
 
 #: The signals a tuning rollout keeps (the states give the errors).
 TUNING_SIGNALS = ("u", "margin")
@@ -157,10 +157,8 @@ def _tuning_rollout(problem: TuningProblem, functions: dict):
     key = _structure(problem)
     if key not in _ROLLOUTS:
         sc = problem.scenario
-        loop = five_bar_loop(problem.controller, sc, functions, TUNING_SIGNALS, problem.names)
-        validate_five_bar_path(
-            loop.trajectory, functions, sc.plant.vector(), sc.duration_s, sc.dt_s
-        )
+        loop = scenario_loop(problem.controller, sc, functions, TUNING_SIGNALS, problem.names)
+        validate_path(loop.trajectory, functions, sc.plant.vector(), sc.duration_s, sc.dt_s)
         roll = build_batch_rollout(
             loop, sc.loop_steps, integration=Integration(dt=sc.dt_s), names=TUNING_SIGNALS
         )

@@ -27,6 +27,8 @@ import types
 import typing
 from typing import Any, Literal
 
+import numpy as np
+
 from ..errors import InputError
 
 
@@ -151,4 +153,57 @@ def coerce(key: str, value: Any, hint: Any) -> Any:
         if not isinstance(value, str):
             raise InputError(f"{key}={value!r}: needs a string")
         return value
+    return value
+
+
+def joint_values(key: str, values: tuple[float, ...], n: int) -> tuple[float, ...]:
+    """A per-joint setting for ``n`` joints: one value per joint as given, or one value (or
+    values all equal, like the defaults written for the five-bar's two joints) for every joint.
+
+    Parameters
+    ----------
+    key : str
+        The setting's name in the error message.
+    values : tuple of float
+        As given.
+    n : int
+        Number of joints.
+
+    Raises
+    ------
+    InputError
+        Unequal values of another count than ``n``, naming ``key``.
+    """
+    values = tuple(values)
+    if len(values) == n:
+        return values
+    if values and all(v == values[0] for v in values):
+        return (values[0],) * n
+    raise InputError(f"{key}={list(values)!r}: needs 1 value (every joint) or {n} (one per joint)")
+
+
+def checked_number(
+    key: str, value: object, positive: bool = False, nonnegative: bool = False
+) -> float:
+    """``value`` as a finite float, > 0 or >= 0 where asked; else :class:`InputError` naming
+    ``key`` (the one check of every scenario and path number).
+
+    Parameters
+    ----------
+    key : str
+        The setting's name in the error message.
+    value : object
+        A number (bool is refused).
+    positive, nonnegative : bool
+        Require > 0, or >= 0.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
+        raise InputError(f"{key}={value!r}: needs a number")
+    value = float(value)
+    if not math.isfinite(value):
+        raise InputError(f"{key}={value!r}: must be finite")
+    if positive and value <= 0:
+        raise InputError(f"{key}={value!r}: must be > 0")
+    if nonnegative and value < 0:
+        raise InputError(f"{key}={value!r}: must be >= 0")
     return value

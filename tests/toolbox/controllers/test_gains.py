@@ -17,7 +17,7 @@ from fivebar_smc.toolbox.controllers.gains import (
     with_gains,
 )
 from fivebar_smc.toolbox.errors import InputError, TheoryWarning
-from fivebar_smc.toolbox.sim.experiment import batch_inputs, five_bar_loop, run_experiment
+from fivebar_smc.toolbox.sim.experiment import batch_inputs, run_experiment, scenario_loop
 from fivebar_smc.toolbox.sim.integration import Integration
 from fivebar_smc.toolbox.sim.rollout import build_rollout
 from fivebar_smc.toolbox.sim.scenario import load_scenario
@@ -51,7 +51,7 @@ def test_a_loop_with_runtime_gains_is_the_constant_loop_to_rounding(name, functi
     base = make_controller(name)
     space = SEARCH_SPACES[name]
     names = tuple(g.field for g in space)
-    loop = five_bar_loop(base, SHORT, functions, (), names)
+    loop = scenario_loop(base, SHORT, functions, (), names)
     vm = Integration(dt=SHORT.dt_s, backend="vm")
     roll = build_rollout(loop, SHORT.steps, integration=vm)
     inputs = loop.inputs(SHORT.steps, SHORT.dt_s)
@@ -73,7 +73,7 @@ def test_a_loop_with_runtime_gains_is_the_constant_loop_to_rounding(name, functi
 
 def test_the_default_p_carries_the_built_gains(functions):
     c = make_controller("ctc", Kp=(400.0, 400.0))
-    loop = five_bar_loop(c, SHORT, functions, (), ("Kp", "Kd"))
+    loop = scenario_loop(c, SHORT, functions, (), ("Kp", "Kd"))
     assert loop.tuned == ("Kp", "Kd")
     np.testing.assert_array_equal(loop.parameter_values[loop.gain_slice], [400.0, 60.0])
 

@@ -136,7 +136,7 @@ def test_the_c_export_of_a_mechanism_agrees_with_casadi(tmp_path):
 
     mechanism = load_mechanism("three-link-arm")
     target = mechanism.c_target()
-    export_c(mechanism.exportable_functions(), tmp_path / "c", target)
+    export_c(mechanism.functions(), tmp_path / "c", target)
     lib = compile_shared(tmp_path / "c" / f"{target.basename}.c", tmp_path / "lib.so")
     F = mechanism.functions()
     theta, dtheta, p = [0.3, -0.5, 0.8], [0.1, 0.2, -0.3], mechanism.defaults

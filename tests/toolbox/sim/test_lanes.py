@@ -8,7 +8,7 @@ import pytest
 
 from fivebar_smc.toolbox import make_controller
 from fivebar_smc.toolbox.sim.closed_loop import rk4_step
-from fivebar_smc.toolbox.sim.experiment import batch_inputs, five_bar_loop
+from fivebar_smc.toolbox.sim.experiment import batch_inputs, scenario_loop
 from fivebar_smc.toolbox.sim.hardware import Actuator, Sampling, Sensors
 from fivebar_smc.toolbox.sim.integration import Integration
 from fivebar_smc.toolbox.sim.lanes import compile_lanes, lane_isa
@@ -26,7 +26,7 @@ pytestmark = [
 def _pair(controller: str, sc, functions, samples: int, seed: int = 0):
     """The scalar compiled rollout and the lanes of one loop, with the runs of ``samples`` plants."""
     ctrl = make_controller(controller)
-    loop = five_bar_loop(ctrl, sc, functions, SWEEP_SIGNALS)
+    loop = scenario_loop(ctrl, sc, functions, SWEEP_SIGNALS)
     steps = sc.loop_steps
     integration = Integration(dt=sc.dt_s)
     scalar = build_rollout(loop, steps, integration=integration, names=SWEEP_SIGNALS)

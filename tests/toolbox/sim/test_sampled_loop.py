@@ -12,7 +12,7 @@ import pytest
 from fivebar_smc.toolbox import Integration, rerun, run_batch, run_experiment
 from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.errors import InputError
-from fivebar_smc.toolbox.sim.experiment import batch_inputs, five_bar_loop
+from fivebar_smc.toolbox.sim.experiment import batch_inputs, scenario_loop
 from fivebar_smc.toolbox.sim.hardware import Actuator, Sampling, Sensors
 from fivebar_smc.toolbox.sim.rollout import build_rollout
 from fivebar_smc.toolbox.sim.scenario import BUILTIN
@@ -116,7 +116,7 @@ def test_the_law_reads_the_quantised_angles(functions):
         duration=0.5, sensors=Sensors(encoder_counts_per_rev=2**10, estimator="difference")
     )
     ctrl = make_controller("ctc")
-    loop = five_bar_loop(ctrl, sc, functions)
+    loop = scenario_loop(ctrl, sc, functions)
     roll = build_rollout(loop, sc.loop_steps, integration=Integration(dt=sc.dt_s))
     x0s, ps = batch_inputs(ctrl, [sc], functions, loop)
     inputs = loop.inputs(sc.loop_steps, sc.dt_s)

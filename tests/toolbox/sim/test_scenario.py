@@ -84,8 +84,8 @@ def test_toml_may_start_from_another_builtin(tmp_path):
             "friction.model='viscous': allowed 'sign', 'tanh', 'none'",
         ),
         (
-            "[disturbance]\ntorque_Nm = [1.0]",
-            r"disturbance.torque_Nm=\[1.0\]: needs a list of 2 numbers",
+            '[disturbance]\ntorque_Nm = [1.0, "x"]',
+            r"disturbance.torque_Nm\[1\]='x': needs a number",
         ),
         ("friction = 3", "friction=3: needs a table"),
         ('base = "papr"', "base='papr': allowed paper, nominal, smooth-friction"),

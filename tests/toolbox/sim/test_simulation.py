@@ -253,11 +253,11 @@ def test_rk4_step_calls_trigonometry_of_the_actuated_angles_only(functions):
     from collections import Counter
 
     from fivebar_smc.toolbox.sim.closed_loop import rk4_step
-    from fivebar_smc.toolbox.sim.experiment import five_bar_loop
+    from fivebar_smc.toolbox.sim.experiment import scenario_loop
 
     sc = BUILTIN["paper"]
     ops = {getattr(ca, n): n[3:] for n in dir(ca) if n.startswith("OP_")}
-    loop = five_bar_loop(make_controller("ifotsmc"), sc, functions)
+    loop = scenario_loop(make_controller("ifotsmc"), sc, functions)
     step = rk4_step(loop, sc.dt_s, ("u",))
     count = Counter(ops.get(step.instruction_id(k)) for k in range(step.n_instructions()))
     assert (count["SIN"], count["COS"]) == (8, 8)
@@ -274,13 +274,13 @@ def test_compiled_rollout_refuses_inputs_of_the_wrong_shape(functions):
 
 
 def test_batches_in_the_virtual_machine_and_compiled_agree_bitwise(functions):
-    from fivebar_smc.toolbox.sim.experiment import batch_inputs, five_bar_loop
+    from fivebar_smc.toolbox.sim.experiment import batch_inputs, scenario_loop
     from fivebar_smc.toolbox.sim.rollout import build_rollout, rollout_inputs
     from fivebar_smc.toolbox.sim.trajectory import stage_reference
 
     sc = replace(BUILTIN["paper"], duration_s=0.2)
     ctrl = make_controller("ifotsmc")
-    loop = five_bar_loop(ctrl, sc, functions)
+    loop = scenario_loop(ctrl, sc, functions)
     traj = loop.trajectory
     others = [replace(sc, plant=replace(sc.plant, m11=m)) for m in (0.7, 0.8, 0.9)]
     x0s, ps = batch_inputs(ctrl, others, functions)
@@ -301,14 +301,14 @@ def test_batches_in_the_virtual_machine_and_compiled_agree_bitwise(functions):
 
 def test_a_corrupt_compiled_rollout_is_rebuilt(functions):
     from fivebar_smc.toolbox.sim.closed_loop import rk4_step
-    from fivebar_smc.toolbox.sim.experiment import batch_inputs, five_bar_loop
+    from fivebar_smc.toolbox.sim.experiment import batch_inputs, scenario_loop
     from fivebar_smc.toolbox.sim.rollout import compile_rollout, rollout_inputs
     from fivebar_smc.toolbox.sim.trajectory import sample_times, stage_reference
     from fivebar_smc.toolbox.storage.cache import entry_is_valid
 
     sc = replace(BUILTIN["nominal"], duration_s=0.03)
     ctrl = make_controller("smc")
-    loop = five_bar_loop(ctrl, sc, functions)
+    loop = scenario_loop(ctrl, sc, functions)
     traj = loop.trajectory
     parts = (rk4_step(loop, sc.dt_s), loop.stacked_outputs((), "final_outputs"),
              sample_times(sc.steps, sc.dt_s))  # fmt: skip
@@ -376,10 +376,10 @@ def test_a_run_larger_than_the_free_memory_is_refused_up_front(functions, monkey
         match=r"2000000 steps keeping every 1: about 1.7 GiB, more than the 40 MiB .*--save-every N",
     ):
         run_experiment("smc", "nominal", duration=2000.0, functions=functions)
-    from fivebar_smc.toolbox.sim.experiment import five_bar_loop
+    from fivebar_smc.toolbox.sim.experiment import scenario_loop
 
     rows = simulation.signal_rows(make_controller("smc"), 2)
-    loop = five_bar_loop(make_controller("smc"), BUILTIN["nominal"], functions)
+    loop = scenario_loop(make_controller("smc"), BUILTIN["nominal"], functions)
     assert rows == loop.n_states + sum(
         loop.outputs.numel_out(i) for i in range(loop.outputs.n_out())
     )

@@ -11,7 +11,7 @@ from fivebar_smc.toolbox.sim.scenario import Circle
 from fivebar_smc.toolbox.sim.trajectory import (
     JointTrajectory,
     circle_trajectory,
-    validate_five_bar_path,
+    validate_path,
 )
 
 
@@ -50,7 +50,7 @@ def test_circle_rates_match_finite_differences(functions, p):
 def test_a_circle_outside_the_workspace_is_refused_with_time_and_point(functions, p):
     traj = circle_trajectory(Circle(radius_m=0.2), functions, p)
     with pytest.raises(TrajectoryError, match=r"leaves the workspace at t = [0-9.]+ s, P = \("):
-        validate_five_bar_path(traj, functions, p, 2.0, 0.001)
+        validate_path(traj, functions, p, 2.0, 0.001)
 
 
 def test_a_circle_through_a_singularity_is_refused(functions, p):
@@ -62,11 +62,11 @@ def test_a_circle_through_a_singularity_is_refused(functions, p):
         Circle(centre_m=(0.066, float(np.sqrt(dist**2 - 0.066**2))), radius_m=r), functions, p
     )
     with pytest.raises(TrajectoryError, match="singularity at t = "):
-        validate_five_bar_path(traj, functions, p, 2.0, 0.001)
+        validate_path(traj, functions, p, 2.0, 0.001)
 
 
 def test_the_paper_circle_passes(functions, p):
-    validate_five_bar_path(circle_trajectory(Circle(), functions, p), functions, p, 10.0, 0.001)
+    validate_path(circle_trajectory(Circle(), functions, p), functions, p, 10.0, 0.001)
 
 
 def test_stage_reference_is_the_path_at_every_rk4_stage(functions, p):

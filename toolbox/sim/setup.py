@@ -1,0 +1,153 @@
+"""What a scenario's run is made of: its mechanism's functions and parameters, the desired
+path in the actuated angles, the initial state, the plant and the controllers' model
+(DESIGN §15).
+
+One home for the choice every entry point makes (:func:`run_experiment`, the loops of
+sweeps and tuning): the five-bar keeps its dedicated functions and Table 1's
+``[plant]``; any other mechanism comes from its description, its parameters from the
+description's defaults and the scenario's ``[parameters]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..controllers.model import ControlModel
+from ..dynamics.mechanism import Mechanism, load_mechanism
+from ..dynamics.model import FiveBarModel, MechanismModel, load_functions
+from ..errors import ComputationError, InputError
+from ..storage.records import joint_values
+from .plant import (
+    Plant,
+    five_bar_control_model,
+    five_bar_plant,
+    mechanism_control_model,
+    mechanism_plant,
+)
+from .scenario import Scenario
+from .trajectory import JointTrajectory, desired_path
+
+
+@dataclass(frozen=True)
+class RunSetup:
+    """A scenario resolved against its mechanism.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario.
+    mechanism : Mechanism
+        Its mechanism (the five-bar's description for the five-bar).
+    functions : dict of str -> casadi.Function
+        The mechanism's generated functions.
+    p_true : ndarray, shape (n_p,)
+        The true plant's parameters.
+    trajectory : JointTrajectory
+        The desired path in the actuated angles (not yet validated).
+    """
+
+    scenario: Scenario
+    mechanism: Mechanism
+    functions: dict[str, ca.Function]
+    p_true: np.ndarray
+    trajectory: JointTrajectory
+
+    @property
+    def n(self) -> int:
+        """Number of actuated joints."""
+        return self.mechanism.n
+
+    def plant(self) -> Plant:
+        """The true plant: parameters, friction, disturbance."""
+        sc = self.scenario
+        if sc.is_five_bar:
+            return five_bar_plant(sc, self.functions)
+        return mechanism_plant(sc, self.functions, self.p_true, self.mechanism.geometry_index)
+
+    def model(self) -> ControlModel:
+        """The controllers' model: every centre-of-mass distance times ``estimate_com_scale``."""
+        sc = self.scenario
+        if sc.is_five_bar:
+            return five_bar_control_model(sc, self.functions)
+        estimated = self.mechanism.estimated(self.p_true, sc.estimate_com_scale)
+        return mechanism_control_model(self.functions, estimated, self.mechanism.geometry_index)
+
+    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(theta0, dtheta0)`` (rad, rad/s), validated: from ``initial_theta_rad``, else the
+        inverse kinematics of ``initial_position_m`` (the five-bar, or another mechanism where
+        it was set), else the desired path's start.
+
+        Raises
+        ------
+        InputError
+            An unreachable or singular start, or per-joint values of the wrong count.
+        """
+        sc, n = self.scenario, self.n
+        dtheta0 = np.array(joint_values("initial_velocity_rad_s", sc.initial_velocity_rad_s, n))
+        model = (FiveBarModel(sc.plant, self.functions) if sc.is_five_bar
+                 else MechanismModel(self.functions, self.p_true))  # fmt: skip
+        from_position = sc.is_five_bar or sc.initial_position_m != Scenario().initial_position_m
+        try:
+            if sc.initial_theta_rad:
+                key = f"initial_theta_rad={list(sc.initial_theta_rad)!r}"
+                theta0 = np.array(sc.initial_theta_rad, float)
+            elif from_position:
+                key = f"initial_position_m={list(sc.initial_position_m)!r}"
+                point = list(sc.initial_position_m)
+                if self.mechanism.task_size == 3:  # with the orientation the path holds
+                    point.append(sc.trajectory.orientation_rad)
+                theta0 = model.ik(point)
+            else:
+                key = "the desired path's start"
+                theta0 = np.array(self.trajectory(0.0)[0]).ravel()
+            model.check_configuration(theta0)
+        except ComputationError as exc:
+            raise InputError(f"{key}: {exc}") from None
+        return theta0, dtheta0
+
+
+def run_setup(sc: Scenario, functions: dict | None = None) -> RunSetup:
+    """Resolve ``sc`` against its mechanism (the generated functions are cached).
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario.
+    functions : dict, optional
+        The five-bar's generated functions (loaded from the cache when omitted); ignored for
+        another mechanism, whose functions come from its description.
+
+    Raises
+    ------
+    InputError
+        An unknown mechanism or parameter, or a path the mechanism cannot follow.
+    """
+    mechanism = load_mechanism(sc.mechanism)
+    # The per-joint settings against the joints, before anything is built or sampled.
+    joint_values("disturbance.torque_Nm", sc.disturbance.torque_Nm, mechanism.n)
+    joint_values("initial_velocity_rad_s", sc.initial_velocity_rad_s, mechanism.n)
+    if sc.initial_theta_rad and len(sc.initial_theta_rad) != mechanism.n:
+        raise InputError(f"initial_theta_rad={list(sc.initial_theta_rad)!r}: needs "
+                         f"{mechanism.n} angles, one per joint")  # fmt: skip
+    if sc.is_five_bar:
+        functions = functions or load_functions()
+        p_true = sc.plant.vector()
+    else:
+        functions = mechanism.functions()
+        p_true = mechanism.values(dict(sc.parameters))
+    trajectory = desired_path(sc.trajectory, sc.circle, functions, p_true)
+    return RunSetup(sc, mechanism, functions, p_true, trajectory)
+
+
+def structure_parts(sc: Scenario) -> tuple:
+    """What a built loop's structure takes from ``sc`` besides the controller and the
+    friction and disturbance readings: the mechanism (its description's key), the path and
+    the geometry."""
+    if sc.is_five_bar:
+        return ("five-bar", sc.circle, sc.trajectory, tuple(sc.plant.vector()[:5]))
+    mechanism = load_mechanism(sc.mechanism)
+    geometry = mechanism.values(dict(sc.parameters))[list(mechanism.geometry_index)]
+    return (mechanism.functions_key(), sc.circle, sc.trajectory, tuple(geometry))
