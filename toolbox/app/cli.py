@@ -274,9 +274,10 @@ def _number(key: str, text: str) -> float:
     return v
 
 
-def _setting(key: str, text: str, hint: object, joints: int = 2) -> object:
+def _setting(key: str, text: str, hint: object) -> object:
     """One ``--set KEY=VALUE`` read by the field's type: an enum by name, a scalar from one
-    number, a per-joint field from one number (every joint) or one per joint."""
+    number, a per-joint field from one number (every joint) or one per joint (their count is
+    checked against the mechanism's joints, :func:`~fivebar_smc.toolbox.controllers.for_joints`)."""
     import typing
 
     from ..errors import InputError
@@ -288,13 +289,8 @@ def _setting(key: str, text: str, hint: object, joints: int = 2) -> object:
             if text not in args:
                 raise ValueError(f"--set {key}={text!r}: allowed {', '.join(map(str, args))}")
             return text
-        if origin is tuple:
-            values = tuple(_number(key, v) for v in parts)
-            if len(values) not in (1, joints):
-                raise ValueError(
-                    f"--set {key}={text!r}: needs 1 value (every joint) or {joints} (one per joint)"
-                )
-            return values * joints if len(values) == 1 else values
+        if origin is tuple:  # per joint: checked against the mechanism's joints when it is built
+            return tuple(_number(key, v) for v in parts)
         if len(parts) != 1:
             raise ValueError(f"--set {key}={text!r}: {key} is one number, not a list")
         if hint is int:
@@ -312,10 +308,15 @@ def _controller_settings(controller: str, items: list[str]) -> dict[str, object]
     class (see ``--list-params``); ``rbf.FIELD`` for the network's."""
     import typing
 
-    from ..controllers import CONTROLLERS, RBFNetwork
+    from ..controllers import RBFNetwork, controller_classes
     from ..errors import InputError
 
-    hints = typing.get_type_hints(CONTROLLERS[controller][1])
+    pcls = controller_classes(controller)[1]
+    if pcls is None:
+        if items:
+            raise InputError(f"--set: controller {controller!r} takes no parameters")
+        return {}
+    hints = typing.get_type_hints(pcls)
     nested = {"rbf": (RBFNetwork, typing.get_type_hints(RBFNetwork))} if "rbf" in hints else {}
     params: dict[str, object] = {}
     sub: dict[str, dict[str, object]] = {}
@@ -387,9 +388,12 @@ def _list_params(controller: str, as_json: bool) -> int:
     import typing
     import warnings as _w
 
-    from ..controllers import CONTROLLERS, RBFNetwork
+    from ..controllers import RBFNetwork, controller_classes
+    from ..errors import InputError
 
-    pcls = CONTROLLERS[controller][1]
+    pcls = controller_classes(controller)[1]
+    if pcls is None:
+        raise InputError(f"--list-params: controller {controller!r} takes no parameters")
     with _w.catch_warnings():
         _w.simplefilter("ignore")  # Table 2's defaults warn; listing them should not
         defaults = pcls()
@@ -407,7 +411,7 @@ def _list_params(controller: str, as_json: bool) -> int:
             hint = hints[f.name]
             kind = ("one of " + ", ".join(map(str, typing.get_args(hint)))
                     if typing.get_origin(hint) is typing.Literal
-                    else "per joint: 1 or 2 numbers" if typing.get_origin(hint) is tuple
+                    else "per joint: 1 or n numbers" if typing.get_origin(hint) is tuple
                     else getattr(hint, "__name__", str(hint)))  # fmt: skip
             rows.append({"name": prefix + f.name, "type": kind, "default": getattr(obj, f.name),
                          "description": docs.get(f.name, "")})  # fmt: skip
@@ -808,7 +812,9 @@ def build_parser() -> argparse.ArgumentParser:
     defaults = Integration()
 
     p = sub.add_parser("simulate", help="simulate one controller tracking the circle")
-    p.add_argument("--controller", choices=list(CONTROLLERS), help="the control law (or --from)")
+    p.add_argument("--controller", metavar="NAME|package.module:Class",
+                   help=f"the control law (or --from): {', '.join(CONTROLLERS)}, a user's "
+                        "controller (docs/controllers.md)")  # fmt: skip
     p.add_argument("--from", dest="from_file", metavar="FILE",
                    help="run again what a simulate --out made: its folder, summary.json or result.npz "
                         "(the whole run: controller, parameters, scenario, integration, plant)")  # fmt: skip

@@ -7,6 +7,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import importlib
+import inspect
 from dataclasses import fields
 
 from ..errors import InputError
@@ -31,15 +34,72 @@ CONTROLLERS = {
 }
 
 
+#: The entry-point group under which an installed package registers its controllers:
+#: ``NAME = "package.module:Class"`` (see ``docs/controllers.md``).
+ENTRY_POINT_GROUP = "fivebar_smc.controllers"
+
+
+def _entry_points() -> dict[str, str]:
+    from importlib.metadata import entry_points
+
+    return {ep.name: ep.value for ep in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def controller_classes(name: str) -> tuple[type[Controller], type | None]:
+    """The controller class and its parameter class (None: it takes none) for ``name``.
+
+    Parameters
+    ----------
+    name : str
+        A built-in name (a key of :data:`CONTROLLERS`), a name registered in the entry-point
+        group :data:`ENTRY_POINT_GROUP`, or ``"package.module:Class"``: a subclass of
+        :class:`Controller` whose class attribute ``Params``, if any, is the dataclass of its
+        parameters (``docs/controllers.md``).
+
+    Raises
+    ------
+    InputError
+        An unknown name, a module that cannot be imported, or a class that is not a
+        :class:`Controller`, naming it.
+    """
+    if name in CONTROLLERS:
+        return CONTROLLERS[name]
+    spec = _entry_points().get(name, name)
+    allowed = (f"allowed {', '.join(CONTROLLERS)}, a name of the entry-point group "
+               f"{ENTRY_POINT_GROUP!r}, or package.module:Class")  # fmt: skip
+    module_name, colon, qualname = spec.partition(":")
+    if not colon or not module_name or not qualname:
+        raise InputError(f"controller {name!r}: {allowed}")
+    try:
+        obj = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise InputError(
+            f"controller {name!r}: cannot import module {module_name!r} ({exc})"
+        ) from None
+    for part in qualname.split("."):
+        if not hasattr(obj, part):
+            raise InputError(f"controller {name!r}: module {module_name!r} has no {qualname!r}")
+        obj = getattr(obj, part)
+    if not (isinstance(obj, type) and issubclass(obj, Controller)) or inspect.isabstract(obj):
+        raise InputError(f"controller {name!r}: {qualname} is not a concrete subclass of "
+                         "fivebar_smc.toolbox.controllers.Controller (docs/controllers.md)")  # fmt: skip
+    params = getattr(obj, "Params", None)
+    if params is not None and not dataclasses.is_dataclass(params):
+        raise InputError(f"controller {name!r}: {qualname}.Params must be a dataclass")
+    return obj, params
+
+
 def make_controller(name: str, surface: str | None = None, **params: object) -> Controller:
     """A controller by name with Table-2 defaults, overridden by ``params``.
 
     Parameters
     ----------
-    name : {"ifotsmc", "smc", "tsmc", "ifotsmc-model", "sta", "ctc"}
-        The controller, a key of :data:`CONTROLLERS`: ARBFNN-IFOTSMC, RBFNN-SMC,
-        RBFNN-TSMC, the model-based IFOTSMC of Theorem 1, and two modern baselines
-        outside the paper: the super-twisting algorithm and computed-torque control.
+    name : str
+        The controller: a key of :data:`CONTROLLERS` (``"ifotsmc"``, ``"smc"``, ``"tsmc"``,
+        ``"ifotsmc-model"``, ``"sta"``, ``"ctc"``: ARBFNN-IFOTSMC, RBFNN-SMC, RBFNN-TSMC, the
+        model-based IFOTSMC of Theorem 1, and two modern baselines outside the paper, the
+        super-twisting algorithm and computed-torque control), or a user's controller
+        (:func:`controller_classes`).
     surface : {"printed", "full-order"}, optional
         For the IFOTSMC controllers (default ``"full-order"``); an error for the others.
     **params
@@ -50,10 +110,8 @@ def make_controller(name: str, surface: str | None = None, **params: object) -> 
     InputError
         Unknown controller, surface or parameter, or a value that cannot be computed.
     """
-    if name not in CONTROLLERS:
-        raise InputError(f"controller {name!r}: allowed {', '.join(CONTROLLERS)}")
-    cls, pcls = CONTROLLERS[name]
-    allowed = {f.name for f in fields(pcls)}
+    cls, pcls = controller_classes(name)
+    allowed = {f.name for f in fields(pcls)} if pcls is not None else set()
     if surface is not None:
         if "surface" not in allowed:
             raise InputError(
@@ -63,28 +121,40 @@ def make_controller(name: str, surface: str | None = None, **params: object) -> 
     unknown = sorted(set(params) - allowed)
     if unknown:
         raise InputError(
-            f"{name}: unknown parameter(s) {unknown}; allowed: {', '.join(sorted(allowed))}"
+            f"{name}: unknown parameter(s) {unknown}; allowed: {', '.join(sorted(allowed)) or 'none'}"
         )
     try:
-        return cls(params=pcls(**params))
+        return cls(params=pcls(**params)) if pcls is not None else cls()
     except TypeError as exc:
         raise InputError(f"{name}: {exc}") from None
 
 
+def controller_name(controller: Controller) -> str:
+    """What :func:`make_controller` rebuilds ``controller`` from: its registry name for a
+    built-in, ``"package.module:Class"`` for a user's."""
+    builtin = CONTROLLERS.get(getattr(controller, "name", ""))
+    if builtin is not None and type(controller) is builtin[0]:
+        return controller.name
+    return f"{type(controller).__module__}:{type(controller).__qualname__}"
+
+
 def controller_record(controller: Controller) -> dict:
-    """What rebuilds ``controller``: its registry name and every parameter, JSON-ready.
+    """What rebuilds ``controller``: its name (:func:`controller_name`) and every parameter,
+    JSON-ready.
 
     Parameters
     ----------
     controller : Controller
-        A controller of :data:`CONTROLLERS` (as :func:`make_controller` makes it).
+        A controller (as :func:`make_controller` makes it).
 
     Returns
     -------
     dict
         ``{"name": NAME, "params": {FIELD: VALUE}}`` (see :func:`controller_from_record`).
     """
-    return {"name": controller.name, "params": to_record(controller.params)}
+    params = getattr(controller, "params", None)
+    return {"name": controller_name(controller),
+            "params": to_record(params) if params is not None else {}}  # fmt: skip
 
 
 def controller_from_record(record: dict) -> Controller:
@@ -100,16 +170,21 @@ def controller_from_record(record: dict) -> Controller:
     InputError
         An unknown controller, parameter or value, naming it.
     """
-    if not isinstance(record, dict) or record.get("name") not in CONTROLLERS:
+    if not isinstance(record, dict) or not isinstance(record.get("name"), str):
         name = record.get("name") if isinstance(record, dict) else record
-        raise InputError(f"controller {name!r}: allowed {', '.join(CONTROLLERS)}")
-    cls, pcls = CONTROLLERS[record["name"]]
+        raise InputError(
+            f"controller {name!r}: allowed {', '.join(CONTROLLERS)} or package.module:Class"
+        )
+    cls, pcls = controller_classes(record["name"])
+    if pcls is None:
+        return cls()
     return cls(params=from_record(pcls, record.get("params", {}), "params."))
 
 
 __all__ = [
     "CONTROLLERS",
     "CTC",
+    "ENTRY_POINT_GROUP",
     "IFOTSMC",
     "SMC",
     "STA",
@@ -125,7 +200,9 @@ __all__ = [
     "SMCParams",
     "STAParams",
     "TSMCParams",
+    "controller_classes",
     "controller_from_record",
+    "controller_name",
     "controller_record",
     "for_joints",
     "make_controller",

@@ -22,6 +22,7 @@ import numpy as np
 from ..controllers.base import ControlContext, Controller
 from ..controllers.gains import gain_values, symbolic_gains
 from ..controllers.model import ControlModel
+from ..errors import InputError
 from .integration import Integration
 from .plant import Plant
 from .reciprocals import reciprocal_constants
@@ -82,12 +83,62 @@ def bind_structural(exprs: list, p: ca.SX, values: np.ndarray, fixed: list[int])
 LAW_SIGNALS = ("s", "u_sw", "F_hat", "Pi_hat", "theta_hat_norm")
 
 
-def law_signals(signals: dict, n: int) -> list[ca.SX]:
+#: The signals a law must report: the sliding variable (what reaching times, the Lyapunov
+#: function and the report's phase portraits read); the others are NaN where absent.
+REQUIRED_SIGNALS = ("s",)
+
+
+def law_signals(signals: dict, n: int, law: str = "the law") -> list[ca.SX]:
     """A law's signals in the order of :data:`LAW_SIGNALS`; NaN where it has none (a law
-    without an adaptive gain or a network)."""
+    without a switching term, an adaptive gain or a network).
+
+    Raises
+    ------
+    InputError
+        ``law`` omits a signal of :data:`REQUIRED_SIGNALS`, or gives one of another size
+        than ``n`` (``theta_hat_norm``: 1), naming it.
+    """
+    missing = [k for k in REQUIRED_SIGNALS if k not in signals]
+    if missing:
+        raise InputError(f"controller {law!r}: update() returns no signal {missing[0]!r} "
+                         f"(required: {', '.join(REQUIRED_SIGNALS)}; optional: "
+                         f"{', '.join(k for k in LAW_SIGNALS if k not in REQUIRED_SIGNALS)})")  # fmt: skip
     nan = ca.SX(np.nan)
-    absent = {"Pi_hat": ca.repmat(nan, n, 1), "theta_hat_norm": nan}
-    return [signals[k] if k in signals else absent[k] for k in LAW_SIGNALS]
+    absent = {"u_sw": ca.repmat(nan, n, 1), "F_hat": ca.repmat(nan, n, 1),
+              "Pi_hat": ca.repmat(nan, n, 1), "theta_hat_norm": nan}  # fmt: skip
+    out = []
+    for k in LAW_SIGNALS:
+        value = signals[k] if k in signals else absent[k]
+        size = 1 if k == "theta_hat_norm" else n
+        if value.numel() != size:
+            raise InputError(f"controller {law!r}: signal {k!r} has {value.numel()} entries, "
+                             f"not {size}")  # fmt: skip
+        out.append(value)
+    return out
+
+
+def checked_law(
+    controller: Controller, ctx: ControlContext, n: int, acceleration
+) -> tuple[ca.SX, ca.SX, ca.SX, dict]:
+    """``(u, ddtheta, zdot, signals)`` of ``controller`` in ``ctx``, with ``ddtheta =
+    acceleration(u)``, checked where a user's law could go wrong: the torque's size, the state
+    derivatives' size and the signals (:func:`law_signals`).
+
+    Raises
+    ------
+    InputError
+        Naming the controller and what is wrong, at build time.
+    """
+    name = getattr(controller, "name", type(controller).__name__)
+    u = controller.control(ctx)
+    if u.numel() != n:
+        raise InputError(f"controller {name!r}: control() returns {u.numel()} torques, not {n}")
+    ddtheta = acceleration(u)
+    zdot, signals = controller.update(ctx, u, ddtheta)
+    if zdot.numel() != ctx.z.numel():
+        raise InputError(f"controller {name!r}: update() returns {zdot.numel()} state "
+                         f"derivatives for its {ctx.z.numel()} states (state_sizes)")  # fmt: skip
+    return u, ddtheta, zdot, dict(zip(LAW_SIGNALS, law_signals(signals, n, name), strict=True))
 
 
 def plant_signals(plant: Plant, theta: ca.SX) -> dict[str, ca.SX]:
@@ -258,14 +309,13 @@ def build_closed_loop(
     theta, dtheta, z = x[:n], x[n : 2 * n], x[2 * n :]
     theta_d, dtheta_d, ddtheta_d = r[:n], r[n : 2 * n], r[2 * n :]
     ctx = ControlContext(t, theta, dtheta, theta_d, dtheta_d, ddtheta_d, z, model)
-    u = controller.control(ctx)
-    ddtheta = plant.acceleration(t, theta, dtheta, u)
-    zdot, signals = controller.update(ctx, u, ddtheta)
+    u, ddtheta, zdot, signals = checked_law(
+        controller, ctx, n, lambda u: plant.acceleration(t, theta, dtheta, u)
+    )
     p = ca.vertcat(plant.parameters, model.parameters, gains)
     p_values = np.concatenate([plant.values, model.values, gain_defaults])
     fixed = structural_entries(plant, model)
-    values = {"u": u, "ddtheta": ddtheta, **plant_signals(plant, theta),
-              **dict(zip(LAW_SIGNALS, law_signals(signals, n), strict=True))}  # fmt: skip
+    values = {"u": u, "ddtheta": ddtheta, **plant_signals(plant, theta), **signals}
     exprs = [ca.vertcat(dtheta, ddtheta, zdot), *(values[k] for k in LOOP_SIGNALS)]
     xdot, *outs = bind_structural(exprs, p, p_values, fixed)
     names = ["t", "x", "p", "r"]
@@ -303,9 +353,8 @@ def sampled_controller(
     t, x, z, dd = ca.SX.sym("t"), ca.SX.sym("x", 2 * n), ca.SX.sym("z", nz), ca.SX.sym("ddtheta", n)
     theta_d, dtheta_d, ddtheta_d, P_d = trajectory(t)
     ctx = ControlContext(t, x[:n], x[n:], theta_d, dtheta_d, ddtheta_d, z, model)
-    u = controller.control(ctx)
-    zdot, sig = controller.update(ctx, u, dd)
-    outs = [zdot, *law_signals(sig, n), theta_d, dtheta_d, ddtheta_d, P_d]
+    u, _, zdot, sig = checked_law(controller, ctx, n, lambda u: dd)
+    outs = [zdot, *sig.values(), theta_d, dtheta_d, ddtheta_d, P_d]
     values = ca.DM(model.values)
 
     def bind(e: ca.SX) -> ca.SX:

@@ -1,9 +1,10 @@
-"""The closed loop against the five-bar built in MuJoCo (``--plant mujoco``).
+"""The closed loop against the mechanism built in MuJoCo (``--plant mujoco``).
 
 The paper's plant was a SimMechanics multibody model, separate from the
 controller's equations; this backend offers the same separation. MuJoCo
-integrates the plant (its RK4 at the step ``dt``, loop closed by its equality
-constraint, gravity off). The controller is sampled at the step with a
+integrates the plant (its RK4 at the step ``dt``, loops closed by equality
+constraints, gravity as the description says; the five-bar's hand-written model,
+any other mechanism's generated from its description). The controller is sampled at the step with a
 zero-order hold, like a digital controller:
 
 1. measure ``theta``, ``dtheta`` from MuJoCo's state at ``t_k``;
@@ -25,58 +26,101 @@ from ..controllers.base import Controller
 from ..dynamics.model import SINGULARITY_TOLERANCE
 from ..dynamics.mujoco_model import MujocoFiveBar, routed_warnings
 from .closed_loop import SIGNALS, sampled_controller
-from .plant import (
-    disturbance_torque,
-    environment_values,
-    five_bar_control_model,
-    friction_torque,
-)
+from .plant import disturbance_torque, environment_values, friction_torque
 from .result import SimulationResult
 from .scenario import Scenario
+from .setup import RunSetup
 from .simulation import check_divergence
-from .trajectory import JointTrajectory
 
 
-def _environment(scenario: Scenario) -> ca.Function:
+def _environment(scenario: Scenario, n: int) -> ca.Function:
     """``(t, dtheta) -> d(t) - f(dtheta)``, the torques the world adds to the control."""
-    t, w = ca.SX.sym("t"), ca.SX.sym("w", 2)
-    env = ca.DM(environment_values(scenario))
+    t, w = ca.SX.sym("t"), ca.SX.sym("w", n)
+    env = ca.DM(environment_values(scenario, n))
     world = disturbance_torque(t, env) - friction_torque(scenario.friction, w, env)
     return ca.Function("environment", [t, w], [world])
 
 
+class _FiveBarPlant:
+    """The five-bar's hand-written MuJoCo model, read as the loop reads any plant."""
+
+    def __init__(self, setup: RunSetup, dt: float) -> None:
+        self.mj = MujocoFiveBar(setup.scenario.plant, timestep=dt)
+        self._tip = self.mj.model.site("tip1").id
+
+    def measure(self) -> tuple[np.ndarray, np.ndarray]:
+        active = list(MujocoFiveBar.ACTIVE)
+        return self.mj.data.qpos[active], self.mj.data.qvel[active]
+
+    def position(self, theta: np.ndarray) -> np.ndarray:
+        return self.mj.data.site_xpos[self._tip][:2]
+
+
+class _DescribedPlant:
+    """A described mechanism's MuJoCo model (generated from its description)."""
+
+    def __init__(self, setup: RunSetup, dt: float) -> None:
+        from fivebar_smc.derivation.description import parse_description
+
+        from ..dynamics.mujoco_mechanism import MujocoMechanism
+
+        m = setup.mechanism
+        values = dict(zip(m.parameter_names, setup.p_true, strict=True))
+        self.mj = MujocoMechanism(parse_description(m.text, m.source), values, timestep=dt)
+        self._fk, self._p = setup.functions["fk"], setup.p_true
+
+    def measure(self) -> tuple[np.ndarray, np.ndarray]:
+        q, dq = self.mj.state()
+        return q[self.mj.active], dq[self.mj.active]
+
+    def position(self, theta: np.ndarray) -> np.ndarray:
+        return np.array(self._fk(theta, self._p)[0]).ravel()[:2]
+
+
 def simulate_mujoco(
-    scenario: Scenario,
+    setup: RunSetup,
     controller: Controller,
-    trajectory: JointTrajectory,
-    functions: dict[str, ca.Function],
     theta0: np.ndarray,
+    dtheta0: np.ndarray,
     on_divergence: str = "raise",
 ) -> SimulationResult:
-    """Run ``controller`` on the MuJoCo five-bar of ``scenario``; see the module docstring."""
+    """Run ``controller`` on the MuJoCo model of ``setup``'s mechanism; see the module docstring.
 
-    dt, steps, n = scenario.dt_s, scenario.steps, 2
-    p = scenario.plant.vector()
-    mj = MujocoFiveBar(scenario.plant, timestep=dt)
-    sc = sampled_controller(controller, five_bar_control_model(scenario, functions), trajectory, n)
-    world = _environment(scenario)
+    Parameters
+    ----------
+    setup : RunSetup
+        The scenario resolved against its mechanism (functions, true parameters, path).
+    controller : Controller
+        The control law, for the mechanism's joints.
+    theta0, dtheta0 : ndarray, shape (n,)
+        The initial actuated angles (rad) and rates (rad/s).
+    on_divergence : {"raise", "return"}
+        See :func:`~fivebar_smc.toolbox.sim.simulation.simulate`.
+    """
+    scenario, functions, p, n = setup.scenario, setup.functions, setup.p_true, setup.n
+    dt, steps = scenario.dt_s, scenario.steps
+    plant = _FiveBarPlant(setup, dt) if scenario.is_five_bar else _DescribedPlant(setup, dt)
+    mj = plant.mj
+    sc = sampled_controller(controller, setup.model(), setup.trajectory, n)
+    world = _environment(scenario, n)
     passive0 = np.array(functions["fk"](theta0, p)[1]).ravel()
-    mj.set_active_state(theta0, np.asarray(scenario.initial_velocity_rad_s, float), passive0)
+    mj.set_active_state(theta0, np.asarray(dtheta0, float), passive0)
     z = controller.initial_state(n)
     times = dt * np.arange(steps + 1)
     xs = np.full((2 * n + sc.n_states, steps + 1), np.nan)
     cols = {k: np.full((steps + 1, w), np.nan) for k, w in
             (("u", n), ("ddtheta", n), ("s", n), ("u_sw", n), ("F_hat", n), ("Pi_hat", n), ("theta_hat_norm", 1),
              ("theta_d", n), ("dtheta_d", n), ("ddtheta_d", n), ("P_d", 2), ("P", 2))}  # fmt: skip
-    active = list(MujocoFiveBar.ACTIVE)
-    tip = mj.model.site("tip1").id
     margin = np.full(steps + 1, np.nan)
+    # The plant's own margin with its parameters bound: where the CasADi path stops too.
+    true_plant, th = setup.plant(), ca.SX.sym("theta", n)
+    margin_of = ca.Function("margin", [th], [ca.substitute(
+        true_plant.margin(th), true_plant.parameters, ca.DM(true_plant.values))])  # fmt: skip
     start = time.perf_counter()
     with routed_warnings():  # instability is detected below, not logged to a file
         for k, t in enumerate(times):
-            x = np.concatenate([mj.data.qpos[active], mj.data.qvel[active]])
-            t1, t2 = (float(v) for v in functions["singularity"](x[:n], p))
-            margin[k] = min(t1, t2)
+            x = np.concatenate(plant.measure())
+            margin[k] = float(margin_of(x[:n]))
             if mj.unstable() or not np.all(np.isfinite(x)) or not np.all(np.isfinite(z)):
                 break  # MuJoCo resets its state on instability: nothing after this is the run
             if not margin[k] >= SINGULARITY_TOLERANCE:
@@ -90,7 +134,7 @@ def simulate_mujoco(
             for name, v in zip(("s", "u_sw", "F_hat", "Pi_hat", "theta_hat_norm", "theta_d", "dtheta_d", "ddtheta_d", "P_d"),
                                out[1:], strict=True):  # fmt: skip
                 cols[name][k] = v
-            cols["u"][k], cols["ddtheta"][k], cols["P"][k] = u, ddtheta, mj.data.site_xpos[tip][:2]
+            cols["u"][k], cols["ddtheta"][k], cols["P"][k] = u, ddtheta, plant.position(x[:n])
             if k == steps:
                 break
             z = z + dt * out[0]

@@ -39,7 +39,7 @@ from .closed_loop import (
     BindsStructure,
     LoopInputs,
     bind_structural,
-    law_signals,
+    checked_law,
     plant_signals,
     runtime_gains,
     structural_entries,
@@ -266,14 +266,13 @@ def build_sampled_loop(
     else:
         v, a, est_next = estimators.estimate(sensors, y, est, period, settings)
     ctx = ControlContext(t, y, v, r[:n], r[n : 2 * n], r[2 * n :], z, model)
-    u = controller.control(ctx)
+    u, _, zdot, signals = checked_law(controller, ctx, n, lambda u: a)
     applied = held if delayed else u
     command = ca.fmin(ca.fmax(applied, -limits), limits) if limited else applied
-    zdot, signals = controller.update(ctx, u, a)
     c_next = ca.vertcat(z + period * zdot, est_next, u if delayed else SX.zeros(0))
     controller_step = ca.Function(
         "controller_step", [t, y, dtheta_true, r, c, a_true, p],
-        [command, c_next, u, *law_signals(signals, n)],
+        [command, c_next, u, *signals.values()],
         ["t", "y", "dtheta_true", "r", "c", "a_true", "p"],
         ["u", "c_next", "u_law", *LAW_SIGNALS],
     )  # fmt: skip

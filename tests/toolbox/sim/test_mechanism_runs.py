@@ -1,0 +1,192 @@
+"""Closed loops on every built-in mechanism and on a user's description, the desired-path
+kinds, controllers for any n and a user's controller (DESIGN §15)."""
+
+import json
+import textwrap
+
+import numpy as np
+import pytest
+
+from fivebar_smc.derivation.description import description_text
+from fivebar_smc.toolbox.controllers import make_controller
+from fivebar_smc.toolbox.errors import InputError
+from fivebar_smc.toolbox.sim.experiment import rerun, run_experiment
+from fivebar_smc.toolbox.sim.scenario import scenario_from_toml
+from tests.cli_runs import run
+
+#: A scenario per built-in: the path each can follow, in its workspace.
+SCENARIOS = {
+    "two-link-arm": """
+        base = "nominal"
+        mechanism = "two-link-arm"
+        [trajectory]
+        kind = "figure-eight"
+        centre_m = [0.35, -0.2]
+        size_m = [0.08, 0.05]
+        period_s = 4.0
+    """,
+    "three-link-arm": """
+        base = "nominal"
+        mechanism = "three-link-arm"
+        [circle]
+        centre_m = [0.4, 0.1]
+        radius_m = 0.05
+        rate_rad_s = 1.0
+    """,
+    "four-bar": """
+        base = "nominal"
+        mechanism = "four-bar"
+        [trajectory]
+        kind = "joint"
+        offset_rad = [1.0]
+        amplitude_rad = [0.5]
+        frequency_hz = [0.5]
+    """,
+}
+
+
+def _scenario(tmp_path, name: str, top: str = ""):
+    path = tmp_path / f"{name}.toml"
+    path.write_text(top + textwrap.dedent(SCENARIOS[name]))
+    return scenario_from_toml(path)
+
+
+@pytest.mark.parametrize("mechanism", sorted(SCENARIOS))
+def test_the_proposed_law_tracks_on_every_built_in(tmp_path, mechanism):
+    sc = _scenario(tmp_path, mechanism)
+    result = run_experiment("ifotsmc", sc, duration=4.0)
+    assert not result.diverged
+    n = {"two-link-arm": 2, "three-link-arm": 3, "four-bar": 1}[mechanism]
+    assert result.theta.shape[1] == n and result.u.shape[1] == n and result.s.shape[1] == n
+    late = result.t > 2.0
+    error = np.abs(result.theta - result.theta_d)[late].max()
+    assert error < 0.05, error  # converged, from the path's start
+    # The record rebuilds the run bit for bit, the mechanism and path included.
+    again = rerun(result.provenance)
+    np.testing.assert_array_equal(again.theta, result.theta)
+
+
+def test_model_error_and_gravity_enter_the_controllers_model(tmp_path):
+    """With the model exact (estimate_com_scale = 1) the model-based law's s = D - u_sw (11) has
+    D = 0 on the vertical arm, so |s| stays within the switching term's step (Xi + varpi) dt:
+    F includes G_a (a model without it would leave D = -M^-1 G, about 10 rad/s²)."""
+    sc = _scenario(tmp_path, "two-link-arm", "estimate_com_scale = 1.0\n")
+    law = make_controller("ifotsmc-model", Xi=1e-6, varpi=1e-6)
+    result = run_experiment(law, sc, duration=1.0)
+    assert np.abs(result.s).max() < 4 * 2e-6 * sc.dt_s
+
+
+@pytest.mark.mujoco
+def test_mujoco_runs_the_same_loop_on_a_described_mechanism(tmp_path):
+    pytest.importorskip("mujoco")
+    sc = _scenario(tmp_path, "two-link-arm")
+    ours = run_experiment("smc", sc, duration=1.0)
+    theirs = run_experiment("smc", sc, duration=1.0, plant="mujoco")
+    # MuJoCo holds u over each step (a sampled controller) where ours is continuous: the two
+    # agree to the effect of that hold, not to rounding.
+    assert np.abs(ours.theta - theirs.theta).max() < 2e-3
+    assert not theirs.diverged
+
+
+def test_a_user_s_mechanism_file_runs_from_a_scenario_beside_it(tmp_path):
+    (tmp_path / "arm.toml").write_text(description_text("two-link-arm")[0].replace(
+        'name = "two-link-arm"', 'name = "my-arm"').replace("m2 = 0.8", "m2 = 1.1"))  # fmt: skip
+    text = SCENARIOS["two-link-arm"].replace('"two-link-arm"', '"arm.toml"')
+    (tmp_path / "run.toml").write_text(textwrap.dedent(text))
+    sc = scenario_from_toml(tmp_path / "run.toml")
+    result = run_experiment("smc", sc, duration=1.0)
+    assert not result.diverged and result.provenance["scenario"]["mechanism"].endswith("arm.toml")
+
+
+def test_per_joint_gains_follow_the_joints_and_unequal_ones_are_checked(tmp_path):
+    sc = _scenario(tmp_path, "three-link-arm")
+    result = run_experiment(make_controller("smc", K_V=(20.0, 20.0)), sc, duration=0.2)
+    assert result.provenance["controller"]["params"]["K_V"] == [20.0, 20.0, 20.0]
+    assert result.provenance["controller"]["params"]["rbf"]["inputs"] == 15
+    with pytest.raises(InputError, match=r"smc: K_V=\[1.0, 2.0\]: needs 1 value .* or 3"):
+        run_experiment(make_controller("smc", K_V=(1.0, 2.0)), sc, duration=0.2)
+
+
+def test_a_task_space_path_on_a_one_dof_mechanism_is_refused(tmp_path):
+    sc = _scenario(tmp_path, "four-bar")
+    from dataclasses import replace
+
+    from fivebar_smc.toolbox.sim.paths import Trajectory
+
+    with pytest.raises(InputError, match="no inverse kinematics; use kind = 'joint'"):
+        run_experiment("smc", replace(sc, trajectory=Trajectory()), duration=0.2)
+
+
+PLUGIN = '''
+from dataclasses import dataclass, field
+
+import casadi as ca
+
+from fivebar_smc.toolbox.controllers import Controller
+
+
+@dataclass(frozen=True)
+class PDParams:
+    kp: float = 400.0
+    kd: float = 40.0
+
+
+@dataclass(frozen=True)
+class PD(Controller):
+    """Computed torque with PD feedback: u = M (ddtheta_d - kd de - kp e) - M F."""
+
+    Params = PDParams
+    params: PDParams = field(default_factory=PDParams)
+    name = "pd"
+
+    def state_sizes(self, n):
+        return {}
+
+    def control(self, c):
+        v = c.ddtheta_d - self.params.kd * c.de - self.params.kp * c.e - c.model.F(c.theta, c.dtheta)
+        return c.model.Q_inv_times(c.theta, c.dtheta, v)
+
+    def update(self, c, u, ddtheta):
+        return ca.SX(0, 1), {SIGNAL: c.de + self.params.kd / 2 * c.e}
+'''
+
+
+@pytest.fixture
+def plugins(tmp_path, monkeypatch):
+    (tmp_path / "my_laws.py").write_text(PLUGIN.replace("SIGNAL", '"s"'))
+    (tmp_path / "bad_laws.py").write_text(PLUGIN.replace("SIGNAL", '"sliding"'))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return tmp_path
+
+
+def test_a_user_s_controller_runs_from_the_cli_and_reruns_from_its_record(
+    capsys, plugins, tmp_path
+):
+    (tmp_path / "sc.toml").write_text(textwrap.dedent(SCENARIOS["two-link-arm"]))
+    code, out, err = run(capsys, "simulate", "--controller", "my_laws:PD", "--set", "kp=900",
+                         "--scenario", str(tmp_path / "sc.toml"), "--duration", "2",
+                         "--out", str(tmp_path / "run"), "--json")  # fmt: skip
+    assert code == 0, err
+    summary = json.loads(out)
+    assert summary["provenance"]["controller"] == {"name": "my_laws:PD",
+                                                   "params": {"kp": 900.0, "kd": 40.0}}  # fmt: skip
+    code, out2, _ = run(capsys, "simulate", "--from", str(tmp_path / "run"), "--json")
+    assert code == 0
+    assert json.loads(out2)["tracking"] == summary["tracking"]
+
+
+def test_a_controller_that_omits_a_required_signal_is_refused_naming_it(capsys, plugins):
+    code, _, err = run(capsys, "simulate", "--controller", "bad_laws:PD", "--duration", "0.1")
+    assert code == 2 and "update() returns no signal 's'" in err and len(err.splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    ("spec", "message"),
+    [("no_such_module:PD", "cannot import module 'no_such_module'"),
+     ("my_laws:Nope", "module 'my_laws' has no 'Nope'"),
+     ("my_laws:PDParams", "is not a concrete subclass"),
+     ("pid", "allowed ifotsmc, smc")],
+)  # fmt: skip
+def test_bad_controller_specs_exit_2_naming_them(capsys, plugins, spec, message):
+    code, _, err = run(capsys, "simulate", "--controller", spec, "--duration", "0.1")
+    assert code == 2 and message in err and len(err.splitlines()) == 1
