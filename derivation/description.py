@@ -38,6 +38,7 @@ files), with the standard library and sympy.
 
 from __future__ import annotations
 
+import functools
 import keyword
 import math
 import re
@@ -408,9 +409,15 @@ def description_from_table(table: dict) -> MechanismDescription:
 BUILTIN_FOLDER = Path(__file__).resolve().parent / "mechanisms"
 
 
+@functools.cache
 def builtin_mechanisms() -> tuple[str, ...]:
     """Names of the built-in mechanisms (``five-bar``, ``two-link-arm`` ...)."""
     return tuple(sorted(p.stem for p in BUILTIN_FOLDER.glob("*.toml")))
+
+
+@functools.cache
+def _builtin_text(name: str) -> str:
+    return (BUILTIN_FOLDER / f"{name}.toml").read_text(encoding="utf-8")
 
 
 def description_text(name_or_path: str | Path) -> tuple[str, str]:
@@ -424,7 +431,7 @@ def description_text(name_or_path: str | Path) -> tuple[str, str]:
     """
     text = str(name_or_path)
     if text in builtin_mechanisms():
-        return (BUILTIN_FOLDER / f"{text}.toml").read_text(encoding="utf-8"), f"built-in {text}"
+        return _builtin_text(text), f"built-in {text}"
     if not text.endswith(".toml"):
         raise DescriptionError(f"mechanism {text!r}: allowed {', '.join(builtin_mechanisms())} "
                                "or a FILE.toml")  # fmt: skip

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import sympy as sp
+from sympy.simplify.fu import TR8
 
 
 class NotDerivedError(RuntimeError):
@@ -251,9 +252,11 @@ class PlanarLinkage:
         self._lagrangian = self._T - self._V
         n = len(q)
         hess = sp.hessian(self._lagrangian, qd)
-        # Entries are small (products of two unit vectors): per-entry trigsimp
-        # collapses cos a cos b + sin a sin b into cos(a - b).
-        self._M = sp.Matrix(n, n, lambda i, j: sp.trigsimp(sp.expand_trig(hess[i, j])))
+        # Entries are sums of products of two unit vectors' components: product-to-sum
+        # (Fu's TR8) turns cos a cos b + sin a sin b into cos(a - b) directly. It gives the
+        # same expressions as trigsimp (identical for the five-bar and the two-link arm) about
+        # 100 times faster (a 3R arm: 0.1 s against 10 s).
+        self._M = sp.Matrix(n, n, lambda i, j: sp.expand(TR8(sp.expand(hess[i, j]))))
         self._C = self._christoffel_coriolis(self._M)
         self._G = sp.Matrix([sp.diff(self._V, qi) for qi in q])
         self._derive_closure()

@@ -672,6 +672,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
         )
         n = result["tuning_recomputed"]
         print(f"  tuned comparison: {n} tuning run(s) recomputed, the others read from the cache")
+        print(f"  beyond the five-bar: {result['beyond_recomputed']} run(s) recomputed, the others "
+              "read from the cache")  # fmt: skip
         for c in result["claims"]:
             print(f"  {c['claim']}\n      -> {c['verdict']}")
     return 0

@@ -25,7 +25,6 @@ import numpy as np
 from fivebar_smc.analysis.chatter import chattering
 from fivebar_smc.analysis.stability import controller_surfaces
 from fivebar_smc.analysis.summary import summarize
-from fivebar_smc.analysis.tracking import tracking_errors
 
 from ..controllers import make_controller
 from ..dynamics.model import load_functions
@@ -37,10 +36,11 @@ from ..sim.sweep import run_sweep, sweep_chunk
 from ..sim.trajectory import circle_trajectory
 from ..storage.atomic import publish_folder, write_text_atomic
 from ..storage.provenance import stamp
-from . import fair_comparison, real_robot
+from . import fair_comparison, other_mechanisms, real_robot
 from . import figures as figs
 from .derivation_report import derive
 from .progress import ProgressFn, no_progress
+from .report_tables import CHATTER_WINDOW, fmt, metric_row, metrics_lines, window_max
 
 #: (label, controller, surface) of every run, in the report's order.
 RUNS = [
@@ -63,8 +63,6 @@ CONVERGED_GROWTH = 0.01
 #: Shortest horizon whose runs hold every window a verdict reads (steady [1, 3) s, and
 #: 0.5 s after the disturbance at 3 s).
 MIN_DURATION_S = 3.5
-#: Chattering is measured in the steady window, away from the start and the disturbance.
-CHATTER_WINDOW = (1.0, 3.0)
 
 
 @dataclass(frozen=True)
@@ -184,26 +182,11 @@ def _plants_table(runs, mj_runs) -> list[str]:
     for (sc, lb), m in mj_runs.items():
         r = runs[(sc, lb)]
         lines.append(
-            f"| {sc} | {lb} | {_g(_window_max(r, 'joint', 'steady'))} / {_g(_window_max(m, 'joint', 'steady'))} "
-            f"| {_g(_window_max(r, 'joint', 'disturbed'))} / {_g(_window_max(m, 'joint', 'disturbed'))} "
-            f"| {_g(r.diverged_at_s)} / {_g(m.diverged_at_s)} |"
+            f"| {sc} | {lb} | {fmt(window_max(r, 'joint', 'steady'))} / {fmt(window_max(m, 'joint', 'steady'))} "
+            f"| {fmt(window_max(r, 'joint', 'disturbed'))} / {fmt(window_max(m, 'joint', 'disturbed'))} "
+            f"| {fmt(r.diverged_at_s)} / {fmt(m.diverged_at_s)} |"
         )
     return lines
-
-
-def _window_max(r, key: str, window: str):
-
-    w = tracking_errors(r)[window]
-    v = max(w.max_joint_error_rad) if key == "joint" else w.max_ee_error_m
-    return None if v is None or not np.isfinite(v) else float(v)
-
-
-def _g(x, unit: str = "") -> str:
-    if x is None:
-        return "—"
-    if isinstance(x, bool):
-        return "yes" if x else "no"
-    return f"{x:.3g}{unit}"
 
 
 def evaluate_claims(runs, metrics) -> list[Claim]:
@@ -212,7 +195,7 @@ def evaluate_claims(runs, metrics) -> list[Claim]:
     prop, prn = "IFOTSMC full-order", "IFOTSMC printed"
 
     def worst_ee(sc, lb):
-        vals = [_window_max(runs[(sc, lb)], "ee", w) for w in ("steady", "disturbed")]
+        vals = [window_max(runs[(sc, lb)], "ee", w) for w in ("steady", "disturbed")]
         vals = [v for v in vals if v is not None]
         return max(vals) if vals else None
 
@@ -228,8 +211,8 @@ def evaluate_claims(runs, metrics) -> list[Claim]:
         verdict = "does not hold"
     claims.append(Claim(
         "End-effector errors of 1e-6 – 1e-7 m under model error, friction and the disturbance",
-        f"full-order IFOTSMC, max over [1, end]: {_g(acc_p, ' m')} on `paper`, {_g(acc_n, ' m')} on `nominal`; "
-        f"printed surface: diverged at {_g(runs[(P, prn)].diverged_at_s, ' s')} on `paper`",
+        f"full-order IFOTSMC, max over [1, end]: {fmt(acc_p, ' m')} on `paper`, {fmt(acc_n, ' m')} on `nominal`; "
+        f"printed surface: diverged at {fmt(runs[(P, prn)].diverged_at_s, ' s')} on `paper`",
         verdict,
     ))  # fmt: skip
 
@@ -246,15 +229,15 @@ def evaluate_claims(runs, metrics) -> list[Claim]:
     claims.append(Claim(
         "RBFNN-SMC and RBFNN-TSMC chatter (discontinuous control)",
         f"step-change ratio when the step is halved: SMC x{rs:.2f}, TSMC x{rt:.2f}; power above 50 Hz in "
-        f"[1, 3) s on `nominal` / `paper`: SMC {_g(hf[(N, 'RBFNN-SMC')])} / {_g(hf[(P, 'RBFNN-SMC')])}, TSMC "
-        f"{_g(hf[(N, 'RBFNN-TSMC')])} / {_g(hf[(P, 'RBFNN-TSMC')])}, proposed {_g(hf[(N, prop)])} / {_g(hf[(P, prop)])}",
+        f"[1, 3) s on `nominal` / `paper`: SMC {fmt(hf[(N, 'RBFNN-SMC')])} / {fmt(hf[(P, 'RBFNN-SMC')])}, TSMC "
+        f"{fmt(hf[(N, 'RBFNN-TSMC')])} / {fmt(hf[(P, 'RBFNN-TSMC')])}, proposed {fmt(hf[(N, prop)])} / {fmt(hf[(P, prop)])}",
         "holds" if rs >= CONTINUITY_RATIO and rt >= CONTINUITY_RATIO else "does not hold",
     ))  # fmt: skip
 
     def better(sc):
-        mine = [_window_max(runs[(sc, prop)], "joint", w) for w in ("steady", "disturbed")]
+        mine = [window_max(runs[(sc, prop)], "joint", w) for w in ("steady", "disturbed")]
         rivals = [
-            [_window_max(runs[(sc, lb)], "joint", w) for w in ("steady", "disturbed")]
+            [window_max(runs[(sc, lb)], "joint", w) for w in ("steady", "disturbed")]
             for lb in ("RBFNN-SMC", "RBFNN-TSMC")
         ]
         if runs[(sc, prop)].diverged or None in mine:
@@ -268,12 +251,12 @@ def evaluate_claims(runs, metrics) -> list[Claim]:
     b_n, _ = better(N)
     claims.append(Claim(
         "Better accuracy and robustness than RBFNN-SMC and RBFNN-TSMC",
-        f"max joint error steady / after the disturbance on `paper`: proposed {_g(m_p[0])} / {_g(m_p[1])} rad, "
-        f"SMC {_g(_window_max(runs[(P, 'RBFNN-SMC')], 'joint', 'steady'))} / "
-        f"{_g(_window_max(runs[(P, 'RBFNN-SMC')], 'joint', 'disturbed'))} rad, TSMC "
-        f"{_g(_window_max(runs[(P, 'RBFNN-TSMC')], 'joint', 'steady'))} / "
-        f"{_g(_window_max(runs[(P, 'RBFNN-TSMC')], 'joint', 'disturbed'))} rad"
-        + (f" (TSMC diverged at {_g(runs[(P, 'RBFNN-TSMC')].diverged_at_s, ' s')})" if runs[(P, 'RBFNN-TSMC')].diverged else ""),
+        f"max joint error steady / after the disturbance on `paper`: proposed {fmt(m_p[0])} / {fmt(m_p[1])} rad, "
+        f"SMC {fmt(window_max(runs[(P, 'RBFNN-SMC')], 'joint', 'steady'))} / "
+        f"{fmt(window_max(runs[(P, 'RBFNN-SMC')], 'joint', 'disturbed'))} rad, TSMC "
+        f"{fmt(window_max(runs[(P, 'RBFNN-TSMC')], 'joint', 'steady'))} / "
+        f"{fmt(window_max(runs[(P, 'RBFNN-TSMC')], 'joint', 'disturbed'))} rad"
+        + (f" (TSMC diverged at {fmt(runs[(P, 'RBFNN-TSMC')].diverged_at_s, ' s')})" if runs[(P, 'RBFNN-TSMC')].diverged else ""),
         "holds" if b_p else ("holds only with the corrected surface and without friction and disturbance" if b_n else "does not hold"),
     ))  # fmt: skip
 
@@ -291,7 +274,7 @@ def evaluate_claims(runs, metrics) -> list[Claim]:
     claims.append(Claim(
         "The adaptive gains Π̂ converge to constants",
         "growth of Π̂ over the last second (full-order IFOTSMC): "
-        + ", ".join(f"`{sc}` {_g(g)}" for sc, g in growth.items()),
+        + ", ".join(f"`{sc}` {fmt(g)}" for sc, g in growth.items()),
         "holds" if all(conv.values()) else ("holds only without friction and disturbance" if conv.get(N) else "does not hold"),
     ))  # fmt: skip
 
@@ -312,9 +295,9 @@ def evaluate_claims(runs, metrics) -> list[Claim]:
         "Lyapunov stability: V̇ ≤ −ϖ‖s‖ and the tracking errors go to zero (Theorems 1, 2)",
         f"printed surface: sliding dynamics unstable (roots with real part up to "
         f"{max(r.real for r in printed_sd.roots):.3g}), diverges on every scenario; full-order: bound broken in "
-        f"{_g(ly_n['bound_violation_fraction'])} of the reaching samples on `nominal`, "
-        f"{_g(ly_p['bound_violation_fraction'])} on `paper`; V stays below {ly_n['threshold']:g} from "
-        f"{_g(ly_n['settled_below_threshold_s'], ' s')} on `nominal`, {_g(ly_p['settled_below_threshold_s'], ' s')} on `paper`",
+        f"{fmt(ly_n['bound_violation_fraction'])} of the reaching samples on `nominal`, "
+        f"{fmt(ly_p['bound_violation_fraction'])} on `paper`; V stays below {ly_n['threshold']:g} from "
+        f"{fmt(ly_n['settled_below_threshold_s'], ' s')} on `nominal`, {fmt(ly_p['settled_below_threshold_s'], ' s')} on `paper`",
         verdict,
     ))  # fmt: skip
     return claims
@@ -387,24 +370,9 @@ def reversal_evidence(sign_run, smooth_run, half_width: float = 0.05) -> dict | 
 
 
 def _metrics_table(runs, metrics) -> list[str]:
-    head = ("| scenario | controller | diverged at (s) | steady max abs(e) (rad) | after-disturbance max abs(e) (rad) "
-            "| steady max abs(P−Pd) (m) | TV(u)/s (N m/s) | power > 50 Hz | largest step of u (N m) "
-            "| reaching (s) | re-reaching (s) | V̇ ≤ −ϖ·abs(s) holds |")  # fmt: skip
-    lines = [head, "|" + "---|" * 12]
-    for (sc, lb), r in runs.items():
-        m = metrics[(sc, lb)]
-        ch = chattering(r, window=figs.chattering_window(r, CHATTER_WINDOW))
-        reach = [x for x in m["reaching_time_s"] if x is not None]
-        rereach = [x for x in m["rereaching_time_s"] if x is not None]
-        lines.append(
-            f"| {sc} | {lb} | {_g(r.diverged_at_s)} | {_g(_window_max(r, 'joint', 'steady'))} "
-            f"| {_g(_window_max(r, 'joint', 'disturbed'))} | {_g(_window_max(r, 'ee', 'steady'))} "
-            f"| {_g(float(np.mean(ch.tv_per_s)))} | {_g(max(ch.hf_power_fraction))} | {_g(max(ch.max_step_jump))} "
-            f"| {_g(max(reach)) if len(reach) == len(m['reaching_time_s']) else 'not reached'} "
-            f"| {_g(max(rereach)) if rereach and len(rereach) == len(m['rereaching_time_s']) else '—'} "
-            f"| {_g(m['lyapunov']['bound_holds'])} |"
-        )
-    return lines
+    return metrics_lines(
+        [(sc, lb, metric_row(r, metrics[(sc, lb)])) for (sc, lb), r in runs.items()]
+    )
 
 
 INCONSISTENCIES = [
@@ -467,6 +435,7 @@ def render(
     grid=None,
     robot=None,
     fair=None,
+    beyond=None,
 ) -> str:
     """The Markdown of the reproduction report (``robot``: the matrix of
     :func:`~fivebar_smc.toolbox.app.real_robot.run_matrix`; ``fair``: the tuned comparison
@@ -582,16 +551,16 @@ def render(
             "",
             f"The viscous friction (0.7 N m s) stays on in every cell, so the corner (0, 0) is not `nominal`: "
             f"viscous friction alone leaves the full-order IFOTSMC at "
-            f"{_g(grid[('IFOTSMC full-order', 0.0, 0.0)]['steady_max_joint_error_rad'])} rad in [1, 3) s, against "
-            f"{_g(_window_max(runs[('nominal', 'IFOTSMC full-order')], 'joint', 'steady'))} rad on `nominal` "
+            f"{fmt(grid[('IFOTSMC full-order', 0.0, 0.0)]['steady_max_joint_error_rad'])} rad in [1, 3) s, against "
+            f"{fmt(window_max(runs[('nominal', 'IFOTSMC full-order')], 'joint', 'steady'))} rad on `nominal` "
             f"(0.7 N m s at the path's joint rates is {scale['viscous_acc_max']:.0f} rad/s² at most).",
             "",
             f"Monte-Carlo (`fivebar-smc sweep`, the default ranges: ±10 % on every mass, inertia and centre of mass, "
             f"Coulomb 0 – 0.3 N m, viscous 0.5 – 0.9 N m s, disturbance 0 – 2 N m from 2.5 – 3.5 s; seed 0): "
             f"{sweep.samples} samples of the full-order IFOTSMC in {sweep.wall_s:.1f} s; diverged "
-            f"{st['diverged_fraction']:.0%}; max joint error in [1, 3) s median {_g(sj.get('p50'))} rad "
-            f"(95 % below {_g(sj.get('p95'))}), after the disturbance median {_g(dj.get('p50'))} rad "
-            f"(95 % below {_g(dj.get('p95'))}).",
+            f"{st['diverged_fraction']:.0%}; max joint error in [1, 3) s median {fmt(sj.get('p50'))} rad "
+            f"(95 % below {fmt(sj.get('p95'))}), after the disturbance median {fmt(dj.get('p50'))} rad "
+            f"(95 % below {fmt(dj.get('p95'))}).",
             "",
         ]
     if robot is not None:
@@ -600,6 +569,8 @@ def render(
         )
     if fair is not None:
         lines += fair_comparison.render(fair, duration)
+    if beyond is not None:
+        lines += other_mechanisms.render(beyond)
     lines += [
         "## The same experiment on an independent plant: MuJoCo",
         "",
@@ -669,7 +640,8 @@ def build_report(
     n_mujoco = len(RUNS) * len(PLANT_SCENARIOS) if with_mujoco else 1
     n_robot = len(real_robot.SCENARIOS) * len(real_robot.CONTROLLERS)
     n_fair = fair_comparison.group_count()
-    n = len(RUNS) * len(SCENARIOS) + n_mujoco + n_robot + n_fair + _OTHER_STAGES
+    n_beyond = other_mechanisms.run_count()
+    n = len(RUNS) * len(SCENARIOS) + n_mujoco + n_robot + n_fair + n_beyond + _OTHER_STAGES
     done, lock = 0, threading.Lock()  # stages started; the tuned comparison reports from its thread
 
     def stage(what: str) -> None:
@@ -686,10 +658,12 @@ def build_report(
     # The real-robot matrix's and the tuned comparison's worker processes run beside the
     # stages below, which leave a core idle much of the time (MuJoCo's Python loop,
     # single-threaded C builds); they need only the derived dynamics, cached by now.
-    with ThreadPoolExecutor(2) as background:
+    with ThreadPoolExecutor(3) as background:
         robot_future = background.submit(real_robot.run_matrix, duration, progress=run_stage)
         fair_future = background.submit(fair_comparison.run_comparison, duration,
                                         progress=run_stage)  # fmt: skip
+        beyond_future = background.submit(other_mechanisms.run_section, duration,
+                                          progress=run_stage, workers=2)  # fmt: skip
         runs = run_all(duration, functions, progress=run_stage)
         if with_mujoco:
             mj_runs = run_mujoco(duration, functions, progress=run_stage)
@@ -702,6 +676,7 @@ def build_report(
         sweep = report_sweep(duration)
         robot = robot_future.result()
         fair = fair_future.result()
+        beyond = beyond_future.result()
         stage("metrics and claims (with the step-halving runs)")
         metrics = {k: summarize(r) for k, r in runs.items()}
         claims = evaluate_claims(runs, metrics)
@@ -758,9 +733,10 @@ def build_report(
             derive(out)
             seconds = time.perf_counter() - start
             n_runs = (len(runs) + (len(mj_runs) if mj_runs else 0) + len(grid) + sweep.samples
-                      + real_robot.run_count() + fair_comparison.run_count(fair))  # fmt: skip
+                      + real_robot.run_count() + fair_comparison.run_count(fair)
+                      + other_mechanisms.run_count())  # fmt: skip
             text = render(runs, metrics, claims, sliding, scale, reversal, names, stamp(seconds, f"{n_runs} runs"),
-                          duration, mj_runs, sweep, grid, robot, fair)  # fmt: skip
+                          duration, mj_runs, sweep, grid, robot, fair, beyond)  # fmt: skip
             publish_folder(
                 out / "figures",
                 lambda folder: [
@@ -770,7 +746,8 @@ def build_report(
         path = out / "reproduction.md"
         write_text_atomic(path, text)
         return {"path": str(path), "seconds": seconds, "figures": sorted(names.values()),
-                "claims": [c.__dict__ for c in claims], "tuning_recomputed": fair.recomputed}  # fmt: skip
+                "claims": [c.__dict__ for c in claims], "tuning_recomputed": fair.recomputed,
+                "beyond_recomputed": beyond.recomputed}  # fmt: skip
 
 
 __all__ = ["RUNS", "SCENARIOS", "Claim", "build_report", "evaluate_claims", "run_all"]

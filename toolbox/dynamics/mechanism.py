@@ -235,6 +235,7 @@ class Mechanism:
 
 
 _LOADED = memo("generated functions of described mechanisms", 16)
+_PARSED = memo("parsed mechanism descriptions", 32)
 
 
 def load_mechanism(name_or_path: str | Path) -> Mechanism:
@@ -258,7 +259,10 @@ def load_mechanism(name_or_path: str | Path) -> Mechanism:
     """
     try:
         text, source = description_text(name_or_path)
-        return Mechanism(parse_description(text, source), text, source)
+        # Parsed once per text: a parse costs about 20 ms, a run's setup a fraction of that.
+        if (text, source) not in _PARSED:
+            _PARSED[(text, source)] = Mechanism(parse_description(text, source), text, source)
+        return _PARSED[(text, source)]
     except DescriptionError as exc:
         raise InputError(str(exc)) from None
 

@@ -41,7 +41,7 @@ from ..dynamics.c_export import PREFIX
 from ..dynamics.model import FiveBarModel, load_functions
 from ..errors import ComputationError, InputError
 from ..sim import estimators
-from ..sim.experiment import run_provenance, scenario_loop
+from ..sim.experiment import require_five_bar, run_provenance, scenario_loop
 from ..sim.hardware import ESTIMATORS
 from ..sim.integration import Integration
 from ..sim.sampled_loop import SampledLoop
@@ -376,6 +376,7 @@ def export_controller(
         An estimator a deployed controller cannot run, or a law that reads time or
         the true state; ``out`` not writable.
     """
+    require_five_bar(scenario, "export --controller")
     sc = deployable_scenario(scenario, estimator)
     functions = functions or load_functions()
     loop = scenario_loop(controller, sc, functions)

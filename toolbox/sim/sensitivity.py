@@ -27,7 +27,7 @@ from ..controllers import Controller
 from ..controllers.gains import gain_values, search_space
 from ..dynamics.model import load_functions
 from .closed_loop import rk4_step
-from .experiment import batch_inputs, scenario_loop
+from .experiment import batch_inputs, require_five_bar, scenario_loop
 from .sampled_loop import SampledLoop
 from .scenario import Scenario
 from .trajectory import validate_path
@@ -177,6 +177,7 @@ def sensitivity(
     -------
     Sensitivity
     """
+    require_five_bar(scenario, "sensitivity")
     names = names or tuple(g.field for g in search_space(controller))
     values = gain_values(controller, names)
     fn, value = surrogate_function(controller, scenario, names, transient_s=transient_s,

@@ -94,16 +94,17 @@ class RunSetup:
             if sc.initial_theta_rad:
                 key = f"initial_theta_rad={list(sc.initial_theta_rad)!r}"
                 theta0 = np.array(sc.initial_theta_rad, float)
+                model.check_configuration(theta0)
             elif from_position:
                 key = f"initial_position_m={list(sc.initial_position_m)!r}"
                 point = list(sc.initial_position_m)
                 if self.mechanism.task_size == 3:  # with the orientation the path holds
                     point.append(sc.trajectory.orientation_rad)
-                theta0 = model.ik(point)
+                theta0 = model.ik(point)  # checked there
             else:
                 key = "the desired path's start"
                 theta0 = np.array(self.trajectory(0.0)[0]).ravel()
-            model.check_configuration(theta0)
+                model.check_configuration(theta0)
         except ComputationError as exc:
             raise InputError(f"{key}: {exc}") from None
         return theta0, dtheta0

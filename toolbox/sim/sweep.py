@@ -37,7 +37,7 @@ from ..dynamics.model import SINGULARITY_TOLERANCE, load_functions
 from ..errors import InputError
 from ..storage.memo import memo
 from .chunks import chunk_runner
-from .experiment import batch_inputs, run_provenance, scenario_loop, structure_key
+from .experiment import batch_inputs, require_five_bar, run_provenance, scenario_loop, structure_key
 from .integration import Integration
 from .lanes import LaneRollout, build_batch_rollout
 from .scenario import DEFAULT_UNCERTAINTY, Disturbance, Scenario, check_ranges
@@ -343,6 +343,7 @@ def run_sweep(
         ``samples`` not a whole number >= 1, a range that cannot be swept, or a
         scheduler that cannot be reached (or Dask not installed).
     """
+    require_five_bar(base, "sweep")
     scenarios, values, names = sample_scenarios(base, samples, seed)
     chunks = [scenarios[i : i + chunk] for i in range(0, len(scenarios), chunk)]
     start = time.perf_counter()

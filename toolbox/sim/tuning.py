@@ -38,7 +38,7 @@ from ..dynamics.model import SINGULARITY_TOLERANCE, load_functions
 from ..errors import InputError, TheoryWarning
 from ..storage.memo import memo
 from .chunks import chunk_runner
-from .experiment import batch_inputs, run_provenance, scenario_loop, structure_key
+from .experiment import batch_inputs, require_five_bar, run_provenance, scenario_loop, structure_key
 from .integration import Integration
 from .lanes import LaneRollout, build_batch_rollout
 from .scenario import Scenario
@@ -352,6 +352,7 @@ def tune(
     InputError
         A budget below one generation, bad settings or space, a scenario that cannot be run.
     """
+    require_five_bar(scenario, "tune")
     start = time.perf_counter()
     space = tuple(space) if space is not None else search_space(controller)
     settings = settings or TuningSettings()

@@ -1,0 +1,74 @@
+"""The metrics table the reproduction report prints, one row per run, shared by its sections
+(the paper's experiment and the runs beyond the five-bar)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fivebar_smc.analysis.chatter import chattering
+from fivebar_smc.analysis.summary import summarize
+from fivebar_smc.analysis.tracking import tracking_errors
+
+from . import figures as figs
+
+#: Chattering is measured in the steady window, away from the start and the disturbance.
+CHATTER_WINDOW = (1.0, 3.0)
+
+
+def fmt(x, unit: str = "") -> str:
+    """A figure as the report prints it: 3 significant digits, "—" for none, yes/no."""
+    if x is None:
+        return "—"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    return f"{x:.3g}{unit}"
+
+
+def window_max(r, key: str, window: str) -> float | None:
+    """The largest joint error (``key="joint"``, rad) or end-effector error (``"ee"``, m) of
+    run ``r`` in a window of :func:`~fivebar_smc.analysis.tracking.tracking_errors`; None
+    where it cannot be measured."""
+    w = tracking_errors(r)[window]
+    v = max(w.max_joint_error_rad) if key == "joint" else w.max_ee_error_m
+    return None if v is None or not np.isfinite(v) else float(v)
+
+
+def metric_row(r, m: dict | None = None) -> dict:
+    """The figures of one run for :func:`metrics_lines`, JSON-ready (``m``: its
+    :func:`~fivebar_smc.analysis.summary.summarize`, computed when omitted)."""
+    m = m if m is not None else summarize(r)
+    ch = chattering(r, window=figs.chattering_window(r, CHATTER_WINDOW))
+    reach = [x for x in m["reaching_time_s"] if x is not None]
+    rereach = [x for x in m["rereaching_time_s"] if x is not None]
+    return {
+        "diverged_at_s": r.diverged_at_s,
+        "steady_joint": window_max(r, "joint", "steady"),
+        "disturbed_joint": window_max(r, "joint", "disturbed"),
+        "steady_ee": window_max(r, "ee", "steady"),
+        "tv_per_s": float(np.mean(ch.tv_per_s)),
+        "hf_fraction": float(max(ch.hf_power_fraction)),
+        "max_step": float(max(ch.max_step_jump)),
+        "reaching_s": max(reach) if len(reach) == len(m["reaching_time_s"]) else "not reached",
+        "rereaching_s": max(rereach)
+        if rereach and len(rereach) == len(m["rereaching_time_s"])
+        else None,
+        "lyapunov_bound_holds": m["lyapunov"]["bound_holds"],
+    }
+
+
+def metrics_lines(rows: list[tuple[str, str, dict]]) -> list[str]:
+    """The Markdown table of ``(scenario, controller, metric_row)`` rows."""
+    head = ("| scenario | controller | diverged at (s) | steady max abs(e) (rad) | after-disturbance max abs(e) (rad) "
+            "| steady max abs(P−Pd) (m) | TV(u)/s (N m/s) | power > 50 Hz | largest step of u (N m) "
+            "| reaching (s) | re-reaching (s) | V̇ ≤ −ϖ·abs(s) holds |")  # fmt: skip
+    lines = [head, "|" + "---|" * 12]
+    for sc, lb, row in rows:
+        reach = row["reaching_s"]
+        lines.append(
+            f"| {sc} | {lb} | {fmt(row['diverged_at_s'])} | {fmt(row['steady_joint'])} "
+            f"| {fmt(row['disturbed_joint'])} | {fmt(row['steady_ee'])} | {fmt(row['tv_per_s'])} "
+            f"| {fmt(row['hf_fraction'])} | {fmt(row['max_step'])} "
+            f"| {reach if isinstance(reach, str) else fmt(reach)} | {fmt(row['rereaching_s'])} "
+            f"| {fmt(row['lyapunov_bound_holds'])} |"
+        )
+    return lines
