@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 import threading
 import warnings
 from dataclasses import asdict, dataclass, replace
@@ -42,7 +41,7 @@ from ..storage.cache import cached_build, hash_key
 from ..storage.provenance import software
 from .progress import ProgressFn, no_progress
 from .real_robot import CONTROLLERS
-from .workers import run_in_workers, worker_count
+from .workers import read_job, run_in_workers, worker_count
 
 SCENARIOS = ("smooth-friction", "paper")
 #: The constraints every law is tuned under: a motor's peak torque and a smoothness budget
@@ -238,7 +237,7 @@ def run_comparison(
 
 def _worker_main() -> None:
     """A worker of :func:`run_comparison`: groups on stdin (JSON), one JSON line per group out."""
-    job = json.loads(sys.stdin.read())
+    job = read_job()
     for g in job["groups"]:
         print(json.dumps(_run(g, job["duration"])), flush=True)
 

@@ -10,7 +10,6 @@ recomputes none; the section says how many it recomputed.
 from __future__ import annotations
 
 import json
-import sys
 import threading
 import warnings
 from dataclasses import dataclass, replace
@@ -27,7 +26,7 @@ from ..storage.provenance import software
 from .fair_comparison import SIMULATION_SOURCES
 from .progress import ProgressFn, no_progress
 from .report_tables import metric_row, metrics_lines
-from .workers import run_in_workers
+from .workers import read_job, run_in_workers
 
 #: The mechanisms and paths: (label, mechanism, scenario changes).
 CASES = (
@@ -86,7 +85,7 @@ def _row(sc: Scenario, name: str, surface: str | None) -> tuple[dict, bool]:
 
 
 def run_section(
-    duration: float | None = None, *, progress: ProgressFn = no_progress, workers: int = 1
+    duration: float | None = None, *, progress: ProgressFn = no_progress, workers: int = 0
 ) -> Section:
     """Run (or load) every row of the section.
 
@@ -97,9 +96,9 @@ def run_section(
     progress : callable (k, n, what), optional
         Called as each row is done.
     workers : int
-        1 (default): in this process; more: in that many fresh worker interpreters
+        0 (default): in this process; more: in that many fresh worker interpreters
         (:mod:`~fivebar_smc.toolbox.app.workers`: CasADi graphs may not be built from two
-        threads, so the report runs the section beside its other stages this way).
+        threads, so the report runs the section beside its other stages in one).
     """
     groups = [[case, condition, label] for case, _, _ in CASES for condition, _ in CONDITIONS
               for label, _, _ in CONTROLLERS]  # fmt: skip
@@ -112,7 +111,7 @@ def run_section(
             case, condition, label = item["group"]
             progress(len(rows), len(groups), f"beyond the five-bar: {label} on {case}, {condition}")
 
-    if workers == 1:
+    if workers == 0:
         for group in groups:
             collect(run_group(group, duration))
     else:
@@ -186,7 +185,7 @@ def render(section: Section) -> list[str]:
 
 def _worker_main() -> None:
     """A worker of :func:`run_section`: groups on stdin (JSON), one JSON line per group out."""
-    job = json.loads(sys.stdin.read())
+    job = read_job()
     for group in job["groups"]:
         print(json.dumps(run_group(group, job["duration"])), flush=True)
 

@@ -21,7 +21,6 @@ compiles them in parallel (:mod:`fivebar_smc.toolbox.app.workers`: fresh
 from __future__ import annotations
 
 import json
-import sys
 import threading
 import warnings
 from dataclasses import asdict, dataclass, replace
@@ -35,7 +34,7 @@ from ..sim.experiment import run_experiment
 from ..sim.hardware import Actuator, Sampling, Sensors
 from ..sim.scenario import BUILTIN, Scenario
 from .progress import ProgressFn, no_progress
-from .workers import run_in_workers, worker_count
+from .workers import read_job, run_in_workers, worker_count
 
 #: (label, controller, surface): the report's laws and the two modern baselines.
 CONTROLLERS = [
@@ -182,7 +181,7 @@ def run_matrix(
 
 def _worker_main() -> None:
     """A worker of :func:`run_matrix`: groups on stdin (JSON), one JSON line per group out."""
-    job = json.loads(sys.stdin.read())
+    job = read_job()
     for sc, label in job["groups"]:
         cells = run_group(sc, label, job["duration"])
         row = {"scenario": sc, "label": label,

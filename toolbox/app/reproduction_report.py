@@ -38,7 +38,7 @@ from ..storage.atomic import publish_folder, write_text_atomic
 from ..storage.provenance import stamp
 from . import fair_comparison, other_mechanisms, real_robot
 from . import figures as figs
-from .derivation_report import derive
+from .derivation_report import checks_entry, derive
 from .progress import ProgressFn, no_progress
 from .report_tables import CHATTER_WINDOW, fmt, metric_row, metrics_lines, window_max
 
@@ -663,7 +663,7 @@ def build_report(
         fair_future = background.submit(fair_comparison.run_comparison, duration,
                                         progress=run_stage)  # fmt: skip
         beyond_future = background.submit(other_mechanisms.run_section, duration,
-                                          progress=run_stage, workers=2)  # fmt: skip
+                                          progress=run_stage, workers=1)  # fmt: skip
         runs = run_all(duration, functions, progress=run_stage)
         if with_mujoco:
             mj_runs = run_mujoco(duration, functions, progress=run_stage)
@@ -674,6 +674,9 @@ def build_report(
         grid = robustness_grid(duration)
         stage("Monte-Carlo sweep")
         sweep = report_sweep(duration)
+        # The derivation report's checks (cached) while the workers still run: this thread is
+        # otherwise idle until they finish, and the report ends by writing that report.
+        checks_entry()
         robot = robot_future.result()
         fair = fair_future.result()
         beyond = beyond_future.result()

@@ -21,6 +21,21 @@ from concurrent.futures import ThreadPoolExecutor
 
 from ..errors import ComputationError
 
+#: How much a worker yields the CPU to its caller (Unix niceness): the report's critical path
+#: is its main thread (the paper's runs, MuJoCo's Python loop, the robustness map), which the
+#: workers' C builds would otherwise crowd off the two cores.
+WORKER_NICENESS = 5
+
+
+def read_job() -> dict:
+    """A worker's job, read from stdin (JSON); the worker first lowers its own priority by
+    :data:`WORKER_NICENESS` (where the system allows it)."""
+    try:
+        os.nice(WORKER_NICENESS)
+    except (AttributeError, OSError):  # not on this platform: run at the caller's priority
+        pass
+    return json.loads(sys.stdin.read())
+
 
 def worker_count(groups: int, workers: int | None = None) -> int:
     """Worker processes for ``groups`` groups: ``workers``, or one per core, at most 4."""

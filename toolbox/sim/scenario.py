@@ -142,6 +142,9 @@ class Scenario:
     trajectory : Trajectory
         The kind of desired path (:mod:`fivebar_smc.toolbox.sim.paths`): the circle
         (default), a line, a figure-eight, waypoints, or joint-space sinusoids or points.
+        A mechanism whose task space is not square (no inverse kinematics) follows, by
+        default, joint sinusoids of 0.3 rad at 0.25 Hz about its example configuration
+        (:func:`~fivebar_smc.toolbox.sim.setup.default_joint_path`).
     mechanism : str
         The mechanism: ``"five-bar"`` (default) or another built-in, or a description
         ``FILE.toml`` (:func:`~fivebar_smc.toolbox.dynamics.mechanism.load_mechanism`); a

@@ -20,6 +20,7 @@ from ..dynamics.mechanism import Mechanism, load_mechanism
 from ..dynamics.model import FiveBarModel, MechanismModel, load_functions
 from ..errors import ComputationError, InputError
 from ..storage.records import joint_values
+from .paths import Trajectory
 from .plant import (
     Plant,
     five_bar_control_model,
@@ -139,8 +140,19 @@ def run_setup(sc: Scenario, functions: dict | None = None) -> RunSetup:
     else:
         functions = mechanism.functions()
         p_true = mechanism.values(dict(sc.parameters))
-    trajectory = desired_path(sc.trajectory, sc.circle, functions, p_true)
+    path = sc.trajectory
+    if path == Trajectory() and "ik" not in functions:
+        path = default_joint_path(mechanism)  # the circle needs a square task space
+    trajectory = desired_path(path, sc.circle, functions, p_true)
     return RunSetup(sc, mechanism, functions, p_true, trajectory)
+
+
+def default_joint_path(mechanism: Mechanism) -> Trajectory:
+    """The path a scenario without a ``[trajectory]`` gives a mechanism that cannot follow the
+    circle (its task space is not square, e.g. the four-bar's 1 DOF): every actuated joint
+    0.3 rad either side of the description's example configuration, at 0.25 Hz."""
+    return Trajectory(kind="joint", offset_rad=mechanism.example_theta(), amplitude_rad=(0.3,),
+                      frequency_hz=(0.25,))  # fmt: skip
 
 
 def structure_parts(sc: Scenario) -> tuple:

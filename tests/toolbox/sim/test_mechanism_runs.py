@@ -107,14 +107,22 @@ def test_per_joint_gains_follow_the_joints_and_unequal_ones_are_checked(tmp_path
         run_experiment(make_controller("smc", K_V=(1.0, 2.0)), sc, duration=0.2)
 
 
-def test_a_task_space_path_on_a_one_dof_mechanism_is_refused(tmp_path):
-    sc = _scenario(tmp_path, "four-bar")
+def test_a_task_space_path_on_a_one_dof_mechanism_is_refused_and_the_default_is_a_joint_path(
+    capsys, tmp_path
+):
     from dataclasses import replace
 
     from fivebar_smc.toolbox.sim.paths import Trajectory
 
+    sc = _scenario(tmp_path, "four-bar")
+    line = Trajectory(kind="line", start_m=(0.3, 0.3), end_m=(0.32, 0.3))
     with pytest.raises(InputError, match="no inverse kinematics; use kind = 'joint'"):
-        run_experiment("smc", replace(sc, trajectory=Trajectory()), duration=0.2)
+        run_experiment("smc", replace(sc, trajectory=line), duration=0.2)
+    # Without a [trajectory] the four-bar swings its crank 0.3 rad about its example angle.
+    code, out, err = run(capsys, "simulate", "--controller", "ifotsmc", "--mechanism", "four-bar",
+                         "--scenario", "nominal", "--duration", "2", "--json")  # fmt: skip
+    assert code == 0, err
+    assert max(json.loads(out)["tracking"]["steady"]["max_joint_error_rad"]) < 0.05
 
 
 PLUGIN = '''
