@@ -169,8 +169,9 @@ def render(section: Section) -> list[str]:
         "network's input grows to 5n = 15) and on the five-bar along a figure-eight "
         "(half-widths 3 cm × 1.5 cm about the paper's circle centre, one eight in 4 s), each "
         "without friction (`nominal`) and with the paper's friction (39); no disturbance; "
-        "the controllers' model has r̂ = 0.9 r and, for the arm, its gravity. Every run starts on "
-        "its path except the five-bar's, 1 cm above it as in the paper. Each row: "
+        "the controllers' model has r̂ = 0.9 r and, for the arm, its gravity. The arm starts on "
+        "its path; the five-bar where the paper's does, (0.066, 0.21) m, 4 cm above the "
+        "figure-eight's start at its centre. Each row: "
         "`fivebar-smc simulate --scenario FILE.toml` with `mechanism` and `[trajectory]` "
         "(DESIGN §15).",
         "",

@@ -11,6 +11,7 @@ import dataclasses
 import importlib
 import inspect
 from dataclasses import fields
+from importlib.metadata import entry_points
 
 from ..errors import InputError
 from ..storage.records import from_record, to_record
@@ -40,8 +41,6 @@ ENTRY_POINT_GROUP = "fivebar_smc.controllers"
 
 
 def _entry_points() -> dict[str, str]:
-    from importlib.metadata import entry_points
-
     return {ep.name: ep.value for ep in entry_points(group=ENTRY_POINT_GROUP)}
 
 

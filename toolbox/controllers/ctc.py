@@ -69,6 +69,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
+from ..storage.records import joint_values
 from .base import (
     ControlContext,
     Controller,
@@ -174,12 +175,10 @@ class CTCParams:
                 or v < 0
             ):
                 raise InputError(f"ctc: Ki={self.Ki!r}: must be a finite number >= 0")
-        if not len(self.Kp) == len(self.Kd) == len(self.Ki):
-            raise InputError(
-                f"ctc: Kp={self.Kp!r}, Kd={self.Kd!r}, Ki={self.Ki!r}: need the same number "
-                "of entries, one per joint"
-            )
-        for j, (kp, kd, ki) in enumerate(zip(self.Kp, self.Kd, self.Ki, strict=True)):
+        # One value (or values all equal) serves every joint (for_joints); the others must agree.
+        joints = max(len(self.Kp), len(self.Kd), len(self.Ki))
+        gains = [joint_values(f"ctc: {k}", getattr(self, k), joints) for k in ("Kp", "Kd", "Ki")]
+        for j, (kp, kd, ki) in enumerate(zip(*gains, strict=True)):
             if ki >= kp * kd:
                 warn_theory(
                     "ctc",

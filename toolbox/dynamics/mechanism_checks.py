@@ -26,6 +26,7 @@ from .c_export import c_compiler, compile_shared, write_c
 from .checks import TOLERANCES, Verdict, _batched, _g, _max_rel
 from .mechanism import Mechanism
 from .model import SINGULARITY_TOLERANCE
+from .mujoco_mechanism import MujocoMechanism
 from .mujoco_model import routed_warnings
 
 
@@ -175,8 +176,6 @@ def mujoco_check(mechanism: Mechanism, states: dict[str, np.ndarray]) -> dict | 
         import mujoco
     except ImportError:
         return None
-    from .mujoco_mechanism import MujocoMechanism
-
     F, p = mechanism.functions(), mechanism.defaults
     mj = MujocoMechanism(parse_description(mechanism.text, mechanism.source))
     soft = exact = 0.0

@@ -48,7 +48,7 @@ import sympy as sp
 from fivebar_smc.derivation.description import MechanismDescription
 from fivebar_smc.derivation.linkage import Chain, PlanarLinkage
 
-from .mujoco_model import SOLIMP, SOLREF
+from .mujoco_model import SOLIMP, SOLREF, closure_jacobian, flagged_unstable, full_mass_matrix
 
 
 def _values(
@@ -339,30 +339,9 @@ class MujocoMechanism:
         return v
 
     def _closure_jacobian(self, with_dot: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
-        """Closure Jacobian in MuJoCo's dofs, shape (2 n_closures, nv), and its time derivative.
-
-        Only the in-plane rows (x, y): the z row of a ``connect`` is identically zero here.
-        Needs the kinematics (and, for ``with_dot``, the velocities) computed.
-        """
-        mj, m, d = self._mj, self.model, self.data
-        jac, jac_dot = [], []
-        for sites in self._closures:
-            rows, rows_dot = [], []
-            for site in sites:
-                body = m.site_bodyid[site]
-                jp, jpd = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-                mj.mj_jac(m, d, jp, None, d.site_xpos[site], body)
-                rows.append(jp[:2])
-                if with_dot:
-                    mj.mj_jacDot(m, d, jpd, None, d.site_xpos[site], body)
-                    rows_dot.append(jpd[:2])
-            jac.append(rows[0] - rows[1])
-            if with_dot:
-                jac_dot.append(rows_dot[0] - rows_dot[1])
-        J = np.vstack(jac) if jac else np.zeros((0, m.nv))
-        if not with_dot:
-            return J, None
-        return J, (np.vstack(jac_dot) if jac_dot else np.zeros((0, m.nv)))
+        """Closure Jacobian in MuJoCo's dofs, shape (2 n_closures, nv), and its time derivative
+        (:func:`~fivebar_smc.toolbox.dynamics.mujoco_model.closure_jacobian`)."""
+        return closure_jacobian(self.model, self.data, self._closures, with_dot)
 
     # ------------------------------------------------------------------ dynamics
     def _apply(self, tau: np.ndarray) -> None:
@@ -404,11 +383,7 @@ class MujocoMechanism:
             qacc = d.qacc.copy()
         else:
             nv = m.nv
-            M = np.zeros((nv, nv))
-            if hasattr(d, "qM"):  # MuJoCo 3.x: mj_fullM(m, dst, qM)
-                mj.mj_fullM(m, M, d.qM)
-            else:  # MuJoCo >= 4: mj_fullM(m, d, dst)
-                mj.mj_fullM(m, d, M)
+            M = full_mass_matrix(m, d)
             J, J_dot = self._closure_jacobian(with_dot=True)
             nc = J.shape[0]
             kkt = np.block([[M, J.T], [J, np.zeros((nc, nc))]])
@@ -440,6 +415,4 @@ class MujocoMechanism:
 
     def unstable(self) -> bool:
         """Whether MuJoCo has flagged a bad position, velocity or acceleration (it then resets)."""
-        w = self._mj.mjtWarning
-        bad = (w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC)
-        return any(self.data.warning[int(k)].number > 0 for k in bad)
+        return flagged_unstable(self.data)

@@ -92,6 +92,56 @@ def routed_warnings() -> Iterator[list[str]]:
         mujoco.set_mju_user_warning(previous)
 
 
+def closure_jacobian(
+    model, data, site_pairs: list[tuple[int, int]], with_dot: bool = False
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """The in-plane closure Jacobian ``d(p_a - p_b)/dq`` of each pair of sites, in MuJoCo's dofs,
+    shape (2 len(site_pairs), nv), and its time derivative (or None); the z row of a
+    ``connect`` is identically zero in the plane. Needs the kinematics (and, for ``with_dot``,
+    the velocities) computed."""
+    import mujoco
+
+    rows, rows_dot = [], []
+    for pair in site_pairs:
+        jac, jac_dot = [], []
+        for site in pair:
+            body = model.site_bodyid[site]
+            jp, jpd = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+            mujoco.mj_jac(model, data, jp, None, data.site_xpos[site], body)
+            jac.append(jp[:2])
+            if with_dot:
+                mujoco.mj_jacDot(model, data, jpd, None, data.site_xpos[site], body)
+                jac_dot.append(jpd[:2])
+        rows.append(jac[0] - jac[1])
+        if with_dot:
+            rows_dot.append(jac_dot[0] - jac_dot[1])
+    J = np.vstack(rows) if rows else np.zeros((0, model.nv))
+    if not with_dot:
+        return J, None
+    return J, (np.vstack(rows_dot) if rows_dot else np.zeros((0, model.nv)))
+
+
+def full_mass_matrix(model, data) -> np.ndarray:
+    """MuJoCo's joint-space mass matrix as a dense array, shape (nv, nv) (after ``mj_forward``)."""
+    import mujoco
+
+    M = np.zeros((model.nv, model.nv))
+    if hasattr(data, "qM"):  # MuJoCo 3.x: mj_fullM(m, dst, qM)
+        mujoco.mj_fullM(model, M, data.qM)
+    else:  # MuJoCo >= 4: mj_fullM(m, d, dst)
+        mujoco.mj_fullM(model, data, M)
+    return M
+
+
+def flagged_unstable(data) -> bool:
+    """Whether MuJoCo has flagged a bad position, velocity or acceleration (it then resets)."""
+    import mujoco
+
+    w = mujoco.mjtWarning
+    bad = (w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC)
+    return any(data.warning[int(k)].number > 0 for k in bad)
+
+
 class MujocoFiveBar:
     """The five-bar in MuJoCo, addressed in our coordinates.
 
@@ -139,18 +189,8 @@ class MujocoFiveBar:
         d.qvel[:] = qvel
 
     def _closure_jacobian(self, with_dot: bool = False):
-        mj, m, d = self._mj, self.model, self.data
-        jac, jac_dot = [], []
-        for site in self._tips:
-            body = m.site_bodyid[site]
-            jp, jpd = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-            mj.mj_jac(m, d, jp, None, d.site_xpos[site], body)
-            jac.append(jp[:2])
-            if with_dot:
-                mj.mj_jacDot(m, d, jpd, None, d.site_xpos[site], body)
-                jac_dot.append(jpd[:2])
-        J = jac[0] - jac[1]
-        return (J, jac_dot[0] - jac_dot[1]) if with_dot else J
+        J, J_dot = closure_jacobian(self.model, self.data, [tuple(self._tips)], with_dot)
+        return (J, J_dot) if with_dot else J
 
     def step(self) -> None:
         """One ``mj_step`` with the torques last applied."""
@@ -158,9 +198,7 @@ class MujocoFiveBar:
 
     def unstable(self) -> bool:
         """Whether MuJoCo has flagged a bad position, velocity or acceleration (it then resets)."""
-        w = self._mj.mjtWarning
-        bad = (w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC)
-        return any(self.data.warning[int(k)].number > 0 for k in bad)
+        return flagged_unstable(self.data)
 
     def _apply(self, tau: np.ndarray) -> None:
         self.data.qfrc_applied[:] = 0.0
@@ -178,11 +216,7 @@ class MujocoFiveBar:
         self._apply(tau)
         mj.mj_forward(m, d)
         nv = m.nv
-        M = np.zeros((nv, nv))
-        if hasattr(d, "qM"):  # MuJoCo 3.x: mj_fullM(m, dst, qM)
-            mj.mj_fullM(m, M, d.qM)
-        else:  # MuJoCo >= 4: mj_fullM(m, d, dst)
-            mj.mj_fullM(m, d, M)
+        M = full_mass_matrix(m, d)
         J, J_dot = self._closure_jacobian(with_dot=True)
         Jdot_v = J_dot @ d.qvel
         kkt = np.block([[M, J.T], [J, np.zeros((2, 2))]])

@@ -36,7 +36,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..controllers import Controller
+from ..controllers import Controller, for_joints
 from ..dynamics.c_export import PREFIX
 from ..dynamics.model import FiveBarModel, load_functions
 from ..errors import ComputationError, InputError
@@ -377,6 +377,7 @@ def export_controller(
         the true state; ``out`` not writable.
     """
     require_five_bar(scenario, "export --controller")
+    controller = for_joints(controller, 2)  # the five-bar's joints; what the record names
     sc = deployable_scenario(scenario, estimator)
     functions = functions or load_functions()
     loop = scenario_loop(controller, sc, functions)

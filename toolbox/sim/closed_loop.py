@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..controllers.base import ControlContext, Controller
+from ..controllers.base import ControlContext, Controller, for_joints
 from ..controllers.gains import gain_values, symbolic_gains
 from ..controllers.model import ControlModel
 from ..errors import InputError
@@ -300,8 +300,8 @@ def build_closed_loop(
     -------
     ClosedLoop
     """
-    controller, gains, gain_defaults = runtime_gains(controller, tuned)
     n = plant.n
+    controller, gains, gain_defaults = runtime_gains(for_joints(controller, n), tuned)
     nz = sum(controller.state_sizes(n).values())
     t = ca.SX.sym("t")
     x = ca.SX.sym("x", 2 * n + nz)
@@ -349,6 +349,7 @@ def sampled_controller(
     controller: Controller, model: ControlModel, trajectory: JointTrajectory, n: int
 ) -> SampledController:
     """The controller's law with the model's parameter values bound (see :class:`SampledController`)."""
+    controller = for_joints(controller, n)
     nz = sum(controller.state_sizes(n).values())
     t, x, z, dd = ca.SX.sym("t"), ca.SX.sym("x", 2 * n), ca.SX.sym("z", nz), ca.SX.sym("ddtheta", n)
     theta_d, dtheta_d, ddtheta_d, P_d = trajectory(t)

@@ -22,8 +22,11 @@ import time
 import casadi as ca
 import numpy as np
 
+from fivebar_smc.derivation.description import parse_description
+
 from ..controllers.base import Controller
 from ..dynamics.model import SINGULARITY_TOLERANCE
+from ..dynamics.mujoco_mechanism import MujocoMechanism
 from ..dynamics.mujoco_model import MujocoFiveBar, routed_warnings
 from .closed_loop import SIGNALS, sampled_controller
 from .plant import disturbance_torque, environment_values, friction_torque
@@ -60,10 +63,6 @@ class _DescribedPlant:
     """A described mechanism's MuJoCo model (generated from its description)."""
 
     def __init__(self, setup: RunSetup, dt: float) -> None:
-        from fivebar_smc.derivation.description import parse_description
-
-        from ..dynamics.mujoco_mechanism import MujocoMechanism
-
         m = setup.mechanism
         values = dict(zip(m.parameter_names, setup.p_true, strict=True))
         self.mj = MujocoMechanism(parse_description(m.text, m.source), values, timestep=dt)

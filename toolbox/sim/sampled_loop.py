@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..controllers.base import ControlContext, Controller
+from ..controllers.base import ControlContext, Controller, for_joints
 from ..controllers.model import ControlModel
 from . import estimators
 from .closed_loop import (
@@ -227,8 +227,8 @@ def build_sampled_loop(
         (:meth:`~fivebar_smc.toolbox.sim.hardware.Hardware.plant_substeps`), or a
         torque-limit list of the wrong length.
     """
-    controller, gains, gain_defaults = runtime_gains(controller, tuned)
     n = plant.n
+    controller, gains, gain_defaults = runtime_gains(for_joints(controller, n), tuned)
     period = hardware.control_period(dt)
     h, substeps = hardware.plant_substeps(dt)
     sensors, actuator = hardware.sensors, hardware.actuator

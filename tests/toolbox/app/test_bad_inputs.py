@@ -48,7 +48,7 @@ TOML = {
 
 CASES = {
     # name: (argv, exit code, pattern on the one error line)
-    "unknown_controller": (["simulate", "--controller", "pid"], 2, r"invalid choice: 'pid'"),
+    "unknown_controller": (["simulate", "--controller", "pid"], 2, r"controller 'pid': allowed ifotsmc, smc"),
     "unknown_surface": (["simulate", "--controller", "ifotsmc", "--surface", "flat"], 2, r"invalid choice: 'flat'"),
     "surface_for_smc": (["simulate", "--controller", "smc", "--surface", "printed"], 2, r"applies only to ifotsmc"),
     "zero_step": (["simulate", "--controller", "smc", "--dt", "0"], 2, r"--dt: '0': needs a finite number > 0"),
@@ -65,7 +65,7 @@ CASES = {
     "negative_gain": (["simulate", "--controller", "ifotsmc", "--set", "omega1=-20"], 2, r"omega1=-20.0"),
     "zero_gain_smc": (["simulate", "--controller", "smc", "--set", "K=0"], 2, r"K=0.0"),
     "zero_rbf_width": (["simulate", "--controller", "smc", "--set", "rbf.width=0"], 2, r"width=0.0"),
-    "gain_vector_length": (["simulate", "--controller", "smc", "--set", "K_V=20,20,20"], 2, r"K_V=.*needs 1 value \(every joint\) or 2"),
+    "gain_vector_length": (["simulate", "--controller", "smc", "--set", "K_V=20,30,40"], 2, r"K_V=.*needs 1 value \(every joint\) or 2"),
     "gain_not_a_number": (["simulate", "--controller", "ifotsmc", "--set", "gamma=abc"], 2, r"gamma='abc': needs a finite number or a fraction"),
     "list_to_a_scalar_gain": (["simulate", "--controller", "ifotsmc", "--set", "varpi=0.1,5"], 2, r"varpi is one number, not a list"),
     "fraction_by_zero": (["simulate", "--controller", "ifotsmc", "--set", "mu2=1/0"], 2, r"mu2='1/0'"),

@@ -192,7 +192,7 @@ def test_simulate_writes_its_outputs(capsys, tmp_path):
 @pytest.mark.parametrize(
     ("argv", "pattern"),
     [
-        (["simulate", "--controller", "pid"], r"invalid choice: 'pid'"),
+        (["simulate", "--controller", "pid"], r"controller 'pid': allowed ifotsmc, smc"),
         (["simulate", "--controller", "smc", "--surface", "printed"], r"applies only to ifotsmc"),
         (["simulate", "--controller", "smc", "--surface", "flat"], r"invalid choice: 'flat'"),
         (["simulate", "--controller", "smc", "--dt", "0"], r"--dt: '0': needs a finite number > 0"),

@@ -102,7 +102,10 @@ def test_lyapunov_matrix_solves_the_lyapunov_equation():
         ({"Ki": (-1.0, 0.0)}, r"ctc: Ki=\(-1.0, 0.0\): must be a finite number >= 0"),
         ({"Ki": (0.0, float("nan"))}, r"Ki=\(0.0, nan\)"),
         ({"Kp": 900.0}, r"ctc: Kp=900.0: needs one number per joint"),
-        ({"Kp": (900.0, 900.0, 900.0)}, r"Kp=.*Kd=.*Ki=.*need the same number of entries"),
+        (
+            {"Kp": (900.0, 800.0, 700.0), "Kd": (60.0, 50.0)},
+            r"ctc: Kd=\[60.0, 50.0\]: needs 1 value \(every joint\) or 3",
+        ),
     ],
 )
 def test_uncomputable_gains_are_errors_naming_the_field(kwargs, match):
