@@ -107,12 +107,14 @@ def kinematics_check(
 ) -> dict[str, float | None]:
     """Loop-closure residual at fk(θ) (m; None without closures) and |wrap(ik(fk(θ)) − θ)|
     (rad; None without a square task space). ik's branch is its seed's: only states on
-    that branch (where ik lands near θ) can return θ, so the states it maps elsewhere are
-    counted, not compared."""
+    that branch (where ik lands near θ) can return θ, so the states it maps to another
+    branch, and those its continuation does not reach (fk(ik(P)) more than 1e-9 m from P),
+    are counted, not compared."""
     F, p, theta = mechanism.functions(), mechanism.defaults, states["theta"]
     k = len(theta)
     out: dict[str, float | None] = {"states": k, "max_loop_closure_m": None,
-                                    "max_ik_fk_error_rad": None, "ik_other_branch": None}  # fmt: skip
+                                    "max_ik_fk_error_rad": None, "ik_other_branch": None,
+                                    "ik_not_reached": None}  # fmt: skip
     if mechanism.description.linkage.closures:
         out["max_loop_closure_m"] = float(
             np.abs(np.array(F["loop_closure"].map(k)(theta.T, p))).max()
@@ -120,10 +122,12 @@ def kinematics_check(
     if "ik" in F:
         P = F["fk"].map(k)(theta.T, p)[0]
         back = np.array(F["ik"].map(k)(P, p))
+        reached = np.abs(np.array(F["fk"].map(k)(back, p)[0]) - np.array(P)).max(axis=0) <= 1e-9
         wrapped = np.abs(np.angle(np.exp(1j * (back - theta.T)))).max(axis=0)
-        same = wrapped < 1e-3
+        same = reached & (wrapped < 1e-3)
         out["max_ik_fk_error_rad"] = float(wrapped[same].max()) if same.any() else None
-        out["ik_other_branch"] = int((~same).sum())
+        out["ik_other_branch"] = int((reached & ~same).sum())
+        out["ik_not_reached"] = int((~reached).sum())
     return out
 
 
@@ -160,7 +164,8 @@ def backend_check(mechanism: Mechanism, states: dict[str, np.ndarray]) -> dict[s
         compiled = {n: ca.external(target.prefix + n, str(lib)) for n in exported}
         worst_c = 0.0
         for th, dth, tau in zip(states["theta"], states["dtheta"], states["tau"], strict=True):
-            args = {"theta": th, "dtheta": dth, "tau": tau, "f": np.zeros(len(th)), "p": p}
+            args = {"theta": th, "dtheta": dth, "tau": tau, "f": np.zeros(len(th)), "p": p,
+                    "P": np.array(exported["fk"](th, p)[0]).ravel()}  # fmt: skip
             for name, fn in exported.items():
                 ins = [args[fn.name_in(i)] for i in range(fn.n_in())]
                 for x, y in zip(fn.call(ins), compiled[name].call(ins), strict=True):
@@ -243,8 +248,10 @@ def verdicts(c: dict) -> list[Verdict]:
                            kin["max_loop_closure_m"] <= T["loop_closure"]))  # fmt: skip
     if kin["ik_other_branch"] is not None:
         err = kin["max_ik_fk_error_rad"]
-        out.append(Verdict("ik_fk", f"ik(fk(θa)) = θa (numeric ik; {kin['ik_other_branch']} of "
-                           f"{kin['states']} states lie on another branch than ik's seed and are not compared)",
+        out.append(Verdict("ik_fk", f"ik(fk(θa)) = θa (numeric ik, its seed's branch: of {kin['states']} "
+                           f"states {kin['ik_other_branch']} lie on another branch and "
+                           f"{kin['ik_not_reached']} are not reached from the seed, a path that "
+                           "validation refuses; neither is compared)",
                            "no state on the seed's branch" if err is None else f"max error {_g(err)} rad",
                            f"≤ {T['ik_fk']:g}", None if err is None else err <= T["ik_fk"]))  # fmt: skip
     out.append(Verdict("sympy_vs_casadi", f"sympy lambdify vs CasADi (M_a, C_a, G_a), {be['states']} states",

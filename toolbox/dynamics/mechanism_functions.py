@@ -42,7 +42,7 @@ NEWTON_STEPS = 12
 #: rounding; the rest cost nothing at run time, a path is sampled once).
 IK_STAGES = 8
 IK_STEPS_PER_STAGE = 3
-IK_FINAL_STEPS = 6
+IK_FINAL_STEPS = 12
 #: A closure residual above this (m) after Newton's steps means the loop cannot close.
 CLOSURE_TOLERANCE = 1e-9
 
