@@ -20,8 +20,9 @@ from ..controllers import (
     for_joints,
     make_controller,
 )
-from ..dynamics.model import FiveBarModel, load_functions
-from ..errors import ComputationError, InputError, SimulationDivergedError
+from ..dynamics.mechanism import load_mechanism
+from ..dynamics.model import load_functions
+from ..errors import InputError, SimulationDivergedError
 from ..storage.provenance import software
 from ..storage.records import from_record, to_record
 from .closed_loop import ClosedLoop, build_closed_loop
@@ -191,12 +192,15 @@ def run_provenance(
         Package and library versions, the git commit when run from a checkout, and
         ``controller``, ``scenario``, ``integration``, ``plant``.
     """
+    mechanism = load_mechanism(scenario.mechanism)
     return {
         **software(),
         "controller": controller_record(controller),
         "scenario": scenario_record(scenario),
         "integration": to_record(integration),
         "plant": plant,
+        # The description as it was: a file that changes afterwards cannot silently re-run.
+        "mechanism": {"name": mechanism.name, "source": mechanism.source, "text": mechanism.text},
     }
 
 
@@ -248,9 +252,17 @@ def parts_of(provenance: dict) -> tuple[Controller, Scenario, Integration, str]:
         raise InputError(
             f"provenance: missing {', '.join(missing)}; not a record of run_experiment"
         )
+    scenario = scenario_from_record(provenance["scenario"])
+    recorded = provenance.get("mechanism")
+    if (
+        isinstance(recorded, dict)
+        and recorded.get("text") != load_mechanism(scenario.mechanism).text
+    ):
+        raise InputError(f"mechanism {scenario.mechanism!r}: its description has changed since the "
+                         "run was made; the record holds the text it ran with (provenance.mechanism)")  # fmt: skip
     return (
         controller_from_record(provenance["controller"]),
-        scenario_from_record(provenance["scenario"]),
+        scenario,
         from_record(Integration, provenance["integration"], "integration."),
         provenance["plant"],
     )
@@ -301,19 +313,15 @@ def batch_inputs(
     for sc in scenarios:
         require_five_bar(sc, "a batch")
         try:
-            theta0 = FiveBarModel(sc.plant, functions).ik(sc.initial_position_m)
-        except ComputationError as exc:
-            raise InputError(
-                f"{sc.name}: initial_position_m={list(sc.initial_position_m)!r}: {exc}"
-            ) from None
+            theta0, dtheta0 = run_setup(sc, functions).initial_state()
+        except InputError as exc:
+            raise InputError(f"{sc.name}: {exc}") from None
         plant, model = plant_values(sc), model_values(sc)
         if loop is None:
-            x0s.append(
-                np.concatenate([theta0, sc.initial_velocity_rad_s, controller.initial_state(2)])
-            )
+            x0s.append(np.concatenate([theta0, dtheta0, controller.initial_state(2)]))
             ps.append(np.concatenate([plant, model]))
         else:
-            x0s.append(loop.initial_state(controller, theta0, sc.initial_velocity_rad_s))
+            x0s.append(loop.initial_state(controller, theta0, dtheta0))
             ps.append(loop.parameters(plant, model, sc.hardware))
     return np.array(x0s).T, np.array(ps).T
 

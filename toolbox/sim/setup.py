@@ -10,6 +10,7 @@ description's defaults and the scenario's ``[parameters]``.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -46,15 +47,22 @@ class RunSetup:
         The mechanism's generated functions.
     p_true : ndarray, shape (n_p,)
         The true plant's parameters.
-    trajectory : JointTrajectory
-        The desired path in the actuated angles (not yet validated).
+    path : Trajectory
+        The kind of desired path the run follows (the scenario's, or
+        :func:`default_joint_path`).
     """
 
     scenario: Scenario
     mechanism: Mechanism
     functions: dict[str, ca.Function]
     p_true: np.ndarray
-    trajectory: JointTrajectory
+    path: Trajectory
+
+    @functools.cached_property
+    def trajectory(self) -> JointTrajectory:
+        """The desired path in the actuated angles (not yet validated), built when first read:
+        a batch's initial states do not need it."""
+        return desired_path(self.path, self.scenario.circle, self.functions, self.p_true)
 
     @property
     def n(self) -> int:
@@ -143,8 +151,7 @@ def run_setup(sc: Scenario, functions: dict | None = None) -> RunSetup:
     path = sc.trajectory
     if path == Trajectory() and "ik" not in functions:
         path = default_joint_path(mechanism)  # the circle needs a square task space
-    trajectory = desired_path(path, sc.circle, functions, p_true)
-    return RunSetup(sc, mechanism, functions, p_true, trajectory)
+    return RunSetup(sc, mechanism, functions, p_true, path)
 
 
 def default_joint_path(mechanism: Mechanism) -> Trajectory:

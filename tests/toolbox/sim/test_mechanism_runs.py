@@ -96,6 +96,13 @@ def test_a_user_s_mechanism_file_runs_from_a_scenario_beside_it(tmp_path):
     sc = scenario_from_toml(tmp_path / "run.toml")
     result = run_experiment("smc", sc, duration=1.0)
     assert not result.diverged and result.provenance["scenario"]["mechanism"].endswith("arm.toml")
+    assert result.provenance["mechanism"]["name"] == "my-arm"
+    # A description edited after the run is not re-run as if it were the same.
+    (tmp_path / "arm.toml").write_text(
+        (tmp_path / "arm.toml").read_text().replace("m1 = 1.0", "m1 = 1.2")
+    )
+    with pytest.raises(InputError, match="its description has changed since the run was made"):
+        rerun(result.provenance)
 
 
 def test_per_joint_gains_follow_the_joints_and_unequal_ones_are_checked(tmp_path):
@@ -198,3 +205,18 @@ def test_a_controller_that_omits_a_required_signal_is_refused_naming_it(capsys, 
 def test_bad_controller_specs_exit_2_naming_them(capsys, plugins, spec, message):
     code, _, err = run(capsys, "simulate", "--controller", spec, "--duration", "0.1")
     assert code == 2 and message in err and len(err.splitlines()) == 1
+
+
+def test_initial_angles_start_a_run_and_a_batch_alike(functions):
+    from dataclasses import replace
+
+    from fivebar_smc.toolbox.sim.experiment import batch_inputs
+    from fivebar_smc.toolbox.sim.scenario import BUILTIN
+
+    sc = replace(BUILTIN["nominal"], initial_theta_rad=(2.4, 0.7))
+    result = run_experiment("smc", sc, duration=0.1, functions=functions)
+    np.testing.assert_array_equal(result.theta[0], [2.4, 0.7])
+    x0s, _ = batch_inputs(make_controller("smc"), [sc], functions)
+    np.testing.assert_array_equal(x0s[:2, 0], [2.4, 0.7])
+    with pytest.raises(InputError, match=r"initial_theta_rad=\[2.4\]: needs 2 angles"):
+        run_experiment("smc", replace(sc, initial_theta_rad=(2.4,)), duration=0.1)
