@@ -5,13 +5,13 @@ import json
 
 import numpy as np
 import pytest
+from cli_runs import run
 
 from fivebar_smc.derivation.description import description_text, parse_description
 from fivebar_smc.toolbox.dynamics.mechanism import load_mechanism
 from fivebar_smc.toolbox.dynamics.mechanism_functions import mechanism_functions
 from fivebar_smc.toolbox.dynamics.model import FiveBarModel, MechanismModel
 from fivebar_smc.toolbox.errors import InputError, SingularConfigurationError
-from tests.cli_runs import run
 
 #: The issue's configurations, one per built-in.
 CONFIGURATIONS = {

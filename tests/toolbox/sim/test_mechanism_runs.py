@@ -6,13 +6,13 @@ import textwrap
 
 import numpy as np
 import pytest
+from cli_runs import run
 
 from fivebar_smc.derivation.description import description_text
 from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.errors import InputError
 from fivebar_smc.toolbox.sim.experiment import rerun, run_experiment
 from fivebar_smc.toolbox.sim.scenario import scenario_from_toml
-from tests.cli_runs import run
 
 #: A scenario per built-in: the path each can follow, in its workspace.
 SCENARIOS = {
