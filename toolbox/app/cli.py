@@ -346,16 +346,26 @@ def _controller_settings(controller: str, items: list[str]) -> dict[str, object]
     return params
 
 
-def _controller_of(args: argparse.Namespace):
-    """The controller of ``--controller``, ``--surface`` and ``--set`` (``surface=`` included)."""
+def _controller_of(args: argparse.Namespace, default: dict | None = None):
+    """The controller of ``--controller``, ``--surface`` and ``--set`` (``surface=`` included),
+    or, without ``--controller``, the scenario's ``[controller]`` table (``default``: its
+    ``name`` and parameters, which ``--set`` overrides)."""
     from ..controllers import make_controller
     from ..errors import InputError
 
-    settings = _controller_settings(args.controller, args.set)
+    base = dict(default or {})
+    from_scenario = base.pop("name", None)
+    name = args.controller or from_scenario
+    if name is None:
+        raise InputError("--controller NAME (or --from FILE, or a [controller] table in the "
+                         "scenario file) is needed")  # fmt: skip
+    if args.controller and args.controller != from_scenario:
+        base = {}  # another controller than the scenario's: its parameters do not apply
+    settings = {**base, **_controller_settings(name, args.set)}
     surface = settings.pop("surface", None)
     if surface is not None and args.surface is not None and surface != args.surface:
         raise InputError(f"--surface {args.surface} and --set surface={surface} disagree")
-    return make_controller(args.controller, surface=args.surface or surface, **settings)
+    return make_controller(name, surface=args.surface or surface, **settings)
 
 
 def _field_docs(cls: type) -> dict[str, str]:
@@ -468,11 +478,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         if given:
             raise InputError(f"--from replaces {', '.join(given)}: the file names the whole run")
         controller, scenario, integration, plant = parts_of(_provenance_file(Path(args.from_file)))
-    elif not args.controller:
-        raise InputError("--controller NAME (or --from FILE) is needed")
     else:
-        controller = _controller_of(args)
         scenario = load_scenario(args.scenario)
+        controller = _controller_of(args, dict(scenario.controller))
         if args.mechanism is not None:
             scenario = _with_mechanism(scenario, args.mechanism)
         integration = Integration(method=args.integrator, dt=args.dt, rtol=args.rtol, atol=args.atol,

@@ -158,6 +158,10 @@ class Scenario:
         plant's inverse kinematics; by default the five-bar starts with the
         end-effector 1 cm above the circle's top. Another mechanism starts on its
         desired path unless this is changed or ``initial_theta_rad`` is given.
+    controller : tuple of (str, object)
+        The controller ``simulate`` runs when no ``--controller`` is given (a ``[controller]``
+        table: ``name = "NAME"`` or ``"package.module:Class"``, then its parameters); empty:
+        none. A run's record names the controller it ran either way.
     initial_theta_rad : tuple of float
         Actuated angles at t = 0 (rad), one per joint; empty (default): from
         ``initial_position_m`` (the five-bar) or the desired path's start.
@@ -200,6 +204,7 @@ class Scenario:
     mechanism: str = "five-bar"
     parameters: tuple[tuple[str, float], ...] = ()
     initial_theta_rad: tuple[float, ...] = ()
+    controller: tuple[tuple[str, object], ...] = ()
 
     def __post_init__(self) -> None:
         checked_number("estimate_com_scale", self.estimate_com_scale, positive=True)
@@ -291,6 +296,12 @@ def _override(obj: object, table: dict, prefix: str) -> object:
         current = getattr(obj, key)
         if key == "uncertainty" and isinstance(obj, Scenario):
             changes[key] = _uncertainty(value)
+        elif key == "controller" and isinstance(obj, Scenario):
+            if not isinstance(value, dict) or not isinstance(value.get("name"), str):
+                raise InputError(f"controller={value!r}: needs a table [controller] with name = "
+                                 "\"NAME\" (or \"package.module:Class\") and its parameters")  # fmt: skip
+            changes[key] = tuple((str(k), tuple(v) if isinstance(v, list) else v)
+                                 for k, v in value.items())  # fmt: skip
         elif key == "parameters" and isinstance(obj, Scenario):
             if not isinstance(value, dict):
                 raise InputError(

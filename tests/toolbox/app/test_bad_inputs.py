@@ -77,7 +77,7 @@ CASES = {
     "negative_seed": (["sweep", "--controller", "smc", "--samples", "2", "--seed", "-1"], 2, r"--seed: '-1': needs a whole number >= 0"),
     "report_too_short": (["report", "--duration", "2"], 2, r"duration=2.0: .*needs at least 3.5 s"),
     "list_params_without_controller": (["simulate", "--list-params"], 2, r"--list-params needs --controller"),
-    "no_controller": (["simulate", "--duration", "1"], 2, r"--controller NAME \(or --from FILE\) is needed"),
+    "no_controller": (["simulate", "--duration", "1"], 2, r"--controller NAME \(or --from FILE, or a \[controller\] table in the scenario file\) is needed"),
     "from_missing_file": (["simulate", "--from", "nope.json"], 2, r"--from 'nope.json': not a result"),
     "variable_step_on_a_switching_law": (["simulate", "--controller", "smc", "--scenario", "nominal", "--duration", "0.2", "--integrator", "cvodes"], 1, r"cvodes solver gave up \(CV_TOO_MUCH_WORK: more than 20000 steps.*use integrator rk4"),
     "unknown_gain": (["simulate", "--controller", "ifotsmc", "--set", "gama=0.05"], 2, r"unknown parameter\(s\) \['gama'\]"),

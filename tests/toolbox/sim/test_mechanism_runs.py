@@ -220,3 +220,20 @@ def test_initial_angles_start_a_run_and_a_batch_alike(functions):
     np.testing.assert_array_equal(x0s[:2, 0], [2.4, 0.7])
     with pytest.raises(InputError, match=r"initial_theta_rad=\[2.4\]: needs 2 angles"):
         run_experiment("smc", replace(sc, initial_theta_rad=(2.4,)), duration=0.1)
+
+
+def test_a_scenario_file_may_name_its_controller(capsys, plugins, tmp_path):
+    (tmp_path / "sc.toml").write_text(textwrap.dedent(SCENARIOS["two-link-arm"]) + textwrap.dedent("""
+        [controller]
+        name = "my_laws:PD"
+        kp = 900.0
+    """))  # fmt: skip
+    code, out, err = run(capsys, "simulate", "--scenario", str(tmp_path / "sc.toml"), "--set",
+                         "kd=50", "--duration", "1", "--json")  # fmt: skip
+    assert code == 0, err
+    assert json.loads(out)["provenance"]["controller"] == {"name": "my_laws:PD",
+                                                           "params": {"kp": 900.0, "kd": 50.0}}  # fmt: skip
+    # --controller names another law: the file's parameters are not its.
+    code, out, err = run(capsys, "simulate", "--scenario", str(tmp_path / "sc.toml"),
+                         "--controller", "smc", "--duration", "1", "--json")  # fmt: skip
+    assert code == 0 and json.loads(out)["provenance"]["controller"]["name"] == "smc"
