@@ -424,6 +424,11 @@ def description_text(name_or_path: str | Path) -> tuple[str, str]:
     """The TOML text of a built-in mechanism by name, or of a file by path, and where it came
     from (``"built-in NAME"`` or the path).
 
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A name of :func:`builtin_mechanisms`, or the path of a ``.toml`` description.
+
     Raises
     ------
     DescriptionError

@@ -94,6 +94,7 @@ def mechanism_plant(
     scenario: Scenario,
     functions: dict[str, ca.Function],
     values: np.ndarray,
+    *,
     structural: tuple[int, ...] = (),
     serial_margin: bool = False,
 ) -> Plant:
@@ -169,7 +170,17 @@ def mechanism_control_model(
 ) -> ControlModel:
     """A controller's model of a mechanism with parameters ``values``, no friction:
     ``F = -M_a^-1 (C_a dtheta + G_a)``, ``Q = M_a^-1`` (the paper's (38) without the
-    disturbance term; ``G_a`` is zero without gravity)."""
+    disturbance term; ``G_a`` is zero without gravity).
+
+    Parameters
+    ----------
+    functions : dict of str -> casadi.Function
+        The mechanism's generated functions (``mass_coriolis``, ``gravity``).
+    values : ndarray, shape (n_p,)
+        The model's parameters (e.g. the estimated ones, r_hat = 0.9 r).
+    structural : tuple of int
+        Indices of ``values`` a built loop binds (:attr:`ControlModel.structural`).
+    """
     return ControlModel.from_mass_coriolis(functions["mass_coriolis"], values, structural,
                                            gravity=functions["gravity"])  # fmt: skip
 
@@ -193,7 +204,7 @@ def five_bar_plant(scenario: Scenario, functions: dict[str, ca.Function]) -> Pla
         ``(Fc, Fv, epsilon, d1, d2, onset)``.
     """
     return mechanism_plant(
-        scenario, functions, scenario.plant.vector(), LENGTHS, serial_margin=True
+        scenario, functions, scenario.plant.vector(), structural=LENGTHS, serial_margin=True
     )
 
 

@@ -62,7 +62,8 @@ class RunSetup:
     def trajectory(self) -> JointTrajectory:
         """The desired path in the actuated angles (not yet validated), built when first read:
         a batch's initial states do not need it."""
-        return desired_path(self.path, self.scenario.circle, self.functions, self.p_true)
+        return desired_path(self.path, self.scenario.circle, functions=self.functions,
+                            p=self.p_true)  # fmt: skip
 
     @property
     def n(self) -> int:
@@ -74,7 +75,8 @@ class RunSetup:
         sc = self.scenario
         if sc.is_five_bar:
             return five_bar_plant(sc, self.functions)
-        return mechanism_plant(sc, self.functions, self.p_true, self.mechanism.geometry_index)
+        return mechanism_plant(sc, self.functions, self.p_true,
+                               structural=self.mechanism.geometry_index)  # fmt: skip
 
     def model(self) -> ControlModel:
         """The controllers' model: every centre-of-mass distance times ``estimate_com_scale``."""

@@ -119,6 +119,7 @@ _CIRCLES = memo("desired circles", 64)
 def desired_path(
     trajectory: Trajectory,
     circle: Circle,
+    *,
     functions: dict[str, ca.Function],
     p: np.ndarray,
 ) -> JointTrajectory:
