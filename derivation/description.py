@@ -213,6 +213,34 @@ def _positive_roles(chains: list) -> set[str]:
     return names
 
 
+def check_link(key: str, at: dict[str, float], shown: dict, where: str) -> None:
+    """Refuse a link whose ``length``, ``mass`` or ``inertia`` is not > 0, or whose centre of
+    mass leaves it, at the values ``at`` (``where``: "at the defaults", "at these parameters").
+
+    Parameters
+    ----------
+    key : str
+        The link's key, ``chains[i].links[k]``.
+    at : dict of str -> float
+        ``length``, ``com``, ``mass``, ``inertia`` at those values.
+    shown : dict
+        What the message shows for each field (the description's text).
+    where : str
+        Which values these are.
+
+    Raises
+    ------
+    DescriptionError
+        Naming the field.
+    """
+    for k in ("length", "mass", "inertia"):
+        if not at[k] > 0:
+            raise _fail(f"{key}.{k}", f"{shown[k]!r} = {at[k]:g} {where}: must be > 0")
+    if not 0 <= at["com"] <= at["length"]:
+        raise _fail(f"{key}.com", f"{shown['com']!r} = {at['com']:g} {where}: the centre of "
+                    f"mass must lie on the link, 0 <= com <= length = {at['length']:g}")  # fmt: skip
+
+
 def _link(key: str, table: object, values: _Values) -> tuple[Link, bool]:
     table = _check_keys(table, LINK_KEYS, key)
     for k in ("name", "length", "com", "mass", "inertia"):
@@ -221,13 +249,7 @@ def _link(key: str, table: object, values: _Values) -> tuple[Link, bool]:
     name = _name(f"{key}.name", table["name"])
     roles = {"length": "geometry", "com": "com", "mass": "mass", "inertia": "inertia"}
     fields = {k: values.read(f"{key}.{k}", table[k], role) for k, role in roles.items()}
-    at = {k: values.default(e) for k, e in fields.items()}
-    for k in ("length", "mass", "inertia"):
-        if not at[k] > 0:
-            raise _fail(f"{key}.{k}", f"{table[k]!r} = {at[k]:g} at the defaults: must be > 0")
-    if not 0 <= at["com"] <= at["length"]:
-        raise _fail(f"{key}.com", f"{table['com']!r} = {at['com']:g} at the defaults: the centre "
-                    f"of mass must lie on the link, 0 <= com <= length = {at['length']:g}")  # fmt: skip
+    check_link(key, {k: values.default(e) for k, e in fields.items()}, table, "at the defaults")
     actuated = table.get("actuated", False)
     if not isinstance(actuated, bool):
         raise _fail(f"{key}.actuated", f"{actuated!r}: needs true or false")

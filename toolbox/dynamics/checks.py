@@ -32,7 +32,7 @@ from fivebar_smc.derivation.models import (
     two_link_textbook,
 )
 
-from .c_export import BASENAME, PREFIX, c_compiler, compile_shared, write_c
+from .c_export import CTarget, c_compiler, compile_shared, five_bar_target, write_c
 from .functions import serial_functions
 from .model import SINGULARITY_TOLERANCE
 from .mujoco_model import MujocoFiveBar, routed_warnings
@@ -59,7 +59,8 @@ REGION_RADIUS = 0.05
 
 @dataclass(frozen=True)
 class States:
-    """Random valid states of the five-bar, shape (n, 2) each."""
+    """Random valid states: actuated angles, rates and torques of shape (k, n_a) each,
+    passive angles (k, n_passive)."""
 
     theta: np.ndarray
     passive: np.ndarray
@@ -107,7 +108,14 @@ def mass_matrix_check(
     gap = np.array(functions["fk"].map(n)(theta, p)[2]).ravel()
     t1, t2 = (np.array(v).ravel() for v in functions["singularity"].map(n)(theta, p))
     keep = (gap >= 0) & (np.minimum(t1, t2) >= SINGULARITY_TOLERANCE)
-    theta = theta[:, keep]
+    return mass_matrix_figures(functions, p, theta[:, keep])
+
+
+def mass_matrix_figures(
+    functions: dict[str, ca.Function], p: np.ndarray, theta: np.ndarray
+) -> dict[str, float]:
+    """Eigenvalues and asymmetry of M_a at the configurations ``theta`` (columns, shape
+    (n_a, k)): ``points``, ``min_eigenvalue``, ``max_eigenvalue``, ``max_asymmetry``."""
     M = _batched(functions["M_a"], theta.shape[1], theta, p)
     eig = np.linalg.eigvalsh(M)
     return {
@@ -122,7 +130,8 @@ def skew_symmetry_check(
     functions: dict[str, ca.Function], p: np.ndarray, states: States
 ) -> dict[str, float]:
     """max |N + N^T| for N = M_a_dot - 2 C_a, with M_a_dot = dM_a/dtheta . dtheta (AD)."""
-    th, dth, ps = ca.SX.sym("theta", 2), ca.SX.sym("dtheta", 2), ca.SX.sym("p", len(p))
+    na = functions["M_a"].numel_in(0)
+    th, dth, ps = ca.SX.sym("theta", na), ca.SX.sym("dtheta", na), ca.SX.sym("p", len(p))
     M = functions["M_a"](th, ps)
     N = ca.jtimes(M, th, dth) - 2 * functions["C_a"](th, dth, ps)
     n_fn = ca.Function("N", [th, dth, ps], [N, ca.jtimes(M, th, dth)])
@@ -209,12 +218,38 @@ def _max_rel(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-300))
 
 
-def compiled_functions(functions: dict[str, ca.Function], folder: Path) -> dict[str, ca.Function]:
-    """Export ``functions`` to C in ``folder`` exactly as ``export`` does (``fivebar_`` names),
-    compile with the system compiler and load them under their own names."""
-    source = write_c(functions, folder, prefix=PREFIX)
-    lib = compile_shared(source, folder / f"lib{BASENAME}.so")
-    return {name: ca.external(PREFIX + name, str(lib)) for name in functions}
+def compiled_functions(
+    functions: dict[str, ca.Function], folder: Path, target: CTarget | None = None
+) -> dict[str, ca.Function]:
+    """Export ``functions`` to C in ``folder`` exactly as ``export`` does (the ``target``'s
+    names, default the five-bar's ``fivebar_``), compile with the system compiler and load
+    them under their own names."""
+    target = target or five_bar_target()
+    source = write_c(functions, folder, prefix=target.prefix, target=target)
+    lib = compile_shared(source, folder / f"lib{target.basename}.so")
+    return {name: ca.external(target.prefix + name, str(lib)) for name in functions}
+
+
+def c_difference(
+    functions: dict[str, ca.Function], compiled: dict[str, ca.Function], args: list[dict]
+) -> float:
+    """Largest absolute difference between ``functions`` and their ``compiled`` twins over
+    every output, each called with the inputs it names from every dict of ``args``."""
+    worst = 0.0
+    for values in args:
+        for name, fn in functions.items():
+            ins = [values[fn.name_in(i)] for i in range(fn.n_in())]
+            for x, y in zip(fn.call(ins), compiled[name].call(ins), strict=True):
+                worst = max(worst, float(np.abs(np.array(x) - np.array(y)).max(initial=0)))
+    return worst
+
+
+def state_inputs(functions: dict[str, ca.Function], p: np.ndarray, states: States) -> list[dict]:
+    """Every input a generated function may name, per state: ``theta``, ``dtheta``, ``tau``,
+    zero ``f``, ``p`` and ``P = fk(theta)`` (what ``ik`` takes)."""
+    return [{"theta": th, "dtheta": dth, "tau": tau, "f": np.zeros(len(th)), "p": p,
+             "P": np.array(functions["fk"](th, p)[0]).ravel()}
+            for th, dth, tau in zip(states.theta, states.dtheta, states.tau, strict=True)]  # fmt: skip
 
 
 def backend_check(
@@ -248,17 +283,9 @@ def backend_check(
     if c_compiler() is None:
         return out
     with tempfile.TemporaryDirectory() as tmp:
-        compiled = compiled_functions(functions, Path(tmp))
-        worst_c = 0.0
-        for th, dth, tau in zip(states.theta, states.dtheta, states.tau, strict=True):
-            args = {"theta": th, "dtheta": dth, "tau": tau, "f": np.zeros(2), "p": p,
-                    "P": np.array(functions["fk"](th, p)[0]).ravel()}  # fmt: skip
-            for name, fn in functions.items():
-                ins = [args[fn.name_in(i)] for i in range(fn.n_in())]
-                a, b = fn.call(ins), compiled[name].call(ins)
-                for x, y in zip(a, b, strict=True):
-                    worst_c = max(worst_c, float(np.abs(np.array(x) - np.array(y)).max()))
-        out["c_vs_casadi"] = worst_c
+        out["c_vs_casadi"] = c_difference(
+            functions, compiled_functions(functions, Path(tmp)), state_inputs(functions, p, states)
+        )
     return out
 
 

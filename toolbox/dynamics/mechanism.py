@@ -27,6 +27,7 @@ from fivebar_smc.derivation.description import (
     DescriptionError,
     MechanismDescription,
     builtin_mechanisms,
+    check_link,
     description_text,
     parse_description,
 )
@@ -130,17 +131,16 @@ class Mechanism:
 
     def _check_links(self, values: dict[str, float]) -> None:
         subs = {s: values[s.name] for s in self.description.linkage.parameters}
-        for chain in self.description.linkage.chains:
-            for lk in chain.links:
-                at = {k: float(sp.sympify(getattr(lk, k)).subs(subs))
-                      for k in ("length", "com", "mass", "inertia")}  # fmt: skip
-                for k in ("length", "mass", "inertia"):
-                    if not at[k] > 0:
-                        raise InputError(f"link {lk.name}: {k} = {at[k]:g} at these parameters: "
-                                         "must be > 0")  # fmt: skip
-                if not 0 <= at["com"] <= at["length"]:
-                    raise InputError(f"link {lk.name}: com = {at['com']:g}: the centre of mass must "
-                                     f"lie on the link, 0 <= com <= length = {at['length']:g}")  # fmt: skip
+        fields = ("length", "com", "mass", "inertia")
+        for i, chain in enumerate(self.description.linkage.chains):
+            for k, lk in enumerate(chain.links):
+                exprs = {f: sp.sympify(getattr(lk, f)) for f in fields}
+                at = {f: float(e.subs(subs)) for f, e in exprs.items()}
+                try:
+                    check_link(f"chains[{i}].links[{k}]", at, {f: str(e) for f, e in exprs.items()},
+                               "at these parameters")  # fmt: skip
+                except DescriptionError as exc:
+                    raise InputError(str(exc)) from None
 
     def estimated(self, values: np.ndarray, com_scale: float) -> np.ndarray:
         """A model's parameters: ``values`` with every centre-of-mass distance times

@@ -22,18 +22,29 @@ import sympy as sp
 
 from fivebar_smc.derivation.description import parse_description
 
-from .c_export import c_compiler, compile_shared, write_c
-from .checks import TOLERANCES, Verdict, _batched, _g, _max_rel
+from .c_export import c_compiler
+from .checks import (
+    TOLERANCES,
+    States,
+    Verdict,
+    _g,
+    _max_rel,
+    c_difference,
+    compiled_functions,
+    mass_matrix_figures,
+    skew_symmetry_check,
+    state_inputs,
+)
 from .mechanism import Mechanism
 from .model import SINGULARITY_TOLERANCE
 from .mujoco_mechanism import MujocoMechanism
 from .mujoco_model import routed_warnings
 
 
-def sample_states(mechanism: Mechanism, n: int = 200, seed: int = 0) -> dict[str, np.ndarray]:
+def sample_states(mechanism: Mechanism, n: int = 200, seed: int = 0) -> States:
     """``n`` valid states: actuated angles uniform in [-pi, pi) wherever the loop closes and
     no singularity measure is below the tolerance, rates in [-5, 5] rad/s, torques in
-    [-2, 2] N m; each ``(n, n_a)``, and ``passive`` ``(n, k)``."""
+    [-2, 2] N m."""
     F, p, na = mechanism.functions(), mechanism.defaults, mechanism.n
     rng = np.random.default_rng(seed)
     kept = np.zeros((0, na))
@@ -47,32 +58,11 @@ def sample_states(mechanism: Mechanism, n: int = 200, seed: int = 0) -> dict[str
             break
     theta = kept[:n]
     passive = np.array(F["fk"].map(len(theta))(theta.T, p)[1]).T.reshape(len(theta), -1)
-    return {"theta": theta, "passive": passive, "dtheta": rng.uniform(-5, 5, theta.shape),
-            "tau": rng.uniform(-2, 2, theta.shape)}  # fmt: skip
+    return States(theta, passive, rng.uniform(-5, 5, theta.shape), rng.uniform(-2, 2, theta.shape))
 
 
-def mass_matrix_check(mechanism: Mechanism, states: dict[str, np.ndarray]) -> dict[str, float]:
-    """Eigenvalues and asymmetry of M_a at ``states``."""
-    theta = states["theta"]
-    M = _batched(mechanism.functions()["M_a"], len(theta), theta.T, mechanism.defaults)
-    eig = np.linalg.eigvalsh(M)
-    return {"points": len(theta), "min_eigenvalue": float(eig.min()),
-            "max_eigenvalue": float(eig.max()),
-            "max_asymmetry": float(np.abs(M - M.transpose(0, 2, 1)).max())}  # fmt: skip
-
-
-def skew_symmetry_check(mechanism: Mechanism, states: dict[str, np.ndarray]) -> dict[str, float]:
-    """max |N + N^T| for N = M_a_dot - 2 C_a, with M_a_dot by AD."""
-    F, p, na = mechanism.functions(), mechanism.defaults, mechanism.n
-    th, dth, ps = ca.SX.sym("theta", na), ca.SX.sym("dtheta", na), ca.SX.sym("p", len(p))
-    M = F["M_a"](th, ps)
-    n_fn = ca.Function("N", [th, dth, ps], [ca.jtimes(M, th, dth) - 2 * F["C_a"](th, dth, ps),
-                                            ca.jtimes(M, th, dth)])  # fmt: skip
-    k = len(states["theta"])
-    N = _batched(n_fn, k, states["theta"].T, states["dtheta"].T, p)
-    Md = _batched(n_fn, k, states["theta"].T, states["dtheta"].T, p, out=1)
-    return {"states": k, "max_abs_symmetric_part": float(np.abs(N + N.transpose(0, 2, 1)).max()),
-            "max_abs_M_dot": float(np.abs(Md).max())}  # fmt: skip
+def _first(states: States, k: int) -> States:
+    return States(states.theta[:k], states.passive[:k], states.dtheta[:k], states.tau[:k])
 
 
 def energy_check(
@@ -110,7 +100,7 @@ def kinematics_check(
     that branch (where ik lands near θ) can return θ, so the states it maps to another
     branch, and those its continuation does not reach (fk(ik(P)) more than 1e-9 m from P),
     are counted, not compared."""
-    F, p, theta = mechanism.functions(), mechanism.defaults, states["theta"]
+    F, p, theta = mechanism.functions(), mechanism.defaults, states.theta
     k = len(theta)
     out: dict[str, float | None] = {"states": k, "max_loop_closure_m": None,
                                     "max_ik_fk_error_rad": None, "ik_other_branch": None,
@@ -131,7 +121,7 @@ def kinematics_check(
     return out
 
 
-def backend_check(mechanism: Mechanism, states: dict[str, np.ndarray]) -> dict[str, float | None]:
+def backend_check(mechanism: Mechanism, states: States) -> dict[str, float | None]:
     """sympy ``lambdify`` of M_a, C_a, G_a against CasADi (relative), and compiled C against
     CasADi over every output of every exported function (absolute; None without a compiler)."""
     linkage = parse_description(mechanism.text, mechanism.source).linkage.derive()
@@ -143,7 +133,7 @@ def backend_check(mechanism: Mechanism, states: dict[str, np.ndarray]) -> dict[s
         "gravity": sp.lambdify([*q, *params], linkage.G_a, "numpy", cse=True),
     }
     worst = 0.0
-    for th, pas, dth in zip(states["theta"], states["passive"], states["dtheta"], strict=True):
+    for th, pas, dth in zip(states.theta, states.passive, states.dtheta, strict=True):
         full = np.zeros(len(q))
         full[list(linkage.active_index)], full[list(linkage.passive_index)] = th, pas
         for name, args, ours in (("M_a", (*full, *p), (th, p)), ("C_a", (*full, *dth, *p), (th, dth, p)),
@@ -152,29 +142,17 @@ def backend_check(mechanism: Mechanism, states: dict[str, np.ndarray]) -> dict[s
             a = np.asarray(ref[name](*args), float).reshape(b.shape)
             # Without gravity G_a is zero in both: then the absolute difference is the figure.
             worst = max(worst, _max_rel(a, b) if np.abs(b).max() > 0 else float(np.abs(a).max()))
-    out: dict[str, float | None] = {"states": len(states["theta"]), "sympy_vs_casadi": worst,
+    out: dict[str, float | None] = {"states": len(states.theta), "sympy_vs_casadi": worst,
                                     "c_vs_casadi": None}  # fmt: skip
     if c_compiler() is None:
         return out
-    exported = mechanism.functions()
-    target = mechanism.c_target()
     with tempfile.TemporaryDirectory() as tmp:
-        source = write_c(exported, Path(tmp), prefix=target.prefix, target=target)
-        lib = compile_shared(source, Path(tmp) / "lib.so")
-        compiled = {n: ca.external(target.prefix + n, str(lib)) for n in exported}
-        worst_c = 0.0
-        for th, dth, tau in zip(states["theta"], states["dtheta"], states["tau"], strict=True):
-            args = {"theta": th, "dtheta": dth, "tau": tau, "f": np.zeros(len(th)), "p": p,
-                    "P": np.array(exported["fk"](th, p)[0]).ravel()}  # fmt: skip
-            for name, fn in exported.items():
-                ins = [args[fn.name_in(i)] for i in range(fn.n_in())]
-                for x, y in zip(fn.call(ins), compiled[name].call(ins), strict=True):
-                    worst_c = max(worst_c, float(np.abs(np.array(x) - np.array(y)).max(initial=0)))
-        out["c_vs_casadi"] = worst_c
+        compiled = compiled_functions(F, Path(tmp), mechanism.c_target())
+        out["c_vs_casadi"] = c_difference(F, compiled, state_inputs(F, p, states))
     return out
 
 
-def mujoco_check(mechanism: Mechanism, states: dict[str, np.ndarray]) -> dict | None:
+def mujoco_check(mechanism: Mechanism, states: States) -> dict | None:
     """θ̈_a against MuJoCo's model of the same description: soft (``mj_forward``) and the exact
     rigid solve; None without MuJoCo."""
     try:
@@ -185,13 +163,13 @@ def mujoco_check(mechanism: Mechanism, states: dict[str, np.ndarray]) -> dict | 
     mj = MujocoMechanism(parse_description(mechanism.text, mechanism.source))
     soft = exact = 0.0
     with routed_warnings():
-        for th, pas, dth, tau in zip(states["theta"], states["passive"], states["dtheta"],
-                                     states["tau"], strict=True):  # fmt: skip
+        for th, pas, dth, tau in zip(states.theta, states.passive, states.dtheta, states.tau,
+                                     strict=True):  # fmt: skip
             ours = np.array(F["forward_dynamics"](th, dth, tau, np.zeros(len(th)), p)).ravel()
             mj.set_active_state(th, dth, pas)
             soft = max(soft, _max_rel(mj.soft_acceleration(tau), ours))
             exact = max(exact, _max_rel(mj.exact_acceleration(tau), ours))
-    return {"mujoco": mujoco.__version__, "states": len(states["theta"]),
+    return {"mujoco": mujoco.__version__, "states": len(states.theta),
             "soft_max_relative": soft, "exact_max_relative": exact,
             "closed": bool(mechanism.description.linkage.closures)}  # fmt: skip
 
@@ -209,13 +187,13 @@ def run_all(mechanism: Mechanism) -> dict[str, object]:
         p0[gravity] = 0.0
         no_gravity = energy_check(mechanism, p0)
     return {
-        "mass_matrix": mass_matrix_check(mechanism, states),
-        "skew_symmetry": skew_symmetry_check(mechanism, {k: v[:100] for k, v in states.items()}),
+        "mass_matrix": mass_matrix_figures(mechanism.functions(), p, states.theta.T),
+        "skew_symmetry": skew_symmetry_check(mechanism.functions(), p, _first(states, 100)),
         "energy": energy_check(mechanism, p),
         "energy_without_gravity": no_gravity,
         "kinematics": kinematics_check(mechanism, states),
-        "backends": backend_check(mechanism, {k: v[:50] for k, v in states.items()}),
-        "mujoco": mujoco_check(mechanism, {k: v[:50] for k, v in states.items()}),
+        "backends": backend_check(mechanism, _first(states, 50)),
+        "mujoco": mujoco_check(mechanism, _first(states, 50)),
     }
 
 

@@ -26,7 +26,6 @@ size ``m`` (2 for a point, 3 with the orientation):
 from __future__ import annotations
 
 import casadi as ca
-import numpy as np
 
 from fivebar_smc.derivation.description import MechanismDescription
 from fivebar_smc.derivation.linkage import PlanarLinkage
@@ -318,8 +317,3 @@ def _numeric_ik(fk: ca.Function, description: MechanismDescription, n: int, n_p:
         for _ in range(steps):
             x = ca.substitute(newton, ca.vertcat(theta, target), ca.vertcat(x, goal))
     return ca.Function("ik", [P, p], [x], ["P", "p"], ["theta"])
-
-
-def numeric_defaults(description: MechanismDescription) -> np.ndarray:
-    """The defaults of ``description``'s parameters, in the functions' order, shape (n_p,)."""
-    return np.array(list(description.defaults.values()), dtype=float)
