@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 from scipy import signal as sps
 
 from .signals import (
@@ -159,6 +160,12 @@ def _spectrum(t: np.ndarray, u: np.ndarray, segment: int = SEGMENT):
     return f, psd
 
 
+def hann_window(segment: int) -> np.ndarray:
+    """The periodic Hann window of :func:`welch`'s segments (SciPy's ``get_window("hann")``),
+    shape (segment,)."""
+    return sps.get_window("hann", segment)
+
+
 def welch(u: np.ndarray, fs: float, segment: int) -> tuple[np.ndarray, np.ndarray]:
     """Welch's one-sided PSD along the first axis, for any number of columns at once.
 
@@ -185,14 +192,16 @@ def welch(u: np.ndarray, fs: float, segment: int) -> tuple[np.ndarray, np.ndarra
     """
     step = segment - segment // 2
     count = (len(u) - segment // 2) // step
-    window = sps.get_window("hann", segment)
-    index = np.arange(segment) + step * np.arange(count)[:, None]  # (count, segment)
-    pieces = u[index]  # (count, segment, ...)
-    pieces = pieces - pieces.mean(axis=1, keepdims=True)
-    shape = (1, segment) + (1,) * (u.ndim - 1)
-    spectrum = np.fft.rfft(pieces * window.reshape(shape), axis=1)
-    psd = (spectrum.real**2 + spectrum.imag**2).mean(axis=0) / (fs * (window**2).sum())
-    psd[1 : -1 if segment % 2 == 0 else None] *= 2  # one-sided: all but DC (and Nyquist)
+    window = hann_window(segment)
+    # Time last and contiguous, so every segment is a view and the FFTs run along rows.
+    columns = np.ascontiguousarray(np.moveaxis(u, 0, -1))  # (..., N)
+    segments = sliding_window_view(columns, segment, axis=-1)[..., ::step, :][..., :count, :]
+    pieces = segments * window  # (..., count, segment)
+    pieces -= segments.mean(axis=-1, keepdims=True) * window  # each segment's mean removed
+    spectrum = np.fft.rfft(pieces, axis=-1)
+    psd = (spectrum.real**2 + spectrum.imag**2).mean(axis=-2) / (fs * (window**2).sum())
+    psd[..., 1 : -1 if segment % 2 == 0 else None] *= 2  # one-sided: all but DC (and Nyquist)
+    psd = np.moveaxis(psd, -1, 0)
     return np.fft.rfftfreq(segment, 1.0 / fs), psd
 
 
