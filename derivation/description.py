@@ -388,11 +388,8 @@ def description_from_table(table: dict) -> MechanismDescription:
         raise _fail("chains", "no link is actuated: mark the driven joints with actuated = true")
     end = _check_keys(table.get("end_effector", {}), END_EFFECTOR_KEYS, "end_effector")
     point = end.get("point")
-    if point is not None:
-        try:
-            linkage.point(point)
-        except ValueError:
-            raise _fail("end_effector.point", f"{point!r}: not a chain or link name") from None
+    if point is not None and not (isinstance(point, str) and linkage.has_point(point)):
+        raise _fail("end_effector.point", f"{point!r}: not a chain or link name")
     orientation = end.get("orientation", False)
     if not isinstance(orientation, bool):
         raise _fail("end_effector.orientation", f"{orientation!r}: needs true or false")

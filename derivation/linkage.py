@@ -204,8 +204,15 @@ class PlanarLinkage:
             points.append(p)
         return points
 
+    def has_point(self, name: str) -> bool:
+        """Whether ``name`` names a point: a chain (its tip) or a link (its distal end)."""
+        return any(name == chain.name or any(name == lk.name for lk in chain.links)
+                   for chain in self.chains)  # fmt: skip
+
     def point(self, name: str) -> sp.Matrix:
         """Position, shape (2, 1), of the tip of chain ``name`` or the distal end of link ``name``."""
+        if not self.has_point(name):
+            raise ValueError(f"no chain or link named {name!r}")
         for chain in self.chains:
             joints = self.joint_positions(chain)
             if chain.name == name:
