@@ -20,6 +20,7 @@ from ..controllers.model import ControlModel
 from ..dynamics.mechanism import Mechanism, load_mechanism
 from ..dynamics.model import FiveBarModel, MechanismModel, load_functions
 from ..errors import ComputationError, InputError
+from ..storage.memo import memo
 from ..storage.records import joint_values
 from .paths import Trajectory
 from .plant import (
@@ -91,11 +92,23 @@ class RunSetup:
         inverse kinematics of ``initial_position_m`` (the five-bar, or another mechanism where
         it was set), else the desired path's start.
 
+        It depends on the kinematics alone, so it is kept per mechanism, geometry, path and
+        initial settings (a sweep's samples, which differ in masses and friction, share it).
+
         Raises
         ------
         InputError
             An unreachable or singular start, or per-joint values of the wrong count.
         """
+        sc = self.scenario
+        key = (id(self.functions), structure_parts(sc), sc.initial_theta_rad,
+               sc.initial_position_m, sc.initial_velocity_rad_s)  # fmt: skip
+        if key not in _INITIAL:  # the functions are kept with it, so their id stays theirs
+            _INITIAL[key] = (self.functions, self._initial_state())
+        theta0, dtheta0 = _INITIAL[key][1]
+        return theta0.copy(), dtheta0.copy()
+
+    def _initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         sc, n = self.scenario, self.n
         dtheta0 = np.array(joint_values("initial_velocity_rad_s", sc.initial_velocity_rad_s, n))
         model = (FiveBarModel(sc.plant, self.functions) if sc.is_five_bar
@@ -119,6 +132,10 @@ class RunSetup:
         except ComputationError as exc:
             raise InputError(f"{key}: {exc}") from None
         return theta0, dtheta0
+
+
+#: Initial states by what they depend on (:meth:`RunSetup.initial_state`).
+_INITIAL = memo("initial states", 256)
 
 
 def run_setup(sc: Scenario, functions: dict | None = None) -> RunSetup:

@@ -237,3 +237,41 @@ def test_a_scenario_file_may_name_its_controller(capsys, plugins, tmp_path):
     code, out, err = run(capsys, "simulate", "--scenario", str(tmp_path / "sc.toml"),
                          "--controller", "smc", "--duration", "1", "--json")  # fmt: skip
     assert code == 0 and json.loads(out)["provenance"]["controller"]["name"] == "smc"
+
+
+@pytest.mark.parametrize("name", ["five-bar", "two-link-arm", "three-link-arm", "four-bar"])
+def test_the_kinematics_read_the_geometry_alone(name):
+    # RunSetup.initial_state is kept per geometry (structure_parts), not per mass or inertia:
+    # the functions it calls must read no other parameter.
+    from fivebar_smc.toolbox.dynamics.mechanism import load_mechanism
+    from fivebar_smc.toolbox.dynamics.model import load_functions
+
+    mechanism = load_mechanism(name)
+    functions = load_functions() if name == "five-bar" else mechanism.functions()
+    geometry = set(range(5)) if name == "five-bar" else set(mechanism.geometry_index)
+    for key in ("fk", "ik", "singularity"):
+        if key not in functions:
+            continue
+        fn = functions[key]
+        read = set()
+        for k in range(fn.n_out()):
+            read |= set(np.flatnonzero(np.array(fn.sparsity_jac(1, k), dtype=float).any(axis=0)))
+        assert read and read <= geometry, (key, sorted(read - geometry))
+
+
+def test_a_sweep_of_masses_shares_one_initial_state_and_keeps_its_errors():
+    from dataclasses import replace
+
+    from fivebar_smc.toolbox.sim.scenario import BUILTIN
+    from fivebar_smc.toolbox.sim.setup import run_setup
+
+    base = BUILTIN["paper"]
+    heavy = replace(base, plant=replace(base.plant, m11=base.plant.m11 * 2))
+    a, b = run_setup(base).initial_state(), run_setup(heavy).initial_state()
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    a[0][0] = 99.0  # a copy: the kept state is not changed through it
+    assert run_setup(base).initial_state()[0][0] != 99.0
+    far = replace(base, initial_position_m=(5.0, 5.0))
+    for _ in range(2):  # a failure is not kept as a state
+        with pytest.raises(InputError, match="initial_position_m"):
+            run_setup(far).initial_state()
