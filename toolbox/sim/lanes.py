@@ -25,6 +25,7 @@ import os
 import shutil
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import casadi as ca
@@ -179,9 +180,11 @@ class LaneRollout(FixedStepRollout):
         self.sz_w = max(step.sz_w(), final.sz_w())
 
     def run_lanes(self, x0s: np.ndarray, ps: np.ndarray, ref: np.ndarray, ref_end: np.ndarray,
-                  final_only: bool = False) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+                  final_only: bool = False, reduction: LaneReduction | None = None):  # fmt: skip
         """Up to ``lanes`` runs sharing ``ref``: states ``(runs, nx, kept)`` and outputs
-        ``(runs, ny, kept)`` (with ``final_only``, the last sample alone)."""
+        ``(runs, ny, kept)`` (with ``final_only``, the last sample alone); with a
+        ``reduction``, each run's figures ``(runs, 5 + n)`` (``5 + 3 n`` with the spectra)
+        and controls ``(runs, n, kept)`` instead (:class:`LaneReduction`)."""
         runs, LANES = np.shape(x0s)[1] if np.ndim(x0s) == 2 else 0, self.lanes
         if not 1 <= runs <= LANES:
             raise InputError(f"run_lanes: {runs} runs; allowed 1 to {LANES}")
@@ -194,47 +197,79 @@ class LaneRollout(FixedStepRollout):
         p = np.ascontiguousarray(pad(ps))
         every = self.steps if final_only else self.every
         kept = self.steps // every + 1
-        xs = np.empty((kept, self.nx, LANES))
-        ys = np.empty((kept, self.ny, LANES))
-        scratch = np.empty((2 * self.nx + self.ny) * LANES)
         ptr = lambda a: ctypes.c_void_p(a.ctypes.data)  # noqa: E731
+        scratch = np.empty((2 * self.nx + self.ny) * LANES)
+        if reduction is None:
+            xs, ys = np.empty((kept, self.nx, LANES)), np.empty((kept, self.ny, LANES))
+            tail = (None, ctypes.c_double(0.0), None, None, None)
+        else:
+            n = reduction.joints
+            reduction.check(self.nx, self.ny, kept)
+            xs, ys = np.empty(0), np.empty((kept, n, LANES))  # ys: the controls only
+            acc = np.zeros((5 + n, LANES))
+            acc[0], acc[1:5] = kept, -1.0  # valid throughout; no sample in either window yet
+            tail = (ptr(reduction.spec), ctypes.c_double(reduction.tolerance),
+                    ptr(reduction.theta_d), ptr(reduction.p_d), ptr(acc))  # fmt: skip
         status = self._loop(ptr(x0), ptr(p), ptr(self._times), ptr(ref), ptr(ref_end),
                             _INT(self.steps), _INT(self.nx), _INT(self.ny), _INT(self.n_w),
-                            _INT(every), ptr(xs), ptr(ys), ptr(scratch))  # fmt: skip
+                            _INT(every), ptr(xs), ptr(ys), ptr(scratch), *tail)  # fmt: skip
         if status:
             raise ComputationError(f"lane rollout returned status {status}")
+        if reduction is not None:
+            if reduction.window is not None:
+                acc = np.concatenate([acc, self._spectra(ys, reduction)])
+            return acc.T[:runs], ys.transpose(2, 1, 0)[:runs]
         if final_only:
             xs, ys = xs[-1:], ys[-1:]
         return xs.transpose(2, 1, 0)[:runs], ys.transpose(2, 1, 0)[:runs]
 
-    def batch(self, runs: list[tuple], threads: int | None = None, reduce=None,
-              final_only: bool = False, reduce_group=None) -> list:  # fmt: skip
+    def _spectra(self, us: np.ndarray, reduction: LaneReduction) -> np.ndarray:
+        """Welch's power sums of the controls ``us`` ``(kept, n, LANES)``: from
+        ``reduction.first_high`` on, then in all, ``(2 n, LANES)``."""
+        n, segment = reduction.joints, len(reduction.window)
+        sums = np.zeros((2, n, self.lanes))
+        scratch = np.empty((2, segment, self.lanes))
+        twiddle = np.empty(segment)
+        ptr = lambda a: ctypes.c_void_p(a.ctypes.data)  # noqa: E731
+        if self._lib.lanes_spectra(ptr(us), _INT(len(us)), _INT(n), _INT(segment),
+                                   ptr(reduction.window), _INT(reduction.first_high),
+                                   ptr(sums[0]), ptr(sums[1]), ptr(scratch[0]), ptr(scratch[1]),
+                                   ptr(twiddle)):  # fmt: skip
+            raise InputError(f"spectra: segment {segment}: allowed a power of two >= 2")
+        return sums.reshape(2 * n, self.lanes)
+
+    def batch(self, runs: list, threads: int | None = None, reduce=None, final_only: bool = False,
+              reduction: LaneReduction | None = None, prepare=None) -> list:  # fmt: skip
         """Every ``(x0, p, ref, ref_end)`` of ``runs``, ``lanes`` at a time on a pool of
         threads (the call releases the GIL); consecutive runs that share ``ref`` share lanes.
         Each result is ``(x, y)`` as a scalar rollout gives it (to rounding), passed
-        through ``reduce`` if given; or ``reduce_group`` takes a whole lane group's states
-        ``(runs, nx, kept)`` and outputs ``(runs, ny, kept)`` and returns one result per run
-        (to reduce them with whole-array operations)."""
+        through ``reduce`` if given. With a ``reduction``, the loop reduces each lane group
+        itself and ``reduce`` takes the group's figures and controls (what
+        :meth:`run_lanes` returns) and returns one result per run.
+
+        With ``prepare``, ``runs`` are anything that ``prepare(group)`` turns into such
+        tuples sharing one ``ref``, ``lanes`` at a time, on the worker threads: one group's
+        Python preparation overlaps another's rollout."""
         groups, k = [], 0
         while k < len(runs):
             j = k + 1
             while (
                 j < len(runs)
                 and j - k < self.lanes
-                and runs[j][2] is runs[k][2]
-                and runs[j][3] is runs[k][3]
+                and (prepare is not None or (runs[j][2] is runs[k][2] and runs[j][3] is runs[k][3]))
             ):
                 j += 1
             groups.append(runs[k:j])
             k = j
 
-        def task(group: list[tuple]) -> list:
+        def task(group: list) -> list:
+            group = prepare(group) if prepare is not None else group
             x0s = np.column_stack([g[0] for g in group])
             ps = np.column_stack([g[1] for g in group])
-            xs, ys = self.run_lanes(x0s, ps, group[0][2], group[0][3], final_only)
-            if reduce_group is not None:
-                return reduce_group(xs, ys)
-            out = list(zip(xs, ys, strict=True))
+            out = self.run_lanes(x0s, ps, group[0][2], group[0][3], final_only, reduction)
+            if reduction is not None:
+                return reduce(*out)
+            out = list(zip(*out, strict=True))
             return [reduce(o) for o in out] if reduce else out
 
         k = worker_threads(threads, len(groups))
@@ -242,6 +277,82 @@ class LaneRollout(FixedStepRollout):
             return [r for g in groups for r in task(g)]
         with ThreadPoolExecutor(k) as pool:
             return [r for part in pool.map(task, groups) for r in part]
+
+
+@dataclass(frozen=True)
+class LaneReduction:
+    """What the lanes reduce each run to inside their compiled loop, instead of keeping its
+    samples (the sweep's figures, DESIGN §13): the first kept sample that is not valid (a
+    state or control not finite, or the singularity measure below ``tolerance``), and over
+    the valid samples before it the largest joint error and squared end-effector error in
+    each of two windows, and each control's total variation. Every kept sample's control is
+    kept too, for its spectrum.
+
+    Parameters
+    ----------
+    joints : int
+        Joints ``n``: the state's first ``n`` rows are the angles (rad).
+    u_row, p_row, margin_row : int
+        First output row of the controls (``n`` rows), of the end-effector position
+        (``p_size`` rows) and the row of the singularity measure.
+    p_size : int
+        Rows of the end-effector position.
+    tolerance : float
+        Smallest valid singularity measure.
+    windows : tuple of (int, int)
+        Two ``[start, stop)`` ranges of kept samples.
+    theta_d : ndarray, shape (kept, joints)
+        The desired angles at the kept samples (rad).
+    p_d : ndarray, shape (kept, p_size)
+        The desired end-effector position there (m).
+    window : ndarray, shape (segment,), optional
+        With it, each control's Welch spectrum over the whole run is summed too, in
+        segments of its length (a power of two) weighted by it: the power from bin
+        ``first_high`` on and in all, two more columns per joint of the figures.
+    first_high : int
+        The first bin of the high-frequency sum.
+    """
+
+    joints: int
+    u_row: int
+    p_row: int
+    p_size: int
+    margin_row: int
+    tolerance: float
+    windows: tuple[tuple[int, int], tuple[int, int]]
+    theta_d: np.ndarray
+    p_d: np.ndarray
+    window: np.ndarray | None = None
+    first_high: int = 0
+    spec: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        ints = (self.joints, self.u_row, self.p_row, self.p_size, self.margin_row,
+                *self.windows[0], *self.windows[1])  # fmt: skip
+        object.__setattr__(self, "spec", np.array(ints, dtype=np.int64))
+        object.__setattr__(self, "theta_d", np.ascontiguousarray(self.theta_d, dtype=float))
+        object.__setattr__(self, "p_d", np.ascontiguousarray(self.p_d, dtype=float))
+        if self.window is not None:
+            object.__setattr__(self, "window", np.ascontiguousarray(self.window, dtype=float))
+
+    def check(self, nx: int, ny: int, kept: int) -> None:
+        """Refuse rows outside a state of ``nx`` and outputs of ``ny``, or references that
+        are not ``kept`` samples long, before the C reads them."""
+        rows = max(self.u_row + self.joints, self.p_row + self.p_size, self.margin_row + 1)
+        if self.joints > nx or rows > ny or min(self.u_row, self.p_row, self.margin_row) < 0:
+            raise InputError(f"reduction rows up to {rows}: allowed {ny} outputs, {nx} states")
+        for name, a, width in (("theta_d", self.theta_d, self.joints),
+                               ("p_d", self.p_d, self.p_size)):  # fmt: skip
+            if a.shape != (kept, width):
+                raise InputError(f"reduction {name!r} has shape {a.shape}: allowed {(kept, width)}")
+        if self.window is not None:
+            segment = len(self.window)
+            if segment < 2 or segment & (segment - 1) or segment > kept:
+                raise InputError(f"reduction window of {segment} samples: allowed a power of two "
+                                 f"from 2 to {kept}")  # fmt: skip
+            if not 0 <= self.first_high <= segment // 2 + 1:
+                raise InputError(f"reduction first_high={self.first_high}: allowed 0 to "
+                                 f"{segment // 2 + 1}")  # fmt: skip
 
 
 def compile_lanes(

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from fivebar_smc.analysis.chatter import CUTOFF_HZ, SEGMENT, chattering, welch
+from fivebar_smc.analysis.chatter import CUTOFF_HZ, SEGMENT, chattering, hann_window, welch
 from fivebar_smc.analysis.signals import MIN_SPECTRUM_SAMPLES, nyquist_hz, sampling_rate_hz
 from fivebar_smc.analysis.tracking import WINDOWS, tracking_errors
 from fivebar_smc.derivation.models import FIVE_BAR_PARAMETER_NAMES
@@ -39,7 +39,7 @@ from ..storage.memo import memo
 from .chunks import chunk_runner
 from .experiment import batch_inputs, require_five_bar, run_provenance, scenario_loop, structure_key
 from .integration import Integration
-from .lanes import LaneRollout, build_batch_rollout
+from .lanes import LaneReduction, LaneRollout, build_batch_rollout
 from .scenario import DEFAULT_UNCERTAINTY, Disturbance, Scenario, check_ranges
 from .trajectory import validate_path
 
@@ -158,57 +158,71 @@ def _rows_of(loop, ny: int) -> dict[str, slice]:
     return {name: slice(int(r[0, 0]), int(r[0, -1]) + 1) for name, r in split.items()}
 
 
-def _group_figures(xs: np.ndarray, ys: np.ndarray, loop, ref: dict, t: np.ndarray) -> list[dict]:
-    """:func:`_figures` of a group of runs at once: ``xs`` ``(runs, nx, kept)``, ``ys``
-    ``(runs, ny, kept)``. The runs that stayed valid throughout are reduced with whole-array
-    operations (one Welch call for all their controls); a diverged run, whose valid part has
-    its own length, by :func:`_figures`.
-
-    The work is done in the lanes' own memory layout, ``(kept, rows, runs)`` (the arrays
-    given are transposed views of it), so every reduction over time reads rows that lie
-    next to each other."""
-    X, Y = xs.transpose(2, 1, 0), ys.transpose(2, 1, 0)  # views: (kept, rows, runs)
-    rows = _rows_of(loop, ys.shape[1])
-    u, P, margin = Y[:, rows["u"]], Y[:, rows["P"]], Y[:, rows["margin"].start]
-    # A state that stops being finite stays so (RK4 carries NaN on), so a finite last state
-    # means finite states throughout; the controls and the margin are checked at every sample.
-    # A sum is finite only if every term is (an overflow only sends a run to _figures).
-    with np.errstate(invalid="ignore", over="ignore"):
-        whole = (np.isfinite(X[-1]).all(axis=0) & np.isfinite(u.sum(axis=(0, 1)))
-                 & (margin.min(axis=0) >= SINGULARITY_TOLERANCE))  # fmt: skip
-    out: list[dict | None] = [None] * len(xs)
-    for k in np.flatnonzero(~whole):
-        out[k] = _figures(xs[k], ys[k], loop, ref, t)
-    idx = np.flatnonzero(whole)
-    if not len(idx):
-        return out
-    pick = slice(None) if len(idx) == len(xs) else idx  # a view when every run is whole
-    e = np.abs(X[:, :2, pick] - ref["theta_d"][:, :, None])  # (K, 2, runs)
-    Pd = ref["P_d"]
-    dx, dy = P[:, 0, pick] - Pd[:, :1], P[:, 1, pick] - Pd[:, 1:]
-    ee2 = dx * dx + dy * dy  # (K, runs): |P - P_d|^2; the square root of its maximum below
-    uw = u[:, :, pick]
-    worst = {}
+def sweep_reduction(loop, ny: int, ref: dict, t: np.ndarray) -> LaneReduction:
+    """What the lanes reduce a sweep's run to in their loop: the validity that
+    :func:`_figures` checks, the errors of the ``steady`` and ``disturbed`` windows and the
+    controls' total variation; and, where a whole run's spectrum is measured in segments of
+    a power of two (10 s at 1 ms: 1024), its Welch power above the chattering cut-off and
+    in all."""
+    rows = _rows_of(loop, ny)
+    spans = []
     for window in ("steady", "disturbed"):
-        a, b = WINDOWS[window]  # [a, b): contiguous samples, so a slice (a view)
-        span = slice(np.searchsorted(t, a, "left"),
-                     len(t) if b is None else np.searchsorted(t, b, "left"))  # fmt: skip
-        empty = span.start >= span.stop
-        nan = np.full(len(idx), np.nan)
-        worst[window] = (nan if empty else e[span].max(axis=(0, 1)),
-                         nan if empty else np.sqrt(ee2[span].max(axis=0)))  # fmt: skip
-    tv = np.abs(np.diff(uw, axis=0)).sum(axis=0) / (t[-1] - t[0])  # (2, runs)
-    hf = _hf_fraction(t, uw)  # (2, runs)
-    for j, k in enumerate(idx):
-        out[k] = {
-            "diverged_at_s": None,
-            "steady_max_joint_error_rad": float(worst["steady"][0][j]),
-            "disturbed_max_joint_error_rad": float(worst["disturbed"][0][j]),
-            "steady_max_ee_error_m": float(worst["steady"][1][j]),
-            "disturbed_max_ee_error_m": float(worst["disturbed"][1][j]),
-            "tv_per_s": float(np.mean(tv[:, j])),
-            "hf_power_fraction": float(np.max(hf[:, j])) if hf is not None else float("nan"),
-        }
+        a, b = WINDOWS[window]  # [a, b): contiguous samples
+        spans.append((int(np.searchsorted(t, a, "left")),
+                      len(t) if b is None else int(np.searchsorted(t, b, "left"))))  # fmt: skip
+    segment = min(SEGMENT, len(t))
+    spectra = (len(t) >= MIN_SPECTRUM_SAMPLES and CUTOFF_HZ < nyquist_hz(t)
+               and not segment & (segment - 1))  # fmt: skip
+    f = np.fft.rfftfreq(segment, 1.0 / sampling_rate_hz(t)) if spectra else None
+    return LaneReduction(
+        joints=loop.n, u_row=rows["u"].start, p_row=rows["P"].start,
+        p_size=rows["P"].stop - rows["P"].start, margin_row=rows["margin"].start,
+        tolerance=SINGULARITY_TOLERANCE, windows=tuple(spans), theta_d=ref["theta_d"], p_d=ref["P_d"],
+        window=hann_window(segment) if spectra else None,
+        first_high=int(np.searchsorted(f, CUTOFF_HZ, "right")) if spectra else 0,
+    )  # fmt: skip
+
+
+def _reduced_figures(acc: np.ndarray, u: np.ndarray, t: np.ndarray) -> list[dict]:
+    """:func:`_figures` of a lane group from what its loop reduced (:class:`LaneReduction`):
+    ``acc`` ``(runs, 5 + n)``, or ``(runs, 5 + 3 n)`` with the spectra, and the controls
+    ``u`` ``(runs, n, kept)``. A run that stayed valid throughout takes its share of
+    high-frequency power from the spectra (else one Welch call for the group's whole runs);
+    a diverged run's figures of its valid part come from
+    :func:`~fivebar_smc.analysis.chatter.chattering`, as in :func:`_figures`."""
+    kept, n = len(t), u.shape[1]
+    ends = acc[:, 0].astype(int)
+    whole = np.flatnonzero(ends == kept)
+    if acc.shape[1] == 5 + 3 * n:  # the loop's spectra: power from the cut-off on, in all
+        high, total = acc[:, 5 + n : 5 + 2 * n], acc[:, 5 + 2 * n :]
+        hf = np.where(total > 0, high / np.where(total > 0, total, 1), 0.0).max(axis=1)
+        worst_hf = {k: float(hf[k]) for k in whole.tolist()}
+    elif len(whole) and kept > 16:
+        U = u.transpose(2, 1, 0)  # a view in the lanes' own layout, (kept, n, runs)
+        spectra = _hf_fraction(t, U if len(whole) == len(u) else U[:, :, whole])
+        worst_hf = (
+            {}
+            if spectra is None
+            else dict(zip(whole.tolist(), spectra.max(axis=0).tolist(), strict=True))
+        )
+    else:
+        worst_hf = {}
+    out = []
+    for k, end in enumerate(ends.tolist()):
+        # -1: no valid sample in the window (a run that diverged before it)
+        e = [float(v) if v >= 0 else float("nan") for v in acc[k, 1:5:2]]
+        ee = [float(np.sqrt(v)) if v >= 0 else float("nan") for v in acc[k, 2:5:2]]
+        row = {"diverged_at_s": None if end == kept else float(t[end]),
+               "steady_max_joint_error_rad": e[0], "disturbed_max_joint_error_rad": e[1],
+               "steady_max_ee_error_m": ee[0], "disturbed_max_ee_error_m": ee[1]}  # fmt: skip
+        tv = frac = float("nan")
+        if end > 16 and end == kept:
+            tv = float(np.mean(acc[k, 5 : 5 + n] / (t[-1] - t[0])))
+            frac = worst_hf.get(k, float("nan"))
+        elif end > 16:
+            ch = chattering(t=t[:end], u=u[k, :, :end].T)
+            tv, frac = float(np.mean(ch.tv_per_s)), float(max(ch.hf_power_fraction))
+        out.append({**row, "tv_per_s": tv, "hf_power_fraction": frac})
     return out
 
 
@@ -228,20 +242,27 @@ def _hf_fraction(t: np.ndarray, u: np.ndarray) -> np.ndarray | None:
 def sweep_chunk(controller, scenarios: list[Scenario], threads: int | None = None) -> list[dict]:
     """One row of figures per scenario (a top-level function, so Dask workers can run it).
 
-    Each worker thread reduces its rollout to figures as soon as it finishes, so one
-    thread's NumPy reduction overlaps another's rollout and no chunk's signals pile up.
+    Each worker thread prepares a lane group's inputs, runs it and reduces it to figures,
+    so one thread's Python and NumPy work overlaps another's rollout and no chunk's signals
+    pile up. The first scenario's inputs are prepared here first: a start that cannot be
+    reached is refused before any rollout.
     """
 
     functions = load_functions()
     first = scenarios[0]
     loop, roll, inputs = _lean_rollout(controller, first, functions)
-    x0s, ps = batch_inputs(controller, scenarios, functions, loop)
-    runs = [(x0s[:, k], ps[:, k], *inputs.args) for k in range(len(scenarios))]
-    if isinstance(roll, LaneRollout):  # a lane group's figures in whole-array operations
-        rows = roll.batch(runs, threads, reduce_group=lambda xs, ys: _group_figures(
-            xs, ys, loop, inputs.desired, inputs.times))  # fmt: skip
+
+    def prepare(group: list[Scenario]) -> list[tuple]:
+        x0s, ps = batch_inputs(controller, group, functions, loop)
+        return [(x0s[:, k], ps[:, k], *inputs.args) for k in range(len(group))]
+
+    prepare(scenarios[:1])
+    if isinstance(roll, LaneRollout):  # the loop reduces each lane group to its figures
+        reduction = sweep_reduction(loop, roll.ny, inputs.desired, inputs.times)
+        rows = roll.batch(scenarios, threads, reduction=reduction, prepare=prepare,
+                          reduce=lambda acc, u: _reduced_figures(acc, u, inputs.times))  # fmt: skip
     else:
-        rows = roll.batch(runs, threads,
+        rows = roll.batch(prepare(scenarios), threads,
                           reduce=lambda out: _figures(*out, loop, inputs.desired, inputs.times))  # fmt: skip
     return [{"scenario": sc.name, **row} for sc, row in zip(scenarios, rows, strict=True)]
 

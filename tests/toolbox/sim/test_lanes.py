@@ -14,7 +14,7 @@ from fivebar_smc.toolbox.sim.integration import Integration
 from fivebar_smc.toolbox.sim.lanes import compile_lanes, lane_isa
 from fivebar_smc.toolbox.sim.rollout import build_rollout
 from fivebar_smc.toolbox.sim.scenario import BUILTIN
-from fivebar_smc.toolbox.sim.sweep import SWEEP_SIGNALS, _figures, _group_figures, sample_scenarios
+from fivebar_smc.toolbox.sim.sweep import SWEEP_SIGNALS, _figures, sample_scenarios
 from fivebar_smc.toolbox.sim.trajectory import sample_times
 
 pytestmark = [
@@ -75,24 +75,59 @@ def test_a_thousand_plants_over_ten_seconds_stay_within_1e_10_rad(functions):
     assert np.abs(a[:, :4] - b[:, :4]).max() > 0  # libmvec rounds otherwise: not the scalar code
 
 
-def test_group_figures_are_the_per_run_figures(functions):
+@pytest.mark.parametrize(
+    ("controller", "name", "duration", "samples"),
+    [
+        ("tsmc", "paper", 6.5, 8),
+        ("ifotsmc", "paper", 4.0, 9),
+        ("ctc", "nominal", 0.9, 3),
+        ("smc", "smooth-friction", 0.012, 3),
+    ],
+    ids=["diverging", "whole", "segment-not-a-power-of-two", "shorter-than-a-spectrum"],
+)  # TSMC leaves the workspace near 5.9 s
+def test_figures_reduced_in_the_loop_are_the_per_run_figures(
+    controller, name, duration, samples, functions
+):
     from dataclasses import replace
 
-    sc = replace(BUILTIN["paper"], duration_s=6.5)  # TSMC leaves the workspace near 5.9 s
-    loop, _, lanes, runs, inputs = _pair("tsmc", sc, functions, 8, seed=3)
-    out = lanes.batch(runs)
-    xs, ys = np.stack([o[0] for o in out]), np.stack([o[1] for o in out])
-    grouped = _group_figures(xs, ys, loop, inputs.desired, inputs.times)
-    single = [
-        _figures(x, y, loop, inputs.desired, inputs.times) for x, y in zip(xs, ys, strict=True)
-    ]
-    for g, s in zip(grouped, single, strict=True):
-        assert g.keys() == s.keys()
+    from fivebar_smc.toolbox.sim.sweep import _reduced_figures, sweep_reduction
+
+    sc = replace(BUILTIN[name], duration_s=duration)
+    loop, _, lanes, runs, inputs = _pair(controller, sc, functions, samples, seed=3)
+    single = [_figures(x, y, loop, inputs.desired, inputs.times) for x, y in lanes.batch(runs)]
+    reduction = sweep_reduction(loop, lanes.ny, inputs.desired, inputs.times)
+    reduced = lanes.batch(runs, reduction=reduction,
+                          reduce=lambda acc, u: _reduced_figures(acc, u, inputs.times))  # fmt: skip
+    if controller == "tsmc":
+        assert any(s["diverged_at_s"] is not None for s in single)
+    if duration == 4.0:  # the loop's own spectra, of a share well inside (0, 1)
+        assert reduction.window is not None
+        assert all(1e-6 < s["hf_power_fraction"] < 1 for s in single)
+    for g, s in zip(reduced, single, strict=True):
+        assert list(g) == list(s)
         for k in g:
             if s[k] is None or (isinstance(s[k], float) and np.isnan(s[k])):
                 assert g[k] is None or np.isnan(g[k]), k
             else:
-                assert g[k] == pytest.approx(s[k], rel=1e-12), k
+                # The spectra: our FFT against NumPy's, a share in [0, 1] to rounding.
+                tol = {"abs": 1e-12} if k == "hf_power_fraction" else {"rel": 1e-12}
+                assert g[k] == pytest.approx(s[k], **tol), k
+
+
+def test_a_reduction_with_rows_or_references_that_do_not_fit_is_refused(functions):
+    from dataclasses import replace
+
+    from fivebar_smc.toolbox.errors import InputError
+    from fivebar_smc.toolbox.sim.sweep import sweep_reduction
+
+    sc = replace(BUILTIN["nominal"], duration_s=0.1)
+    loop, _, lanes, runs, inputs = _pair("ctc", sc, functions, 1)
+    x0, p, ref, ref_end = runs[0]
+    good = sweep_reduction(loop, lanes.ny, inputs.desired, inputs.times)
+    for bad, match in ((replace(good, margin_row=lanes.ny), "allowed"),
+                       (replace(good, theta_d=good.theta_d[:-1]), "'theta_d' has shape")):  # fmt: skip
+        with pytest.raises(InputError, match=match):
+            lanes.run_lanes(x0[:, None], p[:, None], ref, ref_end, reduction=bad)
 
 
 def test_the_narrower_instruction_set_gives_the_same_runs(functions, monkeypatch):

@@ -33,27 +33,79 @@ LANE_VECTOR MVEC(vv_atan2)(LANE_VECTOR, LANE_VECTOR);
 #define LANES_EXPORT
 #endif
 
+/* What lanes_loop reduces each run to when it is given a reduction (the sweep's figures,
+ * toolbox/sim/lanes.py's LaneReduction): spec holds the joints n, the first rows of u, of
+ * P (p_size rows) and of the singularity measure in y, and the two error windows as
+ * [start, stop) kept-sample indices. Per lane, acc holds (slot i of lane l at [i * LANES + l]):
+ *   0      the first kept sample that is not valid (a state or u not finite, or the measure
+ *          below tol, NaN included), or the number of kept samples if none is;
+ *   1 + 2w the largest |theta_j - theta_d_j| over the valid samples of window w (-1: none);
+ *   2 + 2w the largest |P - P_d|^2 there (-1: none);
+ *   5 + j  the total variation of u_j over the valid samples.
+ * Every kept sample's u is stored in us (kept, n, LANES), for the spectra. */
+enum { SPEC_N, SPEC_U, SPEC_P, SPEC_P_SIZE, SPEC_MARGIN, SPEC_WINDOWS };
+
+static double larger(double a, double b) { return (b > a || b != b) ? b : a; } /* NaN wins */
+
+static void reduce_sample(const long long* spec, double tol, const double* theta_d,
+                          const double* p_d, long long s, long long nx, const double* x,
+                          const double* y, double* acc, double* us) {
+  long long n = spec[SPEC_N], pz = spec[SPEC_P_SIZE], i, j, w, l;
+  for (j = 0; j < n; ++j)
+    for (l = 0; l < LANES; ++l) us[(s * n + j) * LANES + l] = y[(spec[SPEC_U] + j) * LANES + l];
+  for (l = 0; l < LANES; ++l) {
+    double e = 0, ee = 0;
+    int ok = y[spec[SPEC_MARGIN] * LANES + l] >= tol;
+    if (acc[l] <= s) continue; /* no longer valid */
+    for (i = 0; i < nx; ++i) ok &= isfinite(x[i * LANES + l]);
+    for (j = 0; j < n; ++j) ok &= isfinite(y[(spec[SPEC_U] + j) * LANES + l]);
+    if (!ok) {
+      acc[l] = (double)s;
+      continue;
+    }
+    for (j = 0; j < n; ++j) e = larger(e, fabs(x[j * LANES + l] - theta_d[s * n + j]));
+    for (i = 0; i < pz; ++i) {
+      double d = y[(spec[SPEC_P] + i) * LANES + l] - p_d[s * pz + i];
+      ee += d * d;
+    }
+    for (w = 0; w < 2; ++w)
+      if (spec[SPEC_WINDOWS + 2 * w] <= s && s < spec[SPEC_WINDOWS + 2 * w + 1]) {
+        acc[(1 + 2 * w) * LANES + l] = larger(acc[(1 + 2 * w) * LANES + l], e);
+        acc[(2 + 2 * w) * LANES + l] = larger(acc[(2 + 2 * w) * LANES + l], ee);
+      }
+    if (s > 0)
+      for (j = 0; j < n; ++j)
+        acc[(5 + j) * LANES + l] += fabs(us[(s * n + j) * LANES + l] - us[((s - 1) * n + j) * LANES + l]);
+  }
+}
+
 LANES_EXPORT int lanes_loop(const double* x0, const double* p, const double* times,
                             const double* ref, const double* ref_end, long long steps,
                             long long nx, long long ny, long long nr, long long every,
-                            double* xs, double* ys, double* scratch) {
+                            double* xs, double* ys, double* scratch, const long long* spec,
+                            double tol, const double* theta_d, const double* p_d, double* acc) {
   /* Keeps the samples k = 0, every, ..., steps: xs (kept, nx, LANES), ys (kept, ny, LANES);
-   * ref: nr x steps, shared by the lanes; scratch: (2 nx + ny) LANES numbers. */
+   * ref: nr x steps, shared by the lanes; scratch: (2 nx + ny) LANES numbers. With a spec
+   * (else NULL), the kept samples are reduced instead (see reduce_sample): xs and ys are
+   * not written, ys holds u as us, and acc (5 + n, LANES) the figures. */
   static __thread double w[LANE_SZ_W][LANES] __attribute__((aligned(64)));
   double *cur = scratch, *next = scratch + nx * LANES, *ybuf = scratch + 2 * nx * LANES, *tmp;
   const double* arg[4];
   double* res[2];
   long long k, i;
-  for (i = 0; i < nx * LANES; ++i) cur[i] = xs[i] = x0[i];
+  for (i = 0; i < nx * LANES; ++i) cur[i] = x0[i];
+  if (!spec)
+    for (i = 0; i < nx * LANES; ++i) xs[i] = x0[i];
   for (k = 0; k < steps; ++k) {
     arg[0] = cur;
     arg[1] = times + k;
     arg[2] = p;
     arg[3] = ref + k * nr;
     res[0] = next;
-    res[1] = (k % every == 0) ? ys + (k / every) * ny * LANES : ybuf;
+    res[1] = (!spec && k % every == 0) ? ys + (k / every) * ny * LANES : ybuf;
     if (lane_step(arg, res, w)) return 1;
-    if ((k + 1) % every == 0)
+    if (spec && k % every == 0) reduce_sample(spec, tol, theta_d, p_d, k / every, nx, cur, ybuf, acc, ys);
+    if (!spec && (k + 1) % every == 0)
       for (i = 0; i < nx * LANES; ++i) xs[((k + 1) / every) * nx * LANES + i] = next[i];
     tmp = cur;
     cur = next;
@@ -63,6 +115,72 @@ LANES_EXPORT int lanes_loop(const double* x0, const double* p, const double* tim
   arg[1] = cur;
   arg[2] = p;
   arg[3] = ref_end;
-  res[0] = ys + (steps / every) * ny * LANES;
-  return lane_final(arg, res, w) ? 2 : 0;
+  res[0] = spec ? ybuf : ys + (steps / every) * ny * LANES;
+  if (lane_final(arg, res, w)) return 2;
+  if (spec) reduce_sample(spec, tol, theta_d, p_d, steps / every, nx, cur, ybuf, acc, ys);
+  return 0;
+}
+
+/* Welch's sums of the kept controls' power per lane: us (kept, n, LANES) as lanes_loop keeps
+ * them; window (segment) the periodic Hann window; segments of `segment` samples (a power of
+ * two), half overlapping, each one's mean removed before the window (SciPy's welch). For
+ * joint j of lane l, total[j * LANES + l] sums c_k |X_k|^2 over the one-sided bins k and
+ * the segments (c_k = 1 at DC and Nyquist, 2 between), high the same from bin first_high on:
+ * their ratio is the share of the power spectral density from that bin on (Welch's scalings
+ * cancel in it). The FFT is radix 2, every butterfly over the lanes at once; re and im are
+ * (segment, LANES) scratch. Returns 1 if segment is not a power of two >= 2. */
+LANES_EXPORT int lanes_spectra(const double* us, long long kept, long long n, long long segment,
+                               const double* window, long long first_high, double* high,
+                               double* total, double* re, double* im, double* twiddle) {
+  long long step = segment - segment / 2, count = (kept - segment / 2) / step, bits = 0;
+  long long s, j, i, k, len, l;
+  const double pi = 3.14159265358979323846;
+  if (segment < 2 || (segment & (segment - 1))) return 1;
+  while ((1LL << bits) < segment) ++bits;
+  for (k = 0; k < segment / 2; ++k) { /* e^(-2 pi i k / segment) = cos - i sin */
+    twiddle[2 * k] = cos(2 * pi * (double)k / (double)segment);
+    twiddle[2 * k + 1] = sin(2 * pi * (double)k / (double)segment);
+  }
+  for (i = 0; i < n * LANES; ++i) high[i] = total[i] = 0;
+  for (j = 0; j < n; ++j)
+    for (s = 0; s < count; ++s) {
+      double mean[LANES];
+      for (l = 0; l < LANES; ++l) mean[l] = 0;
+      for (i = 0; i < segment; ++i)
+        for (l = 0; l < LANES; ++l) mean[l] += us[((s * step + i) * n + j) * LANES + l];
+      for (l = 0; l < LANES; ++l) mean[l] /= (double)segment;
+      for (i = 0; i < segment; ++i) { /* bit-reversed order, for the in-place passes */
+        long long r = 0, v = i, b;
+        for (b = 0; b < bits; ++b, v >>= 1) r = (r << 1) | (v & 1);
+        for (l = 0; l < LANES; ++l) {
+          re[r * LANES + l] = (us[((s * step + i) * n + j) * LANES + l] - mean[l]) * window[i];
+          im[r * LANES + l] = 0;
+        }
+      }
+      for (len = 2; len <= segment; len <<= 1) {
+        long long half = len / 2, stride = segment / len;
+        for (i = 0; i < segment; i += len)
+          for (k = 0; k < half; ++k) {
+            double wr = twiddle[2 * k * stride], wi = -twiddle[2 * k * stride + 1];
+            double *ar = re + (i + k) * LANES, *ai = im + (i + k) * LANES;
+            double *br = re + (i + k + half) * LANES, *bi = im + (i + k + half) * LANES;
+            for (l = 0; l < LANES; ++l) {
+              double tr = br[l] * wr - bi[l] * wi, ti = br[l] * wi + bi[l] * wr;
+              br[l] = ar[l] - tr;
+              bi[l] = ai[l] - ti;
+              ar[l] += tr;
+              ai[l] += ti;
+            }
+          }
+      }
+      for (k = 0; k <= segment / 2; ++k) {
+        double c = (k == 0 || k == segment / 2) ? 1.0 : 2.0;
+        for (l = 0; l < LANES; ++l) {
+          double p = c * (re[k * LANES + l] * re[k * LANES + l] + im[k * LANES + l] * im[k * LANES + l]);
+          total[j * LANES + l] += p;
+          if (k >= first_high) high[j * LANES + l] += p;
+        }
+      }
+    }
+  return 0;
 }
