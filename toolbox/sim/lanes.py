@@ -239,12 +239,15 @@ class LaneRollout(FixedStepRollout):
         return sums.reshape(2 * n, self.lanes)
 
     def batch(self, runs: list, threads: int | None = None, reduce=None, final_only: bool = False,
-              reduction: LaneReduction | None = None, prepare=None) -> list:  # fmt: skip
+              reduce_group=None, reduction: LaneReduction | None = None,
+              prepare=None) -> list:  # fmt: skip
         """Every ``(x0, p, ref, ref_end)`` of ``runs``, ``lanes`` at a time on a pool of
         threads (the call releases the GIL); consecutive runs that share ``ref`` share lanes.
         Each result is ``(x, y)`` as a scalar rollout gives it (to rounding), passed
-        through ``reduce`` if given. With a ``reduction``, the loop reduces each lane group
-        itself and ``reduce`` takes the group's figures and controls (what
+        through ``reduce`` if given; or ``reduce_group`` takes a whole lane group's states
+        ``(runs, nx, kept)`` and outputs ``(runs, ny, kept)`` and returns one result per run
+        (to reduce them with whole-array operations). With a ``reduction``, the loop reduces
+        each lane group itself and ``reduce`` takes the group's figures and controls (what
         :meth:`run_lanes` returns) and returns one result per run.
 
         With ``prepare``, ``runs`` are anything that ``prepare(group)`` turns into such
@@ -269,6 +272,8 @@ class LaneRollout(FixedStepRollout):
             out = self.run_lanes(x0s, ps, group[0][2], group[0][3], final_only, reduction)
             if reduction is not None:
                 return reduce(*out)
+            if reduce_group is not None:
+                return reduce_group(*out)
             out = list(zip(*out, strict=True))
             return [reduce(o) for o in out] if reduce else out
 
