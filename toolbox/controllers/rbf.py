@@ -69,12 +69,45 @@ class RBFNetwork:
         Every node's centre is one value ``c_j`` in every input, so
         ``|z - c_j|^2 = |z|^2 - 2 c_j sum(z) + n c_j^2``: two reductions of ``z`` shared by
         the nodes instead of ``nodes x inputs`` differences and squares (DESIGN §5).
+
+        The centres are evenly spaced (``c_j = c_a + k h`` about the middle node ``a``), so
+        each exponent is a quadratic in ``k`` and neighbouring nodes differ by a factor
+        ``Psi_(a+k) = Psi_(a+k-1) A G_k`` (``Psi_(a-k) = Psi_(a-k+1) G_k / A`` below), with
+        ``A = exp(beta(z))`` and ``G_k`` constants: two ``exp`` a call instead of one per node,
+        equal to them to rounding. The ratio's exponent is held within +-700 so neither
+        ``A`` nor ``1 / A`` overflows; where that bound acts, every node is below 1e-300.
+        Where a node far from the middle could matter while the middle one underflows
+        (:meth:`shares_exponentials` false: centres wide against the width), every node
+        takes its own ``exp``.
         """
         line = self.centres()[:, 0]
         scale = -1.0 / (2 * self.width**2)
         squares, total, n = ca.sumsqr(z), ca.sum1(z), z.numel()
-        return ca.vertcat(
-            *[ca.exp(scale * (squares - 2 * c * total + n * c * c)) for c in map(float, line)]
+        if not self.shares_exponentials():
+            return ca.vertcat(
+                *[ca.exp(scale * (squares - 2 * c * total + n * c * c)) for c in map(float, line)]
+            )
+        a = len(line) // 2
+        centre, h = float(line[a]), float(line[1] - line[0])
+        psi = {a: ca.exp(scale * (squares - 2 * centre * total + n * centre * centre))}
+        beta = ca.fmin(ca.fmax(scale * (2 * n * centre * h - 2 * h * total), -700.0), 700.0)
+        up = ca.exp(beta)
+        down = 1 / up
+        for k in range(1, max(a, len(line) - 1 - a) + 1):
+            g = float(np.exp(scale * n * h * h * (2 * k - 1)))
+            if a + k < len(line):
+                psi[a + k] = psi[a + k - 1] * (up * g)
+            if a - k >= 0:
+                psi[a - k] = psi[a - k + 1] * (down * g)
+        return ca.vertcat(*[psi[j] for j in range(len(line))])
+
+    def shares_exponentials(self) -> bool:
+        """Whether :meth:`activations` builds the nodes from two ``exp``: more than one node,
+        and centres narrow enough against the width (``sqrt(inputs / (2 d^2)) span <= 10``)
+        that wherever a node exceeds 1e-30 the middle node stays above 1e-145, a normal
+        number with all its digits."""
+        return (
+            self.nodes > 1 and np.sqrt(self.inputs / (2 * self.width**2)) * self.centre_span <= 10
         )
 
     def weights(self, flat: ca.SX, outputs: int) -> ca.SX:

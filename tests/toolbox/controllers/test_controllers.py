@@ -192,3 +192,34 @@ def test_theory_warnings_name_the_assumption():
         warnings.simplefilter("error", TheoryWarning)
         make_controller("ifotsmc", mu2=2 / 3)  # consistent: no warning
         make_controller("tsmc", alpha=1.5)
+
+
+@pytest.mark.parametrize(
+    ("shape", "shared"),
+    [({}, True), ({"nodes": 6}, True), ({"nodes": 2}, True),
+     ({"inputs": 15, "nodes": 9, "centre_span": 2.0, "width": 1.0}, True),
+     ({"nodes": 1}, False), ({"centre_span": 50.0, "width": 1.0}, False)],
+    ids=["paper", "even", "two", "wide-input", "one-node", "wide-centres"],
+)  # fmt: skip
+def test_activations_are_each_nodes_gaussian_to_rounding_from_tiny_to_huge_inputs(shape, shared):
+    # Two exp a call and products between neighbours (or one exp a node where the centres
+    # are too wide for that): against exp(-|z - c_j|^2 / (2 d^2)) term by term, within a few
+    # roundings of the exponent; a node below 1e-30 may be 0, never NaN or large.
+    from fivebar_smc.toolbox.controllers import RBFNetwork
+
+    net = RBFNetwork(**shape)
+    z = ca.SX.sym("z", net.inputs)
+    psi = ca.Function("psi", [z], [net.activations(z)])
+    centres, rng = net.centres(), np.random.default_rng(1)
+    for spread in (0.1, 1.0, 3.0, 10.0, 100.0, 1e5, 1e200):
+        for _ in range(100):
+            x = rng.standard_normal(net.inputs) * spread
+            with np.errstate(over="ignore"):
+                exponent = -np.sum((x[None] - centres) ** 2, axis=1) / (2 * net.width**2)
+            exact, got = np.exp(exponent), np.array(psi(x)).ravel()
+            assert np.all(np.isfinite(got))
+            big = exact > 1e-30
+            bound = 8 * np.finfo(float).eps * (1 + np.abs(exponent[big])) * exact[big]
+            assert np.all(np.abs(got[big] - exact[big]) <= bound)
+            assert np.all(np.abs(got[~big]) <= 1e-29)
+    assert net.shares_exponentials() == shared
