@@ -70,6 +70,14 @@ class LyapunovDecay:
         return asdict(self)
 
 
+def lyapunov_function(s: np.ndarray) -> np.ndarray:
+    """``V = s^T s / 2`` per sample, shape (N,), of ``s`` shape (N, n) (units of s squared).
+
+    One sum of products per sample (``einsum``), without a temporary of the squares.
+    """
+    return 0.5 * np.einsum("ij,ij->i", s, s)
+
+
 def lyapunov_decay(
     result=None,
     *,
@@ -118,7 +126,7 @@ def lyapunov_decay(
     if varpi is not None:
         varpi = number(varpi, "varpi", low=0.0, low_open=True)
     with np.errstate(over="ignore"):
-        V = 0.5 * np.sum(s**2, axis=1)
+        V = lyapunov_function(s)
     if not np.all(np.isfinite(V)):
         k = int(np.argmax(~np.isfinite(V)))
         raise SignalError(

@@ -11,6 +11,8 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from fivebar_smc.analysis.lyapunov import lyapunov_function
+
 from ..errors import InputError
 from ..storage.atomic import writable_folder
 
@@ -108,7 +110,7 @@ class SimulationResult:
         """Assemble from the simulator's arrays."""
         s = signals["s"]
         with np.errstate(over="ignore", invalid="ignore"):  # samples past a divergence
-            V = 0.5 * np.sum(s**2, axis=1)
+            V = lyapunov_function(s)
         return cls(
             t=t, theta=theta, dtheta=dtheta,
             theta_d=signals["theta_d"], dtheta_d=signals["dtheta_d"], ddtheta_d=signals["ddtheta_d"],

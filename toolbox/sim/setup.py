@@ -72,20 +72,33 @@ class RunSetup:
         return self.mechanism.n
 
     def plant(self) -> Plant:
-        """The true plant: parameters, friction, disturbance."""
+        """The true plant: parameters, friction, disturbance (kept per mechanism, parameters,
+        friction and disturbance: a plant is immutable, and repeated runs reuse it)."""
         sc = self.scenario
-        if sc.is_five_bar:
-            return five_bar_plant(sc, self.functions)
-        return mechanism_plant(sc, self.functions, self.p_true,
-                               structural=self.mechanism.geometry_index)  # fmt: skip
+        key = ("plant", id(self.functions), self.p_true.tobytes(), sc.friction, sc.disturbance)
+        if key not in _PARTS:  # the functions are kept with it, so their id stays theirs
+            if sc.is_five_bar:
+                plant = five_bar_plant(sc, self.functions)
+            else:
+                plant = mechanism_plant(sc, self.functions, self.p_true,
+                                        structural=self.mechanism.geometry_index)  # fmt: skip
+            _PARTS[key] = (self.functions, plant)
+        return _PARTS[key][1]
 
     def model(self) -> ControlModel:
-        """The controllers' model: every centre-of-mass distance times ``estimate_com_scale``."""
+        """The controllers' model: every centre-of-mass distance times ``estimate_com_scale``
+        (kept like :meth:`plant`)."""
         sc = self.scenario
-        if sc.is_five_bar:
-            return five_bar_control_model(sc, self.functions)
-        estimated = self.mechanism.estimated(self.p_true, sc.estimate_com_scale)
-        return mechanism_control_model(self.functions, estimated, self.mechanism.geometry_index)
+        key = ("model", id(self.functions), self.p_true.tobytes(), sc.estimate_com_scale)
+        if key not in _PARTS:
+            if sc.is_five_bar:
+                model = five_bar_control_model(sc, self.functions)
+            else:
+                estimated = self.mechanism.estimated(self.p_true, sc.estimate_com_scale)
+                model = mechanism_control_model(self.functions, estimated,
+                                                self.mechanism.geometry_index)  # fmt: skip
+            _PARTS[key] = (self.functions, model)
+        return _PARTS[key][1]
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """``(theta0, dtheta0)`` (rad, rad/s), validated: from ``initial_theta_rad``, else the
@@ -136,6 +149,8 @@ class RunSetup:
 
 #: Initial states by what they depend on (:meth:`RunSetup.initial_state`).
 _INITIAL = memo("initial states", 256)
+#: Plants and models by what they are built from (:meth:`RunSetup.plant`, :meth:`RunSetup.model`).
+_PARTS = memo("plants and models", 64)
 
 
 def run_setup(sc: Scenario, functions: dict | None = None) -> RunSetup:
