@@ -25,7 +25,7 @@ from ..controllers.model import ControlModel
 from ..errors import InputError
 from .integration import Integration
 from .plant import Plant
-from .reciprocals import reciprocal_constants
+from .reciprocals import divisions_as_products
 from .trajectory import JointTrajectory, sample_times, stage_reference
 
 
@@ -398,7 +398,7 @@ def rk4_step(loop: ClosedLoop, dt: float, names: tuple[str, ...] = ()) -> ca.Fun
     # cse: the stages and the outputs share subexpressions once inlined.
     step = ca.Function("rk4_step", [x, t, p, r3], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), y],
                        ["x", "t", "p", "r3"], ["x_next", "y"], {"cse": True})  # fmt: skip
-    return reciprocal_constants(step)
+    return divisions_as_products(step)
 
 
 #: Most internal steps a variable-step solver may take within one output step ``dt``.

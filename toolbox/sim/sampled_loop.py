@@ -46,7 +46,7 @@ from .closed_loop import (
 )
 from .hardware import Hardware
 from .plant import Plant
-from .reciprocals import reciprocal_constants
+from .reciprocals import divisions_as_products
 from .trajectory import JointTrajectory, sample_times, stage_reference
 
 SX = ca.SX
@@ -320,7 +320,7 @@ def build_sampled_loop(
     fixed = structural_entries(plant, model)
     x_next, y_out = bind_structural([x_next, y_out], p, p_values, fixed)
     # cse: the first plant stage and the ideal acceleration share their dynamics.
-    step = reciprocal_constants(ca.Function("sampled_step", [x, t, p, w], [x_next, y_out],
+    step = divisions_as_products(ca.Function("sampled_step", [x, t, p, w], [x_next, y_out],
                                             ["x", "t", "p", "w"], ["x_next", "y"], {"cse": True}))  # fmt: skip
     final = ca.Function("final_outputs", [t, x, p, w], [y_out], ["t", "x", "p", "w"], ["y"],
                         {"cse": True})  # fmt: skip
