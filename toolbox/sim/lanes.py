@@ -1,12 +1,13 @@
-"""Batches of rollouts four runs per instruction: the step's SX algorithm in SIMD lanes.
+"""Batches of rollouts four or eight runs per instruction: the step's SX algorithm in SIMD lanes.
 
 A batch of runs shares the step's expression graph and differs in its numbers (the
 initial state, the plant's and the model's parameters). So the step is written once
 more, in C, from CasADi's own instruction list (``Function.instruction_id`` ...), as
-a *structure of arrays*: every work variable holds one value per run (4 with AVX2, 8 with AVX-512),
-and every instruction is a loop over the lanes that the compiler turns into one AVX2
-instruction. The transcendental functions go to glibc's vector math library
-(libmvec: ``_ZGVdN4v_exp`` ...), four values a call.
+a *structure of arrays*: every work variable is a vector of one value per run (4 with AVX2,
+8 with AVX-512; GCC's vector types), and every instruction is one statement on such
+vectors, so the compiler needs no loop vectoriser (a build takes about 1.5 s at -O2, where
+a loop per instruction took 4.7 s at -O3, for the same speed). The transcendental
+functions go to glibc's vector math library (libmvec: ``_ZGVeN8v_exp`` ...), a vector a call.
 
 The lanes compute what the scalar step computes, operation by operation, with two
 differences of rounding only: libmvec's ``exp``, ``sin``, ``cos``, ``pow``, ``tanh`` and
@@ -46,29 +47,38 @@ from .trajectory import sample_times
 #: lanes 720-767 runs/s against AVX2's 440-533, alternating, on an idle machine
 #: (``FIVEBAR_SMC_LANES=avx2`` picks the narrower).
 ISAS = {
-    "avx512": {"cpu": {"avx512f", "fma"}, "lanes": 8, "type": "__m512d", "load": "_mm512_load_pd",
-               "store": "_mm512_store_pd", "mvec": "_ZGVeN8", "flags": ("-mavx512f", "-mfma")},
-    "avx2": {"cpu": {"avx2", "fma"}, "lanes": 4, "type": "__m256d", "load": "_mm256_load_pd",
-             "store": "_mm256_store_pd", "mvec": "_ZGVdN4", "flags": ("-mavx2", "-mfma")},
+    "avx512": {"cpu": {"avx512f", "fma"}, "lanes": 8, "type": "__m512d", "prefix": "_mm512",
+               "mvec": "_ZGVeN8", "flags": ("-mavx512f", "-mfma")},
+    "avx2": {"cpu": {"avx2", "fma"}, "lanes": 4, "type": "__m256d", "prefix": "_mm256",
+             "mvec": "_ZGVdN4", "flags": ("-mavx2", "-mfma")},
 }  # fmt: skip
-#: Vectorised, without fast-math or contraction: the lanes round as the scalar step does
-#: (but libmvec's functions).
-FLAGS = ("-O3", "-ffp-contract=off", "-fno-math-errno", "-fvisibility=hidden")
+#: Without fast-math or contraction: the lanes round as the scalar step does (but libmvec's
+#: functions). -O2 is enough: every operation is already one vector operation.
+FLAGS = ("-O2", "-ffp-contract=off", "-fno-math-errno", "-fvisibility=hidden")
 DRIVER = Path(__file__).with_name("c") / "lanes_driver.c"
 _INT = ctypes.c_longlong
 
 _OPS = {getattr(ca, n): n[3:] for n in dir(ca) if n.startswith("OP_")}
-#: Elementwise C of each operation on lane ``l`` (``A``, ``B`` the operands), as CasADi's own
-#: code generator writes it.
+#: Each operation on whole vectors ``vd`` of the lanes (``{a}``, ``{b}`` the operands; the
+#: helpers are the driver's), with the scalar C semantics CasADi's code generator writes:
+#: comparisons give 1 or 0, ``fmin``/``fmax`` return the other operand of a NaN, ``sign``
+#: keeps 0 and NaN.
 _C = {
-    "ADD": "A + B", "SUB": "A - B", "MUL": "A * B", "DIV": "A / B", "NEG": "-A",
-    "SQ": "A * A", "TWICE": "2. * A", "INV": "1. / A", "SQRT": "sqrt(A)", "FABS": "fabs(A)",
-    "SIGN": "(A < 0 ? -1. : (A > 0 ? 1. : A))", "NOT": "!A", "LT": "A < B", "LE": "A <= B",
-    "EQ": "A == B", "NE": "A != B", "AND": "A && B", "OR": "A || B",
-    "IF_ELSE_ZERO": "(A ? B : 0)", "FMIN": "fmin(A, B)", "FMAX": "fmax(A, B)",
-    "FLOOR": "floor(A)", "CEIL": "ceil(A)", "ASSIGN": "A", "COPYSIGN": "copysign(A, B)",
+    "ADD": "{a} + {b}", "SUB": "{a} - {b}", "MUL": "{a} * {b}", "DIV": "{a} / {b}",
+    "NEG": "-{a}", "SQ": "{a} * {a}", "TWICE": "2. * {a}", "INV": "1. / {a}",
+    "SQRT": "(vd)LANE_SQRT((LANE_VECTOR){a})", "FABS": "(vd)((vl){a} & LANE_ABS)",
+    "SIGN": "lane_sign({a})", "NOT": "lane_truth({a} == LANE_ZERO)",
+    "LT": "lane_truth({a} < {b})", "LE": "lane_truth({a} <= {b})",
+    "EQ": "lane_truth({a} == {b})", "NE": "lane_truth({a} != {b})",
+    "AND": "lane_truth(({a} != LANE_ZERO) & ({b} != LANE_ZERO))",
+    "OR": "lane_truth(({a} != LANE_ZERO) | ({b} != LANE_ZERO))",
+    "IF_ELSE_ZERO": "(vd)((vl){b} & ({a} != LANE_ZERO))",
+    "FMIN": "lane_select(({a} < {b}) | ({b} != {b}), {a}, {b})",
+    "FMAX": "lane_select(({a} > {b}) | ({b} != {b}), {a}, {b})",
+    "FLOOR": "(vd)LANE_FLOOR((LANE_VECTOR){a})", "CEIL": "(vd)LANE_CEIL((LANE_VECTOR){a})",
+    "ASSIGN": "{a}", "COPYSIGN": "(vd)(((vl){a} & LANE_ABS) | ((vl){b} & ~LANE_ABS))",
 }  # fmt: skip
-#: Operations through libmvec, four lanes a call: name -> (symbol, operands).
+#: Operations through libmvec, a vector a call: name -> (symbol, operands).
 _VECTOR = {"EXP": ("v_exp", 1), "SIN": ("v_sin", 1), "COS": ("v_cos", 1), "TANH": ("v_tanh", 1),
            "LOG": ("v_log", 1), "POW": ("vv_pow", 2), "CONSTPOW": ("vv_pow", 2),
            "ATAN2": ("vv_atan2", 2)}  # fmt: skip
@@ -106,7 +116,8 @@ def _number(x: float) -> str:
 
 
 def lane_source(fn: ca.Function, name: str, shared: set[int], isa: str = "avx2") -> str:
-    """C of ``fn`` (an SX function) over the lanes of ``isa``, as ``static int name(arg, res, w)``.
+    """C of ``fn`` (an SX function) over the lanes of ``isa``, as ``static int name(arg, res, w)``:
+    one statement per instruction, on whole vectors (GCC's vector types ``vd``).
 
     Inputs in ``shared`` are one value for every lane (``arg[i][nz]``); the others, and every
     output, hold lane ``l`` of nonzero ``nz`` at ``[nz * LANES + l]``.
@@ -118,32 +129,31 @@ def lane_source(fn: ca.Function, name: str, shared: set[int], isa: str = "avx2")
     """
     spec = ISAS[isa]
     lanes = spec["lanes"]
-    lines = [
-        f"static int {name}(const double** arg, double** res, double (*w)[{lanes}]) {{",
-        "  int l;",
-    ]
+    lines = [f"static int {name}(const double** arg, double** res, double (*w)[{lanes}]) {{",
+             "  vd* W = (vd*)w;"]  # fmt: skip
     for k in range(fn.n_instructions()):
         op = _OPS[fn.instruction_id(k)]
         o, i = fn.instruction_output(k), fn.instruction_input(k)
         if op == "INPUT":
-            src = f"arg[{i[0]}][{i[1]}]" if i[0] in shared else f"arg[{i[0]}][{i[1] * lanes} + l]"
-            lines.append(f"  for (l = 0; l < {lanes}; ++l) w[{o[0]}][l] = {src};")
+            if i[0] in shared:
+                lines.append(f"  W[{o[0]}] = LANE_ZERO + arg[{i[0]}][{i[1]}];")
+            else:  # the caller's arrays need not be aligned to a vector
+                lines.append(
+                    f"  __builtin_memcpy(&W[{o[0]}], arg[{i[0]}] + {i[1] * lanes}, sizeof(vd));"
+                )
         elif op == "OUTPUT":
             lines.append(
-                f"  for (l = 0; l < {lanes}; ++l) res[{o[0]}][{o[1] * lanes} + l] = w[{i[0]}][l];"
+                f"  __builtin_memcpy(res[{o[0]}] + {o[1] * lanes}, &W[{i[0]}], sizeof(vd));"
             )
         elif op == "CONST":
-            value = _number(fn.instruction_constant(k))
-            lines.append(f"  for (l = 0; l < {lanes}; ++l) w[{o[0]}][l] = {value};")
+            lines.append(f"  W[{o[0]}] = LANE_ZERO + {_number(fn.instruction_constant(k))};")
         elif op in _VECTOR:
             symbol, arity = _VECTOR[op]
-            args = ", ".join(f"{spec['load']}(w[{j}])" for j in i[:arity])
-            lines.append(f"  {spec['store']}(w[{o[0]}], {spec['mvec']}{symbol}({args}));")
+            args = ", ".join(f"(LANE_VECTOR)W[{j}]" for j in i[:arity])
+            lines.append(f"  W[{o[0]}] = (vd){spec['mvec']}{symbol}({args});")
         elif op in _C:
-            expr = _C[op].replace("A", f"w[{i[0]}][l]")
-            if len(i) > 1:
-                expr = expr.replace("B", f"w[{i[1]}][l]")
-            lines.append(f"  for (l = 0; l < {lanes}; ++l) w[{o[0]}][l] = {expr};")
+            b = f"W[{i[1]}]" if len(i) > 1 else None
+            lines.append(f"  W[{o[0]}] = {_C[op].format(a=f'W[{i[0]}]', b=b)};")
         else:
             raise InputError(f"{fn.name()}: operation {op} has no lane form")
     lines += ["  return 0;", "}"]
@@ -375,8 +385,11 @@ def compile_lanes(
     except InputError:
         return None
     sz_w = max(step.sz_w(), final.sz_w())
+    prefix = spec["prefix"]
     config = (f"#define LANE_SZ_W {sz_w}\n#define LANES {spec['lanes']}\n"
-              f"#define LANE_VECTOR {spec['type']}\n#define LANE_MVEC_{isa.upper()} 1\n")  # fmt: skip
+              f"#define LANE_VECTOR {spec['type']}\n#define LANE_MVEC_{isa.upper()} 1\n"
+              f"#define LANE_SQRT {prefix}_sqrt_pd\n#define LANE_FLOOR {prefix}_floor_pd\n"
+              f"#define LANE_CEIL {prefix}_ceil_pd\n")  # fmt: skip
     cc = c_compiler()
     flags = (*FLAGS, *spec["flags"])
     identity = f"{shutil.which(cc)} {' '.join(flags)} casadi {ca.__version__}".encode()

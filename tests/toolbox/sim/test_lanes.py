@@ -169,3 +169,46 @@ def test_inputs_of_the_wrong_shape_are_refused_before_the_c_reads_them(functions
         lanes.run_lanes(x0[:, None], p[:, None], ref, ref_end[:-1])
     with pytest.raises(InputError, match=r"runs; allowed 1 to"):
         lanes.run_lanes(np.zeros((len(x0), 0)), np.zeros((len(p), 0)), ref, ref_end)
+
+
+def test_every_operation_of_the_lanes_is_the_scalar_one_bit_for_bit_on_special_values():
+    # One statement per instruction on whole vectors: each operation's C semantics
+    # (comparisons as 1 or 0, fmin/fmax around NaN, sign of 0 and NaN, signed zeros) must
+    # be the scalar code's, lane by lane.
+    import casadi as ca
+
+    from fivebar_smc.toolbox.sim.lanes import _C, _OPS
+
+    x = ca.SX.sym("x", 2)
+    a, b = x[0], x[1]
+    t, p, r = ca.SX.sym("t"), ca.SX.sym("p"), ca.SX.sym("r")
+    ops = {"add": a + b, "sub": a - b, "mul": a * b, "div": a / b, "neg": -a,
+           "sq": ca.SX.unary(ca.OP_SQ, a), "twice": 2 * a, "inv": 1 / a, "sqrt": ca.sqrt(a),
+           "fabs": ca.fabs(a), "sign": ca.sign(a), "not": ca.logic_not(a), "lt": a < b,
+           "le": a <= b, "eq": a == b, "ne": a != b, "and": ca.logic_and(a, b),
+           "or": ca.logic_or(a, b), "if_else_zero": ca.if_else(a, b, 0), "fmin": ca.fmin(a, b),
+           "fmax": ca.fmax(a, b), "floor": ca.floor(a), "ceil": ca.ceil(a),
+           "copysign": ca.copysign(a, b)}  # fmt: skip
+    minmax = [list(ops).index("fmin"), list(ops).index("fmax")]
+    y = ca.vertcat(*ops.values()) + 0 * p + 0 * r
+    step = ca.Function("s", [x, t, p, r], [x, y], ["x", "t", "p", "r"], ["x_next", "y"])
+    final = ca.Function("final_outputs", [t, x, p, r], [y], ["t", "x", "p", "r"], ["y"])
+    used = {_OPS[step.instruction_id(k)] for k in range(step.n_instructions())}
+    assert set(_C) - {"ASSIGN"} <= used
+    lanes = compile_lanes(step, final, np.array([0.0, 1.0]))
+    special = [0.0, -0.0, 1.5, -2.25, 0.5, np.inf, -np.inf, np.nan]
+    pairs = np.array([(u, v) for u in special for v in special]).T  # (2, 64)
+    for k in range(0, pairs.shape[1], lanes.lanes):
+        x0 = pairs[:, k : k + lanes.lanes]
+        _, ys = lanes.run_lanes(x0, np.zeros((1, x0.shape[1])), np.zeros((1, 1)), np.zeros((1, 1)))
+        with np.errstate(all="ignore"):
+            want = np.column_stack([np.array(step(x0[:, j], 0, 0, 0)[1]).ravel()
+                                    for j in range(x0.shape[1])])  # fmt: skip
+        got = ys[:, :, 0].T
+        same = (got == want) | (np.isnan(got) & np.isnan(want))
+        # C leaves the sign of fmin(0, -0) and fmax(0, -0) open: either zero is right.
+        either = np.zeros_like(same)
+        either[minmax] = (got[minmax] == 0) & (want[minmax] == 0)
+        same &= (np.signbit(got) == np.signbit(want)) | either
+        assert same.all(), [(i, x0[:, j].tolist(), got[i, j], want[i, j])
+                            for i, j in zip(*np.nonzero(~same), strict=True)][:5]  # fmt: skip

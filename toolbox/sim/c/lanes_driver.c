@@ -1,8 +1,8 @@
 /* Rollout driver for SIMD lanes (hand-written; see toolbox/sim/lanes.py).
  *
  * toolbox/sim/lanes.py writes "lanes.c": the step and the final outputs of a closed loop
- * as lane_step(arg, res, w) and lane_final(arg, res, w), every value LANES wide (one lane
- * per run), from CasADi's instruction list. This loop calls the step once per step for
+ * as lane_step(arg, res, w) and lane_final(arg, res, w), every value a vector of LANES
+ * doubles (one lane per run), one statement per instruction of CasADi's instruction list. This loop calls the step once per step for
  * LANES runs at once, like rollout_driver.c does for one. States and outputs are
  * lane-minor: nonzero i of lane l at [i * LANES + l].
  */
@@ -24,6 +24,23 @@ LANE_VECTOR MVEC(v_tanh)(LANE_VECTOR);
 LANE_VECTOR MVEC(v_log)(LANE_VECTOR);
 LANE_VECTOR MVEC(vv_pow)(LANE_VECTOR, LANE_VECTOR);
 LANE_VECTOR MVEC(vv_atan2)(LANE_VECTOR, LANE_VECTOR);
+
+/* The lanes as GCC vector types: vd holds one double per lane, vl the same bits as integers
+ * (a comparison of two vd gives a vl of -1 where it holds, 0 elsewhere). */
+typedef double vd __attribute__((vector_size(8 * LANES)));
+typedef long long vl __attribute__((vector_size(8 * LANES)));
+#define LANE_ZERO ((vd){0})
+#define LANE_ABS (((vl){0}) + 0x7fffffffffffffffLL) /* every bit but the sign */
+
+/* C's 1 or 0 of a comparison (scalar C writes a < b as 1. or 0.). */
+static inline vd lane_truth(vl m) { return (vd)(m & (vl)(LANE_ZERO + 1.0)); }
+/* a where m holds, b elsewhere. */
+static inline vd lane_select(vl m, vd a, vd b) { return (vd)(((vl)a & m) | ((vl)b & ~m)); }
+/* CasADi's sign: -1, 1, or the value itself (0, -0, NaN). */
+static inline vd lane_sign(vd a) {
+  vl neg = a < LANE_ZERO, pos = a > LANE_ZERO;
+  return (vd)(((vl)(LANE_ZERO - 1.0) & neg) | ((vl)(LANE_ZERO + 1.0) & pos) | ((vl)a & ~(neg | pos)));
+}
 
 #include "lanes.c"
 
