@@ -75,7 +75,7 @@ class RBFNetwork:
         ``Psi_(a+k) = Psi_(a+k-1) A G_k`` (``Psi_(a-k) = Psi_(a-k+1) G_k / A`` below), with
         ``A = exp(beta(z))`` and ``G_k`` constants: two ``exp`` a call instead of one per node,
         equal to them to rounding. The ratio's exponent is held within +-700 so neither
-        ``A`` nor ``1 / A`` overflows; where that bound acts, every node is below 1e-300.
+        ``A`` nor ``1 / A`` overflows; where that bound acts, every node is below 1e-270.
         Where a node far from the middle could matter while the middle one underflows
         (:meth:`shares_exponentials` false: centres wide against the width), every node
         takes its own ``exp``.
@@ -103,12 +103,11 @@ class RBFNetwork:
 
     def shares_exponentials(self) -> bool:
         """Whether :meth:`activations` builds the nodes from two ``exp``: more than one node,
-        and centres narrow enough against the width (``sqrt(inputs / (2 d^2)) span <= 10``)
-        that wherever a node exceeds 1e-30 the middle node stays above 1e-145, a normal
-        number with all its digits."""
-        return (
-            self.nodes > 1 and np.sqrt(self.inputs / (2 * self.width**2)) * self.centre_span <= 10
-        )
+        and centres narrow enough against the width (``sigma = sqrt(inputs / (2 d^2)) span
+        <= 5``; the paper's network: 1.12) that wherever a node exceeds 1e-30 the middle node
+        stays above 1e-77, a normal number with all its digits, and that the bound on the
+        ratio acts only where every node is below exp(-(175 / sigma - 2 sigma)^2) <= 1e-270."""
+        return self.nodes > 1 and np.sqrt(self.inputs / (2 * self.width**2)) * self.centre_span <= 5
 
     def weights(self, flat: ca.SX, outputs: int) -> ca.SX:
         """The weight matrix ``theta_hat`` (nodes x outputs) from its column-major state vector."""

@@ -197,9 +197,10 @@ def test_theory_warnings_name_the_assumption():
 @pytest.mark.parametrize(
     ("shape", "shared"),
     [({}, True), ({"nodes": 6}, True), ({"nodes": 2}, True),
-     ({"inputs": 15, "nodes": 9, "centre_span": 2.0, "width": 1.0}, True),
+     ({"inputs": 15, "nodes": 9, "centre_span": 1.5, "width": 1.0}, True),
+     ({"inputs": 15, "nodes": 9, "centre_span": 2.0, "width": 1.0}, False),
      ({"nodes": 1}, False), ({"centre_span": 50.0, "width": 1.0}, False)],
-    ids=["paper", "even", "two", "wide-input", "one-node", "wide-centres"],
+    ids=["paper", "even", "two", "wide-input", "wider-input", "one-node", "wide-centres"],
 )  # fmt: skip
 def test_activations_are_each_nodes_gaussian_to_rounding_from_tiny_to_huge_inputs(shape, shared):
     # Two exp a call and products between neighbours (or one exp a node where the centres
