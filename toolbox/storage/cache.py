@@ -131,6 +131,10 @@ def cached_build(
         build(tmp)
         files = {p.name: _sha256(p) for p in sorted(tmp.iterdir()) if p.is_file()}
         (tmp / MANIFEST).write_text(json.dumps({"key": key, "files": files}, indent=1))
+        if not force and entry_is_valid(entry, key):
+            # Another process published the same inputs while this one built: keep theirs,
+            # which a reader may hold already (moving it aside would pull it from under them).
+            return entry, False
         if entry.exists():  # stale or corrupt: move it aside, then drop it
             stale = Path(tempfile.mkdtemp(prefix=f".{name}-stale-", dir=root))
             try:

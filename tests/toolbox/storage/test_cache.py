@@ -117,3 +117,24 @@ def test_key_changes_with_source_content(tmp_path):
     f.write_text("x = 2")
     assert cache.hash_key({"v": 1}, [f]) != k1
     assert cache.hash_key({"v": 2}, [f]) != cache.hash_key({"v": 1}, [f])
+
+
+def test_an_entry_published_while_building_is_kept_not_pulled_from_its_readers(root):
+    # Another process publishes the same inputs while this one builds (made deterministic
+    # here by publishing from inside the build): its entry, which a reader may hold already,
+    # stays where it is; this build is dropped.
+    held = {}
+
+    def first(folder: Path) -> None:
+        (folder / "data.txt").write_text("first")
+
+    def second(folder: Path) -> None:
+        (folder / "data.txt").write_text("second")
+        held["entry"], _ = cache.cached_build("x", "k1", first)
+        held["inode"] = (held["entry"] / "data.txt").stat().st_ino
+
+    entry, built = cache.cached_build("x", "k1", second)
+    assert entry == held["entry"] and not built
+    assert (entry / "data.txt").read_text() == "first"
+    assert (entry / "data.txt").stat().st_ino == held["inode"]
+    assert [p.name for p in root.iterdir()] == ["x-k1"]  # no temporary left behind
