@@ -2,9 +2,11 @@
  *
  * toolbox/sim/lanes.py writes "lanes.c": the step and the final outputs of a closed loop
  * as lane_step(arg, res, w) and lane_final(arg, res, w), every value a vector of LANES
- * doubles (one lane per run), one statement per instruction of CasADi's instruction list. This loop calls the step once per step for
- * LANES runs at once, like rollout_driver.c does for one. States and outputs are
- * lane-minor: nonzero i of lane l at [i * LANES + l].
+ * doubles (one lane per run), one statement per instruction of CasADi's instruction list.
+ * This loop calls the step once per step for LANES runs at once, like rollout_driver.c does
+ * for one; with a reduction it keeps a sweep's figures instead of the samples, and
+ * lanes_spectra sums the controls' Welch power. States and outputs are lane-minor: nonzero i
+ * of lane l at [i * LANES + l].
  */
 #include <immintrin.h>
 #include <math.h>
