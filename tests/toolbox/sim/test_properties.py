@@ -24,6 +24,12 @@ points = st.tuples(st.floats(0, 0.05), st.floats(0, 2 * np.pi)).map(
 )
 pairs = st.tuples(st.floats(-5, 5), st.floats(-5, 5)).map(np.array)
 torques = st.tuples(st.floats(-2, 2), st.floats(-2, 2)).map(np.array)
+#: Torques for runs that CVODES integrates: it gives up (NaN in its own step-size estimate,
+#: CV_TOO_MUCH_WORK) on a right-hand side of about 1e-150 from rest, which hypothesis once drew
+#: (tau = (0, 1.6e-153) N m; 1e-100 and 0 integrate). A solver's limit, not the dynamics':
+#: such a torque is taken as 0.
+_solver_torque = st.floats(-2, 2).map(lambda v: 0.0 if abs(v) < 1e-100 else v)
+solver_torques = st.tuples(_solver_torque, _solver_torque).map(np.array)
 scales = st.floats(0.5, 1.5)
 
 
@@ -65,8 +71,8 @@ def test_instantaneous_power_balance(functions, p, P, dtheta, tau, fv):
 @settings(
     max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
-@given(P=points, dtheta=st.tuples(st.floats(-1, 1), st.floats(-1, 1)).map(np.array), tau=torques,
-       fv=st.floats(0, 1))  # fmt: skip
+@given(P=points, dtheta=st.tuples(st.floats(-1, 1), st.floats(-1, 1)).map(np.array),
+       tau=solver_torques, fv=st.floats(0, 1))  # fmt: skip
 def test_energy_balance_along_a_short_run(functions, p, P, dtheta, tau, fv):
     # T(t) - T(0) = integral of dtheta^T (tau - Fv dtheta): the work done, integrated as a state.
     x = ca.SX.sym("x", 5)
