@@ -254,11 +254,11 @@ class LaneRollout(FixedStepRollout):
         """Every ``(x0, p, ref, ref_end)`` of ``runs``, ``lanes`` at a time on a pool of
         threads (the call releases the GIL); consecutive runs that share ``ref`` share lanes.
         Each result is ``(x, y)`` as a scalar rollout gives it (to rounding), passed
-        through ``reduce`` if given; or ``reduce_group`` takes a whole lane group's states
-        ``(runs, nx, kept)`` and outputs ``(runs, ny, kept)`` and returns one result per run
-        (to reduce them with whole-array operations). With a ``reduction``, the loop reduces
-        each lane group itself and ``reduce`` takes the group's figures and controls (what
-        :meth:`run_lanes` returns) and returns one result per run.
+        through ``reduce`` if given; or ``reduce_group`` takes what :meth:`run_lanes` returns
+        for a whole lane group and returns one result per run (to reduce them with
+        whole-array operations): its states ``(runs, nx, kept)`` and outputs
+        ``(runs, ny, kept)``, or with a ``reduction`` (the loop then reduces each lane group
+        itself) its figures and controls.
 
         With ``prepare``, ``runs`` are anything that ``prepare(group)`` turns into such
         tuples sharing one ``ref``, ``lanes`` at a time, on the worker threads: one group's
@@ -280,8 +280,6 @@ class LaneRollout(FixedStepRollout):
             x0s = np.column_stack([g[0] for g in group])
             ps = np.column_stack([g[1] for g in group])
             out = self.run_lanes(x0s, ps, group[0][2], group[0][3], final_only, reduction)
-            if reduction is not None:
-                return reduce(*out)
             if reduce_group is not None:
                 return reduce_group(*out)
             out = list(zip(*out, strict=True))

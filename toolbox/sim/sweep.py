@@ -193,20 +193,15 @@ def _reduced_figures(acc: np.ndarray, u: np.ndarray, t: np.ndarray) -> list[dict
     kept, n = len(t), u.shape[1]
     ends = acc[:, 0].astype(int)
     whole = np.flatnonzero(ends == kept)
+    hf = np.full(len(acc), np.nan)  # the share above the cut-off of the runs valid throughout
     if acc.shape[1] == 5 + 3 * n:  # the loop's spectra: power from the cut-off on, in all
-        high, total = acc[:, 5 + n : 5 + 2 * n], acc[:, 5 + 2 * n :]
-        hf = np.where(total > 0, high / np.where(total > 0, total, 1), 0.0).max(axis=1)
-        worst_hf = {k: float(hf[k]) for k in whole.tolist()}
+        high, total = acc[whole, 5 + n : 5 + 2 * n], acc[whole, 5 + 2 * n :]
+        hf[whole] = np.where(total > 0, high / np.where(total > 0, total, 1), 0.0).max(axis=1)
     elif len(whole) and kept > 16:
         U = u.transpose(2, 1, 0)  # a view in the lanes' own layout, (kept, n, runs)
         spectra = _hf_fraction(t, U if len(whole) == len(u) else U[:, :, whole])
-        worst_hf = (
-            {}
-            if spectra is None
-            else dict(zip(whole.tolist(), spectra.max(axis=0).tolist(), strict=True))
-        )
-    else:
-        worst_hf = {}
+        if spectra is not None:
+            hf[whole] = spectra.max(axis=0)
     out = []
     for k, end in enumerate(ends.tolist()):
         # -1: no valid sample in the window (a run that diverged before it)
@@ -217,8 +212,7 @@ def _reduced_figures(acc: np.ndarray, u: np.ndarray, t: np.ndarray) -> list[dict
                "steady_max_ee_error_m": ee[0], "disturbed_max_ee_error_m": ee[1]}  # fmt: skip
         tv = frac = float("nan")
         if end > 16 and end == kept:
-            tv = float(np.mean(acc[k, 5 : 5 + n] / (t[-1] - t[0])))
-            frac = worst_hf.get(k, float("nan"))
+            tv, frac = float(np.mean(acc[k, 5 : 5 + n] / (t[-1] - t[0]))), float(hf[k])
         elif end > 16:
             ch = chattering(t=t[:end], u=u[k, :, :end].T)
             tv, frac = float(np.mean(ch.tv_per_s)), float(max(ch.hf_power_fraction))
@@ -260,7 +254,7 @@ def sweep_chunk(controller, scenarios: list[Scenario], threads: int | None = Non
     if isinstance(roll, LaneRollout):  # the loop reduces each lane group to its figures
         reduction = sweep_reduction(loop, roll.ny, inputs.desired, inputs.times)
         rows = roll.batch(scenarios, threads, reduction=reduction, prepare=prepare,
-                          reduce=lambda acc, u: _reduced_figures(acc, u, inputs.times))  # fmt: skip
+                          reduce_group=lambda acc, u: _reduced_figures(acc, u, inputs.times))  # fmt: skip
     else:
         rows = roll.batch(prepare(scenarios), threads,
                           reduce=lambda out: _figures(*out, loop, inputs.desired, inputs.times))  # fmt: skip

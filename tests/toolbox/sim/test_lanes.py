@@ -97,7 +97,7 @@ def test_figures_reduced_in_the_loop_are_the_per_run_figures(
     single = [_figures(x, y, loop, inputs.desired, inputs.times) for x, y in lanes.batch(runs)]
     reduction = sweep_reduction(loop, lanes.ny, inputs.desired, inputs.times)
     reduced = lanes.batch(runs, reduction=reduction,
-                          reduce=lambda acc, u: _reduced_figures(acc, u, inputs.times))  # fmt: skip
+                          reduce_group=lambda acc, u: _reduced_figures(acc, u, inputs.times))  # fmt: skip
     if controller == "tsmc":
         assert any(s["diverged_at_s"] is not None for s in single)
     if duration == 4.0:  # the loop's own spectra, of a share well inside (0, 1)
