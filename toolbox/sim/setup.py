@@ -75,30 +75,28 @@ class RunSetup:
         """The true plant: parameters, friction, disturbance (kept per mechanism, parameters,
         friction and disturbance: a plant is immutable, and repeated runs reuse it)."""
         sc = self.scenario
-        key = ("plant", id(self.functions), self.p_true.tobytes(), sc.friction, sc.disturbance)
-        if key not in _PARTS:  # the functions are kept with it, so their id stays theirs
+
+        def build() -> Plant:
             if sc.is_five_bar:
-                plant = five_bar_plant(sc, self.functions)
-            else:
-                plant = mechanism_plant(sc, self.functions, self.p_true,
-                                        structural=self.mechanism.geometry_index)  # fmt: skip
-            _PARTS[key] = (self.functions, plant)
-        return _PARTS[key][1]
+                return five_bar_plant(sc, self.functions)
+            return mechanism_plant(sc, self.functions, self.p_true,
+                                   structural=self.mechanism.geometry_index)  # fmt: skip
+
+        return self._kept(_PARTS, ("plant", self.p_true.tobytes(), sc.friction, sc.disturbance),
+                          build)  # fmt: skip
 
     def model(self) -> ControlModel:
         """The controllers' model: every centre-of-mass distance times ``estimate_com_scale``
         (kept like :meth:`plant`)."""
         sc = self.scenario
-        key = ("model", id(self.functions), self.p_true.tobytes(), sc.estimate_com_scale)
-        if key not in _PARTS:
+
+        def build() -> ControlModel:
             if sc.is_five_bar:
-                model = five_bar_control_model(sc, self.functions)
-            else:
-                estimated = self.mechanism.estimated(self.p_true, sc.estimate_com_scale)
-                model = mechanism_control_model(self.functions, estimated,
-                                                self.mechanism.geometry_index)  # fmt: skip
-            _PARTS[key] = (self.functions, model)
-        return _PARTS[key][1]
+                return five_bar_control_model(sc, self.functions)
+            estimated = self.mechanism.estimated(self.p_true, sc.estimate_com_scale)
+            return mechanism_control_model(self.functions, estimated, self.mechanism.geometry_index)
+
+        return self._kept(_PARTS, ("model", self.p_true.tobytes(), sc.estimate_com_scale), build)
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """``(theta0, dtheta0)`` (rad, rad/s), validated: from ``initial_theta_rad``, else the
@@ -114,12 +112,18 @@ class RunSetup:
             An unreachable or singular start, or per-joint values of the wrong count.
         """
         sc = self.scenario
-        key = (id(self.functions), structure_parts(sc), sc.initial_theta_rad,
-               sc.initial_position_m, sc.initial_velocity_rad_s)  # fmt: skip
-        if key not in _INITIAL:  # the functions are kept with it, so their id stays theirs
-            _INITIAL[key] = (self.functions, self._initial_state())
-        theta0, dtheta0 = _INITIAL[key][1]
+        key = (structure_parts(sc), sc.initial_theta_rad, sc.initial_position_m,
+               sc.initial_velocity_rad_s)  # fmt: skip
+        theta0, dtheta0 = self._kept(_INITIAL, key, self._initial_state)
         return theta0.copy(), dtheta0.copy()
+
+    def _kept(self, table, key: tuple, build):
+        """``build()``, kept in ``table`` under ``key`` and these functions' identity (the
+        functions are kept with the value, so their id cannot pass to other functions)."""
+        key = (id(self.functions), *key)
+        if key not in table:
+            table[key] = (self.functions, build())
+        return table[key][1]
 
     def _initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         sc, n = self.scenario, self.n
