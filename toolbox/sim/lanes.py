@@ -86,14 +86,24 @@ _VECTOR = {"EXP": ("v_exp", 1), "SIN": ("v_sin", 1), "COS": ("v_cos", 1), "TANH"
 
 def lane_isa() -> str | None:
     """The first of :data:`ISAS` this machine runs the lanes with (x86-64 Linux with glibc's
-    libmvec and a C compiler), or None. ``FIVEBAR_SMC_LANES=NAME`` picks one (``off``: none)."""
+    libmvec and a C compiler), or None. ``FIVEBAR_SMC_LANES=NAME`` picks one (``off``: none;
+    a name this CPU does not run: none either).
+
+    Raises
+    ------
+    InputError
+        ``FIVEBAR_SMC_LANES`` set to a name that is none of :data:`ISAS` nor ``off``.
+    """
+    wanted = os.environ.get("FIVEBAR_SMC_LANES")
+    if wanted not in (None, "", "off", *ISAS):
+        raise InputError(f"FIVEBAR_SMC_LANES={wanted!r}: allowed {', '.join(ISAS)} or off "
+                         "(unset: the widest this CPU runs)")  # fmt: skip
     try:
         words = set(Path("/proc/cpuinfo").read_text().split())
     except OSError:
         return None
     if c_compiler() is None or _libmvec() is None:
         return None
-    wanted = os.environ.get("FIVEBAR_SMC_LANES")
     for name, isa in ISAS.items():
         if isa["cpu"] <= words and wanted in (None, "", name):
             return name

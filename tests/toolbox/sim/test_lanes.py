@@ -212,3 +212,15 @@ def test_every_operation_of_the_lanes_is_the_scalar_one_bit_for_bit_on_special_v
         same &= (np.signbit(got) == np.signbit(want)) | either
         assert same.all(), [(i, x0[:, j].tolist(), got[i, j], want[i, j])
                             for i, j in zip(*np.nonzero(~same), strict=True)][:5]  # fmt: skip
+
+
+def test_an_unknown_instruction_set_is_refused_naming_it(monkeypatch):
+    from fivebar_smc.toolbox.errors import InputError
+
+    monkeypatch.setenv("FIVEBAR_SMC_LANES", "avx1024")
+    with pytest.raises(
+        InputError, match=r"FIVEBAR_SMC_LANES='avx1024': allowed avx512, avx2 or off"
+    ):
+        lane_isa()
+    monkeypatch.setenv("FIVEBAR_SMC_LANES", "off")
+    assert lane_isa() is None
