@@ -116,7 +116,7 @@ class SimulationResult:
             theta_d=signals["theta_d"], dtheta_d=signals["dtheta_d"], ddtheta_d=signals["ddtheta_d"],
             P=signals["P"], P_d=signals["P_d"], u=signals["u"], ddtheta=signals["ddtheta"], s=s,
             V=V, u_sw=signals["u_sw"], F_hat=signals["F_hat"],
-            Pi_hat=signals["Pi_hat"], theta_hat_norm=signals["theta_hat_norm"].ravel(),
+            Pi_hat=signals["Pi_hat"], theta_hat_norm=np.reshape(signals["theta_hat_norm"], -1),
             u_cmd=signals.get("u_cmd", signals["u"]), n=n,
             controller=labels.get("controller", ""), surface=labels.get("surface"),
             scenario=labels.get("scenario", ""), integrator=integrator, wall_s=wall,
