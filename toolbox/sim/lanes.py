@@ -36,6 +36,7 @@ from ..dynamics.c_export import c_compiler, compile_shared
 from ..errors import ComputationError, InputError
 from ..storage.cache import cached_build
 from .closed_loop import ClosedLoop, rk4_step
+from .hoisting import hoist_parameters
 from .integration import Integration
 from .rollout import FixedStepRollout, Rollout, build_rollout, check_input, worker_threads
 from .sampled_loop import SampledLoop
@@ -191,13 +192,12 @@ class LaneRollout(FixedStepRollout):
     backend = "lanes"
 
     def __init__(self, library: Path, lanes: int, step: ca.Function, final: ca.Function,
-                 times: np.ndarray, every: int = 1) -> None:  # fmt: skip
+                 times: np.ndarray, every: int = 1, n_hoisted: int = 0) -> None:  # fmt: skip
         super().__init__(step, final, times, every)
-        self.lanes = lanes
+        self.lanes, self.n_hoisted = lanes, n_hoisted
         lib = ctypes.CDLL(str(library))
         self._loop, self._lib, self.library = lib.lanes_loop, lib, library
         self._loop.restype = ctypes.c_int
-        self.sz_w = max(step.sz_w(), final.sz_w())
 
     def run_lanes(self, x0s: np.ndarray, ps: np.ndarray, ref: np.ndarray, ref_end: np.ndarray,
                   final_only: bool = False, reduction: LaneReduction | None = None):  # fmt: skip
@@ -218,7 +218,7 @@ class LaneRollout(FixedStepRollout):
         every = self.steps if final_only else self.every
         kept = self.steps // every + 1
         ptr = lambda a: ctypes.c_void_p(a.ctypes.data)  # noqa: E731
-        scratch = np.empty((2 * self.nx + self.ny) * LANES)
+        scratch = np.empty((2 * self.nx + self.ny + self.n_p + self.n_hoisted) * LANES)
         if reduction is None:
             xs, ys = np.empty((kept, self.nx, LANES)), np.empty((kept, self.ny, LANES))
             tail = (None, ctypes.c_double(0.0), None, None, None)
@@ -232,7 +232,7 @@ class LaneRollout(FixedStepRollout):
                     ptr(reduction.theta_d), ptr(reduction.p_d), ptr(acc))  # fmt: skip
         status = self._loop(ptr(x0), ptr(p), ptr(self._times), ptr(ref), ptr(ref_end),
                             _INT(self.steps), _INT(self.nx), _INT(self.ny), _INT(self.n_w),
-                            _INT(every), ptr(xs), ptr(ys), ptr(scratch), *tail)  # fmt: skip
+                            _INT(self.n_p), _INT(every), ptr(xs), ptr(ys), ptr(scratch), *tail)  # fmt: skip
         if status:
             raise ComputationError(f"lane rollout returned status {status}")
         if reduction is not None:
@@ -387,12 +387,14 @@ def compile_lanes(
     if isa is None:
         return None
     spec = ISAS[isa]
+    hoisted = hoist_parameters(step)
     try:
-        body = "\n\n".join([lane_source(step, "lane_step", {1, 3}, isa),
-                            lane_source(final, "lane_final", {0, 3}, isa)])  # fmt: skip
+        body = "\n\n".join([lane_source(hoisted.step, "lane_step", {1, 3}, isa),
+                            lane_source(final, "lane_final", {0, 3}, isa),
+                            lane_source(hoisted.prepare, "lane_prepare", set(), isa)])  # fmt: skip
     except InputError:
         return None
-    sz_w = max(step.sz_w(), final.sz_w())
+    sz_w = max(hoisted.step.sz_w(), final.sz_w(), hoisted.prepare.sz_w())
     prefix = spec["prefix"]
     config = (f"#define LANE_SZ_W {sz_w}\n#define LANES {spec['lanes']}\n"
               f"#define LANE_VECTOR {spec['type']}\n#define LANE_MVEC_{isa.upper()} 1\n"
@@ -413,7 +415,9 @@ def compile_lanes(
                            (f"-L{_libmvec()}", "-l:libmvec.so.1"))  # fmt: skip
 
     entry, _ = cached_build("lanes", key, build)
-    return LaneRollout(entry / "lib.so", spec["lanes"], step, final, times, every)
+    return LaneRollout(
+        entry / "lib.so", spec["lanes"], step, final, times, every, hoisted.n_hoisted
+    )
 
 
 def build_batch_rollout(

@@ -30,6 +30,7 @@ import threading
 import warnings
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
@@ -40,6 +41,7 @@ from ..errors import ComputationError, InputError
 from ..storage.cache import cached_build
 from ..storage.memo import memo
 from .closed_loop import ClosedLoop, fixed_step_rollout, rk4_step, rollout_function
+from .hoisting import PREPARE, hoist_parameters
 from .integration import Integration, check_save_every
 from .sampled_loop import SampledLoop
 from .trajectory import StageReference, sample_times
@@ -70,6 +72,64 @@ def check_input(name: str, value, shape: tuple[int, int]) -> np.ndarray:
     if a.shape != shape:
         raise InputError(f"rollout input {name!r} has shape {a.shape}; allowed {shape}")
     return np.asfortranarray(a)
+
+
+def first_invalid_sample(
+    states: np.ndarray, finite: list[np.ndarray], margin: np.ndarray | None, tolerance: float
+) -> int | None:
+    """The first sample that is not valid, or None: where a state or a signal of ``finite`` is
+    not finite, or ``margin`` is below ``tolerance`` (a NaN margin is not valid).
+
+    Parameters
+    ----------
+    states : ndarray, shape (N, nx)
+        The states at the samples.
+    finite : list of ndarray, each shape (N,) or (N, m)
+        Signals that must be finite.
+    margin : ndarray, shape (N,) or (N, 1), optional
+        The singularity measure; None: not checked.
+    tolerance : float
+        Its least valid value.
+    """
+    margin = None if margin is None else np.ravel(margin)
+    # The common case in whole-array reductions: a sum is finite only if every term is (a
+    # NaN or an infinity carries through; an overflow of finite terms only sends it to the
+    # exact per-sample check below), and a sum costs a fifth of isfinite().all().
+    with np.errstate(over="ignore", invalid="ignore"):
+        if (margin is None or margin.min() >= tolerance) and all(
+            np.isfinite(a.sum()) for a in (states, *finite)
+        ):
+            return None
+    good = np.all(np.isfinite(states), axis=1)
+    for a in finite:
+        good &= np.isfinite(a) if a.ndim == 1 else np.all(np.isfinite(a), axis=1)
+    if margin is not None:
+        good &= margin >= tolerance
+    return None if good.all() else int(np.argmin(good))
+
+
+@dataclass(frozen=True)
+class Validity:
+    """Which kept samples of a rollout are valid (:func:`first_invalid_sample`).
+
+    Attributes
+    ----------
+    rows : tuple of int
+        Rows of the stacked outputs ``y`` that must be finite (every state must be).
+    margin_row : int or None
+        The row of the singularity measure, if checked.
+    tolerance : float
+        The measure's least valid value.
+    """
+
+    rows: tuple[int, ...]
+    margin_row: int | None
+    tolerance: float
+
+    def first_invalid(self, xs: np.ndarray, ys: np.ndarray) -> int | None:
+        """The first invalid sample of a rollout's ``xs`` ``(nx, N)`` and ``ys`` ``(ny, N)``, or None."""
+        margin = None if self.margin_row is None else ys[self.margin_row]
+        return first_invalid_sample(xs.T, [ys[r] for r in self.rows], margin, self.tolerance)
 
 
 @contextlib.contextmanager
@@ -108,6 +168,7 @@ class VMRollout:
     def __init__(self, fn: ca.Function, every: int = 1) -> None:
         self.casadi = fn
         self.shapes_in = [fn.size_in(i) for i in range(fn.n_in())]
+        self.ny = fn.size1_out(1)
         self.every = check_save_every(every, fn.size2_out(0) - 1)
 
     def _inputs(self, args) -> list[np.ndarray]:
@@ -122,6 +183,11 @@ class VMRollout:
         with _native_stderr_captured():  # SUNDIALS' failures dump the inputs to stderr
             xs, ys = self.casadi(*inputs)
         return xs.full()[:, :: self.every], ys.full()[:, :: self.every]
+
+    def checked(self, *args, validity: Validity) -> tuple[np.ndarray, np.ndarray, int | None]:
+        """As a call, and the first kept sample that is not valid (None: none)."""
+        xs, ys = self(*args)
+        return xs, ys, validity.first_invalid(xs, ys)
 
     def batch(self, runs: list[tuple], threads: int | None = None, reduce=None) -> list:
         """Every argument tuple in ``runs`` as one CasADi ``map`` over threads;
@@ -168,7 +234,9 @@ class CompiledRollout(FixedStepRollout):
 
     Called like :class:`VMRollout`; outputs are Fortran-ordered, so ``xs.T`` is a
     contiguous ``(samples, nx)`` array. ``library`` is the shared library; its
-    folder also holds the generated C it was compiled from.
+    folder also holds the generated C it was compiled from. The step's
+    parameter-only values (``n_hoisted`` of them) are computed once per call
+    (:mod:`fivebar_smc.toolbox.sim.hoisting`).
     """
 
     backend = "compiled"
@@ -180,10 +248,12 @@ class CompiledRollout(FixedStepRollout):
         final: ca.Function,
         times: np.ndarray,
         every: int = 1,
+        n_hoisted: int = 0,
     ):
         super().__init__(step, final, times, every)
         lib = ctypes.CDLL(str(library))
         self.library = library
+        self.n_hoisted = n_hoisted
         self._loop = lib.rollout_loop
         self._loop.restype = ctypes.c_int
         sizes = [_INT() for _ in range(4)]
@@ -200,13 +270,25 @@ class CompiledRollout(FixedStepRollout):
             sz_arg, sz_res, sz_iw, sz_w = (max(int(v), 1) for v in self._sz)
             w = ((ctypes.c_void_p * sz_arg)(), (ctypes.c_void_p * sz_res)(),
                  np.zeros(sz_iw, dtype=np.int64), np.zeros(sz_w),
-                 np.zeros(2 * self.nx + self.ny))  # fmt: skip
+                 np.zeros(2 * self.nx + self.ny + self.n_p + self.n_hoisted),
+                 np.zeros(1, dtype=np.int64))  # fmt: skip
             self._local.work = w
         return w
 
     def __call__(self, x0, p, ref, ref_end) -> tuple[np.ndarray, np.ndarray]:
         """States ``(nx, kept)`` and stacked outputs ``(ny, kept)`` at the kept samples
         ``0, every, ..., steps`` (``kept = steps / every + 1``)."""
+        xs, ys, _ = self._run(x0, p, ref, ref_end, None)
+        return xs, ys
+
+    def checked(
+        self, x0, p, ref, ref_end, *, validity: Validity
+    ) -> tuple[np.ndarray, np.ndarray, int | None]:
+        """As a call, and the first kept sample that is not valid (None: none), found in
+        the loop as it writes the sample (the same rule as :meth:`Validity.first_invalid`)."""
+        return self._run(x0, p, ref, ref_end, validity)
+
+    def _run(self, x0, p, ref, ref_end, validity: Validity | None):
         x0 = check_input("x0", x0, (self.nx, 1))
         p = check_input("p", p, (self.n_p, 1))
         ref = check_input("ref", ref, (self.n_w, self.steps))
@@ -214,17 +296,27 @@ class CompiledRollout(FixedStepRollout):
         kept = self.steps // self.every + 1
         xs = np.empty((kept, self.nx)).T
         ys = np.empty((kept, self.ny)).T
-        arg, res, iw, w, scratch = self._work()
+        arg, res, iw, w, scratch, first = self._work()
+        if validity is None:
+            rows, check = None, (None, _INT(-1), _INT(-1), ctypes.c_double(0.0))
+        else:
+            rows = np.array(validity.rows, dtype=np.int64)
+            margin_row = -1 if validity.margin_row is None else validity.margin_row
+            check = (ctypes.c_void_p(rows.ctypes.data), _INT(len(rows)), _INT(margin_row),
+                     ctypes.c_double(validity.tolerance))  # fmt: skip
         ptr = [a.ctypes.data for a in (x0, p, self._times, ref, ref_end)]
         status = self._loop(
             *(ctypes.c_void_p(v) for v in ptr), _INT(self.steps), _INT(self.nx), _INT(self.ny),
-            _INT(self.n_w), _INT(self.every), ctypes.c_void_p(xs.ctypes.data),
+            _INT(self.n_w), _INT(self.n_p), _INT(self.every), ctypes.c_void_p(xs.ctypes.data),
             ctypes.c_void_p(ys.ctypes.data), ctypes.c_void_p(scratch.ctypes.data),
             arg, res, ctypes.c_void_p(iw.ctypes.data), ctypes.c_void_p(w.ctypes.data),
+            *check, ctypes.c_void_p(first.ctypes.data),
         )  # fmt: skip
         if status:
             raise ComputationError(f"compiled rollout returned status {status}")
-        return xs, ys
+        if validity is None:
+            return xs, ys, None
+        return xs, ys, None if first[0] < 0 else int(first[0])
 
     def batch(self, runs: list[tuple], threads: int | None = None, reduce=None) -> list:
         """Every argument tuple in ``runs`` on a pool of threads; each result bit-for-bit
@@ -284,13 +376,15 @@ def compile_rollout(
         return None
     with tempfile.TemporaryDirectory() as tmp:
         gen = ca.CodeGenerator("generated.c", {"with_header": False})
-        if final.name() != "final_outputs" or step.name() in ("final_outputs", "rollout_loop"):
+        taken = ("final_outputs", "rollout_loop", PREPARE)
+        if final.name() != "final_outputs" or step.name() in taken:
             raise InputError(
                 f"compile_rollout: functions {step.name()!r}, {final.name()!r}: the second must be "
-                "named 'final_outputs', the first otherwise"
+                f"named 'final_outputs', the first none of {', '.join(map(repr, taken))}"
             )
-        gen.add(step)
-        gen.add(final)
+        hoisted = hoist_parameters(step)
+        for fn in (hoisted.step, final, hoisted.prepare):
+            gen.add(fn)
         gen.generate(tmp + "/")
         generated = Path(tmp) / "generated.c"
         names = Path(tmp) / "loop_names.h"  # which generated function the driver calls
@@ -307,13 +401,16 @@ def compile_rollout(
                 shutil.copy(kept, folder / kept.name)
             compile_shared(Path(tmp) / "rollout_driver.c", folder / "lib.so", FLAGS)
 
+        def load(entry: Path) -> CompiledRollout:
+            return CompiledRollout(entry / "lib.so", step, final, times, every, hoisted.n_hoisted)
+
         entry, _ = cached_build("rollout", key, build)
         try:
-            return CompiledRollout(entry / "lib.so", step, final, times, every)
+            return load(entry)
         except (OSError, AttributeError) as exc:  # a library that will not load is rebuilt once
             entry, _ = cached_build("rollout", key, build, force=True)
             try:
-                return CompiledRollout(entry / "lib.so", step, final, times, every)
+                return load(entry)
             except (OSError, AttributeError):
                 raise ComputationError(f"compiled rollout {entry} does not load: {exc}") from None
 

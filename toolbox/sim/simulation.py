@@ -31,7 +31,7 @@ from .hardware import Hardware
 from .integration import Integration, check_save_every
 from .plant import Plant
 from .result import SimulationResult
-from .rollout import Rollout, build_rollout
+from .rollout import Rollout, Validity, build_rollout, first_invalid_sample
 from .sampled_loop import SampledLoop, build_sampled_loop
 from .trajectory import JointTrajectory
 
@@ -183,9 +183,10 @@ def simulate(
     x0 = loop.initial_state(controller, x0[:n], x0[n : 2 * n])
     p = loop.parameters(plant.values, model.values, hardware)  # this call's parameters
     inputs = loop.inputs(steps, dt, hardware)
+    validity = output_validity(loop, rollout.ny, plant.margin_tolerance)
     start = time.perf_counter()
     try:
-        xs, ys = rollout(x0, p, *inputs.args)
+        xs, ys, first = rollout.checked(x0, p, *inputs.args, validity=validity)
     except RuntimeError as exc:  # SUNDIALS gives up; RK4 cannot fail this way
         code = re.search(r'"([A-Z_]+)"', str(exc))
         detail = code.group(1) if code else str(exc).strip().splitlines()[-1][:120]
@@ -206,7 +207,7 @@ def simulate(
         integration.method,
         wall,
     )
-    return check_divergence(result, xs, signals, plant.margin_tolerance, on_divergence)
+    return cut_at_invalid(result, first, xs, signals, plant.margin_tolerance, on_divergence)
 
 
 def _check_sampled(
@@ -292,32 +293,68 @@ def _size(n: float) -> str:
     return f"{n / 2**30:.1f} GiB" if n >= 2**30 else f"{n / 2**20:.0f} MiB"
 
 
+#: The signals that must be finite at a valid sample, besides the states.
+FINITE_SIGNALS = ("u", "s", "ddtheta")
+
+
+def output_validity(loop: ClosedLoop | SampledLoop, ny: int, tolerance: float) -> Validity:
+    """Which of a rollout's ``ny`` stacked output rows a valid sample needs finite
+    (:data:`FINITE_SIGNALS`), the singularity measure's row and its ``tolerance``."""
+    # The loop's own split says where each signal sits: split the row numbers.
+    rows = {
+        k: v.ravel().astype(int) for k, v in loop.split(np.arange(ny, dtype=float)[:, None]).items()
+    }
+    finite = tuple(int(r) for name in FINITE_SIGNALS for r in rows[name])
+    return Validity(finite, int(rows["margin"][0]), tolerance)
+
+
 def check_divergence(
     result: SimulationResult, xs: np.ndarray, signals: dict, tolerance: float, mode: str
 ):
-    """Cut ``result`` at its first non-finite or out-of-workspace sample; raise or return it."""
-    checked = (xs, *(signals[name] for name in ("u", "s", "ddtheta")))
-    margin = signals["margin"].ravel()
-    # The common case in whole-array reductions: a sum is finite only if every term is (a
-    # NaN or an infinity carries through; an overflow of finite terms only sends it to the
-    # exact per-sample check below), and a sum costs a fifth of isfinite().all().
-    with np.errstate(over="ignore", invalid="ignore"):
-        if margin.min() >= tolerance and all(np.isfinite(a.sum()) for a in checked):
-            return result
-    finite = np.all(np.isfinite(xs), axis=0)
-    for name in ("u", "s", "ddtheta"):
-        finite &= np.all(np.isfinite(signals[name]), axis=1)
-    inside = margin >= tolerance
-    bad = ~(finite & inside)
-    if not bad.any():
+    """Cut ``result`` at its first non-finite or out-of-workspace sample; raise or return it
+    (:func:`cut_at_invalid` at :func:`~fivebar_smc.toolbox.sim.rollout.first_invalid_sample`)."""
+    finite = [signals[name] for name in FINITE_SIGNALS]
+    k = first_invalid_sample(xs.T, finite, signals["margin"], tolerance)
+    return cut_at_invalid(result, k, xs, signals, tolerance, mode)
+
+
+def cut_at_invalid(
+    result: SimulationResult,
+    k: int | None,
+    xs: np.ndarray,
+    signals: dict,
+    tolerance: float,
+    mode: str,
+):
+    """``result`` cut at its first invalid sample ``k`` (None: the whole result); with
+    ``mode`` ``"raise"``, raised in a :class:`SimulationDivergedError` instead.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run.
+    k : int or None
+        Its first invalid sample (:func:`~fivebar_smc.toolbox.sim.rollout.first_invalid_sample`).
+    xs : ndarray, shape (nx, N)
+        The states at the samples.
+    signals : dict of str -> ndarray
+        The signals, ``margin`` and :data:`FINITE_SIGNALS` among them.
+    tolerance : float
+        The singularity measure's least valid value.
+    mode : {"raise", "return"}
+        What to do with a cut result.
+    """
+    if k is None:
         return result
-    k = int(np.argmax(bad))
+    margin = signals["margin"].ravel()
+    finite_k = bool(np.all(np.isfinite(xs[:, k])) and all(
+        np.all(np.isfinite(signals[name][k])) for name in FINITE_SIGNALS))  # fmt: skip
     if np.isfinite(margin[k]) and margin[k] < tolerance:
         reason = f"left the workspace (singularity measure {margin[k]:.3g} < {tolerance})"
     else:
         reason = "non-finite state or signal"
     # The state where it failed, or the last finite one before a non-finite sample.
-    state = xs[: 2 * result.n, k if finite[k] else max(k - 1, 0)]
+    state = xs[: 2 * result.n, k if finite_k else max(k - 1, 0)]
     partial = result.truncated(k, diverged_at_s=float(result.t[k]), reason=reason)
     if mode == "return":
         return partial

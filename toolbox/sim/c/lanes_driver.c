@@ -1,8 +1,11 @@
 /* Rollout driver for SIMD lanes (hand-written; see toolbox/sim/lanes.py).
  *
  * toolbox/sim/lanes.py writes "lanes.c": the step and the final outputs of a closed loop
- * as lane_step(arg, res, w) and lane_final(arg, res, w), every value a vector of LANES
- * doubles (one lane per run), one statement per instruction of CasADi's instruction list.
+ * as lane_step(arg, res, w) and lane_final(arg, res, w), and the step's parameter-only
+ * values as lane_prepare(arg, res, w) (toolbox/sim/hoisting.py), every value a vector of
+ * LANES doubles (one lane per run), one statement per instruction of CasADi's instruction
+ * list. The step and the final outputs read the parameters p and those values h as one
+ * vector [p; h], computed once per call.
  * This loop calls the step once per step for LANES runs at once, like rollout_driver.c does
  * for one; with a reduction it keeps a sweep's figures instead of the samples, and
  * lanes_spectra sums the controls' Welch power. States and outputs are lane-minor: nonzero i
@@ -100,25 +103,32 @@ static void reduce_sample(const long long* spec, double tol, const double* theta
 
 LANES_EXPORT int lanes_loop(const double* x0, const double* p, const double* times,
                             const double* ref, const double* ref_end, long long steps,
-                            long long nx, long long ny, long long nr, long long every,
-                            double* xs, double* ys, double* scratch, const long long* spec,
+                            long long nx, long long ny, long long nr, long long np,
+                            long long every, double* xs, double* ys, double* scratch,
+                            const long long* spec,
                             double tol, const double* theta_d, const double* p_d, double* acc) {
   /* Keeps the samples k = 0, every, ..., steps: xs (kept, nx, LANES), ys (kept, ny, LANES);
-   * ref: nr x steps, shared by the lanes; scratch: (2 nx + ny) LANES numbers. With a spec
+   * ref: nr x steps, shared by the lanes; p: np x LANES; scratch: (2 nx + ny) LANES numbers,
+   * then room for [p; h]. With a spec
    * (else NULL), the kept samples are reduced instead (see reduce_sample): xs and ys are
    * not written, ys holds u as us, and acc (5 + n, LANES) the figures. */
   static __thread double w[LANE_SZ_W][LANES] __attribute__((aligned(64)));
   double *cur = scratch, *next = scratch + nx * LANES, *ybuf = scratch + 2 * nx * LANES, *tmp;
+  double* ph = scratch + (2 * nx + ny) * LANES;
   const double* arg[4];
   double* res[2];
   long long k, i;
+  for (i = 0; i < np * LANES; ++i) ph[i] = p[i];
+  arg[0] = p;
+  res[0] = ph + np * LANES;
+  if (lane_prepare(arg, res, w)) return 3;
   for (i = 0; i < nx * LANES; ++i) cur[i] = x0[i];
   if (!spec)
     for (i = 0; i < nx * LANES; ++i) xs[i] = x0[i];
   for (k = 0; k < steps; ++k) {
     arg[0] = cur;
     arg[1] = times + k;
-    arg[2] = p;
+    arg[2] = ph;
     arg[3] = ref + k * nr;
     res[0] = next;
     res[1] = (!spec && k % every == 0) ? ys + (k / every) * ny * LANES : ybuf;
@@ -132,7 +142,7 @@ LANES_EXPORT int lanes_loop(const double* x0, const double* p, const double* tim
   }
   arg[0] = times + steps;
   arg[1] = cur;
-  arg[2] = p;
+  arg[2] = ph;
   arg[3] = ref_end;
   res[0] = spec ? ybuf : ys + (steps / every) * ny * LANES;
   if (lane_final(arg, res, w)) return 2;
