@@ -194,8 +194,12 @@ def five_bar_functions(linkage: PlanarLinkage, kin: FiveBarKinematics) -> dict[s
         *to_casadi(kin.inverse, {**params, kin.point[0]: P[0], kin.point[1]: P[1]})
     )
     ddtheta = ca.solve(M, tau - C @ dtheta - f)
-    type1 = ca.fmin(ca.fabs(ca.sin(passive[0] - theta[0])), ca.fabs(ca.sin(passive[1] - theta[1])))
-    type2 = ca.fabs(ca.sin(passive[0] - passive[1]))
+    # The measures |sin(theta12 - theta11)|, |sin(theta22 - theta21)|, |sin(theta12 - theta22)|
+    # from the same sines and cosines, by sin(a - b) = sin a cos b - cos a sin b: a loop that
+    # checks them every step then calls no atan2 and no sin for them (DESIGN §13).
+    s11, c11, s21, c21 = ca.sin(theta[0]), ca.cos(theta[0]), ca.sin(theta[1]), ca.cos(theta[1])
+    type1 = ca.fmin(ca.fabs(sin12 * c11 - cos12 * s11), ca.fabs(sin22 * c21 - cos22 * s21))
+    type2 = ca.fabs(sin12 * cos22 - cos12 * sin22)
     energy = 0.5 * ca.dot(dtheta, M @ dtheta)
 
     def fn(name: str, ins: dict[str, ca.SX], outs: dict[str, ca.SX]) -> ca.Function:

@@ -137,6 +137,21 @@ def test_paper_circle_is_far_from_both_singularities(functions, p):
     assert max(conds) < 2.0
 
 
+def test_singularity_measures_are_the_sines_of_the_angle_differences(functions, p):
+    # The measures come from the passive directions (no atan2); against the passive angles
+    # fk gives by atan2, on configurations across the workspace.
+    rng = np.random.default_rng(5)
+    theta = rng.uniform(-np.pi, 2 * np.pi, (2, 400))  # across and beyond the workspace
+    passive = np.array(functions["fk"].map(400)(theta, p)[1])
+    t1, t2 = (np.array(v).ravel() for v in functions["singularity"].map(400)(theta, p))
+    want1 = np.minimum(np.abs(np.sin(passive[0] - theta[0])), np.abs(np.sin(passive[1] - theta[1])))
+    want2 = np.abs(np.sin(passive[0] - passive[1]))
+    ok = np.isfinite(want1) & np.isfinite(want2)
+    assert ok.sum() > 100 and want2[ok].min() < 0.1 and want1[ok].min() < 0.1  # near both kinds
+    np.testing.assert_allclose(t1[ok], want1[ok], rtol=0, atol=1e-14)
+    np.testing.assert_allclose(t2[ok], want2[ok], rtol=0, atol=1e-14)
+
+
 def test_type1_singularity_at_full_reach_is_refused(model):
     reach = 0.102 + 0.18
     y = np.sqrt(reach**2 - 0.066**2)

@@ -249,7 +249,8 @@ def test_without_a_compiler_the_virtual_machine_runs_and_says_so(functions, monk
 def test_rk4_step_calls_trigonometry_of_the_actuated_angles_only(functions):
     # The path is data, the passive angles enter through their sines and cosines, and the
     # plant's and the model's kinematics are one: per stage, sin and cos of theta11 and theta21
-    # only, and no atan2/acos. (A property of the generated step, not a timing.)
+    # only, and no atan2/acos, the outputs included (the singularity measure from the same
+    # sines and cosines). (A property of the generated step, not a timing.)
     from collections import Counter
 
     from fivebar_smc.toolbox.sim.closed_loop import rk4_step
@@ -258,10 +259,11 @@ def test_rk4_step_calls_trigonometry_of_the_actuated_angles_only(functions):
     sc = BUILTIN["paper"]
     ops = {getattr(ca, n): n[3:] for n in dir(ca) if n.startswith("OP_")}
     loop = scenario_loop(make_controller("ifotsmc"), sc, functions)
-    step = rk4_step(loop, sc.dt_s, ("u",))
-    count = Counter(ops.get(step.instruction_id(k)) for k in range(step.n_instructions()))
-    assert (count["SIN"], count["COS"]) == (8, 8)
-    assert count["ATAN2"] == count["ACOS"] == 0
+    for names in (("u",), ()):  # the torque alone, and every output (P and margin too)
+        step = rk4_step(loop, sc.dt_s, names)
+        count = Counter(ops.get(step.instruction_id(k)) for k in range(step.n_instructions()))
+        assert (count["SIN"], count["COS"]) == (8, 8), names
+        assert count["ATAN2"] == count["ACOS"] == 0, names
 
 
 def test_compiled_rollout_refuses_inputs_of_the_wrong_shape(functions):
