@@ -184,10 +184,13 @@ class VMRollout:
             xs, ys = self.casadi(*inputs)
         return xs.full()[:, :: self.every], ys.full()[:, :: self.every]
 
-    def checked(self, *args, validity: Validity) -> tuple[np.ndarray, np.ndarray, int | None]:
-        """As a call, and the first kept sample that is not valid (None: none)."""
+    def checked(
+        self, *args, validity: Validity, states: int | None = None
+    ) -> tuple[np.ndarray, np.ndarray, int | None]:
+        """As a call, and the first kept sample that is not valid (None: none); with
+        ``states``, only the first ``states`` rows of the states are returned."""
         xs, ys = self(*args)
-        return xs, ys, validity.first_invalid(xs, ys)
+        return xs[:states], ys, validity.first_invalid(xs, ys)
 
     def batch(self, runs: list[tuple], threads: int | None = None, reduce=None) -> list:
         """Every argument tuple in ``runs`` as one CasADi ``map`` over threads;
@@ -278,23 +281,26 @@ class CompiledRollout(FixedStepRollout):
     def __call__(self, x0, p, ref, ref_end) -> tuple[np.ndarray, np.ndarray]:
         """States ``(nx, kept)`` and stacked outputs ``(ny, kept)`` at the kept samples
         ``0, every, ..., steps`` (``kept = steps / every + 1``)."""
-        xs, ys, _ = self._run(x0, p, ref, ref_end, None)
+        xs, ys, _ = self._run(x0, p, ref, ref_end, None, self.nx)
         return xs, ys
 
     def checked(
-        self, x0, p, ref, ref_end, *, validity: Validity
+        self, x0, p, ref, ref_end, *, validity: Validity, states: int | None = None
     ) -> tuple[np.ndarray, np.ndarray, int | None]:
         """As a call, and the first kept sample that is not valid (None: none), found in
-        the loop as it writes the sample (the same rule as :meth:`Validity.first_invalid`)."""
-        return self._run(x0, p, ref, ref_end, validity)
+        the loop as it writes the sample (the same rule as :meth:`Validity.first_invalid`,
+        on every state). With ``states``, only the first ``states`` rows of the states are
+        kept (a run's result holds the plant's; the rest need not be written)."""
+        kept_rows = self.nx if states is None else max(0, min(int(states), self.nx))
+        return self._run(x0, p, ref, ref_end, validity, kept_rows)
 
-    def _run(self, x0, p, ref, ref_end, validity: Validity | None):
+    def _run(self, x0, p, ref, ref_end, validity: Validity | None, kept_rows: int):
         x0 = check_input("x0", x0, (self.nx, 1))
         p = check_input("p", p, (self.n_p, 1))
         ref = check_input("ref", ref, (self.n_w, self.steps))
         ref_end = check_input("ref_end", ref_end, (self.n_w_end, 1))
         kept = self.steps // self.every + 1
-        xs = np.empty((kept, self.nx)).T
+        xs = np.empty((kept, kept_rows)).T
         ys = np.empty((kept, self.ny)).T
         arg, res, iw, w, scratch, first = self._work()
         if validity is None:
@@ -307,7 +313,8 @@ class CompiledRollout(FixedStepRollout):
         ptr = [a.ctypes.data for a in (x0, p, self._times, ref, ref_end)]
         status = self._loop(
             *(ctypes.c_void_p(v) for v in ptr), _INT(self.steps), _INT(self.nx), _INT(self.ny),
-            _INT(self.n_w), _INT(self.n_p), _INT(self.every), ctypes.c_void_p(xs.ctypes.data),
+            _INT(self.n_w), _INT(self.n_p), _INT(self.every), _INT(kept_rows),
+            ctypes.c_void_p(xs.ctypes.data),
             ctypes.c_void_p(ys.ctypes.data), ctypes.c_void_p(scratch.ctypes.data),
             arg, res, ctypes.c_void_p(iw.ctypes.data), ctypes.c_void_p(w.ctypes.data),
             *check, ctypes.c_void_p(first.ctypes.data),

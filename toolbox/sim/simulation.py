@@ -186,7 +186,8 @@ def simulate(
     validity = output_validity(loop, rollout.ny, plant.margin_tolerance)
     start = time.perf_counter()
     try:
-        xs, ys, first = rollout.checked(x0, p, *inputs.args, validity=validity)
+        # The plant's state alone is kept: the result holds no controller state.
+        xs, ys, first = rollout.checked(x0, p, *inputs.args, validity=validity, states=2 * n)
     except RuntimeError as exc:  # SUNDIALS gives up; RK4 cannot fail this way
         code = re.search(r'"([A-Z_]+)"', str(exc))
         detail = code.group(1) if code else str(exc).strip().splitlines()[-1][:120]

@@ -31,6 +31,9 @@ import numpy as np
 
 from ..errors import InputError
 
+#: What :func:`to_record` keeps as it is without looking further.
+_LEAVES = (str, int, float, type(None))
+
 
 def to_record(obj: Any) -> Any:
     """``obj`` as JSON-ready data: dataclasses as dicts, tuples as lists, recursively.
@@ -44,6 +47,8 @@ def to_record(obj: Any) -> Any:
     -------
     dict, list or scalar
     """
+    if isinstance(obj, _LEAVES):  # most of a record, and the cheapest test: first
+        return obj
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         return {f.name: to_record(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
     if isinstance(obj, tuple | list):

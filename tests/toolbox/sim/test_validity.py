@@ -68,6 +68,12 @@ def test_the_loop_finds_the_first_invalid_sample_where_numpy_does(every):
               for j in range(xs.shape[1])]  # fmt: skip
         assert first == (None if all(ok) else ok.index(False))
         assert np.array_equal(compiled(x0, p, ref, ref_end)[1], ys, equal_nan=True)
+        # Keeping the first state alone: the same rows and the same verdict.
+        for rollout in (compiled, vm):
+            x1, y1, f1 = rollout.checked(x0, p, ref, ref_end, validity=validity, states=1)
+            assert x1.shape == (1, xs.shape[1]) and f1 == first
+            assert np.array_equal(x1, xs[:1], equal_nan=True)
+            assert np.array_equal(y1, ys, equal_nan=True)
         seen.add("none" if first is None else "last" if first == xs.shape[1] - 1 else "some")
     assert seen == {"none", "some", "last"}  # every kind of case was drawn
 

@@ -55,12 +55,14 @@ static int sample_valid(const casadi_real* x, casadi_int nx, const casadi_real* 
 ROLLOUT_EXPORT int rollout_loop(
     const casadi_real* x0, const casadi_real* p, const casadi_real* times,
     const casadi_real* ref, const casadi_real* ref_end, casadi_int steps, casadi_int nx,
-    casadi_int ny, casadi_int nr, casadi_int np, casadi_int every, casadi_real* xs,
+    casadi_int ny, casadi_int nr, casadi_int np, casadi_int every, casadi_int nx_kept,
+    casadi_real* xs,
     casadi_real* ys, casadi_real* scratch, const casadi_real** arg, casadi_real** res,
     casadi_int* iw, casadi_real* w, const casadi_int* rows, casadi_int n_rows,
     casadi_int margin_row, casadi_real tolerance, casadi_int* first_invalid) {
   /* Keeps the samples k = 0, every, 2 every, ..., steps (steps a multiple of every):
-   * xs: nx x (steps / every + 1) and ys: ny x (steps / every + 1), column-major;
+   * xs: nx_kept x (steps / every + 1), the first nx_kept states, and ys: ny x (steps /
+   * every + 1), column-major;
    * ref: nr x steps (the step's last input); ref_end: what final_outputs takes last;
    * p: the np parameters; scratch: 2 nx + ny numbers for the samples not kept, then
    * room for [p; h]. The step reads and writes the same numbers whatever every is, so
@@ -69,13 +71,14 @@ ROLLOUT_EXPORT int rollout_loop(
    * (sample_valid), or -1; with n_rows < 0 nothing is checked. */
   casadi_int k, i, phase = 0, kept = 0;
   casadi_real *cur = scratch, *next = scratch + nx, *ybuf = scratch + 2 * nx, *tmp;
-  casadi_real *ph = scratch + 2 * nx + ny, *yk = ys, *xk = xs + nx;
+  casadi_real *ph = scratch + 2 * nx + ny, *yk = ys, *xk = xs + nx_kept;
   if (n_rows >= 0) *first_invalid = -1;
   for (i = 0; i < np; ++i) ph[i] = p[i];
   arg[0] = p;
   res[0] = ph + np;
   if (prepare_parameters(arg, res, iw, w, 0)) return 3;
-  for (i = 0; i < nx; ++i) cur[i] = xs[i] = x0[i];
+  for (i = 0; i < nx; ++i) cur[i] = x0[i];
+  for (i = 0; i < nx_kept; ++i) xs[i] = x0[i];
   for (k = 0; k < steps; ++k) {
     arg[0] = cur;
     arg[1] = times + k;
@@ -93,8 +96,8 @@ ROLLOUT_EXPORT int rollout_loop(
     }
     if (++phase == every) { /* counters, not k % every: a division costs 20-90 cycles */
       phase = 0;
-      for (i = 0; i < nx; ++i) xk[i] = next[i];
-      xk += nx;
+      for (i = 0; i < nx_kept; ++i) xk[i] = next[i];
+      xk += nx_kept;
     }
     tmp = cur;
     cur = next;
