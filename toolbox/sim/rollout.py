@@ -44,6 +44,7 @@ from .closed_loop import ClosedLoop, fixed_step_rollout, rk4_step, rollout_funct
 from .hoisting import PREPARE, hoist_parameters
 from .integration import Integration, check_save_every
 from .sampled_loop import SampledLoop
+from .schedule import scheduled_source
 from .trajectory import StageReference, sample_times
 
 #: No fast-math (results stay those of the virtual machine). Hidden visibility and no
@@ -394,6 +395,9 @@ def compile_rollout(
             gen.add(fn)
         gen.generate(tmp + "/")
         generated = Path(tmp) / "generated.c"
+        # The step's statements in an order that keeps fewer values live: the same bits.
+        text, _ = scheduled_source(generated.read_text(), step.name())
+        generated.write_text(text)
         names = Path(tmp) / "loop_names.h"  # which generated function the driver calls
         names.write_text(
             f"#define LOOP_STEP {step.name()}\n#define LOOP_STEP_WORK {step.name()}_work\n"

@@ -1,0 +1,169 @@
+"""The compiled step's statements in an order that keeps fewer values live (DESIGN §13).
+
+CasADi writes an SX function's C in its own order, a depth-first walk from the outputs in
+their order, reusing a few hundred local variables. For an RK4 step that order keeps most of
+k1, k2 and k3 alive until ``x_next`` is summed at the end: the IFOTSMC step holds up to 130
+values at once against the CPU's 16 registers, and about a third of its machine
+instructions were spills to the stack and reloads.
+
+:func:`scheduled_source` rewrites the body of one generated function: each statement becomes
+a constant of its own, and they are emitted by a depth-first walk that takes the operand
+with the larger expression first (the Sethi–Ullman order, with shared subexpressions counted
+up to a cap), each output stored as soon as it is computed. Every right-hand side is
+CasADi's own text on the same operands, so the operations are those CasADi wrote and the
+results are the same bits in any order (tested against the virtual machine). A body with a
+statement of any other form is left as CasADi wrote it.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+#: Operand subtrees count at most this many statements towards the order (shared
+#: subexpressions would otherwise be counted once per use, exponentially).
+SIZE_CAP = 50
+
+_ASSIGN = re.compile(r"^  (a\d+)=(.*);$")
+_OUTPUT = re.compile(r"^  if \((res\[\d+\])!=0\) (res\[\d+\]\[\d+\])=(a\d+);$")
+_DECLARE = re.compile(r"^  casadi_real a\d+(, a\d+)*;$")
+_VARIABLE = re.compile(r"\ba\d+\b")
+
+
+@dataclass(frozen=True)
+class _Statement:
+    """One value: its right-hand side with ``{0}``, ``{1}`` ... for its operands."""
+
+    text: str
+    operands: tuple[int, ...]
+
+
+def _parse(body: list[str]) -> tuple[list[_Statement], list[tuple[str, str, int]]] | None:
+    """The statements of a generated body in single assignment, and its outputs as
+    ``(pointer, element, statement)``; None if a line is of no known form."""
+    current: dict[str, int] = {}  # CasADi's variable -> the statement it holds now
+    statements: list[_Statement] = []
+    outputs: list[tuple[str, str, int]] = []
+    for line in body:
+        if _DECLARE.match(line) or line == "  return 0;":
+            continue
+        if m := _ASSIGN.match(line):
+            rhs = m.group(2).replace("{", "{{").replace("}", "}}")
+            names = _VARIABLE.findall(rhs)
+            if any(name not in current for name in names):
+                return None  # read before it is written: not a body this module knows
+            pieces = _VARIABLE.split(rhs)  # the text around the operands
+            text = pieces[0] + "".join(f"{{{i}}}{piece}" for i, piece in enumerate(pieces[1:]))
+            statements.append(_Statement(text, tuple(current[name] for name in names)))
+            current[m.group(1)] = len(statements) - 1
+        elif m := _OUTPUT.match(line):
+            if m.group(3) not in current:
+                return None
+            outputs.append((m.group(1), m.group(2), current[m.group(3)]))
+        else:
+            return None
+    return statements, outputs
+
+
+def _order(statements: list[_Statement], outputs: list[tuple[str, str, int]]) -> list[int]:
+    """Every statement an output needs, operands first, the larger operand first."""
+    size = []
+    for s in statements:  # operands come before their users
+        size.append(1 + sum(min(size[o], SIZE_CAP) for o in s.operands))
+    done = [False] * len(statements)
+    order: list[int] = []
+    # The outputs by argument and element: x_next of a step first, then its signals.
+    for _, _, root in sorted(outputs, key=lambda o: [int(v) for v in re.findall(r"\d+", o[1])]):
+        stack = [(root, False)]
+        while stack:  # an iterative depth-first walk: chains are deeper than Python's stack
+            k, expanded = stack.pop()
+            if done[k]:
+                continue
+            if expanded:
+                done[k] = True
+                order.append(k)
+                continue
+            stack.append((k, True))
+            # Pushed smallest first, so the largest is walked first.
+            for o in sorted(set(statements[k].operands), key=lambda o: size[o]):
+                if not done[o]:
+                    stack.append((o, False))
+    return order
+
+
+def peak_live(order: list[int], statements: list[_Statement], outputs: list) -> int:
+    """The most computed values live at once when ``statements`` run in ``order`` (a value
+    lives from its statement to its last use, an output's store included; loads of inputs
+    and constants, which a compiler reloads instead of keeping, are not counted)."""
+    position = {k: i for i, k in enumerate(order)}
+    last = {k: position[k] for k in order}
+    for k in order:
+        for o in statements[k].operands:
+            last[o] = max(last[o], position[k])
+    ends = [0] * (len(order) + 1)
+    computed = [k for k in order if statements[k].operands]
+    for k in computed:
+        ends[last[k]] += 1
+    live = peak = 0
+    for i, k in enumerate(order):
+        live += bool(statements[k].operands)
+        peak = max(peak, live)
+        live -= ends[i]
+    return peak
+
+
+def function_body(source: str, function: str) -> tuple[int, int] | None:
+    """The line range ``[start, end)`` of the body of the generated ``function`` (by the
+    comment CasADi writes before it, ``/* function:(...`` ), or None."""
+    lines = source.split("\n")
+    for i, line in enumerate(lines):
+        if line.startswith(f"/* {function}:(") and i + 1 < len(lines):
+            if not lines[i + 1].startswith("static int casadi_f"):
+                return None
+            for j in range(i + 2, len(lines)):
+                if lines[j] == "}":
+                    return i + 2, j
+    return None
+
+
+def statements_of(source: str, function: str) -> tuple[list[_Statement], list] | None:
+    """The parsed body of the generated ``function`` (see :func:`scheduled_source`), or None."""
+    span = function_body(source, function)
+    if span is None:
+        return None
+    return _parse(source.split("\n")[span[0] : span[1]])
+
+
+def scheduled_source(source: str, function: str) -> tuple[str, bool]:
+    """``source`` (CasADi's generated C) with the body of ``function`` reordered.
+
+    Parameters
+    ----------
+    source : str
+        A file from ``casadi.CodeGenerator``.
+    function : str
+        The CasADi function whose body to reorder, e.g. ``"rk4_step"``.
+
+    Returns
+    -------
+    source : str
+        The rewritten C, or ``source`` itself.
+    scheduled : bool
+        Whether the body was rewritten (False: not found, or a line of an unknown form).
+    """
+    span = function_body(source, function)
+    parsed = statements_of(source, function)
+    if span is None or parsed is None:
+        return source, False
+    statements, outputs = parsed
+    stores: dict[int, list[tuple[str, str]]] = {}
+    for pointer, element, k in outputs:
+        stores.setdefault(k, []).append((pointer, element))
+    body = [f"  /* reordered by fivebar_smc.toolbox.sim.schedule: {len(statements)} values */"]
+    for k in _order(statements, outputs):
+        s = statements[k]
+        body.append(f"  const casadi_real v{k}={s.text.format(*(f'v{o}' for o in s.operands))};")
+        body += [f"  if ({p}!=0) {e}=v{k};" for p, e in stores.get(k, ())]
+    body.append("  return 0;")
+    lines = source.split("\n")
+    return "\n".join([*lines[: span[0]], *body, *lines[span[1] :]]), True
