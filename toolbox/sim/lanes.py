@@ -38,8 +38,10 @@ from ..storage.cache import cached_build
 from .closed_loop import ClosedLoop, rk4_step
 from .hoisting import hoist_parameters
 from .integration import Integration
+from .replay import operand_sources
 from .rollout import FixedStepRollout, Rollout, build_rollout, check_input, worker_threads
 from .sampled_loop import SampledLoop
+from .schedule import depth_first_order
 from .trajectory import sample_times
 
 #: The instruction sets the lanes are written for, in order of preference: CPU flags needed,
@@ -127,8 +129,10 @@ def _number(x: float) -> str:
 
 
 def lane_source(fn: ca.Function, name: str, shared: set[int], isa: str = "avx2") -> str:
-    """C of ``fn`` (an SX function) over the lanes of ``isa``, as ``static int name(arg, res, w)``:
-    one statement per instruction, on whole vectors (GCC's vector types ``vd``).
+    """C of ``fn`` (an SX function) over the lanes of ``isa``, as ``static int name(arg, res)``:
+    one statement per instruction, on whole vectors (GCC's vector types ``vd``), each value a
+    constant of its own, in the order of :func:`~fivebar_smc.toolbox.sim.schedule.depth_first_order`
+    (fewer values live than in CasADi's; each output stored when computed).
 
     Inputs in ``shared`` are one value for every lane (``arg[i][nz]``); the others, and every
     output, hold lane ``l`` of nonzero ``nz`` at ``[nz * LANES + l]``.
@@ -140,33 +144,43 @@ def lane_source(fn: ca.Function, name: str, shared: set[int], isa: str = "avx2")
     """
     spec = ISAS[isa]
     lanes = spec["lanes"]
-    lines = [f"static int {name}(const double** arg, double** res, double (*w)[{lanes}]) {{",
-             "  vd* W = (vd*)w;"]  # fmt: skip
-    for k in range(fn.n_instructions()):
-        op = _OPS[fn.instruction_id(k)]
-        o, i = fn.instruction_output(k), fn.instruction_input(k)
-        if op == "INPUT":
+    sources = operand_sources(fn)
+    kinds = [_OPS[fn.instruction_id(k)] for k in range(fn.n_instructions())]
+    stores: dict[int, list[tuple[int, int]]] = {}
+    for k, kind in enumerate(kinds):
+        if kind == "OUTPUT":
+            o = fn.instruction_output(k)
+            stores.setdefault(sources[k][0], []).append((o[0], o[1]))
+    # The outputs by argument and element: x_next of a step first, then its signals.
+    roots = [
+        v for v, _ in sorted(((v, d) for v, ds in stores.items() for d in ds), key=lambda x: x[1])
+    ]
+    operands = [() if kind == "OUTPUT" else src for kind, src in zip(kinds, sources, strict=True)]
+    lines = [f"static int {name}(const double** arg, double** res) {{"]
+    for k in depth_first_order(operands, roots):
+        kind, i = kinds[k], fn.instruction_input(k)
+        v = [f"v{o}" for o in sources[k]]  # the operands' names
+        if kind == "INPUT":
             if i[0] in shared:
-                lines.append(f"  W[{o[0]}] = LANE_ZERO + arg[{i[0]}][{i[1]}];")
+                lines.append(f"  const vd v{k} = LANE_ZERO + arg[{i[0]}][{i[1]}];")
             else:  # the caller's arrays need not be aligned to a vector
+                lines.append(f"  vd v{k};")
                 lines.append(
-                    f"  __builtin_memcpy(&W[{o[0]}], arg[{i[0]}] + {i[1] * lanes}, sizeof(vd));"
+                    f"  __builtin_memcpy(&v{k}, arg[{i[0]}] + {i[1] * lanes}, sizeof(vd));"
                 )
-        elif op == "OUTPUT":
-            lines.append(
-                f"  __builtin_memcpy(res[{o[0]}] + {o[1] * lanes}, &W[{i[0]}], sizeof(vd));"
-            )
-        elif op == "CONST":
-            lines.append(f"  W[{o[0]}] = LANE_ZERO + {_number(fn.instruction_constant(k))};")
-        elif op in _VECTOR:
-            symbol, arity = _VECTOR[op]
-            args = ", ".join(f"(LANE_VECTOR)W[{j}]" for j in i[:arity])
-            lines.append(f"  W[{o[0]}] = (vd){spec['mvec']}{symbol}({args});")
-        elif op in _C:
-            b = f"W[{i[1]}]" if len(i) > 1 else None
-            lines.append(f"  W[{o[0]}] = {_C[op].format(a=f'W[{i[0]}]', b=b)};")
+        elif kind == "CONST":
+            lines.append(f"  const vd v{k} = LANE_ZERO + {_number(fn.instruction_constant(k))};")
+        elif kind in _VECTOR:
+            symbol, arity = _VECTOR[kind]
+            args = ", ".join(f"(LANE_VECTOR){v[j]}" for j in range(arity))
+            lines.append(f"  const vd v{k} = (vd){spec['mvec']}{symbol}({args});")
+        elif kind in _C:
+            b = v[1] if len(v) > 1 else None
+            lines.append(f"  const vd v{k} = {_C[kind].format(a=v[0], b=b)};")
         else:
-            raise InputError(f"{fn.name()}: operation {op} has no lane form")
+            raise InputError(f"{fn.name()}: operation {kind} has no lane form")
+        for out, nz in stores.get(k, ()):
+            lines.append(f"  __builtin_memcpy(res[{out}] + {nz * lanes}, &v{k}, sizeof(vd));")
     lines += ["  return 0;", "}"]
     return "\n".join(lines)
 
@@ -394,9 +408,8 @@ def compile_lanes(
                             lane_source(hoisted.prepare, "lane_prepare", set(), isa)])  # fmt: skip
     except InputError:
         return None
-    sz_w = max(hoisted.step.sz_w(), final.sz_w(), hoisted.prepare.sz_w())
     prefix = spec["prefix"]
-    config = (f"#define LANE_SZ_W {sz_w}\n#define LANES {spec['lanes']}\n"
+    config = (f"#define LANES {spec['lanes']}\n"
               f"#define LANE_VECTOR {spec['type']}\n#define LANE_MVEC_{isa.upper()} 1\n"
               f"#define LANE_SQRT {prefix}_sqrt_pd\n#define LANE_FLOOR {prefix}_floor_pd\n"
               f"#define LANE_CEIL {prefix}_ceil_pd\n")  # fmt: skip

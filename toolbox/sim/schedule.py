@@ -65,15 +65,27 @@ def _parse(body: list[str]) -> tuple[list[_Statement], list[tuple[str, str, int]
     return statements, outputs
 
 
-def _order(statements: list[_Statement], outputs: list[tuple[str, str, int]]) -> list[int]:
-    """Every statement an output needs, operands first, the larger operand first."""
-    size = []
-    for s in statements:  # operands come before their users
-        size.append(1 + sum(min(size[o], SIZE_CAP) for o in s.operands))
-    done = [False] * len(statements)
+def depth_first_order(operands: list[tuple[int, ...]], roots: list[int]) -> list[int]:
+    """Every value the ``roots`` need, operands first, the larger operand first.
+
+    Parameters
+    ----------
+    operands : list of tuple of int
+        For each value, the values it reads (each before it in the list).
+    roots : list of int
+        The values wanted, in the order to walk them (a step's ``x_next`` first).
+
+    Returns
+    -------
+    list of int
+        The values in the order to compute them, each once.
+    """
+    size: list[int] = []
+    for ops in operands:
+        size.append(1 + sum(min(size[o], SIZE_CAP) for o in ops))
+    done = [False] * len(operands)
     order: list[int] = []
-    # The outputs by argument and element: x_next of a step first, then its signals.
-    for _, _, root in sorted(outputs, key=lambda o: [int(v) for v in re.findall(r"\d+", o[1])]):
+    for root in roots:
         stack = [(root, False)]
         while stack:  # an iterative depth-first walk: chains are deeper than Python's stack
             k, expanded = stack.pop()
@@ -85,10 +97,16 @@ def _order(statements: list[_Statement], outputs: list[tuple[str, str, int]]) ->
                 continue
             stack.append((k, True))
             # Pushed smallest first, so the largest is walked first.
-            for o in sorted(set(statements[k].operands), key=lambda o: size[o]):
+            for o in sorted(set(operands[k]), key=lambda o: size[o]):
                 if not done[o]:
                     stack.append((o, False))
     return order
+
+
+def _order(statements: list[_Statement], outputs: list[tuple[str, str, int]]) -> list[int]:
+    """:func:`depth_first_order` of a parsed body, its outputs by argument and element."""
+    ranked = sorted(outputs, key=lambda o: [int(v) for v in re.findall(r"\d+", o[1])])
+    return depth_first_order([s.operands for s in statements], [k for _, _, k in ranked])
 
 
 def peak_live(order: list[int], statements: list[_Statement], outputs: list) -> int:

@@ -1,8 +1,8 @@
 /* Rollout driver for SIMD lanes (hand-written; see toolbox/sim/lanes.py).
  *
  * toolbox/sim/lanes.py writes "lanes.c": the step and the final outputs of a closed loop
- * as lane_step(arg, res, w) and lane_final(arg, res, w), and the step's parameter-only
- * values as lane_prepare(arg, res, w) (toolbox/sim/hoisting.py), every value a vector of
+ * as lane_step(arg, res) and lane_final(arg, res), and the step's parameter-only
+ * values as lane_prepare(arg, res) (toolbox/sim/hoisting.py), every value a vector of
  * LANES doubles (one lane per run), one statement per instruction of CasADi's instruction
  * list. The step and the final outputs read the parameters p and those values h as one
  * vector [p; h], computed once per call.
@@ -14,7 +14,7 @@
 #include <immintrin.h>
 #include <math.h>
 
-#include "lanes_config.h" /* LANES, LANE_SZ_W, LANE_VECTOR and the instruction set */
+#include "lanes_config.h" /* LANES, LANE_VECTOR and the instruction set */
 
 /* glibc's vector math (libmvec): LANES doubles a call. */
 #if defined(LANE_MVEC_AVX512)
@@ -112,7 +112,6 @@ LANES_EXPORT int lanes_loop(const double* x0, const double* p, const double* tim
    * then room for [p; h]. With a spec
    * (else NULL), the kept samples are reduced instead (see reduce_sample): xs and ys are
    * not written, ys holds u as us, and acc (5 + n, LANES) the figures. */
-  static __thread double w[LANE_SZ_W][LANES] __attribute__((aligned(64)));
   double *cur = scratch, *next = scratch + nx * LANES, *ybuf = scratch + 2 * nx * LANES, *tmp;
   double* ph = scratch + (2 * nx + ny) * LANES;
   const double* arg[4];
@@ -121,7 +120,7 @@ LANES_EXPORT int lanes_loop(const double* x0, const double* p, const double* tim
   for (i = 0; i < np * LANES; ++i) ph[i] = p[i];
   arg[0] = p;
   res[0] = ph + np * LANES;
-  if (lane_prepare(arg, res, w)) return 3;
+  if (lane_prepare(arg, res)) return 3;
   for (i = 0; i < nx * LANES; ++i) cur[i] = x0[i];
   if (!spec)
     for (i = 0; i < nx * LANES; ++i) xs[i] = x0[i];
@@ -132,7 +131,7 @@ LANES_EXPORT int lanes_loop(const double* x0, const double* p, const double* tim
     arg[3] = ref + k * nr;
     res[0] = next;
     res[1] = (!spec && k % every == 0) ? ys + (k / every) * ny * LANES : ybuf;
-    if (lane_step(arg, res, w)) return 1;
+    if (lane_step(arg, res)) return 1;
     if (spec && k % every == 0) reduce_sample(spec, tol, theta_d, p_d, k / every, nx, cur, ybuf, acc, ys);
     if (!spec && (k + 1) % every == 0)
       for (i = 0; i < nx * LANES; ++i) xs[((k + 1) / every) * nx * LANES + i] = next[i];
@@ -145,7 +144,7 @@ LANES_EXPORT int lanes_loop(const double* x0, const double* p, const double* tim
   arg[2] = ph;
   arg[3] = ref_end;
   res[0] = spec ? ybuf : ys + (steps / every) * ny * LANES;
-  if (lane_final(arg, res, w)) return 2;
+  if (lane_final(arg, res)) return 2;
   if (spec) reduce_sample(spec, tol, theta_d, p_d, steps / every, nx, cur, ybuf, acc, ys);
   return 0;
 }
