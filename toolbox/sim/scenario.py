@@ -23,6 +23,7 @@ of them set the loop runs sampled-data. Unknown keys and wrong types are :class:
 
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 import typing
@@ -32,6 +33,7 @@ from typing import Literal
 
 from ..dynamics.parameters import FiveBarParameters
 from ..errors import InputError
+from ..storage.memo import memo
 from ..storage.records import checked_number, coerce, from_record, to_record
 from .hardware import Actuator, Hardware, Sampling, Sensors
 from .paths import Circle, Trajectory
@@ -378,7 +380,17 @@ def scenario_record(scenario: Scenario) -> dict:
     scenario : Scenario
         The resolved scenario of a run.
     """
-    return to_record(scenario)
+    try:  # a run's provenance records its scenario every run: kept by value, as JSON
+        text = _RECORDS.get(scenario)
+    except TypeError:  # a field that does not hash
+        return to_record(scenario)
+    if text is None:
+        text = _RECORDS[scenario] = json.dumps(to_record(scenario))
+    return json.loads(text)  # a fresh copy each time: the caller may change it
+
+
+#: Scenario records as JSON, by the scenario's value (:func:`scenario_record`).
+_RECORDS = memo("scenario records", 64)
 
 
 def scenario_from_record(record: dict) -> Scenario:

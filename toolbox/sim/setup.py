@@ -20,7 +20,7 @@ from ..controllers.model import ControlModel
 from ..dynamics.mechanism import Mechanism, load_mechanism
 from ..dynamics.model import FiveBarModel, MechanismModel, load_functions
 from ..errors import ComputationError, InputError
-from ..storage.memo import memo
+from ..storage.memo import by_identity, memo
 from ..storage.records import joint_values
 from .paths import Trajectory
 from .plant import (
@@ -118,12 +118,8 @@ class RunSetup:
         return theta0.copy(), dtheta0.copy()
 
     def _kept(self, table, key: tuple, build):
-        """``build()``, kept in ``table`` under ``key`` and these functions' identity (the
-        functions are kept with the value, so their id cannot pass to other functions)."""
-        key = (id(self.functions), *key)
-        if key not in table:
-            table[key] = (self.functions, build())
-        return table[key][1]
+        """``build()``, kept in ``table`` under ``key`` and these functions' identity."""
+        return by_identity(table, self.functions, key, build)
 
     def _initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         sc, n = self.scenario, self.n

@@ -25,7 +25,7 @@ import numpy as np
 from ..controllers.base import Controller
 from ..controllers.model import ControlModel
 from ..errors import ComputationError, InputError, SimulationDivergedError
-from ..storage.memo import memo
+from ..storage.memo import by_identity, memo
 from .closed_loop import MAX_SOLVER_STEPS, ClosedLoop, build_closed_loop
 from .hardware import Hardware
 from .integration import Integration, check_save_every
@@ -298,15 +298,22 @@ def _size(n: float) -> str:
 FINITE_SIGNALS = ("u", "s", "ddtheta")
 
 
+#: Each built loop's :func:`output_validity`, by the loop's identity.
+_VALIDITY = memo("rows a valid sample needs", 64)
+
+
 def output_validity(loop: ClosedLoop | SampledLoop, ny: int, tolerance: float) -> Validity:
     """Which of a rollout's ``ny`` stacked output rows a valid sample needs finite
     (:data:`FINITE_SIGNALS`), the singularity measure's row and its ``tolerance``."""
-    # The loop's own split says where each signal sits: split the row numbers.
-    rows = {
-        k: v.ravel().astype(int) for k, v in loop.split(np.arange(ny, dtype=float)[:, None]).items()
-    }
-    finite = tuple(int(r) for name in FINITE_SIGNALS for r in rows[name])
-    return Validity(finite, int(rows["margin"][0]), tolerance)
+
+    def build() -> Validity:
+        # The loop's own split says where each signal sits: split the row numbers.
+        index = np.arange(ny, dtype=float)[:, None]
+        rows = {k: v.ravel().astype(int) for k, v in loop.split(index).items()}
+        finite = tuple(int(r) for name in FINITE_SIGNALS for r in rows[name])
+        return Validity(finite, int(rows["margin"][0]), tolerance)
+
+    return by_identity(_VALIDITY, loop, (ny, tolerance), build)
 
 
 def check_divergence(

@@ -14,6 +14,7 @@ content-addressed cache of :mod:`fivebar_smc.toolbox.storage.cache`, which
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 _TABLES: dict[str, Memo] = {}
@@ -55,6 +56,19 @@ def memo(name: str, capacity: int) -> Memo:
         raise ValueError(f"memo table {name!r} exists already")
     table = _TABLES[name] = Memo(name, capacity)
     return table
+
+
+def by_identity(table: Memo, owner: object, key: tuple, build: Callable[[], Any]) -> Any:
+    """``build()``, kept in ``table`` under ``owner``'s identity and ``key``.
+
+    ``owner`` (an object that hashes poorly, e.g. a dict of CasADi functions) is kept with
+    the value, so its ``id`` cannot pass to another object while the entry lives.
+    """
+    full = (id(owner), *key)
+    entry = table.get(full)
+    if entry is None or entry[0] is not owner:
+        entry = table[full] = (owner, build())
+    return entry[1]
 
 
 def clear_caches() -> None:

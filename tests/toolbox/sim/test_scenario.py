@@ -112,3 +112,16 @@ def test_missing_file_and_unknown_name():
         InputError, match="scenario 'papers': allowed paper, nominal, smooth-friction"
     ):
         load_scenario("papers")
+
+
+def test_scenario_records_are_every_value_each_a_fresh_copy():
+    from fivebar_smc.toolbox.sim.scenario import scenario_from_record, scenario_record
+    from fivebar_smc.toolbox.storage.records import to_record
+
+    for sc in BUILTIN.values():
+        first = scenario_record(sc)
+        assert first == to_record(sc)  # kept as JSON: the same values, tuples as lists
+        assert scenario_from_record(first) == sc
+        first["name"] = "changed by a caller"
+        first["plant"]["m11"] = -1.0
+        assert scenario_record(sc) == to_record(sc)  # what the caller changed is not kept
