@@ -14,6 +14,7 @@ surfaces need the acceleration error), so there is no algebraic loop.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -254,10 +255,15 @@ class ClosedLoop(BindsStructure):
         """Stacked outputs (rows: signals, columns: samples) -> ``{signal: (samples, size)}``."""
         out, k = {}, 0
         for name in names or LOOP_SIGNALS:
-            size = self.outputs.numel_out(LOOP_SIGNALS.index(name))
+            size = self._sizes[name]
             out[name] = y[k : k + size].T
             k += size
         return out
+
+    @functools.cached_property
+    def _sizes(self) -> dict[str, int]:
+        """Entries of each of :data:`LOOP_SIGNALS` (asked of CasADi once, not every run)."""
+        return {name: self.outputs.numel_out(i) for i, name in enumerate(LOOP_SIGNALS)}
 
 
 #: Output signals of every closed loop, in order; absent ones are NaN.
