@@ -129,8 +129,37 @@ class Validity:
 
     def first_invalid(self, xs: np.ndarray, ys: np.ndarray) -> int | None:
         """The first invalid sample of a rollout's ``xs`` ``(nx, N)`` and ``ys`` ``(ny, N)``, or None."""
+        self.check(len(ys))
         margin = None if self.margin_row is None else ys[self.margin_row]
         return first_invalid_sample(xs.T, [ys[r] for r in self.rows], margin, self.tolerance)
+
+    def check(self, ny: int) -> None:
+        """Refuse rows that are not rows of ``ny`` outputs (the C loop would read past them).
+
+        Raises
+        ------
+        InputError
+            Naming the row and what is allowed.
+        """
+        rows = (*self.rows, *(() if self.margin_row is None else (self.margin_row,)))
+        for r in rows:
+            if not (isinstance(r, int | np.integer) and 0 <= r < ny):
+                raise InputError(f"validity: output row {r!r}; allowed 0 to {ny - 1}")
+
+
+def kept_state_rows(states: int | None, nx: int) -> int:
+    """How many of ``nx`` state rows a rollout keeps when asked for ``states`` (None: all).
+
+    Raises
+    ------
+    InputError
+        ``states`` not a whole number from 0 to ``nx``.
+    """
+    if states is None:
+        return nx
+    if not (isinstance(states, int | np.integer) and 0 <= states <= nx):
+        raise InputError(f"states={states!r}: allowed a whole number from 0 to {nx}")
+    return int(states)
 
 
 @contextlib.contextmanager
@@ -191,7 +220,7 @@ class VMRollout:
         """As a call, and the first kept sample that is not valid (None: none); with
         ``states``, only the first ``states`` rows of the states are returned."""
         xs, ys = self(*args)
-        return xs[:states], ys, validity.first_invalid(xs, ys)
+        return xs[: kept_state_rows(states, len(xs))], ys, validity.first_invalid(xs, ys)
 
     def batch(self, runs: list[tuple], threads: int | None = None, reduce=None) -> list:
         """Every argument tuple in ``runs`` as one CasADi ``map`` over threads;
@@ -237,7 +266,7 @@ class CompiledRollout(FixedStepRollout):
     """A fixed-step rollout compiled to C: the generated step called by the C driver loop.
 
     Called like :class:`VMRollout`; outputs are Fortran-ordered, so ``xs.T`` is a
-    contiguous ``(samples, nx)`` array. ``library`` is the shared library; its
+    contiguous ``(samples, rows)`` array. ``library`` is the shared library; its
     folder also holds the generated C it was compiled from. The step's
     parameter-only values (``n_hoisted`` of them) are computed once per call
     (:mod:`fivebar_smc.toolbox.sim.hoisting`).
@@ -292,8 +321,8 @@ class CompiledRollout(FixedStepRollout):
         the loop as it writes the sample (the same rule as :meth:`Validity.first_invalid`,
         on every state). With ``states``, only the first ``states`` rows of the states are
         kept (a run's result holds the plant's; the rest need not be written)."""
-        kept_rows = self.nx if states is None else max(0, min(int(states), self.nx))
-        return self._run(x0, p, ref, ref_end, validity, kept_rows)
+        validity.check(self.ny)
+        return self._run(x0, p, ref, ref_end, validity, kept_state_rows(states, self.nx))
 
     def _run(self, x0, p, ref, ref_end, validity: Validity | None, kept_rows: int):
         x0 = check_input("x0", x0, (self.nx, 1))
@@ -305,9 +334,9 @@ class CompiledRollout(FixedStepRollout):
         ys = np.empty((kept, self.ny)).T
         arg, res, iw, w, scratch, first = self._work()
         if validity is None:
-            rows, check = None, (None, _INT(-1), _INT(-1), ctypes.c_double(0.0))
+            check = (None, _INT(-1), _INT(-1), ctypes.c_double(0.0))
         else:
-            rows = np.array(validity.rows, dtype=np.int64)
+            rows = np.array(validity.rows, dtype=np.int64)  # alive through the call
             margin_row = -1 if validity.margin_row is None else validity.margin_row
             check = (ctypes.c_void_p(rows.ctypes.data), _INT(len(rows)), _INT(margin_row),
                      ctypes.c_double(validity.tolerance))  # fmt: skip

@@ -97,3 +97,17 @@ def test_a_diverging_run_stops_at_the_same_sample_compiled_and_in_the_virtual_ma
     assert a.diverged and a.diverged_at_s == b.diverged_at_s
     assert a.divergence_reason == b.divergence_reason
     assert np.array_equal(a.theta, b.theta) and len(a.t) == len(b.t)
+
+
+def test_rows_outside_the_outputs_and_bad_state_counts_are_refused():
+    from fivebar_smc.toolbox.errors import InputError
+
+    compiled, vm = _toy(1)
+    args = (np.zeros(2), np.ones(2), np.zeros((2, STEPS)), np.zeros(2))
+    for rollout in (compiled, vm):
+        for bad in (Validity((4,), 2, 0.5), Validity((1,), -1, 0.5), Validity((0,), 9, 0.5)):
+            with pytest.raises(InputError, match=r"validity: output row -?\d+; allowed 0 to 3"):
+                rollout.checked(*args, validity=bad)
+        for states in (-1, 3, 1.5):
+            with pytest.raises(InputError, match=r"states=.*: allowed a whole number from 0 to 2"):
+                rollout.checked(*args, validity=Validity((1,), 2, 0.5), states=states)

@@ -56,10 +56,10 @@ ROLLOUT_EXPORT int rollout_loop(
     const casadi_real* x0, const casadi_real* p, const casadi_real* times,
     const casadi_real* ref, const casadi_real* ref_end, casadi_int steps, casadi_int nx,
     casadi_int ny, casadi_int nr, casadi_int np, casadi_int every, casadi_int nx_kept,
-    casadi_real* xs,
-    casadi_real* ys, casadi_real* scratch, const casadi_real** arg, casadi_real** res,
-    casadi_int* iw, casadi_real* w, const casadi_int* rows, casadi_int n_rows,
-    casadi_int margin_row, casadi_real tolerance, casadi_int* first_invalid) {
+    casadi_real* xs, casadi_real* ys, casadi_real* scratch, const casadi_real** arg,
+    casadi_real** res, casadi_int* iw, casadi_real* w, const casadi_int* rows,
+    casadi_int n_rows, casadi_int margin_row, casadi_real tolerance,
+    casadi_int* first_invalid) {
   /* Keeps the samples k = 0, every, 2 every, ..., steps (steps a multiple of every):
    * xs: nx_kept x (steps / every + 1), the first nx_kept states, and ys: ny x (steps /
    * every + 1), column-major;
