@@ -111,3 +111,16 @@ def test_rows_outside_the_outputs_and_bad_state_counts_are_refused():
         for states in (-1, 3, 1.5):
             with pytest.raises(InputError, match=r"states=.*: allowed a whole number from 0 to 2"):
                 rollout.checked(*args, validity=Validity((1,), 2, 0.5), states=states)
+
+
+def test_finite_values_whose_sum_overflows_are_valid_in_the_loop():
+    compiled, vm = _toy(1)
+    x0 = np.array([1.5e308, 0.1])  # finite, and so is every checked output
+    ref = np.vstack([np.zeros(STEPS), np.full(STEPS, 1.5e308)])
+    ref_end = np.array([0.0, 1.5e308])
+    validity = Validity((1,), 2, 0.5)
+    for rollout in (compiled, vm):
+        xs, ys, first = rollout.checked(x0, np.array([1.5, 2.0]), ref, ref_end, validity=validity)
+        assert first is None and np.all(np.isfinite(xs)) and np.all(np.isfinite(ys[1]))
+    ref[1, 5] = np.inf  # then one infinity among them is found where it is
+    assert compiled.checked(x0, np.array([1.5, 2.0]), ref, ref_end, validity=validity)[2] == 5
