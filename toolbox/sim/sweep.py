@@ -40,6 +40,7 @@ from .chunks import chunk_runner
 from .experiment import batch_inputs, require_five_bar, run_provenance, scenario_loop, structure_key
 from .integration import Integration
 from .lanes import LaneReduction, LaneRollout, build_batch_rollout
+from .rollout import first_invalid_sample
 from .scenario import DEFAULT_UNCERTAINTY, Disturbance, Scenario, check_ranges
 from .trajectory import validate_path
 
@@ -123,9 +124,8 @@ def _figures(xs: np.ndarray, ys: np.ndarray, loop, ref: dict, t: np.ndarray) -> 
     """One sample's DESIGN §7 figures from its rollout (the signals are dropped after this)."""
 
     sig = loop.split(ys, SWEEP_SIGNALS)
-    ok = np.all(np.isfinite(xs), axis=0) & np.all(np.isfinite(sig["u"]), axis=1)
-    ok &= sig["margin"].ravel() >= SINGULARITY_TOLERANCE
-    end = int(np.argmin(ok)) if not ok.all() else len(t)
+    first = first_invalid_sample(xs.T, [sig["u"]], sig["margin"], SINGULARITY_TOLERANCE)
+    end = len(t) if first is None else first
     e = xs[:2, :end].T - ref["theta_d"][:end]
     w = (
         tracking_errors(t=t[:end], e=e, ee_error=sig["P"][:end] - ref["P_d"][:end])
