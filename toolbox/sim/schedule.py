@@ -170,8 +170,9 @@ def scheduled_source(source: str, function: str) -> tuple[str, bool]:
         Whether the body was rewritten (False: not found, or a line of an unknown form).
     """
     span = function_body(source, function)
-    parsed = statements_of(source, function)
-    if span is None or parsed is None:
+    lines = source.split("\n")
+    parsed = None if span is None else _parse(lines[span[0] : span[1]])
+    if parsed is None:
         return source, False
     statements, outputs = parsed
     stores: dict[int, list[tuple[str, str]]] = {}
@@ -183,5 +184,4 @@ def scheduled_source(source: str, function: str) -> tuple[str, bool]:
         body.append(f"  const casadi_real v{k}={s.text.format(*(f'v{o}' for o in s.operands))};")
         body += [f"  if ({p}!=0) {e}=v{k};" for p, e in stores.get(k, ())]
     body.append("  return 0;")
-    lines = source.split("\n")
     return "\n".join([*lines[: span[0]], *body, *lines[span[1] :]]), True
