@@ -49,6 +49,7 @@ from typing import Literal
 
 import sympy as sp
 
+from .expressions import RESERVED, ExpressionError, parse_expression
 from .linkage import Chain, Link, PlanarLinkage
 
 #: The keys of each table of a description, and which are required.
@@ -184,13 +185,9 @@ class _Values:
         if not isinstance(value, str):
             raise _fail(key, f"{value!r}: needs a number, a parameter or an expression")
         try:
-            expr = sp.sympify(value, locals=dict(self.symbols), rational=True)
-        except (sp.SympifyError, SyntaxError, TypeError):
-            raise _fail(key, f"{value!r}: not an expression of the parameters") from None
-        unknown = sorted(s.name for s in expr.free_symbols if s.name not in self.symbols)
-        if unknown:
-            raise _fail(key, f"{value!r} names {', '.join(unknown)}, which are not parameters; "
-                        f"parameters: {', '.join(self.symbols) or 'none'}")  # fmt: skip
+            expr = parse_expression(value, self.symbols, rational=True)
+        except ExpressionError as exc:
+            raise _fail(key, exc.within(value)) from None
         for s in expr.free_symbols:
             self.used.setdefault(s.name, set()).add(role)
         return expr
@@ -283,15 +280,10 @@ def _default(key: str, value: object, earlier: dict[str, float]) -> float:
         return _number(key, value)
     names = {n: sp.Symbol(n) for n in earlier}
     try:
-        expr = sp.sympify(value, locals=names)
-    except (sp.SympifyError, SyntaxError, TypeError):
-        raise _fail(
-            key, f"{value!r}: not a number or an expression of earlier parameters"
-        ) from None
-    unknown = sorted(s.name for s in expr.free_symbols if s.name not in earlier)
-    if unknown:
-        raise _fail(key, f"{value!r} names {', '.join(unknown)}: a default may use only the "
-                    f"parameters declared before it ({', '.join(earlier) or 'none'})")  # fmt: skip
+        expr = parse_expression(value, names)
+    except ExpressionError as exc:
+        raise _fail(key, f"{exc.within(value)} (a default may use only the parameters "
+                    "declared before it)") from None  # fmt: skip
     number = expr.subs({names[n]: v for n, v in earlier.items()})
     if not number.is_real or not math.isfinite(float(number)):
         raise _fail(key, f"{value!r} = {number}: needs a finite real number")
@@ -336,9 +328,10 @@ def description_from_table(table: dict) -> MechanismDescription:
     defaults: dict[str, float] = {}
     for p, v in params.items():
         _name(f"parameters.{p}", p)
-        if keyword.iskeyword(p) or p.startswith(("theta", "dtheta")):
-            raise _fail(f"parameters.{p}", "reserved name (a Python keyword or a joint "
-                        "coordinate's prefix theta/dtheta); choose another")  # fmt: skip
+        if keyword.iskeyword(p) or p.startswith(("theta", "dtheta")) or p in RESERVED:
+            raise _fail(f"parameters.{p}", "reserved name (a Python keyword, a joint "
+                        "coordinate's prefix theta/dtheta, or a function or constant of the "
+                        f"expressions: {', '.join(sorted(RESERVED))}); choose another")  # fmt: skip
         defaults[p] = _default(f"parameters.{p}", v, defaults)
     chains_table = table.get("chains")
     if not isinstance(chains_table, list) or not chains_table:
@@ -424,6 +417,9 @@ def description_from_table(table: dict) -> MechanismDescription:
     )
 
 
+#: Largest description file read (bytes): a real one is a few kB.
+MAX_DESCRIPTION_BYTES = 2**20
+
 #: Folder of the built-in mechanisms' descriptions, ``NAME.toml`` each.
 BUILTIN_FOLDER = Path(__file__).resolve().parent / "mechanisms"
 
@@ -460,11 +456,17 @@ def description_text(name_or_path: str | Path) -> tuple[str, str]:
         raise DescriptionError(f"mechanism {text!r}: allowed {', '.join(builtin_mechanisms())} "
                                "or a FILE.toml")  # fmt: skip
     try:
-        return Path(text).read_text(encoding="utf-8"), text
+        with open(text, "rb") as fh:
+            raw = fh.read(MAX_DESCRIPTION_BYTES + 1)
     except OSError as exc:
         raise DescriptionError(
             f"mechanism file {text!r}: cannot be read ({exc.strerror})"
         ) from None
+    if len(raw) > MAX_DESCRIPTION_BYTES:
+        raise DescriptionError(f"mechanism file {text!r}: larger than "
+                               f"{MAX_DESCRIPTION_BYTES // 2**20} MiB; not a description")  # fmt: skip
+    try:
+        return raw.decode("utf-8"), text
     except UnicodeDecodeError as exc:
         raise DescriptionError(
             f"mechanism file {text!r}: not UTF-8 text (byte {exc.start})"
@@ -490,6 +492,8 @@ def parse_description(text: str, source: str = "description") -> MechanismDescri
         table = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise DescriptionError(f"{source}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise DescriptionError(f"{source}: nested too deep to read") from None
     try:
         return description_from_table(table)
     except DescriptionError as exc:

@@ -39,6 +39,8 @@ from typing import Literal
 import sympy as sp
 from sympy.simplify.fu import TR8
 
+from .expressions import as_expression
+
 
 class NotDerivedError(RuntimeError):
     """Raised when a result of a :class:`PlanarLinkage` is read before ``derive()``."""
@@ -137,7 +139,7 @@ class PlanarLinkage:
     ) -> None:
         self.chains = tuple(chains)
         self.closures = tuple(closures)
-        self.gravity = tuple(sp.sympify(g) for g in gravity)
+        self.gravity = tuple(as_expression(g) for g in gravity)
         if len(self.gravity) != 2:
             raise ValueError(f"gravity={gravity!r}: needs 2 components (x, y)")
         by_name = {c.name: c for c in self.chains}
@@ -407,10 +409,10 @@ class PlanarLinkage:
         syms: set[sp.Symbol] = set()
         for lk in self._links:
             for e in (lk.length, lk.com, lk.mass, lk.inertia):
-                syms |= sp.sympify(e).free_symbols
+                syms |= as_expression(e).free_symbols
         for c in self.chains:
             for e in c.base:
-                syms |= sp.sympify(e).free_symbols
+                syms |= as_expression(e).free_symbols
         for e in self.gravity:
             syms |= e.free_symbols
         return syms

@@ -47,7 +47,11 @@ def _edited(old: str, new: str) -> str:
     ("old", "new", "message"),
     [
         ('name = "four-bar"', 'name = "four-bar"\ncolour = "red"', r"colour: unknown key"),
-        ('mass = "m_BC"', 'mass = "m_XY"', r"chains\[0\]\.links\[1\]\.mass: 'm_XY' names m_XY"),
+        (
+            'mass = "m_BC"',
+            'mass = "m_XY"',
+            r"chains\[0\]\.links\[1\]\.mass: 'm_XY': names m_XY, which is not a parameter",
+        ),
         ('mass = "m_BC"', "mass = -1.0", r"chains\[0\]\.links\[1\]\.mass: .* must be > 0"),
         (
             'com = "r_DC"',

@@ -31,6 +31,7 @@ from fivebar_smc.derivation.description import (
     description_text,
     parse_description,
 )
+from fivebar_smc.derivation.expressions import as_expression
 from fivebar_smc.derivation.report_data import derivation_report_data
 
 from ..errors import InputError
@@ -134,7 +135,7 @@ class Mechanism:
         fields = ("length", "com", "mass", "inertia")
         for i, chain in enumerate(self.description.linkage.chains):
             for k, lk in enumerate(chain.links):
-                exprs = {f: sp.sympify(getattr(lk, f)) for f in fields}
+                exprs = {f: as_expression(getattr(lk, f)) for f in fields}
                 at = {f: float(e.subs(subs)) for f, e in exprs.items()}
                 try:
                     check_link(f"chains[{i}].links[{k}]", at, {f: str(e) for f, e in exprs.items()},

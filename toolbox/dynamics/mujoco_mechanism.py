@@ -46,6 +46,7 @@ import numpy as np
 import sympy as sp
 
 from fivebar_smc.derivation.description import MechanismDescription
+from fivebar_smc.derivation.expressions import as_expression
 from fivebar_smc.derivation.linkage import Chain, PlanarLinkage
 
 from .mujoco_model import SOLIMP, SOLREF, closure_jacobian, flagged_unstable, full_mass_matrix
@@ -69,7 +70,7 @@ def _evaluator(linkage: PlanarLinkage, values: Mapping[str, float]):
     subs = {s: values[s.name] for s in linkage.parameters}
 
     def number(expr: sp.Expr, what: str) -> float:
-        x = sp.sympify(expr).subs(subs)
+        x = as_expression(expr).subs(subs)
         try:
             out = float(x)
         except TypeError:
