@@ -6,6 +6,13 @@ from. An entry is trusted only when its manifest parses, names the same key and
 every file matches its hash; otherwise it is rebuilt. A build is written into a
 private temporary folder and published with one atomic ``rename``, so a reader
 never sees half an entry and two processes building at once both succeed.
+
+The cache holds compiled libraries that a run loads into its process, so it trusts
+no one else (the rules of :func:`untrusted_reason`): its folder is created private to
+the user (mode 0700), and a folder or entry that another user owns or can write is
+never loaded, whatever its manifest says; the process then builds in a private
+temporary folder instead, with one :class:`UntrustedCacheWarning`. The hashes catch
+corruption; the permissions, tampering.
 """
 
 from __future__ import annotations
@@ -14,6 +21,7 @@ import hashlib
 import json
 import os
 import shutil
+import stat
 import tempfile
 import warnings
 from collections.abc import Callable, Iterable
@@ -38,28 +46,95 @@ class CacheFallbackWarning(UserWarning):
     """The cache folder cannot be written; a temporary one is used (rebuilt every process)."""
 
 
+class UntrustedCacheWarning(CacheFallbackWarning):
+    """The cache folder or an entry can be changed by someone else; it is not loaded, and the
+    build happens in a private temporary folder."""
+
+
 _FALLBACK = memo("temporary cache folders in use", 8)
+_WARNED = memo("untrusted cache paths warned about", 64)
+
+
+def untrusted_reason(path: Path, contents: bool = True, ancestors: bool = False) -> str | None:
+    """Why ``path`` (a cache folder or entry, with everything in it) could have been changed
+    by someone other than this user, or None if it could not.
+
+    A folder or file is trusted when this user owns it, it is not a symbolic link, and
+    neither its group nor others may write it (the cache's own builds are made so,
+    whatever the umask). With ``ancestors``, each folder above ``path`` must also be owned
+    by this user or by root, and not writable by everyone unless it is sticky (like
+    ``/tmp``): otherwise anyone could swap ``path`` for their own. A group-writable folder
+    above is allowed (a umask of 002 makes ``~/.cache`` so, for the user's own group).
+
+    Parameters
+    ----------
+    path : Path
+        An existing cache folder or entry.
+    contents : bool
+        Check everything inside ``path`` too, recursively (for an entry).
+    ancestors : bool
+        Check the folders above ``path`` too (for the cache's root).
+
+    Returns
+    -------
+    str or None
+        One line naming the path and the rule it breaks.
+    """
+    uid = os.geteuid()
+    try:
+        inside = contents and path.is_dir() and not path.is_symlink()
+        for item in [path, *(path.rglob("*") if inside else ())]:
+            st = item.lstat()
+            if stat.S_ISLNK(st.st_mode):
+                return f"{str(item)!r} is a symbolic link"
+            if st.st_uid != uid:
+                return f"{str(item)!r} is owned by user {st.st_uid}, not by this user ({uid})"
+            if st.st_mode & 0o022:
+                return f"{str(item)!r} can be written by others (mode {stat.S_IMODE(st.st_mode):o})"
+        for folder in path.absolute().parents if ancestors else ():
+            st = folder.stat()
+            if st.st_uid not in (uid, 0):
+                return f"{str(folder)!r}, above the cache, is owned by user {st.st_uid}"
+            if st.st_mode & 0o002 and not st.st_mode & stat.S_ISVTX:
+                return (f"{str(folder)!r}, above the cache, can be written by anyone and is not "
+                        f"sticky (mode {stat.S_IMODE(st.st_mode):o})")  # fmt: skip
+    except OSError as exc:
+        return f"{str(path)!r} cannot be inspected ({exc.strerror})"
+    return None
+
+
+def _private_fallback(root: Path, why: str, category: type[Warning]) -> Path:
+    """This process's private temporary cache folder in place of ``root``, with one warning."""
+    if str(root) not in _FALLBACK:
+        _FALLBACK[str(root)] = Path(tempfile.mkdtemp(prefix="fivebar-smc-cache-"))
+    if (str(root), why) not in _WARNED:
+        _WARNED[(str(root), why)] = True
+        warnings.warn(f"{why}; using {str(_FALLBACK[str(root)])!r} for this process (set "
+                      "FIVEBAR_SMC_CACHE to a folder of your own to keep builds)", category,
+                      stacklevel=4)  # fmt: skip
+    return _FALLBACK[str(root)]
 
 
 def usable_cache_root() -> Path:
-    """:func:`cache_root` if it can be created and written, else a private temporary folder,
-    with one :class:`CacheFallbackWarning` naming both (a read-only home, say)."""
+    """:func:`cache_root`, created private to the user (mode 0700) if it does not exist, when
+    it can be written and is trusted (:func:`untrusted_reason`); else a private temporary
+    folder, with one :class:`CacheFallbackWarning` (a read-only home, say) or
+    :class:`UntrustedCacheWarning` naming both."""
     root = cache_root()
     try:
-        root.mkdir(parents=True, exist_ok=True)
-        if os.access(root, os.W_OK | os.X_OK):
-            return root
+        root.parent.mkdir(parents=True, exist_ok=True)
+        root.mkdir(mode=0o700, exist_ok=True)
+        writable = os.access(root, os.W_OK | os.X_OK)
     except OSError:
-        pass
-    if str(root) not in _FALLBACK:
-        _FALLBACK[str(root)] = Path(tempfile.mkdtemp(prefix="fivebar-smc-cache-"))
-        warnings.warn(
-            f"cache folder {str(root)!r} cannot be written; using {str(_FALLBACK[str(root)])!r} "
-            "for this process (set FIVEBAR_SMC_CACHE to a writable folder to keep builds)",
-            CacheFallbackWarning,
-            stacklevel=3,
-        )
-    return _FALLBACK[str(root)]
+        writable = False
+    if not writable:
+        return _private_fallback(root, f"cache folder {str(root)!r} cannot be written",
+                                 CacheFallbackWarning)  # fmt: skip
+    why = untrusted_reason(root, contents=False, ancestors=True)
+    if why is not None:
+        return _private_fallback(root, f"cache folder {str(root)!r} is not trusted: {why}",
+                                 UntrustedCacheWarning)  # fmt: skip
+    return root
 
 
 def hash_key(parts: dict[str, object], files: Iterable[Path] = ()) -> str:
@@ -86,8 +161,35 @@ def entry_is_valid(entry: Path, key: str) -> bool:
         return False
 
 
+def _seal(folder: Path) -> None:
+    """Take the write bits of group and others off everything in ``folder`` (a umask of 002
+    would leave a build group-writable, and so untrusted)."""
+    for item in folder.rglob("*"):
+        if not item.is_symlink():
+            item.chmod(stat.S_IMODE(item.lstat().st_mode) & ~0o022)
+
+
+def _loadable(entry: Path, key: str) -> bool:
+    """A trusted entry (:func:`untrusted_reason`) with a valid build for ``key``."""
+    return untrusted_reason(entry) is None and entry_is_valid(entry, key)
+
+
+def _entry_path(name: str, key: str) -> Path:
+    """Where the entry ``name`` for ``key`` lives for this process: in the cache, or in this
+    process's private folder when the cache or that entry is not trusted (one warning)."""
+    root = usable_cache_root()
+    entry = root / f"{name}-{key}"
+    why = untrusted_reason(entry) if os.path.lexists(entry) else None
+    if why is None:
+        return entry
+    fallback = _private_fallback(root, f"cache entry {entry.name!r} is not loaded: {why}",
+                                 UntrustedCacheWarning)  # fmt: skip
+    return fallback / entry.name
+
+
 def is_cached(name: str, key: str) -> bool:
-    """Whether a valid entry ``name`` for ``key`` is in the cache (nothing is built).
+    """Whether a valid, trusted entry ``name`` for ``key`` is there for this process (nothing
+    is built).
 
     Parameters
     ----------
@@ -96,13 +198,16 @@ def is_cached(name: str, key: str) -> bool:
     key : str
         Hash of the inputs.
     """
-    return entry_is_valid(cache_root() / f"{name}-{key}", key)
+    return _loadable(_entry_path(name, key), key)
 
 
 def cached_build(
     name: str, key: str, build: Callable[[Path], None], force: bool = False
 ) -> tuple[Path, bool]:
     """Return the folder of a valid cache entry, building it if needed.
+
+    An entry that someone else owns or can write is never loaded nor touched: the build goes
+    to this process's private temporary folder, with one :class:`UntrustedCacheWarning`.
 
     Parameters
     ----------
@@ -122,20 +227,21 @@ def cached_build(
     built : bool
         Whether this call built it (False: a valid entry was already there).
     """
-    root = usable_cache_root()
-    entry = root / f"{name}-{key}"
-    if not force and entry_is_valid(entry, key):
+    entry = _entry_path(name, key)
+    root = entry.parent
+    if not force and _loadable(entry, key):
         return entry, False
     tmp = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=root))
     try:
         build(tmp)
         files = {p.name: _sha256(p) for p in sorted(tmp.iterdir()) if p.is_file()}
         (tmp / MANIFEST).write_text(json.dumps({"key": key, "files": files}, indent=1))
-        if not force and entry_is_valid(entry, key):
+        _seal(tmp)
+        if not force and _loadable(entry, key):
             # Another process published the same inputs while this one built: keep theirs,
             # which a reader may hold already (moving it aside would pull it from under them).
             return entry, False
-        if entry.exists():  # stale or corrupt: move it aside, then drop it
+        if entry.exists():  # stale or corrupt (and ours: trusted above): move it aside, drop it
             stale = Path(tempfile.mkdtemp(prefix=f".{name}-stale-", dir=root))
             try:
                 os.replace(entry, stale / "entry")
@@ -147,7 +253,7 @@ def cached_build(
         except OSError:
             # Another process published first (rename onto a non-empty folder fails);
             # its entry was built from the same inputs.
-            if not entry_is_valid(entry, key):
+            if not _loadable(entry, key):
                 raise
         return entry, True
     finally:

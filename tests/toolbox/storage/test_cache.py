@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import multiprocessing
+import os
+import shutil
+import stat
 import time
 from pathlib import Path
 
@@ -138,3 +141,127 @@ def test_an_entry_published_while_building_is_kept_not_pulled_from_its_readers(r
     assert (entry / "data.txt").read_text() == "first"
     assert (entry / "data.txt").stat().st_ino == held["inode"]
     assert [p.name for p in root.iterdir()] == ["x-k1"]  # no temporary left behind
+
+
+# ---------------------------------------------------------------- a cache that trusts no one
+
+
+def _entry(root: Path) -> tuple[Path, list]:
+    calls: list = []
+    entry, built = cache.cached_build("lib", "k1", _writer(calls))
+    assert built and entry.parent == root
+    return entry, calls
+
+
+def _refused(root: Path, calls: list, tampered: Path) -> Path:
+    """Build ``lib``/``k1`` again: the tampered entry must be neither loaded nor touched."""
+    before = {p: p.read_bytes() for p in tampered.rglob("*") if p.is_file()}
+    with pytest.warns(cache.UntrustedCacheWarning, match="not"):
+        again, built = cache.cached_build("lib", "k1", _writer(calls))
+    assert built and len(calls) == 2, "the untrusted entry was loaded"
+    assert not again.is_relative_to(root), "rebuilt inside the untrusted place"
+    assert cache.untrusted_reason(again) is None and again.parent.stat().st_mode & 0o077 == 0
+    assert {p: p.read_bytes() for p in tampered.rglob("*") if p.is_file()} == before
+    return again
+
+
+def test_a_new_cache_folder_is_private(tmp_path, monkeypatch):
+    monkeypatch.setenv("FIVEBAR_SMC_CACHE", str(tmp_path / "new" / "cache"))
+    entry, _ = cache.cached_build("lib", "k1", _writer([]))
+    assert (entry.parent.stat().st_mode & 0o777) == 0o700
+    assert (entry.stat().st_mode & 0o077) == 0
+
+
+@pytest.mark.parametrize(
+    "tamper",
+    [
+        lambda e: e.chmod(0o777),  # the entry's folder writable by everyone
+        lambda e: e.chmod(0o770),  # ... or by its group
+        lambda e: (e / "data.txt").chmod(0o666),  # one file writable by others
+        lambda e: (e / "sub").mkdir(mode=0o777) or (e / "sub").chmod(0o777),  # a folder inside
+    ],
+    ids=["entry-o+w", "entry-g+w", "file-o+w", "subfolder-o+w"],
+)
+def test_an_entry_others_can_write_is_not_loaded(root, tamper):
+    entry, calls = _entry(root)
+    tamper(entry)
+    _refused(root, calls, entry)
+
+
+def test_a_replaced_library_with_its_manifest_rewritten_is_not_loaded(root):
+    # The attack of the issue: in a folder others can write, a file swapped for another and
+    # the manifest's hash rewritten to match, so that the hash check alone passes.
+    entry, calls = _entry(root)
+    entry.chmod(0o777)
+    (entry / "data.txt").write_text("evil")
+    manifest = json.loads((entry / "manifest.json").read_text())
+    manifest["files"]["data.txt"] = cache._sha256(entry / "data.txt")
+    (entry / "manifest.json").write_text(json.dumps(manifest))
+    assert cache.entry_is_valid(entry, "k1")  # the hashes agree: only the permissions tell
+    again = _refused(root, calls, entry)
+    assert (again / "data.txt").read_text() == "payload"
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="giving a file to another user needs root")
+def test_an_entry_owned_by_another_user_is_not_loaded(root):
+    entry, calls = _entry(root)
+    os.chown(entry / "data.txt", 65534, 65534)  # nobody
+    _refused(root, calls, entry)
+
+
+def test_a_symbolic_link_for_an_entry_is_not_followed(root, tmp_path_factory):
+    elsewhere = tmp_path_factory.mktemp("elsewhere")
+    entry, calls = _entry(root)
+    shutil.move(str(entry), str(elsewhere / "real"))
+    entry.symlink_to(elsewhere / "real")
+    _refused(root, calls, elsewhere / "real")
+    assert entry.is_symlink()  # left as it was
+
+
+def test_a_cache_folder_others_can_write_is_not_used(root):
+    entry, calls = _entry(root)
+    root.chmod(0o777)
+    try:
+        with pytest.warns(cache.UntrustedCacheWarning, match="can be written by others"):
+            again, built = cache.cached_build("lib", "k1", _writer(calls))
+        assert built and not again.is_relative_to(root) and (entry / "data.txt").exists()
+    finally:
+        root.chmod(0o700)
+
+
+def test_a_folder_anyone_can_write_above_the_cache_is_refused(tmp_path, monkeypatch):
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)  # not sticky: anyone could rename the cache away and plant theirs
+    monkeypatch.setenv("FIVEBAR_SMC_CACHE", str(shared / "cache"))
+    with pytest.warns(cache.UntrustedCacheWarning, match="above the cache"):
+        entry, _ = cache.cached_build("lib", "k1", _writer([]))
+    assert not entry.is_relative_to(shared)
+    shared.chmod(0o777 | stat.S_ISVTX)  # sticky, like /tmp: only owners may rename
+    assert cache.untrusted_reason(shared / "cache", contents=False, ancestors=True) is None
+
+
+def test_builds_stay_trusted_under_a_group_writable_umask(root):
+    old = os.umask(0o002)
+    try:
+        calls: list = []
+        cache.cached_build("lib", "k1", _writer(calls))
+        entry, built = cache.cached_build("lib", "k1", _writer(calls))
+    finally:
+        os.umask(old)
+    assert not built and len(calls) == 1
+    assert all(p.stat().st_mode & 0o022 == 0 for p in [entry, *entry.rglob("*")])
+
+
+def test_an_untrusted_entry_warns_once_per_process(root):
+    entry, calls = _entry(root)
+    entry.chmod(0o777)
+    with pytest.warns(cache.UntrustedCacheWarning) as caught:
+        for _ in range(3):
+            cache.cached_build("lib", "k1", _writer(calls))
+    assert len(caught) == 1 and len(calls) == 2  # built once in the private folder, then reused
+    assert cache.is_cached("lib", "k1")  # there, for this process
+    (root / "other-k2").mkdir()  # a trusted entry beside it is still found in the cache
+    assert not cache.is_cached("other", "k2")
+    cache.cached_build("other", "k2", _writer(calls))
+    assert cache.is_cached("other", "k2") and (root / "other-k2" / "data.txt").exists()
