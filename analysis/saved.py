@@ -5,7 +5,9 @@ analysis serves results that did not come from our simulator too."""
 from __future__ import annotations
 
 import json
+import warnings
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -92,7 +94,7 @@ def load_csv(path: Path) -> SavedSignals:
     if lines and lines[0].startswith("#"):
         try:
             meta = json.loads(lines[0][1:])
-        except ValueError:
+        except (ValueError, RecursionError):  # not JSON, or nested too deep: no metadata
             meta = {}
         meta = meta if isinstance(meta, dict) else {}
         lines = lines[1:]
@@ -100,7 +102,9 @@ def load_csv(path: Path) -> SavedSignals:
         raise SavedResultError(f"{str(path)!r}: no header row")
     names = [n.strip() for n in lines[0].split(",")]
     try:
-        data = np.loadtxt(lines[1:], delimiter=",", ndmin=2)
+        with warnings.catch_warnings():  # no rows: refused just below, without NumPy's warning
+            warnings.simplefilter("ignore", UserWarning)
+            data = np.loadtxt(lines[1:], delimiter=",", ndmin=2)
     except ValueError as exc:
         raise SavedResultError(f"{str(path)!r}: not numeric CSV ({exc})") from None
     if data.shape[0] < 2:
@@ -131,8 +135,10 @@ def load_npz(path: Path) -> SavedSignals:
             meta = json.loads(str(data["metadata"]))
             arrays = {k: np.asarray(data[k], float) for k in ("t", "u", "s", "theta", "theta_d")}
             P, P_d = (np.asarray(data[k], float) if k in data else None for k in ("P", "P_d"))
-    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise SavedResultError(f"{str(path)!r}: not a saved result ({exc})") from None
+    except (OSError, KeyError, ValueError, EOFError, MemoryError, RecursionError,
+            zipfile.BadZipFile, zlib.error) as exc:  # fmt: skip
+        raise SavedResultError(f"{str(path)!r}: not a saved result ({type(exc).__name__}: "
+                               f"{exc})") from None  # fmt: skip
     if not isinstance(meta, dict):
         raise SavedResultError(f"{str(path)!r}: not a saved result (metadata is not a JSON object)")
     e = _difference(path, "theta", arrays["theta"], "theta_d", arrays["theta_d"])

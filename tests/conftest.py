@@ -70,3 +70,18 @@ def smooth_controller():
     return make_controller(
         "ifotsmc-model", surface="full-order", u_sw0=(1.0, -1.0), mu1=1.0, mu2=1.0
     )
+
+
+def pytest_terminal_summary(terminalreporter):
+    """The fuzz suite's case count per reader (``tests/fuzz_cases.py``), when it ran."""
+    from fuzz_cases import CASES
+
+    if CASES:
+        total = sum(tally[0] for tally in CASES.values())
+        seconds = sum(tally[2] for tally in CASES.values())
+        terminalreporter.write_line(f"fuzzed readers: {total} cases in {seconds:.1f} s")
+        for reader, (n, refused, s, slowest) in sorted(CASES.items()):
+            terminalreporter.write_line(
+                f"  {reader}: {n} cases ({refused} refused, {n - refused} read) in {s:.1f} s, "
+                f"the slowest {slowest * 1e3:.0f} ms"
+            )

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import typing
+import zipfile
+import zlib
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -15,6 +18,8 @@ from fivebar_smc.analysis.lyapunov import lyapunov_function
 
 from ..errors import InputError
 from ..storage.atomic import writable_folder
+from ..storage.reading import parse_json
+from ..storage.records import coerce
 
 #: Array fields, each of shape (samples,) or (samples, k).
 ARRAYS = ("t", "theta", "dtheta", "theta_d", "dtheta_d", "ddtheta_d", "P", "P_d", "u", "ddtheta",
@@ -183,12 +188,42 @@ class SimulationResult:
 
     @classmethod
     def from_npz(cls, path: str | Path) -> SimulationResult:
-        """Read what :meth:`to_npz` wrote."""
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["metadata"]))
-            arrays = {n: data[n] for n in ARRAYS if n in data}
-            arrays.setdefault("u_cmd", arrays["u"])  # written before the command was kept
-            return cls(**arrays, **meta)
+        """Read what :meth:`to_npz` wrote.
+
+        Parameters
+        ----------
+        path : str or Path
+            The ``.npz`` file (from anywhere: it is read as data, no array is unpickled).
+
+        Raises
+        ------
+        InputError
+            Not such a file: unreadable, not an NPZ, an array missing, pickled, not numeric
+            or of another length than ``t``, or metadata with an unknown key or a value of the
+            wrong type; naming the file and what is wrong.
+        """
+        path = Path(path)
+        arrays, meta = _read_npz(path, ARRAYS)
+        where = f"result {str(path)!r}"
+        hints = typing.get_type_hints(cls)
+        allowed = [k for k in hints if k not in ARRAYS]  # what metadata() writes
+        unknown = sorted(set(meta) - set(allowed))
+        if unknown:
+            raise InputError(f"{where}: unknown metadata key {unknown[0]!r}; allowed: "
+                             f"{', '.join(allowed)}")  # fmt: skip
+        values = {k: coerce(f"{where}: metadata.{k}", v, hints[k]) for k, v in meta.items()}
+        if not isinstance(values.get("provenance", {}), dict):
+            raise InputError(f"{where}: metadata.provenance needs a table")
+        arrays.setdefault("u_cmd", arrays.get("u"))  # written before the command was kept
+        missing = [n for n in ARRAYS if arrays.get(n) is None]
+        if missing:
+            raise InputError(f"{where}: no array {missing[0]!r}; not a result of to_npz")
+        rows = arrays["t"].shape[0] if arrays["t"].ndim == 1 else None
+        for name, a in arrays.items():
+            if a.ndim > 2 or (name == "t" and a.ndim != 1) or a.shape[:1] != (rows,):
+                raise InputError(f"{where}: array {name!r} has shape {a.shape}; needs "
+                                 f"({rows}, ...) like t, one row per sample")  # fmt: skip
+        return cls(**arrays, **values)
 
     def plot(self, path: str | Path | None = None, ax: Sequence[Axes] | None = None) -> Figure:
         """Joint errors, end-effector path, controls and sliding variables.
@@ -241,3 +276,40 @@ class SimulationResult:
             writable_folder(path)
             fig.savefig(path, dpi=110)
         return fig
+
+
+#: What a damaged or foreign file makes NumPy's NPZ reader raise.
+_NPZ_ERRORS = (OSError, ValueError, KeyError, EOFError, MemoryError, zipfile.BadZipFile, zlib.error)
+
+
+def _read_npz(path: Path, names: Sequence[str]) -> tuple[dict[str, np.ndarray], dict]:
+    """The float arrays ``names`` present in an NPZ and its JSON metadata (a table);
+    :class:`InputError` naming the file for anything else (no array is ever unpickled)."""
+    where = f"result {str(path)!r}"
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            text = str(data["metadata"]) if "metadata" in data else None
+            arrays = {n: data[n] for n in names if n in data}
+    except _NPZ_ERRORS as exc:
+        raise InputError(f"{where}: not a result NPZ ({type(exc).__name__}: {exc})") from None
+    if text is None:
+        raise InputError(f"{where}: holds no metadata; not a result of to_npz")
+    meta = parse_json(text, f"{where}: metadata")
+    if not isinstance(meta, dict):
+        raise InputError(f"{where}: metadata is not a JSON object")
+    for name, a in arrays.items():
+        if a.dtype.kind not in "fiu":
+            raise InputError(f"{where}: array {name!r} holds {a.dtype}, not numbers")
+        arrays[name] = a.astype(float, copy=False)
+    return arrays, meta
+
+
+def read_npz_metadata(path: str | Path) -> dict:
+    """The JSON metadata of a result NPZ (with its ``provenance``), read as data.
+
+    Raises
+    ------
+    InputError
+        Not a result NPZ, naming the file.
+    """
+    return _read_npz(Path(path), ())[1]

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import json
 import math
-import tomllib
 import typing
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -34,6 +33,7 @@ from typing import Literal
 from ..dynamics.parameters import FiveBarParameters
 from ..errors import InputError
 from ..storage.memo import memo
+from ..storage.reading import parse_toml, read_settings_text
 from ..storage.records import checked_number, coerce, from_record, to_record
 from .hardware import Actuator, Hardware, Sampling, Sensors
 from .paths import Circle, Trajectory
@@ -431,18 +431,10 @@ def scenario_from_toml(path: str | Path) -> Scenario:
         gives a value of the wrong type or out of range.
     """
     path = Path(path)
-    try:
-        table = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise InputError(f"scenario file {str(path)!r}: cannot be read ({exc.strerror})") from None
-    except UnicodeDecodeError as exc:
-        raise InputError(
-            f"scenario file {str(path)!r}: not UTF-8 text (byte {exc.start}); a TOML file is needed"
-        ) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"scenario file {str(path)!r}: not valid TOML ({exc})") from None
+    what = f"scenario file {str(path)!r}"
+    table = parse_toml(read_settings_text(path, "scenario file"), what)
     base_name = table.pop("base", "paper")
-    if base_name not in BUILTIN:
+    if not isinstance(base_name, str) or base_name not in BUILTIN:
         raise InputError(f"base={base_name!r}: allowed {', '.join(BUILTIN)}")
     table.setdefault("name", path.stem)
     mechanism = table.get("mechanism")
