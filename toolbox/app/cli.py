@@ -129,14 +129,16 @@ def _cmd_derive(args: argparse.Namespace) -> int:
                     progress=stderr_progress("derive", args.quiet or not cold))  # fmt: skip
     failed = result["failed_checks"]
     if args.json:
-        print(json.dumps({"report": result["path"], "seconds": result["seconds"],
+        print(json.dumps({"report": result["path"], "written": result["written"],
+                          "seconds": result["seconds"],
                           "checks": result["checks"], "failed_checks": failed}))  # fmt: skip
     else:
         how = (
             f"derivation {'derived' if result['functions_built'] else 'from cache'}, "
             f"checks {'run' if result['checks_built'] else 'from cache'}"
         )
-        print(f"wrote {result['path']} in {result['seconds']:.2f} s ({how})")
+        what = "wrote" if result["written"] else "unchanged (not rewritten):"
+        print(f"{what} {result['path']} in {result['seconds']:.2f} s ({how})")
         print("all checks pass" if not failed else f"FAILED checks: {', '.join(failed)}")
     return 1 if failed else 0
 
@@ -350,7 +352,7 @@ def _controller_of(args: argparse.Namespace, default: dict | None = None):
     """The controller of ``--controller``, ``--surface`` and ``--set`` (``surface=`` included),
     or, without ``--controller``, the scenario's ``[controller]`` table (``default``: its
     ``name`` and parameters, which ``--set`` overrides)."""
-    from ..controllers import make_controller
+    from ..controllers import controller_classes, make_controller
     from ..errors import InputError
 
     base = dict(default or {})
@@ -359,6 +361,8 @@ def _controller_of(args: argparse.Namespace, default: dict | None = None):
     if name is None:
         raise InputError("--controller NAME (or --from FILE, or a [controller] table in the "
                          "scenario file) is needed")  # fmt: skip
+    if args.controller is None:  # named by the scenario file: imports only what the user allows
+        controller_classes(name, getattr(args, "allow_import", ()))
     if args.controller and args.controller != from_scenario:
         base = {}  # another controller than the scenario's: its parameters do not apply
     settings = {**base, **_controller_settings(name, args.set)}
@@ -443,18 +447,18 @@ def _list_params(controller: str, as_json: bool) -> int:
 def _provenance_file(path: Path) -> dict:
     """The ``provenance`` of a ``simulate --out`` folder, its ``summary.json`` or ``result.npz``."""
     from ..errors import InputError
+    from ..sim.result import read_npz_metadata
+    from ..storage.reading import parse_json, read_settings_text
 
     path = path / "summary.json" if path.is_dir() else path
+    what = f"--from {str(path)!r}"
     try:
         if path.suffix == ".npz":
-            import numpy as np
-
-            with np.load(path, allow_pickle=False) as data:
-                record = json.loads(str(data["metadata"]))
+            record = read_npz_metadata(path)
         else:
-            record = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError, KeyError) as exc:
-        raise InputError(f"--from {str(path)!r}: not a result of simulate --out ({exc})") from None
+            record = parse_json(read_settings_text(path, "--from"), what)
+    except InputError as exc:
+        raise InputError(f"{what}: not a result of simulate --out ({exc})") from None
     if not isinstance(record, dict) or not record.get("provenance"):
         raise InputError(f"--from {str(path)!r}: holds no provenance (made by an older version?)")
     return record["provenance"]
@@ -477,7 +481,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                  if v]  # fmt: skip
         if given:
             raise InputError(f"--from replaces {', '.join(given)}: the file names the whole run")
-        controller, scenario, integration, plant = parts_of(_provenance_file(Path(args.from_file)))
+        controller, scenario, integration, plant = parts_of(
+            _provenance_file(Path(args.from_file)), args.allow_import
+        )
     else:
         scenario = load_scenario(args.scenario)
         controller = _controller_of(args, dict(scenario.controller))
@@ -675,9 +681,9 @@ def _cmd_report(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result))
     else:
-        print(
-            f"wrote {result['path']} and {len(result['figures'])} figures in {result['seconds']:.1f} s"
-        )
+        what = "wrote" if result["written"] else "unchanged (not rewritten):"
+        print(f"{what} {result['path']} and {len(result['figures'])} figures in "
+              f"{result['seconds']:.1f} s")  # fmt: skip
         n = result["tuning_recomputed"]
         print(f"  tuned comparison: {n} tuning run(s) recomputed, the others read from the cache")
         print(f"  beyond the five-bar: {result['beyond_recomputed']} run(s) recomputed, the others "
@@ -783,7 +789,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
-    p.set_defaults(run=_cmd_derive)
+    p.set_defaults(run=_cmd_derive, writes=("derivation.md", "mechanisms/"))
 
     p = sub.add_parser(
         "report", help="the main job: run the paper's experiment, analyse, write reports/"
@@ -797,7 +803,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
-    p.set_defaults(run=_cmd_report)
+    p.set_defaults(run=_cmd_report, writes=("reproduction.md", "derivation.md", "figures/"))
 
     mechanism_help = ("five-bar (default), two-link-arm, three-link-arm, four-bar, or a "
                       "description FILE.toml (docs/mechanisms.md)")  # fmt: skip
@@ -828,6 +834,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--from", dest="from_file", metavar="FILE",
                    help="run again what a simulate --out made: its folder, summary.json or result.npz "
                         "(the whole run: controller, parameters, scenario, integration, plant)")  # fmt: skip
+    p.add_argument("--allow-import", action="append", default=[], metavar="MODULE",
+                   help="let a user controller (package.module:Class) named by --from's record or "
+                        "the scenario file import MODULE, which runs its code (repeatable)")  # fmt: skip
     p.add_argument("--surface", choices=list(SURFACES),
                    help="IFOTSMC sliding surface (default full-order); only for ifotsmc and ifotsmc-model")  # fmt: skip
     p.add_argument("--scenario", default="paper", metavar="NAME|FILE.toml",
@@ -867,7 +876,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true",
                    help="no progress lines on stderr (shown only for long runs)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
-    p.set_defaults(run=_cmd_simulate)
+    p.set_defaults(run=_cmd_simulate,
+                   writes=("result.npz", "result.csv", "result.png", "summary.json"))  # fmt: skip
 
     p = sub.add_parser(
         "analyze",
@@ -922,7 +932,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="write samples.csv, summary.json, histograms.png")
     p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
-    p.set_defaults(run=_cmd_sweep)
+    p.set_defaults(run=_cmd_sweep, writes=("samples.csv", "summary.json", "histograms.png"))
 
     p = sub.add_parser("tune", help="tune a controller's gains on a scenario (differential "
                                     "evolution over batched compiled runs)")  # fmt: skip
@@ -960,7 +970,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--json", action="store_true", help="print a JSON object and nothing else")
-    p.set_defaults(run=_cmd_tune)
+    p.set_defaults(run=_cmd_tune, writes=("tuning.json",))
 
     p = sub.add_parser("export", help="write C of the dynamics functions, or (--controller) a "
                                       "deployable C controller with its simulated robot")  # fmt: skip
@@ -1013,7 +1023,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if getattr(args, "out", None):  # every writing command: checked before any computation
-            check_output_folder(Path(args.out))
+            check_output_folder(Path(args.out), getattr(args, "writes", ()))
         return args.run(args)
     except FivebarError as exc:
         print(f"fivebar-smc {args.command}: error: {exc}", file=sys.stderr)

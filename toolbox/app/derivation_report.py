@@ -23,9 +23,9 @@ from ..dynamics.model import (
     load_functions,
 )
 from ..dynamics.parameters import FiveBarParameters
-from ..storage.atomic import writable_folder, write_text_atomic
+from ..storage.atomic import writable_folder
 from ..storage.cache import cached_build, hash_key, is_cached
-from ..storage.provenance import package_version, stamp
+from ..storage.provenance import package_version, stamp, write_report
 from .mechanism_report import derive_mechanism
 from .mechanism_report import is_derived as mechanism_is_derived
 from .progress import ProgressFn, no_progress
@@ -199,7 +199,8 @@ def derive(
     Returns
     -------
     dict
-        ``path``, ``seconds``, ``functions_built``, ``checks_built``, ``checks``,
+        ``path``, ``written`` (False: unchanged but for its stamp, not rewritten), ``seconds``,
+        ``functions_built``, ``checks_built``, ``checks``,
         ``failed_checks``.
     """
     if mechanism is not None:
@@ -221,7 +222,7 @@ def derive(
     checks = json.loads((centry / "checks.json").read_text())
     seconds = time.perf_counter() - start
     note = "derived and checked afresh" if (fbuilt or cbuilt) else "from the cache"
-    write_text_atomic(path, render(data, checks, stamp(seconds, note)))
+    written = write_report(path, render(data, checks, stamp(seconds, note)))
     failed = [v.name for v in verdicts(checks) if v.passed is False]
-    return {"path": str(path), "seconds": seconds, "functions_built": fbuilt,
+    return {"path": str(path), "written": written, "seconds": seconds, "functions_built": fbuilt,
             "checks_built": cbuilt, "checks": checks, "failed_checks": failed}  # fmt: skip

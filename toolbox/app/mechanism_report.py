@@ -17,9 +17,8 @@ from ..dynamics.c_export import c_compiler
 from ..dynamics.mechanism import Mechanism
 from ..dynamics.mechanism_checks import run_all, verdicts
 from ..dynamics.model import SINGULARITY_TOLERANCE
-from ..storage.atomic import write_text_atomic
 from ..storage.cache import cached_build, hash_key, is_cached
-from ..storage.provenance import package_version, stamp
+from ..storage.provenance import package_version, stamp, write_report
 from .progress import ProgressFn, no_progress
 
 _DYNAMICS = Path(__file__).resolve().parent.parent / "dynamics"
@@ -180,7 +179,8 @@ def derive_mechanism(
     Returns
     -------
     dict
-        ``path``, ``seconds``, ``functions_built``, ``checks_built``, ``checks``, ``failed_checks``.
+        ``path``, ``written`` (False: unchanged but for its stamp, not rewritten), ``seconds``,
+        ``functions_built``, ``checks_built``, ``checks``, ``failed_checks``.
     """
     start = time.perf_counter()
     progress(1, 3, f"generated functions of {mechanism.name} (sympy derivation, unless cached)")
@@ -192,7 +192,7 @@ def derive_mechanism(
     checks = json.loads((centry / "checks.json").read_text())
     seconds = time.perf_counter() - start
     note = "derived and checked afresh" if (fbuilt or cbuilt) else "from the cache"
-    write_text_atomic(path, render(mechanism, data, checks, stamp(seconds, note)))
+    written = write_report(path, render(mechanism, data, checks, stamp(seconds, note)))
     failed = [v.name for v in verdicts(checks) if v.passed is False]
-    return {"path": str(path), "seconds": seconds, "functions_built": fbuilt,
+    return {"path": str(path), "written": written, "seconds": seconds, "functions_built": fbuilt,
             "checks_built": cbuilt, "checks": checks, "failed_checks": failed}  # fmt: skip

@@ -179,9 +179,7 @@ def render(section: Section) -> list[str]:
         "",
         *verdicts(section),
         "",
-        f"({section.recomputed} of {run_count()} rows recomputed, the rest from the cache.)",
-        "",
-    ]
+    ]  # what was recomputed changes from run to run: the command's output says it, not the text
 
 
 def _worker_main() -> None:

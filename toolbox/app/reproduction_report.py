@@ -34,8 +34,8 @@ from ..sim.integration import Integration
 from ..sim.scenario import BUILTIN, Disturbance
 from ..sim.sweep import run_sweep, sweep_chunk
 from ..sim.trajectory import circle_trajectory
-from ..storage.atomic import publish_folder, write_text_atomic
-from ..storage.provenance import stamp
+from ..storage.atomic import publish_folder
+from ..storage.provenance import stamp, write_report
 from . import fair_comparison, other_mechanisms, real_robot
 from . import figures as figs
 from .derivation_report import checks_entry, derive
@@ -557,7 +557,7 @@ def render(
             "",
             f"Monte-Carlo (`fivebar-smc sweep`, the default ranges: ±10 % on every mass, inertia and centre of mass, "
             f"Coulomb 0 – 0.3 N m, viscous 0.5 – 0.9 N m s, disturbance 0 – 2 N m from 2.5 – 3.5 s; seed 0): "
-            f"{sweep.samples} samples of the full-order IFOTSMC in {sweep.wall_s:.1f} s; diverged "
+            f"{sweep.samples} samples of the full-order IFOTSMC (its speed: `fivebar-smc bench`); diverged "
             f"{st['diverged_fraction']:.0%}; max joint error in [1, 3) s median {fmt(sj.get('p50'))} rad "
             f"(95 % below {fmt(sj.get('p95'))}), after the disturbance median {fmt(dj.get('p50'))} rad "
             f"(95 % below {fmt(dj.get('p95'))}).",
@@ -622,7 +622,8 @@ def build_report(
     Returns
     -------
     dict
-        ``path``, ``seconds``, ``figures`` (names), ``claims``.
+        ``path``, ``written`` (False: the file held the same report but for its stamp, and
+        was left as it was), ``seconds``, ``figures`` (names), ``claims``.
 
     Raises
     ------
@@ -747,8 +748,8 @@ def build_report(
                 ],
             )
         path = out / "reproduction.md"
-        write_text_atomic(path, text)
-        return {"path": str(path), "seconds": seconds, "figures": sorted(names.values()),
+        written = write_report(path, text)
+        return {"path": str(path), "written": written, "seconds": seconds, "figures": sorted(names.values()),
                 "claims": [c.__dict__ for c in claims], "tuning_recomputed": fair.recomputed,
                 "beyond_recomputed": beyond.recomputed}  # fmt: skip
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import inspect
+from collections.abc import Collection
 from dataclasses import fields
 from importlib.metadata import entry_points
 
@@ -44,7 +45,13 @@ def _entry_points() -> dict[str, str]:
     return {ep.name: ep.value for ep in entry_points(group=ENTRY_POINT_GROUP)}
 
 
-def controller_classes(name: str) -> tuple[type[Controller], type | None]:
+#: Which modules a controller name may import: all (True), none (False), or these names.
+ImportPolicy = bool | Collection[str]
+
+
+def controller_classes(
+    name: str, allow_import: ImportPolicy = True
+) -> tuple[type[Controller], type | None]:
     """The controller class and its parameter class (None: it takes none) for ``name``.
 
     Parameters
@@ -54,21 +61,33 @@ def controller_classes(name: str) -> tuple[type[Controller], type | None]:
         group :data:`ENTRY_POINT_GROUP`, or ``"package.module:Class"``: a subclass of
         :class:`Controller` whose class attribute ``Params``, if any, is the dataclass of its
         parameters (``docs/controllers.md``).
+    allow_import : bool or collection of str
+        Whether a ``package.module:Class`` name may import its module: True (a name the user
+        gave), False, or the modules the user allowed. Importing runs the module's code, so a
+        name read from a file (a record, a scenario) is refused unless the user allowed its
+        module. Built-in and entry-point names (installed packages) are always allowed.
 
     Raises
     ------
     InputError
-        An unknown name, a module that cannot be imported, or a class that is not a
-        :class:`Controller`, naming it.
+        An unknown name, a module not allowed or that cannot be imported, or a class that is
+        not a :class:`Controller`, naming it.
     """
     if name in CONTROLLERS:
         return CONTROLLERS[name]
-    spec = _entry_points().get(name, name)
+    registered = _entry_points()
+    spec = registered.get(name, name)
     allowed = (f"allowed {', '.join(CONTROLLERS)}, a name of the entry-point group "
                f"{ENTRY_POINT_GROUP!r}, or package.module:Class")  # fmt: skip
     module_name, colon, qualname = spec.partition(":")
     if not colon or not module_name or not qualname:
         raise InputError(f"controller {name!r}: {allowed}")
+    if name not in registered and not (
+        allow_import is True or (allow_import is not False and module_name in allow_import)
+    ):
+        raise InputError(f"controller {name!r} is named by a file: importing module "
+                         f"{module_name!r} would run its code; allow it with --allow-import "
+                         f"{module_name} (Python: allow_import=[{module_name!r}])")  # fmt: skip
     try:
         obj = importlib.import_module(module_name)
     except ImportError as exc:
@@ -156,13 +175,16 @@ def controller_record(controller: Controller) -> dict:
             "params": to_record(params) if params is not None else {}}  # fmt: skip
 
 
-def controller_from_record(record: dict) -> Controller:
+def controller_from_record(record: dict, allow_import: ImportPolicy = False) -> Controller:
     """The controller :func:`controller_record` described, with the same parameters.
 
     Parameters
     ----------
     record : dict
         ``{"name": NAME, "params": {FIELD: VALUE}}``.
+    allow_import : bool or collection of str
+        The modules a ``package.module:Class`` name may import (:func:`controller_classes`);
+        by default none, since a record is data from a file.
 
     Raises
     ------
@@ -174,7 +196,7 @@ def controller_from_record(record: dict) -> Controller:
         raise InputError(
             f"controller {name!r}: allowed {', '.join(CONTROLLERS)} or package.module:Class"
         )
-    cls, pcls = controller_classes(record["name"])
+    cls, pcls = controller_classes(record["name"], allow_import)
     if pcls is None:
         return cls()
     return cls(params=from_record(pcls, record.get("params", {}), "params."))
@@ -195,6 +217,7 @@ __all__ = [
     "IFOTSMCModel",
     "IFOTSMCModelParams",
     "IFOTSMCParams",
+    "ImportPolicy",
     "RBFNetwork",
     "SMCParams",
     "STAParams",

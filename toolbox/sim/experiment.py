@@ -15,6 +15,7 @@ import numpy as np
 
 from ..controllers import (
     Controller,
+    ImportPolicy,
     controller_from_record,
     controller_record,
     for_joints,
@@ -204,7 +205,9 @@ def run_provenance(
     }
 
 
-def rerun(provenance: dict, *, functions: dict | None = None) -> SimulationResult:
+def rerun(
+    provenance: dict, *, functions: dict | None = None, allow_import: ImportPolicy = False
+) -> SimulationResult:
     """Run again the experiment a result's ``provenance`` describes.
 
     With the same software, the result equals the original bit for bit (tested).
@@ -216,6 +219,10 @@ def rerun(provenance: dict, *, functions: dict | None = None) -> SimulationResul
         ``summary.json``.
     functions : dict, optional
         The generated five-bar functions (loaded from the cache when omitted).
+    allow_import : bool or collection of str
+        The modules a user controller's ``package.module:Class`` in the record may import
+        (:func:`~fivebar_smc.toolbox.controllers.controller_classes`); none by default: a
+        provenance is data, often from someone else's file.
 
     Returns
     -------
@@ -227,18 +234,22 @@ def rerun(provenance: dict, *, functions: dict | None = None) -> SimulationResul
     InputError
         A provenance that is incomplete or names an unknown controller, key or value.
     """
-    controller, scenario, integration, plant = parts_of(provenance)
+    controller, scenario, integration, plant = parts_of(provenance, allow_import)
     return run_experiment(controller, scenario, integration=integration, plant=plant,
                           on_divergence="return", functions=functions)  # fmt: skip
 
 
-def parts_of(provenance: dict) -> tuple[Controller, Scenario, Integration, str]:
+def parts_of(
+    provenance: dict, allow_import: ImportPolicy = False
+) -> tuple[Controller, Scenario, Integration, str]:
     """The controller, scenario, integration settings and plant a ``provenance`` names.
 
     Parameters
     ----------
     provenance : dict
         As :func:`run_provenance` made it.
+    allow_import : bool or collection of str
+        As for :func:`rerun`.
 
     Raises
     ------
@@ -261,7 +272,7 @@ def parts_of(provenance: dict) -> tuple[Controller, Scenario, Integration, str]:
         raise InputError(f"mechanism {scenario.mechanism!r}: its description has changed since the "
                          "run was made; the record holds the text it ran with (provenance.mechanism)")  # fmt: skip
     return (
-        controller_from_record(provenance["controller"]),
+        controller_from_record(provenance["controller"], allow_import),
         scenario,
         from_record(Integration, provenance["integration"], "integration."),
         provenance["plant"],

@@ -66,17 +66,23 @@ def write_text_atomic(path: Path, text: str) -> None:
         raise
 
 
-def check_output_folder(dest: Path) -> Path:
+def check_output_folder(dest: Path, writes: tuple[str, ...] = ()) -> Path:
     """Refuse, before any computation, an output folder that cannot be written.
 
-    ``dest`` may not exist yet (then its nearest existing ancestor must be a
-    writable folder; nothing is created here); if it exists it must be a writable
-    folder. What it already holds is kept: see :func:`publish_folder`.
+    The check is a trial, not a reading of permission bits (which say yes to root on
+    ``/proc``, and nothing of a read-only mount): an existing ``dest`` must take a new
+    file; for a ``dest`` that does not exist yet, the folders it needs are made inside a
+    temporary folder beside its nearest existing ancestor, under the same names. Only
+    what the trial made is removed; nothing else is created or touched. What ``dest``
+    already holds is kept: see :func:`publish_folder`.
 
     Parameters
     ----------
     dest : Path
         The output folder a command will write into.
+    writes : tuple of str
+        What the command writes inside it: file names, and folder names ending in ``/``;
+        one that exists must be of that kind.
 
     Returns
     -------
@@ -86,30 +92,50 @@ def check_output_folder(dest: Path) -> Path:
     Raises
     ------
     InputError
-        ``dest`` is a file, or it (or its parent) cannot be created or written.
+        ``dest`` is a file, lies below one, or cannot be created or written; or something
+        it writes exists as the other kind.
     """
     dest = Path(dest)
     if dest.exists():
         if not dest.is_dir():
             raise InputError(f"output {str(dest)!r}: exists and is not a folder")
-        if not os.access(dest, os.W_OK | os.X_OK):
-            raise InputError(f"output {str(dest)!r}: folder is not writable")
+        _try_writing(dest, dest, ())
+        for name in writes:
+            target = dest / name.rstrip("/")
+            if name.endswith("/") and target.exists() and not target.is_dir():
+                raise InputError(f"output {str(target)!r}: exists and is not a folder; "
+                                 f"{str(dest)!r} needs a folder there")  # fmt: skip
+            if not name.endswith("/") and target.is_dir():
+                raise InputError(f"output {str(target)!r}: is a folder, a file is written there")
         return dest
-    # Nothing is created here: find the nearest existing ancestor and check it.
     probe = dest.absolute().parent
-    while not probe.exists():
+    while not probe.exists() and probe != probe.parent:
         probe = probe.parent
     if not probe.is_dir():
         raise InputError(
             f"output {str(dest)!r}: cannot create folder {str(dest)!r} ({str(probe)!r} is a "
             "file); give a writable path"
         )
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise InputError(
-            f"output {str(dest)!r}: cannot create folder {str(dest)!r} ({str(probe)!r} is not "
-            "writable); give a writable path"
-        )
+    _try_writing(dest, probe, dest.absolute().relative_to(probe).parts)
     return dest
+
+
+def _try_writing(dest: Path, folder: Path, missing: tuple[str, ...]) -> None:
+    """Make a temporary folder in ``folder`` and the ``missing`` folders inside it, then remove
+    what was made; :class:`InputError` naming ``dest`` if any of it fails."""
+    try:
+        trial = Path(tempfile.mkdtemp(prefix=".fivebar-smc-write-trial-", dir=folder))
+    except OSError as exc:
+        raise InputError(f"output {str(dest)!r}: cannot write in {str(folder)!r} "
+                         f"({exc.strerror}); give a writable path") from None  # fmt: skip
+    try:
+        if missing:
+            trial.joinpath(*missing).mkdir(parents=True)
+    except OSError as exc:
+        raise InputError(f"output {str(dest)!r}: cannot create folder {str(dest)!r} "
+                         f"({exc.strerror}); give a writable path") from None  # fmt: skip
+    finally:
+        shutil.rmtree(trial, ignore_errors=True)
 
 
 def publish_folder(dest: Path, fill: Callable[[Path], object]) -> None:

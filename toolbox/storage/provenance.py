@@ -10,6 +10,8 @@ from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 
+from .atomic import write_text_atomic
+
 
 def package_version(dist: str) -> str | None:
     """Installed version of distribution ``dist``, or None."""
@@ -19,19 +21,29 @@ def package_version(dist: str) -> str | None:
         return None
 
 
+#: What a run's code is made of, relative to the repository: a change here is ``+dirty``.
+SOURCES = ("derivation", "toolbox", "analysis", "pyproject.toml")
+
+
 @functools.cache
 def git_commit() -> str | None:
-    """The commit of the checkout the package runs from (``+dirty`` with local changes), or None.
+    """The commit of the checkout the package runs from (see :func:`commit_of`), or None.
 
     None for an installed copy (no ``.git`` beside the package's folders) or without git.
     """
-    root = Path(__file__).resolve().parents[2]  # toolbox/storage/ -> the repository
+    return commit_of(Path(__file__).resolve().parents[2])  # toolbox/storage/ -> the repository
+
+
+def commit_of(root: Path) -> str | None:
+    """The commit checked out at ``root``, with ``+dirty`` when :data:`SOURCES` there have
+    changes (untracked files included): a regenerated report is not a change of the code that
+    made it. None without a repository there, or without git."""
     if not (root / ".git").exists():
         return None
     try:
         head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
                               text=True, timeout=10, check=True).stdout.strip()  # fmt: skip
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--", *SOURCES],
                                capture_output=True, text=True, timeout=10, check=True).stdout.strip()  # fmt: skip
     except (OSError, subprocess.SubprocessError):
         return None
@@ -71,9 +83,51 @@ def machine_description() -> str:
     )
 
 
+#: How a report's stamp line starts (:func:`stamp`).
+STAMP_PREFIX = "Made by fivebar-smc "
+
+
 def stamp(seconds: float, note: str = "") -> str:
     """'Made by fivebar-smc V on DATE, on MACHINE, in S s (note).'"""
     when = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
     version = package_version("fivebar-smc") or "(not installed)"
     extra = f" ({note})" if note else ""
-    return f"Made by fivebar-smc {version} on {when}, on {machine_description()}, in {seconds:.2f} s{extra}."
+    return (
+        f"{STAMP_PREFIX}{version} on {when}, on {machine_description()}, in {seconds:.2f} s{extra}."
+    )
+
+
+def write_report(path: Path, text: str) -> bool:
+    """Write a generated report, unless ``path`` already holds the same text but for its
+    stamp lines (:func:`stamp`): a report regenerated from unchanged code leaves its file,
+    and so a checkout, untouched; the stamp then says when that content was made.
+
+    Parameters
+    ----------
+    path : Path
+        The report's file.
+    text : str
+        Its new text, stamp included.
+
+    Returns
+    -------
+    bool
+        Whether the file was written.
+
+    Raises
+    ------
+    InputError
+        ``path`` cannot be written.
+    """
+    try:
+        old = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        old = None
+    if old is not None and _without_stamp(old) == _without_stamp(text):
+        return False
+    write_text_atomic(Path(path), text)
+    return True
+
+
+def _without_stamp(text: str) -> list[str]:
+    return [line for line in text.splitlines() if not line.startswith(STAMP_PREFIX)]

@@ -2,8 +2,14 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+from pathlib import Path
+
 import pytest
 from cli_runs import run
+
+from fivebar_smc.toolbox.app import cli
 
 FOREIGN = {"notes.txt": "my notes", "thesis.tex": "my thesis", "data/raw.csv": "1,2,3"}
 
@@ -38,6 +44,99 @@ def test_a_folder_holding_foreign_files_keeps_them(command, capsys, tmp_path):
         for name, text in FOREIGN.items():
             assert (out / name).read_text() == text, name
         assert WRITES[command] <= {p.name for p in out.iterdir()}
+
+
+#: Every command that writes, with the function that would compute (never reached here).
+WRITING = {
+    "report": (["report", "--quiet"], "_cmd_report"),
+    "derive": (["derive", "--quiet"], "_cmd_derive"),
+    "derive --mechanism": (["derive", "--mechanism", "four-bar", "--quiet"], "_cmd_derive"),
+    "simulate": (COMMANDS["simulate"], "_cmd_simulate"),
+    "sweep": (COMMANDS["sweep"], "_cmd_sweep"),
+    "tune": (["tune", "--controller", "smc", "--quiet"], "_cmd_tune"),
+    "export": (["export"], "_cmd_export"),
+    "export --controller": (["export", "--controller", "smc"], "_cmd_export"),
+}
+
+
+def _read_only_folder(tmp_path: Path) -> Path | None:
+    """A folder on a read-only file system (a tmpfs mounted read-only), or None where this
+    process may not mount one."""
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", str(folder)],
+                          capture_output=True)  # fmt: skip
+    return folder if done.returncode == 0 else None
+
+
+def _bad_outputs(tmp_path: Path) -> dict[str, Path]:
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    bad = {"below a file": blocker / "sub", "below a file, deeper": blocker / "a" / "b"}
+    if Path("/proc/self").exists():  # a file system that holds no folders, even for root
+        bad["in /proc"] = Path("/proc/fivebar-smc-test/out")
+    return bad
+
+
+@pytest.mark.parametrize("command", sorted(WRITING))
+def test_every_writing_command_refuses_a_folder_it_cannot_make_before_computing(
+    command, capsys, tmp_path, monkeypatch
+):
+    argv, function = WRITING[command]
+
+    def computed(args):
+        raise AssertionError(f"{command} computed before refusing its output")
+
+    monkeypatch.setattr(cli, function, computed)
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("FIVEBAR_SMC_CACHE", str(cache))
+    bad = _bad_outputs(tmp_path)
+    read_only = _read_only_folder(tmp_path)
+    if read_only is not None:
+        bad["on a read-only file system"] = read_only / "out"
+    try:
+        for what, out in bad.items():
+            code, _, err = run(capsys, *argv, "--out", str(out))
+            assert code == 2, (what, err)
+            assert len(err.strip().splitlines()) == 1 and "output" in err, (what, err)
+        assert not cache.exists() or not any(cache.iterdir())
+        assert (tmp_path / "file").read_text() == "x"
+    finally:
+        if read_only is not None:
+            subprocess.run(["umount", str(read_only)], check=True)
+
+
+@pytest.mark.parametrize(
+    "command, inside", [("report", "figures"), ("derive --mechanism", "mechanisms")]
+)
+def test_a_file_where_a_command_writes_a_folder_is_refused_first(
+    command, inside, capsys, tmp_path, monkeypatch
+):
+    argv, function = WRITING[command]
+    monkeypatch.setattr(cli, function, lambda args: pytest.fail("computed first"))
+    (tmp_path / inside).write_text("a file of the user's")
+    code, _, err = run(capsys, *argv, "--out", str(tmp_path))
+    assert code == 2 and f"{inside}" in err and "not a folder" in err, err
+    assert (tmp_path / inside).read_text() == "a file of the user's"
+
+
+def test_the_trial_leaves_nothing_behind(tmp_path):
+    from fivebar_smc.toolbox.storage.atomic import check_output_folder
+
+    check_output_folder(tmp_path / "a" / "b" / "c")
+    check_output_folder(tmp_path)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes anywhere permission bits forbid")
+def test_a_folder_without_write_permission_is_refused(tmp_path):
+    from fivebar_smc.toolbox import InputError
+    from fivebar_smc.toolbox.storage.atomic import check_output_folder
+
+    locked = tmp_path / "locked"
+    locked.mkdir(mode=0o500)
+    with pytest.raises(InputError, match="cannot write"):
+        check_output_folder(locked / "out")
 
 
 @pytest.mark.parametrize("command", sorted(COMMANDS))

@@ -108,6 +108,21 @@ def test_a_failed_report_leaves_the_previous_one(report, monkeypatch):
     assert not [p for p in Path(out).iterdir() if p.name.startswith(".")]
 
 
+@pytest.mark.slow
+def test_a_report_made_again_from_unchanged_code_rewrites_nothing(report):
+    # The main job on an unchanged checkout leaves every tracked file as it was: the reports
+    # are rewritten only when their content changes (their stamp line aside), the figures are
+    # the same bytes, and nothing in the text changes from run to run (no timings).
+    out, *_ = report
+    files = [out / "reproduction.md", out / "derivation.md", *sorted((out / "figures").iterdir())]
+    before = {p: p.read_bytes() for p in files}
+    stamps = {p: p.stat().st_mtime_ns for p in files[:2]}
+    again = build_report(out, duration=3.5)
+    assert again["written"] is False
+    assert {p: p.read_bytes() for p in files} == before
+    assert {p: p.stat().st_mtime_ns for p in files[:2]} == stamps
+
+
 def _table_rows_match_their_header(text: str) -> list[str]:
     bad, ncols = [], None
     for line in text.splitlines():

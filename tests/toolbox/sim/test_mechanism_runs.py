@@ -185,7 +185,8 @@ def test_a_user_s_controller_runs_from_the_cli_and_reruns_from_its_record(
     summary = json.loads(out)
     assert summary["provenance"]["controller"] == {"name": "my_laws:PD",
                                                    "params": {"kp": 900.0, "kd": 40.0}}  # fmt: skip
-    code, out2, _ = run(capsys, "simulate", "--from", str(tmp_path / "run"), "--json")
+    code, out2, _ = run(capsys, "simulate", "--from", str(tmp_path / "run"), "--allow-import",
+                        "my_laws", "--json")  # fmt: skip
     assert code == 0
     assert json.loads(out2)["tracking"] == summary["tracking"]
 
@@ -229,7 +230,7 @@ def test_a_scenario_file_may_name_its_controller(capsys, plugins, tmp_path):
         kp = 900.0
     """))  # fmt: skip
     code, out, err = run(capsys, "simulate", "--scenario", str(tmp_path / "sc.toml"), "--set",
-                         "kd=50", "--duration", "1", "--json")  # fmt: skip
+                         "kd=50", "--duration", "1", "--allow-import", "my_laws", "--json")  # fmt: skip
     assert code == 0, err
     assert json.loads(out)["provenance"]["controller"] == {"name": "my_laws:PD",
                                                            "params": {"kp": 900.0, "kd": 50.0}}  # fmt: skip
@@ -237,6 +238,36 @@ def test_a_scenario_file_may_name_its_controller(capsys, plugins, tmp_path):
     code, out, err = run(capsys, "simulate", "--scenario", str(tmp_path / "sc.toml"),
                          "--controller", "smc", "--duration", "1", "--json")  # fmt: skip
     assert code == 0 and json.loads(out)["provenance"]["controller"]["name"] == "smc"
+
+
+def test_a_file_cannot_import_code_the_user_did_not_allow(capsys, tmp_path, monkeypatch):
+    # A scenario file or a record names a controller as package.module:Class: importing
+    # it would run that module's code, so only a module the user allows is imported.
+    marker = tmp_path / "IMPORTED"
+    (tmp_path / "planted_laws.py").write_text(
+        f"open({str(marker)!r}, 'w').close()\n" + PLUGIN.replace("SIGNAL", '"s"')
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    scenario = tmp_path / "sc.toml"
+    scenario.write_text(textwrap.dedent(SCENARIOS["two-link-arm"])
+                        + '\n[controller]\nname = "planted_laws:PD"\n')  # fmt: skip
+    code, _, err = run(capsys, "simulate", "--scenario", str(scenario), "--duration", "0.5")
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "--allow-import planted_laws" in err and not marker.exists()
+    code, _, err = run(capsys, "simulate", "--scenario", str(scenario), "--duration", "0.5",
+                       "--allow-import", "other_module")  # fmt: skip
+    assert code == 2 and not marker.exists()
+    code, _, err = run(capsys, "simulate", "--scenario", str(scenario), "--duration", "0.5",
+                       "--allow-import", "planted_laws", "--out", str(tmp_path / "run"))  # fmt: skip
+    assert code == 0 and marker.exists(), err
+    # Its record names the module too: --from refuses it the same way.
+    code, _, err = run(capsys, "simulate", "--from", str(tmp_path / "run"))
+    assert code == 2 and "--allow-import planted_laws" in err, err
+    code, _, err = run(capsys, "simulate", "--from", str(tmp_path / "run"), "--allow-import",
+                       "planted_laws")  # fmt: skip
+    assert code == 0, err
+    with pytest.raises(InputError, match="allow_import"):
+        rerun(json.loads((tmp_path / "run" / "summary.json").read_text())["provenance"])
 
 
 @pytest.mark.parametrize("name", ["five-bar", "two-link-arm", "three-link-arm", "four-bar"])

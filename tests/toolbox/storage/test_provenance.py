@@ -1,0 +1,57 @@
+"""Reports rewritten only when their content changes, and ``+dirty`` only for changed sources."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+
+import pytest
+
+from fivebar_smc.toolbox.storage.provenance import commit_of, stamp, write_report
+
+
+def _report(body: str, seconds: float) -> str:
+    return f"# A report\n\n{stamp(seconds, 'note')}\n\n{body}\n"
+
+
+def test_a_report_differing_only_in_its_stamp_is_left_as_it_was(tmp_path):
+    path = tmp_path / "report.md"
+    assert write_report(path, _report("figures: 1.5", 3.0))
+    first = path.read_text()
+    inode, mtime = path.stat().st_ino, path.stat().st_mtime_ns
+    assert not write_report(path, _report("figures: 1.5", 7.0))  # another run time
+    assert path.read_text() == first
+    assert (path.stat().st_ino, path.stat().st_mtime_ns) == (inode, mtime)
+
+
+def test_a_report_whose_content_changed_is_rewritten(tmp_path):
+    path = tmp_path / "report.md"
+    write_report(path, _report("figures: 1.5", 3.0))
+    assert write_report(path, _report("figures: 1.6", 3.0))
+    assert "figures: 1.6" in path.read_text()
+    path.write_bytes(b"\xff\xfe not text")  # a file that is not a report is replaced too
+    assert write_report(path, _report("figures: 1.6", 3.0))
+
+
+@pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
+def test_dirty_means_the_sources_changed(tmp_path):
+    def git(*args):
+        subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
+
+    git("init", "-q")
+    (tmp_path / "toolbox").mkdir()
+    (tmp_path / "toolbox" / "law.py").write_text("x = 1\n")
+    (tmp_path / "reports").mkdir()
+    (tmp_path / "reports" / "report.md").write_text("made at 10:00\n")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "first")
+    clean = commit_of(tmp_path)
+    assert clean and not clean.endswith("+dirty")
+    (tmp_path / "reports" / "report.md").write_text("made at 11:00\n")  # a regenerated report
+    assert commit_of(tmp_path) == clean
+    (tmp_path / "toolbox" / "new.py").write_text("y = 2\n")  # an untracked source
+    assert commit_of(tmp_path) == clean + "+dirty"
+    (tmp_path / "toolbox" / "new.py").unlink()
+    (tmp_path / "toolbox" / "law.py").write_text("x = 2\n")  # a changed source
+    assert commit_of(tmp_path) == clean + "+dirty"
+    assert commit_of(tmp_path / "toolbox") is None  # no repository there
