@@ -59,6 +59,7 @@ __getattr__, __dir__, _names = _lazy.attach(
         "dynamics.parameters": ["FiveBarParameters"],
         "dynamics.functions": ["SIGNATURES", "five_bar_functions", "serial_functions"],
         "dynamics.c_export": ["export_c"],
+        "controllers.adaptation": ["Adaptation"],
         "controllers": [
             "CONTROLLERS",
             "CTC",

@@ -279,12 +279,19 @@ def _number(key: str, text: str) -> float:
 def _setting(key: str, text: str, hint: object) -> object:
     """One ``--set KEY=VALUE`` read by the field's type: an enum by name, a scalar from one
     number, a per-joint field from one number (every joint) or one per joint (their count is
-    checked against the mechanism's joints, :func:`~fivebar_smc.toolbox.controllers.for_joints`)."""
+    checked against the mechanism's joints, :func:`~fivebar_smc.toolbox.controllers.for_joints`);
+    an optional field takes ``none`` (or ``off``) for unset."""
+    import types
     import typing
 
     from ..errors import InputError
 
     origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType) and type(None) in args:  # an option: off or one
+        if text.strip().lower() in ("none", "off"):
+            return None
+        hint = next(a for a in args if a is not type(None))
+        origin, args = typing.get_origin(hint), typing.get_args(hint)
     parts = text.split(",")
     try:
         if origin is typing.Literal:
@@ -307,10 +314,12 @@ def _setting(key: str, text: str, hint: object) -> object:
 
 def _controller_settings(controller: str, items: list[str]) -> dict[str, object]:
     """``KEY=VALUE`` pairs of ``--set``, read by the types of the controller's parameter
-    class (see ``--list-params``); ``rbf.FIELD`` for the network's."""
+    class (see ``--list-params``); ``GROUP.FIELD`` for a group's (``rbf.width``,
+    ``adaptation.sigma``)."""
+    import dataclasses
     import typing
 
-    from ..controllers import RBFNetwork, controller_classes
+    from ..controllers import controller_classes
     from ..errors import InputError
 
     pcls = controller_classes(controller)[1]
@@ -319,7 +328,8 @@ def _controller_settings(controller: str, items: list[str]) -> dict[str, object]
             raise InputError(f"--set: controller {controller!r} takes no parameters")
         return {}
     hints = typing.get_type_hints(pcls)
-    nested = {"rbf": (RBFNetwork, typing.get_type_hints(RBFNetwork))} if "rbf" in hints else {}
+    nested = {k: (h, typing.get_type_hints(h)) for k, h in hints.items()  # rbf., adaptation.
+              if dataclasses.is_dataclass(h)}  # fmt: skip
     params: dict[str, object] = {}
     sub: dict[str, dict[str, object]] = {}
     for item in items:
@@ -402,7 +412,7 @@ def _list_params(controller: str, as_json: bool) -> int:
     import typing
     import warnings as _w
 
-    from ..controllers import RBFNetwork, controller_classes
+    from ..controllers import controller_classes
     from ..errors import InputError
 
     pcls = controller_classes(controller)[1]
@@ -412,15 +422,15 @@ def _list_params(controller: str, as_json: bool) -> int:
         _w.simplefilter("ignore")  # Table 2's defaults warn; listing them should not
         defaults = pcls()
     rows = []
+    groups = [f.name for f in dataclasses.fields(pcls)
+              if dataclasses.is_dataclass(typing.get_type_hints(pcls)[f.name])]  # fmt: skip
     for cls, obj, prefix in (
         (pcls, defaults, ""),
-        (RBFNetwork, getattr(defaults, "rbf", None), "rbf."),
+        *((type(getattr(defaults, g)), getattr(defaults, g), f"{g}.") for g in groups),
     ):
-        if obj is None:
-            continue
         docs, hints = _field_docs(cls), typing.get_type_hints(cls)
         for f in dataclasses.fields(cls):
-            if f.name == "rbf":
+            if f.name in groups and cls is pcls:
                 continue
             hint = hints[f.name]
             kind = ("one of " + ", ".join(map(str, typing.get_args(hint)))

@@ -16,6 +16,7 @@ from importlib.metadata import entry_points
 
 from ..errors import InputError
 from ..storage.records import from_record, to_record
+from .adaptation import Adaptation
 from .base import ControlContext, Controller, for_joints, sig
 from .ctc import CTC, CTCParams
 from .ifotsmc import IFOTSMC, IFOTSMCModel, IFOTSMCModelParams, IFOTSMCParams
@@ -210,6 +211,7 @@ __all__ = [
     "SMC",
     "STA",
     "TSMC",
+    "Adaptation",
     "CTCParams",
     "ControlContext",
     "ControlModel",

@@ -30,6 +30,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
+from .adaptation import Adaptation, gain_rate, used_gain, used_weights, weight_rate
 from .base import (
     ControlContext,
     Controller,
@@ -160,12 +161,17 @@ class IFOTSMCParams(SurfaceParams):
     rbf : RBFNetwork
         The network whose output ``F_hat = int theta_hat^T Psi dt`` (18) replaces
         the model term F (default: 10 inputs, 7 hidden nodes).
+    adaptation : Adaptation
+        Robust modifications of the adaptive laws (sigma- and e-modification, a dead zone,
+        projection, a decreasing gain inside a band); all off by default, the law as printed
+        (:mod:`~fivebar_smc.toolbox.controllers.adaptation`). ``--set adaptation.sigma=0.01``.
 
     {surface_checks}"""
 
     gamma: float = 0.05
     kappa: float = 0.5
     rbf: RBFNetwork = field(default_factory=RBFNetwork)
+    adaptation: Adaptation = field(default_factory=Adaptation)
 
     def __post_init__(self) -> None:
         self.check("ifotsmc")
@@ -258,14 +264,18 @@ class IFOTSMC(_IFOTSMCBase):
 
     def update(self, c: ControlContext, u: ca.SX, ddtheta: ca.SX) -> tuple[ca.SX, dict[str, ca.SX]]:
         p, n = self.params, c.theta.numel()
+        a = p.adaptation  # robust options; with none set, every rate is the paper's
         parts = self.split(c.z, n)
         s = self._s(c, ddtheta, parts)
         zin = network_input(c.e, c.de, c.theta_d, c.dtheta_d, c.ddtheta_d)
+        weights, gain = used_weights(a, parts["theta_hat"]), used_gain(a, parts["Pi_hat"])
         rates = {
-            "F_hat": p.rbf.output(parts["theta_hat"], zin, n),  # (18)
-            "theta_hat": p.rbf.weight_rate(zin, s, p.kappa),  # (26)
-            "u_sw": (parts["Pi_hat"] + p.varpi) * ca.sign(s),  # (24)
-            "Pi_hat": ca.fabs(s) / p.gamma,  # (25)
+            "F_hat": p.rbf.output(weights, zin, n),  # (18)
+            "theta_hat": weight_rate(
+                a, parts["theta_hat"], p.rbf.weight_rate(zin, s, p.kappa), s
+            ),  # (26)
+            "u_sw": (gain + p.varpi) * ca.sign(s),  # (24)
+            "Pi_hat": gain_rate(a, parts["Pi_hat"], ca.fabs(s) / p.gamma, s),  # (25)
         }
         if p.surface == "printed":
             rates["integral"] = integral_rate(p, c.e, c.de)
@@ -274,8 +284,8 @@ class IFOTSMC(_IFOTSMCBase):
             "s": s,
             "u_sw": parts["u_sw"],
             "F_hat": parts["F_hat"],
-            "Pi_hat": parts["Pi_hat"],
-            "theta_hat_norm": ca.norm_fro(parts["theta_hat"]),
+            "Pi_hat": gain,
+            "theta_hat_norm": ca.norm_fro(weights),
         }
         return zdot, signals
 

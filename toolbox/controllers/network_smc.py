@@ -1,8 +1,9 @@
 """The structure RBFNN-SMC and RBFNN-TSMC share (Appendices A and B).
 
 ``u = -Q^-1 (theta_hat^T Psi - xd_ddot + velocity_term + K_V s + switching(s))`` with
-the network's weights adapting as ``theta_hat_dot = kappa^-1 Psi s^T``; each law
-gives its surface ``s``, its velocity term and its switching term.
+the network's weights adapting as ``theta_hat_dot = kappa^-1 Psi s^T`` (with the options of
+``params.adaptation``, :mod:`~fivebar_smc.toolbox.controllers.adaptation`); each law gives its
+surface ``s``, its velocity term and its switching term.
 """
 
 from __future__ import annotations
@@ -11,13 +12,14 @@ from abc import abstractmethod
 
 import casadi as ca
 
+from .adaptation import used_weights, weight_rate
 from .base import ControlContext, Controller, per_joint, require_length
 from .rbf import network_input
 
 
 class NetworkSlidingController(Controller):
     """Base of the RBF-network sliding-mode laws; subclasses hold ``params`` with
-    ``K_V``, ``kappa`` and ``rbf``."""
+    ``K_V``, ``kappa``, ``rbf`` and ``adaptation``."""
 
     #: Per-joint gain vectors of ``params`` whose length must match the joints.
     vector_gains: tuple[str, ...] = ("K_V",)
@@ -43,7 +45,7 @@ class NetworkSlidingController(Controller):
         n = c.theta.numel()
         s = self.sliding_variable(c)
         zin = network_input(c.e, c.de, c.theta_d, c.dtheta_d, c.ddtheta_d)
-        theta_hat = self.split(c.z, n)["theta_hat"]
+        theta_hat = used_weights(self.params.adaptation, self.split(c.z, n)["theta_hat"])
         return s, zin, self.params.rbf.output(theta_hat, zin, n), theta_hat
 
     def control(self, c: ControlContext) -> ca.SX:
@@ -59,10 +61,13 @@ class NetworkSlidingController(Controller):
 
     def update(self, c: ControlContext, u: ca.SX, ddtheta: ca.SX) -> tuple[ca.SX, dict[str, ca.SX]]:
         s, zin, F_hat, theta_hat = self._terms(c)
+        p = self.params
+        rate = weight_rate(p.adaptation, self.split(c.z, c.theta.numel())["theta_hat"],
+                           p.rbf.weight_rate(zin, s, p.kappa), s)  # fmt: skip
         signals = {
             "s": s,
             "u_sw": self.switching(s),
             "F_hat": F_hat,
             "theta_hat_norm": ca.norm_fro(theta_hat),
         }
-        return self.params.rbf.weight_rate(zin, s, self.params.kappa), signals
+        return rate, signals

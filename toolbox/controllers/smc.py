@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 
+from .adaptation import Adaptation
 from .base import ControlContext, require_positive
 from .network_smc import NetworkSlidingController
 from .rbf import RBFNetwork
@@ -40,6 +41,10 @@ class SMCParams:
     rbf : RBFNetwork
         The network whose output ``theta_hat^T Psi`` replaces F in (46) (default:
         10 inputs, 7 hidden nodes).
+    adaptation : Adaptation
+        Robust modifications of the adaptive laws (sigma- and e-modification, a dead zone,
+        projection); all off by default, the law as printed
+        (:mod:`~fivebar_smc.toolbox.controllers.adaptation`). ``--set adaptation.sigma=0.01``.
 
     Raises
     ------
@@ -52,6 +57,7 @@ class SMCParams:
     K_V: tuple[float, ...] = (20.0, 20.0)
     kappa: float = 0.5
     rbf: RBFNetwork = field(default_factory=RBFNetwork)
+    adaptation: Adaptation = field(default_factory=Adaptation)
 
     def __post_init__(self) -> None:
         require_positive("smc", alpha=self.alpha, K=self.K, K_V=tuple(self.K_V), kappa=self.kappa)

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 
+from .adaptation import Adaptation
 from .base import ControlContext, per_joint, require_positive, sig, warn_theory
 from .network_smc import NetworkSlidingController
 from .rbf import RBFNetwork
@@ -54,6 +55,10 @@ class TSMCParams:
     rbf : RBFNetwork
         The network whose output ``theta_hat^T Psi`` replaces F in (54) (default:
         10 inputs, 7 hidden nodes).
+    adaptation : Adaptation
+        Robust modifications of the adaptive laws (sigma- and e-modification, a dead zone,
+        projection); all off by default, the law as printed
+        (:mod:`~fivebar_smc.toolbox.controllers.adaptation`). ``--set adaptation.sigma=0.01``.
 
     Raises
     ------
@@ -73,6 +78,7 @@ class TSMCParams:
     Xi: float = 5.0
     kappa: float = 0.5
     rbf: RBFNetwork = field(default_factory=RBFNetwork)
+    adaptation: Adaptation = field(default_factory=Adaptation)
 
     def __post_init__(self) -> None:
         require_positive(

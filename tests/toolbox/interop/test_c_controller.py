@@ -59,6 +59,25 @@ def test_the_c_closed_loop_matches_the_python_run(name, estimator, hardware, tmp
     assert np.abs(r.e).max() > 1e-4  # a run that moved: nothing trivially equal
 
 
+@pytest.mark.parametrize(
+    "option",
+    [{"sigma": 0.1}, {"e_mod": 0.01}, {"dead_zone": 0.05}, {"band": 0.1},
+     {"gain_bound": 200.0, "weight_bound": 5.0}],
+    ids=["sigma", "e_mod", "dead_zone", "band", "projection"],
+)  # fmt: skip
+def test_the_c_closed_loop_runs_the_robust_adaptation_options(option, tmp_path, functions):
+    # The options are CasADi expressions of the law, so the exported C runs them too.
+    from fivebar_smc.toolbox import Adaptation
+
+    controller = make_controller("ifotsmc", adaptation=Adaptation(**option))
+    exported = export_controller(controller, BUILTIN["paper"], tmp_path / "c",
+                                 estimator="difference", functions=functions)  # fmt: skip
+    c = c_loop(tmp_path / "c", exported.symbol)
+    r = run_experiment(controller, exported.scenario, functions=functions)
+    assert np.abs(c[:, 1:3] - r.theta).max() <= 1e-12
+    assert np.nanmax(r.Pi_hat) <= option.get("gain_bound", np.inf)
+
+
 def test_the_controller_is_self_contained_c(tmp_path, functions):
     exported = export_controller(make_controller("ifotsmc"), BUILTIN["paper"], tmp_path / "c",
                                  estimator="levant", functions=functions)  # fmt: skip

@@ -1,0 +1,190 @@
+"""Robust adaptation: the standard remedies for parameter drift, as options of any adaptive law.
+
+The paper's laws adapt by pure integration, ``Pi_hat' = gamma^-1 |s|`` (25) and
+``theta_hat' = kappa^-1 Psi s^T`` (26): wherever ``s`` is not exactly zero the estimates
+move, and ``Pi_hat`` can only grow. Over a long horizon they drift without bound
+(DESIGN §16). The literature's remedies each change the rate ``r`` of an estimate
+``x_hat`` (``x_hat' = r`` as printed):
+
+* **sigma-modification** (leakage; Ioannou & Kokotovic 1983): ``r - sigma x_hat``;
+* **e-modification** (Narendra & Annaswamy 1987): ``r - nu |s| x_hat`` (``||s||`` for the
+  weights), a leakage that fades as the error does;
+* **dead zone** on ``|s|``: no adaptation of joint ``i`` while ``|s_i| <= delta``;
+* **projection** onto ``[0, gain_bound]`` for a gain and onto the ball
+  ``||theta_hat||_F <= weight_bound`` for the weights (Ioannou & Sun §8.5): the rate
+  outward at the boundary is removed, and the law uses the estimate clipped to the set,
+  so the gain or weights it applies (and that results report) never leave it;
+* **decreasing gain inside a band** (Plestan, Shtessel, Bregeault & Poznyak 2010):
+  ``Pi_hat' = gamma^-1 |s| sgn(|s| - epsilon)``, held at or above 0: the gain grows while
+  ``|s|`` is outside the band and shrinks inside it.
+
+Every option is off by default, so a law with the default :class:`Adaptation` is the
+paper's law, expression for expression. Each is written once here, in CasADi, so it runs
+in every backend, the SIMD lanes and the exported C controller. A user's law applies
+them with :func:`gain_rate`, :func:`used_gain`, :func:`weight_rate` and
+:func:`used_weights` (``docs/controllers.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+
+from ..errors import InputError
+
+
+@dataclass(frozen=True)
+class Adaptation:
+    """Which robust modifications an adaptive law's estimates get; all off by default.
+
+    Attributes
+    ----------
+    sigma : float
+        sigma >= 0 of the sigma-modification ``x_hat' = r - sigma x_hat`` (1/s), for the
+        gain and the weights; 0: off.
+    e_mod : float
+        nu >= 0 of the e-modification ``x_hat' = r - nu |s| x_hat`` (per joint for a gain,
+        ``||s||`` for the weights; 1/(s times the unit of s)); 0: off.
+    dead_zone : float
+        delta >= 0: no adaptation of joint ``i`` while ``|s_i| <= delta`` (the unit of
+        ``s``); 0: off.
+    gain_bound : float or None
+        Projection of a gain estimate onto ``[0, gain_bound]`` (its unit), > 0; None: off.
+    weight_bound : float or None
+        Projection of the weights onto the ball ``||theta_hat||_F <= weight_bound``, > 0;
+        None: off.
+    band : float
+        epsilon >= 0: inside ``|s_i| < epsilon`` a gain estimate decreases,
+        ``Pi_hat' = gamma^-1 |s| sgn(|s| - epsilon)``, held at or above 0 (the unit of
+        ``s``); 0: off. Applies to gains only.
+
+    Raises
+    ------
+    InputError
+        A value that is negative or not finite, or a bound that is not > 0.
+    """
+
+    sigma: float = 0.0
+    e_mod: float = 0.0
+    dead_zone: float = 0.0
+    gain_bound: float | None = None
+    weight_bound: float | None = None
+    band: float = 0.0
+
+    def __post_init__(self) -> None:
+        for key in ("sigma", "e_mod", "dead_zone", "band"):
+            v = getattr(self, key)
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float)
+                or not (math.isfinite(v) and v >= 0)
+            ):
+                raise InputError(f"adaptation.{key}={v!r}: must be a finite number >= 0")
+        for key in ("gain_bound", "weight_bound"):
+            v = getattr(self, key)
+            if v is not None and (
+                isinstance(v, bool)
+                or not isinstance(v, int | float)
+                or not (math.isfinite(v) and v > 0)
+            ):
+                raise InputError(f"adaptation.{key}={v!r}: must be a finite number > 0, or "
+                                 "unset (no projection)")  # fmt: skip
+
+    @property
+    def active(self) -> tuple[str, ...]:
+        """The options that are on, by name (empty: the law as printed)."""
+        return tuple(k for k in ("sigma", "e_mod", "dead_zone", "gain_bound", "weight_bound",
+                                 "band") if getattr(self, k) not in (0.0, None))  # fmt: skip
+
+
+def _outside_dead_zone(a: Adaptation, s: ca.SX) -> ca.SX | None:
+    return ca.fabs(s) > a.dead_zone if a.dead_zone > 0 else None
+
+
+def gain_rate(a: Adaptation, estimate: ca.SX, rate: ca.SX, s: ca.SX) -> ca.SX:
+    """The rate of a per-joint gain estimate under the options of ``a``.
+
+    Parameters
+    ----------
+    a : Adaptation
+        The options.
+    estimate : casadi.SX, shape (n, 1)
+        The gain estimate's state, ``Pi_hat``.
+    rate : casadi.SX, shape (n, 1)
+        Its rate as the law prints it, ``gamma^-1 |s|`` (>= 0).
+    s : casadi.SX, shape (n, 1)
+        The sliding variable.
+
+    Returns
+    -------
+    casadi.SX, shape (n, 1)
+        ``rate`` itself when every option is off.
+    """
+    if a.band > 0:  # Plestan et al.: shrink inside the band, never below zero
+        rate = rate * ca.sign(ca.fabs(s) - a.band)
+        rate = ca.if_else(estimate > 0, rate, ca.fmax(rate, 0))
+    mask = _outside_dead_zone(a, s)
+    if mask is not None:
+        rate = rate * mask
+    if a.sigma > 0:
+        rate = rate - a.sigma * estimate
+    if a.e_mod > 0:
+        rate = rate - a.e_mod * ca.fabs(s) * estimate
+    if a.gain_bound is not None:  # no rate outward at the bound
+        rate = ca.if_else(ca.logic_or(estimate < a.gain_bound, rate < 0), rate, 0)
+    return rate
+
+
+def used_gain(a: Adaptation, estimate: ca.SX) -> ca.SX:
+    """The gain the law applies (and results report): the estimate clipped to
+    ``[0, gain_bound]`` under projection, else the estimate itself."""
+    if a.gain_bound is None:
+        return estimate
+    return ca.fmin(ca.fmax(estimate, 0), a.gain_bound)
+
+
+def weight_rate(a: Adaptation, weights: ca.SX, rate: ca.SX, s: ca.SX) -> ca.SX:
+    """The rate of a network's weights under the options of ``a``.
+
+    Parameters
+    ----------
+    a : Adaptation
+        The options (``band`` and ``gain_bound`` do not apply to weights).
+    weights : casadi.SX, shape (nodes n, 1)
+        The weights ``theta_hat``, column-major (one column of ``nodes`` per joint).
+    rate : casadi.SX, shape (nodes n, 1)
+        Their rate as the law prints it, ``vec(kappa^-1 Psi s^T)``.
+    s : casadi.SX, shape (n, 1)
+        The sliding variable.
+
+    Returns
+    -------
+    casadi.SX, shape (nodes n, 1)
+        ``rate`` itself when every option is off.
+    """
+    n = s.numel()
+    nodes = weights.numel() // n
+    mask = _outside_dead_zone(a, s)
+    if mask is not None:  # column j belongs to joint j
+        rate = ca.vec(ca.reshape(rate, nodes, n) * ca.repmat(mask.T, nodes, 1))
+    if a.sigma > 0:
+        rate = rate - a.sigma * weights
+    if a.e_mod > 0:
+        rate = rate - a.e_mod * ca.norm_2(s) * weights
+    if a.weight_bound is not None:  # remove the outward part on the ball's surface
+        squared, inner = ca.sumsqr(weights), ca.dot(weights, rate)
+        outward = ca.logic_and(squared >= a.weight_bound**2, inner > 0)
+        # The denominator is never below the bound's square, so a zero start divides by it.
+        rate = rate - ca.if_else(outward, inner / ca.fmax(squared, a.weight_bound**2), 0) * weights
+    return rate
+
+
+def used_weights(a: Adaptation, weights: ca.SX) -> ca.SX:
+    """The weights the law applies (and results report): scaled into the ball
+    ``||theta_hat||_F <= weight_bound`` under projection, else the weights themselves."""
+    if a.weight_bound is None:
+        return weights
+    norm = ca.norm_fro(weights)
+    return weights * ca.fmin(1, a.weight_bound / ca.fmax(norm, a.weight_bound * 1e-300))
