@@ -26,7 +26,7 @@ import casadi as ca
 import control
 import numpy as np
 
-from ..controllers import make_controller
+from ..controllers import Adaptation, make_controller
 from ..dynamics.c_export import c_compiler
 from ..dynamics.model import load_functions
 from ..dynamics.parameters import FiveBarParameters
@@ -50,7 +50,11 @@ from .progress import ProgressFn, no_progress
 
 TARGETS = {"derive_cold_s": 60.0, "derive_warm_s": 2.0, "eval_M_C_us": 20.0, "simulate_10s_s": 1.0,
            "compiled_10s_s": 0.015, "ratio_numpy": 150.0, "ratio_pc_discrete": 150.0,
-           "ratio_pc_continuous": 10000.0, "ratio_sampled": 2.0, "c_controller_step_us": 5.0}  # fmt: skip
+           "ratio_pc_continuous": 10000.0, "ratio_sampled": 2.0, "c_controller_step_us": 5.0,
+           "long_1000s_rollout_s": 1.0}  # fmt: skip
+#: The long runs of :func:`bench_simulation`: 1000 s of ``paper`` keeping every 10th sample,
+#: by laws that track to the end (the paper's own leaves the workspace at 284.5 s).
+LONG_RUNS = [("ifotsmc", "full-order", {"sigma": 0.1}), ("smc", None, {})]
 
 #: The sampled-data runs of :func:`bench_robot`: (label, hardware) on ``paper`` at 1 kHz.
 ROBOT_RUNS = [
@@ -220,7 +224,39 @@ def bench_simulation(repeats: int = 5, *, progress: ProgressFn = no_progress) ->
     lines.append(
         f"(10 s of the paper scenario at 1 ms, RK4, compiled C rollout; median of {repeats})"
     )
-    return {"simulate_10s": rows, "targets": TARGETS, "repeats": repeats, "lines": lines}
+    long = _long_runs(functions, progress)
+    lines += [row.pop("line") for row in long]
+    return {"simulate_10s": rows, "long_1000s": long, "targets": TARGETS, "repeats": repeats,
+            "lines": lines}  # fmt: skip
+
+
+def _long_runs(functions: dict, progress: ProgressFn) -> list[dict]:
+    """One 1000 s run of each of :data:`LONG_RUNS` (after a first that samples the path and
+    builds), with ``save_every=10``: the rollout's compute against its target."""
+    rows = []
+    sc = replace(BUILTIN["paper"], duration_s=1000.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TheoryWarning)
+        for name, surface, options in LONG_RUNS:
+            progress(1, 1, f"1000 s of {name}")
+            controller = make_controller(name, surface=surface, adaptation=Adaptation(**options))
+            integration = Integration(save_every=10)
+            run_experiment(controller, sc, integration=integration, functions=functions,
+                           on_divergence="return")  # fmt: skip
+            start = time.perf_counter()
+            r = run_experiment(controller, sc, integration=integration, functions=functions,
+                               on_divergence="return")  # fmt: skip
+            whole = time.perf_counter() - start
+            label = name + (f" ({surface})" if surface else "") + "".join(
+                f", {k}={v:g}" for k, v in options.items())  # fmt: skip
+            target = TARGETS["long_1000s_rollout_s"]
+            rows.append({"controller": label, "simulated_s": float(r.t[-1]), "rollout_s": r.wall_s,
+                         "whole_s": whole, "ratio_to_target": r.wall_s / target,
+                         "line": f"{label:26s} 1000 s of paper, --save-every 10: rollout "
+                                 f"{r.wall_s:6.3f} s   target <= {target:g} s  ratio "
+                                 f"{r.wall_s / target:.3f}   (the whole call {whole:.2f} s; "
+                                 f"simulated {r.t[-1]:g} s)"})  # fmt: skip
+    return rows
 
 
 def bench_paths(

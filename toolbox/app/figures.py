@@ -326,3 +326,45 @@ def real_robot(
     fig.suptitle(f"toward the real robot, {scenario}: one factor at a time from 1 kHz with ideal "
                  "sensors (no point: the run diverged)")  # fmt: skip
     return _save(fig, path)
+
+
+def long_horizons(rows: dict, scenarios: tuple[str, ...], path: Path) -> Figure:
+    """The adaptive estimates over the long horizon, on a log scale: the switching gain Π̂
+    (largest over the joints, rad/s³) and the weights' norm ‖θ̂‖ of every adaptive law, as
+    printed (solid) and with each remedy (dashed); a run ends where it left the workspace.
+
+    Parameters
+    ----------
+    rows : dict
+        ``{(law, remedy, scenario): row}`` of
+        :func:`~fivebar_smc.toolbox.app.long_horizons.long_row`.
+    scenarios : tuple of str
+        One column each.
+    path : Path
+        Where the PNG goes.
+    """
+    fig = Figure(figsize=(13, 9), layout="constrained")
+    ax = fig.subplots(2, len(scenarios), squeeze=False)
+    names = (("Pi_hat", "switching gain Π̂ (rad/s³)"), ("theta_hat_norm", "weights ‖θ̂‖"))
+    runs = list(dict.fromkeys((law, remedy) for law, remedy, _ in rows))
+    colour = {run: f"C{k % 10}" for k, run in enumerate(runs)}  # one colour a run, every panel
+    for j, sc in enumerate(scenarios):
+        for i, (name, title) in enumerate(names):
+            series = []
+            for (law, remedy, s), row in rows.items():
+                if s != sc or name not in row["series"]:
+                    continue
+                x = np.asarray(row["series"][name], float)
+                series.append(x)
+                printed = remedy == "as printed"
+                label = law if printed else f"{law}, {remedy}"
+                if row["left_at_s"] is not None:
+                    label += f" (left at {row['left_at_s']:.0f} s)"
+                ax[i, j].plot(row["series"]["t"], x, lw=1.2 if printed else 1, label=label,
+                              ls="-" if printed else "--", color=colour[(law, remedy)])  # fmt: skip
+            limits = _log_limits(series)
+            ax[i, j].set(title=f"{title}, `{sc}`", xlabel="t (s)", ylabel=title, yscale="log")
+            if limits is not None:
+                ax[i, j].set_ylim(*limits)
+            ax[i, j].legend(fontsize=6)
+    return _save(fig, path)

@@ -36,7 +36,7 @@ from ..sim.sweep import run_sweep, sweep_chunk
 from ..sim.trajectory import circle_trajectory
 from ..storage.atomic import publish_folder
 from ..storage.provenance import stamp, write_report
-from . import fair_comparison, other_mechanisms, real_robot
+from . import fair_comparison, long_horizons, other_mechanisms, real_robot
 from . import figures as figs
 from .derivation_report import checks_entry, derive
 from .progress import ProgressFn, no_progress
@@ -436,10 +436,12 @@ def render(
     robot=None,
     fair=None,
     beyond=None,
+    long=None,
 ) -> str:
     """The Markdown of the reproduction report (``robot``: the matrix of
     :func:`~fivebar_smc.toolbox.app.real_robot.run_matrix`; ``fair``: the tuned comparison
-    of :func:`~fivebar_smc.toolbox.app.fair_comparison.run_comparison`; each section left
+    of :func:`~fivebar_smc.toolbox.app.fair_comparison.run_comparison`; ``long``: the
+    section of :func:`~fivebar_smc.toolbox.app.long_horizons.run_section`; each section left
     out when None)."""
     fig = {k: f"figures/{v}" for k, v in figures.items()}
     T = duration or 10.0
@@ -571,6 +573,8 @@ def render(
         lines += fair_comparison.render(fair, duration)
     if beyond is not None:
         lines += other_mechanisms.render(beyond)
+    if long is not None:
+        lines += long_horizons.render(long, fig["long_horizons"])
     lines += [
         "## The same experiment on an independent plant: MuJoCo",
         "",
@@ -642,7 +646,9 @@ def build_report(
     n_robot = len(real_robot.SCENARIOS) * len(real_robot.CONTROLLERS)
     n_fair = fair_comparison.group_count()
     n_beyond = other_mechanisms.run_count()
-    n = len(RUNS) * len(SCENARIOS) + n_mujoco + n_robot + n_fair + n_beyond + _OTHER_STAGES
+    n_long = long_horizons.run_count()
+    n = (len(RUNS) * len(SCENARIOS) + n_mujoco + n_robot + n_fair + n_beyond + n_long
+         + _OTHER_STAGES)  # fmt: skip
     done, lock = 0, threading.Lock()  # stages started; the tuned comparison reports from its thread
 
     def stage(what: str) -> None:
@@ -659,12 +665,16 @@ def build_report(
     # The real-robot matrix's and the tuned comparison's worker processes run beside the
     # stages below, which leave a core idle much of the time (MuJoCo's Python loop,
     # single-threaded C builds); they need only the derived dynamics, cached by now.
-    with ThreadPoolExecutor(3) as background:
+    with ThreadPoolExecutor(4) as background:
         robot_future = background.submit(real_robot.run_matrix, duration, progress=run_stage)
         fair_future = background.submit(fair_comparison.run_comparison, duration,
                                         progress=run_stage)  # fmt: skip
         beyond_future = background.submit(other_mechanisms.run_section, duration,
                                           progress=run_stage, workers=1)  # fmt: skip
+        # A short report (the tests') runs the long horizons over 10 of its horizons.
+        horizon = long_horizons.HORIZON_S if duration is None else 10 * duration
+        long_future = background.submit(long_horizons.run_section, horizon, progress=run_stage,
+                                        workers=1)  # fmt: skip
         runs = run_all(duration, functions, progress=run_stage)
         if with_mujoco:
             mj_runs = run_mujoco(duration, functions, progress=run_stage)
@@ -681,6 +691,7 @@ def build_report(
         robot = robot_future.result()
         fair = fair_future.result()
         beyond = beyond_future.result()
+        long = long_future.result()
         stage("metrics and claims (with the step-halving runs)")
         metrics = {k: summarize(r) for k, r in runs.items()}
         claims = evaluate_claims(runs, metrics)
@@ -699,6 +710,7 @@ def build_report(
         if reversal is not None:
             names["reversal"] = "reversal_zoom.png"
         names["robustness"] = "robustness_map.png"
+        names["long_horizons"] = "long_horizons.png"
         for sc in real_robot.SCENARIOS:
             names[f"real_robot_{sc}"] = f"real_robot_{sc}.png"
 
@@ -714,6 +726,7 @@ def build_report(
             figs.chattering_bars(
                 runs, labels, SCENARIOS, folder / names["chattering"], window=CHATTER_WINDOW
             )
+            figs.long_horizons(long.rows, long_horizons.SCENARIOS, folder / names["long_horizons"])
             figs.robustness_map(
                 grid, labels, MAP_DISTURBANCES, MAP_COULOMBS, folder / names["robustness"]
             )
@@ -738,9 +751,9 @@ def build_report(
             seconds = time.perf_counter() - start
             n_runs = (len(runs) + (len(mj_runs) if mj_runs else 0) + len(grid) + sweep.samples
                       + real_robot.run_count() + fair_comparison.run_count(fair)
-                      + other_mechanisms.run_count())  # fmt: skip
+                      + other_mechanisms.run_count() + 2 * long_horizons.run_count())  # fmt: skip
             text = render(runs, metrics, claims, sliding, scale, reversal, names, stamp(seconds, f"{n_runs} runs"),
-                          duration, mj_runs, sweep, grid, robot, fair, beyond)  # fmt: skip
+                          duration, mj_runs, sweep, grid, robot, fair, beyond, long)  # fmt: skip
             publish_folder(
                 out / "figures",
                 lambda folder: [
