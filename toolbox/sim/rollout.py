@@ -39,7 +39,7 @@ import numpy as np
 from ..dynamics.c_export import c_compiler, compile_shared
 from ..errors import ComputationError, InputError
 from ..storage.cache import cached_build
-from ..storage.memo import memo
+from ..storage.memo import by_identity, memo
 from .closed_loop import ClosedLoop, fixed_step_rollout, rk4_step, rollout_function
 from .hoisting import PREPARE, hoist_parameters
 from .integration import Integration, check_save_every
@@ -407,10 +407,30 @@ def compile_rollout(
     every : int
         Keep the samples ``0, every, 2 every, ..., steps`` (it must divide the steps).
     """
-    cc = c_compiler()
-    if cc is None:
+    if c_compiler() is None:
         _warn_no_compiler()
         return None
+    library, n_hoisted = by_identity(_LIBRARIES, step, (final,), lambda: _library(step, final))
+    try:
+        return CompiledRollout(library, step, final, times, every, n_hoisted)
+    except (OSError, AttributeError) as exc:  # a library that will not load is rebuilt once
+        library, n_hoisted = _library(step, final, force=True)
+        _LIBRARIES.pop((id(step), final), None)
+        try:
+            return CompiledRollout(library, step, final, times, every, n_hoisted)
+        except (OSError, AttributeError):
+            raise ComputationError(f"compiled rollout {library} does not load: {exc}") from None
+
+
+#: Compiled libraries by the step and final functions they were made of (their rewriting and
+#: code generation, which a cache hit on disk would otherwise repeat, done once a process).
+_LIBRARIES = memo("compiled rollout libraries", 64)
+
+
+def _library(step: ca.Function, final: ca.Function, force: bool = False) -> tuple[Path, int]:
+    """The shared library of ``step`` and ``final`` (from the disk cache, built if needed) and
+    the number of parameter-only values its prepare function hoists."""
+    cc = c_compiler()
     with tempfile.TemporaryDirectory() as tmp:
         gen = ca.CodeGenerator("generated.c", {"with_header": False})
         taken = ("final_outputs", "rollout_loop", PREPARE)
@@ -441,21 +461,12 @@ def compile_rollout(
                 shutil.copy(kept, folder / kept.name)
             compile_shared(Path(tmp) / "rollout_driver.c", folder / "lib.so", FLAGS)
 
-        def load(entry: Path) -> CompiledRollout:
-            return CompiledRollout(entry / "lib.so", step, final, times, every, hoisted.n_hoisted)
-
-        entry, _ = cached_build("rollout", key, build)
-        try:
-            return load(entry)
-        except (OSError, AttributeError) as exc:  # a library that will not load is rebuilt once
-            entry, _ = cached_build("rollout", key, build, force=True)
-            try:
-                return load(entry)
-            except (OSError, AttributeError):
-                raise ComputationError(f"compiled rollout {entry} does not load: {exc}") from None
+        entry, _ = cached_build("rollout", key, build, force=force)
+        return entry / "lib.so", hoisted.n_hoisted
 
 
 _MAPPED = memo("thread maps of rollouts", 32)
+_STEPS = memo("RK4 steps of built loops", 32)
 
 
 def thread_map(fn: ca.Function, n: int, threads: int | None = None) -> ca.Function:
@@ -506,10 +517,11 @@ def build_rollout(
         )
     dt = integration.dt
     if compiled:
-        roll = compile_rollout(
-            rk4_step(loop, dt, names), loop.stacked_outputs(names, "final_outputs"),
-            sample_times(steps, dt), integration.save_every,
-        )  # fmt: skip
+        # The step and final functions are kept with the loop, so that every horizon of it
+        # reuses one compiled library (:data:`_LIBRARIES`).
+        step, final = by_identity(_STEPS, loop, (dt, names), lambda: (
+            rk4_step(loop, dt, names), loop.stacked_outputs(names, "final_outputs")))  # fmt: skip
+        roll = compile_rollout(step, final, sample_times(steps, dt), integration.save_every)
         if roll is not None:
             return roll
     return VMRollout(

@@ -36,7 +36,8 @@ from .sampled_loop import SampledLoop, build_sampled_loop
 from .trajectory import JointTrajectory
 
 #: Built loops by structural key, so repeated runs in one process skip the build.
-_BUILT = memo("built closed loops and their rollouts", 32)
+_LOOPS = memo("built closed loops", 32)
+_ROLLOUTS = memo("rollouts of built loops, by horizon and settings", 32)
 
 
 def loop_and_rollout(
@@ -78,23 +79,31 @@ def loop_and_rollout(
     """
     sampled = hardware is not None and not hardware.ideal
 
-    def build() -> tuple[ClosedLoop | SampledLoop, Rollout]:
+    def build_loop() -> ClosedLoop | SampledLoop:
         if sampled:
-            loop = build_sampled_loop(plant, controller, model, trajectory=trajectory,
+            return build_sampled_loop(plant, controller, model, trajectory=trajectory,
                                       hardware=hardware, dt=integration.dt)  # fmt: skip
-        else:
-            loop = build_closed_loop(plant, controller, model, trajectory=trajectory)
+        return build_closed_loop(plant, controller, model, trajectory=trajectory)
+
+    def build() -> tuple[ClosedLoop | SampledLoop, Rollout]:
+        loop = build_loop()
         return loop, build_rollout(loop, steps, integration=integration)
 
     if cache_key is None:
         return build()
-    key = (*cache_key, steps, *integration.key(), *(hardware.structure() if sampled else ()))
+    # The loop is kept by its structure alone, its rollout also by the horizon and the
+    # integration settings: a run of another horizon reuses the loop, and through it the
+    # compiled step (:func:`~fivebar_smc.toolbox.sim.rollout.build_rollout`).
+    key = (*cache_key, *(("sampled", integration.dt, *hardware.structure()) if sampled else ()))
     p = np.concatenate([plant.values, model.values])
     # A cached loop is shared by every run of the same structure; one built for other
     # structural values (a key that left one out) is replaced.
-    if key not in _BUILT or not _BUILT[key][0].binds(p):
-        _BUILT[key] = build()
-    return _BUILT[key]
+    if key not in _LOOPS or not _LOOPS[key].binds(p):
+        _LOOPS[key] = build_loop()
+    loop = _LOOPS[key]
+    rollout = by_identity(_ROLLOUTS, loop, (steps, *integration.key()),
+                          lambda: build_rollout(loop, steps, integration=integration))  # fmt: skip
+    return loop, rollout
 
 
 def simulate(

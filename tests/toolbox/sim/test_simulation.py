@@ -177,11 +177,17 @@ def test_rollout_is_reused_within_a_process(functions):
     run_experiment(ctrl, sc, functions=functions)
     built = _built(ctrl, sc, functions)
     run_experiment(ctrl, sc, functions=functions)
-    assert _built(ctrl, sc, functions) is built  # the same CasADi functions, not rebuilt
-    assert cache_info()["built closed loops and their rollouts"][0] >= 1
+    again = _built(ctrl, sc, functions)
+    assert again[0] is built[0] and again[1] is built[1]  # the same loop and rollout, not rebuilt
+    assert cache_info()["built closed loops"][0] >= 1
+    # Another horizon of the same loop reuses its compiled library: no rewriting, no build.
+    longer = _built(ctrl, replace(sc, duration_s=2.0), functions)
+    assert longer[0] is built[0] and longer[1] is not built[1]
+    if hasattr(built[1], "library"):
+        assert longer[1].library == built[1].library
     clear_caches()
-    assert cache_info()["built closed loops and their rollouts"][0] == 0
-    assert _built(ctrl, sc, functions) is not built
+    assert cache_info()["built closed loops"][0] == 0
+    assert _built(ctrl, sc, functions)[0] is not built[0]
 
 
 def test_a_cached_loop_runs_with_each_call_s_own_parameters(functions):
@@ -321,7 +327,10 @@ def test_a_corrupt_compiled_rollout_is_rebuilt(functions):
     (entry / "generated.c").write_text("corrupted")  # the loaded library itself is left alone
     key = entry.name.split("-", 1)[1]
     assert not entry_is_valid(entry, key)
-    again = compile_rollout(*parts)
+    # A process keeps the library it loaded; steps built anew (another process, or after
+    # clear_caches) check the entry on disk again, and rebuild it.
+    fresh = (rk4_step(loop, sc.dt_s), loop.stacked_outputs((), "final_outputs"), parts[2])
+    again = compile_rollout(*fresh)
     assert again.library.parent == entry and entry_is_valid(entry, key)
     for a, b in zip(first(*args), again(*args), strict=True):
         assert np.array_equal(a, b, equal_nan=True)  # NaN: the signals SMC does not have
