@@ -19,10 +19,14 @@ move, and ``Pi_hat`` can only grow. Over a long horizon they drift without bound
   ``|s|`` is outside the band and shrinks inside it.
 
 Every option is off by default, so a law with the default :class:`Adaptation` is the
-paper's law, expression for expression. Each is written once here, in CasADi, so it runs
-in every backend, the SIMD lanes and the exported C controller. A user's law applies
-them with :func:`gain_rate`, :func:`used_gain`, :func:`weight_rate` and
-:func:`used_weights` (``docs/controllers.md``).
+paper's law, expression for expression. With any option on, a law computes every option's
+term, the others at their neutral values (0, or an unreachable bound), which leave the
+rate as printed to the last bit; the built-in laws keep the six values as constant states
+of their own (:meth:`Adaptation.initial_values`), so one compiled loop serves every
+setting of the options. Each is written once here, in CasADi, so it runs in every
+backend, the SIMD lanes and the exported C controller. A user's law applies them with
+:func:`gain_rate`, :func:`used_gain`, :func:`weight_rate` and :func:`used_weights`
+(``docs/controllers.md``).
 """
 
 from __future__ import annotations
@@ -31,8 +35,14 @@ import math
 from dataclasses import dataclass
 
 import casadi as ca
+import numpy as np
 
 from ..errors import InputError
+
+#: The options' values, in the order a law keeps them as states.
+VALUE_NAMES = ("sigma", "e_mod", "dead_zone", "gain_bound", "weight_bound", "band")
+#: The value of an unset bound: finite (a state must be) and beyond any estimate.
+UNBOUNDED = 1e300
 
 
 @dataclass(frozen=True)
@@ -95,15 +105,30 @@ class Adaptation:
     @property
     def active(self) -> tuple[str, ...]:
         """The options that are on, by name (empty: the law as printed)."""
-        return tuple(k for k in ("sigma", "e_mod", "dead_zone", "gain_bound", "weight_bound",
-                                 "band") if getattr(self, k) not in (0.0, None))  # fmt: skip
+        return tuple(k for k in VALUE_NAMES if getattr(self, k) not in (0.0, None))
+
+    def state_size(self) -> int:
+        """How many constant states a law keeps for the options: 6 when any is on, else 0."""
+        return len(VALUE_NAMES) if self.active else 0
+
+    def initial_values(self) -> np.ndarray:
+        """The options' values in the order of :data:`VALUE_NAMES` (an unset bound as
+        :data:`UNBOUNDED`): the initial (and constant) states a law keeps them in."""
+        return np.array([UNBOUNDED if getattr(self, k) is None else float(getattr(self, k))
+                         for k in VALUE_NAMES])  # fmt: skip
 
 
-def _outside_dead_zone(a: Adaptation, s: ca.SX) -> ca.SX | None:
-    return ca.fabs(s) > a.dead_zone if a.dead_zone > 0 else None
+def _values(a: Adaptation, values: ca.SX | None) -> dict:
+    """The options' values: the law's constant states ``values`` (shape (6,)), or ``a``'s own
+    numbers where the law keeps none."""
+    if values is None:
+        return dict(zip(VALUE_NAMES, a.initial_values().tolist(), strict=True))
+    return {k: values[i] for i, k in enumerate(VALUE_NAMES)}
 
 
-def gain_rate(a: Adaptation, estimate: ca.SX, rate: ca.SX, s: ca.SX) -> ca.SX:
+def gain_rate(
+    a: Adaptation, estimate: ca.SX, rate: ca.SX, s: ca.SX, values: ca.SX | None = None
+) -> ca.SX:
     """The rate of a per-joint gain estimate under the options of ``a``.
 
     Parameters
@@ -116,36 +141,40 @@ def gain_rate(a: Adaptation, estimate: ca.SX, rate: ca.SX, s: ca.SX) -> ca.SX:
         Its rate as the law prints it, ``gamma^-1 |s|`` (>= 0).
     s : casadi.SX, shape (n, 1)
         The sliding variable.
+    values : casadi.SX, shape (6,), optional
+        The options' values as the law's constant states (default: ``a``'s numbers).
 
     Returns
     -------
     casadi.SX, shape (n, 1)
         ``rate`` itself when every option is off.
     """
-    if a.band > 0:  # Plestan et al.: shrink inside the band, never below zero
-        rate = rate * ca.sign(ca.fabs(s) - a.band)
-        rate = ca.if_else(estimate > 0, rate, ca.fmax(rate, 0))
-    mask = _outside_dead_zone(a, s)
-    if mask is not None:
-        rate = rate * mask
-    if a.sigma > 0:
-        rate = rate - a.sigma * estimate
-    if a.e_mod > 0:
-        rate = rate - a.e_mod * ca.fabs(s) * estimate
-    if a.gain_bound is not None:  # no rate outward at the bound
-        rate = ca.if_else(ca.logic_or(estimate < a.gain_bound, rate < 0), rate, 0)
-    return rate
+    if not a.active:
+        return rate
+    v = _values(a, values)
+    # Each term leaves the rate as it is at its neutral value: sgn(|s| - 0) and (|s| > 0)
+    # differ from 1 only where s = 0, and there the printed rate is 0 too.
+    rate = rate * ca.sign(ca.fabs(s) - v["band"])  # Plestan et al.: shrink inside the band
+    rate = ca.if_else(estimate > 0, rate, ca.fmax(rate, 0))  # ... never below zero
+    rate = rate * (ca.fabs(s) > v["dead_zone"])
+    rate = rate - v["sigma"] * estimate
+    rate = rate - v["e_mod"] * ca.fabs(s) * estimate
+    # Projection: no rate outward at the bound.
+    return ca.if_else(ca.logic_or(estimate < v["gain_bound"], rate < 0), rate, 0)
 
 
-def used_gain(a: Adaptation, estimate: ca.SX) -> ca.SX:
+def used_gain(a: Adaptation, estimate: ca.SX, values: ca.SX | None = None) -> ca.SX:
     """The gain the law applies (and results report): the estimate clipped to
-    ``[0, gain_bound]`` under projection, else the estimate itself."""
-    if a.gain_bound is None:
+    ``[0, gain_bound]`` while any option is on (the estimate itself, which the options keep
+    at or above 0, where no bound is set), else the estimate itself."""
+    if not a.active:
         return estimate
-    return ca.fmin(ca.fmax(estimate, 0), a.gain_bound)
+    return ca.fmin(ca.fmax(estimate, 0), _values(a, values)["gain_bound"])
 
 
-def weight_rate(a: Adaptation, weights: ca.SX, rate: ca.SX, s: ca.SX) -> ca.SX:
+def weight_rate(
+    a: Adaptation, weights: ca.SX, rate: ca.SX, s: ca.SX, values: ca.SX | None = None
+) -> ca.SX:
     """The rate of a network's weights under the options of ``a``.
 
     Parameters
@@ -158,33 +187,36 @@ def weight_rate(a: Adaptation, weights: ca.SX, rate: ca.SX, s: ca.SX) -> ca.SX:
         Their rate as the law prints it, ``vec(kappa^-1 Psi s^T)``.
     s : casadi.SX, shape (n, 1)
         The sliding variable.
+    values : casadi.SX, shape (6,), optional
+        The options' values as the law's constant states (default: ``a``'s numbers).
 
     Returns
     -------
     casadi.SX, shape (nodes n, 1)
         ``rate`` itself when every option is off.
     """
+    if not a.active:
+        return rate
+    v = _values(a, values)
     n = s.numel()
     nodes = weights.numel() // n
-    mask = _outside_dead_zone(a, s)
-    if mask is not None:  # column j belongs to joint j
-        rate = ca.vec(ca.reshape(rate, nodes, n) * ca.repmat(mask.T, nodes, 1))
-    if a.sigma > 0:
-        rate = rate - a.sigma * weights
-    if a.e_mod > 0:
-        rate = rate - a.e_mod * ca.norm_2(s) * weights
-    if a.weight_bound is not None:  # remove the outward part on the ball's surface
-        squared, inner = ca.sumsqr(weights), ca.dot(weights, rate)
-        outward = ca.logic_and(squared >= a.weight_bound**2, inner > 0)
-        # The denominator is never below the bound's square, so a zero start divides by it.
-        rate = rate - ca.if_else(outward, inner / ca.fmax(squared, a.weight_bound**2), 0) * weights
-    return rate
+    mask = ca.fabs(s) > v["dead_zone"]  # column j of the weights belongs to joint j
+    rate = ca.vec(ca.reshape(rate, nodes, n) * ca.repmat(mask.T, nodes, 1))
+    rate = rate - v["sigma"] * weights
+    rate = rate - v["e_mod"] * ca.norm_2(s) * weights
+    # Projection: the outward part removed on the ball's surface. The denominator is never
+    # below the bound's square (infinite for an unset bound), so a zero start divides by it.
+    bound = v["weight_bound"]
+    squared, inner, bound2 = ca.sumsqr(weights), ca.dot(weights, rate), bound * bound
+    outward = ca.logic_and(squared >= bound2, inner > 0)
+    return rate - ca.if_else(outward, inner / ca.fmax(squared, bound2), 0) * weights
 
 
-def used_weights(a: Adaptation, weights: ca.SX) -> ca.SX:
+def used_weights(a: Adaptation, weights: ca.SX, values: ca.SX | None = None) -> ca.SX:
     """The weights the law applies (and results report): scaled into the ball
-    ``||theta_hat||_F <= weight_bound`` under projection, else the weights themselves."""
-    if a.weight_bound is None:
+    ``||theta_hat||_F <= weight_bound`` while any option is on (unscaled without a bound),
+    else the weights themselves."""
+    if not a.active:
         return weights
-    norm = ca.norm_fro(weights)
-    return weights * ca.fmin(1, a.weight_bound / ca.fmax(norm, a.weight_bound * 1e-300))
+    norm, bound = ca.norm_fro(weights), _values(a, values)["weight_bound"]
+    return weights * ca.if_else(norm > bound, bound / norm, 1)

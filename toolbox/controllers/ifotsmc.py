@@ -256,7 +256,15 @@ class IFOTSMC(_IFOTSMCBase):
         sizes = {"F_hat": n, "theta_hat": self.params.rbf.nodes * n, "u_sw": n, "Pi_hat": n}
         if self.params.surface == "printed":
             sizes["integral"] = n
+        if self.params.adaptation.active:  # the options' values, constant states
+            sizes["adaptation"] = self.params.adaptation.state_size()
         return sizes
+
+    def initial_state(self, n: int) -> np.ndarray:
+        z = super().initial_state(n)
+        if self.params.adaptation.active:
+            z[-self.params.adaptation.state_size() :] = self.params.adaptation.initial_values()
+        return z
 
     def control(self, c: ControlContext) -> ca.SX:
         parts = self.split(c.z, c.theta.numel())
@@ -266,17 +274,20 @@ class IFOTSMC(_IFOTSMCBase):
         p, n = self.params, c.theta.numel()
         a = p.adaptation  # robust options; with none set, every rate is the paper's
         parts = self.split(c.z, n)
+        v = parts.get("adaptation")  # the options' values (constant states), if any is on
         s = self._s(c, ddtheta, parts)
         zin = network_input(c.e, c.de, c.theta_d, c.dtheta_d, c.ddtheta_d)
-        weights, gain = used_weights(a, parts["theta_hat"]), used_gain(a, parts["Pi_hat"])
+        weights, gain = used_weights(a, parts["theta_hat"], v), used_gain(a, parts["Pi_hat"], v)
         rates = {
             "F_hat": p.rbf.output(weights, zin, n),  # (18)
             "theta_hat": weight_rate(
-                a, parts["theta_hat"], p.rbf.weight_rate(zin, s, p.kappa), s
+                a, parts["theta_hat"], p.rbf.weight_rate(zin, s, p.kappa), s, v
             ),  # (26)
             "u_sw": (gain + p.varpi) * ca.sign(s),  # (24)
-            "Pi_hat": gain_rate(a, parts["Pi_hat"], ca.fabs(s) / p.gamma, s),  # (25)
+            "Pi_hat": gain_rate(a, parts["Pi_hat"], ca.fabs(s) / p.gamma, s, v),  # (25)
         }
+        if v is not None:
+            rates["adaptation"] = ca.SX.zeros(v.numel())
         if p.surface == "printed":
             rates["integral"] = integral_rate(p, c.e, c.de)
         zdot = ca.vertcat(*[rates[k] for k in self.state_sizes(n)])

@@ -11,6 +11,7 @@ from __future__ import annotations
 from abc import abstractmethod
 
 import casadi as ca
+import numpy as np
 
 from .adaptation import used_weights, weight_rate
 from .base import ControlContext, Controller, per_joint, require_length
@@ -39,13 +40,25 @@ class NetworkSlidingController(Controller):
     def state_sizes(self, n: int) -> dict[str, int]:
         for key in self.vector_gains:
             require_length(self.name, key, getattr(self.params, key), n)
-        return {"theta_hat": self.params.rbf.nodes * n}
+        sizes = {"theta_hat": self.params.rbf.nodes * n}
+        if self.params.adaptation.active:  # the options' values, constant states
+            sizes["adaptation"] = self.params.adaptation.state_size()
+        return sizes
+
+    def initial_state(self, n: int) -> np.ndarray:
+        z = super().initial_state(n)
+        if self.params.adaptation.active:
+            z[-self.params.adaptation.state_size() :] = self.params.adaptation.initial_values()
+        return z
 
     def _terms(self, c: ControlContext) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
         n = c.theta.numel()
         s = self.sliding_variable(c)
         zin = network_input(c.e, c.de, c.theta_d, c.dtheta_d, c.ddtheta_d)
-        theta_hat = used_weights(self.params.adaptation, self.split(c.z, n)["theta_hat"])
+        parts = self.split(c.z, n)
+        theta_hat = used_weights(
+            self.params.adaptation, parts["theta_hat"], parts.get("adaptation")
+        )
         return s, zin, self.params.rbf.output(theta_hat, zin, n), theta_hat
 
     def control(self, c: ControlContext) -> ca.SX:
@@ -61,9 +74,13 @@ class NetworkSlidingController(Controller):
 
     def update(self, c: ControlContext, u: ca.SX, ddtheta: ca.SX) -> tuple[ca.SX, dict[str, ca.SX]]:
         s, zin, F_hat, theta_hat = self._terms(c)
-        p = self.params
-        rate = weight_rate(p.adaptation, self.split(c.z, c.theta.numel())["theta_hat"],
-                           p.rbf.weight_rate(zin, s, p.kappa), s)  # fmt: skip
+        p, parts = self.params, self.split(c.z, c.theta.numel())
+        v = parts.get("adaptation")
+        rate = weight_rate(
+            p.adaptation, parts["theta_hat"], p.rbf.weight_rate(zin, s, p.kappa), s, v
+        )
+        if v is not None:
+            rate = ca.vertcat(rate, ca.SX.zeros(v.numel()))
         signals = {
             "s": s,
             "u_sw": self.switching(s),

@@ -158,3 +158,41 @@ def test_the_options_are_set_recorded_and_rerun_from_the_command_line(capsys, tm
     code, _, err = run(capsys, "simulate", "--controller", "smc", "--set",
                        "adaptation.gain_bound=none", "--duration", "0.1")  # fmt: skip
     assert code == 0, err
+
+
+def test_the_options_neutral_values_leave_the_paper_s_law_to_the_last_bit():
+    # Any option on computes every option's term; at their neutral values (0, a bound no
+    # estimate reaches) the run is the paper's law bit for bit.
+    for law in ("ifotsmc", "smc"):
+        printed = run_experiment(make_controller(law), "paper", duration=2.0)
+        neutral = make_controller(law, adaptation=Adaptation(gain_bound=1e299, weight_bound=1e299))
+        assert neutral.params.adaptation.active
+        r = run_experiment(neutral, "paper", duration=2.0)
+        np.testing.assert_array_equal(r.theta, printed.theta)
+        np.testing.assert_array_equal(r.u, printed.u)
+
+
+def test_one_compiled_loop_serves_every_setting_of_the_options(functions):
+    from fivebar_smc.toolbox.sim.experiment import structure_key
+    from fivebar_smc.toolbox.sim.simulation import loop_and_rollout
+
+    def library(a):
+        c = make_controller("ifotsmc", adaptation=a)
+        r = run_experiment(c, "paper", duration=0.5, functions=functions)
+        sc = replace(BUILTIN["paper"], duration_s=0.5)
+        from fivebar_smc.toolbox.sim.plant import five_bar_control_model, five_bar_plant
+        from fivebar_smc.toolbox.sim.trajectory import circle_trajectory
+
+        _, roll = loop_and_rollout(
+            five_bar_plant(sc, functions), c, five_bar_control_model(sc, functions),
+            trajectory=circle_trajectory(sc.circle, functions, sc.plant.vector()),
+            steps=sc.steps, integration=Integration(dt=sc.dt_s), cache_key=structure_key(c, sc),
+        )  # fmt: skip
+        return getattr(roll, "library", None), r
+
+    one, r1 = library(Adaptation(sigma=0.1))
+    other, r2 = library(Adaptation(dead_zone=10.0, gain_bound=50.0))
+    if one is None:
+        pytest.skip("needs a C compiler")
+    assert one == other  # the values are constant states: no new build
+    assert not np.array_equal(r1.Pi_hat, r2.Pi_hat)
