@@ -282,8 +282,10 @@ def _default(key: str, value: object, earlier: dict[str, float]) -> float:
     try:
         expr = parse_expression(value, names)
     except ExpressionError as exc:
-        raise _fail(key, f"{exc.within(value)} (a default may use only the parameters "
-                    "declared before it)") from None  # fmt: skip
+        hint = " (a default may use only the parameters declared before it)"
+        raise _fail(
+            key, exc.within(value) + (hint if exc.why.startswith("names ") else "")
+        ) from None
     number = expr.subs({names[n]: v for n, v in earlier.items()})
     if not number.is_real or not math.isfinite(float(number)):
         raise _fail(key, f"{value!r} = {number}: needs a finite real number")

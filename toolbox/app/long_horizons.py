@@ -11,7 +11,6 @@ so a warm report recomputes none.
 from __future__ import annotations
 
 import json
-import threading
 import warnings
 from dataclasses import dataclass, replace
 
@@ -25,10 +24,11 @@ from ..sim.scenario import BUILTIN, scenario_record
 from ..storage.cache import cached_build, hash_key
 from ..storage.provenance import software
 from .fair_comparison import SIMULATION_SOURCES
+from .laws import ALL_LAWS as LAWS
+from .laws import PAPER_LAWS
 from .progress import ProgressFn, no_progress
-from .real_robot import CONTROLLERS as LAWS
 from .report_tables import fmt, metric_row
-from .workers import read_job, run_in_workers
+from .workers import read_job, run_rows
 
 #: The long horizon (s), the samples kept (every SAVE_EVERY-th of the 1 ms grid) and the
 #: tail over which the final control is measured (s).
@@ -46,12 +46,12 @@ REMEDIES = (
 )  # fmt: skip
 AS_PRINTED = "as printed"
 #: An estimate still grows at the end of a run when its fitted rate over the last quarter
-#: is positive and it rose by more than this share from half-way to the end.
+#: is positive and it rose by more than this share over that quarter.
 STILL_GROWING = 0.1
 #: Points of each estimate's history kept for the figure.
 SERIES_POINTS = 1000
 #: The format of a cached row: a change in what a row holds invalidates it.
-CACHE_FORMAT = 1
+CACHE_FORMAT = 2
 
 
 @dataclass(frozen=True)
@@ -65,10 +65,15 @@ class Section:
 
 
 def groups() -> list[list[str]]:
-    """Every row's ``[law, remedy, scenario]``: each law as printed, then the remedies."""
-    laws = [[label, AS_PRINTED] for label, _, _ in LAWS]
+    """Every row's ``[law, remedy, scenario]``, in the order a worker beside the report runs
+    them: the remedies and the laws the report's own runs do not build first, so that by the
+    time the worker reaches the others their compiled rollouts are in the cache (a rollout
+    is compiled by its structure, whatever its horizon)."""
     remedies = [[PROPOSED, label] for label, _ in REMEDIES]
-    return [[*g, sc] for g in laws + remedies for sc in SCENARIOS]
+    built_by_the_report = {label for label, _, _ in PAPER_LAWS}
+    laws = sorted(([label, AS_PRINTED] for label, _, _ in LAWS),
+                  key=lambda g: g[0] in built_by_the_report)  # fmt: skip
+    return [[*g, sc] for g in remedies + laws for sc in SCENARIOS]
 
 
 def _controller(law: str, remedy: str):
@@ -104,7 +109,8 @@ def long_row(r, short, horizon_s: float = HORIZON_S) -> dict:
     """The figures of one long run ``r`` and its 10 s run ``short``, JSON-ready.
 
     ``rate`` is each estimate's fitted rate over the run (per s) and ``late_rate`` over its
-    last quarter; ``half`` and ``end`` its value half-way and at the end; ``peak_u_tail`` and
+    last quarter; ``half``, ``late`` and ``end`` its value half-way, three quarters of the way
+    and at the end; ``peak_u_tail`` and
     ``tv_per_s_tail`` the largest ``|u|`` (N m) and TV(u)/s (N m/s, mean over the joints)
     over the last :data:`TAIL_S` s that ran (a tenth of a shorter ``horizon_s``), at the kept samples (every 10 ms: a lower
     bound on the 1 ms signal's); ``series`` each estimate at up to :data:`SERIES_POINTS`
@@ -121,7 +127,8 @@ def long_row(r, short, horizon_s: float = HORIZON_S) -> dict:
            "estimates": {}, "series": {"t": t[::step].tolist()}, "short": metric_row(short)}  # fmt: skip
     for name, x in _estimates(r).items():
         row["estimates"][name] = {"rate": _fit_rate(t, x), "late_rate": _fit_rate(t[quarter], x[quarter]),
-                                  "half": float(x[len(x) // 2]), "end": float(x[-1])}  # fmt: skip
+                                  "half": float(x[len(x) // 2]),
+                                  "late": float(x[quarter][0]), "end": float(x[-1])}  # fmt: skip
         row["series"][name] = x[::step].tolist()
     return row
 
@@ -169,22 +176,10 @@ def run_section(
         may not be built from two threads; one worker keeps the 1000 s path, sampled once,
         for every row).
     """
-    todo = groups()
-    rows, lock, recomputed = {}, threading.Lock(), [0]
-
-    def collect(item: dict) -> None:
-        with lock:
-            rows[tuple(item["group"])] = item["row"]
-            recomputed[0] += item["built"]
-            law, remedy, scenario = item["group"]
-            progress(len(rows), len(todo), f"long horizons: {law} ({remedy}) on {scenario}")
-
-    if workers == 0:
-        for group in todo:
-            collect(run_group(group, horizon_s))
-    else:
-        run_in_workers(__name__, todo, {"horizon_s": horizon_s}, collect, workers)
-    return Section({tuple(g): rows[tuple(g)] for g in todo}, horizon_s, recomputed[0])
+    rows, built = run_rows(__name__, groups(), {"horizon_s": horizon_s},
+                           lambda group: run_group(group, horizon_s),
+                           lambda g: f"long horizons: {g[0]} ({g[1]}) on {g[2]}", progress, workers)  # fmt: skip
+    return Section(rows, horizon_s, built)
 
 
 def run_count() -> int:
@@ -194,8 +189,8 @@ def run_count() -> int:
 
 def still_growing(estimate: dict) -> bool:
     """Whether an estimate was still growing at the end of its run (see :data:`STILL_GROWING`)."""
-    late, half, end = estimate["late_rate"], estimate["half"], estimate["end"]
-    return late is not None and late > 0 and end > (1 + STILL_GROWING) * abs(half)
+    rate, late, end = estimate["late_rate"], estimate["late"], estimate["end"]
+    return rate is not None and rate > 0 and end > (1 + STILL_GROWING) * abs(late)
 
 
 def bounded_verdict(section: Section, remedy: str = AS_PRINTED) -> tuple[str, str]:
@@ -211,7 +206,8 @@ def bounded_verdict(section: Section, remedy: str = AS_PRINTED) -> tuple[str, st
             f"left the workspace at {left:.1f} s" if left is not None else "tracked to the end"
         ]
         parts += [f"{_name(n)} still growing at {fmt(row['estimates'][n]['late_rate'])}/s "
-                  f"(from {fmt(row['estimates'][n]['half'])} half-way to {fmt(row['estimates'][n]['end'])})"
+                  f"(from {fmt(row['estimates'][n]['late'])} at three quarters of the run to "
+                  f"{fmt(row['estimates'][n]['end'])})"
                   for n in growing]  # fmt: skip
         evidence.append(f"`{sc}`: " + ", ".join(parts))
     verdict = "does not hold" if broken else f"holds over {section.horizon_s:g} s"
@@ -271,7 +267,7 @@ def render(section: Section, figure: str) -> list[str]:
         "Π̂' = γ⁻¹|s| (25) and θ̂' = κ⁻¹Ψsᵀ (26): wherever s is not exactly zero the estimates move, "
         "and Π̂ can only grow (DESIGN §16). Each estimate's rate is a least-squares slope over the run; "
         f"one is *growing* when its slope over the run's last quarter is positive and it rose by more than "
-        f"{STILL_GROWING:.0%} from half-way to the end. The last columns measure the law's 10 s run as "
+        f"{STILL_GROWING:.0%} over that quarter. The last columns measure the law's 10 s run as "
         "the rest of the report does, so the reader sees what a remedy costs in accuracy and chattering. "
         "The control figures of the long run are read at the kept samples (every 10 ms): lower bounds on "
         "the 1 ms signal's.",

@@ -10,7 +10,6 @@ recomputes none; the section says how many it recomputed.
 from __future__ import annotations
 
 import json
-import threading
 import warnings
 from dataclasses import dataclass, replace
 
@@ -26,7 +25,7 @@ from ..storage.provenance import software
 from .fair_comparison import SIMULATION_SOURCES
 from .progress import ProgressFn, no_progress
 from .report_tables import metric_row, metrics_lines
-from .workers import read_job, run_in_workers
+from .workers import read_job, run_rows
 
 #: The mechanisms and paths: (label, mechanism, scenario changes).
 CASES = (
@@ -102,22 +101,10 @@ def run_section(
     """
     groups = [[case, condition, label] for case, _, _ in CASES for condition, _ in CONDITIONS
               for label, _, _ in CONTROLLERS]  # fmt: skip
-    rows, lock, recomputed = {}, threading.Lock(), [0]
-
-    def collect(item: dict) -> None:
-        with lock:
-            rows[tuple(item["group"])] = item["row"]
-            recomputed[0] += item["built"]
-            case, condition, label = item["group"]
-            progress(len(rows), len(groups), f"beyond the five-bar: {label} on {case}, {condition}")
-
-    if workers == 0:
-        for group in groups:
-            collect(run_group(group, duration))
-    else:
-        run_in_workers(__name__, groups, {"duration": duration}, collect, workers)
-    ordered = {tuple(g): rows[tuple(g)] for g in groups}
-    return Section(ordered, recomputed[0])
+    rows, built = run_rows(__name__, groups, {"duration": duration},
+                           lambda group: run_group(group, duration),
+                           lambda g: f"beyond the five-bar: {g[2]} on {g[0]}, {g[1]}", progress, workers)  # fmt: skip
+    return Section(rows, built)
 
 
 def run_group(group: list, duration: float | None) -> dict:

@@ -33,19 +33,12 @@ from ..errors import InputError, TheoryWarning
 from ..sim.experiment import run_experiment
 from ..sim.hardware import Actuator, Sampling, Sensors
 from ..sim.scenario import BUILTIN, Scenario
+from .laws import ALL_LAWS
 from .progress import ProgressFn, no_progress
 from .workers import read_job, run_in_workers, worker_count
 
 #: (label, controller, surface): the report's laws and the two modern baselines.
-CONTROLLERS = [
-    ("IFOTSMC printed", "ifotsmc", "printed"),
-    ("IFOTSMC full-order", "ifotsmc", "full-order"),
-    ("RBFNN-SMC", "smc", None),
-    ("RBFNN-TSMC", "tsmc", None),
-    ("IFOTSMC model-based", "ifotsmc-model", "full-order"),
-    ("STA", "sta", None),
-    ("CTC", "ctc", None),
-]
+CONTROLLERS = ALL_LAWS
 SCENARIOS = ("nominal", "paper")
 #: The factors and their levels: (factor, level label, hardware).
 BASE_RATE_HZ = 1000.0

@@ -39,17 +39,12 @@ from ..storage.provenance import stamp, write_report
 from . import fair_comparison, long_horizons, other_mechanisms, real_robot
 from . import figures as figs
 from .derivation_report import checks_entry, derive
+from .laws import PAPER_LAWS
 from .progress import ProgressFn, no_progress
 from .report_tables import CHATTER_WINDOW, fmt, metric_row, metrics_lines, window_max
 
 #: (label, controller, surface) of every run, in the report's order.
-RUNS = [
-    ("IFOTSMC printed", "ifotsmc", "printed"),
-    ("IFOTSMC full-order", "ifotsmc", "full-order"),
-    ("RBFNN-SMC", "smc", None),
-    ("RBFNN-TSMC", "tsmc", None),
-    ("IFOTSMC model-based", "ifotsmc-model", "full-order"),
-]
+RUNS = PAPER_LAWS
 SCENARIOS = ["paper", "nominal", "smooth-friction"]
 
 #: The paper's accuracy claim (end-effector, m): "on the order of 1e-6 - 1e-7".

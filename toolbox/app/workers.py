@@ -16,6 +16,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
@@ -92,3 +93,54 @@ def run_in_workers(
     with ThreadPoolExecutor(workers) as pool:
         for done in [pool.submit(worker, share) for share in shares if share]:
             done.result()
+
+
+def run_rows(
+    module: str,
+    groups: list[list],
+    job: dict,
+    run_group: Callable[[list], dict],
+    describe: Callable[[list], str],
+    progress: Callable[[int, int, str], None],
+    workers: int,
+) -> tuple[dict[tuple, dict], int]:
+    """Every group's row, in this process or in worker interpreters, and how many were built.
+
+    Parameters
+    ----------
+    module : str
+        The module whose ``__main__`` runs groups in a worker (:func:`run_in_workers`).
+    groups : list of list
+        JSON-ready groups.
+    job : dict
+        What every worker also reads.
+    run_group : callable(group) -> dict
+        Runs one group here: ``{"group", "row", "built"}``, as a worker prints it.
+    describe : callable(group) -> str
+        The progress line of a finished group.
+    progress : callable(k, n, what)
+        Called as each group finishes.
+    workers : int
+        0: in this process; more: in that many worker interpreters.
+
+    Returns
+    -------
+    rows : dict
+        ``{tuple(group): row}``, in the order of ``groups``.
+    built : int
+        Rows computed anew (the others came from the cache).
+    """
+    rows, lock, built = {}, threading.Lock(), [0]
+
+    def collect(item: dict) -> None:
+        with lock:
+            rows[tuple(item["group"])] = item["row"]
+            built[0] += item["built"]
+            progress(len(rows), len(groups), describe(item["group"]))
+
+    if workers == 0:
+        for group in groups:
+            collect(run_group(group))
+    else:
+        run_in_workers(module, groups, job, collect, workers)
+    return {tuple(g): rows[tuple(g)] for g in groups}, built[0]
