@@ -137,7 +137,10 @@ class MechanismDescription:
 
 
 def _fail(key: str, message: str) -> DescriptionError:
-    return DescriptionError(f"{key}: {message}")
+    # A key read from the file may hold a newline or a control character: escaped, the
+    # message stays one line.
+    shown = key if key.isprintable() else key.encode("unicode_escape").decode("ascii")
+    return DescriptionError(f"{shown}: {message}")
 
 
 def _check_keys(table: object, allowed: tuple[str, ...], where: str) -> dict:

@@ -10,9 +10,19 @@ class FivebarError(Exception):
 
 
 class InputError(FivebarError, ValueError):
-    """A value given by the user is not allowed; the message names it and what is."""
+    """A value given by the user is not allowed; the message names it and what is.
+
+    The message is one line: a newline or control character that came from the user's
+    input (a key in a file, a value) is shown escaped.
+    """
 
     exit_code = 2
+
+    def __init__(self, message: object = "", *args: object) -> None:
+        if isinstance(message, str) and not message.isprintable():
+            message = "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii")
+                              for c in message)  # fmt: skip
+        super().__init__(message, *args)
 
 
 class ComputationError(FivebarError):

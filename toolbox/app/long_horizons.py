@@ -248,7 +248,7 @@ def table_lines(section: Section, rows: list[tuple[str, str]]) -> list[str]:
             ten = ("diverged at " + fmt(short["diverged_at_s"]) + " s"
                    if short["diverged_at_s"] is not None
                    else f"{fmt(short['steady_joint'])} / {fmt(short['disturbed_joint'])}")  # fmt: skip
-            lines.append(f"| {law} | {_cell(remedy)} | {sc} | {over} | " + " | ".join(_estimate_cells(row))
+            lines.append(f"| {law} | {_cell(remedy)} | `{sc}` | {over} | " + " | ".join(_estimate_cells(row))
                          + f" | {fmt(row['peak_u_tail'])} | {fmt(row['tv_per_s_tail'])} | {ten} "
                          f"| {fmt(short['tv_per_s'])} |")  # fmt: skip
     return lines

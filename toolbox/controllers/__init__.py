@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import inspect
+import typing
 from collections.abc import Collection
 from dataclasses import fields
 from importlib.metadata import entry_points
@@ -142,6 +143,11 @@ def make_controller(name: str, surface: str | None = None, **params: object) -> 
         raise InputError(
             f"{name}: unknown parameter(s) {unknown}; allowed: {', '.join(sorted(allowed)) or 'none'}"
         )
+    if pcls is not None:  # a group given as a table (a scenario's [controller]) is read as one
+        hints = typing.get_type_hints(pcls)
+        for key, value in params.items():
+            if isinstance(value, dict) and dataclasses.is_dataclass(hints[key]):
+                params[key] = from_record(hints[key], value, f"{name}.{key}.")
     try:
         return cls(params=pcls(**params)) if pcls is not None else cls()
     except TypeError as exc:

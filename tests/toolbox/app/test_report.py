@@ -17,7 +17,8 @@ from fivebar_smc.toolbox.app.reproduction_report import CHATTER_WINDOW, build_re
 VERDICTS = ("holds", "does not hold", "holds only")
 #: Every figure function of the report.
 FIGURE_FUNCTIONS = ("paths", "ee_errors", "controls", "adaptive_gains", "spectra", "lyapunov",
-                    "chattering_bars", "reversal_zoom", "robustness_map", "real_robot")  # fmt: skip
+                    "chattering_bars", "reversal_zoom", "robustness_map", "real_robot",
+                    "long_horizons")  # fmt: skip
 
 
 @pytest.fixture(scope="module")

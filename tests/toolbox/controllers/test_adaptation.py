@@ -196,3 +196,12 @@ def test_one_compiled_loop_serves_every_setting_of_the_options(functions):
         pytest.skip("needs a C compiler")
     assert one == other  # the values are constant states: no new build
     assert not np.array_equal(r1.Pi_hat, r2.Pi_hat)
+
+
+def test_a_scenario_file_may_set_the_options_as_a_table(capsys, tmp_path):
+    (tmp_path / "sc.toml").write_text('base = "paper"\nduration_s = 1.0\n[controller]\n'
+                                      'name = "smc"\nadaptation = { sigma = 0.1, weight_bound = 5.0 }\n')  # fmt: skip
+    code, out, err = run(capsys, "simulate", "--scenario", str(tmp_path / "sc.toml"), "--json")
+    assert code == 0, err
+    adaptation = json.loads(out)["provenance"]["controller"]["params"]["adaptation"]
+    assert adaptation["sigma"] == 0.1 and adaptation["weight_bound"] == 5.0
