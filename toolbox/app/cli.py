@@ -698,6 +698,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
         print(f"  tuned comparison: {n} tuning run(s) recomputed, the others read from the cache")
         print(f"  beyond the five-bar: {result['beyond_recomputed']} run(s) recomputed, the others "
               "read from the cache")  # fmt: skip
+        print(f"  long horizons: {result['long_horizons_recomputed']} row(s) recomputed, the "
+              "others read from the cache")  # fmt: skip
         for c in result["claims"]:
             print(f"  {c['claim']}\n      -> {c['verdict']}")
     return 0

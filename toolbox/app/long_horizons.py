@@ -38,11 +38,11 @@ SCENARIOS = ("nominal", "paper")
 #: are stable) and each remedy at its documented setting (DESIGN §16).
 PROPOSED = "IFOTSMC full-order"
 REMEDIES = (
-    ("sigma-modification, sigma = 0.1 /s", Adaptation(sigma=0.1)),
-    ("e-modification, nu = 0.01 s²/rad", Adaptation(e_mod=1e-2)),
-    ("dead zone, no adaptation while |s| ≤ 10 rad/s²", Adaptation(dead_zone=10.0)),
-    ("projection, Π̂ ≤ 2000 rad/s³ and ‖θ̂‖ ≤ 50", Adaptation(gain_bound=2e3, weight_bound=50.0)),
-    ("decreasing gain inside the band |s| < 10 rad/s²", Adaptation(band=10.0)),
+    ("sigma-modification, sigma = 0.1 /s", Adaptation(sigma=0.1, every_term=True)),
+    ("e-modification, nu = 0.01 s²/rad", Adaptation(e_mod=1e-2, every_term=True)),
+    ("dead zone, no adaptation while |s| ≤ 10 rad/s²", Adaptation(dead_zone=10.0, every_term=True)),
+    ("projection, Π̂ ≤ 2000 rad/s³ and ‖θ̂‖ ≤ 50", Adaptation(gain_bound=2e3, weight_bound=50.0, every_term=True)),
+    ("decreasing gain inside the band |s| < 10 rad/s²", Adaptation(band=10.0, every_term=True)),
 )  # fmt: skip
 AS_PRINTED = "as printed"
 #: An estimate still grows at the end of a run when its fitted rate over the last quarter

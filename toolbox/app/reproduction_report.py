@@ -759,7 +759,8 @@ def build_report(
         written = write_report(path, text)
         return {"path": str(path), "written": written, "seconds": seconds, "figures": sorted(names.values()),
                 "claims": [c.__dict__ for c in claims], "tuning_recomputed": fair.recomputed,
-                "beyond_recomputed": beyond.recomputed}  # fmt: skip
+                "beyond_recomputed": beyond.recomputed,
+                "long_horizons_recomputed": long.recomputed}  # fmt: skip
 
 
 __all__ = ["RUNS", "SCENARIOS", "Claim", "build_report", "evaluate_claims", "run_all"]

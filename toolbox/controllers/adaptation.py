@@ -19,11 +19,12 @@ move, and ``Pi_hat`` can only grow. Over a long horizon they drift without bound
   ``|s|`` is outside the band and shrinks inside it.
 
 Every option is off by default, so a law with the default :class:`Adaptation` is the
-paper's law, expression for expression. With any option on, a law computes every option's
-term, the others at their neutral values (0, or an unreachable bound), which leave the
-rate as printed to the last bit; the built-in laws keep the six values as constant states
-of their own (:meth:`Adaptation.initial_values`), so one compiled loop serves every
-setting of the options. Each is written once here, in CasADi, so it runs in every
+paper's law, expression for expression. The built-in laws keep the options' six values as
+constant states of their own (:meth:`Adaptation.initial_values`), so changing a value
+builds nothing; with ``every_term`` a law also computes the terms of the options that are
+off, at their neutral values (0, or an unreachable bound), which leave the rate as printed
+to the last bit: one compiled loop then serves every setting of every option (the report's
+study of the remedies), at about twice the cost of a step. Each is written once here, in CasADi, so it runs in every
 backend, the SIMD lanes and the exported C controller. A user's law applies them with
 :func:`gain_rate`, :func:`used_gain`, :func:`weight_rate` and :func:`used_weights`
 (``docs/controllers.md``).
@@ -69,6 +70,10 @@ class Adaptation:
         epsilon >= 0: inside ``|s_i| < epsilon`` a gain estimate decreases,
         ``Pi_hat' = gamma^-1 |s| sgn(|s| - epsilon)``, held at or above 0 (the unit of
         ``s``); 0: off. Applies to gains only.
+    every_term : bool
+        While any option is on, compute every option's term, those off at their neutral
+        values: the same bits as without, one compiled loop for every setting, a slower
+        step (default False: only the options that are on).
 
     Raises
     ------
@@ -82,8 +87,11 @@ class Adaptation:
     gain_bound: float | None = None
     weight_bound: float | None = None
     band: float = 0.0
+    every_term: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.every_term, bool):
+            raise InputError(f"adaptation.every_term={self.every_term!r}: needs true or false")
         for key in ("sigma", "e_mod", "dead_zone", "band"):
             v = getattr(self, key)
             if (
@@ -116,6 +124,13 @@ class Adaptation:
         :data:`UNBOUNDED`): the initial (and constant) states a law keeps them in."""
         return np.array([UNBOUNDED if getattr(self, k) is None else float(getattr(self, k))
                          for k in VALUE_NAMES])  # fmt: skip
+
+
+def _terms(a: Adaptation) -> tuple[str, ...]:
+    """The options whose terms a law computes: those on, or every one with ``every_term``."""
+    if not a.active:
+        return ()
+    return VALUE_NAMES if a.every_term else a.active
 
 
 def _values(a: Adaptation, values: ca.SX | None) -> dict:
@@ -151,23 +166,28 @@ def gain_rate(
     """
     if not a.active:
         return rate
-    v = _values(a, values)
+    v, on = _values(a, values), _terms(a)
     # Each term leaves the rate as it is at its neutral value: sgn(|s| - 0) and (|s| > 0)
     # differ from 1 only where s = 0, and there the printed rate is 0 too.
-    rate = rate * ca.sign(ca.fabs(s) - v["band"])  # Plestan et al.: shrink inside the band
-    rate = ca.if_else(estimate > 0, rate, ca.fmax(rate, 0))  # ... never below zero
-    rate = rate * (ca.fabs(s) > v["dead_zone"])
-    rate = rate - v["sigma"] * estimate
-    rate = rate - v["e_mod"] * ca.fabs(s) * estimate
-    # Projection: no rate outward at the bound.
-    return ca.if_else(ca.logic_or(estimate < v["gain_bound"], rate < 0), rate, 0)
+    if "band" in on:  # Plestan et al.: shrink inside the band, never below zero
+        rate = rate * ca.sign(ca.fabs(s) - v["band"])
+        rate = ca.if_else(estimate > 0, rate, ca.fmax(rate, 0))
+    if "dead_zone" in on:
+        rate = rate * (ca.fabs(s) > v["dead_zone"])
+    if "sigma" in on:
+        rate = rate - v["sigma"] * estimate
+    if "e_mod" in on:
+        rate = rate - v["e_mod"] * ca.fabs(s) * estimate
+    if "gain_bound" in on:  # projection: no rate outward at the bound
+        rate = ca.if_else(ca.logic_or(estimate < v["gain_bound"], rate < 0), rate, 0)
+    return rate
 
 
 def used_gain(a: Adaptation, estimate: ca.SX, values: ca.SX | None = None) -> ca.SX:
     """The gain the law applies (and results report): the estimate clipped to
     ``[0, gain_bound]`` while any option is on (the estimate itself, which the options keep
     at or above 0, where no bound is set), else the estimate itself."""
-    if not a.active:
+    if "gain_bound" not in _terms(a):
         return estimate
     return ca.fmin(ca.fmax(estimate, 0), _values(a, values)["gain_bound"])
 
@@ -197,26 +217,32 @@ def weight_rate(
     """
     if not a.active:
         return rate
-    v = _values(a, values)
+    v, on = _values(a, values), _terms(a)
     n = s.numel()
     nodes = weights.numel() // n
-    mask = ca.fabs(s) > v["dead_zone"]  # column j of the weights belongs to joint j
-    rate = ca.vec(ca.reshape(rate, nodes, n) * ca.repmat(mask.T, nodes, 1))
-    rate = rate - v["sigma"] * weights
-    rate = rate - v["e_mod"] * ca.norm_2(s) * weights
-    # Projection: the outward part removed on the ball's surface. The denominator is never
-    # below the bound's square (infinite for an unset bound), so a zero start divides by it.
-    bound = v["weight_bound"]
-    squared, inner, bound2 = ca.sumsqr(weights), ca.dot(weights, rate), bound * bound
-    outward = ca.logic_and(squared >= bound2, inner > 0)
-    return rate - ca.if_else(outward, inner / ca.fmax(squared, bound2), 0) * weights
+    if "dead_zone" in on:  # column j of the weights belongs to joint j
+        mask = ca.fabs(s) > v["dead_zone"]
+        rate = ca.vec(ca.reshape(rate, nodes, n) * ca.repmat(mask.T, nodes, 1))
+    if "sigma" in on:
+        rate = rate - v["sigma"] * weights
+    if "e_mod" in on:
+        rate = rate - v["e_mod"] * ca.norm_2(s) * weights
+    if "weight_bound" in on:
+        # Projection: the outward part removed on the ball's surface. The denominator is
+        # never below the bound's square (infinite for an unset bound), so a zero start
+        # divides by it.
+        bound = v["weight_bound"]
+        squared, inner, bound2 = ca.sumsqr(weights), ca.dot(weights, rate), bound * bound
+        outward = ca.logic_and(squared >= bound2, inner > 0)
+        rate = rate - ca.if_else(outward, inner / ca.fmax(squared, bound2), 0) * weights
+    return rate
 
 
 def used_weights(a: Adaptation, weights: ca.SX, values: ca.SX | None = None) -> ca.SX:
     """The weights the law applies (and results report): scaled into the ball
     ``||theta_hat||_F <= weight_bound`` while any option is on (unscaled without a bound),
     else the weights themselves."""
-    if not a.active:
+    if "weight_bound" not in _terms(a):
         return weights
     norm, bound = ca.norm_fro(weights), _values(a, values)["weight_bound"]
     return weights * ca.if_else(norm > bound, bound / norm, 1)

@@ -165,7 +165,8 @@ def test_the_options_neutral_values_leave_the_paper_s_law_to_the_last_bit():
     # estimate reaches) the run is the paper's law bit for bit.
     for law in ("ifotsmc", "smc"):
         printed = run_experiment(make_controller(law), "paper", duration=2.0)
-        neutral = make_controller(law, adaptation=Adaptation(gain_bound=1e299, weight_bound=1e299))
+        a = Adaptation(gain_bound=1e299, weight_bound=1e299, every_term=True)
+        neutral = make_controller(law, adaptation=a)
         assert neutral.params.adaptation.active
         r = run_experiment(neutral, "paper", duration=2.0)
         np.testing.assert_array_equal(r.theta, printed.theta)
@@ -190,8 +191,8 @@ def test_one_compiled_loop_serves_every_setting_of_the_options(functions):
         )  # fmt: skip
         return getattr(roll, "library", None), r
 
-    one, r1 = library(Adaptation(sigma=0.1))
-    other, r2 = library(Adaptation(dead_zone=10.0, gain_bound=50.0))
+    one, r1 = library(Adaptation(sigma=0.1, every_term=True))
+    other, r2 = library(Adaptation(dead_zone=10.0, gain_bound=50.0, every_term=True))
     if one is None:
         pytest.skip("needs a C compiler")
     assert one == other  # the values are constant states: no new build
@@ -205,3 +206,21 @@ def test_a_scenario_file_may_set_the_options_as_a_table(capsys, tmp_path):
     assert code == 0, err
     adaptation = json.loads(out)["provenance"]["controller"]["params"]["adaptation"]
     assert adaptation["sigma"] == 0.1 and adaptation["weight_bound"] == 5.0
+
+
+@pytest.mark.parametrize(
+    "option", [{"sigma": 0.1}, {"e_mod": 0.01}, {"dead_zone": 0.5}, {"band": 0.5},
+               {"gain_bound": 100.0, "weight_bound": 5.0}],
+)  # fmt: skip
+def test_every_term_gives_the_same_bits_as_the_options_alone(option):
+    # The report's study builds one loop for every remedy (every_term); a user's --set of one
+    # option builds only its terms: the same run, bit for bit.
+    alone = run_experiment(make_controller("ifotsmc", adaptation=Adaptation(**option)), "paper",
+                           duration=2.0)  # fmt: skip
+    every = run_experiment(
+        make_controller("ifotsmc", adaptation=Adaptation(**option, every_term=True)),
+        "paper",
+        duration=2.0,
+    )
+    np.testing.assert_array_equal(alone.theta, every.theta)
+    np.testing.assert_array_equal(alone.Pi_hat, every.Pi_hat)
