@@ -119,6 +119,18 @@ class Adaptation:
         """How many constant states a law keeps for the options: 6 when any is on, else 0."""
         return len(VALUE_NAMES) if self.active else 0
 
+    def with_states(self, sizes: dict[str, int]) -> dict[str, int]:
+        """A law's ``state_sizes`` with the options' constant states appended (as
+        ``"adaptation"``) while any option is on."""
+        return {**sizes, "adaptation": self.state_size()} if self.active else sizes
+
+    def with_initial_values(self, z: np.ndarray) -> np.ndarray:
+        """A law's initial states ``z`` (the options' last, :meth:`with_states`) with the
+        options' values set."""
+        if self.active:
+            z[-self.state_size() :] = self.initial_values()
+        return z
+
     def initial_values(self) -> np.ndarray:
         """The options' values in the order of :data:`VALUE_NAMES` (an unset bound as
         :data:`UNBOUNDED`): the initial (and constant) states a law keeps them in."""

@@ -256,15 +256,10 @@ class IFOTSMC(_IFOTSMCBase):
         sizes = {"F_hat": n, "theta_hat": self.params.rbf.nodes * n, "u_sw": n, "Pi_hat": n}
         if self.params.surface == "printed":
             sizes["integral"] = n
-        if self.params.adaptation.active:  # the options' values, constant states
-            sizes["adaptation"] = self.params.adaptation.state_size()
-        return sizes
+        return self.params.adaptation.with_states(sizes)  # the options' values, constant states
 
     def initial_state(self, n: int) -> np.ndarray:
-        z = super().initial_state(n)
-        if self.params.adaptation.active:
-            z[-self.params.adaptation.state_size() :] = self.params.adaptation.initial_values()
-        return z
+        return self.params.adaptation.with_initial_values(super().initial_state(n))
 
     def control(self, c: ControlContext) -> ca.SX:
         parts = self.split(c.z, c.theta.numel())

@@ -40,16 +40,10 @@ class NetworkSlidingController(Controller):
     def state_sizes(self, n: int) -> dict[str, int]:
         for key in self.vector_gains:
             require_length(self.name, key, getattr(self.params, key), n)
-        sizes = {"theta_hat": self.params.rbf.nodes * n}
-        if self.params.adaptation.active:  # the options' values, constant states
-            sizes["adaptation"] = self.params.adaptation.state_size()
-        return sizes
+        return self.params.adaptation.with_states({"theta_hat": self.params.rbf.nodes * n})
 
     def initial_state(self, n: int) -> np.ndarray:
-        z = super().initial_state(n)
-        if self.params.adaptation.active:
-            z[-self.params.adaptation.state_size() :] = self.params.adaptation.initial_values()
-        return z
+        return self.params.adaptation.with_initial_values(super().initial_state(n))
 
     def _terms(self, c: ControlContext) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
         n = c.theta.numel()
