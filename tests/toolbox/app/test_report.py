@@ -79,7 +79,8 @@ def test_report_has_every_section_and_computed_verdicts(report):
     text = (out / "reproduction.md").read_text()
     for heading in ("## Claims of the paper", "## Metrics", "## Sliding dynamics", "## Evidence for the findings",
                     "## Toward the real robot", "## Where the paper is ambiguous",
-                    "## A fair comparison", "## Which reading reproduces the paper"):  # fmt: skip
+                    "## A fair comparison", "## Which reading reproduces the paper",
+                    "## Long horizons", "### The standard remedies"):  # fmt: skip
         assert heading in text
     assert len(result["claims"]) == 6
     assert all(c["verdict"].startswith(VERDICTS) for c in result["claims"])
