@@ -131,6 +131,14 @@ def usable_cache_root() -> Path:
         return _private_fallback(root, f"cache folder {str(root)!r} cannot be written",
                                  CacheFallbackWarning)  # fmt: skip
     why = untrusted_reason(root, contents=False, ancestors=True)
+    if why is not None and root.is_symlink():
+        # A cache folder linked elsewhere (another disk, say): trusted if the link's own
+        # folders and the folder it points to both are.
+        target = root.resolve()
+        why = untrusted_reason(root.parent, contents=False, ancestors=True) or untrusted_reason(
+            target, contents=False, ancestors=True)  # fmt: skip
+        if why is None:
+            return target
     if why is not None:
         return _private_fallback(root, f"cache folder {str(root)!r} is not trusted: {why}",
                                  UntrustedCacheWarning)  # fmt: skip

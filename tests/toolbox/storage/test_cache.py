@@ -265,3 +265,20 @@ def test_an_untrusted_entry_warns_once_per_process(root):
     assert not cache.is_cached("other", "k2")
     cache.cached_build("other", "k2", _writer(calls))
     assert cache.is_cached("other", "k2") and (root / "other-k2" / "data.txt").exists()
+
+
+def test_a_cache_folder_linked_to_a_private_one_is_used_there(tmp_path, monkeypatch):
+    real = tmp_path / "disk" / "cache"
+    real.mkdir(parents=True, mode=0o700)
+    (tmp_path / "home").mkdir()
+    (tmp_path / "home" / "cache").symlink_to(real)
+    monkeypatch.setenv("FIVEBAR_SMC_CACHE", str(tmp_path / "home" / "cache"))
+    entry, _ = cache.cached_build("lib", "k1", _writer([]))
+    assert entry.parent == real.resolve()
+    (tmp_path / "disk").chmod(0o777)  # now anyone could swap the folder it points to
+    try:
+        with pytest.warns(cache.UntrustedCacheWarning, match="above the cache"):
+            again, _ = cache.cached_build("lib", "k1", _writer([]))
+        assert not again.is_relative_to(tmp_path)
+    finally:
+        (tmp_path / "disk").chmod(0o700)
