@@ -15,6 +15,10 @@ import numpy as np
 
 from .signals import SignalError
 
+#: What NumPy's NPZ reader raises on a damaged or foreign file (the toolbox's reader too).
+NPZ_ERRORS = (OSError, KeyError, ValueError, EOFError, MemoryError, zipfile.BadZipFile,
+              zlib.error)  # fmt: skip
+
 
 class SavedResultError(SignalError):
     """A file that cannot be read as a result; the message says why.
@@ -135,8 +139,7 @@ def load_npz(path: Path) -> SavedSignals:
             meta = json.loads(str(data["metadata"]))
             arrays = {k: np.asarray(data[k], float) for k in ("t", "u", "s", "theta", "theta_d")}
             P, P_d = (np.asarray(data[k], float) if k in data else None for k in ("P", "P_d"))
-    except (OSError, KeyError, ValueError, EOFError, MemoryError, RecursionError,
-            zipfile.BadZipFile, zlib.error) as exc:  # fmt: skip
+    except (*NPZ_ERRORS, RecursionError) as exc:
         raise SavedResultError(f"{str(path)!r}: not a saved result ({type(exc).__name__}: "
                                f"{exc})") from None  # fmt: skip
     if not isinstance(meta, dict):

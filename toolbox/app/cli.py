@@ -350,11 +350,7 @@ def _controller_settings(controller: str, items: list[str]) -> dict[str, object]
             params[key] = _setting(key, text, hints[key])
         else:
             params[key] = text  # unknown or a group: make_controller names what is allowed
-    for head, values in sub.items():
-        try:
-            params[head] = nested[head][0](**values)
-        except TypeError as exc:
-            raise InputError(f"--set {head}.*: {exc}") from None
+    params.update(sub)  # a group as a table: make_controller reads it as its dataclass
     return params
 
 

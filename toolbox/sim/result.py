@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import typing
-import zipfile
-import zlib
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -15,6 +13,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from fivebar_smc.analysis.lyapunov import lyapunov_function
+from fivebar_smc.analysis.saved import NPZ_ERRORS
 
 from ..errors import InputError
 from ..storage.atomic import writable_folder
@@ -278,10 +277,6 @@ class SimulationResult:
         return fig
 
 
-#: What a damaged or foreign file makes NumPy's NPZ reader raise.
-_NPZ_ERRORS = (OSError, ValueError, KeyError, EOFError, MemoryError, zipfile.BadZipFile, zlib.error)
-
-
 def _read_npz(path: Path, names: Sequence[str]) -> tuple[dict[str, np.ndarray], dict]:
     """The float arrays ``names`` present in an NPZ and its JSON metadata (a table);
     :class:`InputError` naming the file for anything else (no array is ever unpickled)."""
@@ -290,7 +285,7 @@ def _read_npz(path: Path, names: Sequence[str]) -> tuple[dict[str, np.ndarray], 
         with np.load(path, allow_pickle=False) as data:
             text = str(data["metadata"]) if "metadata" in data else None
             arrays = {n: data[n] for n in names if n in data}
-    except _NPZ_ERRORS as exc:
+    except NPZ_ERRORS as exc:
         raise InputError(f"{where}: not a result NPZ ({type(exc).__name__}: {exc})") from None
     if text is None:
         raise InputError(f"{where}: holds no metadata; not a result of to_npz")

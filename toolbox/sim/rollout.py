@@ -414,8 +414,7 @@ def compile_rollout(
     try:
         return CompiledRollout(library, step, final, times, every, n_hoisted)
     except (OSError, AttributeError) as exc:  # a library that will not load is rebuilt once
-        library, n_hoisted = _library(step, final, force=True)
-        _LIBRARIES.pop((id(step), final), None)
+        library, n_hoisted = _library(step, final, force=True)  # in place: the kept path holds
         try:
             return CompiledRollout(library, step, final, times, every, n_hoisted)
         except (OSError, AttributeError):
