@@ -25,19 +25,32 @@ ALLOWED: dict[str, set[str]] = {
     "analysis": set(),
     "toolbox.errors": set(),
     "toolbox.storage": {"toolbox.errors"},
-    "toolbox.dynamics": {"toolbox.errors", "toolbox.storage", "derivation"},
+    "toolbox.codegen": {"toolbox.errors", "toolbox.storage"},
+    "toolbox.dynamics": {"toolbox.errors", "toolbox.storage", "toolbox.codegen", "derivation"},
     "toolbox.controllers": {"toolbox.errors", "toolbox.storage", "toolbox.dynamics"},
     "toolbox.sim": {
         "toolbox.errors",
         "toolbox.storage",
+        "toolbox.codegen",
         "toolbox.dynamics",
         "toolbox.controllers",
+        "derivation",
+        "analysis",
+    },
+    "toolbox.studies": {
+        "toolbox.errors",
+        "toolbox.storage",
+        "toolbox.codegen",
+        "toolbox.dynamics",
+        "toolbox.controllers",
+        "toolbox.sim",
         "derivation",
         "analysis",
     },
     "toolbox.interop": {
         "toolbox.errors",
         "toolbox.storage",
+        "toolbox.codegen",
         "toolbox.dynamics",
         "toolbox.controllers",
         "toolbox.sim",
@@ -48,7 +61,9 @@ ALLOWED: dict[str, set[str]] = {
         "toolbox.storage",
         "toolbox.dynamics",
         "toolbox.controllers",
+        "toolbox.codegen",
         "toolbox.sim",
+        "toolbox.studies",
         "toolbox.interop",
         "derivation",
         "analysis",
@@ -282,7 +297,7 @@ def test_the_wheel_installs_one_namespace_and_nothing_under_the_bare_names(tmp_p
     extra = tops - {"fivebar_smc"}
     assert len(extra) == 1 and extra.pop().endswith(".dist-info"), tops
     assert "fivebar_smc/__init__.py" not in names
-    assert "fivebar_smc/toolbox/sim/c/rollout_driver.c" in names
+    assert "fivebar_smc/toolbox/codegen/c/rollout_driver.c" in names
     for name in MODULES:
         path = name.replace(".", "/")
         assert f"fivebar_smc/{path}.py" in names or f"fivebar_smc/{path}/__init__.py" in names, name

@@ -26,8 +26,10 @@ import casadi as ca
 import control
 import numpy as np
 
+from ..codegen.lanes import lane_isa
+from ..codegen.rollout import sample_times
+from ..codegen.toolchain import c_compiler
 from ..controllers import Adaptation, make_controller
-from ..dynamics.c_export import c_compiler
 from ..dynamics.model import load_functions
 from ..dynamics.parameters import FiveBarParameters
 from ..errors import TheoryWarning
@@ -36,16 +38,15 @@ from ..interop.jax_loop import JaxClosedLoop, jax_available
 from ..interop.numba_loop import NumbaClosedLoop, numba_available
 from ..interop.numpy_loop import NumpyClosedLoop, reference_samples
 from ..interop.python_control import closed_loop_iosystem
+from ..sim.backend import build_batch_rollout, build_rollout
 from ..sim.closed_loop import rk4_step
 from ..sim.experiment import batch_inputs, run_experiment, scenario_loop
 from ..sim.hardware import Actuator, Sampling, Sensors
 from ..sim.integration import Integration
-from ..sim.lanes import build_batch_rollout, lane_isa
+from ..sim.joint_trajectory import circle_trajectory, stage_reference
 from ..sim.plant import five_bar_control_model, five_bar_plant
-from ..sim.rollout import build_rollout
 from ..sim.scenario import BUILTIN
-from ..sim.sweep import run_sweep, sample_scenarios
-from ..sim.trajectory import circle_trajectory, sample_times, stage_reference
+from ..studies.sweep import run_sweep, sample_scenarios
 from .progress import ProgressFn, no_progress
 
 TARGETS = {"derive_cold_s": 60.0, "derive_warm_s": 2.0, "eval_M_C_us": 20.0, "simulate_10s_s": 1.0,

@@ -559,7 +559,7 @@ def _with_mechanism(scenario, mechanism: str):
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from ..sim.scenario import load_scenario
-    from ..sim.sweep import run_sweep
+    from ..studies.sweep import run_sweep
     from .sweep_output import write_sweep
 
     controller = _controller_of(args)
@@ -623,8 +623,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
     from ..controllers.gains import gain_values, search_space
     from ..sim.scenario import load_scenario
-    from ..sim.tuning import TuningSettings, tune
     from ..storage.atomic import publish_folder
+    from ..studies.tuning import TuningSettings, tune
     from .progress import stderr_progress
 
     controller = _controller_of(args)

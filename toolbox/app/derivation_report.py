@@ -13,7 +13,7 @@ import shutil
 import time
 from pathlib import Path
 
-from ..dynamics.c_export import c_compiler
+from ..codegen.toolchain import c_compiler
 from ..dynamics.checks import run_all, verdicts
 from ..dynamics.mechanism import load_mechanism
 from ..dynamics.model import (

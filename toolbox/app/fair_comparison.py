@@ -1,7 +1,7 @@
 """The report's "A fair comparison" and "Which reading reproduces the paper" (DESIGN §14).
 
 **A fair comparison.** Every controller is tuned the same way
-(:func:`~fivebar_smc.toolbox.sim.tuning.tune`: the same budget of simulations, seed,
+(:func:`~fivebar_smc.toolbox.studies.tuning.tune`: the same budget of simulations, seed,
 population and constraints, each over its declared space) on ``smooth-friction`` and
 on ``paper``, and its tuned figures stand beside those at its Table 2 gains. The
 sensitivities of the smooth surrogate to every gain (by AD) at the tuned gains on
@@ -35,12 +35,12 @@ from ..controllers.gains import GainRange, search_space, with_gains
 from ..errors import TheoryWarning
 from ..sim.experiment import run_experiment
 from ..sim.scenario import BUILTIN, scenario_record
-from ..sim.sensitivity import sensitivity
-from ..sim.tuning import TuningSettings, tune
 from ..storage.cache import cached_build, hash_key
 from ..storage.provenance import software
+from ..studies.sensitivity import sensitivity
+from ..studies.tuning import TuningSettings, tune
+from .hardware_matrix import CONTROLLERS
 from .progress import ProgressFn, no_progress
-from .real_robot import CONTROLLERS
 from .workers import read_job, run_in_workers, worker_count
 
 SCENARIOS = ("smooth-friction", "paper")

@@ -16,9 +16,9 @@ from dataclasses import dataclass, replace
 from ..controllers import controller_record, make_controller
 from ..dynamics.mechanism import load_mechanism
 from ..errors import TheoryWarning
+from ..sim.desired_path import Circle, Trajectory
 from ..sim.experiment import run_experiment
 from ..sim.integration import Integration
-from ..sim.paths import Circle, Trajectory
 from ..sim.scenario import BUILTIN, Scenario, scenario_record
 from ..storage.cache import cached_build, hash_key
 from ..storage.provenance import software

@@ -31,12 +31,12 @@ from ..dynamics.model import load_functions
 from ..errors import InputError, TheoryWarning
 from ..sim.experiment import run_experiment
 from ..sim.integration import Integration
+from ..sim.joint_trajectory import circle_trajectory
 from ..sim.scenario import BUILTIN, Disturbance
-from ..sim.sweep import run_sweep, sweep_chunk
-from ..sim.trajectory import circle_trajectory
 from ..storage.atomic import publish_folder
 from ..storage.provenance import stamp, write_report
-from . import fair_comparison, long_horizons, other_mechanisms, real_robot
+from ..studies.sweep import run_sweep, sweep_chunk
+from . import fair_comparison, hardware_matrix, long_horizons, other_mechanisms
 from . import figures as figs
 from .derivation_report import checks_entry, derive
 from .laws import PAPER_LAWS
@@ -434,7 +434,7 @@ def render(
     long=None,
 ) -> str:
     """The Markdown of the reproduction report (``robot``: the matrix of
-    :func:`~fivebar_smc.toolbox.app.real_robot.run_matrix`; ``fair``: the tuned comparison
+    :func:`~fivebar_smc.toolbox.app.hardware_matrix.run_matrix`; ``fair``: the tuned comparison
     of :func:`~fivebar_smc.toolbox.app.fair_comparison.run_comparison`; ``long``: the
     section of :func:`~fivebar_smc.toolbox.app.long_horizons.run_section`; each section left
     out when None)."""
@@ -561,8 +561,8 @@ def render(
             "",
         ]
     if robot is not None:
-        lines += real_robot.render(
-            robot, {sc: fig[f"real_robot_{sc}"] for sc in real_robot.SCENARIOS}, duration
+        lines += hardware_matrix.render(
+            robot, {sc: fig[f"real_robot_{sc}"] for sc in hardware_matrix.SCENARIOS}, duration
         )
     if fair is not None:
         lines += fair_comparison.render(fair, duration)
@@ -638,7 +638,7 @@ def build_report(
     out = Path(out)
     with_mujoco = mujoco_available()
     n_mujoco = len(RUNS) * len(PLANT_SCENARIOS) if with_mujoco else 1
-    n_robot = len(real_robot.SCENARIOS) * len(real_robot.CONTROLLERS)
+    n_robot = len(hardware_matrix.SCENARIOS) * len(hardware_matrix.CONTROLLERS)
     n_fair = fair_comparison.group_count()
     n_beyond = other_mechanisms.run_count()
     n_long = long_horizons.run_count()
@@ -661,7 +661,7 @@ def build_report(
     # stages below, which leave a core idle much of the time (MuJoCo's Python loop,
     # single-threaded C builds); they need only the derived dynamics, cached by now.
     with ThreadPoolExecutor(4) as background:
-        robot_future = background.submit(real_robot.run_matrix, duration, progress=run_stage)
+        robot_future = background.submit(hardware_matrix.run_matrix, duration, progress=run_stage)
         fair_future = background.submit(fair_comparison.run_comparison, duration,
                                         progress=run_stage)  # fmt: skip
         beyond_future = background.submit(other_mechanisms.run_section, duration,
@@ -706,7 +706,7 @@ def build_report(
             names["reversal"] = "reversal_zoom.png"
         names["robustness"] = "robustness_map.png"
         names["long_horizons"] = "long_horizons.png"
-        for sc in real_robot.SCENARIOS:
+        for sc in hardware_matrix.SCENARIOS:
             names[f"real_robot_{sc}"] = f"real_robot_{sc}.png"
 
         def fill(folder: Path) -> None:
@@ -726,10 +726,10 @@ def build_report(
                 grid, labels, MAP_DISTURBANCES, MAP_COULOMBS, folder / names["robustness"]
             )
             robot_labels, factors = (
-                [lb for lb, _, _ in real_robot.CONTROLLERS],
-                real_robot.factors(),
+                [lb for lb, _, _ in hardware_matrix.CONTROLLERS],
+                hardware_matrix.factors(),
             )
-            for sc in real_robot.SCENARIOS:
+            for sc in hardware_matrix.SCENARIOS:
                 figs.real_robot(
                     robot, robot_labels, factors, sc, folder / names[f"real_robot_{sc}"]
                 )
@@ -745,7 +745,7 @@ def build_report(
             derive(out)
             seconds = time.perf_counter() - start
             n_runs = (len(runs) + (len(mj_runs) if mj_runs else 0) + len(grid) + sweep.samples
-                      + real_robot.run_count() + fair_comparison.run_count(fair)
+                      + hardware_matrix.run_count() + fair_comparison.run_count(fair)
                       + other_mechanisms.run_count() + 2 * long_horizons.run_count())  # fmt: skip
             text = render(runs, metrics, claims, sliding, scale, reversal, names, stamp(seconds, f"{n_runs} runs"),
                           duration, mj_runs, sweep, grid, robot, fair, beyond, long)  # fmt: skip

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..sim.sweep import METRICS, SweepResult
 from ..storage.atomic import publish_folder
+from ..studies.sweep import METRICS, SweepResult
 
 
 def write_sweep(result: SweepResult, out: Path) -> list[Path]:

@@ -9,8 +9,6 @@ so that the object links beside any other code, CasADi-generated or not.
 from __future__ import annotations
 
 import os
-import shutil
-import subprocess
 from dataclasses import dataclass, replace
 from itertools import groupby
 from pathlib import Path
@@ -19,7 +17,6 @@ import casadi as ca
 
 from fivebar_smc.derivation.models import FIVE_BAR_PARAMETER_NAMES
 
-from ..errors import ComputationError
 from ..storage.atomic import publish_folder
 from .functions import SIGNATURES
 from .parameters import FiveBarParameters
@@ -32,35 +29,6 @@ PREFIX = "fivebar_"
 #: Configuration of the README's C example: actuated angles (rad) and rates (rad/s).
 EXAMPLE_THETA = (1.9, 1.2)
 EXAMPLE_DTHETA = (0.3, -0.7)
-
-
-def c_compiler() -> str | None:
-    """The C compiler to use: ``$CC``, else ``cc``/``gcc``/``clang`` on the PATH, else None."""
-    for cand in (os.environ.get("CC"), "cc", "gcc", "clang"):
-        if cand and shutil.which(cand):
-            return cand
-    return None
-
-
-def compile_shared(
-    source: Path, library: Path, flags: tuple[str, ...] = ("-O2",), libraries: tuple[str, ...] = ()
-) -> Path:
-    """Compile ``source`` into the shared library ``library``, linked with ``-lm`` and
-    ``libraries`` (after the source, where linkers look for them).
-
-    Raises
-    ------
-    ComputationError
-        No C compiler is found, or it fails (its message is included).
-    """
-    cc = c_compiler()
-    if cc is None:
-        raise ComputationError("no C compiler found (set CC, or install cc/gcc/clang)")
-    cmd = [cc, *flags, "-fPIC", "-shared", str(source), "-o", str(library), "-lm", *libraries]
-    done = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    if done.returncode != 0:
-        raise ComputationError(f"{' '.join(cmd)} failed: {done.stderr.strip()[:2000]}")
-    return library
 
 
 def _unit(name: str) -> str:

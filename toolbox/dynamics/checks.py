@@ -32,7 +32,8 @@ from fivebar_smc.derivation.models import (
     two_link_textbook,
 )
 
-from .c_export import CTarget, c_compiler, compile_shared, five_bar_target, write_c
+from ..codegen.toolchain import c_compiler, compile_shared
+from .c_export import CTarget, five_bar_target, write_c
 from .functions import serial_functions
 from .model import SINGULARITY_TOLERANCE
 from .mujoco_model import MujocoFiveBar, routed_warnings

@@ -22,7 +22,7 @@ import sympy as sp
 
 from fivebar_smc.derivation.description import parse_description
 
-from .c_export import c_compiler
+from ..codegen.toolchain import c_compiler
 from .checks import (
     TOLERANCES,
     States,

@@ -24,8 +24,8 @@ import numpy as np
 from ..controllers.base import Controller
 from ..controllers.model import ControlModel
 from ..sim.closed_loop import sampled_controller
+from ..sim.joint_trajectory import JointTrajectory
 from ..sim.plant import Plant
-from ..sim.trajectory import JointTrajectory
 
 
 def _names(prefix: str, n: int) -> list[str]:

@@ -9,25 +9,29 @@ surfaces need the acceleration error), so there is no algebraic loop.
 :func:`rk4_step` is one fixed-step classical Runge-Kutta step of it;
 :func:`rollout_function` the whole horizon as one CasADi function (a
 ``mapaccum`` of that step, or a SUNDIALS integrator), which
-:mod:`fivebar_smc.toolbox.sim.rollout` runs compiled or in the virtual machine.
+:mod:`fivebar_smc.toolbox.codegen.rollout` runs compiled or in the virtual machine.
 """
 
 from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import ClassVar
 
 import casadi as ca
 import numpy as np
 
+from ..codegen.rollout import FixedStep, fixed_step_rollout, sample_times
 from ..controllers.base import ControlContext, Controller, for_joints
 from ..controllers.gains import gain_values, symbolic_gains
 from ..controllers.model import ControlModel
 from ..errors import InputError
+from ..storage.memo import by_identity, memo
 from .integration import Integration
+from .joint_trajectory import JointTrajectory, stage_reference
 from .plant import Plant
-from .reciprocals import divisions_as_products
-from .trajectory import JointTrajectory, sample_times, stage_reference
+
+_STEPS = memo("RK4 steps of built loops", 32)
 
 
 class BindsStructure:
@@ -174,7 +178,7 @@ class ClosedLoop(BindsStructure):
     """The closed loop as CasADi functions.
 
     The desired path enters as data: ``r = (theta_d, dtheta_d, ddtheta_d)`` at
-    the time of the call, sampled beforehand (:func:`fivebar_smc.toolbox.sim.trajectory.stage_reference`).
+    the time of the call, sampled beforehand (:func:`fivebar_smc.toolbox.sim.joint_trajectory.stage_reference`).
 
     Attributes
     ----------
@@ -211,6 +215,15 @@ class ClosedLoop(BindsStructure):
     bound: tuple[int, ...] = ()
     tuned: tuple[str, ...] = ()
 
+    #: The loop also runs under a variable-step solver (:func:`rollout_function`).
+    always_fixed_step: ClassVar[bool] = False
+
+    def fixed_step(self, dt: float, names: tuple[str, ...] = ()) -> FixedStep:
+        """One RK4 step of ``dt`` (s) keeping the outputs ``names`` (:func:`rk4_step`), built once
+        a process for each (loop, dt, names), so every horizon reuses one compiled library."""
+        return by_identity(_STEPS, self, (dt, names), lambda: FixedStep(
+            rk4_step(self, dt, names), self.stacked_outputs(names, "final_outputs"), dt))  # fmt: skip
+
     def initial_state(self, controller: Controller, theta0, dtheta0) -> np.ndarray:
         """``x`` at ``t = 0``: the plant at ``(theta0, dtheta0)`` (rad, rad/s), the law at its
         initial state."""
@@ -229,7 +242,7 @@ class ClosedLoop(BindsStructure):
 
     def inputs(self, steps: int, dt: float, hardware=None) -> LoopInputs:
         """The desired path at the RK4 stages of ``steps`` steps of ``dt`` (s)
-        (:func:`~fivebar_smc.toolbox.sim.trajectory.stage_reference`, not copied;
+        (:func:`~fivebar_smc.toolbox.sim.joint_trajectory.stage_reference`, not copied;
         ``hardware`` is unused)."""
         reference = stage_reference(self.trajectory, steps, dt)
         return LoopInputs((reference.per_step.T, reference.end), reference.samples,
@@ -390,7 +403,7 @@ def rk4_step(loop: ClosedLoop, dt: float, names: tuple[str, ...] = ()) -> ca.Fun
     """One classical Runge-Kutta step ``(x, t, p, r3) -> (x_next, y)`` of the closed loop.
 
     ``r3`` is the desired path at ``t``, ``t + dt/2`` and ``t + dt`` (one row of
-    :attr:`~fivebar_smc.toolbox.sim.trajectory.StageReference.per_step`); ``y`` the stacked output
+    :attr:`~fivebar_smc.toolbox.sim.joint_trajectory.StageReference.per_step`); ``y`` the stacked output
     signals at ``(t, x)`` (they share the first stage)."""
     nx, n_p, m = loop.n_states, len(loop.parameter_values), 3 * loop.n
     x, t, p, r3 = ca.SX.sym("x", nx), ca.SX.sym("t"), ca.SX.sym("p", n_p), ca.SX.sym("r3", 3 * m)
@@ -404,7 +417,7 @@ def rk4_step(loop: ClosedLoop, dt: float, names: tuple[str, ...] = ()) -> ca.Fun
     # cse: the stages and the outputs share subexpressions once inlined.
     step = ca.Function("rk4_step", [x, t, p, r3], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), y],
                        ["x", "t", "p", "r3"], ["x_next", "y"], {"cse": True})  # fmt: skip
-    return divisions_as_products(step)
+    return step
 
 
 #: Most internal steps a variable-step solver may take within one output step ``dt``.
@@ -417,7 +430,7 @@ def rollout_function(
     """A CasADi function ``(x0, p, ref, ref_end) -> (x, y)`` over the whole horizon.
 
     ``ref`` (9 n x steps) and ``ref_end`` (3 n) are the desired path at the RK4
-    stages (:func:`fivebar_smc.toolbox.sim.trajectory.stage_reference`, transposed); ``p`` is read
+    stages (:func:`fivebar_smc.toolbox.sim.joint_trajectory.stage_reference`, transposed); ``p`` is read
     except in the entries ``loop.bound``; ``x`` the states
     at samples 0 .. steps and ``y`` the stacked output signals ``names`` (default
     all of :data:`LOOP_SIGNALS`) there. The variable-step solvers evaluate the path
@@ -443,23 +456,5 @@ def rollout_function(
         ca.DM(times).T, ca.horzcat(x0, xs), ca.repmat(p, 1, steps + 1),
         ca.horzcat(ref[:m, :], ref_end),
     )  # fmt: skip
-    return ca.Function("rollout", [x0, p, ref, ref_end], [ca.horzcat(x0, xs), ys],
-                       ["x0", "p", "ref", "ref_end"], ["x", "y"])  # fmt: skip
-
-
-def fixed_step_rollout(step: ca.Function, final: ca.Function, times: np.ndarray) -> ca.Function:
-    """``(x0, p, ref, ref_end) -> (x, y)``: ``step`` ``(x, t, p, r) -> (x_next, y)`` accumulated
-    over the samples ``times`` (a ``mapaccum``), and ``final`` ``(t, x, p, r) -> y`` at the last.
-
-    The compiled rollout's C driver makes the same calls on the same numbers."""
-    steps = len(times) - 1
-    x0, p = ca.MX.sym("x0", step.numel_in(0)), ca.MX.sym("p", step.numel_in(2))
-    ref, ref_end = (
-        ca.MX.sym("ref", step.numel_in(3), steps),
-        ca.MX.sym("ref_end", final.numel_in(3)),
-    )
-    roll = step.mapaccum("rollout", steps, [0], [0])
-    xs, ys = roll(x0, ca.DM(times[:-1]).T, ca.repmat(p, 1, steps), ref)
-    ys = ca.horzcat(ys, final(times[-1], xs[:, -1], p, ref_end))
     return ca.Function("rollout", [x0, p, ref, ref_end], [ca.horzcat(x0, xs), ys],
                        ["x0", "p", "ref", "ref_end"], ["x", "y"])  # fmt: skip

@@ -28,21 +28,21 @@ from ..storage.provenance import software
 from ..storage.records import from_record, to_record
 from .closed_loop import ClosedLoop, build_closed_loop
 from .integration import Integration
+from .joint_trajectory import validate_path
 from .mujoco_loop import simulate_mujoco
 from .plant import five_bar_control_model, five_bar_plant, model_values, plant_values
 from .result import SimulationResult
+from .run_setup import run_setup, structure_parts
 from .sampled_loop import SampledLoop, build_sampled_loop
 from .scenario import Scenario, load_scenario, scenario_from_record, scenario_record
-from .setup import run_setup, structure_parts
 from .simulation import check_divergence, check_memory, loop_and_rollout, signal_rows, simulate
-from .trajectory import validate_path
 
 PLANTS = ("model", "mujoco")
 
 
 def structure_key(controller: Controller, sc: Scenario) -> tuple:
     """What a built loop depends on besides its parameter values: the mechanism, the path, the
-    geometry (:func:`~fivebar_smc.toolbox.sim.setup.structure_parts`), the controller, the
+    geometry (:func:`~fivebar_smc.toolbox.sim.run_setup.structure_parts`), the controller, the
     friction model, the readings and the hardware's structure."""
     mechanism, circle, path, geometry = structure_parts(sc)
     return (mechanism, controller, circle, path, sc.friction.model, sc.friction.enters,

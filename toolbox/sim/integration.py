@@ -10,34 +10,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ..codegen.rollout import check_save_every
 from ..errors import InputError
 
 #: Integration methods: fixed-step RK4, and SUNDIALS' variable-step solvers (for checking).
 INTEGRATORS = ("rk4", "cvodes", "idas")
 #: Where an RK4 rollout runs: compiled C, or CasADi's virtual machine (the same bits).
 BACKENDS = ("compiled", "vm")
-
-
-def check_save_every(every: int, steps: int | None = None) -> int:
-    """``every`` if it is a whole number >= 1 that divides ``steps`` (when given).
-
-    Parameters
-    ----------
-    every : int
-        Keep every ``every``-th sample.
-    steps : int, optional
-        Steps of the horizon.
-
-    Raises
-    ------
-    InputError
-        Naming the value and what is allowed.
-    """
-    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
-        raise InputError(f"save_every={every!r}: needs a whole number >= 1")
-    if steps is not None and steps % every:
-        raise InputError(f"save_every={every}: needs to divide the {steps} steps of the horizon")
-    return every
 
 
 @dataclass(frozen=True)

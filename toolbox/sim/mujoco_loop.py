@@ -31,8 +31,8 @@ from ..dynamics.mujoco_model import MujocoFiveBar, routed_warnings
 from .closed_loop import SIGNALS, sampled_controller
 from .plant import disturbance_torque, environment_values, friction_torque
 from .result import SimulationResult
+from .run_setup import RunSetup
 from .scenario import Scenario
-from .setup import RunSetup
 from .simulation import check_divergence
 
 

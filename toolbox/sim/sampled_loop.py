@@ -26,10 +26,12 @@ serves every value); ``w`` the desired path at ``t_k`` and the noise ``n_k``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import casadi as ca
 import numpy as np
 
+from ..codegen.rollout import FixedStep, sample_times
 from ..controllers.base import ControlContext, Controller, for_joints
 from ..controllers.model import ControlModel
 from . import estimators
@@ -45,9 +47,8 @@ from .closed_loop import (
     structural_entries,
 )
 from .hardware import Hardware
+from .joint_trajectory import JointTrajectory, stage_reference
 from .plant import Plant
-from .reciprocals import divisions_as_products
-from .trajectory import JointTrajectory, sample_times, stage_reference
 
 SX = ca.SX
 #: The signals a sampled loop computes: those of the continuous loop, ``u`` being the
@@ -117,6 +118,14 @@ class SampledLoop(BindsStructure):
     names: tuple[str, ...] = SAMPLED_SIGNALS
     bound: tuple[int, ...] = ()
     tuned: tuple[str, ...] = ()
+
+    #: A sampled loop has no variable-step form: its plant steps by RK4 within the period.
+    always_fixed_step: ClassVar[bool] = True
+
+    def fixed_step(self, dt: float, names: tuple[str, ...] = ()) -> FixedStep:
+        """The loop's own step over one control period (``dt`` and ``names`` are fixed by the
+        loop's hardware and the signals it was built with)."""
+        return FixedStep(self.step, self.final, self.period)
 
     def split(self, y: np.ndarray, names: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
         """Stacked outputs (rows: signals, columns: samples) -> ``{signal: (samples, size)}``
@@ -320,8 +329,14 @@ def build_sampled_loop(
     fixed = structural_entries(plant, model)
     x_next, y_out = bind_structural([x_next, y_out], p, p_values, fixed)
     # cse: the first plant stage and the ideal acceleration share their dynamics.
-    step = divisions_as_products(ca.Function("sampled_step", [x, t, p, w], [x_next, y_out],
-                                            ["x", "t", "p", "w"], ["x_next", "y"], {"cse": True}))  # fmt: skip
+    step = ca.Function(
+        "sampled_step",
+        [x, t, p, w],
+        [x_next, y_out],
+        ["x", "t", "p", "w"],
+        ["x_next", "y"],
+        {"cse": True},
+    )
     final = ca.Function("final_outputs", [t, x, p, w], [y_out], ["t", "x", "p", "w"], ["y"],
                         {"cse": True})  # fmt: skip
     return SampledLoop(step, final, measure, controller_step, plant_step, trajectory, n, period,

@@ -35,8 +35,8 @@ from ..errors import InputError
 from ..storage.memo import memo
 from ..storage.reading import parse_toml, read_settings_text
 from ..storage.records import checked_number, coerce, from_record, to_record
+from .desired_path import Circle, Trajectory
 from .hardware import Actuator, Hardware, Sampling, Sensors
-from .paths import Circle, Trajectory
 
 #: How friction and the disturbance may act on the joints (DESIGN §10).
 ENTERS = ("torque", "acceleration")
@@ -142,11 +142,11 @@ class Scenario:
     circle : Circle
         The desired end-effector circle (the ``circle`` kind of ``trajectory``).
     trajectory : Trajectory
-        The kind of desired path (:mod:`fivebar_smc.toolbox.sim.paths`): the circle
+        The kind of desired path (:mod:`fivebar_smc.toolbox.sim.desired_path`): the circle
         (default), a line, a figure-eight, waypoints, or joint-space sinusoids or points.
         A mechanism whose task space is not square (no inverse kinematics) follows, by
         default, joint sinusoids of 0.3 rad at 0.25 Hz about its example configuration
-        (:func:`~fivebar_smc.toolbox.sim.setup.default_joint_path`).
+        (:func:`~fivebar_smc.toolbox.sim.run_setup.default_joint_path`).
     mechanism : str
         The mechanism: ``"five-bar"`` (default) or another built-in, or a description
         ``FILE.toml`` (:func:`~fivebar_smc.toolbox.dynamics.mechanism.load_mechanism`); a
@@ -176,7 +176,7 @@ class Scenario:
         ``duration_s``, with at most 1e7 steps; default 0.001, the paper's step.
     uncertainty : tuple of (str, float, float)
         Ranges ``(name, low, high)`` that a sweep samples uniformly (see
-        :mod:`fivebar_smc.toolbox.sim.sweep`); empty: ``DEFAULT_UNCERTAINTY``.
+        :mod:`fivebar_smc.toolbox.studies.sweep`); empty: ``DEFAULT_UNCERTAINTY``.
     sampling, sensors, actuator : Sampling, Sensors, Actuator
         The controller's clock, the sensors it reads through and the motors it drives
         (:mod:`fivebar_smc.toolbox.sim.hardware`); ideal by default, as in the paper.
@@ -197,7 +197,7 @@ class Scenario:
     initial_velocity_rad_s: tuple[float, ...] = (0.0, 0.0)
     duration_s: float = 10.0
     dt_s: float = 0.001
-    #: Ranges ``(name, low, high)`` that ``fivebar-smc sweep`` samples (see :mod:`fivebar_smc.toolbox.sim.sweep`).
+    #: Ranges ``(name, low, high)`` that ``fivebar-smc sweep`` samples (see :mod:`fivebar_smc.toolbox.studies.sweep`).
     uncertainty: tuple[tuple[str, float, float], ...] = ()
     sampling: Sampling = field(default_factory=Sampling)
     sensors: Sensors = field(default_factory=Sensors)

@@ -4,9 +4,9 @@ Integrators:
 
 * ``"rk4"`` (default): fixed-step classical Runge-Kutta at ``dt``, like
   Simulink's fixed-step solvers. The whole horizon is one call: compiled C
-  (:mod:`fivebar_smc.toolbox.sim.rollout`) or, in CasADi's virtual machine, one ``mapaccum``.
+  (:mod:`fivebar_smc.toolbox.codegen.rollout`) or, in CasADi's virtual machine, one ``mapaccum``.
   The desired path enters as data sampled at every stage
-  (:func:`~fivebar_smc.toolbox.sim.trajectory.stage_reference`).
+  (:func:`~fivebar_smc.toolbox.sim.joint_trajectory.stage_reference`).
 * ``"cvodes"`` / ``"idas"``: SUNDIALS variable-step with ``rtol``/``atol``, on the
   same output grid, for checking.
 
@@ -22,18 +22,19 @@ import time
 
 import numpy as np
 
+from ..codegen.rollout import Rollout, Validity, check_save_every, first_invalid_sample
 from ..controllers.base import Controller
 from ..controllers.model import ControlModel
 from ..errors import ComputationError, InputError, SimulationDivergedError
 from ..storage.memo import by_identity, memo
+from .backend import build_rollout
 from .closed_loop import MAX_SOLVER_STEPS, ClosedLoop, build_closed_loop
 from .hardware import Hardware
-from .integration import Integration, check_save_every
+from .integration import Integration
+from .joint_trajectory import JointTrajectory
 from .plant import Plant
 from .result import SimulationResult
-from .rollout import Rollout, Validity, build_rollout, first_invalid_sample
 from .sampled_loop import SampledLoop, build_sampled_loop
-from .trajectory import JointTrajectory
 
 #: Built loops by structural key, so repeated runs in one process skip the build.
 _LOOPS = memo("built closed loops", 32)
@@ -93,7 +94,7 @@ def loop_and_rollout(
         return build()
     # The loop is kept by its structure alone, its rollout also by the horizon and the
     # integration settings: a run of another horizon reuses the loop, and through it the
-    # compiled step (:func:`~fivebar_smc.toolbox.sim.rollout.build_rollout`).
+    # compiled step (:func:`~fivebar_smc.toolbox.codegen.rollout.build_rollout`).
     key = (*cache_key, *(("sampled", integration.dt, *hardware.structure()) if sampled else ()))
     p = np.concatenate([plant.values, model.values])
     # A cached loop is shared by every run of the same structure; one built for other
@@ -329,7 +330,7 @@ def check_divergence(
     result: SimulationResult, xs: np.ndarray, signals: dict, tolerance: float, mode: str
 ):
     """Cut ``result`` at its first non-finite or out-of-workspace sample; raise or return it
-    (:func:`cut_at_invalid` at :func:`~fivebar_smc.toolbox.sim.rollout.first_invalid_sample`)."""
+    (:func:`cut_at_invalid` at :func:`~fivebar_smc.toolbox.codegen.rollout.first_invalid_sample`)."""
     finite = [signals[name] for name in FINITE_SIGNALS]
     k = first_invalid_sample(xs.T, finite, signals["margin"], tolerance)
     return cut_at_invalid(result, k, xs, signals, tolerance, mode)
@@ -351,7 +352,7 @@ def cut_at_invalid(
     result : SimulationResult
         The run.
     k : int or None
-        Its first invalid sample (:func:`~fivebar_smc.toolbox.sim.rollout.first_invalid_sample`).
+        Its first invalid sample (:func:`~fivebar_smc.toolbox.codegen.rollout.first_invalid_sample`).
     xs : ndarray, shape (nx, N)
         The states at the samples.
     signals : dict of str -> ndarray

@@ -181,8 +181,8 @@ def test_one_compiled_loop_serves_every_setting_of_the_options(functions):
         c = make_controller("ifotsmc", adaptation=a)
         r = run_experiment(c, "paper", duration=0.5, functions=functions)
         sc = replace(BUILTIN["paper"], duration_s=0.5)
+        from fivebar_smc.toolbox.sim.joint_trajectory import circle_trajectory
         from fivebar_smc.toolbox.sim.plant import five_bar_control_model, five_bar_plant
-        from fivebar_smc.toolbox.sim.trajectory import circle_trajectory
 
         _, roll = loop_and_rollout(
             five_bar_plant(sc, functions), c, five_bar_control_model(sc, functions),

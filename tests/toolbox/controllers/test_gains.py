@@ -17,9 +17,9 @@ from fivebar_smc.toolbox.controllers.gains import (
     with_gains,
 )
 from fivebar_smc.toolbox.errors import InputError, TheoryWarning
+from fivebar_smc.toolbox.sim.backend import build_rollout
 from fivebar_smc.toolbox.sim.experiment import batch_inputs, run_experiment, scenario_loop
 from fivebar_smc.toolbox.sim.integration import Integration
-from fivebar_smc.toolbox.sim.rollout import build_rollout
 from fivebar_smc.toolbox.sim.scenario import load_scenario
 
 SHORT = replace(load_scenario("paper"), duration_s=0.4)
@@ -45,7 +45,7 @@ def test_a_loop_with_runtime_gains_is_the_constant_loop_to_rounding(name, functi
     """Built once with symbols, fed random in-bounds gains, the VM rollout gives what the loop
     built with those gains as constants gives: the same graph and operations, except that a
     division by a constant gain becomes a multiplication by its reciprocal in the constant
-    loop (:mod:`~fivebar_smc.toolbox.sim.reciprocals`) and stays a division with a runtime
+    loop (:mod:`~fivebar_smc.toolbox.codegen.reciprocals`) and stays a division with a runtime
     gain, one rounding apart per step (measured over 0.4 s: 1e-14 relative)."""
     rng = np.random.default_rng(sum(map(ord, name)))
     base = make_controller(name)

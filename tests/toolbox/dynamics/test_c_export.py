@@ -9,13 +9,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from fivebar_smc.toolbox.dynamics.c_export import (
-    BASENAME,
-    PREFIX,
-    c_compiler,
-    compile_shared,
-    export_c,
-)
+from fivebar_smc.toolbox.codegen.toolchain import c_compiler, compile_shared
+from fivebar_smc.toolbox.dynamics.c_export import BASENAME, PREFIX, export_c
 from fivebar_smc.toolbox.dynamics.checks import TOLERANCES
 
 

@@ -15,13 +15,8 @@ import numpy as np
 import pytest
 
 from fivebar_smc.derivation.models import FIVE_BAR_PARAMETER_NAMES
-from fivebar_smc.toolbox.dynamics.c_export import (
-    BASENAME,
-    PREFIX,
-    c_compiler,
-    compile_shared,
-    export_c,
-)
+from fivebar_smc.toolbox.codegen.toolchain import c_compiler, compile_shared
+from fivebar_smc.toolbox.dynamics.c_export import BASENAME, PREFIX, export_c
 from fivebar_smc.toolbox.dynamics.parameters import FiveBarParameters
 
 UNITS = {"l": "m", "r": "m", "m": "kg", "Iz": "kg m^2"}

@@ -128,7 +128,8 @@ def test_bad_mechanism_input_exits_2_naming_it(capsys, tmp_path):
 
 
 def test_the_c_export_of_a_mechanism_agrees_with_casadi(tmp_path):
-    from fivebar_smc.toolbox.dynamics.c_export import c_compiler, compile_shared, export_c
+    from fivebar_smc.toolbox.codegen.toolchain import c_compiler, compile_shared
+    from fivebar_smc.toolbox.dynamics.c_export import export_c
 
     if c_compiler() is None:
         pytest.skip("no C compiler")

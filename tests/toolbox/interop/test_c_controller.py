@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from fivebar_smc.toolbox import make_controller, run_experiment
-from fivebar_smc.toolbox.dynamics.c_export import c_compiler
+from fivebar_smc.toolbox.codegen.toolchain import c_compiler
 from fivebar_smc.toolbox.errors import InputError
 from fivebar_smc.toolbox.interop.c_controller import deployable_scenario, export_controller
 from fivebar_smc.toolbox.sim.hardware import Actuator, Sampling, Sensors

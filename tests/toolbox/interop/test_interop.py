@@ -17,8 +17,8 @@ def test_python_control_input_output_response_agrees(functions, smooth_controlle
     import control
 
     from fivebar_smc.toolbox.interop.python_control import closed_loop_iosystem
+    from fivebar_smc.toolbox.sim.joint_trajectory import circle_trajectory
     from fivebar_smc.toolbox.sim.plant import five_bar_control_model, five_bar_plant
-    from fivebar_smc.toolbox.sim.trajectory import circle_trajectory
 
     ctrl = smooth_controller
     sc = BUILTIN["nominal"]
@@ -47,7 +47,7 @@ def test_independent_numpy_closed_loop_agrees(functions, scenario):
     # The default loop written from the equations in NumPy (sympy-lambdified dynamics,
     # the law by hand, a Python RK4 loop) against the CasADi rollout: measured 0 and 1.2e-16 rad.
     from fivebar_smc.toolbox.interop.numpy_loop import NumpyClosedLoop, reference_samples
-    from fivebar_smc.toolbox.sim.trajectory import circle_trajectory
+    from fivebar_smc.toolbox.sim.joint_trajectory import circle_trajectory
 
     sc = replace(BUILTIN[scenario], duration_s=1.0)
     ctrl = make_controller("ifotsmc")

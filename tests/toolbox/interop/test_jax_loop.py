@@ -11,9 +11,9 @@ from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.interop.jax_loop import JaxClosedLoop, jax_available
 from fivebar_smc.toolbox.interop.numpy_loop import reference_samples
 from fivebar_smc.toolbox.sim.experiment import run_batch, run_experiment
+from fivebar_smc.toolbox.sim.joint_trajectory import circle_trajectory
 from fivebar_smc.toolbox.sim.plant import five_bar_control_model, five_bar_plant
 from fivebar_smc.toolbox.sim.scenario import BUILTIN
-from fivebar_smc.toolbox.sim.trajectory import circle_trajectory
 
 jax = pytest.importorskip("jax")  # the module imports without it; building a loop needs it
 

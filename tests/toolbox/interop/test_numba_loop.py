@@ -11,9 +11,9 @@ from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.interop.numba_loop import NumbaClosedLoop, numba_available
 from fivebar_smc.toolbox.interop.numpy_loop import reference_samples
 from fivebar_smc.toolbox.sim.experiment import run_batch, run_experiment
+from fivebar_smc.toolbox.sim.joint_trajectory import circle_trajectory
 from fivebar_smc.toolbox.sim.plant import five_bar_control_model, five_bar_plant
 from fivebar_smc.toolbox.sim.scenario import BUILTIN
-from fivebar_smc.toolbox.sim.trajectory import circle_trajectory
 
 numba = pytest.importorskip("numba")  # the module imports without it; its loops need it
 

@@ -119,7 +119,7 @@ def test_a_task_space_path_on_a_one_dof_mechanism_is_refused_and_the_default_is_
 ):
     from dataclasses import replace
 
-    from fivebar_smc.toolbox.sim.paths import Trajectory
+    from fivebar_smc.toolbox.sim.desired_path import Trajectory
 
     sc = _scenario(tmp_path, "four-bar")
     line = Trajectory(kind="line", start_m=(0.3, 0.3), end_m=(0.32, 0.3))
@@ -293,8 +293,8 @@ def test_the_kinematics_read_the_geometry_alone(name):
 def test_a_sweep_of_masses_shares_one_initial_state_and_keeps_its_errors():
     from dataclasses import replace
 
+    from fivebar_smc.toolbox.sim.run_setup import run_setup
     from fivebar_smc.toolbox.sim.scenario import BUILTIN
-    from fivebar_smc.toolbox.sim.setup import run_setup
 
     base = BUILTIN["paper"]
     heavy = replace(base, plant=replace(base.plant, m11=base.plant.m11 * 2))

@@ -12,9 +12,9 @@ import pytest
 from fivebar_smc.toolbox import Integration, rerun, run_batch, run_experiment
 from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.errors import InputError
+from fivebar_smc.toolbox.sim.backend import build_rollout
 from fivebar_smc.toolbox.sim.experiment import batch_inputs, scenario_loop
 from fivebar_smc.toolbox.sim.hardware import Actuator, Sampling, Sensors
-from fivebar_smc.toolbox.sim.rollout import build_rollout
 from fivebar_smc.toolbox.sim.scenario import BUILTIN
 
 pytestmark = pytest.mark.filterwarnings("ignore::fivebar_smc.toolbox.errors.TheoryWarning")

@@ -108,9 +108,9 @@ def test_a_controller_on_the_two_link_serial_arm():
     from fivebar_smc.derivation.models import two_link_arm
     from fivebar_smc.toolbox.controllers.model import ControlModel
     from fivebar_smc.toolbox.dynamics.functions import serial_functions
+    from fivebar_smc.toolbox.sim.joint_trajectory import JointTrajectory
     from fivebar_smc.toolbox.sim.plant import Plant
     from fivebar_smc.toolbox.sim.simulation import simulate
-    from fivebar_smc.toolbox.sim.trajectory import JointTrajectory
 
     fns = serial_functions(two_link_arm().derive())
     true = np.array([0.3, 0.25, 0.15, 0.12, 1.0, 0.8, 0.01, 0.006])
@@ -158,9 +158,9 @@ def test_result_export_round_trip(tmp_path, functions):
 def _built(ctrl, sc, functions, integration=None):
     """The kept (loop, rollout) pair that run_experiment used for ``ctrl`` on ``sc``."""
     from fivebar_smc.toolbox.sim.experiment import structure_key
+    from fivebar_smc.toolbox.sim.joint_trajectory import circle_trajectory
     from fivebar_smc.toolbox.sim.plant import five_bar_control_model, five_bar_plant
     from fivebar_smc.toolbox.sim.simulation import loop_and_rollout
-    from fivebar_smc.toolbox.sim.trajectory import circle_trajectory
 
     return loop_and_rollout(
         five_bar_plant(sc, functions), ctrl, five_bar_control_model(sc, functions),
@@ -239,7 +239,7 @@ def test_compiled_and_virtual_machine_agree_bitwise(functions):
 
 
 def test_without_a_compiler_the_virtual_machine_runs_and_says_so(functions, monkeypatch):
-    import fivebar_smc.toolbox.sim.rollout as compiled
+    import fivebar_smc.toolbox.codegen.rollout as compiled
     from fivebar_smc.toolbox import clear_caches
 
     monkeypatch.setattr(compiled, "c_compiler", lambda: None)
@@ -282,9 +282,9 @@ def test_compiled_rollout_refuses_inputs_of_the_wrong_shape(functions):
 
 
 def test_batches_in_the_virtual_machine_and_compiled_agree_bitwise(functions):
+    from fivebar_smc.toolbox.sim.backend import build_rollout, rollout_inputs
     from fivebar_smc.toolbox.sim.experiment import batch_inputs, scenario_loop
-    from fivebar_smc.toolbox.sim.rollout import build_rollout, rollout_inputs
-    from fivebar_smc.toolbox.sim.trajectory import stage_reference
+    from fivebar_smc.toolbox.sim.joint_trajectory import stage_reference
 
     sc = replace(BUILTIN["paper"], duration_s=0.2)
     ctrl = make_controller("ifotsmc")
@@ -308,10 +308,11 @@ def test_batches_in_the_virtual_machine_and_compiled_agree_bitwise(functions):
 
 
 def test_a_corrupt_compiled_rollout_is_rebuilt(functions):
+    from fivebar_smc.toolbox.codegen.rollout import compile_rollout, sample_times
+    from fivebar_smc.toolbox.sim.backend import rollout_inputs
     from fivebar_smc.toolbox.sim.closed_loop import rk4_step
     from fivebar_smc.toolbox.sim.experiment import batch_inputs, scenario_loop
-    from fivebar_smc.toolbox.sim.rollout import compile_rollout, rollout_inputs
-    from fivebar_smc.toolbox.sim.trajectory import sample_times, stage_reference
+    from fivebar_smc.toolbox.sim.joint_trajectory import stage_reference
     from fivebar_smc.toolbox.storage.cache import entry_is_valid
 
     sc = replace(BUILTIN["nominal"], duration_s=0.03)
@@ -340,9 +341,9 @@ def test_a_cached_loop_is_not_reused_for_other_link_lengths(functions):
     # The lengths are bound as constants when a loop is built; a cache key that leaves them
     # out must not make a run with other lengths reuse the first build.
     from fivebar_smc.toolbox.dynamics.model import FiveBarModel
+    from fivebar_smc.toolbox.sim.joint_trajectory import circle_trajectory
     from fivebar_smc.toolbox.sim.plant import five_bar_control_model, five_bar_plant
     from fivebar_smc.toolbox.sim.simulation import simulate
-    from fivebar_smc.toolbox.sim.trajectory import circle_trajectory
 
     def run(l0: float, key):
         sc = replace(BUILTIN["nominal"], plant=replace(BUILTIN["nominal"].plant, l0=l0))

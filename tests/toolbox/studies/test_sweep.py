@@ -13,11 +13,7 @@ from fivebar_smc.toolbox.app.sweep_output import write_sweep
 from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.errors import InputError
 from fivebar_smc.toolbox.sim.scenario import BUILTIN, DEFAULT_UNCERTAINTY, scenario_from_toml
-from fivebar_smc.toolbox.sim.sweep import (
-    METRICS,
-    run_sweep,
-    sample_scenarios,
-)
+from fivebar_smc.toolbox.studies.sweep import METRICS, run_sweep, sample_scenarios
 
 SHORT = replace(BUILTIN["paper"], duration_s=3.5, uncertainty=(("m11", 0.6, 1.0), ("coulomb_Nm", 0.0, 0.3),
                                                                 ("disturbance_Nm", 0.0, 2.0), ("onset_s", 2.5, 3.0)))  # fmt: skip

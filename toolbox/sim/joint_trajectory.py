@@ -15,10 +15,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..codegen.rollout import sample_times
 from ..dynamics.model import SINGULARITY_TOLERANCE
 from ..errors import InputError, TrajectoryError
 from ..storage.memo import memo
-from .paths import Circle, Trajectory, is_task_space, joint_path, task_path
+from .desired_path import Circle, Trajectory, is_task_space, joint_path, task_path
 
 
 @dataclass(frozen=True)
@@ -123,7 +124,7 @@ def desired_path(
     functions: dict[str, ca.Function],
     p: np.ndarray,
 ) -> JointTrajectory:
-    """A scenario's desired path (:mod:`~fivebar_smc.toolbox.sim.paths`) in a mechanism's
+    """A scenario's desired path (:mod:`~fivebar_smc.toolbox.sim.desired_path`) in a mechanism's
     actuated angles.
 
     Task-space kinds go through the mechanism's inverse kinematics (``ik``: the five-bar's
@@ -197,11 +198,6 @@ class StageReference:
     per_step: np.ndarray
     end: np.ndarray
     samples: dict[str, np.ndarray]
-
-
-def sample_times(steps: int, dt: float) -> np.ndarray:
-    """The output samples ``t_k = k dt``, k = 0 .. steps; step ``k`` starts at ``t_k``."""
-    return dt * np.arange(steps + 1)
 
 
 _STAGES = memo("paths sampled at the RK4 stages", 8)

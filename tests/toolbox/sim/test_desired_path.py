@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fivebar_smc.toolbox.errors import InputError
-from fivebar_smc.toolbox.sim.paths import (
+from fivebar_smc.toolbox.sim.desired_path import (
     KIND_FIELDS,
     Trajectory,
     is_task_space,
@@ -17,8 +17,8 @@ from fivebar_smc.toolbox.sim.paths import (
     task_path,
     trajectory_start,
 )
+from fivebar_smc.toolbox.sim.joint_trajectory import JointTrajectory, circle_trajectory
 from fivebar_smc.toolbox.sim.scenario import Circle
-from fivebar_smc.toolbox.sim.trajectory import JointTrajectory, circle_trajectory
 from fivebar_smc.toolbox.storage.records import coerce, from_record, to_record
 
 WAYPOINTS = Trajectory(

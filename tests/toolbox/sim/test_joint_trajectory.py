@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from fivebar_smc.toolbox.errors import TrajectoryError
-from fivebar_smc.toolbox.sim.scenario import Circle
-from fivebar_smc.toolbox.sim.trajectory import (
+from fivebar_smc.toolbox.sim.joint_trajectory import (
     JointTrajectory,
     circle_trajectory,
     validate_path,
 )
+from fivebar_smc.toolbox.sim.scenario import Circle
 
 
 def test_derivatives_are_exact_for_a_known_expression():
@@ -70,7 +70,7 @@ def test_the_paper_circle_passes(functions, p):
 
 
 def test_stage_reference_is_the_path_at_every_rk4_stage(functions, p):
-    from fivebar_smc.toolbox.sim.trajectory import stage_reference
+    from fivebar_smc.toolbox.sim.joint_trajectory import stage_reference
 
     traj = circle_trajectory(Circle(), functions, p)
     steps, dt = 50, 0.002

@@ -23,14 +23,13 @@ import numpy as np
 
 from fivebar_smc.analysis.objectives import after_transient
 
+from ..codegen.passes import lowered
 from ..controllers import Controller
 from ..controllers.gains import gain_values, search_space
 from ..dynamics.model import load_functions
-from .closed_loop import rk4_step
-from .experiment import batch_inputs, require_five_bar, scenario_loop
-from .sampled_loop import SampledLoop
-from .scenario import Scenario
-from .trajectory import validate_path
+from ..sim.experiment import batch_inputs, require_five_bar, scenario_loop
+from ..sim.joint_trajectory import validate_path
+from ..sim.scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -117,7 +116,8 @@ def surrogate_function(
     dt = float(times[1] - times[0])
     weights = np.zeros(len(times))
     weights[after_transient(times, transient_s)] = dt
-    step = loop.step if isinstance(loop, SampledLoop) else rk4_step(loop, sc.dt_s, ("u",))
+    # The arithmetic every backend runs (:func:`~fivebar_smc.toolbox.codegen.passes.lowered`).
+    step = lowered(loop.fixed_step(sc.dt_s, ("u",)).step).step
     n, nx = loop.n, loop.n_states
     # One step that also adds its sample's term: the desired angles are the first n
     # entries of the step's path input (at t_k) for both loops.

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from fivebar_smc.toolbox import make_controller
+from fivebar_smc.toolbox.codegen.passes import lowered
+from fivebar_smc.toolbox.codegen.reciprocals import divisions_as_products
 from fivebar_smc.toolbox.sim.closed_loop import rk4_step
 from fivebar_smc.toolbox.sim.experiment import scenario_loop
-from fivebar_smc.toolbox.sim.reciprocals import divisions_as_products
 from fivebar_smc.toolbox.sim.scenario import BUILTIN
 
 pytestmark = pytest.mark.filterwarnings("ignore::fivebar_smc.toolbox.errors.TheoryWarning")
@@ -35,13 +36,10 @@ def test_shared_denominators_become_one_reciprocal_each_with_the_same_special_va
         np.testing.assert_allclose(got[ok], want[ok], rtol=2.3e-16, atol=0)
 
 
-def test_the_ifotsmc_step_keeps_its_numbers_with_a_third_of_its_divisions(functions, monkeypatch):
-    from fivebar_smc.toolbox.sim import closed_loop
-
+def test_the_ifotsmc_step_keeps_its_numbers_with_a_third_of_its_divisions(functions):
     loop = scenario_loop(make_controller("ifotsmc"), BUILTIN["paper"], functions)
-    step = rk4_step(loop, 1e-3)
-    monkeypatch.setattr(closed_loop, "divisions_as_products", lambda fn: fn)
     raw = rk4_step(loop, 1e-3)
+    step = lowered(raw).step  # what every backend runs
     divisions = lambda fn: _count(fn, ca.OP_DIV) + _count(fn, ca.OP_INV)  # noqa: E731
     assert divisions(raw) >= 80 and divisions(step) <= divisions(raw) / 2.5
     rng = np.random.default_rng(0)

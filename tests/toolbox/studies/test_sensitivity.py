@@ -13,7 +13,7 @@ from fivebar_smc.toolbox.controllers.gains import SEARCH_SPACES, gain_values
 from fivebar_smc.toolbox.sim.experiment import run_experiment
 from fivebar_smc.toolbox.sim.integration import Integration
 from fivebar_smc.toolbox.sim.scenario import load_scenario
-from fivebar_smc.toolbox.sim.sensitivity import sensitivity, surrogate_function
+from fivebar_smc.toolbox.studies.sensitivity import sensitivity, surrogate_function
 
 
 @pytest.mark.parametrize(

@@ -2,13 +2,13 @@
 
 A :class:`Trajectory` says which path the end-effector (or the joints) should follow;
 :func:`task_path` and :func:`joint_path` write it as a CasADi expression of time ``t``,
-so that :meth:`~fivebar_smc.toolbox.sim.trajectory.JointTrajectory.from_expression`
+so that :meth:`~fivebar_smc.toolbox.sim.joint_trajectory.JointTrajectory.from_expression`
 differentiates it exactly (automatic differentiation, never finite differences).
 
 Kinds (``kind = "..."``), and the fields each reads:
 
 * ``"circle"`` (the default): the scenario's ``[circle]`` table, exactly as
-  :func:`~fivebar_smc.toolbox.sim.trajectory.circle_trajectory` writes it;
+  :func:`~fivebar_smc.toolbox.sim.joint_trajectory.circle_trajectory` writes it;
 * ``"line"``: back and forth between ``start_m`` and ``end_m``,
   ``P_d = start + s(t) (end - start)`` with ``s = (1 - cos(2 pi t / period_s)) / 2``:
   at rest at ``start_m`` at t = 0, at ``end_m`` at ``period_s / 2``, back at ``period_s``;
@@ -35,7 +35,7 @@ ignored::
     duration_s = 3.0
 
 >>> import casadi as ca
->>> from fivebar_smc.toolbox.sim.paths import Trajectory, task_path
+>>> from fivebar_smc.toolbox.sim.desired_path import Trajectory, task_path
 >>> t = ca.SX.sym("t")
 >>> line = Trajectory(kind="line", start_m=(0.0, 0.1), end_m=(0.2, 0.1), period_s=4.0)
 >>> f = ca.Function("P", [t], [task_path(line, t)])
@@ -392,7 +392,7 @@ def task_path(
     circle : Circle, optional
         The scenario's ``[circle]`` table, read by kind ``"circle"`` (default
         ``Circle()``); the expression is exactly that of
-        :func:`~fivebar_smc.toolbox.sim.trajectory.circle_trajectory`.
+        :func:`~fivebar_smc.toolbox.sim.joint_trajectory.circle_trajectory`.
     size : {2, 3}
         The task space's size: the point (x, y) (m), or with the orientation
         ``trajectory.orientation_rad`` (rad) appended.

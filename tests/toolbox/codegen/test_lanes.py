@@ -7,15 +7,15 @@ import numpy as np
 import pytest
 
 from fivebar_smc.toolbox import make_controller
+from fivebar_smc.toolbox.codegen.lanes import compile_lanes, lane_isa
+from fivebar_smc.toolbox.codegen.rollout import sample_times
+from fivebar_smc.toolbox.sim.backend import build_rollout
 from fivebar_smc.toolbox.sim.closed_loop import rk4_step
 from fivebar_smc.toolbox.sim.experiment import batch_inputs, scenario_loop
 from fivebar_smc.toolbox.sim.hardware import Actuator, Sampling, Sensors
 from fivebar_smc.toolbox.sim.integration import Integration
-from fivebar_smc.toolbox.sim.lanes import compile_lanes, lane_isa
-from fivebar_smc.toolbox.sim.rollout import build_rollout
 from fivebar_smc.toolbox.sim.scenario import BUILTIN
-from fivebar_smc.toolbox.sim.sweep import SWEEP_SIGNALS, _figures, sample_scenarios
-from fivebar_smc.toolbox.sim.trajectory import sample_times
+from fivebar_smc.toolbox.studies.sweep import SWEEP_SIGNALS, _figures, sample_scenarios
 
 pytestmark = [
     pytest.mark.skipif(lane_isa() is None, reason="needs AVX2, libmvec and a C compiler"),
@@ -90,7 +90,7 @@ def test_figures_reduced_in_the_loop_are_the_per_run_figures(
 ):
     from dataclasses import replace
 
-    from fivebar_smc.toolbox.sim.sweep import _reduced_figures, sweep_reduction
+    from fivebar_smc.toolbox.studies.sweep import _reduced_figures, sweep_reduction
 
     sc = replace(BUILTIN[name], duration_s=duration)
     loop, _, lanes, runs, inputs = _pair(controller, sc, functions, samples, seed=3)
@@ -118,7 +118,7 @@ def test_a_reduction_with_rows_or_references_that_do_not_fit_is_refused(function
     from dataclasses import replace
 
     from fivebar_smc.toolbox.errors import InputError
-    from fivebar_smc.toolbox.sim.sweep import sweep_reduction
+    from fivebar_smc.toolbox.studies.sweep import sweep_reduction
 
     sc = replace(BUILTIN["nominal"], duration_s=0.1)
     loop, _, lanes, runs, inputs = _pair("ctc", sc, functions, 1)
@@ -134,7 +134,7 @@ def test_the_narrower_instruction_set_gives_the_same_runs(functions, monkeypatch
     # The widest ISA this CPU has is taken by default; the other ones must agree too.
     from dataclasses import replace
 
-    from fivebar_smc.toolbox.sim.lanes import ISAS
+    from fivebar_smc.toolbox.codegen.lanes import ISAS
 
     words = set(open("/proc/cpuinfo").read().split())
     isas = [name for name, spec in ISAS.items() if spec["cpu"] <= words]
@@ -177,7 +177,7 @@ def test_every_operation_of_the_lanes_is_the_scalar_one_bit_for_bit_on_special_v
     # be the scalar code's, lane by lane.
     import casadi as ca
 
-    from fivebar_smc.toolbox.sim.lanes import _C, _OPS
+    from fivebar_smc.toolbox.codegen.lanes import _C, _OPS
 
     x = ca.SX.sym("x", 2)
     a, b = x[0], x[1]

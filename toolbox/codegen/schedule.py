@@ -178,7 +178,7 @@ def scheduled_source(source: str, function: str) -> tuple[str, bool]:
     stores: dict[int, list[tuple[str, str]]] = {}
     for pointer, element, k in outputs:
         stores.setdefault(k, []).append((pointer, element))
-    body = [f"  /* reordered by fivebar_smc.toolbox.sim.schedule: {len(statements)} values */"]
+    body = [f"  /* reordered by fivebar_smc.toolbox.codegen.schedule: {len(statements)} values */"]
     for k in _order(statements, outputs):
         s = statements[k]
         body.append(f"  const casadi_real v{k}={s.text.format(*(f'v{o}' for o in s.operands))};")

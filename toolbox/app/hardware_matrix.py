@@ -15,7 +15,7 @@ Each run gives the max joint error after the transient and TV(u)/s, both over
 limit, per controller and friction model), each compiled once and cached; the
 (scenario, controller) groups run in worker processes, one per core, so a cold report
 compiles them in parallel (:mod:`fivebar_smc.toolbox.app.workers`: fresh
-``python -m fivebar_smc.toolbox.app.real_robot`` interpreters, one JSON line per group).
+``python -m fivebar_smc.toolbox.app.hardware_matrix`` interpreters, one JSON line per group).
 """
 
 from __future__ import annotations
@@ -342,7 +342,7 @@ def render(table: dict, figures: dict[str, str], duration: float | None) -> list
         f"low-passes, Levant's second-order differentiator with L = {d.levant_lipschitz:g} rad/s³); Levant's L; "
         "a torque limit. Figures over [1 s, end]: the max joint error and TV(u)/s (mean over the joints).",
         "",
-        "**Verdict** (computed; tolerances in `toolbox/app/real_robot.py`):",
+        "**Verdict** (computed; tolerances in `toolbox/app/hardware_matrix.py`):",
         "",
         *[f"* {v}" for v in verdict(table)],
         "",

@@ -32,17 +32,24 @@ import scipy.optimize as so
 
 from fivebar_smc.analysis.objectives import OBJECTIVES, feasible, tuning_figures
 
+from ..codegen.lanes import LaneRollout
 from ..controllers import Controller, controller_record
 from ..controllers.gains import GainRange, gain_values, search_space, with_gains
 from ..dynamics.model import SINGULARITY_TOLERANCE, load_functions
 from ..errors import InputError, TheoryWarning
+from ..sim.backend import build_batch_rollout
+from ..sim.experiment import (
+    batch_inputs,
+    require_five_bar,
+    run_provenance,
+    scenario_loop,
+    structure_key,
+)
+from ..sim.integration import Integration
+from ..sim.joint_trajectory import validate_path
+from ..sim.scenario import Scenario
 from ..storage.memo import memo
 from .chunks import chunk_runner
-from .experiment import batch_inputs, require_five_bar, run_provenance, scenario_loop, structure_key
-from .integration import Integration
-from .lanes import LaneRollout, build_batch_rollout
-from .scenario import Scenario
-from .trajectory import validate_path
 
 #: The signals a tuning rollout keeps (the states give the errors).
 TUNING_SIGNALS = ("u", "margin")

@@ -22,7 +22,8 @@ from ..dynamics.model import FiveBarModel, MechanismModel, load_functions
 from ..errors import ComputationError, InputError
 from ..storage.memo import by_identity, memo
 from ..storage.records import joint_values
-from .paths import Trajectory
+from .desired_path import Trajectory
+from .joint_trajectory import JointTrajectory, desired_path
 from .plant import (
     Plant,
     five_bar_control_model,
@@ -31,7 +32,6 @@ from .plant import (
     mechanism_plant,
 )
 from .scenario import Scenario
-from .trajectory import JointTrajectory, desired_path
 
 
 @dataclass(frozen=True)

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from fivebar_smc.toolbox import make_controller
+from fivebar_smc.toolbox.codegen.hoisting import hoist_parameters
+from fivebar_smc.toolbox.codegen.replay import operand_sources, rebuilt, replay, symbols_like
 from fivebar_smc.toolbox.sim.closed_loop import rk4_step
 from fivebar_smc.toolbox.sim.experiment import scenario_loop
-from fivebar_smc.toolbox.sim.hoisting import hoist_parameters
-from fivebar_smc.toolbox.sim.replay import operand_sources, rebuilt, replay, symbols_like
 from fivebar_smc.toolbox.sim.scenario import BUILTIN
 
 pytestmark = pytest.mark.filterwarnings("ignore::fivebar_smc.toolbox.errors.TheoryWarning")

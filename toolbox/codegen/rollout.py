@@ -2,7 +2,7 @@
 
 Compiled: CasADi's code generator writes C for one RK4 step of the closed loop
 and for the outputs at the last sample; a small hand-written loop
-(``toolbox/sim/c/rollout_driver.c``) calls the step once per step, writing the states
+(``toolbox/codegen/c/rollout_driver.c``) calls the step once per step, writing the states
 and output signals straight into NumPy arrays. The C is compiled with the system
 compiler, without fast-math, so results are bit-for-bit those of the virtual
 machine's ``mapaccum`` of the same step (tested). Two things this avoids, each of
@@ -36,16 +36,12 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..dynamics.c_export import c_compiler, compile_shared
 from ..errors import ComputationError, InputError
 from ..storage.cache import cached_build
 from ..storage.memo import by_identity, memo
-from .closed_loop import ClosedLoop, fixed_step_rollout, rk4_step, rollout_function
-from .hoisting import PREPARE, hoist_parameters
-from .integration import Integration, check_save_every
-from .sampled_loop import SampledLoop
+from .passes import PREPARE, lowered
 from .schedule import scheduled_source
-from .trajectory import StageReference, sample_times
+from .toolchain import c_compiler, compile_shared
 
 #: No fast-math (results stay those of the virtual machine). Hidden visibility and no
 #: semantic interposition let the compiler inline CasADi's helpers (casadi_sq, casadi_sign ...)
@@ -58,6 +54,57 @@ _WARNED = memo("warnings given once", 8)
 
 class CompilerMissingWarning(UserWarning):
     """No C compiler: rollouts run in CasADi's virtual machine (slower, same results)."""
+
+
+def check_save_every(every: int, steps: int | None = None) -> int:
+    """``every`` if it is a whole number >= 1 that divides ``steps`` (when given).
+
+    Parameters
+    ----------
+    every : int
+        Keep every ``every``-th sample.
+    steps : int, optional
+        Steps of the horizon.
+
+    Raises
+    ------
+    InputError
+        Naming the value and what is allowed.
+    """
+    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+        raise InputError(f"save_every={every!r}: needs a whole number >= 1")
+    if steps is not None and steps % every:
+        raise InputError(f"save_every={every}: needs to divide the {steps} steps of the horizon")
+    return every
+
+
+def sample_times(steps: int, dt: float) -> np.ndarray:
+    """The output samples ``t_k = k dt``, k = 0 .. steps; step ``k`` starts at ``t_k``."""
+    return dt * np.arange(steps + 1)
+
+
+@dataclass(frozen=True, eq=False)
+class FixedStep:
+    """What a loop gives a fixed-step backend: its step, its last sample's outputs, its period.
+
+    Attributes
+    ----------
+    step : casadi.Function
+        ``(x, t, p, r) -> (x_next, y)``: one period from the state ``x`` at time ``t`` with
+        the parameters ``p`` and the per-step input ``r``; ``y`` the outputs at ``(t, x)``.
+    final : casadi.Function
+        ``final_outputs`` ``(t, x, p, r) -> y`` at the last sample.
+    period : float
+        The step's length (s).
+    """
+
+    step: ca.Function
+    final: ca.Function
+    period: float
+
+    def times(self, steps: int) -> np.ndarray:
+        """The sample times of ``steps`` periods (s), shape ``(steps + 1,)``."""
+        return sample_times(steps, self.period)
 
 
 def worker_threads(threads: int | None, runs: int) -> int:
@@ -269,7 +316,7 @@ class CompiledRollout(FixedStepRollout):
     contiguous ``(samples, rows)`` array. ``library`` is the shared library; its
     folder also holds the generated C it was compiled from. The step's
     parameter-only values (``n_hoisted`` of them) are computed once per call
-    (:mod:`fivebar_smc.toolbox.sim.hoisting`).
+    (:mod:`fivebar_smc.toolbox.codegen.hoisting`).
     """
 
     backend = "compiled"
@@ -438,7 +485,7 @@ def _library(step: ca.Function, final: ca.Function, force: bool = False) -> tupl
                 f"compile_rollout: functions {step.name()!r}, {final.name()!r}: the second must be "
                 f"named 'final_outputs', the first none of {', '.join(map(repr, taken))}"
             )
-        hoisted = hoist_parameters(step)
+        hoisted = lowered(step).hoisted
         for fn in (hoisted.step, final, hoisted.prepare):
             gen.add(fn)
         gen.generate(tmp + "/")
@@ -465,7 +512,6 @@ def _library(step: ca.Function, final: ca.Function, force: bool = False) -> tupl
 
 
 _MAPPED = memo("thread maps of rollouts", 32)
-_STEPS = memo("RK4 steps of built loops", 32)
 
 
 def thread_map(fn: ca.Function, n: int, threads: int | None = None) -> ca.Function:
@@ -478,56 +524,20 @@ def thread_map(fn: ca.Function, n: int, threads: int | None = None) -> ca.Functi
     return _MAPPED[key]
 
 
-def build_rollout(
-    loop: ClosedLoop | SampledLoop,
-    steps: int,
-    *,
-    integration: Integration,
-    names: tuple[str, ...] = (),
-) -> Rollout:
-    """The rollout as a callable ``(x0, p, ref, ref_end) -> (x, y)`` on NumPy arrays.
+def fixed_step_rollout(step: ca.Function, final: ca.Function, times: np.ndarray) -> ca.Function:
+    """``(x0, p, ref, ref_end) -> (x, y)``: ``step`` ``(x, t, p, r) -> (x_next, y)`` accumulated
+    over the samples ``times`` (a ``mapaccum`` of its :func:`~.passes.lowered` form), and
+    ``final`` ``(t, x, p, r) -> y`` at the last.
 
-    Parameters
-    ----------
-    loop : ClosedLoop or SampledLoop
-        The closed loop to integrate.
-    steps : int
-        Steps of ``integration.dt`` in the horizon (control periods of a sampled loop).
-    integration : Integration
-        With ``rk4`` and ``backend="compiled"``: compiled C (:class:`CompiledRollout`),
-        unless no C compiler is found; otherwise
-        :func:`~fivebar_smc.toolbox.sim.closed_loop.rollout_function` in CasADi's
-        virtual machine (:class:`VMRollout`). Both give the same bits. A sampled loop
-        is always fixed-step (its plant by RK4 at its own step).
-    names : tuple of str
-        The output signals kept (default: every one of ``LOOP_SIGNALS``); a sampled
-        loop keeps those it was built with.
-    """
-    compiled = integration.method == "rk4" and integration.backend == "compiled"
-    if isinstance(loop, SampledLoop):
-        times = sample_times(steps, loop.period)
-        roll = (
-            compile_rollout(loop.step, loop.final, times, integration.save_every)
-            if compiled
-            else None
-        )
-        return roll or VMRollout(
-            fixed_step_rollout(loop.step, loop.final, times), integration.save_every
-        )
-    dt = integration.dt
-    if compiled:
-        # The step and final functions are kept with the loop, so that every horizon of it
-        # reuses one compiled library (:data:`_LIBRARIES`).
-        step, final = by_identity(_STEPS, loop, (dt, names), lambda: (
-            rk4_step(loop, dt, names), loop.stacked_outputs(names, "final_outputs")))  # fmt: skip
-        roll = compile_rollout(step, final, sample_times(steps, dt), integration.save_every)
-        if roll is not None:
-            return roll
-    return VMRollout(
-        rollout_function(loop, steps, integration=integration, names=names), integration.save_every
+    The compiled rollout's C driver makes the same calls on the same numbers."""
+    steps = len(times) - 1
+    x0, p = ca.MX.sym("x0", step.numel_in(0)), ca.MX.sym("p", step.numel_in(2))
+    ref, ref_end = (
+        ca.MX.sym("ref", step.numel_in(3), steps),
+        ca.MX.sym("ref_end", final.numel_in(3)),
     )
-
-
-def rollout_inputs(reference: StageReference) -> tuple[np.ndarray, np.ndarray]:
-    """The ``ref`` and ``ref_end`` inputs of a rollout from a sampled path (no copy)."""
-    return reference.per_step.T, reference.end
+    roll = lowered(step).step.mapaccum("rollout", steps, [0], [0])
+    xs, ys = roll(x0, ca.DM(times[:-1]).T, ca.repmat(p, 1, steps), ref)
+    ys = ca.horzcat(ys, final(times[-1], xs[:, -1], p, ref_end))
+    return ca.Function("rollout", [x0, p, ref, ref_end], [ca.horzcat(x0, xs), ys],
+                       ["x0", "p", "ref", "ref_end"], ["x", "y"])  # fmt: skip

@@ -3,9 +3,9 @@
 An SX function is a flat list of instructions, each writing one work variable from
 others. The rewrites of the compiled step replay that list in SX symbols and change
 some instructions on the way: divisions made products of shared reciprocals
-(:mod:`fivebar_smc.toolbox.sim.reciprocals`), the values that depend on the
+(:mod:`fivebar_smc.toolbox.codegen.reciprocals`), the values that depend on the
 parameters alone read from a vector computed once per rollout
-(:mod:`fivebar_smc.toolbox.sim.hoisting`). Every other instruction is rebuilt as it
+(:mod:`fivebar_smc.toolbox.codegen.hoisting`). Every other instruction is rebuilt as it
 was, so the rebuilt function does the same operations on the same numbers.
 """
 

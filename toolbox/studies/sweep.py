@@ -33,16 +33,23 @@ from fivebar_smc.analysis.signals import MIN_SPECTRUM_SAMPLES, nyquist_hz, sampl
 from fivebar_smc.analysis.tracking import WINDOWS, tracking_errors
 from fivebar_smc.derivation.models import FIVE_BAR_PARAMETER_NAMES
 
+from ..codegen.lanes import LaneReduction, LaneRollout
+from ..codegen.rollout import first_invalid_sample
 from ..dynamics.model import SINGULARITY_TOLERANCE, load_functions
 from ..errors import InputError
+from ..sim.backend import build_batch_rollout
+from ..sim.experiment import (
+    batch_inputs,
+    require_five_bar,
+    run_provenance,
+    scenario_loop,
+    structure_key,
+)
+from ..sim.integration import Integration
+from ..sim.joint_trajectory import validate_path
+from ..sim.scenario import DEFAULT_UNCERTAINTY, Disturbance, Scenario, check_ranges
 from ..storage.memo import memo
 from .chunks import chunk_runner
-from .experiment import batch_inputs, require_five_bar, run_provenance, scenario_loop, structure_key
-from .integration import Integration
-from .lanes import LaneReduction, LaneRollout, build_batch_rollout
-from .rollout import first_invalid_sample
-from .scenario import DEFAULT_UNCERTAINTY, Disturbance, Scenario, check_ranges
-from .trajectory import validate_path
 
 #: The signals a sweep keeps from each rollout (the rest of the loop is not stored).
 SWEEP_SIGNALS = ("u", "s", "P", "margin")

@@ -16,7 +16,7 @@ from fivebar_smc.toolbox.controllers.gains import GainRange, with_gains
 from fivebar_smc.toolbox.errors import InputError, TheoryWarning
 from fivebar_smc.toolbox.sim.experiment import run_experiment
 from fivebar_smc.toolbox.sim.scenario import load_scenario
-from fivebar_smc.toolbox.sim.tuning import (
+from fivebar_smc.toolbox.studies.tuning import (
     DIVERGED,
     INFEASIBLE,
     TuningProblem,
@@ -125,7 +125,7 @@ def test_a_law_outside_the_budget_is_no_best():
     ],
 )
 def test_bad_tuning_input_is_refused_before_any_build(kwargs, message, monkeypatch):
-    import fivebar_smc.toolbox.sim.tuning as tuning
+    import fivebar_smc.toolbox.studies.tuning as tuning
 
     monkeypatch.setattr(tuning, "evaluate_gains", lambda *a, **k: pytest.fail("built"))
     with pytest.raises(InputError, match=message):

@@ -14,7 +14,7 @@ differences of rounding only: libmvec's ``exp``, ``sin``, ``cos``, ``pow``, ``ta
 ``atan2`` are accurate to 4 ulp where glibc's scalar ones are below 1, and nothing else
 (no fast-math, no contraction into fused multiply-adds). A test bounds the effect over
 10 s of ``paper`` on 1000 sampled plants. Single runs keep the scalar, bit-exact path
-(:mod:`fivebar_smc.toolbox.sim.rollout`); batches take the lanes where the CPU has
+(:mod:`fivebar_smc.toolbox.codegen.rollout`); batches take the lanes where the CPU has
 AVX2 and FMA and a C compiler is found, else the scalar path.
 """
 
@@ -32,17 +32,13 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..dynamics.c_export import c_compiler, compile_shared
 from ..errors import ComputationError, InputError
 from ..storage.cache import cached_build
-from .closed_loop import ClosedLoop, rk4_step
-from .hoisting import hoist_parameters
-from .integration import Integration
+from .passes import lowered
 from .replay import operand_sources
-from .rollout import FixedStepRollout, Rollout, build_rollout, check_input, worker_threads
-from .sampled_loop import SampledLoop
+from .rollout import FixedStepRollout, check_input, worker_threads
 from .schedule import depth_first_order
-from .trajectory import sample_times
+from .toolchain import c_compiler, compile_shared
 
 #: The instruction sets the lanes are written for, in order of preference: CPU flags needed,
 #: doubles a register, the vector type and its load/store, libmvec's name prefix, compiler
@@ -131,7 +127,7 @@ def _number(x: float) -> str:
 def lane_source(fn: ca.Function, name: str, shared: set[int], isa: str = "avx2") -> str:
     """C of ``fn`` (an SX function) over the lanes of ``isa``, as ``static int name(arg, res)``:
     one statement per instruction, on whole vectors (GCC's vector types ``vd``), each value a
-    constant of its own, in the order of :func:`~fivebar_smc.toolbox.sim.schedule.depth_first_order`
+    constant of its own, in the order of :func:`~fivebar_smc.toolbox.codegen.schedule.depth_first_order`
     (fewer values live than in CasADi's; each output stored when computed).
 
     Inputs in ``shared`` are one value for every lane (``arg[i][nz]``); the others, and every
@@ -187,7 +183,7 @@ def lane_source(fn: ca.Function, name: str, shared: set[int], isa: str = "avx2")
 
 class LaneRollout(FixedStepRollout):
     """Fixed-step rollouts of ``lanes`` runs at once, called like a batch of
-    :class:`~fivebar_smc.toolbox.sim.rollout.CompiledRollout` (same inputs, same outputs).
+    :class:`~fivebar_smc.toolbox.codegen.rollout.CompiledRollout` (same inputs, same outputs).
 
     Parameters
     ----------
@@ -401,7 +397,7 @@ def compile_lanes(
     if isa is None:
         return None
     spec = ISAS[isa]
-    hoisted = hoist_parameters(step)
+    hoisted = lowered(step).hoisted
     try:
         body = "\n\n".join([lane_source(hoisted.step, "lane_step", {1, 3}, isa),
                             lane_source(final, "lane_final", {0, 3}, isa),
@@ -431,38 +427,3 @@ def compile_lanes(
     return LaneRollout(
         entry / "lib.so", spec["lanes"], step, final, times, every, hoisted.n_hoisted
     )
-
-
-def build_batch_rollout(
-    loop: ClosedLoop | SampledLoop,
-    steps: int,
-    *,
-    integration: Integration,
-    names: tuple[str, ...] = (),
-) -> Rollout | LaneRollout:
-    """A rollout for batches: SIMD lanes (:mod:`fivebar_smc.toolbox.sim.lanes`, several
-    runs per instruction, equal to the scalar path to rounding) where this machine runs
-    them, else :func:`build_rollout`'s. Both have ``batch(runs, threads, reduce)``.
-
-    Parameters
-    ----------
-    loop : ClosedLoop or SampledLoop
-        The closed loop to integrate.
-    steps : int
-        Steps of the horizon (control periods of a sampled loop).
-    integration : Integration
-        RK4 with the compiled backend for the lanes; anything else is the scalar path.
-    names : tuple of str
-        The output signals kept (a sampled loop keeps those it was built with).
-    """
-    if integration.method == "rk4" and integration.backend == "compiled":
-        if isinstance(loop, SampledLoop):
-            step, final, times = loop.step, loop.final, sample_times(steps, loop.period)
-        else:
-            step = rk4_step(loop, integration.dt, names)
-            final = loop.stacked_outputs(names, "final_outputs")
-            times = sample_times(steps, integration.dt)
-        lanes = compile_lanes(step, final, times, integration.save_every)
-        if lanes is not None:
-            return lanes
-    return build_rollout(loop, steps, integration=integration, names=names)

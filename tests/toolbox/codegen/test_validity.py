@@ -10,16 +10,16 @@ import numpy as np
 import pytest
 
 from fivebar_smc.toolbox import run_experiment
-from fivebar_smc.toolbox.sim.closed_loop import fixed_step_rollout
-from fivebar_smc.toolbox.sim.integration import Integration
-from fivebar_smc.toolbox.sim.rollout import (
+from fivebar_smc.toolbox.codegen.rollout import (
     Validity,
     VMRollout,
     compile_rollout,
     first_invalid_sample,
+    sample_times,
 )
+from fivebar_smc.toolbox.sim.closed_loop import fixed_step_rollout
+from fivebar_smc.toolbox.sim.integration import Integration
 from fivebar_smc.toolbox.sim.scenario import BUILTIN
-from fivebar_smc.toolbox.sim.trajectory import sample_times
 
 pytestmark = pytest.mark.filterwarnings("ignore::fivebar_smc.toolbox.errors.TheoryWarning")
 

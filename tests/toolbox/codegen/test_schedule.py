@@ -10,12 +10,11 @@ import numpy as np
 import pytest
 
 from fivebar_smc.toolbox import make_controller
+from fivebar_smc.toolbox.codegen.rollout import VMRollout, compile_rollout, sample_times
+from fivebar_smc.toolbox.codegen.schedule import _order, peak_live, scheduled_source, statements_of
 from fivebar_smc.toolbox.sim.closed_loop import fixed_step_rollout, rk4_step
 from fivebar_smc.toolbox.sim.experiment import scenario_loop
-from fivebar_smc.toolbox.sim.rollout import VMRollout, compile_rollout
 from fivebar_smc.toolbox.sim.scenario import BUILTIN
-from fivebar_smc.toolbox.sim.schedule import _order, peak_live, scheduled_source, statements_of
-from fivebar_smc.toolbox.sim.trajectory import sample_times
 
 pytestmark = pytest.mark.filterwarnings("ignore::fivebar_smc.toolbox.errors.TheoryWarning")
 
@@ -43,7 +42,7 @@ def test_the_ifotsmc_step_is_reordered_with_fewer_values_live(functions):
     step = rk4_step(loop, 1e-3)
     source = _generated(step)
     text, scheduled = scheduled_source(source, "rk4_step")
-    assert scheduled and "reordered by fivebar_smc.toolbox.sim.schedule" in text
+    assert scheduled and "reordered by fivebar_smc.toolbox.codegen.schedule" in text
     statements, outputs = statements_of(source, "rk4_step")
     assert len(outputs) == step.nnz_out(0) + step.nnz_out(1)
     casadi_order = peak_live(list(range(len(statements))), statements, outputs)

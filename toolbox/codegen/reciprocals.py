@@ -9,7 +9,7 @@ are by a constant (a length, its square, ``gamma``), and of the rest most share 
 denominator with three to six others.
 
 :func:`divisions_as_products` rebuilds a function from its instruction list
-(:func:`~fivebar_smc.toolbox.sim.replay.replay`) with each ``x / c`` made ``x * (1 / c)``,
+(:func:`~fivebar_smc.toolbox.codegen.replay.replay`) with each ``x / c`` made ``x * (1 / c)``,
 the reciprocal computed once, here; and each ``x / y`` whose ``y`` divides more than one
 numerator made ``x * r`` with one ``r = copysign(1 / y, y)`` per ``y`` (the same number as
 ``1 / y``, NaN and signed zeros included; CasADi does not fold it back). A result differs

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fivebar_smc.toolbox.app import real_robot as rr
-from fivebar_smc.toolbox.app.real_robot import Cell
+from fivebar_smc.toolbox.app import hardware_matrix as rr
+from fivebar_smc.toolbox.app.hardware_matrix import Cell
 from fivebar_smc.toolbox.errors import ComputationError
 
 

@@ -1,0 +1,88 @@
+"""The rollout a loop runs on: compiled C, SIMD lanes or CasADi's virtual machine.
+
+The loop kinds (:class:`~fivebar_smc.toolbox.sim.closed_loop.ClosedLoop`,
+:class:`~fivebar_smc.toolbox.sim.sampled_loop.SampledLoop`) each offer their fixed step
+(``loop.fixed_step(dt, names)``); the backends of :mod:`fivebar_smc.toolbox.codegen`
+run it. The variable-step solvers run in the virtual machine alone.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..codegen.lanes import LaneRollout, compile_lanes
+from ..codegen.rollout import Rollout, VMRollout, compile_rollout, fixed_step_rollout
+from .closed_loop import ClosedLoop, rollout_function
+from .integration import Integration
+from .joint_trajectory import StageReference
+from .sampled_loop import SampledLoop
+
+
+def build_rollout(
+    loop: ClosedLoop | SampledLoop,
+    steps: int,
+    *,
+    integration: Integration,
+    names: tuple[str, ...] = (),
+) -> Rollout:
+    """The rollout as a callable ``(x0, p, ref, ref_end) -> (x, y)`` on NumPy arrays.
+
+    Parameters
+    ----------
+    loop : ClosedLoop or SampledLoop
+        The closed loop to integrate.
+    steps : int
+        Steps of ``integration.dt`` in the horizon (control periods of a sampled loop).
+    integration : Integration
+        With ``rk4`` and ``backend="compiled"``: compiled C
+        (:class:`~fivebar_smc.toolbox.codegen.rollout.CompiledRollout`), unless no C
+        compiler is found; otherwise CasADi's virtual machine
+        (:class:`~fivebar_smc.toolbox.codegen.rollout.VMRollout`). Both give the same bits.
+        A sampled loop is always fixed-step (its plant by RK4 at its own step).
+    names : tuple of str
+        The output signals kept (default: every one of ``LOOP_SIGNALS``); a sampled
+        loop keeps those it was built with.
+    """
+    every = integration.save_every
+    if integration.method != "rk4" and not loop.always_fixed_step:
+        return VMRollout(rollout_function(loop, steps, integration=integration, names=names), every)
+    fixed = loop.fixed_step(integration.dt, names)
+    times = fixed.times(steps)
+    compiled = integration.method == "rk4" and integration.backend == "compiled"
+    roll = compile_rollout(fixed.step, fixed.final, times, every) if compiled else None
+    return roll or VMRollout(fixed_step_rollout(fixed.step, fixed.final, times), every)
+
+
+def build_batch_rollout(
+    loop: ClosedLoop | SampledLoop,
+    steps: int,
+    *,
+    integration: Integration,
+    names: tuple[str, ...] = (),
+) -> Rollout | LaneRollout:
+    """A rollout for batches: SIMD lanes (:mod:`fivebar_smc.toolbox.codegen.lanes`, several
+    runs per instruction, equal to the scalar path to rounding) where this machine runs
+    them, else :func:`build_rollout`'s. Both have ``batch(runs, threads, reduce)``.
+
+    Parameters
+    ----------
+    loop : ClosedLoop or SampledLoop
+        The closed loop to integrate.
+    steps : int
+        Steps of the horizon (control periods of a sampled loop).
+    integration : Integration
+        RK4 with the compiled backend for the lanes; anything else is the scalar path.
+    names : tuple of str
+        The output signals kept (a sampled loop keeps those it was built with).
+    """
+    if integration.method == "rk4" and integration.backend == "compiled":
+        fixed = loop.fixed_step(integration.dt, names)
+        lanes = compile_lanes(fixed.step, fixed.final, fixed.times(steps), integration.save_every)
+        if lanes is not None:
+            return lanes
+    return build_rollout(loop, steps, integration=integration, names=names)
+
+
+def rollout_inputs(reference: StageReference) -> tuple[np.ndarray, np.ndarray]:
+    """The ``ref`` and ``ref_end`` inputs of a rollout from a sampled path (no copy)."""
+    return reference.per_step.T, reference.end
