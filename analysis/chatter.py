@@ -205,6 +205,32 @@ def welch(u: np.ndarray, fs: float, segment: int) -> tuple[np.ndarray, np.ndarra
     return np.fft.rfftfreq(segment, 1.0 / fs), psd
 
 
+def high_frequency_fraction(f: np.ndarray, psd: np.ndarray, cutoff_hz: float) -> np.ndarray:
+    """The share of power above ``cutoff_hz``, per column: the one definition (DESIGN §7).
+
+    Parameters
+    ----------
+    f : ndarray, shape (F,)
+        Frequencies (Hz) of the spectrum's bins.
+    psd : ndarray, shape (F, ...)
+        Power spectral density along the first axis (any trailing shape: joints, runs).
+    cutoff_hz : float
+        The bins strictly above it count as high-frequency (Hz).
+
+    Returns
+    -------
+    ndarray, shape (...)
+        ``sum(psd[f > cutoff]) / sum(psd)``; 0 where the total is 0 (a constant control).
+    """
+    return power_share(psd[f > cutoff_hz].sum(axis=0), psd.sum(axis=0))
+
+
+def power_share(high: np.ndarray, total: np.ndarray) -> np.ndarray:
+    """``high / total`` elementwise, 0 where ``total`` is 0 (no power, none of it high): the
+    fraction of :func:`high_frequency_fraction` from sums made elsewhere (the lanes' loop)."""
+    return np.where(total > 0, high / np.where(total > 0, total, 1), 0.0)
+
+
 def chattering(
     result=None,
     *,
@@ -273,9 +299,7 @@ def chattering_of(
     if len(t) >= MIN_SPECTRUM_SAMPLES and cutoff_hz < nyquist_hz(t):
         f, psd = _spectrum(t, u)
         hf = f > cutoff_hz
-        total = psd.sum(axis=0)
-        frac = np.where(total > 0, psd[hf].sum(axis=0) / np.where(total > 0, total, 1), 0.0)
-        frac = frac.tolist()
+        frac = high_frequency_fraction(f, psd, cutoff_hz).tolist()
         dominant = [
             float(f[hf][np.argmax(psd[hf, j])]) if hf.any() and psd[hf, j].max() > 0 else None
             for j in range(n)

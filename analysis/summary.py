@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
+from .actuation import actuator_usage
 from .chatter import CUTOFF_HZ, chattering_of
 from .lyapunov import lyapunov_decay
 from .reaching import REACH_THRESHOLD, band_threshold, reaching_time
-from .signals import get_time_and, number
+from .signals import SignalError, get_time_and, number
 from .tracking import tracking_errors
 
 
@@ -87,6 +90,79 @@ def summarize(
         v_threshold = band_threshold(u.shape[1], reach_threshold)
     out["lyapunov"] = lyapunov_decay(result, threshold=v_threshold).as_dict()
     return _json_clean(out)
+
+
+def run_summary(
+    result,
+    *,
+    integrator: str,
+    disturbance_onset_s: float = 3.0,
+    reach_threshold: float = REACH_THRESHOLD,
+    torque_limit_Nm: Sequence[float] | None = None,
+    lag_s: float = 0.0,
+) -> dict:
+    """What ``simulate --json`` prints and ``simulate --out`` writes as ``summary.json``:
+    the run's labels, every metric (:func:`summarize`), its actuator usage and provenance.
+
+    Parameters
+    ----------
+    result : object
+        A ``SimulationResult``, or anything with its attributes: ``controller``,
+        ``surface``, ``scenario``, ``diverged``, ``diverged_at_s``, ``divergence_reason``,
+        ``wall_s``, ``provenance`` and the signals :func:`summarize` and
+        :func:`~fivebar_smc.analysis.actuation.actuator_usage` read (``t``, ``u``,
+        ``u_cmd`` …).
+    integrator : str
+        The integration method the run used (recorded as ``integrator``).
+    disturbance_onset_s : float
+        The scenario's disturbance onset (s), from which re-reaching is measured.
+    reach_threshold : float
+        The reaching band ``eps`` on every ``|s_i|`` (default
+        :data:`~fivebar_smc.analysis.reaching.REACH_THRESHOLD`).
+    torque_limit_Nm : sequence of float, optional
+        Each joint's torque limit the run had (N m; None or ``inf`` entries: unlimited).
+    lag_s : float
+        The actuator's lag the run had (s; recorded with the actuator usage).
+
+    Returns
+    -------
+    dict
+        JSON-ready: ``controller``, ``surface``, ``scenario``, ``diverged``,
+        ``diverged_at_s``, ``divergence_reason``; the figures of :func:`summarize` (or
+        ``not_measured`` with the reason, for a run too short to measure); ``actuator``
+        (the usage's figures and ``lag_s``, or ``not_measured``); ``integrator``,
+        ``simulated_s``, ``wall_s`` and ``provenance``. A :class:`SignalError` of the
+        metrics or of the actuator usage (a run that diverged at once has too few samples)
+        is not raised: its message is the ``not_measured`` of that part.
+    """
+    head = {
+        "controller": result.controller,
+        "surface": result.surface,
+        "scenario": result.scenario,
+        "diverged": result.diverged,
+        "diverged_at_s": result.diverged_at_s,
+        "divergence_reason": result.divergence_reason,
+    }
+    try:
+        metrics = summarize(
+            result, disturbance_onset_s=disturbance_onset_s, reach_threshold=reach_threshold
+        )
+    except SignalError as exc:  # too little of a run (it diverged at once): say so, not a number
+        metrics = {"not_measured": str(exc)}
+    try:
+        metrics["actuator"] = {
+            **actuator_usage(result, torque_limit_Nm=torque_limit_Nm).as_dict(),
+            "lag_s": lag_s,
+        }
+    except SignalError as exc:
+        metrics["actuator"] = {"not_measured": str(exc)}
+    tail = {
+        "integrator": integrator,
+        "simulated_s": float(result.t[-1]) if len(result.t) else 0.0,
+        "wall_s": result.wall_s,
+        "provenance": result.provenance,  # `simulate --from` this file runs it again
+    }
+    return {**head, **metrics, **tail}
 
 
 def _json_clean(v):

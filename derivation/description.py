@@ -123,12 +123,12 @@ class MechanismDescription:
     passive_seed: tuple[float, ...]
     ik_seed: tuple[float, ...]
 
-    @property
+    @functools.cached_property
     def n(self) -> int:
         """Number of actuated joints (degrees of freedom)."""
         return len(self.linkage.actuated)
 
-    @property
+    @functools.cached_property
     def task_size(self) -> int:
         """Size of the task space: 2 (a point), 3 with the orientation, 0 without an end-effector."""
         if self.end_effector is None:
@@ -318,7 +318,55 @@ def description_from_table(table: dict) -> MechanismDescription:
     DescriptionError
         A missing, unknown or invalid key, naming it.
     """
+    # The keys are read in this order, so that the first error reported stays the same.
     table = _check_keys(table, TOP_KEYS, "")
+    name, summary = _identity(table)
+    defaults = _parameters(table.get("parameters", {}))
+    chains_table = table.get("chains")
+    if not isinstance(chains_table, list) or not chains_table:
+        raise _fail("chains", "needs a list of one or more chain tables ([[chains]])")
+    values = _Values(defaults, _positive_roles(chains_table))
+    chains, actuated = [], []
+    for i, c in enumerate(chains_table):
+        chain, act = _chain(f"chains[{i}]", c, values)
+        chains.append(chain)
+        actuated += act
+    gravity = _gravity(table.get("gravity_m_s2", [0.0, 0.0]), values)
+    closures, branches = _closures(table.get("closures", []))
+    unused = [p for p in defaults if p not in values.used]
+    if unused:
+        raise _fail(f"parameters.{unused[0]}", "declared but used nowhere")
+    try:
+        linkage = PlanarLinkage(chains, closures=closures, actuated=actuated,
+                                parameters=tuple(values.symbols[p] for p in defaults),
+                                gravity=gravity)  # fmt: skip
+    except ValueError as exc:
+        where = "closures" if str(exc).startswith("closure names") else "chains"
+        raise _fail(where, str(exc)) from None
+    if not actuated:
+        raise _fail("chains", "no link is actuated: mark the driven joints with actuated = true")
+    point, orientation = _end_effector(table.get("end_effector", {}), linkage)
+    solver, passive_seed, ik_seed = _assembly(table.get("assembly", {}), linkage)
+    roles = values.used
+    return MechanismDescription(
+        name=name,
+        summary=summary,
+        linkage=linkage,
+        defaults=defaults,
+        geometry=tuple(p for p in defaults if "geometry" in roles[p]),
+        com=tuple(p for p in defaults if roles[p] == {"com"}),
+        roles={p: frozenset(roles[p]) for p in defaults},
+        end_effector=point,
+        orientation=orientation,
+        branches=tuple(branches),
+        solver=solver,
+        passive_seed=passive_seed,
+        ik_seed=ik_seed,
+    )
+
+
+def _identity(table: dict) -> tuple[str, str]:
+    """The description's ``name`` (required) and ``summary`` (default empty)."""
     if "name" not in table:
         raise _fail("name", "missing")
     name = table["name"]
@@ -327,7 +375,12 @@ def description_from_table(table: dict) -> MechanismDescription:
     summary = table.get("summary", "")
     if not isinstance(summary, str):
         raise _fail("summary", f"{summary!r}: needs a string")
-    params = table.get("parameters", {})
+    return name, summary
+
+
+def _parameters(params: object) -> dict[str, float]:
+    """The ``[parameters]`` table: every parameter's default, in the order declared (a default
+    may be arithmetic of those before it)."""
     if not isinstance(params, dict):
         raise _fail("parameters", f"{params!r}: needs a table of NAME = default value")
     defaults: dict[str, float] = {}
@@ -338,22 +391,21 @@ def description_from_table(table: dict) -> MechanismDescription:
                         "coordinate's prefix theta/dtheta, or a function or constant of the "
                         f"expressions: {', '.join(sorted(RESERVED))}); choose another")  # fmt: skip
         defaults[p] = _default(f"parameters.{p}", v, defaults)
-    chains_table = table.get("chains")
-    if not isinstance(chains_table, list) or not chains_table:
-        raise _fail("chains", "needs a list of one or more chain tables ([[chains]])")
-    values = _Values(defaults, _positive_roles(chains_table))
-    chains, actuated = [], []
-    for i, c in enumerate(chains_table):
-        chain, act = _chain(f"chains[{i}]", c, values)
-        chains.append(chain)
-        actuated += act
-    gravity_value = table.get("gravity_m_s2", [0.0, 0.0])
+    return defaults
+
+
+def _gravity(gravity_value: object, values: _Values) -> tuple[sp.Expr, ...]:
+    """``gravity_m_s2``: the acceleration of gravity ``(gx, gy)`` (m/s²), numbers or
+    expressions of the parameters."""
     if not isinstance(gravity_value, list) or len(gravity_value) != 2:
         raise _fail("gravity_m_s2", f"{gravity_value!r}: needs [gx, gy] (m/s²)")
-    gravity = tuple(values.read(f"gravity_m_s2[{i}]", v, "gravity")
-                    for i, v in enumerate(gravity_value))  # fmt: skip
+    return tuple(values.read(f"gravity_m_s2[{i}]", v, "gravity")
+                 for i, v in enumerate(gravity_value))  # fmt: skip
+
+
+def _closures(closures_table: object) -> tuple[list[tuple[str, ...]], list[str]]:
+    """The ``[[closures]]``: each one's two points, and its branch (``"left"`` by default)."""
     closures, branches = [], []
-    closures_table = table.get("closures", [])
     if not isinstance(closures_table, list):
         raise _fail("closures", "needs a list of closure tables ([[closures]])")
     for i, c in enumerate(closures_table):
@@ -372,19 +424,13 @@ def description_from_table(table: dict) -> MechanismDescription:
             raise _fail(f"{key}.branch", f"{branch!r}: allowed {', '.join(map(repr, BRANCHES))}")
         closures.append(tuple(points))
         branches.append(branch)
-    unused = [p for p in defaults if p not in values.used]
-    if unused:
-        raise _fail(f"parameters.{unused[0]}", "declared but used nowhere")
-    try:
-        linkage = PlanarLinkage(chains, closures=closures, actuated=actuated,
-                                parameters=tuple(values.symbols[p] for p in defaults),
-                                gravity=gravity)  # fmt: skip
-    except ValueError as exc:
-        where = "closures" if str(exc).startswith("closure names") else "chains"
-        raise _fail(where, str(exc)) from None
-    if not actuated:
-        raise _fail("chains", "no link is actuated: mark the driven joints with actuated = true")
-    end = _check_keys(table.get("end_effector", {}), END_EFFECTOR_KEYS, "end_effector")
+    return closures, branches
+
+
+def _end_effector(end_table: object, linkage: PlanarLinkage) -> tuple[str | None, bool]:
+    """``[end_effector]``: the task-space point (a chain or link of ``linkage``, or None) and
+    whether the task space adds its link's orientation."""
+    end = _check_keys(end_table, END_EFFECTOR_KEYS, "end_effector")
     point = end.get("point")
     if point is not None and not (isinstance(point, str) and linkage.has_point(point)):
         raise _fail("end_effector.point", f"{point!r}: not a chain or link name")
@@ -393,7 +439,15 @@ def description_from_table(table: dict) -> MechanismDescription:
         raise _fail("end_effector.orientation", f"{orientation!r}: needs true or false")
     if orientation and point is None:
         raise _fail("end_effector.orientation", "needs end_effector.point")
-    assembly = _check_keys(table.get("assembly", {}), ASSEMBLY_KEYS, "assembly")
+    return point, orientation
+
+
+def _assembly(
+    assembly_table: object, linkage: PlanarLinkage
+) -> tuple[str, tuple[float, ...], tuple[float, ...]]:
+    """``[assembly]``: the closure solver, Newton's passive seed and the inverse kinematics'
+    seed (rad, one per passive and per actuated coordinate of ``linkage``; empty if unset)."""
+    assembly = _check_keys(assembly_table, ASSEMBLY_KEYS, "assembly")
     solver = assembly.get("solver", "auto")
     if solver not in SOLVERS:
         raise _fail("assembly.solver", f"{solver!r}: allowed {', '.join(map(repr, SOLVERS))}")
@@ -403,23 +457,8 @@ def description_from_table(table: dict) -> MechanismDescription:
     if solver == "newton" and n_passive and not passive_seed:
         raise _fail("assembly.passive_seed_rad", "missing: solver 'newton' starts from it")
     ik = assembly.get("ik_seed_rad")
-    ik_seed = _angles("assembly.ik_seed_rad", ik, len(actuated)) if ik is not None else ()
-    roles = values.used
-    return MechanismDescription(
-        name=name,
-        summary=summary,
-        linkage=linkage,
-        defaults=defaults,
-        geometry=tuple(p for p in defaults if "geometry" in roles[p]),
-        com=tuple(p for p in defaults if roles[p] == {"com"}),
-        roles={p: frozenset(roles[p]) for p in defaults},
-        end_effector=point,
-        orientation=orientation,
-        branches=tuple(branches),
-        solver=solver,
-        passive_seed=passive_seed,
-        ik_seed=ik_seed,
-    )
+    ik_seed = _angles("assembly.ik_seed_rad", ik, len(linkage.actuated)) if ik is not None else ()
+    return solver, passive_seed, ik_seed
 
 
 #: Largest description file read (bytes): a real one is a few kB.

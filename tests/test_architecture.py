@@ -202,7 +202,7 @@ def test_no_import_cycle():
 def test_imports_inside_functions_only_for_optional_dependencies_and_cli_start_up():
     bad = []
     for m, p in MODULES.items():
-        if m == "toolbox.app.cli":
+        if m == "toolbox.app.cli" or m.startswith("toolbox.app.cli."):
             continue  # CLI start-up: `fivebar-smc --help` loads nothing it does not need
         for name, line, inner in _imports(m, p):
             top = name.removeprefix("EXTERNAL:").split(".")[0]
@@ -215,6 +215,30 @@ def test_app_is_imported_by_no_one():
     bad = [f"{m} imports {d}" for m, deps in GRAPH.items() for d, _, _ in deps
            if _part(d) == "toolbox.app" and _part(m) not in ("toolbox.app", "toolbox.__main__")]  # fmt: skip
     assert not bad
+
+
+def _matplotlib_imports(path: Path) -> list[tuple[int, str]]:
+    """``(line, module)`` of every ``import matplotlib...`` and ``from matplotlib... import``
+    in ``path``, inside functions too."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and not node.level:
+            names = [node.module or ""]
+        else:
+            continue
+        found += [(node.lineno, n) for n in names if n.split(".")[0] == "matplotlib"]
+    return found
+
+
+def test_only_the_app_imports_matplotlib():
+    # Results and analyses return data; figures are built in the app (toolbox/app/figures.py),
+    # so a user who never plots never loads matplotlib.
+    bad = [f"{p.relative_to(ROOT)}:{line}: {name}" for m, p in MODULES.items()
+           if _part(m) != "toolbox.app" for line, name in _matplotlib_imports(p)]  # fmt: skip
+    assert not bad, "\n".join(bad)
+    assert _matplotlib_imports(MODULES["toolbox.app.figures"])  # the scan sees an import
 
 
 def _run(code: str, cwd: Path) -> subprocess.CompletedProcess:
@@ -301,3 +325,29 @@ def test_the_wheel_installs_one_namespace_and_nothing_under_the_bare_names(tmp_p
     for name in MODULES:
         path = name.replace(".", "/")
         assert f"fivebar_smc/{path}.py" in names or f"fivebar_smc/{path}/__init__.py" in names, name
+
+
+#: The longest a function may be, its docstring included (a longer one holds several steps
+#: that deserve names of their own).
+MAX_FUNCTION_LINES = 100
+
+
+def test_no_function_is_longer_than_a_page():
+    long = []
+    for path in MODULES.values():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                lines = node.end_lineno - node.lineno + 1
+                if lines > MAX_FUNCTION_LINES:
+                    long.append(
+                        f"{path.relative_to(ROOT)}:{node.lineno} {node.name}: {lines} lines"
+                    )
+    assert not long, "\n".join(long)
+
+
+def test_the_code_generation_layer_knows_no_robots():
+    # codegen sits below dynamics: CasADi functions in, compiled rollouts out (DESIGN §2).
+    bad = [f"{m} imports {d}" for m, deps in GRAPH.items() if _part(m) == "toolbox.codegen"
+           for d, _, _ in deps if _part(d) not in ("toolbox.codegen", "toolbox.storage",
+                                                   "toolbox.errors")]  # fmt: skip
+    assert not bad, bad

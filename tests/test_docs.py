@@ -149,3 +149,27 @@ def test_license_matches_the_package_metadata():
     text = (ROOT / "LICENSE").read_text()
     assert declared == "MIT" and text.startswith("MIT License")
     assert "Permission is hereby granted, free of charge" in text
+
+
+def test_design_section_2_lists_every_module():
+    # DESIGN §2's table has a row for every module (a row may group several of one package).
+    import re
+
+    root = Path(__file__).resolve().parent.parent
+    text = (root / "docs" / "design.md").read_text()
+    section = text[text.index("## 2. Layout") : text.index("\n## 3.")]
+    rows = [line for line in section.splitlines() if line.startswith("| ")]
+    missing = []
+    for folder in ("derivation", "analysis", "toolbox"):
+        for path in sorted((root / folder).rglob("*.py")):
+            parts = path.relative_to(root / folder).with_suffix("").parts
+            if parts[-1] == "__init__":
+                continue  # a package's API (its modules are listed) or an empty package file
+            stem = parts[-1]
+            where = "/".join(parts[:-1])  # "" for a top-level module of the folder
+            word = re.compile(rf"(^|[`/ (,]){re.escape(stem)}([`/ ),]|$)")
+            if not any(
+                word.search(r) and (not where or f"{where}/" in r.split("|")[1]) for r in rows
+            ):
+                missing.append(f"{folder}/{'/'.join(parts)}.py")
+    assert not missing, f"DESIGN §2 does not list: {missing}"

@@ -295,7 +295,7 @@ def test_records_with_a_field_changed(saved, data):
 @_fuzz(250)
 @given(data=st.data())
 def test_summary_files_damaged(saved, folder, data):
-    from fivebar_smc.toolbox.app.cli import _provenance_file
+    from fivebar_smc.toolbox.app.cli.simulation import _provenance_file
 
     path = folder / "summary.json"
     path.write_bytes(data.draw(_mangled((saved / "summary.json").read_text())))
@@ -424,7 +424,7 @@ _SET_VALUES = st.sampled_from(
     ),
 )
 def test_set_values(controller, items):
-    from fivebar_smc.toolbox.app.cli import _controller_of
+    from fivebar_smc.toolbox.app.cli.arguments import _controller_of
 
     args = argparse.Namespace(controller=controller, set=items, surface=None, allow_import=[])
     _case("--set", lambda: _controller_of(args))

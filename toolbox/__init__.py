@@ -16,7 +16,8 @@ Layers, in data-flow order (each imports only those before it):
 ``interop``
     python-control systems, an independent NumPy loop, the deployable C controller;
 ``app``
-    the command line, reports, figures and benchmarks (imported by no one).
+    the command line, reports, figures and benchmarks (imported by no one; one run's
+    figure, ``plot_result``, is re-exported here by name).
 
 What a user scripts with is re-exported here and loaded on first use (SPEC 1):
 
@@ -111,6 +112,8 @@ __getattr__, __dir__, _names = _lazy.attach(
         "studies.sweep": ["SweepResult", "run_sweep"],
         "interop.python_control": ["closed_loop_iosystem"],
         "interop.c_controller": ["ExportedController", "export_controller"],
+        # Figures are the app's (nothing below it imports matplotlib); one run's is public.
+        "app.figures": ["plot_result"],
     },
 )
 __all__ = ["__version__", *_names]

@@ -293,30 +293,32 @@ def bench_paths(
     return out
 
 
-def _bench_paths(repeats: int, continuous_horizon: float, batch: int, progress: ProgressFn) -> dict:
-    n = 7
-    progress(1, n, "(a) compiled C")
-    F = load_functions()
-    sc = BUILTIN["paper"]
-    ctrl = make_controller("ifotsmc")
-    repeats = max(1, int(repeats))
+def _timed_runs(ctrl, sc, F, repeats: int, integration: Integration | None = None):
+    """End-to-end times (s) and rollout times (s) of ``repeats`` runs, after one that builds
+    (and compiles) the loop, and the last run's result."""
+    run_experiment(ctrl, sc, functions=F, integration=integration)  # build (and compile) first
+    times, walls = [], []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        r = run_experiment(ctrl, sc, functions=F, integration=integration)
+        times.append(time.perf_counter() - start)
+        walls.append(r.wall_s)
+    return times, walls, r
 
-    def timed(backend: str):
-        run_experiment(ctrl, sc, functions=F, integration=Integration(backend=backend))  # build
-        times, walls = [], []
-        for _ in range(repeats):
-            start = time.perf_counter()
-            r = run_experiment(ctrl, sc, functions=F, integration=Integration(backend=backend))
-            times.append(time.perf_counter() - start)
-            walls.append(r.wall_s)
-        return statistics.median(times), min(times), statistics.median(walls), r
 
-    compiled_s, compiled_min, compiled_roll, ref = timed("compiled")
-    progress(2, n, "(a') CasADi VM")
-    vm_s, _, vm_roll, vm_r = timed("vm")
-    x0 = np.concatenate([ref.theta[0], ref.dtheta[0], ctrl.initial_state(2)])
+def _python_control_runs(ctrl, sc, F, traj, x0: np.ndarray, continuous_horizon: float,
+                         progress: ProgressFn, n: int) -> dict:  # fmt: skip
+    """Paths (b), (b') and (b) continuous of :func:`bench_paths`, as stages 3 - 5 of ``n``.
+
+    Returns
+    -------
+    dict
+        ``discrete``, ``casadi_step``, ``continuous`` (python-control's responses), their
+        wall times ``discrete_s``, ``casadi_step_s``, ``continuous_short_s`` (s, the last
+        over ``short``, the grid up to ``continuous_horizon``) and ``continuous_s`` (that
+        time extrapolated to the scenario's horizon).
+    """
     plant, model = five_bar_plant(sc, F), five_bar_control_model(sc, F)
-    traj = circle_trajectory(sc.circle, F, sc.plant.vector())
     p = np.concatenate([plant.values, model.values])
     grid = sample_times(sc.steps, sc.dt_s)
 
@@ -358,7 +360,57 @@ def _bench_paths(repeats: int, continuous_horizon: float, batch: int, progress: 
     start = time.perf_counter()
     pc_cont = control.input_output_response(cont, short, 0, x0)
     pc_cont_short = time.perf_counter() - start
-    pc_cont_s = pc_cont_short * sc.duration_s / short[-1]
+    return {"discrete": pc_disc, "discrete_s": pc_disc_s, "casadi_step": pc_step,
+            "casadi_step_s": pc_step_s, "continuous": pc_cont, "short": short,
+            "continuous_short_s": pc_cont_short,
+            "continuous_s": pc_cont_short * sc.duration_s / short[-1]}  # fmt: skip
+
+
+def _paths_lines(out: dict, continuous_short_s: float) -> list[str]:
+    """The printed lines of :func:`bench_paths`, from its figures (``continuous_short_s``: the
+    continuous python-control run's own time over ``out["continuous_horizon_s"]``, s)."""
+    sim, ratios, sweep = out["simulate_s"], out["ratios"], out["sweep"]
+    compiled_s, compiled_min = sim["compiled"], out["compiled_fastest_s"]
+    compiled_roll = out["rollout_only_s"]["compiled"]
+    batch, batch_s = sweep["samples"], sweep["wall_s"]
+    return [
+        "One 10 s, 1 ms simulation of ARBFNN-IFOTSMC (full-order) on `paper`, in-process, end to end:",
+        f"  (a)  compiled C                           {compiled_s * 1e3:8.1f} ms  (fastest {compiled_min * 1e3:.1f} ms; "
+        f"rollout alone {compiled_roll * 1e3:.1f} ms; target <= {TARGETS['compiled_10s_s'] * 1e3:g} ms)",
+        f"  (a') CasADi VM                            {sim['casadi_vm'] * 1e3:8.1f} ms  x{ratios['casadi_vm']:.1f}",
+        f"  (b)  python-control, discrete RK4 update  {sim['python_control']:8.2f} s   x{ratios['python_control']:.0f} "
+        f"(target x{TARGETS['ratio_pc_discrete']:g})",
+        f"  (b') python-control, update = our RK4 step {sim['python_control_casadi_step']:7.2f} s   x{ratios['python_control_casadi_step']:.0f}",
+        f"  (b)  python-control, continuous RK45      {sim['python_control_continuous_extrapolated']:8.0f} s   x{ratios['python_control_continuous_extrapolated']:.0f} "
+        f"(target x{TARGETS['ratio_pc_continuous']:g}; {continuous_short_s:.2f} s for {out['continuous_horizon_s']:g} s, extrapolated)",
+        f"  (c)  NumPy RK4 loop                       {sim['numpy_rk4']:8.2f} s   x{ratios['numpy_rk4']:.0f} "
+        f"(target x{TARGETS['ratio_numpy']:g})",
+        f"  sweep: {batch} Monte-Carlo simulations in {batch_s:.2f} s on {os.cpu_count()} cores = "
+        f"{batch / batch_s:.1f} sims/s (target: 1000 in 15 s)",
+        "  final states agree with (a): " + ", ".join(f"{k} {v:.2g}" for k, v in out["final_state_max_difference"].items()),
+        f"(median of {out['repeats']} for (a) and (a'); one run each for the others; ratios are to (a)'s median)",
+    ]  # fmt: skip
+
+
+def _bench_paths(repeats: int, continuous_horizon: float, batch: int, progress: ProgressFn) -> dict:
+    n = 7
+    progress(1, n, "(a) compiled C")
+    F = load_functions()
+    sc = BUILTIN["paper"]
+    ctrl = make_controller("ifotsmc")
+    repeats = max(1, int(repeats))
+
+    def timed(backend: str):
+        times, walls, r = _timed_runs(ctrl, sc, F, repeats, Integration(backend=backend))
+        return statistics.median(times), min(times), statistics.median(walls), r
+
+    compiled_s, compiled_min, compiled_roll, ref = timed("compiled")
+    progress(2, n, "(a') CasADi VM")
+    vm_s, _, vm_roll, vm_r = timed("vm")
+    x0 = np.concatenate([ref.theta[0], ref.dtheta[0], ctrl.initial_state(2)])
+    traj = circle_trajectory(sc.circle, F, sc.plant.vector())
+    pc = _python_control_runs(ctrl, sc, F, traj, x0, continuous_horizon, progress, n)
+    short = pc["short"]
 
     progress(6, n, "(c) NumPy RK4 loop")
     numpy_loop = NumpyClosedLoop(sc, ctrl.params)
@@ -377,15 +429,15 @@ def _bench_paths(repeats: int, continuous_horizon: float, batch: int, progress: 
     k_short = len(short) - 1
     agree = {
         "casadi_vm": float(np.abs(np.concatenate([vm_r.theta[-1], vm_r.dtheta[-1]]) - final).max()),
-        "python_control_discrete": float(np.abs(pc_disc.states[:4, -1] - final).max()),
-        "python_control_discrete_casadi_step": float(np.abs(pc_step.states[:4, -1] - final).max()),
+        "python_control_discrete": float(np.abs(pc["discrete"].states[:4, -1] - final).max()),
+        "python_control_discrete_casadi_step": float(np.abs(pc["casadi_step"].states[:4, -1] - final).max()),
         "numpy_rk4": float(np.abs(x_np[:4] - final).max()),
         "python_control_continuous_at_horizon": float(
-            np.abs(pc_cont.outputs[:4, -1] - np.concatenate([ref.theta[k_short], ref.dtheta[k_short]])).max()),
+            np.abs(pc["continuous"].outputs[:4, -1] - np.concatenate([ref.theta[k_short], ref.dtheta[k_short]])).max()),
     }  # fmt: skip
-    sim = {"compiled": compiled_s, "casadi_vm": vm_s, "python_control": pc_disc_s,
-           "python_control_casadi_step": pc_step_s,
-           "python_control_continuous_extrapolated": pc_cont_s, "numpy_rk4": numpy_s}  # fmt: skip
+    sim = {"compiled": compiled_s, "casadi_vm": vm_s, "python_control": pc["discrete_s"],
+           "python_control_casadi_step": pc["casadi_step_s"],
+           "python_control_continuous_extrapolated": pc["continuous_s"], "numpy_rk4": numpy_s}  # fmt: skip
     ratios = {k: v / compiled_s for k, v in sim.items() if k != "compiled"}
     out = {
         "simulate_s": sim,
@@ -402,23 +454,7 @@ def _bench_paths(repeats: int, continuous_horizon: float, batch: int, progress: 
         },
         "repeats": repeats,
     }
-    out["lines"] = [
-        "One 10 s, 1 ms simulation of ARBFNN-IFOTSMC (full-order) on `paper`, in-process, end to end:",
-        f"  (a)  compiled C                           {compiled_s * 1e3:8.1f} ms  (fastest {compiled_min * 1e3:.1f} ms; "
-        f"rollout alone {compiled_roll * 1e3:.1f} ms; target <= {TARGETS['compiled_10s_s'] * 1e3:g} ms)",
-        f"  (a') CasADi VM                            {vm_s * 1e3:8.1f} ms  x{ratios['casadi_vm']:.1f}",
-        f"  (b)  python-control, discrete RK4 update  {pc_disc_s:8.2f} s   x{ratios['python_control']:.0f} "
-        f"(target x{TARGETS['ratio_pc_discrete']:g})",
-        f"  (b') python-control, update = our RK4 step {pc_step_s:7.2f} s   x{ratios['python_control_casadi_step']:.0f}",
-        f"  (b)  python-control, continuous RK45      {pc_cont_s:8.0f} s   x{ratios['python_control_continuous_extrapolated']:.0f} "
-        f"(target x{TARGETS['ratio_pc_continuous']:g}; {pc_cont_short:.2f} s for {short[-1]:g} s, extrapolated)",
-        f"  (c)  NumPy RK4 loop                       {numpy_s:8.2f} s   x{ratios['numpy_rk4']:.0f} "
-        f"(target x{TARGETS['ratio_numpy']:g})",
-        f"  sweep: {batch} Monte-Carlo simulations in {batch_s:.2f} s on {os.cpu_count()} cores = "
-        f"{batch / batch_s:.1f} sims/s (target: 1000 in 15 s)",
-        "  final states agree with (a): " + ", ".join(f"{k} {v:.2g}" for k, v in agree.items()),
-        f"(median of {repeats} for (a) and (a'); one run each for the others; ratios are to (a)'s median)",
-    ]
+    out["lines"] = _paths_lines(out, pc["continuous_short_s"])
     return out
 
 
@@ -438,12 +474,7 @@ def bench_robot(repeats: int = 11, *, progress: ProgressFn = no_progress) -> dic
 
 
 def _median_run(ctrl, sc, F, repeats: int):
-    run_experiment(ctrl, sc, functions=F)  # build (and compile) first
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        r = run_experiment(ctrl, sc, functions=F)
-        times.append(time.perf_counter() - start)
+    times, _, r = _timed_runs(ctrl, sc, F, repeats)
     return statistics.median(times), r
 
 
@@ -536,24 +567,18 @@ def _stats(times: list[float]) -> dict[str, float]:
     return {"min_s": min(times), "median_s": statistics.median(times)}
 
 
-def _bench_peers(repeats: int, batch: int, progress: ProgressFn) -> dict:
-    n = 3 + len(PEERS)
-    progress(1, n, "ours: one run")
-    F = load_functions()
-    ctrl, sc = make_controller("ifotsmc"), BUILTIN["paper"]
-    run_experiment(ctrl, sc, functions=F)
-    ends, rolls = [], []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        r = run_experiment(ctrl, sc, functions=F)
-        ends.append(time.perf_counter() - start)
-        rolls.append(r.wall_s)
-    x0 = np.concatenate([r.theta[0], r.dtheta[0], ctrl.initial_state(2)])
-    final = np.concatenate([r.theta[-1], r.dtheta[-1]])
-    traj = circle_trajectory(sc.circle, F, sc.plant.vector())
-    refs = reference_samples(traj, sc.steps, sc.dt_s)
+def _our_batch(ctrl, sc, F, batch: int) -> dict:
+    """Our ``batch`` of sampled plants, final states only: scalar compiled rollouts on
+    threads, then the SIMD lanes where the machine has them.
 
-    progress(2, n, f"ours: a batch of {batch} sampled plants (scalar, then lanes)")
+    Returns
+    -------
+    dict
+        ``x0s``, ``ps`` (the batch's initial states and parameter columns), ``finals`` (the
+        scalar path's final states), ``scalar_s`` and ``lanes_s`` (wall times, s; None
+        without lanes) and ``lane_diff`` (the lanes' largest difference from the scalar
+        path, rad; None without lanes).
+    """
     loop = scenario_loop(ctrl, sc, F)
     scenarios = sample_scenarios(sc, batch, 0)[0]
     x0s, ps = batch_inputs(ctrl, scenarios, F, loop)
@@ -574,51 +599,41 @@ def _bench_peers(repeats: int, batch: int, progress: ProgressFn) -> dict:
         lanes_s = time.perf_counter() - start
         lane_diff = max(float(np.abs(a[0][:4, -1] - b[0][:4, -1]).max())
                         for a, b in zip(scalar_out, lane_out, strict=True))  # fmt: skip
-    ours_batch = [x[:, -1] for x, _ in scalar_out]
+    return {"x0s": x0s, "ps": ps, "finals": [x[:, -1] for x, _ in scalar_out],
+            "scalar_s": scalar_s, "lanes_s": lanes_s, "lane_diff": lane_diff}  # fmt: skip
 
-    peers = {}
-    for i, (name, (available, port)) in enumerate(PEERS.items(), 3):
-        progress(i, n, f"peer: {name}")
-        if not available():
-            peers[name] = {"skipped": f"{name} is not installed (pip install '.[bench]')"}
-            continue
-        loop_p = port(sc, ctrl.params)
-        got = loop_p.simulate(x0, refs, sc.dt_s)
-        agree = float(np.abs(got[:4] - final).max())
-        row = {"agreement_rad": agree, "compile_s": dict(loop_p.compile_s)}
-        if not agree <= PEER_AGREEMENT_RAD:
-            peers[name] = {**row, "skipped": f"disagrees with ours by {agree:.3g} rad: not timed"}
-            continue
-        times = []
-        for _ in range(repeats):
-            start = time.perf_counter()
-            loop_p.simulate(x0, refs, sc.dt_s)
-            times.append(time.perf_counter() - start)
-        plants, models = ps[:23].T, ps[23:40].T
-        loop_p.simulate_batch(x0s[:, :4].T, plants[:4], models[:4], refs, sc.dt_s)  # compile
+
+def _time_peer(port, sc, ctrl, single: dict, ours: dict, repeats: int, batch: int) -> dict:
+    """One peer's row: verified against our run (``single``: its ``x0``, ``refs`` and
+    ``final`` state) to :data:`PEER_AGREEMENT_RAD`, then timed on one run and on our batch
+    (``ours``: :func:`_our_batch`'s); only ``skipped`` and the agreement where it disagrees."""
+    x0, refs = single["x0"], single["refs"]
+    loop_p = port(sc, ctrl.params)
+    got = loop_p.simulate(x0, refs, sc.dt_s)
+    agree = float(np.abs(got[:4] - single["final"]).max())
+    row = {"agreement_rad": agree, "compile_s": dict(loop_p.compile_s)}
+    if not agree <= PEER_AGREEMENT_RAD:
+        return {**row, "skipped": f"disagrees with ours by {agree:.3g} rad: not timed"}
+    times = []
+    for _ in range(repeats):
         start = time.perf_counter()
-        finals = loop_p.simulate_batch(x0s.T, plants, models, refs, sc.dt_s)
-        batch_s = time.perf_counter() - start
-        batch_agree = max(
-            float(np.abs(f[:4] - o[:4]).max()) for f, o in zip(finals, ours_batch, strict=True)
-        )
-        peers[name] = {**row, "single": _stats(times), "batch_runs_per_s": batch / batch_s,
-                       "batch_agreement_rad": batch_agree, "compile_s": dict(loop_p.compile_s)}  # fmt: skip
+        loop_p.simulate(x0, refs, sc.dt_s)
+        times.append(time.perf_counter() - start)
+    x0s, ps = ours["x0s"], ours["ps"]
+    plants, models = ps[:23].T, ps[23:40].T
+    loop_p.simulate_batch(x0s[:, :4].T, plants[:4], models[:4], refs, sc.dt_s)  # compile
+    start = time.perf_counter()
+    finals = loop_p.simulate_batch(x0s.T, plants, models, refs, sc.dt_s)
+    batch_s = time.perf_counter() - start
+    batch_agree = max(
+        float(np.abs(f[:4] - o[:4]).max()) for f, o in zip(finals, ours["finals"], strict=True)
+    )
+    return {**row, "single": _stats(times), "batch_runs_per_s": batch / batch_s,
+            "batch_agreement_rad": batch_agree, "compile_s": dict(loop_p.compile_s)}  # fmt: skip
 
-    progress(n, n, "ratios")
-    ours = {"single": _stats(ends), "rollout": _stats(rolls), "batch_scalar_runs_per_s": batch / scalar_s,
-            "batch_lanes_runs_per_s": None if lanes_s is None else batch / lanes_s,
-            "lanes": lane_isa(), "lanes_vs_scalar_rad": lane_diff}  # fmt: skip
-    timed = {k: v for k, v in peers.items() if "single" in v}
-    best_single = min((v["single"]["min_s"] for v in timed.values()), default=None)
-    best_batch = max((v["batch_runs_per_s"] for v in timed.values()), default=None)
-    our_batch = ours["batch_lanes_runs_per_s"] or ours["batch_scalar_runs_per_s"]
-    ratios = {
-        "single_vs_fastest_peer": None
-        if best_single is None
-        else best_single / ours["single"]["min_s"],
-        "batch_vs_fastest_peer": None if best_batch is None else our_batch / best_batch,
-    }
+
+def _peers_lines(ours: dict, peers: dict, ratios: dict, batch: int, repeats: int) -> list[str]:
+    """The printed lines of :func:`bench_peers`, from its figures."""
     lines = [
         f"One 10 s run of ARBFNN-IFOTSMC (full-order) on `paper`, and a batch of {batch} sampled plants "
         f"(final states only, {os.cpu_count()} cores); min / median of {repeats}:",
@@ -626,9 +641,9 @@ def _bench_peers(repeats: int, batch: int, progress: ProgressFn) -> dict:
         f"(target <= 7 ms; rollout alone {ours['rollout']['min_s'] * 1e3:.2f} / {ours['rollout']['median_s'] * 1e3:.2f} ms)",
         f"  ours, batch, scalar C        {ours['batch_scalar_runs_per_s']:7.1f} runs/s",
     ]
-    if lanes_s is not None:
+    if ours["batch_lanes_runs_per_s"] is not None:
         lines.append(f"  ours, batch, {lane_isa()} lanes      {ours['batch_lanes_runs_per_s']:7.1f} runs/s "
-                     f"(target >= 600; within {lane_diff:.2g} rad of the scalar path)")  # fmt: skip
+                     f"(target >= 600; within {ours['lanes_vs_scalar_rad']:.2g} rad of the scalar path)")  # fmt: skip
     for name, v in peers.items():
         if "single" not in v:
             lines.append(f"  {name}: skipped: {v['skipped']}")
@@ -644,5 +659,45 @@ def _bench_peers(repeats: int, batch: int, progress: ProgressFn) -> dict:
             f"  ours against the fastest peer: one run x{ratios['single_vs_fastest_peer']:.2f} faster "
             f"(target >= 1.3), batch x{ratios['batch_vs_fastest_peer']:.2f} (target >= 2)"
         )
+    return lines
+
+
+def _bench_peers(repeats: int, batch: int, progress: ProgressFn) -> dict:
+    n = 3 + len(PEERS)
+    progress(1, n, "ours: one run")
+    F = load_functions()
+    ctrl, sc = make_controller("ifotsmc"), BUILTIN["paper"]
+    ends, rolls, r = _timed_runs(ctrl, sc, F, repeats)
+    traj = circle_trajectory(sc.circle, F, sc.plant.vector())
+    single = {"x0": np.concatenate([r.theta[0], r.dtheta[0], ctrl.initial_state(2)]),
+              "final": np.concatenate([r.theta[-1], r.dtheta[-1]]),
+              "refs": reference_samples(traj, sc.steps, sc.dt_s)}  # fmt: skip
+
+    progress(2, n, f"ours: a batch of {batch} sampled plants (scalar, then lanes)")
+    mine = _our_batch(ctrl, sc, F, batch)
+
+    peers = {}
+    for i, (name, (available, port)) in enumerate(PEERS.items(), 3):
+        progress(i, n, f"peer: {name}")
+        if not available():
+            peers[name] = {"skipped": f"{name} is not installed (pip install '.[bench]')"}
+            continue
+        peers[name] = _time_peer(port, sc, ctrl, single, mine, repeats, batch)
+
+    progress(n, n, "ratios")
+    lanes_s = mine["lanes_s"]
+    ours = {"single": _stats(ends), "rollout": _stats(rolls), "batch_scalar_runs_per_s": batch / mine["scalar_s"],
+            "batch_lanes_runs_per_s": None if lanes_s is None else batch / lanes_s,
+            "lanes": lane_isa(), "lanes_vs_scalar_rad": mine["lane_diff"]}  # fmt: skip
+    timed = {k: v for k, v in peers.items() if "single" in v}
+    best_single = min((v["single"]["min_s"] for v in timed.values()), default=None)
+    best_batch = max((v["batch_runs_per_s"] for v in timed.values()), default=None)
+    our_batch = ours["batch_lanes_runs_per_s"] or ours["batch_scalar_runs_per_s"]
+    ratios = {
+        "single_vs_fastest_peer": None
+        if best_single is None
+        else best_single / ours["single"]["min_s"],
+        "batch_vs_fastest_peer": None if best_batch is None else our_batch / best_batch,
+    }
     return {"ours": ours, "peers": peers, "ratios": ratios, "batch": batch, "repeats": repeats,
-            "lines": lines}  # fmt: skip
+            "lines": _peers_lines(ours, peers, ratios, batch, repeats)}  # fmt: skip

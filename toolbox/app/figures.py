@@ -1,21 +1,29 @@
-"""Figures of the reproduction report, one function per figure.
+"""The figures: one run's overview (:func:`plot_result`), and the reproduction report's,
+one function per figure.
 
-Each takes the runs it shows (``{(scenario, label): SimulationResult}``) and the
-path to write, saves the figure there and returns it (a
+The report's take the runs they show (``{(scenario, label): SimulationResult}``) and the
+path to write, save the figure there and return it (a
 :class:`matplotlib.figure.Figure`). They only read results, and touch no global
 matplotlib state: no ``pyplot``, no backend selection (a ``Figure`` saves to PNG
-by itself).
+by itself). This is the only place figures are drawn: results and analyses return
+data, and nothing below the app imports matplotlib.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 
 from fivebar_smc.analysis.chatter import chattering, power_spectrum
+
+from ..errors import InputError
+from ..sim.result import SimulationResult
+from ..storage.atomic import writable_folder
 
 Runs = dict[tuple[str, str], object]
 
@@ -36,6 +44,67 @@ def _label(label: str, r) -> str:
 
 def _window_text(window: tuple[float, float]) -> str:
     return f"[{window[0]:g}, {window[1]:g}) s"
+
+
+def plot_result(
+    result: SimulationResult,
+    path: str | Path | None = None,
+    ax: Sequence[Axes] | None = None,
+) -> Figure:
+    """One run at a glance: joint errors, end-effector path, controls and sliding variables.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run.
+    path : str or Path, optional
+        Also write the figure there (PNG, 110 dpi).
+    ax : sequence of 4 matplotlib Axes, optional
+        Draw into these (joint errors, end-effector path, control, sliding
+        variable) instead of a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn on; no global pyplot state is touched.
+
+    Raises
+    ------
+    InputError
+        ``ax`` not of 4 axes, or a ``path`` whose folder cannot be written.
+    """
+    r = result
+    if ax is None:
+        fig = Figure(figsize=(11, 7), layout="constrained")
+        axes = list(fig.subplots(2, 2).ravel())
+    else:
+        axes = list(ax)
+        if len(axes) != 4:
+            raise InputError(f"ax: {len(axes)} axes given; allowed 4")
+        fig = axes[0].figure
+    title = f"{r.controller}" + (f" ({r.surface})" if r.surface else "") + f" — {r.scenario}"
+    if r.diverged:
+        title += f" — diverged at {r.diverged_at_s:.3g} s"
+    fig.suptitle(title)
+    joints = [f"joint {j + 1}" for j in range(r.n)]
+    axes[0].semilogy(r.t, np.abs(r.e) + 1e-16, label=joints)
+    axes[0].set(xlabel="t (s)", ylabel="|e| (rad)", title="joint errors")
+    axes[1].plot(r.P_d[:, 0], r.P_d[:, 1], "k--", label="desired")
+    axes[1].plot(r.P[:, 0], r.P[:, 1], label="actual")
+    axes[1].set(xlabel="x (m)", ylabel="y (m)", title="end-effector", aspect="equal")
+    axes[2].plot(r.t, r.u, label=joints)
+    axes[2].set(xlabel="t (s)", ylabel="u (N m)", title="control")
+    axes[3].plot(r.t, r.s, label=joints)
+    # The IFOTSMC surfaces act on the acceleration error, SMC's and TSMC's on the rate error.
+    s_unit = "rad/s²" if r.surface else "rad/s"
+    axes[3].set(xlabel="t (s)", ylabel=f"s ({s_unit})", title="sliding variable")
+    for a in axes:
+        a.legend(fontsize="small")
+    if path is not None:
+        path = Path(path)
+        writable_folder(path)
+        fig.savefig(path, dpi=110)
+    return fig
 
 
 def paths(runs: Runs, labels: list[str], scenarios: list[str], path: Path) -> Figure:

@@ -13,6 +13,8 @@ import shutil
 import time
 from pathlib import Path
 
+from fivebar_smc.derivation.description import MechanismDescription
+
 from ..codegen.toolchain import c_compiler
 from ..dynamics.mechanism import Mechanism
 from ..dynamics.mechanism_checks import run_all, verdicts
@@ -57,6 +59,41 @@ def _cse_block(block: dict) -> list[str]:
     return [*lines, r"\end{aligned}", "$$"]
 
 
+def _loop_closure(data: dict, description: MechanismDescription) -> list[str]:
+    """Section 4 of a closed chain: the closure constraint, W's passive rows, how the
+    generated functions solve the passive angles."""
+    return [
+        "## 4. Loop closure",
+        "",
+        "$$\\varphi(q) = " + data["phi"] + " = 0, \\qquad \\Phi_q = " + data["Phi_q"] + "$$",
+        "",
+        "From Φ_q q̇ = 0, the passive rows of W = ∂q/∂θa are −Φ_p⁻¹Φ_a:",
+        "",
+        "$$W_{\\text{passive}} = " + data["W_passive"] + "$$",
+        "",
+        f"Ẇ = Σᵢ ∂W/∂qᵢ q̇ᵢ with q̇ = Wθ̇a ({data['W_dot_operations']} operations before cse). "
+        "The generated functions solve the passive angles "
+        + ("in closed form (every closure is a dyad: two circles meet on the "
+           f"{'/'.join(description.branches)} side)." if description.solver == "auto" else
+           "by Newton's method from the description's seed.")
+        + "",
+        "",
+    ]  # fmt: skip
+
+
+def _parameters(mechanism: Mechanism, number: int) -> list[str]:
+    """The last section, numbered ``number``: every parameter's default, unit and roles."""
+    lines = [f"## {number}. Parameters (the description's defaults)", "",
+             "| index | name | value | unit | appears in |", "|---|---|---|---|---|"]  # fmt: skip
+    roles = mechanism.description.roles
+    for i, (name, value) in enumerate(
+        zip(mechanism.parameter_names, mechanism.defaults, strict=True)
+    ):
+        used_in = ", ".join(sorted(roles[name]))
+        lines.append(f"| {i} | {name} | {value:.10g} | {mechanism.unit(name)} | {used_in} |")
+    return lines
+
+
 def render(mechanism: Mechanism, data: dict, checks: dict, provenance: str) -> str:
     """The Markdown of a described mechanism's derivation report."""
     d, linkage = mechanism.description, mechanism.description.linkage
@@ -99,23 +136,7 @@ def render(mechanism: Mechanism, data: dict, checks: dict, provenance: str) -> s
         "",
     ]  # fmt: skip
     if closed:
-        lines += [
-            "## 4. Loop closure",
-            "",
-            "$$\\varphi(q) = " + data["phi"] + " = 0, \\qquad \\Phi_q = " + data["Phi_q"] + "$$",
-            "",
-            "From Φ_q q̇ = 0, the passive rows of W = ∂q/∂θa are −Φ_p⁻¹Φ_a:",
-            "",
-            "$$W_{\\text{passive}} = " + data["W_passive"] + "$$",
-            "",
-            f"Ẇ = Σᵢ ∂W/∂qᵢ q̇ᵢ with q̇ = Wθ̇a ({data['W_dot_operations']} operations before cse). "
-            "The generated functions solve the passive angles "
-            + ("in closed form (every closure is a dyad: two circles meet on the "
-               f"{'/'.join(d.branches)} side)." if d.solver == "auto" else
-               "by Newton's method from the description's seed.")
-            + "",
-            "",
-        ]  # fmt: skip
+        lines += _loop_closure(data, d)
     n = len(data["M_a"]["entries"])
     lines += [
         f"## {5 if closed else 4}. Reduced dynamics on the actuated joints",
@@ -150,13 +171,7 @@ def render(mechanism: Mechanism, data: dict, checks: dict, provenance: str) -> s
     for v in verdicts(checks):
         verdict = "not run" if v.passed is None else ("pass" if v.passed else "**FAIL**")
         lines.append(f"| {v.description} | {v.measured} | {v.required} | {verdict} |")
-    lines += ["", f"## {7 if closed else 6}. Parameters (the description's defaults)", "",
-              "| index | name | value | unit | appears in |", "|---|---|---|---|---|"]  # fmt: skip
-    for i, (name, value) in enumerate(
-        zip(mechanism.parameter_names, mechanism.defaults, strict=True)
-    ):
-        roles = ", ".join(sorted(d.roles[name]))
-        lines.append(f"| {i} | {name} | {value:.10g} | {mechanism.unit(name)} | {roles} |")
+    lines += ["", *_parameters(mechanism, 7 if closed else 6)]
     return "\n".join([*lines, ""])
 
 

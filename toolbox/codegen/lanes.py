@@ -5,8 +5,8 @@ initial state, the plant's and the model's parameters). So the step is written o
 more, in C, from CasADi's own instruction list (``Function.instruction_id`` ...), as
 a *structure of arrays*: every work variable is a vector of one value per run (4 with AVX2,
 8 with AVX-512; GCC's vector types), and every instruction is one statement on such
-vectors, so the compiler needs no loop vectoriser (a build takes about 1.5 s at -O2, where
-a loop per instruction took 4.7 s at -O3, for the same speed). The transcendental
+vectors, so the compiler needs no loop vectoriser: -O2 builds it in a fraction of the time
+a loop per instruction needs at -O3, for the same speed. The transcendental
 functions go to glibc's vector math library (libmvec: ``_ZGVeN8v_exp`` ...), a vector a call.
 
 The lanes compute what the scalar step computes, operation by operation, with two
@@ -42,9 +42,8 @@ from .toolchain import c_compiler, compile_shared
 
 #: The instruction sets the lanes are written for, in order of preference: CPU flags needed,
 #: doubles a register, the vector type and its load/store, libmvec's name prefix, compiler
-#: flags. The widest first: on this project's 2-core Xeon, 1000 runs of 10 s took the AVX-512
-#: lanes 720-767 runs/s against AVX2's 440-533, alternating, on an idle machine
-#: (``FIVEBAR_SMC_LANES=avx2`` picks the narrower).
+#: flags. The widest first: more runs per instruction (``fivebar-smc bench simulation`` prints
+#: the rate of each on the machine at hand; ``FIVEBAR_SMC_LANES=avx2`` picks the narrower).
 ISAS = {
     "avx512": {"cpu": {"avx512f", "fma"}, "lanes": 8, "type": "__m512d", "prefix": "_mm512",
                "mvec": "_ZGVeN8", "flags": ("-mavx512f", "-mfma")},

@@ -6,8 +6,8 @@ and for the outputs at the last sample; a small hand-written loop
 and output signals straight into NumPy arrays. The C is compiled with the system
 compiler, without fast-math, so results are bit-for-bit those of the virtual
 machine's ``mapaccum`` of the same step (tested). Two things this avoids, each of
-which cost more than the arithmetic: copying outputs through ``casadi.DM``
-(about 70 ns per number) and ``mapaccum``'s copies of its inputs and outputs.
+which cost more than the arithmetic: copying outputs through ``casadi.DM`` (a Python
+object per number) and ``mapaccum``'s copies of its inputs and outputs.
 The foreign call releases the GIL, so :meth:`CompiledRollout.batch` runs
 independent rollouts on threads in parallel.
 

@@ -209,6 +209,9 @@ def controller_from_record(record: dict, allow_import: ImportPolicy = False) -> 
     return cls(params=from_record(pcls, record.get("params", {}), "params."))
 
 
+# Settings read the registry above (controller_classes), so they are imported once it exists.
+from .settings import parameter_table, parse_settings  # noqa: E402
+
 __all__ = [
     "CONTROLLERS",
     "CTC",
@@ -236,5 +239,7 @@ __all__ = [
     "controller_record",
     "for_joints",
     "make_controller",
+    "parameter_table",
+    "parse_settings",
     "sig",
 ]  # fmt: skip

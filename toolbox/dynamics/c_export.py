@@ -1,4 +1,4 @@
-"""Export the generated functions as C source, and compile C with the system compiler.
+"""Export the generated functions as C source: the files, their header, an example and a README.
 
 The C is written by CasADi's code generator: never edit it by hand, re-export.
 Every symbol the export defines with external linkage starts with :data:`PREFIX`

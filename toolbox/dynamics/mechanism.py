@@ -12,6 +12,7 @@ paper reproduction.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import re
@@ -70,17 +71,17 @@ class Mechanism:
         """The mechanism's name."""
         return self.description.name
 
-    @property
+    @functools.cached_property
     def n(self) -> int:
         """Number of actuated joints."""
         return self.description.n
 
-    @property
+    @functools.cached_property
     def task_size(self) -> int:
         """Size of the end-effector's task space: 2 (a point), 3 (with orientation) or 0."""
         return self.description.task_size
 
-    @property
+    @functools.cached_property
     def is_five_bar(self) -> bool:
         """Whether this is the built-in five-bar (whose functions are the dedicated ones)."""
         return self.source == f"built-in {FIVE_BAR}"
@@ -95,7 +96,7 @@ class Mechanism:
         """The parameters' default values, shape (n_p,)."""
         return np.array(list(self.description.defaults.values()), dtype=float)
 
-    @property
+    @functools.cached_property
     def geometry_index(self) -> tuple[int, ...]:
         """Indices into ``p`` of the parameters that fix the kinematics (lengths, bases)."""
         return tuple(self.parameter_names.index(g) for g in self.description.geometry)
@@ -260,7 +261,7 @@ def load_mechanism(name_or_path: str | Path) -> Mechanism:
     """
     try:
         text, source = description_text(name_or_path)
-        # Parsed once per text: a parse costs about 20 ms, a run's setup a fraction of that.
+        # Parsed once per text: a parse costs more than the rest of a run's setup.
         if (text, source) not in _PARSED:
             _PARSED[(text, source)] = Mechanism(parse_description(text, source), text, source)
         return _PARSED[(text, source)]

@@ -90,7 +90,7 @@ def _final_state_function(friction_model: str, cp: IFOTSMCParams):
 
     def solve2(M, b):
         # Cramer's rule, elementwise over the runs; jnp.linalg.solve wants the runs first and
-        # factorises each 2 x 2 matrix by a LAPACK call (one run measured 2.6 times slower).
+        # factorises each 2 x 2 matrix by a LAPACK call (slower than the three products).
         # M_a is well conditioned in the workspace.
         det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
         return jnp.stack([M[1, 1] * b[0] - M[0, 1] * b[1], M[0, 0] * b[1] - M[1, 0] * b[0]]) / det

@@ -99,6 +99,21 @@ def _kernels(friction: int) -> dict[str, Callable]:
     """
     from numba import njit, prange
 
+    rhs = _rhs_kernel(njit, friction)
+    simulate, simulate_batch = _rk4_kernels(njit, prange, rhs)
+    return {"simulate": simulate, "simulate_batch": simulate_batch}
+
+
+def _rhs_kernel(njit: Callable, friction: int) -> Callable:
+    """The closed loop's right-hand side as an njit function, for one friction model
+    (:data:`FRICTION_CODES`, a compile-time constant of the closure).
+
+    ``rhs(t, x, ref, p, env, p_hat, gains, centres, out)`` writes ``dx/dt`` into ``out``
+    (shape ``(nx,)``): ``x`` the state of :class:`NumbaClosedLoop`, ``ref`` the desired
+    ``(theta_d, dtheta_d, ddtheta_d)`` at ``t`` (rad, rad/s, rad/s², shape ``(6,)``), ``p``
+    and ``p_hat`` the plant's and the model's 17 parameters, ``env`` ``(Fc, Fv, epsilon, d1,
+    d2, onset)``, ``gains`` the law's, ``centres`` the RBF nodes' (shape ``(k, 10)``).
+    """
     dyn = _dynamics(njit)
     passive, mass, coriolis = dyn["passive"], dyn["M_a"], dyn["C_a"]
 
@@ -171,6 +186,14 @@ def _kernels(friction: int) -> dict[str, Callable]:
         out[pi] = abs(s1) / gamma  # (25)
         out[pi + 1] = abs(s2) / gamma
 
+    return rhs
+
+
+def _rk4_kernels(njit: Callable, prange: Callable, rhs: Callable) -> tuple[Callable, Callable]:
+    """``simulate`` (fixed RK4 steps of ``rhs`` over the desired path given per step) and
+    ``simulate_batch`` (``simulate`` over runs in parallel), as njit functions; see
+    :meth:`NumbaClosedLoop.simulate` and :meth:`NumbaClosedLoop.simulate_batch`."""
+
     @njit
     def simulate(x0, refs, dt, p, env, p_hat, gains, centres):
         n = x0.size
@@ -200,7 +223,7 @@ def _kernels(friction: int) -> dict[str, Callable]:
             out[b] = simulate(x0s[b], refs, dt, p, env, models[b], gains, centres)
         return out
 
-    return {"simulate": simulate, "simulate_batch": simulate_batch}
+    return simulate, simulate_batch
 
 
 class NumbaClosedLoop:

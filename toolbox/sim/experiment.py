@@ -32,21 +32,12 @@ from .joint_trajectory import validate_path
 from .mujoco_loop import simulate_mujoco
 from .plant import five_bar_control_model, five_bar_plant, model_values, plant_values
 from .result import SimulationResult
-from .run_setup import run_setup, structure_parts
+from .run_setup import run_identity, run_setup
 from .sampled_loop import SampledLoop, build_sampled_loop
 from .scenario import Scenario, load_scenario, scenario_from_record, scenario_record
 from .simulation import check_divergence, check_memory, loop_and_rollout, signal_rows, simulate
 
 PLANTS = ("model", "mujoco")
-
-
-def structure_key(controller: Controller, sc: Scenario) -> tuple:
-    """What a built loop depends on besides its parameter values: the mechanism, the path, the
-    geometry (:func:`~fivebar_smc.toolbox.sim.run_setup.structure_parts`), the controller, the
-    friction model, the readings and the hardware's structure."""
-    mechanism, circle, path, geometry = structure_parts(sc)
-    return (mechanism, controller, circle, path, sc.friction.model, sc.friction.enters,
-            sc.disturbance.enters, geometry, sc.hardware.structure())  # fmt: skip
 
 
 def require_five_bar(sc: Scenario, what: str) -> None:
@@ -110,30 +101,16 @@ def run_experiment(
     SimulationDivergedError
         With ``on_divergence="raise"``, where the run stops being valid.
     """
-    if plant not in PLANTS:
-        raise InputError(f"plant {plant!r}: allowed {', '.join(PLANTS)}")
-    if plant == "mujoco" and integration is not None and integration.save_every != 1:
-        raise InputError("save_every applies to the model plant; MuJoCo's loop keeps every sample")
-    if plant == "mujoco" and importlib.util.find_spec("mujoco") is None:
-        raise InputError("plant 'mujoco' needs MuJoCo, which is not installed: pip install mujoco")
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
-    if plant == "mujoco" and not sc.as_torques:
-        raise InputError(
-            f"scenario {sc.name!r}: friction.enters and disturbance.enters other than 'torque' "
-            "apply to plant 'model'; MuJoCo's model applies them as joint torques"
-        )
-    if plant == "mujoco" and not sc.hardware.ideal:
-        raise InputError(
-            f"scenario {sc.name!r}: [sampling], [sensors] and [actuator] apply to plant 'model'; "
-            "MuJoCo's loop runs the ideal controller"
-        )
-    integration = integration or Integration()
-    changes = {
-        k: v for k, v in (("duration_s", duration), ("dt_s", integration.dt)) if v is not None
-    }
+    _check_plant(plant, sc, integration)
+    step = None if integration is None else integration.dt
+    changes = {k: v for k, v in (("duration_s", duration), ("dt_s", step)) if v is not None}
     if changes:
         sc = replace(sc, **changes)
-    integration = replace(integration, dt=sc.dt_s)
+    # Made once, at the scenario's step (an Integration checks itself as it is made).
+    integration = (
+        Integration(dt=sc.dt_s) if integration is None else replace(integration, dt=sc.dt_s)
+    )
     ctrl = (
         make_controller(controller, surface=surface) if isinstance(controller, str) else controller
     )
@@ -161,9 +138,37 @@ def run_experiment(
         integration=integration,
         on_divergence=on_divergence,
         labels={**_labels(ctrl, sc), "provenance": provenance},
-        cache_key=structure_key(ctrl, sc),
+        cache_key=setup.identity.loop(ctrl),
         hardware=sc.hardware,
     )
+
+
+def _check_plant(plant: str, sc: Scenario, integration: Integration | None) -> None:
+    """Refuse a plant that is unknown, or MuJoCo's where the run asks what it does not model.
+
+    Raises
+    ------
+    InputError
+        Naming the value and what is allowed.
+    """
+    if plant not in PLANTS:
+        raise InputError(f"plant {plant!r}: allowed {', '.join(PLANTS)}")
+    if plant != "mujoco":
+        return
+    if integration is not None and integration.save_every != 1:
+        raise InputError("save_every applies to the model plant; MuJoCo's loop keeps every sample")
+    if importlib.util.find_spec("mujoco") is None:
+        raise InputError("plant 'mujoco' needs MuJoCo, which is not installed: pip install mujoco")
+    if not sc.as_torques:
+        raise InputError(
+            f"scenario {sc.name!r}: friction.enters and disturbance.enters other than 'torque' "
+            "apply to plant 'model'; MuJoCo's model applies them as joint torques"
+        )
+    if not sc.hardware.ideal:
+        raise InputError(
+            f"scenario {sc.name!r}: [sampling], [sensors] and [actuator] apply to plant 'model'; "
+            "MuJoCo's loop runs the ideal controller"
+        )
 
 
 def _labels(ctrl: Controller, sc: Scenario) -> dict:
@@ -299,13 +304,6 @@ def scenario_loop(
                               dt=sc.dt_s, names=names, tuned=tuned)  # fmt: skip
 
 
-def _structure(sc: Scenario) -> tuple:
-    """What a batch's scenarios must share: the built loop's structure, the horizon, the step
-    and the encoder noise (the per-step inputs are shared)."""
-    return (*structure_key(None, sc)[2:], sc.duration_s, sc.dt_s, sc.sensors.noise_rad,
-            sc.sensors.noise_seed)  # fmt: skip
-
-
 def batch_inputs(
     controller: Controller,
     scenarios: list[Scenario],
@@ -374,10 +372,11 @@ def run_batch(
     """
     if not scenarios:
         raise InputError("run_batch needs at least one scenario")
-    shapes = {_structure(sc) for sc in scenarios}
+    shapes = {run_identity(sc).batch() for sc in scenarios}
     if len(shapes) != 1:
         raise InputError(
-            "run_batch: the scenarios differ in circle, friction model, lengths, horizon or step"
+            "run_batch: the scenarios differ in mechanism, path, friction model, lengths, hardware, "
+            "horizon or step"
         )
     ctrl = (
         make_controller(controller, surface=surface) if isinstance(controller, str) else controller
@@ -391,7 +390,7 @@ def run_batch(
     loop, rollout = loop_and_rollout(
         five_bar_plant(first, functions), ctrl, five_bar_control_model(first, functions),
         trajectory=trajectory, steps=first.loop_steps, integration=Integration(dt=first.dt_s),
-        hardware=first.hardware, cache_key=structure_key(ctrl, first),
+        hardware=first.hardware, cache_key=run_identity(first).loop(ctrl),
     )  # fmt: skip
     inputs = loop.inputs(first.loop_steps, first.dt_s)
     x0s, ps = batch_inputs(ctrl, scenarios, functions, loop)

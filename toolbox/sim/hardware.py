@@ -22,6 +22,7 @@ A scenario with any of them set runs as a sampled-data loop
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -74,7 +75,7 @@ class Sampling:
         if self.plant_dt_s is not None:
             _number("sampling.plant_dt_s", self.plant_dt_s, positive=True)
 
-    @property
+    @functools.cached_property
     def ideal(self) -> bool:
         """Whether this is the paper's continuous controller."""
         return self.control_rate_hz is None and self.delay_samples == 0 and self.plant_dt_s is None
@@ -157,7 +158,7 @@ class Sensors:
             else 2 * math.pi / self.encoder_counts_per_rev
         )
 
-    @property
+    @functools.cached_property
     def ideal(self) -> bool:
         """Whether the law reads the exact state and acceleration."""
         return (
@@ -209,7 +210,7 @@ class Actuator:
             )
         return limits
 
-    @property
+    @functools.cached_property
     def ideal(self) -> bool:
         """Whether the joints get the law's torque, unlimited and at once."""
         return self.torque_limit_Nm is None and self.lag_s == 0
@@ -233,7 +234,7 @@ class Hardware:
     sensors: Sensors
     actuator: Actuator
 
-    @property
+    @functools.cached_property
     def ideal(self) -> bool:
         """Whether the loop is the paper's continuous one."""
         return self.sampling.ideal and self.sensors.ideal and self.actuator.ideal

@@ -1,8 +1,8 @@
 """How a closed loop is integrated: one frozen object of settings (DESIGN §6).
 
-:class:`Integration` gathers what every simulation entry point used to take as
-loose arguments (the method, the step, the tolerances of the variable-step
-solvers and the rollout backend), validated once, where it is made.
+:class:`Integration` gathers the method, the step, the tolerances of the variable-step
+solvers and the rollout backend, validated once, where it is made; every simulation entry
+point takes one.
 """
 
 from __future__ import annotations

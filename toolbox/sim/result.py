@@ -9,8 +9,6 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-from matplotlib.axes import Axes
-from matplotlib.figure import Figure
 
 from fivebar_smc.analysis.lyapunov import lyapunov_function
 from fivebar_smc.analysis.saved import NPZ_ERRORS
@@ -223,58 +221,6 @@ class SimulationResult:
                 raise InputError(f"{where}: array {name!r} has shape {a.shape}; needs "
                                  f"({rows}, ...) like t, one row per sample")  # fmt: skip
         return cls(**arrays, **values)
-
-    def plot(self, path: str | Path | None = None, ax: Sequence[Axes] | None = None) -> Figure:
-        """Joint errors, end-effector path, controls and sliding variables.
-
-        Parameters
-        ----------
-        path : str or Path, optional
-            Also write the figure there (PNG, 110 dpi).
-        ax : sequence of 4 matplotlib Axes, optional
-            Draw into these (joint errors, end-effector path, control, sliding
-            variable) instead of a new figure.
-
-        Returns
-        -------
-        matplotlib.figure.Figure
-            The figure drawn on; no global pyplot state is touched.
-        """
-        if ax is None:
-            fig = Figure(figsize=(11, 7), layout="constrained")
-            axes = list(fig.subplots(2, 2).ravel())
-        else:
-            axes = list(ax)
-            if len(axes) != 4:
-                raise InputError(f"ax: {len(axes)} axes given; allowed 4")
-            fig = axes[0].figure
-        title = (
-            f"{self.controller}"
-            + (f" ({self.surface})" if self.surface else "")
-            + f" — {self.scenario}"
-        )
-        if self.diverged:
-            title += f" — diverged at {self.diverged_at_s:.3g} s"
-        fig.suptitle(title)
-        joints = [f"joint {j + 1}" for j in range(self.n)]
-        axes[0].semilogy(self.t, np.abs(self.e) + 1e-16, label=joints)
-        axes[0].set(xlabel="t (s)", ylabel="|e| (rad)", title="joint errors")
-        axes[1].plot(self.P_d[:, 0], self.P_d[:, 1], "k--", label="desired")
-        axes[1].plot(self.P[:, 0], self.P[:, 1], label="actual")
-        axes[1].set(xlabel="x (m)", ylabel="y (m)", title="end-effector", aspect="equal")
-        axes[2].plot(self.t, self.u, label=joints)
-        axes[2].set(xlabel="t (s)", ylabel="u (N m)", title="control")
-        axes[3].plot(self.t, self.s, label=joints)
-        # The IFOTSMC surfaces act on the acceleration error, SMC's and TSMC's on the rate error.
-        s_unit = "rad/s²" if self.surface else "rad/s"
-        axes[3].set(xlabel="t (s)", ylabel=f"s ({s_unit})", title="sliding variable")
-        for a in axes:
-            a.legend(fontsize="small")
-        if path is not None:
-            path = Path(path)
-            writable_folder(path)
-            fig.savefig(path, dpi=110)
-        return fig
 
 
 def _read_npz(path: Path, names: Sequence[str]) -> tuple[dict[str, np.ndarray], dict]:

@@ -51,6 +51,8 @@ class RunSetup:
     path : Trajectory
         The kind of desired path the run follows (the scenario's, or
         :func:`default_joint_path`).
+    n : int
+        Number of actuated joints.
     """
 
     scenario: Scenario
@@ -58,6 +60,7 @@ class RunSetup:
     functions: dict[str, ca.Function]
     p_true: np.ndarray
     path: Trajectory
+    n: int
 
     @functools.cached_property
     def trajectory(self) -> JointTrajectory:
@@ -66,10 +69,10 @@ class RunSetup:
         return desired_path(self.path, self.scenario.circle, functions=self.functions,
                             p=self.p_true)  # fmt: skip
 
-    @property
-    def n(self) -> int:
-        """Number of actuated joints."""
-        return self.mechanism.n
+    @functools.cached_property
+    def identity(self) -> RunIdentity:
+        """The run's :class:`RunIdentity` (what its loop and initial state are kept under)."""
+        return run_identity(self.scenario)
 
     def plant(self) -> Plant:
         """The true plant: parameters, friction, disturbance (kept per mechanism, parameters,
@@ -112,7 +115,7 @@ class RunSetup:
             An unreachable or singular start, or per-joint values of the wrong count.
         """
         sc = self.scenario
-        key = (structure_parts(sc), sc.initial_theta_rad, sc.initial_position_m,
+        key = (self.identity.kinematics, sc.initial_theta_rad, sc.initial_position_m,
                sc.initial_velocity_rad_s)  # fmt: skip
         theta0, dtheta0 = self._kept(_INITIAL, key, self._initial_state)
         return theta0.copy(), dtheta0.copy()
@@ -185,7 +188,7 @@ def run_setup(sc: Scenario, functions: dict | None = None) -> RunSetup:
     path = sc.trajectory
     if path == Trajectory() and "ik" not in functions:
         path = default_joint_path(mechanism)  # the circle needs a square task space
-    return RunSetup(sc, mechanism, functions, p_true, path)
+    return RunSetup(sc, mechanism, functions, p_true, path, mechanism.n)
 
 
 def default_joint_path(mechanism: Mechanism) -> Trajectory:
@@ -196,12 +199,51 @@ def default_joint_path(mechanism: Mechanism) -> Trajectory:
                       frequency_hz=(0.25,))  # fmt: skip
 
 
-def structure_parts(sc: Scenario) -> tuple:
-    """What a built loop's structure takes from ``sc`` besides the controller and the
-    friction and disturbance readings: the mechanism (its description's key), the path and
-    the geometry."""
+@dataclass(frozen=True)
+class RunIdentity:
+    """What a run is besides its parameter values (DESIGN §6): the one home of the keys that
+    built loops, rollouts, initial states, sweeps and tunings are kept under.
+
+    Attributes
+    ----------
+    kinematics : tuple
+        The mechanism (its description's key), the circle, the desired path and the
+        geometry (the structural parameters' values): what the initial state depends on.
+    readings : tuple
+        The friction model and where friction and disturbance enter.
+    hardware : tuple
+        The hardware's structure (:meth:`~fivebar_smc.toolbox.sim.hardware.Hardware.structure`).
+    horizon : tuple
+        The duration (s), the step (s) and the encoder noise (rad, seed): what the per-step
+        inputs of a batch share.
+    """
+
+    kinematics: tuple
+    readings: tuple
+    hardware: tuple
+    horizon: tuple
+
+    def loop(self, controller: object) -> tuple:
+        """The key of a built loop of ``controller`` (None: any controller)."""
+        mechanism, *rest = self.kinematics
+        return (mechanism, controller, *rest, *self.readings, self.hardware)
+
+    def batch(self, controller: object = None) -> tuple:
+        """The key of a batch's rollout: the loop's and the horizon."""
+        return (*self.loop(controller), *self.horizon)
+
+
+def run_identity(sc: Scenario) -> RunIdentity:
+    """The :class:`RunIdentity` of ``sc``."""
     if sc.is_five_bar:
-        return ("five-bar", sc.circle, sc.trajectory, tuple(sc.plant.vector()[:5]))
-    mechanism = load_mechanism(sc.mechanism)
-    geometry = mechanism.values(dict(sc.parameters))[list(mechanism.geometry_index)]
-    return (mechanism.functions_key(), sc.circle, sc.trajectory, tuple(geometry))
+        mechanism, geometry = "five-bar", tuple(sc.plant.vector()[:5])
+    else:
+        described = load_mechanism(sc.mechanism)
+        mechanism = described.functions_key()
+        geometry = tuple(described.values(dict(sc.parameters))[list(described.geometry_index)])
+    return RunIdentity(
+        kinematics=(mechanism, sc.circle, sc.trajectory, geometry),
+        readings=(sc.friction.model, sc.friction.enters, sc.disturbance.enters),
+        hardware=sc.hardware.structure(),
+        horizon=(sc.duration_s, sc.dt_s, sc.sensors.noise_rad, sc.sensors.noise_seed),
+    )

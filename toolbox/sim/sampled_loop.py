@@ -240,19 +240,15 @@ def build_sampled_loop(
     controller, gains, gain_defaults = runtime_gains(for_joints(controller, n), tuned)
     period = hardware.control_period(dt)
     h, substeps = hardware.plant_substeps(dt)
-    sensors, actuator = hardware.sensors, hardware.actuator
-    lagged, limited = actuator.lag_s > 0, actuator.torque_limit_Nm is not None
+    lagged = hardware.actuator.lag_s > 0
     delayed = hardware.sampling.delay_samples == 1
     nz = sum(controller.state_sizes(n).values())
-    ne = estimators.state_size(sensors, n)
-    sizes = {"theta": n, "dtheta": n, "tau": n if lagged else 0, "z": nz, "estimator": ne,
-             "held": n if delayed else 0}  # fmt: skip
-    layout, k = {}, 0
-    for name, size in sizes.items():
-        layout[name] = slice(k, k + size)
-        k += size
-    nx = k
+    ne = estimators.state_size(hardware.sensors, n)
+    layout, nx = _state_layout({"theta": n, "dtheta": n, "tau": n if lagged else 0, "z": nz,
+                                "estimator": ne, "held": n if delayed else 0})  # fmt: skip
 
+    # p = (plant, model, hardware, runtime gains): the hardware's values are symbols, so
+    # one build serves every encoder count, estimator setting, torque limit and lag.
     hw_values = hardware_values(hardware, n, period)
     p_values = np.concatenate([plant.values, model.values, hw_values, gain_defaults])
     p_hw = SX.sym("p_hw", len(hw_values))
@@ -260,12 +256,71 @@ def build_sampled_loop(
     quantum, settings, limits, lag = p_hw[0], p_hw[1:3], p_hw[3 : 3 + n], p_hw[3 + n]
     t = SX.sym("t")
 
-    # ---- the encoders: what the controller reads of the angles
-    theta_s, noise_s = SX.sym("theta", n), SX.sym("noise", n)
-    measure = ca.Function("measure", [theta_s, noise_s, p], [_quantised(theta_s + noise_s, quantum)],
-                          ["theta", "noise", "p"], ["y"])  # fmt: skip
+    measure = _measure_function(n, p, quantum)
+    controller_step = _controller_function(controller, model, hardware, t, p, (n, nz, ne),
+                                           period=period, settings=settings, limits=limits)  # fmt: skip
+    plant_step = _plant_function(plant, t, p, lagged=lagged, lag=lag, h=h, substeps=substeps)
+    fixed = structural_entries(plant, model)
+    names = names or SAMPLED_SIGNALS
+    step, final = _period_functions(plant, measure, controller_step, plant_step, t, p, layout,
+                                    nx, lagged=lagged, names=names,
+                                    bound=(p_values, fixed))  # fmt: skip
+    return SampledLoop(step, final, measure, controller_step, plant_step, trajectory, n, period,
+                       substeps, p_values, nx, layout, hardware, tuple(names), tuple(fixed),
+                       tuned)  # fmt: skip
 
-    # ---- the controller with its estimator: what a deployed controller computes
+
+def _state_layout(sizes: dict[str, int]) -> tuple[dict[str, slice], int]:
+    """Where each part of ``x`` sits, the parts stacked in the order of ``sizes``, and the
+    length of ``x``."""
+    layout, k = {}, 0
+    for name, size in sizes.items():
+        layout[name] = slice(k, k + size)
+        k += size
+    return layout, k
+
+
+def _measure_function(n: int, p: SX, quantum: SX) -> ca.Function:
+    """The encoders: ``(theta, noise, p) -> y``, what the controller reads of the angles
+    (rad, shape ``(n,)`` each), rounded to ``quantum`` (rad, an entry of ``p``)."""
+    theta_s, noise_s = SX.sym("theta", n), SX.sym("noise", n)
+    return ca.Function("measure", [theta_s, noise_s, p], [_quantised(theta_s + noise_s, quantum)],
+                       ["theta", "noise", "p"], ["y"])  # fmt: skip
+
+
+def _controller_function(
+    controller: Controller,
+    model: ControlModel,
+    hardware: Hardware,
+    t: SX,
+    p: SX,
+    sizes: tuple[int, int, int],
+    *,
+    period: float,
+    settings: SX,
+    limits: SX,
+) -> ca.Function:
+    """The controller with its estimator, what a deployed controller computes at one sample:
+    :attr:`SampledLoop.controller_step`.
+
+    Parameters
+    ----------
+    controller, model : Controller, ControlModel
+        The law (for the plant's joints, its runtime gains as symbols) and what it believes
+        about the plant.
+    hardware : Hardware
+        The estimator, the delay and whether the torque is limited.
+    t, p : SX
+        The sample's time (s) and the loop's parameters, shape ``(len(p),)``.
+    sizes : tuple of int
+        ``(n, nz, ne)``: joints, sizes of the law's and of the estimator's states.
+    period : float
+        Control period ``T`` (s): the law's states advance by explicit Euler over it.
+    settings, limits : SX
+        The entries of ``p`` with the estimator's settings and the torque limits (N m, ``(n,)``).
+    """
+    n, nz, ne = sizes
+    sensors, delayed = hardware.sensors, hardware.sampling.delay_samples == 1
     y, r = SX.sym("y", n), SX.sym("r", 3 * n)
     dtheta_true, a_true = SX.sym("dtheta_true", n), SX.sym("a_true", n)
     c = SX.sym("c", nz + ne + (n if delayed else 0))
@@ -277,16 +332,24 @@ def build_sampled_loop(
     ctx = ControlContext(t, y, v, r[:n], r[n : 2 * n], r[2 * n :], z, model)
     u, _, zdot, signals = checked_law(controller, ctx, n, lambda u: a)
     applied = held if delayed else u
+    limited = hardware.actuator.torque_limit_Nm is not None
     command = ca.fmin(ca.fmax(applied, -limits), limits) if limited else applied
     c_next = ca.vertcat(z + period * zdot, est_next, u if delayed else SX.zeros(0))
-    controller_step = ca.Function(
+    return ca.Function(
         "controller_step", [t, y, dtheta_true, r, c, a_true, p],
         [command, c_next, u, *signals.values()],
         ["t", "y", "dtheta_true", "r", "c", "a_true", "p"],
         ["u", "c_next", "u_law", *LAW_SIGNALS],
     )  # fmt: skip
 
-    # ---- the plant (and motor) over one period under the held command
+
+def _plant_function(
+    plant: Plant, t: SX, p: SX, *, lagged: bool, lag: SX, h: float, substeps: int
+) -> ca.Function:
+    """The plant (and motor) over one period under the held command:
+    :attr:`SampledLoop.plant_step`, ``substeps`` RK4 steps of ``h`` (s) from ``t``; the motor
+    torque a first-order lag of time constant ``lag`` (s, an entry of ``p``) when ``lagged``."""
+    n = plant.n
     xp0, held_cmd = SX.sym("xp", 2 * n + (n if lagged else 0)), SX.sym("u", n)
 
     def f(tt: SX, xp: SX) -> SX:
@@ -304,11 +367,49 @@ def build_sampled_loop(
         k3 = f(tj + h / 2, xp + h / 2 * k2)
         k4 = f(tj + h, xp + h * k3)
         xp = xp + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    plant_step = ca.Function("plant_step", [t, xp0, held_cmd, p], [xp], ["t", "x", "u", "p"],
-                             ["x_next"])  # fmt: skip
+    return ca.Function("plant_step", [t, xp0, held_cmd, p], [xp], ["t", "x", "u", "p"],
+                       ["x_next"])  # fmt: skip
 
-    # ---- one period of the whole loop: the three in turn
+
+def _period_functions(
+    plant: Plant,
+    measure: ca.Function,
+    controller_step: ca.Function,
+    plant_step: ca.Function,
+    t: SX,
+    p: SX,
+    layout: dict[str, slice],
+    nx: int,
+    *,
+    lagged: bool,
+    names: tuple[str, ...],
+    bound: tuple[np.ndarray, list[int]],
+) -> tuple[ca.Function, ca.Function]:
+    """One period of the whole loop, the encoders, the controller and the plant in turn:
+    :attr:`SampledLoop.step` and :attr:`SampledLoop.final`.
+
+    Parameters
+    ----------
+    plant : Plant
+        The true dynamics (the acceleration at the sample and the plant's signals).
+    measure, controller_step, plant_step : casadi.Function
+        The three parts (:func:`_measure_function`, :func:`_controller_function`,
+        :func:`_plant_function`).
+    t, p : SX
+        The time (s) and the loop's parameters the parts were built on.
+    layout : dict of str -> slice
+        Where each part sits in ``x``, of size ``nx``.
+    lagged : bool
+        Whether the torque at the joints is the motors' state (else the command).
+    names : tuple of str
+        The signals ``y`` stacks.
+    bound : tuple of (ndarray, list of int)
+        The values of ``p`` and the entries of it bound to them at build (the structural ones).
+    """
+    n = plant.n
     x, w = SX.sym("x", nx), SX.sym("w", 4 * n)
+    # The acceleration the ideal estimator reads, substituted below once it is known.
+    a_true = SX.sym("a_true", n)
     theta, dtheta = x[layout["theta"]], x[layout["dtheta"]]
     c_in = ca.vertcat(x[layout["z"]], x[layout["estimator"]], x[layout["held"]])
     y_k = measure(theta, w[3 * n :], p)
@@ -323,10 +424,9 @@ def build_sampled_loop(
     x_next = ca.vertcat(xp_next, c_next_k)
 
     outputs = {"u": tau_k, "ddtheta": accel_k, **sig, **plant_signals(plant, theta), "u_cmd": u_k}
-    names = names or SAMPLED_SIGNALS
     y_out = ca.vertcat(*(outputs[k] for k in names))
 
-    fixed = structural_entries(plant, model)
+    p_values, fixed = bound
     x_next, y_out = bind_structural([x_next, y_out], p, p_values, fixed)
     # cse: the first plant stage and the ideal acceleration share their dynamics.
     step = ca.Function(
@@ -339,9 +439,7 @@ def build_sampled_loop(
     )
     final = ca.Function("final_outputs", [t, x, p, w], [y_out], ["t", "x", "p", "w"], ["y"],
                         {"cse": True})  # fmt: skip
-    return SampledLoop(step, final, measure, controller_step, plant_step, trajectory, n, period,
-                       substeps, p_values, nx, layout, hardware, tuple(names), tuple(fixed),
-                       tuned)  # fmt: skip
+    return step, final
 
 
 def _quantised(y: SX, quantum: SX) -> SX:

@@ -23,6 +23,7 @@ of them set the loop runs sampled-data. Unknown keys and wrong types are :class:
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import typing
@@ -242,7 +243,7 @@ class Scenario:
                     f"of {period:g} s (sampling.control_rate_hz={1 / period:g})"
                 )
 
-    @property
+    @functools.cached_property
     def is_five_bar(self) -> bool:
         """Whether the mechanism is the paper's five-bar (the built-in, by name)."""
         return self.mechanism == "five-bar"
@@ -253,17 +254,17 @@ class Scenario:
         only one MuJoCo's model and the peer ports implement)."""
         return self.friction.enters == "torque" and self.disturbance.enters == "torque"
 
-    @property
+    @functools.cached_property
     def hardware(self) -> Hardware:
         """The sampling, sensors and actuator together."""
         return Hardware(self.sampling, self.sensors, self.actuator)
 
-    @property
+    @functools.cached_property
     def steps(self) -> int:
         """Number of fixed steps over the horizon."""
         return round(self.duration_s / self.dt_s)
 
-    @property
+    @functools.cached_property
     def loop_steps(self) -> int:
         """Steps of the simulated loop over the horizon: :attr:`steps`, or the control
         periods of a sampled loop (:mod:`fivebar_smc.toolbox.sim.sampled_loop`)."""

@@ -171,18 +171,7 @@ def simulate(
     if on_divergence not in ("raise", "return"):
         raise InputError(f"on_divergence={on_divergence!r}: allowed 'raise', 'return'")
     dt = integration.dt
-    if dt is None:
-        raise InputError("integration.dt=None: simulate needs the step, e.g. Integration(dt=1e-3)")
-    if not (isinstance(duration, int | float) and np.isfinite(duration) and duration > 0):
-        raise InputError(f"duration={duration!r}: must be a finite number > 0")
-    if dt > duration:
-        raise InputError(f"dt={dt!r}: must not exceed duration={duration!r}")
-    sampled = hardware is not None and not hardware.ideal
-    period = hardware.control_period(dt) if sampled else dt
-    if sampled:
-        _check_sampled(hardware, integration, duration, period)
-    steps = round(duration / period)
-    every = check_save_every(integration.save_every, steps)
+    steps, every = _horizon(duration, integration, hardware)
     check_memory(signal_rows(controller, plant.n), steps, every)
     loop, rollout = loop_and_rollout(
         plant, controller, model, trajectory=trajectory, steps=steps, integration=integration,
@@ -199,13 +188,7 @@ def simulate(
         # The plant's state alone is kept: the result holds no controller state.
         xs, ys, first = rollout.checked(x0, p, *inputs.args, validity=validity, states=2 * n)
     except RuntimeError as exc:  # SUNDIALS gives up; RK4 cannot fail this way
-        code = re.search(r'"([A-Z_]+)"', str(exc))
-        detail = code.group(1) if code else str(exc).strip().splitlines()[-1][:120]
-        raise ComputationError(
-            f"the {integration.method} solver gave up ({detail}: more than {MAX_SOLVER_STEPS} "
-            f"steps within one {dt:g} s output step): the law's sgn(s) or sign friction makes the "
-            "right-hand side discontinuous; use integrator rk4"
-        ) from None
+        raise _solver_gave_up(exc, integration) from None
     wall = time.perf_counter() - start
     signals = {**{k: v[::every] for k, v in inputs.desired.items()}, **loop.split(ys)}
     result = SimulationResult.from_arrays(
@@ -219,6 +202,44 @@ def simulate(
         wall,
     )
     return cut_at_invalid(result, first, xs, signals, plant.margin_tolerance, on_divergence)
+
+
+def _horizon(
+    duration: float, integration: Integration, hardware: Hardware | None
+) -> tuple[int, int]:
+    """``(steps, every)`` of a run of ``duration`` s: its steps (control periods of a sampled
+    loop) and the kept samples' stride, each checked.
+
+    Raises
+    ------
+    InputError
+        No step, a horizon that is not a finite number > 0 or shorter than the step, a
+        sampled loop that cannot run as asked, a ``save_every`` that does not divide the steps.
+    """
+    dt = integration.dt
+    if dt is None:
+        raise InputError("integration.dt=None: simulate needs the step, e.g. Integration(dt=1e-3)")
+    if not (isinstance(duration, int | float) and np.isfinite(duration) and duration > 0):
+        raise InputError(f"duration={duration!r}: must be a finite number > 0")
+    if dt > duration:
+        raise InputError(f"dt={dt!r}: must not exceed duration={duration!r}")
+    sampled = hardware is not None and not hardware.ideal
+    period = hardware.control_period(dt) if sampled else dt
+    if sampled:
+        _check_sampled(hardware, integration, duration, period)
+    steps = round(duration / period)
+    return steps, check_save_every(integration.save_every, steps)
+
+
+def _solver_gave_up(exc: RuntimeError, integration: Integration) -> ComputationError:
+    """The error a variable-step solver's failure becomes, with SUNDIALS' code and the fix."""
+    code = re.search(r'"([A-Z_]+)"', str(exc))
+    detail = code.group(1) if code else str(exc).strip().splitlines()[-1][:120]
+    return ComputationError(
+        f"the {integration.method} solver gave up ({detail}: more than {MAX_SOLVER_STEPS} "
+        f"steps within one {integration.dt:g} s output step): the law's sgn(s) or sign friction "
+        "makes the right-hand side discontinuous; use integrator rk4"
+    )
 
 
 def _check_sampled(
@@ -304,8 +325,28 @@ def _size(n: float) -> str:
     return f"{n / 2**30:.1f} GiB" if n >= 2**30 else f"{n / 2**20:.0f} MiB"
 
 
-#: The signals that must be finite at a valid sample, besides the states.
+#: The divergence rule (DESIGN §6), here alone: a sample is valid when every state and
+#: every one of these signals the run keeps is finite, and the singularity measure
+#: ``margin`` is at least the plant's tolerance. The compiled loop checks it as it writes
+#: (:class:`~fivebar_smc.toolbox.codegen.rollout.Validity`, from :func:`output_validity`); a
+#: kept run is checked by :func:`first_divergence`.
 FINITE_SIGNALS = ("u", "s", "ddtheta")
+
+
+def first_divergence(xs: np.ndarray, signals: dict, tolerance: float) -> int | None:
+    """The first sample that breaks the divergence rule, or None.
+
+    Parameters
+    ----------
+    xs : ndarray, shape (nx, N)
+        The states at the samples.
+    signals : dict of str -> ndarray
+        The run's kept signals, each shape (N,) or (N, m); ``margin`` among them.
+    tolerance : float
+        The singularity measure's least valid value.
+    """
+    finite = [signals[name] for name in FINITE_SIGNALS if name in signals]
+    return first_invalid_sample(xs.T, finite, signals["margin"], tolerance)
 
 
 #: Each built loop's :func:`output_validity`, by the loop's identity.
@@ -320,7 +361,7 @@ def output_validity(loop: ClosedLoop | SampledLoop, ny: int, tolerance: float) -
         # The loop's own split says where each signal sits: split the row numbers.
         index = np.arange(ny, dtype=float)[:, None]
         rows = {k: v.ravel().astype(int) for k, v in loop.split(index).items()}
-        finite = tuple(int(r) for name in FINITE_SIGNALS for r in rows[name])
+        finite = tuple(int(r) for name in FINITE_SIGNALS if name in rows for r in rows[name])
         return Validity(finite, int(rows["margin"][0]), tolerance)
 
     return by_identity(_VALIDITY, loop, (ny, tolerance), build)
@@ -330,9 +371,8 @@ def check_divergence(
     result: SimulationResult, xs: np.ndarray, signals: dict, tolerance: float, mode: str
 ):
     """Cut ``result`` at its first non-finite or out-of-workspace sample; raise or return it
-    (:func:`cut_at_invalid` at :func:`~fivebar_smc.toolbox.codegen.rollout.first_invalid_sample`)."""
-    finite = [signals[name] for name in FINITE_SIGNALS]
-    k = first_invalid_sample(xs.T, finite, signals["margin"], tolerance)
+    (:func:`cut_at_invalid` at :func:`first_divergence`)."""
+    k = first_divergence(xs, signals, tolerance)
     return cut_at_invalid(result, k, xs, signals, tolerance, mode)
 
 

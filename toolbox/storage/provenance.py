@@ -57,7 +57,7 @@ def software() -> dict[str, str | None]:
 
 @functools.cache
 def _software() -> dict[str, str | None]:
-    # Read once per process: each metadata look-up parses a file (about 3 ms).
+    # Read once per process: each metadata look-up parses a file.
     return {
         "fivebar_smc": package_version("fivebar-smc"),
         "git_commit": git_commit(),

@@ -28,13 +28,20 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from fivebar_smc.analysis.chatter import CUTOFF_HZ, SEGMENT, chattering, hann_window, welch
+from fivebar_smc.analysis.chatter import (
+    CUTOFF_HZ,
+    SEGMENT,
+    chattering,
+    hann_window,
+    high_frequency_fraction,
+    power_share,
+    welch,
+)
 from fivebar_smc.analysis.signals import MIN_SPECTRUM_SAMPLES, nyquist_hz, sampling_rate_hz
 from fivebar_smc.analysis.tracking import WINDOWS, tracking_errors
 from fivebar_smc.derivation.models import FIVE_BAR_PARAMETER_NAMES
 
 from ..codegen.lanes import LaneReduction, LaneRollout
-from ..codegen.rollout import first_invalid_sample
 from ..dynamics.model import SINGULARITY_TOLERANCE, load_functions
 from ..errors import InputError
 from ..sim.backend import build_batch_rollout
@@ -43,11 +50,12 @@ from ..sim.experiment import (
     require_five_bar,
     run_provenance,
     scenario_loop,
-    structure_key,
 )
 from ..sim.integration import Integration
 from ..sim.joint_trajectory import validate_path
+from ..sim.run_setup import run_identity
 from ..sim.scenario import DEFAULT_UNCERTAINTY, Disturbance, Scenario, check_ranges
+from ..sim.simulation import first_divergence
 from ..storage.memo import memo
 from .chunks import chunk_runner
 
@@ -115,8 +123,7 @@ _LEAN = memo("sweep rollouts", 32)
 def _lean_rollout(controller, sc: Scenario, functions: dict):
     """The compiled rollout that keeps only :data:`SWEEP_SIGNALS`, with its sampled path."""
 
-    key = (*structure_key(controller, sc), sc.steps, sc.dt_s, sc.sensors.noise_rad,
-           sc.sensors.noise_seed)  # fmt: skip
+    key = run_identity(sc).batch(controller)
     if key not in _LEAN:
         loop = scenario_loop(controller, sc, functions, SWEEP_SIGNALS)
         validate_path(loop.trajectory, functions, sc.plant.vector(), sc.duration_s, sc.dt_s)
@@ -131,7 +138,7 @@ def _figures(xs: np.ndarray, ys: np.ndarray, loop, ref: dict, t: np.ndarray) -> 
     """One sample's DESIGN §7 figures from its rollout (the signals are dropped after this)."""
 
     sig = loop.split(ys, SWEEP_SIGNALS)
-    first = first_invalid_sample(xs.T, [sig["u"]], sig["margin"], SINGULARITY_TOLERANCE)
+    first = first_divergence(xs, sig, SINGULARITY_TOLERANCE)
     end = len(t) if first is None else first
     e = xs[:2, :end].T - ref["theta_d"][:end]
     w = (
@@ -203,7 +210,7 @@ def _reduced_figures(acc: np.ndarray, u: np.ndarray, t: np.ndarray) -> list[dict
     hf = np.full(len(acc), np.nan)  # the share above the cut-off of the runs valid throughout
     if acc.shape[1] == 5 + 3 * n:  # the loop's spectra: power from the cut-off on, in all
         high, total = acc[whole, 5 + n : 5 + 2 * n], acc[whole, 5 + 2 * n :]
-        hf[whole] = np.where(total > 0, high / np.where(total > 0, total, 1), 0.0).max(axis=1)
+        hf[whole] = power_share(high, total).max(axis=1)
     elif len(whole) and kept > 16:
         U = u.transpose(2, 1, 0)  # a view in the lanes' own layout, (kept, n, runs)
         spectra = _hf_fraction(t, U if len(whole) == len(u) else U[:, :, whole])
@@ -235,9 +242,7 @@ def _hf_fraction(t: np.ndarray, u: np.ndarray) -> np.ndarray | None:
     if len(t) < MIN_SPECTRUM_SAMPLES or CUTOFF_HZ >= nyquist_hz(t):
         return None
     f, psd = welch(u, sampling_rate_hz(t), min(SEGMENT, len(t)))
-    total = psd.sum(axis=0)
-    high = psd[f > CUTOFF_HZ].sum(axis=0)
-    return np.where(total > 0, high / np.where(total > 0, total, 1), 0.0)
+    return high_frequency_fraction(f, psd, CUTOFF_HZ)
 
 
 def sweep_chunk(controller, scenarios: list[Scenario], threads: int | None = None) -> list[dict]:
@@ -349,8 +354,8 @@ def run_sweep(
     chunk : int
         Samples per batched rollout and per Dask task (default 256). Each lane group is
         reduced to its figures as it finishes, so memory does not grow with it; a larger
-        chunk leaves fewer idle threads at chunk ends (1000 samples: 16 -> 257, 64 -> 313,
-        256 -> 376 runs/s measured).
+        chunk leaves fewer idle threads at chunk ends (``fivebar-smc bench simulation``
+        measures the rate).
     progress : callable(done, total, elapsed), optional
         Called after each chunk with the samples done, ``samples`` and the
         elapsed wall time (s).

@@ -43,10 +43,10 @@ from ..sim.experiment import (
     require_five_bar,
     run_provenance,
     scenario_loop,
-    structure_key,
 )
 from ..sim.integration import Integration
 from ..sim.joint_trajectory import validate_path
+from ..sim.run_setup import run_identity
 from ..sim.scenario import Scenario
 from ..storage.memo import memo
 from .chunks import chunk_runner
@@ -149,19 +149,18 @@ class TuningProblem:
 _ROLLOUTS = memo("tuning rollouts", 16)
 
 
-def _structure(problem: TuningProblem) -> tuple:
+def _tuning_key(problem: TuningProblem) -> tuple:
     """What the built tuning loop depends on: the loop's structure without the tuned gains'
     values, the tuned names, the horizon and the noise."""
     record = controller_record(problem.controller)
     record["params"] = {k: v for k, v in record["params"].items() if k not in problem.names}
     sc = problem.scenario
-    return (*structure_key(None, sc), json.dumps(record, sort_keys=True), problem.names,
-            sc.loop_steps, sc.dt_s, sc.sensors.noise_rad, sc.sensors.noise_seed)  # fmt: skip
+    return (*run_identity(sc).batch(json.dumps(record, sort_keys=True)), problem.names)
 
 
 def _tuning_rollout(problem: TuningProblem, functions: dict):
     """The loop with runtime gains, its batch rollout, its inputs and one run's ``x0``, ``p``."""
-    key = _structure(problem)
+    key = _tuning_key(problem)
     if key not in _ROLLOUTS:
         sc = problem.scenario
         loop = scenario_loop(problem.controller, sc, functions, TUNING_SIGNALS, problem.names)
@@ -314,6 +313,101 @@ def population_size(space: tuple[GainRange, ...], population: int) -> int:
     return max(5, population * len(space))
 
 
+def _checked_space(
+    controller: Controller, space: tuple[GainRange, ...] | None
+) -> tuple[GainRange, ...]:
+    """``space`` (default: the controller's declared one), refused if empty, if a gain appears
+    twice, is not a numeric gain of the law, or has a bound its parameter class refuses."""
+    space = tuple(space) if space is not None else search_space(controller)
+    if not space:
+        raise InputError("tune: the search space is empty")
+    names = tuple(g.field for g in space)
+    if len(set(names)) != len(names):
+        raise InputError(f"tune: a gain appears twice in the space {list(names)}")
+    gain_values(controller, names)  # each a numeric gain of the law, before a bound is tried
+    for g in space:  # both bounds must be values the parameter class accepts
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", TheoryWarning)
+            for bound in (g.low, g.high):
+                try:
+                    with_gains(controller, {g.field: bound})
+                except InputError as exc:
+                    raise InputError(
+                        f"gain {g.field}: bound {bound!r} is not allowed: {exc}"
+                    ) from None
+    return space
+
+
+def _checked_budget(space: tuple[GainRange, ...], budget: int, seed: int, population: int) -> int:
+    """The runs of one generation, after refusing a population, budget or seed that is not
+    allowed (naming it)."""
+    if isinstance(population, bool) or not isinstance(population, int) or population < 1:
+        raise InputError(f"population={population!r}: needs a whole number >= 1")
+    size = population_size(space, population)
+    if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1 + size:
+        raise InputError(
+            f"budget={budget!r}: needs a whole number >= {1 + size} (the baseline and one "
+            f"generation of {size} runs: {population} per tuned gain, at least 5)"
+        )
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InputError(f"seed={seed!r}: needs a whole number >= 0")
+    return size
+
+
+def _search(
+    problem: TuningProblem,
+    baseline_values: np.ndarray,
+    generations: int,
+    population: int,
+    seed: int,
+    scheduler: str | None,
+    progress: Callable[[int, int, str], None] | None,
+) -> tuple[dict, dict]:
+    """The differential evolution of :func:`tune`: ``(state, baseline figures)``, where
+    ``state`` holds the ``evaluations`` run, the last ``generation`` and the ``best``
+    ``(gains, figures)`` among the feasible runs (None: none was feasible)."""
+    space = problem.space
+    state: dict = {"evaluations": 0, "generation": 0, "best": None}
+
+    with chunk_runner(scheduler) as run:
+
+        def measure(gains: np.ndarray) -> list[dict]:
+            chunks = [(problem, gains[i : i + 8]) for i in range(0, len(gains), 8)]
+            rows = [r for part in run(evaluate_gains, chunks if scheduler else [(problem, gains)])
+                    for r in part]  # fmt: skip
+            state["evaluations"] += len(rows)
+            for g, r in zip(gains, rows, strict=True):
+                if r["feasible"] and (
+                    state["best"] is None or r["objective"] < state["best"][1]["objective"]
+                ):
+                    state["best"] = (g, r)
+            return rows
+
+        baseline = measure(baseline_values[None])[0]
+
+        def energy(x: np.ndarray) -> np.ndarray:  # x: (dims, S) search coordinates; a generation
+            gains = np.column_stack([g.from_search(x[k]) for k, g in enumerate(space)])
+            values = problem.penalised(measure(gains))
+            state["generation"] += 1
+            if progress:
+                best = state["best"]
+                what = f"best {best[1]['objective']:.4g} rad" if best else "no feasible run yet"
+                progress(state["generation"], generations,
+                         f"generation: {what}, {state['evaluations']} simulations")  # fmt: skip
+            return values
+
+        bounds = [(g.to_search(g.low), g.to_search(g.high)) for g in space]
+        x0 = np.clip([g.to_search(v) for g, v in zip(space, baseline_values, strict=True)],
+                     [b[0] for b in bounds], [b[1] for b in bounds])  # fmt: skip
+        so.differential_evolution(
+            energy, bounds, maxiter=generations - 1, popsize=population, tol=0.0,
+            rng=np.random.default_rng(seed), polish=False, init="latinhypercube",
+            updating="deferred", vectorized=True, x0=x0,
+        )  # fmt: skip
+
+    return state, baseline
+
+
 def tune(
     controller: Controller,
     scenario: Scenario,
@@ -361,34 +455,11 @@ def tune(
     """
     require_five_bar(scenario, "tune")
     start = time.perf_counter()
-    space = tuple(space) if space is not None else search_space(controller)
+    space = _checked_space(controller, space)
     settings = settings or TuningSettings()
-    if not space:
-        raise InputError("tune: the search space is empty")
     names = tuple(g.field for g in space)
-    if len(set(names)) != len(names):
-        raise InputError(f"tune: a gain appears twice in the space {list(names)}")
     baseline_values = gain_values(controller, names)
-    for g in space:  # both bounds must be values the parameter class accepts
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", TheoryWarning)
-            for bound in (g.low, g.high):
-                try:
-                    with_gains(controller, {g.field: bound})
-                except InputError as exc:
-                    raise InputError(
-                        f"gain {g.field}: bound {bound!r} is not allowed: {exc}"
-                    ) from None
-    if isinstance(population, bool) or not isinstance(population, int) or population < 1:
-        raise InputError(f"population={population!r}: needs a whole number >= 1")
-    size = population_size(space, population)
-    if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1 + size:
-        raise InputError(
-            f"budget={budget!r}: needs a whole number >= {1 + size} (the baseline and one "
-            f"generation of {size} runs: {population} per tuned gain, at least 5)"
-        )
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise InputError(f"seed={seed!r}: needs a whole number >= 0")
+    size = _checked_budget(space, budget, seed, population)
     if settings.transient_s >= scenario.duration_s:  # before any build: the window holds samples
         raise InputError(
             f"transient_s={settings.transient_s!r}: must be below the horizon "
@@ -396,44 +467,8 @@ def tune(
         )
     problem = TuningProblem(controller, scenario, space, settings)
     generations = (budget - 1) // size  # the first is the initial population
-    state = {"evaluations": 0, "generation": 0, "best": None}
-
-    with chunk_runner(scheduler) as run:
-
-        def measure(gains: np.ndarray) -> list[dict]:
-            chunks = [(problem, gains[i : i + 8]) for i in range(0, len(gains), 8)]
-            rows = [r for part in run(evaluate_gains, chunks if scheduler else [(problem, gains)])
-                    for r in part]  # fmt: skip
-            state["evaluations"] += len(rows)
-            for g, r in zip(gains, rows, strict=True):
-                if r["feasible"] and (
-                    state["best"] is None or r["objective"] < state["best"][1]["objective"]
-                ):
-                    state["best"] = (g, r)
-            return rows
-
-        baseline = measure(baseline_values[None])[0]
-
-        def energy(x: np.ndarray) -> np.ndarray:  # x: (dims, S) search coordinates; a generation
-            gains = np.column_stack([g.from_search(x[k]) for k, g in enumerate(space)])
-            values = problem.penalised(measure(gains))
-            state["generation"] += 1
-            if progress:
-                best = state["best"]
-                what = f"best {best[1]['objective']:.4g} rad" if best else "no feasible run yet"
-                progress(state["generation"], generations,
-                         f"generation: {what}, {state['evaluations']} simulations")  # fmt: skip
-            return values
-
-        bounds = [(g.to_search(g.low), g.to_search(g.high)) for g in space]
-        x0 = np.clip([g.to_search(v) for g, v in zip(space, baseline_values, strict=True)],
-                     [b[0] for b in bounds], [b[1] for b in bounds])  # fmt: skip
-        so.differential_evolution(
-            energy, bounds, maxiter=generations - 1, popsize=population, tol=0.0,
-            rng=np.random.default_rng(seed), polish=False, init="latinhypercube",
-            updating="deferred", vectorized=True, x0=x0,
-        )  # fmt: skip
-
+    state, baseline = _search(problem, baseline_values, generations, population, seed, scheduler,
+                              progress)  # fmt: skip
     best = state["best"]
     provenance = {**run_provenance(controller, scenario, Integration(dt=scenario.dt_s)),
                   "tuning": {"settings": asdict(settings), "space": [asdict(g) for g in space],

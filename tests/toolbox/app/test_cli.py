@@ -268,3 +268,28 @@ def test_simulate_json_reports_the_actuator(capsys, tmp_path):
     act = json.loads(out)["actuator"]
     assert act["torque_limit_Nm"] is None and act["saturated_fraction"] == [0.0, 0.0]
     assert act["peak_abs_u_Nm"] == act["peak_abs_u_cmd_Nm"]
+
+
+def test_main_leaves_the_warning_format_as_it_was(capsys, monkeypatch, tmp_path):
+    # The one-line format holds while a command runs and is put back after, even when the
+    # command fails: a caller of main() (a test, a notebook) keeps its own.
+    import warnings
+
+    from fivebar_smc.toolbox.errors import InputError
+
+    before = warnings.formatwarning
+    seen = []
+
+    def command(args):
+        seen.append(warnings.formatwarning("slow", UserWarning, "f.py", 1))
+        raise InputError("bad on purpose")
+
+    monkeypatch.setattr("fivebar_smc.toolbox.app.cli.analysis._cmd_analyze", command)
+    code, _, err = run(capsys, "analyze", str(tmp_path / "run.npz"))
+    assert code == 2 and "bad on purpose" in err
+    assert seen == ["fivebar-smc: warning: slow\n"]
+    assert warnings.formatwarning is before
+    monkeypatch.undo()
+    for argv in (["analyze", str(tmp_path / "missing.npz")], ["analyze", "--no-such-flag"]):
+        code, _, _ = run(capsys, *argv)  # the real command; argparse's own exit
+        assert code == 2 and warnings.formatwarning is before

@@ -9,8 +9,6 @@ from pathlib import Path
 import pytest
 from cli_runs import run
 
-from fivebar_smc.toolbox.app import cli
-
 FOREIGN = {"notes.txt": "my notes", "thesis.tex": "my thesis", "data/raw.csv": "1,2,3"}
 
 COMMANDS = {
@@ -46,16 +44,21 @@ def test_a_folder_holding_foreign_files_keeps_them(command, capsys, tmp_path):
         assert WRITES[command] <= {p.name for p in out.iterdir()}
 
 
-#: Every command that writes, with the function that would compute (never reached here).
+#: Every command that writes, with the function that would compute (never reached here),
+#: in its command family's module of the CLI.
+CLI = "fivebar_smc.toolbox.app.cli"
 WRITING = {
-    "report": (["report", "--quiet"], "_cmd_report"),
-    "derive": (["derive", "--quiet"], "_cmd_derive"),
-    "derive --mechanism": (["derive", "--mechanism", "four-bar", "--quiet"], "_cmd_derive"),
-    "simulate": (COMMANDS["simulate"], "_cmd_simulate"),
-    "sweep": (COMMANDS["sweep"], "_cmd_sweep"),
-    "tune": (["tune", "--controller", "smc", "--quiet"], "_cmd_tune"),
-    "export": (["export"], "_cmd_export"),
-    "export --controller": (["export", "--controller", "smc"], "_cmd_export"),
+    "report": (["report", "--quiet"], f"{CLI}.reports._cmd_report"),
+    "derive": (["derive", "--quiet"], f"{CLI}.derivation._cmd_derive"),
+    "derive --mechanism": (
+        ["derive", "--mechanism", "four-bar", "--quiet"],
+        f"{CLI}.derivation._cmd_derive",
+    ),
+    "simulate": (COMMANDS["simulate"], f"{CLI}.simulation._cmd_simulate"),
+    "sweep": (COMMANDS["sweep"], f"{CLI}.studies._cmd_sweep"),
+    "tune": (["tune", "--controller", "smc", "--quiet"], f"{CLI}.studies._cmd_tune"),
+    "export": (["export"], f"{CLI}.derivation._cmd_export"),
+    "export --controller": (["export", "--controller", "smc"], f"{CLI}.derivation._cmd_export"),
 }
 
 
@@ -87,7 +90,7 @@ def test_every_writing_command_refuses_a_folder_it_cannot_make_before_computing(
     def computed(args):
         raise AssertionError(f"{command} computed before refusing its output")
 
-    monkeypatch.setattr(cli, function, computed)
+    monkeypatch.setattr(function, computed)
     cache = tmp_path / "cache"
     monkeypatch.setenv("FIVEBAR_SMC_CACHE", str(cache))
     bad = _bad_outputs(tmp_path)
@@ -113,7 +116,7 @@ def test_a_file_where_a_command_writes_a_folder_is_refused_first(
     command, inside, capsys, tmp_path, monkeypatch
 ):
     argv, function = WRITING[command]
-    monkeypatch.setattr(cli, function, lambda args: pytest.fail("computed first"))
+    monkeypatch.setattr(function, lambda args: pytest.fail("computed first"))
     (tmp_path / inside).write_text("a file of the user's")
     code, _, err = run(capsys, *argv, "--out", str(tmp_path))
     assert code == 2 and f"{inside}" in err and "not a folder" in err, err

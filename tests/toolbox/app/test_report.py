@@ -11,8 +11,8 @@ import pytest
 from matplotlib.figure import Figure
 
 from fivebar_smc.toolbox.app import figures as report_figures
-from fivebar_smc.toolbox.app import reproduction_report
-from fivebar_smc.toolbox.app.reproduction_report import CHATTER_WINDOW, build_report
+from fivebar_smc.toolbox.app.report_tables import CHATTER_WINDOW
+from fivebar_smc.toolbox.app.reproduction import build_report, claims
 
 VERDICTS = ("holds", "does not hold", "holds only")
 #: Every figure function of the report.
@@ -102,7 +102,7 @@ def test_a_failed_report_leaves_the_previous_one(report, monkeypatch):
 
     monkeypatch.setattr(report_figures, "chattering_bars", boom)
     # A short horizon keeps this test quick; the shortest the verdicts accept is 3.5 s.
-    monkeypatch.setattr(reproduction_report, "MIN_DURATION_S", 1.5)
+    monkeypatch.setattr(claims, "MIN_DURATION_S", 1.5)
     with pytest.raises(RuntimeError):
         build_report(out, duration=1.5)
     assert (out / "reproduction.md").read_text() == before

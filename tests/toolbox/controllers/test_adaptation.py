@@ -174,7 +174,7 @@ def test_the_options_neutral_values_leave_the_paper_s_law_to_the_last_bit():
 
 
 def test_one_compiled_loop_serves_every_setting_of_the_options(functions):
-    from fivebar_smc.toolbox.sim.experiment import structure_key
+    from fivebar_smc.toolbox.sim.run_setup import run_identity
     from fivebar_smc.toolbox.sim.simulation import loop_and_rollout
 
     def library(a):
@@ -187,7 +187,7 @@ def test_one_compiled_loop_serves_every_setting_of_the_options(functions):
         _, roll = loop_and_rollout(
             five_bar_plant(sc, functions), c, five_bar_control_model(sc, functions),
             trajectory=circle_trajectory(sc.circle, functions, sc.plant.vector()),
-            steps=sc.steps, integration=Integration(dt=sc.dt_s), cache_key=structure_key(c, sc),
+            steps=sc.steps, integration=Integration(dt=sc.dt_s), cache_key=run_identity(sc).loop(c),
         )  # fmt: skip
         return getattr(roll, "library", None), r
 

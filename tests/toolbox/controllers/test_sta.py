@@ -13,7 +13,7 @@ from laws import evaluate
 
 from fivebar_smc.analysis.chatter import chattering
 from fivebar_smc.analysis.tracking import tracking_errors
-from fivebar_smc.toolbox.app.reproduction_report import CONTINUITY_RATIO
+from fivebar_smc.toolbox.app.reproduction.claims import CONTINUITY_RATIO
 from fivebar_smc.toolbox.controllers.sta import STA, STAParams
 from fivebar_smc.toolbox.errors import InputError
 from fivebar_smc.toolbox.sim.experiment import run_experiment

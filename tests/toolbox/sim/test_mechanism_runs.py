@@ -272,7 +272,7 @@ def test_a_file_cannot_import_code_the_user_did_not_allow(capsys, tmp_path, monk
 
 @pytest.mark.parametrize("name", ["five-bar", "two-link-arm", "three-link-arm", "four-bar"])
 def test_the_kinematics_read_the_geometry_alone(name):
-    # RunSetup.initial_state is kept per geometry (structure_parts), not per mass or inertia:
+    # RunSetup.initial_state is kept per geometry (its RunIdentity.kinematics), not per mass or inertia:
     # the functions it calls must read no other parameter.
     from fivebar_smc.toolbox.dynamics.mechanism import load_mechanism
     from fivebar_smc.toolbox.dynamics.model import load_functions

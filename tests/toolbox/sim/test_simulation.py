@@ -150,22 +150,19 @@ def test_result_export_round_trip(tmp_path, functions):
     assert csv[1].startswith("t,theta_1,theta_2,dtheta_1") and len(csv) == 2 + len(r.t)
     data = np.loadtxt(tmp_path / "r.csv", delimiter=",", skiprows=2)
     np.testing.assert_allclose(data[:, 0], r.t, rtol=0)
-    fig = r.plot(tmp_path / "r.png")
-    assert (tmp_path / "r.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert [a.get_ylabel() for a in fig.axes] == ["|e| (rad)", "y (m)", "u (N m)", "s (rad/s)"]
 
 
 def _built(ctrl, sc, functions, integration=None):
     """The kept (loop, rollout) pair that run_experiment used for ``ctrl`` on ``sc``."""
-    from fivebar_smc.toolbox.sim.experiment import structure_key
     from fivebar_smc.toolbox.sim.joint_trajectory import circle_trajectory
     from fivebar_smc.toolbox.sim.plant import five_bar_control_model, five_bar_plant
+    from fivebar_smc.toolbox.sim.run_setup import run_identity
     from fivebar_smc.toolbox.sim.simulation import loop_and_rollout
 
     return loop_and_rollout(
         five_bar_plant(sc, functions), ctrl, five_bar_control_model(sc, functions),
         trajectory=circle_trajectory(sc.circle, functions, sc.plant.vector()), steps=sc.steps,
-        integration=integration or Integration(dt=sc.dt_s), cache_key=structure_key(ctrl, sc),
+        integration=integration or Integration(dt=sc.dt_s), cache_key=run_identity(sc).loop(ctrl),
     )  # fmt: skip
 
 

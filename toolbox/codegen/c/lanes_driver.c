@@ -1,8 +1,8 @@
-/* Rollout driver for SIMD lanes (hand-written; see toolbox/sim/lanes.py).
+/* Rollout driver for SIMD lanes (hand-written; see toolbox/codegen/lanes.py).
  *
- * toolbox/sim/lanes.py writes "lanes.c": the step and the final outputs of a closed loop
+ * toolbox/codegen/lanes.py writes "lanes.c": the step and the final outputs of a closed loop
  * as lane_step(arg, res) and lane_final(arg, res), and the step's parameter-only
- * values as lane_prepare(arg, res) (toolbox/sim/hoisting.py), every value a vector of
+ * values as lane_prepare(arg, res) (toolbox/codegen/hoisting.py), every value a vector of
  * LANES doubles (one lane per run), one statement per instruction of CasADi's instruction
  * list. The step and the final outputs read the parameters p and those values h as one
  * vector [p; h], computed once per call.
@@ -56,7 +56,7 @@ static inline vd lane_sign(vd a) {
 #endif
 
 /* What lanes_loop reduces each run to when it is given a reduction (the sweep's figures,
- * toolbox/sim/lanes.py's LaneReduction): spec holds the joints n, the first rows of u, of
+ * toolbox/codegen/lanes.py's LaneReduction): spec holds the joints n, the first rows of u, of
  * P (p_size rows) and of the singularity measure in y, and the two error windows as
  * [start, stop) kept-sample indices. Per lane, acc holds (slot i of lane l at [i * LANES + l]):
  *   0      the first kept sample that is not valid (a state or u not finite, or the measure

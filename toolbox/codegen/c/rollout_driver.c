@@ -1,9 +1,9 @@
-/* Fixed-step rollout driver (hand-written; see toolbox/sim/rollout.py).
+/* Fixed-step rollout driver (hand-written; see toolbox/codegen/rollout.py).
  *
- * toolbox/sim/rollout.py writes CasADi's generated C into "generated.c", which is
+ * toolbox/codegen/rollout.py writes CasADi's generated C into "generated.c", which is
  * included here so that everything ends up in one translation unit:
  *   - `prepare_parameters` p -> h: the step's values that depend on the parameters
- *     alone (toolbox/sim/hoisting.py), computed once per rollout instead of once per step;
+ *     alone (toolbox/codegen/hoisting.py), computed once per rollout instead of once per step;
  *   - a step (x, t, [p; h], r) -> (x_next, y) (`rk4_step` of the continuous loop,
  *     `sampled_step` of the sampled-data loop), with those values read from h;
  *   - `final_outputs` (t, x, p, r) -> y, which reads the p at the start of [p; h].
@@ -40,7 +40,7 @@ ROLLOUT_EXPORT int rollout_loop_work(casadi_int* sz_arg, casadi_int* sz_res,
 
 /* Whether a sample is valid: every state and the output rows `rows` finite, and the
  * output `margin_row` (if >= 0) at or above `tolerance` (a NaN margin is not). The
- * same rule as first_invalid_sample in toolbox/sim/rollout.py. */
+ * same rule as first_invalid_sample in toolbox/codegen/rollout.py. */
 static int sample_valid(const casadi_real* x, casadi_int nx, const casadi_real* y,
                         const casadi_int* rows, casadi_int n_rows, casadi_int margin_row,
                         casadi_real tolerance) {

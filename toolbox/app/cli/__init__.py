@@ -1,0 +1,115 @@
+"""The ``fivebar-smc`` command line (DESIGN §8).
+
+Every subcommand takes ``--help``. Bad input prints one line naming the value
+and what is allowed, and exits 2; a failed computation exits 1 (DESIGN §9).
+
+Each family of commands is a module with its ``_cmd_*`` functions and an ``add_parsers``
+that defines their options; here they are assembled and run. The commands import what
+they compute with inside their functions, so ``--help`` loads none of it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import signal
+import sys
+import warnings
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+from ...errors import FivebarError
+from ...storage.atomic import check_output_folder
+from . import analysis, derivation, reports, simulation, studies
+from .arguments import _join_signed_values, _list_in_order, _Parser
+
+#: The commands in the order ``--help`` lists them: the user's workflow.
+COMMANDS = ("derive", "report", "dynamics", "simulate", "analyze", "sweep", "tune", "export",
+            "bench")  # fmt: skip
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``fivebar-smc``.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        With one subcommand per name of :data:`COMMANDS`; a parsed command's ``run`` is the
+        function that runs it and ``writes`` what it writes into ``--out``.
+    """
+    parser = _Parser(
+        prog="fivebar-smc",
+        description="Sliding-mode control toolbox for the five-bar parallel manipulator.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for family in (derivation, simulation, analysis, studies, reports):
+        family.add_parsers(sub)
+    _list_in_order(sub, COMMANDS)
+    return parser
+
+
+def _one_line_warning(message, category, filename, lineno, line=None) -> str:
+    return f"fivebar-smc: warning: {message}\n"
+
+
+@contextlib.contextmanager
+def _one_line_warnings() -> Iterator[None]:
+    """Warnings as one line each (``fivebar-smc: warning: ...``) while a command runs; the
+    format is put back afterwards, since a caller of :func:`main` (a test, a notebook) keeps
+    its own."""
+    before = warnings.formatwarning
+    warnings.formatwarning = _one_line_warning
+    try:
+        yield
+    finally:
+        warnings.formatwarning = before
+
+
+def _run(args: argparse.Namespace) -> int:
+    """Run the parsed command; an error is one line on stderr and its exit code."""
+    try:
+        if getattr(args, "out", None):  # every writing command: checked before any computation
+            check_output_folder(Path(args.out), getattr(args, "writes", ()))
+        return args.run(args)
+    except FivebarError as exc:
+        print(f"fivebar-smc {args.command}: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print(f"fivebar-smc {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        if os.environ.get("FIVEBAR_SMC_DEBUG"):
+            raise
+        print(
+            f"fivebar-smc {args.command}: internal error: {type(exc).__name__}: {exc} "
+            "(set FIVEBAR_SMC_DEBUG=1 for the traceback)",
+            file=sys.stderr,
+        )
+        return 1
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; return the exit code.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments after the program's name (default ``sys.argv[1:]``: run as a program).
+
+    Returns
+    -------
+    int
+        0 done, 1 a failed computation, 2 bad input, 130 interrupted (DESIGN §9). argparse's
+        own errors and ``--help`` exit by ``SystemExit`` (2 and 0).
+    """
+    if argv is None and hasattr(signal, "SIGPIPE"):
+        # As a command in a pipe (`... | head`): end quietly when the reader stops reading.
+        signal.signal(signal.SIGPIPE, signal.SIG_DFL)
+    argv = _join_signed_values(list(sys.argv[1:] if argv is None else argv))
+    args = build_parser().parse_args(argv)
+    with _one_line_warnings():
+        return _run(args)
+
+
+__all__ = ["COMMANDS", "build_parser", "main"]

@@ -1,0 +1,173 @@
+"""``derive``, ``dynamics`` and ``export``: the symbolic model, its values at one
+configuration, and its C (or a deployable C controller)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from .arguments import MECHANISM_HELP, _add_json, _controller_of, _numbers, _positive
+
+
+def _cmd_derive(args: argparse.Namespace) -> int:
+    from ..derivation_report import derive, is_derived
+    from ..progress import stderr_progress
+
+    # A warm derive takes under a second: no progress.
+    cold = args.force or not is_derived(args.mechanism)
+    result = derive(Path(args.out), force=args.force, mechanism=args.mechanism,
+                    progress=stderr_progress("derive", args.quiet or not cold))  # fmt: skip
+    failed = result["failed_checks"]
+    if args.json:
+        print(json.dumps({"report": result["path"], "written": result["written"],
+                          "seconds": result["seconds"],
+                          "checks": result["checks"], "failed_checks": failed}))  # fmt: skip
+    else:
+        how = (
+            f"derivation {'derived' if result['functions_built'] else 'from cache'}, "
+            f"checks {'run' if result['checks_built'] else 'from cache'}"
+        )
+        what = "wrote" if result["written"] else "unchanged (not rewritten):"
+        print(f"{what} {result['path']} in {result['seconds']:.2f} s ({how})")
+        print("all checks pass" if not failed else f"FAILED checks: {', '.join(failed)}")
+    return 1 if failed else 0
+
+
+def _cmd_dynamics(args: argparse.Namespace) -> int:
+    from ...dynamics.mechanism import load_mechanism
+    from ...dynamics.model import FiveBarModel, MechanismModel
+    from ...dynamics.parameters import FiveBarParameters
+    from ...errors import InputError
+
+    mechanism = load_mechanism(args.mechanism)
+    for flag, value in (("--theta", args.theta), ("--dtheta", args.dtheta)):
+        if value is not None and len(value) != mechanism.n:
+            raise InputError(f"{flag} {','.join(map(repr, value))}: {mechanism.name} has "
+                             f"{mechanism.n} actuated joint(s), so {mechanism.n} number(s)")  # fmt: skip
+    if mechanism.is_five_bar:
+        model = FiveBarModel(FiveBarParameters().with_com_scale(args.r_scale))
+    else:
+        p = mechanism.estimated(mechanism.defaults, args.r_scale)
+        model = MechanismModel(mechanism.functions(), p)
+    out = model.dynamics(args.theta, args.dtheta)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        names = [s.name for s in mechanism.description.linkage.q]
+        passive = [names[i] for i in mechanism.description.linkage.passive_index]
+        print(f"{mechanism.name}: theta = {out['theta']} rad, dtheta = {out['dtheta']} rad/s")
+        print(f"P       = {out['P']} (m; rad for an orientation)")
+        if passive:
+            print(f"passive ({', '.join(passive)}) = {out['passive']} rad")
+        print(f"M_a     = {out['M']} kg m^2")
+        print(f"C_a     = {out['C']} kg m^2/s")
+        print(f"G_a     = {out['G']} N m")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from ...dynamics.c_export import export_c
+    from ...dynamics.mechanism import load_mechanism
+    from ...errors import InputError
+    from ...interop.c_controller import export_controller
+    from ...sim.scenario import load_scenario
+
+    summary: dict = {"out": str(args.out)}
+    if args.controller is None:
+        given = [f for f, v in (("--surface", args.surface), ("--set", args.set),
+                                ("--estimator", args.estimator)) if v]  # fmt: skip
+        if given or args.scenario is not None:
+            raise InputError(f"{', '.join(given) or '--scenario'} needs --controller NAME")
+        mechanism = load_mechanism(args.mechanism or "five-bar")
+        files = export_c(mechanism.functions(), Path(args.out), mechanism.c_target())
+        summary["mechanism"] = mechanism.name
+    else:
+        if args.mechanism not in (None, "five-bar"):
+            raise InputError(f"--mechanism {args.mechanism} with --controller: the deployable C "
+                             "controller is exported for the five-bar only")  # fmt: skip
+        controller = _controller_of(args)
+        scenario = load_scenario(args.scenario or "paper")
+        exported = export_controller(controller, scenario, Path(args.out), estimator=args.estimator)
+        files = exported.files
+        sc = exported.scenario
+        summary.update({
+            "controller": controller.name, "surface": controller.surface, "scenario": sc.name,
+            "symbol": exported.symbol, "estimator": sc.sensors.estimator,
+            "control_rate_hz": sc.sampling.control_rate_hz, "states": exported.n_states,
+        })  # fmt: skip
+    summary["files"] = [str(f) for f in files]
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"wrote {len(files)} files to {args.out}: " + ", ".join(f.name for f in files))
+        if args.controller is not None:
+            print(f"  {summary['symbol']}_step at {summary['control_rate_hz']:g} Hz, estimator "
+                  f"{summary['estimator']}; README.md has the call sequence")  # fmt: skip
+    return 0
+
+
+def _add_derive(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "derive", help="derive (or load) the dynamics, run the checks, write reports/derivation.md"
+    )
+    p.add_argument("--out", default="reports", help="folder of the report (default: reports)")
+    p.add_argument("--mechanism", default=None, metavar="NAME|FILE.toml",
+                   help="write OUT/mechanisms/NAME.md for this mechanism instead: five-bar, "
+                        "two-link-arm, three-link-arm, four-bar, or a description FILE.toml")  # fmt: skip
+    p.add_argument(
+        "--force", action="store_true", help="re-derive and re-check, ignoring the cache"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    _add_json(p)
+    p.set_defaults(run=_cmd_derive, writes=("derivation.md", "mechanisms/"))
+
+
+def _add_dynamics(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("dynamics", help="M_a, C_a, G_a, P and passive angles at one configuration")
+    p.add_argument("--mechanism", default="five-bar", metavar="NAME|FILE.toml", help=MECHANISM_HELP)
+    p.add_argument("--theta", required=True, type=_numbers("--theta"), metavar="T1,T2,...",
+                   help="actuated angles (rad), one per actuated joint, in the description's "
+                        "convention (the five-bar's: absolute, counter-clockwise from +x)")  # fmt: skip
+    p.add_argument("--dtheta", default=None, type=_numbers("--dtheta"), metavar="W1,W2,...",
+                   help="actuated rates (rad/s), default zeros")  # fmt: skip
+    p.add_argument("--r-scale", default=1.0, type=_positive("--r-scale"), metavar="S",
+                   help="scale of every centre-of-mass distance (0.9: the controllers' model)")  # fmt: skip
+    _add_json(p)
+    p.set_defaults(run=_cmd_dynamics)
+
+
+def _add_export(sub: argparse._SubParsersAction) -> None:
+    from ...controllers import CONTROLLERS
+    from ...controllers.ifotsmc import SURFACES
+
+    p = sub.add_parser("export", help="write C of the dynamics functions, or (--controller) a "
+                                      "deployable C controller with its simulated robot")  # fmt: skip
+    p.add_argument("--out", required=True, help="folder to write (its files replaced atomically)")
+    p.add_argument("--mechanism", default=None, metavar="NAME|FILE.toml",
+                   help="whose dynamics to export: " + MECHANISM_HELP)  # fmt: skip
+    p.add_argument("--controller", choices=list(CONTROLLERS),
+                   help="export this law as a sampled-data C controller (state struct, init, step)")  # fmt: skip
+    p.add_argument("--surface", choices=list(SURFACES), help="IFOTSMC surface (with --controller)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a controller parameter, as for simulate")  # fmt: skip
+    p.add_argument("--scenario", default=None, metavar="NAME|FILE.toml",
+                   help="the controllers' model, the hardware and the simulated robot (default paper)")  # fmt: skip
+    p.add_argument("--estimator", choices=["difference", "filtered", "levant"],
+                   help="velocity/acceleration estimator inside the controller (default: the "
+                        "scenario's, or difference where its sensors are ideal)")  # fmt: skip
+    _add_json(p)
+    p.set_defaults(run=_cmd_export)
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    """Add ``derive``, ``dynamics`` and ``export`` to the subcommands ``sub``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        What ``add_subparsers`` returned for ``fivebar-smc``.
+    """
+    _add_derive(sub)
+    _add_dynamics(sub)
+    _add_export(sub)

@@ -1,0 +1,96 @@
+"""``report`` and ``bench``: the paper's reproduction written to ``reports/``, and the
+benchmarks that print figures."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from .arguments import _add_json, _positive, _whole
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from ..progress import stderr_progress
+    from ..reproduction import build_report
+
+    result = build_report(Path(args.out), duration=args.duration,
+                          progress=stderr_progress("report", args.quiet))  # fmt: skip
+    if args.json:
+        print(json.dumps(result))
+    else:
+        what = "wrote" if result["written"] else "unchanged (not rewritten):"
+        print(f"{what} {result['path']} and {len(result['figures'])} figures in "
+              f"{result['seconds']:.1f} s")  # fmt: skip
+        n = result["tuning_recomputed"]
+        print(f"  tuned comparison: {n} tuning run(s) recomputed, the others read from the cache")
+        print(f"  beyond the five-bar: {result['beyond_recomputed']} run(s) recomputed, the others "
+              "read from the cache")  # fmt: skip
+        print(f"  long horizons: {result['long_horizons_recomputed']} row(s) recomputed, the "
+              "others read from the cache")  # fmt: skip
+        for c in result["claims"]:
+            print(f"  {c['claim']}\n      -> {c['verdict']}")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from ..bench import bench_derivation, bench_paths, bench_peers, bench_robot, bench_simulation
+    from ..progress import stderr_progress
+
+    run = {"paths": bench_paths, "derivation": bench_derivation, "simulation": bench_simulation,
+           "robot": bench_robot, "peers": bench_peers}[args.target]  # fmt: skip
+    progress = stderr_progress(f"bench {args.target}", args.quiet)
+    figures = run(args.repeats, progress=progress) if args.repeats else run(progress=progress)
+    if args.json:
+        print(json.dumps(figures))
+    else:
+        for line in figures["lines"]:
+            print(line)
+    return 0
+
+
+def _add_report(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "report", help="the main job: run the paper's experiment, analyse, write reports/"
+    )
+    p.add_argument("--out", default="reports", help="folder of the reports (default: reports)")
+    p.add_argument(
+        "--duration",
+        type=_positive("--duration"),
+        metavar="S",
+        help="horizon of every run (default 10 s)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    _add_json(p)
+    p.set_defaults(run=_cmd_report, writes=("reproduction.md", "derivation.md", "figures/"))
+
+
+def _add_bench(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="benchmarks that print figures (not timed tests)")
+    p.add_argument("target", nargs="?", default="paths",
+                   choices=["paths", "derivation", "simulation", "robot", "peers"],
+                   help="paths (default): one simulation by every path (DESIGN §8), and robot's "
+                        "figures; derivation; simulation: every controller; robot: sampled-data "
+                        "runs against the continuous one, and the exported C controller's step; "
+                        "peers: ours against numba and JAX ports (pip install '.[bench]')")  # fmt: skip
+    p.add_argument(
+        "--repeats",
+        default=None,
+        type=_whole("--repeats"),
+        help="repeats of each timing (median; default 11 for paths, 5 otherwise)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    _add_json(p)
+    p.set_defaults(run=_cmd_bench)
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    """Add ``report`` and ``bench`` to the subcommands ``sub``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        What ``add_subparsers`` returned for ``fivebar-smc``.
+    """
+    _add_report(sub)
+    _add_bench(sub)

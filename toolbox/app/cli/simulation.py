@@ -1,0 +1,248 @@
+"""``simulate``: one closed-loop run, its metrics, and its files (or ``--list-params``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import textwrap
+from pathlib import Path
+
+from .arguments import (
+    MECHANISM_HELP,
+    _add_json,
+    _add_reach_threshold,
+    _controller_of,
+    _positive,
+    _whole,
+)
+
+
+def _print_params(controller: str, as_json: bool) -> int:
+    """Print every ``--set`` field of ``controller``: name, type, default, description."""
+    from ...controllers import parameter_table
+
+    rows = parameter_table(controller)
+    if as_json:
+        print(json.dumps({"controller": controller, "params": rows}, default=list))
+        return 0
+    print(f"--set KEY=VALUE for {controller} (fractions such as 2/3 are accepted):")
+    for r in rows:
+        print(f"  {r['name']:16s} {r['type']:26s} default {r['default']!s}")
+        if r["description"]:
+            print(
+                textwrap.fill(
+                    r["description"], 100, initial_indent=" " * 6, subsequent_indent=" " * 6
+                )
+            )
+    return 0
+
+
+def _provenance_file(path: Path) -> dict:
+    """The ``provenance`` of a ``simulate --out`` folder, its ``summary.json`` or ``result.npz``."""
+    from ...errors import InputError
+    from ...sim.result import read_npz_metadata
+    from ...storage.reading import parse_json, read_settings_text
+
+    path = path / "summary.json" if path.is_dir() else path
+    what = f"--from {str(path)!r}"
+    try:
+        if path.suffix == ".npz":
+            record = read_npz_metadata(path)
+        else:
+            record = parse_json(read_settings_text(path, "--from"), what)
+    except InputError as exc:
+        raise InputError(f"{what}: not a result of simulate --out ({exc})") from None
+    if not isinstance(record, dict) or not record.get("provenance"):
+        raise InputError(f"--from {str(path)!r}: holds no provenance (made by an older version?)")
+    return record["provenance"]
+
+
+def _with_mechanism(scenario, mechanism: str):
+    """``scenario`` on ``mechanism`` (``--mechanism``), checked now: a five-bar ``[plant]``
+    does not carry over to another mechanism, which starts from its own defaults."""
+    from dataclasses import replace
+
+    from ...dynamics.mechanism import load_mechanism
+    from ...dynamics.parameters import FiveBarParameters
+
+    load_mechanism(mechanism)  # a bad name or file: one line, exit 2, before anything runs
+    if mechanism == scenario.mechanism:
+        return scenario
+    return replace(scenario, mechanism=mechanism, plant=FiveBarParameters(), parameters=())
+
+
+def _run_parts(args: argparse.Namespace) -> tuple:
+    """The controller, scenario, integration settings and plant of ``--from`` or of the
+    other options."""
+    from ...errors import InputError
+    from ...sim.experiment import parts_of
+    from ...sim.integration import Integration
+    from ...sim.scenario import load_scenario
+
+    if args.from_file:
+        given = [f for f, v in (("--controller", args.controller), ("--surface", args.surface),
+                                ("--set", args.set), ("--duration", args.duration), ("--dt", args.dt))
+                 if v]  # fmt: skip
+        if given:
+            raise InputError(f"--from replaces {', '.join(given)}: the file names the whole run")
+        return parts_of(_provenance_file(Path(args.from_file)), args.allow_import)
+    scenario = load_scenario(args.scenario)
+    controller = _controller_of(args, dict(scenario.controller))
+    if args.mechanism is not None:
+        scenario = _with_mechanism(scenario, args.mechanism)
+    integration = Integration(method=args.integrator, dt=args.dt, rtol=args.rtol, atol=args.atol,
+                              backend=args.backend, save_every=args.save_every)  # fmt: skip
+    return controller, scenario, integration, args.plant
+
+
+def _summary(result, scenario, integrator: str, reach_threshold: float) -> dict:
+    """The run's ``summary.json``, with the scenario's onset and actuator."""
+    from fivebar_smc.analysis.summary import run_summary
+
+    return run_summary(
+        result,
+        integrator=integrator,
+        disturbance_onset_s=scenario.disturbance.onset_s,
+        reach_threshold=reach_threshold,
+        torque_limit_Nm=scenario.actuator.limits(result.n),
+        lag_s=scenario.actuator.lag_s,
+    )
+
+
+def _write_simulation(out: Path, result, summary: dict) -> None:
+    from ...storage.atomic import publish_folder
+    from ..figures import plot_result
+
+    def fill(folder: Path) -> None:
+        result.to_npz(folder / "result.npz")
+        result.to_csv(folder / "result.csv")
+        plot_result(result, folder / "result.png")
+        (folder / "summary.json").write_text(json.dumps(summary, indent=1))
+
+    publish_folder(out, fill)
+
+
+def _print_run(result, summary: dict, out: str | None) -> None:
+    """The summary in words: tracking per window, actuator usage, the files written."""
+    label = result.controller + (f" ({result.surface})" if result.surface else "")
+    print(
+        f"{label} on {result.scenario}: {summary['simulated_s']:.4g} s simulated in {result.wall_s:.3f} s wall"
+    )
+    if "not_measured" in summary:
+        print(f"  metrics not measured: {summary['not_measured']}")
+    for name, w in summary.get("tracking", {}).items():
+        mx = ", ".join("-" if v is None else f"{v:.3g}" for v in w["max_joint_error_rad"])
+        ee = "-" if w["max_ee_error_m"] is None else f"{w['max_ee_error_m']:.3g}"
+        print(f"  {name:9s} max |e| = [{mx}] rad, max |P - Pd| = {ee} m")
+    act = summary["actuator"]
+    if "peak_abs_u_Nm" in act:
+        peak = ", ".join(f"{v:.3g}" for v in act["peak_abs_u_Nm"])
+        limit = act["torque_limit_Nm"]
+        at = (", at the limit in " + ", ".join(f"{v:.1%}" for v in act["saturated_fraction"])
+              + " of samples") if limit else " (unlimited)"  # fmt: skip
+        print(f"  actuator  peak |u| = [{peak}] N m{at}")
+    if out:
+        print(f"  wrote {out}/result.npz, result.csv, result.png, summary.json")
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from ...errors import InputError
+    from ...sim.experiment import run_experiment
+    from ..progress import stderr_progress
+
+    if args.list_params:
+        if not args.controller:
+            raise InputError("--list-params needs --controller NAME")
+        return _print_params(args.controller, args.json)
+    controller, scenario, integration, plant = _run_parts(args)
+    steps = round((args.duration or scenario.duration_s) / (integration.dt or scenario.dt_s))
+    # A long run (over 1e5 steps, a variable-step solver or MuJoCo's Python loop) says what it does.
+    long = steps > 100_000 or integration.method != "rk4" or plant == "mujoco"
+    progress = stderr_progress("simulate", args.quiet or not long)
+    stages = 3 if args.out else 2
+    what = f"{steps} steps of {controller.name} on {scenario.name} ({plant}, {integration.method})"
+    progress(1, stages, what)
+    result = run_experiment(controller, scenario, duration=args.duration, integration=integration,
+                            on_divergence="return", plant=plant)  # fmt: skip
+    progress(2, stages, "metrics")
+    summary = _summary(result, scenario, integration.method, args.reach_threshold)
+    if args.out:
+        progress(3, stages, f"writing {args.out}")
+        _write_simulation(Path(args.out), result, summary)
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    _print_run(result, summary, args.out)
+    if result.diverged:
+        print(
+            f"fivebar-smc simulate: error: diverged at t = {result.diverged_at_s:.4g} s: {result.divergence_reason}",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    """Add ``simulate`` to the subcommands ``sub``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        What ``add_subparsers`` returned for ``fivebar-smc``.
+    """
+    from ...controllers import CONTROLLERS
+    from ...controllers.ifotsmc import SURFACES
+    from ...sim.integration import BACKENDS, INTEGRATORS, Integration
+
+    defaults = Integration()
+
+    p = sub.add_parser("simulate", help="simulate one controller tracking the circle")
+    p.add_argument("--controller", metavar="NAME|package.module:Class",
+                   help=f"the control law (or --from): {', '.join(CONTROLLERS)}, a user's "
+                        "controller (docs/controllers.md)")  # fmt: skip
+    p.add_argument("--from", dest="from_file", metavar="FILE",
+                   help="run again what a simulate --out made: its folder, summary.json or result.npz "
+                        "(the whole run: controller, parameters, scenario, integration, plant)")  # fmt: skip
+    p.add_argument("--allow-import", action="append", default=[], metavar="MODULE",
+                   help="let a user controller (package.module:Class) named by --from's record or "
+                        "the scenario file import MODULE, which runs its code (repeatable)")  # fmt: skip
+    p.add_argument("--surface", choices=list(SURFACES),
+                   help="IFOTSMC sliding surface (default full-order); only for ifotsmc and ifotsmc-model")  # fmt: skip
+    p.add_argument("--scenario", default="paper", metavar="NAME|FILE.toml",
+                   help="built-in paper (default), nominal, smooth-friction, or a TOML file")  # fmt: skip
+    p.add_argument("--mechanism", default=None, metavar="NAME|FILE.toml",
+                   help="run on this mechanism instead of the scenario's: " + MECHANISM_HELP)  # fmt: skip
+    p.add_argument("--backend", default=defaults.backend, choices=list(BACKENDS),
+                   help="rk4 rollout as compiled C (default, cached; falls back to the VM without a C "
+                        "compiler) or in CasADi's virtual machine; same results to the bit")  # fmt: skip
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a controller parameter, e.g. --set mu2=2/3 --set K_V=20,20 --set rbf.width=2 "
+                        "--set surface=printed (repeatable; --list-params shows them all)")  # fmt: skip
+    p.add_argument("--list-params", action="store_true",
+                   help="list the --set parameters of --controller with type and default, and exit")  # fmt: skip
+    p.add_argument("--plant", default="model", choices=["model", "mujoco"],
+                   help="model: our derived dynamics through CasADi (default); mujoco: the five-bar "
+                        "built in MuJoCo, controller sampled at the step")  # fmt: skip
+    p.add_argument(
+        "--duration", type=_positive("--duration"), metavar="S", help="override the horizon (s)"
+    )
+    p.add_argument("--dt", type=_positive("--dt"), metavar="S", help="override the step (s)")
+    p.add_argument("--save-every", type=_whole("--save-every"), default=defaults.save_every,
+                   metavar="N", help="keep every N-th sample (default 1); for long horizons: the "
+                   "compiled rollout never holds the others")  # fmt: skip
+    p.add_argument("--integrator", default=defaults.method, choices=list(INTEGRATORS),
+                   help="rk4 (fixed step, default) or a variable-step SUNDIALS solver")  # fmt: skip
+    p.add_argument("--rtol", type=_positive("--rtol"), default=defaults.rtol,
+                   help=f"variable-step relative tolerance (default {defaults.rtol:g})")  # fmt: skip
+    p.add_argument("--atol", type=_positive("--atol"), default=defaults.atol,
+                   help=f"variable-step absolute tolerance (default {defaults.atol:g})")  # fmt: skip
+    _add_reach_threshold(p)
+    p.add_argument(
+        "--out", metavar="DIR", help="write result.npz, result.csv, result.png, summary.json"
+    )
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress lines on stderr (shown only for long runs)")  # fmt: skip
+    _add_json(p)
+    p.set_defaults(run=_cmd_simulate,
+                   writes=("result.npz", "result.csv", "result.png", "summary.json"))  # fmt: skip

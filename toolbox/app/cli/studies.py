@@ -1,0 +1,235 @@
+"""``sweep`` and ``tune``: many runs of one controller, over the scenario's uncertainty or
+over its gains."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .arguments import _add_json, _controller_of, _positive, _whole
+
+
+def _sweep_progress(quiet: bool):
+    """The sweep's progress: a bar redrawn in place on a terminal, a line per tenth in a log."""
+    tty = sys.stderr.isatty()
+    shown = [0]
+
+    def progress(done: int, total: int, elapsed: float) -> None:
+        if quiet:
+            return
+        if tty:  # a bar redrawn in place on a terminal
+            bar = "#" * round(30 * done / total)
+            sys.stderr.write(f"\rsweep [{bar:<30}] {done}/{total} samples, {elapsed:.1f} s")
+            if done == total:
+                sys.stderr.write("\n")
+        elif done == total or done - shown[0] >= max(total // 10, 1):  # lines in a log
+            shown[0] = done
+            sys.stderr.write(f"sweep [{done}/{total}] samples ({elapsed:.1f} s)\n")
+        sys.stderr.flush()
+
+    return progress
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from ...sim.scenario import load_scenario
+    from ...studies.sweep import run_sweep
+    from ..sweep_output import write_sweep
+
+    controller = _controller_of(args)
+    scenario = load_scenario(args.scenario)
+    result = run_sweep(controller, scenario, args.samples, seed=args.seed, scheduler=args.scheduler,
+                       chunk=args.chunk, progress=_sweep_progress(args.quiet))  # fmt: skip
+    if args.out:
+        write_sweep(result, Path(args.out))
+    out = {"samples": result.samples, "seed": result.seed, "wall_s": result.wall_s,
+           "sims_per_s": result.samples / result.wall_s, "metrics": result.summary()}  # fmt: skip
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(
+        f"{result.controller}: {result.samples} samples in {result.wall_s:.2f} s ({out['sims_per_s']:.1f} sims/s)"
+    )
+    print(f"  diverged: {out['metrics']['diverged_fraction']:.1%}")
+    for m, st in out["metrics"].items():
+        if isinstance(st, dict) and st:
+            print(f"  {m:32s} median {st['p50']:.3g}  p95 {st['p95']:.3g}  max {st['max']:.3g}")
+    if args.out:
+        print(f"  wrote {args.out}/samples.csv, summary.json, histograms.png")
+    return 0
+
+
+def _gain_range(text: str):
+    """``--gain FIELD=LOW:HIGH[:log|linear]`` as a :class:`GainRange`."""
+    from ...controllers.gains import GainRange
+    from ...controllers.settings import parse_number
+    from ...errors import InputError
+
+    field, _, spec = text.partition("=")
+    parts = spec.split(":")
+    if not field or len(parts) not in (2, 3):
+        raise InputError(f"--gain {text!r}: needs FIELD=LOW:HIGH or FIELD=LOW:HIGH:linear")
+    try:
+        low, high = parse_number(field, parts[0]), parse_number(field, parts[1])
+    except ValueError:
+        raise InputError(f"--gain {text!r}: LOW and HIGH must be finite numbers") from None
+    return GainRange(field, low, high, parts[2] if len(parts) == 3 else "log")
+
+
+def _print_tuning(args: argparse.Namespace, controller, result, settings, space) -> None:
+    """The tuning in words: the search, each gain before and after, and the re-run line."""
+    rate = result.evaluations / result.wall_s
+    print(f"{result.controller} on {result.scenario}: {result.evaluations} simulations in "
+          f"{result.wall_s:.1f} s ({rate:.0f} sims/s), {result.generations} generations, seed {result.seed}")  # fmt: skip
+    limits = [f"peak |u| <= {settings.torque_limit_Nm:g} N m" if settings.torque_limit_Nm else "",
+              f"TV(u)/s <= {settings.tv_limit_Nm_s:g} N m/s" if settings.tv_limit_Nm_s else ""]  # fmt: skip
+    print(f"  objective: {settings.objective} joint error from {settings.transient_s:g} s (rad); "
+          f"budgets: {', '.join(x for x in limits if x) or 'none'}")  # fmt: skip
+    best = result.best_params or {}
+    print(f"  {'gain':10s} {'baseline':>12s} {'tuned':>12s}   bounds")
+    for g in space:
+        tuned = best.get(g.field)
+        edge = "  (at a bound)" if tuned is not None and g.at_bound(tuned, 1e-3) else ""
+        shown = "-" if tuned is None else f"{tuned:.5g}"
+        print(f"  {g.field:10s} {result.baseline_params[g.field]:12.5g} {shown:>12s}   "
+              f"[{g.low:g}, {g.high:g}] {g.scale}{edge}")  # fmt: skip
+    for label, fig in (("baseline", result.baseline), ("tuned", result.best)):
+        if fig is None:
+            print(f"  {label:9s} no feasible run within the budgets")
+            continue
+        verdict = "feasible" if fig["feasible"] else "infeasible"
+        print(f"  {label:9s} objective {fig['objective']:.4g} rad, peak |u| {fig['peak_abs_u_Nm']:.3g} N m, "
+              f"TV(u)/s {fig['max_tv_per_s']:.3g} N m/s ({verdict})")  # fmt: skip
+    if best:
+        sets = " ".join(f"--set {k}={v!r}" for k, v in best.items())
+        kept = [x for x in args.set if x.partition("=")[0] not in best]
+        given = [f"--surface {args.surface}" if args.surface else "", *(f"--set {x}" for x in kept),
+                 f"--duration {args.duration!r}" if args.duration else "", sets]  # fmt: skip
+        print(f"  re-run: fivebar-smc simulate --controller {controller.name} --scenario "
+              f"{args.scenario} " + " ".join(x for x in given if x))  # fmt: skip
+    if args.out:
+        print(f"  wrote {args.out}/tuning.json")
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from ...controllers.gains import gain_values, search_space
+    from ...sim.scenario import load_scenario
+    from ...storage.atomic import publish_folder
+    from ...studies.tuning import TuningSettings, tune
+    from ..progress import stderr_progress
+
+    controller = _controller_of(args)
+    scenario = load_scenario(args.scenario)
+    if args.duration:
+        scenario = replace(scenario, duration_s=args.duration)
+    space = tuple(_gain_range(g) for g in args.gain) if args.gain else search_space(controller)
+    gain_values(controller, tuple(g.field for g in space))  # every field a gain, before the build
+    settings = TuningSettings(args.objective, args.transient, args.torque_limit, args.tv_limit)
+    result = tune(controller, scenario, space=space, settings=settings, budget=args.budget,
+                  seed=args.seed, population=args.population, scheduler=args.scheduler,
+                  progress=stderr_progress("tune", args.quiet))  # fmt: skip
+    out = result.to_json()
+    if args.out:
+        publish_folder(Path(args.out), lambda folder: (folder / "tuning.json").write_text(
+            json.dumps(out, indent=2) + "\n"))  # fmt: skip
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    _print_tuning(args, controller, result, settings, space)
+    return 0
+
+
+def _add_controller(p: argparse.ArgumentParser) -> None:
+    """``--controller`` (a built-in, required) and ``--surface``, as sweep and tune take them."""
+    from ...controllers import CONTROLLERS
+    from ...controllers.ifotsmc import SURFACES
+
+    p.add_argument("--controller", required=True, choices=list(CONTROLLERS))
+    p.add_argument(
+        "--surface", choices=list(SURFACES), help="IFOTSMC sliding surface (default full-order)"
+    )
+
+
+def _add_scheduler(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--scheduler", metavar="ADDRESS", help="a Dask distributed scheduler, e.g. tcp://host:8786"
+    )
+
+
+def _add_sweep(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("sweep", help="Monte-Carlo over the scenario's uncertainty ranges")
+    _add_controller(p)
+    p.add_argument("--samples", required=True, type=_whole("--samples"), metavar="N")
+    p.add_argument(
+        "--seed",
+        type=_whole("--seed", minimum=0, example=7),
+        default=0,
+        help="random seed, a whole number >= 0 (default 0): same seed, same samples",
+    )
+    p.add_argument("--scenario", default="paper", metavar="NAME|FILE.toml",
+                   help="the base scenario; its [uncertainty] table gives the ranges (default ranges otherwise)")  # fmt: skip
+    p.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="a controller parameter"
+    )
+    _add_scheduler(p)
+    p.add_argument(
+        "--chunk",
+        type=_whole("--chunk"),
+        default=256,
+        help="samples per batched rollout, and per task on a Dask cluster (default 256; each lane "
+        "group is reduced as it finishes, so memory does not grow with it)",
+    )
+    p.add_argument("--out", metavar="DIR", help="write samples.csv, summary.json, histograms.png")
+    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+    _add_json(p)
+    p.set_defaults(run=_cmd_sweep, writes=("samples.csv", "summary.json", "histograms.png"))
+
+
+def _add_tune(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("tune", help="tune a controller's gains on a scenario (differential "
+                                    "evolution over batched compiled runs)")  # fmt: skip
+    _add_controller(p)
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a controller parameter (the tuned gains' values are the baseline)")  # fmt: skip
+    p.add_argument("--scenario", default="paper", metavar="NAME|FILE.toml", help="default paper")
+    p.add_argument("--duration", type=_positive("--duration"), metavar="S",
+                   help="override the scenario's horizon (s)")  # fmt: skip
+    p.add_argument("--gain", action="append", default=[], metavar="FIELD=LOW:HIGH[:linear]",
+                   help="a tuned gain and its bounds, log scale unless ':linear' (repeatable; "
+                        "replaces the controller's declared space)")  # fmt: skip
+    p.add_argument("--objective", choices=["max", "rms"], default="max",
+                   help="largest (default) or RMS joint error after the transient")  # fmt: skip
+    p.add_argument("--transient", type=float, default=1.0, metavar="S",
+                   help="the objective's window starts here (s; default 1)")  # fmt: skip
+    p.add_argument("--torque-limit", type=_positive("--torque-limit"), metavar="NM",
+                   help="infeasible above this peak |u| (N m; default: no limit)")  # fmt: skip
+    p.add_argument("--tv-limit", type=_positive("--tv-limit"), metavar="NM_S",
+                   help="infeasible above this TV(u)/s of either joint (N m/s; default: no limit)")  # fmt: skip
+    p.add_argument("--budget", type=_whole("--budget", example=2000), default=2000, metavar="N",
+                   help="most simulations, the baseline's included (default 2000)")  # fmt: skip
+    p.add_argument("--population", type=_whole("--population", example=10), default=10, metavar="K",
+                   help="runs per generation per tuned gain (default 10)")  # fmt: skip
+    p.add_argument("--seed", type=_whole("--seed", minimum=0, example=7), default=0,
+                   help="seed of the search (default 0)")  # fmt: skip
+    _add_scheduler(p)
+    p.add_argument(
+        "--out", metavar="DIR", help="write tuning.json (the result with its provenance)"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    _add_json(p)
+    p.set_defaults(run=_cmd_tune, writes=("tuning.json",))
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    """Add ``sweep`` and ``tune`` to the subcommands ``sub``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        What ``add_subparsers`` returned for ``fivebar-smc``.
+    """
+    _add_sweep(sub)
+    _add_tune(sub)

@@ -1,0 +1,145 @@
+"""``fivebar-smc report``'s assembly: the runs, the findings, the figures and the Markdown, in order.
+
+Writing is atomic: all runs, metrics and figures are made first (figures in a temporary
+folder), then the figure folder is swapped into place and the Markdown written in one
+rename, so a failed run leaves the previous report.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+from ...storage.atomic import publish_folder
+from ...storage.provenance import stamp, write_report
+from .. import figures as figs
+from .. import hardware_matrix, long_horizons
+from ..derivation_report import derive
+from ..progress import ProgressFn, no_progress
+from ..report_tables import CHATTER_WINDOW
+from . import claims
+from .claims import Findings
+from .render import render
+from .runs import (
+    MAP_COULOMBS,
+    MAP_DISTURBANCES,
+    RUNS,
+    SCENARIOS,
+    Experiments,
+    Stages,
+    mujoco_available,
+    run_experiments,
+    stage_count,
+)
+
+#: The two IFOTSMC laws, whose adaptive gains and reversal the figures show.
+_IFO = ["IFOTSMC printed", "IFOTSMC full-order"]
+
+
+def _figure_files(with_reversal: bool) -> dict[str, str]:
+    """File name of every figure of the report, by its role in the text."""
+    names = {
+        "paths": "fig4_paths.png", "errors_paper": "fig5_6_errors_paper.png",
+        "errors_nominal": "errors_nominal.png", "controls": "fig7_controls.png", "gains": "fig8_adaptive_gains.png",
+        "psd": "psd.png", "lyapunov": "lyapunov.png", "chattering": "chattering.png",
+    }  # fmt: skip
+    if with_reversal:
+        names["reversal"] = "reversal_zoom.png"
+    names["robustness"] = "robustness_map.png"
+    names["long_horizons"] = "long_horizons.png"
+    for sc in hardware_matrix.SCENARIOS:
+        names[f"real_robot_{sc}"] = f"real_robot_{sc}.png"
+    return names
+
+
+def _draw_figures(ex: Experiments, findings: Findings, names: dict[str, str], folder: Path) -> None:
+    """Draw every figure of ``names`` (:func:`_figure_files`) into ``folder``."""
+    runs, labels = ex.runs, [lb for lb, _, _ in RUNS]
+    figs.paths(runs, labels, ["paper", "nominal"], folder / names["paths"])
+    figs.ee_errors(runs, labels, "paper", folder / names["errors_paper"])
+    figs.ee_errors(runs, labels, "nominal", folder / names["errors_nominal"])
+    figs.controls(runs, labels, "paper", folder / names["controls"])
+    figs.adaptive_gains(runs, _IFO, SCENARIOS, folder / names["gains"])
+    figs.spectra(runs, labels, "paper", folder / names["psd"])
+    figs.lyapunov(runs, labels, ["paper", "nominal"], folder / names["lyapunov"])
+    figs.chattering_bars(
+        runs, labels, SCENARIOS, folder / names["chattering"], window=CHATTER_WINDOW
+    )
+    figs.long_horizons(ex.long.rows, long_horizons.SCENARIOS, folder / names["long_horizons"])
+    figs.robustness_map(
+        ex.grid, labels, MAP_DISTURBANCES, MAP_COULOMBS, folder / names["robustness"]
+    )
+    robot_labels, factors = (
+        [lb for lb, _, _ in hardware_matrix.CONTROLLERS],
+        hardware_matrix.factors(),
+    )
+    for sc in hardware_matrix.SCENARIOS:
+        figs.real_robot(ex.robot, robot_labels, factors, sc, folder / names[f"real_robot_{sc}"])
+    if findings.reversal is not None:
+        figs.reversal_zoom(runs[("paper", _IFO[1])], runs[("smooth-friction", _IFO[1])],
+                           findings.reversal["t0"], folder / names["reversal"])  # fmt: skip
+
+
+def build_report(
+    out: Path = Path("reports"),
+    duration: float | None = None,
+    *,
+    progress: ProgressFn = no_progress,
+) -> dict[str, object]:
+    """Run, analyse and write ``out/reproduction.md`` with ``out/figures/``; refresh the derivation report.
+
+    Parameters
+    ----------
+    out : Path
+        Folder of the report.
+    duration : float, optional
+        Horizon of every run (s); the scenarios' own (10 s) by default.
+    progress : callable ``(k, n, what)``
+        Called as stage ``k`` of ``n`` starts (one stage per run of
+        :func:`~.runs.run_all` and of :func:`~.runs.run_mujoco`, one for the MuJoCo
+        comparison when MuJoCo is missing); the last call has ``k == n``. Silent by default.
+
+    Returns
+    -------
+    dict
+        ``path``, ``written`` (False: the file held the same report but for its stamp, and
+        was left as it was), ``seconds``, ``figures`` (names), ``claims``,
+        ``tuning_recomputed``, ``beyond_recomputed``, ``long_horizons_recomputed``.
+
+    Raises
+    ------
+    InputError
+        A ``duration`` shorter than :data:`~.claims.MIN_DURATION_S`, before anything runs.
+    """
+    claims.check_duration(duration)
+    start = time.perf_counter()
+    out = Path(out)
+    with_mujoco = mujoco_available()
+    stage = Stages(stage_count(with_mujoco), progress)
+    ex = run_experiments(duration, stage, with_mujoco)
+    stage("metrics and claims (with the step-halving runs)")
+    findings = claims.judge(ex)
+    names = _figure_files(findings.reversal is not None)
+    with tempfile.TemporaryDirectory() as tmp:
+        staged = Path(tmp) / "figures"
+        staged.mkdir()
+        stage("figures")
+        # Everything that can fail happens before the old report is touched.
+        _draw_figures(ex, findings, names, staged)
+        stage("writing the derivation and reproduction reports")
+        derive(out)
+        seconds = time.perf_counter() - start
+        text = render(ex, findings, names, stamp(seconds, f"{ex.run_count()} runs"))
+        publish_folder(
+            out / "figures",
+            lambda folder: [
+                (folder / p.name).write_bytes(p.read_bytes()) for p in staged.iterdir()
+            ],
+        )
+    path = out / "reproduction.md"
+    written = write_report(path, text)
+    return {"path": str(path), "written": written, "seconds": seconds, "figures": sorted(names.values()),
+            "claims": [c.__dict__ for c in findings.claims], "tuning_recomputed": ex.fair.recomputed,
+            "beyond_recomputed": ex.beyond.recomputed,
+            "long_horizons_recomputed": ex.long.recomputed}  # fmt: skip

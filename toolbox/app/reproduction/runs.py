@@ -1,0 +1,310 @@
+"""The reproduction report's experiments: every run it reads, and the stages that make them.
+
+The paper's experiment (every law of :data:`RUNS` on every scenario of :data:`SCENARIOS`),
+the same on the MuJoCo plant, the robustness grid, the Monte-Carlo sweep and the
+step-halving runs of the continuity test run here; the sections "Toward the real robot",
+the tuned comparison, "beyond the five-bar" and the long horizons run in background
+threads (their worker processes) beside them. :func:`run_experiments` returns all of it
+as one :class:`Experiments`.
+"""
+
+from __future__ import annotations
+
+import threading
+import warnings
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, replace
+
+from fivebar_smc.analysis.chatter import chattering
+
+from ...controllers import make_controller
+from ...dynamics.model import load_functions
+from ...errors import TheoryWarning
+from ...sim.experiment import run_experiment
+from ...sim.integration import Integration
+from ...sim.result import SimulationResult
+from ...sim.scenario import BUILTIN, Disturbance
+from ...studies.sweep import SweepResult, run_sweep, sweep_chunk
+from .. import fair_comparison, hardware_matrix, long_horizons, other_mechanisms
+from ..derivation_report import checks_entry
+from ..laws import PAPER_LAWS
+from ..progress import ProgressFn, no_progress
+from ..report_tables import CHATTER_WINDOW
+
+#: (label, controller, surface) of every run, in the report's order.
+RUNS = PAPER_LAWS
+SCENARIOS = ["paper", "nominal", "smooth-friction"]
+#: Scenarios run on both plants for the model-vs-MuJoCo comparison.
+PLANT_SCENARIOS = ["paper", "nominal"]
+#: The robustness map's grid (DESIGN: disturbance 0 - 2 N m x Coulomb friction 0 - 0.3 N m).
+MAP_DISTURBANCES = (0.0, 0.5, 1.0, 1.5, 2.0)
+MAP_COULOMBS = (0.0, 0.1, 0.2, 0.3)
+#: Samples of the report's Monte-Carlo line (default uncertainty ranges, seed 0).
+REPORT_SWEEP_SAMPLES = 64
+#: Stages of the report besides the runs of :func:`run_all` and :func:`run_mujoco` and the
+#: groups of the background sections: the dynamics, the robustness map, the sweep, and the
+#: report's own metrics and claims, figures, writing.
+_OTHER_STAGES = 6
+
+#: ``{(scenario, label): result}`` of one set of runs.
+Runs = dict[tuple[str, str], SimulationResult]
+
+
+def run_all(
+    duration: float | None = None,
+    functions: dict | None = None,
+    *,
+    progress: ProgressFn = no_progress,
+) -> Runs:
+    """Every controller of :data:`RUNS` on every scenario of :data:`SCENARIOS`.
+
+    ``progress(k, n, what)`` is called as each of the ``n = len(RUNS) * len(SCENARIOS)``
+    runs starts.
+    """
+
+    functions = functions or load_functions()
+    runs = {}
+    n = len(RUNS) * len(SCENARIOS)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TheoryWarning)  # the report lists them instead
+        for sc in SCENARIOS:
+            for label, name, surface in RUNS:
+                progress(len(runs) + 1, n, f"running {label} on {sc}")
+                runs[(sc, label)] = run_experiment(
+                    name,
+                    sc,
+                    surface=surface,
+                    duration=duration,
+                    functions=functions,
+                    on_divergence="return",
+                )
+    return runs
+
+
+def mujoco_available() -> bool:
+    """Whether MuJoCo imports (the model-vs-MuJoCo comparison runs only then)."""
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def run_mujoco(
+    duration: float | None, functions: dict, *, progress: ProgressFn = no_progress
+) -> Runs | None:
+    """Every controller on :data:`PLANT_SCENARIOS` against the MuJoCo five-bar (None without MuJoCo).
+
+    ``progress(k, n, what)`` is called as each of the ``n = len(RUNS) * len(PLANT_SCENARIOS)``
+    runs starts.
+    """
+    if not mujoco_available():
+        return None
+
+    runs = {}
+    n = len(RUNS) * len(PLANT_SCENARIOS)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TheoryWarning)
+        for sc in PLANT_SCENARIOS:
+            for label, name, surface in RUNS:
+                progress(len(runs) + 1, n, f"MuJoCo comparison: running {label} on {sc}")
+                runs[(sc, label)] = run_experiment(name, sc, surface=surface, duration=duration, functions=functions,
+                                                   on_divergence="return", plant="mujoco")  # fmt: skip
+    return runs
+
+
+def robustness_grid(duration: float | None) -> dict[tuple[str, float, float], dict]:
+    """Each controller's figures over the disturbance x Coulomb grid, batched per controller."""
+
+    base = BUILTIN["paper"] if duration is None else replace(BUILTIN["paper"], duration_s=duration)
+    cells = [(d, c) for d in MAP_DISTURBANCES for c in MAP_COULOMBS]
+    scenarios = [replace(base, name=f"d{d}-c{c}", friction=replace(base.friction, coulomb_Nm=c),
+                         disturbance=Disturbance(torque_Nm=(d, d), onset_s=base.disturbance.onset_s))
+                 for d, c in cells]  # fmt: skip
+    grid = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TheoryWarning)
+        for label, name, surface in RUNS:
+            rows = sweep_chunk(make_controller(name, surface=surface), scenarios)
+            grid.update({(label, d, c): row for (d, c), row in zip(cells, rows, strict=True)})
+    return grid
+
+
+def report_sweep(duration: float | None) -> SweepResult:
+    """A seeded Monte-Carlo sweep of the proposed method over the default uncertainty."""
+
+    base = BUILTIN["paper"] if duration is None else replace(BUILTIN["paper"], duration_s=duration)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TheoryWarning)
+        return run_sweep(make_controller("ifotsmc"), base, REPORT_SWEEP_SAMPLES, seed=0)
+
+
+def continuity_ratios(horizon: float) -> dict[str, float]:
+    """Largest step change of u at dt / 2 over that at dt, on ``paper`` in [1, 3) s (or the horizon).
+
+    Parameters
+    ----------
+    horizon : float
+        Horizon of the report's runs (s); the step-halving runs stop at 3 s or there.
+
+    Returns
+    -------
+    dict of str -> float
+        The ratio (dimensionless) per label: the full-order IFOTSMC, RBFNN-SMC and RBFNN-TSMC
+        (``RUNS[1:4]``).
+    """
+
+    duration = min(3.0, float(horizon))
+    window = (min(CHATTER_WINDOW[0], duration / 3), duration)
+    out = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TheoryWarning)
+        for label, name, surface in RUNS[1:4]:
+            jumps = []
+            for dt in (1e-3, 5e-4):
+                r = run_experiment(
+                    name,
+                    "paper",
+                    surface=surface,
+                    duration=duration,
+                    integration=Integration(dt=dt),
+                    on_divergence="return",
+                )
+                jumps.append(max(chattering(r, window=window).max_step_jump))
+            out[label] = jumps[1] / jumps[0]
+    return out
+
+
+@dataclass(frozen=True)
+class Experiments:
+    """Everything the report's experiments produced; a section is None where it did not run.
+
+    Attributes
+    ----------
+    duration : float or None
+        Horizon of the paper's runs (s); None: the scenarios' own (10 s).
+    functions : dict
+        The derived five-bar dynamics the runs used (CasADi functions).
+    runs : dict
+        :func:`run_all`'s ``{(scenario, label): result}``.
+    mj_runs : dict or None
+        :func:`run_mujoco`'s (None: MuJoCo is not installed).
+    grid : dict or None
+        :func:`robustness_grid`'s ``{(label, disturbance N m, Coulomb N m): figures}``.
+    sweep : SweepResult or None
+        :func:`report_sweep`'s.
+    robot : dict or None
+        The matrix of :func:`~fivebar_smc.toolbox.app.hardware_matrix.run_matrix`.
+    fair : FairComparison or None
+        :func:`~fivebar_smc.toolbox.app.fair_comparison.run_comparison`'s.
+    beyond : other_mechanisms.Section or None
+        :func:`~fivebar_smc.toolbox.app.other_mechanisms.run_section`'s.
+    long : long_horizons.Section or None
+        :func:`~fivebar_smc.toolbox.app.long_horizons.run_section`'s.
+    """
+
+    duration: float | None
+    functions: dict
+    runs: Runs
+    mj_runs: Runs | None = None
+    grid: dict[tuple[str, float, float], dict] | None = None
+    sweep: SweepResult | None = None
+    robot: dict[tuple[str, str, str, str], hardware_matrix.Cell] | None = None
+    fair: fair_comparison.FairComparison | None = None
+    beyond: other_mechanisms.Section | None = None
+    long: long_horizons.Section | None = None
+
+    def run_count(self) -> int:
+        """How many simulations the report stands on (the provenance line's count; the
+        six step-halving runs of the continuity test are not counted)."""
+        return (len(self.runs) + (len(self.mj_runs) if self.mj_runs else 0) + len(self.grid)
+                + self.sweep.samples + hardware_matrix.run_count()
+                + fair_comparison.run_count(self.fair) + other_mechanisms.run_count()
+                + 2 * long_horizons.run_count())  # fmt: skip
+
+
+class Stages:
+    """The report's progress: numbers each stage as it starts, whichever thread starts it.
+
+    Parameters
+    ----------
+    total : int
+        Number of stages (:func:`stage_count`); the last call is stage ``total``.
+    progress : callable ``(k, n, what)``
+        Called as stage ``k`` of ``n = total`` starts.
+    """
+
+    def __init__(self, total: int, progress: ProgressFn) -> None:
+        self.total = total
+        self._progress = progress
+        # The background sections report from their own threads.
+        self._started, self._lock = 0, threading.Lock()
+
+    def __call__(self, what: str) -> None:
+        """Start the next stage, described by ``what``."""
+        with self._lock:
+            self._started += 1
+            self._progress(self._started, self.total, what)
+
+    def run(self, _k: int, _n: int, what: str) -> None:
+        """A ``progress`` for the runners: each of their runs (or groups) is one stage."""
+        self(what)
+
+
+def stage_count(with_mujoco: bool) -> int:
+    """Stages of the whole report: one per run of :func:`run_all` and of :func:`run_mujoco`
+    (one for the MuJoCo comparison when MuJoCo is missing), one per group of the background
+    sections, and :data:`_OTHER_STAGES`."""
+    n_mujoco = len(RUNS) * len(PLANT_SCENARIOS) if with_mujoco else 1
+    n_robot = len(hardware_matrix.SCENARIOS) * len(hardware_matrix.CONTROLLERS)
+    return (len(RUNS) * len(SCENARIOS) + n_mujoco + n_robot + fair_comparison.group_count()
+            + other_mechanisms.run_count() + long_horizons.run_count() + _OTHER_STAGES)  # fmt: skip
+
+
+def _start_background(pool: ThreadPoolExecutor, duration: float | None,
+                      progress: ProgressFn) -> dict[str, Future]:  # fmt: skip
+    """Submit the sections that run in worker processes; ``{Experiments field: future}``."""
+    # A short report (the tests') runs the long horizons over 10 of its horizons.
+    horizon = long_horizons.HORIZON_S if duration is None else 10 * duration
+    return {
+        "robot": pool.submit(hardware_matrix.run_matrix, duration, progress=progress),
+        "fair": pool.submit(fair_comparison.run_comparison, duration, progress=progress),
+        "beyond": pool.submit(other_mechanisms.run_section, duration, progress=progress, workers=1),
+        "long": pool.submit(long_horizons.run_section, horizon, progress=progress, workers=1),
+    }
+
+
+def run_experiments(duration: float | None, stage: Stages, with_mujoco: bool) -> Experiments:
+    """Every run of the report, as the stages of :func:`stage_count` before its own three.
+
+    Parameters
+    ----------
+    duration : float or None
+        Horizon of the paper's runs (s); the scenarios' own (10 s) by default.
+    stage : Stages
+        The report's progress.
+    with_mujoco : bool
+        Whether to run the MuJoCo comparison (:func:`mujoco_available`).
+    """
+    stage("deriving the dynamics (or loading them from the cache)")
+    functions = load_functions()
+    # The real-robot matrix's and the tuned comparison's worker processes run beside the
+    # stages below, which leave a core idle much of the time (MuJoCo's Python loop,
+    # single-threaded C builds); they need only the derived dynamics, cached by now.
+    with ThreadPoolExecutor(4) as background:
+        futures = _start_background(background, duration, stage.run)
+        runs = run_all(duration, functions, progress=stage.run)
+        if with_mujoco:
+            mj_runs = run_mujoco(duration, functions, progress=stage.run)
+        else:
+            stage("MuJoCo comparison: skipped, MuJoCo is not installed")
+            mj_runs = None
+        stage("robustness map")
+        grid = robustness_grid(duration)
+        stage("Monte-Carlo sweep")
+        sweep = report_sweep(duration)
+        # The derivation report's checks (cached) while the workers still run: this thread is
+        # otherwise idle until they finish, and the report ends by writing that report.
+        checks_entry()
+        sections = {name: future.result() for name, future in futures.items()}
+    return Experiments(duration, functions, runs, mj_runs, grid, sweep, **sections)
