@@ -35,10 +35,11 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     from ..bench import bench_derivation, bench_paths, bench_peers, bench_robot, bench_simulation
+    from ..call_trace import bench_layout
     from ..progress import stderr_progress
 
     run = {"paths": bench_paths, "derivation": bench_derivation, "simulation": bench_simulation,
-           "robot": bench_robot, "peers": bench_peers}[args.target]  # fmt: skip
+           "robot": bench_robot, "peers": bench_peers, "layout": bench_layout}[args.target]  # fmt: skip
     progress = stderr_progress(f"bench {args.target}", args.quiet)
     figures = run(args.repeats, progress=progress) if args.repeats else run(progress=progress)
     if args.json:
@@ -68,11 +69,12 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
 def _add_bench(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmarks that print figures (not timed tests)")
     p.add_argument("target", nargs="?", default="paths",
-                   choices=["paths", "derivation", "simulation", "robot", "peers"],
+                   choices=["paths", "derivation", "simulation", "robot", "peers", "layout"],
                    help="paths (default): one simulation by every path (DESIGN §8), and robot's "
                         "figures; derivation; simulation: every controller; robot: sampled-data "
                         "runs against the continuous one, and the exported C controller's step; "
-                        "peers: ours against numba and JAX ports (pip install '.[bench]')")  # fmt: skip
+                        "peers: ours against numba and JAX ports (pip install '.[bench]'); "
+                        "layout: the files and re-entries of one warm simulate call")  # fmt: skip
     p.add_argument(
         "--repeats",
         default=None,
