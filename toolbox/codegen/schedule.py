@@ -109,27 +109,6 @@ def _order(statements: list[_Statement], outputs: list[tuple[str, str, int]]) ->
     return depth_first_order([s.operands for s in statements], [k for _, _, k in ranked])
 
 
-def peak_live(order: list[int], statements: list[_Statement], outputs: list) -> int:
-    """The most computed values live at once when ``statements`` run in ``order`` (a value
-    lives from its statement to its last use, an output's store included; loads of inputs
-    and constants, which a compiler reloads instead of keeping, are not counted)."""
-    position = {k: i for i, k in enumerate(order)}
-    last = {k: position[k] for k in order}
-    for k in order:
-        for o in statements[k].operands:
-            last[o] = max(last[o], position[k])
-    ends = [0] * (len(order) + 1)
-    computed = [k for k in order if statements[k].operands]
-    for k in computed:
-        ends[last[k]] += 1
-    live = peak = 0
-    for i, k in enumerate(order):
-        live += bool(statements[k].operands)
-        peak = max(peak, live)
-        live -= ends[i]
-    return peak
-
-
 def function_body(source: str, function: str) -> tuple[int, int] | None:
     """The line range ``[start, end)`` of the body of the generated ``function`` (by the
     comment CasADi writes before it, ``/* function:(...`` ), or None."""
@@ -142,14 +121,6 @@ def function_body(source: str, function: str) -> tuple[int, int] | None:
                 if lines[j] == "}":
                     return i + 2, j
     return None
-
-
-def statements_of(source: str, function: str) -> tuple[list[_Statement], list] | None:
-    """The parsed body of the generated ``function`` (see :func:`scheduled_source`), or None."""
-    span = function_body(source, function)
-    if span is None:
-        return None
-    return _parse(source.split("\n")[span[0] : span[1]])
 
 
 def scheduled_source(source: str, function: str) -> tuple[str, bool]:

@@ -120,16 +120,26 @@ SEARCH_SPACES: dict[str, tuple[GainRange, ...]] = {
 
 
 def search_space(controller: Controller) -> tuple[GainRange, ...]:
-    """The declared space of a built-in controller (by its registry name).
+    """The space a tuner searches for ``controller``: its class's ``SEARCH_SPACE`` attribute (a
+    tuple of :class:`GainRange`, how a user's law declares one), else the built-in space of its
+    registry name (:data:`SEARCH_SPACES`).
 
     Raises
     ------
     InputError
         A controller without a declared space (pass one to the tuner instead).
     """
+    declared = getattr(type(controller), "SEARCH_SPACE", None)
+    if declared is not None:
+        if not (isinstance(declared, tuple) and declared
+                and all(isinstance(g, GainRange) for g in declared)):  # fmt: skip
+            raise InputError(f"controller {controller.name!r}: SEARCH_SPACE={declared!r}; "
+                             "allowed a non-empty tuple of GainRange")  # fmt: skip
+        return declared
     if controller.name not in SEARCH_SPACES:
         raise InputError(
-            f"controller {controller.name!r} has no declared search space; "
+            f"controller {controller.name!r} has no declared search space: give its class a "
+            "SEARCH_SPACE = (GainRange(...), ...) or pass the gains (tune --gain FIELD=LOW:HIGH); "
             f"built-in spaces: {', '.join(SEARCH_SPACES)}"
         )
     return SEARCH_SPACES[controller.name]

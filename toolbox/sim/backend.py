@@ -8,13 +8,10 @@ run it. The variable-step solvers run in the virtual machine alone.
 
 from __future__ import annotations
 
-import numpy as np
-
 from ..codegen.lanes import LaneRollout, compile_lanes
 from ..codegen.rollout import Rollout, VMRollout, compile_rollout, fixed_step_rollout
 from .closed_loop import ClosedLoop, rollout_function
 from .integration import Integration
-from .joint_trajectory import StageReference
 from .sampled_loop import SampledLoop
 
 
@@ -81,8 +78,3 @@ def build_batch_rollout(
         if lanes is not None:
             return lanes
     return build_rollout(loop, steps, integration=integration, names=names)
-
-
-def rollout_inputs(reference: StageReference) -> tuple[np.ndarray, np.ndarray]:
-    """The ``ref`` and ``ref_end`` inputs of a rollout from a sampled path (no copy)."""
-    return reference.per_step.T, reference.end

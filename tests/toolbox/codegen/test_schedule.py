@@ -11,7 +11,7 @@ import pytest
 
 from fivebar_smc.toolbox import make_controller
 from fivebar_smc.toolbox.codegen.rollout import VMRollout, compile_rollout, sample_times
-from fivebar_smc.toolbox.codegen.schedule import _order, peak_live, scheduled_source, statements_of
+from fivebar_smc.toolbox.codegen.schedule import _order, _parse, function_body, scheduled_source
 from fivebar_smc.toolbox.sim.closed_loop import fixed_step_rollout, rk4_step
 from fivebar_smc.toolbox.sim.experiment import scenario_loop
 from fivebar_smc.toolbox.sim.scenario import BUILTIN
@@ -89,3 +89,33 @@ def test_every_operation_keeps_its_bits_when_reordered():
         args = (x0, np.array([1.0, float(rng.choice(special))]), ref, rng.choice(special, 2))
         for u, v in zip(compiled(*args), vm(*args), strict=True):
             assert _same_bits(u, v), args
+
+
+# What the test measures the schedule by (the pass itself needs neither).
+def statements_of(source: str, function: str) -> tuple[list, list] | None:
+    """The parsed body of the generated ``function`` (see :func:`scheduled_source`), or None."""
+    span = function_body(source, function)
+    if span is None:
+        return None
+    return _parse(source.split("\n")[span[0] : span[1]])
+
+
+def peak_live(order: list[int], statements: list, outputs: list) -> int:
+    """The most computed values live at once when ``statements`` run in ``order`` (a value
+    lives from its statement to its last use, an output's store included; loads of inputs
+    and constants, which a compiler reloads instead of keeping, are not counted)."""
+    position = {k: i for i, k in enumerate(order)}
+    last = {k: position[k] for k in order}
+    for k in order:
+        for o in statements[k].operands:
+            last[o] = max(last[o], position[k])
+    ends = [0] * (len(order) + 1)
+    computed = [k for k in order if statements[k].operands]
+    for k in computed:
+        ends[last[k]] += 1
+    live = peak = 0
+    for i, k in enumerate(order):
+        live += bool(statements[k].operands)
+        peak = max(peak, live)
+        live -= ends[i]
+    return peak

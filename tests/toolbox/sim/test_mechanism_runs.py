@@ -306,3 +306,39 @@ def test_a_sweep_of_masses_shares_one_initial_state_and_keeps_its_errors():
     for _ in range(2):  # a failure is not kept as a state
         with pytest.raises(InputError, match="initial_position_m"):
             run_setup(far).initial_state()
+
+
+TUNABLE = """
+
+from fivebar_smc.toolbox.controllers.gains import GainRange
+
+
+@dataclass(frozen=True)
+class TunablePD(PD):
+    SEARCH_SPACE = (GainRange("kp", 100.0, 2000.0), GainRange("kd", 5.0, 100.0))
+"""
+
+
+def test_a_user_s_controller_runs_in_every_command_that_takes_one(capsys, plugins, tmp_path):
+    # sweep, tune (its gains by --gain, or the class's SEARCH_SPACE) and export --controller take
+    # package.module:Class as simulate does.
+    (plugins / "my_laws.py").write_text((plugins / "my_laws.py").read_text() + TUNABLE)
+    code, out, err = run(capsys, "sweep", "--controller", "my_laws:PD", "--samples", "8", "--out",
+                         str(tmp_path / "sweep"))  # fmt: skip
+    assert code == 0, err
+    summary = json.loads((tmp_path / "sweep" / "summary.json").read_text())
+    assert summary["provenance"]["controller"]["name"] == "my_laws:PD"
+    code, out, err = run(capsys, "tune", "--controller", "my_laws:PD", "--gain", "kp=100:2000",
+                         "--budget", "11", "--duration", "2")  # fmt: skip
+    assert code == 0, err
+    assert "re-run: fivebar-smc simulate --controller my_laws:PD " in out
+    code, out, err = run(capsys, "tune", "--controller", "my_laws:TunablePD", "--budget", "21",
+                         "--duration", "2")  # fmt: skip
+    assert code == 0, err
+    assert "kp" in out and "kd" in out
+    code, _, err = run(capsys, "tune", "--controller", "my_laws:PD", "--budget", "11")
+    assert code == 2 and "SEARCH_SPACE" in err and "--gain" in err
+    code, out, err = run(capsys, "export", "--controller", "my_laws:PD", "--out",
+                         str(tmp_path / "c"), "--json")  # fmt: skip
+    assert code == 0, err
+    assert json.loads(out)["controller"] == "pd" and (tmp_path / "c" / "fivebar_pd.c").exists()

@@ -279,7 +279,7 @@ def test_compiled_rollout_refuses_inputs_of_the_wrong_shape(functions):
 
 
 def test_batches_in_the_virtual_machine_and_compiled_agree_bitwise(functions):
-    from fivebar_smc.toolbox.sim.backend import build_rollout, rollout_inputs
+    from fivebar_smc.toolbox.sim.backend import build_rollout
     from fivebar_smc.toolbox.sim.experiment import batch_inputs, scenario_loop
     from fivebar_smc.toolbox.sim.joint_trajectory import stage_reference
 
@@ -289,7 +289,8 @@ def test_batches_in_the_virtual_machine_and_compiled_agree_bitwise(functions):
     traj = loop.trajectory
     others = [replace(sc, plant=replace(sc.plant, m11=m)) for m in (0.7, 0.8, 0.9)]
     x0s, ps = batch_inputs(ctrl, others, functions)
-    ref = rollout_inputs(stage_reference(traj, sc.steps, sc.dt_s))
+    staged = stage_reference(traj, sc.steps, sc.dt_s)
+    ref = (staged.per_step.T, staged.end)
     runs = [(x0s[:, k], ps[:, k], *ref) for k in range(3)]
     vm = build_rollout(loop, sc.steps, integration=Integration(dt=sc.dt_s, backend="vm"))
     compiled = build_rollout(loop, sc.steps, integration=Integration(dt=sc.dt_s))
@@ -306,7 +307,6 @@ def test_batches_in_the_virtual_machine_and_compiled_agree_bitwise(functions):
 
 def test_a_corrupt_compiled_rollout_is_rebuilt(functions):
     from fivebar_smc.toolbox.codegen.rollout import compile_rollout, sample_times
-    from fivebar_smc.toolbox.sim.backend import rollout_inputs
     from fivebar_smc.toolbox.sim.closed_loop import rk4_step
     from fivebar_smc.toolbox.sim.experiment import batch_inputs, scenario_loop
     from fivebar_smc.toolbox.sim.joint_trajectory import stage_reference
@@ -319,7 +319,7 @@ def test_a_corrupt_compiled_rollout_is_rebuilt(functions):
     parts = (rk4_step(loop, sc.dt_s), loop.stacked_outputs((), "final_outputs"),
              sample_times(sc.steps, sc.dt_s))  # fmt: skip
     x0s, ps = batch_inputs(ctrl, [sc], functions)
-    args = (x0s[:, 0], ps[:, 0], *rollout_inputs(stage_reference(traj, sc.steps, sc.dt_s)))
+    args = (x0s[:, 0], ps[:, 0], *_rollout_inputs(stage_reference(traj, sc.steps, sc.dt_s)))
     first = compile_rollout(*parts)
     entry = first.library.parent
     (entry / "generated.c").write_text("corrupted")  # the loaded library itself is left alone
@@ -397,3 +397,8 @@ def test_a_run_larger_than_the_free_memory_is_refused_up_front(functions, monkey
         simulation.projected_bytes(rows, 200_000, 100),
     )
     assert 0 < kept < full  # keeping fewer samples needs less
+
+
+def _rollout_inputs(reference) -> tuple:
+    """The ``ref`` and ``ref_end`` inputs of a rollout from a sampled path."""
+    return reference.per_step.T, reference.end

@@ -17,24 +17,6 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def _pair(flag: str) -> Callable[[str], tuple[float, float]]:
-    """An argparse type: two finite comma-separated numbers."""
-
-    def parse(text: str) -> tuple[float, float]:
-        parts = text.split(",")
-        try:
-            values = tuple(float(x) for x in parts)
-        except ValueError:
-            values = ()
-        if len(values) != 2 or not all(math.isfinite(v) for v in values):
-            raise argparse.ArgumentTypeError(
-                f"{text!r}: needs two finite comma-separated numbers, e.g. {flag} 2.46,0.68"
-            )
-        return values  # type: ignore[return-value]
-
-    return parse
-
-
 def _numbers(flag: str) -> Callable[[str], tuple[float, ...]]:
     """An argparse type: one or more finite comma-separated numbers (their count is checked
     against the mechanism's joints by the command)."""
@@ -169,3 +151,24 @@ def _add_reach_threshold(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reach-threshold", type=_positive("--reach-threshold"), default=REACH_THRESHOLD,
                    metavar="EPS", help=f"band |s| <= EPS for the reaching times (default {REACH_THRESHOLD:g}); "
                    "the Lyapunov threshold is n EPS^2 / 2")  # fmt: skip
+
+
+def add_controller_option(p: argparse.ArgumentParser, what: str, *, required: bool = False) -> None:
+    """``--controller``, the same for every command that takes one: a built-in name, an
+    entry point's name or a user's ``package.module:Class`` (docs/controllers.md), checked
+    when the command runs (exit 2 naming it and what is allowed).
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    what : str
+        What the command does with the law (the start of the help line).
+    required : bool
+        Whether the command needs one.
+    """
+    from ...controllers import CONTROLLERS
+
+    p.add_argument("--controller", required=required, metavar="NAME|package.module:Class",
+                   help=f"{what}: {', '.join(CONTROLLERS)}, or a user's controller "
+                        "(docs/controllers.md)")  # fmt: skip

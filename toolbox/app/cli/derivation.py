@@ -7,7 +7,14 @@ import argparse
 import json
 from pathlib import Path
 
-from .arguments import MECHANISM_HELP, _add_json, _controller_of, _numbers, _positive
+from .arguments import (
+    MECHANISM_HELP,
+    _add_json,
+    _controller_of,
+    _numbers,
+    _positive,
+    add_controller_option,
+)
 
 
 def _cmd_derive(args: argparse.Namespace) -> int:
@@ -138,7 +145,6 @@ def _add_dynamics(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_export(sub: argparse._SubParsersAction) -> None:
-    from ...controllers import CONTROLLERS
     from ...controllers.ifotsmc import SURFACES
 
     p = sub.add_parser("export", help="write C of the dynamics functions, or (--controller) a "
@@ -146,8 +152,9 @@ def _add_export(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="folder to write (its files replaced atomically)")
     p.add_argument("--mechanism", default=None, metavar="NAME|FILE.toml",
                    help="whose dynamics to export: " + MECHANISM_HELP)  # fmt: skip
-    p.add_argument("--controller", choices=list(CONTROLLERS),
-                   help="export this law as a sampled-data C controller (state struct, init, step)")  # fmt: skip
+    add_controller_option(
+        p, "export this law as a sampled-data C controller (state struct, init, step)"
+    )
     p.add_argument("--surface", choices=list(SURFACES), help="IFOTSMC surface (with --controller)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a controller parameter, as for simulate")  # fmt: skip

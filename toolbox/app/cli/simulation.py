@@ -15,6 +15,7 @@ from .arguments import (
     _controller_of,
     _positive,
     _whole,
+    add_controller_option,
 )
 
 
@@ -191,16 +192,13 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     sub : argparse._SubParsersAction
         What ``add_subparsers`` returned for ``fivebar-smc``.
     """
-    from ...controllers import CONTROLLERS
     from ...controllers.ifotsmc import SURFACES
     from ...sim.integration import BACKENDS, INTEGRATORS, Integration
 
     defaults = Integration()
 
     p = sub.add_parser("simulate", help="simulate one controller tracking the circle")
-    p.add_argument("--controller", metavar="NAME|package.module:Class",
-                   help=f"the control law (or --from): {', '.join(CONTROLLERS)}, a user's "
-                        "controller (docs/controllers.md)")  # fmt: skip
+    add_controller_option(p, "the control law (or --from)")
     p.add_argument("--from", dest="from_file", metavar="FILE",
                    help="run again what a simulate --out made: its folder, summary.json or result.npz "
                         "(the whole run: controller, parameters, scenario, integration, plant)")  # fmt: skip

@@ -8,7 +8,7 @@ import json
 import sys
 from pathlib import Path
 
-from .arguments import _add_json, _controller_of, _positive, _whole
+from .arguments import _add_json, _controller_of, _positive, _whole, add_controller_option
 
 
 def _sweep_progress(quiet: bool):
@@ -78,6 +78,8 @@ def _gain_range(text: str):
 
 
 def _print_tuning(args: argparse.Namespace, controller, result, settings, space) -> None:
+    from ...controllers import controller_name
+
     """The tuning in words: the search, each gain before and after, and the re-run line."""
     rate = result.evaluations / result.wall_s
     print(f"{result.controller} on {result.scenario}: {result.evaluations} simulations in "
@@ -106,7 +108,8 @@ def _print_tuning(args: argparse.Namespace, controller, result, settings, space)
         kept = [x for x in args.set if x.partition("=")[0] not in best]
         given = [f"--surface {args.surface}" if args.surface else "", *(f"--set {x}" for x in kept),
                  f"--duration {args.duration!r}" if args.duration else "", sets]  # fmt: skip
-        print(f"  re-run: fivebar-smc simulate --controller {controller.name} --scenario "
+        # The name that rebuilds the law (a user's package.module:Class, not its label).
+        print(f"  re-run: fivebar-smc simulate --controller {controller_name(controller)} --scenario "
               f"{args.scenario} " + " ".join(x for x in given if x))  # fmt: skip
     if args.out:
         print(f"  wrote {args.out}/tuning.json")
@@ -143,11 +146,10 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _add_controller(p: argparse.ArgumentParser) -> None:
-    """``--controller`` (a built-in, required) and ``--surface``, as sweep and tune take them."""
-    from ...controllers import CONTROLLERS
+    """``--controller`` (required) and ``--surface``, as sweep and tune take them."""
     from ...controllers.ifotsmc import SURFACES
 
-    p.add_argument("--controller", required=True, choices=list(CONTROLLERS))
+    add_controller_option(p, "the control law", required=True)
     p.add_argument(
         "--surface", choices=list(SURFACES), help="IFOTSMC sliding surface (default full-order)"
     )
