@@ -110,6 +110,10 @@ __getattr__, __dir__, _names = _lazy.attach(
         "sim.result": ["SimulationResult"],
         "sim.experiment": ["rerun", "run_batch", "run_experiment"],
         "studies.sweep": ["SweepResult", "run_sweep"],
+        "studies.tuning": ["TuningResult", "TuningSettings", "tune"],
+        "studies.sensitivity": ["Sensitivity", "sensitivity"],
+        "controllers.gains": ["GainRange", "search_space"],
+        "controllers.settings": ["parameter_table", "parse_settings"],
         "interop.python_control": ["closed_loop_iosystem"],
         "interop.c_controller": ["ExportedController", "export_controller"],
         # Figures are the app's (nothing below it imports matplotlib); one run's is public.

@@ -57,24 +57,21 @@ def traced_files(call: Callable[[], object]) -> tuple[list[str], int]:
     return [str(Path(s).relative_to(ROOT)) for s in steps], reentries
 
 
-def bench_layout(repeats: int = 1, *, progress=None) -> dict[str, object]:
+def bench_layout(main: Callable[[list[str]], int]) -> dict[str, object]:
     """Trace :data:`COMMAND` warm (run once first, untraced): the files it enters and its
     re-entries, against :data:`TARGETS`.
 
     Parameters
     ----------
-    repeats : int
-        Unused (the measure is a count, not a timing); kept for the bench's signature.
-    progress : callable, optional
-        Unused.
+    main : callable
+        The command line's entry point (:func:`fivebar_smc.toolbox.app.cli.main`), given by
+        the CLI so that this module does not import it back.
 
     Returns
     -------
     dict
         ``files``, ``reentries``, ``steps`` (the files in order) and ``lines`` to print.
     """
-    from .cli import main  # the command as a user runs it
-
     sink = io.StringIO()
 
     def run() -> None:

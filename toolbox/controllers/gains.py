@@ -124,6 +124,15 @@ def search_space(controller: Controller) -> tuple[GainRange, ...]:
     tuple of :class:`GainRange`, how a user's law declares one), else the built-in space of its
     registry name (:data:`SEARCH_SPACES`).
 
+    Parameters
+    ----------
+    controller : Controller
+        The law to tune.
+
+    Returns
+    -------
+    tuple of GainRange
+
     Raises
     ------
     InputError

@@ -9,6 +9,7 @@ from fivebar_smc.analysis.chatter import total_variation
 from fivebar_smc.analysis.reaching import band_threshold
 from fivebar_smc.analysis.signals import nyquist_hz
 from fivebar_smc.toolbox.app.call_trace import bench_layout, traced_files
+from fivebar_smc.toolbox.app.cli import main
 
 T = np.arange(100) * 1e-3
 U = np.sin(T)[:, None]
@@ -34,7 +35,7 @@ def test_a_return_to_a_file_left_is_a_re_entry_and_the_caller_is_not_counted():
 
 
 def test_the_bench_line_traces_the_whole_command():
-    figures = bench_layout()
+    figures = bench_layout(main)
     assert figures["files"] == len(set(figures["steps"])) > 10
     assert "toolbox/codegen/rollout.py" in figures["steps"]  # the rollout ran
     assert figures["steps"][0] == "toolbox/app/cli/__init__.py"

@@ -37,11 +37,15 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from ..bench import bench_derivation, bench_paths, bench_peers, bench_robot, bench_simulation
     from ..call_trace import bench_layout
     from ..progress import stderr_progress
+    from . import main
 
-    run = {"paths": bench_paths, "derivation": bench_derivation, "simulation": bench_simulation,
-           "robot": bench_robot, "peers": bench_peers, "layout": bench_layout}[args.target]  # fmt: skip
-    progress = stderr_progress(f"bench {args.target}", args.quiet)
-    figures = run(args.repeats, progress=progress) if args.repeats else run(progress=progress)
+    if args.target == "layout":  # a count, not a timing: no repeats, no progress
+        figures = bench_layout(main)
+    else:
+        run = {"paths": bench_paths, "derivation": bench_derivation, "simulation": bench_simulation,
+               "robot": bench_robot, "peers": bench_peers}[args.target]  # fmt: skip
+        progress = stderr_progress(f"bench {args.target}", args.quiet)
+        figures = run(args.repeats, progress=progress) if args.repeats else run(progress=progress)
     if args.json:
         print(json.dumps(figures))
     else:
