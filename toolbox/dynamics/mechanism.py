@@ -261,12 +261,34 @@ def load_mechanism(name_or_path: str | Path) -> Mechanism:
     """
     try:
         text, source = description_text(name_or_path)
-        # Parsed once per text: a parse costs more than the rest of a run's setup.
-        if (text, source) not in _PARSED:
-            _PARSED[(text, source)] = Mechanism(parse_description(text, source), text, source)
-        return _PARSED[(text, source)]
     except DescriptionError as exc:
         raise InputError(str(exc)) from None
+    return mechanism_from_text(text, source)
+
+
+def mechanism_from_text(text: str, source: str) -> Mechanism:
+    """The mechanism a description's TOML ``text`` describes (e.g. the text a run's record
+    holds), parsed as data.
+
+    Parameters
+    ----------
+    text : str
+        The description.
+    source : str
+        Where it came from, for messages (a path, ``"built-in NAME"``, a record).
+
+    Raises
+    ------
+    InputError
+        A description that names an unknown key or an invalid value (naming the key).
+    """
+    # Parsed once per text: a parse costs more than the rest of a run's setup.
+    if (text, source) not in _PARSED:
+        try:
+            _PARSED[(text, source)] = Mechanism(parse_description(text, source), text, source)
+        except DescriptionError as exc:
+            raise InputError(str(exc)) from None
+    return _PARSED[(text, source)]
 
 
 BUILTIN_MECHANISMS = builtin_mechanisms()

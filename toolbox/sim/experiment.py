@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import importlib.util
+import warnings
 from dataclasses import replace
 
 import numpy as np
@@ -32,7 +33,7 @@ from .joint_trajectory import validate_path
 from .mujoco_loop import simulate_mujoco
 from .plant import five_bar_control_model, five_bar_plant, model_values, plant_values
 from .result import SimulationResult
-from .run_setup import run_identity, run_setup
+from .run_setup import run_identity, run_setup, scenario_mechanism
 from .sampled_loop import SampledLoop, build_sampled_loop
 from .scenario import Scenario, load_scenario, scenario_from_record, scenario_record
 from .simulation import check_divergence, check_memory, loop_and_rollout, signal_rows, simulate
@@ -198,7 +199,7 @@ def run_provenance(
         Package and library versions, the git commit when run from a checkout, and
         ``controller``, ``scenario``, ``integration``, ``plant``.
     """
-    mechanism = load_mechanism(scenario.mechanism)
+    mechanism = scenario_mechanism(scenario)
     return {
         **software(),
         "controller": controller_record(controller),
@@ -268,20 +269,42 @@ def parts_of(
         raise InputError(
             f"provenance: missing {', '.join(missing)}; not a record of run_experiment"
         )
-    scenario = scenario_from_record(provenance["scenario"])
-    recorded = provenance.get("mechanism")
-    if (
-        isinstance(recorded, dict)
-        and recorded.get("text") != load_mechanism(scenario.mechanism).text
-    ):
-        raise InputError(f"mechanism {scenario.mechanism!r}: its description has changed since the "
-                         "run was made; the record holds the text it ran with (provenance.mechanism)")  # fmt: skip
+    scenario = _with_recorded_mechanism(scenario_from_record(provenance["scenario"]),
+                                        provenance.get("mechanism"))  # fmt: skip
     return (
         controller_from_record(provenance["controller"], allow_import),
         scenario,
         from_record(Integration, provenance["integration"], "integration."),
         provenance["plant"],
     )
+
+
+class RecordedMechanismWarning(UserWarning):
+    """A re-run found a description of the mechanism's name that differs from its record's."""
+
+
+def _with_recorded_mechanism(scenario: Scenario, recorded: object) -> Scenario:
+    """``scenario`` on the description text its record holds (``provenance.mechanism``): from
+    any folder, whatever is there now. Where a description of that name can be read here and
+    differs, a :class:`RecordedMechanismWarning` says so (the record's text runs)."""
+    if not isinstance(recorded, dict) or scenario.mechanism_text is not None:
+        return scenario
+    if scenario.is_five_bar:  # runs its dedicated functions; its text is the built-in's record
+        return scenario
+    text = recorded.get("text")
+    if not isinstance(text, str):
+        raise InputError("provenance.mechanism.text: needs the description's TOML text")
+    try:
+        here = load_mechanism(scenario.mechanism).text
+    except InputError:
+        here = None  # not readable here (another folder or machine): the record's text runs
+    if here == text:
+        return scenario
+    if here is not None:
+        warnings.warn(f"mechanism {scenario.mechanism!r}: the description here differs from the "
+                      "one the run was made with; running the recorded text "
+                      "(provenance.mechanism)", RecordedMechanismWarning, stacklevel=3)  # fmt: skip
+    return replace(scenario, mechanism_text=text)
 
 
 def scenario_loop(

@@ -17,7 +17,7 @@ import casadi as ca
 import numpy as np
 
 from ..controllers.model import ControlModel
-from ..dynamics.mechanism import Mechanism, load_mechanism
+from ..dynamics.mechanism import Mechanism, load_mechanism, mechanism_from_text
 from ..dynamics.model import FiveBarModel, MechanismModel, load_functions
 from ..errors import ComputationError, InputError
 from ..storage.memo import by_identity, memo
@@ -156,6 +156,20 @@ _INITIAL = memo("initial states", 256)
 _PARTS = memo("plants and models", 64)
 
 
+def scenario_mechanism(sc: Scenario) -> Mechanism:
+    """The mechanism ``sc`` runs on: its ``mechanism_text`` where it holds one (a record's),
+    else the built-in or file ``sc.mechanism`` names.
+
+    Raises
+    ------
+    InputError
+        An unknown mechanism, a file that cannot be read or a description that is not valid.
+    """
+    if sc.mechanism_text is None:
+        return load_mechanism(sc.mechanism)
+    return mechanism_from_text(sc.mechanism_text, f"{sc.mechanism} (as recorded)")
+
+
 def run_setup(sc: Scenario, functions: dict | None = None) -> RunSetup:
     """Resolve ``sc`` against its mechanism (the generated functions are cached).
 
@@ -172,7 +186,7 @@ def run_setup(sc: Scenario, functions: dict | None = None) -> RunSetup:
     InputError
         An unknown mechanism or parameter, or a path the mechanism cannot follow.
     """
-    mechanism = load_mechanism(sc.mechanism)
+    mechanism = scenario_mechanism(sc)
     # The per-joint settings against the joints, before anything is built or sampled.
     joint_values("disturbance.torque_Nm", sc.disturbance.torque_Nm, mechanism.n)
     joint_values("initial_velocity_rad_s", sc.initial_velocity_rad_s, mechanism.n)
@@ -238,7 +252,7 @@ def run_identity(sc: Scenario) -> RunIdentity:
     if sc.is_five_bar:
         mechanism, geometry = "five-bar", tuple(sc.plant.vector()[:5])
     else:
-        described = load_mechanism(sc.mechanism)
+        described = scenario_mechanism(sc)
         mechanism = described.functions_key()
         geometry = tuple(described.values(dict(sc.parameters))[list(described.geometry_index)])
     return RunIdentity(

@@ -152,6 +152,10 @@ class Scenario:
         The mechanism: ``"five-bar"`` (default) or another built-in, or a description
         ``FILE.toml`` (:func:`~fivebar_smc.toolbox.dynamics.mechanism.load_mechanism`); a
         relative path in a scenario file is relative to that file.
+    mechanism_text : str, optional
+        The description's TOML text itself, used instead of reading ``mechanism`` (which then
+        only names it): how a run's record travels to another folder or machine (``simulate
+        --from``). Parsed as data, as a file is. None (default): read ``mechanism``.
     parameters : tuple of (str, float)
         Values of the mechanism's parameters other than its description's defaults (a
         ``[parameters]`` table), for a mechanism other than the five-bar, whose
@@ -205,6 +209,7 @@ class Scenario:
     actuator: Actuator = field(default_factory=Actuator)
     trajectory: Trajectory = field(default_factory=Trajectory)
     mechanism: str = "five-bar"
+    mechanism_text: str | None = None
     parameters: tuple[tuple[str, float], ...] = ()
     initial_theta_rad: tuple[float, ...] = ()
     controller: tuple[tuple[str, object], ...] = ()
@@ -216,6 +221,8 @@ class Scenario:
             checked_number(f"initial state[{k}]", v)
         if not isinstance(self.mechanism, str) or not self.mechanism:
             raise InputError(f"mechanism={self.mechanism!r}: needs a built-in name or a FILE.toml")
+        if self.mechanism_text is not None and not isinstance(self.mechanism_text, str):
+            raise InputError("mechanism_text: needs the description's TOML text, or none")
         if not self.is_five_bar:
             if self.plant != FiveBarParameters():
                 raise InputError(f"plant: the five-bar's parameters; mechanism {self.mechanism!r} "

@@ -3,6 +3,8 @@ kinds, controllers for any n and a user's controller (DESIGN §15)."""
 
 import json
 import textwrap
+import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,7 +13,7 @@ from cli_runs import run
 from fivebar_smc.derivation.description import description_text
 from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.errors import InputError
-from fivebar_smc.toolbox.sim.experiment import rerun, run_experiment
+from fivebar_smc.toolbox.sim.experiment import RecordedMechanismWarning, rerun, run_experiment
 from fivebar_smc.toolbox.sim.scenario import scenario_from_toml
 
 #: A scenario per built-in: the path each can follow, in its workspace.
@@ -97,12 +99,37 @@ def test_a_user_s_mechanism_file_runs_from_a_scenario_beside_it(tmp_path):
     result = run_experiment("smc", sc, duration=1.0)
     assert not result.diverged and result.provenance["scenario"]["mechanism"].endswith("arm.toml")
     assert result.provenance["mechanism"]["name"] == "my-arm"
-    # A description edited after the run is not re-run as if it were the same.
+    # A description edited after the run: the record's text runs (the same run), and a warning
+    # says the file here differs.
     (tmp_path / "arm.toml").write_text(
         (tmp_path / "arm.toml").read_text().replace("m1 = 1.0", "m1 = 1.2")
     )
-    with pytest.raises(InputError, match="its description has changed since the run was made"):
-        rerun(result.provenance)
+    with pytest.warns(RecordedMechanismWarning, match="differs from the one the run was made with"):
+        again = rerun(result.provenance)
+    assert np.array_equal(again.theta, result.theta) and np.array_equal(again.u, result.u)
+    # Gone (another folder, another machine): the record's text runs, without a warning.
+    (tmp_path / "arm.toml").unlink()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RecordedMechanismWarning)
+        moved = rerun(result.provenance)
+    assert np.array_equal(moved.theta, result.theta)
+    assert moved.provenance["mechanism"]["text"] == result.provenance["mechanism"]["text"]
+
+
+def test_simulate_from_a_record_runs_from_another_folder(capsys, tmp_path, monkeypatch):
+    # The record holds the description's whole text: `simulate --from` needs no file beside it.
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    monkeypatch.chdir(tmp_path / "a")
+    Path("big.toml").write_text(description_text("five-bar")[0].replace(
+        'name = "five-bar"', 'name = "big-five-bar"').replace("l11 = 0.102", "l11 = 0.12"))  # fmt: skip
+    code, out, err = run(capsys, "simulate", "--controller", "smc", "--mechanism", "big.toml",
+                         "--duration", "0.5", "--out", "run", "--json")  # fmt: skip
+    assert code == 0, err
+    monkeypatch.chdir(tmp_path / "b")
+    code, again, err = run(capsys, "simulate", "--from", "../a/run", "--json")
+    assert code == 0, err
+    assert json.loads(again)["tracking"] == json.loads(out)["tracking"] and "warning" not in err
 
 
 def test_per_joint_gains_follow_the_joints_and_unequal_ones_are_checked(tmp_path):
@@ -322,7 +349,8 @@ class TunablePD(PD):
 def test_a_user_s_controller_runs_in_every_command_that_takes_one(capsys, plugins, tmp_path):
     # sweep, tune (its gains by --gain, or the class's SEARCH_SPACE) and export --controller take
     # package.module:Class as simulate does.
-    (plugins / "my_laws.py").write_text((plugins / "my_laws.py").read_text() + TUNABLE)
+    # A module of its own: an earlier test's my_laws stays imported for the session.
+    (plugins / "tunable_laws.py").write_text((plugins / "my_laws.py").read_text() + TUNABLE)
     code, out, err = run(capsys, "sweep", "--controller", "my_laws:PD", "--samples", "8", "--out",
                          str(tmp_path / "sweep"))  # fmt: skip
     assert code == 0, err
@@ -332,7 +360,7 @@ def test_a_user_s_controller_runs_in_every_command_that_takes_one(capsys, plugin
                          "--budget", "11", "--duration", "2")  # fmt: skip
     assert code == 0, err
     assert "re-run: fivebar-smc simulate --controller my_laws:PD " in out
-    code, out, err = run(capsys, "tune", "--controller", "my_laws:TunablePD", "--budget", "21",
+    code, out, err = run(capsys, "tune", "--controller", "tunable_laws:TunablePD", "--budget", "21",
                          "--duration", "2")  # fmt: skip
     assert code == 0, err
     assert "kp" in out and "kd" in out
