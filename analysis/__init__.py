@@ -39,6 +39,12 @@ __getattr__, __dir__, __all__ = _lazy.attach(
             "sliding_dynamics",
         ],
         "summary": ["summarize"],
-        "tracking": ["WINDOWS", "WindowErrors", "tracking_errors"],
+        "tracking": [
+            "TRACKING_TUBE_RAD",
+            "WINDOWS",
+            "WindowErrors",
+            "tracking_errors",
+            "tracking_lost_at",
+        ],
     },
 )

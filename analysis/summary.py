@@ -11,7 +11,7 @@ from .chatter import CUTOFF_HZ, chattering_of
 from .lyapunov import lyapunov_decay
 from .reaching import REACH_THRESHOLD, band_threshold, reaching_time
 from .signals import SignalError, get_time_and, number
-from .tracking import tracking_errors
+from .tracking import TRACKING_TUBE_RAD, tracking_errors, tracking_lost_at
 
 
 def summarize(
@@ -100,6 +100,7 @@ def run_summary(
     reach_threshold: float = REACH_THRESHOLD,
     torque_limit_Nm: Sequence[float] | None = None,
     lag_s: float = 0.0,
+    tracking_tube_rad: float = TRACKING_TUBE_RAD,
 ) -> dict:
     """What ``simulate --json`` prints and ``simulate --out`` writes as ``summary.json``:
     the run's labels, every metric (:func:`summarize`), its actuator usage and provenance.
@@ -123,12 +124,15 @@ def run_summary(
         Each joint's torque limit the run had (N m; None or ``inf`` entries: unlimited).
     lag_s : float
         The actuator's lag the run had (s; recorded with the actuator usage).
+    tracking_tube_rad : float
+        The tube of :func:`~fivebar_smc.analysis.tracking.tracking_lost_at` (rad).
 
     Returns
     -------
     dict
         JSON-ready: ``controller``, ``surface``, ``scenario``, ``diverged``,
-        ``diverged_at_s``, ``divergence_reason``; the figures of :func:`summarize` (or
+        ``diverged_at_s``, ``divergence_reason``; ``tracking_lost``, ``tracking_lost_at_s``
+        and ``tracking_tube_rad`` (a law that left its path, apart from a divergence); the figures of :func:`summarize` (or
         ``not_measured`` with the reason, for a run too short to measure); ``actuator``
         (the usage's figures and ``lag_s``, or ``not_measured``); ``integrator``,
         ``simulated_s``, ``wall_s`` and ``provenance``. A :class:`SignalError` of the
@@ -143,6 +147,12 @@ def run_summary(
         "diverged_at_s": result.diverged_at_s,
         "divergence_reason": result.divergence_reason,
     }
+    try:
+        lost = tracking_lost_at(result, tube_rad=tracking_tube_rad)
+    except SignalError:  # no samples to judge: the metrics below say why
+        lost = None
+    head.update({"tracking_lost": lost is not None, "tracking_lost_at_s": lost,
+                 "tracking_tube_rad": tracking_tube_rad})  # fmt: skip
     try:
         metrics = summarize(
             result, disturbance_onset_s=disturbance_onset_s, reach_threshold=reach_threshold

@@ -21,6 +21,11 @@ from .signals import (
     window_text,
 )
 
+#: The default tube of :func:`tracking_lost_at` (rad): far above the error of any law that
+#: tracks (mrad to a tenth of a rad on the paper's scenarios), far below a run that has left
+#: its path (a law that falls away leaves it by radians). A scenario may set its own.
+TRACKING_TUBE_RAD = 0.5
+
 #: name -> (start, end) in seconds; ``None`` ends at the last sample (inclusive).
 WINDOWS: dict[str, tuple[float, float | None]] = {
     "transient": (0.0, 1.0),
@@ -155,3 +160,43 @@ def _all_nan(value) -> bool:
     except (TypeError, ValueError):
         return False
     return a.size > 0 and bool(np.all(np.isnan(a)))
+
+
+def tracking_lost_at(
+    result=None,
+    *,
+    t: np.ndarray | None = None,
+    e: np.ndarray | None = None,
+    tube_rad: float = TRACKING_TUBE_RAD,
+) -> float | None:
+    """When tracking is lost: the first time any joint's ``|e|`` leaves the tube (DESIGN §7).
+
+    A lost run is numerically sound (its states are finite, inside the workspace): the law
+    no longer follows its path. That is a verdict on the law, distinct from a divergence.
+
+    Parameters
+    ----------
+    result : object, optional
+        Anything with ``t`` and ``e``; takes precedence over the arrays.
+    t : ndarray, shape (N,), optional
+        Sample times (s).
+    e : ndarray, shape (N, n), optional
+        Joint errors ``theta - theta_d`` (rad).
+    tube_rad : float
+        The tube's half-width (rad), > 0.
+
+    Returns
+    -------
+    float or None
+        The first sample time with ``max_i |e_i| > tube_rad`` (s); None: tracked throughout.
+
+    Raises
+    ------
+    SignalError
+        Missing or non-finite samples, or a tube that is not a number > 0.
+    """
+    t, e = get_time_and(result, t, "e", e)
+    if not (isinstance(tube_rad, int | float) and np.isfinite(tube_rad) and tube_rad > 0):
+        raise SignalError(f"tube_rad={tube_rad!r}: needs a number > 0 (rad)")
+    out = np.abs(as_samples(e, "e")).max(axis=1) > tube_rad
+    return float(t[int(np.argmax(out))]) if out.any() else None

@@ -7,12 +7,14 @@ import math
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 from cli_runs import run
 
 from fivebar_smc.analysis.reaching import REACH_THRESHOLD
 from fivebar_smc.analysis.summary import run_summary, summarize
 
 KEYS = ["controller", "surface", "scenario", "diverged", "diverged_at_s", "divergence_reason",
+        "tracking_lost", "tracking_lost_at_s", "tracking_tube_rad",
         "tracking", "chattering", "reaching_time_s", "rereaching_time_s", "reach_threshold",
         "lyapunov", "actuator", "integrator", "simulated_s", "wall_s", "provenance"]  # fmt: skip
 
@@ -74,3 +76,18 @@ def test_the_same_as_simulate_json(capsys):
     assert {k: v for k, v in api.items() if k != "wall_s"} == {
         k: v for k, v in cli.items() if k != "wall_s"
     }
+
+
+def test_tracking_is_lost_where_the_error_first_leaves_the_tube():
+    from fivebar_smc.analysis.signals import SignalError
+    from fivebar_smc.analysis.tracking import tracking_lost_at
+
+    t = np.arange(1001) * 1e-3
+    e = np.column_stack([0.01 * np.ones_like(t), np.where(t < 0.4, 0.0, 2.0 * (t - 0.4))])
+    # |e_2| = 2 (t - 0.4) > 0.5 from t = 0.65 on (the first sample strictly above)
+    assert tracking_lost_at(t=t, e=e, tube_rad=0.5) == pytest.approx(0.651)
+    assert tracking_lost_at(t=t, e=e, tube_rad=5.0) is None
+    assert tracking_lost_at(t=t, e=-e, tube_rad=0.5) == pytest.approx(0.651)  # |e|, either sign
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(SignalError, match="tube_rad"):
+            tracking_lost_at(t=t, e=e, tube_rad=bad)

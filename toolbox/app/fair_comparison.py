@@ -57,13 +57,15 @@ PAPER_ERROR = 1e-6
 #: The readings' window starts here (the paper's figures show the error after 4 s).
 READING_AFTER_S = 4.0
 PROPOSED = "IFOTSMC full-order"
-#: The code a tuning's numbers come from (the dynamics, the laws, the loops, the lanes, the
-#: measures): part of the key, so a change to any of it recomputes the tunings.
+#: The code a cached study's numbers come from (the generated code and its drivers, the
+#: dynamics, the laws, the loops, the studies, the measures, the report's table row): part of
+#: every such key, so a change to any of it recomputes what it made (tested to cover them).
 _ROOT = Path(__file__).resolve().parent.parent
 SIMULATION_SOURCES = tuple(sorted(
-    [*(_ROOT / "dynamics").glob("*.py"), *(_ROOT / "controllers").glob("*.py"),
-     *(_ROOT / "sim").glob("*.py"), *(_ROOT / "sim" / "c").glob("*.c"),
-     _ROOT.parent / "analysis" / "objectives.py"]))  # fmt: skip
+    [*(p for part in ("codegen", "dynamics", "controllers", "sim", "studies")
+       for p in (_ROOT / part).rglob("*") if p.suffix in (".py", ".c")),
+     *(_ROOT.parent / "analysis").glob("*.py"), *(_ROOT.parent / "derivation").glob("*.py"),
+     _ROOT / "app" / "report_tables.py"]))  # fmt: skip
 #: The layout of a cached tuning record; part of its key, so a new layout never reads an old one.
 CACHE_FORMAT = 2
 #: A gradient is shown where AD and central differences agree this closely (relative).

@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 from fivebar_smc.analysis.chatter import chattering
+from fivebar_smc.analysis.signals import SignalError
 from fivebar_smc.analysis.summary import summarize
-from fivebar_smc.analysis.tracking import tracking_errors
+from fivebar_smc.analysis.tracking import TRACKING_TUBE_RAD, tracking_errors, tracking_lost_at
 
 from . import figures as figs
 
@@ -33,6 +34,16 @@ def window_max(r, key: str, window: str) -> float | None:
     return None if v is None or not np.isfinite(v) else float(v)
 
 
+def lost_at(r) -> float | None:
+    """When run ``r`` lost tracking (s; None: it did not, or too few samples to say), in the
+    tube its scenario set (:func:`~fivebar_smc.analysis.tracking.tracking_lost_at`)."""
+    tube = (r.provenance or {}).get("scenario", {}).get("tracking_tube_rad", TRACKING_TUBE_RAD)
+    try:
+        return tracking_lost_at(r, tube_rad=tube)
+    except SignalError:
+        return None
+
+
 def metric_row(r, m: dict | None = None) -> dict:
     """The figures of one run for :func:`metrics_lines`, JSON-ready (``m``: its
     :func:`~fivebar_smc.analysis.summary.summarize`, computed when omitted)."""
@@ -42,6 +53,7 @@ def metric_row(r, m: dict | None = None) -> dict:
     rereach = [x for x in m["rereaching_time_s"] if x is not None]
     return {
         "diverged_at_s": r.diverged_at_s,
+        "lost_at_s": lost_at(r),
         "steady_joint": window_max(r, "joint", "steady"),
         "disturbed_joint": window_max(r, "joint", "disturbed"),
         "steady_ee": window_max(r, "ee", "steady"),
@@ -58,14 +70,16 @@ def metric_row(r, m: dict | None = None) -> dict:
 
 def metrics_lines(rows: list[tuple[str, str, dict]]) -> list[str]:
     """The Markdown table of ``(scenario, controller, metric_row)`` rows."""
-    head = ("| scenario | controller | diverged at (s) | steady max abs(e) (rad) | after-disturbance max abs(e) (rad) "
+    head = ("| scenario | controller | diverged at (s) | tracking lost at (s) | steady max abs(e) (rad) "
+            "| after-disturbance max abs(e) (rad) "
             "| steady max abs(P−Pd) (m) | TV(u)/s (N m/s) | power > 50 Hz | largest step of u (N m) "
             "| reaching (s) | re-reaching (s) | V̇ ≤ −ϖ·abs(s) holds |")  # fmt: skip
-    lines = [head, "|" + "---|" * 12]
+    lines = [head, "|" + "---|" * 13]
     for sc, lb, row in rows:
         reach = row["reaching_s"]
         lines.append(
-            f"| {sc} | {lb} | {fmt(row['diverged_at_s'])} | {fmt(row['steady_joint'])} "
+            f"| {sc} | {lb} | {fmt(row['diverged_at_s'])} | {fmt(row.get('lost_at_s'))} "
+            f"| {fmt(row['steady_joint'])} "
             f"| {fmt(row['disturbed_joint'])} | {fmt(row['steady_ee'])} | {fmt(row['tv_per_s'])} "
             f"| {fmt(row['hf_fraction'])} | {fmt(row['max_step'])} "
             f"| {reach if isinstance(reach, str) else fmt(reach)} | {fmt(row['rereaching_s'])} "

@@ -31,6 +31,8 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Literal
 
+from fivebar_smc.analysis.tracking import TRACKING_TUBE_RAD
+
 from ..dynamics.parameters import FiveBarParameters
 from ..errors import InputError
 from ..storage.memo import memo
@@ -156,6 +158,10 @@ class Scenario:
         The description's TOML text itself, used instead of reading ``mechanism`` (which then
         only names it): how a run's record travels to another folder or machine (``simulate
         --from``). Parsed as data, as a file is. None (default): read ``mechanism``.
+    tracking_tube_rad : float
+        The tube about the desired path (rad, > 0): a run whose joint error leaves it has
+        lost tracking, which its summary reports apart from a numerical divergence
+        (:func:`~fivebar_smc.analysis.tracking.tracking_lost_at`; default 0.5 rad).
     parameters : tuple of (str, float)
         Values of the mechanism's parameters other than its description's defaults (a
         ``[parameters]`` table), for a mechanism other than the five-bar, whose
@@ -210,12 +216,14 @@ class Scenario:
     trajectory: Trajectory = field(default_factory=Trajectory)
     mechanism: str = "five-bar"
     mechanism_text: str | None = None
+    tracking_tube_rad: float = TRACKING_TUBE_RAD
     parameters: tuple[tuple[str, float], ...] = ()
     initial_theta_rad: tuple[float, ...] = ()
     controller: tuple[tuple[str, object], ...] = ()
 
     def __post_init__(self) -> None:
         checked_number("estimate_com_scale", self.estimate_com_scale, positive=True)
+        checked_number("tracking_tube_rad", self.tracking_tube_rad, positive=True)
         for k, v in enumerate((*self.initial_position_m, *self.initial_velocity_rad_s,
                                *self.initial_theta_rad)):  # fmt: skip
             checked_number(f"initial state[{k}]", v)

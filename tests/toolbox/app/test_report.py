@@ -208,3 +208,17 @@ def test_progress_counts_every_stage_once_and_ends_at_n(report):
     assert {total for _, total, _ in calls} == {n}
     assert all(what.strip() for _, _, what in calls)
     assert any("running" in what for _, _, what in calls)
+
+
+def test_the_cached_studies_key_covers_every_module_their_numbers_come_from():
+    # A change to any computing module recomputes the cached tunings, rows and long runs.
+    from pathlib import Path
+
+    from fivebar_smc.toolbox.app.fair_comparison import SIMULATION_SOURCES
+
+    root = Path(__file__).resolve().parents[3]
+    need = [p for part in ("codegen", "dynamics", "controllers", "sim", "studies")
+            for p in (root / "toolbox" / part).rglob("*.py")]  # fmt: skip
+    need += [*(root / "toolbox" / "codegen" / "c").glob("*.c"), *(root / "analysis").glob("*.py")]
+    kept = {p.resolve() for p in SIMULATION_SOURCES}
+    assert need and not [p for p in need if p.resolve() not in kept]

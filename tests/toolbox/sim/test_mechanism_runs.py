@@ -370,3 +370,31 @@ def test_a_user_s_controller_runs_in_every_command_that_takes_one(capsys, plugin
                          str(tmp_path / "c"), "--json")  # fmt: skip
     assert code == 0, err
     assert json.loads(out)["controller"] == "pd" and (tmp_path / "c" / "fivebar_pd.c").exists()
+
+
+def test_a_run_that_loses_its_path_says_so_apart_from_a_divergence(capsys, tmp_path):
+    # The paper's law on the five-bar stood upright (gravity) falls away from its path: the run
+    # is sound (no divergence), its tracking is lost; the scenario's tube decides.
+    (tmp_path / "upright.toml").write_text(description_text("five-bar")[0].replace(
+        'name = "five-bar"', 'name = "upright"\ngravity_m_s2 = [0.0, -9.81]'))  # fmt: skip
+    code, out, err = run(capsys, "simulate", "--controller", "ifotsmc", "--mechanism",
+                         str(tmp_path / "upright.toml"), "--duration", "2", "--json")  # fmt: skip
+    summary = json.loads(out)
+    assert code == 0 and not summary["diverged"]
+    assert summary["tracking_lost"] and 0 < summary["tracking_lost_at_s"] < 2
+    assert summary["tracking_tube_rad"] == 0.5
+    assert "tracking lost at t = " in err and "did not diverge" in err
+    # The same law on the paper's (horizontal) five-bar without friction and disturbance tracks.
+    code, out, err = run(capsys, "simulate", "--controller", "ifotsmc", "--scenario", "nominal",
+                         "--duration", "2", "--json")  # fmt: skip
+    assert code == 0 and json.loads(out)["tracking_lost"] is False and "tracking lost" not in err
+
+
+def test_a_scenario_sets_its_tube_and_a_bad_one_is_refused():
+    from dataclasses import replace
+
+    from fivebar_smc.toolbox.sim.scenario import BUILTIN
+
+    assert replace(BUILTIN["paper"], tracking_tube_rad=0.1).tracking_tube_rad == 0.1
+    with pytest.raises(InputError, match="tracking_tube_rad"):
+        replace(BUILTIN["paper"], tracking_tube_rad=0.0)

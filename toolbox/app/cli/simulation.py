@@ -108,6 +108,7 @@ def _summary(result, scenario, integrator: str, reach_threshold: float) -> dict:
         reach_threshold=reach_threshold,
         torque_limit_Nm=scenario.actuator.limits(result.n),
         lag_s=scenario.actuator.lag_s,
+        tracking_tube_rad=scenario.tracking_tube_rad,
     )
 
 
@@ -130,6 +131,9 @@ def _print_run(result, summary: dict, out: str | None) -> None:
     print(
         f"{label} on {result.scenario}: {summary['simulated_s']:.4g} s simulated in {result.wall_s:.3f} s wall"
     )
+    if summary["tracking_lost"]:
+        print(f"  tracking  LOST at t = {summary['tracking_lost_at_s']:.4g} s "
+              f"(|e| > {summary['tracking_tube_rad']:g} rad)")  # fmt: skip
     if "not_measured" in summary:
         print(f"  metrics not measured: {summary['not_measured']}")
     for name, w in summary.get("tracking", {}).items():
@@ -171,6 +175,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if args.out:
         progress(3, stages, f"writing {args.out}")
         _write_simulation(Path(args.out), result, summary)
+    if summary["tracking_lost"]:  # a verdict on the law, not a failure of the computation
+        print(f"fivebar-smc simulate: warning: tracking lost at t = {summary['tracking_lost_at_s']:.4g} s: "
+              f"a joint error left the scenario's tube of {summary['tracking_tube_rad']:g} rad "
+              "(tracking_tube_rad); the run itself did not diverge", file=sys.stderr)  # fmt: skip
     if args.json:
         print(json.dumps(summary))
         return 0
