@@ -23,7 +23,6 @@ from ..controllers import (
     make_controller,
 )
 from ..dynamics.mechanism import load_mechanism
-from ..dynamics.model import load_functions
 from ..errors import InputError, SimulationDivergedError
 from ..storage.provenance import software
 from ..storage.records import from_record, to_record
@@ -31,7 +30,6 @@ from .closed_loop import ClosedLoop, build_closed_loop
 from .integration import Integration
 from .joint_trajectory import validate_path
 from .mujoco_loop import simulate_mujoco
-from .plant import five_bar_control_model, five_bar_plant, model_values, plant_values
 from .result import SimulationResult
 from .run_setup import run_identity, run_setup, scenario_mechanism
 from .sampled_loop import SampledLoop, build_sampled_loop
@@ -343,14 +341,14 @@ def batch_inputs(
     """
     x0s, ps = [], []
     for sc in scenarios:
-        require_five_bar(sc, "a batch")
+        setup = run_setup(sc, functions)
         try:
-            theta0, dtheta0 = run_setup(sc, functions).initial_state()
+            theta0, dtheta0 = setup.initial_state()
         except InputError as exc:
             raise InputError(f"{sc.name}: {exc}") from None
-        plant, model = plant_values(sc), model_values(sc)
+        plant, model = setup.plant_values(), setup.model_values()
         if loop is None:
-            x0s.append(np.concatenate([theta0, dtheta0, controller.initial_state(2)]))
+            x0s.append(np.concatenate([theta0, dtheta0, controller.initial_state(setup.n)]))
             ps.append(np.concatenate([plant, model]))
         else:
             x0s.append(loop.initial_state(controller, theta0, dtheta0))
@@ -404,32 +402,26 @@ def run_batch(
     ctrl = (
         make_controller(controller, surface=surface) if isinstance(controller, str) else controller
     )
-    functions = functions or load_functions()
     first = scenarios[0]
-    require_five_bar(first, "run_batch")
-    p_true = first.plant.vector()
-    trajectory = run_setup(first, functions).trajectory
-    validate_path(trajectory, functions, p_true, first.duration_s, first.dt_s)
+    setup = run_setup(first, functions)
+    functions, ctrl = setup.functions, for_joints(ctrl, setup.n)
+    validate_path(setup.trajectory, functions, setup.p_true, first.duration_s, first.dt_s)
     loop, rollout = loop_and_rollout(
-        five_bar_plant(first, functions), ctrl, five_bar_control_model(first, functions),
-        trajectory=trajectory, steps=first.loop_steps, integration=Integration(dt=first.dt_s),
-        hardware=first.hardware, cache_key=run_identity(first).loop(ctrl),
+        setup.plant(), ctrl, setup.model(),
+        trajectory=setup.trajectory, steps=first.loop_steps, integration=Integration(dt=first.dt_s),
+        hardware=first.hardware, cache_key=setup.identity.loop(ctrl),
     )  # fmt: skip
     inputs = loop.inputs(first.loop_steps, first.dt_s)
     x0s, ps = batch_inputs(ctrl, scenarios, functions, loop)
     outs = rollout.batch(
         [(x0s[:, k], ps[:, k], *inputs.args) for k in range(len(scenarios))], threads
     )
-    times = inputs.times
+    times, n, tolerance = inputs.times, loop.n, setup.plant().margin_tolerance
     results = []
     for sc, (xs, ys) in zip(scenarios, outs, strict=True):
         signals = {**inputs.desired, **loop.split(ys)}
         r = SimulationResult.from_arrays(
-            times, xs[:2].T, xs[2:4].T, signals, 2, _labels(ctrl, sc), "rk4", 0.0
+            times, xs[:n].T, xs[n : 2 * n].T, signals, n, _labels(ctrl, sc), "rk4", 0.0
         )
-        results.append(
-            check_divergence(
-                r, xs, signals, five_bar_plant(sc, functions).margin_tolerance, "return"
-            )
-        )
+        results.append(check_divergence(r, xs, signals, tolerance, "return"))
     return results

@@ -225,16 +225,5 @@ def five_bar_control_model(scenario: Scenario, functions: dict[str, ca.Function]
         the paper's (38) without the disturbance term.
     """
     return ControlModel.from_mass_coriolis(
-        functions["mass_coriolis"], model_values(scenario), LENGTHS
+        functions["mass_coriolis"], scenario.estimated_plant().vector(), LENGTHS
     )
-
-
-def plant_values(scenario: Scenario) -> np.ndarray:
-    """The values of :func:`five_bar_plant`'s parameters: Table 1's 17, then ``p_env``
-    (what a batch of scenarios needs, without building each one's expressions)."""
-    return np.concatenate([scenario.plant.vector(), environment_values(scenario)])
-
-
-def model_values(scenario: Scenario) -> np.ndarray:
-    """The values of :func:`five_bar_control_model`'s parameters: the estimated plant's 17."""
-    return scenario.estimated_plant().vector()

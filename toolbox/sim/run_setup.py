@@ -26,6 +26,7 @@ from .desired_path import Trajectory
 from .joint_trajectory import JointTrajectory, desired_path
 from .plant import (
     Plant,
+    environment_values,
     five_bar_control_model,
     five_bar_plant,
     mechanism_control_model,
@@ -100,6 +101,19 @@ class RunSetup:
             return mechanism_control_model(self.functions, estimated, self.mechanism.geometry_index)
 
         return self._kept(_PARTS, ("model", self.p_true.tobytes(), sc.estimate_com_scale), build)
+
+    def plant_values(self) -> np.ndarray:
+        """The values :meth:`plant`'s parameters take, without building it (what a batch of
+        scenarios needs): the true parameters, then ``(Fc, Fv, epsilon, d_1 .. d_n, onset)``."""
+        return np.concatenate([self.p_true, environment_values(self.scenario, self.n)])
+
+    def model_values(self) -> np.ndarray:
+        """The values :meth:`model`'s parameters take, without building it: the true
+        parameters with every centre-of-mass distance times ``estimate_com_scale``."""
+        sc = self.scenario
+        if sc.is_five_bar:  # Table 1's parameters, scaled as the five-bar's model reads them
+            return sc.estimated_plant().vector()
+        return self.mechanism.estimated(self.p_true, sc.estimate_com_scale)
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """``(theta0, dtheta0)`` (rad, rad/s), validated: from ``initial_theta_rad``, else the

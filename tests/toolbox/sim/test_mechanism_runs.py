@@ -12,6 +12,7 @@ from cli_runs import run
 
 from fivebar_smc.derivation.description import description_text
 from fivebar_smc.toolbox.controllers import make_controller
+from fivebar_smc.toolbox.dynamics.mechanism import load_mechanism
 from fivebar_smc.toolbox.errors import InputError
 from fivebar_smc.toolbox.sim.experiment import RecordedMechanismWarning, rerun, run_experiment
 from fivebar_smc.toolbox.sim.scenario import scenario_from_toml
@@ -398,3 +399,23 @@ def test_a_scenario_sets_its_tube_and_a_bad_one_is_refused():
     assert replace(BUILTIN["paper"], tracking_tube_rad=0.1).tracking_tube_rad == 0.1
     with pytest.raises(InputError, match="tracking_tube_rad"):
         replace(BUILTIN["paper"], tracking_tube_rad=0.0)
+
+
+@pytest.mark.parametrize("mechanism", sorted(SCENARIOS))
+def test_a_batch_on_a_described_mechanism_equals_its_single_runs(tmp_path, mechanism):
+    # run_batch on any mechanism (1, 2 or 3 joints, gravity or not): each result bit for bit
+    # what run_experiment gives, the scenarios differing in masses and the disturbance.
+    from dataclasses import replace
+
+    from fivebar_smc.toolbox.sim.experiment import run_batch
+
+    base = replace(_scenario(tmp_path, mechanism), duration_s=1.0)
+    masses = [n for n in load_mechanism(base.mechanism).parameter_names if n.startswith("m")]
+    scenarios = [replace(base, name=f"s{k}", parameters=((masses[0], 0.5 + 0.3 * k),),
+                         disturbance=replace(base.disturbance, torque_Nm=(0.1 * k,)))
+                 for k in range(3)]  # fmt: skip
+    batch = run_batch("smc", scenarios)
+    for sc, r in zip(scenarios, batch, strict=True):
+        single = run_experiment("smc", sc)
+        assert np.array_equal(r.theta, single.theta) and np.array_equal(r.u, single.u)
+    assert not np.array_equal(batch[0].theta, batch[2].theta)  # the parameters reached the runs
