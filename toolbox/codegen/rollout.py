@@ -19,16 +19,13 @@ warning says so once.
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import hashlib
-import io
 import os
 import shutil
 import tempfile
 import threading
 import warnings
-from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,7 +38,7 @@ from ..storage.cache import cached_build
 from ..storage.memo import by_identity, memo
 from .passes import PREPARE, lowered
 from .schedule import scheduled_source
-from .toolchain import c_compiler, compile_shared
+from .toolchain import c_compiler, compile_shared, native_stderr_captured
 
 #: No fast-math (results stay those of the virtual machine). Hidden visibility and no
 #: semantic interposition let the compiler inline CasADi's helpers (casadi_sq, casadi_sign ...)
@@ -209,25 +206,6 @@ def kept_state_rows(states: int | None, nx: int) -> int:
     return int(states)
 
 
-@contextlib.contextmanager
-def _native_stderr_captured() -> Iterator[None]:
-    """Keep what native code writes to the process's stderr (file descriptor 2) from the
-    user's terminal while inside; the failure itself reaches the caller as an exception."""
-    with contextlib.redirect_stderr(io.StringIO()):  # CasADi prints through Python's sys.stderr
-        try:
-            saved = os.dup(2)
-        except OSError:  # no stderr to protect
-            yield
-            return
-        with tempfile.TemporaryFile() as sink:  # and native code straight to the descriptor
-            os.dup2(sink.fileno(), 2)
-            try:
-                yield
-            finally:
-                os.dup2(saved, 2)
-                os.close(saved)
-
-
 class VMRollout:
     """A rollout function ``(x0, p, ref, ref_end) -> (x, y)`` in CasADi's virtual machine.
 
@@ -257,7 +235,7 @@ class VMRollout:
     def __call__(self, *args) -> tuple[np.ndarray, np.ndarray]:
         """States ``(nx, steps + 1)`` and stacked outputs ``(ny, steps + 1)``."""
         inputs = self._inputs(args)
-        with _native_stderr_captured():  # SUNDIALS' failures dump the inputs to stderr
+        with native_stderr_captured():  # SUNDIALS' failures dump the inputs to stderr
             xs, ys = self.casadi(*inputs)
         return xs.full()[:, :: self.every], ys.full()[:, :: self.every]
 

@@ -1,10 +1,15 @@
-"""The system's C compiler: finding it and building a shared library with it."""
+"""The system's C compiler: finding it and building a shared library with it; keeping what
+native code (a compiled library, SUNDIALS inside CasADi) prints off the user's terminal."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import shutil
 import subprocess
+import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 from ..errors import ComputationError
@@ -37,3 +42,22 @@ def compile_shared(
     if done.returncode != 0:
         raise ComputationError(f"{' '.join(cmd)} failed: {done.stderr.strip()[:2000]}")
     return library
+
+
+@contextlib.contextmanager
+def native_stderr_captured() -> Iterator[None]:
+    """Keep what native code writes to the process's stderr (file descriptor 2) from the
+    user's terminal while inside; the failure itself reaches the caller as an exception."""
+    with contextlib.redirect_stderr(io.StringIO()):  # CasADi prints through Python's sys.stderr
+        try:
+            saved = os.dup(2)
+        except OSError:  # no stderr to protect
+            yield
+            return
+        with tempfile.TemporaryFile() as sink:  # and native code straight to the descriptor
+            os.dup2(sink.fileno(), 2)
+            try:
+                yield
+            finally:
+                os.dup2(saved, 2)
+                os.close(saved)
