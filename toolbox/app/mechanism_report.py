@@ -165,12 +165,21 @@ def render(mechanism: Mechanism, data: dict, checks: dict, provenance: str) -> s
         "arms, a maximal-coordinate constrained model for closed chains) cross-checks every "
         "built-in in `tests/derivation/test_independent_models.py`.",
         "",
+        "Each requirement is computed for this mechanism from the quantities compared (their "
+        "scale, the conditioning of the closure at the states, the solver's own tolerance): "
+        "DESIGN §15, \"Allowances\". ε is the double-precision machine epsilon.",
+        "",
         "| check | measured | required | verdict |",
         "|---|---|---|---|",
     ]  # fmt: skip
-    for v in verdicts(checks):
+    judged = verdicts(checks)
+    for v in judged:
         verdict = "not run" if v.passed is None else ("pass" if v.passed else "**FAIL**")
         lines.append(f"| {v.description} | {v.measured} | {v.required} | {verdict} |")
+    failed = [v for v in judged if v.passed is False]
+    if failed:
+        lines += ["", "What the failures mean:", ""]
+        lines += [f"* `{v.name}`: {v.meaning}." for v in failed]
     lines += ["", *_parameters(mechanism, 7 if closed else 6)]
     return "\n".join([*lines, ""])
 

@@ -378,6 +378,8 @@ class Verdict:
     measured: str
     required: str
     passed: bool | None
+    #: What a failure would mean (a wrong model, or a numerical limit met): the report says it.
+    meaning: str = ""
 
 
 def _g(x: float) -> str:

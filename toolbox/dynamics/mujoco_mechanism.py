@@ -408,6 +408,59 @@ class MujocoMechanism:
         """
         return self.accelerations_of_all(tau, exact=True)[self.active]
 
+    def soft_constraint_terms(self, tau: np.ndarray) -> dict[str, np.ndarray | float]:
+        """What MuJoCo's soft closures are predicted to change, from its own terms at the state.
+
+        MuJoCo's constraint solver finds the force ``f = -(A + R)^-1 (J qacc_0 - aref)`` with
+        ``A = J M^-1 J^T``, ``qacc_0 = M^-1 qfrc_smooth`` and the regularisation ``R =
+        (1 - d)/d diag(A)`` of the impedance ``d`` (``solimp``; ``efc_R``), where the rigid
+        solve takes ``f = -A^-1 (J qacc_0 + J_dot v)``. On a state that closes the loops
+        (``J v = 0``, no position residual) ``aref = -J_dot v``, so the soft accelerations
+        differ from the rigid ones by ``M^-1 J^T (A^-1 - (A + R)^-1) (J qacc_0 + J_dot v)``.
+
+        Parameters
+        ----------
+        tau : array_like, shape (n_a,)
+            Generalized forces on the actuated coordinates (N m).
+
+        Returns
+        -------
+        dict
+            ``deviation``: that difference on the actuated coordinates, in ours (rad/s²),
+            shape (n_a,), zero without closures; ``kkt_condition``: the 2-norm condition
+            number of the rigid solve's matrix (of ``M`` without closures);
+            ``unconstrained``: ``qacc_0`` in our coordinates (rad/s²), shape (n,), the scale
+            of the terms the constraint forces cancel.
+
+        Raises
+        ------
+        ValueError
+            MuJoCo holds other constraint rows than the closures' (3 per ``connect``).
+        """
+        mj, m, d = self._mj, self.model, self.data
+        self._apply(tau)
+        mj.mj_forward(m, d)
+        M = full_mass_matrix(m, d)
+        qacc0 = np.linalg.solve(M, d.qfrc_smooth)
+        unconstrained = self.T @ qacc0[self._dof]
+        if not self._closures:
+            return {"deviation": np.zeros(len(self.active)), "kkt_condition": float(np.linalg.cond(M)),
+                    "unconstrained": unconstrained}  # fmt: skip
+        if d.nefc != 3 * len(self._closures):
+            raise ValueError(f"{d.nefc} constraint rows, expected 3 per closure (no contacts, "
+                             "no limits in a generated model)")  # fmt: skip
+        J, J_dot = self._closure_jacobian(with_dot=True)
+        # A connect's rows are x, y, z in order; the z row is empty in the plane.
+        R = np.diag([d.efc_R[i] for i in range(d.nefc) if i % 3 != 2])
+        A = J @ np.linalg.solve(M, J.T)
+        b = J @ qacc0 + J_dot @ d.qvel
+        df = np.linalg.solve(A, b) - np.linalg.solve(A + R, b)
+        dq = np.linalg.solve(M, J.T @ df)
+        nc = J.shape[0]
+        kkt = np.block([[M, J.T], [J, np.zeros((nc, nc))]])
+        return {"deviation": (self.T @ dq[self._dof])[self.active],
+                "kkt_condition": float(np.linalg.cond(kkt)), "unconstrained": unconstrained}  # fmt: skip
+
     def step(self, tau: np.ndarray | None = None) -> None:
         """One ``mj_step`` with ``tau`` (N m, shape (n_a,)) or, if None, the torques last applied."""
         if tau is not None:
