@@ -36,6 +36,7 @@ from ..codegen.toolchain import c_compiler, native_stderr_captured
 from .checks import (
     States,
     Verdict,
+    _batched,
     _g,
     _max_rel,
     compiled_functions,
@@ -56,7 +57,7 @@ ROUNDINGS = 1000
 #: workspace before the next starts.
 ENERGY_PIECE_S = 0.05
 #: A free motion that leaves the regular workspace sooner (s) is too short to judge.
-MIN_ENERGY_SPAN_S = 0.1
+MIN_ENERGY_SPAN_S = 0.02
 #: Global error of the integrated energy, in units of CVODES' tolerance per step taken:
 #: each step keeps its local error estimate below the tolerance, and the estimate may be
 #: an order of magnitude optimistic; T and V add the position and rate errors.
@@ -216,19 +217,30 @@ def _millisecond_steps(
 
 
 def energy_check(
-    mechanism: Mechanism, p: np.ndarray, duration: float = 2.0, tol: float = 1e-13
+    mechanism: Mechanism,
+    p: np.ndarray,
+    duration: float = 2.0,
+    tol: float = 1e-13,
+    fallback: np.ndarray | None = None,
 ) -> dict[str, object]:
     """Relative drift of T + V in free motion from the example configuration, rates 0.3
     rad/s (:func:`free_motion`), relative to the largest kinetic energy reached (V's zero is
     arbitrary; by conservation V's range is at most T's), and the drift CVODES allows
     (:data:`ENERGY_STEP_FACTOR` × ``tol`` × its steps). ``{"not_run": reason}`` where the
     example configuration is not regular or the motion leaves the regular workspace within
-    :data:`MIN_ENERGY_SPAN_S`."""
+    :data:`MIN_ENERGY_SPAN_S`.
+
+    ``fallback`` (rad, shape (n_a,)): where the example configuration (the description's
+    ``ik_seed_rad``, which a user may leave out or fit to other lengths) is not regular, the
+    motion starts there instead (``run_all`` passes its first random valid state)."""
     F, na = mechanism.functions(), mechanism.n
-    x0 = np.concatenate([mechanism.example_theta(), np.full(na, 0.3)])
+    start = np.array(mechanism.example_theta(), float)
+    if not _regular(mechanism, start[:, None], p)[0] and fallback is not None:
+        start = np.asarray(fallback, float)
+    x0 = np.concatenate([start, np.full(na, 0.3)])
     if not _regular(mechanism, x0[:na, None], p)[0]:
-        return {"not_run": f"the example configuration {tuple(x0[:na])} rad does not close the loop "
-                f"or has a type-2 measure below {SINGULARITY_TOLERANCE:g}"}  # fmt: skip
+        return {"not_run": f"no regular configuration to start from (the example {tuple(x0[:na])} "
+                f"rad does not close the loop or has a type-2 measure below {SINGULARITY_TOLERANCE:g})"}  # fmt: skip
     xs, steps, stopped = free_motion(mechanism, p, x0, duration, tol)
     k = xs.shape[1]
     span = (k - 1) / 1000
@@ -243,23 +255,27 @@ def energy_check(
             "max_kinetic_energy_J": float(T.max()), "potential_energy_range_J": float(np.ptp(V)),
             "max_relative_drift": float(np.abs(E - E[0]).max() / T.max()),
             "allowed_drift": ENERGY_STEP_FACTOR * tol * max(steps, 1),
+            "start_rad": [float(v) for v in x0[:na]],
             "min_type2_measure": float(_type2(mechanism, xs[:na], p).min()),
             "joint_travel_rad": float(np.abs(xs[:na] - x0[:na, None]).max())}  # fmt: skip
 
 
-def _ik_allowances(mechanism: Mechanism, theta: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Per state (rows of ``theta``), the error ik's Newton steps may leave (rad): they run
-    until the residual fk(θ) − P is rounding of the positions (ε × the length scale; ε π for
-    an orientation), which the inverse of the task Jacobian at θ maps to the angles; plus
-    the rounding of the angles themselves (ε π); :data:`ROUNDINGS` of each."""
-    F, na = mechanism.functions(), mechanism.n
-    th, ps = ca.SX.sym("theta", na), ca.SX.sym("p", len(p))
-    jac = ca.Function("J", [th, ps], [ca.jacobian(F["fk"](th, ps)[0], th)])
-    scale = [length_scale(mechanism, p)] * 2 + [math.pi] * (mechanism.task_size - 2)
+def _ik_allowances(
+    mechanism: Mechanism, theta: np.ndarray, residual: np.ndarray, p: np.ndarray
+) -> np.ndarray:
+    """Per state (rows of ``theta``), the angle error ik may leave (rad). ik runs a fixed
+    number of Newton steps, not to a tolerance: what it leaves is its residual fk(ik(P)) − P
+    at the state (``residual``, rows; at most 1e-9 m, the acceptance validation applies),
+    which the inverse of the task Jacobian maps to the angles (twice, for the
+    linearisation); plus :data:`ROUNDINGS` roundings of the positions (ε × the length scale;
+    ε π for an orientation) through that inverse and of the angles themselves (ε π)."""
+    jac = _batched(mechanism.functions()["jacobian"], len(theta), theta.T, p)
+    scale = np.diag([length_scale(mechanism, p)] * 2 + [math.pi] * (mechanism.task_size - 2))
     out = []
-    for t in theta:
-        inv = np.linalg.solve(np.array(jac(t, p)), np.diag(scale))
-        out.append(ROUNDINGS * EPS * (np.linalg.norm(inv, 2) + math.pi))
+    for J, r in zip(jac, residual, strict=True):
+        inv = np.linalg.inv(J)
+        rounding = ROUNDINGS * EPS * (np.linalg.norm(inv @ scale, 2) + math.pi)
+        out.append(2 * np.linalg.norm(inv, 2) * np.linalg.norm(r) + rounding)
     return np.array(out)
 
 
@@ -271,9 +287,9 @@ def kinematics_check(mechanism: Mechanism, states: States) -> dict[str, object]:
     The closure's allowance is :data:`ROUNDINGS` × ε × the length scale over the state's
     type-2 measure (the closure's solve amplifies the positions' rounding by the inverse of
     its passive block). ik's branch is its seed's: only states on that branch (where ik
-    lands near θ) can return θ, so the states it maps to another branch, and those its
+    lands near θ, with the same sign of det J) can return θ, so the states it maps to another branch, and those its
     continuation does not reach (fk(ik(P)) more than 1e-9 m from P), are counted, not
-    compared; each compared state meets :func:`_ik_allowances`."""
+    compared; each compared state meets :func:`_ik_allowances` (from its residual)."""
     F, p, theta = mechanism.functions(), mechanism.defaults, states.theta
     k = len(theta)
     out: dict[str, object] = {"states": k, "max_loop_closure_m": None, "max_ik_fk_error_rad": None,
@@ -287,13 +303,17 @@ def kinematics_check(mechanism: Mechanism, states: States) -> dict[str, object]:
     if "ik" in F:
         P = F["fk"].map(k)(theta.T, p)[0]
         back = np.array(F["ik"].map(k)(P, p))
-        reached = np.abs(np.array(F["fk"].map(k)(back, p)[0]) - np.array(P)).max(axis=0) <= 1e-9
+        residual = np.array(F["fk"].map(k)(back, p)[0]) - np.array(P)  # (task size, k)
+        reached = np.abs(residual).max(axis=0) <= 1e-9
         wrapped = np.abs(np.angle(np.exp(1j * (back - theta.T)))).max(axis=0)
-        same = reached & (wrapped < 1e-3)
+        # Branches meet at type-1 singularities, where det J changes sign: near one, the
+        # other branch's solution may lie within 1e-3 rad, so the sign tells them apart.
+        det = [np.linalg.det(_batched(F["jacobian"], k, x, p)) for x in (theta.T, back)]
+        same = reached & (wrapped < 1e-3) & (np.sign(det[0]) == np.sign(det[1]))
         out["ik_other_branch"] = int((reached & ~same).sum())
         out["ik_not_reached"] = int((~reached).sum())
         if same.any():
-            allowed = _ik_allowances(mechanism, theta[same], p)
+            allowed = _ik_allowances(mechanism, theta[same], residual[:, same].T, p)
             out.update(max_ik_fk_error_rad=float(wrapped[same].max()),
                        max_ik_fk_allowed_rad=float(allowed.max()),
                        ik_fk_worst_ratio=float((wrapped[same] / allowed).max()))  # fmt: skip
@@ -414,14 +434,15 @@ def run_all(mechanism: Mechanism) -> dict[str, object]:
     the gravity parameters at zero, where gravity is a parameter)."""
     states = sample_states(mechanism)
     p, F = mechanism.defaults, mechanism.functions()
+    fallback = states.theta[0] if len(states.theta) else None
     gravity = [i for i, n in enumerate(mechanism.parameter_names)
                if mechanism.description.roles[n] == {"gravity"}]  # fmt: skip
     no_gravity = None
     if gravity:
         p0 = p.copy()
         p0[gravity] = 0.0
-        no_gravity = _guarded(energy_check, mechanism, p0)
-    out: dict[str, object] = {"energy": _guarded(energy_check, mechanism, p),
+        no_gravity = _guarded(energy_check, mechanism, p0, 2.0, 1e-13, fallback)
+    out: dict[str, object] = {"energy": _guarded(energy_check, mechanism, p, 2.0, 1e-13, fallback),
                               "energy_without_gravity": no_gravity}  # fmt: skip
     if not len(states.theta):
         none = {"not_run": "no valid state: the loop closes nowhere clear of singularities"}
@@ -467,7 +488,8 @@ def _verdict(name: str, description: str, figures: dict, measured, required, pas
     meaning = MEANINGS[name.removesuffix("_without_gravity")]
     if "not_run" in figures:
         return Verdict(name, description, f"not run: {figures['not_run']}", "", None, meaning)
-    return Verdict(name, description, measured(), required(), passed(), meaning)
+    # bool(): a NumPy comparison gives np.bool_, which `passed is False` would not catch.
+    return Verdict(name, description, measured(), required(), bool(passed()), meaning)
 
 
 def _matrix_verdicts(c: dict) -> list[Verdict]:
@@ -501,7 +523,7 @@ def _energy_verdicts(c: dict) -> list[Verdict]:
         if e is None:
             continue
         span = ("" if "not_run" in e else
-                f", {e['duration_s']:g} s of {e['requested_s']:g} "
+                f" from θa = ({', '.join(f'{v:.3g}' for v in e['start_rad'])}) rad, {e['duration_s']:g} s of {e['requested_s']:g} "
                 f"({'the whole span' if e['stopped'] is None else e['stopped']}), CVODES tol {e['integrator_tolerance']:g}")  # fmt: skip
         out.append(_verdict(
             "energy" if key == "energy" else key, label + span, e,
@@ -530,13 +552,20 @@ def _kinematics_verdicts(c: dict) -> list[Verdict]:
                 "reached from the seed, a path that validation refuses; neither is compared)")  # fmt: skip
         if err is None and "not_run" not in kin:
             out.append(
-                Verdict("ik_fk", desc, "no state on the seed's branch", "", None, MEANINGS["ik_fk"])
+                Verdict(
+                    "ik_fk",
+                    desc,
+                    "not run: no state on the seed's branch (a description's ik_seed_rad sets it)",
+                    "",
+                    None,
+                    MEANINGS["ik_fk"],
+                )
             )
         else:
             out.append(_verdict("ik_fk", desc, kin,
                                 lambda: f"max error {_g(err)} rad ({_g(kin['ik_fk_worst_ratio'])} of its "
                                         "state's allowance at worst)",
-                                lambda: f"each ≤ {ROUNDINGS} ε (‖J⁻¹‖ × position scale + π), up to "
+                                lambda: f"each ≤ 2 ‖J⁻¹‖ × its residual fk(ik) − P + {ROUNDINGS} ε (‖J⁻¹‖ × position scale + π), up to "
                                         f"{_g(kin['max_ik_fk_allowed_rad'])} rad",
                                 lambda: kin["ik_fk_worst_ratio"] <= 1))  # fmt: skip
     return out
