@@ -308,7 +308,8 @@ def kinematics_check(mechanism: Mechanism, states: States) -> dict[str, object]:
         wrapped = np.abs(np.angle(np.exp(1j * (back - theta.T)))).max(axis=0)
         # Branches meet at type-1 singularities, where det J changes sign: near one, the
         # other branch's solution may lie within 1e-3 rad, so the sign tells them apart.
-        det = [np.linalg.det(_batched(F["jacobian"], k, x, p)) for x in (theta.T, back)]
+        with np.errstate(invalid="ignore"):  # ik gives NaN where it fails: not reached
+            det = [np.linalg.det(_batched(F["jacobian"], k, x, p)) for x in (theta.T, back)]
         same = reached & (wrapped < 1e-3) & (np.sign(det[0]) == np.sign(det[1]))
         out["ik_other_branch"] = int((reached & ~same).sum())
         out["ik_not_reached"] = int((~reached).sum())
