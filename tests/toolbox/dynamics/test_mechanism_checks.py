@@ -13,6 +13,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from fivebar_smc.toolbox.app.cli import main
+from fivebar_smc.toolbox.app.mechanism_report import render
 from fivebar_smc.toolbox.dynamics.mechanism import Mechanism, load_mechanism
 from fivebar_smc.toolbox.dynamics.mechanism_checks import run_all, verdicts
 
@@ -202,11 +203,17 @@ def test_a_wrong_mass_matrix_fails_the_checks_that_would_see_it(tmp_path):
     wrong_text = UPRIGHT_FIVE_BAR.replace("inertia = 0.0013", "inertia = 0.00169")
     wrong = _load(tmp_path, wrong_text.replace("upright-five-bar", "wrong-five-bar"), "wrong")
     bad = _WrongMass(right.description, right.text, right.source, wrong=wrong)
-    judged = {v.name: v for v in verdicts(run_all(bad))}
+    checks = run_all(bad)
+    judged = {v.name: v for v in verdicts(checks)}
     failed = {name for name, v in judged.items() if v.passed is False}
     assert {"energy", "skew_symmetry", "sympy_vs_casadi", "mujoco_soft", "mujoco_exact"} <= failed
-    # A failure says what it would mean.
+    # A failure says what it would mean, in the report too.
     assert "wrong model" in judged["mujoco_exact"].meaning
+    entry, _ = right.functions_entry()
+    data = json.loads((entry / "report_data.json").read_text())
+    text = render(bad, data, checks, "Made for a test.")
+    assert "**FAIL**" in text and "What the failures mean:" in text
+    assert "* `mujoco_exact`: a wrong model" in text
     # The checks that do not read M_a still pass.
     assert judged["loop_closure"].passed is True
 
