@@ -45,6 +45,7 @@ from .checks import (
     state_inputs,
 )
 from .mechanism import Mechanism
+from .mechanism_functions import CLOSURE_TOLERANCE, solves_by_newton
 from .model import SINGULARITY_TOLERANCE
 from .mujoco_mechanism import MujocoMechanism
 from .mujoco_model import SOLIMP, SOLREF, routed_warnings
@@ -296,8 +297,12 @@ def kinematics_check(mechanism: Mechanism, states: States) -> dict[str, object]:
                               "ik_other_branch": None, "ik_not_reached": None}  # fmt: skip
     if mechanism.description.linkage.closures:
         residual = np.abs(np.array(F["loop_closure"].map(k)(theta.T, p))).max(axis=0)
-        allowed = ROUNDINGS * EPS * length_scale(mechanism, p) / _type2(mechanism, theta.T, p)
-        out.update(max_loop_closure_m=float(residual.max()),
+        rounding = ROUNDINGS * EPS * length_scale(mechanism, p) / _type2(mechanism, theta.T, p)
+        newton = solves_by_newton(mechanism.description)
+        # Newton's steps are accepted up to CLOSURE_TOLERANCE (fk refuses beyond it).
+        allowed = rounding + (CLOSURE_TOLERANCE if newton else 0.0)
+        out.update(newton=newton, short_of_rounding=int((residual > rounding).sum()),
+                   max_loop_closure_m=float(residual.max()),
                    max_loop_closure_allowed_m=float(allowed.max()),
                    loop_closure_worst_ratio=float((residual / allowed).max()))  # fmt: skip
     if "ik" in F:
@@ -419,6 +424,23 @@ def mujoco_check(mechanism: Mechanism, states: States) -> dict[str, object]:
             "closed": bool(mechanism.description.linkage.closures)}  # fmt: skip
 
 
+def _subset(states: States, keep: np.ndarray) -> States:
+    return States(states.theta[keep], states.passive[keep], states.dtheta[keep], states.tau[keep])
+
+
+def _closed_to_rounding(mechanism: Mechanism, states: States, p: np.ndarray) -> np.ndarray:
+    """Per state, whether the loop closes to rounding (Rε × length scale / type-2 measure;
+    every state of a serial mechanism). Newton's steps may stop short of it, within their
+    acceptance: there Ṁ_a by AD differentiates the unfinished steps, not the constrained
+    motion, so the skew-symmetry identity is not the model's to meet."""
+    if not mechanism.description.linkage.closures:
+        return np.ones(len(states.theta), bool)
+    k, F = len(states.theta), mechanism.functions()
+    residual = np.abs(np.array(F["loop_closure"].map(k)(states.theta.T, p))).max(axis=0)
+    rounding = ROUNDINGS * EPS * length_scale(mechanism, p) / _type2(mechanism, states.theta.T, p)
+    return residual <= rounding
+
+
 def _guarded(check, *args) -> dict[str, object]:
     """``check(*args)``, or ``{"not_run": reason}`` where it raises: a check that cannot run on
     a mechanism is reported as such in its report, and ``derive`` goes on to the others."""
@@ -451,7 +473,11 @@ def run_all(mechanism: Mechanism) -> dict[str, object]:
                                              "backends", "mujoco")}}  # fmt: skip
     s2 = float(_type2(mechanism, states.theta.T, p).min())
     mm = _guarded(mass_matrix_figures, F, p, states.theta.T)
-    sk = _guarded(skew_symmetry_check, F, p, _first(states, 100))
+    rounded = _closed_to_rounding(mechanism, states, p)
+    skew_states = _first(_subset(states, rounded), 100)
+    sk = _guarded(skew_symmetry_check, F, p, skew_states)
+    if "not_run" not in sk:
+        sk["not_closed_to_rounding"] = int((~rounded).sum())
     return {"mass_matrix": mm if "not_run" in mm else {**mm, "min_type2_measure": s2},
             "skew_symmetry": sk if "not_run" in sk else {**sk, "min_type2_measure": s2},
             **out, "kinematics": _guarded(kinematics_check, mechanism, states),
@@ -508,7 +534,10 @@ def _matrix_verdicts(c: dict) -> list[Verdict]:
                  lambda: f"min eigenvalue > {_g(mm_floor())}, asymmetry ≤ {_g(mm_floor())} "
                          f"({ROUNDINGS} ε × max eigenvalue {_g(mm['max_eigenvalue'])})",
                  lambda: mm["min_eigenvalue"] > mm_floor() and mm["max_asymmetry"] <= mm_floor()),
-        _verdict("skew_symmetry", f"Ṁ_a − 2C_a skew-symmetric (Ṁ_a by AD), {sk.get('states', 0)} states", sk,
+        _verdict("skew_symmetry", f"Ṁ_a − 2C_a skew-symmetric (Ṁ_a by AD), {sk.get('states', 0)} states"
+                 + (f" where the loop closes to rounding ({sk['not_closed_to_rounding']} sampled states, where "
+                    "Newton's steps stopped short of it within their acceptance, left out: there AD differentiates "
+                    "the unfinished steps)" if sk.get("not_closed_to_rounding") else ""), sk,
                  lambda: f"max abs(N + Nᵀ) = {_g(sk['max_abs_symmetric_part'])}",
                  lambda: f"≤ {_g(skew_allowed())} ({ROUNDINGS} ε × max abs Ṁ_a {_g(sk['max_abs_M_dot'])} / "
                          f"min type-2 measure {_g(sk['min_type2_measure'])}²)",
@@ -542,8 +571,10 @@ def _kinematics_verdicts(c: dict) -> list[Verdict]:
         out.append(_verdict("loop_closure", f"loop closure at fk(θa), {kin.get('states', 0)} states", kin,
                             lambda: f"max residual {_g(kin['max_loop_closure_m'])} m "
                                     f"({_g(kin['loop_closure_worst_ratio'])} of its state's allowance at worst)",
-                            lambda: f"each ≤ {ROUNDINGS} ε × length scale / type-2 measure, up to "
-                                    f"{_g(kin['max_loop_closure_allowed_m'])} m",
+                            lambda: f"each ≤ {ROUNDINGS} ε × length scale / type-2 measure"
+                                    + (f" + {CLOSURE_TOLERANCE:g} m (Newton's acceptance; {kin['short_of_rounding']} "
+                                       "states short of rounding)" if kin["newton"] else "")
+                                    + f", up to {_g(kin['max_loop_closure_allowed_m'])} m",
                             lambda: kin["loop_closure_worst_ratio"] <= 1))  # fmt: skip
     if "not_run" in kin or kin["ik_other_branch"] is not None:
         err = kin.get("max_ik_fk_error_rad")

@@ -110,6 +110,15 @@ def _dyads(linkage: PlanarLinkage) -> list[tuple[tuple[str, str], tuple[str, str
     return out
 
 
+def solves_by_newton(description: MechanismDescription) -> bool:
+    """Whether the passive angles come from Newton's steps (not in closed form): a closed
+    chain whose closures are not all dyads, or whose description asks for ``newton``."""
+    linkage = description.linkage
+    if not linkage.passive_index:
+        return False
+    return description.solver != "auto" or _dyads(linkage) is None
+
+
 def _hadamard_ratio(A: ca.SX) -> ca.SX:
     """``|det A| / prod_j |A[:, j]|`` of a square ``A``: in [0, 1], 0 exactly where ``A`` loses
     rank, 1 where its columns are orthogonal, and unchanged by scaling a column (so the

@@ -127,6 +127,42 @@ point = "arm"
 ik_seed_rad = [-0.6, 0.4]
 """
 
+#: A 3-DOF closed chain whose closure is not a dyad (two passive links on one side): the
+#: passive angles come from Newton's steps, which stop short of rounding at a few states.
+NEWTON_CLOSED_CHAIN = """
+name = "newton-chain"
+gravity_m_s2 = [0.0, -9.81]
+
+[parameters]
+l0 = 0.25
+m = 0.4
+
+[[chains]]
+name = "left"
+links = [
+  { name = "11", length = 0.15, com = 0.075, mass = "m", inertia = 0.001, actuated = true },
+  { name = "12", length = 0.12, com = 0.06, mass = "m", inertia = 0.0008 },
+  { name = "13", length = 0.12, com = 0.06, mass = "m", inertia = 0.0008 },
+]
+
+[[chains]]
+name = "right"
+base_m = ["l0", 0.0]
+links = [
+  { name = "21", length = 0.15, com = 0.075, mass = "m", inertia = 0.001, actuated = true },
+  { name = "22", length = 0.12, com = 0.06, mass = "m", inertia = 0.0008, actuated = true },
+]
+
+[[closures]]
+points = ["left", "right"]
+
+[end_effector]
+point = "left"
+
+[assembly]
+passive_seed_rad = [0.6, -0.3]
+"""
+
 USER_MECHANISMS = {"upright": UPRIGHT_FIVE_BAR, "three-dof": THREE_DOF_CLOSED_CHAIN,
                    "absolute-arm": ABSOLUTE_ANGLE_ARM}  # fmt: skip
 
@@ -147,16 +183,16 @@ def _judge(checks: dict) -> list:
     return judged
 
 
-@pytest.mark.parametrize("key", list(USER_MECHANISMS))
+@pytest.mark.parametrize("key", [*USER_MECHANISMS, pytest.param("newton", marks=pytest.mark.slow)])
 def test_a_user_s_valid_mechanism_passes_every_check(tmp_path, key):
-    mechanism = _load(tmp_path, USER_MECHANISMS[key])
+    mechanism = _load(tmp_path, {**USER_MECHANISMS, "newton": NEWTON_CLOSED_CHAIN}[key])
     checks = run_all(mechanism)
     judged = {v.name: v for v in _judge(checks)}
     # Every check ran on these (MuJoCo and a C compiler are installed for the tests) but
     # ik on the 3-DOF chain, which has none.
     for name in ("mass_matrix", "skew_symmetry", "energy", "sympy_vs_casadi", "mujoco_exact"):
         assert judged[name].passed is True, judged[name]
-    assert ("ik_fk" in judged) == (key != "three-dof")
+    assert ("ik_fk" in judged) == (key not in ("three-dof", "newton"))
     assert ("loop_closure" in judged) == (key != "absolute-arm")
     # The allowance is the mechanism's own: shown in the required column with its figures.
     assert "1000 ε" in judged["skew_symmetry"].required
