@@ -111,7 +111,7 @@ def _c_example(target: CTarget) -> str:
     units = {name: unit for name, _, unit in target.parameters}
     groups = [list(g) for _, g in groupby(names, key=lambda x: (x.rstrip("0123456789_"), units[x]))]
     cells = [", ".join(_c_number(values[x]) for x in g) for g in groups]
-    width = max(len(cell) for cell in cells) + 1
+    width = max((len(cell) for cell in cells), default=0) + 1  # a mechanism may have no parameters
     rows = []
     for k, (g, cell) in enumerate(zip(groups, cells, strict=True)):
         cell += "," if k < len(groups) - 1 else ""
