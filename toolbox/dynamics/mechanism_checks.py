@@ -455,8 +455,13 @@ def _guarded(check, *args) -> dict[str, object]:
 def run_all(mechanism: Mechanism) -> dict[str, object]:
     """Every check of this module on the mechanism at its default parameters (energy also with
     the gravity parameters at zero, where gravity is a parameter)."""
-    states = sample_states(mechanism)
     p, F = mechanism.defaults, mechanism.functions()
+    none = {"not_run": "no valid state: the loop closes nowhere clear of singularities"}
+    try:
+        states = sample_states(mechanism)
+    except Exception as exc:  # as in _guarded: reported, so that derive still writes its report
+        none = {"not_run": f"no valid state could be drawn ({type(exc).__name__}: {exc})"[:240]}
+        states = States(*(np.zeros((0, mechanism.n)) for _ in range(4)))
     fallback = states.theta[0] if len(states.theta) else None
     gravity = [i for i, n in enumerate(mechanism.parameter_names)
                if mechanism.description.roles[n] == {"gravity"}]  # fmt: skip
@@ -468,7 +473,6 @@ def run_all(mechanism: Mechanism) -> dict[str, object]:
     out: dict[str, object] = {"energy": _guarded(energy_check, mechanism, p, 2.0, 1e-13, fallback),
                               "energy_without_gravity": no_gravity}  # fmt: skip
     if not len(states.theta):
-        none = {"not_run": "no valid state: the loop closes nowhere clear of singularities"}
         return {**out, **{k: none for k in ("mass_matrix", "skew_symmetry", "kinematics",
                                              "backends", "mujoco")}}  # fmt: skip
     s2 = float(_type2(mechanism, states.theta.T, p).min())
@@ -478,8 +482,9 @@ def run_all(mechanism: Mechanism) -> dict[str, object]:
     sk = _guarded(skew_symmetry_check, F, p, skew_states)
     if "not_run" not in sk:
         sk["not_closed_to_rounding"] = int((~rounded).sum())
+        sk["min_type2_measure"] = float(_type2(mechanism, skew_states.theta.T, p).min())
     return {"mass_matrix": mm if "not_run" in mm else {**mm, "min_type2_measure": s2},
-            "skew_symmetry": sk if "not_run" in sk else {**sk, "min_type2_measure": s2},
+            "skew_symmetry": sk,
             **out, "kinematics": _guarded(kinematics_check, mechanism, states),
             "backends": _guarded(backend_check, mechanism, _first(states, 50)),
             "mujoco": _guarded(mujoco_check, mechanism, _first(states, 50))}  # fmt: skip
