@@ -148,8 +148,8 @@ def lyapunov_decay(
         norm_rate = float((np.sqrt(2 * V0) - np.sqrt(2 * V[k1])) / t1)
     estimate = violations = holds = None
     if varpi is not None:
-        estimate = float(np.sqrt(2 * V0) / varpi)
-        with np.errstate(over="ignore"):
+        with np.errstate(over="ignore"):  # an overflow is refused by finite_figures below
+            estimate = float(np.sqrt(2 * V0) / varpi)
             dV = np.diff(V) / np.diff(t)
         active = V[:-1] > threshold
         if active.any():
