@@ -59,6 +59,8 @@ ROUNDINGS = 1000
 ENERGY_PIECE_S = 0.05
 #: A free motion that leaves the regular workspace sooner (s) is too short to judge.
 MIN_ENERGY_SPAN_S = 0.02
+#: Starts tried after the example configuration (the most regular of the random states).
+ENERGY_STARTS = 3
 #: Global error of the integrated energy, in units of CVODES' tolerance per step taken:
 #: each step keeps its local error estimate below the tolerance, and the estimate may be
 #: an order of magnitude optimistic; T and V add the position and rate errors.
@@ -95,6 +97,8 @@ def _first(states: States, k: int) -> States:
 
 def _type2(mechanism: Mechanism, theta: np.ndarray, p: np.ndarray) -> np.ndarray:
     """The type-2 measure at the configurations ``theta`` (columns, shape (n_a, k)), shape (k,)."""
+    if theta.shape[1] == 0:  # CasADi maps over one element at least
+        return np.zeros(0)
     return np.array(mechanism.functions()["singularity"].map(theta.shape[1])(theta, p)[1]).ravel()
 
 
@@ -114,6 +118,8 @@ def _regular(mechanism: Mechanism, theta: np.ndarray, p: np.ndarray) -> np.ndarr
     """Per configuration (columns of ``theta``, shape (n_a, k)): finite, the loop closes and
     the type-2 measure is at least :data:`~.model.SINGULARITY_TOLERANCE`."""
     F, k = mechanism.functions(), theta.shape[1]
+    if k == 0:  # CasADi maps over one element at least
+        return np.zeros(0, dtype=bool)
     gap = np.array(F["fk"].map(k)(theta, p)[2]).ravel()
     return (
         np.isfinite(theta).all(axis=0)
@@ -231,23 +237,32 @@ def energy_check(
     example configuration is not regular or the motion leaves the regular workspace within
     :data:`MIN_ENERGY_SPAN_S`.
 
-    ``fallback`` (rad, shape (n_a,)): where the example configuration (the description's
-    ``ik_seed_rad``, which a user may leave out or fit to other lengths) is not regular, the
-    motion starts there instead (``run_all`` passes its first random valid state)."""
+    ``fallback`` (rad, shape (n_a,) or (k, n_a)): other starts, tried where the example
+    configuration (the description's ``ik_seed_rad``, which a user may leave out or fit to
+    other lengths) is not regular or its motion nears a singularity within
+    :data:`MIN_ENERGY_SPAN_S` (``run_all`` passes its random valid states: the
+    :data:`ENERGY_STARTS` most regular of them, by their type-2 measure, are tried in turn)."""
     F, na = mechanism.functions(), mechanism.n
-    start = np.array(mechanism.example_theta(), float)
-    if not _regular(mechanism, start[:, None], p)[0] and fallback is not None:
-        start = np.asarray(fallback, float)
-    x0 = np.concatenate([start, np.full(na, 0.3)])
-    if not _regular(mechanism, x0[:na, None], p)[0]:
-        return {"not_run": f"no regular configuration to start from (the example {tuple(x0[:na])} "
-                f"rad does not close the loop or has a type-2 measure below {SINGULARITY_TOLERANCE:g})"}  # fmt: skip
-    xs, steps, stopped = free_motion(mechanism, p, x0, duration, tol)
-    k = xs.shape[1]
-    span = (k - 1) / 1000
-    if span < MIN_ENERGY_SPAN_S:
-        return {"not_run": f"the free motion ran only {span:g} s ({stopped}), under "
-                f"{MIN_ENERGY_SPAN_S:g} s"}  # fmt: skip
+    starts = [np.array(mechanism.example_theta(), float)]
+    if fallback is not None:
+        others = np.atleast_2d(np.asarray(fallback, float))
+        order = np.argsort(-_type2(mechanism, others.T, p), kind="stable")
+        starts += list(others[order[:ENERGY_STARTS]])
+    tried = []
+    for start in starts:
+        x0 = np.concatenate([start, np.full(na, 0.3)])
+        if not _regular(mechanism, x0[:na, None], p)[0]:
+            tried.append(f"{tuple(np.round(start, 3))} rad is not regular")
+            continue
+        xs, steps, stopped = free_motion(mechanism, p, x0, duration, tol)
+        k = xs.shape[1]
+        span = (k - 1) / 1000
+        if span >= MIN_ENERGY_SPAN_S:
+            break
+        tried.append(f"from {tuple(np.round(start, 3))} rad it ran only {span:g} s ({stopped})")
+    else:
+        return {"not_run": "no start gives a free motion of " f"{MIN_ENERGY_SPAN_S:g} s clear of "
+                f"singularities (type-2 measure {SINGULARITY_TOLERANCE:g}): " + "; ".join(tried)}  # fmt: skip
     T = np.array(F["kinetic_energy"].map(k)(xs[:na], xs[na:], p)).ravel()
     V = np.array(F["potential_energy"].map(k)(xs[:na], p)).ravel()
     E = T + V
@@ -462,7 +477,7 @@ def run_all(mechanism: Mechanism) -> dict[str, object]:
     except Exception as exc:  # as in _guarded: reported, so that derive still writes its report
         none = {"not_run": f"no valid state could be drawn ({type(exc).__name__}: {exc})"[:240]}
         states = States(*(np.zeros((0, mechanism.n)) for _ in range(4)))
-    fallback = states.theta[0] if len(states.theta) else None
+    fallback = states.theta if len(states.theta) else None
     gravity = [i for i, n in enumerate(mechanism.parameter_names)
                if mechanism.description.roles[n] == {"gravity"}]  # fmt: skip
     no_gravity = None

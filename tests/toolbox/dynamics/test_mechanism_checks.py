@@ -9,7 +9,7 @@ import json
 import math
 
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from fivebar_smc.toolbox.app.cli import main
@@ -308,8 +308,13 @@ ik_seed_rad = [{seed[0]!r}, {seed[1]!r}]
 
 
 @pytest.mark.slow
+# Derandomized: CI draws the same mechanisms every run (a new failure is found by running
+# with derandomize=False and kept below as an @example).
 @settings(
-    max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+    max_examples=8,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
 )
 @given(
     scale=st.floats(0.1, 2.0),
@@ -326,6 +331,14 @@ ik_seed_rad = [{seed[0]!r}, {seed[1]!r}]
     gravity_angle=st.floats(0, 2 * math.pi),
     g=st.sampled_from([0.0, 9.81]),
 )
+# Found in CI: its example configuration moves into a type-2 singularity within 6 ms (the
+# energy check then starts from the most regular of the random states).
+@example(scale=1.3400628112853366,
+         shape=(1 / 3, 0.3479388918899236, 0.18022260934792594, 0.2800069554166622,
+                0.2788581572512669),
+         masses=[1.407491298960206, 0.5893195544700918, 0.6657106383089073, 0.7828519893656785],
+         inertia_factors=[1.9831821520036284, 1.0, 1.0, 1.0], com_fractions=[0.5] * 4,
+         gravity_angle=0.0, g=0.0)  # fmt: skip
 def test_every_drawn_valid_five_bar_passes_every_check(
     tmp_path, scale, shape, masses, inertia_factors, com_fractions, gravity_angle, g
 ):
