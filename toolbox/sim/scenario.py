@@ -27,6 +27,7 @@ import functools
 import json
 import math
 import typing
+from collections.abc import Collection
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Literal
@@ -224,6 +225,8 @@ class Scenario:
     def __post_init__(self) -> None:
         checked_number("estimate_com_scale", self.estimate_com_scale, positive=True)
         checked_number("tracking_tube_rad", self.tracking_tube_rad, positive=True)
+        if self.uncertainty and self.mechanism == "five-bar":  # another's: by the sweep
+            check_ranges(self.uncertainty)
         for k, v in enumerate((*self.initial_position_m, *self.initial_velocity_rad_s,
                                *self.initial_theta_rad)):  # fmt: skip
             checked_number(f"initial state[{k}]", v)
@@ -359,17 +362,35 @@ DEFAULT_UNCERTAINTY: tuple[tuple[str, float, float], ...] = (
 SWEEPABLE = {n for n, *_ in DEFAULT_UNCERTAINTY}
 
 
-def check_ranges(ranges) -> tuple[tuple[str, float, float], ...]:
-    """Validate ``(name, low, high)`` triples; raise :class:`InputError` naming the bad one."""
+#: What a sweep varies besides a mechanism's parameters.
+ENVIRONMENT_RANGES = DEFAULT_UNCERTAINTY[-4:]
+
+
+def check_ranges(
+    ranges, allowed: Collection[str] | None = SWEEPABLE, structural: Collection[str] = ()
+) -> tuple[tuple[str, float, float], ...]:
+    """Validate ``(name, low, high)`` triples; raise :class:`InputError` naming the bad one.
+
+    Parameters
+    ----------
+    ranges : iterable of (str, float, float)
+        The ranges.
+    allowed : collection of str, optional
+        The names a range may have (default: the five-bar's :data:`SWEEPABLE`); None: any
+        (checked later, against the mechanism the sweep runs on).
+    structural : collection of str
+        Parameters that fix the kinematics, refused with that reason (the five-bar's
+        lengths are recognised by their names).
+    """
     out = []
     for name, lo, hi in ranges:
-        if name not in SWEEPABLE:
+        if allowed is not None and name not in allowed:
             what = (
                 "lengths change the mechanism's structure and cannot be swept; "
-                if name.startswith("l")
+                if name in structural or (allowed is SWEEPABLE and name.startswith("l"))
                 else ""
             )
-            raise InputError(f"uncertainty.{name}: {what}allowed {', '.join(sorted(SWEEPABLE))}")
+            raise InputError(f"uncertainty.{name}: {what}allowed {', '.join(sorted(allowed))}")
         if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
             raise InputError(f"uncertainty.{name}=[{lo!r}, {hi!r}]: needs finite low <= high")
         out.append((name, float(lo), float(hi)))
@@ -385,7 +406,8 @@ def _uncertainty(table: object) -> tuple[tuple[str, float, float], ...]:
     for name, v in table.items():
         lo, hi = coerce(f"uncertainty.{name}", v, tuple[float, float])
         triples.append((name, lo, hi))
-    return check_ranges(triples)
+    # The numbers now; the names where the mechanism is known (Scenario, the sweep).
+    return check_ranges(triples, allowed=None)
 
 
 def scenario_record(scenario: Scenario) -> dict:
@@ -423,7 +445,7 @@ def scenario_from_record(record: dict) -> Scenario:
         An unknown key or a value of the wrong type or out of range, naming it.
     """
     sc = from_record(Scenario, record, "scenario.")
-    check_ranges(sc.uncertainty)
+    check_ranges(sc.uncertainty, allowed=None)  # the names: as the scenario's own check says
     return sc
 
 

@@ -47,14 +47,19 @@ from ..errors import InputError
 from ..sim.backend import build_batch_rollout
 from ..sim.experiment import (
     batch_inputs,
-    require_five_bar,
     run_provenance,
     scenario_loop,
 )
 from ..sim.integration import Integration
 from ..sim.joint_trajectory import validate_path
-from ..sim.run_setup import run_identity
-from ..sim.scenario import DEFAULT_UNCERTAINTY, Disturbance, Scenario, check_ranges
+from ..sim.run_setup import RunSetup, run_identity, run_setup
+from ..sim.scenario import (
+    DEFAULT_UNCERTAINTY,
+    ENVIRONMENT_RANGES,
+    Disturbance,
+    Scenario,
+    check_ranges,
+)
 from ..sim.simulation import first_divergence
 from ..storage.memo import memo
 from .chunks import chunk_runner
@@ -63,6 +68,33 @@ from .chunks import chunk_runner
 SWEEP_SIGNALS = ("u", "s", "P", "margin")
 METRICS = ("steady_max_joint_error_rad", "disturbed_max_joint_error_rad", "steady_max_ee_error_m",
            "disturbed_max_ee_error_m", "tv_per_s", "hf_power_fraction")  # fmt: skip
+
+
+def sweep_ranges(base: Scenario, setup: RunSetup) -> tuple[tuple[str, float, float], ...]:
+    """The ranges a sweep of ``base`` draws from: its ``uncertainty``, checked against its
+    mechanism, or by default +-10 % on every parameter of the mechanism that does not fix
+    its kinematics or gravity (Table 1's masses, inertias and centres of mass for the
+    five-bar, :data:`~fivebar_smc.toolbox.sim.scenario.DEFAULT_UNCERTAINTY`), and the
+    friction and disturbance spans.
+
+    Raises
+    ------
+    InputError
+        A range that names a length, gravity or no parameter of the mechanism.
+    """
+    if base.is_five_bar:
+        return check_ranges(base.uncertainty or DEFAULT_UNCERTAINTY)
+    m = setup.mechanism
+    structural = {m.parameter_names[i] for i in m.geometry_index}
+    fixed = structural | {n for n in m.parameter_names if m.description.roles[n] == {"gravity"}}
+    own = [n for n in m.parameter_names if n not in fixed]
+    allowed = {*own, *(r[0] for r in ENVIRONMENT_RANGES)}
+    if base.uncertainty:
+        return check_ranges(base.uncertainty, allowed, structural)
+    values = dict(zip(m.parameter_names, map(float, setup.p_true), strict=True))
+    spans = ((n, values[n] * 0.9, values[n] * 1.1) for n in own if values[n] != 0)
+    default = [(n, min(a, b), max(a, b)) for n, a, b in spans]
+    return check_ranges((*default, *ENVIRONMENT_RANGES), allowed, structural)
 
 
 def sample_scenarios(
@@ -79,7 +111,8 @@ def sample_scenarios(
     """
     if not isinstance(n, int) or n < 1:
         raise InputError(f"samples={n!r}: needs a whole number >= 1")
-    ranges = check_ranges(base.uncertainty or DEFAULT_UNCERTAINTY)
+    setup = run_setup(base)
+    ranges = sweep_ranges(base, setup)
     friction = [r[0] for r in ranges if r[0] in ("coulomb_Nm", "viscous_Nms")]
     if friction and base.friction.model == "none":
         if base.uncertainty:
@@ -92,17 +125,22 @@ def sample_scenarios(
     rng = np.random.default_rng(seed)
     values = np.column_stack([rng.uniform(lo, hi, n) for _, lo, hi in ranges])
     names = [r[0] for r in ranges]
-    plant_names = [p for p in names if p in FIVE_BAR_PARAMETER_NAMES]
+    own = set(setup.mechanism.parameter_names)
+    plant_names = [p for p in names if p in (FIVE_BAR_PARAMETER_NAMES if base.is_five_bar else own)]
     out = []
     for k in range(n):
         v = dict(zip(names, values[k], strict=True))
-        plant = replace(base.plant, **{p: float(v[p]) for p in plant_names})
+        if base.is_five_bar:
+            plant, parameters = replace(base.plant, **{p: float(v[p]) for p in plant_names}), ()
+        else:  # a described mechanism's parameters: the base's, the drawn ones replaced
+            given = {**dict(base.parameters), **{p: float(v[p]) for p in plant_names}}
+            plant, parameters = base.plant, tuple(given.items())
         friction = replace(
             base.friction, **{f: float(v[f]) for f in ("coulomb_Nm", "viscous_Nms") if f in v}
         )
         d = v.get("disturbance_Nm")
         disturbance = Disturbance(
-            torque_Nm=(float(d), float(d)) if d is not None else base.disturbance.torque_Nm,
+            torque_Nm=(float(d),) * setup.n if d is not None else base.disturbance.torque_Nm,
             onset_s=float(v.get("onset_s", base.disturbance.onset_s)),
         )
         out.append(
@@ -110,6 +148,7 @@ def sample_scenarios(
                 base,
                 name=f"{base.name}#{k}",
                 plant=plant,
+                parameters=parameters,
                 friction=friction,
                 disturbance=disturbance,
             )
@@ -126,7 +165,8 @@ def _lean_rollout(controller, sc: Scenario, functions: dict):
     key = run_identity(sc).batch(controller)
     if key not in _LEAN:
         loop = scenario_loop(controller, sc, functions, SWEEP_SIGNALS)
-        validate_path(loop.trajectory, functions, sc.plant.vector(), sc.duration_s, sc.dt_s)
+        setup = run_setup(sc, functions)
+        validate_path(loop.trajectory, setup.functions, setup.p_true, sc.duration_s, sc.dt_s)
         roll = build_batch_rollout(
             loop, sc.loop_steps, integration=Integration(dt=sc.dt_s), names=SWEEP_SIGNALS
         )
@@ -370,7 +410,6 @@ def run_sweep(
         ``samples`` not a whole number >= 1, a range that cannot be swept, or a
         scheduler that cannot be reached (or Dask not installed).
     """
-    require_five_bar(base, "sweep")
     scenarios, values, names = sample_scenarios(base, samples, seed)
     chunks = [scenarios[i : i + chunk] for i in range(0, len(scenarios), chunk)]
     start = time.perf_counter()
@@ -385,7 +424,7 @@ def run_sweep(
     with chunk_runner(scheduler) as run:
         for chunk_rows in run(sweep_chunk, [(controller, c) for c in chunks], on_done):
             rows.extend(chunk_rows)
-    drawn = [list(r) for r in (base.uncertainty or DEFAULT_UNCERTAINTY) if r[0] in names]
+    drawn = [list(r) for r in sweep_ranges(base, run_setup(base)) if r[0] in names]
     # What one of its runs is made from (the rollout is RK4 at the base's step), and the draw.
     provenance = {**run_provenance(controller, base, Integration(dt=base.dt_s)), "ranges": drawn,
                   "seed": seed, "samples": samples, "chunk": chunk}  # fmt: skip

@@ -123,3 +123,51 @@ def test_sweep_cli_json(capsys):
         and set(out) >= {"samples", "wall_s", "sims_per_s", "metrics"}
         and out["samples"] == 4
     )
+
+
+ARM = """
+base = "nominal"
+mechanism = "two-link-arm"
+duration_s = 2.0
+[trajectory]
+kind = "figure-eight"
+centre_m = [0.35, -0.2]
+size_m = [0.08, 0.05]
+period_s = 4.0
+"""
+
+
+def test_a_sweep_runs_on_a_described_mechanism_and_its_rows_are_its_runs(tmp_path):
+    # The ranges name the description's own parameters; each row is what a single run of
+    # its sampled scenario gives (the lanes equal the scalar step to rounding).
+    from fivebar_smc.toolbox.sim.experiment import run_experiment
+    from fivebar_smc.toolbox.studies.sweep import sample_scenarios
+
+    path = tmp_path / "arm.toml"
+    path.write_text(ARM + "[uncertainty]\nm2 = [0.6, 1.0]\ndisturbance_Nm = [0.0, 0.5]\n")
+    base = scenario_from_toml(path)
+    result = run_sweep(make_controller("smc"), base, samples=6, seed=1)
+    assert result.names == ["m2", "disturbance_Nm"] and len(result.rows) == 6
+    scenarios, values, _ = sample_scenarios(base, 6, 1)
+    assert dict(scenarios[2].parameters)["m2"] == values[2, 0]
+    single = run_experiment("smc", scenarios[2])
+    steady = max(np.abs(single.e[(single.t >= 1.0) & (single.t < 3.0)]).max(axis=0))
+    assert result.rows[2]["steady_max_joint_error_rad"] == pytest.approx(steady, rel=1e-9)
+    # Without ranges: +-10 % on every parameter but the lengths and gravity.
+    path.write_text(ARM)
+    default = run_sweep(make_controller("smc"), scenario_from_toml(path), samples=2, seed=0)
+    assert {"m1", "m2", "r1", "Iz2"} <= set(default.names)
+    assert not {"l1", "l2", "g"} & set(default.names)
+
+
+@pytest.mark.parametrize(
+    ("line", "match"),
+    [("l1 = [0.2, 0.3]", "uncertainty.l1: lengths change the mechanism's structure"),
+     ("g = [9, 10]", "uncertainty.g: allowed"),
+     ("m11 = [0.7, 0.9]", "uncertainty.m11: allowed")],
+)  # fmt: skip
+def test_a_described_mechanism_s_ranges_name_its_own_parameters(tmp_path, line, match):
+    path = tmp_path / "arm.toml"
+    path.write_text(ARM + f"[uncertainty]\n{line}\n")
+    with pytest.raises(InputError, match=match):
+        run_sweep(make_controller("smc"), scenario_from_toml(path), samples=2)
