@@ -27,8 +27,9 @@ from ..codegen.passes import lowered
 from ..controllers import Controller
 from ..controllers.gains import gain_values, search_space
 from ..dynamics.model import load_functions
-from ..sim.experiment import batch_inputs, require_five_bar, scenario_loop
+from ..sim.experiment import batch_inputs, scenario_loop
 from ..sim.joint_trajectory import validate_path
+from ..sim.run_setup import run_setup
 from ..sim.scenario import Scenario
 
 
@@ -109,7 +110,8 @@ def surrogate_function(
     functions = functions or load_functions()
     sc = scenario
     loop = scenario_loop(controller, sc, functions, ("u",), names)
-    validate_path(loop.trajectory, functions, sc.plant.vector(), sc.duration_s, sc.dt_s)
+    setup = run_setup(sc, functions)  # the mechanism's own functions and parameters
+    validate_path(loop.trajectory, setup.functions, setup.p_true, sc.duration_s, sc.dt_s)
     inputs = loop.inputs(sc.loop_steps, sc.dt_s)
     x0s, ps = batch_inputs(controller, [sc], functions, loop)
     times = inputs.times
@@ -177,7 +179,6 @@ def sensitivity(
     -------
     Sensitivity
     """
-    require_five_bar(scenario, "sensitivity")
     names = names or tuple(g.field for g in search_space(controller))
     values = gain_values(controller, names)
     fn, value = surrogate_function(controller, scenario, names, transient_s=transient_s,

@@ -40,13 +40,12 @@ from ..errors import InputError, TheoryWarning
 from ..sim.backend import build_batch_rollout
 from ..sim.experiment import (
     batch_inputs,
-    require_five_bar,
     run_provenance,
     scenario_loop,
 )
 from ..sim.integration import Integration
 from ..sim.joint_trajectory import validate_path
-from ..sim.run_setup import run_identity
+from ..sim.run_setup import run_identity, run_setup
 from ..sim.scenario import Scenario
 from ..storage.memo import memo
 from .chunks import chunk_runner
@@ -164,7 +163,8 @@ def _tuning_rollout(problem: TuningProblem, functions: dict):
     if key not in _ROLLOUTS:
         sc = problem.scenario
         loop = scenario_loop(problem.controller, sc, functions, TUNING_SIGNALS, problem.names)
-        validate_path(loop.trajectory, functions, sc.plant.vector(), sc.duration_s, sc.dt_s)
+        setup = run_setup(sc, functions)  # the mechanism's own functions and parameters
+        validate_path(loop.trajectory, setup.functions, setup.p_true, sc.duration_s, sc.dt_s)
         roll = build_batch_rollout(
             loop, sc.loop_steps, integration=Integration(dt=sc.dt_s), names=TUNING_SIGNALS
         )
@@ -453,7 +453,6 @@ def tune(
     InputError
         A budget below one generation, bad settings or space, a scenario that cannot be run.
     """
-    require_five_bar(scenario, "tune")
     start = time.perf_counter()
     space = _checked_space(controller, space)
     settings = settings or TuningSettings()

@@ -51,3 +51,16 @@ def test_a_kink_on_the_path_is_reported_as_disagreement():
     sc = replace(load_scenario("smooth-friction"), duration_s=2.0)
     s = sensitivity(make_controller("sta"), sc, central_differences=True)
     assert s.disagreement is not None and not s.disagreement < 1e-3  # measured: 1.04
+
+
+def test_the_gradient_on_a_described_mechanism_matches_central_differences(tmp_path):
+    # The 2R arm with gravity and smooth friction: the sensitivities of its own loop.
+    from fivebar_smc.toolbox.sim.scenario import scenario_from_toml
+
+    path = tmp_path / "arm.toml"
+    path.write_text('base = "smooth-friction"\nmechanism = "two-link-arm"\nduration_s = 2.0\n'
+                    '[trajectory]\nkind = "figure-eight"\ncentre_m = [0.35, -0.2]\n'
+                    'size_m = [0.08, 0.05]\nperiod_s = 4.0\n')  # fmt: skip
+    s = sensitivity(make_controller("ctc"), scenario_from_toml(path), central_differences=True)
+    assert s.surrogate > 0 and np.all(np.isfinite(s.gradient))
+    np.testing.assert_allclose(s.gradient, s.central_differences, rtol=1e-4)

@@ -205,3 +205,20 @@ def test_a_sampled_data_scenario_tunes_its_sampled_loop():
 def test_a_small_population_is_scipy_s_minimum_of_five_and_counted_as_run():
     r = tune(make_controller("ctc"), SHORT, budget=16, population=1)
     assert r.generations == 3 and r.evaluations == 1 + 5 * 3
+
+
+def test_tuning_runs_on_a_described_mechanism_and_its_figures_are_plain_runs(tmp_path):
+    # A 2R arm with gravity: the tuned law's figures are those of run_experiment with its
+    # gains (rerun_figures), so the tuner measured the mechanism it names.
+    from fivebar_smc.toolbox.sim.scenario import scenario_from_toml
+
+    path = tmp_path / "arm.toml"
+    path.write_text('base = "nominal"\nmechanism = "two-link-arm"\nduration_s = 2.0\n'
+                    '[trajectory]\nkind = "figure-eight"\ncentre_m = [0.35, -0.2]\n'
+                    'size_m = [0.08, 0.05]\nperiod_s = 4.0\n')  # fmt: skip
+    sc = scenario_from_toml(path)
+    r = tune(make_controller("smc"), sc, settings=SETTINGS, budget=41, seed=1)
+    assert r.best is not None and r.best["objective"] <= r.baseline["objective"]
+    plain = run_experiment(with_gains(make_controller("smc"), r.best_params), sc)
+    again = rerun_figures(plain, SETTINGS)
+    assert again["objective"] == pytest.approx(r.best["objective"], rel=1e-9)
