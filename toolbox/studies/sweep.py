@@ -42,6 +42,7 @@ from fivebar_smc.analysis.tracking import WINDOWS, tracking_errors
 from fivebar_smc.derivation.models import FIVE_BAR_PARAMETER_NAMES
 
 from ..codegen.lanes import LaneReduction, LaneRollout
+from ..controllers.base import for_joints
 from ..dynamics.model import SINGULARITY_TOLERANCE, load_functions
 from ..errors import InputError
 from ..sim.backend import build_batch_rollout
@@ -410,6 +411,7 @@ def run_sweep(
         ``samples`` not a whole number >= 1, a range that cannot be swept, or a
         scheduler that cannot be reached (or Dask not installed).
     """
+    controller = for_joints(controller, run_setup(base).n)  # gains given for another count
     scenarios, values, names = sample_scenarios(base, samples, seed)
     chunks = [scenarios[i : i + chunk] for i in range(0, len(scenarios), chunk)]
     start = time.perf_counter()

@@ -34,6 +34,7 @@ from fivebar_smc.analysis.objectives import OBJECTIVES, feasible, tuning_figures
 
 from ..codegen.lanes import LaneRollout
 from ..controllers import Controller, controller_record
+from ..controllers.base import for_joints
 from ..controllers.gains import GainRange, gain_values, search_space, with_gains
 from ..dynamics.model import SINGULARITY_TOLERANCE, load_functions
 from ..errors import InputError, TheoryWarning
@@ -454,6 +455,7 @@ def tune(
         A budget below one generation, bad settings or space, a scenario that cannot be run.
     """
     start = time.perf_counter()
+    controller = for_joints(controller, run_setup(scenario).n)  # gains given for another count
     space = _checked_space(controller, space)
     settings = settings or TuningSettings()
     names = tuple(g.field for g in space)

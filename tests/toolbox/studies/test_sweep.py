@@ -171,3 +171,19 @@ def test_a_described_mechanism_s_ranges_name_its_own_parameters(tmp_path, line, 
     path.write_text(ARM + f"[uncertainty]\n{line}\n")
     with pytest.raises(InputError, match=match):
         run_sweep(make_controller("smc"), scenario_from_toml(path), samples=2)
+
+
+@pytest.mark.parametrize("mechanism", ["four-bar", "three-link-arm"])
+def test_sweeps_and_tuning_run_on_one_and_three_joints(tmp_path, mechanism):
+    # The laws' default gains are the five-bar's two-joint ones: a sweep and a tuning take
+    # them for the mechanism's joints, as a single run does.
+    from fivebar_smc.toolbox.studies.tuning import tune
+
+    path = tmp_path / "sc.toml"
+    path.write_text(f'base = "nominal"\nmechanism = "{mechanism}"\nduration_s = 1.5\n')
+    sc = scenario_from_toml(path)
+    result = run_sweep(make_controller("smc"), sc, samples=4, seed=0)
+    assert len(result.rows) == 4
+    assert all(np.isfinite(r["steady_max_joint_error_rad"]) for r in result.rows)
+    tuned = tune(make_controller("ctc"), sc, budget=21, seed=0)
+    assert tuned.best is not None and tuned.best["objective"] <= tuned.baseline["objective"]
