@@ -78,7 +78,7 @@ def metrics_lines(rows: list[tuple[str, str, dict]]) -> list[str]:
     for sc, lb, row in rows:
         reach = row["reaching_s"]
         lines.append(
-            f"| {sc} | {lb} | {fmt(row['diverged_at_s'])} | {fmt(row.get('lost_at_s'))} "
+            f"| {sc} | {lb} | {fmt(row['diverged_at_s'])} | {fmt(row['lost_at_s'])} "
             f"| {fmt(row['steady_joint'])} "
             f"| {fmt(row['disturbed_joint'])} | {fmt(row['steady_ee'])} | {fmt(row['tv_per_s'])} "
             f"| {fmt(row['hf_fraction'])} | {fmt(row['max_step'])} "

@@ -36,13 +36,10 @@ class Lowered:
 
     Attributes
     ----------
-    source : casadi.Function
-        The step as given.
     step : casadi.Function
         Its divisions as products (pass 1): what every backend computes.
     """
 
-    source: ca.Function
     step: ca.Function
 
     @cached_property
@@ -56,4 +53,4 @@ _LOWERED = memo("lowered fixed steps", 64)
 
 def lowered(step: ca.Function) -> Lowered:
     """``step`` through passes 1 and 2 (built once a process for each step function)."""
-    return by_identity(_LOWERED, step, (), lambda: Lowered(step, divisions_as_products(step)))
+    return by_identity(_LOWERED, step, (), lambda: Lowered(divisions_as_products(step)))

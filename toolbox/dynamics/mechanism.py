@@ -97,6 +97,12 @@ class Mechanism:
         return np.array(list(self.description.defaults.values()), dtype=float)
 
     @functools.cached_property
+    def gravity_index(self) -> tuple[int, ...]:
+        """Indices into ``p`` of the parameters that are gravity alone (e.g. ``g``)."""
+        roles = self.description.roles
+        return tuple(i for i, n in enumerate(self.parameter_names) if roles[n] == {"gravity"})
+
+    @functools.cached_property
     def geometry_index(self) -> tuple[int, ...]:
         """Indices into ``p`` of the parameters that fix the kinematics (lengths, bases)."""
         return tuple(self.parameter_names.index(g) for g in self.description.geometry)

@@ -478,8 +478,7 @@ def run_all(mechanism: Mechanism) -> dict[str, object]:
         none = {"not_run": f"no valid state could be drawn ({type(exc).__name__}: {exc})"[:240]}
         states = States(*(np.zeros((0, mechanism.n)) for _ in range(4)))
     fallback = states.theta if len(states.theta) else None
-    gravity = [i for i, n in enumerate(mechanism.parameter_names)
-               if mechanism.description.roles[n] == {"gravity"}]  # fmt: skip
+    gravity = list(mechanism.gravity_index)
     no_gravity = None
     if gravity:
         p0 = p.copy()

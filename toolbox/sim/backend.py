@@ -15,6 +15,11 @@ from .integration import Integration
 from .sampled_loop import SampledLoop
 
 
+def _compiled(integration: Integration) -> bool:
+    """Whether the settings ask for compiled code (RK4 on the compiled backend)."""
+    return integration.method == "rk4" and integration.backend == "compiled"
+
+
 def build_rollout(
     loop: ClosedLoop | SampledLoop,
     steps: int,
@@ -45,8 +50,9 @@ def build_rollout(
         return VMRollout(rollout_function(loop, steps, integration=integration, names=names), every)
     fixed = loop.fixed_step(integration.dt, names)
     times = fixed.times(steps)
-    compiled = integration.method == "rk4" and integration.backend == "compiled"
-    roll = compile_rollout(fixed.step, fixed.final, times, every) if compiled else None
+    roll = (
+        compile_rollout(fixed.step, fixed.final, times, every) if _compiled(integration) else None
+    )
     return roll or VMRollout(fixed_step_rollout(fixed.step, fixed.final, times), every)
 
 
@@ -72,7 +78,7 @@ def build_batch_rollout(
     names : tuple of str
         The output signals kept (a sampled loop keeps those it was built with).
     """
-    if integration.method == "rk4" and integration.backend == "compiled":
+    if _compiled(integration):
         fixed = loop.fixed_step(integration.dt, names)
         lanes = compile_lanes(fixed.step, fixed.final, fixed.times(steps), integration.save_every)
         if lanes is not None:

@@ -52,8 +52,6 @@ class RunSetup:
     path : Trajectory
         The kind of desired path the run follows (the scenario's, or
         :func:`default_joint_path`).
-    n : int
-        Number of actuated joints.
     """
 
     scenario: Scenario
@@ -61,7 +59,6 @@ class RunSetup:
     functions: dict[str, ca.Function]
     p_true: np.ndarray
     path: Trajectory
-    n: int
 
     @functools.cached_property
     def trajectory(self) -> JointTrajectory:
@@ -69,6 +66,11 @@ class RunSetup:
         a batch's initial states do not need it."""
         return desired_path(self.path, self.scenario.circle, functions=self.functions,
                             p=self.p_true)  # fmt: skip
+
+    @property
+    def n(self) -> int:
+        """Number of actuated joints."""
+        return self.mechanism.n
 
     @functools.cached_property
     def identity(self) -> RunIdentity:
@@ -97,8 +99,8 @@ class RunSetup:
         def build() -> ControlModel:
             if sc.is_five_bar:
                 return five_bar_control_model(sc, self.functions)
-            estimated = self.mechanism.estimated(self.p_true, sc.estimate_com_scale)
-            return mechanism_control_model(self.functions, estimated, self.mechanism.geometry_index)
+            return mechanism_control_model(self.functions, self.model_values(),
+                                           self.mechanism.geometry_index)  # fmt: skip
 
         return self._kept(_PARTS, ("model", self.p_true.tobytes(), sc.estimate_com_scale), build)
 
@@ -216,7 +218,7 @@ def run_setup(sc: Scenario, functions: dict | None = None) -> RunSetup:
     path = sc.trajectory
     if path == Trajectory() and "ik" not in functions:
         path = default_joint_path(mechanism)  # the circle needs a square task space
-    return RunSetup(sc, mechanism, functions, p_true, path, mechanism.n)
+    return RunSetup(sc, mechanism, functions, p_true, path)
 
 
 def default_joint_path(mechanism: Mechanism) -> Trajectory:

@@ -345,25 +345,27 @@ def _override(obj: object, table: dict, prefix: str) -> object:
         raise InputError(f"{prefix.rstrip('.') or 'scenario'}: {exc}") from None
 
 
-_RELATIVE = 0.1
-#: Ranges used when a scenario names none: +-10 % on masses, inertias and centres of mass,
-#: friction and the disturbance over the spans the report's robustness map covers.
-DEFAULT_UNCERTAINTY: tuple[tuple[str, float, float], ...] = (
-    *(
-        (n, v * (1 - _RELATIVE), v * (1 + _RELATIVE))
-        for n, v in FiveBarParameters().as_dict().items()
-        if not n.startswith("l")
-    ),
+#: The default span of a mechanism's parameter in a sweep: +-10 % of its value.
+RELATIVE_UNCERTAINTY = 0.1
+#: What a sweep varies besides a mechanism's parameters: friction and the disturbance, over
+#: the spans the report's robustness map covers.
+ENVIRONMENT_RANGES: tuple[tuple[str, float, float], ...] = (
     ("coulomb_Nm", 0.0, 0.3),
     ("viscous_Nms", 0.5, 0.9),
     ("disturbance_Nm", 0.0, 2.0),
     ("onset_s", 2.5, 3.5),
 )
+#: Ranges used when a five-bar scenario names none: +-10 % on masses, inertias and centres
+#: of mass, and :data:`ENVIRONMENT_RANGES`.
+DEFAULT_UNCERTAINTY: tuple[tuple[str, float, float], ...] = (
+    *(
+        (n, v * (1 - RELATIVE_UNCERTAINTY), v * (1 + RELATIVE_UNCERTAINTY))
+        for n, v in FiveBarParameters().as_dict().items()
+        if not n.startswith("l")
+    ),
+    *ENVIRONMENT_RANGES,
+)
 SWEEPABLE = {n for n, *_ in DEFAULT_UNCERTAINTY}
-
-
-#: What a sweep varies besides a mechanism's parameters.
-ENVIRONMENT_RANGES = DEFAULT_UNCERTAINTY[-4:]
 
 
 def check_ranges(

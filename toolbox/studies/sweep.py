@@ -1,15 +1,17 @@
 """Monte-Carlo sweeps over uncertain plants (``fivebar-smc sweep``).
 
 A scenario's ``uncertainty`` holds ranges ``(name, low, high)``, sampled
-uniformly with a seed: any non-length Table-1 parameter of the true plant
-(``m11``, ``Iz12``, ``r21`` …), ``coulomb_Nm``, ``viscous_Nms``,
-``disturbance_Nm`` (both joints) and ``onset_s``. In TOML::
+uniformly with a seed: any parameter of the mechanism that fixes neither its kinematics
+nor gravity (the five-bar's ``m11``, ``Iz12``, ``r21`` …; a description's own names,
+:func:`sweep_ranges`), ``coulomb_Nm``, ``viscous_Nms``, ``disturbance_Nm`` (every joint)
+and ``onset_s``. In TOML::
 
     [uncertainty]
     m11 = [0.7, 0.9]
     coulomb_Nm = [0.0, 0.3]
 
-Without ranges, :data:`~fivebar_smc.toolbox.sim.scenario.DEFAULT_UNCERTAINTY` is used.
+Without ranges, :func:`sweep_ranges` gives the defaults (for the five-bar,
+:data:`~fivebar_smc.toolbox.sim.scenario.DEFAULT_UNCERTAINTY`).
 The controllers' model is built from each sampled plant (r_hat = 0.9 r of the sample's
 centres of mass, the sample's masses and inertias), as ``run_experiment`` builds it from any
 scenario: a sweep varies plant and model together, not the plant under a fixed model.
@@ -57,6 +59,7 @@ from ..sim.run_setup import RunSetup, run_identity, run_setup
 from ..sim.scenario import (
     DEFAULT_UNCERTAINTY,
     ENVIRONMENT_RANGES,
+    RELATIVE_UNCERTAINTY,
     Disturbance,
     Scenario,
     check_ranges,
@@ -87,13 +90,14 @@ def sweep_ranges(base: Scenario, setup: RunSetup) -> tuple[tuple[str, float, flo
         return check_ranges(base.uncertainty or DEFAULT_UNCERTAINTY)
     m = setup.mechanism
     structural = {m.parameter_names[i] for i in m.geometry_index}
-    fixed = structural | {n for n in m.parameter_names if m.description.roles[n] == {"gravity"}}
+    fixed = structural | {m.parameter_names[i] for i in m.gravity_index}
     own = [n for n in m.parameter_names if n not in fixed]
     allowed = {*own, *(r[0] for r in ENVIRONMENT_RANGES)}
     if base.uncertainty:
         return check_ranges(base.uncertainty, allowed, structural)
     values = dict(zip(m.parameter_names, map(float, setup.p_true), strict=True))
-    spans = ((n, values[n] * 0.9, values[n] * 1.1) for n in own if values[n] != 0)
+    r = RELATIVE_UNCERTAINTY
+    spans = ((n, values[n] * (1 - r), values[n] * (1 + r)) for n in own if values[n] != 0)
     default = [(n, min(a, b), max(a, b)) for n, a, b in spans]
     return check_ranges((*default, *ENVIRONMENT_RANGES), allowed, structural)
 
@@ -411,7 +415,8 @@ def run_sweep(
         ``samples`` not a whole number >= 1, a range that cannot be swept, or a
         scheduler that cannot be reached (or Dask not installed).
     """
-    controller = for_joints(controller, run_setup(base).n)  # gains given for another count
+    setup = run_setup(base)
+    controller = for_joints(controller, setup.n)  # gains given for another count
     scenarios, values, names = sample_scenarios(base, samples, seed)
     chunks = [scenarios[i : i + chunk] for i in range(0, len(scenarios), chunk)]
     start = time.perf_counter()
@@ -426,7 +431,7 @@ def run_sweep(
     with chunk_runner(scheduler) as run:
         for chunk_rows in run(sweep_chunk, [(controller, c) for c in chunks], on_done):
             rows.extend(chunk_rows)
-    drawn = [list(r) for r in sweep_ranges(base, run_setup(base)) if r[0] in names]
+    drawn = [list(r) for r in sweep_ranges(base, setup) if r[0] in names]
     # What one of its runs is made from (the rollout is RK4 at the base's step), and the draw.
     provenance = {**run_provenance(controller, base, Integration(dt=base.dt_s)), "ranges": drawn,
                   "seed": seed, "samples": samples, "chunk": chunk}  # fmt: skip
