@@ -204,6 +204,8 @@ def test_imports_inside_functions_only_for_optional_dependencies_and_cli_start_u
     for m, p in MODULES.items():
         if m == "toolbox.app.cli" or m.startswith("toolbox.app.cli."):
             continue  # CLI start-up: `fivebar-smc --help` loads nothing it does not need
+        if m == "toolbox.sim.experiment":
+            continue  # a planned run builds nothing: the setup is imported where a run is built
         for name, line, inner in _imports(m, p):
             top = name.removeprefix("EXTERNAL:").split(".")[0]
             if inner and top not in OPTIONAL:

@@ -36,7 +36,7 @@ from ..errors import ComputationError, InputError
 from ..storage.cache import cached_build
 from .passes import lowered
 from .replay import operand_sources
-from .rollout import FixedStepRollout, check_input, worker_threads
+from .rollout import FixedStepRollout, RolloutSizes, check_input, worker_threads
 from .schedule import depth_first_order
 from .toolchain import c_compiler, compile_shared
 
@@ -202,7 +202,7 @@ class LaneRollout(FixedStepRollout):
 
     def __init__(self, library: Path, lanes: int, step: ca.Function, final: ca.Function,
                  times: np.ndarray, every: int = 1, n_hoisted: int = 0) -> None:  # fmt: skip
-        super().__init__(step, final, times, every)
+        super().__init__(RolloutSizes.of(step, final), times, every)
         self.lanes, self.n_hoisted = lanes, n_hoisted
         lib = ctypes.CDLL(str(library))
         self._loop, self._lib, self.library = lib.lanes_loop, lib, library

@@ -264,27 +264,52 @@ class VMRollout:
         return [reduce(o) for o in split] if reduce else split
 
 
+@dataclass(frozen=True)
+class RolloutSizes:
+    """The sizes a fixed-step rollout's functions have: the state ``nx``, the outputs
+    ``ny``, the parameters ``n_p``, the per-step input ``n_w`` and the last sample's
+    ``n_w_end``."""
+
+    nx: int
+    ny: int
+    n_p: int
+    n_w: int
+    n_w_end: int
+
+    @classmethod
+    def of(cls, step: ca.Function, final: ca.Function) -> RolloutSizes:
+        """The sizes of ``step`` ``(x, t, p, r) -> (x_next, y)`` and ``final``."""
+        return cls(step.numel_out(0), step.numel_out(1), step.numel_in(2), step.numel_in(3),
+                   final.numel_in(3))  # fmt: skip
+
+
 class FixedStepRollout:
-    """What a compiled fixed-step rollout knows of its functions: the sizes of the state
-    ``nx``, the outputs ``ny``, the parameters ``n_p``, the per-step input ``n_w`` and the last
-    sample's ``n_w_end``; the ``steps`` of the horizon and the kept samples' stride ``every``.
+    """What a compiled fixed-step rollout knows of its functions: their :class:`RolloutSizes`
+    (as attributes ``nx``, ``ny``, ``n_p``, ``n_w``, ``n_w_end``), the ``steps`` of the horizon
+    and the kept samples' stride ``every``.
 
     Parameters
     ----------
-    step, final : casadi.Function
-        ``(x, t, p, r) -> (x_next, y)`` and ``final_outputs`` ``(t, x, p, r) -> y``.
+    sizes : RolloutSizes
+        The sizes of the step and final functions.
     times : ndarray, shape (steps + 1,)
         The sample times (s).
     every : int
         Keep every ``every``-th sample (it must divide the steps).
     """
 
-    def __init__(self, step: ca.Function, final: ca.Function, times: np.ndarray, every: int = 1):
-        self.nx, self.ny = step.numel_out(0), step.numel_out(1)
-        self.n_p, self.n_w, self.n_w_end = step.numel_in(2), step.numel_in(3), final.numel_in(3)
+    def __init__(self, sizes: RolloutSizes, times: np.ndarray, every: int = 1):
+        self.sizes = sizes
+        self.nx, self.ny, self.n_p, self.n_w, self.n_w_end = (
+            sizes.nx, sizes.ny, sizes.n_p, sizes.n_w, sizes.n_w_end)  # fmt: skip
         self.steps = len(times) - 1
         self.every = check_save_every(every, self.steps)
         self._times = np.ascontiguousarray(times, dtype=float)
+
+    @property
+    def times(self) -> np.ndarray:
+        """The sample times ``t_0 .. t_steps`` (s)."""
+        return self._times
 
 
 class CompiledRollout(FixedStepRollout):
@@ -302,13 +327,12 @@ class CompiledRollout(FixedStepRollout):
     def __init__(
         self,
         library: Path,
-        step: ca.Function,
-        final: ca.Function,
+        sizes: RolloutSizes,
         times: np.ndarray,
         every: int = 1,
         n_hoisted: int = 0,
     ):
-        super().__init__(step, final, times, every)
+        super().__init__(sizes, times, every)
         lib = ctypes.CDLL(str(library))
         self.library = library
         self.n_hoisted = n_hoisted
@@ -437,11 +461,11 @@ def compile_rollout(
         return None
     library, n_hoisted = by_identity(_LIBRARIES, step, (final,), lambda: _library(step, final))
     try:
-        return CompiledRollout(library, step, final, times, every, n_hoisted)
+        return CompiledRollout(library, RolloutSizes.of(step, final), times, every, n_hoisted)
     except (OSError, AttributeError) as exc:  # a library that will not load is rebuilt once
         library, n_hoisted = _library(step, final, force=True)  # in place: the kept path holds
         try:
-            return CompiledRollout(library, step, final, times, every, n_hoisted)
+            return CompiledRollout(library, RolloutSizes.of(step, final), times, every, n_hoisted)
         except (OSError, AttributeError):
             raise ComputationError(f"compiled rollout {library} does not load: {exc}") from None
 
@@ -449,6 +473,12 @@ def compile_rollout(
 #: Compiled libraries by the step and final functions they were made of (their rewriting and
 #: code generation, which a cache hit on disk would otherwise repeat, done once a process).
 _LIBRARIES = memo("compiled rollout libraries", 64)
+
+
+def compiler_identity(cc: str) -> str:
+    """The compiler ``cc`` (its full path), the flags and CasADi's version: what a compiled
+    rollout is made with besides its C source."""
+    return f"{shutil.which(cc)} {' '.join(FLAGS)} casadi {ca.__version__}"
 
 
 def _library(step: ca.Function, final: ca.Function, force: bool = False) -> tuple[Path, int]:
@@ -476,9 +506,8 @@ def _library(step: ca.Function, final: ca.Function, force: bool = False) -> tupl
             f"#define LOOP_STEP {step.name()}\n#define LOOP_STEP_WORK {step.name()}_work\n"
         )
         shutil.copy(DRIVER, Path(tmp) / "rollout_driver.c")
-        identity = f"{shutil.which(cc)} {' '.join(FLAGS)} casadi {ca.__version__}".encode()
         sources = generated.read_bytes() + names.read_bytes() + DRIVER.read_bytes()
-        key = hashlib.sha256(sources + identity).hexdigest()[:20]
+        key = hashlib.sha256(sources + compiler_identity(cc).encode()).hexdigest()[:20]
 
         def build(folder: Path) -> None:
             for kept in (generated, names):  # kept for readers; never edited

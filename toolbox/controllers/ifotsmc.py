@@ -170,7 +170,7 @@ class IFOTSMCParams(SurfaceParams):
 
     gamma: float = 0.05
     kappa: float = 0.5
-    rbf: RBFNetwork = field(default_factory=RBFNetwork)
+    rbf: RBFNetwork = field(default=RBFNetwork())  # frozen: one value, checked once
     adaptation: Adaptation = field(default_factory=Adaptation)
 
     def __post_init__(self) -> None:

@@ -56,7 +56,7 @@ class SMCParams:
     K: float = 5.0
     K_V: tuple[float, ...] = (20.0, 20.0)
     kappa: float = 0.5
-    rbf: RBFNetwork = field(default_factory=RBFNetwork)
+    rbf: RBFNetwork = field(default=RBFNetwork())  # frozen: one value, checked once
     adaptation: Adaptation = field(default_factory=Adaptation)
 
     def __post_init__(self) -> None:

@@ -77,7 +77,7 @@ class TSMCParams:
     varpi: float = 0.1
     Xi: float = 5.0
     kappa: float = 0.5
-    rbf: RBFNetwork = field(default_factory=RBFNetwork)
+    rbf: RBFNetwork = field(default=RBFNetwork())  # frozen: one value, checked once
     adaptation: Adaptation = field(default_factory=Adaptation)
 
     def __post_init__(self) -> None:

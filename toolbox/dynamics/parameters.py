@@ -7,8 +7,6 @@ from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 
-from fivebar_smc.derivation.models import FIVE_BAR_PARAMETER_NAMES
-
 from ..errors import InputError
 
 
@@ -88,7 +86,9 @@ class FiveBarParameters:
 
     def vector(self) -> np.ndarray:
         """The parameters in the order of ``FIVE_BAR_PARAMETER_NAMES``, shape (17,)."""
-        return np.array([getattr(self, n) for n in FIVE_BAR_PARAMETER_NAMES], dtype=float)
+        # The fields are declared in that order (tested), so reading a scenario needs no
+        # sympy, which the derivation's module loads.
+        return np.array([getattr(self, f.name) for f in fields(self)], dtype=float)
 
     def with_com_scale(self, scale: float) -> FiveBarParameters:
         """A copy with every centre-of-mass distance multiplied by ``scale``.

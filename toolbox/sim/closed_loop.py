@@ -27,7 +27,7 @@ from ..controllers.gains import gain_values, symbolic_gains
 from ..controllers.model import ControlModel
 from ..errors import InputError
 from ..storage.memo import by_identity, memo
-from .integration import Integration
+from .integration import MAX_SOLVER_STEPS, Integration
 from .joint_trajectory import JointTrajectory, stage_reference
 from .plant import Plant
 
@@ -418,10 +418,6 @@ def rk4_step(loop: ClosedLoop, dt: float, names: tuple[str, ...] = ()) -> ca.Fun
     step = ca.Function("rk4_step", [x, t, p, r3], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), y],
                        ["x", "t", "p", "r3"], ["x_next", "y"], {"cse": True})  # fmt: skip
     return step
-
-
-#: Most internal steps a variable-step solver may take within one output step ``dt``.
-MAX_SOLVER_STEPS = 20_000
 
 
 def rollout_function(

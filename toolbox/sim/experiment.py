@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib.util
 import warnings
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,19 +23,24 @@ from ..controllers import (
     for_joints,
     make_controller,
 )
-from ..dynamics.mechanism import load_mechanism
 from ..errors import InputError, SimulationDivergedError
 from ..storage.provenance import software
 from ..storage.records import from_record, to_record
-from .closed_loop import ClosedLoop, build_closed_loop
 from .integration import Integration
-from .joint_trajectory import validate_path
-from .mujoco_loop import simulate_mujoco
+from .prepared_run import (
+    check_divergence,
+    check_memory,
+    check_on_divergence,
+    run_prepared,
+    signal_rows,
+)
 from .result import SimulationResult
-from .run_setup import run_identity, run_setup, scenario_mechanism
-from .sampled_loop import SampledLoop, build_sampled_loop
+from .run_plan import plan_key, store_run, stored_run
 from .scenario import Scenario, load_scenario, scenario_from_record, scenario_record
-from .simulation import check_divergence, check_memory, loop_and_rollout, signal_rows, simulate
+
+if TYPE_CHECKING:
+    from .closed_loop import ClosedLoop
+    from .sampled_loop import SampledLoop
 
 PLANTS = ("model", "mujoco")
 
@@ -92,6 +98,8 @@ def run_experiment(
     Returns
     -------
     SimulationResult
+        A run made before from the same inputs is not built again: its plan is loaded
+        (:mod:`~fivebar_smc.toolbox.sim.run_plan`) and gives the same result to the bit.
 
     Raises
     ------
@@ -113,6 +121,32 @@ def run_experiment(
     ctrl = (
         make_controller(controller, surface=surface) if isinstance(controller, str) else controller
     )
+    check_on_divergence(on_divergence)
+    key = plan_key(ctrl, sc, integration, plant) if functions is None else None
+    planned = None if key is None else stored_run(key)
+    if planned is not None:  # made before from the same inputs: no setup, no graph, no code
+        check_memory(signal_rows(ctrl, planned.n), sc.steps, integration.save_every)
+        return run_prepared(planned, on_divergence)
+    return _built_run(ctrl, sc, integration, plant, functions, on_divergence, key)
+
+
+def _built_run(
+    ctrl: Controller,
+    sc: Scenario,
+    integration: Integration,
+    plant: str,
+    functions: dict | None,
+    on_divergence: str,
+    key: str | None,
+) -> SimulationResult:
+    """:func:`run_experiment`'s run where no plan holds it: set up, built, run, and its plan
+    stored under ``key`` (None: not planned)."""
+    # What builds a run, imported where one is built: a planned run needs none of it.
+    from .joint_trajectory import validate_path
+    from .mujoco_loop import simulate_mujoco
+    from .run_setup import run_setup
+    from .simulation import prepare_run
+
     setup = run_setup(sc, functions)
     ctrl = for_joints(ctrl, setup.n)
     # Before the path is sampled and checked over the whole horizon (memory grows with it).
@@ -127,7 +161,7 @@ def run_experiment(
             exc.result = replace(exc.result, provenance=provenance)
             raise
         return replace(result, provenance=provenance)
-    return simulate(
+    prepared = prepare_run(
         setup.plant(),
         ctrl,
         setup.model(),
@@ -135,11 +169,13 @@ def run_experiment(
         x0=np.concatenate([theta0, dtheta0]),
         duration=sc.duration_s,
         integration=integration,
-        on_divergence=on_divergence,
         labels={**_labels(ctrl, sc), "provenance": provenance},
         cache_key=setup.identity.loop(ctrl),
         hardware=sc.hardware,
     )
+    if key is not None:
+        store_run(key, prepared)
+    return run_prepared(prepared, on_divergence)
 
 
 def _check_plant(plant: str, sc: Scenario, integration: Integration | None) -> None:
@@ -197,6 +233,8 @@ def run_provenance(
         Package and library versions, the git commit when run from a checkout, and
         ``controller``, ``scenario``, ``integration``, ``plant``.
     """
+    from .run_setup import scenario_mechanism
+
     mechanism = scenario_mechanism(scenario)
     return {
         **software(),
@@ -285,6 +323,8 @@ def _with_recorded_mechanism(scenario: Scenario, recorded: object) -> Scenario:
     """``scenario`` on the description text its record holds (``provenance.mechanism``): from
     any folder, whatever is there now. Where a description of that name can be read here and
     differs, a :class:`RecordedMechanismWarning` says so (the record's text runs)."""
+    from ..dynamics.mechanism import load_mechanism
+
     if not isinstance(recorded, dict) or scenario.mechanism_text is not None:
         return scenario
     if scenario.is_five_bar:  # runs its dedicated functions; its text is the built-in's record
@@ -317,6 +357,10 @@ def scenario_loop(
     continuous one, or the sampled-data one when the scenario's hardware is not ideal
     (then ``names`` are the signals it outputs; a continuous loop picks them at its rollout).
     The gains ``tuned`` are runtime parameters, the last entries of ``p``."""
+    from .closed_loop import build_closed_loop
+    from .run_setup import run_setup
+    from .sampled_loop import build_sampled_loop
+
     setup = run_setup(sc, functions)
     parts = (setup.plant(), for_joints(controller, setup.n), setup.model())
     if sc.hardware.ideal:
@@ -339,6 +383,8 @@ def batch_inputs(
     InputError
         A scenario's initial position is unreachable or singular.
     """
+    from .run_setup import run_setup
+
     x0s, ps = [], []
     for sc in scenarios:
         setup = run_setup(sc, functions)
@@ -391,6 +437,10 @@ def run_batch(
     list of SimulationResult
         One per scenario, in order.
     """
+    from .joint_trajectory import validate_path
+    from .run_setup import run_identity, run_setup
+    from .simulation import loop_and_rollout
+
     if not scenarios:
         raise InputError("run_batch needs at least one scenario")
     shapes = {run_identity(sc).batch() for sc in scenarios}

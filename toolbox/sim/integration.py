@@ -13,6 +13,9 @@ from dataclasses import dataclass
 from ..codegen.rollout import check_save_every
 from ..errors import InputError
 
+#: Most internal steps a variable-step solver may take within one output step ``dt``.
+MAX_SOLVER_STEPS = 20_000
+
 #: Integration methods: fixed-step RK4, and SUNDIALS' variable-step solvers (for checking).
 INTEGRATORS = ("rk4", "cvodes", "idas")
 #: Where an RK4 rollout runs: compiled C, or CasADi's virtual machine (the same bits).

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..codegen.compiled_function import compiled
 from ..codegen.rollout import sample_times
 from ..dynamics.model import SINGULARITY_TOLERANCE
 from ..errors import InputError, TrajectoryError
@@ -234,7 +235,9 @@ def stage_reference(trajectory: JointTrajectory, steps: int, dt: float) -> Stage
     for c0 in range(0, steps, _STAGE_CHUNK):
         starts = grid[c0 : min(c0 + _STAGE_CHUNK, steps)]
         times = np.stack([starts, starts + dt / 2, starts + dt], axis=1).ravel()
-        out = [np.asarray(v) for v in _mapped(trajectory.function, len(times))(times[None, :])]
+        # As compiled C (the same bits as the virtual machine, several times faster).
+        mapped = _mapped(compiled(trajectory.function), len(times))
+        out = [np.asarray(v) for v in mapped(times[None, :])]
         per_step[c0 : c0 + len(starts)] = np.vstack(out[:3]).T.reshape(len(starts), 9 * n)
         for k, v in zip(names, out, strict=True):
             samples[k][c0 : c0 + len(starts)] = v[:, ::3].T

@@ -30,10 +30,10 @@ from ..dynamics.mujoco_mechanism import MujocoMechanism
 from ..dynamics.mujoco_model import MujocoFiveBar, routed_warnings
 from .closed_loop import SIGNALS, sampled_controller
 from .plant import disturbance_torque, environment_values, friction_torque
+from .prepared_run import check_divergence
 from .result import SimulationResult
 from .run_setup import RunSetup
 from .scenario import Scenario
-from .simulation import check_divergence
 
 
 def _environment(scenario: Scenario, n: int) -> ca.Function:

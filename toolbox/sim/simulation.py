@@ -17,22 +17,27 @@ its ``result`` holds the valid part of the run.
 
 from __future__ import annotations
 
-import re
-import time
-
 import numpy as np
 
-from ..codegen.rollout import Rollout, Validity, check_save_every, first_invalid_sample
+from ..codegen.rollout import Rollout, Validity, check_save_every
 from ..controllers.base import Controller
 from ..controllers.model import ControlModel
-from ..errors import ComputationError, InputError, SimulationDivergedError
+from ..errors import InputError
 from ..storage.memo import by_identity, memo
 from .backend import build_rollout
-from .closed_loop import MAX_SOLVER_STEPS, ClosedLoop, build_closed_loop
+from .closed_loop import ClosedLoop, build_closed_loop
 from .hardware import Hardware
 from .integration import Integration
 from .joint_trajectory import JointTrajectory
 from .plant import Plant
+from .prepared_run import (
+    FINITE_SIGNALS,
+    PreparedRun,
+    check_memory,
+    check_on_divergence,
+    run_prepared,
+    signal_rows,
+)
 from .result import SimulationResult
 from .sampled_loop import SampledLoop, build_sampled_loop
 
@@ -168,8 +173,28 @@ def simulate(
     SimulationDivergedError
         With ``on_divergence="raise"``, where the run stops being valid.
     """
-    if on_divergence not in ("raise", "return"):
-        raise InputError(f"on_divergence={on_divergence!r}: allowed 'raise', 'return'")
+    check_on_divergence(on_divergence)
+    prepared = prepare_run(plant, controller, model, trajectory=trajectory, x0=x0,
+                           duration=duration, integration=integration, labels=labels,
+                           cache_key=cache_key, hardware=hardware)  # fmt: skip
+    return run_prepared(prepared, on_divergence)
+
+
+def prepare_run(
+    plant: Plant,
+    controller: Controller,
+    model: ControlModel,
+    *,
+    trajectory: JointTrajectory,
+    x0: np.ndarray,
+    duration: float,
+    integration: Integration,
+    labels: dict[str, str] | None = None,
+    cache_key: tuple | None = None,
+    hardware: Hardware | None = None,
+) -> PreparedRun:
+    """Everything :func:`simulate` needs for its one rollout call, built and checked
+    (the arguments and the errors are :func:`simulate`'s)."""
     dt = integration.dt
     steps, every = _horizon(duration, integration, hardware)
     check_memory(signal_rows(controller, plant.n), steps, every)
@@ -179,29 +204,29 @@ def simulate(
     )  # fmt: skip
     n = loop.n
     x0 = np.asarray(x0, float)
-    x0 = loop.initial_state(controller, x0[:n], x0[n : 2 * n])
-    p = loop.parameters(plant.values, model.values, hardware)  # this call's parameters
     inputs = loop.inputs(steps, dt, hardware)
-    validity = output_validity(loop, rollout.ny, plant.margin_tolerance)
-    start = time.perf_counter()
-    try:
-        # The plant's state alone is kept: the result holds no controller state.
-        xs, ys, first = rollout.checked(x0, p, *inputs.args, validity=validity, states=2 * n)
-    except RuntimeError as exc:  # SUNDIALS gives up; RK4 cannot fail this way
-        raise _solver_gave_up(exc, integration) from None
-    wall = time.perf_counter() - start
-    signals = {**{k: v[::every] for k, v in inputs.desired.items()}, **loop.split(ys)}
-    result = SimulationResult.from_arrays(
-        inputs.times[::every],
-        xs[:n].T,
-        xs[n : 2 * n].T,
-        signals,
-        n,
-        labels or {},
-        integration.method,
-        wall,
+    return PreparedRun(
+        rollout=rollout,
+        x0=loop.initial_state(controller, x0[:n], x0[n : 2 * n]),
+        p=loop.parameters(plant.values, model.values, hardware),  # this call's parameters
+        args=tuple(inputs.args),
+        validity=output_validity(loop, rollout.ny, plant.margin_tolerance),
+        layout=output_layout(loop, rollout.ny),
+        desired=inputs.desired,
+        times=inputs.times,
+        n=n,
+        every=every,
+        method=integration.method,
+        margin_tolerance=plant.margin_tolerance,
+        labels=labels or {},
     )
-    return cut_at_invalid(result, first, xs, signals, plant.margin_tolerance, on_divergence)
+
+
+def output_layout(loop: ClosedLoop | SampledLoop, ny: int) -> tuple[tuple[str, int], ...]:
+    """The loop's output signals in row order, each with the rows it takes (its own
+    ``split`` asked of the row numbers)."""
+    index = np.arange(ny, dtype=float)[:, None]
+    return tuple((name, v.size) for name, v in loop.split(index).items())
 
 
 def _horizon(
@@ -231,17 +256,6 @@ def _horizon(
     return steps, check_save_every(integration.save_every, steps)
 
 
-def _solver_gave_up(exc: RuntimeError, integration: Integration) -> ComputationError:
-    """The error a variable-step solver's failure becomes, with SUNDIALS' code and the fix."""
-    code = re.search(r'"([A-Z_]+)"', str(exc))
-    detail = code.group(1) if code else str(exc).strip().splitlines()[-1][:120]
-    return ComputationError(
-        f"the {integration.method} solver gave up ({detail}: more than {MAX_SOLVER_STEPS} "
-        f"steps within one {integration.dt:g} s output step): the law's sgn(s) or sign friction "
-        "makes the right-hand side discontinuous; use integrator rk4"
-    )
-
-
 def _check_sampled(
     hardware: Hardware, integration: Integration, duration: float, period: float
 ) -> None:
@@ -259,96 +273,6 @@ def _check_sampled(
         )
 
 
-#: Bytes a run holds per step of its horizon (the desired path at the RK4 stages, and
-#: its sampling) and per kept sample per signal row (states, outputs, result, metrics),
-#: measured on the five-bar (``simulate`` of 200 s at save_every 1 and 100).
-BYTES_PER_STEP = 500
-BYTES_PER_KEPT_ROW = 12
-
-
-def signal_rows(controller: Controller, n: int) -> int:
-    """Rows a rollout keeps per sample: the plant's and the controller's states and the
-    signals of ``LOOP_SIGNALS`` (``P``, ``margin`` and one row per joint for the rest)."""
-    return 2 * n + sum(controller.state_sizes(n).values()) + 2 + 1 + 1 + 6 * n
-
-
-def projected_bytes(rows: int, steps: int, every: int = 1) -> int:
-    """What a run of ``steps`` steps keeping every ``every``-th sample will hold, about.
-
-    Parameters
-    ----------
-    rows : int
-        Rows kept per sample (:func:`signal_rows`).
-    steps : int
-        Steps of the horizon.
-    every : int
-        Keep every ``every``-th sample.
-    """
-    return int(steps * BYTES_PER_STEP + (steps // every + 1) * rows * BYTES_PER_KEPT_ROW)
-
-
-def available_bytes() -> int | None:
-    """Memory available to a new run now (``MemAvailable`` of ``/proc/meminfo``), or None
-    where the system does not say."""
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    return None
-
-
-def check_memory(rows: int, steps: int, every: int = 1) -> None:
-    """Refuse, before it starts, a run that would not fit in the memory available now
-    (the arguments are those of :func:`projected_bytes`).
-
-    Raises
-    ------
-    InputError
-        The projected figure and what is available, with what to change.
-    """
-    need = projected_bytes(rows, steps, every)
-    if need < 2**28:  # under 256 MiB: not worth reading /proc/meminfo on every run
-        return
-    free = available_bytes()
-    if free is not None and need > 0.8 * free:
-        raise InputError(
-            f"{steps} steps keeping every {every}: about {_size(need)}, more than the "
-            f"{_size(0.8 * free)} that can be used here; keep fewer samples "
-            "(--save-every N, Integration(save_every=N)) or shorten the horizon"
-        )
-
-
-def _size(n: float) -> str:
-    return f"{n / 2**30:.1f} GiB" if n >= 2**30 else f"{n / 2**20:.0f} MiB"
-
-
-#: The divergence rule (DESIGN §6), here alone: a sample is valid when every state and
-#: every one of these signals the run keeps is finite, and the singularity measure
-#: ``margin`` is at least the plant's tolerance. The compiled loop checks it as it writes
-#: (:class:`~fivebar_smc.toolbox.codegen.rollout.Validity`, from :func:`output_validity`); a
-#: kept run is checked by :func:`first_divergence`.
-FINITE_SIGNALS = ("u", "s", "ddtheta")
-
-
-def first_divergence(xs: np.ndarray, signals: dict, tolerance: float) -> int | None:
-    """The first sample that breaks the divergence rule, or None.
-
-    Parameters
-    ----------
-    xs : ndarray, shape (nx, N)
-        The states at the samples.
-    signals : dict of str -> ndarray
-        The run's kept signals, each shape (N,) or (N, m); ``margin`` among them.
-    tolerance : float
-        The singularity measure's least valid value.
-    """
-    finite = [signals[name] for name in FINITE_SIGNALS if name in signals]
-    return first_invalid_sample(xs.T, finite, signals["margin"], tolerance)
-
-
 #: Each built loop's :func:`output_validity`, by the loop's identity.
 _VALIDITY = memo("rows a valid sample needs", 64)
 
@@ -358,70 +282,11 @@ def output_validity(loop: ClosedLoop | SampledLoop, ny: int, tolerance: float) -
     (:data:`FINITE_SIGNALS`), the singularity measure's row and its ``tolerance``."""
 
     def build() -> Validity:
-        # The loop's own split says where each signal sits: split the row numbers.
-        index = np.arange(ny, dtype=float)[:, None]
-        rows = {k: v.ravel().astype(int) for k, v in loop.split(index).items()}
-        finite = tuple(int(r) for name in FINITE_SIGNALS if name in rows for r in rows[name])
-        return Validity(finite, int(rows["margin"][0]), tolerance)
+        rows, k = {}, 0
+        for name, size in output_layout(loop, ny):
+            rows[name] = range(k, k + size)
+            k += size
+        finite = tuple(r for name in FINITE_SIGNALS if name in rows for r in rows[name])
+        return Validity(finite, rows["margin"][0], tolerance)
 
     return by_identity(_VALIDITY, loop, (ny, tolerance), build)
-
-
-def check_divergence(
-    result: SimulationResult, xs: np.ndarray, signals: dict, tolerance: float, mode: str
-):
-    """Cut ``result`` at its first non-finite or out-of-workspace sample; raise or return it
-    (:func:`cut_at_invalid` at :func:`first_divergence`)."""
-    k = first_divergence(xs, signals, tolerance)
-    return cut_at_invalid(result, k, xs, signals, tolerance, mode)
-
-
-def cut_at_invalid(
-    result: SimulationResult,
-    k: int | None,
-    xs: np.ndarray,
-    signals: dict,
-    tolerance: float,
-    mode: str,
-):
-    """``result`` cut at its first invalid sample ``k`` (None: the whole result); with
-    ``mode`` ``"raise"``, raised in a :class:`SimulationDivergedError` instead.
-
-    Parameters
-    ----------
-    result : SimulationResult
-        The run.
-    k : int or None
-        Its first invalid sample (:func:`~fivebar_smc.toolbox.codegen.rollout.first_invalid_sample`).
-    xs : ndarray, shape (nx, N)
-        The states at the samples.
-    signals : dict of str -> ndarray
-        The signals, ``margin`` and :data:`FINITE_SIGNALS` among them.
-    tolerance : float
-        The singularity measure's least valid value.
-    mode : {"raise", "return"}
-        What to do with a cut result.
-    """
-    if k is None:
-        return result
-    margin = signals["margin"].ravel()
-    finite_k = bool(np.all(np.isfinite(xs[:, k])) and all(
-        np.all(np.isfinite(signals[name][k])) for name in FINITE_SIGNALS))  # fmt: skip
-    if np.isfinite(margin[k]) and margin[k] < tolerance:
-        reason = f"left the workspace (singularity measure {margin[k]:.3g} < {tolerance})"
-    else:
-        reason = "non-finite state or signal"
-    # The state where it failed, or the last finite one before a non-finite sample.
-    state = xs[: 2 * result.n, k if finite_k else max(k - 1, 0)]
-    partial = result.truncated(k, diverged_at_s=float(result.t[k]), reason=reason)
-    if mode == "return":
-        return partial
-    label = f"{result.controller}" + (f" ({result.surface})" if result.surface else "")
-    raise SimulationDivergedError(
-        f"{label} on {result.scenario or 'the plant'} diverged at t = {result.t[k]:.4g} s: {reason}; "
-        f"(theta, dtheta) = {np.round(state, 6).tolist()}",
-        time=float(result.t[k]),
-        state=state.tolist(),
-        reason=reason,
-        result=partial,
-    )

@@ -195,9 +195,9 @@ def _entry_path(name: str, key: str) -> Path:
     return fallback / entry.name
 
 
-def is_cached(name: str, key: str) -> bool:
-    """Whether a valid, trusted entry ``name`` for ``key`` is there for this process (nothing
-    is built).
+def cached_entry(name: str, key: str) -> Path | None:
+    """The folder of a valid, trusted entry ``name`` for ``key`` for this process, or None
+    (nothing is built).
 
     Parameters
     ----------
@@ -206,7 +206,13 @@ def is_cached(name: str, key: str) -> bool:
     key : str
         Hash of the inputs.
     """
-    return _loadable(_entry_path(name, key), key)
+    entry = _entry_path(name, key)
+    return entry if _loadable(entry, key) else None
+
+
+def is_cached(name: str, key: str) -> bool:
+    """Whether :func:`cached_entry` finds the entry ``name`` for ``key``."""
+    return cached_entry(name, key) is not None
 
 
 def cached_build(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import hashlib
 import os
 import platform
 import subprocess
@@ -23,6 +24,36 @@ def package_version(dist: str) -> str | None:
 
 #: What a run's code is made of, relative to the repository: a change here is ``+dirty``.
 SOURCES = ("derivation", "toolbox", "analysis", "pyproject.toml")
+
+
+#: The folder holding the three packages (the source tree, or site-packages/fivebar_smc).
+_PACKAGES = Path(__file__).resolve().parents[2]
+#: The parts of ``toolbox`` a computed number depends on (not the app, the CLI or the ports).
+_COMPUTING_PARTS = ("codegen", "controllers", "dynamics", "sim", "storage", "studies", "errors.py")
+
+
+def computing_sources() -> tuple[Path, ...]:
+    """The files every computed result is made from: the modules and C drivers of the numeric
+    layers, the analysis, the derivation and the built-in descriptions (not the app, the
+    command line or the reports). Part of the key of every cached result, so that a change to
+    any of them recomputes what it made."""
+    toolbox = _PACKAGES / "toolbox"
+    found = [p for part in _COMPUTING_PARTS
+             for p in ((toolbox / part).rglob("*") if (toolbox / part).is_dir() else [toolbox / part])
+             if p.suffix in (".py", ".c", ".h")]  # fmt: skip
+    found += [*(_PACKAGES / "analysis").rglob("*.py"), *(_PACKAGES / "derivation").rglob("*.py"),
+              *(_PACKAGES / "derivation").rglob("*.toml")]  # fmt: skip
+    return tuple(sorted(p for p in found if "__pycache__" not in p.parts))
+
+
+@functools.cache
+def sources_digest() -> str:
+    """A hash of :func:`computing_sources` (names, relative to the packages, and bytes), read
+    once per process."""
+    h = hashlib.sha256()
+    for path in computing_sources():
+        h.update(str(path.relative_to(_PACKAGES)).encode() + b"\0" + path.read_bytes())
+    return h.hexdigest()[:20]
 
 
 @functools.cache

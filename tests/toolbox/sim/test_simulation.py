@@ -377,7 +377,7 @@ def test_save_every_must_divide_the_steps(functions):
 
 
 def test_a_run_larger_than_the_free_memory_is_refused_up_front(functions, monkeypatch):
-    from fivebar_smc.toolbox.sim import simulation
+    from fivebar_smc.toolbox.sim import prepared_run as simulation
 
     monkeypatch.setattr(simulation, "available_bytes", lambda: 50 * 2**20)  # 50 MiB free
     with pytest.raises(
