@@ -26,7 +26,6 @@ import math
 import threading
 import warnings
 from dataclasses import asdict, dataclass, replace
-from pathlib import Path
 
 import numpy as np
 
@@ -41,6 +40,7 @@ from ..studies.sensitivity import sensitivity
 from ..studies.tuning import TuningSettings, tune
 from .hardware_matrix import CONTROLLERS
 from .progress import ProgressFn, no_progress
+from .stage_cache import SIMULATION_SOURCES
 from .workers import read_job, run_in_workers, worker_count
 
 SCENARIOS = ("smooth-friction", "paper")
@@ -57,15 +57,6 @@ PAPER_ERROR = 1e-6
 #: The readings' window starts here (the paper's figures show the error after 4 s).
 READING_AFTER_S = 4.0
 PROPOSED = "IFOTSMC full-order"
-#: The code a cached study's numbers come from (the generated code and its drivers, the
-#: dynamics, the laws, the loops, the studies, the measures, the report's table row): part of
-#: every such key, so a change to any of it recomputes what it made (tested to cover them).
-_ROOT = Path(__file__).resolve().parent.parent
-SIMULATION_SOURCES = tuple(sorted(
-    [*(p for part in ("codegen", "dynamics", "controllers", "sim", "studies")
-       for p in (_ROOT / part).rglob("*") if p.suffix in (".py", ".c")),
-     *(_ROOT.parent / "analysis").glob("*.py"), *(_ROOT.parent / "derivation").glob("*.py"),
-     _ROOT / "app" / "report_tables.py"]))  # fmt: skip
 #: The layout of a cached tuning record; part of its key, so a new layout never reads an old one.
 CACHE_FORMAT = 2
 #: A gradient is shown where AD and central differences agree this closely (relative).

@@ -23,11 +23,11 @@ from ..sim.integration import Integration
 from ..sim.scenario import BUILTIN, scenario_record
 from ..storage.cache import cached_build, hash_key
 from ..storage.provenance import software
-from .fair_comparison import SIMULATION_SOURCES
 from .laws import ALL_LAWS as LAWS
 from .laws import PAPER_LAWS
 from .progress import ProgressFn, no_progress
 from .report_tables import fmt, metric_row
+from .stage_cache import SIMULATION_SOURCES
 from .workers import read_job, run_rows
 
 #: The long horizon (s), the samples kept (every SAVE_EVERY-th of the 1 ms grid) and the

@@ -22,9 +22,9 @@ from ..sim.integration import Integration
 from ..sim.scenario import BUILTIN, Scenario, scenario_record
 from ..storage.cache import cached_build, hash_key
 from ..storage.provenance import software
-from .fair_comparison import SIMULATION_SOURCES
 from .progress import ProgressFn, no_progress
 from .report_tables import metric_row, metrics_lines
+from .stage_cache import SIMULATION_SOURCES
 from .workers import read_job, run_rows
 
 #: The mechanisms and paths: (label, mechanism, scenario changes).

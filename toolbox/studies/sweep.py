@@ -55,6 +55,7 @@ from ..sim.experiment import (
 )
 from ..sim.integration import Integration
 from ..sim.joint_trajectory import validate_path
+from ..sim.prepared_run import first_divergence
 from ..sim.run_setup import RunSetup, run_identity, run_setup
 from ..sim.scenario import (
     DEFAULT_UNCERTAINTY,
@@ -64,7 +65,6 @@ from ..sim.scenario import (
     Scenario,
     check_ranges,
 )
-from ..sim.simulation import first_divergence
 from ..storage.memo import memo
 from .chunks import chunk_runner
 

@@ -214,7 +214,7 @@ def test_the_cached_studies_key_covers_every_module_their_numbers_come_from():
     # A change to any computing module recomputes the cached tunings, rows and long runs.
     from pathlib import Path
 
-    from fivebar_smc.toolbox.app.fair_comparison import SIMULATION_SOURCES
+    from fivebar_smc.toolbox.app.stage_cache import SIMULATION_SOURCES
 
     root = Path(__file__).resolve().parents[3]
     need = [p for part in ("codegen", "dynamics", "controllers", "sim", "studies")

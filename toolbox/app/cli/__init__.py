@@ -29,20 +29,36 @@ COMMANDS = ("derive", "report", "dynamics", "simulate", "analyze", "sweep", "tun
             "bench")  # fmt: skip
 
 
-def build_parser() -> argparse.ArgumentParser:
+#: The family of commands each command belongs to (the module that defines its options).
+FAMILIES = {"derive": derivation, "dynamics": derivation, "export": derivation,
+            "simulate": simulation, "analyze": analysis, "sweep": studies, "tune": studies,
+            "report": reports, "bench": reports}  # fmt: skip
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The argument parser of ``fivebar-smc``.
+
+    Parameters
+    ----------
+    command : str, optional
+        A name of :data:`COMMANDS`: only its family's subcommands are defined (what a run of
+        that command reads; the others' options are not built). Default: every command.
 
     Returns
     -------
     argparse.ArgumentParser
-        With one subcommand per name of :data:`COMMANDS`; a parsed command's ``run`` is the
-        function that runs it and ``writes`` what it writes into ``--out``.
+        With one subcommand per name of :data:`COMMANDS` (or of ``command``'s family); a
+        parsed command's ``run`` is the function that runs it and ``writes`` what it writes
+        into ``--out``.
     """
     parser = _Parser(
         prog="fivebar-smc",
         description="Sliding-mode control toolbox for the five-bar parallel manipulator.",
     )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    if command in FAMILIES:
+        FAMILIES[command].add_parsers(sub)
+        return parser
     for family in (derivation, simulation, analysis, studies, reports):
         family.add_parsers(sub)
     _list_in_order(sub, COMMANDS)
@@ -107,9 +123,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         # As a command in a pipe (`... | head`): end quietly when the reader stops reading.
         signal.signal(signal.SIGPIPE, signal.SIG_DFL)
     argv = _join_signed_values(list(sys.argv[1:] if argv is None else argv))
-    args = build_parser().parse_args(argv)
+    # A command named first builds its own family's options alone; anything else (--help,
+    # a typo) builds them all, for the full list.
+    args = build_parser(argv[0] if argv else None).parse_args(argv)
     with _one_line_warnings():
         return _run(args)
 
 
-__all__ = ["COMMANDS", "build_parser", "main"]
+__all__ = ["COMMANDS", "FAMILIES", "build_parser", "main"]

@@ -137,7 +137,7 @@ def _controller_of(args: argparse.Namespace, default: dict | None = None):
         controller_classes(name, getattr(args, "allow_import", ()))
     if args.controller and args.controller != from_scenario:
         base = {}  # another controller than the scenario's: its parameters do not apply
-    settings = {**base, **parse_settings(name, args.set)}
+    settings = {**base, **(parse_settings(name, args.set) if args.set else {})}
     surface = settings.pop("surface", None)
     if surface is not None and args.surface is not None and surface != args.surface:
         raise InputError(f"--surface {args.surface} and --set surface={surface} disagree")

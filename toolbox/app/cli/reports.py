@@ -22,6 +22,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
         what = "wrote" if result["written"] else "unchanged (not rewritten):"
         print(f"{what} {result['path']} and {len(result['figures'])} figures in "
               f"{result['seconds']:.1f} s")  # fmt: skip
+        print(f"  MuJoCo comparison: {result['mujoco_recomputed']} run(s) recomputed, the others "
+              "read from the cache")  # fmt: skip
         n = result["tuning_recomputed"]
         print(f"  tuned comparison: {n} tuning run(s) recomputed, the others read from the cache")
         print(f"  beyond the five-bar: {result['beyond_recomputed']} run(s) recomputed, the others "
@@ -41,6 +43,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     if args.target == "layout":  # a count, not a timing: no repeats, no progress
         figures = bench_layout(main)
+    elif args.target == "cli":
+        from ..command_bench import bench_cli
+
+        progress = stderr_progress("bench cli", args.quiet)
+        figures = bench_cli(args.repeats or 7, every=args.all, progress=progress)
     else:
         run = {"paths": bench_paths, "derivation": bench_derivation, "simulation": bench_simulation,
                "robot": bench_robot, "peers": bench_peers}[args.target]  # fmt: skip
@@ -73,18 +80,21 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
 def _add_bench(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmarks that print figures (not timed tests)")
     p.add_argument("target", nargs="?", default="paths",
-                   choices=["paths", "derivation", "simulation", "robot", "peers", "layout"],
+                   choices=["paths", "derivation", "simulation", "robot", "peers", "layout", "cli"],
                    help="paths (default): one simulation by every path (DESIGN §8), and robot's "
                         "figures; derivation; simulation: every controller; robot: sampled-data "
                         "runs against the continuous one, and the exported C controller's step; "
                         "peers: ours against numba and JAX ports (pip install '.[bench]'); "
-                        "layout: the files and re-entries of one warm simulate call")  # fmt: skip
+                        "layout: the files and re-entries of one warm simulate call; cli: the "
+                        "commands a user waits for, as whole processes")  # fmt: skip
     p.add_argument(
         "--repeats",
         default=None,
         type=_whole("--repeats"),
-        help="repeats of each timing (median; default 11 for paths, 5 otherwise)",
+        help="repeats of each timing (median; default 11 for paths, 7 for cli, 5 otherwise)",
     )
+    p.add_argument("--all", action="store_true",
+                   help="cli: also the report (warm and cold) and the test commands (minutes)")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     _add_json(p)
     p.set_defaults(run=_cmd_bench)

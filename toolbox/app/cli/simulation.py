@@ -151,6 +151,10 @@ def _print_run(result, summary: dict, out: str | None) -> None:
         print(f"  wrote {out}/result.npz, result.csv, result.png, summary.json")
 
 
+def _silent(k: int, n: int, what: str) -> None:
+    """The progress of a short run: none."""
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from ...errors import InputError
     from ...sim.experiment import run_experiment
@@ -164,7 +168,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     steps = round((args.duration or scenario.duration_s) / (integration.dt or scenario.dt_s))
     # A long run (over 1e5 steps, a variable-step solver or MuJoCo's Python loop) says what it does.
     long = steps > 100_000 or integration.method != "rk4" or plant == "mujoco"
-    progress = stderr_progress("simulate", args.quiet or not long)
+    progress = stderr_progress("simulate") if long and not args.quiet else _silent
     stages = 3 if args.out else 2
     what = f"{steps} steps of {controller.name} on {scenario.name} ({plant}, {integration.method})"
     progress(1, stages, what)

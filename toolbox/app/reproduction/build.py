@@ -105,7 +105,8 @@ def build_report(
     dict
         ``path``, ``written`` (False: the file held the same report but for its stamp, and
         was left as it was), ``seconds``, ``figures`` (names), ``claims``,
-        ``tuning_recomputed``, ``beyond_recomputed``, ``long_horizons_recomputed``.
+        ``tuning_recomputed``, ``beyond_recomputed``, ``long_horizons_recomputed``,
+        ``mujoco_recomputed``.
 
     Raises
     ------
@@ -142,4 +143,5 @@ def build_report(
     return {"path": str(path), "written": written, "seconds": seconds, "figures": sorted(names.values()),
             "claims": [c.__dict__ for c in findings.claims], "tuning_recomputed": ex.fair.recomputed,
             "beyond_recomputed": ex.beyond.recomputed,
-            "long_horizons_recomputed": ex.long.recomputed}  # fmt: skip
+            "long_horizons_recomputed": ex.long.recomputed,
+            "mujoco_recomputed": ex.mujoco_recomputed}  # fmt: skip

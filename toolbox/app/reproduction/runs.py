@@ -14,6 +14,7 @@ import threading
 import warnings
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, replace
+from functools import partial
 
 from fivebar_smc.analysis.chatter import chattering
 
@@ -23,13 +24,14 @@ from ...errors import TheoryWarning
 from ...sim.experiment import run_experiment
 from ...sim.integration import Integration
 from ...sim.result import SimulationResult
-from ...sim.scenario import BUILTIN, Disturbance
+from ...sim.scenario import BUILTIN, Disturbance, scenario_record
 from ...studies.sweep import SweepResult, run_sweep, sweep_chunk
 from .. import fair_comparison, hardware_matrix, long_horizons, other_mechanisms
 from ..derivation_report import checks_entry
 from ..laws import PAPER_LAWS
 from ..progress import ProgressFn, no_progress
 from ..report_tables import CHATTER_WINDOW
+from ..stage_cache import cached_result
 
 #: (label, controller, surface) of every run, in the report's order.
 RUNS = PAPER_LAWS
@@ -50,19 +52,13 @@ _OTHER_STAGES = 6
 Runs = dict[tuple[str, str], SimulationResult]
 
 
-def run_all(
-    duration: float | None = None,
-    functions: dict | None = None,
-    *,
-    progress: ProgressFn = no_progress,
-) -> Runs:
+def run_all(duration: float | None = None, *, progress: ProgressFn = no_progress) -> Runs:
     """Every controller of :data:`RUNS` on every scenario of :data:`SCENARIOS`.
 
     ``progress(k, n, what)`` is called as each of the ``n = len(RUNS) * len(SCENARIOS)``
-    runs starts.
+    runs starts. Each run loads its plan where an earlier report made it
+    (:mod:`fivebar_smc.toolbox.sim.run_plan`).
     """
-
-    functions = functions or load_functions()
     runs = {}
     n = len(RUNS) * len(SCENARIOS)
     with warnings.catch_warnings():
@@ -75,7 +71,6 @@ def run_all(
                     sc,
                     surface=surface,
                     duration=duration,
-                    functions=functions,
                     on_divergence="return",
                 )
     return runs
@@ -92,25 +87,35 @@ def mujoco_available() -> bool:
 
 def run_mujoco(
     duration: float | None, functions: dict, *, progress: ProgressFn = no_progress
-) -> Runs | None:
-    """Every controller on :data:`PLANT_SCENARIOS` against the MuJoCo five-bar (None without MuJoCo).
+) -> tuple[Runs | None, int]:
+    """Every controller on :data:`PLANT_SCENARIOS` against the MuJoCo five-bar (None without
+    MuJoCo), and how many of the runs this call made (the others are kept from an earlier
+    report, by their inputs: :func:`~fivebar_smc.toolbox.app.stage_cache.cached_result`).
 
     ``progress(k, n, what)`` is called as each of the ``n = len(RUNS) * len(PLANT_SCENARIOS)``
-    runs starts.
+    runs ends.
     """
     if not mujoco_available():
-        return None
-
-    runs = {}
+        return None, 0
+    runs, made = {}, 0
     n = len(RUNS) * len(PLANT_SCENARIOS)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TheoryWarning)
         for sc in PLANT_SCENARIOS:
+            scenario = (
+                BUILTIN[sc] if duration is None else replace(BUILTIN[sc], duration_s=duration)
+            )
             for label, name, surface in RUNS:
-                progress(len(runs) + 1, n, f"MuJoCo comparison: running {label} on {sc}")
-                runs[(sc, label)] = run_experiment(name, sc, surface=surface, duration=duration, functions=functions,
-                                                   on_divergence="return", plant="mujoco")  # fmt: skip
-    return runs
+                # MuJoCo's loop runs in Python: kept by its inputs, made once.
+                parts = {"controller": name, "surface": surface, "plant": "mujoco",
+                         "scenario": scenario_record(scenario)}  # fmt: skip
+                run = partial(run_experiment, name, scenario, surface=surface, functions=functions,
+                              on_divergence="return", plant="mujoco")  # fmt: skip
+                runs[(sc, label)], computed = cached_result("mujoco-run", parts, run)
+                made += computed
+                again = "" if computed else " (kept from an earlier report)"
+                progress(len(runs), n, f"MuJoCo comparison: {label} on {sc}{again}")
+    return runs, made
 
 
 def robustness_grid(duration: float | None) -> dict[tuple[str, float, float], dict]:
@@ -201,6 +206,8 @@ class Experiments:
         :func:`~fivebar_smc.toolbox.app.other_mechanisms.run_section`'s.
     long : long_horizons.Section or None
         :func:`~fivebar_smc.toolbox.app.long_horizons.run_section`'s.
+    mujoco_recomputed : int
+        How many of ``mj_runs`` this report ran (the others were kept from an earlier one).
     """
 
     duration: float | None
@@ -213,6 +220,7 @@ class Experiments:
     fair: fair_comparison.FairComparison | None = None
     beyond: other_mechanisms.Section | None = None
     long: long_horizons.Section | None = None
+    mujoco_recomputed: int = 0
 
     def run_count(self) -> int:
         """How many simulations the report stands on (the provenance line's count; the
@@ -293,12 +301,12 @@ def run_experiments(duration: float | None, stage: Stages, with_mujoco: bool) ->
     # single-threaded C builds); they need only the derived dynamics, cached by now.
     with ThreadPoolExecutor(4) as background:
         futures = _start_background(background, duration, stage.run)
-        runs = run_all(duration, functions, progress=stage.run)
+        runs = run_all(duration, progress=stage.run)
         if with_mujoco:
-            mj_runs = run_mujoco(duration, functions, progress=stage.run)
+            mj_runs, mj_made = run_mujoco(duration, functions, progress=stage.run)
         else:
             stage("MuJoCo comparison: skipped, MuJoCo is not installed")
-            mj_runs = None
+            mj_runs, mj_made = None, 0
         stage("robustness map")
         grid = robustness_grid(duration)
         stage("Monte-Carlo sweep")
@@ -307,4 +315,5 @@ def run_experiments(duration: float | None, stage: Stages, with_mujoco: bool) ->
         # otherwise idle until they finish, and the report ends by writing that report.
         checks_entry()
         sections = {name: future.result() for name, future in futures.items()}
-    return Experiments(duration, functions, runs, mj_runs, grid, sweep, **sections)
+    return Experiments(duration, functions, runs, mj_runs, grid, sweep, **sections,
+                       mujoco_recomputed=mj_made)  # fmt: skip

@@ -1,0 +1,61 @@
+"""Each command loads only the libraries it uses (issue 26): MuJoCo, matplotlib, SciPy and
+sympy cost up to a second each to import. Every case runs the command in a new process
+(warm: once before, in another) and lists the heavy modules it loaded."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+HEAVY = ("mujoco", "matplotlib", "scipy", "sympy")
+
+PROBE = """
+import contextlib, io, json, sys
+from fivebar_smc.toolbox.app.cli import main
+with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+    try:
+        code = main(json.loads(sys.argv[1]))
+    except SystemExit as exc:
+        code = exc.code
+print(json.dumps({"code": code, "loaded": sorted(m for m in HEAVY if m in sys.modules)}))
+""".replace("HEAVY", repr(HEAVY))
+
+
+def _loaded(args: list[str], cwd) -> tuple[int, set[str]]:
+    out = subprocess.run([sys.executable, "-c", PROBE, json.dumps(args)], cwd=cwd,
+                         capture_output=True, text=True, timeout=600, check=True)  # fmt: skip
+    record = json.loads(out.stdout.strip().splitlines()[-1])
+    return record["code"], set(record["loaded"])
+
+
+RUN = ["simulate", "--controller", "ifotsmc", "--scenario", "paper", "--duration", "0.3"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "args, allowed",
+    [
+        (["--help"], set()),
+        (["simulate", "--help"], set()),
+        ([*RUN, "--json"], set()),  # warm: the run's plan is loaded, nothing is built
+        ([*RUN, "--out", "run"], {"matplotlib"}),  # the figure
+        (["analyze", "saved.csv", "--json"], set()),
+        (["derive", "--help"], set()),
+    ],
+    ids=["help", "simulate-help", "simulate-warm", "simulate-out", "analyze", "derive-help"],
+)
+def test_a_command_loads_only_the_libraries_it_uses(tmp_path, args, allowed):
+    code, _ = _loaded([*RUN, "--json"], tmp_path)  # warms the run's plan in this cache
+    assert code == 0
+    if "saved.csv" in args:
+        t = np.arange(0, 2, 1e-3)
+        rows = [[f"{v:.6f}" for v in (ti, np.sin(ti), np.cos(ti), 0.1 * np.sign(np.sin(300 * ti)))]
+                for ti in t]  # fmt: skip
+        (tmp_path / "saved.csv").write_text(
+            "t,e_1,s_1,u_1\n" + "\n".join(",".join(r) for r in rows) + "\n"
+        )
+    code, loaded = _loaded(args, tmp_path)
+    assert code == 0, args
+    assert loaded <= allowed, f"{' '.join(args)} loaded {sorted(loaded - allowed)}"
