@@ -11,8 +11,9 @@
     what those two call: CasADi's C of the law with its estimator and its torque
     limit (``fivebar_<law>_law``), and of its initial state (``fivebar_<law>_initial``).
 ``fivebar_plant.c``, ``.h``
-    the scenario's simulated robot, for testing the controller in C: the true five-bar
-    with friction, disturbance and motor over one control period
+    the scenario's simulated robot, for testing the controller in C: the true mechanism
+    (any description, any number of joints) with friction, disturbance and motor over one
+    control period
     (``fivebar_plant_step``), its encoders (``fivebar_plant_measure``) and the desired
     path (``fivebar_plant_reference``).
 ``closed_loop.c``
@@ -38,12 +39,13 @@ import numpy as np
 
 from ..controllers import Controller, for_joints
 from ..dynamics.c_export import PREFIX
-from ..dynamics.model import FiveBarModel, load_functions
-from ..errors import ComputationError, InputError
+from ..errors import InputError
 from ..sim import estimators
-from ..sim.experiment import require_five_bar, run_provenance, scenario_loop
+from ..sim.experiment import run_provenance, scenario_loop
 from ..sim.hardware import ESTIMATORS
 from ..sim.integration import Integration
+from ..sim.joint_trajectory import validate_path
+from ..sim.run_setup import run_setup
 from ..sim.sampled_loop import SampledLoop
 from ..sim.scenario import Scenario
 from ..storage.atomic import publish_folder
@@ -150,17 +152,20 @@ def plant_functions(loop: SampledLoop) -> dict[str, ca.Function]:
     ``(t, x, u) -> x_next`` over one period, ``fivebar_plant_measure`` ``(theta, noise) -> y``
     and ``fivebar_plant_reference`` ``(t) -> (theta_d, dtheta_d, ddtheta_d)``."""
     p = ca.DM(loop.parameter_values)
+    # cse: the RK4 stages of a period repeat the mechanism's terms; merging them leaves the
+    # same operations on the same values (the same numbers) in a fraction of the C.
+    cse = {"cse": True}
     t, x, u, _ = loop.plant_step.sx_in()
     theta, noise, _ = loop.measure.sx_in()
     ts = SX.sym("t")
     ref = loop.trajectory(ts)[:3]
     return {
         "step": ca.Function(f"{PREFIX}plant_step", [t, x, u], [loop.plant_step(t, x, u, p)],
-                            ["t", "x", "u"], ["x_next"]),
+                            ["t", "x", "u"], ["x_next"], cse),
         "measure": ca.Function(f"{PREFIX}plant_measure", [theta, noise],
-                               [loop.measure(theta, noise, p)], ["theta", "noise"], ["y"]),
+                               [loop.measure(theta, noise, p)], ["theta", "noise"], ["y"], cse),
         "reference": ca.Function(f"{PREFIX}plant_reference", [ts], ref, ["t"],
-                                 ["theta_d", "dtheta_d", "ddtheta_d"]),
+                                 ["theta_d", "dtheta_d", "ddtheta_d"], cse),
     }  # fmt: skip
 
 
@@ -329,15 +334,18 @@ c[{exp["nc"]}]) -> (u[{n}], c_next[{exp["nc"]}])`).
 
 ## The closed loop in C
 
-`fivebar_plant.c` is the scenario's simulated robot (the true five-bar with its friction,
-disturbance, motor and encoders) and `closed_loop.c` runs the controller on it:
+`fivebar_plant.c` is the scenario's simulated robot (the true {exp["mechanism"]}, {n} joint(s),
+with its friction, disturbance, motor and encoders) and `closed_loop.c` runs the controller on it:
 
 ```sh
 cc -O2 closed_loop.c {s}.c {s}_law.c fivebar_plant.c -o closed_loop -lm && ./closed_loop > states.txt
 ```
 
 It prints `t theta... dtheta...` at every sample; `fivebar-smc simulate` of the same scenario
-gives the same states to rounding (the test suite checks 1e-12 rad over 10 s).
+gives the same states to rounding (the test suite checks 1e-12 rad, every sample, on mechanisms
+of 1, 2 and 3 joints). The robot's C holds a whole control period of its dynamics unrolled and
+grows with the mechanism: where `-O2` compiles it slowly, build `fivebar_plant.c` at `-O1` or
+`-O0` (the suite's check builds it at `-O0`).
 """
 
 
@@ -354,17 +362,20 @@ def export_controller(
     Parameters
     ----------
     controller : Controller
-        The law, with its parameters.
+        The law, with its parameters: a built-in or a user's
+        (:class:`~fivebar_smc.toolbox.controllers.Controller`), taken for the mechanism's joints.
     scenario : Scenario
-        Gives the controllers' model, the hardware (rate, encoder, estimator settings,
-        torque limit, delay) and the simulated robot.
+        Gives the mechanism (any description, any number of joints), the controllers' model,
+        the hardware (rate, encoder, estimator settings, torque limit, delay), the desired
+        path, the initial state and the simulated robot.
     out : str or Path
         The folder; files of other names in it are left alone.
     estimator : {"difference", "filtered", "levant"}, optional
         Overrides the scenario's estimator (default: the scenario's, or
         ``"difference"`` where it is ideal).
     functions : dict, optional
-        The generated five-bar functions (loaded from the cache when omitted).
+        The five-bar's generated functions (loaded from the cache when omitted); another
+        mechanism's come from its description (:func:`~fivebar_smc.toolbox.sim.run_setup.run_setup`).
 
     Returns
     -------
@@ -373,29 +384,27 @@ def export_controller(
     Raises
     ------
     InputError
-        An estimator a deployed controller cannot run, or a law that reads time or
-        the true state; ``out`` not writable.
+        An estimator a deployed controller cannot run, a law that reads time or the true
+        state, a path the mechanism cannot follow, an unreachable start; ``out`` not writable.
     """
-    require_five_bar(scenario, "export --controller")
-    controller = for_joints(controller, 2)  # the five-bar's joints; what the record names
     sc = deployable_scenario(scenario, estimator)
-    functions = functions or load_functions()
-    loop = scenario_loop(controller, sc, functions)
+    setup = run_setup(sc, functions)
+    controller = for_joints(controller, setup.n)  # the mechanism's joints; what the record names
+    loop = scenario_loop(controller, sc, setup.functions)
     symbol = PREFIX + re.sub(r"[^0-9A-Za-z]", "_", controller.name)
     law = controller_functions(loop, controller, symbol)
     plant = plant_functions(loop)
-    try:
-        theta0 = FiveBarModel(sc.plant, functions).ik(sc.initial_position_m)
-    except ComputationError as exc:
-        raise InputError(f"initial_position_m={list(sc.initial_position_m)!r}: {exc}") from None
+    validate_path(setup.trajectory, setup.functions, setup.p_true, sc.duration_s, sc.dt_s)
+    theta0, dtheta0 = setup.initial_state()  # the start run_experiment takes
     nxp = plant["step"].numel_in(1)
-    x0 = np.concatenate([theta0, sc.initial_velocity_rad_s, np.zeros(nxp - 2 * loop.n)])
+    x0 = np.concatenate([theta0, dtheta0, np.zeros(nxp - 2 * loop.n)])
     nc = law["law"].numel_in(2)
     sizes = _sizes(list(law.values()))
     all_sizes = _sizes([*law.values(), *plant.values()])
     limit = sc.actuator.torque_limit_Nm
     info = {"symbol": symbol, "n": loop.n, "nc": nc, "period": loop.period,
-            "controller": controller.name, "scenario": sc.name, "estimator": sc.sensors.estimator,
+            "controller": controller.name, "scenario": sc.name, "mechanism": setup.mechanism.name,
+            "estimator": sc.sensors.estimator,
             "limit": "none" if limit is None else f"{list(sc.actuator.limits(loop.n))} N m",
             "delay": sc.sampling.delay_samples}  # fmt: skip
     provenance = {**run_provenance(controller, sc, Integration(dt=sc.dt_s)),

@@ -39,19 +39,6 @@ from .simulation import check_divergence, check_memory, loop_and_rollout, signal
 PLANTS = ("model", "mujoco")
 
 
-def require_five_bar(sc: Scenario, what: str) -> None:
-    """Refuse a scenario of another mechanism for ``what`` (a five-bar-only stage), naming it.
-
-    Raises
-    ------
-    InputError
-        ``sc.mechanism`` is not the five-bar.
-    """
-    if not sc.is_five_bar:
-        raise InputError(f"{what}: scenario {sc.name!r} has mechanism {sc.mechanism!r}; {what} "
-                         "runs on the five-bar only so far (simulate runs any mechanism)")  # fmt: skip
-
-
 def run_experiment(
     controller: Controller | str,
     scenario: Scenario | str = "paper",

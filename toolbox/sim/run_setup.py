@@ -206,6 +206,7 @@ def run_setup(sc: Scenario, functions: dict | None = None) -> RunSetup:
     # The per-joint settings against the joints, before anything is built or sampled.
     joint_values("disturbance.torque_Nm", sc.disturbance.torque_Nm, mechanism.n)
     joint_values("initial_velocity_rad_s", sc.initial_velocity_rad_s, mechanism.n)
+    sc.actuator.limits(mechanism.n)  # one torque limit, or one per joint
     if sc.initial_theta_rad and len(sc.initial_theta_rad) != mechanism.n:
         raise InputError(f"initial_theta_rad={list(sc.initial_theta_rad)!r}: needs "
                          f"{mechanism.n} angles, one per joint")  # fmt: skip

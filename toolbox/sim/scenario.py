@@ -238,9 +238,6 @@ class Scenario:
             if self.plant != FiveBarParameters():
                 raise InputError(f"plant: the five-bar's parameters; mechanism {self.mechanism!r} "
                                  "takes its own in a [parameters] table")  # fmt: skip
-            if not self.hardware.ideal:
-                raise InputError(f"mechanism {self.mechanism!r}: [sampling], [sensors] and "
-                                 "[actuator] apply to the five-bar only so far")  # fmt: skip
         elif self.parameters:
             raise InputError("parameters: the five-bar's parameters are the [plant] table")
         checked_number("duration_s", self.duration_s, positive=True)
@@ -252,7 +249,6 @@ class Scenario:
             raise InputError(f"duration_s / dt_s = {steps:.3g} steps: at most 1e7 allowed")
         if not self.hardware.ideal:
             self.hardware.plant_substeps(self.dt_s)  # a plant step that fits the period
-            self.actuator.limits(2)  # one limit, or one per active joint
             period = self.hardware.control_period(self.dt_s)
             periods = self.duration_s / period
             if period > self.duration_s or abs(periods - round(periods)) > 1e-9 * periods:

@@ -8,6 +8,7 @@ import re
 import shutil
 import subprocess
 import sys
+import textwrap
 from dataclasses import replace
 from pathlib import Path
 
@@ -27,12 +28,19 @@ pytestmark = [
 ]
 
 
-def c_loop(folder: Path, symbol: str) -> np.ndarray:
-    """Build and run the exported ``closed_loop.c``; its rows ``t, theta..., dtheta...``."""
+def c_loop(folder: Path, symbol: str, robot_flags: tuple[str, ...] = ("-O2",)) -> np.ndarray:
+    """Build and run the exported ``closed_loop.c``; its rows ``t, theta..., dtheta...``. The
+    controller is built at -O2, as it deploys; the simulated robot and the loop with
+    ``robot_flags`` (a described mechanism's unrolled period compiles for minutes at -O2)."""
     cc = c_compiler()
-    sources = ["closed_loop.c", f"{symbol}.c", f"{symbol}_law.c", "fivebar_plant.c"]
-    subprocess.run([cc, "-O2", *sources, "-o", "closed_loop", "-lm"], cwd=folder, check=True,
-                   capture_output=True)  # fmt: skip
+
+    def build(*args: str) -> None:
+        subprocess.run([cc, *args], cwd=folder, check=True, capture_output=True)
+
+    build("-O2", "-c", f"{symbol}.c", f"{symbol}_law.c")
+    build(*robot_flags, "-c", "fivebar_plant.c", "closed_loop.c")
+    build("closed_loop.o", f"{symbol}.o", f"{symbol}_law.o", "fivebar_plant.o", "-o",
+          "closed_loop", "-lm")  # fmt: skip
     out = subprocess.run(["./closed_loop"], cwd=folder, check=True, capture_output=True, text=True)
     return np.loadtxt(out.stdout.splitlines())
 
@@ -135,3 +143,136 @@ def test_export_controller_cli(tmp_path):
     assert {Path(f).name for f in d["files"]} >= {"fivebar_ctc.h", "closed_loop.c", "README.md"}
     prov = json.loads((out / "provenance.json").read_text())
     assert prov["controller"]["params"]["Kp"] == [400.0, 400.0] and d["states"] == 2 + 4
+
+
+#: A mechanism per kind and joint count, each with a path it can follow (DESIGN §15): the
+#: paper's five-bar stood upright (a described closed chain with gravity, 2 joints), the
+#: built-in 3R arm (serial, gravity, 3 joints) and the four-bar (closed, 1 joint).
+MECHANISMS = {
+    "upright-five-bar": """
+        base = "nominal"
+        mechanism = "upright.toml"
+    """,
+    "three-link-arm": """
+        base = "nominal"
+        mechanism = "three-link-arm"
+        [circle]
+        centre_m = [0.4, 0.1]
+        radius_m = 0.05
+        rate_rad_s = 1.0
+    """,
+    "four-bar": """
+        base = "nominal"
+        mechanism = "four-bar"
+        [trajectory]
+        kind = "joint"
+        offset_rad = [1.0]
+        amplitude_rad = [0.5]
+        frequency_hz = [0.5]
+    """,
+}
+
+#: A user's law with a state of its own (an integral of the error): computed torque with PID
+#: feedback, written as docs/controllers.md says.
+USER_LAW = """
+from dataclasses import dataclass, field
+
+import casadi as ca
+
+from fivebar_smc.toolbox.controllers import Controller
+
+
+@dataclass(frozen=True)
+class PIDParams:
+    kp: float = 400.0
+    kd: float = 40.0
+    ki: float = 800.0
+
+
+@dataclass(frozen=True)
+class PID(Controller):
+    Params = PIDParams
+    params: PIDParams = field(default_factory=PIDParams)
+    name = "user-pid"
+
+    def state_sizes(self, n):
+        return {"integral": n}
+
+    def control(self, c):
+        p = self.params
+        v = c.ddtheta_d - p.kd * c.de - p.kp * c.e - p.ki * c.z - c.model.F(c.theta, c.dtheta)
+        return c.model.Q_inv_times(c.theta, c.dtheta, v)
+
+    def update(self, c, u, ddtheta):
+        return c.e, {"s": c.de + self.params.kd / 2 * c.e}
+"""
+
+
+def described_scenario(folder: Path, name: str, duration: float):
+    from fivebar_smc.derivation.description import description_text
+    from fivebar_smc.toolbox.sim.scenario import scenario_from_toml
+
+    (folder / "upright.toml").write_text(description_text("five-bar")[0].replace(
+        'name = "five-bar"', 'name = "upright"\ngravity_m_s2 = [0.0, -9.81]'))  # fmt: skip
+    path = folder / f"{name}.toml"
+    path.write_text(f"duration_s = {duration}\n" + textwrap.dedent(MECHANISMS[name]))
+    return scenario_from_toml(path)
+
+
+@pytest.fixture
+def user_law(tmp_path, monkeypatch):
+    (tmp_path / "export_laws.py").write_text(USER_LAW)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return "export_laws:PID"
+
+
+@pytest.mark.parametrize("mechanism", sorted(MECHANISMS))
+@pytest.mark.parametrize("law", ["ctc", "user"])
+def test_the_c_closed_loop_matches_the_python_run_on_any_mechanism(mechanism, law, user_law,
+                                                                    tmp_path):  # fmt: skip
+    # 1 s at 1 kHz, the difference estimator, a torque limit and a motor lag: every sample's
+    # state to 1e-12 rad, on 1, 2 and 3 joints, a built-in law and a user's with a state.
+    from fivebar_smc.toolbox import Integration
+
+    hardware = {"actuator": Actuator(torque_limit_Nm=(40.0,), lag_s=0.002)}
+    sc = replace(described_scenario(tmp_path, mechanism, 1.0), **hardware)
+    controller = make_controller(user_law if law == "user" else law)
+    exported = export_controller(controller, sc, tmp_path / "c", estimator="difference")
+    c = c_loop(tmp_path / "c", exported.symbol, robot_flags=("-O0",))
+    # The virtual machine runs the loop the compiled rollout runs, bit for bit (tested in
+    # test_sampled_loop); it needs no C build of the period here.
+    r = run_experiment(controller, exported.scenario, integration=Integration(backend="vm"))
+    n = r.n
+    assert n == {"upright-five-bar": 2, "three-link-arm": 3, "four-bar": 1}[mechanism]
+    assert c.shape == (len(r.t), 1 + 3 * n) and len(r.t) == 1001  # t, theta, dtheta, motor
+    np.testing.assert_array_equal(c[:, 0], r.t)
+    assert np.abs(c[:, 1 : 1 + n] - r.theta).max() <= 1e-12
+    assert np.abs(c[:, 1 + n : 1 + 2 * n] - r.dtheta).max() <= 1e-10  # rad/s
+    assert np.abs(c[:, 1 + 2 * n :] - r.u).max() <= 1e-10  # N m, the motors' lagged torque
+    assert np.abs(r.e).max() > 1e-4 and not r.diverged  # a run that moved
+    prov = json.loads((tmp_path / "c" / "provenance.json").read_text())
+    assert prov["mechanism"]["name"] == (
+        "upright" if mechanism.startswith("upright") else mechanism
+    )
+    assert f"{n} joint(s)" in (tmp_path / "c" / "README.md").read_text()
+
+
+def test_export_controller_cli_on_another_mechanism(capsys, user_law, tmp_path):
+    # --mechanism with --controller: the scenario on that mechanism; a user's law by module:Class.
+    from cli_runs import run
+
+    code, out, err = run(capsys, "export", "--controller", user_law, "--mechanism", "four-bar",
+                         "--scenario", "nominal", "--out", str(tmp_path / "c"), "--json")  # fmt: skip
+    assert code == 0, err
+    d = json.loads(out)
+    prov = json.loads((tmp_path / "c" / "provenance.json").read_text())
+    assert d["symbol"] == "fivebar_user_pid" and d["states"] == 1 + 2  # integral, 2 differences
+    assert prov["scenario"]["mechanism"] == "four-bar" and prov["controller"]["name"] == user_law
+    # A per-joint torque limit of the wrong length: one line, exit 2, before any build.
+    (tmp_path / "bad.toml").write_text('base = "nominal"\nmechanism = "three-link-arm"\n'
+                                       "[actuator]\ntorque_limit_Nm = [5.0, 4.0]\n")  # fmt: skip
+    code, _, err = run(capsys, "export", "--controller", "ctc", "--scenario",
+                       str(tmp_path / "bad.toml"), "--out", str(tmp_path / "c2"))  # fmt: skip
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert "actuator.torque_limit_Nm=[5.0, 4.0]: needs 1 value (every joint) or 3" in err
+    assert not (tmp_path / "c2").exists()

@@ -79,6 +79,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
     from ...errors import InputError
     from ...interop.c_controller import export_controller
     from ...sim.scenario import load_scenario
+    from .simulation import _with_mechanism
 
     summary: dict = {"out": str(args.out)}
     if args.controller is None:
@@ -90,11 +91,10 @@ def _cmd_export(args: argparse.Namespace) -> int:
         files = export_c(mechanism.functions(), Path(args.out), mechanism.c_target())
         summary["mechanism"] = mechanism.name
     else:
-        if args.mechanism not in (None, "five-bar"):
-            raise InputError(f"--mechanism {args.mechanism} with --controller: the deployable C "
-                             "controller is exported for the five-bar only")  # fmt: skip
-        controller = _controller_of(args)
         scenario = load_scenario(args.scenario or "paper")
+        controller = _controller_of(args, dict(scenario.controller))
+        if args.mechanism is not None:
+            scenario = _with_mechanism(scenario, args.mechanism)
         exported = export_controller(controller, scenario, Path(args.out), estimator=args.estimator)
         files = exported.files
         sc = exported.scenario
@@ -151,7 +151,9 @@ def _add_export(sub: argparse._SubParsersAction) -> None:
                                       "deployable C controller with its simulated robot")  # fmt: skip
     p.add_argument("--out", required=True, help="folder to write (its files replaced atomically)")
     p.add_argument("--mechanism", default=None, metavar="NAME|FILE.toml",
-                   help="whose dynamics to export: " + MECHANISM_HELP)  # fmt: skip
+                   help="whose dynamics to export (with --controller: the mechanism the "
+                        "controller and its simulated robot are cut for, instead of the "
+                        "scenario's): " + MECHANISM_HELP)  # fmt: skip
     add_controller_option(
         p, "export this law as a sampled-data C controller (state struct, init, step)"
     )
