@@ -8,12 +8,12 @@ import re
 import shutil
 import subprocess
 import sys
-import textwrap
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
+from mechanism_scenarios import JOINTS, SCENARIOS, described_scenario
 
 from fivebar_smc.toolbox import make_controller, run_experiment
 from fivebar_smc.toolbox.codegen.toolchain import c_compiler
@@ -145,33 +145,6 @@ def test_export_controller_cli(tmp_path):
     assert prov["controller"]["params"]["Kp"] == [400.0, 400.0] and d["states"] == 2 + 4
 
 
-#: A mechanism per kind and joint count, each with a path it can follow (DESIGN §15): the
-#: paper's five-bar stood upright (a described closed chain with gravity, 2 joints), the
-#: built-in 3R arm (serial, gravity, 3 joints) and the four-bar (closed, 1 joint).
-MECHANISMS = {
-    "upright-five-bar": """
-        base = "nominal"
-        mechanism = "upright.toml"
-    """,
-    "three-link-arm": """
-        base = "nominal"
-        mechanism = "three-link-arm"
-        [circle]
-        centre_m = [0.4, 0.1]
-        radius_m = 0.05
-        rate_rad_s = 1.0
-    """,
-    "four-bar": """
-        base = "nominal"
-        mechanism = "four-bar"
-        [trajectory]
-        kind = "joint"
-        offset_rad = [1.0]
-        amplitude_rad = [0.5]
-        frequency_hz = [0.5]
-    """,
-}
-
 #: A user's law with a state of its own (an integral of the error): computed torque with PID
 #: feedback, written as docs/controllers.md says.
 USER_LAW = """
@@ -208,17 +181,6 @@ class PID(Controller):
 """
 
 
-def described_scenario(folder: Path, name: str, duration: float):
-    from fivebar_smc.derivation.description import description_text
-    from fivebar_smc.toolbox.sim.scenario import scenario_from_toml
-
-    (folder / "upright.toml").write_text(description_text("five-bar")[0].replace(
-        'name = "five-bar"', 'name = "upright"\ngravity_m_s2 = [0.0, -9.81]'))  # fmt: skip
-    path = folder / f"{name}.toml"
-    path.write_text(f"duration_s = {duration}\n" + textwrap.dedent(MECHANISMS[name]))
-    return scenario_from_toml(path)
-
-
 @pytest.fixture
 def user_law(tmp_path, monkeypatch):
     (tmp_path / "export_laws.py").write_text(USER_LAW)
@@ -226,7 +188,7 @@ def user_law(tmp_path, monkeypatch):
     return "export_laws:PID"
 
 
-@pytest.mark.parametrize("mechanism", sorted(MECHANISMS))
+@pytest.mark.parametrize("mechanism", sorted(SCENARIOS))
 @pytest.mark.parametrize("law", ["ctc", "user"])
 def test_the_c_closed_loop_matches_the_python_run_on_any_mechanism(mechanism, law, user_law,
                                                                     tmp_path):  # fmt: skip
@@ -243,7 +205,7 @@ def test_the_c_closed_loop_matches_the_python_run_on_any_mechanism(mechanism, la
     # test_sampled_loop); it needs no C build of the period here.
     r = run_experiment(controller, exported.scenario, integration=Integration(backend="vm"))
     n = r.n
-    assert n == {"upright-five-bar": 2, "three-link-arm": 3, "four-bar": 1}[mechanism]
+    assert n == JOINTS[mechanism]
     assert c.shape == (len(r.t), 1 + 3 * n) and len(r.t) == 1001  # t, theta, dtheta, motor
     np.testing.assert_array_equal(c[:, 0], r.t)
     assert np.abs(c[:, 1 : 1 + n] - r.theta).max() <= 1e-12

@@ -8,6 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from mechanism_scenarios import JOINTS, SCENARIOS, described_scenario
 
 from fivebar_smc.toolbox import Integration, rerun, run_batch, run_experiment
 from fivebar_smc.toolbox.controllers import make_controller
@@ -186,3 +187,64 @@ def test_a_batch_of_sampled_scenarios_is_each_run_bit_for_bit():
 def test_sampled_loops_refuse_variable_step_solvers():
     with pytest.raises(InputError, match=r"integrator 'cvodes': a sampled-data loop"):
         run_experiment("ctc", scenario(**REAL), integration=Integration(method="cvodes"))
+
+
+# The sampled-data hardware on any mechanism (DESIGN §12, §15): 1, 2 and 3 joints, closed chains
+# and a serial arm, with gravity or without. The virtual machine runs them (it runs the loop
+# the compiled rollout runs, bit for bit: test_vm_and_compiled_sampled_loops_agree_bit_for_bit).
+VM = Integration(backend="vm")
+
+
+@pytest.mark.parametrize("mechanism", sorted(SCENARIOS))
+def test_on_any_mechanism_the_sampled_loop_converges_to_the_continuous_one(mechanism, tmp_path):
+    # Ideal sensors and actuator, the controller sampled at the plant's step: the hold and the
+    # Euler-updated integral are first-order in the period T, so each fourfold rate cuts the
+    # gap to the continuous loop about fourfold (3x allowed), on every joint count.
+    base = described_scenario(tmp_path, mechanism, 0.5)  # no friction, no disturbance
+    law = make_controller("ctc", Ki=(400.0,))  # a state of its own, advanced by Euler
+    gaps = []
+    for rate in (1000, 4000, 16000):
+        sc = replace(base, dt_s=1 / rate)
+        c = run_experiment(law, sc, integration=VM)
+        s = run_experiment(law, replace(sc, sampling=Sampling(control_rate_hz=rate)),
+                           integration=VM)  # fmt: skip
+        assert s.theta.shape == c.theta.shape == (round(0.5 * rate) + 1, JOINTS[mechanism])
+        gaps.append(np.abs(c.theta - s.theta).max())
+    assert gaps[0] < 1e-3 and np.abs(c.e).max() > 10 * gaps[0]  # close, on a run that moved
+    assert gaps[1] < gaps[0] / 3 and gaps[2] < gaps[1] / 3, gaps
+
+
+@pytest.mark.parametrize("mechanism", sorted(SCENARIOS))
+def test_on_any_mechanism_the_torque_limit_is_per_joint_or_broadcast(mechanism, tmp_path):
+    # A limit per joint at half what the law asks clips exactly that joint's command; one
+    # number applies to every joint; a list of another length is refused naming it.
+    sc = described_scenario(tmp_path, mechanism, 0.5)
+    hardware = {"sampling": Sampling(control_rate_hz=1000, delay_samples=1),
+                "sensors": Sensors(encoder_counts_per_rev=2**16, noise_rad=1e-5,
+                                   estimator="levant")}  # fmt: skip
+    free = run_experiment("smc", replace(sc, **hardware), integration=VM)
+    n = JOINTS[mechanism]
+    limits = tuple(0.5 * np.abs(free.u_cmd).max(axis=0))
+    assert len(limits) == n and min(limits) > 0
+    for given, want in ((limits, np.array(limits)), ((min(limits),), np.full(n, min(limits)))):
+        limited = replace(sc, **hardware, actuator=Actuator(torque_limit_Nm=given))
+        r = run_experiment("smc", limited, integration=VM, on_divergence="return")
+        np.testing.assert_array_equal(r.u[1:], np.clip(r.u_cmd[:-1], -want, want))  # delayed
+        assert (np.abs(r.u_cmd) > want).any(axis=0).all()  # every joint saturated
+        np.testing.assert_array_equal(rerun(r.provenance).theta, r.theta)  # its record re-runs it
+    wrong = (1.0,) * (n + 1)
+    with pytest.raises(InputError, match=rf"torque_limit_Nm=\[{', '.join(['1.0'] * (n + 1))}\]: "
+                                         rf"needs 1 value \(every joint\) or {n}$"):  # fmt: skip
+        run_experiment("smc", replace(sc, actuator=Actuator(torque_limit_Nm=wrong)))
+
+
+def test_a_torque_limit_list_of_the_wrong_length_exits_2_in_one_line(capsys, tmp_path):
+    from cli_runs import run
+
+    described_scenario(
+        tmp_path, "three-link-arm", 1.0, tables="[actuator]\ntorque_limit_Nm = [5.0, 4.0]\n"
+    )
+    code, out, err = run(capsys, "simulate", "--controller", "ctc", "--scenario",
+                         str(tmp_path / "three-link-arm.toml"))  # fmt: skip
+    assert code == 2 and not out and len(err.splitlines()) == 1, err
+    assert "actuator.torque_limit_Nm=[5.0, 4.0]: needs 1 value (every joint) or 3" in err
