@@ -230,6 +230,7 @@ def test_export_controller_cli_on_another_mechanism(capsys, user_law, tmp_path):
     prov = json.loads((tmp_path / "c" / "provenance.json").read_text())
     assert d["symbol"] == "fivebar_user_pid" and d["states"] == 1 + 2  # integral, 2 differences
     assert prov["scenario"]["mechanism"] == "four-bar" and prov["controller"]["name"] == user_law
+    assert d["mechanism"] == "four-bar"
     # A per-joint torque limit of the wrong length: one line, exit 2, before any build.
     (tmp_path / "bad.toml").write_text('base = "nominal"\nmechanism = "three-link-arm"\n'
                                        "[actuator]\ntorque_limit_Nm = [5.0, 4.0]\n")  # fmt: skip

@@ -46,6 +46,13 @@ def test_one_torque_limit_applies_to_every_joint():
     assert Actuator().limits(2) == (math.inf, math.inf)
     with pytest.raises(InputError, match=r"torque_limit_Nm=\[1.0, 2.0, 3.0\]: needs 1 value"):
         Actuator(torque_limit_Nm=(1.0, 2.0, 3.0)).limits(2)
+    # A scenario's list is checked against its mechanism's joints as the run is set up (the
+    # scenario alone does not know them), before anything is built.
+    from fivebar_smc.toolbox.sim.run_setup import run_setup
+
+    three = replace(BUILTIN["paper"], actuator=Actuator(torque_limit_Nm=(1.0, 2.0, 3.0)))
+    with pytest.raises(InputError, match=r"needs 1 value \(every joint\) or 2$"):
+        run_setup(three)
 
 
 def test_the_plant_step_defaults_to_dt_where_it_divides_the_period():
@@ -88,7 +95,6 @@ def test_bad_values_name_the_key(make, pattern):
         ({"sampling": Sampling(control_rate_hz=300)}, r"needs a whole number of control periods"),
         ({"sensors": Sensors(estimator="filtered", filter_cutoff_hz=600.0)},
          r"filter_cutoff_hz=600.0: must be below half the control rate \(500 Hz\)"),
-        ({"actuator": Actuator(torque_limit_Nm=(1.0, 2.0, 3.0))}, r"needs 1 value \(every joint\) or 2"),
         ({"sampling": Sampling(control_rate_hz=1, plant_dt_s=1e-3)}, r"at most 200"),
     ],
 )  # fmt: skip

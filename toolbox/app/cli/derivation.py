@@ -100,6 +100,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
         sc = exported.scenario
         summary.update({
             "controller": controller.name, "surface": controller.surface, "scenario": sc.name,
+            "mechanism": exported.provenance["mechanism"]["name"],
             "symbol": exported.symbol, "estimator": sc.sensors.estimator,
             "control_rate_hz": sc.sampling.control_rate_hz, "states": exported.n_states,
         })  # fmt: skip
