@@ -390,12 +390,13 @@ def export_controller(
     sc = deployable_scenario(scenario, estimator)
     setup = run_setup(sc, functions)
     controller = for_joints(controller, setup.n)  # the mechanism's joints; what the record names
+    # The path and the start run_experiment takes, checked before anything is built.
+    validate_path(setup.trajectory, setup.functions, setup.p_true, sc.duration_s, sc.dt_s)
+    theta0, dtheta0 = setup.initial_state()
     loop = scenario_loop(controller, sc, setup.functions)
     symbol = PREFIX + re.sub(r"[^0-9A-Za-z]", "_", controller.name)
     law = controller_functions(loop, controller, symbol)
     plant = plant_functions(loop)
-    validate_path(setup.trajectory, setup.functions, setup.p_true, sc.duration_s, sc.dt_s)
-    theta0, dtheta0 = setup.initial_state()  # the start run_experiment takes
     nxp = plant["step"].numel_in(1)
     x0 = np.concatenate([theta0, dtheta0, np.zeros(nxp - 2 * loop.n)])
     nc = law["law"].numel_in(2)

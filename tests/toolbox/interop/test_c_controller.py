@@ -239,3 +239,10 @@ def test_export_controller_cli_on_another_mechanism(capsys, user_law, tmp_path):
     assert code == 2 and len(err.splitlines()) == 1, err
     assert "actuator.torque_limit_Nm=[5.0, 4.0]: needs 1 value (every joint) or 3" in err
     assert not (tmp_path / "c2").exists()
+    # A path the mechanism cannot follow (a task-space line on the 1-DOF four-bar): the same.
+    (tmp_path / "line.toml").write_text('base = "nominal"\n[trajectory]\nkind = "line"\n'
+                                        "start_m = [0.3, 0.3]\nend_m = [0.32, 0.3]\n")  # fmt: skip
+    code, _, err = run(capsys, "export", "--controller", "ctc", "--mechanism", "four-bar",
+                       "--scenario", str(tmp_path / "line.toml"), "--out", str(tmp_path / "c3"))  # fmt: skip
+    assert code == 2 and len(err.splitlines()) == 1 and "use kind = 'joint'" in err, err
+    assert not (tmp_path / "c3").exists()
