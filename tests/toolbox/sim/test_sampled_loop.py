@@ -248,3 +248,21 @@ def test_a_torque_limit_list_of_the_wrong_length_exits_2_in_one_line(capsys, tmp
                          str(tmp_path / "three-link-arm.toml"))  # fmt: skip
     assert code == 2 and not out and len(err.splitlines()) == 1, err
     assert "actuator.torque_limit_Nm=[5.0, 4.0]: needs 1 value (every joint) or 3" in err
+
+
+def test_a_batch_of_sampled_scenarios_on_a_described_mechanism_is_each_run_bit_for_bit(tmp_path):
+    # The compiled rollout of the sampled loop on another mechanism (the four-bar: its C builds
+    # in seconds): scenarios differing in a mass and the torque limit, one build, each result
+    # the single run's.
+    base = described_scenario(tmp_path, "four-bar", 1.0)
+    hardware = {"sampling": Sampling(control_rate_hz=500),
+                "sensors": Sensors(encoder_counts_per_rev=2**14, estimator="difference")}  # fmt: skip
+    scs = [replace(base, name=f"s{k}", parameters=(("m_BC", 0.5 + 0.3 * k),), **hardware,
+                   actuator=Actuator(torque_limit_Nm=(0.05 + 0.05 * k,))) for k in range(2)]  # fmt: skip
+    batch = run_batch("ctc", scs)
+    for sc, batched in zip(scs, batch, strict=True):
+        single = run_experiment("ctc", sc)
+        np.testing.assert_array_equal(single.theta, batched.theta)
+        np.testing.assert_array_equal(single.u, batched.u)
+    assert np.abs(batch[0].u).max() == 0.05 and np.abs(batch[1].u).max() <= 0.1  # limits reached
+    assert not np.array_equal(batch[0].theta, batch[1].theta)
