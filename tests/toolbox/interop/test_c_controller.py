@@ -188,7 +188,7 @@ def user_law(tmp_path, monkeypatch):
     return "export_laws:PID"
 
 
-@pytest.mark.parametrize("mechanism", sorted(SCENARIOS))
+@pytest.mark.parametrize("mechanism", ["five-bar", *sorted(SCENARIOS)])
 @pytest.mark.parametrize("law", ["ctc", "user"])
 def test_the_c_closed_loop_matches_the_python_run_on_any_mechanism(mechanism, law, user_law,
                                                                     tmp_path):  # fmt: skip
@@ -197,7 +197,9 @@ def test_the_c_closed_loop_matches_the_python_run_on_any_mechanism(mechanism, la
     from fivebar_smc.toolbox import Integration
 
     hardware = {"actuator": Actuator(torque_limit_Nm=(40.0,), lag_s=0.002)}
-    sc = replace(described_scenario(tmp_path, mechanism, 1.0), **hardware)
+    sc = (replace(BUILTIN["nominal"], duration_s=1.0) if mechanism == "five-bar"
+          else described_scenario(tmp_path, mechanism, 1.0))  # fmt: skip
+    sc = replace(sc, **hardware)
     controller = make_controller(user_law if law == "user" else law)
     exported = export_controller(controller, sc, tmp_path / "c", estimator="difference")
     c = c_loop(tmp_path / "c", exported.symbol, robot_flags=("-O0",))
@@ -205,7 +207,7 @@ def test_the_c_closed_loop_matches_the_python_run_on_any_mechanism(mechanism, la
     # test_sampled_loop); it needs no C build of the period here.
     r = run_experiment(controller, exported.scenario, integration=Integration(backend="vm"))
     n = r.n
-    assert n == JOINTS[mechanism]
+    assert n == {**JOINTS, "five-bar": 2}[mechanism]
     assert c.shape == (len(r.t), 1 + 3 * n) and len(r.t) == 1001  # t, theta, dtheta, motor
     np.testing.assert_array_equal(c[:, 0], r.t)
     assert np.abs(c[:, 1 : 1 + n] - r.theta).max() <= 1e-12
