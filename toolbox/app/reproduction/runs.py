@@ -271,13 +271,13 @@ def stage_count(with_mujoco: bool) -> int:
 
 def _start_background(pool: ThreadPoolExecutor, duration: float | None,
                       progress: ProgressFn) -> dict[str, Future]:  # fmt: skip
-    """Submit the sections that run in worker processes; ``{Experiments field: future}``."""
+    """Submit the sections that run in worker processes once the five-bar's dynamics are there
+    (the other mechanisms' section starts before); ``{Experiments field: future}``."""
     # A short report (the tests') runs the long horizons over 10 of its horizons.
     horizon = long_horizons.HORIZON_S if duration is None else 10 * duration
     return {
         "robot": pool.submit(hardware_matrix.run_matrix, duration, progress=progress),
         "fair": pool.submit(fair_comparison.run_comparison, duration, progress=progress),
-        "beyond": pool.submit(other_mechanisms.run_section, duration, progress=progress, workers=1),
         "long": pool.submit(long_horizons.run_section, horizon, progress=progress, workers=1),
     }
 
@@ -294,13 +294,17 @@ def run_experiments(duration: float | None, stage: Stages, with_mujoco: bool) ->
     with_mujoco : bool
         Whether to run the MuJoCo comparison (:func:`mujoco_available`).
     """
-    stage("deriving the dynamics (or loading them from the cache)")
-    functions = load_functions()
-    # The real-robot matrix's and the tuned comparison's worker processes run beside the
-    # stages below, which leave a core idle much of the time (MuJoCo's Python loop,
-    # single-threaded C builds); they need only the derived dynamics, cached by now.
     with ThreadPoolExecutor(4) as background:
-        futures = _start_background(background, duration, stage.run)
+        # From the start, in a worker process on the other core: the other mechanisms
+        # derive their own dynamics while this process derives (or loads) the five-bar's.
+        early = background.submit(other_mechanisms.run_section, duration, progress=stage.run,
+                                  workers=1)  # fmt: skip
+        stage("deriving the dynamics (or loading them from the cache)")
+        functions = load_functions()
+        # The real-robot matrix's and the tuned comparison's worker processes run beside the
+        # stages below, which leave a core idle much of the time (MuJoCo's Python loop,
+        # single-threaded C builds); they need only the derived dynamics, cached by now.
+        futures = {"beyond": early, **_start_background(background, duration, stage.run)}
         runs = run_all(duration, progress=stage.run)
         if with_mujoco:
             mj_runs, mj_made = run_mujoco(duration, functions, progress=stage.run)
