@@ -72,7 +72,7 @@ ALLOWED: dict[str, set[str]] = {
     "toolbox": set(),  # the package's __init__: lazy re-exports by name only
 }
 #: Optional dependencies, the only imports allowed inside function bodies (besides CLI start-up).
-OPTIONAL = {"mujoco", "distributed", "dask", "numba", "jax"}
+OPTIONAL = {"mujoco", "distributed", "dask", "numba", "jax", "rosbags"}
 
 
 def _modules() -> dict[str, Path]:
