@@ -336,3 +336,41 @@ def samples_for_width(pilot, width: float, *, level: float = LEVEL, resamples: i
     why = (f"a pilot of {n0} samples gave a {_pct(level)} interval of the mean {ci.width:.3g} wide; "
            f"the width falls as 1/sqrt(n), so {n} samples for {width:.3g}")  # fmt: skip
     return n, why
+
+
+def describe(x, *, quantiles: tuple[float, ...] = (0.5, 0.95), level: float = LEVEL,
+             resamples: int = RESAMPLES, seed: int = SEED) -> dict:  # fmt: skip
+    """Mean, standard deviation, extremes and quantiles of ``x``, each estimate with its
+    interval, JSON-ready.
+
+    Returns
+    -------
+    dict
+        ``n``, ``mean``, ``std``, ``min``, ``max``, ``p50``, ``p95`` … (NumPy's linear
+        quantiles) and ``mean_ci``, ``p50_ci``, ``p95_ci`` … as ``[low, high]``, or None
+        where the interval cannot be computed, with the reason in ``why_no_ci``; ``ci``
+        says how they were made. Empty ``x``: ``{"n": 0}``.
+    """
+    v = np.asarray(x, dtype=float).ravel()
+    if not len(v):
+        return {"n": 0}
+    out: dict = {"n": len(v), "mean": float(v.mean()), "std": float(v.std()),
+                 "min": float(v.min()), "max": float(v.max())}  # fmt: skip
+    why, methods = {}, {}
+    try:
+        ci = mean_interval(v, level=level, resamples=resamples, seed=seed)
+        out["mean_ci"], methods["mean"] = [ci.low, ci.high], ci.method
+    except IntervalError as exc:
+        out["mean_ci"], why["mean"] = None, str(exc)
+    for q in quantiles:
+        key = f"p{100 * q:g}"
+        out[key] = float(np.quantile(v, q))
+        try:
+            ci = quantile_interval(v, q, level=level)
+            out[f"{key}_ci"], methods[key] = [ci.low, ci.high], ci.method
+        except IntervalError as exc:
+            out[f"{key}_ci"], why[key] = None, str(exc)
+    out["ci"] = {"level": level, **methods}
+    if why:
+        out["why_no_ci"] = why
+    return out

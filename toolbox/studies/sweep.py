@@ -39,6 +39,7 @@ from fivebar_smc.analysis.chatter import (
     power_share,
     welch,
 )
+from fivebar_smc.analysis.intervals import describe
 from fivebar_smc.analysis.signals import MIN_SPECTRUM_SAMPLES, nyquist_hz, sampling_rate_hz
 from fivebar_smc.analysis.tracking import WINDOWS, tracking_errors
 from fivebar_smc.derivation.models import FIVE_BAR_PARAMETER_NAMES
@@ -355,18 +356,22 @@ class SweepResult:
     wall_s: float
     provenance: dict = field(default_factory=dict)
 
+    def metric(self, m: str) -> np.ndarray:
+        """The finite values of metric ``m`` over the samples, in sample order (NaN dropped)."""
+        v = np.array([r[m] for r in self.rows], float)
+        return v[np.isfinite(v)]
+
     def summary(self) -> dict:
-        """Mean, standard deviation, quantiles and extremes of each metric; the diverged share."""
+        """Each metric's mean, standard deviation, extremes, median and 95 % quantile with
+        95 % intervals (:func:`~fivebar_smc.analysis.intervals.describe`: the mean's by a
+        bootstrap seeded with the sweep's seed, the quantiles' exact); the diverged share.
+        A metric no sample could measure is ``{}``."""
         out = {
             "diverged_fraction": float(np.mean([r["diverged_at_s"] is not None for r in self.rows]))
         }
         for m in METRICS:
-            v = np.array([r[m] for r in self.rows], float)
-            v = v[np.isfinite(v)]
-            out[m] = {} if not len(v) else {
-                "mean": float(v.mean()), "std": float(v.std()), "min": float(v.min()),
-                "p50": float(np.median(v)), "p95": float(np.quantile(v, 0.95)), "max": float(v.max()),
-            }  # fmt: skip
+            v = self.metric(m)
+            out[m] = describe(v, seed=self.seed) if len(v) else {}
         return out
 
 

@@ -67,7 +67,15 @@ def test_sweep_rows_summary_and_files(local_sweep, tmp_path):
     summary = local_sweep.summary()
     assert 0.0 <= summary["diverged_fraction"] <= 1.0
     for m in METRICS:
-        assert set(summary[m]) == {"mean", "std", "min", "p50", "p95", "max"}
+        st = summary[m]
+        assert {"mean", "std", "min", "p50", "p95", "max", "mean_ci", "p50_ci", "p95_ci"} <= set(st)
+        assert st["mean_ci"][0] <= st["mean"] <= st["mean_ci"][1]
+        assert st["p50_ci"][0] <= st["p50"] <= st["p50_ci"][1]
+        assert st["ci"]["mean"] == "bootstrap percentile, 2000 resamples, seed 3"  # the sweep's
+        # 12 samples cannot bound the 95 % quantile: not a number, the reason.
+        assert (
+            st["p95_ci"] is None and "needs at least 72 samples; has 12" in st["why_no_ci"]["p95"]
+        )
     files = {p.name for p in write_sweep(local_sweep, tmp_path / "sw")}
     assert files == {"samples.csv", "summary.json", "histograms.png"}
     lines = (tmp_path / "sw" / "samples.csv").read_text().splitlines()
@@ -187,3 +195,31 @@ def test_sweeps_and_tuning_run_on_one_and_three_joints(tmp_path, mechanism):
     assert all(np.isfinite(r["steady_max_joint_error_rad"]) for r in result.rows)
     tuned = tune(make_controller("ctc"), sc, budget=21, seed=0)
     assert tuned.best is not None and tuned.best["objective"] <= tuned.baseline["objective"]
+
+
+def test_sweep_chooses_its_sample_count_from_a_target_interval_width(capsys, tmp_path):
+    """A pilot of 4, then the count whose 95 % interval of the mean TV(u)/s is 30 % of the
+    pilot's mean, capped at 12; the summary says what it chose and why."""
+    path = tmp_path / "short.toml"
+    path.write_text('base = "paper"\nduration_s = 1.2\n')
+    code = main(["sweep", "--controller", "smc", "--samples", "4", "--scenario", str(path),
+                 "--ci-width", "30%", "--ci-metric", "tv_per_s", "--max-samples", "12",
+                 "--quiet", "--json"])  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    chosen = out["samples_chosen"]
+    assert code == 0 and out["samples"] == chosen["samples"] and 4 <= chosen["samples"] <= 12
+    assert chosen["pilot"] == 4 and "a pilot of 4 samples gave a 95 % interval" in chosen["why"]
+    assert out["metrics"]["tv_per_s"]["mean_ci"] is not None
+
+
+@pytest.mark.parametrize(
+    "flags, message",
+    [(["--ci-width", "0"], "--ci-width: '0': allowed a number > 0"),
+     (["--ci-width", "x%"], "--ci-width: 'x%': allowed a number > 0"),
+     (["--ci-width", "10%", "--ci-metric", "speed"], "--ci-metric 'speed': allowed steady_max")],
+)  # fmt: skip
+def test_a_bad_interval_target_is_refused_before_any_run(capsys, flags, message):
+    from cli_runs import run
+
+    code, _, err = run(capsys, "sweep", "--controller", "smc", "--samples", "4", "--quiet", *flags)
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1

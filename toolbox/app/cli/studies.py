@@ -33,31 +33,86 @@ def _sweep_progress(quiet: bool):
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
+    from ...errors import InputError
     from ...sim.scenario import load_scenario
-    from ...studies.sweep import run_sweep
+    from ...studies.sweep import METRICS, run_sweep
     from ..sweep_output import write_sweep
 
+    if args.ci_metric not in METRICS:
+        raise InputError(f"--ci-metric {args.ci_metric!r}: allowed {', '.join(METRICS)}")
     controller = _controller_of(args)
     scenario = load_scenario(args.scenario)
-    result = run_sweep(controller, scenario, args.samples, seed=args.seed, scheduler=args.scheduler,
+    samples, chosen = args.samples, None
+    if args.ci_width:  # --samples is the pilot's size; the sweep's is chosen from its spread
+        pilot = run_sweep(controller, scenario, args.samples, seed=args.seed, scheduler=args.scheduler,
+                          chunk=args.chunk, progress=_sweep_progress(args.quiet))  # fmt: skip
+        samples, chosen = _chosen_samples(args, pilot)
+    result = run_sweep(controller, scenario, samples, seed=args.seed, scheduler=args.scheduler,
                        chunk=args.chunk, progress=_sweep_progress(args.quiet))  # fmt: skip
+    if chosen:
+        result.provenance["samples_chosen"] = chosen
     if args.out:
         write_sweep(result, Path(args.out))
     out = {"samples": result.samples, "seed": result.seed, "wall_s": result.wall_s,
            "sims_per_s": result.samples / result.wall_s, "metrics": result.summary()}  # fmt: skip
+    if chosen:
+        out["samples_chosen"] = chosen
     if args.json:
         print(json.dumps(out))
         return 0
     print(
         f"{result.controller}: {result.samples} samples in {result.wall_s:.2f} s ({out['sims_per_s']:.1f} sims/s)"
     )
+    if chosen:
+        print(f"  samples chosen: {chosen['why']}")
     print(f"  diverged: {out['metrics']['diverged_fraction']:.1%}")
     for m, st in out["metrics"].items():
         if isinstance(st, dict) and st:
-            print(f"  {m:32s} median {st['p50']:.3g}  p95 {st['p95']:.3g}  max {st['max']:.3g}")
+            print(f"  {m:32s} mean {st['mean']:.3g} {_ci(st['mean_ci'])}  median {st['p50']:.3g} "
+                  f"{_ci(st['p50_ci'])}  p95 {st['p95']:.3g} {_ci(st['p95_ci'])}  max {st['max']:.3g}")  # fmt: skip
+    print(
+        "  [low, high]: 95 % intervals (mean: bootstrap, seeded with --seed; quantiles: exact "
+        "order statistics; '-': too few samples)"
+    )
     if args.out:
         print(f"  wrote {args.out}/samples.csv, summary.json, histograms.png")
     return 0
+
+
+def _ci(ci: list[float] | None) -> str:
+    return "[-]" if ci is None else f"[{ci[0]:.3g}, {ci[1]:.3g}]"
+
+
+def _chosen_samples(args: argparse.Namespace, pilot) -> tuple[int, dict]:
+    """The sample count for ``--ci-width`` from the pilot sweep, and the record of why."""
+    from fivebar_smc.analysis.intervals import samples_for_width
+
+    from ...errors import InputError
+
+    v = pilot.metric(args.ci_metric)
+    if len(v) < 2:
+        raise InputError(f"--ci-width: the pilot of {args.samples} samples measured {args.ci_metric} "
+                         f"{len(v)} times; needs at least 2 (raise --samples)")  # fmt: skip
+    text = args.ci_width
+    width = float(text[:-1]) / 100 * abs(float(v.mean())) if text.endswith("%") else float(text)
+    n, why = samples_for_width(v, width, seed=args.seed)
+    if n > args.max_samples:
+        why += f"; capped by --max-samples at {args.max_samples}"
+        n = args.max_samples
+    return n, {"metric": args.ci_metric, "width": width, "pilot": args.samples, "samples": n,
+               "why": f"{args.ci_metric}: {why} (the pilot ran as its own sweep, then this one)"}  # fmt: skip
+
+
+def _width(text: str) -> str:
+    """``--ci-width``: a number > 0 in the metric's units, or a percentage of its pilot mean."""
+    try:
+        x = float(text[:-1] if text.endswith("%") else text)
+    except ValueError:
+        x = float("nan")
+    if not (x > 0 and x < float("inf")):
+        raise argparse.ArgumentTypeError(f"{text!r}: allowed a number > 0 (the metric's units) or "
+                                         "a percentage of the pilot's mean, e.g. 10%")  # fmt: skip
+    return text
 
 
 def _gain_range(text: str):
@@ -164,7 +219,16 @@ def _add_scheduler(p: argparse.ArgumentParser) -> None:
 def _add_sweep(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sweep", help="Monte-Carlo over the scenario's uncertainty ranges")
     _add_controller(p)
-    p.add_argument("--samples", required=True, type=_whole("--samples"), metavar="N")
+    p.add_argument("--samples", required=True, type=_whole("--samples"), metavar="N",
+                   help="samples to draw; with --ci-width, the pilot's")  # fmt: skip
+    p.add_argument("--ci-width", type=_width, metavar="W|P%",
+                   help="choose the sample count so the 95 %% interval of --ci-metric's mean is W wide "
+                        "(its units) or P %% of the pilot's mean: a pilot of --samples runs first")  # fmt: skip
+    p.add_argument("--ci-metric", default="steady_max_joint_error_rad", metavar="METRIC",
+                   help="the metric --ci-width is for, one of the sweep's (default "
+                        "steady_max_joint_error_rad)")  # fmt: skip
+    p.add_argument("--max-samples", type=_whole("--max-samples"), default=10_000, metavar="N",
+                   help="most samples --ci-width may choose (default 10000)")  # fmt: skip
     p.add_argument(
         "--seed",
         type=_whole("--seed", minimum=0, example=7),
