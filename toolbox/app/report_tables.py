@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from fivebar_smc.analysis.chatter import chattering
+from fivebar_smc.analysis.intervals import IntervalError, compare_means, describe
 from fivebar_smc.analysis.signals import SignalError
 from fivebar_smc.analysis.summary import summarize
 from fivebar_smc.analysis.tracking import TRACKING_TUBE_RAD, tracking_errors, tracking_lost_at
@@ -85,4 +86,66 @@ def metrics_lines(rows: list[tuple[str, str, dict]]) -> list[str]:
             f"| {reach if isinstance(reach, str) else fmt(reach)} | {fmt(row['rereaching_s'])} "
             f"| {fmt(row['lyapunov_bound_holds'])} |"
         )
+    return lines
+
+
+def ci_text(ci: list[float] | None, unit: str = "") -> str:
+    """A 95 % interval as the report prints it, "—" where it could not be computed."""
+    return "—" if ci is None else f"[{fmt(ci[0])}, {fmt(ci[1])}]{unit}"
+
+
+def _paired_values(a, b, metric: str) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Metric ``metric`` of sweeps ``a`` and ``b``: pairs of one draw when both drew the same
+    plants (one seed, equal sampled values; samples either law could not measure dropped from
+    both), else each sweep's finite values."""
+    va = np.array([r[metric] for r in a.rows], float)
+    vb = np.array([r[metric] for r in b.rows], float)
+    if (
+        a.seed == b.seed
+        and np.shape(a.values) == np.shape(b.values)
+        and np.array_equal(a.values, b.values)
+    ):
+        keep = np.isfinite(va) & np.isfinite(vb)
+        return va[keep], vb[keep], True
+    return va[np.isfinite(va)], vb[np.isfinite(vb)], False
+
+
+def sweep_comparison_lines(sweeps: dict[str, object], metric: str, unit: str) -> list[str]:
+    """The laws' sweeps compared on ``metric``: each law's mean, median and 95 % quantile with
+    their 95 % intervals, then each pair's difference of means and computed verdict.
+
+    Parameters
+    ----------
+    sweeps : dict of str -> SweepResult
+        By law's label, in the order to print.
+    metric : str
+        One of the sweep's metrics (``steady_max_joint_error_rad`` …).
+    unit : str
+        Its unit, for the header.
+    """
+    lines = [f"| law | samples | mean {metric} ({unit}) [95 % CI] | median [95 % CI] | p95 [95 % CI] |",
+             "|---|---|---|---|---|"]  # fmt: skip
+    for label, sw in sweeps.items():
+        st = describe(sw.metric(metric), seed=sw.seed)
+        if not st["n"]:
+            lines.append(f"| {label} | 0 of {sw.samples} measured | — | — | — |")
+            continue
+        lines.append(f"| {label} | {st['n']} of {sw.samples} | {fmt(st['mean'])} {ci_text(st['mean_ci'])} "
+                     f"| {fmt(st['p50'])} {ci_text(st['p50_ci'])} | {fmt(st['p95'])} {ci_text(st['p95_ci'])} |")  # fmt: skip
+    labels = list(sweeps)
+    pairs = [(x, y) for i, x in enumerate(labels) for y in labels[i + 1 :]]
+    if not pairs:
+        return lines
+    lines += ["", f"| A vs B | pairs | mean(A) − mean(B) ({unit}) [95 % CI] | intervals of the means overlap "
+                  "| verdict |", "|---|---|---|---|---|"]  # fmt: skip
+    for x, y in pairs:
+        va, vb, paired = _paired_values(sweeps[x], sweeps[y], metric)
+        try:
+            c = compare_means(va, vb, names=(x, y), paired=paired, seed=sweeps[x].seed)
+        except IntervalError as exc:
+            lines.append(f"| {x} vs {y} | — | — | — | not computed: {exc} |")
+            continue
+        d = c.difference
+        lines.append(f"| {x} vs {y} | {'paired (same plants)' if paired else 'unpaired'} "
+                     f"| {fmt(d.estimate)} {ci_text([d.low, d.high])} | {fmt(c.overlap)} | {c.verdict} |")  # fmt: skip
     return lines

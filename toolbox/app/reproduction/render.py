@@ -8,7 +8,7 @@ section, each section of the background studies left out where it did not run.
 from __future__ import annotations
 
 from .. import fair_comparison, hardware_matrix, long_horizons, other_mechanisms
-from ..report_tables import fmt, metric_row, metrics_lines, window_max
+from ..report_tables import ci_text, fmt, metric_row, metrics_lines, window_max
 from .claims import Findings
 from .runs import MAP_COULOMBS, MAP_DISTURBANCES, RUNS, Experiments, Runs
 
@@ -223,8 +223,10 @@ def _robustness(ex: Experiments, scale: dict[str, float], fig: dict[str, str]) -
         f"Coulomb 0 – 0.3 N m, viscous 0.5 – 0.9 N m s, disturbance 0 – 2 N m from 2.5 – 3.5 s; seed 0): "
         f"{ex.sweep.samples} samples of the full-order IFOTSMC (its speed: `fivebar-smc bench`); diverged "
         f"{st['diverged_fraction']:.0%}; max joint error in [1, 3) s median {fmt(sj.get('p50'))} rad "
-        f"(95 % below {fmt(sj.get('p95'))}), after the disturbance median {fmt(dj.get('p50'))} rad "
-        f"(95 % below {fmt(dj.get('p95'))}).",
+        f"{ci_text(sj.get('p50_ci'))} (95 % below {fmt(sj.get('p95'))} {ci_text(sj.get('p95_ci'))}), "
+        f"after the disturbance median {fmt(dj.get('p50'))} rad {ci_text(dj.get('p50_ci'))} "
+        f"(95 % below {fmt(dj.get('p95'))} {ci_text(dj.get('p95_ci'))}); in brackets each figure's "
+        "95 % interval (exact, from the order statistics).",
         "",
     ]
 
