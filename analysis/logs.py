@@ -177,7 +177,7 @@ def _open(path: Path):
 
 def _read_topics(path: Path, mapping: dict[str, Channel]) -> dict[str, dict]:
     """Per topic: ``t_ns`` (int array), ``header`` (stamps used), and each signal's samples."""
-    topics = {ch.topic for ch in mapping.values()}
+    topics = list(dict.fromkeys(mapping[n].topic for n in SIGNALS if n in mapping))  # in order
     try:
         reader = _open(path)
         with reader:
@@ -278,7 +278,7 @@ def _align(path: Path, topics: dict, mapping: dict[str, Channel], resample: bool
             data[name] = rows[inside]
             continue
         data[name] = _interp(tb, ts, rows)
-        if ch.topic != base:
+        if ch.topic != base and not resample:  # resampled: one note says so for all
             notes.append(f"{name} resampled from {ch.topic}'s {_rate(sec[ch.topic])} onto "
                          f"{base}'s {_rate(sec[base])} by linear interpolation")  # fmt: skip
     if len(topics) > 1:

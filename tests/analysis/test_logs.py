@@ -264,3 +264,36 @@ def test_analyze_refuses_a_mapping_of_what_is_not_there_in_one_line(
     code, out, err = _cli(capsys, str(path), *flags)
     assert code == 2 and out == ""
     assert message in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_analyze_a_jittered_bag_resampled_measures_every_figure_and_says_so(tmp_path, capsys):
+    t = _even(1000.0, 1.0) + np.random.default_rng(5).uniform(-2e-4, 2e-4, 1000)
+    path = write_bag(
+        tmp_path / "run.bag", "ros1", {"/joint_states": t, "/reference": t, "/smc/s": t}
+    )
+    flags = [f"--map={m}" for m in ("theta=/joint_states:position:j1,j2", "u=/joint_states:effort:j1,j2",
+                                    "theta_d=/reference:data:0,1", "s=/smc/s:data")]  # fmt: skip
+    code, out, err = _cli(capsys, str(path), *flags, "--resample", "--json")
+    assert code == 0, err
+    import json
+
+    got = json.loads(out)
+    assert all(x is not None for x in got["chattering"]["hf_power_fraction"])
+    assert any(n.startswith("every signal resampled onto an even") for n in got["log_notes"])
+    code, out, err = _cli(capsys, str(path), *flags, "--json")
+    if code == 0:  # the spectra refuse uneven steps alone: TV(u) is measured on the stamps
+        got = json.loads(out)
+        assert got["chattering"]["hf_power_fraction"] == [None, None]
+        assert all(x is not None for x in got["chattering"]["tv_per_s"])
+    else:  # the spectra's refusal stops the whole analysis: it names the way out
+        assert code == 2 and "for a log, --resample does" in err
+
+
+def test_analyze_reports_a_dropped_message(tmp_path, even, capsys):
+    stamps = {**even, "/joint_states": np.delete(even["/joint_states"], [300, 301])}
+    path = write_bag(tmp_path / "run", "mcap", stamps)
+    code, out, err = _cli(capsys, str(path), "--map", "u=/joint_states:effort:j1,j2",
+                          "--map", "s=/smc/s:data", "--resample")  # fmt: skip
+    assert code == 0, err
+    assert ("  log: /joint_states: 1 dropped message(s) (a step above 1.5 × the median 1 ms) "
+            "after t = 0.299 s (3 ms)") in out  # fmt: skip

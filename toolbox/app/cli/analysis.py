@@ -52,6 +52,7 @@ def _measured(args: argparse.Namespace) -> tuple[object, dict]:
 
     from ...errors import InputError
 
+    result = None
     try:
         result = _load(args)
         metrics = summarize(result, disturbance_onset_s=args.onset, reach_threshold=args.reach_threshold,
@@ -62,6 +63,8 @@ def _measured(args: argparse.Namespace) -> tuple[object, dict]:
         message, name = str(exc), exc.parameter
         if name in _FLAGS and message.startswith(f"{name}="):
             message = f"{_FLAGS[name]} {message[len(name) + 1 :]}"
+        if "not evenly spaced" in message and result is not None and hasattr(result, "notes"):
+            message += "; for a log, --resample does"
         raise InputError(message) from None
     end = float(result.t[-1])
     if "onset" in args.given and args.onset < float(result.t[0]):
