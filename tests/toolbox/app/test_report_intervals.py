@@ -7,7 +7,7 @@ import pytest
 
 from fivebar_smc.analysis.intervals import compare_means, mean_interval, quantile_interval
 from fivebar_smc.toolbox.app.report_tables import ci_text, fmt, sweep_comparison_lines
-from fivebar_smc.toolbox.studies.sweep import SweepResult
+from fivebar_smc.toolbox.studies.sweep import METRICS, SweepResult
 
 M = "steady_max_joint_error_rad"
 
@@ -58,3 +58,25 @@ def test_a_law_that_measured_nothing_is_said_so_and_not_compared():
 @pytest.mark.parametrize("ci, text", [(None, "—"), ([1e-3, 2.5e-3], "[0.001, 0.0025]")])
 def test_intervals_print_as_the_report_does(ci, text):
     assert ci_text(ci) == text
+
+
+def test_the_monte_carlo_paragraph_gives_intervals_and_the_laws_compared():
+    from fivebar_smc.toolbox.app.reproduction.render import monte_carlo
+
+    r = np.random.default_rng(3)
+    plants = r.uniform(size=(100, 1))
+    base = np.exp(r.normal(-3, 0.5, 100))
+    sweeps = {"IFOTSMC full-order": _sweep("IFOTSMC full-order", plants, base, 0),
+              "RBFNN-SMC": _sweep("RBFNN-SMC", plants, 2 * base, 0)}  # fmt: skip
+    for sw in sweeps.values():  # the summary reads every metric; these are not under test
+        for row in sw.rows:
+            row.update({m: row[M] for m in METRICS if m != M})
+    lines = monte_carlo(sweeps["IFOTSMC full-order"], sweeps)
+    p50, p95 = quantile_interval(base, 0.5), quantile_interval(base, 0.95)
+    assert (f"median {fmt(p50.estimate)} rad {ci_text([p50.low, p50.high])} (95 % below "
+            f"{fmt(p95.estimate)} {ci_text([p95.low, p95.high])})") in lines[0]  # fmt: skip
+    assert lines[-2].endswith(
+        "| IFOTSMC full-order < RBFNN-SMC (95 % CI of the difference excludes 0) |"
+    )
+    assert "| paired (same plants) |" in lines[-2]
+    assert monte_carlo(sweeps["IFOTSMC full-order"], None) == lines[:2]  # one law: no comparison

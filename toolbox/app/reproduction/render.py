@@ -8,7 +8,14 @@ section, each section of the background studies left out where it did not run.
 from __future__ import annotations
 
 from .. import fair_comparison, hardware_matrix, long_horizons, other_mechanisms
-from ..report_tables import ci_text, fmt, metric_row, metrics_lines, window_max
+from ..report_tables import (
+    ci_text,
+    fmt,
+    metric_row,
+    metrics_lines,
+    sweep_comparison_lines,
+    window_max,
+)
 from .claims import Findings
 from .runs import MAP_COULOMBS, MAP_DISTURBANCES, RUNS, Experiments, Runs
 
@@ -202,8 +209,6 @@ def _robustness(ex: Experiments, scale: dict[str, float], fig: dict[str, str]) -
     """The robustness map and the Monte-Carlo line (empty without the grid or the sweep)."""
     if ex.sweep is None or ex.grid is None:
         return []
-    st = ex.sweep.summary()
-    sj, dj = st["steady_max_joint_error_rad"], st["disturbed_max_joint_error_rad"]
     return [
         "## Robustness",
         "",
@@ -219,16 +224,35 @@ def _robustness(ex: Experiments, scale: dict[str, float], fig: dict[str, str]) -
         f"{fmt(window_max(ex.runs[('nominal', 'IFOTSMC full-order')], 'joint', 'steady'))} rad on `nominal` "
         f"(0.7 N m s at the path's joint rates is {scale['viscous_acc_max']:.0f} rad/s² at most).",
         "",
+        *monte_carlo(ex.sweep, ex.sweeps),
+    ]
+
+
+def monte_carlo(sweep, sweeps: dict | None) -> list[str]:
+    """The Monte-Carlo paragraph of the proposed method's ``sweep`` with its 95 % intervals,
+    and, where several laws were swept over the same plants (``sweeps``, by label), their
+    comparison with computed verdicts (:func:`~..report_tables.sweep_comparison_lines`)."""
+    st = sweep.summary()
+    sj, dj = st["steady_max_joint_error_rad"], st["disturbed_max_joint_error_rad"]
+    lines = [
         f"Monte-Carlo (`fivebar-smc sweep`, the default ranges: ±10 % on every mass, inertia and centre of mass, "
-        f"Coulomb 0 – 0.3 N m, viscous 0.5 – 0.9 N m s, disturbance 0 – 2 N m from 2.5 – 3.5 s; seed 0): "
-        f"{ex.sweep.samples} samples of the full-order IFOTSMC (its speed: `fivebar-smc bench`); diverged "
+        f"Coulomb 0 – 0.3 N m, viscous 0.5 – 0.9 N m s, disturbance 0 – 2 N m from 2.5 – 3.5 s; seed {sweep.seed}): "
+        f"{sweep.samples} samples of the full-order IFOTSMC (its speed: `fivebar-smc bench`); diverged "
         f"{st['diverged_fraction']:.0%}; max joint error in [1, 3) s median {fmt(sj.get('p50'))} rad "
         f"{ci_text(sj.get('p50_ci'))} (95 % below {fmt(sj.get('p95'))} {ci_text(sj.get('p95_ci'))}), "
         f"after the disturbance median {fmt(dj.get('p50'))} rad {ci_text(dj.get('p50_ci'))} "
         f"(95 % below {fmt(dj.get('p95'))} {ci_text(dj.get('p95_ci'))}); in brackets each figure's "
-        "95 % interval (exact, from the order statistics).",
+        "95 % interval (exact, from the order statistics; — where the samples are too few).",
         "",
     ]
+    if not sweeps or len(sweeps) < 2:
+        return lines
+    lines += [f"The laws over the same {sweep.samples} drawn plants (one seed), max joint error in "
+              "[1, 3) s: means with 95 % bootstrap intervals (seeded, 2000 resamples), medians and "
+              "95th percentiles with exact intervals; each pair's difference of means by a paired "
+              "bootstrap, and the verdict it allows:", ""]  # fmt: skip
+    lines += sweep_comparison_lines(sweeps, "steady_max_joint_error_rad", "rad")
+    return [*lines, ""]
 
 
 def _background_sections(ex: Experiments, fig: dict[str, str]) -> list[str]:

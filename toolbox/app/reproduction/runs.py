@@ -40,7 +40,12 @@ PLANT_SCENARIOS = ["paper", "nominal"]
 MAP_DISTURBANCES = (0.0, 0.5, 1.0, 1.5, 2.0)
 MAP_COULOMBS = (0.0, 0.1, 0.2, 0.3)
 #: Samples of the report's Monte-Carlo line (default uncertainty ranges, seed 0).
-REPORT_SWEEP_SAMPLES = 64
+REPORT_SWEEP_SAMPLES = 100  # at least 72: the 95th percentile's exact 95 % interval needs them
+#: The laws the report sweeps over the same drawn plants (one seed), so their figures pair:
+#: the proposed method and the paper's two baselines.
+SWEPT_LAWS = [
+    law for law in PAPER_LAWS if law[0] in ("IFOTSMC full-order", "RBFNN-SMC", "RBFNN-TSMC")
+]
 #: Stages of the report besides the runs of :func:`run_all` and :func:`run_mujoco` and the
 #: groups of the background sections: the dynamics, the robustness map, the sweep, and the
 #: report's own metrics and claims, figures, writing.
@@ -130,13 +135,15 @@ def robustness_grid(duration: float | None) -> dict[tuple[str, float, float], di
     return grid
 
 
-def report_sweep(duration: float | None) -> SweepResult:
-    """A seeded Monte-Carlo sweep of the proposed method over the default uncertainty."""
+def report_sweeps(duration: float | None) -> dict[str, SweepResult]:
+    """Seeded Monte-Carlo sweeps of :data:`SWEPT_LAWS` over the default uncertainty, one seed
+    for all (the same plants, so the laws' figures pair), by label."""
 
     base = BUILTIN["paper"] if duration is None else replace(BUILTIN["paper"], duration_s=duration)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TheoryWarning)
-        return run_sweep(make_controller("ifotsmc"), base, REPORT_SWEEP_SAMPLES, seed=0)
+        return {label: run_sweep(make_controller(name, surface=surface), base, REPORT_SWEEP_SAMPLES,
+                                 seed=0) for label, name, surface in SWEPT_LAWS}  # fmt: skip
 
 
 def continuity_ratios(horizon: float) -> dict[str, float]:
@@ -192,7 +199,7 @@ class Experiments:
     grid : dict or None
         :func:`robustness_grid`'s ``{(label, disturbance N m, Coulomb N m): figures}``.
     sweep : SweepResult or None
-        :func:`report_sweep`'s.
+        The proposed method's sweep of :func:`report_sweeps`.
     robot : dict or None
         The matrix of :func:`~fivebar_smc.toolbox.app.hardware_matrix.run_matrix`.
     fair : FairComparison or None
@@ -201,6 +208,8 @@ class Experiments:
         :func:`~fivebar_smc.toolbox.app.other_mechanisms.run_section`'s.
     long : long_horizons.Section or None
         :func:`~fivebar_smc.toolbox.app.long_horizons.run_section`'s.
+    sweeps : dict of str -> SweepResult, or None
+        Every law's sweep of :func:`report_sweeps` (``sweep`` among them), by label.
     """
 
     duration: float | None
@@ -213,12 +222,14 @@ class Experiments:
     fair: fair_comparison.FairComparison | None = None
     beyond: other_mechanisms.Section | None = None
     long: long_horizons.Section | None = None
+    sweeps: dict[str, SweepResult] | None = None
 
     def run_count(self) -> int:
         """How many simulations the report stands on (the provenance line's count; the
         six step-halving runs of the continuity test are not counted)."""
         return (len(self.runs) + (len(self.mj_runs) if self.mj_runs else 0) + len(self.grid)
-                + self.sweep.samples + hardware_matrix.run_count()
+                + sum(sw.samples for sw in (self.sweeps or {"": self.sweep}).values())
+                + hardware_matrix.run_count()
                 + fair_comparison.run_count(self.fair) + other_mechanisms.run_count()
                 + 2 * long_horizons.run_count())  # fmt: skip
 
@@ -301,10 +312,11 @@ def run_experiments(duration: float | None, stage: Stages, with_mujoco: bool) ->
             mj_runs = None
         stage("robustness map")
         grid = robustness_grid(duration)
-        stage("Monte-Carlo sweep")
-        sweep = report_sweep(duration)
+        stage("Monte-Carlo sweeps")
+        sweeps = report_sweeps(duration)
         # The derivation report's checks (cached) while the workers still run: this thread is
         # otherwise idle until they finish, and the report ends by writing that report.
         checks_entry()
         sections = {name: future.result() for name, future in futures.items()}
-    return Experiments(duration, functions, runs, mj_runs, grid, sweep, **sections)
+    return Experiments(duration, functions, runs, mj_runs, grid, sweeps["IFOTSMC full-order"],
+                       **sections, sweeps=sweeps)  # fmt: skip
