@@ -175,6 +175,19 @@ def _open(path: Path):
     return AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
 
 
+def _topic_list(path: Path) -> str:
+    """The log's topics and their types, in words, for a message."""
+    reader = _open(path)
+    try:
+        with reader:
+            return (
+                ", ".join(sorted(f"{c.topic} ({c.msgtype})" for c in reader.connections)) or "none"
+            )
+    except Exception as exc:  # rosbags' errors have no common base: a damaged or foreign file
+        raise SavedResultError(f"{str(path)!r}: not a readable log ({type(exc).__name__}: "
+                               f"{exc})") from None  # fmt: skip
+
+
 def _read_topics(path: Path, mapping: dict[str, Channel]) -> dict[str, dict]:
     """Per topic: ``t_ns`` (int array), ``header`` (stamps used), and each signal's samples."""
     topics = list(dict.fromkeys(mapping[n].topic for n in SIGNALS if n in mapping))  # in order
@@ -324,7 +337,8 @@ def load_log(
     missing = [n for n in REQUIRED if n not in mapping]
     if missing:
         raise SavedResultError(f"{str(path)!r}: the mapping names no {missing}; a log needs "
-                               f"{list(REQUIRED)} (e.g. --map u=/joint_states:effort:j1,j2)")  # fmt: skip
+                               f"{list(REQUIRED)} (e.g. --map u=/joint_states:effort:j1,j2); "
+                               f"its topics: {_topic_list(path)}")  # fmt: skip
     if ("theta" in mapping) != ("theta_d" in mapping):
         raise SavedResultError(f"{str(path)!r}: the mapping names one of theta and theta_d; the "
                                "tracking error needs both (or e)")  # fmt: skip

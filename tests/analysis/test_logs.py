@@ -3,6 +3,7 @@ read back as signals, with their time source, alignment, drops and jitter said."
 
 from __future__ import annotations
 
+import re
 import shutil
 import sys
 
@@ -180,16 +181,16 @@ def test_jittered_stamps_are_kept_for_the_step_free_figures_or_resampled(tmp_pat
      (["u=/joint_states:effort:j1,j9"], "u: joint 'j9' not in /joint_states's names ['j1', 'j2']"),
      (["u=/joint_states:efort:j1,j2"], "has no field 'efort'"),
      (["u=/joint_states:effort:j1,j2", "s=/smc/s:data:0,5"], "select [0, 5] out of range"),
-     (["u=/joint_states:effort"], "the mapping names no ['s']")],
+     (["u=/joint_states:effort"], "the mapping names no ['s']; a log needs ['u', 's'] (e.g. --map "
+      "u=/joint_states:effort:j1,j2); its topics: /joint_states (sensor_msgs/msg/JointState), "
+      "/reference (std_msgs/msg/Float64MultiArray), /smc/s (std_msgs/msg/Float64MultiArray)")],
 )  # fmt: skip
 def test_a_mapping_naming_what_is_not_there_says_so_in_one_line(tmp_path, even, specs, message):
     path = write_bag(tmp_path / "run", "mcap", even)
     mapping = {**{k: v for k, v in MAPPING.items() if k == "s"}, **parse_map(specs)}
     if message.startswith("the mapping names no"):
         mapping = parse_map(specs)
-    with pytest.raises(
-        SavedResultError, match=message.replace("[", r"\[").replace("(", r"\(")
-    ) as err:
+    with pytest.raises(SavedResultError, match=re.escape(message)) as err:
         load_log(path, mapping)
     assert "\n" not in str(err.value)
 

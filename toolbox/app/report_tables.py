@@ -110,7 +110,9 @@ def _paired_values(a, b, metric: str) -> tuple[np.ndarray, np.ndarray, bool]:
     return va[np.isfinite(va)], vb[np.isfinite(vb)], False
 
 
-def sweep_comparison_lines(sweeps: dict[str, object], metric: str, unit: str) -> list[str]:
+def sweep_comparison_lines(
+    sweeps: dict[str, object], metric: str, unit: str, what: str = ""
+) -> list[str]:
     """The laws' sweeps compared on ``metric``: each law's mean, median and 95 % quantile with
     their 95 % intervals, then each pair's difference of means and computed verdict.
 
@@ -122,8 +124,10 @@ def sweep_comparison_lines(sweeps: dict[str, object], metric: str, unit: str) ->
         One of the sweep's metrics (``steady_max_joint_error_rad`` …).
     unit : str
         Its unit, for the header.
+    what : str
+        The metric in words for the header (default: its name). Lower is taken as better.
     """
-    lines = [f"| law | samples | mean {metric} ({unit}) [95 % CI] | median [95 % CI] | p95 [95 % CI] |",
+    lines = [f"| law | samples | mean {what or metric} ({unit}) [95 % CI] | median [95 % CI] | p95 [95 % CI] |",
              "|---|---|---|---|---|"]  # fmt: skip
     for label, sw in sweeps.items():
         st = describe(sw.metric(metric), seed=sw.seed)
@@ -137,7 +141,7 @@ def sweep_comparison_lines(sweeps: dict[str, object], metric: str, unit: str) ->
     if not pairs:
         return lines
     lines += ["", f"| A vs B | pairs | mean(A) − mean(B) ({unit}) [95 % CI] | intervals of the means overlap "
-                  "| verdict |", "|---|---|---|---|---|"]  # fmt: skip
+                  "| verdict (lower is better) |", "|---|---|---|---|---|"]  # fmt: skip
     for x, y in pairs:
         va, vb, paired = _paired_values(sweeps[x], sweeps[y], metric)
         try:

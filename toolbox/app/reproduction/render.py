@@ -251,7 +251,8 @@ def monte_carlo(sweep, sweeps: dict | None) -> list[str]:
               "[1, 3) s: means with 95 % bootstrap intervals (seeded, 2000 resamples), medians and "
               "95th percentiles with exact intervals; each pair's difference of means by a paired "
               "bootstrap, and the verdict it allows:", ""]  # fmt: skip
-    lines += sweep_comparison_lines(sweeps, "steady_max_joint_error_rad", "rad")
+    lines += sweep_comparison_lines(sweeps, "steady_max_joint_error_rad", "rad",
+                                    "max joint error in [1, 3) s")  # fmt: skip
     return [*lines, ""]
 
 
