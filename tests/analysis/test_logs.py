@@ -298,3 +298,59 @@ def test_analyze_reports_a_dropped_message(tmp_path, even, capsys):
     assert code == 0, err
     assert ("  log: /joint_states: 1 dropped message(s) (a step above 1.5 × the median 1 ms) "
             "after t = 0.299 s (3 ms)") in out  # fmt: skip
+
+
+# ------------------------------------------------------------------ damaged logs, odd mappings
+@pytest.fixture(scope="module")
+def clean_logs(tmp_path_factory):
+    """A small ROS 1 bag and a small bare MCAP file, as bytes."""
+    folder = tmp_path_factory.mktemp("logs")
+    t = _even(1000.0, 0.05)
+    stamps = {"/joint_states": t, "/reference": t, "/smc/s": t}
+    ros1 = write_bag(folder / "run.bag", "ros1", stamps).read_bytes()
+    mcap = next(write_bag(folder / "run", "mcap", stamps).glob("*.mcap")).read_bytes()
+    return {".bag": ros1, ".mcap": mcap}
+
+
+@pytest.mark.parametrize("suffix", [".bag", ".mcap"])
+def test_a_damaged_log_is_read_or_refused_in_one_line(tmp_path, clean_logs, suffix):
+    """Truncated, bytes overwritten or inserted: the signals, or one SavedResultError line."""
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    raw = clean_logs[suffix]
+
+    @settings(max_examples=60, deadline=None, derandomize=True, database=None,
+              suppress_health_check=list(HealthCheck))  # fmt: skip
+    @given(st.integers(0, len(raw) - 1), st.binary(min_size=1, max_size=8),
+           st.sampled_from(["truncate", "overwrite", "insert"]))  # fmt: skip
+    def case(at, junk, how):
+        data = {"truncate": raw[:at], "overwrite": raw[:at] + junk + raw[at + len(junk) :],
+                "insert": raw[:at] + junk + raw[at:]}[how]  # fmt: skip
+        path = tmp_path / f"case{suffix}"
+        path.write_bytes(data)
+        try:
+            load_log(path, MAPPING)
+        except SavedResultError as exc:
+            assert "\n" not in str(exc)
+
+    case()
+
+
+def test_odd_map_specs_are_a_mapping_or_one_line():
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    @settings(max_examples=300, deadline=None, derandomize=True, database=None,
+              suppress_health_check=list(HealthCheck))  # fmt: skip
+    @given(st.text(alphabet="us=/:,._-0123456789ajθ\x00 ", max_size=40))
+    def case(spec):
+        try:
+            mapping = parse_map([spec])
+        except SavedResultError as exc:
+            assert "\n" not in str(exc).replace(spec, "")
+            return
+        (ch,) = mapping.values()
+        assert ch.topic and ch.field
+
+    case()
