@@ -333,7 +333,7 @@ def samples_for_width(pilot, width: float, *, level: float = LEVEL, resamples: i
     ci = mean_interval(pilot, level=level, resamples=resamples, seed=seed)
     n0 = len(np.ravel(pilot))
     n = max(n0, math.ceil(n0 * (ci.width / width) ** 2))
-    why = (f"a pilot of {n0} samples gave a {_pct(level)} interval of the mean {ci.width:.3g} wide; "
+    why = (f"{n0} samples gave a {_pct(level)} interval of the mean {ci.width:.3g} wide; "
            f"the width falls as 1/sqrt(n), so {n} samples for {width:.3g}")  # fmt: skip
     return n, why
 

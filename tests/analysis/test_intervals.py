@@ -115,7 +115,9 @@ def test_the_sample_count_for_a_width_gives_about_that_width():
     n, why = samples_for_width(r.normal(0, 2, 400), width)
     analytic = (2 * stats.norm.ppf(0.975) * 2 / width) ** 2
     assert 0.79 * analytic <= n <= 1.21 * analytic
-    assert f"so {n} samples for 0.2" in why and "pilot of 400" in why
+    assert f"so {n} samples for 0.2" in why and why.startswith(
+        "400 samples gave a 95 % interval of the mean"
+    )
     assert mean_interval(r.normal(0, 2, n)).width == pytest.approx(width, rel=0.12)
     assert samples_for_width(r.normal(0, 2, 50), 100.0)[0] == 50  # never fewer than the pilot
 

@@ -39,7 +39,7 @@ from fivebar_smc.analysis.chatter import (
     power_share,
     welch,
 )
-from fivebar_smc.analysis.intervals import describe
+from fivebar_smc.analysis.intervals import describe, mean_interval, samples_for_width
 from fivebar_smc.analysis.signals import MIN_SPECTRUM_SAMPLES, nyquist_hz, sampling_rate_hz
 from fivebar_smc.analysis.tracking import WINDOWS, tracking_errors
 from fivebar_smc.derivation.models import FIVE_BAR_PARAMETER_NAMES
@@ -442,3 +442,70 @@ def run_sweep(
                   "seed": seed, "samples": samples, "chunk": chunk}  # fmt: skip
     return SweepResult(controller.name + (f" ({controller.surface})" if controller.surface else ""),
                        samples, seed, names, values, rows, time.perf_counter() - start, provenance)  # fmt: skip
+
+
+#: Most sweeps :func:`sweep_for_width` runs after its pilot: a pilot's spread is itself a
+#: sample, so the first choice may fall short; each round re-estimates from a larger one.
+WIDTH_ROUNDS = 4
+
+
+def sweep_for_width(run: Callable[[int], SweepResult], pilot: int, width: float, metric: str, *,
+                    relative: bool = False, max_samples: int = 10_000) -> tuple[SweepResult, dict]:  # fmt: skip
+    """A sweep whose 95 % interval of ``metric``'s mean is at most ``width`` wide, its sample
+    count chosen from a pilot.
+
+    The width falls as 1/√n (:func:`~fivebar_smc.analysis.intervals.samples_for_width`);
+    each round runs the count the last sweep's spread asks for, until the interval is
+    narrow enough, the count reaches ``max_samples``, or :data:`WIDTH_ROUNDS` sweeps ran
+    (a sweep with one seed draws its scenarios afresh for each count, so each round is a
+    whole sweep).
+
+    Parameters
+    ----------
+    run : callable(samples) -> SweepResult
+        One sweep of that many samples (the controller, scenario and seed bound).
+    pilot : int
+        The pilot's samples, >= 2.
+    width : float
+        The target width, > 0: in ``metric``'s units, or with ``relative`` a fraction of
+        the pilot's mean.
+    metric : str
+        One of :data:`METRICS`.
+    max_samples : int
+        The most samples chosen.
+
+    Returns
+    -------
+    (SweepResult, dict)
+        The last sweep, and ``{metric, width, pilot, samples, achieved_width, reached,
+        rounds, why}``: what was chosen and why, in numbers and words.
+
+    Raises
+    ------
+    InputError
+        A sweep that measured ``metric`` fewer than 2 times.
+    """
+    result = run(pilot)
+    counts, why = [pilot], []
+    for k in range(WIDTH_ROUNDS + 1):
+        v = result.metric(metric)
+        if len(v) < 2:
+            raise InputError(f"--ci-width: a sweep of {result.samples} samples measured {metric} "
+                             f"{len(v)} times; needs at least 2 (raise --samples)")  # fmt: skip
+        if k == 0 and relative:
+            width *= abs(float(v.mean()))
+        achieved = mean_interval(v, seed=result.seed).width
+        n, reason = samples_for_width(v, width, seed=result.seed)
+        n = min(n, max_samples)
+        if achieved <= width or n <= result.samples or k == WIDTH_ROUNDS:
+            break
+        why.append(reason + (f" (at most {max_samples})" if n == max_samples else ""))
+        result = run(n)
+        counts.append(n)
+    reached = achieved <= width
+    why.append(f"{result.samples} samples give {achieved:.3g}" + (
+        f" <= {width:.3g}" if reached else f", not {width:.3g}: "
+        + ("--max-samples reached" if result.samples >= max_samples else f"after {len(counts)} sweeps")))  # fmt: skip
+    return result, {"metric": metric, "width": width, "pilot": pilot, "samples": result.samples,
+                    "achieved_width": achieved, "reached": reached, "rounds": counts,
+                    "why": f"{metric}: " + "; ".join(why)}  # fmt: skip

@@ -199,7 +199,7 @@ def test_sweeps_and_tuning_run_on_one_and_three_joints(tmp_path, mechanism):
 
 def test_sweep_chooses_its_sample_count_from_a_target_interval_width(capsys, tmp_path):
     """A pilot of 4, then the count whose 95 % interval of the mean TV(u)/s is 30 % of the
-    pilot's mean, capped at 12; the summary says what it chose and why."""
+    pilot's mean, at most 12; the record's achieved width is the summary's interval's."""
     path = tmp_path / "short.toml"
     path.write_text('base = "paper"\nduration_s = 1.2\n')
     code = main(["sweep", "--controller", "smc", "--samples", "4", "--scenario", str(path),
@@ -208,8 +208,50 @@ def test_sweep_chooses_its_sample_count_from_a_target_interval_width(capsys, tmp
     out = json.loads(capsys.readouterr().out)
     chosen = out["samples_chosen"]
     assert code == 0 and out["samples"] == chosen["samples"] and 4 <= chosen["samples"] <= 12
-    assert chosen["pilot"] == 4 and "a pilot of 4 samples gave a 95 % interval" in chosen["why"]
-    assert out["metrics"]["tv_per_s"]["mean_ci"] is not None
+    assert chosen["pilot"] == 4 and chosen["rounds"][0] == 4
+    low, high = out["metrics"]["tv_per_s"]["mean_ci"]
+    assert chosen["achieved_width"] == pytest.approx(high - low, rel=1e-12)
+    assert chosen["reached"] == (chosen["achieved_width"] <= chosen["width"])
+
+
+def _normal_sweeps(sigma: float):
+    """``run(n)``: a synthetic sweep of n Normal(1, sigma) figures (seeded by n)."""
+    from fivebar_smc.toolbox.studies.sweep import SweepResult
+
+    def run(n: int) -> SweepResult:
+        v = np.random.default_rng(n).normal(1.0, sigma, n)
+        rows = [{"diverged_at_s": None, **dict.fromkeys(METRICS, float(x))} for x in v]
+        return SweepResult("law", n, 0, [], np.zeros((n, 0)), rows, 0.0)
+
+    return run
+
+
+def test_the_width_search_runs_rounds_until_the_interval_is_narrow_enough():
+    """Normal(1, 0.5): a 0.05-wide 95 % interval needs about (2 · 1.96 · 0.5 / 0.05)² = 1537."""
+    from fivebar_smc.toolbox.studies.sweep import sweep_for_width
+
+    result, chosen = sweep_for_width(_normal_sweeps(0.5), 10, 0.05, "tv_per_s")
+    assert chosen["reached"] and chosen["achieved_width"] <= 0.05
+    assert chosen["rounds"][0] == 10 and chosen["samples"] == result.samples == chosen["rounds"][-1]
+    assert 0.75 * 1537 <= result.samples <= 1.3 * 1537
+    assert chosen["why"].startswith("tv_per_s: 10 samples gave a 95 % interval")
+    # Relative: 5 % of the pilot's mean (about 1), the same order of samples.
+    _, rel = sweep_for_width(_normal_sweeps(0.5), 10, 0.05, "tv_per_s", relative=True)
+    assert rel["width"] == pytest.approx(
+        0.05 * abs(_normal_sweeps(0.5)(10).metric("tv_per_s").mean())
+    )
+
+
+def test_the_width_search_stops_at_the_cap_and_says_it_fell_short():
+    from fivebar_smc.toolbox.studies.sweep import sweep_for_width
+
+    result, chosen = sweep_for_width(_normal_sweeps(0.5), 10, 0.01, "tv_per_s", max_samples=200)
+    assert result.samples == 200 and not chosen["reached"]
+    assert chosen["why"].endswith(f"200 samples give {chosen['achieved_width']:.3g}, not 0.01: "
+                                  "--max-samples reached")  # fmt: skip
+    # Already narrow enough: the pilot is the sweep.
+    result, chosen = sweep_for_width(_normal_sweeps(1e-3), 10, 1.0, "tv_per_s")
+    assert result.samples == 10 and chosen["rounds"] == [10] and chosen["reached"]
 
 
 @pytest.mark.parametrize(

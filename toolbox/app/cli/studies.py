@@ -35,20 +35,26 @@ def _sweep_progress(quiet: bool):
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from ...errors import InputError
     from ...sim.scenario import load_scenario
-    from ...studies.sweep import METRICS, run_sweep
+    from ...studies.sweep import METRICS, run_sweep, sweep_for_width
     from ..sweep_output import write_sweep
 
     if args.ci_metric not in METRICS:
         raise InputError(f"--ci-metric {args.ci_metric!r}: allowed {', '.join(METRICS)}")
     controller = _controller_of(args)
     scenario = load_scenario(args.scenario)
-    samples, chosen = args.samples, None
+
+    def run(samples: int):
+        return run_sweep(controller, scenario, samples, seed=args.seed, scheduler=args.scheduler,
+                         chunk=args.chunk, progress=_sweep_progress(args.quiet))  # fmt: skip
+
+    chosen = None
     if args.ci_width:  # --samples is the pilot's size; the sweep's is chosen from its spread
-        pilot = run_sweep(controller, scenario, args.samples, seed=args.seed, scheduler=args.scheduler,
-                          chunk=args.chunk, progress=_sweep_progress(args.quiet))  # fmt: skip
-        samples, chosen = _chosen_samples(args, pilot)
-    result = run_sweep(controller, scenario, samples, seed=args.seed, scheduler=args.scheduler,
-                       chunk=args.chunk, progress=_sweep_progress(args.quiet))  # fmt: skip
+        text = args.ci_width
+        width = float(text[:-1]) / 100 if text.endswith("%") else float(text)
+        result, chosen = sweep_for_width(run, args.samples, width, args.ci_metric,
+                                         relative=text.endswith("%"), max_samples=args.max_samples)  # fmt: skip
+    else:
+        result = run(args.samples)
     if chosen:
         result.provenance["samples_chosen"] = chosen
     if args.out:
@@ -81,26 +87,6 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def _ci(ci: list[float] | None) -> str:
     return "[-]" if ci is None else f"[{ci[0]:.3g}, {ci[1]:.3g}]"
-
-
-def _chosen_samples(args: argparse.Namespace, pilot) -> tuple[int, dict]:
-    """The sample count for ``--ci-width`` from the pilot sweep, and the record of why."""
-    from fivebar_smc.analysis.intervals import samples_for_width
-
-    from ...errors import InputError
-
-    v = pilot.metric(args.ci_metric)
-    if len(v) < 2:
-        raise InputError(f"--ci-width: the pilot of {args.samples} samples measured {args.ci_metric} "
-                         f"{len(v)} times; needs at least 2 (raise --samples)")  # fmt: skip
-    text = args.ci_width
-    width = float(text[:-1]) / 100 * abs(float(v.mean())) if text.endswith("%") else float(text)
-    n, why = samples_for_width(v, width, seed=args.seed)
-    if n > args.max_samples:
-        why += f"; capped by --max-samples at {args.max_samples}"
-        n = args.max_samples
-    return n, {"metric": args.ci_metric, "width": width, "pilot": args.samples, "samples": n,
-               "why": f"{args.ci_metric}: {why} (the pilot ran as its own sweep, then this one)"}  # fmt: skip
 
 
 def _width(text: str) -> str:
@@ -223,7 +209,8 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
                    help="samples to draw; with --ci-width, the pilot's")  # fmt: skip
     p.add_argument("--ci-width", type=_width, metavar="W|P%",
                    help="choose the sample count so the 95 %% interval of --ci-metric's mean is W wide "
-                        "(its units) or P %% of the pilot's mean: a pilot of --samples runs first")  # fmt: skip
+                        "(its units) or P %% of the pilot's mean: a pilot of --samples runs first, then sweeps "
+                        "sized from the last one's spread until it is (at most 4)")  # fmt: skip
     p.add_argument("--ci-metric", default="steady_max_joint_error_rad", metavar="METRIC",
                    help="the metric --ci-width is for, one of the sweep's (default "
                         "steady_max_joint_error_rad)")  # fmt: skip
