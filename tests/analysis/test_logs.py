@@ -119,10 +119,13 @@ def test_each_kind_of_bag_reads_back_its_signals_exactly(tmp_path, even, kind):
     assert "dropped" not in notes and "uneven" not in notes and "resampled" not in notes
 
 
-def test_a_bare_mcap_file_reads_without_its_metadata(tmp_path, even):
-    folder = write_bag(tmp_path / "run", "mcap", even)
-    alone = tmp_path / "alone.mcap"
-    shutil.copy(next(folder.glob("*.mcap")), alone)
+@pytest.mark.parametrize("kind, suffix", [("mcap", ".mcap"), ("sqlite3", ".db3")])
+def test_a_storage_file_alone_reads_without_its_metadata(tmp_path, even, kind, suffix):
+    """A bare MCAP file (as many tools record) and a ROS 2 bag's .db3 moved out of its folder."""
+    folder = write_bag(tmp_path / "run", kind, even)
+    alone = tmp_path / f"alone{suffix}"
+    shutil.copy(next(folder.glob(f"*{suffix}")), alone)
+    assert is_log(alone)
     np.testing.assert_array_equal(load_log(alone, MAPPING).u, load_log(folder, MAPPING).u)
 
 
