@@ -11,6 +11,7 @@ from fivebar_smc.analysis.signals import SignalError
 from fivebar_smc.analysis.summary import summarize
 from fivebar_smc.analysis.tracking import TRACKING_TUBE_RAD, tracking_errors, tracking_lost_at
 
+from ..studies.sweep import paired_figures
 from . import figures as figs
 
 #: Chattering is measured in the steady window, away from the start and the disturbance.
@@ -94,22 +95,6 @@ def ci_text(ci: list[float] | None, unit: str = "") -> str:
     return "—" if ci is None else f"[{fmt(ci[0])}, {fmt(ci[1])}]{unit}"
 
 
-def _paired_values(a, b, metric: str) -> tuple[np.ndarray, np.ndarray, bool]:
-    """Metric ``metric`` of sweeps ``a`` and ``b``: pairs of one draw when both drew the same
-    plants (one seed, equal sampled values; samples either law could not measure dropped from
-    both), else each sweep's finite values."""
-    va = np.array([r[metric] for r in a.rows], float)
-    vb = np.array([r[metric] for r in b.rows], float)
-    if (
-        a.seed == b.seed
-        and np.shape(a.values) == np.shape(b.values)
-        and np.array_equal(a.values, b.values)
-    ):
-        keep = np.isfinite(va) & np.isfinite(vb)
-        return va[keep], vb[keep], True
-    return va[np.isfinite(va)], vb[np.isfinite(vb)], False
-
-
 def sweep_comparison_lines(
     sweeps: dict[str, object], metric: str, unit: str, what: str = ""
 ) -> list[str]:
@@ -143,7 +128,7 @@ def sweep_comparison_lines(
     lines += ["", f"| A vs B | pairs | mean(A) − mean(B) ({unit}) [95 % CI] | intervals of the means overlap "
                   "| verdict (lower is better) |", "|---|---|---|---|---|"]  # fmt: skip
     for x, y in pairs:
-        va, vb, paired = _paired_values(sweeps[x], sweeps[y], metric)
+        va, vb, paired = paired_figures(sweeps[x], sweeps[y], metric)
         try:
             c = compare_means(va, vb, names=(x, y), paired=paired, seed=sweeps[x].seed)
         except IntervalError as exc:

@@ -444,6 +444,27 @@ def run_sweep(
                        samples, seed, names, values, rows, time.perf_counter() - start, provenance)  # fmt: skip
 
 
+def paired_figures(
+    a: SweepResult, b: SweepResult, metric: str
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Metric ``metric`` of sweeps ``a`` and ``b``, and whether they pair.
+
+    They pair when both drew the same plants (one seed, equal sampled values): then the
+    samples either sweep could not measure are dropped from both, so ``a[k]`` and ``b[k]``
+    stay one plant's; else each sweep's finite values.
+    """
+    va = np.array([r[metric] for r in a.rows], float)
+    vb = np.array([r[metric] for r in b.rows], float)
+    if (
+        a.seed == b.seed
+        and np.shape(a.values) == np.shape(b.values)
+        and np.array_equal(a.values, b.values)
+    ):
+        keep = np.isfinite(va) & np.isfinite(vb)
+        return va[keep], vb[keep], True
+    return va[np.isfinite(va)], vb[np.isfinite(vb)], False
+
+
 #: Most sweeps :func:`sweep_for_width` runs after its pilot: a pilot's spread is itself a
 #: sample, so the first choice may fall short; each round re-estimates from a larger one.
 WIDTH_ROUNDS = 4

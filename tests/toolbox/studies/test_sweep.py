@@ -265,3 +265,22 @@ def test_a_bad_interval_target_is_refused_before_any_run(capsys, flags, message)
 
     code, _, err = run(capsys, "sweep", "--controller", "smc", "--samples", "4", "--quiet", *flags)
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+
+
+def test_sweep_compare_pairs_two_laws_on_the_same_plants(capsys, tmp_path):
+    """--compare: B swept over A's plants; each metric's paired difference is the one
+    compare_means gives on the two sweeps run through the API."""
+    from fivebar_smc.analysis.intervals import compare_means
+    from fivebar_smc.toolbox.sim.scenario import load_scenario
+
+    path = tmp_path / "short.toml"
+    path.write_text('base = "paper"\nduration_s = 1.2\n')
+    code = main(["sweep", "--controller", "smc", "--compare", "tsmc", "--samples", "6",
+                 "--scenario", str(path), "--seed", "2", "--quiet", "--json"])  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and out["compared"]["controller"] == "tsmc"
+    sc = load_scenario(str(path))
+    a = run_sweep(make_controller("smc"), sc, 6, seed=2).metric("tv_per_s")
+    b = run_sweep(make_controller("tsmc"), sc, 6, seed=2).metric("tv_per_s")
+    want = compare_means(a, b, names=("smc", "tsmc"), paired=True, seed=2).to_json()
+    assert out["compared"]["metrics"]["tv_per_s"] == json.loads(json.dumps(want))

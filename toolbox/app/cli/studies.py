@@ -55,6 +55,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                                          relative=text.endswith("%"), max_samples=args.max_samples)  # fmt: skip
     else:
         result = run(args.samples)
+    compared = _compared(args, result, scenario) if args.compare else None
     if chosen:
         result.provenance["samples_chosen"] = chosen
     if args.out:
@@ -63,6 +64,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
            "sims_per_s": result.samples / result.wall_s, "metrics": result.summary()}  # fmt: skip
     if chosen:
         out["samples_chosen"] = chosen
+    if compared:
+        out["compared"] = compared
     if args.json:
         print(json.dumps(out))
         return 0
@@ -80,9 +83,37 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         "  [low, high]: 95 % intervals (mean: bootstrap, seeded with --seed; quantiles: exact "
         "order statistics; '-': too few samples)"
     )
+    if compared:
+        print(f"  against {compared['controller']} on the same {result.samples} plants (mean(A) - mean(B), "
+              "paired bootstrap):")  # fmt: skip
+        for m, c in compared["metrics"].items():
+            d = c.get("difference")
+            print(f"  {m:32s} " + (f"{d['estimate']:.3g} {_ci([d['low'], d['high']])}  {c['verdict']}"
+                                   if d else f"not computed: {c['why']}"))  # fmt: skip
     if args.out:
         print(f"  wrote {args.out}/samples.csv, summary.json, histograms.png")
     return 0
+
+
+def _compared(args: argparse.Namespace, result, scenario) -> dict:
+    """``--compare NAME``: that law swept over the same plants (seed and count), and each
+    metric's paired comparison with ``result``'s (A: ``--controller``, B: ``NAME``)."""
+    from fivebar_smc.analysis.intervals import IntervalError, compare_means
+
+    from ...controllers import make_controller
+    from ...studies.sweep import METRICS, paired_figures, run_sweep
+
+    other = run_sweep(make_controller(args.compare), scenario, result.samples, seed=args.seed,
+                      scheduler=args.scheduler, chunk=args.chunk, progress=_sweep_progress(args.quiet))  # fmt: skip
+    metrics = {}
+    for m in METRICS:
+        a, b, paired = paired_figures(result, other, m)
+        try:
+            metrics[m] = compare_means(a, b, names=(result.controller, other.controller),
+                                       paired=paired, seed=args.seed).to_json()  # fmt: skip
+        except IntervalError as exc:
+            metrics[m] = {"why": str(exc), "verdict": "not computed"}
+    return {"controller": other.controller, "metrics": metrics}
 
 
 def _ci(ci: list[float] | None) -> str:
@@ -211,6 +242,9 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
                    help="choose the sample count so the 95 %% interval of --ci-metric's mean is W wide "
                         "(its units) or P %% of the pilot's mean: a pilot of --samples runs first, then sweeps "
                         "sized from the last one's spread until it is (at most 4)")  # fmt: skip
+    p.add_argument("--compare", metavar="NAME",
+                   help="also sweep this law over the same plants and give each metric's difference "
+                        "of means with its 95 %% interval and verdict (stdout and JSON only)")  # fmt: skip
     p.add_argument("--ci-metric", default="steady_max_joint_error_rad", metavar="METRIC",
                    help="the metric --ci-width is for, one of the sweep's (default "
                         "steady_max_joint_error_rad)")  # fmt: skip
