@@ -264,6 +264,11 @@ def _align(path: Path, topics: dict, mapping: dict[str, Channel], resample: bool
             raise SavedResultError(f"{str(path)!r}: topic {tp!r} has no messages")
         ns = np.array([s if rec["header"] else log for s, log in rec["t"]], dtype=np.int64)
         order = np.argsort(ns, kind="stable")  # header stamps need not arrive in order
+        same = np.flatnonzero(np.diff(ns[order]) == 0)
+        if len(same):  # interpolation and the metrics need one sample per instant
+            raise SavedResultError(f"{str(path)!r}: topic {tp!r} has {len(same)} message(s) with the "
+                                   f"stamp of another (first at {int(ns[order][same[0]])} ns); "
+                                   "needs one message per stamp")  # fmt: skip
         times[tp] = (ns[order], order)
         notes.append(f"{tp} ({rec['type']}): {len(ns)} messages, time from "
                      + ("header.stamp" if rec["header"] else "the log's receive time (no header)"))  # fmt: skip
@@ -276,6 +281,9 @@ def _align(path: Path, topics: dict, mapping: dict[str, Channel], resample: bool
     for tp in topics:
         notes += _steps_note(tp, sec[tp])
     tb = sec[base][(sec[base] >= 0) & (sec[base] <= (t1 - t0) * 1e-9)]
+    if len(tb) < 2:
+        raise SavedResultError(f"{str(path)!r}: {base} has {len(tb)} message(s) in the span every "
+                               "topic covers; needs at least 2")  # fmt: skip
     if resample:
         h = float(np.median(np.diff(tb)))
         grid = np.arange(int(np.floor(tb[-1] / h + 1e-9)) + 1) * h

@@ -198,6 +198,15 @@ def test_a_mapping_naming_what_is_not_there_says_so_in_one_line(tmp_path, even, 
     assert "\n" not in str(err.value)
 
 
+def test_repeated_stamps_or_topics_that_never_overlap_are_refused(tmp_path, even):
+    stamps = {**even, "/smc/s": np.repeat(even["/smc/s"][:500], 2)}  # every stamp twice
+    with pytest.raises(SavedResultError, match="topic '/smc/s' has 500 message"):
+        load_log(write_bag(tmp_path / "a", "mcap", stamps), MAPPING)
+    late = {**even, "/smc/s": even["/smc/s"] + 5.0}  # s logged after the joints stopped
+    with pytest.raises(SavedResultError, match="share no time span"):
+        load_log(write_bag(tmp_path / "b", "mcap", late), MAPPING)
+
+
 def test_a_toml_table_is_a_mapping_and_bad_ones_are_refused():
     table = {"u": {"topic": "/js", "field": "effort", "select": ["j1", 1]},
              "s": {"topic": "/s", "field": "data"}}  # fmt: skip
