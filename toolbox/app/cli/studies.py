@@ -33,31 +33,103 @@ def _sweep_progress(quiet: bool):
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
+    from ...errors import InputError
     from ...sim.scenario import load_scenario
-    from ...studies.sweep import run_sweep
+    from ...studies.sweep import METRICS, run_sweep, sweep_for_width
     from ..sweep_output import write_sweep
 
+    if args.ci_metric not in METRICS:
+        raise InputError(f"--ci-metric {args.ci_metric!r}: allowed {', '.join(METRICS)}")
     controller = _controller_of(args)
     scenario = load_scenario(args.scenario)
-    result = run_sweep(controller, scenario, args.samples, seed=args.seed, scheduler=args.scheduler,
-                       chunk=args.chunk, progress=_sweep_progress(args.quiet))  # fmt: skip
+
+    def run(samples: int):
+        return run_sweep(controller, scenario, samples, seed=args.seed, scheduler=args.scheduler,
+                         chunk=args.chunk, progress=_sweep_progress(args.quiet))  # fmt: skip
+
+    chosen = None
+    if args.ci_width:  # --samples is the pilot's size; the sweep's is chosen from its spread
+        text = args.ci_width
+        width = float(text[:-1]) / 100 if text.endswith("%") else float(text)
+        result, chosen = sweep_for_width(run, args.samples, width, args.ci_metric,
+                                         relative=text.endswith("%"), max_samples=args.max_samples)  # fmt: skip
+    else:
+        result = run(args.samples)
+    compared = _compared(args, result, scenario) if args.compare else None
+    if chosen:
+        result.provenance["samples_chosen"] = chosen
     if args.out:
         write_sweep(result, Path(args.out))
     out = {"samples": result.samples, "seed": result.seed, "wall_s": result.wall_s,
            "sims_per_s": result.samples / result.wall_s, "metrics": result.summary()}  # fmt: skip
+    if chosen:
+        out["samples_chosen"] = chosen
+    if compared:
+        out["compared"] = compared
     if args.json:
         print(json.dumps(out))
         return 0
     print(
         f"{result.controller}: {result.samples} samples in {result.wall_s:.2f} s ({out['sims_per_s']:.1f} sims/s)"
     )
+    if chosen:
+        print(f"  samples chosen: {chosen['why']}")
     print(f"  diverged: {out['metrics']['diverged_fraction']:.1%}")
     for m, st in out["metrics"].items():
         if isinstance(st, dict) and st:
-            print(f"  {m:32s} median {st['p50']:.3g}  p95 {st['p95']:.3g}  max {st['max']:.3g}")
+            print(f"  {m:32s} mean {st['mean']:.3g} {_ci(st['mean_ci'])}  median {st['p50']:.3g} "
+                  f"{_ci(st['p50_ci'])}  p95 {st['p95']:.3g} {_ci(st['p95_ci'])}  max {st['max']:.3g}")  # fmt: skip
+    print(
+        "  [low, high]: 95 % intervals (mean: bootstrap, seeded with --seed; quantiles: exact "
+        "order statistics; '-': too few samples)"
+    )
+    if compared:
+        print(f"  against {compared['controller']} on the same {result.samples} plants (mean(A) - mean(B), "
+              "paired bootstrap):")  # fmt: skip
+        for m, c in compared["metrics"].items():
+            d = c.get("difference")
+            print(f"  {m:32s} " + (f"{d['estimate']:.3g} {_ci([d['low'], d['high']])}  {c['verdict']}"
+                                   if d else f"not computed: {c['why']}"))  # fmt: skip
     if args.out:
         print(f"  wrote {args.out}/samples.csv, summary.json, histograms.png")
     return 0
+
+
+def _compared(args: argparse.Namespace, result, scenario) -> dict:
+    """``--compare NAME``: that law swept over the same plants (seed and count), and each
+    metric's paired comparison with ``result``'s (A: ``--controller``, B: ``NAME``)."""
+    from fivebar_smc.analysis.intervals import IntervalError, compare_means
+
+    from ...controllers import make_controller
+    from ...studies.sweep import METRICS, paired_figures, run_sweep
+
+    other = run_sweep(make_controller(args.compare), scenario, result.samples, seed=args.seed,
+                      scheduler=args.scheduler, chunk=args.chunk, progress=_sweep_progress(args.quiet))  # fmt: skip
+    metrics = {}
+    for m in METRICS:
+        a, b, paired = paired_figures(result, other, m)
+        try:
+            metrics[m] = compare_means(a, b, names=(result.controller, other.controller),
+                                       paired=paired, seed=args.seed).to_json()  # fmt: skip
+        except IntervalError as exc:
+            metrics[m] = {"why": str(exc), "verdict": "not computed"}
+    return {"controller": other.controller, "metrics": metrics}
+
+
+def _ci(ci: list[float] | None) -> str:
+    return "[-]" if ci is None else f"[{ci[0]:.3g}, {ci[1]:.3g}]"
+
+
+def _width(text: str) -> str:
+    """``--ci-width``: a number > 0 in the metric's units, or a percentage of its pilot mean."""
+    try:
+        x = float(text[:-1] if text.endswith("%") else text)
+    except ValueError:
+        x = float("nan")
+    if not (x > 0 and x < float("inf")):
+        raise argparse.ArgumentTypeError(f"{text!r}: allowed a number > 0 (the metric's units) or "
+                                         "a percentage of the pilot's mean, e.g. 10%")  # fmt: skip
+    return text
 
 
 def _gain_range(text: str):
@@ -164,7 +236,20 @@ def _add_scheduler(p: argparse.ArgumentParser) -> None:
 def _add_sweep(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sweep", help="Monte-Carlo over the scenario's uncertainty ranges")
     _add_controller(p)
-    p.add_argument("--samples", required=True, type=_whole("--samples"), metavar="N")
+    p.add_argument("--samples", required=True, type=_whole("--samples"), metavar="N",
+                   help="samples to draw; with --ci-width, the pilot's")  # fmt: skip
+    p.add_argument("--ci-width", type=_width, metavar="W|P%",
+                   help="choose the sample count so the 95 %% interval of --ci-metric's mean is W wide "
+                        "(its units) or P %% of the pilot's mean: a pilot of --samples runs first, then sweeps "
+                        "sized from the last one's spread until it is (at most 4)")  # fmt: skip
+    p.add_argument("--compare", metavar="NAME",
+                   help="also sweep this law over the same plants and give each metric's difference "
+                        "of means with its 95 %% interval and verdict (stdout and JSON only)")  # fmt: skip
+    p.add_argument("--ci-metric", default="steady_max_joint_error_rad", metavar="METRIC",
+                   help="the metric --ci-width is for, one of the sweep's (default "
+                        "steady_max_joint_error_rad)")  # fmt: skip
+    p.add_argument("--max-samples", type=_whole("--max-samples"), default=10_000, metavar="N",
+                   help="most samples --ci-width may choose (default 10000)")  # fmt: skip
     p.add_argument(
         "--seed",
         type=_whole("--seed", minimum=0, example=7),
