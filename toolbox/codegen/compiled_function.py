@@ -41,7 +41,8 @@ def compiled(fn: ca.Function) -> ca.Function:
     Returns
     -------
     casadi.Function
-        Called like ``fn``, with the same values (tested against the virtual machine).
+        Called like ``fn``, with the same values (tested against the virtual machine);
+        ``fn`` itself where CasADi cannot generate its C.
     """
     cc = c_compiler()
     if cc is None:
@@ -53,8 +54,11 @@ def _load(fn: ca.Function, cc: str) -> ca.Function:
     name = fn.name()
     with tempfile.TemporaryDirectory() as tmp:
         gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-        gen.add(fn)
-        gen.generate(tmp + "/")
+        try:
+            gen.add(fn)
+            gen.generate(tmp + "/")
+        except RuntimeError:  # a function CasADi cannot write as C runs in its virtual machine
+            return fn
         source = Path(tmp) / f"{name}.c"
         text = source.read_bytes()
         key = hashlib.sha256(text + f"{compiler_identity(cc)} {FLAGS}".encode()).hexdigest()[:20]

@@ -262,7 +262,8 @@ def validate_path(
     """Refuse a path that leaves the workspace or comes near a singularity.
 
     The path is checked at every output sample of the horizon (the samples of
-    :func:`stage_reference`): its angles finite, the loop closing, ``fk`` reaching the
+    :func:`stage_reference`), by the mechanism's functions compiled to C and mapped over the
+    samples: its angles finite, the loop closing, ``fk`` reaching the
     desired point (a numeric inverse kinematics that did not converge does not), every
     singularity measure at least ``SINGULARITY_TOLERANCE``. A path that passed is not
     checked again in this process.
@@ -293,11 +294,11 @@ def validate_path(
     for c0 in range(0, len(times), _STAGE_CHUNK):
         c1 = min(c0 + _STAGE_CHUNK, len(times))
         th = theta[c0:c1].T
-        P_fk, _, g = _mapped(functions["fk"], c1 - c0)(th, p)
+        P_fk, _, g = _mapped(compiled(functions["fk"]), c1 - c0)(th, p)
         gap[c0:c1] = np.array(g).ravel()
         if np.isfinite(P[c0:c1]).all() and functions["fk"].numel_out(0) >= 2:
             miss[c0:c1] = np.abs(np.array(P_fk)[:2].T - P[c0:c1]).max(axis=1)
-        pair = _mapped(functions["singularity"], c1 - c0)(th, p)
+        pair = _mapped(compiled(functions["singularity"]), c1 - c0)(th, p)
         t1[c0:c1], t2[c0:c1] = (np.array(v).ravel() for v in pair)
     unreached = ~(miss <= REACH_TOLERANCE)
     if unreached.any():
