@@ -1,9 +1,12 @@
 """Chattering of a control signal (DESIGN §7): total variation and spectrum.
 
 * total variation ``TV(u) = sum_k |u[k+1] - u[k]|`` per joint, and per second;
-* the one-sided power spectral density (Welch, Hann windows, mean removed);
-* the fraction of the control's power above a cut-off (default 50 Hz), and the
-  dominant frequency above it;
+* the one-sided power spectral density (Welch, Hann windows, each segment's mean or
+  line removed), in numpy alone (no SciPy import: ``simulate`` computes these figures);
+* the fraction of the control's power in the chattering band, the bins from a cut-off
+  (default 50 Hz) less the window's main-lobe half-width on, so a tone at or above the
+  cut-off counts whole, and the frequency and amplitude of the dominant oscillation there
+  (a peak that stands :data:`PEAK_FACTOR` times above its local floor, else none);
 * the largest single-step jump ``max_k |u[k+1] - u[k]|``, which separates a
   switching (discontinuous) control from a continuous one at the sampling step.
 """
@@ -14,13 +17,13 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
-from scipy import signal as sps
 
 from .signals import (
     MIN_SPECTRUM_SAMPLES,
     SignalError,
     as_samples,
     as_time,
+    below_nyquist,
     check_cutoff,
     check_uniform,
     finite_figures,
@@ -36,6 +39,17 @@ from .signals import (
 CUTOFF_HZ = 50.0
 #: Welch segment length (samples) of the spectra.
 SEGMENT = 1024
+#: What each Welch segment loses before its window by default: its mean (SciPy's default).
+DETREND = "constant"
+#: The detrending choices: each segment's mean, or its least-squares line.
+DETRENDS = ("constant", "linear")
+#: Half-width of the Hann window's main lobe (bins): a tone's power lies within it but for
+#: its side lobes (under 0.05 %).
+MAIN_LOBE_BINS = 2
+#: A dominant oscillation's peak stands at least this many times above its local floor.
+PEAK_FACTOR = 10.0
+#: Bins on each side of a peak's main lobe whose median is its local floor.
+FLOOR_BINS = 16
 
 
 @dataclass(frozen=True)
@@ -43,7 +57,8 @@ class Chattering:
     """Per-joint chattering figures (lists have one entry per joint).
 
     Figures in units of ``u`` are N m for joint torques. None means "not measured":
-    the data cannot give that figure (it is never a default that reads as a verdict).
+    the data cannot give that figure (it is never a default that reads as a verdict), and
+    ``spectrum_not_measured`` says why.
 
     Attributes
     ----------
@@ -52,30 +67,39 @@ class Chattering:
     tv_per_s : list of float
         ``tv`` divided by ``duration_s`` (units of ``u`` per s).
     hf_power_fraction : list of float or None
-        Share of the power spectral density above ``cutoff_hz``, in [0, 1]; 0 for a
-        constant signal (it has no power, none above the cut-off either). None (not
-        measured) when the window holds fewer than
-        :data:`~fivebar_smc.analysis.signals.MIN_SPECTRUM_SAMPLES` samples, or (in
-        :func:`~fivebar_smc.analysis.summary.summarize` only) when the cut-off is at
-        or above the Nyquist frequency.
+        Share of the detrended signal's power in the chattering band (the bins from
+        :func:`band_start` on: a tone at or above ``cutoff_hz`` counts whole), in [0, 1];
+        0 for a constant signal (it has no power, none above the cut-off either).
     dominant_hf_hz : list of float or None
-        Frequency of the spectral peak above ``cutoff_hz`` (Hz); None where there is
-        no power above it, or no spectrum (as ``hf_power_fraction``).
+        Frequency of the dominant oscillation at or above ``cutoff_hz`` (Hz,
+        :func:`dominant_oscillation`); None where no peak stands :data:`PEAK_FACTOR`
+        times above its local floor ("no dominant oscillation"), or with no spectrum.
+    dominant_hf_amplitude : list of float or None
+        Amplitude of that oscillation (units of ``u``: the ``A`` of ``A sin(2 pi f t)``).
     max_step_jump : list of float
         Largest single-step change ``max_k |u[k+1] - u[k]|`` (units of ``u``).
     cutoff_hz : float
         The cut-off frequency the high-frequency figures use (Hz).
+    detrend : str
+        What each Welch segment lost before its spectrum: ``"constant"`` (its mean) or
+        ``"linear"`` (its least-squares line).
     duration_s : float
         Length of the analysed window, last sample time minus first (s).
+    spectrum_not_measured : str or None
+        Why the spectral figures are None (too few samples, uneven steps, a cut-off at or
+        above the Nyquist frequency); None when they are measured.
     """
 
     tv: list[float]
     tv_per_s: list[float]
     hf_power_fraction: list[float | None]
     dominant_hf_hz: list[float | None]
+    dominant_hf_amplitude: list[float | None]
     max_step_jump: list[float]
     cutoff_hz: float
+    detrend: str
     duration_s: float
+    spectrum_not_measured: str | None = None
 
     def as_dict(self) -> dict:
         """JSON-ready."""
@@ -109,11 +133,11 @@ def total_variation(u: np.ndarray) -> np.ndarray:
 
 
 def power_spectrum(
-    t: np.ndarray, u: np.ndarray, segment: int = SEGMENT
+    t: np.ndarray, u: np.ndarray, segment: int = SEGMENT, detrend: str = DETREND
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One-sided PSD by Welch's method.
+    """One-sided PSD by Welch's method (:func:`welch`).
 
-    Hann windows of ``segment`` samples, mean removed; the sampling rate is
+    Hann windows of ``segment`` samples, each detrended; the sampling rate is
     ``1 / median(diff(t))``. Unevenly sampled data are refused, not resampled.
 
     Parameters
@@ -127,6 +151,8 @@ def power_spectrum(
     segment : int
         Welch segment length in samples (default 1024; at most ``N`` are used), a whole
         number of at least ``MIN_SPECTRUM_SAMPLES``.
+    detrend : {"constant", "linear"}
+        What each segment loses before its window: its mean (default) or its line.
 
     Returns
     -------
@@ -143,10 +169,13 @@ def power_spectrum(
     """
     t = as_time(t)
     u = as_samples(u, "u", t)
-    return _spectrum(t, u, segment)
+    if detrend not in DETRENDS:
+        raise SignalError(f"detrend={detrend!r}: allowed one of {', '.join(DETRENDS)}",
+                          parameter="detrend")  # fmt: skip
+    return _spectrum(t, u, segment, detrend)
 
 
-def _spectrum(t: np.ndarray, u: np.ndarray, segment: int = SEGMENT):
+def _spectrum(t: np.ndarray, u: np.ndarray, segment: int = SEGMENT, detrend: str = DETREND):
     whole = isinstance(segment, int | np.integer) and not isinstance(segment, bool)
     if not (whole and segment >= MIN_SPECTRUM_SAMPLES):
         raise SignalError(f"segment={segment!r}: allowed a whole number >= {MIN_SPECTRUM_SAMPLES}",
@@ -155,24 +184,35 @@ def _spectrum(t: np.ndarray, u: np.ndarray, segment: int = SEGMENT):
     check_uniform(t)
     fs = sampling_rate_hz(t)
     with np.errstate(over="ignore", invalid="ignore"):  # checked below
-        f, psd = welch(u, fs, min(int(segment), len(t)))
+        f, psd = welch(u, fs, min(int(segment), len(t)), detrend)
     finite_figures("u", u, psd)
     return f, psd
 
 
 def hann_window(segment: int) -> np.ndarray:
-    """The periodic Hann window of :func:`welch`'s segments (SciPy's ``get_window("hann")``),
-    shape (segment,)."""
-    return sps.get_window("hann", segment)
+    """The periodic Hann window ``0.5 - 0.5 cos(2 pi k / segment)`` of :func:`welch`'s
+    segments (SciPy's ``get_window("hann", segment)``), shape (segment,)."""
+    return 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(segment) / segment)
 
 
-def welch(u: np.ndarray, fs: float, segment: int) -> tuple[np.ndarray, np.ndarray]:
+def _detrended(segments: np.ndarray, detrend: str) -> np.ndarray:
+    """Each segment (last axis) less its mean, or less its least-squares line."""
+    out = segments - segments.mean(axis=-1, keepdims=True)
+    if detrend == "linear":
+        c = np.arange(segments.shape[-1]) - 0.5 * (segments.shape[-1] - 1)
+        out -= (out @ c / (c @ c))[..., None] * c
+    return out
+
+
+def welch(
+    u: np.ndarray, fs: float, segment: int, detrend: str = DETREND
+) -> tuple[np.ndarray, np.ndarray]:
     """Welch's one-sided PSD along the first axis, for any number of columns at once.
 
-    SciPy's ``welch`` with its defaults (periodic Hann window, half-overlapping segments,
-    each segment's mean removed, density scaling, mean of the segments), written as one
-    FFT over every segment of every column: for a batch of runs it is several times
-    faster than SciPy's, which works segment by segment through its STFT class.
+    SciPy's ``welch`` conventions (periodic Hann window, half-overlapping segments, each
+    segment detrended, density scaling, mean of the segments) in numpy alone, as one FFT
+    over every segment of every column: no SciPy import, and for a batch of runs several
+    times faster than SciPy's segment-by-segment STFT.
 
     Parameters
     ----------
@@ -182,6 +222,9 @@ def welch(u: np.ndarray, fs: float, segment: int) -> tuple[np.ndarray, np.ndarra
         Sampling rate (Hz).
     segment : int
         Segment length in samples, at most ``N``.
+    detrend : {"constant", "linear"}
+        What each segment loses before its window: its mean (default, SciPy's) or its
+        least-squares line.
 
     Returns
     -------
@@ -196,17 +239,39 @@ def welch(u: np.ndarray, fs: float, segment: int) -> tuple[np.ndarray, np.ndarra
     # Time last and contiguous, so every segment is a view and the FFTs run along rows.
     columns = np.ascontiguousarray(np.moveaxis(u, 0, -1))  # (..., N)
     segments = sliding_window_view(columns, segment, axis=-1)[..., ::step, :][..., :count, :]
-    pieces = segments * window  # (..., count, segment)
-    pieces -= segments.mean(axis=-1, keepdims=True) * window  # each segment's mean removed
-    spectrum = np.fft.rfft(pieces, axis=-1)
+    spectrum = np.fft.rfft(_detrended(segments, detrend) * window, axis=-1)
     psd = (spectrum.real**2 + spectrum.imag**2).mean(axis=-2) / (fs * (window**2).sum())
     psd[..., 1 : -1 if segment % 2 == 0 else None] *= 2  # one-sided: all but DC (and Nyquist)
     psd = np.moveaxis(psd, -1, 0)
     return np.fft.rfftfreq(segment, 1.0 / fs), psd
 
 
+def band_start(f: np.ndarray, cutoff_hz: float) -> int:
+    """The first bin of the chattering band: the first with ``f > cutoff - MAIN_LOBE_BINS df``.
+
+    The edge sits the window's main-lobe half-width below the cut-off, so a tone at or above
+    the cut-off has its whole main lobe in the band (all of its power but its side lobes
+    below the edge, under 0.05 % with the Hann window) and a tone at or below
+    ``cutoff - 2 MAIN_LOBE_BINS df`` has none of it (DESIGN §7).
+
+    Parameters
+    ----------
+    f : ndarray, shape (F,)
+        Frequencies (Hz) of the spectrum's bins, evenly spaced from 0 (``rfftfreq``).
+    cutoff_hz : float
+        The chattering cut-off (Hz).
+
+    Returns
+    -------
+    int
+        Index into ``f``; ``len(f)`` when the band holds no bin.
+    """
+    df = float(f[1] - f[0]) if len(f) > 1 else 0.0
+    return int(np.searchsorted(f, cutoff_hz - MAIN_LOBE_BINS * df, "right"))
+
+
 def high_frequency_fraction(f: np.ndarray, psd: np.ndarray, cutoff_hz: float) -> np.ndarray:
-    """The share of power above ``cutoff_hz``, per column: the one definition (DESIGN §7).
+    """The share of power in the chattering band, per column: the one definition (DESIGN §7).
 
     Parameters
     ----------
@@ -215,20 +280,75 @@ def high_frequency_fraction(f: np.ndarray, psd: np.ndarray, cutoff_hz: float) ->
     psd : ndarray, shape (F, ...)
         Power spectral density along the first axis (any trailing shape: joints, runs).
     cutoff_hz : float
-        The bins strictly above it count as high-frequency (Hz).
+        The cut-off (Hz): the band is the bins from :func:`band_start` on, so a tone at or
+        above it counts whole.
 
     Returns
     -------
     ndarray, shape (...)
-        ``sum(psd[f > cutoff]) / sum(psd)``; 0 where the total is 0 (a constant control).
+        ``sum(psd[band]) / sum(psd)``; 0 where the total is 0 (a constant control).
     """
-    return power_share(psd[f > cutoff_hz].sum(axis=0), psd.sum(axis=0))
+    return power_share(psd[band_start(f, cutoff_hz) :].sum(axis=0), psd.sum(axis=0))
 
 
 def power_share(high: np.ndarray, total: np.ndarray) -> np.ndarray:
     """``high / total`` elementwise, 0 where ``total`` is 0 (no power, none of it high): the
     fraction of :func:`high_frequency_fraction` from sums made elsewhere (the lanes' loop)."""
     return np.where(total > 0, high / np.where(total > 0, total, 1), 0.0)
+
+
+def dominant_oscillation(
+    f: np.ndarray, psd: np.ndarray, cutoff_hz: float, factor: float = PEAK_FACTOR
+) -> tuple[float, float] | None:
+    """The strongest oscillation at or above ``cutoff_hz`` that stands out of its floor.
+
+    The candidates are the local maxima of ``psd`` at bins with ``f > cutoff - df`` (the
+    peak bin of any tone at or above the cut-off). The local floor of a peak at bin ``k``
+    is the median of ``psd`` over the :data:`FLOOR_BINS` bins on each side beyond its main
+    lobe (``k +- MAIN_LOBE_BINS``); a peak counts only at ``factor`` times its floor or
+    more. Of those, the one with the most power in its main lobe is the dominant one.
+
+    Parameters
+    ----------
+    f : ndarray, shape (F,)
+        Frequencies (Hz), evenly spaced from 0.
+    psd : ndarray, shape (F,)
+        One column's one-sided power spectral density (units of u squared per Hz).
+    cutoff_hz : float
+        The cut-off (Hz).
+    factor : float
+        How far above its floor a peak must stand (default :data:`PEAK_FACTOR`).
+
+    Returns
+    -------
+    (float, float) or None
+        ``(frequency, amplitude)``: the power-weighted mean frequency of the peak's main
+        lobe (Hz), and ``sqrt(2 df sum(psd - floor))`` over it, the amplitude of the sine
+        whose power ``A^2 / 2`` the lobe holds above the floor (units of u). None: no
+        dominant oscillation.
+    """
+    if len(f) < 3:
+        return None
+    df = float(f[1] - f[0])
+    lobe = MAIN_LOBE_BINS
+    left = np.r_[-np.inf, psd[:-1]]
+    right = np.r_[psd[1:], -np.inf]
+    peaks = np.flatnonzero((psd >= left) & (psd > right) & (f > cutoff_hz - df) & (psd > 0))
+    best = None
+    for k in peaks.tolist():
+        around = np.r_[psd[max(k - lobe - FLOOR_BINS, 0) : max(k - lobe, 0)],
+                       psd[k + lobe + 1 : k + lobe + 1 + FLOOR_BINS]]  # fmt: skip
+        floor = float(np.median(around)) if len(around) else 0.0
+        if psd[k] < factor * floor:
+            continue
+        sl = slice(max(k - lobe, 0), k + lobe + 1)
+        power = float(np.clip(psd[sl] - floor, 0.0, None).sum()) * df
+        if best is None or power > best[0]:
+            centre = float((f[sl] * psd[sl]).sum() / psd[sl].sum())
+            best = (power, centre)
+    if best is None:
+        return None
+    return best[1], float(np.sqrt(2.0 * best[0]))
 
 
 def chattering(
@@ -238,6 +358,7 @@ def chattering(
     u: np.ndarray | None = None,
     cutoff_hz: float = CUTOFF_HZ,
     window: tuple[float, float | None] | None = None,
+    detrend: str = DETREND,
 ) -> Chattering:
     """Chattering figures of ``u`` (from ``result.u`` or the arrays), over ``window``.
 
@@ -252,14 +373,20 @@ def chattering(
     u : ndarray, shape (N, n), optional
         Control torques (N m), when no result is given.
     cutoff_hz : float
-        Frequency above which power counts as high-frequency (Hz; default 50).
+        Frequency from which power counts as high-frequency (Hz; default 50).
     window : tuple of (float, float or None), optional
         ``(start, end)`` in s, samples with ``start <= t < end``; ``end`` None runs
         to the last sample. Default: every sample.
+    detrend : {"constant", "linear"}
+        What each Welch segment loses before its spectrum (default its mean, see DESIGN §7
+        for what that does to the fraction).
 
     Returns
     -------
     Chattering
+        Unevenly spaced samples, or fewer than
+        :data:`~fivebar_smc.analysis.signals.MIN_SPECTRUM_SAMPLES`, leave the spectral
+        figures None with the reason in ``spectrum_not_measured``; the others are measured.
 
     Raises
     ------
@@ -267,15 +394,20 @@ def chattering(
         Neither a result nor ``t`` and ``u``; non-finite samples, time not strictly
         increasing, lengths that differ; a window that is reversed or holds no sample,
         or fewer than 2 samples in it; ``cutoff_hz`` not above 0 and below the Nyquist
-        frequency; unevenly spaced samples (for the spectrum, from
-        :data:`~fivebar_smc.analysis.signals.MIN_SPECTRUM_SAMPLES` samples on).
+        frequency; a ``detrend`` not in :data:`DETRENDS`.
     """
     t, u = get_time_and(result, t, "u", u)
-    return chattering_of(t, u, cutoff_hz, window, strict=True)
+    return chattering_of(t, u, cutoff_hz, window, strict=True, detrend=detrend)
 
 
 def chattering_of(
-    t: np.ndarray, u: np.ndarray, cutoff_hz: float, window=None, *, strict: bool = True
+    t: np.ndarray,
+    u: np.ndarray,
+    cutoff_hz: float,
+    window=None,
+    *,
+    strict: bool = True,
+    detrend: str = DETREND,
 ) -> Chattering:
     """:func:`chattering` of checked arrays (from :func:`~.signals.get_time_and`).
 
@@ -283,6 +415,9 @@ def chattering_of(
     on a coarsely sampled run): a cut-off at or above the Nyquist frequency leaves the
     high-frequency figures None (not measured) instead of raising.
     """
+    if detrend not in DETRENDS:
+        raise SignalError(f"detrend={detrend!r}: allowed one of {', '.join(DETRENDS)}",
+                          parameter="detrend")  # fmt: skip
     t, u = select(t, u, window)
     where = "" if window is None else " in the window"
     need_samples(len(t), 2, "u", "chattering (total variation, step jumps)", where)
@@ -295,15 +430,12 @@ def chattering_of(
     jump = np.abs(np.diff(u, axis=0)).max(axis=0)
     n = u.shape[1]
     frac: list[float | None] = [None] * n
-    dominant: list[float | None] = [None] * n
-    if len(t) >= MIN_SPECTRUM_SAMPLES and cutoff_hz < nyquist_hz(t):
-        f, psd = _spectrum(t, u)
-        hf = f > cutoff_hz
+    dominant: list[tuple[float, float] | None] = [None] * n
+    why = _no_spectrum(t, cutoff_hz)
+    if why is None:
+        f, psd = _spectrum(t, u, detrend=detrend)
         frac = high_frequency_fraction(f, psd, cutoff_hz).tolist()
-        dominant = [
-            float(f[hf][np.argmax(psd[hf, j])]) if hf.any() and psd[hf, j].max() > 0 else None
-            for j in range(n)
-        ]
+        dominant = [dominant_oscillation(f, psd[:, j], cutoff_hz) for j in range(n)]
     with np.errstate(over="ignore"):
         tv_per_s = tv / duration
     finite_figures("u", u, tv_per_s, jump, [x for x in frac if x is not None])
@@ -311,8 +443,25 @@ def chattering_of(
         tv=tv.tolist(),
         tv_per_s=tv_per_s.tolist(),
         hf_power_fraction=frac,
-        dominant_hf_hz=dominant,
+        dominant_hf_hz=[None if d is None else d[0] for d in dominant],
+        dominant_hf_amplitude=[None if d is None else d[1] for d in dominant],
         max_step_jump=jump.tolist(),
         cutoff_hz=cutoff_hz,
+        detrend=detrend,
         duration_s=duration,
+        spectrum_not_measured=why,
     )
+
+
+def _no_spectrum(t: np.ndarray, cutoff_hz: float) -> str | None:
+    """Why the samples ``t`` give no chattering spectrum at ``cutoff_hz``; None if they do."""
+    if len(t) < MIN_SPECTRUM_SAMPLES:
+        return f"{len(t)} samples; a spectrum needs at least {MIN_SPECTRUM_SAMPLES}"
+    try:
+        check_uniform(t)
+    except SignalError as exc:
+        return str(exc)
+    if not below_nyquist(cutoff_hz, t):
+        return (f"the cut-off {cutoff_hz:g} Hz is not below the data's Nyquist frequency "
+                f"{nyquist_hz(t):g} Hz")  # fmt: skip
+    return None

@@ -27,6 +27,9 @@ import numpy as np
 
 #: Fewest samples a spectrum is computed from (one Welch segment of at least this many).
 MIN_SPECTRUM_SAMPLES = 16
+#: Frequencies within this share of the Nyquist frequency count as at it: the Nyquist
+#: frequency of a median step of 0.01 s computes to 50.000000000001 Hz.
+NYQUIST_RTOL = 1e-9
 #: A spectrum needs every step ``t[k+1] - t[k]`` within this share of the median step.
 UNIFORM_RTOL = 1e-2
 
@@ -225,6 +228,11 @@ def nyquist_hz(t: np.ndarray) -> float:
     return 0.5 * sampling_rate_hz(t)
 
 
+def below_nyquist(frequency_hz: float, t: np.ndarray) -> bool:
+    """``frequency_hz`` below the Nyquist frequency of ``t`` by more than :data:`NYQUIST_RTOL`."""
+    return frequency_hz < nyquist_hz(t) * (1 - NYQUIST_RTOL)
+
+
 def check_uniform(t: np.ndarray, what: str = "the spectrum") -> None:
     """:class:`SignalError` unless every step is within :data:`UNIFORM_RTOL` of the median."""
     steps = np.diff(t)
@@ -239,10 +247,17 @@ def check_uniform(t: np.ndarray, what: str = "the spectrum") -> None:
 
 
 def check_cutoff(cutoff_hz, t: np.ndarray, name: str = "cutoff_hz") -> float:
-    """``cutoff_hz`` within ``(0, Nyquist)`` of the samples ``t`` (at least 2)."""
+    """``cutoff_hz`` within ``(0, Nyquist)`` of the samples ``t`` (at least 2); at the
+    Nyquist frequency within :data:`NYQUIST_RTOL` counts as at it, so refused."""
     nyq = nyquist_hz(t)
-    return number(cutoff_hz, name, low=0.0, low_open=True, high=nyq, high_open=True,
-                  allowed=f"above 0 and below the Nyquist frequency {nyq:g} Hz of the data")  # fmt: skip
+    allowed = f"above 0 and below the Nyquist frequency {nyq:.12g} Hz of the data"
+    value = number(cutoff_hz, name, low=0.0, low_open=True, allowed=allowed)
+    if not below_nyquist(value, t):
+        where = "at" if abs(value - nyq) <= NYQUIST_RTOL * nyq else "above"
+        raise SignalError(
+            f"{name}={value:g}: allowed {allowed} ({value:g} Hz is {where} it)", parameter=name
+        )
+    return value
 
 
 def finite_figures(name: str, x: np.ndarray, *figures) -> None:

@@ -3,24 +3,27 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from types import SimpleNamespace
 
 import numpy as np
 
 from .actuation import actuator_usage
-from .chatter import CUTOFF_HZ, chattering_of
+from .chatter import CUTOFF_HZ, DETREND, chattering_of
 from .lyapunov import lyapunov_decay
 from .reaching import REACH_THRESHOLD, band_threshold, reaching_time
-from .signals import SignalError, get_time_and, number
-from .tracking import TRACKING_TUBE_RAD, tracking_errors, tracking_lost_at
+from .signals import SignalError, check_window, get_time_and, number, select, window_mask
+from .tracking import TRACKING_TUBE_RAD, tracking_errors, tracking_lost_at, tracking_windows
 
 
 def summarize(
     result,
     *,
-    disturbance_onset_s: float = 3.0,
+    disturbance_onset_s: float | None = 3.0,
     reach_threshold: float = REACH_THRESHOLD,
     v_threshold: float | None = None,
     cutoff_hz: float = CUTOFF_HZ,
+    window: tuple[float, float | None] | None = None,
+    detrend: str = DETREND,
 ) -> dict:
     """Tracking, chattering, reaching and Lyapunov figures of ``result``.
 
@@ -34,10 +37,12 @@ def summarize(
     result : object
         A ``SimulationResult``, :class:`~fivebar_smc.analysis.saved.SavedSignals`
         or anything with the attributes above.
-    disturbance_onset_s : float
-        Time from which the re-reaching times are measured (s; finite; default 3.0,
-        the paper's disturbance step). A run that ends before it (e.g. one that
-        diverged) gets None (not measured) for them.
+    disturbance_onset_s : float or None
+        Time from which the re-reaching times are measured, and the start of the tracking
+        window ``disturbed`` (s; finite; default 3.0, the paper's disturbance step). None:
+        the scenario has no disturbance, so no ``disturbed`` window and no re-reaching
+        times (the ``steady`` window runs to the end). A run that ends before the onset
+        (e.g. one that diverged) gets None (not measured) for them.
     reach_threshold : float
         The reaching band ``eps`` on every ``|s_i|``, in the units of ``s``, finite
         and >= 0 (default :data:`~fivebar_smc.analysis.reaching.REACH_THRESHOLD`).
@@ -50,53 +55,105 @@ def summarize(
         those figures are None (not measured), as the re-reaching times are for a run
         that ends before the onset; :func:`~fivebar_smc.analysis.chatter.chattering`
         itself refuses such a cut-off.
+    window : tuple of (float, float or None), optional
+        ``(start, end)`` in s: every figure from the samples with ``start <= t < end``
+        only (``end`` None: to the last sample); reaching times count from ``start``, and
+        the tracking figures are of that one window (named ``window``). Default: the run.
+    detrend : {"constant", "linear"}
+        The chattering spectrum's detrending (:func:`~fivebar_smc.analysis.chatter.chattering`).
 
     Returns
     -------
     dict
-        ``tracking`` (per window, where ``e`` is present), ``chattering``,
-        ``reaching_time_s``, ``rereaching_time_s``, ``reach_threshold`` and
-        ``lyapunov``; JSON-ready. None is "not measured": a figure the data cannot
-        give (non-finite numbers, e.g. of an empty window, become None too).
+        ``tracking`` (per window, where ``e`` is present) and ``ee_error_units``,
+        ``chattering``, ``reaching_time_s`` and ``reaching_status``, ``rereaching_time_s``
+        and ``rereaching_status``, ``reach_threshold``, ``window`` and ``lyapunov``;
+        JSON-ready. None is a figure the data do not give; a reaching status says which:
+        ``"reached"``, ``"not reached"`` (``|s|`` outside the band at the window's end) or
+        ``"not measured"`` (no samples from the onset on).
 
     Raises
     ------
     SignalError
         Bad data or options (see :mod:`fivebar_smc.analysis.signals`): non-finite
         samples, time not strictly increasing, lengths that differ, fewer than 2
-        samples; an option out of its range (the message starts with its name).
+        samples, a window that holds none; an option out of its range (the message
+        starts with its name).
     """
-    t, u = get_time_and(result, None, "u", None)
-    onset = number(disturbance_onset_s, "disturbance_onset_s")
+    onset = (
+        None if disturbance_onset_s is None else number(disturbance_onset_s, "disturbance_onset_s")
+    )
     reach_threshold = number(reach_threshold, "reach_threshold", low=0.0)
     if v_threshold is not None:
         v_threshold = number(v_threshold, "v_threshold", low=0.0)
+    window = check_window(window)
+    start = 0.0 if window is None else window[0]
+    result = windowed(result, window)
+    t, u = get_time_and(result, None, "u", None)
     out: dict = {}
     if getattr(result, "e", None) is not None:
-        out["tracking"] = {k: w.as_dict() for k, w in tracking_errors(result).items()}
-    ch = chattering_of(t, u, cutoff_hz, strict=False)
-    out["chattering"] = {
-        k: v for k, v in ch.as_dict().items() if k not in ("cutoff_hz", "duration_s")
-    }
-    out["chattering"]["cutoff_hz"] = cutoff_hz
-    out["reaching_time_s"] = reaching_time(result, threshold=reach_threshold)
-    out["rereaching_time_s"] = (
-        reaching_time(result, threshold=reach_threshold, start=onset)
-        if t[-1] >= onset
-        else [None] * len(out["reaching_time_s"])
-    )
+        spans = tracking_windows(onset) if window is None else {"window": window}
+        out["tracking"] = {
+            k: w.as_dict() for k, w in tracking_errors(result, windows=spans).items()
+        }
+        out["ee_error_units"] = ee_error_units(getattr(result, "ee_error", None))
+    ch = chattering_of(t, u, cutoff_hz, strict=False, detrend=detrend)
+    out["chattering"] = {k: v for k, v in ch.as_dict().items() if k != "duration_s"}
+    out["reaching_time_s"] = reaching_time(result, threshold=reach_threshold, start=start)
+    out["reaching_status"] = _status(out["reaching_time_s"])
+    if onset is not None:
+        measured = bool(t[-1] >= onset)
+        out["rereaching_time_s"] = (reaching_time(result, threshold=reach_threshold, start=onset)
+                                    if measured else [None] * u.shape[1])  # fmt: skip
+        out["rereaching_status"] = _status(out["rereaching_time_s"], measured)
     out["reach_threshold"] = reach_threshold
+    out["window"] = None if window is None else list(window)
     if v_threshold is None:
         v_threshold = band_threshold(u.shape[1], reach_threshold)
     out["lyapunov"] = lyapunov_decay(result, threshold=v_threshold).as_dict()
     return _json_clean(out)
 
 
+def _status(times: list[float | None], measured: bool = True) -> list[str]:
+    """Each reaching time in words: reached, not reached (outside the band at the end), or
+    not measured (no samples to measure it from)."""
+    if not measured:
+        return ["not measured"] * len(times)
+    return ["not reached" if x is None else "reached" for x in times]
+
+
+def ee_error_units(ee_error) -> str | None:
+    """The units of ``|P - P_d|``: ``"m"`` for a point (2 columns), ``"m and rad"`` when the
+    task space also holds an orientation (3 columns, one norm of both); None without it."""
+    if ee_error is None:
+        return None
+    a = np.asarray(ee_error, float)
+    if a.size == 0 or np.all(np.isnan(a)):
+        return None
+    return "m" if a.ndim == 1 or a.shape[1] == 2 else "m and rad"
+
+
+def windowed(result, window: tuple[float, float | None] | None):
+    """The signals of ``result`` the metrics read, restricted to the samples in ``window``
+    (``start <= t < end``); ``result`` itself when ``window`` is None."""
+    if window is None:
+        return result
+    t = get_time_and(result, None, "u", None)[0]
+    keep = window_mask(t, window)
+    if not keep.any():
+        select(t, t, window)  # raises, naming the window and the data's span
+    fields = {}
+    for name in ("u", "s", "e", "ee_error"):
+        x = getattr(result, name, None)
+        fields[name] = None if x is None else np.asarray(x, float)[keep]
+    return SimpleNamespace(t=t[keep], varpi=getattr(result, "varpi", None), **fields)
+
+
 def run_summary(
     result,
     *,
     integrator: str,
-    disturbance_onset_s: float = 3.0,
+    disturbance_onset_s: float | None = 3.0,
     reach_threshold: float = REACH_THRESHOLD,
     torque_limit_Nm: Sequence[float] | None = None,
     lag_s: float = 0.0,
@@ -115,8 +172,9 @@ def run_summary(
         ``u_cmd`` …).
     integrator : str
         The integration method the run used (recorded as ``integrator``).
-    disturbance_onset_s : float
-        The scenario's disturbance onset (s), from which re-reaching is measured.
+    disturbance_onset_s : float or None
+        The scenario's disturbance onset (s), from which re-reaching is measured; None for
+        a scenario without a disturbance (no ``disturbed`` window, no re-reaching).
     reach_threshold : float
         The reaching band ``eps`` on every ``|s_i|`` (default
         :data:`~fivebar_smc.analysis.reaching.REACH_THRESHOLD`).

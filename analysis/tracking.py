@@ -34,6 +34,31 @@ WINDOWS: dict[str, tuple[float, float | None]] = {
 }
 
 
+def tracking_windows(onset_s: float | None = 3.0) -> dict[str, tuple[float, float | None]]:
+    """The windows a scenario has: :data:`WINDOWS` with ``disturbed`` from ``onset_s`` on.
+
+    Parameters
+    ----------
+    onset_s : float or None
+        The disturbance's onset (s); None: no disturbance, so no ``disturbed`` window and
+        ``steady`` runs from 1 s to the last sample.
+
+    Returns
+    -------
+    dict of str -> (float, float or None)
+        ``transient`` [0, 1) s, ``steady`` [1, onset) s and ``disturbed`` [onset, end];
+        a window that would be empty or reversed by an early onset is left out.
+    """
+    (t0, t1), steady = WINDOWS["transient"], WINDOWS["steady"][0]
+    if onset_s is None:
+        return {"transient": (t0, t1), "steady": (steady, None)}
+    out: dict[str, tuple[float, float | None]] = {"transient": (t0, min(t1, onset_s))}
+    if onset_s > steady:
+        out["steady"] = (steady, onset_s)
+    out["disturbed"] = (onset_s, None)
+    return {k: (a, b) for k, (a, b) in out.items() if b is None or a < b}
+
+
 @dataclass(frozen=True)
 class WindowErrors:
     """Errors over one window; NaN (not measured) where the window holds no sample.

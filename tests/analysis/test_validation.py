@@ -133,10 +133,16 @@ def test_unevenly_spaced_samples_are_refused_by_the_spectra_and_kept_elsewhere()
                                           r"the median step is 0\.001 s") as exc:  # fmt: skip
         power_spectrum(t, U)
     one_line(exc)
-    with pytest.raises(SignalError, match="not evenly spaced"):
-        chattering(t=t, u=U)
-    with pytest.raises(SignalError, match="not evenly spaced"):
-        summarize(run_of(t=t))
+    # The chattering keeps its total variation and step jumps and says why it has no
+    # spectrum; the summary keeps every other metric.
+    ch = chattering(t=t, u=U)
+    assert ch.hf_power_fraction == [None, None] and ch.dominant_hf_hz == [None, None]
+    assert ch.spectrum_not_measured.startswith("t is not evenly spaced: t[100] - t[99]")
+    assert ch.tv == pytest.approx(total_variation(U).tolist(), rel=1e-12)
+    m = summarize(run_of(t=t))
+    assert m["chattering"]["hf_power_fraction"] == [None, None]
+    assert "not evenly spaced" in m["chattering"]["spectrum_not_measured"]
+    assert m["reaching_time_s"][0] is not None and m["lyapunov"]["V0"] is not None
     # Metrics that need no spectrum take such data.
     assert reaching_time(t=t, s=S)[0] is not None
     assert lyapunov_decay(t=t, s=S, varpi=0.1).V0 == pytest.approx(2.5)
@@ -219,7 +225,7 @@ def test_every_window_of_tracking_empty_is_an_error_one_empty_is_not_measured():
 @pytest.mark.parametrize(
     ("call", "pattern"),
     [(lambda: chattering(t=T, u=U, cutoff_hz=600.0),
-      r"^cutoff_hz=600: allowed above 0 and below the Nyquist frequency 500 Hz of the data$"),
+      r"^cutoff_hz=600: allowed above 0 and below the Nyquist frequency 500 Hz of the data \(600 Hz is above it\)$"),
      (lambda: chattering(t=T, u=U, cutoff_hz=500.0), r"^cutoff_hz=500: allowed above 0 and below"),
      (lambda: chattering(t=T, u=U, cutoff_hz=0.0), r"^cutoff_hz=0: allowed above 0"),
      (lambda: chattering(t=T, u=U, cutoff_hz=-5.0), r"^cutoff_hz=-5: allowed above 0"),
@@ -407,8 +413,6 @@ BAD_FILES = [
     ("csv", {"t": _swap(T)}, r"t\[11\] = 0\.01 s comes before t\[10\] = 0\.011 s"),
     ("npz", {"t": _repeat(T)}, r"t\[21\] = 0\.02 s repeats t\[20\] = 0\.02 s"),
     ("csv", {"t": _repeat(T)}, r"t\[21\] = 0\.02 s repeats t\[20\] = 0\.02 s"),
-    ("npz", {"t": np.where(T < 0.1, T, T + 0.5 * DT)}, r"t is not evenly spaced: t\[100\] - t\[99\] = 0\.0015 s"),
-    ("csv", {"t": np.where(T < 0.1, T, T + 0.5 * DT)}, r"t is not evenly spaced: t\[100\] - t\[99\] = 0\.0015 s"),
     ("npz", {"t": T[:1], "u": U[:1], "s": S[:1]}, r"u has 1 sample; chattering .* needs at least 2$"),
     ("csv", {"t": T[:1], "u": U[:1], "s": S[:1]}, r"needs at least 2 rows of data$"),
     ("npz", {"t": T[:-1]}, r"u has 2001 samples, t has 2000"),
@@ -465,17 +469,19 @@ def test_analyze_s_defaults_past_the_data_are_not_measured_given_values_are_erro
     code, out, err = analyze(capsys, path)
     assert code == 0 and err == ""
     assert (
-        "power above 50 Hz = not measured" in out and "after the disturbance = not measured" in out
+        "spectrum: not measured (the cut-off 50 Hz is not below the data's Nyquist frequency 50 Hz)"
+        in out
+        and "after the disturbance = not measured" in out
     )
     code, out, err = analyze(capsys, path, "--cutoff", "50")
     assert code == 2
     assert error_line(err).endswith(
-        "--cutoff 50: allowed above 0 and below the Nyquist frequency 50 Hz of the data"
+        "--cutoff 50: allowed above 0 and below the Nyquist frequency 50 Hz of the data (50 Hz is at it)"
     )
     code, out, err = analyze(capsys, path, "--onset", "3")
     assert code == 2 and "--onset 3: past the end of the data (t ends at 1.99 s)" in error_line(err)
     code, out, err = analyze(capsys, path, "--cutoff", "20", "--onset", "1")
-    assert code == 0 and "power above 20 Hz = [" in out
+    assert code == 0 and "power at and above 20 Hz = [" in out
 
 
 def test_analyze_prints_not_measured_not_a_verdict(tmp_path, capsys):

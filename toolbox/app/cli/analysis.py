@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 
 from .arguments import _add_json, _add_reach_threshold, _positive
 
@@ -20,7 +21,32 @@ class _Given(argparse.Action):
 
 #: The flag of each option of :func:`~fivebar_smc.analysis.summary.summarize`, for messages.
 _FLAGS = {"disturbance_onset_s": "--onset", "reach_threshold": "--reach-threshold",
-          "cutoff_hz": "--cutoff"}  # fmt: skip
+          "cutoff_hz": "--cutoff", "window": "--window", "detrend": "--detrend"}  # fmt: skip
+
+
+def _onset(text: str) -> float | None:
+    """``--onset S`` (s; its range is checked with the data), or ``none``: no disturbance."""
+    if text.strip().lower() == "none":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: needs a time in s, or none") from None
+
+
+def _window(text: str) -> tuple[float, float | None]:
+    """``--window A:B`` (s), ``B`` empty for the last sample: ``start <= t < end``."""
+    a, sep, b = text.partition(":")
+    try:
+        start = float(a)
+        end = None if b.strip() == "" else float(b)
+    except ValueError:
+        start = float("nan")
+    ok = sep and math.isfinite(start) and (end is None or (math.isfinite(end) and start < end))
+    if not ok:
+        raise argparse.ArgumentTypeError(f"{text!r}: needs A:B in s with A < B (B empty: "
+                                         "to the last sample), e.g. --window 1:3")  # fmt: skip
+    return start, end
 
 
 def _measured(args: argparse.Namespace) -> tuple[object, dict]:
@@ -36,36 +62,62 @@ def _measured(args: argparse.Namespace) -> tuple[object, dict]:
     try:
         result = load_saved(args.file)
         metrics = summarize(result, disturbance_onset_s=args.onset, reach_threshold=args.reach_threshold,
-                            cutoff_hz=args.cutoff)  # fmt: skip
+                            cutoff_hz=args.cutoff, window=args.window, detrend=args.detrend)  # fmt: skip
         if "cutoff" in args.given:  # a given cut-off must suit the data (the default: not measured)
-            chattering(result, cutoff_hz=args.cutoff)
+            chattering(result, cutoff_hz=args.cutoff, window=args.window)
     except SignalError as exc:  # bad file or data (SavedResultError is one): exit 2
         message, name = str(exc), exc.parameter
         if name in _FLAGS and message.startswith(f"{name}="):
             message = f"{_FLAGS[name]} {message[len(name) + 1 :]}"
         raise InputError(message) from None
     end = float(result.t[-1])
-    if "onset" in args.given and args.onset < float(result.t[0]):
+    if "onset" not in args.given or args.onset is None:
+        return result, metrics
+    if args.onset < float(result.t[0]):
         raise InputError(
             f"--onset {args.onset:g}: before the data start (t = {float(result.t[0]):g} s)"
         )
-    if "onset" in args.given and args.onset > end:  # the default past a short run: not measured
+    if args.onset > end:  # the default past a short run: not measured
         raise InputError(f"--onset {args.onset:g}: past the end of the data (t ends at {end:g} s); "
                          f"allowed at most {end:g}")  # fmt: skip
     return result, metrics
 
 
-def _show(v, unit: str = "") -> str:
-    """A figure in words; None is a figure the data cannot give."""
+def _show(v, unit: str = "", none: str = "not measured") -> str:
+    """A figure in words; None is a figure the data cannot give (``none`` says how)."""
     if isinstance(v, list):
         if all(x is None for x in v):
-            return "not measured"
-        return "[" + ", ".join(_show(x) for x in v) + "]" + (f" {unit}" if unit else "")
+            return none
+        return "[" + ", ".join(_show(x, none=none) for x in v) + "]" + (f" {unit}" if unit else "")
     if v is None:
-        return "not measured"
+        return none
     if isinstance(v, bool):
         return "yes" if v else "no"
     return f"{v:.4g}" + (f" {unit}" if unit else "")
+
+
+def _reaching(times: list, status: list) -> str:
+    """Reaching times with their statuses: a time, ``not reached`` or ``not measured``."""
+    if all(x is not None for x in times):
+        return _show(times if len(times) > 1 else times[0], "s")
+    words = [f"{x:.4g} s" if x is not None else st for x, st in zip(times, status, strict=True)]
+    same = len(set(words)) == 1 and times[0] is None  # one word for every joint
+    return words[0] if len(words) == 1 or same else "[" + ", ".join(words) + "]"
+
+
+def _chattering_lines(ch: dict) -> list[str]:
+    """The chattering figures in words: the spectrum's, or why there is none."""
+    lines = [f"  chattering: TV/s = {_show(ch['tv_per_s'], 'N m/s')}, "
+             f"largest step = {_show(ch['max_step_jump'], 'N m')}"]  # fmt: skip
+    if ch["spectrum_not_measured"] is not None:
+        lines.append(f"  spectrum: not measured ({ch['spectrum_not_measured']})")
+        return lines
+    none = "no dominant oscillation"
+    lines.append(f"  power at and above {ch['cutoff_hz']:g} Hz = {_show(ch['hf_power_fraction'])} "
+                 f"(detrend {ch['detrend']}), dominant oscillation = "
+                 f"{_show(ch['dominant_hf_hz'], 'Hz', none)}, amplitude "
+                 f"{_show(ch['dominant_hf_amplitude'], 'N m', none)}")  # fmt: skip
+    return lines
 
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
@@ -74,17 +126,24 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
         print(json.dumps(metrics))
         return 0
     ch = metrics["chattering"]
-    print(f"{args.file}:")
-    for name, w in metrics.get("tracking", {}).items():
-        print(f"  tracking {name:9s} max |e| = {_show(w['max_joint_error_rad'], 'rad')}, "
-              f"max |P - Pd| = {_show(w['max_ee_error_m'], 'm')}")  # fmt: skip
-    print(f"  chattering: TV/s = {_show(ch['tv_per_s'], 'N m/s')}, power above {ch['cutoff_hz']:g} Hz = "
-          f"{_show(ch['hf_power_fraction'])}, dominant = {_show(ch['dominant_hf_hz'], 'Hz')}")  # fmt: skip
-    print(f"  reaching time = {_show(metrics['reaching_time_s'], 's')}, "
-          f"after the disturbance = {_show(metrics['rereaching_time_s'], 's')}")  # fmt: skip
+    w = metrics["window"]
+    over = "" if w is None else f" over [{w[0]:g}, {'end' if w[1] is None else f'{w[1]:g}'}) s"
+    print(f"{args.file}{over}:")
+    ee_units = metrics.get("ee_error_units")
+    for name, tw in metrics.get("tracking", {}).items():
+        path = (
+            "" if ee_units is None else f", max |P - Pd| = {_show(tw['max_ee_error_m'], ee_units)}"
+        )
+        print(f"  tracking {name:9s} max |e| = {_show(tw['max_joint_error_rad'], 'rad')}{path}")
+    print("\n".join(_chattering_lines(ch)))
+    line = f"  reaching time = {_reaching(metrics['reaching_time_s'], metrics['reaching_status'])}"
+    if "rereaching_time_s" in metrics:
+        line += (", after the disturbance = "
+                 f"{_reaching(metrics['rereaching_time_s'], metrics['rereaching_status'])}")  # fmt: skip
+    print(line)
     ly = metrics["lyapunov"]
     print(f"  Lyapunov: V(0) = {_show(ly['V0'])}, time to V <= {ly['threshold']:g} = "
-          f"{_show(ly['time_below_threshold_s'], 's')}, bound V' <= -varpi|s| holds: "
+          f"{_show(ly['time_below_threshold_s'], 's', 'not reached')}, bound V' <= -varpi|s| holds: "
           f"{_show(ly['bound_holds'])}")  # fmt: skip
     return 0
 
@@ -102,9 +161,19 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         help="metrics of a saved result (NPZ/CSV from simulate --out, or any CSV with t, u…, s…)",
     )
     p.add_argument("file", help="result.npz, a CSV file, or a folder simulate --out wrote")
-    p.add_argument("--onset", type=float, default=3.0, action=_Given, metavar="S",
-                   help="disturbance onset for re-reaching (s; default 3, the paper's; a run that ends "
-                        "before the default gets 'not measured', a given S past the end is an error)")  # fmt: skip
+    p.add_argument("--onset", type=_onset, default=3.0, action=_Given, metavar="S",
+                   help="disturbance onset for re-reaching and the 'disturbed' window (s; default 3, "
+                        "the paper's; 'none': no disturbance; a run that ends before the default gets "
+                        "'not measured', a given S past the end is an error)")  # fmt: skip
+    p.add_argument("--window", type=_window, default=None, metavar="A:B",
+                   help="every figure from the samples with A <= t < B only (s; B empty: to the "
+                        "end); reaching times count from A. Default: the whole file")  # fmt: skip
+    p.add_argument(
+        "--detrend",
+        choices=("constant", "linear"),
+        default="constant",
+        help="what each spectrum segment loses first: its mean (default) or its line",
+    )
     _add_reach_threshold(p)
     p.add_argument("--cutoff", type=_positive("--cutoff"), default=50.0, action=_Given, metavar="HZ",
                    help="chattering cut-off (Hz; default 50; at or above the data's Nyquist frequency "
