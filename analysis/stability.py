@@ -14,19 +14,27 @@ The printed IFOTSM surface (4) yields ``lambda^3 + w2 lambda + w1``: no
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import cache
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
-import sympy as sp
 
-t, tau, lam = sp.symbols("t tau lambda")
-e = sp.Function("e")
-#: Signed power x^[mu] = |x|^mu sgn(x), kept unevaluated until linearisation.
-sig = sp.Function("sig")
+if TYPE_CHECKING:  # sympy and python-control (which loads SciPy) load when a check runs
+    import sympy as sp
+
+
+@cache
+def _symbols():
+    """``(t, tau, lambda, e, sig)``: time, the integration variable, the Laplace variable,
+    the error ``e(t)`` and the signed power ``sig(x, mu) = |x|^mu sgn(x)``, kept unevaluated
+    until linearisation."""
+    import sympy as sp
+
+    return (*sp.symbols("t tau lambda"), sp.Function("e"), sp.Function("sig"))
 
 
 def _linearise(expr: sp.Expr) -> sp.Expr:
-    return expr.replace(sig, lambda x, mu: x)
+    return expr.replace(_symbols()[4], lambda x, mu: x)
 
 
 @dataclass(frozen=True)
@@ -121,6 +129,10 @@ def sliding_dynamics(name: str, surface: sp.Expr, gains: dict[sp.Symbol, float])
     -------
     SlidingDynamics
     """
+    import control
+    import sympy as sp
+
+    t, _, lam, e, _ = _symbols()
     dynamics = surface.diff(t) if surface.has(sp.Integral) else surface
     dynamics = sp.simplify(dynamics.doit())
     linear = _linearise(dynamics)
@@ -166,6 +178,9 @@ def controller_surfaces(params: dict[str, dict] | None = None) -> list[SlidingDy
          "smc": {"alpha": 10.0}, "tsmc": {"alpha": 0.8, "beta_inv": 2.0}}  # fmt: skip
     for k, v in (params or {}).items():
         p[k] = {**p[k], **v}
+    import sympy as sp
+
+    t, tau, _, e, sig = _symbols()
     w1, w2, m1, m2, a = sp.symbols("omega_1 omega_2 mu_1 mu_2 alpha", positive=True)
     b = sp.Symbol(r"\beta^{-1}", positive=True)
     E = e(t)

@@ -112,11 +112,13 @@ def _chattering_lines(ch: dict) -> list[str]:
     if ch["spectrum_not_measured"] is not None:
         lines.append(f"  spectrum: not measured ({ch['spectrum_not_measured']})")
         return lines
-    none = "no dominant oscillation"
+    dominant = [
+        "no dominant oscillation" if f is None else f"{f:.4g} Hz of amplitude {a:.4g} N m"
+        for f, a in zip(ch["dominant_hf_hz"], ch["dominant_hf_amplitude"], strict=True)
+    ]
     lines.append(f"  power at and above {ch['cutoff_hz']:g} Hz = {_show(ch['hf_power_fraction'])} "
-                 f"(detrend {ch['detrend']}), dominant oscillation = "
-                 f"{_show(ch['dominant_hf_hz'], 'Hz', none)}, amplitude "
-                 f"{_show(ch['dominant_hf_amplitude'], 'N m', none)}")  # fmt: skip
+                 f"(detrend {ch['detrend']}); dominant oscillation = "
+                 + (dominant[0] if len(dominant) == 1 else "[" + ", ".join(dominant) + "]"))  # fmt: skip
     return lines
 
 
