@@ -107,11 +107,12 @@ def test_a_tone_under_a_slow_drift_keeps_its_amplitude_and_detrending_sets_the_s
     assert lower < 0.9 and lower == pytest.approx(0.005 / (0.005 + ramp_power), rel=1e-3)
 
 
-def test_a_peak_barely_over_its_floor_is_not_an_oscillation():
-    # Only numerical noise above the cut-off: 1e-9 of the power, no peak.
-    u = tone(1.0, 1.0) + 1e-6 * np.sin(2 * np.pi * 49.0 * T) * 0  # exactly nothing above
+def test_a_floor_of_1e_9_of_the_power_is_no_oscillation(rng):
+    # The case: a slow motion and a noise floor holding ~1e-9 of the power above the
+    # cut-off. Its first bin is no peak; no bin stands 10 times above its neighbours.
+    u = tone(1.0, 1.0) + 3e-5 * rng.normal(size=len(T))
     ch = chattering(t=T, u=u[:, None])
-    assert ch.hf_power_fraction[0] < 1e-6 and ch.dominant_hf_hz[0] is None
+    assert 1e-10 < ch.hf_power_fraction[0] < 1e-8 and ch.dominant_hf_hz[0] is None
 
 
 # -------------------------------------------------------------------- windows, reasons

@@ -198,8 +198,8 @@ def spectra(
             ax[j].semilogy(f, psd[:, j] + 1e-20, lw=0.8, label=_label(lb, r))
     for j in range(2):
         ax[j].axvline(cutoff_hz, color="k", ls=":", lw=1,
-                      label=f"{cutoff_hz:g} Hz: the table's power above {cutoff_hz:g} Hz "
-                      "(fraction of total) is the part right of it")  # fmt: skip
+                      label=f"{cutoff_hz:g} Hz: the table's power ≥ {cutoff_hz:g} Hz (fraction of "
+                      "total) is the part from 2 bins left of it on, a tone here whole")  # fmt: skip
         ax[j].set(title=f"PSD of u{j + 1}, {scenario} (whole run)", xlabel="f (Hz)",
                   ylabel=f"PSD of u{j + 1} ((N m)²/Hz)")  # fmt: skip
     ax[0].legend(fontsize=7)

@@ -50,7 +50,8 @@ def metric_row(r, m: dict | None = None) -> dict:
     m = m if m is not None else summarize(r)
     ch = chattering(r, window=figs.chattering_window(r, CHATTER_WINDOW))
     reach = [x for x in m["reaching_time_s"] if x is not None]
-    rereach = [x for x in m["rereaching_time_s"] if x is not None]
+    rereaching = m.get("rereaching_time_s") or []  # none without a disturbance
+    rereach = [x for x in rereaching if x is not None]
     return {
         "diverged_at_s": r.diverged_at_s,
         "lost_at_s": lost_at(r),
@@ -61,9 +62,7 @@ def metric_row(r, m: dict | None = None) -> dict:
         "hf_fraction": float(max(ch.hf_power_fraction)),
         "max_step": float(max(ch.max_step_jump)),
         "reaching_s": max(reach) if len(reach) == len(m["reaching_time_s"]) else "not reached",
-        "rereaching_s": max(rereach)
-        if rereach and len(rereach) == len(m["rereaching_time_s"])
-        else None,
+        "rereaching_s": max(rereach) if rereach and len(rereach) == len(rereaching) else None,
         "lyapunov_bound_holds": m["lyapunov"]["bound_holds"],
     }
 
@@ -72,7 +71,7 @@ def metrics_lines(rows: list[tuple[str, str, dict]]) -> list[str]:
     """The Markdown table of ``(scenario, controller, metric_row)`` rows."""
     head = ("| scenario | controller | diverged at (s) | tracking lost at (s) | steady max abs(e) (rad) "
             "| after-disturbance max abs(e) (rad) "
-            "| steady max abs(P−Pd) (m) | TV(u)/s (N m/s) | power > 50 Hz | largest step of u (N m) "
+            "| steady max abs(P−Pd) (m) | TV(u)/s (N m/s) | power ≥ 50 Hz | largest step of u (N m) "
             "| reaching (s) | re-reaching (s) | V̇ ≤ −ϖ·abs(s) holds |")  # fmt: skip
     lines = [head, "|" + "---|" * 13]
     for sc, lb, row in rows:

@@ -33,6 +33,7 @@ import numpy as np
 from fivebar_smc.analysis.chatter import (
     CUTOFF_HZ,
     SEGMENT,
+    band_start,
     chattering,
     hann_window,
     high_frequency_fraction,
@@ -238,7 +239,7 @@ def sweep_reduction(loop, ny: int, ref: dict, t: np.ndarray) -> LaneReduction:
         p_size=rows["P"].stop - rows["P"].start, margin_row=rows["margin"].start,
         tolerance=SINGULARITY_TOLERANCE, windows=tuple(spans), theta_d=ref["theta_d"], p_d=ref["P_d"],
         window=hann_window(segment) if spectra else None,
-        first_high=int(np.searchsorted(f, CUTOFF_HZ, "right")) if spectra else 0,
+        first_high=band_start(f, CUTOFF_HZ) if spectra else 0,
     )  # fmt: skip
 
 

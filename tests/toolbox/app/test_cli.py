@@ -152,7 +152,9 @@ def test_simulate_json_contract(capsys):
         "nominal",
         False,
     )
-    for window in ("transient", "steady", "disturbed"):
+    # The nominal scenario has no disturbance: no disturbed window, no re-reaching.
+    assert list(d["tracking"]) == ["transient", "steady"] and "rereaching_time_s" not in d
+    for window in ("transient", "steady"):
         w = d["tracking"][window]
         assert set(w) >= {
             "max_joint_error_rad",

@@ -104,7 +104,10 @@ def _summary(result, scenario, integrator: str, reach_threshold: float) -> dict:
     return run_summary(
         result,
         integrator=integrator,
-        disturbance_onset_s=scenario.disturbance.onset_s,
+        # A scenario without a disturbance has no disturbed window and no re-reaching.
+        disturbance_onset_s=scenario.disturbance.onset_s
+        if any(scenario.disturbance.torque_Nm)
+        else None,
         reach_threshold=reach_threshold,
         torque_limit_Nm=scenario.actuator.limits(result.n),
         lag_s=scenario.actuator.lag_s,
@@ -138,8 +141,14 @@ def _print_run(result, summary: dict, out: str | None) -> None:
         print(f"  metrics not measured: {summary['not_measured']}")
     for name, w in summary.get("tracking", {}).items():
         mx = ", ".join("-" if v is None else f"{v:.3g}" for v in w["max_joint_error_rad"])
-        ee = "-" if w["max_ee_error_m"] is None else f"{w['max_ee_error_m']:.3g}"
-        print(f"  {name:9s} max |e| = [{mx}] rad, max |P - Pd| = {ee} m")
+        units = summary.get("ee_error_units")  # "m", or "m and rad" with an orientation
+        ee = (
+            ""
+            if units is None
+            else ", max |P - Pd| = "
+            + ("-" if w["max_ee_error_m"] is None else f"{w['max_ee_error_m']:.3g} {units}")
+        )
+        print(f"  {name:9s} max |e| = [{mx}] rad{ee}")
     act = summary["actuator"]
     if "peak_abs_u_Nm" in act:
         peak = ", ".join(f"{v:.3g}" for v in act["peak_abs_u_Nm"])

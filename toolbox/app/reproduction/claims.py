@@ -105,7 +105,7 @@ def _continuity_claims(runs: Runs) -> list[Claim]:
           for sc in (P, N) for lb in (PROPOSED, *RIVALS)}  # fmt: skip
     chatter = Claim(
         "RBFNN-SMC and RBFNN-TSMC chatter (discontinuous control)",
-        f"step-change ratio when the step is halved: SMC x{rs:.2f}, TSMC x{rt:.2f}; power above 50 Hz in "
+        f"step-change ratio when the step is halved: SMC x{rs:.2f}, TSMC x{rt:.2f}; power at and above 50 Hz in "
         f"[1, 3) s on `nominal` / `paper`: SMC {fmt(hf[(N, 'RBFNN-SMC')])} / {fmt(hf[(P, 'RBFNN-SMC')])}, TSMC "
         f"{fmt(hf[(N, 'RBFNN-TSMC')])} / {fmt(hf[(P, 'RBFNN-TSMC')])}, proposed {fmt(hf[(N, PROPOSED)])} / {fmt(hf[(P, PROPOSED)])}",
         "holds" if rs >= CONTINUITY_RATIO and rt >= CONTINUITY_RATIO else "does not hold",

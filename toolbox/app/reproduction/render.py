@@ -140,7 +140,12 @@ def _metrics_and_sliding(runs: Runs, findings: Findings, T: float) -> list[str]:
         "",
         f"Windows: transient [0, 1) s, steady [1, 3) s, after the disturbance [3, {T:g}] s. Chattering over [1, 3) s. "
         "Reaching: |s| ≤ 0.01 for the rest of the run (re-reaching: from 3 s). V̇ ≤ −ϖ|s| is checked for the IFOTSMC "
-        "laws, which claim it (ϖ = 0.1); — where a law claims no such bound or a window holds no sample.",
+        "laws, which claim it (ϖ = 0.1); — where a law claims no such bound or a window holds no sample. "
+        "Power ≥ 50 Hz: the share of the control's Welch power (Hann, segments of 1024 samples, each one's mean "
+        "removed) in the bins from 50 Hz less the window's main lobe (2 bins) on, so a tone at 50 Hz counts "
+        "whole (DESIGN §7); the band is 2 bins wider than the earlier one (bins strictly above 50 Hz), so these "
+        "shares and the chattering claim's read slightly higher than before, by the power of those 2 bins. It is a "
+        "share of the detrended power: slow content within a segment enlarges the total and lowers it.",
         "",
         *_metrics_table(runs, findings.metrics),
         "",
