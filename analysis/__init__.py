@@ -26,7 +26,14 @@ __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
     submod_attrs={
         "actuation": ["ActuatorUsage", "actuator_usage"],
-        "chatter": ["Chattering", "chattering", "power_spectrum", "total_variation"],
+        "chatter": [
+            "Chattering",
+            "chattering",
+            "dominant_oscillation",
+            "high_frequency_fraction",
+            "power_spectrum",
+            "total_variation",
+        ],
         "lyapunov": ["LyapunovDecay", "lyapunov_decay"],
         "objectives": ["OBJECTIVES", "feasible", "tuning_figures"],
         "reaching": ["REACH_THRESHOLD", "band_threshold", "reaching_time"],
@@ -45,6 +52,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
             "WindowErrors",
             "tracking_errors",
             "tracking_lost_at",
+            "tracking_windows",
         ],
     },
 )

@@ -219,3 +219,16 @@ def test_importing_and_running_the_summary_loads_neither_scipy_nor_sympy():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_the_tracking_windows_follow_the_scenario_s_onset():
+    from fivebar_smc.analysis.tracking import WINDOWS, tracking_windows
+
+    assert tracking_windows(3.0) == WINDOWS
+    assert tracking_windows(2.5) == {
+        "transient": (0.0, 1.0),
+        "steady": (1.0, 2.5),
+        "disturbed": (2.5, None),
+    }
+    assert tracking_windows(0.5) == {"transient": (0.0, 0.5), "disturbed": (0.5, None)}
+    assert tracking_windows(None) == {"transient": (0.0, 1.0), "steady": (1.0, None)}

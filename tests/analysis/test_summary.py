@@ -67,12 +67,13 @@ def test_the_same_as_simulate_json(capsys):
     scenario = load_scenario("nominal")
     result = run_experiment(make_controller("smc"), scenario, duration=0.2,
                             on_divergence="return")  # fmt: skip
-    api = run_summary(result, integrator="rk4", disturbance_onset_s=scenario.disturbance.onset_s,
+    api = run_summary(result, integrator="rk4", disturbance_onset_s=scenario.disturbance.metrics_onset_s,
                       reach_threshold=REACH_THRESHOLD,
                       torque_limit_Nm=scenario.actuator.limits(result.n),
                       lag_s=scenario.actuator.lag_s)  # fmt: skip
     api = json.loads(json.dumps(api))  # as printed: tuples become lists
-    assert list(api) == list(cli) == KEYS
+    # nominal has no disturbance: no re-reaching
+    assert list(api) == list(cli) == [k for k in KEYS if "rereaching" not in k]
     assert {k: v for k, v in api.items() if k != "wall_s"} == {
         k: v for k, v in cli.items() if k != "wall_s"
     }

@@ -125,6 +125,12 @@ class Disturbance:
             checked_number(f"disturbance.torque_Nm[{k}]", v)
         checked_number("disturbance.onset_s", self.onset_s, nonnegative=True)
 
+    @property
+    def metrics_onset_s(self) -> float | None:
+        """The onset the metrics measure from (s): ``onset_s`` when the step has a torque,
+        None when it has none (the summary then has no disturbed window, no re-reaching)."""
+        return self.onset_s if any(self.torque_Nm) else None
+
 
 @dataclass(frozen=True)
 class Scenario:

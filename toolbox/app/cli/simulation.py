@@ -104,10 +104,7 @@ def _summary(result, scenario, integrator: str, reach_threshold: float) -> dict:
     return run_summary(
         result,
         integrator=integrator,
-        # A scenario without a disturbance has no disturbed window and no re-reaching.
-        disturbance_onset_s=scenario.disturbance.onset_s
-        if any(scenario.disturbance.torque_Nm)
-        else None,
+        disturbance_onset_s=scenario.disturbance.metrics_onset_s,
         reach_threshold=reach_threshold,
         torque_limit_Nm=scenario.actuator.limits(result.n),
         lag_s=scenario.actuator.lag_s,
