@@ -35,7 +35,7 @@ from .signals import (
     select,
 )
 
-#: Default cut-off of the chattering band (Hz): power above it counts as chattering.
+#: Default cut-off of the chattering band (Hz): a tone at or above it counts as chattering.
 CUTOFF_HZ = 50.0
 #: Welch segment length (samples) of the spectra.
 SEGMENT = 1024
@@ -133,7 +133,7 @@ def total_variation(u: np.ndarray) -> np.ndarray:
 
 
 def power_spectrum(
-    t: np.ndarray, u: np.ndarray, segment: int = SEGMENT, detrend: str = DETREND
+    t: np.ndarray, u: np.ndarray, segment: int = SEGMENT, *, detrend: str = DETREND
 ) -> tuple[np.ndarray, np.ndarray]:
     """One-sided PSD by Welch's method (:func:`welch`).
 
@@ -298,7 +298,7 @@ def power_share(high: np.ndarray, total: np.ndarray) -> np.ndarray:
 
 
 def dominant_oscillation(
-    f: np.ndarray, psd: np.ndarray, cutoff_hz: float, factor: float = PEAK_FACTOR
+    f: np.ndarray, psd: np.ndarray, cutoff_hz: float, *, factor: float = PEAK_FACTOR
 ) -> tuple[float, float] | None:
     """The strongest oscillation at or above ``cutoff_hz`` that stands out of its floor.
 

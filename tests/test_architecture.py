@@ -73,6 +73,9 @@ ALLOWED: dict[str, set[str]] = {
 }
 #: Optional dependencies, the only imports allowed inside function bodies (besides CLI start-up).
 OPTIONAL = {"mujoco", "distributed", "dask", "numba", "jax"}
+#: Heavy imports a module defers to the function that needs them, so that importing it (for
+#: a name beside them, or through the summary ``simulate`` computes) stays cheap (issue 26).
+START_UP = {("analysis.stability", "sympy"), ("analysis.stability", "control")}
 
 
 def _modules() -> dict[str, Path]:
@@ -206,7 +209,7 @@ def test_imports_inside_functions_only_for_optional_dependencies_and_cli_start_u
             continue  # CLI start-up: `fivebar-smc --help` loads nothing it does not need
         for name, line, inner in _imports(m, p):
             top = name.removeprefix("EXTERNAL:").split(".")[0]
-            if inner and top not in OPTIONAL:
+            if inner and top not in OPTIONAL and (m, top) not in START_UP:
                 bad.append(f"{p.relative_to(ROOT)}:{line}: {name}")
     assert not bad, "\n".join(bad)
 
