@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .signals import SignalError
+from .tracking import disturbance_onset
 
 #: What NumPy's NPZ reader raises on a damaged or foreign file (the toolbox's reader too).
 NPZ_ERRORS = (OSError, KeyError, ValueError, EOFError, MemoryError, zipfile.BadZipFile,
@@ -49,6 +50,10 @@ class SavedSignals:
         metadata (None: no claim or no metadata).
     label : str
         The controller's name from the metadata, else the file's stem.
+    disturbance_onset_s : float or None
+        The onset of the run's disturbance, from the scenario its metadata records
+        (:func:`~fivebar_smc.analysis.tracking.disturbance_onset`: None for a scenario
+        without one); the paper's 3.0 s when the file records no scenario.
     """
 
     t: np.ndarray
@@ -58,6 +63,18 @@ class SavedSignals:
     ee_error: np.ndarray | None = None
     varpi: float | None = None
     label: str = ""
+    disturbance_onset_s: float | None = 3.0
+
+
+def _onset(meta: dict) -> float | None:
+    """The disturbance onset of the scenario ``meta`` records (see :class:`SavedSignals`)."""
+    provenance = meta.get("provenance")
+    scenario = provenance.get("scenario") if isinstance(provenance, dict) else None
+    d = scenario.get("disturbance") if isinstance(scenario, dict) else None
+    try:
+        return disturbance_onset(d["torque_Nm"], d["onset_s"])
+    except (TypeError, KeyError, ValueError):  # no scenario recorded, or not one we can read
+        return 3.0
 
 
 def _columns(names: list[str], prefix: str) -> list[int]:
@@ -128,7 +145,8 @@ def load_csv(path: Path) -> SavedSignals:
         e = _difference(path, "theta", theta, "theta_d", theta_d)
     P, P_d = cols("P"), cols("P_d")
     ee = _difference(path, "P", P, "P_d", P_d) if P is not None and P_d is not None else None
-    return SavedSignals(t[:, 0], u, s, e, ee, meta.get("varpi"), meta.get("controller", path.stem))
+    return SavedSignals(t[:, 0], u, s, e, ee, meta.get("varpi"), meta.get("controller", path.stem),
+                        _onset(meta))  # fmt: skip
 
 
 def load_npz(path: Path) -> SavedSignals:
@@ -148,7 +166,7 @@ def load_npz(path: Path) -> SavedSignals:
     ee = _difference(path, "P", P, "P_d", P_d) if P is not None and P_d is not None else None
     return SavedSignals(
         arrays["t"], arrays["u"], arrays["s"], e, ee, meta.get("varpi"),
-        meta.get("controller", path.stem),
+        meta.get("controller", path.stem), _onset(meta),
     )  # fmt: skip
 
 

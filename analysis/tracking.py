@@ -34,6 +34,25 @@ WINDOWS: dict[str, tuple[float, float | None]] = {
 }
 
 
+def disturbance_onset(torque: list[float] | tuple[float, ...], onset_s: float) -> float | None:
+    """The onset the metrics measure from: ``onset_s`` when some of the step's ``torque`` is
+    non-zero, None when the scenario has no disturbance (a step of zero torque).
+
+    Parameters
+    ----------
+    torque : sequence of float
+        The disturbance step on the joints (N m, or rad/s² when it enters as an acceleration).
+    onset_s : float
+        When it starts (s).
+
+    Returns
+    -------
+    float or None
+        ``onset_s``, or None without a disturbance.
+    """
+    return float(onset_s) if any(float(d) != 0.0 for d in torque) else None
+
+
 def tracking_windows(onset_s: float | None = 3.0) -> dict[str, tuple[float, float | None]]:
     """The windows a scenario has: :data:`WINDOWS` with ``disturbed`` from ``onset_s`` on.
 

@@ -232,3 +232,33 @@ def test_the_tracking_windows_follow_the_scenario_s_onset():
     }
     assert tracking_windows(0.5) == {"transient": (0.0, 0.5), "disturbed": (0.5, None)}
     assert tracking_windows(None) == {"transient": (0.0, 1.0), "steady": (1.0, None)}
+
+
+@pytest.mark.parametrize(("torque", "windows"), [([0.0, 0.0], ["transient", "steady"]),
+                                                 ([2.0, 2.0], ["transient", "steady", "disturbed"])])  # fmt: skip
+def test_analyze_takes_the_windows_of_the_scenario_the_file_records(
+    tmp_path, capsys, torque, windows
+):
+    from fivebar_smc.analysis.saved import load_saved
+    from fivebar_smc.toolbox.app.cli import main
+
+    run = _run()
+    meta = {
+        "controller": "test",
+        "provenance": {"scenario": {"disturbance": {"torque_Nm": torque, "onset_s": 2.5}}},
+    }
+    path = tmp_path / "r.npz"
+    np.savez(path, t=run.t, u=run.u, s=run.s, theta=run.s, theta_d=np.zeros_like(run.s),
+             metadata=json.dumps(meta))  # fmt: skip
+    assert load_saved(path).disturbance_onset_s == (2.5 if any(torque) else None)
+    assert main(["analyze", str(path), "--json"]) == 0
+    m = json.loads(capsys.readouterr().out)
+    assert list(m["tracking"]) == windows and ("rereaching_time_s" in m) == any(torque)
+    if any(torque):
+        assert m["tracking"]["steady"]["samples"] == 1500  # [1, 2.5) s at 1 kHz
+    assert main(["analyze", str(path), "--onset", "3", "--json"]) == 0  # a given onset wins
+    assert list(json.loads(capsys.readouterr().out)["tracking"]) == [
+        "transient",
+        "steady",
+        "disturbed",
+    ]

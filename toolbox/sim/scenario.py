@@ -32,7 +32,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Literal
 
-from fivebar_smc.analysis.tracking import TRACKING_TUBE_RAD
+from fivebar_smc.analysis.tracking import TRACKING_TUBE_RAD, disturbance_onset
 
 from ..dynamics.parameters import FiveBarParameters
 from ..errors import InputError
@@ -129,7 +129,7 @@ class Disturbance:
     def metrics_onset_s(self) -> float | None:
         """The onset the metrics measure from (s): ``onset_s`` when the step has a torque,
         None when it has none (the summary then has no disturbed window, no re-reaching)."""
-        return self.onset_s if any(self.torque_Nm) else None
+        return disturbance_onset(self.torque_Nm, self.onset_s)
 
 
 @dataclass(frozen=True)

@@ -61,6 +61,8 @@ def _measured(args: argparse.Namespace) -> tuple[object, dict]:
 
     try:
         result = load_saved(args.file)
+        if "onset" not in args.given:  # the run's own scenario, where the file records it
+            args.onset = result.disturbance_onset_s
         metrics = summarize(result, disturbance_onset_s=args.onset, reach_threshold=args.reach_threshold,
                             cutoff_hz=args.cutoff, window=args.window, detrend=args.detrend)  # fmt: skip
         if "cutoff" in args.given:  # a given cut-off must suit the data (the default: not measured)
@@ -164,8 +166,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("file", help="result.npz, a CSV file, or a folder simulate --out wrote")
     p.add_argument("--onset", type=_onset, default=3.0, action=_Given, metavar="S",
-                   help="disturbance onset for re-reaching and the 'disturbed' window (s; default 3, "
-                        "the paper's; 'none': no disturbance; a run that ends before the default gets "
+                   help="disturbance onset for re-reaching and the 'disturbed' window (s; default: the "
+                        "scenario's the file records, else 3, the paper's; 'none': no disturbance; a run that ends before the default gets "
                         "'not measured', a given S past the end is an error)")  # fmt: skip
     p.add_argument("--window", type=_window, default=None, metavar="A:B",
                    help="every figure from the samples with A <= t < B only (s; B empty: to the "
