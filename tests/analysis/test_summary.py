@@ -15,8 +15,8 @@ from fivebar_smc.analysis.summary import run_summary, summarize
 
 KEYS = ["controller", "surface", "scenario", "diverged", "diverged_at_s", "divergence_reason",
         "tracking_lost", "tracking_lost_at_s", "tracking_tube_rad",
-        "tracking", "chattering", "reaching_time_s", "rereaching_time_s", "reach_threshold",
-        "lyapunov", "actuator", "integrator", "simulated_s", "wall_s", "provenance"]  # fmt: skip
+        "tracking", "ee_error_units", "chattering", "reaching_time_s", "reaching_status",
+        "rereaching_time_s", "rereaching_status", "reach_threshold", "window", "lyapunov", "actuator", "integrator", "simulated_s", "wall_s", "provenance"]  # fmt: skip
 
 
 def _fake(n_samples: int = 2001, u_scale: float = 1.0) -> SimpleNamespace:
@@ -67,12 +67,13 @@ def test_the_same_as_simulate_json(capsys):
     scenario = load_scenario("nominal")
     result = run_experiment(make_controller("smc"), scenario, duration=0.2,
                             on_divergence="return")  # fmt: skip
-    api = run_summary(result, integrator="rk4", disturbance_onset_s=scenario.disturbance.onset_s,
+    api = run_summary(result, integrator="rk4", disturbance_onset_s=scenario.disturbance.metrics_onset_s,
                       reach_threshold=REACH_THRESHOLD,
                       torque_limit_Nm=scenario.actuator.limits(result.n),
                       lag_s=scenario.actuator.lag_s)  # fmt: skip
     api = json.loads(json.dumps(api))  # as printed: tuples become lists
-    assert list(api) == list(cli) == KEYS
+    # nominal has no disturbance: no re-reaching
+    assert list(api) == list(cli) == [k for k in KEYS if "rereaching" not in k]
     assert {k: v for k, v in api.items() if k != "wall_s"} == {
         k: v for k, v in cli.items() if k != "wall_s"
     }

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Literal
 
-from fivebar_smc.analysis.tracking import TRACKING_TUBE_RAD
+from fivebar_smc.analysis.tracking import TRACKING_TUBE_RAD, disturbance_onset
 
 from ..dynamics.parameters import FiveBarParameters
 from ..errors import InputError
@@ -124,6 +124,12 @@ class Disturbance:
         for k, v in enumerate(self.torque_Nm):
             checked_number(f"disturbance.torque_Nm[{k}]", v)
         checked_number("disturbance.onset_s", self.onset_s, nonnegative=True)
+
+    @property
+    def metrics_onset_s(self) -> float | None:
+        """The onset the metrics measure from (s): ``onset_s`` when the step has a torque,
+        None when it has none (the summary then has no disturbed window, no re-reaching)."""
+        return disturbance_onset(self.torque_Nm, self.onset_s)
 
 
 @dataclass(frozen=True)
