@@ -358,4 +358,4 @@ def load_log(
     e = data.get("e")
     if e is None and "theta" in data:
         e = data["theta"] - data["theta_d"]
-    return LogSignals(t, data["u"], data["s"], e, None, None, path.stem, tuple(notes))
+    return LogSignals(t, data["u"], data["s"], e, None, None, label=path.stem, notes=tuple(notes))
