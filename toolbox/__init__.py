@@ -55,7 +55,12 @@ __getattr__, __dir__, _names = _lazy.attach(
             "MechanismModel",
             "load_functions",
         ],
-        "dynamics.mechanism": ["BUILTIN_MECHANISMS", "Mechanism", "load_mechanism"],
+        "dynamics.mechanism": [
+            "BUILTIN_MECHANISMS",
+            "Implementation",
+            "Mechanism",
+            "load_mechanism",
+        ],
         "dynamics.mechanism_functions": ["mechanism_functions"],
         "dynamics.parameters": ["FiveBarParameters"],
         "dynamics.functions": ["SIGNATURES", "five_bar_functions", "serial_functions"],
@@ -85,7 +90,6 @@ __getattr__, __dir__, _names = _lazy.attach(
         ],
         "sim.scenario": [
             "BUILTIN",
-            "Circle",
             "Disturbance",
             "Friction",
             "Scenario",
@@ -93,7 +97,7 @@ __getattr__, __dir__, _names = _lazy.attach(
             "scenario_from_toml",
         ],
         "sim.joint_trajectory": ["JointTrajectory", "circle_trajectory", "desired_path"],
-        "sim.desired_path": ["Trajectory"],
+        "sim.desired_path": ["Circle", "Trajectory"],
         "sim.plant": [
             "Plant",
             "five_bar_control_model",

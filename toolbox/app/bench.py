@@ -43,8 +43,9 @@ from ..sim.closed_loop import rk4_step
 from ..sim.experiment import batch_inputs, run_experiment, scenario_loop
 from ..sim.hardware import Actuator, Sampling, Sensors
 from ..sim.integration import Integration
-from ..sim.joint_trajectory import circle_trajectory, stage_reference
+from ..sim.joint_trajectory import stage_reference
 from ..sim.plant import five_bar_control_model, five_bar_plant
+from ..sim.run_setup import run_setup
 from ..sim.scenario import BUILTIN
 from ..studies.sweep import run_sweep, sample_scenarios
 from .progress import ProgressFn, no_progress
@@ -408,7 +409,7 @@ def _bench_paths(repeats: int, continuous_horizon: float, batch: int, progress: 
     progress(2, n, "(a') CasADi VM")
     vm_s, _, vm_roll, vm_r = timed("vm")
     x0 = np.concatenate([ref.theta[0], ref.dtheta[0], ctrl.initial_state(2)])
-    traj = circle_trajectory(sc.circle, F, sc.plant.vector())
+    traj = run_setup(sc, F).trajectory
     pc = _python_control_runs(ctrl, sc, F, traj, x0, continuous_horizon, progress, n)
     short = pc["short"]
 
@@ -668,7 +669,7 @@ def _bench_peers(repeats: int, batch: int, progress: ProgressFn) -> dict:
     F = load_functions()
     ctrl, sc = make_controller("ifotsmc"), BUILTIN["paper"]
     ends, rolls, r = _timed_runs(ctrl, sc, F, repeats)
-    traj = circle_trajectory(sc.circle, F, sc.plant.vector())
+    traj = run_setup(sc, F).trajectory
     single = {"x0": np.concatenate([r.theta[0], r.dtheta[0], ctrl.initial_state(2)]),
               "final": np.concatenate([r.theta[-1], r.dtheta[-1]]),
               "refs": reference_samples(traj, sc.steps, sc.dt_s)}  # fmt: skip

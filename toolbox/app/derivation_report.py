@@ -61,7 +61,7 @@ def checks_entry(force: bool = False) -> tuple[Path, bool]:
 def is_derived(mechanism: str | None = None) -> bool:
     """Whether the generated functions and the check figures of the five-bar (or of
     ``mechanism``) are both in the cache."""
-    if mechanism is not None and not load_mechanism(mechanism).is_five_bar:
+    if mechanism is not None and load_mechanism(mechanism).implementation.report == "mechanism":
         return mechanism_is_derived(load_mechanism(mechanism))
     return is_cached("five-bar", functions_key()) and is_cached("five-bar-checks", _checks_key())
 
@@ -207,7 +207,7 @@ def derive(
         described = load_mechanism(mechanism)
         path = Path(out) / "mechanisms" / f"{described.name}.md"
         writable_folder(path)
-        if not described.is_five_bar:
+        if described.implementation.report == "mechanism":  # else the paper's derivation
             return derive_mechanism(described, path, force, progress=progress)
     else:
         path = Path(out) / "derivation.md"

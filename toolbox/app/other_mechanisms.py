@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 from ..controllers import controller_record, make_controller
 from ..dynamics.mechanism import load_mechanism
 from ..errors import TheoryWarning
-from ..sim.desired_path import Circle, Trajectory
+from ..sim.desired_path import Trajectory
 from ..sim.experiment import run_experiment
 from ..sim.integration import Integration
 from ..sim.scenario import BUILTIN, Scenario, scenario_record
@@ -30,7 +30,7 @@ from .workers import read_job, run_rows
 #: The mechanisms and paths: (label, mechanism, scenario changes).
 CASES = (
     ("three-link-arm, circle", "three-link-arm",
-     {"circle": Circle(centre_m=(0.4, 0.1), radius_m=0.05, rate_rad_s=1.0)}),
+     {"trajectory": Trajectory(kind="circle", centre_m=(0.4, 0.1), radius_m=0.05, rate_rad_s=1.0)}),
     ("five-bar, figure-eight", "five-bar",
      {"trajectory": Trajectory(kind="figure-eight", centre_m=(0.066, 0.17), size_m=(0.03, 0.015),
                                period_s=4.0)}),

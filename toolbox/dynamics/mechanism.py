@@ -5,9 +5,15 @@
 (``FILE.toml``, see ``docs/mechanisms.md``) and returns a :class:`Mechanism`. Its
 :meth:`~Mechanism.functions` are derived (sympy) and generated (CasADi) once per
 description text, derivation source and library versions, then loaded from the
-cache. The five-bar keeps its dedicated closed-form functions
-(:mod:`fivebar_smc.toolbox.dynamics.functions`), so its figures are those of the
-paper reproduction.
+cache.
+
+How a mechanism's functions are made is its :class:`Implementation`, chosen here and
+nowhere else (:data:`IMPLEMENTATIONS`): every description is derived (``"generated"``)
+except the built-in five-bar, which keeps its dedicated closed-form functions
+(``"five_bar_closed_form"``, :mod:`fivebar_smc.toolbox.dynamics.functions`), so its
+figures are those of the paper reproduction. Every stage asks the :class:`Mechanism`
+(its functions, parameters, model, start, MuJoCo model, report) and never tests which
+mechanism it has.
 """
 
 from __future__ import annotations
@@ -40,12 +46,64 @@ from ..storage.cache import cached_build, hash_key
 from ..storage.memo import memo
 from .c_export import CTarget, five_bar_target
 from .mechanism_functions import mechanism_functions, signatures
-from .model import GENERATION_SOURCES, functions_entry, load_functions
+from .model import (
+    GENERATION_SOURCES,
+    FiveBarModel,
+    MechanismModel,
+    functions_entry,
+    load_functions,
+)
+from .model import functions_key as five_bar_functions_key
+from .parameters import FiveBarParameters
 
 _HERE = Path(__file__).resolve().parent
 #: What the generated functions of a described mechanism are made from.
 MECHANISM_SOURCES: tuple[Path, ...] = (*GENERATION_SOURCES, _HERE / "mechanism_functions.py")
 FIVE_BAR = "five-bar"
+
+
+@dataclass(frozen=True)
+class Implementation:
+    """How a mechanism's functions are made, and what its runs take from that choice.
+
+    Attributes
+    ----------
+    name : {"generated", "five_bar_closed_form"}
+        Derived from the description (sympy, then CasADi), or the paper's five-bar's
+        dedicated closed-form functions (:mod:`fivebar_smc.toolbox.dynamics.functions`).
+    serial_margin : bool
+        Whether a run also stops near a serial (type-1) singularity, not only where the
+        dynamics fail (:func:`~fivebar_smc.toolbox.sim.plant.mechanism_plant`): the
+        five-bar's workspace of DESIGN §3.
+    model_gravity : bool
+        Whether the controllers' model holds ``G_a``. The paper's model (38) has none: its
+        five-bar lies in the horizontal plane, where ``G_a`` is zero.
+    start_position_m : tuple of float, optional
+        The end-effector point (m) a run starts from when its scenario gives no initial
+        state (the five-bar: 1 cm above the default circle's top, DESIGN §4); None: the
+        desired path's start.
+    mujoco : {"described", "five-bar"}
+        The MuJoCo model of a run with ``plant="mujoco"``: built from the description, or
+        the five-bar's hand-written one (:class:`~fivebar_smc.toolbox.dynamics.mujoco_model.MujocoFiveBar`).
+    report : {"mechanism", "paper"}
+        The report ``derive`` writes: a description's (``reports/mechanisms/NAME.md``), or
+        the paper's derivation (``reports/derivation.md``, with its own checks).
+    """
+
+    name: str
+    serial_margin: bool = False
+    model_gravity: bool = True
+    start_position_m: tuple[float, ...] | None = None
+    mujoco: str = "described"
+    report: str = "mechanism"
+
+
+GENERATED = Implementation("generated")
+FIVE_BAR_CLOSED_FORM = Implementation("five_bar_closed_form", serial_margin=True,
+                                      model_gravity=False, start_position_m=(0.066, 0.21),
+                                      mujoco="five-bar", report="paper")  # fmt: skip
+#: The one place an implementation other than :data:`GENERATED` is chosen, by source.
+IMPLEMENTATIONS: dict[str, Implementation] = {f"built-in {FIVE_BAR}": FIVE_BAR_CLOSED_FORM}
 
 
 @dataclass(frozen=True)
@@ -82,9 +140,22 @@ class Mechanism:
         return self.description.task_size
 
     @functools.cached_property
-    def is_five_bar(self) -> bool:
-        """Whether this is the built-in five-bar (whose functions are the dedicated ones)."""
-        return self.source == f"built-in {FIVE_BAR}"
+    def implementation(self) -> Implementation:
+        """How its functions are made (:data:`IMPLEMENTATIONS`; by default derived)."""
+        return IMPLEMENTATIONS.get(self.source, GENERATED)
+
+    @property
+    def _five_bar_closed_form(self) -> bool:
+        return self.implementation is FIVE_BAR_CLOSED_FORM
+
+    def model(self, values: np.ndarray, functions: dict | None = None) -> MechanismModel:
+        """The mechanism with parameters ``values`` (shape (n_p,)) bound, evaluated through
+        its functions (``functions``: these instead of :meth:`functions`'s)."""
+        functions = functions or self.functions()
+        if self._five_bar_closed_form:  # its messages name the five-bar's links
+            names = dict(zip(self.parameter_names, map(float, values), strict=True))
+            return FiveBarModel(FiveBarParameters(**names), functions)
+        return MechanismModel(functions, values)
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -106,6 +177,13 @@ class Mechanism:
     def geometry_index(self) -> tuple[int, ...]:
         """Indices into ``p`` of the parameters that fix the kinematics (lengths, bases)."""
         return tuple(self.parameter_names.index(g) for g in self.description.geometry)
+
+    @functools.cached_property
+    def uncertain_names(self) -> tuple[str, ...]:
+        """The parameters a sweep may vary: those that fix neither the kinematics nor gravity
+        (masses, inertias, centres of mass)."""
+        fixed = {*self.geometry_index, *self.gravity_index}
+        return tuple(n for i, n in enumerate(self.parameter_names) if i not in fixed)
 
     @property
     def com_index(self) -> tuple[int, ...]:
@@ -173,7 +251,7 @@ class Mechanism:
     def c_target(self) -> CTarget:
         """What ``fivebar-smc export --mechanism`` writes: ``NAME_dynamics.c``, symbols
         ``NAME_*`` (the name with ``-`` as ``_``), the parameters' defaults."""
-        if self.is_five_bar:
+        if self._five_bar_closed_form:
             return five_bar_target()
         stem = re.sub(r"[^0-9A-Za-z]", "_", self.name)
         flag = self.name if self.source.startswith("built-in") else self.source
@@ -201,13 +279,15 @@ class Mechanism:
 
     def functions_key(self) -> str:
         """Cache key of the generated functions: the description, the sources, the versions."""
+        if self._five_bar_closed_form:
+            return five_bar_functions_key()
         return hash_key({"what": "mechanism functions", "text": self.text, "sympy": sp.__version__,
                          "casadi": ca.__version__}, MECHANISM_SOURCES)  # fmt: skip
 
     def functions_entry(self, force: bool = False) -> tuple[Path, bool]:
         """The cache folder of the generated functions and report data, and whether this call
         built it."""
-        if self.is_five_bar:
+        if self._five_bar_closed_form:
             return functions_entry(force)
 
         def build(folder: Path) -> None:
@@ -232,7 +312,7 @@ class Mechanism:
         force : bool
             Re-derive even if the cache holds a valid entry.
         """
-        if self.is_five_bar:
+        if self._five_bar_closed_form:
             return load_functions(force)
         key = (self.functions_key(), force)
         if key not in _LOADED:

@@ -7,7 +7,8 @@ differentiates it exactly (automatic differentiation, never finite differences).
 
 Kinds (``kind = "..."``), and the fields each reads:
 
-* ``"circle"`` (the default): the scenario's ``[circle]`` table, exactly as
+* ``"circle"`` (the default): ``P_d = centre_m + radius_m (cos phi, sin phi)``,
+  ``phi = start_angle_rad + rate_rad_s t`` (:class:`Circle`), exactly as
   :func:`~fivebar_smc.toolbox.sim.joint_trajectory.circle_trajectory` writes it;
 * ``"line"``: back and forth between ``start_m`` and ``end_m``,
   ``P_d = start + s(t) (end - start)`` with ``s = (1 - cos(2 pi t / period_s)) / 2``:
@@ -96,7 +97,7 @@ class Circle:
 
 #: The kinds of path, and the fields of :class:`Trajectory` each reads (besides ``kind``).
 KIND_FIELDS: dict[str, tuple[str, ...]] = {
-    "circle": ("orientation_rad",),
+    "circle": ("centre_m", "radius_m", "rate_rad_s", "start_angle_rad", "orientation_rad"),
     "line": ("start_m", "end_m", "period_s", "orientation_rad"),
     "figure-eight": ("centre_m", "size_m", "period_s", "orientation_rad"),
     "waypoints": ("points_m", "duration_s", "orientation_rad"),
@@ -145,7 +146,11 @@ class Trajectory:
     Attributes
     ----------
     kind : {"circle", "line", "figure-eight", "waypoints", "joint"}
-        Which path (default ``"circle"``: the scenario's ``[circle]`` table, as before).
+        Which path (default ``"circle"``).
+    radius_m, rate_rad_s, start_angle_rad : float
+        ``"circle"``: radius (m, > 0; default 0.03), angular rate (rad/s, positive
+        counter-clockwise; default pi, one turn in 2 s) and start angle from +x (rad;
+        default pi/2, the top), about ``centre_m`` (:class:`Circle`).
     start_m, end_m : tuple of (float, float)
         ``"line"``: its two ends (x, y) (m), distinct; default (0.036, 0.17) and
         (0.096, 0.17), the default circle's horizontal diameter.
@@ -153,7 +158,8 @@ class Trajectory:
         ``"line"``: time there and back; ``"figure-eight"``: time of one whole eight (s),
         > 0; default 2.0.
     centre_m : tuple of (float, float)
-        ``"figure-eight"``: its centre and start point (x, y) (m); default (0.066, 0.17).
+        ``"circle"``: its centre; ``"figure-eight"``: its centre and start point (x, y) (m);
+        default (0.066, 0.17), above the middle of the five-bar's base.
     size_m : tuple of (float, float)
         ``"figure-eight"``: half-widths (a, b) in x and in y (m), each > 0; default
         (0.03, 0.015), inside the default circle.
@@ -196,6 +202,9 @@ class Trajectory:
     phase_rad: tuple[float, ...] = ()
     points_rad: tuple[tuple[float, ...], ...] = ()
     orientation_rad: float = 0.0
+    radius_m: float = 0.03
+    rate_rad_s: float = math.pi
+    start_angle_rad: float = math.pi / 2
 
     def __post_init__(self) -> None:
         if not isinstance(self.kind, str) or self.kind not in KIND_FIELDS:
@@ -205,7 +214,8 @@ class Trajectory:
         set_ = object.__setattr__  # normalise to tuples of floats: hashable, equal to a record's
         for name in ("start_m", "end_m", "centre_m", "size_m"):
             set_(self, name, _vector(f"trajectory.{name}", getattr(self, name), 2))
-        for name in ("period_s", "duration_s", "orientation_rad"):
+        for name in ("period_s", "duration_s", "orientation_rad", "radius_m", "rate_rad_s",
+                     "start_angle_rad"):  # fmt: skip
             set_(self, name, checked_number(f"trajectory.{name}", getattr(self, name)))
         for name in _SINUSOID:
             set_(self, name, _vector(f"trajectory.{name}", getattr(self, name)))
@@ -229,7 +239,12 @@ class Trajectory:
         return getattr(self, name) != next(f.default for f in fields(self) if f.name == name)
 
     def _check_circle(self) -> None:
-        pass  # the [circle] table checks itself
+        checked_number("trajectory.radius_m", self.radius_m, positive=True)
+
+    @property
+    def circle(self) -> Circle:
+        """The circle of kind ``"circle"`` (its centre, radius, rate and start angle)."""
+        return Circle(self.centre_m, self.radius_m, self.rate_rad_s, self.start_angle_rad)
 
     def _check_line(self) -> None:
         checked_number("trajectory.period_s", self.period_s, positive=True)
@@ -378,9 +393,7 @@ def _quintic_spline(y: np.ndarray) -> np.ndarray:
     return c
 
 
-def task_path(
-    trajectory: Trajectory, t: ca.SX, circle: Circle | None = None, *, size: int = 2
-) -> ca.SX:
+def task_path(trajectory: Trajectory, t: ca.SX, *, size: int = 2) -> ca.SX:
     """The desired task-space point ``P_d(t)`` of a task-space kind.
 
     Parameters
@@ -389,10 +402,6 @@ def task_path(
         A path of kind ``"circle"``, ``"line"``, ``"figure-eight"`` or ``"waypoints"``.
     t : casadi.SX
         The time symbol (s), scalar.
-    circle : Circle, optional
-        The scenario's ``[circle]`` table, read by kind ``"circle"`` (default
-        ``Circle()``); the expression is exactly that of
-        :func:`~fivebar_smc.toolbox.sim.joint_trajectory.circle_trajectory`.
     size : {2, 3}
         The task space's size: the point (x, y) (m), or with the orientation
         ``trajectory.orientation_rad`` (rad) appended.
@@ -416,8 +425,8 @@ def task_path(
             f"trajectory.orientation_rad={trajectory.orientation_rad!r}: the mechanism's task "
             "space is a point (size 2), with no orientation; leave it at 0"
         )
-    if kind == "circle":
-        circle = circle if circle is not None else Circle()
+    if kind == "circle":  # exactly circle_trajectory's expression
+        circle = trajectory.circle
         phi = circle.start_angle_rad + circle.rate_rad_s * t
         P_d = ca.vertcat(
             circle.centre_m[0] + circle.radius_m * ca.cos(phi),
@@ -501,7 +510,6 @@ def joint_path(trajectory: Trajectory, t: ca.SX, n: int) -> ca.SX:
 def trajectory_start(
     trajectory: Trajectory,
     *,
-    circle: Circle | None = None,
     size: int = 2,
     n: int | None = None,
 ) -> np.ndarray:
@@ -512,8 +520,6 @@ def trajectory_start(
     ----------
     trajectory : Trajectory
         The desired path.
-    circle : Circle, optional
-        The scenario's ``[circle]`` table, for kind ``"circle"`` (see :func:`task_path`).
     size : {2, 3}
         Task-space size (see :func:`task_path`).
     n : int, optional
@@ -526,7 +532,7 @@ def trajectory_start(
     """
     t = ca.SX.sym("t")
     if is_task_space(trajectory):
-        expr = task_path(trajectory, t, circle, size=size)
+        expr = task_path(trajectory, t, size=size)
     elif n is None:
         raise ValueError("trajectory_start: a joint path needs n, the number of joints")
     else:

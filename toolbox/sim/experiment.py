@@ -47,7 +47,7 @@ def require_five_bar(sc: Scenario, what: str) -> None:
     InputError
         ``sc.mechanism`` is not the five-bar.
     """
-    if not sc.is_five_bar:
+    if sc.mechanism != "five-bar":
         raise InputError(f"{what}: scenario {sc.name!r} has mechanism {sc.mechanism!r}; {what} "
                          "runs on the five-bar only so far (simulate runs any mechanism)")  # fmt: skip
 
@@ -286,8 +286,6 @@ def _with_recorded_mechanism(scenario: Scenario, recorded: object) -> Scenario:
     any folder, whatever is there now. Where a description of that name can be read here and
     differs, a :class:`RecordedMechanismWarning` says so (the record's text runs)."""
     if not isinstance(recorded, dict) or scenario.mechanism_text is not None:
-        return scenario
-    if scenario.is_five_bar:  # runs its dedicated functions; its text is the built-in's record
         return scenario
     text = recorded.get("text")
     if not isinstance(text, str):

@@ -119,7 +119,6 @@ _CIRCLES = memo("desired circles", 64)
 
 def desired_path(
     trajectory: Trajectory,
-    circle: Circle,
     *,
     functions: dict[str, ca.Function],
     p: np.ndarray,
@@ -137,8 +136,6 @@ def desired_path(
     ----------
     trajectory : Trajectory
         The kind of path and its settings.
-    circle : Circle
-        The scenario's circle (read by the ``circle`` kind).
     functions : dict of casadi.Function
         The mechanism's generated functions (``fk``; ``ik`` for a task-space path).
     p : ndarray
@@ -151,9 +148,9 @@ def desired_path(
         not square), or joint settings of another length than the joints.
     """
     if trajectory.kind == "circle" and functions["fk"].numel_out(0) == 2 and "ik" in functions:
-        return circle_trajectory(circle, functions, p)
+        return circle_trajectory(trajectory.circle, functions, p)
     n, task = functions["fk"].numel_in(0), functions["fk"].numel_out(0)
-    key = ("path", trajectory, circle, tuple(float(v) for v in p),
+    key = ("path", trajectory, tuple(float(v) for v in p),
            _digest(functions.get("ik", functions["fk"])))  # fmt: skip
     if key in _CIRCLES:
         return _CIRCLES[key]
@@ -165,7 +162,7 @@ def desired_path(
                 f"square with its {n} actuated joint(s), so it has no inverse kinematics; use "
                 "kind = 'joint'"
             )
-        point = task_path(trajectory, t, circle, size=task)
+        point = task_path(trajectory, t, size=task)
         theta_d, P_d = functions["ik"](point, p), point[:2]
     else:
         theta_d = joint_path(trajectory, t, n)

@@ -76,6 +76,11 @@ class _DescribedPlant:
         return np.array(self._fk(theta, self._p)[0]).ravel()[:2]
 
 
+#: The MuJoCo model of each kind a mechanism names
+#: (:attr:`~fivebar_smc.toolbox.dynamics.mechanism.Implementation.mujoco`).
+_PLANTS = {"five-bar": _FiveBarPlant, "described": _DescribedPlant}
+
+
 def simulate_mujoco(
     setup: RunSetup,
     controller: Controller,
@@ -98,7 +103,7 @@ def simulate_mujoco(
     """
     scenario, functions, p, n = setup.scenario, setup.functions, setup.p_true, setup.n
     dt, steps = scenario.dt_s, scenario.steps
-    plant = _FiveBarPlant(setup, dt) if scenario.is_five_bar else _DescribedPlant(setup, dt)
+    plant = _PLANTS[setup.mechanism.implementation.mujoco](setup, dt)
     mj = plant.mj
     sc = sampled_controller(controller, setup.model(), setup.trajectory, n)
     world = _environment(scenario, n)

@@ -166,7 +166,10 @@ def mechanism_plant(
 
 
 def mechanism_control_model(
-    functions: dict[str, ca.Function], values: np.ndarray, structural: tuple[int, ...] = ()
+    functions: dict[str, ca.Function],
+    values: np.ndarray,
+    structural: tuple[int, ...] = (),
+    gravity: bool = True,
 ) -> ControlModel:
     """A controller's model of a mechanism with parameters ``values``, no friction:
     ``F = -M_a^-1 (C_a dtheta + G_a)``, ``Q = M_a^-1`` (the paper's (38) without the
@@ -180,9 +183,12 @@ def mechanism_control_model(
         The model's parameters (e.g. the estimated ones, r_hat = 0.9 r).
     structural : tuple of int
         Indices of ``values`` a built loop binds (:attr:`ControlModel.structural`).
+    gravity : bool
+        Whether the model holds ``G_a`` (the mechanism's
+        :attr:`~fivebar_smc.toolbox.dynamics.mechanism.Implementation.model_gravity`).
     """
     return ControlModel.from_mass_coriolis(functions["mass_coriolis"], values, structural,
-                                           gravity=functions["gravity"])  # fmt: skip
+                                           gravity=functions["gravity"] if gravity else None)  # fmt: skip
 
 
 def five_bar_plant(scenario: Scenario, functions: dict[str, ca.Function]) -> Plant:

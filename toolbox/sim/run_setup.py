@@ -2,10 +2,10 @@
 path in the actuated angles, the initial state, the plant and the controllers' model
 (DESIGN §15).
 
-One home for the choice every entry point makes (:func:`run_experiment`, the loops of
-sweeps and tuning): the five-bar keeps its dedicated functions and Table 1's
-``[plant]``; any other mechanism comes from its description, its parameters from the
-description's defaults and the scenario's ``[parameters]``.
+One home for what every entry point builds (:func:`run_experiment`, the loops of
+sweeps and tuning), the same way for every mechanism: its functions and model from its
+:class:`~fivebar_smc.toolbox.dynamics.mechanism.Mechanism` (which says how they are made),
+its parameters from the description's defaults and the scenario's ``[parameters]``.
 """
 
 from __future__ import annotations
@@ -18,20 +18,12 @@ import numpy as np
 
 from ..controllers.model import ControlModel
 from ..dynamics.mechanism import Mechanism, load_mechanism, mechanism_from_text
-from ..dynamics.model import FiveBarModel, MechanismModel, load_functions
 from ..errors import ComputationError, InputError
 from ..storage.memo import by_identity, memo
 from ..storage.records import joint_values
 from .desired_path import Trajectory
 from .joint_trajectory import JointTrajectory, desired_path
-from .plant import (
-    Plant,
-    environment_values,
-    five_bar_control_model,
-    five_bar_plant,
-    mechanism_control_model,
-    mechanism_plant,
-)
+from .plant import Plant, environment_values, mechanism_control_model, mechanism_plant
 from .scenario import Scenario
 
 
@@ -64,8 +56,7 @@ class RunSetup:
     def trajectory(self) -> JointTrajectory:
         """The desired path in the actuated angles (not yet validated), built when first read:
         a batch's initial states do not need it."""
-        return desired_path(self.path, self.scenario.circle, functions=self.functions,
-                            p=self.p_true)  # fmt: skip
+        return desired_path(self.path, functions=self.functions, p=self.p_true)
 
     @property
     def n(self) -> int:
@@ -83,10 +74,9 @@ class RunSetup:
         sc = self.scenario
 
         def build() -> Plant:
-            if sc.is_five_bar:
-                return five_bar_plant(sc, self.functions)
             return mechanism_plant(sc, self.functions, self.p_true,
-                                   structural=self.mechanism.geometry_index)  # fmt: skip
+                                   structural=self.mechanism.geometry_index,
+                                   serial_margin=self.mechanism.implementation.serial_margin)  # fmt: skip
 
         return self._kept(_PARTS, ("plant", self.p_true.tobytes(), sc.friction, sc.disturbance),
                           build)  # fmt: skip
@@ -97,10 +87,9 @@ class RunSetup:
         sc = self.scenario
 
         def build() -> ControlModel:
-            if sc.is_five_bar:
-                return five_bar_control_model(sc, self.functions)
             return mechanism_control_model(self.functions, self.model_values(),
-                                           self.mechanism.geometry_index)  # fmt: skip
+                                           self.mechanism.geometry_index,
+                                           self.mechanism.implementation.model_gravity)  # fmt: skip
 
         return self._kept(_PARTS, ("model", self.p_true.tobytes(), sc.estimate_com_scale), build)
 
@@ -112,15 +101,13 @@ class RunSetup:
     def model_values(self) -> np.ndarray:
         """The values :meth:`model`'s parameters take, without building it: the true
         parameters with every centre-of-mass distance times ``estimate_com_scale``."""
-        sc = self.scenario
-        if sc.is_five_bar:  # Table 1's parameters, scaled as the five-bar's model reads them
-            return sc.estimated_plant().vector()
-        return self.mechanism.estimated(self.p_true, sc.estimate_com_scale)
+        return self.mechanism.estimated(self.p_true, self.scenario.estimate_com_scale)
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """``(theta0, dtheta0)`` (rad, rad/s), validated: from ``initial_theta_rad``, else the
-        inverse kinematics of ``initial_position_m`` (the five-bar, or another mechanism where
-        it was set), else the desired path's start.
+        inverse kinematics of ``initial_position_m``, else of the mechanism's own start
+        (:attr:`~fivebar_smc.toolbox.dynamics.mechanism.Implementation.start_position_m`),
+        else the desired path's start.
 
         It depends on the kinematics alone, so it is kept per mechanism, geometry, path and
         initial settings (a sweep's samples, which differ in masses and friction, share it).
@@ -143,19 +130,18 @@ class RunSetup:
     def _initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         sc, n = self.scenario, self.n
         dtheta0 = np.array(joint_values("initial_velocity_rad_s", sc.initial_velocity_rad_s, n))
-        model = (FiveBarModel(sc.plant, self.functions) if sc.is_five_bar
-                 else MechanismModel(self.functions, self.p_true))  # fmt: skip
-        from_position = sc.is_five_bar or sc.initial_position_m != Scenario().initial_position_m
+        model = self.mechanism.model(self.p_true, self.functions)
+        start = sc.initial_position_m or self.mechanism.implementation.start_position_m
         try:
-            if sc.initial_theta_rad:
+            if sc.initial_theta_rad is not None:
                 key = f"initial_theta_rad={list(sc.initial_theta_rad)!r}"
                 theta0 = np.array(sc.initial_theta_rad, float)
                 model.check_configuration(theta0)
-            elif from_position:
-                key = f"initial_position_m={list(sc.initial_position_m)!r}"
-                point = list(sc.initial_position_m)
+            elif start is not None:
+                key = f"initial_position_m={list(start)!r}"
+                point = list(start)
                 if self.mechanism.task_size == 3:  # with the orientation the path holds
-                    point.append(sc.trajectory.orientation_rad)
+                    point.append(self.path.orientation_rad)
                 theta0 = model.ik(point)  # checked there
             else:
                 key = "the desired path's start"
@@ -194,8 +180,8 @@ def run_setup(sc: Scenario, functions: dict | None = None) -> RunSetup:
     sc : Scenario
         The scenario.
     functions : dict, optional
-        The five-bar's generated functions (loaded from the cache when omitted); ignored for
-        another mechanism, whose functions come from its description.
+        The mechanism's functions, to use instead of loading them (e.g. the five-bar's a
+        caller holds); None (default): :meth:`~fivebar_smc.toolbox.dynamics.mechanism.Mechanism.functions`.
 
     Raises
     ------
@@ -206,19 +192,20 @@ def run_setup(sc: Scenario, functions: dict | None = None) -> RunSetup:
     # The per-joint settings against the joints, before anything is built or sampled.
     joint_values("disturbance.torque_Nm", sc.disturbance.torque_Nm, mechanism.n)
     joint_values("initial_velocity_rad_s", sc.initial_velocity_rad_s, mechanism.n)
-    if sc.initial_theta_rad and len(sc.initial_theta_rad) != mechanism.n:
+    if sc.initial_theta_rad is not None and len(sc.initial_theta_rad) != mechanism.n:
         raise InputError(f"initial_theta_rad={list(sc.initial_theta_rad)!r}: needs "
                          f"{mechanism.n} angles, one per joint")  # fmt: skip
-    if sc.is_five_bar:
-        functions = functions or load_functions()
-        p_true = sc.plant.vector()
-    else:
-        functions = mechanism.functions()
-        p_true = mechanism.values(dict(sc.parameters))
-    path = sc.trajectory
-    if path == Trajectory() and "ik" not in functions:
-        path = default_joint_path(mechanism)  # the circle needs a square task space
-    return RunSetup(sc, mechanism, functions, p_true, path)
+    functions = functions or mechanism.functions()
+    p_true = mechanism.values(dict(sc.parameters))
+    return RunSetup(sc, mechanism, functions, p_true, scenario_path(sc, mechanism, functions))
+
+
+def scenario_path(sc: Scenario, mechanism: Mechanism, functions: dict) -> Trajectory:
+    """The path ``sc`` follows: its ``trajectory``, else the default circle where the
+    mechanism has inverse kinematics, else :func:`default_joint_path`."""
+    if sc.trajectory is not None:
+        return sc.trajectory
+    return Trajectory() if "ik" in functions else default_joint_path(mechanism)
 
 
 def default_joint_path(mechanism: Mechanism) -> Trajectory:
@@ -237,8 +224,7 @@ class RunIdentity:
     Attributes
     ----------
     kinematics : tuple
-        The mechanism (its description's key), the circle, the desired path and the
-        geometry (the structural parameters' values): what the initial state depends on.
+        The mechanism (its functions' key), the desired path and the geometry (the structural parameters' values): what the initial state depends on.
     readings : tuple
         The friction model and where friction and disturbance enter.
     hardware : tuple
@@ -265,14 +251,10 @@ class RunIdentity:
 
 def run_identity(sc: Scenario) -> RunIdentity:
     """The :class:`RunIdentity` of ``sc``."""
-    if sc.is_five_bar:
-        mechanism, geometry = "five-bar", tuple(sc.plant.vector()[:5])
-    else:
-        described = scenario_mechanism(sc)
-        mechanism = described.functions_key()
-        geometry = tuple(described.values(dict(sc.parameters))[list(described.geometry_index)])
+    described = scenario_mechanism(sc)
+    geometry = tuple(described.values(dict(sc.parameters))[list(described.geometry_index)])
     return RunIdentity(
-        kinematics=(mechanism, sc.circle, sc.trajectory, geometry),
+        kinematics=(described.functions_key(), sc.trajectory, geometry),
         readings=(sc.friction.model, sc.friction.enters, sc.disturbance.enters),
         hardware=sc.hardware.structure(),
         horizon=(sc.duration_s, sc.dt_s, sc.sensors.noise_rad, sc.sensors.noise_seed),

@@ -39,7 +39,7 @@ from ..errors import InputError
 from ..storage.memo import memo
 from ..storage.reading import parse_toml, read_settings_text
 from ..storage.records import checked_number, coerce, from_record, to_record
-from .desired_path import Circle, Trajectory
+from .desired_path import Trajectory
 from .hardware import Actuator, Hardware, Sampling, Sensors
 
 #: How friction and the disturbance may act on the joints (DESIGN §10).
@@ -134,23 +134,6 @@ class Scenario:
     ----------
     name : str
         Label in results and reports (default ``"paper"``).
-    plant : FiveBarParameters
-        The true plant (default: Table 1).
-    estimate_com_scale : float
-        The controllers' model uses every centre-of-mass distance times this
-        (the paper: 0.9).
-    friction : Friction
-        Joint friction of the true plant (default: the paper's (39)).
-    disturbance : Disturbance
-        External torque step (default: (2, 2) N m from 3 s).
-    circle : Circle
-        The desired end-effector circle (the ``circle`` kind of ``trajectory``).
-    trajectory : Trajectory
-        The kind of desired path (:mod:`fivebar_smc.toolbox.sim.desired_path`): the circle
-        (default), a line, a figure-eight, waypoints, or joint-space sinusoids or points.
-        A mechanism whose task space is not square (no inverse kinematics) follows, by
-        default, joint sinusoids of 0.3 rad at 0.25 Hz about its example configuration
-        (:func:`~fivebar_smc.toolbox.sim.run_setup.default_joint_path`).
     mechanism : str
         The mechanism: ``"five-bar"`` (default) or another built-in, or a description
         ``FILE.toml`` (:func:`~fivebar_smc.toolbox.dynamics.mechanism.load_mechanism`); a
@@ -159,36 +142,53 @@ class Scenario:
         The description's TOML text itself, used instead of reading ``mechanism`` (which then
         only names it): how a run's record travels to another folder or machine (``simulate
         --from``). Parsed as data, as a file is. None (default): read ``mechanism``.
+    parameters : tuple of (str, float)
+        The true plant: values of the mechanism's own parameters (a ``[parameters]`` table,
+        by the description's names) that differ from its defaults; the five-bar's defaults
+        are Table 1 (``m11``, ``r21``, ``Iz12`` …). Empty (default): the defaults. An old
+        file's ``[plant]`` table reads as this one.
+    estimate_com_scale : float
+        The controllers' model uses every centre-of-mass distance times this
+        (the paper: 0.9).
+    friction : Friction
+        Joint friction of the true plant (default: the paper's (39)).
+    disturbance : Disturbance
+        External torque step (default: (2, 2) N m from 3 s).
+    trajectory : Trajectory, optional
+        The desired path (:mod:`fivebar_smc.toolbox.sim.desired_path`): a circle, a line, a
+        figure-eight, waypoints, or joint-space sinusoids or points. None (default): the
+        mechanism's own, the default circle (DESIGN §4) where its task space is square,
+        else joint sinusoids of 0.3 rad at 0.25 Hz about its example configuration
+        (:func:`~fivebar_smc.toolbox.sim.run_setup.default_joint_path`). An old file's
+        ``[circle]`` table reads as ``kind = "circle"`` with its fields.
     tracking_tube_rad : float
         The tube about the desired path (rad, > 0): a run whose joint error leaves it has
         lost tracking, which its summary reports apart from a numerical divergence
         (:func:`~fivebar_smc.analysis.tracking.tracking_lost_at`; default 0.5 rad).
-    parameters : tuple of (str, float)
-        Values of the mechanism's parameters other than its description's defaults (a
-        ``[parameters]`` table), for a mechanism other than the five-bar, whose
-        parameters are ``plant``.
-    initial_position_m : tuple of (float, float)
-        End-effector start (x, y) (m), mapped to the actuated angles by the true
-        plant's inverse kinematics; by default the five-bar starts with the
-        end-effector 1 cm above the circle's top. Another mechanism starts on its
-        desired path unless this is changed or ``initial_theta_rad`` is given.
-    controller : tuple of (str, object)
-        The controller ``simulate`` runs when no ``--controller`` is given (a ``[controller]``
-        table: ``name = "NAME"`` or ``"package.module:Class"``, then its parameters); empty:
-        none. A run's record names the controller it ran either way.
-    initial_theta_rad : tuple of float
-        Actuated angles at t = 0 (rad), one per joint; empty (default): from
-        ``initial_position_m`` (the five-bar) or the desired path's start.
+    initial_theta_rad : tuple of float, optional
+        Actuated angles at t = 0 (rad), one per joint. None (default): from
+        ``initial_position_m``.
+    initial_position_m : tuple of float, optional
+        End-effector start (x, y) (m), mapped to the actuated angles by the true plant's
+        inverse kinematics. None (default): the mechanism's own start where it has one
+        (the five-bar: 1 cm above the default circle's top, (0.066, 0.21)), else the
+        desired path's start.
     initial_velocity_rad_s : tuple of float
         Actuated joint rates at t = 0 (rad/s), one per joint or one for all; default 0.
+    controller : tuple of (str, object), optional
+        The controller ``simulate`` runs when no ``--controller`` is given (a ``[controller]``
+        table: ``name = "NAME"`` or ``"package.module:Class"``, then its parameters); None
+        (default): none. A run's record names the controller it ran either way.
     duration_s : float
         Horizon (s), > 0; default 10.
     dt_s : float
         Fixed step and output sampling interval (s), > 0 and at most
         ``duration_s``, with at most 1e7 steps; default 0.001, the paper's step.
-    uncertainty : tuple of (str, float, float)
+    uncertainty : tuple of (str, float, float), optional
         Ranges ``(name, low, high)`` that a sweep samples uniformly (see
-        :mod:`fivebar_smc.toolbox.studies.sweep`); empty: ``DEFAULT_UNCERTAINTY``.
+        :mod:`fivebar_smc.toolbox.studies.sweep`; in TOML ``NAME = [low, high]``, or
+        ``NAME = 0.1`` for +-10 % about the nominal value). None (default): the sweep's
+        default ranges (:func:`~fivebar_smc.toolbox.studies.sweep.sweep_ranges`).
     sampling, sensors, actuator : Sampling, Sensors, Actuator
         The controller's clock, the sensors it reads through and the motors it drives
         (:mod:`fivebar_smc.toolbox.sim.hardware`); ideal by default, as in the paper.
@@ -200,49 +200,48 @@ class Scenario:
     """
 
     name: str = "paper"
-    plant: FiveBarParameters = field(default_factory=FiveBarParameters)
     estimate_com_scale: float = 0.9
     friction: Friction = field(default_factory=Friction)
     disturbance: Disturbance = field(default_factory=Disturbance)
-    circle: Circle = field(default_factory=Circle)
-    initial_position_m: tuple[float, float] = (0.066, 0.21)
+    initial_position_m: tuple[float, float] | None = None
     initial_velocity_rad_s: tuple[float, ...] = (0.0, 0.0)
     duration_s: float = 10.0
     dt_s: float = 0.001
     #: Ranges ``(name, low, high)`` that ``fivebar-smc sweep`` samples (see :mod:`fivebar_smc.toolbox.studies.sweep`).
-    uncertainty: tuple[tuple[str, float, float], ...] = ()
+    uncertainty: tuple[tuple[str, float, float], ...] | None = None
     sampling: Sampling = field(default_factory=Sampling)
     sensors: Sensors = field(default_factory=Sensors)
     actuator: Actuator = field(default_factory=Actuator)
-    trajectory: Trajectory = field(default_factory=Trajectory)
+    trajectory: Trajectory | None = None
     mechanism: str = "five-bar"
     mechanism_text: str | None = None
     tracking_tube_rad: float = TRACKING_TUBE_RAD
     parameters: tuple[tuple[str, float], ...] = ()
-    initial_theta_rad: tuple[float, ...] = ()
-    controller: tuple[tuple[str, object], ...] = ()
+    initial_theta_rad: tuple[float, ...] | None = None
+    controller: tuple[tuple[str, object], ...] | None = None
 
     def __post_init__(self) -> None:
         checked_number("estimate_com_scale", self.estimate_com_scale, positive=True)
         checked_number("tracking_tube_rad", self.tracking_tube_rad, positive=True)
-        if self.uncertainty and self.mechanism == "five-bar":  # another's: by the sweep
-            check_ranges(self.uncertainty)
-        for k, v in enumerate((*self.initial_position_m, *self.initial_velocity_rad_s,
-                               *self.initial_theta_rad)):  # fmt: skip
+        if self.uncertainty is not None:  # the names: by the sweep, against the mechanism
+            check_ranges(self.uncertainty, allowed=None)
+        for k, v in enumerate((*(self.initial_position_m or ()), *self.initial_velocity_rad_s,
+                               *(self.initial_theta_rad or ()))):  # fmt: skip
             checked_number(f"initial state[{k}]", v)
         if not isinstance(self.mechanism, str) or not self.mechanism:
             raise InputError(f"mechanism={self.mechanism!r}: needs a built-in name or a FILE.toml")
         if self.mechanism_text is not None and not isinstance(self.mechanism_text, str):
             raise InputError("mechanism_text: needs the description's TOML text, or none")
-        if not self.is_five_bar:
-            if self.plant != FiveBarParameters():
-                raise InputError(f"plant: the five-bar's parameters; mechanism {self.mechanism!r} "
-                                 "takes its own in a [parameters] table")  # fmt: skip
-            if not self.hardware.ideal:
-                raise InputError(f"mechanism {self.mechanism!r}: [sampling], [sensors] and "
-                                 "[actuator] apply to the five-bar only so far")  # fmt: skip
-        elif self.parameters:
-            raise InputError("parameters: the five-bar's parameters are the [plant] table")
+        for k, (key, v) in enumerate(self.parameters):
+            if not isinstance(key, str):
+                raise InputError(f"parameters[{k}]={key!r}: needs a parameter's name")
+            checked_number(f"parameters.{key}", v)
+        # By name: the same table, however it was written, is the same scenario.
+        object.__setattr__(self, "parameters", tuple(sorted(dict(self.parameters).items())))
+        # The sampled-data loop's generalisation to any mechanism lifts this (its own branch).
+        if self.mechanism != "five-bar" and not self.hardware.ideal:
+            raise InputError(f"mechanism {self.mechanism!r}: [sampling], [sensors] and "
+                             "[actuator] apply to the five-bar only so far")  # fmt: skip
         checked_number("duration_s", self.duration_s, positive=True)
         checked_number("dt_s", self.dt_s, positive=True)
         if self.dt_s > self.duration_s:
@@ -260,11 +259,6 @@ class Scenario:
                     f"duration_s={self.duration_s!r}: needs a whole number of control periods "
                     f"of {period:g} s (sampling.control_rate_hz={1 / period:g})"
                 )
-
-    @functools.cached_property
-    def is_five_bar(self) -> bool:
-        """Whether the mechanism is the paper's five-bar (the built-in, by name)."""
-        return self.mechanism == "five-bar"
 
     @property
     def as_torques(self) -> bool:
@@ -290,9 +284,19 @@ class Scenario:
             return self.steps
         return round(self.duration_s / self.hardware.control_period(self.dt_s))
 
+    @property
+    def plant(self) -> FiveBarParameters:
+        """The five-bar's true parameters as :class:`FiveBarParameters` (Table 1 with
+        :attr:`parameters` applied), for the five-bar's own ports (NumPy, Numba, JAX, C)."""
+        return replace(FiveBarParameters(), **dict(self.parameters))
+
     def estimated_plant(self) -> FiveBarParameters:
-        """The controllers' model parameters (r_hat = scale * r)."""
+        """The five-bar's model parameters as :class:`FiveBarParameters` (r_hat = scale r)."""
         return self.plant.with_com_scale(self.estimate_com_scale)
+
+    def with_parameters(self, **values: float) -> Scenario:
+        """A copy whose :attr:`parameters` also set ``values`` (by the mechanism's names)."""
+        return replace(self, parameters=tuple({**dict(self.parameters), **values}.items()))
 
 
 BUILTIN: dict[str, Scenario] = {
@@ -309,12 +313,16 @@ BUILTIN: dict[str, Scenario] = {
 def _override(obj: object, table: dict, prefix: str) -> object:
     hints = typing.get_type_hints(type(obj))
     names = {f.name for f in fields(obj)}
+    if isinstance(obj, Scenario):
+        table = _legacy_table(table)
     changes = {}
     for key, value in table.items():
         full = f"{prefix}{key}"
         if key not in names:
             raise InputError(f"unknown scenario key {full!r}; allowed: {', '.join(sorted(names))}")
         current = getattr(obj, key)
+        if key == "trajectory" and isinstance(obj, Scenario) and current is None:
+            current = Trajectory()  # a table sets the fields it names, the rest their defaults
         if key == "uncertainty" and isinstance(obj, Scenario):
             changes[key] = _uncertainty(value)
         elif key == "controller" and isinstance(obj, Scenario):
@@ -328,9 +336,9 @@ def _override(obj: object, table: dict, prefix: str) -> object:
                 raise InputError(
                     f"parameters={value!r}: needs a table [parameters] of NAME = value"
                 )
-            changes[key] = tuple(
-                (str(k), coerce(f"parameters.{k}", v, float)) for k, v in value.items()
-            )
+            given = {**dict(obj.parameters), **{str(k): coerce(f"parameters.{k}", v, float)
+                                                  for k, v in value.items()}}  # fmt: skip
+            changes[key] = tuple(given.items())
         elif hasattr(current, "__dataclass_fields__"):
             if not isinstance(value, dict):
                 raise InputError(f"{full}={value!r}: needs a table [{full}]")
@@ -345,6 +353,64 @@ def _override(obj: object, table: dict, prefix: str) -> object:
         raise InputError(f"{prefix.rstrip('.') or 'scenario'}: {exc}") from None
 
 
+#: The fields of an old file's ``[circle]`` table, now those of ``kind = "circle"``.
+_CIRCLE_FIELDS = ("centre_m", "radius_m", "rate_rad_s", "start_angle_rad")
+
+
+def _legacy_table(table: dict, record: bool = False) -> dict:
+    """An old scenario table (a file's or a record's) on today's fields: ``plant`` (the
+    five-bar's Table 1) is the one parameter table, ``circle`` the circle kind's fields.
+
+    In a record, where every field was written, the values that meant "not set" then read
+    as not set now: the five-bar's start (0.066, 0.21), an empty list, the default path.
+    A record's circle beside another kind of path had no effect, and is dropped; a file's
+    is refused (it names a table that does nothing).
+    """
+    if "plant" not in table and "circle" not in table:
+        return table
+    out = dict(table)
+    plant = out.pop("plant", None)
+    if plant is not None:
+        if not isinstance(plant, dict):
+            raise InputError(f"plant={plant!r}: needs a table [plant] of NAME = value")
+        table1 = FiveBarParameters().as_dict()
+        unknown = sorted(set(plant) - set(table1))
+        if unknown:
+            raise InputError(f"unknown scenario key 'plant.{unknown[0]}'; allowed: "
+                             f"{', '.join(sorted(table1))}")  # fmt: skip
+        # A record wrote all of Table 1: only what differs from it was set.
+        own = {k: v for k, v in plant.items() if not (record and table1.get(k) == v)}
+        given = out.get("parameters", {})
+        given = dict(given) if isinstance(given, dict) else {k: v for k, v in given}
+        out["parameters"] = {**own, **given} if not record else [[k, v] for k, v in
+                                                                   {**own, **given}.items()]  # fmt: skip
+    circle = out.pop("circle", None)
+    if circle is not None:
+        if not isinstance(circle, dict) or set(circle) - set(_CIRCLE_FIELDS):
+            raise InputError(f"circle={circle!r}: needs a table [circle] of "
+                             f"{', '.join(_CIRCLE_FIELDS)}")  # fmt: skip
+        path = out.get("trajectory")
+        path = dict(path) if isinstance(path, dict) else {}
+        default = to_record(Trajectory())
+        unset = record and {**default, **path} == default
+        if path.get("kind", "circle") == "circle":
+            circle = {k: v for k, v in circle.items() if not (record and v == default[k])}
+            if not (unset and not circle):
+                out["trajectory"] = {**path, **circle}
+            elif "trajectory" in out:
+                out["trajectory"] = None
+        elif not record and circle:
+            raise InputError(f"circle: read only by trajectory.kind='circle', not "
+                             f"{path['kind']!r}; remove [circle]")  # fmt: skip
+    if record:
+        if out.get("initial_position_m") in ([0.066, 0.21], (0.066, 0.21)):
+            out["initial_position_m"] = None  # the five-bar's start, written as if set
+        for key in ("initial_theta_rad", "uncertainty", "controller"):
+            if out.get(key) in ([], ()):
+                out[key] = None
+    return out
+
+
 #: The default span of a mechanism's parameter in a sweep: +-10 % of its value.
 RELATIVE_UNCERTAINTY = 0.1
 #: What a sweep varies besides a mechanism's parameters: friction and the disturbance, over
@@ -355,21 +421,10 @@ ENVIRONMENT_RANGES: tuple[tuple[str, float, float], ...] = (
     ("disturbance_Nm", 0.0, 2.0),
     ("onset_s", 2.5, 3.5),
 )
-#: Ranges used when a five-bar scenario names none: +-10 % on masses, inertias and centres
-#: of mass, and :data:`ENVIRONMENT_RANGES`.
-DEFAULT_UNCERTAINTY: tuple[tuple[str, float, float], ...] = (
-    *(
-        (n, v * (1 - RELATIVE_UNCERTAINTY), v * (1 + RELATIVE_UNCERTAINTY))
-        for n, v in FiveBarParameters().as_dict().items()
-        if not n.startswith("l")
-    ),
-    *ENVIRONMENT_RANGES,
-)
-SWEEPABLE = {n for n, *_ in DEFAULT_UNCERTAINTY}
 
 
 def check_ranges(
-    ranges, allowed: Collection[str] | None = SWEEPABLE, structural: Collection[str] = ()
+    ranges, allowed: Collection[str] | None = None, structural: Collection[str] = ()
 ) -> tuple[tuple[str, float, float], ...]:
     """Validate ``(name, low, high)`` triples; raise :class:`InputError` naming the bad one.
 
@@ -378,18 +433,17 @@ def check_ranges(
     ranges : iterable of (str, float, float)
         The ranges.
     allowed : collection of str, optional
-        The names a range may have (default: the five-bar's :data:`SWEEPABLE`); None: any
+        The names a range may have (the sweep's, from the mechanism); None (default): any
         (checked later, against the mechanism the sweep runs on).
     structural : collection of str
-        Parameters that fix the kinematics, refused with that reason (the five-bar's
-        lengths are recognised by their names).
+        Parameters that fix the kinematics, refused with that reason.
     """
     out = []
     for name, lo, hi in ranges:
         if allowed is not None and name not in allowed:
             what = (
                 "lengths change the mechanism's structure and cannot be swept; "
-                if name in structural or (allowed is SWEEPABLE and name.startswith("l"))
+                if name in structural
                 else ""
             )
             raise InputError(f"uncertainty.{name}: {what}allowed {', '.join(sorted(allowed))}")
@@ -401,15 +455,97 @@ def check_ranges(
 
 def _uncertainty(table: object) -> tuple[tuple[str, float, float], ...]:
     if not isinstance(table, dict):
-        raise InputError(
-            f"uncertainty={table!r}: needs a table [uncertainty] of NAME = [low, high]"
-        )
+        raise InputError(f"uncertainty={table!r}: needs a table [uncertainty] of NAME = "
+                         "[low, high], or NAME = 0.1 for +-10 %")  # fmt: skip
     triples = []
     for name, v in table.items():
+        if isinstance(v, int | float) and not isinstance(v, bool):
+            triples.append((name, *relative_span(name, v)))  # resolved in scenario_from_toml
+            continue
         lo, hi = coerce(f"uncertainty.{name}", v, tuple[float, float])
         triples.append((name, lo, hi))
     # The numbers now; the names where the mechanism is known (Scenario, the sweep).
     return check_ranges(triples, allowed=None)
+
+
+#: A relative span, as :func:`_uncertainty` holds it until the nominal value is known: the
+#: range ``(-r, r)`` tagged by a low end below every physical one.
+_RELATIVE = -1e300
+
+
+def relative_span(name: str, r: object) -> tuple[float, float]:
+    """The placeholder of ``NAME = r`` (+-``r`` about the nominal value), checked.
+
+    Raises
+    ------
+    InputError
+        ``r`` not a number in (0, 1).
+    """
+    if isinstance(r, bool) or not isinstance(r, int | float) or not 0 < r < 1:
+        raise InputError(f"uncertainty.{name}={r!r}: a relative span must be in (0, 1) "
+                         "(0.1 for +-10 % about the nominal value), or give [low, high]")  # fmt: skip
+    return _RELATIVE, float(r)
+
+
+def nominal_values(sc: Scenario) -> dict[str, float]:
+    """The nominal value of every name a range may have: the mechanism's parameters (its
+    defaults with ``sc.parameters``) and the environment's (:data:`ENVIRONMENT_RANGES`).
+
+    Raises
+    ------
+    InputError
+        The mechanism cannot be read, or its parameters are not valid.
+    """
+    from .run_setup import scenario_mechanism  # the mechanism only where a span needs it
+
+    mechanism = scenario_mechanism(sc)
+    values = dict(zip(mechanism.parameter_names,
+                      map(float, mechanism.values(dict(sc.parameters))), strict=True))  # fmt: skip
+    torques = set(sc.disturbance.torque_Nm)
+    return {**values, "coulomb_Nm": sc.friction.coulomb_Nm, "viscous_Nms": sc.friction.viscous_Nms,
+            "onset_s": sc.disturbance.onset_s,
+            **({"disturbance_Nm": torques.pop()} if len(torques) == 1 else {})}  # fmt: skip
+
+
+def check_uncertainty(ranges, mechanism) -> tuple[tuple[str, float, float], ...]:
+    """``ranges`` checked against what a sweep on ``mechanism`` may vary: its
+    :attr:`~fivebar_smc.toolbox.dynamics.mechanism.Mechanism.uncertain_names` and the
+    environment's (:data:`ENVIRONMENT_RANGES`); a length or base is refused as structural.
+
+    Raises
+    ------
+    InputError
+        A name the sweep cannot vary, or a range that is not finite low <= high.
+    """
+    structural = {mechanism.parameter_names[i] for i in mechanism.geometry_index}
+    allowed = {*mechanism.uncertain_names, *(r[0] for r in ENVIRONMENT_RANGES)}
+    return check_ranges(ranges, allowed, structural)
+
+
+def _resolve_spans(sc: Scenario) -> Scenario:
+    """``sc`` with its ``uncertainty`` checked against its mechanism, and each relative span
+    as ``[low, high]`` about the nominal value (what its records then hold)."""
+    if not sc.uncertainty:
+        return sc
+    from .run_setup import scenario_mechanism  # the mechanism only where ranges need it
+
+    check_uncertainty([r for r in sc.uncertainty if r[1] != _RELATIVE], scenario_mechanism(sc))
+    if all(lo != _RELATIVE for _, lo, _ in sc.uncertainty):
+        return sc
+    nominal = nominal_values(sc)
+    out = []
+    for name, lo, hi in sc.uncertainty:
+        if lo == _RELATIVE:
+            if name not in nominal:
+                raise InputError(f"uncertainty.{name}={hi!r}: no nominal value to span; allowed "
+                                 f"{', '.join(nominal)}, or give [low, high]")  # fmt: skip
+            v = nominal[name]
+            if v == 0:
+                raise InputError(f"uncertainty.{name}={hi!r}: its nominal value is 0, so a "
+                                 "relative span is empty; give [low, high]")  # fmt: skip
+            lo, hi = sorted((v * (1 - hi), v * (1 + hi)))
+        out.append((name, lo, hi))
+    return replace(sc, uncertainty=check_uncertainty(out, scenario_mechanism(sc)))
 
 
 def scenario_record(scenario: Scenario) -> dict:
@@ -446,9 +582,10 @@ def scenario_from_record(record: dict) -> Scenario:
     InputError
         An unknown key or a value of the wrong type or out of range, naming it.
     """
-    sc = from_record(Scenario, record, "scenario.")
-    check_ranges(sc.uncertainty, allowed=None)  # the names: as the scenario's own check says
-    return sc
+    if not isinstance(record, dict):
+        raise InputError(f"scenario={record!r}: needs a table of fields")
+    sc = from_record(Scenario, _legacy_table(record, record=True), "scenario.")
+    return _resolve_spans(sc)  # its ranges, against its mechanism
 
 
 def scenario_from_toml(path: str | Path) -> Scenario:
@@ -484,7 +621,7 @@ def scenario_from_toml(path: str | Path) -> Scenario:
         and not Path(mechanism).is_absolute()
     ):
         table["mechanism"] = str(path.parent / mechanism)  # relative to the scenario file
-    return _override(BUILTIN[base_name], table, "")
+    return _resolve_spans(_override(BUILTIN[base_name], table, ""))
 
 
 def load_scenario(name_or_path: str) -> Scenario:

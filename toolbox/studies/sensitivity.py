@@ -26,7 +26,6 @@ from fivebar_smc.analysis.objectives import after_transient
 from ..codegen.passes import lowered
 from ..controllers import Controller
 from ..controllers.gains import gain_values, search_space
-from ..dynamics.model import load_functions
 from ..sim.experiment import batch_inputs, scenario_loop
 from ..sim.joint_trajectory import validate_path
 from ..sim.run_setup import run_setup
@@ -98,7 +97,7 @@ def surrogate_function(
     transient_s : float
         Start of the measured window (s).
     functions : dict, optional
-        The generated five-bar functions (loaded from the cache when omitted).
+        The mechanism's functions (loaded from the cache when omitted).
 
     Returns
     -------
@@ -107,8 +106,8 @@ def surrogate_function(
     value : casadi.Function
         ``(g) -> J`` (no reverse sweep).
     """
-    functions = functions or load_functions()
     sc = scenario
+    functions = functions or run_setup(sc).functions
     loop = scenario_loop(controller, sc, functions, ("u",), names)
     setup = run_setup(sc, functions)  # the mechanism's own functions and parameters
     validate_path(loop.trajectory, setup.functions, setup.p_true, sc.duration_s, sc.dt_s)
@@ -170,7 +169,7 @@ def sensitivity(
     transient_s : float
         Start of the measured window (s).
     functions : dict, optional
-        The generated five-bar functions (loaded from the cache when omitted).
+        The mechanism's functions (loaded from the cache when omitted).
     central_differences : bool
         Also difference the surrogate centrally, with a step of :data:`FD_STEP` times each
         gain, to check the gradient (two more rollouts per gain).

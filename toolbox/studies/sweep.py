@@ -10,8 +10,8 @@ and ``onset_s``. In TOML::
     m11 = [0.7, 0.9]
     coulomb_Nm = [0.0, 0.3]
 
-Without ranges, :func:`sweep_ranges` gives the defaults (for the five-bar,
-:data:`~fivebar_smc.toolbox.sim.scenario.DEFAULT_UNCERTAINTY`).
+``NAME = 0.1`` is +-10 % about the nominal value (the scenario's, or the description's
+default). Without ranges, :func:`sweep_ranges` gives the defaults.
 The controllers' model is built from each sampled plant (r_hat = 0.9 r of the sample's
 centres of mass, the sample's masses and inertias), as ``run_experiment`` builds it from any
 scenario: a sweep varies plant and model together, not the plant under a fixed model.
@@ -41,11 +41,10 @@ from fivebar_smc.analysis.chatter import (
 )
 from fivebar_smc.analysis.signals import MIN_SPECTRUM_SAMPLES, nyquist_hz, sampling_rate_hz
 from fivebar_smc.analysis.tracking import WINDOWS, tracking_errors
-from fivebar_smc.derivation.models import FIVE_BAR_PARAMETER_NAMES
 
 from ..codegen.lanes import LaneReduction, LaneRollout
 from ..controllers.base import for_joints
-from ..dynamics.model import SINGULARITY_TOLERANCE, load_functions
+from ..dynamics.model import SINGULARITY_TOLERANCE
 from ..errors import InputError
 from ..sim.backend import build_batch_rollout
 from ..sim.experiment import (
@@ -57,12 +56,11 @@ from ..sim.integration import Integration
 from ..sim.joint_trajectory import validate_path
 from ..sim.run_setup import RunSetup, run_identity, run_setup
 from ..sim.scenario import (
-    DEFAULT_UNCERTAINTY,
     ENVIRONMENT_RANGES,
     RELATIVE_UNCERTAINTY,
     Disturbance,
     Scenario,
-    check_ranges,
+    check_uncertainty,
 )
 from ..sim.simulation import first_divergence
 from ..storage.memo import memo
@@ -77,29 +75,24 @@ METRICS = ("steady_max_joint_error_rad", "disturbed_max_joint_error_rad", "stead
 def sweep_ranges(base: Scenario, setup: RunSetup) -> tuple[tuple[str, float, float], ...]:
     """The ranges a sweep of ``base`` draws from: its ``uncertainty``, checked against its
     mechanism, or by default +-10 % on every parameter of the mechanism that does not fix
-    its kinematics or gravity (Table 1's masses, inertias and centres of mass for the
-    five-bar, :data:`~fivebar_smc.toolbox.sim.scenario.DEFAULT_UNCERTAINTY`), and the
-    friction and disturbance spans.
+    its kinematics or gravity, about the scenario's value (Table 1's masses, inertias and
+    centres of mass for the five-bar), and the friction and disturbance spans
+    (:data:`~fivebar_smc.toolbox.sim.scenario.ENVIRONMENT_RANGES`).
 
     Raises
     ------
     InputError
         A range that names a length, gravity or no parameter of the mechanism.
     """
-    if base.is_five_bar:
-        return check_ranges(base.uncertainty or DEFAULT_UNCERTAINTY)
     m = setup.mechanism
-    structural = {m.parameter_names[i] for i in m.geometry_index}
-    fixed = structural | {m.parameter_names[i] for i in m.gravity_index}
-    own = [n for n in m.parameter_names if n not in fixed]
-    allowed = {*own, *(r[0] for r in ENVIRONMENT_RANGES)}
-    if base.uncertainty:
-        return check_ranges(base.uncertainty, allowed, structural)
+    if base.uncertainty is not None:
+        return check_uncertainty(base.uncertainty, m)
+    own = m.uncertain_names
     values = dict(zip(m.parameter_names, map(float, setup.p_true), strict=True))
     r = RELATIVE_UNCERTAINTY
     spans = ((n, values[n] * (1 - r), values[n] * (1 + r)) for n in own if values[n] != 0)
     default = [(n, min(a, b), max(a, b)) for n, a, b in spans]
-    return check_ranges((*default, *ENVIRONMENT_RANGES), allowed, structural)
+    return check_uncertainty((*default, *ENVIRONMENT_RANGES), m)
 
 
 def sample_scenarios(
@@ -131,15 +124,10 @@ def sample_scenarios(
     values = np.column_stack([rng.uniform(lo, hi, n) for _, lo, hi in ranges])
     names = [r[0] for r in ranges]
     own = set(setup.mechanism.parameter_names)
-    plant_names = [p for p in names if p in (FIVE_BAR_PARAMETER_NAMES if base.is_five_bar else own)]
+    plant_names = [p for p in names if p in own]
     out = []
     for k in range(n):
         v = dict(zip(names, values[k], strict=True))
-        if base.is_five_bar:
-            plant, parameters = replace(base.plant, **{p: float(v[p]) for p in plant_names}), ()
-        else:  # a described mechanism's parameters: the base's, the drawn ones replaced
-            given = {**dict(base.parameters), **{p: float(v[p]) for p in plant_names}}
-            plant, parameters = base.plant, tuple(given.items())
         friction = replace(
             base.friction, **{f: float(v[f]) for f in ("coulomb_Nm", "viscous_Nms") if f in v}
         )
@@ -150,10 +138,8 @@ def sample_scenarios(
         )
         out.append(
             replace(
-                base,
+                base.with_parameters(**{p: float(v[p]) for p in plant_names}),  # the drawn ones
                 name=f"{base.name}#{k}",
-                plant=plant,
-                parameters=parameters,
                 friction=friction,
                 disturbance=disturbance,
             )
@@ -299,8 +285,8 @@ def sweep_chunk(controller, scenarios: list[Scenario], threads: int | None = Non
     reached is refused before any rollout.
     """
 
-    functions = load_functions()
     first = scenarios[0]
+    functions = run_setup(first).functions  # the mechanism's, shared by the chunk
     loop, roll, inputs = _lean_rollout(controller, first, functions)
 
     def prepare(group: list[Scenario]) -> list[tuple]:
@@ -387,8 +373,8 @@ def run_sweep(
     controller : Controller
         The control law, e.g. ``make_controller("ifotsmc")``.
     base : Scenario
-        The nominal scenario; its ``uncertainty`` ranges (or
-        :data:`~fivebar_smc.toolbox.sim.scenario.DEFAULT_UNCERTAINTY`) are sampled.
+        The nominal scenario; its ``uncertainty`` ranges (or :func:`sweep_ranges`'s
+        defaults) are sampled.
     samples : int
         Number of scenarios to draw, >= 1.
     seed : int

@@ -36,7 +36,7 @@ from ..codegen.lanes import LaneRollout
 from ..controllers import Controller, controller_record
 from ..controllers.base import for_joints
 from ..controllers.gains import GainRange, gain_values, search_space, with_gains
-from ..dynamics.model import SINGULARITY_TOLERANCE, load_functions
+from ..dynamics.model import SINGULARITY_TOLERANCE
 from ..errors import InputError, TheoryWarning
 from ..sim.backend import build_batch_rollout
 from ..sim.experiment import (
@@ -227,7 +227,7 @@ def evaluate_gains(
     InputError
         The scenario's path or initial position cannot be run.
     """
-    functions = load_functions()
+    functions = run_setup(problem.scenario).functions
     loop, roll, inputs, x0, p = _tuning_rollout(problem, functions)
     runs = []
     for g in np.atleast_2d(np.asarray(gains, float)):

@@ -50,7 +50,7 @@ def test_every_output_records_the_whole_run(original):
     assert params["u_sw0"] == [0.1, -0.1]
     sc = prov["scenario"]
     assert (sc["name"], sc["duration_s"], sc["dt_s"]) == ("mine", 1.2, 0.0005)
-    assert sc["plant"]["m11"] == 0.85 and sc["friction"]["coulomb_Nm"] == 0.25
+    assert sc["parameters"] == [["m11", 0.85]] and sc["friction"]["coulomb_Nm"] == 0.25
     assert sc["disturbance"] == {"torque_Nm": [1.0, 0.5], "onset_s": 0.6, "enters": "torque"}
     assert prov["integration"] == {"method": "rk4", "dt": 0.0005, "rtol": 1e-08, "atol": 1e-10,
                                    "backend": "compiled", "save_every": 1}  # fmt: skip

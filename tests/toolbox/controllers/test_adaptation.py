@@ -21,6 +21,7 @@ from fivebar_smc.toolbox.controllers.adaptation import (
     weight_rate,
 )
 from fivebar_smc.toolbox.sim.integration import Integration
+from fivebar_smc.toolbox.sim.run_setup import run_setup
 from fivebar_smc.toolbox.sim.scenario import BUILTIN
 
 pytestmark = pytest.mark.filterwarnings("ignore::fivebar_smc.toolbox.errors.TheoryWarning")
@@ -181,12 +182,11 @@ def test_one_compiled_loop_serves_every_setting_of_the_options(functions):
         c = make_controller("ifotsmc", adaptation=a)
         r = run_experiment(c, "paper", duration=0.5, functions=functions)
         sc = replace(BUILTIN["paper"], duration_s=0.5)
-        from fivebar_smc.toolbox.sim.joint_trajectory import circle_trajectory
         from fivebar_smc.toolbox.sim.plant import five_bar_control_model, five_bar_plant
 
         _, roll = loop_and_rollout(
             five_bar_plant(sc, functions), c, five_bar_control_model(sc, functions),
-            trajectory=circle_trajectory(sc.circle, functions, sc.plant.vector()),
+            trajectory=run_setup(sc, functions).trajectory,
             steps=sc.steps, integration=Integration(dt=sc.dt_s), cache_key=run_identity(sc).loop(c),
         )  # fmt: skip
         return getattr(roll, "library", None), r

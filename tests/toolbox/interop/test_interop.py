@@ -10,6 +10,7 @@ import pytest
 from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.sim.experiment import run_experiment
 from fivebar_smc.toolbox.sim.integration import Integration
+from fivebar_smc.toolbox.sim.run_setup import run_setup
 from fivebar_smc.toolbox.sim.scenario import BUILTIN
 
 
@@ -17,7 +18,6 @@ def test_python_control_input_output_response_agrees(functions, smooth_controlle
     import control
 
     from fivebar_smc.toolbox.interop.python_control import closed_loop_iosystem
-    from fivebar_smc.toolbox.sim.joint_trajectory import circle_trajectory
     from fivebar_smc.toolbox.sim.plant import five_bar_control_model, five_bar_plant
 
     ctrl = smooth_controller
@@ -31,7 +31,7 @@ def test_python_control_input_output_response_agrees(functions, smooth_controlle
     )
     sys = closed_loop_iosystem(
         five_bar_plant(sc, functions), ctrl, five_bar_control_model(sc, functions),
-        trajectory=circle_trajectory(sc.circle, functions, sc.plant.vector()),
+        trajectory=run_setup(sc, functions).trajectory,
     )  # fmt: skip
     assert sys.output_labels == ["theta1", "theta2", "dtheta1", "dtheta2", "u1", "u2"]
     x0 = np.concatenate([ours.theta[0], ours.dtheta[0], ctrl.initial_state(2)])
@@ -47,14 +47,11 @@ def test_independent_numpy_closed_loop_agrees(functions, scenario):
     # The default loop written from the equations in NumPy (sympy-lambdified dynamics,
     # the law by hand, a Python RK4 loop) against the CasADi rollout: measured 0 and 1.2e-16 rad.
     from fivebar_smc.toolbox.interop.numpy_loop import NumpyClosedLoop, reference_samples
-    from fivebar_smc.toolbox.sim.joint_trajectory import circle_trajectory
 
     sc = replace(BUILTIN[scenario], duration_s=1.0)
     ctrl = make_controller("ifotsmc")
     r = run_experiment(ctrl, sc, functions=functions)
-    refs = reference_samples(
-        circle_trajectory(sc.circle, functions, sc.plant.vector()), sc.steps, sc.dt_s
-    )
+    refs = reference_samples(run_setup(sc, functions).trajectory, sc.steps, sc.dt_s)
     x0 = np.concatenate([r.theta[0], r.dtheta[0], ctrl.initial_state(2)])
     xN = NumpyClosedLoop(sc, ctrl.params).simulate(x0, refs, sc.dt_s)
     assert np.abs(xN[:2] - r.theta[-1]).max() <= 1e-12

@@ -11,8 +11,8 @@ from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.interop.jax_loop import JaxClosedLoop, jax_available
 from fivebar_smc.toolbox.interop.numpy_loop import reference_samples
 from fivebar_smc.toolbox.sim.experiment import run_batch, run_experiment
-from fivebar_smc.toolbox.sim.joint_trajectory import circle_trajectory
 from fivebar_smc.toolbox.sim.plant import five_bar_control_model, five_bar_plant
+from fivebar_smc.toolbox.sim.run_setup import run_setup
 from fivebar_smc.toolbox.sim.scenario import BUILTIN
 
 jax = pytest.importorskip("jax")  # the module imports without it; building a loop needs it
@@ -32,7 +32,7 @@ def loop(ctrl):
 
 @pytest.fixture(scope="module")
 def refs(functions):
-    traj = circle_trajectory(SCENARIO.circle, functions, SCENARIO.plant.vector())
+    traj = run_setup(SCENARIO, functions).trajectory
     return reference_samples(traj, SCENARIO.steps, SCENARIO.dt_s)
 
 
@@ -59,7 +59,7 @@ def test_jax_batch_agrees_with_ours(functions, ctrl, loop, refs):
     # Four plants with the link masses scaled by 0.9 to 1.1: each run its own plant and model.
     p = SCENARIO.plant
     scenarios = [
-        replace(SCENARIO, plant=replace(p, m11=p.m11 * a, m12=p.m12 * b, m21=p.m21 * c, m22=p.m22 * d))
+        SCENARIO.with_parameters(m11=p.m11 * a, m12=p.m12 * b, m21=p.m21 * c, m22=p.m22 * d)
         for a, b, c, d in [(0.9, 1.1, 1.0, 0.95), (1.1, 0.9, 1.05, 1.0), (1.0, 1.0, 0.9, 1.1), (0.95, 1.05, 1.1, 0.9)]
     ]  # fmt: skip
     ours = run_batch(ctrl, scenarios, functions=functions)

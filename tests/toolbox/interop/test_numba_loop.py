@@ -11,15 +11,15 @@ from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.interop.numba_loop import NumbaClosedLoop, numba_available
 from fivebar_smc.toolbox.interop.numpy_loop import reference_samples
 from fivebar_smc.toolbox.sim.experiment import run_batch, run_experiment
-from fivebar_smc.toolbox.sim.joint_trajectory import circle_trajectory
 from fivebar_smc.toolbox.sim.plant import five_bar_control_model, five_bar_plant
+from fivebar_smc.toolbox.sim.run_setup import run_setup
 from fivebar_smc.toolbox.sim.scenario import BUILTIN
 
 numba = pytest.importorskip("numba")  # the module imports without it; its loops need it
 
 
 def _refs(sc, functions):
-    traj = circle_trajectory(sc.circle, functions, sc.plant.vector())
+    traj = run_setup(sc, functions).trajectory
     return reference_samples(traj, sc.steps, sc.dt_s)
 
 
@@ -60,11 +60,11 @@ def test_numba_batch_agrees_with_ours_per_plant(functions, paper_loop):
     scenarios = []
     for f in rng.uniform(0.9, 1.1, (4, 6)):
         pl, fr = base.plant, base.friction
-        plant = replace(
-            pl, m11=pl.m11 * f[0], m12=pl.m12 * f[1], m21=pl.m21 * f[2], m22=pl.m22 * f[3]
+        masses = base.with_parameters(
+            m11=pl.m11 * f[0], m12=pl.m12 * f[1], m21=pl.m21 * f[2], m22=pl.m22 * f[3]
         )
         friction = replace(fr, coulomb_Nm=fr.coulomb_Nm * f[4], viscous_Nms=fr.viscous_Nms * f[5])
-        scenarios.append(replace(base, plant=plant, friction=friction))
+        scenarios.append(replace(masses, friction=friction))
     ours = run_batch(ctrl, scenarios, functions=functions)
     x0s = np.array([_x0(ctrl, r) for r in ours])
     plants = np.array([five_bar_plant(sc, functions).values for sc in scenarios])

@@ -11,6 +11,7 @@ import pytest
 from fivebar_smc.toolbox.errors import InputError
 from fivebar_smc.toolbox.sim.desired_path import (
     KIND_FIELDS,
+    Circle,
     Trajectory,
     is_task_space,
     joint_path,
@@ -18,7 +19,6 @@ from fivebar_smc.toolbox.sim.desired_path import (
     trajectory_start,
 )
 from fivebar_smc.toolbox.sim.joint_trajectory import JointTrajectory, circle_trajectory
-from fivebar_smc.toolbox.sim.scenario import Circle
 from fivebar_smc.toolbox.storage.records import coerce, from_record, to_record
 
 WAYPOINTS = Trajectory(
@@ -51,7 +51,7 @@ def _traj(trajectory: Trajectory, n: int = 2, size: int = 2) -> JointTrajectory:
     """``trajectory`` through ``JointTrajectory``'s AD (``theta_d`` = the path itself)."""
     t = ca.SX.sym("t")
     if is_task_space(trajectory):
-        expr = task_path(trajectory, t, Circle(), size=size)
+        expr = task_path(trajectory, t, size=size)
     else:
         expr = joint_path(trajectory, t, n)
     return JointTrajectory.from_expression(t, expr)
@@ -182,13 +182,16 @@ def test_circle_kind_is_circle_trajectorys_expression():
     identity = {"ik": ca.Function("ik", [P, p], [P])}  # theta_d = P_d: compare P_d only
     theirs = circle_trajectory(circle, identity, np.zeros(17))
     t = ca.SX.sym("t")
-    ours = ca.Function("ours", [t], [task_path(Trajectory(), t, circle)])
+    kind = Trajectory(kind="circle", centre_m=circle.centre_m, radius_m=circle.radius_m,
+                      rate_rad_s=circle.rate_rad_s, start_angle_rad=circle.start_angle_rad)  # fmt: skip
+    assert kind.circle == circle
+    ours = ca.Function("ours", [t], [task_path(kind, t)])
     times = np.linspace(-1.0, 7.0, 97)
     got = np.array(ours.map(len(times))(times[None, :])).T
     np.testing.assert_array_equal(got, theirs.sample(times)["P_d"])  # bit for bit
     phi = circle.start_angle_rad + circle.rate_rad_s * t
     written = ca.vertcat(0.05 + 0.02 * ca.cos(phi), 0.18 + 0.02 * ca.sin(phi))
-    assert ca.is_equal(task_path(Trajectory(), t, circle), written, 10)
+    assert ca.is_equal(task_path(kind, t), written, 10)
 
 
 def test_starts_and_kinds():
@@ -307,7 +310,11 @@ def test_a_toml_like_table_reads_lists_and_bare_numbers():
     assert tr.points_m == ((0.0, 0.1), (0.1, 0.2))
     with pytest.raises(InputError, match=r"trajectory\.points_m\[1\]=\[0\.1\]: needs a list of 2"):
         from_record(Trajectory, {"kind": "waypoints", "points_m": [[0, 0.1], [0.1]]}, "trajectory.")
-    with pytest.raises(InputError, match=r"unknown key trajectory\.'radius_m'"):
-        from_record(Trajectory, {"radius_m": 0.1}, "trajectory.")
+    with pytest.raises(InputError, match=r"unknown key trajectory\.'diameter_m'"):
+        from_record(Trajectory, {"diameter_m": 0.1}, "trajectory.")
+    with pytest.raises(
+        InputError, match=r"trajectory\.radius_m=0\.1: not read by trajectory\.kind='line'"
+    ):
+        from_record(Trajectory, {"kind": "line", "radius_m": 0.1}, "trajectory.")
     direct = Trajectory(kind="waypoints", points_m=[[0, 0.1], [0.1, 0.2]])  # lists, as tuples
     assert direct == tr and hash(direct) == hash(tr)

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from fivebar_smc.toolbox.errors import TrajectoryError
+from fivebar_smc.toolbox.sim.desired_path import Circle
 from fivebar_smc.toolbox.sim.joint_trajectory import (
     JointTrajectory,
     circle_trajectory,
     validate_path,
 )
-from fivebar_smc.toolbox.sim.scenario import Circle
 
 
 def test_derivatives_are_exact_for_a_known_expression():

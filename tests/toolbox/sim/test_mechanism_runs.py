@@ -31,7 +31,8 @@ SCENARIOS = {
     "three-link-arm": """
         base = "nominal"
         mechanism = "three-link-arm"
-        [circle]
+        [trajectory]
+        kind = "circle"
         centre_m = [0.4, 0.1]
         radius_m = 0.05
         rate_rad_s = 1.0
@@ -325,7 +326,7 @@ def test_a_sweep_of_masses_shares_one_initial_state_and_keeps_its_errors():
     from fivebar_smc.toolbox.sim.scenario import BUILTIN
 
     base = BUILTIN["paper"]
-    heavy = replace(base, plant=replace(base.plant, m11=base.plant.m11 * 2))
+    heavy = base.with_parameters(m11=base.plant.m11 * 2)
     a, b = run_setup(base).initial_state(), run_setup(heavy).initial_state()
     assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
     a[0][0] = 99.0  # a copy: the kept state is not changed through it

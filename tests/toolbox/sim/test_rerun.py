@@ -14,7 +14,7 @@ from fivebar_smc.toolbox.sim.experiment import rerun
 
 def test_rerun_equals_the_original_bit_for_bit(functions):
     sc = replace(BUILTIN["smooth-friction"], name="heavier", duration_s=0.8,
-                 plant=replace(BUILTIN["paper"].plant, m12=1.3))  # fmt: skip
+                 parameters=(("m12", 1.3),))  # fmt: skip
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ctrl = make_controller("tsmc", alpha=1.5, K_V=(30.0, 25.0))
@@ -23,7 +23,7 @@ def test_rerun_equals_the_original_bit_for_bit(functions):
     for name in ("theta", "dtheta", "u", "s", "F_hat"):
         assert np.array_equal(getattr(r, name), getattr(again, name), equal_nan=True), name
     assert r.provenance["integration"]["dt"] == 2.5e-4
-    assert r.provenance["scenario"]["plant"]["m12"] == 1.3
+    assert r.provenance["scenario"]["parameters"] == [["m12", 1.3]]
 
 
 def test_a_sweep_records_its_controller_base_and_seed():

@@ -5,9 +5,11 @@ from __future__ import annotations
 import math
 from dataclasses import fields
 
+import numpy as np
 import pytest
 
 from fivebar_smc.toolbox.errors import InputError
+from fivebar_smc.toolbox.sim.run_setup import run_setup
 from fivebar_smc.toolbox.sim.scenario import BUILTIN, Scenario, load_scenario, scenario_from_toml
 
 
@@ -16,11 +18,19 @@ def test_paper_defaults_are_design_section_4():
     assert s.estimate_com_scale == 0.9
     assert (s.friction.model, s.friction.coulomb_Nm, s.friction.viscous_Nms) == ("sign", 0.3, 0.7)
     assert s.disturbance.torque_Nm == (2.0, 2.0) and s.disturbance.onset_s == 3.0
-    assert s.circle.centre_m == (0.066, 0.17) and s.circle.radius_m == 0.03
-    assert math.isclose(s.circle.rate_rad_s, math.pi) and math.isclose(
-        s.circle.start_angle_rad, math.pi / 2
+    # Not set: the mechanism's own path and start (the five-bar's circle, 1 cm above its top).
+    assert s.trajectory is None and s.initial_position_m is None and s.initial_theta_rad is None
+    setup = run_setup(s)
+    circle = setup.path.circle
+    assert circle.centre_m == (0.066, 0.17) and circle.radius_m == 0.03
+    assert math.isclose(circle.rate_rad_s, math.pi) and math.isclose(
+        circle.start_angle_rad, math.pi / 2
     )
-    assert s.initial_position_m == (0.066, 0.21) and s.initial_velocity_rad_s == (0.0, 0.0)
+    assert setup.mechanism.implementation.start_position_m == (0.066, 0.21)
+    theta0, dtheta0 = setup.initial_state()
+    np.testing.assert_allclose(setup.mechanism.model(setup.p_true).fk(theta0), (0.066, 0.21),
+                               atol=1e-12)  # fmt: skip
+    assert s.initial_velocity_rad_s == (0.0, 0.0) and not dtheta0.any()
     assert (s.duration_s, s.dt_s, s.steps) == (10.0, 0.001, 10000)
 
 
@@ -57,10 +67,11 @@ def test_toml_override_changes_what_it_names_and_nothing_else(tmp_path):
     assert changed == {
         "name",
         "duration_s",
-        "plant.m11",
+        "parameters",
         "friction.coulomb_Nm",
         "disturbance.torque_Nm",
     }
+    assert s.parameters == (("m11", 0.9),)  # an old file's [plant]: the one parameter table
     assert s.name == "mine" and s.plant.m11 == 0.9 and s.disturbance.torque_Nm == (1.0, -1.0)
 
 
@@ -92,8 +103,13 @@ def test_toml_may_start_from_another_builtin(tmp_path):
         ("dt_s = 0.0", "dt_s=0.0: must be > 0"),
         ("dt_s = -0.001", "dt_s=-0.001: must be > 0"),
         ("duration_s = 0.0005", "dt_s=0.001: must not exceed duration_s=0.0005"),
-        ("[plant]\nm11 = -1.0", "parameter m11=-1.0"),
-        ("[circle]\nradius_m = 0", "circle.radius_m=0.0: must be > 0"),
+        ("[parameters]\nm11 = nan", "parameters.m11=nan: must be finite"),
+        ("[circle]\nradius_m = 0", "trajectory.radius_m=0.0: must be > 0"),
+        ("[circle]\nradius = 0.1", "circle=.*needs a table \\[circle\\] of centre_m"),
+        (
+            '[circle]\nradius_m = 0.02\n[trajectory]\nkind = "line"',
+            "circle: read only by trajectory.kind='circle', not 'line'",
+        ),
         ("duration_s = nan", "duration_s=nan: must be finite"),
         ("duration_s = = 3", "not valid TOML"),
     ],
@@ -123,5 +139,5 @@ def test_scenario_records_are_every_value_each_a_fresh_copy():
         assert first == to_record(sc)  # kept as JSON: the same values, tuples as lists
         assert scenario_from_record(first) == sc
         first["name"] = "changed by a caller"
-        first["plant"]["m11"] = -1.0
+        first["friction"]["coulomb_Nm"] = -1.0
         assert scenario_record(sc) == to_record(sc)  # what the caller changed is not kept

@@ -14,6 +14,7 @@ from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.errors import InputError, SimulationDivergedError, TheoryWarning
 from fivebar_smc.toolbox.sim.experiment import run_experiment
 from fivebar_smc.toolbox.sim.integration import Integration
+from fivebar_smc.toolbox.sim.run_setup import run_setup
 from fivebar_smc.toolbox.sim.scenario import BUILTIN
 
 RUNS = [("ifotsmc", "full-order"), ("smc", None), ("tsmc", None), ("ifotsmc-model", "full-order")]
@@ -154,14 +155,13 @@ def test_result_export_round_trip(tmp_path, functions):
 
 def _built(ctrl, sc, functions, integration=None):
     """The kept (loop, rollout) pair that run_experiment used for ``ctrl`` on ``sc``."""
-    from fivebar_smc.toolbox.sim.joint_trajectory import circle_trajectory
     from fivebar_smc.toolbox.sim.plant import five_bar_control_model, five_bar_plant
     from fivebar_smc.toolbox.sim.run_setup import run_identity
     from fivebar_smc.toolbox.sim.simulation import loop_and_rollout
 
     return loop_and_rollout(
         five_bar_plant(sc, functions), ctrl, five_bar_control_model(sc, functions),
-        trajectory=circle_trajectory(sc.circle, functions, sc.plant.vector()), steps=sc.steps,
+        trajectory=run_setup(sc, functions).trajectory, steps=sc.steps,
         integration=integration or Integration(dt=sc.dt_s), cache_key=run_identity(sc).loop(ctrl),
     )  # fmt: skip
 
@@ -189,7 +189,7 @@ def test_rollout_is_reused_within_a_process(functions):
 
 def test_a_cached_loop_runs_with_each_call_s_own_parameters(functions):
     # Regression: the build is shared by structure, the parameters must not be.
-    heavy = replace(BUILTIN["paper"], name="heavy", plant=replace(BUILTIN["paper"].plant, m11=1.2))
+    heavy = replace(BUILTIN["paper"].with_parameters(m11=1.2), name="heavy")
     run_experiment("smc", "paper", duration=1.0, functions=functions)
     cached = run_experiment("smc", heavy, duration=1.0, functions=functions)
     fresh = run_experiment(
@@ -207,7 +207,7 @@ def test_batch_equals_one_by_one_bitwise(functions):
     base = replace(BUILTIN["paper"], duration_s=2.0)
     rng = np.random.default_rng(3)
     scenarios = [
-        replace(base, name=f"s{k}", plant=replace(base.plant, m11=float(rng.uniform(0.6, 1.0))),
+        replace(base.with_parameters(m11=float(rng.uniform(0.6, 1.0))), name=f"s{k}",
                 friction=replace(base.friction, coulomb_Nm=float(rng.uniform(0, 0.3))),
                 disturbance=Disturbance(torque_Nm=(float(rng.uniform(0, 2)),) * 2, onset_s=1.0))
         for k in range(5)
@@ -287,7 +287,7 @@ def test_batches_in_the_virtual_machine_and_compiled_agree_bitwise(functions):
     ctrl = make_controller("ifotsmc")
     loop = scenario_loop(ctrl, sc, functions)
     traj = loop.trajectory
-    others = [replace(sc, plant=replace(sc.plant, m11=m)) for m in (0.7, 0.8, 0.9)]
+    others = [sc.with_parameters(m11=m) for m in (0.7, 0.8, 0.9)]
     x0s, ps = batch_inputs(ctrl, others, functions)
     staged = stage_reference(traj, sc.steps, sc.dt_s)
     ref = (staged.per_step.T, staged.end)
@@ -337,17 +337,15 @@ def test_a_corrupt_compiled_rollout_is_rebuilt(functions):
 def test_a_cached_loop_is_not_reused_for_other_link_lengths(functions):
     # The lengths are bound as constants when a loop is built; a cache key that leaves them
     # out must not make a run with other lengths reuse the first build.
-    from fivebar_smc.toolbox.dynamics.model import FiveBarModel
-    from fivebar_smc.toolbox.sim.joint_trajectory import circle_trajectory
     from fivebar_smc.toolbox.sim.plant import five_bar_control_model, five_bar_plant
     from fivebar_smc.toolbox.sim.simulation import simulate
 
     def run(l0: float, key):
-        sc = replace(BUILTIN["nominal"], plant=replace(BUILTIN["nominal"].plant, l0=l0))
+        sc = BUILTIN["nominal"].with_parameters(l0=l0)
         ctrl = make_controller("smc")
-        x0 = np.concatenate([FiveBarModel(sc.plant, functions).ik(sc.initial_position_m), [0, 0]])
+        x0 = np.concatenate([run_setup(sc, functions).initial_state()[0], [0, 0]])
         return simulate(five_bar_plant(sc, functions), ctrl, five_bar_control_model(sc, functions),
-                        trajectory=circle_trajectory(sc.circle, functions, sc.plant.vector()),
+                        trajectory=run_setup(sc, functions).trajectory,
                         x0=x0, duration=0.05, integration=Integration(dt=sc.dt_s),
                         cache_key=key)  # fmt: skip
 

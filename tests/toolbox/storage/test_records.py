@@ -52,7 +52,7 @@ def test_floats_survive_json_to_the_bit():
         ({"dt_s": "fast"}, "scenario.dt_s"),
         ({"plant": {"m99": 1.0}}, "m99"),
         ({"friction": {"model": "glue"}}, "friction.model"),
-        ({"circle": {"centre_m": [0.1]}}, "circle.centre_m"),
+        ({"circle": {"centre_m": [0.1]}}, "trajectory.centre_m"),  # an old record's circle
         ({"uncertainty": [["l0", 0.1, 0.2]]}, "l0"),
         ({"color": "red"}, "color"),
         ({"dt_s": float("nan")}, "dt_s"),

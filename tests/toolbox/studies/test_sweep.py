@@ -12,8 +12,9 @@ from fivebar_smc.toolbox.app.cli import main
 from fivebar_smc.toolbox.app.sweep_output import write_sweep
 from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.errors import InputError
-from fivebar_smc.toolbox.sim.scenario import BUILTIN, DEFAULT_UNCERTAINTY, scenario_from_toml
-from fivebar_smc.toolbox.studies.sweep import METRICS, run_sweep, sample_scenarios
+from fivebar_smc.toolbox.sim.run_setup import run_setup
+from fivebar_smc.toolbox.sim.scenario import BUILTIN, ENVIRONMENT_RANGES, scenario_from_toml
+from fivebar_smc.toolbox.studies.sweep import METRICS, run_sweep, sample_scenarios, sweep_ranges
 
 SHORT = replace(BUILTIN["paper"], duration_s=3.5, uncertainty=(("m11", 0.6, 1.0), ("coulomb_Nm", 0.0, 0.3),
                                                                 ("disturbance_Nm", 0.0, 2.0), ("onset_s", 2.5, 3.0)))  # fmt: skip
@@ -31,9 +32,15 @@ def test_sampling_is_seeded_and_inside_the_ranges():
 
 
 def test_default_ranges_cover_masses_inertias_com_friction_and_disturbance():
-    names = {n for n, *_ in DEFAULT_UNCERTAINTY}
+    base = BUILTIN["paper"]
+    ranges = sweep_ranges(base, run_setup(base))
+    names = {n for n, *_ in ranges}
     assert {"m11", "Iz22", "r12", "coulomb_Nm", "viscous_Nms", "disturbance_Nm", "onset_s"} <= names
     assert not any(n.startswith("l") for n in names)
+    # The five-bar's: +-10 % of Table 1 on every mass, inertia and centre of mass, written out.
+    table1 = base.plant.as_dict()
+    written = [(n, v * 0.9, v * 1.1) for n, v in table1.items() if not n.startswith("l")]
+    assert ranges == (*written, *ENVIRONMENT_RANGES)
 
 
 def test_toml_uncertainty_table(tmp_path):

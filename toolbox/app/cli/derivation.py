@@ -43,8 +43,6 @@ def _cmd_derive(args: argparse.Namespace) -> int:
 
 def _cmd_dynamics(args: argparse.Namespace) -> int:
     from ...dynamics.mechanism import load_mechanism
-    from ...dynamics.model import FiveBarModel, MechanismModel
-    from ...dynamics.parameters import FiveBarParameters
     from ...errors import InputError
 
     mechanism = load_mechanism(args.mechanism)
@@ -52,11 +50,7 @@ def _cmd_dynamics(args: argparse.Namespace) -> int:
         if value is not None and len(value) != mechanism.n:
             raise InputError(f"{flag} {','.join(map(repr, value))}: {mechanism.name} has "
                              f"{mechanism.n} actuated joint(s), so {mechanism.n} number(s)")  # fmt: skip
-    if mechanism.is_five_bar:
-        model = FiveBarModel(FiveBarParameters().with_com_scale(args.r_scale))
-    else:
-        p = mechanism.estimated(mechanism.defaults, args.r_scale)
-        model = MechanismModel(mechanism.functions(), p)
+    model = mechanism.model(mechanism.estimated(mechanism.defaults, args.r_scale))
     out = model.dynamics(args.theta, args.dtheta)
     if args.json:
         print(json.dumps(out))

@@ -60,17 +60,17 @@ def _provenance_file(path: Path) -> dict:
 
 
 def _with_mechanism(scenario, mechanism: str):
-    """``scenario`` on ``mechanism`` (``--mechanism``), checked now: a five-bar ``[plant]``
-    does not carry over to another mechanism, which starts from its own defaults."""
+    """``scenario`` on ``mechanism`` (``--mechanism``), checked now: the parameter table
+    (named by the scenario's mechanism) does not carry over to another mechanism, which
+    starts from its own defaults."""
     from dataclasses import replace
 
     from ...dynamics.mechanism import load_mechanism
-    from ...dynamics.parameters import FiveBarParameters
 
     load_mechanism(mechanism)  # a bad name or file: one line, exit 2, before anything runs
     if mechanism == scenario.mechanism:
         return scenario
-    return replace(scenario, mechanism=mechanism, plant=FiveBarParameters(), parameters=())
+    return replace(scenario, mechanism=mechanism, parameters=())
 
 
 def _run_parts(args: argparse.Namespace) -> tuple:
@@ -89,7 +89,7 @@ def _run_parts(args: argparse.Namespace) -> tuple:
             raise InputError(f"--from replaces {', '.join(given)}: the file names the whole run")
         return parts_of(_provenance_file(Path(args.from_file)), args.allow_import)
     scenario = load_scenario(args.scenario)
-    controller = _controller_of(args, dict(scenario.controller))
+    controller = _controller_of(args, dict(scenario.controller or ()))
     if args.mechanism is not None:
         scenario = _with_mechanism(scenario, args.mechanism)
     integration = Integration(method=args.integrator, dt=args.dt, rtol=args.rtol, atol=args.atol,

@@ -16,7 +16,7 @@ from fivebar_smc.analysis.stability import SlidingDynamics, controller_surfaces
 from fivebar_smc.analysis.summary import summarize
 
 from ...errors import InputError
-from ...sim.joint_trajectory import circle_trajectory
+from ...sim.run_setup import run_setup
 from ...sim.scenario import BUILTIN
 from ..report_tables import CHATTER_WINDOW, fmt, window_max
 from .runs import SCENARIOS, Experiments, Runs, continuity_ratios
@@ -225,8 +225,9 @@ def scale_evidence(functions: dict) -> dict[str, float]:
     """
 
     sc = BUILTIN["paper"]
-    p = sc.plant.vector()
-    s = circle_trajectory(sc.circle, functions, p).sample(np.linspace(0, 2, 201))
+    setup = run_setup(sc, functions)
+    p = setup.p_true
+    s = setup.trajectory.sample(np.linspace(0, 2, 201))
     Ms = [np.array(functions["M_a"](th, p)) for th in s["theta_d"]]
     eig = np.array([np.linalg.eigvalsh(M) for M in Ms])
     d = np.array(sc.disturbance.torque_Nm)
