@@ -31,9 +31,15 @@ from .integration import Integration
 from .joint_trajectory import validate_path
 from .mujoco_loop import simulate_mujoco
 from .result import SimulationResult
-from .run_setup import run_identity, run_setup, scenario_mechanism
+from .run_setup import run_identity, run_setup
 from .sampled_loop import SampledLoop, build_sampled_loop
-from .scenario import Scenario, load_scenario, scenario_from_record, scenario_record
+from .scenario import (
+    Scenario,
+    load_scenario,
+    scenario_from_record,
+    scenario_mechanism,
+    scenario_record,
+)
 from .simulation import check_divergence, check_memory, loop_and_rollout, signal_rows, simulate
 
 PLANTS = ("model", "mujoco")

@@ -169,6 +169,7 @@ def mechanism_control_model(
     functions: dict[str, ca.Function],
     values: np.ndarray,
     structural: tuple[int, ...] = (),
+    *,
     gravity: bool = True,
 ) -> ControlModel:
     """A controller's model of a mechanism with parameters ``values``, no friction:

@@ -17,14 +17,14 @@ import casadi as ca
 import numpy as np
 
 from ..controllers.model import ControlModel
-from ..dynamics.mechanism import Mechanism, load_mechanism, mechanism_from_text
+from ..dynamics.mechanism import Mechanism
 from ..errors import ComputationError, InputError
 from ..storage.memo import by_identity, memo
 from ..storage.records import joint_values
 from .desired_path import Trajectory
 from .joint_trajectory import JointTrajectory, desired_path
 from .plant import Plant, environment_values, mechanism_control_model, mechanism_plant
-from .scenario import Scenario
+from .scenario import Scenario, scenario_mechanism
 
 
 @dataclass(frozen=True)
@@ -89,7 +89,7 @@ class RunSetup:
         def build() -> ControlModel:
             return mechanism_control_model(self.functions, self.model_values(),
                                            self.mechanism.geometry_index,
-                                           self.mechanism.implementation.model_gravity)  # fmt: skip
+                                           gravity=self.mechanism.implementation.model_gravity)  # fmt: skip
 
         return self._kept(_PARTS, ("model", self.p_true.tobytes(), sc.estimate_com_scale), build)
 
@@ -156,20 +156,6 @@ class RunSetup:
 _INITIAL = memo("initial states", 256)
 #: Plants and models by what they are built from (:meth:`RunSetup.plant`, :meth:`RunSetup.model`).
 _PARTS = memo("plants and models", 64)
-
-
-def scenario_mechanism(sc: Scenario) -> Mechanism:
-    """The mechanism ``sc`` runs on: its ``mechanism_text`` where it holds one (a record's),
-    else the built-in or file ``sc.mechanism`` names.
-
-    Raises
-    ------
-    InputError
-        An unknown mechanism, a file that cannot be read or a description that is not valid.
-    """
-    if sc.mechanism_text is None:
-        return load_mechanism(sc.mechanism)
-    return mechanism_from_text(sc.mechanism_text, f"{sc.mechanism} (as recorded)")
 
 
 def run_setup(sc: Scenario, functions: dict | None = None) -> RunSetup:

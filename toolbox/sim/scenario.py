@@ -34,6 +34,7 @@ from typing import Literal
 
 from fivebar_smc.analysis.tracking import TRACKING_TUBE_RAD
 
+from ..dynamics.mechanism import Mechanism, load_mechanism, mechanism_from_text
 from ..dynamics.parameters import FiveBarParameters
 from ..errors import InputError
 from ..storage.memo import memo
@@ -496,8 +497,6 @@ def nominal_values(sc: Scenario) -> dict[str, float]:
     InputError
         The mechanism cannot be read, or its parameters are not valid.
     """
-    from .run_setup import scenario_mechanism  # the mechanism only where a span needs it
-
     mechanism = scenario_mechanism(sc)
     values = dict(zip(mechanism.parameter_names,
                       map(float, mechanism.values(dict(sc.parameters))), strict=True))  # fmt: skip
@@ -507,7 +506,21 @@ def nominal_values(sc: Scenario) -> dict[str, float]:
             **({"disturbance_Nm": torques.pop()} if len(torques) == 1 else {})}  # fmt: skip
 
 
-def check_uncertainty(ranges, mechanism) -> tuple[tuple[str, float, float], ...]:
+def scenario_mechanism(sc: Scenario) -> Mechanism:
+    """The mechanism ``sc`` runs on: its ``mechanism_text`` where it holds one (a record's),
+    else the built-in or file ``sc.mechanism`` names.
+
+    Raises
+    ------
+    InputError
+        An unknown mechanism, a file that cannot be read or a description that is not valid.
+    """
+    if sc.mechanism_text is None:
+        return load_mechanism(sc.mechanism)
+    return mechanism_from_text(sc.mechanism_text, f"{sc.mechanism} (as recorded)")
+
+
+def check_uncertainty(ranges, mechanism: Mechanism) -> tuple[tuple[str, float, float], ...]:
     """``ranges`` checked against what a sweep on ``mechanism`` may vary: its
     :attr:`~fivebar_smc.toolbox.dynamics.mechanism.Mechanism.uncertain_names` and the
     environment's (:data:`ENVIRONMENT_RANGES`); a length or base is refused as structural.
@@ -527,8 +540,6 @@ def _resolve_spans(sc: Scenario) -> Scenario:
     as ``[low, high]`` about the nominal value (what its records then hold)."""
     if not sc.uncertainty:
         return sc
-    from .run_setup import scenario_mechanism  # the mechanism only where ranges need it
-
     check_uncertainty([r for r in sc.uncertainty if r[1] != _RELATIVE], scenario_mechanism(sc))
     if all(lo != _RELATIVE for _, lo, _ in sc.uncertainty):
         return sc
