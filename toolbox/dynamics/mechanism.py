@@ -149,8 +149,16 @@ class Mechanism:
         return self.implementation is FIVE_BAR_CLOSED_FORM
 
     def model(self, values: np.ndarray, functions: dict | None = None) -> MechanismModel:
-        """The mechanism with parameters ``values`` (shape (n_p,)) bound, evaluated through
-        its functions (``functions``: these instead of :meth:`functions`'s)."""
+        """The mechanism with parameters bound, evaluated through its functions (its
+        initial states and ``fivebar-smc dynamics`` use it).
+
+        Parameters
+        ----------
+        values : ndarray, shape (n_p,)
+            The parameters, in the order of :attr:`parameter_names`.
+        functions : dict of str -> casadi.Function, optional
+            These functions instead of :meth:`functions`'s (e.g. those a caller holds).
+        """
         functions = functions or self.functions()
         if self._five_bar_closed_form:  # its messages name the five-bar's links
             names = dict(zip(self.parameter_names, map(float, values), strict=True))

@@ -15,13 +15,12 @@ import casadi as ca
 import numpy as np
 
 from ..controllers.model import ControlModel
+from ..dynamics.mechanism import FIVE_BAR, load_mechanism
 from ..dynamics.model import SINGULARITY_TOLERANCE
 from ..storage.records import joint_values
 from .scenario import Friction, Scenario
 
 SX = ca.SX
-#: Where the link lengths sit in the five-bar's parameter vector (l0, l11, l12, l21, l22).
-LENGTHS = (0, 1, 2, 3, 4)
 
 
 @dataclass(frozen=True)
@@ -199,7 +198,7 @@ def five_bar_plant(scenario: Scenario, functions: dict[str, ca.Function]) -> Pla
     Parameters
     ----------
     scenario : Scenario
-        Gives the true parameters (``plant``), the friction and the disturbance.
+        Gives the true parameters (``parameters`` over Table 1), the friction and the disturbance.
     functions : dict of str -> casadi.Function
         The five-bar's generated functions, e.g. from
         :func:`~fivebar_smc.toolbox.dynamics.model.load_functions`.
@@ -210,9 +209,10 @@ def five_bar_plant(scenario: Scenario, functions: dict[str, ca.Function]) -> Pla
         ``n = 2``; its ``values`` are the 17 Table-1 parameters followed by
         ``(Fc, Fv, epsilon, d1, d2, onset)``.
     """
-    return mechanism_plant(
-        scenario, functions, scenario.plant.vector(), structural=LENGTHS, serial_margin=True
-    )
+    five_bar = load_mechanism(FIVE_BAR)  # its parameters' roles and its implementation's stop
+    return mechanism_plant(scenario, functions, five_bar.values(dict(scenario.parameters)),
+                           structural=five_bar.geometry_index,
+                           serial_margin=five_bar.implementation.serial_margin)  # fmt: skip
 
 
 def five_bar_control_model(scenario: Scenario, functions: dict[str, ca.Function]) -> ControlModel:
@@ -221,7 +221,7 @@ def five_bar_control_model(scenario: Scenario, functions: dict[str, ca.Function]
     Parameters
     ----------
     scenario : Scenario
-        Gives the parameters (``plant``) and ``estimate_com_scale``.
+        Gives the parameters (``parameters`` over Table 1) and ``estimate_com_scale``.
     functions : dict of str -> casadi.Function
         The five-bar's generated functions (``mass_coriolis``).
 
@@ -231,6 +231,8 @@ def five_bar_control_model(scenario: Scenario, functions: dict[str, ca.Function]
         ``F = -M_a^-1 C_a dtheta`` and ``Q = M_a^-1`` of the estimated parameters,
         the paper's (38) without the disturbance term.
     """
-    return ControlModel.from_mass_coriolis(
-        functions["mass_coriolis"], scenario.estimated_plant().vector(), LENGTHS
-    )
+    five_bar = load_mechanism(FIVE_BAR)
+    values = five_bar.estimated(five_bar.values(dict(scenario.parameters)),
+                                scenario.estimate_com_scale)  # fmt: skip
+    return mechanism_control_model(functions, values, five_bar.geometry_index,
+                                   gravity=five_bar.implementation.model_gravity)  # fmt: skip

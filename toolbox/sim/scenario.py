@@ -296,7 +296,13 @@ class Scenario:
         return self.plant.with_com_scale(self.estimate_com_scale)
 
     def with_parameters(self, **values: float) -> Scenario:
-        """A copy whose :attr:`parameters` also set ``values`` (by the mechanism's names)."""
+        """A copy whose :attr:`parameters` also set ``values``.
+
+        Parameters
+        ----------
+        **values : float
+            Parameter values by the mechanism's names (e.g. ``m11=0.9`` on the five-bar).
+        """
         return replace(self, parameters=tuple({**dict(self.parameters), **values}.items()))
 
 
@@ -314,8 +320,10 @@ BUILTIN: dict[str, Scenario] = {
 def _override(obj: object, table: dict, prefix: str) -> object:
     hints = typing.get_type_hints(type(obj))
     names = {f.name for f in fields(obj)}
+    uncertainty = None
     if isinstance(obj, Scenario):
         table = _legacy_table(table)
+        uncertainty = table.pop("uncertainty", None)  # last: its spans read the nominal values
     changes = {}
     for key, value in table.items():
         full = f"{prefix}{key}"
@@ -324,9 +332,7 @@ def _override(obj: object, table: dict, prefix: str) -> object:
         current = getattr(obj, key)
         if key == "trajectory" and isinstance(obj, Scenario) and current is None:
             current = Trajectory()  # a table sets the fields it names, the rest their defaults
-        if key == "uncertainty" and isinstance(obj, Scenario):
-            changes[key] = _uncertainty(value)
-        elif key == "controller" and isinstance(obj, Scenario):
+        if key == "controller" and isinstance(obj, Scenario):
             if not isinstance(value, dict) or not isinstance(value.get("name"), str):
                 raise InputError(f"controller={value!r}: needs a table [controller] with name = "
                                  "\"NAME\" (or \"package.module:Class\") and its parameters")  # fmt: skip
@@ -347,11 +353,14 @@ def _override(obj: object, table: dict, prefix: str) -> object:
         else:
             changes[key] = coerce(full, value, hints[key])
     try:
-        return replace(obj, **changes)
+        out = replace(obj, **changes)
     except InputError:
         raise
     except (TypeError, ValueError) as exc:
         raise InputError(f"{prefix.rstrip('.') or 'scenario'}: {exc}") from None
+    if uncertainty is not None:
+        out = replace(out, uncertainty=_uncertainty(uncertainty, out))
+    return out
 
 
 #: The fields of an old file's ``[circle]`` table, now those of ``kind = "circle"``.
@@ -454,43 +463,65 @@ def check_ranges(
     return tuple(out)
 
 
-def _uncertainty(table: object) -> tuple[tuple[str, float, float], ...]:
+def _uncertainty(table: object, sc: Scenario) -> tuple[tuple[str, float, float], ...]:
+    """A ``[uncertainty]`` table as ranges for ``sc``: ``NAME = [low, high]``, or ``NAME = r``
+    for +-``r`` about the nominal value (:func:`relative_span`), checked against its
+    mechanism."""
     if not isinstance(table, dict):
         raise InputError(f"uncertainty={table!r}: needs a table [uncertainty] of NAME = "
                          "[low, high], or NAME = 0.1 for +-10 %")  # fmt: skip
+    nominal: dict[str, float] | None = None
     triples = []
     for name, v in table.items():
         if isinstance(v, int | float) and not isinstance(v, bool):
-            triples.append((name, *relative_span(name, v)))  # resolved in scenario_from_toml
-            continue
-        lo, hi = coerce(f"uncertainty.{name}", v, tuple[float, float])
-        triples.append((name, lo, hi))
-    # The numbers now; the names where the mechanism is known (Scenario, the sweep).
-    return check_ranges(triples, allowed=None)
+            nominal = nominal_values(sc) if nominal is None else nominal
+            triples.append((name, *relative_span(name, v, nominal)))
+        else:
+            triples.append((name, *coerce(f"uncertainty.{name}", v, tuple[float, float])))
+    return check_uncertainty(triples, scenario_mechanism(sc))
 
 
-#: A relative span, as :func:`_uncertainty` holds it until the nominal value is known: the
-#: range ``(-r, r)`` tagged by a low end below every physical one.
-_RELATIVE = -1e300
+def relative_span(name: str, r: float, nominal: dict[str, float]) -> tuple[float, float]:
+    """``(low, high)`` of ``NAME = r``: ``nominal[name] (1 -+ r)``, in order.
 
-
-def relative_span(name: str, r: object) -> tuple[float, float]:
-    """The placeholder of ``NAME = r`` (+-``r`` about the nominal value), checked.
+    Parameters
+    ----------
+    name : str
+        The parameter's or the environment's name (:func:`nominal_values`).
+    r : float
+        The relative span, in (0, 1) (0.1: +-10 %).
+    nominal : dict of str -> float
+        The nominal values, e.g. :func:`nominal_values` of the scenario.
 
     Raises
     ------
     InputError
-        ``r`` not a number in (0, 1).
+        ``r`` not in (0, 1), no nominal value of that name, or a nominal value of 0 (whose
+        relative span is empty).
     """
-    if isinstance(r, bool) or not isinstance(r, int | float) or not 0 < r < 1:
+    if not 0 < r < 1:
         raise InputError(f"uncertainty.{name}={r!r}: a relative span must be in (0, 1) "
                          "(0.1 for +-10 % about the nominal value), or give [low, high]")  # fmt: skip
-    return _RELATIVE, float(r)
+    if name not in nominal:
+        raise InputError(f"uncertainty.{name}={r!r}: no nominal value to span; allowed "
+                         f"{', '.join(nominal)}, or give [low, high]")  # fmt: skip
+    v = nominal[name]
+    if v == 0:
+        raise InputError(f"uncertainty.{name}={r!r}: its nominal value is 0, so a relative "
+                         "span is empty; give [low, high]")  # fmt: skip
+    lo, hi = sorted((v * (1 - r), v * (1 + r)))
+    return lo, hi
 
 
 def nominal_values(sc: Scenario) -> dict[str, float]:
     """The nominal value of every name a range may have: the mechanism's parameters (its
-    defaults with ``sc.parameters``) and the environment's (:data:`ENVIRONMENT_RANGES`).
+    defaults with ``sc.parameters``) and the environment's (:data:`ENVIRONMENT_RANGES`;
+    ``disturbance_Nm`` only where every joint's step is the same).
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario whose values are nominal.
 
     Raises
     ------
@@ -510,6 +541,11 @@ def scenario_mechanism(sc: Scenario) -> Mechanism:
     """The mechanism ``sc`` runs on: its ``mechanism_text`` where it holds one (a record's),
     else the built-in or file ``sc.mechanism`` names.
 
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario.
+
     Raises
     ------
     InputError
@@ -525,6 +561,13 @@ def check_uncertainty(ranges, mechanism: Mechanism) -> tuple[tuple[str, float, f
     :attr:`~fivebar_smc.toolbox.dynamics.mechanism.Mechanism.uncertain_names` and the
     environment's (:data:`ENVIRONMENT_RANGES`); a length or base is refused as structural.
 
+    Parameters
+    ----------
+    ranges : iterable of (str, float, float)
+        ``(name, low, high)``.
+    mechanism : Mechanism
+        The mechanism the ranges vary.
+
     Raises
     ------
     InputError
@@ -533,30 +576,6 @@ def check_uncertainty(ranges, mechanism: Mechanism) -> tuple[tuple[str, float, f
     structural = {mechanism.parameter_names[i] for i in mechanism.geometry_index}
     allowed = {*mechanism.uncertain_names, *(r[0] for r in ENVIRONMENT_RANGES)}
     return check_ranges(ranges, allowed, structural)
-
-
-def _resolve_spans(sc: Scenario) -> Scenario:
-    """``sc`` with its ``uncertainty`` checked against its mechanism, and each relative span
-    as ``[low, high]`` about the nominal value (what its records then hold)."""
-    if not sc.uncertainty:
-        return sc
-    check_uncertainty([r for r in sc.uncertainty if r[1] != _RELATIVE], scenario_mechanism(sc))
-    if all(lo != _RELATIVE for _, lo, _ in sc.uncertainty):
-        return sc
-    nominal = nominal_values(sc)
-    out = []
-    for name, lo, hi in sc.uncertainty:
-        if lo == _RELATIVE:
-            if name not in nominal:
-                raise InputError(f"uncertainty.{name}={hi!r}: no nominal value to span; allowed "
-                                 f"{', '.join(nominal)}, or give [low, high]")  # fmt: skip
-            v = nominal[name]
-            if v == 0:
-                raise InputError(f"uncertainty.{name}={hi!r}: its nominal value is 0, so a "
-                                 "relative span is empty; give [low, high]")  # fmt: skip
-            lo, hi = sorted((v * (1 - hi), v * (1 + hi)))
-        out.append((name, lo, hi))
-    return replace(sc, uncertainty=check_uncertainty(out, scenario_mechanism(sc)))
 
 
 def scenario_record(scenario: Scenario) -> dict:
@@ -596,7 +615,9 @@ def scenario_from_record(record: dict) -> Scenario:
     if not isinstance(record, dict):
         raise InputError(f"scenario={record!r}: needs a table of fields")
     sc = from_record(Scenario, _legacy_table(record, record=True), "scenario.")
-    return _resolve_spans(sc)  # its ranges, against its mechanism
+    if sc.uncertainty:  # its ranges' names, against its mechanism
+        check_uncertainty(sc.uncertainty, scenario_mechanism(sc))
+    return sc
 
 
 def scenario_from_toml(path: str | Path) -> Scenario:
@@ -632,7 +653,7 @@ def scenario_from_toml(path: str | Path) -> Scenario:
         and not Path(mechanism).is_absolute()
     ):
         table["mechanism"] = str(path.parent / mechanism)  # relative to the scenario file
-    return _resolve_spans(_override(BUILTIN[base_name], table, ""))
+    return _override(BUILTIN[base_name], table, "")
 
 
 def load_scenario(name_or_path: str) -> Scenario:
