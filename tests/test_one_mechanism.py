@@ -75,3 +75,21 @@ def test_the_one_place_chooses_the_implementation():
 )  # fmt: skip
 def test_the_grep_sees_each_form_of_kind_test(line):
     assert KIND_TEST.search(line)
+
+
+def test_the_five_bars_helpers_are_its_run_setup():
+    import numpy as np
+
+    from fivebar_smc.toolbox.sim.plant import five_bar_control_model, five_bar_plant
+    from fivebar_smc.toolbox.sim.run_setup import run_setup
+    from fivebar_smc.toolbox.sim.scenario import BUILTIN
+
+    sc = BUILTIN["paper"].with_parameters(m11=0.9, r21=0.05)
+    setup = run_setup(sc)
+    plant, model = five_bar_plant(sc, setup.functions), five_bar_control_model(sc, setup.functions)
+    np.testing.assert_array_equal(plant.values, setup.plant().values)
+    np.testing.assert_array_equal(model.values, setup.model().values)
+    assert plant.structural == setup.plant().structural == (0, 1, 2, 3, 4)  # the lengths
+    # r_hat = 0.9 r on the five-bar's centres of mass, the rest exact
+    np.testing.assert_array_equal(model.values[5:9], 0.9 * setup.p_true[5:9])
+    assert sc.plant.m11 == 0.9 and sc.plant.r21 == 0.05
