@@ -391,7 +391,10 @@ def _legacy_table(table: dict, record: bool = False) -> dict:
         # A record wrote all of Table 1: only what differs from it was set.
         own = {k: v for k, v in plant.items() if not (record and table1.get(k) == v)}
         given = out.get("parameters", {})
-        given = dict(given) if isinstance(given, dict) else {k: v for k, v in given}
+        try:
+            given = dict(given)  # a file's table, or a record's [[NAME, value], ...]
+        except (TypeError, ValueError):
+            raise InputError(f"parameters={given!r}: needs NAME = value pairs") from None
         out["parameters"] = {**own, **given} if not record else [[k, v] for k, v in
                                                                    {**own, **given}.items()]  # fmt: skip
     circle = out.pop("circle", None)

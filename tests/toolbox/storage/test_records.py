@@ -51,6 +51,7 @@ def test_floats_survive_json_to_the_bit():
     [
         ({"dt_s": "fast"}, "scenario.dt_s"),
         ({"plant": {"m99": 1.0}}, "m99"),
+        ({"plant": {"m11": 0.9}, "parameters": [[1, 2, 3]]}, "parameters=.*needs NAME = value"),
         ({"friction": {"model": "glue"}}, "friction.model"),
         ({"circle": {"centre_m": [0.1]}}, "trajectory.centre_m"),  # an old record's circle
         ({"uncertainty": [["l0", 0.1, 0.2]]}, "l0"),
