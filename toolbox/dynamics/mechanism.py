@@ -55,6 +55,7 @@ from .model import (
 )
 from .model import functions_key as five_bar_functions_key
 from .parameters import FiveBarParameters
+from .sympy_casadi import to_casadi
 
 _HERE = Path(__file__).resolve().parent
 #: What the generated functions of a described mechanism are made from.
@@ -212,8 +213,16 @@ class Mechanism:
             An unknown name, a value that is not finite, or a link whose length, mass or
             inertia is not > 0, or whose centre of mass leaves it, at these values.
         """
+        # Kept per description and overrides: the links' check substitutes into every link's
+        # expressions, which costs more than a run's setup otherwise does.
+        key = (self.text, self.source, tuple(sorted((overrides or {}).items())))
+        if key not in _VALUES:
+            _VALUES[key] = self._values(overrides or {})
+        return _VALUES[key].copy()
+
+    def _values(self, overrides: Mapping[str, float]) -> np.ndarray:
         values = dict(self.description.defaults)
-        for key, v in (overrides or {}).items():
+        for key, v in overrides.items():
             if key not in values:
                 raise InputError(f"parameters.{key}: not a parameter of {self.name}; allowed: "
                                  f"{', '.join(values)}")  # fmt: skip
@@ -223,18 +232,32 @@ class Mechanism:
         self._check_links(values)
         return np.array(list(values.values()), dtype=float)
 
-    def _check_links(self, values: dict[str, float]) -> None:
-        subs = {s: values[s.name] for s in self.description.linkage.parameters}
+    @functools.cached_property
+    def _links(self) -> tuple[ca.Function, tuple[tuple[str, dict[str, str]], ...]]:
+        """Every link's length, centre of mass, mass and inertia as one function of ``p``
+        (what :meth:`values` checks), and each link's key and description text."""
         fields = ("length", "com", "mass", "inertia")
-        for i, chain in enumerate(self.description.linkage.chains):
-            for k, lk in enumerate(chain.links):
-                exprs = {f: as_expression(getattr(lk, f)) for f in fields}
-                at = {f: float(e.subs(subs)) for f, e in exprs.items()}
-                try:
-                    check_link(f"chains[{i}].links[{k}]", at, {f: str(e) for f, e in exprs.items()},
-                               "at these parameters")  # fmt: skip
-                except DescriptionError as exc:
-                    raise InputError(str(exc)) from None
+        links = [(f"chains[{i}].links[{k}]", lk)
+                 for i, chain in enumerate(self.description.linkage.chains)
+                 for k, lk in enumerate(chain.links)]  # fmt: skip
+        exprs = [[as_expression(getattr(lk, f)) for f in fields] for _, lk in links]
+        p = ca.SX.sym("p", len(self.parameter_names))
+        symbols = {s: p[self.parameter_names.index(s.name)]
+                   for s in self.description.linkage.parameters}  # fmt: skip
+        flat = to_casadi([e for row in exprs for e in row], symbols)
+        shown = tuple((key, {f: str(e) for f, e in zip(fields, row, strict=True)})
+                      for (key, _), row in zip(links, exprs, strict=True))  # fmt: skip
+        return ca.Function("links", [p], [ca.vertcat(*flat)]), shown
+
+    def _check_links(self, values: dict[str, float]) -> None:
+        fn, shown = self._links
+        at = np.array(fn(list(values.values()))).reshape(-1, 4)
+        for (key, text), row in zip(shown, at, strict=True):
+            try:
+                check_link(key, dict(zip(("length", "com", "mass", "inertia"), map(float, row),
+                                         strict=True)), text, "at these parameters")  # fmt: skip
+            except DescriptionError as exc:
+                raise InputError(str(exc)) from None
 
     def estimated(self, values: np.ndarray, com_scale: float) -> np.ndarray:
         """A model's parameters: ``values`` with every centre-of-mass distance times
@@ -286,7 +309,12 @@ class Mechanism:
         )
 
     def functions_key(self) -> str:
-        """Cache key of the generated functions: the description, the sources, the versions."""
+        """Cache key of the generated functions: the description, the sources, the versions
+        (computed once per mechanism in a process: runs key their loops by it)."""
+        return self._functions_key
+
+    @functools.cached_property
+    def _functions_key(self) -> str:
         if self._five_bar_closed_form:
             return five_bar_functions_key()
         return hash_key({"what": "mechanism functions", "text": self.text, "sympy": sp.__version__,
@@ -331,6 +359,7 @@ class Mechanism:
 
 
 _LOADED = memo("generated functions of described mechanisms", 16)
+_VALUES = memo("checked parameter vectors", 256)
 _PARSED = memo("parsed mechanism descriptions", 32)
 
 
