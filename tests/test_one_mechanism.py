@@ -93,3 +93,31 @@ def test_the_five_bars_helpers_are_its_run_setup():
     # r_hat = 0.9 r on the five-bar's centres of mass, the rest exact
     np.testing.assert_array_equal(model.values[5:9], 0.9 * setup.p_true[5:9])
     assert sc.plant.m11 == 0.9 and sc.plant.r21 == 0.05
+
+
+@pytest.mark.parametrize(
+    ("name", "overrides", "match"),
+    [
+        (
+            "five-bar",
+            {"r12": 0.5},
+            r"links\[1\]\.com: 'r12' = 0\.5 at these parameters: the centre",
+        ),
+        ("five-bar", {"Iz21": -1e-3}, r"links\[0\]\.inertia: 'Iz21' = -0\.001 at these parameters"),
+        ("two-link-arm", {"l2": 0.0}, r"links\[1\]\.length: 'l2' = 0 at these parameters"),
+        ("two-link-arm", {"m1": -1.0}, r"links\[0\]\.mass: 'm1' = -1 at these parameters"),
+    ],
+)
+def test_a_mechanisms_values_are_checked_link_by_link(name, overrides, match):
+    from fivebar_smc.toolbox.dynamics.mechanism import load_mechanism
+    from fivebar_smc.toolbox.errors import InputError
+
+    mechanism = load_mechanism(name)
+    with pytest.raises(InputError, match=match):
+        mechanism.values(overrides)
+    for _ in range(2):  # a refusal is not kept
+        with pytest.raises(InputError):
+            mechanism.values(overrides)
+    good = mechanism.values()
+    good[0] = -99.0  # a copy: the kept vector does not change through it
+    assert mechanism.values()[0] == mechanism.defaults[0]
