@@ -66,7 +66,7 @@ class RunSetup:
     @functools.cached_property
     def identity(self) -> RunIdentity:
         """The run's :class:`RunIdentity` (what its loop and initial state are kept under)."""
-        return run_identity(self.scenario)
+        return _identity(self.scenario, self.mechanism, self.p_true)
 
     def plant(self) -> Plant:
         """The true plant: parameters, friction, disturbance (kept per mechanism, parameters,
@@ -238,9 +238,13 @@ class RunIdentity:
 def run_identity(sc: Scenario) -> RunIdentity:
     """The :class:`RunIdentity` of ``sc``."""
     described = scenario_mechanism(sc)
-    geometry = tuple(described.values(dict(sc.parameters))[list(described.geometry_index)])
+    return _identity(sc, described, described.values(dict(sc.parameters)))
+
+
+def _identity(sc: Scenario, mechanism: Mechanism, values: np.ndarray) -> RunIdentity:
+    geometry = tuple(values[list(mechanism.geometry_index)])
     return RunIdentity(
-        kinematics=(described.functions_key(), sc.trajectory, geometry),
+        kinematics=(mechanism.functions_key(), sc.trajectory, geometry),
         readings=(sc.friction.model, sc.friction.enters, sc.disturbance.enters),
         hardware=sc.hardware.structure(),
         horizon=(sc.duration_s, sc.dt_s, sc.sensors.noise_rad, sc.sensors.noise_seed),
