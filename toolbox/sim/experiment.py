@@ -36,7 +36,13 @@ from .prepared_run import (
 )
 from .result import SimulationResult
 from .run_plan import plan_key, store_run, stored_run
-from .scenario import Scenario, load_scenario, scenario_from_record, scenario_record
+from .scenario import (
+    Scenario,
+    load_scenario,
+    scenario_from_record,
+    scenario_mechanism,
+    scenario_record,
+)
 
 if TYPE_CHECKING:
     from .closed_loop import ClosedLoop
@@ -220,8 +226,6 @@ def run_provenance(
         Package and library versions, the git commit when run from a checkout, and
         ``controller``, ``scenario``, ``integration``, ``plant``.
     """
-    from .run_setup import scenario_mechanism
-
     mechanism = scenario_mechanism(scenario)
     return {
         **software(),
@@ -313,8 +317,6 @@ def _with_recorded_mechanism(scenario: Scenario, recorded: object) -> Scenario:
     from ..dynamics.mechanism import load_mechanism
 
     if not isinstance(recorded, dict) or scenario.mechanism_text is not None:
-        return scenario
-    if scenario.is_five_bar:  # runs its dedicated functions; its text is the built-in's record
         return scenario
     text = recorded.get("text")
     if not isinstance(text, str):
