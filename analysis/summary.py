@@ -134,13 +134,13 @@ def ee_error_units(ee_error) -> str | None:
 
 
 def windowed(result, window: tuple[float, float | None] | None):
-    """The signals of ``result`` the metrics read, restricted to the samples in ``window``
-    (``start <= t < end``); ``result`` itself when ``window`` is None."""
-    if window is None:
-        return result
+    """The signals of ``result`` the metrics read (``t``, ``u``, ``s``, ``e``, ``ee_error``,
+    ``varpi``), read once (a result's derived arrays are not computed again by each metric),
+    restricted to the samples in ``window`` (``start <= t < end``; every sample where
+    ``window`` is None)."""
     t = get_time_and(result, None, "u", None)[0]
-    keep = window_mask(t, window)
-    if not keep.any():
+    keep = slice(None) if window is None else window_mask(t, window)
+    if window is not None and not keep.any():
         select(t, t, window)  # raises, naming the window and the data's span
     fields = {}
     for name in ("u", "s", "e", "ee_error"):
@@ -201,19 +201,20 @@ def run_summary(
         "controller": result.controller,
         "surface": result.surface,
         "scenario": result.scenario,
-        "diverged": result.diverged,
+        "diverged": result.diverged_at_s is not None,
         "diverged_at_s": result.diverged_at_s,
         "divergence_reason": result.divergence_reason,
     }
     try:
-        lost = tracking_lost_at(result, tube_rad=tracking_tube_rad)
+        signals = windowed(result, None)  # the arrays every figure reads, read once
+        lost = tracking_lost_at(signals, tube_rad=tracking_tube_rad)
     except SignalError:  # no samples to judge: the metrics below say why
-        lost = None
+        signals, lost = result, None
     head.update({"tracking_lost": lost is not None, "tracking_lost_at_s": lost,
                  "tracking_tube_rad": tracking_tube_rad})  # fmt: skip
     try:
         metrics = summarize(
-            result, disturbance_onset_s=disturbance_onset_s, reach_threshold=reach_threshold
+            signals, disturbance_onset_s=disturbance_onset_s, reach_threshold=reach_threshold
         )
     except SignalError as exc:  # too little of a run (it diverged at once): say so, not a number
         metrics = {"not_measured": str(exc)}

@@ -75,7 +75,9 @@ ALLOWED: dict[str, set[str]] = {
 OPTIONAL = {"mujoco", "distributed", "dask", "numba", "jax", "rosbags"}
 #: Heavy imports a module defers to the function that needs them, so that importing it (for
 #: a name beside them, or through the summary ``simulate`` computes) stays cheap (issue 26).
-START_UP = {("analysis.stability", "sympy"), ("analysis.stability", "control")}
+START_UP = {("analysis.stability", "sympy"), ("analysis.stability", "control"),
+            # a scenario's mechanism (parsed by sympy) is loaded where its ranges are checked
+            ("toolbox.sim.scenario", "toolbox")}  # fmt: skip
 
 
 def _modules() -> dict[str, Path]:

@@ -22,14 +22,6 @@ KIND_TEST = re.compile(
     r"|mechanism\s*[!=]=\s*[\"']five-bar[\"']"
     r"|mechanism\s+(not\s+)?in\s*\([^)]*[\"']five-bar[\"']"
 )
-#: Left to the branch that makes ``export --controller`` and the sampled-data hardware loop
-#: run on any mechanism (issue 25, item 2), which removes them; nothing may be added here.
-PENDING = {
-    "toolbox/sim/experiment.py": 2,  # require_five_bar, used by export --controller only
-    "toolbox/interop/c_controller.py": 2,  # export --controller
-    "toolbox/app/cli/derivation.py": 1,  # export --mechanism with --controller
-    "toolbox/sim/scenario.py": 1,  # the hardware tables on another mechanism
-}
 
 
 def _sites() -> dict[str, list[str]]:
@@ -46,11 +38,8 @@ def _sites() -> dict[str, list[str]]:
 def test_no_stage_tests_which_mechanism_it_has():
     sites = _sites()
     stray = [line for rel, lines in sites.items()
-             if rel != THE_ONE_PLACE and rel not in PENDING for line in lines]  # fmt: skip
+             if rel != THE_ONE_PLACE for line in lines]  # fmt: skip
     assert not stray, "a branch on the mechanism's kind outside the one place:\n" + "\n".join(stray)
-    grown = {rel: len(sites.get(rel, [])) for rel in PENDING
-             if len(sites.get(rel, [])) > PENDING[rel]}  # fmt: skip
-    assert not grown, f"more kind tests than were left to the other branch: {grown}"
 
 
 def test_the_one_place_chooses_the_implementation():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import typing
 from collections.abc import Sequence
@@ -131,15 +132,16 @@ class SimulationResult:
         """Whether the run stopped early."""
         return self.diverged_at_s is not None
 
-    @property
+    @functools.cached_property
     def e(self) -> np.ndarray:
-        """Joint position error ``theta - theta_d``, shape (N, n)."""
-        return self.theta - self.theta_d
+        """Joint position error ``theta - theta_d`` (rad), shape (N, n); computed once, read-only
+        (every metric reads it)."""
+        return _read_only(self.theta - self.theta_d)
 
-    @property
+    @functools.cached_property
     def ee_error(self) -> np.ndarray:
-        """End-effector error ``P - P_d`` (m), shape (N, 2)."""
-        return self.P - self.P_d
+        """End-effector error ``P - P_d`` (m), shape (N, 2); computed once, read-only."""
+        return _read_only(self.P - self.P_d)
 
     def truncated(self, k: int, diverged_at_s: float, reason: str) -> SimulationResult:
         """The first ``k`` samples, marked as diverged there."""
@@ -221,6 +223,11 @@ class SimulationResult:
                 raise InputError(f"{where}: array {name!r} has shape {a.shape}; needs "
                                  f"({rows}, ...) like t, one row per sample")  # fmt: skip
         return cls(**arrays, **values)
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
 
 
 def _read_npz(path: Path, names: Sequence[str]) -> tuple[dict[str, np.ndarray], dict]:

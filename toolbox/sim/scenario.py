@@ -30,11 +30,10 @@ import typing
 from collections.abc import Collection
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from fivebar_smc.analysis.tracking import TRACKING_TUBE_RAD, disturbance_onset
 
-from ..dynamics.mechanism import Mechanism, load_mechanism, mechanism_from_text
 from ..dynamics.parameters import FiveBarParameters
 from ..errors import InputError
 from ..storage.memo import memo
@@ -42,6 +41,9 @@ from ..storage.reading import parse_toml, read_settings_text
 from ..storage.records import checked_number, coerce, from_record, to_record
 from .desired_path import Trajectory
 from .hardware import Actuator, Hardware, Sampling, Sensors
+
+if TYPE_CHECKING:
+    from ..dynamics.mechanism import Mechanism
 
 #: How friction and the disturbance may act on the joints (DESIGN §10).
 ENTERS = ("torque", "acceleration")
@@ -555,6 +557,10 @@ def scenario_mechanism(sc: Scenario) -> Mechanism:
     InputError
         An unknown mechanism, a file that cannot be read or a description that is not valid.
     """
+    # Here, not at the top: a description is parsed by sympy, which reading a scenario without
+    # ranges (and a planned run) does not need.
+    from ..dynamics.mechanism import load_mechanism, mechanism_from_text
+
     if sc.mechanism_text is None:
         return load_mechanism(sc.mechanism)
     return mechanism_from_text(sc.mechanism_text, f"{sc.mechanism} (as recorded)")

@@ -193,9 +193,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         print(json.dumps(summary))
         return 0
     _print_run(result, summary, args.out)
-    if result.diverged:
+    if summary["diverged"]:
         print(
-            f"fivebar-smc simulate: error: diverged at t = {result.diverged_at_s:.4g} s: {result.divergence_reason}",
+            f"fivebar-smc simulate: error: diverged at t = {summary['diverged_at_s']:.4g} s: "
+            f"{summary['divergence_reason']}",
             file=sys.stderr,
         )
         return 1
