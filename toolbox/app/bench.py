@@ -34,7 +34,7 @@ from ..dynamics.model import load_functions
 from ..dynamics.parameters import FiveBarParameters
 from ..errors import TheoryWarning
 from ..interop.c_controller import export_controller
-from ..interop.jax_loop import JaxClosedLoop, jax_available
+from ..interop.jax_loop import JaxClosedLoop, jax_available, spread_over_cores
 from ..interop.numba_loop import NumbaClosedLoop, numba_available
 from ..interop.numpy_loop import NumpyClosedLoop, reference_samples
 from ..interop.python_control import closed_loop_iosystem
@@ -541,7 +541,11 @@ def _c_step_times(ctrl, base, F, repeats: int) -> dict | None:
 
 
 #: What the peers must reproduce before they are timed: ours to this (rad, on theta).
-PEER_AGREEMENT_RAD = 1e-9
+PEER_AGREEMENT_RAD = 1e-12
+#: Issue 26's targets against the peers (printed, never asserted): one 10 s run end to end
+#: against the numba port (times faster), what our run spends outside its rollout (ms), and
+#: a batch against the best peer (times the runs per second).
+PEER_TARGETS = {"single_vs_numba": 1.4, "outside_rollout_ms": 0.3, "batch_vs_best_peer": 5.0}
 PEERS = {"numba": (numba_available, NumbaClosedLoop), "jax": (jax_available, JaxClosedLoop)}
 
 
@@ -603,63 +607,119 @@ def _our_batch(ctrl, sc, F, batch: int) -> dict:
             "scalar_s": scalar_s, "lanes_s": lanes_s, "lane_diff": lane_diff}  # fmt: skip
 
 
+def _final_difference(got: np.ndarray, want: np.ndarray) -> float:
+    """Largest difference of the final angles (rad) of runs ``got`` (rows of states) and
+    ``want`` (rows whose first entries are the angles)."""
+    return max(float(np.abs(g[:2] - w[:2]).max()) for g, w in zip(got, want, strict=True))
+
+
 def _time_peer(port, sc, ctrl, single: dict, ours: dict, repeats: int, batch: int) -> dict:
     """One peer's row: verified against our run (``single``: its ``x0``, ``refs`` and
-    ``final`` state) to :data:`PEER_AGREEMENT_RAD`, then timed on one run and on our batch
-    (``ours``: :func:`_our_batch`'s); only ``skipped`` and the agreement where it disagrees."""
+    ``final`` state) and on four runs of our batch (``ours``: :func:`_our_batch`'s) to
+    :data:`PEER_AGREEMENT_RAD`, then timed on one run (``repeats``) and on the batch; where it
+    disagrees, only ``skipped`` (with the disagreement) and the agreements so far."""
     x0, refs = single["x0"], single["refs"]
     loop_p = port(sc, ctrl.params)
-    got = loop_p.simulate(x0, refs, sc.dt_s)
-    agree = float(np.abs(got[:4] - single["final"]).max())
-    row = {"agreement_rad": agree, "compile_s": dict(loop_p.compile_s)}
+    agree = _final_difference([loop_p.simulate(x0, refs, sc.dt_s)], [single["final"]])
+    row: dict = {"agreement_rad": agree, "compile_s": dict(loop_p.compile_s)}
     if not agree <= PEER_AGREEMENT_RAD:
-        return {**row, "skipped": f"disagrees with ours by {agree:.3g} rad: not timed"}
+        return {**row, "skipped": f"one run disagrees with ours by {agree:.3g} rad "
+                f"(allowed {PEER_AGREEMENT_RAD:g}): not timed"}  # fmt: skip
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
         loop_p.simulate(x0, refs, sc.dt_s)
         times.append(time.perf_counter() - start)
-    x0s, ps = ours["x0s"], ours["ps"]
-    plants, models = ps[:23].T, ps[23:40].T
-    loop_p.simulate_batch(x0s[:, :4].T, plants[:4], models[:4], refs, sc.dt_s)  # compile
+    x0s, ps = ours["x0s"].T, ours["ps"].T
+    plants, models = ps[:, :23], ps[:, 23:40]
+    first = loop_p.simulate_batch(x0s[:4], plants[:4], models[:4], refs, sc.dt_s)  # compiles
+    row["batch_agreement_rad"] = _final_difference(first, ours["finals"][:4])
+    row["compile_s"] = dict(loop_p.compile_s)
+    if not row["batch_agreement_rad"] <= PEER_AGREEMENT_RAD:
+        return {**row, "single": _stats(times), "skipped": "its batch disagrees with ours by "
+                f"{row['batch_agreement_rad']:.3g} rad (allowed {PEER_AGREEMENT_RAD:g}): not timed"}  # fmt: skip
     start = time.perf_counter()
-    finals = loop_p.simulate_batch(x0s.T, plants, models, refs, sc.dt_s)
+    finals = loop_p.simulate_batch(x0s, plants, models, refs, sc.dt_s)
     batch_s = time.perf_counter() - start
-    batch_agree = max(
-        float(np.abs(f[:4] - o[:4]).max()) for f, o in zip(finals, ours["finals"], strict=True)
-    )
-    return {**row, "single": _stats(times), "batch_runs_per_s": batch / batch_s,
-            "batch_agreement_rad": batch_agree, "compile_s": dict(loop_p.compile_s)}  # fmt: skip
+    row["batch_agreement_rad"] = _final_difference(finals, ours["finals"])
+    return {**row, "single": _stats(times), "batch_runs_per_s": batch / batch_s}
+
+
+def _ratio(ours: float | None, peer: float | None) -> float | None:
+    return None if ours is None or peer is None else ours / peer
+
+
+def _peer_ratios(ours: dict, peers: dict) -> dict:
+    """Each timed peer's ratios (one run: its median over ours; batch: our runs per second
+    over its), and those against the issue's targets: one run against numba, the batch
+    against the best peer."""
+    ours_batch = ours["batch_lanes_runs_per_s"] or ours["batch_scalar_runs_per_s"]
+    per_peer = {
+        name: {"single": _ratio(v["single"]["median_s"], ours["single"]["median_s"]),
+               "batch": _ratio(ours_batch, v.get("batch_runs_per_s"))}
+        for name, v in peers.items() if "single" in v
+    }  # fmt: skip
+    batches = {k: v["batch_runs_per_s"] for k, v in peers.items() if "batch_runs_per_s" in v}
+    best = max(batches, key=batches.get, default=None)
+    return {
+        "per_peer": per_peer,
+        "single_vs_numba": per_peer.get("numba", {}).get("single"),
+        "best_batch_peer": best,
+        "batch_vs_best_peer": None if best is None else ours_batch / batches[best],
+        "outside_rollout_ms": (ours["single"]["median_s"] - ours["rollout"]["median_s"]) * 1e3,
+    }
 
 
 def _peers_lines(ours: dict, peers: dict, ratios: dict, batch: int, repeats: int) -> list[str]:
-    """The printed lines of :func:`bench_peers`, from its figures."""
+    """The printed lines of :func:`bench_peers`, from its figures: every ratio with both
+    of its figures, and the issue's targets (:data:`PEER_TARGETS`)."""
+    t = PEER_TARGETS
+    one, roll = ours["single"], ours["rollout"]
+    ours_batch = ours["batch_lanes_runs_per_s"] or ours["batch_scalar_runs_per_s"]
     lines = [
         f"One 10 s run of ARBFNN-IFOTSMC (full-order) on `paper`, and a batch of {batch} sampled plants "
-        f"(final states only, {os.cpu_count()} cores); min / median of {repeats}:",
-        f"  ours, end to end             {ours['single']['min_s'] * 1e3:7.2f} / {ours['single']['median_s'] * 1e3:7.2f} ms "
-        f"(target <= 7 ms; rollout alone {ours['rollout']['min_s'] * 1e3:.2f} / {ours['rollout']['median_s'] * 1e3:.2f} ms)",
+        f"(final states only, {os.cpu_count()} cores); one run: min / median of {repeats}:",
+        f"  ours, end to end             {one['min_s'] * 1e3:7.2f} / {one['median_s'] * 1e3:7.2f} ms "
+        f"(rollout alone {roll['min_s'] * 1e3:.2f} / {roll['median_s'] * 1e3:.2f} ms; outside it "
+        f"{ratios['outside_rollout_ms']:.2f} ms, target <= {t['outside_rollout_ms']:g} ms)",
         f"  ours, batch, scalar C        {ours['batch_scalar_runs_per_s']:7.1f} runs/s",
     ]
     if ours["batch_lanes_runs_per_s"] is not None:
         lines.append(f"  ours, batch, {lane_isa()} lanes      {ours['batch_lanes_runs_per_s']:7.1f} runs/s "
-                     f"(target >= 600; within {ours['lanes_vs_scalar_rad']:.2g} rad of the scalar path)")  # fmt: skip
+                     f"(within {ours['lanes_vs_scalar_rad']:.2g} rad of the scalar path)")  # fmt: skip
     for name, v in peers.items():
-        if "single" not in v:
+        if "skipped" in v:
             lines.append(f"  {name}: skipped: {v['skipped']}")
             continue
-        compile_text = ", ".join(f"{k} {t:.2f} s" for k, t in v["compile_s"].items())
-        lines.append(
-            f"  {name:5s} one run {v['single']['min_s'] * 1e3:7.2f} / {v['single']['median_s'] * 1e3:7.2f} ms, "
-            f"batch {v['batch_runs_per_s']:7.1f} runs/s (agrees to {v['agreement_rad']:.2g} rad, batch "
-            f"{v['batch_agreement_rad']:.2g}; compile {compile_text})"
-        )
-    if ratios["single_vs_fastest_peer"] is not None:
-        lines.append(
-            f"  ours against the fastest peer: one run x{ratios['single_vs_fastest_peer']:.2f} faster "
-            f"(target >= 1.3), batch x{ratios['batch_vs_fastest_peer']:.2f} (target >= 2)"
-        )
+        compile_text = ", ".join(f"{k} {s:.2f} s" for k, s in v["compile_s"].items())
+        r = ratios["per_peer"][name]
+        lines += [
+            f"  {name:5s} one run {v['single']['min_s'] * 1e3:7.2f} / {v['single']['median_s'] * 1e3:7.2f} ms: "
+            f"ours {one['median_s'] * 1e3:.2f} ms against its {v['single']['median_s'] * 1e3:.2f} ms (medians), x{r['single']:.2f}",
+            f"        batch {v['batch_runs_per_s']:7.1f} runs/s: ours {ours_batch:.1f} against its "
+            f"{v['batch_runs_per_s']:.1f} runs/s, x{r['batch']:.2f}",
+            f"        agrees with ours to {v['agreement_rad']:.2g} rad (one run), {v['batch_agreement_rad']:.2g} rad "
+            f"(batch); compile {compile_text}" + (f"; devices {v['devices']}" if "devices" in v else ""),
+        ]  # fmt: skip
+    single, best = ratios["single_vs_numba"], ratios["batch_vs_best_peer"]
+    lines.append(
+        "  targets: one run against numba "
+        + ("(not timed)" if single is None else f"x{single:.2f}") + f" (target >= x{t['single_vs_numba']:g}); "
+        + "batch against the best peer "
+        + ("(none timed)" if best is None else f"({ratios['best_batch_peer']}) x{best:.2f}")
+        + f" (target >= x{t['batch_vs_best_peer']:g})"
+    )  # fmt: skip
     return lines
+
+
+def _jax_devices(spread: bool) -> str:
+    """How many devices the JAX batch ran on, and why."""
+    import jax
+
+    how = (
+        "one per core, set by the bench" if spread else "XLA_FLAGS as found, or JAX already started"
+    )
+    return f"{jax.device_count()} ({how})"
 
 
 def _bench_peers(repeats: int, batch: int, progress: ProgressFn) -> dict:
@@ -676,6 +736,8 @@ def _bench_peers(repeats: int, batch: int, progress: ProgressFn) -> dict:
     progress(2, n, f"ours: a batch of {batch} sampled plants (scalar, then lanes)")
     mine = _our_batch(ctrl, sc, F, batch)
 
+    # As a JAX user with a batch would: one XLA device per core (before JAX starts).
+    spread = spread_over_cores()
     peers = {}
     for i, (name, (available, port)) in enumerate(PEERS.items(), 3):
         progress(i, n, f"peer: {name}")
@@ -683,21 +745,15 @@ def _bench_peers(repeats: int, batch: int, progress: ProgressFn) -> dict:
             peers[name] = {"skipped": f"{name} is not installed (pip install '.[bench]')"}
             continue
         peers[name] = _time_peer(port, sc, ctrl, single, mine, repeats, batch)
+        if name == "jax":
+            peers[name]["devices"] = _jax_devices(spread)
 
     progress(n, n, "ratios")
     lanes_s = mine["lanes_s"]
     ours = {"single": _stats(ends), "rollout": _stats(rolls), "batch_scalar_runs_per_s": batch / mine["scalar_s"],
             "batch_lanes_runs_per_s": None if lanes_s is None else batch / lanes_s,
             "lanes": lane_isa(), "lanes_vs_scalar_rad": mine["lane_diff"]}  # fmt: skip
-    timed = {k: v for k, v in peers.items() if "single" in v}
-    best_single = min((v["single"]["min_s"] for v in timed.values()), default=None)
-    best_batch = max((v["batch_runs_per_s"] for v in timed.values()), default=None)
-    our_batch = ours["batch_lanes_runs_per_s"] or ours["batch_scalar_runs_per_s"]
-    ratios = {
-        "single_vs_fastest_peer": None
-        if best_single is None
-        else best_single / ours["single"]["min_s"],
-        "batch_vs_fastest_peer": None if best_batch is None else our_batch / best_batch,
-    }
-    return {"ours": ours, "peers": peers, "ratios": ratios, "batch": batch, "repeats": repeats,
+    ratios = _peer_ratios(ours, peers)
+    return {"ours": ours, "peers": peers, "ratios": ratios, "targets": PEER_TARGETS,
+            "agreement_required_rad": PEER_AGREEMENT_RAD, "batch": batch, "repeats": repeats,
             "lines": _peers_lines(ours, peers, ratios, batch, repeats)}  # fmt: skip

@@ -3,13 +3,17 @@
 ARBFNN-IFOTSMC with the full-order surface on a scenario's five-bar: the closed
 loop of :mod:`~fivebar_smc.toolbox.interop.numpy_loop` (the same state, law,
 adaptive laws, fixed RK4 steps and sampled references: the same equations),
-written as a JAX user would: float64; the dynamics from the sympy derivation by
-``sympy.lambdify(..., "jax")``; a run is ``jax.jit`` of a ``jax.lax.scan`` over the
+written as a JAX user would: float64; a run is ``jax.jit`` of a ``jax.lax.scan`` over the
 steps. A batch is the same step on arrays whose last axis is the runs, so every
-operation of a step acts on a contiguous vector of runs, compiled as one program.
-That is what ``jax.vmap(..., in_axes=-1, out_axes=-1)`` of a run would be, except
-that vmap puts the batch axis first for the 2 x 2 products (batched ``dot``s), which
-measured about 1.15 times slower (1000 runs of 2000 steps on 2 cores).
+operation of a step acts on a contiguous vector of runs, compiled as one program,
+split over the devices when there are several (:func:`spread_over_cores`). That is
+what ``jax.vmap(..., in_axes=-1, out_axes=-1)`` of a run would be, written out.
+
+The algebra is our generated step's, as a competent user writes it: the dynamics from
+:mod:`~fivebar_smc.toolbox.interop.peer_algebra` (``M_a`` and ``C_a`` in the sines and
+cosines of the actuated angles, no ``atan2``, the parameter-only values prepared once
+per run, before the steps), the 2 x 2 products and solve written out, the network's
+layer from two ``exp``.
 
 JAX is optional (the ``bench`` extra): it is imported only inside the functions
 that use it, and :func:`jax_available` says whether it can be.
@@ -22,16 +26,16 @@ to 64-bit floats and integers, not only this module's.
 from __future__ import annotations
 
 import importlib.util
+import os
+import sys
 import time
 
 import numpy as np
-import sympy as sp
-
-from fivebar_smc.derivation.models import five_bar, five_bar_kinematics
 
 from ..controllers.ifotsmc import IFOTSMCParams
 from ..sim.plant import environment_values
 from ..sim.scenario import Scenario
+from .peer_algebra import activations, dynamics_source, rbf_constants
 
 #: Length of a plant's parameter vector: the 17 physical parameters, then (Fc, Fv, eps, d1, d2, onset).
 PLANT_SIZE = 23
@@ -50,20 +54,63 @@ def jax_available() -> bool:
     return all(importlib.util.find_spec(name) is not None for name in ("jax", "jaxlib"))
 
 
-def _jax_dynamics() -> dict[str, object]:
-    """The passive angles, ``M_a`` and ``C_a`` as JAX functions by ``sympy.lambdify``.
+def spread_over_cores(cores: int | None = None) -> bool:
+    """Ask XLA for one CPU device per core, so that :meth:`JaxClosedLoop.simulate_batch`
+    splits its runs over them (XLA runs one program's elementwise loops on one thread).
 
-    The arguments are those of :func:`~fivebar_smc.toolbox.dynamics.checks.sympy_backend`
-    (the 17 parameters last), each of one shape ``runs``; ``M_a`` and ``C_a`` return
-    arrays of shape (2, 2, *runs), ``passive`` a list of two.
+    Sets ``--xla_force_host_platform_device_count`` in ``XLA_FLAGS``, which JAX reads when
+    it starts: a process-wide setting, and only possible before JAX is imported.
+
+    Parameters
+    ----------
+    cores : int, optional
+        Devices to ask for; default ``os.cpu_count()``.
+
+    Returns
+    -------
+    bool
+        Whether the setting will take effect: False when JAX is already imported or
+        ``XLA_FLAGS`` already sets the device count (left as it is).
     """
-    linkage, kin = five_bar().derive(), five_bar_kinematics()
-    q, params = list(linkage.q), list(linkage.parameters)
-    return {
-        "passive": sp.lambdify([*kin.theta_a, *params], list(kin.passive), "jax", cse=True),
-        "M_a": sp.lambdify([*q, *params], linkage.M_a, "jax", cse=True),
-        "C_a": sp.lambdify([*q, *linkage.dtheta_a, *params], linkage.C_a, "jax", cse=True),
-    }
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "jax" in sys.modules or "xla_force_host_platform_device_count" in flags:
+        return False
+    n = cores or os.cpu_count() or 1
+    os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
+    return True
+
+
+def _over_devices(*arrays: np.ndarray) -> tuple:
+    """``arrays`` (runs on the last axis) split along the runs over JAX's devices, when
+    there are several and they divide the runs evenly; else as they are."""
+    import jax
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    devices = jax.devices()
+    if len(devices) < 2 or arrays[0].shape[-1] % len(devices):
+        return arrays
+    mesh = Mesh(np.array(devices), ("runs",))
+    return tuple(
+        jax.device_put(a, NamedSharding(mesh, PartitionSpec(*[None] * (a.ndim - 1), "runs")))
+        for a in arrays
+    )
+
+
+def _jax_dynamics() -> dict[str, object]:
+    """The plant's and the model's ``prepare`` and ``evaluate`` as JAX-traceable functions.
+
+    From :func:`~fivebar_smc.toolbox.interop.peer_algebra.dynamics_source` with ``sqrt``
+    bound to ``jax.numpy.sqrt``: ``"plant"`` and ``"plant_prepare"`` give ``M_a`` and
+    ``C_a``, ``"model"`` and ``"model_prepare"`` ``M_a`` alone.
+    """
+    import jax.numpy as jnp
+
+    out = {}
+    for name, coriolis in (("plant", True), ("model", False)):
+        namespace = {"sqrt": jnp.sqrt}
+        exec(compile(dynamics_source(coriolis), f"<jax_loop.{name}>", "exec"), namespace)
+        out[name], out[f"{name}_prepare"] = namespace["evaluate"], namespace["prepare"]
+    return out
 
 
 def _final_state_function(friction_model: str, cp: IFOTSMCParams):
@@ -79,76 +126,69 @@ def _final_state_function(friction_model: str, cp: IFOTSMCParams):
 
     f = _jax_dynamics()
     k = cp.rbf.nodes
-    centres = cp.rbf.centres()
+    rbf = rbf_constants(cp)
+    inv_gamma, inv_kappa = 1.0 / cp.gamma, 1.0 / cp.kappa
 
     def along_runs(a, runs):
         return jnp.broadcast_to(a.reshape(a.shape + (1,) * len(runs)), a.shape + runs)
 
-    def matvec(A, v):
-        # A (n, m, *runs) times v (m, *runs): `@` would take the last two axes as the matrix.
-        return (A * v[None]).sum(axis=1)
-
-    def solve2(M, b):
-        # Cramer's rule, elementwise over the runs; jnp.linalg.solve wants the runs first and
-        # factorises each 2 x 2 matrix by a LAPACK call (slower than the three products).
-        # M_a is well conditioned in the workspace.
-        det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
-        return jnp.stack([M[1, 1] * b[0] - M[0, 1] * b[1], M[0, 0] * b[1] - M[1, 0] * b[0]]) / det
-
     def sig(v, mu):
         return jnp.sign(v) * jnp.abs(v) ** mu
 
-    def q_of(theta, p):
-        pas = f["passive"](theta[0], theta[1], *p)
-        return theta[0], pas[0], theta[1], pas[1]
+    def times(m, v):
+        # A 2 x 2 matrix given row-major (four arrays of runs) times v (2, *runs).
+        return jnp.stack([m[0] * v[0] + m[1] * v[1], m[2] * v[0] + m[3] * v[1]])
 
-    def acceleration(t, theta, dtheta, tau, plant):
-        p, (fc, fv, eps), d, onset = plant[:17], plant[17:20], plant[20:22], plant[22]
-        q = q_of(theta, p)
-        M = f["M_a"](*q, *p)
-        C = f["C_a"](*q, dtheta[0], dtheta[1], *p)
+    def friction(w, fc, fv, eps):
         # The friction model is structure (fixed per build), its values are data.
         if friction_model == "sign":
-            fr = fc * jnp.sign(dtheta) + fv * dtheta
-        elif friction_model == "tanh":
-            fr = fc * jnp.tanh(dtheta / eps) + fv * dtheta
-        else:
-            fr = jnp.zeros_like(dtheta)
-        dist = jnp.where(t >= onset, d, 0.0)
-        return solve2(M, tau + dist - matvec(C, dtheta) - fr)
+            return fc * jnp.sign(w) + fv * w
+        if friction_model == "tanh":
+            return fc * jnp.tanh(w / eps) + fv * w
+        return jnp.zeros_like(w)
 
-    def rhs(t, x, ref, plant, model):
+    def rhs(t, x, ref, env, hp, hm):
         runs = x.shape[1:]
         theta, dtheta = x[0:2], x[2:4]
         F_hat, u_sw, Pi_hat = x[4:6], x[6 + 2 * k : 8 + 2 * k], x[8 + 2 * k :]
         W_T = x[6 : 6 + 2 * k].reshape(2, k, *runs)  # theta_hat is column-major: rows of W^T
         ref = along_runs(ref, runs)
-        th_d, dth_d, ddth_d = ref[0:2], ref[2:4], ref[4:6]
-        e, de = theta - th_d, dtheta - dth_d
+        e, de = theta - ref[0:2], dtheta - ref[2:4]
         term = cp.omega2 * sig(de, cp.mu2) + cp.omega1 * sig(e, cp.mu1)
-        M_hat = f["M_a"](*q_of(theta, model), *model)
-        u = -matvec(M_hat, F_hat - ddth_d + term + u_sw)  # (22), (23) full-order
-        dd = acceleration(t, theta, dtheta, u, plant)
-        s = dd - ddth_d + term
-        z = jnp.concatenate([e, de, th_d, dth_d, ddth_d])
-        c = centres.reshape(centres.shape + (1,) * len(runs))
-        psi = jnp.exp(-jnp.sum((z[None] - c) ** 2, axis=1) / (2 * cp.rbf.width**2))
+        # One sine and cosine of each actuated angle serve the model and the plant.
+        sc = (jnp.sin(theta[0]), jnp.cos(theta[0]), jnp.sin(theta[1]), jnp.cos(theta[1]))
+        u = -times(f["model"](*sc, dtheta[0], dtheta[1], hm), F_hat - ref[4:6] + term + u_sw)
+        m = f["plant"](*sc, dtheta[0], dtheta[1], hp)  # M_a, then C_a, row-major
+        b = (u + jnp.where(t >= env[5], env[3:5], 0.0) - times(m[4:], dtheta)
+             - friction(dtheta, env[0], env[1], env[2]))  # fmt: skip
+        inv_det = 1.0 / (m[0] * m[3] - m[1] * m[2])  # the 2 x 2 solve written out
+        dd = jnp.stack(
+            [(m[3] * b[0] - m[1] * b[1]) * inv_det, (m[0] * b[1] - m[2] * b[0]) * inv_det]
+        )
+        s = dd - ref[4:6] + term
+        z = jnp.concatenate([e, de, ref])  # (e, de, theta_d, dtheta_d, ddtheta_d)
+        psi = jnp.stack(
+            activations(rbf, jnp.sum(z * z, axis=0), jnp.sum(z, axis=0), jnp.exp, jnp.clip)
+        )
         return jnp.concatenate([
             dtheta, dd,
-            matvec(W_T, psi),  # (18)
-            (s[:, None] * psi[None]).reshape(2 * k, *runs) / cp.kappa,  # (26), column-major
+            (W_T * psi[None]).sum(axis=1),  # (18)
+            (s[:, None] * psi[None]).reshape(2 * k, *runs) * inv_kappa,  # (26), column-major
             (Pi_hat + cp.varpi) * jnp.sign(s),  # (24)
-            jnp.abs(s) / cp.gamma,  # (25)
+            jnp.abs(s) * inv_gamma,  # (25)
         ])  # fmt: skip
 
     def final(x0, refs, plant, model, dt):
+        # The parameter-only values once per run, outside the steps.
+        env, hp, hm = plant[17:], f["plant_prepare"](plant[:17]), f["model_prepare"](model)
+
         def step(x, inputs):
             i, (r0, rh, r1) = inputs
             t = i * dt
-            k1 = rhs(t, x, r0, plant, model)
-            k2 = rhs(t + dt / 2, x + dt / 2 * k1, rh, plant, model)
-            k3 = rhs(t + dt / 2, x + dt / 2 * k2, rh, plant, model)
-            k4 = rhs(t + dt, x + dt * k3, r1, plant, model)
+            k1 = rhs(t, x, r0, env, hp, hm)
+            k2 = rhs(t + dt / 2, x + dt / 2 * k1, rh, env, hp, hm)
+            k3 = rhs(t + dt / 2, x + dt / 2 * k2, rh, env, hp, hm)
+            k4 = rhs(t + dt, x + dt * k3, r1, env, hp, hm)
             return x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), None
 
         steps = jnp.arange(refs.shape[0], dtype=jnp.float64)
@@ -212,8 +252,15 @@ class JaxClosedLoop:
         self.plant_values = np.concatenate([scenario.plant.vector(), environment_values(scenario)])
         self.model_values = scenario.estimated_plant().vector()
         self.compile_s: dict[str, float] = {}
-        # One function serves both methods: the batch only adds a trailing axis of runs.
-        self._final = jax.jit(_final_state_function(scenario.friction.model, params))
+        final = _final_state_function(scenario.friction.model, params)
+        # The batch is the run vmapped over a trailing axis of runs (x0 (nx, B), plant
+        # (23, B), model (17, B)); the path and the step are shared.
+        self._jitted = {
+            "simulate": jax.jit(final),
+            "simulate_batch": jax.jit(
+                jax.vmap(final, in_axes=(-1, None, -1, -1, None), out_axes=-1)
+            ),
+        }
         self._compiled: dict[tuple, object] = {}
 
     def _call(self, name: str, *args: np.ndarray) -> np.ndarray:
@@ -221,7 +268,7 @@ class JaxClosedLoop:
         key = (name, *(a.shape for a in args))
         if key not in self._compiled:
             start = time.perf_counter()
-            self._compiled[key] = self._final.lower(*args).compile()
+            self._compiled[key] = self._jitted[name].lower(*args).compile()
             self.compile_s[name] = time.perf_counter() - start
         return np.asarray(self._compiled[key](*args))
 
@@ -296,7 +343,9 @@ class JaxClosedLoop:
             if a.shape != (b, n):
                 raise ValueError(f"{name}: shape {a.shape}, expected (B, {n}) with one B")
         # Transposed copies put the runs on the last, contiguous axis.
-        x0_t, plants_t, models_t = (np.ascontiguousarray(a.T) for a in (x0s, plants, models))
+        x0_t, plants_t, models_t = _over_devices(
+            *(np.ascontiguousarray(a.T) for a in (x0s, plants, models))
+        )
         out = self._call("simulate_batch", x0_t, self._refs(refs), plants_t, models_t,
                          np.float64(dt))  # fmt: skip
         return out.T

@@ -2,11 +2,13 @@
 
 A port of :mod:`fivebar_smc.toolbox.interop.numpy_loop` (ARBFNN-IFOTSMC with the
 full-order surface on a scenario's five-bar, DESIGN §5) as a numba user would write
-it: the same arithmetic in scalar loops under ``@njit``, fixed RK4 steps over the
-desired path given as data (:func:`~fivebar_smc.toolbox.interop.numpy_loop.reference_samples`).
-The dynamics (the passive angles, ``M_a`` and ``C_a``) are the sympy derivation's
-expressions, printed as Python source after common-subexpression elimination and
-compiled by numba; nothing comes from CasADi.
+it, with the algebra of our generated step: scalar loops under ``@njit`` with nothing
+allocated in a step, fixed RK4 steps over the desired path given as data
+(:func:`~fivebar_smc.toolbox.interop.numpy_loop.reference_samples`), the 2 x 2 solve
+written out, the network's layer from two ``exp``, and the dynamics from
+:mod:`~fivebar_smc.toolbox.interop.peer_algebra` (the sympy derivation's ``M_a`` and
+``C_a`` in the sines and cosines of the actuated angles, the parameter-only values
+prepared once per run); nothing comes from CasADi. A batch is ``prange`` over the runs.
 
 numba is optional (the ``bench`` extra) and imported only when a loop is built.
 """
@@ -15,17 +17,14 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 
 import numpy as np
-import sympy as sp
-from sympy.printing.pycode import PythonCodePrinter
-
-from fivebar_smc.derivation.models import five_bar, five_bar_kinematics
 
 from ..controllers.ifotsmc import IFOTSMCParams
 from ..sim.plant import environment_values
 from ..sim.scenario import Scenario
+from .peer_algebra import dynamics_source, rbf_constants
 
 #: The friction models the plant knows, as the integer the compiled right-hand side branches on.
 FRICTION_CODES = {"none": 0, "sign": 1, "tanh": 2}
@@ -48,106 +47,80 @@ def numba_available() -> bool:
     return True
 
 
-def _scalar_source(name: str, args: Sequence[str], unpack: Sequence[str], exprs: list) -> str:
-    """Python source of ``def name(*args, p)`` returning ``exprs`` flattened, as floats.
-
-    ``unpack`` names ``p``'s entries in order (the sympy symbols' names); the
-    expressions are reduced by ``sympy.cse`` first, as ``lambdify(cse=True)`` does
-    for the NumPy loop, and printed with ``math`` functions for numba.
-    """
-    printer = PythonCodePrinter({"fully_qualified_modules": True})
-    shared, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_x"))
-    outputs = [e for r in reduced for e in (r if isinstance(r, sp.MatrixBase) else [r])]
-    lines = [f"def {name}({', '.join([*args, 'p'])}):"]
-    lines += [f"    {s} = p[{i}]" for i, s in enumerate(unpack)]
-    lines += [f"    {sym} = {printer.doprint(e)}" for sym, e in shared]
-    lines.append(f"    return ({', '.join(printer.doprint(e) for e in outputs)},)")
-    return "\n".join(lines) + "\n"
-
-
 def _dynamics(njit: Callable) -> dict[str, Callable]:
-    """The five-bar's passive angles, ``M_a`` and ``C_a`` (row-major) as njit functions.
+    """The plant's and the model's ``prepare`` and ``evaluate`` as njit functions.
 
-    ``passive(theta11, theta21, p) -> (theta12, theta22)``,
-    ``M_a(theta11, theta12, theta21, theta22, p) -> (M00, M01, M10, M11)``,
-    ``C_a(theta11, theta12, theta21, theta22, dtheta11, dtheta21, p) -> (C00, ..., C11)``;
-    ``p`` the 17 parameters of :data:`fivebar_smc.derivation.FIVE_BAR_PARAMETER_NAMES`.
+    From :func:`~fivebar_smc.toolbox.interop.peer_algebra.dynamics_source`: ``"plant"``
+    and ``"plant_prepare"`` give ``M_a`` and ``C_a``, ``"model"`` and ``"model_prepare"``
+    ``M_a`` alone (the law needs no Coriolis matrix).
     """
-    linkage, kin = five_bar().derive(), five_bar_kinematics()
-    names = [str(s) for s in linkage.parameters]
-    q, dq = [str(s) for s in linkage.q], [str(s) for s in linkage.dtheta_a]
-    sources = {
-        "passive": _scalar_source(
-            "passive", [str(s) for s in kin.theta_a], names, list(kin.passive)
-        ),
-        "M_a": _scalar_source("M_a", q, names, [linkage.M_a]),
-        "C_a": _scalar_source("C_a", [*q, *dq], names, [linkage.C_a]),
-    }
     out = {}
-    for name, source in sources.items():
-        namespace = {"math": math}
+    for name, coriolis in (("plant", True), ("model", False)):
+        namespace = {"sqrt": math.sqrt}
+        source = dynamics_source(coriolis)
         exec(compile(source, f"<numba_loop.{name}>", "exec"), namespace)
-        out[name] = njit(namespace[name])
+        out[name] = njit(namespace["evaluate"])
+        out[f"{name}_prepare"] = njit(namespace["prepare"])
     return out
 
 
-def _kernels(friction: int) -> dict[str, Callable]:
-    """The compiled closed loop for one friction model: ``simulate`` and ``simulate_batch``.
+def _kernels(friction: int, rbf: tuple) -> dict[str, Callable]:
+    """The compiled closed loop for one friction model and network: ``simulate`` and
+    ``simulate_batch``.
 
-    Built per loop (the friction model and the dynamics are compile-time constants of
-    the closures); numba compiles each on its first call.
+    Built per loop (the friction model, the network's shape and the dynamics are
+    compile-time constants of the closures); numba compiles each on its first call.
     """
     from numba import njit, prange
 
-    rhs = _rhs_kernel(njit, friction)
-    simulate, simulate_batch = _rk4_kernels(njit, prange, rhs)
+    dyn = _dynamics(njit)
+    rhs = _rhs_kernel(njit, friction, rbf, dyn)
+    simulate, simulate_batch = _rk4_kernels(njit, prange, rhs, dyn)
     return {"simulate": simulate, "simulate_batch": simulate_batch}
 
 
-def _rhs_kernel(njit: Callable, friction: int) -> Callable:
+def _rhs_kernel(njit: Callable, friction: int, rbf: tuple, dyn: dict) -> Callable:
     """The closed loop's right-hand side as an njit function, for one friction model
-    (:data:`FRICTION_CODES`, a compile-time constant of the closure).
+    (:data:`FRICTION_CODES`) and network (:func:`rbf_constants`), compile-time constants.
 
-    ``rhs(t, x, ref, p, env, p_hat, gains, centres, out)`` writes ``dx/dt`` into ``out``
+    ``rhs(t, x, ref, hp, env, hm, gains, psi, out)`` writes ``dx/dt`` into ``out``
     (shape ``(nx,)``): ``x`` the state of :class:`NumbaClosedLoop`, ``ref`` the desired
-    ``(theta_d, dtheta_d, ddtheta_d)`` at ``t`` (rad, rad/s, rad/s², shape ``(6,)``), ``p``
-    and ``p_hat`` the plant's and the model's 17 parameters, ``env`` ``(Fc, Fv, epsilon, d1,
-    d2, onset)``, ``gains`` the law's, ``centres`` the RBF nodes' (shape ``(k, 10)``).
+    ``(theta_d, dtheta_d, ddtheta_d)`` at ``t`` (rad, rad/s, rad/s², shape ``(6,)``), ``hp``
+    and ``hm`` the plant's and the model's prepared values (``prepare(p)``), ``env``
+    ``(Fc, Fv, epsilon, d1, d2, onset)``, ``gains`` the law's, ``psi`` scratch of one entry
+    per node. Nothing is allocated.
     """
-    dyn = _dynamics(njit)
-    passive, mass, coriolis = dyn["passive"], dyn["M_a"], dyn["C_a"]
+    plant, model = dyn["plant"], dyn["model"]
+    shared, scale, n_in, line, mid, spacing, g = rbf
+    k = line.size
 
     @njit
     def sig(v, mu):
-        return np.sign(v) * np.abs(v) ** mu
+        return np.sign(v) * abs(v) ** mu
 
     @njit
-    def rhs(t, x, ref, p, env, p_hat, gains, centres, out):
+    def rhs(t, x, ref, hp, env, hm, gains, psi, out):
         # x = (theta, dtheta, F_hat, theta_hat column-major (k x 2), u_sw, Pi_hat);
-        # ref = (theta_d, dtheta_d, ddtheta_d). Written out per joint in NumpyClosedLoop.rhs's
-        # order of operations, so that the two round alike.
-        omega1, omega2, mu1, mu2, varpi, gamma, kappa, width = gains
-        k = centres.shape[0]
+        # ref = (theta_d, dtheta_d, ddtheta_d).
+        omega1, omega2, mu1, mu2, varpi, inv_gamma, inv_kappa = gains
         sw, pi = 6 + 2 * k, 8 + 2 * k
         th1, th2, w1, w2 = x[0], x[1], x[2], x[3]
         e1, e2 = th1 - ref[0], th2 - ref[1]
         de1, de2 = w1 - ref[2], w2 - ref[3]
         term1 = omega2 * sig(de1, mu2) + omega1 * sig(e1, mu1)
         term2 = omega2 * sig(de2, mu2) + omega1 * sig(e2, mu1)
+        # One sine and cosine of each actuated angle serve the model and the plant.
+        s11, c11, s21, c21 = math.sin(th1), math.cos(th1), math.sin(th2), math.cos(th2)
 
-        # (22), (23) full-order: u = -M_hat (F_hat - ddtheta_d + term + u_sw), the model's M_a
-        # at its own passive angles.
-        h12, h22 = passive(th1, th2, p_hat)
-        a00, a01, a10, a11 = mass(th1, h12, th2, h22, p_hat)
+        # (22), (23) full-order: u = -M_hat (F_hat - ddtheta_d + term + u_sw).
+        a00, a01, a10, a11 = model(s11, c11, s21, c21, w1, w2, hm)
         v1 = x[4] - ref[4] + term1 + x[sw]
         v2 = x[5] - ref[5] + term2 + x[sw + 1]
         u1 = -(a00 * v1 + a01 * v2)
         u2 = -(a10 * v1 + a11 * v2)
 
         # The plant: M_a dd = tau + d - C_a dtheta - f(dtheta).
-        q12, q22 = passive(th1, th2, p)
-        m00, m01, m10, m11 = mass(th1, q12, th2, q22, p)
-        c00, c01, c10, c11 = coriolis(th1, q12, th2, q22, w1, w2, p)
+        m00, m01, m10, m11, c00, c01, c10, c11_ = plant(s11, c11, s21, c21, w1, w2, hp)
         fc, fv, eps = env[0], env[1], env[2]
         if friction == 1:
             f1 = fc * np.sign(w1) + fv * w1
@@ -159,68 +132,88 @@ def _rhs_kernel(njit: Callable, friction: int) -> Callable:
             f1 = f2 = 0.0
         d1, d2 = (env[3], env[4]) if t >= env[5] else (0.0, 0.0)
         b1 = u1 + d1 - (c00 * w1 + c01 * w2) - f1
-        b2 = u2 + d2 - (c10 * w1 + c11 * w2) - f2
-        det = m00 * m11 - m01 * m10  # a 2 x 2 solve by hand: LAPACK's call costs more
-        dd1 = (m11 * b1 - m01 * b2) / det
-        dd2 = (m00 * b2 - m10 * b1) / det
+        b2 = u2 + d2 - (c10 * w1 + c11_ * w2) - f2
+        inv_det = 1.0 / (m00 * m11 - m01 * m10)  # the 2 x 2 solve written out
+        dd1 = (m11 * b1 - m01 * b2) * inv_det
+        dd2 = (m00 * b2 - m10 * b1) * inv_det
 
         s1 = dd1 - ref[4] + term1
         s2 = dd2 - ref[5] + term2
         out[0], out[1], out[2], out[3] = w1, w2, dd1, dd2
-        # (18) F_hat_dot = theta_hat^T Psi and (26) theta_hat_dot = Psi s^T / kappa, one node at
-        # a time: Psi_i = exp(-|z - c_i|^2 / (2 width^2)), z = (e, de, theta_d, dtheta_d, ddtheta_d).
-        z = (e1, e2, de1, de2, ref[0], ref[1], ref[2], ref[3], ref[4], ref[5])
+        # Psi from |z|^2 and sum z, z = (e, de, theta_d, dtheta_d, ddtheta_d): rbf_constants.
+        squares = e1 * e1 + e2 * e2 + de1 * de1 + de2 * de2
+        total = e1 + e2 + de1 + de2
+        for j in range(6):
+            squares += ref[j] * ref[j]
+            total += ref[j]
+        if shared:
+            c = line[mid]
+            psi[mid] = math.exp(scale * (squares - 2 * c * total + n_in * c * c))
+            beta = min(max(scale * (2 * n_in * c * spacing - 2 * spacing * total), -700.0), 700.0)
+            up = math.exp(beta)
+            down = 1.0 / up
+            for j in range(1, max(mid, k - 1 - mid) + 1):
+                if mid + j < k:
+                    psi[mid + j] = psi[mid + j - 1] * (up * g[j])
+                if mid - j >= 0:
+                    psi[mid - j] = psi[mid - j + 1] * (down * g[j])
+        else:
+            for j in range(k):
+                c = line[j]
+                psi[j] = math.exp(scale * (squares - 2 * c * total + n_in * c * c))
+        # (18) F_hat_dot = theta_hat^T Psi and (26) theta_hat_dot = Psi s^T / kappa.
         f_hat1 = f_hat2 = 0.0
-        for i in range(k):
-            r2 = 0.0
-            for j in range(10):
-                r2 += (z[j] - centres[i, j]) ** 2
-            psi = math.exp(-r2 / (2 * width**2))
-            f_hat1 += x[6 + i] * psi
-            f_hat2 += x[6 + k + i] * psi
-            out[6 + i] = psi * s1 / kappa
-            out[6 + k + i] = psi * s2 / kappa
+        for j in range(k):
+            f_hat1 += x[6 + j] * psi[j]
+            f_hat2 += x[6 + k + j] * psi[j]
+            out[6 + j] = psi[j] * s1 * inv_kappa
+            out[6 + k + j] = psi[j] * s2 * inv_kappa
         out[4], out[5] = f_hat1, f_hat2
         out[sw] = (x[pi] + varpi) * np.sign(s1)  # (24)
         out[sw + 1] = (x[pi + 1] + varpi) * np.sign(s2)
-        out[pi] = abs(s1) / gamma  # (25)
-        out[pi + 1] = abs(s2) / gamma
+        out[pi] = abs(s1) * inv_gamma  # (25)
+        out[pi + 1] = abs(s2) * inv_gamma
 
     return rhs
 
 
-def _rk4_kernels(njit: Callable, prange: Callable, rhs: Callable) -> tuple[Callable, Callable]:
+def _rk4_kernels(njit: Callable, prange: Callable, rhs: Callable, dyn: dict) -> tuple:
     """``simulate`` (fixed RK4 steps of ``rhs`` over the desired path given per step) and
     ``simulate_batch`` (``simulate`` over runs in parallel), as njit functions; see
-    :meth:`NumbaClosedLoop.simulate` and :meth:`NumbaClosedLoop.simulate_batch`."""
+    :meth:`NumbaClosedLoop.simulate` and :meth:`NumbaClosedLoop.simulate_batch`. The
+    parameter-only values are prepared once per run and the work arrays allocated once
+    per run, none in the steps."""
+    plant_prepare, model_prepare = dyn["plant_prepare"], dyn["model_prepare"]
 
     @njit
-    def simulate(x0, refs, dt, p, env, p_hat, gains, centres):
+    def simulate(x0, refs, dt, p, env, p_hat, gains, k):
+        hp, hm = plant_prepare(p), model_prepare(p_hat)
         n = x0.size
         x, xs = x0.copy(), np.empty(n)
-        k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+        k1, k2, k3, k4, psi = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(k)
+        half, sixth = dt / 2, dt / 6
         for step in range(refs.shape[0]):
             t = step * dt
-            rhs(t, x, refs[step, 0], p, env, p_hat, gains, centres, k1)
+            rhs(t, x, refs[step, 0], hp, env, hm, gains, psi, k1)
             for i in range(n):
-                xs[i] = x[i] + dt / 2 * k1[i]
-            rhs(t + dt / 2, xs, refs[step, 1], p, env, p_hat, gains, centres, k2)
+                xs[i] = x[i] + half * k1[i]
+            rhs(t + half, xs, refs[step, 1], hp, env, hm, gains, psi, k2)
             for i in range(n):
-                xs[i] = x[i] + dt / 2 * k2[i]
-            rhs(t + dt / 2, xs, refs[step, 1], p, env, p_hat, gains, centres, k3)
+                xs[i] = x[i] + half * k2[i]
+            rhs(t + half, xs, refs[step, 1], hp, env, hm, gains, psi, k3)
             for i in range(n):
                 xs[i] = x[i] + dt * k3[i]
-            rhs(t + dt, xs, refs[step, 2], p, env, p_hat, gains, centres, k4)
+            rhs(t + dt, xs, refs[step, 2], hp, env, hm, gains, psi, k4)
             for i in range(n):
-                x[i] = x[i] + dt / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i])
+                x[i] = x[i] + sixth * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i])
         return x
 
     @njit(parallel=True)
-    def simulate_batch(x0s, plants, models, refs, dt, gains, centres):
+    def simulate_batch(x0s, plants, models, refs, dt, gains, k):
         out = np.empty_like(x0s)
         for b in prange(x0s.shape[0]):
             p, env = plants[b, :N_PARAMETERS], plants[b, N_PARAMETERS:]
-            out[b] = simulate(x0s[b], refs, dt, p, env, models[b], gains, centres)
+            out[b] = simulate(x0s[b], refs, dt, p, env, models[b], gains, k)
         return out
 
     return simulate, simulate_batch
@@ -268,17 +261,18 @@ class NumbaClosedLoop:
         if not scenario.as_torques:
             raise ValueError("the numba port applies friction and the disturbance as torques")
         self.sc, self.cp = scenario, params
-        self._kernels = _kernels(FRICTION_CODES[scenario.friction.model])
+        self._kernels = _kernels(FRICTION_CODES[scenario.friction.model], rbf_constants(params))
         self.p = scenario.plant.vector()
         self.env = environment_values(scenario)  # (Fc, Fv, epsilon, d1, d2, onset)
         self.p_hat = scenario.estimated_plant().vector()
-        # One tuple of floats: numba types it once, whatever the fields' Python types.
+        # One tuple of floats: numba types it once, whatever the fields' Python types; the
+        # divisions by gamma and kappa as products by their reciprocals, as in our step.
         self.gains = tuple(
             float(v)
             for v in (params.omega1, params.omega2, params.mu1, params.mu2, params.varpi,
-                      params.gamma, params.kappa, params.rbf.width)
+                      1.0 / params.gamma, 1.0 / params.kappa)
         )  # fmt: skip
-        self.centres = np.ascontiguousarray(params.rbf.centres(), float)
+        self.nodes = params.rbf.nodes
         self.nx = 10 + 2 * params.rbf.nodes
         self.compile_s: dict[str, float] = {}
 
@@ -325,7 +319,7 @@ class NumbaClosedLoop:
         """
         x0, refs = self._states(x0, 1), self._refs(refs)
         return self._call("simulate", x0, refs, float(dt), self.p, self.env, self.p_hat,
-                          self.gains, self.centres)  # fmt: skip
+                          self.gains, self.nodes)  # fmt: skip
 
     def simulate_batch(
         self, x0s: np.ndarray, plants: np.ndarray, models: np.ndarray, refs: np.ndarray, dt: float
@@ -366,4 +360,4 @@ class NumbaClosedLoop:
                 f"and ({b}, {N_PARAMETERS})"
             )
         return self._call("simulate_batch", x0s, plants, models, refs, float(dt), self.gains,
-                          self.centres)  # fmt: skip
+                          self.nodes)  # fmt: skip

@@ -46,15 +46,17 @@ def test_building_turns_on_float64(loop):
     assert jax.config.jax_enable_x64
 
 
+@pytest.mark.slow  # XLA compiles the scan
 def test_jax_single_run_agrees_with_ours(functions, ctrl, loop, refs):
     r = run_experiment(ctrl, SCENARIO, functions=functions)
     x = loop.simulate(_x0(r, ctrl), refs, SCENARIO.dt_s)
     assert x.shape == (loop.nx,)
-    assert np.abs(x[:2] - r.theta[-1]).max() <= 1e-9  # measured 0 rad
-    assert np.abs(x[2:4] - r.dtheta[-1]).max() <= 1e-9  # measured 3.6e-16 rad/s
+    assert np.abs(x[:2] - r.theta[-1]).max() <= 1e-12  # measured 1.1e-16 rad
+    assert np.abs(x[2:4] - r.dtheta[-1]).max() <= 1e-12  # measured 3.1e-16 rad/s
     assert loop.compile_s["simulate"] > 0
 
 
+@pytest.mark.slow  # XLA compiles the batch
 def test_jax_batch_agrees_with_ours(functions, ctrl, loop, refs):
     # Four plants with the link masses scaled by 0.9 to 1.1: each run its own plant and model.
     p = SCENARIO.plant
@@ -70,8 +72,8 @@ def test_jax_batch_agrees_with_ours(functions, ctrl, loop, refs):
     assert xs.shape == (4, loop.nx)
     theta = np.array([r.theta[-1] for r in ours])
     dtheta = np.array([r.dtheta[-1] for r in ours])
-    assert np.abs(xs[:, :2] - theta).max() <= 1e-9  # measured 4.4e-16 rad
-    assert np.abs(xs[:, 2:4] - dtheta).max() <= 1e-9  # measured 4.4e-16 rad/s
+    assert np.abs(xs[:, :2] - theta).max() <= 1e-12  # measured 4.4e-16 rad
+    assert np.abs(xs[:, 2:4] - dtheta).max() <= 1e-12  # measured 4.4e-16 rad/s
     assert loop.compile_s["simulate_batch"] > 0
 
 

@@ -37,23 +37,24 @@ def test_numba_is_reported_available():
     assert numba_available()
 
 
+@pytest.mark.slow  # numba compiles the loop: 5-20 s each
 @pytest.mark.parametrize("scenario", ["paper", "nominal", "smooth-friction"])
 def test_numba_loop_agrees_with_ours(functions, paper_loop, scenario):
-    # Sign, no and tanh friction over 1 s: measured at most 1.1e-16 (rad and rad/s).
+    # Sign, no and tanh friction over 1 s.
     sc = replace(BUILTIN[scenario], duration_s=1.0)
     ctrl = make_controller("ifotsmc")
     r = run_experiment(ctrl, sc, functions=functions)
     loop = paper_loop if scenario == "paper" else NumbaClosedLoop(sc, ctrl.params)
     x = loop.simulate(_x0(ctrl, r), _refs(sc, functions), sc.dt_s)
     assert x.shape == (loop.nx,)
-    assert np.abs(x[:2] - r.theta[-1]).max() <= 1e-9
-    assert np.abs(x[2:4] - r.dtheta[-1]).max() <= 1e-9
+    assert np.abs(x[:2] - r.theta[-1]).max() <= 1e-12
+    assert np.abs(x[2:4] - r.dtheta[-1]).max() <= 1e-12
     assert loop.compile_s["simulate"] > 0
 
 
+@pytest.mark.slow  # numba compiles the parallel loop
 def test_numba_batch_agrees_with_ours_per_plant(functions, paper_loop):
-    # Four plants (masses and friction values +-10 %) in one parallel call over 1 s:
-    # measured at most 1.1e-16 rad and 4.4e-16 rad/s.
+    # Four plants (masses and friction values +-10 %) in one parallel call over 1 s.
     base = replace(BUILTIN["paper"], duration_s=1.0)
     ctrl = make_controller("ifotsmc")
     rng = np.random.default_rng(3)
@@ -72,8 +73,8 @@ def test_numba_batch_agrees_with_ours_per_plant(functions, paper_loop):
     xs = paper_loop.simulate_batch(x0s, plants, models, _refs(base, functions), base.dt_s)
     assert xs.shape == (4, paper_loop.nx)
     for x, r in zip(xs, ours, strict=True):
-        assert np.abs(x[:2] - r.theta[-1]).max() <= 1e-9
-        assert np.abs(x[2:4] - r.dtheta[-1]).max() <= 1e-9
+        assert np.abs(x[:2] - r.theta[-1]).max() <= 1e-12
+        assert np.abs(x[2:4] - r.dtheta[-1]).max() <= 1e-12
     assert paper_loop.compile_s["simulate_batch"] > 0
 
 
