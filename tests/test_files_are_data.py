@@ -30,9 +30,11 @@ FORBIDDEN_MODULES = {"pickle", "cPickle", "dill", "cloudpickle", "marshal", "she
 
 #: The only exceptions, each with why it is safe.
 ALLOWED = {
-    # The bench's numba peer compiles Python source that it prints itself from the derived
-    # sympy expressions (printer.doprint of our own objects); no outside text reaches it.
+    # The bench's numba and JAX peers compile Python source that peer_algebra prints itself
+    # from the derived sympy expressions (printer.doprint of our own objects); no outside
+    # text reaches it.
     ("toolbox/interop/numba_loop.py", "exec"),
+    ("toolbox/interop/jax_loop.py", "exec"),
 }
 
 

@@ -9,8 +9,19 @@ from pathlib import Path
 
 import pytest
 
-README = Path(__file__).resolve().parent.parent / "README.md"
+ROOT = Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
 BLOCKS = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+
+
+def test_ci_installs_as_the_readme_says():
+    # The README's first command is CI's: the same extras (with `bench`, so that the numba
+    # and JAX ports' tests run in CI rather than skip).
+    first = re.search(r"```bash\n(.*?)\n", README.read_text()).group(1)
+    installs = [line for line in (ROOT / ".ci" / "run").read_text().splitlines()
+                if "pip install" in line and not line.startswith("#")]  # fmt: skip
+    assert installs == [first]
+    assert '".[test,bench]"' in first
 
 
 def test_readme_has_examples():

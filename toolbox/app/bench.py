@@ -652,7 +652,7 @@ def _ratio(ours: float | None, peer: float | None) -> float | None:
 def _peer_ratios(ours: dict, peers: dict) -> dict:
     """Each timed peer's ratios (one run: its median over ours; batch: our runs per second
     over its), and those against the issue's targets: one run against numba, the batch
-    against the best peer."""
+    against the best peer, and our run's time outside its rollout (ms, median over runs)."""
     ours_batch = ours["batch_lanes_runs_per_s"] or ours["batch_scalar_runs_per_s"]
     per_peer = {
         name: {"single": _ratio(v["single"]["median_s"], ours["single"]["median_s"]),
@@ -666,7 +666,7 @@ def _peer_ratios(ours: dict, peers: dict) -> dict:
         "single_vs_numba": per_peer.get("numba", {}).get("single"),
         "best_batch_peer": best,
         "batch_vs_best_peer": None if best is None else ours_batch / batches[best],
-        "outside_rollout_ms": (ours["single"]["median_s"] - ours["rollout"]["median_s"]) * 1e3,
+        "outside_rollout_ms": ours["outside_rollout_ms"],
     }
 
 
@@ -681,7 +681,7 @@ def _peers_lines(ours: dict, peers: dict, ratios: dict, batch: int, repeats: int
         f"(final states only, {os.cpu_count()} cores); one run: min / median of {repeats}:",
         f"  ours, end to end             {one['min_s'] * 1e3:7.2f} / {one['median_s'] * 1e3:7.2f} ms "
         f"(rollout alone {roll['min_s'] * 1e3:.2f} / {roll['median_s'] * 1e3:.2f} ms; outside it "
-        f"{ratios['outside_rollout_ms']:.2f} ms, target <= {t['outside_rollout_ms']:g} ms)",
+        f"{ratios['outside_rollout_ms']:.2f} ms median, target <= {t['outside_rollout_ms']:g} ms)",
         f"  ours, batch, scalar C        {ours['batch_scalar_runs_per_s']:7.1f} runs/s",
     ]
     if ours["batch_lanes_runs_per_s"] is not None:
@@ -750,7 +750,10 @@ def _bench_peers(repeats: int, batch: int, progress: ProgressFn) -> dict:
 
     progress(n, n, "ratios")
     lanes_s = mine["lanes_s"]
-    ours = {"single": _stats(ends), "rollout": _stats(rolls), "batch_scalar_runs_per_s": batch / mine["scalar_s"],
+    # What a run spends outside its rollout (inputs, result, provenance): per run, then the median.
+    outside_ms = statistics.median(e - r for e, r in zip(ends, rolls, strict=True)) * 1e3
+    ours = {"single": _stats(ends), "rollout": _stats(rolls), "outside_rollout_ms": outside_ms,
+            "batch_scalar_runs_per_s": batch / mine["scalar_s"],
             "batch_lanes_runs_per_s": None if lanes_s is None else batch / lanes_s,
             "lanes": lane_isa(), "lanes_vs_scalar_rad": mine["lane_diff"]}  # fmt: skip
     ratios = _peer_ratios(ours, peers)

@@ -71,7 +71,14 @@ def _kernels(friction: int, rbf: tuple) -> dict[str, Callable]:
     Built per loop (the friction model, the network's shape and the dynamics are
     compile-time constants of the closures); numba compiles each on its first call.
     """
-    from numba import njit, prange
+    import numba
+    from numba import prange
+
+    def njit(fn=None, **options):
+        # Floating-point division as IEEE (inf, nan), as in C, rather than Python's
+        # ZeroDivisionError: no test and branch before every division.
+        options.setdefault("error_model", "numpy")
+        return numba.njit(**options) if fn is None else numba.njit(fn, **options)
 
     dyn = _dynamics(njit)
     rhs = _rhs_kernel(njit, friction, rbf, dyn)

@@ -60,7 +60,7 @@ def test_a_port_that_disagrees_is_not_timed_and_says_by_how_much(error, batch_er
 
 def _figures():
     ours = {"single": {"min_s": 0.0065, "median_s": 0.0070}, "rollout": {"min_s": 0.0062, "median_s": 0.0063},
-            "batch_scalar_runs_per_s": 300.0, "batch_lanes_runs_per_s": 1500.0, "lanes": "avx2",
+            "outside_rollout_ms": 0.7, "batch_scalar_runs_per_s": 300.0, "batch_lanes_runs_per_s": 1500.0, "lanes": "avx2",
             "lanes_vs_scalar_rad": 1e-13}  # fmt: skip
     peer = {"agreement_rad": 2e-14, "batch_agreement_rad": 3e-14, "compile_s": {"simulate": 1.0}}
     peers = {
@@ -89,7 +89,7 @@ def test_lines_print_each_ratio_with_both_figures_and_the_targets():
     text = "\n".join(bench._peers_lines(ours, peers, bench._peer_ratios(ours, peers), 1000, 7))
     assert "ours 7.00 ms against its 8.60 ms (medians), x1.23" in text
     assert "ours 1500.0 against its 295.0 runs/s, x5.08" in text
-    assert "outside it 0.70 ms, target <= 0.3 ms" in text
+    assert "outside it 0.70 ms median, target <= 0.3 ms" in text
     assert "one run against numba x1.23 (target >= x1.4)" in text
     assert "batch against the best peer (jax) x5.08 (target >= x5)" in text
 
