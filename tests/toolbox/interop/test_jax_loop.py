@@ -88,3 +88,48 @@ def test_jax_loop_refuses_the_printed_surface_and_bad_shapes(ctrl, loop, refs):
         loop.simulate_batch(
             np.zeros((2, loop.nx)), np.zeros((3, 23)), np.zeros((2, 17)), refs, 1e-3
         )
+
+
+def test_spreading_over_cores_is_refused_once_jax_has_started(loop):
+    # XLA reads its device count when JAX starts: too late here, and said so.
+    from fivebar_smc.toolbox.interop.jax_loop import spread_over_cores
+
+    assert not spread_over_cores(2)
+
+
+_TWO_DEVICES = """
+import sys
+import numpy as np
+from dataclasses import replace
+from fivebar_smc.toolbox.controllers import make_controller
+from fivebar_smc.toolbox.interop.jax_loop import JaxClosedLoop, spread_over_cores
+from fivebar_smc.toolbox.sim.scenario import BUILTIN
+
+assert spread_over_cores(2)
+import jax
+
+sc = replace(BUILTIN["paper"], duration_s=0.02)
+loop = JaxClosedLoop(sc, make_controller("ifotsmc").params)
+refs = np.zeros((sc.steps, 3, 6))
+x0 = np.zeros(loop.nx)
+x0[:2] = (2.46, 0.68)
+xs = loop.simulate_batch(np.tile(x0, (4, 1)), np.tile(loop.plant_values, (4, 1)),
+                         np.tile(loop.model_values, (4, 1)), refs, sc.dt_s)
+one = loop.simulate(x0, refs, sc.dt_s)
+print(jax.device_count(), float(np.abs(xs - one).max()))
+"""
+
+
+@pytest.mark.slow  # a fresh process compiles the batch over two devices
+def test_a_batch_split_over_two_devices_equals_single_runs(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    r = subprocess.run([sys.executable, "-c", _TWO_DEVICES], capture_output=True, text=True,
+                       env=env, cwd=tmp_path, timeout=600)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    devices, difference = r.stdout.split()
+    assert devices == "2"
+    assert float(difference) <= 1e-12
