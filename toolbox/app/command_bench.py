@@ -10,6 +10,7 @@ minutes: they are timed with ``every=True`` (``bench cli --all``) only.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import statistics
@@ -17,7 +18,6 @@ import subprocess
 import sys
 import tempfile
 import textwrap
-import time
 from pathlib import Path
 
 from .progress import ProgressFn, no_progress
@@ -42,18 +42,35 @@ _ROOT = Path(__file__).resolve().parents[2]
 
 
 def timed_process(argv: list[str], *, cwd: Path, env: dict[str, str]) -> tuple[float, int, int]:
-    """Run ``argv`` to its end: ``(wall s, peak resident bytes, exit code)``.
+    """Run ``argv`` in ``cwd`` to its end: ``(wall s, peak resident bytes, exit code)``.
 
-    The wall time is from the start of the process to its exit; the memory is the
-    process's own peak (``os.wait4``), not its parent's.
+    The wall time is from the start of the process to its exit. The memory is the process's
+    own peak (``os.wait4``). A small launcher interpreter starts it and measures both: a
+    process forked from this one (the bench, with the toolbox loaded) would count this
+    process's pages in its peak.
     """
-    start = time.perf_counter()
-    proc = subprocess.Popen(argv, cwd=cwd, env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)  # fmt: skip
-    _, status, usage = os.wait4(proc.pid, 0)
-    wall = time.perf_counter() - start
-    proc.returncode = os.waitstatus_to_exitcode(status)  # reaped here, not by Popen
-    return wall, usage.ru_maxrss * 1024, proc.returncode
+    out = subprocess.run([sys.executable, "-c", _LAUNCHER, str(cwd), *argv], env=env,
+                         capture_output=True, text=True, check=True)  # fmt: skip
+    wall, peak, code = json.loads(out.stdout)
+    return float(wall), int(peak), int(code)
+
+
+#: Forks, runs ``argv[2:]`` in the folder ``argv[1]`` with its output discarded, and prints
+#: ``[wall s, peak resident bytes, exit code]`` of that process.
+_LAUNCHER = """\
+import json, os, sys, time
+start = time.perf_counter()
+pid = os.fork()
+if pid == 0:
+    os.chdir(sys.argv[1])
+    null = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(null, 1)
+    os.dup2(null, 2)
+    os.execvp(sys.argv[2], sys.argv[2:])
+_, status, usage = os.wait4(pid, 0)
+print(json.dumps([time.perf_counter() - start, usage.ru_maxrss * 1024,
+                  os.waitstatus_to_exitcode(status)]))
+"""
 
 
 def _command() -> list[str]:

@@ -1,0 +1,31 @@
+"""``bench cli``'s measure: a whole process's wall time, its own peak memory and exit code."""
+
+import sys
+
+from fivebar_smc.toolbox.app.command_bench import timed_process
+
+
+def test_a_process_is_timed_with_its_own_peak_memory_and_exit_code(tmp_path):
+    # A child that holds 200 MiB: its peak says so; one that holds nothing is far below.
+    big = [
+        sys.executable,
+        "-c",
+        "import sys; b = bytearray(200 * 2**20); b[::4096] = b'x' * len(b[::4096]); sys.exit(3)",
+    ]
+    small = [sys.executable, "-c", "pass"]
+    wall, peak, code = timed_process(big, cwd=tmp_path, env={})
+    assert code == 3 and wall > 0
+    assert 200 * 2**20 <= peak < 400 * 2**20
+    _, peak_small, code_small = timed_process(small, cwd=tmp_path, env={})
+    assert code_small == 0 and peak_small < 100 * 2**20
+
+
+def test_the_process_runs_in_the_given_folder(tmp_path):
+    argv = [
+        sys.executable,
+        "-c",
+        "import pathlib, sys; sys.exit(0 if pathlib.Path('here').exists() else 5)",
+    ]
+    assert timed_process(argv, cwd=tmp_path, env={})[2] == 5
+    (tmp_path / "here").write_text("")
+    assert timed_process(argv, cwd=tmp_path, env={})[2] == 0
