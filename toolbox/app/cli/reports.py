@@ -28,6 +28,9 @@ def _cmd_report(args: argparse.Namespace) -> int:
         print(f"  tuned comparison: {n} tuning run(s) recomputed, the others read from the cache")
         print(f"  beyond the five-bar: {result['beyond_recomputed']} run(s) recomputed, the others "
               "read from the cache")  # fmt: skip
+        print(f"  beyond the five-bar, sweeps and tunings: {result['beyond_sweeps_recomputed']} "
+              f"sweep(s) and {result['beyond_tuning_recomputed']} tuning run(s) recomputed, the "
+              "others read from the cache")  # fmt: skip
         print(f"  long horizons: {result['long_horizons_recomputed']} row(s) recomputed, the "
               "others read from the cache")  # fmt: skip
         for c in result["claims"]:

@@ -105,8 +105,8 @@ def build_report(
     dict
         ``path``, ``written`` (False: the file held the same report but for its stamp, and
         was left as it was), ``seconds``, ``figures`` (names), ``claims``,
-        ``tuning_recomputed``, ``beyond_recomputed``, ``long_horizons_recomputed``,
-        ``mujoco_recomputed``.
+        ``tuning_recomputed``, ``beyond_recomputed``, ``beyond_sweeps_recomputed``,
+        ``beyond_tuning_recomputed``, ``long_horizons_recomputed``, ``mujoco_recomputed``.
 
     Raises
     ------
@@ -143,5 +143,7 @@ def build_report(
     return {"path": str(path), "written": written, "seconds": seconds, "figures": sorted(names.values()),
             "claims": [c.__dict__ for c in findings.claims], "tuning_recomputed": ex.fair.recomputed,
             "beyond_recomputed": ex.beyond.recomputed,
+            "beyond_sweeps_recomputed": ex.beyond_studies.sweeps_recomputed,
+            "beyond_tuning_recomputed": ex.beyond_studies.tunings_recomputed,
             "long_horizons_recomputed": ex.long.recomputed,
             "mujoco_recomputed": ex.mujoco_recomputed}  # fmt: skip

@@ -7,7 +7,7 @@ section, each section of the background studies left out where it did not run.
 
 from __future__ import annotations
 
-from .. import fair_comparison, hardware_matrix, long_horizons, other_mechanisms
+from .. import beyond_studies, fair_comparison, hardware_matrix, long_horizons, other_mechanisms
 from ..report_tables import (
     ci_text,
     fmt,
@@ -272,6 +272,8 @@ def _background_sections(ex: Experiments, fig: dict[str, str]) -> list[str]:
         lines += fair_comparison.render(ex.fair, ex.duration)
     if ex.beyond is not None:
         lines += other_mechanisms.render(ex.beyond)
+    if ex.beyond_studies is not None:
+        lines += beyond_studies.render(ex.beyond_studies, ex.duration)
     if ex.long is not None:
         lines += long_horizons.render(ex.long, fig["long_horizons"])
     return lines

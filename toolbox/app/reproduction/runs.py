@@ -26,7 +26,7 @@ from ...sim.integration import Integration
 from ...sim.result import SimulationResult
 from ...sim.scenario import BUILTIN, Disturbance, scenario_record
 from ...studies.sweep import SweepResult, run_sweep, sweep_chunk
-from .. import fair_comparison, hardware_matrix, long_horizons, other_mechanisms
+from .. import beyond_studies, fair_comparison, hardware_matrix, long_horizons, other_mechanisms
 from ..derivation_report import checks_entry
 from ..laws import PAPER_LAWS
 from ..progress import ProgressFn, no_progress
@@ -211,6 +211,8 @@ class Experiments:
         :func:`~fivebar_smc.toolbox.app.fair_comparison.run_comparison`'s.
     beyond : other_mechanisms.Section or None
         :func:`~fivebar_smc.toolbox.app.other_mechanisms.run_section`'s.
+    beyond_studies : beyond_studies.Studies or None
+        :func:`~fivebar_smc.toolbox.app.beyond_studies.run_studies`'s.
     long : long_horizons.Section or None
         :func:`~fivebar_smc.toolbox.app.long_horizons.run_section`'s.
     sweeps : dict of str -> SweepResult, or None
@@ -228,6 +230,7 @@ class Experiments:
     robot: dict[tuple[str, str, str, str], hardware_matrix.Cell] | None = None
     fair: fair_comparison.FairComparison | None = None
     beyond: other_mechanisms.Section | None = None
+    beyond_studies: beyond_studies.Studies | None = None
     long: long_horizons.Section | None = None
     sweeps: dict[str, SweepResult] | None = None
     mujoco_recomputed: int = 0
@@ -239,6 +242,7 @@ class Experiments:
                 + sum(sw.samples for sw in (self.sweeps or {"": self.sweep}).values())
                 + hardware_matrix.run_count()
                 + fair_comparison.run_count(self.fair) + other_mechanisms.run_count()
+                + (self.beyond_studies.run_count() if self.beyond_studies else 0)
                 + 2 * long_horizons.run_count())  # fmt: skip
 
 
@@ -277,7 +281,8 @@ def stage_count(with_mujoco: bool) -> int:
     n_mujoco = len(RUNS) * len(PLANT_SCENARIOS) if with_mujoco else 1
     n_robot = len(hardware_matrix.SCENARIOS) * len(hardware_matrix.CONTROLLERS)
     return (len(RUNS) * len(SCENARIOS) + n_mujoco + n_robot + fair_comparison.group_count()
-            + other_mechanisms.run_count() + long_horizons.run_count() + _OTHER_STAGES)  # fmt: skip
+            + other_mechanisms.run_count() + beyond_studies.group_count()
+            + long_horizons.run_count() + _OTHER_STAGES)  # fmt: skip
 
 
 def _start_background(pool: ThreadPoolExecutor, duration: float | None,
@@ -290,6 +295,7 @@ def _start_background(pool: ThreadPoolExecutor, duration: float | None,
         "robot": pool.submit(hardware_matrix.run_matrix, duration, progress=progress),
         "fair": pool.submit(fair_comparison.run_comparison, duration, progress=progress),
         "long": pool.submit(long_horizons.run_section, horizon, progress=progress, workers=1),
+        "beyond_studies": pool.submit(beyond_studies.run_studies, duration, progress=progress),
     }
 
 
@@ -305,7 +311,7 @@ def run_experiments(duration: float | None, stage: Stages, with_mujoco: bool) ->
     with_mujoco : bool
         Whether to run the MuJoCo comparison (:func:`mujoco_available`).
     """
-    with ThreadPoolExecutor(4) as background:
+    with ThreadPoolExecutor(5) as background:
         # From the start, in a worker process on the other core: the other mechanisms
         # derive their own dynamics while this process derives (or loads) the five-bar's.
         early = background.submit(other_mechanisms.run_section, duration, progress=stage.run,
