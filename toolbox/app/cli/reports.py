@@ -46,6 +46,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     if args.target == "layout":  # a count, not a timing: no repeats, no progress
         figures = bench_layout(main)
+    elif args.target == "mechanisms":
+        from ..mechanism_bench import bench_mechanisms
+
+        progress = stderr_progress("bench mechanisms", args.quiet)
+        figures = bench_mechanisms(args.repeats or 5, progress=progress)
     elif args.target == "cli":
         from ..command_bench import bench_cli
 
@@ -83,13 +88,16 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
 def _add_bench(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmarks that print figures (not timed tests)")
     p.add_argument("target", nargs="?", default="paths",
-                   choices=["paths", "derivation", "simulation", "robot", "peers", "layout", "cli"],
+                   choices=["paths", "derivation", "simulation", "robot", "peers", "layout", "cli",
+                            "mechanisms"],
                    help="paths (default): one simulation by every path (DESIGN §8), and robot's "
                         "figures; derivation; simulation: every controller; robot: sampled-data "
                         "runs against the continuous one, and the exported C controller's step; "
                         "peers: ours against numba and JAX ports (pip install '.[bench]'); "
                         "layout: the files and re-entries of one warm simulate call; cli: the "
-                        "commands a user waits for, as whole processes")  # fmt: skip
+                        "commands a user waits for, as whole processes; mechanisms: a run, a "
+                        "1000-run sweep and a 600-simulation tuning on the 3R arm and the four-bar "
+                        "(issue 25's targets)")  # fmt: skip
     p.add_argument(
         "--repeats",
         default=None,
