@@ -31,7 +31,7 @@ from fivebar_smc.derivation.description import description_text
 from ..controllers import controller_record, make_controller
 from ..controllers.gains import search_space
 from ..errors import TheoryWarning
-from ..sim.desired_path import Circle
+from ..sim.desired_path import Circle, Trajectory
 from ..sim.run_setup import scenario_mechanism
 from ..sim.scenario import BUILTIN, Scenario, scenario_record
 from ..storage.cache import cached_build
@@ -47,13 +47,20 @@ from .workers import read_job, run_in_workers
 UPRIGHT_FIVE_BAR = description_text("five-bar")[0].replace(
     'name = "five-bar"', 'name = "upright"\ngravity_m_s2 = [0.0, -9.81]'
 )
+#: The upright five-bar's path: joint sinusoids of 0.2 rad at 0.25 Hz about the angles of the
+#: paper's circle centre (0.066, 0.17) m (rad), spanning about what the circle spans. A path
+#: in joint space, because the circle on this closed chain is sampled through its numeric
+#: inverse kinematics compiled to C, a build of about 30 s CPU that no other stage shares.
+UPRIGHT_PATH = Trajectory(kind="joint", offset_rad=(2.4638, 0.6778), amplitude_rad=(0.2,),
+                          frequency_hz=(0.25,))  # fmt: skip
 #: The mechanisms: label -> the scenario changes of its ``paper friction`` condition. The arm
-#: follows the other mechanisms' section's circle; the upright five-bar the paper's circle,
-#: starting on it.
+#: follows the other mechanisms' section's circle (whose compiled path that section builds);
+#: the upright five-bar :data:`UPRIGHT_PATH`; each starts on its path.
 CASES = {
     "three-link-arm": {"mechanism": "three-link-arm",
                        "circle": Circle(centre_m=(0.4, 0.1), radius_m=0.05, rate_rad_s=1.0)},
-    "upright five-bar": {"mechanism": "upright.toml", "mechanism_text": UPRIGHT_FIVE_BAR},
+    "upright five-bar": {"mechanism": "upright.toml", "mechanism_text": UPRIGHT_FIVE_BAR,
+                         "trajectory": UPRIGHT_PATH},
 }  # fmt: skip
 #: The laws compared: (label, controller name, surface); the first is swept.
 LAWS = (("IFOTSMC full-order", "ifotsmc", "full-order"), ("RBFNN-SMC", "smc", None),
@@ -316,7 +323,10 @@ def render(studies: Studies, duration: float | None) -> list[str]:
     lines = ["### Monte-Carlo and a tuned comparison on the 3R arm and the upright five-bar", "",
              "The paper's five-bar stood upright is its own description with "
              "`gravity_m_s2 = [0, -9.81]` (a described closed chain, derived from the text); it "
-             "follows the paper's circle from a start on it. Both mechanisms run their "
+             "follows joint sinusoids of 0.2 rad at 0.25 Hz about the angles of the paper's "
+             "circle centre (about the span of the circle, whose sampling through this chain's "
+             "numeric inverse kinematics would add a 30 s C build), the arm the circle above, "
+             "each from a start on its path. Both mechanisms run their "
              "`paper friction` condition (`nominal` with the paper's friction (39)).", "",
              f"**Monte-Carlo** (`fivebar-smc sweep`, seed {SEED}, the mechanism's default ranges: "
              f"±10 % on every parameter that fixes neither the kinematics nor gravity, and the "
