@@ -31,7 +31,7 @@ from fivebar_smc.derivation.description import description_text
 from ..controllers import controller_record, make_controller
 from ..controllers.gains import search_space
 from ..errors import TheoryWarning
-from ..sim.desired_path import Circle, Trajectory
+from ..sim.desired_path import Trajectory
 from ..sim.run_setup import scenario_mechanism
 from ..sim.scenario import BUILTIN, Scenario, scenario_record
 from ..storage.cache import cached_build
@@ -39,6 +39,7 @@ from ..studies.sweep import run_sweep
 from ..studies.tuning import TuningSettings, tune
 from . import fair_comparison as fair
 from .progress import ProgressFn, no_progress
+from .report_tables import ci_text
 from .stage_cache import stage_key
 from .workers import read_job, run_in_workers
 
@@ -58,7 +59,8 @@ UPRIGHT_PATH = Trajectory(kind="joint", offset_rad=(2.4638, 0.6778), amplitude_r
 #: the upright five-bar :data:`UPRIGHT_PATH`; each starts on its path.
 CASES = {
     "three-link-arm": {"mechanism": "three-link-arm",
-                       "circle": Circle(centre_m=(0.4, 0.1), radius_m=0.05, rate_rad_s=1.0)},
+                       "trajectory": Trajectory(kind="circle", centre_m=(0.4, 0.1), radius_m=0.05,
+                                                rate_rad_s=1.0)},
     "upright five-bar": {"mechanism": "upright.toml", "mechanism_text": UPRIGHT_FIVE_BAR,
                          "trajectory": UPRIGHT_PATH},
 }  # fmt: skip
@@ -261,14 +263,15 @@ _SWEPT = (("steady_max_joint_error_rad", "max \\|e\\| in [1, 3) s (rad)"),
 def sweep_lines(studies: Studies) -> list[str]:
     """The sweeps' summary table: per mechanism and measure, mean, median, 95 % and max, and
     the diverged share."""
-    rows = ["| mechanism | measure | mean | median | 95 % below | max | diverged |",
+    rows = ["| mechanism | measure | mean [95 % interval] | median [95 % interval] | 95 % below [95 % interval] | max | diverged |",
             "|---|---|---|---|---|---|---|"]  # fmt: skip
     for case in CASES:
         s = studies.sweeps[case]["summary"]
         for metric, name in _SWEPT:
             st = s[metric]
-            cells = (" | ".join(fair._e(st.get(q)) for q in ("mean", "p50", "p95", "max"))
-                     if st else "not measured: no run gave a finite value | — | — | —")  # fmt: skip
+            cells = (" | ".join(f"{fair._e(st.get(q))} {ci_text(st.get(f'{q}_ci'))}"
+                                for q in ("mean", "p50", "p95")) + f" | {fair._e(st.get('max'))}"
+                     if st.get("n") else "not measured: no run gave a finite value | — | — | —")  # fmt: skip
             rows.append(f"| {case} | {name} | {cells} | {s['diverged_fraction']:.0%} |")
     return rows
 

@@ -23,7 +23,7 @@ from dataclasses import replace
 from ..controllers import make_controller
 from ..controllers.gains import search_space
 from ..errors import TheoryWarning
-from ..sim.desired_path import Circle, Trajectory
+from ..sim.desired_path import Trajectory
 from ..sim.experiment import run_experiment
 from ..sim.run_setup import run_setup
 from ..sim.scenario import BUILTIN, Scenario
@@ -35,7 +35,8 @@ from .progress import ProgressFn, no_progress
 TARGETS = {"run_ratio_to_five_bar": 1.5, "sweep_runs_per_s": 300.0, "tune_600_s": 10.0}
 #: The mechanisms: name -> the scenario changes (a path each can follow).
 MECHANISMS = {
-    "three-link-arm": {"circle": Circle(centre_m=(0.4, 0.1), radius_m=0.05, rate_rad_s=1.0)},
+    "three-link-arm": {"trajectory": Trajectory(kind="circle", centre_m=(0.4, 0.1), radius_m=0.05,
+                                                rate_rad_s=1.0)},
     "four-bar": {"trajectory": Trajectory(kind="joint", offset_rad=(1.0,), amplitude_rad=(0.5,),
                                           frequency_hz=(0.5,))},
 }  # fmt: skip
