@@ -79,3 +79,38 @@ def test_the_verdict_names_a_winner_only_by_a_clear_margin(objectives, expected)
     studies = _studies(objectives)
     for case in bs.CASES:
         assert expected in bs.verdict(studies, case)
+
+
+def test_the_report_renders_the_studies_in_the_section_beyond_the_five_bar():
+    from fivebar_smc.toolbox.app.reproduction import render
+    from fivebar_smc.toolbox.app.reproduction.runs import Experiments
+
+    studies = _studies({"IFOTSMC full-order": 0.01, "RBFNN-SMC": 0.05, "RBFNN-TSMC": None})
+    measured = {"n": 3, "mean": 0.1, "mean_ci": [0.05, 0.15], "p50": 0.1, "p50_ci": None,
+                "p95": 0.2, "p95_ci": [0.1, 0.3], "max": 0.3}  # fmt: skip
+    summary = {"diverged_fraction": 0.25, **{m: measured for m, _ in bs._SWEPT}}
+    summary["tv_per_s"] = {}  # no sample measured it
+    for r in studies.tuned.values():
+        r["provenance"] = {"tuning": {"budget": 600}}
+    sweeps = {
+        c: {"samples": 200, "ranges": [["m1", 0.9, 1.1]], "summary": summary} for c in bs.CASES
+    }
+    studies = bs.Studies(sweeps, studies.tuned, 0, 0)
+    lines = render._background_sections(Experiments(None, {}, {}, beyond_studies=studies), {})
+    text = "\n".join(lines)
+    assert "### Monte-Carlo and a tuned comparison on the 3R arm and the upright five-bar" in text
+    assert (
+        "| three-link-arm | max \\|e\\| in [1, 3) s (rad) | 0.1 [0.05, 0.15] | 0.1 — | 0.2 [0.1, 0.3] | 0.3 | 25% |"
+        in text
+    )
+    assert (
+        "| upright five-bar | TV(u)/s (N m/s) | not measured: no run gave a finite value | — | — | — | 25% |"
+        in text
+    )
+    assert "600 simulations" in text and "200, 200 samples" in text
+    assert text.count("| RBFNN-TSMC, tuned | — | no feasible gains found | — | — |") == len(
+        bs.CASES
+    )
+    for block in text.split("\n\n"):  # every table row has its header's columns
+        rows = [r for r in block.splitlines() if r.startswith("|")]
+        assert len({r.count("|") - r.count("\\|") for r in rows}) <= 1, block
