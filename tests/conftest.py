@@ -72,6 +72,24 @@ def smooth_controller():
     )
 
 
+@pytest.fixture(scope="session")
+def short_report(tmp_path_factory):
+    """The report on its shortest horizon, built once per session (``tests/short_report.py``)."""
+    from short_report import build_short_report
+
+    return build_short_report(tmp_path_factory.mktemp("short-report") / "reports")
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(items):
+    """A test that reads the short report is slow: building it runs the whole report.
+
+    First, so that ``-m "not slow"`` sees the mark."""
+    for item in items:
+        if "short_report" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.slow)
+
+
 def pytest_terminal_summary(terminalreporter):
     """The fuzz suite's case count per reader (``tests/fuzz_cases.py``), when it ran."""
     from fuzz_cases import CASES

@@ -1,4 +1,8 @@
-"""The reproduction report builder, on a short horizon."""
+"""The reproduction report builder: its publishing, and the report itself on a short horizon.
+
+The tests that read the report share one, built once per session (``short_report`` in
+``tests/conftest.py``, marked slow there); the publishing properties are tested on
+:func:`~fivebar_smc.toolbox.app.reproduction.build.publish_report` itself."""
 
 from __future__ import annotations
 
@@ -9,48 +13,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
+from short_report import FIGURE_FUNCTIONS
 
 from fivebar_smc.toolbox.app import figures as report_figures
 from fivebar_smc.toolbox.app.report_tables import CHATTER_WINDOW
-from fivebar_smc.toolbox.app.reproduction import build_report, claims
+from fivebar_smc.toolbox.app.reproduction import build, build_report
+from fivebar_smc.toolbox.app.reproduction.build import publish_report
 
 VERDICTS = ("holds", "does not hold", "holds only")
-#: Every figure function of the report.
-FIGURE_FUNCTIONS = ("paths", "ee_errors", "controls", "adaptive_gains", "spectra", "lyapunov",
-                    "chattering_bars", "reversal_zoom", "robustness_map", "real_robot",
-                    "long_horizons")  # fmt: skip
 
 
-@pytest.fixture(scope="module")
-def report(tmp_path_factory):
-    """The report on a short horizon, with the figures it drew and its progress calls."""
-    out = tmp_path_factory.mktemp("reports")
-    # A user's own files in the output folder and in its figures/: the report keeps them.
-    (out / "thesis.tex").write_text("my thesis")
-    (out / "figures").mkdir()
-    (out / "figures" / "my_sketch.png").write_bytes(b"mine")
-    drawn: dict[str, list[Figure]] = {}
-    calls: list[tuple[int, int, str]] = []
-
-    def recording(name, fn):
-        def wrapper(*args, **kwargs):
-            fig = fn(*args, **kwargs)
-            drawn.setdefault(name, []).append(fig)
-            return fig
-
-        return wrapper
-
-    with pytest.MonkeyPatch.context() as mp:
-        for name in FIGURE_FUNCTIONS:
-            mp.setattr(report_figures, name, recording(name, getattr(report_figures, name)))
-        result = build_report(
-            out, duration=3.5, progress=lambda k, n, what: calls.append((k, n, what))
-        )
-    return out, result, drawn, calls
-
-
-def test_report_links_only_to_figures_that_exist(report):
-    out, result, _, _ = report
+def test_report_links_only_to_figures_that_exist(short_report):
+    out, result = short_report.out, short_report.result
     text = (out / "reproduction.md").read_text()
     links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
     assert len(links) == len(result["figures"]) >= 8
@@ -68,14 +42,14 @@ def test_a_report_too_short_for_its_verdicts_is_refused_before_running(tmp_path)
     assert not (tmp_path / "r").exists()
 
 
-def test_report_keeps_the_files_it_did_not_write(report):
-    out, *_ = report
+def test_report_keeps_the_files_it_did_not_write(short_report):
+    out = short_report.out
     assert (out / "thesis.tex").read_text() == "my thesis"
     assert (out / "figures" / "my_sketch.png").read_bytes() == b"mine"
 
 
-def test_report_has_every_section_and_computed_verdicts(report):
-    out, result, _, _ = report
+def test_report_has_every_section_and_computed_verdicts(short_report):
+    out, result = short_report.out, short_report.result
     text = (out / "reproduction.md").read_text()
     for heading in ("## Claims of the paper", "## Metrics", "## Sliding dynamics", "## Evidence for the findings",
                     "## Toward the real robot", "## Where the paper is ambiguous",
@@ -92,34 +66,99 @@ def test_report_has_every_section_and_computed_verdicts(report):
     assert "Made by fivebar-smc" in text and "runs" in text
 
 
-def test_a_failed_report_leaves_the_previous_one(report, monkeypatch):
-    out, *_ = report
-    before = (out / "reproduction.md").read_text()
-    figures_before = sorted(p.name for p in (out / "figures").iterdir())
+def _previous_report(out: Path) -> dict[Path, bytes]:
+    """A report published in ``out`` with a user's own files beside it; every file's bytes."""
+    (out / "figures").mkdir(parents=True)
+    (out / "thesis.tex").write_text("my thesis")
+    (out / "figures" / "my_sketch.png").write_bytes(b"mine")
 
-    def boom(*args, **kwargs):
-        raise RuntimeError("interrupted while drawing")
+    def draw(folder):
+        (folder / "a.png").write_bytes(b"old a")
+        (folder / "b.png").write_bytes(b"old b")
 
-    monkeypatch.setattr(report_figures, "chattering_bars", boom)
-    # A short horizon keeps this test quick; the shortest the verdicts accept is 3.5 s.
-    monkeypatch.setattr(claims, "MIN_DURATION_S", 1.5)
-    with pytest.raises(RuntimeError):
-        build_report(out, duration=1.5)
-    assert (out / "reproduction.md").read_text() == before
-    assert sorted(p.name for p in (out / "figures").iterdir()) == figures_before
-    assert not [p for p in Path(out).iterdir() if p.name.startswith(".")]
+    publish_report(out, draw, lambda: ("old report", 1.0))
+    return _files(out)
+
+
+def _files(out: Path) -> dict[Path, bytes]:
+    return {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+
+
+def test_publishing_replaces_the_report_s_files_and_keeps_the_user_s(tmp_path):
+    out = tmp_path / "reports"
+    before = _previous_report(out)
+    assert before[out / "reproduction.md"] == b"old report"
+    assert before[out / "figures" / "a.png"] == b"old a"
+
+    def draw(folder):
+        (folder / "a.png").write_bytes(b"new a")
+
+    path, written, seconds = publish_report(out, draw, lambda: ("new report", 2.0))
+    assert (path, written, seconds) == (out / "reproduction.md", True, 2.0)
+    after = _files(out)
+    assert after[out / "reproduction.md"] == b"new report"
+    assert after[out / "figures" / "a.png"] == b"new a"
+    # What this publication did not write stays as it was.
+    for kept in ("thesis.tex", "figures/my_sketch.png", "figures/b.png"):
+        assert after[out / kept] == before[out / kept], kept
+    assert set(after) == set(before)
+    assert [p.name for p in tmp_path.iterdir()] == ["reports"]  # nothing temporary beside it
+
+
+def test_the_same_report_again_is_not_rewritten(tmp_path):
+    out = tmp_path / "reports"
+    _previous_report(out)
+    stamp = (out / "reproduction.md").stat().st_mtime_ns
+    _, written, _ = publish_report(out, lambda folder: None, lambda: ("old report", 1.0))
+    assert written is False and (out / "reproduction.md").stat().st_mtime_ns == stamp
+
+
+@pytest.mark.parametrize("fails_in", ["draw", "finish"])
+def test_a_failed_report_leaves_the_previous_one(tmp_path, fails_in):
+    out = tmp_path / "reports"
+    before = _previous_report(out)
+    finished = []
+
+    def draw(folder):
+        (folder / "a.png").write_bytes(b"half-drawn a")
+        if fails_in == "draw":
+            raise RuntimeError("interrupted while drawing")
+
+    def finish():
+        finished.append(True)
+        raise RuntimeError("interrupted while writing")
+
+    with pytest.raises(RuntimeError, match="interrupted"):
+        publish_report(out, draw, finish)
+    assert finished == ([] if fails_in == "draw" else [True])  # a failed drawing writes nothing
+    assert _files(out) == before
+    assert not [p for p in out.rglob(".*")]  # no temporary file or folder left in the report
+    assert [p.name for p in tmp_path.iterdir()] == ["reports"]
+
+
+def test_the_report_is_written_only_through_its_publishing_function():
+    # So the properties above hold for build_report: it touches its folder in no other way.
+    tree = ast.parse(Path(build.__file__).read_text())
+    (fn,) = [n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "build_report"]
+    called = {ast.unparse(n.func) for n in ast.walk(fn) if isinstance(n, ast.Call)}
+    assert "publish_report" in called
+    writers = {"publish_folder", "write_report", "write_text_atomic", "write_text", "write_bytes"}
+    assert not [c for c in called if c.split(".")[-1] in writers]
+    # The derivation report, written beside it, is refreshed only once the figures are drawn.
+    (finish,) = [n for n in ast.walk(fn) if isinstance(n, ast.FunctionDef) and n.name == "finish"]
+    assert "derive" in {ast.unparse(n.func) for n in ast.walk(finish) if isinstance(n, ast.Call)}
 
 
 @pytest.mark.slow
-def test_a_report_made_again_from_unchanged_code_rewrites_nothing(report):
+def test_a_report_made_again_from_unchanged_code_rewrites_nothing(short_report):
     # The main job on an unchanged checkout leaves every tracked file as it was: the reports
     # are rewritten only when their content changes (their stamp line aside), the figures are
     # the same bytes, and nothing in the text changes from run to run (no timings).
-    out, *_ = report
+    out = short_report.out
     files = [out / "reproduction.md", out / "derivation.md", *sorted((out / "figures").iterdir())]
     before = {p: p.read_bytes() for p in files}
     stamps = {p: p.stat().st_mtime_ns for p in files[:2]}
-    again = build_report(out, duration=3.5)
+    again = build_report(out, duration=short_report.duration)
     assert again["written"] is False
     assert {p: p.read_bytes() for p in files} == before
     assert {p: p.stat().st_mtime_ns for p in files[:2]} == stamps
@@ -140,14 +179,14 @@ def _table_rows_match_their_header(text: str) -> list[str]:
     return bad
 
 
-def test_every_markdown_table_row_has_its_header_s_cells(report):
-    out, *_ = report
+def test_every_markdown_table_row_has_its_header_s_cells(short_report):
+    out = short_report.out
     for name in ("reproduction.md", "derivation.md"):
         assert _table_rows_match_their_header((out / name).read_text()) == [], name
 
 
-def test_every_report_figure_is_a_figure_with_every_axis_labelled(report):
-    _, result, drawn, _ = report
+def test_every_report_figure_is_a_figure_with_every_axis_labelled(short_report):
+    result, drawn = short_report.result, short_report.drawn
     assert sum(len(v) for v in drawn.values()) == len(result["figures"])
     assert set(drawn) >= set(FIGURE_FUNCTIONS) - {"reversal_zoom"}
     unlabelled = []
@@ -183,16 +222,16 @@ def test_the_figures_use_no_global_matplotlib_state():
     assert "matplotlib.use" not in calls and not [c for c in calls if c.startswith("plt.")]
 
 
-def test_the_chattering_chart_uses_the_table_s_window(report):
-    _, _, drawn, _ = report
+def test_the_chattering_chart_uses_the_table_s_window(short_report):
+    drawn = short_report.drawn
     (fig,) = drawn["chattering_bars"]
     ax = fig.axes[0]
     window = f"[{CHATTER_WINDOW[0]:g}, {CHATTER_WINDOW[1]:g}) s"
     assert window in ax.get_title() + ax.get_xlabel() + ax.get_ylabel()
 
 
-def test_the_robustness_colour_scale_spans_the_plotted_values(report):
-    _, _, drawn, _ = report
+def test_the_robustness_colour_scale_spans_the_plotted_values(short_report):
+    drawn = short_report.drawn
     (fig,) = drawn["robustness_map"]
     images = [im for ax in fig.axes for im in ax.get_images()]
     values = np.concatenate([np.ma.filled(im.get_array(), np.nan).ravel() for im in images])
@@ -201,8 +240,8 @@ def test_the_robustness_colour_scale_spans_the_plotted_values(report):
     assert norm.vmin == pytest.approx(values.min()) and norm.vmax == pytest.approx(values.max())
 
 
-def test_progress_counts_every_stage_once_and_ends_at_n(report):
-    _, _, _, calls = report
+def test_progress_counts_every_stage_once_and_ends_at_n(short_report):
+    calls = short_report.calls
     n = calls[0][1]
     assert [k for k, _, _ in calls] == list(range(1, n + 1))
     assert {total for _, total, _ in calls} == {n}

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from ...storage.atomic import publish_folder
@@ -81,6 +82,55 @@ def _draw_figures(ex: Experiments, findings: Findings, names: dict[str, str], fo
                            findings.reversal["t0"], folder / names["reversal"])  # fmt: skip
 
 
+def publish_report(
+    out: Path,
+    draw: Callable[[Path], object],
+    finish: Callable[[], tuple[str, float]],
+) -> tuple[Path, bool, float]:
+    """Publish a report in ``out``: its figures, then ``out/reproduction.md``, each atomically.
+
+    ``draw`` fills a temporary folder with the figures; only then is ``out`` touched:
+    ``finish`` (which may write beside the report, as the derivation report does) gives the
+    Markdown, the figure folder is merged into ``out/figures`` (each figure replaced in one
+    rename, files the report did not write kept) and the Markdown written in one rename.
+    A failure in ``draw`` leaves ``out`` as it was, with nothing temporary in it.
+
+    Parameters
+    ----------
+    out : Path
+        Folder of the report.
+    draw : callable (Path) -> object
+        Writes every figure into the folder it is given.
+    finish : callable () -> (str, float)
+        The report's Markdown and the seconds it took to make.
+
+    Returns
+    -------
+    tuple of (Path, bool, float)
+        The Markdown's path, whether it was written (:func:`~...storage.provenance.write_report`)
+        and ``finish``'s seconds.
+
+    Raises
+    ------
+    InputError
+        ``out`` cannot be written.
+    """
+    with tempfile.TemporaryDirectory() as tmp:
+        staged = Path(tmp) / "figures"
+        staged.mkdir()
+        # Everything that can fail happens before the old report is touched.
+        draw(staged)
+        text, seconds = finish()
+        publish_folder(
+            out / "figures",
+            lambda folder: [
+                (folder / p.name).write_bytes(p.read_bytes()) for p in staged.iterdir()
+            ],
+        )
+    path = Path(out) / "reproduction.md"
+    return path, write_report(path, text), seconds
+
+
 def build_report(
     out: Path = Path("reports"),
     duration: float | None = None,
@@ -121,24 +171,18 @@ def build_report(
     stage("metrics and claims (with the step-halving runs)")
     findings = claims.judge(ex)
     names = _figure_files(findings.reversal is not None)
-    with tempfile.TemporaryDirectory() as tmp:
-        staged = Path(tmp) / "figures"
-        staged.mkdir()
+
+    def draw(folder: Path) -> None:
         stage("figures")
-        # Everything that can fail happens before the old report is touched.
-        _draw_figures(ex, findings, names, staged)
+        _draw_figures(ex, findings, names, folder)
+
+    def finish() -> tuple[str, float]:
         stage("writing the derivation and reproduction reports")
         derive(out)
         seconds = time.perf_counter() - start
-        text = render(ex, findings, names, stamp(seconds, f"{ex.run_count()} runs"))
-        publish_folder(
-            out / "figures",
-            lambda folder: [
-                (folder / p.name).write_bytes(p.read_bytes()) for p in staged.iterdir()
-            ],
-        )
-    path = out / "reproduction.md"
-    written = write_report(path, text)
+        return render(ex, findings, names, stamp(seconds, f"{ex.run_count()} runs")), seconds
+
+    path, written, seconds = publish_report(out, draw, finish)
     return {"path": str(path), "written": written, "seconds": seconds, "figures": sorted(names.values()),
             "claims": [c.__dict__ for c in findings.claims], "tuning_recomputed": ex.fair.recomputed,
             "beyond_recomputed": ex.beyond.recomputed,
