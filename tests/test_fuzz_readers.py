@@ -203,6 +203,7 @@ def _load_description(path: Path):
     return lambda: load_mechanism(str(path))
 
 
+@pytest.mark.slow
 @_fuzz(700)
 @given(data=st.data())
 def test_descriptions_with_a_field_changed(folder, data):
@@ -246,6 +247,7 @@ def _load_scenario(path: Path):
     return lambda: load_scenario(str(path))
 
 
+@pytest.mark.slow
 @_fuzz(650)
 @given(data=st.data())
 def test_scenarios_with_a_field_changed(folder, data):
@@ -284,6 +286,7 @@ def _record_case(prov: object) -> None:
     parts_of(prov)
 
 
+@pytest.mark.slow
 @_fuzz(600)
 @given(data=st.data())
 def test_records_with_a_field_changed(saved, data):
@@ -351,6 +354,7 @@ def _npz_case(draw, base: dict) -> bytes:
     return _npz_bytes(arrays)
 
 
+@pytest.mark.slow
 @_fuzz(700)
 @given(data=st.data())
 def test_npz_results(saved, folder, data):
@@ -392,6 +396,7 @@ def _csv_case(draw, text: str) -> bytes:
     return "\n".join(lines).encode()
 
 
+@pytest.mark.slow
 @_fuzz(700)
 @given(data=st.data())
 def test_csv_results(saved, folder, data):

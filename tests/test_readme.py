@@ -38,3 +38,45 @@ def test_readme_example_runs_beside_the_users_own_modules(index, tmp_path):
     r = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
                        text=True, timeout=600)  # fmt: skip
     assert r.returncode == 0, r.stderr[-2000:]
+
+
+# --------------------------------------------------------------------------- the commands
+CI = README.parent / ".ci" / "run"
+COMMANDS = [
+    line.strip()
+    for block in re.findall(r"```bash\n(.*?)```", README.read_text(), flags=re.S)
+    for line in block.splitlines()
+    if line.strip()
+]
+
+
+def _ci_commands() -> list[str]:
+    return [line.strip() for line in CI.read_text().splitlines()
+            if line.strip() and not line.lstrip().startswith("#")]  # fmt: skip
+
+
+def test_the_readme_gives_a_quick_test_command_and_a_full_one():
+    tests = [c for c in COMMANDS if " -m pytest" in c]
+    assert tests == [
+        '.venv/bin/python -m pytest -q -m "not slow"',
+        ".venv/bin/python -m pytest -q",
+    ]
+
+
+def test_ci_runs_the_readme_s_install_and_full_test_commands_and_deselects_nothing():
+    ci = _ci_commands()
+    install = next(c for c in COMMANDS if "pip install" in c)
+    assert install in ci
+    full = ".venv/bin/python -m pytest -q"
+    assert full in COMMANDS and full in ci
+    # Nothing is dropped from CI: no test run there selects by mark, keyword or path.
+    assert [c for c in ci if " -m pytest" in c] == [full]
+
+
+def test_the_quick_command_deselects_a_marker_the_suite_declares():
+    import tomllib
+
+    pyproject = tomllib.loads((README.parent / "pyproject.toml").read_text())
+    markers = pyproject["tool"]["pytest"]["ini_options"]["markers"]
+    assert "--strict-markers" in pyproject["tool"]["pytest"]["ini_options"]["addopts"]
+    assert any(m.startswith("slow:") for m in markers)

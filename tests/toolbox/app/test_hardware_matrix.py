@@ -49,6 +49,7 @@ def test_every_level_is_in_the_table_and_recurring_levels_run_once():
     assert rr.run_count() < len(rr.SCENARIOS) * len(rr.CONTROLLERS) * len(lv)
 
 
+@pytest.mark.slow
 def test_a_group_measures_each_level(functions):
     cells = rr.run_group("nominal", "CTC", 2.0)
     assert set(cells) == {(f, lv) for f, lv, _ in rr.levels()}
@@ -60,6 +61,7 @@ def test_a_group_measures_each_level(functions):
     assert base.saturated_fraction is None
 
 
+@pytest.mark.slow
 def test_workers_give_what_one_process_gives(monkeypatch):
     # Two worker processes against this process, on a short horizon and two groups.
     monkeypatch.setattr(rr, "SCENARIOS", ("nominal",))
@@ -74,6 +76,7 @@ def test_workers_give_what_one_process_gives(monkeypatch):
     assert np.isfinite(here[("nominal", "CTC", "rate", "1000 Hz")].max_error_rad)
 
 
+@pytest.mark.slow
 def test_a_failing_worker_is_an_error_naming_its_reason(monkeypatch):
     monkeypatch.setattr(rr, "SCENARIOS", ("nominal",))
     monkeypatch.setattr(rr, "CONTROLLERS", [("no such law", "pid", None), ("CTC", "ctc", None)])

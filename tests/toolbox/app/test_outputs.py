@@ -31,7 +31,8 @@ def _foreign(folder):
         (folder / name).write_text(text)
 
 
-@pytest.mark.parametrize("command", sorted(COMMANDS))
+@pytest.mark.parametrize("command", [pytest.param(c, marks=pytest.mark.slow) if c == "sweep" else c
+                                     for c in sorted(COMMANDS)])  # fmt: skip
 def test_a_folder_holding_foreign_files_keeps_them(command, capsys, tmp_path):
     out = tmp_path / "out"
     out.mkdir()

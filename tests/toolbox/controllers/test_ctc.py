@@ -164,6 +164,7 @@ def exact_run(functions, params, dt=1e-3):
     return r, r.e, r.dtheta - r.dtheta_d
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "params", [CTCParams(), CTCParams(Kp=(400.0, 1600.0), Kd=(20.0, 100.0)), PID],
     ids=["defaults", "per-joint", "integral"],
@@ -185,6 +186,7 @@ def test_exact_model_error_follows_the_linear_error_dynamics(functions, params):
         assert abs(e[-1, j]) <= 1e-7  # converged (measured 1e-11 PD, 1.1e-8 with Ki)
 
 
+@pytest.mark.slow
 def test_exact_model_difference_is_fourth_order_in_the_step(functions):
     # Halving the step divides |e - exact| by 2^4 (measured 16.3 and 16.3): RK4's truncation,
     # not a model error (which would not shrink with the step).

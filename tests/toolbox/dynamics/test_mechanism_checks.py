@@ -183,7 +183,8 @@ def _judge(checks: dict) -> list:
     return judged
 
 
-@pytest.mark.parametrize("key", [*USER_MECHANISMS, pytest.param("newton", marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("key", [*USER_MECHANISMS, "newton"])
 def test_a_user_s_valid_mechanism_passes_every_check(tmp_path, key):
     mechanism = _load(tmp_path, {**USER_MECHANISMS, "newton": NEWTON_CLOSED_CHAIN}[key])
     checks = run_all(mechanism)
@@ -204,6 +205,7 @@ def test_a_user_s_valid_mechanism_passes_every_check(tmp_path, key):
         assert "stopped at" in judged["energy"].description
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("key", list(USER_MECHANISMS))
 def test_derive_exits_0_on_a_user_s_valid_mechanism(tmp_path, capfd, key):
     path = tmp_path / f"{key}.toml"
@@ -233,6 +235,7 @@ class _WrongMass(Mechanism):
         return right
 
 
+@pytest.mark.slow
 def test_a_wrong_mass_matrix_fails_the_checks_that_would_see_it(tmp_path):
     right = _load(tmp_path, UPRIGHT_FIVE_BAR, "right")
     # The distal links' inertia 30 % too large: a mis-specified description's mass matrix.

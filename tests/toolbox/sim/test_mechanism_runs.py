@@ -54,7 +54,8 @@ def _scenario(tmp_path, name: str, top: str = ""):
     return scenario_from_toml(path)
 
 
-@pytest.mark.parametrize("mechanism", sorted(SCENARIOS))
+@pytest.mark.parametrize("mechanism", [pytest.param(m, marks=pytest.mark.slow) if m == "three-link-arm" else m
+                                       for m in sorted(SCENARIOS)])  # fmt: skip
 def test_the_proposed_law_tracks_on_every_built_in(tmp_path, mechanism):
     sc = _scenario(tmp_path, mechanism)
     result = run_experiment("ifotsmc", sc, duration=4.0)
@@ -117,6 +118,7 @@ def test_a_user_s_mechanism_file_runs_from_a_scenario_beside_it(tmp_path):
     assert moved.provenance["mechanism"]["text"] == result.provenance["mechanism"]["text"]
 
 
+@pytest.mark.slow
 def test_simulate_from_a_record_runs_from_another_folder(capsys, tmp_path, monkeypatch):
     # The record holds the description's whole text: `simulate --from` needs no file beside it.
     (tmp_path / "a").mkdir()
@@ -347,6 +349,7 @@ class TunablePD(PD):
 """
 
 
+@pytest.mark.slow
 def test_a_user_s_controller_runs_in_every_command_that_takes_one(capsys, plugins, tmp_path):
     # sweep, tune (its gains by --gain, or the class's SEARCH_SPACE) and export --controller take
     # package.module:Class as simulate does.
@@ -373,6 +376,7 @@ def test_a_user_s_controller_runs_in_every_command_that_takes_one(capsys, plugin
     assert json.loads(out)["controller"] == "pd" and (tmp_path / "c" / "fivebar_pd.c").exists()
 
 
+@pytest.mark.slow
 def test_a_run_that_loses_its_path_says_so_apart_from_a_divergence(capsys, tmp_path):
     # The paper's law on the five-bar stood upright (gravity) falls away from its path: the run
     # is sound (no divergence), its tracking is lost; the scenario's tube decides.

@@ -45,6 +45,7 @@ def test_an_ideal_table_is_the_continuous_loop_bit_for_bit():
     assert a.u_cmd is a.u  # the continuous loop's command is its torque
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", ["ctc", "ifotsmc", "sta"])
 def test_the_sampled_loop_converges_to_the_continuous_one_at_first_order(controller):
     # A zero-order hold and Euler-updated law states are first-order in the period: each

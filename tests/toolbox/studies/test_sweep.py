@@ -173,7 +173,9 @@ def test_a_described_mechanism_s_ranges_name_its_own_parameters(tmp_path, line, 
         run_sweep(make_controller("smc"), scenario_from_toml(path), samples=2)
 
 
-@pytest.mark.parametrize("mechanism", ["four-bar", "three-link-arm"])
+@pytest.mark.parametrize(
+    "mechanism", ["four-bar", pytest.param("three-link-arm", marks=pytest.mark.slow)]
+)
 def test_sweeps_and_tuning_run_on_one_and_three_joints(tmp_path, mechanism):
     # The laws' default gains are the five-bar's two-joint ones: a sweep and a tuning take
     # them for the mechanism's joints, as a single run does.
