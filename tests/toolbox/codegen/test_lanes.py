@@ -69,7 +69,9 @@ def test_lanes_equal_the_scalar_step_to_rounding(controller, name, hardware, fun
 def test_a_thousand_plants_over_ten_seconds_stay_within_1e_10_rad(functions):
     # The bound: 10 s of `paper`, 1000 sampled plants, final states only.
     _, scalar, lanes, runs, _ = _pair("ifotsmc", BUILTIN["paper"], functions, 1000)
-    a = np.array([x[:, -1] for x, _ in scalar.batch(runs)])
+    # Each run's final state kept as it finishes, copied (a view keeps its whole trajectory
+    # alive): the 1000 trajectories held at once take gigabytes.
+    a = np.array(scalar.batch(runs, reduce=lambda out: out[0][:, -1].copy()))
     b = np.array([x[:, -1] for x, _ in lanes.batch(runs, final_only=True)])
     assert np.abs(a[:, :4] - b[:, :4]).max() <= 1e-10
     assert np.abs(a[:, :4] - b[:, :4]).max() > 0  # libmvec rounds otherwise: not the scalar code
