@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from cli_runs import run
+from user_laws import PD_MODULE as PLUGIN
 
 from fivebar_smc.derivation.description import description_text
 from fivebar_smc.toolbox.controllers import make_controller
@@ -161,40 +162,6 @@ def test_a_task_space_path_on_a_one_dof_mechanism_is_refused_and_the_default_is_
                          "--scenario", "nominal", "--duration", "2", "--json")  # fmt: skip
     assert code == 0, err
     assert max(json.loads(out)["tracking"]["steady"]["max_joint_error_rad"]) < 0.05
-
-
-PLUGIN = '''
-from dataclasses import dataclass, field
-
-import casadi as ca
-
-from fivebar_smc.toolbox.controllers import Controller
-
-
-@dataclass(frozen=True)
-class PDParams:
-    kp: float = 400.0
-    kd: float = 40.0
-
-
-@dataclass(frozen=True)
-class PD(Controller):
-    """Computed torque with PD feedback: u = M (ddtheta_d - kd de - kp e) - M F."""
-
-    Params = PDParams
-    params: PDParams = field(default_factory=PDParams)
-    name = "pd"
-
-    def state_sizes(self, n):
-        return {}
-
-    def control(self, c):
-        v = c.ddtheta_d - self.params.kd * c.de - self.params.kp * c.e - c.model.F(c.theta, c.dtheta)
-        return c.model.Q_inv_times(c.theta, c.dtheta, v)
-
-    def update(self, c, u, ddtheta):
-        return ca.SX(0, 1), {SIGNAL: c.de + self.params.kd / 2 * c.e}
-'''
 
 
 @pytest.fixture

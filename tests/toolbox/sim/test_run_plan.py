@@ -6,6 +6,7 @@ import textwrap
 
 import numpy as np
 import pytest
+from user_laws import PD_MODULE
 
 from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.errors import SimulationDivergedError
@@ -144,39 +145,14 @@ def test_every_input_of_a_run_is_in_its_key():
 
 def test_a_users_law_is_keyed_by_its_file(tmp_path, monkeypatch):
     module = tmp_path / "my_plan_laws.py"
-    law = textwrap.dedent("""
-        from dataclasses import dataclass, field
-        import casadi as ca
-        from fivebar_smc.toolbox.controllers import Controller
-
-        @dataclass(frozen=True)
-        class PDParams:
-            kp: float = 400.0
-            kd: float = 40.0
-
-        @dataclass(frozen=True)
-        class PD(Controller):
-            Params = PDParams
-            params: PDParams = field(default_factory=PDParams)
-            name = "pd-plan"
-
-            def state_sizes(self, n):
-                return {}
-
-            def control(self, c):
-                v = c.ddtheta_d - self.params.kd * c.de - self.params.kp * c.e - c.model.F(c.theta, c.dtheta)
-                return c.model.Q_inv_times(c.theta, c.dtheta, v)
-
-            def update(self, c, u, ddtheta):
-                return ca.SX(0, 1), {"s": c.de + self.params.kd / 2 * c.e}
-    """)
+    law = PD_MODULE.replace("SIGNAL", '"s"')
     module.write_text(law)
     monkeypatch.syspath_prepend(str(tmp_path))
     import importlib
 
     mod = importlib.import_module("my_plan_laws")
     first = _key(mod.PD(), "paper")
-    module.write_text(law.replace("400.0", "400.0  # tuned"))
+    module.write_text(law.replace("kp: float = 400.0", "kp: float = 400.0  # tuned"))
     clear_caches()
     assert first is not None and _key(mod.PD(), "paper") != first
 

@@ -86,7 +86,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
         summary["mechanism"] = mechanism.name
     else:
         scenario = load_scenario(args.scenario or "paper")
-        controller = _controller_of(args, dict(scenario.controller))
+        controller = _controller_of(args, dict(scenario.controller or ()))
         if args.mechanism is not None:
             scenario = _with_mechanism(scenario, args.mechanism)
         exported = export_controller(controller, scenario, Path(args.out), estimator=args.estimator)
