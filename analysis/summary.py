@@ -145,8 +145,10 @@ def windowed(result, window: tuple[float, float | None] | None):
     fields = {}
     for name in ("u", "s", "e", "ee_error"):
         x = getattr(result, name, None)
-        fields[name] = None if x is None else np.asarray(x, float)[keep]
-    return SimpleNamespace(t=t[keep], varpi=getattr(result, "varpi", None), **fields)
+        # Unwindowed, as given: each metric checks the arrays it reads (their shape, finiteness).
+        fields[name] = x if x is None or window is None else np.asarray(x, float)[keep]
+    return SimpleNamespace(t=t if window is None else t[keep], varpi=getattr(result, "varpi", None),
+                           **fields)  # fmt: skip
 
 
 def run_summary(

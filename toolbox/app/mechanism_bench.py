@@ -45,9 +45,8 @@ MECHANISMS = {
 def _scenario(mechanism: str, duration: float) -> Scenario:
     base = replace(BUILTIN["nominal"], friction=BUILTIN["paper"].friction, duration_s=duration,
                    name=f"{mechanism} paper friction")  # fmt: skip
-    if mechanism == "five-bar":
-        return base
-    return replace(base, mechanism=mechanism, **MECHANISMS[mechanism])
+    # The yardstick, the five-bar, keeps the paper's path: it is not among MECHANISMS.
+    return replace(base, mechanism=mechanism, **MECHANISMS.get(mechanism, {}))
 
 
 def _controller():

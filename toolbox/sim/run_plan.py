@@ -155,7 +155,7 @@ def _load(key: str) -> PreparedRun | None:
     library = cached_entry("rollout", meta["library_key"])
     if library is None:
         return None
-    with np.load(entry / _ARRAYS) as arrays:
+    with np.load(entry / _ARRAYS, allow_pickle=False) as arrays:
         data = {name: arrays[name] for name in arrays.files}
     times = data["times"]
     try:
