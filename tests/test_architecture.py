@@ -77,7 +77,9 @@ OPTIONAL = {"mujoco", "distributed", "dask", "numba", "jax", "rosbags"}
 #: a name beside them, or through the summary ``simulate`` computes) stays cheap (issue 26).
 START_UP = {("analysis.stability", "sympy"), ("analysis.stability", "control"),
             # a scenario's mechanism (parsed by sympy) is loaded where its ranges are checked
-            ("toolbox.sim.scenario", "toolbox")}  # fmt: skip
+            ("toolbox.sim.scenario", "toolbox"),
+            # the version is read from the package metadata on first use, not by `--help`
+            ("toolbox", "importlib")}  # fmt: skip
 
 
 def _modules() -> dict[str, Path]:

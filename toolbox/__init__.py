@@ -26,16 +26,9 @@ What a user scripts with is re-exported here and loaded on first use (SPEC 1):
 0.05
 """
 
-from importlib.metadata import PackageNotFoundError, version
-
 import lazy_loader as _lazy
 
-try:
-    __version__ = version("fivebar-smc")
-except PackageNotFoundError:  # a source tree that was never installed
-    __version__ = "0+unknown"
-
-__getattr__, __dir__, _names = _lazy.attach(
+_lazy_getattr, __dir__, _names = _lazy.attach(
     __name__,
     submod_attrs={
         "errors": [
@@ -125,3 +118,18 @@ __getattr__, __dir__, _names = _lazy.attach(
     },
 )
 __all__ = ["__version__", *_names]
+
+
+def __getattr__(name: str):
+    # The version is read from the installed metadata on first use: importlib.metadata costs
+    # more than the rest of a ``--help``, which never asks for it.
+    if name == "__version__":
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            value = version("fivebar-smc")
+        except PackageNotFoundError:  # a source tree that was never installed
+            value = "0+unknown"
+        globals()["__version__"] = value
+        return value
+    return _lazy_getattr(name)

@@ -59,3 +59,30 @@ def test_a_command_loads_only_the_libraries_it_uses(tmp_path, args, allowed):
     code, loaded = _loaded(args, tmp_path)
     assert code == 0, args
     assert loaded <= allowed, f"{' '.join(args)} loaded {sorted(loaded - allowed)}"
+
+
+LIST_PROBE = """
+import contextlib, io, json, sys
+from fivebar_smc.toolbox.app.cli import main
+out = io.StringIO()
+with contextlib.redirect_stdout(out):
+    try:
+        main(["--help"])
+    except SystemExit:
+        pass
+print(json.dumps({"help": out.getvalue(), "loaded": sorted(sys.modules)}))
+"""
+
+
+def test_the_command_list_is_the_full_parsers_and_builds_none_of_the_options(monkeypatch):
+    # `fivebar-smc --help` lists the commands from their one-line texts alone: the same text
+    # the full parser prints, without numpy, CasADi or the package metadata behind it.
+    from fivebar_smc.toolbox.app.cli import build_parser
+
+    monkeypatch.setenv("COLUMNS", "80")  # one width for both (argparse reads the terminal's)
+    out = subprocess.run([sys.executable, "-c", LIST_PROBE], capture_output=True, text=True,
+                         timeout=600, check=True)  # fmt: skip
+    record = json.loads(out.stdout.strip().splitlines()[-1])
+    assert record["help"] == build_parser().format_help()
+    heavy = {"numpy", "casadi", "importlib.metadata", *HEAVY}
+    assert not heavy & set(record["loaded"]), sorted(heavy & set(record["loaded"]))

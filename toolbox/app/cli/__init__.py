@@ -29,6 +29,8 @@ COMMANDS = ("derive", "report", "dynamics", "simulate", "analyze", "sweep", "tun
             "bench")  # fmt: skip
 
 
+DESCRIPTION = "Sliding-mode control toolbox for the five-bar parallel manipulator."
+
 #: The family of commands each command belongs to (the module that defines its options).
 FAMILIES = {"derive": derivation, "dynamics": derivation, "export": derivation,
             "simulate": simulation, "analyze": analysis, "sweep": studies, "tune": studies,
@@ -51,10 +53,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         parsed command's ``run`` is the function that runs it and ``writes`` what it writes
         into ``--out``.
     """
-    parser = _Parser(
-        prog="fivebar-smc",
-        description="Sliding-mode control toolbox for the five-bar parallel manipulator.",
-    )
+    parser = _Parser(prog="fivebar-smc", description=DESCRIPTION)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     if command in FAMILIES:
         FAMILIES[command].add_parsers(sub)
@@ -62,6 +61,18 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     for family in (derivation, simulation, analysis, studies, reports):
         family.add_parsers(sub)
     _list_in_order(sub, COMMANDS)
+    return parser
+
+
+def _command_list() -> argparse.ArgumentParser:
+    """The parser of ``fivebar-smc`` with the commands' names and lines but none of their
+    options: what ``fivebar-smc --help`` prints (the same text as :func:`build_parser`'s),
+    without importing what the options list (controllers, integrators)."""
+    parser = _Parser(prog="fivebar-smc", description=DESCRIPTION)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    lines = {name: line for family in set(FAMILIES.values()) for name, line in family.HELP.items()}
+    for name in COMMANDS:
+        sub.add_parser(name, help=lines[name])
     return parser
 
 
@@ -124,8 +135,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         signal.signal(signal.SIGPIPE, signal.SIG_DFL)
     argv = _join_signed_values(list(sys.argv[1:] if argv is None else argv))
     # A command named first builds its own family's options alone; anything else (--help,
-    # a typo) builds them all, for the full list.
-    args = build_parser(argv[0] if argv else None).parse_args(argv)
+    # a typo, nothing) needs only the list of commands, whose options are not built.
+    parser = build_parser(argv[0]) if argv and argv[0] in FAMILIES else _command_list()
+    args = parser.parse_args(argv)
     with _one_line_warnings():
         return _run(args)
 

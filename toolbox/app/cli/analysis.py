@@ -10,6 +10,11 @@ import math
 
 from .arguments import _add_json, _add_reach_threshold, _positive
 
+#: Each command's line in ``fivebar-smc --help`` (listed there without building its options).
+HELP = {
+    "analyze": "metrics of a saved result (NPZ/CSV from simulate --out, or any CSV with t, u…, s…)",
+}
+
 
 class _Given(argparse.Action):
     """Store the value and note the flag in ``args.given``: a value the user gave is held to
@@ -187,7 +192,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     """
     p = sub.add_parser(
         "analyze",
-        help="metrics of a saved result (NPZ/CSV from simulate --out, or any CSV with t, u…, s…)",
+        help=HELP["analyze"],
     )
     p.add_argument("file", help="result.npz, a CSV file, a folder simulate --out wrote, or a robot's "
                                 "log: a ROS 1 .bag, a ROS 2 bag (folder, .db3, .mcap) or an MCAP file")  # fmt: skip

@@ -16,6 +16,14 @@ from .arguments import (
     add_controller_option,
 )
 
+#: Each command's line in ``fivebar-smc --help`` (listed there without building its options).
+HELP = {
+    "derive": "derive (or load) the dynamics, run the checks, write reports/derivation.md",
+    "dynamics": "M_a, C_a, G_a, P and passive angles at one configuration",
+    "export": "write C of the dynamics functions, or (--controller) a deployable C controller "
+    "with its simulated robot",
+}
+
 
 def _cmd_derive(args: argparse.Namespace) -> int:
     from ..derivation_report import derive, is_derived
@@ -110,9 +118,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _add_derive(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "derive", help="derive (or load) the dynamics, run the checks, write reports/derivation.md"
-    )
+    p = sub.add_parser("derive", help=HELP["derive"])
     p.add_argument("--out", default="reports", help="folder of the report (default: reports)")
     p.add_argument("--mechanism", default=None, metavar="NAME|FILE.toml",
                    help="write OUT/mechanisms/NAME.md for this mechanism instead: five-bar, "
@@ -126,7 +132,7 @@ def _add_derive(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_dynamics(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("dynamics", help="M_a, C_a, G_a, P and passive angles at one configuration")
+    p = sub.add_parser("dynamics", help=HELP["dynamics"])
     p.add_argument("--mechanism", default="five-bar", metavar="NAME|FILE.toml", help=MECHANISM_HELP)
     p.add_argument("--theta", required=True, type=_numbers("--theta"), metavar="T1,T2,...",
                    help="actuated angles (rad), one per actuated joint, in the description's "
@@ -142,8 +148,7 @@ def _add_dynamics(sub: argparse._SubParsersAction) -> None:
 def _add_export(sub: argparse._SubParsersAction) -> None:
     from ...controllers.ifotsmc import SURFACES
 
-    p = sub.add_parser("export", help="write C of the dynamics functions, or (--controller) a "
-                                      "deployable C controller with its simulated robot")  # fmt: skip
+    p = sub.add_parser("export", help=HELP["export"])
     p.add_argument("--out", required=True, help="folder to write (its files replaced atomically)")
     p.add_argument("--mechanism", default=None, metavar="NAME|FILE.toml",
                    help="whose dynamics to export (with --controller: the mechanism the "

@@ -9,6 +9,12 @@ from pathlib import Path
 
 from .arguments import _add_json, _positive, _whole
 
+#: Each command's line in ``fivebar-smc --help`` (listed there without building its options).
+HELP = {
+    "report": "the main job: run the paper's experiment, analyse, write reports/",
+    "bench": "benchmarks that print figures (not timed tests)",
+}
+
 
 def _cmd_report(args: argparse.Namespace) -> int:
     from ..progress import stderr_progress
@@ -70,9 +76,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _add_report(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "report", help="the main job: run the paper's experiment, analyse, write reports/"
-    )
+    p = sub.add_parser("report", help=HELP["report"])
     p.add_argument("--out", default="reports", help="folder of the reports (default: reports)")
     p.add_argument(
         "--duration",
@@ -86,7 +90,7 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_bench(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="benchmarks that print figures (not timed tests)")
+    p = sub.add_parser("bench", help=HELP["bench"])
     p.add_argument("target", nargs="?", default="paths",
                    choices=["paths", "derivation", "simulation", "robot", "peers", "layout", "cli",
                             "mechanisms"],

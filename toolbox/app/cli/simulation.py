@@ -18,6 +18,9 @@ from .arguments import (
     add_controller_option,
 )
 
+#: Each command's line in ``fivebar-smc --help`` (listed there without building its options).
+HELP = {"simulate": "simulate one controller tracking the circle"}
+
 
 def _print_params(controller: str, as_json: bool) -> int:
     """Print every ``--set`` field of ``controller``: name, type, default, description."""
@@ -216,7 +219,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 
     defaults = Integration()
 
-    p = sub.add_parser("simulate", help="simulate one controller tracking the circle")
+    p = sub.add_parser("simulate", help=HELP["simulate"])
     add_controller_option(p, "the control law (or --from)")
     p.add_argument("--from", dest="from_file", metavar="FILE",
                    help="run again what a simulate --out made: its folder, summary.json or result.npz "

@@ -10,6 +10,13 @@ from pathlib import Path
 
 from .arguments import _add_json, _controller_of, _positive, _whole, add_controller_option
 
+#: Each command's line in ``fivebar-smc --help`` (listed there without building its options).
+HELP = {
+    "sweep": "Monte-Carlo over the scenario's uncertainty ranges",
+    "tune": "tune a controller's gains on a scenario (differential evolution over batched "
+    "compiled runs)",
+}
+
 
 def _sweep_progress(quiet: bool):
     """The sweep's progress: a bar redrawn in place on a terminal, a line per tenth in a log."""
@@ -234,7 +241,7 @@ def _add_scheduler(p: argparse.ArgumentParser) -> None:
 
 
 def _add_sweep(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("sweep", help="Monte-Carlo over the scenario's uncertainty ranges")
+    p = sub.add_parser("sweep", help=HELP["sweep"])
     _add_controller(p)
     p.add_argument("--samples", required=True, type=_whole("--samples"), metavar="N",
                    help="samples to draw; with --ci-width, the pilot's")  # fmt: skip
@@ -276,8 +283,7 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_tune(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("tune", help="tune a controller's gains on a scenario (differential "
-                                    "evolution over batched compiled runs)")  # fmt: skip
+    p = sub.add_parser("tune", help=HELP["tune"])
     _add_controller(p)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a controller parameter (the tuned gains' values are the baseline)")  # fmt: skip
