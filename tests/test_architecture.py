@@ -79,7 +79,9 @@ START_UP = {("analysis.stability", "sympy"), ("analysis.stability", "control"),
             # a scenario's mechanism (parsed by sympy) is loaded where its ranges are checked
             ("toolbox.sim.scenario", "toolbox"),
             # the version is read from the package metadata on first use, not by `--help`
-            ("toolbox", "importlib")}  # fmt: skip
+            ("toolbox", "importlib"),
+            # the installed controllers' entry points are read only for a name not built in
+            ("toolbox.controllers", "importlib")}  # fmt: skip
 
 
 def _modules() -> dict[str, Path]:

@@ -73,6 +73,13 @@ print(json.dumps([time.perf_counter() - start, usage.ru_maxrss * 1024,
 """
 
 
+def user_environment() -> dict[str, str]:
+    """This process's environment as a user's Python runs with it: modules' bytecode cached
+    (``PYTHONDONTWRITEBYTECODE`` removed). With it set, every process would compile every
+    module from source again, a cost no user of a default Python pays after the first run."""
+    return {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
 def _command() -> list[str]:
     """How a user starts the command line: the installed script beside this interpreter."""
     script = Path(sys.executable).with_name("fivebar-smc")
@@ -113,7 +120,7 @@ def bench_cli(
     with tempfile.TemporaryDirectory(prefix="fivebar-smc-bench-cli-") as tmp:
         work = Path(tmp)
         (work / "arm.toml").write_text(DESCRIBED_SCENARIO)
-        env = dict(os.environ)
+        env = user_environment()
         quick = [
             ("simulate", "simulate --controller ifotsmc --scenario paper --json",
              [*cli, "simulate", "--controller", "ifotsmc", "--scenario", "paper", "--json"]),
@@ -141,7 +148,7 @@ def _slow_commands(cli: list[str], work: Path) -> list[tuple]:
     """The report warm and cold (into a folder of this bench's own), and the README's two
     test commands where the suite is there."""
     cold_cache = work / "cold-cache"
-    cold = {**os.environ, "FIVEBAR_SMC_CACHE": str(cold_cache)}
+    cold = {**user_environment(), "FIVEBAR_SMC_CACHE": str(cold_cache)}
     out = ["--out", str(work / "reports"), "--quiet"]
     commands = [
         ("report_warm", "report (warm cache)", [*cli, "report", *out], None),
@@ -165,7 +172,8 @@ def _slow_commands(cli: list[str], work: Path) -> list[tuple]:
 
 
 def _lines(rows: list[dict], repeats: int, every: bool) -> list[str]:
-    lines = [f"commands as whole processes (median of {repeats}, min-max; peak resident memory):"]
+    lines = [f"commands as whole processes (median of {repeats}, min-max; peak resident memory; "
+             "bytecode cached, as Python does by default):"]  # fmt: skip
     for r in rows:
         spread = f"{r['min_s']:.3f}-{r['max_s']:.3f}" if r["runs"] > 1 else "once"
         failed = f"  EXIT {r['exit_codes']}" if r["exit_codes"] else ""

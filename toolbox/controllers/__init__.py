@@ -13,7 +13,6 @@ import inspect
 import typing
 from collections.abc import Collection
 from dataclasses import fields
-from importlib.metadata import entry_points
 
 from ..errors import InputError
 from ..storage.records import from_record, to_record
@@ -44,6 +43,10 @@ ENTRY_POINT_GROUP = "fivebar_smc.controllers"
 
 
 def _entry_points() -> dict[str, str]:
+    # Read only when a name is not built in: importlib.metadata is a noticeable part of a
+    # command's start-up, and the built-in laws never need it.
+    from importlib.metadata import entry_points
+
     return {ep.name: ep.value for ep in entry_points(group=ENTRY_POINT_GROUP)}
 
 

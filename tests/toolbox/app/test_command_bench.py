@@ -29,3 +29,13 @@ def test_the_process_runs_in_the_given_folder(tmp_path):
     assert timed_process(argv, cwd=tmp_path, env={})[2] == 5
     (tmp_path / "here").write_text("")
     assert timed_process(argv, cwd=tmp_path, env={})[2] == 0
+
+
+def test_the_commands_run_with_bytecode_cached_as_by_default(monkeypatch):
+    from fivebar_smc.toolbox.app.command_bench import user_environment
+
+    monkeypatch.setenv("PYTHONDONTWRITEBYTECODE", "1")
+    monkeypatch.setenv("FIVEBAR_SMC_CACHE", "/somewhere")
+    env = user_environment()
+    assert "PYTHONDONTWRITEBYTECODE" not in env
+    assert env["FIVEBAR_SMC_CACHE"] == "/somewhere"  # the rest of the environment is kept
