@@ -17,6 +17,7 @@ from ...storage.provenance import stamp, write_report
 from .. import figures as figs
 from .. import hardware_matrix, long_horizons
 from ..derivation_report import derive
+from ..figure_cache import FigureCache
 from ..progress import ProgressFn, no_progress
 from ..report_tables import CHATTER_WINDOW
 from . import claims
@@ -54,32 +55,35 @@ def _figure_files(with_reversal: bool) -> dict[str, str]:
     return names
 
 
-def _draw_figures(ex: Experiments, findings: Findings, names: dict[str, str], folder: Path) -> None:
-    """Draw every figure of ``names`` (:func:`_figure_files`) into ``folder``."""
+def _draw_figures(
+    ex: Experiments, findings: Findings, names: dict[str, str], folder: Path
+) -> list[str]:
+    """Draw every figure of ``names`` (:func:`_figure_files`) into ``folder``, each copied
+    from the cache where its data, code and matplotlib are those of a figure drawn before;
+    return the names of those drawn anew."""
     runs, labels = ex.runs, [lb for lb, _, _ in RUNS]
-    figs.paths(runs, labels, ["paper", "nominal"], folder / names["paths"])
-    figs.ee_errors(runs, labels, "paper", folder / names["errors_paper"])
-    figs.ee_errors(runs, labels, "nominal", folder / names["errors_nominal"])
-    figs.controls(runs, labels, "paper", folder / names["controls"])
-    figs.adaptive_gains(runs, _IFO, SCENARIOS, folder / names["gains"])
-    figs.spectra(runs, labels, "paper", folder / names["psd"])
-    figs.lyapunov(runs, labels, ["paper", "nominal"], folder / names["lyapunov"])
-    figs.chattering_bars(
-        runs, labels, SCENARIOS, folder / names["chattering"], window=CHATTER_WINDOW
-    )
-    figs.long_horizons(ex.long.rows, long_horizons.SCENARIOS, folder / names["long_horizons"])
-    figs.robustness_map(
-        ex.grid, labels, MAP_DISTURBANCES, MAP_COULOMBS, folder / names["robustness"]
-    )
-    robot_labels, factors = (
-        [lb for lb, _, _ in hardware_matrix.CONTROLLERS],
-        hardware_matrix.factors(),
-    )
+    figure = FigureCache(folder)
+    figure(figs.paths, runs, labels, ["paper", "nominal"], name=names["paths"])
+    figure(figs.ee_errors, runs, labels, "paper", name=names["errors_paper"])
+    figure(figs.ee_errors, runs, labels, "nominal", name=names["errors_nominal"])
+    figure(figs.controls, runs, labels, "paper", name=names["controls"])
+    figure(figs.adaptive_gains, runs, _IFO, SCENARIOS, name=names["gains"])
+    figure(figs.spectra, runs, labels, "paper", name=names["psd"])
+    figure(figs.lyapunov, runs, labels, ["paper", "nominal"], name=names["lyapunov"])
+    figure(figs.chattering_bars, runs, labels, SCENARIOS, name=names["chattering"],
+           window=CHATTER_WINDOW)  # fmt: skip
+    figure(figs.long_horizons, ex.long.rows, long_horizons.SCENARIOS, name=names["long_horizons"])
+    figure(figs.robustness_map, ex.grid, labels, MAP_DISTURBANCES, MAP_COULOMBS,
+           name=names["robustness"])  # fmt: skip
+    robot_labels = [lb for lb, _, _ in hardware_matrix.CONTROLLERS]
+    factors = hardware_matrix.factors()
     for sc in hardware_matrix.SCENARIOS:
-        figs.real_robot(ex.robot, robot_labels, factors, sc, folder / names[f"real_robot_{sc}"])
+        figure(figs.real_robot, ex.robot, robot_labels, factors, sc,
+               name=names[f"real_robot_{sc}"])  # fmt: skip
     if findings.reversal is not None:
-        figs.reversal_zoom(runs[("paper", _IFO[1])], runs[("smooth-friction", _IFO[1])],
-                           findings.reversal["t0"], folder / names["reversal"])  # fmt: skip
+        figure(figs.reversal_zoom, runs[("paper", _IFO[1])], runs[("smooth-friction", _IFO[1])],
+               findings.reversal["t0"], name=names["reversal"])  # fmt: skip
+    return figure.drawn
 
 
 def publish_report(
@@ -156,7 +160,8 @@ def build_report(
         ``path``, ``written`` (False: the file held the same report but for its stamp, and
         was left as it was), ``seconds``, ``figures`` (names), ``claims``,
         ``tuning_recomputed``, ``beyond_recomputed``, ``beyond_sweeps_recomputed``,
-        ``beyond_tuning_recomputed``, ``long_horizons_recomputed``, ``mujoco_recomputed``.
+        ``beyond_tuning_recomputed``, ``long_horizons_recomputed``, ``mujoco_recomputed``,
+        ``figures_drawn`` (the figures drawn anew; the others were copied from the cache).
 
     Raises
     ------
@@ -173,9 +178,11 @@ def build_report(
     findings = claims.judge(ex)
     names = _figure_files(findings.reversal is not None)
 
+    drawn: list[str] = []
+
     def draw(folder: Path) -> None:
         stage("figures")
-        _draw_figures(ex, findings, names, folder)
+        drawn.extend(_draw_figures(ex, findings, names, folder))
 
     def finish() -> tuple[str, float]:
         stage("writing the derivation and reproduction reports")
@@ -190,4 +197,4 @@ def build_report(
             "beyond_sweeps_recomputed": ex.beyond_studies.sweeps_recomputed,
             "beyond_tuning_recomputed": ex.beyond_studies.tunings_recomputed,
             "long_horizons_recomputed": ex.long.recomputed,
-            "mujoco_recomputed": ex.mujoco_recomputed}  # fmt: skip
+            "mujoco_recomputed": ex.mujoco_recomputed, "figures_drawn": drawn}  # fmt: skip
