@@ -44,6 +44,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from ..progress import stderr_progress
     from . import main
 
+    if args.page:  # its markers checked before a bench runs: a bad page costs no minutes
+        from ..bench_page import read_page
+
+        read_page(Path(args.page), args.target)
     if args.target == "layout":  # a count, not a timing: no repeats, no progress
         figures = bench_layout(main)
     elif args.target == "mechanisms":
@@ -61,12 +65,29 @@ def _cmd_bench(args: argparse.Namespace) -> int:
                "robot": bench_robot, "peers": bench_peers}[args.target]  # fmt: skip
         progress = stderr_progress(f"bench {args.target}", args.quiet)
         figures = run(args.repeats, progress=progress) if args.repeats else run(progress=progress)
+    if args.page:
+        from ..bench_page import write_section
+
+        write_section(Path(args.page), args.target, figures["lines"], _bench_command(args))
     if args.json:
         print(json.dumps(figures))
     else:
         for line in figures["lines"]:
             print(line)
+        if args.page:
+            print(f"wrote these figures into {args.page} (its 'bench {args.target}' section)")
     return 0
+
+
+def _bench_command(args: argparse.Namespace) -> str:
+    """The bench command that ran, as a user types it (without ``--page``, ``--quiet`` and
+    ``--json``, which do not change the figures)."""
+    words = ["fivebar-smc", "bench", args.target]
+    if args.repeats:
+        words += ["--repeats", str(args.repeats)]
+    if args.all:
+        words.append("--all")
+    return " ".join(words)
 
 
 def _add_report(sub: argparse._SubParsersAction) -> None:
@@ -106,6 +127,10 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--all", action="store_true",
                    help="cli: also the report (warm and cold) and the test commands (minutes)")  # fmt: skip
+    p.add_argument("--page", metavar="FILE.md", default=None,
+                   help="also write the printed figures into FILE.md between its lines "
+                        "'<!-- bench TARGET: start -->' and '<!-- bench TARGET: end -->' "
+                        "(e.g. docs/benchmarks.md); a page without them is refused")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     _add_json(p)
     p.set_defaults(run=_cmd_bench)
