@@ -14,6 +14,7 @@ shows nothing of them.
 
 from __future__ import annotations
 
+import os
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -88,15 +89,17 @@ def render_section(lines: list[str], command: str, *, when: datetime | None = No
     Returns
     -------
     str
-        A line saying the command, the date, the version and the machine, then ``lines`` in a
-        ``text`` fence; it starts and ends with a newline, so the markers keep lines of their own.
+        A line saying the command, the date, the version, the machine and its load average
+        (1 min, when it ends), then ``lines`` in a ``text`` fence; it starts and ends with a newline, so the markers keep lines of their own.
     """
     when = when or datetime.now(UTC)
     version = package_version("fivebar-smc") or "(not installed)"
+    # Timings on a shared host move with its load: the reader needs it beside the figures.
+    load = f", load average {os.getloadavg()[0]:.1f}" if hasattr(os, "getloadavg") else ""
     fence = "````" if any("```" in line for line in lines) else "```"
     return (
         f"\n`{command}` on {when:%Y-%m-%d %H:%M} UTC, fivebar-smc {version}, on "
-        f"{machine_description()}:\n\n{fence}text\n" + "\n".join(lines) + f"\n{fence}\n"
+        f"{machine_description()}{load}:\n\n{fence}text\n" + "\n".join(lines) + f"\n{fence}\n"
     )
 
 
