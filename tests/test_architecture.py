@@ -296,7 +296,7 @@ def test_nothing_runs_the_packages_by_their_bare_names():
         r"""["']-m["'],\s*["'](toolbox|analysis|derivation)\b|-m (toolbox|analysis|derivation)\b"""
     )
     files = [*sorted((ROOT / "tests").rglob("*.py")), *MODULES.values(), ROOT / "README.md",
-             ROOT / ".ci" / "run"]  # fmt: skip
+             *sorted((ROOT / "docs").rglob("*.md")), ROOT / ".ci" / "run"]  # fmt: skip
     bad = [f"{p.relative_to(ROOT)}:{i}" for p in files
            for i, line in enumerate(p.read_text().splitlines(), 1)
            if pattern.search(line) and "|-m (toolbox" not in line]  # fmt: skip

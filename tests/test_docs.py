@@ -124,7 +124,8 @@ CITATION = re.compile(r"DESIGN\s*§\s*(\d+)")
 
 
 def _cited_files() -> list[Path]:
-    files = [ROOT / "README.md", *sorted((ROOT / "reports").glob("*.md"))]
+    files = [ROOT / "README.md", *sorted((ROOT / "reports").glob("*.md")),
+             *sorted((ROOT / "docs").rglob("*.md"))]  # fmt: skip
     for pkg in ("derivation", "analysis", "toolbox"):
         files += sorted((ROOT / pkg).rglob("*.py"))
     return files
