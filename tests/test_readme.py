@@ -1,54 +1,24 @@
-"""The README's Python examples run as written, as a user's script would run them."""
+"""The README's commands are CI's: its install line and its two test commands (its Python
+examples moved to the user guide, whose runnable blocks tests/test_guide.py runs)."""
 
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
 from pathlib import Path
-
-import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
-BLOCKS = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
 
 
 def test_ci_installs_as_the_readme_says():
-    # The README's first command is CI's: the same extras (with `bench`, so that the numba
-    # and JAX ports' tests run in CI rather than skip).
+    # The README's first command is CI's first install: the same extras (with `bench`, so
+    # that the numba and JAX ports' tests run in CI rather than skip). A later install in CI
+    # (the site's `.[docs]`) adds to that environment.
     first = re.search(r"```bash\n(.*?)\n", README.read_text()).group(1)
     installs = [line for line in (ROOT / ".ci" / "run").read_text().splitlines()
                 if "pip install" in line and not line.startswith("#")]  # fmt: skip
-    assert installs == [first]
+    assert installs and installs[0] == first
     assert '".[test,bench]"' in first
-
-
-def test_readme_has_examples():
-    assert len(BLOCKS) >= 3
-
-
-def test_readme_examples_use_the_public_api_only():
-    # Module paths may move; the packages' __all__ is the contract.
-    allowed = {"fivebar_smc.toolbox", "fivebar_smc.analysis", "fivebar_smc.derivation"}
-    for block in BLOCKS:
-        for module in re.findall(r"^from (fivebar_smc\S*) import", block, flags=re.M):
-            assert module in allowed, module
-
-
-@pytest.mark.parametrize("index", range(len(BLOCKS)))
-def test_readme_example_runs_beside_the_users_own_modules(index, tmp_path):
-    # A user's script folder with its own analysis.py, toolbox.py and derivation.py: the
-    # example must import ours, never theirs (theirs fail loudly if imported).
-    for name in ("analysis", "toolbox", "derivation"):
-        (tmp_path / f"{name}.py").write_text(
-            f"raise RuntimeError('the user\\'s own {name}.py was imported')\n"
-        )
-    script = tmp_path / "example.py"
-    script.write_text(BLOCKS[index])
-    r = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
-                       text=True, timeout=600)  # fmt: skip
-    assert r.returncode == 0, r.stderr[-2000:]
 
 
 # --------------------------------------------------------------------------- the commands
