@@ -61,3 +61,27 @@ def test_the_quick_command_deselects_a_marker_the_suite_declares():
     markers = pyproject["tool"]["pytest"]["ini_options"]["markers"]
     assert "--strict-markers" in pyproject["tool"]["pytest"]["ini_options"]["addopts"]
     assert any(m.startswith("slow:") for m in markers)
+
+
+# --------------------------------------------------------------------------- the front door
+SITE = ('.venv/bin/pip install -e ".[docs]" && '
+        ".venv/bin/python -m sphinx -W --keep-going -b html docs docs/_build/html")  # fmt: skip
+
+
+def test_the_readme_names_the_one_command_that_builds_the_site():
+    # The command CI builds the site with (warnings as errors), given once, in a bash block.
+    assert COMMANDS.count(SITE) == 1
+
+
+def test_the_readme_is_a_front_door():
+    # Short, with one figure that exists, and links to guide pages that exist: the rest of
+    # what it held lives in the user guide (docs/guide/) and the design notes.
+    text = README.read_text()
+    assert len(text.splitlines()) <= 150
+    figures = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
+    assert len(figures) == 1 and (ROOT / figures[0]).is_file()
+    pages = set(re.findall(r"\]\((docs/guide/[\w-]+\.md)\)", text))
+    assert {f"docs/guide/{p}.md" for p in ("index", "install", "main-job", "mechanism",
+                                           "controller", "analysis", "sweeps", "real-robot",
+                                           "export")} <= pages  # fmt: skip
+    assert all((ROOT / p).is_file() for p in pages)
