@@ -33,6 +33,8 @@ from fivebar_smc.derivation.description import BUILTIN_FOLDER
 from fivebar_smc.toolbox.errors import InputError
 
 SCALE = float(os.environ.get("FIVEBAR_SMC_FUZZ_SCALE", "1"))
+#: A damaged file must not make a reader work for long (a hang, a blow-up): this process's
+#: CPU seconds per case, not wall seconds, which a shared host's load stretches.
 DEADLINE_S = 2.0
 
 
@@ -173,16 +175,16 @@ def _mangled(draw, original: str | bytes) -> bytes:
 
 def _case(reader: str, call, errors: tuple[type[Exception], ...] = (InputError,)):
     """Run one case: a result, or one line of ``errors``; within the deadline."""
-    start, refused = time.perf_counter(), True
+    start, refused = time.process_time(), True
     try:
         call()
         refused = False
     except errors as exc:
         assert "\n" not in str(exc).strip(), f"{reader}: a message of more than one line: {exc}"
     finally:
-        seconds = time.perf_counter() - start
+        seconds = time.process_time() - start
         count(reader, seconds, refused)
-    assert seconds < DEADLINE_S, f"{reader}: {seconds:.2f} s"
+    assert seconds < DEADLINE_S, f"{reader}: {seconds:.2f} CPU s"
 
 
 @pytest.fixture(scope="module")

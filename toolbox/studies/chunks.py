@@ -12,7 +12,11 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
-from ..errors import InputError
+from ..errors import ComputationError, InputError
+
+#: What a cluster needs to run a chunk, said when it could not load one.
+CLUSTER_NEEDS = ("fivebar-smc at this version, and every module a law or a mechanism of the run "
+                 "is imported from, importable on the scheduler and on every worker")  # fmt: skip
 
 #: ``run(fn, chunks, on_done=None) -> results``: ``on_done(k)`` after chunk ``k`` finishes.
 ChunkRun = Callable[..., list]
@@ -58,10 +62,26 @@ def chunk_runner(scheduler: str | None = None) -> Iterator[ChunkRun]:
         index = {f.key: k for k, f in enumerate(futures)}
         done: dict[int, object] = {}
         for f in as_completed(futures):
-            done[index[f.key]] = f.result()
+            done[index[f.key]] = _result(f, scheduler)
             if on_done:
                 on_done(index[f.key])
         return [done[k] for k in range(len(chunks))]
 
     with client:
         yield run_there
+
+
+def _result(future, scheduler: str) -> object:
+    """A chunk's result; a chunk the cluster could not load (a module missing on the
+    scheduler or a worker: Dask's own error is a traceback about deserialisation) is one
+    line that says what the cluster needs."""
+    try:
+        return future.result()
+    except ImportError as exc:
+        raise ComputationError(f"--scheduler {scheduler!r}: a worker could not load a chunk "
+                               f"({exc}); the cluster needs {CLUSTER_NEEDS}") from None  # fmt: skip
+    except RuntimeError as exc:
+        if "deserializ" not in str(exc).lower():
+            raise
+        raise ComputationError(f"--scheduler {scheduler!r}: the scheduler could not load a "
+                               f"chunk; the cluster needs {CLUSTER_NEEDS}") from None  # fmt: skip

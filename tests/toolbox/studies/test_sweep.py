@@ -293,3 +293,38 @@ def test_sweep_compare_pairs_two_laws_on_the_same_plants(capsys, tmp_path):
     b = run_sweep(make_controller("tsmc"), sc, 6, seed=2).metric("tv_per_s")
     want = compare_means(a, b, names=("smc", "tsmc"), paired=True, seed=2).to_json()
     assert out["compared"]["metrics"]["tv_per_s"] == json.loads(json.dumps(want))
+
+
+class _Failed:
+    """A Dask future whose result raises ``exc``."""
+
+    def __init__(self, exc: Exception) -> None:
+        self.exc = exc
+
+    def result(self):
+        raise self.exc
+
+
+@pytest.mark.parametrize(
+    "exc",
+    [RuntimeError("Error during deserialization of the task graph. This frequently occurs if "
+                  "the Scheduler and Client have different environments."),
+     ModuleNotFoundError("No module named 'my_laws'")],
+    ids=["scheduler", "worker"],
+)  # fmt: skip
+def test_a_chunk_the_cluster_cannot_load_is_one_line_naming_what_it_needs(exc):
+    from fivebar_smc.toolbox.errors import ComputationError
+    from fivebar_smc.toolbox.studies.chunks import _result
+
+    with pytest.raises(ComputationError) as info:
+        _result(_Failed(exc), "tcp://10.0.0.5:8786")
+    message = str(info.value)
+    assert "\n" not in message and "tcp://10.0.0.5:8786" in message
+    assert "importable on the scheduler and on every worker" in message
+
+
+def test_another_failure_of_a_chunk_is_not_mistaken_for_a_missing_module():
+    from fivebar_smc.toolbox.studies.chunks import _result
+
+    with pytest.raises(RuntimeError, match="out of memory"):
+        _result(_Failed(RuntimeError("out of memory")), "tcp://x:1")
