@@ -44,18 +44,29 @@ def per_joint(values: tuple) -> SX | ca.DM:
 class ControlContext:
     """The symbols a control law may read.
 
+    The argument ``c`` of :meth:`Controller.control` and :meth:`Controller.update`. Every
+    joint signal is a CasADi column of ``n`` rows, one per actuated joint; errors are
+    measured minus desired (``e = theta - theta_d``), so a law's feedback enters with a
+    minus sign (``- kp * c.e``).
+
     Attributes
     ----------
-    t : SX
-        Time.
-    theta, dtheta : SX, shape (n,)
-        Measured joint angles and rates.
-    theta_d, dtheta_d, ddtheta_d : SX, shape (n,)
-        Desired angles, rates and accelerations.
-    z : SX
-        The controller's own states.
+    t : SX, shape (1, 1)
+        Time (s).
+    theta, dtheta : SX, shape (n, 1)
+        Measured joint angles (rad) and rates (rad/s): the plant's state in a continuous
+        loop, what the sensors and estimators give in a sampled one.
+    theta_d, dtheta_d, ddtheta_d : SX, shape (n, 1)
+        Desired angles (rad), rates (rad/s) and accelerations (rad/s²).
+    z : SX, shape (n_z, 1)
+        The controller's own states, in the order of :meth:`Controller.state_sizes`
+        (``n_z`` is their total size; cut them with :meth:`Controller.split`).
     model : ControlModel
         The controller's model of the plant, ``x_ddot = F + Q u``.
+    e : SX, shape (n, 1)
+        Position error ``theta - theta_d`` (rad); a property.
+    de : SX, shape (n, 1)
+        Velocity error ``dtheta - dtheta_d`` (rad/s); a property.
     """
 
     t: SX
@@ -69,12 +80,12 @@ class ControlContext:
 
     @property
     def e(self) -> SX:
-        """Position error ``theta - theta_d``."""
+        """Position error ``theta - theta_d`` (rad), shape (n, 1)."""
         return self.theta - self.theta_d
 
     @property
     def de(self) -> SX:
-        """Velocity error ``dtheta - dtheta_d``."""
+        """Velocity error ``dtheta - dtheta_d`` (rad/s), shape (n, 1)."""
         return self.dtheta - self.dtheta_d
 
 

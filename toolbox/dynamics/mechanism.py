@@ -414,4 +414,5 @@ def mechanism_from_text(text: str, source: str) -> Mechanism:
     return _PARSED[(text, source)]
 
 
+#: The names of the built-in mechanisms (their descriptions ship with the package).
 BUILTIN_MECHANISMS = builtin_mechanisms()

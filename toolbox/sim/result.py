@@ -28,27 +28,40 @@ ARRAYS = ("t", "theta", "dtheta", "theta_d", "dtheta_d", "ddtheta_d", "P", "P_d"
 class SimulationResult:
     """Named signals of one run, one row per sample.
 
+    Every array has one row per saved sample: ``N`` rows (the samples kept, every
+    ``save_every``-th step, up to a divergence) and, for a joint signal, one column per
+    actuated joint, ``n`` columns (``n = 2`` for the five-bar). Errors are measured minus
+    desired: ``e = theta - theta_d`` (positive when a joint is ahead of its reference).
+
     Attributes
     ----------
     t : ndarray, shape (N,)
-        Time (s).
+        Time of each sample (s), from 0.
     theta, dtheta : ndarray, shape (N, n)
-        Actuated angles (rad) and rates (rad/s).
+        Actuated joint angles (rad) and rates (rad/s) of the plant (the true state, not
+        what a sensor measured).
     theta_d, dtheta_d, ddtheta_d : ndarray, shape (N, n)
         Desired angles (rad), rates (rad/s) and accelerations (rad/s²).
     P, P_d : ndarray, shape (N, 2)
-        End-effector and desired position (m); NaN for plants without one.
+        End-effector and desired end-effector position ``(x, y)`` in the base frame (m);
+        NaN for plants without an end effector.
     u : ndarray, shape (N, n)
         Torques at the joints (N m): the law's, or, on a sampled loop with an actuator,
         the saturated and lagged command.
     ddtheta : ndarray, shape (N, n)
         Plant accelerations under ``u`` (rad/s²).
     s : ndarray, shape (N, n)
-        Sliding variable.
+        The law's sliding variable, one per joint, zero on the surface; each law defines
+        its surface and so its units (SMC's ``s = de + alpha e`` is a rate, rad/s; the
+        IFOTSMC surfaces are accelerations, rad/s²).
     V : ndarray, shape (N,)
-        Lyapunov function ``s^T s / 2``.
-    u_sw, F_hat : ndarray, shape (N, n)
-        Switching term and the controller's estimate of F.
+        Lyapunov function ``V = s^T s / 2`` of each sample (the units of ``s``, squared).
+    u_sw : ndarray, shape (N, n)
+        The law's switching (robust) term, before ``Q^-1`` maps it to torque: an
+        acceleration (rad/s²) for the built-in laws.
+    F_hat : ndarray, shape (N, n)
+        The controller's estimate of the drift ``F`` in its model ``x_ddot = F + Q u``
+        (rad/s²).
     Pi_hat : ndarray, shape (N, n)
         Adaptive switching gain (NaN where the law has none).
     theta_hat_norm : ndarray, shape (N,)
@@ -58,23 +71,44 @@ class SimulationResult:
         actuator saturates or lags it.
     n : int
         Number of actuated joints (default 2).
-    controller, surface, scenario, integrator : str
-        What ran.
+    controller : str
+        The law's name (``"ifotsmc"``, ``"smc"``, … or a user law's ``name``).
+    surface : str or None
+        The IFOTSMC sliding surface (``"printed"`` or ``"full-order"``); None for the
+        other laws.
+    scenario : str
+        The scenario's name (or the file it was read from).
+    integrator : str
+        ``"rk4"`` (fixed step), ``"cvodes"`` or ``"idas"``.
     wall_s : float
         Wall time of the rollout (s), excluding the build.
     diverged_at_s : float or None
-        Where the run stopped being valid; the arrays end before it.
+        Time (s) at which the run stopped being valid; the arrays end before it.
+        None: the run reached its duration.
     divergence_reason : str or None
+        Why it stopped (a non-finite state, a singular configuration …); None if it
+        did not.
     varpi : float or None
-        The constant of the Lyapunov bound the controller claims (None: no claim).
+        The constant of the Lyapunov bound ``V_dot <= -varpi |s|`` the controller
+        claims (None: no claim).
     plant : str
         ``"model"`` (our derived dynamics) or ``"mujoco"``.
     provenance : dict
         How the run was made, enough to make it again
-        (:func:`~fivebar_smc.toolbox.sim.experiment.rerun`): package version and git
-        commit, the controller with every parameter, the whole resolved scenario,
-        the integration settings, the plant (empty for runs not made by
-        ``run_experiment``).
+        (:func:`~fivebar_smc.toolbox.rerun`): package version and git commit, the
+        controller with every parameter, the whole resolved scenario, the integration
+        settings, the plant (empty for runs not made by ``run_experiment``).
+    e : ndarray, shape (N, n)
+        Joint position error ``theta - theta_d`` (rad); read-only (a property).
+    ee_error : ndarray, shape (N, 2)
+        End-effector error ``P - P_d`` (m); read-only (a property).
+    diverged : bool
+        Whether the run stopped early (``diverged_at_s is not None``; a property).
+
+    See Also
+    --------
+    fivebar_smc.toolbox.run_experiment : Makes one.
+    fivebar_smc.toolbox.plot_result : One run at a glance.
     """
 
     t: np.ndarray

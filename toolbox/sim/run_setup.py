@@ -95,7 +95,7 @@ class RunSetup:
 
     def plant_values(self) -> np.ndarray:
         """The values :meth:`plant`'s parameters take, without building it (what a batch of
-        scenarios needs): the true parameters, then ``(Fc, Fv, epsilon, d_1 .. d_n, onset)``."""
+        scenarios needs): the true parameters, then ``(Fc, Fv, epsilon, d_1 … d_n, onset)``."""
         return np.concatenate([self.p_true, environment_values(self.scenario, self.n)])
 
     def model_values(self) -> np.ndarray:

@@ -309,6 +309,9 @@ class Scenario:
         return replace(self, parameters=tuple({**dict(self.parameters), **values}.items()))
 
 
+#: The built-in scenarios by name: ``"paper"`` (the default: friction (39), the disturbance
+#: step, ``r_hat = 0.9 r``), ``"nominal"`` (no friction, no disturbance) and
+#: ``"smooth-friction"`` (``tanh`` friction, the paper's disturbance).
 BUILTIN: dict[str, Scenario] = {
     "paper": Scenario(),
     "nominal": Scenario(
