@@ -34,6 +34,7 @@ extensions = [
     "sphinx_gallery.gen_gallery",
     "cli_reference",
     "public_constants",
+    "module_notes",
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}

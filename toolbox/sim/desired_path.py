@@ -161,8 +161,9 @@ class Trajectory:
         ``"circle"``: its centre; ``"figure-eight"``: its centre and start point (x, y) (m);
         default (0.066, 0.17), above the middle of the five-bar's base.
     size_m : tuple of (float, float)
-        ``"figure-eight"``: half-widths (a, b) in x and in y (m), each > 0; default
-        (0.03, 0.015), inside the default circle.
+        ``"figure-eight"``: half-widths (a, b) in x and in y (m), each > 0: the eight
+        spans ``centre_m[0] +- a`` and ``centre_m[1] +- b``, so it is ``2 a`` wide and
+        ``2 b`` tall; default (0.03, 0.015), inside the default circle.
     points_m : tuple of (float, float) tuples
         ``"waypoints"``: at least two points (x, y) (m), passed in order.
     duration_s : float
