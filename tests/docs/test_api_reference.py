@@ -1,0 +1,79 @@
+"""The API reference lists every public name, and the pages users read first say everything.
+
+``docs/api/index.md`` is written by hand (grouped like python-control's reference), so a
+name added to ``fivebar_smc.toolbox.__all__`` must be added there too; this test says so.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import re
+
+import pytest
+from numpydoc.docscrape import ClassDoc
+from site_extensions import DOCS
+
+import fivebar_smc.toolbox as toolbox
+from fivebar_smc.toolbox import ControlContext, SimulationResult, Trajectory
+
+PAGE = DOCS / "api" / "index.md"
+
+
+def _listed() -> list[str]:
+    """The names of the page's autosummary tables, in order."""
+    names = []
+    for table in re.findall(r"\.\. autosummary::\n((?:   .*\n|\n)+)", PAGE.read_text()):
+        names += [line.strip() for line in table.splitlines()
+                  if line.strip() and not line.strip().startswith(":")]  # fmt: skip
+    return names
+
+
+def test_every_public_name_is_in_the_reference_once():
+    listed = _listed()
+    public = set(toolbox.__all__) - {"__version__"}
+    assert sorted(public - set(listed)) == [], "add these to docs/api/index.md"
+    assert sorted(set(listed) - public) == [], "not in fivebar_smc.toolbox.__all__"
+    assert len(listed) == len(set(listed)), "listed twice"
+    assert "__version__" in PAGE.read_text()
+
+
+def _attributes(cls) -> dict[str, str]:
+    """Attribute name -> its type and description, from the numpydoc Attributes section
+    (a line ``a, b : T`` documents both)."""
+    out = {}
+    for entry in ClassDoc(cls, config={"show_class_members": False})["Attributes"]:
+        for name in entry.name.split(","):
+            out[name.strip()] = entry.type + " " + " ".join(entry.desc)
+    return out
+
+
+def _fields_and_properties(cls) -> set[str]:
+    names = {f.name for f in dataclasses.fields(cls)}
+    return names | {
+        n for n, v in inspect.getmembers(cls) if isinstance(v, property | type(SimulationResult.e))
+    }
+
+
+@pytest.mark.parametrize("cls", [SimulationResult, ControlContext])
+def test_every_attribute_and_property_is_documented(cls):
+    documented = _attributes(cls)
+    assert sorted(_fields_and_properties(cls) - set(documented)) == []
+    for name, text in documented.items():
+        if "ndarray" in text or "SX" in text:
+            assert "shape (" in text, f"{cls.__name__}.{name}: no shape"
+
+
+@pytest.mark.parametrize("cls", [SimulationResult, ControlContext])
+def test_the_errors_sign_and_units_are_stated(cls):
+    documented = _attributes(cls)
+    assert "theta - theta_d" in documented["e"] and "(rad)" in documented["e"]
+    for name in ("theta", "theta_d", "t"):
+        assert re.search(r"\((rad|s)\b", documented[name]), name
+    if cls is ControlContext:
+        assert "dtheta - dtheta_d" in documented["de"] and "(rad/s)" in documented["de"]
+
+
+def test_the_figure_eight_size_is_half_widths():
+    doc = " ".join(_attributes(Trajectory)["size_m"].split())
+    assert "half-widths" in doc and "2 a" in doc and "(m)" in doc
