@@ -14,14 +14,32 @@ README = ROOT / "README.md"
 BLOCKS = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
 
 
+#: The one command that builds the documentation site (the README names it; CI runs it).
+DOCS_BUILD = (
+    '.venv/bin/pip install -e ".[docs]" && '
+    ".venv/bin/python -m sphinx -W --keep-going -b html docs docs/_build/html"
+)
+
+
 def test_ci_installs_as_the_readme_says():
     # The README's first command is CI's: the same extras (with `bench`, so that the numba
-    # and JAX ports' tests run in CI rather than skip).
+    # and JAX ports' tests run in CI rather than skip); then, after the tests, the site's
+    # build adds the `docs` extra.
     first = re.search(r"```bash\n(.*?)\n", README.read_text()).group(1)
     installs = [line for line in (ROOT / ".ci" / "run").read_text().splitlines()
                 if "pip install" in line and not line.startswith("#")]  # fmt: skip
-    assert installs == [first]
+    assert installs == [first, DOCS_BUILD]
     assert '".[test,bench]"' in first
+
+
+def test_ci_builds_the_site_after_the_tests_and_checks_it():
+    ci = _ci_commands()
+    assert ci.index(DOCS_BUILD) > ci.index(".venv/bin/python -m pytest -q")
+    after = ci[ci.index(DOCS_BUILD) + 1 :]
+    assert after == [
+        ".venv/bin/python docs/_ext/runnable_blocks.py docs",
+        ".venv/bin/python docs/_ext/internal_links.py docs/_build/html",
+    ]
 
 
 def test_readme_has_examples():
