@@ -90,14 +90,19 @@ html_theme = "pydata_sphinx_theme"
 html_title = f"fivebar-smc {release}"
 html_theme_options = {
     "navbar_align": "left",
+    "header_links_before_dropdown": 7,
     "show_toc_level": 2,
     "navigation_with_keys": False,
     "secondary_sidebar_items": ["page-toc"],
     "footer_start": ["copyright"],
     "footer_end": ["sphinx-version"],
 }
+# An example's page is its code and output at full width: the gallery's index and each
+# page's Previous/Next links navigate between examples.
+html_sidebars = {"auto_examples/*": []}
 html_show_sourcelink = False
-html_static_path: list[str] = []
+html_static_path = ["_static"]
+html_css_files = ["fivebar.css"]
 
 # --------------------------------------------------------------------------- linkcheck
 # No network here: the link check is of internal links (pages, anchors) only.
