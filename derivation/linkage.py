@@ -342,7 +342,7 @@ class PlanarLinkage:
 
     @property
     def potential_energy(self) -> sp.Expr:
-        """Potential energy of gravity ``V(q) = -sum_i m_i g . c_i`` (0 without gravity)."""
+        """Potential energy of gravity ``V(q) = -sum_i m_i g·c_i`` (0 without gravity)."""
         return self._need(getattr(self, "_V", None))
 
     @property

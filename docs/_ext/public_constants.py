@@ -1,11 +1,11 @@
-"""Docstrings for the constants re-exported by ``fivebar_smc.toolbox``.
+"""Docstrings for the constants re-exported by the public namespaces.
 
 A constant's documentation is its ``#:`` comment in the module that defines it, which
 autodoc finds only when it documents the constant from that module. The API reference
-lists every name under the public namespace instead (``fivebar_smc.toolbox.BUILTIN``), so
-this extension finds the defining module (the one whose source has the ``#:`` comment for
-that name) and supplies its comment, then a short form of the value: a long ``repr`` (a
-dict of scenarios) would bury the page, so a mapping is shown by its keys.
+lists every name under its public namespace instead (``fivebar_smc.toolbox.BUILTIN``), so
+this extension finds the defining module (the one under that namespace whose source has a
+``#:`` comment for the name) and supplies its comment, then a short form of the value: a
+long ``repr`` (a dict of scenarios) would bury the page, so a mapping is shown by its keys.
 """
 
 from __future__ import annotations
@@ -14,26 +14,30 @@ import sys
 
 from sphinx.pycode import ModuleAnalyzer
 
-PUBLIC = "fivebar_smc.toolbox"
+#: The public namespaces the API reference documents names under.
+PUBLIC = ("fivebar_smc.toolbox", "fivebar_smc.analysis", "fivebar_smc.derivation")
 #: Longest value repr shown whole (characters); longer mappings show their keys.
 MAX_REPR = 120
 
 
-def _comment(name: str) -> list[str]:
-    """The ``#:`` comment of ``name`` in the toolbox module that defines it (or [])."""
+def comment(qualified: str) -> list[str]:
+    """The ``#:`` comment of ``package.NAME`` in the module under ``package`` that defines
+    it ([] if none has one)."""
+    package, name = qualified.rsplit(".", 1)
     for module_name in sorted(sys.modules):
-        if not module_name.startswith(PUBLIC + "."):
+        if not module_name.startswith(package + "."):
             continue
         try:
             docs = ModuleAnalyzer.for_module(module_name).find_attr_docs()
-        except Exception:  # a compiled or generated module has no source to read
+        except Exception:  # a module without source to read (compiled, generated)
             continue
         if ("", name) in docs:
             return list(docs[("", name)])
     return []
 
 
-def _value_lines(obj: object) -> list[str]:
+def value_lines(obj: object) -> list[str]:
+    """The value as reST lines: whole if short, a mapping's keys otherwise."""
     text = repr(obj)
     if len(text) <= MAX_REPR:
         return ["", f"Value: ``{text}``"]
@@ -43,13 +47,18 @@ def _value_lines(obj: object) -> list[str]:
     return []
 
 
+def _is_public_name(name: str) -> bool:
+    package, _, short = name.rpartition(".")
+    return package in PUBLIC and bool(short)
+
+
 def _document(app, what, name, obj, options, lines) -> None:
-    if what != "data" or not name.startswith(PUBLIC + ".") or name.count(".") != 2:
+    if what != "data" or not _is_public_name(name):
         return
     # What autodoc found is the value's type's docstring (tuple's, float's) unless the
     # constant was documented from its own module: the ``#:`` comment replaces it.
-    lines[:] = _comment(name.rsplit(".", 1)[1])
-    lines.extend(_value_lines(obj))
+    lines[:] = comment(name)
+    lines.extend(value_lines(obj))
 
 
 def setup(app) -> dict:

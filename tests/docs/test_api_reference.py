@@ -14,28 +14,38 @@ import pytest
 from numpydoc.docscrape import ClassDoc
 from site_extensions import DOCS
 
+import fivebar_smc.analysis as analysis
+import fivebar_smc.derivation as derivation
 import fivebar_smc.toolbox as toolbox
 from fivebar_smc.toolbox import ControlContext, SimulationResult, Trajectory
 
-PAGE = DOCS / "api" / "index.md"
+#: Each public namespace and the reference page that lists it.
+PAGES = {toolbox: DOCS / "api" / "index.md", analysis: DOCS / "api" / "analysis.md",
+         derivation: DOCS / "api" / "derivation.md"}  # fmt: skip
 
 
-def _listed() -> list[str]:
+def _listed(page) -> list[str]:
     """The names of the page's autosummary tables, in order."""
     names = []
-    for table in re.findall(r"\.\. autosummary::\n((?:   .*\n|\n)+)", PAGE.read_text()):
+    for table in re.findall(r"\.\. autosummary::\n((?:   .*\n|\n)+)", page.read_text()):
         names += [line.strip() for line in table.splitlines()
                   if line.strip() and not line.strip().startswith(":")]  # fmt: skip
     return names
 
 
-def test_every_public_name_is_in_the_reference_once():
-    listed = _listed()
-    public = set(toolbox.__all__) - {"__version__"}
-    assert sorted(public - set(listed)) == [], "add these to docs/api/index.md"
-    assert sorted(set(listed) - public) == [], "not in fivebar_smc.toolbox.__all__"
+@pytest.mark.parametrize("package", PAGES, ids=lambda p: p.__name__)
+def test_every_public_name_is_in_the_reference_once(package):
+    page = PAGES[package]
+    listed = _listed(page)
+    public = set(package.__all__) - {"__version__"}
+    assert sorted(public - set(listed)) == [], f"add these to {page.name}"
+    assert sorted(set(listed) - public) == [], f"not in {package.__name__}.__all__"
     assert len(listed) == len(set(listed)), "listed twice"
-    assert "__version__" in PAGE.read_text()
+    assert f".. currentmodule:: {package.__name__}" in page.read_text()
+
+
+def test_the_version_is_named():
+    assert "__version__" in PAGES[toolbox].read_text()
 
 
 def _attributes(cls) -> dict[str, str]:
