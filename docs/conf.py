@@ -41,6 +41,9 @@ source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
 exclude_patterns = ["_build", "**/.ipynb_checkpoints", "auto_examples/*.ipynb"]
 templates_path = ["_templates"]
+# A fence without a language is text (the design notes' folder trees, TOML in docstrings):
+# guessing Python colours words like "in" and "else" in prose.
+highlight_language = "text"
 
 # Unresolved Python references stay plain text (type names in docstrings such as ``ndarray``
 # or ``casadi.SX`` have no target without intersphinx, and there is no network for it), but
@@ -99,7 +102,10 @@ html_theme_options = {
 }
 # An example's page is its code and output at full width: the gallery's index and each
 # page's Previous/Next links navigate between examples.
-html_sidebars = {"auto_examples/*": []}
+# Pages without sections of their own (the design notes, the CLI reference) have no section
+# navigation to show either.
+html_sidebars = {"auto_examples/*": [], "index": [], "cli": [], "design": [], "benchmarks": [],
+                 "changelog": []}  # fmt: skip
 html_show_sourcelink = False
 html_static_path = ["_static"]
 html_css_files = ["fivebar.css"]
