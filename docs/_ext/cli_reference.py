@@ -47,6 +47,12 @@ def _option_help(action: argparse.Action, formatter: argparse.HelpFormatter) -> 
     return formatter._expand_help(action)
 
 
+def takes_user_controller(parser: argparse.ArgumentParser) -> bool:
+    """Whether the command's ``--controller`` accepts a user's ``package.module:Class``."""
+    return any("--controller" in a.option_strings and ":Class" in (a.metavar or "")
+               for a in parser._actions)  # fmt: skip
+
+
 def command_nodes(command: str) -> list[nodes.Node]:
     """The reference of one command as docutils nodes: a section titled ``fivebar-smc
     COMMAND`` with the summary, the usage block, the description and the options.
@@ -67,10 +73,17 @@ def command_nodes(command: str) -> list[nodes.Node]:
     section += nodes.title(text=f"fivebar-smc {command}")
     if summary:
         section += nodes.paragraph(text=summary[0].upper() + summary[1:] + ".")
-    usage = parser.format_usage().removeprefix("usage: ").strip()
+    # Wrapped at USAGE_WIDTH, not at the width of the terminal the build runs in.
+    usage_formatter = _formatter(parser)
+    usage_formatter.add_usage(parser.usage, parser._actions, parser._mutually_exclusive_groups)
+    usage = usage_formatter.format_help().removeprefix("usage: ").strip()
     section += nodes.literal_block(usage, usage, language="text")
     if parser.description:
         section += nodes.paragraph(text=parser.description)
+    if takes_user_controller(parser):
+        section += nodes.paragraph(
+            text="Takes a controller of your own: --controller package.module:Class."
+        )
     options = nodes.definition_list(classes=["cli-options"])
     for action in parser._actions:
         if action.help == argparse.SUPPRESS:

@@ -38,6 +38,20 @@ def test_every_option_of_every_command_is_rendered_with_its_help(command):
     assert f"fivebar-smc {command}" in usage and "fivebar-smc " + command in text
 
 
+def test_the_commands_that_take_a_user_controller_say_so():
+    says = [c for c in COMMANDS if "Takes a controller of your own"
+            in cli_reference.command_nodes(c)[0].astext()]  # fmt: skip
+    # docs/controllers.md's list: every command with --controller takes a user's class.
+    assert says == ["simulate", "sweep", "tune", "export"]
+
+
+def test_the_usage_does_not_depend_on_the_terminal(monkeypatch):
+    monkeypatch.setenv("COLUMNS", "40")
+    narrow = cli_reference.command_nodes("simulate")[0].astext()
+    monkeypatch.setenv("COLUMNS", "300")
+    assert cli_reference.command_nodes("simulate")[0].astext() == narrow
+
+
 def test_the_page_renders_every_command_in_the_help_order():
     titles = [s[0].astext() for s in cli_reference.reference_nodes()]
     assert titles == [f"fivebar-smc {c}" for c in COMMANDS]
