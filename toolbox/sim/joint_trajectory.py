@@ -88,6 +88,9 @@ def circle_trajectory(
 ) -> JointTrajectory:
     """The desired circle of DESIGN §4 mapped to the five-bar's actuated angles.
 
+    Built once per circle, geometry and ``ik`` function in a process; the
+    trajectory's key names all three (the function by a hash of its serialized form).
+
     Parameters
     ----------
     circle : Circle
@@ -97,8 +100,10 @@ def circle_trajectory(
     p : ndarray, shape (17,)
         The geometry used for inverse kinematics (the lengths are known exactly).
 
-    Built once per circle, geometry and ``ik`` function in a process; the
-    trajectory's key names all three (the function by a hash of its serialized form).
+    Returns
+    -------
+    JointTrajectory
+        ``theta_d(t)`` (rad) and its image ``P_d(t)`` (m) on the circle.
     """
     digest = _digest(functions["ik"])
     key = ("circle", circle, tuple(float(v) for v in p), digest)
