@@ -114,3 +114,15 @@ html_css_files = ["fivebar.css"]
 # No network here: the link check is of internal links (pages, anchors) only.
 linkcheck_ignore = [r"https?://.*", r"mailto:.*"]
 linkcheck_anchors = True
+
+
+# --------------------------------------------------------------------------- bases
+def _public_bases(app, name, obj, options, bases) -> None:
+    """A class page names only the bases a reader can look up: a private base
+    (``_IFOTSMCBase``) and ``object`` tell a user nothing, so they are left out (an empty
+    list drops the "Bases" line)."""
+    bases[:] = [b for b in bases if b is not object and not b.__name__.startswith("_")]
+
+
+def setup(app) -> None:
+    app.connect("autodoc-process-bases", _public_bases)
