@@ -77,7 +77,11 @@ OPTIONAL = {"mujoco", "distributed", "dask", "numba", "jax", "rosbags"}
 #: a name beside them, or through the summary ``simulate`` computes) stays cheap (issue 26).
 START_UP = {("analysis.stability", "sympy"), ("analysis.stability", "control"),
             # a scenario's mechanism (parsed by sympy) is loaded where its ranges are checked
-            ("toolbox.sim.scenario", "toolbox")}  # fmt: skip
+            ("toolbox.sim.scenario", "toolbox"),
+            # the version is read from the package metadata on first use, not by `--help`
+            ("toolbox", "importlib"),
+            # the installed controllers' entry points are read only for a name not built in
+            ("toolbox.controllers", "importlib")}  # fmt: skip
 
 
 def _modules() -> dict[str, Path]:
@@ -296,7 +300,7 @@ def test_nothing_runs_the_packages_by_their_bare_names():
         r"""["']-m["'],\s*["'](toolbox|analysis|derivation)\b|-m (toolbox|analysis|derivation)\b"""
     )
     files = [*sorted((ROOT / "tests").rglob("*.py")), *MODULES.values(), ROOT / "README.md",
-             ROOT / ".ci" / "run"]  # fmt: skip
+             *sorted((ROOT / "docs").rglob("*.md")), ROOT / ".ci" / "run"]  # fmt: skip
     bad = [f"{p.relative_to(ROOT)}:{i}" for p in files
            for i, line in enumerate(p.read_text().splitlines(), 1)
            if pattern.search(line) and "|-m (toolbox" not in line]  # fmt: skip

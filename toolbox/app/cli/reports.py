@@ -9,6 +9,12 @@ from pathlib import Path
 
 from .arguments import _add_json, _positive, _whole
 
+#: Each command's line in ``fivebar-smc --help`` (listed there without building its options).
+HELP = {
+    "report": "the main job: run the paper's experiment, analyse, write reports/",
+    "bench": "benchmarks that print figures (not timed tests)",
+}
+
 
 def _cmd_report(args: argparse.Namespace) -> int:
     from ..progress import stderr_progress
@@ -33,6 +39,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
               "others read from the cache")  # fmt: skip
         print(f"  long horizons: {result['long_horizons_recomputed']} row(s) recomputed, the "
               "others read from the cache")  # fmt: skip
+        print(f"  figures: {len(result['figures_drawn'])} drawn, the others copied from the cache")
         for c in result["claims"]:
             print(f"  {c['claim']}\n      -> {c['verdict']}")
     return 0
@@ -44,6 +51,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from ..progress import stderr_progress
     from . import main
 
+    if args.page:  # its markers checked before a bench runs: a bad page costs no minutes
+        from ..bench_page import read_page
+
+        read_page(Path(args.page), args.target)
     if args.target == "layout":  # a count, not a timing: no repeats, no progress
         figures = bench_layout(main)
     elif args.target == "mechanisms":
@@ -61,18 +72,33 @@ def _cmd_bench(args: argparse.Namespace) -> int:
                "robot": bench_robot, "peers": bench_peers}[args.target]  # fmt: skip
         progress = stderr_progress(f"bench {args.target}", args.quiet)
         figures = run(args.repeats, progress=progress) if args.repeats else run(progress=progress)
+    if args.page:
+        from ..bench_page import write_section
+
+        write_section(Path(args.page), args.target, figures["lines"], _bench_command(args))
     if args.json:
         print(json.dumps(figures))
     else:
         for line in figures["lines"]:
             print(line)
+        if args.page:
+            print(f"wrote these figures into {args.page} (its 'bench {args.target}' section)")
     return 0
 
 
+def _bench_command(args: argparse.Namespace) -> str:
+    """The bench command that ran, as a user types it (without ``--page``, ``--quiet`` and
+    ``--json``, which do not change the figures)."""
+    words = ["fivebar-smc", "bench", args.target]
+    if args.repeats:
+        words += ["--repeats", str(args.repeats)]
+    if args.all:
+        words.append("--all")
+    return " ".join(words)
+
+
 def _add_report(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "report", help="the main job: run the paper's experiment, analyse, write reports/"
-    )
+    p = sub.add_parser("report", help=HELP["report"])
     p.add_argument("--out", default="reports", help="folder of the reports (default: reports)")
     p.add_argument(
         "--duration",
@@ -86,7 +112,7 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_bench(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="benchmarks that print figures (not timed tests)")
+    p = sub.add_parser("bench", help=HELP["bench"])
     p.add_argument("target", nargs="?", default="paths",
                    choices=["paths", "derivation", "simulation", "robot", "peers", "layout", "cli",
                             "mechanisms"],
@@ -106,6 +132,10 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--all", action="store_true",
                    help="cli: also the report (warm and cold) and the test commands (minutes)")  # fmt: skip
+    p.add_argument("--page", metavar="FILE.md", default=None,
+                   help="also write the printed figures into FILE.md between its lines "
+                        "'<!-- bench TARGET: start -->' and '<!-- bench TARGET: end -->' "
+                        "(e.g. docs/benchmarks.md); a page without them is refused")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     _add_json(p)
     p.set_defaults(run=_cmd_bench)
