@@ -117,12 +117,31 @@ linkcheck_anchors = True
 
 
 # --------------------------------------------------------------------------- bases
+def _public(bases: list) -> list:
+    """Each private base replaced by its own bases, recursively (``_IFOTSMCBase`` by
+    ``Controller``); ``object`` left out: it tells a reader nothing."""
+    out = []
+    for b in bases:
+        for c in _public(list(b.__bases__)) if b.__name__.startswith("_") else [b]:
+            if c is not object and c not in out:
+                out.append(c)
+    return out
+
+
 def _public_bases(app, name, obj, options, bases) -> None:
-    """A class page names only the bases a reader can look up: a private base
-    (``_IFOTSMCBase``) and ``object`` tell a user nothing, so they are left out (an empty
-    list drops the "Bases" line)."""
-    bases[:] = [b for b in bases if b is not object and not b.__name__.startswith("_")]
+    """A class page names the bases a reader can look up."""
+    bases[:] = _public(list(bases))
+
+
+def _drop_empty_bases(app, doctree) -> None:
+    """autodoc writes "Bases:" even when no base is left to name; drop that line."""
+    from docutils import nodes
+
+    for paragraph in list(doctree.findall(nodes.paragraph)):
+        if paragraph.astext().strip() == "Bases:":
+            paragraph.parent.remove(paragraph)
 
 
 def setup(app) -> None:
     app.connect("autodoc-process-bases", _public_bases)
+    app.connect("doctree-read", _drop_empty_bases)
