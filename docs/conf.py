@@ -35,6 +35,7 @@ extensions = [
     "cli_reference",
     "public_constants",
     "module_notes",
+    "public_xrefs",
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}

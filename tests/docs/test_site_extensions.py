@@ -34,3 +34,30 @@ def test_the_module_docstring_follows_an_object_that_refers_to_it():
         notes.module_lines("fivebar_smc.toolbox.sim.desired_path.Trajectory", toolbox.Trajectory)
         == []
     )
+
+
+xrefs = load("public_xrefs")
+
+
+def test_a_reference_by_module_path_links_to_the_public_name():
+    assert (
+        xrefs.public_target("fivebar_smc.toolbox.sim.experiment.rerun")
+        == "fivebar_smc.toolbox.rerun"
+    )
+    assert (
+        xrefs.public_target("fivebar_smc.toolbox.errors.InputError")
+        == "fivebar_smc.toolbox.InputError"
+    )
+    assert (xrefs.public_target("fivebar_smc.toolbox.sim.result.SimulationResult.to_npz")
+            == "fivebar_smc.toolbox.SimulationResult.to_npz")  # fmt: skip
+    assert (
+        xrefs.public_target("fivebar_smc.analysis.summary.summarize")
+        == "fivebar_smc.analysis.summarize"
+    )
+
+
+def test_modules_private_names_and_other_packages_have_no_public_target():
+    assert xrefs.public_target("fivebar_smc.toolbox.sim.desired_path") is None  # a module
+    assert xrefs.public_target("fivebar_smc.toolbox.sim.run_setup.default_joint_path") is None
+    assert xrefs.public_target("numpy.ndarray") is None
+    assert xrefs.public_target("fivebar_smc.toolbox.sim.no_such_module.thing") is None
