@@ -1,4 +1,4 @@
-"""Sphinx configuration of the fivebar-smc documentation site (DESIGN §18).
+"""Sphinx configuration of the fivebar-smc documentation site (DESIGN §19).
 
 Build with ``python -m sphinx -W --keep-going -b html docs docs/_build/html`` after
 ``pip install -e ".[docs]"``. What the build generates lives in gitignored folders:
