@@ -121,12 +121,30 @@ class Controller(ABC):
 
     @abstractmethod
     def control(self, c: ControlContext) -> SX:
-        """Joint torques ``u``, shape (n,)."""
+        """Joint torques ``u`` (N m), a CasADi column of shape (n, 1), from the context ``c``
+        (:class:`ControlContext`) alone."""
 
     @abstractmethod
     def update(self, c: ControlContext, u: SX, ddtheta: SX) -> tuple[SX, dict[str, SX]]:
         """State derivatives and named signals (``s``, ``u_sw``, ``F_hat`` and, where the
-        law has them, ``Pi_hat``, ``theta_hat_norm``)."""
+        law has them, ``Pi_hat``, ``theta_hat_norm``).
+
+        Parameters
+        ----------
+        c : ControlContext
+            What the law reads.
+        u : SX, shape (n, 1)
+            The torque :meth:`control` gave (N m).
+        ddtheta : SX, shape (n, 1)
+            The plant's acceleration under ``u`` (rad/s²).
+
+        Returns
+        -------
+        zdot : SX, shape (n_z, 1)
+            The derivatives of the controller's states, in the order of :meth:`state_sizes`.
+        signals : dict of str -> SX
+            Each of shape (n, 1); ``s`` is required.
+        """
 
 
 def for_joints(controller: Controller, n: int) -> Controller:
