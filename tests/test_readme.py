@@ -10,15 +10,32 @@ ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 
 
+#: The one command that builds the documentation site (the README names it; CI runs it).
+DOCS_BUILD = (
+    '.venv/bin/pip install -e ".[docs]" && '
+    ".venv/bin/python -m sphinx -W --keep-going -b html docs docs/_build/html"
+)
+
+
 def test_ci_installs_as_the_readme_says():
     # The README's first command is CI's first install: the same extras (with `bench`, so
-    # that the numba and JAX ports' tests run in CI rather than skip). A later install in CI
-    # (the site's `.[docs]`) adds to that environment.
+    # that the numba and JAX ports' tests run in CI rather than skip). The only later install
+    # is the site's build, which adds `.[docs]` to that environment after the tests.
     first = re.search(r"```bash\n(.*?)\n", README.read_text()).group(1)
     installs = [line for line in (ROOT / ".ci" / "run").read_text().splitlines()
                 if "pip install" in line and not line.startswith("#")]  # fmt: skip
-    assert installs and installs[0] == first
+    assert installs == [first, DOCS_BUILD]
     assert '".[test,bench]"' in first
+
+
+def test_ci_builds_the_site_after_the_tests_and_checks_it():
+    ci = _ci_commands()
+    assert ci.index(DOCS_BUILD) > ci.index(".venv/bin/python -m pytest -q")
+    after = ci[ci.index(DOCS_BUILD) + 1 :]
+    assert after == [
+        ".venv/bin/python docs/_ext/runnable_blocks.py docs",
+        ".venv/bin/python docs/_ext/internal_links.py docs/_build/html",
+    ]
 
 
 # --------------------------------------------------------------------------- the commands
@@ -64,13 +81,11 @@ def test_the_quick_command_deselects_a_marker_the_suite_declares():
 
 
 # --------------------------------------------------------------------------- the front door
-SITE = ('.venv/bin/pip install -e ".[docs]" && '
-        ".venv/bin/python -m sphinx -W --keep-going -b html docs docs/_build/html")  # fmt: skip
 
 
 def test_the_readme_names_the_one_command_that_builds_the_site():
     # The command CI builds the site with (warnings as errors), given once, in a bash block.
-    assert COMMANDS.count(SITE) == 1
+    assert COMMANDS.count(DOCS_BUILD) == 1
 
 
 def test_the_readme_is_a_front_door():
