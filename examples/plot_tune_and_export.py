@@ -36,6 +36,7 @@ from fivebar_smc.toolbox import (
     Sensors,
     TuningSettings,
     export_controller,
+    for_joints,
     make_controller,
     parse_settings,
     run_experiment,
@@ -68,7 +69,8 @@ print("tuned:   ", {k: round(v, 1) for k, v in tuning.best_params.items()},
 # line does (a per-joint gain given once is set on every joint); the gains to six digits.
 settings = [f"{k}={v:.6g}" for k, v in tuning.best_params.items()]
 print("fivebar-smc simulate --controller ctc --set", " --set ".join(settings))
-tuned = make_controller("ctc", **parse_settings("ctc", settings))
+# for_joints writes each gain out for the five-bar's two joints, as the law keeps them.
+tuned = for_joints(make_controller("ctc", **parse_settings("ctc", settings)), 2)
 runs = {"baseline": run_experiment(baseline, robot), "tuned": run_experiment(tuned, robot)}
 for label, r in runs.items():
     print(f"{label}: max |e| in [1, 3) s", [f"{x:.2e}" for x in tracking_errors(r)["steady"].max_joint_error_rad],
