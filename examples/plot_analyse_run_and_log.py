@@ -42,8 +42,11 @@ def report(signals):
     """The figures both sources are judged by: tracking, chattering, reaching."""
     steady = tracking_errors(signals)["steady"].max_joint_error_rad
     print("  max |e| in [1, 3) s:", [f"{x:.2e}" for x in steady], "rad")
-    print("  TV(u)/s in [1, 3) s:", np.round(chattering(signals, window=(1.0, 3.0)).tv_per_s, 3),
-          "N m/s")  # fmt: skip
+    print(
+        "  TV(u)/s in [1, 3) s:",
+        np.round(chattering(signals, window=(1.0, 3.0)).tv_per_s, 3),
+        "N m/s",
+    )
     reach = [None if x is None else round(x, 3) for x in reaching_time(signals)]
     print("  time until |s| stays below 1e-2 rad/s² (the default band):", reach, "s")
 
@@ -83,8 +86,13 @@ with Writer(bag, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
         t, ns = run.t[k], epoch_ns + round(run.t[k] * 1e9)
         if k != 2000:  # the lost message
             header = T["std_msgs/msg/Header"](stamp=stamp(t), frame_id="")
-            msg = T[JS](header=header, name=["j1", "j2"], position=run.theta[k],
-                        velocity=run.dtheta[k], effort=run.u[k])  # fmt: skip
+            msg = T[JS](
+                header=header,
+                name=["j1", "j2"],
+                position=run.theta[k],
+                velocity=run.dtheta[k],
+                effort=run.u[k],
+            )
             writer.write(joints, ns, store.serialize_cdr(msg, JS))
         writer.write(reference, ns, store.serialize_cdr(array(run.theta_d[k]), ARRAY))
         if k % 4 == 0:  # 250 Hz
@@ -94,10 +102,14 @@ with Writer(bag, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
 # The mapping names each signal's topic, field and joints, as ``analyze --map`` does; the
 # reader aligns the topics on the fastest one's stamps and says how, in its notes, with
 # the lost message.
-mapping = parse_map([
-    "theta=/joint_states:position:j1,j2", "u=/joint_states:effort:j1,j2",
-    "theta_d=/reference:data:0,1", "s=/smc/s:data",
-])  # fmt: skip
+mapping = parse_map(
+    [
+        "theta=/joint_states:position:j1,j2",
+        "u=/joint_states:effort:j1,j2",
+        "theta_d=/reference:data:0,1",
+        "s=/smc/s:data",
+    ]
+)
 log = load_log(bag, mapping)
 for note in log.notes:
     print("note:", note)

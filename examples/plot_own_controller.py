@@ -34,7 +34,9 @@ from fivebar_smc.toolbox import BUILTIN, Controller, run_experiment
 class BoundaryLayerParams:
     lam: float = 20.0  # 1/s: the surface s = de + lam e
     K: float = 200.0  # rad/s²: the switching gain, above the disturbance's acceleration
-    phi: float = 0.5  # rad/s: the boundary layer's half-width (K / phi times dt well below 1)
+    phi: float = (
+        0.5  # rad/s: the boundary layer's half-width (K / phi times dt well below 1)
+    )
 
 
 @dataclass(frozen=True)
@@ -86,7 +88,9 @@ runs = {
 for (scenario, label), r in runs.items():
     ch = chattering(r, window=(1.0, 3.0))
     windows = tracking_errors(r)
-    errors = ", ".join(f"{w} {max(x.max_joint_error_rad):.2e}" for w, x in windows.items())
+    errors = ", ".join(
+        f"{w} {max(x.max_joint_error_rad):.2e}" for w, x in windows.items()
+    )
     print(f"{label} on {scenario}")
     print("  TV(u)/s:", np.round(ch.tv_per_s, 1), "N m/s")
     print("  power >= 50 Hz:", np.round(ch.hf_power_fraction, 4))
@@ -105,7 +109,10 @@ for label in laws:
     r = runs[("paper", label)]
     ax1.semilogy(r.t, np.abs(r.e[:, 0]) + 1e-16, lw=1, label=label)
 ax0.set(title="torque of joint 1, nominal", xlabel="t (s)", ylabel="u₁ (N m)")
-ax1.set(title="error of joint 1, paper (disturbance from 3 s)", xlabel="t (s)",
-        ylabel="|e₁| (rad)")  # fmt: skip
+ax1.set(
+    title="error of joint 1, paper (disturbance from 3 s)",
+    xlabel="t (s)",
+    ylabel="|e₁| (rad)",
+)
 ax0.legend(fontsize="small")
 ax1.legend(fontsize="small")

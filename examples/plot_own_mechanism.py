@@ -53,10 +53,22 @@ g = 9.81
 [[chains]]
 name = "arm"
 angles = "absolute"
-links = [
-  { name = "upper", length = "l1", com = "r1", mass = "m1", inertia = "I1", actuated = true },
-  { name = "fore", length = "l2", com = "r2", mass = "m2 + payload", inertia = "I2", actuated = true },
-]
+
+[[chains.links]]                  # from the base outwards
+name = "upper"
+length = "l1"
+com = "r1"
+mass = "m1"
+inertia = "I1"
+actuated = true
+
+[[chains.links]]
+name = "fore"
+length = "l2"
+com = "r2"
+mass = "m2 + payload"
+inertia = "I2"
+actuated = true
 
 [end_effector]
 point = "arm"
@@ -69,15 +81,18 @@ folder = tempfile.TemporaryDirectory(prefix="gripper-arm-")  # removed at the en
 path = Path(folder.name) / "gripper-arm.toml"
 path.write_text(DESCRIPTION)
 arm = load_mechanism(path)
-print(arm.name, "-", arm.n, "actuated joints; parameters:", ", ".join(arm.parameter_names))
+print(
+    arm.name, "-", arm.n, "actuated joints; parameters:", ", ".join(arm.parameter_names)
+)
 
 # %%
 # Its dynamics at one configuration
 # ---------------------------------
 # ``arm.functions()`` derives the dynamics (sympy), generates the CasADi functions and
-# caches them, keyed by the description's text. ``M`` (kg m²), ``C`` (kg m²/s) and ``G``
-# (N m) are those of ``M_a(q) θ̈ + C_a(q, θ̇) θ̇ + G_a(q) = τ`` at the actuated angles
-# ``theta`` (rad) and rates ``dtheta`` (rad/s); ``P`` is the end-effector (m).
+# caches them, keyed by the description's text. ``M`` (kg m²) and ``G`` (N m) are the
+# mass matrix and the gravity torques of ``M_a(q) θ̈ + C_a(q, θ̇) θ̇ + G_a(q) = τ`` at the
+# actuated angles ``theta`` (rad) and rates ``dtheta`` (rad/s), ``P`` the end-effector
+# (m); ``d["C"]`` holds ``C_a`` (kg m²/s).
 model = MechanismModel(arm.functions(), arm.values())
 d = model.dynamics([-0.2, 1.1], [0.5, -0.3])
 print("P =", np.round(d["P"], 4), "m")
@@ -92,7 +107,9 @@ print("G =", np.round(d["G"], 4).tolist(), "N m")
 # centre of mass by 0.9 (the paper's model error). ``size_m`` are the eight's half-widths:
 # it spans ``centre_m ± size_m`` in x and y. The scenario starts from the built-in
 # ``nominal`` one: no friction and no disturbance.
-eight = Trajectory(kind="figure-eight", centre_m=(0.30, 0.25), size_m=(0.08, 0.04), period_s=4.0)
+eight = Trajectory(
+    kind="figure-eight", centre_m=(0.30, 0.25), size_m=(0.08, 0.04), period_s=4.0
+)
 scenario = replace(
     BUILTIN["nominal"],
     name="gripper-arm, heavier payload",
@@ -105,10 +122,11 @@ scenario = replace(
 # (with 0.6 the toolbox runs as printed and warns).
 law = make_controller("ifotsmc", mu2=2 / 3)
 result = run_experiment(law, scenario)
-steady = tracking_errors(result)["steady"]  # the window [1 s, end): no disturbance here
-print("max joint error after 1 s:", [f"{x:.2e}" for x in steady.max_joint_error_rad], "rad")
-late = result.t >= 3.0
-print(f"max joint error after 3 s: {np.abs(result.e[late]).max():.2e} rad")
+# The windows of the metrics: transient [0, 1) s, steady [1, 3) s, and from 3 s to the
+# end (named ``disturbed`` after the paper's disturbance at 3 s; none here).
+for window, errors in tracking_errors(result).items():
+    largest = [f"{x:.2e}" for x in errors.max_joint_error_rad]
+    print(f"max joint error, {window}:", largest, "rad")
 
 # %%
 # The arm starts at rest at the eight's centre while the path leaves it at speed, so the
@@ -116,12 +134,15 @@ print(f"max joint error after 3 s: {np.abs(result.e[late]).max():.2e} rad")
 # theta - theta_d`` (rad) stay near 1e-6 rad. Left, the arm drawn at eight instants of
 # its last period.
 fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(10, 4.2), layout="constrained")
-l1, l2 = 0.35, 0.30
+values = dict(zip(arm.parameter_names, arm.values(), strict=True))
+l1, l2 = values["l1"], values["l2"]
 for k in np.searchsorted(result.t, np.linspace(2.0, 5.5, 8)):
     th1, th2 = result.theta[k]
     elbow = l1 * np.array([np.cos(th1), np.sin(th1)])
     tip = elbow + l2 * np.array([np.cos(th2), np.sin(th2)])
-    ax0.plot([0, elbow[0], tip[0]], [0, elbow[1], tip[1]], "o-", color="0.7", lw=1, ms=3)
+    ax0.plot(
+        [0, elbow[0], tip[0]], [0, elbow[1], tip[1]], "o-", color="0.7", lw=1, ms=3
+    )
 ax0.plot(result.P_d[:, 0], result.P_d[:, 1], "k--", lw=2, label="desired")
 ax0.plot(result.P[:, 0], result.P[:, 1], lw=1, label="actual")
 ax0.set(title="gripper-arm", xlabel="x (m)", ylabel="y (m)", aspect="equal")

@@ -40,7 +40,12 @@ for ax, scenario in zip(axes, ["paper", "nominal"], strict=True):
     ax.plot(ref.P_d[:, 0], ref.P_d[:, 1], "k--", lw=2, label="desired")
     for label in labels:
         r = runs[(scenario, label)]
-        ax.plot(r.P[:, 0], r.P[:, 1], lw=1, label=label + (" (diverged)" if r.diverged else ""))
+        ax.plot(
+            r.P[:, 0],
+            r.P[:, 1],
+            lw=1,
+            label=label + (" (diverged)" if r.diverged else ""),
+        )
     ax.set(title=f"end-effector path, {scenario}", xlabel="x (m)", ylabel="y (m)")
     ax.set(xlim=(0.0, 0.132), ylim=(0.11, 0.23), aspect="equal")
     ax.legend(fontsize=7)
@@ -53,6 +58,8 @@ for ax, scenario in zip(axes, ["paper", "nominal"], strict=True):
 # thresholds of the report; the continuity claim runs six more 3 s runs at dt and dt / 2.
 metrics = {key: summarize(r) for key, r in runs.items()}
 for claim in evaluate_claims(runs, metrics):
-    print(f"* {claim.claim}\n  measured: {claim.measured}\n  verdict: {claim.verdict}\n")
+    print(
+        f"* {claim.claim}\n  measured: {claim.measured}\n  verdict: {claim.verdict}\n"
+    )
 
 print("laws of the report:", ", ".join(label for label, _, _ in RUNS))

@@ -33,22 +33,24 @@ from fivebar_smc.toolbox import BUILTIN, make_controller, run_sweep
 
 base = replace(BUILTIN["paper"], duration_s=4.0)
 law = make_controller("ifotsmc", mu2=2 / 3)  # the surface's theorem's μ2 for μ1 = 0.5
-cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None)
+cluster = LocalCluster(
+    n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+)
 with cluster:  # closed at the end of the block
-    sweep = run_sweep(law, base, 200, seed=0, scheduler=cluster.scheduler_address, chunk=50)
-print(f"{sweep.samples} runs of {sweep.controller} in {sweep.wall_s:.1f} s; ranges:",
-      ", ".join(sweep.names))  # fmt: skip
+    sweep = run_sweep(
+        law, base, 200, seed=0, scheduler=cluster.scheduler_address, chunk=50
+    )
+print(
+    f"{sweep.samples} runs of {sweep.controller} in {sweep.wall_s:.1f} s; ranges:",
+    ", ".join(sweep.names),
+)
 
 # %%
 # The same seed here, without the cluster, draws the same plants and gives the same
 # figures, to the bit.
 here = run_sweep(law, base, 200, seed=0, chunk=50)
-same = all(
-    np.array_equal(np.array([r[m] for r in here.rows], float),
-                   np.array([r[m] for r in sweep.rows], float), equal_nan=True)
-    for m in sweep.summary() if m != "diverged_fraction"
-)  # fmt: skip
-print("the same figures on the cluster and here:", same)
+print("the same plants:", np.array_equal(here.values, sweep.values))
+print("the same summary, to the bit:", here.summary() == sweep.summary())
 
 # %%
 # The summary
@@ -59,11 +61,24 @@ print("the same figures on the cluster and here:", same)
 # ``tv_per_s`` is the total variation of the torque per second (N m/s).
 summary = sweep.summary()
 print(f"diverged: {summary['diverged_fraction']:.1%}")
-for metric in ("steady_max_joint_error_rad", "disturbed_max_joint_error_rad", "tv_per_s"):
+
+
+def estimate(d, key):
+    """One estimate of a metric's summary with its 95 % interval, as text."""
+    low, high = d[f"{key}_ci"]
+    return f"{d[key]:.3g} [{low:.3g}, {high:.3g}]"
+
+
+for metric in (
+    "steady_max_joint_error_rad",
+    "disturbed_max_joint_error_rad",
+    "tv_per_s",
+):
     d = summary[metric]
-    print(f"{metric}: mean {d['mean']:.3g} [{d['mean_ci'][0]:.3g}, {d['mean_ci'][1]:.3g}], "
-          f"median {d['p50']:.3g} [{d['p50_ci'][0]:.3g}, {d['p50_ci'][1]:.3g}], "
-          f"p95 {d['p95']:.3g} [{d['p95_ci'][0]:.3g}, {d['p95_ci'][1]:.3g}]")  # fmt: skip
+    print(
+        f"{metric}: mean {estimate(d, 'mean')}, median {estimate(d, 'p50')},",
+        f"p95 {estimate(d, 'p95')}",
+    )
 
 # %%
 # Left, the steady errors of the 200 plants, the mean's 95 % interval shaded; right, each
@@ -74,9 +89,14 @@ fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
 ax0.hist(sweep.metric("steady_max_joint_error_rad"), bins=25, color="0.6")
 low, high = summary["steady_max_joint_error_rad"]["mean_ci"]
 ax0.axvspan(low, high, color="C1", alpha=0.4, label="mean, 95 % interval")
-ax0.set(xlabel="max joint error in [1, 3) s (rad)", ylabel="plants", title="steady error")
+ax0.set(
+    xlabel="max joint error in [1, 3) s (rad)", ylabel="plants", title="steady error"
+)
 ax0.legend(fontsize="small")
 k = sweep.names.index("coulomb_Nm")
 ax1.scatter(sweep.values[:, k], error, s=8)
-ax1.set(xlabel="Coulomb friction drawn (N m)", ylabel="max joint error in [1, 3) s (rad)",
-        title="error against friction")  # fmt: skip
+ax1.set(
+    xlabel="Coulomb friction drawn (N m)",
+    ylabel="max joint error in [1, 3) s (rad)",
+    title="error against friction",
+)

@@ -19,7 +19,6 @@ on the exported simulated robot, in C alone) is compiled and run against the Pyt
 # anywhere is infeasible (a budget below the motors' 5 N m, which would clip any torque
 # anyway). 3 s of the paper's scenario, so with its friction but before its 2 N m
 # disturbance, which starts at 3 s; 200 simulations, a small budget for a gallery.
-import shutil
 import subprocess
 import tempfile
 from dataclasses import replace
@@ -54,13 +53,20 @@ robot = replace(
 )
 baseline = make_controller("ctc")
 print("searched:", [(g.field, g.low, g.high) for g in search_space(baseline)])
-tuning = tune(baseline, robot, settings=TuningSettings(torque_limit_Nm=3.0), budget=200, seed=0)
+tuning = tune(
+    baseline, robot, settings=TuningSettings(torque_limit_Nm=3.0), budget=200, seed=0
+)
 print(f"{tuning.evaluations} simulations in {tuning.wall_s:.1f} s")
 print(
-    "baseline:", tuning.baseline_params, f"max |e| after 1 s {tuning.baseline['objective']:.3g} rad"
+    "baseline:",
+    tuning.baseline_params,
+    f"max |e| after 1 s {tuning.baseline['objective']:.3g} rad",
 )
-print("tuned:   ", {k: round(v, 1) for k, v in tuning.best_params.items()},
-      f"max |e| after 1 s {tuning.best['objective']:.3g} rad")  # fmt: skip
+print(
+    "tuned:   ",
+    {k: round(v, 1) for k, v in tuning.best_params.items()},
+    f"max |e| after 1 s {tuning.best['objective']:.3g} rad",
+)
 
 # %%
 # The tuned law, as ``simulate --set`` would build it
@@ -71,10 +77,16 @@ settings = [f"{k}={v:.6g}" for k, v in tuning.best_params.items()]
 print("fivebar-smc simulate --controller ctc --set", " --set ".join(settings))
 # for_joints writes each gain out for the five-bar's two joints, as the law keeps them.
 tuned = for_joints(make_controller("ctc", **parse_settings("ctc", settings)), 2)
-runs = {"baseline": run_experiment(baseline, robot), "tuned": run_experiment(tuned, robot)}
+runs = {
+    "baseline": run_experiment(baseline, robot),
+    "tuned": run_experiment(tuned, robot),
+}
 for label, r in runs.items():
-    print(f"{label}: max |e| in [1, 3) s", [f"{x:.2e}" for x in tracking_errors(r)["steady"].max_joint_error_rad],
-          f"rad; peak |u| {np.abs(r.u).max():.2f} N m")  # fmt: skip
+    print(
+        f"{label}: max |e| in [1, 3) s",
+        [f"{x:.2e}" for x in tracking_errors(r)["steady"].max_joint_error_rad],
+        f"rad; peak |u| {np.abs(r.u).max():.2f} N m",
+    )
 
 # %%
 # The C controller
@@ -91,34 +103,39 @@ for f in exported.files:
 # %%
 # The exported closed loop, compiled and run: it prints ``t``, the angles and the rates
 # at every control period (2 ms). The robot's C is built at ``-O0``, as its README advises
-# for a quick build; the angles agree with the Python run of the same tuned law.
-cc = shutil.which("cc")
-if cc is None:
-    print("no C compiler: the closed loop is not built")
-else:
-    src = exported.folder
-    s = exported.symbol
-    objects = []
-    for name, opt in ((f"{s}.c", "-O2"), (f"{s}_law.c", "-O2"), ("fivebar_plant.c", "-O0")):
-        subprocess.run([cc, opt, "-c", name], cwd=src, check=True)
-        objects.append(name.replace(".c", ".o"))
-    subprocess.run([cc, "-O2", "closed_loop.c", *objects, "-o", "closed_loop", "-lm"], cwd=src,
-                   check=True)  # fmt: skip
-    out = subprocess.run(["./closed_loop"], cwd=src, check=True, capture_output=True, text=True)
-    c_run = np.loadtxt(out.stdout.splitlines())
-    py = runs["tuned"]
-    k = np.searchsorted(py.t, c_run[:, 0] - 1e-9)  # the Python run's samples at the C times
-    gap = np.abs(c_run[:, 1:3] - py.theta[k]).max()
-    print(
-        f"C closed loop: {len(c_run)} samples; largest angle difference from Python {gap:.1e} rad"
-    )
+# for a quick build (the toolbox needs a C compiler anyway: its rollouts are compiled C);
+# the angles agree with the Python run of the same tuned law.
+src, sym = exported.folder, exported.symbol
+objects = []
+for name, opt in (
+    (f"{sym}.c", "-O2"),
+    (f"{sym}_law.c", "-O2"),
+    ("fivebar_plant.c", "-O0"),
+):
+    subprocess.run(["cc", opt, "-c", name], cwd=src, check=True)
+    objects.append(name.replace(".c", ".o"))
+build = ["cc", "-O2", "closed_loop.c", *objects, "-o", "closed_loop", "-lm"]
+subprocess.run(build, cwd=src, check=True)
+out = subprocess.run(
+    ["./closed_loop"], cwd=src, check=True, capture_output=True, text=True
+)
+c_run = np.loadtxt(out.stdout.splitlines())  # t, theta (2), dtheta (2) per row
 
-    fig, ax = plt.subplots(figsize=(8, 3.6), layout="constrained")
-    for label, r in runs.items():
-        ax.semilogy(r.t, np.abs(r.e).max(axis=1) + 1e-16, lw=1, label=f"{label} (Python)")
-    ax.semilogy(c_run[:, 0], np.abs(c_run[:, 1:3] - py.theta_d[k]).max(axis=1) + 1e-16, "k:",
-                lw=1.5, label="tuned, exported C loop")  # fmt: skip
-    ax.set(xlabel="t (s)", ylabel="max |e| (rad)", title="ctc on the sampled robot, 500 Hz")
-    ax.legend(fontsize="small")
+py = runs["tuned"]
+# The Python run's rows at the C loop's times.
+k = np.searchsorted(py.t, c_run[:, 0] - 1e-9)
+gap = np.abs(c_run[:, 1:3] - py.theta[k]).max()
+print(
+    f"C closed loop: {len(c_run)} samples;",
+    f"largest angle gap to Python {gap:.1e} rad",
+)
+
+fig, ax = plt.subplots(figsize=(8, 3.6), layout="constrained")
+for label, r in runs.items():
+    ax.semilogy(r.t, np.abs(r.e).max(axis=1) + 1e-16, lw=1, label=f"{label} (Python)")
+c_error = np.abs(c_run[:, 1:3] - py.theta_d[k]).max(axis=1)
+ax.semilogy(c_run[:, 0], c_error + 1e-16, "k:", lw=1.5, label="tuned, exported C loop")
+ax.set(xlabel="t (s)", ylabel="max |e| (rad)", title="ctc on the sampled robot, 500 Hz")
+ax.legend(fontsize="small")
 
 folder.cleanup()
