@@ -17,6 +17,7 @@ recorded, and read by the toolbox's log reader with a mapping of topics and fiel
 # :func:`~fivebar_smc.analysis.load_saved` reads either (or the folder ``simulate --out``
 # wrote) as :class:`~fivebar_smc.analysis.SavedSignals`, and every metric takes it.
 import tempfile
+import textwrap
 from dataclasses import replace
 from pathlib import Path
 
@@ -112,7 +113,7 @@ mapping = parse_map(
 )
 log = load_log(bag, mapping)
 for note in log.notes:
-    print("note:", note)
+    print(textwrap.fill(note, 84, initial_indent="note: ", subsequent_indent="  "))
 print("log:", len(log.t), "samples over", f"{log.t[-1]:.3f} s")
 report(log)
 

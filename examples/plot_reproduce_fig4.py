@@ -17,6 +17,8 @@ and the claims table is judged by the report's own code from the measured figure
 # model-based IFOTSMC) on ``paper``, ``nominal`` and ``smooth-friction``: 15 runs of 10 s,
 # each a compiled rollout, keyed by ``(scenario, label)``. A run that leaves the workspace
 # is returned up to that point, with ``diverged_at_s`` set.
+import textwrap
+
 import matplotlib.pyplot as plt
 
 from fivebar_smc.analysis import summarize
@@ -57,9 +59,16 @@ for ax, scenario in zip(axes, ["paper", "nominal"], strict=True):
 # claims from the metrics of these runs (:func:`~fivebar_smc.analysis.summarize`) with the
 # thresholds of the report; the continuity claim runs six more 3 s runs at dt and dt / 2.
 metrics = {key: summarize(r) for key, r in runs.items()}
+
+
+def wrapped(label, text):
+    """``text`` after ``label``, wrapped to the page's width."""
+    return textwrap.fill(text, 84, initial_indent=label, subsequent_indent="    ")
+
+
 for claim in evaluate_claims(runs, metrics):
-    print(
-        f"* {claim.claim}\n  measured: {claim.measured}\n  verdict: {claim.verdict}\n"
-    )
+    print(wrapped("* ", claim.claim))
+    print(wrapped("  measured: ", claim.measured))
+    print(wrapped("  verdict: ", claim.verdict), end="\n\n")
 
 print("laws of the report:", ", ".join(label for label, _, _ in RUNS))

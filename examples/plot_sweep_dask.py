@@ -23,6 +23,7 @@ sweep`` and ``fivebar-smc tune``.
 # (``processes=False``): the compiled rollout releases the GIL, so two threads use two
 # cores, and a script that starts worker processes would need the ``if __name__ ==
 # "__main__":`` guard that multiprocessing asks for, since each process re-imports it.
+import textwrap
 from dataclasses import replace
 
 import matplotlib.pyplot as plt
@@ -40,10 +41,8 @@ with cluster:  # closed at the end of the block
     sweep = run_sweep(
         law, base, 200, seed=0, scheduler=cluster.scheduler_address, chunk=50
     )
-print(
-    f"{sweep.samples} runs of {sweep.controller} in {sweep.wall_s:.1f} s; ranges:",
-    ", ".join(sweep.names),
-)
+print(f"{sweep.samples} runs of {sweep.controller} in {sweep.wall_s:.1f} s")
+print(textwrap.fill("drawn: " + ", ".join(sweep.names), 84, subsequent_indent="  "))
 
 # %%
 # The same seed here, without the cluster, draws the same plants and gives the same
