@@ -26,13 +26,20 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from fivebar_smc.analysis import chattering, load_saved, reaching_time, tracking_errors
+from fivebar_smc.analysis import (
+    chattering,
+    load_saved,
+    reaching_time,
+    tracking_errors,
+)
 from fivebar_smc.analysis.logs import load_log, parse_map
 from fivebar_smc.toolbox import BUILTIN, make_controller, run_experiment
 
 folder = tempfile.TemporaryDirectory(prefix="analyse-")  # removed at the end
 tmp = Path(folder.name)
-law = make_controller("ifotsmc", mu2=2 / 3)  # the surface's theorem's μ2 for μ1 = 0.5
+law = make_controller(
+    "ifotsmc", mu2=2 / 3
+)  # the surface's theorem's μ2 for μ1 = 0.5
 run = run_experiment(law, replace(BUILTIN["nominal"], duration_s=4.0))
 run.to_npz(tmp / "result.npz")
 saved = load_saved(tmp / "result.npz")
@@ -40,7 +47,7 @@ print("saved:", saved.label, "-", len(saved.t), "samples")
 
 
 def report(signals):
-    """The figures both sources are judged by: tracking, chattering, reaching."""
+    """The figures both sources are judged by."""
     steady = tracking_errors(signals)["steady"].max_joint_error_rad
     print("  max |e| in [1, 3) s:", [f"{x:.2e}" for x in steady], "rad")
     print(
@@ -48,8 +55,14 @@ def report(signals):
         np.round(chattering(signals, window=(1.0, 3.0)).tv_per_s, 3),
         "N m/s",
     )
-    reach = [None if x is None else round(x, 3) for x in reaching_time(signals)]
-    print("  time until |s| stays below 1e-2 rad/s² (the default band):", reach, "s")
+    reach = [
+        None if x is None else round(x, 3) for x in reaching_time(signals)
+    ]
+    print(
+        "  time until |s| stays below 1e-2 rad/s² (the default band):",
+        reach,
+        "s",
+    )
 
 
 report(saved)
@@ -69,12 +82,16 @@ epoch_ns = 1_766_500_000 * 10**9  # stamps as a robot's clock gives them
 
 def stamp(t):
     ns = epoch_ns + round(t * 1e9)
-    return T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+    return T["builtin_interfaces/msg/Time"](
+        sec=ns // 10**9, nanosec=ns % 10**9
+    )
 
 
 def array(x):
     layout = T["std_msgs/msg/MultiArrayLayout"](dim=[], data_offset=0)
-    return T["std_msgs/msg/Float64MultiArray"](layout=layout, data=np.asarray(x, float))
+    return T["std_msgs/msg/Float64MultiArray"](
+        layout=layout, data=np.asarray(x, float)
+    )
 
 
 JS, ARRAY = "sensor_msgs/msg/JointState", "std_msgs/msg/Float64MultiArray"
@@ -95,9 +112,13 @@ with Writer(bag, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
                 effort=run.u[k],
             )
             writer.write(joints, ns, store.serialize_cdr(msg, JS))
-        writer.write(reference, ns, store.serialize_cdr(array(run.theta_d[k]), ARRAY))
+        writer.write(
+            reference, ns, store.serialize_cdr(array(run.theta_d[k]), ARRAY)
+        )
         if k % 4 == 0:  # 250 Hz
-            writer.write(sliding, ns, store.serialize_cdr(array(run.s[k]), ARRAY))
+            writer.write(
+                sliding, ns, store.serialize_cdr(array(run.s[k]), ARRAY)
+            )
 
 # %%
 # The mapping names each signal's topic, field and joints, as ``analyze --map`` does; the
@@ -113,7 +134,11 @@ mapping = parse_map(
 )
 log = load_log(bag, mapping)
 for note in log.notes:
-    print(textwrap.fill(note, 84, initial_indent="note: ", subsequent_indent="  "))
+    print(
+        textwrap.fill(
+            note, 76, initial_indent="note: ", subsequent_indent="  "
+        )
+    )
 print("log:", len(log.t), "samples over", f"{log.t[-1]:.3f} s")
 report(log)
 
@@ -124,12 +149,18 @@ report(log)
 fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
 ax0.semilogy(saved.t, np.abs(saved.s[:, 0]) + 1e-16, lw=1, label="saved run")
 ax0.semilogy(log.t, np.abs(log.s[:, 0]) + 1e-16, "--", lw=1, label="robot log")
-ax0.set(xlabel="t (s)", ylabel="|s₁| (rad/s²)", title="sliding variable of joint 1")
+ax0.set(
+    xlabel="t (s)", ylabel="|s₁| (rad/s²)", title="sliding variable of joint 1"
+)
 m = (saved.t >= 1.98) & (saved.t <= 2.02)
 ax1.plot(saved.t[m], saved.u[m, 0], "-", lw=1, label="saved run (1 kHz)")
 m = (log.t >= 1.98) & (log.t <= 2.02)
-ax1.plot(log.t[m], log.u[m, 0], "o", ms=4, label="robot log (500 Hz, one lost)")
-ax1.set(xlabel="t (s)", ylabel="u₁ (N m)", title="torque of joint 1 around 2 s")
+ax1.plot(
+    log.t[m], log.u[m, 0], "o", ms=4, label="robot log (500 Hz, one lost)"
+)
+ax1.set(
+    xlabel="t (s)", ylabel="u₁ (N m)", title="torque of joint 1 around 2 s"
+)
 for ax in (ax0, ax1):
     ax.legend(fontsize="small")
 

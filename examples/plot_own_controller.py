@@ -33,10 +33,11 @@ from fivebar_smc.toolbox import BUILTIN, Controller, run_experiment
 @dataclass(frozen=True)
 class BoundaryLayerParams:
     lam: float = 20.0  # 1/s: the surface s = de + lam e
-    K: float = 200.0  # rad/s²: the switching gain, above the disturbance's acceleration
-    phi: float = (
-        0.5  # rad/s: the boundary layer's half-width (K / phi times dt well below 1)
-    )
+    # rad/s²: the switching gain, above the disturbance's acceleration.
+    K: float = 200.0
+    # rad/s: the boundary layer's half-width; K / phi times the 1 ms step
+    # stays well below 1, or the saturated term oscillates from step to step.
+    phi: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -56,7 +57,12 @@ class BoundaryLayerSMC(Controller):
     def control(self, c):
         p = self.params
         sat = ca.fmin(ca.fmax(self._s(c) / p.phi, -1), 1)
-        v = c.ddtheta_d - p.lam * c.de - c.model.F(c.theta, c.dtheta) - p.K * sat
+        v = (
+            c.ddtheta_d
+            - p.lam * c.de
+            - c.model.F(c.theta, c.dtheta)
+            - p.K * sat
+        )
         return c.model.Q_inv_times(c.theta, c.dtheta, v)
 
     def update(self, c, u, ddtheta):
@@ -69,9 +75,14 @@ class BoundaryLayerSMC(Controller):
 # ``nominal`` (no friction, no disturbance) and ``paper`` (the paper's friction and its
 # 2 N m disturbance from 3 s), over 5 s instead of 10: the chattering window below ends
 # at 3 s and the disturbed window runs from 3 s to the end.
-laws = {"boundary-layer SMC (ours)": BoundaryLayerSMC(), "RBFNN-SMC (built-in)": "smc"}
+laws = {
+    "boundary-layer SMC (ours)": BoundaryLayerSMC(),
+    "RBFNN-SMC (built-in)": "smc",
+}
 runs = {
-    (scenario, label): run_experiment(law, replace(BUILTIN[scenario], duration_s=5.0))
+    (scenario, label): run_experiment(
+        law, replace(BUILTIN[scenario], duration_s=5.0)
+    )
     for scenario in ("nominal", "paper")
     for label, law in laws.items()
 }

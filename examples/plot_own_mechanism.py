@@ -35,7 +35,7 @@ from fivebar_smc.toolbox import (
 
 DESCRIPTION = """
 name = "gripper-arm"
-summary = "2R arm in a vertical plane, the forearm carrying a gripper near its tip"
+summary = "2R arm, vertical plane, a gripper near the forearm's tip"
 gravity_m_s2 = [0.0, "-g"]
 
 [parameters]
@@ -74,15 +74,21 @@ actuated = true
 point = "arm"
 
 [assembly]
-ik_seed_rad = [-0.3, 1.2]         # the branch the inverse kinematics follows: elbow low
+ik_seed_rad = [-0.3, 1.2]  # the inverse kinematics' branch: elbow low
 """
 
-folder = tempfile.TemporaryDirectory(prefix="gripper-arm-")  # removed at the end
+folder = tempfile.TemporaryDirectory(
+    prefix="gripper-arm-"
+)  # removed at the end
 path = Path(folder.name) / "gripper-arm.toml"
 path.write_text(DESCRIPTION)
 arm = load_mechanism(path)
 print(
-    arm.name, "-", arm.n, "actuated joints; parameters:", ", ".join(arm.parameter_names)
+    arm.name,
+    "-",
+    arm.n,
+    "actuated joints; parameters:",
+    ", ".join(arm.parameter_names),
 )
 
 # %%
@@ -108,7 +114,10 @@ print("G =", np.round(d["G"], 4).tolist(), "N m")
 # it spans ``centre_m ± size_m`` in x and y. The scenario starts from the built-in
 # ``nominal`` one: no friction and no disturbance.
 eight = Trajectory(
-    kind="figure-eight", centre_m=(0.30, 0.25), size_m=(0.08, 0.04), period_s=4.0
+    kind="figure-eight",
+    centre_m=(0.30, 0.25),
+    size_m=(0.08, 0.04),
+    period_s=4.0,
 )
 scenario = replace(
     BUILTIN["nominal"],
@@ -141,7 +150,12 @@ for k in np.searchsorted(result.t, np.linspace(2.0, 5.5, 8)):
     elbow = l1 * np.array([np.cos(th1), np.sin(th1)])
     tip = elbow + l2 * np.array([np.cos(th2), np.sin(th2)])
     ax0.plot(
-        [0, elbow[0], tip[0]], [0, elbow[1], tip[1]], "o-", color="0.7", lw=1, ms=3
+        [0, elbow[0], tip[0]],
+        [0, elbow[1], tip[1]],
+        "o-",
+        color="0.7",
+        lw=1,
+        ms=3,
     )
 ax0.plot(result.P_d[:, 0], result.P_d[:, 1], "k--", lw=2, label="desired")
 ax0.plot(result.P[:, 0], result.P[:, 1], lw=1, label="actual")

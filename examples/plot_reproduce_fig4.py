@@ -27,7 +27,7 @@ from fivebar_smc.toolbox.app.reproduction import RUNS, evaluate_claims, run_all
 runs = run_all()
 for (scenario, label), r in runs.items():
     if r.diverged:
-        print(f"{label} on {scenario}: left the workspace at {r.diverged_at_s:.2f} s")
+        print(f"{label} on {scenario}: diverged at {r.diverged_at_s:.2f} s")
 
 # %%
 # Fig. 4: the end-effector paths
@@ -48,7 +48,9 @@ for ax, scenario in zip(axes, ["paper", "nominal"], strict=True):
             lw=1,
             label=label + (" (diverged)" if r.diverged else ""),
         )
-    ax.set(title=f"end-effector path, {scenario}", xlabel="x (m)", ylabel="y (m)")
+    ax.set(
+        title=f"end-effector path, {scenario}", xlabel="x (m)", ylabel="y (m)"
+    )
     ax.set(xlim=(0.0, 0.132), ylim=(0.11, 0.23), aspect="equal")
     ax.legend(fontsize=7)
 
@@ -63,7 +65,9 @@ metrics = {key: summarize(r) for key, r in runs.items()}
 
 def wrapped(label, text):
     """``text`` after ``label``, wrapped to the page's width."""
-    return textwrap.fill(text, 84, initial_indent=label, subsequent_indent="    ")
+    return textwrap.fill(
+        text, 76, initial_indent=label, subsequent_indent="    "
+    )
 
 
 for claim in evaluate_claims(runs, metrics):

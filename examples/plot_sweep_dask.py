@@ -33,7 +33,9 @@ from distributed import LocalCluster
 from fivebar_smc.toolbox import BUILTIN, make_controller, run_sweep
 
 base = replace(BUILTIN["paper"], duration_s=4.0)
-law = make_controller("ifotsmc", mu2=2 / 3)  # the surface's theorem's μ2 for μ1 = 0.5
+law = make_controller(
+    "ifotsmc", mu2=2 / 3
+)  # the surface's theorem's μ2 for μ1 = 0.5
 cluster = LocalCluster(
     n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
 )
@@ -42,7 +44,11 @@ with cluster:  # closed at the end of the block
         law, base, 200, seed=0, scheduler=cluster.scheduler_address, chunk=50
     )
 print(f"{sweep.samples} runs of {sweep.controller} in {sweep.wall_s:.1f} s")
-print(textwrap.fill("drawn: " + ", ".join(sweep.names), 84, subsequent_indent="  "))
+print(
+    textwrap.fill(
+        "drawn: " + ", ".join(sweep.names), 76, subsequent_indent="  "
+    )
+)
 
 # %%
 # The same seed here, without the cluster, draws the same plants and gives the same
@@ -89,7 +95,9 @@ ax0.hist(sweep.metric("steady_max_joint_error_rad"), bins=25, color="0.6")
 low, high = summary["steady_max_joint_error_rad"]["mean_ci"]
 ax0.axvspan(low, high, color="C1", alpha=0.4, label="mean, 95 % interval")
 ax0.set(
-    xlabel="max joint error in [1, 3) s (rad)", ylabel="plants", title="steady error"
+    xlabel="max joint error in [1, 3) s (rad)",
+    ylabel="plants",
+    title="steady error",
 )
 ax0.legend(fontsize="small")
 k = sweep.names.index("coulomb_Nm")

@@ -54,7 +54,11 @@ robot = replace(
 baseline = make_controller("ctc")
 print("searched:", [(g.field, g.low, g.high) for g in search_space(baseline)])
 tuning = tune(
-    baseline, robot, settings=TuningSettings(torque_limit_Nm=3.0), budget=200, seed=0
+    baseline,
+    robot,
+    settings=TuningSettings(torque_limit_Nm=3.0),
+    budget=200,
+    seed=0,
 )
 print(f"{tuning.evaluations} simulations in {tuning.wall_s:.1f} s")
 print(
@@ -76,7 +80,9 @@ print(
 settings = [f"{k}={v:.6g}" for k, v in tuning.best_params.items()]
 print("fivebar-smc simulate --controller ctc --set", " --set ".join(settings))
 # for_joints writes each gain out for the five-bar's two joints, as the law keeps them.
-tuned = for_joints(make_controller("ctc", **parse_settings("ctc", settings)), 2)
+tuned = for_joints(
+    make_controller("ctc", **parse_settings("ctc", settings)), 2
+)
 runs = {
     "baseline": run_experiment(baseline, robot),
     "tuned": run_experiment(tuned, robot),
@@ -132,10 +138,18 @@ print(
 
 fig, ax = plt.subplots(figsize=(8, 3.6), layout="constrained")
 for label, r in runs.items():
-    ax.semilogy(r.t, np.abs(r.e).max(axis=1) + 1e-16, lw=1, label=f"{label} (Python)")
+    ax.semilogy(
+        r.t, np.abs(r.e).max(axis=1) + 1e-16, lw=1, label=f"{label} (Python)"
+    )
 c_error = np.abs(c_run[:, 1:3] - py.theta_d[k]).max(axis=1)
-ax.semilogy(c_run[:, 0], c_error + 1e-16, "k:", lw=1.5, label="tuned, exported C loop")
-ax.set(xlabel="t (s)", ylabel="max |e| (rad)", title="ctc on the sampled robot, 500 Hz")
+ax.semilogy(
+    c_run[:, 0], c_error + 1e-16, "k:", lw=1.5, label="tuned, exported C loop"
+)
+ax.set(
+    xlabel="t (s)",
+    ylabel="max |e| (rad)",
+    title="ctc on the sampled robot, 500 Hz",
+)
 ax.legend(fontsize="small")
 
 folder.cleanup()
