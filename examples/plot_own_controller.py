@@ -5,8 +5,9 @@ A controller of your own
 A control law is a small frozen class written once in CasADi symbols (see
 :doc:`/controllers`). Here a reader writes a sliding-mode law with a boundary layer, the
 classic remedy for chattering: the switching term ``K sign(s)`` becomes ``K sat(s / φ)``.
-It runs on the paper's scenario beside the built-in RBFNN-SMC, whose switching term is
-discontinuous, and the chattering of both is measured.
+It runs beside the built-in RBFNN-SMC, whose switching term is discontinuous, without
+friction and disturbance and on the paper's scenario, and the chattering of both is
+measured.
 """
 
 # %%
