@@ -37,9 +37,8 @@ from fivebar_smc.toolbox import BUILTIN, make_controller, run_experiment
 
 folder = tempfile.TemporaryDirectory(prefix="analyse-")  # removed at the end
 tmp = Path(folder.name)
-law = make_controller(
-    "ifotsmc", mu2=2 / 3
-)  # the surface's theorem's μ2 for μ1 = 0.5
+# μ2 = 2/3: the surface's theorem's value for μ1 = 0.5 (Table 2 prints 0.6).
+law = make_controller("ifotsmc", mu2=2 / 3)
 run = run_experiment(law, replace(BUILTIN["nominal"], duration_s=4.0))
 run.to_npz(tmp / "result.npz")
 saved = load_saved(tmp / "result.npz")
@@ -134,11 +133,7 @@ mapping = parse_map(
 )
 log = load_log(bag, mapping)
 for note in log.notes:
-    print(
-        textwrap.fill(
-            note, 76, initial_indent="note: ", subsequent_indent="  "
-        )
-    )
+    print(textwrap.fill("note: " + note, 76, subsequent_indent="  "))
 print("log:", len(log.t), "samples over", f"{log.t[-1]:.3f} s")
 report(log)
 

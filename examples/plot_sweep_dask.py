@@ -33,9 +33,8 @@ from distributed import LocalCluster
 from fivebar_smc.toolbox import BUILTIN, make_controller, run_sweep
 
 base = replace(BUILTIN["paper"], duration_s=4.0)
-law = make_controller(
-    "ifotsmc", mu2=2 / 3
-)  # the surface's theorem's μ2 for μ1 = 0.5
+# μ2 = 2/3: the surface's theorem's value for μ1 = 0.5 (Table 2 prints 0.6).
+law = make_controller("ifotsmc", mu2=2 / 3)
 cluster = LocalCluster(
     n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
 )
@@ -44,11 +43,8 @@ with cluster:  # closed at the end of the block
         law, base, 200, seed=0, scheduler=cluster.scheduler_address, chunk=50
     )
 print(f"{sweep.samples} runs of {sweep.controller} in {sweep.wall_s:.1f} s")
-print(
-    textwrap.fill(
-        "drawn: " + ", ".join(sweep.names), 76, subsequent_indent="  "
-    )
-)
+drawn = "drawn: " + ", ".join(sweep.names)
+print(textwrap.fill(drawn, 76, subsequent_indent="  "))
 
 # %%
 # The same seed here, without the cluster, draws the same plants and gives the same
@@ -80,10 +76,9 @@ for metric in (
     "tv_per_s",
 ):
     d = summary[metric]
-    print(
-        f"{metric}: mean {estimate(d, 'mean')}, median {estimate(d, 'p50')},",
-        f"p95 {estimate(d, 'p95')}",
-    )
+    print(metric)
+    print(f"  mean {estimate(d, 'mean')}, median {estimate(d, 'p50')},")
+    print(f"  95th percentile {estimate(d, 'p95')}")
 
 # %%
 # Left, the steady errors of the 200 plants, the mean's 95 % interval shaded; right, each
