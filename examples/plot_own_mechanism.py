@@ -77,19 +77,12 @@ point = "arm"
 ik_seed_rad = [-0.3, 1.2]  # the inverse kinematics' branch: elbow low
 """
 
-folder = tempfile.TemporaryDirectory(
-    prefix="gripper-arm-"
-)  # removed at the end
+folder = tempfile.TemporaryDirectory(prefix="arm-")  # removed at the end
 path = Path(folder.name) / "gripper-arm.toml"
 path.write_text(DESCRIPTION)
 arm = load_mechanism(path)
-print(
-    arm.name,
-    "-",
-    arm.n,
-    "actuated joints; parameters:",
-    ", ".join(arm.parameter_names),
-)
+print(f"{arm.name}: {arm.n} actuated joints")
+print("parameters:", ", ".join(arm.parameter_names))
 
 # %%
 # Its dynamics at one configuration
@@ -127,12 +120,12 @@ scenario = replace(
     trajectory=eight,
     duration_s=6.0,
 )
-# Table 2 prints μ2 = 0.6; the surface's theorem needs μ2 = 2μ1/(1 + μ1) = 2/3 for μ1 = 0.5
-# (with 0.6 the toolbox runs as printed and warns).
+# μ2 = 2/3: the surface's theorem's value for μ1 = 0.5 (Table 2 prints 0.6,
+# which the toolbox runs as printed, with a warning).
 law = make_controller("ifotsmc", mu2=2 / 3)
 result = run_experiment(law, scenario)
-# The windows of the metrics: transient [0, 1) s, steady [1, 3) s, and from 3 s to the
-# end (named ``disturbed`` after the paper's disturbance at 3 s; none here).
+# The metrics' windows: transient [0, 1) s, steady [1, 3) s, and from 3 s to
+# the end (named after the paper's disturbance at 3 s; there is none here).
 for window, errors in tracking_errors(result).items():
     largest = [f"{x:.2e}" for x in errors.max_joint_error_rad]
     print(f"max joint error, {window}:", largest, "rad")

@@ -79,7 +79,7 @@ print(
 # line does (a per-joint gain given once is set on every joint); the gains to six digits.
 settings = [f"{k}={v:.6g}" for k, v in tuning.best_params.items()]
 print("fivebar-smc simulate --controller ctc --set", " --set ".join(settings))
-# for_joints writes each gain out for the five-bar's two joints, as the law keeps them.
+# for_joints writes each gain out for the five-bar's two joints.
 tuned = for_joints(
     make_controller("ctc", **parse_settings("ctc", settings)), 2
 )

@@ -19,6 +19,9 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
 SCRIPTS = sorted(EXAMPLES.glob("plot_*.py"))
+#: The widest code line the site's column shows without a scroll bar (examples/ruff.toml
+#: formats to it; comments and strings are left to this check).
+CODE_COLUMNS = 79
 #: Modules a script may import from although they have no ``__all__``, and why.
 DOCUMENTED_MODULES = {
     # The log reader `fivebar-smc analyze --map` uses; fivebar_smc.analysis does not
@@ -67,6 +70,35 @@ def test_a_script_is_a_gallery_page(path):
         if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
     }
     assert calls & {"subplots", "figure"}, f"{path.name}: draws no matplotlib figure"
+
+
+def _code_lines(path: Path) -> list[tuple[int, str]]:
+    """``(number, line)`` of the lines the site shows as code: all but the docstring and
+    the text blocks (a ``# %%`` line and the comment lines after it)."""
+    source = path.read_text()
+    doc_end = ast.parse(source).body[0].end_lineno
+    out, text = [], False
+    for number, line in enumerate(source.splitlines(), 1):
+        if line.strip() == "# %%":
+            text = True
+        elif not (text and line.startswith("#")):
+            text = False
+            if number > doc_end:
+                out.append((number, line))
+    return out
+
+
+@pytest.mark.parametrize("path", SCRIPTS, ids=lambda p: p.name)
+def test_a_script_s_code_fits_the_page(path):
+    wide = [f"{path.name}:{n}: {len(line)} columns" for n, line in _code_lines(path)
+            if len(line) > CODE_COLUMNS]  # fmt: skip
+    assert not wide, wide
+
+
+def test_the_width_check_sees_code_and_not_text(tmp_path):
+    script = tmp_path / "plot_x.py"
+    script.write_text('"""T\n=\n\np\n"""\n\n# %%\n# text\nx = 1  # code\n# code too\n')
+    assert _code_lines(script) == [(6, ""), (9, "x = 1  # code"), (10, "# code too")]
 
 
 def _imports(path: Path) -> list[tuple[int, str, str | None]]:
