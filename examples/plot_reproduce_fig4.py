@@ -12,9 +12,9 @@ and the claims table is judged by the report's own code from the measured figure
 # %%
 # The report's runs
 # -----------------
-# :func:`~fivebar_smc.toolbox.app.reproduction.run_all` runs the five laws of the report
-# (the printed and the full-order IFOTSMC surface, RBFNN-SMC, RBFNN-TSMC and the
-# model-based IFOTSMC) on ``paper``, ``nominal`` and ``smooth-friction``: 15 runs of 10 s,
+# ``run_all``, from the report's own module ``fivebar_smc.toolbox.app.reproduction``,
+# runs the five laws of the report (the printed and the full-order IFOTSMC surface,
+# RBFNN-SMC, RBFNN-TSMC and the model-based IFOTSMC) on ``paper``, ``nominal`` and ``smooth-friction``: 15 runs of 10 s,
 # each a compiled rollout, keyed by ``(scenario, label)``. A run that leaves the workspace
 # is returned up to that point, with ``diverged_at_s`` set.
 import textwrap
@@ -57,8 +57,8 @@ for ax, scenario in zip(axes, ["paper", "nominal"], strict=True):
 # %%
 # The claims table
 # ----------------
-# :func:`~fivebar_smc.toolbox.app.reproduction.evaluate_claims` judges each of the paper's
-# claims from the metrics of these runs (:func:`~fivebar_smc.analysis.summarize`) with the
+# ``evaluate_claims``, the report's judge, rules on each of the paper's claims from
+# the metrics of these runs (:func:`~fivebar_smc.analysis.summarize`) with the
 # thresholds of the report; the continuity claim runs six more 3 s runs at dt and dt / 2.
 metrics = {key: summarize(r) for key, r in runs.items()}
 
