@@ -14,9 +14,10 @@ and the claims table is judged by the report's own code from the measured figure
 # -----------------
 # ``run_all``, from the report's own module ``fivebar_smc.toolbox.app.reproduction``,
 # runs the five laws of the report (the printed and the full-order IFOTSMC surface,
-# RBFNN-SMC, RBFNN-TSMC and the model-based IFOTSMC) on ``paper``, ``nominal`` and ``smooth-friction``: 15 runs of 10 s,
-# each a compiled rollout, keyed by ``(scenario, label)``. A run that leaves the workspace
-# is returned up to that point, with ``diverged_at_s`` set.
+# RBFNN-SMC, RBFNN-TSMC and the model-based IFOTSMC) on ``paper``, ``nominal`` and
+# ``smooth-friction``: 15 runs of 10 s, each a compiled rollout, keyed by
+# ``(scenario, label)``. A run that leaves the workspace is returned up to that
+# point, with ``diverged_at_s`` set.
 import textwrap
 
 import matplotlib.pyplot as plt
