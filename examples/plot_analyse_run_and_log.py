@@ -35,9 +35,11 @@ from fivebar_smc.analysis import (
 from fivebar_smc.analysis.logs import load_log, parse_map
 from fivebar_smc.toolbox import BUILTIN, make_controller, run_experiment
 
-folder = tempfile.TemporaryDirectory(prefix="analyse-")  # removed at the end
+folder = tempfile.TemporaryDirectory(
+    prefix="analyse-"
+)  # removed at the end
 tmp = Path(folder.name)
-# μ2 = 2/3: the surface's theorem's value for μ1 = 0.5 (Table 2 prints 0.6).
+# μ2 = 2/3, the surface's theorem's value for μ1 = 0.5 (Table 2: 0.6).
 law = make_controller("ifotsmc", mu2=2 / 3)
 run = run_experiment(law, replace(BUILTIN["nominal"], duration_s=4.0))
 run.to_npz(tmp / "result.npz")
@@ -55,7 +57,8 @@ def report(signals):
         "N m/s",
     )
     reach = [
-        None if x is None else round(x, 3) for x in reaching_time(signals)
+        None if x is None else round(x, 3)
+        for x in reaching_time(signals)
     ]
     print(
         "  time until |s| stays below 1e-2 rad/s² (the default band):",
@@ -93,16 +96,25 @@ def array(x):
     )
 
 
-JS, ARRAY = "sensor_msgs/msg/JointState", "std_msgs/msg/Float64MultiArray"
+JS, ARRAY = (
+    "sensor_msgs/msg/JointState",
+    "std_msgs/msg/Float64MultiArray",
+)
 bag = tmp / "robot_run"
-with Writer(bag, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+with Writer(
+    bag, version=9, storage_plugin=StoragePlugin.SQLITE3
+) as writer:
     joints = writer.add_connection("/joint_states", JS, typestore=store)
-    reference = writer.add_connection("/reference", ARRAY, typestore=store)
+    reference = writer.add_connection(
+        "/reference", ARRAY, typestore=store
+    )
     sliding = writer.add_connection("/smc/s", ARRAY, typestore=store)
     for k in range(0, len(run.t), 2):  # 500 Hz from the 1 kHz run
         t, ns = run.t[k], epoch_ns + round(run.t[k] * 1e9)
         if k != 2000:  # the lost message
-            header = T["std_msgs/msg/Header"](stamp=stamp(t), frame_id="")
+            header = T["std_msgs/msg/Header"](
+                stamp=stamp(t), frame_id=""
+            )
             msg = T[JS](
                 header=header,
                 name=["j1", "j2"],
@@ -112,7 +124,9 @@ with Writer(bag, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
             )
             writer.write(joints, ns, store.serialize_cdr(msg, JS))
         writer.write(
-            reference, ns, store.serialize_cdr(array(run.theta_d[k]), ARRAY)
+            reference,
+            ns,
+            store.serialize_cdr(array(run.theta_d[k]), ARRAY),
         )
         if k % 4 == 0:  # 250 Hz
             writer.write(
@@ -133,7 +147,7 @@ mapping = parse_map(
 )
 log = load_log(bag, mapping)
 for note in log.notes:
-    print(textwrap.fill("note: " + note, 76, subsequent_indent="  "))
+    print(textwrap.fill("note: " + note, 68, subsequent_indent="  "))
 print("log:", len(log.t), "samples over", f"{log.t[-1]:.3f} s")
 report(log)
 
@@ -141,20 +155,36 @@ report(log)
 # Left, the sliding variable of joint 1 as saved (1 kHz) and as logged (recorded at
 # 250 Hz, interpolated onto the 500 Hz time base). Right, the torque of joint 1 around the
 # lost message at 2 s: the log's samples lie on the saved run's, with one step of 4 ms.
-fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
-ax0.semilogy(saved.t, np.abs(saved.s[:, 0]) + 1e-16, lw=1, label="saved run")
-ax0.semilogy(log.t, np.abs(log.s[:, 0]) + 1e-16, "--", lw=1, label="robot log")
+fig, (ax0, ax1) = plt.subplots(
+    1, 2, figsize=(10, 4), layout="constrained"
+)
+ax0.semilogy(
+    saved.t, np.abs(saved.s[:, 0]) + 1e-16, lw=1, label="saved run"
+)
+ax0.semilogy(
+    log.t, np.abs(log.s[:, 0]) + 1e-16, "--", lw=1, label="robot log"
+)
 ax0.set(
-    xlabel="t (s)", ylabel="|s₁| (rad/s²)", title="sliding variable of joint 1"
+    xlabel="t (s)",
+    ylabel="|s₁| (rad/s²)",
+    title="sliding variable of joint 1",
 )
 m = (saved.t >= 1.98) & (saved.t <= 2.02)
-ax1.plot(saved.t[m], saved.u[m, 0], "-", lw=1, label="saved run (1 kHz)")
+ax1.plot(
+    saved.t[m], saved.u[m, 0], "-", lw=1, label="saved run (1 kHz)"
+)
 m = (log.t >= 1.98) & (log.t <= 2.02)
 ax1.plot(
-    log.t[m], log.u[m, 0], "o", ms=4, label="robot log (500 Hz, one lost)"
+    log.t[m],
+    log.u[m, 0],
+    "o",
+    ms=4,
+    label="robot log (500 Hz, one lost)",
 )
 ax1.set(
-    xlabel="t (s)", ylabel="u₁ (N m)", title="torque of joint 1 around 2 s"
+    xlabel="t (s)",
+    ylabel="u₁ (N m)",
+    title="torque of joint 1 around 2 s",
 )
 for ax in (ax0, ax1):
     ax.legend(fontsize="small")

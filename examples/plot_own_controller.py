@@ -36,17 +36,20 @@ class BoundaryLayerParams:
     lam: float = 20.0  # 1/s: the surface s = de + lam e
     # rad/s²: the switching gain, above the disturbance's acceleration.
     K: float = 200.0
-    # rad/s: the boundary layer's half-width; K / phi times the 1 ms step
-    # stays well below 1, or the saturated term oscillates from step to step.
+    # rad/s: the boundary layer's half-width; K / phi times the 1 ms
+    # step stays well below 1, or the saturated term oscillates from one
+    # step to the next.
     phi: float = 0.5
 
 
 @dataclass(frozen=True)
 class BoundaryLayerSMC(Controller):
-    """Sliding-mode control on s = de + λe with a saturated switching term."""
+    """Sliding-mode control on s = de + λe, its switching saturated."""
 
     Params = BoundaryLayerParams
-    params: BoundaryLayerParams = field(default_factory=BoundaryLayerParams)
+    params: BoundaryLayerParams = field(
+        default_factory=BoundaryLayerParams
+    )
     name = "bl-smc"
 
     def state_sizes(self, n):
@@ -101,7 +104,8 @@ for (scenario, label), r in runs.items():
     ch = chattering(r, window=(1.0, 3.0))
     windows = tracking_errors(r)
     errors = ", ".join(
-        f"{w} {max(x.max_joint_error_rad):.2e}" for w, x in windows.items()
+        f"{w} {max(x.max_joint_error_rad):.2e}"
+        for w, x in windows.items()
     )
     print(f"{label} on {scenario}")
     print("  TV(u)/s:", np.round(ch.tv_per_s, 1), "N m/s")
@@ -113,14 +117,20 @@ for (scenario, label), r in runs.items():
 # Left, the torque of joint 1 over 0.2 s on ``nominal``: the built-in law's discontinuous
 # switching term makes it jump by up to 0.2 N m every few milliseconds, the boundary layer
 # keeps it smooth. Right, the error of joint 1 on ``paper``.
-fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
+fig, (ax0, ax1) = plt.subplots(
+    1, 2, figsize=(10, 4), layout="constrained"
+)
 for label in laws:
     r = runs[("nominal", label)]
     zoom = (r.t >= 1.0) & (r.t < 1.2)
     ax0.plot(r.t[zoom], r.u[zoom, 0], lw=1, label=label)
     r = runs[("paper", label)]
     ax1.semilogy(r.t, np.abs(r.e[:, 0]) + 1e-16, lw=1, label=label)
-ax0.set(title="torque of joint 1, nominal", xlabel="t (s)", ylabel="u₁ (N m)")
+ax0.set(
+    title="torque of joint 1, nominal",
+    xlabel="t (s)",
+    ylabel="u₁ (N m)",
+)
 ax1.set(
     title="error of joint 1, paper (disturbance from 3 s)",
     xlabel="t (s)",

@@ -43,7 +43,7 @@ l1 = 0.35
 l2 = 0.30
 m1 = 1.2
 m2 = 0.6
-payload = 0.3                     # kg, carried at the forearm's centre of mass
+payload = 0.3  # kg, at the forearm's centre of mass
 r1 = "l1 / 2"
 r2 = "0.7 * l2"
 I1 = "m1 * l1**2 / 12"
@@ -77,7 +77,9 @@ point = "arm"
 ik_seed_rad = [-0.3, 1.2]  # the inverse kinematics' branch: elbow low
 """
 
-folder = tempfile.TemporaryDirectory(prefix="arm-")  # removed at the end
+folder = tempfile.TemporaryDirectory(
+    prefix="arm-"
+)  # removed at the end
 path = Path(folder.name) / "gripper-arm.toml"
 path.write_text(DESCRIPTION)
 arm = load_mechanism(path)
@@ -120,12 +122,13 @@ scenario = replace(
     trajectory=eight,
     duration_s=6.0,
 )
-# μ2 = 2/3: the surface's theorem's value for μ1 = 0.5 (Table 2 prints 0.6,
-# which the toolbox runs as printed, with a warning).
+# μ2 = 2/3, the surface's theorem's value for μ1 = 0.5 (Table 2 prints
+# 0.6, which the toolbox runs as printed, with a warning).
 law = make_controller("ifotsmc", mu2=2 / 3)
 result = run_experiment(law, scenario)
-# The metrics' windows: transient [0, 1) s, steady [1, 3) s, and from 3 s to
-# the end (named after the paper's disturbance at 3 s; there is none here).
+# The metrics' windows: transient [0, 1) s, steady [1, 3) s, and from
+# 3 s to the end (named after the paper's disturbance at 3 s; there is
+# none here).
 for window, errors in tracking_errors(result).items():
     largest = [f"{x:.2e}" for x in errors.max_joint_error_rad]
     print(f"max joint error, {window}:", largest, "rad")
@@ -135,7 +138,9 @@ for window, errors in tracking_errors(result).items():
 # first two seconds are the law's reaching transient; after it the joint errors ``e =
 # theta - theta_d`` (rad) stay near 1e-6 rad. Left, the arm drawn at eight instants of
 # its last period.
-fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(10, 4.2), layout="constrained")
+fig, (ax0, ax1) = plt.subplots(
+    1, 2, figsize=(10, 4.2), layout="constrained"
+)
 values = dict(zip(arm.parameter_names, arm.values(), strict=True))
 l1, l2 = values["l1"], values["l2"]
 for k in np.searchsorted(result.t, np.linspace(2.0, 5.5, 8)):
@@ -150,11 +155,17 @@ for k in np.searchsorted(result.t, np.linspace(2.0, 5.5, 8)):
         lw=1,
         ms=3,
     )
-ax0.plot(result.P_d[:, 0], result.P_d[:, 1], "k--", lw=2, label="desired")
+ax0.plot(
+    result.P_d[:, 0], result.P_d[:, 1], "k--", lw=2, label="desired"
+)
 ax0.plot(result.P[:, 0], result.P[:, 1], lw=1, label="actual")
-ax0.set(title="gripper-arm", xlabel="x (m)", ylabel="y (m)", aspect="equal")
+ax0.set(
+    title="gripper-arm", xlabel="x (m)", ylabel="y (m)", aspect="equal"
+)
 ax0.legend(fontsize="small")
-ax1.semilogy(result.t, np.abs(result.e) + 1e-16, label=["joint 1", "joint 2"])
+ax1.semilogy(
+    result.t, np.abs(result.e) + 1e-16, label=["joint 1", "joint 2"]
+)
 ax1.set(title="joint errors", xlabel="t (s)", ylabel="|e| (rad)")
 ax1.legend(fontsize="small")
 

@@ -23,12 +23,17 @@ import textwrap
 import matplotlib.pyplot as plt
 
 from fivebar_smc.analysis import summarize
-from fivebar_smc.toolbox.app.reproduction import RUNS, evaluate_claims, run_all
+from fivebar_smc.toolbox.app.reproduction import (
+    RUNS,
+    evaluate_claims,
+    run_all,
+)
 
 runs = run_all()
 for (scenario, label), r in runs.items():
     if r.diverged:
-        print(f"{label} on {scenario}: diverged at {r.diverged_at_s:.2f} s")
+        at = round(r.diverged_at_s, 3)
+        print(f"{label} on {scenario}: diverged at {at} s")
 
 # %%
 # Fig. 4: the end-effector paths
@@ -50,7 +55,9 @@ for ax, scenario in zip(axes, ["paper", "nominal"], strict=True):
             label=label + (" (diverged)" if r.diverged else ""),
         )
     ax.set(
-        title=f"end-effector path, {scenario}", xlabel="x (m)", ylabel="y (m)"
+        title=f"end-effector path, {scenario}",
+        xlabel="x (m)",
+        ylabel="y (m)",
     )
     ax.set(xlim=(0.0, 0.132), ylim=(0.11, 0.23), aspect="equal")
     ax.legend(fontsize=7)
@@ -67,7 +74,7 @@ metrics = {key: summarize(r) for key, r in runs.items()}
 def wrapped(label, text):
     """``text`` after ``label``, wrapped to the page's width."""
     return textwrap.fill(
-        text, 76, initial_indent=label, subsequent_indent="    "
+        text, 68, initial_indent=label, subsequent_indent="    "
     )
 
 

@@ -33,25 +33,40 @@ from distributed import LocalCluster
 from fivebar_smc.toolbox import BUILTIN, make_controller, run_sweep
 
 base = replace(BUILTIN["paper"], duration_s=4.0)
-# μ2 = 2/3: the surface's theorem's value for μ1 = 0.5 (Table 2 prints 0.6).
+# μ2 = 2/3, the surface's theorem's value for μ1 = 0.5 (Table 2: 0.6).
 law = make_controller("ifotsmc", mu2=2 / 3)
 cluster = LocalCluster(
-    n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    n_workers=2,
+    threads_per_worker=1,
+    processes=False,
+    dashboard_address=":0",  # its dashboard on any free port
 )
 with cluster:  # closed at the end of the block
     sweep = run_sweep(
-        law, base, 200, seed=0, scheduler=cluster.scheduler_address, chunk=50
+        law,
+        base,
+        200,
+        seed=0,
+        scheduler=cluster.scheduler_address,
+        chunk=50,
     )
-print(f"{sweep.samples} runs of {sweep.controller} in {sweep.wall_s:.1f} s")
+print(
+    sweep.samples,
+    "runs of",
+    sweep.controller,
+    f"in {sweep.wall_s:.1f} s",
+)
 drawn = "drawn: " + ", ".join(sweep.names)
-print(textwrap.fill(drawn, 76, subsequent_indent="  "))
+print(textwrap.fill(drawn, 68, subsequent_indent="  "))
 
 # %%
 # The same seed here, without the cluster, draws the same plants and gives the same
 # figures, to the bit.
 here = run_sweep(law, base, 200, seed=0, chunk=50)
 print("the same plants:", np.array_equal(here.values, sweep.values))
-print("the same summary, to the bit:", here.summary() == sweep.summary())
+print(
+    "the same summary, to the bit:", here.summary() == sweep.summary()
+)
 
 # %%
 # The summary
@@ -65,7 +80,7 @@ print(f"diverged: {summary['diverged_fraction']:.1%}")
 
 
 def estimate(d, key):
-    """One estimate of a metric's summary with its 95 % interval, as text."""
+    """An estimate of the summary with its 95 % interval, as text."""
     low, high = d[f"{key}_ci"]
     return f"{d[key]:.3g} [{low:.3g}, {high:.3g}]"
 
@@ -85,10 +100,16 @@ for metric in (
 # plant's steady error against the Coulomb friction drawn for it: friction is what the law
 # does not reject.
 error = np.array([r["steady_max_joint_error_rad"] for r in sweep.rows])
-fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
-ax0.hist(sweep.metric("steady_max_joint_error_rad"), bins=25, color="0.6")
+fig, (ax0, ax1) = plt.subplots(
+    1, 2, figsize=(10, 4), layout="constrained"
+)
+ax0.hist(
+    sweep.metric("steady_max_joint_error_rad"), bins=25, color="0.6"
+)
 low, high = summary["steady_max_joint_error_rad"]["mean_ci"]
-ax0.axvspan(low, high, color="C1", alpha=0.4, label="mean, 95 % interval")
+ax0.axvspan(
+    low, high, color="C1", alpha=0.4, label="mean, 95 % interval"
+)
 ax0.set(
     xlabel="max joint error in [1, 3) s (rad)",
     ylabel="plants",

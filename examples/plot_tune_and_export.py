@@ -52,7 +52,10 @@ robot = replace(
     actuator=Actuator(torque_limit_Nm=(5.0,)),
 )
 baseline = make_controller("ctc")
-print("searched:", [(g.field, g.low, g.high) for g in search_space(baseline)])
+print(
+    "searched:",
+    [(g.field, g.low, g.high) for g in search_space(baseline)],
+)
 tuning = tune(
     baseline,
     robot,
@@ -78,7 +81,10 @@ print(
 # :func:`~fivebar_smc.toolbox.parse_settings` reads ``KEY=VALUE`` settings as the command
 # line does (a per-joint gain given once is set on every joint); the gains to six digits.
 settings = [f"{k}={v:.6g}" for k, v in tuning.best_params.items()]
-print("fivebar-smc simulate --controller ctc --set", " --set ".join(settings))
+print(
+    "fivebar-smc simulate --controller ctc --set",
+    " --set ".join(settings),
+)
 # for_joints writes each gain out for the five-bar's two joints.
 tuned = for_joints(
     make_controller("ctc", **parse_settings("ctc", settings)), 2
@@ -90,7 +96,10 @@ runs = {
 for label, r in runs.items():
     print(
         f"{label}: max |e| in [1, 3) s",
-        [f"{x:.2e}" for x in tracking_errors(r)["steady"].max_joint_error_rad],
+        [
+            f"{x:.2e}"
+            for x in tracking_errors(r)["steady"].max_joint_error_rad
+        ],
         f"rad; peak |u| {np.abs(r.u).max():.2f} N m",
     )
 
@@ -100,7 +109,9 @@ for label, r in runs.items():
 # :func:`~fivebar_smc.toolbox.export_controller` writes the law with its estimator and
 # torque limit as C (a state struct, ``init`` and ``step``; no allocation, no globals), the
 # scenario's simulated robot and the closed loop in C, into a temporary folder here.
-folder = tempfile.TemporaryDirectory(prefix="ctc-c-")  # removed at the end
+folder = tempfile.TemporaryDirectory(
+    prefix="ctc-c-"
+)  # removed at the end
 exported = export_controller(tuned, robot, Path(folder.name) / "ctc")
 print(exported.symbol, "-", exported.n_states, "numbers of state")
 for f in exported.files:
@@ -120,12 +131,26 @@ for name, opt in (
 ):
     subprocess.run(["cc", opt, "-c", name], cwd=src, check=True)
     objects.append(name.replace(".c", ".o"))
-build = ["cc", "-O2", "closed_loop.c", *objects, "-o", "closed_loop", "-lm"]
+build = [
+    "cc",
+    "-O2",
+    "closed_loop.c",
+    *objects,
+    "-o",
+    "closed_loop",
+    "-lm",
+]
 subprocess.run(build, cwd=src, check=True)
 out = subprocess.run(
-    ["./closed_loop"], cwd=src, check=True, capture_output=True, text=True
+    ["./closed_loop"],
+    cwd=src,
+    check=True,
+    capture_output=True,
+    text=True,
 )
-c_run = np.loadtxt(out.stdout.splitlines())  # t, theta (2), dtheta (2) per row
+c_run = np.loadtxt(
+    out.stdout.splitlines()
+)  # t, theta (2), dtheta (2) per row
 
 py = runs["tuned"]
 # The Python run's rows at the C loop's times.
@@ -139,11 +164,18 @@ print(
 fig, ax = plt.subplots(figsize=(8, 3.6), layout="constrained")
 for label, r in runs.items():
     ax.semilogy(
-        r.t, np.abs(r.e).max(axis=1) + 1e-16, lw=1, label=f"{label} (Python)"
+        r.t,
+        np.abs(r.e).max(axis=1) + 1e-16,
+        lw=1,
+        label=f"{label} (Python)",
     )
 c_error = np.abs(c_run[:, 1:3] - py.theta_d[k]).max(axis=1)
 ax.semilogy(
-    c_run[:, 0], c_error + 1e-16, "k:", lw=1.5, label="tuned, exported C loop"
+    c_run[:, 0],
+    c_error + 1e-16,
+    "k:",
+    lw=1.5,
+    label="tuned, exported C loop",
 )
 ax.set(
     xlabel="t (s)",

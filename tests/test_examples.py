@@ -21,7 +21,7 @@ EXAMPLES = ROOT / "examples"
 SCRIPTS = sorted(EXAMPLES.glob("plot_*.py"))
 #: The widest code line the site's column shows without a scroll bar (examples/ruff.toml
 #: formats to it; comments and strings are left to this check).
-CODE_COLUMNS = 79
+CODE_COLUMNS = 72
 #: Modules a script may import from although they have no ``__all__``, and why.
 DOCUMENTED_MODULES = {
     # The log reader `fivebar-smc analyze --map` uses; fivebar_smc.analysis does not
