@@ -51,10 +51,7 @@ with cluster:  # closed at the end of the block
         chunk=50,
     )
 print(
-    sweep.samples,
-    "runs of",
-    sweep.controller,
-    f"in {sweep.wall_s:.1f} s",
+    f"{sweep.samples} runs in {sweep.wall_s:.1f} s:", sweep.controller
 )
 drawn = "drawn: " + ", ".join(sweep.names)
 print(textwrap.fill(drawn, 68, subsequent_indent="  "))
@@ -64,9 +61,8 @@ print(textwrap.fill(drawn, 68, subsequent_indent="  "))
 # figures, to the bit.
 here = run_sweep(law, base, 200, seed=0, chunk=50)
 print("the same plants:", np.array_equal(here.values, sweep.values))
-print(
-    "the same summary, to the bit:", here.summary() == sweep.summary()
-)
+same = here.summary() == sweep.summary()
+print("the same summary, to the bit:", same)
 
 # %%
 # The summary
