@@ -63,6 +63,20 @@ def test_a_planned_run_equals_the_built_one_to_the_bit_from_disk_and_from_memory
     _same(built, from_disk)
 
 
+@pytest.mark.parametrize("setting", ["Kp=1000", "Kp=1000,900"], ids=["once", "per-joint"])
+def test_a_gain_given_once_or_per_joint_runs_from_its_plan(monkeypatch, setting):
+    # A gain given once stands for every joint: the plan's run takes it for the plan's joints
+    # as the build did (it once raised "needs 2 numbers, one per joint" on the second run).
+    from fivebar_smc.toolbox.controllers import parse_settings
+
+    law = make_controller("ctc", **parse_settings("ctc", [setting]))
+    built = run_experiment(law, "nominal", duration=0.1)
+    with monkeypatch.context() as m:
+        _built_nothing(m)
+        planned = run_experiment(law, "nominal", duration=0.1)
+    _same(built, planned)
+
+
 def test_a_sampled_data_run_and_a_thinned_one_are_planned_alike(monkeypatch, tmp_path):
     path = tmp_path / "robot.toml"
     path.write_text('base = "paper"\nduration_s = 0.2\n[sampling]\ncontrol_rate_hz = 500.0\n'
