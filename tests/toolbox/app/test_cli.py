@@ -175,6 +175,9 @@ def test_simulate_printed_surface_reports_divergence(capsys):
     assert "Traceback" not in err
     code, out, err = run(capsys, "simulate", "--controller", "ifotsmc", "--surface", "printed")
     assert code == 1 and "diverged at t = " in err and "steady" in out
+    # Its tracking was lost before it diverged: the warning does not deny the divergence.
+    assert "did not diverge" not in err
+    assert "tracking lost" not in err or "the run diverged later" in err
 
 
 def test_simulate_writes_its_outputs(capsys, tmp_path):

@@ -189,9 +189,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         progress(3, stages, f"writing {args.out}")
         _write_simulation(Path(args.out), result, summary)
     if summary["tracking_lost"]:  # a verdict on the law, not a failure of the computation
+        after = ("; the run diverged later" if summary["diverged"]
+                 else "; the run itself did not diverge")  # fmt: skip
         print(f"fivebar-smc simulate: warning: tracking lost at t = {summary['tracking_lost_at_s']:.4g} s: "
               f"a joint error left the scenario's tube of {summary['tracking_tube_rad']:g} rad "
-              "(tracking_tube_rad); the run itself did not diverge", file=sys.stderr)  # fmt: skip
+              f"(tracking_tube_rad){after}", file=sys.stderr)  # fmt: skip
     if args.json:
         print(json.dumps(summary))
         return 0
