@@ -87,8 +87,9 @@ class ExportedController:
 
 def deployable_scenario(scenario: Scenario, estimator: str | None = None) -> Scenario:
     """``scenario`` as the deployed controller sees it: an estimator that reads only the
-    angles (``estimator``, else the scenario's, else :data:`DEFAULT_ESTIMATOR`), and a
-    control rate (the scenario's, else ``1 / dt_s``).
+    angles (``estimator``, else the scenario's, else :data:`DEFAULT_ESTIMATOR`), a control
+    rate (the scenario's, else ``1 / dt_s``), and no sensor noise: the C loop's encoders have
+    no random source (its ``noise[]`` is zero), so the scenario it retraces has none.
 
     Raises
     ------
@@ -110,7 +111,7 @@ def deployable_scenario(scenario: Scenario, estimator: str | None = None) -> Sce
     rate = scenario.sampling.control_rate_hz or 1.0 / scenario.dt_s
     return replace(
         scenario,
-        sensors=replace(scenario.sensors, estimator=chosen),
+        sensors=replace(scenario.sensors, estimator=chosen, noise_rad=0.0),
         sampling=replace(scenario.sampling, control_rate_hz=rate),
     )
 
@@ -296,6 +297,12 @@ int main(int argc, char** argv) {{
 """
 
 
+def _noise_note(noise_rad: float) -> str:
+    return ("" if not noise_rad else
+            f"; the scenario's {noise_rad:g} rad of encoder noise is left out: put your own "
+            "numbers there to add it")  # fmt: skip
+
+
 def _readme(exp: dict) -> str:
     s, n = exp["symbol"], exp["n"]
     return f"""# {s}: a deployable {exp["controller"]} controller
@@ -341,9 +348,11 @@ with its friction, disturbance, motor and encoders) and `closed_loop.c` runs the
 cc -O2 closed_loop.c {s}.c {s}_law.c fivebar_plant.c -o closed_loop -lm && ./closed_loop > states.txt
 ```
 
-It prints `t theta... dtheta...` at every sample; `fivebar-smc simulate` of the same scenario
-gives the same states to rounding (the test suite checks 1e-12 rad, every sample, on mechanisms
-of 1, 2 and 3 joints). The robot's C holds a whole control period of its dynamics unrolled and
+It prints `t theta... dtheta...` at every sample; `fivebar-smc simulate` of the scenario as
+deployed gives the same states to rounding (the test suite checks 1e-12 rad, every sample, on
+mechanisms of 1, 2 and 3 joints). As deployed means: the estimator above at the control rate
+above, and no sensor noise (the loop's `noise[]` is zero{_noise_note(exp["noise"])}); the
+scenario's record in `provenance.json` is that scenario. The robot's C holds a whole control period of its dynamics unrolled and
 grows with the mechanism: where `-O2` compiles it slowly, build `fivebar_plant.c` at `-O1` or
 `-O0` (the suite's check builds it at `-O0`).
 """
@@ -407,7 +416,8 @@ def export_controller(
             "controller": controller.name, "scenario": sc.name, "mechanism": setup.mechanism.name,
             "estimator": sc.sensors.estimator,
             "limit": "none" if limit is None else f"{list(sc.actuator.limits(loop.n))} N m",
-            "delay": sc.sampling.delay_samples}  # fmt: skip
+            "delay": sc.sampling.delay_samples,
+            "noise": scenario.sensors.noise_rad}  # fmt: skip
     provenance = {**run_provenance(controller, sc, Integration(dt=sc.dt_s)),
                   "estimator": sc.sensors.estimator}  # fmt: skip
 

@@ -48,7 +48,7 @@ def c_loop(folder: Path, symbol: str, robot_flags: tuple[str, ...] = ("-O2",)) -
 @pytest.mark.parametrize(
     ("name", "estimator", "hardware"),
     [("ifotsmc", "levant", {}), ("ctc", "difference", {}),
-     ("sta", "filtered", {"sensors": Sensors(encoder_counts_per_rev=2**16),
+     ("sta", "filtered", {"sensors": Sensors(encoder_counts_per_rev=2**16, noise_rad=1e-5),
                           "actuator": Actuator(torque_limit_Nm=(2.5,), lag_s=0.003)})],
     ids=["ifotsmc-levant", "ctc-difference", "sta-filtered-encoder-limit-lag"],
 )  # fmt: skip
@@ -64,6 +64,9 @@ def test_the_c_closed_loop_matches_the_python_run(name, estimator, hardware, tmp
     assert np.abs(c[:, 3:5] - r.dtheta).max() <= 1e-10  # rad/s
     if "actuator" in hardware:  # the motor's torque is the plant's third state pair
         assert np.abs(c[:, 5:7] - r.u).max() <= 1e-10
+        # The scenario's encoder noise is left out of the loop it retraces, and said so.
+        assert exported.scenario.sensors.noise_rad == 0.0
+        assert "1e-05 rad of encoder noise is left out" in (tmp_path / "c/README.md").read_text()
     assert np.abs(r.e).max() > 1e-4  # a run that moved: nothing trivially equal
 
 
@@ -123,6 +126,8 @@ def test_the_deployed_controller_reads_only_measured_angles():
                   sampling=Sampling(control_rate_hz=500))  # fmt: skip
     sc = deployable_scenario(own)
     assert sc.sensors.estimator == "levant" and sc.sampling.control_rate_hz == 500
+    noisy = replace(own, sensors=Sensors(estimator="levant", noise_rad=1e-4, noise_seed=3))
+    assert deployable_scenario(noisy).sensors.noise_rad == 0.0  # its loop has no random source
     with pytest.raises(InputError, match=r"estimator 'ideal' \(it reads the true velocity"):
         deployable_scenario(own, "ideal")
 
