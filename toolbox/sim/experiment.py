@@ -118,10 +118,9 @@ def run_experiment(
     key = plan_key(ctrl, sc, integration, plant) if functions is None else None
     planned = None if key is None else stored_run(key)
     if planned is not None:  # made before from the same inputs: no setup, no graph, no code
-        # The law's gains for the plan's joints, as the build took them (a gain given once
-        # stands for every joint).
-        rows = signal_rows(for_joints(ctrl, planned.n), planned.n)
-        check_memory(rows, sc.steps, integration.save_every)
+        # The plan knows what its rollout keeps; the law is not asked again (its gains as
+        # given, one for every joint, are the build's business).
+        check_memory(planned.kept_rows, sc.steps, integration.save_every)
         return run_prepared(planned, on_divergence)
     return _built_run(ctrl, sc, integration, plant, functions, on_divergence, key)
 

@@ -75,6 +75,12 @@ class PreparedRun:
     margin_tolerance: float
     labels: dict
 
+    @property
+    def kept_rows(self) -> int:
+        """Rows the rollout keeps per sample: its states and its output signals (what
+        :func:`signal_rows` projects before the loop is built)."""
+        return len(self.x0) + sum(rows for _, rows in self.layout)
+
 
 def run_prepared(run: PreparedRun, on_divergence: str = "raise") -> SimulationResult:
     """The result of ``run``'s rollout call, cut where it stops being valid (raised or

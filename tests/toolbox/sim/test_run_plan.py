@@ -182,3 +182,18 @@ def test_a_plan_whose_library_left_the_cache_is_built_again(monkeypatch):
     clear_caches()
     again = run_experiment("tsmc", "paper", duration=0.2)
     _same(first, again)
+
+
+@pytest.mark.parametrize("law", ["ifotsmc", "smc", "ctc", "sta"])
+def test_a_plan_keeps_the_rows_its_build_projected(law):
+    # The memory check of a planned run reads the plan's rows: the same number as the law's
+    # projection before the build, on the continuous loop.
+    from fivebar_smc.toolbox.controllers import for_joints
+    from fivebar_smc.toolbox.sim.prepared_run import signal_rows
+
+    controller = make_controller(law)
+    run_experiment(controller, "nominal", duration=0.05)
+    sc = dataclasses.replace(load_scenario("nominal"), duration_s=0.05)
+    planned = run_plan.stored_run(_key(controller, sc))
+    assert planned is not None
+    assert planned.kept_rows == signal_rows(for_joints(controller, planned.n), planned.n)
