@@ -120,7 +120,7 @@ _lazy_getattr, __dir__, _names = _lazy.attach(
 __all__ = ["__version__", *_names]
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> object:
     # The version is read from the installed metadata on first use: importlib.metadata costs
     # more than the rest of a ``--help``, which never asks for it.
     if name == "__version__":

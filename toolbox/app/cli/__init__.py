@@ -29,6 +29,7 @@ COMMANDS = ("derive", "report", "dynamics", "simulate", "analyze", "sweep", "tun
             "bench")  # fmt: skip
 
 
+#: The first line of ``fivebar-smc --help`` under its usage.
 DESCRIPTION = "Sliding-mode control toolbox for the five-bar parallel manipulator."
 
 #: The family of commands each command belongs to (the module that defines its options).
