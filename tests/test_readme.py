@@ -28,13 +28,15 @@ def test_ci_installs_as_the_readme_says():
     assert '".[test,bench]"' in first
 
 
-def test_ci_builds_the_site_after_the_tests_and_checks_it():
+def test_ci_builds_and_checks_the_site_then_runs_every_test():
+    # The site first: its docs extra is then installed for the tests of its extensions, which
+    # skip (and say so) where it is not.
     ci = _ci_commands()
-    assert ci.index(DOCS_BUILD) > ci.index(".venv/bin/python -m pytest -q")
-    after = ci[ci.index(DOCS_BUILD) + 1 :]
-    assert after == [
+    at = ci.index(DOCS_BUILD)
+    assert ci[at + 1 :] == [
         ".venv/bin/python docs/_ext/runnable_blocks.py docs",
         ".venv/bin/python docs/_ext/internal_links.py docs/_build/html",
+        ".venv/bin/python -m pytest -q",
     ]
 
 

@@ -6,11 +6,16 @@ name added to ``fivebar_smc.toolbox.__all__`` must be added there too; this test
 
 from __future__ import annotations
 
+import pytest
+
+pytest.importorskip(
+    "sphinx", reason='the site\'s tests need the docs extra: pip install -e ".[docs]"'
+)
+
 import dataclasses
 import inspect
 import re
 
-import pytest
 from numpydoc.docscrape import ClassDoc
 from site_extensions import DOCS
 

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import pytest
+
+pytest.importorskip(
+    "sphinx", reason='the site\'s tests need the docs extra: pip install -e ".[docs]"'
+)
+
 import argparse
 
-import pytest
 from docutils import nodes
 from site_extensions import DOCS, load
 

@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import pytest
+
+pytest.importorskip(
+    "sphinx", reason='the site\'s tests need the docs extra: pip install -e ".[docs]"'
+)
+
 from site_extensions import load
 
 import fivebar_smc.toolbox as toolbox
