@@ -5,13 +5,15 @@ and setting passed to its drawing function), the function's name, the code that 
 (``figures.py`` and the computing sources whose measures it plots), matplotlib's version
 and its settings (``rcParams``: a user's style draws another picture). The same key is the same picture: the entry is the PNG that drawing made, copied
 into place instead of drawn again. Anything the key cannot read exactly (an object that is
-not data) is drawn every time, never guessed at.
+not data, a drawing function without a module-level name) is drawn every time, never guessed
+at.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
+import inspect
 import math
 import shutil
 from collections.abc import Callable
@@ -86,6 +88,17 @@ class _Digest:
         return _hash(b";".join(parts))
 
 
+def _identity(draw: Callable[..., object]) -> str | None:
+    """The drawing function's module and name (through any ``functools.wraps``), or None
+    for a function without a name of its own: a lambda or one defined inside another, of
+    which two differ by what they close over under the same name."""
+    fn = inspect.unwrap(draw)
+    name = getattr(fn, "__qualname__", "")
+    if not name or "<locals>" in name or "<lambda>" in name:
+        return None
+    return f"{fn.__module__}.{name}"
+
+
 def _style() -> str:
     """A digest of matplotlib's settings but the backend (which draws no pixel of a saved
     PNG; read through ``rcParams[...]`` it would load pyplot to resolve it)."""
@@ -149,13 +162,16 @@ class FigureCache:
             The written figure.
         """
         path = self.folder / name
+        identity = _identity(draw)
         try:
-            data = self._digest.of([list(args), options])
-        except TypeError:  # not data the key can read: drawn every time
+            data = None if identity is None else self._digest.of([list(args), options])
+        except TypeError:  # not data the key can read
+            data = None
+        if data is None:  # drawn every time, never guessed
             draw(*args, path, **options)
             self.drawn.append(name)
             return path
-        key = hash_key({"figure": draw.__qualname__, "data": data, **self._code},
+        key = hash_key({"figure": identity, "data": data, **self._code},
                        [Path(figures.__file__)])  # fmt: skip
         entry, built = cached_build(
             "figure", key, lambda folder: draw(*args, folder / "figure.png", **options)

@@ -103,3 +103,34 @@ def test_what_is_not_data_is_drawn_every_time(tmp_path):
     a(with_thing, y, thing, name="f.png")
     b(with_thing, y, thing, name="f.png")
     assert (a.drawn, b.drawn, b.copied) == (["f.png"], ["f.png"], [])
+
+
+def test_a_drawing_function_without_a_name_of_its_own_is_drawn_every_time(tmp_path):
+    # Two wrappers made by one factory share a name but draw different pictures from the same
+    # data: neither may be copied for the other (a test's recording wrappers once were).
+    def recording(width):
+        def wrapper(values, label, path):
+            return line(values, label, path, width=width)
+
+        return wrapper
+
+    y = np.arange(5.0)
+    a, b = FigureCache(tmp_path), FigureCache(tmp_path)
+    a(recording(1.0), y, "x", name="thin.png")
+    b(recording(3.0), y, "x", name="thick.png")
+    assert (a.drawn, b.drawn, b.copied) == (["thin.png"], ["thick.png"], [])
+    assert (tmp_path / "thin.png").read_bytes() != (tmp_path / "thick.png").read_bytes()
+
+
+def test_a_wrapped_function_is_keyed_by_the_function_it_wraps(tmp_path):
+    import functools
+
+    @functools.wraps(line)
+    def logged(*args, **kwargs):
+        return line(*args, **kwargs)
+
+    y = np.arange(5.0)
+    a, b = FigureCache(tmp_path), FigureCache(tmp_path)
+    a(line, y, "x", name="f.png")
+    b(logged, y, "x", name="g.png")
+    assert b.copied == ["g.png"]
