@@ -150,6 +150,6 @@ def write_section(path: Path, target: str, lines: list[str], command: str) -> No
     InputError
         The page lacks the markers or cannot be written.
     """
-    text = read_page(path, target)
+    text = read_settings_text(Path(path), "--page")
     a, b = section_span(text, target, str(path))
     write_text_atomic(Path(path), text[:a] + render_section(lines, command) + text[b:])

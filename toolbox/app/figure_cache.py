@@ -71,12 +71,12 @@ class _Digest:
         if isinstance(obj, dict):
             items = sorted((self.of(k), self.of(v)) for k, v in obj.items())
             return b"dict:" + b",".join(f"{k}={v}".encode() for k, v in items)
-        if isinstance(obj, np.ndarray) or _is_record(obj):
-            return self.of(obj).encode()
         raise TypeError(f"{type(obj).__qualname__} is not data a figure's key can read")
 
     @staticmethod
     def _array(a: np.ndarray) -> str:
+        if a.dtype.hasobject:  # its bytes are addresses, not the values
+            raise TypeError("an array of Python objects is not data a figure's key can read")
         head = f"array:{a.dtype.str}:{a.shape}:".encode()
         return _hash(head + np.ascontiguousarray(a).tobytes())
 

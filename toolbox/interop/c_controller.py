@@ -352,8 +352,8 @@ It prints `t theta... dtheta...` at every sample; `fivebar-smc simulate` of the 
 deployed gives the same states to rounding (the test suite checks 1e-12 rad, every sample, on
 mechanisms of 1, 2 and 3 joints). As deployed means: the estimator above at the control rate
 above, and no sensor noise (the loop's `noise[]` is zero{_noise_note(exp["noise"])}); the
-scenario's record in `provenance.json` is that scenario. The robot's C holds a whole control period of its dynamics unrolled and
-grows with the mechanism: where `-O2` compiles it slowly, build `fivebar_plant.c` at `-O1` or
+scenario's record in `provenance.json` is that scenario. The robot's C holds a whole control
+period of its dynamics unrolled and grows with the mechanism: where `-O2` compiles it slowly, build `fivebar_plant.c` at `-O1` or
 `-O0` (the suite's check builds it at `-O0`).
 """
 

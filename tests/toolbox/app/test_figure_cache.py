@@ -96,6 +96,8 @@ def test_what_is_not_data_is_drawn_every_time(tmp_path):
     thing = object()
     with pytest.raises(TypeError):
         _Digest().of(thing)
+    with pytest.raises(TypeError):  # its bytes would be addresses
+        _Digest().of(np.array([thing, 1.0], dtype=object))
 
     def with_thing(values, obj, path):
         return line(values, "x", path)
