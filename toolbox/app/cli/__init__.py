@@ -54,8 +54,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         parsed command's ``run`` is the function that runs it and ``writes`` what it writes
         into ``--out``.
     """
-    parser = _Parser(prog="fivebar-smc", description=DESCRIPTION)
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser, sub = _root_parser()
     if command in FAMILIES:
         FAMILIES[command].add_parsers(sub)
         return parser
@@ -65,12 +64,17 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def _root_parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]:
+    """``fivebar-smc``'s parser and its (still empty) subcommands."""
+    parser = _Parser(prog="fivebar-smc", description=DESCRIPTION)
+    return parser, parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+
 def _command_list() -> argparse.ArgumentParser:
     """The parser of ``fivebar-smc`` with the commands' names and lines but none of their
     options: what ``fivebar-smc --help`` prints (the same text as :func:`build_parser`'s),
     without importing what the options list (controllers, integrators)."""
-    parser = _Parser(prog="fivebar-smc", description=DESCRIPTION)
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser, sub = _root_parser()
     lines = {name: line for family in set(FAMILIES.values()) for name, line in family.HELP.items()}
     for name in COMMANDS:
         sub.add_parser(name, help=lines[name])
