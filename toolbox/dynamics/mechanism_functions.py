@@ -15,12 +15,13 @@ size ``m`` (2 for a point, 3 with the orientation):
   continuation from the description's ``ik_seed_rad`` (the seed's branch), unrolled into
   an SX expression, so that a desired path through it is an SX function of time with
   derivatives by AD;
-* the singularity measures are Hadamard ratios ``|det A| / prod_j |a_j|`` of the
-  task Jacobian (``type1``, serial) and of the passive block of ``Phi_q``
-  (``type2``, parallel), in [0, 1], 0 singular: the sine of the angle between the
-  columns for a 2 x 2 block (for the five-bar's passive block, its own
-  ``|sin(theta12 - theta22)|``). They need no eigen-solver, so they are CasADi
-  expressions of any size.
+* the singularity measures are in [0, 1], 0 singular: ``type2`` (parallel) the Hadamard
+  ratio ``|det A| / prod_j |a_j|`` of the passive block of ``Phi_q`` (the sine of the angle
+  between the columns for a 2 x 2 block: for the five-bar, its own
+  ``|sin(theta12 - theta22)|``), ``type1`` (serial) the smallest ratio of the tip speed
+  that turns a joint at unit rate to the joint's own lever (:func:`_singularity_measures`;
+  for the five-bar, its own ``min_i |sin(theta_i2 - theta_i1)|``). They need no
+  eigen-solver, so they are CasADi expressions of any size.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from __future__ import annotations
 import casadi as ca
 
 from fivebar_smc.derivation.description import MechanismDescription
-from fivebar_smc.derivation.linkage import PlanarLinkage
+from fivebar_smc.derivation.linkage import Link, PlanarLinkage
 
 from .functions import reduced_dynamics
 from .sympy_casadi import to_casadi
@@ -72,9 +73,10 @@ def signatures(description: MechanismDescription) -> dict[str, tuple[str, str, s
         "kinetic_energy": (f"{th}, dtheta[{n}], {p}", "T", "kinetic energy 1/2 dtheta^T M_a dtheta"),
         "potential_energy": (f"{th}, {p}", "V", "potential energy of gravity (J)"),
         "singularity": (f"{th}, {p}", "type1, type2",
-                        "Hadamard ratios |det A| / prod |columns| in [0, 1], 0 singular: type1 "
-                        "of the task Jacobian (an orientation row times the end link's length; 1 where it "
-                        "is not square), type2 of the passive block of Phi_q (1 without "
+                        "measures in [0, 1], 0 singular: type1 min_j 1 / (l_j |row_j(J^-1)|), l_j "
+                        "the length of the link joint j drives (an orientation row times the end "
+                        "link's length; 1 where the task is not square), type2 the Hadamard ratio "
+                        "|det A| / prod |columns| of the passive block of Phi_q (1 without "
                         "closures)"),
     }  # fmt: skip
     if m == n:
@@ -131,6 +133,65 @@ def _hadamard_ratio(A: ca.SX) -> ca.SX:
     return ca.fabs(ca.det(A)) / ca.fmax(product, 1e-300)
 
 
+def _singularity_measures(
+    linkage: PlanarLinkage,
+    description: MechanismDescription,
+    theta: ca.SX,
+    params: dict,
+    passive: ca.SX,
+    n: int,
+) -> tuple[ca.SX, ca.SX]:
+    """The type-1 (serial) and type-2 (parallel) measures at the solved configuration.
+
+    Type 2 is the Hadamard ratio of the passive block ``Phi_p`` of the closure's Jacobian: 0
+    where the passive angles cannot be solved from the actuated ones.
+
+    Type 1 is ``min_j 1 / (l_j |row_j(J^-1)|)``, at most 1: ``1 / |row_j(J^-1)|`` is the
+    smallest tip speed that turns actuated joint ``j`` at 1 rad/s, and ``l_j``, the length of
+    the link the joint drives, the speed it gives that link's end; 0 exactly where the task
+    Jacobian ``J`` loses rank (some motion of the joints leaves the tip still: a leg stretched
+    out or folded). ``J^-1`` is read from the inverse kinematics' own Jacobian
+    ``K = d(phi, P) / d(theta, q_p)``, ``theta_dot = K^-1 (0, P_dot)``, which stays finite at
+    a type-2 singularity (where ``J`` itself blows up), so the two kinds are told apart. For
+    the five-bar it is its own ``min_i |sin(theta_i2 - theta_i1)|``, and for a two-link arm
+    in absolute angles the sine of the angle between its links. The Hadamard ratio of
+    ``J`` would not do: at the five-bar's type-1 singularity a column of ``J`` vanishes with
+    its determinant and the ratio keeps the type-2 value. An orientation row (rad) beside
+    position rows (m) is scaled by the end link's length, the tip's speed per unit of its
+    rate, so that the measure does not depend on the units.
+    """
+    passive_syms = [linkage.q[i] for i in linkage.passive_index]
+    qp = ca.SX.sym("qp", len(passive_syms))
+    symbols = {
+        **params,
+        **{linkage.q[i]: theta[c] for c, i in enumerate(linkage.active_index)},
+        **{s: qp[c] for c, s in enumerate(passive_syms)},
+    }
+    task = _task_point(linkage, description, symbols)
+    type1, type2 = ca.SX(1.0), ca.SX(1.0)
+    phi = _closure_residual(linkage, symbols)
+    if passive_syms:
+        type2 = _hadamard_ratio(ca.jacobian(phi, qp))
+    if task.numel() == n:
+        scale = ca.vertcat(1, 1, _end_link_length(linkage, description, symbols))[:n]
+        coordinates = ca.vertcat(theta, qp)
+        K = ca.vertcat(
+            ca.jacobian(phi, coordinates), ca.diag(scale) @ ca.jacobian(task, coordinates)
+        )
+        k = len(passive_syms)
+        inverse = ca.solve(K, ca.vertcat(ca.SX(k, n), ca.SX.eye(n)))[:n, :]  # J^-1, rows theta
+        lever = [to_casadi([_link(linkage, a).length], symbols)[0] for a in linkage.actuated]
+        worst = ca.mmax(ca.vertcat(*[lever[j] * ca.norm_2(inverse[j, :]) for j in range(n)]))
+        type1 = ca.fmin(1.0, 1.0 / ca.fmax(worst, 1e-300))
+    at = (lambda e: ca.substitute(e, qp, passive)) if passive_syms else (lambda e: e)
+    return at(type1), at(type2)
+
+
+def _link(linkage: PlanarLinkage, name: str) -> Link:
+    """The link called ``name``."""
+    return next(lk for chain in linkage.chains for lk in chain.links if lk.name == name)
+
+
 def _closure_residual(linkage: PlanarLinkage, symbols: dict) -> ca.SX:
     return ca.vertcat(*to_casadi(linkage.phi, symbols)) if linkage.closures else ca.SX(0, 1)
 
@@ -176,20 +237,7 @@ def mechanism_functions(description: MechanismDescription) -> dict[str, ca.Funct
     phi = _closure_residual(linkage, symbols)
     task = _task_point(linkage, description, symbols)
     J = ca.jacobian(task, theta) if task.numel() else ca.SX(0, n)
-    type2 = ca.SX(1.0)
-    if passive_syms:  # d phi / d q_passive at the solved configuration
-        qp = ca.SX.sym("qp", len(passive_syms))
-        active = {linkage.q[i]: theta[c] for c, i in enumerate(linkage.active_index)}
-        phi_p = _closure_residual(
-            linkage, {**params, **active, **{s: qp[c] for c, s in enumerate(passive_syms)}}
-        )
-        type2 = _hadamard_ratio(ca.substitute(ca.jacobian(phi_p, qp), qp, passive))
-    type1 = ca.SX(1.0)
-    if task.numel() == n:
-        # An orientation row (rad) beside position rows (m): times the end link's length, the
-        # tip's speed per unit of its rate, so that the measure does not depend on the units.
-        scale = ca.vertcat(1, 1, _end_link_length(linkage, description, symbols))[: task.numel()]
-        type1 = _hadamard_ratio(ca.diag(scale) @ J)
+    type1, type2 = _singularity_measures(linkage, description, theta, params, passive, n)
     ddtheta = ca.solve(M, tau - C @ dtheta - G - f)
     energy = 0.5 * ca.dot(dtheta, M @ dtheta)
 

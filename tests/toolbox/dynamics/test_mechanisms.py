@@ -49,7 +49,7 @@ def test_the_generic_generator_reproduces_the_five_bar_s_dedicated_functions(fun
     reference = FiveBarModel(functions=functions)
     p = described.defaults
     rng = np.random.default_rng(3)
-    worst = {"M_a": 0.0, "C_a": 0.0, "P": 0.0, "ik": 0.0, "type2": 0.0}
+    worst = {"M_a": 0.0, "C_a": 0.0, "P": 0.0, "ik": 0.0, "type1": 0.0, "type2": 0.0}
     for _ in range(20):
         point = np.array([0.066, 0.17]) + rng.uniform(-0.03, 0.03, 2)
         theta, dtheta = reference.ik(point), rng.uniform(-3, 3, 2)
@@ -60,10 +60,87 @@ def test_the_generic_generator_reproduces_the_five_bar_s_dedicated_functions(fun
                                                   - point).max()))  # fmt: skip
         worst["ik"] = max(worst["ik"], float(np.abs(np.array(generic["ik"](point, p)).ravel()
                                                     - theta).max()))  # fmt: skip
-        # The Hadamard ratio of the passive block is the five-bar's own type-2 measure.
-        worst["type2"] = max(worst["type2"], abs(float(generic["singularity"](theta, p)[1])
-                                                 - float(functions["singularity"](theta, p)[1])))  # fmt: skip
+        # The generic measures are the five-bar's own: min_i |sin(theta_i2 - theta_i1)| and
+        # |sin(theta12 - theta22)|.
+        for k, kind in enumerate(("type1", "type2")):
+            worst[kind] = max(worst[kind], abs(float(generic["singularity"](theta, p)[k])
+                                               - float(functions["singularity"](theta, p)[k])))  # fmt: skip
     assert max(worst.values()) < 1e-11, worst
+
+
+def test_the_type_1_measure_is_the_five_bar_s_own_everywhere_the_loop_closes(functions):
+    # Not only near the circle: every closing configuration of the actuated angles, legs
+    # folded and stretched among them, where a Hadamard ratio of J read the type-2 value.
+    described = load_mechanism("five-bar")
+    generic = mechanism_functions(parse_description(described.text))
+    theta = np.random.default_rng(5).uniform(-np.pi, np.pi, (2, 2000))
+    p = described.defaults
+    closes = np.array(generic["fk"].map(2000)(theta, p)[2]).ravel() >= 0
+    mine, theirs = (np.array(F["singularity"].map(2000)(theta, p)[0]).ravel()[closes]
+                    for F in (generic, functions))  # fmt: skip
+    assert closes.sum() > 1000 and (theirs < 0.05).sum() > 50  # near type-1 singularities
+    np.testing.assert_allclose(mine, theirs, atol=1e-9)
+
+
+def _type_1_by_finite_differences(F, theta, p, levers, scale):
+    """min_j 1 / (l_j |row_j(J^-1)|) from a central-difference task Jacobian of ``fk``."""
+    h, n = 1e-6, len(theta)
+    J = np.column_stack([(np.array(F["fk"](theta + h * e, p)[0]).ravel()
+                          - np.array(F["fk"](theta - h * e, p)[0]).ravel()) / (2 * h)
+                         for e in np.eye(n)])  # fmt: skip
+    rows = np.linalg.inv(np.diag(scale[: len(J)]) @ J)
+    return min(1.0, 1.0 / max(levers[j] * np.linalg.norm(rows[j]) for j in range(n)))
+
+
+OTHER_FIVE_BAR = description_text("five-bar")[0].replace(
+    'name = "five-bar"', 'name = "other"\ngravity_m_s2 = [0.0, -9.81]'
+).replace("l11 = 0.102", "l11 = 0.2").replace("l21 = 0.102", "l21 = 0.2").replace(
+    "l12 = 0.18", "l12 = 0.35").replace("l22 = 0.18", "l22 = 0.35").replace(
+    "l0 = 0.132", "l0 = 0.25")  # fmt: skip
+
+
+@pytest.mark.parametrize("text", [OTHER_FIVE_BAR, "two-link-arm", "three-link-arm"],
+                         ids=["five-bar-of-other-lengths", "two-link-arm", "three-link-arm"])  # fmt: skip
+def test_the_type_1_measure_against_finite_differences(text):
+    # An independent computation from fk alone, on a closed chain with gravity and two serial
+    # arms in relative angles (one with an orientation row): equal wherever the loop closes,
+    # and 0 on the way into a singularity.
+    d = parse_description(description_text(text)[0] if "\n" not in text else text)
+    F, p = mechanism_functions(d), np.array(list(d.defaults.values()))
+    levers = [float(d.defaults[f"l{a}"]) for a in d.linkage.actuated]
+    end = levers[-1]
+    scale = np.array([1.0, 1.0, end])
+    rng = np.random.default_rng(11)
+    compared = 0
+    for _ in range(300):
+        theta = rng.uniform(-np.pi, np.pi, d.n)
+        if float(F["fk"](theta, p)[2]) < 0 or float(F["singularity"](theta, p)[1]) < 0.05:
+            continue
+        t1 = float(F["singularity"](theta, p)[0])
+        assert 0.0 <= t1 <= 1.0
+        assert t1 == pytest.approx(_type_1_by_finite_differences(F, theta, p, levers, scale),
+                                   rel=1e-5, abs=1e-7)  # fmt: skip
+        compared += 1
+    assert compared > 50
+
+
+def test_a_five_bar_of_other_lengths_is_refused_at_a_folded_leg():
+    # The trial's case: a described five-bar through min |sin(theta_i2 - theta_i1)| = 0.044.
+    d = parse_description(OTHER_FIVE_BAR)
+    model = MechanismModel(mechanism_functions(d), np.array(list(d.defaults.values())))
+    rng = np.random.default_rng(2)
+    for _ in range(2000):
+        theta = rng.uniform(-np.pi, np.pi, 2)
+        _, passive, gap = model.functions["fk"](theta, model.p)
+        t1, t2 = (float(v) for v in model.functions["singularity"](theta, model.p))
+        s1 = abs(np.sin(float(passive[0]) - theta[0]))
+        if float(gap) >= 0 and t2 > 0.2 and 0.01 < s1 < 0.044:
+            break
+    else:
+        pytest.fail("no configuration near a folded or stretched leg drawn")
+    assert t1 <= s1 + 1e-12
+    with pytest.raises(SingularConfigurationError, match="type-1"):
+        model.check_configuration(theta)
 
 
 @pytest.mark.parametrize("name", ["two-link-arm", "three-link-arm"])
