@@ -6,6 +6,7 @@ import functools
 import hashlib
 import os
 import platform
+import re
 import subprocess
 from datetime import UTC, datetime
 from importlib import metadata
@@ -114,8 +115,11 @@ def machine_description() -> str:
     )
 
 
-#: How a report's stamp line starts (:func:`stamp`).
+#: How a report's stamp starts (:func:`stamp`).
 STAMP_PREFIX = "Made by fivebar-smc "
+#: The whole stamp, wherever it stands in a line (a mechanism report's is mid-sentence); the
+#: machine's description has commas of its own, so it ends at the first ", in S s".
+_STAMP = re.compile(re.escape(STAMP_PREFIX) + r".*?, in [0-9.]+ s(?: \([^)]*\))?\.")
 
 
 def stamp(seconds: float, note: str = "") -> str:
@@ -161,4 +165,4 @@ def write_report(path: Path, text: str) -> bool:
 
 
 def _without_stamp(text: str) -> list[str]:
-    return [line for line in text.splitlines() if not line.startswith(STAMP_PREFIX)]
+    return [_STAMP.sub("", line) for line in text.splitlines()]

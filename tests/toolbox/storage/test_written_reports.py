@@ -24,6 +24,21 @@ def test_a_report_differing_only_in_its_stamp_is_left_as_it_was(tmp_path):
     assert (path.stat().st_ino, path.stat().st_mtime_ns) == (inode, mtime)
 
 
+@pytest.mark.parametrize("note", ["from the cache", ""])
+def test_a_stamp_inside_a_sentence_is_set_aside_too(tmp_path, note):
+    # A mechanism report's stamp stands mid-line, between its summary and its
+    # "Regenerate with" sentence; `derive --json` said "written": true on every warm run.
+    path = tmp_path / "arm.md"
+
+    def text(seconds, body="M11 = 0.25"):
+        return f"# arm\n\nA 2R arm. {stamp(seconds, note)} Regenerate with `x`.\n\n{body}\n"
+
+    assert write_report(path, text(1.6))
+    assert not write_report(path, text(0.01))
+    assert write_report(path, text(0.01, "M11 = 0.26"))  # content changed beside it
+    assert write_report(path, text(0.01).replace("Regenerate with", "Made again with"))
+
+
 def test_a_report_whose_content_changed_is_rewritten(tmp_path):
     path = tmp_path / "report.md"
     write_report(path, _report("figures: 1.5", 3.0))
