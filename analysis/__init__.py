@@ -34,6 +34,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
             "power_spectrum",
             "total_variation",
         ],
+        "logs": ["Channel", "LogSignals", "load_log", "mapping_from_table", "parse_map"],
         "lyapunov": ["LyapunovDecay", "lyapunov_decay"],
         "objectives": ["OBJECTIVES", "feasible", "tuning_figures"],
         "reaching": ["REACH_THRESHOLD", "band_threshold", "reaching_time"],

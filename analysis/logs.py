@@ -48,17 +48,34 @@ INSTALL = "reading a ROS bag or MCAP file needs rosbags: pip install 'fivebar-sm
 
 @dataclass(frozen=True)
 class LogSignals(SavedSignals):
-    """:class:`~fivebar_smc.analysis.saved.SavedSignals` read from a log, with ``notes``:
-    where each signal came from, its time source, how the topics were aligned, the
-    dropped messages and jitter found (one sentence each)."""
-
     notes: tuple[str, ...] = ()
+
+
+# The saved signals' attributes, documented once in SavedSignals, and the log's notes.
+LogSignals.__doc__ = (
+    (SavedSignals.__doc__ or "").rstrip()
+    + """
+    notes : tuple of str
+        Where each signal came from, its time source, how the topics were aligned, the
+        dropped messages and the jitter found (one sentence each).
+    """
+)
 
 
 @dataclass(frozen=True)
 class Channel:
-    """One signal's source: ``topic``, dotted ``field`` and ``select`` (joint names or
-    indices; empty: the whole field)."""
+    """One signal's source in a log.
+
+    Attributes
+    ----------
+    topic : str
+        The topic, e.g. ``/joint_states``.
+    field : str
+        The message's field, dotted for a nested one, e.g. ``position`` or ``data``.
+    select : tuple of str or int
+        Joint names (matched against the message's ``name`` field) or indices into the
+        field; empty: the whole field.
+    """
 
     topic: str
     field: str
@@ -77,6 +94,18 @@ def _select(items) -> tuple[str | int, ...]:
 
 def parse_map(specs: list[str]) -> dict[str, Channel]:
     """``NAME=TOPIC:FIELD[:SEL,SEL…]`` strings as a mapping (SEL: joint names or indices).
+
+    Parameters
+    ----------
+    specs : list of str
+        One per signal, as ``analyze --map`` takes them, e.g.
+        ``"theta=/joint_states:position:j1,j2"``; NAME one of ``theta``, ``theta_d``,
+        ``e``, ``u``, ``s``.
+
+    Returns
+    -------
+    dict of str -> Channel
+        Each named signal's source.
 
     Raises
     ------
@@ -97,6 +126,18 @@ def parse_map(specs: list[str]) -> dict[str, Channel]:
 
 def mapping_from_table(table: dict, what: str) -> dict[str, Channel]:
     """A mapping from a TOML table ``{name: {topic, field, select}}`` (module docstring).
+
+    Parameters
+    ----------
+    table : dict
+        The table read from a mapping file (``analyze --mapping FILE.toml``).
+    what : str
+        The file's name, for the error messages.
+
+    Returns
+    -------
+    dict of str -> Channel
+        Each named signal's source.
 
     Raises
     ------

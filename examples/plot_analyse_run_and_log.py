@@ -28,11 +28,12 @@ from rosbags.typesys import Stores, get_typestore
 
 from fivebar_smc.analysis import (
     chattering,
+    load_log,
     load_saved,
+    parse_map,
     reaching_time,
     tracking_errors,
 )
-from fivebar_smc.analysis.logs import load_log, parse_map
 from fivebar_smc.toolbox import BUILTIN, make_controller, run_experiment
 
 folder = tempfile.TemporaryDirectory(

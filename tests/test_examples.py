@@ -23,11 +23,7 @@ SCRIPTS = sorted(EXAMPLES.glob("plot_*.py"))
 #: formats to it; comments and strings are left to this check).
 CODE_COLUMNS = 72
 #: Modules a script may import from although they have no ``__all__``, and why.
-DOCUMENTED_MODULES = {
-    # The log reader `fivebar-smc analyze --map` uses; fivebar_smc.analysis does not
-    # re-export it, so its module is where a user finds it.
-    "fivebar_smc.analysis.logs": {"load_log", "parse_map", "mapping_from_table", "Channel"},
-}
+DOCUMENTED_MODULES: dict[str, set[str]] = {}
 
 
 def _rst_title(text: str) -> tuple[str, list[str]]:
