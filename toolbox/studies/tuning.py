@@ -468,6 +468,14 @@ def tune(
         )
     problem = TuningProblem(controller, scenario, space, settings)
     generations = (budget - 1) // size  # the first is the initial population
+    if generations == 1:  # said before the runs: a budget that buys no evolution
+        warnings.warn(
+            f"budget={budget} pays for the baseline and the initial population only ({size} "
+            f"runs: {population} per tuned gain, {len(space)} gain(s)), a random search; "
+            f"differential evolution needs budget >= {1 + 2 * size} (or a smaller population)",
+            UserWarning,
+            stacklevel=2,
+        )
     state, baseline = _search(problem, baseline_values, generations, population, seed, scheduler,
                               progress)  # fmt: skip
     best = state["best"]

@@ -222,3 +222,25 @@ def test_tuning_runs_on_a_described_mechanism_and_its_figures_are_plain_runs(tmp
     plain = run_experiment(with_gains(make_controller("smc"), r.best_params), sc)
     again = rerun_figures(plain, SETTINGS)
     assert again["objective"] == pytest.approx(r.best["objective"], rel=1e-9)
+
+
+def test_a_budget_for_the_initial_population_only_says_so_before_the_runs(capsys):
+    # The trial's case: 3 gains (sta's) at population 10 are 30 runs a generation, so a
+    # budget of 60 buys the baseline and the initial population: a random search, said on
+    # stderr; 61 buys a generation of evolution and says nothing.
+    def tune_sta(budget):
+        return run(capsys, "tune", "--controller", "sta", "--scenario", "paper", "--duration",
+                   "0.2", "--transient", "0.1", "--budget", str(budget), "--quiet", "--json")  # fmt: skip
+
+    with pytest.warns(UserWarning) as seen:  # the CLI shows it as one stderr line
+        code, out, err = tune_sta(60)
+    assert code == 0, err
+    assert json.loads(out)["generations"] == 1
+    (message,) = [str(w.message) for w in seen if "pays for" in str(w.message)]
+    assert message.startswith("budget=60 pays for the baseline and the initial population "
+                              "only (30 runs: 10 per tuned gain, 3 gain(s))")  # fmt: skip
+    assert message.endswith("needs budget >= 61 (or a smaller population)")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        code, out, err = tune_sta(61)
+    assert code == 0 and json.loads(out)["generations"] == 2
