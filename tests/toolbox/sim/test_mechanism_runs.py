@@ -137,6 +137,37 @@ def test_simulate_from_a_record_runs_from_another_folder(capsys, tmp_path, monke
     assert json.loads(again)["tracking"] == json.loads(out)["tracking"] and "warning" not in err
 
 
+@pytest.mark.slow
+def test_simulate_from_an_export_folder_replays_the_deployed_scenario(capsys, tmp_path,
+                                                                       monkeypatch):  # fmt: skip
+    # `export --controller`'s provenance.json records the scenario as deployed (its encoder
+    # noise left out); `simulate --from` takes that folder from any other folder and runs
+    # what the pure-C loop runs, on the description's text the record holds.
+    from mechanism_scenarios import described_scenario
+
+    def tracking(*args):
+        code, out, err = run(capsys, "simulate", *args, "--json")
+        assert code == 0 and "warning" not in err, err
+        return json.loads(out)["tracking"]
+
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+    monkeypatch.chdir(tmp_path / "a")
+    described_scenario(Path("."), "upright-five-bar", 0.3,
+                       '[sensors]\nestimator = "difference"\nnoise_rad = 1e-4\n')  # fmt: skip
+    text = Path("upright-five-bar.toml").read_text()
+    Path("deployed.toml").write_text(text.replace("noise_rad = 1e-4", "noise_rad = 0.0"))
+    code, _, err = run(capsys, "export", "--controller", "ctc", "--scenario",
+                       "upright-five-bar.toml", "--out", "exp", "--json")  # fmt: skip
+    assert code == 0, err
+    noisy = tracking("--controller", "ctc", "--scenario", "upright-five-bar.toml")
+    deployed = tracking("--controller", "ctc", "--scenario", "deployed.toml")
+    assert noisy != deployed
+    monkeypatch.chdir(tmp_path / "b")
+    assert tracking("--from", "../a/exp") == deployed
+    assert tracking("--from", "../a/exp/provenance.json") == deployed
+
+
 def test_per_joint_gains_follow_the_joints_and_unequal_ones_are_checked(tmp_path):
     sc = _scenario(tmp_path, "three-link-arm")
     result = run_experiment(make_controller("smc", K_V=(20.0, 20.0)), sc, duration=0.2)

@@ -43,12 +43,17 @@ def _print_params(controller: str, as_json: bool) -> int:
 
 
 def _provenance_file(path: Path) -> dict:
-    """The ``provenance`` of a ``simulate --out`` folder, its ``summary.json`` or ``result.npz``."""
+    """The provenance of a ``simulate --out`` folder (its ``summary.json`` or
+    ``result.npz``) or of an ``export --controller`` folder (its ``provenance.json``, the
+    scenario as deployed), or of one of those files."""
     from ...errors import InputError
     from ...sim.result import read_npz_metadata
     from ...storage.reading import parse_json, read_settings_text
 
-    path = path / "summary.json" if path.is_dir() else path
+    if path.is_dir():
+        exported = path / "provenance.json"
+        exported_only = exported.is_file() and not (path / "summary.json").exists()
+        path = exported if exported_only else path / "summary.json"
     what = f"--from {str(path)!r}"
     try:
         if path.suffix == ".npz":
@@ -57,6 +62,8 @@ def _provenance_file(path: Path) -> dict:
             record = parse_json(read_settings_text(path, "--from"), what)
     except InputError as exc:
         raise InputError(f"{what}: not a result of simulate --out ({exc})") from None
+    if isinstance(record, dict) and "provenance" not in record and "scenario" in record:
+        return record  # an export's provenance.json is the provenance itself
     if not isinstance(record, dict) or not record.get("provenance"):
         raise InputError(f"--from {str(path)!r}: holds no provenance (made by an older version?)")
     return record["provenance"]
@@ -224,8 +231,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help=HELP["simulate"])
     add_controller_option(p, "the control law (or --from)")
     p.add_argument("--from", dest="from_file", metavar="FILE",
-                   help="run again what a simulate --out made: its folder, summary.json or result.npz "
-                        "(the whole run: controller, parameters, scenario, integration, plant)")  # fmt: skip
+                   help="run again what a simulate --out made (its folder, summary.json or result.npz) "
+                        "or what an export --controller deployed (its folder or provenance.json): "
+                        "the whole run, controller, parameters, scenario, integration, plant")  # fmt: skip
     p.add_argument("--allow-import", action="append", default=[], metavar="MODULE",
                    help="let a user controller (package.module:Class) named by --from's record or "
                         "the scenario file import MODULE, which runs its code (repeatable)")  # fmt: skip
