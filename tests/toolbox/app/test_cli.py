@@ -235,6 +235,35 @@ def test_a_cold_derive_shows_progress_on_stderr_only(capsys, tmp_path, monkeypat
     assert code == 0 and err == ""
 
 
+def test_a_short_run_that_takes_long_says_it_is_building(capsys, monkeypatch):
+    # A first run of a new description builds for minutes; a short run says nothing up
+    # front (it cannot tell a cached build from a cold one), so a run still going after
+    # SLOW_RUN_S says why, once, on stderr; --quiet and --json's stdout keep their promises.
+    import time
+
+    from fivebar_smc.toolbox.app.cli import simulation
+    from fivebar_smc.toolbox.sim import experiment
+
+    real = experiment.run_experiment
+
+    def slow(*args, **kwargs):
+        time.sleep(0.3)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(experiment, "run_experiment", slow)
+    monkeypatch.setattr(simulation, "SLOW_RUN_S", 0.05)
+    args = ("simulate", "--controller", "ctc", "--scenario", "paper", "--duration", "0.2", "--json")
+    code, out, err = run(capsys, *args)
+    assert code == 0 and json.loads(out)["controller"] == "ctc"
+    assert err.count("still going after 0.05 s") == 1, err
+    assert "derives and compiles its code" in err and "cached for the next run" in err
+    code, out, err = run(capsys, *args, "--quiet")
+    assert code == 0 and err == ""
+    monkeypatch.setattr(simulation, "SLOW_RUN_S", 5.0)
+    code, out, err = run(capsys, *args)
+    assert code == 0 and err == ""  # done in well under 5 s: nothing said
+
+
 def test_cli_defaults_are_the_api_defaults():
     import inspect
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import textwrap
@@ -171,10 +172,14 @@ def _silent(k: int, n: int, what: str) -> None:
     """The progress of a short run: none."""
 
 
+#: A short run still going after this long (s) says it is building (:func:`said_if_slow`).
+SLOW_RUN_S = 5.0
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from ...errors import InputError
     from ...sim.experiment import run_experiment
-    from ..progress import stderr_progress
+    from ..progress import said_if_slow, stderr_progress
 
     if args.list_params:
         if not args.controller:
@@ -188,8 +193,13 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     stages = 3 if args.out else 2
     what = f"{steps} steps of {controller.name} on {scenario.name} ({plant}, {integration.method})"
     progress(1, stages, what)
-    result = run_experiment(controller, scenario, duration=args.duration, integration=integration,
-                            on_divergence="return", plant=plant)  # fmt: skip
+    building = (f"simulate: {what}: still going after {SLOW_RUN_S:g} s: a first run of a "
+                "mechanism, law or scenario derives and compiles its code (minutes for a new "
+                "description; cached for the next run)")  # fmt: skip
+    quiet_build = progress is not _silent or args.quiet  # a long run has its own lines
+    with contextlib.nullcontext() if quiet_build else said_if_slow(building, SLOW_RUN_S):
+        result = run_experiment(controller, scenario, duration=args.duration,
+                                integration=integration, on_divergence="return", plant=plant)  # fmt: skip
     progress(2, stages, "metrics")
     summary = _summary(result, scenario, integration.method, args.reach_threshold)
     if args.out:
