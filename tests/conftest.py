@@ -1,5 +1,7 @@
-"""Shared fixtures. The cache lives in a fresh folder per test session, so the
-suite exercises the cold build and never depends on a user's cache."""
+"""Shared fixtures. The cache lives in a fresh folder per test run, so the suite
+exercises the cold build and never depends on a user's cache; pytest-xdist's workers
+(``-n 2``) share their controller's folder, since the cache publishes every build with one
+atomic rename and two workers building one entry both succeed (``toolbox/storage/cache``)."""
 
 from __future__ import annotations
 
@@ -8,7 +10,12 @@ import os
 import shutil
 import tempfile
 
-os.environ["FIVEBAR_SMC_CACHE"] = tempfile.mkdtemp(prefix="fivebar-smc-test-cache-")
+# FIVEBAR_SMC_TEST_CACHE: set by the process that made the folder; its workers inherit it.
+os.environ["FIVEBAR_SMC_CACHE"] = os.environ["FIVEBAR_SMC_TEST_CACHE"] = (
+    os.environ["FIVEBAR_SMC_TEST_CACHE"]
+    if "PYTEST_XDIST_WORKER" in os.environ and "FIVEBAR_SMC_TEST_CACHE" in os.environ
+    else tempfile.mkdtemp(prefix="fivebar-smc-test-cache-")
+)
 
 import numpy as np
 import pytest
@@ -18,7 +25,8 @@ from fivebar_smc.toolbox.dynamics.checks import sample_states
 from fivebar_smc.toolbox.dynamics.model import FiveBarModel, load_functions
 from fivebar_smc.toolbox.dynamics.parameters import FiveBarParameters
 
-atexit.register(shutil.rmtree, os.environ["FIVEBAR_SMC_CACHE"], ignore_errors=True)  # ours only
+if "PYTEST_XDIST_WORKER" not in os.environ:  # the folder this process made, when the run ends
+    atexit.register(shutil.rmtree, os.environ["FIVEBAR_SMC_CACHE"], ignore_errors=True)
 
 
 @pytest.fixture(scope="session")

@@ -5,7 +5,10 @@ file with its SHA-256. The key is a hash of everything the artefacts were made
 from. An entry is trusted only when its manifest parses, names the same key and
 every file matches its hash; otherwise it is rebuilt. A build is written into a
 private temporary folder and published with one atomic ``rename``, so a reader
-never sees half an entry and two processes building at once both succeed.
+never sees half an entry and two processes building at once both succeed; where the system
+has ``flock`` (Linux, macOS), the second waits on a lock file beside the entry while the
+first builds and then loads its entry, so a build of minutes is not made twice (test
+workers, the threads of a Dask worker, two terminals).
 
 The cache holds compiled libraries that a run loads into its process, so it trusts
 no one else (the rules of :func:`untrusted_reason`): its folder is created private to
@@ -17,15 +20,22 @@ corruption; the permissions, tampering.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
 import shutil
 import stat
 import tempfile
+import threading
 import warnings
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:  # Windows: no flock; concurrent builds still both succeed
+    fcntl = None
 
 from .memo import memo
 
@@ -242,9 +252,53 @@ def cached_build(
         Whether this call built it (False: a valid entry was already there).
     """
     entry = _entry_path(name, key)
-    root = entry.parent
     if not force and _loadable(entry, key):
         return entry, False
+    with _building(entry):
+        if not force and _loadable(entry, key):  # built by another process while this waited
+            return entry, False
+        return _build_and_publish(entry, name, key, build, force)
+
+
+#: The entries this thread is building (:func:`_building`): a build that asks for its own
+#: entry again does not wait on itself.
+_HELD = threading.local()
+
+
+@contextlib.contextmanager
+def _building(entry: Path) -> Iterator[None]:
+    """Hold the build lock of ``entry`` (a ``flock`` on ``.NAME-KEY.lock`` beside it) while
+    the block runs. The lock file goes when the build is done; a process that opened it
+    before then finds the entry published once it holds the lock."""
+    held = getattr(_HELD, "entries", None)
+    if held is None:
+        held = _HELD.entries = set()
+    if fcntl is None or entry in held:
+        yield
+        return
+    lock = entry.parent / f".{entry.name}.lock"
+    try:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o600)
+    except OSError:  # a folder this process cannot write a lock in: build unlocked
+        yield
+        return
+    held.add(entry)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        held.discard(entry)
+        with contextlib.suppress(OSError):
+            os.unlink(lock)
+        os.close(fd)  # releases the lock
+
+
+def _build_and_publish(
+    entry: Path, name: str, key: str, build: Callable[[Path], None], force: bool
+) -> tuple[Path, bool]:
+    """Build into a private temporary folder and publish it as ``entry`` (one rename); as
+    :func:`cached_build` returns."""
+    root = entry.parent
     tmp = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=root))
     try:
         build(tmp)

@@ -76,12 +76,14 @@ def test_failed_build_publishes_nothing(root):
     assert list(root.iterdir()) == []
 
 
-def _slow_build(root: str, out: multiprocessing.Queue) -> None:
+def _slow_build(root: str, out: multiprocessing.Queue, log_path: str) -> None:
     import os
 
     os.environ["FIVEBAR_SMC_CACHE"] = root
 
     def build(folder: Path) -> None:
+        with open(log_path, "a") as log:  # one line per build made
+            log.write(f"{os.getpid()}\n")
         time.sleep(0.3)
         (folder / "data.txt").write_text("payload")
 
@@ -89,17 +91,42 @@ def _slow_build(root: str, out: multiprocessing.Queue) -> None:
     out.put((entry / "data.txt").read_text())
 
 
-def test_two_processes_building_at_once_both_succeed(root):
+def test_two_processes_building_at_once_both_succeed(root, tmp_path_factory):
     ctx = multiprocessing.get_context("spawn")
     q = ctx.Queue()
-    procs = [ctx.Process(target=_slow_build, args=(str(root), q)) for _ in range(2)]
+    log = tmp_path_factory.mktemp("builds") / "builds.txt"
+    procs = [ctx.Process(target=_slow_build, args=(str(root), q, str(log))) for _ in range(2)]
     for pr in procs:
         pr.start()
     for pr in procs:
         pr.join(60)
     assert [pr.exitcode for pr in procs] == [0, 0]
     assert [q.get(timeout=5), q.get(timeout=5)] == ["payload", "payload"]
-    assert [p.name for p in root.iterdir()] == ["x-same"]
+    assert [p.name for p in root.iterdir()] == ["x-same"]  # no lock file left either
+    if cache.fcntl is not None:  # the second waited for the first's build and loaded it
+        assert len(log.read_text().splitlines()) == 1
+
+
+def test_a_build_waits_only_for_the_same_entry(root):
+    # Threads of one process (a Dask worker's): one entry built once, another alongside.
+    import threading
+
+    calls: list = []
+
+    def build(folder: Path) -> None:
+        calls.append(folder.name)
+        time.sleep(0.2)
+        (folder / "data.txt").write_text("payload")
+
+    threads = [threading.Thread(target=cache.cached_build, args=("x", k, build))
+               for k in ("a", "a", "b")]  # fmt: skip
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(30)
+    assert sorted(p.name for p in root.iterdir()) == ["x-a", "x-b"]
+    if cache.fcntl is not None:
+        assert len(calls) == 2  # a once, b once
 
 
 def test_corrupt_generated_function_is_rebuilt(root):
