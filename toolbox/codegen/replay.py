@@ -36,6 +36,17 @@ def operand_sources(fn: ca.Function) -> list[tuple[int, ...]]:
     return sources
 
 
+def output_sources(fn: ca.Function, index: int) -> list[int]:
+    """For each nonzero of ``fn``'s output ``index``, the instruction whose result it is."""
+    sources = operand_sources(fn)
+    found: dict[int, int] = {}
+    for k in range(fn.n_instructions()):
+        o = fn.instruction_output(k)
+        if fn.instruction_id(k) == ca.OP_OUTPUT and o[0] == index:
+            found[o[1]] = sources[k][0]
+    return [found[j] for j in range(fn.nnz_out(index))]
+
+
 def replay(
     fn: ca.Function, inputs: list[ca.SX], rewrite: Rewrite | None = None, keep: Iterable[int] = ()
 ) -> tuple[list[ca.SX], dict[int, ca.SX]]:
@@ -48,8 +59,9 @@ def replay(
     inputs : list of casadi.SX
         One per input of ``fn``, of its sparsity.
     rewrite : callable, optional
-        ``rewrite(k, op, operands)`` -> the value of operation ``k`` instead, or None
-        (see :data:`Rewrite`); inputs, constants and outputs are not offered.
+        ``rewrite(k, op, operands)`` -> the value of instruction ``k`` instead, or None
+        (see :data:`Rewrite`); an input or a constant is offered with no operands, an
+        output is not offered.
     keep : iterable of int
         Instructions whose values to return as well.
 
@@ -69,16 +81,17 @@ def replay(
         if op == ca.OP_OUTPUT:
             outputs[o[0]].nz[o[1]] = work[i[0]]
             continue
-        if op == ca.OP_INPUT:
+        operands = [] if op in (ca.OP_INPUT, ca.OP_CONST) else [work[j] for j in i]
+        value = rewrite(k, op, operands) if rewrite else None
+        if value is not None:
+            pass
+        elif op == ca.OP_INPUT:
             value = inputs[i[0]].nz[i[1]]
         elif op == ca.OP_CONST:
             value = ca.SX(fn.instruction_constant(k))
         else:
-            operands = [work[j] for j in i]
-            value = rewrite(k, op, operands) if rewrite else None
-            if value is None:
-                value = (ca.SX.unary(op, operands[0]) if len(i) == 1
-                         else ca.SX.binary(op, operands[0], operands[1]))  # fmt: skip
+            value = (ca.SX.unary(op, operands[0]) if len(i) == 1
+                     else ca.SX.binary(op, operands[0], operands[1]))  # fmt: skip
         work[o[0]] = value
         if k in keep:
             kept[k] = value

@@ -37,6 +37,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..codegen.passes import lowered
+from ..codegen.replay import output_sources, replay
 from ..controllers import Controller, for_joints
 from ..dynamics.c_export import PREFIX
 from ..errors import InputError
@@ -116,28 +118,96 @@ def deployable_scenario(scenario: Scenario, estimator: str | None = None) -> Sce
     )
 
 
-def controller_functions(
-    loop: SampledLoop, controller: Controller, symbol: str
-) -> dict[str, ca.Function]:
-    """The law and its initial state with the loop's values bound, as ``symbol + "_law"``
-    ``(y, r, c) -> (u, c_next)`` and ``symbol + "_initial"`` ``(theta0, dtheta0) -> c0``.
+def cut_functions(loop: SampledLoop, law: str) -> dict[str, ca.Function]:
+    """The encoders, the controller and the plant, cut from the period the simulation runs.
+
+    The virtual machine and the compiled rollout run the sampled step after the passes of
+    :mod:`fivebar_smc.toolbox.codegen.passes` (divisions as products), with the parameters
+    ``p`` as values at run time. Each part here is that graph's own instructions, replayed
+    (:func:`~fivebar_smc.toolbox.codegen.replay.replay`) with the encoders' reading or the
+    held command made an input where it is cut, and ``p`` left an input: binding it to numbers
+    would let CasADi's simplifier fold and reorder (``(x c1) c2`` as ``x (c1 c2)``, ``(x y) / y``
+    as ``x``), and the C would round otherwise than the run it retraces.
+
+    Parameters
+    ----------
+    loop : SampledLoop
+        Built with the signals :func:`~fivebar_smc.toolbox.sim.experiment.run_experiment`
+        builds it with (the default): the passes' decisions read the whole graph.
+    law : str
+        The controller's name, for the error.
+
+    Returns
+    -------
+    dict of str -> casadi.Function
+        ``"measure"`` ``(theta, noise, p) -> y`` (rad, ``(n,)`` each); ``"law"``
+        ``(y, r, c, p) -> (u, c_next)``, the command the plant holds (N m) and the
+        controller's next states; ``"plant"`` ``(t, x, u, p) -> x_next``, the plant's state
+        (``theta, dtheta[, motor torque]``) over one period under ``u``.
 
     Raises
     ------
     InputError
         The law reads time or the true state (a law the export cannot deploy).
     """
-    n, fn = loop.n, loop.controller_step
-    t, y, dth, r, c, a, _ = fn.sx_in()
-    u, c_next = fn(t, y, dth, r, c, a, ca.DM(loop.parameter_values))[:2]
-    for sym, what in ((t, "time"), (dth, "the true joint rates"), (a, "the true acceleration")):
-        if any(ca.depends_on(e, sym) for e in (u, c_next)):
+    fn = lowered(loop.cut_step).step
+    n, nxp = loop.n, loop.layout["tau"].stop
+    t, theta, rest = SX.sym("t"), SX.sym("theta", n), SX.sym("rest", nxp - n)
+    c, r, noise = SX.sym("c", loop.n_states - nxp), SX.sym("r", 3 * n), SX.sym("noise", n)
+    p, y, u = SX.sym("p", fn.numel_in(2)), SX.sym("y", n), SX.sym("u", n)
+    xp = ca.vertcat(theta, rest)
+    inputs = [ca.vertcat(xp, c), t, p, ca.vertcat(r, noise)]
+
+    def cut(at: dict[int, SX]) -> list[SX]:
+        return replay(fn, inputs, lambda k, op, operands: at.get(k))[0]
+
+    reading = dict(zip(output_sources(fn, 2), ca.vertsplit(y), strict=True))
+    command = dict(zip(output_sources(fn, 3), ca.vertsplit(u), strict=True))
+    measured = cut({})[2]
+    law_x_next, _, _, law_u = cut(reading)
+    plant_x_next = cut(command)[0][:nxp]
+    law_out = [law_u, law_x_next[nxp:]]
+    reads = ((t, "time"), (theta, "the true joint angles"),
+             (rest, "the true joint rates or motor torques"), (noise, "the encoder noise"))  # fmt: skip
+    for sym, what in reads:
+        if any(ca.depends_on(e, sym) for e in law_out):
             raise InputError(
-                f"controller {controller.name!r} reads {what}: a deployed controller reads only "
-                "the measured angles and the desired path"
+                f"controller {law!r} reads {what}: a deployed controller reads "
+                "only the measured angles and the desired path"
             )
-    law = ca.Function(f"{symbol}_law", [y, r, c], [u, c_next], ["theta_meas", "r", "c"],
-                      ["u", "c_next"], {"cse": True})  # fmt: skip
+    if any(ca.depends_on(plant_x_next, s) for s in (c, r, noise)) or ca.depends_on(
+        measured, ca.vertcat(rest, c, r)
+    ):
+        raise RuntimeError("the sampled step does not cut at the reading and the command")
+    cse = {"cse": True}
+    return {
+        "measure": ca.Function("measure", [theta, noise, p], [measured],
+                               ["theta", "noise", "p"], ["y"], cse),
+        "law": ca.Function("law", [y, r, c, p], law_out, ["y", "r", "c", "p"],
+                           ["u", "c_next"], cse),
+        "plant": ca.Function("plant", [t, xp, u, p], [plant_x_next], ["t", "x", "u", "p"],
+                             ["x_next"], cse),
+    }  # fmt: skip
+
+
+def _with_values(fn: ca.Function, p: np.ndarray, name: str, names_in: list[str],
+                 names_out: list[str]) -> ca.Function:  # fmt: skip
+    """``fn`` with its last input ``p`` given ``p`` as numbers held apart (a constant array in
+    the C), not folded into its graph: the C does the operations of ``fn`` itself."""
+    args = [ca.MX.sym(name_in, fn.sparsity_in(i)) for i, name_in in enumerate(names_in)]
+    outputs = fn.call([*args, ca.DM(p)])
+    return ca.Function(name, args, outputs, names_in, names_out)
+
+
+def controller_functions(
+    loop: SampledLoop, controller: Controller, symbol: str, cut: dict[str, ca.Function]
+) -> dict[str, ca.Function]:
+    """The law and its initial state with the loop's values, as ``symbol + "_law"``
+    ``(theta_meas, r, c) -> (u, c_next)`` and ``symbol + "_initial"`` ``(theta0, dtheta0) -> c0``;
+    ``cut`` is :func:`cut_functions` of ``loop``."""
+    n = loop.n
+    law = _with_values(cut["law"], loop.parameter_values, f"{symbol}_law",
+                       ["theta_meas", "r", "c"], ["u", "c_next"])  # fmt: skip
     theta0, dtheta0 = SX.sym("theta0", n), SX.sym("dtheta0", n)
     parts = [SX(controller.initial_state(n)),
              estimators.initial_state(loop.hardware.sensors, theta0, dtheta0, loop.period)]  # fmt: skip
@@ -148,25 +218,20 @@ def controller_functions(
     return {"law": law, "initial": initial}
 
 
-def plant_functions(loop: SampledLoop) -> dict[str, ca.Function]:
-    """The simulated robot with the loop's values bound: ``fivebar_plant_step``
+def plant_functions(loop: SampledLoop, cut: dict[str, ca.Function]) -> dict[str, ca.Function]:
+    """The simulated robot with the loop's values: ``fivebar_plant_step``
     ``(t, x, u) -> x_next`` over one period, ``fivebar_plant_measure`` ``(theta, noise) -> y``
-    and ``fivebar_plant_reference`` ``(t) -> (theta_d, dtheta_d, ddtheta_d)``."""
-    p = ca.DM(loop.parameter_values)
-    # cse: the RK4 stages of a period repeat the mechanism's terms; merging them leaves the
-    # same operations on the same values (the same numbers) in a fraction of the C.
-    cse = {"cse": True}
-    t, x, u, _ = loop.plant_step.sx_in()
-    theta, noise, _ = loop.measure.sx_in()
+    and ``fivebar_plant_reference`` ``(t) -> (theta_d, dtheta_d, ddtheta_d)``; ``cut`` is
+    :func:`cut_functions` of ``loop``."""
+    p = loop.parameter_values
     ts = SX.sym("t")
-    ref = loop.trajectory(ts)[:3]
     return {
-        "step": ca.Function(f"{PREFIX}plant_step", [t, x, u], [loop.plant_step(t, x, u, p)],
-                            ["t", "x", "u"], ["x_next"], cse),
-        "measure": ca.Function(f"{PREFIX}plant_measure", [theta, noise],
-                               [loop.measure(theta, noise, p)], ["theta", "noise"], ["y"], cse),
-        "reference": ca.Function(f"{PREFIX}plant_reference", [ts], ref, ["t"],
-                                 ["theta_d", "dtheta_d", "ddtheta_d"], cse),
+        "step": _with_values(cut["plant"], p, f"{PREFIX}plant_step", ["t", "x", "u"],
+                             ["x_next"]),
+        "measure": _with_values(cut["measure"], p, f"{PREFIX}plant_measure",
+                                ["theta", "noise"], ["y"]),
+        "reference": ca.Function(f"{PREFIX}plant_reference", [ts], loop.trajectory(ts)[:3],
+                                 ["t"], ["theta_d", "dtheta_d", "ddtheta_d"], {"cse": True}),
     }  # fmt: skip
 
 
@@ -404,8 +469,9 @@ def export_controller(
     theta0, dtheta0 = setup.initial_state()
     loop = scenario_loop(controller, sc, setup.functions)
     symbol = PREFIX + re.sub(r"[^0-9A-Za-z]", "_", controller.name)
-    law = controller_functions(loop, controller, symbol)
-    plant = plant_functions(loop)
+    cut = cut_functions(loop, controller.name)
+    law = controller_functions(loop, controller, symbol, cut)
+    plant = plant_functions(loop, cut)
     nxp = plant["step"].numel_in(1)
     x0 = np.concatenate([theta0, dtheta0, np.zeros(nxp - 2 * loop.n)])
     nc = law["law"].numel_in(2)

@@ -79,6 +79,12 @@ class SampledLoop(BindsStructure):
     plant_step : casadi.Function
         ``(t, x, u, p) -> x_next``: the plant (``theta, dtheta`` and the motor torque
         with a lag) over one period from ``t`` under the held command ``u``.
+    cut_step : casadi.Function
+        ``(x, t, p, w) -> (x_next, y, y_meas, u_applied)``: :attr:`step` with two of its
+        values as outputs too, the encoders' reading (rad, ``(n,)``) and the command the
+        plant holds (N m, ``(n,)``): the graph of :attr:`step`, with the same operations,
+        where the deployed controller's C is cut from it
+        (:mod:`fivebar_smc.toolbox.interop.c_controller`).
     trajectory : JointTrajectory
     n : int
         Joints.
@@ -107,6 +113,7 @@ class SampledLoop(BindsStructure):
     measure: ca.Function
     controller_step: ca.Function
     plant_step: ca.Function
+    cut_step: ca.Function
     trajectory: JointTrajectory
     n: int
     period: float
@@ -262,10 +269,11 @@ def build_sampled_loop(
     plant_step = _plant_function(plant, t, p, lagged=lagged, lag=lag, h=h, substeps=substeps)
     fixed = structural_entries(plant, model)
     names = names or SAMPLED_SIGNALS
-    step, final = _period_functions(plant, measure, controller_step, plant_step, t, p, layout,
+    step, final, cut_step = _period_functions(plant, measure, controller_step, plant_step, t, p, layout,
                                     nx, lagged=lagged, names=names,
                                     bound=(p_values, fixed))  # fmt: skip
-    return SampledLoop(step, final, measure, controller_step, plant_step, trajectory, n, period,
+    return SampledLoop(step, final, measure, controller_step, plant_step, cut_step, trajectory,
+                       n, period,
                        substeps, p_values, nx, layout, hardware, tuple(names), tuple(fixed),
                        tuned)  # fmt: skip
 
@@ -384,9 +392,9 @@ def _period_functions(
     lagged: bool,
     names: tuple[str, ...],
     bound: tuple[np.ndarray, list[int]],
-) -> tuple[ca.Function, ca.Function]:
+) -> tuple[ca.Function, ca.Function, ca.Function]:
     """One period of the whole loop, the encoders, the controller and the plant in turn:
-    :attr:`SampledLoop.step` and :attr:`SampledLoop.final`.
+    :attr:`SampledLoop.step`, :attr:`SampledLoop.final` and :attr:`SampledLoop.cut_step`.
 
     Parameters
     ----------
@@ -427,7 +435,8 @@ def _period_functions(
     y_out = ca.vertcat(*(outputs[k] for k in names))
 
     p_values, fixed = bound
-    x_next, y_out = bind_structural([x_next, y_out], p, p_values, fixed)
+    x_next, y_out, y_k, command_k = bind_structural([x_next, y_out, y_k, command_k], p,
+                                                    p_values, fixed)  # fmt: skip
     # cse: the first plant stage and the ideal acceleration share their dynamics.
     step = ca.Function(
         "sampled_step",
@@ -439,7 +448,12 @@ def _period_functions(
     )
     final = ca.Function("final_outputs", [t, x, p, w], [y_out], ["t", "x", "p", "w"], ["y"],
                         {"cse": True})  # fmt: skip
-    return step, final
+    # The reading and the command are values of the step's graph already: as outputs they add
+    # no operation, so the passes of the step (codegen.passes) decide alike on both functions.
+    cut = ca.Function("sampled_cut_step", [x, t, p, w],
+                      [x_next, y_out, ca.densify(y_k), ca.densify(command_k)],
+                      ["x", "t", "p", "w"], ["x_next", "y", "y_meas", "u_applied"], {"cse": True})  # fmt: skip
+    return step, final, cut
 
 
 def _quantised(y: SX, quantum: SX) -> SX:
