@@ -420,8 +420,9 @@ def _period_functions(
     a_true = SX.sym("a_true", n)
     theta, dtheta = x[layout["theta"]], x[layout["dtheta"]]
     c_in = ca.vertcat(x[layout["z"]], x[layout["estimator"]], x[layout["held"]])
-    y_k = measure(theta, w[3 * n :], p)
+    y_k = _handed_over(measure(theta, w[3 * n :], p))
     command_k, c_next_k, u_k, *sig_k = controller_step(t, y_k, dtheta, w[: 3 * n], c_in, a_true, p)
+    command_k = _handed_over(command_k)
     tau_k = x[layout["tau"]] if lagged else command_k  # the torque at the joints now
     accel_k = plant.acceleration(t, theta, dtheta, tau_k)
     # The ideal estimator reads the true acceleration under that torque (no loop: the
@@ -454,6 +455,15 @@ def _period_functions(
                       [x_next, y_out, ca.densify(y_k), ca.densify(command_k)],
                       ["x", "t", "p", "w"], ["x_next", "y", "y_meas", "u_applied"], {"cse": True})  # fmt: skip
     return step, final, cut
+
+
+def _handed_over(v: SX) -> SX:
+    """``v`` as it passes between the robot and the controller: the same numbers
+    (``copysign(v, v)`` is ``v``, signed zeros and NaN included), through an operation CasADi's
+    simplifier does not look through. Without it, building the period would let the plant's
+    operations read the law's last operands (``s + (-a)`` built as ``s - a``) and the graph
+    would not pass through the command, where the deployed controller's C is cut from it."""
+    return ca.copysign(v, v)
 
 
 def _quantised(y: SX, quantum: SX) -> SX:

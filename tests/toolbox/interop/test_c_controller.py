@@ -253,3 +253,93 @@ def test_export_controller_cli_on_another_mechanism(capsys, user_law, tmp_path):
                        "--scenario", str(tmp_path / "line.toml"), "--out", str(tmp_path / "c3"))  # fmt: skip
     assert code == 2 and len(err.splitlines()) == 1 and "use kind = 'joint'" in err, err
     assert not (tmp_path / "c3").exists()
+
+
+#: A vertical 2R arm with gravity, described here (heavier than the built-in two-link arm, so
+#: that gravity dominates its torques), for the sampled-hardware case below.
+VERTICAL_ARM = """
+name = "vertical-arm"
+summary = "Serial 2R arm, vertical plane with gravity, relative angles"
+gravity_m_s2 = [0.0, "-g"]
+
+[parameters]
+l1 = 0.35
+l2 = 0.3
+r1 = "l1 / 2"
+r2 = "l2 / 2"
+m1 = 1.5
+m2 = 1.0
+Iz1 = "m1 * l1**2 / 12"
+Iz2 = "m2 * l2**2 / 12"
+g = 9.81
+
+[[chains]]
+name = "arm"
+angles = "relative"
+links = [
+  { name = "1", length = "l1", com = "r1", mass = "m1", inertia = "Iz1", actuated = true },
+  { name = "2", length = "l2", com = "r2", mass = "m2", inertia = "Iz2", actuated = true },
+]
+
+[end_effector]
+point = "arm"
+
+[assembly]
+ik_seed_rad = [-0.6, 1.2]
+"""
+
+#: Sampled-data hardware of a new user's trial: the loop runs at 500 Hz, reads a 16-bit
+#: encoder (no noise) through Levant's differentiator, and drives lagged, limited motors.
+SAMPLED_HARDWARE = """
+[sampling]
+control_rate_hz = 500
+[sensors]
+encoder_counts_per_rev = 65536
+estimator = "levant"
+[actuator]
+torque_limit_Nm = 40.0
+lag_s = 0.002
+"""
+
+
+def gravity_scenario(folder: Path, mechanism: str, duration: float):
+    """The upright five-bar of :mod:`mechanism_scenarios`, or :data:`VERTICAL_ARM` on a joint
+    path, with :data:`SAMPLED_HARDWARE`."""
+    from fivebar_smc.toolbox.sim.scenario import scenario_from_toml
+
+    if mechanism == "upright-five-bar":
+        return described_scenario(folder, mechanism, duration, SAMPLED_HARDWARE)
+    (folder / "vertical-arm.toml").write_text(VERTICAL_ARM)
+    path = folder / "arm-scenario.toml"
+    path.write_text(f'duration_s = {duration}\nbase = "nominal"\nmechanism = "vertical-arm.toml"\n'
+                    '[trajectory]\nkind = "joint"\noffset_rad = [-0.6, 1.2]\n'
+                    "amplitude_rad = [0.3, 0.3]\nfrequency_hz = [0.5, 0.5]\n"
+                    + SAMPLED_HARDWARE)  # fmt: skip
+    return scenario_from_toml(path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mechanism", ["upright-five-bar", "vertical-arm"])
+@pytest.mark.parametrize("law", ["ctc", "ifotsmc", "user"])
+def test_the_c_closed_loop_matches_the_python_run_with_sampled_hardware_under_gravity(
+    mechanism, law, user_law, tmp_path
+):
+    # Under gravity with a 16-bit encoder and Levant's differentiator the loop amplifies a
+    # rounding about tenfold every 0.3-0.5 s (IFOTSMC loses the path here): over 3 s only C that
+    # does the simulation's operations retraces it. Every sample's state to 1e-12 rad.
+    from fivebar_smc.toolbox import Integration
+
+    sc = gravity_scenario(tmp_path, mechanism, 3.0)
+    controller = make_controller(user_law if law == "user" else law)
+    exported = export_controller(controller, sc, tmp_path / "c")
+    assert exported.scenario.sampling.control_rate_hz == 500
+    assert exported.scenario.sensors.estimator == "levant"
+    c = c_loop(tmp_path / "c", exported.symbol, robot_flags=("-O0",))
+    r = run_experiment(controller, exported.scenario, integration=Integration(backend="vm"))
+    n = r.n
+    assert n == 2 and c.shape == (len(r.t), 1 + 3 * n) and len(r.t) == 1501  # 3 s at 500 Hz
+    np.testing.assert_array_equal(c[:, 0], r.t)
+    assert np.abs(c[:, 1 : 1 + n] - r.theta).max() <= 1e-12
+    assert np.abs(c[:, 1 + n : 1 + 2 * n] - r.dtheta).max() <= 1e-10  # rad/s
+    assert np.abs(c[:, 1 + 2 * n :] - r.u).max() <= 1e-10  # N m, the motors' lagged torque
+    assert np.abs(r.e).max() > 1e-3 and not r.diverged  # a run that moved
