@@ -37,6 +37,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..codegen.hoisting import hoist_parameters
 from ..codegen.passes import lowered
 from ..codegen.replay import output_sources, replay
 from ..controllers import Controller, for_joints
@@ -192,10 +193,15 @@ def cut_functions(loop: SampledLoop, law: str) -> dict[str, ca.Function]:
 
 def _with_values(fn: ca.Function, p: np.ndarray, name: str, names_in: list[str],
                  names_out: list[str]) -> ca.Function:  # fmt: skip
-    """``fn`` with its last input ``p`` given ``p`` as numbers held apart (a constant array in
-    the C), not folded into its graph: the C does the operations of ``fn`` itself."""
+    """``fn`` with its last input given the values ``p``, held apart as a constant array in
+    the C, not folded into its graph: the C does the operations of ``fn`` itself. What depends
+    on ``p`` alone is computed here, once, by the same operations
+    (:func:`~fivebar_smc.toolbox.codegen.hoisting.hoist_parameters`, as the compiled rollout
+    does once a run), and held in that array too."""
+    hoisted = hoist_parameters(fn, fn.n_in() - 1)
+    values = np.concatenate([p, np.asarray(hoisted.prepare(p)).ravel()])
     args = [ca.MX.sym(name_in, fn.sparsity_in(i)) for i, name_in in enumerate(names_in)]
-    outputs = fn.call([*args, ca.DM(p)])
+    outputs = hoisted.step.call([*args, ca.DM(values)])
     return ca.Function(name, args, outputs, names_in, names_out)
 
 
