@@ -20,10 +20,13 @@
     the whole loop in C: the plant, its encoders and the controller in turn, printing
     every sample's state (DESIGN §12); ``README.md`` gives the call sequence and builds.
 
-Every function is cut from the same CasADi graph that
-:mod:`fivebar_smc.toolbox.sim.sampled_loop` runs, with the scenario's values bound, so
-the C loop retraces the simulation to rounding (tested to 1e-12 rad, every sample). The
-C is generated: never edit it, export again.
+Every function is cut from the very graph the simulation runs
+(:attr:`~fivebar_smc.toolbox.sim.sampled_loop.SampledLoop.cut_step` after the passes of
+:mod:`fivebar_smc.toolbox.codegen.passes`), its parameters held as a constant array rather than
+folded into it, so the C does the simulation's operations on the same numbers and the C loop
+retraces it sample for sample (tested to 1e-12 rad, every sample, also where the loop amplifies
+a rounding: gravity, a 16-bit encoder, Levant's differentiator, 500 Hz, over 3 s). The C is
+generated: never edit it, export again.
 """
 
 from __future__ import annotations
@@ -420,8 +423,8 @@ cc -O2 closed_loop.c {s}.c {s}_law.c fivebar_plant.c -o closed_loop -lm && ./clo
 ```
 
 It prints `t theta... dtheta...` at every sample; `fivebar-smc simulate` of the scenario as
-deployed gives the same states to rounding (the test suite checks 1e-12 rad, every sample, on
-mechanisms of 1, 2 and 3 joints). As deployed means: the estimator above at the control rate
+deployed gives the same states: the C does the simulation's own operations (the test suite
+checks 1e-12 rad, every sample, on mechanisms of 1, 2 and 3 joints). As deployed means: the estimator above at the control rate
 above, and no sensor noise (the loop's `noise[]` is zero{_noise_note(exp["noise"])}); the
 scenario's record in `provenance.json` is that scenario. The robot's C holds a whole control
 period of its dynamics unrolled and grows with the mechanism: where `-O2` compiles it slowly, build `fivebar_plant.c` at `-O1` or

@@ -318,8 +318,11 @@ def gravity_scenario(folder: Path, mechanism: str, duration: float):
     return scenario_from_toml(path)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("mechanism", ["upright-five-bar", "vertical-arm"])
+@pytest.mark.parametrize(
+    "mechanism",
+    # The described five-bar is derived and its unrolled period built: slow; the arm is quick.
+    [pytest.param("upright-five-bar", marks=pytest.mark.slow), "vertical-arm"],
+)
 @pytest.mark.parametrize("law", ["ctc", "ifotsmc", "user"])
 def test_the_c_closed_loop_matches_the_python_run_with_sampled_hardware_under_gravity(
     mechanism, law, user_law, tmp_path
@@ -343,3 +346,14 @@ def test_the_c_closed_loop_matches_the_python_run_with_sampled_hardware_under_gr
     assert np.abs(c[:, 1 + n : 1 + 2 * n] - r.dtheta).max() <= 1e-10  # rad/s
     assert np.abs(c[:, 1 + 2 * n :] - r.u).max() <= 1e-10  # N m, the motors' lagged torque
     assert np.abs(r.e).max() > 1e-3 and not r.diverged  # a run that moved
+
+
+def test_a_law_that_reads_time_is_refused(tmp_path, monkeypatch):
+    # The law is cut from the simulated period: what it reads besides the reading, the path
+    # and its states shows there, and a deployed controller has no clock of the simulation.
+    timed = USER_LAW.replace("v = c.ddtheta_d", "v = c.ddtheta_d + 0.1 * c.t")
+    (tmp_path / "timed_laws.py").write_text(timed)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(InputError, match=r"controller 'user-pid' reads time: a deployed"):
+        export_controller(make_controller("timed_laws:PID"), BUILTIN["nominal"], tmp_path / "c")
+    assert not (tmp_path / "c").exists()
