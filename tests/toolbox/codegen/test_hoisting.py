@@ -9,7 +9,13 @@ import pytest
 
 from fivebar_smc.toolbox import make_controller
 from fivebar_smc.toolbox.codegen.hoisting import hoist_parameters
-from fivebar_smc.toolbox.codegen.replay import operand_sources, rebuilt, replay, symbols_like
+from fivebar_smc.toolbox.codegen.replay import (
+    operand_sources,
+    output_sources,
+    rebuilt,
+    replay,
+    symbols_like,
+)
 from fivebar_smc.toolbox.sim.closed_loop import rk4_step
 from fivebar_smc.toolbox.sim.experiment import scenario_loop
 from fivebar_smc.toolbox.sim.scenario import BUILTIN
@@ -51,6 +57,25 @@ def test_replay_without_rewrites_rebuilds_the_same_instructions():
     again = rebuilt(fn, inputs, replay(fn, inputs)[0])
     assert again.n_instructions() == fn.n_instructions()
     assert all(again.instruction_id(k) == fn.instruction_id(k) for k in range(fn.n_instructions()))
+
+
+def test_a_replay_cuts_a_graph_where_an_output_is_computed():
+    # The export's cut: an intermediate value, given as an output, made an input of the rest;
+    # an input instruction can be rewritten too.
+    x, p = ca.SX.sym("x", 2), ca.SX.sym("p")
+    mid = ca.vertcat(x[0] * p, ca.copysign(x[1], x[1]))
+    fn = ca.Function("f", [x, p], [ca.sin(mid[0]) + mid[1] / p, mid], {"cse": True})
+    inputs, m = symbols_like(fn), ca.SX.sym("m", 2)
+    at = dict(zip(output_sources(fn, 1), ca.vertsplit(m), strict=True))
+    assert [fn.instruction_id(k) for k in at] == [ca.OP_MUL, ca.OP_COPYSIGN]
+    rest = replay(fn, inputs, lambda k, op, operands: at.get(k))[0][0]
+    assert not ca.depends_on(rest, inputs[0]) and ca.depends_on(rest, m)
+    cut = ca.Function("rest", [m, inputs[1]], [rest])
+    xv, pv = np.array([0.3, -1.7]), 1.9
+    assert _same(cut(fn(xv, pv)[1], pv), fn(xv, pv)[0])  # the same operations: the same bits
+    first = next(k for k in range(fn.n_instructions()) if fn.instruction_id(k) == ca.OP_INPUT)
+    swapped = replay(fn, inputs, lambda k, op, operands: m[0] if k == first else None)[0][1]
+    assert ca.depends_on(swapped, m[0])
 
 
 def test_a_toy_step_computes_its_parameter_only_values_once_with_the_same_bits():
