@@ -269,13 +269,13 @@ def build_sampled_loop(
     plant_step = _plant_function(plant, t, p, lagged=lagged, lag=lag, h=h, substeps=substeps)
     fixed = structural_entries(plant, model)
     names = names or SAMPLED_SIGNALS
-    step, final, cut_step = _period_functions(plant, measure, controller_step, plant_step, t, p, layout,
-                                    nx, lagged=lagged, names=names,
-                                    bound=(p_values, fixed))  # fmt: skip
+    step, final, cut_step = _period_functions(
+        plant, measure, controller_step, plant_step, t, p, layout, nx, lagged=lagged,
+        names=names, bound=(p_values, fixed),
+    )  # fmt: skip
     return SampledLoop(step, final, measure, controller_step, plant_step, cut_step, trajectory,
-                       n, period,
-                       substeps, p_values, nx, layout, hardware, tuple(names), tuple(fixed),
-                       tuned)  # fmt: skip
+                       n, period, substeps, p_values, nx, layout, hardware, tuple(names),
+                       tuple(fixed), tuned)  # fmt: skip
 
 
 def _state_layout(sizes: dict[str, int]) -> tuple[dict[str, slice], int]:
