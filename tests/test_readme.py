@@ -36,7 +36,7 @@ def test_ci_builds_and_checks_the_site_then_runs_every_test():
     assert ci[at + 1 :] == [
         ".venv/bin/python docs/_ext/runnable_blocks.py docs",
         ".venv/bin/python docs/_ext/internal_links.py docs/_build/html",
-        ".venv/bin/python -m pytest -q",
+        ".venv/bin/python -m pytest -q -n 2",
     ]
 
 
@@ -58,8 +58,8 @@ def _ci_commands() -> list[str]:
 def test_the_readme_gives_a_quick_test_command_and_a_full_one():
     tests = [c for c in COMMANDS if " -m pytest" in c]
     assert tests == [
-        '.venv/bin/python -m pytest -q -m "not slow"',
-        ".venv/bin/python -m pytest -q",
+        '.venv/bin/python -m pytest -q -m "not slow" -n 2',
+        ".venv/bin/python -m pytest -q -n 2",
     ]
 
 
@@ -67,7 +67,7 @@ def test_ci_runs_the_readme_s_install_and_full_test_commands_and_deselects_nothi
     ci = _ci_commands()
     install = next(c for c in COMMANDS if "pip install" in c)
     assert install in ci
-    full = ".venv/bin/python -m pytest -q"
+    full = ".venv/bin/python -m pytest -q -n 2"
     assert full in COMMANDS and full in ci
     # Nothing is dropped from CI: no test run there selects by mark, keyword or path.
     assert [c for c in ci if " -m pytest" in c] == [full]

@@ -41,24 +41,49 @@ period_s = 4.0
 _ROOT = Path(__file__).resolve().parents[2]
 
 
-def timed_process(argv: list[str], *, cwd: Path, env: dict[str, str]) -> tuple[float, int, int]:
+def timed_process(
+    argv: list[str], *, cwd: Path, env: dict[str, str], tree: bool = False
+) -> tuple[float, int, int]:
     """Run ``argv`` in ``cwd`` to its end: ``(wall s, peak resident bytes, exit code)``.
 
     The wall time is from the start of the process to its exit. The memory is the process's
-    own peak (``os.wait4``). A small launcher interpreter starts it and measures both: a
-    process forked from this one (the bench, with the toolbox loaded) would count this
-    process's pages in its peak.
+    own peak (``os.wait4``); with ``tree``, the larger of that and the peak of the process
+    and all its descendants together (their proportional set sizes summed, sampled every
+    0.2 s from ``/proc``, so pages they share count once): a test run's workers. A small
+    launcher interpreter starts it and measures both: a process forked from this one (the
+    bench, with the toolbox loaded) would count this process's pages in its peak.
     """
-    out = subprocess.run([sys.executable, "-c", _LAUNCHER, str(cwd), *argv], env=env,
-                         capture_output=True, text=True, check=True)  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", _LAUNCHER, str(cwd), str(int(tree)), *argv],
+                         env=env, capture_output=True, text=True, check=True)  # fmt: skip
     wall, peak, code = json.loads(out.stdout)
     return float(wall), int(peak), int(code)
 
 
-#: Forks, runs ``argv[2:]`` in the folder ``argv[1]`` with its output discarded, and prints
-#: ``[wall s, peak resident bytes, exit code]`` of that process.
+#: Forks, runs ``argv[3:]`` in the folder ``argv[1]`` with its output discarded (sampling the
+#: process tree's memory where ``argv[2]`` is 1), and prints ``[wall s, peak resident bytes,
+#: exit code]`` of that process.
 _LAUNCHER = """\
 import json, os, sys, time
+def tree_pss(root):
+    children = {}
+    for name in os.listdir("/proc"):
+        if name.isdigit():
+            try:
+                with open(f"/proc/{name}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+                children.setdefault(ppid, []).append(int(name))
+            except (OSError, ValueError, IndexError):
+                pass
+    total, todo = 0, [root]
+    while todo:
+        pid = todo.pop()
+        todo += children.get(pid, [])
+        try:
+            with open(f"/proc/{pid}/smaps_rollup") as f:
+                total += sum(int(line.split()[1]) for line in f if line.startswith("Pss:"))
+        except (OSError, ValueError):
+            pass
+    return total * 1024
 start = time.perf_counter()
 pid = os.fork()
 if pid == 0:
@@ -66,9 +91,14 @@ if pid == 0:
     null = os.open(os.devnull, os.O_WRONLY)
     os.dup2(null, 1)
     os.dup2(null, 2)
-    os.execvp(sys.argv[2], sys.argv[2:])
+    os.execvp(sys.argv[3], sys.argv[3:])
+sampled = 0
+if sys.argv[2] == "1" and os.path.isdir("/proc"):
+    while os.waitid(os.P_PID, pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is None:
+        sampled = max(sampled, tree_pss(pid))
+        time.sleep(0.2)
 _, status, usage = os.wait4(pid, 0)
-print(json.dumps([time.perf_counter() - start, usage.ru_maxrss * 1024,
+print(json.dumps([time.perf_counter() - start, max(usage.ru_maxrss * 1024, sampled),
                   os.waitstatus_to_exitcode(status)]))
 """
 
@@ -138,8 +168,8 @@ def bench_cli(
             rows.append(_row(name, what, runs, CLI_TARGETS[name]))
         for k, (name, what, argv, run_env) in enumerate(slow, len(quick) + 1):
             progress(k, total, what)
-            rows.append(_row(name, what, [timed_process(argv, cwd=work, env=run_env or env)],
-                             CLI_TARGETS[name]))  # fmt: skip
+            run = timed_process(argv, cwd=work, env=run_env or env, tree=name.startswith("tests"))
+            rows.append(_row(name, what, [run], CLI_TARGETS[name]))
     return {"rows": rows, "targets": CLI_TARGETS, "repeats": repeats,
             "lines": _lines(rows, repeats, every)}  # fmt: skip
 
@@ -165,8 +195,13 @@ def _slow_commands(cli: list[str], work: Path) -> list[tuple]:
             str(_ROOT / "tests"),
         ]
         commands += [
-            ("tests_quick", "python -m pytest -q -m 'not slow'", [*pytest, "-m", "not slow"], None),
-            ("tests_full", "python -m pytest -q", pytest, None),
+            (
+                "tests_quick",
+                "python -m pytest -q -m 'not slow' -n 2",
+                [*pytest, "-m", "not slow", "-n", "2"],
+                None,
+            ),
+            ("tests_full", "python -m pytest -q -n 2", [*pytest, "-n", "2"], None),
         ]
     return commands
 
