@@ -66,9 +66,10 @@ def test_dynamics_human_output(capsys):
         ),
         (["dynamics"], 2, r"--theta"),
         (["nonsense"], 2, r"invalid choice: 'nonsense'"),
-        # At the type-2 singularity (elbows together) and at full reach (type 1):
-        (["dynamics", "--theta", "0.86718,2.27462"], 1, r"singular: measure"),
-        (["dynamics", "--theta", "1.33805,1.80354"], 1, r"type-1"),
+        # At the type-2 singularity (elbows together) and at full reach (type 1): the user's
+        # own --theta, refused as a bad value.
+        (["dynamics", "--theta", "0.86718,2.27462"], 2, r"--theta: .*singular: measure"),
+        (["dynamics", "--theta", "1.33805,1.80354"], 2, r"--theta: .*type-1"),
     ],
 )
 def test_bad_input_is_one_line_with_its_exit_code(capsys, argv, code, pattern):

@@ -51,7 +51,7 @@ def _cmd_derive(args: argparse.Namespace) -> int:
 
 def _cmd_dynamics(args: argparse.Namespace) -> int:
     from ...dynamics.mechanism import load_mechanism
-    from ...errors import InputError
+    from ...errors import InputError, SingularConfigurationError, UnreachableConfigurationError
 
     mechanism = load_mechanism(args.mechanism)
     for flag, value in (("--theta", args.theta), ("--dtheta", args.dtheta)):
@@ -59,7 +59,11 @@ def _cmd_dynamics(args: argparse.Namespace) -> int:
             raise InputError(f"{flag} {','.join(map(repr, value))}: {mechanism.name} has "
                              f"{mechanism.n} actuated joint(s), so {mechanism.n} number(s)")  # fmt: skip
     model = mechanism.model(mechanism.estimated(mechanism.defaults, args.r_scale))
-    out = model.dynamics(args.theta, args.dtheta)
+    try:
+        out = model.dynamics(args.theta, args.dtheta)
+    except (SingularConfigurationError, UnreachableConfigurationError) as exc:
+        # The configuration is the user's own --theta: refused like any bad value (exit 2).
+        raise InputError(f"--theta: {exc}") from None
     if args.json:
         print(json.dumps(out))
     else:
