@@ -285,12 +285,7 @@ def validate_path(
     times = sample_times(steps, dt)
     s = stage_reference(trajectory, steps, dt).samples
     theta, P = s["theta_d"], s["P_d"]
-    bad = ~np.all(np.isfinite(theta), axis=1) | ~np.all(np.isfinite(s["ddtheta_d"]), axis=1)
-    if bad.any():
-        k = int(np.argmax(bad))
-        raise TrajectoryError(
-            f"desired path leaves the workspace at t = {times[k]:.4g} s, P = ({P[k, 0]:.4g}, {P[k, 1]:.4g}) m"
-        )
+    lost = ~np.all(np.isfinite(theta), axis=1) | ~np.all(np.isfinite(s["ddtheta_d"]), axis=1)
     # In chunks: a mapped call's work arrays grow with its length (about 1 kB a sample).
     gap, t1, t2, miss = (np.zeros(len(times)) for _ in range(4))
     for c0 in range(0, len(times), _STAGE_CHUNK):
@@ -302,22 +297,29 @@ def validate_path(
             miss[c0:c1] = np.abs(np.array(P_fk)[:2].T - P[c0:c1]).max(axis=1)
         pair = _mapped(compiled(functions["singularity"]), c1 - c0)(th, p)
         t1[c0:c1], t2[c0:c1] = (np.array(v).ravel() for v in pair)
-    unreached = ~(miss <= REACH_TOLERANCE)
-    if unreached.any():
-        k = int(np.argmax(unreached))
-        raise TrajectoryError(
-            f"desired path leaves the workspace at t = {times[k]:.4g} s, P = ({P[k, 0]:.4g}, "
-            f"{P[k, 1]:.4g}) m: the inverse kinematics misses it by {miss[k]:.3g} m (out of "
-            "reach, or another branch than its seed's)"
-        )
+    # Whichever comes first along the path: a numeric inverse kinematics fails to converge
+    # near a singularity, so a path into one often misses a point before its measure falls.
+    unreached = lost | ~(miss <= REACH_TOLERANCE)
     margin = np.minimum(t1, t2)
-    bad = (margin < SINGULARITY_TOLERANCE) | (gap < 0)
-    if bad.any():
+    bad = ((margin < SINGULARITY_TOLERANCE) | (gap < 0)) & ~unreached
+    first_miss = int(np.argmax(unreached)) if unreached.any() else len(times)
+    if bad.any() and int(np.argmax(bad)) < first_miss:
         k = int(np.argmax(bad))
         kind = "type-1" if t1[k] <= t2[k] else "type-2"
         raise TrajectoryError(
             f"desired path comes near a {kind} singularity at t = {times[k]:.4g} s, "
             f"P = ({P[k, 0]:.4g}, {P[k, 1]:.4g}) m: measure {margin[k]:.3g} < {SINGULARITY_TOLERANCE}"
+        )
+    if unreached.any():
+        k = first_miss
+        reached = np.flatnonzero(~unreached[:k])
+        last = (f"; the singularity measure is {margin[reached[-1]]:.3g} at the last point "
+                f"reached (t = {times[reached[-1]]:.4g} s)" if len(reached) else "")  # fmt: skip
+        how = ("" if lost[k] else f": the inverse kinematics misses it by {miss[k]:.3g} m (out "
+               "of reach, near a singularity, or another branch than its seed's)")  # fmt: skip
+        raise TrajectoryError(
+            f"desired path leaves the workspace at t = {times[k]:.4g} s, P = ({P[k, 0]:.4g}, "
+            f"{P[k, 1]:.4g}) m{how}{last}"
         )
     if checked is not None:
         _VALID[checked] = True

@@ -90,3 +90,18 @@ def test_stage_reference_is_the_path_at_every_rk4_stage(functions, p):
     assert stage_reference(circle_trajectory(Circle(), functions, p), steps, dt) is ref  # cached
     with pytest.raises(ValueError):
         ref.per_step[0, 0] = 1.0  # shared by every run: read-only
+
+
+def test_a_path_into_a_singularity_is_refused_as_one_before_it_leaves_the_workspace(tmp_path):
+    # A circle on the 2R arm (reach 0.55 m) out to 0.555 m: the numeric inverse kinematics
+    # stops converging at the edge, but the arm stretches out (type 1) first, and that is
+    # what the refusal names, with its time; a miss names the measure where it was last met.
+    from fivebar_smc.toolbox.sim.experiment import run_experiment
+    from fivebar_smc.toolbox.sim.scenario import scenario_from_toml
+
+    path = tmp_path / "arm.toml"
+    path.write_text('base = "nominal"\nmechanism = "two-link-arm"\nduration_s = 2.0\n[circle]\n'
+                    "centre_m = [0.35, -0.35]\nradius_m = 0.06\nrate_rad_s = 3.14159\n")  # fmt: skip
+    with pytest.raises(TrajectoryError, match=r"near a type-1 singularity at t = 1\.1\d* s, "
+                       r"P = \(0\.3\d*, -0\.4\d*\) m: measure 0\.04\d* < 0\.05"):  # fmt: skip
+        run_experiment("ctc", scenario_from_toml(path))
