@@ -85,9 +85,10 @@ def _tune_time(sc: Scenario, budget: int) -> tuple[float, int]:
     controller, settings = _controller(), fair_comparison.settings()
     space = search_space(controller)
     one = 1 + population_size(space, fair_comparison.POPULATION)
-    tune(
-        controller, sc, settings=settings, budget=one, seed=1, population=fair_comparison.POPULATION
-    )
+    with warnings.catch_warnings():  # one generation on purpose: it builds, it does not search
+        warnings.filterwarnings("ignore", message=r"budget=\d+ pays for the baseline")
+        tune(controller, sc, settings=settings, budget=one, seed=1,
+             population=fair_comparison.POPULATION)  # fmt: skip
     start = time.perf_counter()
     result = tune(controller, sc, settings=settings, budget=budget, seed=0,
                   population=fair_comparison.POPULATION)  # fmt: skip
