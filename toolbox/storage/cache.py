@@ -284,7 +284,8 @@ def _building(entry: Path) -> Iterator[None]:
         return
     held.add(entry)
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
+        with contextlib.suppress(OSError):  # a file system without locks: build unlocked
+            fcntl.flock(fd, fcntl.LOCK_EX)
         yield
     finally:
         held.discard(entry)
