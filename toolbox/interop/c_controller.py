@@ -422,8 +422,9 @@ with its friction, disturbance, motor and encoders) and `closed_loop.c` runs the
 cc -O2 closed_loop.c {s}.c {s}_law.c fivebar_plant.c -o closed_loop -lm && ./closed_loop > states.txt
 ```
 
-It prints `t theta... dtheta...` at every sample; `fivebar-smc simulate` of the scenario as
-deployed gives the same states: the C does the simulation's own operations (the test suite
+It prints `t theta... dtheta...` at every sample; `fivebar-smc simulate --from .` (this
+folder, from anywhere: it runs the scenario as deployed) gives the same states: the C does the
+simulation's own operations (the test suite
 checks 1e-12 rad, every sample, on mechanisms of 1, 2 and 3 joints). As deployed means: the estimator above at the control rate
 above, and no sensor noise (the loop's `noise[]` is zero{_noise_note(exp["noise"])}); the
 scenario's record in `provenance.json` is that scenario. The robot's C holds a whole control
