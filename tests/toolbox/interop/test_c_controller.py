@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from mechanism_scenarios import JOINTS, SCENARIOS, described_scenario
 
+from fivebar_smc.derivation.description import description_text
 from fivebar_smc.toolbox import make_controller, run_experiment
 from fivebar_smc.toolbox.codegen.toolchain import c_compiler
 from fivebar_smc.toolbox.errors import InputError
@@ -255,38 +256,16 @@ def test_export_controller_cli_on_another_mechanism(capsys, user_law, tmp_path):
     assert not (tmp_path / "c3").exists()
 
 
-#: A vertical 2R arm with gravity, described here (heavier than the built-in two-link arm, so
-#: that gravity dominates its torques), for the sampled-hardware case below.
-VERTICAL_ARM = """
-name = "vertical-arm"
-summary = "Serial 2R arm, vertical plane with gravity, relative angles"
-gravity_m_s2 = [0.0, "-g"]
-
-[parameters]
-l1 = 0.35
-l2 = 0.3
-r1 = "l1 / 2"
-r2 = "l2 / 2"
-m1 = 1.5
-m2 = 1.0
-Iz1 = "m1 * l1**2 / 12"
-Iz2 = "m2 * l2**2 / 12"
-g = 9.81
-
-[[chains]]
-name = "arm"
-angles = "relative"
-links = [
-  { name = "1", length = "l1", com = "r1", mass = "m1", inertia = "Iz1", actuated = true },
-  { name = "2", length = "l2", com = "r2", mass = "m2", inertia = "Iz2", actuated = true },
-]
-
-[end_effector]
-point = "arm"
-
-[assembly]
-ik_seed_rad = [-0.6, 1.2]
-"""
+#: A vertical 2R arm with gravity, the built-in two-link arm's description made heavier and
+#: longer (so that gravity dominates its torques), for the sampled-hardware case below.
+VERTICAL_ARM = (
+    description_text("two-link-arm")[0]
+    .replace('name = "two-link-arm"', 'name = "vertical-arm"')
+    .replace("l1 = 0.3\n", "l1 = 0.35\n")
+    .replace("l2 = 0.25\n", "l2 = 0.3\n")
+    .replace("m1 = 1.0\n", "m1 = 1.5\n")
+    .replace("m2 = 0.8\n", "m2 = 1.0\n")
+)
 
 #: Sampled-data hardware of a new user's trial: the loop runs at 500 Hz, reads a 16-bit
 #: encoder (no noise) through Levant's differentiator, and drives lagged, limited motors.
