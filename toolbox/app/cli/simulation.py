@@ -196,8 +196,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     building = (f"simulate: {what}: still going after {SLOW_RUN_S:g} s: a first run of a "
                 "mechanism, law or scenario derives and compiles its code (minutes for a new "
                 "description; cached for the next run)")  # fmt: skip
-    quiet_build = progress is not _silent or args.quiet  # a long run has its own lines
-    with contextlib.nullcontext() if quiet_build else said_if_slow(building, SLOW_RUN_S):
+    # A long run has its own progress lines; --quiet wants none.
+    with contextlib.nullcontext() if long or args.quiet else said_if_slow(building, SLOW_RUN_S):
         result = run_experiment(controller, scenario, duration=args.duration,
                                 integration=integration, on_divergence="return", plant=plant)  # fmt: skip
     progress(2, stages, "metrics")
