@@ -24,6 +24,7 @@ import numpy as np
 
 from fivebar_smc.derivation.description import parse_description
 
+from ..codegen.buffered_call import BufferedCall
 from ..controllers.base import Controller
 from ..dynamics.model import SINGULARITY_TOLERANCE
 from ..dynamics.mujoco_mechanism import MujocoMechanism
@@ -118,22 +119,24 @@ def simulate_mujoco(
     margin = np.full(steps + 1, np.nan)
     # The plant's own margin with its parameters bound: where the CasADi path stops too.
     true_plant, th = setup.plant(), ca.SX.sym("theta", n)
-    margin_of = ca.Function("margin", [th], [ca.substitute(
-        true_plant.margin(th), true_plant.parameters, ca.DM(true_plant.values))])  # fmt: skip
+    margin_of = BufferedCall(ca.Function("margin", [th], [ca.substitute(
+        true_plant.margin(th), true_plant.parameters, ca.DM(true_plant.values))]))  # fmt: skip
+    # Called once a step each: on buffers, not through casadi.DM (see BufferedCall).
+    law_u, law_rates, world = BufferedCall(sc.u), BufferedCall(sc.rates), BufferedCall(world)
     start = time.perf_counter()
     with routed_warnings():  # instability is detected below, not logged to a file
         for k, t in enumerate(times):
             x = np.concatenate(plant.measure())
-            margin[k] = float(margin_of(x[:n]))
+            margin[k] = margin_of(x[:n])[0][0]
             if mj.unstable() or not np.all(np.isfinite(x)) or not np.all(np.isfinite(z)):
                 break  # MuJoCo resets its state on instability: nothing after this is the run
             if not margin[k] >= SINGULARITY_TOLERANCE:
                 xs[:, k] = np.concatenate([x, z])
                 break  # left the workspace: stop here, as the CasADi path does
-            u = np.array(sc.u(t, x, z)).ravel()
-            tau = u + np.array(world(t, x[n:])).ravel()
+            u = law_u(t, x, z)[0].copy()
+            tau = u + world(t, x[n:])[0]
             ddtheta = mj.soft_acceleration(tau)  # also leaves qfrc_applied = tau for the step
-            out = [np.array(v).ravel() for v in sc.rates(t, x, z, ddtheta)]
+            out = law_rates(t, x, z, ddtheta)
             xs[:, k] = np.concatenate([x, z])
             for name, v in zip(("s", "u_sw", "F_hat", "Pi_hat", "theta_hat_norm", "theta_d", "dtheta_d", "ddtheta_d", "P_d"),
                                out[1:], strict=True):  # fmt: skip

@@ -1,0 +1,49 @@
+"""A CasADi function called on buffers gives the plain call's values, to the bit."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from fivebar_smc.toolbox.codegen.buffered_call import BufferedCall
+from fivebar_smc.toolbox.codegen.compiled_function import compiled
+
+
+def _function() -> ca.Function:
+    t, x = ca.SX.sym("t"), ca.SX.sym("x", 3)
+    # A structurally sparse output (its middle entry is zero) and a matrix output.
+    sparse = ca.vertcat(ca.sin(t) * x[0], ca.SX(1, 1), x[2] / t)
+    matrix = ca.horzcat(x, 2 * x) * ca.cos(x[1])
+    return ca.Function("f", [t, x], [sparse, matrix, ca.sumsqr(x)])
+
+
+@pytest.mark.parametrize("how", ["virtual machine", "compiled C"])
+def test_the_buffered_call_gives_the_plain_call_s_values_to_the_bit(how):
+    fn = _function() if how == "virtual machine" else compiled(_function())
+    call = BufferedCall(fn)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        t, x = rng.uniform(0.5, 2.0), rng.normal(size=3)
+        plain = [np.asarray(v) for v in fn(t, x)]
+        got = call(t, x)
+        assert [a.size for a in got] == [3, 6, 1]  # the sparse output made dense
+        for flat, want in zip(got, plain, strict=True):
+            np.testing.assert_array_equal(flat, want.ravel(order="F"))
+
+
+def test_a_mapped_function_reads_its_samples_column_by_column_and_shares_an_input():
+    theta, p = ca.SX.sym("theta", 2), ca.SX.sym("p", 3)
+    fn = ca.Function("g", [theta, p], [ca.vertcat(p[0] * theta[0], theta[1] + p[2])])
+    samples = np.arange(10.0).reshape(5, 2)  # row k: sample k
+    mapped = fn.map("g_map", "serial", 5, [1], [])
+    out = BufferedCall(mapped)(samples.T, np.array([2.0, 0.0, 1.0]))[0]
+    np.testing.assert_array_equal(out.reshape(5, 2), samples * [2.0, 1.0] + [0.0, 1.0])
+
+
+def test_a_call_overwrites_the_last_call_s_outputs_and_refuses_a_wrong_size():
+    x = ca.SX.sym("x", 2)
+    call = BufferedCall(ca.Function("h", [x], [2 * x]))
+    first = call([1.0, 2.0])[0]
+    second = call([3.0, 4.0])[0]
+    assert first is second and second.tolist() == [6.0, 8.0]
+    with pytest.raises(ValueError):
+        call([1.0, 2.0, 3.0])
