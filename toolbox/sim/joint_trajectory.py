@@ -10,11 +10,13 @@ five-bar's inverse kinematics.
 from __future__ import annotations
 
 import hashlib
+import threading
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
+from ..codegen.buffered_call import BufferedCall
 from ..codegen.compiled_function import compiled
 from ..codegen.rollout import sample_times
 from ..dynamics.model import SINGULARITY_TOLERANCE
@@ -209,11 +211,21 @@ _STAGE_MAPS = memo("maps of desired paths over a chunk of stages", 16)
 _STAGE_CHUNK = 32768
 
 
-def _mapped(fn: ca.Function, n: int) -> ca.Function:
-    key = (fn, n)
+def _mapped(fn: ca.Function, n: int, shared: tuple[int, ...] = ()) -> BufferedCall:
+    """``fn`` mapped over ``n`` samples, its inputs ``shared`` given once for all of them,
+    called on buffers: its outputs land in NumPy arrays without passing through
+    ``casadi.DM``, whose conversion of a long horizon's samples (a Python list of every
+    number) cost more than evaluating them. One per thread: a call writes into its own arrays."""
+    key = (fn, n, shared, threading.get_ident())
     if key not in _STAGE_MAPS:
-        _STAGE_MAPS[key] = fn.map(n)
+        mapped = fn.map(f"{fn.name()}_map", "serial", n, list(shared), [])
+        _STAGE_MAPS[key] = BufferedCall(mapped)
     return _STAGE_MAPS[key]
+
+
+def _by_sample(flat: np.ndarray, samples: int) -> np.ndarray:
+    """A mapped output (column-major, one column a sample) as rows, shape ``(samples, size)``."""
+    return flat.reshape(samples, -1)
 
 
 _VALID = memo("paths checked against the workspace", 4096)
@@ -239,10 +251,10 @@ def stage_reference(trajectory: JointTrajectory, steps: int, dt: float) -> Stage
         times = np.stack([starts, starts + dt / 2, starts + dt], axis=1).ravel()
         # As compiled C (the same bits as the virtual machine, several times faster).
         mapped = _mapped(compiled(trajectory.function), len(times))
-        out = [np.asarray(v) for v in mapped(times[None, :])]
-        per_step[c0 : c0 + len(starts)] = np.vstack(out[:3]).T.reshape(len(starts), 9 * n)
+        out = [_by_sample(v, len(times)) for v in mapped(times)]
+        per_step[c0 : c0 + len(starts)] = np.hstack(out[:3]).reshape(len(starts), 9 * n)
         for k, v in zip(names, out, strict=True):
-            samples[k][c0 : c0 + len(starts)] = v[:, ::3].T
+            samples[k][c0 : c0 + len(starts)] = v[::3]
     last = [np.asarray(v).ravel() for v in trajectory.function(grid[-1])]
     for k, v in zip(names, last, strict=True):
         samples[k][steps] = v
@@ -291,12 +303,11 @@ def validate_path(
     for c0 in range(0, len(times), _STAGE_CHUNK):
         c1 = min(c0 + _STAGE_CHUNK, len(times))
         th = theta[c0:c1].T
-        P_fk, _, g = _mapped(compiled(functions["fk"]), c1 - c0)(th, p)
-        gap[c0:c1] = np.array(g).ravel()
+        P_fk, _, g = _mapped(compiled(functions["fk"]), c1 - c0, (1,))(th, p)
+        gap[c0:c1] = g
         if np.isfinite(P[c0:c1]).all() and functions["fk"].numel_out(0) >= 2:
-            miss[c0:c1] = np.abs(np.array(P_fk)[:2].T - P[c0:c1]).max(axis=1)
-        pair = _mapped(compiled(functions["singularity"]), c1 - c0)(th, p)
-        t1[c0:c1], t2[c0:c1] = (np.array(v).ravel() for v in pair)
+            miss[c0:c1] = np.abs(_by_sample(P_fk, c1 - c0)[:, :2] - P[c0:c1]).max(axis=1)
+        t1[c0:c1], t2[c0:c1] = _mapped(compiled(functions["singularity"]), c1 - c0, (1,))(th, p)
     # Whichever comes first along the path: a numeric inverse kinematics fails to converge
     # near a singularity, so a path into one often misses a point before its measure falls.
     unreached = lost | ~(miss <= REACH_TOLERANCE)
