@@ -11,8 +11,9 @@ unlimited torque) one factor changes at a time (DESIGN §12):
 * a torque limit: none, 10, 5, 2.5 and 1.5 N m (the last below the 2 N m disturbance).
 
 Each run gives the max joint error after the transient and TV(u)/s, both over
-``[1 s, end]``. The matrix spans about 80 loop structures (a rate, an estimator, a
-limit, per controller and friction model), each compiled once and cached; the
+``[1 s, end]``. The matrix spans about 50 loop structures (a rate, an estimator, a
+limit, per controller; ``nominal`` runs on the loops of ``paper``, its friction zero), each
+compiled once and cached; the
 (scenario, controller) groups run in worker processes, one per core, so a cold report
 compiles them in parallel (:mod:`fivebar_smc.toolbox.app.workers`: fresh
 ``python -m fivebar_smc.toolbox.app.hardware_matrix`` interpreters, one JSON line per group).

@@ -65,14 +65,15 @@ class Plant:
 def friction_torque(friction: Friction, dtheta: SX, p_env: SX) -> SX:
     """``Fc sgn(w) + Fv w`` (model ``sign``), ``Fc tanh(w / eps) + Fv w`` (``tanh``) or 0.
 
-    ``p_env[0:3]`` are ``(Fc, Fv, eps)``.
+    ``p_env[0:3]`` are ``(Fc, Fv, eps)``. Model ``none`` is the ``sign`` expression with both
+    coefficients zero (:func:`environment_values`): a scenario without friction then has the
+    graph of one with it, and shares its compiled loop instead of compiling its own (the
+    values are the same: ``x - (0 sgn(w) + 0 w)`` is ``x``).
     """
     fc, fv, eps = p_env[0], p_env[1], p_env[2]
-    if friction.model == "sign":
-        return fc * ca.sign(dtheta) + fv * dtheta
     if friction.model == "tanh":
         return fc * ca.tanh(dtheta / eps) + fv * dtheta
-    return SX.zeros(dtheta.shape)
+    return fc * ca.sign(dtheta) + fv * dtheta
 
 
 def environment_values(scenario: Scenario, n: int = 2) -> np.ndarray:
@@ -80,7 +81,9 @@ def environment_values(scenario: Scenario, n: int = 2) -> np.ndarray:
     ``p_env = (Fc, Fv, eps, d_1 .. d_n, onset)`` for ``n`` actuated joints."""
     fr, dist = scenario.friction, scenario.disturbance
     d = joint_values("disturbance.torque_Nm", dist.torque_Nm, n)
-    return np.array([fr.coulomb_Nm, fr.viscous_Nms, fr.epsilon_rad_s, *d, dist.onset_s], float)
+    # No friction: zero coefficients in the sign model's expression (friction_torque).
+    fc, fv = (0.0, 0.0) if fr.model == "none" else (fr.coulomb_Nm, fr.viscous_Nms)
+    return np.array([fc, fv, fr.epsilon_rad_s, *d, dist.onset_s], float)
 
 
 def disturbance_torque(t: SX, p_env: SX) -> SX:
