@@ -43,6 +43,10 @@ PLAN_FORMAT = 1
 ENTRY = "run-plan"
 _ARRAYS = "plan.npz"
 _META = "plan.json"
+#: The largest plan written to disk (bytes of its arrays). A longer horizon's plan is kept in
+#: this process only: a 1000 s run at 1 ms holds 214 MB of sampled path, which takes longer
+#: to write and read back than to sample again (the compiled rollout is cached either way).
+PLAN_MAX_BYTES = 64 * 2**20
 #: Loaded plans by key: a second run in a process reads nothing from disk.
 _PLANS = memo("run plans by input key", 32)
 _PACKAGES = Path(__file__).resolve().parents[2]
@@ -182,7 +186,8 @@ def _load(key: str) -> PreparedRun | None:
 
 
 def store_run(key: str, run: PreparedRun) -> None:
-    """Store ``run`` as the plan of ``key`` (a run in the virtual machine is not stored).
+    """Store ``run`` as the plan of ``key`` (a run in the virtual machine is not stored; a plan
+    over :data:`PLAN_MAX_BYTES` is kept in this process only).
 
     Parameters
     ----------
@@ -204,14 +209,16 @@ def store_run(key: str, run: PreparedRun) -> None:
         "margin_tolerance": run.margin_tolerance, "labels": run.labels,
     }  # fmt: skip
 
+    arrays = {"x0": run.x0, "p": run.p, "times": run.times, "rollout_times": rollout.times,
+              **{f"arg{i}": a for i, a in enumerate(run.args)},
+              **{f"desired_{k}": a for k, a in run.desired.items()}}  # fmt: skip
+
     def build(folder: Path) -> None:
-        arrays = {"x0": run.x0, "p": run.p, "times": run.times, "rollout_times": rollout.times,
-                  **{f"arg{i}": a for i, a in enumerate(run.args)},
-                  **{f"desired_{k}": a for k, a in run.desired.items()}}  # fmt: skip
         np.savez(folder / _ARRAYS, **arrays)
         (folder / _META).write_text(json.dumps(meta, default=_plain))
 
-    cached_build(ENTRY, key, build)
+    if sum(np.asarray(a).nbytes for a in arrays.values()) <= PLAN_MAX_BYTES:
+        cached_build(ENTRY, key, build)
     _keep(key, run)
 
 

@@ -197,3 +197,20 @@ def test_a_plan_keeps_the_rows_its_build_projected(law):
     planned = run_plan.stored_run(_key(controller, sc))
     assert planned is not None
     assert planned.kept_rows == signal_rows(for_joints(controller, planned.n), planned.n)
+
+
+def test_a_plan_over_the_size_limit_is_kept_in_the_process_only(monkeypatch):
+    # A long horizon's plan (214 MB for 1000 s at 1 ms) is not written: here the limit is
+    # lowered below a 0.3 s run's plan instead of running 1000 s.
+    monkeypatch.setattr(run_plan, "PLAN_MAX_BYTES", 10_000)
+    sc = dataclasses.replace(load_scenario("paper"), duration_s=0.31)
+    law = make_controller("sta")
+    key = _key(law, sc)
+    assert key is not None
+    built = run_experiment(law, sc, on_divergence="return")
+    assert run_plan.stored_run(key) is not None  # kept in this process ...
+    with monkeypatch.context() as m:
+        _built_nothing(m)
+        _same(built, run_experiment(law, sc, on_divergence="return"))
+    clear_caches()
+    assert run_plan.stored_run(key) is None  # ... and not on disk
