@@ -20,7 +20,9 @@ warning says so once.
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
+import json
 import os
 import shutil
 import tempfile
@@ -34,7 +36,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ComputationError, InputError
-from ..storage.cache import cached_build
+from ..storage.cache import cached_build, cached_entry, hash_key
 from ..storage.memo import by_identity, memo
 from .passes import PREPARE, lowered
 from .schedule import scheduled_source
@@ -481,10 +483,62 @@ def compiler_identity(cc: str) -> str:
     return f"{shutil.which(cc)} {' '.join(FLAGS)} casadi {ca.__version__}"
 
 
+#: What turns a loop's graph into its C besides the graph: the passes and the driver.
+_CODEGEN_SOURCES = (
+    *(Path(__file__).with_name(f"{m}.py") for m in
+      ("rollout", "passes", "hoisting", "reciprocals", "replay", "schedule")),
+    DRIVER,
+)  # fmt: skip
+#: The index from a loop's graph to its library's entry (see :func:`_graph_key`).
+_INDEX = "rollout-index"
+
+
+@functools.cache
+def _codegen_digest() -> str:
+    return hash_key({}, _CODEGEN_SOURCES)
+
+
+def _graph_key(step: ca.Function, final: ca.Function, cc: str) -> str | None:
+    """A key of the library from the graphs it is made of (their serialisation, a few ms)
+    rather than from its C: a hit skips the rewriting, the code generation and the
+    scheduling (a quarter of a second a loop). None where a graph does not serialise."""
+    try:
+        graphs = [hashlib.sha256(fn.serialize().encode()).hexdigest() for fn in (step, final)]
+    except RuntimeError:
+        return None
+    return hash_key({"graphs": graphs, "compiler": compiler_identity(cc),
+                     "codegen": _codegen_digest()})  # fmt: skip
+
+
+def _indexed_library(graph_key: str | None) -> tuple[Path, int] | None:
+    """The library ``graph_key`` points to and its hoisted count, where both are in the cache."""
+    index = None if graph_key is None else cached_entry(_INDEX, graph_key)
+    if index is None:
+        return None
+    meta = json.loads((index / "index.json").read_text())
+    library = cached_entry("rollout", meta["library_key"])
+    return None if library is None else (library / "lib.so", int(meta["n_hoisted"]))
+
+
 def _library(step: ca.Function, final: ca.Function, force: bool = False) -> tuple[Path, int]:
     """The shared library of ``step`` and ``final`` (from the disk cache, built if needed) and
     the number of parameter-only values its prepare function hoists."""
     cc = c_compiler()
+    graph_key = _graph_key(step, final, cc)
+    found = None if force else _indexed_library(graph_key)
+    if found is not None:
+        return found
+    library, n_hoisted = _built_library(step, final, cc, force)
+    if graph_key is not None:
+        meta = {"library_key": library.parent.name.removeprefix("rollout-"), "n_hoisted": n_hoisted}
+        cached_build(_INDEX, graph_key,
+                     lambda folder: (folder / "index.json").write_text(json.dumps(meta)))  # fmt: skip
+    return library, n_hoisted
+
+
+def _built_library(step: ca.Function, final: ca.Function, cc: str, force: bool) -> tuple[Path, int]:
+    """:func:`_library`'s entry keyed by the generated C: rewritten, generated and scheduled
+    here, compiled where the cache does not hold it."""
     with tempfile.TemporaryDirectory() as tmp:
         gen = ca.CodeGenerator("generated.c", {"with_header": False})
         taken = ("final_outputs", "rollout_loop", PREPARE)

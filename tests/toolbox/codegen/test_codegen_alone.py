@@ -96,6 +96,42 @@ def test_compiled_c_gives_the_virtual_machine_s_bits():
 
 
 @pytest.mark.skipif(c_compiler() is None, reason="needs a C compiler")
+def test_a_library_is_found_by_its_graphs_without_generating_its_c_again(monkeypatch, tmp_path):
+    import shutil
+
+    from fivebar_smc.toolbox.codegen import rollout
+    from fivebar_smc.toolbox.storage.memo import clear_caches
+
+    # A cache of its own: the test removes an entry that other tests' workers may be loading.
+    monkeypatch.setenv("FIVEBAR_SMC_CACHE", str(tmp_path))
+    clear_caches()
+    fixed = _pendulum()
+    times = fixed.times(STEPS)
+    first = compile_rollout(fixed.step, fixed.final, times)
+    clear_caches()  # a new process: only the disk holds the library and its index
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the graphs' C was generated again")
+
+    with monkeypatch.context() as m:
+        m.setattr(rollout, "_built_library", refuse)
+        # The same graph built anew (another Function object): found by its serialisation.
+        again = compile_rollout(_pendulum().step, _pendulum().final, times)
+    assert again.library == first.library and again.n_hoisted == first.n_hoisted
+    x0, p, ref, ref_end = _inputs(np.random.default_rng(3))
+    assert all(np.array_equal(a, b) for a, b in
+               zip(first(x0, p, ref, ref_end), again(x0, p, ref, ref_end), strict=True))  # fmt: skip
+    # An index whose library left the cache builds the library again.
+    shutil.rmtree(first.library.parent)
+    clear_caches()
+    rebuilt = compile_rollout(fixed.step, fixed.final, times)
+    assert rebuilt.library.exists()
+    # Another graph (the growing step) is another key.
+    assert rollout._graph_key(_pendulum(grow=True).step, fixed.final, c_compiler()) != (
+        rollout._graph_key(fixed.step, fixed.final, c_compiler()))  # fmt: skip
+
+
+@pytest.mark.skipif(c_compiler() is None, reason="needs a C compiler")
 def test_the_validity_rule_finds_the_first_sample_that_is_not_finite():
     fixed = _pendulum(grow=True)
     times = fixed.times(1100)
