@@ -34,6 +34,7 @@ import numpy as np
 
 from ..errors import ComputationError, InputError
 from ..storage.cache import cached_build
+from .graph_index import add_to_index, graph_key, indexed
 from .passes import lowered
 from .replay import operand_sources
 from .rollout import FixedStepRollout, RolloutSizes, check_input, worker_threads
@@ -54,6 +55,13 @@ ISAS = {
 #: functions). -O2 is enough: every operation is already one vector operation.
 FLAGS = ("-O2", "-ffp-contract=off", "-fno-math-errno", "-fvisibility=hidden")
 DRIVER = Path(__file__).with_name("c") / "lanes_driver.c"
+#: What turns a loop's graph into its lanes' C besides the graph: the passes, this generator
+#: and the driver (:mod:`~.graph_index`).
+_CODEGEN_SOURCES = (
+    *(Path(__file__).with_name(f"{m}.py") for m in
+      ("lanes", "passes", "hoisting", "reciprocals", "replay", "schedule")),
+    DRIVER,
+)  # fmt: skip
 _INT = ctypes.c_longlong
 
 _OPS = {getattr(ca, n): n[3:] for n in dir(ca) if n.startswith("OP_")}
@@ -396,6 +404,15 @@ def compile_lanes(
     if isa is None:
         return None
     spec = ISAS[isa]
+    cc = c_compiler()
+    flags = (*FLAGS, *spec["flags"])
+    identity = f"{shutil.which(cc)} {' '.join(flags)} casadi {ca.__version__}"
+    key = graph_key((step, final), f"{identity} {isa}", _CODEGEN_SOURCES)
+    found = indexed("lanes", key)
+    if found is not None:
+        entry, meta = found
+        return LaneRollout(entry / "lib.so", spec["lanes"], step, final, times, every,
+                           int(meta["n_hoisted"]))  # fmt: skip
     hoisted = lowered(step).hoisted
     try:
         body = "\n\n".join([lane_source(hoisted.step, "lane_step", {1, 3}, isa),
@@ -408,10 +425,9 @@ def compile_lanes(
               f"#define LANE_VECTOR {spec['type']}\n#define LANE_MVEC_{isa.upper()} 1\n"
               f"#define LANE_SQRT {prefix}_sqrt_pd\n#define LANE_FLOOR {prefix}_floor_pd\n"
               f"#define LANE_CEIL {prefix}_ceil_pd\n")  # fmt: skip
-    cc = c_compiler()
-    flags = (*FLAGS, *spec["flags"])
-    identity = f"{shutil.which(cc)} {' '.join(flags)} casadi {ca.__version__}".encode()
-    key = hashlib.sha256((config + body).encode() + DRIVER.read_bytes() + identity).hexdigest()[:20]
+    c_key = hashlib.sha256(
+        (config + body).encode() + DRIVER.read_bytes() + identity.encode()
+    ).hexdigest()[:20]
 
     def build(folder: Path) -> None:
         with tempfile.TemporaryDirectory() as tmp:
@@ -422,7 +438,8 @@ def compile_lanes(
             compile_shared(Path(tmp) / "lanes_driver.c", folder / "lib.so", flags,
                            (f"-L{_libmvec()}", "-l:libmvec.so.1"))  # fmt: skip
 
-    entry, _ = cached_build("lanes", key, build)
+    entry, _ = cached_build("lanes", c_key, build)
+    add_to_index("lanes", key, entry, n_hoisted=hoisted.n_hoisted)
     return LaneRollout(
         entry / "lib.so", spec["lanes"], step, final, times, every, hoisted.n_hoisted
     )

@@ -20,9 +20,7 @@ warning says so once.
 from __future__ import annotations
 
 import ctypes
-import functools
 import hashlib
-import json
 import os
 import shutil
 import tempfile
@@ -36,8 +34,9 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ComputationError, InputError
-from ..storage.cache import cached_build, cached_entry, hash_key
+from ..storage.cache import cached_build
 from ..storage.memo import by_identity, memo
+from .graph_index import add_to_index, graph_key, indexed
 from .passes import PREPARE, lowered
 from .schedule import scheduled_source
 from .toolchain import c_compiler, compile_shared, native_stderr_captured
@@ -489,50 +488,20 @@ _CODEGEN_SOURCES = (
       ("rollout", "passes", "hoisting", "reciprocals", "replay", "schedule")),
     DRIVER,
 )  # fmt: skip
-#: The index from a loop's graph to its library's entry (see :func:`_graph_key`).
-_INDEX = "rollout-index"
-
-
-@functools.cache
-def _codegen_digest() -> str:
-    return hash_key({}, _CODEGEN_SOURCES)
-
-
-def _graph_key(step: ca.Function, final: ca.Function, cc: str) -> str | None:
-    """A key of the library from the graphs it is made of (their serialisation, a few ms)
-    rather than from its C: a hit skips the rewriting, the code generation and the
-    scheduling (a quarter of a second a loop). None where a graph does not serialise."""
-    try:
-        graphs = [hashlib.sha256(fn.serialize().encode()).hexdigest() for fn in (step, final)]
-    except RuntimeError:
-        return None
-    return hash_key({"graphs": graphs, "compiler": compiler_identity(cc),
-                     "codegen": _codegen_digest()})  # fmt: skip
-
-
-def _indexed_library(graph_key: str | None) -> tuple[Path, int] | None:
-    """The library ``graph_key`` points to and its hoisted count, where both are in the cache."""
-    index = None if graph_key is None else cached_entry(_INDEX, graph_key)
-    if index is None:
-        return None
-    meta = json.loads((index / "index.json").read_text())
-    library = cached_entry("rollout", meta["library_key"])
-    return None if library is None else (library / "lib.so", int(meta["n_hoisted"]))
 
 
 def _library(step: ca.Function, final: ca.Function, force: bool = False) -> tuple[Path, int]:
     """The shared library of ``step`` and ``final`` (from the disk cache, built if needed) and
-    the number of parameter-only values its prepare function hoists."""
+    the number of parameter-only values its prepare function hoists; found by the graphs
+    where an earlier process indexed them (:mod:`~.graph_index`)."""
     cc = c_compiler()
-    graph_key = _graph_key(step, final, cc)
-    found = None if force else _indexed_library(graph_key)
+    key = graph_key((step, final), compiler_identity(cc), _CODEGEN_SOURCES)
+    found = None if force else indexed("rollout", key)
     if found is not None:
-        return found
+        entry, meta = found
+        return entry / "lib.so", int(meta["n_hoisted"])
     library, n_hoisted = _built_library(step, final, cc, force)
-    if graph_key is not None:
-        meta = {"library_key": library.parent.name.removeprefix("rollout-"), "n_hoisted": n_hoisted}
-        cached_build(_INDEX, graph_key,
-                     lambda folder: (folder / "index.json").write_text(json.dumps(meta)))  # fmt: skip
+    add_to_index("rollout", key, library.parent, n_hoisted=n_hoisted)
     return library, n_hoisted
 
 

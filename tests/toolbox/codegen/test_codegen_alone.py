@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from fivebar_smc.toolbox.codegen.graph_index import graph_key
 from fivebar_smc.toolbox.codegen.lanes import compile_lanes, lane_isa
 from fivebar_smc.toolbox.codegen.passes import lowered
 from fivebar_smc.toolbox.codegen.rollout import (
@@ -127,8 +128,28 @@ def test_a_library_is_found_by_its_graphs_without_generating_its_c_again(monkeyp
     rebuilt = compile_rollout(fixed.step, fixed.final, times)
     assert rebuilt.library.exists()
     # Another graph (the growing step) is another key.
-    assert rollout._graph_key(_pendulum(grow=True).step, fixed.final, c_compiler()) != (
-        rollout._graph_key(fixed.step, fixed.final, c_compiler()))  # fmt: skip
+    keys = {graph_key((f.step, f.final), "cc", ()) for f in (fixed, _pendulum(grow=True))}
+    assert len(keys) == 2
+
+
+@pytest.mark.skipif(lane_isa() is None, reason="needs vector lanes")
+def test_lanes_are_found_by_their_graphs_without_generating_their_c_again(monkeypatch, tmp_path):
+    from fivebar_smc.toolbox.codegen import lanes
+    from fivebar_smc.toolbox.storage.memo import clear_caches
+
+    monkeypatch.setenv("FIVEBAR_SMC_CACHE", str(tmp_path))
+    fixed = _pendulum()
+    times = fixed.times(STEPS)
+    first = compile_lanes(fixed.step, fixed.final, times)
+    clear_caches()
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the lanes' C was generated again")
+
+    with monkeypatch.context() as m:
+        m.setattr(lanes, "lane_source", refuse)
+        again = compile_lanes(_pendulum().step, _pendulum().final, times)
+    assert again.library == first.library and again.n_hoisted == first.n_hoisted
 
 
 @pytest.mark.skipif(c_compiler() is None, reason="needs a C compiler")
