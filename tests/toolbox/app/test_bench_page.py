@@ -107,3 +107,17 @@ def test_the_recorded_command_names_the_options_that_change_the_figures():
     assert _bench_command(args) == "fivebar-smc bench cli --repeats 3 --all"
     args = Namespace(target="paths", repeats=None, all=False)
     assert _bench_command(args) == "fivebar-smc bench paths"
+
+
+def test_the_project_s_benchmarks_page_holds_every_section_once():
+    # Each section the page carries can be rewritten by its bench: its markers once each.
+    import re
+    from pathlib import Path
+
+    page = Path(__file__).resolve().parents[3] / "docs" / "benchmarks.md"
+    text = page.read_text(encoding="utf-8")
+    targets = set(re.findall(r"<!-- bench (\w+): start -->", text))
+    assert {"paths", "peers", "cli", "layout"} <= targets
+    for target in targets:
+        a, b = bench_page.section_span(text, target, str(page))
+        assert a < b
