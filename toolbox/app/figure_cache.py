@@ -122,6 +122,9 @@ class FigureCache:
     ----------
     folder : Path
         Where the figures are written.
+    cached_only : bool
+        Skip a figure whose key cannot be known (it would be drawn again where it is used):
+        for drawing ahead into the cache.
 
     Attributes
     ----------
@@ -131,8 +134,9 @@ class FigureCache:
         The files copied from the cache.
     """
 
-    def __init__(self, folder: Path) -> None:
+    def __init__(self, folder: Path, *, cached_only: bool = False) -> None:
         self.folder = Path(folder)
+        self.cached_only = cached_only
         self.drawn: list[str] = []
         self.copied: list[str] = []
         self._digest = _Digest()
@@ -159,7 +163,7 @@ class FigureCache:
         Returns
         -------
         Path
-            The written figure.
+            The written figure (not written: a figure skipped by ``cached_only``).
         """
         path = self.folder / name
         identity = _identity(draw)
@@ -167,6 +171,8 @@ class FigureCache:
             data = None if identity is None else self._digest.of([list(args), options])
         except TypeError:  # not data the key can read
             data = None
+        if data is None and self.cached_only:
+            return path
         if data is None:  # drawn every time, never guessed
             draw(*args, path, **options)
             self.drawn.append(name)

@@ -136,3 +136,16 @@ def test_a_wrapped_function_is_keyed_by_the_function_it_wraps(tmp_path):
     a(line, y, "x", name="f.png")
     b(logged, y, "x", name="g.png")
     assert b.copied == ["g.png"]
+
+
+def test_drawing_ahead_fills_the_cache_and_skips_what_it_cannot_keep(tmp_path):
+    # The report draws its runs' figures while its workers run (cached_only), then copies them.
+    y = np.cos(np.linspace(0, 2, 40))
+    ahead, later = FigureCache(tmp_path / "ahead", cached_only=True), FigureCache(tmp_path / "b")
+    for folder in ("ahead", "b"):
+        (tmp_path / folder).mkdir()
+    ahead(line, y, "x", name="kept.png")
+    ahead(lambda y, path: line(y, "x", path), y, name="unkeyed.png")  # no module-level name
+    assert ahead.drawn == ["kept.png"] and not (tmp_path / "ahead/unkeyed.png").exists()
+    later(line, y, "x", name="kept.png")
+    assert (later.drawn, later.copied) == ([], ["kept.png"])

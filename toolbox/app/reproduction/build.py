@@ -29,6 +29,7 @@ from .runs import (
     RUNS,
     SCENARIOS,
     Experiments,
+    Runs,
     Stages,
     mujoco_available,
     run_experiments,
@@ -55,14 +56,9 @@ def _figure_files(with_reversal: bool) -> dict[str, str]:
     return names
 
 
-def _draw_figures(
-    ex: Experiments, findings: Findings, names: dict[str, str], folder: Path
-) -> list[str]:
-    """Draw every figure of ``names`` (:func:`_figure_files`) into ``folder``, each copied
-    from the cache where its data, code and matplotlib are those of a figure drawn before;
-    return the names of those drawn anew."""
-    runs, labels = ex.runs, [lb for lb, _, _ in RUNS]
-    figure = FigureCache(folder)
+def _draw_run_figures(figure: FigureCache, runs: Runs, names: dict[str, str]) -> None:
+    """The figures drawn from the paper's runs alone (:func:`~.runs.run_all`'s)."""
+    labels = [lb for lb, _, _ in RUNS]
     figure(figs.paths, runs, labels, ["paper", "nominal"], name=names["paths"])
     figure(figs.ee_errors, runs, labels, "paper", name=names["errors_paper"])
     figure(figs.ee_errors, runs, labels, "nominal", name=names["errors_nominal"])
@@ -72,6 +68,17 @@ def _draw_figures(
     figure(figs.lyapunov, runs, labels, ["paper", "nominal"], name=names["lyapunov"])
     figure(figs.chattering_bars, runs, labels, SCENARIOS, name=names["chattering"],
            window=CHATTER_WINDOW)  # fmt: skip
+
+
+def _draw_figures(
+    ex: Experiments, findings: Findings, names: dict[str, str], folder: Path
+) -> list[str]:
+    """Draw every figure of ``names`` (:func:`_figure_files`) into ``folder``, each copied
+    from the cache where its data, code and matplotlib are those of a figure drawn before;
+    return the names of those drawn anew."""
+    runs, labels = ex.runs, [lb for lb, _, _ in RUNS]
+    figure = FigureCache(folder)
+    _draw_run_figures(figure, runs, names)
     figure(figs.long_horizons, ex.long.rows, long_horizons.SCENARIOS, name=names["long_horizons"])
     figure(figs.robustness_map, ex.grid, labels, MAP_DISTURBANCES, MAP_COULOMBS,
            name=names["robustness"])  # fmt: skip
@@ -173,16 +180,26 @@ def build_report(
     out = Path(out)
     with_mujoco = mujoco_available()
     stage = Stages(stage_count(with_mujoco), progress)
-    ex = run_experiments(duration, stage, with_mujoco)
+    drawn: list[str] = []
+
+    def while_waiting(runs: Runs) -> None:
+        # This thread would wait for the workers: the step-halving runs and the figures of
+        # the paper's runs are made now (the figures into the cache, copied from it below),
+        # rather than after every worker is done, on one core.
+        claims.step_halving_ratios(runs)
+        with tempfile.TemporaryDirectory() as tmp:
+            early = FigureCache(Path(tmp), cached_only=True)
+            _draw_run_figures(early, runs, _figure_files(False))
+        drawn.extend(early.drawn)
+
+    ex = run_experiments(duration, stage, with_mujoco, while_waiting=while_waiting)
     stage("metrics and claims (with the step-halving runs)")
     findings = claims.judge(ex)
     names = _figure_files(findings.reversal is not None)
 
-    drawn: list[str] = []
-
     def draw(folder: Path) -> None:
         stage("figures")
-        drawn.extend(_draw_figures(ex, findings, names, folder))
+        drawn.extend(d for d in _draw_figures(ex, findings, names, folder) if d not in drawn)
 
     def finish() -> tuple[str, float]:
         stage("writing the derivation and reproduction reports")

@@ -18,6 +18,7 @@ from fivebar_smc.analysis.summary import summarize
 from ...errors import InputError
 from ...sim.run_setup import run_setup
 from ...sim.scenario import BUILTIN
+from ...storage.memo import memo
 from ..report_tables import CHATTER_WINDOW, fmt, window_max
 from .runs import SCENARIOS, Experiments, Runs, continuity_ratios
 
@@ -91,9 +92,21 @@ def _accuracy_claim(runs: Runs) -> Claim:
     )  # fmt: skip
 
 
+_RATIOS = memo("step-halving ratios by horizon", 4)
+
+
+def step_halving_ratios(runs: Runs) -> dict[str, float]:
+    """:func:`~.runs.continuity_ratios` at the horizon of ``runs``' proposed run on ``paper``,
+    run once a process (the report runs them while its workers still run)."""
+    horizon = float(runs[(P, PROPOSED)].t[-1])
+    if horizon not in _RATIOS:
+        _RATIOS[horizon] = continuity_ratios(horizon)
+    return dict(_RATIOS[horizon])
+
+
 def _continuity_claims(runs: Runs) -> list[Claim]:
     """The proposed control is continuous, the rivals' chatter: from the step-halving runs."""
-    ratios = continuity_ratios(runs[(P, PROPOSED)].t[-1])
+    ratios = step_halving_ratios(runs)
     rp, rs, rt = ratios[PROPOSED], ratios["RBFNN-SMC"], ratios["RBFNN-TSMC"]
     continuous = Claim(
         "The proposed method gives a continuous control signal",

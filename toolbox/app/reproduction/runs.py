@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import threading
 import warnings
+from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from functools import partial
@@ -299,7 +300,13 @@ def _start_background(pool: ThreadPoolExecutor, duration: float | None,
     }
 
 
-def run_experiments(duration: float | None, stage: Stages, with_mujoco: bool) -> Experiments:
+def run_experiments(
+    duration: float | None,
+    stage: Stages,
+    with_mujoco: bool,
+    *,
+    while_waiting: Callable[[Runs], None] | None = None,
+) -> Experiments:
     """Every run of the report, as the stages of :func:`stage_count` before its own three.
 
     Parameters
@@ -310,6 +317,9 @@ def run_experiments(duration: float | None, stage: Stages, with_mujoco: bool) ->
         The report's progress.
     with_mujoco : bool
         Whether to run the MuJoCo comparison (:func:`mujoco_available`).
+    while_waiting : callable(runs), optional
+        Called with :func:`run_all`'s runs once this thread has nothing left but to wait for
+        the background sections (the report draws their figures then).
     """
     with ThreadPoolExecutor(5) as background:
         # From the start, in a worker process on the other core: the other mechanisms
@@ -335,6 +345,8 @@ def run_experiments(duration: float | None, stage: Stages, with_mujoco: bool) ->
         # The derivation report's checks (cached) while the workers still run: this thread is
         # otherwise idle until they finish, and the report ends by writing that report.
         checks_entry()
+        if while_waiting is not None:
+            while_waiting(runs)
         sections = {name: future.result() for name, future in futures.items()}
     return Experiments(duration, functions, runs, mj_runs, grid, sweeps["IFOTSMC full-order"],
                        **sections, sweeps=sweeps, mujoco_recomputed=mj_made)  # fmt: skip
