@@ -294,14 +294,16 @@ def bench_paths(
     return out
 
 
-def _timed_runs(ctrl, sc, F, repeats: int, integration: Integration | None = None):
+def _timed_runs(ctrl, sc, repeats: int, integration: Integration | None = None):
     """End-to-end times (s) and rollout times (s) of ``repeats`` runs, after one that builds
-    (and compiles) the loop, and the last run's result."""
-    run_experiment(ctrl, sc, functions=F, integration=integration)  # build (and compile) first
+    (and compiles) the loop, and the last run's result: the call a user makes,
+    ``run_experiment(ctrl, sc)``, which after the first runs from its plan (a run given its
+    own ``functions`` is not planned)."""
+    run_experiment(ctrl, sc, integration=integration)  # build (and compile) first
     times, walls = [], []
     for _ in range(repeats):
         start = time.perf_counter()
-        r = run_experiment(ctrl, sc, functions=F, integration=integration)
+        r = run_experiment(ctrl, sc, integration=integration)
         times.append(time.perf_counter() - start)
         walls.append(r.wall_s)
     return times, walls, r
@@ -402,7 +404,7 @@ def _bench_paths(repeats: int, continuous_horizon: float, batch: int, progress: 
     repeats = max(1, int(repeats))
 
     def timed(backend: str):
-        times, walls, r = _timed_runs(ctrl, sc, F, repeats, Integration(backend=backend))
+        times, walls, r = _timed_runs(ctrl, sc, repeats, Integration(backend=backend))
         return statistics.median(times), min(times), statistics.median(walls), r
 
     compiled_s, compiled_min, compiled_roll, ref = timed("compiled")
@@ -474,8 +476,8 @@ def bench_robot(repeats: int = 11, *, progress: ProgressFn = no_progress) -> dic
         return _bench_robot(max(1, int(repeats)), progress)
 
 
-def _median_run(ctrl, sc, F, repeats: int):
-    times, _, r = _timed_runs(ctrl, sc, F, repeats)
+def _median_run(ctrl, sc, repeats: int):
+    times, _, r = _timed_runs(ctrl, sc, repeats)
     return statistics.median(times), r
 
 
@@ -484,7 +486,7 @@ def _bench_robot(repeats: int, progress: ProgressFn) -> dict:
     ctrl, base = make_controller("ifotsmc"), BUILTIN["paper"]
     n = len(ROBOT_RUNS) + 2
     progress(1, n, "continuous compiled run (the reference)")
-    continuous_s, _ = _median_run(ctrl, base, F, repeats)
+    continuous_s, _ = _median_run(ctrl, base, repeats)
     rows, lines = (
         [],
         [
@@ -495,7 +497,7 @@ def _bench_robot(repeats: int, progress: ProgressFn) -> dict:
     for i, (label, hw) in enumerate(ROBOT_RUNS, 2):
         progress(i, n, f"sampled-data run: {label}")
         sc = replace(base, **{"sampling": Sampling(control_rate_hz=1000), **hw})
-        med, r = _median_run(ctrl, sc, F, repeats)
+        med, r = _median_run(ctrl, sc, repeats)
         ratio = med / continuous_s
         rows.append({"run": label, "median_s": med, "rollout_s": r.wall_s, "ratio": ratio})
         lines.append(f"  sampled: {label:55s} {med * 1e3:7.2f} ms  x{ratio:.2f} "
@@ -728,7 +730,7 @@ def _bench_peers(repeats: int, batch: int, progress: ProgressFn) -> dict:
     progress(1, n, "ours: one run")
     F = load_functions()
     ctrl, sc = make_controller("ifotsmc"), BUILTIN["paper"]
-    ends, rolls, r = _timed_runs(ctrl, sc, F, repeats)
+    ends, rolls, r = _timed_runs(ctrl, sc, repeats)
     traj = run_setup(sc, F).trajectory
     single = {"x0": np.concatenate([r.theta[0], r.dtheta[0], ctrl.initial_state(2)]),
               "final": np.concatenate([r.theta[-1], r.dtheta[-1]]),
