@@ -96,6 +96,15 @@ def test_compiled_c_gives_the_virtual_machine_s_bits():
     assert np.array_equal(xs_k, xs_vm[:, ::5])
 
 
+def _refused(what: str):
+    """A stand-in for a build step that fails the test if it is called."""
+
+    def refuse(*args, **kwargs):
+        raise AssertionError(f"{what} was generated again")
+
+    return refuse
+
+
 @pytest.mark.skipif(c_compiler() is None, reason="needs a C compiler")
 def test_a_library_is_found_by_its_graphs_without_generating_its_c_again(monkeypatch, tmp_path):
     import shutil
@@ -110,12 +119,8 @@ def test_a_library_is_found_by_its_graphs_without_generating_its_c_again(monkeyp
     times = fixed.times(STEPS)
     first = compile_rollout(fixed.step, fixed.final, times)
     clear_caches()  # a new process: only the disk holds the library and its index
-
-    def refuse(*args, **kwargs):
-        raise AssertionError("the graphs' C was generated again")
-
     with monkeypatch.context() as m:
-        m.setattr(rollout, "_built_library", refuse)
+        m.setattr(rollout, "_built_library", _refused("the graphs' C"))
         # The same graph built anew (another Function object): found by its serialisation.
         again = compile_rollout(_pendulum().step, _pendulum().final, times)
     assert again.library == first.library and again.n_hoisted == first.n_hoisted
@@ -142,12 +147,8 @@ def test_lanes_are_found_by_their_graphs_without_generating_their_c_again(monkey
     times = fixed.times(STEPS)
     first = compile_lanes(fixed.step, fixed.final, times)
     clear_caches()
-
-    def refuse(*args, **kwargs):
-        raise AssertionError("the lanes' C was generated again")
-
     with monkeypatch.context() as m:
-        m.setattr(lanes, "lane_source", refuse)
+        m.setattr(lanes, "lane_source", _refused("the lanes' C"))
         again = compile_lanes(_pendulum().step, _pendulum().final, times)
     assert again.library == first.library and again.n_hoisted == first.n_hoisted
 
