@@ -261,3 +261,36 @@ def test_the_cached_studies_key_covers_every_module_their_numbers_come_from():
     need += [*(root / "toolbox" / "codegen" / "c").glob("*.c"), *(root / "analysis").glob("*.py")]
     kept = {p.resolve() for p in SIMULATION_SOURCES}
     assert need and not [p for p in need if p.resolve() not in kept]
+
+
+def test_the_background_sections_run_in_processes_even_on_one_core(monkeypatch):
+    # CasADi graphs may not be built from two threads at once: on one core, "one worker"
+    # would run the real-robot matrix and the tuned comparison in the report's own process.
+    from concurrent.futures import ThreadPoolExecutor
+
+    from fivebar_smc.toolbox.app import (
+        beyond_studies,
+        fair_comparison,
+        hardware_matrix,
+        long_horizons,
+    )
+    from fivebar_smc.toolbox.app.reproduction import runs
+
+    asked = {}
+
+    def stub(name):
+        def run(*args, workers=None, **kwargs):
+            asked[name] = workers
+
+        return run
+
+    monkeypatch.setattr("os.cpu_count", lambda: 1)
+    monkeypatch.setattr(hardware_matrix, "run_matrix", stub("robot"))
+    monkeypatch.setattr(fair_comparison, "run_comparison", stub("fair"))
+    monkeypatch.setattr(long_horizons, "run_section", stub("long"))
+    monkeypatch.setattr(beyond_studies, "run_studies", stub("beyond_studies"))
+    with ThreadPoolExecutor(4) as pool:
+        for future in runs._start_background(pool, 0.5, lambda *a: None).values():
+            future.result()
+    assert asked["robot"] >= 2 and asked["fair"] >= 2  # 1 would mean this process
+    assert asked["long"] >= 1 and asked["beyond_studies"] in (None, 1)  # 0 would mean this one

@@ -33,6 +33,7 @@ from ..laws import PAPER_LAWS
 from ..progress import ProgressFn, no_progress
 from ..report_tables import CHATTER_WINDOW
 from ..stage_cache import cached_result
+from ..workers import worker_count
 
 #: (label, controller, surface) of every run, in the report's order.
 RUNS = PAPER_LAWS
@@ -292,9 +293,16 @@ def _start_background(pool: ThreadPoolExecutor, duration: float | None,
     (the other mechanisms' section starts before); ``{Experiments field: future}``."""
     # A short report (the tests') runs the long horizons over 10 of its horizons.
     horizon = long_horizons.HORIZON_S if duration is None else 10 * duration
+    # Processes even on one core (where one worker would mean this process): CasADi graphs
+    # may not be built from two threads at once, and this process's main thread builds them.
+    procs = max(2, worker_count(4))  # one a core, at most 4, at least 2
     return {
-        "robot": pool.submit(hardware_matrix.run_matrix, duration, progress=progress),
-        "fair": pool.submit(fair_comparison.run_comparison, duration, progress=progress),
+        "robot": pool.submit(
+            hardware_matrix.run_matrix, duration, progress=progress, workers=procs
+        ),
+        "fair": pool.submit(
+            fair_comparison.run_comparison, duration, progress=progress, workers=procs
+        ),
         "long": pool.submit(long_horizons.run_section, horizon, progress=progress, workers=1),
         "beyond_studies": pool.submit(beyond_studies.run_studies, duration, progress=progress),
     }
