@@ -67,14 +67,15 @@ class _DescribedPlant:
         m = setup.mechanism
         values = dict(zip(m.parameter_names, setup.p_true, strict=True))
         self.mj = MujocoMechanism(parse_description(m.text, m.source), values, timestep=dt)
-        self._fk, self._p = setup.functions["fk"], setup.p_true
+        # Called every step: on buffers, not through casadi.DM (see BufferedCall).
+        self._fk, self._p = BufferedCall(setup.functions["fk"]), setup.p_true
 
     def measure(self) -> tuple[np.ndarray, np.ndarray]:
         q, dq = self.mj.state()
         return q[self.mj.active], dq[self.mj.active]
 
     def position(self, theta: np.ndarray) -> np.ndarray:
-        return np.array(self._fk(theta, self._p)[0]).ravel()[:2]
+        return self._fk(theta, self._p)[0][:2].copy()
 
 
 #: The MuJoCo model of each kind a mechanism names
@@ -107,7 +108,7 @@ def simulate_mujoco(
     plant = _PLANTS[setup.mechanism.implementation.mujoco](setup, dt)
     mj = plant.mj
     sc = sampled_controller(controller, setup.model(), setup.trajectory, n)
-    world = _environment(scenario, n)
+    world = BufferedCall(_environment(scenario, n))
     passive0 = np.array(functions["fk"](theta0, p)[1]).ravel()
     mj.set_active_state(theta0, np.asarray(dtheta0, float), passive0)
     z = controller.initial_state(n)
@@ -122,7 +123,7 @@ def simulate_mujoco(
     margin_of = BufferedCall(ca.Function("margin", [th], [ca.substitute(
         true_plant.margin(th), true_plant.parameters, ca.DM(true_plant.values))]))  # fmt: skip
     # Called once a step each: on buffers, not through casadi.DM (see BufferedCall).
-    law_u, law_rates, world = BufferedCall(sc.u), BufferedCall(sc.rates), BufferedCall(world)
+    law_u, law_rates = BufferedCall(sc.u), BufferedCall(sc.rates)
     start = time.perf_counter()
     with routed_warnings():  # instability is detected below, not logged to a file
         for k, t in enumerate(times):
