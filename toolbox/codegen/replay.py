@@ -83,15 +83,14 @@ def replay(
             continue
         operands = [] if op in (ca.OP_INPUT, ca.OP_CONST) else [work[j] for j in i]
         value = rewrite(k, op, operands) if rewrite else None
-        if value is not None:
-            pass
-        elif op == ca.OP_INPUT:
-            value = inputs[i[0]].nz[i[1]]
-        elif op == ca.OP_CONST:
-            value = ca.SX(fn.instruction_constant(k))
-        else:
-            value = (ca.SX.unary(op, operands[0]) if len(i) == 1
-                     else ca.SX.binary(op, operands[0], operands[1]))  # fmt: skip
+        if value is None:
+            if op == ca.OP_INPUT:
+                value = inputs[i[0]].nz[i[1]]
+            elif op == ca.OP_CONST:
+                value = ca.SX(fn.instruction_constant(k))
+            else:
+                value = (ca.SX.unary(op, operands[0]) if len(i) == 1
+                         else ca.SX.binary(op, operands[0], operands[1]))  # fmt: skip
         work[o[0]] = value
         if k in keep:
             kept[k] = value
