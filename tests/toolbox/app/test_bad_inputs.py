@@ -102,9 +102,12 @@ def _check(capsys, argv, code, pattern, tmp_path):
     except SystemExit as exc:
         got = exc.code
     out, err = capsys.readouterr()
-    # Warnings and progress lines (`simulate [1/2] ...`) are not the error line.
+    # Warnings and progress lines (`simulate [1/2] ...`, and the notice of a first run still
+    # going after SLOW_RUN_S, which a loaded machine reaches before a path check refuses) are
+    # not the error line.
     lines = [x for x in err.strip().splitlines()
-             if ": warning:" not in x and not re.match(r"^\w+ \[\d+/\d+\] ", x)]  # fmt: skip
+             if ": warning:" not in x and not re.match(r"^\w+ \[\d+/\d+\] ", x)
+             and not re.match(r"^\w+: .*: still going after \d", x)]  # fmt: skip
     assert got == code, err
     assert out == ""
     assert "Traceback" not in err
