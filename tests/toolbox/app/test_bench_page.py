@@ -3,6 +3,10 @@ and a page without the markers is refused before any bench runs."""
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
+
 import pytest
 from cli_runs import run
 
@@ -90,6 +94,39 @@ def test_a_page_without_the_target_s_markers_is_refused_before_the_bench_runs(
     assert stub_bench == []  # refused before any computation
     assert page.read_text() == text  # the user's file is untouched
     assert out == ""
+
+
+REFUSAL_PROBE = """
+import contextlib, io, json, sys
+from fivebar_smc.toolbox.app.cli import main
+err = io.StringIO()
+with contextlib.redirect_stderr(err):
+    try:
+        code = main(["bench", "cli", "--page", sys.argv[1]])
+    except SystemExit as exc:
+        code = exc.code
+print(json.dumps({"code": code, "err": err.getvalue(), "loaded": sorted(sys.modules)}))
+"""
+
+
+def test_a_bad_page_is_refused_before_the_bench_s_modules_load(tmp_path):
+    # The refusal costs what reading a page costs: none of the bench's own modules (CasADi,
+    # the experiment, the peers) load first. They took 2.3 s before the page was read.
+    page = tmp_path / "dup.md"
+    text = "<!-- bench cli: start -->\n<!-- bench cli: end -->\n" * 2
+    page.write_text(text)
+    out = subprocess.run([sys.executable, "-c", REFUSAL_PROBE, str(page)], capture_output=True,
+                         text=True, timeout=600, check=True)  # fmt: skip
+    record = json.loads(out.stdout.strip().splitlines()[-1])
+    assert record["code"] == 2 and "found 2 and 2" in record["err"]
+    heavy = {
+        "casadi",
+        "numpy",
+        "fivebar_smc.toolbox.app.bench",
+        "fivebar_smc.toolbox.app.command_bench",
+    }
+    assert not heavy & set(record["loaded"]), sorted(heavy & set(record["loaded"]))
+    assert page.read_text() == text
 
 
 def test_a_missing_page_is_refused(capsys, tmp_path, stub_bench):

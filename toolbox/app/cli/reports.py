@@ -46,15 +46,15 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    if args.page:  # its markers checked first: a bad page costs neither a bench nor its imports
+        from ..bench_page import read_page
+
+        read_page(Path(args.page), args.target)
     from ..bench import bench_derivation, bench_paths, bench_peers, bench_robot, bench_simulation
     from ..call_trace import bench_layout
     from ..progress import stderr_progress
     from . import main
 
-    if args.page:  # its markers checked before a bench runs: a bad page costs no minutes
-        from ..bench_page import read_page
-
-        read_page(Path(args.page), args.target)
     if args.target == "layout":  # a count, not a timing: no repeats, no progress
         figures = bench_layout(main)
     elif args.target == "mechanisms":
