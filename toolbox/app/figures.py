@@ -432,7 +432,7 @@ def long_horizons(rows: dict, scenarios: tuple[str, ...], path: Path) -> Figure:
                 ax[i, j].plot(row["series"]["t"], x, lw=1.2 if printed else 1, label=label,
                               ls="-" if printed else "--", color=colour[(law, remedy)])  # fmt: skip
             limits = _log_limits(series)
-            ax[i, j].set(title=f"{title}, `{sc}`", xlabel="t (s)", ylabel=title, yscale="log")
+            ax[i, j].set(title=f"{title}, {sc}", xlabel="t (s)", ylabel=title, yscale="log")
             if limits is not None:
                 ax[i, j].set_ylim(*limits)
             ax[i, j].legend(fontsize=6)
