@@ -217,7 +217,10 @@ def cached_entry(name: str, key: str) -> Path | None:
         Hash of the inputs.
     """
     entry = _entry_path(name, key)
-    return entry if _loadable(entry, key) else None
+    if not _loadable(entry, key):
+        return None
+    mark_used(entry)
+    return entry
 
 
 def is_cached(name: str, key: str) -> bool:
@@ -253,11 +256,21 @@ def cached_build(
     """
     entry = _entry_path(name, key)
     if not force and _loadable(entry, key):
+        mark_used(entry)
         return entry, False
     with _building(entry):
         if not force and _loadable(entry, key):  # built by another process while this waited
+            mark_used(entry)
             return entry, False
         return _build_and_publish(entry, name, key, build, force)
+
+
+def mark_used(entry: Path) -> None:
+    """Set the entry's folder time to now: its last use, what
+    :func:`~fivebar_smc.toolbox.storage.cache_usage.prune` keeps recent entries by (one system
+    call; a cache on a read-only disk keeps its times)."""
+    with contextlib.suppress(OSError):
+        os.utime(entry)
 
 
 #: The entries this thread is building (:func:`_building`): a build that asks for its own

@@ -21,12 +21,12 @@ from pathlib import Path
 
 from ...errors import FivebarError
 from ...storage.atomic import check_output_folder
-from . import analysis, derivation, reports, simulation, studies
+from . import analysis, cache, derivation, reports, simulation, studies
 from .arguments import _join_signed_values, _list_in_order, _Parser
 
 #: The commands in the order ``--help`` lists them: the user's workflow.
 COMMANDS = ("derive", "report", "dynamics", "simulate", "analyze", "sweep", "tune", "export",
-            "bench")  # fmt: skip
+            "bench", "cache")  # fmt: skip
 
 
 #: The first line of ``fivebar-smc --help`` under its usage.
@@ -35,7 +35,7 @@ DESCRIPTION = "Sliding-mode control toolbox for the five-bar parallel manipulato
 #: The family of commands each command belongs to (the module that defines its options).
 FAMILIES = {"derive": derivation, "dynamics": derivation, "export": derivation,
             "simulate": simulation, "analyze": analysis, "sweep": studies, "tune": studies,
-            "report": reports, "bench": reports}  # fmt: skip
+            "report": reports, "bench": reports, "cache": cache}  # fmt: skip
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -58,7 +58,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     if command in FAMILIES:
         FAMILIES[command].add_parsers(sub)
         return parser
-    for family in (derivation, simulation, analysis, studies, reports):
+    for family in (derivation, simulation, analysis, studies, reports, cache):
         family.add_parsers(sub)
     _list_in_order(sub, COMMANDS)
     return parser

@@ -1,0 +1,73 @@
+"""``cache``: what the build cache holds, and removing the entries not used for a while."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+from .arguments import _add_json
+
+#: Each command's line in ``fivebar-smc --help`` (listed there without building its options).
+HELP = {"cache": "the build cache: its size by kind; --prune DAYS drops entries unused that long"}
+
+
+def _days(text: str) -> float:
+    """``--prune DAYS``: a number of days >= 0."""
+    try:
+        days = float(text)
+    except ValueError:
+        days = math.nan
+    if not 0 <= days < math.inf:
+        raise argparse.ArgumentTypeError(f"{text!r}: needs a number of days >= 0 (e.g. 30)")
+    return days
+
+
+def _cmd_cache(args: argparse.Namespace) -> int:
+    from ...storage.cache import cache_root
+    from ...storage.cache_usage import cache_entries, prune, summary_lines
+
+    root = cache_root()
+    if args.prune is None:
+        entries = cache_entries(root)
+        if args.json:
+            print(json.dumps({"root": str(root), "entries": len(entries),
+                              "bytes": sum(e.size_bytes for e in entries),
+                              "by_kind": _by_kind(entries)}))  # fmt: skip
+        else:
+            print("\n".join(summary_lines(entries, root)))
+        return 0
+    gone = prune(args.prune, root=root, dry_run=args.dry_run)
+    freed = sum(e.size_bytes for e in gone)
+    if args.json:
+        print(json.dumps({"root": str(root), "dry_run": args.dry_run, "unused_days": args.prune,
+                          "removed": [e.path.name for e in gone], "bytes": freed}))  # fmt: skip
+    else:
+        what = "would remove" if args.dry_run else "removed"
+        print(f"{what} {len(gone)} entries unused for {args.prune:g} days ({freed / 1e6:.1f} MB) "
+              f"from {root}; each is built again, from the same inputs, when next needed")  # fmt: skip
+    return 0
+
+
+def _by_kind(entries) -> dict[str, dict[str, int]]:
+    out: dict[str, dict[str, int]] = {}
+    for e in entries:
+        row = out.setdefault(e.kind, {"entries": 0, "bytes": 0})
+        row["entries"] += 1
+        row["bytes"] += e.size_bytes
+    return out
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    """Define ``cache`` on the subcommands ``sub``."""
+    p = sub.add_parser("cache", help=HELP["cache"],
+                       description="The build cache ($FIVEBAR_SMC_CACHE, else "
+                                   "$XDG_CACHE_HOME/fivebar-smc, else ~/.cache/fivebar-smc) keeps "
+                                   "every compiled loop, run plan and study result, keyed by its "
+                                   "inputs. Only folders the cache published are counted or removed.")  # fmt: skip
+    p.add_argument("--prune", type=_days, metavar="DAYS", default=None,
+                   help="remove the entries not used in the last DAYS days (0: every entry)")  # fmt: skip
+    p.add_argument("--dry-run", action="store_true",
+                   help="with --prune: list what would go, remove nothing")  # fmt: skip
+    _add_json(p)
+    p.set_defaults(run=_cmd_cache, writes=())
