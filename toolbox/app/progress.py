@@ -8,11 +8,9 @@ output stays one object.
 
 from __future__ import annotations
 
-import contextlib
 import sys
-import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 
 #: ``(k, n, what)``: stage ``k`` of ``n`` starts, described by ``what``.
 ProgressFn = Callable[[int, int, str], None]
@@ -41,20 +39,3 @@ def stderr_progress(command: str, quiet: bool = False) -> ProgressFn:
 
 def no_progress(k: int, n: int, what: str) -> None:
     """The default ``progress``: say nothing."""
-
-
-@contextlib.contextmanager
-def said_if_slow(line: str, after_s: float) -> Iterator[None]:
-    """Write ``line`` to stderr once, if the block is still running after ``after_s`` s.
-
-    For a step that is quick when its build is cached and long when it is not (a first run
-    of a new description derives and compiles its code), where the command cannot tell
-    beforehand which it will be: a silent minute reads as a hang.
-    """
-    timer = threading.Timer(after_s, lambda: (sys.stderr.write(line + "\n"), sys.stderr.flush()))
-    timer.daemon = True
-    timer.start()
-    try:
-        yield
-    finally:
-        timer.cancel()

@@ -7,6 +7,8 @@ import contextlib
 import json
 import sys
 import textwrap
+import threading
+from collections.abc import Iterator
 from pathlib import Path
 
 from .arguments import (
@@ -176,10 +178,27 @@ def _silent(k: int, n: int, what: str) -> None:
 SLOW_RUN_S = 5.0
 
 
+@contextlib.contextmanager
+def said_if_slow(line: str, after_s: float) -> Iterator[None]:
+    """Write ``line`` to stderr once, if the block is still running after ``after_s`` s.
+
+    For a step that is quick when its build is cached and long when it is not (a first run
+    of a new description derives and compiles its code), where the command cannot tell
+    beforehand which it will be: a silent minute reads as a hang.
+    """
+    timer = threading.Timer(after_s, lambda: (sys.stderr.write(line + "\n"), sys.stderr.flush()))
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from ...errors import InputError
     from ...sim.experiment import run_experiment
-    from ..progress import said_if_slow, stderr_progress
+    from ..progress import stderr_progress
 
     if args.list_params:
         if not args.controller:
