@@ -3,6 +3,7 @@ sympy cost up to a second each to import. Every case runs the command in a new p
 (warm: once before, in another) and lists the heavy modules it loaded."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -86,3 +87,28 @@ def test_the_command_list_is_the_full_parsers_and_builds_none_of_the_options(mon
     assert record["help"] == build_parser().format_help()
     heavy = {"numpy", "casadi", "importlib.metadata", *HEAVY}
     assert not heavy & set(record["loaded"]), sorted(heavy & set(record["loaded"]))
+
+
+BLAS_PROBE = """
+import json, os, sys
+sys.argv = ["fivebar-smc", "--help"]
+from fivebar_smc.toolbox.app.cli import main
+try:
+    main()
+except SystemExit:
+    pass
+print(json.dumps({"threads": os.environ.get("OPENBLAS_NUM_THREADS"), "numpy": "numpy" in sys.modules}))
+"""
+
+
+@pytest.mark.parametrize("given, expected", [(None, "1"), ("2", "2")])
+def test_the_program_runs_blas_on_one_thread_unless_the_user_chose(monkeypatch, given, expected):
+    # NumPy's OpenBLAS threads would only spin beside the commands' own compiled code; a
+    # value the user set is theirs.
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    if given is not None:
+        env["OPENBLAS_NUM_THREADS"] = given
+    out = subprocess.run([sys.executable, "-c", BLAS_PROBE], capture_output=True, text=True,
+                         timeout=600, check=True, env=env)  # fmt: skip
+    record = json.loads(out.stdout.strip().splitlines()[-1])
+    assert record == {"threads": expected, "numpy": False}

@@ -121,6 +121,17 @@ def _run(args: argparse.Namespace) -> int:
         return 1
 
 
+def _one_blas_thread() -> None:
+    """As a program, before NumPy loads: OpenBLAS on one thread, unless the user set it.
+
+    The commands compute in compiled code and in threads of their own; NumPy's BLAS has no
+    work worth a thread, yet its idle threads spin on the other cores once started (0.11 s of
+    CPU in a warm 0.33 s ``simulate``, for no time gained). Worker processes inherit it.
+    """
+    if "numpy" not in sys.modules:
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit code.
 
@@ -135,6 +146,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         0 done, 1 a failed computation, 2 bad input, 130 interrupted (DESIGN §9). argparse's
         own errors and ``--help`` exit by ``SystemExit`` (2 and 0).
     """
+    if argv is None:
+        _one_blas_thread()
     if argv is None and hasattr(signal, "SIGPIPE"):
         # As a command in a pipe (`... | head`): end quietly when the reader stops reading.
         signal.signal(signal.SIGPIPE, signal.SIG_DFL)
