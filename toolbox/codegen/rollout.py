@@ -554,9 +554,72 @@ def thread_map(fn: ca.Function, n: int, threads: int | None = None) -> ca.Functi
     return _MAPPED[key]
 
 
+#: The blocks of :func:`accumulated`: 1, 10, 100 ... steps, CasADi's ``mapaccum`` default.
+TOWER_BASE = 10
+
+
+def _chained(step: ca.Function, chain: list[ca.Function], name: str) -> ca.Function:
+    """The functions of ``chain`` called one after the other, each from the carried state
+    (first input and output; the last column of a block's) the one before left: CasADi's
+    own chaining of a ``mapaccum``, the other inputs and the outputs side by side."""
+    arg = step.mx_in()
+    inputs, outputs = (
+        [[arg[0]]] + [[] for _ in range(step.n_in() - 1)],
+        [[] for _ in range(step.n_out())],
+    )
+    width = step.size2_in(0)
+    for f in chain:
+        for i in range(1, step.n_in()):
+            arg[i] = ca.MX.sym(f"{step.name_in(i)}_{i}", f.sparsity_in(i))
+            inputs[i].append(arg[i])
+        res = f.call(arg)
+        for i, r in enumerate(res):
+            outputs[i].append(r)
+        arg[0] = res[0][:, f.size2_out(0) - width :] if f.size2_out(0) > width else res[0]
+    return ca.Function(name, [ca.horzcat(*v) for v in inputs], [ca.horzcat(*v) for v in outputs],
+                       step.name_in(), step.name_out())  # fmt: skip
+
+
+def accumulated(step: ca.Function, steps: int, name: str) -> ca.Function:
+    """``step`` repeated ``steps`` times, its first input and output the carried state:
+    ``step.mapaccum(name, steps)``, the same calls in the same order (the same bits).
+
+    CasADi builds blocks of 10, 100, ... steps and chains as many of each as the digits of
+    ``steps`` say, but it also builds the block one size up, which it never calls: at 10,000
+    steps a block of 100,000, 0.46 of the 0.49 s the whole takes (11.5 s at 100,000 steps,
+    against 0.58 s here).
+
+    Parameters
+    ----------
+    step : casadi.Function
+        ``(x, ...) -> (x_next, ...)``.
+    steps : int
+        How many times (>= 1).
+    name : str
+        The function's name.
+
+    Returns
+    -------
+    casadi.Function
+        Inputs ``x0`` and the others side by side (``steps`` columns of each); outputs the
+        ``steps`` states after each step and the others side by side.
+    """
+    if steps < 1:
+        raise InputError(f"accumulated: steps={steps!r}; allowed a whole number >= 1")
+    chain, block, left = [], step, steps
+    while True:
+        left, r = divmod(left, TOWER_BASE)
+        chain += [block] * r
+        if left == 0:
+            break
+        block = _chained(step, [block] * TOWER_BASE, f"{block.name()}_acc{TOWER_BASE}")
+    return _chained(step, chain, name)
+
+
 def fixed_step_rollout(step: ca.Function, final: ca.Function, times: np.ndarray) -> ca.Function:
     """``(x0, p, ref, ref_end) -> (x, y)``: ``step`` ``(x, t, p, r) -> (x_next, y)`` accumulated
-    over the samples ``times`` (a ``mapaccum`` of its :func:`~.passes.lowered` form), and
+    over the samples ``times`` (:func:`accumulated`: a ``mapaccum`` of its
+    :func:`~.passes.lowered` form), and
     ``final`` ``(t, x, p, r) -> y`` at the last.
 
     The compiled rollout's C driver makes the same calls on the same numbers."""
@@ -566,7 +629,7 @@ def fixed_step_rollout(step: ca.Function, final: ca.Function, times: np.ndarray)
         ca.MX.sym("ref", step.numel_in(3), steps),
         ca.MX.sym("ref_end", final.numel_in(3)),
     )
-    roll = lowered(step).step.mapaccum("rollout", steps, [0], [0])
+    roll = accumulated(lowered(step).step, steps, "rollout")
     xs, ys = roll(x0, ca.DM(times[:-1]).T, ca.repmat(p, 1, steps), ref)
     ys = ca.horzcat(ys, final(times[-1], xs[:, -1], p, ref_end))
     return ca.Function("rollout", [x0, p, ref, ref_end], [ca.horzcat(x0, xs), ys],

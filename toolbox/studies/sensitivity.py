@@ -24,6 +24,7 @@ import numpy as np
 from fivebar_smc.analysis.objectives import after_transient
 
 from ..codegen.passes import lowered
+from ..codegen.rollout import accumulated
 from ..controllers import Controller
 from ..controllers.gains import gain_values, search_space
 from ..sim.experiment import batch_inputs, scenario_loop
@@ -129,7 +130,7 @@ def surrogate_function(
     acc = ca.Function("surrogate_step", [ca.vertcat(x, J), ca.vertcat(t, w), p, r],
                       [ca.vertcat(x_next, J + term)])  # fmt: skip
     steps = len(times) - 1
-    scan = acc.mapaccum("surrogate", steps)
+    scan = accumulated(acc, steps, "surrogate")
     g = ca.MX.sym("g", len(names))
     p_mx = ca.vertcat(ca.DM(ps[: loop.gain_slice.start, 0]), g)
     ref, ref_end = inputs.args
