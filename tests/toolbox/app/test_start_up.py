@@ -44,8 +44,19 @@ RUN = ["simulate", "--controller", "ifotsmc", "--scenario", "paper", "--duration
         ([*RUN, "--out", "run"], {"matplotlib"}),  # the figure
         (["analyze", "saved.csv", "--json"], set()),
         (["derive", "--help"], set()),
+        # Not planned: the mechanism's description is parsed (sympy); the histograms'
+        # matplotlib only with --out.
+        (["sweep", "--controller", "smc", "--samples", "4", "--quiet", "--json"], {"sympy"}),
     ],
-    ids=["help", "simulate-help", "simulate-warm", "simulate-out", "analyze", "derive-help"],
+    ids=[
+        "help",
+        "simulate-help",
+        "simulate-warm",
+        "simulate-out",
+        "analyze",
+        "derive-help",
+        "sweep-json",
+    ],
 )
 def test_a_command_loads_only_the_libraries_it_uses(tmp_path, args, allowed):
     code, _ = _loaded([*RUN, "--json"], tmp_path)  # warms the run's plan in this cache

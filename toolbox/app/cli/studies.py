@@ -43,7 +43,6 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from ...errors import InputError
     from ...sim.scenario import load_scenario
     from ...studies.sweep import METRICS, run_sweep, sweep_for_width
-    from ..sweep_output import write_sweep
 
     if args.ci_metric not in METRICS:
         raise InputError(f"--ci-metric {args.ci_metric!r}: allowed {', '.join(METRICS)}")
@@ -66,6 +65,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if chosen:
         result.provenance["samples_chosen"] = chosen
     if args.out:
+        from ..sweep_output import write_sweep  # matplotlib (the histograms): only to write them
+
         write_sweep(result, Path(args.out))
     out = {"samples": result.samples, "seed": result.seed, "wall_s": result.wall_s,
            "sims_per_s": result.samples / result.wall_s, "metrics": result.summary()}  # fmt: skip
