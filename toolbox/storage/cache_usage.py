@@ -17,6 +17,7 @@ last hit.
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
 import stat
@@ -85,7 +86,7 @@ def cache_entries(root: Path | None = None) -> list[CacheEntry]:
     root = cache_root() if root is None else Path(root)
     if not root.is_dir():
         return []
-    uid = root.lstat().st_uid
+    uid = os.geteuid()  # another user's folder in this cache is not this user's to count or remove
     found = (_own_entry(p, uid) for p in root.iterdir())
     return sorted((e for e in found if e is not None), key=lambda e: (e.last_used, e.path.name))
 

@@ -143,3 +143,10 @@ def test_the_command_refuses_a_bad_number_of_days_in_one_line(root, capsys, valu
     [line] = err.strip().splitlines()
     assert repr(value) in line and "days >= 0" in line
     assert entry.exists()
+
+
+def test_a_dry_run_without_prune_is_refused(root, capsys):
+    entry = _build("rollout", KEY_A, age_days=40)
+    code, out, err = run(capsys, "cache", "--dry-run")
+    assert code == 2 and out == "" and "--prune" in err and len(err.strip().splitlines()) == 1
+    assert entry.exists()

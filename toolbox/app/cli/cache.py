@@ -24,9 +24,12 @@ def _days(text: str) -> float:
 
 
 def _cmd_cache(args: argparse.Namespace) -> int:
+    from ...errors import InputError
     from ...storage.cache import cache_root
     from ...storage.cache_usage import cache_entries, prune, summary_lines
 
+    if args.dry_run and args.prune is None:
+        raise InputError("--dry-run lists what --prune DAYS would remove: give --prune")
     root = cache_root()
     if args.prune is None:
         entries = cache_entries(root)
