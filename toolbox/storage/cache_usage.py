@@ -74,6 +74,22 @@ def _own_entry(folder: Path, uid: int) -> CacheEntry | None:
     return CacheEntry(folder, match["kind"], size, st.st_mtime)
 
 
+def _folder(root: Path | None) -> Path:
+    """The cache's folder (default :func:`~.cache.cache_root`), which may not exist yet.
+
+    Raises
+    ------
+    InputError
+        It is something other than a folder.
+    """
+    root = cache_root() if root is None else Path(root)
+    if os.path.lexists(root) and not root.is_dir():
+        raise InputError(
+            f"cache folder {str(root)!r} is not a folder (set FIVEBAR_SMC_CACHE to one)"
+        )
+    return root
+
+
 def cache_entries(root: Path | None = None) -> list[CacheEntry]:
     """The cache's own entries (see the module's docstring), the least recently used first.
 
@@ -82,8 +98,13 @@ def cache_entries(root: Path | None = None) -> list[CacheEntry]:
     root : Path, optional
         The cache's folder (default :func:`~.cache.cache_root`); one that does not exist holds
         no entries.
+
+    Raises
+    ------
+    InputError
+        ``root`` is something other than a folder.
     """
-    root = cache_root() if root is None else Path(root)
+    root = _folder(root)
     if not root.is_dir():
         return []
     uid = os.geteuid()  # another user's folder in this cache is not this user's to count or remove
@@ -132,11 +153,11 @@ def prune(
     Raises
     ------
     InputError
-        ``unused_days`` not a number >= 0, or a cache folder that another user could have
-        written (nothing is removed from it).
+        ``unused_days`` not a number >= 0, a cache "folder" that is not one, or one that
+        another user could have written (nothing is removed from it).
     """
     days = check_days(unused_days)
-    root = cache_root() if root is None else Path(root)
+    root = _folder(root)
     if root.is_dir() and (why := untrusted_reason(root, contents=False)) is not None:
         raise InputError(f"cache folder not pruned: {why}")
     cutoff = (time.time() if now is None else now) - days * DAY_S

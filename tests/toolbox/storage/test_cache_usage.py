@@ -150,3 +150,13 @@ def test_a_dry_run_without_prune_is_refused(root, capsys):
     code, out, err = run(capsys, "cache", "--dry-run")
     assert code == 2 and out == "" and "--prune" in err and len(err.strip().splitlines()) == 1
     assert entry.exists()
+
+
+def test_a_cache_path_that_is_a_file_is_refused_and_kept(tmp_path, monkeypatch, capsys):
+    path = tmp_path / "cache"
+    path.write_text("my file")
+    monkeypatch.setenv("FIVEBAR_SMC_CACHE", str(path))
+    for argv in (["cache"], ["cache", "--prune", "0"]):
+        code, out, err = run(capsys, *argv)
+        assert code == 2 and out == "" and "is not a folder" in err
+    assert path.read_text() == "my file"
