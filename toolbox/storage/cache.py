@@ -20,6 +20,7 @@ corruption; the permissions, tampering.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import hashlib
 import json
@@ -114,15 +115,27 @@ def untrusted_reason(path: Path, contents: bool = True, ancestors: bool = False)
 
 
 def _private_fallback(root: Path, why: str, category: type[Warning]) -> Path:
-    """This process's private temporary cache folder in place of ``root``, with one warning."""
+    """This process's private temporary cache folder in place of ``root``, with one warning;
+    removed when the process exits (its builds were for this process alone)."""
     if str(root) not in _FALLBACK:
-        _FALLBACK[str(root)] = Path(tempfile.mkdtemp(prefix="fivebar-smc-cache-"))
+        folder = Path(tempfile.mkdtemp(prefix="fivebar-smc-cache-"))
+        atexit.register(shutil.rmtree, folder, ignore_errors=True)
+        _FALLBACK[str(root)] = folder
     if (str(root), why) not in _WARNED:
         _WARNED[(str(root), why)] = True
         warnings.warn(f"{why}; using {str(_FALLBACK[str(root)])!r} for this process (set "
                       "FIVEBAR_SMC_CACHE to a folder of your own to keep builds)", category,
                       stacklevel=4)  # fmt: skip
     return _FALLBACK[str(root)]
+
+
+def file_in_the_way(path: Path) -> Path | None:
+    """The first of ``path`` and the folders above it that exists, if it is not a folder (a
+    file where the cache, or a folder above it, would be); else None."""
+    for candidate in (path, *path.absolute().parents):
+        if os.path.lexists(candidate):
+            return None if candidate.is_dir() else candidate
+    return None
 
 
 def usable_cache_root() -> Path:
@@ -138,7 +151,14 @@ def usable_cache_root() -> Path:
     except OSError:
         writable = False
     if not writable:
-        return _private_fallback(root, f"cache folder {str(root)!r} cannot be written",
+        blocked = file_in_the_way(root)
+        if blocked is None:
+            why = "cannot be written"
+        elif blocked == root:
+            why = "is not a folder"
+        else:
+            why = f"cannot be made ({str(blocked)!r} is a file)"
+        return _private_fallback(root, f"cache folder {str(root)!r} {why}",
                                  CacheFallbackWarning)  # fmt: skip
     why = untrusted_reason(root, contents=False, ancestors=True)
     if why is not None and root.is_symlink():

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import InputError
-from .cache import MANIFEST, cache_root, untrusted_reason
+from .cache import MANIFEST, cache_root, file_in_the_way, untrusted_reason
 
 #: An entry's folder name: what it holds, a dash and its key.
 ENTRY_NAME = re.compile(r"(?P<kind>.+)-(?P<key>[0-9a-f]{20})")
@@ -83,10 +83,14 @@ def _folder(root: Path | None) -> Path:
         It is something other than a folder.
     """
     root = cache_root() if root is None else Path(root)
-    if os.path.lexists(root) and not root.is_dir():
+    blocked = file_in_the_way(root)
+    if blocked == root:
         raise InputError(
             f"cache folder {str(root)!r} is not a folder (set FIVEBAR_SMC_CACHE to one)"
         )
+    if blocked is not None:
+        raise InputError(f"cache folder {str(root)!r} cannot exist: {str(blocked)!r} is a file "
+                         "(set FIVEBAR_SMC_CACHE to a folder)")  # fmt: skip
     return root
 
 
@@ -156,7 +160,7 @@ def prune(
         ``unused_days`` not a number >= 0, a cache "folder" that is not one, or one that
         another user could have written (nothing is removed from it).
     """
-    days = check_days(unused_days)
+    days = check_days(unused_days) + 0.0  # -0 is 0
     root = _folder(root)
     if root.is_dir() and (why := untrusted_reason(root, contents=False)) is not None:
         raise InputError(f"cache folder not pruned: {why}")
@@ -191,7 +195,7 @@ def summary_lines(entries: list[CacheEntry], root: Path, *, now: float | None = 
     """
     now = time.time() if now is None else now
     total = sum(e.size_bytes for e in entries)
-    lines = [f"cache {root}: {len(entries)} entries, {_size(total)}"]
+    lines = [f"cache {root}: {len(entries)} entries, {size_text(total)}"]
     kinds: dict[str, list[CacheEntry]] = {}
     for e in entries:
         kinds.setdefault(e.kind, []).append(e)
@@ -199,12 +203,13 @@ def summary_lines(entries: list[CacheEntry], root: Path, *, now: float | None = 
     for kind, group in sorted(kinds.items(), key=lambda kv: -sum(e.size_bytes for e in kv[1])):
         days = (now - min(e.last_used for e in group)) / DAY_S
         count = f"{len(group)} {'entry' if len(group) == 1 else 'entries'}"
-        lines.append(f"  {kind:{width}s} {count:>13s} {_size(sum(e.size_bytes for e in group)):>9s}"
+        lines.append(f"  {kind:{width}s} {count:>13s} {size_text(sum(e.size_bytes for e in group)):>9s}"
                      f"   least recently used {days:.1f} days ago")  # fmt: skip
     return lines
 
 
-def _size(n: int) -> str:
+def size_text(n: int) -> str:
+    """``n`` bytes in B, kB, MB or GB (powers of 1000), as the listing prints them."""
     for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
         if n >= scale:
             return f"{n / scale:.1f} {unit}"

@@ -185,7 +185,7 @@ def test_an_unwritable_cache_falls_back_and_says_so(capsys, tmp_path, monkeypatc
     from fivebar_smc.toolbox.storage.cache import CacheFallbackWarning
 
     clear_caches()
-    with pytest.warns(CacheFallbackWarning, match="cannot be written; using"):
+    with pytest.warns(CacheFallbackWarning, match="cannot be made .*is a file\\); using"):
         assert main(["dynamics", "--theta", T, "--json"]) == 0
     assert capsys.readouterr().err == ""
     clear_caches()

@@ -130,8 +130,15 @@ def test_the_command_reports_the_cache_and_prunes_it(root, capsys):
         f"rollout-{KEY_C}",
     ]
     assert len(cache_entries(root)) == 3
+    code, out, _ = run(capsys, "cache", "--prune", "30", "--dry-run")
+    listed, summary = out.strip().splitlines()[:-1], out.strip().splitlines()[-1]
+    assert code == 0 and sorted(line.split()[0] for line in listed) == [
+        f"rollout-{KEY_A}",
+        f"rollout-{KEY_C}",
+    ]
+    assert summary.startswith("would remove the entries unused for 30 days: 2 (")
     code, out, _ = run(capsys, "cache", "--prune", "30")
-    assert code == 0 and out.startswith("removed 2 entries unused for 30 days")
+    assert code == 0 and out.startswith("removed the entries unused for 30 days: 2 (")
     assert {p.name for p in root.iterdir()} == kept | {f"tuning-{KEY_B}"}
 
 
@@ -160,3 +167,32 @@ def test_a_cache_path_that_is_a_file_is_refused_and_kept(tmp_path, monkeypatch, 
         code, out, err = run(capsys, *argv)
         assert code == 2 and out == "" and "is not a folder" in err
     assert path.read_text() == "my file"
+
+
+def test_a_cache_below_a_file_is_refused_and_a_fallback_cache_goes_with_its_process(tmp_path):
+    # A cache that cannot exist (a file stands above it): the command says so; a run falls
+    # back to a private temporary folder, names the file in its warning, and removes the
+    # folder when it exits.
+    import subprocess
+    import sys
+
+    (tmp_path / "afile").write_text("mine")
+    env = {**os.environ, "FIVEBAR_SMC_CACHE": str(tmp_path / "afile" / "sub")}
+    probe = (
+        "import warnings\n"
+        "from fivebar_smc.toolbox.storage import cache\n"
+        "with warnings.catch_warnings(record=True) as w:\n"
+        "    warnings.simplefilter('always')\n"
+        "    entry, _ = cache.cached_build('probe', 'a' * 20, lambda d: (d / 'x').write_text('1'))\n"
+        "print(entry.parent)\n"
+        "print(w[0].message)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True,
+                         timeout=600, check=True).stdout.splitlines()  # fmt: skip
+    folder, message = out[0], out[1]
+    assert "fivebar-smc-cache-" in folder and not os.path.exists(folder)
+    assert "cannot be made" in message and "afile" in message and "is a file" in message
+    cli = subprocess.run([sys.executable, "-m", "fivebar_smc.toolbox", "cache"], env=env,
+                         capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert cli.returncode == 2 and cli.stdout == "" and "cannot exist" in cli.stderr
+    assert (tmp_path / "afile").read_text() == "mine"

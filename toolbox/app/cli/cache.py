@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import time
 
 from .arguments import _add_json
 
@@ -20,13 +21,13 @@ def _days(text: str) -> float:
         days = math.nan
     if not 0 <= days < math.inf:
         raise argparse.ArgumentTypeError(f"{text!r}: needs a number of days >= 0 (e.g. 30)")
-    return days
+    return days + 0.0  # -0 is 0
 
 
 def _cmd_cache(args: argparse.Namespace) -> int:
     from ...errors import InputError
     from ...storage.cache import cache_root
-    from ...storage.cache_usage import cache_entries, prune, summary_lines
+    from ...storage.cache_usage import DAY_S, cache_entries, prune, size_text, summary_lines
 
     if args.dry_run and args.prune is None:
         raise InputError("--dry-run lists what --prune DAYS would remove: give --prune")
@@ -45,10 +46,16 @@ def _cmd_cache(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({"root": str(root), "dry_run": args.dry_run, "unused_days": args.prune,
                           "removed": [e.path.name for e in gone], "bytes": freed}))  # fmt: skip
-    else:
-        what = "would remove" if args.dry_run else "removed"
-        print(f"{what} {len(gone)} entries unused for {args.prune:g} days ({freed / 1e6:.1f} MB) "
-              f"from {root}; each is built again, from the same inputs, when next needed")  # fmt: skip
+        return 0
+    if args.dry_run:  # what would go, least recently used first
+        now = time.time()
+        for e in gone:
+            print(f"  {e.path.name}  {size_text(e.size_bytes)}, last used "
+                  f"{(now - e.last_used) / DAY_S:.1f} days ago")  # fmt: skip
+    what = "would remove" if args.dry_run else "removed"
+    which = "every entry" if args.prune == 0 else f"the entries unused for {args.prune:g} days"
+    print(f"{what} {which}: {len(gone)} ({size_text(freed)}) from {root}; each is built again, "
+          "from the same inputs, when next needed")  # fmt: skip
     return 0
 
 
