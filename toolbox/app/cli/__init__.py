@@ -30,7 +30,10 @@ COMMANDS = ("derive", "report", "dynamics", "simulate", "analyze", "sweep", "tun
 
 
 #: The first line of ``fivebar-smc --help`` under its usage.
-DESCRIPTION = "Sliding-mode control toolbox for the five-bar parallel manipulator."
+DESCRIPTION = (
+    "Sliding-mode control toolbox: the paper's five-bar parallel manipulator, or a "
+    "mechanism of your own."
+)
 
 #: The family of commands each command belongs to (the module that defines its options).
 FAMILIES = {"derive": derivation, "dynamics": derivation, "export": derivation,

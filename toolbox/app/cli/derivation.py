@@ -18,7 +18,7 @@ from .arguments import (
 
 #: Each command's line in ``fivebar-smc --help`` (listed there without building its options).
 HELP = {
-    "derive": "derive (or load) the dynamics, run the checks, write reports/derivation.md",
+    "derive": "derive (or load) a mechanism's dynamics, run the checks, write its derivation report",
     "dynamics": "M_a, C_a, G_a, P and passive angles at one configuration",
     "export": "write C of the dynamics functions, or (--controller) a deployable C controller "
     "with its simulated robot",

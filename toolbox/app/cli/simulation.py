@@ -22,7 +22,7 @@ from .arguments import (
 )
 
 #: Each command's line in ``fivebar-smc --help`` (listed there without building its options).
-HELP = {"simulate": "simulate one controller tracking the circle"}
+HELP = {"simulate": "simulate one controller tracking the scenario's path"}
 
 
 def _print_params(controller: str, as_json: bool) -> int:
@@ -281,7 +281,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--list-params", action="store_true",
                    help="list the --set parameters of --controller with type and default, and exit")  # fmt: skip
     p.add_argument("--plant", default="model", choices=["model", "mujoco"],
-                   help="model: our derived dynamics through CasADi (default); mujoco: the five-bar "
+                   help="model: our derived dynamics through CasADi (default); mujoco: the mechanism "
                         "built in MuJoCo, controller sampled at the step")  # fmt: skip
     p.add_argument(
         "--duration", type=_positive("--duration"), metavar="S", help="override the horizon (s)"
