@@ -170,10 +170,15 @@ def prune(
         return old
     removed = []
     for entry in old:
+        try:
+            if entry.path.lstat().st_mtime >= cutoff:  # used since it was listed: kept
+                continue
+        except OSError:  # moved or removed by another process meanwhile
+            continue
         aside = Path(tempfile.mkdtemp(prefix=".pruned-", dir=root))
         try:
             entry.path.rename(aside / "entry")
-        except OSError:  # used, moved or removed by another process meanwhile: left as it is
+        except OSError:  # moved or removed by another process meanwhile: left as it is
             shutil.rmtree(aside, ignore_errors=True)
             continue
         shutil.rmtree(aside, ignore_errors=True)

@@ -196,3 +196,19 @@ def test_a_cache_below_a_file_is_refused_and_a_fallback_cache_goes_with_its_proc
                          capture_output=True, text=True, timeout=600)  # fmt: skip
     assert cli.returncode == 2 and cli.stdout == "" and "cannot exist" in cli.stderr
     assert (tmp_path / "afile").read_text() == "mine"
+
+
+def test_an_entry_used_after_it_was_listed_is_kept(root, monkeypatch):
+    # A run that uses an entry while prune goes through the list keeps it.
+    from fivebar_smc.toolbox.storage import cache_usage
+
+    entry = _build("rollout", KEY_A, age_days=40)
+    listed = cache_usage.cache_entries
+
+    def listing_then_use(r):
+        found = listed(r)
+        cache.cached_entry("rollout", KEY_A)  # another process's hit, between list and removal
+        return found
+
+    monkeypatch.setattr(cache_usage, "cache_entries", listing_then_use)
+    assert prune(30, root=root) == [] and entry.exists()
