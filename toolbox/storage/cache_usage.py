@@ -117,7 +117,7 @@ def cache_entries(root: Path | None = None) -> list[CacheEntry]:
 
 
 def check_days(days: float) -> float:
-    """``days`` if it is a finite number >= 0.
+    """``days`` as a float if it is a finite number >= 0 (``-0`` as 0).
 
     Raises
     ------
@@ -126,7 +126,7 @@ def check_days(days: float) -> float:
     """
     if isinstance(days, bool) or not isinstance(days, int | float) or not 0 <= days < float("inf"):
         raise InputError(f"unused for {days!r} days: needs a number of days >= 0")
-    return float(days)
+    return float(days) + 0.0
 
 
 def prune(
@@ -160,7 +160,7 @@ def prune(
         ``unused_days`` not a number >= 0, a cache "folder" that is not one, or one that
         another user could have written (nothing is removed from it).
     """
-    days = check_days(unused_days) + 0.0  # -0 is 0
+    days = check_days(unused_days)
     root = _folder(root)
     if root.is_dir() and (why := untrusted_reason(root, contents=False)) is not None:
         raise InputError(f"cache folder not pruned: {why}")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 
 from .arguments import _add_json
@@ -14,14 +13,16 @@ HELP = {"cache": "the build cache: its size by kind; --prune DAYS drops entries 
 
 
 def _days(text: str) -> float:
-    """``--prune DAYS``: a number of days >= 0."""
+    """``--prune DAYS``: a number of days >= 0 (:func:`~fivebar_smc.toolbox.storage.cache_usage.check_days`)."""
+    from ...errors import InputError
+    from ...storage.cache_usage import check_days
+
     try:
-        days = float(text)
-    except ValueError:
-        days = math.nan
-    if not 0 <= days < math.inf:
-        raise argparse.ArgumentTypeError(f"{text!r}: needs a number of days >= 0 (e.g. 30)")
-    return days + 0.0  # -0 is 0
+        return check_days(float(text))
+    except (ValueError, InputError):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: needs a number of days >= 0 (e.g. 30)"
+        ) from None
 
 
 def _cmd_cache(args: argparse.Namespace) -> int:
