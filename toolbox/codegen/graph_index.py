@@ -25,6 +25,16 @@ from ..storage.cache import cached_build, cached_entry, hash_key
 _INDEX_FILE = "index.json"
 
 
+#: The passes every generator runs a loop's graph through (:mod:`~.passes` and its helpers).
+_PASSES = ("passes", "hoisting", "reciprocals", "replay", "schedule")
+
+
+def codegen_sources(generator: Path, driver: Path) -> tuple[Path, ...]:
+    """What turns a loop's graph into a library's C besides the graph: the ``generator``
+    module, the passes beside it and the C ``driver`` (for :func:`graph_key`)."""
+    return (generator, *(generator.with_name(f"{m}.py") for m in _PASSES), driver)
+
+
 @functools.cache
 def _sources_digest(sources: tuple[Path, ...]) -> str:
     return hash_key({}, sources)

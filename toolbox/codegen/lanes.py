@@ -34,10 +34,16 @@ import numpy as np
 
 from ..errors import ComputationError, InputError
 from ..storage.cache import cached_build
-from .graph_index import add_to_index, graph_key, indexed
+from .graph_index import add_to_index, codegen_sources, graph_key, indexed
 from .passes import lowered
 from .replay import operand_sources
-from .rollout import FixedStepRollout, RolloutSizes, check_input, worker_threads
+from .rollout import (
+    FixedStepRollout,
+    RolloutSizes,
+    check_input,
+    compiler_identity,
+    worker_threads,
+)
 from .schedule import depth_first_order
 from .toolchain import c_compiler, compile_shared
 
@@ -57,11 +63,7 @@ FLAGS = ("-O2", "-ffp-contract=off", "-fno-math-errno", "-fvisibility=hidden")
 DRIVER = Path(__file__).with_name("c") / "lanes_driver.c"
 #: What turns a loop's graph into its lanes' C besides the graph: the passes, this generator
 #: and the driver (:mod:`~.graph_index`).
-_CODEGEN_SOURCES = (
-    *(Path(__file__).with_name(f"{m}.py") for m in
-      ("lanes", "passes", "hoisting", "reciprocals", "replay", "schedule")),
-    DRIVER,
-)  # fmt: skip
+_CODEGEN_SOURCES = codegen_sources(Path(__file__), DRIVER)
 _INT = ctypes.c_longlong
 
 _OPS = {getattr(ca, n): n[3:] for n in dir(ca) if n.startswith("OP_")}
@@ -406,7 +408,7 @@ def compile_lanes(
     spec = ISAS[isa]
     cc = c_compiler()
     flags = (*FLAGS, *spec["flags"])
-    identity = f"{shutil.which(cc)} {' '.join(flags)} casadi {ca.__version__}"
+    identity = compiler_identity(cc, flags)
     key = graph_key((step, final), f"{identity} {isa}", _CODEGEN_SOURCES)
     found = indexed("lanes", key)
     if found is not None:

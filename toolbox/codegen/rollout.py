@@ -36,7 +36,7 @@ import numpy as np
 from ..errors import ComputationError, InputError
 from ..storage.cache import cached_build
 from ..storage.memo import by_identity, memo
-from .graph_index import add_to_index, graph_key, indexed
+from .graph_index import add_to_index, codegen_sources, graph_key, indexed
 from .passes import PREPARE, lowered
 from .schedule import scheduled_source
 from .toolchain import c_compiler, compile_shared, native_stderr_captured
@@ -476,18 +476,14 @@ def compile_rollout(
 _LIBRARIES = memo("compiled rollout libraries", 64)
 
 
-def compiler_identity(cc: str) -> str:
-    """The compiler ``cc`` (its full path), the flags and CasADi's version: what a compiled
-    rollout is made with besides its C source."""
-    return f"{shutil.which(cc)} {' '.join(FLAGS)} casadi {ca.__version__}"
+def compiler_identity(cc: str, flags: tuple[str, ...] = FLAGS) -> str:
+    """The compiler ``cc`` (its full path), the ``flags`` (default: a rollout's) and CasADi's
+    version: what a compiled library is made with besides its C source."""
+    return f"{shutil.which(cc)} {' '.join(flags)} casadi {ca.__version__}"
 
 
 #: What turns a loop's graph into its C besides the graph: the passes and the driver.
-_CODEGEN_SOURCES = (
-    *(Path(__file__).with_name(f"{m}.py") for m in
-      ("rollout", "passes", "hoisting", "reciprocals", "replay", "schedule")),
-    DRIVER,
-)  # fmt: skip
+_CODEGEN_SOURCES = codegen_sources(Path(__file__), DRIVER)
 
 
 def _library(step: ca.Function, final: ca.Function, force: bool = False) -> tuple[Path, int]:
