@@ -186,6 +186,14 @@ def prune(
     return removed
 
 
+def by_kind(entries: list[CacheEntry]) -> dict[str, list[CacheEntry]]:
+    """``entries`` grouped by what they hold, each group in the order given."""
+    kinds: dict[str, list[CacheEntry]] = {}
+    for e in entries:
+        kinds.setdefault(e.kind, []).append(e)
+    return kinds
+
+
 def summary_lines(entries: list[CacheEntry], root: Path, *, now: float | None = None) -> list[str]:
     """What :func:`cache_entries` found, by kind: entries, size and the oldest last use.
 
@@ -201,9 +209,7 @@ def summary_lines(entries: list[CacheEntry], root: Path, *, now: float | None = 
     now = time.time() if now is None else now
     total = sum(e.size_bytes for e in entries)
     lines = [f"cache {root}: {len(entries)} entries, {size_text(total)}"]
-    kinds: dict[str, list[CacheEntry]] = {}
-    for e in entries:
-        kinds.setdefault(e.kind, []).append(e)
+    kinds = by_kind(entries)
     width = max((len(k) for k in kinds), default=0)
     for kind, group in sorted(kinds.items(), key=lambda kv: -sum(e.size_bytes for e in kv[1])):
         days = (now - min(e.last_used for e in group)) / DAY_S

@@ -28,7 +28,14 @@ def _days(text: str) -> float:
 def _cmd_cache(args: argparse.Namespace) -> int:
     from ...errors import InputError
     from ...storage.cache import cache_root
-    from ...storage.cache_usage import DAY_S, cache_entries, prune, size_text, summary_lines
+    from ...storage.cache_usage import (
+        DAY_S,
+        by_kind,
+        cache_entries,
+        prune,
+        size_text,
+        summary_lines,
+    )
 
     if args.dry_run and args.prune is None:
         raise InputError("--dry-run lists what --prune DAYS would remove: give --prune")
@@ -36,9 +43,10 @@ def _cmd_cache(args: argparse.Namespace) -> int:
     if args.prune is None:
         entries = cache_entries(root)
         if args.json:
+            kinds = {kind: {"entries": len(group), "bytes": sum(e.size_bytes for e in group)}
+                     for kind, group in by_kind(entries).items()}  # fmt: skip
             print(json.dumps({"root": str(root), "entries": len(entries),
-                              "bytes": sum(e.size_bytes for e in entries),
-                              "by_kind": _by_kind(entries)}))  # fmt: skip
+                              "bytes": sum(e.size_bytes for e in entries), "by_kind": kinds}))  # fmt: skip
         else:
             print("\n".join(summary_lines(entries, root)))
         return 0
@@ -58,15 +66,6 @@ def _cmd_cache(args: argparse.Namespace) -> int:
     print(f"{what} {which}: {len(gone)} ({size_text(freed)}) from {root}; each is built again, "
           "from the same inputs, when next needed")  # fmt: skip
     return 0
-
-
-def _by_kind(entries) -> dict[str, dict[str, int]]:
-    out: dict[str, dict[str, int]] = {}
-    for e in entries:
-        row = out.setdefault(e.kind, {"entries": 0, "bytes": 0})
-        row["entries"] += 1
-        row["bytes"] += e.size_bytes
-    return out
 
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
