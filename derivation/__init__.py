@@ -29,13 +29,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
             "two_link_textbook",
         ],
         "report_data": ["derivation_report_data"],
-        "description": [
-            "DescriptionError",
-            "MechanismDescription",
-            "builtin_mechanisms",
-            "description_from_table",
-            "description_text",
-            "parse_description",
-        ],
+        "description": ["MechanismDescription", "description_from_table", "parse_description"],
+        "description_files": ["DescriptionError", "builtin_mechanisms", "description_text"],
     },
 )

@@ -33,7 +33,8 @@ mass and inertia is a number, a parameter's name, or an expression of them
 
 Every error is a :class:`DescriptionError` whose message starts with the key it
 is about (``chains[0].links[1].mass: ...``). This module reads tables only (no
-files), with the standard library and sympy.
+files, :mod:`fivebar_smc.derivation.description_files`), with the standard library and
+sympy.
 """
 
 from __future__ import annotations
@@ -44,11 +45,12 @@ import math
 import re
 import tomllib
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Literal
 
 import sympy as sp
 
+from .description_files import DescriptionError, check_link
+from .description_files import description_error as _fail
 from .expressions import RESERVED, ExpressionError, parse_expression
 from .linkage import Chain, Link, PlanarLinkage
 
@@ -63,10 +65,6 @@ ASSEMBLY_KEYS = ("solver", "passive_seed_rad", "ik_seed_rad")
 BRANCHES = ("left", "right")
 SOLVERS = ("auto", "newton")
 _NAME = re.compile(r"^[A-Za-z0-9_]+$")
-
-
-class DescriptionError(ValueError):
-    """A mechanism description that cannot be built; the message names the key."""
 
 
 @dataclass(frozen=True)
@@ -134,13 +132,6 @@ class MechanismDescription:
         if self.end_effector is None:
             return 0
         return 3 if self.orientation else 2
-
-
-def _fail(key: str, message: str) -> DescriptionError:
-    # A key read from the file may hold a newline or a control character: escaped, the
-    # message stays one line.
-    shown = key if key.isprintable() else key.encode("unicode_escape").decode("ascii")
-    return DescriptionError(f"{shown}: {message}")
 
 
 def _check_keys(table: object, allowed: tuple[str, ...], where: str) -> dict:
@@ -211,34 +202,6 @@ def _positive_roles(chains: list) -> set[str]:
                     if isinstance(link.get(k), str) and _NAME.match(link[k]):
                         names.add(link[k])
     return names
-
-
-def check_link(key: str, at: dict[str, float], shown: dict, where: str) -> None:
-    """Refuse a link whose ``length``, ``mass`` or ``inertia`` is not > 0, or whose centre of
-    mass leaves it, at the values ``at`` (``where``: "at the defaults", "at these parameters").
-
-    Parameters
-    ----------
-    key : str
-        The link's key, ``chains[i].links[k]``.
-    at : dict of str -> float
-        ``length``, ``com``, ``mass``, ``inertia`` at those values.
-    shown : dict
-        What the message shows for each field (the description's text).
-    where : str
-        Which values these are.
-
-    Raises
-    ------
-    DescriptionError
-        Naming the field.
-    """
-    for k in ("length", "mass", "inertia"):
-        if not at[k] > 0:
-            raise _fail(f"{key}.{k}", f"{shown[k]!r} = {at[k]:g} {where}: must be > 0")
-    if not 0 <= at["com"] <= at["length"]:
-        raise _fail(f"{key}.com", f"{shown['com']!r} = {at['com']:g} {where}: the centre of "
-                    f"mass must lie on the link, 0 <= com <= length = {at['length']:g}")  # fmt: skip
 
 
 def _link(key: str, table: object, values: _Values) -> tuple[Link, bool]:
@@ -459,62 +422,6 @@ def _assembly(
     ik = assembly.get("ik_seed_rad")
     ik_seed = _angles("assembly.ik_seed_rad", ik, len(linkage.actuated)) if ik is not None else ()
     return solver, passive_seed, ik_seed
-
-
-#: Largest description file read (bytes): a real one is a few kB.
-MAX_DESCRIPTION_BYTES = 2**20
-
-#: Folder of the built-in mechanisms' descriptions, ``NAME.toml`` each.
-BUILTIN_FOLDER = Path(__file__).resolve().parent / "mechanisms"
-
-
-@functools.cache
-def builtin_mechanisms() -> tuple[str, ...]:
-    """Names of the built-in mechanisms (``five-bar``, ``two-link-arm`` ...)."""
-    return tuple(sorted(p.stem for p in BUILTIN_FOLDER.glob("*.toml")))
-
-
-@functools.cache
-def _builtin_text(name: str) -> str:
-    return (BUILTIN_FOLDER / f"{name}.toml").read_text(encoding="utf-8")
-
-
-def description_text(name_or_path: str | Path) -> tuple[str, str]:
-    """The TOML text of a built-in mechanism by name, or of a file by path, and where it came
-    from (``"built-in NAME"`` or the path).
-
-    Parameters
-    ----------
-    name_or_path : str or Path
-        A name of :func:`builtin_mechanisms`, or the path of a ``.toml`` description.
-
-    Raises
-    ------
-    DescriptionError
-        Neither a built-in name nor a readable ``.toml`` file.
-    """
-    text = str(name_or_path)
-    if text in builtin_mechanisms():
-        return _builtin_text(text), f"built-in {text}"
-    if not text.endswith(".toml"):
-        raise DescriptionError(f"mechanism {text!r}: allowed {', '.join(builtin_mechanisms())} "
-                               "or a FILE.toml")  # fmt: skip
-    try:
-        with open(text, "rb") as fh:
-            raw = fh.read(MAX_DESCRIPTION_BYTES + 1)
-    except OSError as exc:
-        raise DescriptionError(
-            f"mechanism file {text!r}: cannot be read ({exc.strerror})"
-        ) from None
-    if len(raw) > MAX_DESCRIPTION_BYTES:
-        raise DescriptionError(f"mechanism file {text!r}: larger than "
-                               f"{MAX_DESCRIPTION_BYTES // 2**20} MiB; not a description")  # fmt: skip
-    try:
-        return raw.decode("utf-8"), text
-    except UnicodeDecodeError as exc:
-        raise DescriptionError(
-            f"mechanism file {text!r}: not UTF-8 text (byte {exc.start})"
-        ) from None
 
 
 def parse_description(text: str, source: str = "description") -> MechanismDescription:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import textwrap
 from pathlib import Path
 
-from fivebar_smc.derivation.description import description_text
+from fivebar_smc.derivation.description_files import description_text
 from fivebar_smc.toolbox.sim.scenario import Scenario, scenario_from_toml
 
 #: Scenario text per mechanism (a file ``upright.toml`` beside it holds the upright five-bar).

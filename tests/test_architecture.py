@@ -78,6 +78,10 @@ OPTIONAL = {"mujoco", "distributed", "dask", "numba", "jax", "rosbags"}
 START_UP = {("analysis.stability", "sympy"), ("analysis.stability", "control"),
             # a scenario's mechanism (parsed by sympy) is loaded where its ranges are checked
             ("toolbox.sim.scenario", "toolbox"),
+            # what derives (the parser, the derivation, the generators: sympy) is imported
+            # where an entry is built; a cached mechanism and its functions load without it
+            ("toolbox.dynamics.mechanism", "derivation"), ("toolbox.dynamics.mechanism", "toolbox"),
+            ("toolbox.dynamics.model", "derivation"), ("toolbox.dynamics.model", "toolbox"),
             # the version is read from the package metadata on first use, not by `--help`
             ("toolbox", "importlib"),
             # the installed controllers' entry points are read only for a name not built in

@@ -29,7 +29,7 @@ from hypothesis import strategies as st
 
 from fivebar_smc.analysis.signals import SignalError
 from fivebar_smc.analysis.summary import summarize
-from fivebar_smc.derivation.description import BUILTIN_FOLDER
+from fivebar_smc.derivation.description_files import BUILTIN_FOLDER
 from fivebar_smc.toolbox.errors import InputError
 
 SCALE = float(os.environ.get("FIVEBAR_SMC_FUZZ_SCALE", "1"))

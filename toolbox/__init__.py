@@ -56,7 +56,8 @@ _lazy_getattr, __dir__, _names = _lazy.attach(
         ],
         "dynamics.mechanism_functions": ["mechanism_functions"],
         "dynamics.parameters": ["FiveBarParameters"],
-        "dynamics.functions": ["SIGNATURES", "five_bar_functions", "serial_functions"],
+        "dynamics.functions": ["five_bar_functions", "serial_functions"],
+        "dynamics.signatures": ["SIGNATURES"],
         "dynamics.c_export": ["export_c"],
         "controllers.adaptation": ["Adaptation"],
         "controllers": [

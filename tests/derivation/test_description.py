@@ -5,11 +5,11 @@ import re
 import pytest
 import sympy as sp
 
-from fivebar_smc.derivation.description import (
+from fivebar_smc.derivation.description import parse_description
+from fivebar_smc.derivation.description_files import (
     DescriptionError,
     builtin_mechanisms,
     description_text,
-    parse_description,
 )
 from fivebar_smc.derivation.models import five_bar
 

@@ -10,7 +10,8 @@ import sympy as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fivebar_smc.derivation.description import DescriptionError, parse_description
+from fivebar_smc.derivation.description import parse_description
+from fivebar_smc.derivation.description_files import DescriptionError
 from fivebar_smc.derivation.expressions import (
     MAX_DEPTH,
     MAX_EXPONENT,
@@ -199,7 +200,7 @@ def test_a_parameter_may_not_take_a_name_of_the_grammar():
 def test_the_built_in_descriptions_read_as_before():
     # The grammar gives the same expressions sympify gave: the derivations (and their cache
     # keys, and every report figure) are unchanged.
-    from fivebar_smc.derivation.description import BUILTIN_FOLDER
+    from fivebar_smc.derivation.description_files import BUILTIN_FOLDER
 
     for path in sorted(BUILTIN_FOLDER.glob("*.toml")):
         description = parse_description(path.read_text())

@@ -34,11 +34,8 @@ from independent_models import (
     wrap,
 )
 
-from fivebar_smc.derivation.description import (
-    MechanismDescription,
-    description_text,
-    parse_description,
-)
+from fivebar_smc.derivation.description import MechanismDescription, parse_description
+from fivebar_smc.derivation.description_files import description_text
 
 TOL = 1e-9
 SERIAL = ("two-link-arm", "three-link-arm")

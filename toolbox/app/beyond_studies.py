@@ -26,7 +26,7 @@ import threading
 import warnings
 from dataclasses import asdict, dataclass, replace
 
-from fivebar_smc.derivation.description import description_text
+from fivebar_smc.derivation.description_files import description_text
 
 from ..controllers import controller_record, make_controller
 from ..controllers.gains import search_space

@@ -15,11 +15,9 @@ from pathlib import Path
 
 import casadi as ca
 
-from fivebar_smc.derivation.models import FIVE_BAR_PARAMETER_NAMES
-
 from ..storage.atomic import publish_folder
-from .functions import SIGNATURES
 from .parameters import FiveBarParameters
+from .signatures import SIGNATURES
 
 BASENAME = "fivebar_dynamics"
 
@@ -82,15 +80,12 @@ class CTarget:
 
 def five_bar_target() -> CTarget:
     """The five-bar's export: ``fivebar_dynamics.c``, symbols ``fivebar_*``, Table 1."""
-    values = FiveBarParameters().vector()
     return CTarget(
         basename=BASENAME,
         prefix=PREFIX,
         title="the five-bar",
         signatures=SIGNATURES,
-        parameters=tuple(
-            (n, float(v), _unit(n)) for n, v in zip(FIVE_BAR_PARAMETER_NAMES, values, strict=True)
-        ),
+        parameters=tuple((n, float(v), _unit(n)) for n, v in FiveBarParameters().as_dict().items()),
         parameter_note="the values are the paper's Table 1 (`FiveBarParameters()`). Link ij is "
         "link j of arm i: 11 and 21 the proximal links, 12 and 22 the distal ones; r is the "
         "centre of mass's distance from the link's proximal joint, Iz the inertia about the "
@@ -283,7 +278,7 @@ def write_c(
     ----------
     functions : dict of str -> casadi.Function
         The functions, keyed by their names in
-        :data:`~fivebar_smc.toolbox.dynamics.functions.SIGNATURES`.
+        :data:`~fivebar_smc.toolbox.dynamics.signatures.SIGNATURES`.
     folder : Path
         An existing folder.
     prefix : str
@@ -327,7 +322,7 @@ def export_c(
     ----------
     functions : dict of str -> casadi.Function
         The generated functions to export, keyed by their names in
-        :data:`~fivebar_smc.toolbox.dynamics.functions.SIGNATURES` (e.g. from
+        :data:`~fivebar_smc.toolbox.dynamics.signatures.SIGNATURES` (e.g. from
         :func:`~fivebar_smc.toolbox.dynamics.model.load_functions`).
     out : Path
         Destination folder for ``fivebar_dynamics.c``, ``fivebar_dynamics.h`` and

@@ -4,8 +4,8 @@ Every function takes the physical parameter vector ``p`` last; for the five-bar
 its order is ``fivebar_smc.derivation.models.FIVE_BAR_PARAMETER_NAMES`` (see
 :meth:`fivebar_smc.toolbox.dynamics.parameters.FiveBarParameters.vector`). Angles are absolute, in
 radians, counter-clockwise from +x; ``theta = (theta11, theta21)`` are the
-actuated base joints. :data:`SIGNATURES` documents each function and is the one
-source of the exported C README.
+actuated base joints. :data:`~fivebar_smc.toolbox.dynamics.signatures.SIGNATURES` documents
+each function and is the one source of the exported C README.
 """
 
 from __future__ import annotations
@@ -19,49 +19,6 @@ from fivebar_smc.derivation.linkage import PlanarLinkage
 from fivebar_smc.derivation.models import FiveBarKinematics
 
 from .sympy_casadi import matrix_to_casadi, to_casadi
-
-#: name -> (inputs with shapes, outputs with shapes, one-line meaning).
-SIGNATURES: dict[str, tuple[str, str, str]] = {
-    "fk": (
-        "theta[2], p[17]",
-        "P[2], passive[2], circle_gap",
-        "forward kinematics in the working mode: end-effector P (m), passive angles "
-        "(theta12, theta22); circle_gap < 0 where the distal links cannot meet",
-    ),
-    "ik": ("P[2], p[17]", "theta[2]", "inverse kinematics, elbows out"),
-    "jacobian": ("theta[2], p[17]", "J[2x2]", "end-effector Jacobian, P_dot = J theta_dot"),
-    "loop_closure": (
-        "theta[2], p[17]",
-        "phi[2]",
-        "loop-closure residual B1 + l12 e(theta12) - B2 - l22 e(theta22) at fk(theta)",
-    ),
-    "M_a": ("theta[2], p[17]", "M[2x2]", "reduced mass matrix W^T M W"),
-    "C_a": ("theta[2], dtheta[2], p[17]", "C[2x2]", "reduced Coriolis matrix W^T (M W_dot + C W)"),
-    "mass_coriolis": (
-        "theta[2], dtheta[2], p[17]",
-        "M[2x2], C[2x2]",
-        "M_a and C_a in one call, sharing their subexpressions",
-    ),
-    "forward_dynamics": (
-        "theta[2], dtheta[2], tau[2], f[2], p[17]",
-        "ddtheta[2]",
-        "M_a^-1 (tau - C_a dtheta - f); f is friction or any other resisting torque",
-    ),
-    "kinetic_energy": ("theta[2], dtheta[2], p[17]", "T", "kinetic energy 1/2 dtheta^T M_a dtheta"),
-    "gravity": ("theta[2], p[17]", "G[2]", "reduced gravity torques (zeros: the horizontal plane)"),
-    "potential_energy": (
-        "theta[2], p[17]",
-        "V",
-        "potential energy of gravity (0: the horizontal plane)",
-    ),
-    "singularity": (
-        "theta[2], p[17]",
-        "type1, type2",
-        "distances to the singularities in [0, 1], 0 singular: type1 = min_i |sin(theta_i2 - "
-        "theta_i1)| (a proximal and distal link aligned), type2 = |sin(theta12 - theta22)| "
-        "(distal links aligned, M_a unbounded)",
-    ),
-}
 
 
 def reduced_dynamics(
@@ -115,7 +72,7 @@ def serial_functions(linkage: PlanarLinkage) -> dict[str, ca.Function]:
     dict of str -> casadi.Function
         ``M_a(theta, p)``, ``C_a(theta, dtheta, p)`` and
         ``forward_dynamics(theta, dtheta, tau, f, p)``, with ``p`` in the order of
-        ``linkage.parameters``; the same meaning as in :data:`SIGNATURES`, for
+        ``linkage.parameters``; the same meaning as in :data:`~fivebar_smc.toolbox.dynamics.signatures.SIGNATURES`, for
         ``n = len(linkage.q)`` joints.
 
     Raises
@@ -145,7 +102,7 @@ def serial_functions(linkage: PlanarLinkage) -> dict[str, ca.Function]:
 
 
 def five_bar_functions(linkage: PlanarLinkage, kin: FiveBarKinematics) -> dict[str, ca.Function]:
-    """Build every function of :data:`SIGNATURES` for the derived five-bar.
+    """Build every function of :data:`~fivebar_smc.toolbox.dynamics.signatures.SIGNATURES` for the derived five-bar.
 
     Parameters
     ----------

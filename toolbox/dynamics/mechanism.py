@@ -25,27 +25,23 @@ import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
-import sympy as sp
 
-from fivebar_smc.derivation.description import (
+from fivebar_smc.derivation.description_files import (
     DescriptionError,
-    MechanismDescription,
     builtin_mechanisms,
-    check_link,
     description_text,
-    parse_description,
 )
-from fivebar_smc.derivation.expressions import as_expression
-from fivebar_smc.derivation.report_data import derivation_report_data
 
 from ..errors import InputError
 from ..storage.cache import cached_build, hash_key
 from ..storage.memo import memo
+from ..storage.provenance import package_version
 from .c_export import CTarget, five_bar_target
-from .mechanism_functions import mechanism_functions, signatures
+from .mechanism_record import RECORD_FORMAT, MechanismRecord
 from .model import (
     GENERATION_SOURCES,
     FiveBarModel,
@@ -55,11 +51,16 @@ from .model import (
 )
 from .model import functions_key as five_bar_functions_key
 from .parameters import FiveBarParameters
-from .sympy_casadi import to_casadi
+from .signatures import mechanism_signatures
+
+if TYPE_CHECKING:
+    from fivebar_smc.derivation.description import MechanismDescription
 
 _HERE = Path(__file__).resolve().parent
 #: What the generated functions of a described mechanism are made from.
 MECHANISM_SOURCES: tuple[Path, ...] = (*GENERATION_SOURCES, _HERE / "mechanism_functions.py")
+#: What a described mechanism's record is made from: the parser, and the record's builder.
+RECORD_SOURCES: tuple[Path, ...] = (*MECHANISM_SOURCES, _HERE / "mechanism_record.py")
 FIVE_BAR = "five-bar"
 
 
@@ -113,32 +114,41 @@ class Mechanism:
 
     Attributes
     ----------
-    description : MechanismDescription
-        The parsed description (its linkage is derived on the first build).
+    record : MechanismRecord
+        What its runs need of the description, as data (no sympy).
     text : str
         The description's TOML, as read (what the cache key hashes).
     source : str
         ``"built-in NAME"`` or the file's path.
     """
 
-    description: MechanismDescription
+    record: MechanismRecord
     text: str
     source: str
+
+    @functools.cached_property
+    def description(self) -> MechanismDescription:
+        """The parsed description, for what needs its algebra (a derivation, its report, its
+        checks, its MuJoCo model); parsed here, on first use, since a run needs only
+        :attr:`record`."""
+        from fivebar_smc.derivation.description import parse_description  # imports sympy
+
+        return parse_description(self.text, self.source)
 
     @property
     def name(self) -> str:
         """The mechanism's name."""
-        return self.description.name
+        return self.record.name
 
-    @functools.cached_property
+    @property
     def n(self) -> int:
         """Number of actuated joints."""
-        return self.description.n
+        return self.record.n
 
-    @functools.cached_property
+    @property
     def task_size(self) -> int:
         """Size of the end-effector's task space: 2 (a point), 3 (with orientation) or 0."""
-        return self.description.task_size
+        return self.record.task_size
 
     @functools.cached_property
     def implementation(self) -> Implementation:
@@ -169,23 +179,23 @@ class Mechanism:
     @property
     def parameter_names(self) -> tuple[str, ...]:
         """The parameters, in the order of every generated function's ``p``."""
-        return tuple(self.description.defaults)
+        return tuple(self.record.defaults)
 
     @property
     def defaults(self) -> np.ndarray:
         """The parameters' default values, shape (n_p,)."""
-        return np.array(list(self.description.defaults.values()), dtype=float)
+        return np.array(list(self.record.defaults.values()), dtype=float)
 
     @functools.cached_property
     def gravity_index(self) -> tuple[int, ...]:
         """Indices into ``p`` of the parameters that are gravity alone (e.g. ``g``)."""
-        roles = self.description.roles
+        roles = self.record.roles
         return tuple(i for i, n in enumerate(self.parameter_names) if roles[n] == {"gravity"})
 
     @functools.cached_property
     def geometry_index(self) -> tuple[int, ...]:
         """Indices into ``p`` of the parameters that fix the kinematics (lengths, bases)."""
-        return tuple(self.parameter_names.index(g) for g in self.description.geometry)
+        return tuple(self.parameter_names.index(g) for g in self.record.geometry)
 
     @functools.cached_property
     def uncertain_names(self) -> tuple[str, ...]:
@@ -197,7 +207,7 @@ class Mechanism:
     @property
     def com_index(self) -> tuple[int, ...]:
         """Indices into ``p`` of the centre-of-mass distances (what ``r_hat = s r`` scales)."""
-        return tuple(self.parameter_names.index(c) for c in self.description.com)
+        return tuple(self.parameter_names.index(c) for c in self.record.com)
 
     def values(self, overrides: Mapping[str, float] | None = None) -> np.ndarray:
         """The parameter vector with ``overrides`` applied, checked where the links need it.
@@ -221,7 +231,7 @@ class Mechanism:
         return _VALUES[key].copy()
 
     def _values(self, overrides: Mapping[str, float]) -> np.ndarray:
-        values = dict(self.description.defaults)
+        values = dict(self.record.defaults)
         for key, v in overrides.items():
             if key not in values:
                 raise InputError(f"parameters.{key}: not a parameter of {self.name}; allowed: "
@@ -229,35 +239,11 @@ class Mechanism:
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise InputError(f"parameters.{key}={v!r}: must be a finite number")
             values[key] = float(v)
-        self._check_links(values)
+        try:
+            self.record.check_links(values, "at these parameters")
+        except DescriptionError as exc:
+            raise InputError(str(exc)) from None
         return np.array(list(values.values()), dtype=float)
-
-    @functools.cached_property
-    def _links(self) -> tuple[ca.Function, tuple[tuple[str, dict[str, str]], ...]]:
-        """Every link's length, centre of mass, mass and inertia as one function of ``p``
-        (what :meth:`values` checks), and each link's key and description text."""
-        fields = ("length", "com", "mass", "inertia")
-        links = [(f"chains[{i}].links[{k}]", lk)
-                 for i, chain in enumerate(self.description.linkage.chains)
-                 for k, lk in enumerate(chain.links)]  # fmt: skip
-        exprs = [[as_expression(getattr(lk, f)) for f in fields] for _, lk in links]
-        p = ca.SX.sym("p", len(self.parameter_names))
-        symbols = {s: p[self.parameter_names.index(s.name)]
-                   for s in self.description.linkage.parameters}  # fmt: skip
-        flat = to_casadi([e for row in exprs for e in row], symbols)
-        shown = tuple((key, {f: str(e) for f, e in zip(fields, row, strict=True)})
-                      for (key, _), row in zip(links, exprs, strict=True))  # fmt: skip
-        return ca.Function("links", [p], [ca.vertcat(*flat)]), shown
-
-    def _check_links(self, values: dict[str, float]) -> None:
-        fn, shown = self._links
-        at = np.array(fn(list(values.values()))).reshape(-1, 4)
-        for (key, text), row in zip(shown, at, strict=True):
-            try:
-                check_link(key, dict(zip(("length", "com", "mass", "inertia"), map(float, row),
-                                         strict=True)), text, "at these parameters")  # fmt: skip
-            except DescriptionError as exc:
-                raise InputError(str(exc)) from None
 
     def estimated(self, values: np.ndarray, com_scale: float) -> np.ndarray:
         """A model's parameters: ``values`` with every centre-of-mass distance times
@@ -268,7 +254,7 @@ class Mechanism:
 
     def unit(self, parameter: str) -> str:
         """The SI unit of a parameter, from where the description uses it."""
-        roles = self.description.roles[parameter]
+        roles = self.record.roles[parameter]
         for role, unit in (("mass", "kg"), ("inertia", "kg m^2"), ("gravity", "m/s^2")):
             if roles == {role}:
                 return unit
@@ -277,7 +263,7 @@ class Mechanism:
     def example_theta(self) -> tuple[float, ...]:
         """A valid configuration to show (rad): the description's ``ik_seed_rad``, else 0.5 rad
         for every actuated joint."""
-        return self.description.ik_seed or (0.5,) * self.n
+        return self.record.ik_seed or (0.5,) * self.n
 
     def c_target(self) -> CTarget:
         """What ``fivebar-smc export --mechanism`` writes: ``NAME_dynamics.c``, symbols
@@ -290,18 +276,16 @@ class Mechanism:
             basename=f"{stem}_dynamics",
             prefix=f"{stem}_",
             title=f"the {self.name}",
-            signatures=signatures(self.description),
+            signatures=mechanism_signatures(self.record),
             parameters=tuple(
                 (n, float(v), self.unit(n))
                 for n, v in zip(self.parameter_names, self.defaults, strict=True)
             ),
             parameter_note=f"the values are the defaults of the description ({self.source}).",
-            angles_note=f"Joint coordinates {', '.join(s.name for s in self.description.linkage.q)}"
+            angles_note=f"Joint coordinates {', '.join(self.record.coordinates)}"
             " (rad; each chain's angles absolute, counter-clockwise from +x, or relative to the "
             "previous link, as its description says); theta = ("
-            + ", ".join(
-                self.description.linkage.q[i].name for i in self.description.linkage.active_index
-            )
+            + ", ".join(self.record.coordinates[i] for i in self.record.active_index)
             + ") are the actuated ones.",
             example_theta=self.example_theta(),
             example_dtheta=(0.3,) * self.n,
@@ -317,8 +301,9 @@ class Mechanism:
     def _functions_key(self) -> str:
         if self._five_bar_closed_form:
             return five_bar_functions_key()
-        return hash_key({"what": "mechanism functions", "text": self.text, "sympy": sp.__version__,
-                         "casadi": ca.__version__}, MECHANISM_SOURCES)  # fmt: skip
+        return hash_key({"what": "mechanism functions", "text": self.text,
+                         "sympy": package_version("sympy"), "casadi": ca.__version__},
+                        MECHANISM_SOURCES)  # fmt: skip
 
     def functions_entry(self, force: bool = False) -> tuple[Path, bool]:
         """The cache folder of the generated functions and report data, and whether this call
@@ -327,6 +312,12 @@ class Mechanism:
             return functions_entry(force)
 
         def build(folder: Path) -> None:
+            # Imported here: deriving needs sympy, loading what it built does not.
+            from fivebar_smc.derivation.description import parse_description
+            from fivebar_smc.derivation.report_data import derivation_report_data
+
+            from .mechanism_functions import mechanism_functions
+
             description = parse_description(self.text, self.source)  # a fresh linkage to derive
             for name, fn in mechanism_functions(description).items():
                 fn.save(str(folder / f"{name}.casadi"))
@@ -337,10 +328,10 @@ class Mechanism:
 
     def function_names(self) -> tuple[str, ...]:
         """The names of the generated functions (``ik`` only where the task space is square)."""
-        return tuple(signatures(self.description))
+        return tuple(mechanism_signatures(self.record))
 
     def functions(self, force: bool = False) -> dict[str, ca.Function]:
-        """The generated functions (:func:`~fivebar_smc.toolbox.dynamics.mechanism_functions.signatures`),
+        """The generated functions (:func:`~fivebar_smc.toolbox.dynamics.signatures.mechanism_signatures`),
         loaded from the cache, built there first if needed.
 
         Parameters
@@ -405,13 +396,42 @@ def mechanism_from_text(text: str, source: str) -> Mechanism:
     InputError
         A description that names an unknown key or an invalid value (naming the key).
     """
-    # Parsed once per text: a parse costs more than the rest of a run's setup.
+    # Read once per text: even a cached record costs more than the rest of a run's setup.
     if (text, source) not in _PARSED:
         try:
-            _PARSED[(text, source)] = Mechanism(parse_description(text, source), text, source)
+            _PARSED[(text, source)] = Mechanism(mechanism_record_of(text, source), text, source)
         except DescriptionError as exc:
             raise InputError(str(exc)) from None
     return _PARSED[(text, source)]
+
+
+def mechanism_record_of(text: str, source: str) -> MechanismRecord:
+    """The record of the description ``text``: read from the cache, or parsed (sympy) and
+    stored there first.
+
+    Only a description that parses is stored, so a text read back was checked when it was
+    stored, by the same parser (its sources are in the key); ``source`` names the text in
+    a refusal.
+
+    Raises
+    ------
+    DescriptionError
+        A description the parser refuses (naming the key).
+    """
+    key = hash_key({"what": "mechanism record", "text": text, "format": RECORD_FORMAT,
+                    "sympy": package_version("sympy"), "casadi": ca.__version__},
+                   RECORD_SOURCES)  # fmt: skip
+
+    def build(folder: Path) -> None:
+        from fivebar_smc.derivation.description import parse_description  # imports sympy
+
+        from .mechanism_functions import mechanism_record
+
+        record = mechanism_record(parse_description(text, source))
+        (folder / "record.json").write_text(json.dumps(record.to_json()))
+
+    entry, _ = cached_build("mechanism-record", key, build)
+    return MechanismRecord.from_json(json.loads((entry / "record.json").read_text()))
 
 
 #: The names of the built-in mechanisms (their descriptions ship with the package).

@@ -2,7 +2,7 @@
 
 :func:`mechanism_functions` gives a mechanism from its description
 (:mod:`fivebar_smc.derivation.description`) the functions the five-bar has
-(:data:`~fivebar_smc.toolbox.dynamics.functions.SIGNATURES`), with the same names and
+(:data:`~fivebar_smc.toolbox.dynamics.signatures.SIGNATURES`), with the same names and
 meanings, for ``n`` actuated joints, ``k`` passive coordinates and a task space of
 size ``m`` (2 for a point, 3 with the orientation):
 
@@ -29,9 +29,11 @@ from __future__ import annotations
 import casadi as ca
 
 from fivebar_smc.derivation.description import MechanismDescription
+from fivebar_smc.derivation.expressions import as_expression
 from fivebar_smc.derivation.linkage import Link, PlanarLinkage
 
 from .functions import reduced_dynamics
+from .mechanism_record import LINK_FIELDS, MechanismRecord
 from .sympy_casadi import to_casadi
 
 #: Newton steps on the loop closure where no closed form applies (quadratic convergence:
@@ -45,45 +47,6 @@ IK_STEPS_PER_STAGE = 3
 IK_FINAL_STEPS = 12
 #: A closure residual above this (m) after Newton's steps means the loop cannot close.
 CLOSURE_TOLERANCE = 1e-9
-
-
-def signatures(description: MechanismDescription) -> dict[str, tuple[str, str, str]]:
-    """The functions :func:`mechanism_functions` builds: name -> (inputs, outputs, meaning),
-    with the sizes of ``description``'s mechanism (the exported C README's source)."""
-    n, k, m = description.n, len(description.linkage.passive_index), description.task_size
-    n_p = len(description.defaults)
-    th, p = f"theta[{n}]", f"p[{n_p}]"
-    out = {
-        "fk": (f"{th}, {p}", f"P[{m}], passive[{k}], closure_gap",
-               "forward kinematics in the description's assembly mode: the end-effector P (m, "
-               "and rad for an orientation), the passive angles (rad); closure_gap < 0 where "
-               "the loop cannot close"),
-        "jacobian": (f"{th}, {p}", f"J[{m}x{n}]", "end-effector Jacobian, P_dot = J theta_dot"),
-        "loop_closure": (f"{th}, {p}", f"phi[{2 * len(description.linkage.closures)}]",
-                         "loop-closure residual at fk(theta)"),
-        "M_a": (f"{th}, {p}", f"M[{n}x{n}]", "reduced mass matrix W^T M W"),
-        "C_a": (f"{th}, dtheta[{n}], {p}", f"C[{n}x{n}]",
-                "reduced Coriolis matrix W^T (M W_dot + C W)"),
-        "gravity": (f"{th}, {p}", f"G[{n}]", "reduced gravity torques W^T dV/dq (N m)"),
-        "mass_coriolis": (f"{th}, dtheta[{n}], {p}", f"M[{n}x{n}], C[{n}x{n}]",
-                          "M_a and C_a in one call, sharing their subexpressions"),
-        "forward_dynamics": (f"{th}, dtheta[{n}], tau[{n}], f[{n}], {p}", f"ddtheta[{n}]",
-                             "M_a^-1 (tau - C_a dtheta - G_a - f); f is friction or any other "
-                             "resisting torque"),
-        "kinetic_energy": (f"{th}, dtheta[{n}], {p}", "T", "kinetic energy 1/2 dtheta^T M_a dtheta"),
-        "potential_energy": (f"{th}, {p}", "V", "potential energy of gravity (J)"),
-        "singularity": (f"{th}, {p}", "type1, type2",
-                        "measures in [0, 1], 0 singular: type1 min_j 1 / (l_j |row_j(J^-1)|), l_j "
-                        "the length of the link joint j drives (an orientation row times the end "
-                        "link's length; 1 where the task is not square), type2 the Hadamard ratio "
-                        "|det A| / prod |columns| of the passive block of Phi_q (1 without "
-                        "closures)"),
-    }  # fmt: skip
-    if m == n:
-        out["ik"] = (f"P[{m}], {p}", f"theta[{n}]",
-                     "numeric inverse kinematics (Newton by continuation from the "
-                     "description's ik_seed_rad, its branch; check fk(ik(P)) = P)")  # fmt: skip
-    return out
 
 
 def _dyads(linkage: PlanarLinkage) -> list[tuple[tuple[str, str], tuple[str, str]]] | None:
@@ -197,7 +160,8 @@ def _closure_residual(linkage: PlanarLinkage, symbols: dict) -> ca.SX:
 
 
 def mechanism_functions(description: MechanismDescription) -> dict[str, ca.Function]:
-    """Every function of :func:`signatures` for ``description``'s mechanism.
+    """Every function of :func:`~fivebar_smc.toolbox.dynamics.signatures.mechanism_signatures`
+    for ``description``'s mechanism.
 
     Parameters
     ----------
@@ -265,6 +229,48 @@ def mechanism_functions(description: MechanismDescription) -> dict[str, ca.Funct
     if task.numel() == n:
         out["ik"] = _numeric_ik(out["fk"], description, n, n_p)
     return out
+
+
+def mechanism_record(description: MechanismDescription) -> MechanismRecord:
+    """What a run needs of ``description``'s mechanism, as data (its linkage not derived).
+
+    Parameters
+    ----------
+    description : MechanismDescription
+        The parsed description.
+
+    Returns
+    -------
+    MechanismRecord
+        Its :attr:`~MechanismRecord.link_values` evaluates every link's length, centre of
+        mass, mass and inertia from ``p``, in the order of ``description.defaults``.
+    """
+    linkage = description.linkage
+    links = [(f"chains[{i}].links[{k}]", lk)
+             for i, chain in enumerate(linkage.chains)
+             for k, lk in enumerate(chain.links)]  # fmt: skip
+    exprs = [[as_expression(getattr(lk, f)) for f in LINK_FIELDS] for _, lk in links]
+    names = tuple(description.defaults)
+    p = ca.SX.sym("p", len(names))
+    symbols = {s: p[names.index(s.name)] for s in linkage.parameters}
+    flat = to_casadi([e for row in exprs for e in row], symbols)
+    shown = tuple((key, {f: str(e) for f, e in zip(LINK_FIELDS, row, strict=True)})
+                  for (key, _), row in zip(links, exprs, strict=True))  # fmt: skip
+    return MechanismRecord(
+        name=description.name,
+        defaults=dict(description.defaults),
+        roles=dict(description.roles),
+        geometry=tuple(description.geometry),
+        com=tuple(description.com),
+        task_size=description.task_size,
+        coordinates=tuple(s.name for s in linkage.q),
+        active_index=tuple(linkage.active_index),
+        passive_index=tuple(linkage.passive_index),
+        closures=len(linkage.closures),
+        ik_seed=tuple(description.ik_seed),
+        links=shown,
+        link_values=ca.Function("links", [p], [ca.vertcat(*flat)]),
+    )
 
 
 def _task_point(linkage: PlanarLinkage, description: MechanismDescription, symbols: dict) -> ca.SX:

@@ -16,16 +16,14 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
-import sympy as sp
 
 from fivebar_smc import derivation
-from fivebar_smc.derivation.models import five_bar, five_bar_kinematics
-from fivebar_smc.derivation.report_data import derivation_report_data
 
 from ..errors import InputError, SingularConfigurationError, UnreachableConfigurationError
 from ..storage.cache import cached_build, hash_key
-from .functions import SIGNATURES, five_bar_functions
+from ..storage.provenance import package_version
 from .parameters import FiveBarParameters
+from .signatures import SIGNATURES
 
 #: Below this distance (see the ``singularity`` function) a configuration is refused.
 SINGULARITY_TOLERANCE = 0.05
@@ -36,18 +34,24 @@ GENERATION_SOURCES: tuple[Path, ...] = (
     *sorted(Path(derivation.__file__).resolve().parent.glob("*.py")),
     _HERE / "sympy_casadi.py",
     _HERE / "functions.py",
+    _HERE / "signatures.py",
 )
 
 
 def functions_key() -> str:
     """Cache key of the generated functions: derivation sources and library versions."""
     return hash_key(
-        {"what": "five-bar functions", "sympy": sp.__version__, "casadi": ca.__version__},
+        {"what": "five-bar functions", "sympy": package_version("sympy"), "casadi": ca.__version__},
         GENERATION_SOURCES,
     )
 
 
 def _build_functions(folder: Path) -> None:
+    # Imported here: deriving needs sympy, loading what it built does not.
+    from fivebar_smc.derivation.models import five_bar, five_bar_kinematics
+    from fivebar_smc.derivation.report_data import derivation_report_data
+
+    from .functions import five_bar_functions
 
     linkage = five_bar().derive()
     for name, fn in five_bar_functions(linkage, five_bar_kinematics()).items():
@@ -61,7 +65,7 @@ def functions_entry(force: bool = False) -> tuple[Path, bool]:
 
 
 def load_functions(force: bool = False) -> dict[str, ca.Function]:
-    """The five-bar's CasADi functions (see :data:`fivebar_smc.toolbox.dynamics.functions.SIGNATURES`).
+    """The five-bar's CasADi functions (see :data:`fivebar_smc.toolbox.dynamics.signatures.SIGNATURES`).
 
     Parameters
     ----------

@@ -138,7 +138,6 @@ def _built_run(
     stored under ``key`` (None: not planned)."""
     # What builds a run, imported where one is built: a planned run needs none of it.
     from .joint_trajectory import validate_path
-    from .mujoco_loop import simulate_mujoco
     from .run_setup import run_setup
     from .simulation import prepare_run
 
@@ -150,6 +149,8 @@ def _built_run(
     theta0, dtheta0 = setup.initial_state()
     provenance = run_provenance(ctrl, sc, integration, plant)
     if plant == "mujoco":
+        from .mujoco_loop import simulate_mujoco  # its model parses the description (sympy)
+
         try:
             result = simulate_mujoco(setup, ctrl, theta0, dtheta0, on_divergence=on_divergence)
         except SimulationDivergedError as exc:

@@ -10,6 +10,8 @@ import sys
 import numpy as np
 import pytest
 
+from fivebar_smc.derivation.description_files import description_text
+
 HEAVY = ("mujoco", "matplotlib", "scipy", "sympy")
 
 PROBE = """
@@ -32,6 +34,9 @@ def _loaded(args: list[str], cwd) -> tuple[int, set[str]]:
 
 
 RUN = ["simulate", "--controller", "ifotsmc", "--scenario", "paper", "--duration", "0.3"]
+ARM = ["--mechanism", "two-link-arm"]
+MINE = ["--mechanism", "my-arm.toml"]  # a user's description file (the test writes it)
+SWEEP = ["sweep", "--controller", "smc", "--samples", "4", "--quiet", "--json"]
 
 
 @pytest.mark.slow
@@ -42,32 +47,60 @@ RUN = ["simulate", "--controller", "ifotsmc", "--scenario", "paper", "--duration
         (["simulate", "--help"], set()),
         ([*RUN, "--json"], set()),  # warm: the run's plan is loaded, nothing is built
         ([*RUN, "--out", "run"], {"matplotlib"}),  # the figure
+        ([*RUN, "--backend", "vm", "--json"], set()),
+        (["simulate", *ARM, "--controller", "smc", "--duration", "0.3", "--json"], set()),
+        (["simulate", *MINE, "--controller", "smc", "--duration", "0.3", "--json"], set()),
         (["analyze", "saved.csv", "--json"], set()),
         (["derive", "--help"], set()),
-        # Not planned: the mechanism's description is parsed (sympy); the histograms'
-        # matplotlib only with --out.
-        (["sweep", "--controller", "smc", "--samples", "4", "--quiet", "--json"], {"sympy"}),
+        # The histograms' matplotlib only with --out.
+        (SWEEP, set()),
+        (["sweep", "--scenario", "my-arm.scenario.toml", *SWEEP[1:]], set()),
+        (
+            ["tune", "--controller", "smc", "--budget", "41", "--duration", "1.5", "--json"],
+            {"scipy"},
+        ),  # its search is SciPy's differential evolution
+        (["dynamics", "--theta=0.3,-0.5", "--json"], set()),
+        (["dynamics", *MINE, "--theta=0.3,-0.5", "--json"], set()),
+        (["export", "--out", "c"], set()),
+        (["export", *MINE, "--out", "c"], set()),
     ],
     ids=[
         "help",
         "simulate-help",
         "simulate-warm",
         "simulate-out",
+        "simulate-vm",
+        "simulate-built-in-arm",
+        "simulate-my-arm",
         "analyze",
         "derive-help",
         "sweep-json",
+        "sweep-my-arm",
+        "tune",
+        "dynamics",
+        "dynamics-my-arm",
+        "export",
+        "export-my-arm",
     ],
 )
 def test_a_command_loads_only_the_libraries_it_uses(tmp_path, args, allowed):
-    code, _ = _loaded([*RUN, "--json"], tmp_path)  # warms the run's plan in this cache
-    assert code == 0
-    if "saved.csv" in args:
-        t = np.arange(0, 2, 1e-3)
-        rows = [[f"{v:.6f}" for v in (ti, np.sin(ti), np.cos(ti), 0.1 * np.sign(np.sin(300 * ti)))]
-                for ti in t]  # fmt: skip
-        (tmp_path / "saved.csv").write_text(
-            "t,e_1,s_1,u_1\n" + "\n".join(",".join(r) for r in rows) + "\n"
-        )
+    (tmp_path / "my-arm.toml").write_text(
+        description_text("two-link-arm")[0].replace('"two-link-arm"', '"my-arm"')
+    )
+    (tmp_path / "my-arm.scenario.toml").write_text(
+        'base = "nominal"\nmechanism = "my-arm.toml"\nduration_s = 0.3\n'
+    )
+    t = np.arange(0, 2, 1e-3)
+    rows = [[f"{v:.6f}" for v in (ti, np.sin(ti), np.cos(ti), 0.1 * np.sign(np.sin(300 * ti)))]
+            for ti in t]  # fmt: skip
+    (tmp_path / "saved.csv").write_text("t,e_1,s_1,u_1\n" + "\n".join(",".join(r) for r in rows))
+    # Warm: the run's plan, and what this command caches (a described mechanism's record and
+    # functions, parsed with sympy on the first run); the same command writing elsewhere.
+    elsewhere = [f"{a}-warm" if before == "--out" else a
+                 for before, a in zip(["", *args[:-1]], args, strict=True)]  # fmt: skip
+    for warm in ([*RUN, "--json"], elsewhere):
+        code, _ = _loaded(warm, tmp_path)
+        assert code == 0, warm
     code, loaded = _loaded(args, tmp_path)
     assert code == 0, args
     assert loaded <= allowed, f"{' '.join(args)} loaded {sorted(loaded - allowed)}"

@@ -13,9 +13,9 @@ from fivebar_smc.toolbox.dynamics.checks import (
     mass_matrix_check,
     skew_symmetry_check,
 )
-from fivebar_smc.toolbox.dynamics.functions import SIGNATURES
 from fivebar_smc.toolbox.dynamics.model import SINGULARITY_TOLERANCE, FiveBarModel
 from fivebar_smc.toolbox.dynamics.parameters import FiveBarParameters
+from fivebar_smc.toolbox.dynamics.signatures import SIGNATURES
 from fivebar_smc.toolbox.errors import (
     InputError,
     SingularConfigurationError,

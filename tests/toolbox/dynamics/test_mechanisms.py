@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from cli_runs import run
 
-from fivebar_smc.derivation.description import description_text, parse_description
+from fivebar_smc.derivation.description import parse_description
+from fivebar_smc.derivation.description_files import description_text
 from fivebar_smc.toolbox.dynamics.mechanism import load_mechanism
 from fivebar_smc.toolbox.dynamics.mechanism_functions import mechanism_functions
 from fivebar_smc.toolbox.dynamics.model import FiveBarModel, MechanismModel

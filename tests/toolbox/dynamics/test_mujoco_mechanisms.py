@@ -16,12 +16,8 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from fivebar_smc.derivation.description import (
-    MechanismDescription,
-    builtin_mechanisms,
-    description_text,
-    parse_description,
-)
+from fivebar_smc.derivation.description import MechanismDescription, parse_description
+from fivebar_smc.derivation.description_files import builtin_mechanisms, description_text
 from fivebar_smc.toolbox.dynamics.checks import REGION_CENTRE, TOLERANCES
 
 pytest.importorskip("mujoco")

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from mechanism_scenarios import JOINTS, SCENARIOS, described_scenario
 
-from fivebar_smc.derivation.description import description_text
+from fivebar_smc.derivation.description_files import description_text
 from fivebar_smc.toolbox import make_controller, run_experiment
 from fivebar_smc.toolbox.codegen.toolchain import c_compiler
 from fivebar_smc.toolbox.errors import InputError

@@ -11,7 +11,7 @@ import pytest
 from cli_runs import run
 from user_laws import PD_MODULE as PLUGIN
 
-from fivebar_smc.derivation.description import description_text
+from fivebar_smc.derivation.description_files import description_text
 from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.dynamics.mechanism import load_mechanism
 from fivebar_smc.toolbox.errors import InputError

@@ -109,7 +109,7 @@ def test_a_diverging_run_diverges_the_same_from_its_plan(monkeypatch):
 
 
 def test_a_described_mechanism_is_keyed_by_its_text(tmp_path):
-    from fivebar_smc.derivation.description import description_text
+    from fivebar_smc.derivation.description_files import description_text
 
     text, _ = description_text("two-link-arm")
     mech = tmp_path / "arm.toml"

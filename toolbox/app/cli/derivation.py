@@ -67,8 +67,8 @@ def _cmd_dynamics(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(out))
     else:
-        names = [s.name for s in mechanism.description.linkage.q]
-        passive = [names[i] for i in mechanism.description.linkage.passive_index]
+        record = mechanism.record
+        passive = [record.coordinates[i] for i in record.passive_index]
         print(f"{mechanism.name}: theta = {out['theta']} rad, dtheta = {out['dtheta']} rad/s")
         print(f"P       = {out['P']} (m; rad for an orientation)")
         if passive:

@@ -1,0 +1,111 @@
+"""A mechanism description's text and the rules that need no algebra (DESIGN §15).
+
+Where a description comes from (:func:`description_text`: a built-in mechanism by name,
+or a user's ``.toml`` file, read as data and never run), the error every problem with one
+raises (:class:`DescriptionError`, naming the key) and the rule a link's values obey
+(:func:`check_link`). :mod:`fivebar_smc.derivation.description` parses the text into a
+linkage with sympy; these parts use the standard library alone, so a run on a mechanism
+whose description is already cached reads and checks it without importing sympy.
+"""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+
+class DescriptionError(ValueError):
+    """A mechanism description that cannot be built; the message names the key."""
+
+
+def description_error(key: str, message: str) -> DescriptionError:
+    """The error about ``key``: ``"KEY: message"`` on one line."""
+    # A key read from the file may hold a newline or a control character: escaped, the
+    # message stays one line.
+    shown = key if key.isprintable() else key.encode("unicode_escape").decode("ascii")
+    return DescriptionError(f"{shown}: {message}")
+
+
+def check_link(key: str, at: dict[str, float], shown: dict, where: str) -> None:
+    """Refuse a link whose ``length``, ``mass`` or ``inertia`` is not > 0, or whose centre of
+    mass leaves it, at the values ``at`` (``where``: "at the defaults", "at these parameters").
+
+    Parameters
+    ----------
+    key : str
+        The link's key, ``chains[i].links[k]``.
+    at : dict of str -> float
+        ``length``, ``com``, ``mass``, ``inertia`` at those values.
+    shown : dict
+        What the message shows for each field (the description's text).
+    where : str
+        Which values these are.
+
+    Raises
+    ------
+    DescriptionError
+        Naming the field.
+    """
+    for k in ("length", "mass", "inertia"):
+        if not at[k] > 0:
+            raise description_error(f"{key}.{k}", f"{shown[k]!r} = {at[k]:g} {where}: must be > 0")
+    if not 0 <= at["com"] <= at["length"]:
+        raise description_error(f"{key}.com", f"{shown['com']!r} = {at['com']:g} {where}: the "
+                                "centre of mass must lie on the link, 0 <= com <= length = "
+                                f"{at['length']:g}")  # fmt: skip
+
+
+#: Largest description file read (bytes): a real one is a few kB.
+MAX_DESCRIPTION_BYTES = 2**20
+
+#: Folder of the built-in mechanisms' descriptions, ``NAME.toml`` each.
+BUILTIN_FOLDER = Path(__file__).resolve().parent / "mechanisms"
+
+
+@functools.cache
+def builtin_mechanisms() -> tuple[str, ...]:
+    """Names of the built-in mechanisms (``five-bar``, ``two-link-arm`` ...)."""
+    return tuple(sorted(p.stem for p in BUILTIN_FOLDER.glob("*.toml")))
+
+
+@functools.cache
+def _builtin_text(name: str) -> str:
+    return (BUILTIN_FOLDER / f"{name}.toml").read_text(encoding="utf-8")
+
+
+def description_text(name_or_path: str | Path) -> tuple[str, str]:
+    """The TOML text of a built-in mechanism by name, or of a file by path, and where it came
+    from (``"built-in NAME"`` or the path).
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A name of :func:`builtin_mechanisms`, or the path of a ``.toml`` description.
+
+    Raises
+    ------
+    DescriptionError
+        Neither a built-in name nor a readable ``.toml`` file.
+    """
+    text = str(name_or_path)
+    if text in builtin_mechanisms():
+        return _builtin_text(text), f"built-in {text}"
+    if not text.endswith(".toml"):
+        raise DescriptionError(f"mechanism {text!r}: allowed {', '.join(builtin_mechanisms())} "
+                               "or a FILE.toml")  # fmt: skip
+    try:
+        with open(text, "rb") as fh:
+            raw = fh.read(MAX_DESCRIPTION_BYTES + 1)
+    except OSError as exc:
+        raise DescriptionError(
+            f"mechanism file {text!r}: cannot be read ({exc.strerror})"
+        ) from None
+    if len(raw) > MAX_DESCRIPTION_BYTES:
+        raise DescriptionError(f"mechanism file {text!r}: larger than "
+                               f"{MAX_DESCRIPTION_BYTES // 2**20} MiB; not a description")  # fmt: skip
+    try:
+        return raw.decode("utf-8"), text
+    except UnicodeDecodeError as exc:
+        raise DescriptionError(
+            f"mechanism file {text!r}: not UTF-8 text (byte {exc.start})"
+        ) from None

@@ -1,0 +1,143 @@
+"""What a run needs to know of a described mechanism, without its algebra (DESIGN §15).
+
+Parsing a description builds sympy expressions (half a second with sympy's import), yet a
+run, a sweep, ``dynamics`` and ``export`` on a mechanism whose functions are cached need
+only its names and sizes, its parameters' defaults and roles, and the rule its links'
+values obey. A :class:`MechanismRecord` holds exactly that, as data: it is made once from
+the parsed description
+(:func:`~fivebar_smc.toolbox.dynamics.mechanism_functions.mechanism_record`), cached by the
+description's text (:meth:`fivebar_smc.toolbox.dynamics.mechanism.Mechanism.record`) and
+read back with the standard library, NumPy and CasADi alone.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from fivebar_smc.derivation.description_files import DescriptionError, check_link
+
+#: The fields of a link that :attr:`MechanismRecord.link_values` evaluates, in its order.
+LINK_FIELDS = ("length", "com", "mass", "inertia")
+#: The layout of a stored record; part of its cache key, so a new layout never reads an old one.
+RECORD_FORMAT = 1
+
+
+@dataclass(frozen=True)
+class MechanismRecord:
+    """A parsed description's names, sizes, parameters and link rule (see the module docstring).
+
+    Attributes
+    ----------
+    name : str
+        The mechanism's name.
+    defaults : dict of str -> float
+        Every parameter's default, in the order of every generated function's ``p``.
+    roles : dict of str -> frozenset of str
+        Where each parameter appears (``"geometry"``, ``"com"``, ``"mass"``, ``"inertia"``,
+        ``"gravity"``), as in :class:`~fivebar_smc.derivation.description.MechanismDescription`.
+    geometry : tuple of str
+        The parameters that fix the kinematics (lengths, bases).
+    com : tuple of str
+        The parameters in a centre-of-mass distance only.
+    task_size : int
+        Size of the end-effector's task space: 2 (a point), 3 (with orientation) or 0.
+    coordinates : tuple of str
+        The linkage's joint coordinates ``q``, in order.
+    active_index, passive_index : tuple of int
+        Indices into :attr:`coordinates` of the actuated and the passive joints.
+    closures : int
+        Number of loop closures.
+    ik_seed : tuple of float
+        The inverse kinematics' starting actuated angles (rad); empty if the description
+        gives none.
+    links : tuple of (str, dict of str -> str)
+        Each link's key (``chains[i].links[k]``) and its fields' text in the description.
+    link_values : casadi.Function
+        ``p`` (n_p,) -> every link's :data:`LINK_FIELDS` at ``p``, shape (4 n_links,).
+    """
+
+    name: str
+    defaults: dict[str, float]
+    roles: dict[str, frozenset[str]]
+    geometry: tuple[str, ...]
+    com: tuple[str, ...]
+    task_size: int
+    coordinates: tuple[str, ...]
+    active_index: tuple[int, ...]
+    passive_index: tuple[int, ...]
+    closures: int
+    ik_seed: tuple[float, ...]
+    links: tuple[tuple[str, dict[str, str]], ...]
+    link_values: ca.Function
+
+    @property
+    def n(self) -> int:
+        """Number of actuated joints."""
+        return len(self.active_index)
+
+    def check_links(self, values: dict[str, float], where: str) -> None:
+        """Refuse ``values`` (every parameter, in order) where a link's length, mass or
+        inertia is not > 0, or its centre of mass leaves it.
+
+        Raises
+        ------
+        DescriptionError
+            Naming the link's field, its text in the description and its value.
+        """
+        at = np.array(self.link_values(list(values.values()))).reshape(-1, len(LINK_FIELDS))
+        for (key, shown), row in zip(self.links, at, strict=True):
+            check_link(key, dict(zip(LINK_FIELDS, map(float, row), strict=True)), shown, where)
+
+    def to_json(self) -> dict:
+        """The record as JSON data (:meth:`from_json` reads it back, equal)."""
+        return {
+            "format": RECORD_FORMAT,
+            "name": self.name,
+            "defaults": [[k, v] for k, v in self.defaults.items()],
+            "roles": {k: sorted(v) for k, v in self.roles.items()},
+            "geometry": list(self.geometry),
+            "com": list(self.com),
+            "task_size": self.task_size,
+            "coordinates": list(self.coordinates),
+            "active_index": list(self.active_index),
+            "passive_index": list(self.passive_index),
+            "closures": self.closures,
+            "ik_seed": list(self.ik_seed),
+            "links": [[key, shown] for key, shown in self.links],
+            "link_values": self.link_values.serialize(),
+        }
+
+    @classmethod
+    def from_json(cls, data: dict) -> MechanismRecord:
+        """The record :meth:`to_json` wrote.
+
+        Raises
+        ------
+        DescriptionError
+            Data of another layout, or a default that is not a finite number.
+        """
+        if data.get("format") != RECORD_FORMAT:
+            raise DescriptionError(f"mechanism record: format {data.get('format')!r}, "
+                                   f"expected {RECORD_FORMAT}")  # fmt: skip
+        defaults = {str(k): float(v) for k, v in data["defaults"]}
+        if not all(math.isfinite(v) for v in defaults.values()):
+            raise DescriptionError("mechanism record: a default is not a finite number")
+        return cls(
+            name=str(data["name"]),
+            defaults=defaults,
+            roles={str(k): frozenset(v) for k, v in data["roles"].items()},
+            geometry=tuple(data["geometry"]),
+            com=tuple(data["com"]),
+            task_size=int(data["task_size"]),
+            coordinates=tuple(data["coordinates"]),
+            active_index=tuple(int(i) for i in data["active_index"]),
+            passive_index=tuple(int(i) for i in data["passive_index"]),
+            closures=int(data["closures"]),
+            ik_seed=tuple(float(a) for a in data["ik_seed"]),
+            links=tuple((str(key), dict(shown)) for key, shown in data["links"]),
+            link_values=ca.Function.deserialize(data["link_values"]),
+        )
