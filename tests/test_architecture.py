@@ -82,6 +82,7 @@ START_UP = {("analysis.stability", "sympy"), ("analysis.stability", "control"),
             # where an entry is built; a cached mechanism and its functions load without it
             ("toolbox.dynamics.mechanism", "derivation"), ("toolbox.dynamics.mechanism", "toolbox"),
             ("toolbox.dynamics.model", "derivation"), ("toolbox.dynamics.model", "toolbox"),
+            ("toolbox.sim.mujoco_loop", "toolbox"),  # a described mechanism's MuJoCo model
             # the version is read from the package metadata on first use, not by `--help`
             ("toolbox", "importlib"),
             # the installed controllers' entry points are read only for a name not built in

@@ -149,7 +149,7 @@ def _built_run(
     theta0, dtheta0 = setup.initial_state()
     provenance = run_provenance(ctrl, sc, integration, plant)
     if plant == "mujoco":
-        from .mujoco_loop import simulate_mujoco  # its model parses the description (sympy)
+        from .mujoco_loop import simulate_mujoco
 
         try:
             result = simulate_mujoco(setup, ctrl, theta0, dtheta0, on_divergence=on_divergence)

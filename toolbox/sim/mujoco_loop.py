@@ -22,12 +22,9 @@ import time
 import casadi as ca
 import numpy as np
 
-from fivebar_smc.derivation.description import parse_description
-
 from ..codegen.buffered_call import BufferedCall
 from ..controllers.base import Controller
 from ..dynamics.model import SINGULARITY_TOLERANCE
-from ..dynamics.mujoco_mechanism import MujocoMechanism
 from ..dynamics.mujoco_model import MujocoFiveBar, routed_warnings
 from .closed_loop import SIGNALS, sampled_controller
 from .plant import disturbance_torque, environment_values, friction_torque
@@ -66,7 +63,11 @@ class _DescribedPlant:
     def __init__(self, setup: RunSetup, dt: float) -> None:
         m = setup.mechanism
         values = dict(zip(m.parameter_names, setup.p_true, strict=True))
-        self.mj = MujocoMechanism(parse_description(m.text, m.source), values, timestep=dt)
+        # Its model is built from the parsed description (sympy), which the five-bar's
+        # hand-written model does not need: imported here.
+        from ..dynamics.mujoco_mechanism import MujocoMechanism
+
+        self.mj = MujocoMechanism(m.description, values, timestep=dt)
         # Called every step: on buffers, not through casadi.DM (see BufferedCall).
         self._fk, self._p = BufferedCall(setup.functions["fk"]), setup.p_true
 

@@ -2,6 +2,7 @@
 sympy cost up to a second each to import. Every case runs the command in a new process
 (warm: once before, in another) and lists the heavy modules it loaded."""
 
+import importlib.util
 import json
 import os
 import subprocess
@@ -36,6 +37,8 @@ def _loaded(args: list[str], cwd) -> tuple[int, set[str]]:
 RUN = ["simulate", "--controller", "ifotsmc", "--scenario", "paper", "--duration", "0.3"]
 ARM = ["--mechanism", "two-link-arm"]
 MINE = ["--mechanism", "my-arm.toml"]  # a user's description file (the test writes it)
+MUJOCO = [pytest.mark.mujoco,
+          pytest.mark.skipif(importlib.util.find_spec("mujoco") is None, reason="needs MuJoCo")]  # fmt: skip
 SWEEP = ["sweep", "--controller", "smc", "--samples", "4", "--quiet", "--json"]
 
 
@@ -48,6 +51,8 @@ SWEEP = ["sweep", "--controller", "smc", "--samples", "4", "--quiet", "--json"]
         ([*RUN, "--json"], set()),  # warm: the run's plan is loaded, nothing is built
         ([*RUN, "--out", "run"], {"matplotlib"}),  # the figure
         ([*RUN, "--backend", "vm", "--json"], set()),
+        # The five-bar's MuJoCo model is hand-written; a described one's is parsed (sympy).
+        pytest.param([*RUN, "--plant", "mujoco", "--json"], {"mujoco"}, marks=MUJOCO),
         (["simulate", *ARM, "--controller", "smc", "--duration", "0.3", "--json"], set()),
         (["simulate", *MINE, "--controller", "smc", "--duration", "0.3", "--json"], set()),
         (["analyze", "saved.csv", "--json"], set()),
@@ -70,6 +75,7 @@ SWEEP = ["sweep", "--controller", "smc", "--samples", "4", "--quiet", "--json"]
         "simulate-warm",
         "simulate-out",
         "simulate-vm",
+        "simulate-mujoco",
         "simulate-built-in-arm",
         "simulate-my-arm",
         "analyze",
