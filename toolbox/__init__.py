@@ -54,6 +54,7 @@ _lazy_getattr, __dir__, _names = _lazy.attach(
             "Mechanism",
             "load_mechanism",
         ],
+        "dynamics.mechanism_record": ["MechanismRecord"],
         "dynamics.mechanism_functions": ["mechanism_functions"],
         "dynamics.parameters": ["FiveBarParameters"],
         "dynamics.functions": ["five_bar_functions", "serial_functions"],
