@@ -430,7 +430,7 @@ def mechanism_record_of(text: str, source: str) -> MechanismRecord:
         record = mechanism_record(parse_description(text, source))
         (folder / "record.json").write_text(json.dumps(record.to_json()))
 
-    entry, _ = cached_build("mechanism-record", key, build)
+    entry, _ = cached_build("description-record", key, build)
     return MechanismRecord.from_json(json.loads((entry / "record.json").read_text()))
 
 

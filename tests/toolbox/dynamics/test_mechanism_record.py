@@ -114,14 +114,14 @@ def test_a_description_the_parser_refuses_is_refused_and_not_stored(tmp_path, mo
     bad = MY_ARM.replace('mass = "mb"', "mass = 0")
     with pytest.raises(DescriptionError, match=r"my-crane\.toml: chains\[0\]\.links\[1\]\.mass"):
         mechanism_record_of(bad, "my-crane.toml")
-    stored = [p.name for p in (tmp_path / "cache").glob("mechanism-record-*")]
+    stored = [p.name for p in (tmp_path / "cache").glob("description-record-*")]
     assert stored == []
     mechanism_record_of(MY_ARM, "my-crane.toml")
-    assert len(list((tmp_path / "cache").glob("mechanism-record-*"))) == 1
+    assert len(list((tmp_path / "cache").glob("description-record-*"))) == 1
     # Another text is another record; the same text from elsewhere is the same one.
     mechanism_record_of(MY_ARM.replace("a = 0.4", "a = 0.41"), "my-crane.toml")
     mechanism_record_of(MY_ARM, "elsewhere/crane.toml")
-    assert len(list((tmp_path / "cache").glob("mechanism-record-*"))) == 2
+    assert len(list((tmp_path / "cache").glob("description-record-*"))) == 2
 
 
 PROBE = """
