@@ -241,7 +241,7 @@ def test_a_wrong_mass_matrix_fails_the_checks_that_would_see_it(tmp_path):
     # The distal links' inertia 30 % too large: a mis-specified description's mass matrix.
     wrong_text = UPRIGHT_FIVE_BAR.replace("inertia = 0.0013", "inertia = 0.00169")
     wrong = _load(tmp_path, wrong_text.replace("upright-five-bar", "wrong-five-bar"), "wrong")
-    bad = _WrongMass(right.description, right.text, right.source, wrong=wrong)
+    bad = _WrongMass(right.record, right.text, right.source, wrong=wrong)
     checks = run_all(bad)
     judged = {v.name: v for v in verdicts(checks)}
     failed = {name for name, v in judged.items() if v.passed is False}
