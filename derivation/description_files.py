@@ -48,11 +48,22 @@ def check_link(key: str, at: dict[str, float], shown: dict, where: str) -> None:
     """
     for k in ("length", "mass", "inertia"):
         if not at[k] > 0:
-            raise description_error(f"{key}.{k}", f"{shown[k]!r} = {at[k]:g} {where}: must be > 0")
+            raise description_error(
+                f"{key}.{k}", f"{_valued(shown[k], at[k])} {where}: must be > 0"
+            )
     if not 0 <= at["com"] <= at["length"]:
-        raise description_error(f"{key}.com", f"{shown['com']!r} = {at['com']:g} {where}: the "
+        raise description_error(f"{key}.com", f"{_valued(shown['com'], at['com'])} {where}: the "
                                 "centre of mass must lie on the link, 0 <= com <= length = "
                                 f"{at['length']:g}")  # fmt: skip
+
+
+def _valued(shown: object, value: float) -> str:
+    """``'m1 / 2' = 0.4``, or the number alone where the description wrote that number."""
+    try:
+        same = float(shown) == value  # a literal: 0, 0.9, "0.900000000000000"
+    except (TypeError, ValueError):
+        same = False
+    return f"{value:g}" if same else f"{shown!r} = {value:g}"
 
 
 #: Largest description file read (bytes): a real one is a few kB.

@@ -13,6 +13,7 @@ read back with the standard library, NumPy and CasADi alone.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import casadi as ca
@@ -26,9 +27,16 @@ LINK_FIELDS = ("length", "com", "mass", "inertia")
 RECORD_FORMAT = 1
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class MechanismRecord:
-    """A parsed description's names, sizes, parameters and link rule (see the module docstring).
+    """What a run needs to know of a described mechanism, as data: its names and sizes, its
+    parameters' defaults and roles, and its links' rule, without sympy.
+
+    Made from a parsed description by
+    :func:`~fivebar_smc.toolbox.dynamics.mechanism_functions.mechanism_record` and cached
+    by the description's text; :attr:`fivebar_smc.toolbox.dynamics.mechanism.Mechanism.record`
+    is one. Two records are equal when their :meth:`to_json` are (the link function
+    compared by its serialization); a record is not hashable (it holds dicts).
 
     Attributes
     ----------
@@ -74,26 +82,47 @@ class MechanismRecord:
     links: tuple[tuple[str, dict[str, str]], ...]
     link_values: ca.Function
 
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, MechanismRecord):
+            return NotImplemented
+        return self.to_json() == other.to_json()
+
+    __hash__ = None  # type: ignore[assignment]  # equal records hold equal dicts
+
     @property
     def n(self) -> int:
         """Number of actuated joints."""
         return len(self.active_index)
 
-    def check_links(self, values: dict[str, float], where: str) -> None:
-        """Refuse ``values`` (every parameter, in order) where a link's length, mass or
-        inertia is not > 0, or its centre of mass leaves it.
+    def check_links(self, values: Mapping[str, float], where: str) -> None:
+        """Refuse parameter ``values`` where a link's length, mass or inertia is not > 0, or
+        its centre of mass leaves it.
+
+        Parameters
+        ----------
+        values : mapping of str -> float
+            Every parameter of :attr:`defaults` by name (in any order), and no other.
+        where : str
+            Which values these are, for the message (e.g. ``"at these parameters"``).
 
         Raises
         ------
+        ValueError
+            ``values`` misses a parameter or names one the mechanism does not have.
         DescriptionError
             Naming the link's field, its text in the description and its value.
         """
-        at = np.array(self.link_values(list(values.values()))).reshape(-1, len(LINK_FIELDS))
+        if set(values) != set(self.defaults):
+            missing, unknown = set(self.defaults) - set(values), set(values) - set(self.defaults)
+            raise ValueError(f"check_links needs every parameter of {self.name} by name: "
+                             f"missing {sorted(missing)}, unknown {sorted(unknown)}")  # fmt: skip
+        p = [float(values[n]) for n in self.defaults]
+        at = np.array(self.link_values(p)).reshape(-1, len(LINK_FIELDS))
         for (key, shown), row in zip(self.links, at, strict=True):
             check_link(key, dict(zip(LINK_FIELDS, map(float, row), strict=True)), shown, where)
 
     def to_json(self) -> dict:
-        """The record as JSON data (:meth:`from_json` reads it back, equal)."""
+        """The record as JSON data (:meth:`from_json` reads it back: an equal record)."""
         return {
             "format": RECORD_FORMAT,
             "name": self.name,

@@ -3,6 +3,7 @@ from the cache without sympy, equal to what the parsed description says."""
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -90,9 +91,35 @@ def test_the_record_says_what_the_description_says(name):
 def test_the_record_survives_its_json(name):
     r = mechanism_record(parse_description(*_text(name)))
     back = MechanismRecord.from_json(json.loads(json.dumps(r.to_json())))
-    assert back.to_json() == r.to_json()
+    assert back == r and back.to_json() == r.to_json()
     p = list(r.defaults.values())
     assert np.array_equal(np.array(back.link_values(p)), np.array(r.link_values(p)))
+    first, value = next(iter(r.defaults.items()))  # a number in the file: another one
+    text = re.sub(rf"^{first} = [^\n#]*", f"{first} = {2 * value!r}", _text(name)[0], count=1,
+                  flags=re.MULTILINE)  # fmt: skip
+    other = mechanism_record(parse_description(text, "x"))
+    assert other.defaults[first] == 2 * value and other != r
+    with pytest.raises(TypeError, match="unhashable"):
+        hash(r)
+
+
+def test_the_links_are_checked_by_parameter_name_not_by_order():
+    r = mechanism_record(parse_description(MY_ARM, "my-crane.toml"))
+    values = dict(r.defaults)
+    r.check_links(dict(reversed(values.items())), "reordered")  # the same values: accepted
+    with pytest.raises(DescriptionError, match=r"links\[1\]\.mass: 'mb' = -1 reordered"):
+        r.check_links(dict(reversed({**values, "mb": -1.0}.items())), "reordered")
+    with pytest.raises(ValueError, match=r"missing \['a', 'b'"):
+        r.check_links({k: v for k, v in values.items() if k not in ("a", "b")}, "partial")
+    with pytest.raises(ValueError, match=r"unknown \['z'\]"):
+        r.check_links({**values, "z": 1.0}, "extra")
+
+
+def test_a_literal_refused_is_shown_once():
+    with pytest.raises(DescriptionError, match=r"links\[1\]\.mass: 0 at the defaults: must"):
+        parse_description(MY_ARM.replace('mass = "mb"', "mass = 0"), "my-crane.toml")
+    with pytest.raises(DescriptionError, match=r"links\[1\]\.mass: 'mb' = -1 at the defaults"):
+        parse_description(MY_ARM.replace("mb = 1.1", "mb = -1"), "my-crane.toml")
 
 
 def test_the_links_are_checked_at_a_user_s_values_from_the_record(tmp_path):
