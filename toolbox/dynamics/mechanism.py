@@ -90,6 +90,10 @@ class Implementation:
     report : {"mechanism", "paper"}
         The report ``derive`` writes: a description's (``reports/mechanisms/NAME.md``), or
         the paper's derivation (``reports/derivation.md``, with its own checks).
+    ik_iterates : bool
+        Whether its ``ik`` is Newton's steps, unrolled (a desired path's derivatives then
+        come from the implicit function theorem, not by AD through every step), or a
+        closed form (the five-bar's elbows-out solution).
     """
 
     name: str
@@ -98,12 +102,14 @@ class Implementation:
     start_position_m: tuple[float, ...] | None = None
     mujoco: str = "described"
     report: str = "mechanism"
+    ik_iterates: bool = True
 
 
 GENERATED = Implementation("generated")
 FIVE_BAR_CLOSED_FORM = Implementation("five_bar_closed_form", serial_margin=True,
                                       model_gravity=False, start_position_m=(0.066, 0.21),
-                                      mujoco="five-bar", report="paper")  # fmt: skip
+                                      mujoco="five-bar", report="paper",
+                                      ik_iterates=False)  # fmt: skip
 #: The one place an implementation other than :data:`GENERATED` is chosen, by source.
 IMPLEMENTATIONS: dict[str, Implementation] = {f"built-in {FIVE_BAR}": FIVE_BAR_CLOSED_FORM}
 

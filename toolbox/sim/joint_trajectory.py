@@ -63,6 +63,54 @@ class JointTrajectory:
         )
         return cls(fn, key)
 
+    @classmethod
+    def through_iterations(
+        cls,
+        t: ca.SX,
+        point: ca.SX,
+        functions: dict[str, ca.Function],
+        p: np.ndarray,
+        P_d: ca.SX,
+        key: tuple | None = None,
+    ) -> JointTrajectory:
+        """Build ``theta_d(t) = ik(point(t))`` for an inverse kinematics that iterates (Newton's
+        steps, unrolled), its derivatives by the implicit function theorem.
+
+        AD through the iterations would differentiate every step, and a 2-DOF closed chain's
+        path would grow to some 60,000 instructions a sample, whose C takes half a minute to
+        build. At the solution, ``J theta_dot = point_dot`` and
+        ``J theta_ddot = point_ddot - J_dot theta_dot`` with ``J`` the task Jacobian: the same
+        derivatives (to rounding, where the iterations have converged) from the final angles.
+
+        Parameters
+        ----------
+        t : casadi.SX
+            Time (s), the path's one symbol.
+        point : casadi.SX, shape (m,)
+            The task-space path at ``t`` (m, and rad for an orientation), ``m`` the joints.
+        functions : dict of casadi.Function
+            The mechanism's ``ik`` and ``jacobian``.
+        p : ndarray
+            The geometry the kinematics use.
+        P_d : casadi.SX, shape (2,)
+            The end-effector point shown as the desired path (m).
+        key : tuple, optional
+            As in :class:`JointTrajectory`.
+        """
+        theta_d = functions["ik"](point, p)
+        n = theta_d.numel()
+        th, v = ca.SX.sym("theta", n), ca.SX.sym("v", n)
+        J = functions["jacobian"](th, p)
+        # J_dot v = d/dt (J(theta)) v = (d(J v)/d theta) theta_dot, at v = theta_dot.
+        rates = ca.Function("rates", [th, v], [J, ca.jtimes(J @ v, th, v)])
+        J_d, _ = rates(theta_d, ca.SX.zeros(n))
+        dtheta_d = ca.solve(J_d, ca.jacobian(point, t))
+        _, Jdot_v = rates(theta_d, dtheta_d)
+        ddtheta_d = ca.solve(J_d, ca.jacobian(ca.jacobian(point, t), t) - Jdot_v)
+        fn = ca.Function("trajectory", [t], [theta_d, dtheta_d, ddtheta_d, P_d], ["t"],
+                         ["theta_d", "dtheta_d", "ddtheta_d", "P_d"])  # fmt: skip
+        return cls(fn, key)
+
     def __call__(self, t: ca.SX | float) -> tuple:
         """``(theta_d, dtheta_d, ddtheta_d, P_d)`` at ``t`` (symbolic or numeric)."""
         return self.function(t)
@@ -86,7 +134,7 @@ def _digest(fn: ca.Function) -> str:
 
 
 def circle_trajectory(
-    circle: Circle, functions: dict[str, ca.Function], p: np.ndarray
+    circle: Circle, functions: dict[str, ca.Function], p: np.ndarray, ik_iterates: bool = False
 ) -> JointTrajectory:
     """The desired circle of DESIGN §4 mapped to the five-bar's actuated angles.
 
@@ -101,6 +149,9 @@ def circle_trajectory(
         The five-bar's generated functions (``ik``, ``fk``).
     p : ndarray, shape (17,)
         The geometry used for inverse kinematics (the lengths are known exactly).
+    ik_iterates : bool
+        Whether ``ik`` is Newton's steps (:meth:`JointTrajectory.through_iterations`), not a
+        closed form differentiated by AD.
 
     Returns
     -------
@@ -108,7 +159,7 @@ def circle_trajectory(
         ``theta_d(t)`` (rad) and its image ``P_d(t)`` (m) on the circle.
     """
     digest = _digest(functions["ik"])
-    key = ("circle", circle, tuple(float(v) for v in p), digest)
+    key = ("circle", circle, tuple(float(v) for v in p), digest, ik_iterates)
     if key in _CIRCLES:
         return _CIRCLES[key]
     t = ca.SX.sym("t")
@@ -117,7 +168,10 @@ def circle_trajectory(
         circle.centre_m[0] + circle.radius_m * ca.cos(phi),
         circle.centre_m[1] + circle.radius_m * ca.sin(phi),
     )
-    traj = JointTrajectory.from_expression(t, functions["ik"](P_d, p), P_d, key)
+    if ik_iterates:
+        traj = JointTrajectory.through_iterations(t, P_d, functions, p, P_d, key)
+    else:
+        traj = JointTrajectory.from_expression(t, functions["ik"](P_d, p), P_d, key)
     _CIRCLES[key] = traj
     return traj
 
@@ -130,6 +184,7 @@ def desired_path(
     *,
     functions: dict[str, ca.Function],
     p: np.ndarray,
+    ik_iterates: bool = False,
 ) -> JointTrajectory:
     """A scenario's desired path (:mod:`~fivebar_smc.toolbox.sim.desired_path`) in a mechanism's
     actuated angles.
@@ -137,8 +192,9 @@ def desired_path(
     Task-space kinds go through the mechanism's inverse kinematics (``ik``: the five-bar's
     closed form, or Newton's steps of a described mechanism), with the orientation appended
     where the task space has one; the joint kind is the path itself, ``P_d`` its image by
-    ``fk``. Derivatives are by AD in both. Built once per path, geometry and functions in
-    a process.
+    ``fk``. Derivatives are by AD in both, except through an inverse kinematics that
+    iterates (``ik_iterates``: :meth:`JointTrajectory.through_iterations`). Built once per
+    path, geometry and functions in a process.
 
     Parameters
     ----------
@@ -148,6 +204,8 @@ def desired_path(
         The mechanism's generated functions (``fk``; ``ik`` for a task-space path).
     p : ndarray
         The geometry the kinematics use (the true parameters).
+    ik_iterates : bool
+        Whether ``ik`` is Newton's steps (a described mechanism's), not a closed form.
 
     Raises
     ------
@@ -156,10 +214,10 @@ def desired_path(
         not square), or joint settings of another length than the joints.
     """
     if trajectory.kind == "circle" and functions["fk"].numel_out(0) == 2 and "ik" in functions:
-        return circle_trajectory(trajectory.circle, functions, p)
+        return circle_trajectory(trajectory.circle, functions, p, ik_iterates)
     n, task = functions["fk"].numel_in(0), functions["fk"].numel_out(0)
     key = ("path", trajectory, tuple(float(v) for v in p),
-           _digest(functions.get("ik", functions["fk"])))  # fmt: skip
+           _digest(functions.get("ik", functions["fk"])), ik_iterates)  # fmt: skip
     if key in _CIRCLES:
         return _CIRCLES[key]
     t = ca.SX.sym("t")
@@ -171,6 +229,10 @@ def desired_path(
                 "kind = 'joint'"
             )
         point = task_path(trajectory, t, size=task)
+        if ik_iterates:
+            traj = JointTrajectory.through_iterations(t, point, functions, p, point[:2], key)
+            _CIRCLES[key] = traj
+            return traj
         theta_d, P_d = functions["ik"](point, p), point[:2]
     else:
         theta_d = joint_path(trajectory, t, n)

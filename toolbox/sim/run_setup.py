@@ -56,7 +56,8 @@ class RunSetup:
     def trajectory(self) -> JointTrajectory:
         """The desired path in the actuated angles (not yet validated), built when first read:
         a batch's initial states do not need it."""
-        return desired_path(self.path, functions=self.functions, p=self.p_true)
+        return desired_path(self.path, functions=self.functions, p=self.p_true,
+                            ik_iterates=self.mechanism.implementation.ik_iterates)  # fmt: skip
 
     @property
     def n(self) -> int:

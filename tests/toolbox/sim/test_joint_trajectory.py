@@ -105,3 +105,44 @@ def test_a_path_into_a_singularity_is_refused_as_one_before_it_leaves_the_worksp
     with pytest.raises(TrajectoryError, match=r"near a type-1 singularity at t = 1\.1\d* s, "
                        r"P = \(0\.3\d*, -0\.4\d*\) m: measure 0\.04\d* < 0\.05"):  # fmt: skip
         run_experiment("ctc", scenario_from_toml(path))
+
+
+UPRIGHT = 'name = "upright"\ngravity_m_s2 = [0.0, -9.81]'
+ROBOTS = {
+    # A closed chain (dyads in closed form, inverse kinematics by Newton) and a serial arm.
+    "upright-five-bar": ("five-bar", Circle(centre_m=(0.066, 0.17), radius_m=0.02)),
+    "two-link-arm": ("two-link-arm", Circle(centre_m=(0.3, 0.25), radius_m=0.05)),
+}
+
+
+@pytest.mark.parametrize("robot", sorted(ROBOTS))
+def test_a_path_through_newton_s_steps_has_the_derivatives_of_ad_through_them(robot):
+    # The implicit function theorem at the solution gives what AD through every unrolled
+    # step gives (to rounding: the steps have converged), from a far smaller function.
+    from fivebar_smc.derivation.description_files import description_text
+    from fivebar_smc.toolbox.dynamics.mechanism import mechanism_from_text
+
+    builtin, circle = ROBOTS[robot]
+    text = description_text(builtin)[0]
+    if robot == "upright-five-bar":
+        text = text.replace('name = "five-bar"', UPRIGHT)
+    m = mechanism_from_text(text, f"{robot}.toml")
+    assert m.implementation.ik_iterates
+    F, p = m.functions(), m.defaults
+    implicit = circle_trajectory(circle, F, p, ik_iterates=True)
+    through = circle_trajectory(circle, F, p, ik_iterates=False)
+    times = np.linspace(0.0, 2.0, 401)
+    a, b = implicit.sample(times), through.sample(times)
+    for name in ("theta_d", "dtheta_d", "ddtheta_d", "P_d"):
+        scale = max(1.0, np.abs(b[name]).max())
+        np.testing.assert_allclose(a[name], b[name], rtol=0, atol=1e-12 * scale, err_msg=name)
+    # Against central differences of the angles themselves (h^2 error, about 1e-9).
+    h = 1e-5
+    for t0 in (0.3, 1.1):
+        th = {dt: implicit.sample(np.array([t0 + dt]))["theta_d"][0] for dt in (-h, 0.0, h)}
+        at = implicit.sample(np.array([t0]))
+        np.testing.assert_allclose(at["dtheta_d"][0], (th[h] - th[-h]) / (2 * h), atol=1e-8)
+        second = (th[h] - 2 * th[0.0] + th[-h]) / h**2
+        np.testing.assert_allclose(at["ddtheta_d"][0], second, atol=1e-4)
+    # What makes its C build in a second, not half a minute.
+    assert implicit.function.n_instructions() * 4 < through.function.n_instructions()
