@@ -134,7 +134,7 @@ def _digest(fn: ca.Function) -> str:
 
 
 def circle_trajectory(
-    circle: Circle, functions: dict[str, ca.Function], p: np.ndarray, ik_iterates: bool = False
+    circle: Circle, functions: dict[str, ca.Function], p: np.ndarray, *, ik_iterates: bool = False
 ) -> JointTrajectory:
     """The desired circle of DESIGN §4 mapped to the five-bar's actuated angles.
 
@@ -214,7 +214,7 @@ def desired_path(
         not square), or joint settings of another length than the joints.
     """
     if trajectory.kind == "circle" and functions["fk"].numel_out(0) == 2 and "ik" in functions:
-        return circle_trajectory(trajectory.circle, functions, p, ik_iterates)
+        return circle_trajectory(trajectory.circle, functions, p, ik_iterates=ik_iterates)
     n, task = functions["fk"].numel_in(0), functions["fk"].numel_out(0)
     key = ("path", trajectory, tuple(float(v) for v in p),
            _digest(functions.get("ik", functions["fk"])), ik_iterates)  # fmt: skip
