@@ -39,13 +39,13 @@ from fivebar_smc.derivation.description_files import (
 from ..errors import InputError
 from ..storage.cache import cached_build, hash_key
 from ..storage.memo import memo
-from ..storage.provenance import package_version
 from .c_export import CTarget, five_bar_target
 from .mechanism_record import RECORD_FORMAT, MechanismRecord
 from .model import (
     GENERATION_SOURCES,
     FiveBarModel,
     MechanismModel,
+    derivation_versions,
     functions_entry,
     load_functions,
 )
@@ -308,8 +308,7 @@ class Mechanism:
         if self._five_bar_closed_form:
             return five_bar_functions_key()
         return hash_key({"what": "mechanism functions", "text": self.text,
-                         "sympy": package_version("sympy"), "casadi": ca.__version__},
-                        MECHANISM_SOURCES)  # fmt: skip
+                         **derivation_versions()}, MECHANISM_SOURCES)  # fmt: skip
 
     def functions_entry(self, force: bool = False) -> tuple[Path, bool]:
         """The cache folder of the generated functions and report data, and whether this call
@@ -425,8 +424,7 @@ def mechanism_record_of(text: str, source: str) -> MechanismRecord:
         A description the parser refuses (naming the key).
     """
     key = hash_key({"what": "mechanism record", "text": text, "format": RECORD_FORMAT,
-                    "sympy": package_version("sympy"), "casadi": ca.__version__},
-                   RECORD_SOURCES)  # fmt: skip
+                    **derivation_versions()}, RECORD_SOURCES)  # fmt: skip
 
     def build(folder: Path) -> None:
         from fivebar_smc.derivation.description import parse_description  # imports sympy

@@ -6,7 +6,7 @@ only its names and sizes, its parameters' defaults and roles, and the rule its l
 values obey. A :class:`MechanismRecord` holds exactly that, as data: it is made once from
 the parsed description
 (:func:`~fivebar_smc.toolbox.dynamics.mechanism_functions.mechanism_record`), cached by the
-description's text (:meth:`fivebar_smc.toolbox.dynamics.mechanism.Mechanism.record`) and
+description's text (:attr:`fivebar_smc.toolbox.dynamics.mechanism.Mechanism.record`) and
 read back with the standard library, NumPy and CasADi alone.
 """
 

@@ -38,12 +38,15 @@ GENERATION_SOURCES: tuple[Path, ...] = (
 )
 
 
+def derivation_versions() -> dict[str, str | None]:
+    """The versions of the libraries a derivation's output depends on (sympy, CasADi), as the
+    cache keys of what is derived name them (read without importing sympy)."""
+    return {"sympy": package_version("sympy"), "casadi": ca.__version__}
+
+
 def functions_key() -> str:
     """Cache key of the generated functions: derivation sources and library versions."""
-    return hash_key(
-        {"what": "five-bar functions", "sympy": package_version("sympy"), "casadi": ca.__version__},
-        GENERATION_SOURCES,
-    )
+    return hash_key({"what": "five-bar functions", **derivation_versions()}, GENERATION_SOURCES)
 
 
 def _build_functions(folder: Path) -> None:

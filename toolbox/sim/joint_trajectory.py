@@ -98,15 +98,15 @@ class JointTrajectory:
             As in :class:`JointTrajectory`.
         """
         theta_d = functions["ik"](point, p)
-        n = theta_d.numel()
-        th, v = ca.SX.sym("theta", n), ca.SX.sym("v", n)
-        J = functions["jacobian"](th, p)
+        J_d = functions["jacobian"](theta_d, p)
+        th, v = ca.SX.sym("theta", theta_d.numel()), ca.SX.sym("v", theta_d.numel())
         # J_dot v = d/dt (J(theta)) v = (d(J v)/d theta) theta_dot, at v = theta_dot.
-        rates = ca.Function("rates", [th, v], [J, ca.jtimes(J @ v, th, v)])
-        J_d, _ = rates(theta_d, ca.SX.zeros(n))
-        dtheta_d = ca.solve(J_d, ca.jacobian(point, t))
-        _, Jdot_v = rates(theta_d, dtheta_d)
-        ddtheta_d = ca.solve(J_d, ca.jacobian(ca.jacobian(point, t), t) - Jdot_v)
+        jdot_v = ca.Function(
+            "jdot_v", [th, v], [ca.jtimes(functions["jacobian"](th, p) @ v, th, v)]
+        )
+        dpoint = ca.jacobian(point, t)
+        dtheta_d = ca.solve(J_d, dpoint)
+        ddtheta_d = ca.solve(J_d, ca.jacobian(dpoint, t) - jdot_v(theta_d, dtheta_d))
         fn = ca.Function("trajectory", [t], [theta_d, dtheta_d, ddtheta_d, P_d], ["t"],
                          ["theta_d", "dtheta_d", "ddtheta_d", "P_d"])  # fmt: skip
         return cls(fn, key)
@@ -168,12 +168,25 @@ def circle_trajectory(
         circle.centre_m[0] + circle.radius_m * ca.cos(phi),
         circle.centre_m[1] + circle.radius_m * ca.sin(phi),
     )
-    if ik_iterates:
-        traj = JointTrajectory.through_iterations(t, P_d, functions, p, P_d, key)
-    else:
-        traj = JointTrajectory.from_expression(t, functions["ik"](P_d, p), P_d, key)
+    traj = _through_ik(t, P_d, P_d, functions, p, key, ik_iterates)
     _CIRCLES[key] = traj
     return traj
+
+
+def _through_ik(
+    t: ca.SX,
+    point: ca.SX,
+    P_d: ca.SX,
+    functions: dict[str, ca.Function],
+    p: np.ndarray,
+    key: tuple,
+    ik_iterates: bool,
+) -> JointTrajectory:
+    """The task-space path ``point(t)`` through ``ik``: differentiated at the solution where
+    ``ik`` iterates, by AD through its closed form otherwise."""
+    if ik_iterates:
+        return JointTrajectory.through_iterations(t, point, functions, p, P_d, key)
+    return JointTrajectory.from_expression(t, functions["ik"](point, p), P_d, key)
 
 
 _CIRCLES = memo("desired circles", 64)
@@ -229,15 +242,11 @@ def desired_path(
                 "kind = 'joint'"
             )
         point = task_path(trajectory, t, size=task)
-        if ik_iterates:
-            traj = JointTrajectory.through_iterations(t, point, functions, p, point[:2], key)
-            _CIRCLES[key] = traj
-            return traj
-        theta_d, P_d = functions["ik"](point, p), point[:2]
+        traj = _through_ik(t, point, point[:2], functions, p, key, ik_iterates)
     else:
         theta_d = joint_path(trajectory, t, n)
         P_d = functions["fk"](theta_d, p)[0][:2] if task >= 2 else ca.repmat(ca.SX(np.nan), 2, 1)
-    traj = JointTrajectory.from_expression(t, theta_d, P_d, key)
+        traj = JointTrajectory.from_expression(t, theta_d, P_d, key)
     _CIRCLES[key] = traj
     return traj
 
