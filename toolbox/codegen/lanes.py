@@ -48,14 +48,12 @@ from .schedule import depth_first_order
 from .toolchain import c_compiler, compile_shared
 
 #: The instruction sets the lanes are written for, in order of preference: CPU flags needed,
-#: doubles a register, the vector type and its load/store, libmvec's name prefix, compiler
-#: flags. The widest first: more runs per instruction (``fivebar-smc bench simulation`` prints
+#: doubles a register, libmvec's name prefix, compiler flags. The widest first: more runs per instruction (``fivebar-smc bench simulation`` prints
 #: the rate of each on the machine at hand; ``FIVEBAR_SMC_LANES=avx2`` picks the narrower).
 ISAS = {
-    "avx512": {"cpu": {"avx512f", "fma"}, "lanes": 8, "type": "__m512d", "prefix": "_mm512",
-               "mvec": "_ZGVeN8", "flags": ("-mavx512f", "-mfma")},
-    "avx2": {"cpu": {"avx2", "fma"}, "lanes": 4, "type": "__m256d", "prefix": "_mm256",
-             "mvec": "_ZGVdN4", "flags": ("-mavx2", "-mfma")},
+    "avx512": {"cpu": {"avx512f", "fma"}, "lanes": 8, "mvec": "_ZGVeN8",
+               "flags": ("-mavx512f", "-mfma")},
+    "avx2": {"cpu": {"avx2", "fma"}, "lanes": 4, "mvec": "_ZGVdN4", "flags": ("-mavx2", "-mfma")},
 }  # fmt: skip
 #: Without fast-math or contraction: the lanes round as the scalar step does (but libmvec's
 #: functions). -O2 is enough: every operation is already one vector operation.
@@ -74,7 +72,7 @@ _OPS = {getattr(ca, n): n[3:] for n in dir(ca) if n.startswith("OP_")}
 _C = {
     "ADD": "{a} + {b}", "SUB": "{a} - {b}", "MUL": "{a} * {b}", "DIV": "{a} / {b}",
     "NEG": "-{a}", "SQ": "{a} * {a}", "TWICE": "2. * {a}", "INV": "1. / {a}",
-    "SQRT": "(vd)LANE_SQRT((LANE_VECTOR){a})", "FABS": "(vd)((vl){a} & LANE_ABS)",
+    "SQRT": "lane_sqrt({a})", "FABS": "(vd)((vl){a} & LANE_ABS)",
     "SIGN": "lane_sign({a})", "NOT": "lane_truth({a} == LANE_ZERO)",
     "LT": "lane_truth({a} < {b})", "LE": "lane_truth({a} <= {b})",
     "EQ": "lane_truth({a} == {b})", "NE": "lane_truth({a} != {b})",
@@ -83,7 +81,7 @@ _C = {
     "IF_ELSE_ZERO": "(vd)((vl){b} & ({a} != LANE_ZERO))",
     "FMIN": "lane_select(({a} < {b}) | ({b} != {b}), {a}, {b})",
     "FMAX": "lane_select(({a} > {b}) | ({b} != {b}), {a}, {b})",
-    "FLOOR": "(vd)LANE_FLOOR((LANE_VECTOR){a})", "CEIL": "(vd)LANE_CEIL((LANE_VECTOR){a})",
+    "FLOOR": "lane_floor({a})", "CEIL": "lane_ceil({a})",
     "ASSIGN": "{a}", "COPYSIGN": "(vd)(((vl){a} & LANE_ABS) | ((vl){b} & ~LANE_ABS))",
 }  # fmt: skip
 #: Operations through libmvec, a vector a call: name -> (symbol, operands).
@@ -177,8 +175,8 @@ def lane_source(fn: ca.Function, name: str, shared: set[int], isa: str = "avx2")
             lines.append(f"  const vd v{k} = LANE_ZERO + {_number(fn.instruction_constant(k))};")
         elif kind in _VECTOR:
             symbol, arity = _VECTOR[kind]
-            args = ", ".join(f"(LANE_VECTOR){v[j]}" for j in range(arity))
-            lines.append(f"  const vd v{k} = (vd){spec['mvec']}{symbol}({args});")
+            args = ", ".join(v[j] for j in range(arity))
+            lines.append(f"  const vd v{k} = {spec['mvec']}{symbol}({args});")
         elif kind in _C:
             b = v[1] if len(v) > 1 else None
             lines.append(f"  const vd v{k} = {_C[kind].format(a=v[0], b=b)};")
@@ -422,11 +420,7 @@ def compile_lanes(
                             lane_source(hoisted.prepare, "lane_prepare", set(), isa)])  # fmt: skip
     except InputError:
         return None
-    prefix = spec["prefix"]
-    config = (f"#define LANES {spec['lanes']}\n"
-              f"#define LANE_VECTOR {spec['type']}\n#define LANE_MVEC_{isa.upper()} 1\n"
-              f"#define LANE_SQRT {prefix}_sqrt_pd\n#define LANE_FLOOR {prefix}_floor_pd\n"
-              f"#define LANE_CEIL {prefix}_ceil_pd\n")  # fmt: skip
+    config = f"#define LANES {spec['lanes']}\n#define LANE_MVEC_{isa.upper()} 1\n"
     c_key = hashlib.sha256(
         (config + body).encode() + DRIVER.read_bytes() + identity.encode()
     ).hexdigest()[:20]

@@ -11,10 +11,18 @@
  * lanes_spectra sums the controls' Welch power. States and outputs are lane-minor: nonzero i
  * of lane l at [i * LANES + l].
  */
-#include <immintrin.h>
 #include <math.h>
 
-#include "lanes_config.h" /* LANES, LANE_VECTOR and the instruction set */
+#include "lanes_config.h" /* LANES and the instruction set */
+
+/* The lanes as GCC vector types: vd holds one double per lane, vl the same bits as integers
+ * (a comparison of two vd gives a vl of -1 where it holds, 0 elsewhere). No intrinsics header:
+ * parsing <immintrin.h> took a third of a build, and these types are what its __m256d and
+ * __m512d are (the same registers, so libmvec takes and returns them). */
+typedef double vd __attribute__((vector_size(8 * LANES)));
+typedef long long vl __attribute__((vector_size(8 * LANES)));
+#define LANE_ZERO ((vd){0})
+#define LANE_ABS (((vl){0}) + 0x7fffffffffffffffLL) /* every bit but the sign */
 
 /* glibc's vector math (libmvec): LANES doubles a call. */
 #if defined(LANE_MVEC_AVX512)
@@ -22,20 +30,31 @@
 #else
 #define MVEC(name) _ZGVdN4##name
 #endif
-LANE_VECTOR MVEC(v_exp)(LANE_VECTOR);
-LANE_VECTOR MVEC(v_sin)(LANE_VECTOR);
-LANE_VECTOR MVEC(v_cos)(LANE_VECTOR);
-LANE_VECTOR MVEC(v_tanh)(LANE_VECTOR);
-LANE_VECTOR MVEC(v_log)(LANE_VECTOR);
-LANE_VECTOR MVEC(vv_pow)(LANE_VECTOR, LANE_VECTOR);
-LANE_VECTOR MVEC(vv_atan2)(LANE_VECTOR, LANE_VECTOR);
+vd MVEC(v_exp)(vd);
+vd MVEC(v_sin)(vd);
+vd MVEC(v_cos)(vd);
+vd MVEC(v_tanh)(vd);
+vd MVEC(v_log)(vd);
+vd MVEC(vv_pow)(vd, vd);
+vd MVEC(vv_atan2)(vd, vd);
 
-/* The lanes as GCC vector types: vd holds one double per lane, vl the same bits as integers
- * (a comparison of two vd gives a vl of -1 where it holds, 0 elsewhere). */
-typedef double vd __attribute__((vector_size(8 * LANES)));
-typedef long long vl __attribute__((vector_size(8 * LANES)));
-#define LANE_ZERO ((vd){0})
-#define LANE_ABS (((vl){0}) + 0x7fffffffffffffffLL) /* every bit but the sign */
+/* C's sqrt, floor and ceil, a lane at a time: correctly rounded, so the same bits as one
+ * vector instruction (which the compiler makes of the sqrt). */
+static inline vd lane_sqrt(vd a) {
+  vd r;
+  for (int l = 0; l < LANES; l++) r[l] = __builtin_sqrt(a[l]);
+  return r;
+}
+static inline vd lane_floor(vd a) {
+  vd r;
+  for (int l = 0; l < LANES; l++) r[l] = __builtin_floor(a[l]);
+  return r;
+}
+static inline vd lane_ceil(vd a) {
+  vd r;
+  for (int l = 0; l < LANES; l++) r[l] = __builtin_ceil(a[l]);
+  return r;
+}
 
 /* C's 1 or 0 of a comparison (scalar C writes a < b as 1. or 0.). */
 static inline vd lane_truth(vl m) { return (vd)(m & (vl)(LANE_ZERO + 1.0)); }
