@@ -61,7 +61,7 @@ def _load(fn: ca.Function, cc: str) -> ca.Function:
             return fn
         source = Path(tmp) / f"{name}.c"
         text = source.read_bytes()
-        key = hashlib.sha256(text + f"{compiler_identity(cc)} {FLAGS}".encode()).hexdigest()[:20]
+        key = hashlib.sha256(text + compiler_identity(cc, FLAGS).encode()).hexdigest()[:20]
 
         def build(folder: Path) -> None:
             (folder / source.name).write_bytes(text)  # kept for readers; never edited

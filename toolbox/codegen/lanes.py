@@ -45,7 +45,7 @@ from .rollout import (
     worker_threads,
 )
 from .schedule import depth_first_order
-from .toolchain import c_compiler, compile_shared
+from .toolchain import c_compiler, compile_shared, cpu_features
 
 #: The instruction sets the lanes are written for, in order of preference: CPU flags needed,
 #: doubles a register, libmvec's name prefix, compiler flags. The widest first: more runs per instruction (``fivebar-smc bench simulation`` prints
@@ -104,11 +104,8 @@ def lane_isa() -> str | None:
     if wanted not in (None, "", "off", *ISAS):
         raise InputError(f"FIVEBAR_SMC_LANES={wanted!r}: allowed {', '.join(ISAS)} or off "
                          "(unset: the widest this CPU runs)")  # fmt: skip
-    try:
-        words = set(Path("/proc/cpuinfo").read_text().split())
-    except OSError:
-        return None
-    if c_compiler() is None or _libmvec() is None:
+    words = cpu_features()
+    if not words or c_compiler() is None or _libmvec() is None:
         return None
     for name, isa in ISAS.items():
         if isa["cpu"] <= words and wanted in (None, "", name):

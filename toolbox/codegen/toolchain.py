@@ -4,6 +4,7 @@ native code (a compiled library, SUNDIALS inside CasADi) prints off the user's t
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 import os
 import shutil
@@ -21,6 +22,16 @@ def c_compiler() -> str | None:
         if cand and shutil.which(cand):
             return cand
     return None
+
+
+@functools.cache
+def cpu_features() -> frozenset[str]:
+    """The CPU's feature flags as Linux lists them (``avx2``, ``fma`` ...); empty where
+    ``/proc/cpuinfo`` cannot be read (another OS: the builds then assume none)."""
+    try:
+        return frozenset(Path("/proc/cpuinfo").read_text().split())
+    except OSError:
+        return frozenset()
 
 
 def compile_shared(
