@@ -19,9 +19,11 @@ from ..storage.atomic import writable_folder
 from ..storage.reading import parse_json
 from ..storage.records import coerce
 
-#: Array fields, each of shape (samples,) or (samples, k).
+#: The arrays of a result, each of shape (samples,) or (samples, k): its fields, and ``V``,
+#: computed from ``s`` (exported with them; a file's is not read back).
 ARRAYS = ("t", "theta", "dtheta", "theta_d", "dtheta_d", "ddtheta_d", "P", "P_d", "u", "ddtheta",
           "s", "V", "u_sw", "F_hat", "Pi_hat", "theta_hat_norm", "u_cmd")  # fmt: skip
+FIELD_ARRAYS = tuple(name for name in ARRAYS if name != "V")
 
 
 @dataclass(frozen=True)
@@ -55,7 +57,8 @@ class SimulationResult:
         its surface and so its units (SMC's ``s = de + alpha e`` is a rate, rad/s; the
         IFOTSMC surfaces are accelerations, rad/s²).
     V : ndarray, shape (N,)
-        Lyapunov function ``V = s^T s / 2`` of each sample (the units of ``s``, squared).
+        Lyapunov function ``V = s^T s / 2`` of each sample (the units of ``s``, squared);
+        read-only (a property, computed from ``s`` when first read).
     u_sw : ndarray, shape (N, n)
         The law's switching (robust) term, before ``Q^-1`` maps it to torque: an
         acceleration (rad/s²) for the built-in laws.
@@ -122,7 +125,6 @@ class SimulationResult:
     u: np.ndarray
     ddtheta: np.ndarray
     s: np.ndarray
-    V: np.ndarray
     u_sw: np.ndarray
     F_hat: np.ndarray
     Pi_hat: np.ndarray
@@ -146,13 +148,11 @@ class SimulationResult:
     ):
         """Assemble from the simulator's arrays."""
         s = signals["s"]
-        with np.errstate(over="ignore", invalid="ignore"):  # samples past a divergence
-            V = lyapunov_function(s)
         return cls(
             t=t, theta=theta, dtheta=dtheta,
             theta_d=signals["theta_d"], dtheta_d=signals["dtheta_d"], ddtheta_d=signals["ddtheta_d"],
             P=signals["P"], P_d=signals["P_d"], u=signals["u"], ddtheta=signals["ddtheta"], s=s,
-            V=V, u_sw=signals["u_sw"], F_hat=signals["F_hat"],
+            u_sw=signals["u_sw"], F_hat=signals["F_hat"],
             Pi_hat=signals["Pi_hat"], theta_hat_norm=np.reshape(signals["theta_hat_norm"], -1),
             u_cmd=signals.get("u_cmd", signals["u"]), n=n,
             controller=labels.get("controller", ""), surface=labels.get("surface"),
@@ -167,6 +167,13 @@ class SimulationResult:
         return self.diverged_at_s is not None
 
     @functools.cached_property
+    def V(self) -> np.ndarray:
+        """Lyapunov function ``V = s^T s / 2``, shape (N,); computed when first read (a run's
+        caller often reads none of it), read-only."""
+        with np.errstate(over="ignore", invalid="ignore"):  # samples past a divergence
+            return _read_only(lyapunov_function(self.s))
+
+    @functools.cached_property
     def e(self) -> np.ndarray:
         """Joint position error ``theta - theta_d`` (rad), shape (N, n); computed once, read-only
         (every metric reads it)."""
@@ -179,7 +186,7 @@ class SimulationResult:
 
     def truncated(self, k: int, diverged_at_s: float, reason: str) -> SimulationResult:
         """The first ``k`` samples, marked as diverged there."""
-        arrays = {name: getattr(self, name)[:k] for name in ARRAYS}
+        arrays = {name: getattr(self, name)[:k] for name in FIELD_ARRAYS}
         return replace(self, **arrays, diverged_at_s=diverged_at_s, divergence_reason=reason)
 
     def metadata(self) -> dict:
@@ -221,7 +228,7 @@ class SimulationResult:
 
     @classmethod
     def from_npz(cls, path: str | Path) -> SimulationResult:
-        """Read what :meth:`to_npz` wrote.
+        """Read what :meth:`to_npz` wrote (``V`` is computed again from ``s``, as for a run).
 
         Parameters
         ----------
@@ -248,7 +255,7 @@ class SimulationResult:
         if not isinstance(values.get("provenance", {}), dict):
             raise InputError(f"{where}: metadata.provenance needs a table")
         arrays.setdefault("u_cmd", arrays.get("u"))  # written before the command was kept
-        missing = [n for n in ARRAYS if arrays.get(n) is None]
+        missing = [n for n in FIELD_ARRAYS if arrays.get(n) is None]
         if missing:
             raise InputError(f"{where}: no array {missing[0]!r}; not a result of to_npz")
         rows = arrays["t"].shape[0] if arrays["t"].ndim == 1 else None
@@ -256,6 +263,7 @@ class SimulationResult:
             if a.ndim > 2 or (name == "t" and a.ndim != 1) or a.shape[:1] != (rows,):
                 raise InputError(f"{where}: array {name!r} has shape {a.shape}; needs "
                                  f"({rows}, ...) like t, one row per sample")  # fmt: skip
+        arrays.pop("V", None)  # a function of s: computed from the file's s when read
         return cls(**arrays, **values)
 
 

@@ -400,3 +400,16 @@ def test_a_run_larger_than_the_free_memory_is_refused_up_front(functions, monkey
 def _rollout_inputs(reference) -> tuple:
     """The ``ref`` and ``ref_end`` inputs of a rollout from a sampled path."""
     return reference.per_step.T, reference.end
+
+
+def test_v_is_half_the_squared_surface_read_only_and_follows_s(functions, tmp_path):
+    r = run_experiment("smc", replace(BUILTIN["paper"], duration_s=0.2), functions=functions)
+    assert "V" not in r.__dict__  # not computed until read
+    want = 0.5 * np.sum(r.s**2, axis=1)
+    np.testing.assert_allclose(r.V, want, rtol=1e-15, atol=0)
+    assert not r.V.flags.writeable and r.V is r.V
+    cut = r.truncated(50, 0.05, "a test")
+    np.testing.assert_array_equal(cut.V, r.V[:50])
+    back = type(r).from_npz(r.to_npz(tmp_path / "run.npz"))
+    np.testing.assert_array_equal(back.V, r.V)
+    assert "V" in r.columns() and len(r.columns()["V"]) == len(r.t)
