@@ -83,6 +83,11 @@ START_UP = {("analysis.stability", "sympy"), ("analysis.stability", "control"),
             ("toolbox.dynamics.mechanism", "derivation"), ("toolbox.dynamics.mechanism", "toolbox"),
             ("toolbox.dynamics.model", "derivation"), ("toolbox.dynamics.model", "toolbox"),
             ("toolbox.sim.mujoco_loop", "toolbox"),  # a described mechanism's MuJoCo model
+            # the checks' sympy and models where they run: a warm report reads their verdicts
+            ("toolbox.dynamics.checks", "sympy"), ("toolbox.dynamics.checks", "derivation"),
+            ("toolbox.dynamics.checks", "toolbox"),
+            # a described mechanism's report (its algebra: sympy) only for a mechanism
+            ("toolbox.app.derivation_report", "toolbox"),
             # the version is read from the package metadata on first use, not by `--help`
             ("toolbox", "importlib"),
             # the installed controllers' entry points are read only for a name not built in

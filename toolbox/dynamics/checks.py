@@ -23,18 +23,9 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
-import sympy as sp
-
-from fivebar_smc.derivation.models import (
-    five_bar,
-    five_bar_kinematics,
-    two_link_arm,
-    two_link_textbook,
-)
 
 from ..codegen.toolchain import c_compiler, compile_shared
 from .c_export import CTarget, five_bar_target, write_c
-from .functions import serial_functions
 from .model import SINGULARITY_TOLERANCE
 from .mujoco_model import MujocoFiveBar, routed_warnings
 from .parameters import FiveBarParameters
@@ -207,6 +198,8 @@ def sympy_backend(linkage, kin) -> dict[str, object]:
         ``passive(theta11, theta21, *p)``, ``M_a(theta11, theta12, theta21, theta22, *p)``,
         ``C_a(theta11, theta12, theta21, theta22, dtheta11, dtheta21, *p)``.
     """
+    import sympy as sp  # here: a warm report reads the checks' verdicts without sympy
+
     q, params = list(linkage.q), list(linkage.parameters)
     return {
         "passive": sp.lambdify([*kin.theta_a, *params], list(kin.passive), "numpy", cse=True),
@@ -292,6 +285,11 @@ def backend_check(
 
 def two_link_check(n: int = 50, seed: int = 1) -> dict[str, float | bool]:
     """The two-link arm's derived M and C against the textbook, symbolically and numerically."""
+    import sympy as sp
+
+    from fivebar_smc.derivation.models import two_link_arm, two_link_textbook
+
+    from .functions import serial_functions
 
     arm = two_link_arm().derive()
     M_ref, C_ref = two_link_textbook()
@@ -353,6 +351,7 @@ def run_all(
     functions: dict[str, ca.Function], params: FiveBarParameters | None = None
 ) -> dict[str, object]:
     """Every check on the true plant (and M_a also on the r_hat = 0.9 r model)."""
+    from fivebar_smc.derivation.models import five_bar, five_bar_kinematics
 
     params = params or FiveBarParameters()
     p = params.vector()

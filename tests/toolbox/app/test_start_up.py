@@ -57,6 +57,7 @@ SWEEP = ["sweep", "--controller", "smc", "--samples", "4", "--quiet", "--json"]
         (["simulate", *MINE, "--controller", "smc", "--duration", "0.3", "--json"], set()),
         (["analyze", "saved.csv", "--json"], set()),
         (["derive", "--help"], set()),
+        (["derive", "--out", "reports", "--quiet"], set()),  # the five-bar's, from the cache
         # The histograms' matplotlib only with --out.
         (SWEEP, set()),
         (["sweep", "--scenario", "my-arm.scenario.toml", *SWEEP[1:]], set()),
@@ -80,6 +81,7 @@ SWEEP = ["sweep", "--controller", "smc", "--samples", "4", "--quiet", "--json"]
         "simulate-my-arm",
         "analyze",
         "derive-help",
+        "derive",
         "sweep-json",
         "sweep-my-arm",
         "tune",
