@@ -82,10 +82,11 @@ START_UP = {("analysis.stability", "sympy"), ("analysis.stability", "control"),
             # where an entry is built; a cached mechanism and its functions load without it
             ("toolbox.dynamics.mechanism", "derivation"), ("toolbox.dynamics.mechanism", "toolbox"),
             ("toolbox.dynamics.model", "derivation"), ("toolbox.dynamics.model", "toolbox"),
-            ("toolbox.sim.mujoco_loop", "toolbox"),  # a described mechanism's MuJoCo model
             # the checks' sympy and models where they run: a warm report reads their verdicts
             ("toolbox.dynamics.checks", "sympy"), ("toolbox.dynamics.checks", "derivation"),
             ("toolbox.dynamics.checks", "toolbox"),
+            # a described mechanism's MuJoCo layout evaluates its expressions where it is made
+            ("toolbox.dynamics.mujoco_mechanism", "derivation"),
             # a described mechanism's report (its algebra: sympy) only for a mechanism
             ("toolbox.app.derivation_report", "toolbox"),
             # the version is read from the package metadata on first use, not by `--help`

@@ -34,22 +34,43 @@ Accelerations
 
   Without closures there is nothing to make rigid: it is plain ``mj_forward``.
 
+Layouts
+-------
+What a model needs of its description is data (:class:`MujocoLayout`: the MJCF, the hinges
+in our order, ``T``, the actuated and passive indices, the closing sites), made from the
+parsed description (sympy) and cached by its text and values
+(:func:`described_mujoco`), so a run on a described mechanism's MuJoCo model parses
+nothing once it has run before.
+
 MuJoCo is optional: it is imported inside the functions that need it.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import sympy as sp
 
-from fivebar_smc.derivation.description import MechanismDescription
-from fivebar_smc.derivation.expressions import as_expression
-from fivebar_smc.derivation.linkage import Chain, PlanarLinkage
-
+from ..storage.cache import cached_build, hash_key
+from .mechanism import RECORD_SOURCES, Mechanism
+from .model import derivation_versions
 from .mujoco_model import SOLIMP, SOLREF, closure_jacobian, flagged_unstable, full_mass_matrix
+
+if TYPE_CHECKING:  # the parsed description's types (sympy): used only where a layout is made
+    import sympy as sp
+
+    from fivebar_smc.derivation.description import MechanismDescription
+    from fivebar_smc.derivation.linkage import Chain, PlanarLinkage
+
+#: The layout of a cached :class:`MujocoLayout`: part of its key.
+LAYOUT_FORMAT = 1
+#: What a layout is made from: the parser and this module.
+LAYOUT_SOURCES: tuple[Path, ...] = (*RECORD_SOURCES, Path(__file__).resolve())
 
 
 def _values(
@@ -67,6 +88,8 @@ def _values(
 
 def _evaluator(linkage: PlanarLinkage, values: Mapping[str, float]):
     """A function turning a sympy expression of the parameters into a float, at ``values``."""
+    from fivebar_smc.derivation.expressions import as_expression
+
     subs = {s: values[s.name] for s in linkage.parameters}
 
     def number(expr: sp.Expr, what: str) -> float:
@@ -215,6 +238,101 @@ def mechanism_mjcf(
     )
 
 
+@dataclass(frozen=True)
+class MujocoLayout:
+    """What a described mechanism's MuJoCo model is made from, as data (JSON).
+
+    Attributes
+    ----------
+    xml : str
+        The MJCF (:func:`mechanism_mjcf`).
+    hinges : tuple of str
+        The links, in the order of our coordinates (``linkage.q``); link ``k``'s hinge is
+        ``theta<k>``.
+    T : tuple of tuple of float, shape (n, n)
+        ``q_ours = T q_mj`` (:func:`coordinate_transform`).
+    active, passive : tuple of int
+        Indices of the actuated and passive coordinates among ``hinges``.
+    closure_sites : tuple of (str, str)
+        The two sites of each closure.
+    values : dict of str -> float
+        The parameter values the MJCF holds (SI units).
+    """
+
+    xml: str
+    hinges: tuple[str, ...]
+    T: tuple[tuple[float, ...], ...]
+    active: tuple[int, ...]
+    passive: tuple[int, ...]
+    closure_sites: tuple[tuple[str, str], ...]
+    values: dict
+
+    def to_json(self) -> dict:
+        """JSON-ready (:meth:`from_json` reads it back equal)."""
+        return {"format": LAYOUT_FORMAT, "xml": self.xml, "hinges": list(self.hinges),
+                "T": [list(r) for r in self.T], "active": list(self.active),
+                "passive": list(self.passive),
+                "closure_sites": [list(p) for p in self.closure_sites],
+                "values": dict(self.values)}  # fmt: skip
+
+    @classmethod
+    def from_json(cls, data: dict) -> MujocoLayout:
+        """The layout :meth:`to_json` wrote."""
+        return cls(data["xml"], tuple(data["hinges"]), tuple(tuple(r) for r in data["T"]),
+                   tuple(data["active"]), tuple(data["passive"]),
+                   tuple((a, b) for a, b in data["closure_sites"]),
+                   {k: float(v) for k, v in data["values"].items()})  # fmt: skip
+
+
+def mujoco_layout(
+    description: MechanismDescription,
+    values: Mapping[str, float] | None = None,
+    timestep: float = 0.001,
+) -> MujocoLayout:
+    """The layout of ``description``'s MuJoCo model at ``values`` (see :func:`mechanism_mjcf`,
+    which raises what this raises)."""
+    linkage = description.linkage
+    in_force = _values(description, values)
+    ends = [(_end_link(linkage, a), _end_link(linkage, b)) for a, b in linkage.closures]
+    return MujocoLayout(
+        xml=mechanism_mjcf(description, in_force, timestep),
+        hinges=tuple(lk.name for c in linkage.chains for lk in c.links),
+        T=tuple(tuple(float(x) for x in row) for row in coordinate_transform(linkage)),
+        active=tuple(int(i) for i in linkage.active_index),
+        passive=tuple(int(i) for i in linkage.passive_index),
+        closure_sites=tuple((_site(a), _site(b)) for a, b in ends),
+        values=in_force,
+    )
+
+
+def described_mujoco(
+    mechanism: Mechanism, values: Mapping[str, float] | None = None, timestep: float = 0.001
+) -> MujocoMechanism:
+    """``mechanism``'s MuJoCo model at ``values``: its layout read from the cache, or made from
+    the parsed description (sympy) and stored there first (keyed by the description's text,
+    the values, the step, the parser's and this module's sources and the library versions).
+
+    Raises
+    ------
+    ValueError
+        ``values`` names an unknown parameter, or a length, mass ... does not evaluate to a
+        finite number (nothing is stored).
+    """
+    given = {k: float(v) for k, v in sorted((values or {}).items())}
+    key = hash_key({"what": "mujoco layout", "text": mechanism.text, "values": given,
+                    "timestep": float(timestep), "format": LAYOUT_FORMAT,
+                    **derivation_versions()}, LAYOUT_SOURCES)  # fmt: skip
+
+    def build(folder: Path) -> None:
+        layout = mujoco_layout(mechanism.description, given, timestep)
+        (folder / "layout.json").write_text(json.dumps(layout.to_json()))
+
+    entry, _ = cached_build("mujoco-layout", key, build)
+    return MujocoMechanism.from_layout(
+        MujocoLayout.from_json(json.loads((entry / "layout.json").read_text()))
+    )
+
+
 class MujocoMechanism:
     """A described mechanism in MuJoCo, addressed in our coordinates.
 
@@ -231,8 +349,12 @@ class MujocoMechanism:
     ----------
     model, data : mujoco.MjModel, mujoco.MjData
         The MuJoCo model and its state.
-    linkage : PlanarLinkage
-        ``description.linkage``; ``q`` gives our coordinates' order.
+    description : MechanismDescription or None
+        The mechanism (None for a model made :meth:`from_layout`).
+    linkage : PlanarLinkage or None
+        ``description.linkage``; ``q`` gives our coordinates' order (None likewise).
+    layout : MujocoLayout
+        What the model was made from.
     values : dict of str -> float
         The parameter values in force.
     T : numpy.ndarray, shape (n, n)
@@ -252,31 +374,39 @@ class MujocoMechanism:
         values: Mapping[str, float] | None = None,
         timestep: float = 0.001,
     ) -> None:
+        self.description = description
+        self.linkage = description.linkage
+        self._load(mujoco_layout(description, values, timestep))
+
+    @classmethod
+    def from_layout(cls, layout: MujocoLayout) -> MujocoMechanism:
+        """The model of ``layout`` (no description parsed: ``description`` and ``linkage``
+        are None)."""
+        mechanism = cls.__new__(cls)
+        mechanism.description = mechanism.linkage = None
+        mechanism._load(layout)
+        return mechanism
+
+    def _load(self, layout: MujocoLayout) -> None:
         import mujoco
 
         self._mj = mujoco
-        self.description = description
-        self.linkage = linkage = description.linkage
-        self.values = _values(description, values)
-        self.model = mujoco.MjModel.from_xml_string(
-            mechanism_mjcf(description, self.values, timestep)
-        )
+        self.layout = layout
+        self.values = dict(layout.values)
+        self.model = mujoco.MjModel.from_xml_string(layout.xml)
         self.data = mujoco.MjData(self.model)
-        names = [lk.name for c in linkage.chains for lk in c.links]
         # Our order is chain by chain; MuJoCo's is its own body order. Address every hinge by
         # name rather than rely on the two coinciding.
-        joints = [self.model.joint(f"theta{n}") for n in names]
+        joints = [self.model.joint(f"theta{n}") for n in layout.hinges]
         self._qadr = np.array([int(j.qposadr[0]) for j in joints])
         self._dof = np.array([int(j.dofadr[0]) for j in joints])
-        self.n = len(names)
-        self.T = coordinate_transform(linkage)
+        self.n = len(layout.hinges)
+        self.T = np.array(layout.T, dtype=float)
         self._T_inv = np.linalg.inv(self.T)  # exact: differences of integers
-        self.active = np.array(linkage.active_index, dtype=int)
-        self.passive = np.array(linkage.passive_index, dtype=int)
-        self._closures = [
-            tuple(self.model.site(_site(_end_link(linkage, p))).id for p in pair)
-            for pair in linkage.closures
-        ]
+        self.active = np.array(layout.active, dtype=int)
+        self.passive = np.array(layout.passive, dtype=int)
+        self._closures = [tuple(self.model.site(s).id for s in pair)
+                          for pair in layout.closure_sites]  # fmt: skip
 
     # ------------------------------------------------------------------ state
     def set_state(self, q: np.ndarray, dq: np.ndarray) -> None:

@@ -25,6 +25,7 @@ import numpy as np
 from ..codegen.buffered_call import BufferedCall
 from ..controllers.base import Controller
 from ..dynamics.model import SINGULARITY_TOLERANCE
+from ..dynamics.mujoco_mechanism import described_mujoco
 from ..dynamics.mujoco_model import MujocoFiveBar, routed_warnings
 from .closed_loop import SIGNALS, sampled_controller
 from .plant import disturbance_torque, environment_values, friction_torque
@@ -58,16 +59,13 @@ class _FiveBarPlant:
 
 
 class _DescribedPlant:
-    """A described mechanism's MuJoCo model (generated from its description)."""
+    """A described mechanism's MuJoCo model (generated from its description, cached)."""
 
     def __init__(self, setup: RunSetup, dt: float) -> None:
         m = setup.mechanism
         values = dict(zip(m.parameter_names, setup.p_true, strict=True))
-        # Its model is built from the parsed description (sympy), which the five-bar's
-        # hand-written model does not need: imported here.
-        from ..dynamics.mujoco_mechanism import MujocoMechanism
-
-        self.mj = MujocoMechanism(m.description, values, timestep=dt)
+        # From its cached layout: the description is parsed (sympy) only for the first run.
+        self.mj = described_mujoco(m, values, timestep=dt)
         # Called every step: on buffers, not through casadi.DM (see BufferedCall).
         self._fk, self._p = BufferedCall(setup.functions["fk"]), setup.p_true
 

@@ -39,6 +39,7 @@ ARM = ["--mechanism", "two-link-arm"]
 MINE = ["--mechanism", "my-arm.toml"]  # a user's description file (the test writes it)
 MUJOCO = [pytest.mark.mujoco,
           pytest.mark.skipif(importlib.util.find_spec("mujoco") is None, reason="needs MuJoCo")]  # fmt: skip
+MINE_RUN = ["simulate", *MINE, "--controller", "smc", "--duration", "0.3"]
 SWEEP = ["sweep", "--controller", "smc", "--samples", "4", "--quiet", "--json"]
 
 
@@ -51,8 +52,9 @@ SWEEP = ["sweep", "--controller", "smc", "--samples", "4", "--quiet", "--json"]
         ([*RUN, "--json"], set()),  # warm: the run's plan is loaded, nothing is built
         ([*RUN, "--out", "run"], {"matplotlib"}),  # the figure
         ([*RUN, "--backend", "vm", "--json"], set()),
-        # The five-bar's MuJoCo model is hand-written; a described one's is parsed (sympy).
+        # The five-bar's MuJoCo model is hand-written; a described one's layout is cached.
         pytest.param([*RUN, "--plant", "mujoco", "--json"], {"mujoco"}, marks=MUJOCO),
+        pytest.param([*MINE_RUN, "--plant", "mujoco", "--json"], {"mujoco"}, marks=MUJOCO),
         (["simulate", *ARM, "--controller", "smc", "--duration", "0.3", "--json"], set()),
         (["simulate", *MINE, "--controller", "smc", "--duration", "0.3", "--json"], set()),
         (["analyze", "saved.csv", "--json"], set()),
@@ -77,6 +79,7 @@ SWEEP = ["sweep", "--controller", "smc", "--samples", "4", "--quiet", "--json"]
         "simulate-out",
         "simulate-vm",
         "simulate-mujoco",
+        "simulate-my-arm-mujoco",
         "simulate-built-in-arm",
         "simulate-my-arm",
         "analyze",

@@ -256,3 +256,39 @@ def test_unknown_values_are_refused():
 
     with pytest.raises(ValueError, match="l9"):
         mechanism_mjcf(reference("two-link-arm").description, values={"l9": 1.0})
+
+
+@pytest.mark.parametrize("name", ["two-link-arm", "five-bar"])
+def test_a_model_from_its_cached_layout_is_the_one_from_its_description(name):
+    # The layout is data: read back from JSON, it makes the same model (the same bits of
+    # every acceleration), and the cached one is that layout, keyed by the values.
+    import json
+
+    from fivebar_smc.toolbox.dynamics.mechanism import load_mechanism
+    from fivebar_smc.toolbox.dynamics.mujoco_mechanism import (
+        MujocoLayout,
+        MujocoMechanism,
+        described_mujoco,
+        mujoco_layout,
+    )
+
+    ref = reference(name)
+    layout = mujoco_layout(ref.description)
+    back = MujocoLayout.from_json(json.loads(json.dumps(layout.to_json())))
+    assert back == layout
+    cached = described_mujoco(load_mechanism(name), timestep=0.001)
+    assert cached.layout == layout and cached.description is None
+    L = ref.linkage
+    for q, dth, tau in _states(ref, n=3, seed=2):
+        pair = [MujocoMechanism(ref.description), MujocoMechanism.from_layout(back), cached]
+        for mj in pair:
+            mj.set_active_state(q[list(L.active_index)], dth, q[list(L.passive_index)])
+        for method in ("exact_acceleration", "soft_acceleration"):
+            first, *others = (getattr(mj, method)(tau) for mj in pair)
+            for other in others:
+                np.testing.assert_array_equal(other, first)
+    heavier = {k: 2 * v for k, v in ref.description.defaults.items() if k.startswith("m")}
+    other = described_mujoco(load_mechanism(name), heavier, timestep=0.001)
+    assert other.values != cached.values and other.layout.xml != layout.xml
+    with pytest.raises(ValueError, match="l9"):
+        described_mujoco(load_mechanism(name), {"l9": 1.0})
