@@ -20,6 +20,7 @@ import tempfile
 import time
 import timeit
 import warnings
+from collections.abc import Callable
 from dataclasses import replace
 
 import casadi as ca
@@ -616,10 +617,27 @@ def _final_difference(got: np.ndarray, want: np.ndarray) -> float:
     return max(float(np.abs(g[:2] - w[:2]).max()) for g, w in zip(got, want, strict=True))
 
 
-def _time_peer(port, sc, ctrl, single: dict, ours: dict, repeats: int, batch: int) -> dict:
+def _in_turn(ours: Callable[[], object], theirs: Callable[[], object], repeats: int) -> dict:
+    """``repeats`` pairs of one call of ``ours`` and one of ``theirs``, the order alternating:
+    a drift of the machine's speed falls on both of a pair, so the median of the pairs' ratios
+    (theirs over ours) holds where a ratio of two medians taken minutes apart does not.
+    Returns ``ours`` and ``theirs`` (:func:`_stats` of their seconds) and ``ratio``."""
+    mine, peer = [], []
+    for k in range(repeats):
+        for which in ((mine, ours), (peer, theirs))[:: 1 if k % 2 == 0 else -1]:
+            start = time.perf_counter()
+            which[1]()
+            which[0].append(time.perf_counter() - start)
+    ratios = [t / o for t, o in zip(peer, mine, strict=True)]
+    return {"ours": _stats(mine), "theirs": _stats(peer), "ratio": statistics.median(ratios)}
+
+
+def _time_peer(port, sc, ctrl, single: dict, ours: dict, repeats: int, batch: int,
+               our_run: Callable[[], object] | None = None) -> dict:  # fmt: skip
     """One peer's row: verified against our run (``single``: its ``x0``, ``refs`` and
     ``final`` state) and on four runs of our batch (``ours``: :func:`_our_batch`'s) to
-    :data:`PEER_AGREEMENT_RAD`, then timed on one run (``repeats``) and on the batch; where it
+    :data:`PEER_AGREEMENT_RAD`, then timed on one run (``repeats``; with ``our_run``, our
+    end-to-end run, in turn with it: ``paired``, :func:`_in_turn`) and on the batch; where it
     disagrees, only ``skipped`` (with the disagreement) and the agreements so far."""
     x0, refs = single["x0"], single["refs"]
     loop_p = port(sc, ctrl.params)
@@ -628,6 +646,8 @@ def _time_peer(port, sc, ctrl, single: dict, ours: dict, repeats: int, batch: in
     if not agree <= PEER_AGREEMENT_RAD:
         return {**row, "skipped": f"one run disagrees with ours by {agree:.3g} rad "
                 f"(allowed {PEER_AGREEMENT_RAD:g}): not timed"}  # fmt: skip
+    if our_run is not None:
+        row["paired"] = _in_turn(our_run, lambda: loop_p.simulate(x0, refs, sc.dt_s), repeats)
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
@@ -653,12 +673,14 @@ def _ratio(ours: float | None, peer: float | None) -> float | None:
 
 
 def _peer_ratios(ours: dict, peers: dict) -> dict:
-    """Each timed peer's ratios (one run: its median over ours; batch: our runs per second
-    over its), and those against the issue's targets: one run against numba, the batch
-    against the best peer, and our run's time outside its rollout (ms, median over runs)."""
+    """Each timed peer's ratios (one run: the median of the ratios of runs timed in turn
+    with ours where it has them, ``paired``, else its median over ours; batch: our runs per
+    second over its), and those against the issue's targets: one run against numba, the
+    batch against the best peer, and our run's time outside its rollout (ms, median)."""
     ours_batch = ours["batch_lanes_runs_per_s"] or ours["batch_scalar_runs_per_s"]
     per_peer = {
-        name: {"single": _ratio(v["single"]["median_s"], ours["single"]["median_s"]),
+        name: {"single": v["paired"]["ratio"] if "paired" in v
+               else _ratio(v["single"]["median_s"], ours["single"]["median_s"]),
                "batch": _ratio(ours_batch, v.get("batch_runs_per_s"))}
         for name, v in peers.items() if "single" in v
     }  # fmt: skip
@@ -696,9 +718,17 @@ def _peers_lines(ours: dict, peers: dict, ratios: dict, batch: int, repeats: int
             continue
         compile_text = ", ".join(f"{k} {s:.2f} s" for k, s in v["compile_s"].items())
         r = ratios["per_peer"][name]
+        if "paired" in v:
+            pair = v["paired"]
+            against = (f"ours {pair['ours']['median_s'] * 1e3:.2f} ms against its "
+                       f"{pair['theirs']['median_s'] * 1e3:.2f} ms (medians of {repeats} runs each, "
+                       f"timed in turn), x{r['single']:.2f} (the median of the pairs' ratios)")  # fmt: skip
+        else:
+            against = (f"ours {one['median_s'] * 1e3:.2f} ms against its "
+                       f"{v['single']['median_s'] * 1e3:.2f} ms (medians), x{r['single']:.2f}")  # fmt: skip
         lines += [
             f"  {name:5s} one run {v['single']['min_s'] * 1e3:7.2f} / {v['single']['median_s'] * 1e3:7.2f} ms: "
-            f"ours {one['median_s'] * 1e3:.2f} ms against its {v['single']['median_s'] * 1e3:.2f} ms (medians), x{r['single']:.2f}",
+            + against,
             f"        batch {v['batch_runs_per_s']:7.1f} runs/s: ours {ours_batch:.1f} against its "
             f"{v['batch_runs_per_s']:.1f} runs/s, x{r['batch']:.2f}",
             f"        agrees with ours to {v['agreement_rad']:.2g} rad (one run), {v['batch_agreement_rad']:.2g} rad "
@@ -747,7 +777,8 @@ def _bench_peers(repeats: int, batch: int, progress: ProgressFn) -> dict:
         if not available():
             peers[name] = {"skipped": f"{name} is not installed (pip install '.[bench]')"}
             continue
-        peers[name] = _time_peer(port, sc, ctrl, single, mine, repeats, batch)
+        peers[name] = _time_peer(port, sc, ctrl, single, mine, repeats, batch,
+                                 our_run=lambda: run_experiment(ctrl, sc))  # fmt: skip
         if name == "jax":
             peers[name]["devices"] = _jax_devices(spread)
 

@@ -104,3 +104,47 @@ def test_lines_say_what_was_not_timed():
         and "jax: skipped: one run disagrees" in text
     )
     assert "one run against numba (not timed)" in text and "(none timed)" in text
+
+
+def test_runs_timed_in_turn_alternate_and_give_the_median_of_the_pairs_ratios(monkeypatch):
+    # On a fake clock our call takes 1 s and the peer's 3 s: the ratio is 3 whatever the
+    # order, and the order alternates (ours first, then the peer first).
+    calls, now = [], [0.0]
+
+    def call(who, seconds):
+        def run():
+            calls.append(who)
+            now[0] += seconds
+
+        return run
+
+    monkeypatch.setattr(bench.time, "perf_counter", lambda: now[0])
+    out = bench._in_turn(call("o", 1.0), call("t", 3.0), 4)
+    assert calls == ["o", "t", "t", "o", "o", "t", "t", "o"]
+    assert out["ratio"] == pytest.approx(3.0)
+    assert out["ours"]["median_s"] == pytest.approx(1.0)
+    assert out["theirs"]["median_s"] == pytest.approx(3.0)
+
+
+def test_a_paired_ratio_is_the_one_printed_and_judged():
+    ours, peers = _figures()
+    # The pairs' median ratio differs from the ratio of the medians: the pairs' one is used.
+    peers["numba"]["paired"] = {"ours": {"min_s": 0.0068, "median_s": 0.0071},
+                                "theirs": {"min_s": 0.0099, "median_s": 0.0101}, "ratio": 1.45}  # fmt: skip
+    r = bench._peer_ratios(ours, peers)
+    assert r["single_vs_numba"] == pytest.approx(1.45)
+    text = "\n".join(bench._peers_lines(ours, peers, r, 1000, 7))
+    assert ("ours 7.10 ms against its 10.10 ms (medians of 7 runs each, timed in turn), x1.45 "
+            "(the median of the pairs' ratios)") in text  # fmt: skip
+    assert "one run against numba x1.45 (target >= x1.4)" in text
+
+
+def test_a_timed_port_is_timed_in_turn_with_our_run():
+    final = np.linspace(0.1, 1.0, NX)
+    single = {"x0": np.zeros(NX), "refs": np.zeros((3, 3, 6)), "final": final[:4]}
+    ours = {"x0s": np.zeros((NX, 6)), "ps": np.zeros((40, 6)), "finals": [final] * 6}
+    ran = []
+    row = bench._time_peer(lambda sc, params: _Port(final), BUILTIN["paper"],
+                           make_controller("ifotsmc"), single, ours, 3, 6,
+                           our_run=lambda: ran.append(1))  # fmt: skip
+    assert len(ran) == 3 and row["paired"]["ratio"] > 0
