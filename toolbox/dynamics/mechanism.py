@@ -248,7 +248,7 @@ class Mechanism:
         try:
             self.record.check_links(values, "at these parameters")
         except DescriptionError as exc:
-            raise InputError(str(exc)) from None
+            raise InputError(f"parameters: {exc}") from None
         return np.array(list(values.values()), dtype=float)
 
     def estimated(self, values: np.ndarray, com_scale: float) -> np.ndarray:

@@ -174,6 +174,23 @@ def _built_run(
     return run_prepared(prepared, on_divergence)
 
 
+def check_run(scenario: Scenario, integration: Integration | None = None,
+              plant: str = "model") -> None:  # fmt: skip
+    """What :func:`run_experiment` checks before it builds anything, for a caller that says
+    what it is about to run first (the CLI's long runs): the plant against the scenario and
+    the integration settings, and the scenario's parameters on its mechanism.
+
+    Raises
+    ------
+    InputError
+        Naming the value and what is allowed.
+    """
+    from .run_setup import scenario_values  # what builds a run: a planned run needs none of it
+
+    _check_plant(plant, scenario, integration)
+    scenario_values(scenario, scenario_mechanism(scenario))
+
+
 def _check_plant(plant: str, sc: Scenario, integration: Integration | None) -> None:
     """Refuse a plant that is unknown, or MuJoCo's where the run asks what it does not model.
 
@@ -188,6 +205,18 @@ def _check_plant(plant: str, sc: Scenario, integration: Integration | None) -> N
         return
     if integration is not None and integration.save_every != 1:
         raise InputError("save_every applies to the model plant; MuJoCo's loop keeps every sample")
+    if integration is not None:
+        # MuJoCo's loop steps MuJoCo's own RK4 at the scenario's step (dt applies): a run that
+        # asked for another integrator would be recorded as one it did not use.
+        default = Integration()
+        for name in ("method", "backend", "rtol", "atol"):
+            value = getattr(integration, name)
+            if value != getattr(default, name):
+                raise InputError(
+                    f"integration {name}={value!r}: applies to plant 'model'; plant 'mujoco' "
+                    f"steps MuJoCo's RK4 at the scenario's step (allowed: {name}="
+                    f"{getattr(default, name)!r}, or plant 'model')"
+                )
     if importlib.util.find_spec("mujoco") is None:
         raise InputError("plant 'mujoco' needs MuJoCo, which is not installed: pip install mujoco")
     if not sc.as_torques:

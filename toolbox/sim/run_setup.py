@@ -184,8 +184,22 @@ def run_setup(sc: Scenario, functions: dict | None = None) -> RunSetup:
         raise InputError(f"initial_theta_rad={list(sc.initial_theta_rad)!r}: needs "
                          f"{mechanism.n} angles, one per joint")  # fmt: skip
     functions = functions or mechanism.functions()
-    p_true = mechanism.values(dict(sc.parameters))
+    p_true = scenario_values(sc, mechanism)
     return RunSetup(sc, mechanism, functions, p_true, scenario_path(sc, mechanism, functions))
+
+
+def scenario_values(sc: Scenario, mechanism: Mechanism) -> np.ndarray:
+    """The true plant's parameters: ``mechanism``'s with ``sc.parameters`` applied.
+
+    Raises
+    ------
+    InputError
+        A name the mechanism does not have, or values its links refuse, naming the scenario.
+    """
+    try:
+        return mechanism.values(dict(sc.parameters))
+    except InputError as exc:
+        raise InputError(f"scenario {sc.name!r}: {exc}") from None
 
 
 def scenario_path(sc: Scenario, mechanism: Mechanism, functions: dict) -> Trajectory:

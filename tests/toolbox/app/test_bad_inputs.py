@@ -91,6 +91,9 @@ CASES = {
     "report_negative_duration": (["report", "--duration", "-1"], 2, r"--duration: '-1'"),
     "bench_zero_repeats": (["bench", "--repeats", "0"], 2, r"--repeats: '0'"),
     "analyze_missing_file": (["analyze", "none.npz"], 2, r"'none.npz': no such file"),
+    "mujoco_with_a_variable_step_solver": (["simulate", "--controller", "smc", "--plant", "mujoco", "--integrator", "cvodes"], 2, r"integration method='cvodes': applies to plant 'model'; plant 'mujoco' steps MuJoCo's RK4"),
+    "mujoco_in_the_virtual_machine": (["simulate", "--controller", "smc", "--plant", "mujoco", "--backend", "vm"], 2, r"integration backend='vm': applies to plant 'model'"),
+    "mujoco_with_a_tolerance": (["simulate", "--controller", "smc", "--plant", "mujoco", "--rtol", "1e-3"], 2, r"integration rtol=0.001: applies to plant 'model'"),
     "sampled_loop_variable_step": (["simulate", "--controller", "ctc", "--scenario", "SAMPLED", "--integrator", "cvodes"], 2, r"integrator 'cvodes': a sampled-data loop"),
 }  # fmt: skip
 
@@ -243,3 +246,22 @@ def test_a_run_too_short_for_its_metrics_says_not_measured(capsys):
     )
     out = json.loads(capsys.readouterr().out)
     assert out["diverged"] and "needs at least 2" in out["not_measured"]
+
+
+def test_a_long_run_is_refused_before_it_says_what_it_runs(capsys, tmp_path, monkeypatch):
+    # MuJoCo's loop (a long run) prints what it runs: bad parameters in the scenario file are
+    # refused first, in one line naming the scenario and the table.
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "heavy.toml").write_text(
+        'base = "nominal"\nduration_s = 0.5\n[parameters]\nm12 = -1.0\n'
+    )
+    for plant in ("mujoco", "model"):
+        code = main(
+            ["simulate", "--controller", "smc", "--scenario", "heavy.toml", "--plant", plant]
+        )
+        out, err = capsys.readouterr()
+        assert code == 2 and out == ""
+        lines = [x for x in err.strip().splitlines() if ": warning:" not in x]
+        assert len(lines) == 1, lines
+        assert re.search(r"scenario 'heavy': parameters: .*mass: 'm12' = -1 at these parameters: "
+                         r"must be > 0", lines[0]), lines[0]  # fmt: skip

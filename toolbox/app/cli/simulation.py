@@ -197,7 +197,7 @@ def said_if_slow(line: str, after_s: float) -> Iterator[None]:
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from ...errors import InputError
-    from ...sim.experiment import run_experiment
+    from ...sim.experiment import check_run, run_experiment
     from ..progress import stderr_progress
 
     if args.list_params:
@@ -208,6 +208,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     steps = round((args.duration or scenario.duration_s) / (integration.dt or scenario.dt_s))
     # A long run (over 1e5 steps, a variable-step solver or MuJoCo's Python loop) says what it does.
     long = steps > 100_000 or integration.method != "rk4" or plant == "mujoco"
+    if long:  # refused before it says what it runs: one line for bad input
+        check_run(scenario, integration, plant)
     progress = stderr_progress("simulate") if long and not args.quiet else _silent
     stages = 3 if args.out else 2
     what = f"{steps} steps of {controller.name} on {scenario.name} ({plant}, {integration.method})"
