@@ -201,7 +201,7 @@ def derive(
     dict
         ``path``, ``written`` (False: unchanged but for its stamp, not rewritten), ``seconds``,
         ``functions_built``, ``checks_built``, ``checks``,
-        ``failed_checks``.
+        ``failed_checks``, ``not_run_checks`` (names) and ``passed_checks`` (a count).
     """
     if mechanism is not None:
         described = load_mechanism(mechanism)
@@ -227,6 +227,9 @@ def derive(
     seconds = time.perf_counter() - start
     note = "derived and checked afresh" if (fbuilt or cbuilt) else "from the cache"
     written = write_report(path, render(data, checks, stamp(seconds, note)))
-    failed = [v.name for v in verdicts(checks) if v.passed is False]
+    judged = verdicts(checks)
+    failed = [v.name for v in judged if v.passed is False]
+    not_run = [v.name for v in judged if v.passed is None]
     return {"path": str(path), "written": written, "seconds": seconds, "functions_built": fbuilt,
-            "checks_built": cbuilt, "checks": checks, "failed_checks": failed}  # fmt: skip
+            "checks_built": cbuilt, "checks": checks, "failed_checks": failed,
+            "not_run_checks": not_run, "passed_checks": len(judged) - len(failed) - len(not_run)}  # fmt: skip

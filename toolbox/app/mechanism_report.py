@@ -204,7 +204,8 @@ def derive_mechanism(
     -------
     dict
         ``path``, ``written`` (False: unchanged but for its stamp, not rewritten), ``seconds``,
-        ``functions_built``, ``checks_built``, ``checks``, ``failed_checks``.
+        ``functions_built``, ``checks_built``, ``checks``, ``failed_checks``,
+        ``not_run_checks`` (names) and ``passed_checks`` (a count).
     """
     start = time.perf_counter()
     progress(1, 3, f"generated functions of {mechanism.name} (sympy derivation, unless cached)")
@@ -217,6 +218,9 @@ def derive_mechanism(
     seconds = time.perf_counter() - start
     note = "derived and checked afresh" if (fbuilt or cbuilt) else "from the cache"
     written = write_report(path, render(mechanism, data, checks, stamp(seconds, note)))
-    failed = [v.name for v in verdicts(checks) if v.passed is False]
+    judged = verdicts(checks)
+    failed = [v.name for v in judged if v.passed is False]
+    not_run = [v.name for v in judged if v.passed is None]
     return {"path": str(path), "written": written, "seconds": seconds, "functions_built": fbuilt,
-            "checks_built": cbuilt, "checks": checks, "failed_checks": failed}  # fmt: skip
+            "checks_built": cbuilt, "checks": checks, "failed_checks": failed,
+            "not_run_checks": not_run, "passed_checks": len(judged) - len(failed) - len(not_run)}  # fmt: skip

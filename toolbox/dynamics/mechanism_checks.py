@@ -87,8 +87,15 @@ def sample_states(mechanism: Mechanism, n: int = 200, seed: int = 0) -> States:
         if len(kept) >= n:
             break
     theta = kept[:n]
+    if not len(theta):  # the loop closes nowhere clear of singularities (CasADi maps no 0)
+        return States(*(np.zeros((0, na)) for _ in range(4)))
     passive = np.array(F["fk"].map(len(theta))(theta.T, p)[1]).T.reshape(len(theta), -1)
     return States(theta, passive, rng.uniform(-5, 5, theta.shape), rng.uniform(-2, 2, theta.shape))
+
+
+def _angles(theta: np.ndarray) -> str:
+    """Angles (rad) as a reader writes them: ``(0.5, -1.2)``."""
+    return "(" + ", ".join(f"{float(v):.3g}" for v in np.ravel(theta)) + ")"
 
 
 def _first(states: States, k: int) -> States:
@@ -252,14 +259,14 @@ def energy_check(
     for start in starts:
         x0 = np.concatenate([start, np.full(na, 0.3)])
         if not _regular(mechanism, x0[:na, None], p)[0]:
-            tried.append(f"{tuple(np.round(start, 3))} rad is not regular")
+            tried.append(f"{_angles(start)} rad is not regular")
             continue
         xs, steps, stopped = free_motion(mechanism, p, x0, duration, tol)
         k = xs.shape[1]
         span = (k - 1) / 1000
         if span >= MIN_ENERGY_SPAN_S:
             break
-        tried.append(f"from {tuple(np.round(start, 3))} rad it ran only {span:g} s ({stopped})")
+        tried.append(f"from {_angles(start)} rad it ran only {span:g} s ({stopped})")
     else:
         return {"not_run": "no start gives a free motion of " f"{MIN_ENERGY_SPAN_S:g} s clear of "
                 f"singularities (type-2 measure {SINGULARITY_TOLERANCE:g}): " + "; ".join(tried)}  # fmt: skip
@@ -644,7 +651,7 @@ def _mujoco_verdicts(c: dict) -> list[Verdict]:
     mj = c["mujoco"]
     if "not_run" in mj and mj["not_run"] == "mujoco not installed":
         return [Verdict("mujoco", "MuJoCo cross-check", "not run: mujoco not installed", "", None)]
-    version = mj.get("mujoco", "")
+    version = f" {mj['mujoco']}" if mj.get("mujoco") else ""
 
     def exact_rule() -> str:
         return (f"each state ≤ {ROUNDINGS} ε × condition of the rigid solve (up to "
@@ -658,7 +665,7 @@ def _mujoco_verdicts(c: dict) -> list[Verdict]:
         return f"{rule}, up to {_g(mj['soft_allowed_relative'])} relative"
 
     return [
-        _verdict("mujoco_soft", f"θ̈a vs MuJoCo {version} `mj_forward` (model generated from the "
+        _verdict("mujoco_soft", f"θ̈a vs MuJoCo{version} `mj_forward` (model generated from the "
                  f"description), {mj.get('states', 0)} states", mj,
                  lambda: f"max relative difference {_g(mj['soft_max_relative'])} "
                          f"({_g(mj['soft_worst_ratio'])} of its state's allowance at worst)",

@@ -387,6 +387,11 @@ def validate_path(
     first_miss = int(np.argmax(unreached)) if unreached.any() else len(times)
     if bad.any() and int(np.argmax(bad)) < first_miss:
         k = int(np.argmax(bad))
+        if gap[k] < 0:  # no configuration there at all: its singularity measure means nothing
+            raise TrajectoryError(
+                f"desired path leaves the workspace at t = {times[k]:.4g} s, P = ({P[k, 0]:.4g}, "
+                f"{P[k, 1]:.4g}) m: the loop cannot close there"
+            )
         kind = "type-1" if t1[k] <= t2[k] else "type-2"
         raise TrajectoryError(
             f"desired path comes near a {kind} singularity at t = {times[k]:.4g} s, "

@@ -354,3 +354,28 @@ def test_every_drawn_valid_five_bar_passes_every_check(
     # Each ran: the seed is regular, so the energy check has a start and ik a branch.
     for name in ("mass_matrix", "energy", "loop_closure", "ik_fk", "mujoco_soft", "mujoco_exact"):
         assert judged[name].passed is True, judged[name]
+
+
+def test_a_mechanism_whose_loop_closes_nowhere_is_not_called_a_pass(tmp_path, capsys):
+    # A four-bar whose coupler and rocker (0.1 m each) cannot span the smallest gap between
+    # the crank's tip and the rocker's pivot (0.3 m): no state exists, so no check can run.
+    from fivebar_smc.derivation.description_files import description_text
+
+    text = description_text("four-bar")[0].replace('"four-bar"', '"no-close"')
+    text = text.replace("l_BC = 0.35", "l_BC = 0.1").replace("l_DC = 0.3", "l_DC = 0.1")
+    path = tmp_path / "no-close.toml"
+    path.write_text(text)
+    code = main(["derive", "--mechanism", str(path), "--out", str(tmp_path), "--quiet"])
+    out, _ = capsys.readouterr()
+    assert code == 1
+    assert "no check could run" in out and "all checks pass" not in out
+    report = (tmp_path / "mechanisms" / "no-close.md").read_text()
+    assert "the loop closes nowhere" in report
+    assert "Assertion" not in report and "np.float64" not in report and "MuJoCo  `" not in report
+    code = main(["derive", "--mechanism", str(path), "--out", str(tmp_path), "--quiet", "--json"])
+    result = json.loads(capsys.readouterr()[0])
+    assert code == 1 and result["failed_checks"] == [] and "mass_matrix" in result["not_run_checks"]
+    # A run on it says why: the loop cannot close, not a singularity.
+    code = main(["simulate", "--mechanism", str(path), "--controller", "smc", "--duration", "0.5"])
+    err = capsys.readouterr()[1]
+    assert code == 2 and "the loop cannot close there" in err and "singularity" not in err

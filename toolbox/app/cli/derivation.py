@@ -33,11 +33,12 @@ def _cmd_derive(args: argparse.Namespace) -> int:
     cold = args.force or not is_derived(args.mechanism)
     result = derive(Path(args.out), force=args.force, mechanism=args.mechanism,
                     progress=stderr_progress("derive", args.quiet or not cold))  # fmt: skip
-    failed = result["failed_checks"]
+    failed, not_run, passed = (result["failed_checks"], result["not_run_checks"],
+                               result["passed_checks"])  # fmt: skip
     if args.json:
         print(json.dumps({"report": result["path"], "written": result["written"],
-                          "seconds": result["seconds"],
-                          "checks": result["checks"], "failed_checks": failed}))  # fmt: skip
+                          "seconds": result["seconds"], "checks": result["checks"],
+                          "failed_checks": failed, "not_run_checks": not_run}))  # fmt: skip
     else:
         how = (
             f"derivation {'derived' if result['functions_built'] else 'from cache'}, "
@@ -45,8 +46,21 @@ def _cmd_derive(args: argparse.Namespace) -> int:
         )
         what = "wrote" if result["written"] else "unchanged (not rewritten):"
         print(f"{what} {result['path']} in {result['seconds']:.2f} s ({how})")
-        print("all checks pass" if not failed else f"FAILED checks: {', '.join(failed)}")
-    return 1 if failed else 0
+        print(_verdict_line(failed, not_run, passed))
+    # Nothing verified is not a pass: a mechanism no check could run on (its loop closes
+    # nowhere, say) exits 1, as a failed check does; the report says why each did not run.
+    return 1 if failed or not passed else 0
+
+
+def _verdict_line(failed: list[str], not_run: list[str], passed: int) -> str:
+    """What derive's checks found, in one line: a pass only for the checks that ran."""
+    if failed:
+        return f"FAILED checks: {', '.join(failed)}"
+    if not passed:
+        return f"no check could run (see the report for why): {', '.join(not_run)}"
+    if not_run:
+        return f"{passed} checks pass; not run (see the report): {', '.join(not_run)}"
+    return "all checks pass"
 
 
 def _cmd_dynamics(args: argparse.Namespace) -> int:
