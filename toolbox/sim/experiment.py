@@ -62,7 +62,7 @@ def run_experiment(
     functions: dict | None = None,
     plant: str = "model",
 ) -> SimulationResult:
-    """Simulate ``controller`` tracking the scenario's circle.
+    """Simulate ``controller`` tracking the scenario's path on its mechanism.
 
     Parameters
     ----------
@@ -82,11 +82,12 @@ def run_experiment(
     on_divergence : {"raise", "return"}
         See :func:`~fivebar_smc.toolbox.sim.simulation.simulate`.
     functions : dict, optional
-        The generated five-bar functions (loaded from the cache when omitted).
+        The mechanism's generated functions (loaded from the cache when omitted).
     plant : {"model", "mujoco"}
-        Our derived dynamics integrated by CasADi, or the five-bar built in MuJoCo
+        Our derived dynamics integrated by CasADi, or the scenario's mechanism built in MuJoCo
         with the controller sampled at the step
-        (:mod:`fivebar_smc.toolbox.sim.mujoco_loop`; RK4 settings do not apply).
+        (:mod:`fivebar_smc.toolbox.sim.mujoco_loop`; it steps MuJoCo's RK4 at the step, and
+        refuses other integration settings).
 
     Returns
     -------
