@@ -184,7 +184,8 @@ def joint_values(key: str, values: tuple[float, ...], n: int) -> tuple[float, ..
         return values
     if values and all(v == values[0] for v in values):
         return (values[0],) * n
-    raise InputError(f"{key}={list(values)!r}: needs 1 value (every joint) or {n} (one per joint)")
+    rule = "1 value (one joint)" if n == 1 else f"1 value (every joint) or {n} (one per joint)"
+    raise InputError(f"{key}={list(values)!r}: needs {rule}")
 
 
 def checked_number(
