@@ -85,10 +85,11 @@ START_UP = {("analysis.stability", "sympy"), ("analysis.stability", "control"),
             # the checks' sympy and models where they run: a warm report reads their verdicts
             ("toolbox.dynamics.checks", "sympy"), ("toolbox.dynamics.checks", "derivation"),
             ("toolbox.dynamics.checks", "toolbox"),
+            ("toolbox.dynamics.mechanism_checks", "sympy"),
+            ("toolbox.dynamics.mechanism_checks", "derivation"),
+            ("toolbox.dynamics.mechanism_checks", "toolbox"),
             # a described mechanism's MuJoCo layout evaluates its expressions where it is made
             ("toolbox.dynamics.mujoco_mechanism", "derivation"),
-            # a described mechanism's report (its algebra: sympy) only for a mechanism
-            ("toolbox.app.derivation_report", "toolbox"),
             # the version is read from the package metadata on first use, not by `--help`
             ("toolbox", "importlib"),
             # the installed controllers' entry points are read only for a name not built in

@@ -26,6 +26,8 @@ from ..dynamics.parameters import FiveBarParameters
 from ..storage.atomic import writable_folder
 from ..storage.cache import cached_build, hash_key, is_cached
 from ..storage.provenance import package_version, stamp, write_report
+from .mechanism_report import derive_mechanism
+from .mechanism_report import is_derived as mechanism_is_derived
 from .progress import ProgressFn, no_progress
 
 _DYNAMICS = Path(__file__).resolve().parent.parent / "dynamics"
@@ -60,8 +62,6 @@ def is_derived(mechanism: str | None = None) -> bool:
     """Whether the generated functions and the check figures of the five-bar (or of
     ``mechanism``) are both in the cache."""
     if mechanism is not None and load_mechanism(mechanism).implementation.report == "mechanism":
-        from .mechanism_report import is_derived as mechanism_is_derived  # its checks need sympy
-
         return mechanism_is_derived(load_mechanism(mechanism))
     return is_cached("five-bar", functions_key()) and is_cached("five-bar-checks", _checks_key())
 
@@ -208,10 +208,6 @@ def derive(
         path = Path(out) / "mechanisms" / f"{described.name}.md"
         writable_folder(path)
         if described.implementation.report == "mechanism":  # else the paper's derivation
-            # Here, not above: a mechanism's report renders its description's algebra (sympy),
-            # which the five-bar's report, from the cache, needs none of.
-            from .mechanism_report import derive_mechanism
-
             return derive_mechanism(described, path, force, progress=progress)
     else:
         path = Path(out) / "derivation.md"

@@ -13,8 +13,6 @@ import shutil
 import time
 from pathlib import Path
 
-from fivebar_smc.derivation.description import MechanismDescription
-
 from ..codegen.toolchain import c_compiler
 from ..dynamics.mechanism import Mechanism
 from ..dynamics.mechanism_checks import run_all, verdicts
@@ -59,7 +57,7 @@ def _cse_block(block: dict) -> list[str]:
     return [*lines, r"\end{aligned}", "$$"]
 
 
-def _loop_closure(data: dict, description: MechanismDescription) -> list[str]:
+def _loop_closure(data: dict) -> list[str]:
     """Section 4 of a closed chain: the closure constraint, W's passive rows, how the
     generated functions solve the passive angles."""
     return [
@@ -74,7 +72,7 @@ def _loop_closure(data: dict, description: MechanismDescription) -> list[str]:
         f"Ẇ = Σᵢ ∂W/∂qᵢ q̇ᵢ with q̇ = Wθ̇a ({data['W_dot_operations']} operations before cse). "
         "The generated functions solve the passive angles "
         + ("in closed form (every closure is a dyad: two circles meet on the "
-           f"{'/'.join(description.branches)} side)." if description.solver == "auto" else
+           f"{'/'.join(data['branches'])} side)." if data["solver"] == "auto" else
            "by Newton's method from the description's seed.")
         + "",
         "",
@@ -85,7 +83,7 @@ def _parameters(mechanism: Mechanism, number: int) -> list[str]:
     """The last section, numbered ``number``: every parameter's default, unit and roles."""
     lines = [f"## {number}. Parameters (the description's defaults)", "",
              "| index | name | value | unit | appears in |", "|---|---|---|---|---|"]  # fmt: skip
-    roles = mechanism.description.roles
+    roles = mechanism.record.roles
     for i, (name, value) in enumerate(
         zip(mechanism.parameter_names, mechanism.defaults, strict=True)
     ):
@@ -96,13 +94,12 @@ def _parameters(mechanism: Mechanism, number: int) -> list[str]:
 
 def render(mechanism: Mechanism, data: dict, checks: dict, provenance: str) -> str:
     """The Markdown of a described mechanism's derivation report."""
-    d, linkage = mechanism.description, mechanism.description.linkage
-    closed = bool(linkage.closures)
+    closed = bool(mechanism.record.closures)
     flag = mechanism.name if mechanism.source.startswith("built-in") else mechanism.source
     lines = [
         f"# {mechanism.name}: symbolic derivation and checks",
         "",
-        f"{d.summary + '. ' if d.summary else ''}{provenance} Regenerate with "
+        f"{data['summary'] + '. ' if data['summary'] else ''}{provenance} Regenerate with "
         f"`fivebar-smc derive --mechanism {flag}` (`--force` re-derives). Equations: "
         "`derivation/` (sympy); numbers: `toolbox/dynamics/mechanism_checks.py`.",
         "",
@@ -136,7 +133,7 @@ def render(mechanism: Mechanism, data: dict, checks: dict, provenance: str) -> s
         "",
     ]  # fmt: skip
     if closed:
-        lines += _loop_closure(data, d)
+        lines += _loop_closure(data)
     n = len(data["M_a"]["entries"])
     lines += [
         f"## {5 if closed else 4}. Reduced dynamics on the actuated joints",

@@ -62,6 +62,9 @@ MECHANISM_SOURCES: tuple[Path, ...] = (*GENERATION_SOURCES, _HERE / "mechanism_f
 #: What a described mechanism's record is made from: the parser, and the record's builder.
 RECORD_SOURCES: tuple[Path, ...] = (*MECHANISM_SOURCES, _HERE / "mechanism_record.py")
 FIVE_BAR = "five-bar"
+#: What a described mechanism's ``report_data.json`` holds besides the derivation's figures
+#: (2: its summary, closure branches and solver, so a warm report parses nothing).
+REPORT_DATA_FORMAT = 2
 
 
 @dataclass(frozen=True)
@@ -308,7 +311,8 @@ class Mechanism:
         if self._five_bar_closed_form:
             return five_bar_functions_key()
         return hash_key({"what": "mechanism functions", "text": self.text,
-                         **derivation_versions()}, MECHANISM_SOURCES)  # fmt: skip
+                         "report_data": REPORT_DATA_FORMAT, **derivation_versions()},
+                        MECHANISM_SOURCES)  # fmt: skip
 
     def functions_entry(self, force: bool = False) -> tuple[Path, bool]:
         """The cache folder of the generated functions and report data, and whether this call
@@ -326,7 +330,9 @@ class Mechanism:
             description = parse_description(self.text, self.source)  # a fresh linkage to derive
             for name, fn in mechanism_functions(description).items():
                 fn.save(str(folder / f"{name}.casadi"))
-            data = derivation_report_data(description.linkage)
+            # With what its report says of the description, so that a warm report parses none.
+            data = {**derivation_report_data(description.linkage), "summary": description.summary,
+                    "branches": list(description.branches), "solver": description.solver}  # fmt: skip
             (folder / "report_data.json").write_text(json.dumps(data, indent=1))
 
         return cached_build(f"mechanism-{self.name}", self.functions_key(), build, force=force)

@@ -27,10 +27,6 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
-import sympy as sp
-
-from fivebar_smc.derivation.description import parse_description
-from fivebar_smc.derivation.expressions import as_expression
 
 from ..codegen.toolchain import c_compiler, native_stderr_captured
 from .checks import (
@@ -45,7 +41,6 @@ from .checks import (
     state_inputs,
 )
 from .mechanism import Mechanism
-from .mechanism_functions import CLOSURE_TOLERANCE, solves_by_newton
 from .model import SINGULARITY_TOLERANCE
 from .mujoco_mechanism import MujocoMechanism
 from .mujoco_model import SOLIMP, SOLREF, routed_warnings
@@ -112,6 +107,8 @@ def _type2(mechanism: Mechanism, theta: np.ndarray, p: np.ndarray) -> np.ndarray
 def length_scale(mechanism: Mechanism, p: np.ndarray) -> float:
     """The mechanism's size (m): the sum of its link lengths and base distances at ``p``, the
     scale of every position it computes (so of their rounding)."""
+    from fivebar_smc.derivation.expressions import as_expression  # where checks run: sympy
+
     linkage = mechanism.description.linkage
     subs = dict(zip(linkage.parameters, p, strict=True))
     size = 0.0
@@ -318,12 +315,15 @@ def kinematics_check(mechanism: Mechanism, states: States) -> dict[str, object]:
     out: dict[str, object] = {"states": k, "max_loop_closure_m": None, "max_ik_fk_error_rad": None,
                               "ik_other_branch": None, "ik_not_reached": None}  # fmt: skip
     if mechanism.description.linkage.closures:
+        from .mechanism_functions import CLOSURE_TOLERANCE, solves_by_newton  # sympy: checks run
+
         residual = np.abs(np.array(F["loop_closure"].map(k)(theta.T, p))).max(axis=0)
         rounding = ROUNDINGS * EPS * length_scale(mechanism, p) / _type2(mechanism, theta.T, p)
         newton = solves_by_newton(mechanism.description)
         # Newton's steps are accepted up to CLOSURE_TOLERANCE (fk refuses beyond it).
         allowed = rounding + (CLOSURE_TOLERANCE if newton else 0.0)
-        out.update(newton=newton, short_of_rounding=int((residual > rounding).sum()),
+        out.update(newton=newton, newton_acceptance_m=CLOSURE_TOLERANCE,
+                   short_of_rounding=int((residual > rounding).sum()),
                    max_loop_closure_m=float(residual.max()),
                    max_loop_closure_allowed_m=float(allowed.max()),
                    loop_closure_worst_ratio=float((residual / allowed).max()))  # fmt: skip
@@ -371,6 +371,10 @@ def backend_check(mechanism: Mechanism, states: States) -> dict[str, object]:
     their allowance, :data:`ROUNDINGS` × ε over the square of the smallest type-2 measure
     at the states (W's passive rows solve the passive block, Ẇ differentiates that solve:
     two evaluation orders of C_a differ by rounding amplified up to twice by it)."""
+    import sympy as sp  # where the checks run: a warm report reads their verdicts without it
+
+    from fivebar_smc.derivation.description import parse_description
+
     linkage = parse_description(mechanism.text, mechanism.source).linkage.derive()
     F, p = mechanism.functions(), mechanism.defaults
     q, params, dq = list(linkage.q), list(linkage.parameters), list(linkage.dtheta_a)
@@ -413,6 +417,8 @@ def mujoco_check(mechanism: Mechanism, states: States) -> dict[str, object]:
         import mujoco
     except ImportError:
         return {"not_run": "mujoco not installed"}
+    from fivebar_smc.derivation.description import parse_description
+
     F, p = mechanism.functions(), mechanism.defaults
     mj = MujocoMechanism(parse_description(mechanism.text, mechanism.source))
     soft = exact = soft_ratio = exact_ratio = soft_allowed = exact_allowed = kkt = 0.0
@@ -598,7 +604,7 @@ def _kinematics_verdicts(c: dict) -> list[Verdict]:
                             lambda: f"max residual {_g(kin['max_loop_closure_m'])} m "
                                     f"({_g(kin['loop_closure_worst_ratio'])} of its state's allowance at worst)",
                             lambda: f"each ≤ {ROUNDINGS} ε × length scale / type-2 measure"
-                                    + (f" + {CLOSURE_TOLERANCE:g} m (Newton's acceptance; {kin['short_of_rounding']} "
+                                    + (f" + {kin['newton_acceptance_m']:g} m (Newton's acceptance; {kin['short_of_rounding']} "
                                        "states short of rounding)" if kin["newton"] else "")
                                     + f", up to {_g(kin['max_loop_closure_allowed_m'])} m",
                             lambda: kin["loop_closure_worst_ratio"] <= 1))  # fmt: skip

@@ -60,6 +60,7 @@ SWEEP = ["sweep", "--controller", "smc", "--samples", "4", "--quiet", "--json"]
         (["analyze", "saved.csv", "--json"], set()),
         (["derive", "--help"], set()),
         (["derive", "--out", "reports", "--quiet"], set()),  # the five-bar's, from the cache
+        (["derive", *MINE, "--out", "reports", "--quiet"], set()),  # a user's, from the cache
         # The histograms' matplotlib only with --out.
         (SWEEP, set()),
         (["sweep", "--scenario", "my-arm.scenario.toml", *SWEEP[1:]], set()),
@@ -85,6 +86,7 @@ SWEEP = ["sweep", "--controller", "smc", "--samples", "4", "--quiet", "--json"]
         "analyze",
         "derive-help",
         "derive",
+        "derive-my-arm",
         "sweep-json",
         "sweep-my-arm",
         "tune",
