@@ -646,26 +646,29 @@ def _time_peer(port, sc, ctrl, single: dict, ours: dict, repeats: int, batch: in
     if not agree <= PEER_AGREEMENT_RAD:
         return {**row, "skipped": f"one run disagrees with ours by {agree:.3g} rad "
                 f"(allowed {PEER_AGREEMENT_RAD:g}): not timed"}  # fmt: skip
-    if our_run is not None:
+    if our_run is not None:  # its runs timed in turn with ours are its single runs' figures
         row["paired"] = _in_turn(our_run, lambda: loop_p.simulate(x0, refs, sc.dt_s), repeats)
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        loop_p.simulate(x0, refs, sc.dt_s)
-        times.append(time.perf_counter() - start)
+        one_run = row["paired"]["theirs"]
+    else:
+        times = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            loop_p.simulate(x0, refs, sc.dt_s)
+            times.append(time.perf_counter() - start)
+        one_run = _stats(times)
     x0s, ps = ours["x0s"].T, ours["ps"].T
     plants, models = ps[:, :23], ps[:, 23:40]
     first = loop_p.simulate_batch(x0s[:4], plants[:4], models[:4], refs, sc.dt_s)  # compiles
     row["batch_agreement_rad"] = _final_difference(first, ours["finals"][:4])
     row["compile_s"] = dict(loop_p.compile_s)
     if not row["batch_agreement_rad"] <= PEER_AGREEMENT_RAD:
-        return {**row, "single": _stats(times), "skipped": "its batch disagrees with ours by "
+        return {**row, "single": one_run, "skipped": "its batch disagrees with ours by "
                 f"{row['batch_agreement_rad']:.3g} rad (allowed {PEER_AGREEMENT_RAD:g}): not timed"}  # fmt: skip
     start = time.perf_counter()
     finals = loop_p.simulate_batch(x0s, plants, models, refs, sc.dt_s)
     batch_s = time.perf_counter() - start
     row["batch_agreement_rad"] = _final_difference(finals, ours["finals"])
-    return {**row, "single": _stats(times), "batch_runs_per_s": batch / batch_s}
+    return {**row, "single": one_run, "batch_runs_per_s": batch / batch_s}
 
 
 def _ratio(ours: float | None, peer: float | None) -> float | None:

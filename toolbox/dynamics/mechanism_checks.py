@@ -417,10 +417,8 @@ def mujoco_check(mechanism: Mechanism, states: States) -> dict[str, object]:
         import mujoco
     except ImportError:
         return {"not_run": "mujoco not installed"}
-    from fivebar_smc.derivation.description import parse_description
-
     F, p = mechanism.functions(), mechanism.defaults
-    mj = MujocoMechanism(parse_description(mechanism.text, mechanism.source))
+    mj = MujocoMechanism(mechanism.description)  # its parse, made once (it derives nothing)
     soft = exact = soft_ratio = exact_ratio = soft_allowed = exact_allowed = kkt = 0.0
     with routed_warnings():
         for th, pas, dth, tau in zip(states.theta, states.passive, states.dtheta, states.tau,
