@@ -70,26 +70,50 @@ def _draw_run_figures(figure: FigureCache, runs: Runs, names: dict[str, str]) ->
            window=CHATTER_WINDOW)  # fmt: skip
 
 
+def _draw_paper_figures(
+    figure: FigureCache, runs: Runs, grid: dict, findings: Findings, names: dict[str, str]
+) -> None:
+    """The figures of what this process computes itself: the paper's runs, the robustness
+    map and the reversal at a velocity reversal (drawn while the background sections run)."""
+    _draw_run_figures(figure, runs, names)
+    labels = [lb for lb, _, _ in RUNS]
+    figure(figs.robustness_map, grid, labels, MAP_DISTURBANCES, MAP_COULOMBS,
+           name=names["robustness"])  # fmt: skip
+    if findings.reversal is not None:
+        figure(figs.reversal_zoom, runs[("paper", _IFO[1])], runs[("smooth-friction", _IFO[1])],
+               findings.reversal["t0"], name=names["reversal"])  # fmt: skip
+
+
+def _draw_section_figures(
+    figure: FigureCache, section: str, data: object, names: dict[str, str]
+) -> None:
+    """The figures of the background section ``section`` (an :class:`~.runs.Experiments`
+    field) from its ``data``: the long horizons' and the real-robot matrix's; the other
+    sections have none."""
+    if section == "long":
+        figure(figs.long_horizons, data.rows, long_horizons.SCENARIOS, name=names["long_horizons"])
+    elif section == "robot":
+        robot_labels = [lb for lb, _, _ in hardware_matrix.CONTROLLERS]
+        factors = hardware_matrix.factors()
+        for sc in hardware_matrix.SCENARIOS:
+            figure(figs.real_robot, data, robot_labels, factors, sc,
+                   name=names[f"real_robot_{sc}"])  # fmt: skip
+
+
+#: The background sections that have figures (:func:`_draw_section_figures`).
+_SECTIONS_WITH_FIGURES = ("long", "robot")
+
+
 def _draw_figures(
     ex: Experiments, findings: Findings, names: dict[str, str], folder: Path
 ) -> list[str]:
     """Draw every figure of ``names`` (:func:`_figure_files`) into ``folder``, each copied
     from the cache where its data, code and matplotlib are those of a figure drawn before;
     return the names of those drawn anew."""
-    runs, labels = ex.runs, [lb for lb, _, _ in RUNS]
     figure = FigureCache(folder)
-    _draw_run_figures(figure, runs, names)
-    figure(figs.long_horizons, ex.long.rows, long_horizons.SCENARIOS, name=names["long_horizons"])
-    figure(figs.robustness_map, ex.grid, labels, MAP_DISTURBANCES, MAP_COULOMBS,
-           name=names["robustness"])  # fmt: skip
-    robot_labels = [lb for lb, _, _ in hardware_matrix.CONTROLLERS]
-    factors = hardware_matrix.factors()
-    for sc in hardware_matrix.SCENARIOS:
-        figure(figs.real_robot, ex.robot, robot_labels, factors, sc,
-               name=names[f"real_robot_{sc}"])  # fmt: skip
-    if findings.reversal is not None:
-        figure(figs.reversal_zoom, runs[("paper", _IFO[1])], runs[("smooth-friction", _IFO[1])],
-               findings.reversal["t0"], name=names["reversal"])  # fmt: skip
+    _draw_paper_figures(figure, ex.runs, ex.grid, findings, names)
+    for section in _SECTIONS_WITH_FIGURES:
+        _draw_section_figures(figure, section, getattr(ex, section), names)
     return figure.drawn
 
 
@@ -181,20 +205,32 @@ def build_report(
     with_mujoco = mujoco_available()
     stage = Stages(stage_count(with_mujoco), progress)
     drawn: list[str] = []
+    judged: list[Findings] = []
 
-    def while_waiting(runs: Runs) -> None:
-        # This thread would wait for the workers: the step-halving runs and the figures of
-        # the paper's runs are made now (the figures into the cache, copied from it below),
-        # rather than after every worker is done, on one core.
-        claims.step_halving_ratios(runs)
+    def drawn_ahead(draw: Callable[[FigureCache], None]) -> None:
+        # Into the cache (copied from it below, when the report's figures are made): drawn
+        # while the background sections run, rather than after every one is done, on one core.
         with tempfile.TemporaryDirectory() as tmp:
-            early = FigureCache(Path(tmp), cached_only=True)
-            _draw_run_figures(early, runs, _figure_files(False))
-        drawn.extend(early.drawn)
+            ahead = FigureCache(Path(tmp), cached_only=True)
+            draw(ahead)
+        drawn.extend(ahead.drawn)
 
-    ex = run_experiments(duration, stage, with_mujoco, while_waiting=while_waiting)
-    stage("metrics and claims (with the step-halving runs)")
-    findings = claims.judge(ex)
+    def while_waiting(runs: Runs, functions: dict, grid: dict) -> None:
+        # This thread would wait for the workers: the step-halving runs, the claims and the
+        # figures of this process's own results are made now.
+        stage("metrics and claims (with the step-halving runs)")
+        judged.append(claims.judge(runs, functions))
+        names = _figure_files(judged[0].reversal is not None)
+        drawn_ahead(lambda figure: _draw_paper_figures(figure, runs, grid, judged[0], names))
+
+    def on_section(section: str, data: object) -> None:
+        if section in _SECTIONS_WITH_FIGURES:
+            names = _figure_files(False)  # the sections' figures' names do not depend on it
+            drawn_ahead(lambda figure: _draw_section_figures(figure, section, data, names))
+
+    ex = run_experiments(duration, stage, with_mujoco, while_waiting=while_waiting,
+                         on_section=on_section)  # fmt: skip
+    findings = judged[0]
     names = _figure_files(findings.reversal is not None)
 
     def draw(folder: Path) -> None:

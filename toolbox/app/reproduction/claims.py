@@ -1,8 +1,8 @@
 """The paper's claims against what the runs measured, and the evidence for DESIGN §4's findings.
 
 Every verdict is computed from the measured figures with the thresholds below; nothing is
-tuned to look like the paper. :func:`judge` turns the report's :class:`~.runs.Experiments`
-into the :class:`Findings` its text prints.
+tuned to look like the paper. :func:`judge` turns the paper's runs (those of
+:func:`~.runs.run_all`) into the :class:`Findings` the report's text prints.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from ...sim.run_setup import run_setup
 from ...sim.scenario import BUILTIN
 from ...storage.memo import memo
 from ..report_tables import CHATTER_WINDOW, fmt, window_max
-from .runs import SCENARIOS, Experiments, Runs, continuity_ratios
+from .runs import SCENARIOS, Runs, continuity_ratios
 
 #: The paper's accuracy claim (end-effector, m): "on the order of 1e-6 - 1e-7".
 CLAIMED_ACCURACY_M = 1e-6
@@ -318,14 +318,15 @@ class Findings:
     reversal: dict | None
 
 
-def judge(experiments: Experiments) -> Findings:
-    """The metrics, the claims' verdicts (with their step-halving runs) and the evidence."""
-    runs = experiments.runs
+def judge(runs: Runs, functions: dict) -> Findings:
+    """The metrics, the claims' verdicts (with their step-halving runs) and the evidence, from
+    the paper's runs (:func:`~.runs.run_all`'s) and the five-bar's ``functions`` alone: the
+    report judges them while its background sections still run."""
     metrics = {k: summarize(r) for k, r in runs.items()}
     return Findings(
         metrics=metrics,
         claims=evaluate_claims(runs, metrics),
         sliding=controller_surfaces(),
-        scale=scale_evidence(experiments.functions),
+        scale=scale_evidence(functions),
         reversal=reversal_evidence(runs[(P, PROPOSED)], runs[("smooth-friction", PROPOSED)]),
     )

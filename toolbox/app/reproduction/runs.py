@@ -13,7 +13,7 @@ from __future__ import annotations
 import threading
 import warnings
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, replace
 from functools import partial
 
@@ -313,7 +313,8 @@ def run_experiments(
     stage: Stages,
     with_mujoco: bool,
     *,
-    while_waiting: Callable[[Runs], None] | None = None,
+    while_waiting: Callable[[Runs, dict, dict], None] | None = None,
+    on_section: Callable[[str, object], None] | None = None,
 ) -> Experiments:
     """Every run of the report, as the stages of :func:`stage_count` before its own three.
 
@@ -325,9 +326,15 @@ def run_experiments(
         The report's progress.
     with_mujoco : bool
         Whether to run the MuJoCo comparison (:func:`mujoco_available`).
-    while_waiting : callable(runs), optional
-        Called with :func:`run_all`'s runs once this thread has nothing left but to wait for
-        the background sections (the report draws their figures then).
+    while_waiting : callable(runs, functions, grid), optional
+        Called with :func:`run_all`'s runs, the five-bar's functions and the robustness map
+        (:func:`robustness_grid`'s) once this thread has nothing left but to wait for the
+        background sections (the report judges the claims and draws the figures of these
+        then, on a core the sections would otherwise leave idle at the end).
+    on_section : callable(name, section), optional
+        Called in this thread with each background section (its :class:`Experiments` field
+        name and value) as it finishes, in the order they finish (the report draws its
+        figure then, while the others still run).
     """
     with ThreadPoolExecutor(5) as background:
         # From the start, in a worker process on the other core: the other mechanisms
@@ -354,7 +361,12 @@ def run_experiments(
         # otherwise idle until they finish, and the report ends by writing that report.
         checks_entry()
         if while_waiting is not None:
-            while_waiting(runs)
-        sections = {name: future.result() for name, future in futures.items()}
+            while_waiting(runs, functions, grid)
+        names = {future: name for name, future in futures.items()}
+        sections = {}
+        for future in as_completed(names):
+            sections[names[future]] = future.result()
+            if on_section is not None:
+                on_section(names[future], sections[names[future]])
     return Experiments(duration, functions, runs, mj_runs, grid, sweeps["IFOTSMC full-order"],
                        **sections, sweeps=sweeps, mujoco_recomputed=mj_made)  # fmt: skip
