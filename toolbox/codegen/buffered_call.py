@@ -55,6 +55,10 @@ class BufferedCall:
     def __call__(self, *args) -> list[np.ndarray]:
         """Evaluate at ``args`` (numbers or arrays of each input's size, column-major)."""
         for a, value in zip(self._inputs, args, strict=True):
-            a[:] = np.ravel(value, order="F")
+            # A number or a vector is copied as it is; anything else read column-major. (The
+            # test is cheaper than np.ravel's own, which cost a loop a microsecond an argument.)
+            if not (isinstance(value, float) or (type(value) is np.ndarray and value.ndim == 1)):
+                value = np.ravel(value, order="F")
+            a[:] = value
         self._evaluate()
         return self.outputs

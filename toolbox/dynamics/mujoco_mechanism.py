@@ -59,7 +59,7 @@ import numpy as np
 from ..storage.cache import cached_build, hash_key
 from .mechanism import RECORD_SOURCES, Mechanism
 from .model import derivation_versions
-from .mujoco_model import SOLIMP, SOLREF, closure_jacobian, flagged_unstable, full_mass_matrix
+from .mujoco_model import SOLIMP, SOLREF, closure_jacobian, full_mass_matrix, instability_counters
 
 if TYPE_CHECKING:  # the parsed description's types (sympy): used only where a layout is made
     import sympy as sp
@@ -395,6 +395,7 @@ class MujocoMechanism:
         self.values = dict(layout.values)
         self.model = mujoco.MjModel.from_xml_string(layout.xml)
         self.data = mujoco.MjData(self.model)
+        self._counters = instability_counters(self.data)
         # Our order is chain by chain; MuJoCo's is its own body order. Address every hinge by
         # name rather than rely on the two coinciding.
         joints = [self.model.joint(f"theta{n}") for n in layout.hinges]
@@ -599,4 +600,4 @@ class MujocoMechanism:
 
     def unstable(self) -> bool:
         """Whether MuJoCo has flagged a bad position, velocity or acceleration (it then resets)."""
-        return flagged_unstable(self.data)
+        return any(c.number > 0 for c in self._counters)

@@ -133,13 +133,15 @@ def full_mass_matrix(model, data) -> np.ndarray:
     return M
 
 
-def flagged_unstable(data) -> bool:
-    """Whether MuJoCo has flagged a bad position, velocity or acceleration (it then resets)."""
+def instability_counters(data) -> tuple:
+    """MuJoCo's counters of a bad position, velocity and acceleration in ``data`` (after one,
+    it resets the state): live views, taken once and read every step (``number > 0``: flagged),
+    since looking each up again costs as much as a loop's arithmetic."""
     import mujoco
 
     w = mujoco.mjtWarning
     bad = (w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC)
-    return any(data.warning[int(k)].number > 0 for k in bad)
+    return tuple(data.warning[int(k)] for k in bad)
 
 
 class MujocoFiveBar:
@@ -161,6 +163,7 @@ class MujocoFiveBar:
         self.model = mujoco.MjModel.from_xml_string(five_bar_mjcf(self.params, timestep))
         self.data = mujoco.MjData(self.model)
         self._tips = [self.model.site(n).id for n in ("tip1", "tip2")]
+        self._counters = instability_counters(self.data)
 
     def set_state(self, q: np.ndarray, dq: np.ndarray) -> None:
         """Set the state from absolute angles ``q = (theta11, theta12, theta21, theta22)``
@@ -198,7 +201,7 @@ class MujocoFiveBar:
 
     def unstable(self) -> bool:
         """Whether MuJoCo has flagged a bad position, velocity or acceleration (it then resets)."""
-        return flagged_unstable(self.data)
+        return any(c.number > 0 for c in self._counters)
 
     def _apply(self, tau: np.ndarray) -> None:
         self.data.qfrc_applied[:] = 0.0

@@ -27,7 +27,7 @@ from ..controllers.base import Controller
 from ..dynamics.model import SINGULARITY_TOLERANCE
 from ..dynamics.mujoco_mechanism import described_mujoco
 from ..dynamics.mujoco_model import MujocoFiveBar, routed_warnings
-from .closed_loop import SIGNALS, sampled_controller
+from .closed_loop import SIGNALS, SampledController, sampled_controller
 from .plant import disturbance_torque, environment_values, friction_torque
 from .prepared_run import check_divergence
 from .result import SimulationResult
@@ -41,6 +41,31 @@ def _environment(scenario: Scenario, n: int) -> ca.Function:
     env = ca.DM(environment_values(scenario, n))
     world = disturbance_torque(t, env) - friction_torque(scenario.friction, w, env)
     return ca.Function("environment", [t, w], [world])
+
+
+def _step_functions(
+    setup: RunSetup, sc: SampledController, scenario: Scenario, n: int
+) -> tuple[BufferedCall, BufferedCall, int]:
+    """What the loop evaluates each step, as two calls on buffers (:class:`BufferedCall`: a
+    call's conversions, not its arithmetic, are the cost, about 4 µs a call):
+
+    * ``before`` ``(t, x, z) -> (margin, u, tau)``: the plant's own singularity measure at
+      ``theta`` (its parameters bound: where the CasADi path stops too), the law's torque
+      and the torque applied, ``u + d(t) - f(dtheta)``;
+    * ``rates`` ``(t, x, z, ddtheta) -> (packed,)``: the outputs of ``sc.rates`` (``z_dot``
+      and the law's signals) stacked, given MuJoCo's acceleration under ``tau``;
+
+    and the length of ``packed``."""
+    t, x = ca.SX.sym("t"), ca.SX.sym("x", 2 * n)
+    z, dd = ca.SX.sym("z", sc.n_states), ca.SX.sym("ddtheta", n)
+    plant = setup.plant()
+    margin = ca.substitute(plant.margin(x[:n]), plant.parameters, ca.DM(plant.values))
+    u = sc.u(t, x, z)
+    tau = u + _environment(scenario, n)(t, x[n:])
+    before = ca.Function("before_step", [t, x, z], [margin, u, tau])
+    packed = ca.vertcat(*sc.rates(t, x, z, dd))
+    rates = ca.Function("law_rates", [t, x, z, dd], [packed])
+    return BufferedCall(before), BufferedCall(rates), packed.numel()
 
 
 class _FiveBarPlant:
@@ -107,7 +132,6 @@ def simulate_mujoco(
     plant = _PLANTS[setup.mechanism.implementation.mujoco](setup, dt)
     mj = plant.mj
     sc = sampled_controller(controller, setup.model(), setup.trajectory, n)
-    world = BufferedCall(_environment(scenario, n))
     passive0 = np.array(functions["fk"](theta0, p)[1]).ravel()
     mj.set_active_state(theta0, np.asarray(dtheta0, float), passive0)
     z = controller.initial_state(n)
@@ -117,36 +141,34 @@ def simulate_mujoco(
             (("u", n), ("ddtheta", n), ("s", n), ("u_sw", n), ("F_hat", n), ("Pi_hat", n), ("theta_hat_norm", 1),
              ("theta_d", n), ("dtheta_d", n), ("ddtheta_d", n), ("P_d", 2), ("P", 2))}  # fmt: skip
     margin = np.full(steps + 1, np.nan)
-    # The plant's own margin with its parameters bound: where the CasADi path stops too.
-    true_plant, th = setup.plant(), ca.SX.sym("theta", n)
-    margin_of = BufferedCall(ca.Function("margin", [th], [ca.substitute(
-        true_plant.margin(th), true_plant.parameters, ca.DM(true_plant.values))]))  # fmt: skip
-    # Called once a step each: on buffers, not through casadi.DM (see BufferedCall).
-    law_u, law_rates = BufferedCall(sc.u), BufferedCall(sc.rates)
+    before, rates, packed_rows = _step_functions(setup, sc, scenario, n)
+    packed = np.full((steps + 1, packed_rows), np.nan)  # z_dot and the law's signals, a row a step
     start = time.perf_counter()
     with routed_warnings():  # instability is detected below, not logged to a file
         for k, t in enumerate(times):
             x = np.concatenate(plant.measure())
-            margin[k] = margin_of(x[:n])[0][0]
-            if mj.unstable() or not np.all(np.isfinite(x)) or not np.all(np.isfinite(z)):
+            margin_k, u, tau = before(t, x, z)
+            margin[k] = margin_k[0]
+            if mj.unstable() or not np.isfinite(x).all() or not np.isfinite(z).all():
                 break  # MuJoCo resets its state on instability: nothing after this is the run
             if not margin[k] >= SINGULARITY_TOLERANCE:
                 xs[:, k] = np.concatenate([x, z])
                 break  # left the workspace: stop here, as the CasADi path does
-            u = law_u(t, x, z)[0].copy()
-            tau = u + world(t, x[n:])[0]
             ddtheta = mj.soft_acceleration(tau)  # also leaves qfrc_applied = tau for the step
-            out = law_rates(t, x, z, ddtheta)
+            packed[k] = rates(t, x, z, ddtheta)[0]
             xs[:, k] = np.concatenate([x, z])
-            for name, v in zip(("s", "u_sw", "F_hat", "Pi_hat", "theta_hat_norm", "theta_d", "dtheta_d", "ddtheta_d", "P_d"),
-                               out[1:], strict=True):  # fmt: skip
-                cols[name][k] = v
             cols["u"][k], cols["ddtheta"][k], cols["P"][k] = u, ddtheta, plant.position(x[:n])
             if k == steps:
                 break
-            z = z + dt * out[0]
+            z = z + dt * packed[k, : sc.n_states]
             mj.step()
     wall = time.perf_counter() - start
+    offset = 0
+    for j, name in enumerate(sc.rates.name_out()):  # z_dot, then the law's signals
+        width = sc.rates.numel_out(j)
+        if j:
+            cols[name] = packed[:, offset : offset + width]
+        offset += width
     signals = {**cols, "margin": margin[:, None]}
     signals = {k: signals[k] for k in SIGNALS}
     labels = {"controller": controller.name, "surface": controller.surface, "scenario": scenario.name,

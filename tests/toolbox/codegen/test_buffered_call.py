@@ -45,5 +45,8 @@ def test_a_call_overwrites_the_last_call_s_outputs_and_refuses_a_wrong_size():
     first = call([1.0, 2.0])[0]
     second = call([3.0, 4.0])[0]
     assert first is second and second.tolist() == [6.0, 8.0]
-    with pytest.raises(ValueError):
-        call([1.0, 2.0, 3.0])
+    assert call(np.array([5.0, 6.0]))[0].tolist() == [10.0, 12.0]  # a vector, copied as it is
+    assert call(np.float64(0.5))[0].tolist() == [1.0, 1.0]  # a number fills the input
+    for wrong in ([1.0, 2.0, 3.0], np.array([1.0, 2.0, 3.0])):
+        with pytest.raises(ValueError):
+            call(wrong)
