@@ -11,6 +11,8 @@ whose description is already cached reads and checks it without importing sympy.
 from __future__ import annotations
 
 import functools
+import os
+import stat
 from pathlib import Path
 
 
@@ -105,6 +107,9 @@ def description_text(name_or_path: str | Path) -> tuple[str, str]:
         raise DescriptionError(f"mechanism {text!r}: allowed {', '.join(builtin_mechanisms())} "
                                "or a FILE.toml")  # fmt: skip
     try:
+        # Not a regular file (a FIFO, a device, a folder): reading would block or mean nothing.
+        if not stat.S_ISREG(os.stat(text).st_mode):
+            raise DescriptionError(f"mechanism file {text!r}: not a regular file")
         with open(text, "rb") as fh:
             raw = fh.read(MAX_DESCRIPTION_BYTES + 1)
     except OSError as exc:

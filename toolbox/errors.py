@@ -65,3 +65,8 @@ class SimulationDivergedError(ComputationError):
 
 class TheoryWarning(UserWarning):
     """A parameter is computable but outside the assumptions of the paper's theorem."""
+
+
+class ModelWarning(UserWarning):
+    """The controllers' model is not what its settings say (e.g. a centre of mass that
+    ``estimate_com_scale`` cannot scale)."""

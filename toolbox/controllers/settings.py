@@ -88,7 +88,9 @@ def _setting(key: str, text: str, hint: object) -> object:
             if text not in args:
                 raise ValueError(f"--set {key}={text!r}: allowed {', '.join(map(str, args))}")
             return text
-        if origin is tuple:  # per joint: checked against the mechanism's joints when built
+        # Per joint, checked against the mechanism's joints when built; a bare ``tuple``
+        # annotation too (a user's law may leave out the ``[float, ...]``).
+        if origin is tuple or hint is tuple:
             return tuple(parse_number(key, v) for v in parts)
         if hint is bool:  # before the numbers: a bool is an int to Python, not to the user
             if text.strip().lower() not in _BOOLS:

@@ -326,15 +326,15 @@ def export_c(
         :func:`~fivebar_smc.toolbox.dynamics.model.load_functions`).
     out : Path
         Destination folder for ``fivebar_dynamics.c``, ``fivebar_dynamics.h`` and
-        ``README.md``; its parent is created if needed, and an existing ``out`` is
-        replaced as a whole.
+        ``README.md`` (the target's names); its parent is created if needed, and in an
+        existing ``out`` each of these replaces its namesake, the other files left alone.
     target : CTarget, optional
         What is exported (default: the five-bar, :func:`five_bar_target`).
 
     Returns
     -------
     list of Path
-        The files written, sorted.
+        The files written, sorted (not the others ``out`` holds).
 
     Raises
     ------
@@ -342,5 +342,6 @@ def export_c(
         ``out`` exists and is not a folder, or cannot be written.
     """
     target = target or five_bar_target()
-    publish_folder(out, lambda tmp: write_c(functions, tmp, prefix=target.prefix, target=target))
-    return sorted(out.iterdir())
+    return publish_folder(
+        out, lambda tmp: write_c(functions, tmp, prefix=target.prefix, target=target)
+    )

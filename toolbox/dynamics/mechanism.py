@@ -22,6 +22,7 @@ import functools
 import json
 import math
 import re
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,7 +37,7 @@ from fivebar_smc.derivation.description_files import (
     description_text,
 )
 
-from ..errors import InputError
+from ..errors import InputError, ModelWarning
 from ..storage.cache import cached_build, hash_key
 from ..storage.memo import memo
 from .c_export import CTarget, five_bar_target
@@ -254,11 +255,38 @@ class Mechanism:
             raise InputError(f"parameters: {exc}") from None
         return np.array(list(values.values()), dtype=float)
 
+    @functools.cached_property
+    def unscaled_com(self) -> tuple[tuple[str, str], ...]:
+        """``(link, com)`` of the links whose centre of mass names no parameter of its own
+        (``record.com``): a number, or an expression of lengths such as ``a1/2``, which
+        :meth:`estimated` cannot scale."""
+        own = set(self.record.com)
+        return tuple((key, fields["com"]) for key, fields in self.record.links
+                     if not own & set(re.findall(r"[A-Za-z_]\w*", fields["com"])))  # fmt: skip
+
     def estimated(self, values: np.ndarray, com_scale: float) -> np.ndarray:
         """A model's parameters: ``values`` with every centre-of-mass distance times
-        ``com_scale`` (the paper's ``r_hat = 0.9 r``)."""
+        ``com_scale`` (the paper's ``r_hat = 0.9 r``).
+
+        Warns
+        -----
+        ModelWarning
+            ``com_scale`` is not 1 and a link's centre of mass names no parameter of its own
+            (:attr:`unscaled_com`): the model is exact there, which nothing else would say.
+        """
         out = np.array(values, dtype=float)
         out[list(self.com_index)] *= com_scale
+        if com_scale != 1.0 and self.unscaled_com:
+            (key, com), others = self.unscaled_com[0], len(self.unscaled_com) - 1
+            more = f" (and {others} other link{'s' * (others > 1)})" if others else ""
+            warnings.warn(
+                f"mechanism {self.name!r}: {key}.com = {com!r}{more} names no parameter of its "
+                f"own, so estimate_com_scale={com_scale:g} leaves it as it is and the "
+                'controllers\' model is exact there; to scale it, give it one (com = "c1", '
+                "with c1 in [parameters])",
+                ModelWarning,
+                stacklevel=2,
+            )
         return out
 
     def unit(self, parameter: str) -> str:

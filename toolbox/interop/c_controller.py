@@ -50,8 +50,7 @@ from ..sim import estimators
 from ..sim.experiment import run_provenance, scenario_loop
 from ..sim.hardware import ESTIMATORS
 from ..sim.integration import Integration
-from ..sim.joint_trajectory import validate_path
-from ..sim.run_setup import run_setup
+from ..sim.run_setup import check_path, run_setup
 from ..sim.sampled_loop import SampledLoop
 from ..sim.scenario import Scenario
 from ..storage.atomic import publish_folder
@@ -475,7 +474,7 @@ def export_controller(
     setup = run_setup(sc, functions)
     controller = for_joints(controller, setup.n)  # the mechanism's joints; what the record names
     # The path and the start run_experiment takes, checked before anything is built.
-    validate_path(setup.trajectory, setup.functions, setup.p_true, sc.duration_s, sc.dt_s)
+    check_path(setup, setup.trajectory, sc.duration_s, sc.dt_s)
     theta0, dtheta0 = setup.initial_state()
     loop = scenario_loop(controller, sc, setup.functions)
     symbol = PREFIX + re.sub(r"[^0-9A-Za-z]", "_", controller.name)
@@ -510,7 +509,5 @@ def export_controller(
         (folder / "provenance.json").write_text(json.dumps(provenance, indent=1))
 
     out = Path(out)
-    publish_folder(out, fill)
-    names = [f"{symbol}.h", f"{symbol}.c", f"{symbol}_law.c", f"{symbol}_law.h", "fivebar_plant.c",
-             "fivebar_plant.h", "closed_loop.c", "README.md", "provenance.json"]  # fmt: skip
-    return ExportedController(out, sorted(out / f for f in names), symbol, sc, nc, provenance)
+    files = publish_folder(out, fill)
+    return ExportedController(out, files, symbol, sc, nc, provenance)

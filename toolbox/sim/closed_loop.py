@@ -25,7 +25,7 @@ from ..codegen.rollout import FixedStep, fixed_step_rollout, sample_times
 from ..controllers.base import ControlContext, Controller, for_joints
 from ..controllers.gains import gain_values, symbolic_gains
 from ..controllers.model import ControlModel
-from ..errors import InputError
+from ..errors import FivebarError, InputError
 from ..storage.memo import by_identity, memo
 from .integration import MAX_SOLVER_STEPS, Integration
 from .joint_trajectory import JointTrajectory, stage_reference
@@ -122,6 +122,22 @@ def law_signals(signals: dict, n: int, law: str = "the law") -> list[ca.SX]:
     return out
 
 
+def _laws_call(controller: Controller, name: str, method: str, *args):
+    """``controller.method(*args)``; an exception raised in a user's law (a class defined
+    outside this package) is an :class:`InputError` naming the law, the class and the method,
+    not an internal error of the toolbox."""
+    try:
+        return getattr(controller, method)(*args)
+    except FivebarError:
+        raise
+    except Exception as exc:
+        cls = type(controller)
+        if cls.__module__.partition(".")[0] == __name__.partition(".")[0]:
+            raise  # a built-in law's failure is the toolbox's own
+        raise InputError(f"controller {name!r} ({cls.__module__}:{cls.__qualname__}): its "
+                         f"{method}() raised {type(exc).__name__}: {exc}") from exc  # fmt: skip
+
+
 def checked_law(
     controller: Controller, ctx: ControlContext, n: int, acceleration
 ) -> tuple[ca.SX, ca.SX, ca.SX, dict]:
@@ -135,11 +151,11 @@ def checked_law(
         Naming the controller and what is wrong, at build time.
     """
     name = getattr(controller, "name", type(controller).__name__)
-    u = controller.control(ctx)
+    u = _laws_call(controller, name, "control", ctx)
     if u.numel() != n:
         raise InputError(f"controller {name!r}: control() returns {u.numel()} torques, not {n}")
     ddtheta = acceleration(u)
-    zdot, signals = controller.update(ctx, u, ddtheta)
+    zdot, signals = _laws_call(controller, name, "update", ctx, u, ddtheta)
     if zdot.numel() != ctx.z.numel():
         raise InputError(f"controller {name!r}: update() returns {zdot.numel()} state "
                          f"derivatives for its {ctx.z.numel()} states (state_sizes)")  # fmt: skip

@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib.util
 import warnings
 from dataclasses import replace
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -138,15 +139,14 @@ def _built_run(
     """:func:`run_experiment`'s run where no plan holds it: set up, built, run, and its plan
     stored under ``key`` (None: not planned)."""
     # What builds a run, imported where one is built: a planned run needs none of it.
-    from .joint_trajectory import validate_path
-    from .run_setup import run_setup
+    from .run_setup import check_path, run_setup
     from .simulation import prepare_run
 
     setup = run_setup(sc, functions)
     ctrl = for_joints(ctrl, setup.n)
     # Before the path is sampled and checked over the whole horizon (memory grows with it).
     check_memory(signal_rows(ctrl, setup.n), sc.steps, integration.save_every)
-    validate_path(setup.trajectory, setup.functions, setup.p_true, sc.duration_s, sc.dt_s)
+    check_path(setup, setup.trajectory, sc.duration_s, sc.dt_s)
     theta0, dtheta0 = setup.initial_state()
     provenance = run_provenance(ctrl, sc, integration, plant)
     if plant == "mujoco":
@@ -355,14 +355,16 @@ def _with_recorded_mechanism(scenario: Scenario, recorded: object) -> Scenario:
     if not isinstance(text, str):
         raise InputError("provenance.mechanism.text: needs the description's TOML text")
     try:
-        here = load_mechanism(scenario.mechanism).text
+        found = load_mechanism(scenario.mechanism)
     except InputError:
-        here = None  # not readable here (another folder or machine): the record's text runs
-    if here == text:
+        found = None  # not readable here (another folder or machine): the record's text runs
+    if found is not None and found.text == text:
         return scenario
-    if here is not None:
-        warnings.warn(f"mechanism {scenario.mechanism!r}: the description here differs from the "
-                      "one the run was made with; running the recorded text "
+    if found is not None:
+        # Which file was compared: a relative name is read from the current folder.
+        where = Path(found.source).resolve() if found.source.endswith(".toml") else found.source
+        warnings.warn(f"mechanism {scenario.mechanism!r}: the description here ({where}) "
+                      "differs from the one the run was made with; running the recorded text "
                       "(provenance.mechanism)", RecordedMechanismWarning, stacklevel=3)  # fmt: skip
     return replace(scenario, mechanism_text=text)
 
@@ -459,8 +461,7 @@ def run_batch(
     list of SimulationResult
         One per scenario, in order.
     """
-    from .joint_trajectory import validate_path
-    from .run_setup import run_identity, run_setup
+    from .run_setup import check_path, run_identity, run_setup
     from .simulation import loop_and_rollout
 
     if not scenarios:
@@ -477,7 +478,7 @@ def run_batch(
     first = scenarios[0]
     setup = run_setup(first, functions)
     functions, ctrl = setup.functions, for_joints(ctrl, setup.n)
-    validate_path(setup.trajectory, functions, setup.p_true, first.duration_s, first.dt_s)
+    check_path(setup, setup.trajectory, first.duration_s, first.dt_s)
     loop, rollout = loop_and_rollout(
         setup.plant(), ctrl, setup.model(),
         trajectory=setup.trajectory, steps=first.loop_steps, integration=Integration(dt=first.dt_s),

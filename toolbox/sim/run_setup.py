@@ -18,11 +18,11 @@ import numpy as np
 
 from ..controllers.model import ControlModel
 from ..dynamics.mechanism import Mechanism
-from ..errors import ComputationError, InputError
+from ..errors import ComputationError, InputError, TrajectoryError
 from ..storage.memo import by_identity, memo
 from ..storage.records import joint_values
 from .desired_path import Trajectory
-from .joint_trajectory import JointTrajectory, desired_path
+from .joint_trajectory import JointTrajectory, desired_path, validate_path
 from .plant import Plant, environment_values, mechanism_control_model, mechanism_plant
 from .scenario import Scenario, scenario_mechanism
 
@@ -208,6 +208,32 @@ def scenario_path(sc: Scenario, mechanism: Mechanism, functions: dict) -> Trajec
     if sc.trajectory is not None:
         return sc.trajectory
     return Trajectory() if "ik" in functions else default_joint_path(mechanism)
+
+
+def check_path(setup: RunSetup, trajectory: JointTrajectory, duration: float, dt: float) -> None:
+    """:func:`~.joint_trajectory.validate_path` of ``setup``'s desired path (``trajectory``,
+    over ``duration`` s at ``dt`` s); where the scenario gives no ``[trajectory]`` and the path
+    is the default circle (the paper's, made for the five-bar), the error says so: on another
+    mechanism it is rarely in the workspace, and nothing else would tell the user whose path
+    it is.
+
+    Raises
+    ------
+    TrajectoryError
+        As :func:`~.joint_trajectory.validate_path`, naming the default path where it is one.
+    """
+    try:
+        validate_path(trajectory, setup.functions, setup.p_true, duration, dt)
+    except TrajectoryError as exc:
+        if setup.scenario.trajectory is not None or setup.path != Trajectory():
+            raise
+        c = setup.path
+        raise TrajectoryError(
+            f"{exc}; scenario {setup.scenario.name!r} gives no [trajectory], so this is the "
+            f"default path, the paper's circle of radius {c.radius_m:g} m about "
+            f"({c.centre_m[0]:g}, {c.centre_m[1]:g}) m: give a [trajectory] for mechanism "
+            f"{setup.mechanism.name!r}"
+        ) from None
 
 
 def default_joint_path(mechanism: Mechanism) -> Trajectory:

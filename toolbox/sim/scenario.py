@@ -254,6 +254,13 @@ class Scenario:
         steps = self.duration_s / self.dt_s
         if steps > 10_000_000:
             raise InputError(f"duration_s / dt_s = {steps:.3g} steps: at most 1e7 allowed")
+        # A horizon the steps do not fill would end short of it (at round(steps) dt) while the
+        # run says it simulated the whole: the same rule as a sampled loop's periods below.
+        if abs(steps - round(steps)) > 1e-9 * steps:
+            raise InputError(
+                f"dt_s={self.dt_s!r}: needs to divide duration_s={self.duration_s!r} "
+                f"(a whole number of steps; here {steps:.6g})"
+            )
         if not self.hardware.ideal:
             self.hardware.plant_substeps(self.dt_s)  # a plant step that fits the period
             period = self.hardware.control_period(self.dt_s)

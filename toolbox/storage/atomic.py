@@ -138,7 +138,7 @@ def _try_writing(dest: Path, folder: Path, missing: tuple[str, ...]) -> None:
         shutil.rmtree(trial, ignore_errors=True)
 
 
-def publish_folder(dest: Path, fill: Callable[[Path], object]) -> None:
+def publish_folder(dest: Path, fill: Callable[[Path], object]) -> list[Path]:
     """Build the files of a folder with ``fill(tmp)`` beside ``dest``, then move them into it.
 
     A new ``dest`` appears whole, in one rename. Into an existing ``dest`` each
@@ -154,6 +154,12 @@ def publish_folder(dest: Path, fill: Callable[[Path], object]) -> None:
     fill : callable (Path) -> object
         Writes the files (and subfolders) into the temporary folder it is given.
 
+    Returns
+    -------
+    list of Path
+        What ``fill`` wrote, as it now is in ``dest`` (its top-level files and folders),
+        sorted: not what ``dest`` held already.
+
     Raises
     ------
     InputError
@@ -166,13 +172,15 @@ def publish_folder(dest: Path, fill: Callable[[Path], object]) -> None:
     try:
         fill(tmp)
         _public(tmp, folder=True)
+        written = sorted(dest / p.name for p in tmp.iterdir())
         if not dest.exists():
             try:
                 os.replace(tmp, dest)
-                return
+                return written
             except OSError:  # another process made it meanwhile: merge into it
                 pass
         _merge(tmp, dest)
+        return written
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

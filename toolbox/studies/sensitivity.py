@@ -28,8 +28,7 @@ from ..codegen.rollout import accumulated
 from ..controllers import Controller
 from ..controllers.gains import gain_values, search_space
 from ..sim.experiment import batch_inputs, scenario_loop
-from ..sim.joint_trajectory import validate_path
-from ..sim.run_setup import run_setup
+from ..sim.run_setup import check_path, run_setup
 from ..sim.scenario import Scenario
 
 
@@ -111,7 +110,7 @@ def surrogate_function(
     functions = functions or run_setup(sc).functions
     loop = scenario_loop(controller, sc, functions, ("u",), names)
     setup = run_setup(sc, functions)  # the mechanism's own functions and parameters
-    validate_path(loop.trajectory, setup.functions, setup.p_true, sc.duration_s, sc.dt_s)
+    check_path(setup, loop.trajectory, sc.duration_s, sc.dt_s)
     inputs = loop.inputs(sc.loop_steps, sc.dt_s)
     x0s, ps = batch_inputs(controller, [sc], functions, loop)
     times = inputs.times

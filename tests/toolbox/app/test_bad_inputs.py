@@ -45,6 +45,10 @@ TOML = {
     "three_torque_limits": ("[actuator]\ntorque_limit_Nm = [5, 5, 5]", r"torque_limit_Nm=\[5.0, 5.0, 5.0\]: needs 1 value"),
     "negative_lag": ("[actuator]\nlag_s = -0.002", r"actuator.lag_s=-0.002: must be >= 0"),
     "misspelt_table": ("[sensor]\nnoise_rad = 1e-5", r"unknown scenario key 'sensor'"),
+    "step_not_dividing_the_horizon": ("dt_s = 0.0007", r"dt_s=0.0007: needs to divide duration_s=10.0 \(a whole number of steps; here 14285.7\)"),
+    "default_circle_on_another_mechanism": (
+        'mechanism = "two-link-arm"\n[parameters]\nl1 = 0.05\nl2 = 0.05\nr1 = 0.025\nr2 = 0.025',
+        r"leaves the workspace .*scenario '.*' gives no \[trajectory\], so this is the default path, the paper's circle of radius 0.03 m about \(0.066, 0.17\) m: give a \[trajectory\] for mechanism 'two-link-arm'"),
 }  # fmt: skip
 
 CASES = {
@@ -265,3 +269,40 @@ def test_a_long_run_is_refused_before_it_says_what_it_runs(capsys, tmp_path, mon
         assert len(lines) == 1, lines
         assert re.search(r"scenario 'heavy': parameters: .*mass: 'm12' = -1 at these parameters: "
                          r"must be > 0", lines[0]), lines[0]  # fmt: skip
+
+
+def test_a_fifo_as_a_description_is_refused_without_blocking(capsys, tmp_path, monkeypatch):
+    import os
+
+    monkeypatch.chdir(tmp_path)
+    os.mkfifo(tmp_path / "pipe.toml")  # opening it for reading would wait for a writer
+    before = sorted(p.name for p in tmp_path.iterdir())
+    assert main(["derive", "--mechanism", "pipe.toml"]) == 2
+    assert "mechanism file 'pipe.toml': not a regular file" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_an_exception_in_a_users_law_names_the_law(capsys, tmp_path, monkeypatch):
+    pkg = tmp_path / "mylaws"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "boom.py").write_text(
+        "from dataclasses import dataclass\n"
+        "from fivebar_smc.toolbox import Controller\n\n"
+        "@dataclass(frozen=True)\n"
+        "class Boom(Controller):\n"
+        "    name = 'boom'\n"
+        "    def state_sizes(self, n):\n"
+        "        return {}\n"
+        "    def control(self, c):\n"
+        "        raise RuntimeError('my bug')\n"
+        "    def update(self, c, u, ddtheta):\n"
+        "        return None, {}\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    _check(capsys, ["simulate", "--controller", "mylaws.boom:Boom", "--duration", "1"], 2,
+           r"controller 'boom' \(mylaws.boom:Boom\): its control\(\) raised RuntimeError: my bug",
+           work)  # fmt: skip

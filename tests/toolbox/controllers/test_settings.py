@@ -35,6 +35,15 @@ def test_a_per_joint_field_an_enum_and_a_whole_number():
         parse_settings("ifotsmc", ["mu2=1,2"])
 
 
+def test_a_bare_tuple_annotation_is_a_per_joint_field():
+    # A user's law may annotate ``k: tuple = (4.0, 2.0)`` without ``[float, ...]``.
+    from fivebar_smc.toolbox.controllers.settings import _setting
+
+    assert _setting("k", "6,3", tuple) == (6.0, 3.0)
+    assert _setting("k", "6", tuple) == (6.0,)  # every joint, not a float
+    assert _setting("k", "none", tuple | None) is None
+
+
 def test_a_bool():
     assert parse_settings("smc", ["adaptation.every_term=true"]) == {
         "adaptation": {"every_term": True}

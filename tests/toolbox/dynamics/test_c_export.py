@@ -60,6 +60,15 @@ def test_export_cli_writes_the_folder(tmp_path):
     assert (out / f"{BASENAME}.c").is_file()
 
 
+def test_an_export_into_a_users_folder_lists_only_what_it_wrote(tmp_path, functions):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "other.c").write_text("keep")
+    files = export_c(functions, out)
+    assert sorted(f.name for f in files) == sorted([f"{BASENAME}.c", f"{BASENAME}.h", "README.md"])
+    assert (out / "other.c").read_text() == "keep"  # left alone, and not listed
+
+
 def test_failed_export_leaves_the_previous_one(tmp_path, functions):
     out = tmp_path / "export"
     export_c(functions, out)

@@ -196,6 +196,31 @@ def test_a_user_description_file_works_everywhere(capsys, tmp_path):
         p.name for p in (tmp_path / "c").iterdir()}  # fmt: skip
 
 
+def test_a_centre_of_mass_without_a_parameter_of_its_own_is_said_to_stay_unscaled():
+    import warnings
+
+    from fivebar_smc.toolbox.dynamics.mechanism import mechanism_from_text
+    from fivebar_smc.toolbox.errors import ModelWarning
+
+    text = description_text("two-link-arm")[0]
+    arm = mechanism_from_text(text, "built-in two-link-arm")
+    mine_text = text.replace('com = "r1"', 'com = "l1/2"').replace('r1 = "l1 / 2"\n', "")
+    mine = mechanism_from_text(mine_text, "mine.toml")
+    assert arm.unscaled_com == ()
+    assert mine.unscaled_com == (("chains[0].links[0]", "l1/2"),)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the arm's model scales every centre of mass: no warning
+        scaled = arm.estimated(arm.defaults, 0.9)
+    assert np.count_nonzero(scaled != arm.defaults) == 2  # r1 and r2
+    with pytest.warns(ModelWarning, match=r"chains\[0\].links\[0\].com = 'l1/2' names no "
+                      r"parameter of its own, so estimate_com_scale=0.9 leaves it"):  # fmt: skip
+        ours = mine.estimated(mine.defaults, 0.9)
+    assert np.count_nonzero(ours != mine.defaults) == 1  # r2 alone
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an exact model asked for: nothing to say
+        mine.estimated(mine.defaults, 1.0)
+
+
 def test_bad_mechanism_input_exits_2_naming_it(capsys, tmp_path):
     code, _, err = run(capsys, "dynamics", "--mechanism", "six-bar", "--theta=1")
     assert code == 2 and "mechanism 'six-bar': allowed" in err and len(err.splitlines()) == 1

@@ -2,6 +2,7 @@
 kinds, controllers for any n and a user's controller (DESIGN §15)."""
 
 import json
+import re
 import textwrap
 import warnings
 from pathlib import Path
@@ -108,7 +109,9 @@ def test_a_user_s_mechanism_file_runs_from_a_scenario_beside_it(tmp_path):
     (tmp_path / "arm.toml").write_text(
         (tmp_path / "arm.toml").read_text().replace("m1 = 1.0", "m1 = 1.2")
     )
-    with pytest.warns(RecordedMechanismWarning, match="differs from the one the run was made with"):
+    # The warning names the file it compared (a relative name is read from where one runs).
+    compared = re.escape(f"({(tmp_path / 'arm.toml').resolve()}) differs from the one the run")
+    with pytest.warns(RecordedMechanismWarning, match=compared):
         again = rerun(result.provenance)
     assert np.array_equal(again.theta, result.theta) and np.array_equal(again.u, result.u)
     # Gone (another folder, another machine): the record's text runs, without a warning.
