@@ -22,6 +22,7 @@ import functools
 import json
 import math
 import re
+import tomllib
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -290,12 +291,30 @@ class Mechanism:
         return out
 
     def unit(self, parameter: str) -> str:
-        """The SI unit of a parameter, from where the description uses it."""
+        """The SI unit of a parameter, from where the description uses it: the unit of a link
+        field that is the parameter alone (``mass = "m_a1"``: kg), else of the one role it has
+        (a length or a base: m; gravity only where a component is ``±name``), else ``-``
+        (not known: ``tilt`` in ``g * sin(tilt)`` is an angle, not an acceleration)."""
+        fields = {"length": "m", "com": "m", "mass": "kg", "inertia": "kg m^2"}
+        for _, link in self.record.links:
+            for field, unit in fields.items():
+                if link[field] == parameter:
+                    return unit
         roles = self.record.roles[parameter]
-        for role, unit in (("mass", "kg"), ("inertia", "kg m^2"), ("gravity", "m/s^2")):
+        for role, unit in (("mass", "kg"), ("inertia", "kg m^2")):
             if roles == {role}:
                 return unit
+        if roles == {"gravity"}:
+            return "m/s^2" if parameter in self._bare_gravity else "-"
         return "m" if roles <= {"geometry", "com"} else "-"
+
+    @functools.cached_property
+    def _bare_gravity(self) -> frozenset[str]:
+        """The names a component of ``gravity_m_s2`` is, alone or negated (``"-g"``)."""
+        gravity = tomllib.loads(self.text).get("gravity_m_s2", ())
+        return frozenset(
+            str(c).replace(" ", "").lstrip("+-") for c in gravity if isinstance(c, str)
+        )
 
     def example_theta(self) -> tuple[float, ...]:
         """A valid configuration to show (rad): the description's ``ik_seed_rad``, else 0.5 rad

@@ -221,6 +221,21 @@ def test_a_centre_of_mass_without_a_parameter_of_its_own_is_said_to_stay_unscale
         mine.estimated(mine.defaults, 1.0)
 
 
+def test_a_parameter_s_unit_comes_from_where_it_stands_alone():
+    from fivebar_smc.toolbox.dynamics.mechanism import mechanism_from_text
+
+    text = description_text("two-link-arm")[0]
+    assert load_mechanism("two-link-arm").unit("g") == "m/s^2"  # gravity = [0, "-g"]
+    tilted = text.replace('gravity_m_s2 = [0.0, "-g"]',
+                          'gravity_m_s2 = ["g * sin(tilt)", "-g * cos(tilt)"]').replace(
+        "g = 9.81", "g = 9.81\ntilt = 0.2")  # fmt: skip
+    # Its inertia an expression of its mass and length: still kg and m, as the links say.
+    arm = mechanism_from_text(tilted, "tilted.toml")
+    units = {p: arm.unit(p) for p in arm.parameter_names}
+    assert units["tilt"] == "-" and units["g"] == "-"  # an angle, and a factor of one: not known
+    assert (units["l1"], units["m1"], units["Iz1"], units["r1"]) == ("m", "kg", "kg m^2", "m")
+
+
 def test_bad_mechanism_input_exits_2_naming_it(capsys, tmp_path):
     code, _, err = run(capsys, "dynamics", "--mechanism", "six-bar", "--theta=1")
     assert code == 2 and "mechanism 'six-bar': allowed" in err and len(err.splitlines()) == 1
