@@ -254,9 +254,10 @@ def _worker_main() -> None:
 
 
 # ------------------------------------------------------------------ rendering
-_SWEPT = (("steady_max_joint_error_rad", "max \\|e\\| in [1, 3) s (rad)"),
+#: A sample's steady window is its own: from 1 s to its drawn disturbance onset.
+_SWEPT = (("steady_max_joint_error_rad", "max \\|e\\| from 1 s to the onset (rad)"),
           ("disturbed_max_joint_error_rad", "max \\|e\\| after the disturbance (rad)"),
-          ("steady_max_ee_error_m", "max \\|P − P_d\\| in [1, 3) s (m)"),
+          ("steady_max_ee_error_m", "max \\|P − P_d\\| from 1 s to the onset (m)"),
           ("tv_per_s", "TV(u)/s (N m/s)"))  # fmt: skip
 
 

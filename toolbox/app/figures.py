@@ -312,7 +312,9 @@ def robustness_map(grid: dict, labels: list[str], disturbances, coulombs, path: 
     disturbance size x Coulomb friction, one column per controller; ×: diverged.
 
     One colour scale for all panels, spanning the finite values plotted; logarithmic
-    when they span more than a decade. Blank: no value (diverged before the window).
+    when they span more than a decade. Each cell's windows are its scenario's own: steady
+    from 1 s to the disturbance's onset, or to the end in a cell without a disturbance, which
+    has no after-disturbance value. Blank: no value (diverged before the window, or none).
     """
     fig = Figure(figsize=(3.2 * len(labels) + 1.2, 6.4), layout="constrained")
     axes = fig.subplots(2, len(labels), squeeze=False)
@@ -358,11 +360,11 @@ def robustness_map(grid: dict, labels: list[str], disturbances, coulombs, path: 
                         color="red",
                         fontsize=12,
                     )
-            ax.set(title=f"{lb}\n{'steady [1, 3) s' if row == 0 else 'after the disturbance'}",
+            ax.set(title=f"{lb}\n{'steady, 1 s to the onset (end if none)' if row == 0 else 'after the disturbance'}",
                    xlabel="disturbance (N m)", ylabel="Coulomb Fc (N m)")  # fmt: skip
     fig.suptitle(
         "max joint error over disturbance × Coulomb friction (the rest as the paper scenario); "
-        "×: diverged; blank: diverged before the window"
+        "×: diverged; blank: diverged before the window, or no disturbance (d = 0)"
     )
     fig.colorbar(im, ax=axes, shrink=0.8,
                  label="max joint error max|e| in the window (rad)" + (", log scale" if log else ""))  # fmt: skip

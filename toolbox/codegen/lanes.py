@@ -214,11 +214,14 @@ class LaneRollout(FixedStepRollout):
         self._loop.restype = ctypes.c_int
 
     def run_lanes(self, x0s: np.ndarray, ps: np.ndarray, ref: np.ndarray, ref_end: np.ndarray,
-                  final_only: bool = False, reduction: LaneReduction | None = None):  # fmt: skip
+                  final_only: bool = False, reduction: LaneReduction | None = None,
+                  spans: np.ndarray | None = None):  # fmt: skip
         """Up to ``lanes`` runs sharing ``ref``: states ``(runs, nx, kept)`` and outputs
         ``(runs, ny, kept)`` (with ``final_only``, the last sample alone); with a
         ``reduction``, each run's figures ``(runs, 5 + n)`` (``5 + 3 n`` with the spectra)
-        and controls ``(runs, n, kept)`` instead (:class:`LaneReduction`)."""
+        and controls ``(runs, n, kept)`` instead (:class:`LaneReduction`), over each run's
+        own two error windows ``spans`` ``(runs, 2, 2)``: ``[start, stop)`` kept-sample
+        indices, ``(0, 0)`` for a window the run does not have."""
         runs, LANES = np.shape(x0s)[1] if np.ndim(x0s) == 2 else 0, self.lanes
         if not 1 <= runs <= LANES:
             raise InputError(f"run_lanes: {runs} runs; allowed 1 to {LANES}")
@@ -235,14 +238,15 @@ class LaneRollout(FixedStepRollout):
         scratch = np.empty((2 * self.nx + self.ny + self.n_p + self.n_hoisted) * LANES)
         if reduction is None:
             xs, ys = np.empty((kept, self.nx, LANES)), np.empty((kept, self.ny, LANES))
-            tail = (None, ctypes.c_double(0.0), None, None, None)
+            tail = (None, None, ctypes.c_double(0.0), None, None, None)
         else:
             n = reduction.joints
             reduction.check(self.nx, self.ny, kept)
+            bounds = _lane_spans(spans, runs, kept, LANES)
             xs, ys = np.empty(0), np.empty((kept, n, LANES))  # ys: the controls only
             acc = np.zeros((5 + n, LANES))
             acc[0], acc[1:5] = kept, -1.0  # valid throughout; no sample in either window yet
-            tail = (ptr(reduction.spec), ctypes.c_double(reduction.tolerance),
+            tail = (ptr(reduction.spec), ptr(bounds), ctypes.c_double(reduction.tolerance),
                     ptr(reduction.theta_d), ptr(reduction.p_d), ptr(acc))  # fmt: skip
         status = self._loop(ptr(x0), ptr(p), ptr(self._times), ptr(ref), ptr(ref_end),
                             _INT(self.steps), _INT(self.nx), _INT(self.ny), _INT(self.n_w),
@@ -282,7 +286,10 @@ class LaneRollout(FixedStepRollout):
         for a whole lane group and returns one result per run (to reduce them with
         whole-array operations): its states ``(runs, nx, kept)`` and outputs
         ``(runs, ny, kept)``, or with a ``reduction`` (the loop then reduces each lane group
-        itself) its figures and controls.
+        itself) its figures and controls. With a ``reduction`` each run is
+        ``(x0, p, ref, ref_end, spans)``: ``spans`` ``(2, 2)`` its own two error windows
+        (:meth:`run_lanes`), so runs of different windows (their own disturbance onsets)
+        still share lanes.
 
         With ``prepare``, ``runs`` are anything that ``prepare(group)`` turns into such
         tuples sharing one ``ref``, ``lanes`` at a time, on the worker threads: one group's
@@ -303,7 +310,8 @@ class LaneRollout(FixedStepRollout):
             group = prepare(group) if prepare is not None else group
             x0s = np.column_stack([g[0] for g in group])
             ps = np.column_stack([g[1] for g in group])
-            out = self.run_lanes(x0s, ps, group[0][2], group[0][3], final_only, reduction)
+            spans = None if reduction is None else np.array([g[4] for g in group])
+            out = self.run_lanes(x0s, ps, group[0][2], group[0][3], final_only, reduction, spans)
             if reduce_group is not None:
                 return reduce_group(*out)
             out = list(zip(*out, strict=True))
@@ -323,7 +331,9 @@ class LaneReduction:
     state or control not finite, or the singularity measure below ``tolerance``), and over
     the valid samples before it the largest joint error and squared end-effector error in
     each of two windows, and each control's total variation. Every kept sample's control is
-    kept too, for its spectrum.
+    kept too, for its spectrum. The windows are each run's own, given with the run
+    (:meth:`LaneRollout.run_lanes` ``spans``): a sweep's runs may differ in their
+    disturbance onset, so in where their windows start and end.
 
     Parameters
     ----------
@@ -336,8 +346,6 @@ class LaneReduction:
         Rows of the end-effector position.
     tolerance : float
         Smallest valid singularity measure.
-    windows : tuple of (int, int)
-        Two ``[start, stop)`` ranges of kept samples.
     theta_d : ndarray, shape (kept, joints)
         The desired angles at the kept samples (rad).
     p_d : ndarray, shape (kept, p_size)
@@ -356,7 +364,6 @@ class LaneReduction:
     p_size: int
     margin_row: int
     tolerance: float
-    windows: tuple[tuple[int, int], tuple[int, int]]
     theta_d: np.ndarray
     p_d: np.ndarray
     window: np.ndarray | None = None
@@ -364,8 +371,7 @@ class LaneReduction:
     spec: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        ints = (self.joints, self.u_row, self.p_row, self.p_size, self.margin_row,
-                *self.windows[0], *self.windows[1])  # fmt: skip
+        ints = (self.joints, self.u_row, self.p_row, self.p_size, self.margin_row)
         object.__setattr__(self, "spec", np.array(ints, dtype=np.int64))
         object.__setattr__(self, "theta_d", np.ascontiguousarray(self.theta_d, dtype=float))
         object.__setattr__(self, "p_d", np.ascontiguousarray(self.p_d, dtype=float))
@@ -390,6 +396,26 @@ class LaneReduction:
             if not 0 <= self.first_high <= segment // 2 + 1:
                 raise InputError(f"reduction first_high={self.first_high}: allowed 0 to "
                                  f"{segment // 2 + 1}")  # fmt: skip
+
+
+def _lane_spans(spans: np.ndarray | None, runs: int, kept: int, lanes: int) -> np.ndarray:
+    """The C's ``bounds`` ``(4, lanes)`` (lane-minor: start and stop of the first window,
+    then of the second) of ``runs`` runs' ``spans`` ``(runs, 2, 2)``, the padding lanes
+    repeating the last run's; refused before the C reads them where not ``0 <= start <=
+    stop <= kept``."""
+    if spans is None:
+        raise InputError("run_lanes: a reduction needs each run's spans")
+    a = np.asarray(spans)
+    if a.shape != (runs, 2, 2) or not np.issubdtype(a.dtype, np.integer):
+        raise InputError(f"reduction spans of shape {a.shape} ({a.dtype}): allowed "
+                         f"{(runs, 2, 2)} whole numbers")  # fmt: skip
+    if (a < 0).any() or (a[:, :, 0] > a[:, :, 1]).any() or (a > kept).any():
+        raise InputError(f"reduction spans {a.tolist()}: allowed [start, stop) with "
+                         f"0 <= start <= stop <= {kept}")  # fmt: skip
+    bounds = a.reshape(runs, 4).T
+    return np.ascontiguousarray(
+        np.concatenate([bounds, np.repeat(bounds[:, -1:], lanes - runs, 1)], 1), dtype=np.int64
+    )
 
 
 def compile_lanes(

@@ -255,9 +255,10 @@ class VMRollout:
     def batch(self, runs: list[tuple], threads: int | None = None, reduce=None) -> list:
         """Every argument tuple in ``runs`` as one CasADi ``map`` over threads;
         each result bit-for-bit what a single call gives (then passed through
-        ``reduce``, if given)."""
+        ``reduce``, if given: one function for every run, or a list of one per run)."""
         if not runs:
             return []
+        reducers = _per_run(reduce, len(runs))
         stacked = [np.hstack(col) for col in zip(*(self._inputs(a) for a in runs), strict=True)]
         mapped = thread_map(self.casadi, len(runs), worker_threads(threads, len(runs)))
         outs = [v.full() for v in mapped(*stacked)]
@@ -266,7 +267,7 @@ class VMRollout:
             tuple(o[:, j * c : (j + 1) * c : self.every] for o, c in zip(outs, width, strict=True))
             for j in range(len(runs))
         ]
-        return [reduce(o) for o in split] if reduce else split
+        return [f(o) for f, o in zip(reducers, split, strict=True)] if reduce else split
 
 
 @dataclass(frozen=True)
@@ -413,20 +414,38 @@ class CompiledRollout(FixedStepRollout):
         """Every argument tuple in ``runs`` on a pool of threads; each result bit-for-bit
         what a single call gives.
 
-        With ``reduce``, each worker passes its result through it at once and keeps
-        only what it returns (one run's signals in memory per thread, and one
-        thread's Python reduction overlaps another's rollout, which holds no GIL).
+        With ``reduce`` (one function for every run, or a list of one per run), each worker
+        passes its result through it at once and keeps only what it returns (one run's
+        signals in memory per thread, and one thread's Python reduction overlaps another's
+        rollout, which holds no GIL).
         """
+        reducers = _per_run(reduce, len(runs))
 
-        def task(args: tuple):
-            out = self(*args)
-            return reduce(out) if reduce else out
+        def task(j: int):
+            out = self(*runs[j])
+            return reducers[j](out) if reduce else out
 
         k = worker_threads(threads, len(runs))
         if k == 1:
-            return [task(a) for a in runs]
+            return [task(j) for j in range(len(runs))]
         with ThreadPoolExecutor(k) as pool:
-            return list(pool.map(task, runs))
+            return list(pool.map(task, range(len(runs))))
+
+
+def _per_run(reduce, runs: int) -> list:
+    """``reduce`` for each of ``runs`` runs: one function for all, or a list of one per run.
+
+    Raises
+    ------
+    InputError
+        A list of another length than ``runs``.
+    """
+    if isinstance(reduce, list | tuple):
+        if len(reduce) != runs:
+            raise InputError(f"batch: {len(reduce)} reductions for {runs} runs; allowed one "
+                             "function, or one per run")  # fmt: skip
+        return list(reduce)
+    return [reduce] * runs
 
 
 #: Either kind of rollout: both are called as ``(x0, p, ref, ref_end) -> (x, y)``.

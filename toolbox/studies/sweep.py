@@ -18,8 +18,10 @@ scenario: a sweep varies plant and model together, not the plant under a fixed m
 
 Samples run in chunks through one compiled rollout mapped over threads; each
 chunk is reduced to one row of figures per sample (DESIGN §7 metrics) and its
-signals are dropped, so memory stays bounded. With a Dask scheduler address the
-chunks run on the cluster's workers instead (same figures).
+signals are dropped, so memory stays bounded. Each sample's ``steady`` and ``disturbed``
+windows are its own scenario's (:func:`scenario_windows`: steady [1, onset) s, disturbed
+[onset, end] with the sample's own onset, as ``simulate`` measures that scenario). With a
+Dask scheduler address the chunks run on the cluster's workers instead (same figures).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import partial
 
 import numpy as np
 
@@ -42,7 +45,7 @@ from fivebar_smc.analysis.chatter import (
 )
 from fivebar_smc.analysis.intervals import describe, mean_interval, samples_for_width
 from fivebar_smc.analysis.signals import MIN_SPECTRUM_SAMPLES, nyquist_hz, sampling_rate_hz
-from fivebar_smc.analysis.tracking import WINDOWS, tracking_errors
+from fivebar_smc.analysis.tracking import tracking_errors, tracking_windows
 
 from ..codegen.lanes import LaneReduction, LaneRollout
 from ..controllers.base import for_joints
@@ -167,22 +170,75 @@ def _lean_rollout(controller, sc: Scenario, functions: dict):
     return _LEAN[key]
 
 
-def _figures(xs: np.ndarray, ys: np.ndarray, loop, ref: dict, t: np.ndarray) -> dict:
-    """One sample's DESIGN §7 figures from its rollout (the signals are dropped after this)."""
+def scenario_windows(sc: Scenario) -> dict[str, tuple[float, float | None]]:
+    """The tracking windows of ``sc``'s runs, as ``simulate`` measures them (DESIGN §7):
+    :func:`~fivebar_smc.analysis.tracking.tracking_windows` of its disturbance's
+    ``metrics_onset_s``.
+
+    Parameters
+    ----------
+    sc : Scenario
+        One sample of a sweep (or any scenario).
+
+    Returns
+    -------
+    dict of str -> (float, float or None)
+        name -> ``[start, end)`` in s: transient [0, 1), steady [1, onset), disturbed
+        [onset, end] (None: to the last sample); without a disturbance (a step of zero
+        torque) steady [1, end] and no disturbed window.
+    """
+    return tracking_windows(sc.disturbance.metrics_onset_s)
+
+
+def sweep_spans(sc: Scenario, t: np.ndarray) -> np.ndarray:
+    """Where the ``steady`` and ``disturbed`` windows of ``sc`` (:func:`scenario_windows`)
+    lie in its kept samples: what the lanes' reduction measures the run over
+    (:class:`~fivebar_smc.toolbox.codegen.lanes.LaneReduction`).
+
+    Parameters
+    ----------
+    sc : Scenario
+        One sample of a sweep.
+    t : ndarray, shape (kept,)
+        The kept sample times (s), increasing.
+
+    Returns
+    -------
+    ndarray of int64, shape (2, 2)
+        ``[start, stop)`` sample indices of ``steady``, then of ``disturbed``: the samples
+        with ``start_s <= t < end_s``, the mask
+        :func:`~fivebar_smc.analysis.tracking.tracking_errors` takes; ``(0, 0)`` for a
+        window the scenario does not have.
+    """
+    windows = scenario_windows(sc)
+    out = np.zeros((2, 2), dtype=np.int64)
+    for k, name in enumerate(("steady", "disturbed")):
+        if name in windows:
+            a, b = windows[name]  # [a, b): contiguous samples of the increasing t
+            out[k] = (np.searchsorted(t, a, "left"),
+                      len(t) if b is None else np.searchsorted(t, b, "left"))  # fmt: skip
+    return out
+
+
+def _figures(xs: np.ndarray, ys: np.ndarray, loop, ref: dict, t: np.ndarray, windows: dict) -> dict:
+    """One sample's DESIGN §7 figures from its rollout (the signals are dropped after this),
+    the tracking errors over the sample's own ``windows`` (:func:`scenario_windows`); a
+    window the sample does not have (``disturbed`` without a disturbance) gives NaN."""
 
     sig = loop.split(ys, SWEEP_SIGNALS)
     first = first_divergence(xs, sig, SINGULARITY_TOLERANCE)
     end = len(t) if first is None else first
     e = xs[:2, :end].T - ref["theta_d"][:end]
     w = (
-        tracking_errors(t=t[:end], e=e, ee_error=sig["P"][:end] - ref["P_d"][:end])
+        tracking_errors(t=t[:end], e=e, ee_error=sig["P"][:end] - ref["P_d"][:end],
+                        windows=windows)
         if end > 1
         else None
-    )
+    )  # fmt: skip
     ch = chattering(t=t[:end], u=sig["u"][:end]) if end > 16 else None
 
     def worst(window: str, key: str) -> float:
-        if w is None:
+        if w is None or window not in w:
             return float("nan")
         v = np.asarray(
             w[window].max_joint_error_rad if key == "joint" else [w[window].max_ee_error_m], float
@@ -210,13 +266,8 @@ def sweep_reduction(loop, ny: int, ref: dict, t: np.ndarray) -> LaneReduction:
     :func:`_figures` checks, the errors of the ``steady`` and ``disturbed`` windows and the
     controls' total variation; and, where a whole run's spectrum is measured in segments of
     a power of two (10 s at 1 ms: 1024), its Welch power above the chattering cut-off and
-    in all."""
+    in all. The windows are not in it: each run brings its own (:func:`sweep_spans`)."""
     rows = _rows_of(loop, ny)
-    spans = []
-    for window in ("steady", "disturbed"):
-        a, b = WINDOWS[window]  # [a, b): contiguous samples
-        spans.append((int(np.searchsorted(t, a, "left")),
-                      len(t) if b is None else int(np.searchsorted(t, b, "left"))))  # fmt: skip
     segment = min(SEGMENT, len(t))
     spectra = (len(t) >= MIN_SPECTRUM_SAMPLES and CUTOFF_HZ < nyquist_hz(t)
                and not segment & (segment - 1))  # fmt: skip
@@ -224,7 +275,7 @@ def sweep_reduction(loop, ny: int, ref: dict, t: np.ndarray) -> LaneReduction:
     return LaneReduction(
         joints=loop.n, u_row=rows["u"].start, p_row=rows["P"].start,
         p_size=rows["P"].stop - rows["P"].start, margin_row=rows["margin"].start,
-        tolerance=SINGULARITY_TOLERANCE, windows=tuple(spans), theta_d=ref["theta_d"], p_d=ref["P_d"],
+        tolerance=SINGULARITY_TOLERANCE, theta_d=ref["theta_d"], p_d=ref["P_d"],
         window=hann_window(segment) if spectra else None,
         first_high=band_start(f, CUTOFF_HZ) if spectra else 0,
     )  # fmt: skip
@@ -284,7 +335,8 @@ def sweep_chunk(controller, scenarios: list[Scenario], threads: int | None = Non
     Each worker thread prepares a lane group's inputs, runs it and reduces it to figures,
     so one thread's Python and NumPy work overlaps another's rollout and no chunk's signals
     pile up. The first scenario's inputs are prepared here first: a start that cannot be
-    reached is refused before any rollout.
+    reached is refused before any rollout. Each row's tracking windows are its scenario's
+    own (:func:`scenario_windows`), on either path (the lanes' or the scalar rollout's).
     """
 
     first = scenarios[0]
@@ -296,14 +348,28 @@ def sweep_chunk(controller, scenarios: list[Scenario], threads: int | None = Non
         return [(x0s[:, k], ps[:, k], *inputs.args) for k in range(len(group))]
 
     prepare(scenarios[:1])
+    t = inputs.times
     if isinstance(roll, LaneRollout):  # the loop reduces each lane group to its figures
-        reduction = sweep_reduction(loop, roll.ny, inputs.desired, inputs.times)
-        rows = roll.batch(scenarios, threads, reduction=reduction, prepare=prepare,
-                          reduce_group=lambda acc, u: _reduced_figures(acc, u, inputs.times))  # fmt: skip
+
+        def prepare_reduced(group: list[Scenario]) -> list[tuple]:
+            # Each run with its own windows: the lanes of one group may differ in their onset.
+            runs = prepare(group)
+            return [(*r, sweep_spans(sc, t)) for r, sc in zip(runs, group, strict=True)]
+
+        reduction = sweep_reduction(loop, roll.ny, inputs.desired, t)
+        rows = roll.batch(scenarios, threads, reduction=reduction, prepare=prepare_reduced,
+                          reduce_group=lambda acc, u: _reduced_figures(acc, u, t))  # fmt: skip
     else:
-        rows = roll.batch(prepare(scenarios), threads,
-                          reduce=lambda out: _figures(*out, loop, inputs.desired, inputs.times))  # fmt: skip
+        # Each run reduced over its own windows, as it finishes (its signals dropped).
+        reducers = [partial(_reduced_run, loop=loop, ref=inputs.desired, t=t,
+                            windows=scenario_windows(sc)) for sc in scenarios]  # fmt: skip
+        rows = roll.batch(prepare(scenarios), threads, reduce=reducers)
     return [{"scenario": sc.name, **row} for sc, row in zip(scenarios, rows, strict=True)]
+
+
+def _reduced_run(out: tuple, *, loop, ref: dict, t: np.ndarray, windows: dict) -> dict:
+    """:func:`_figures` of one run's rollout output ``out`` (``(xs, ys)``)."""
+    return _figures(*out, loop, ref, t, windows)
 
 
 @dataclass(frozen=True)

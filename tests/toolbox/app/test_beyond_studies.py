@@ -100,7 +100,7 @@ def test_the_report_renders_the_studies_in_the_section_beyond_the_five_bar():
     text = "\n".join(lines)
     assert "### Monte-Carlo and a tuned comparison on the 3R arm and the upright five-bar" in text
     assert (
-        "| three-link-arm | max \\|e\\| in [1, 3) s (rad) | 0.1 [0.05, 0.15] | 0.1 — | 0.2 [0.1, 0.3] | 0.3 | 25% |"
+        "| three-link-arm | max \\|e\\| from 1 s to the onset (rad) | 0.1 [0.05, 0.15] | 0.1 — | 0.2 [0.1, 0.3] | 0.3 | 25% |"
         in text
     )
     assert (

@@ -22,10 +22,12 @@ from fivebar_smc.toolbox.codegen.passes import lowered
 from fivebar_smc.toolbox.codegen.rollout import (
     FixedStep,
     Validity,
+    VMRollout,
     compile_rollout,
     fixed_step_rollout,
 )
 from fivebar_smc.toolbox.codegen.toolchain import c_compiler
+from fivebar_smc.toolbox.errors import InputError
 
 DT = 1e-2
 STEPS = 500
@@ -168,6 +170,23 @@ def test_the_validity_rule_finds_the_first_sample_that_is_not_finite():
     # The margin rule: the first row (cos(q) / l = cos(2^k) ...) below a tolerance.
     xs, ys, first = roll.checked(x0, p, ref, ref_end, validity=Validity((), 0, -0.5))
     assert first == int(np.argmax(~(ys[0] >= -0.5)))
+
+
+@pytest.mark.skipif(c_compiler() is None, reason="needs a C compiler")
+def test_a_batch_reduces_each_run_with_its_own_function_or_one_for_all():
+    fixed = _pendulum()
+    times = fixed.times(STEPS)
+    x0s, ps, ref, ref_end = _inputs(np.random.default_rng(4), runs=3)
+    runs = [(x0s[:, [k]], ps[:, [k]], ref, ref_end) for k in range(3)]
+    for roll in (compile_rollout(fixed.step, fixed.final, times),
+                 VMRollout(fixed_step_rollout(fixed.step, fixed.final, times))):  # fmt: skip
+        whole = roll.batch(runs)
+        # One per run: each sees its own run (the k-th adds k), on the threads or in the map.
+        mine = roll.batch(runs, reduce=[lambda out, k=k: out[0][0, -1] + k for k in range(3)])
+        assert mine == [whole[k][0][0, -1] + k for k in range(3)]
+        assert roll.batch(runs, reduce=lambda out: out[0][0, -1]) == [w[0][0, -1] for w in whole]
+        with pytest.raises(InputError, match=r"batch: 2 reductions for 3 runs"):
+            roll.batch(runs, reduce=[len, len])
 
 
 @pytest.mark.skipif(lane_isa() is None, reason="needs AVX2, libmvec and a C compiler")

@@ -92,12 +92,20 @@ def test_figures_reduced_in_the_loop_are_the_per_run_figures(
 ):
     from dataclasses import replace
 
-    from fivebar_smc.toolbox.studies.sweep import _reduced_figures, sweep_reduction
+    from fivebar_smc.toolbox.studies.sweep import (
+        _reduced_figures,
+        scenario_windows,
+        sweep_reduction,
+        sweep_spans,
+    )
 
     sc = replace(BUILTIN[name], duration_s=duration)
     loop, _, lanes, runs, inputs = _pair(controller, sc, functions, samples, seed=3)
-    single = [_figures(x, y, loop, inputs.desired, inputs.times) for x, y in lanes.batch(runs)]
+    drawn = sample_scenarios(sc, samples, 3)[0]  # each run's own onset, so its own windows
+    single = [_figures(x, y, loop, inputs.desired, inputs.times, scenario_windows(d))
+              for (x, y), d in zip(lanes.batch(runs), drawn, strict=True)]  # fmt: skip
     reduction = sweep_reduction(loop, lanes.ny, inputs.desired, inputs.times)
+    runs = [(*r, sweep_spans(d, inputs.times)) for r, d in zip(runs, drawn, strict=True)]
     reduced = lanes.batch(runs, reduction=reduction,
                           reduce_group=lambda acc, u: _reduced_figures(acc, u, inputs.times))  # fmt: skip
     if controller == "tsmc":

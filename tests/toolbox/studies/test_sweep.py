@@ -95,7 +95,8 @@ def test_sweep_rows_match_single_runs(local_sweep):
     scenarios, _, _ = sample_scenarios(SHORT, 12, seed=3)
     for k in (0, 7):
         r = run_experiment("smc", scenarios[k], on_divergence="return")
-        e = np.abs(r.e[(r.t >= 1.0) & (r.t < 3.0)]).max()
+        # The sample's own steady window, [1, onset) s with its drawn onset (DESIGN §7).
+        e = np.abs(r.e[(r.t >= 1.0) & (r.t < scenarios[k].disturbance.onset_s)]).max()
         assert local_sweep.rows[k]["steady_max_joint_error_rad"] == pytest.approx(e, rel=1e-12)
 
 

@@ -7,6 +7,8 @@ section, each section of the background studies left out where it did not run.
 
 from __future__ import annotations
 
+from fivebar_smc.analysis.tracking import tracking_windows
+
 from .. import beyond_studies, fair_comparison, hardware_matrix, long_horizons, other_mechanisms
 from ..report_tables import (
     ci_text,
@@ -225,8 +227,9 @@ def _robustness(ex: Experiments, scale: dict[str, float], fig: dict[str, str]) -
         "",
         f"The viscous friction (0.7 N m s) stays on in every cell, so the corner (0, 0) is not `nominal`: "
         f"viscous friction alone leaves the full-order IFOTSMC at "
-        f"{fmt(ex.grid[('IFOTSMC full-order', 0.0, 0.0)]['steady_max_joint_error_rad'])} rad in [1, 3) s, against "
-        f"{fmt(window_max(ex.runs[('nominal', 'IFOTSMC full-order')], 'joint', 'steady'))} rad on `nominal` "
+        f"{fmt(ex.grid[('IFOTSMC full-order', 0.0, 0.0)]['steady_max_joint_error_rad'])} rad from 1 s to the end "
+        "(a cell without a disturbance has no other window), against "
+        f"{fmt(window_max(ex.runs[('nominal', 'IFOTSMC full-order')], 'joint', 'steady', tracking_windows(None)))} rad on `nominal` "
         f"(0.7 N m s at the path's joint rates is {scale['viscous_acc_max']:.0f} rad/s² at most).",
         "",
         *monte_carlo(ex.sweep, ex.sweeps),
@@ -243,7 +246,7 @@ def monte_carlo(sweep, sweeps: dict | None) -> list[str]:
         f"Monte-Carlo (`fivebar-smc sweep`, the default ranges: ±10 % on every mass, inertia and centre of mass, "
         f"Coulomb 0 – 0.3 N m, viscous 0.5 – 0.9 N m s, disturbance 0 – 2 N m from 2.5 – 3.5 s; seed {sweep.seed}): "
         f"{sweep.samples} samples of the full-order IFOTSMC (its speed: `fivebar-smc bench`); diverged "
-        f"{st['diverged_fraction']:.0%}; max joint error in [1, 3) s median {fmt(sj.get('p50'))} rad "
+        f"{st['diverged_fraction']:.0%}; max joint error from 1 s to the sample's own onset median {fmt(sj.get('p50'))} rad "
         f"{ci_text(sj.get('p50_ci'))} (95 % below {fmt(sj.get('p95'))} {ci_text(sj.get('p95_ci'))}), "
         f"after the disturbance median {fmt(dj.get('p50'))} rad {ci_text(dj.get('p50_ci'))} "
         f"(95 % below {fmt(dj.get('p95'))} {ci_text(dj.get('p95_ci'))}); in brackets each figure's "
@@ -252,12 +255,12 @@ def monte_carlo(sweep, sweeps: dict | None) -> list[str]:
     ]
     if not sweeps or len(sweeps) < 2:
         return lines
-    lines += [f"The laws over the same {sweep.samples} drawn plants (one seed), max joint error in "
-              "[1, 3) s: means with 95 % bootstrap intervals (seeded, 2000 resamples), medians and "
+    lines += [f"The laws over the same {sweep.samples} drawn plants (one seed), max joint error from "
+              "1 s to each sample's onset: means with 95 % bootstrap intervals (seeded, 2000 resamples), medians and "
               "95th percentiles with exact intervals; each pair's difference of means by a paired "
               "bootstrap, and the verdict it allows:", ""]  # fmt: skip
     lines += sweep_comparison_lines(sweeps, "steady_max_joint_error_rad", "rad",
-                                    "max joint error in [1, 3) s")  # fmt: skip
+                                    "max joint error from 1 s to the onset")  # fmt: skip
     return [*lines, ""]
 
 

@@ -75,22 +75,24 @@ static inline vd lane_sign(vd a) {
 #endif
 
 /* What lanes_loop reduces each run to when it is given a reduction (the sweep's figures,
- * toolbox/codegen/lanes.py's LaneReduction): spec holds the joints n, the first rows of u, of
- * P (p_size rows) and of the singularity measure in y, and the two error windows as
- * [start, stop) kept-sample indices. Per lane, acc holds (slot i of lane l at [i * LANES + l]):
+ * toolbox/codegen/lanes.py's LaneReduction): spec holds the joints n and the first rows of u,
+ * of P (p_size rows) and of the singularity measure in y; bounds (4, LANES) each lane's own two
+ * error windows as [start, stop) kept-sample indices (slot 2w the start of window w, 2w + 1
+ * its stop): each run has its own, since its disturbance onset may be its own. Per lane, acc
+ * holds (slot i of lane l at [i * LANES + l]):
  *   0      the first kept sample that is not valid (a state or u not finite, or the measure
  *          below tol, NaN included), or the number of kept samples if none is;
  *   1 + 2w the largest |theta_j - theta_d_j| over the valid samples of window w (-1: none);
  *   2 + 2w the largest |P - P_d|^2 there (-1: none);
  *   5 + j  the total variation of u_j over the valid samples.
  * Every kept sample's u is stored in us (kept, n, LANES), for the spectra. */
-enum { SPEC_N, SPEC_U, SPEC_P, SPEC_P_SIZE, SPEC_MARGIN, SPEC_WINDOWS };
+enum { SPEC_N, SPEC_U, SPEC_P, SPEC_P_SIZE, SPEC_MARGIN };
 
 static double larger(double a, double b) { return (b > a || b != b) ? b : a; } /* NaN wins */
 
-static void reduce_sample(const long long* spec, double tol, const double* theta_d,
-                          const double* p_d, long long s, long long nx, const double* x,
-                          const double* y, double* acc, double* us) {
+static void reduce_sample(const long long* spec, const long long* bounds, double tol,
+                          const double* theta_d, const double* p_d, long long s, long long nx,
+                          const double* x, const double* y, double* acc, double* us) {
   long long n = spec[SPEC_N], pz = spec[SPEC_P_SIZE], i, j, w, l;
   for (j = 0; j < n; ++j)
     for (l = 0; l < LANES; ++l) us[(s * n + j) * LANES + l] = y[(spec[SPEC_U] + j) * LANES + l];
@@ -110,7 +112,7 @@ static void reduce_sample(const long long* spec, double tol, const double* theta
       ee += d * d;
     }
     for (w = 0; w < 2; ++w)
-      if (spec[SPEC_WINDOWS + 2 * w] <= s && s < spec[SPEC_WINDOWS + 2 * w + 1]) {
+      if (bounds[2 * w * LANES + l] <= s && s < bounds[(2 * w + 1) * LANES + l]) {
         acc[(1 + 2 * w) * LANES + l] = larger(acc[(1 + 2 * w) * LANES + l], e);
         acc[(2 + 2 * w) * LANES + l] = larger(acc[(2 + 2 * w) * LANES + l], ee);
       }
@@ -124,11 +126,11 @@ LANES_EXPORT int lanes_loop(const double* x0, const double* p, const double* tim
                             const double* ref, const double* ref_end, long long steps,
                             long long nx, long long ny, long long nr, long long np,
                             long long every, double* xs, double* ys, double* scratch,
-                            const long long* spec,
+                            const long long* spec, const long long* bounds,
                             double tol, const double* theta_d, const double* p_d, double* acc) {
   /* Keeps the samples k = 0, every, ..., steps: xs (kept, nx, LANES), ys (kept, ny, LANES);
    * ref: nr x steps, shared by the lanes; p: np x LANES; scratch: (2 nx + ny) LANES numbers,
-   * then room for [p; h]. With a spec
+   * then room for [p; h]. With a spec and bounds
    * (else NULL), the kept samples are reduced instead (see reduce_sample): xs and ys are
    * not written, ys holds u as us, and acc (5 + n, LANES) the figures. */
   double *cur = scratch, *next = scratch + nx * LANES, *ybuf = scratch + 2 * nx * LANES, *tmp;
@@ -151,7 +153,7 @@ LANES_EXPORT int lanes_loop(const double* x0, const double* p, const double* tim
     res[0] = next;
     res[1] = (!spec && k % every == 0) ? ys + (k / every) * ny * LANES : ybuf;
     if (lane_step(arg, res)) return 1;
-    if (spec && k % every == 0) reduce_sample(spec, tol, theta_d, p_d, k / every, nx, cur, ybuf, acc, ys);
+    if (spec && k % every == 0) reduce_sample(spec, bounds, tol, theta_d, p_d, k / every, nx, cur, ybuf, acc, ys);
     if (!spec && (k + 1) % every == 0)
       for (i = 0; i < nx * LANES; ++i) xs[((k + 1) / every) * nx * LANES + i] = next[i];
     tmp = cur;
@@ -164,7 +166,7 @@ LANES_EXPORT int lanes_loop(const double* x0, const double* p, const double* tim
   arg[3] = ref_end;
   res[0] = spec ? ybuf : ys + (steps / every) * ny * LANES;
   if (lane_final(arg, res)) return 2;
-  if (spec) reduce_sample(spec, tol, theta_d, p_d, steps / every, nx, cur, ybuf, acc, ys);
+  if (spec) reduce_sample(spec, bounds, tol, theta_d, p_d, steps / every, nx, cur, ybuf, acc, ys);
   return 0;
 }
 
