@@ -9,6 +9,16 @@
   (a peak that stands :data:`PEAK_FACTOR` times above its local floor, else none);
 * the largest single-step jump ``max_k |u[k+1] - u[k]|``, which separates a
   switching (discontinuous) control from a continuous one at the sampling step.
+
+Samples missing are said, never passed over (DESIGN §7). A run that kept every N-th sample
+(``save_every`` N > 1): TV over the kept samples is a lower bound of the control's (the
+triangle inequality), a step between kept samples spans N of the control's and is no
+single step (not measured), and the spectrum is not measured (power above the kept
+samples' Nyquist frequency folds onto lower ones: a control switching at every step
+keeps none of its chattering at an even N). A gap in ``t`` (a step above
+:data:`~fivebar_smc.analysis.signals.GAP_FACTOR` median steps): TV, across it, is a lower
+bound, and the largest step is of the recorded steps only (the jump across the gap is no
+single step), a lower bound too.
 """
 
 from __future__ import annotations
@@ -27,6 +37,8 @@ from .signals import (
     check_cutoff,
     check_uniform,
     finite_figures,
+    gap_steps,
+    gap_text,
     get_time_and,
     need_samples,
     number,
@@ -50,6 +62,13 @@ MAIN_LOBE_BINS = 2
 PEAK_FACTOR = 10.0
 #: Bins on each side of a peak's main lobe whose median is its local floor.
 FLOOR_BINS = 16
+#: A dominant oscillation's amplitude is at least this share of the largest ``|u|`` in the
+#: window: below it, a peak is float64 round-off, not an oscillation. Round-off of a sampled
+#: tone that is exact on the spectrum's bins (no leakage) leaves peaks up to ~70 eps (1.5e-14)
+#: of ``max |u|`` over 40 000 samples, and ~7500 eps (1.7e-12) over 10^6 samples with times up
+#: to 2000 s (``sin`` of a large argument); 1e-9 stands 600 times above that, and 60 times
+#: below the finest step a 24-bit converter resolves (6e-8 of its range).
+PEAK_MIN_RELATIVE = 1e-9
 
 
 @dataclass(frozen=True)
@@ -76,8 +95,10 @@ class Chattering:
         times above its local floor ("no dominant oscillation"), or with no spectrum.
     dominant_hf_amplitude : list of float or None
         Amplitude of that oscillation (units of ``u``: the ``A`` of ``A sin(2 pi f t)``).
-    max_step_jump : list of float
-        Largest single-step change ``max_k |u[k+1] - u[k]|`` (units of ``u``).
+    max_step_jump : list of float or None
+        Largest single-step change ``max_k |u[k+1] - u[k]|`` (units of ``u``), over the
+        recorded steps (a step across a gap in ``t`` left out); None where the samples kept
+        are every N-th (``save_every`` N > 1): no step between them is a step of the control.
     cutoff_hz : float
         The cut-off frequency the high-frequency figures use (Hz).
     detrend : str
@@ -86,8 +107,19 @@ class Chattering:
     duration_s : float
         Length of the analysed window, last sample time minus first (s).
     spectrum_not_measured : str or None
-        Why the spectral figures are None (too few samples, uneven steps, a cut-off at or
-        above the Nyquist frequency); None when they are measured.
+        Why the spectral figures are None (every N-th sample kept, too few samples, uneven
+        steps, a cut-off at or above the Nyquist frequency); None when they are measured.
+    save_every : int
+        How many of the run's steps each kept sample stands for (1: every sample kept).
+    tv_lower_bound : str or None
+        Why ``tv`` (and ``tv_per_s``) is only a lower bound of the control's total
+        variation: every N-th sample kept, or a gap in ``t`` (where); None: over every
+        sample.
+    max_step_not_measured : str or None
+        Why ``max_step_jump`` is None (every N-th sample kept); None when it is measured.
+    max_step_lower_bound : str or None
+        Why ``max_step_jump`` is only a lower bound of the control's largest step (the
+        steps across gaps in ``t`` left out, where); None: over every step.
     """
 
     tv: list[float]
@@ -95,11 +127,15 @@ class Chattering:
     hf_power_fraction: list[float | None]
     dominant_hf_hz: list[float | None]
     dominant_hf_amplitude: list[float | None]
-    max_step_jump: list[float]
+    max_step_jump: list[float | None]
     cutoff_hz: float
     detrend: str
     duration_s: float
     spectrum_not_measured: str | None = None
+    save_every: int = 1
+    tv_lower_bound: str | None = None
+    max_step_not_measured: str | None = None
+    max_step_lower_bound: str | None = None
 
     def as_dict(self) -> dict:
         """JSON-ready."""
@@ -298,7 +334,12 @@ def power_share(high: np.ndarray, total: np.ndarray) -> np.ndarray:
 
 
 def dominant_oscillation(
-    f: np.ndarray, psd: np.ndarray, cutoff_hz: float, *, factor: float = PEAK_FACTOR
+    f: np.ndarray,
+    psd: np.ndarray,
+    cutoff_hz: float,
+    *,
+    factor: float = PEAK_FACTOR,
+    min_amplitude: float = 0.0,
 ) -> tuple[float, float] | None:
     """The strongest oscillation at or above ``cutoff_hz`` that stands out of its floor.
 
@@ -306,7 +347,10 @@ def dominant_oscillation(
     peak bin of any tone at or above the cut-off). The local floor of a peak at bin ``k``
     is the median of ``psd`` over the :data:`FLOOR_BINS` bins on each side beyond its main
     lobe (``k +- MAIN_LOBE_BINS``); a peak counts only at ``factor`` times its floor or
-    more. Of those, the one with the most power in its main lobe is the dominant one.
+    more, and with an amplitude of at least ``min_amplitude`` (a spectrum of a tone that
+    is exact on its bins is round-off elsewhere, and round-off has peaks that stand out of
+    a floor of round-off). Of those, the one with the most power in its main lobe is the
+    dominant one.
 
     Parameters
     ----------
@@ -318,6 +362,10 @@ def dominant_oscillation(
         The cut-off (Hz).
     factor : float
         How far above its floor a peak must stand (default :data:`PEAK_FACTOR`).
+    min_amplitude : float
+        The smallest amplitude a dominant oscillation has (units of u; default 0: any):
+        :func:`chattering` gives :data:`PEAK_MIN_RELATIVE` times the signal's largest
+        ``|u|``, below which a peak is float64 round-off.
 
     Returns
     -------
@@ -343,6 +391,8 @@ def dominant_oscillation(
             continue
         sl = slice(max(k - lobe, 0), k + lobe + 1)
         power = float(np.clip(psd[sl] - floor, 0.0, None).sum()) * df
+        if np.sqrt(2.0 * power) < min_amplitude:  # round-off, however far above its floor
+            continue
         if best is None or power > best[0]:
             centre = float((f[sl] * psd[sl]).sum() / psd[sl].sum())
             best = (power, centre)
@@ -359,6 +409,7 @@ def chattering(
     cutoff_hz: float = CUTOFF_HZ,
     window: tuple[float, float | None] | None = None,
     detrend: str = DETREND,
+    save_every: int | None = None,
 ) -> Chattering:
     """Chattering figures of ``u`` (from ``result.u`` or the arrays), over ``window``.
 
@@ -380,6 +431,10 @@ def chattering(
     detrend : {"constant", "linear"}
         What each Welch segment loses before its spectrum (default its mean, see DESIGN §7
         for what that does to the fraction).
+    save_every : int, optional
+        How many of the control's steps each sample stands for (1: every sample kept).
+        Default: the result's (:func:`samples_kept_every`: its ``save_every``, else its
+        provenance's ``integration.save_every``), 1 for arrays.
 
     Returns
     -------
@@ -387,6 +442,9 @@ def chattering(
         Unevenly spaced samples, or fewer than
         :data:`~fivebar_smc.analysis.signals.MIN_SPECTRUM_SAMPLES`, leave the spectral
         figures None with the reason in ``spectrum_not_measured``; the others are measured.
+        Every N-th sample kept (``save_every`` N > 1): no spectrum and no largest step, and
+        TV a lower bound; a gap in ``t``: TV and the largest step lower bounds (the
+        module's docstring), each with its reason.
 
     Raises
     ------
@@ -396,8 +454,60 @@ def chattering(
         or fewer than 2 samples in it; ``cutoff_hz`` not above 0 and below the Nyquist
         frequency; a ``detrend`` not in :data:`DETRENDS`.
     """
+    if save_every is None:
+        save_every = 1 if result is None else samples_kept_every(result)
     t, u = get_time_and(result, t, "u", u)
-    return chattering_of(t, u, cutoff_hz, window, strict=True, detrend=detrend)
+    return chattering_of(t, u, cutoff_hz, window, strict=True, detrend=detrend,
+                         save_every=save_every)  # fmt: skip
+
+
+def save_every_of(provenance) -> int:
+    """The ``integration.save_every`` a run's provenance records; 1 where it records none.
+
+    Parameters
+    ----------
+    provenance : dict or None
+        A ``SimulationResult.provenance`` (or the one a saved file's metadata holds).
+
+    Returns
+    -------
+    int
+        How many of the run's steps each kept sample stands for (1: every one kept).
+
+    Raises
+    ------
+    SignalError
+        A recorded value that is not a whole number >= 1.
+    """
+    integration = provenance.get("integration") if isinstance(provenance, dict) else None
+    every = integration.get("save_every", 1) if isinstance(integration, dict) else 1
+    return _whole_save_every(every, "provenance integration.save_every")
+
+
+def _whole_save_every(every, name: str) -> int:
+    """``every`` as a whole number >= 1 (a bool is not one); else :class:`SignalError`."""
+    ok = isinstance(every, int | np.integer) and not isinstance(every, bool) and every >= 1
+    if not ok:
+        raise SignalError(f"{name}={every!r}: allowed a whole number >= 1", parameter="save_every")
+    return int(every)
+
+
+def samples_kept_every(result) -> int:
+    """How many of the control's steps each sample of ``result`` stands for.
+
+    ``result.save_every`` where it has one (:class:`~fivebar_smc.analysis.saved.SavedSignals`,
+    :func:`~fivebar_smc.analysis.summary.windowed`), else its provenance's
+    ``integration.save_every`` (a ``SimulationResult``), else 1 (every sample kept).
+
+    Raises
+    ------
+    SignalError
+        A value that is not a whole number >= 1.
+    """
+    every = getattr(result, "save_every", None)
+    if every is not None:
+        return _whole_save_every(every, "save_every")
+    return save_every_of(getattr(result, "provenance", None))
 
 
 def chattering_of(
@@ -408,16 +518,19 @@ def chattering_of(
     *,
     strict: bool = True,
     detrend: str = DETREND,
+    save_every: int = 1,
 ) -> Chattering:
     """:func:`chattering` of checked arrays (from :func:`~.signals.get_time_and`).
 
     ``strict`` False (:func:`~fivebar_smc.analysis.summary.summarize`'s default cut-off
     on a coarsely sampled run): a cut-off at or above the Nyquist frequency leaves the
-    high-frequency figures None (not measured) instead of raising.
+    high-frequency figures None (not measured) instead of raising. ``save_every``: how
+    many of the control's steps each sample stands for (see :func:`chattering`).
     """
     if detrend not in DETRENDS:
         raise SignalError(f"detrend={detrend!r}: allowed one of {', '.join(DETRENDS)}",
                           parameter="detrend")  # fmt: skip
+    save_every = _whole_save_every(save_every, "save_every")
     t, u = select(t, u, window)
     where = "" if window is None else " in the window"
     need_samples(len(t), 2, "u", "chattering (total variation, step jumps)", where)
@@ -426,16 +539,27 @@ def chattering_of(
     else:
         cutoff_hz = number(cutoff_hz, "cutoff_hz", low=0.0, low_open=True)
     duration = float(t[-1] - t[0])
+    # TV keeps the jumps across gaps: |u(b) - u(a)| <= the TV over [a, b], so the sum stays a
+    # lower bound of the control's TV, and the tightest one the samples give.
     tv = total_variation(u)
-    jump = np.abs(np.diff(u, axis=0)).max(axis=0)
+    steps = np.abs(np.diff(u, axis=0))
+    gaps = gap_steps(t)
+    kept, lower, jump_not, jump_lower = _missing(t, gaps, save_every)
+    # A jump across a gap is the change over the gap, no single step: left out of the largest.
+    recorded = np.delete(steps, gaps, axis=0)
     n = u.shape[1]
+    jump = None if jump_not or not len(recorded) else recorded.max(axis=0)
     frac: list[float | None] = [None] * n
     dominant: list[tuple[float, float] | None] = [None] * n
-    why = _no_spectrum(t, cutoff_hz)
+    why = kept or _no_spectrum(t, cutoff_hz)
     if why is None:
         f, psd = _spectrum(t, u, detrend=detrend)
         frac = high_frequency_fraction(f, psd, cutoff_hz).tolist()
-        dominant = [dominant_oscillation(f, psd[:, j], cutoff_hz) for j in range(n)]
+        # Round-off scales with the largest magnitude (an offset included), not the RMS.
+        top = np.abs(u).max(axis=0)
+        dominant = [dominant_oscillation(f, psd[:, j], cutoff_hz,
+                                         min_amplitude=PEAK_MIN_RELATIVE * float(top[j]))
+                    for j in range(n)]  # fmt: skip
     with np.errstate(over="ignore"):
         tv_per_s = tv / duration
     finite_figures("u", u, tv_per_s, jump, [x for x in frac if x is not None])
@@ -445,12 +569,48 @@ def chattering_of(
         hf_power_fraction=frac,
         dominant_hf_hz=[None if d is None else d[0] for d in dominant],
         dominant_hf_amplitude=[None if d is None else d[1] for d in dominant],
-        max_step_jump=jump.tolist(),
+        max_step_jump=[None] * n if jump is None else jump.tolist(),
         cutoff_hz=cutoff_hz,
         detrend=detrend,
         duration_s=duration,
         spectrum_not_measured=why,
+        save_every=save_every,
+        tv_lower_bound=lower,
+        max_step_not_measured=jump_not,
+        max_step_lower_bound=jump_lower,
     )
+
+
+def _ordinal(n: int) -> str:
+    """``10th``, ``2nd``, ``3rd``, ``21st``, ``12th`` …"""
+    tail = "th" if 10 <= n % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
+    return f"{n}{tail}"
+
+
+def _missing(t: np.ndarray, gaps: np.ndarray, save_every: int):
+    """The reasons samples missing give the step figures, in words: ``(spectrum, tv, max
+    step not measured, max step lower bound)``, each None where it does not apply.
+
+    Every N-th sample kept (``save_every`` N > 1): no spectrum (power above the kept
+    samples' Nyquist frequency folds onto lower frequencies, untold), no largest step (a
+    step between kept samples spans N of the control's), TV a lower bound. A gap in ``t``:
+    TV and the largest step lower bounds, naming where the gaps are.
+    """
+    spectrum = jump_not = jump_lower = None
+    reasons = []
+    if save_every > 1:
+        kept = f"every {_ordinal(save_every)} sample kept (save_every {save_every})"
+        spectrum = (f"{kept}: the control's power above the kept samples' Nyquist frequency "
+                    f"{nyquist_hz(t):g} Hz folds onto lower frequencies")  # fmt: skip
+        jump_not = f"{kept}: a step between kept samples spans {save_every} steps of the control"
+        reasons.append(f"over every {_ordinal(save_every)} sample only (save_every {save_every})")
+    if len(gaps):
+        one = len(gaps) == 1
+        reasons.append(f"spans {'a gap' if one else f'{len(gaps)} gaps'} in t {gap_text(t, gaps)}")
+        if jump_not is None:
+            jump_lower = ("the largest recorded step; the jump across the gap left out" if one
+                          else f"the largest recorded step; the jumps across the {len(gaps)} gaps left out")  # fmt: skip
+    return spectrum, "; ".join(reasons) or None, jump_not, jump_lower
 
 
 def _no_spectrum(t: np.ndarray, cutoff_hz: float) -> str | None:

@@ -16,8 +16,10 @@ or on the command line ``u=/joint_states:effort:j1,j2`` (:func:`parse_map`).
 Time: a message's ``header.stamp`` where it has one, else the log's receive time; the
 notes say which, per topic. Topics at different rates are put on one time base, the
 fastest topic's stamps, by linear interpolation over the span all topics cover (no
-extrapolation), and the notes say so. A step larger than :data:`GAP_FACTOR` times a
-topic's median step is a dropped message, reported with its time. Stamps that jitter (a
+extrapolation), and the notes say so. A step larger than
+:data:`~fivebar_smc.analysis.signals.GAP_FACTOR` times a topic's median step is a dropped
+message, reported with its time (:func:`~fivebar_smc.analysis.signals.time_notes`, which a
+CSV's notes use too). Stamps that jitter (a
 step off the median by more than ``UNIFORM_RTOL``) are kept as recorded: the figures that do
 not need even steps use them, and the spectra refuse them unless ``resample`` puts every
 signal on an even grid at the median step (linear interpolation, said in the notes).
@@ -31,16 +33,20 @@ from pathlib import Path
 import numpy as np
 
 from .saved import SavedResultError, SavedSignals
-from .signals import UNIFORM_RTOL
+from .signals import (
+    GAP_FACTOR,  # noqa: F401 (still importable here, where it was defined before CSVs used it)
+    UNIFORM_RTOL,
+    even_grid,
+    interpolate,
+    resampled_note,
+    time_notes,
+)
 
 #: The signals a mapping may name, and those it must.
 SIGNALS = ("theta", "theta_d", "e", "u", "s")
 REQUIRED = ("u", "s")
 #: What :func:`load_log` reads: these suffixes, or a folder with ``metadata.yaml`` (ROS 2).
 LOG_SUFFIXES = (".bag", ".mcap", ".db3")
-#: A step above this many median steps is a dropped message: one message lost doubles the
-#: step, and jitter of up to ±25 % of the step stays below 1.5.
-GAP_FACTOR = 1.5
 #: The keys of a signal's table in a mapping.
 _KEYS = {"topic", "field", "select"}
 INSTALL = "reading a ROS bag or MCAP file needs rosbags: pip install 'fivebar-smc[logs]'"
@@ -48,16 +54,16 @@ INSTALL = "reading a ROS bag or MCAP file needs rosbags: pip install 'fivebar-sm
 
 @dataclass(frozen=True)
 class LogSignals(SavedSignals):
-    notes: tuple[str, ...] = ()
+    pass
 
 
-# The saved signals' attributes, documented once in SavedSignals, and the log's notes.
+# The saved signals' attributes, documented once in SavedSignals; a log's notes say more.
 LogSignals.__doc__ = (
     (SavedSignals.__doc__ or "").rstrip()
     + """
-    notes : tuple of str
-        Where each signal came from, its time source, how the topics were aligned, the
-        dropped messages and the jitter found (one sentence each).
+
+    A log's ``notes`` say where each signal came from, its time source, how the topics were
+    aligned, the dropped messages and the jitter found (one sentence each).
     """
 )
 
@@ -260,32 +266,9 @@ def _read_topics(path: Path, mapping: dict[str, Channel]) -> dict[str, dict]:
     return out
 
 
-def _steps_note(topic: str, t: np.ndarray) -> list[str]:
-    """The dropped messages and the jitter of one topic's stamps, in words."""
-    if len(t) < 3:
-        return []
-    steps = np.diff(t)
-    h = float(np.median(steps))
-    notes = []
-    gaps = np.flatnonzero(steps > GAP_FACTOR * h)
-    if len(gaps):
-        at = ", ".join(f"t = {t[k]:.6g} s ({steps[k] * 1e3:.4g} ms)" for k in gaps[:5])
-        notes.append(f"{topic}: {len(gaps)} dropped message(s) (a step above {GAP_FACTOR:g} × the "
-                     f"median {h * 1e3:.4g} ms) after {at}" + (" …" if len(gaps) > 5 else ""))  # fmt: skip
-    if np.any(np.abs(steps - h) > UNIFORM_RTOL * h):
-        notes.append(f"{topic}: stamps uneven, steps {steps.min() * 1e3:.4g} – {steps.max() * 1e3:.4g} ms "
-                     f"around the median {h * 1e3:.4g} ms: kept as recorded (spectra need even steps: "
-                     "resample)")  # fmt: skip
-    return notes
-
-
 def _rate(t: np.ndarray) -> str:
     fs = float(f"{1.0 / float(np.median(np.diff(t))):.4g}") if len(t) > 1 else float("nan")
     return f"{fs / 1e3:.4g} kHz" if fs >= 1e3 else f"{fs:.4g} Hz"
-
-
-def _interp(t: np.ndarray, ts: np.ndarray, x: np.ndarray) -> np.ndarray:
-    return np.column_stack([np.interp(t, ts, x[:, j]) for j in range(x.shape[1])])
 
 
 def _base(times: dict, mapping: dict[str, Channel]) -> str:
@@ -320,16 +303,15 @@ def _align(path: Path, topics: dict, mapping: dict[str, Channel], resample: bool
     base = _base(times, mapping)
     sec = {tp: (t - t0) * 1e-9 for tp, (t, _) in times.items()}  # int ns first: no rounding
     for tp in topics:
-        notes += _steps_note(tp, sec[tp])
+        notes += time_notes(tp, sec[tp], resampled=resample)
     tb = sec[base][(sec[base] >= 0) & (sec[base] <= (t1 - t0) * 1e-9)]
     if len(tb) < 2:
         raise SavedResultError(f"{str(path)!r}: {base} has {len(tb)} message(s) in the span every "
                                "topic covers; needs at least 2")  # fmt: skip
     if resample:
         h = float(np.median(np.diff(tb)))
-        grid = np.arange(int(np.floor(tb[-1] / h + 1e-9)) + 1) * h
-        notes.append(f"every signal resampled onto an even {h * 1e3:.4g} ms grid (the median step "
-                     f"of {base}) by linear interpolation")  # fmt: skip
+        grid = even_grid(0.0, float(tb[-1]), h)
+        notes.append(resampled_note(h, base, tb))
         tb = grid
     data = {}
     for name, ch in mapping.items():
@@ -339,7 +321,7 @@ def _align(path: Path, topics: dict, mapping: dict[str, Channel], resample: bool
         if np.array_equal(ts[inside], tb):  # on the base's stamps already: taken as they are
             data[name] = rows[inside]
             continue
-        data[name] = _interp(tb, ts, rows)
+        data[name] = interpolate(tb, ts, rows)
         if ch.topic != base and not resample:  # resampled: one note says so for all
             notes.append(f"{name} resampled from {ch.topic}'s {_rate(sec[ch.topic])} onto "
                          f"{base}'s {_rate(sec[base])} by linear interpolation")  # fmt: skip

@@ -8,12 +8,13 @@ import json
 import warnings
 import zipfile
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from .signals import SignalError
+from .chatter import save_every_of
+from .signals import SignalError, resample_even, resampled_note, time_notes
 from .tracking import disturbance_onset
 
 #: What NumPy's NPZ reader raises on a damaged or foreign file (the toolbox's reader too).
@@ -54,6 +55,19 @@ class SavedSignals:
         The onset of the run's disturbance, from the scenario its metadata records
         (:func:`~fivebar_smc.analysis.tracking.disturbance_onset`: None for a scenario
         without one); the paper's 3.0 s when the file records no scenario.
+    disturbance_onset_from : {"scenario", "assumed"}
+        Where ``disturbance_onset_s`` came from: the scenario the file records, or
+        assumed (the paper's 3.0 s: the file records no scenario, or none we can read).
+        ``analyze`` says which, so a log without a disturbance is not read as one with it
+        unawares.
+    save_every : int
+        How many of the run's steps each kept sample stands for (its provenance's
+        ``integration.save_every``; 1: every sample kept, and for files that record none):
+        the chattering figures read it (:func:`~fivebar_smc.analysis.chatter.chattering`).
+    notes : tuple of str
+        How the signals were read, one sentence each: the gaps and jitter of ``t``
+        (:func:`~fivebar_smc.analysis.signals.time_notes`), a resampling; ``analyze``
+        prints them as ``log:`` lines.
     """
 
     t: np.ndarray
@@ -64,17 +78,33 @@ class SavedSignals:
     varpi: float | None = None
     label: str = ""
     disturbance_onset_s: float | None = 3.0
+    disturbance_onset_from: str = "assumed"
+    save_every: int = 1
+    notes: tuple[str, ...] = ()
 
 
-def _onset(meta: dict) -> float | None:
-    """The disturbance onset of the scenario ``meta`` records (see :class:`SavedSignals`)."""
+def _onset(meta: dict) -> tuple[float | None, str]:
+    """The disturbance onset of the scenario ``meta`` records and where it came from (see
+    :class:`SavedSignals`): ``(onset_s, "scenario")``, else ``(3.0, "assumed")``."""
     provenance = meta.get("provenance")
     scenario = provenance.get("scenario") if isinstance(provenance, dict) else None
     d = scenario.get("disturbance") if isinstance(scenario, dict) else None
     try:
-        return disturbance_onset(d["torque_Nm"], d["onset_s"])
+        return disturbance_onset(d["torque_Nm"], d["onset_s"]), "scenario"
     except (TypeError, KeyError, ValueError):  # no scenario recorded, or not one we can read
-        return 3.0
+        return 3.0, "assumed"
+
+
+def _recorded(path: Path, meta: dict) -> dict:
+    """What the metadata ``meta`` records beyond the arrays, as :class:`SavedSignals`'
+    keywords: the varpi, label, onset (and its source) and ``save_every``."""
+    onset, source = _onset(meta)
+    try:
+        every = save_every_of(meta.get("provenance"))
+    except SignalError as exc:  # a damaged record: one line naming the file
+        raise SavedResultError(f"{str(path)!r}: {exc}") from None
+    return {"varpi": meta.get("varpi"), "label": meta.get("controller", path.stem),
+            "disturbance_onset_s": onset, "disturbance_onset_from": source, "save_every": every}  # fmt: skip
 
 
 def _columns(names: list[str], prefix: str) -> list[int]:
@@ -145,8 +175,7 @@ def load_csv(path: Path) -> SavedSignals:
         e = _difference(path, "theta", theta, "theta_d", theta_d)
     P, P_d = cols("P"), cols("P_d")
     ee = _difference(path, "P", P, "P_d", P_d) if P is not None and P_d is not None else None
-    return SavedSignals(t[:, 0], u, s, e, ee, meta.get("varpi"), meta.get("controller", path.stem),
-                        _onset(meta))  # fmt: skip
+    return SavedSignals(t[:, 0], u, s, e, ee, **_recorded(path, meta))
 
 
 def load_npz(path: Path) -> SavedSignals:
@@ -164,10 +193,7 @@ def load_npz(path: Path) -> SavedSignals:
         raise SavedResultError(f"{str(path)!r}: not a saved result (metadata is not a JSON object)")
     e = _difference(path, "theta", arrays["theta"], "theta_d", arrays["theta_d"])
     ee = _difference(path, "P", P, "P_d", P_d) if P is not None and P_d is not None else None
-    return SavedSignals(
-        arrays["t"], arrays["u"], arrays["s"], e, ee, meta.get("varpi"),
-        meta.get("controller", path.stem), _onset(meta),
-    )  # fmt: skip
+    return SavedSignals(arrays["t"], arrays["u"], arrays["s"], e, ee, **_recorded(path, meta))
 
 
 def _difference(path: Path, a_name: str, a: np.ndarray, b_name: str, b: np.ndarray) -> np.ndarray:
@@ -180,7 +206,7 @@ def _difference(path: Path, a_name: str, a: np.ndarray, b_name: str, b: np.ndarr
     return a - b
 
 
-def load_saved(path: str | Path) -> SavedSignals:
+def load_saved(path: str | Path, *, resample: bool = False) -> SavedSignals:
     """A result from an NPZ written by ``SimulationResult.to_npz`` or a CSV (see module doc).
 
     Parameters
@@ -189,12 +215,17 @@ def load_saved(path: str | Path) -> SavedSignals:
         A ``.npz`` or ``.csv`` file, or a folder ``simulate --out`` wrote (its
         ``result.npz`` is read). A CSV may start with a ``#`` line of JSON metadata
         (``controller``, ``varpi``), as ``SimulationResult.to_csv`` writes.
+    resample : bool
+        Put every signal on an even grid at the median step of ``t`` by linear
+        interpolation (:func:`~fivebar_smc.analysis.signals.resample_even`), as a log's
+        ``resample`` does, so jittered stamps can have spectra; said in ``notes``.
+        Default: the samples as stored.
 
     Returns
     -------
     SavedSignals
-        The arrays as stored; the metrics check them (finite, increasing time …) when
-        they read them.
+        The arrays as stored (or resampled); the metrics check them (finite, increasing
+        time …) when they read them. ``notes`` say where ``t`` has gaps or jitter.
 
     Raises
     ------
@@ -213,7 +244,24 @@ def load_saved(path: str | Path) -> SavedSignals:
     if not path.is_file():
         raise SavedResultError(f"{str(path)!r}: no such file")
     if path.suffix == ".npz":
-        return load_npz(path)
-    if path.suffix == ".csv":
-        return load_csv(path)
-    raise SavedResultError(f"{str(path)!r}: allowed .npz or .csv")
+        saved = load_npz(path)
+    elif path.suffix == ".csv":
+        saved = load_csv(path)
+    else:
+        raise SavedResultError(f"{str(path)!r}: allowed .npz or .csv")
+    return _as_read(saved, resample)
+
+
+def _as_read(saved: SavedSignals, resample: bool) -> SavedSignals:
+    """``saved`` with the notes on its time steps, and resampled if asked.
+
+    A gap in ``t`` (rows missing from a CSV) is said here, as a bag's dropped message is,
+    with where it is and how many samples it misses: the step-based figures span it.
+    """
+    notes = time_notes("t", saved.t, "gap(s) in the rows", resampled=resample)
+    if not resample:
+        return replace(saved, notes=(*saved.notes, *notes))
+    grid, out, h = resample_even(saved.t, {"u": saved.u, "s": saved.s, "e": saved.e,
+                                           "ee_error": saved.ee_error})  # fmt: skip
+    notes.append(resampled_note(h, "t", np.asarray(saved.t, float)))
+    return replace(saved, t=grid, **out, notes=(*saved.notes, *notes))

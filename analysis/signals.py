@@ -32,6 +32,9 @@ MIN_SPECTRUM_SAMPLES = 16
 NYQUIST_RTOL = 1e-9
 #: A spectrum needs every step ``t[k+1] - t[k]`` within this share of the median step.
 UNIFORM_RTOL = 1e-2
+#: A step above this many median steps is a gap (a dropped message, rows missing from a CSV):
+#: one sample lost doubles the step, and jitter of up to ±25 % of the step stays below 1.5.
+GAP_FACTOR = 1.5
 
 
 class SignalError(ValueError):
@@ -233,17 +236,179 @@ def below_nyquist(frequency_hz: float, t: np.ndarray) -> bool:
     return frequency_hz < nyquist_hz(t) * (1 - NYQUIST_RTOL)
 
 
+def uneven_steps(t: np.ndarray) -> np.ndarray:
+    """The indices ``k`` of the steps ``t[k] -> t[k+1]`` off the median step by more than
+    :data:`UNIFORM_RTOL` of it (``t`` increasing, at least 2 samples)."""
+    steps = np.diff(t)
+    h = float(np.median(steps))
+    return np.flatnonzero(np.abs(steps - h) > UNIFORM_RTOL * h)
+
+
 def check_uniform(t: np.ndarray, what: str = "the spectrum") -> None:
     """:class:`SignalError` unless every step is within :data:`UNIFORM_RTOL` of the median."""
     steps = np.diff(t)
     h = float(np.median(steps))
-    off = np.flatnonzero(np.abs(steps - h) > UNIFORM_RTOL * h)
+    off = uneven_steps(t)
     if len(off):
         k = int(off[0])
         raise SignalError(
             f"t is not evenly spaced: t[{k + 1}] - t[{k}] = {steps[k]:g} s, the median step is {h:g} s; "
             f"{what} needs every step within {UNIFORM_RTOL:.0%} of it (resample the data first)"
         )
+
+
+def gap_steps(t: np.ndarray) -> np.ndarray:
+    """The steps of ``t`` that are gaps: ``t[k+1] - t[k] > GAP_FACTOR * median step``.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        Sample times (s), finite and strictly increasing.
+
+    Returns
+    -------
+    ndarray of int
+        The indices ``k`` of the steps ``t[k] -> t[k+1]`` that span a gap, in order; empty
+        with fewer than 3 samples (two steps at least are needed to tell a gap from the
+        step).
+    """
+    if len(t) < 3:
+        return np.zeros(0, int)
+    steps = np.diff(t)
+    return np.flatnonzero(steps > GAP_FACTOR * float(np.median(steps)))
+
+
+def gap_text(t: np.ndarray, gaps: np.ndarray, limit: int = 5) -> str:
+    """Where the gaps ``gaps`` (from :func:`gap_steps`) of ``t`` are, in words.
+
+    Each as ``after t = T s (D ms, M missing)``: the time of the sample before it (s), its
+    length (ms) and the samples it misses at the median step (``round(D / h) - 1``); the
+    first ``limit`` of them, then ``…``.
+    """
+    h = float(np.median(np.diff(t)))
+    at = ", ".join(
+        f"t = {t[k]:.6g} s ({(t[k + 1] - t[k]) * 1e3:.4g} ms, "
+        f"{max(round((t[k + 1] - t[k]) / h) - 1, 1)} missing)"
+        for k in gaps[:limit].tolist()
+    )
+    return "after " + at + (" …" if len(gaps) > limit else "")
+
+
+def time_notes(
+    what: str, t: np.ndarray, gap: str = "dropped message(s)", *, resampled: bool = False
+) -> list[str]:
+    """The gaps and the jitter of the stamps ``t`` of ``what``, one sentence each.
+
+    Parameters
+    ----------
+    what : str
+        What the stamps are of, to start each sentence: a topic, ``"t"`` for a CSV's column.
+    t : ndarray, shape (N,)
+        Sample times (s). Stamps that are not finite or not strictly increasing give no
+        notes: the metrics refuse them, in one line naming the sample.
+    gap : str
+        What a gap is, in words, after its count (a bag drops messages, a CSV misses rows).
+    resampled : bool
+        Whether the signals are then resampled (the jitter's sentence says so, not "kept
+        as recorded").
+
+    Returns
+    -------
+    list of str
+        A sentence on the steps above :data:`GAP_FACTOR` median steps (:func:`gap_steps`:
+        where, how long, how many samples missing), one on the other steps off the median by
+        more than :data:`UNIFORM_RTOL` (jitter); empty for even steps or fewer than 3
+        samples.
+    """
+    t = np.asarray(t, float)
+    if t.ndim != 1 or len(t) < 3 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        return []
+    steps = np.diff(t)
+    h = float(np.median(steps))
+    notes = []
+    gaps = gap_steps(t)
+    if len(gaps):
+        notes.append(f"{what}: {len(gaps)} {gap} (a step above {GAP_FACTOR:g} × the median "
+                     f"{h * 1e3:.4g} ms) {gap_text(t, gaps)}")  # fmt: skip
+    # Jitter is of the other steps: a gap has its own sentence.
+    if len(np.setdiff1d(uneven_steps(t), gaps)):
+        steps = np.delete(steps, gaps)
+        notes.append(f"{what}: stamps uneven, steps {steps.min() * 1e3:.4g} – {steps.max() * 1e3:.4g} ms "
+                     f"around the median {h * 1e3:.4g} ms: "
+                     + ("resampled (next)" if resampled else
+                        "kept as recorded (spectra need even steps: resample)"))  # fmt: skip
+    return notes
+
+
+def resample_even(
+    t: np.ndarray, signals: dict[str, np.ndarray | None], step: float | None = None
+) -> tuple[np.ndarray, dict[str, np.ndarray | None], float]:
+    """Every signal on an even grid by linear interpolation (``analyze --resample``).
+
+    The grid runs from ``t[0]`` at the median step of ``t`` (or ``step``) to the last grid
+    point at or before ``t[-1]`` (no extrapolation). Across a gap the interpolation is the
+    straight line between the samples on either side: the notes of :func:`time_notes` say
+    where those are.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        Sample times (s), finite and strictly increasing, at least 2.
+    signals : dict of str -> ndarray of shape (N, k) or None
+        The signals to resample, by name (None entries stay None).
+    step : float, optional
+        The grid's step (s); default the median step of ``t``.
+
+    Returns
+    -------
+    grid : ndarray, shape (M,)
+        The even times (s).
+    out : dict of str -> ndarray of shape (M, k) or None
+        Each signal on ``grid``.
+    step : float
+        The grid's step (s).
+
+    Raises
+    ------
+    SignalError
+        ``t`` not finite or not strictly increasing, fewer than 2 samples, or a signal of
+        another length or with a non-finite sample (named, with its index and time), which
+        the interpolation would spread to its neighbours.
+    """
+    t = as_time(t)
+    need_samples(len(t), 2, "t", "resampling")
+    h = float(np.median(np.diff(t))) if step is None else float(step)
+    grid = even_grid(float(t[0]), float(t[-1]), h)
+    out = {n: None if x is None else interpolate(grid, t, as_samples(x, n, t))
+           for n, x in signals.items()}  # fmt: skip
+    return grid, out, h
+
+
+def resampled_note(step: float, of: str, t: np.ndarray) -> str:
+    """The note of a resampling at ``step`` (s), the median step of ``of``'s stamps ``t``
+    (s): what it did to data with gaps (a straight line across each, not data) or jitter
+    (interpolation between samples smooths, lowering TV and the amplitudes near Nyquist)."""
+    gaps = len(gap_steps(t)) > 0
+    jitter = len(t) > 1 and len(np.setdiff1d(uneven_steps(t), gap_steps(t))) > 0
+    return (f"every signal resampled onto an even {step * 1e3:.4g} ms grid (the median step "
+            f"of {of}) by linear interpolation"
+            + ("; across the gap(s) too: a straight line there, not data" if gaps else "")
+            + ("; between uneven stamps it smooths: TV and amplitudes near the Nyquist "
+               "frequency come out lower" if jitter else ""))  # fmt: skip
+
+
+def even_grid(start: float, end: float, step: float) -> np.ndarray:
+    """``start + k step`` for ``k = 0, 1 …`` up to ``end`` (s): the grid of a resampling.
+
+    A last point that lands on ``end`` but for round-off (within 1e-9 of a step) is kept.
+    """
+    return start + np.arange(int(np.floor((end - start) / step + 1e-9)) + 1) * step
+
+
+def interpolate(grid: np.ndarray, t: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Each column of ``x`` (shape (N, k), sampled at increasing ``t``) linearly
+    interpolated at ``grid``, shape (M, k); held at the end values outside ``t``."""
+    return np.column_stack([np.interp(grid, t, x[:, j]) for j in range(x.shape[1])])
 
 
 def check_cutoff(cutoff_hz, t: np.ndarray, name: str = "cutoff_hz") -> float:

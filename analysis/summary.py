@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from .actuation import actuator_usage
-from .chatter import CUTOFF_HZ, DETREND, chattering_of
+from .chatter import CUTOFF_HZ, DETREND, chattering_of, samples_kept_every
 from .lyapunov import lyapunov_decay
 from .reaching import REACH_THRESHOLD, band_threshold, reaching_time
 from .signals import SignalError, check_window, get_time_and, number, select, window_mask
@@ -66,8 +66,11 @@ def summarize(
     -------
     dict
         ``tracking`` (per window, where ``e`` is present) and ``ee_error_units``,
-        ``chattering``, ``reaching_time_s`` and ``reaching_status``, ``rereaching_time_s``
-        and ``rereaching_status``, ``reach_threshold``, ``window`` and ``lyapunov``;
+        ``chattering`` (with what samples missing do to it: ``save_every``,
+        ``tv_lower_bound``, ``max_step_not_measured``, ``max_step_lower_bound``),
+        ``reaching_time_s`` and ``reaching_status``, ``rereaching_time_s`` and
+        ``rereaching_status``, ``reach_threshold``, ``disturbance_onset_s`` (the onset
+        used, s; None: no disturbance), ``window`` and ``lyapunov``;
         JSON-ready. None is a figure the data do not give; a reaching status says which:
         ``"reached"``, ``"not reached"`` (``|s|`` outside the band at the window's end) or
         ``"not measured"`` (no samples from the onset on).
@@ -97,7 +100,8 @@ def summarize(
             k: w.as_dict() for k, w in tracking_errors(result, windows=spans).items()
         }
         out["ee_error_units"] = ee_error_units(getattr(result, "ee_error", None))
-    ch = chattering_of(t, u, cutoff_hz, strict=False, detrend=detrend)
+    ch = chattering_of(t, u, cutoff_hz, strict=False, detrend=detrend,
+                       save_every=samples_kept_every(result))  # fmt: skip
     out["chattering"] = {k: v for k, v in ch.as_dict().items() if k != "duration_s"}
     out["reaching_time_s"] = reaching_time(result, threshold=reach_threshold, start=start)
     out["reaching_status"] = _status(out["reaching_time_s"])
@@ -107,6 +111,8 @@ def summarize(
                                     if measured else [None] * u.shape[1])  # fmt: skip
         out["rereaching_status"] = _status(out["rereaching_time_s"], measured)
     out["reach_threshold"] = reach_threshold
+    # The onset the disturbed window and re-reaching took, said even where it was a default.
+    out["disturbance_onset_s"] = onset
     out["window"] = None if window is None else list(window)
     if v_threshold is None:
         v_threshold = band_threshold(u.shape[1], reach_threshold)
@@ -137,7 +143,8 @@ def windowed(result, window: tuple[float, float | None] | None):
     """The signals of ``result`` the metrics read (``t``, ``u``, ``s``, ``e``, ``ee_error``,
     ``varpi``), read once (a result's derived arrays are not computed again by each metric),
     restricted to the samples in ``window`` (``start <= t < end``; every sample where
-    ``window`` is None)."""
+    ``window`` is None), with ``save_every`` (:func:`~.chatter.samples_kept_every`: the
+    provenance is not carried, and the chattering figures need to know what is missing)."""
     t = get_time_and(result, None, "u", None)[0]
     keep = slice(None) if window is None else window_mask(t, window)
     if window is not None and not keep.any():
@@ -148,7 +155,7 @@ def windowed(result, window: tuple[float, float | None] | None):
         # Unwindowed, as given: each metric checks the arrays it reads (their shape, finiteness).
         fields[name] = x if x is None or window is None else np.asarray(x, float)[keep]
     return SimpleNamespace(t=t if window is None else t[keep], varpi=getattr(result, "varpi", None),
-                           **fields)  # fmt: skip
+                           save_every=samples_kept_every(result), **fields)  # fmt: skip
 
 
 def run_summary(

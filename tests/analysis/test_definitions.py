@@ -191,6 +191,8 @@ def test_analyze_window_and_onset_none(tmp_path, capsys):
     code = main(["analyze", str(path), "--window", "1:3", "--onset", "none", "--json"])
     m = json.loads(capsys.readouterr().out)
     assert code == 0 and m["window"] == [1.0, 3.0] and "rereaching_time_s" not in m
+    # The onset used, and where it came from: the flag.
+    assert m.pop("disturbance_onset_from") == "--onset" and m["disturbance_onset_s"] is None
     assert m == json.loads(json.dumps(summarize(run, window=(1.0, 3.0), disturbance_onset_s=None)))
     with pytest.raises(SystemExit) as exc:
         main(["analyze", str(path), "--window", "3:1"])

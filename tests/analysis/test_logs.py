@@ -156,7 +156,7 @@ def test_a_dropped_message_is_found_and_reported(tmp_path, even):
     r = load_log(write_bag(tmp_path / "run", "mcap", stamps), MAPPING)
     drops = [n for n in r.notes if "dropped" in n]
     assert drops == ["/joint_states: 1 dropped message(s) (a step above 1.5 × the median 1 ms) "
-                     "after t = 0.399 s (2 ms)"]  # fmt: skip
+                     "after t = 0.399 s (2 ms, 1 missing)"]  # fmt: skip
     assert len(r.t) == 999
 
 
@@ -299,7 +299,7 @@ def test_analyze_a_jittered_bag_resampled_measures_every_figure_and_says_so(tmp_
         assert got["chattering"]["hf_power_fraction"] == [None, None]
         assert all(x is not None for x in got["chattering"]["tv_per_s"])
     else:  # the spectra's refusal stops the whole analysis: it names the way out
-        assert code == 2 and "for a log, --resample does" in err
+        assert code == 2 and "--resample does" in err
 
 
 def test_analyze_reports_a_dropped_message(tmp_path, even, capsys):
@@ -309,7 +309,7 @@ def test_analyze_reports_a_dropped_message(tmp_path, even, capsys):
                           "--map", "s=/smc/s:data", "--resample")  # fmt: skip
     assert code == 0, err
     assert ("  log: /joint_states: 1 dropped message(s) (a step above 1.5 × the median 1 ms) "
-            "after t = 0.299 s (3 ms)") in out  # fmt: skip
+            "after t = 0.299 s (3 ms, 2 missing)") in out  # fmt: skip
 
 
 # ------------------------------------------------------------------ damaged logs, odd mappings

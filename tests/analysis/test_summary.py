@@ -16,7 +16,7 @@ from fivebar_smc.analysis.summary import run_summary, summarize
 KEYS = ["controller", "surface", "scenario", "diverged", "diverged_at_s", "divergence_reason",
         "tracking_lost", "tracking_lost_at_s", "tracking_tube_rad",
         "tracking", "ee_error_units", "chattering", "reaching_time_s", "reaching_status",
-        "rereaching_time_s", "rereaching_status", "reach_threshold", "window", "lyapunov", "actuator", "integrator", "simulated_s", "wall_s", "provenance"]  # fmt: skip
+        "rereaching_time_s", "rereaching_status", "reach_threshold", "disturbance_onset_s", "window", "lyapunov", "actuator", "integrator", "simulated_s", "wall_s", "provenance"]  # fmt: skip
 
 
 def _fake(n_samples: int = 2001, u_scale: float = 1.0) -> SimpleNamespace:

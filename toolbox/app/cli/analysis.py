@@ -64,7 +64,7 @@ def _load(args: argparse.Namespace):
     from ...storage.reading import parse_toml, read_settings_text
 
     if not is_log(args.file):
-        return load_saved(args.file)
+        return load_saved(args.file, resample=args.resample)
     mapping = {}
     if args.mapping:
         what = f"mapping file {args.mapping!r}"
@@ -74,9 +74,18 @@ def _load(args: argparse.Namespace):
     return load_log(args.file, {**mapping, **parse_map(args.map)}, resample=args.resample)
 
 
+#: Where ``analyze``'s disturbance onset came from (``disturbance_onset_from`` in JSON), in words.
+_ONSET_FROM = {
+    "--onset": "given: --onset",
+    "scenario": "the scenario the file records",
+    "assumed": "assumed: the paper's, as the file records no scenario; --onset S or none sets it",
+}
+
+
 def _measured(args: argparse.Namespace) -> tuple[object, dict]:
-    """The saved result of ``args.file`` and its metrics; bad data or options exit 2, named
-    by their flags."""
+    """The saved result of ``args.file`` and its metrics, with the onset used and where it
+    came from (``disturbance_onset_from``: ``--onset``, ``scenario`` or ``assumed``); bad
+    data or options exit 2, named by their flags."""
     from fivebar_smc.analysis.chatter import chattering
     from fivebar_smc.analysis.signals import SignalError
     from fivebar_smc.analysis.summary import summarize
@@ -86,8 +95,10 @@ def _measured(args: argparse.Namespace) -> tuple[object, dict]:
     result = None
     try:
         result = _load(args)
+        source = "--onset"
         if "onset" not in args.given:  # the run's own scenario, where the file records it
             args.onset = result.disturbance_onset_s
+            source = getattr(result, "disturbance_onset_from", "assumed")
         metrics = summarize(result, disturbance_onset_s=args.onset, reach_threshold=args.reach_threshold,
                             cutoff_hz=args.cutoff, window=args.window, detrend=args.detrend)  # fmt: skip
         if "cutoff" in args.given:  # a given cut-off must suit the data (the default: not measured)
@@ -96,9 +107,11 @@ def _measured(args: argparse.Namespace) -> tuple[object, dict]:
         message, name = str(exc), exc.parameter
         if name in _FLAGS and message.startswith(f"{name}="):
             message = f"{_FLAGS[name]} {message[len(name) + 1 :]}"
-        if "not evenly spaced" in message and result is not None and hasattr(result, "notes"):
-            message += "; for a log, --resample does"
+        if "not evenly spaced" in message and result is not None and not args.resample:
+            message += "; --resample does (a log or a saved file)"
         raise InputError(message) from None
+    # Said even when it was a default: a log with no disturbance is not read as one with it.
+    metrics["disturbance_onset_from"] = source
     end = float(result.t[-1])
     if "onset" not in args.given or args.onset is None:
         return result, metrics
@@ -135,9 +148,16 @@ def _reaching(times: list, status: list) -> str:
 
 
 def _chattering_lines(ch: dict) -> list[str]:
-    """The chattering figures in words: the spectrum's, or why there is none."""
-    lines = [f"  chattering: TV/s = {_show(ch['tv_per_s'], 'N m/s')}, "
-             f"largest step = {_show(ch['max_step_jump'], 'N m')}"]  # fmt: skip
+    """The chattering figures in words: the spectrum's, or why there is none; TV and the
+    largest step with what samples missing (every N-th kept, gaps) make of them."""
+
+    def why(text: str | None, lead: str = "") -> str:
+        return "" if text is None else f" ({lead}{text})"
+
+    tv = _show(ch["tv_per_s"], "N m/s") + why(ch.get("tv_lower_bound"), "a lower bound: ")
+    step = (_show(ch["max_step_jump"], "N m") + why(ch.get("max_step_not_measured"))
+            + why(ch.get("max_step_lower_bound"), "a lower bound: "))  # fmt: skip
+    lines = [f"  chattering: TV/s = {tv}, largest step = {step}"]
     if ch["spectrum_not_measured"] is not None:
         lines.append(f"  spectrum: not measured ({ch['spectrum_not_measured']})")
         return lines
@@ -163,6 +183,9 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     print(f"{args.file}{over}:")
     for note in notes:
         print(f"  log: {note}")
+    onset = metrics["disturbance_onset_s"]
+    print(f"  disturbance onset = {'none' if onset is None else f'{onset:g} s'} "
+          f"({_ONSET_FROM[metrics['disturbance_onset_from']]})")  # fmt: skip
     ee_units = metrics.get("ee_error_units")
     for name, tw in metrics.get("tracking", {}).items():
         path = (
@@ -220,7 +243,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mapping", metavar="FILE.toml",
                    help="a log's mapping as TOML: a table per signal with topic, field, select")  # fmt: skip
     p.add_argument("--resample", action="store_true",
-                   help="put a log's signals on an even grid (linear interpolation) so uneven "
-                        "stamps can have spectra; default: stamps as recorded")  # fmt: skip
+                   help="put the signals of a log or saved file on an even grid at the median "
+                        "step (linear interpolation) so uneven stamps can have spectra; "
+                        "default: stamps as recorded")  # fmt: skip
     _add_json(p)
     p.set_defaults(run=_cmd_analyze, given=())
