@@ -360,11 +360,11 @@ def robustness_map(grid: dict, labels: list[str], disturbances, coulombs, path: 
                         color="red",
                         fontsize=12,
                     )
-            ax.set(title=f"{lb}\n{'steady, 1 s to the onset (end if none)' if row == 0 else 'after the disturbance'}",
+            ax.set(title=f"{lb}\n{'steady [1 s, onset)' if row == 0 else 'after the disturbance'}",
                    xlabel="disturbance (N m)", ylabel="Coulomb Fc (N m)")  # fmt: skip
     fig.suptitle(
         "max joint error over disturbance × Coulomb friction (the rest as the paper scenario); "
-        "×: diverged; blank: diverged before the window, or no disturbance (d = 0)"
+        "×: diverged; blank: diverged before the window, or none (d = 0: steady to the end)"
     )
     fig.colorbar(im, ax=axes, shrink=0.8,
                  label="max joint error max|e| in the window (rad)" + (", log scale" if log else ""))  # fmt: skip

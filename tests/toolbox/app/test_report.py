@@ -93,8 +93,8 @@ def test_publishing_replaces_the_report_s_files_and_keeps_the_user_s(tmp_path):
     def draw(folder):
         (folder / "a.png").write_bytes(b"new a")
 
-    path, written, seconds = publish_report(out, draw, lambda: ("new report", 2.0))
-    assert (path, written, seconds) == (out / "reproduction.md", True, 2.0)
+    path, written, seconds, changed = publish_report(out, draw, lambda: ("new report", 2.0))
+    assert (path, written, seconds, changed) == (out / "reproduction.md", True, 2.0, ["a.png"])
     after = _files(out)
     assert after[out / "reproduction.md"] == b"new report"
     assert after[out / "figures" / "a.png"] == b"new a"
@@ -109,8 +109,16 @@ def test_the_same_report_again_is_not_rewritten(tmp_path):
     out = tmp_path / "reports"
     _previous_report(out)
     stamp = (out / "reproduction.md").stat().st_mtime_ns
-    _, written, _ = publish_report(out, lambda folder: None, lambda: ("old report", 1.0))
+    figure = (out / "figures" / "a.png").stat().st_mtime_ns
+
+    def draw(folder):  # the same figures again, and one changed
+        (folder / "a.png").write_bytes(b"old a")
+        (folder / "b.png").write_bytes(b"new b")
+
+    _, written, _, changed = publish_report(out, draw, lambda: ("old report", 1.0))
     assert written is False and (out / "reproduction.md").stat().st_mtime_ns == stamp
+    assert changed == ["b.png"] and (out / "figures" / "b.png").read_bytes() == b"new b"
+    assert (out / "figures" / "a.png").stat().st_mtime_ns == figure  # not rewritten
 
 
 @pytest.mark.parametrize("fails_in", ["draw", "finish"])

@@ -26,8 +26,11 @@ def _cmd_report(args: argparse.Namespace) -> int:
         print(json.dumps(result))
     else:
         what = "wrote" if result["written"] else "unchanged (not rewritten):"
-        print(f"{what} {result['path']} and {len(result['figures'])} figures in "
-              f"{result['seconds']:.1f} s")  # fmt: skip
+        changed, n = result["figures_changed"], len(result["figures"])
+        figures = (f"{n} figures unchanged" if not changed else f"{len(changed)} of {n} figures "
+                   f"new or changed ({', '.join(changed)})" if len(changed) < n else
+                   f"{n} figures written")  # fmt: skip
+        print(f"{what} {result['path']}; {figures}; in {result['seconds']:.1f} s")
         print(f"  MuJoCo comparison: {result['mujoco_recomputed']} run(s) recomputed, the others "
               "read from the cache")  # fmt: skip
         n = result["tuning_recomputed"]

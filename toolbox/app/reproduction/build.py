@@ -121,14 +121,15 @@ def publish_report(
     out: Path,
     draw: Callable[[Path], object],
     finish: Callable[[], tuple[str, float]],
-) -> tuple[Path, bool, float]:
+) -> tuple[Path, bool, float, list[str]]:
     """Publish a report in ``out``: its figures, then ``out/reproduction.md``, each atomically.
 
     ``draw`` fills a temporary folder with the figures; only then is ``out`` touched:
     ``finish`` (which may write beside the report, as the derivation report does) gives the
-    Markdown, the figure folder is merged into ``out/figures`` (each figure replaced in one
-    rename, files the report did not write kept) and the Markdown written in one rename.
-    A failure in ``draw`` leaves ``out`` as it was, with nothing temporary in it.
+    Markdown, the figures that differ from those in ``out/figures`` are merged into it (each
+    replaced in one rename; an unchanged one is not rewritten, files the report did not
+    write kept) and the Markdown written in one rename. A failure in ``draw`` leaves ``out``
+    as it was, with nothing temporary in it.
 
     Parameters
     ----------
@@ -141,9 +142,9 @@ def publish_report(
 
     Returns
     -------
-    tuple of (Path, bool, float)
-        The Markdown's path, whether it was written (:func:`~...storage.provenance.write_report`)
-        and ``finish``'s seconds.
+    tuple of (Path, bool, float, list of str)
+        The Markdown's path, whether it was written (:func:`~...storage.provenance.write_report`),
+        ``finish``'s seconds and the names of the figures written (new or changed), sorted.
 
     Raises
     ------
@@ -156,14 +157,17 @@ def publish_report(
         # Everything that can fail happens before the old report is touched.
         draw(staged)
         text, seconds = finish()
+        old = Path(out) / "figures"
+        changed = sorted(
+            p.name for p in staged.iterdir()
+            if not (old / p.name).is_file() or (old / p.name).read_bytes() != p.read_bytes()
+        )  # fmt: skip
         publish_folder(
-            out / "figures",
-            lambda folder: [
-                (folder / p.name).write_bytes(p.read_bytes()) for p in staged.iterdir()
-            ],
+            old,
+            lambda folder: [(folder / n).write_bytes((staged / n).read_bytes()) for n in changed],
         )
     path = Path(out) / "reproduction.md"
-    return path, write_report(path, text), seconds
+    return path, write_report(path, text), seconds, changed
 
 
 def build_report(
@@ -192,7 +196,8 @@ def build_report(
         was left as it was), ``seconds``, ``figures`` (names), ``claims``,
         ``tuning_recomputed``, ``beyond_recomputed``, ``beyond_sweeps_recomputed``,
         ``beyond_tuning_recomputed``, ``long_horizons_recomputed``, ``mujoco_recomputed``,
-        ``figures_drawn`` (the figures drawn anew; the others were copied from the cache).
+        ``figures_drawn`` (the figures drawn anew; the others were copied from the cache),
+        ``figures_changed`` (those whose file in ``out/figures`` was new or changed, and written).
 
     Raises
     ------
@@ -243,8 +248,8 @@ def build_report(
         seconds = time.perf_counter() - start
         return render(ex, findings, names, stamp(seconds, f"{ex.run_count()} runs")), seconds
 
-    path, written, seconds = publish_report(out, draw, finish)
-    return {"path": str(path), "written": written, "seconds": seconds, "figures": sorted(names.values()),
+    path, written, seconds, changed = publish_report(out, draw, finish)
+    return {"path": str(path), "written": written, "seconds": seconds, "figures": sorted(names.values()), "figures_changed": changed,
             "claims": [c.__dict__ for c in findings.claims], "tuning_recomputed": ex.fair.recomputed,
             "beyond_recomputed": ex.beyond.recomputed,
             "beyond_sweeps_recomputed": ex.beyond_studies.sweeps_recomputed,
