@@ -58,9 +58,8 @@ from ..sim.experiment import (
     scenario_loop,
 )
 from ..sim.integration import Integration
-from ..sim.joint_trajectory import validate_path
 from ..sim.prepared_run import first_divergence
-from ..sim.run_setup import RunSetup, run_identity, run_setup
+from ..sim.run_setup import RunSetup, check_path, run_identity, run_setup
 from ..sim.scenario import (
     ENVIRONMENT_RANGES,
     RELATIVE_UNCERTAINTY,
@@ -125,10 +124,11 @@ def sample_scenarios(
             )
         # The default ranges on a frictionless scenario: only what has an effect is drawn.
         ranges = tuple(r for r in ranges if r[0] not in friction)
+    own = set(setup.mechanism.parameter_names)
+    _check_range_ends(base, setup, [r for r in ranges if r[0] in own])
     rng = np.random.default_rng(seed)
     values = np.column_stack([rng.uniform(lo, hi, n) for _, lo, hi in ranges])
     names = [r[0] for r in ranges]
-    own = set(setup.mechanism.parameter_names)
     plant_names = [p for p in names if p in own]
     out = []
     for k in range(n):
@@ -152,6 +152,26 @@ def sample_scenarios(
     return out, values, names
 
 
+def _check_range_ends(base: Scenario, setup: RunSetup, ranges: list) -> None:
+    """Refuse, before anything is drawn, a range of a mechanism's parameter whose end its
+    links refuse (a mass that is not > 0, a centre of mass off its link), the others at
+    ``base``'s values: a sweep would otherwise fail at the first sample drawn there.
+
+    Raises
+    ------
+    InputError
+        Naming the range, the end and what the links allow.
+    """
+    given = dict(base.parameters)
+    for name, lo, hi in ranges:
+        for end in (lo, hi):
+            try:
+                setup.mechanism.values({**given, name: float(end)})
+            except InputError as exc:
+                raise InputError(f"uncertainty.{name}=[{lo:g}, {hi:g}]: its end {name} = "
+                                 f"{end:g} is refused: {exc}") from None  # fmt: skip
+
+
 _LEAN = memo("sweep rollouts", 32)
 
 
@@ -162,7 +182,7 @@ def _lean_rollout(controller, sc: Scenario, functions: dict):
     if key not in _LEAN:
         loop = scenario_loop(controller, sc, functions, SWEEP_SIGNALS)
         setup = run_setup(sc, functions)
-        validate_path(loop.trajectory, setup.functions, setup.p_true, sc.duration_s, sc.dt_s)
+        check_path(setup, loop.trajectory, sc.duration_s, sc.dt_s)
         roll = build_batch_rollout(
             loop, sc.loop_steps, integration=Integration(dt=sc.dt_s), names=SWEEP_SIGNALS
         )

@@ -45,8 +45,7 @@ from ..sim.experiment import (
     scenario_loop,
 )
 from ..sim.integration import Integration
-from ..sim.joint_trajectory import validate_path
-from ..sim.run_setup import run_identity, run_setup
+from ..sim.run_setup import check_path, run_identity, run_setup
 from ..sim.scenario import Scenario
 from ..storage.memo import memo
 from .chunks import chunk_runner
@@ -165,7 +164,7 @@ def _tuning_rollout(problem: TuningProblem, functions: dict):
         sc = problem.scenario
         loop = scenario_loop(problem.controller, sc, functions, TUNING_SIGNALS, problem.names)
         setup = run_setup(sc, functions)  # the mechanism's own functions and parameters
-        validate_path(loop.trajectory, setup.functions, setup.p_true, sc.duration_s, sc.dt_s)
+        check_path(setup, loop.trajectory, sc.duration_s, sc.dt_s)
         roll = build_batch_rollout(
             loop, sc.loop_steps, integration=Integration(dt=sc.dt_s), names=TUNING_SIGNALS
         )

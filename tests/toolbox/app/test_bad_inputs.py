@@ -306,3 +306,16 @@ def test_an_exception_in_a_users_law_names_the_law(capsys, tmp_path, monkeypatch
     _check(capsys, ["simulate", "--controller", "mylaws.boom:Boom", "--duration", "1"], 2,
            r"controller 'boom' \(mylaws.boom:Boom\): its control\(\) raised RuntimeError: my bug",
            work)  # fmt: skip
+
+
+def test_an_uncertainty_range_whose_end_the_links_refuse_is_refused_before_any_draw(
+    capsys, tmp_path, monkeypatch
+):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "u.toml").write_text(
+        'mechanism = "two-link-arm"\n[uncertainty]\nm1 = [-3.0, 2.0]\n'
+    )
+    _check(capsys, ["sweep", "--controller", "smc", "--samples", "2", "--scenario", "u.toml"], 2,
+           r"uncertainty.m1=\[-3, 2\]: its end m1 = -3 is refused: parameters: "
+           r"chains\[0\].links\[0\].mass: 'm1' = -3 at these parameters: must be > 0",
+           tmp_path)  # fmt: skip

@@ -8,6 +8,7 @@ import json
 import sys
 import textwrap
 import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -138,11 +139,14 @@ def _write_simulation(out: Path, result, summary: dict) -> None:
     publish_folder(out, fill)
 
 
-def _print_run(result, summary: dict, out: str | None) -> None:
-    """The summary in words: tracking per window, actuator usage, the files written."""
+def _print_run(result, summary: dict, out: str | None, command_s: float) -> None:
+    """The summary in words: tracking per window, actuator usage, the files written; the
+    loop's wall time and the command's (``command_s``, s: setting up, the path's checks, the
+    metrics and the files too, of which a long horizon's path can make the most)."""
     label = result.controller + (f" ({result.surface})" if result.surface else "")
     print(
-        f"{label} on {result.scenario}: {summary['simulated_s']:.4g} s simulated in {result.wall_s:.3f} s wall"
+        f"{label} on {result.scenario}: {summary['simulated_s']:.4g} s simulated in "
+        f"{result.wall_s:.3f} s wall (the loop; the command {command_s:.2f} s in all)"
     )
     if summary["tracking_lost"]:
         print(f"  tracking  LOST at t = {summary['tracking_lost_at_s']:.4g} s "
@@ -204,6 +208,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         if not args.controller:
             raise InputError("--list-params needs --controller NAME")
         return _print_params(args.controller, args.json)
+    start = time.perf_counter()
     controller, scenario, integration, plant = _run_parts(args)
     steps = round((args.duration or scenario.duration_s) / (integration.dt or scenario.dt_s))
     # A long run (over 1e5 steps, a variable-step solver or MuJoCo's Python loop) says what it does.
@@ -235,7 +240,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary))
         return 0
-    _print_run(result, summary, args.out)
+    _print_run(result, summary, args.out, time.perf_counter() - start)
     if summary["diverged"]:
         print(
             f"fivebar-smc simulate: error: diverged at t = {summary['diverged_at_s']:.4g} s: "
