@@ -146,7 +146,8 @@ def _print_run(result, summary: dict, out: str | None, command_s: float) -> None
     label = result.controller + (f" ({result.surface})" if result.surface else "")
     print(
         f"{label} on {result.scenario}: {summary['simulated_s']:.4g} s simulated in "
-        f"{result.wall_s:.3f} s wall (the loop; the command {command_s:.2f} s in all)"
+        f"{result.wall_s:.3f} s wall (the loop; {command_s:.2f} s the command's work, its "
+        "imports aside)"
     )
     if summary["tracking_lost"]:
         print(f"  tracking  LOST at t = {summary['tracking_lost_at_s']:.4g} s "
