@@ -25,12 +25,8 @@ def summarize(
     window: tuple[float, float | None] | None = None,
     detrend: str = DETREND,
 ) -> dict:
-    """Tracking, chattering, reaching and Lyapunov figures of ``result``.
-
-    ``v_threshold`` defaults to ``n eps^2 / 2``: V inside the reaching band of every joint.
-
-    ``result`` needs ``t``, ``e`` (or ``theta`` and ``theta_d``), ``u`` and ``s``;
-    ``ee_error`` and ``varpi`` are used where present.
+    """Tracking, chattering, reaching and Lyapunov figures of ``result``, which needs ``t``,
+    ``e`` (or ``theta`` and ``theta_d``), ``u`` and ``s`` (``ee_error``, ``varpi`` where present).
 
     Parameters
     ----------
@@ -48,7 +44,7 @@ def summarize(
         and >= 0 (default :data:`~fivebar_smc.analysis.reaching.REACH_THRESHOLD`).
     v_threshold : float, optional
         ``V = s^T s / 2`` at or below this counts as reached in the Lyapunov figures
-        (finite, >= 0).
+        (finite, >= 0; default ``n eps^2 / 2``: V inside every joint's reaching band).
     cutoff_hz : float
         Cut-off of the chattering's high-frequency figures (Hz; default 50), a finite
         number > 0. At or above the data's Nyquist frequency (a coarsely sampled run)
@@ -110,9 +106,8 @@ def summarize(
         out["rereaching_time_s"] = (reaching_time(result, threshold=reach_threshold, start=onset)
                                     if measured else [None] * u.shape[1])  # fmt: skip
         out["rereaching_status"] = _status(out["rereaching_time_s"], measured)
-    out["reach_threshold"] = reach_threshold
     # The onset the disturbed window and re-reaching took, said even where it was a default.
-    out["disturbance_onset_s"] = onset
+    out["reach_threshold"], out["disturbance_onset_s"] = reach_threshold, onset
     out["window"] = None if window is None else list(window)
     if v_threshold is None:
         v_threshold = band_threshold(u.shape[1], reach_threshold)
