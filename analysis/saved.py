@@ -14,7 +14,15 @@ from pathlib import Path
 import numpy as np
 
 from .chatter import save_every_of
-from .signals import SignalError, resample_even, resampled_note, time_notes
+from .signals import (
+    SignalError,
+    gap_steps,
+    gap_text,
+    resample_even,
+    resampled_note,
+    time_notes,
+    uneven_steps,
+)
 from .tracking import disturbance_onset
 
 #: What NumPy's NPZ reader raises on a damaged or foreign file (the toolbox's reader too).
@@ -261,6 +269,17 @@ def _as_read(saved: SavedSignals, resample: bool) -> SavedSignals:
     notes = time_notes("t", saved.t, "gap(s) in the rows", resampled=resample)
     if not resample:
         return replace(saved, notes=(*saved.notes, *notes))
+    t = np.asarray(saved.t, float)
+    if len(t) > 2 and np.all(np.isfinite(t)) and np.all(np.diff(t) > 0):
+        gaps = gap_steps(t)
+        if len(gaps):  # the line across a gap would be read as data by every figure
+            raise SavedResultError(
+                f"--resample: t has {len(gaps)} gap(s) in the rows ({gap_text(t, gaps)}): a "
+                "resampled signal would draw a straight line across it, which the figures would "
+                "read as data; analyze the spans on either side with --window A:B instead"
+            )
+        if not len(uneven_steps(t)):  # already even: a new grid would only move the samples
+            return replace(saved, notes=(*saved.notes, "t already evenly spaced: not resampled"))
     grid, out, h = resample_even(saved.t, {"u": saved.u, "s": saved.s, "e": saved.e,
                                            "ee_error": saved.ee_error})  # fmt: skip
     notes.append(resampled_note(h, "t", np.asarray(saved.t, float)))

@@ -238,6 +238,23 @@ def test_analyze_resample_of_a_jittered_csv_measures_the_spectrum_and_says_so(tm
     np.testing.assert_allclose(np.diff(saved.t), np.median(np.diff(t)), rtol=1e-9)
 
 
+def test_resample_refuses_a_gap_and_leaves_even_stamps_as_they_are(tmp_path, capsys):
+    t = np.arange(1000) * 0.005
+    gap = np.r_[t[:200], t[300:]]  # 0.5 s of rows missing
+    path = _csv(tmp_path / "gap.csv", gap, _robot(gap))
+    # A straight line across the gap would be read as data by every figure: refused.
+    with pytest.raises(SavedResultError, match=r"--resample: t has 1 gap\(s\) in the rows "
+                       r"\(after t = 0.995 s \(505 ms, 100 missing\)\)"):  # fmt: skip
+        load_saved(path, resample=True)
+    code, _, err = run(capsys, "analyze", str(path), "--resample")
+    assert code == 2 and "--window A:B" in err
+    # Even stamps: a new grid would only move the samples (and the windows' edges).
+    even = _csv(tmp_path / "even.csv", t, _robot(t))
+    saved = load_saved(even, resample=True)
+    assert np.array_equal(saved.t, load_saved(even).t)
+    assert saved.notes == ("t already evenly spaced: not resampled",)
+
+
 # ------------------------------------------------------- 5. the onset analyze took, said
 def test_analyze_says_the_onset_it_assumed_and_where_it_came_from(tmp_path, capsys):
     t = np.arange(1200) * 0.005

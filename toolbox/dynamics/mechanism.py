@@ -293,8 +293,8 @@ class Mechanism:
     def unit(self, parameter: str) -> str:
         """The SI unit of a parameter, from where the description uses it: the unit of a link
         field that is the parameter alone (``mass = "m_a1"``: kg), else of the one role it has
-        (a length or a base: m; gravity only where a component is ``±name``), else ``-``
-        (not known: ``tilt`` in ``g * sin(tilt)`` is an angle, not an acceleration)."""
+        (a length or a base: m; in gravity, rad inside a ``sin``, ``cos`` or ``tan`` and
+        m/s^2 outside one: ``tilt`` and ``g`` of ``g * sin(tilt)``), else ``-`` (not known)."""
         fields = {"length": "m", "com": "m", "mass": "kg", "inertia": "kg m^2"}
         for _, link in self.record.links:
             for field, unit in fields.items():
@@ -305,16 +305,15 @@ class Mechanism:
             if roles == {role}:
                 return unit
         if roles == {"gravity"}:
-            return "m/s^2" if parameter in self._bare_gravity else "-"
+            return "rad" if parameter in self._gravity_angles else "m/s^2"
         return "m" if roles <= {"geometry", "com"} else "-"
 
     @functools.cached_property
-    def _bare_gravity(self) -> frozenset[str]:
-        """The names a component of ``gravity_m_s2`` is, alone or negated (``"-g"``)."""
+    def _gravity_angles(self) -> frozenset[str]:
+        """The names in the argument of a ``sin``, ``cos`` or ``tan`` of ``gravity_m_s2``."""
         gravity = tomllib.loads(self.text).get("gravity_m_s2", ())
-        return frozenset(
-            str(c).replace(" ", "").lstrip("+-") for c in gravity if isinstance(c, str)
-        )
+        inside = re.findall(r"\b(?:sin|cos|tan)\(([^()]*)\)", " ".join(map(str, gravity)))
+        return frozenset(re.findall(r"[A-Za-z_]\w*", " ".join(inside)))
 
     def example_theta(self) -> tuple[float, ...]:
         """A valid configuration to show (rad): the description's ``ik_seed_rad``, else 0.5 rad

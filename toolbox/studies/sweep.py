@@ -125,48 +125,48 @@ def sample_scenarios(
         # The default ranges on a frictionless scenario: only what has an effect is drawn.
         ranges = tuple(r for r in ranges if r[0] not in friction)
     own = set(setup.mechanism.parameter_names)
-    _check_range_ends(base, setup, [r for r in ranges if r[0] in own])
+    _check_range_ends(base, setup, ranges, own)
     rng = np.random.default_rng(seed)
     values = np.column_stack([rng.uniform(lo, hi, n) for _, lo, hi in ranges])
     names = [r[0] for r in ranges]
-    plant_names = [p for p in names if p in own]
-    out = []
-    for k in range(n):
-        v = dict(zip(names, values[k], strict=True))
-        friction = replace(
-            base.friction, **{f: float(v[f]) for f in ("coulomb_Nm", "viscous_Nms") if f in v}
-        )
-        d = v.get("disturbance_Nm")
-        disturbance = Disturbance(
-            torque_Nm=(float(d),) * setup.n if d is not None else base.disturbance.torque_Nm,
-            onset_s=float(v.get("onset_s", base.disturbance.onset_s)),
-        )
-        out.append(
-            replace(
-                base.with_parameters(**{p: float(v[p]) for p in plant_names}),  # the drawn ones
-                name=f"{base.name}#{k}",
-                friction=friction,
-                disturbance=disturbance,
-            )
-        )
+    out = [_drawn(base, setup, own, dict(zip(names, values[k], strict=True)), f"{base.name}#{k}")
+           for k in range(n)]  # fmt: skip
     return out, values, names
 
 
-def _check_range_ends(base: Scenario, setup: RunSetup, ranges: list) -> None:
-    """Refuse, before anything is drawn, a range of a mechanism's parameter whose end its
-    links refuse (a mass that is not > 0, a centre of mass off its link), the others at
-    ``base``'s values: a sweep would otherwise fail at the first sample drawn there.
+def _drawn(base: Scenario, setup: RunSetup, own: set, v: dict, name: str) -> Scenario:
+    """``base`` with the drawn values ``v`` (by range name): the mechanism's parameters of
+    ``own``, the friction's, the disturbance's size (every joint's) and onset."""
+    friction = replace(
+        base.friction, **{f: float(v[f]) for f in ("coulomb_Nm", "viscous_Nms") if f in v}
+    )
+    d = v.get("disturbance_Nm")
+    disturbance = Disturbance(
+        torque_Nm=(float(d),) * setup.n if d is not None else base.disturbance.torque_Nm,
+        onset_s=float(v.get("onset_s", base.disturbance.onset_s)),
+    )
+    drawn = {p: float(x) for p, x in v.items() if p in own}
+    return replace(base.with_parameters(**drawn), name=name, friction=friction,
+                   disturbance=disturbance)  # fmt: skip
+
+
+def _check_range_ends(base: Scenario, setup: RunSetup, ranges, own: set) -> None:
+    """Refuse, before anything is drawn, a range whose end the scenario refuses (a friction
+    coefficient or an onset below 0), or the mechanism's links do (a mass that is not > 0, a
+    centre of mass off its link), the others at ``base``'s values: a sweep would otherwise
+    fail at the first sample drawn there, or pass where none happened to be.
 
     Raises
     ------
     InputError
-        Naming the range, the end and what the links allow.
+        Naming the range, the end and what is allowed.
     """
-    given = dict(base.parameters)
     for name, lo, hi in ranges:
         for end in (lo, hi):
             try:
-                setup.mechanism.values({**given, name: float(end)})
+                sc = _drawn(base, setup, own, {name: end}, f"{base.name}: {name} = {end:g}")
+                if name in own:
+                    setup.mechanism.values(dict(sc.parameters))
             except InputError as exc:
                 raise InputError(f"uncertainty.{name}=[{lo:g}, {hi:g}]: its end {name} = "
                                  f"{end:g} is refused: {exc}") from None  # fmt: skip

@@ -319,3 +319,19 @@ def test_an_uncertainty_range_whose_end_the_links_refuse_is_refused_before_any_d
            r"uncertainty.m1=\[-3, 2\]: its end m1 = -3 is refused: parameters: "
            r"chains\[0\].links\[0\].mass: 'm1' = -3 at these parameters: must be > 0",
            tmp_path)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("table", "pattern"),
+    [("coulomb_Nm = [-0.3, 0.3]", r"uncertainty.coulomb_Nm=\[-0.3, 0.3\]: its end coulomb_Nm = "
+      r"-0.3 is refused: friction.coulomb_Nm=-0.3: must be >= 0"),
+     ("onset_s = [-1.0, 2.0]", r"uncertainty.onset_s=\[-1, 2\]: its end onset_s = -1 is refused: "
+      r"disturbance.onset_s=-1.0: must be >= 0")],
+)  # fmt: skip
+def test_a_friction_or_onset_range_whose_end_is_refused_is_refused_before_any_draw(
+    table, pattern, capsys, tmp_path, monkeypatch
+):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "u.toml").write_text(f'base = "paper"\n[uncertainty]\n{table}\n')
+    _check(capsys, ["sweep", "--controller", "smc", "--samples", "2", "--scenario", "u.toml"], 2,
+           pattern, tmp_path)  # fmt: skip

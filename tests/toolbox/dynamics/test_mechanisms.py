@@ -232,7 +232,7 @@ def test_a_parameter_s_unit_comes_from_where_it_stands_alone():
     # Its inertia an expression of its mass and length: still kg and m, as the links say.
     arm = mechanism_from_text(tilted, "tilted.toml")
     units = {p: arm.unit(p) for p in arm.parameter_names}
-    assert units["tilt"] == "-" and units["g"] == "-"  # an angle, and a factor of one: not known
+    assert units["tilt"] == "rad" and units["g"] == "m/s^2"  # inside the sine, and outside it
     assert (units["l1"], units["m1"], units["Iz1"], units["r1"]) == ("m", "kg", "kg m^2", "m")
 
 

@@ -139,3 +139,26 @@ def test_lane_spans_that_do_not_fit_are_refused_before_the_c_reads_them():
                        (good[:, :, ::-1].copy(), "start <= stop")):  # fmt: skip
         with pytest.raises(InputError, match=match):
             _lane_spans(bad, 1, 9, 4)
+
+
+def test_the_summary_says_over_how_many_samples_a_figure_is(capsys, tmp_path, monkeypatch):
+    # Onsets drawn before and after 1 s: only the later ones have a steady window.
+    from cli_runs import run
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "early.toml").write_text(
+        'base = "paper"\nduration_s = 2.0\n[uncertainty]\nonset_s = [0.2, 1.6]\n'
+    )
+    code, out, err = run(capsys, "sweep", "--controller", "smc", "--samples", "6", "--scenario",
+                         "early.toml", "--quiet")  # fmt: skip
+    assert code == 0, err
+    from fivebar_smc.toolbox.sim.scenario import scenario_from_toml
+
+    base = scenario_from_toml(tmp_path / "early.toml")
+    summary = run_sweep(make_controller("smc"), base, 6, seed=0).summary()
+    n = summary["steady_max_joint_error_rad"]["n"]
+    assert 0 < n < 6
+    line = next(x for x in out.splitlines() if "steady_max_joint_error_rad" in x)
+    assert line.endswith(f"(of {n} of the 6 samples)")
+    assert not next(x for x in out.splitlines() if "disturbed_max_joint_error_rad" in x).endswith(
+        "samples)")  # every sample has a disturbed window  # fmt: skip

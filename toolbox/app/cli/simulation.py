@@ -297,7 +297,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dt", type=_positive("--dt"), metavar="S", help="override the step (s)")
     p.add_argument("--save-every", type=_whole("--save-every"), default=defaults.save_every,
                    metavar="N", help="keep every N-th sample (default 1); for long horizons: the "
-                   "compiled rollout never holds the others")  # fmt: skip
+                   "compiled rollout never holds the others. Then TV(u) is a lower bound and the "
+                   "largest step and the spectrum are not measured")  # fmt: skip
     p.add_argument("--integrator", default=defaults.method, choices=list(INTEGRATORS),
                    help="rk4 (fixed step, default) or a variable-step SUNDIALS solver")  # fmt: skip
     p.add_argument("--rtol", type=_positive("--rtol"), default=defaults.rtol,

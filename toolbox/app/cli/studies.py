@@ -85,8 +85,15 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     print(f"  diverged: {out['metrics']['diverged_fraction']:.1%}")
     for m, st in out["metrics"].items():
         if isinstance(st, dict) and st:
+            # Over fewer samples than drawn (a window some samples lack, a diverged run): said.
+            some = "" if st.get("n", result.samples) == result.samples else (
+                f"  (of {st['n']} of the {result.samples} samples)")  # fmt: skip
             print(f"  {m:32s} mean {st['mean']:.3g} {_ci(st['mean_ci'])}  median {st['p50']:.3g} "
-                  f"{_ci(st['p50_ci'])}  p95 {st['p95']:.3g} {_ci(st['p95_ci'])}  max {st['max']:.3g}")  # fmt: skip
+                  f"{_ci(st['p50_ci'])}  p95 {st['p95']:.3g} {_ci(st['p95_ci'])}  max {st['max']:.3g}"
+                  f"{some}")  # fmt: skip
+        elif isinstance(st, dict):
+            print(f"  {m:32s} not measured: no sample gave a finite value (a window none has, "
+                  "or every run diverged before it)")  # fmt: skip
     print(
         "  [low, high]: 95 % intervals (mean: bootstrap, seeded with --seed; quantiles: exact "
         "order statistics; '-': too few samples)"
