@@ -9,7 +9,12 @@ from fivebar_smc.analysis.chatter import chattering
 from fivebar_smc.analysis.intervals import IntervalError, compare_means, describe
 from fivebar_smc.analysis.signals import SignalError
 from fivebar_smc.analysis.summary import summarize
-from fivebar_smc.analysis.tracking import TRACKING_TUBE_RAD, tracking_errors, tracking_lost_at
+from fivebar_smc.analysis.tracking import (
+    TRACKING_TUBE_RAD,
+    WINDOWS,
+    tracking_errors,
+    tracking_lost_at,
+)
 
 from ..studies.sweep import paired_figures
 from . import figures as figs
@@ -27,12 +32,12 @@ def fmt(x, unit: str = "") -> str:
     return f"{x:.3g}{unit}"
 
 
-def window_max(r, key: str, window: str, windows: dict | None = None) -> float | None:
+def window_max(r, key: str, window: str, windows: dict = WINDOWS) -> float | None:
     """The largest joint error (``key="joint"``, rad) or end-effector error (``"ee"``, m) of
     run ``r`` in a window of :func:`~fivebar_smc.analysis.tracking.tracking_errors` (of
     ``windows``; default the report's own, :data:`~fivebar_smc.analysis.tracking.WINDOWS`);
     None where it cannot be measured."""
-    w = tracking_errors(r, **({} if windows is None else {"windows": windows}))[window]
+    w = tracking_errors(r, windows=windows)[window]
     v = max(w.max_joint_error_rad) if key == "joint" else w.max_ee_error_m
     return None if v is None or not np.isfinite(v) else float(v)
 

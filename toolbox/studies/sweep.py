@@ -44,7 +44,12 @@ from fivebar_smc.analysis.chatter import (
     welch,
 )
 from fivebar_smc.analysis.intervals import describe, mean_interval, samples_for_width
-from fivebar_smc.analysis.signals import MIN_SPECTRUM_SAMPLES, nyquist_hz, sampling_rate_hz
+from fivebar_smc.analysis.signals import (
+    MIN_SPECTRUM_SAMPLES,
+    nyquist_hz,
+    sampling_rate_hz,
+    window_mask,
+)
 from fivebar_smc.analysis.tracking import tracking_errors, tracking_windows
 
 from ..codegen.lanes import LaneReduction, LaneRollout
@@ -233,10 +238,10 @@ def sweep_spans(sc: Scenario, t: np.ndarray) -> np.ndarray:
     windows = scenario_windows(sc)
     out = np.zeros((2, 2), dtype=np.int64)
     for k, name in enumerate(("steady", "disturbed")):
-        if name in windows:
-            a, b = windows[name]  # [a, b): contiguous samples of the increasing t
-            out[k] = (np.searchsorted(t, a, "left"),
-                      len(t) if b is None else np.searchsorted(t, b, "left"))  # fmt: skip
+        # The mask itself, whose samples of the increasing t are contiguous: [first, last + 1).
+        inside = np.flatnonzero(window_mask(t, windows[name])) if name in windows else ()
+        if len(inside):
+            out[k] = (inside[0], inside[-1] + 1)
     return out
 
 

@@ -27,9 +27,12 @@ def _cmd_report(args: argparse.Namespace) -> int:
     else:
         what = "wrote" if result["written"] else "unchanged (not rewritten):"
         changed, n = result["figures_changed"], len(result["figures"])
-        figures = (f"{n} figures unchanged" if not changed else f"{len(changed)} of {n} figures "
-                   f"new or changed ({', '.join(changed)})" if len(changed) < n else
-                   f"{n} figures written")  # fmt: skip
+        if not changed:
+            figures = f"{n} figures unchanged"
+        elif len(changed) < n:
+            figures = f"{len(changed)} of {n} figures new or changed ({', '.join(changed)})"
+        else:
+            figures = f"{n} figures written"
         print(f"{what} {result['path']}; {figures}; in {result['seconds']:.1f} s")
         print(f"  MuJoCo comparison: {result['mujoco_recomputed']} run(s) recomputed, the others "
               "read from the cache")  # fmt: skip

@@ -249,7 +249,8 @@ def build_report(
         return render(ex, findings, names, stamp(seconds, f"{ex.run_count()} runs")), seconds
 
     path, written, seconds, changed = publish_report(out, draw, finish)
-    return {"path": str(path), "written": written, "seconds": seconds, "figures": sorted(names.values()), "figures_changed": changed,
+    return {"path": str(path), "written": written, "seconds": seconds, "figures": sorted(names.values()),
+            "figures_changed": changed,
             "claims": [c.__dict__ for c in findings.claims], "tuning_recomputed": ex.fair.recomputed,
             "beyond_recomputed": ex.beyond.recomputed,
             "beyond_sweeps_recomputed": ex.beyond_studies.sweeps_recomputed,
