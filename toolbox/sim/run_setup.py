@@ -17,7 +17,7 @@ import casadi as ca
 import numpy as np
 
 from ..controllers.model import ControlModel
-from ..dynamics.mechanism import Mechanism
+from ..dynamics.mechanism import FIVE_BAR, Mechanism
 from ..errors import ComputationError, InputError, TrajectoryError
 from ..storage.memo import by_identity, memo
 from ..storage.records import joint_values
@@ -227,13 +227,39 @@ def check_path(setup: RunSetup, trajectory: JointTrajectory, duration: float, dt
     except TrajectoryError as exc:
         if setup.scenario.trajectory is not None or setup.path != Trajectory():
             raise
-        c = setup.path
         raise TrajectoryError(
-            f"{exc}; scenario {setup.scenario.name!r} gives no [trajectory], so this is the "
-            f"default path, the paper's circle of radius {c.radius_m:g} m about "
-            f"({c.centre_m[0]:g}, {c.centre_m[1]:g}) m: give a [trajectory] for mechanism "
+            f"{exc}; scenario {setup.scenario.name!r} gives no [trajectory], so this is "
+            f"{_default_path_words(setup)}: give a [trajectory] for mechanism "
             f"{setup.mechanism.name!r}"
         ) from None
+
+
+def default_path_note(sc: Scenario) -> str | None:
+    """Which default path a run of ``sc`` follows, in words, where ``sc`` gives no
+    ``[trajectory]`` and its mechanism is not the five-bar the default circle was made for;
+    else None. A run that succeeds says nothing else of whose path it tracked.
+
+    Raises
+    ------
+    InputError
+        As :func:`run_setup`.
+    """
+    if sc.trajectory is not None or scenario_mechanism(sc).name == FIVE_BAR:
+        return None
+    return f"{_default_path_words(run_setup(sc))} (scenario {sc.name!r} gives no [trajectory])"
+
+
+def _default_path_words(setup: RunSetup) -> str:
+    path = setup.path
+    if path == Trajectory():
+        return (f"the default path, the paper's circle of radius {path.radius_m:g} m about "
+                f"({path.centre_m[0]:g}, {path.centre_m[1]:g}) m")  # fmt: skip
+    offset = ", ".join(f"{v:.3g}" for v in path.offset_rad)
+    amplitude, frequency = path.amplitude_rad[0], path.frequency_hz[0]
+    return (
+        f"the default joint path, every joint {amplitude:g} rad either side of "
+        f"[{offset}] rad (the description's example configuration) at {frequency:g} Hz"
+    )
 
 
 def default_joint_path(mechanism: Mechanism) -> Trajectory:

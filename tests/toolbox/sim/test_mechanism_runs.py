@@ -198,6 +198,39 @@ def test_a_task_space_path_on_a_one_dof_mechanism_is_refused_and_the_default_is_
     assert max(json.loads(out)["tracking"]["steady"]["max_joint_error_rad"]) < 0.05
 
 
+def test_a_run_on_the_default_path_of_another_mechanism_names_that_path(capsys, tmp_path):
+    # A run that succeeds on a path the user never gave says whose path it tracked: the
+    # paper's circle on an arm with inverse kinematics, a joint swing on the 1-DOF four-bar.
+    _scenario(tmp_path, "two-link-arm")  # with a [trajectory] of its own
+    lines = {}
+    for argv in (["--mechanism", "two-link-arm"], ["--mechanism", "four-bar"], [],
+                 ["--scenario", str(tmp_path / "two-link-arm.toml")]):  # fmt: skip
+        code, out, err = run(capsys, "simulate", "--controller", "ifotsmc", "--duration", "0.5",
+                             *argv)  # fmt: skip
+        assert code == 0, err
+        lines[" ".join(argv)] = [ln for ln in out.splitlines() if ln.startswith("  path")]
+    assert lines["--mechanism two-link-arm"] == [
+        "  path      the default path, the paper's circle of radius 0.03 m about (0.066, 0.17) m "
+        "(scenario 'paper' gives no [trajectory])"]  # fmt: skip
+    (swing,) = lines["--mechanism four-bar"]
+    assert re.fullmatch(r"  path      the default joint path, every joint 0.3 rad either side of "
+                        r"\[[-0-9.e]+\] rad \(the description's example configuration\) at "
+                        r"0.25 Hz \(scenario 'paper' gives no \[trajectory\]\)", swing)  # fmt: skip
+    assert lines[""] == []  # the five-bar, for which the circle was made
+    # A sweep and a tuning say it as a run does.
+    arm = tmp_path / "arm.toml"
+    arm.write_text('base = "nominal"\nmechanism = "two-link-arm"\nduration_s = 1.5\n')
+    for argv in (["sweep", "--samples", "2"], ["tune", "--budget", "11", "--population", "2"]):
+        code, out, err = run(capsys, *argv, "--controller", "ctc", "--scenario", str(arm))
+        assert code == 0, err
+        assert out.splitlines()[-1] == lines["--mechanism two-link-arm"][0].replace(
+            "'paper'", "'arm'"), argv  # fmt: skip
+    assert [k for k, v in lines.items() if v] == [
+        "--mechanism two-link-arm",
+        "--mechanism four-bar",
+    ]
+
+
 @pytest.fixture
 def plugins(tmp_path, monkeypatch):
     (tmp_path / "my_laws.py").write_text(PLUGIN.replace("SIGNAL", '"s"'))

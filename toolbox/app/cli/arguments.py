@@ -1,5 +1,5 @@
 """What every command family shares: the parser, the argparse types, the options several
-commands take, and the controller those options name."""
+commands take, the controller those options name, and the line naming a default path."""
 
 from __future__ import annotations
 
@@ -172,3 +172,14 @@ def add_controller_option(p: argparse.ArgumentParser, what: str, *, required: bo
     p.add_argument("--controller", required=required, metavar="NAME|package.module:Class",
                    help=f"{what}: {', '.join(CONTROLLERS)}, or a user's controller "
                         "(docs/controllers.md)")  # fmt: skip
+
+
+def print_path_note(scenario) -> None:
+    """The line naming the default path a run or a study followed, where ``scenario`` gives
+    none of its own for a mechanism other than the five-bar
+    (:func:`~fivebar_smc.toolbox.sim.run_setup.default_path_note`); nothing otherwise."""
+    from ...sim.run_setup import default_path_note
+
+    note = default_path_note(scenario)
+    if note:
+        print(f"  path      {note}")

@@ -20,6 +20,7 @@ from .arguments import (
     _positive,
     _whole,
     add_controller_option,
+    print_path_note,
 )
 
 #: Each command's line in ``fivebar-smc --help`` (listed there without building its options).
@@ -143,9 +144,13 @@ def _print_run(result, summary: dict, out: str | None, command_s: float) -> None
     """The summary in words: tracking per window, actuator usage, the files written; the
     loop's wall time and the command's (``command_s``, s: setting up, the path's checks, the
     metrics and the files too, of which a long horizon's path can make the most)."""
+    from ...dynamics.mechanism import FIVE_BAR
+
     label = result.controller + (f" ({result.surface})" if result.surface else "")
+    mechanism = result.provenance.get("mechanism", {}).get("name", FIVE_BAR)
+    on = result.scenario + ("" if mechanism == FIVE_BAR else f", mechanism {mechanism!r}")
     print(
-        f"{label} on {result.scenario}: {summary['simulated_s']:.4g} s simulated in "
+        f"{label} on {on}: {summary['simulated_s']:.4g} s simulated in "
         f"{result.wall_s:.3f} s wall (the loop; {command_s:.2f} s the command's work, its "
         "imports aside)"
     )
@@ -242,6 +247,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         print(json.dumps(summary))
         return 0
     _print_run(result, summary, args.out, time.perf_counter() - start)
+    print_path_note(scenario)
     if summary["diverged"]:
         print(
             f"fivebar-smc simulate: error: diverged at t = {summary['diverged_at_s']:.4g} s: "

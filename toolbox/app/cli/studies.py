@@ -8,7 +8,14 @@ import json
 import sys
 from pathlib import Path
 
-from .arguments import _add_json, _controller_of, _positive, _whole, add_controller_option
+from .arguments import (
+    _add_json,
+    _controller_of,
+    _positive,
+    _whole,
+    add_controller_option,
+    print_path_note,
+)
 
 #: Each command's line in ``fivebar-smc --help`` (listed there without building its options).
 HELP = {
@@ -107,6 +114,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                                    if d else f"not computed: {c['why']}"))  # fmt: skip
     if args.out:
         print(f"  wrote {args.out}/samples.csv, summary.json, histograms.png")
+    print_path_note(scenario)
     return 0
 
 
@@ -229,6 +237,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         print(json.dumps(out))
         return 0
     _print_tuning(args, controller, result, settings, space)
+    print_path_note(scenario)
     return 0
 
 
