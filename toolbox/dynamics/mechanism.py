@@ -277,6 +277,19 @@ class Mechanism:
         """
         out = np.array(values, dtype=float)
         out[list(self.com_index)] *= com_scale
+        self.warn_unscaled_com(com_scale)
+        return out
+
+    def warn_unscaled_com(self, com_scale: float) -> None:
+        """Warn where ``com_scale`` (not 1) cannot reach a link's centre of mass
+        (:attr:`unscaled_com`); :meth:`estimated` does, and so does a run whose stored plan
+        builds no model.
+
+        Warns
+        -----
+        ModelWarning
+            As :meth:`estimated`.
+        """
         if com_scale != 1.0 and self.unscaled_com:
             (key, com), others = self.unscaled_com[0], len(self.unscaled_com) - 1
             more = f" (and {others} other link{'s' * (others > 1)})" if others else ""
@@ -286,9 +299,8 @@ class Mechanism:
                 'controllers\' model is exact there; to scale it, give it one (com = "c1", '
                 "with c1 in [parameters])",
                 ModelWarning,
-                stacklevel=2,
+                stacklevel=3,
             )
-        return out
 
     def unit(self, parameter: str) -> str:
         """The SI unit of a parameter, from where the description uses it: the unit of a link

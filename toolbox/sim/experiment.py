@@ -123,6 +123,8 @@ def run_experiment(
         # The plan knows what its rollout keeps; the law is not asked again (its gains as
         # given, one for every joint, are the build's business).
         check_memory(planned.kept_rows, sc.steps, integration.save_every)
+        # What building the model would have warned of (its build is skipped here).
+        scenario_mechanism(sc).warn_unscaled_com(sc.estimate_com_scale)
         return run_prepared(planned, on_divergence)
     return _built_run(ctrl, sc, integration, plant, functions, on_divergence, key)
 

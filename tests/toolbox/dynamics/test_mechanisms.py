@@ -221,6 +221,31 @@ def test_a_centre_of_mass_without_a_parameter_of_its_own_is_said_to_stay_unscale
         mine.estimated(mine.defaults, 1.0)
 
 
+def test_a_run_read_from_its_stored_plan_warns_of_an_unscaled_centre_of_mass(tmp_path):
+    # The second run of the same inputs builds no model (its plan is stored): it warns alike.
+    from fivebar_smc.toolbox.controllers import make_controller
+    from fivebar_smc.toolbox.errors import ModelWarning
+    from fivebar_smc.toolbox.sim.experiment import run_experiment
+    from fivebar_smc.toolbox.sim.integration import Integration
+    from fivebar_smc.toolbox.sim.run_plan import plan_key, stored_run
+    from fivebar_smc.toolbox.sim.scenario import scenario_from_toml
+
+    text = description_text("two-link-arm")[0]
+    (tmp_path / "mine.toml").write_text(
+        text.replace('com = "r1"', 'com = "l1/2"').replace('r1 = "l1 / 2"\n', ""))  # fmt: skip
+    (tmp_path / "run.toml").write_text('base = "nominal"\nmechanism = "mine.toml"\n'
+                                       "duration_s = 0.2\n[trajectory]\nkind = \"joint\"\n"
+                                       "offset_rad = [0.3, 1.0]\namplitude_rad = [0.1]\n"
+                                       "frequency_hz = [0.5]\n")  # fmt: skip
+    sc = scenario_from_toml(tmp_path / "run.toml")
+    with pytest.warns(ModelWarning, match=r"'l1/2' names no parameter of its own"):
+        first = run_experiment("ctc", sc)  # builds the model and stores the run's plan
+    assert stored_run(plan_key(make_controller("ctc"), sc, Integration(dt=sc.dt_s), "model"))
+    with pytest.warns(ModelWarning, match=r"'l1/2' names no parameter of its own"):
+        again = run_experiment("ctc", sc)  # read from that plan
+    assert np.array_equal(first.theta, again.theta)
+
+
 def test_a_parameter_s_unit_comes_from_where_it_stands_alone():
     from fivebar_smc.toolbox.dynamics.mechanism import mechanism_from_text
 
