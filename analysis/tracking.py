@@ -3,7 +3,9 @@
 Windows: transient [0, 1) s, steady [1, 3) s, disturbed [3, end] s. Each gives
 the max and RMS of |e| per joint (rad) and of |P - P_d| (m). A window without samples
 (a run that ended before it, e.g. one that diverged) is not measured: NaN in
-:class:`WindowErrors`, None in its :meth:`~WindowErrors.as_dict`.
+:class:`WindowErrors`, None in its :meth:`~WindowErrors.as_dict`. A window a gap in ``t``
+falls in (rows missing from a robot's log) says where: its figures are of the samples
+recorded, and its max may have been passed in the gap.
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ from .signals import (
     as_samples,
     check_window,
     finite_figures,
+    gap_steps,
+    gap_text,
     get_time_and,
     window_text,
 )
@@ -94,6 +98,9 @@ class WindowErrors:
         Root mean square of ``|P - P_d|`` (m); NaN without end-effector errors.
     samples : int
         Number of samples in the window.
+    gaps : str or None
+        Where gaps in ``t`` fall in the window (:func:`~.signals.gap_text`), or None: the
+        figures are then of the recorded samples alone (the RMS weighs each sample alike).
     """
 
     max_joint_error_rad: list[float]
@@ -101,6 +108,7 @@ class WindowErrors:
     max_ee_error_m: float
     rms_ee_error_m: float
     samples: int
+    gaps: str | None = None
 
     def as_dict(self) -> dict:
         """JSON-ready, with NaN as None."""
@@ -114,13 +122,19 @@ class WindowErrors:
 
 
 def _window(
-    t: np.ndarray, e: np.ndarray, ee: np.ndarray | None, start: float, end: float | None
-) -> WindowErrors:
+    t: np.ndarray, e: np.ndarray, ee: np.ndarray | None, start: float, end: float | None,
+    gaps: np.ndarray,
+) -> WindowErrors:  # fmt: skip
     mask = (t >= start) & ((t < end) if end is not None else np.ones_like(t, bool))
     n = e.shape[1]
     if not mask.any():
         nan = [float("nan")] * n
         return WindowErrors(nan, nan, float("nan"), float("nan"), 0)
+    # A gap t[k] -> t[k + 1] falls in the window where a sample it misses would: the first
+    # at t[k] + h, the last at t[k + 1] - h, to half a median step h.
+    h = float(np.median(np.diff(t))) if len(gaps) else 0.0
+    late_enough = t[gaps + 1] > start + h / 2
+    inside = gaps[late_enough & ((t[gaps] < end - 1.5 * h) if end is not None else True)]
     ew = np.abs(e[mask])
     eew = np.linalg.norm(ee[mask], axis=1) if ee is not None else np.full(mask.sum(), np.nan)
     with np.errstate(over="ignore"):
@@ -130,6 +144,7 @@ def _window(
             max_ee_error_m=float(eew.max()),
             rms_ee_error_m=float(np.sqrt(np.mean(eew**2))),
             samples=int(mask.sum()),
+            gaps=gap_text(t, inside) if len(inside) else None,
         )
     finite_figures("e", e, w.max_joint_error_rad, w.rms_joint_error_rad)
     if ee is not None:
@@ -186,7 +201,8 @@ def tracking_errors(
         if span is None:
             raise SignalError(f"windows[{name!r}]=None: allowed a pair (start, end) in s",
                               parameter=f"windows[{name!r}]")  # fmt: skip
-    out = {name: _window(t, e, ee, a, b) for name, (a, b) in spans.items()}
+    gaps = gap_steps(t)
+    out = {name: _window(t, e, ee, a, b, gaps) for name, (a, b) in spans.items()}
     if not any(w.samples for w in out.values()):
         where = ", ".join(f"{n} {window_text(a, b)}" for n, (a, b) in spans.items())
         raise SignalError(

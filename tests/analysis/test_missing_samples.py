@@ -27,6 +27,7 @@ from fivebar_smc.analysis.chatter import (
 from fivebar_smc.analysis.saved import SavedResultError, load_saved
 from fivebar_smc.analysis.signals import SignalError, resample_even, time_notes
 from fivebar_smc.analysis.summary import run_summary, summarize
+from fivebar_smc.analysis.tracking import tracking_errors
 
 
 def _csv(path, t, u, s=None, meta: dict | None = None):
@@ -193,6 +194,34 @@ def test_analyze_says_where_a_csv_s_gap_is(tmp_path, capsys):
     assert "N m (a lower bound: the largest recorded step; the jump across the gap left out)" in out
     code, out, _ = run(capsys, "analyze", str(tmp_path / "gap.csv"), "--json")
     assert json.loads(out)["log_notes"][0].startswith("t: 1 gap(s) in the rows")
+
+
+def test_a_tracking_window_a_gap_falls_in_says_where(tmp_path, capsys):
+    # 1.0 ... 1.495 s missing: in the steady window [1, 3) alone, straddling its start.
+    full = np.arange(1200) * 0.005
+    t = full[(full < 1.0 - 1e-9) | (full > 1.5 - 1e-9)]
+    e = np.column_stack([np.where(np.abs(t - 2.0) < 0.1, 0.3, 0.01), 0.02 + 0 * t])
+    w = tracking_errors(t=t, e=e)
+    where = "after t = 0.995 s (505 ms, 100 missing)"
+    assert (w["transient"].gaps, w["steady"].gaps, w["disturbed"].gaps) == (None, where, None)
+    assert w["steady"].max_joint_error_rad == [0.3, 0.02]  # of the recorded samples
+    assert tracking_errors(t=full, e=np.ones((len(full), 2)))["steady"].gaps is None
+    # A gap inside the window's span and one between two windows' samples alike.
+    inner = np.delete(full, np.arange(900, 950))  # 4.5 ... 4.745 s, the disturbed window
+    assert [k for k, v in tracking_errors(t=inner, e=np.ones((len(inner), 2))).items()
+            if v.gaps] == ["disturbed"]  # fmt: skip
+    path = tmp_path / "gap.csv"
+    rows = np.column_stack([t, _robot(t), np.exp(-np.column_stack([t, 2 * t])), e])
+    path.write_text("t,u1,u2,s1,s2,e1,e2\n"
+                    + "\n".join(",".join(f"{x:.17g}" for x in r) for r in rows) + "\n")  # fmt: skip
+    code, out, err = run(capsys, "analyze", str(path))
+    assert code == 0, err
+    steady = next(ln for ln in out.splitlines() if ln.startswith("  tracking steady"))
+    assert steady.endswith(f" (of the recorded samples: gap {where})")
+    assert "recorded samples" not in next(
+        ln for ln in out.splitlines() if ln.startswith("  tracking transient"))  # fmt: skip
+    code, out, _ = run(capsys, "analyze", str(path), "--json")
+    assert json.loads(out)["tracking"]["steady"]["gaps"] == where
 
 
 def test_time_notes_leave_bad_stamps_to_the_metrics_and_jitter_apart_from_gaps():

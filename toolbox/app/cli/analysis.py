@@ -191,7 +191,10 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
         path = (
             "" if ee_units is None else f", max |P - Pd| = {_show(tw['max_ee_error_m'], ee_units)}"
         )
-        print(f"  tracking {name:9s} max |e| = {_show(tw['max_joint_error_rad'], 'rad')}{path}")
+        gaps = "" if tw.get("gaps") is None else f" (of the recorded samples: gap {tw['gaps']})"
+        print(
+            f"  tracking {name:9s} max |e| = {_show(tw['max_joint_error_rad'], 'rad')}{path}{gaps}"
+        )
     print("\n".join(_chattering_lines(ch)))
     line = f"  reaching time = {_reaching(metrics['reaching_time_s'], metrics['reaching_status'])}"
     if "rereaching_time_s" in metrics:
