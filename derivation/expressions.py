@@ -145,8 +145,20 @@ def parse_expression(
     builder = _Builder(text, symbols, rational)
     expr, _ = builder.build(tree.body, 1)
     if expr.has(sp.zoo, sp.oo, -sp.oo, sp.nan):
-        raise ExpressionError(f"evaluates to {expr}, not a finite value")
+        raise ExpressionError(
+            f"{_not_finite(expr)} (sympy reads it as {expr}): needs a finite value"
+        )
     return expr
+
+
+def _not_finite(expr: sp.Expr) -> str:
+    """What is wrong with an expression that holds sympy's infinities or NaN, in words
+    (``zoo``, its complex infinity, is what a division by zero gives)."""
+    if expr.has(sp.zoo):
+        return "divides by zero"
+    if expr.has(sp.nan):
+        return "is undefined (such as 0/0 or 0 * infinity)"
+    return "is infinite"
 
 
 def as_expression(value: object) -> sp.Expr:

@@ -131,6 +131,16 @@ def test_costly_or_unbounded_expressions_are_refused_at_once(text):
     assert time.perf_counter() - start < 1.0, text
 
 
+@pytest.mark.parametrize(("text", "said"), [
+    ("m1 / (l1 - l1)", "divides by zero (sympy reads it as zoo)"),
+    ("(l1 - l1) / (l1 - l1)", "is undefined (such as 0/0 or 0 * infinity) (sympy reads it as nan)"),
+])  # fmt: skip
+def test_a_value_that_is_not_finite_is_said_in_words(text, said):
+    with pytest.raises(ExpressionError) as caught:
+        parse_expression(text, SYMBOLS)
+    assert str(caught.value) == f"{said}: needs a finite value"
+
+
 def test_the_bounds_are_what_the_docs_say():
     assert (MAX_LENGTH, MAX_DEPTH, MAX_EXPONENT) == (500, 32, 16)
     assert parse_expression("l1**16", SYMBOLS) == SYMBOLS["l1"] ** 16
