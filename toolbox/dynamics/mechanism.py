@@ -119,6 +119,13 @@ FIVE_BAR_CLOSED_FORM = Implementation("five_bar_closed_form", serial_margin=True
 IMPLEMENTATIONS: dict[str, Implementation] = {f"built-in {FIVE_BAR}": FIVE_BAR_CLOSED_FORM}
 
 
+def is_papers_mechanism(source: str) -> bool:
+    """Whether the description of ``source`` (a :attr:`Mechanism.source`) is the paper's
+    five-bar, the built-in one: what the default circle and the report were made for (a
+    user's file named ``five-bar`` is not)."""
+    return IMPLEMENTATIONS.get(source) is FIVE_BAR_CLOSED_FORM
+
+
 @dataclass(frozen=True)
 class Mechanism:
     """A mechanism read from its description, with its parameters' defaults and roles.

@@ -17,7 +17,7 @@ import casadi as ca
 import numpy as np
 
 from ..controllers.model import ControlModel
-from ..dynamics.mechanism import FIVE_BAR, Mechanism
+from ..dynamics.mechanism import Mechanism, is_papers_mechanism
 from ..errors import ComputationError, InputError, TrajectoryError
 from ..storage.memo import by_identity, memo
 from ..storage.records import joint_values
@@ -244,7 +244,7 @@ def default_path_note(sc: Scenario) -> str | None:
     InputError
         As :func:`run_setup`.
     """
-    if sc.trajectory is not None or scenario_mechanism(sc).name == FIVE_BAR:
+    if sc.trajectory is not None or is_papers_mechanism(scenario_mechanism(sc).source):
         return None
     return f"{_default_path_words(run_setup(sc))} (scenario {sc.name!r} gives no [trajectory])"
 

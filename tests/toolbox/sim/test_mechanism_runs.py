@@ -217,6 +217,14 @@ def test_a_run_on_the_default_path_of_another_mechanism_names_that_path(capsys, 
                         r"\[[-0-9.e]+\] rad \(the description's example configuration\) at "
                         r"0.25 Hz \(scenario 'paper' gives no \[trajectory\]\)", swing)  # fmt: skip
     assert lines[""] == []  # the five-bar, for which the circle was made
+    # A user's copy named five-bar is not the paper's: its first line and path line say so.
+    (tmp_path / "copy.toml").write_text(description_text("five-bar")[0])
+    code, out, err = run(capsys, "simulate", "--controller", "ctc", "--duration", "0.5",
+                         "--mechanism", str(tmp_path / "copy.toml"))  # fmt: skip
+    assert code == 0, err
+    first, *_, last = out.splitlines()
+    assert first.startswith(f"ctc on paper, mechanism 'five-bar' ({tmp_path / 'copy.toml'}): ")
+    assert last.startswith("  path      the default path, the paper's circle")
     # A sweep and a tuning say it as a run does.
     arm = tmp_path / "arm.toml"
     arm.write_text('base = "nominal"\nmechanism = "two-link-arm"\nduration_s = 1.5\n')

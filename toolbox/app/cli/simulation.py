@@ -144,11 +144,13 @@ def _print_run(result, summary: dict, out: str | None, command_s: float) -> None
     """The summary in words: tracking per window, actuator usage, the files written; the
     loop's wall time and the command's (``command_s``, s: setting up, the path's checks, the
     metrics and the files too, of which a long horizon's path can make the most)."""
-    from ...dynamics.mechanism import FIVE_BAR
+    from ...dynamics.mechanism import FIVE_BAR, is_papers_mechanism
 
     label = result.controller + (f" ({result.surface})" if result.surface else "")
-    mechanism = result.provenance.get("mechanism", {}).get("name", FIVE_BAR)
-    on = result.scenario + ("" if mechanism == FIVE_BAR else f", mechanism {mechanism!r}")
+    recorded = result.provenance.get("mechanism") or {"source": f"built-in {FIVE_BAR}"}
+    source = recorded["source"]
+    on = result.scenario + ("" if is_papers_mechanism(source) else
+                            f", mechanism {recorded['name']!r} ({source})")  # fmt: skip
     print(
         f"{label} on {on}: {summary['simulated_s']:.4g} s simulated in "
         f"{result.wall_s:.3f} s wall (the loop; {command_s:.2f} s the command's work, its "
