@@ -148,9 +148,10 @@ def _print_run(result, summary: dict, out: str | None, command_s: float) -> None
 
     label = result.controller + (f" ({result.surface})" if result.surface else "")
     recorded = result.provenance.get("mechanism") or {"source": f"built-in {FIVE_BAR}"}
-    source = recorded["source"]
+    source = recorded["source"]  # "built-in NAME" or the description's file
+    where = "" if source == f"built-in {recorded['name']}" else f" ({source})"
     on = result.scenario + ("" if is_papers_mechanism(source) else
-                            f", mechanism {recorded['name']!r} ({source})")  # fmt: skip
+                            f", mechanism {recorded['name']!r}{where}")  # fmt: skip
     print(
         f"{label} on {on}: {summary['simulated_s']:.4g} s simulated in "
         f"{result.wall_s:.3f} s wall (the loop; {command_s:.2f} s the command's work, its "
