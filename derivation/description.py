@@ -51,7 +51,7 @@ import sympy as sp
 
 from .description_files import DescriptionError, check_link
 from .description_files import description_error as _fail
-from .expressions import RESERVED, ExpressionError, parse_expression
+from .expressions import RESERVED, ExpressionError, not_finite, parse_expression
 from .linkage import Chain, Link, PlanarLinkage
 
 #: The keys of each table of a description, and which are required.
@@ -184,6 +184,11 @@ class _Values:
             raise _fail(key, exc.within(value)) from None
         for s in expr.free_symbols:
             self.used.setdefault(s.name, set()).add(role)
+        at = expr.subs({self.symbols[n]: v for n, v in self.defaults.items()})
+        problem = not_finite(at)
+        if problem:  # a value no run could take: refused now, not as a NaN in a run
+            raise _fail(key, f"{value!r} {problem} at the defaults (sympy: {at}): needs a "
+                        "finite real value")  # fmt: skip
         return expr
 
     def default(self, expr: sp.Expr) -> float:
@@ -253,8 +258,9 @@ def _default(key: str, value: object, earlier: dict[str, float]) -> float:
             key, exc.within(value) + (hint if exc.why.startswith("names ") else "")
         ) from None
     number = expr.subs({names[n]: v for n, v in earlier.items()})
-    if not number.is_real or not math.isfinite(float(number)):
-        raise _fail(key, f"{value!r} = {number}: needs a finite real number")
+    problem = not_finite(number) or (None if number.is_real else "is not a real number")
+    if problem:
+        raise _fail(key, f"{value!r} {problem} (sympy: {number}): needs a finite real number")
     return float(number)
 
 

@@ -11,6 +11,7 @@ whose description is already cached reads and checks it without importing sympy.
 from __future__ import annotations
 
 import functools
+import math
 import os
 import stat
 from pathlib import Path
@@ -48,6 +49,11 @@ def check_link(key: str, at: dict[str, float], shown: dict, where: str) -> None:
     DescriptionError
         Naming the field.
     """
+    for k in ("length", "com", "mass", "inertia"):
+        if not math.isfinite(at[k]):  # a division by zero, an overflow, at these values
+            raise description_error(
+                f"{key}.{k}", f"{_valued(shown[k], at[k])} {where}: needs a finite value"
+            )
     for k in ("length", "mass", "inertia"):
         if not at[k] > 0:
             raise description_error(

@@ -144,21 +144,28 @@ def parse_expression(
         raise ExpressionError(f"{nodes} parts: at most {MAX_NODES} are allowed")
     builder = _Builder(text, symbols, rational)
     expr, _ = builder.build(tree.body, 1)
-    if expr.has(sp.zoo, sp.oo, -sp.oo, sp.nan):
-        raise ExpressionError(
-            f"{_not_finite(expr)} (sympy reads it as {expr}): needs a finite value"
-        )
+    problem = not_finite(expr)
+    if problem:
+        raise ExpressionError(f"{problem} (sympy reads it as {expr}): needs a finite value")
     return expr
 
 
-def _not_finite(expr: sp.Expr) -> str:
-    """What is wrong with an expression that holds sympy's infinities or NaN, in words
-    (``zoo``, its complex infinity, is what a division by zero gives)."""
+def not_finite(expr: sp.Expr) -> str | None:
+    """What keeps ``expr`` from being finite, in words, or None: it holds sympy's infinities
+    or NaN (``zoo``, its complex infinity, is what a division by zero gives), or, a number,
+    it is not real or overflows a double."""
     if expr.has(sp.zoo):
         return "divides by zero"
     if expr.has(sp.nan):
         return "is undefined (such as 0/0 or 0 * infinity)"
-    return "is infinite"
+    if expr.has(sp.oo, -sp.oo):
+        return "is infinite"
+    if expr.is_number:
+        if expr.is_real is False:
+            return "is not a real number"
+        if not math.isfinite(float(expr)):
+            return "overflows the floating-point range"
+    return None
 
 
 def as_expression(value: object) -> sp.Expr:

@@ -95,6 +95,31 @@ def test_a_bad_key_is_refused_naming_it(old, new, message):
         parse_description(text, "four-bar.toml")
 
 
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ('inertia = "I_BC"', 'inertia = "1/(m_BC - 0.5)"',
+         r"links\[1\]\.inertia: '1/\(m_BC - 0.5\)' divides by zero at the defaults"),
+        ('mass = "m_BC"', 'mass = "sqrt(d - 1)"',
+         r"links\[1\]\.mass: 'sqrt\(d - 1\)' is not a real number at the defaults"),
+        ('mass = "m_BC"', 'mass = "m_BC * exp(800 * d / 0.4)"',
+         r"links\[1\]\.mass: .* overflows the floating-point range at the defaults"),
+        ('base_m = ["d", 0.0]', 'base_m = ["1/(d - 0.4)", 0.0]',
+         r"chains\[1\]\.base_m\[0\]: '1/\(d - 0.4\)' divides by zero at the defaults"),
+        ('summary = "Crank', 'gravity_m_s2 = [0.0, "(d - 0.4) * log(d - 0.4)"]\nsummary = "Crank',
+         r"gravity_m_s2\[1\]: .* is undefined \(such as 0/0 or 0 \* infinity\) at the defaults"),
+        ('r_AB = "l_AB / 2"', 'r_AB = "l_AB / (d - 0.4)"',
+         r"parameters\.r_AB: 'l_AB / \(d - 0.4\)' divides by zero \(sympy: zoo\)"),
+    ],
+    ids=["inertia-by-zero", "mass-complex", "mass-overflow", "base-by-zero", "gravity-0/0",
+         "default-by-zero"],
+)  # fmt: skip
+def test_a_value_no_run_could_take_at_the_defaults_is_refused_in_words(old, new, message):
+    # Each was an internal error (float of sympy's zoo or of a complex) or an accepted inf.
+    with pytest.raises(DescriptionError, match=message):
+        parse_description(_edited(old, new), "four-bar.toml")
+
+
 def test_errors_name_the_source_and_unreadable_files(tmp_path):
     with pytest.raises(DescriptionError, match=r"^mine\.toml: not valid TOML"):
         parse_description("name = ", "mine.toml")

@@ -3,6 +3,7 @@ nothing runs, and nothing it is given costs more than a moment."""
 
 from __future__ import annotations
 
+import math
 import time
 
 import pytest
@@ -55,8 +56,11 @@ def test_what_the_grammar_accepts_is_what_sympy_reads(text, rational):
     except ExpressionError as exc:
         # Refused only for a constant part that is not a finite real number (1/(2 - 2),
         # sqrt(-1)), or a whole that is not finite: sympy's reading says the same.
-        if exc.part is None:
-            assert reference.has(sp.zoo, sp.nan, sp.oo, -sp.oo), (text, exc)
+        if exc.part is None:  # sympy's infinities or NaN, or a number beyond a double
+            beyond = reference.is_number and (
+                reference.is_real is False or not math.isfinite(float(sp.re(reference)))
+            )
+            assert reference.has(sp.zoo, sp.nan, sp.oo, -sp.oo) or beyond, (text, exc)  # fmt: skip
         else:
             bad = sp.sympify(exc.part, locals=SYMBOLS, rational=rational).evalf()
             assert not bad.free_symbols and not (bad.is_real and bad.is_finite), (text, exc)
