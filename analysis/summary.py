@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -11,8 +12,23 @@ from .actuation import actuator_usage
 from .chatter import CUTOFF_HZ, DETREND, chattering_of, samples_kept_every
 from .lyapunov import lyapunov_decay
 from .reaching import REACH_THRESHOLD, band_threshold, reaching_time
-from .signals import SignalError, check_window, get_time_and, number, select, window_mask
-from .tracking import TRACKING_TUBE_RAD, tracking_errors, tracking_lost_at, tracking_windows
+from .signals import (
+    SignalError,
+    check_window,
+    gap_steps,
+    gap_text,
+    get_time_and,
+    number,
+    select,
+    window_mask,
+)
+from .tracking import (
+    TRACKING_TUBE_RAD,
+    gaps_within,
+    tracking_errors,
+    tracking_lost_at,
+    tracking_windows,
+)
 
 
 def summarize(
@@ -87,17 +103,19 @@ def summarize(
         v_threshold = number(v_threshold, "v_threshold", low=0.0)
     window = check_window(window)
     start = 0.0 if window is None else window[0]
-    result = windowed(result, window)
+    # The whole record as well: a gap at the window's edge is seen from outside it alone.
+    whole = windowed(result, None)
+    result = whole if window is None else windowed(whole, window)
     t, u = get_time_and(result, None, "u", None)
     out: dict = {}
     if getattr(result, "e", None) is not None:
         spans = tracking_windows(onset) if window is None else {"window": window}
-        out["tracking"] = {
-            k: w.as_dict() for k, w in tracking_errors(result, windows=spans).items()
-        }
+        out["tracking"] = {k: w.as_dict() for k, w in tracking_errors(whole, windows=spans).items()}
         out["ee_error_units"] = ee_error_units(getattr(result, "ee_error", None))
     ch = chattering_of(t, u, cutoff_hz, strict=False, detrend=detrend,
                        save_every=samples_kept_every(result))  # fmt: skip
+    if window is not None:
+        ch = _with_edge_gaps(ch, whole.t, window)
     out["chattering"] = {k: v for k, v in ch.as_dict().items() if k != "duration_s"}
     out["reaching_time_s"] = reaching_time(result, threshold=reach_threshold, start=start)
     out["reaching_status"] = _status(out["reaching_time_s"])
@@ -132,6 +150,20 @@ def ee_error_units(ee_error) -> str | None:
     if a.size == 0 or np.all(np.isnan(a)):
         return None
     return "m" if a.ndim == 1 or a.shape[1] == 2 else "m and rad"
+
+
+def _with_edge_gaps(ch, t: np.ndarray, window: tuple[float, float | None]):
+    """``ch`` of the samples in ``window``, its TV and largest step marked lower bounds where
+    a gap of the whole record ``t`` straddles an edge of the window (the window's own samples
+    cannot show it: the variation in the missing part of the window is not in them)."""
+    start, end = window
+    gaps = gaps_within(t, gap_steps(t), start, end)
+    edge = gaps[(t[gaps] < start) | ((t[gaps + 1] >= end) if end is not None else False)]
+    if not len(edge):
+        return ch
+    why = f"a gap in t at the window's edge ({gap_text(t, edge)})"
+    return replace(ch, tv_lower_bound="; ".join(x for x in (ch.tv_lower_bound, why) if x),
+                   max_step_lower_bound="; ".join(x for x in (ch.max_step_lower_bound, why) if x))  # fmt: skip
 
 
 def windowed(result, window: tuple[float, float | None] | None):

@@ -127,14 +127,11 @@ def _window(
 ) -> WindowErrors:  # fmt: skip
     mask = (t >= start) & ((t < end) if end is not None else np.ones_like(t, bool))
     n = e.shape[1]
-    if not mask.any():
+    inside = gaps_within(t, gaps, start, end)
+    if not mask.any():  # a window the run never reached, or one a gap swallowed
         nan = [float("nan")] * n
-        return WindowErrors(nan, nan, float("nan"), float("nan"), 0)
-    # A gap t[k] -> t[k + 1] falls in the window where a sample it misses would: the first
-    # at t[k] + h, the last at t[k + 1] - h, to half a median step h.
-    h = float(np.median(np.diff(t))) if len(gaps) else 0.0
-    late_enough = t[gaps + 1] > start + h / 2
-    inside = gaps[late_enough & ((t[gaps] < end - 1.5 * h) if end is not None else True)]
+        return WindowErrors(nan, nan, float("nan"), float("nan"), 0,
+                            gap_text(t, inside) if len(inside) else None)  # fmt: skip
     ew = np.abs(e[mask])
     eew = np.linalg.norm(ee[mask], axis=1) if ee is not None else np.full(mask.sum(), np.nan)
     with np.errstate(over="ignore"):
@@ -150,6 +147,18 @@ def _window(
     if ee is not None:
         finite_figures("ee_error", ee, w.max_ee_error_m, w.rms_ee_error_m)
     return w
+
+
+def gaps_within(t: np.ndarray, gaps: np.ndarray, start: float, end: float | None) -> np.ndarray:
+    """The gaps of ``t`` (:func:`~.signals.gap_steps`) that fall in ``[start, end)`` (s; end
+    None: to the last sample): a gap ``t[k] -> t[k + 1]`` does where a sample it misses
+    would, the first at ``t[k] + h``, the last at ``t[k + 1] - h``, to half a median step
+    ``h``."""
+    if not len(gaps):
+        return gaps
+    h = float(np.median(np.diff(t)))
+    late_enough = t[gaps + 1] > start + h / 2
+    return gaps[late_enough & ((t[gaps] < end - 1.5 * h) if end is not None else True)]
 
 
 def tracking_errors(

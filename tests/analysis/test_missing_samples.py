@@ -224,6 +224,35 @@ def test_a_tracking_window_a_gap_falls_in_says_where(tmp_path, capsys):
     assert json.loads(out)["tracking"]["steady"]["gaps"] == where
 
 
+def test_a_gap_at_a_chosen_window_s_edge_or_over_a_whole_window_is_said(tmp_path, capsys):
+    # The window's own samples cannot show a gap that straddles its edge: the whole record does.
+    full = np.arange(1200) * 0.005
+    t = full[(full < 0.95 - 1e-9) | (full > 1.05 - 1e-9)]  # 0.95 ... 1.045 s missing
+    e = np.column_stack([np.where(np.abs(t - 1.0) < 0.1, 0.3, 0.01), 0.02 + 0 * t])
+    u = _robot(t)
+    where = "after t = 0.945 s (105 ms, 20 missing)"
+    m = summarize(SimpleNamespace(t=t, u=u, s=u, e=e), window=(1.0, 2.0))
+    assert m["tracking"]["window"]["gaps"] == where
+    edge = f"a gap in t at the window's edge ({where})"
+    assert m["chattering"]["tv_lower_bound"] == edge
+    assert m["chattering"]["max_step_lower_bound"] == edge
+    inside = summarize(SimpleNamespace(t=t, u=u, s=u, e=e), window=(1.5, 2.0))["chattering"]
+    assert inside["tv_lower_bound"] is None and inside["max_step_lower_bound"] is None
+    # A gap over the whole steady window: not measured, and why.
+    swallowed = full[(full < 0.9 + 1e-9) | (full > 3.1 - 1e-9)]
+    w = tracking_errors(t=swallowed, e=np.ones((len(swallowed), 2)))["steady"]
+    assert w.samples == 0 and w.gaps == "after t = 0.9 s (2200 ms, 439 missing)"
+    rows = np.column_stack([swallowed, _robot(swallowed), _robot(swallowed),
+                            np.ones((len(swallowed), 2))])  # fmt: skip
+    path = tmp_path / "swallowed.csv"
+    path.write_text("t,u1,u2,s1,s2,e1,e2\n"
+                    + "\n".join(",".join(f"{x:.17g}" for x in r) for r in rows) + "\n")  # fmt: skip
+    code, out, err = run(capsys, "analyze", str(path))
+    assert code == 0, err
+    assert ("  tracking steady    max |e| = not measured (a gap in t covers the window: after "
+            "t = 0.9 s (2200 ms, 439 missing))") in out.splitlines()  # fmt: skip
+
+
 def test_time_notes_leave_bad_stamps_to_the_metrics_and_jitter_apart_from_gaps():
     assert time_notes("t", np.array([0.0, 1.0, np.nan, 3.0])) == []
     assert time_notes("t", np.array([0.0, 2.0, 1.0, 3.0])) == []

@@ -191,7 +191,9 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
         path = (
             "" if ee_units is None else f", max |P - Pd| = {_show(tw['max_ee_error_m'], ee_units)}"
         )
-        gaps = "" if tw.get("gaps") is None else f" (of the recorded samples: gap {tw['gaps']})"
+        gaps = "" if tw.get("gaps") is None else (
+            f" (a gap in t covers the window: {tw['gaps']})" if not tw["samples"]
+            else f" (of the recorded samples: gap {tw['gaps']})")  # fmt: skip
         print(
             f"  tracking {name:9s} max |e| = {_show(tw['max_joint_error_rad'], 'rad')}{path}{gaps}"
         )
