@@ -251,9 +251,12 @@ def check_uniform(t: np.ndarray, what: str = "the spectrum") -> None:
     off = uneven_steps(t)
     if len(off):
         k = int(off[0])
+        # Resampling fills no gap (the line across one would be read as data): a window then.
+        fix = ("analyze a span without a gap (--window)" if len(gap_steps(t))
+               else "resample the data first")  # fmt: skip
         raise SignalError(
             f"t is not evenly spaced: t[{k + 1}] - t[{k}] = {steps[k]:g} s, the median step is {h:g} s; "
-            f"{what} needs every step within {UNIFORM_RTOL:.0%} of it (resample the data first)"
+            f"{what} needs every step within {UNIFORM_RTOL:.0%} of it ({fix})"
         )
 
 

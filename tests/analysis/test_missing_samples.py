@@ -192,6 +192,8 @@ def test_analyze_says_where_a_csv_s_gap_is(tmp_path, capsys):
             "t = 0.995 s (505 ms, 100 missing)\n") in out  # fmt: skip
     assert "N m/s (a lower bound: spans a gap in t after t = 0.995 s" in out
     assert "N m (a lower bound: the largest recorded step; the jump across the gap left out)" in out
+    # Resampling fills no gap (it is refused on one): the spectrum asks for a window instead.
+    assert "within 1% of it (analyze a span without a gap (--window))" in out
     code, out, _ = run(capsys, "analyze", str(tmp_path / "gap.csv"), "--json")
     assert json.loads(out)["log_notes"][0].startswith("t: 1 gap(s) in the rows")
 
