@@ -259,8 +259,11 @@ def run_provenance(
     -------
     dict
         Package and library versions, the git commit when run from a checkout, and
-        ``controller``, ``scenario``, ``integration``, ``plant``.
+        ``controller``, ``scenario``, ``integration``, ``plant``, ``mechanism`` and ``path``
+        (the desired path followed: the scenario's, or the default it gives none).
     """
+    from .run_setup import run_setup
+
     mechanism = scenario_mechanism(scenario)
     return {
         **software(),
@@ -270,6 +273,8 @@ def run_provenance(
         "plant": plant,
         # The description as it was: a file that changes afterwards cannot silently re-run.
         "mechanism": {"name": mechanism.name, "source": mechanism.source, "text": mechanism.text},
+        # What was tracked, said where the scenario does not say it (a default path).
+        "path": to_record(run_setup(scenario).path),
     }
 
 

@@ -217,6 +217,12 @@ def test_a_run_on_the_default_path_of_another_mechanism_names_that_path(capsys, 
                         r"\[[-0-9.e]+\] rad \(the description's example configuration\) at "
                         r"0.25 Hz \(scenario 'paper' gives no \[trajectory\]\)", swing)  # fmt: skip
     assert lines[""] == []  # the five-bar, for which the circle was made
+    # The record says it too, where the scenario's own record (no [trajectory]) cannot.
+    code, out, _ = run(capsys, "simulate", "--controller", "ctc", "--duration", "0.5",
+                       "--mechanism", "four-bar", "--json")  # fmt: skip
+    recorded = json.loads(out)["provenance"]
+    assert recorded["scenario"]["trajectory"] is None
+    assert (recorded["path"]["kind"], recorded["path"]["amplitude_rad"]) == ("joint", [0.3])
     # A user's copy named five-bar is not the paper's: its first line and path line say so.
     (tmp_path / "copy.toml").write_text(description_text("five-bar")[0])
     code, out, err = run(capsys, "simulate", "--controller", "ctc", "--duration", "0.5",
