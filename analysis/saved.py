@@ -23,7 +23,7 @@ from .signals import (
     time_notes,
     uneven_steps,
 )
-from .tracking import disturbance_onset
+from .tracking import WINDOWS, disturbance_onset
 
 #: What NumPy's NPZ reader raises on a damaged or foreign file (the toolbox's reader too).
 NPZ_ERRORS = (OSError, KeyError, ValueError, EOFError, MemoryError, zipfile.BadZipFile,
@@ -260,6 +260,19 @@ def load_saved(path: str | Path, *, resample: bool = False) -> SavedSignals:
     return _as_read(saved, resample)
 
 
+def _late_start(t: np.ndarray) -> list[str]:
+    """A note where ``t`` starts after the first window ends (a log stamped by a clock that
+    ran before it): the windows and the onset are times of ``t``, not of the log's start."""
+    t = np.asarray(t, float)
+    first = float(t[0]) if t.ndim == 1 and len(t) and np.isfinite(t[0]) else 0.0
+    if first < WINDOWS["transient"][1]:
+        return []
+    return [f"t starts at {first:g} s: the windows (transient from 0 s, steady from 1 s, "
+            "disturbed from the onset) and the onset are times of t, so the windows before "
+            f"{first:g} s hold no sample; give --window and --onset in the log's time, or "
+            "shift t to start at 0"]  # fmt: skip
+
+
 def _as_read(saved: SavedSignals, resample: bool) -> SavedSignals:
     """``saved`` with the notes on its time steps, and resampled if asked.
 
@@ -267,6 +280,7 @@ def _as_read(saved: SavedSignals, resample: bool) -> SavedSignals:
     with where it is and how many samples it misses: the step-based figures span it.
     """
     notes = time_notes("t", saved.t, "gap(s) in the rows", resampled=resample)
+    notes += _late_start(saved.t)
     if not resample:
         return replace(saved, notes=(*saved.notes, *notes))
     t = np.asarray(saved.t, float)

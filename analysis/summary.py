@@ -102,11 +102,12 @@ def summarize(
     if v_threshold is not None:
         v_threshold = number(v_threshold, "v_threshold", low=0.0)
     window = check_window(window)
-    start = 0.0 if window is None else window[0]
     # The whole record as well: a gap at the window's edge is seen from outside it alone.
     whole = windowed(result, None)
     result = whole if window is None else windowed(whole, window)
     t, u = get_time_and(result, None, "u", None)
+    # Reaching is timed from the data's start (a log's t need not start at 0), as V's decay is.
+    start = (float(t[0]) if len(t) else 0.0) if window is None else window[0]
     out: dict = {}
     if getattr(result, "e", None) is not None:
         spans = tracking_windows(onset) if window is None else {"window": window}

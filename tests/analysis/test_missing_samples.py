@@ -255,6 +255,23 @@ def test_a_gap_at_a_chosen_window_s_edge_or_over_a_whole_window_is_said(tmp_path
             "t = 0.9 s (2200 ms, 439 missing))") in out.splitlines()  # fmt: skip
 
 
+def test_a_log_stamped_from_a_later_clock_says_so_and_times_reaching_from_its_start(
+    tmp_path, capsys
+):
+    late = 100.0 + np.arange(1200) * 0.005
+    s = np.exp(-np.column_stack([late - 100.0, 2 * (late - 100.0)]))  # the same surface
+    shifted = summarize(load_saved(_csv(tmp_path / "late.csv", late, _robot(late), s)))
+    early = summarize(load_saved(_csv(tmp_path / "early.csv", late - 100.0, _robot(late), s)))
+    # Reached when |s| falls into the band, timed from the data's start on both clocks.
+    assert shifted["reaching_time_s"] == pytest.approx(early["reaching_time_s"], abs=1e-9)
+    code, out, err = run(capsys, "analyze", str(tmp_path / "late.csv"))
+    assert code == 0, err
+    assert ("  log: t starts at 100 s: the windows (transient from 0 s, steady from 1 s, disturbed "
+            "from the onset) and the onset are times of t") in out  # fmt: skip
+    code, out, _ = run(capsys, "analyze", str(tmp_path / "early.csv"))
+    assert "t starts at" not in out
+
+
 def test_time_notes_leave_bad_stamps_to_the_metrics_and_jitter_apart_from_gaps():
     assert time_notes("t", np.array([0.0, 1.0, np.nan, 3.0])) == []
     assert time_notes("t", np.array([0.0, 2.0, 1.0, 3.0])) == []
