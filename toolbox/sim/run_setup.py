@@ -252,13 +252,17 @@ def default_path_note(sc: Scenario) -> str | None:
 def _default_path_words(setup: RunSetup) -> str:
     path = setup.path
     if path == Trajectory():
+        held = (f", the orientation held at {path.orientation_rad:g} rad"
+                if setup.mechanism.task_size == 3 else "")  # fmt: skip
         return (f"the default path, the paper's circle of radius {path.radius_m:g} m about "
-                f"({path.centre_m[0]:g}, {path.centre_m[1]:g}) m")  # fmt: skip
+                f"({path.centre_m[0]:g}, {path.centre_m[1]:g}) m{held}")  # fmt: skip
     offset = ", ".join(f"{v:.3g}" for v in path.offset_rad)
     amplitude, frequency = path.amplitude_rad[0], path.frequency_hz[0]
+    about = ("the description's ik_seed_rad" if setup.mechanism.record.ik_seed
+             else "0.5 rad each, the description giving no ik_seed_rad")  # fmt: skip
     return (
         f"the default joint path, every joint {amplitude:g} rad either side of "
-        f"[{offset}] rad (the description's example configuration) at {frequency:g} Hz"
+        f"[{offset}] rad ({about}) at {frequency:g} Hz"
     )
 
 

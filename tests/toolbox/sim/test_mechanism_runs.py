@@ -214,7 +214,7 @@ def test_a_run_on_the_default_path_of_another_mechanism_names_that_path(capsys, 
         "(scenario 'paper' gives no [trajectory])"]  # fmt: skip
     (swing,) = lines["--mechanism four-bar"]
     assert re.fullmatch(r"  path      the default joint path, every joint 0.3 rad either side of "
-                        r"\[[-0-9.e]+\] rad \(the description's example configuration\) at "
+                        r"\[0.5\] rad \(0.5 rad each, the description giving no ik_seed_rad\) at "
                         r"0.25 Hz \(scenario 'paper' gives no \[trajectory\]\)", swing)  # fmt: skip
     assert lines[""] == []  # the five-bar, for which the circle was made
     # The record says it too, where the scenario's own record (no [trajectory]) cannot.
