@@ -108,11 +108,7 @@ def summarize(
     t, u = get_time_and(result, None, "u", None)
     # Reaching is timed from the data's start (a log's t need not start at 0), as V's decay is.
     start = (float(t[0]) if len(t) else 0.0) if window is None else window[0]
-    out: dict = {}
-    if getattr(result, "e", None) is not None:
-        spans = tracking_windows(onset) if window is None else {"window": window}
-        out["tracking"] = {k: w.as_dict() for k, w in tracking_errors(whole, windows=spans).items()}
-        out["ee_error_units"] = ee_error_units(getattr(result, "ee_error", None))
+    out: dict = _tracking(whole, onset, window)
     ch = chattering_of(t, u, cutoff_hz, strict=False, detrend=detrend,
                        save_every=samples_kept_every(result))  # fmt: skip
     if window is not None:
@@ -151,6 +147,17 @@ def ee_error_units(ee_error) -> str | None:
     if a.size == 0 or np.all(np.isnan(a)):
         return None
     return "m" if a.ndim == 1 or a.shape[1] == 2 else "m and rad"
+
+
+def _tracking(whole, onset: float | None, window: tuple[float, float | None] | None) -> dict:
+    """``tracking`` and ``ee_error_units`` of :func:`summarize` (none without ``e``): of the
+    whole record ``whole`` over the scenario's windows, or over ``window`` alone (measured
+    on the whole record, so that a gap at its edge is seen)."""
+    if getattr(whole, "e", None) is None:
+        return {}
+    spans = tracking_windows(onset) if window is None else {"window": window}
+    return {"tracking": {k: w.as_dict() for k, w in tracking_errors(whole, windows=spans).items()},
+            "ee_error_units": ee_error_units(getattr(whole, "ee_error", None))}  # fmt: skip
 
 
 def _with_edge_gaps(ch, t: np.ndarray, window: tuple[float, float | None]):
