@@ -289,25 +289,28 @@ class Mechanism:
 
     def warn_unscaled_com(self, com_scale: float) -> None:
         """Warn where ``com_scale`` (not 1) cannot reach a link's centre of mass
-        (:attr:`unscaled_com`); :meth:`estimated` does, and so does a run whose stored plan
-        builds no model.
+        (:attr:`unscaled_com`), as :meth:`estimated` does.
 
         Warns
         -----
         ModelWarning
-            As :meth:`estimated`.
+            :meth:`unscaled_com_note`, where there is one.
         """
-        if com_scale != 1.0 and self.unscaled_com:
-            (key, com), others = self.unscaled_com[0], len(self.unscaled_com) - 1
-            more = f" (and {others} other link{'s' * (others > 1)})" if others else ""
-            warnings.warn(
-                f"mechanism {self.name!r}: {key}.com = {com!r}{more} names no parameter of its "
+        note = self.unscaled_com_note(com_scale)
+        if note:
+            warnings.warn(note, ModelWarning, stacklevel=3)
+
+    def unscaled_com_note(self, com_scale: float) -> str | None:
+        """What :meth:`warn_unscaled_com` says, or None (``com_scale`` 1, or every centre of
+        mass a parameter of its own): a run kept in a stored plan says it again from this."""
+        if com_scale == 1.0 or not self.unscaled_com:
+            return None
+        (key, com), others = self.unscaled_com[0], len(self.unscaled_com) - 1
+        more = f" (and {others} other link{'s' * (others > 1)})" if others else ""
+        return (f"mechanism {self.name!r}: {key}.com = {com!r}{more} names no parameter of its "
                 f"own, so estimate_com_scale={com_scale:g} leaves it as it is and the "
                 'controllers\' model is exact there; to scale it, give it one (com = "c1", '
-                "with c1 in [parameters])",
-                ModelWarning,
-                stacklevel=3,
-            )
+                "with c1 in [parameters])")  # fmt: skip
 
     def unit(self, parameter: str) -> str:
         """The SI unit of a parameter, from where the description uses it: the unit of a link

@@ -24,7 +24,7 @@ from ..controllers import (
     for_joints,
     make_controller,
 )
-from ..errors import InputError, SimulationDivergedError
+from ..errors import InputError, ModelWarning, SimulationDivergedError
 from ..storage.provenance import software
 from ..storage.records import from_record, to_record
 from .integration import Integration
@@ -123,8 +123,9 @@ def run_experiment(
         # The plan knows what its rollout keeps; the law is not asked again (its gains as
         # given, one for every joint, are the build's business).
         check_memory(planned.kept_rows, sc.steps, integration.save_every)
-        # What building the model would have warned of (its build is skipped here).
-        scenario_mechanism(sc).warn_unscaled_com(sc.estimate_com_scale)
+        # What building the model warned of, which its stored plan keeps (its build is skipped).
+        for note in planned.labels.get("model_warnings", ()):
+            warnings.warn(note, ModelWarning, stacklevel=2)
         return run_prepared(planned, on_divergence)
     return _built_run(ctrl, sc, integration, plant, functions, on_divergence, key)
 
@@ -151,6 +152,8 @@ def _built_run(
     check_path(setup, setup.trajectory, sc.duration_s, sc.dt_s)
     theta0, dtheta0 = setup.initial_state()
     provenance = run_provenance(ctrl, sc, integration, plant)
+    # What building the model warns of, kept in the plan for the runs that read it.
+    warned = [n for n in [setup.mechanism.unscaled_com_note(sc.estimate_com_scale)] if n]
     if plant == "mujoco":
         from .mujoco_loop import simulate_mujoco
 
@@ -168,7 +171,7 @@ def _built_run(
         x0=np.concatenate([theta0, dtheta0]),
         duration=sc.duration_s,
         integration=integration,
-        labels={**_labels(ctrl, sc), "provenance": provenance},
+        labels={**_labels(ctrl, sc), "provenance": provenance, "model_warnings": warned},
         cache_key=setup.identity.loop(ctrl),
         hardware=sc.hardware,
     )
