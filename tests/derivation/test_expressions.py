@@ -62,8 +62,11 @@ def test_what_the_grammar_accepts_is_what_sympy_reads(text, rational):
             )
             assert reference.has(sp.zoo, sp.nan, sp.oo, -sp.oo) or beyond, (text, exc)  # fmt: skip
         else:
+            # The part is not finite: a division by a zero constant (of any numerator, a
+            # parameter's too: zoo * (2 - m1)), or a constant that is not a finite real.
             bad = sp.sympify(exc.part, locals=SYMBOLS, rational=rational).evalf()
-            assert not bad.free_symbols and not (bad.is_real and bad.is_finite), (text, exc)
+            assert bad.has(sp.zoo, sp.nan, sp.oo, -sp.oo) or (
+                not bad.free_symbols and not (bad.is_real and bad.is_finite)), (text, exc)  # fmt: skip
         return
     assert sp.simplify(ours - reference) == 0, (text, ours, reference)
 
@@ -74,6 +77,7 @@ def test_what_the_grammar_accepts_is_what_sympy_reads(text, rational):
         ("(__import__('os').system('touch PWNED')) * 0 + 0.2", "__import__('os').system"),
         ("(lambda: __import__('os').system('touch PWNED'))()", "lambda"),
         ("m1.__class__", "m1.__class__"),
+        ("((2 - m1) / (2 - 2))", "(2 - m1) / (2 - 2)"),  # hypothesis found it: the division named
         ("[x for x in ().__class__.__bases__]", "["),
         ("l1[0]", "l1[0]"),
         ("'text'", "'text'"),
