@@ -27,6 +27,7 @@ from ..controllers import (
 from ..errors import InputError, ModelWarning, SimulationDivergedError
 from ..storage.provenance import software
 from ..storage.records import from_record, to_record
+from .desired_path import Trajectory
 from .integration import Integration
 from .prepared_run import (
     check_divergence,
@@ -151,9 +152,10 @@ def _built_run(
     check_memory(signal_rows(ctrl, setup.n), sc.steps, integration.save_every)
     check_path(setup, setup.trajectory, sc.duration_s, sc.dt_s)
     theta0, dtheta0 = setup.initial_state()
-    provenance = run_provenance(ctrl, sc, integration, plant)
+    provenance = run_provenance(ctrl, sc, integration, plant, setup.path)
     # What building the model warns of, kept in the plan for the runs that read it.
-    warned = [n for n in [setup.mechanism.unscaled_com_note(sc.estimate_com_scale)] if n]
+    note = setup.mechanism.unscaled_com_note(sc.estimate_com_scale)
+    warned = [note] if note else []
     if plant == "mujoco":
         from .mujoco_loop import simulate_mujoco
 
@@ -243,7 +245,11 @@ def _labels(ctrl: Controller, sc: Scenario) -> dict:
 
 
 def run_provenance(
-    controller: Controller, scenario: Scenario, integration: Integration, plant: str = "model"
+    controller: Controller,
+    scenario: Scenario,
+    integration: Integration,
+    plant: str = "model",
+    path: Trajectory | None = None,
 ) -> dict:
     """Everything a run of :func:`run_experiment` is made from, JSON-ready (see :func:`rerun`).
 
@@ -257,6 +263,9 @@ def run_provenance(
         The resolved integration settings (``dt`` set).
     plant : {"model", "mujoco"}
         Which plant ran.
+    path : Trajectory, optional
+        The desired path the run follows, where the caller has set the run up already
+        (default: the scenario's, resolved against its mechanism).
 
     Returns
     -------
@@ -265,8 +274,10 @@ def run_provenance(
         ``controller``, ``scenario``, ``integration``, ``plant``, ``mechanism`` and ``path``
         (the desired path followed: the scenario's, or the default it gives none).
     """
-    from .run_setup import run_setup
+    if path is None:
+        from .run_setup import run_setup
 
+        path = run_setup(scenario).path
     mechanism = scenario_mechanism(scenario)
     return {
         **software(),
@@ -277,7 +288,7 @@ def run_provenance(
         # The description as it was: a file that changes afterwards cannot silently re-run.
         "mechanism": {"name": mechanism.name, "source": mechanism.source, "text": mechanism.text},
         # What was tracked, said where the scenario does not say it (a default path).
-        "path": to_record(run_setup(scenario).path),
+        "path": to_record(path),
     }
 
 
