@@ -92,6 +92,12 @@ def _builtin_text(name: str) -> str:
     return (BUILTIN_FOLDER / f"{name}.toml").read_text(encoding="utf-8")
 
 
+def builtin_source(name: str) -> str:
+    """Where the built-in description ``name`` comes from, as a mechanism's ``source`` says it
+    (``"built-in NAME"``; a file's is its path)."""
+    return f"built-in {name}"
+
+
 def description_text(name_or_path: str | Path) -> tuple[str, str]:
     """The TOML text of a built-in mechanism by name, or of a file by path, and where it came
     from (``"built-in NAME"`` or the path).
@@ -108,7 +114,7 @@ def description_text(name_or_path: str | Path) -> tuple[str, str]:
     """
     text = str(name_or_path)
     if text in builtin_mechanisms():
-        return _builtin_text(text), f"built-in {text}"
+        return _builtin_text(text), builtin_source(text)
     if not text.endswith(".toml"):
         raise DescriptionError(f"mechanism {text!r}: allowed {', '.join(builtin_mechanisms())} "
                                "or a FILE.toml")  # fmt: skip

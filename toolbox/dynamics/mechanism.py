@@ -35,6 +35,7 @@ import numpy as np
 from fivebar_smc.derivation.description_files import (
     DescriptionError,
     builtin_mechanisms,
+    builtin_source,
     description_text,
 )
 
@@ -116,7 +117,7 @@ FIVE_BAR_CLOSED_FORM = Implementation("five_bar_closed_form", serial_margin=True
                                       mujoco="five-bar", report="paper",
                                       ik_iterates=False)  # fmt: skip
 #: The one place an implementation other than :data:`GENERATED` is chosen, by source.
-IMPLEMENTATIONS: dict[str, Implementation] = {f"built-in {FIVE_BAR}": FIVE_BAR_CLOSED_FORM}
+IMPLEMENTATIONS: dict[str, Implementation] = {builtin_source(FIVE_BAR): FIVE_BAR_CLOSED_FORM}
 
 
 def is_papers_mechanism(source: str) -> bool:

@@ -144,12 +144,14 @@ def _print_run(result, summary: dict, out: str | None, command_s: float) -> None
     """The summary in words: tracking per window, actuator usage, the files written; the
     loop's wall time and the command's (``command_s``, s: setting up, the path's checks, the
     metrics and the files too, of which a long horizon's path can make the most)."""
+    from fivebar_smc.derivation.description_files import builtin_source
+
     from ...dynamics.mechanism import FIVE_BAR, is_papers_mechanism
 
     label = result.controller + (f" ({result.surface})" if result.surface else "")
-    recorded = result.provenance.get("mechanism") or {"source": f"built-in {FIVE_BAR}"}
-    source = recorded["source"]  # "built-in NAME" or the description's file
-    where = "" if source == f"built-in {recorded['name']}" else f" ({source})"
+    recorded = result.provenance.get("mechanism") or {"source": builtin_source(FIVE_BAR)}
+    source = recorded["source"]  # a built-in's, or the description's file
+    where = "" if source == builtin_source(recorded["name"]) else f" ({source})"
     on = result.scenario + ("" if is_papers_mechanism(source) else
                             f", mechanism {recorded['name']!r}{where}")  # fmt: skip
     print(
