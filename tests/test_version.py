@@ -36,3 +36,18 @@ def test_the_changelog_s_latest_release_is_pyproject_s_version():
     latest, date = releases[0]
     assert latest == VERSION
     assert date, f"release {latest} has no date"
+
+
+def test_versions_read_from_folder_names_are_importlib_metadata_s():
+    # package_version reads a dist-info folder's name (no email parsing); a second method,
+    # importlib.metadata, must agree for every installed distribution, and an unknown name
+    # is None rather than some other package's version.
+    from importlib import metadata
+
+    from fivebar_smc.toolbox.storage.provenance import package_version
+
+    names = {d.metadata["Name"] for d in metadata.distributions()}
+    assert {"fivebar-smc", "numpy", "casadi"} <= names
+    for name in names:
+        assert package_version(name) == metadata.version(name), name
+    assert package_version("numpy-no-such-extension") is None

@@ -8,8 +8,8 @@ import os
 import platform
 import re
 import subprocess
+import sys
 from datetime import UTC, datetime
-from importlib import metadata
 from pathlib import Path
 
 from .atomic import write_text_atomic
@@ -17,10 +17,32 @@ from .atomic import write_text_atomic
 
 def package_version(dist: str) -> str | None:
     """Installed version of distribution ``dist``, or None."""
+    found = _version_from_folder_name(dist)
+    if found is not None:
+        return found
+    # importlib.metadata parses the METADATA file with the email package: ~20 ms of imports,
+    # which is why it is the fallback (an egg or a zip install), not the first way.
+    from importlib import metadata
+
     try:
         return metadata.version(dist)
     except metadata.PackageNotFoundError:
         return None
+
+
+def _version_from_folder_name(dist: str) -> str | None:
+    """The version in the name of ``dist``'s ``NAME-VERSION.dist-info`` folder on ``sys.path``
+    (the wheel and editable installs' layout, PEP 427 and PEP 660), or None when there is none."""
+    wanted = re.sub(r"[-_.]+", "_", dist).lower() + "-"
+    for entry in sys.path:
+        try:
+            names = os.listdir(entry or ".")
+        except OSError:
+            continue
+        for name in names:
+            if name.endswith(".dist-info") and name.lower().startswith(wanted):
+                return name[len(wanted) : -len(".dist-info")]
+    return None
 
 
 #: What a run's code is made of, relative to the repository: a change here is ``+dirty``.
@@ -73,12 +95,17 @@ def commit_of(root: Path) -> str | None:
     if not (root / ".git").exists():
         return None
     try:
-        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
-                              text=True, timeout=10, check=True).stdout.strip()  # fmt: skip
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--", *SOURCES],
-                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()  # fmt: skip
+        # One git process, not two (rev-parse and status): the branch header names the commit,
+        # the other lines are the sources' changes.
+        lines = subprocess.run(["git", "-C", str(root), "status", "--porcelain=v2", "--branch",
+                                "--", *SOURCES], capture_output=True, text=True, timeout=10,
+                               check=True).stdout.splitlines()  # fmt: skip
     except (OSError, subprocess.SubprocessError):
         return None
+    head = next((line.split()[2] for line in lines if line.startswith("# branch.oid ")), None)
+    if head is None or head == "(initial)":  # no commit yet
+        return None
+    dirty = any(not line.startswith("#") for line in lines)
     return head + ("+dirty" if dirty else "")
 
 

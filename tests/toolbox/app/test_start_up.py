@@ -1,5 +1,5 @@
 """Each command loads only the libraries it uses (issue 26): MuJoCo, matplotlib, SciPy and
-sympy cost up to a second each to import. Every case runs the command in a new process
+sympy cost up to a second each to import, importlib.metadata 20 ms. Every case runs the command in a new process
 (warm: once before, in another) and lists the heavy modules it loaded."""
 
 import importlib.util
@@ -13,7 +13,9 @@ import pytest
 
 from fivebar_smc.derivation.description_files import description_text
 
-HEAVY = ("mujoco", "matplotlib", "scipy", "sympy")
+# importlib.metadata is not heavy, but at ~20 ms (it imports the email package) it is a
+# twentieth of a warm run; versions are read from the dist-info folders' names instead.
+HEAVY = ("mujoco", "matplotlib", "scipy", "sympy", "importlib.metadata")
 
 PROBE = """
 import contextlib, io, json, sys
@@ -40,6 +42,7 @@ MINE = ["--mechanism", "my-arm.toml"]  # a user's description file (the test wri
 MUJOCO = [pytest.mark.mujoco,
           pytest.mark.skipif(importlib.util.find_spec("mujoco") is None, reason="needs MuJoCo")]  # fmt: skip
 MINE_RUN = ["simulate", *MINE, "--controller", "smc", "--duration", "0.3"]
+METADATA = ("importlib.metadata",)
 SWEEP = ["sweep", "--controller", "smc", "--samples", "4", "--quiet", "--json"]
 
 
@@ -53,8 +56,11 @@ SWEEP = ["sweep", "--controller", "smc", "--samples", "4", "--quiet", "--json"]
         ([*RUN, "--out", "run"], {"matplotlib"}),  # the figure
         ([*RUN, "--backend", "vm", "--json"], set()),
         # The five-bar's MuJoCo model is hand-written; a described one's layout is cached.
-        pytest.param([*RUN, "--plant", "mujoco", "--json"], {"mujoco"}, marks=MUJOCO),
-        pytest.param([*MINE_RUN, "--plant", "mujoco", "--json"], {"mujoco"}, marks=MUJOCO),
+        # MuJoCo and SciPy import importlib.metadata themselves.
+        pytest.param([*RUN, "--plant", "mujoco", "--json"], {"mujoco", *METADATA}, marks=MUJOCO),
+        pytest.param(
+            [*MINE_RUN, "--plant", "mujoco", "--json"], {"mujoco", *METADATA}, marks=MUJOCO
+        ),
         (["simulate", *ARM, "--controller", "smc", "--duration", "0.3", "--json"], set()),
         (["simulate", *MINE, "--controller", "smc", "--duration", "0.3", "--json"], set()),
         (["analyze", "saved.csv", "--json"], set()),
@@ -66,7 +72,7 @@ SWEEP = ["sweep", "--controller", "smc", "--samples", "4", "--quiet", "--json"]
         (["sweep", "--scenario", "my-arm.scenario.toml", *SWEEP[1:]], set()),
         (
             ["tune", "--controller", "smc", "--budget", "41", "--duration", "1.5", "--json"],
-            {"scipy"},
+            {"scipy", *METADATA},
         ),  # its search is SciPy's differential evolution
         (["dynamics", "--theta=0.3,-0.5", "--json"], set()),
         (["dynamics", *MINE, "--theta=0.3,-0.5", "--json"], set()),

@@ -54,6 +54,7 @@ def test_dirty_means_the_sources_changed(tmp_path):
         subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
 
     git("init", "-q")
+    assert commit_of(tmp_path) is None  # a repository without a commit yet
     (tmp_path / "toolbox").mkdir()
     (tmp_path / "toolbox" / "law.py").write_text("x = 1\n")
     (tmp_path / "reports").mkdir()
