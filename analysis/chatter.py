@@ -40,6 +40,7 @@ from .signals import (
     gap_steps,
     gap_text,
     get_time_and,
+    median,
     need_samples,
     number,
     nyquist_hz,
@@ -386,7 +387,7 @@ def dominant_oscillation(
     for k in peaks.tolist():
         around = np.r_[psd[max(k - lobe - FLOOR_BINS, 0) : max(k - lobe, 0)],
                        psd[k + lobe + 1 : k + lobe + 1 + FLOOR_BINS]]  # fmt: skip
-        floor = float(np.median(around)) if len(around) else 0.0
+        floor = median(around) if len(around) else 0.0
         if psd[k] < factor * floor:
             continue
         sl = slice(max(k - lobe, 0), k + lobe + 1)

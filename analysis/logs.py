@@ -38,6 +38,7 @@ from .signals import (
     UNIFORM_RTOL,
     even_grid,
     interpolate,
+    median_step,
     resampled_note,
     time_notes,
 )
@@ -267,14 +268,14 @@ def _read_topics(path: Path, mapping: dict[str, Channel]) -> dict[str, dict]:
 
 
 def _rate(t: np.ndarray) -> str:
-    fs = float(f"{1.0 / float(np.median(np.diff(t))):.4g}") if len(t) > 1 else float("nan")
+    fs = float(f"{1.0 / median_step(t):.4g}") if len(t) > 1 else float("nan")
     return f"{fs / 1e3:.4g} kHz" if fs >= 1e3 else f"{fs:.4g} Hz"
 
 
 def _base(times: dict, mapping: dict[str, Channel]) -> str:
     """The fastest topic (smallest median step; within ``UNIFORM_RTOL`` of it, the first
     topic in :data:`SIGNALS` order, so a topic with a dropped message is not passed over)."""
-    h = {tp: float(np.median(np.diff(t))) if len(t) > 1 else np.inf for tp, (t, _) in times.items()}
+    h = {tp: median_step(t) if len(t) > 1 else np.inf for tp, (t, _) in times.items()}
     fastest = min(h.values())
     order = [mapping[n].topic for n in SIGNALS if n in mapping]
     return next(tp for tp in order if h[tp] <= fastest * (1 + UNIFORM_RTOL))
@@ -309,7 +310,7 @@ def _align(path: Path, topics: dict, mapping: dict[str, Channel], resample: bool
         raise SavedResultError(f"{str(path)!r}: {base} has {len(tb)} message(s) in the span every "
                                "topic covers; needs at least 2")  # fmt: skip
     if resample:
-        h = float(np.median(np.diff(tb)))
+        h = median_step(tb)
         grid = even_grid(0.0, float(tb[-1]), h)
         notes.append(resampled_note(h, base, tb))
         tb = grid

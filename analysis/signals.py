@@ -217,9 +217,35 @@ def number(
     return v
 
 
+def median(x: np.ndarray) -> float:
+    """``np.median`` of the numbers ``x``, to the bit (NaN if one is NaN, or if there are
+    none).
+
+    ``np.median`` checks its result for NaN through ``numpy.ma``, and importing that costs
+    a command 12 ms of its start-up; the partition and the mean of the middle value or two
+    are np.median's own, the mean's sum starting from +0.0 as NumPy's does (so -0.0 is 0.0).
+    """
+    x = np.asarray(x, float).ravel()
+    n = len(x)
+    if n == 0 or np.isnan(x).any():
+        return math.nan
+    k = n // 2
+    if n % 2:
+        return float(0.0 + np.partition(x, k)[k])
+    part = np.partition(x, (k - 1, k))
+    with np.errstate(over="ignore", invalid="ignore"):  # inf, or inf - inf: NumPy's too
+        return float((0.0 + part[k - 1] + part[k]) / 2)
+
+
+def median_step(t: np.ndarray) -> float:
+    """The median of the steps ``t[k+1] - t[k]`` of ``t`` (its units; NaN with fewer than 2
+    samples)."""
+    return median(np.diff(t))
+
+
 def sampling_rate_hz(t: np.ndarray) -> float:
     """``1 / median(diff(t))`` (Hz) of increasing ``t`` with at least 2 samples."""
-    h = float(np.median(np.diff(t)))
+    h = median_step(t)
     fs = 1.0 / h
     if not math.isfinite(fs) or fs == 0:
         raise SignalError(f"t: the median step {h:g} s gives no finite sampling rate")
@@ -240,14 +266,14 @@ def uneven_steps(t: np.ndarray) -> np.ndarray:
     """The indices ``k`` of the steps ``t[k] -> t[k+1]`` off the median step by more than
     :data:`UNIFORM_RTOL` of it (``t`` increasing, at least 2 samples)."""
     steps = np.diff(t)
-    h = float(np.median(steps))
+    h = median(steps)
     return np.flatnonzero(np.abs(steps - h) > UNIFORM_RTOL * h)
 
 
 def check_uniform(t: np.ndarray, what: str = "the spectrum") -> None:
     """:class:`SignalError` unless every step is within :data:`UNIFORM_RTOL` of the median."""
     steps = np.diff(t)
-    h = float(np.median(steps))
+    h = median(steps)
     off = uneven_steps(t)
     if len(off):
         k = int(off[0])
@@ -278,7 +304,7 @@ def gap_steps(t: np.ndarray) -> np.ndarray:
     if len(t) < 3:
         return np.zeros(0, int)
     steps = np.diff(t)
-    return np.flatnonzero(steps > GAP_FACTOR * float(np.median(steps)))
+    return np.flatnonzero(steps > GAP_FACTOR * median(steps))
 
 
 def gap_text(t: np.ndarray, gaps: np.ndarray, limit: int = 5) -> str:
@@ -288,7 +314,7 @@ def gap_text(t: np.ndarray, gaps: np.ndarray, limit: int = 5) -> str:
     length (ms) and the samples it misses at the median step (``round(D / h) - 1``); the
     first ``limit`` of them, then ``…``.
     """
-    h = float(np.median(np.diff(t)))
+    h = median_step(t)
     at = ", ".join(
         f"t = {t[k]:.6g} s ({(t[k + 1] - t[k]) * 1e3:.4g} ms, "
         f"{max(round((t[k + 1] - t[k]) / h) - 1, 1)} missing)"
@@ -327,7 +353,7 @@ def time_notes(
     if t.ndim != 1 or len(t) < 3 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
         return []
     steps = np.diff(t)
-    h = float(np.median(steps))
+    h = median(steps)
     notes = []
     gaps = gap_steps(t)
     if len(gaps):
@@ -380,7 +406,7 @@ def resample_even(
     """
     t = as_time(t)
     need_samples(len(t), 2, "t", "resampling")
-    h = float(np.median(np.diff(t))) if step is None else float(step)
+    h = median_step(t) if step is None else float(step)
     grid = even_grid(float(t[0]), float(t[-1]), h)
     out = {n: None if x is None else interpolate(grid, t, as_samples(x, n, t))
            for n, x in signals.items()}  # fmt: skip

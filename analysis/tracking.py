@@ -22,6 +22,7 @@ from .signals import (
     gap_steps,
     gap_text,
     get_time_and,
+    median_step,
     window_text,
 )
 
@@ -156,7 +157,7 @@ def gaps_within(t: np.ndarray, gaps: np.ndarray, start: float, end: float | None
     ``h``."""
     if not len(gaps):
         return gaps
-    h = float(np.median(np.diff(t)))
+    h = median_step(t)
     late_enough = t[gaps + 1] > start + h / 2
     return gaps[late_enough & ((t[gaps] < end - 1.5 * h) if end is not None else True)]
 
