@@ -105,6 +105,10 @@ class MechanismDescription:
         without closures.
     ik_seed : tuple of float
         The numeric inverse kinematics' starting actuated angles (rad).
+    texts : dict of str -> str
+        Each link field's, base coordinate's and gravity component's text as the file wrote
+        it, by key (``chains[0].links[1].com``: ``"0.11"``, not sympy's ``11/100``): what a
+        message about the value shows.
     """
 
     name: str
@@ -120,6 +124,7 @@ class MechanismDescription:
     solver: Literal["auto", "newton"]
     passive_seed: tuple[float, ...]
     ik_seed: tuple[float, ...]
+    texts: dict[str, str]
 
     @functools.cached_property
     def n(self) -> int:
@@ -166,8 +171,10 @@ class _Values:
         }
         self.defaults = parameters
         self.used: dict[str, set[str]] = {}  # parameter -> roles it appears in
+        self.texts: dict[str, str] = {}  # key -> the value as written
 
     def read(self, key: str, value: object, role: str) -> sp.Expr:
+        self.texts[key] = value if isinstance(value, str) else repr(value)
         if isinstance(value, bool):
             raise _fail(key, f"{value!r}: needs a number, a parameter or an expression")
         if isinstance(value, int | float):
@@ -331,6 +338,7 @@ def description_from_table(table: dict) -> MechanismDescription:
         solver=solver,
         passive_seed=passive_seed,
         ik_seed=ik_seed,
+        texts=values.texts,
     )
 
 

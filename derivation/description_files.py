@@ -50,10 +50,7 @@ def check_link(key: str, at: dict[str, float], shown: dict, where: str) -> None:
         Naming the field.
     """
     for k in ("length", "com", "mass", "inertia"):
-        if not math.isfinite(at[k]):  # a division by zero, an overflow, at these values
-            raise description_error(
-                f"{key}.{k}", f"{_valued(shown[k], at[k])} {where}: needs a finite value"
-            )
+        check_finite(f"{key}.{k}", at[k], shown[k], where)
     for k in ("length", "mass", "inertia"):
         if not at[k] > 0:
             raise description_error(
@@ -63,6 +60,19 @@ def check_link(key: str, at: dict[str, float], shown: dict, where: str) -> None:
         raise description_error(f"{key}.com", f"{_valued(shown['com'], at['com'])} {where}: the "
                                 "centre of mass must lie on the link, 0 <= com <= length = "
                                 f"{at['length']:g}")  # fmt: skip
+
+
+def check_finite(key: str, value: float, shown: object, where: str) -> None:
+    """Refuse a description's value ``key`` that is not finite at the values ``where`` names
+    (a division by zero, an overflow there), showing its text ``shown``.
+
+    Raises
+    ------
+    DescriptionError
+        ``KEY: 'TEXT' = inf WHERE: needs a finite value``.
+    """
+    if not math.isfinite(value):
+        raise description_error(key, f"{_valued(shown, value)} {where}: needs a finite value")
 
 
 def _valued(shown: object, value: float) -> str:

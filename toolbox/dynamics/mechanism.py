@@ -259,7 +259,7 @@ class Mechanism:
                 raise InputError(f"parameters.{key}={v!r}: must be a finite number")
             values[key] = float(v)
         try:
-            self.record.check_links(values, "at these parameters")
+            self.record.check_values(values, "at these parameters")
         except DescriptionError as exc:
             raise InputError(f"parameters: {exc}") from None
         return np.array(list(values.values()), dtype=float)
@@ -321,7 +321,7 @@ class Mechanism:
         fields = {"length": "m", "com": "m", "mass": "kg", "inertia": "kg m^2"}
         for _, link in self.record.links:
             for field, unit in fields.items():
-                if link[field] == parameter:
+                if link[field].strip() == parameter:  # the file's text: " m1" is m1
                     return unit
         roles = self.record.roles[parameter]
         for role, unit in (("mass", "kg"), ("inertia", "kg m^2")):

@@ -254,8 +254,17 @@ def mechanism_record(description: MechanismDescription) -> MechanismRecord:
     p = ca.SX.sym("p", len(names))
     symbols = {s: p[names.index(s.name)] for s in linkage.parameters}
     flat = to_casadi([e for row in exprs for e in row], symbols)
-    shown = tuple((key, {f: str(e) for f, e in zip(LINK_FIELDS, row, strict=True)})
+    texts = description.texts
+    shown = tuple((key, {f: texts.get(f"{key}.{f}", str(e))
+                         for f, e in zip(LINK_FIELDS, row, strict=True)})
                   for (key, _), row in zip(links, exprs, strict=True))  # fmt: skip
+    frame = [
+        (f"chains[{i}].base_m[{j}]", as_expression(x))
+        for i, chain in enumerate(linkage.chains)
+        for j, x in enumerate(chain.base)
+    ]
+    frame += [(f"gravity_m_s2[{j}]", as_expression(g)) for j, g in enumerate(linkage.gravity)]
+    frame_flat = to_casadi([e for _, e in frame], symbols)
     return MechanismRecord(
         name=description.name,
         defaults=dict(description.defaults),
@@ -270,6 +279,8 @@ def mechanism_record(description: MechanismDescription) -> MechanismRecord:
         ik_seed=tuple(description.ik_seed),
         links=shown,
         link_values=ca.Function("links", [p], [ca.vertcat(*flat)]),
+        frame=tuple((key, texts.get(key, str(e))) for key, e in frame),
+        frame_values=ca.Function("frame", [p], [ca.vertcat(*frame_flat)]),
     )
 
 

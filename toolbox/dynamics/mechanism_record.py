@@ -19,12 +19,12 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from fivebar_smc.derivation.description_files import DescriptionError, check_link
+from fivebar_smc.derivation.description_files import DescriptionError, check_finite, check_link
 
 #: The fields of a link that :attr:`MechanismRecord.link_values` evaluates, in its order.
 LINK_FIELDS = ("length", "com", "mass", "inertia")
 #: The layout of a stored record; part of its cache key, so a new layout never reads an old one.
-RECORD_FORMAT = 1
+RECORD_FORMAT = 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,6 +66,12 @@ class MechanismRecord:
         Each link's key (``chains[i].links[k]``) and its fields' text in the description.
     link_values : casadi.Function
         ``p`` (n_p,) -> every link's :data:`LINK_FIELDS` at ``p``, shape (4 n_links,).
+    frame : tuple of (str, str)
+        The fixed frame's other values: each chain's base coordinate
+        (``chains[i].base_m[j]``) and each component of gravity (``gravity_m_s2[j]``), by key,
+        with its text in the description.
+    frame_values : casadi.Function
+        ``p`` (n_p,) -> those values at ``p``, in the order of :attr:`frame`.
     """
 
     name: str
@@ -81,6 +87,8 @@ class MechanismRecord:
     ik_seed: tuple[float, ...]
     links: tuple[tuple[str, dict[str, str]], ...]
     link_values: ca.Function
+    frame: tuple[tuple[str, str], ...]
+    frame_values: ca.Function
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, MechanismRecord):
@@ -94,9 +102,10 @@ class MechanismRecord:
         """Number of actuated joints."""
         return len(self.active_index)
 
-    def check_links(self, values: Mapping[str, float], where: str) -> None:
+    def check_values(self, values: Mapping[str, float], where: str) -> None:
         """Refuse parameter ``values`` where a link's length, mass or inertia is not > 0, or
-        its centre of mass leaves it.
+        its centre of mass leaves it, or where a value of the description is not finite (a
+        base's coordinate or gravity's component that divides by zero there).
 
         Parameters
         ----------
@@ -110,16 +119,20 @@ class MechanismRecord:
         ValueError
             ``values`` misses a parameter or names one the mechanism does not have.
         DescriptionError
-            Naming the link's field, its text in the description and its value.
+            Naming the field (the link's, the base's, gravity's), its text in the description
+            and its value.
         """
         if set(values) != set(self.defaults):
             missing, unknown = set(self.defaults) - set(values), set(values) - set(self.defaults)
-            raise ValueError(f"check_links needs every parameter of {self.name} by name: "
+            raise ValueError(f"check_values needs every parameter of {self.name} by name: "
                              f"missing {sorted(missing)}, unknown {sorted(unknown)}")  # fmt: skip
         p = [float(values[n]) for n in self.defaults]
         at = np.array(self.link_values(p)).reshape(-1, len(LINK_FIELDS))
         for (key, shown), row in zip(self.links, at, strict=True):
             check_link(key, dict(zip(LINK_FIELDS, map(float, row), strict=True)), shown, where)
+        frame = np.array(self.frame_values(p)).ravel()
+        for (key, shown), value in zip(self.frame, frame, strict=True):
+            check_finite(key, float(value), shown, where)
 
     def to_json(self) -> dict:
         """The record as JSON data (:meth:`from_json` reads it back: an equal record)."""
@@ -138,6 +151,8 @@ class MechanismRecord:
             "ik_seed": list(self.ik_seed),
             "links": [[key, shown] for key, shown in self.links],
             "link_values": self.link_values.serialize(),
+            "frame": [[key, shown] for key, shown in self.frame],
+            "frame_values": self.frame_values.serialize(),
         }
 
     @classmethod
@@ -169,4 +184,6 @@ class MechanismRecord:
             ik_seed=tuple(float(a) for a in data["ik_seed"]),
             links=tuple((str(key), dict(shown)) for key, shown in data["links"]),
             link_values=ca.Function.deserialize(data["link_values"]),
+            frame=tuple((str(key), str(shown)) for key, shown in data["frame"]),
+            frame_values=ca.Function.deserialize(data["frame_values"]),
         )

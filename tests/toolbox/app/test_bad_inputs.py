@@ -11,6 +11,7 @@ import re
 
 import pytest
 
+from fivebar_smc.derivation.description_files import description_text
 from fivebar_smc.toolbox.app.cli import main
 
 T = "2.4637736044465157,0.6778190491432778"
@@ -335,3 +336,29 @@ def test_a_friction_or_onset_range_whose_end_is_refused_is_refused_before_any_dr
     (tmp_path / "u.toml").write_text(f'base = "paper"\n[uncertainty]\n{table}\n')
     _check(capsys, ["sweep", "--controller", "smc", "--samples", "2", "--scenario", "u.toml"], 2,
            pattern, tmp_path)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "pattern"),
+    [("[parameters]", 'gravity_m_s2 = [0.0, "-9.81/(g - 1)"]\n\n[parameters]',
+      r"gravity_m_s2\[1\]: '-9.81/\(g - 1\)' = -inf at these parameters: needs a finite value"),
+     ('base_m = ["l0", 0.0]', 'base_m = ["l0/(g - 1)", 0.0]',
+      r"chains\[1\]\.base_m\[0\]: 'l0/\(g - 1\)' = inf at these parameters: needs a finite value")],
+    ids=["gravity", "base"],
+)  # fmt: skip
+def test_a_frame_value_that_divides_by_zero_at_the_scenario_s_parameters_is_refused(
+    old, new, pattern, capsys, tmp_path, monkeypatch
+):
+    # Finite at the defaults (g = 2), so the description is accepted; not at the scenario's
+    # g = 1, where the run used to start and diverge at t = 0 instead of being refused. The
+    # message shows the value as the file wrote it, not as sympy prints it.
+    text = description_text("five-bar")[0]
+    assert text.count(old) == 1
+    text = text.replace(old, new).replace("[parameters]", "[parameters]\ng = 2.0", 1)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mine.toml").write_text(text)
+    (tmp_path / "s.toml").write_text(
+        'mechanism = "mine.toml"\nduration_s = 0.3\n[parameters]\ng = 1.0\n'
+    )
+    _check(capsys, ["simulate", "--controller", "smc", "--scenario", "s.toml"], 2,
+           rf"scenario 's': parameters: {pattern}", tmp_path)  # fmt: skip

@@ -2,6 +2,7 @@
 from the cache without sympy, equal to what the parsed description says."""
 
 import json
+import math
 import os
 import re
 import subprocess
@@ -106,13 +107,13 @@ def test_the_record_survives_its_json(name):
 def test_the_links_are_checked_by_parameter_name_not_by_order():
     r = mechanism_record(parse_description(MY_ARM, "my-crane.toml"))
     values = dict(r.defaults)
-    r.check_links(dict(reversed(values.items())), "reordered")  # the same values: accepted
+    r.check_values(dict(reversed(values.items())), "reordered")  # the same values: accepted
     with pytest.raises(DescriptionError, match=r"links\[1\]\.mass: 'mb' = -1 reordered"):
-        r.check_links(dict(reversed({**values, "mb": -1.0}.items())), "reordered")
+        r.check_values(dict(reversed({**values, "mb": -1.0}.items())), "reordered")
     with pytest.raises(ValueError, match=r"missing \['a', 'b'"):
-        r.check_links({k: v for k, v in values.items() if k not in ("a", "b")}, "partial")
+        r.check_values({k: v for k, v in values.items() if k not in ("a", "b")}, "partial")
     with pytest.raises(ValueError, match=r"unknown \['z'\]"):
-        r.check_links({**values, "z": 1.0}, "extra")
+        r.check_values({**values, "z": 1.0}, "extra")
 
 
 def test_a_literal_refused_is_shown_once():
@@ -177,3 +178,17 @@ def test_a_cached_mechanism_loads_without_sympy(tmp_path):
         k: v for k, v in cold.items() if k != "sympy"
     }
     assert warm["n"] == 3 and "ik" not in warm["functions"]  # a 2-D point, three joints
+
+
+def test_the_record_shows_each_value_as_the_file_wrote_it_and_evaluates_the_frame():
+    # Messages quote these texts: sympy would print "0.4 * b" as 0.4*b and 0.05 as 1/20.
+    r = mechanism_record(parse_description(MY_ARM, "my-crane.toml"))
+    assert r.links[1][1] == {"length": "b", "com": "0.4 * b", "mass": "mb",
+                             "inertia": "mb * b**2 / 12"}  # fmt: skip
+    assert r.frame == (("chains[0].base_m[0]", "0.05"), ("chains[0].base_m[1]", "a / 4"),
+                       ("gravity_m_s2[0]", "0.0"), ("gravity_m_s2[1]", "-g"))  # fmt: skip
+    values = {**r.defaults, "a": 0.8, "g": 3.0}
+    got = np.array(r.frame_values([values[n] for n in r.defaults])).ravel()
+    assert got.tolist() == [0.05, 0.2, 0.0, -3.0]
+    with pytest.raises(DescriptionError, match=r"^gravity_m_s2\[1\]: '-g' = -inf here: needs"):
+        r.check_values({**r.defaults, "g": math.inf}, "here")
