@@ -102,6 +102,11 @@ class WindowErrors:
     gaps : str or None
         Where gaps in ``t`` fall in the window (:func:`~.signals.gap_text`), or None: the
         figures are then of the recorded samples alone (the RMS weighs each sample alike).
+    covers : str or None
+        Where the data start or end inside the window, or before or after it, in words
+        (``the data end at t = 1 s, inside the window``); None where they cover it whole.
+        A window a short run ends in is measured over what it has, said here: a "steady"
+        figure of one sample is no verdict on the steady state.
     """
 
     max_joint_error_rad: list[float]
@@ -110,6 +115,7 @@ class WindowErrors:
     rms_ee_error_m: float
     samples: int
     gaps: str | None = None
+    covers: str | None = None
 
     def as_dict(self) -> dict:
         """JSON-ready, with NaN as None."""
@@ -129,10 +135,11 @@ def _window(
     mask = (t >= start) & ((t < end) if end is not None else np.ones_like(t, bool))
     n = e.shape[1]
     inside = gaps_within(t, gaps, start, end)
+    covers = _coverage(t, start, end)
     if not mask.any():  # a window the run never reached, or one a gap swallowed
         nan = [float("nan")] * n
         return WindowErrors(nan, nan, float("nan"), float("nan"), 0,
-                            gap_text(t, inside) if len(inside) else None)  # fmt: skip
+                            gap_text(t, inside) if len(inside) else None, covers)  # fmt: skip
     ew = np.abs(e[mask])
     eew = np.linalg.norm(ee[mask], axis=1) if ee is not None else np.full(mask.sum(), np.nan)
     with np.errstate(over="ignore"):
@@ -143,11 +150,46 @@ def _window(
             rms_ee_error_m=float(np.sqrt(np.mean(eew**2))),
             samples=int(mask.sum()),
             gaps=gap_text(t, inside) if len(inside) else None,
+            covers=covers,
         )
     finite_figures("e", e, w.max_joint_error_rad, w.rms_joint_error_rad)
     if ee is not None:
         finite_figures("ee_error", ee, w.max_ee_error_m, w.rms_ee_error_m)
     return w
+
+
+def _coverage(t: np.ndarray, start: float, end: float | None) -> str | None:
+    """Where ``t`` starts or ends within, before or after ``[start, end)`` (s), in words, to
+    half a median step (a first sample at ``start`` and a last at ``end - h`` cover it); None
+    where it covers the window whole (``end`` None: to the last sample, always at its end)."""
+    if not len(t):
+        return None
+    h = median_step(t) if len(t) > 1 else 0.0
+    first, last = float(t[0]), float(t[-1])
+    if end is not None and first >= end:
+        return f"the data start at t = {first:g} s, after the window ends"
+    if last < start:
+        return f"the data end at t = {last:g} s, before the window starts"
+    said = []
+    if first > start + h / 2:
+        said.append(f"start at t = {first:g} s")
+    if end is not None and last < end - 1.5 * h:
+        said.append(f"end at t = {last:g} s")
+    return f"the data {' and '.join(said)}, inside the window" if said else None
+
+
+def window_note(w: dict) -> str:
+    """What a window's figures are of, for a line after them (``""`` or ``" (...)"``), from
+    :meth:`WindowErrors.as_dict`: the gaps in it and where the data stop short of it; the
+    one wording ``simulate`` and ``analyze`` print."""
+    said = []
+    if w.get("gaps") is not None:
+        said.append(f"a gap in t covers the window: {w['gaps']}" if not w["samples"]
+                    else f"of the recorded samples: gap {w['gaps']}")  # fmt: skip
+    if w.get("covers") is not None:
+        count = w["samples"]
+        said.append(f"{w['covers']}: {count} sample{'s' * (count != 1)}" if count else w["covers"])
+    return f" ({'; '.join(said)})" if said else ""
 
 
 def gaps_within(t: np.ndarray, gaps: np.ndarray, start: float, end: float | None) -> np.ndarray:

@@ -4,7 +4,8 @@
 * a dominant oscillation that is float64 round-off of a tone exact on its bins: none;
 * a gap in a CSV's ``t``: a note naming it, TV a lower bound, the jump across it no step;
 * ``analyze --resample`` of a CSV: resampled, as a log is;
-* the disturbance onset ``analyze`` took, and where from, in text and JSON.
+* the disturbance onset ``analyze`` took, and where from, in text and JSON;
+* a tracking window the data start or end inside of, or never reach: said, with its samples.
 """
 
 from __future__ import annotations
@@ -355,3 +356,28 @@ def test_analyze_says_the_onset_it_assumed_and_where_it_came_from(tmp_path, caps
     code, out, _ = run(capsys, "analyze", str(recorded))
     assert "  disturbance onset = none (the scenario the file records)\n" in out
     assert "after the disturbance" not in out
+
+
+def test_a_window_the_data_stop_short_of_says_so_and_how_many_samples_it_has(capsys):
+    t = np.arange(1501) * 1e-3  # 0 ... 1.5 s: inside steady [1, 3), before disturbed [3, end)
+    w = tracking_errors(t=t, e=np.ones((len(t), 2)))
+    assert w["transient"].covers is None  # [0, 1) covered whole, to its last step
+    assert w["steady"].covers == "the data end at t = 1.5 s, inside the window"
+    assert w["disturbed"].covers == "the data end at t = 1.5 s, before the window starts"
+    late = t + 0.5  # 0.5 ... 2 s: a log that started late
+    w = tracking_errors(t=late, e=np.ones((len(late), 2)))
+    assert w["transient"].covers == "the data start at t = 0.5 s, inside the window"
+    assert w["steady"].covers == "the data end at t = 2 s, inside the window"
+    whole = np.arange(10001) * 1e-3
+    assert all(v.covers is None for v in tracking_errors(t=whole, e=np.ones((10001, 2))).values())
+    # A 1 s run: its "steady" figure is of one sample, and the line says so.
+    code, out, err = run(capsys, "simulate", "--controller", "smc", "--duration", "1")
+    assert code == 0, err
+    assert "(the data end at t = 1 s, inside the window: 1 sample)" in out.splitlines()[2]
+    assert out.splitlines()[3].endswith("(the data end at t = 1 s, before the window starts)")
+    code, out, _ = run(capsys, "simulate", "--controller", "smc", "--duration", "1", "--json")
+    steady = json.loads(out)["tracking"]["steady"]
+    assert (steady["samples"], steady["covers"]) == (
+        1,
+        "the data end at t = 1 s, inside the window",
+    )

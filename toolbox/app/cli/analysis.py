@@ -172,6 +172,8 @@ def _chattering_lines(ch: dict) -> list[str]:
 
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
+    from fivebar_smc.analysis.tracking import window_note
+
     result, metrics = _measured(args)
     notes = list(getattr(result, "notes", ()))  # how a log's signals were made
     if args.json:
@@ -191,12 +193,8 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
         path = (
             "" if ee_units is None else f", max |P - Pd| = {_show(tw['max_ee_error_m'], ee_units)}"
         )
-        gaps = "" if tw.get("gaps") is None else (
-            f" (a gap in t covers the window: {tw['gaps']})" if not tw["samples"]
-            else f" (of the recorded samples: gap {tw['gaps']})")  # fmt: skip
-        print(
-            f"  tracking {name:9s} max |e| = {_show(tw['max_joint_error_rad'], 'rad')}{path}{gaps}"
-        )
+        print(f"  tracking {name:9s} max |e| = {_show(tw['max_joint_error_rad'], 'rad')}{path}"
+              f"{window_note(tw)}")  # fmt: skip
     print("\n".join(_chattering_lines(ch)))
     line = f"  reaching time = {_reaching(metrics['reaching_time_s'], metrics['reaching_status'])}"
     if "rereaching_time_s" in metrics:
