@@ -134,6 +134,28 @@ class MechanismRecord:
         for (key, shown), value in zip(self.frame, frame, strict=True):
             check_finite(key, float(value), shown, where)
 
+    def first_refused(self, ps: np.ndarray) -> int | None:
+        """The index of the first parameter vector of ``ps`` that :meth:`check_values` refuses,
+        or None: the same rule, checked on every vector in one mapped call (a sweep's
+        thousand draws in a millisecond, where one call each costs 0.1 ms).
+
+        Parameters
+        ----------
+        ps : ndarray, shape (N, n_p)
+            Parameter vectors in the order of :attr:`defaults`.
+        """
+        ps = np.asarray(ps, dtype=float).reshape(-1, len(self.defaults))
+        n = len(ps)
+        links = np.array(self.link_values.map(n)(ps.T)).T.reshape(n, -1, len(LINK_FIELDS))
+        frame = np.array(self.frame_values.map(n)(ps.T)).T.reshape(n, -1)
+        length, com, mass, inertia = np.moveaxis(links, -1, 0)
+        with np.errstate(invalid="ignore"):  # NaN compares False: refused, as check_link does
+            ok = ((length > 0) & (mass > 0) & (inertia > 0) & (com >= 0) & (com <= length)
+                  & np.isfinite(links).all(axis=-1)).all(axis=-1)  # fmt: skip
+        ok &= np.isfinite(frame).all(axis=-1)
+        bad = np.flatnonzero(~ok)
+        return int(bad[0]) if len(bad) else None
+
     def to_json(self) -> dict:
         """The record as JSON data (:meth:`from_json` reads it back: an equal record)."""
         return {

@@ -115,6 +115,13 @@ def sample_scenarios(
     values : ndarray, shape (n, k)
         The sampled values, one column per range.
     names : list of str
+
+    Raises
+    ------
+    InputError
+        ``n`` is not a whole number >= 1; a range's end is refused (:func:`_check_range_ends`);
+        a drawn sample's parameters are refused by the mechanism (its links, its frame),
+        named by its index and values, before any run.
     """
     if not isinstance(n, int) or n < 1:
         raise InputError(f"samples={n!r}: needs a whole number >= 1")
@@ -136,7 +143,32 @@ def sample_scenarios(
     names = [r[0] for r in ranges]
     out = [_drawn(base, setup, own, dict(zip(names, values[k], strict=True)), f"{base.name}#{k}")
            for k in range(n)]  # fmt: skip
+    if own & set(names):
+        _check_draws(base, setup, out, values, names, seed)
     return out, values, names
+
+
+def _check_draws(base: Scenario, setup: RunSetup, drawn: list[Scenario], values: np.ndarray,
+                 names: list[str], seed: int) -> None:  # fmt: skip
+    """Refuse, before any run, a sample whose drawn parameters the mechanism refuses (a link
+    value or a base that is not allowed between the ranges' ends, which are allowed): named
+    as the user knows it, by its index and values, not by the sample scenario's name."""
+    m = setup.mechanism
+    at_base = {**m.record.defaults, **dict(base.parameters)}
+    ps = np.tile(list(at_base.values()), (len(drawn), 1))
+    for j, name in enumerate(names):  # the drawn columns, as _drawn sets them
+        if name in at_base:
+            ps[:, list(at_base).index(name)] = values[:, j]
+    k = m.record.first_refused(ps)
+    if k is not None:
+        try:  # the message of the one refused
+            m.values(dict(drawn[k].parameters))
+        except InputError as exc:
+            what = ", ".join(f"{p} = {v:.6g}" for p, v in zip(names, values[k], strict=True))
+            raise InputError(f"uncertainty of {base.name!r}: sample {k} of {len(drawn)} (seed "
+                             f"{seed}) draws {what}, which is refused: {exc}; the ranges pass "
+                             "through values the mechanism refuses, though their ends are "
+                             "allowed: narrow them") from None  # fmt: skip
 
 
 def _drawn(base: Scenario, setup: RunSetup, own: set, v: dict, name: str) -> Scenario:

@@ -192,3 +192,29 @@ def test_the_record_shows_each_value_as_the_file_wrote_it_and_evaluates_the_fram
     assert got.tolist() == [0.05, 0.2, 0.0, -3.0]
     with pytest.raises(DescriptionError, match=r"^gravity_m_s2\[1\]: '-g' = -inf here: needs"):
         r.check_values({**r.defaults, "g": math.inf}, "here")
+
+
+def test_the_mapped_check_refuses_exactly_the_vectors_check_values_refuses():
+    # first_refused (one mapped call for a sweep's draws) and check_values (one vector, with
+    # the message) state the same rule twice: they must agree on every vector, allowed or not.
+    r = mechanism_record(parse_description(MY_ARM, "my-crane.toml"))
+    rng = np.random.default_rng(3)
+    names = list(r.defaults)
+    base = np.array(list(r.defaults.values()))
+    ps = base * rng.uniform(-0.5, 2.5, (400, len(names)))  # signs flip, centres leave links
+    ps[7, names.index("g")] = math.inf  # gravity not finite: the frame's rule
+    ps[11, names.index("ma")] = math.nan
+
+    def refused(p):
+        try:
+            r.check_values(dict(zip(names, p, strict=True)), "here")
+        except DescriptionError:
+            return True
+        return False
+
+    verdicts = [refused(p) for p in ps]
+    assert 50 < sum(verdicts) < 350  # both kinds are tried
+    assert verdicts[7] and verdicts[11]
+    for k in range(len(ps)):
+        assert r.first_refused(ps[k:]) == next((j for j in range(len(ps) - k)
+                                                if verdicts[k + j]), None)  # fmt: skip

@@ -329,3 +329,33 @@ def test_another_failure_of_a_chunk_is_not_mistaken_for_a_missing_module():
 
     with pytest.raises(RuntimeError, match="out of memory"):
         _result(_Failed(RuntimeError("out of memory")), "tcp://x:1")
+
+
+def test_a_draw_the_mechanism_refuses_between_allowed_ends_is_named_by_its_index_and_values(
+    tmp_path,
+):
+    # 0.5 + sin(20 m2) is > 0 at both ends, 2.5 and 2.9, and < 0 for m2 in about (2.70, 2.85):
+    # the refusal names the draw as the user knows it (index, seed, values), before any run,
+    # not the sample scenario's inner name 'arm#0'.
+    from fivebar_smc.derivation.description_files import description_text
+
+    text = description_text("two-link-arm")[0].replace(
+        'mass = "m2"', 'mass = "m2*(0.5 + sin(20*m2))"'
+    )
+    (tmp_path / "mine.toml").write_text(text)
+    (tmp_path / "arm.toml").write_text(
+        ARM.replace('"two-link-arm"', '"mine.toml"') + "[uncertainty]\nm2 = [2.5, 2.9]\n"
+    )
+    base = scenario_from_toml(tmp_path / "arm.toml")
+    with pytest.raises(InputError) as caught:
+        sample_scenarios(base, 8, 0)
+    message = str(caught.value)
+    k = int(message.split("sample ")[1].split()[0])
+    draws = np.random.default_rng(0).uniform(2.5, 2.9, 8)  # the sweep's draw, one range
+    first = np.flatnonzero(0.5 + np.sin(20 * draws) <= 0)[0]
+    m2 = draws[first]
+    assert k == first
+    assert message.startswith(f"uncertainty of 'arm': sample {k} of 8 (seed 0) draws m2 = {m2:.6g}, "
+                              "which is refused: parameters: chains[0].links[1].mass: "
+                              "'m2*(0.5 + sin(20*m2))' = -")  # fmt: skip
+    assert "arm#" not in message
