@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -328,3 +329,24 @@ def test_main_leaves_the_warning_format_as_it_was(capsys, monkeypatch, tmp_path)
     for argv in (["analyze", str(tmp_path / "missing.npz")], ["analyze", "--no-such-flag"]):
         code, _, _ = run(capsys, *argv)  # the real command; argparse's own exit
         assert code == 2 and warnings.formatwarning is before
+
+
+def test_a_cold_run_says_each_warning_once(tmp_path):
+    # A cold run builds its model (which warns of a centre of mass it cannot scale) and then
+    # runs from the plan it stored (which says it again, for warm runs): Python shows a
+    # warning once per place in the code, so the line came twice. In a new process, with an
+    # empty cache of its own.
+    from fivebar_smc.derivation.description_files import description_text
+
+    text = description_text("two-link-arm")[0].replace('com = "r1"', "com = 0.15")
+    (tmp_path / "arm.toml").write_text(re.sub(r"^r1 = .*$", "", text, flags=re.M))
+    argv = ["simulate", "--mechanism", "arm.toml", "--controller", "smc", "--duration", "0.2",
+            "--json"]  # fmt: skip
+    done = subprocess.run([sys.executable, "-c", "import sys; from fivebar_smc.toolbox.app.cli "
+                           "import main; sys.exit(main(sys.argv[1:]))", *argv], cwd=tmp_path,
+                          env={**os.environ, "FIVEBAR_SMC_CACHE": str(tmp_path / "cache")},
+                          capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    said = [line for line in done.stderr.splitlines() if "names no parameter of its own" in line]
+    assert len(said) == 1, done.stderr
+    assert "chains[0].links[0].com = '0.15'" in said[0]  # as the file wrote it

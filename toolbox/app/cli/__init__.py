@@ -90,15 +90,25 @@ def _one_line_warning(message, category, filename, lineno, line=None) -> str:
 
 @contextlib.contextmanager
 def _one_line_warnings() -> Iterator[None]:
-    """Warnings as one line each (``fivebar-smc: warning: ...``) while a command runs; the
-    format is put back afterwards, since a caller of :func:`main` (a test, a notebook) keeps
-    its own."""
-    before = warnings.formatwarning
-    warnings.formatwarning = _one_line_warning
+    """Warnings as one line each (``fivebar-smc: warning: ...``) while a command runs, each
+    said once: Python shows a warning once per place in the code, and a cold run that builds
+    its model where a warm one reads it from its plan says the same thing from two places.
+    The format and the display are put back afterwards, since a caller of :func:`main` (a
+    test, a notebook) keeps its own."""
+    before_format, before_show = warnings.formatwarning, warnings.showwarning
+    said: set[tuple[type, str]] = set()
+
+    def show_once(message, category, filename, lineno, file=None, line=None) -> None:
+        if (category, str(message)) in said:
+            return
+        said.add((category, str(message)))
+        before_show(message, category, filename, lineno, file, line)
+
+    warnings.formatwarning, warnings.showwarning = _one_line_warning, show_once
     try:
         yield
     finally:
-        warnings.formatwarning = before
+        warnings.formatwarning, warnings.showwarning = before_format, before_show
 
 
 def _run(args: argparse.Namespace) -> int:
