@@ -67,4 +67,4 @@ def parse_json(text: str, what: str) -> object:
     except RecursionError:
         raise InputError(f"{what}: nested too deep to read") from None
     except ValueError as exc:
-        raise InputError(f"{what}: not valid JSON ({exc})") from None
+        raise InputError(f"{what}: not valid JSON: {exc}") from None  # exc ends "(char N)"

@@ -84,7 +84,12 @@ CASES = {
     "report_too_short": (["report", "--duration", "2"], 2, r"duration=2.0: .*needs at least 3.5 s"),
     "list_params_without_controller": (["simulate", "--list-params"], 2, r"--list-params needs --controller"),
     "no_controller": (["simulate", "--duration", "1"], 2, r"--controller NAME \(or --from FILE, or a \[controller\] table in the scenario file\) is needed"),
-    "from_missing_file": (["simulate", "--from", "nope.json"], 2, r"--from 'nope.json': not a result"),
+    "from_missing_file": (["simulate", "--from", "nope.json"], 2,
+                          r"^fivebar-smc simulate: error: --from 'nope.json': cannot be read \(No "
+                          r"such file or directory\); needs what simulate --out or export "
+                          r"--controller wrote$"),
+    "from_empty_folder": (["simulate", "--from", "."], 2, r"--from '\.': a folder without "
+                          r"summary\.json \(simulate --out's\) or provenance\.json"),
     "variable_step_on_a_switching_law": (["simulate", "--controller", "smc", "--scenario", "nominal", "--duration", "0.2", "--integrator", "cvodes"], 1, r"cvodes solver gave up \(CV_TOO_MUCH_WORK: more than 20000 steps.*use integrator rk4"),
     "unknown_gain": (["simulate", "--controller", "ifotsmc", "--set", "gama=0.05"], 2, r"unknown parameter\(s\) \['gama'\]"),
     "set_without_value": (["simulate", "--controller", "ifotsmc", "--set", "gamma"], 2, r"needs KEY=VALUE"),

@@ -55,9 +55,13 @@ def _provenance_file(path: Path) -> dict:
     from ...sim.result import read_npz_metadata
     from ...storage.reading import parse_json, read_settings_text
 
+    made_by = "what simulate --out or export --controller wrote"
     if path.is_dir():
         exported = path / "provenance.json"
         exported_only = exported.is_file() and not (path / "summary.json").exists()
+        if not exported_only and not (path / "summary.json").exists():
+            raise InputError(f"--from {str(path)!r}: a folder without summary.json (simulate "
+                             "--out's) or provenance.json (export --controller's)")  # fmt: skip
         path = exported if exported_only else path / "summary.json"
     what = f"--from {str(path)!r}"
     try:
@@ -65,8 +69,9 @@ def _provenance_file(path: Path) -> dict:
             record = read_npz_metadata(path)
         else:
             record = parse_json(read_settings_text(path, "--from"), what)
-    except InputError as exc:
-        raise InputError(f"{what}: not a result of simulate --out ({exc})") from None
+    except InputError as exc:  # its own message names the file once, with the reason
+        raise InputError(f"{exc if str(exc).startswith('--from') else f'--from: {exc}'}; "
+                         f"needs {made_by}") from None  # fmt: skip
     if isinstance(record, dict) and "provenance" not in record and "scenario" in record:
         return record  # an export's provenance.json is the provenance itself
     if not isinstance(record, dict) or not record.get("provenance"):
