@@ -93,7 +93,9 @@ START_UP = {("analysis.stability", "sympy"), ("analysis.stability", "control"),
             # the version is read from the package metadata on first use, not by `--help`
             ("toolbox", "importlib"),
             # the installed controllers' entry points are read only for a name not built in
-            ("toolbox.controllers", "importlib")}  # fmt: skip
+            ("toolbox.controllers", "importlib"),
+            # a version no dist-info folder's name gives (an egg, a zip) from the metadata
+            ("toolbox.storage.provenance", "importlib")}  # fmt: skip
 
 
 def _modules() -> dict[str, Path]:

@@ -123,13 +123,15 @@ __all__ = ["__version__", *_names]
 
 
 def __getattr__(name: str) -> object:
-    # The version is read on first use (storage.provenance.package_version): a ``--help``
-    # never asks for it.
+    # The version is read from the installed metadata on first use: importlib.metadata costs
+    # more than the rest of a ``--help``, which never asks for it.
     if name == "__version__":
-        from .storage.provenance import package_version
+        from importlib.metadata import PackageNotFoundError, version
 
-        # None: a source tree that was never installed.
-        value = package_version("fivebar-smc") or "0+unknown"
+        try:
+            value = version("fivebar-smc")
+        except PackageNotFoundError:  # a source tree that was never installed
+            value = "0+unknown"
         globals()["__version__"] = value
         return value
     return _lazy_getattr(name)
