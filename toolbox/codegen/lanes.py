@@ -9,11 +9,15 @@ vectors, so the compiler needs no loop vectoriser: -O2 builds it in a fraction o
 a loop per instruction needs at -O3, for the same speed. The transcendental
 functions go to glibc's vector math library (libmvec: ``_ZGVeN8v_exp`` ...), a vector a call.
 
-The lanes compute what the scalar step computes, operation by operation, with two
-differences of rounding only: libmvec's ``exp``, ``sin``, ``cos``, ``pow``, ``tanh`` and
-``atan2`` are accurate to 4 ulp where glibc's scalar ones are below 1, and nothing else
-(no fast-math, no contraction into fused multiply-adds). A test bounds the effect over
-10 s of ``paper`` on 1000 sampled plants. Single runs keep the scalar, bit-exact path
+The lanes compute what the scalar step computes, operation by operation, with differences
+of rounding only: libmvec's ``exp``, ``sin``, ``cos``, ``pow``, ``tanh`` and ``atan2`` are
+accurate to 4 ulp where glibc's scalar ones are below 1; a power to a constant ``c`` that is
+not a whole number (``|s|^0.6`` of a terminal surface, where libmvec's ``pow`` took a quarter
+of a batch) is the driver's ``exp(c ln a)`` with ``c ln a`` in double-double, within
+``3 + |c| / 2`` ulp of ``pow`` in 0.8 of its time (CasADi makes ``a^0.5`` a square root, exact
+in both); and nothing else (no fast-math, no contraction into fused
+multiply-adds). A test bounds the effect over 10 s of ``paper`` on
+1000 sampled plants. Single runs keep the scalar, bit-exact path
 (:mod:`fivebar_smc.toolbox.codegen.rollout`); batches take the lanes where the CPU has
 AVX2 and FMA and a C compiler is found, else the scalar path.
 """
@@ -128,6 +132,15 @@ def _number(x: float) -> str:
     )
 
 
+def _fractional_constant(fn: ca.Function, kinds: list[str], k: int) -> bool:
+    """Whether instruction ``k`` of ``fn`` is a constant, finite and not a whole number: the
+    exponents the driver's ``lane_pow_fraction`` takes (|s|^0.6 of a terminal surface)."""
+    if kinds[k] != "CONST":
+        return False
+    c = fn.instruction_constant(k)
+    return bool(np.isfinite(c)) and c != np.floor(c)
+
+
 def lane_source(fn: ca.Function, name: str, shared: set[int], isa: str = "avx2") -> str:
     """C of ``fn`` (an SX function) over the lanes of ``isa``, as ``static int name(arg, res)``:
     one statement per instruction, on whole vectors (GCC's vector types ``vd``), each value a
@@ -170,6 +183,8 @@ def lane_source(fn: ca.Function, name: str, shared: set[int], isa: str = "avx2")
                 )
         elif kind == "CONST":
             lines.append(f"  const vd v{k} = LANE_ZERO + {_number(fn.instruction_constant(k))};")
+        elif kind in ("POW", "CONSTPOW") and _fractional_constant(fn, kinds, sources[k][1]):
+            lines.append(f"  const vd v{k} = lane_pow_fraction({v[0]}, {v[1]});")
         elif kind in _VECTOR:
             symbol, arity = _VECTOR[kind]
             args = ", ".join(v[j] for j in range(arity))

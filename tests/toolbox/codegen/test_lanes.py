@@ -224,6 +224,44 @@ def test_every_operation_of_the_lanes_is_the_scalar_one_bit_for_bit_on_special_v
                             for i, j in zip(*np.nonzero(~same), strict=True)][:5]  # fmt: skip
 
 
+@pytest.mark.parametrize("c", [0.6, -0.4, 1 / 3, 2 / 3, 2.5, -2.5, 7.3, 33.3])
+def test_a_power_to_a_fraction_is_pow_on_special_values_and_within_its_bound(c):
+    # The lanes take a^c for a constant c that is no whole number as exp(c ln a) in
+    # double-double: its zeros, infinities, NaNs and subnormals must be pow's, its other
+    # values within 3 + |c| / 2 ulp, over the whole range.
+    # The same power to an exponent that is an input stays libmvec's pow.
+    import casadi as ca
+
+    x = ca.SX.sym("x", 1)
+    t, p, r = ca.SX.sym("t"), ca.SX.sym("p"), ca.SX.sym("r")
+    y = ca.vertcat(x[0] ** c, x[0] ** p) + 0 * r
+    step = ca.Function("s", [x, t, p, r], [x, y], ["x", "t", "p", "r"], ["x_next", "y"])
+    final = ca.Function("final_outputs", [t, x, p, r], [y], ["t", "x", "p", "r"], ["y"])
+    lanes = compile_lanes(step, final, np.array([0.0, 1.0]))
+    source = (lanes.library.parent / "lanes.c").read_text()
+    assert "lane_pow_fraction(" in source and "vv_pow(" in source
+    special = [0.0, -0.0, np.inf, -np.inf, np.nan, 1.0, -1.5, -1e-300, 5e-324, 1e-310]
+    a = np.concatenate([special, np.geomspace(1e-300, 1e300, 20001)])
+    a = np.concatenate([a, np.repeat(a[-1:], -len(a) % lanes.lanes)])
+    got = np.empty((2, len(a)))
+    for k in range(0, len(a), lanes.lanes):
+        block = a[None, k : k + lanes.lanes]
+        exponent = np.full((1, block.shape[1]), c)
+        _, ys = lanes.run_lanes(block, exponent, np.zeros((1, 1)), np.zeros((1, 1)))
+        got[:, k : k + lanes.lanes] = ys[:, :, 0].T
+    with np.errstate(all="ignore"):
+        want = np.power(a, c)
+    n = len(special)
+    fraction, libmvec = got
+    same = (fraction[:n] == want[:n]) & (np.signbit(fraction[:n]) == np.signbit(want[:n]))
+    assert (same | (np.isnan(fraction[:n]) & np.isnan(want[:n]))).all(), (fraction[:n], want[:n])
+    normal = np.isfinite(want) & (want >= np.finfo(float).tiny)
+    normal[:n] = False
+    ulps = np.abs(fraction[normal] - want[normal]) / np.spacing(want[normal])
+    assert 0 < ulps.max() <= 3 + abs(c) / 2, ulps.max()  # the driver's, not glibc's pow
+    assert np.allclose(libmvec[normal], want[normal], rtol=1e-15, atol=0)
+
+
 def test_an_unknown_instruction_set_is_refused_naming_it(monkeypatch):
     from fivebar_smc.toolbox.errors import InputError
 

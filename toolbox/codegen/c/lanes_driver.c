@@ -66,6 +66,42 @@ static inline vd lane_sign(vd a) {
   return (vd)(((vl)(LANE_ZERO - 1.0) & neg) | ((vl)(LANE_ZERO + 1.0) & pos) | ((vl)a & ~(neg | pos)));
 }
 
+/* a * b + c, rounded once, a lane at a time (one vector instruction, as lane_sqrt's). */
+static inline vd lane_fma(vd a, vd b, vd c) {
+  vd r;
+  for (int l = 0; l < LANES; l++) r[l] = __builtin_fma(a[l], b[l], c[l]);
+  return r;
+}
+
+/* pow(a, c) for a constant c, finite and not a whole number (|s|^0.6 of a terminal surface):
+ * exp(c ln a) with c ln a in double-double, so the error does not grow with |c ln a| as that of
+ * exp(c * log(a)) does (to 25 ulp at 1e-9). a = 2^e m with m in [sqrt(1/2), sqrt(2)): c e ln 2
+ * exact to 2^-100 (FMA remainders, ln 2 in two parts), c ln m small, so its rounding is too.
+ * What is left is log's error on ln m, times c: within 3 + |c| / 2 ulp of pow (lanes.py), in
+ * 0.8 of the time of libmvec's pow. A vector with a lane not a positive normal number takes
+ * pow itself, for its zeros, infinities, NaNs and subnormals. */
+static inline vd lane_pow_fraction(vd a, vd c) {
+  const vl normal = (a >= LANE_ZERO + 0x1p-1022) & (a < LANE_ZERO + INFINITY);
+  for (int l = 0; l < LANES; l++)
+    if (!normal[l]) return MVEC(vv_pow)(a, c);
+  const vl bits = (vl)a;
+  vd m = (vd)((bits & 0x000fffffffffffffLL) | 0x3ff0000000000000LL); /* in [1, 2) */
+  const vl high = m > LANE_ZERO + 0x1.6a09e667f3bcdp+0;                 /* -1 where m > sqrt 2 */
+  m = lane_select(high, m * 0.5, m);
+  /* e + 1023, a whole number below 2^52, as a double by its bits: 2^52 + e + 1023. */
+  const vd e = (vd)(((bits >> 52) - high) | 0x4330000000000000LL) - (0x1p52 + 1023.0);
+  const vd ln2 = LANE_ZERO + 0x1.62e42fefa39efp-1, ln2_low = LANE_ZERO + 0x1.abc9e3b39803fp-56;
+  const vd ce = c * e, ce_low = lane_fma(c, e, -ce);
+  const vd y1 = ce * ln2, y1_low = lane_fma(ce, ln2, -y1);
+  const vd ln_m = MVEC(v_log)(m);
+  const vd y2 = c * ln_m, y2_low = lane_fma(c, ln_m, -y2);
+  const vd y = y1 + y2, y2_part = y - y1; /* y1 + y2 = y + its exact remainder (two-sum) */
+  const vd y_low = ((y1 - (y - y2_part)) + (y2 - y2_part)) +
+                   (y1_low + y2_low + ce * ln2_low + ce_low * ln2);
+  const vd r = MVEC(v_exp)(y);
+  return r + r * y_low;
+}
+
 #include "lanes.c"
 
 #if defined(__GNUC__)
