@@ -15,11 +15,10 @@ accurate to 4 ulp where glibc's scalar ones are below 1; a power to a constant `
 not a whole number (``|s|^0.6`` of a terminal surface, where libmvec's ``pow`` took a quarter
 of a batch) is the driver's ``exp(c ln a)`` with ``c ln a`` in double-double, within
 ``3 + |c| / 2`` ulp of ``pow`` in 0.8 of its time (CasADi makes ``a^0.5`` a square root, exact
-in both); and nothing else (no fast-math, no contraction into fused
-multiply-adds). A test bounds the effect over 10 s of ``paper`` on
-1000 sampled plants. Single runs keep the scalar, bit-exact path
-(:mod:`fivebar_smc.toolbox.codegen.rollout`); batches take the lanes where the CPU has
-AVX2 and FMA and a C compiler is found, else the scalar path.
+in both); and nothing else (no fast-math, no contraction into fused multiply-adds). A test
+bounds the effect over 10 s of ``paper`` on 1000 sampled plants. Single runs keep the
+scalar, bit-exact path (:mod:`fivebar_smc.toolbox.codegen.rollout`); batches take the lanes
+where the CPU has AVX2 and FMA and a C compiler is found, else the scalar path.
 """
 
 from __future__ import annotations
