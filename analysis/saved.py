@@ -30,6 +30,14 @@ NPZ_ERRORS = (OSError, KeyError, ValueError, EOFError, MemoryError, zipfile.BadZ
               zlib.error)  # fmt: skip
 
 
+def npz_refusal(exc: BaseException) -> str:
+    """Why an NPZ could not be read, from what NumPy raised (one of :data:`NPZ_ERRORS`), in
+    words: without NumPy's advice to unpickle the file, which is never done here."""
+    if "pickled" in str(exc):
+        return "not an NPZ archive, and NumPy would read it as a pickle, which is never loaded"
+    return f"not a result NPZ ({type(exc).__name__}: {exc})"
+
+
 class SavedResultError(SignalError):
     """A file that cannot be read as a result; the message says why.
 
@@ -164,8 +172,9 @@ def load_csv(path: Path) -> SavedSignals:
         with warnings.catch_warnings():  # no rows: refused just below, without NumPy's warning
             warnings.simplefilter("ignore", UserWarning)
             data = np.loadtxt(lines[1:], delimiter=",", ndmin=2)
-    except ValueError as exc:
-        raise SavedResultError(f"{str(path)!r}: not numeric CSV ({exc})") from None
+    except ValueError as exc:  # NumPy's advice to pass `usecols` is for its callers, not ours
+        reason = str(exc).split("; use `usecols`")[0]
+        raise SavedResultError(f"{str(path)!r}: not numeric CSV ({reason})") from None
     if data.shape[0] < 2:
         raise SavedResultError(f"{str(path)!r}: needs at least 2 rows of data")
 
@@ -189,14 +198,19 @@ def load_csv(path: Path) -> SavedSignals:
 def load_npz(path: Path) -> SavedSignals:
     """The arrays of an NPZ written by ``SimulationResult.to_npz`` (read by name, so the
     analysis needs nothing of the simulator)."""
+    names = ("metadata", "t", "u", "s", "theta", "theta_d")
     try:
         with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["metadata"]))
-            arrays = {k: np.asarray(data[k], float) for k in ("t", "u", "s", "theta", "theta_d")}
-            P, P_d = (np.asarray(data[k], float) if k in data else None for k in ("P", "P_d"))
+            missing = [k for k in names if k not in data]
+            if not missing:
+                meta = json.loads(str(data["metadata"]))
+                arrays = {k: np.asarray(data[k], float) for k in names[1:]}
+                P, P_d = (np.asarray(data[k], float) if k in data else None for k in ("P", "P_d"))
     except (*NPZ_ERRORS, RecursionError) as exc:
-        raise SavedResultError(f"{str(path)!r}: not a saved result ({type(exc).__name__}: "
-                               f"{exc})") from None  # fmt: skip
+        raise SavedResultError(f"{str(path)!r}: {npz_refusal(exc)}") from None
+    if missing:
+        raise SavedResultError(f"{str(path)!r}: holds no {', '.join(missing)}; not a result "
+                               "that simulate --out or to_npz wrote")  # fmt: skip
     if not isinstance(meta, dict):
         raise SavedResultError(f"{str(path)!r}: not a saved result (metadata is not a JSON object)")
     e = _difference(path, "theta", arrays["theta"], "theta_d", arrays["theta_d"])

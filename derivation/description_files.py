@@ -49,13 +49,15 @@ def check_link(key: str, at: dict[str, float], shown: dict, where: str) -> None:
     DescriptionError
         Naming the field.
     """
-    for k in ("length", "com", "mass", "inertia"):
-        check_finite(f"{key}.{k}", at[k], shown[k], where)
+    # The length, mass and inertia first: a centre of mass weighted by masses is not finite
+    # where they sum to 0, and that sum is what the message must name.
     for k in ("length", "mass", "inertia"):
+        check_finite(f"{key}.{k}", at[k], shown[k], where)
         if not at[k] > 0:
             raise description_error(
                 f"{key}.{k}", f"{_valued(shown[k], at[k])} {where}: must be > 0"
             )
+    check_finite(f"{key}.com", at["com"], shown["com"], where)
     if not 0 <= at["com"] <= at["length"]:
         raise description_error(f"{key}.com", f"{_valued(shown['com'], at['com'])} {where}: the "
                                 "centre of mass must lie on the link, 0 <= com <= length = "

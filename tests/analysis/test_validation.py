@@ -328,8 +328,24 @@ def test_saved_result_errors_are_signal_errors(tmp_path):
     with pytest.raises(SavedResultError, match=r"a folder without result\.npz"):
         load_saved(tmp_path)
     (tmp_path / "broken.npz").write_bytes(b"PK\x03\x04 not a zip")
-    with pytest.raises(SavedResultError, match="not a saved result"):
+    with pytest.raises(SavedResultError, match=r"broken\.npz': not a result NPZ \(BadZipFile"):
         load_saved(tmp_path / "broken.npz")
+    # A text file NumPy would unpickle: said so, without NumPy's advice to load it unsafely.
+    (tmp_path / "text.npz").write_text("t,u,s\n0,1,2\n")
+    with pytest.raises(
+        SavedResultError,
+        match=r"^'[^']*text\.npz': not an NPZ archive, and "
+        r"NumPy would read it as a pickle, which is never loaded$",
+    ):
+        load_saved(tmp_path / "text.npz")
+    # Another program's NPZ: the arrays it lacks, by name.
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))
+    with pytest.raises(
+        SavedResultError,
+        match=r"other\.npz': holds no metadata, t, u, s, "
+        r"theta, theta_d; not a result that simulate --out or to_npz wrote$",
+    ):
+        load_saved(tmp_path / "other.npz")
 
 
 # --------------------------------------------------------------------------- the CLI

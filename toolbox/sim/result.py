@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from fivebar_smc.analysis.lyapunov import lyapunov_function
-from fivebar_smc.analysis.saved import NPZ_ERRORS
+from fivebar_smc.analysis.saved import NPZ_ERRORS, npz_refusal
 
 from ..errors import InputError
 from ..storage.atomic import writable_folder
@@ -281,10 +281,7 @@ def _read_npz(path: Path, names: Sequence[str]) -> tuple[dict[str, np.ndarray], 
             text = str(data["metadata"]) if "metadata" in data else None
             arrays = {n: data[n] for n in names if n in data}
     except NPZ_ERRORS as exc:
-        if "pickled" in str(exc):  # NumPy's own advice is to unpickle it, which we never do
-            raise InputError(f"{where}: not an NPZ archive, and NumPy would read it as a "
-                             "pickle, which is never loaded") from None  # fmt: skip
-        raise InputError(f"{where}: not a result NPZ ({type(exc).__name__}: {exc})") from None
+        raise InputError(f"{where}: {npz_refusal(exc)}") from None
     if text is None:
         raise InputError(f"{where}: holds no metadata; not a result of to_npz")
     meta = parse_json(text, f"{where}: metadata")

@@ -450,7 +450,10 @@ ENVIRONMENT_RANGES: tuple[tuple[str, float, float], ...] = (
 
 
 def check_ranges(
-    ranges, allowed: Collection[str] | None = None, structural: Collection[str] = ()
+    ranges,
+    allowed: Collection[str] | None = None,
+    structural: Collection[str] = (),
+    gravity: Collection[str] = (),
 ) -> tuple[tuple[str, float, float], ...]:
     """Validate ``(name, low, high)`` triples; raise :class:`InputError` naming the bad one.
 
@@ -463,15 +466,17 @@ def check_ranges(
         (checked later, against the mechanism the sweep runs on).
     structural : collection of str
         Parameters that fix the kinematics, refused with that reason.
+    gravity : collection of str
+        Parameters that are gravity alone, refused saying so.
     """
     out = []
     for name, lo, hi in ranges:
         if allowed is not None and name not in allowed:
-            what = (
-                "lengths change the mechanism's structure and cannot be swept; "
-                if name in structural
-                else ""
-            )
+            what = ""
+            if name in structural:
+                what = "lengths change the mechanism's structure and cannot be swept; "
+            elif name in gravity:
+                what = "gravity is not among what a sweep varies; "
             raise InputError(f"uncertainty.{name}: {what}allowed {', '.join(sorted(allowed))}")
         if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
             raise InputError(f"uncertainty.{name}=[{lo!r}, {hi!r}]: needs finite low <= high")
@@ -593,9 +598,11 @@ def check_uncertainty(ranges, mechanism: Mechanism) -> tuple[tuple[str, float, f
     InputError
         A name the sweep cannot vary, or a range that is not finite low <= high.
     """
-    structural = {mechanism.parameter_names[i] for i in mechanism.geometry_index}
+    names = mechanism.parameter_names
+    structural = {names[i] for i in mechanism.geometry_index}
+    gravity = {names[i] for i in mechanism.gravity_index}
     allowed = {*mechanism.uncertain_names, *(r[0] for r in ENVIRONMENT_RANGES)}
-    return check_ranges(ranges, allowed, structural)
+    return check_ranges(ranges, allowed, structural, gravity)
 
 
 def scenario_record(scenario: Scenario) -> dict:

@@ -136,6 +136,10 @@ def sample_scenarios(
             )
         # The default ranges on a frictionless scenario: only what has an effect is drawn.
         ranges = tuple(r for r in ranges if r[0] not in friction)
+    onset = next((r for r in ranges if r[0] == "onset_s"), None)
+    if base.uncertainty is None and onset is not None and onset[1] >= base.duration_s:
+        # The default disturbance would start after the horizon in every sample: no effect.
+        ranges = tuple(r for r in ranges if r[0] not in ("disturbance_Nm", "onset_s"))
     own = set(setup.mechanism.parameter_names)
     _check_range_ends(base, setup, ranges, own)
     rng = np.random.default_rng(seed)

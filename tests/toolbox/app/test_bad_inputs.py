@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
 import pytest
 
 from fivebar_smc.derivation.description_files import description_text
@@ -89,7 +90,7 @@ CASES = {
                           r"such file or directory\); needs what simulate --out or export "
                           r"--controller wrote$"),
     "from_empty_folder": (["simulate", "--from", "."], 2, r"--from '\.': a folder without "
-                          r"summary\.json \(simulate --out's\) or provenance\.json"),
+                          r"summary\.json or result\.npz \(simulate --out's\) or provenance\.json"),
     "variable_step_on_a_switching_law": (["simulate", "--controller", "smc", "--scenario", "nominal", "--duration", "0.2", "--integrator", "cvodes"], 1, r"cvodes solver gave up \(CV_TOO_MUCH_WORK: more than 20000 steps.*use integrator rk4"),
     "unknown_gain": (["simulate", "--controller", "ifotsmc", "--set", "gama=0.05"], 2, r"unknown parameter\(s\) \['gama'\]"),
     "set_without_value": (["simulate", "--controller", "ifotsmc", "--set", "gamma"], 2, r"needs KEY=VALUE"),
@@ -184,11 +185,18 @@ def test_binary_and_non_utf8_files_are_input_errors(capsys, tmp_path, monkeypatc
     )
 
 
-def test_negative_first_components_are_values(capsys):
+def test_negative_first_components_are_values(capsys, tmp_path):
     for argv in (["dynamics", "--theta", "-1.2,0.7", "--json"],
                  ["dynamics", "--theta", T, "--dtheta", "-0.5,0.2", "--json"]):  # fmt: skip
         assert main(argv) == 0
         assert capsys.readouterr().err == ""
+    # A window that starts before the data do: a value, not an unknown option.
+    t = np.arange(0, 1.5, 1e-3)
+    rows = "\n".join(f"{x:.3f},{np.sin(x)},{np.cos(x)},{0.01 * np.sin(x)}" for x in t)
+    (tmp_path / "log.csv").write_text("t,u,s,e\n" + rows + "\n")
+    assert main(["analyze", str(tmp_path / "log.csv"), "--window", "-1:0.5"]) == 0
+    out = capsys.readouterr().out
+    assert "(the data start at t = 0 s, inside the window: 500 samples)" in out
 
 
 def test_an_unwritable_cache_falls_back_and_says_so(capsys, tmp_path, monkeypatch):
@@ -367,3 +375,20 @@ def test_a_frame_value_that_divides_by_zero_at_the_scenario_s_parameters_is_refu
     )
     _check(capsys, ["simulate", "--controller", "smc", "--scenario", "s.toml"], 2,
            rf"scenario 's': parameters: {pattern}", tmp_path)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "pattern"),
+    [("ragged.csv", "t,u,s\n0,1,2\n0.001,1\n",
+      r"^fivebar-smc analyze: error: 'ragged\.csv': not numeric CSV \(the number of columns "
+      r"changed from 3 to 2 at row 2\)$"),  # not NumPy's advice to pass usecols
+     ("run.json", "{}", r"'run\.json': allowed a \.npz or \.csv file, a folder simulate --out "
+      r"wrote, or a robot's log \(\.bag, \.mcap, \.db3, or a ROS 2 bag's folder\)$"),
+     ("text.npz", "t,u,s\n0,1,2\n", r"'text\.npz': not an NPZ archive, and NumPy would read it "
+      r"as a pickle, which is never loaded$")],
+)  # fmt: skip
+def test_analyze_names_what_it_reads_and_not_numpy_s_advice(capsys, tmp_path, monkeypatch,
+                                                            name, content, pattern):  # fmt: skip
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / name).write_text(content)
+    _check(capsys, ["analyze", name], 2, pattern, tmp_path)

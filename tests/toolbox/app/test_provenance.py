@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -61,9 +62,13 @@ def test_every_output_records_the_whole_run(original):
     assert header["provenance"] == prov
 
 
-@pytest.mark.parametrize("source", ["folder", "summary.json", "result.npz"])
+@pytest.mark.parametrize("source", ["folder", "summary.json", "result.npz", "folder of the npz"])
 def test_simulate_from_a_result_runs_it_again_bit_for_bit(original, tmp_path, capsys, source):
     path = original if source == "folder" else original / source
+    if source == "folder of the npz":  # a folder that kept the result alone
+        path = tmp_path / "kept"
+        path.mkdir()
+        shutil.copy(original / "result.npz", path)
     again = tmp_path / "again"
     code, _, err = run(capsys, "simulate", "--from", str(path), "--out", str(again))
     assert code == 0, err

@@ -116,6 +116,22 @@ def test_the_links_are_checked_by_parameter_name_not_by_order():
         r.check_values({**values, "z": 1.0}, "extra")
 
 
+def test_a_mass_that_sums_to_zero_is_named_before_the_centre_it_weights():
+    # A payload on link B: its mass m_b + mp, its centre weighted by both. At mp = -m_b the
+    # centre divides by zero; the cause to name is the mass, not the centre's infinity.
+    arm = MY_ARM.replace("g = 9.81", "g = 9.81\nmp = 0.2").replace(
+        'com = "0.4 * b", mass = "mb"',
+        'com = "(mb * 0.4 * b + mp * b) / (mb + mp)", mass = "mb + mp"',
+    )
+    r = mechanism_record(parse_description(arm, "my-crane.toml"))
+    with pytest.raises(
+        DescriptionError, match=r"links\[1\]\.mass: 'mb \+ mp' = 0 here: must be > 0"
+    ):
+        r.check_values({**r.defaults, "mp": -1.1}, "here")
+    draws = np.array([list(r.defaults.values()), list({**r.defaults, "mp": -1.1}.values())])
+    assert r.first_refused(draws) == 1  # the sweep's mapped check refuses the same draw
+
+
 def test_a_literal_refused_is_shown_once():
     with pytest.raises(DescriptionError, match=r"links\[1\]\.mass: 0 at the defaults: must"):
         parse_description(MY_ARM.replace('mass = "mb"', "mass = 0"), "my-crane.toml")

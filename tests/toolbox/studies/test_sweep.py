@@ -31,6 +31,21 @@ def test_sampling_is_seeded_and_inside_the_ranges():
     assert [s.plant.m11 for s in a] == list(va[:, 0])
 
 
+@pytest.mark.parametrize(
+    ("base", "duration", "drawn"),
+    [("paper", 10.0, {"coulomb_Nm", "viscous_Nms", "disturbance_Nm", "onset_s"}),
+     ("paper", 3.0, {"coulomb_Nm", "viscous_Nms", "disturbance_Nm", "onset_s"}),  # some act
+     ("paper", 2.5, {"coulomb_Nm", "viscous_Nms"}),  # every onset at or after the end
+     ("nominal", 10.0, {"disturbance_Nm", "onset_s"}),  # no friction model
+     ("nominal", 2.0, set())],
+)  # fmt: skip
+def test_the_default_ranges_draw_only_what_can_act(base, duration, drawn):
+    sc = replace(BUILTIN[base], duration_s=duration)
+    _, _, names = sample_scenarios(sc, 2, seed=0)
+    assert {n for n, *_ in ENVIRONMENT_RANGES} & set(names) == drawn
+    assert "m11" in names  # the mechanism's own are drawn whatever the horizon
+
+
 def test_default_ranges_cover_masses_inertias_com_friction_and_disturbance():
     base = BUILTIN["paper"]
     ranges = sweep_ranges(base, run_setup(base))
@@ -179,7 +194,7 @@ def test_a_sweep_runs_on_a_described_mechanism_and_its_rows_are_its_runs(tmp_pat
 @pytest.mark.parametrize(
     ("line", "match"),
     [("l1 = [0.2, 0.3]", "uncertainty.l1: lengths change the mechanism's structure"),
-     ("g = [9, 10]", "uncertainty.g: allowed"),
+     ("g = [9, 10]", "uncertainty.g: gravity is not among what a sweep varies; allowed"),
      ("m11 = [0.7, 0.9]", "uncertainty.m11: allowed")],
 )  # fmt: skip
 def test_a_described_mechanism_s_ranges_name_its_own_parameters(tmp_path, line, match):

@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import pathlib
 
 from .arguments import _add_json, _add_reach_threshold, _positive
 
@@ -58,13 +59,25 @@ def _window(text: str) -> tuple[float, float | None]:
 def _load(args: argparse.Namespace):
     """The signals of ``args.file``: a log by its mapping (``--mapping`` file, then ``--map``
     flags), else a saved result."""
-    from fivebar_smc.analysis.logs import is_log, load_log, mapping_from_table, parse_map
+    from fivebar_smc.analysis.logs import (
+        LOG_SUFFIXES,
+        is_log,
+        load_log,
+        mapping_from_table,
+        parse_map,
+    )
     from fivebar_smc.analysis.saved import load_saved
 
+    from ...errors import InputError
     from ...storage.reading import parse_toml, read_settings_text
 
     if not is_log(args.file):
-        return load_saved(args.file, resample=args.resample)
+        path = pathlib.Path(args.file)
+        if path.is_file() and path.suffix not in (".npz", ".csv"):
+            raise InputError(f"{str(path)!r}: allowed a .npz or .csv file, a folder simulate "
+                             f"--out wrote, or a robot's log ({', '.join(LOG_SUFFIXES)}, or a "
+                             "ROS 2 bag's folder)")  # fmt: skip
+        return load_saved(path, resample=args.resample)
     mapping = {}
     if args.mapping:
         what = f"mapping file {args.mapping!r}"

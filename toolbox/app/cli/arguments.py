@@ -71,8 +71,9 @@ def _whole(flag: str, minimum: int = 1, example: int = 5) -> Callable[[str], int
 
 
 #: Flags whose value may start with a minus sign (a negative first component, e.g.
-#: ``--theta -1.2,0.7``), which argparse would take for an option.
-_SIGNED_VALUE_FLAGS = ("--theta", "--dtheta", "--set", "--onset")
+#: ``--theta -1.2,0.7``, or a window's start, ``--window -1:0.5``), which argparse would take
+#: for an option.
+_SIGNED_VALUE_FLAGS = ("--theta", "--dtheta", "--set", "--onset", "--window")
 
 
 def _join_signed_values(argv: list[str]) -> list[str]:

@@ -56,13 +56,13 @@ def _provenance_file(path: Path) -> dict:
     from ...storage.reading import parse_json, read_settings_text
 
     made_by = "what simulate --out or export --controller wrote"
-    if path.is_dir():
-        exported = path / "provenance.json"
-        exported_only = exported.is_file() and not (path / "summary.json").exists()
-        if not exported_only and not (path / "summary.json").exists():
-            raise InputError(f"--from {str(path)!r}: a folder without summary.json (simulate "
-                             "--out's) or provenance.json (export --controller's)")  # fmt: skip
-        path = exported if exported_only else path / "summary.json"
+    if path.is_dir():  # the first of the files that record a run, in the order they are kept
+        found = [path / n for n in ("summary.json", "result.npz", "provenance.json")]
+        path = next((f for f in found if f.is_file()), None)
+        if path is None:
+            raise InputError(f"--from {str(found[0].parent)!r}: a folder without summary.json "
+                             "or result.npz (simulate --out's) or provenance.json (export "
+                             "--controller's)")  # fmt: skip
     what = f"--from {str(path)!r}"
     try:
         if path.suffix == ".npz":

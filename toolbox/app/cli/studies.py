@@ -173,12 +173,14 @@ def _gain_range(text: str):
 
 
 def _print_tuning(args: argparse.Namespace, controller, result, settings, space) -> None:
+    """The tuning in words: the search, each gain before and after, and the re-run line."""
     from ...controllers import controller_name
 
-    """The tuning in words: the search, each gain before and after, and the re-run line."""
     rate = result.evaluations / result.wall_s
+    plural = "s" * (result.generations != 1)
     print(f"{result.controller} on {result.scenario}: {result.evaluations} simulations in "
-          f"{result.wall_s:.1f} s ({rate:.0f} sims/s), {result.generations} generations, seed {result.seed}")  # fmt: skip
+          f"{result.wall_s:.1f} s ({rate:.0f} sims/s), {result.generations} generation{plural}, "
+          f"seed {result.seed}")  # fmt: skip
     limits = [f"peak |u| <= {settings.torque_limit_Nm:g} N m" if settings.torque_limit_Nm else "",
               f"TV(u)/s <= {settings.tv_limit_Nm_s:g} N m/s" if settings.tv_limit_Nm_s else ""]  # fmt: skip
     print(f"  objective: {settings.objective} joint error from {settings.transient_s:g} s (rad); "
