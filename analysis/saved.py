@@ -265,13 +265,13 @@ def load_saved(path: str | Path, *, resample: bool = False) -> SavedSignals:
         path = path / "result.npz"
     if not path.is_file():
         raise SavedResultError(f"{str(path)!r}: no such file")
-    if path.suffix == ".npz":
-        saved = load_npz(path)
-    elif path.suffix == ".csv":
-        saved = load_csv(path)
-    else:
-        raise SavedResultError(f"{str(path)!r}: allowed .npz or .csv")
-    return _as_read(saved, resample)
+    if path.suffix not in SAVED_READERS:
+        raise SavedResultError(f"{str(path)!r}: allowed {' or '.join(SAVED_READERS)}")
+    return _as_read(SAVED_READERS[path.suffix](path), resample)
+
+
+#: The files :func:`load_saved` reads, by suffix, and the reader of each.
+SAVED_READERS = {".npz": load_npz, ".csv": load_csv}
 
 
 def _late_start(t: np.ndarray) -> list[str]:

@@ -66,17 +66,17 @@ def _load(args: argparse.Namespace):
         mapping_from_table,
         parse_map,
     )
-    from fivebar_smc.analysis.saved import load_saved
+    from fivebar_smc.analysis.saved import SAVED_READERS, load_saved
 
     from ...errors import InputError
     from ...storage.reading import parse_toml, read_settings_text
 
     if not is_log(args.file):
         path = pathlib.Path(args.file)
-        if path.is_file() and path.suffix not in (".npz", ".csv"):
-            raise InputError(f"{str(path)!r}: allowed a .npz or .csv file, a folder simulate "
-                             f"--out wrote, or a robot's log ({', '.join(LOG_SUFFIXES)}, or a "
-                             "ROS 2 bag's folder)")  # fmt: skip
+        if path.is_file() and path.suffix not in SAVED_READERS:  # said with the logs too
+            raise InputError(f"{str(path)!r}: allowed a {' or '.join(SAVED_READERS)} file, a "
+                             "folder simulate --out wrote, or a robot's log "
+                             f"({', '.join(LOG_SUFFIXES)}, or a ROS 2 bag's folder)")  # fmt: skip
         return load_saved(path, resample=args.resample)
     mapping = {}
     if args.mapping:
