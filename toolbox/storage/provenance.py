@@ -33,16 +33,24 @@ def package_version(dist: str) -> str | None:
 def _version_from_folder_name(dist: str) -> str | None:
     """The version in the name of ``dist``'s ``NAME-VERSION.dist-info`` folder on ``sys.path``
     (the wheel and editable installs' layout, PEP 427 and PEP 660), or None when there is none."""
-    wanted = re.sub(r"[-_.]+", "_", dist).lower() + "-"
+    return _dist_info_versions().get(re.sub(r"[-_.]+", "_", dist).lower())
+
+
+@functools.cache
+def _dist_info_versions() -> dict[str, str]:
+    """Every ``NAME-VERSION.dist-info`` folder's version on ``sys.path`` by its normalised
+    name, the first on the path for each: the folders listed once for all distributions."""
+    found: dict[str, str] = {}
     for entry in sys.path:
         try:
             names = os.listdir(entry or ".")
         except OSError:
             continue
         for name in names:
-            if name.endswith(".dist-info") and name.lower().startswith(wanted):
-                return name[len(wanted) : -len(".dist-info")]
-    return None
+            if name.endswith(".dist-info") and "-" in name:
+                dist, version = name[: -len(".dist-info")].split("-", 1)
+                found.setdefault(re.sub(r"[-_.]+", "_", dist).lower(), version)
+    return found
 
 
 #: What a run's code is made of, relative to the repository: a change here is ``+dirty``.
