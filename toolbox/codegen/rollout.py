@@ -92,21 +92,36 @@ class FixedStep:
     Attributes
     ----------
     step : casadi.Function
-        ``(x, t, p, r) -> (x_next, y)``: one period from the state ``x`` at time ``t`` with
+        ``(x, t, p, r) -> (x_next, y)``: one step from the state ``x`` at time ``t`` with
         the parameters ``p`` and the per-step input ``r``; ``y`` the outputs at ``(t, x)``.
     final : casadi.Function
         ``final_outputs`` ``(t, x, p, r) -> y`` at the last sample.
     period : float
-        The step's length (s).
+        The time between two samples (s).
+    substeps : int
+        Steps per sample: 1, or a sampled loop's plant steps per control period, where the
+        step is one plant step and the samples are every ``substeps``-th of its calls
+        (:mod:`fivebar_smc.toolbox.sim.sampled_loop`).
     """
 
     step: ca.Function
     final: ca.Function
     period: float
+    substeps: int = 1
 
     def times(self, steps: int) -> np.ndarray:
         """The sample times of ``steps`` periods (s), shape ``(steps + 1,)``."""
         return sample_times(steps, self.period)
+
+    def step_times(self, steps: int) -> np.ndarray:
+        """When the step is called over ``steps`` periods, then the last sample's time (s),
+        shape ``(steps * substeps + 1,)``: ``t_k + j h`` for ``j < substeps``, ``h`` the period
+        over ``substeps``, each time the sum a period's unrolled steps would compute."""
+        t = self.times(steps)
+        if self.substeps == 1:
+            return t
+        offsets = np.arange(self.substeps) * (self.period / self.substeps)
+        return np.append((t[:-1, None] + offsets).ravel(), t[-1])
 
 
 def worker_threads(threads: int | None, runs: int) -> int:

@@ -48,7 +48,7 @@ from ..dynamics.c_export import PREFIX
 from ..errors import InputError
 from ..sim import estimators
 from ..sim.experiment import run_provenance, scenario_loop
-from ..sim.hardware import ESTIMATORS
+from ..sim.hardware import ESTIMATORS, MAX_SUBSTEPS
 from ..sim.integration import Integration
 from ..sim.run_setup import check_path, run_setup
 from ..sim.sampled_loop import SampledLoop
@@ -99,7 +99,8 @@ def deployable_scenario(scenario: Scenario, estimator: str | None = None) -> Sce
     Raises
     ------
     InputError
-        ``estimator`` is ``"ideal"`` or unknown.
+        ``estimator`` is ``"ideal"`` or unknown, or more plant steps a control period than
+        the robot's C unrolls (:data:`~fivebar_smc.toolbox.sim.hardware.MAX_SUBSTEPS`).
     """
     if estimator is not None and estimator not in DEPLOYABLE_ESTIMATORS:
         why = (
@@ -114,11 +115,19 @@ def deployable_scenario(scenario: Scenario, estimator: str | None = None) -> Sce
         scenario.sensors.estimator if scenario.sensors.estimator != "ideal" else DEFAULT_ESTIMATOR
     )
     rate = scenario.sampling.control_rate_hz or 1.0 / scenario.dt_s
-    return replace(
+    deployed = replace(
         scenario,
         sensors=replace(scenario.sensors, estimator=chosen, noise_rad=0.0),
         sampling=replace(scenario.sampling, control_rate_hz=rate),
     )
+    h, substeps = deployed.hardware.plant_substeps(deployed.dt_s)
+    if substeps > MAX_SUBSTEPS:  # the robot's C holds a whole period unrolled
+        raise InputError(
+            f"{substeps} plant steps of {h:g} s per control period of {1 / rate:g} s: the "
+            f"exported robot unrolls at most {MAX_SUBSTEPS}; raise sampling.plant_dt_s or the "
+            "control rate"
+        )
+    return deployed
 
 
 def cut_functions(loop: SampledLoop, law: str) -> dict[str, ca.Function]:
@@ -156,7 +165,7 @@ def cut_functions(loop: SampledLoop, law: str) -> dict[str, ca.Function]:
     fn = lowered(loop.cut_step).step
     n, nxp = loop.n, loop.layout["tau"].stop
     t, theta, rest = SX.sym("t"), SX.sym("theta", n), SX.sym("rest", nxp - n)
-    c, r, noise = SX.sym("c", loop.n_states - nxp), SX.sym("r", 3 * n), SX.sym("noise", n)
+    c, r, noise = SX.sym("c", fn.size1_in(0) - nxp), SX.sym("r", 3 * n), SX.sym("noise", n)
     p, y, u = SX.sym("p", fn.numel_in(2)), SX.sym("y", n), SX.sym("u", n)
     xp = ca.vertcat(theta, rest)
     inputs = [ca.vertcat(xp, c), t, p, ca.vertcat(r, noise)]

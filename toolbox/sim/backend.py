@@ -34,7 +34,9 @@ def build_rollout(
     loop : ClosedLoop or SampledLoop
         The closed loop to integrate.
     steps : int
-        Steps of ``integration.dt`` in the horizon (control periods of a sampled loop).
+        Steps of ``integration.dt`` in the horizon (control periods of a sampled loop; its
+        rollout calls its step once a plant step, ``loop.fixed_step(...).substeps`` a period,
+        and keeps the periods' samples).
     integration : Integration
         With ``rk4`` and ``backend="compiled"``: compiled C
         (:class:`~fivebar_smc.toolbox.codegen.rollout.CompiledRollout`), unless no C
@@ -45,11 +47,11 @@ def build_rollout(
         The output signals kept (default: every one of ``LOOP_SIGNALS``); a sampled
         loop keeps those it was built with.
     """
-    every = integration.save_every
     if integration.method != "rk4" and not loop.always_fixed_step:
-        return VMRollout(rollout_function(loop, steps, integration=integration, names=names), every)
+        fn = rollout_function(loop, steps, integration=integration, names=names)
+        return VMRollout(fn, integration.save_every)
     fixed = loop.fixed_step(integration.dt, names)
-    times = fixed.times(steps)
+    times, every = fixed.step_times(steps), integration.save_every * fixed.substeps
     roll = (
         compile_rollout(fixed.step, fixed.final, times, every) if _compiled(integration) else None
     )
@@ -80,7 +82,8 @@ def build_batch_rollout(
     """
     if _compiled(integration):
         fixed = loop.fixed_step(integration.dt, names)
-        lanes = compile_lanes(fixed.step, fixed.final, fixed.times(steps), integration.save_every)
+        every = integration.save_every * fixed.substeps
+        lanes = compile_lanes(fixed.step, fixed.final, fixed.step_times(steps), every)
         if lanes is not None:
             return lanes
     return build_rollout(loop, steps, integration=integration, names=names)

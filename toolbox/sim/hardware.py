@@ -29,7 +29,8 @@ from typing import Literal
 
 from ..errors import InputError
 
-#: Most plant steps in one control period (each is unrolled into the period's function).
+#: Most plant steps in one control period that ``export --controller`` unrolls into its robot's
+#: period function (its C grows with them); a simulation runs one plant step a call and takes any.
 MAX_SUBSTEPS = 200
 #: How a law gets the joint velocity and acceleration it reads.
 ESTIMATORS = ("ideal", "difference", "filtered", "levant")
@@ -259,8 +260,8 @@ class Hardware:
         Raises
         ------
         InputError
-            A plant step that does not divide the period, more than :data:`MAX_SUBSTEPS` of
-            them, or a filter cut-off at or above half the control rate.
+            A plant step that does not divide the period, or a filter cut-off at or above
+            half the control rate.
         """
         period = self.control_period(dt)
         step = self.sampling.plant_dt_s
@@ -277,11 +278,6 @@ class Hardware:
                 f"the control rate ({0.5 / period:g} Hz)"
             )
         substeps = round(period / step)
-        if substeps > MAX_SUBSTEPS:
-            raise InputError(
-                f"{substeps} plant steps of {step:g} s per control period of {period:g} s: at "
-                f"most {MAX_SUBSTEPS}; raise sampling.plant_dt_s or the control rate"
-            )
         return period / substeps, substeps
 
 

@@ -38,7 +38,7 @@ from .prepared_run import PreparedRun
 from .scenario import Scenario, scenario_record
 
 #: The layout of a stored plan; part of its key, so a new layout never reads an old one.
-PLAN_FORMAT = 1
+PLAN_FORMAT = 2
 #: The cache entries' name.
 ENTRY = "run-plan"
 _ARRAYS = "plan.npz"
@@ -174,7 +174,8 @@ def _load(key: str) -> PreparedRun | None:
     times = data["times"]
     try:
         rollout = CompiledRollout(library / "lib.so", RolloutSizes(**meta["sizes"]),
-                                  data["rollout_times"], meta["every"], meta["n_hoisted"])  # fmt: skip
+                                  data["rollout_times"], meta["rollout_every"],
+                                  meta["n_hoisted"])  # fmt: skip
     except (OSError, AttributeError):
         return None
     v = meta["validity"]
@@ -213,7 +214,8 @@ def store_run(key: str, run: PreparedRun) -> None:
     meta = {
         "library_key": rollout.library.parent.name.removeprefix("rollout-"),
         "sizes": to_record(rollout.sizes), "n_hoisted": rollout.n_hoisted,
-        "every": run.every, "args": len(run.args), "desired": list(run.desired),
+        "every": run.every, "rollout_every": rollout.every, "args": len(run.args),
+        "desired": list(run.desired),
         "validity": {"rows": list(v.rows), "margin_row": v.margin_row, "tolerance": v.tolerance},
         "layout": [list(item) for item in run.layout], "n": run.n, "method": run.method,
         "margin_tolerance": run.margin_tolerance, "labels": run.labels,

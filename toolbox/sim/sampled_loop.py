@@ -14,18 +14,32 @@ Once every control period ``T`` (sample ``k``, time ``t_k = k T``):
 5. the plant is integrated over the period by RK4 at its own step (several steps
    of ``plant_dt_s`` per period), with the held command.
 
-The whole period is one CasADi function ``(x, t, p, w) -> (x_next, y)`` of the
-same shape as :func:`~fivebar_smc.toolbox.sim.closed_loop.rk4_step`, so the
-compiled rollout and the virtual machine run it unchanged. ``x`` is
+Where the plant takes one step a period, the whole period is one CasADi function
+``(x, t, p, w) -> (x_next, y)`` of the same shape as
+:func:`~fivebar_smc.toolbox.sim.closed_loop.rk4_step`, so the compiled rollout, the lanes
+and the virtual machine run it unchanged. ``x`` is
 ``(theta, dtheta, [motor torque], controller states, estimator states, [held u])``;
 ``p`` the plant's, the model's and the hardware's parameters (the encoder count, the
 estimator's settings, the torque limits and the lag are values, so one build
 serves every value); ``w`` the desired path at ``t_k`` and the noise ``n_k``.
+
+Where it takes several (``substeps`` plant steps of ``h`` a period), the function is one
+plant step instead, called ``substeps`` times a period at ``t_k + j h``, the way a
+fixed-step multirate simulator runs a slower block on its sample hits: ``w`` carries a
+last entry, 1 at a sample and 0 between; the law's states and the command are taken
+anew at a sample and kept between; and ``x`` ends with the command the plant holds.
+Unrolled into one function, the period's steps made its C grow with them (a 2 s run at
+20 Hz with 1 ms plant steps built in 16 s, against 1 s at 1 kHz); one plant step builds
+alike at every rate. The numbers are those of the unrolled period, a zero's sign aside
+(a kept value is ``v + 0``), and that period stays :attr:`SampledLoop.cut_step`, where
+the deployed controller's C is cut from.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import functools
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import ClassVar
 
 import casadi as ca
@@ -63,8 +77,9 @@ class SampledLoop(BindsStructure):
     Attributes
     ----------
     step : casadi.Function
-        ``(x, t, p, w) -> (x_next, y)``: one control period from ``t``; ``y`` the
-        stacked signals :data:`SAMPLED_SIGNALS` at ``t``.
+        ``(x, t, p, w) -> (x_next, y)``: one control period from ``t``, or one plant step
+        where :attr:`substeps` > 1 (see the module); ``y`` the stacked signals
+        :data:`SAMPLED_SIGNALS` at ``t`` (at a sample).
     final : casadi.Function
         ``(t, x, p, w) -> y`` at the last sample.
     measure : casadi.Function
@@ -78,13 +93,18 @@ class SampledLoop(BindsStructure):
         and ``a_true`` are read only by the ideal estimator.
     plant_step : casadi.Function
         ``(t, x, u, p) -> x_next``: the plant (``theta, dtheta`` and the motor torque
-        with a lag) over one period from ``t`` under the held command ``u``.
+        with a lag) over one period from ``t`` under the held command ``u`` (built when
+        first asked for, as is :attr:`cut_step`, where a period has several plant steps).
     cut_step : casadi.Function
-        ``(x, t, p, w) -> (x_next, y, y_meas, u_applied)``: :attr:`step` with two of its
-        values as outputs too, the encoders' reading (rad, ``(n,)``) and the command the
-        plant holds (N m, ``(n,)``): the graph of :attr:`step`, with the same operations,
-        where the deployed controller's C is cut from it
-        (:mod:`fivebar_smc.toolbox.interop.c_controller`).
+        ``(x, t, p, w) -> (x_next, y, y_meas, u_applied)``: one whole period (its plant
+        steps unrolled) with two of its values as outputs too, the encoders' reading (rad,
+        ``(n,)``) and the command the plant holds (N m, ``(n,)``), where the deployed
+        controller's C is cut from (:mod:`fivebar_smc.toolbox.interop.c_controller`). Its
+        ``x`` is the period's state: :attr:`step`'s without the held command at the end.
+    period_functions : callable
+        ``() -> (plant_step, cut_step, step, final)``: the whole period unrolled into one
+        function (:meth:`unrolled_step`), built once, when first asked for where a period has
+        several plant steps.
     trajectory : JointTrajectory
     n : int
         Joints.
@@ -97,7 +117,8 @@ class SampledLoop(BindsStructure):
     n_states : int
         Size of ``x``.
     layout : dict of str -> slice
-        Where ``theta``, ``dtheta``, ``tau``, ``z``, ``estimator``, ``held`` sit in ``x``.
+        Where ``theta``, ``dtheta``, ``tau``, ``z``, ``estimator``, ``held`` and
+        ``applied`` (the command the plant holds, where :attr:`substeps` > 1) sit in ``x``.
     hardware : Hardware
         What the loop was built for (its structure; the values of a run may differ).
     names : tuple of str
@@ -112,8 +133,7 @@ class SampledLoop(BindsStructure):
     final: ca.Function
     measure: ca.Function
     controller_step: ca.Function
-    plant_step: ca.Function
-    cut_step: ca.Function
+    period_functions: Callable[[], tuple[ca.Function, ...]] = field(repr=False, compare=False)
     trajectory: JointTrajectory
     n: int
     period: float
@@ -129,10 +149,27 @@ class SampledLoop(BindsStructure):
     #: A sampled loop has no variable-step form: its plant steps by RK4 within the period.
     always_fixed_step: ClassVar[bool] = True
 
+    @property
+    def plant_step(self) -> ca.Function:
+        """See the class's attributes."""
+        return self.period_functions()[0]
+
+    @property
+    def cut_step(self) -> ca.Function:
+        """See the class's attributes."""
+        return self.period_functions()[1]
+
+    def unrolled_step(self) -> FixedStep:
+        """The whole period as one step, its plant steps unrolled: what :meth:`fixed_step`
+        gives where a period has one plant step, and the form a period of several had before
+        it took one plant step a call (the same samples; the bench builds both)."""
+        step, final = self.period_functions()[2:]
+        return FixedStep(step, final, self.period)
+
     def fixed_step(self, dt: float, names: tuple[str, ...] = ()) -> FixedStep:
         """The loop's own step over one control period (``dt`` and ``names`` are fixed by the
         loop's hardware and the signals it was built with)."""
-        return FixedStep(self.step, self.final, self.period)
+        return FixedStep(self.step, self.final, self.period, self.substeps)
 
     def split(self, y: np.ndarray, names: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
         """Stacked outputs (rows: signals, columns: samples) -> ``{signal: (samples, size)}``
@@ -155,6 +192,8 @@ class SampledLoop(BindsStructure):
         parts.append(estimators.initial_state(hw.sensors, theta0, dtheta0, self.period))
         if hw.sampling.delay_samples:
             parts.append(np.zeros(n))
+        if self.substeps > 1:
+            parts.append(np.zeros(n))  # the held command: the first sample sets it
         return np.concatenate(parts)
 
     def parameters(
@@ -173,7 +212,9 @@ class SampledLoop(BindsStructure):
 
         The noise is that of ``hardware`` (default: the loop's own): NumPy's
         ``default_rng(noise_seed)``, standard deviation ``noise_rad``, drawn sample by
-        sample, joint by joint; ``w`` is ``(4 n, steps)``, ``w_end`` ``(4 n,)``.
+        sample, joint by joint; ``w`` is ``(4 n, steps)``, ``w_end`` ``(4 n,)``
+        (where :attr:`substeps` > 1, ``(4 n + 1, steps * substeps)`` and ``(4 n + 1,)``:
+        each period's column at each of its plant steps, and 1 at a sample, 0 between).
         """
         n, sensors = self.n, (hardware or self.hardware).sensors
         times = sample_times(steps, self.period)
@@ -185,6 +226,11 @@ class SampledLoop(BindsStructure):
             rng = np.random.default_rng(sensors.noise_seed)
             noise = sensors.noise_rad * rng.standard_normal((steps + 1, n))
         w = np.hstack([ref["theta_d"], ref["dtheta_d"], ref["ddtheta_d"], noise])
+        if self.substeps > 1:  # each period's column at each of its plant steps, 1 at a sample
+            hits = np.zeros((steps * self.substeps, 1))
+            hits[:: self.substeps] = 1.0
+            per_step = np.hstack([np.repeat(w[:-1], self.substeps, axis=0), hits])
+            return LoopInputs((np.asfortranarray(per_step.T), np.append(w[-1], 1.0)), ref, times)
         return LoopInputs((np.asfortranarray(w[:-1].T), np.ascontiguousarray(w[-1])), ref, times)
 
 
@@ -251,8 +297,10 @@ def build_sampled_loop(
     delayed = hardware.sampling.delay_samples == 1
     nz = sum(controller.state_sizes(n).values())
     ne = estimators.state_size(hardware.sensors, n)
+    held_form = substeps > 1  # one plant step a call (see the module)
     layout, nx = _state_layout({"theta": n, "dtheta": n, "tau": n if lagged else 0, "z": nz,
-                                "estimator": ne, "held": n if delayed else 0})  # fmt: skip
+                                "estimator": ne, "held": n if delayed else 0,
+                                "applied": n if held_form else 0})  # fmt: skip
 
     # p = (plant, model, hardware, runtime gains): the hardware's values are symbols, so
     # one build serves every encoder count, estimator setting, torque limit and lag.
@@ -266,16 +314,29 @@ def build_sampled_loop(
     measure = _measure_function(n, p, quantum)
     controller_step = _controller_function(controller, model, hardware, t, p, (n, nz, ne),
                                            period=period, settings=settings, limits=limits)  # fmt: skip
-    plant_step = _plant_function(plant, t, p, lagged=lagged, lag=lag, h=h, substeps=substeps)
     fixed = structural_entries(plant, model)
     names = names or SAMPLED_SIGNALS
-    step, final, cut_step = _period_functions(
-        plant, measure, controller_step, plant_step, t, p, layout, nx, lagged=lagged,
-        names=names, bound=(p_values, fixed),
-    )  # fmt: skip
-    return SampledLoop(step, final, measure, controller_step, plant_step, cut_step, trajectory,
-                       n, period, substeps, p_values, nx, layout, hardware, tuple(names),
-                       tuple(fixed), tuned)  # fmt: skip
+    parts, options = (plant, measure, controller_step), {"lagged": lagged, "names": names,
+                                                         "bound": (p_values, fixed)}  # fmt: skip
+
+    def unrolled_period() -> tuple[ca.Function, ca.Function, ca.Function, ca.Function]:
+        # The period's state is x without the held command, its last part.
+        plant_step = _plant_function(plant, t, p, lagged=lagged, lag=lag, h=h, substeps=substeps)
+        step, final, cut_step = _period_functions(*parts, plant_step, t, p, layout,
+                                                  layout["applied"].start, **options)  # fmt: skip
+        return plant_step, cut_step, step, final
+
+    if held_form:  # the unrolled period only where asked for (the export; its SX takes seconds)
+        one_step = _plant_function(plant, t, p, lagged=lagged, lag=lag, h=h, substeps=1)
+        step, final = _plant_step_functions(*parts, one_step, t, p, layout, nx, **options)
+        unrolled = functools.cache(unrolled_period)
+    else:
+        functions = unrolled_period()
+        step, final = functions[2:]
+        unrolled = lambda: functions  # noqa: E731
+    return SampledLoop(step, final, measure, controller_step, unrolled, trajectory, n, period,
+                       substeps, p_values, nx, layout, hardware, tuple(names), tuple(fixed),
+                       tuned)  # fmt: skip
 
 
 def _state_layout(sizes: dict[str, int]) -> tuple[dict[str, slice], int]:
@@ -455,6 +516,55 @@ def _period_functions(
                       [x_next, y_out, ca.densify(y_k), ca.densify(command_k)],
                       ["x", "t", "p", "w"], ["x_next", "y", "y_meas", "u_applied"], {"cse": True})  # fmt: skip
     return step, final, cut
+
+
+def _plant_step_functions(
+    plant: Plant,
+    measure: ca.Function,
+    controller_step: ca.Function,
+    one_step: ca.Function,
+    t: SX,
+    p: SX,
+    layout: dict[str, slice],
+    nx: int,
+    *,
+    lagged: bool,
+    names: tuple[str, ...],
+    bound: tuple[np.ndarray, list[int]],
+) -> tuple[ca.Function, ca.Function]:
+    """One plant step of the loop, the law run where ``w`` says a sample is: :attr:`SampledLoop.step`
+    and :attr:`SampledLoop.final` where a period has several plant steps (see the module).
+
+    The arguments are :func:`_period_functions`' (``one_step`` the plant over one plant step,
+    ``layout`` and ``nx`` with the held command last). At a sample the law's operations are
+    the period's; between, its states and the command are the state's own. Each is taken by
+    ``if_else``, ``(c ? a : 0) + (!c ? b : 0)``: the value, a zero's sign aside.
+    """
+    n = plant.n
+    x, w = SX.sym("x", nx), SX.sym("w", 4 * n + 1)
+    at_sample = w[4 * n]
+    a_true = SX.sym("a_true", n)
+    theta, dtheta = x[layout["theta"]], x[layout["dtheta"]]
+    c_in = ca.vertcat(x[layout["z"]], x[layout["estimator"]], x[layout["held"]])
+    y_k = _handed_over(measure(theta, w[3 * n : 4 * n], p))
+    command_k, c_next_k, u_k, *sig_k = controller_step(t, y_k, dtheta, w[: 3 * n], c_in, a_true, p)
+    command = ca.if_else(at_sample, _handed_over(command_k), x[layout["applied"]])
+    tau = x[layout["tau"]] if lagged else command  # the torque at the joints now
+    accel = plant.acceleration(t, theta, dtheta, tau)
+    c_next_k, *sig_k = ca.substitute([c_next_k, *sig_k], [a_true], [accel])
+    sig = dict(zip(LAW_SIGNALS, sig_k, strict=True))
+    xp_next = one_step(t, ca.vertcat(theta, dtheta, x[layout["tau"]]), command, p)
+    x_next = ca.vertcat(xp_next, ca.if_else(at_sample, c_next_k, c_in), command)
+
+    outputs = {"u": tau, "ddtheta": accel, **sig, **plant_signals(plant, theta), "u_cmd": u_k}
+    y_out = ca.vertcat(*(outputs[k] for k in names))
+    p_values, fixed = bound
+    x_next, y_out = bind_structural([x_next, y_out], p, p_values, fixed)
+    step = ca.Function("sampled_step", [x, t, p, w], [x_next, y_out], ["x", "t", "p", "w"],
+                       ["x_next", "y"], {"cse": True})  # fmt: skip
+    final = ca.Function("final_outputs", [t, x, p, w], [y_out], ["t", "x", "p", "w"], ["y"],
+                        {"cse": True})  # fmt: skip
+    return step, final
 
 
 def _handed_over(v: SX) -> SX:

@@ -262,13 +262,18 @@ class Scenario:
                 f"(a whole number of steps; here {steps:.6g})"
             )
         if not self.hardware.ideal:
-            self.hardware.plant_substeps(self.dt_s)  # a plant step that fits the period
+            h, substeps = self.hardware.plant_substeps(self.dt_s)  # a plant step that fits
             period = self.hardware.control_period(self.dt_s)
             periods = self.duration_s / period
             if period > self.duration_s or abs(periods - round(periods)) > 1e-9 * periods:
                 raise InputError(
                     f"duration_s={self.duration_s!r}: needs a whole number of control periods "
                     f"of {period:g} s (sampling.control_rate_hz={1 / period:g})"
+                )
+            if round(periods) * substeps > 10_000_000:  # the rollout's calls, as for dt_s above
+                raise InputError(
+                    f"duration_s / sampling.plant_dt_s = {round(periods) * substeps:.3g} plant "
+                    f"steps (of {h:g} s): at most 1e7 allowed"
                 )
 
     @property

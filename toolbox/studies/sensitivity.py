@@ -113,12 +113,14 @@ def surrogate_function(
     check_path(setup, loop.trajectory, sc.duration_s, sc.dt_s)
     inputs = loop.inputs(sc.loop_steps, sc.dt_s)
     x0s, ps = batch_inputs(controller, [sc], functions, loop)
-    times = inputs.times
-    dt = float(times[1] - times[0])
+    fixed = loop.fixed_step(sc.dt_s, ("u",))
+    # The step's calls (a sampled loop's plant steps); the samples, every substeps-th, weigh.
+    times = fixed.step_times(sc.loop_steps)
     weights = np.zeros(len(times))
-    weights[after_transient(times, transient_s)] = dt
+    samples = inputs.times
+    weights[:: fixed.substeps][after_transient(samples, transient_s)] = samples[1] - samples[0]
     # The arithmetic every backend runs (:func:`~fivebar_smc.toolbox.codegen.passes.lowered`).
-    step = lowered(loop.fixed_step(sc.dt_s, ("u",)).step).step
+    step = lowered(fixed.step).step
     n, nx = loop.n, loop.n_states
     # One step that also adds its sample's term: the desired angles are the first n
     # entries of the step's path input (at t_k) for both loops.

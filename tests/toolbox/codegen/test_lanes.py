@@ -35,10 +35,11 @@ def _pair(controller: str, sc, functions, samples: int, seed: int = 0):
             rk4_step(loop, sc.dt_s, SWEEP_SIGNALS),
             loop.stacked_outputs(SWEEP_SIGNALS, "final_outputs"),
         )
-        times = sample_times(steps, sc.dt_s)
-    else:
-        step, final, times = loop.step, loop.final, sample_times(steps, loop.period)
-    lanes = compile_lanes(step, final, times)
+        times, every = sample_times(steps, sc.dt_s), 1
+    else:  # a plant step a call where a period has several (every substeps-th a sample)
+        fixed = loop.fixed_step(sc.dt_s)
+        step, final, times, every = fixed.step, fixed.final, fixed.step_times(steps), fixed.substeps
+    lanes = compile_lanes(step, final, times, every)
     scenarios = sample_scenarios(sc, samples, seed)[0]
     x0s, ps = batch_inputs(ctrl, scenarios, functions, loop)
     inputs = loop.inputs(steps, sc.dt_s)

@@ -95,7 +95,8 @@ def test_bad_values_name_the_key(make, pattern):
         ({"sampling": Sampling(control_rate_hz=300)}, r"needs a whole number of control periods"),
         ({"sensors": Sensors(estimator="filtered", filter_cutoff_hz=600.0)},
          r"filter_cutoff_hz=600.0: must be below half the control rate \(500 Hz\)"),
-        ({"sampling": Sampling(control_rate_hz=1, plant_dt_s=1e-3)}, r"at most 200"),
+        ({"sampling": Sampling(control_rate_hz=1, plant_dt_s=5e-7)},
+         r"duration_s / sampling.plant_dt_s = 2e\+07 plant steps \(of 5e-07 s\): at most 1e7"),
     ],
 )  # fmt: skip
 def test_a_scenario_refuses_hardware_that_cannot_run(changes, pattern):

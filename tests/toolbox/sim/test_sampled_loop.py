@@ -81,6 +81,62 @@ def test_vm_and_compiled_sampled_loops_agree_bit_for_bit():
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
 
 
+@pytest.mark.parametrize("rate", [500, 125])
+def test_a_period_of_several_plant_steps_is_the_unrolled_period_bit_for_bit(rate, functions):
+    # Where a period has several plant steps, the loop's step is one of them and the law runs
+    # where w's last entry says a sample is: its samples (states, signals, the last sample's)
+    # are those of the whole period unrolled into one function, in the virtual machine.
+    from fivebar_smc.toolbox.codegen.rollout import VMRollout, fixed_step_rollout
+
+    sc = scenario(duration=0.4, **{**REAL, "sampling": Sampling(rate, delay_samples=1)})
+    ctrl = make_controller("ifotsmc")
+    loop = scenario_loop(ctrl, sc, functions)
+    steps, substeps, n = sc.loop_steps, loop.substeps, loop.n
+    assert substeps == 1000 // rate and steps == round(0.4 * rate)
+    x0s, ps = batch_inputs(ctrl, [sc], functions, loop)
+    w, w_end = loop.inputs(steps, sc.dt_s).args
+    assert w.shape == (4 * n + 1, steps * substeps) and w_end[-1] == 1.0
+    assert w[-1].tolist() == ([1.0] + [0.0] * (substeps - 1)) * steps
+    xs, ys = build_rollout(loop, steps, integration=Integration(dt=sc.dt_s))(
+        x0s[:, 0], ps[:, 0], w, w_end
+    )
+    unrolled = loop.unrolled_step()
+    period = VMRollout(fixed_step_rollout(unrolled.step, unrolled.final, unrolled.times(steps)))
+    # The period's state is the step's without the held command, its last n entries.
+    xu, yu = period(x0s[:-n, 0], ps[:, 0], w[: 4 * n, ::substeps], w_end[: 4 * n])
+    assert xs.shape == (loop.n_states, steps + 1) and yu.shape == ys.shape
+    np.testing.assert_array_equal(xs[:-n], xu)
+    np.testing.assert_array_equal(ys, yu)
+    assert np.abs(xs[:2, -1] - xs[:2, 0]).max() > 1e-3  # a run that moved
+
+
+def test_the_compiled_step_does_not_grow_with_the_plant_steps_a_period(functions):
+    # One plant step a call, whatever the rate: the step is the same size at 500 and 20 Hz (to
+    # the constants that fold), where the unrolled period (the export's) grows with its 2 and
+    # 50 plant steps.
+    ctrl = make_controller("ifotsmc")
+    loops = [scenario_loop(ctrl, scenario(sampling=Sampling(rate)), functions)
+             for rate in (500, 20)]  # fmt: skip
+    assert [loop.substeps for loop in loops] == [2, 50]
+    sizes = [loop.step.n_instructions() for loop in loops]
+    assert abs(sizes[0] - sizes[1]) <= 0.01 * sizes[0], sizes
+    assert loops[1].cut_step.n_instructions() > 10 * sizes[1]
+
+
+def test_a_slow_loop_of_many_plant_steps_runs_and_only_the_export_refuses_it():
+    # 1000 plant steps a period (50 Hz, 20 us): refused while the period was unrolled into one
+    # function; a plant step a call takes it. The exported robot still unrolls its period.
+    from fivebar_smc.toolbox.interop.c_controller import deployable_scenario
+
+    sc = scenario("nominal", 1.0, sampling=Sampling(control_rate_hz=50, plant_dt_s=2e-5))
+    r = run_experiment("ctc", sc)
+    np.testing.assert_allclose(r.t, np.arange(51) * 0.02, rtol=0, atol=1e-15)  # the samples
+    assert np.isfinite(r.theta).all() and np.abs(r.theta[-1] - r.theta[0]).max() > 1e-3
+    with pytest.raises(InputError, match=r"^1000 plant steps of 2e-05 s per control period of "
+                                         r"0.02 s: the exported robot unrolls at most 200; "):  # fmt: skip
+        deployable_scenario(sc)
+
+
 def test_saturation_clips_the_command_and_nothing_else():
     sc = scenario(actuator=Actuator(torque_limit_Nm=(0.6, 0.4)))  # the law asks for 0.83 N m
     r = run_experiment("smc", sc, on_divergence="return")

@@ -11,6 +11,7 @@ from fivebar_smc.analysis.objectives import tuning_figures
 from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.controllers.gains import SEARCH_SPACES, gain_values
 from fivebar_smc.toolbox.sim.experiment import run_experiment
+from fivebar_smc.toolbox.sim.hardware import Sampling
 from fivebar_smc.toolbox.sim.integration import Integration
 from fivebar_smc.toolbox.sim.scenario import load_scenario
 from fivebar_smc.toolbox.studies.sensitivity import sensitivity, surrogate_function
@@ -32,9 +33,12 @@ def test_ad_gradient_matches_central_differences(name, scenario):
     assert s.disagreement < 1e-4
 
 
-def test_the_surrogate_is_the_sum_the_tuner_measures():
-    """J from the AD function equals the rectangle-rule sum of |e|^2 over a plain run."""
-    sc = replace(load_scenario("nominal"), duration_s=1.5)
+@pytest.mark.parametrize("hardware", [{}, {"sampling": Sampling(control_rate_hz=250)}],
+                         ids=["continuous", "sampled, 4 plant steps a period"])  # fmt: skip
+def test_the_surrogate_is_the_sum_the_tuner_measures(hardware):
+    """J from the AD function equals the rectangle-rule sum of |e|^2 over a plain run (a
+    sampled loop's samples alone, not the plant steps between)."""
+    sc = replace(load_scenario("nominal"), duration_s=1.5, **hardware)
     c = make_controller("ctc")
     names = ("Kp", "Kd")
     gradient, value = surrogate_function(c, sc, names, transient_s=0.5)
