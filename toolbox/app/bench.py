@@ -28,7 +28,7 @@ import control
 import numpy as np
 
 from ..codegen.lanes import lane_isa
-from ..codegen.rollout import sample_times
+from ..codegen.rollout import compile_rollout, sample_times
 from ..codegen.toolchain import c_compiler
 from ..controllers import Adaptation, make_controller
 from ..dynamics.model import load_functions
@@ -70,6 +70,10 @@ ROBOT_RUNS = [
       "sensors": Sensors(encoder_counts_per_rev=2**16, noise_rad=1e-5, estimator="levant"),
       "actuator": Actuator(torque_limit_Nm=(5.0,), lag_s=0.002)}),
 ]  # fmt: skip
+
+#: The rates at which ``bench robot`` builds a sampled loop both ways (1 ms plant steps: 5, 20
+#: and 50 of them a period).
+BUILD_RATES_HZ = (200, 50, 20)
 
 _TIMING_MAIN = r"""
 #include <stdio.h>
@@ -503,6 +507,22 @@ def _bench_robot(repeats: int, progress: ProgressFn) -> dict:
         rows.append({"run": label, "median_s": med, "rollout_s": r.wall_s, "ratio": ratio})
         lines.append(f"  sampled: {label:55s} {med * 1e3:7.2f} ms  x{ratio:.2f} "
                      f"(target <= x{TARGETS['ratio_sampled']:g})")  # fmt: skip
+    lines.append(
+        "First build of a sampled loop's rollout (2 s, 16-bit encoder, 1 ms plant steps; "
+        "C generation, passes, gcc; each on an empty cache):"
+    )
+    builds = []
+    for rate in BUILD_RATES_HZ:
+        progress(n, n, f"sampled-data build at {rate} Hz, both forms")
+        row = _build_times(ctrl, base, F, rate)
+        builds.append(row)
+        if row is None:
+            lines.append(f"  {rate:4d} Hz: skipped (no C compiler)")
+            continue
+        head = f"  {rate:4d} Hz ({row['substeps']:2d} plant steps a period):"
+        lines.append(f"{head} a plant step a call {row['plant_step_s']:6.2f} s   the period "
+                     f"unrolled {row['unrolled_s']:6.2f} s   ratio "
+                     f"{row['plant_step_s'] / row['unrolled_s']:.2f}")  # fmt: skip
     progress(n, n, "exported C controller: step time")
     step = _c_step_times(ctrl, base, F, repeats)
     if step is None:
@@ -513,9 +533,39 @@ def _bench_robot(repeats: int, progress: ProgressFn) -> dict:
             f"{step['min_us']:.2f} us per step (median {step['median_us']:.2f} us; target <= "
             f"{TARGETS['c_controller_step_us']:g} us)"
         )
-    return {"continuous_s": continuous_s, "sampled": rows, "c_controller_step": step,
+    return {"continuous_s": continuous_s, "sampled": rows, "builds": builds,
+            "c_controller_step": step,
             "targets": {k: TARGETS[k] for k in ("ratio_sampled", "c_controller_step_us")},
             "repeats": repeats, "lines": lines}  # fmt: skip
+
+
+def _build_times(ctrl, base, F, rate: float) -> dict | None:
+    """Seconds to compile one sampled loop's rollout at ``rate`` (Hz) as the toolbox runs it,
+    a plant step a call, and as the period unrolled into one function (what it ran before),
+    each from the loop's CasADi functions on an empty cache; the unrolled period's SX is built
+    before its clock starts. None without a C compiler."""
+    sc = replace(base, duration_s=2.0, sampling=Sampling(control_rate_hz=rate, plant_dt_s=1e-3),
+                 sensors=Sensors(encoder_counts_per_rev=2**16, estimator="difference"))  # fmt: skip
+    loop = scenario_loop(ctrl, sc, F)
+    steps, held, unrolled = sc.loop_steps, loop.fixed_step(sc.dt_s), loop.unrolled_step()
+    forms = {"plant_step_s": (held.step, held.final, held.step_times(steps), held.substeps),
+             "unrolled_s": (unrolled.step, unrolled.final, unrolled.times(steps), 1)}  # fmt: skip
+    out: dict = {"rate_hz": rate, "substeps": held.substeps}
+    previous = os.environ.get("FIVEBAR_SMC_CACHE")
+    try:
+        for name, args in forms.items():
+            with tempfile.TemporaryDirectory() as tmp:
+                os.environ["FIVEBAR_SMC_CACHE"] = tmp
+                start = time.perf_counter()
+                if compile_rollout(*args) is None:
+                    return None
+                out[name] = time.perf_counter() - start
+    finally:
+        if previous is None:
+            os.environ.pop("FIVEBAR_SMC_CACHE", None)
+        else:
+            os.environ["FIVEBAR_SMC_CACHE"] = previous
+    return out
 
 
 def _c_step_times(ctrl, base, F, repeats: int) -> dict | None:
