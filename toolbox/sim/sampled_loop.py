@@ -28,9 +28,9 @@ plant step instead, called ``substeps`` times a period at ``t_k + j h``, the way
 fixed-step multirate simulator runs a slower block on its sample hits: ``w`` carries a
 last entry, 1 at a sample and 0 between; the law's states and the command are taken
 anew at a sample and kept between; and ``x`` ends with the command the plant holds.
-Unrolled into one function, the period's steps made its C grow with them (a 2 s run at
-20 Hz with 1 ms plant steps built in 16 s, against 1 s at 1 kHz); one plant step builds
-alike at every rate. The numbers are those of the unrolled period, a zero's sign aside
+Unrolled into one function, the period's steps made its C grow with them (the first 2 s
+run at 20 Hz with 1 ms plant steps took 17.5 s); one plant step builds alike at every rate
+(1.0 s; DESIGN §12). The numbers are those of the unrolled period, a zero's sign aside
 (a kept value is ``v + 0``), and that period stays :attr:`SampledLoop.cut_step`, where
 the deployed controller's C is cut from.
 """
@@ -167,8 +167,9 @@ class SampledLoop(BindsStructure):
         return FixedStep(step, final, self.period)
 
     def fixed_step(self, dt: float, names: tuple[str, ...] = ()) -> FixedStep:
-        """The loop's own step over one control period (``dt`` and ``names`` are fixed by the
-        loop's hardware and the signals it was built with)."""
+        """The loop's own step: one control period, or one plant step where a period has
+        several (``dt`` and ``names`` are fixed by the loop's hardware and the signals it was
+        built with)."""
         return FixedStep(self.step, self.final, self.period, self.substeps)
 
     def split(self, y: np.ndarray, names: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
