@@ -329,7 +329,8 @@ def build_sampled_loop(
 
     if held_form:  # the unrolled period only where asked for (the export; its SX takes seconds)
         one_step = _plant_function(plant, t, p, lagged=lagged, lag=lag, h=h, substeps=1)
-        step, final = _plant_step_functions(*parts, one_step, t, p, layout, nx, **options)
+        step, final, _ = _period_functions(*parts, one_step, t, p, layout, nx, held=True,
+                                           **options)  # fmt: skip
         unrolled = functools.cache(unrolled_period)
     else:
         functions = unrolled_period()
@@ -454,9 +455,11 @@ def _period_functions(
     lagged: bool,
     names: tuple[str, ...],
     bound: tuple[np.ndarray, list[int]],
+    held: bool = False,
 ) -> tuple[ca.Function, ca.Function, ca.Function]:
     """One period of the whole loop, the encoders, the controller and the plant in turn:
-    :attr:`SampledLoop.step`, :attr:`SampledLoop.final` and :attr:`SampledLoop.cut_step`.
+    :attr:`SampledLoop.step`, :attr:`SampledLoop.final` and :attr:`SampledLoop.cut_step`;
+    or, ``held``, one plant step of it (where a period has several; see the module).
 
     Parameters
     ----------
@@ -464,27 +467,34 @@ def _period_functions(
         The true dynamics (the acceleration at the sample and the plant's signals).
     measure, controller_step, plant_step : casadi.Function
         The three parts (:func:`_measure_function`, :func:`_controller_function`,
-        :func:`_plant_function`).
+        :func:`_plant_function`); ``plant_step`` over one period, or one plant step if ``held``.
     t, p : SX
         The time (s) and the loop's parameters the parts were built on.
     layout : dict of str -> slice
-        Where each part sits in ``x``, of size ``nx``.
+        Where each part sits in ``x``, of size ``nx`` (the held command last if ``held``).
     lagged : bool
         Whether the torque at the joints is the motors' state (else the command).
     names : tuple of str
         The signals ``y`` stacks.
     bound : tuple of (ndarray, list of int)
         The values of ``p`` and the entries of it bound to them at build (the structural ones).
+    held : bool
+        One plant step, the law run where ``w``'s last entry is 1 (a sample): there its
+        operations are the period's; between, the law's states and the command are the
+        state's own, each taken by ``if_else``, ``(c ? a : 0) + (!c ? b : 0)``: the value, a
+        zero's sign aside.
     """
     n = plant.n
-    x, w = SX.sym("x", nx), SX.sym("w", 4 * n)
+    x, w = SX.sym("x", nx), SX.sym("w", 4 * n + (1 if held else 0))
     # The acceleration the ideal estimator reads, substituted below once it is known.
     a_true = SX.sym("a_true", n)
     theta, dtheta = x[layout["theta"]], x[layout["dtheta"]]
     c_in = ca.vertcat(x[layout["z"]], x[layout["estimator"]], x[layout["held"]])
-    y_k = _handed_over(measure(theta, w[3 * n :], p))
+    y_k = _handed_over(measure(theta, w[3 * n : 4 * n], p))
     command_k, c_next_k, u_k, *sig_k = controller_step(t, y_k, dtheta, w[: 3 * n], c_in, a_true, p)
     command_k = _handed_over(command_k)
+    if held:  # the command of the last sample between samples
+        command_k = ca.if_else(w[4 * n], command_k, x[layout["applied"]])
     tau_k = x[layout["tau"]] if lagged else command_k  # the torque at the joints now
     accel_k = plant.acceleration(t, theta, dtheta, tau_k)
     # The ideal estimator reads the true acceleration under that torque (no loop: the
@@ -492,7 +502,10 @@ def _period_functions(
     c_next_k, *sig_k = ca.substitute([c_next_k, *sig_k], [a_true], [accel_k])
     sig = dict(zip(LAW_SIGNALS, sig_k, strict=True))
     xp_next = plant_step(t, ca.vertcat(theta, dtheta, x[layout["tau"]]), command_k, p)
-    x_next = ca.vertcat(xp_next, c_next_k)
+    if held:
+        x_next = ca.vertcat(xp_next, ca.if_else(w[4 * n], c_next_k, c_in), command_k)
+    else:
+        x_next = ca.vertcat(xp_next, c_next_k)
 
     outputs = {"u": tau_k, "ddtheta": accel_k, **sig, **plant_signals(plant, theta), "u_cmd": u_k}
     y_out = ca.vertcat(*(outputs[k] for k in names))
@@ -517,55 +530,6 @@ def _period_functions(
                       [x_next, y_out, ca.densify(y_k), ca.densify(command_k)],
                       ["x", "t", "p", "w"], ["x_next", "y", "y_meas", "u_applied"], {"cse": True})  # fmt: skip
     return step, final, cut
-
-
-def _plant_step_functions(
-    plant: Plant,
-    measure: ca.Function,
-    controller_step: ca.Function,
-    one_step: ca.Function,
-    t: SX,
-    p: SX,
-    layout: dict[str, slice],
-    nx: int,
-    *,
-    lagged: bool,
-    names: tuple[str, ...],
-    bound: tuple[np.ndarray, list[int]],
-) -> tuple[ca.Function, ca.Function]:
-    """One plant step of the loop, the law run where ``w`` says a sample is: :attr:`SampledLoop.step`
-    and :attr:`SampledLoop.final` where a period has several plant steps (see the module).
-
-    The arguments are :func:`_period_functions`' (``one_step`` the plant over one plant step,
-    ``layout`` and ``nx`` with the held command last). At a sample the law's operations are
-    the period's; between, its states and the command are the state's own. Each is taken by
-    ``if_else``, ``(c ? a : 0) + (!c ? b : 0)``: the value, a zero's sign aside.
-    """
-    n = plant.n
-    x, w = SX.sym("x", nx), SX.sym("w", 4 * n + 1)
-    at_sample = w[4 * n]
-    a_true = SX.sym("a_true", n)
-    theta, dtheta = x[layout["theta"]], x[layout["dtheta"]]
-    c_in = ca.vertcat(x[layout["z"]], x[layout["estimator"]], x[layout["held"]])
-    y_k = _handed_over(measure(theta, w[3 * n : 4 * n], p))
-    command_k, c_next_k, u_k, *sig_k = controller_step(t, y_k, dtheta, w[: 3 * n], c_in, a_true, p)
-    command = ca.if_else(at_sample, _handed_over(command_k), x[layout["applied"]])
-    tau = x[layout["tau"]] if lagged else command  # the torque at the joints now
-    accel = plant.acceleration(t, theta, dtheta, tau)
-    c_next_k, *sig_k = ca.substitute([c_next_k, *sig_k], [a_true], [accel])
-    sig = dict(zip(LAW_SIGNALS, sig_k, strict=True))
-    xp_next = one_step(t, ca.vertcat(theta, dtheta, x[layout["tau"]]), command, p)
-    x_next = ca.vertcat(xp_next, ca.if_else(at_sample, c_next_k, c_in), command)
-
-    outputs = {"u": tau, "ddtheta": accel, **sig, **plant_signals(plant, theta), "u_cmd": u_k}
-    y_out = ca.vertcat(*(outputs[k] for k in names))
-    p_values, fixed = bound
-    x_next, y_out = bind_structural([x_next, y_out], p, p_values, fixed)
-    step = ca.Function("sampled_step", [x, t, p, w], [x_next, y_out], ["x", "t", "p", "w"],
-                       ["x_next", "y"], {"cse": True})  # fmt: skip
-    final = ca.Function("final_outputs", [t, x, p, w], [y_out], ["t", "x", "p", "w"], ["y"],
-                        {"cse": True})  # fmt: skip
-    return step, final
 
 
 def _handed_over(v: SX) -> SX:
