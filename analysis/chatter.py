@@ -552,7 +552,7 @@ def chattering_of(
     jump = None if jump_not or not len(recorded) else recorded.max(axis=0)
     frac: list[float | None] = [None] * n
     dominant: list[tuple[float, float] | None] = [None] * n
-    why = kept or _no_spectrum(t, cutoff_hz)
+    why = kept or no_spectrum_reason(t, cutoff_hz)
     if why is None:
         f, psd = _spectrum(t, u, detrend=detrend)
         frac = high_frequency_fraction(f, psd, cutoff_hz).tolist()
@@ -614,8 +614,10 @@ def _missing(t: np.ndarray, gaps: np.ndarray, save_every: int):
     return spectrum, "; ".join(reasons) or None, jump_not, jump_lower
 
 
-def _no_spectrum(t: np.ndarray, cutoff_hz: float) -> str | None:
-    """Why the samples ``t`` give no chattering spectrum at ``cutoff_hz``; None if they do."""
+def no_spectrum_reason(t: np.ndarray, cutoff_hz: float) -> str | None:
+    """Why the samples ``t`` (s, increasing) give no chattering spectrum at ``cutoff_hz``
+    (Hz): too few of them, uneven, or a cut-off not below their Nyquist frequency; None if
+    they give one."""
     if len(t) < MIN_SPECTRUM_SAMPLES:
         return f"{len(t)} samples; a spectrum needs at least {MIN_SPECTRUM_SAMPLES}"
     try:

@@ -28,7 +28,8 @@ def write_sweep(result: SweepResult, out: Path) -> list[Path]:
             lines.append(",".join(vals))
         (folder / "samples.csv").write_text("\n".join(lines) + "\n")
         meta = {"controller": result.controller, "samples": result.samples, "seed": result.seed,
-                "wall_s": result.wall_s, "summary": result.summary(), "provenance": result.provenance}  # fmt: skip
+                "wall_s": result.wall_s, "summary": result.summary(),
+                "not_measured": result.not_measured, "provenance": result.provenance}  # fmt: skip
         (folder / "summary.json").write_text(json.dumps(meta, indent=1))
         fig = Figure(figsize=(13, 6.5), layout="constrained")
         axes = fig.subplots(2, 3)

@@ -26,6 +26,7 @@ Dask scheduler address the chunks run on the cluster's workers instead (same fig
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -37,22 +38,25 @@ from fivebar_smc.analysis.chatter import (
     CUTOFF_HZ,
     SEGMENT,
     band_start,
-    chattering,
+    chattering_of,
     hann_window,
     high_frequency_fraction,
+    no_spectrum_reason,
     power_share,
     welch,
 )
 from fivebar_smc.analysis.intervals import describe, mean_interval, samples_for_width
 from fivebar_smc.analysis.signals import (
     MIN_SPECTRUM_SAMPLES,
-    nyquist_hz,
+    below_nyquist,
+    get_time_and,
     sampling_rate_hz,
     window_mask,
 )
 from fivebar_smc.analysis.tracking import tracking_errors, tracking_windows
 
 from ..codegen.lanes import LaneReduction, LaneRollout
+from ..codegen.rollout import sample_times
 from ..controllers.base import for_joints
 from ..dynamics.model import SINGULARITY_TOLERANCE
 from ..errors import InputError
@@ -296,7 +300,7 @@ def _figures(xs: np.ndarray, ys: np.ndarray, loop, ref: dict, t: np.ndarray, win
         if end > 1
         else None
     )  # fmt: skip
-    ch = chattering(t=t[:end], u=sig["u"][:end]) if end > 16 else None
+    tv, frac = _chattering_figures(t[:end], sig["u"][:end]) if end > 16 else (math.nan, math.nan)
 
     def worst(window: str, key: str) -> float:
         if w is None or window not in w:
@@ -310,9 +314,19 @@ def _figures(xs: np.ndarray, ys: np.ndarray, loop, ref: dict, t: np.ndarray, win
         "diverged_at_s": None if end == len(t) else float(t[end]),
         "steady_max_joint_error_rad": worst("steady", "joint"), "disturbed_max_joint_error_rad": worst("disturbed", "joint"),
         "steady_max_ee_error_m": worst("steady", "ee"), "disturbed_max_ee_error_m": worst("disturbed", "ee"),
-        "tv_per_s": float(np.mean(ch.tv_per_s)) if ch else float("nan"),
-        "hf_power_fraction": float(max(ch.hf_power_fraction)) if ch else float("nan"),
+        "tv_per_s": tv, "hf_power_fraction": frac,
     }  # fmt: skip
+
+
+def _chattering_figures(t: np.ndarray, u: np.ndarray) -> tuple[float, float]:
+    """TV(u)/s, the joints' mean, and the largest share of power above the cut-off of the
+    controls ``u`` ``(samples, joints)`` at ``t`` (a run's valid part): the share NaN where
+    those samples give no spectrum at it (too few, or a control rate whose Nyquist frequency
+    is not above it), as :func:`~fivebar_smc.analysis.chatter.chattering` leaves it None
+    there rather than raise when not strict."""
+    ch = chattering_of(*get_time_and(None, t, "u", u), CUTOFF_HZ, strict=False)
+    shares = ch.hf_power_fraction  # every joint's, or None for every one (the samples decide)
+    return float(np.mean(ch.tv_per_s)), math.nan if None in shares else float(max(shares))
 
 
 def _rows_of(loop, ny: int) -> dict[str, slice]:
@@ -330,7 +344,7 @@ def sweep_reduction(loop, ny: int, ref: dict, t: np.ndarray) -> LaneReduction:
     in all. The windows are not in it: each run brings its own (:func:`sweep_spans`)."""
     rows = _rows_of(loop, ny)
     segment = min(SEGMENT, len(t))
-    spectra = (len(t) >= MIN_SPECTRUM_SAMPLES and CUTOFF_HZ < nyquist_hz(t)
+    spectra = (len(t) >= MIN_SPECTRUM_SAMPLES and below_nyquist(CUTOFF_HZ, t)
                and not segment & (segment - 1))  # fmt: skip
     f = np.fft.rfftfreq(segment, 1.0 / sampling_rate_hz(t)) if spectra else None
     return LaneReduction(
@@ -348,7 +362,7 @@ def _reduced_figures(acc: np.ndarray, u: np.ndarray, t: np.ndarray) -> list[dict
     ``u`` ``(runs, n, kept)``. A run that stayed valid throughout takes its share of
     high-frequency power from the spectra (else one Welch call for the group's whole runs);
     a diverged run's figures of its valid part come from
-    :func:`~fivebar_smc.analysis.chatter.chattering`, as in :func:`_figures`."""
+    :func:`_chattering_figures`, as in :func:`_figures`."""
     kept, n = len(t), u.shape[1]
     ends = acc[:, 0].astype(int)
     whole = np.flatnonzero(ends == kept)
@@ -373,8 +387,7 @@ def _reduced_figures(acc: np.ndarray, u: np.ndarray, t: np.ndarray) -> list[dict
         if end > 16 and end == kept:
             tv, frac = float(np.mean(acc[k, 5 : 5 + n] / (t[-1] - t[0]))), float(hf[k])
         elif end > 16:
-            ch = chattering(t=t[:end], u=u[k, :, :end].T)
-            tv, frac = float(np.mean(ch.tv_per_s)), float(max(ch.hf_power_fraction))
+            tv, frac = _chattering_figures(t[:end], u[k, :, :end].T)
         out.append({**row, "tv_per_s": tv, "hf_power_fraction": frac})
     return out
 
@@ -384,7 +397,7 @@ def _hf_fraction(t: np.ndarray, u: np.ndarray) -> np.ndarray | None:
     ``u`` ``(samples, joints, runs)``, by one Welch call over every run and joint (as
     :func:`~fivebar_smc.analysis.chatter.chattering` computes it per run); None where the
     run is too short or too coarse for it."""
-    if len(t) < MIN_SPECTRUM_SAMPLES or CUTOFF_HZ >= nyquist_hz(t):
+    if len(t) < MIN_SPECTRUM_SAMPLES or not below_nyquist(CUTOFF_HZ, t):
         return None
     f, psd = welch(u, sampling_rate_hz(t), min(SEGMENT, len(t)))
     return high_frequency_fraction(f, psd, CUTOFF_HZ)
@@ -459,6 +472,10 @@ class SweepResult:
         How the sweep was made: package and library versions, git commit, the
         controller with every parameter, the whole base scenario (with its ranges),
         seed, samples and chunk size.
+    not_measured : dict of str -> str
+        Why a metric was measured on no sample, where the sweep's samples say so before
+        any run: ``hf_power_fraction`` where their times give no spectrum at the cut-off
+        (too few, or a control rate whose Nyquist frequency is not above it).
     """
 
     controller: str
@@ -469,6 +486,7 @@ class SweepResult:
     rows: list[dict]
     wall_s: float
     provenance: dict = field(default_factory=dict)
+    not_measured: dict = field(default_factory=dict)
 
     def metric(self, m: str) -> np.ndarray:
         """The finite values of metric ``m`` over the samples, in sample order (NaN dropped)."""
@@ -554,8 +572,12 @@ def run_sweep(
     # What one of its runs is made from (the rollout is RK4 at the base's step), and the draw.
     provenance = {**run_provenance(controller, base, Integration(dt=base.dt_s)), "ranges": drawn,
                   "seed": seed, "samples": samples, "chunk": chunk}  # fmt: skip
+    # Every run's samples are the base's (the rate and the horizon are not drawn).
+    period = base.dt_s if base.hardware.ideal else base.hardware.control_period(base.dt_s)
+    why = no_spectrum_reason(sample_times(base.loop_steps, period), CUTOFF_HZ)
     return SweepResult(controller.name + (f" ({controller.surface})" if controller.surface else ""),
-                       samples, seed, names, values, rows, time.perf_counter() - start, provenance)  # fmt: skip
+                       samples, seed, names, values, rows, time.perf_counter() - start, provenance,
+                       {"hf_power_fraction": why} if why else {})  # fmt: skip
 
 
 def paired_figures(

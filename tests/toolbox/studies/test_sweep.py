@@ -12,6 +12,7 @@ from fivebar_smc.toolbox.app.cli import main
 from fivebar_smc.toolbox.app.sweep_output import write_sweep
 from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.errors import InputError
+from fivebar_smc.toolbox.sim.hardware import Actuator, Sampling, Sensors
 from fivebar_smc.toolbox.sim.run_setup import run_setup
 from fivebar_smc.toolbox.sim.scenario import BUILTIN, ENVIRONMENT_RANGES, scenario_from_toml
 from fivebar_smc.toolbox.studies.sweep import METRICS, run_sweep, sample_scenarios, sweep_ranges
@@ -374,3 +375,45 @@ def test_a_draw_the_mechanism_refuses_between_allowed_ends_is_named_by_its_index
                               "which is refused: parameters: chains[0].links[1].mass: "
                               "'m2*(0.5 + sin(20*m2))' = -")  # fmt: skip
     assert "arm#" not in message
+
+
+#: A slow controller on a real robot: 20 Hz over 1 ms plant steps, a one-sample delay, a 16-bit
+#: encoder, differences, 5 N m motors with a 2 ms lag.
+SLOW = {
+    "sampling": Sampling(control_rate_hz=20, plant_dt_s=1e-3, delay_samples=1),
+    "sensors": Sensors(encoder_counts_per_rev=2**16, estimator="difference"),
+    "actuator": Actuator(torque_limit_Nm=(5.0,), lag_s=0.002),
+}
+
+
+def test_a_sweep_at_a_slow_rate_measures_what_its_samples_can_and_says_why_not_the_rest():
+    # At 20 Hz the samples' Nyquist frequency (10 Hz) is below the chattering cut-off (50 Hz):
+    # no run's high-frequency share is measured, the sweep says why, and a run that diverges
+    # part-way still has its valid part's TV(u)/s (this once raised the analysis' strict
+    # refusal of the cut-off as an internal error).
+    law = make_controller("ifotsmc", mu2=2 / 3)
+    result = run_sweep(law, replace(BUILTIN["paper"], **SLOW), samples=8, seed=0)
+    parted = [r for r in result.rows if r["diverged_at_s"] is not None and r["diverged_at_s"] > 1]
+    assert parted, "expected runs that diverge part-way (measured: 5 of 8)"
+    assert all(np.isfinite(r["tv_per_s"]) for r in parted)
+    assert all(np.isnan(r["hf_power_fraction"]) for r in result.rows)
+    assert result.summary()["hf_power_fraction"] == {}
+    assert result.not_measured == {
+        "hf_power_fraction": "the cut-off 50 Hz is not below the data's Nyquist frequency 10 Hz"
+    }
+
+
+def test_at_a_rate_whose_nyquist_frequency_is_the_cut_off_sweep_and_simulate_agree():
+    # 100 Hz: a Nyquist frequency of 50 Hz, the cut-off itself, which is not below it; the
+    # sweep once computed a share there that `simulate` refused (a comparison without the
+    # analysis' tolerance).
+    from fivebar_smc.analysis import chattering
+    from fivebar_smc.toolbox import run_experiment
+
+    base = replace(BUILTIN["paper"], duration_s=2.0,
+                   **{**SLOW, "sampling": Sampling(control_rate_hz=100, plant_dt_s=1e-3)})  # fmt: skip
+    result = run_sweep(make_controller("ifotsmc"), base, samples=4, seed=0)
+    assert all(np.isnan(r["hf_power_fraction"]) for r in result.rows)
+    assert "Nyquist frequency 50 Hz" in result.not_measured["hf_power_fraction"]
+    one = chattering(run_experiment("ifotsmc", base), cutoff_hz=49.0)  # just below: measured
+    assert all(v is not None for v in one.hf_power_fraction)

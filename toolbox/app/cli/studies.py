@@ -76,7 +76,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
         write_sweep(result, Path(args.out))
     out = {"samples": result.samples, "seed": result.seed, "wall_s": result.wall_s,
-           "sims_per_s": result.samples / result.wall_s, "metrics": result.summary()}  # fmt: skip
+           "sims_per_s": result.samples / result.wall_s, "metrics": result.summary(),
+           "not_measured": result.not_measured}  # fmt: skip
     if chosen:
         out["samples_chosen"] = chosen
     if compared:
@@ -99,8 +100,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                   f"{_ci(st['p50_ci'])}  p95 {st['p95']:.3g} {_ci(st['p95_ci'])}  max {st['max']:.3g}"
                   f"{some}")  # fmt: skip
         elif isinstance(st, dict):
-            print(f"  {m:32s} not measured: no sample gave a finite value (a window none has, "
-                  "or every run diverged before it)")  # fmt: skip
+            why = result.not_measured.get(m, "no sample gave a finite value (a window none has, "
+                                              "or every run diverged before it)")  # fmt: skip
+            print(f"  {m:32s} not measured: {why}")
     print(
         "  [low, high]: 95 % intervals (mean: bootstrap, seeded with --seed; quantiles: exact "
         "order statistics; '-': too few samples)"
