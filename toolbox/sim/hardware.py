@@ -32,6 +32,9 @@ from ..errors import InputError
 #: Most plant steps in one control period that ``export --controller`` unrolls into its robot's
 #: period function (its C grows with them); a simulation runs one plant step a call and takes any.
 MAX_SUBSTEPS = 200
+#: The longest RK4 step, in time constants, that keeps a first-order lag's decay stable: RK4's
+#: stability polynomial reaches |R(z)| = 1 on the negative real axis at z = -2.78529.
+RK4_STABLE_LAG = 2.785
 #: How a law gets the joint velocity and acceleration it reads.
 ESTIMATORS = ("ideal", "difference", "filtered", "levant")
 
@@ -257,16 +260,22 @@ class Hardware:
     def plant_substeps(self, dt: float) -> tuple[float, int]:
         """The plant's RK4 step (s) and how many of them fill one control period.
 
+        The step is ``sampling.plant_dt_s``, else ``dt`` where it divides the period, else the
+        largest step below ``dt`` that does (``period / ceil(period / dt)``): never coarser
+        than the scenario's step.
+
         Raises
         ------
         InputError
-            A plant step that does not divide the period, or a filter cut-off at or above
-            half the control rate.
+            A plant step that does not divide the period, a filter cut-off at or above half
+            the control rate, or a motor lag the step would integrate unstably (a step above
+            :data:`RK4_STABLE_LAG` times ``actuator.lag_s``).
         """
         period = self.control_period(dt)
         step = self.sampling.plant_dt_s
         if step is None:
-            step = dt if _divides(dt, period) else period
+            ratio = period / dt
+            step = period / (round(ratio) if _divides(dt, period) else max(1, math.ceil(ratio)))
         if not _divides(step, period):
             raise InputError(
                 f"sampling.plant_dt_s={step!r}: must divide the control period {period:g} s "
@@ -278,7 +287,14 @@ class Hardware:
                 f"the control rate ({0.5 / period:g} Hz)"
             )
         substeps = round(period / step)
-        return period / substeps, substeps
+        h, lag = period / substeps, self.actuator.lag_s
+        if lag > 0 and h > RK4_STABLE_LAG * lag:
+            raise InputError(
+                f"actuator.lag_s={lag!r}: the plant's RK4 step {h:g} s is {h / lag:.3g} times it, "
+                f"and RK4 integrates a first-order lag stably only up to {RK4_STABLE_LAG:g} "
+                f"times; set sampling.plant_dt_s to at most {RK4_STABLE_LAG * lag:.3g} s"
+            )
+        return h, substeps
 
 
 def _divides(step: float, period: float) -> bool:

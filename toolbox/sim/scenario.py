@@ -272,8 +272,9 @@ class Scenario:
                 )
             if round(periods) * substeps > 10_000_000:  # the rollout's calls, as for dt_s above
                 raise InputError(
-                    f"duration_s / sampling.plant_dt_s = {round(periods) * substeps:.3g} plant "
-                    f"steps (of {h:g} s): at most 1e7 allowed"
+                    f"duration_s={self.duration_s!r}: {round(periods) * substeps:.3g} plant steps "
+                    f"of {h:g} s, at most 1e7 allowed (the plant step: sampling.plant_dt_s, else "
+                    "dt_s or the largest step below it that divides the control period)"
                 )
 
     @property

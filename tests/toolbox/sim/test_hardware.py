@@ -55,13 +55,34 @@ def test_one_torque_limit_applies_to_every_joint():
         run_setup(three)
 
 
-def test_the_plant_step_defaults_to_dt_where_it_divides_the_period():
+def test_the_plant_step_defaults_to_dt_or_the_largest_step_below_it_that_divides_the_period():
     hw = Hardware(Sampling(control_rate_hz=200), Sensors(), Actuator())
     assert hw.plant_substeps(1e-3) == pytest.approx((1e-3, 5))
-    # 1/300 s is no multiple of 1 ms: the plant steps once a period
+    # 1/300 s is no multiple of 1 ms: four steps of 1/1200 s, never one of 1/300 s (coarser
+    # than the step asked for, as it once was)
     hw = Hardware(Sampling(control_rate_hz=300), Sensors(), Actuator())
     step, k = hw.plant_substeps(1e-3)
-    assert k == 1 and step == pytest.approx(1 / 300)
+    assert k == 4 and step == pytest.approx(1 / 1200)
+    # A step longer than the period: the plant steps once a period
+    hw = Hardware(Sampling(control_rate_hz=2000), Sensors(), Actuator())
+    assert hw.plant_substeps(1e-3) == pytest.approx((5e-4, 1))
+
+
+@pytest.mark.parametrize(("lag", "refused"), [(4e-4, False), (3.6e-4, False), (3.5e-4, True)])
+def test_a_motor_lag_the_plant_step_would_integrate_unstably_is_refused(lag, refused):
+    # RK4 keeps exp(-t / lag) decaying while |R(-h / lag)| <= 1, R its stability polynomial:
+    # at a 1 ms step, lags down to 0.36 ms.
+    def R(z):
+        return 1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24
+
+    assert (abs(R(-1e-3 / lag)) > 1) == refused
+    hw = Hardware(Sampling(control_rate_hz=50), Sensors(), Actuator(lag_s=lag))
+    if not refused:
+        assert hw.plant_substeps(1e-3) == pytest.approx((1e-3, 20))
+        return
+    with pytest.raises(InputError, match=r"^actuator.lag_s=0.00035: the plant's RK4 step 0.001 s "
+                                         r"is 2.86 times it, .* at most 0.000975 s$"):  # fmt: skip
+        hw.plant_substeps(1e-3)
 
 
 @pytest.mark.parametrize(
@@ -96,7 +117,7 @@ def test_bad_values_name_the_key(make, pattern):
         ({"sensors": Sensors(estimator="filtered", filter_cutoff_hz=600.0)},
          r"filter_cutoff_hz=600.0: must be below half the control rate \(500 Hz\)"),
         ({"sampling": Sampling(control_rate_hz=1, plant_dt_s=5e-7)},
-         r"duration_s / sampling.plant_dt_s = 2e\+07 plant steps \(of 5e-07 s\): at most 1e7"),
+         r"duration_s=10.0: 2e\+07 plant steps of 5e-07 s, at most 1e7 allowed"),
     ],
 )  # fmt: skip
 def test_a_scenario_refuses_hardware_that_cannot_run(changes, pattern):
