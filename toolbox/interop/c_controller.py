@@ -48,7 +48,7 @@ from ..dynamics.c_export import PREFIX
 from ..errors import InputError
 from ..sim import estimators
 from ..sim.experiment import run_provenance, scenario_loop
-from ..sim.hardware import ESTIMATORS, MAX_SUBSTEPS
+from ..sim.hardware import ESTIMATORS
 from ..sim.integration import Integration
 from ..sim.run_setup import check_path, run_setup
 from ..sim.sampled_loop import SampledLoop
@@ -99,8 +99,7 @@ def deployable_scenario(scenario: Scenario, estimator: str | None = None) -> Sce
     Raises
     ------
     InputError
-        ``estimator`` is ``"ideal"`` or unknown, or more plant steps a control period than
-        the robot's C unrolls (:data:`~fivebar_smc.toolbox.sim.hardware.MAX_SUBSTEPS`).
+        ``estimator`` is ``"ideal"`` or unknown.
     """
     if estimator is not None and estimator not in DEPLOYABLE_ESTIMATORS:
         why = (
@@ -115,19 +114,11 @@ def deployable_scenario(scenario: Scenario, estimator: str | None = None) -> Sce
         scenario.sensors.estimator if scenario.sensors.estimator != "ideal" else DEFAULT_ESTIMATOR
     )
     rate = scenario.sampling.control_rate_hz or 1.0 / scenario.dt_s
-    deployed = replace(
+    return replace(
         scenario,
         sensors=replace(scenario.sensors, estimator=chosen, noise_rad=0.0),
         sampling=replace(scenario.sampling, control_rate_hz=rate),
     )
-    h, substeps = deployed.hardware.plant_substeps(deployed.dt_s)
-    if substeps > MAX_SUBSTEPS:  # the robot's C holds a whole period unrolled
-        raise InputError(
-            f"{substeps} plant steps of {h:g} s per control period of {1 / rate:g} s: the "
-            f"exported robot unrolls at most {MAX_SUBSTEPS}; raise sampling.plant_dt_s or the "
-            "control rate"
-        )
-    return deployed
 
 
 def cut_functions(loop: SampledLoop, law: str) -> dict[str, ca.Function]:
@@ -155,7 +146,8 @@ def cut_functions(loop: SampledLoop, law: str) -> dict[str, ca.Function]:
         ``"measure"`` ``(theta, noise, p) -> y`` (rad, ``(n,)`` each); ``"law"``
         ``(y, r, c, p) -> (u, c_next)``, the command the plant holds (N m) and the
         controller's next states; ``"plant"`` ``(t, x, u, p) -> x_next``, the plant's state
-        (``theta, dtheta[, motor torque]``) over one period under ``u``.
+        (``theta, dtheta[, motor torque]``) over one plant step under ``u`` (one period where
+        a period has one; else one of its ``loop.substeps``).
 
     Raises
     ------
@@ -163,12 +155,19 @@ def cut_functions(loop: SampledLoop, law: str) -> dict[str, ca.Function]:
         The law reads time or the true state (a law the export cannot deploy).
     """
     fn = lowered(loop.cut_step).step
-    n, nxp = loop.n, loop.layout["tau"].stop
+    n, nxp, held = loop.n, loop.layout["tau"].stop, loop.substeps > 1
+    nc = loop.layout["applied"].start - nxp  # the law's and the estimator's, the delayed command
     t, theta, rest = SX.sym("t"), SX.sym("theta", n), SX.sym("rest", nxp - n)
-    c, r, noise = SX.sym("c", fn.size1_in(0) - nxp), SX.sym("r", 3 * n), SX.sym("noise", n)
+    c, r, noise = SX.sym("c", nc), SX.sym("r", 3 * n), SX.sym("noise", n)
     p, y, u = SX.sym("p", fn.numel_in(2)), SX.sym("y", n), SX.sym("u", n)
     xp = ca.vertcat(theta, rest)
-    inputs = [ca.vertcat(xp, c), t, p, ca.vertcat(r, noise)]
+    # A period of several plant steps is a plant step a call: cut at a sample (w's last entry
+    # 1), where the held command in x is not read, the law is the period's own operations (its
+    # if_else folds to them) and the plant is one plant step, which the C loop calls each one.
+    if held:
+        inputs = [ca.vertcat(xp, c, SX.zeros(n)), t, p, ca.vertcat(r, noise, 1)]
+    else:
+        inputs = [ca.vertcat(xp, c), t, p, ca.vertcat(r, noise)]
 
     def cut(at: dict[int, SX]) -> list[SX]:
         return replay(fn, inputs, lambda k, op, operands: at.get(k))[0]
@@ -178,7 +177,7 @@ def cut_functions(loop: SampledLoop, law: str) -> dict[str, ca.Function]:
     measured = cut({})[2]
     law_x_next, _, _, law_u = cut(reading)
     plant_x_next = cut(command)[0][:nxp]
-    law_out = [law_u, law_x_next[nxp:]]
+    law_out = [law_u, law_x_next[nxp : nxp + nc]]
     reads = ((t, "time"), (theta, "the true joint angles"),
              (rest, "the true joint rates or motor torques"), (noise, "the encoder noise"))  # fmt: skip
     for sym, what in reads:
@@ -237,7 +236,7 @@ def controller_functions(
 
 def plant_functions(loop: SampledLoop, cut: dict[str, ca.Function]) -> dict[str, ca.Function]:
     """The simulated robot with the loop's values: ``fivebar_plant_step``
-    ``(t, x, u) -> x_next`` over one period, ``fivebar_plant_measure`` ``(theta, noise) -> y``
+    ``(t, x, u) -> x_next`` over one plant step, ``fivebar_plant_measure`` ``(theta, noise) -> y``
     and ``fivebar_plant_reference`` ``(t) -> (theta_d, dtheta_d, ddtheta_d)``; ``cut`` is
     :func:`cut_functions` of ``loop``."""
     p = loop.parameter_values
@@ -335,9 +334,10 @@ int {symbol}_step({symbol}_state* s, const casadi_real theta_meas[{n}],
     return header, source
 
 
-def _closed_loop_c(symbol: str, n: int, nxp: int, steps: int, period: float,
+def _closed_loop_c(symbol: str, n: int, nxp: int, steps: int, period: float, substeps: int,
                    x0: np.ndarray, sizes: dict[str, int]) -> str:  # fmt: skip
-    """``closed_loop.c``: the plant, its encoders and the controller in turn, in C."""
+    """``closed_loop.c``: the plant, its encoders and the controller in turn, in C; the plant
+    ``substeps`` steps a period, at ``t + j h`` as the simulation steps it."""
     x0_text = ", ".join(_c(v) for v in x0)
     return f"""/* closed_loop.c: the exported controller on the exported plant, in C alone
  * (generated by fivebar-smc export --controller; do not edit).
@@ -352,12 +352,12 @@ def _closed_loop_c(symbol: str, n: int, nxp: int, steps: int, period: float,
 int main(int argc, char** argv) {{
   static {symbol}_state ctrl;          /* static: large work arrays, off the stack */
   casadi_real x[{nxp}] = {{{x0_text}}}, x_next[{nxp}], y[{n}], u[{n}], noise[{n}] = {{0}};
-  casadi_real ref[{3 * n}], t;
+  casadi_real ref[{3 * n}], t, t_j;
   const casadi_real* arg[{sizes["arg"]}];
   casadi_real* res[{sizes["res"]}];
   casadi_int iw[{sizes["iw"]}];
   static casadi_real w[{sizes["w"]}];
-  long k, i, samples = argc > 1 ? atol(argv[1]) : {steps};
+  long k, i, j, samples = argc > 1 ? atol(argv[1]) : {steps};
   if ({symbol}_init(&ctrl, x, x + {n})) return 1;
   for (k = 0; k <= samples; ++k) {{
     t = k * {_c(period)};
@@ -370,9 +370,12 @@ int main(int argc, char** argv) {{
     arg[0] = &t; res[0] = ref; res[1] = ref + {n}; res[2] = ref + {2 * n};  /* the path */
     if (fivebar_plant_reference(arg, res, iw, w, 0)) return 3;
     if ({symbol}_step(&ctrl, y, ref, ref + {n}, ref + {2 * n}, u)) return 4;
-    arg[0] = &t; arg[1] = x; arg[2] = u; res[0] = x_next;    /* the robot, one period */
-    if (fivebar_plant_step(arg, res, iw, w, 0)) return 5;
-    for (i = 0; i < {nxp}; ++i) x[i] = x_next[i];
+    for (j = 0; j < {substeps}; ++j) {{                   /* the robot, one period */
+      t_j = t + j * {_c(period / substeps)};
+      arg[0] = &t_j; arg[1] = x; arg[2] = u; res[0] = x_next;
+      if (fivebar_plant_step(arg, res, iw, w, 0)) return 5;
+      for (i = 0; i < {nxp}; ++i) x[i] = x_next[i];
+    }}
   }}
   return 0;
 }}
@@ -435,9 +438,10 @@ folder, from anywhere: it runs the scenario as deployed) gives the same states: 
 simulation's own operations (the test suite
 checks 1e-12 rad, every sample, on mechanisms of 1, 2 and 3 joints). As deployed means: the estimator above at the control rate
 above, and no sensor noise (the loop's `noise[]` is zero{_noise_note(exp["noise"])}); the
-scenario's record in `provenance.json` is that scenario. The robot's C holds a whole control
-period of its dynamics unrolled and grows with the mechanism: where `-O2` compiles it slowly, build `fivebar_plant.c` at `-O1` or
-`-O0` (the suite's check builds it at `-O0`).
+scenario's record in `provenance.json` is that scenario. The robot's C is one plant step of
+its dynamics (`closed_loop.c` calls it {exp["substeps"]} time(s) a period) and grows with the
+mechanism: where `-O2` compiles it slowly, build `fivebar_plant.c` at `-O1` or `-O0` (the
+suite's check builds it at `-O0`).
 """
 
 
@@ -497,6 +501,7 @@ def export_controller(
     all_sizes = _sizes([*law.values(), *plant.values()])
     limit = sc.actuator.torque_limit_Nm
     info = {"symbol": symbol, "n": loop.n, "nc": nc, "period": loop.period,
+            "substeps": loop.substeps,
             "controller": controller.name, "scenario": sc.name, "mechanism": setup.mechanism.name,
             "estimator": sc.sensors.estimator,
             "limit": "none" if limit is None else f"{list(sc.actuator.limits(loop.n))} N m",
@@ -512,7 +517,9 @@ def export_controller(
         (folder / f"{symbol}.h").write_text(header)
         (folder / f"{symbol}.c").write_text(source)
         (folder / "closed_loop.c").write_text(
-            _closed_loop_c(symbol, loop.n, nxp, sc.loop_steps, loop.period, x0, all_sizes)
+            _closed_loop_c(
+                symbol, loop.n, nxp, sc.loop_steps, loop.period, loop.substeps, x0, all_sizes
+            )
         )
         (folder / "README.md").write_text(_readme(info))
         (folder / "provenance.json").write_text(json.dumps(provenance, indent=1))

@@ -29,9 +29,6 @@ from typing import Literal
 
 from ..errors import InputError
 
-#: Most plant steps in one control period that ``export --controller`` unrolls into its robot's
-#: period function (its C grows with them); a simulation runs one plant step a call and takes any.
-MAX_SUBSTEPS = 200
 #: The longest RK4 step, in time constants, that keeps a first-order lag's decay stable: RK4's
 #: stability polynomial reaches |R(z)| = 1 on the negative real axis at z = -2.78529.
 RK4_STABLE_LAG = 2.785

@@ -31,8 +31,7 @@ anew at a sample and kept between; and ``x`` ends with the command the plant hol
 Unrolled into one function, the period's steps made its C grow with them (the first 2 s
 run at 20 Hz with 1 ms plant steps took 17.5 s); one plant step builds alike at every rate
 (1.0 s; DESIGN §12). The numbers are those of the unrolled period, a zero's sign aside
-(a kept value is ``v + 0``), and that period stays :attr:`SampledLoop.cut_step`, where
-the deployed controller's C is cut from.
+(a kept value is ``v + 0``; :meth:`SampledLoop.unrolled_step` gives that period).
 """
 
 from __future__ import annotations
@@ -94,17 +93,17 @@ class SampledLoop(BindsStructure):
     plant_step : casadi.Function
         ``(t, x, u, p) -> x_next``: the plant (``theta, dtheta`` and the motor torque
         with a lag) over one period from ``t`` under the held command ``u`` (built when
-        first asked for, as is :attr:`cut_step`, where a period has several plant steps).
+        first asked for where a period has several plant steps).
     cut_step : casadi.Function
-        ``(x, t, p, w) -> (x_next, y, y_meas, u_applied)``: one whole period (its plant
-        steps unrolled) with two of its values as outputs too, the encoders' reading (rad,
-        ``(n,)``) and the command the plant holds (N m, ``(n,)``), where the deployed
-        controller's C is cut from (:mod:`fivebar_smc.toolbox.interop.c_controller`). Its
-        ``x`` is the period's state: :attr:`step`'s without the held command at the end.
+        ``(x, t, p, w) -> (x_next, y, y_meas, u_applied)``: :attr:`step` with two of its
+        values as outputs too, the encoders' reading (rad, ``(n,)``) and the command the
+        plant holds (N m, ``(n,)``): the graph of :attr:`step`, with the same operations,
+        where the deployed controller's C is cut from it
+        (:mod:`fivebar_smc.toolbox.interop.c_controller`).
     period_functions : callable
-        ``() -> (plant_step, cut_step, step, final)``: the whole period unrolled into one
-        function (:meth:`unrolled_step`), built once, when first asked for where a period has
-        several plant steps.
+        ``() -> (plant_step, step, final)``: the whole period unrolled into one function
+        (:meth:`unrolled_step`), built once, when first asked for where a period has several
+        plant steps.
     trajectory : JointTrajectory
     n : int
         Joints.
@@ -133,6 +132,7 @@ class SampledLoop(BindsStructure):
     final: ca.Function
     measure: ca.Function
     controller_step: ca.Function
+    cut_step: ca.Function
     period_functions: Callable[[], tuple[ca.Function, ...]] = field(repr=False, compare=False)
     trajectory: JointTrajectory
     n: int
@@ -154,16 +154,11 @@ class SampledLoop(BindsStructure):
         """See the class's attributes."""
         return self.period_functions()[0]
 
-    @property
-    def cut_step(self) -> ca.Function:
-        """See the class's attributes."""
-        return self.period_functions()[1]
-
     def unrolled_step(self) -> FixedStep:
         """The whole period as one step, its plant steps unrolled: what :meth:`fixed_step`
         gives where a period has one plant step, and the form a period of several had before
         it took one plant step a call (the same samples; the bench builds both)."""
-        step, final = self.period_functions()[2:]
+        step, final = self.period_functions()[1:]
         return FixedStep(step, final, self.period)
 
     def fixed_step(self, dt: float, names: tuple[str, ...] = ()) -> FixedStep:
@@ -320,25 +315,24 @@ def build_sampled_loop(
     parts, options = (plant, measure, controller_step), {"lagged": lagged, "names": names,
                                                          "bound": (p_values, fixed)}  # fmt: skip
 
-    def unrolled_period() -> tuple[ca.Function, ca.Function, ca.Function, ca.Function]:
+    def unrolled_period() -> tuple[ca.Function, ...]:
         # The period's state is x without the held command, its last part.
         plant_step = _plant_function(plant, t, p, lagged=lagged, lag=lag, h=h, substeps=substeps)
-        step, final, cut_step = _period_functions(*parts, plant_step, t, p, layout,
-                                                  layout["applied"].start, **options)  # fmt: skip
-        return plant_step, cut_step, step, final
+        step, final, cut = _period_functions(*parts, plant_step, t, p, layout,
+                                             layout["applied"].start, **options)  # fmt: skip
+        return plant_step, step, final, cut
 
-    if held_form:  # the unrolled period only where asked for (the export; its SX takes seconds)
+    if held_form:  # the unrolled period only where asked for (the bench; its SX takes seconds)
         one_step = _plant_function(plant, t, p, lagged=lagged, lag=lag, h=h, substeps=1)
-        step, final, _ = _period_functions(*parts, one_step, t, p, layout, nx, held=True,
-                                           **options)  # fmt: skip
-        unrolled = functools.cache(unrolled_period)
+        step, final, cut = _period_functions(*parts, one_step, t, p, layout, nx, held=True,
+                                             **options)  # fmt: skip
+        unrolled = functools.cache(lambda: unrolled_period()[:3])
     else:
-        functions = unrolled_period()
-        step, final = functions[2:]
-        unrolled = lambda: functions  # noqa: E731
-    return SampledLoop(step, final, measure, controller_step, unrolled, trajectory, n, period,
-                       substeps, p_values, nx, layout, hardware, tuple(names), tuple(fixed),
-                       tuned)  # fmt: skip
+        plant_step, step, final, cut = unrolled_period()
+        unrolled = lambda: (plant_step, step, final)  # noqa: E731
+    return SampledLoop(step, final, measure, controller_step, cut, unrolled, trajectory, n,
+                       period, substeps, p_values, nx, layout, hardware, tuple(names),
+                       tuple(fixed), tuned)  # fmt: skip
 
 
 def _state_layout(sizes: dict[str, int]) -> tuple[dict[str, slice], int]:

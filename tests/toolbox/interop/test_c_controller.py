@@ -297,6 +297,26 @@ def gravity_scenario(folder: Path, mechanism: str, duration: float):
     return scenario_from_toml(path)
 
 
+def test_a_slow_controller_exports_its_robot_as_one_plant_step_that_the_c_loop_repeats(tmp_path):
+    # 50 Hz over 1 ms plant steps, 20 a period: the robot's C is one plant step, called 20 times
+    # a period at t + j h as the simulation steps it; every sample's state to 1e-12 rad.
+    from fivebar_smc.toolbox import Integration
+
+    sc = replace(gravity_scenario(tmp_path, "vertical-arm", 2.0),
+                 sampling=Sampling(control_rate_hz=50, plant_dt_s=1e-3),
+                 sensors=Sensors(encoder_counts_per_rev=2**16, estimator="difference"))  # fmt: skip
+    controller = make_controller("ctc")
+    exported = export_controller(controller, sc, tmp_path / "c")
+    assert "for (j = 0; j < 20; ++j)" in (tmp_path / "c" / "closed_loop.c").read_text()
+    c = c_loop(tmp_path / "c", exported.symbol, robot_flags=("-O0",))
+    r = run_experiment(controller, exported.scenario, integration=Integration(backend="vm"))
+    assert c.shape[0] == len(r.t) == 101
+    np.testing.assert_array_equal(c[:, 0], r.t)
+    assert np.abs(c[:, 1:3] - r.theta).max() <= 1e-12
+    assert np.abs(c[:, 3:5] - r.dtheta).max() <= 1e-10
+    assert np.abs(r.e).max() > 1e-3 and not r.diverged  # a run that moved
+
+
 @pytest.mark.parametrize(
     "mechanism",
     # The described five-bar is derived and its unrolled period built: slow; the arm is quick.

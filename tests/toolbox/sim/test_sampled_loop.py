@@ -112,29 +112,24 @@ def test_a_period_of_several_plant_steps_is_the_unrolled_period_bit_for_bit(rate
 
 def test_the_compiled_step_does_not_grow_with_the_plant_steps_a_period(functions):
     # One plant step a call, whatever the rate: the step is the same size at 500 and 20 Hz (to
-    # the constants that fold), where the unrolled period (the export's) grows with its 2 and
-    # 50 plant steps.
+    # the constants that fold), where the period unrolled into one function grows with its 2
+    # and 50 plant steps.
     ctrl = make_controller("ifotsmc")
     loops = [scenario_loop(ctrl, scenario(sampling=Sampling(rate)), functions)
              for rate in (500, 20)]  # fmt: skip
     assert [loop.substeps for loop in loops] == [2, 50]
     sizes = [loop.step.n_instructions() for loop in loops]
     assert abs(sizes[0] - sizes[1]) <= 0.01 * sizes[0], sizes
-    assert loops[1].cut_step.n_instructions() > 10 * sizes[1]
+    assert loops[1].unrolled_step().step.n_instructions() > 10 * sizes[1]
 
 
-def test_a_slow_loop_of_many_plant_steps_runs_and_only_the_export_refuses_it():
+def test_a_slow_loop_of_many_plant_steps_runs():
     # 1000 plant steps a period (50 Hz, 20 us): refused while the period was unrolled into one
-    # function; a plant step a call takes it. The exported robot still unrolls its period.
-    from fivebar_smc.toolbox.interop.c_controller import deployable_scenario
-
+    # function; a plant step a call takes it.
     sc = scenario("nominal", 1.0, sampling=Sampling(control_rate_hz=50, plant_dt_s=2e-5))
     r = run_experiment("ctc", sc)
     np.testing.assert_allclose(r.t, np.arange(51) * 0.02, rtol=0, atol=1e-15)  # the samples
     assert np.isfinite(r.theta).all() and np.abs(r.theta[-1] - r.theta[0]).max() > 1e-3
-    with pytest.raises(InputError, match=r"^1000 plant steps of 2e-05 s per control period of "
-                                         r"0.02 s: the exported robot unrolls at most 200; "):  # fmt: skip
-        deployable_scenario(sc)
 
 
 def test_saturation_clips_the_command_and_nothing_else():
