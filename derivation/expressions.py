@@ -261,12 +261,14 @@ class _Builder:
         op = _OPERATORS[type(node.op)]
         if op == "**":
             self.check_power(node, left, b)
-        if op == "/" and b == 0:
+        # A constant divisor that is zero exactly (sin(pi)) though its double is not (1.2e-16)
+        # is one too (a symbolic one that cancels, l1 - l1, is said of the whole below).
+        if op == "/" and (b == 0 or (b is not None and right.is_zero)):
             raise self.fail(node, "a division by zero")
-        value = None
+        value, built = None, _OPS[op](left, right)
         if a is not None and b is not None:
-            value = self.evaluate(node, lambda: _OPS[op](a, b))
-        return _OPS[op](left, right), value
+            value = self.evaluate(node, lambda: _OPS[op](a, b), built)
+        return built, value
 
     def check_power(self, node: ast.BinOp, base: sp.Expr, exponent: float | None) -> None:
         """Refuse a symbolic or large exponent, and one that would raise the exact numbers
@@ -294,20 +296,34 @@ class _Builder:
             raise self.fail(node, f"{node.func.id} takes {arity} argument{'s' * (arity > 1)}")
         built = [self.build(a, depth + 1) for a in node.args]
         values = [v for _, v in built]
-        value = None
+        value, expression = None, function(*(e for e, _ in built))
         if all(v is not None for v in values):
-            value = self.evaluate(node, lambda: twin(*values))
-        return function(*(e for e, _ in built)), value
+            value = self.evaluate(node, lambda: twin(*values), expression)
+        return expression, value
 
-    def evaluate(self, node: ast.AST, compute: Callable[[], float]) -> float:
+    def evaluate(self, node: ast.AST, compute: Callable[[], float], exact: sp.Expr) -> float:
+        """The double of a constant part, computed on its parts' doubles; where that fails
+        (at a domain's edge: ``sqrt(-sin(pi))``, whose double is the root of -1.2e-16), the
+        double of the exact number ``exact`` the part is, if that is a finite real."""
         try:
             value = float(compute())
         except (OverflowError, ZeroDivisionError):
-            raise self.fail(node, "beyond the floating-point range") from None
+            return self.exactly(node, exact, "beyond the floating-point range")
         except (ValueError, TypeError):  # TypeError: a complex power, (-8) ** (1/3)
-            raise self.fail(node, "outside the function's domain") from None
+            return self.exactly(node, exact, "outside the function's domain")
         if not math.isfinite(value):
-            raise self.fail(node, "beyond the floating-point range")
+            return self.exactly(node, exact, "beyond the floating-point range")
+        return value
+
+    def exactly(self, node: ast.AST, exact: sp.Expr, why: str) -> float:
+        """The double of the constant ``exact``, or the refusal ``why`` where it is not a
+        finite real number or its double is not finite."""
+        number = exact.evalf() if exact.is_number else None
+        if number is None or not (number.is_real and number.is_finite):
+            raise self.fail(node, why)
+        value = float(number)
+        if not math.isfinite(value):
+            raise self.fail(node, why)
         return value
 
 

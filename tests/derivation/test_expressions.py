@@ -8,7 +8,7 @@ import time
 
 import pytest
 import sympy as sp
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from fivebar_smc.derivation.description import parse_description
@@ -48,6 +48,9 @@ def _grammar_text() -> st.SearchStrategy[str]:
 
 @settings(max_examples=300, deadline=None)
 @given(_grammar_text(), st.booleans())
+# Hypothesis found it: a constant that is 0 exactly, whose double is not (sin(pi) = 1.2e-16),
+# at a domain's edge. It was refused; sympy reads 0.
+@example("(-sin(pi))**(1/2)", False)
 def test_what_the_grammar_accepts_is_what_sympy_reads(text, rational):
     # sympify is the oracle here only, on text the strategy built; the package never calls it.
     reference = sp.sympify(text, locals=SYMBOLS, rational=rational)
@@ -69,6 +72,19 @@ def test_what_the_grammar_accepts_is_what_sympy_reads(text, rational):
                 not bad.free_symbols and not (bad.is_real and bad.is_finite)), (text, exc)  # fmt: skip
         return
     assert sp.simplify(ours - reference) == 0, (text, ours, reference)
+
+
+@pytest.mark.parametrize(
+    ("text", "value"), [("(-sin(pi))**(1/2)", 0), ("sqrt(-cos(pi/2))", 0), ("abs(-sin(pi))", 0)]
+)
+def test_a_constant_at_a_domain_s_edge_is_its_exact_value(text, value):
+    # Its double falls outside the domain (the root of -1.2e-16); the exact number is 0.
+    assert parse_expression(text, SYMBOLS) == value
+
+
+def test_a_divisor_that_is_zero_exactly_is_refused_though_its_double_is_not():
+    with pytest.raises(ExpressionError, match=r"'m1 / sin\(pi\)': a division by zero"):
+        parse_expression("m1 / sin(pi)", SYMBOLS)
 
 
 @pytest.mark.parametrize(
