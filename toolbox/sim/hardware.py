@@ -188,8 +188,10 @@ class Actuator:
 
     def __post_init__(self) -> None:
         if self.torque_limit_Nm is not None:
+            one = len(self.torque_limit_Nm) == 1  # one value for every joint: named as written
             for k, v in enumerate(self.torque_limit_Nm):
-                _number(f"actuator.torque_limit_Nm[{k}]", v, positive=True)
+                where = "" if one else f"[{k}]"
+                _number(f"actuator.torque_limit_Nm{where}", v, positive=True)
         _number("actuator.lag_s", self.lag_s)
 
     def limits(self, n: int) -> tuple[float, ...]:
@@ -279,9 +281,12 @@ class Hardware:
                 f"(control_rate_hz={1 / period:g})"
             )
         if self.sensors.estimator == "filtered" and self.sensors.filter_cutoff_hz >= 0.5 / period:
+            default = (
+                " (the default)" if self.sensors.filter_cutoff_hz == _DEFAULT_CUTOFF_HZ else ""
+            )
             raise InputError(
-                f"sensors.filter_cutoff_hz={self.sensors.filter_cutoff_hz!r}: must be below half "
-                f"the control rate ({0.5 / period:g} Hz)"
+                f"sensors.filter_cutoff_hz={self.sensors.filter_cutoff_hz!r}{default}: must be "
+                f"below half the control rate ({0.5 / period:g} Hz)"
             )
         substeps = round(period / step)
         h, lag = period / substeps, self.actuator.lag_s
@@ -292,6 +297,10 @@ class Hardware:
                 f"times; set sampling.plant_dt_s to at most {RK4_STABLE_LAG * lag:.3g} s"
             )
         return h, substeps
+
+
+#: The filtered estimator's cut-off where a scenario sets none (Hz).
+_DEFAULT_CUTOFF_HZ = Sensors.__dataclass_fields__["filter_cutoff_hz"].default
 
 
 def _divides(step: float, period: float) -> bool:

@@ -98,7 +98,10 @@ def test_a_motor_lag_the_plant_step_would_integrate_unstably_is_refused(lag, ref
         (lambda: Sensors(estimator="kalman"), r"sensors.estimator='kalman': allowed ideal"),
         (lambda: Sensors(filter_order=5), r"sensors.filter_order=5: allowed 1, 2, 3, 4"),
         (lambda: Sensors(levant_lipschitz=0.0), r"levant_lipschitz=0.0: must be > 0"),
-        (lambda: Actuator(torque_limit_Nm=(0.0,)), r"torque_limit_Nm\[0\]=0.0: must be > 0"),
+        # One value is the limit of every joint, named as the file writes it; one of several by
+        # its index.
+        (lambda: Actuator(torque_limit_Nm=(0.0,)), r"actuator.torque_limit_Nm=0.0: must be > 0"),
+        (lambda: Actuator(torque_limit_Nm=(5.0, -1.0)), r"torque_limit_Nm\[1\]=-1.0: must be > 0"),
         (lambda: Actuator(lag_s=-0.1), r"actuator.lag_s=-0.1: must be >= 0"),
     ],
 )  # fmt: skip
@@ -116,6 +119,10 @@ def test_bad_values_name_the_key(make, pattern):
         ({"sampling": Sampling(control_rate_hz=300)}, r"needs a whole number of control periods"),
         ({"sensors": Sensors(estimator="filtered", filter_cutoff_hz=600.0)},
          r"filter_cutoff_hz=600.0: must be below half the control rate \(500 Hz\)"),
+        # A cut-off the file never wrote is said to be the default.
+        ({"sensors": Sensors(estimator="filtered"), "sampling": Sampling(control_rate_hz=20)},
+         r"^sensors.filter_cutoff_hz=50.0 \(the default\): must be below half the control "
+         r"rate \(10 Hz\)$"),
         ({"sampling": Sampling(control_rate_hz=1, plant_dt_s=5e-7)},
          r"duration_s=10.0: 2e\+07 plant steps of 5e-07 s, at most 1e7 allowed"),
     ],
