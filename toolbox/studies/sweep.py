@@ -572,9 +572,10 @@ def run_sweep(
     # What one of its runs is made from (the rollout is RK4 at the base's step), and the draw.
     provenance = {**run_provenance(controller, base, Integration(dt=base.dt_s)), "ranges": drawn,
                   "seed": seed, "samples": samples, "chunk": chunk}  # fmt: skip
-    # Every run's samples are the base's (the rate and the horizon are not drawn).
-    period = base.dt_s if base.hardware.ideal else base.hardware.control_period(base.dt_s)
-    why = no_spectrum_reason(sample_times(base.loop_steps, period), CUTOFF_HZ)
+    # Every run's samples are the base's (the rate and the horizon are not drawn); the control
+    # period is dt_s where no rate is set, the continuous loop's included.
+    samples_t = sample_times(base.loop_steps, base.hardware.control_period(base.dt_s))
+    why = no_spectrum_reason(samples_t, CUTOFF_HZ)
     return SweepResult(controller.name + (f" ({controller.surface})" if controller.surface else ""),
                        samples, seed, names, values, rows, time.perf_counter() - start, provenance,
                        {"hf_power_fraction": why} if why else {})  # fmt: skip
