@@ -33,7 +33,13 @@ def package_version(dist: str) -> str | None:
 def _version_from_folder_name(dist: str) -> str | None:
     """The version in the name of ``dist``'s ``NAME-VERSION.dist-info`` folder on ``sys.path``
     (the wheel and editable installs' layout, PEP 427 and PEP 660), or None when there is none."""
-    return _dist_info_versions().get(re.sub(r"[-_.]+", "_", dist).lower())
+    return _dist_info_versions().get(_normalised(dist))
+
+
+def _normalised(dist: str) -> str:
+    """A distribution's name as its ``dist-info`` folder may spell it, compared alike (PEP 503
+    runs of ``-_.`` as one ``_``, lower case)."""
+    return re.sub(r"[-_.]+", "_", dist).lower()
 
 
 @functools.cache
@@ -49,7 +55,7 @@ def _dist_info_versions() -> dict[str, str]:
         for name in names:
             if name.endswith(".dist-info") and "-" in name:
                 dist, version = name[: -len(".dist-info")].split("-", 1)
-                found.setdefault(re.sub(r"[-_.]+", "_", dist).lower(), version)
+                found.setdefault(_normalised(dist), version)
     return found
 
 
