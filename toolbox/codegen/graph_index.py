@@ -26,7 +26,7 @@ _INDEX_FILE = "index.json"
 
 
 #: The passes every generator runs a loop's graph through (:mod:`~.passes` and its helpers).
-_PASSES = ("passes", "hoisting", "reciprocals", "replay", "schedule")
+_PASSES = ("passes", "hoisting", "reciprocals", "replay", "schedule", "guards")
 
 
 def codegen_sources(generator: Path, driver: Path) -> tuple[Path, ...]:

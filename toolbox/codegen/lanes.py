@@ -38,6 +38,7 @@ import numpy as np
 from ..errors import ComputationError, InputError
 from ..storage.cache import cached_build
 from .graph_index import add_to_index, codegen_sources, graph_key, indexed
+from .guards import guarded_blocks
 from .passes import lowered
 from .replay import operand_sources
 from .rollout import (
@@ -140,11 +141,20 @@ def _fractional_constant(fn: ca.Function, kinds: list[str], k: int) -> bool:
     return bool(np.isfinite(c)) and c != np.floor(c)
 
 
-def lane_source(fn: ca.Function, name: str, shared: set[int], isa: str = "avx2") -> str:
+def lane_source(
+    fn: ca.Function,
+    name: str,
+    shared: set[int],
+    isa: str = "avx2",
+    optional_outputs: frozenset[int] = frozenset(),
+) -> str:
     """C of ``fn`` (an SX function) over the lanes of ``isa``, as ``static int name(arg, res)``:
     one statement per instruction, on whole vectors (GCC's vector types ``vd``), each value a
     constant of its own, in the order of :func:`~fivebar_smc.toolbox.codegen.schedule.depth_first_order`
-    (fewer values live than in CasADi's; each output stored when computed).
+    (fewer values live than in CasADi's; each output stored when computed), the values
+    needed only under a condition fixed for the call in blocks skipped where it does not
+    hold (:mod:`~fivebar_smc.toolbox.codegen.guards`): an output of ``optional_outputs``
+    not wanted (a null pointer), or an input in ``shared`` that is zero.
 
     Inputs in ``shared`` are one value for every lane (``arg[i][nz]``); the others, and every
     output, hold lane ``l`` of nonzero ``nz`` at ``[nz * LANES + l]``.
@@ -168,35 +178,67 @@ def lane_source(fn: ca.Function, name: str, shared: set[int], isa: str = "avx2")
         v for v, _ in sorted(((v, d) for v, ds in stores.items() for d in ds), key=lambda x: x[1])
     ]
     operands = [() if kind == "OUTPUT" else src for kind, src in zip(kinds, sources, strict=True)]
+    guarded = guarded_blocks(
+        operands,
+        depth_first_order(operands, roots),
+        {k: {o for o, _ in ds} for k, ds in stores.items()},
+        optional_outputs=set(optional_outputs),
+        per_call_inputs={k for k, kind in enumerate(kinds)
+                         if kind == "INPUT" and fn.instruction_input(k)[0] in shared},
+        selects={k for k, kind in enumerate(kinds) if kind == "IF_ELSE_ZERO"},
+        negations={k: sources[k][0] for k, kind in enumerate(kinds) if kind == "NOT"},
+    )  # fmt: skip
     lines = [f"static int {name}(const double** arg, double** res) {{"]
-    for k in depth_first_order(operands, roots):
-        kind, i = kinds[k], fn.instruction_input(k)
-        v = [f"v{o}" for o in sources[k]]  # the operands' names
-        if kind == "INPUT":
-            if i[0] in shared:
-                lines.append(f"  const vd v{k} = LANE_ZERO + arg[{i[0]}][{i[1]}];")
-            else:  # the caller's arrays need not be aligned to a vector
-                lines.append(f"  vd v{k};")
+    if guarded.guarded:
+        terms = []
+        for i, (what, k) in enumerate(guarded.bits):
+            i_arg, nz = fn.instruction_input(k) if what == "input" else (None, None)
+            test = f"res[{k}] != 0" if what == "output" else f"arg[{i_arg}][{nz}] != 0"
+            terms.append(f"((unsigned long long)({test}) << {i})")
+        lines.append(f"  const unsigned long long g = {' | '.join(terms)};")
+    lines += [f"  vd v{k} = LANE_ZERO;" for k in sorted(guarded.declared)]
+    for need, values in guarded.blocks:
+        pad = "  " if need is None else "    "
+        if need is not None:
+            lines.append(f"  if (({guarded.mask_literal(need)} >> g) & 1) {{")
+        for k in values:
+            lines += [pad + line for line in _lane_statement(fn, kinds, sources, k, shared, isa,
+                                                             k in guarded.declared)]  # fmt: skip
+            for out, nz in stores.get(k, ()):
+                store = f"__builtin_memcpy(res[{out}] + {nz * lanes}, &v{k}, sizeof(vd));"
                 lines.append(
-                    f"  __builtin_memcpy(&v{k}, arg[{i[0]}] + {i[1] * lanes}, sizeof(vd));"
+                    pad + (f"if (res[{out}]) {store}" if out in optional_outputs else store)
                 )
-        elif kind == "CONST":
-            lines.append(f"  const vd v{k} = LANE_ZERO + {_number(fn.instruction_constant(k))};")
-        elif kind in ("POW", "CONSTPOW") and _fractional_constant(fn, kinds, sources[k][1]):
-            lines.append(f"  const vd v{k} = lane_pow_fraction({v[0]}, {v[1]});")
-        elif kind in _VECTOR:
-            symbol, arity = _VECTOR[kind]
-            args = ", ".join(v[j] for j in range(arity))
-            lines.append(f"  const vd v{k} = {spec['mvec']}{symbol}({args});")
-        elif kind in _C:
-            b = v[1] if len(v) > 1 else None
-            lines.append(f"  const vd v{k} = {_C[kind].format(a=v[0], b=b)};")
-        else:
-            raise InputError(f"{fn.name()}: operation {kind} has no lane form")
-        for out, nz in stores.get(k, ()):
-            lines.append(f"  __builtin_memcpy(res[{out}] + {nz * lanes}, &v{k}, sizeof(vd));")
+        if need is not None:
+            lines.append("  }")
     lines += ["  return 0;", "}"]
     return "\n".join(lines)
+
+
+def _lane_statement(fn: ca.Function, kinds: list[str], sources: list[tuple[int, ...]], k: int,
+                    shared: set[int], isa: str, declared: bool) -> list[str]:  # fmt: skip
+    """The C that computes instruction ``k`` of ``fn`` into ``v{k}`` (:func:`lane_source`),
+    assigned to the variable declared before the blocks if ``declared``, else a constant."""
+    spec = ISAS[isa]
+    kind, i = kinds[k], fn.instruction_input(k)
+    v = [f"v{o}" for o in sources[k]]  # the operands' names
+    if kind == "INPUT" and i[0] not in shared:  # the caller's arrays need not be aligned
+        copy = f"__builtin_memcpy(&v{k}, arg[{i[0]}] + {i[1] * spec['lanes']}, sizeof(vd));"
+        return [copy] if declared else [f"vd v{k};", copy]
+    if kind == "INPUT":
+        value = f"LANE_ZERO + arg[{i[0]}][{i[1]}]"
+    elif kind == "CONST":
+        value = f"LANE_ZERO + {_number(fn.instruction_constant(k))}"
+    elif kind in ("POW", "CONSTPOW") and _fractional_constant(fn, kinds, sources[k][1]):
+        value = f"lane_pow_fraction({v[0]}, {v[1]})"
+    elif kind in _VECTOR:
+        symbol, arity = _VECTOR[kind]
+        value = f"{spec['mvec']}{symbol}({', '.join(v[j] for j in range(arity))})"
+    elif kind in _C:
+        value = _C[kind].format(a=v[0], b=v[1] if len(v) > 1 else None)
+    else:
+        raise InputError(f"{fn.name()}: operation {kind} has no lane form")
+    return [f"v{k} = {value};" if declared else f"const vd v{k} = {value};"]
 
 
 class LaneRollout(FixedStepRollout):
@@ -452,7 +494,7 @@ def compile_lanes(
                            int(meta["n_hoisted"]))  # fmt: skip
     hoisted = lowered(step).hoisted
     try:
-        body = "\n\n".join([lane_source(hoisted.step, "lane_step", {1, 3}, isa),
+        body = "\n\n".join([lane_source(hoisted.step, "lane_step", {1, 3}, isa, frozenset({1})),
                             lane_source(final, "lane_final", {0, 3}, isa),
                             lane_source(hoisted.prepare, "lane_prepare", set(), isa)])  # fmt: skip
     except InputError:

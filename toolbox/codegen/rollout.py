@@ -373,7 +373,7 @@ class CompiledRollout(FixedStepRollout):
             sz_arg, sz_res, sz_iw, sz_w = (max(int(v), 1) for v in self._sz)
             w = ((ctypes.c_void_p * sz_arg)(), (ctypes.c_void_p * sz_res)(),
                  np.zeros(sz_iw, dtype=np.int64), np.zeros(sz_w),
-                 np.zeros(2 * self.nx + self.ny + self.n_p + self.n_hoisted),
+                 np.zeros(2 * self.nx + self.n_p + self.n_hoisted),
                  np.zeros(1, dtype=np.int64))  # fmt: skip
             self._local.work = w
         return w
@@ -563,8 +563,9 @@ def _built_library(step: ca.Function, final: ca.Function, cc: str, force: bool) 
             gen.add(fn)
         gen.generate(tmp + "/")
         generated = Path(tmp) / "generated.c"
-        # The step's statements in an order that keeps fewer values live: the same bits.
-        text, _ = scheduled_source(generated.read_text(), step.name())
+        # The step's statements in an order that keeps fewer values live, those only the
+        # outputs y need computed where the driver keeps them: the same bits.
+        text, _ = scheduled_source(generated.read_text(), step.name(), frozenset({1}))
         generated.write_text(text)
         names = Path(tmp) / "loop_names.h"  # which generated function the driver calls
         names.write_text(

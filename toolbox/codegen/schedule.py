@@ -20,6 +20,8 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
+from .guards import guarded_blocks
+
 #: Operand subtrees count at most this many statements towards the order (shared
 #: subexpressions would otherwise be counted once per use, exponentially).
 SIZE_CAP = 50
@@ -28,6 +30,7 @@ _ASSIGN = re.compile(r"^  (a\d+)=(.*);$")
 _OUTPUT = re.compile(r"^  if \((res\[\d+\])!=0\) (res\[\d+\]\[\d+\])=(a\d+);$")
 _DECLARE = re.compile(r"^  casadi_real a\d+(, a\d+)*;$")
 _VARIABLE = re.compile(r"\ba\d+\b")
+_INPUT = re.compile(r"^arg\[(\d+)\]\? arg\[\1\]\[\d+\] : 0$")
 
 
 @dataclass(frozen=True)
@@ -123,8 +126,12 @@ def function_body(source: str, function: str) -> tuple[int, int] | None:
     return None
 
 
-def scheduled_source(source: str, function: str) -> tuple[str, bool]:
-    """``source`` (CasADi's generated C) with the body of ``function`` reordered.
+def scheduled_source(
+    source: str, function: str, optional_outputs: frozenset[int] = frozenset()
+) -> tuple[str, bool]:
+    """``source`` (CasADi's generated C) with the body of ``function`` reordered, and its
+    values needed only under a condition fixed for the call in blocks skipped where it does
+    not hold (:mod:`~fivebar_smc.toolbox.codegen.guards`).
 
     Parameters
     ----------
@@ -132,6 +139,9 @@ def scheduled_source(source: str, function: str) -> tuple[str, bool]:
         A file from ``casadi.CodeGenerator``.
     function : str
         The CasADi function whose body to reorder, e.g. ``"rk4_step"``.
+    optional_outputs : frozenset of int
+        Outputs a caller may leave out (a null pointer): the values only they read are
+        computed where their pointer is not null.
 
     Returns
     -------
@@ -149,10 +159,45 @@ def scheduled_source(source: str, function: str) -> tuple[str, bool]:
     stores: dict[int, list[tuple[str, str]]] = {}
     for pointer, element, k in outputs:
         stores.setdefault(k, []).append((pointer, element))
+    guarded = guarded_blocks(
+        [s.operands for s in statements],
+        _order(statements, outputs),
+        {k: {_output_index(p) for p, _ in ps} for k, ps in stores.items()},
+        optional_outputs=set(optional_outputs),
+        per_call_inputs={k for k, s in enumerate(statements) if _INPUT.match(s.text)},
+        selects={k for k, s in enumerate(statements) if s.text == "({0}?{1}:0)"},
+        negations={k: s.operands[0] for k, s in enumerate(statements) if s.text == "(!{0})"},
+    )
     body = [f"  /* reordered by fivebar_smc.toolbox.codegen.schedule: {len(statements)} values */"]
-    for k in _order(statements, outputs):
-        s = statements[k]
-        body.append(f"  const casadi_real v{k}={s.text.format(*(f'v{o}' for o in s.operands))};")
-        body += [f"  if ({p}!=0) {e}=v{k};" for p, e in stores.get(k, ())]
+    if guarded.guarded:
+        terms = [f"(unsigned long long)({_bit_text(b, statements)}!=0) << {i}"
+                 for i, b in enumerate(guarded.bits)]  # fmt: skip
+        body.append(f"  const unsigned long long g={' | '.join(f'({t})' for t in terms)};")
+    if guarded.declared:
+        body.append(f"  casadi_real {', '.join(f'v{k}=0' for k in sorted(guarded.declared))};")
+    for need, values in guarded.blocks:
+        pad = "  " if need is None else "    "
+        if need is not None:
+            body.append(f"  if (({guarded.mask_literal(need)} >> g) & 1) {{")
+        for k in values:
+            s = statements[k]
+            value = s.text.format(*(f"v{o}" for o in s.operands))
+            kind = "" if k in guarded.declared else "const casadi_real "
+            body.append(f"{pad}{kind}v{k}={value};")
+            body += [f"{pad}if ({p}!=0) {e}=v{k};" for p, e in stores.get(k, ())]
+        if need is not None:
+            body.append("  }")
     body.append("  return 0;")
     return "\n".join([*lines[: span[0]], *body, *lines[span[1] :]]), True
+
+
+def _output_index(pointer: str) -> int:
+    """``1`` of ``res[1]``."""
+    return int(pointer[4:-1])
+
+
+def _bit_text(bit: tuple[str, int], statements: list[_Statement]) -> str:
+    """The C of a condition of :class:`~.guards.Guarded` ``bits``: an output's pointer, or
+    the input a value reads (its own text: ``arg[3]? arg[3][8] : 0``)."""
+    kind, k = bit
+    return f"res[{k}]" if kind == "output" else f"({statements[k].text})"

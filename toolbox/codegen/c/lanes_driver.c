@@ -165,8 +165,9 @@ LANES_EXPORT int lanes_loop(const double* x0, const double* p, const double* tim
                             const long long* spec, const long long* bounds,
                             double tol, const double* theta_d, const double* p_d, double* acc) {
   /* Keeps the samples k = 0, every, ..., steps: xs (kept, nx, LANES), ys (kept, ny, LANES);
-   * ref: nr x steps, shared by the lanes; p: np x LANES; scratch: (2 nx + ny) LANES numbers,
-   * then room for [p; h]. With a spec and bounds
+   * ref: nr x steps, shared by the lanes; p: np x LANES; scratch: (2 nx + ny) LANES numbers
+   * (this state, the next and a kept sample's outputs to reduce), then room for [p; h].
+   * With a spec and bounds
    * (else NULL), the kept samples are reduced instead (see reduce_sample): xs and ys are
    * not written, ys holds u as us, and acc (5 + n, LANES) the figures. */
   double *cur = scratch, *next = scratch + nx * LANES, *ybuf = scratch + 2 * nx * LANES, *tmp;
@@ -187,7 +188,8 @@ LANES_EXPORT int lanes_loop(const double* x0, const double* p, const double* tim
     arg[2] = ph;
     arg[3] = ref + k * nr;
     res[0] = next;
-    res[1] = (!spec && k % every == 0) ? ys + (k / every) * ny * LANES : ybuf;
+    /* No outputs where the sample is not kept: the step skips what only they need. */
+    res[1] = k % every ? 0 : spec ? ybuf : ys + (k / every) * ny * LANES;
     if (lane_step(arg, res)) return 1;
     if (spec && k % every == 0) reduce_sample(spec, bounds, tol, theta_d, p_d, k / every, nx, cur, ybuf, acc, ys);
     if (!spec && (k + 1) % every == 0)

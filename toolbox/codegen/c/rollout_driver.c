@@ -72,14 +72,15 @@ ROLLOUT_EXPORT int rollout_loop(
    * xs: nx_kept x (steps / every + 1), the first nx_kept states, and ys: ny x (steps /
    * every + 1), column-major;
    * ref: nr x steps (the step's last input); ref_end: what final_outputs takes last;
-   * p: the np parameters; scratch: 2 nx + ny numbers for the samples not kept, then
-   * room for [p; h]. The step reads and writes the same numbers whatever every is, so
-   * kept samples are the bits of every = 1.
+   * p: the np parameters; scratch: 2 nx numbers (this state and the next), then room
+   * for [p; h]. Where a sample is not kept the step is given no outputs (a null pointer)
+   * and skips the values only they need (toolbox/codegen/guards.py); it computes the
+   * state from the same numbers whatever every is, so kept samples are the bits of every = 1.
    * With n_rows >= 0, *first_invalid is the first kept sample that is not valid
    * (sample_valid), or -1; with n_rows < 0 nothing is checked. */
   casadi_int k, i, phase = 0, kept = 0;
-  casadi_real *cur = scratch, *next = scratch + nx, *ybuf = scratch + 2 * nx, *tmp;
-  casadi_real *ph = scratch + 2 * nx + ny, *yk = ys, *xk = xs + nx_kept;
+  casadi_real *cur = scratch, *next = scratch + nx, *tmp;
+  casadi_real *ph = scratch + 2 * nx, *yk = ys, *xk = xs + nx_kept;
   if (n_rows >= 0) *first_invalid = -1;
   for (i = 0; i < np; ++i) ph[i] = p[i];
   arg[0] = p;
@@ -93,7 +94,7 @@ ROLLOUT_EXPORT int rollout_loop(
     arg[2] = ph;
     arg[3] = ref + k * nr;
     res[0] = next;
-    res[1] = phase == 0 ? yk : ybuf;
+    res[1] = phase == 0 ? yk : 0; /* no outputs where the sample is not kept */
     if (LOOP_STEP(arg, res, iw, w, 0)) return 1;
     if (phase == 0) {
       if (n_rows >= 0 && *first_invalid < 0 &&
