@@ -10,7 +10,7 @@ five-bar's inverse kinematics.
 from __future__ import annotations
 
 import hashlib
-import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import casadi as ca
@@ -18,7 +18,7 @@ import numpy as np
 
 from ..codegen.buffered_call import BufferedCall
 from ..codegen.compiled_function import compiled
-from ..codegen.rollout import sample_times
+from ..codegen.rollout import sample_times, worker_threads
 from ..dynamics.model import SINGULARITY_TOLERANCE
 from ..errors import InputError, TrajectoryError
 from ..storage.memo import memo
@@ -277,26 +277,55 @@ class StageReference:
 
 
 _STAGES = memo("paths sampled at the RK4 stages", 8)
-_STAGE_MAPS = memo("maps of desired paths over a chunk of stages", 16)
-#: Steps of a horizon sampled at once by :func:`stage_reference`.
+_PIECE_MAPS = memo("maps of functions over a piece of samples", 16)
+#: Steps of a horizon sampled by one task of :func:`stage_reference` (and output samples
+#: checked by one of :func:`validate_path`): the chunks run on a thread each, and a long
+#: horizon never holds more than a chunk's intermediate arrays per thread.
 _STAGE_CHUNK = 32768
+#: Samples one mapped call evaluates: its work arrays grow with its length (about 1 kB a
+#: sample), and building a map costs about as much as 2000 of its samples whatever its length
+#: (1.6 ms for 4096, 51 ms for 98304).
+_PIECE = 4096
 
 
-def _mapped(fn: ca.Function, n: int, shared: tuple[int, ...] = ()) -> BufferedCall:
-    """``fn`` mapped over ``n`` samples, its inputs ``shared`` given once for all of them,
-    called on buffers: its outputs land in NumPy arrays without passing through
-    ``casadi.DM``, whose conversion of a long horizon's samples (a Python list of every
-    number) cost more than evaluating them. One per thread: a call writes into its own arrays."""
-    key = (fn, n, shared, threading.get_ident())
-    if key not in _STAGE_MAPS:
-        mapped = fn.map(f"{fn.name()}_map", "serial", n, list(shared), [])
-        _STAGE_MAPS[key] = BufferedCall(mapped)
-    return _STAGE_MAPS[key]
+def _evaluated(fn: ca.Function, varying: np.ndarray, *fixed: np.ndarray) -> list[np.ndarray]:
+    """``fn`` at every sample (column) of ``varying`` ``(m,)`` or ``(rows, m)``, its other
+    inputs ``fixed`` the same for all: one array ``(m, size)`` per output.
+
+    Evaluated as compiled C mapped over pieces of :data:`_PIECE` samples (the last padded
+    with its last sample), called on buffers of this call's own (so threads may share the
+    map): the outputs land in NumPy arrays without passing through ``casadi.DM``, whose
+    conversion of a long horizon's samples (a Python list of every number) cost more than
+    evaluating them. Each sample is evaluated by itself: the values of one whole evaluation."""
+    key = (fn, len(fixed))
+    if key not in _PIECE_MAPS:
+        shared = list(range(1, 1 + len(fixed)))
+        _PIECE_MAPS[key] = compiled(fn).map(f"{fn.name()}_map", "serial", _PIECE, shared, [])
+    call = BufferedCall(_PIECE_MAPS[key])
+    m = varying.shape[-1]
+    outs = [np.empty((m, fn.numel_out(j))) for j in range(fn.n_out())]
+    for a in range(0, m, _PIECE):
+        piece = varying[..., a : a + _PIECE]
+        if piece.shape[-1] < _PIECE:
+            pad = np.repeat(piece[..., -1:], _PIECE - piece.shape[-1], axis=-1)
+            piece = np.concatenate([piece, pad], axis=-1)
+        for out, flat in zip(outs, call(piece, *fixed), strict=True):
+            out[a : a + _PIECE] = flat.reshape(_PIECE, -1)[: len(out) - a]
+    return outs
 
 
-def _by_sample(flat: np.ndarray, samples: int) -> np.ndarray:
-    """A mapped output (column-major, one column a sample) as rows, shape ``(samples, size)``."""
-    return flat.reshape(samples, -1)
+def _in_chunks(task, total: int) -> None:
+    """``task(c0, c1)`` for each chunk ``[c0, c1)`` of :data:`_STAGE_CHUNK` in ``range(total)``,
+    on a thread each (every core; the compiled calls release the GIL)."""
+    bounds = [(c0, min(c0 + _STAGE_CHUNK, total)) for c0 in range(0, total, _STAGE_CHUNK)]
+    threads = worker_threads(None, len(bounds))
+    if threads == 1:
+        for c0, c1 in bounds:
+            task(c0, c1)
+        return
+    with ThreadPoolExecutor(threads) as pool:
+        for done in [pool.submit(task, c0, c1) for c0, c1 in bounds]:
+            done.result()  # an exception in a chunk is raised here
 
 
 _VALID = memo("paths checked against the workspace", 4096)
@@ -305,7 +334,12 @@ REACH_TOLERANCE = 1e-9
 
 
 def stage_reference(trajectory: JointTrajectory, steps: int, dt: float) -> StageReference:
-    """Sample ``trajectory`` at every RK4 stage of ``steps`` steps of ``dt`` (cached by its key)."""
+    """Sample ``trajectory`` at every RK4 stage of ``steps`` steps of ``dt`` (cached by its key).
+
+    A step's last stage, ``t_k + dt``, is the next sample ``t_(k+1)`` where the two times are
+    the same double (four steps in five at 1 ms): its values are taken from there rather than
+    evaluated again. Elsewhere it is evaluated at its own time, as the rollout's stage reads it.
+    """
     key = None if trajectory.key is None else (trajectory.key, steps, dt)
     if key in _STAGES:
         return _STAGES[key]
@@ -315,17 +349,25 @@ def stage_reference(trajectory: JointTrajectory, steps: int, dt: float) -> Stage
     sizes = [trajectory.function.numel_out(i) for i in range(4)]
     per_step = np.empty((steps, 9 * n))
     samples = {k: np.empty((steps + 1, size)) for k, size in zip(names, sizes, strict=True)}
-    # In chunks, so a long horizon never holds more than one chunk's intermediate arrays;
-    # each time is evaluated by itself, so the values are those of one whole evaluation.
-    for c0 in range(0, steps, _STAGE_CHUNK):
-        starts = grid[c0 : min(c0 + _STAGE_CHUNK, steps)]
-        times = np.stack([starts, starts + dt / 2, starts + dt], axis=1).ravel()
-        # As compiled C (the same bits as the virtual machine, several times faster).
-        mapped = _mapped(compiled(trajectory.function), len(times))
-        out = [_by_sample(v, len(times)) for v in mapped(times)]
-        per_step[c0 : c0 + len(starts)] = np.hstack(out[:3]).reshape(len(starts), 9 * n)
+
+    def chunk(c0: int, c1: int) -> None:
+        length, starts = c1 - c0, grid[c0:c1]
+        ends = starts + dt
+        own = np.flatnonzero(ends != grid[c0 + 1 : c1 + 1])  # last stages off the grid
+        # The samples c0 .. c1 (c1: the next chunk's first, or the horizon's end), the
+        # midpoints, and the last stages that are not a sample's time.
+        times = np.concatenate([grid[c0 : c1 + 1], starts + dt / 2, ends[own]])
+        out = _evaluated(trajectory.function, times)
         for k, v in zip(names, out, strict=True):
-            samples[k][c0 : c0 + len(starts)] = v[::3]
+            samples[k][c0:c1] = v[:length]
+        r = np.hstack(out[:3])  # (theta_d, dtheta_d, ddtheta_d) at each time
+        stages = per_step[c0:c1].reshape(length, 3, 3 * n)  # a view: rows of 9 n
+        stages[:, 0] = r[:length]
+        stages[:, 1] = r[length + 1 : 2 * length + 1]
+        stages[:, 2] = r[1 : length + 1]
+        stages[own, 2] = r[2 * length + 1 :]
+
+    _in_chunks(chunk, steps)
     last = [np.asarray(v).ravel() for v in trajectory.function(grid[-1])]
     for k, v in zip(names, last, strict=True):
         samples[k][steps] = v
@@ -369,16 +411,19 @@ def validate_path(
     s = stage_reference(trajectory, steps, dt).samples
     theta, P = s["theta_d"], s["P_d"]
     lost = ~np.all(np.isfinite(theta), axis=1) | ~np.all(np.isfinite(s["ddtheta_d"]), axis=1)
-    # In chunks: a mapped call's work arrays grow with its length (about 1 kB a sample).
     gap, t1, t2, miss = (np.zeros(len(times)) for _ in range(4))
-    for c0 in range(0, len(times), _STAGE_CHUNK):
-        c1 = min(c0 + _STAGE_CHUNK, len(times))
+    p = np.asarray(p, dtype=float)
+
+    def chunk(c0: int, c1: int) -> None:
         th = theta[c0:c1].T
-        P_fk, _, g = _mapped(compiled(functions["fk"]), c1 - c0, (1,))(th, p)
-        gap[c0:c1] = g
+        P_fk, _, g = _evaluated(functions["fk"], th, p)
+        gap[c0:c1] = g[:, 0]
         if np.isfinite(P[c0:c1]).all() and functions["fk"].numel_out(0) >= 2:
-            miss[c0:c1] = np.abs(_by_sample(P_fk, c1 - c0)[:, :2] - P[c0:c1]).max(axis=1)
-        t1[c0:c1], t2[c0:c1] = _mapped(compiled(functions["singularity"]), c1 - c0, (1,))(th, p)
+            miss[c0:c1] = np.abs(P_fk[:, :2] - P[c0:c1]).max(axis=1)
+        m1, m2 = _evaluated(functions["singularity"], th, p)
+        t1[c0:c1], t2[c0:c1] = m1[:, 0], m2[:, 0]
+
+    _in_chunks(chunk, len(times))
     # Whichever comes first along the path: a numeric inverse kinematics fails to converge
     # near a singularity, so a path into one often misses a point before its measure falls.
     unreached = lost | ~(miss <= REACH_TOLERANCE)

@@ -92,6 +92,25 @@ def test_stage_reference_is_the_path_at_every_rk4_stage(functions, p):
         ref.per_step[0, 0] = 1.0  # shared by every run: read-only
 
 
+def test_stage_reference_over_several_chunks_is_every_stage_evaluated_at_its_own_time(functions, p):
+    # A last stage t_k + dt is taken from the next sample where the two are one double, and
+    # evaluated where they are not (dt = 1/300 s: one in four here); the chunks run on threads.
+    from fivebar_smc.toolbox.sim.joint_trajectory import _STAGE_CHUNK, stage_reference
+
+    traj = circle_trajectory(Circle(), functions, p)
+    steps, dt = 2 * _STAGE_CHUNK + 77, 0.01 / 3
+    ref = stage_reference(traj, steps, dt)
+    t = dt * np.arange(steps + 1)
+    assert 0.1 < np.mean(t[:-1] + dt != t[1:]) < 0.9  # both kinds of last stage occur
+    stages = np.stack([t[:-1], t[:-1] + dt / 2, t[:-1] + dt], axis=1).ravel()
+    # In the virtual machine: another evaluation of the same expressions, the same bits.
+    out = [v.full().T for v in traj.function.map(len(stages))(stages)]
+    want = np.hstack(out[:3]).reshape(steps, 18)
+    assert np.array_equal(ref.per_step.view(np.int64), want.view(np.int64))
+    for k, v in zip(("theta_d", "dtheta_d", "ddtheta_d", "P_d"), out, strict=True):
+        assert np.array_equal(ref.samples[k][:-1], v[::3])
+
+
 def test_a_path_into_a_singularity_is_refused_as_one_before_it_leaves_the_workspace(tmp_path):
     # A circle on the 2R arm (reach 0.55 m) out to 0.555 m: the numeric inverse kinematics
     # stops converging at the edge, but the arm stretches out (type 1) first, and that is
