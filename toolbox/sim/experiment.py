@@ -106,6 +106,7 @@ def run_experiment(
     """
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     _check_plant(plant, sc, integration)
+    _check_step(sc, integration)
     step = None if integration is None else integration.dt
     changes = {k: v for k, v in (("duration_s", duration), ("dt_s", step)) if v is not None}
     if changes:
@@ -196,7 +197,30 @@ def check_run(scenario: Scenario, integration: Integration | None = None,
     from .run_setup import scenario_values  # what builds a run: a planned run needs none of it
 
     _check_plant(plant, scenario, integration)
+    _check_step(scenario, integration)
     scenario_values(scenario, scenario_mechanism(scenario))
+
+
+def _check_step(sc: Scenario, integration: Integration | None) -> None:
+    """Refuse a step the run would not take, which its record would state: ``integration.dt``
+    other than the scenario's where its sampling sets both the control rate and the plant's
+    step (the two things the step is otherwise used for).
+
+    Raises
+    ------
+    InputError
+        Naming the step and what sets the run's own.
+    """
+    dt = None if integration is None else integration.dt
+    sampling = sc.hardware.sampling
+    if dt is None or dt == sc.dt_s or None in (sampling.control_rate_hz, sampling.plant_dt_s):
+        return
+    raise InputError(
+        f"integration dt={dt!r} (--dt): unused, since the scenario's sampling sets the control "
+        f"rate (control_rate_hz={sampling.control_rate_hz:g}) and the plant's step "
+        f"(sampling.plant_dt_s={sampling.plant_dt_s:g} s); leave it unset, or change "
+        "sampling.plant_dt_s"
+    )
 
 
 def _check_plant(plant: str, sc: Scenario, integration: Integration | None) -> None:

@@ -106,6 +106,8 @@ CASES = {
     "mujoco_in_the_virtual_machine": (["simulate", "--controller", "smc", "--plant", "mujoco", "--backend", "vm"], 2, r"integration backend='vm': applies to plant 'model'"),
     "mujoco_with_a_tolerance": (["simulate", "--controller", "smc", "--plant", "mujoco", "--rtol", "1e-3"], 2, r"integration rtol=0.001: applies to plant 'model'"),
     "sampled_loop_variable_step": (["simulate", "--controller", "ctc", "--scenario", "SAMPLED", "--integrator", "cvodes"], 2, r"integrator 'cvodes': a sampled-data loop"),
+    "step_the_sampling_leaves_unused": (["simulate", "--controller", "ctc", "--scenario", "SAMPLED", "--dt", "0.0002"], 2,
+                                        r"^fivebar-smc simulate: error: integration dt=0.0002 \(--dt\): unused, since the scenario's sampling sets the control rate \(control_rate_hz=500\) and the plant's step \(sampling.plant_dt_s=0.0005 s\); leave it unset, or change sampling.plant_dt_s$"),
 }  # fmt: skip
 
 
@@ -136,7 +138,7 @@ def test_cli_bad_input(name, capsys, tmp_path, monkeypatch):
     argv, code, pattern = CASES[name]
     if "SAMPLED" in argv:  # a scenario file outside tmp_path, which must stay empty
         sampled = tmp_path.parent / f"{tmp_path.name}-sampled.toml"
-        sampled.write_text("[sampling]\ncontrol_rate_hz = 500\n")
+        sampled.write_text("[sampling]\ncontrol_rate_hz = 500\nplant_dt_s = 0.0005\n")
         argv = [str(sampled) if a == "SAMPLED" else a for a in argv]
     _check(capsys, argv, code, pattern, tmp_path)
 
