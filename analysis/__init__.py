@@ -46,7 +46,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
             "routh_hurwitz",
             "sliding_dynamics",
         ],
-        "summary": ["summarize"],
+        "summary": ["summarize", "recorded_usage"],
         "tracking": [
             "TRACKING_TUBE_RAD",
             "WINDOWS",

@@ -96,3 +96,28 @@ def actuator_usage(
         peak_abs_u_cmd_Nm=np.abs(u_cmd).max(axis=0).tolist(),
         saturated_fraction=saturated.tolist(),
     )
+
+
+def usage_text(usage: dict) -> str:
+    """An actuator usage (a summary's ``actuator``: :func:`actuator_usage`'s figures, or
+    ``not_measured`` with its reason) in words, as ``simulate`` and ``analyze`` print it.
+
+    >>> from fivebar_smc.analysis.actuation import usage_text
+    >>> usage_text({"torque_limit_Nm": [5.0, 5.0], "peak_abs_u_Nm": [5.0, 2.5],
+    ...             "saturated_fraction": [0.25, 0.0]})
+    'peak |u| = [5, 2.5] N m, at the limit in 25.0%, 0.0% of samples'
+    >>> usage_text({"torque_limit_Nm": None, "peak_abs_u_Nm": [1.0], "saturated_fraction": None,
+    ...             "saturation_not_measured": "the file records no torque limit"})
+    'peak |u| = [1] N m, at the limit: not measured (the file records no torque limit)'
+    """
+    if "peak_abs_u_Nm" not in usage:
+        return f"not measured ({usage.get('not_measured', 'no torques')})"
+    peak = ", ".join(f"{v:.3g}" for v in usage["peak_abs_u_Nm"])
+    if usage.get("saturated_fraction") is None:
+        at = f", at the limit: not measured ({usage['saturation_not_measured']})"
+    elif usage["torque_limit_Nm"]:
+        at = ", at the limit in " + ", ".join(f"{v:.1%}" for v in usage["saturated_fraction"])
+        at += " of samples"
+    else:
+        at = " (unlimited)"
+    return f"peak |u| = [{peak}] N m{at}"

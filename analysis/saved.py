@@ -76,6 +76,13 @@ class SavedSignals:
         assumed (the paper's 3.0 s: the file records no scenario, or none we can read).
         ``analyze`` says which, so a log without a disturbance is not read as one with it
         unawares.
+    u_cmd : ndarray, shape (N, n), optional
+        The law's command before the actuator (N m), columns ``u_cmd…``, where the file has
+        them (a run saved by ``simulate --out``); what its share at a torque limit is read from.
+    actuator : dict, optional
+        The run's ``[actuator]`` as its metadata records it (``torque_limit_Nm``: None for
+        unlimited, one limit for every joint or one each; ``lag_s``); None where the file
+        records none (a log, a CSV of other origin): the limit is then not known.
     save_every : int
         How many of the run's steps each kept sample stands for (its provenance's
         ``integration.save_every``; 1: every sample kept, and for files that record none):
@@ -95,6 +102,8 @@ class SavedSignals:
     label: str = ""
     disturbance_onset_s: float | None = 3.0
     disturbance_onset_from: str = "assumed"
+    u_cmd: np.ndarray | None = None
+    actuator: dict | None = None
     save_every: int = 1
     notes: tuple[str, ...] = ()
 
@@ -113,14 +122,18 @@ def _onset(meta: dict) -> tuple[float | None, str]:
 
 def _recorded(path: Path, meta: dict) -> dict:
     """What the metadata ``meta`` records beyond the arrays, as :class:`SavedSignals`'
-    keywords: the varpi, label, onset (and its source) and ``save_every``."""
+    keywords: the varpi, label, onset (and its source), the actuator and ``save_every``."""
     onset, source = _onset(meta)
     try:
         every = save_every_of(meta.get("provenance"))
     except SignalError as exc:  # a damaged record: one line naming the file
         raise SavedResultError(f"{str(path)!r}: {exc}") from None
+    provenance = meta.get("provenance")
+    scenario = provenance.get("scenario") if isinstance(provenance, dict) else None
+    actuator = scenario.get("actuator") if isinstance(scenario, dict) else None
     return {"varpi": meta.get("varpi"), "label": meta.get("controller", path.stem),
-            "disturbance_onset_s": onset, "disturbance_onset_from": source, "save_every": every}  # fmt: skip
+            "disturbance_onset_s": onset, "disturbance_onset_from": source, "save_every": every,
+            "actuator": actuator if isinstance(actuator, dict) else None}  # fmt: skip
 
 
 def _columns(names: list[str], prefix: str) -> list[int]:
@@ -192,7 +205,7 @@ def load_csv(path: Path) -> SavedSignals:
         e = _difference(path, "theta", theta, "theta_d", theta_d)
     P, P_d = cols("P"), cols("P_d")
     ee = _difference(path, "P", P, "P_d", P_d) if P is not None and P_d is not None else None
-    return SavedSignals(t[:, 0], u, s, e, ee, **_recorded(path, meta))
+    return SavedSignals(t[:, 0], u, s, e, ee, u_cmd=cols("u_cmd"), **_recorded(path, meta))
 
 
 def load_npz(path: Path) -> SavedSignals:
@@ -205,7 +218,8 @@ def load_npz(path: Path) -> SavedSignals:
             if not missing:
                 meta = json.loads(str(data["metadata"]))
                 arrays = {k: np.asarray(data[k], float) for k in names[1:]}
-                P, P_d = (np.asarray(data[k], float) if k in data else None for k in ("P", "P_d"))
+                P, P_d, u_cmd = (np.asarray(data[k], float) if k in data else None
+                                 for k in ("P", "P_d", "u_cmd"))  # fmt: skip
     except (*NPZ_ERRORS, RecursionError) as exc:
         raise SavedResultError(f"{str(path)!r}: {npz_refusal(exc)}") from None
     if missing:
@@ -215,7 +229,8 @@ def load_npz(path: Path) -> SavedSignals:
         raise SavedResultError(f"{str(path)!r}: not a saved result (metadata is not a JSON object)")
     e = _difference(path, "theta", arrays["theta"], "theta_d", arrays["theta_d"])
     ee = _difference(path, "P", P, "P_d", P_d) if P is not None and P_d is not None else None
-    return SavedSignals(arrays["t"], arrays["u"], arrays["s"], e, ee, **_recorded(path, meta))
+    return SavedSignals(arrays["t"], arrays["u"], arrays["s"], e, ee, u_cmd=u_cmd,
+                        **_recorded(path, meta))  # fmt: skip
 
 
 def _difference(path: Path, a_name: str, a: np.ndarray, b_name: str, b: np.ndarray) -> np.ndarray:
@@ -309,6 +324,6 @@ def _as_read(saved: SavedSignals, resample: bool) -> SavedSignals:
         if not len(uneven_steps(t)):  # already even: a new grid would only move the samples
             return replace(saved, notes=(*saved.notes, "t already evenly spaced: not resampled"))
     grid, out, h = resample_even(saved.t, {"u": saved.u, "s": saved.s, "e": saved.e,
-                                           "ee_error": saved.ee_error})  # fmt: skip
+                                           "ee_error": saved.ee_error, "u_cmd": saved.u_cmd})  # fmt: skip
     notes.append(resampled_note(h, "t", np.asarray(saved.t, float)))
     return replace(saved, t=grid, **out, notes=(*saved.notes, *notes))

@@ -176,7 +176,7 @@ def _with_edge_gaps(ch, t: np.ndarray, window: tuple[float, float | None]):
 
 def windowed(result, window: tuple[float, float | None] | None):
     """The signals of ``result`` the metrics read (``t``, ``u``, ``s``, ``e``, ``ee_error``,
-    ``varpi``), read once (a result's derived arrays are not computed again by each metric),
+    ``u_cmd``, ``varpi``), read once (a result's derived arrays are not computed again by each metric),
     restricted to the samples in ``window`` (``start <= t < end``; every sample where
     ``window`` is None), with ``save_every`` (:func:`~.chatter.samples_kept_every`: the
     provenance is not carried, and the chattering figures need to know what is missing)."""
@@ -185,12 +185,62 @@ def windowed(result, window: tuple[float, float | None] | None):
     if window is not None and not keep.any():
         select(t, t, window)  # raises, naming the window and the data's span
     fields = {}
-    for name in ("u", "s", "e", "ee_error"):
+    for name in ("u", "s", "e", "ee_error", "u_cmd"):
         x = getattr(result, name, None)
         # Unwindowed, as given: each metric checks the arrays it reads (their shape, finiteness).
         fields[name] = x if x is None or window is None else np.asarray(x, float)[keep]
     return SimpleNamespace(t=t if window is None else t[keep], varpi=getattr(result, "varpi", None),
                            save_every=samples_kept_every(result), **fields)  # fmt: skip
+
+
+def recorded_usage(saved, window: tuple[float, float | None] | None = None) -> dict:
+    """The actuator usage of a saved run or a log (what ``analyze`` prints), over the samples
+    in ``window``: the largest ``|u|``, and ``|u_cmd|`` where the file has the law's command;
+    the share of samples at the torque limit where it can be told.
+
+    Parameters
+    ----------
+    saved : object
+        A :class:`~fivebar_smc.analysis.saved.SavedSignals`, or anything with ``t``, ``u``,
+        and optionally ``u_cmd`` and ``actuator`` (the run's ``[actuator]`` as recorded:
+        ``torque_limit_Nm`` None for unlimited, one value for every joint or one each).
+    window : tuple of (float, float or None), optional
+        As :func:`summarize`'s.
+
+    Returns
+    -------
+    dict
+        :func:`~fivebar_smc.analysis.actuation.actuator_usage`'s figures (and ``lag_s`` where
+        recorded). ``peak_abs_u_cmd_Nm`` is None without ``u_cmd``. ``saturated_fraction`` is
+        None, with the reason as ``saturation_not_measured``, where the file records no torque
+        limit, or records one but not the command that exceeded it (the torque delivered is
+        never above its limit, so it cannot tell): a share of 0 would read as "never at the
+        limit".
+
+    Raises
+    ------
+    SignalError
+        No samples in ``window``, non-finite torques, or a recorded limit that is not one
+        value or one per joint.
+    """
+    w = windowed(saved, check_window(window))
+    actuator = getattr(saved, "actuator", None)
+    known = isinstance(actuator, dict) and "torque_limit_Nm" in actuator
+    limits = actuator.get("torque_limit_Nm") if known else None
+    n = np.shape(w.u)[1] if np.ndim(w.u) == 2 else 1
+    if limits is not None and len(limits) == 1:
+        limits = list(limits) * n  # one limit for every joint, as the scenario file writes it
+    out = actuator_usage(u=w.u, u_cmd=w.u_cmd, torque_limit_Nm=limits).as_dict()
+    if w.u_cmd is None:
+        out["peak_abs_u_cmd_Nm"] = None
+    reason = ("the file records no torque limit" if not known
+              else "the file records the limit but not u_cmd, the command that exceeded it"
+              if limits is not None and w.u_cmd is None else None)  # fmt: skip
+    if reason is not None:
+        out["saturated_fraction"], out["saturation_not_measured"] = None, reason
+    if known and "lag_s" in actuator:
+        out["lag_s"] = actuator["lag_s"]
+    return _json_clean(out)
 
 
 def run_summary(

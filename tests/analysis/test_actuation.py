@@ -40,3 +40,36 @@ def test_without_a_limit_nothing_saturates_and_the_limit_reads_none():
 def test_bad_signals_are_refused_with_the_value(kwargs, pattern):
     with pytest.raises(SignalError, match=pattern):
         actuator_usage(**kwargs)
+
+
+@pytest.mark.parametrize(
+    ("actuator", "with_cmd", "share", "reason"),
+    [
+        ({"torque_limit_Nm": [1.0], "lag_s": 0.0}, True, [0.5, 0.25], None),
+        ({"torque_limit_Nm": [1.0, 2.0], "lag_s": 0.0}, True, [0.5, 0.0], None),
+        ({"torque_limit_Nm": None, "lag_s": 0.0}, False, [0.0, 0.0], None),
+        ({"torque_limit_Nm": [1.0], "lag_s": 0.0}, False, None, "not u_cmd"),
+        (None, True, None, "records no torque limit"),
+        ({"lag_s": 0.002}, True, None, "records no torque limit"),
+    ],
+)  # fmt: skip
+def test_a_saved_runs_share_at_the_limit_is_measured_only_where_the_file_can_tell(
+    actuator, with_cmd, share, reason
+):
+    from types import SimpleNamespace
+
+    from fivebar_smc.analysis.summary import recorded_usage
+
+    cmd = np.array([[2.0, 0.5], [0.5, 1.5], [-3.0, 0.0], [0.0, -0.2]])
+    limit = np.array([1.0, 1.0])
+    saved = SimpleNamespace(t=np.arange(4.0), u=np.clip(cmd, -limit, limit),
+                            u_cmd=cmd if with_cmd else None, actuator=actuator)  # fmt: skip
+    got = recorded_usage(saved)
+    assert got["peak_abs_u_Nm"] == [1.0, 1.0]
+    assert got["peak_abs_u_cmd_Nm"] == ([3.0, 1.5] if with_cmd else None)
+    assert got["saturated_fraction"] == share
+    if reason is None:
+        assert "saturation_not_measured" not in got
+    else:
+        assert reason in got["saturation_not_measured"]
+    assert recorded_usage(saved, (2.0, None))["peak_abs_u_Nm"] == [1.0, 0.2]  # the window's

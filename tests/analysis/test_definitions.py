@@ -193,6 +193,8 @@ def test_analyze_window_and_onset_none(tmp_path, capsys):
     assert code == 0 and m["window"] == [1.0, 3.0] and "rereaching_time_s" not in m
     # The onset used, and where it came from: the flag.
     assert m.pop("disturbance_onset_from") == "--onset" and m["disturbance_onset_s"] is None
+    # The actuator's figures of the window; the file records no limit, so no share at it.
+    assert m.pop("actuator")["saturation_not_measured"] == "the file records no torque limit"
     assert m == json.loads(json.dumps(summarize(run, window=(1.0, 3.0), disturbance_onset_s=None)))
     with pytest.raises(SystemExit) as exc:
         main(["analyze", str(path), "--window", "3:1"])

@@ -306,6 +306,29 @@ def test_simulate_json_reports_the_actuator(capsys, tmp_path):
     assert act["peak_abs_u_Nm"] == act["peak_abs_u_cmd_Nm"]
 
 
+def test_analyze_gives_the_actuator_figures_simulate_gave_and_none_it_cannot_know(capsys, tmp_path):
+    path = tmp_path / "limited.toml"
+    path.write_text('base = "paper"\n[actuator]\ntorque_limit_Nm = [1.5, 1.0]\n')
+    code, out, _ = run(capsys, "simulate", "--controller", "ctc", "--scenario", str(path),
+                       "--duration", "4", "--out", str(tmp_path / "run"), "--json")  # fmt: skip
+    assert code == 0
+    want = json.loads(out)["actuator"]
+    for saved in ("run", "run/result.npz", "run/result.csv"):
+        code, out, _ = run(capsys, "analyze", str(tmp_path / saved), "--json")
+        got = json.loads(out)["actuator"]
+        assert code == 0 and got == want, saved
+    code, out, _ = run(capsys, "analyze", str(tmp_path / "run"))
+    assert "  actuator: peak |u| = [1.5, 1] N m, at the limit in " in out
+    # Without the metadata line the file records no limit: the share is not a number.
+    csv = (tmp_path / "run" / "result.csv").read_text().split("\n", 1)[1]
+    (tmp_path / "bare.csv").write_text(csv)
+    code, out, _ = run(capsys, "analyze", str(tmp_path / "bare.csv"), "--json")
+    got = json.loads(out)["actuator"]
+    assert got["saturated_fraction"] is None and got["peak_abs_u_Nm"] == [1.5, 1.0]
+    assert got["saturation_not_measured"] == "the file records no torque limit"
+    assert got["peak_abs_u_cmd_Nm"] == want["peak_abs_u_cmd_Nm"]
+
+
 def test_main_leaves_the_warning_format_as_it_was(capsys, monkeypatch, tmp_path):
     # The one-line format holds while a command runs and is put back after, even when the
     # command fails: a caller of main() (a test, a notebook) keeps its own.

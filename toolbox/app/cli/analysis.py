@@ -101,7 +101,7 @@ def _measured(args: argparse.Namespace) -> tuple[object, dict]:
     data or options exit 2, named by their flags."""
     from fivebar_smc.analysis.chatter import chattering
     from fivebar_smc.analysis.signals import SignalError
-    from fivebar_smc.analysis.summary import summarize
+    from fivebar_smc.analysis.summary import recorded_usage, summarize
 
     from ...errors import InputError
 
@@ -114,6 +114,10 @@ def _measured(args: argparse.Namespace) -> tuple[object, dict]:
             source = getattr(result, "disturbance_onset_from", "assumed")
         metrics = summarize(result, disturbance_onset_s=args.onset, reach_threshold=args.reach_threshold,
                             cutoff_hz=args.cutoff, window=args.window, detrend=args.detrend)  # fmt: skip
+        try:
+            metrics["actuator"] = recorded_usage(result, args.window)
+        except SignalError as exc:  # torques it cannot read (not finite): said, not a number
+            metrics["actuator"] = {"not_measured": str(exc)}
         if "cutoff" in args.given:  # a given cut-off must suit the data (the default: not measured)
             chattering(result, cutoff_hz=args.cutoff, window=args.window)
     except SignalError as exc:  # bad file or data (SavedResultError is one): exit 2
@@ -185,6 +189,7 @@ def _chattering_lines(ch: dict) -> list[str]:
 
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
+    from fivebar_smc.analysis.actuation import usage_text
     from fivebar_smc.analysis.tracking import window_note
 
     result, metrics = _measured(args)
@@ -209,6 +214,7 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
         print(f"  tracking {name:9s} max |e| = {_show(tw['max_joint_error_rad'], 'rad')}{path}"
               f"{window_note(tw)}")  # fmt: skip
     print("\n".join(_chattering_lines(ch)))
+    print(f"  actuator: {usage_text(metrics['actuator'])}")
     line = f"  reaching time = {_reaching(metrics['reaching_time_s'], metrics['reaching_status'])}"
     if "rereaching_time_s" in metrics:
         line += (", after the disturbance = "

@@ -149,6 +149,7 @@ def _print_run(result, summary: dict, out: str | None, command_s: float) -> None
     """The summary in words: tracking per window, actuator usage, the files written; the
     loop's wall time and the command's (``command_s``, s: setting up, the path's checks, the
     metrics and the files too, of which a long horizon's path can make the most)."""
+    from fivebar_smc.analysis.actuation import usage_text
     from fivebar_smc.analysis.tracking import window_note
     from fivebar_smc.derivation.description_files import builtin_source
 
@@ -180,13 +181,8 @@ def _print_run(result, summary: dict, out: str | None, command_s: float) -> None
             + ("-" if w["max_ee_error_m"] is None else f"{w['max_ee_error_m']:.3g} {units}")
         )
         print(f"  {name:9s} max |e| = [{mx}] rad{ee}{window_note(w)}")
-    act = summary["actuator"]
-    if "peak_abs_u_Nm" in act:
-        peak = ", ".join(f"{v:.3g}" for v in act["peak_abs_u_Nm"])
-        limit = act["torque_limit_Nm"]
-        at = (", at the limit in " + ", ".join(f"{v:.1%}" for v in act["saturated_fraction"])
-              + " of samples") if limit else " (unlimited)"  # fmt: skip
-        print(f"  actuator  peak |u| = [{peak}] N m{at}")
+    if "peak_abs_u_Nm" in summary["actuator"]:
+        print(f"  actuator  {usage_text(summary['actuator'])}")
     if out:
         print(f"  wrote {out}/result.npz, result.csv, result.png, summary.json")
 
