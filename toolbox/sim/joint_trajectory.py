@@ -333,47 +333,79 @@ _VALID = memo("paths checked against the workspace", 4096)
 REACH_TOLERANCE = 1e-9
 
 
+_SAMPLES = memo("paths sampled at their samples", 8)
+#: The path's outputs, by name, as :attr:`StageReference.samples` holds them.
+_NAMES = ("theta_d", "dtheta_d", "ddtheta_d", "P_d")
+
+
+def path_samples(trajectory: JointTrajectory, steps: int, dt: float) -> dict[str, np.ndarray]:
+    """The path at the samples ``t_k = k dt``, ``k = 0 .. steps`` (cached by its key): what
+    a sampled-data loop reads and what :func:`validate_path` checks, without the RK4
+    stages between (:attr:`StageReference.samples`, the same numbers).
+
+    Returns
+    -------
+    dict of str -> ndarray
+        ``theta_d``, ``dtheta_d``, ``ddtheta_d``, ``P_d``, each of shape (steps + 1, size),
+        read-only (shared by every run of this path).
+    """
+    key = None if trajectory.key is None else (trajectory.key, steps, dt)
+    if key in _SAMPLES:
+        return _SAMPLES[key]
+    grid = sample_times(steps, dt)
+    sizes = [trajectory.function.numel_out(i) for i in range(4)]
+    samples = {k: np.empty((steps + 1, size)) for k, size in zip(_NAMES, sizes, strict=True)}
+
+    def chunk(c0: int, c1: int) -> None:
+        for k, v in zip(_NAMES, _evaluated(trajectory.function, grid[c0:c1]), strict=True):
+            samples[k][c0:c1] = v
+
+    _in_chunks(chunk, steps)
+    # The last sample in the virtual machine (one evaluation; the same bits as the C).
+    for k, v in zip(_NAMES, trajectory.function(grid[-1]), strict=True):
+        samples[k][steps] = np.asarray(v).ravel()
+    for a in samples.values():
+        a.flags.writeable = False
+    if key is not None:
+        _SAMPLES[key] = samples
+    return samples
+
+
 def stage_reference(trajectory: JointTrajectory, steps: int, dt: float) -> StageReference:
     """Sample ``trajectory`` at every RK4 stage of ``steps`` steps of ``dt`` (cached by its key).
 
-    A step's last stage, ``t_k + dt``, is the next sample ``t_(k+1)`` where the two times are
-    the same double (four steps in five at 1 ms): its values are taken from there rather than
-    evaluated again. Elsewhere it is evaluated at its own time, as the rollout's stage reads it.
+    A step's first stage is its sample (:func:`path_samples`, shared); its last, ``t_k + dt``,
+    is the next sample ``t_(k+1)`` where the two times are the same double (four steps in
+    five at 1 ms): its values are taken from there rather than evaluated again. Elsewhere
+    it, and every midpoint, is evaluated at its own time, as the rollout's stage reads it.
     """
     key = None if trajectory.key is None else (trajectory.key, steps, dt)
     if key in _STAGES:
         return _STAGES[key]
+    samples = path_samples(trajectory, steps, dt)
+    at_samples = [samples[k] for k in _NAMES[:3]]  # theta_d, dtheta_d, ddtheta_d at t_k
     grid = sample_times(steps, dt)
     n = trajectory.n
-    names = ("theta_d", "dtheta_d", "ddtheta_d", "P_d")
-    sizes = [trajectory.function.numel_out(i) for i in range(4)]
     per_step = np.empty((steps, 9 * n))
-    samples = {k: np.empty((steps + 1, size)) for k, size in zip(names, sizes, strict=True)}
 
     def chunk(c0: int, c1: int) -> None:
         length, starts = c1 - c0, grid[c0:c1]
         ends = starts + dt
         own = np.flatnonzero(ends != grid[c0 + 1 : c1 + 1])  # last stages off the grid
-        # The samples c0 .. c1 (c1: the next chunk's first, or the horizon's end), the
-        # midpoints, and the last stages that are not a sample's time.
-        times = np.concatenate([grid[c0 : c1 + 1], starts + dt / 2, ends[own]])
-        out = _evaluated(trajectory.function, times)
-        for k, v in zip(names, out, strict=True):
-            samples[k][c0:c1] = v[:length]
-        r = np.hstack(out[:3])  # (theta_d, dtheta_d, ddtheta_d) at each time
-        stages = per_step[c0:c1].reshape(length, 3, 3 * n)  # a view: rows of 9 n
-        stages[:, 0] = r[:length]
-        stages[:, 1] = r[length + 1 : 2 * length + 1]
-        stages[:, 2] = r[1 : length + 1]
-        stages[own, 2] = r[2 * length + 1 :]
+        out = _evaluated(trajectory.function, np.concatenate([starts + dt / 2, ends[own]]))
+        # A view: stage, then theta_d, dtheta_d, ddtheta_d, in each row of 9 n.
+        stages = per_step[c0:c1].reshape(length, 3, 3, n)
+        for j, (sample, evaluated) in enumerate(zip(at_samples, out, strict=False)):
+            stages[:, 0, j] = sample[c0:c1]
+            stages[:, 1, j] = evaluated[:length]
+            stages[:, 2, j] = sample[c0 + 1 : c1 + 1]
+            stages[own, 2, j] = evaluated[length:]
 
     _in_chunks(chunk, steps)
-    last = [np.asarray(v).ravel() for v in trajectory.function(grid[-1])]
-    for k, v in zip(names, last, strict=True):
-        samples[k][steps] = v
-    ref = StageReference(per_step=per_step, end=np.concatenate(last[:3]), samples=samples)
-    for a in (ref.per_step, ref.end, *ref.samples.values()):
-        a.flags.writeable = False  # shared by every run of this path
+    per_step.flags.writeable = False  # shared by every run of this path
+    end = np.concatenate([a[steps] for a in at_samples])
+    end.flags.writeable = False
+    ref = StageReference(per_step=per_step, end=end, samples=samples)
     if key is not None:
         _STAGES[key] = ref
     return ref
@@ -408,7 +440,7 @@ def validate_path(
     if checked in _VALID:
         return
     times = sample_times(steps, dt)
-    s = stage_reference(trajectory, steps, dt).samples
+    s = path_samples(trajectory, steps, dt)
     theta, P = s["theta_d"], s["P_d"]
     lost = ~np.all(np.isfinite(theta), axis=1) | ~np.all(np.isfinite(s["ddtheta_d"]), axis=1)
     gap, t1, t2, miss = (np.zeros(len(times)) for _ in range(4))

@@ -60,7 +60,7 @@ from .closed_loop import (
     structural_entries,
 )
 from .hardware import Hardware
-from .joint_trajectory import JointTrajectory, stage_reference
+from .joint_trajectory import JointTrajectory, path_samples
 from .plant import Plant
 
 SX = ca.SX
@@ -214,19 +214,23 @@ class SampledLoop(BindsStructure):
         """
         n, sensors = self.n, (hardware or self.hardware).sensors
         times = sample_times(steps, self.period)
-        # The path at t_k, sampled once per process for every run of it (its RK4-stage
-        # sampling at the control period holds exactly these samples).
-        ref = stage_reference(self.trajectory, steps, self.period).samples
+        # The path at t_k, sampled once per process for every run of it (no RK4 stages:
+        # the law reads the path at its samples alone).
+        ref = path_samples(self.trajectory, steps, self.period)
         noise = np.zeros((steps + 1, n))
         if sensors.noise_rad > 0:
             rng = np.random.default_rng(sensors.noise_seed)
             noise = sensors.noise_rad * rng.standard_normal((steps + 1, n))
         w = np.hstack([ref["theta_d"], ref["dtheta_d"], ref["ddtheta_d"], noise])
         if self.substeps > 1:  # each period's column at each of its plant steps, 1 at a sample
-            hits = np.zeros((steps * self.substeps, 1))
-            hits[:: self.substeps] = 1.0
-            per_step = np.hstack([np.repeat(w[:-1], self.substeps, axis=0), hits])
-            return LoopInputs((np.asfortranarray(per_step.T), np.append(w[-1], 1.0)), ref, times)
+            # Written in place, column-major as the rollout reads it: no temporary the size of
+            # the horizon's plant steps (a long horizon's largest array).
+            per_step = np.empty((w.shape[1] + 1, steps * self.substeps), order="F")
+            calls = per_step.T.reshape(steps, self.substeps, w.shape[1] + 1)  # a view
+            calls[:, :, :-1] = w[:-1, None, :]
+            calls[:, :, -1] = 0.0
+            calls[:, 0, -1] = 1.0
+            return LoopInputs((per_step, np.append(w[-1], 1.0)), ref, times)
         return LoopInputs((np.asfortranarray(w[:-1].T), np.ascontiguousarray(w[-1])), ref, times)
 
 

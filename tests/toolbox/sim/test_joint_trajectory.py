@@ -111,6 +111,27 @@ def test_stage_reference_over_several_chunks_is_every_stage_evaluated_at_its_own
         assert np.array_equal(ref.samples[k][:-1], v[::3])
 
 
+def test_the_samples_alone_are_the_stage_reference_s_own(functions, p):
+    # A sampled loop and the workspace checks read the samples alone; the RK4 stages, where a
+    # continuous loop asks for them, are built on the same arrays.
+    from fivebar_smc.toolbox.sim.joint_trajectory import path_samples, stage_reference
+
+    traj = circle_trajectory(Circle(), functions, p)
+    steps, dt = 401, 0.0025
+    alone = path_samples(traj, steps, dt)
+    ref = stage_reference(traj, steps, dt)
+    assert ref.samples is alone
+    t = dt * np.arange(steps + 1)
+    for k in (0, 200, steps):
+        want = [np.array(v).ravel() for v in traj(t[k])]
+        for name, v in zip(("theta_d", "dtheta_d", "ddtheta_d", "P_d"), want, strict=True):
+            assert np.array_equal(alone[name][k], v)
+    assert np.array_equal(ref.per_step[:, :6], np.hstack([alone[k][:-1] for k in
+                                                          ("theta_d", "dtheta_d", "ddtheta_d")]))  # fmt: skip
+    with pytest.raises(ValueError):
+        alone["theta_d"][0, 0] = 1.0  # shared by every run: read-only
+
+
 def test_a_path_into_a_singularity_is_refused_as_one_before_it_leaves_the_workspace(tmp_path):
     # A circle on the 2R arm (reach 0.55 m) out to 0.555 m: the numeric inverse kinematics
     # stops converging at the edge, but the arm stretches out (type 1) first, and that is
