@@ -600,6 +600,9 @@ PEER_AGREEMENT_RAD = 1e-12
 #: against the numba port (times faster), what our run spends outside its rollout (ms), and
 #: a batch against the best peer (times the runs per second).
 PEER_TARGETS = {"single_vs_numba": 1.4, "outside_rollout_ms": 0.3, "batch_vs_best_peer": 5.0}
+#: Batches of ours and of each peer timed in turn (:func:`_in_turn`): a batch takes seconds,
+#: long enough for the machine's speed to drift between two timed minutes apart.
+BATCH_PAIRS = 3
 PEERS = {"numba": (numba_available, NumbaClosedLoop), "jax": (jax_available, JaxClosedLoop)}
 
 
@@ -615,6 +618,8 @@ def bench_peers(
     (``pip install ".[bench]"``). Rows: one run (ours end to end and rollout alone; min and
     median of ``repeats`` after a warm-up) and a ``batch`` of sampled plants, final states
     only, on every core (ours: scalar compiled rollouts on threads, and the SIMD lanes).
+    Each peer's run and batch are timed in turn with ours (``repeats`` runs,
+    :data:`BATCH_PAIRS` batches), and each ratio is the median of the pairs' ratios.
     """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TheoryWarning)
@@ -634,8 +639,9 @@ def _our_batch(ctrl, sc, F, batch: int) -> dict:
     dict
         ``x0s``, ``ps`` (the batch's initial states and parameter columns), ``finals`` (the
         scalar path's final states), ``scalar_s`` and ``lanes_s`` (wall times, s; None
-        without lanes) and ``lane_diff`` (the lanes' largest difference from the scalar
-        path, rad; None without lanes).
+        without lanes), ``lane_diff`` (the lanes' largest difference from the scalar
+        path, rad; None without lanes) and ``run`` (runs the batch again, on the lanes where
+        the machine has them: what a peer's batch is timed in turn with).
     """
     loop = scenario_loop(ctrl, sc, F)
     scenarios = sample_scenarios(sc, batch, 0)[0]
@@ -649,8 +655,9 @@ def _our_batch(ctrl, sc, F, batch: int) -> dict:
     scalar_out = scalar.batch(runs)
     scalar_s = time.perf_counter() - start
     lanes = build_batch_rollout(loop, sc.steps, integration=Integration(dt=sc.dt_s))
-    lanes_s, lane_diff = None, None
+    lanes_s, lane_diff, again = None, None, lambda: scalar.batch(runs)
     if lanes.backend == "lanes":
+        again = lambda: lanes.batch(runs, final_only=True)  # noqa: E731
         lanes.batch(runs[:4], final_only=True)
         start = time.perf_counter()
         lane_out = lanes.batch(runs, final_only=True)
@@ -658,7 +665,7 @@ def _our_batch(ctrl, sc, F, batch: int) -> dict:
         lane_diff = max(float(np.abs(a[0][:4, -1] - b[0][:4, -1]).max())
                         for a, b in zip(scalar_out, lane_out, strict=True))  # fmt: skip
     return {"x0s": x0s, "ps": ps, "finals": [x[:, -1] for x, _ in scalar_out],
-            "scalar_s": scalar_s, "lanes_s": lanes_s, "lane_diff": lane_diff}  # fmt: skip
+            "scalar_s": scalar_s, "lanes_s": lanes_s, "lane_diff": lane_diff, "run": again}  # fmt: skip
 
 
 def _final_difference(got: np.ndarray, want: np.ndarray) -> float:
@@ -714,10 +721,21 @@ def _time_peer(port, sc, ctrl, single: dict, ours: dict, repeats: int, batch: in
     if not row["batch_agreement_rad"] <= PEER_AGREEMENT_RAD:
         return {**row, "single": one_run, "skipped": "its batch disagrees with ours by "
                 f"{row['batch_agreement_rad']:.3g} rad (allowed {PEER_AGREEMENT_RAD:g}): not timed"}  # fmt: skip
-    start = time.perf_counter()
-    finals = loop_p.simulate_batch(x0s, plants, models, refs, sc.dt_s)
-    batch_s = time.perf_counter() - start
-    row["batch_agreement_rad"] = _final_difference(finals, ours["finals"])
+    finals = []
+
+    def their_batch() -> None:
+        finals[:] = [loop_p.simulate_batch(x0s, plants, models, refs, sc.dt_s)]
+
+    if ours.get("run") is not None:  # in turn with ours: the machine's drift falls on both
+        pairs = _in_turn(ours["run"], their_batch, BATCH_PAIRS)
+        row["batch_paired"] = {**pairs, "batches": BATCH_PAIRS,
+                               "ours_runs_per_s": batch / pairs["ours"]["median_s"]}  # fmt: skip
+        batch_s = pairs["theirs"]["median_s"]
+    else:
+        start = time.perf_counter()
+        their_batch()
+        batch_s = time.perf_counter() - start
+    row["batch_agreement_rad"] = _final_difference(finals[0], ours["finals"])
     return {**row, "single": one_run, "batch_runs_per_s": batch / batch_s}
 
 
@@ -727,14 +745,16 @@ def _ratio(ours: float | None, peer: float | None) -> float | None:
 
 def _peer_ratios(ours: dict, peers: dict) -> dict:
     """Each timed peer's ratios (one run: the median of the ratios of runs timed in turn
-    with ours where it has them, ``paired``, else its median over ours; batch: our runs per
-    second over its), and those against the issue's targets: one run against numba, the
-    batch against the best peer, and our run's time outside its rollout (ms, median)."""
+    with ours where it has them, ``paired``, else its median over ours; batch: the same of
+    batches timed in turn, ``batch_paired``, else our runs per second over its), and those
+    against the issue's targets: one run against numba, the batch against the best peer (the
+    most runs per second), and our run's time outside its rollout (ms, median)."""
     ours_batch = ours["batch_lanes_runs_per_s"] or ours["batch_scalar_runs_per_s"]
     per_peer = {
         name: {"single": v["paired"]["ratio"] if "paired" in v
                else _ratio(v["single"]["median_s"], ours["single"]["median_s"]),
-               "batch": _ratio(ours_batch, v.get("batch_runs_per_s"))}
+               "batch": v["batch_paired"]["ratio"] if "batch_paired" in v
+               else _ratio(ours_batch, v.get("batch_runs_per_s"))}
         for name, v in peers.items() if "single" in v
     }  # fmt: skip
     batches = {k: v["batch_runs_per_s"] for k, v in peers.items() if "batch_runs_per_s" in v}
@@ -743,7 +763,7 @@ def _peer_ratios(ours: dict, peers: dict) -> dict:
         "per_peer": per_peer,
         "single_vs_numba": per_peer.get("numba", {}).get("single"),
         "best_batch_peer": best,
-        "batch_vs_best_peer": None if best is None else ours_batch / batches[best],
+        "batch_vs_best_peer": None if best is None else per_peer[best]["batch"],
         "outside_rollout_ms": ours["outside_rollout_ms"],
     }
 
@@ -779,11 +799,19 @@ def _peers_lines(ours: dict, peers: dict, ratios: dict, batch: int, repeats: int
         else:
             against = (f"ours {one['median_s'] * 1e3:.2f} ms against its "
                        f"{v['single']['median_s'] * 1e3:.2f} ms (medians), x{r['single']:.2f}")  # fmt: skip
+        if "batch_paired" in v:
+            pairs = v["batch_paired"]
+            batch_against = (f"ours {pairs['ours_runs_per_s']:.1f} against its "
+                             f"{v['batch_runs_per_s']:.1f} runs/s (medians of {pairs['batches']} "
+                             f"batches each, timed in turn), x{r['batch']:.2f} (the median of the "
+                             "pairs' ratios)")  # fmt: skip
+        else:
+            batch_against = (f"ours {ours_batch:.1f} against its {v['batch_runs_per_s']:.1f} "
+                             f"runs/s, x{r['batch']:.2f}")  # fmt: skip
         lines += [
             f"  {name:5s} one run {v['single']['min_s'] * 1e3:7.2f} / {v['single']['median_s'] * 1e3:7.2f} ms: "
             + against,
-            f"        batch {v['batch_runs_per_s']:7.1f} runs/s: ours {ours_batch:.1f} against its "
-            f"{v['batch_runs_per_s']:.1f} runs/s, x{r['batch']:.2f}",
+            f"        batch {v['batch_runs_per_s']:7.1f} runs/s: " + batch_against,
             f"        agrees with ours to {v['agreement_rad']:.2g} rad (one run), {v['batch_agreement_rad']:.2g} rad "
             f"(batch); compile {compile_text}" + (f"; devices {v['devices']}" if "devices" in v else ""),
         ]  # fmt: skip

@@ -148,3 +148,27 @@ def test_a_timed_port_is_timed_in_turn_with_our_run():
                            make_controller("ifotsmc"), single, ours, 3, 6,
                            our_run=lambda: ran.append(1))  # fmt: skip
     assert len(ran) == 3 and row["paired"]["ratio"] > 0
+
+
+def test_a_peers_batch_is_timed_in_turn_with_ours_and_its_paired_ratio_is_the_one_judged():
+    final = np.linspace(0.1, 1.0, NX)
+    single = {"x0": np.zeros(NX), "refs": np.zeros((3, 3, 6)), "final": final[:4]}
+    ran = []
+    ours = {"x0s": np.zeros((NX, 6)), "ps": np.zeros((40, 6)), "finals": [final] * 6,
+            "run": lambda: ran.append(1)}  # fmt: skip
+    row = bench._time_peer(lambda sc, params: _Port(final), BUILTIN["paper"],
+                           make_controller("ifotsmc"), single, ours, 3, 6)  # fmt: skip
+    assert len(ran) == bench.BATCH_PAIRS and row["batch_paired"]["ratio"] > 0
+    assert row["batch_runs_per_s"] > 0 and row["batch_agreement_rad"] == 0.0
+    figures, peers = _figures()
+    peers["numba"]["batch_paired"] = {"ours": {"min_s": 0.6, "median_s": 0.7},
+                                      "theirs": {"min_s": 4.0, "median_s": 4.9}, "ratio": 7.2,
+                                      "batches": 3, "ours_runs_per_s": 1428.6}  # fmt: skip
+    peers["numba"]["batch_runs_per_s"] = 1000 / 4.9
+    peers["jax"]["batch_runs_per_s"] = 150.0
+    r = bench._peer_ratios(figures, peers)
+    assert r["best_batch_peer"] == "numba" and r["batch_vs_best_peer"] == pytest.approx(7.2)
+    text = "\n".join(bench._peers_lines(figures, peers, r, 1000, 7))
+    assert ("ours 1428.6 against its 204.1 runs/s (medians of 3 batches each, timed in turn), "
+            "x7.20 (the median of the pairs' ratios)") in text  # fmt: skip
+    assert "batch against the best peer (numba) x7.20 (target >= x5)" in text
