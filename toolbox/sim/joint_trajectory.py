@@ -315,16 +315,22 @@ def _evaluated(fn: ca.Function, varying: np.ndarray, *fixed: np.ndarray) -> list
 
 
 def _in_chunks(task, total: int) -> None:
-    """``task(c0, c1)`` for each chunk ``[c0, c1)`` of :data:`_STAGE_CHUNK` in ``range(total)``,
-    on a thread each (every core; the compiled calls release the GIL)."""
+    """``task(c0, c1)`` for each chunk ``[c0, c1)`` of :data:`_STAGE_CHUNK` in ``range(total)``:
+    the first on this thread, which builds what the others share (the compiled function and
+    its map, on first use), then the rest on a thread each (every core; the compiled calls
+    release the GIL)."""
     bounds = [(c0, min(c0 + _STAGE_CHUNK, total)) for c0 in range(0, total, _STAGE_CHUNK)]
-    threads = worker_threads(None, len(bounds))
+    if not bounds:
+        return
+    task(*bounds[0])
+    rest = bounds[1:]
+    threads = worker_threads(None, len(rest))
     if threads == 1:
-        for c0, c1 in bounds:
+        for c0, c1 in rest:
             task(c0, c1)
         return
     with ThreadPoolExecutor(threads) as pool:
-        for done in [pool.submit(task, c0, c1) for c0, c1 in bounds]:
+        for done in [pool.submit(task, c0, c1) for c0, c1 in rest]:
             done.result()  # an exception in a chunk is raised here
 
 
@@ -395,7 +401,7 @@ def stage_reference(trajectory: JointTrajectory, steps: int, dt: float) -> Stage
         out = _evaluated(trajectory.function, np.concatenate([starts + dt / 2, ends[own]]))
         # A view: stage, then theta_d, dtheta_d, ddtheta_d, in each row of 9 n.
         stages = per_step[c0:c1].reshape(length, 3, 3, n)
-        for j, (sample, evaluated) in enumerate(zip(at_samples, out, strict=False)):
+        for j, (sample, evaluated) in enumerate(zip(at_samples, out[:3], strict=True)):
             stages[:, 0, j] = sample[c0:c1]
             stages[:, 1, j] = evaluated[:length]
             stages[:, 2, j] = sample[c0 + 1 : c1 + 1]
