@@ -228,8 +228,14 @@ def recorded_usage(saved, window: tuple[float, float | None] | None = None) -> d
     known = isinstance(actuator, dict) and "torque_limit_Nm" in actuator
     limits = actuator.get("torque_limit_Nm") if known else None
     n = np.shape(w.u)[1] if np.ndim(w.u) == 2 else 1
-    if limits is not None and len(limits) == 1:
-        limits = list(limits) * n  # one limit for every joint, as the scenario file writes it
+    if limits is not None:  # a file's record: numbers, one for every joint or one each
+        try:
+            limits = [float(v) for v in np.atleast_1d(limits)]
+        except (TypeError, ValueError):
+            raise SignalError(
+                f"the file's actuator.torque_limit_Nm={limits!r}: not numbers"
+            ) from None
+        limits = limits * n if len(limits) == 1 else limits
     out = actuator_usage(u=w.u, u_cmd=w.u_cmd, torque_limit_Nm=limits).as_dict()
     if w.u_cmd is None:
         out["peak_abs_u_cmd_Nm"] = None

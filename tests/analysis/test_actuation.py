@@ -73,3 +73,15 @@ def test_a_saved_runs_share_at_the_limit_is_measured_only_where_the_file_can_tel
     else:
         assert reason in got["saturation_not_measured"]
     assert recorded_usage(saved, (2.0, None))["peak_abs_u_Nm"] == [1.0, 0.2]  # the window's
+
+
+@pytest.mark.parametrize("limit", ["five", [1.0, 2.0, 3.0], {"a": 1}])
+def test_a_damaged_record_of_the_limit_is_refused_with_its_value(limit):
+    from types import SimpleNamespace
+
+    from fivebar_smc.analysis.summary import recorded_usage
+
+    saved = SimpleNamespace(t=np.arange(3.0), u=np.ones((3, 2)), u_cmd=np.ones((3, 2)),
+                            actuator={"torque_limit_Nm": limit})  # fmt: skip
+    with pytest.raises(SignalError, match="torque_limit_Nm"):
+        recorded_usage(saved)
