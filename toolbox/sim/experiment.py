@@ -105,8 +105,7 @@ def run_experiment(
         With ``on_divergence="raise"``, where the run stops being valid.
     """
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
-    _check_plant(plant, sc, integration)
-    _check_step(sc, integration)
+    _check_settings(plant, sc, integration)
     step = None if integration is None else integration.dt
     changes = {k: v for k, v in (("duration_s", duration), ("dt_s", step)) if v is not None}
     if changes:
@@ -196,9 +195,16 @@ def check_run(scenario: Scenario, integration: Integration | None = None,
     """
     from .run_setup import scenario_values  # what builds a run: a planned run needs none of it
 
-    _check_plant(plant, scenario, integration)
-    _check_step(scenario, integration)
+    _check_settings(plant, scenario, integration)
     scenario_values(scenario, scenario_mechanism(scenario))
+
+
+def _check_settings(plant: str, sc: Scenario, integration: Integration | None) -> None:
+    """The plant and the integration against the scenario, before anything is built
+    (:func:`_check_plant`, :func:`_check_step`): what :func:`run_experiment` and
+    :func:`check_run` both refuse."""
+    _check_plant(plant, sc, integration)
+    _check_step(sc, integration)
 
 
 def _check_step(sc: Scenario, integration: Integration | None) -> None:
