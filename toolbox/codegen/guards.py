@@ -22,6 +22,7 @@ bits; only values no output reads are left out.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 #: Conditions at most (optional outputs and inputs together): a need is a mask over every
@@ -61,6 +62,12 @@ class Guarded:
     def mask_literal(self, need: int) -> str:
         """``need`` as a C literal for a test ``(mask >> g) & 1``."""
         return f"{need:#x}ull"
+
+    def word(self, test: Callable[[tuple[str, int]], str]) -> str:
+        """The C of the word ``g``: bit ``i`` set where ``test(bits[i])``, a C expression
+        (an output's pointer, an input's value), is nonzero."""
+        return " | ".join(f"((unsigned long long)(({test(b)}) != 0) << {i})"
+                          for i, b in enumerate(self.bits))  # fmt: skip
 
 
 def guarded_blocks(

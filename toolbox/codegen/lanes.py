@@ -190,12 +190,14 @@ def lane_source(
     )  # fmt: skip
     lines = [f"static int {name}(const double** arg, double** res) {{"]
     if guarded.guarded:
-        terms = []
-        for i, (what, k) in enumerate(guarded.bits):
-            i_arg, nz = fn.instruction_input(k) if what == "input" else (None, None)
-            test = f"res[{k}] != 0" if what == "output" else f"arg[{i_arg}][{nz}] != 0"
-            terms.append(f"((unsigned long long)({test}) << {i})")
-        lines.append(f"  const unsigned long long g = {' | '.join(terms)};")
+
+        def test(bit: tuple[str, int]) -> str:  # an output's pointer, or a shared input's value
+            what, k = bit
+            return (
+                f"res[{k}]" if what == "output" else "arg[{}][{}]".format(*fn.instruction_input(k))
+            )
+
+        lines.append(f"  const unsigned long long g = {guarded.word(test)};")
     lines += [f"  vd v{k} = LANE_ZERO;" for k in sorted(guarded.declared)]
     for need, values in guarded.blocks:
         pad = "  " if need is None else "    "

@@ -170,9 +170,9 @@ def scheduled_source(
     )
     body = [f"  /* reordered by fivebar_smc.toolbox.codegen.schedule: {len(statements)} values */"]
     if guarded.guarded:
-        terms = [f"(unsigned long long)({_bit_text(b, statements)}!=0) << {i}"
-                 for i, b in enumerate(guarded.bits)]  # fmt: skip
-        body.append(f"  const unsigned long long g={' | '.join(f'({t})' for t in terms)};")
+        body.append(
+            f"  const unsigned long long g={guarded.word(lambda b: _bit_text(b, statements))};"
+        )
     if guarded.declared:
         body.append(f"  casadi_real {', '.join(f'v{k}=0' for k in sorted(guarded.declared))};")
     for need, values in guarded.blocks:
@@ -200,4 +200,4 @@ def _bit_text(bit: tuple[str, int], statements: list[_Statement]) -> str:
     """The C of a condition of :class:`~.guards.Guarded` ``bits``: an output's pointer, or
     the input a value reads (its own text: ``arg[3]? arg[3][8] : 0``)."""
     kind, k = bit
-    return f"res[{k}]" if kind == "output" else f"({statements[k].text})"
+    return f"res[{k}]" if kind == "output" else statements[k].text
