@@ -171,17 +171,21 @@ def test_a_users_law_is_keyed_by_its_file(tmp_path, monkeypatch):
     assert first is not None and _key(mod.PD(), "paper") != first
 
 
-def test_a_plan_whose_library_left_the_cache_is_built_again(monkeypatch):
+def test_a_plan_whose_library_left_the_cache_is_built_again(monkeypatch, tmp_path):
     import shutil
 
-    from fivebar_smc.toolbox.storage.cache import cache_root
-
-    first = run_experiment("tsmc", "paper", duration=0.2)
-    for entry in cache_root().glob("rollout-*"):
-        shutil.rmtree(entry)
+    # A cache of its own: the suite's workers share theirs, and removing its libraries once
+    # made a test on the other worker, which runs a plan between its two runs, build again.
+    monkeypatch.setenv("FIVEBAR_SMC_CACHE", str(tmp_path))
     clear_caches()
+    first = run_experiment("tsmc", "paper", duration=0.2)
+    key = _key(make_controller("tsmc"), dataclasses.replace(load_scenario("paper"), duration_s=0.2))
+    shutil.rmtree(run_plan.stored_run(key).rollout.library.parent)
+    clear_caches()
+    assert run_plan.stored_run(key) is None
     again = run_experiment("tsmc", "paper", duration=0.2)
     _same(first, again)
+    assert run_plan.stored_run(key).rollout.library.parent.is_dir()
 
 
 @pytest.mark.parametrize("law", ["ifotsmc", "smc", "ctc", "sta"])
