@@ -42,7 +42,7 @@ from fivebar_smc.derivation.description_files import (
 from ..errors import InputError, ModelWarning
 from ..storage.cache import cached_build, hash_key
 from ..storage.memo import memo
-from .c_export import CTarget, five_bar_target
+from .c_export import PREFIX, CTarget, five_bar_target
 from .mechanism_record import RECORD_FORMAT, MechanismRecord
 from .model import (
     GENERATION_SOURCES,
@@ -343,16 +343,27 @@ class Mechanism:
         for every actuated joint."""
         return self.record.ik_seed or (0.5,) * self.n
 
+    @property
+    def c_prefix(self) -> str:
+        """What every external symbol of its exported C starts with (its dynamics' and its
+        deployed controllers'): ``fivebar_`` for the paper's five-bar, else the name with each
+        character other than a letter or a digit as ``_``, then ``_`` (``m`` in front of a name
+        that starts with a digit, which no C name may)."""
+        if self._five_bar_closed_form:
+            return PREFIX
+        stem = re.sub(r"[^0-9A-Za-z]", "_", self.name)
+        return ("m" if stem[0].isdigit() else "") + stem + "_"
+
     def c_target(self) -> CTarget:
         """What ``fivebar-smc export --mechanism`` writes: ``NAME_dynamics.c``, symbols
-        ``NAME_*`` (the name with ``-`` as ``_``), the parameters' defaults."""
+        ``NAME_*`` (:attr:`c_prefix`), the parameters' defaults."""
         if self._five_bar_closed_form:
             return five_bar_target()
-        stem = re.sub(r"[^0-9A-Za-z]", "_", self.name)
+        prefix = self.c_prefix
         flag = self.name if self.source.startswith("built-in") else self.source
         return CTarget(
-            basename=f"{stem}_dynamics",
-            prefix=f"{stem}_",
+            basename=f"{prefix}dynamics",
+            prefix=prefix,
             title=f"the {self.name}",
             signatures=mechanism_signatures(self.record),
             parameters=tuple(

@@ -289,6 +289,32 @@ def test_the_c_export_of_a_mechanism_agrees_with_casadi(tmp_path):
         np.testing.assert_allclose(c, np.array(F[name](*args)), rtol=1e-13, atol=1e-16)
 
 
+def test_a_mechanism_whose_name_starts_with_a_digit_exports_valid_c_names(tmp_path):
+    # "2r-arm" is a valid description name, but no C name starts with a digit: its symbols
+    # take an "m" in front, in the dynamics' export and in the deployed controller's alike.
+    from fivebar_smc.toolbox.codegen.toolchain import c_compiler, compile_shared
+    from fivebar_smc.toolbox.dynamics.c_export import export_c
+
+    if c_compiler() is None:
+        pytest.skip("no C compiler")
+    import casadi as ca
+
+    path = tmp_path / "arm.toml"
+    path.write_text(description_text("two-link-arm")[0].replace(
+        'name = "two-link-arm"', 'name = "2r-arm.v2"'))  # fmt: skip
+    mechanism = load_mechanism(str(path))
+    assert mechanism.c_prefix == "m2r_arm_v2_"
+    assert load_mechanism("three-link-arm").c_prefix == "three_link_arm_"
+    assert load_mechanism("five-bar").c_prefix == "fivebar_"
+    target = mechanism.c_target()
+    assert (target.prefix, target.basename) == ("m2r_arm_v2_", "m2r_arm_v2_dynamics")
+    export_c(mechanism.functions(), tmp_path / "c", target)
+    lib = compile_shared(tmp_path / "c" / f"{target.basename}.c", tmp_path / "lib.so")
+    theta, p = [0.3, -0.5], mechanism.defaults
+    c = np.array(ca.external("m2r_arm_v2_M_a", str(lib))(theta, p))
+    np.testing.assert_allclose(c, np.array(mechanism.functions()["M_a"](theta, p)), rtol=1e-13)
+
+
 def test_derive_writes_a_mechanism_s_report_whose_checks_pass(capsys, tmp_path):
     code, out, _ = run(capsys, "derive", "--mechanism", "four-bar", "--out", str(tmp_path),
                        "--json", "--quiet")  # fmt: skip
