@@ -127,7 +127,7 @@ objects = []
 for name, opt in (
     (f"{sym}.c", "-O2"),
     (f"{sym}_law.c", "-O2"),
-    ("fivebar_plant.c", "-O0"),
+    (f"{exported.plant}.c", "-O0"),
 ):
     subprocess.run(["cc", opt, "-c", name], cwd=src, check=True)
     objects.append(name.replace(".c", ".o"))

@@ -2,23 +2,27 @@
 
 :func:`export_controller` writes into one folder:
 
-``fivebar_<law>.h``, ``fivebar_<law>.c``
+``<m>_<law>.h``, ``<m>_<law>.c``
     the controller a real robot runs once per control period: a state struct, and
-    ``fivebar_<law>_init(state, theta0, dtheta0)`` and ``fivebar_<law>_step(state,
+    ``<m>_<law>_init(state, theta0, dtheta0)`` and ``<m>_<law>_step(state,
     theta_meas, theta_d, dtheta_d, ddtheta_d, u)``. No allocation, no mutable globals:
     every number it keeps, and CasADi's work arrays, live in the caller's struct.
-``fivebar_<law>_law.c``, ``.h``
+``<m>_<law>_law.c``, ``.h``
     what those two call: CasADi's C of the law with its estimator and its torque
-    limit (``fivebar_<law>_law``), and of its initial state (``fivebar_<law>_initial``).
-``fivebar_plant.c``, ``.h``
+    limit (``<m>_<law>_law``), and of its initial state (``<m>_<law>_initial``).
+``<m>_plant.c``, ``.h``
     the scenario's simulated robot, for testing the controller in C: the true mechanism
     (any description, any number of joints) with friction, disturbance and motor over one
-    control period
-    (``fivebar_plant_step``), its encoders (``fivebar_plant_measure``) and the desired
-    path (``fivebar_plant_reference``).
+    plant step (``<m>_plant_step``), its encoders (``<m>_plant_measure``), its singularity
+    measure (``<m>_plant_margin``) and the desired path (``<m>_plant_reference``).
 ``closed_loop.c``
     the whole loop in C: the plant, its encoders and the controller in turn, printing
-    every sample's state (DESIGN §12); ``README.md`` gives the call sequence and builds.
+    every sample's state, and stopping where the simulation stops a run (DESIGN §12);
+    ``README.md`` gives the call sequence and builds.
+
+``<m>_`` is the mechanism's prefix (:attr:`~fivebar_smc.toolbox.dynamics.mechanism.Mechanism.c_prefix`:
+``fivebar_`` for the paper's five-bar, ``three_link_arm_`` for the 3R arm), as in the export
+of its dynamics, so that two mechanisms' controllers link into one program.
 
 Every function is cut from the very graph the simulation runs
 (:attr:`~fivebar_smc.toolbox.sim.sampled_loop.SampledLoop.cut_step` after the passes of
@@ -44,7 +48,6 @@ from ..codegen.hoisting import hoist_parameters
 from ..codegen.passes import lowered
 from ..codegen.replay import output_sources, replay
 from ..controllers import Controller, for_joints
-from ..dynamics.c_export import PREFIX
 from ..errors import InputError
 from ..sim import estimators
 from ..sim.experiment import run_provenance, scenario_loop
@@ -73,6 +76,9 @@ class ExportedController:
         Every file written, sorted.
     symbol : str
         The C prefix of the controller's API, e.g. ``"fivebar_ifotsmc"``.
+    plant : str
+        The C prefix of the simulated robot's functions and the stem of its files, e.g.
+        ``"fivebar_plant"``.
     scenario : Scenario
         The scenario the controller and the plant were cut from (its sensors with the
         estimator exported, its sampling at the control rate).
@@ -85,6 +91,7 @@ class ExportedController:
     folder: Path
     files: list[Path]
     symbol: str
+    plant: str
     scenario: Scenario
     n_states: int
     provenance: dict
@@ -147,7 +154,9 @@ def cut_functions(loop: SampledLoop, law: str) -> dict[str, ca.Function]:
         ``(y, r, c, p) -> (u, c_next)``, the command the plant holds (N m) and the
         controller's next states; ``"plant"`` ``(t, x, u, p) -> x_next``, the plant's state
         (``theta, dtheta[, motor torque]``) over one plant step under ``u`` (one period where
-        a period has one; else one of its ``loop.substeps``).
+        a period has one; else one of its ``loop.substeps``); ``"margin"`` ``(theta, p) ->
+        margin``, the singularity measure the run keeps above the plant's tolerance (``inf``
+        where the loop was built without the signal ``margin``).
 
     Raises
     ------
@@ -174,7 +183,9 @@ def cut_functions(loop: SampledLoop, law: str) -> dict[str, ca.Function]:
 
     reading = dict(zip(output_sources(fn, 2), ca.vertsplit(y), strict=True))
     command = dict(zip(output_sources(fn, 3), ca.vertsplit(u), strict=True))
-    measured = cut({})[2]
+    _, signals, measured, _ = cut({})
+    rows = loop.signal_slices().get("margin")
+    margin = signals[rows.start] if rows is not None else SX(np.inf)
     law_x_next, _, _, law_u = cut(reading)
     plant_x_next = cut(command)[0][:nxp]
     law_out = [law_u, law_x_next[nxp : nxp + nc]]
@@ -186,8 +197,10 @@ def cut_functions(loop: SampledLoop, law: str) -> dict[str, ca.Function]:
                 f"controller {law!r} reads {what}: a deployed controller reads "
                 "only the measured angles and the desired path"
             )
-    if any(ca.depends_on(plant_x_next, s) for s in (c, r, noise)) or ca.depends_on(
-        measured, ca.vertcat(rest, c, r)
+    if (
+        any(ca.depends_on(plant_x_next, s) for s in (c, r, noise))
+        or ca.depends_on(measured, ca.vertcat(rest, c, r))
+        or ca.depends_on(margin, ca.vertcat(t, rest, c, r, noise))
     ):
         raise RuntimeError("the sampled step does not cut at the reading and the command")
     cse = {"cse": True}
@@ -198,6 +211,7 @@ def cut_functions(loop: SampledLoop, law: str) -> dict[str, ca.Function]:
                            ["u", "c_next"], cse),
         "plant": ca.Function("plant", [t, xp, u, p], [plant_x_next], ["t", "x", "u", "p"],
                              ["x_next"], cse),
+        "margin": ca.Function("margin", [theta, p], [margin], ["theta", "p"], ["margin"], cse),
     }  # fmt: skip
 
 
@@ -234,19 +248,21 @@ def controller_functions(
     return {"law": law, "initial": initial}
 
 
-def plant_functions(loop: SampledLoop, cut: dict[str, ca.Function]) -> dict[str, ca.Function]:
-    """The simulated robot with the loop's values: ``fivebar_plant_step``
-    ``(t, x, u) -> x_next`` over one plant step, ``fivebar_plant_measure`` ``(theta, noise) -> y``
-    and ``fivebar_plant_reference`` ``(t) -> (theta_d, dtheta_d, ddtheta_d)``; ``cut`` is
-    :func:`cut_functions` of ``loop``."""
+def plant_functions(
+    loop: SampledLoop, cut: dict[str, ca.Function], plant: str
+) -> dict[str, ca.Function]:
+    """The simulated robot with the loop's values: ``plant + "_step"`` ``(t, x, u) -> x_next``
+    over one plant step, ``plant + "_measure"`` ``(theta, noise) -> y``, ``plant + "_margin"``
+    ``(theta) -> margin`` and ``plant + "_reference"`` ``(t) -> (theta_d, dtheta_d,
+    ddtheta_d)``; ``cut`` is :func:`cut_functions` of ``loop``."""
     p = loop.parameter_values
     ts = SX.sym("t")
     return {
-        "step": _with_values(cut["plant"], p, f"{PREFIX}plant_step", ["t", "x", "u"],
-                             ["x_next"]),
-        "measure": _with_values(cut["measure"], p, f"{PREFIX}plant_measure",
-                                ["theta", "noise"], ["y"]),
-        "reference": ca.Function(f"{PREFIX}plant_reference", [ts], loop.trajectory(ts)[:3],
+        "step": _with_values(cut["plant"], p, f"{plant}_step", ["t", "x", "u"], ["x_next"]),
+        "measure": _with_values(cut["measure"], p, f"{plant}_measure", ["theta", "noise"],
+                                ["y"]),
+        "margin": _with_values(cut["margin"], p, f"{plant}_margin", ["theta"], ["margin"]),
+        "reference": ca.Function(f"{plant}_reference", [ts], loop.trajectory(ts)[:3],
                                  ["t"], ["theta_d", "dtheta_d", "ddtheta_d"], {"cse": True}),
     }  # fmt: skip
 
@@ -334,46 +350,74 @@ int {symbol}_step({symbol}_state* s, const casadi_real theta_meas[{n}],
     return header, source
 
 
-def _closed_loop_c(symbol: str, n: int, nxp: int, steps: int, period: float, substeps: int,
-                   x0: np.ndarray, sizes: dict[str, int]) -> str:  # fmt: skip
+def _closed_loop_c(symbol: str, plant: str, n: int, nxp: int, steps: int, period: float,
+                   substeps: int, x0: np.ndarray, tolerance: float,
+                   sizes: dict[str, int]) -> str:  # fmt: skip
     """``closed_loop.c``: the plant, its encoders and the controller in turn, in C; the plant
-    ``substeps`` steps a period, at ``t + j h`` as the simulation steps it."""
+    ``substeps`` steps a period, at ``t + j h`` as the simulation steps it. It stops at the
+    first sample the simulation's divergence rule rejects (DESIGN §6): the plant's or the
+    controller's state or the command not finite, or the singularity measure below
+    ``tolerance``."""
     x0_text = ", ".join(_c(v) for v in x0)
     return f"""/* closed_loop.c: the exported controller on the exported plant, in C alone
  * (generated by fivebar-smc export --controller; do not edit).
- * Build: cc -O2 closed_loop.c {symbol}.c {symbol}_law.c fivebar_plant.c -o closed_loop -lm
+ * Build: cc -O2 closed_loop.c {symbol}.c {symbol}_law.c {plant}.c -o closed_loop -lm
  * Run:   ./closed_loop [samples]   (default {steps}); prints t and the plant state
- *        (theta, dtheta[, motor torque]) at every sample, as %.17g. */
+ *        (theta, dtheta[, motor torque]) at every sample, as %.17g. Where the simulation
+ *        stops a run (a state or the command not finite, or the robot out of its workspace:
+ *        its singularity measure below {_c(tolerance)}), it stops at that sample, unprinted,
+ *        says why on stderr and exits with 6. */
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include "{symbol}.h"
-#include "fivebar_plant.h"
+#include "{plant}.h"
+
+static int all_finite(const casadi_real* v, int size) {{
+  int i;
+  for (i = 0; i < size; ++i) if (!isfinite(v[i])) return 0;
+  return 1;
+}}
 
 int main(int argc, char** argv) {{
   static {symbol}_state ctrl;          /* static: large work arrays, off the stack */
   casadi_real x[{nxp}] = {{{x0_text}}}, x_next[{nxp}], y[{n}], u[{n}], noise[{n}] = {{0}};
-  casadi_real ref[{3 * n}], t, t_j;
+  casadi_real ref[{3 * n}], t, t_j, margin;
   const casadi_real* arg[{sizes["arg"]}];
   casadi_real* res[{sizes["res"]}];
   casadi_int iw[{sizes["iw"]}];
   static casadi_real w[{sizes["w"]}];
   long k, i, j, samples = argc > 1 ? atol(argv[1]) : {steps};
+  int finite;
   if ({symbol}_init(&ctrl, x, x + {n})) return 1;
   for (k = 0; k <= samples; ++k) {{
     t = k * {_c(period)};
+    arg[0] = x; res[0] = &margin;                           /* the workspace */
+    if ({plant}_margin(arg, res, iw, w, 0)) return 2;
+    finite = all_finite(x, {nxp}) && all_finite(ctrl.c, {symbol.upper()}_STATES);
+    arg[0] = x; arg[1] = noise; res[0] = y;                 /* the encoders */
+    if ({plant}_measure(arg, res, iw, w, 0)) return 2;
+    arg[0] = &t; res[0] = ref; res[1] = ref + {n}; res[2] = ref + {2 * n};  /* the path */
+    if ({plant}_reference(arg, res, iw, w, 0)) return 3;
+    if ({symbol}_step(&ctrl, y, ref, ref + {n}, ref + {2 * n}, u)) return 4;
+    finite = finite && all_finite(u, {n});
+    if (!finite || !(margin >= {_c(tolerance)})) {{
+      if (isfinite(margin) && margin < {_c(tolerance)})  /* the simulation's reasons */
+        fprintf(stderr, "closed_loop: stopped at t = %.17g s (sample %ld): left the workspace "
+                "(singularity measure %.3g < {_c(tolerance)})\\n", t, k, margin);
+      else
+        fprintf(stderr, "closed_loop: stopped at t = %.17g s (sample %ld): non-finite state "
+                "or command\\n", t, k);
+      return 6;
+    }}
     printf("%.17g", t);
     for (i = 0; i < {nxp}; ++i) printf(" %.17g", x[i]);
     printf("\\n");
     if (k == samples) break;
-    arg[0] = x; arg[1] = noise; res[0] = y;                 /* the encoders */
-    if (fivebar_plant_measure(arg, res, iw, w, 0)) return 2;
-    arg[0] = &t; res[0] = ref; res[1] = ref + {n}; res[2] = ref + {2 * n};  /* the path */
-    if (fivebar_plant_reference(arg, res, iw, w, 0)) return 3;
-    if ({symbol}_step(&ctrl, y, ref, ref + {n}, ref + {2 * n}, u)) return 4;
     for (j = 0; j < {substeps}; ++j) {{                   /* the robot, one period */
       t_j = t + j * {_c(period / substeps)};
       arg[0] = &t_j; arg[1] = x; arg[2] = u; res[0] = x_next;
-      if (fivebar_plant_step(arg, res, iw, w, 0)) return 5;
+      if ({plant}_step(arg, res, iw, w, 0)) return 5;
       for (i = 0; i < {nxp}; ++i) x[i] = x_next[i];
     }}
   }}
@@ -389,7 +433,7 @@ def _noise_note(noise_rad: float) -> str:
 
 
 def _readme(exp: dict) -> str:
-    s, n = exp["symbol"], exp["n"]
+    s, plant, n = exp["symbol"], exp["plant"], exp["n"]
     return f"""# {s}: a deployable {exp["controller"]} controller
 
 Generated by `fivebar-smc export --controller {exp["controller"]}` from scenario
@@ -403,7 +447,7 @@ records everything it was made from.
 - Torque limit: {exp["limit"]}. Computation delay emulated: {exp["delay"]} sample(s) (set
   `delay_samples = 0` for a controller whose hardware delays by itself).
 - {exp["nc"]} numbers of state; no allocation, no mutable globals, every symbol starts with
-  `{s}_` (the simulated robot's with `fivebar_plant_`).
+  `{s}_` (the simulated robot's with `{plant}_`).
 
 ## Call sequence
 
@@ -426,21 +470,27 @@ c[{exp["nc"]}]) -> (u[{n}], c_next[{exp["nc"]}])`).
 
 ## The closed loop in C
 
-`fivebar_plant.c` is the scenario's simulated robot (the true {exp["mechanism"]}, {n} joint(s),
+`{plant}.c` is the scenario's simulated robot (the true {exp["mechanism"]}, {n} joint(s),
 with its friction, disturbance, motor and encoders) and `closed_loop.c` runs the controller on it:
 
 ```sh
-cc -O2 closed_loop.c {s}.c {s}_law.c fivebar_plant.c -o closed_loop -lm && ./closed_loop > states.txt
+cc -O2 closed_loop.c {s}.c {s}_law.c {plant}.c -o closed_loop -lm && ./closed_loop > states.txt
 ```
 
 It prints `t theta... dtheta...` at every sample; `fivebar-smc simulate --from .` (this
 folder, from anywhere: it runs the scenario as deployed) gives the same states: the C does the
 simulation's own operations (the test suite
-checks 1e-12 rad, every sample, on mechanisms of 1, 2 and 3 joints). As deployed means: the estimator above at the control rate
+checks 1e-12 rad, every sample, on mechanisms of 1, 2 and 3 joints). Where the simulation
+stops a run, the C loop stops at the same sample: a state of the robot or the controller or
+the command not finite, or the robot out of its workspace (`{plant}_margin`, its singularity
+measure, below {exp["tolerance"]:g}). It then prints nothing for that sample, says why on
+stderr, as `simulate` does, and exits with status 6. The simulation also checks the sliding
+variable and the acceleration, which the deployed controller does not return: where only they
+fail, the C loop runs on. As deployed means: the estimator above at the control rate
 above, and no sensor noise (the loop's `noise[]` is zero{_noise_note(exp["noise"])}); the
 scenario's record in `provenance.json` is that scenario. The robot's C is one plant step of
 its dynamics (`closed_loop.c` calls it {exp["substeps"]} time(s) a period) and grows with the
-mechanism: where `-O2` compiles it slowly, build `fivebar_plant.c` at `-O1` or `-O0` (the
+mechanism: where `-O2` compiles it slowly, build `{plant}.c` at `-O1` or `-O0` (the
 suite's check builds it at `-O0`).
 """
 
@@ -490,17 +540,20 @@ def export_controller(
     check_path(setup, setup.trajectory, sc.duration_s, sc.dt_s)
     theta0, dtheta0 = setup.initial_state()
     loop = scenario_loop(controller, sc, setup.functions)
-    symbol = PREFIX + re.sub(r"[^0-9A-Za-z]", "_", controller.name)
+    prefix = setup.mechanism.c_prefix
+    symbol = prefix + re.sub(r"[^0-9A-Za-z]", "_", controller.name)
+    plant_name = f"{prefix}plant"
     cut = cut_functions(loop, controller.name)
     law = controller_functions(loop, controller, symbol, cut)
-    plant = plant_functions(loop, cut)
+    plant = plant_functions(loop, cut, plant_name)
     nxp = plant["step"].numel_in(1)
     x0 = np.concatenate([theta0, dtheta0, np.zeros(nxp - 2 * loop.n)])
     nc = law["law"].numel_in(2)
     sizes = _sizes(list(law.values()))
     all_sizes = _sizes([*law.values(), *plant.values()])
     limit = sc.actuator.torque_limit_Nm
-    info = {"symbol": symbol, "n": loop.n, "nc": nc, "period": loop.period,
+    tolerance = setup.plant().margin_tolerance
+    info = {"symbol": symbol, "plant": plant_name, "n": loop.n, "tolerance": tolerance, "nc": nc, "period": loop.period,
             "substeps": loop.substeps,
             "controller": controller.name, "scenario": sc.name, "mechanism": setup.mechanism.name,
             "estimator": sc.sensors.estimator,
@@ -512,18 +565,16 @@ def export_controller(
 
     def fill(folder: Path) -> None:
         _generate(list(law.values()), folder, f"{symbol}_law", symbol)
-        _generate(list(plant.values()), folder, "fivebar_plant", f"{PREFIX}plant")
+        _generate(list(plant.values()), folder, plant_name, plant_name)
         header, source = _wrapper(symbol, loop.n, nc, loop.period, sizes)
         (folder / f"{symbol}.h").write_text(header)
         (folder / f"{symbol}.c").write_text(source)
-        (folder / "closed_loop.c").write_text(
-            _closed_loop_c(
-                symbol, loop.n, nxp, sc.loop_steps, loop.period, loop.substeps, x0, all_sizes
-            )
-        )
+        loop_c = _closed_loop_c(symbol, plant_name, loop.n, nxp, sc.loop_steps, loop.period,
+                                loop.substeps, x0, tolerance, all_sizes)  # fmt: skip
+        (folder / "closed_loop.c").write_text(loop_c)
         (folder / "README.md").write_text(_readme(info))
         (folder / "provenance.json").write_text(json.dumps(provenance, indent=1))
 
     out = Path(out)
     files = publish_folder(out, fill)
-    return ExportedController(out, files, symbol, sc, nc, provenance)
+    return ExportedController(out, files, symbol, plant_name, sc, nc, provenance)

@@ -167,15 +167,19 @@ class SampledLoop(BindsStructure):
         built with)."""
         return FixedStep(self.step, self.final, self.period, self.substeps)
 
-    def split(self, y: np.ndarray, names: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
-        """Stacked outputs (rows: signals, columns: samples) -> ``{signal: (samples, size)}``
-        (``names`` must be the loop's own, as for :meth:`ClosedLoop.split`)."""
+    def signal_slices(self, names: tuple[str, ...] = ()) -> dict[str, slice]:
+        """Where each signal sits in the stacked outputs ``y`` (``names`` as for :meth:`split`)."""
         out, k = {}, 0
         for name in names or self.names:
             size = 2 if name == "P" else 1 if name in ("theta_hat_norm", "margin") else self.n
-            out[name] = y[k : k + size].T
+            out[name] = slice(k, k + size)
             k += size
         return out
+
+    def split(self, y: np.ndarray, names: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
+        """Stacked outputs (rows: signals, columns: samples) -> ``{signal: (samples, size)}``
+        (``names`` must be the loop's own, as for :meth:`ClosedLoop.split`)."""
+        return {name: y[rows].T for name, rows in self.signal_slices(names).items()}
 
     def initial_state(self, controller: Controller, theta0, dtheta0) -> np.ndarray:
         """``x`` at ``t = 0``: the robot at ``(theta0, dtheta0)`` (rad, rad/s), the motors at

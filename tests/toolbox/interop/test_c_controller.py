@@ -29,20 +29,26 @@ pytestmark = [
 ]
 
 
-def c_loop(folder: Path, symbol: str, robot_flags: tuple[str, ...] = ("-O2",)) -> np.ndarray:
-    """Build and run the exported ``closed_loop.c``; its rows ``t, theta..., dtheta...``. The
-    controller is built at -O2, as it deploys; the simulated robot and the loop with
-    ``robot_flags`` (a described mechanism's unrolled period compiles for minutes at -O2)."""
-    cc = c_compiler()
+def c_loop_run(folder: Path, exported, robot_flags: tuple[str, ...] = ("-O2",)):
+    """Build and run the exported ``closed_loop.c``: the finished process. The controller is
+    built at -O2, as it deploys; the simulated robot and the loop with ``robot_flags`` (a
+    described mechanism's robot compiles for minutes at -O2)."""
+    cc, symbol, plant = c_compiler(), exported.symbol, exported.plant
 
     def build(*args: str) -> None:
         subprocess.run([cc, *args], cwd=folder, check=True, capture_output=True)
 
     build("-O2", "-c", f"{symbol}.c", f"{symbol}_law.c")
-    build(*robot_flags, "-c", "fivebar_plant.c", "closed_loop.c")
-    build("closed_loop.o", f"{symbol}.o", f"{symbol}_law.o", "fivebar_plant.o", "-o",
+    build(*robot_flags, "-c", f"{plant}.c", "closed_loop.c")
+    build("closed_loop.o", f"{symbol}.o", f"{symbol}_law.o", f"{plant}.o", "-o",
           "closed_loop", "-lm")  # fmt: skip
-    out = subprocess.run(["./closed_loop"], cwd=folder, check=True, capture_output=True, text=True)
+    return subprocess.run(["./closed_loop"], cwd=folder, capture_output=True, text=True)
+
+
+def c_loop(folder: Path, exported, robot_flags: tuple[str, ...] = ("-O2",)) -> np.ndarray:
+    """The rows ``t, theta..., dtheta...`` of a C loop that ran to its end (status 0)."""
+    out = c_loop_run(folder, exported, robot_flags)
+    assert out.returncode == 0, out.stderr
     return np.loadtxt(out.stdout.splitlines())
 
 
@@ -57,7 +63,7 @@ def test_the_c_closed_loop_matches_the_python_run(name, estimator, hardware, tmp
     # The paper's scenario, 10 s at 1 kHz: every sample's state to 1e-12 rad.
     exported = export_controller(make_controller(name), replace(BUILTIN["paper"], **hardware),
                                  tmp_path / "c", estimator=estimator, functions=functions)  # fmt: skip
-    c = c_loop(tmp_path / "c", exported.symbol)
+    c = c_loop(tmp_path / "c", exported)
     r = run_experiment(name, exported.scenario, functions=functions)
     assert c.shape[0] == len(r.t) == 10_001
     np.testing.assert_array_equal(c[:, 0], r.t)
@@ -84,7 +90,7 @@ def test_the_c_closed_loop_runs_the_robust_adaptation_options(option, tmp_path, 
     controller = make_controller("ifotsmc", adaptation=Adaptation(**option))
     exported = export_controller(controller, BUILTIN["paper"], tmp_path / "c",
                                  estimator="difference", functions=functions)  # fmt: skip
-    c = c_loop(tmp_path / "c", exported.symbol)
+    c = c_loop(tmp_path / "c", exported)
     r = run_experiment(controller, exported.scenario, functions=functions)
     assert np.abs(c[:, 1:3] - r.theta).max() <= 1e-12
     assert np.nanmax(r.Pi_hat) <= option.get("gain_bound", np.inf)
@@ -187,6 +193,21 @@ class PID(Controller):
 """
 
 
+#: The C prefix of each mechanism of the tests (the upright five-bar's description is "upright").
+PREFIXES = {"five-bar": "fivebar_", "upright-five-bar": "upright_",
+            "three-link-arm": "three_link_arm_", "four-bar": "four_bar_"}  # fmt: skip
+
+
+def external_symbols(folder: Path, objects: list[str]) -> list[str]:
+    """The external symbols the objects define (``nm``; skips the test without it)."""
+    if shutil.which("nm") is None:
+        pytest.skip("needs nm")
+    table = subprocess.run(["nm", *objects], cwd=folder, check=True, capture_output=True,
+                           text=True).stdout  # fmt: skip
+    rows = [line.split() for line in table.splitlines()]
+    return [row[-1] for row in rows if len(row) >= 2 and row[-2].isupper() and row[-2] != "U"]
+
+
 @pytest.fixture
 def user_law(tmp_path, monkeypatch):
     (tmp_path / "export_laws.py").write_text(USER_LAW)
@@ -208,7 +229,15 @@ def test_the_c_closed_loop_matches_the_python_run_on_any_mechanism(mechanism, la
     sc = replace(sc, **hardware)
     controller = make_controller(user_law if law == "user" else law)
     exported = export_controller(controller, sc, tmp_path / "c", estimator="difference")
-    c = c_loop(tmp_path / "c", exported.symbol, robot_flags=("-O0",))
+    c = c_loop(tmp_path / "c", exported, robot_flags=("-O0",))
+    # Every external symbol the controller and the robot define takes the mechanism's prefix,
+    # as the export of its dynamics does: two robots' controllers link into one program.
+    prefix = PREFIXES[mechanism]
+    assert (exported.symbol, exported.plant) == (prefix + controller.name.replace("-", "_"),
+                                                 prefix + "plant")  # fmt: skip
+    objects = [f"{exported.symbol}.o", f"{exported.symbol}_law.o", f"{exported.plant}.o"]
+    names = external_symbols(tmp_path / "c", objects)
+    assert names and all(name.startswith(prefix) for name in names), names
     # The virtual machine runs the loop the compiled rollout runs, bit for bit (tested in
     # test_sampled_loop); it needs no C build of the period here.
     r = run_experiment(controller, exported.scenario, integration=Integration(backend="vm"))
@@ -236,7 +265,9 @@ def test_export_controller_cli_on_another_mechanism(capsys, user_law, tmp_path):
     assert code == 0, err
     d = json.loads(out)
     prov = json.loads((tmp_path / "c" / "provenance.json").read_text())
-    assert d["symbol"] == "fivebar_user_pid" and d["states"] == 1 + 2  # integral, 2 differences
+    # The four-bar's prefix, as its dynamics' export has: two robots' controllers link together.
+    assert d["symbol"] == "four_bar_user_pid" and d["plant"] == "four_bar_plant"
+    assert d["states"] == 1 + 2  # integral, 2 differences
     assert prov["scenario"]["mechanism"] == "four-bar" and prov["controller"]["name"] == user_law
     assert d["mechanism"] == "four-bar"
     # A per-joint torque limit of the wrong length: one line, exit 2, before any build.
@@ -297,6 +328,38 @@ def gravity_scenario(folder: Path, mechanism: str, duration: float):
     return scenario_from_toml(path)
 
 
+@pytest.mark.parametrize(
+    ("mechanism", "torque", "reason"),
+    [("five-bar", 20.0, "left the workspace"), ("upright-five-bar", 20.0, "left the workspace"),
+     ("upright-five-bar", 50.0, "non-finite state or signal")],
+    ids=["five-bar-workspace", "upright-workspace", "upright-non-finite"],
+)  # fmt: skip
+def test_the_c_closed_loop_stops_where_the_run_stops(mechanism, torque, reason, tmp_path):
+    # A disturbance the torque limit cannot hold pushes the robot through a singularity, or
+    # further, until its state overflows: the C loop prints the samples the run keeps, equal
+    # to 1e-12 rad, and stops at the sample where the run stopped, for the run's reason.
+    from fivebar_smc.toolbox.sim.scenario import Disturbance
+
+    sc = (replace(BUILTIN["paper"], duration_s=1.0) if mechanism == "five-bar"
+          else described_scenario(tmp_path, mechanism, 1.0))  # fmt: skip
+    sc = replace(sc, disturbance=Disturbance(torque_Nm=(torque,), onset_s=0.2),
+                 actuator=Actuator(torque_limit_Nm=(2.0,)))  # fmt: skip
+    exported = export_controller(make_controller("ctc"), sc, tmp_path / "c")
+    run = c_loop_run(tmp_path / "c", exported, robot_flags=("-O0",))
+    r = run_experiment("ctc", exported.scenario, on_divergence="return")
+    assert r.diverged and reason in r.divergence_reason and 0.2 < r.diverged_at_s < 1.0
+    assert run.returncode == 6, run.stderr
+    k = len(r.t)  # the sample where the run stopped: the C prints the ones before it
+    said = re.fullmatch(r"closed_loop: stopped at t = (\S+) s \(sample (\d+)\): (.+)\n", run.stderr)
+    assert said, run.stderr
+    assert float(said[1]) == r.diverged_at_s and int(said[2]) == k
+    assert said[3] == r.divergence_reason.replace("signal", "command")
+    c = np.loadtxt(run.stdout.splitlines())
+    assert c.shape[0] == k
+    np.testing.assert_array_equal(c[:, 0], r.t)
+    assert np.abs(c[:, 1:3] - r.theta).max() <= 1e-12
+
+
 def test_a_slow_controller_exports_its_robot_as_one_plant_step_that_the_c_loop_repeats(tmp_path):
     # 50 Hz over 1 ms plant steps, 20 a period: the robot's C is one plant step, called 20 times
     # a period at t + j h as the simulation steps it; every sample's state to 1e-12 rad.
@@ -308,7 +371,7 @@ def test_a_slow_controller_exports_its_robot_as_one_plant_step_that_the_c_loop_r
     controller = make_controller("ctc")
     exported = export_controller(controller, sc, tmp_path / "c")
     assert "for (j = 0; j < 20; ++j)" in (tmp_path / "c" / "closed_loop.c").read_text()
-    c = c_loop(tmp_path / "c", exported.symbol, robot_flags=("-O0",))
+    c = c_loop(tmp_path / "c", exported, robot_flags=("-O0",))
     r = run_experiment(controller, exported.scenario, integration=Integration(backend="vm"))
     assert c.shape[0] == len(r.t) == 101
     np.testing.assert_array_equal(c[:, 0], r.t)
@@ -336,7 +399,7 @@ def test_the_c_closed_loop_matches_the_python_run_with_sampled_hardware_under_gr
     exported = export_controller(controller, sc, tmp_path / "c")
     assert exported.scenario.sampling.control_rate_hz == 500
     assert exported.scenario.sensors.estimator == "levant"
-    c = c_loop(tmp_path / "c", exported.symbol, robot_flags=("-O0",))
+    c = c_loop(tmp_path / "c", exported, robot_flags=("-O0",))
     r = run_experiment(controller, exported.scenario, integration=Integration(backend="vm"))
     n = r.n
     assert n == 2 and c.shape == (len(r.t), 1 + 3 * n) and len(r.t) == 1501  # 3 s at 500 Hz

@@ -121,7 +121,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
         summary.update({
             "controller": controller.name, "surface": controller.surface, "scenario": sc.name,
             "mechanism": exported.provenance["mechanism"]["name"],
-            "symbol": exported.symbol, "estimator": sc.sensors.estimator,
+            "symbol": exported.symbol, "plant": exported.plant, "estimator": sc.sensors.estimator,
             "control_rate_hz": sc.sampling.control_rate_hz, "states": exported.n_states,
         })  # fmt: skip
     summary["files"] = [str(f) for f in files]
