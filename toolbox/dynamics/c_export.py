@@ -9,6 +9,7 @@ so that the object links beside any other code, CasADi-generated or not.
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass, replace
 from itertools import groupby
 from pathlib import Path
@@ -23,6 +24,16 @@ BASENAME = "fivebar_dynamics"
 
 #: Prefix of every external symbol of the C export: ``fivebar_M_a``, ``fivebar_M_a_work`` ...
 PREFIX = "fivebar_"
+
+
+def c_name(text: str) -> str:
+    """``text`` as a name C and CasADi's code generator accept (a letter first, then letters,
+    digits and single underscores): each run of other characters as one ``_``, none at either
+    end, and ``m`` in front of a leading digit (``"2r-arm.v2"`` -> ``"m2r_arm_v2"``; ``"arm-"``
+    -> ``"arm"``). Names that differ only in those characters give the same name."""
+    stem = re.sub(r"[^0-9A-Za-z]+", "_", text).strip("_")
+    return stem if stem[:1].isalpha() else "m" + stem
+
 
 #: Configuration of the README's C example: actuated angles (rad) and rates (rad/s).
 EXAMPLE_THETA = (1.9, 1.2)

@@ -42,7 +42,7 @@ from fivebar_smc.derivation.description_files import (
 from ..errors import InputError, ModelWarning
 from ..storage.cache import cached_build, hash_key
 from ..storage.memo import memo
-from .c_export import PREFIX, CTarget, five_bar_target
+from .c_export import PREFIX, CTarget, c_name, five_bar_target
 from .mechanism_record import RECORD_FORMAT, MechanismRecord
 from .model import (
     GENERATION_SOURCES,
@@ -346,13 +346,10 @@ class Mechanism:
     @property
     def c_prefix(self) -> str:
         """What every external symbol of its exported C starts with (its dynamics' and its
-        deployed controllers'): ``fivebar_`` for the paper's five-bar, else the name with each
-        character other than a letter or a digit as ``_``, then ``_`` (``m`` in front of a name
-        that starts with a digit, which no C name may)."""
-        if self._five_bar_closed_form:
-            return PREFIX
-        stem = re.sub(r"[^0-9A-Za-z]", "_", self.name)
-        return ("m" if stem[0].isdigit() else "") + stem + "_"
+        deployed controllers'): ``fivebar_`` for the paper's five-bar, else its name as a C
+        name (:func:`~fivebar_smc.toolbox.dynamics.c_export.c_name`: ``2r-arm.v2`` ->
+        ``m2r_arm_v2``), then ``_``."""
+        return PREFIX if self._five_bar_closed_form else c_name(self.name) + "_"
 
     def c_target(self) -> CTarget:
         """What ``fivebar-smc export --mechanism`` writes: ``NAME_dynamics.c``, symbols

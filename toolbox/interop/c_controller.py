@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -48,6 +47,7 @@ from ..codegen.hoisting import hoist_parameters
 from ..codegen.passes import lowered
 from ..codegen.replay import output_sources, replay
 from ..controllers import Controller, for_joints
+from ..dynamics.c_export import c_name
 from ..errors import InputError
 from ..sim import estimators
 from ..sim.experiment import run_provenance, scenario_loop
@@ -155,8 +155,12 @@ def cut_functions(loop: SampledLoop, law: str) -> dict[str, ca.Function]:
         controller's next states; ``"plant"`` ``(t, x, u, p) -> x_next``, the plant's state
         (``theta, dtheta[, motor torque]``) over one plant step under ``u`` (one period where
         a period has one; else one of its ``loop.substeps``); ``"margin"`` ``(theta, p) ->
-        margin``, the singularity measure the run keeps above the plant's tolerance (``inf``
-        where the loop was built without the signal ``margin``).
+        margin``, the singularity measure the run keeps above the plant's tolerance;
+        ``"acceleration"`` ``(t, x, u, p) -> ddtheta`` (rad/s², ``(n,)``) under ``u``; and,
+        where the law's sliding variable reads only what the law reads, ``"sliding"``
+        ``(y, r, c, p) -> s`` (``(n,)``). These three are what the divergence rule reads
+        beside the states and the command (DESIGN §6); a signal the loop was built without
+        is ``inf`` (the margin) or zero.
 
     Raises
     ------
@@ -183,28 +187,37 @@ def cut_functions(loop: SampledLoop, law: str) -> dict[str, ca.Function]:
 
     reading = dict(zip(output_sources(fn, 2), ca.vertsplit(y), strict=True))
     command = dict(zip(output_sources(fn, 3), ca.vertsplit(u), strict=True))
+    slices = loop.signal_slices()
+
+    def signal(values: SX, name: str, absent: SX) -> SX:
+        return values[slices[name]] if name in slices else absent
+
     _, signals, measured, _ = cut({})
-    rows = loop.signal_slices().get("margin")
-    margin = signals[rows.start] if rows is not None else SX(np.inf)
-    law_x_next, _, _, law_u = cut(reading)
-    plant_x_next = cut(command)[0][:nxp]
+    margin = signal(signals, "margin", SX(np.inf))
+    law_x_next, law_signals, _, law_u = cut(reading)
+    plant_x_next, plant_signals = cut(command)[:2]
+    plant_x_next = plant_x_next[:nxp]
+    ddtheta = signal(plant_signals, "ddtheta", SX.zeros(n))
+    s = signal(law_signals, "s", SX.zeros(n))
     law_out = [law_u, law_x_next[nxp : nxp + nc]]
-    reads = ((t, "time"), (theta, "the true joint angles"),
-             (rest, "the true joint rates or motor torques"), (noise, "the encoder noise"))  # fmt: skip
-    for sym, what in reads:
-        if any(ca.depends_on(e, sym) for e in law_out):
-            raise InputError(
-                f"controller {law!r} reads {what}: a deployed controller reads "
-                "only the measured angles and the desired path"
-            )
+    _refuse_what_a_robot_lacks(law, law_out, ((t, "time"), (theta, "the true joint angles"),
+        (rest, "the true joint rates or motor torques"), (noise, "the encoder noise")))  # fmt: skip
     if (
-        any(ca.depends_on(plant_x_next, s) for s in (c, r, noise))
+        any(ca.depends_on(e, ca.vertcat(c, r, noise)) for e in (plant_x_next, ddtheta))
         or ca.depends_on(measured, ca.vertcat(rest, c, r))
         or ca.depends_on(margin, ca.vertcat(t, rest, c, r, noise))
     ):
         raise RuntimeError("the sampled step does not cut at the reading and the command")
     cse = {"cse": True}
+    # A user's law may report an s that reads time or the true state: the C loop cannot
+    # compute that one, and checks the rest of the rule.
+    deployable_s = not ca.depends_on(s, ca.vertcat(t, xp, noise))
+    sliding = {"sliding": ca.Function("sliding", [y, r, c, p], [s], ["y", "r", "c", "p"],
+                                      ["s"], cse)} if deployable_s else {}  # fmt: skip
     return {
+        **sliding,
+        "acceleration": ca.Function("acceleration", [t, xp, u, p], [ddtheta],
+                                    ["t", "x", "u", "p"], ["ddtheta"], cse),
         "measure": ca.Function("measure", [theta, noise, p], [measured],
                                ["theta", "noise", "p"], ["y"], cse),
         "law": ca.Function("law", [y, r, c, p], law_out, ["y", "r", "c", "p"],
@@ -213,6 +226,17 @@ def cut_functions(loop: SampledLoop, law: str) -> dict[str, ca.Function]:
                              ["x_next"], cse),
         "margin": ca.Function("margin", [theta, p], [margin], ["theta", "p"], ["margin"], cse),
     }  # fmt: skip
+
+
+def _refuse_what_a_robot_lacks(law: str, law_out: list[SX], reads) -> None:
+    """Raise :class:`InputError` where the law's command or states (``law_out``) depend on a
+    symbol of ``reads`` (``(symbol, what it is)`` pairs)."""
+    for sym, what in reads:
+        if any(ca.depends_on(e, sym) for e in law_out):
+            raise InputError(
+                f"controller {law!r} reads {what}: a deployed controller reads "
+                "only the measured angles and the desired path"
+            )
 
 
 def _with_values(fn: ca.Function, p: np.ndarray, name: str, names_in: list[str],
@@ -233,11 +257,16 @@ def controller_functions(
     loop: SampledLoop, controller: Controller, symbol: str, cut: dict[str, ca.Function]
 ) -> dict[str, ca.Function]:
     """The law and its initial state with the loop's values, as ``symbol + "_law"``
-    ``(theta_meas, r, c) -> (u, c_next)`` and ``symbol + "_initial"`` ``(theta0, dtheta0) -> c0``;
-    ``cut`` is :func:`cut_functions` of ``loop``."""
+    ``(theta_meas, r, c) -> (u, c_next)`` and ``symbol + "_initial"`` ``(theta0, dtheta0) -> c0``,
+    and, where ``cut`` has it, its sliding variable ``symbol + "_sliding"`` ``(theta_meas, r,
+    c) -> s`` at the states ``c`` of this sample; ``cut`` is :func:`cut_functions` of ``loop``."""
     n = loop.n
     law = _with_values(cut["law"], loop.parameter_values, f"{symbol}_law",
                        ["theta_meas", "r", "c"], ["u", "c_next"])  # fmt: skip
+    extra = {}
+    if "sliding" in cut:  # for monitoring the sliding mode, and the C loop's check
+        extra["sliding"] = _with_values(cut["sliding"], loop.parameter_values,
+                                        f"{symbol}_sliding", ["theta_meas", "r", "c"], ["s"])  # fmt: skip
     theta0, dtheta0 = SX.sym("theta0", n), SX.sym("dtheta0", n)
     parts = [SX(controller.initial_state(n)),
              estimators.initial_state(loop.hardware.sensors, theta0, dtheta0, loop.period)]  # fmt: skip
@@ -245,7 +274,7 @@ def controller_functions(
         parts.append(SX.zeros(n))
     initial = ca.Function(f"{symbol}_initial", [theta0, dtheta0], [ca.vertcat(*parts)],
                           ["theta0", "dtheta0"], ["c0"])  # fmt: skip
-    return {"law": law, "initial": initial}
+    return {"law": law, "initial": initial, **extra}
 
 
 def plant_functions(
@@ -253,8 +282,9 @@ def plant_functions(
 ) -> dict[str, ca.Function]:
     """The simulated robot with the loop's values: ``plant + "_step"`` ``(t, x, u) -> x_next``
     over one plant step, ``plant + "_measure"`` ``(theta, noise) -> y``, ``plant + "_margin"``
-    ``(theta) -> margin`` and ``plant + "_reference"`` ``(t) -> (theta_d, dtheta_d,
-    ddtheta_d)``; ``cut`` is :func:`cut_functions` of ``loop``."""
+    ``(theta) -> margin``, ``plant + "_acceleration"`` ``(t, x, u) -> ddtheta`` and ``plant +
+    "_reference"`` ``(t) -> (theta_d, dtheta_d, ddtheta_d)``; ``cut`` is :func:`cut_functions`
+    of ``loop``."""
     p = loop.parameter_values
     ts = SX.sym("t")
     return {
@@ -262,6 +292,8 @@ def plant_functions(
         "measure": _with_values(cut["measure"], p, f"{plant}_measure", ["theta", "noise"],
                                 ["y"]),
         "margin": _with_values(cut["margin"], p, f"{plant}_margin", ["theta"], ["margin"]),
+        "acceleration": _with_values(cut["acceleration"], p, f"{plant}_acceleration",
+                                     ["t", "x", "u"], ["ddtheta"]),
         "reference": ca.Function(f"{plant}_reference", [ts], loop.trajectory(ts)[:3],
                                  ["t"], ["theta_d", "dtheta_d", "ddtheta_d"], {"cse": True}),
     }  # fmt: skip
@@ -351,22 +383,27 @@ int {symbol}_step({symbol}_state* s, const casadi_real theta_meas[{n}],
 
 
 def _closed_loop_c(symbol: str, plant: str, n: int, nxp: int, steps: int, period: float,
-                   substeps: int, x0: np.ndarray, tolerance: float,
+                   substeps: int, x0: np.ndarray, tolerance: float, sliding: bool,
                    sizes: dict[str, int]) -> str:  # fmt: skip
     """``closed_loop.c``: the plant, its encoders and the controller in turn, in C; the plant
     ``substeps`` steps a period, at ``t + j h`` as the simulation steps it. It stops at the
     first sample the simulation's divergence rule rejects (DESIGN §6): the plant's or the
-    controller's state or the command not finite, or the singularity measure below
-    ``tolerance``."""
+    controller's state, the command, the acceleration or (``sliding``: the law exports it)
+    the sliding variable not finite, or the singularity measure below ``tolerance``."""
     x0_text = ", ".join(_c(v) for v in x0)
+    tol = _c(tolerance)
+    check_s = (f"""
+    arg[0] = y; arg[1] = ref; arg[2] = ctrl.c; res[0] = s;  /* the law's s, at c_k */
+    if ({symbol}_sliding(arg, res, iw, w, 0)) return 4;
+    finite = finite && all_finite(s, {n});""" if sliding else "")  # fmt: skip
     return f"""/* closed_loop.c: the exported controller on the exported plant, in C alone
  * (generated by fivebar-smc export --controller; do not edit).
  * Build: cc -O2 closed_loop.c {symbol}.c {symbol}_law.c {plant}.c -o closed_loop -lm
  * Run:   ./closed_loop [samples]   (default {steps}); prints t and the plant state
  *        (theta, dtheta[, motor torque]) at every sample, as %.17g. Where the simulation
- *        stops a run (a state or the command not finite, or the robot out of its workspace:
- *        its singularity measure below {_c(tolerance)}), it stops at that sample, unprinted,
- *        says why on stderr and exits with 6. */
+ *        stops a run (a state, the command, the acceleration{" or s" if sliding else ""} not
+ *        finite, or the robot out of its workspace: its singularity measure below {tol}),
+ *        it stops at that sample, unprinted, says why on stderr and exits with 6. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -382,13 +419,14 @@ static int all_finite(const casadi_real* v, int size) {{
 int main(int argc, char** argv) {{
   static {symbol}_state ctrl;          /* static: large work arrays, off the stack */
   casadi_real x[{nxp}] = {{{x0_text}}}, x_next[{nxp}], y[{n}], u[{n}], noise[{n}] = {{0}};
-  casadi_real ref[{3 * n}], t, t_j, margin;
+  casadi_real ref[{3 * n}], ddtheta[{n}], s[{n}], t, t_j, margin;
   const casadi_real* arg[{sizes["arg"]}];
   casadi_real* res[{sizes["res"]}];
   casadi_int iw[{sizes["iw"]}];
   static casadi_real w[{sizes["w"]}];
   long k, i, j, samples = argc > 1 ? atol(argv[1]) : {steps};
   int finite;
+  (void)s;
   if ({symbol}_init(&ctrl, x, x + {n})) return 1;
   for (k = 0; k <= samples; ++k) {{
     t = k * {_c(period)};
@@ -398,16 +436,18 @@ int main(int argc, char** argv) {{
     arg[0] = x; arg[1] = noise; res[0] = y;                 /* the encoders */
     if ({plant}_measure(arg, res, iw, w, 0)) return 2;
     arg[0] = &t; res[0] = ref; res[1] = ref + {n}; res[2] = ref + {2 * n};  /* the path */
-    if ({plant}_reference(arg, res, iw, w, 0)) return 3;
+    if ({plant}_reference(arg, res, iw, w, 0)) return 3;{check_s}
     if ({symbol}_step(&ctrl, y, ref, ref + {n}, ref + {2 * n}, u)) return 4;
-    finite = finite && all_finite(u, {n});
-    if (!finite || !(margin >= {_c(tolerance)})) {{
-      if (isfinite(margin) && margin < {_c(tolerance)})  /* the simulation's reasons */
+    arg[0] = &t; arg[1] = x; arg[2] = u; res[0] = ddtheta;  /* the robot's acceleration */
+    if ({plant}_acceleration(arg, res, iw, w, 0)) return 5;
+    finite = finite && all_finite(u, {n}) && all_finite(ddtheta, {n});
+    if (!finite || !(margin >= {tol})) {{
+      if (isfinite(margin) && margin < {tol})  /* the simulation's reasons, in its words */
         fprintf(stderr, "closed_loop: stopped at t = %.17g s (sample %ld): left the workspace "
-                "(singularity measure %.3g < {_c(tolerance)})\\n", t, k, margin);
+                "(singularity measure %.3g < {tol})\\n", t, k, margin);
       else
         fprintf(stderr, "closed_loop: stopped at t = %.17g s (sample %ld): non-finite state "
-                "or command\\n", t, k);
+                "or signal\\n", t, k);
       return 6;
     }}
     printf("%.17g", t);
@@ -430,6 +470,23 @@ def _noise_note(noise_rad: float) -> str:
     return ("" if not noise_rad else
             f"; the scenario's {noise_rad:g} rad of encoder noise is left out: put your own "
             "numbers there to add it")  # fmt: skip
+
+
+def _monitor_note(exp: dict) -> str:
+    if not exp["sliding"]:
+        return ""
+    n = exp["n"]
+    return (f"; `{exp['symbol']}_sliding(arg, res, iw, w, 0)`, `(theta_meas[{n}], r[{3 * n}], "
+            f"c[{exp['nc']}]) -> s[{n}]`, gives the law's sliding variable at the states `c` "
+            f"(`ctrl.c`) before `{exp['symbol']}_step` advances them, to watch the sliding mode "
+            "on the robot")  # fmt: skip
+
+
+def _sliding_note(exp: dict) -> str:
+    if exp["sliding"]:
+        return f"or the sliding variable (`{exp['symbol']}_sliding`) "
+    return ("(not the sliding variable: this law's reads time or the true state, which a "
+            "deployed controller does not have) ")  # fmt: skip
 
 
 def _readme(exp: dict) -> str:
@@ -466,7 +523,7 @@ for (;;) {{                            /* every {exp["period"]:g} s */
 
 Build with your sources: `cc -O2 -c {s}.c {s}_law.c`. The functions underneath follow
 CasADi's calling convention (`{s}_law(arg, res, iw, w, 0)`: `(theta_meas[{n}], r[{3 * n}],
-c[{exp["nc"]}]) -> (u[{n}], c_next[{exp["nc"]}])`).
+c[{exp["nc"]}]) -> (u[{n}], c_next[{exp["nc"]}])`){_monitor_note(exp)}.
 
 ## The closed loop in C
 
@@ -481,12 +538,11 @@ It prints `t theta... dtheta...` at every sample; `fivebar-smc simulate --from .
 folder, from anywhere: it runs the scenario as deployed) gives the same states: the C does the
 simulation's own operations (the test suite
 checks 1e-12 rad, every sample, on mechanisms of 1, 2 and 3 joints). Where the simulation
-stops a run, the C loop stops at the same sample: a state of the robot or the controller or
-the command not finite, or the robot out of its workspace (`{plant}_margin`, its singularity
-measure, below {exp["tolerance"]:g}). It then prints nothing for that sample, says why on
-stderr, as `simulate` does, and exits with status 6. The simulation also checks the sliding
-variable and the acceleration, which the deployed controller does not return: where only they
-fail, the C loop runs on. As deployed means: the estimator above at the control rate
+stops a run, the C loop stops at the same sample: a state of the robot or the controller, the
+command, the robot's acceleration (`{plant}_acceleration`) {_sliding_note(exp)}not finite, or
+the robot out of its workspace (`{plant}_margin`, its singularity measure, below
+{exp["tolerance"]:g}). It then prints nothing for that sample, says why on stderr in the words
+`simulate` uses, and exits with status 6. As deployed means: the estimator above at the control rate
 above, and no sensor noise (the loop's `noise[]` is zero{_noise_note(exp["noise"])}); the
 scenario's record in `provenance.json` is that scenario. The robot's C is one plant step of
 its dynamics (`closed_loop.c` calls it {exp["substeps"]} time(s) a period) and grows with the
@@ -541,7 +597,7 @@ def export_controller(
     theta0, dtheta0 = setup.initial_state()
     loop = scenario_loop(controller, sc, setup.functions)
     prefix = setup.mechanism.c_prefix
-    symbol = prefix + re.sub(r"[^0-9A-Za-z]", "_", controller.name)
+    symbol = prefix + c_name(controller.name)
     plant_name = f"{prefix}plant"
     cut = cut_functions(loop, controller.name)
     law = controller_functions(loop, controller, symbol, cut)
@@ -553,7 +609,8 @@ def export_controller(
     all_sizes = _sizes([*law.values(), *plant.values()])
     limit = sc.actuator.torque_limit_Nm
     tolerance = setup.plant().margin_tolerance
-    info = {"symbol": symbol, "plant": plant_name, "n": loop.n, "tolerance": tolerance, "nc": nc, "period": loop.period,
+    info = {"symbol": symbol, "plant": plant_name, "n": loop.n, "tolerance": tolerance,
+            "sliding": "sliding" in law, "nc": nc, "period": loop.period,
             "substeps": loop.substeps,
             "controller": controller.name, "scenario": sc.name, "mechanism": setup.mechanism.name,
             "estimator": sc.sensors.estimator,
@@ -570,7 +627,7 @@ def export_controller(
         (folder / f"{symbol}.h").write_text(header)
         (folder / f"{symbol}.c").write_text(source)
         loop_c = _closed_loop_c(symbol, plant_name, loop.n, nxp, sc.loop_steps, loop.period,
-                                loop.substeps, x0, tolerance, all_sizes)  # fmt: skip
+                                loop.substeps, x0, tolerance, "sliding" in law, all_sizes)  # fmt: skip
         (folder / "closed_loop.c").write_text(loop_c)
         (folder / "README.md").write_text(_readme(info))
         (folder / "provenance.json").write_text(json.dumps(provenance, indent=1))

@@ -289,11 +289,14 @@ def test_the_c_export_of_a_mechanism_agrees_with_casadi(tmp_path):
         np.testing.assert_allclose(c, np.array(F[name](*args)), rtol=1e-13, atol=1e-16)
 
 
-def test_a_mechanism_whose_name_starts_with_a_digit_exports_valid_c_names(tmp_path):
-    # "2r-arm" is a valid description name, but no C name starts with a digit: its symbols
-    # take an "m" in front, in the dynamics' export and in the deployed controller's alike.
+@pytest.mark.parametrize(("name", "prefix"), [("2r-arm.v2", "m2r_arm_v2_"), ("_arm--x.", "arm_x_")])
+def test_any_name_a_description_may_have_exports_valid_c_names(name, prefix, tmp_path):
+    # A description's name may start with a digit or hold runs of '-', '_' and '.', and
+    # neither C nor CasADi's code generator takes such a name ("arm-" made the export fail
+    # in CasADi's name check): the prefix keeps single underscores, none at either end, and
+    # an "m" before a digit, in the dynamics' export and the deployed controller's alike.
     from fivebar_smc.toolbox.codegen.toolchain import c_compiler, compile_shared
-    from fivebar_smc.toolbox.dynamics.c_export import export_c
+    from fivebar_smc.toolbox.dynamics.c_export import c_name, export_c
 
     if c_compiler() is None:
         pytest.skip("no C compiler")
@@ -301,17 +304,19 @@ def test_a_mechanism_whose_name_starts_with_a_digit_exports_valid_c_names(tmp_pa
 
     path = tmp_path / "arm.toml"
     path.write_text(description_text("two-link-arm")[0].replace(
-        'name = "two-link-arm"', 'name = "2r-arm.v2"'))  # fmt: skip
+        'name = "two-link-arm"', f'name = "{name}"'))  # fmt: skip
     mechanism = load_mechanism(str(path))
-    assert mechanism.c_prefix == "m2r_arm_v2_"
+    assert mechanism.c_prefix == prefix
     assert load_mechanism("three-link-arm").c_prefix == "three_link_arm_"
     assert load_mechanism("five-bar").c_prefix == "fivebar_"
+    assert [c_name(t) for t in ("user-pid", "a__b", "9", "-", "ifotsmc")] == [
+        "user_pid", "a_b", "m9", "m", "ifotsmc"]  # fmt: skip
     target = mechanism.c_target()
-    assert (target.prefix, target.basename) == ("m2r_arm_v2_", "m2r_arm_v2_dynamics")
+    assert (target.prefix, target.basename) == (prefix, f"{prefix}dynamics")
     export_c(mechanism.functions(), tmp_path / "c", target)
     lib = compile_shared(tmp_path / "c" / f"{target.basename}.c", tmp_path / "lib.so")
     theta, p = [0.3, -0.5], mechanism.defaults
-    c = np.array(ca.external("m2r_arm_v2_M_a", str(lib))(theta, p))
+    c = np.array(ca.external(f"{prefix}M_a", str(lib))(theta, p))
     np.testing.assert_allclose(c, np.array(mechanism.functions()["M_a"](theta, p)), rtol=1e-13)
 
 

@@ -329,35 +329,59 @@ def gravity_scenario(folder: Path, mechanism: str, duration: float):
 
 
 @pytest.mark.parametrize(
-    ("mechanism", "torque", "reason"),
-    [("five-bar", 20.0, "left the workspace"), ("upright-five-bar", 20.0, "left the workspace"),
-     ("upright-five-bar", 50.0, "non-finite state or signal")],
-    ids=["five-bar-workspace", "upright-workspace", "upright-non-finite"],
+    ("mechanism", "torque", "kd", "reason"),
+    [("five-bar", 20.0, None, "left the workspace"),
+     ("upright-five-bar", 20.0, None, "left the workspace"),
+     ("upright-five-bar", 50.0, None, "non-finite state or signal"),
+     ("five-bar", None, 2500.0, "non-finite state or signal"),
+     ("three-link-arm", None, 2500.0, "non-finite state or signal")],
+    ids=["five-bar-workspace", "upright-workspace", "upright-pushed-to-overflow",
+         "five-bar-gain-blows-up", "3r-arm-gain-blows-up"],
 )  # fmt: skip
-def test_the_c_closed_loop_stops_where_the_run_stops(mechanism, torque, reason, tmp_path):
-    # A disturbance the torque limit cannot hold pushes the robot through a singularity, or
-    # further, until its state overflows: the C loop prints the samples the run keeps, equal
-    # to 1e-12 rad, and stops at the sample where the run stopped, for the run's reason.
+def test_the_c_closed_loop_stops_where_the_run_stops(mechanism, torque, kd, reason, tmp_path):
+    # A disturbance the torque limit cannot hold pushes the robot through a singularity, or on
+    # until its state overflows; or a derivative gain too large for the control rate blows the
+    # loop up, where the acceleration overflows a sample before the state. The C loop prints
+    # the samples the run keeps, equal to 1e-12 rad, and stops at the sample where the run
+    # stopped, for the run's reason, in its words.
     from fivebar_smc.toolbox.sim.scenario import Disturbance
 
     sc = (replace(BUILTIN["paper"], duration_s=1.0) if mechanism == "five-bar"
           else described_scenario(tmp_path, mechanism, 1.0))  # fmt: skip
-    sc = replace(sc, disturbance=Disturbance(torque_Nm=(torque,), onset_s=0.2),
-                 actuator=Actuator(torque_limit_Nm=(2.0,)))  # fmt: skip
-    exported = export_controller(make_controller("ctc"), sc, tmp_path / "c")
+    if torque is not None:
+        sc = replace(sc, disturbance=Disturbance(torque_Nm=(torque,), onset_s=0.2),
+                     actuator=Actuator(torque_limit_Nm=(2.0,)))  # fmt: skip
+    law = make_controller("ctc", **({} if kd is None else {"Kd": (kd,)}))
+    exported = export_controller(law, sc, tmp_path / "c")
     run = c_loop_run(tmp_path / "c", exported, robot_flags=("-O0",))
-    r = run_experiment("ctc", exported.scenario, on_divergence="return")
-    assert r.diverged and reason in r.divergence_reason and 0.2 < r.diverged_at_s < 1.0
+    r = run_experiment(law, exported.scenario, on_divergence="return")
+    assert r.diverged and reason in r.divergence_reason and 0.05 < r.diverged_at_s < 1.0
     assert run.returncode == 6, run.stderr
     k = len(r.t)  # the sample where the run stopped: the C prints the ones before it
     said = re.fullmatch(r"closed_loop: stopped at t = (\S+) s \(sample (\d+)\): (.+)\n", run.stderr)
     assert said, run.stderr
-    assert float(said[1]) == r.diverged_at_s and int(said[2]) == k
-    assert said[3] == r.divergence_reason.replace("signal", "command")
+    assert (float(said[1]), int(said[2]), said[3]) == (r.diverged_at_s, k, r.divergence_reason)
     c = np.loadtxt(run.stdout.splitlines())
     assert c.shape[0] == k
     np.testing.assert_array_equal(c[:, 0], r.t)
-    assert np.abs(c[:, 1:3] - r.theta).max() <= 1e-12
+    assert np.abs(c[:, 1 : 1 + r.n] - r.theta).max() <= 1e-12
+
+
+def test_a_controller_exports_on_a_mechanism_of_any_valid_name(tmp_path):
+    # "arm-" gave the law's function the name "arm__ctc_law", which CasADi's code generator
+    # refused ("Function name is not valid"): the names are C names (c_name), and build.
+    (tmp_path / "arm.toml").write_text(description_text("two-link-arm")[0].replace(
+        'name = "two-link-arm"', 'name = "2r-arm-"'))  # fmt: skip
+    (tmp_path / "run.toml").write_text('base = "nominal"\nmechanism = "arm.toml"\nduration_s = 0.2\n'
+                                       '[trajectory]\nkind = "joint"\noffset_rad = [0.5, 0.5]\n'
+                                       "amplitude_rad = [0.1, 0.1]\nfrequency_hz = [0.5, 0.5]\n")  # fmt: skip
+    from fivebar_smc.toolbox.sim.scenario import scenario_from_toml
+
+    exported = export_controller(make_controller("ctc"),
+                                 scenario_from_toml(tmp_path / "run.toml"), tmp_path / "c")  # fmt: skip
+    assert (exported.symbol, exported.plant) == ("m2r_arm_ctc", "m2r_arm_plant")
+    c = c_loop(tmp_path / "c", exported, robot_flags=("-O0",))
+    assert c.shape == (201, 5)
 
 
 def test_a_slow_controller_exports_its_robot_as_one_plant_step_that_the_c_loop_repeats(tmp_path):
