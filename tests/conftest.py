@@ -1,7 +1,15 @@
-"""Shared fixtures. The cache lives in a fresh folder per test run, so the suite
-exercises the cold build and never depends on a user's cache; pytest-xdist's workers
-(``-n 2``) share their controller's folder, since the cache publishes every build with one
-atomic rename and two workers building one entry both succeed (``toolbox/storage/cache``)."""
+"""Shared fixtures, and the suite's build cache.
+
+The cache is kept between runs of one checkout, in ``.cache/tests/`` beside ``tests/``
+(ignored by git): a contributor's next run builds only what changed (the quick tests spent
+about a third of their CPU time in gcc on a fresh cache). A clean clone, as CI runs, starts it
+empty, so CI builds everything cold; ``FIVEBAR_SMC_TEST_FRESH_CACHE=1`` gives one run a fresh
+folder of its own, removed at its end, as does a checkout whose folder cannot be written.
+Entries unused for 14 days are pruned when a run starts (only entries the cache published).
+It never is a user's cache. A test that needs an empty cache, or that removes entries, makes
+its own (``monkeypatch.setenv("FIVEBAR_SMC_CACHE", ...)``). pytest-xdist's workers (``-n 2``)
+share their controller's folder, since the cache publishes every build with one atomic rename
+and two workers building one entry both succeed (``toolbox/storage/cache``)."""
 
 from __future__ import annotations
 
@@ -9,13 +17,7 @@ import atexit
 import os
 import shutil
 import tempfile
-
-# FIVEBAR_SMC_TEST_CACHE: set by the process that made the folder; its workers inherit it.
-os.environ["FIVEBAR_SMC_CACHE"] = os.environ["FIVEBAR_SMC_TEST_CACHE"] = (
-    os.environ["FIVEBAR_SMC_TEST_CACHE"]
-    if "PYTEST_XDIST_WORKER" in os.environ and "FIVEBAR_SMC_TEST_CACHE" in os.environ
-    else tempfile.mkdtemp(prefix="fivebar-smc-test-cache-")
-)
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,9 +26,33 @@ from fivebar_smc.derivation.models import five_bar, five_bar_kinematics
 from fivebar_smc.toolbox.dynamics.checks import sample_states
 from fivebar_smc.toolbox.dynamics.model import FiveBarModel, load_functions
 from fivebar_smc.toolbox.dynamics.parameters import FiveBarParameters
+from fivebar_smc.toolbox.errors import InputError
+from fivebar_smc.toolbox.storage.cache_usage import prune
 
-if "PYTEST_XDIST_WORKER" not in os.environ:  # the folder this process made, when the run ends
-    atexit.register(shutil.rmtree, os.environ["FIVEBAR_SMC_CACHE"], ignore_errors=True)
+#: The folder kept between runs, and how long an entry unused stays in it.
+KEPT_CACHE = Path(__file__).resolve().parents[1] / ".cache" / "tests"
+KEPT_DAYS = 14
+
+
+def _suite_cache() -> str:
+    """The suite's cache folder: the controller's (``FIVEBAR_SMC_TEST_CACHE``, which its
+    workers inherit), else the kept one pruned, else a fresh one removed at the end."""
+    if "PYTEST_XDIST_WORKER" in os.environ and "FIVEBAR_SMC_TEST_CACHE" in os.environ:
+        return os.environ["FIVEBAR_SMC_TEST_CACHE"]
+    if os.environ.get("FIVEBAR_SMC_TEST_FRESH_CACHE", "") in ("", "0"):
+        try:
+            KEPT_CACHE.mkdir(parents=True, exist_ok=True, mode=0o700)
+            prune(KEPT_DAYS, root=KEPT_CACHE)
+            if os.access(KEPT_CACHE, os.W_OK):
+                return str(KEPT_CACHE)
+        except (OSError, InputError):  # not writable, or others may write it: not kept
+            pass
+    folder = tempfile.mkdtemp(prefix="fivebar-smc-test-cache-")
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    return folder
+
+
+os.environ["FIVEBAR_SMC_CACHE"] = os.environ["FIVEBAR_SMC_TEST_CACHE"] = _suite_cache()
 
 
 @pytest.fixture(scope="session")

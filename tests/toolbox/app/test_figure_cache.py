@@ -10,6 +10,13 @@ from matplotlib.figure import Figure
 from fivebar_smc.toolbox.app.figure_cache import FigureCache, _Digest
 
 
+@pytest.fixture(autouse=True)
+def own_cache(tmp_path, monkeypatch):
+    # What these tests draw is what a cache that has never seen it draws: the suite's cache,
+    # kept between runs, holds every figure an earlier run drew.
+    monkeypatch.setenv("FIVEBAR_SMC_CACHE", str(tmp_path / "cache"))
+
+
 def line(y: np.ndarray, label: str, path, *, width: float = 1.0) -> Figure:
     fig = Figure(figsize=(2, 1.5))
     fig.add_subplot().plot(y, lw=width, label=label)
