@@ -124,6 +124,18 @@ def test_the_controller_is_self_contained_c(tmp_path, functions):
     assert f"{symbol}_init(&ctrl" in readme and f"{symbol}_step(&ctrl" in readme
     prov = json.loads((folder / "provenance.json").read_text())
     assert prov["estimator"] == "levant" and prov["controller"]["name"] == "ifotsmc"
+    # Its sliding variable, exported to watch the sliding mode, is the run's s: at the first
+    # sample, from the measured angles, the path and the initial states.
+    import casadi as ca
+
+    from fivebar_smc.toolbox.codegen.toolchain import compile_shared
+
+    lib = str(compile_shared(folder / f"{symbol}_law.c", tmp_path / "law.so"))
+    r = run_experiment("ifotsmc", replace(exported.scenario, duration_s=0.01), functions=functions)
+    c0 = ca.external(f"{symbol}_initial", lib)(r.theta[0], r.dtheta[0])
+    ref = np.concatenate([r.theta_d[0], r.dtheta_d[0], r.ddtheta_d[0]])
+    s0 = ca.external(f"{symbol}_sliding", lib)(r.theta[0], ref, c0).full().ravel()
+    assert np.abs(s0).min() > 1e-3 and np.abs(s0 - r.s[0]).max() <= 1e-12 * np.abs(s0).max()
 
 
 def test_the_deployed_controller_reads_only_measured_angles():
