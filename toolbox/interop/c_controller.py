@@ -9,12 +9,15 @@
     every number it keeps, and CasADi's work arrays, live in the caller's struct.
 ``<m>_<law>_law.c``, ``.h``
     what those two call: CasADi's C of the law with its estimator and its torque
-    limit (``<m>_<law>_law``), and of its initial state (``<m>_<law>_initial``).
+    limit (``<m>_<law>_law``), of its initial state (``<m>_<law>_initial``) and, to watch
+    the sliding mode, of its sliding variable (``<m>_<law>_sliding``, where the law's ``s``
+    reads only what the law reads).
 ``<m>_plant.c``, ``.h``
     the scenario's simulated robot, for testing the controller in C: the true mechanism
     (any description, any number of joints) with friction, disturbance and motor over one
     plant step (``<m>_plant_step``), its encoders (``<m>_plant_measure``), its singularity
-    measure (``<m>_plant_margin``) and the desired path (``<m>_plant_reference``).
+    measure (``<m>_plant_margin``), its acceleration under a command
+    (``<m>_plant_acceleration``) and the desired path (``<m>_plant_reference``).
 ``closed_loop.c``
     the whole loop in C: the plant, its encoders and the controller in turn, printing
     every sample's state, and stopping where the simulation stops a run (DESIGN §12);
@@ -419,14 +422,13 @@ static int all_finite(const casadi_real* v, int size) {{
 int main(int argc, char** argv) {{
   static {symbol}_state ctrl;          /* static: large work arrays, off the stack */
   casadi_real x[{nxp}] = {{{x0_text}}}, x_next[{nxp}], y[{n}], u[{n}], noise[{n}] = {{0}};
-  casadi_real ref[{3 * n}], ddtheta[{n}], s[{n}], t, t_j, margin;
+  casadi_real ref[{3 * n}], ddtheta[{n}],{f" s[{n}]," if sliding else ""} t, t_j, margin;
   const casadi_real* arg[{sizes["arg"]}];
   casadi_real* res[{sizes["res"]}];
   casadi_int iw[{sizes["iw"]}];
   static casadi_real w[{sizes["w"]}];
   long k, i, j, samples = argc > 1 ? atol(argv[1]) : {steps};
   int finite;
-  (void)s;
   if ({symbol}_init(&ctrl, x, x + {n})) return 1;
   for (k = 0; k <= samples; ++k) {{
     t = k * {_c(period)};

@@ -199,7 +199,10 @@ def _size(n: float) -> str:
 #: ``margin`` is at least the plant's tolerance. The compiled loop checks it as it writes
 #: (:class:`~fivebar_smc.toolbox.codegen.rollout.Validity`, from
 #: :func:`~fivebar_smc.toolbox.sim.simulation.output_validity`); a
-#: kept run is checked by :func:`first_divergence`.
+#: kept run is checked by :func:`first_divergence`. The exported ``closed_loop.c`` applies
+#: it in C (:mod:`fivebar_smc.toolbox.interop.c_controller`: the command, the law's ``s``
+#: and the robot's acceleration, each cut from the loop's graph), so a signal added here
+#: wants its cut there too (its tests hold this tuple to the three).
 FINITE_SIGNALS = ("u", "s", "ddtheta")
 
 

@@ -21,6 +21,7 @@ from fivebar_smc.toolbox.codegen.toolchain import c_compiler
 from fivebar_smc.toolbox.errors import InputError
 from fivebar_smc.toolbox.interop.c_controller import deployable_scenario, export_controller
 from fivebar_smc.toolbox.sim.hardware import Actuator, Sampling, Sensors
+from fivebar_smc.toolbox.sim.prepared_run import FINITE_SIGNALS
 from fivebar_smc.toolbox.sim.scenario import BUILTIN
 
 pytestmark = [
@@ -373,6 +374,9 @@ def test_the_c_closed_loop_stops_where_the_run_stops(mechanism, torque, kd, reas
     said = re.fullmatch(r"closed_loop: stopped at t = (\S+) s \(sample (\d+)\): (.+)\n", run.stderr)
     assert said, run.stderr
     assert (float(said[1]), int(said[2]), said[3]) == (r.diverged_at_s, k, r.divergence_reason)
+    # What the C loop checks beside the states and the margin: the command, s and the
+    # acceleration, the rule's signals (a signal added to the rule wants its cut in the C).
+    assert FINITE_SIGNALS == ("u", "s", "ddtheta")
     c = np.loadtxt(run.stdout.splitlines())
     assert c.shape[0] == k
     np.testing.assert_array_equal(c[:, 0], r.t)
@@ -394,6 +398,22 @@ def test_a_controller_exports_on_a_mechanism_of_any_valid_name(tmp_path):
     assert (exported.symbol, exported.plant) == ("m2r_arm_ctc", "m2r_arm_plant")
     c = c_loop(tmp_path / "c", exported, robot_flags=("-O0",))
     assert c.shape == (201, 5)
+
+
+def test_a_law_whose_s_reads_time_exports_without_its_sliding_variable(tmp_path, monkeypatch):
+    # A user's law may report an s that reads time (its command does not): a deployed
+    # controller has no clock to compute it with, so the export leaves NAME_sliding out, the
+    # C loop checks the rest of the rule, and the README says so.
+    (tmp_path / "timed_laws.py").write_text(USER_LAW.replace(
+        '{"s": c.de + self.params.kd / 2 * c.e}', '{"s": c.de + 1e-9 * ca.sin(c.t)}'))  # fmt: skip
+    monkeypatch.syspath_prepend(str(tmp_path))
+    law = make_controller("timed_laws:PID")
+    exported = export_controller(law, replace(BUILTIN["nominal"], duration_s=0.3), tmp_path / "c")
+    assert "_sliding" not in (tmp_path / "c" / f"{exported.symbol}_law.h").read_text()
+    assert "not the sliding variable" in (tmp_path / "c" / "README.md").read_text()
+    c = c_loop(tmp_path / "c", exported)
+    r = run_experiment(law, exported.scenario)
+    assert c.shape[0] == len(r.t) == 301 and np.abs(c[:, 1:3] - r.theta).max() <= 1e-12
 
 
 def test_a_slow_controller_exports_its_robot_as_one_plant_step_that_the_c_loop_repeats(tmp_path):
