@@ -404,10 +404,12 @@ def test_a_law_whose_s_reads_time_exports_without_its_sliding_variable(tmp_path,
     # A user's law may report an s that reads time (its command does not): a deployed
     # controller has no clock to compute it with, so the export leaves NAME_sliding out, the
     # C loop checks the rest of the rule, and the README says so.
-    (tmp_path / "timed_laws.py").write_text(USER_LAW.replace(
+    # A module name of its own: test_a_law_that_reads_time_is_refused imports "timed_laws",
+    # and a worker that ran it first would hand this test that module from sys.modules.
+    (tmp_path / "timed_s_laws.py").write_text(USER_LAW.replace(
         '{"s": c.de + self.params.kd / 2 * c.e}', '{"s": c.de + 1e-9 * ca.sin(c.t)}'))  # fmt: skip
     monkeypatch.syspath_prepend(str(tmp_path))
-    law = make_controller("timed_laws:PID")
+    law = make_controller("timed_s_laws:PID")
     exported = export_controller(law, replace(BUILTIN["nominal"], duration_s=0.3), tmp_path / "c")
     assert "_sliding" not in (tmp_path / "c" / f"{exported.symbol}_law.h").read_text()
     assert "not the sliding variable" in (tmp_path / "c" / "README.md").read_text()
