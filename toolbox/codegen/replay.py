@@ -17,7 +17,7 @@ import casadi as ca
 
 #: ``rewrite(k, op, operands)``: instruction ``k`` (its CasADi op code, its operands'
 #: values) as another value, or None to rebuild it as it is.
-Rewrite = Callable[[int, int, list[ca.SX]], "ca.SX | None"]
+Rewrite = Callable[[int, int, "list[ca.SX]"], "ca.SX | None"]
 
 
 def operand_sources(fn: ca.Function) -> list[tuple[int, ...]]:

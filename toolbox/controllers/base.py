@@ -26,15 +26,13 @@ from ..errors import InputError, TheoryWarning
 from ..storage.records import joint_values
 from .model import ControlModel
 
-SX = ca.SX
 
-
-def sig(x: SX, mu: float) -> SX:
+def sig(x: ca.SX, mu: float) -> ca.SX:
     """Signed power ``x^[mu] = |x|^mu sgn(x)``, elementwise (5)."""
     return ca.sign(x) * ca.fabs(x) ** mu
 
 
-def per_joint(values: tuple) -> SX | ca.DM:
+def per_joint(values: tuple) -> ca.SX | ca.DM:
     """A per-joint gain tuple as a column: numbers (a ``DM``) or, in a loop built with
     runtime gains (:mod:`fivebar_smc.toolbox.controllers.gains`), symbols (an ``SX``)."""
     return ca.vertcat(*values)
@@ -69,22 +67,22 @@ class ControlContext:
         Velocity error ``dtheta - dtheta_d`` (rad/s); a property.
     """
 
-    t: SX
-    theta: SX
-    dtheta: SX
-    theta_d: SX
-    dtheta_d: SX
-    ddtheta_d: SX
-    z: SX
+    t: ca.SX
+    theta: ca.SX
+    dtheta: ca.SX
+    theta_d: ca.SX
+    dtheta_d: ca.SX
+    ddtheta_d: ca.SX
+    z: ca.SX
     model: ControlModel
 
     @property
-    def e(self) -> SX:
+    def e(self) -> ca.SX:
         """Position error ``theta - theta_d`` (rad), shape (n, 1)."""
         return self.theta - self.theta_d
 
     @property
-    def de(self) -> SX:
+    def de(self) -> ca.SX:
         """Velocity error ``dtheta - dtheta_d`` (rad/s), shape (n, 1)."""
         return self.dtheta - self.dtheta_d
 
@@ -111,7 +109,7 @@ class Controller(ABC):
         """Initial controller states (zeros unless a subclass says otherwise)."""
         return np.zeros(sum(self.state_sizes(n).values()))
 
-    def split(self, z: SX, n: int) -> dict[str, SX]:
+    def split(self, z: ca.SX, n: int) -> dict[str, ca.SX]:
         """The controller state vector cut into its named parts."""
         out, k = {}, 0
         for name, size in self.state_sizes(n).items():
@@ -120,12 +118,12 @@ class Controller(ABC):
         return out
 
     @abstractmethod
-    def control(self, c: ControlContext) -> SX:
+    def control(self, c: ControlContext) -> ca.SX:
         """Joint torques ``u`` (N m), a CasADi column of shape (n, 1), from the context ``c``
         (:class:`ControlContext`) alone."""
 
     @abstractmethod
-    def update(self, c: ControlContext, u: SX, ddtheta: SX) -> tuple[SX, dict[str, SX]]:
+    def update(self, c: ControlContext, u: ca.SX, ddtheta: ca.SX) -> tuple[ca.SX, dict[str, ca.SX]]:
         """State derivatives and named signals (``s``, ``u_sw``, ``F_hat`` and, where the
         law has them, ``Pi_hat``, ``theta_hat_norm``).
 

@@ -15,8 +15,6 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-SX = ca.SX
-
 
 @dataclass(frozen=True)
 class ControlModel:
@@ -33,21 +31,21 @@ class ControlModel:
         As for :class:`Plant`: parameters a built loop binds to their values.
     """
 
-    F: Callable[[SX, SX], SX]
-    Q_inv_times: Callable[[SX, SX, SX], SX]
-    parameters: SX
+    F: Callable[[ca.SX, ca.SX], ca.SX]
+    Q_inv_times: Callable[[ca.SX, ca.SX, ca.SX], ca.SX]
+    parameters: ca.SX
     values: np.ndarray
     structural: tuple[int, ...] = ()
 
     @classmethod
     def from_F_Q(
-        cls, F: Callable, Q: Callable, parameters: SX | None = None, values=None
+        cls, F: Callable, Q: Callable, parameters: ca.SX | None = None, values=None
     ) -> ControlModel:
         """From any ``F(theta, dtheta)`` and ``Q(theta, dtheta)`` (the paper's general class)."""
         return cls(
             F=F,
             Q_inv_times=lambda th, dth, v: ca.solve(Q(th, dth), v),
-            parameters=parameters if parameters is not None else SX.zeros(0),
+            parameters=parameters if parameters is not None else ca.SX.zeros(0),
             values=np.asarray(values if values is not None else [], float),
         )
 
@@ -62,15 +60,15 @@ class ControlModel:
         """From a mechanism's ``mass_coriolis(theta, dtheta, p) -> (M, C)`` and, where it has
         gravity, ``gravity(theta, p) -> G``: ``F = -M^-1 (C dtheta + G)``, ``Q = M^-1``;
         ``structural`` as in the class."""
-        p = SX.sym("p_model", len(values))
+        p = ca.SX.sym("p_model", len(values))
 
-        def F(th: SX, dth: SX) -> SX:
+        def F(th: ca.SX, dth: ca.SX) -> ca.SX:
             M, C = mass_coriolis(th, dth, p)
             if gravity is None:
                 return -ca.solve(M, C @ dth)
             return -ca.solve(M, C @ dth + gravity(th, p))
 
-        def Q_inv_times(th: SX, dth: SX, v: SX) -> SX:
+        def Q_inv_times(th: ca.SX, dth: ca.SX, v: ca.SX) -> ca.SX:
             return mass_coriolis(th, dth, p)[0] @ v
 
         return cls(F, Q_inv_times, p, np.asarray(values, float), tuple(structural))

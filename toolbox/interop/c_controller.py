@@ -61,7 +61,6 @@ from ..sim.sampled_loop import SampledLoop
 from ..sim.scenario import Scenario
 from ..storage.atomic import publish_folder
 
-SX = ca.SX
 #: Estimators a deployed controller can run (it reads only the measured angles).
 DEPLOYABLE_ESTIMATORS = tuple(e for e in ESTIMATORS if e != "ideal")
 #: Used when the scenario's sensors are ideal and no estimator is named.
@@ -173,35 +172,35 @@ def cut_functions(loop: SampledLoop, law: str) -> dict[str, ca.Function]:
     fn = lowered(loop.cut_step).step
     n, nxp, held = loop.n, loop.layout["tau"].stop, loop.substeps > 1
     nc = loop.layout["applied"].start - nxp  # the law's and the estimator's, the delayed command
-    t, theta, rest = SX.sym("t"), SX.sym("theta", n), SX.sym("rest", nxp - n)
-    c, r, noise = SX.sym("c", nc), SX.sym("r", 3 * n), SX.sym("noise", n)
-    p, y, u = SX.sym("p", fn.numel_in(2)), SX.sym("y", n), SX.sym("u", n)
+    t, theta, rest = ca.SX.sym("t"), ca.SX.sym("theta", n), ca.SX.sym("rest", nxp - n)
+    c, r, noise = ca.SX.sym("c", nc), ca.SX.sym("r", 3 * n), ca.SX.sym("noise", n)
+    p, y, u = ca.SX.sym("p", fn.numel_in(2)), ca.SX.sym("y", n), ca.SX.sym("u", n)
     xp = ca.vertcat(theta, rest)
     # A period of several plant steps is a plant step a call: cut at a sample (w's last entry
     # 1), where the held command in x is not read, the law is the period's own operations (its
     # if_else folds to them) and the plant is one plant step, which the C loop calls each one.
     if held:
-        inputs = [ca.vertcat(xp, c, SX.zeros(n)), t, p, ca.vertcat(r, noise, 1)]
+        inputs = [ca.vertcat(xp, c, ca.SX.zeros(n)), t, p, ca.vertcat(r, noise, 1)]
     else:
         inputs = [ca.vertcat(xp, c), t, p, ca.vertcat(r, noise)]
 
-    def cut(at: dict[int, SX]) -> list[SX]:
+    def cut(at: dict[int, ca.SX]) -> list[ca.SX]:
         return replay(fn, inputs, lambda k, op, operands: at.get(k))[0]
 
     reading = dict(zip(output_sources(fn, 2), ca.vertsplit(y), strict=True))
     command = dict(zip(output_sources(fn, 3), ca.vertsplit(u), strict=True))
     slices = loop.signal_slices()
 
-    def signal(values: SX, name: str, absent: SX) -> SX:
+    def signal(values: ca.SX, name: str, absent: ca.SX) -> ca.SX:
         return values[slices[name]] if name in slices else absent
 
     _, signals, measured, _ = cut({})
-    margin = signal(signals, "margin", SX(np.inf))
+    margin = signal(signals, "margin", ca.SX(np.inf))
     law_x_next, law_signals, _, law_u = cut(reading)
     plant_x_next, plant_signals = cut(command)[:2]
     plant_x_next = plant_x_next[:nxp]
-    ddtheta = signal(plant_signals, "ddtheta", SX.zeros(n))
-    s = signal(law_signals, "s", SX.zeros(n))
+    ddtheta = signal(plant_signals, "ddtheta", ca.SX.zeros(n))
+    s = signal(law_signals, "s", ca.SX.zeros(n))
     law_out = [law_u, law_x_next[nxp : nxp + nc]]
     _refuse_what_a_robot_lacks(law, law_out, ((t, "time"), (theta, "the true joint angles"),
         (rest, "the true joint rates or motor torques"), (noise, "the encoder noise")))  # fmt: skip
@@ -231,7 +230,7 @@ def cut_functions(loop: SampledLoop, law: str) -> dict[str, ca.Function]:
     }  # fmt: skip
 
 
-def _refuse_what_a_robot_lacks(law: str, law_out: list[SX], reads) -> None:
+def _refuse_what_a_robot_lacks(law: str, law_out: list[ca.SX], reads) -> None:
     """Raise :class:`InputError` where the law's command or states (``law_out``) depend on a
     symbol of ``reads`` (``(symbol, what it is)`` pairs)."""
     for sym, what in reads:
@@ -270,11 +269,11 @@ def controller_functions(
     if "sliding" in cut:  # for monitoring the sliding mode, and the C loop's check
         extra["sliding"] = _with_values(cut["sliding"], loop.parameter_values,
                                         f"{symbol}_sliding", ["theta_meas", "r", "c"], ["s"])  # fmt: skip
-    theta0, dtheta0 = SX.sym("theta0", n), SX.sym("dtheta0", n)
-    parts = [SX(controller.initial_state(n)),
+    theta0, dtheta0 = ca.SX.sym("theta0", n), ca.SX.sym("dtheta0", n)
+    parts = [ca.SX(controller.initial_state(n)),
              estimators.initial_state(loop.hardware.sensors, theta0, dtheta0, loop.period)]  # fmt: skip
     if loop.hardware.sampling.delay_samples:
-        parts.append(SX.zeros(n))
+        parts.append(ca.SX.zeros(n))
     initial = ca.Function(f"{symbol}_initial", [theta0, dtheta0], [ca.vertcat(*parts)],
                           ["theta0", "dtheta0"], ["c0"])  # fmt: skip
     return {"law": law, "initial": initial, **extra}
@@ -289,7 +288,7 @@ def plant_functions(
     "_reference"`` ``(t) -> (theta_d, dtheta_d, ddtheta_d)``; ``cut`` is :func:`cut_functions`
     of ``loop``."""
     p = loop.parameter_values
-    ts = SX.sym("t")
+    ts = ca.SX.sym("t")
     return {
         "step": _with_values(cut["plant"], p, f"{plant}_step", ["t", "x", "u"], ["x_next"]),
         "measure": _with_values(cut["measure"], p, f"{plant}_measure", ["theta", "noise"],

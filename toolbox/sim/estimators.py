@@ -41,7 +41,6 @@ import numpy as np
 from ..controllers.base import sig
 from .hardware import Sensors
 
-SX = ca.SX
 #: Levant's (2003) gains for the second-order differentiator, lambda_0, lambda_1, lambda_2.
 LEVANT_GAINS = (1.1, 1.5, 2.0)
 #: The estimator's numeric settings in a loop's parameter vector, in order.
@@ -60,10 +59,10 @@ def initial_state(sensors: Sensors, theta0, dtheta0, period: float):
     Numbers give an ndarray; CasADi symbols give the same expression in SX (for the
     exported controller's ``init``).
     """
-    symbolic = isinstance(theta0, SX) or isinstance(dtheta0, SX)
+    symbolic = isinstance(theta0, ca.SX) or isinstance(dtheta0, ca.SX)
     if not symbolic:
         theta0, dtheta0 = np.asarray(theta0, float), np.asarray(dtheta0, float)
-    zero = SX.zeros(theta0.shape[0]) if symbolic else np.zeros_like(theta0)
+    zero = ca.SX.zeros(theta0.shape[0]) if symbolic else np.zeros_like(theta0)
     kind, order = sensors.estimator, sensors.filter_order
     if kind == "ideal":
         parts = []
@@ -74,7 +73,7 @@ def initial_state(sensors: Sensors, theta0, dtheta0, period: float):
     else:
         parts = [theta0, dtheta0, zero]
     if symbolic:
-        return ca.vertcat(*parts) if parts else SX.zeros(0)
+        return ca.vertcat(*parts) if parts else ca.SX.zeros(0)
     return np.concatenate(parts) if parts else np.zeros(0)
 
 
@@ -84,7 +83,9 @@ def parameter_values(sensors: Sensors, period: float) -> np.ndarray:
     return np.array([alpha, sensors.levant_lipschitz])
 
 
-def estimate(sensors: Sensors, y: SX, state: SX, period: float, settings: SX) -> tuple[SX, SX, SX]:
+def estimate(
+    sensors: Sensors, y: ca.SX, state: ca.SX, period: float, settings: ca.SX
+) -> tuple[ca.SX, ca.SX, ca.SX]:
     """One sample of the estimator: ``(velocity, acceleration, next state)``.
 
     Parameters
@@ -135,7 +136,7 @@ def estimate(sensors: Sensors, y: SX, state: SX, period: float, settings: SX) ->
     raise ValueError(f"estimator {sensors.estimator!r} has no state to step")
 
 
-def _low_pass(x: SX, sections: list[SX], alpha: SX) -> list[SX]:
+def _low_pass(x: ca.SX, sections: list[ca.SX], alpha: ca.SX) -> list[ca.SX]:
     """The cascade's section outputs after one sample of input ``x``."""
     out = []
     for w in sections:

@@ -20,8 +20,6 @@ from ..dynamics.model import SINGULARITY_TOLERANCE
 from ..storage.records import joint_values
 from .scenario import Friction, Scenario
 
-SX = ca.SX
-
 
 @dataclass(frozen=True)
 class Plant:
@@ -53,16 +51,16 @@ class Plant:
     """
 
     n: int
-    acceleration: Callable[[SX, SX, SX, SX], SX]
-    parameters: SX
+    acceleration: Callable[[ca.SX, ca.SX, ca.SX, ca.SX], ca.SX]
+    parameters: ca.SX
     values: np.ndarray
-    margin: Callable[[SX], SX] | None = None
+    margin: Callable[[ca.SX], ca.SX] | None = None
     margin_tolerance: float = 0.0
-    end_effector: Callable[[SX], SX] | None = None
+    end_effector: Callable[[ca.SX], ca.SX] | None = None
     structural: tuple[int, ...] = ()
 
 
-def friction_torque(friction: Friction, dtheta: SX, p_env: SX) -> SX:
+def friction_torque(friction: Friction, dtheta: ca.SX, p_env: ca.SX) -> ca.SX:
     """``Fc sgn(w) + Fv w`` (model ``sign``), ``Fc tanh(w / eps) + Fv w`` (``tanh``) or 0.
 
     ``p_env[0:3]`` are ``(Fc, Fv, eps)``. Model ``none`` is the ``sign`` expression with both
@@ -86,10 +84,10 @@ def environment_values(scenario: Scenario, n: int = 2) -> np.ndarray:
     return np.array([fc, fv, fr.epsilon_rad_s, *d, dist.onset_s], float)
 
 
-def disturbance_torque(t: SX, p_env: SX) -> SX:
+def disturbance_torque(t: ca.SX, p_env: ca.SX) -> ca.SX:
     """The disturbance step: ``(d_1 .. d_n)`` from ``onset`` on, zero before."""
     n = p_env.numel() - 4
-    return ca.if_else(t >= p_env[3 + n], p_env[3 : 3 + n], SX.zeros(n))
+    return ca.if_else(t >= p_env[3 + n], p_env[3 : 3 + n], ca.SX.zeros(n))
 
 
 def mechanism_plant(
@@ -130,15 +128,15 @@ def mechanism_plant(
         the loop cannot close.
     """
     n = functions["forward_dynamics"].numel_in(0)
-    p = SX.sym("p_plant", len(values))
-    env = SX.sym("p_env", n + 4)  # Fc, Fv, eps, d_1 .. d_n, onset
+    p = ca.SX.sym("p_plant", len(values))
+    env = ca.SX.sym("p_env", n + 4)  # Fc, Fv, eps, d_1 .. d_n, onset
     fr = scenario.friction
     by_torque = {"friction": fr.enters == "torque",
                  "disturbance": scenario.disturbance.enters == "torque"}  # fmt: skip
 
-    def acceleration(t: SX, theta: SX, dtheta: SX, tau: SX) -> SX:
+    def acceleration(t: ca.SX, theta: ca.SX, dtheta: ca.SX, tau: ca.SX) -> ca.SX:
         d, f = disturbance_torque(t, env), friction_torque(fr, dtheta, env)
-        zero = SX.zeros(n)
+        zero = ca.SX.zeros(n)
         a = functions["forward_dynamics"](theta, dtheta, tau + d if by_torque["disturbance"] else tau,
                                           f if by_torque["friction"] else zero, p)  # fmt: skip
         # The readings of (1) where they act as accelerations, past M^-1 (DESIGN §10).
@@ -148,7 +146,7 @@ def mechanism_plant(
             a = a - f
         return a
 
-    def margin(theta: SX) -> SX:
+    def margin(theta: ca.SX) -> ca.SX:
         t1, t2 = functions["singularity"](theta, p)
         gap = functions["fk"](theta, p)[2]
         return ca.if_else(gap < 0, -1, ca.fmin(t1, t2) if serial_margin else t2)

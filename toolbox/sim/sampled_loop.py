@@ -63,7 +63,6 @@ from .hardware import Hardware
 from .joint_trajectory import JointTrajectory, path_samples
 from .plant import Plant
 
-SX = ca.SX
 #: The signals a sampled loop computes: those of the continuous loop, ``u`` being the
 #: torque at the joints, and ``u_cmd``, the law's command.
 SAMPLED_SIGNALS = (*LOOP_SIGNALS, "u_cmd")
@@ -310,10 +309,10 @@ def build_sampled_loop(
     # one build serves every encoder count, estimator setting, torque limit and lag.
     hw_values = hardware_values(hardware, n, period)
     p_values = np.concatenate([plant.values, model.values, hw_values, gain_defaults])
-    p_hw = SX.sym("p_hw", len(hw_values))
+    p_hw = ca.SX.sym("p_hw", len(hw_values))
     p = ca.vertcat(plant.parameters, model.parameters, p_hw, gains)
     quantum, settings, limits, lag = p_hw[0], p_hw[1:3], p_hw[3 : 3 + n], p_hw[3 + n]
-    t = SX.sym("t")
+    t = ca.SX.sym("t")
 
     measure = _measure_function(n, p, quantum)
     controller_step = _controller_function(controller, model, hardware, t, p, (n, nz, ne),
@@ -353,10 +352,10 @@ def _state_layout(sizes: dict[str, int]) -> tuple[dict[str, slice], int]:
     return layout, k
 
 
-def _measure_function(n: int, p: SX, quantum: SX) -> ca.Function:
+def _measure_function(n: int, p: ca.SX, quantum: ca.SX) -> ca.Function:
     """The encoders: ``(theta, noise, p) -> y``, what the controller reads of the angles
     (rad, shape ``(n,)`` each), rounded to ``quantum`` (rad, an entry of ``p``)."""
-    theta_s, noise_s = SX.sym("theta", n), SX.sym("noise", n)
+    theta_s, noise_s = ca.SX.sym("theta", n), ca.SX.sym("noise", n)
     return ca.Function("measure", [theta_s, noise_s, p], [_quantised(theta_s + noise_s, quantum)],
                        ["theta", "noise", "p"], ["y"])  # fmt: skip
 
@@ -365,13 +364,13 @@ def _controller_function(
     controller: Controller,
     model: ControlModel,
     hardware: Hardware,
-    t: SX,
-    p: SX,
+    t: ca.SX,
+    p: ca.SX,
     sizes: tuple[int, int, int],
     *,
     period: float,
-    settings: SX,
-    limits: SX,
+    settings: ca.SX,
+    limits: ca.SX,
 ) -> ca.Function:
     """The controller with its estimator, what a deployed controller computes at one sample:
     :attr:`SampledLoop.controller_step`.
@@ -394,12 +393,12 @@ def _controller_function(
     """
     n, nz, ne = sizes
     sensors, delayed = hardware.sensors, hardware.sampling.delay_samples == 1
-    y, r = SX.sym("y", n), SX.sym("r", 3 * n)
-    dtheta_true, a_true = SX.sym("dtheta_true", n), SX.sym("a_true", n)
-    c = SX.sym("c", nz + ne + (n if delayed else 0))
+    y, r = ca.SX.sym("y", n), ca.SX.sym("r", 3 * n)
+    dtheta_true, a_true = ca.SX.sym("dtheta_true", n), ca.SX.sym("a_true", n)
+    c = ca.SX.sym("c", nz + ne + (n if delayed else 0))
     z, est, held = c[:nz], c[nz : nz + ne], c[nz + ne :]
     if sensors.estimator == "ideal":
-        v, a, est_next = dtheta_true, a_true, SX.zeros(0)
+        v, a, est_next = dtheta_true, a_true, ca.SX.zeros(0)
     else:
         v, a, est_next = estimators.estimate(sensors, y, est, period, settings)
     ctx = ControlContext(t, y, v, r[:n], r[n : 2 * n], r[2 * n :], z, model)
@@ -407,7 +406,7 @@ def _controller_function(
     applied = held if delayed else u
     limited = hardware.actuator.torque_limit_Nm is not None
     command = ca.fmin(ca.fmax(applied, -limits), limits) if limited else applied
-    c_next = ca.vertcat(z + period * zdot, est_next, u if delayed else SX.zeros(0))
+    c_next = ca.vertcat(z + period * zdot, est_next, u if delayed else ca.SX.zeros(0))
     return ca.Function(
         "controller_step", [t, y, dtheta_true, r, c, a_true, p],
         [command, c_next, u, *signals.values()],
@@ -417,15 +416,15 @@ def _controller_function(
 
 
 def _plant_function(
-    plant: Plant, t: SX, p: SX, *, lagged: bool, lag: SX, h: float, substeps: int
+    plant: Plant, t: ca.SX, p: ca.SX, *, lagged: bool, lag: ca.SX, h: float, substeps: int
 ) -> ca.Function:
     """The plant (and motor) over one period under the held command:
     :attr:`SampledLoop.plant_step`, ``substeps`` RK4 steps of ``h`` (s) from ``t``; the motor
     torque a first-order lag of time constant ``lag`` (s, an entry of ``p``) when ``lagged``."""
     n = plant.n
-    xp0, held_cmd = SX.sym("xp", 2 * n + (n if lagged else 0)), SX.sym("u", n)
+    xp0, held_cmd = ca.SX.sym("xp", 2 * n + (n if lagged else 0)), ca.SX.sym("u", n)
 
-    def f(tt: SX, xp: SX) -> SX:
+    def f(tt: ca.SX, xp: ca.SX) -> ca.SX:
         th, dth = xp[:n], xp[n : 2 * n]
         if lagged:
             tau = xp[2 * n :]
@@ -449,8 +448,8 @@ def _period_functions(
     measure: ca.Function,
     controller_step: ca.Function,
     plant_step: ca.Function,
-    t: SX,
-    p: SX,
+    t: ca.SX,
+    p: ca.SX,
     layout: dict[str, slice],
     nx: int,
     *,
@@ -487,9 +486,9 @@ def _period_functions(
         zero's sign aside.
     """
     n = plant.n
-    x, w = SX.sym("x", nx), SX.sym("w", 4 * n + (1 if held else 0))
+    x, w = ca.SX.sym("x", nx), ca.SX.sym("w", 4 * n + (1 if held else 0))
     # The acceleration the ideal estimator reads, substituted below once it is known.
-    a_true = SX.sym("a_true", n)
+    a_true = ca.SX.sym("a_true", n)
     theta, dtheta = x[layout["theta"]], x[layout["dtheta"]]
     c_in = ca.vertcat(x[layout["z"]], x[layout["estimator"]], x[layout["held"]])
     y_k = _handed_over(measure(theta, w[3 * n : 4 * n], p))
@@ -534,7 +533,7 @@ def _period_functions(
     return step, final, cut
 
 
-def _handed_over(v: SX) -> SX:
+def _handed_over(v: ca.SX) -> ca.SX:
     """``v`` as it passes between the robot and the controller: the same numbers
     (``copysign(v, v)`` is ``v``, signed zeros and NaN included), through an operation CasADi's
     simplifier does not look through. Without it, building the period would let the plant's
@@ -543,7 +542,7 @@ def _handed_over(v: SX) -> SX:
     return ca.copysign(v, v)
 
 
-def _quantised(y: SX, quantum: SX) -> SX:
+def _quantised(y: ca.SX, quantum: ca.SX) -> ca.SX:
     """``y`` rounded to the nearest multiple of ``quantum`` (``y`` itself where it is 0)."""
     q = ca.if_else(quantum > 0, quantum, 1)
     return ca.if_else(quantum > 0, q * ca.floor(y / q + 0.5), y)

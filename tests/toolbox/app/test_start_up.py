@@ -175,3 +175,47 @@ def test_the_program_runs_blas_on_one_thread_unless_the_user_chose(monkeypatch, 
                          timeout=600, check=True, env=env)  # fmt: skip
     record = json.loads(out.stdout.strip().splitlines()[-1])
     assert record == {"threads": expected, "numpy": False}
+
+
+PROGRAM_PROBE = """
+import contextlib, io, json, sys
+sys.argv = ["fivebar-smc", *json.loads(sys.argv[1])]
+from fivebar_smc.toolbox.app.cli import main
+out = io.StringIO()
+with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+    try:
+        code = main() if sys.argv[1:2] != ["--in-process"] else main(sys.argv[2:])
+    except SystemExit as exc:
+        code = exc.code
+print(json.dumps({"code": code, "out": out.getvalue(), "casadi_ran": "casadi.casadi" in sys.modules}))
+"""
+
+
+def _as_program(args: list[str], in_process: bool = False) -> dict:
+    argv = ["--in-process", *args] if in_process else args
+    out = subprocess.run([sys.executable, "-c", PROGRAM_PROBE, json.dumps(argv)],
+                         capture_output=True, text=True, timeout=600, check=True)  # fmt: skip
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _without_timing(out: str) -> dict:
+    record = json.loads(out)
+    record.pop("wall_s", None)
+    return record
+
+
+@pytest.mark.parametrize(
+    "args, casadi_runs",
+    [([*RUN, "--json"], False), (["dynamics", "--theta=0.3,-0.5", "--json"], True)],
+    ids=["simulate-warm", "dynamics"],
+)
+def test_the_program_runs_casadi_only_where_a_command_uses_it(args, casadi_runs):
+    # As a program, CasADi's import is deferred to its first use: a warm run loads its plan
+    # and never uses it; a command that evaluates the dynamics does, and prints what it
+    # prints when CasADi was imported first (main(argv), as a script calling it does).
+    _as_program(args)  # warm: the run's plan is on disk
+    program, in_process = _as_program(args), _as_program(args, in_process=True)
+    assert program["code"] == in_process["code"] == 0
+    assert program["casadi_ran"] is casadi_runs
+    assert in_process["casadi_ran"] is True
+    assert _without_timing(program["out"]) == _without_timing(in_process["out"])

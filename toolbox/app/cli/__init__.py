@@ -23,6 +23,7 @@ from ...errors import FivebarError
 from ...storage.atomic import check_output_folder
 from . import analysis, cache, derivation, reports, simulation, studies
 from .arguments import _join_signed_values, _list_in_order, _Parser
+from .deferred_import import defer_import
 
 #: The commands in the order ``--help`` lists them: the user's workflow.
 COMMANDS = ("derive", "report", "dynamics", "simulate", "analyze", "sweep", "tune", "export",
@@ -161,6 +162,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     if argv is None:
         _one_blas_thread()
+        # A warm run needs none of CasADi: it is loaded where a command first builds.
+        defer_import("casadi")
     if argv is None and hasattr(signal, "SIGPIPE"):
         # As a command in a pipe (`... | head`): end quietly when the reader stops reading.
         signal.signal(signal.SIGPIPE, signal.SIG_DFL)
