@@ -32,14 +32,23 @@ class _DeferredModule(types.ModuleType):
     def __getattr__(self, name: str) -> object:
         # Called only for a name not in the module's namespace: before the code has run, or a
         # name the module does not have (or not yet, while its own code runs in this thread).
-        with _RUNNING:
-            spec = self.__dict__.pop("_deferred_spec", None)
-            if spec is not None:
-                _run(self, spec)
+        self._run_once()
         try:
             return self.__dict__[name]
         except KeyError:
             raise AttributeError(f"module {self.__name__!r} has no attribute {name!r}") from None
+
+    def __dir__(self) -> list[str]:
+        # dir() reads the namespace without a missing name (`{getattr(ca, n) for n in
+        # dir(ca)}` at a module's import): it runs the code first, or it would list nothing.
+        self._run_once()
+        return sorted(self.__dict__)
+
+    def _run_once(self) -> None:
+        with _RUNNING:
+            spec = self.__dict__.pop("_deferred_spec", None)
+            if spec is not None:
+                _run(self, spec)
 
 
 def _run(module: _DeferredModule, spec: importlib.machinery.ModuleSpec) -> None:
@@ -72,7 +81,8 @@ def defer_import(name: str) -> bool:
     Notes
     -----
     ``from name import x`` reads ``x``, so it runs the module at once, as does any use of
-    it. What the module's code raises is raised at that first read, and ``name`` leaves
+    it, ``dir(name)`` included. Only ``vars(name)`` and ``name.__dict__`` read the namespace
+    without running it (none of this package's modules does). What the module's code raises is raised at that first read, and ``name`` leaves
     :data:`sys.modules` as it does after a failed import. For a command-line process only:
     a library must not change what ``import`` does in its user's process.
     """
