@@ -70,6 +70,19 @@ def test_the_import_statement_runs_nothing_and_the_first_read_runs_it_once(tmp_p
                       "plain": "module", "runs": 1}  # fmt: skip
 
 
+def test_dir_runs_it_and_lists_its_names(tmp_path):
+    # A table built at import from dir(module) (the lanes' op codes) sees the whole module.
+    record = _probe(
+        tmp_path,
+        """
+        import lazypkg
+        names = dir(lazypkg)
+        print(json.dumps({"listed": [n for n in ("answer", "VALUE", "inner") if n in names]}))
+        """,
+    )
+    assert record == {"listed": ["answer", "VALUE", "inner"], "runs": 1}
+
+
 def test_a_from_import_and_a_submodule_import_run_it(tmp_path):
     record = _probe(
         tmp_path,

@@ -191,30 +191,37 @@ print(json.dumps({"code": code, "out": out.getvalue(), "casadi_ran": "casadi.cas
 """
 
 
-def _as_program(args: list[str], in_process: bool = False) -> dict:
+def _as_program(args: list[str], in_process: bool = False, cache=None) -> dict:
     argv = ["--in-process", *args] if in_process else args
+    env = {**os.environ, **({} if cache is None else {"FIVEBAR_SMC_CACHE": str(cache)})}
     out = subprocess.run([sys.executable, "-c", PROGRAM_PROBE, json.dumps(argv)],
-                         capture_output=True, text=True, timeout=600, check=True)  # fmt: skip
+                         capture_output=True, text=True, timeout=600, check=True, env=env)  # fmt: skip
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def _without_timing(out: str) -> dict:
     record = json.loads(out)
-    record.pop("wall_s", None)
+    for timing in ("wall_s", "sims_per_s"):
+        record.pop(timing, None)
     return record
 
 
 @pytest.mark.parametrize(
-    "args, casadi_runs",
-    [([*RUN, "--json"], False), (["dynamics", "--theta=0.3,-0.5", "--json"], True)],
-    ids=["simulate-warm", "dynamics"],
-)
-def test_the_program_runs_casadi_only_where_a_command_uses_it(args, casadi_runs):
+    "args, casadi_runs, cold",
+    [([*RUN, "--json"], False, False), (["dynamics", "--theta=0.3,-0.5", "--json"], True, False),
+     (SWEEP, True, True)],
+    ids=["simulate-warm", "dynamics", "sweep-builds-its-lanes"],
+)  # fmt: skip
+def test_the_program_runs_casadi_only_where_a_command_uses_it(tmp_path, args, casadi_runs, cold):
     # As a program, CasADi's import is deferred to its first use: a warm run loads its plan
-    # and never uses it; a command that evaluates the dynamics does, and prints what it
-    # prints when CasADi was imported first (main(argv), as a script calling it does).
-    _as_program(args)  # warm: the run's plan is on disk
-    program, in_process = _as_program(args), _as_program(args, in_process=True)
+    # and never uses it; a command that evaluates the dynamics does, and one that builds its
+    # loop and SIMD lanes on an empty cache (their op table is read off dir(casadi) at
+    # import); each prints what it prints when CasADi was imported first (main(argv), as a
+    # script calling it does).
+    if not cold:
+        _as_program(args)  # warm: the run's plan is on disk
+    program = _as_program(args, cache=tmp_path / "cache" if cold else None)
+    in_process = _as_program(args, in_process=True)
     assert program["code"] == in_process["code"] == 0
     assert program["casadi_ran"] is casadi_runs
     assert in_process["casadi_ran"] is True
