@@ -175,14 +175,18 @@ def bench_cli(
 
 
 def _slow_commands(cli: list[str], work: Path) -> list[tuple]:
-    """The report warm and cold (into a folder of this bench's own), and the README's two
-    test commands where the suite is there."""
-    cold_cache = work / "cold-cache"
-    cold = {**user_environment(), "FIVEBAR_SMC_CACHE": str(cold_cache)}
+    """The report cold, on a cache folder of this bench's own, then warm on that folder as the
+    cold run left it (both into a folder of the bench's own), and the README's two test
+    commands where the suite is there.
+
+    The warm run reads what the cold one computed, so it is warm whatever state the user's
+    own cache is in (after a change of the sources, that cache recomputes most stages: 91 s
+    on 2026-12-24), and the bench writes nothing into it."""
+    cache = {**user_environment(), "FIVEBAR_SMC_CACHE": str(work / "report-cache")}
     out = ["--out", str(work / "reports"), "--quiet"]
     commands = [
-        ("report_warm", "report (warm cache)", [*cli, "report", *out], None),
-        ("report_cold", "report (fresh cache)", [*cli, "report", *out], cold),
+        ("report_cold", "report (fresh cache)", [*cli, "report", *out], cache),
+        ("report_warm", "report (warm cache)", [*cli, "report", *out], cache),
     ]
     if (_ROOT / "tests").is_dir() and shutil.which(sys.executable):
         pytest = [

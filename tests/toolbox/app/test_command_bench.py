@@ -1,6 +1,7 @@
 """``bench cli``'s measure: a whole process's wall time, its own peak memory and exit code."""
 
 import sys
+from pathlib import Path
 
 from fivebar_smc.toolbox.app.command_bench import timed_process
 
@@ -39,3 +40,23 @@ def test_the_commands_run_with_bytecode_cached_as_by_default(monkeypatch):
     env = user_environment()
     assert "PYTHONDONTWRITEBYTECODE" not in env
     assert env["FIVEBAR_SMC_CACHE"] == "/somewhere"  # the rest of the environment is kept
+
+
+def test_the_warm_report_reads_what_the_cold_one_left_in_the_benchs_own_cache(
+    tmp_path, monkeypatch
+):
+    # Warm whatever the user's cache holds (after a change of the sources it recomputes), and
+    # nothing written into the user's cache: the cold report fills a folder of the bench's own.
+    from fivebar_smc.toolbox.app.command_bench import _slow_commands
+
+    monkeypatch.setenv("FIVEBAR_SMC_CACHE", str(tmp_path / "users-cache"))
+    commands = {
+        name: (argv, env) for name, _, argv, env in _slow_commands(["fivebar-smc"], tmp_path)
+    }
+    names = list(commands)
+    assert names.index("report_cold") < names.index("report_warm")
+    cold, warm = commands["report_cold"], commands["report_warm"]
+    assert cold[0] == warm[0] and cold[0][1] == "report"
+    assert cold[1]["FIVEBAR_SMC_CACHE"] == warm[1]["FIVEBAR_SMC_CACHE"]
+    assert Path(cold[1]["FIVEBAR_SMC_CACHE"]).parent == tmp_path
+    assert not (tmp_path / "users-cache").exists()

@@ -34,6 +34,17 @@ def test_the_isa_flags_come_with_avx2_and_fma_only(monkeypatch, features, with_i
         assert " ".join(flags) in rollout.compiler_identity(c_compiler())
 
 
+def test_the_key_names_casadis_own_version_without_loading_it(monkeypatch):
+    # Read off CasADi's dist-info folder (a warm command never loads CasADi): the string
+    # CasADi itself reports, so that a library built before keeps its key.
+    import casadi as ca
+
+    assert rollout.compiler_identity("cc", ()).endswith(f" casadi {ca.__version__}")
+    # Where no folder names it (an install without dist-info), CasADi's own attribute.
+    monkeypatch.setattr(rollout, "package_version", lambda dist: None)
+    assert rollout.compiler_identity("cc", ()).endswith(f" casadi {ca.__version__}")
+
+
 @pytest.mark.skipif(not {"avx2", "fma"} <= cpu_features(), reason="no AVX2 and FMA on this CPU")
 @pytest.mark.skipif(c_compiler() is None, reason="no C compiler")
 def test_the_avx2_build_gives_the_baseline_builds_bits(functions, monkeypatch):

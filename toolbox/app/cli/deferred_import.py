@@ -82,9 +82,10 @@ def defer_import(name: str) -> bool:
     -----
     ``from name import x`` reads ``x``, so it runs the module at once, as does any use of
     it, ``dir(name)`` included. Only ``vars(name)`` and ``name.__dict__`` read the namespace
-    without running it (none of this package's modules does). What the module's code raises is raised at that first read, and ``name`` leaves
-    :data:`sys.modules` as it does after a failed import. For a command-line process only:
-    a library must not change what ``import`` does in its user's process.
+    without running it (none of this package's modules does). What the module's code raises
+    is raised at that first read, and ``name`` leaves :data:`sys.modules` as it does after a
+    failed import. For a command-line process only: a library must not change what
+    ``import`` does in its user's process.
     """
     if name in sys.modules or "." in name:
         return False
