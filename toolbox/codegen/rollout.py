@@ -36,11 +36,16 @@ import numpy as np
 from ..errors import ComputationError, InputError
 from ..storage.cache import cached_build
 from ..storage.memo import by_identity, memo
-from ..storage.provenance import package_version
 from .graph_index import add_to_index, codegen_sources, graph_key, indexed
 from .passes import PREPARE, lowered
 from .schedule import scheduled_source
-from .toolchain import c_compiler, compile_shared, cpu_features, native_stderr_captured
+from .toolchain import (
+    c_compiler,
+    casadi_version,
+    compile_shared,
+    cpu_features,
+    native_stderr_captured,
+)
 
 #: No fast-math (results stay those of the virtual machine). Hidden visibility and no
 #: semantic interposition let the compiler inline CasADi's helpers (casadi_sq, casadi_sign ...)
@@ -526,10 +531,7 @@ def compiler_identity(cc: str, flags: tuple[str, ...] | None = None) -> str:
     :func:`rollout_flags`) and CasADi's version: what a compiled library is made with
     besides its C source."""
     flags = rollout_flags() if flags is None else flags
-    # The version from CasADi's dist-info folder, the same string as its ``__version__``: a
-    # warm run computes this key and would otherwise load CasADi for nothing else (DESIGN §8).
-    casadi = package_version("casadi") or ca.__version__
-    return f"{shutil.which(cc)} {' '.join(flags)} casadi {casadi}"
+    return f"{shutil.which(cc)} {' '.join(flags)} casadi {casadi_version()}"
 
 
 #: What turns a loop's graph into its C besides the graph: the passes and the driver.

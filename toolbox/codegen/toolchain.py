@@ -1,5 +1,6 @@
 """The system's C compiler: finding it and building a shared library with it; keeping what
-native code (a compiled library, SUNDIALS inside CasADi) prints off the user's terminal."""
+native code (a compiled library, SUNDIALS inside CasADi) prints off the user's terminal; and
+CasADi's version, which what it generates is keyed by."""
 
 from __future__ import annotations
 
@@ -13,7 +14,17 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
+import casadi as ca
+
 from ..errors import ComputationError
+from ..storage.provenance import package_version
+
+
+def casadi_version() -> str:
+    """CasADi's version: the name of its dist-info folder says it, the same string as its
+    ``__version__``, without loading CasADi (a warm command never does, DESIGN §8); its
+    ``__version__`` where no such folder is on the path."""
+    return package_version("casadi") or ca.__version__
 
 
 def c_compiler() -> str | None:

@@ -19,6 +19,7 @@ import numpy as np
 
 from fivebar_smc import derivation
 
+from ..codegen.toolchain import casadi_version
 from ..errors import InputError, SingularConfigurationError, UnreachableConfigurationError
 from ..storage.cache import cached_build, hash_key
 from ..storage.provenance import package_version
@@ -41,7 +42,7 @@ GENERATION_SOURCES: tuple[Path, ...] = (
 def derivation_versions() -> dict[str, str | None]:
     """The versions of the libraries a derivation's output depends on (sympy, CasADi), as the
     cache keys of what is derived name them (read without importing sympy)."""
-    return {"sympy": package_version("sympy"), "casadi": ca.__version__}
+    return {"sympy": package_version("sympy"), "casadi": casadi_version()}
 
 
 def functions_key() -> str:

@@ -34,14 +34,19 @@ def test_the_isa_flags_come_with_avx2_and_fma_only(monkeypatch, features, with_i
         assert " ".join(flags) in rollout.compiler_identity(c_compiler())
 
 
-def test_the_key_names_casadis_own_version_without_loading_it(monkeypatch):
+def test_the_keys_name_casadis_own_version_without_loading_it(monkeypatch):
     # Read off CasADi's dist-info folder (a warm command never loads CasADi): the string
-    # CasADi itself reports, so that a library built before keeps its key.
+    # CasADi itself reports, so that what was built before keeps its key.
     import casadi as ca
 
+    from fivebar_smc.toolbox.codegen import toolchain
+    from fivebar_smc.toolbox.dynamics.model import derivation_versions
+
     assert rollout.compiler_identity("cc", ()).endswith(f" casadi {ca.__version__}")
+    assert derivation_versions()["casadi"] == ca.__version__
     # Where no folder names it (an install without dist-info), CasADi's own attribute.
-    monkeypatch.setattr(rollout, "package_version", lambda dist: None)
+    monkeypatch.setattr(toolchain, "package_version", lambda dist: None)
+    assert toolchain.casadi_version() == ca.__version__
     assert rollout.compiler_identity("cc", ()).endswith(f" casadi {ca.__version__}")
 
 
