@@ -610,8 +610,9 @@ def export_controller(
     all_sizes = _sizes([*law.values(), *plant.values()])
     limit = sc.actuator.torque_limit_Nm
     tolerance = setup.plant().margin_tolerance
+    sliding = "sliding" in law  # exported where the law's s reads only what the law reads
     info = {"symbol": symbol, "plant": plant_name, "n": loop.n, "tolerance": tolerance,
-            "sliding": "sliding" in law, "nc": nc, "period": loop.period,
+            "sliding": sliding, "nc": nc, "period": loop.period,
             "substeps": loop.substeps,
             "controller": controller.name, "scenario": sc.name, "mechanism": setup.mechanism.name,
             "estimator": sc.sensors.estimator,
@@ -628,7 +629,7 @@ def export_controller(
         (folder / f"{symbol}.h").write_text(header)
         (folder / f"{symbol}.c").write_text(source)
         loop_c = _closed_loop_c(symbol, plant_name, loop.n, nxp, sc.loop_steps, loop.period,
-                                loop.substeps, x0, tolerance, "sliding" in law, all_sizes)  # fmt: skip
+                                loop.substeps, x0, tolerance, sliding, all_sizes)  # fmt: skip
         (folder / "closed_loop.c").write_text(loop_c)
         (folder / "README.md").write_text(_readme(info))
         (folder / "provenance.json").write_text(json.dumps(provenance, indent=1))
