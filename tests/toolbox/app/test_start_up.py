@@ -29,10 +29,16 @@ print(json.dumps({"code": code, "loaded": sorted(m for m in HEAVY if m in sys.mo
 """.replace("HEAVY", repr(HEAVY))
 
 
+def _probe(script: str, *args: str, **run) -> dict:
+    """Run ``script`` with ``args`` in a new Python process; the JSON object of its last line
+    (``run``: :func:`subprocess.run`'s ``cwd`` or ``env``)."""
+    out = subprocess.run([sys.executable, "-c", script, *args], capture_output=True, text=True,
+                         timeout=600, check=True, **run)  # fmt: skip
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def _loaded(args: list[str], cwd) -> tuple[int, set[str]]:
-    out = subprocess.run([sys.executable, "-c", PROBE, json.dumps(args)], cwd=cwd,
-                         capture_output=True, text=True, timeout=600, check=True)  # fmt: skip
-    record = json.loads(out.stdout.strip().splitlines()[-1])
+    record = _probe(PROBE, json.dumps(args), cwd=cwd)
     return record["code"], set(record["loaded"])
 
 
@@ -144,9 +150,7 @@ def test_the_command_list_is_the_full_parsers_and_builds_none_of_the_options(mon
     from fivebar_smc.toolbox.app.cli import build_parser
 
     monkeypatch.setenv("COLUMNS", "80")  # one width for both (argparse reads the terminal's)
-    out = subprocess.run([sys.executable, "-c", LIST_PROBE], capture_output=True, text=True,
-                         timeout=600, check=True)  # fmt: skip
-    record = json.loads(out.stdout.strip().splitlines()[-1])
+    record = _probe(LIST_PROBE)
     assert record["help"] == build_parser().format_help()
     heavy = {"numpy", "casadi", "importlib.metadata", *HEAVY}
     assert not heavy & set(record["loaded"]), sorted(heavy & set(record["loaded"]))
@@ -171,9 +175,7 @@ def test_the_program_runs_blas_on_one_thread_unless_the_user_chose(monkeypatch, 
     env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
     if given is not None:
         env["OPENBLAS_NUM_THREADS"] = given
-    out = subprocess.run([sys.executable, "-c", BLAS_PROBE], capture_output=True, text=True,
-                         timeout=600, check=True, env=env)  # fmt: skip
-    record = json.loads(out.stdout.strip().splitlines()[-1])
+    record = _probe(BLAS_PROBE, env=env)
     assert record == {"threads": expected, "numpy": False}
 
 
@@ -194,9 +196,7 @@ print(json.dumps({"code": code, "out": out.getvalue(), "casadi_ran": "casadi.cas
 def _as_program(args: list[str], in_process: bool = False, cache=None) -> dict:
     argv = ["--in-process", *args] if in_process else args
     env = {**os.environ, **({} if cache is None else {"FIVEBAR_SMC_CACHE": str(cache)})}
-    out = subprocess.run([sys.executable, "-c", PROGRAM_PROBE, json.dumps(argv)],
-                         capture_output=True, text=True, timeout=600, check=True, env=env)  # fmt: skip
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return _probe(PROGRAM_PROBE, json.dumps(argv), env=env)
 
 
 def _without_timing(out: str) -> dict:
