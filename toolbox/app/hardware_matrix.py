@@ -13,9 +13,9 @@ unlimited torque) one factor changes at a time (DESIGN §12):
 Each run gives the max joint error after the transient and TV(u)/s, both over
 ``[1 s, end]``. The matrix spans about 50 loop structures (a rate, an estimator, a
 limit, per controller; ``nominal`` runs on the loops of ``paper``, its friction zero), each
-compiled once and cached; the
-(scenario, controller) groups run in worker processes, one per core, so a cold report
-compiles them in parallel (:mod:`fivebar_smc.toolbox.app.workers`: fresh
+run 2 to 12 times: they run in CasADi's virtual machine (:data:`INTEGRATION`), where a C build
+of each would cost more than its runs. The (scenario, controller) groups run in worker
+processes, one per core (:mod:`fivebar_smc.toolbox.app.workers`: fresh
 ``python -m fivebar_smc.toolbox.app.hardware_matrix`` interpreters, one JSON line per group).
 """
 
@@ -33,6 +33,7 @@ from fivebar_smc.analysis.chatter import total_variation
 from ..errors import InputError, TheoryWarning
 from ..sim.experiment import run_experiment
 from ..sim.hardware import Actuator, Sampling, Sensors
+from ..sim.integration import Integration
 from ..sim.scenario import BUILTIN, Scenario
 from .laws import ALL_LAWS
 from .progress import ProgressFn, no_progress
@@ -57,6 +58,11 @@ HOLDS_ACCURACY = 10.0
 HOLDS_SMOOTHNESS = 2.0
 #: Where the figures start: after the transient.
 AFTER_S = 1.0
+#: The matrix's runs in CasADi's virtual machine: the same bits as the compiled rollout, and
+#: on a cold cache the whole matrix took 27.0 s of CPU against 55.2 s compiled (2026-12-25,
+#: one process, fresh caches), because about 50 structures of 2 to 12 runs each paid a gcc
+#: build of about 0.8 s for runs of 0.09 s.
+INTEGRATION = Integration(backend="vm")
 
 
 def _hardware(rate=BASE_RATE_HZ, counts=None, estimator="ideal", limit=None, **sensors) -> dict:
@@ -122,7 +128,8 @@ def run_group(scenario: str, label: str, duration: float | None) -> dict[tuple[s
             key = _key(hw)
             if key not in done:  # the baseline and 2^16 with differences recur
                 r = run_experiment(
-                    name, replace(base, **hw), surface=surface, on_divergence="return"
+                    name, replace(base, **hw), surface=surface, integration=INTEGRATION,
+                    on_divergence="return",
                 )
                 limit = hw["actuator"].torque_limit_Nm
                 done[key] = measure(r, None if limit is None else limit[0])

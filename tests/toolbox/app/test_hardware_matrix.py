@@ -49,6 +49,30 @@ def test_every_level_is_in_the_table_and_recurring_levels_run_once():
     assert rr.run_count() < len(rr.SCENARIOS) * len(rr.CONTROLLERS) * len(lv)
 
 
+def test_the_matrix_runs_in_the_virtual_machine_with_the_compiled_bits(functions):
+    """The matrix runs in the VM (a C build of each structure costs more than its runs), so
+    its cells must be those of the compiled rollout: every loop kind it builds, bit for bit."""
+    from dataclasses import replace
+
+    from fivebar_smc.toolbox.sim.experiment import run_experiment
+    from fivebar_smc.toolbox.sim.integration import Integration
+    from fivebar_smc.toolbox.sim.scenario import BUILTIN
+
+    assert rr.INTEGRATION.backend == "vm"
+    kinds = {"1000 Hz", "500 Hz", "levant", "filtered", "2^12", "1.5 N m"}
+    chosen = [hw for _, level, hw in rr.levels() if level in kinds]
+    assert len(chosen) == len(kinds)
+    base = replace(BUILTIN["paper"], duration_s=0.5)
+    for hw in chosen:
+        runs = [run_experiment("sta", replace(base, **hw), integration=i, on_divergence="return")
+                for i in (rr.INTEGRATION, Integration(backend="compiled"))]  # fmt: skip
+        vm, compiled = runs
+        assert vm.provenance["integration"]["backend"] == "vm"
+        np.testing.assert_array_equal(vm.theta, compiled.theta)
+        np.testing.assert_array_equal(vm.u, compiled.u)
+        np.testing.assert_array_equal(vm.dtheta, compiled.dtheta)
+
+
 @pytest.mark.slow
 def test_a_group_measures_each_level(functions):
     cells = rr.run_group("nominal", "CTC", 2.0)
