@@ -128,7 +128,10 @@ def run_group(scenario: str, label: str, duration: float | None) -> dict[tuple[s
             key = _key(hw)
             if key not in done:  # the baseline and 2^16 with differences recur
                 r = run_experiment(
-                    name, replace(base, **hw), surface=surface, integration=INTEGRATION,
+                    name,
+                    replace(base, **hw),
+                    surface=surface,
+                    integration=INTEGRATION,
                     on_divergence="return",
                 )
                 limit = hw["actuator"].torque_limit_Nm
