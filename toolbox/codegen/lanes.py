@@ -42,6 +42,7 @@ from .guards import guarded_blocks
 from .passes import lowered
 from .replay import operand_sources
 from .rollout import (
+    SCALAR_ARITHMETIC,
     FixedStepRollout,
     RolloutSizes,
     check_input,
@@ -115,6 +116,25 @@ def lane_isa() -> str | None:
         if isa["cpu"] <= words and wanted in (None, "", name):
             return name
     return None
+
+
+def lane_arithmetic(isa: str) -> str:
+    """The ``arithmetic`` of lanes built for ``isa``: ``"avx512 lanes"``, ``"avx2 lanes"``.
+
+    Their libmvec functions and ``lane_pow_fraction`` round a few ulp apart from the scalar
+    path's libm (:data:`~.rollout.SCALAR_ARITHMETIC`), so a result that amplifies rounding (a
+    search's selections) can differ from one arithmetic to another; a result records which.
+    """
+    return f"{isa} lanes"
+
+
+def batch_arithmetic() -> str:
+    """The arithmetic a batch built in this process would take (:func:`lane_isa`'s lanes, or
+    :data:`~.rollout.SCALAR_ARITHMETIC` without them): part of the key of a cached result made
+    of batches. A loop with an operation that has no lane form still runs scalar; the
+    result's provenance names what ran."""
+    isa = lane_isa()
+    return SCALAR_ARITHMETIC if isa is None else lane_arithmetic(isa)
 
 
 def _libmvec() -> str | None:
@@ -251,8 +271,10 @@ class LaneRollout(FixedStepRollout):
     ----------
     library : Path
         The compiled lanes (from :func:`compile_lanes`).
-    lanes : int
-        Runs per instruction (4 with AVX2, 8 with AVX-512).
+    isa : str
+        The instruction set they were built for, a key of :data:`ISAS`: it sets ``lanes``,
+        the runs per instruction (4 with AVX2, 8 with AVX-512), and ``arithmetic``
+        (:func:`lane_arithmetic`).
     step, final : casadi.Function
         The scalar step ``(x, t, p, r) -> (x_next, y)`` and ``final_outputs`` they came from.
     times : ndarray, shape (steps + 1,)
@@ -263,10 +285,11 @@ class LaneRollout(FixedStepRollout):
 
     backend = "lanes"
 
-    def __init__(self, library: Path, lanes: int, step: ca.Function, final: ca.Function,
+    def __init__(self, library: Path, isa: str, step: ca.Function, final: ca.Function,
                  times: np.ndarray, every: int = 1, n_hoisted: int = 0) -> None:  # fmt: skip
         super().__init__(RolloutSizes.of(step, final), times, every)
-        self.lanes, self.n_hoisted = lanes, n_hoisted
+        self.lanes, self.n_hoisted = ISAS[isa]["lanes"], n_hoisted
+        self.arithmetic = lane_arithmetic(isa)
         lib = ctypes.CDLL(str(library))
         self._loop, self._lib, self.library = lib.lanes_loop, lib, library
         self._loop.restype = ctypes.c_int
@@ -492,7 +515,7 @@ def compile_lanes(
     found = indexed("lanes", key)
     if found is not None:
         entry, meta = found
-        return LaneRollout(entry / "lib.so", spec["lanes"], step, final, times, every,
+        return LaneRollout(entry / "lib.so", isa, step, final, times, every,
                            int(meta["n_hoisted"]))  # fmt: skip
     hoisted = lowered(step).hoisted
     try:
@@ -517,6 +540,4 @@ def compile_lanes(
 
     entry, _ = cached_build("lanes", c_key, build)
     add_to_index("lanes", key, entry, n_hoisted=hoisted.n_hoisted)
-    return LaneRollout(
-        entry / "lib.so", spec["lanes"], step, final, times, every, hoisted.n_hoisted
-    )
+    return LaneRollout(entry / "lib.so", isa, step, final, times, every, hoisted.n_hoisted)

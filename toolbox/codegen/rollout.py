@@ -56,6 +56,10 @@ FLAGS = ("-O2", "-fno-math-errno", "-fvisibility=hidden", "-fno-semantic-interpo
 #: nothing is contracted into a fused multiply-add (which SSE2 alone never makes).
 ISA_FLAGS = ("-mavx2", "-mfma", "-ffp-contract=off")
 DRIVER = Path(__file__).with_name("c") / "rollout_driver.c"
+#: The arithmetic of one run at a time (compiled C and the virtual machine, the same bits): a
+#: result's ``arithmetic`` in its provenance names it, or the lanes' (:mod:`.lanes`), which
+#: round libmvec's functions apart from it by a few ulp.
+SCALAR_ARITHMETIC = "scalar"
 _INT = ctypes.c_longlong  # CasADi's default casadi_int in generated code
 _WARNED = memo("warnings given once", 8)
 
@@ -245,6 +249,8 @@ class VMRollout:
     """
 
     backend = "vm"
+    #: What rounds the results: the scalar step with C's libm, bit for bit the compiled C's.
+    arithmetic = SCALAR_ARITHMETIC
 
     def __init__(self, fn: ca.Function, every: int = 1) -> None:
         self.casadi = fn
@@ -324,6 +330,9 @@ class FixedStepRollout:
     every : int
         Keep every ``every``-th sample (it must divide the steps).
     """
+
+    #: What rounds the results (:data:`SCALAR_ARITHMETIC`; the lanes name their own).
+    arithmetic = SCALAR_ARITHMETIC
 
     def __init__(self, sizes: RolloutSizes, times: np.ndarray, every: int = 1):
         self.sizes = sizes

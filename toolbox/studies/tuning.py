@@ -32,7 +32,7 @@ import scipy.optimize as so
 
 from fivebar_smc.analysis.objectives import OBJECTIVES, feasible, tuning_figures
 
-from ..codegen.lanes import LaneRollout
+from ..codegen.lanes import LaneRollout, batch_arithmetic
 from ..controllers import Controller, controller_record
 from ..controllers.base import for_joints
 from ..controllers.gains import GainRange, gain_values, search_space, with_gains
@@ -150,11 +150,12 @@ _ROLLOUTS = memo("tuning rollouts", 16)
 
 def _tuning_key(problem: TuningProblem) -> tuple:
     """What the built tuning loop depends on: the loop's structure without the tuned gains'
-    values, the tuned names, the horizon and the noise."""
+    values, the tuned names, the horizon, the noise and the arithmetic its batches take."""
     record = controller_record(problem.controller)
     record["params"] = {k: v for k, v in record["params"].items() if k not in problem.names}
     sc = problem.scenario
-    return (*run_identity(sc).batch(json.dumps(record, sort_keys=True)), problem.names)
+    return (*run_identity(sc).batch(json.dumps(record, sort_keys=True)), problem.names,
+            batch_arithmetic())  # fmt: skip
 
 
 def _tuning_rollout(problem: TuningProblem, functions: dict):
@@ -218,8 +219,8 @@ def evaluate_gains(
     Returns
     -------
     list of dict
-        One per row: the figures of :data:`FIGURES` (NaN for a diverged run) and
-        ``feasible``.
+        One per row: the figures of :data:`FIGURES` (NaN for a diverged run), ``feasible``
+        and ``arithmetic``, what rounded it (the rollout's: ``"scalar"`` or the lanes').
 
     Raises
     ------
@@ -235,10 +236,14 @@ def evaluate_gains(
         runs.append((x0, pk, *inputs.args))
     s = problem.settings
     if isinstance(roll, LaneRollout):
-        return roll.batch(runs, threads,
+        rows = roll.batch(runs, threads,
                           reduce_group=lambda xs, ys: _rows(xs, ys, loop, inputs, s))  # fmt: skip
-    return roll.batch(runs, threads,
-                      reduce=lambda out: _rows(out[0][None], out[1][None], loop, inputs, s)[0])  # fmt: skip
+    else:
+        rows = roll.batch(runs, threads,
+                          reduce=lambda out: _rows(out[0][None], out[1][None], loop, inputs, s)[0])  # fmt: skip
+    for row in rows:  # where the rows were made: this process's or a Dask worker's
+        row["arithmetic"] = roll.arithmetic
+    return rows
 
 
 @dataclass(frozen=True)
@@ -272,7 +277,8 @@ class TuningResult:
         The search's seed.
     provenance : dict
         How the run was made (software, the controller, the scenario, settings, space,
-        budget, seed, population).
+        budget, seed, population, and the ``arithmetic`` its runs took: ``"avx512 lanes"``,
+        ``"avx2 lanes"`` or ``"scalar"``).
     """
 
     controller: str
@@ -364,10 +370,11 @@ def _search(
     progress: Callable[[int, int, str], None] | None,
 ) -> tuple[dict, dict]:
     """The differential evolution of :func:`tune`: ``(state, baseline figures)``, where
-    ``state`` holds the ``evaluations`` run, the last ``generation`` and the ``best``
-    ``(gains, figures)`` among the feasible runs (None: none was feasible)."""
+    ``state`` holds the ``evaluations`` run, the last ``generation``, the ``best``
+    ``(gains, figures)`` among the feasible runs (None: none was feasible) and the set of
+    ``arithmetic`` the runs took."""
     space = problem.space
-    state: dict = {"evaluations": 0, "generation": 0, "best": None}
+    state: dict = {"evaluations": 0, "generation": 0, "best": None, "arithmetic": set()}
 
     with chunk_runner(scheduler) as run:
 
@@ -376,6 +383,7 @@ def _search(
             rows = [r for part in run(evaluate_gains, chunks if scheduler else [(problem, gains)])
                     for r in part]  # fmt: skip
             state["evaluations"] += len(rows)
+            state["arithmetic"].update(r.pop("arithmetic") for r in rows)
             for g, r in zip(gains, rows, strict=True):
                 if r["feasible"] and (
                     state["best"] is None or r["objective"] < state["best"][1]["objective"]
@@ -436,7 +444,8 @@ def tune(
     budget : int
         Most simulations to run, the baseline's included, >= 1 + one generation.
     seed : int
-        Seed of the search (default 0): the same seed gives the same result.
+        Seed of the search (default 0): the same seed gives the same result on the same
+        arithmetic (``provenance["arithmetic"]``: the SIMD lanes or the scalar path).
     population : int
         Runs per generation per tuned gain (default 10).
     scheduler : str, optional
@@ -480,7 +489,10 @@ def tune(
     best = state["best"]
     provenance = {**run_provenance(controller, scenario, Integration(dt=scenario.dt_s)),
                   "tuning": {"settings": asdict(settings), "space": [asdict(g) for g in space],
-                             "budget": budget, "seed": seed, "population": population}}  # fmt: skip
+                             "budget": budget, "seed": seed, "population": population},
+                  # The search's selections amplify rounding: another arithmetic can end at
+                  # other gains (DESIGN §14), so the result names the one its runs took.
+                  "arithmetic": " and ".join(sorted(state["arithmetic"]))}  # fmt: skip
     return TuningResult(
         controller.name, scenario.name, settings, space,
         None if best is None else dict(zip(names, map(float, best[0]), strict=True)),

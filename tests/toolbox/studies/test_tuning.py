@@ -11,6 +11,8 @@ import pytest
 from cli_runs import run
 
 from fivebar_smc.analysis import load_saved
+from fivebar_smc.toolbox.codegen.lanes import batch_arithmetic
+from fivebar_smc.toolbox.codegen.rollout import SCALAR_ARITHMETIC
 from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.controllers.gains import GainRange, with_gains
 from fivebar_smc.toolbox.errors import InputError, TheoryWarning
@@ -60,6 +62,19 @@ def test_the_tuned_figures_are_those_of_a_plain_run_with_those_gains(ctc_tuned):
         for key in ("objective", "surrogate", "peak_abs_u_Nm", "max_tv_per_s"):
             assert again[key] == pytest.approx(fig[key], rel=1e-9), key
         assert again["feasible"] == fig["feasible"]
+
+
+def test_a_tuning_records_the_arithmetic_its_runs_took(ctc_tuned, monkeypatch):
+    """The lanes and the scalar path round apart and a search amplifies it, so a result names
+    its arithmetic; on the scalar path its figures are a plain run's to the bit."""
+    assert ctc_tuned.provenance["arithmetic"] == batch_arithmetic()
+    monkeypatch.setenv("FIVEBAR_SMC_LANES", "off")
+    scalar = tune(make_controller("ctc"), SHORT, settings=SETTINGS, budget=41, seed=4)
+    assert scalar.provenance["arithmetic"] == SCALAR_ARITHMETIC
+    r = run_experiment(with_gains(make_controller("ctc"), scalar.best_params), SHORT)
+    again = rerun_figures(r, SETTINGS)
+    for key in ("objective", "surrogate", "peak_abs_u_Nm", "max_tv_per_s"):
+        assert again[key] == scalar.best[key], key
 
 
 def test_tuned_gains_rerun_through_simulate_set_give_the_same_objective(capsys, tmp_path):
