@@ -104,7 +104,7 @@ def _controller(label: str):
 def _key(stage: str, controller, sc: Scenario, **parts) -> str:
     return stage_key({"stage": stage, "controller": controller_record(controller),
                       "scenario": scenario_record(sc), "format": CACHE_FORMAT,
-                      "mechanism": scenario_mechanism(sc).functions_key(), **parts})  # fmt: skip
+                      "mechanism": scenario_mechanism(sc).functions_key(), **parts}, batches=True)  # fmt: skip
 
 
 def sweep_group(case: str, duration: float | None, samples: int = SWEEP_SAMPLES) -> dict:
@@ -343,7 +343,7 @@ def render(studies: Studies, duration: float | None) -> list[str]:
              f"{limits}: the five-bar's 5 N m cannot hold the arm, whose gravity torque at the "
              f"shoulder reaches 7.3 N m. † marks a tuned gain at a bound of its space. A law "
              f"is named the winner where its error is below the next by more than ×"
-             f"{DISTINCT_RATIO:g}.", ""]  # fmt: skip
+             f"{DISTINCT_RATIO:g}. {fair.arithmetic_line(studies.tuned.values())}", ""]  # fmt: skip
     for case in CASES:
         lines += [f"#### {case}", "", *tuned_lines(studies, case), ""]
     lines += ["**Verdict (computed).**", "", *(f"- {verdict(studies, c)}" for c in CASES), ""]

@@ -25,6 +25,7 @@ import json
 import math
 import threading
 import warnings
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np
@@ -34,13 +35,12 @@ from ..controllers.gains import GainRange, search_space, with_gains
 from ..errors import TheoryWarning
 from ..sim.experiment import run_experiment
 from ..sim.scenario import BUILTIN, scenario_record
-from ..storage.cache import cached_build, hash_key
-from ..storage.provenance import software
+from ..storage.cache import cached_build
 from ..studies.sensitivity import sensitivity
 from ..studies.tuning import TuningSettings, tune
 from .hardware_matrix import CONTROLLERS
 from .progress import ProgressFn, no_progress
-from .stage_cache import SIMULATION_SOURCES
+from .stage_cache import stage_key
 from .workers import read_job, run_in_workers, worker_count
 
 SCENARIOS = ("smooth-friction", "paper")
@@ -92,12 +92,11 @@ def tuned_group(scenario: str, label: str, duration: float | None) -> dict:
     with its sensitivities at the tuned gains on ``smooth-friction``."""
     controller, sc = _controller(label), _scenario(scenario, duration)
     space = search_space(controller)
-    key = hash_key({
+    key = stage_key({
         "controller": controller_record(controller), "scenario": scenario_record(sc),
         "settings": asdict(settings()), "space": [asdict(g) for g in space],
         "budget": BUDGET, "seed": SEED, "population": POPULATION, "format": CACHE_FORMAT,
-        "software": {k: v for k, v in software().items() if k != "git_commit"},
-    }, SIMULATION_SOURCES)  # fmt: skip
+    }, batches=True)  # fmt: skip
 
     def build(folder) -> None:
         with warnings.catch_warnings():
@@ -361,6 +360,24 @@ def reading_verdict(data: FairComparison) -> str:
             f"{_e(measured[best]['max_ee_error_m'])} m.")  # fmt: skip
 
 
+def arithmetic_line(records: Iterable[dict]) -> str:
+    """What rounded the searches' runs, read off tuning ``records`` (``TuningResult.to_json()``
+    dicts: their ``provenance``), and why it matters: a search amplifies rounding, so another
+    arithmetic can end elsewhere."""
+    named = [r["provenance"].get("arithmetic") for r in records]
+    unnamed = sum(not a for a in named)
+    if unnamed == len(named):
+        first = "The tuning records do not name the arithmetic their runs took."
+    else:
+        tail = f"; {unnamed} of {len(named)} records name none" if unnamed else ""
+        first = (f"The searches' runs took the {' and the '.join(sorted(set(filter(None, named))))} "
+                 f"arithmetic (each record's `provenance.arithmetic`{tail}).")  # fmt: skip
+    return (f"{first} The SIMD lanes round glibc's vector functions a few ulp "
+            "apart from the scalar path's, and the search's selections amplify that: on another "
+            "arithmetic (another CPU, or `FIVEBAR_SMC_LANES=off`) a law can end at other tuned "
+            "gains, so compare tuned rows made on the same one (DESIGN §14).")  # fmt: skip
+
+
 def render(data: FairComparison, duration: float | None) -> list[str]:
     """The two sections' Markdown lines."""
     horizon = f"{duration:g} s" if duration else "10 s"
@@ -372,7 +389,7 @@ def render(data: FairComparison, duration: float | None) -> list[str]:
              "run is infeasible). Table 2's gains are shown with their figures under the same "
              "measure; outside the budgets they are marked. † marks a tuned gain at a bound of "
              "the space: the search wanted more, so that law's figure is what these bounds allow.",
-             ""]  # fmt: skip
+             "", arithmetic_line(data.tuned.values()), ""]  # fmt: skip
     for sc in SCENARIOS:
         lines += [f"### `{sc}`", "", *table_lines(data, sc), ""]
     lines += ["**Verdict (computed).**", "", *(f"- {x}" for x in verdict(data)), "",

@@ -21,13 +21,12 @@ from ..errors import TheoryWarning
 from ..sim.experiment import run_experiment
 from ..sim.integration import Integration
 from ..sim.scenario import BUILTIN, scenario_record
-from ..storage.cache import cached_build, hash_key
-from ..storage.provenance import software
+from ..storage.cache import cached_build
 from .laws import ALL_LAWS as LAWS
 from .laws import PAPER_LAWS
 from .progress import ProgressFn, no_progress
 from .report_tables import fmt, metric_row
-from .stage_cache import SIMULATION_SOURCES
+from .stage_cache import stage_key
 from .workers import read_job, run_rows
 
 #: The long horizon (s), the samples kept (every SAVE_EVERY-th of the 1 ms grid) and the
@@ -137,10 +136,8 @@ def _row(law: str, remedy: str, scenario: str, horizon_s: float) -> tuple[dict, 
     controller = _controller(law, remedy)
     short_sc = BUILTIN[scenario]
     long_sc = replace(short_sc, duration_s=horizon_s)
-    key = hash_key({"controller": controller_record(controller), "scenario": scenario_record(long_sc),
-                    "save_every": SAVE_EVERY, "tail_s": TAIL_S, "format": CACHE_FORMAT,
-                    "software": {k: v for k, v in software().items() if k != "git_commit"}},
-                   SIMULATION_SOURCES)  # fmt: skip
+    key = stage_key({"controller": controller_record(controller), "scenario": scenario_record(long_sc),
+                     "save_every": SAVE_EVERY, "tail_s": TAIL_S, "format": CACHE_FORMAT})  # fmt: skip
 
     def build(folder) -> None:
         long = run_experiment(controller, long_sc, integration=Integration(save_every=SAVE_EVERY),

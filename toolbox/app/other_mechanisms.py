@@ -20,11 +20,10 @@ from ..sim.desired_path import Trajectory
 from ..sim.experiment import run_experiment
 from ..sim.integration import Integration
 from ..sim.scenario import BUILTIN, Scenario, scenario_record
-from ..storage.cache import cached_build, hash_key
-from ..storage.provenance import software
+from ..storage.cache import cached_build
 from .progress import ProgressFn, no_progress
 from .report_tables import metric_row, metrics_lines
-from .stage_cache import SIMULATION_SOURCES
+from .stage_cache import stage_key
 from .workers import read_job, run_rows
 
 #: The mechanisms and paths: (label, mechanism, scenario changes).
@@ -67,10 +66,8 @@ def scenarios(duration: float | None = None) -> dict[tuple[str, str], Scenario]:
 def _row(sc: Scenario, name: str, surface: str | None) -> tuple[dict, bool]:
     controller = make_controller(name, surface=surface)
     mechanism = load_mechanism(sc.mechanism)
-    key = hash_key({"controller": controller_record(controller), "scenario": scenario_record(sc),
-                    "mechanism": mechanism.functions_key(), "format": CACHE_FORMAT,
-                    "software": {k: v for k, v in software().items() if k != "git_commit"}},
-                   SIMULATION_SOURCES)  # fmt: skip
+    key = stage_key({"controller": controller_record(controller), "scenario": scenario_record(sc),
+                     "mechanism": mechanism.functions_key(), "format": CACHE_FORMAT})  # fmt: skip
 
     def build(folder) -> None:
         # The virtual machine: each of these structures runs once, where a C build would cost

@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+from ..codegen.lanes import batch_arithmetic
 from ..sim.result import SimulationResult
 from ..storage.cache import cached_build, hash_key
 from ..storage.provenance import computing_sources, software
@@ -22,11 +23,18 @@ from ..storage.provenance import computing_sources, software
 SIMULATION_SOURCES = (*computing_sources(), Path(__file__).with_name("report_tables.py"))
 
 
-def stage_key(parts: dict[str, object]) -> str:
+def stage_key(parts: dict[str, object], *, batches: bool = False) -> str:
     """The key of a stage made from ``parts`` (JSON-ready), the sources and the libraries'
-    versions (not the git commit: a commit that changes none of the sources keeps it)."""
+    versions (not the git commit: a commit that changes none of the sources keeps it).
+
+    With ``batches``, a stage whose runs are batches keys the arithmetic they take here too
+    (:func:`~fivebar_smc.toolbox.codegen.lanes.batch_arithmetic`): the SIMD lanes round a
+    few ulp apart from the scalar path, which a search amplifies into other gains, so a
+    cache made on the lanes is not served to a run without them.
+    """
     versions = {k: v for k, v in software().items() if k != "git_commit"}
-    return hash_key({**parts, "software": versions}, SIMULATION_SOURCES)
+    arithmetic = {"arithmetic": batch_arithmetic()} if batches else {}
+    return hash_key({**parts, **arithmetic, "software": versions}, SIMULATION_SOURCES)
 
 
 def cached_result(
