@@ -22,6 +22,20 @@ CLUSTER_NEEDS = ("fivebar-smc at this version, and every module a law or a mecha
 ChunkRun = Callable[..., list]
 
 
+def take_arithmetic(rows: list[dict], taken: set[str]) -> list[dict]:
+    """``rows`` without their ``arithmetic`` (what rounded each: its rollout's, in this
+    process or on a Dask worker), which is added to ``taken``; the result's provenance
+    names the set (:func:`arithmetic_taken`)."""
+    taken.update(row.pop("arithmetic") for row in rows)
+    return rows
+
+
+def arithmetic_taken(taken: set[str]) -> str:
+    """The ``provenance["arithmetic"]`` of a result whose runs took ``taken``:
+    ``"avx512 lanes"``, ``"scalar"``, or both joined by ``" and "``."""
+    return " and ".join(sorted(taken))
+
+
 @contextmanager
 def chunk_runner(scheduler: str | None = None) -> Iterator[ChunkRun]:
     """A runner of chunks, here (``scheduler`` None) or on the cluster at ``scheduler``.

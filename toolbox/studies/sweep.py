@@ -55,7 +55,7 @@ from fivebar_smc.analysis.signals import (
 )
 from fivebar_smc.analysis.tracking import tracking_errors, tracking_windows
 
-from ..codegen.lanes import LaneReduction, LaneRollout
+from ..codegen.lanes import LaneReduction, LaneRollout, batch_arithmetic
 from ..codegen.rollout import sample_times
 from ..controllers.base import for_joints
 from ..dynamics.model import SINGULARITY_TOLERANCE
@@ -77,7 +77,7 @@ from ..sim.scenario import (
     check_uncertainty,
 )
 from ..storage.memo import memo
-from .chunks import chunk_runner
+from .chunks import arithmetic_taken, chunk_runner, take_arithmetic
 
 #: The signals a sweep keeps from each rollout (the rest of the loop is not stored).
 SWEEP_SIGNALS = ("u", "s", "P", "margin")
@@ -221,9 +221,10 @@ _LEAN = memo("sweep rollouts", 32)
 
 
 def _lean_rollout(controller, sc: Scenario, functions: dict):
-    """The compiled rollout that keeps only :data:`SWEEP_SIGNALS`, with its sampled path."""
+    """The compiled rollout that keeps only :data:`SWEEP_SIGNALS`, with its sampled path (one
+    per arithmetic a batch would take: ``FIVEBAR_SMC_LANES`` may change within a process)."""
 
-    key = run_identity(sc).batch(controller)
+    key = (run_identity(sc).batch(controller), batch_arithmetic())
     if key not in _LEAN:
         loop = scenario_loop(controller, sc, functions, SWEEP_SIGNALS)
         setup = run_setup(sc, functions)
@@ -404,7 +405,9 @@ def _hf_fraction(t: np.ndarray, u: np.ndarray) -> np.ndarray | None:
 
 
 def sweep_chunk(controller, scenarios: list[Scenario], threads: int | None = None) -> list[dict]:
-    """One row of figures per scenario (a top-level function, so Dask workers can run it).
+    """One row of figures per scenario (a top-level function, so Dask workers can run it),
+    with its ``scenario``'s name and the ``arithmetic`` that rounded it (the rollout's:
+    ``"scalar"`` or the lanes').
 
     Each worker thread prepares a lane group's inputs, runs it and reduces it to figures,
     so one thread's Python and NumPy work overlaps another's rollout and no chunk's signals
@@ -438,7 +441,8 @@ def sweep_chunk(controller, scenarios: list[Scenario], threads: int | None = Non
         reducers = [partial(_reduced_run, loop=loop, ref=inputs.desired, t=t,
                             windows=scenario_windows(sc)) for sc in scenarios]  # fmt: skip
         rows = roll.batch(prepare(scenarios), threads, reduce=reducers)
-    return [{"scenario": sc.name, **row} for sc, row in zip(scenarios, rows, strict=True)]
+    return [{"scenario": sc.name, "arithmetic": roll.arithmetic, **row}
+            for sc, row in zip(scenarios, rows, strict=True)]  # fmt: skip
 
 
 def _reduced_run(out: tuple, *, loop, ref: dict, t: np.ndarray, windows: dict) -> dict:
@@ -559,6 +563,7 @@ def run_sweep(
     start = time.perf_counter()
     rows: list[dict] = []
     finished: list[int] = []
+    arithmetic: set[str] = set()
 
     def on_done(k: int) -> None:
         finished.append(len(chunks[k]))
@@ -567,11 +572,12 @@ def run_sweep(
 
     with chunk_runner(scheduler) as run:
         for chunk_rows in run(sweep_chunk, [(controller, c) for c in chunks], on_done):
-            rows.extend(chunk_rows)
+            rows.extend(take_arithmetic(chunk_rows, arithmetic))
     drawn = [list(r) for r in sweep_ranges(base, setup) if r[0] in names]
     # What one of its runs is made from (the rollout is RK4 at the base's step), and the draw.
     provenance = {**run_provenance(controller, base, Integration(dt=base.dt_s)), "ranges": drawn,
-                  "seed": seed, "samples": samples, "chunk": chunk}  # fmt: skip
+                  "seed": seed, "samples": samples, "chunk": chunk,
+                  "arithmetic": arithmetic_taken(arithmetic)}  # fmt: skip
     # Every run's samples are the base's (the rate and the horizon are not drawn); the control
     # period is dt_s where no rate is set, the continuous loop's included.
     samples_t = sample_times(base.loop_steps, base.hardware.control_period(base.dt_s))

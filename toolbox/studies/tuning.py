@@ -48,7 +48,7 @@ from ..sim.integration import Integration
 from ..sim.run_setup import check_path, run_identity, run_setup
 from ..sim.scenario import Scenario
 from ..storage.memo import memo
-from .chunks import chunk_runner
+from .chunks import arithmetic_taken, chunk_runner, take_arithmetic
 
 #: The signals a tuning rollout keeps (the states give the errors).
 TUNING_SIGNALS = ("u", "margin")
@@ -383,7 +383,7 @@ def _search(
             rows = [r for part in run(evaluate_gains, chunks if scheduler else [(problem, gains)])
                     for r in part]  # fmt: skip
             state["evaluations"] += len(rows)
-            state["arithmetic"].update(r.pop("arithmetic") for r in rows)
+            take_arithmetic(rows, state["arithmetic"])
             for g, r in zip(gains, rows, strict=True):
                 if r["feasible"] and (
                     state["best"] is None or r["objective"] < state["best"][1]["objective"]
@@ -492,7 +492,7 @@ def tune(
                              "budget": budget, "seed": seed, "population": population},
                   # The search's selections amplify rounding: another arithmetic can end at
                   # other gains (DESIGN §14), so the result names the one its runs took.
-                  "arithmetic": " and ".join(sorted(state["arithmetic"]))}  # fmt: skip
+                  "arithmetic": arithmetic_taken(state["arithmetic"])}  # fmt: skip
     return TuningResult(
         controller.name, scenario.name, settings, space,
         None if best is None else dict(zip(names, map(float, best[0]), strict=True)),

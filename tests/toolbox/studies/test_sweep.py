@@ -10,6 +10,8 @@ import pytest
 
 from fivebar_smc.toolbox.app.cli import main
 from fivebar_smc.toolbox.app.sweep_output import write_sweep
+from fivebar_smc.toolbox.codegen.lanes import batch_arithmetic
+from fivebar_smc.toolbox.codegen.rollout import SCALAR_ARITHMETIC
 from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.errors import InputError
 from fivebar_smc.toolbox.sim.hardware import Actuator, Sampling, Sensors
@@ -116,6 +118,14 @@ def test_sweep_rows_match_single_runs(local_sweep):
         assert local_sweep.rows[k]["steady_max_joint_error_rad"] == pytest.approx(e, rel=1e-12)
 
 
+def test_a_sweep_records_the_arithmetic_its_runs_took(local_sweep, monkeypatch):
+    assert local_sweep.provenance["arithmetic"] == batch_arithmetic()
+    assert all("arithmetic" not in row for row in local_sweep.rows)  # the rows are figures
+    monkeypatch.setenv("FIVEBAR_SMC_LANES", "off")
+    scalar = run_sweep(make_controller("smc"), SHORT, samples=3, seed=3)
+    assert scalar.provenance["arithmetic"] == SCALAR_ARITHMETIC
+
+
 @pytest.mark.dask
 @pytest.mark.slow
 def test_dask_local_cluster_gives_the_same_numbers(local_sweep):
@@ -133,6 +143,7 @@ def test_dask_local_cluster_gives_the_same_numbers(local_sweep):
         )
     # json.dumps compares NaN (an empty window) with NaN as equal; every figure must match exactly.
     assert json.dumps(remote.rows) == json.dumps(local_sweep.rows)
+    assert remote.provenance["arithmetic"] == local_sweep.provenance["arithmetic"]
 
 
 def test_sweep_cli_json(capsys):
