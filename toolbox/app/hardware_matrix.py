@@ -14,8 +14,9 @@ Each run gives the max joint error after the transient and TV(u)/s, both over
 ``[1 s, end]``. The matrix spans about 50 loop structures (a rate, an estimator, a
 limit, per controller; ``nominal`` runs on the loops of ``paper``, its friction zero), each
 run 2 to 12 times: they run in CasADi's virtual machine (:data:`INTEGRATION`), where a C build
-of each would cost more than its runs. The (scenario, controller) groups run in worker
-processes, one per core (:mod:`fivebar_smc.toolbox.app.workers`: fresh
+of each would cost more than its runs. Each (scenario, controller) group's cells are cached,
+keyed by what they are made from (:func:`cached_group`), so a warm report reads them. The
+groups run in worker processes, one per core (:mod:`fivebar_smc.toolbox.app.workers`: fresh
 ``python -m fivebar_smc.toolbox.app.hardware_matrix`` interpreters, one JSON line per group).
 """
 
@@ -30,13 +31,16 @@ import numpy as np
 
 from fivebar_smc.analysis.chatter import total_variation
 
+from ..controllers import controller_record, make_controller
 from ..errors import InputError, TheoryWarning
 from ..sim.experiment import run_experiment
 from ..sim.hardware import Actuator, Sampling, Sensors
 from ..sim.integration import Integration
-from ..sim.scenario import BUILTIN, Scenario
+from ..sim.scenario import BUILTIN, Scenario, scenario_record
+from ..storage.cache import cached_build
 from .laws import ALL_LAWS
 from .progress import ProgressFn, no_progress
+from .stage_cache import stage_key
 from .workers import read_job, run_in_workers, worker_count
 
 #: (label, controller, surface): the report's laws and the two modern baselines.
@@ -63,6 +67,9 @@ AFTER_S = 1.0
 #: one process, fresh caches), because about 50 structures of 2 to 12 runs each paid a gcc
 #: build of about 0.8 s for runs of 0.09 s.
 INTEGRATION = Integration(backend="vm")
+#: The layout and the measure of a cached group's cells (:func:`measure`); part of its key,
+#: so a change to either never reads an old entry.
+CACHE_FORMAT = 1
 
 
 def _hardware(rate=BASE_RATE_HZ, counts=None, estimator="ideal", limit=None, **sensors) -> dict:
@@ -109,9 +116,8 @@ def measure(r, limit: float | None) -> Cell:
     return Cell(float(np.abs(r.e[m]).max()), tv, None, sat)
 
 
-def run_group(scenario: str, label: str, duration: float | None) -> dict[tuple[str, str], Cell]:
-    """Every level of the matrix for one controller on one scenario: ``{(factor, level): Cell}``
-    (a top-level function, so a worker process can run it)."""
+def _group(scenario: str, label: str, duration: float | None) -> tuple[str, str | None, Scenario]:
+    """A group's controller name and surface and its base scenario (its horizon set)."""
     found = [(n, s) for lb, n, s in CONTROLLERS if lb == label]
     if not found:
         raise InputError(
@@ -119,8 +125,13 @@ def run_group(scenario: str, label: str, duration: float | None) -> dict[tuple[s
         )
     name, surface = found[0]
     base: Scenario = BUILTIN[scenario]
-    if duration is not None:
-        base = replace(base, duration_s=duration)
+    return name, surface, base if duration is None else replace(base, duration_s=duration)
+
+
+def run_group(scenario: str, label: str, duration: float | None) -> dict[tuple[str, str], Cell]:
+    """Every level of the matrix for one controller on one scenario: ``{(factor, level): Cell}``,
+    computed (:func:`cached_group` reads it from the cache where it was computed before)."""
+    name, surface, base = _group(scenario, label, duration)
     cells, done = {}, {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TheoryWarning)
@@ -140,11 +151,51 @@ def run_group(scenario: str, label: str, duration: float | None) -> dict[tuple[s
     return cells
 
 
+def cached_group(
+    scenario: str, label: str, duration: float | None
+) -> tuple[dict[tuple[str, str], Cell], bool]:
+    """:func:`run_group`'s cells from the cache, or computed and cached, and whether they were
+    computed (a top-level function, so a worker process can run it).
+
+    The key hashes what the cells are made from: the law's record, every level's scenario
+    (the base with its hardware), the integration, the window :data:`AFTER_S`, the
+    :data:`CACHE_FORMAT`, the computing sources and the library versions
+    (:func:`~fivebar_smc.toolbox.app.stage_cache.stage_key`).
+    """
+    name, surface, base = _group(scenario, label, duration)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TheoryWarning)  # Table 2's mu2, listed in the report
+        controller = make_controller(name, surface=surface)
+    key = stage_key({"stage": "real-robot group", "controller": controller_record(controller),
+                     "levels": [[f, lv, scenario_record(replace(base, **hw))]
+                                for f, lv, hw in levels()],
+                     "integration": list(INTEGRATION.key()), "after_s": AFTER_S,
+                     "format": CACHE_FORMAT})  # fmt: skip
+
+    def build(folder) -> None:
+        cells = run_group(scenario, label, duration)
+        rows = [[list(k), asdict(c)] for k, c in cells.items()]
+        (folder / "cells.json").write_text(json.dumps(rows))
+
+    entry, built = cached_build("real-robot", key, build)
+    rows = json.loads((entry / "cells.json").read_text())
+    return {tuple(k): Cell(**c) for k, c in rows}, built
+
+
+@dataclass(frozen=True)
+class Matrix:
+    """The matrix: ``cells`` ``{(scenario, controller label, factor, level): Cell}``, and how
+    many (scenario, controller) groups were ``recomputed`` (the others came from the cache)."""
+
+    cells: dict[tuple[str, str, str, str], Cell]
+    recomputed: int
+
+
 def run_matrix(
     duration: float | None = None, *, workers: int | None = None,
     progress: ProgressFn = no_progress,
-) -> dict[tuple[str, str, str, str], Cell]:  # fmt: skip
-    """``{(scenario, controller label, factor, level): Cell}`` for the whole matrix.
+) -> Matrix:  # fmt: skip
+    """The whole matrix, each group from the cache or computed (:func:`cached_group`).
 
     Parameters
     ----------
@@ -162,33 +213,35 @@ def run_matrix(
     """
     groups = [(sc, label) for sc in SCENARIOS for label, _, _ in CONTROLLERS]
     workers = worker_count(len(groups), workers)
-    table, lock, finished = {}, threading.Lock(), [0]
+    table, lock, finished, made = {}, threading.Lock(), [0], [0]
 
-    def collect(sc: str, label: str, cells: dict) -> None:
+    def collect(sc: str, label: str, cells: dict, built: bool) -> None:
         with lock:
             table.update({(sc, label, *key): c for key, c in cells.items()})
             finished[0] += 1
-            progress(finished[0], len(groups), f"toward the real robot: {label} on {sc}")
+            made[0] += built
+            how = "run anew" if built else "from the cache"
+            progress(finished[0], len(groups), f"toward the real robot: {label} on {sc} ({how})")
 
     if workers == 1:
         for sc, label in groups:
-            collect(sc, label, run_group(sc, label, duration))
-        return table
+            collect(sc, label, *cached_group(sc, label, duration))
+        return Matrix(table, made[0])
 
     def on_row(row: dict) -> None:
         cells = {tuple(k): Cell(**c) for k, c in row["cells"]}
-        collect(row["scenario"], row["label"], cells)
+        collect(row["scenario"], row["label"], cells, row["recomputed"])
 
     run_in_workers(__name__, groups, {"duration": duration}, on_row, workers)
-    return table
+    return Matrix(table, made[0])
 
 
 def _worker_main() -> None:
     """A worker of :func:`run_matrix`: groups on stdin (JSON), one JSON line per group out."""
     job = read_job()
     for sc, label in job["groups"]:
-        cells = run_group(sc, label, job["duration"])
-        row = {"scenario": sc, "label": label,
+        cells, built = cached_group(sc, label, job["duration"])
+        row = {"scenario": sc, "label": label, "recomputed": built,
                "cells": [[list(k), asdict(c)] for k, c in cells.items()]}  # fmt: skip
         print(json.dumps(row), flush=True)
 

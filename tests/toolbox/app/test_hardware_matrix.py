@@ -73,6 +73,18 @@ def test_the_matrix_runs_in_the_virtual_machine_with_the_compiled_bits(functions
         np.testing.assert_array_equal(vm.dtheta, compiled.dtheta)
 
 
+def test_a_group_is_cached_by_its_inputs(monkeypatch, tmp_path):
+    monkeypatch.setenv("FIVEBAR_SMC_CACHE", str(tmp_path))
+    cells, built = rr.cached_group("nominal", "CTC", 0.5)
+    assert built and cells == rr.run_group("nominal", "CTC", 0.5)
+    again, built = rr.cached_group("nominal", "CTC", 0.5)
+    assert not built and again == cells
+    assert rr.cached_group("nominal", "CTC", 0.6)[1]  # another horizon: computed
+    monkeypatch.setattr(rr, "AFTER_S", 0.25)  # another window: computed, and measured in it
+    moved, built = rr.cached_group("nominal", "CTC", 0.5)
+    assert built and moved != cells
+
+
 @pytest.mark.slow
 def test_a_group_measures_each_level(functions):
     cells = rr.run_group("nominal", "CTC", 2.0)
@@ -86,18 +98,27 @@ def test_a_group_measures_each_level(functions):
 
 
 @pytest.mark.slow
-def test_workers_give_what_one_process_gives(monkeypatch):
+def test_workers_give_what_one_process_gives(monkeypatch, tmp_path):
     # Two worker processes against this process, on a short horizon and two groups.
     monkeypatch.setattr(rr, "SCENARIOS", ("nominal",))
     monkeypatch.setattr(rr, "CONTROLLERS", [("CTC", "ctc", None), ("STA", "sta", None)])
     calls = []
+    # Each in a cache of its own, so that both compute; the workers' (fresh interpreters)
+    # look the patched groups' labels up.
+    monkeypatch.setenv("FIVEBAR_SMC_CACHE", str(tmp_path / "here"))
     here = rr.run_matrix(1.5, workers=1)
-    # The groups are the patched ones; each worker (a fresh interpreter) looks their labels up.
-    there = rr.run_matrix(1.5, workers=2, progress=lambda k, n, w: calls.append((k, n)))
-    assert [k for k, _ in calls] == [1, 2]
-    for key, cell in here.items():
-        assert there[key] == cell, key
-    assert np.isfinite(here[("nominal", "CTC", "rate", "1000 Hz")].max_error_rad)
+    monkeypatch.setenv("FIVEBAR_SMC_CACHE", str(tmp_path / "there"))
+    there = rr.run_matrix(1.5, workers=2, progress=lambda k, n, w: calls.append((k, n, w)))
+    assert [k for k, _, _ in calls] == [1, 2]
+    assert here.recomputed == there.recomputed == 2
+    assert all(w.endswith("(run anew)") for _, _, w in calls)
+    assert here.cells == there.cells and len(here.cells) == len(rr.levels()) * 2
+    assert np.isfinite(here.cells[("nominal", "CTC", "rate", "1000 Hz")].max_error_rad)
+    # Again on the workers' cache: every group read back, the same cells.
+    calls.clear()
+    again = rr.run_matrix(1.5, workers=2, progress=lambda k, n, w: calls.append((k, n, w)))
+    assert again.recomputed == 0 and again.cells == there.cells
+    assert all(w.endswith("(from the cache)") for _, _, w in calls)
 
 
 @pytest.mark.slow

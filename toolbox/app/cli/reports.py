@@ -45,6 +45,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
               "others read from the cache")  # fmt: skip
         print(f"  long horizons: {result['long_horizons_recomputed']} row(s) recomputed, the "
               "others read from the cache")  # fmt: skip
+        print(f"  toward the real robot: {result['robot_recomputed']} group(s) of runs recomputed, "
+              "the others read from the cache")  # fmt: skip
         print(f"  figures: {len(result['figures_drawn'])} drawn, the others copied from the cache")
         for c in result["claims"]:
             print(f"  {c['claim']}\n      -> {c['verdict']}")

@@ -96,7 +96,7 @@ def _draw_section_figures(
         robot_labels = [lb for lb, _, _ in hardware_matrix.CONTROLLERS]
         factors = hardware_matrix.factors()
         for sc in hardware_matrix.SCENARIOS:
-            figure(figs.real_robot, data, robot_labels, factors, sc,
+            figure(figs.real_robot, data.cells, robot_labels, factors, sc,
                    name=names[f"real_robot_{sc}"])  # fmt: skip
 
 
@@ -195,7 +195,8 @@ def build_report(
         ``path``, ``written`` (False: the file held the same report but for its stamp, and
         was left as it was), ``seconds``, ``figures`` (names), ``claims``,
         ``tuning_recomputed``, ``beyond_recomputed``, ``beyond_sweeps_recomputed``,
-        ``beyond_tuning_recomputed``, ``long_horizons_recomputed``, ``mujoco_recomputed``,
+        ``beyond_tuning_recomputed``, ``long_horizons_recomputed``, ``robot_recomputed`` (the
+        real-robot matrix's groups), ``mujoco_recomputed``,
         ``figures_drawn`` (the figures drawn anew; the others were copied from the cache),
         ``figures_changed`` (those whose file in ``out/figures`` was new or changed, and written).
 
@@ -255,5 +256,5 @@ def build_report(
             "beyond_recomputed": ex.beyond.recomputed,
             "beyond_sweeps_recomputed": ex.beyond_studies.sweeps_recomputed,
             "beyond_tuning_recomputed": ex.beyond_studies.tunings_recomputed,
-            "long_horizons_recomputed": ex.long.recomputed,
+            "long_horizons_recomputed": ex.long.recomputed, "robot_recomputed": ex.robot.recomputed,
             "mujoco_recomputed": ex.mujoco_recomputed, "figures_drawn": drawn}  # fmt: skip

@@ -269,7 +269,9 @@ def _background_sections(ex: Experiments, fig: dict[str, str]) -> list[str]:
     lines = []
     if ex.robot is not None:
         lines += hardware_matrix.render(
-            ex.robot, {sc: fig[f"real_robot_{sc}"] for sc in hardware_matrix.SCENARIOS}, ex.duration
+            ex.robot.cells,
+            {sc: fig[f"real_robot_{sc}"] for sc in hardware_matrix.SCENARIOS},
+            ex.duration,
         )
     if ex.fair is not None:
         lines += fair_comparison.render(ex.fair, ex.duration)

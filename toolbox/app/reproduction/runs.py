@@ -207,8 +207,9 @@ class Experiments:
         :func:`robustness_grid`'s ``{(label, disturbance N m, Coulomb N m): figures}``.
     sweep : SweepResult or None
         The proposed method's sweep of :func:`report_sweeps`.
-    robot : dict or None
-        The matrix of :func:`~fivebar_smc.toolbox.app.hardware_matrix.run_matrix`.
+    robot : hardware_matrix.Matrix or None
+        :func:`~fivebar_smc.toolbox.app.hardware_matrix.run_matrix`'s (its cells and how many
+        groups were recomputed).
     fair : FairComparison or None
         :func:`~fivebar_smc.toolbox.app.fair_comparison.run_comparison`'s.
     beyond : other_mechanisms.Section or None
@@ -229,7 +230,7 @@ class Experiments:
     mj_runs: Runs | None = None
     grid: dict[tuple[str, float, float], dict] | None = None
     sweep: SweepResult | None = None
-    robot: dict[tuple[str, str, str, str], hardware_matrix.Cell] | None = None
+    robot: hardware_matrix.Matrix | None = None
     fair: fair_comparison.FairComparison | None = None
     beyond: other_mechanisms.Section | None = None
     beyond_studies: beyond_studies.Studies | None = None
