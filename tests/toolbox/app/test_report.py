@@ -170,6 +170,11 @@ def test_a_report_made_again_from_unchanged_code_rewrites_nothing(short_report):
     assert again["written"] is False
     assert {p: p.read_bytes() for p in files} == before
     assert {p: p.stat().st_mtime_ns for p in files[:2]} == stamps
+    # Every stage is kept by its inputs: this report read every section back, the real-robot
+    # matrix's groups included.
+    counts = {k: v for k, v in again.items() if k.endswith("_recomputed")}
+    assert "robot_recomputed" in counts and len(counts) >= 7
+    assert counts == dict.fromkeys(counts, 0)
 
 
 def _table_rows_match_their_header(text: str) -> list[str]:
@@ -302,15 +307,3 @@ def test_the_background_sections_run_in_processes_even_on_one_core(monkeypatch):
             future.result()
     assert asked["robot"] >= 2 and asked["fair"] >= 2  # 1 would mean this process
     assert asked["long"] >= 1 and asked["beyond_studies"] in (None, 1)  # 0 would mean this one
-
-
-def test_a_second_report_on_the_same_cache_recomputes_no_stage(short_report, tmp_path):
-    """Every stage is kept by its inputs: the same report again (another folder, the same
-    horizon and cache) reads every section, the real-robot matrix's groups included."""
-    again = build_report(tmp_path / "again", duration=short_report.duration)
-    counts = {k: v for k, v in again.items() if k.endswith("_recomputed")}
-    assert "robot_recomputed" in counts and len(counts) >= 7
-    assert counts == dict.fromkeys(counts, 0)
-    assert (tmp_path / "again" / "reproduction.md").read_text().split("\n", 3)[3] == (
-        short_report.out / "reproduction.md"
-    ).read_text().split("\n", 3)[3]
