@@ -151,6 +151,17 @@ def run_group(scenario: str, label: str, duration: float | None) -> dict[tuple[s
     return cells
 
 
+def _cells_to_json(cells: dict[tuple[str, str], Cell]) -> list:
+    """A group's cells as JSON-ready ``[[factor, level], fields]`` pairs (its cache entry and a
+    worker's line); :func:`_cells_from_json` reads them back."""
+    return [[list(k), asdict(c)] for k, c in cells.items()]
+
+
+def _cells_from_json(rows: list) -> dict[tuple[str, str], Cell]:
+    """The cells of :func:`_cells_to_json`'s pairs."""
+    return {tuple(k): Cell(**c) for k, c in rows}
+
+
 def cached_group(
     scenario: str, label: str, duration: float | None
 ) -> tuple[dict[tuple[str, str], Cell], bool]:
@@ -174,12 +185,10 @@ def cached_group(
 
     def build(folder) -> None:
         cells = run_group(scenario, label, duration)
-        rows = [[list(k), asdict(c)] for k, c in cells.items()]
-        (folder / "cells.json").write_text(json.dumps(rows))
+        (folder / "cells.json").write_text(json.dumps(_cells_to_json(cells)))
 
     entry, built = cached_build("real-robot", key, build)
-    rows = json.loads((entry / "cells.json").read_text())
-    return {tuple(k): Cell(**c) for k, c in rows}, built
+    return _cells_from_json(json.loads((entry / "cells.json").read_text())), built
 
 
 @dataclass(frozen=True)
@@ -229,8 +238,7 @@ def run_matrix(
         return Matrix(table, made[0])
 
     def on_row(row: dict) -> None:
-        cells = {tuple(k): Cell(**c) for k, c in row["cells"]}
-        collect(row["scenario"], row["label"], cells, row["recomputed"])
+        collect(row["scenario"], row["label"], _cells_from_json(row["cells"]), row["recomputed"])
 
     run_in_workers(__name__, groups, {"duration": duration}, on_row, workers)
     return Matrix(table, made[0])
@@ -242,7 +250,7 @@ def _worker_main() -> None:
     for sc, label in job["groups"]:
         cells, built = cached_group(sc, label, job["duration"])
         row = {"scenario": sc, "label": label, "recomputed": built,
-               "cells": [[list(k), asdict(c)] for k, c in cells.items()]}  # fmt: skip
+               "cells": _cells_to_json(cells)}  # fmt: skip
         print(json.dumps(row), flush=True)
 
 
