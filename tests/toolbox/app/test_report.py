@@ -42,6 +42,15 @@ def test_a_report_too_short_for_its_verdicts_is_refused_before_running(tmp_path)
     assert not (tmp_path / "r").exists()
 
 
+def test_a_bad_lanes_setting_is_refused_before_the_report_runs(tmp_path, monkeypatch):
+    from fivebar_smc.toolbox import InputError
+
+    monkeypatch.setenv("FIVEBAR_SMC_LANES", "avx9")
+    with pytest.raises(InputError, match=r"FIVEBAR_SMC_LANES='avx9': allowed avx512, avx2 or off"):
+        build_report(tmp_path / "r")
+    assert not (tmp_path / "r").exists()
+
+
 def test_report_keeps_the_files_it_did_not_write(short_report):
     out = short_report.out
     assert (out / "thesis.tex").read_text() == "my thesis"

@@ -12,6 +12,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from ...codegen.lanes import lane_isa
 from ...storage.atomic import publish_folder
 from ...storage.provenance import stamp, write_report
 from .. import figures as figs
@@ -203,9 +204,12 @@ def build_report(
     Raises
     ------
     InputError
-        A ``duration`` shorter than :data:`~.claims.MIN_DURATION_S`, before anything runs.
+        A ``duration`` shorter than :data:`~.claims.MIN_DURATION_S`, or a
+        ``FIVEBAR_SMC_LANES`` that names no instruction set, before anything runs.
     """
     claims.check_duration(duration)
+    # The report's batches (sweeps, tunings) start minutes in: their setting is read now.
+    lane_isa()
     start = time.perf_counter()
     out = Path(out)
     with_mujoco = mujoco_available()
