@@ -4,7 +4,9 @@ A plain call (``fn(t, x)``) converts every argument to a ``casadi.DM`` and every
 back, about 26 µs on this project's machine whatever the function computes; CasADi's buffer
 interface (``Function.buffer``) evaluates on memory given once, in about 0.3 µs. A loop
 that runs in Python, as MuJoCo's does, calls its law a few times a step: there the
-conversions, not the law, were the cost.
+conversions, not the law, were the cost. A large result costs the same way: a rollout's
+states and outputs over 10 000 steps took ``DM.full()`` longer than a third of the run
+(:func:`evaluated`).
 """
 
 from __future__ import annotations
@@ -22,6 +24,54 @@ def _dense(fn: ca.Function) -> ca.Function:
     xs = [ca.MX.sym(fn.name_in(i), fn.size1_in(i), fn.size2_in(i)) for i in range(fn.n_in())]
     ys = fn.call(xs)
     return ca.Function(fn.name(), xs, [ca.densify(y) for y in ys], fn.name_in(), fn.name_out())
+
+
+def evaluated(fn: ca.Function, args: list[np.ndarray]) -> list[np.ndarray]:
+    """``fn`` at ``args``, its results written by CasADi straight into new NumPy arrays.
+
+    The same numbers as ``[y.full() for y in fn(*args)]``, without the ``casadi.DM`` in
+    between: on a 10 s rollout of the five-bar in the virtual machine (states and outputs
+    of 10 001 samples) 58 ms against 88 ms (2026-12-25). Each call makes its own buffer, so
+    calls from several threads do not share one. Where the evaluation fails (SUNDIALS gives
+    up) the plain call is made, so the failure is raised as a plain call raises it.
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        Any CasADi function; sparse inputs and outputs are made dense.
+    args : list of ndarray
+        One array per input, of that input's shape (or its number of values, column-major).
+
+    Returns
+    -------
+    list of ndarray
+        One array per output, shape ``(fn.size1_out(j), fn.size2_out(j))`` (a column-major
+        view, as CasADi stores it).
+
+    Raises
+    ------
+    ValueError
+        An argument has not its input's number of values (the buffer would read past it,
+        or stop short of its end without a word).
+    RuntimeError
+        The evaluation failed (CasADi's own error, from the plain call).
+    """
+    fn = _dense(fn)
+    # Column-major, as a DM holds them: the buffer reads and writes flat memory.
+    inputs = [np.ravel(np.asarray(a, dtype=float), order="F") for a in args]
+    if [a.size for a in inputs] != [fn.numel_in(i) for i in range(fn.n_in())]:
+        raise ValueError(f"{fn.name()}: arguments of {[a.size for a in inputs]} values; "
+                         f"allowed {[fn.numel_in(i) for i in range(fn.n_in())]}")  # fmt: skip
+    outputs = [np.empty((fn.size2_out(j), fn.size1_out(j))) for j in range(fn.n_out())]
+    buffer, evaluate = fn.buffer()
+    for i, a in enumerate(inputs):
+        buffer.set_arg(i, memoryview(a))
+    for j, a in enumerate(outputs):
+        buffer.set_res(j, memoryview(a.reshape(-1)))
+    evaluate()
+    if buffer.ret() != 0:
+        return [y.full() for y in fn(*args)]
+    return [a.T for a in outputs]
 
 
 class BufferedCall:

@@ -36,6 +36,7 @@ import numpy as np
 from ..errors import ComputationError, InputError
 from ..storage.cache import cached_build
 from ..storage.memo import by_identity, memo
+from .buffered_call import evaluated
 from .graph_index import add_to_index, codegen_sources, graph_key, indexed
 from .passes import PREPARE, lowered
 from .schedule import scheduled_source
@@ -268,8 +269,8 @@ class VMRollout:
         """States ``(nx, steps + 1)`` and stacked outputs ``(ny, steps + 1)``."""
         inputs = self._inputs(args)
         with native_stderr_captured():  # SUNDIALS' failures dump the inputs to stderr
-            xs, ys = self.casadi(*inputs)
-        return xs.full()[:, :: self.every], ys.full()[:, :: self.every]
+            xs, ys = evaluated(self.casadi, inputs)
+        return xs[:, :: self.every], ys[:, :: self.every]
 
     def checked(
         self, *args, validity: Validity, states: int | None = None
@@ -288,7 +289,7 @@ class VMRollout:
         reducers = _per_run(reduce, len(runs))
         stacked = [np.hstack(col) for col in zip(*(self._inputs(a) for a in runs), strict=True)]
         mapped = thread_map(self.casadi, len(runs), worker_threads(threads, len(runs)))
-        outs = [v.full() for v in mapped(*stacked)]
+        outs = evaluated(mapped, stacked)
         width = [self.casadi.size2_out(i) for i in range(2)]
         split = [
             tuple(o[:, j * c : (j + 1) * c : self.every] for o, c in zip(outs, width, strict=True))

@@ -4,7 +4,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from fivebar_smc.toolbox.codegen.buffered_call import BufferedCall
+from fivebar_smc.toolbox.codegen.buffered_call import BufferedCall, evaluated
 from fivebar_smc.toolbox.codegen.compiled_function import compiled
 
 
@@ -50,3 +50,31 @@ def test_a_call_overwrites_the_last_call_s_outputs_and_refuses_a_wrong_size():
     for wrong in ([1.0, 2.0, 3.0], np.array([1.0, 2.0, 3.0])):
         with pytest.raises(ValueError):
             call(wrong)
+
+
+@pytest.mark.parametrize("how", ["virtual machine", "compiled C"])
+def test_evaluated_gives_the_plain_call_s_arrays_to_the_bit(how):
+    fn = _function() if how == "virtual machine" else compiled(_function())
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        t, x = rng.uniform(0.5, 2.0), rng.normal(size=3)
+        got = evaluated(fn, [np.array(t), x])
+        want = [v.full() for v in fn(t, x)]
+        assert [a.shape for a in got] == [(3, 1), (3, 2), (1, 1)]  # the sparse output dense
+        for a, b in zip(got, want, strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_evaluated_refuses_a_wrong_size_and_raises_the_plain_call_s_failure():
+    x = ca.SX.sym("x", 2)
+    with pytest.raises(ValueError, match=r"allowed \[2\]"):
+        evaluated(ca.Function("h", [x], [2 * x]), [np.ones(3)])
+    # An integrator that gives up: the buffer's return code says so, and the plain call's
+    # error is what the caller sees.
+    y = ca.SX.sym("y")
+    ode = {"x": y, "ode": -1e6 * (y - ca.cos(1e3 * y))}
+    solver = ca.integrator("F", "cvodes", ode, 0, 10.0, {"max_num_steps": 5})
+    with pytest.raises(RuntimeError):
+        solver(x0=1.0)
+    with pytest.raises(RuntimeError):
+        evaluated(solver, [np.ones(solver.numel_in(i)) for i in range(solver.n_in())])
