@@ -34,13 +34,12 @@ from ..errors import TheoryWarning
 from ..sim.desired_path import Trajectory
 from ..sim.run_setup import scenario_mechanism
 from ..sim.scenario import BUILTIN, Scenario, scenario_record
-from ..storage.cache import cached_build
 from ..studies.sweep import run_sweep
 from ..studies.tuning import TuningSettings, tune
 from . import fair_comparison as fair
 from .progress import ProgressFn, no_progress
 from .report_tables import ci_text
-from .stage_cache import stage_key
+from .stage_cache import cached_record
 from .workers import read_job, run_in_workers
 
 #: The paper's five-bar stood upright: its description with gravity along -y (m/s²) (the
@@ -101,10 +100,9 @@ def _controller(label: str):
         return make_controller(name, surface=surface)
 
 
-def _key(stage: str, controller, sc: Scenario, **parts) -> str:
-    return stage_key({"stage": stage, "controller": controller_record(controller),
-                      "scenario": scenario_record(sc), "format": CACHE_FORMAT,
-                      "mechanism": scenario_mechanism(sc).functions_key(), **parts}, batches=True)  # fmt: skip
+def _parts(controller, sc: Scenario, **parts) -> dict:
+    return {"controller": controller_record(controller), "scenario": scenario_record(sc),
+            "format": CACHE_FORMAT, "mechanism": scenario_mechanism(sc).functions_key(), **parts}  # fmt: skip
 
 
 def sweep_group(case: str, duration: float | None, samples: int = SWEEP_SAMPLES) -> dict:
@@ -118,19 +116,17 @@ def sweep_group(case: str, duration: float | None, samples: int = SWEEP_SAMPLES)
         (:meth:`~fivebar_smc.toolbox.studies.sweep.SweepResult.summary`), ``wall_s``.
     """
     controller, sc = _controller(LAWS[0][0]), scenario(case, duration)
-    key = _key("beyond-sweep", controller, sc, samples=samples, seed=SEED)
+    parts = _parts(controller, sc, samples=samples, seed=SEED)
 
-    def build(folder) -> None:
+    def compute() -> dict:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", TheoryWarning)
             r = run_sweep(controller, sc, samples, seed=SEED)
-        out = {"controller": r.controller, "samples": r.samples, "seed": r.seed,
-               "ranges": r.provenance["ranges"], "summary": r.summary(), "wall_s": r.wall_s}  # fmt: skip
-        (folder / "sweep.json").write_text(json.dumps(out, indent=1))
+        return {"controller": r.controller, "samples": r.samples, "seed": r.seed,
+                "ranges": r.provenance["ranges"], "summary": r.summary(), "wall_s": r.wall_s}  # fmt: skip
 
-    entry, built = cached_build("beyond-sweep", key, build)
-    return {"kind": "sweep", "case": case, "recomputed": built,
-            "result": json.loads((entry / "sweep.json").read_text())}  # fmt: skip
+    result, built = cached_record("beyond-sweep", parts, compute, batches=True)
+    return {"kind": "sweep", "case": case, "recomputed": built, "result": result}
 
 
 def tuned_group(case: str, label: str, duration: float | None, budget: int = fair.BUDGET) -> dict:
@@ -138,20 +134,19 @@ def tuned_group(case: str, label: str, duration: float | None, budget: int = fai
     ``result`` is :meth:`~fivebar_smc.toolbox.studies.tuning.TuningResult.to_json`'s."""
     controller, sc = _controller(label), scenario(case, duration)
     space = search_space(controller)
-    key = _key("beyond-tuning", controller, sc, settings=asdict(settings(case)),
-               space=[asdict(g) for g in space], budget=budget, seed=SEED,
-               population=fair.POPULATION)  # fmt: skip
+    parts = _parts(controller, sc, settings=asdict(settings(case)),
+                   space=[asdict(g) for g in space], budget=budget, seed=SEED,
+                   population=fair.POPULATION)  # fmt: skip
 
-    def build(folder) -> None:
+    def compute() -> dict:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", TheoryWarning)
             result = tune(controller, sc, space=space, settings=settings(case), budget=budget,
                           seed=SEED, population=fair.POPULATION)  # fmt: skip
-        (folder / "tuning.json").write_text(json.dumps(result.to_json(), indent=1))
+        return result.to_json()
 
-    entry, built = cached_build("beyond-tuning", key, build)
-    return {"kind": "tuned", "case": case, "label": label, "recomputed": built,
-            "result": json.loads((entry / "tuning.json").read_text())}  # fmt: skip
+    result, built = cached_record("beyond-tuning", parts, compute, batches=True)
+    return {"kind": "tuned", "case": case, "label": label, "recomputed": built, "result": result}
 
 
 def groups() -> list[dict]:

@@ -34,13 +34,13 @@ from ..controllers import controller_record, make_controller
 from ..controllers.gains import GainRange, search_space, with_gains
 from ..errors import TheoryWarning
 from ..sim.experiment import run_experiment
+from ..sim.integration import Integration
 from ..sim.scenario import BUILTIN, scenario_record
-from ..storage.cache import cached_build
 from ..studies.sensitivity import sensitivity
 from ..studies.tuning import TuningSettings, tune
 from .hardware_matrix import CONTROLLERS
 from .progress import ProgressFn, no_progress
-from .stage_cache import stage_key
+from .stage_cache import cached_record
 from .workers import read_job, run_in_workers, worker_count
 
 SCENARIOS = ("smooth-friction", "paper")
@@ -59,6 +59,9 @@ READING_AFTER_S = 4.0
 PROPOSED = "IFOTSMC full-order"
 #: The layout of a cached tuning record; part of its key, so a new layout never reads an old one.
 CACHE_FORMAT = 2
+#: The readings' runs, and the layout of a cached reading (part of its key).
+READING_RUN = Integration(backend="vm")
+READING_FORMAT = 1
 #: A gradient is shown where AD and central differences agree this closely (relative).
 GRADIENT_AGREEMENT = 1e-3
 #: The readings: (label, disturbance enters, friction enters, surface).
@@ -92,13 +95,13 @@ def tuned_group(scenario: str, label: str, duration: float | None) -> dict:
     with its sensitivities at the tuned gains on ``smooth-friction``."""
     controller, sc = _controller(label), _scenario(scenario, duration)
     space = search_space(controller)
-    key = stage_key({
+    parts = {
         "controller": controller_record(controller), "scenario": scenario_record(sc),
         "settings": asdict(settings()), "space": [asdict(g) for g in space],
         "budget": BUDGET, "seed": SEED, "population": POPULATION, "format": CACHE_FORMAT,
-    }, batches=True)  # fmt: skip
+    }  # fmt: skip
 
-    def build(folder) -> None:
+    def compute() -> dict:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", TheoryWarning)
             result = tune(controller, sc, space=space, settings=settings(), budget=BUDGET,
@@ -114,11 +117,11 @@ def tuned_group(scenario: str, label: str, duration: float | None) -> dict:
                                       "central_differences": s.central_differences.tolist(),
                                       "disagreement": s.disagreement,
                                       "elasticity": s.elasticity.tolist()}  # fmt: skip
-        (folder / "tuning.json").write_text(json.dumps(out, indent=1))
+        return out
 
-    entry, built = cached_build("tuning", key, build)
+    result, built = cached_record("tuning", parts, compute, batches=True)
     return {"kind": "tuned", "scenario": scenario, "label": label, "recomputed": built,
-            "result": json.loads((entry / "tuning.json").read_text())}  # fmt: skip
+            "result": result}  # fmt: skip
 
 
 def controller_with(controller, params: dict):
@@ -129,7 +132,9 @@ def controller_with(controller, params: dict):
 
 
 def reading_group(label: str, duration: float | None) -> dict:
-    """The proposed law at Table 2's gains on ``paper`` under one reading of its units."""
+    """The proposed law at Table 2's gains on ``paper`` under one reading of its units, from
+    the cache or run anew (in the virtual machine: each reading's structure runs once, where
+    a C build would cost more than its run; the same bits)."""
     _, d, f, surface = next(r for r in READINGS if r[0] == label)
     base = _scenario("paper", duration)
     sc = replace(base, name=f"paper ({label})",
@@ -137,13 +142,24 @@ def reading_group(label: str, duration: float | None) -> dict:
                  friction=replace(base.friction, enters=f))  # fmt: skip
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TheoryWarning)
-        r = run_experiment(make_controller("ifotsmc", surface=surface), sc, on_divergence="return")
-    after = r.t >= READING_AFTER_S - 1e-9
-    measured = bool(after.any()) and not r.diverged
-    ee = float(np.linalg.norm(r.ee_error[after], axis=1).max()) if measured else None
-    joint = float(np.abs(r.e[after]).max()) if measured else None
-    return {"kind": "reading", "label": label, "max_ee_error_m": ee, "max_joint_error_rad": joint,
-            "diverged_at_s": r.diverged_at_s, "horizon_s": float(r.t[-1]) if len(r.t) else 0.0}  # fmt: skip
+        controller = make_controller("ifotsmc", surface=surface)
+    parts = {"controller": controller_record(controller), "scenario": scenario_record(sc),
+             "integration": list(READING_RUN.key()), "after_s": READING_AFTER_S,
+             "format": READING_FORMAT}  # fmt: skip
+
+    def compute() -> dict:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", TheoryWarning)
+            r = run_experiment(controller, sc, integration=READING_RUN, on_divergence="return")
+        after = r.t >= READING_AFTER_S - 1e-9
+        measured = bool(after.any()) and not r.diverged
+        ee = float(np.linalg.norm(r.ee_error[after], axis=1).max()) if measured else None
+        joint = float(np.abs(r.e[after]).max()) if measured else None
+        return {"max_ee_error_m": ee, "max_joint_error_rad": joint,
+                "diverged_at_s": r.diverged_at_s, "horizon_s": float(r.t[-1]) if len(r.t) else 0.0}  # fmt: skip
+
+    row, built = cached_record("reading", parts, compute)
+    return {"kind": "reading", "label": label, "recomputed": built, **row}
 
 
 def _run(group: dict, duration: float | None) -> dict:
@@ -181,11 +197,14 @@ class FairComparison:
         ``reading label ->`` its figures.
     recomputed : int
         Tuning results computed anew (the others came from the cache).
+    readings_recomputed : int
+        Readings run anew (the others came from the cache).
     """
 
     tuned: dict
     readings: dict
     recomputed: int
+    readings_recomputed: int = 0
 
 
 def run_comparison(
@@ -203,7 +222,7 @@ def run_comparison(
         Called as each group finishes.
     """
     todo = groups()
-    tuned, readings, lock, finished, recomputed = {}, {}, threading.Lock(), [0], [0]
+    tuned, readings, lock, finished, recomputed = {}, {}, threading.Lock(), [0], [0, 0]
 
     def collect(row: dict) -> None:
         with lock:
@@ -215,7 +234,9 @@ def run_comparison(
                 recomputed[0] += bool(row["recomputed"])
             else:
                 readings[row["label"]] = row
-                what = f"which reading reproduces the paper: {row['label']}"
+                how = "run anew" if row["recomputed"] else "from the cache"
+                what = f"which reading reproduces the paper: {row['label']} ({how})"
+                recomputed[1] += bool(row["recomputed"])
             progress(finished[0], len(todo), what)
 
     n = worker_count(len(todo), workers)
@@ -224,7 +245,7 @@ def run_comparison(
             collect(_run(g, duration))
     else:
         run_in_workers(__name__, todo, {"duration": duration}, collect, n)
-    return FairComparison(tuned, readings, recomputed[0])
+    return FairComparison(tuned, readings, *recomputed)
 
 
 def _worker_main() -> None:

@@ -37,10 +37,9 @@ from ..sim.experiment import run_experiment
 from ..sim.hardware import Actuator, Sampling, Sensors
 from ..sim.integration import Integration
 from ..sim.scenario import BUILTIN, Scenario, scenario_record
-from ..storage.cache import cached_build
 from .laws import ALL_LAWS
 from .progress import ProgressFn, no_progress
-from .stage_cache import stage_key
+from .stage_cache import cached_record
 from .workers import read_job, run_in_workers, worker_count
 
 #: (label, controller, surface): the report's laws and the two modern baselines.
@@ -177,18 +176,13 @@ def cached_group(
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TheoryWarning)  # Table 2's mu2, listed in the report
         controller = make_controller(name, surface=surface)
-    key = stage_key({"stage": "real-robot group", "controller": controller_record(controller),
-                     "levels": [[f, lv, scenario_record(replace(base, **hw))]
-                                for f, lv, hw in levels()],
-                     "integration": list(INTEGRATION.key()), "after_s": AFTER_S,
-                     "format": CACHE_FORMAT})  # fmt: skip
-
-    def build(folder) -> None:
-        cells = run_group(scenario, label, duration)
-        (folder / "cells.json").write_text(json.dumps(_cells_to_json(cells)))
-
-    entry, built = cached_build("real-robot", key, build)
-    return _cells_from_json(json.loads((entry / "cells.json").read_text())), built
+    parts = {"controller": controller_record(controller),
+             "levels": [[f, lv, scenario_record(replace(base, **hw))] for f, lv, hw in levels()],
+             "integration": list(INTEGRATION.key()), "after_s": AFTER_S, "format": CACHE_FORMAT}  # fmt: skip
+    rows, built = cached_record(
+        "real-robot", parts, lambda: _cells_to_json(run_group(scenario, label, duration))
+    )
+    return _cells_from_json(rows), built
 
 
 @dataclass(frozen=True)

@@ -21,12 +21,11 @@ from ..errors import TheoryWarning
 from ..sim.experiment import run_experiment
 from ..sim.integration import Integration
 from ..sim.scenario import BUILTIN, scenario_record
-from ..storage.cache import cached_build
 from .laws import ALL_LAWS as LAWS
 from .laws import PAPER_LAWS
 from .progress import ProgressFn, no_progress
 from .report_tables import fmt, metric_row
-from .stage_cache import stage_key
+from .stage_cache import cached_record
 from .workers import read_job, run_rows
 
 #: The long horizon (s), the samples kept (every SAVE_EVERY-th of the 1 ms grid) and the
@@ -136,17 +135,16 @@ def _row(law: str, remedy: str, scenario: str, horizon_s: float) -> tuple[dict, 
     controller = _controller(law, remedy)
     short_sc = BUILTIN[scenario]
     long_sc = replace(short_sc, duration_s=horizon_s)
-    key = stage_key({"controller": controller_record(controller), "scenario": scenario_record(long_sc),
-                     "save_every": SAVE_EVERY, "tail_s": TAIL_S, "format": CACHE_FORMAT})  # fmt: skip
+    parts = {"controller": controller_record(controller), "scenario": scenario_record(long_sc),
+             "save_every": SAVE_EVERY, "tail_s": TAIL_S, "format": CACHE_FORMAT}  # fmt: skip
 
-    def build(folder) -> None:
+    def compute() -> dict:
         long = run_experiment(controller, long_sc, integration=Integration(save_every=SAVE_EVERY),
                               on_divergence="return")  # fmt: skip
         short = run_experiment(controller, short_sc, on_divergence="return")
-        (folder / "row.json").write_text(json.dumps(long_row(long, short, horizon_s)))
+        return long_row(long, short, horizon_s)
 
-    entry, built = cached_build("long-horizon", key, build)
-    return json.loads((entry / "row.json").read_text()), built
+    return cached_record("long-horizon", parts, compute)
 
 
 def run_group(group: list, horizon_s: float = HORIZON_S) -> dict:

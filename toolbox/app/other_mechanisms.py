@@ -20,10 +20,9 @@ from ..sim.desired_path import Trajectory
 from ..sim.experiment import run_experiment
 from ..sim.integration import Integration
 from ..sim.scenario import BUILTIN, Scenario, scenario_record
-from ..storage.cache import cached_build
 from .progress import ProgressFn, no_progress
 from .report_tables import metric_row, metrics_lines
-from .stage_cache import stage_key
+from .stage_cache import cached_record
 from .workers import read_job, run_rows
 
 #: The mechanisms and paths: (label, mechanism, scenario changes).
@@ -66,18 +65,17 @@ def scenarios(duration: float | None = None) -> dict[tuple[str, str], Scenario]:
 def _row(sc: Scenario, name: str, surface: str | None) -> tuple[dict, bool]:
     controller = make_controller(name, surface=surface)
     mechanism = load_mechanism(sc.mechanism)
-    key = stage_key({"controller": controller_record(controller), "scenario": scenario_record(sc),
-                     "mechanism": mechanism.functions_key(), "format": CACHE_FORMAT})  # fmt: skip
+    parts = {"controller": controller_record(controller), "scenario": scenario_record(sc),
+             "mechanism": mechanism.functions_key(), "format": CACHE_FORMAT}  # fmt: skip
 
-    def build(folder) -> None:
+    def compute() -> dict:
         # The virtual machine: each of these structures runs once, where a C build would cost
         # more than the run.
         result = run_experiment(controller, sc, integration=Integration(backend="vm"),
                                 on_divergence="return")  # fmt: skip
-        (folder / "row.json").write_text(json.dumps(metric_row(result)))
+        return metric_row(result)
 
-    entry, built = cached_build("beyond-five-bar", key, build)
-    return json.loads((entry / "row.json").read_text()), built
+    return cached_record("beyond-five-bar", parts, compute)
 
 
 def run_section(

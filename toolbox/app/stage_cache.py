@@ -2,15 +2,18 @@
 
 A stage's key hashes what it is made from: its own inputs (the law, the scenario, the
 horizon, the plant), the code its numbers come from (:data:`SIMULATION_SOURCES`) and the
-libraries' versions. The cached studies (tunings, the other mechanisms, the long horizons)
-and the runs on MuJoCo's plant are kept this way; a run on the model plant loads its plan
+libraries' versions. The cached studies (tunings, sweeps, the other mechanisms, the long horizons, the
+real-robot matrix, the readings, the continuity test) keep their JSON record this way
+(:func:`cached_record`), and the runs on MuJoCo's plant their result (:func:`cached_result`); a run on the model plant loads its plan
 (:mod:`fivebar_smc.toolbox.sim.run_plan`) and takes milliseconds.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from ..codegen.lanes import batch_arithmetic
 from ..sim.result import SimulationResult
@@ -35,6 +38,40 @@ def stage_key(parts: dict[str, object], *, batches: bool = False) -> str:
     versions = {k: v for k, v in software().items() if k != "git_commit"}
     arithmetic = {"arithmetic": batch_arithmetic()} if batches else {}
     return hash_key({**parts, **arithmetic, "software": versions}, SIMULATION_SOURCES)
+
+
+def cached_record(
+    name: str, parts: dict[str, object], compute: Callable[[], Any], *, batches: bool = False
+) -> tuple[Any, bool]:
+    """The JSON-ready record ``compute()`` makes, from the cache entry ``name`` of ``parts``
+    if made before.
+
+    Parameters
+    ----------
+    name : str
+        What the entries hold, e.g. ``"long-horizon"``; part of the key.
+    parts : dict
+        The record's own inputs, JSON-ready (:func:`stage_key`'s ``parts``).
+    compute : callable () -> object
+        Makes the record (JSON-ready) where the cache does not hold it.
+    batches : bool
+        Whether its runs are batches (:func:`stage_key`).
+
+    Returns
+    -------
+    record : object
+        As read back from the entry's JSON, also when this call made it (so a first and a
+        later report read the same values).
+    computed : bool
+        Whether this call made it.
+    """
+
+    def build(folder: Path) -> None:
+        (folder / "record.json").write_text(json.dumps(compute(), indent=1))
+
+    key = stage_key({"stage": name, **parts}, batches=batches)
+    entry, built = cached_build(name, key, build)
+    return json.loads((entry / "record.json").read_text()), built
 
 
 def cached_result(

@@ -31,3 +31,21 @@ def test_the_arithmetic_line_names_what_the_records_took():
     )
     assert "; 1 of 2 records name none" in arithmetic_line([scalar, unnamed])
     assert arithmetic_line([unnamed]).startswith("The tuning records do not name the arithmetic")
+
+
+def test_a_record_is_made_once_by_its_name_and_parts_and_read_back_as_json(monkeypatch, tmp_path):
+    from fivebar_smc.toolbox.app.stage_cache import cached_record
+
+    monkeypatch.setenv("FIVEBAR_SMC_CACHE", str(tmp_path))
+    made = []
+
+    def compute():
+        made.append(1)
+        return {"pair": (1, 2.5), "none": None}
+
+    first = cached_record("probe", {"seed": 0}, compute)
+    assert first == ({"pair": [1, 2.5], "none": None}, True)  # as JSON gives it back, at once
+    assert cached_record("probe", {"seed": 0}, compute) == (first[0], False) and len(made) == 1
+    assert cached_record("probe", {"seed": 1}, compute)[1]  # other parts
+    assert cached_record("other probe", {"seed": 0}, compute)[1]  # another stage
+    assert len(made) == 3

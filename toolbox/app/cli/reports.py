@@ -38,6 +38,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
               "read from the cache")  # fmt: skip
         n = result["tuning_recomputed"]
         print(f"  tuned comparison: {n} tuning run(s) recomputed, the others read from the cache")
+        print(f"  readings of the paper's units: {result['readings_recomputed']} run(s) recomputed, "
+              "the others read from the cache")  # fmt: skip
         print(f"  beyond the five-bar: {result['beyond_recomputed']} run(s) recomputed, the others "
               "read from the cache")  # fmt: skip
         print(f"  beyond the five-bar, sweeps and tunings: {result['beyond_sweeps_recomputed']} "

@@ -195,7 +195,8 @@ def build_report(
     dict
         ``path``, ``written`` (False: the file held the same report but for its stamp, and
         was left as it was), ``seconds``, ``figures`` (names), ``claims``,
-        ``tuning_recomputed``, ``beyond_recomputed``, ``beyond_sweeps_recomputed``,
+        ``tuning_recomputed``, ``readings_recomputed`` (the readings of the paper's units),
+        ``beyond_recomputed``, ``beyond_sweeps_recomputed``,
         ``beyond_tuning_recomputed``, ``long_horizons_recomputed``, ``robot_recomputed`` (the
         real-robot matrix's groups), ``mujoco_recomputed``,
         ``figures_drawn`` (the figures drawn anew; the others were copied from the cache),
@@ -257,6 +258,7 @@ def build_report(
     return {"path": str(path), "written": written, "seconds": seconds, "figures": sorted(names.values()),
             "figures_changed": changed,
             "claims": [c.__dict__ for c in findings.claims], "tuning_recomputed": ex.fair.recomputed,
+            "readings_recomputed": ex.fair.readings_recomputed,
             "beyond_recomputed": ex.beyond.recomputed,
             "beyond_sweeps_recomputed": ex.beyond_studies.sweeps_recomputed,
             "beyond_tuning_recomputed": ex.beyond_studies.tunings_recomputed,
