@@ -19,7 +19,7 @@ from functools import partial
 
 from fivebar_smc.analysis.chatter import chattering
 
-from ...controllers import make_controller
+from ...controllers import controller_record, make_controller
 from ...dynamics.model import load_functions
 from ...errors import TheoryWarning
 from ...sim.experiment import run_experiment
@@ -32,7 +32,7 @@ from ..derivation_report import checks_entry
 from ..laws import PAPER_LAWS
 from ..progress import ProgressFn, no_progress
 from ..report_tables import CHATTER_WINDOW
-from ..stage_cache import cached_result
+from ..stage_cache import cached_record, cached_result
 from ..workers import worker_count
 
 #: (label, controller, surface) of every run, in the report's order.
@@ -153,8 +153,18 @@ def report_sweeps(duration: float | None) -> dict[str, SweepResult]:
                                  seed=0) for label, name, surface in SWEPT_LAWS}  # fmt: skip
 
 
+#: The continuity test's runs: in the virtual machine (the half step is a structure of its
+#: own, run once a report, where a C build would cost more than its run; the same bits), and
+#: the layout of its cached record (part of its key).
+CONTINUITY_RUN = Integration(backend="vm")
+CONTINUITY_FORMAT = 1
+
+
 def continuity_ratios(horizon: float) -> dict[str, float]:
     """Largest step change of u at dt / 2 over that at dt, on ``paper`` in [1, 3) s (or the horizon).
+
+    Cached by its inputs (the laws, the scenario, the steps, the window), so a warm report
+    reads it.
 
     Parameters
     ----------
@@ -170,23 +180,30 @@ def continuity_ratios(horizon: float) -> dict[str, float]:
 
     duration = min(3.0, float(horizon))
     window = (min(CHATTER_WINDOW[0], duration / 3), duration)
-    out = {}
+    steps = (1e-3, 5e-4)
+    scenario = replace(BUILTIN["paper"], duration_s=duration)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TheoryWarning)
-        for label, name, surface in RUNS[1:4]:
-            jumps = []
-            for dt in (1e-3, 5e-4):
-                r = run_experiment(
-                    name,
-                    "paper",
-                    surface=surface,
-                    duration=duration,
-                    integration=Integration(dt=dt),
-                    on_divergence="return",
-                )
-                jumps.append(max(chattering(r, window=window).max_step_jump))
-            out[label] = jumps[1] / jumps[0]
-    return out
+        laws = {label: make_controller(name, surface=surface) for label, name, surface in RUNS[1:4]}
+
+    def compute() -> dict[str, float]:
+        out = {}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", TheoryWarning)
+            for label, controller in laws.items():
+                jumps = []
+                for dt in steps:
+                    r = run_experiment(controller, scenario,
+                                       integration=replace(CONTINUITY_RUN, dt=dt),
+                                       on_divergence="return")  # fmt: skip
+                    jumps.append(max(chattering(r, window=window).max_step_jump))
+                out[label] = jumps[1] / jumps[0]
+        return out
+
+    parts = {"laws": {lb: controller_record(c) for lb, c in laws.items()},
+             "scenario": scenario_record(scenario), "steps_s": list(steps), "window_s": list(window),
+             "integration": list(CONTINUITY_RUN.key()), "format": CONTINUITY_FORMAT}  # fmt: skip
+    return cached_record("continuity", parts, compute)[0]
 
 
 @dataclass(frozen=True)
