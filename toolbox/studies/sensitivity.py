@@ -26,10 +26,11 @@ from fivebar_smc.analysis.objectives import after_transient
 from ..codegen.passes import lowered
 from ..codegen.rollout import accumulated
 from ..controllers import Controller
-from ..controllers.gains import gain_values, search_space
+from ..controllers.gains import GainRange, gain_values, search_space
 from ..sim.experiment import batch_inputs, scenario_loop
 from ..sim.run_setup import check_path, run_setup
 from ..sim.scenario import Scenario
+from .tuning import TuningProblem, TuningSettings, evaluate_gains
 
 
 @dataclass(frozen=True)
@@ -145,8 +146,30 @@ def surrogate_function(
                        ["g"], ["J", "grad"]), value  # fmt: skip
 
 
-#: Relative step of :func:`sensitivity`'s central differences.
+#: Relative step of :func:`sensitivity`'s central differences (absolute for a gain of 0).
 FD_STEP = 1e-6
+
+
+def _central_differences(
+    controller: Controller, scenario: Scenario, names: tuple[str, ...], values: np.ndarray,
+    transient_s: float,
+) -> np.ndarray:  # fmt: skip
+    """``dJ/dg`` by central differences: the ``2 len(names)`` runs in one batch of the tuner's
+    rollout (the SIMD lanes where the machine has them) and ``J`` summed by the tuner's
+    measure (:func:`~fivebar_smc.analysis.objectives.tuning_figures`' surrogate), a second
+    implementation of ``J`` beside the AD graph's. In the VM they took 0.65 to 1.0 s a law
+    on the five-bar (2026-12-25), one rollout per difference."""
+    steps = FD_STEP * np.where(values != 0, np.abs(values), 1.0)
+    space = tuple(
+        GainRange(n, v - h, v + h, "linear") for n, v, h in zip(names, values, steps, strict=True)
+    )
+    problem = TuningProblem(controller, scenario, space, TuningSettings(transient_s=transient_s))
+    gains = np.repeat(values[None], 2 * len(names), axis=0)
+    for k, h in enumerate(steps):
+        gains[2 * k, k] += h
+        gains[2 * k + 1, k] -= h
+    J = np.array([row["surrogate"] for row in evaluate_gains(problem, gains)])
+    return (J[0::2] - J[1::2]) / (2 * steps)
 
 
 def sensitivity(
@@ -174,7 +197,9 @@ def sensitivity(
         The mechanism's functions (loaded from the cache when omitted).
     central_differences : bool
         Also difference the surrogate centrally, with a step of :data:`FD_STEP` times each
-        gain, to check the gradient (two more rollouts per gain).
+        gain, to check the gradient: two more runs per gain, all in one batch of the tuner's
+        rollout, ``J`` summed by the tuner's measure (so the check does not share the AD
+        graph).
 
     Returns
     -------
@@ -182,15 +207,12 @@ def sensitivity(
     """
     names = names or tuple(g.field for g in search_space(controller))
     values = gain_values(controller, names)
-    fn, value = surrogate_function(controller, scenario, names, transient_s=transient_s,
-                                   functions=functions)  # fmt: skip
+    fn, _ = surrogate_function(controller, scenario, names, transient_s=transient_s,
+                               functions=functions)  # fmt: skip
     J, grad = fn(values)
-    fd = None
-    if central_differences:
-        fd = np.empty(len(names))
-        for k, v in enumerate(values):
-            h = FD_STEP * abs(v)
-            up, down = values.copy(), values.copy()
-            up[k], down[k] = v + h, v - h
-            fd[k] = (float(value(up)) - float(value(down))) / (2 * h)
+    fd = (
+        _central_differences(controller, scenario, names, values, transient_s)
+        if central_differences
+        else None
+    )
     return Sensitivity(names, values, float(J), np.asarray(grad, float).ravel(), fd)

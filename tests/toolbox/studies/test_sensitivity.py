@@ -68,3 +68,21 @@ def test_the_gradient_on_a_described_mechanism_matches_central_differences(tmp_p
     s = sensitivity(make_controller("ctc"), scenario_from_toml(path), central_differences=True)
     assert s.surrogate > 0 and np.all(np.isfinite(s.gradient))
     np.testing.assert_allclose(s.gradient, s.central_differences, rtol=1e-4)
+
+
+def test_the_differences_are_one_batch_of_the_tuner_s_runs(monkeypatch):
+    """The check does not share the AD graph: its 2k runs are one call of the tuner's
+    batch, at the gains stepped up and down one at a time, and J is the tuner's surrogate."""
+    from fivebar_smc.toolbox.studies import sensitivity as module
+
+    calls = []
+    real = module.evaluate_gains
+    monkeypatch.setattr(module, "evaluate_gains", lambda p, g: calls.append((p, g)) or real(p, g))
+    sc = replace(load_scenario("nominal"), duration_s=1.5)
+    s = sensitivity(make_controller("ctc"), sc, ("Kp", "Kd"), central_differences=True)
+    [(problem, gains)] = calls
+    assert problem.names == ("Kp", "Kd") and gains.shape == (4, 2)
+    h = module.FD_STEP * np.abs(s.values)
+    np.testing.assert_array_equal(gains[:, 1][:2], [s.values[1]] * 2)  # one gain at a time
+    np.testing.assert_allclose(gains[:, 0], s.values[0] + h[0] * np.array([1, -1, 0, 0]), rtol=0)
+    np.testing.assert_allclose(s.gradient, s.central_differences, rtol=1e-4)
