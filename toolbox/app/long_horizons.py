@@ -171,9 +171,13 @@ def run_section(
         may not be built from two threads; one worker keeps the 1000 s path, sampled once,
         for every row).
     """
+    # Its one worker runs at the caller's priority: its rows, one after another, are the
+    # report's other critical path (they ended a cold report alone on a core when the worker
+    # yielded to every other one).
     rows, built = run_rows(__name__, groups(), {"horizon_s": horizon_s},
                            lambda group: run_group(group, horizon_s),
-                           lambda g: f"long horizons: {g[0]} ({g[1]}) on {g[2]}", progress, workers)  # fmt: skip
+                           lambda g: f"long horizons: {g[0]} ({g[1]}) on {g[2]}", progress, workers,
+                           niceness=0)  # fmt: skip
     return Section(rows, horizon_s, built)
 
 

@@ -22,20 +22,21 @@ from concurrent.futures import ThreadPoolExecutor
 
 from ..errors import ComputationError
 
-#: How much a worker yields the CPU to its caller (Unix niceness): the report's critical path
-#: is its main thread (the paper's runs, MuJoCo's Python loop, the robustness map), which the
-#: workers' C builds would otherwise crowd off the two cores.
+#: How much a worker yields the CPU to its caller (Unix niceness) by default: the report's
+#: critical path is its main thread (the paper's runs, MuJoCo's Python loop, the robustness
+#: map), which the workers' C builds would otherwise crowd off the two cores.
 WORKER_NICENESS = 5
 
 
 def read_job() -> dict:
-    """A worker's job, read from stdin (JSON); the worker first lowers its own priority by
-    :data:`WORKER_NICENESS` (where the system allows it)."""
+    """A worker's job, read from stdin (JSON); the worker first lowers its own priority by the
+    job's ``niceness`` (:func:`run_in_workers`'s; where the system allows it)."""
+    job = json.loads(sys.stdin.read())
     try:
-        os.nice(WORKER_NICENESS)
+        os.nice(int(job.get("niceness", WORKER_NICENESS)))
     except (AttributeError, OSError):  # not on this platform: run at the caller's priority
         pass
-    return json.loads(sys.stdin.read())
+    return job
 
 
 def worker_count(groups: int, workers: int | None = None) -> int:
@@ -44,8 +45,9 @@ def worker_count(groups: int, workers: int | None = None) -> int:
 
 
 def run_in_workers(
-    module: str, groups: list, job: dict, collect: Callable[[dict], None], workers: int
-) -> None:
+    module: str, groups: list, job: dict, collect: Callable[[dict], None], workers: int,
+    *, niceness: int = WORKER_NICENESS,
+) -> None:  # fmt: skip
     """Run ``groups`` in ``workers`` fresh ``python -m module`` processes.
 
     Parameters
@@ -61,6 +63,9 @@ def run_in_workers(
         Called with each printed object, from the worker's reader thread.
     workers : int
         Worker processes, >= 1.
+    niceness : int
+        How far each worker lowers its priority (:data:`WORKER_NICENESS` by default; 0: the
+        caller's, for a worker that is itself on the critical path).
 
     Raises
     ------
@@ -78,7 +83,7 @@ def run_in_workers(
                 stderr=err, text=True,
             ) as proc,
         ):  # fmt: skip
-            proc.stdin.write(json.dumps({"groups": share, **job}))
+            proc.stdin.write(json.dumps({"groups": share, **job, "niceness": niceness}))
             proc.stdin.close()
             for line in proc.stdout:
                 collect(json.loads(line))
@@ -103,6 +108,8 @@ def run_rows(
     describe: Callable[[list], str],
     progress: Callable[[int, int, str], None],
     workers: int,
+    *,
+    niceness: int = WORKER_NICENESS,
 ) -> tuple[dict[tuple, dict], int]:
     """Every group's row, in this process or in worker interpreters, and how many were built.
 
@@ -122,6 +129,8 @@ def run_rows(
         Called as each group finishes.
     workers : int
         0: in this process; more: in that many worker interpreters.
+    niceness : int
+        The workers' (:func:`run_in_workers`).
 
     Returns
     -------
@@ -142,5 +151,5 @@ def run_rows(
         for group in groups:
             collect(run_group(group))
     else:
-        run_in_workers(module, groups, job, collect, workers)
+        run_in_workers(module, groups, job, collect, workers, niceness=niceness)
     return {tuple(g): rows[tuple(g)] for g in groups}, built[0]
