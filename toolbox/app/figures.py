@@ -379,7 +379,7 @@ def real_robot(
     ``table[(scenario, label, factor, level)]`` has ``max_error_rad`` and ``tv_per_s``
     (None where the run diverged: no point is drawn).
     """
-    fig = Figure(figsize=(4 * len(factors), 6.5), layout="constrained")
+    fig = Figure(figsize=(4 * len(factors) + 1.5, 6.5), layout="constrained")
     axes = fig.subplots(2, len(factors), squeeze=False)
     for j, (factor, levels) in enumerate(factors.items()):
         x = np.arange(len(levels))
@@ -393,7 +393,9 @@ def real_robot(
             axes[i, j].set(xlabel=factor, ylabel=what)
             axes[i, j].grid(alpha=0.3)
         axes[0, j].set_title(factor)
-    axes[0, 0].legend(fontsize=7)
+    # Beside the panels, not in one: inside the first it hid the points at 1000 Hz.
+    handles, names = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="outside right upper", fontsize=8)
     fig.suptitle(f"toward the real robot, {scenario}: one factor at a time from 1 kHz with ideal "
                  "sensors (no point: the run diverged)")  # fmt: skip
     return _save(fig, path)
