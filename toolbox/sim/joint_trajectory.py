@@ -485,8 +485,11 @@ def validate_path(
         reached = np.flatnonzero(~unreached[:k])
         last = (f"; the singularity measure is {margin[reached[-1]]:.3g} at the last point "
                 f"reached (t = {times[reached[-1]]:.4g} s)" if len(reached) else "")  # fmt: skip
-        how = ("" if lost[k] else f": the inverse kinematics misses it by {miss[k]:.3g} m (out "
-               "of reach, near a singularity, or another branch than its seed's)")  # fmt: skip
+        # The solver's leftover, not the distance beyond reach: its best configuration need
+        # not be the reachable point nearest the target.
+        how = ("" if lost[k] else f": the inverse kinematics' best configuration puts the end "
+               f"effector {miss[k]:.3g} m from it in x or y (out of reach, near a singularity, "
+               "or another branch than its seed's)")  # fmt: skip
         raise TrajectoryError(
             f"desired path leaves the workspace at t = {times[k]:.4g} s, P = ({P[k, 0]:.4g}, "
             f"{P[k, 1]:.4g}) m{how}{last}"

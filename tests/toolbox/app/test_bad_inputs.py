@@ -26,7 +26,7 @@ TOML = {
     "unknown_mechanism": ('mechanism = "six-bar"', "mechanism 'six-bar': allowed five-bar"),
     "plant_on_another_mechanism": ('mechanism = "two-link-arm"\n[plant]\nm11 = 1.0', r"parameters.m11: not a parameter of two-link-arm"),
     "unknown_mechanism_parameter": ('mechanism = "two-link-arm"\n[parameters]\nm9 = 1.0', r"parameters.m9: not a parameter of two-link-arm"),
-    "unreachable_path": ('mechanism = "two-link-arm"\n[trajectory]\nkind = "line"\nstart_m = [0.3, 0.0]\nend_m = [0.9, 0.0]', "desired path leaves the workspace"),
+    "unreachable_path": ('mechanism = "two-link-arm"\n[trajectory]\nkind = "line"\nstart_m = [0.3, 0.0]\nend_m = [0.9, 0.0]', r"desired path leaves the workspace at t = [0-9.]+ s, P = \([0-9.]+, 0\) m: the inverse kinematics' best configuration puts the end effector [0-9.e-]+ m from it in x or y \(out of reach"),
     "does_not_parse": ("duration_s = = 3", "not valid TOML"),
     "unknown_base": ('base = "papr"', "base='papr': allowed"),
     "negative_dt": ("dt_s = -0.001", "dt_s=-0.001: must be > 0"),
