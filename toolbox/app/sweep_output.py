@@ -9,7 +9,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..storage.atomic import publish_folder
-from ..studies.sweep import METRICS, SweepResult
+from ..studies.sweep import METRIC_UNITS, METRICS, SweepResult
 
 
 def write_sweep(result: SweepResult, out: Path) -> list[Path]:
@@ -38,7 +38,7 @@ def write_sweep(result: SweepResult, out: Path) -> list[Path]:
             v = v[np.isfinite(v) & (v > 0)]
             if len(v):
                 ax.hist(np.log10(v), bins=30)
-            ax.set(title=m, xlabel=f"log10 {m}", ylabel="samples")
+            ax.set(title=m, xlabel=f"log10 of {m} ({METRIC_UNITS[m]})", ylabel="samples")
         fig.suptitle(f"{result.controller}: {result.samples} samples, seed {result.seed}")
         fig.savefig(folder / "histograms.png", dpi=90)
 

@@ -83,6 +83,10 @@ from .chunks import arithmetic_taken, chunk_runner, take_arithmetic
 SWEEP_SIGNALS = ("u", "s", "P", "margin")
 METRICS = ("steady_max_joint_error_rad", "disturbed_max_joint_error_rad", "steady_max_ee_error_m",
            "disturbed_max_ee_error_m", "tv_per_s", "hf_power_fraction")  # fmt: skip
+#: Each metric's unit, for a reader of a figure (the names carry only some of them).
+METRIC_UNITS = {"steady_max_joint_error_rad": "rad", "disturbed_max_joint_error_rad": "rad",
+                "steady_max_ee_error_m": "m", "disturbed_max_ee_error_m": "m",
+                "tv_per_s": "N m/s", "hf_power_fraction": "a fraction of the power"}  # fmt: skip
 
 
 def sweep_ranges(base: Scenario, setup: RunSetup) -> tuple[tuple[str, float, float], ...]:

@@ -428,3 +428,10 @@ def test_at_a_rate_whose_nyquist_frequency_is_the_cut_off_sweep_and_simulate_agr
     assert "Nyquist frequency 50 Hz" in result.not_measured["hf_power_fraction"]
     one = chattering(run_experiment("ifotsmc", base), cutoff_hz=49.0)  # just below: measured
     assert all(v is not None for v in one.hf_power_fraction)
+
+
+def test_every_metric_has_its_unit_for_the_figures():
+    from fivebar_smc.toolbox.studies.sweep import METRIC_UNITS
+
+    assert tuple(METRIC_UNITS) == METRICS
+    assert all(unit.strip() for unit in METRIC_UNITS.values())
