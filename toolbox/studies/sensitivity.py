@@ -157,8 +157,9 @@ def _central_differences(
     """``dJ/dg`` by central differences: the ``2 len(names)`` runs in one batch of the tuner's
     rollout (the SIMD lanes where the machine has them) and ``J`` summed by the tuner's
     measure (:func:`~fivebar_smc.analysis.objectives.tuning_figures`' surrogate), a second
-    implementation of ``J`` beside the AD graph's. In the VM they took 0.65 to 1.0 s a law
-    on the five-bar (2026-12-25), one rollout per difference."""
+    implementation of ``J`` beside the AD graph's. On the five-bar's ``smooth-friction`` a
+    law's differences take 0.04 to 0.11 s this way, against 0.16 to 0.52 s as one VM rollout of the
+    AD graph per difference (2026-12-25). They run on the scenario's own mechanism."""
     steps = FD_STEP * np.where(values != 0, np.abs(values), 1.0)
     space = tuple(
         GainRange(n, v - h, v + h, "linear") for n, v, h in zip(names, values, steps, strict=True)
@@ -194,7 +195,8 @@ def sensitivity(
     transient_s : float
         Start of the measured window (s).
     functions : dict, optional
-        The mechanism's functions (loaded from the cache when omitted).
+        The mechanism's functions for the AD graph (loaded from the cache when omitted); the
+        central differences run on the scenario's own.
     central_differences : bool
         Also difference the surrogate centrally, with a step of :data:`FD_STEP` times each
         gain, to check the gradient: two more runs per gain, all in one batch of the tuner's
