@@ -26,6 +26,18 @@ def _dense(fn: ca.Function) -> ca.Function:
     return ca.Function(fn.name(), xs, [ca.densify(y) for y in ys], fn.name_in(), fn.name_out())
 
 
+def _bound(fn: ca.Function, inputs: list[np.ndarray], outputs: list[np.ndarray]) -> tuple:
+    """``fn.buffer()`` bound to the flat arrays ``inputs`` and ``outputs`` (one per input and
+    output, of their numbers of values): ``(buffer, evaluate)``. The buffer keeps pointers
+    into the arrays, so the caller keeps them alive as long as it uses the buffer."""
+    buffer, evaluate = fn.buffer()
+    for i, a in enumerate(inputs):
+        buffer.set_arg(i, memoryview(a))
+    for j, a in enumerate(outputs):
+        buffer.set_res(j, memoryview(a))
+    return buffer, evaluate
+
+
 def evaluated(fn: ca.Function, args: list[np.ndarray]) -> list[np.ndarray]:
     """``fn`` at ``args``, its results written by CasADi straight into new NumPy arrays.
 
@@ -63,11 +75,7 @@ def evaluated(fn: ca.Function, args: list[np.ndarray]) -> list[np.ndarray]:
         raise ValueError(f"{fn.name()}: arguments of {[a.size for a in inputs]} values; "
                          f"allowed {[fn.numel_in(i) for i in range(fn.n_in())]}")  # fmt: skip
     outputs = [np.empty((fn.size2_out(j), fn.size1_out(j))) for j in range(fn.n_out())]
-    buffer, evaluate = fn.buffer()
-    for i, a in enumerate(inputs):
-        buffer.set_arg(i, memoryview(a))
-    for j, a in enumerate(outputs):
-        buffer.set_res(j, memoryview(a.reshape(-1)))
+    buffer, evaluate = _bound(fn, inputs, [a.reshape(-1) for a in outputs])  # views of them
     evaluate()
     if buffer.ret() != 0:
         return [y.full() for y in fn(*args)]
@@ -96,11 +104,7 @@ class BufferedCall:
         self._inputs = [np.zeros(fn.numel_in(i)) for i in range(fn.n_in())]
         self.outputs = [np.zeros(fn.numel_out(j)) for j in range(fn.n_out())]
         # The buffer keeps pointers into the arrays above: both live as long as this object.
-        self._buffer, self._evaluate = fn.buffer()
-        for i, a in enumerate(self._inputs):
-            self._buffer.set_arg(i, memoryview(a))
-        for j, a in enumerate(self.outputs):
-            self._buffer.set_res(j, memoryview(a))
+        self._buffer, self._evaluate = _bound(fn, self._inputs, self.outputs)
 
     def __call__(self, *args) -> list[np.ndarray]:
         """Evaluate at ``args`` (numbers or arrays of each input's size, column-major)."""
