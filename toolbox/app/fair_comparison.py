@@ -222,21 +222,21 @@ def run_comparison(
         Called as each group finishes.
     """
     todo = groups()
-    tuned, readings, lock, finished, recomputed = {}, {}, threading.Lock(), [0], [0, 0]
+    tuned, readings, lock, finished = {}, {}, threading.Lock(), [0]
+    made = {"tuned": 0, "reading": 0}  # groups computed anew, by kind
 
     def collect(row: dict) -> None:
         with lock:
             finished[0] += 1
+            made[row["kind"]] += bool(row["recomputed"])
             if row["kind"] == "tuned":
                 tuned[(row["scenario"], row["label"])] = row["result"]
                 how = "tuned anew" if row["recomputed"] else "tuning read from the cache"
                 what = f"fair comparison: {row['label']} on {row['scenario']} ({how})"
-                recomputed[0] += bool(row["recomputed"])
             else:
                 readings[row["label"]] = row
                 how = "run anew" if row["recomputed"] else "from the cache"
                 what = f"which reading reproduces the paper: {row['label']} ({how})"
-                recomputed[1] += bool(row["recomputed"])
             progress(finished[0], len(todo), what)
 
     n = worker_count(len(todo), workers)
@@ -245,7 +245,7 @@ def run_comparison(
             collect(_run(g, duration))
     else:
         run_in_workers(__name__, todo, {"duration": duration}, collect, n)
-    return FairComparison(tuned, readings, *recomputed)
+    return FairComparison(tuned, readings, made["tuned"], made["reading"])
 
 
 def _worker_main() -> None:

@@ -2,9 +2,10 @@
 
 A stage's key hashes what it is made from: its own inputs (the law, the scenario, the
 horizon, the plant), the code its numbers come from (:data:`SIMULATION_SOURCES`) and the
-libraries' versions. The cached studies (tunings, sweeps, the other mechanisms, the long horizons, the
-real-robot matrix, the readings, the continuity test) keep their JSON record this way
-(:func:`cached_record`), and the runs on MuJoCo's plant their result (:func:`cached_result`); a run on the model plant loads its plan
+libraries' versions. The cached studies (tunings, sweeps, the other mechanisms, the long
+horizons, the real-robot matrix, the readings, the continuity test) keep their JSON record
+this way (:func:`cached_record`), and the runs on MuJoCo's plant their result
+(:func:`cached_result`); a run on the model plant loads its plan
 (:mod:`fivebar_smc.toolbox.sim.run_plan`) and takes milliseconds.
 """
 
