@@ -10,11 +10,13 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import inspect
+import json
 import typing
 from collections.abc import Collection
 from dataclasses import fields
 
 from ..errors import InputError
+from ..storage.memo import value_or_identity
 from ..storage.records import from_record, to_record
 from .adaptation import Adaptation
 from .base import ControlContext, Controller, for_joints, sig
@@ -185,6 +187,29 @@ def controller_record(controller: Controller) -> dict:
             "params": to_record(params) if params is not None else {}}  # fmt: skip
 
 
+def law_key(controller: Controller) -> object:
+    """What a process keeps a loop built for ``controller`` under (and its batch rollout and
+    its run's plan key): the law itself where it is a value all the way down (a frozen
+    dataclass of frozen parameters, :func:`~fivebar_smc.toolbox.storage.memo.is_value`);
+    otherwise the law's identity with its record as it is now. A law whose parameters
+    were changed in place after a run is then built again, not run as it was, and a law
+    that does not hash (a dataclass that is not frozen) runs all the same.
+
+    Parameters
+    ----------
+    controller : Controller
+        Any law; its values are its ``params`` (:func:`controller_record`).
+
+    Returns
+    -------
+    object
+        Hashable, equal for two calls exactly when the law is the same.
+    """
+    return value_or_identity(
+        controller, lambda c: json.dumps(controller_record(c), sort_keys=True, default=repr)
+    )
+
+
 def controller_from_record(record: dict, allow_import: ImportPolicy = False) -> Controller:
     """The controller :func:`controller_record` described, with the same parameters.
 
@@ -241,6 +266,7 @@ __all__ = [
     "controller_name",
     "controller_record",
     "for_joints",
+    "law_key",
     "make_controller",
     "parameter_table",
     "parse_settings",

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..codegen.rollout import CompiledRollout, RolloutSizes, Validity, compiler_identity
 from ..codegen.toolchain import c_compiler
-from ..controllers import Controller, controller_record
+from ..controllers import Controller, controller_record, law_key
 from ..storage.cache import cached_build, cached_entry, hash_key
 from ..storage.memo import memo
 from ..storage.provenance import software, sources_digest
@@ -70,13 +70,12 @@ def plan_key(
     """
     if plant != "model" or integration.method != "rk4" or integration.backend != "compiled":
         return None
-    try:  # the inputs are frozen values: a key is computed once per process
-        memo_key = (controller, scenario, integration, os.environ.get("CC"))
-        if memo_key not in _KEYS:
-            _KEYS[memo_key] = _plan_key(controller, scenario, integration)
-        return _KEYS[memo_key]
-    except TypeError:  # a user's law that does not hash
-        return _plan_key(controller, scenario, integration)
+    # A key is computed once per process for each law (by its law_key: a law changed in
+    # place after a run gets a key of its own), scenario and settings (frozen values).
+    memo_key = (law_key(controller), scenario, integration, os.environ.get("CC"))
+    if memo_key not in _KEYS:
+        _KEYS[memo_key] = _plan_key(controller, scenario, integration)
+    return _KEYS[memo_key]
 
 
 #: Plan keys by their inputs (:func:`plan_key`).

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..controllers import law_key
 from ..controllers.model import ControlModel
 from ..dynamics.mechanism import Mechanism, is_papers_mechanism
 from ..errors import ComputationError, InputError, TrajectoryError
@@ -298,9 +299,14 @@ class RunIdentity:
     horizon: tuple
 
     def loop(self, controller: object) -> tuple:
-        """The key of a built loop of ``controller`` (None: any controller)."""
+        """The key of a built loop of ``controller``: a law (kept under its
+        :func:`~fivebar_smc.toolbox.controllers.law_key`), a key made for one already (a
+        str), or None (any controller)."""
+        law = (
+            controller if controller is None or isinstance(controller, str) else law_key(controller)
+        )
         mechanism, *rest = self.kinematics
-        return (mechanism, controller, *rest, *self.readings, self.hardware)
+        return (mechanism, law, *rest, *self.readings, self.hardware)
 
     def batch(self, controller: object = None) -> tuple:
         """The key of a batch's rollout: the loop's and the horizon."""

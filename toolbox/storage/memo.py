@@ -14,6 +14,8 @@ content-addressed cache of :mod:`fivebar_smc.toolbox.storage.cache`, which
 
 from __future__ import annotations
 
+import dataclasses
+import enum
 from collections.abc import Callable
 from typing import Any
 
@@ -69,6 +71,67 @@ def by_identity(table: Memo, owner: object, key: tuple, build: Callable[[], Any]
     if entry is None or entry[0] is not owner:
         entry = table[full] = (owner, build())
     return entry[1]
+
+
+class Identity:
+    """A key that hashes and compares by the identity of the object it holds (and holds it,
+    so that its ``id`` cannot pass to another object while the key lives)."""
+
+    __slots__ = ("obj",)
+
+    def __init__(self, obj: object) -> None:
+        self.obj = obj
+
+    def __hash__(self) -> int:
+        return id(self.obj)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Identity) and other.obj is self.obj
+
+
+#: What :func:`is_value` takes as it is.
+_SCALARS = (type(None), bool, int, float, complex, str, bytes, enum.Enum)
+
+
+def is_value(obj: object) -> bool:
+    """Whether ``obj`` is an immutable value all the way down: None, a number, a string or
+    bytes, an enum member, or a tuple, frozenset or frozen dataclass of such values.
+
+    Only such an object can key a table by its hash: a frozen dataclass that holds a
+    mutable object hashes that object by its identity (or not at all), so a change to it
+    after a table kept something under it would go unseen.
+    """
+    if isinstance(obj, _SCALARS):
+        return True
+    if isinstance(obj, tuple | frozenset):
+        return all(is_value(v) for v in obj)
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return obj.__dataclass_params__.frozen and all(
+            is_value(getattr(obj, f.name)) for f in dataclasses.fields(obj)
+        )
+    return False
+
+
+#: Verdicts of :func:`is_value`, by identity: a value cannot change, nor can an object that
+#: is not one become one (its type and its frozen fields stay what they are).
+_VALUES = memo("objects found to be values or not", 256)
+
+
+def value_or_identity(obj: object, snapshot: Callable[[object], Any]) -> Any:
+    """What a table keeps a thing built from ``obj`` under: ``obj`` itself when it is a value
+    (:func:`is_value`), otherwise its :class:`Identity` with ``snapshot(obj)`` (hashable:
+    what it holds now), so a change to it after the build builds again.
+
+    Parameters
+    ----------
+    obj : object
+        What the build was made from.
+    snapshot : callable
+        ``obj ->`` a hashable record of its contents (a JSON string, say).
+    """
+    if by_identity(_VALUES, obj, (), lambda: is_value(obj)):
+        return obj
+    return Identity(obj), snapshot(obj)
 
 
 def clear_caches() -> None:

@@ -171,6 +171,39 @@ def test_a_users_law_is_keyed_by_its_file(tmp_path, monkeypatch):
     assert first is not None and _key(mod.PD(), "paper") != first
 
 
+# A user's law whose parameters are not frozen: ``eq=False`` hashes them by identity (a law
+# changed in place kept its old key), a plain dataclass does not hash at all (a run raised
+# "unhashable type").
+_MUTABLE_PARAMS = {
+    "identity-hashed": PD_MODULE.replace('SIGNAL', '"s"').replace(
+        "@dataclass(frozen=True)\nclass PDParams", "@dataclass(eq=False)\nclass PDParams"),
+    "unhashable": PD_MODULE.replace('SIGNAL', '"s"').replace(
+        "@dataclass(frozen=True)\nclass PDParams", "@dataclass\nclass PDParams").replace(
+        "@dataclass(frozen=True)\nclass PD(", "@dataclass\nclass PD("),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("kind", list(_MUTABLE_PARAMS))
+@pytest.mark.parametrize("backend", ["compiled", "vm"])
+def test_a_law_changed_in_place_after_a_run_runs_as_it_is_now(tmp_path, monkeypatch, kind, backend):
+    text = _MUTABLE_PARAMS[kind]
+    assert text != PD_MODULE.replace("SIGNAL", '"s"')
+    (tmp_path / f"mutable_laws_{kind.replace('-', '_')}.py").write_text(text)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import importlib
+
+    mod = importlib.import_module(f"mutable_laws_{kind.replace('-', '_')}")
+    vm = Integration(backend=backend)
+    law = mod.PD()
+    before = run_experiment(law, "nominal", duration=0.2, integration=vm)
+    law.params.kp = 40.0
+    after = run_experiment(law, "nominal", duration=0.2, integration=vm)
+    fresh = run_experiment(mod.PD(mod.PDParams(kp=40.0)), "nominal", duration=0.2, integration=vm)
+    np.testing.assert_array_equal(after.theta, fresh.theta)
+    assert np.abs(after.theta - before.theta).max() > 1e-6
+    assert after.provenance["controller"]["params"]["kp"] == 40.0
+
+
 def test_a_plan_whose_library_left_the_cache_is_built_again(monkeypatch, tmp_path):
     import shutil
 
