@@ -20,12 +20,14 @@ warning says so once.
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import os
 import shutil
 import tempfile
 import threading
 import warnings
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -280,6 +282,12 @@ class VMRollout:
         xs, ys = self(*args)
         return xs[: kept_state_rows(states, len(xs))], ys, validity.first_invalid(xs, ys)
 
+    def bind(
+        self, *args, validity: Validity, states: int | None = None
+    ) -> Callable[[], tuple[np.ndarray, np.ndarray, int | None]]:
+        """:meth:`checked` of these inputs, as a call of no arguments."""
+        return functools.partial(self.checked, *args, validity=validity, states=states)
+
     def batch(self, runs: list[tuple], threads: int | None = None, reduce=None) -> list:
         """Every argument tuple in ``runs`` as one CasADi ``map`` over threads;
         each result bit-for-bit what a single call gives (then passed through
@@ -382,22 +390,26 @@ class CompiledRollout(FixedStepRollout):
         self._lib = lib  # kept alive with this object
         self._local = threading.local()
 
-    def _work(self):
-        """This thread's scratch arrays (reused: fresh ones would page-fault every call)."""
+    def _work(self) -> tuple[np.ndarray, tuple]:
+        """This thread's scratch arrays (reused: fresh ones would page-fault every call): the
+        one the loop writes its first invalid sample to, and the loop's arguments that pass
+        the others (kept with them)."""
         w = getattr(self._local, "work", None)
         if w is None:
             sz_arg, sz_res, sz_iw, sz_w = (max(int(v), 1) for v in self._sz)
-            w = ((ctypes.c_void_p * sz_arg)(), (ctypes.c_void_p * sz_res)(),
-                 np.zeros(sz_iw, dtype=np.int64), np.zeros(sz_w),
-                 np.zeros(2 * self.nx + self.n_p + self.n_hoisted),
-                 np.zeros(1, dtype=np.int64))  # fmt: skip
-            self._local.work = w
-        return w
+            arg, res = (ctypes.c_void_p * sz_arg)(), (ctypes.c_void_p * sz_res)()
+            iw, work = np.zeros(sz_iw, dtype=np.int64), np.zeros(sz_w)
+            scratch = np.zeros(2 * self.nx + self.n_p + self.n_hoisted)
+            first = np.zeros(1, dtype=np.int64)
+            pointers = (ctypes.c_void_p(scratch.ctypes.data), arg, res,
+                        ctypes.c_void_p(iw.ctypes.data), ctypes.c_void_p(work.ctypes.data))  # fmt: skip
+            w = self._local.work = (first, pointers, (iw, work, scratch))
+        return w[0], w[1]
 
     def __call__(self, x0, p, ref, ref_end) -> tuple[np.ndarray, np.ndarray]:
         """States ``(nx, kept)`` and stacked outputs ``(ny, kept)`` at the kept samples
         ``0, every, ..., steps`` (``kept = steps / every + 1``)."""
-        xs, ys, _ = self._run(x0, p, ref, ref_end, None, self.nx)
+        xs, ys, _ = self.bind(x0, p, ref, ref_end, validity=None)()
         return xs, ys
 
     def checked(
@@ -407,39 +419,37 @@ class CompiledRollout(FixedStepRollout):
         the loop as it writes the sample (the same rule as :meth:`Validity.first_invalid`,
         on every state). With ``states``, only the first ``states`` rows of the states are
         kept (a run's result holds the plant's; the rest need not be written)."""
-        validity.check(self.ny)
-        return self._run(x0, p, ref, ref_end, validity, kept_state_rows(states, self.nx))
+        return self.bind(x0, p, ref, ref_end, validity=validity, states=states)()
 
-    def _run(self, x0, p, ref, ref_end, validity: Validity | None, kept_rows: int):
+    def bind(
+        self, x0, p, ref, ref_end, *, validity: Validity | None, states: int | None = None
+    ) -> Callable[[], tuple[np.ndarray, np.ndarray, int | None]]:
+        """:meth:`checked` of these inputs (without ``validity``: a call's, and None for the
+        sample), as a call of no arguments: the inputs checked and the loop's arguments made
+        once, for a caller that runs the same inputs again (a run's plan).
+
+        Each call reads the arrays as they are then (the checked ones: a copy, where an input
+        needed one) and writes new output arrays.
+        """
         x0 = check_input("x0", x0, (self.nx, 1))
         p = check_input("p", p, (self.n_p, 1))
         ref = check_input("ref", ref, (self.n_w, self.steps))
         ref_end = check_input("ref_end", ref_end, (self.n_w_end, 1))
-        kept = self.steps // self.every + 1
-        xs = np.empty((kept, kept_rows)).T
-        ys = np.empty((kept, self.ny)).T
-        arg, res, iw, w, scratch, first = self._work()
+        kept_rows = kept_state_rows(states, self.nx)
         if validity is None:
+            rows = None
             check = (None, _INT(-1), _INT(-1), ctypes.c_double(0.0))
         else:
-            rows = np.array(validity.rows, dtype=np.int64)  # alive through the call
+            validity.check(self.ny)
+            rows = np.array(validity.rows, dtype=np.int64)  # alive with the call
             margin_row = -1 if validity.margin_row is None else validity.margin_row
             check = (ctypes.c_void_p(rows.ctypes.data), _INT(len(rows)), _INT(margin_row),
                      ctypes.c_double(validity.tolerance))  # fmt: skip
-        ptr = [a.ctypes.data for a in (x0, p, self._times, ref, ref_end)]
-        status = self._loop(
-            *(ctypes.c_void_p(v) for v in ptr), _INT(self.steps), _INT(self.nx), _INT(self.ny),
-            _INT(self.n_w), _INT(self.n_p), _INT(self.every), _INT(kept_rows),
-            ctypes.c_void_p(xs.ctypes.data),
-            ctypes.c_void_p(ys.ctypes.data), ctypes.c_void_p(scratch.ctypes.data),
-            arg, res, ctypes.c_void_p(iw.ctypes.data), ctypes.c_void_p(w.ctypes.data),
-            *check, ctypes.c_void_p(first.ctypes.data),
-        )  # fmt: skip
-        if status:
-            raise ComputationError(f"compiled rollout returned status {status}")
-        if validity is None:
-            return xs, ys, None
-        return xs, ys, None if first[0] < 0 else int(first[0])
+        head = (*(ctypes.c_void_p(a.ctypes.data) for a in (x0, p, self._times, ref, ref_end)),
+                *(_INT(v) for v in (self.steps, self.nx, self.ny, self.n_w, self.n_p,
+                                    self.every, kept_rows)))  # fmt: skip
+        return _BoundCall(self, (x0, p, ref, ref_end, rows), head, check, kept_rows,
+                          validity is not None)  # fmt: skip
 
     def batch(self, runs: list[tuple], threads: int | None = None, reduce=None) -> list:
         """Every argument tuple in ``runs`` on a pool of threads; each result bit-for-bit
@@ -461,6 +471,30 @@ class CompiledRollout(FixedStepRollout):
             return [task(j) for j in range(len(runs))]
         with ThreadPoolExecutor(k) as pool:
             return list(pool.map(task, range(len(runs))))
+
+
+class _BoundCall:
+    """A :class:`CompiledRollout`'s call on inputs checked once (:meth:`CompiledRollout.bind`):
+    it holds the arrays its pointers point into, and gives each call new output arrays and
+    its thread's scratch."""
+
+    __slots__ = ("_check", "_checks", "_head", "_inputs", "_kept_rows", "_rollout")
+
+    def __init__(self, rollout, inputs, head, check, kept_rows, checks) -> None:
+        self._rollout, self._inputs, self._head, self._check = rollout, inputs, head, check
+        self._kept_rows, self._checks = kept_rows, checks
+
+    def __call__(self) -> tuple[np.ndarray, np.ndarray, int | None]:
+        roll = self._rollout
+        kept = roll.steps // roll.every + 1
+        xs, ys = np.empty((kept, self._kept_rows)).T, np.empty((kept, roll.ny)).T
+        first, work = roll._work()
+        status = roll._loop(*self._head, ctypes.c_void_p(xs.ctypes.data),
+                            ctypes.c_void_p(ys.ctypes.data), *work, *self._check,
+                            ctypes.c_void_p(first.ctypes.data))  # fmt: skip
+        if status:
+            raise ComputationError(f"compiled rollout returned status {status}")
+        return xs, ys, None if not self._checks or first[0] < 0 else int(first[0])
 
 
 def _per_run(reduce, runs: int) -> list:

@@ -8,8 +8,11 @@ with nothing of the loop's construction (its dynamics, its law's graph) imported
 
 from __future__ import annotations
 
+import functools
+import pickle
 import re
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,6 +78,24 @@ class PreparedRun:
     margin_tolerance: float
     labels: dict
 
+    @functools.cached_property
+    def call(self) -> Callable[[], tuple[np.ndarray, np.ndarray, int | None]]:
+        """The rollout's call on this run's inputs, made once (a plan runs again and again):
+        states (the plant's alone: a result holds no controller state), outputs and the first
+        invalid sample."""
+        return self.rollout.bind(self.x0, self.p, *self.args, validity=self.validity,
+                                 states=2 * self.n)  # fmt: skip
+
+    @functools.cached_property
+    def _labels_pickled(self) -> bytes:
+        return pickle.dumps(self.labels, protocol=pickle.HIGHEST_PROTOCOL)
+
+    def own_labels(self) -> dict:
+        """A copy of :attr:`labels` for one result: its provenance is the caller's to change,
+        and a plan's labels serve every run of it (unpickled: a quarter of the time a copy
+        in Python takes)."""
+        return pickle.loads(self._labels_pickled)
+
     @property
     def kept_rows(self) -> int:
         """Rows the rollout keeps per sample: its states and its output signals (what
@@ -88,9 +109,7 @@ def run_prepared(run: PreparedRun, on_divergence: str = "raise") -> SimulationRe
     n, every = run.n, run.every
     start = time.perf_counter()
     try:
-        # The plant's state alone is kept: the result holds no controller state.
-        xs, ys, first = run.rollout.checked(run.x0, run.p, *run.args, validity=run.validity,
-                                            states=2 * n)  # fmt: skip
+        xs, ys, first = run.call()
     except RuntimeError as exc:  # SUNDIALS gives up; RK4 cannot fail this way
         raise _solver_gave_up(exc, run.method, float(run.times[1] - run.times[0])) from None
     wall = time.perf_counter() - start
@@ -101,7 +120,7 @@ def run_prepared(run: PreparedRun, on_divergence: str = "raise") -> SimulationRe
         xs[n : 2 * n].T,
         signals,
         n,
-        run.labels,
+        run.own_labels(),
         run.method,
         wall,
     )

@@ -139,17 +139,9 @@ def stored_run(key: str) -> PreparedRun | None:
         if plan is None:
             return None
         _keep(key, plan)
-    plan = _PLANS[key]
-    return replace(plan, labels=_copied(plan.labels))  # the caller's own copy
-
-
-def _copied(value: object) -> object:
-    """A copy of JSON data (dicts, lists and scalars): a third of a JSON round trip's time."""
-    if isinstance(value, dict):
-        return {k: _copied(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_copied(v) for v in value]
-    return value
+    # The plan itself, made once and kept with its bound call: its result gets labels of
+    # its own (PreparedRun.own_labels).
+    return _PLANS[key]
 
 
 def _keep(key: str, plan: PreparedRun) -> None:

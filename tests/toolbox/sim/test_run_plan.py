@@ -1,6 +1,7 @@
 """A run's plan, stored by a key computed from its inputs (DESIGN §6): a hit gives the same
 result to the bit without building anything, and any change of an input misses."""
 
+import copy
 import dataclasses
 import textwrap
 
@@ -169,6 +170,18 @@ def test_a_users_law_is_keyed_by_its_file(tmp_path, monkeypatch):
     module.write_text(law.replace("kp: float = 400.0", "kp: float = 400.0  # tuned"))
     clear_caches()
     assert first is not None and _key(mod.PD(), "paper") != first
+
+
+def test_a_planned_run_s_provenance_is_its_own():
+    # A plan serves every run of it: a result's provenance changed by its caller must not
+    # reach the next result.
+    run_experiment("smc", "nominal", duration=0.1)  # built, and its plan kept
+    planned = run_experiment("smc", "nominal", duration=0.1)
+    expected = copy.deepcopy(planned.provenance)
+    planned.provenance["note"] = "mine"
+    planned.provenance["controller"]["params"]["alpha"] = -1.0
+    again = run_experiment("smc", "nominal", duration=0.1)
+    assert again.provenance == expected
 
 
 # A user's law whose parameters are not frozen: ``eq=False`` hashes them by identity (a law
