@@ -58,7 +58,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
-from ..storage.records import checked_number
+from ..storage.records import checked_number, number_tuple
 
 
 @dataclass(frozen=True)
@@ -115,22 +115,11 @@ _SINUSOID = ("offset_rad", "amplitude_rad", "frequency_hz", "phase_rad")
 _JOINT_SPLINE = ("points_rad", "duration_s")
 
 
-def _vector(key: str, value: object, size: int | None = None, **sign: bool) -> tuple[float, ...]:
-    """``value`` as a tuple of finite floats (of ``size`` entries, if given)."""
-    if not isinstance(value, list | tuple | np.ndarray):
-        raise InputError(
-            f"{key}={value!r}: needs a list of {size or ''}{' ' if size else ''}numbers"
-        )
-    if size is not None and len(value) != size:
-        raise InputError(f"{key}={value!r}: needs a list of {size} numbers")
-    return tuple(checked_number(f"{key}[{i}]", v, **sign) for i, v in enumerate(value))
-
-
 def _points(key: str, value: object, size: int | None = None) -> tuple[tuple[float, ...], ...]:
     """``value`` as a tuple of points of equal length (``size``, if given), at least two."""
     if not isinstance(value, list | tuple | np.ndarray) or len(value) < 2:
         raise InputError(f"{key}={value!r}: needs a list of at least 2 points")
-    pts = tuple(_vector(f"{key}[{i}]", v, size) for i, v in enumerate(value))
+    pts = tuple(number_tuple(f"{key}[{i}]", v, size) for i, v in enumerate(value))
     if any(len(q) != len(pts[0]) for q in pts) or not pts[0]:
         raise InputError(f"{key}={value!r}: every point needs the same number (>= 1) of entries")
     return pts
@@ -214,12 +203,12 @@ class Trajectory:
             )
         set_ = object.__setattr__  # normalise to tuples of floats: hashable, equal to a record's
         for name in ("start_m", "end_m", "centre_m", "size_m"):
-            set_(self, name, _vector(f"trajectory.{name}", getattr(self, name), 2))
+            set_(self, name, number_tuple(f"trajectory.{name}", getattr(self, name), 2))
         for name in ("period_s", "duration_s", "orientation_rad", "radius_m", "rate_rad_s",
                      "start_angle_rad"):  # fmt: skip
             set_(self, name, checked_number(f"trajectory.{name}", getattr(self, name)))
         for name in _SINUSOID:
-            set_(self, name, _vector(f"trajectory.{name}", getattr(self, name)))
+            set_(self, name, number_tuple(f"trajectory.{name}", getattr(self, name)))
         for name, size in (("points_m", 2), ("points_rad", None)):
             value = getattr(self, name)
             if not isinstance(value, list | tuple | np.ndarray) or len(value):
@@ -257,7 +246,7 @@ class Trajectory:
 
     def _check_figure_eight(self) -> None:
         checked_number("trajectory.period_s", self.period_s, positive=True)
-        _vector("trajectory.size_m", self.size_m, 2, positive=True)
+        number_tuple("trajectory.size_m", self.size_m, 2, positive=True)
 
     def _check_waypoints(self) -> None:
         if not self.points_m:
@@ -294,7 +283,7 @@ class Trajectory:
             raise InputError(
                 "trajectory.frequency_hz=(): needed with trajectory.amplitude_rad (sinusoids)"
             )
-        _vector("trajectory.frequency_hz", self.frequency_hz, nonnegative=True)
+        number_tuple("trajectory.frequency_hz", self.frequency_hz, nonnegative=True)
         lengths = {n: len(getattr(self, n)) for n in _SINUSOID if len(getattr(self, n)) > 1}
         if len(set(lengths.values())) > 1:
             raise InputError(

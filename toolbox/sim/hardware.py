@@ -188,6 +188,14 @@ class Actuator:
 
     def __post_init__(self) -> None:
         if self.torque_limit_Nm is not None:
+            if isinstance(self.torque_limit_Nm, str) or not hasattr(
+                self.torque_limit_Nm, "__iter__"
+            ):
+                raise InputError(
+                    f"actuator.torque_limit_Nm={self.torque_limit_Nm!r}: needs a list of numbers"
+                )
+            # A list or an array kept as the tuple the field declares (it hashes by value).
+            object.__setattr__(self, "torque_limit_Nm", tuple(self.torque_limit_Nm))
             one = len(self.torque_limit_Nm) == 1  # one value for every joint: named as written
             for k, v in enumerate(self.torque_limit_Nm):
                 where = "" if one else f"[{k}]"

@@ -38,7 +38,7 @@ from ..dynamics.parameters import FiveBarParameters
 from ..errors import InputError
 from ..storage.memo import memo
 from ..storage.reading import parse_toml, read_settings_text
-from ..storage.records import checked_number, coerce, from_record, to_record
+from ..storage.records import checked_number, coerce, from_record, number_tuple, to_record
 from .desired_path import Trajectory
 from .hardware import Actuator, Hardware, Sampling, Sensors
 
@@ -124,8 +124,7 @@ class Disturbance:
             raise InputError(
                 f"disturbance.enters={self.enters!r}: allowed 'torque', 'acceleration'"
             )
-        for k, v in enumerate(self.torque_Nm):
-            checked_number(f"disturbance.torque_Nm[{k}]", v)
+        object.__setattr__(self, "torque_Nm", number_tuple("disturbance.torque_Nm", self.torque_Nm))
         checked_number("disturbance.onset_s", self.onset_s, nonnegative=True)
 
     @property
@@ -232,21 +231,28 @@ class Scenario:
     def __post_init__(self) -> None:
         checked_number("estimate_com_scale", self.estimate_com_scale, positive=True)
         checked_number("tracking_tube_rad", self.tracking_tube_rad, positive=True)
+        # Lists and arrays kept as the tuples the fields declare (a scenario hashes by value).
+        set_ = object.__setattr__
         if self.uncertainty is not None:  # the names: by the sweep, against the mechanism
-            check_ranges(self.uncertainty, allowed=None)
-        for k, v in enumerate((*(self.initial_position_m or ()), *self.initial_velocity_rad_s,
-                               *(self.initial_theta_rad or ()))):  # fmt: skip
-            checked_number(f"initial state[{k}]", v)
+            set_(self, "uncertainty", check_ranges(self.uncertainty, allowed=None))
+        for name, size in (("initial_position_m", 2), ("initial_velocity_rad_s", None),
+                           ("initial_theta_rad", None)):  # fmt: skip
+            if getattr(self, name) is not None:
+                set_(self, name, number_tuple(name, getattr(self, name), size))
         if not isinstance(self.mechanism, str) or not self.mechanism:
             raise InputError(f"mechanism={self.mechanism!r}: needs a built-in name or a FILE.toml")
         if self.mechanism_text is not None and not isinstance(self.mechanism_text, str):
             raise InputError("mechanism_text: needs the description's TOML text, or none")
-        for k, (key, v) in enumerate(self.parameters):
-            if not isinstance(key, str):
-                raise InputError(f"parameters[{k}]={key!r}: needs a parameter's name")
-            checked_number(f"parameters.{key}", v)
+        # A dict of values, or pairs of a name and a value.
+        pairs = self.parameters.items() if isinstance(self.parameters, dict) else self.parameters
+        for k, pair in enumerate(pairs):
+            if not isinstance(pair, tuple | list) or len(pair) != 2 or not isinstance(pair[0], str):
+                raise InputError(
+                    f"parameters[{k}]={pair!r}: needs a parameter's name and its value"
+                )
+            checked_number(f"parameters.{pair[0]}", pair[1])
         # By name: the same table, however it was written, is the same scenario.
-        object.__setattr__(self, "parameters", tuple(sorted(dict(self.parameters).items())))
+        set_(self, "parameters", tuple(sorted(dict(pairs).items())))
         checked_number("duration_s", self.duration_s, positive=True)
         checked_number("dt_s", self.dt_s, positive=True)
         if self.dt_s > self.duration_s:

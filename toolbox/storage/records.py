@@ -213,3 +213,19 @@ def checked_number(
     if nonnegative and value < 0:
         raise InputError(f"{key}={value!r}: must be >= 0")
     return value
+
+
+def number_tuple(
+    key: str, value: object, size: int | None = None, **sign: bool
+) -> tuple[float, ...]:
+    """``value`` (a list, tuple or array) as a tuple of numbers each checked by
+    :func:`checked_number` (``sign``: ``positive`` or ``nonnegative``), ``size`` of them if
+    given; else :class:`InputError` naming ``key``. A frozen dataclass keeps the tuple its
+    field declares, so it hashes and compares by value whatever sequence it was given."""
+    if not isinstance(value, list | tuple | np.ndarray):
+        raise InputError(
+            f"{key}={value!r}: needs a list of {size or ''}{' ' if size else ''}numbers"
+        )
+    if size is not None and len(value) != size:
+        raise InputError(f"{key}={value!r}: needs a list of {size} numbers")
+    return tuple(checked_number(f"{key}[{i}]", v, **sign) for i, v in enumerate(value))

@@ -141,3 +141,35 @@ def test_scenario_records_are_every_value_each_a_fresh_copy():
         first["name"] = "changed by a caller"
         first["friction"]["coulomb_Nm"] = -1.0
         assert scenario_record(sc) == to_record(sc)  # what the caller changed is not kept
+
+
+def test_a_scenario_made_in_python_from_lists_arrays_and_a_dict_is_the_same_value():
+    # What a user writes in Python (lists, arrays, a dict of parameters) is kept as the
+    # tuples the fields declare: the scenario hashes (a list once raised "unhashable type"
+    # in the first run) and equals the one written with tuples.
+    from fivebar_smc.toolbox.sim.hardware import Actuator
+    from fivebar_smc.toolbox.sim.scenario import Disturbance
+
+    as_python = Scenario(
+        initial_theta_rad=[1.9, 1.1], initial_velocity_rad_s=np.zeros(2),
+        parameters={"m11": 0.5}, disturbance=Disturbance(torque_Nm=[1.0, 1.0]),
+        actuator=Actuator(torque_limit_Nm=[5.0]), uncertainty=[["m11", 0.4, 0.6]],
+    )  # fmt: skip
+    as_tuples = Scenario(
+        initial_theta_rad=(1.9, 1.1), initial_velocity_rad_s=(0.0, 0.0),
+        parameters=(("m11", 0.5),), disturbance=Disturbance(torque_Nm=(1.0, 1.0)),
+        actuator=Actuator(torque_limit_Nm=(5.0,)), uncertainty=(("m11", 0.4, 0.6),),
+    )  # fmt: skip
+    assert as_python == as_tuples and hash(as_python) == hash(as_tuples)
+
+
+@pytest.mark.parametrize(
+    ("changes", "match"),
+    [({"parameters": ["m11"]}, r"parameters\[0\]='m11': needs a parameter's name and its value"),
+     ({"parameters": {"m11": "x"}}, r"parameters.m11='x': needs a number"),
+     ({"initial_theta_rad": [1.9, "a"]}, r"initial_theta_rad\[1\]='a': needs a number"),
+     ({"initial_position_m": [0.1]}, r"initial_position_m=\[0.1\]: needs a list of 2 numbers")],
+)  # fmt: skip
+def test_a_bad_sequence_or_table_in_python_is_refused_naming_it(changes, match):
+    with pytest.raises(InputError, match=match):
+        Scenario(**changes)
