@@ -600,6 +600,9 @@ PEER_AGREEMENT_RAD = 1e-12
 #: against the numba port (times faster), what our run spends outside its rollout (ms), and
 #: a batch against the best peer (times the runs per second).
 PEER_TARGETS = {"single_vs_numba": 1.4, "outside_rollout_ms": 0.3, "batch_vs_best_peer": 5.0}
+#: Warm runs whose median is our time outside the rollout: a few tenths of a millisecond
+#: beside a rollout of 7 - 12 ms, it moves with the host over a handful of runs.
+OUTSIDE_RUNS = 41
 #: Batches of ours and of each peer timed in turn (:func:`_in_turn`): a batch takes seconds,
 #: long enough for the machine's speed to drift between two timed minutes apart.
 BATCH_PAIRS = 3
@@ -779,7 +782,8 @@ def _peers_lines(ours: dict, peers: dict, ratios: dict, batch: int, repeats: int
         f"(final states only, {os.cpu_count()} cores); one run: min / median of {repeats}:",
         f"  ours, end to end             {one['min_s'] * 1e3:7.2f} / {one['median_s'] * 1e3:7.2f} ms "
         f"(rollout alone {roll['min_s'] * 1e3:.2f} / {roll['median_s'] * 1e3:.2f} ms; outside it "
-        f"{ratios['outside_rollout_ms']:.2f} ms median, target <= {t['outside_rollout_ms']:g} ms)",
+        f"{ratios['outside_rollout_ms']:.2f} ms, the median of {OUTSIDE_RUNS} warm runs, target <= "
+        f"{t['outside_rollout_ms']:g} ms)",
         f"  ours, batch, scalar C        {ours['batch_scalar_runs_per_s']:7.1f} runs/s",
     ]
     if ours["batch_lanes_runs_per_s"] is not None:
@@ -865,8 +869,10 @@ def _bench_peers(repeats: int, batch: int, progress: ProgressFn) -> dict:
 
     progress(n, n, "ratios")
     lanes_s = mine["lanes_s"]
-    # What a run spends outside its rollout (inputs, result, provenance): per run, then the median.
-    outside_ms = statistics.median(e - r for e, r in zip(ends, rolls, strict=True)) * 1e3
+    # What a run spends outside its rollout (inputs, result, provenance): per run, then the
+    # median of OUTSIDE_RUNS warm runs.
+    o_ends, o_rolls, _ = _timed_runs(ctrl, sc, OUTSIDE_RUNS)
+    outside_ms = statistics.median(e - r for e, r in zip(o_ends, o_rolls, strict=True)) * 1e3
     ours = {"single": _stats(ends), "rollout": _stats(rolls), "outside_rollout_ms": outside_ms,
             "batch_scalar_runs_per_s": batch / mine["scalar_s"],
             "batch_lanes_runs_per_s": None if lanes_s is None else batch / lanes_s,

@@ -89,7 +89,7 @@ def test_lines_print_each_ratio_with_both_figures_and_the_targets():
     text = "\n".join(bench._peers_lines(ours, peers, bench._peer_ratios(ours, peers), 1000, 7))
     assert "ours 7.00 ms against its 8.60 ms (medians), x1.23" in text
     assert "ours 1500.0 against its 295.0 runs/s, x5.08" in text
-    assert "outside it 0.70 ms median, target <= 0.3 ms" in text
+    assert "outside it 0.70 ms, the median of 41 warm runs, target <= 0.3 ms" in text
     assert "one run against numba x1.23 (target >= x1.4)" in text
     assert "batch against the best peer (jax) x5.08 (target >= x5)" in text
 
