@@ -15,6 +15,8 @@ import typing
 from collections.abc import Collection
 from dataclasses import fields
 
+import numpy as np
+
 from ..errors import InputError
 from ..storage.memo import value_or_identity
 from ..storage.records import from_record, to_record
@@ -153,6 +155,10 @@ def make_controller(name: str, surface: str | None = None, **params: object) -> 
         for key, value in params.items():
             if isinstance(value, dict) and dataclasses.is_dataclass(hints[key]):
                 params[key] = from_record(hints[key], value, f"{name}.{key}.")
+            elif isinstance(value, list | np.ndarray):
+                # Per-joint gains given as a list or an array are kept as the tuple the field
+                # declares: the law is then a value, kept by it (controllers.law_key).
+                params[key] = tuple(value.tolist() if isinstance(value, np.ndarray) else value)
     try:
         return cls(params=pcls(**params)) if pcls is not None else cls()
     except TypeError as exc:

@@ -224,3 +224,15 @@ def test_activations_are_each_nodes_gaussian_to_rounding_from_tiny_to_huge_input
             assert np.all(np.abs(got[big] - exact[big]) <= bound)
             assert np.all(np.abs(got[~big]) <= 1e-29)
     assert net.shares_exponentials() == shared
+
+
+@pytest.mark.parametrize("given", [[20.0, 30.0], np.array([20.0, 30.0])], ids=["list", "array"])
+def test_per_joint_gains_given_as_a_list_or_an_array_make_the_same_law(given):
+    # Kept as the tuple the field declares: the law is a value (a list once made it
+    # unhashable, and its first run raised "unhashable type").
+    from fivebar_smc.toolbox.controllers import law_key
+
+    law = make_controller("smc", K_V=given)
+    assert law == make_controller("smc", K_V=(20.0, 30.0))
+    assert law.params.K_V == (20.0, 30.0) and all(type(v) is float for v in law.params.K_V)
+    assert law_key(law) is law
