@@ -35,7 +35,7 @@ from ..storage.provenance import software, sources_digest
 from ..storage.records import to_record
 from .integration import Integration
 from .prepared_run import PreparedRun
-from .scenario import Scenario, scenario_record
+from .scenario import Scenario, scenario_key, scenario_record
 
 #: The layout of a stored plan; part of its key, so a new layout never reads an old one.
 PLAN_FORMAT = 2
@@ -70,9 +70,9 @@ def plan_key(
     """
     if plant != "model" or integration.method != "rk4" or integration.backend != "compiled":
         return None
-    # A key is computed once per process for each law (by its law_key: a law changed in
-    # place after a run gets a key of its own), scenario and settings (frozen values).
-    memo_key = (law_key(controller), scenario, integration, os.environ.get("CC"))
+    # A key is computed once per process for each law and scenario (by their keys: one
+    # changed in place after a run gets a key of its own) and settings (a frozen value).
+    memo_key = (law_key(controller), scenario_key(scenario), integration, os.environ.get("CC"))
     if memo_key not in _KEYS:
         _KEYS[memo_key] = _plan_key(controller, scenario, integration)
     return _KEYS[memo_key]

@@ -36,7 +36,7 @@ from fivebar_smc.analysis.tracking import TRACKING_TUBE_RAD, disturbance_onset
 
 from ..dynamics.parameters import FiveBarParameters
 from ..errors import InputError
-from ..storage.memo import memo
+from ..storage.memo import memo, value_or_identity
 from ..storage.reading import parse_toml, read_settings_text
 from ..storage.records import checked_number, coerce, from_record, number_tuple, to_record
 from .desired_path import Trajectory
@@ -632,6 +632,16 @@ def scenario_record(scenario: Scenario) -> dict:
     if text is None:
         text = _RECORDS[scenario] = json.dumps(to_record(scenario))
     return json.loads(text)  # a fresh copy each time: the caller may change it
+
+
+def scenario_key(scenario: Scenario) -> object:
+    """What a process keeps a thing computed from ``scenario`` under (a run's plan key): the
+    scenario itself where it is a value all the way down
+    (:func:`~fivebar_smc.toolbox.storage.memo.is_value`), otherwise its identity with its
+    record as it is now: a ``[controller]`` table that holds a table (a law's adaptation
+    options) is a dict, which does not hash.
+    """
+    return value_or_identity(scenario, lambda s: json.dumps(to_record(s), sort_keys=True))
 
 
 #: Scenario records as JSON, by the scenario's value (:func:`scenario_record`).

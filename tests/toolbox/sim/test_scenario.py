@@ -173,3 +173,19 @@ def test_a_scenario_made_in_python_from_lists_arrays_and_a_dict_is_the_same_valu
 def test_a_bad_sequence_or_table_in_python_is_refused_naming_it(changes, match):
     with pytest.raises(InputError, match=match):
         Scenario(**changes)
+
+
+def test_a_scenario_whose_controller_table_holds_a_table_is_keyed_by_its_contents(tmp_path):
+    # A [controller] table with a table in it (a law's adaptation options) is a dict, which
+    # does not hash: such a scenario is kept by its identity and its record as it is now.
+    from fivebar_smc.toolbox.sim.scenario import scenario_key
+
+    (tmp_path / "sc.toml").write_text('base = "paper"\n[controller]\nname = "smc"\n'
+                                      'adaptation = { sigma = 0.1 }\n')  # fmt: skip
+    sc = load_scenario(str(tmp_path / "sc.toml"))
+    first = scenario_key(sc)
+    hash(first)
+    assert first == scenario_key(sc)
+    dict(sc.controller)["adaptation"]["sigma"] = 0.2  # changed in place
+    assert scenario_key(sc) != first
+    assert scenario_key(BUILTIN["paper"]) is BUILTIN["paper"]
