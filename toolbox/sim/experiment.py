@@ -498,8 +498,8 @@ def run_batch(
     controller : Controller or str
         A controller object, or a name for
         :func:`~fivebar_smc.toolbox.controllers.make_controller`.
-    scenarios : list of Scenario
-        At least one; all of one structure.
+    scenarios : list of Scenario or str
+        At least one (scenarios, built-in names or TOML paths); all of one structure.
     surface : {"printed", "full-order"}, optional
         With a controller name: the IFOTSMC surface.
     threads : int, optional
@@ -510,13 +510,14 @@ def run_batch(
     Returns
     -------
     list of SimulationResult
-        One per scenario, in order.
+        One per scenario, in order, each with the provenance :func:`run_experiment` gives it.
     """
     from .run_setup import check_path, run_identity, run_setup
     from .simulation import loop_and_rollout
 
     if not scenarios:
         raise InputError("run_batch needs at least one scenario")
+    scenarios = [load_scenario(sc) if isinstance(sc, str) else sc for sc in scenarios]
     shapes = {run_identity(sc).batch() for sc in scenarios}
     if len(shapes) != 1:
         raise InputError(
@@ -544,8 +545,10 @@ def run_batch(
     results = []
     for sc, (xs, ys) in zip(scenarios, outs, strict=True):
         signals = {**inputs.desired, **loop.split(ys)}
+        labels = {**_labels(ctrl, sc),
+                  "provenance": run_provenance(ctrl, sc, Integration(dt=sc.dt_s), "model", setup.path)}  # fmt: skip
         r = SimulationResult.from_arrays(
-            times, xs[:n].T, xs[n : 2 * n].T, signals, n, _labels(ctrl, sc), "rk4", 0.0
+            times, xs[:n].T, xs[n : 2 * n].T, signals, n, labels, "rk4", 0.0
         )
         results.append(check_divergence(r, xs, signals, tolerance, "return"))
     return results

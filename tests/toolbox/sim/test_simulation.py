@@ -217,7 +217,18 @@ def test_batch_equals_one_by_one_bitwise(functions):
         one = run_experiment("ifotsmc", sc, functions=functions, on_divergence="return")
         for name in ("theta", "dtheta", "u", "s", "Pi_hat"):
             assert np.array_equal(getattr(b, name), getattr(one, name)), (sc.name, name)
+        # Each result says how it was made, as the single run's does (it was {} once).
+        assert b.provenance == one.provenance and b.provenance["scenario"]["name"] == sc.name
     assert len({float(b.theta[-1, 0]) for b in batch}) == 5  # really different plants
+
+
+def test_a_batch_takes_scenario_names_as_a_single_run_does():
+    from fivebar_smc.toolbox.sim.experiment import run_batch
+
+    names = ["nominal", "nominal"]
+    batch = run_batch("smc", names)
+    one = run_experiment("smc", "nominal", on_divergence="return")
+    assert all(np.array_equal(b.theta, one.theta) for b in batch)
 
 
 def test_compiled_and_virtual_machine_agree_bitwise(functions):
