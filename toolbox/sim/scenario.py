@@ -26,6 +26,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import numbers
 import typing
 from collections.abc import Collection
 from dataclasses import dataclass, field, fields, replace
@@ -134,6 +135,26 @@ class Disturbance:
         return disturbance_onset(self.torque_Nm, self.onset_s)
 
 
+#: A scenario's groups of settings, each a dataclass (a dict of its fields reads as one).
+_GROUPS = {"friction": Friction, "disturbance": Disturbance, "sampling": Sampling,
+           "sensors": Sensors, "actuator": Actuator, "trajectory": Trajectory}  # fmt: skip
+
+
+def controller_table(value: object) -> tuple[tuple[str, object], ...]:
+    """A ``[controller]`` table (a dict with its law's ``name`` and parameters) as a scenario
+    keeps it: pairs of a key and its value, lists as tuples.
+
+    Raises
+    ------
+    InputError
+        Not a table, or one without a ``name``.
+    """
+    if not isinstance(value, dict) or not isinstance(value.get("name"), str):
+        raise InputError(f"controller={value!r}: needs a table [controller] with name = "
+                         "\"NAME\" (or \"package.module:Class\") and its parameters")  # fmt: skip
+    return tuple((str(k), tuple(v) if isinstance(v, list) else v) for k, v in value.items())
+
+
 @dataclass(frozen=True)
 class Scenario:
     """Everything one run of the experiment needs except the controller.
@@ -229,10 +250,22 @@ class Scenario:
     controller: tuple[tuple[str, object], ...] | None = None
 
     def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        # A group given as a dict of its fields (as a TOML table gives it) is read as its
+        # class; any other type is refused naming the field.
+        for name, cls in _GROUPS.items():
+            value = getattr(self, name)
+            if isinstance(value, dict):
+                set_(self, name, from_record(cls, value, f"{name}."))
+            elif not isinstance(value, cls) and not (name == "trajectory" and value is None):
+                raise InputError(
+                    f"{name}={value!r}: needs a {cls.__name__} (or a dict of its fields)"
+                )
+        if self.controller is not None and not isinstance(self.controller, tuple):
+            set_(self, "controller", controller_table(self.controller))  # a dict, else refused
         checked_number("estimate_com_scale", self.estimate_com_scale, positive=True)
         checked_number("tracking_tube_rad", self.tracking_tube_rad, positive=True)
         # Lists and arrays kept as the tuples the fields declare (a scenario hashes by value).
-        set_ = object.__setattr__
         if self.uncertainty is not None:  # the names: by the sweep, against the mechanism
             set_(self, "uncertainty", check_ranges(self.uncertainty, allowed=None))
         for name, size in (("initial_position_m", 2), ("initial_velocity_rad_s", None),
@@ -358,11 +391,7 @@ def _override(obj: object, table: dict, prefix: str) -> object:
         if key == "trajectory" and isinstance(obj, Scenario) and current is None:
             current = Trajectory()  # a table sets the fields it names, the rest their defaults
         if key == "controller" and isinstance(obj, Scenario):
-            if not isinstance(value, dict) or not isinstance(value.get("name"), str):
-                raise InputError(f"controller={value!r}: needs a table [controller] with name = "
-                                 "\"NAME\" (or \"package.module:Class\") and its parameters")  # fmt: skip
-            changes[key] = tuple((str(k), tuple(v) if isinstance(v, list) else v)
-                                 for k, v in value.items())  # fmt: skip
+            changes[key] = controller_table(value)
         elif key == "parameters" and isinstance(obj, Scenario):
             if not isinstance(value, dict):
                 raise InputError(
@@ -482,7 +511,21 @@ def check_ranges(
         Parameters that are gravity alone, refused saying so.
     """
     out = []
-    for name, lo, hi in ranges:
+    if isinstance(ranges, dict):  # NAME: (low, high), as a table gives them
+        ranges = [(name, *span) if isinstance(span, list | tuple) else (name, span)
+                  for name, span in ranges.items()]  # fmt: skip
+    for k, triple in enumerate(ranges):
+        if (
+            not isinstance(triple, list | tuple)
+            or len(triple) != 3
+            or not isinstance(triple[0], str)
+        ):
+            raise InputError(
+                f"uncertainty[{k}]={triple!r}: needs a parameter's name, a low and a high value"
+            )
+        name, lo, hi = triple
+        if any(isinstance(v, bool) or not isinstance(v, numbers.Real) for v in (lo, hi)):
+            raise InputError(f"uncertainty.{name}=[{lo!r}, {hi!r}]: needs a low and a high number")
         if allowed is not None and name not in allowed:
             what = ""
             if name in structural:

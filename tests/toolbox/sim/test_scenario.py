@@ -189,3 +189,31 @@ def test_a_scenario_whose_controller_table_holds_a_table_is_keyed_by_its_content
     dict(sc.controller)["adaptation"]["sigma"] = 0.2  # changed in place
     assert scenario_key(sc) != first
     assert scenario_key(BUILTIN["paper"]) is BUILTIN["paper"]
+
+
+def test_a_group_given_as_a_dict_reads_as_its_class_as_a_toml_table_does():
+    from fivebar_smc.toolbox.sim.desired_path import Trajectory
+    from fivebar_smc.toolbox.sim.scenario import Friction
+
+    sc = Scenario(friction={"model": "tanh"}, trajectory={"kind": "circle", "radius_m": 0.02},
+                  controller={"name": "ctc"}, uncertainty={"m11": (0.7, 0.9)})  # fmt: skip
+    assert sc.friction == Friction(model="tanh")
+    assert sc.trajectory == Trajectory(kind="circle", radius_m=0.02)
+    assert sc.controller == (("name", "ctc"),) and sc.uncertainty == (("m11", 0.7, 0.9),)
+    hash(sc)
+
+
+@pytest.mark.parametrize(
+    ("changes", "match"),
+    [({"friction": "sign"}, r"friction='sign': needs a Friction \(or a dict of its fields\)"),
+     ({"disturbance": (1.0, 1.0)}, r"disturbance=\(1.0, 1.0\): needs a Disturbance"),
+     ({"sensors": 3}, r"sensors=3: needs a Sensors"),
+     ({"trajectory": {"kind": "bogus"}}, r"trajectory.kind='bogus': allowed"),
+     ({"friction": {"modle": "tanh"}}, r"unknown key friction.'modle' for Friction"),
+     ({"controller": "ctc"}, r"controller='ctc': needs a table \[controller\] with name"),
+     ({"uncertainty": {"m11": "x"}}, r"uncertainty\[0\]=\('m11', 'x'\): needs a parameter's name"),
+     ({"uncertainty": [("m11", "a", 1)]}, r"uncertainty.m11=\['a', 1\]: needs a low and a high")],
+)  # fmt: skip
+def test_a_group_of_another_type_is_refused_naming_it(changes, match):
+    with pytest.raises(InputError, match=match):
+        Scenario(**changes)
