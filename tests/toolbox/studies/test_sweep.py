@@ -304,6 +304,20 @@ def test_a_bad_interval_target_is_refused_before_any_run(capsys, flags, message)
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1
 
 
+def test_a_compared_law_that_is_not_one_is_refused_before_any_sweep(capsys, monkeypatch):
+    from cli_runs import run
+
+    from fivebar_smc.toolbox.studies import sweep
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a sweep ran before --compare was checked")
+
+    monkeypatch.setattr(sweep, "run_sweep", refuse)
+    code, _, err = run(capsys, "sweep", "--controller", "smc", "--samples", "4", "--quiet",
+                       "--compare", "bogus")  # fmt: skip
+    assert code == 2 and "controller 'bogus'" in err and len(err.strip().splitlines()) == 1
+
+
 def test_sweep_compare_pairs_two_laws_on_the_same_plants(capsys, tmp_path):
     """--compare: B swept over A's plants; each metric's paired difference is the one
     compare_means gives on the two sweeps run through the API."""

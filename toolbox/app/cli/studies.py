@@ -53,8 +53,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     if args.ci_metric not in METRICS:
         raise InputError(f"--ci-metric {args.ci_metric!r}: allowed {', '.join(METRICS)}")
+    from ...controllers import make_controller
+
     controller = _controller_of(args)
     scenario = load_scenario(args.scenario)
+    # Made before anything runs: a name that is not a law is refused before the first sweep.
+    other_law = make_controller(args.compare) if args.compare else None
 
     def run(samples: int):
         return run_sweep(controller, scenario, samples, seed=args.seed, scheduler=args.scheduler,
@@ -68,7 +72,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                                          relative=text.endswith("%"), max_samples=args.max_samples)  # fmt: skip
     else:
         result = run(args.samples)
-    compared = _compared(args, result, scenario) if args.compare else None
+    compared = _compared(args, result, scenario, other_law) if other_law is not None else None
     if chosen:
         result.provenance["samples_chosen"] = chosen
     if args.out:
@@ -120,15 +124,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
-def _compared(args: argparse.Namespace, result, scenario) -> dict:
-    """``--compare NAME``: that law swept over the same plants (seed and count), and each
-    metric's paired comparison with ``result``'s (A: ``--controller``, B: ``NAME``)."""
+def _compared(args: argparse.Namespace, result, scenario, law) -> dict:
+    """``--compare NAME``: that law (``law``) swept over the same plants (seed and count), and
+    each metric's paired comparison with ``result``'s (A: ``--controller``, B: ``NAME``)."""
     from fivebar_smc.analysis.intervals import IntervalError, compare_means
 
-    from ...controllers import make_controller
     from ...studies.sweep import METRICS, paired_figures, run_sweep
 
-    other = run_sweep(make_controller(args.compare), scenario, result.samples, seed=args.seed,
+    other = run_sweep(law, scenario, result.samples, seed=args.seed,
                       scheduler=args.scheduler, chunk=args.chunk, progress=_sweep_progress(args.quiet))  # fmt: skip
     metrics = {}
     for m in METRICS:
