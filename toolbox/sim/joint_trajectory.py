@@ -487,7 +487,9 @@ def validate_path(
                 f"reached (t = {times[reached[-1]]:.4g} s)" if len(reached) else "")  # fmt: skip
         # The solver's leftover, not the distance beyond reach: its best configuration need
         # not be the reachable point nearest the target.
-        how = ("" if lost[k] else f": the inverse kinematics' best configuration puts the end "
+        how = (": the inverse kinematics finds no configuration there, or one whose rates are "
+               "not finite (out of reach of the links, or at a singularity)" if lost[k] else
+               f": the inverse kinematics' best configuration puts the end "
                f"effector {miss[k]:.3g} m from it in x or y (out of reach, near a singularity, "
                "or another branch than its seed's)")  # fmt: skip
         raise TrajectoryError(

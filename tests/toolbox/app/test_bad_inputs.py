@@ -31,7 +31,7 @@ TOML = {
     "unknown_base": ('base = "papr"', "base='papr': allowed"),
     "negative_dt": ("dt_s = -0.001", "dt_s=-0.001: must be > 0"),
     "nan_in_number": ("[circle]\nradius_m = nan", "trajectory.radius_m=nan: must be finite"),
-    "unreachable_circle": ("[circle]\nradius_m = 0.2", "leaves the workspace at t = "),
+    "unreachable_circle": ("[circle]\nradius_m = 0.2", r"leaves the workspace at t = [0-9.]+ s, P = \([-0-9.]+, [-0-9.]+\) m: the inverse kinematics finds no configuration there, or one whose rates are not finite \(out of reach of the links, or at a singularity\)"),
     "circle_through_singularity": (
         "[circle]\ncentre_m = [0.066, 0.263855]\nradius_m = 0.01", "singularity at t = "),
     "unreachable_initial_position": ("initial_position_m = [0.5, 0.5]", r"initial_position_m=\[0.5, 0.5\]"),
@@ -106,6 +106,9 @@ CASES = {
     "mujoco_in_the_virtual_machine": (["simulate", "--controller", "smc", "--plant", "mujoco", "--backend", "vm"], 2, r"integration backend='vm': applies to plant 'model'"),
     "mujoco_with_a_tolerance": (["simulate", "--controller", "smc", "--plant", "mujoco", "--rtol", "1e-3"], 2, r"integration rtol=0.001: applies to plant 'model'"),
     "sampled_loop_variable_step": (["simulate", "--controller", "ctc", "--scenario", "SAMPLED", "--integrator", "cvodes"], 2, r"integrator 'cvodes': a sampled-data loop"),
+    # Refused before the line a long run says what it runs with (there was one before the error).
+    "horizon_of_too_many_steps": (["simulate", "--controller", "ctc", "--duration", "1e9"], 2, r"^fivebar-smc simulate: error: duration_s / dt_s = 1e\+12 steps: at most 1e7 allowed$"),
+    "step_of_too_many_steps": (["simulate", "--controller", "ctc", "--dt", "1e-9"], 2, r"^fivebar-smc simulate: error: duration_s / dt_s = 1e\+10 steps: at most 1e7 allowed$"),
     "step_the_sampling_leaves_unused": (["simulate", "--controller", "ctc", "--scenario", "SAMPLED", "--dt", "0.0002"], 2,
                                         r"^fivebar-smc simulate: error: integration dt=0.0002 \(--dt\): unused, since the scenario's sampling sets the control rate \(control_rate_hz=500\) and the plant's step \(sampling.plant_dt_s=0.0005 s\); leave it unset, or change sampling.plant_dt_s$"),
 }  # fmt: skip
@@ -394,3 +397,11 @@ def test_analyze_names_what_it_reads_and_not_numpy_s_advice(capsys, tmp_path, mo
     monkeypatch.chdir(tmp_path)
     (tmp_path / name).write_text(content)
     _check(capsys, ["analyze", name], 2, pattern, tmp_path)
+
+
+@pytest.mark.parametrize("flags", [["--duration", "1e9"], ["--dt", "1e-9"]])
+def test_a_horizon_of_too_many_steps_is_refused_before_any_progress_line(flags, capsys):
+    # A long run says what it runs before it starts: the refusal comes before that line.
+    code = main(["simulate", "--controller", "ctc", *flags])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "at most 1e7 allowed" in err

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import sys
 import textwrap
@@ -223,7 +224,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         return _print_params(args.controller, args.json)
     start = time.perf_counter()
     controller, scenario, integration, plant = _run_parts(args)
-    steps = round((args.duration or scenario.duration_s) / (integration.dt or scenario.dt_s))
+    # The horizon and the step as run: too many steps is refused here, before any line is
+    # said. The scenario keeps its own step: the run checks a --dt against its sampling.
+    if args.duration:
+        scenario = dataclasses.replace(scenario, duration_s=args.duration)
+    as_run = dataclasses.replace(scenario, dt_s=integration.dt) if integration.dt else scenario
+    steps = as_run.steps
     # A long run (over 1e5 steps, a variable-step solver or MuJoCo's Python loop) says what it does.
     long = steps > 100_000 or integration.method != "rk4" or plant == "mujoco"
     if long:  # refused before it says what it runs: one line for bad input
