@@ -405,3 +405,17 @@ def test_a_horizon_of_too_many_steps_is_refused_before_any_progress_line(flags, 
     code = main(["simulate", "--controller", "ctc", *flags])
     err = capsys.readouterr().err
     assert code == 2 and len(err.strip().splitlines()) == 1 and "at most 1e7 allowed" in err
+
+
+def test_export_of_a_mechanism_that_never_closes_is_refused_and_writes_nothing(
+    capsys, tmp_path, monkeypatch
+):
+    # The five-bar with its bases 2 m apart: no configuration closes its loop (derive's
+    # checks cannot run on it either); export wrote C for it, exit 0.
+    text = description_text("five-bar")[0]
+    assert text.count("l0 = 0.132") == 1
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "apart.toml").write_text(text.replace("l0 = 0.132", "l0 = 2.0"))
+    _check(capsys, ["export", "--mechanism", "apart.toml", "--out", "c"], 2,
+           r"mechanism 'five-bar': its loop closes nowhere clear of singularities at its default "
+           r"parameters", tmp_path)  # fmt: skip

@@ -93,6 +93,27 @@ def _cmd_dynamics(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_it_closes(mechanism) -> None:
+    """Refuse a mechanism whose loop closes nowhere clear of singularities at its default
+    parameters (:func:`~fivebar_smc.toolbox.dynamics.mechanism_checks.sample_states` draws
+    none): its exported functions would have no configuration to be evaluated at.
+
+    Raises
+    ------
+    InputError
+        Naming the mechanism and what to check.
+    """
+    from ...dynamics.mechanism_checks import sample_states
+    from ...errors import InputError
+
+    if not len(sample_states(mechanism).theta):
+        raise InputError(
+            f"mechanism {mechanism.name!r}: its loop closes nowhere clear of singularities at "
+            "its default parameters (no valid configuration among the angles drawn); check its "
+            "lengths and bases (derive's report says the same)"
+        )
+
+
 def _cmd_export(args: argparse.Namespace) -> int:
     from ...dynamics.c_export import export_c
     from ...dynamics.mechanism import load_mechanism
@@ -108,6 +129,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
         if given or args.scenario is not None:
             raise InputError(f"{', '.join(given) or '--scenario'} needs --controller NAME")
         mechanism = load_mechanism(args.mechanism or "five-bar")
+        _check_it_closes(mechanism)
         files = export_c(mechanism.functions(), Path(args.out), mechanism.c_target())
         summary["mechanism"] = mechanism.name
     else:
