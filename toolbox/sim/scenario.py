@@ -27,6 +27,7 @@ import functools
 import json
 import math
 import numbers
+import os
 import typing
 from collections.abc import Collection
 from dataclasses import dataclass, field, fields, replace
@@ -272,6 +273,8 @@ class Scenario:
                            ("initial_theta_rad", None)):  # fmt: skip
             if getattr(self, name) is not None:
                 set_(self, name, number_tuple(name, getattr(self, name), size))
+        if isinstance(self.mechanism, os.PathLike):  # a Path names its file as a string does
+            set_(self, "mechanism", os.fspath(self.mechanism))
         if not isinstance(self.mechanism, str) or not self.mechanism:
             raise InputError(f"mechanism={self.mechanism!r}: needs a built-in name or a FILE.toml")
         if self.mechanism_text is not None and not isinstance(self.mechanism_text, str):

@@ -161,6 +161,9 @@ def test_a_scenario_made_in_python_from_lists_arrays_and_a_dict_is_the_same_valu
         actuator=Actuator(torque_limit_Nm=(5.0,)), uncertainty=(("m11", 0.4, 0.6),),
     )  # fmt: skip
     assert as_python == as_tuples and hash(as_python) == hash(as_tuples)
+    from pathlib import Path
+
+    assert Scenario(mechanism=Path("my-arm.toml")).mechanism == "my-arm.toml"
 
 
 @pytest.mark.parametrize(
