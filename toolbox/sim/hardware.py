@@ -187,6 +187,9 @@ class Actuator:
     lag_s: float = 0.0
 
     def __post_init__(self) -> None:
+        limit = self.torque_limit_Nm
+        if isinstance(limit, int | float) and not isinstance(limit, bool):
+            object.__setattr__(self, "torque_limit_Nm", (float(limit),))  # one for every joint
         if self.torque_limit_Nm is not None:
             if isinstance(self.torque_limit_Nm, str) or not hasattr(
                 self.torque_limit_Nm, "__iter__"

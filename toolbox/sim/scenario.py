@@ -126,7 +126,8 @@ class Disturbance:
             raise InputError(
                 f"disturbance.enters={self.enters!r}: allowed 'torque', 'acceleration'"
             )
-        object.__setattr__(self, "torque_Nm", number_tuple("disturbance.torque_Nm", self.torque_Nm))
+        torque = number_tuple("disturbance.torque_Nm", self.torque_Nm, per_joint=True)
+        object.__setattr__(self, "torque_Nm", torque)
         checked_number("disturbance.onset_s", self.onset_s, nonnegative=True)
 
     @property
@@ -272,7 +273,8 @@ class Scenario:
         for name, size in (("initial_position_m", 2), ("initial_velocity_rad_s", None),
                            ("initial_theta_rad", None)):  # fmt: skip
             if getattr(self, name) is not None:
-                set_(self, name, number_tuple(name, getattr(self, name), size))
+                per_joint = name == "initial_velocity_rad_s"  # one rate for every joint
+                set_(self, name, number_tuple(name, getattr(self, name), size, per_joint=per_joint))
         if isinstance(self.mechanism, os.PathLike):  # a Path names its file as a string does
             set_(self, "mechanism", os.fspath(self.mechanism))
         if not isinstance(self.mechanism, str) or not self.mechanism:

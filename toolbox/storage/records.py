@@ -216,12 +216,17 @@ def checked_number(
 
 
 def number_tuple(
-    key: str, value: object, size: int | None = None, **sign: bool
+    key: str, value: object, size: int | None = None, *, per_joint: bool = False, **sign: bool
 ) -> tuple[float, ...]:
     """``value`` (a list, tuple or array) as a tuple of numbers each checked by
     :func:`checked_number` (``sign``: ``positive`` or ``nonnegative``), ``size`` of them if
     given; else :class:`InputError` naming ``key``. A frozen dataclass keeps the tuple its
-    field declares, so it hashes and compares by value whatever sequence it was given."""
+    field declares, so it hashes and compares by value whatever sequence it was given.
+
+    With ``per_joint``, one number is one value for every joint, as a TOML file may write it.
+    """
+    if per_joint and isinstance(value, int | float | np.floating | np.integer):
+        value = (value,)
     if not isinstance(value, list | tuple | np.ndarray):
         raise InputError(
             f"{key}={value!r}: needs a list of {size or ''}{' ' if size else ''}numbers"

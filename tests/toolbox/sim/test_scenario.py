@@ -164,6 +164,10 @@ def test_a_scenario_made_in_python_from_lists_arrays_and_a_dict_is_the_same_valu
     from pathlib import Path
 
     assert Scenario(mechanism=Path("my-arm.toml")).mechanism == "my-arm.toml"
+    # One number is one value for every joint, as in a TOML file.
+    assert Disturbance(torque_Nm=1.0) == Disturbance(torque_Nm=(1.0,))
+    assert Actuator(torque_limit_Nm=5).torque_limit_Nm == (5.0,)
+    assert Scenario(initial_velocity_rad_s=0.1).initial_velocity_rad_s == (0.1,)
 
 
 @pytest.mark.parametrize(
