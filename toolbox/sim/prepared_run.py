@@ -200,19 +200,35 @@ def check_memory(rows: int, steps: int, every: int = 1) -> None:
     InputError
         The projected figure and what is available, with what to change.
     """
-    need = projected_bytes(rows, steps, every)
-    if need < 2**28:  # under 256 MiB: not worth reading /proc/meminfo on every run
+    check_fits(projected_bytes(rows, steps, every), f"{steps} steps keeping every {every}",
+               "keep fewer samples (--save-every N, Integration(save_every=N)) or shorten the "
+               "horizon")  # fmt: skip
+
+
+def check_fits(need: float, what: str, fix: str) -> None:
+    """Refuse ``what`` (a run, a sweep) when the ``need`` bytes it will hold, about, pass 80 %
+    of the memory available now: one line with both figures and ``fix``, before anything
+    is built (a run that does not fit is otherwise killed by the system, or swaps the
+    machine to a halt).
+
+    Raises
+    ------
+    InputError
+        Naming what, the figures and what to change.
+    """
+    if need < 2**28:  # under 256 MiB: not worth reading /proc/meminfo every time
         return
     free = available_bytes()
     if free is not None and need > 0.8 * free:
         raise InputError(
-            f"{steps} steps keeping every {every}: about {_size(need)}, more than the "
-            f"{_size(0.8 * free)} that can be used here; keep fewer samples "
-            "(--save-every N, Integration(save_every=N)) or shorten the horizon"
+            f"{what}: about {_size(need)}, more than the {_size(0.8 * free)} that can be used "
+            f"here; {fix}"
         )
 
 
 def _size(n: float) -> str:
+    if n >= 2**40:
+        return f"{n / 2**40:.1f} TiB"
     return f"{n / 2**30:.1f} GiB" if n >= 2**30 else f"{n / 2**20:.0f} MiB"
 
 

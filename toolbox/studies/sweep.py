@@ -67,7 +67,7 @@ from ..sim.experiment import (
     scenario_loop,
 )
 from ..sim.integration import Integration
-from ..sim.prepared_run import first_divergence
+from ..sim.prepared_run import check_fits, first_divergence
 from ..sim.run_setup import RunSetup, check_path, run_identity, run_setup
 from ..sim.scenario import (
     ENVIRONMENT_RANGES,
@@ -112,6 +112,11 @@ def sweep_ranges(base: Scenario, setup: RunSetup) -> tuple[tuple[str, float, flo
     return check_uncertainty((*default, *ENVIRONMENT_RANGES), m)
 
 
+#: Bytes a sweep holds per sample, about: its drawn scenario (2.1 KB kept, 2.9 KB at the
+#: peak of drawing, measured on `nominal`'s 5,000) and its row of metrics.
+BYTES_PER_SAMPLE = 4096
+
+
 def sample_scenarios(
     base: Scenario, n: int, seed: int
 ) -> tuple[list[Scenario], np.ndarray, list[str]]:
@@ -133,6 +138,8 @@ def sample_scenarios(
     """
     if not isinstance(n, int) or n < 1:
         raise InputError(f"samples={n!r}: needs a whole number >= 1")
+    check_fits(n * BYTES_PER_SAMPLE, f"samples={n}",
+               "sweep fewer samples (a sweep holds every drawn scenario and its row)")  # fmt: skip
     setup = run_setup(base)
     ranges = sweep_ranges(base, setup)
     friction = [r[0] for r in ranges if r[0] in ("coulomb_Nm", "viscous_Nms")]

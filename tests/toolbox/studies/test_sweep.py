@@ -449,3 +449,21 @@ def test_every_metric_has_its_unit_for_the_figures():
 
     assert tuple(METRIC_UNITS) == METRICS
     assert all(unit.strip() for unit in METRIC_UNITS.values())
+
+
+def test_a_sweep_that_would_not_fit_in_memory_is_refused_before_anything_is_drawn(
+    capsys, monkeypatch
+):
+    # --samples 1000000000 drew scenarios until the system killed the process (24 GB).
+    from cli_runs import run
+
+    from fivebar_smc.toolbox.sim import prepared_run
+    from fivebar_smc.toolbox.studies import sweep
+
+    monkeypatch.setattr(prepared_run, "available_bytes", lambda: 8 * 2**30)
+    monkeypatch.setattr(sweep, "_drawn", lambda *a: pytest.fail("drew before the check"))
+    code, _, err = run(capsys, "sweep", "--controller", "smc", "--samples", "1000000000")
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "samples=1000000000: about 3.7 TiB, more than the 6.4 GiB that can be used here" in err
+    # What fits is drawn as before.
+    assert sweep.BYTES_PER_SAMPLE * 10_000 < 0.8 * 8 * 2**30
