@@ -22,6 +22,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import hashlib
+import numbers
 import os
 import shutil
 import tempfile
@@ -138,7 +139,16 @@ class FixedStep:
 
 
 def worker_threads(threads: int | None, runs: int) -> int:
-    """Threads for ``runs`` runs: ``threads`` (default: the CPU cores), at most one a run."""
+    """Threads for ``runs`` runs: ``threads`` (default: the CPU cores), at most one a run.
+
+    Raises
+    ------
+    InputError
+        ``threads`` neither None nor a whole number >= 1.
+    """
+    if threads is not None and (isinstance(threads, bool)
+                                or not isinstance(threads, numbers.Integral) or threads < 1):  # fmt: skip
+        raise InputError(f"threads={threads!r}: needs a whole number >= 1, or None (every core)")
     return max(1, min(int(threads or os.cpu_count() or 1), runs))
 
 

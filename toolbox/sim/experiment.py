@@ -515,8 +515,9 @@ def run_batch(
     from .run_setup import check_path, run_identity, run_setup
     from .simulation import loop_and_rollout
 
-    if not scenarios:
-        raise InputError("run_batch needs at least one scenario")
+    if isinstance(scenarios, str | Scenario) or not scenarios:
+        raise InputError(f"run_batch: scenarios={scenarios!r}: needs a list of at least one "
+                         "scenario (a Scenario, a name or a FILE.toml)")  # fmt: skip
     scenarios = [load_scenario(sc) if isinstance(sc, str) else sc for sc in scenarios]
     shapes = {run_identity(sc).batch() for sc in scenarios}
     if len(shapes) != 1:

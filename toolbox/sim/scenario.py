@@ -753,12 +753,12 @@ def scenario_from_toml(path: str | Path) -> Scenario:
     return _override(BUILTIN[base_name], table, "")
 
 
-def load_scenario(name_or_path: str) -> Scenario:
+def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     """A built-in scenario by name, or a TOML file by path (ending in ``.toml``).
 
     Parameters
     ----------
-    name_or_path : str
+    name_or_path : str or path
         A key of :data:`BUILTIN` (``"paper"``, ``"nominal"``, ``"smooth-friction"``)
         or the path of a ``.toml`` file (see :func:`scenario_from_toml`).
 
@@ -772,6 +772,11 @@ def load_scenario(name_or_path: str) -> Scenario:
         Neither a built-in name nor a ``.toml`` path, or a file
         :func:`scenario_from_toml` refuses.
     """
+    if isinstance(name_or_path, os.PathLike):
+        name_or_path = os.fspath(name_or_path)
+    if not isinstance(name_or_path, str):
+        raise InputError(f"scenario {name_or_path!r}: needs a name ({', '.join(BUILTIN)}) or "
+                         "the path of a FILE.toml")  # fmt: skip
     if name_or_path in BUILTIN:
         return BUILTIN[name_or_path]
     if name_or_path.endswith(".toml"):

@@ -424,3 +424,26 @@ def test_v_is_half_the_squared_surface_read_only_and_follows_s(functions, tmp_pa
     back = type(r).from_npz(r.to_npz(tmp_path / "run.npz"))
     np.testing.assert_array_equal(back.V, r.V)
     assert "V" in r.columns() and len(r.columns()["V"]) == len(r.t)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [({"scenarios": "nominal"}, r"run_batch: scenarios='nominal': needs a list of at least one"),
+     ({"scenarios": []}, r"run_batch: scenarios=\[\]: needs a list"),
+     ({"scenarios": ["nominal"], "threads": 0}, r"threads=0: needs a whole number >= 1"),
+     ({"scenarios": ["nominal"], "threads": 2.5}, r"threads=2.5: needs a whole number >= 1"),
+     ({"scenarios": ["nominal"], "threads": "x"}, r"threads='x': needs a whole number >= 1")],
+)  # fmt: skip
+def test_a_bad_batch_is_refused_naming_the_value(kwargs, match):
+    from fivebar_smc.toolbox.sim.experiment import run_batch
+
+    with pytest.raises(InputError, match=match):
+        run_batch("smc", **kwargs)
+
+
+@pytest.mark.parametrize("value", [123, None, ["nominal"]])
+def test_a_scenario_that_is_neither_a_name_nor_a_path_is_refused(value):
+    from fivebar_smc.toolbox.sim.scenario import load_scenario
+
+    with pytest.raises(InputError, match=r"needs a name \(paper, nominal, smooth-friction\) or"):
+        load_scenario(value)
