@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import numbers
 from collections.abc import Callable
 from typing import Any
 
@@ -89,13 +90,14 @@ class Identity:
         return isinstance(other, Identity) and other.obj is self.obj
 
 
-#: What :func:`is_value` takes as it is.
-_SCALARS = (type(None), bool, int, float, complex, str, bytes, enum.Enum)
+#: What :func:`is_value` takes as it is (numbers: NumPy's scalars among them).
+_SCALARS = (type(None), numbers.Number, str, bytes, enum.Enum)
 
 
 def is_value(obj: object) -> bool:
     """Whether ``obj`` is an immutable value all the way down: None, a number, a string or
-    bytes, an enum member, or a tuple, frozenset or frozen dataclass of such values.
+    bytes, an enum member, or a tuple, frozenset or frozen dataclass (every field compared)
+    of such values.
 
     Only such an object can key a table by its hash: a frozen dataclass that holds a
     mutable object hashes that object by its identity (or not at all), so a change to it
@@ -106,8 +108,9 @@ def is_value(obj: object) -> bool:
     if isinstance(obj, tuple | frozenset):
         return all(is_value(v) for v in obj)
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        # A field left out of comparison would let two objects that differ share a key.
         return obj.__dataclass_params__.frozen and all(
-            is_value(getattr(obj, f.name)) for f in dataclasses.fields(obj)
+            f.compare and is_value(getattr(obj, f.name)) for f in dataclasses.fields(obj)
         )
     return False
 

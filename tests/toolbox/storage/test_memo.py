@@ -4,6 +4,7 @@ identity and what it holds now."""
 import dataclasses
 import enum
 
+import numpy as np
 import pytest
 
 from fivebar_smc.toolbox.controllers import law_key, make_controller
@@ -20,6 +21,12 @@ class ByIdentity:
     a: float = 1.0
 
 
+@dataclasses.dataclass(frozen=True)
+class Uncompared:
+    a: float = 1.0
+    b: float = dataclasses.field(default=2.0, compare=False)
+
+
 class Colour(enum.Enum):
     RED = 1
 
@@ -27,7 +34,7 @@ class Colour(enum.Enum):
 @pytest.mark.parametrize(
     "obj",
     [None, True, 3, 2.5, 1j, "s", b"b", Colour.RED, (1, ("a", 2.0)), frozenset({1, 2}),
-     Frozen(), Frozen(Frozen((1.0, 2.0))), make_controller("ifotsmc")],
+     Frozen(), Frozen(Frozen((1.0, 2.0))), make_controller("ifotsmc"), np.float64(1.0), np.int64(2)],
 )  # fmt: skip
 def test_immutable_values_all_the_way_down_are_values(obj):
     assert is_value(obj)
@@ -36,7 +43,7 @@ def test_immutable_values_all_the_way_down_are_values(obj):
 @pytest.mark.parametrize(
     "obj",
     [[1], {"a": 1}, {1}, ByIdentity(), Frozen([1.0]), Frozen(ByIdentity()), (1, [2]),
-     Frozen(Frozen({"a": 1})), object(), Frozen],
+     Frozen(Frozen({"a": 1})), object(), Frozen, Uncompared(), np.zeros(2)],
 )  # fmt: skip
 def test_anything_that_holds_a_mutable_object_is_not_a_value(obj):
     assert not is_value(obj)
