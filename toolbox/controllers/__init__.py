@@ -165,6 +165,27 @@ def make_controller(name: str, surface: str | None = None, **params: object) -> 
         raise InputError(f"{name}: {exc}") from None
 
 
+def as_controller(controller: Controller | str, surface: str | None = None) -> Controller:
+    """``controller`` itself, or the law its name makes (:func:`make_controller`, with
+    ``surface``): what every function that runs a law takes.
+
+    Raises
+    ------
+    InputError
+        An unknown name, or neither a law nor a name.
+    """
+    if isinstance(controller, str):
+        return make_controller(controller, surface=surface)
+    if not all(
+        callable(getattr(controller, m, None)) for m in ("state_sizes", "control", "update")
+    ):
+        raise InputError(
+            f"controller={controller!r}: needs a Controller (docs/controllers.md) or a law's "
+            f"name ({', '.join(CONTROLLERS)}, or package.module:Class)"
+        )
+    return controller
+
+
 def controller_name(controller: Controller) -> str:
     """What :func:`make_controller` rebuilds ``controller`` from: its registry name for a
     built-in, ``"package.module:Class"`` for a user's."""
@@ -267,6 +288,7 @@ __all__ = [
     "SMCParams",
     "STAParams",
     "TSMCParams",
+    "as_controller",
     "controller_classes",
     "controller_from_record",
     "controller_name",

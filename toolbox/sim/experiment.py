@@ -19,10 +19,10 @@ import numpy as np
 from ..controllers import (
     Controller,
     ImportPolicy,
+    as_controller,
     controller_from_record,
     controller_record,
     for_joints,
-    make_controller,
 )
 from ..errors import InputError, ModelWarning, SimulationDivergedError
 from ..storage.provenance import software
@@ -114,9 +114,7 @@ def run_experiment(
     integration = (
         Integration(dt=sc.dt_s) if integration is None else replace(integration, dt=sc.dt_s)
     )
-    ctrl = (
-        make_controller(controller, surface=surface) if isinstance(controller, str) else controller
-    )
+    ctrl = as_controller(controller, surface)
     check_on_divergence(on_divergence)
     key = plan_key(ctrl, sc, integration, plant) if functions is None else None
     planned = None if key is None else stored_run(key)
@@ -525,9 +523,7 @@ def run_batch(
             "run_batch: the scenarios differ in mechanism, path, friction model, lengths, hardware, "
             "horizon or step"
         )
-    ctrl = (
-        make_controller(controller, surface=surface) if isinstance(controller, str) else controller
-    )
+    ctrl = as_controller(controller, surface)
     first = scenarios[0]
     setup = run_setup(first, functions)
     functions, ctrl = setup.functions, for_joints(ctrl, setup.n)

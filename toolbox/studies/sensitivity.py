@@ -25,11 +25,11 @@ from fivebar_smc.analysis.objectives import after_transient
 
 from ..codegen.passes import lowered
 from ..codegen.rollout import accumulated
-from ..controllers import Controller
+from ..controllers import Controller, as_controller
 from ..controllers.gains import GainRange, gain_values, search_space
 from ..sim.experiment import batch_inputs, scenario_loop
 from ..sim.run_setup import check_path, run_setup
-from ..sim.scenario import Scenario
+from ..sim.scenario import Scenario, load_scenario
 from .tuning import TuningProblem, TuningSettings, evaluate_gains
 
 
@@ -174,8 +174,8 @@ def _central_differences(
 
 
 def sensitivity(
-    controller: Controller,
-    scenario: Scenario,
+    controller: Controller | str,
+    scenario: Scenario | str,
     names: tuple[str, ...] | None = None,
     *,
     transient_s: float = 1.0,
@@ -186,10 +186,10 @@ def sensitivity(
 
     Parameters
     ----------
-    controller : Controller
-        The law, at the gains to differentiate at.
-    scenario : Scenario
-        Plant, path, horizon and step.
+    controller : Controller or str
+        The law (or its name), at the gains to differentiate at.
+    scenario : Scenario or str
+        Plant, path, horizon and step (or a scenario's name or TOML path).
     names : tuple of str, optional
         The gains (default: the controller's declared search space).
     transient_s : float
@@ -207,6 +207,8 @@ def sensitivity(
     -------
     Sensitivity
     """
+    controller = as_controller(controller)
+    scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
     names = names or tuple(g.field for g in search_space(controller))
     values = gain_values(controller, names)
     fn, _ = surrogate_function(controller, scenario, names, transient_s=transient_s,

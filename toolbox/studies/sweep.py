@@ -27,6 +27,7 @@ Dask scheduler address the chunks run on the cluster's workers instead (same fig
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -57,6 +58,7 @@ from fivebar_smc.analysis.tracking import tracking_errors, tracking_windows
 
 from ..codegen.lanes import LaneReduction, LaneRollout, batch_arithmetic
 from ..codegen.rollout import sample_times
+from ..controllers import as_controller
 from ..controllers.base import for_joints
 from ..dynamics.model import SINGULARITY_TOLERANCE
 from ..errors import InputError
@@ -75,6 +77,7 @@ from ..sim.scenario import (
     Disturbance,
     Scenario,
     check_uncertainty,
+    load_scenario,
 )
 from ..storage.memo import memo
 from .chunks import arithmetic_taken, chunk_runner, take_arithmetic
@@ -112,6 +115,14 @@ def sweep_ranges(base: Scenario, setup: RunSetup) -> tuple[tuple[str, float, flo
     return check_uncertainty((*default, *ENVIRONMENT_RANGES), m)
 
 
+def sample_count(n: object) -> int:
+    """``n`` as a count of samples: a whole number >= 1 (NumPy's integers too); else
+    :class:`InputError` naming it."""
+    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
+        raise InputError(f"samples={n!r}: needs a whole number >= 1")
+    return int(n)
+
+
 #: Bytes a sweep holds per sample, about: its drawn scenario (2.1 KB kept, 2.9 KB at the
 #: peak of drawing, measured on `nominal`'s 5,000) and its row of metrics.
 BYTES_PER_SAMPLE = 4096
@@ -136,8 +147,7 @@ def sample_scenarios(
         a drawn sample's parameters are refused by the mechanism (its links, its frame),
         named by its index and values, before any run.
     """
-    if not isinstance(n, int) or n < 1:
-        raise InputError(f"samples={n!r}: needs a whole number >= 1")
+    n = sample_count(n)
     check_fits(n * BYTES_PER_SAMPLE, f"samples={n}",
                "sweep fewer samples (a sweep holds every drawn scenario and its row)")  # fmt: skip
     setup = run_setup(base)
@@ -536,11 +546,11 @@ def run_sweep(
 
     Parameters
     ----------
-    controller : Controller
-        The control law, e.g. ``make_controller("ifotsmc")``.
-    base : Scenario
-        The nominal scenario; its ``uncertainty`` ranges (or :func:`sweep_ranges`'s
-        defaults) are sampled.
+    controller : Controller or str
+        The control law, e.g. ``make_controller("ifotsmc")``, or its name.
+    base : Scenario or str
+        The nominal scenario (or its name or TOML path); its ``uncertainty`` ranges (or
+        :func:`sweep_ranges`'s defaults) are sampled.
     samples : int
         Number of scenarios to draw, >= 1.
     seed : int
@@ -567,8 +577,10 @@ def run_sweep(
         ``samples`` not a whole number >= 1, a range that cannot be swept, or a
         scheduler that cannot be reached (or Dask not installed).
     """
+    samples = sample_count(samples)
+    base = load_scenario(base) if isinstance(base, str) else base
     setup = run_setup(base)
-    controller = for_joints(controller, setup.n)  # gains given for another count
+    controller = for_joints(as_controller(controller), setup.n)  # gains given for another count
     scenarios, values, names = sample_scenarios(base, samples, seed)
     chunks = [scenarios[i : i + chunk] for i in range(0, len(scenarios), chunk)]
     start = time.perf_counter()

@@ -33,7 +33,7 @@ import scipy.optimize as so
 from fivebar_smc.analysis.objectives import OBJECTIVES, feasible, tuning_figures
 
 from ..codegen.lanes import LaneRollout, batch_arithmetic
-from ..controllers import Controller, controller_record
+from ..controllers import Controller, as_controller, controller_record
 from ..controllers.base import for_joints
 from ..controllers.gains import GainRange, gain_values, search_space, with_gains
 from ..dynamics.model import SINGULARITY_TOLERANCE
@@ -46,7 +46,7 @@ from ..sim.experiment import (
 )
 from ..sim.integration import Integration
 from ..sim.run_setup import check_path, run_identity, run_setup
-from ..sim.scenario import Scenario
+from ..sim.scenario import Scenario, load_scenario
 from ..storage.memo import memo
 from .chunks import arithmetic_taken, chunk_runner, take_arithmetic
 
@@ -417,8 +417,8 @@ def _search(
 
 
 def tune(
-    controller: Controller,
-    scenario: Scenario,
+    controller: Controller | str,
+    scenario: Scenario | str,
     *,
     space: tuple[GainRange, ...] | None = None,
     settings: TuningSettings | None = None,
@@ -432,10 +432,12 @@ def tune(
 
     Parameters
     ----------
-    controller : Controller
-        The law; the values of its gains are the baseline and the search's first member.
-    scenario : Scenario
-        Where it is tuned (its horizon and step; hardware tables included).
+    controller : Controller or str
+        The law (or its name); the values of its gains are the baseline and the search's
+        first member.
+    scenario : Scenario or str
+        Where it is tuned (its horizon and step; hardware tables included), or its name or
+        TOML path.
     space : tuple of GainRange, optional
         The gains and bounds (default: the controller's declared space,
         :data:`~fivebar_smc.toolbox.controllers.gains.SEARCH_SPACES`).
@@ -463,7 +465,8 @@ def tune(
         A budget below one generation, bad settings or space, a scenario that cannot be run.
     """
     start = time.perf_counter()
-    controller = for_joints(controller, run_setup(scenario).n)  # gains given for another count
+    scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    controller = for_joints(as_controller(controller), run_setup(scenario).n)  # for its joints
     space = _checked_space(controller, space)
     settings = settings or TuningSettings()
     names = tuple(g.field for g in space)

@@ -467,3 +467,18 @@ def test_a_sweep_that_would_not_fit_in_memory_is_refused_before_anything_is_draw
     assert "samples=1000000000: about 3.7 TiB, more than the 6.4 GiB that can be used here" in err
     # What fits is drawn as before.
     assert sweep.BYTES_PER_SAMPLE * 10_000 < 0.8 * 8 * 2**30
+
+
+def test_the_studies_take_a_law_and_a_scenario_by_name_as_a_run_does():
+    # run_sweep("ctc", ...) raised AttributeError ('str' object has no attribute
+    # 'state_sizes'); a count of NumPy's integer type was refused as not a whole number.
+    from fivebar_smc.toolbox.sim.scenario import load_scenario
+
+    sc = replace(load_scenario("nominal"), duration_s=0.5)
+    by_name = run_sweep("ctc", sc, np.int64(3))
+    by_object = run_sweep(make_controller("ctc"), sc, 3)
+    assert type(by_name.samples) is int and by_name.samples == 3
+    for m in METRICS:
+        np.testing.assert_array_equal(by_name.metric(m), by_object.metric(m), err_msg=m)
+    with pytest.raises(InputError, match=r"controller=3: needs a Controller"):
+        run_sweep(3, sc, 3)
