@@ -40,7 +40,7 @@ from .result import SimulationResult
 from .run_plan import plan_key, store_run, stored_run
 from .scenario import (
     Scenario,
-    load_scenario,
+    as_scenario,
     scenario_from_record,
     scenario_mechanism,
     scenario_record,
@@ -104,7 +104,7 @@ def run_experiment(
     SimulationDivergedError
         With ``on_divergence="raise"``, where the run stops being valid.
     """
-    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    sc = as_scenario(scenario)
     _check_settings(plant, sc, integration)
     step = None if integration is None else integration.dt
     changes = {k: v for k, v in (("duration_s", duration), ("dt_s", step)) if v is not None}
@@ -516,7 +516,7 @@ def run_batch(
     if isinstance(scenarios, str | Scenario) or not scenarios:
         raise InputError(f"run_batch: scenarios={scenarios!r}: needs a list of at least one "
                          "scenario (a Scenario, a name or a FILE.toml)")  # fmt: skip
-    scenarios = [load_scenario(sc) if isinstance(sc, str) else sc for sc in scenarios]
+    scenarios = [as_scenario(sc) for sc in scenarios]
     shapes = {run_identity(sc).batch() for sc in scenarios}
     if len(shapes) != 1:
         raise InputError(

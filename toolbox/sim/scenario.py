@@ -753,6 +753,19 @@ def scenario_from_toml(path: str | Path) -> Scenario:
     return _override(BUILTIN[base_name], table, "")
 
 
+def as_scenario(scenario: Scenario | str | os.PathLike) -> Scenario:
+    """``scenario`` itself, or the one its name or TOML path loads (:func:`load_scenario`):
+    what every function that runs a scenario takes.
+
+    Raises
+    ------
+    InputError
+        An unknown name, a file :func:`scenario_from_toml` refuses, or neither a scenario
+        nor a name or a path.
+    """
+    return scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+
+
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     """A built-in scenario by name, or a TOML file by path (ending in ``.toml``).
 

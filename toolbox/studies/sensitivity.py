@@ -29,7 +29,7 @@ from ..controllers import Controller, as_controller
 from ..controllers.gains import GainRange, gain_values, search_space
 from ..sim.experiment import batch_inputs, scenario_loop
 from ..sim.run_setup import check_path, run_setup
-from ..sim.scenario import Scenario, load_scenario
+from ..sim.scenario import Scenario, as_scenario
 from .tuning import TuningProblem, TuningSettings, evaluate_gains
 
 
@@ -208,7 +208,7 @@ def sensitivity(
     Sensitivity
     """
     controller = as_controller(controller)
-    scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    scenario = as_scenario(scenario)
     names = names or tuple(g.field for g in search_space(controller))
     values = gain_values(controller, names)
     fn, _ = surrogate_function(controller, scenario, names, transient_s=transient_s,

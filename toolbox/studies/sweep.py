@@ -76,8 +76,8 @@ from ..sim.scenario import (
     RELATIVE_UNCERTAINTY,
     Disturbance,
     Scenario,
+    as_scenario,
     check_uncertainty,
-    load_scenario,
 )
 from ..storage.memo import memo
 from .chunks import arithmetic_taken, chunk_runner, take_arithmetic
@@ -578,7 +578,7 @@ def run_sweep(
         scheduler that cannot be reached (or Dask not installed).
     """
     samples = sample_count(samples)
-    base = load_scenario(base) if isinstance(base, str) else base
+    base = as_scenario(base)
     setup = run_setup(base)
     controller = for_joints(as_controller(controller), setup.n)  # gains given for another count
     scenarios, values, names = sample_scenarios(base, samples, seed)

@@ -46,7 +46,7 @@ from ..sim.experiment import (
 )
 from ..sim.integration import Integration
 from ..sim.run_setup import check_path, run_identity, run_setup
-from ..sim.scenario import Scenario, load_scenario
+from ..sim.scenario import Scenario, as_scenario
 from ..storage.memo import memo
 from .chunks import arithmetic_taken, chunk_runner, take_arithmetic
 
@@ -465,7 +465,7 @@ def tune(
         A budget below one generation, bad settings or space, a scenario that cannot be run.
     """
     start = time.perf_counter()
-    scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    scenario = as_scenario(scenario)
     controller = for_joints(as_controller(controller), run_setup(scenario).n)  # for its joints
     space = _checked_space(controller, space)
     settings = settings or TuningSettings()

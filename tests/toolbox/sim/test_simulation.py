@@ -447,3 +447,5 @@ def test_a_scenario_that_is_neither_a_name_nor_a_path_is_refused(value):
 
     with pytest.raises(InputError, match=r"needs a name \(paper, nominal, smooth-friction\) or"):
         load_scenario(value)
+    with pytest.raises(InputError, match=r"needs a name \(paper, nominal, smooth-friction\) or"):
+        run_experiment("smc", value)  # through as_scenario, as every study takes one
