@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..codegen.rollout import worker_threads
 from ..controllers import (
     Controller,
     ImportPolicy,
@@ -517,6 +518,7 @@ def run_batch(
         raise InputError(f"run_batch: scenarios={scenarios!r}: needs a list of at least one "
                          "scenario (a Scenario, a name or a FILE.toml)")  # fmt: skip
     scenarios = [as_scenario(sc) for sc in scenarios]
+    worker_threads(threads, len(scenarios))  # a bad count refused before anything is built
     shapes = {run_identity(sc).batch() for sc in scenarios}
     if len(shapes) != 1:
         raise InputError(
@@ -528,9 +530,10 @@ def run_batch(
     setup = run_setup(first, functions)
     functions, ctrl = setup.functions, for_joints(ctrl, setup.n)
     check_path(setup, setup.trajectory, first.duration_s, first.dt_s)
+    integration = Integration(dt=first.dt_s)  # every scenario's: one structure, one step
     loop, rollout = loop_and_rollout(
         setup.plant(), ctrl, setup.model(),
-        trajectory=setup.trajectory, steps=first.loop_steps, integration=Integration(dt=first.dt_s),
+        trajectory=setup.trajectory, steps=first.loop_steps, integration=integration,
         hardware=first.hardware, cache_key=setup.identity.loop(ctrl),
     )  # fmt: skip
     inputs = loop.inputs(first.loop_steps, first.dt_s)
@@ -543,7 +546,7 @@ def run_batch(
     for sc, (xs, ys) in zip(scenarios, outs, strict=True):
         signals = {**inputs.desired, **loop.split(ys)}
         labels = {**_labels(ctrl, sc),
-                  "provenance": run_provenance(ctrl, sc, Integration(dt=sc.dt_s), "model", setup.path)}  # fmt: skip
+                  "provenance": run_provenance(ctrl, sc, integration, "model", setup.path)}  # fmt: skip
         r = SimulationResult.from_arrays(
             times, xs[:n].T, xs[n : 2 * n].T, signals, n, labels, "rk4", 0.0
         )

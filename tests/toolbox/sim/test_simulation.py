@@ -449,3 +449,11 @@ def test_a_scenario_that_is_neither_a_name_nor_a_path_is_refused(value):
         load_scenario(value)
     with pytest.raises(InputError, match=r"needs a name \(paper, nominal, smooth-friction\) or"):
         run_experiment("smc", value)  # through as_scenario, as every study takes one
+
+
+def test_a_bad_thread_count_is_refused_before_the_batch_builds_anything(monkeypatch):
+    from fivebar_smc.toolbox.sim import experiment, run_setup
+
+    monkeypatch.setattr(run_setup, "run_setup", lambda *a, **k: pytest.fail("built first"))
+    with pytest.raises(InputError, match=r"threads=0: needs a whole number >= 1"):
+        experiment.run_batch("smc", ["nominal"], threads=0)
