@@ -35,12 +35,22 @@ def write_sweep(result: SweepResult, out: Path) -> list[Path]:
         axes = fig.subplots(2, 3)
         for ax, m in zip(axes.ravel(), METRICS, strict=True):
             v = np.array([r[m] for r in result.rows], float)
-            v = v[np.isfinite(v) & (v > 0)]
-            if len(v):
-                ax.hist(np.log10(v), bins=30)
-            ax.set(title=m, xlabel=f"log10 of {m} ({METRIC_UNITS[m]})", ylabel="samples")
+            shown = v[np.isfinite(v) & (v > 0)]
+            if len(shown):
+                ax.hist(np.log10(shown), bins=30)
+            ax.set(title=panel_title(m, len(shown), len(v)),
+                   xlabel=f"log10 of {m} ({METRIC_UNITS[m]})", ylabel="samples")  # fmt: skip
         fig.suptitle(f"{result.controller}: {result.samples} samples, seed {result.seed}")
         fig.savefig(folder / "histograms.png", dpi=90)
 
     publish_folder(Path(out), fill)
     return sorted(Path(out).iterdir())
+
+
+def panel_title(metric: str, shown: int, samples: int) -> str:
+    """A histogram's title: the metric, and how many of the samples it shows where not all
+    (a log scale shows no zero, and a sample without the metric's window has no value:
+    say so rather than let a panel of 2 read as the sweep)."""
+    if shown == samples:
+        return metric
+    return f"{metric}\n{shown} of {samples} shown (the rest 0 or no value)"

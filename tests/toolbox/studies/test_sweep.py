@@ -482,3 +482,14 @@ def test_the_studies_take_a_law_and_a_scenario_by_name_as_a_run_does():
         np.testing.assert_array_equal(by_name.metric(m), by_object.metric(m), err_msg=m)
     with pytest.raises(InputError, match=r"controller=3: needs a Controller"):
         run_sweep(3, sc, 3)
+
+
+def test_a_histogram_that_shows_fewer_than_all_the_samples_says_how_many():
+    # A sweep whose disturbance starts after the horizon in most samples showed 2 of 8 in
+    # its 'disturbed' panels with nothing to say the other 6 had no value.
+    from fivebar_smc.toolbox.app.sweep_output import panel_title
+
+    assert panel_title("tv_per_s", 8, 8) == "tv_per_s"
+    assert panel_title("disturbed_max_joint_error_rad", 2, 8) == (
+        "disturbed_max_joint_error_rad\n2 of 8 shown (the rest 0 or no value)"
+    )
