@@ -23,7 +23,7 @@ from .signals import (
     time_notes,
     uneven_steps,
 )
-from .tracking import WINDOWS, disturbance_onset
+from .tracking import WINDOWS, onset_of_provenance
 
 #: What NumPy's NPZ reader raises on a damaged or foreign file (the toolbox's reader too).
 NPZ_ERRORS = (OSError, KeyError, ValueError, EOFError, MemoryError, zipfile.BadZipFile,
@@ -108,22 +108,10 @@ class SavedSignals:
     notes: tuple[str, ...] = ()
 
 
-def _onset(meta: dict) -> tuple[float | None, str]:
-    """The disturbance onset of the scenario ``meta`` records and where it came from (see
-    :class:`SavedSignals`): ``(onset_s, "scenario")``, else ``(3.0, "assumed")``."""
-    provenance = meta.get("provenance")
-    scenario = provenance.get("scenario") if isinstance(provenance, dict) else None
-    d = scenario.get("disturbance") if isinstance(scenario, dict) else None
-    try:
-        return disturbance_onset(d["torque_Nm"], d["onset_s"]), "scenario"
-    except (TypeError, KeyError, ValueError):  # no scenario recorded, or not one we can read
-        return 3.0, "assumed"
-
-
 def _recorded(path: Path, meta: dict) -> dict:
     """What the metadata ``meta`` records beyond the arrays, as :class:`SavedSignals`'
     keywords: the varpi, label, onset (and its source), the actuator and ``save_every``."""
-    onset, source = _onset(meta)
+    onset, source = onset_of_provenance(meta.get("provenance"))
     try:
         every = save_every_of(meta.get("provenance"))
     except SignalError as exc:  # a damaged record: one line naming the file

@@ -23,8 +23,10 @@ from .signals import (
     window_mask,
 )
 from .tracking import (
+    RECORDED,
     TRACKING_TUBE_RAD,
     gaps_within,
+    recorded_onset,
     tracking_errors,
     tracking_lost_at,
     tracking_windows,
@@ -34,7 +36,7 @@ from .tracking import (
 def summarize(
     result,
     *,
-    disturbance_onset_s: float | None = 3.0,
+    disturbance_onset_s: float | str | None = RECORDED,
     reach_threshold: float = REACH_THRESHOLD,
     v_threshold: float | None = None,
     cutoff_hz: float = CUTOFF_HZ,
@@ -49,12 +51,14 @@ def summarize(
     result : object
         A ``SimulationResult``, :class:`~fivebar_smc.analysis.saved.SavedSignals`
         or anything with the attributes above.
-    disturbance_onset_s : float or None
+    disturbance_onset_s : float, None or "recorded"
         Time from which the re-reaching times are measured, and the start of the tracking
-        window ``disturbed`` (s; finite; default 3.0, the paper's disturbance step). None:
-        the scenario has no disturbance, so no ``disturbed`` window and no re-reaching
-        times (the ``steady`` window runs to the end). A run that ends before the onset
-        (e.g. one that diverged) gets None (not measured) for them.
+        window ``disturbed`` (s; finite). None: the scenario has no disturbance, so no
+        ``disturbed`` window and no re-reaching times (the ``steady`` window runs to the
+        end). ``"recorded"`` (the default): the onset ``result`` records
+        (:func:`~fivebar_smc.analysis.tracking.recorded_onset`: its scenario's, None
+        without a disturbance; 3.0 s, the paper's step, where it records none). A run that
+        ends before the onset (e.g. one that diverged) gets None (not measured) for them.
     reach_threshold : float
         The reaching band ``eps`` on every ``|s_i|``, in the units of ``s``, finite
         and >= 0 (default :data:`~fivebar_smc.analysis.reaching.REACH_THRESHOLD`).
@@ -95,8 +99,16 @@ def summarize(
         samples, a window that holds none; an option out of its range (the message
         starts with its name).
     """
+    if isinstance(disturbance_onset_s, str) and disturbance_onset_s == RECORDED:
+        disturbance_onset_s = recorded_onset(result)[0]
     onset = (
-        None if disturbance_onset_s is None else number(disturbance_onset_s, "disturbance_onset_s")
+        None
+        if disturbance_onset_s is None
+        else number(
+            disturbance_onset_s,
+            "disturbance_onset_s",
+            allowed='a finite number, None or "recorded"',
+        )
     )
     reach_threshold = number(reach_threshold, "reach_threshold", low=0.0)
     if v_threshold is not None:

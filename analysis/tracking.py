@@ -58,6 +58,35 @@ def disturbance_onset(torque: list[float] | tuple[float, ...], onset_s: float) -
     return float(onset_s) if any(float(d) != 0.0 for d in torque) else None
 
 
+#: ``disturbance_onset_s`` (:func:`~fivebar_smc.analysis.summary.summarize`) meaning "the
+#: onset the result records" (:func:`recorded_onset`).
+RECORDED = "recorded"
+#: The onset assumed where a result records none: the paper's disturbance step (s).
+ASSUMED_ONSET_S = WINDOWS["disturbed"][0]
+
+
+def onset_of_provenance(provenance: object) -> tuple[float | None, str]:
+    """The disturbance onset of the scenario a run's ``provenance`` records, and where it
+    came from: ``(onset_s, "scenario")`` (None for a scenario without a disturbance), else
+    ``(ASSUMED_ONSET_S, "assumed")`` (no scenario recorded, or not one that can be read)."""
+    scenario = provenance.get("scenario") if isinstance(provenance, dict) else None
+    d = scenario.get("disturbance") if isinstance(scenario, dict) else None
+    try:
+        return disturbance_onset(d["torque_Nm"], d["onset_s"]), "scenario"
+    except (TypeError, KeyError, ValueError):
+        return ASSUMED_ONSET_S, "assumed"
+
+
+def recorded_onset(result: object) -> tuple[float | None, str]:
+    """The disturbance onset ``result`` records, and where it came from (``"scenario"`` or
+    ``"assumed"``): a saved run's own (:class:`~fivebar_smc.analysis.saved.SavedSignals`'
+    ``disturbance_onset_s``), or that of the scenario in its ``provenance`` (a
+    ``SimulationResult`` of ``run_experiment``), else :data:`ASSUMED_ONSET_S`."""
+    if hasattr(result, "disturbance_onset_s"):
+        return result.disturbance_onset_s, getattr(result, "disturbance_onset_from", "assumed")
+    return onset_of_provenance(getattr(result, "provenance", None))
+
+
 def tracking_windows(onset_s: float | None = 3.0) -> dict[str, tuple[float, float | None]]:
     """The windows a scenario has: :data:`WINDOWS` with ``disturbed`` from ``onset_s`` on.
 
@@ -210,7 +239,7 @@ def tracking_errors(
     t: np.ndarray | None = None,
     e: np.ndarray | None = None,
     ee_error: np.ndarray | None = None,
-    windows: dict[str, tuple[float, float | None]] = WINDOWS,
+    windows: dict[str, tuple[float, float | None]] | None = None,
 ) -> dict[str, WindowErrors]:
     """Tracking errors per window, from a result or from plain arrays.
 
@@ -224,9 +253,12 @@ def tracking_errors(
         Joint errors (rad), when no result is given.
     ee_error : ndarray, shape (N, 2), optional
         End-effector errors (m).
-    windows : dict of str -> (float, float or None)
+    windows : dict of str -> (float, float or None), optional
         name -> (start, end) in s, samples with ``start <= t < end``, finite
-        ``start < end``; end None means to the last sample (default :data:`WINDOWS`).
+        ``start < end``; end None means to the last sample. Default: the windows of the
+        result's own scenario (:func:`tracking_windows` of its :func:`recorded_onset`:
+        ``steady`` up to its disturbance, no ``disturbed`` window without one), or
+        :data:`WINDOWS` for plain arrays and a result that records no scenario.
 
     Returns
     -------
@@ -244,6 +276,8 @@ def tracking_errors(
     """
     if result is not None:
         ee_error = getattr(result, "ee_error", None)
+    if windows is None:
+        windows = WINDOWS if result is None else tracking_windows(recorded_onset(result)[0])
     t, e = get_time_and(result, t, "e", e)
     ee = None if ee_error is None or _all_nan(ee_error) else as_samples(ee_error, "ee_error", t)
     if not windows:

@@ -66,9 +66,13 @@ for ax, scenario in zip(axes, ["paper", "nominal"], strict=True):
 # The claims table
 # ----------------
 # ``evaluate_claims``, the report's judge, rules on each of the paper's claims from
-# the metrics of these runs (:func:`~fivebar_smc.analysis.summarize`) with the
-# thresholds of the report; the continuity claim runs six more 3 s runs at dt and dt / 2.
-metrics = {key: summarize(r) for key, r in runs.items()}
+# the metrics of these runs (:func:`~fivebar_smc.analysis.summarize`, in the report's
+# windows: re-reaching from 3 s on every scenario) with the thresholds of the report;
+# the continuity claim runs six more 3 s runs at dt and dt / 2.
+metrics = {
+    key: summarize(r, disturbance_onset_s=3.0)
+    for key, r in runs.items()
+}
 
 
 def wrapped(label, text):

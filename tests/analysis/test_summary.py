@@ -92,3 +92,72 @@ def test_tracking_is_lost_where_the_error_first_leaves_the_tube():
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(SignalError, match="tube_rad"):
             tracking_lost_at(t=t, e=e, tube_rad=bad)
+
+
+def _with_scenario(torque, onset_s: float, seconds: float = 5.0) -> SimpleNamespace:
+    """A result whose provenance records a scenario with a disturbance step of ``torque``
+    from ``onset_s``: the error jumps there, so a window that runs past it sees the jump."""
+    t = np.linspace(0.0, seconds, int(seconds * 1000) + 1)
+    e = np.where(t >= onset_s, 0.5, 1e-3)[:, None] * np.array([[1.0, 1.0]])
+    record = {"scenario": {"disturbance": {"torque_Nm": list(torque), "onset_s": onset_s}}}
+    return SimpleNamespace(t=t, u=np.cos(t)[:, None] * np.ones((1, 2)), s=e, e=e,
+                           ee_error=None, varpi=None, provenance=record)  # fmt: skip
+
+
+@pytest.mark.parametrize("onset_s", [1.5, 2.0, 4.0])
+def test_a_result_is_measured_in_the_windows_of_its_own_scenario(onset_s):
+    from fivebar_smc.analysis.tracking import tracking_errors
+
+    r = _with_scenario((1.0, 0.0), onset_s)
+    windows = tracking_errors(r)
+    assert windows["steady"].max_joint_error_rad == [1e-3, 1e-3]  # [1, onset): before the jump
+    assert windows["disturbed"].max_joint_error_rad == [0.5, 0.5]
+    assert windows["steady"].samples == round((onset_s - 1.0) * 1000)
+    m = summarize(r)
+    assert m["disturbance_onset_s"] == onset_s
+    assert m["tracking"]["steady"]["max_joint_error_rad"] == [1e-3, 1e-3]
+    # Given explicitly, the onset is the caller's; 3.0 s is the paper's step.
+    assert summarize(r, disturbance_onset_s=3.0)["disturbance_onset_s"] == 3.0
+
+
+def test_a_result_without_a_disturbance_has_no_disturbed_window():
+    from fivebar_smc.analysis.tracking import tracking_errors
+
+    r = _with_scenario((0.0, 0.0), 2.0)
+    assert set(tracking_errors(r)) == {"transient", "steady"}
+    m = summarize(r)
+    assert m["disturbance_onset_s"] is None and "rereaching_time_s" not in m
+    assert "disturbed" not in m["tracking"]
+
+
+def test_a_result_that_records_no_scenario_is_measured_from_the_papers_step():
+    from fivebar_smc.analysis.tracking import WINDOWS, tracking_errors
+
+    r = _with_scenario((1.0, 1.0), 2.0)
+    r.provenance = {}
+    assert summarize(r)["disturbance_onset_s"] == 3.0
+    assert {k: w.samples for k, w in tracking_errors(r).items()} == {
+        k: w.samples for k, w in tracking_errors(r, windows=WINDOWS).items()
+    }
+    with pytest.raises(Exception, match=r'disturbance_onset_s=.*"recorded"'):
+        summarize(r, disturbance_onset_s="bogus")
+
+
+def test_a_run_and_its_saved_files_are_measured_from_the_scenarios_onset(tmp_path):
+    from dataclasses import replace
+
+    from fivebar_smc.analysis import load_saved
+    from fivebar_smc.toolbox import make_controller, run_experiment
+    from fivebar_smc.toolbox.sim.scenario import BUILTIN, Disturbance
+
+    sc = replace(BUILTIN["paper"], duration_s=2.5,
+                 disturbance=Disturbance(torque_Nm=(1.0, 1.0), onset_s=2.0))  # fmt: skip
+    r = run_experiment(make_controller("ctc"), sc)
+    m = summarize(r)
+    assert m["disturbance_onset_s"] == 2.0
+    assert m["tracking"]["disturbed"]["samples"] == int(np.sum(r.t >= 2.0))
+    saved = summarize(load_saved(r.to_npz(tmp_path / "run.npz")))
+    assert saved["disturbance_onset_s"] == 2.0
+    assert saved["tracking"] == m["tracking"]
+    nominal = run_experiment(make_controller("ctc"), "nominal", duration=3.5)
+    assert "disturbed" not in summarize(nominal)["tracking"]

@@ -249,7 +249,7 @@ def test_every_window_of_tracking_empty_is_an_error_one_empty_is_not_measured():
      (lambda: power_spectrum(T, U, segment=100.5), r"^segment=100\.5: allowed a whole number >= 16$"),
      (lambda: summarize(run_of(), reach_threshold=-1.0), r"^reach_threshold=-1: allowed a finite number >= 0$"),
      (lambda: summarize(run_of(), v_threshold=np.nan), r"^v_threshold=nan: allowed a finite number >= 0$"),
-     (lambda: summarize(run_of(), disturbance_onset_s=np.inf), r"^disturbance_onset_s=inf: allowed a finite number$"),
+     (lambda: summarize(run_of(), disturbance_onset_s=np.inf), r'^disturbance_onset_s=inf: allowed a finite number, None or "recorded"$'),
      (lambda: summarize(run_of(), cutoff_hz=0.0), r"^cutoff_hz=0: allowed a finite number > 0$")],
 )  # fmt: skip
 def test_an_option_out_of_range_names_the_value_and_what_is_allowed(call, pattern):

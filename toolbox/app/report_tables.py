@@ -21,6 +21,15 @@ from . import figures as figs
 
 #: Chattering is measured in the steady window, away from the start and the disturbance.
 CHATTER_WINDOW = (1.0, 3.0)
+#: The report measures every scenario in the paper's windows (:data:`WINDOWS`), ``nominal``
+#: too, so that rows of different scenarios compare: re-reaching is timed from this onset.
+REPORT_ONSET_S = WINDOWS["disturbed"][0]
+
+
+def report_metrics(r) -> dict:
+    """:func:`~fivebar_smc.analysis.summary.summarize` of run ``r`` in the report's windows
+    (the disturbance onset :data:`REPORT_ONSET_S` whatever the scenario)."""
+    return summarize(r, disturbance_onset_s=REPORT_ONSET_S)
 
 
 def fmt(x, unit: str = "") -> str:
@@ -54,8 +63,8 @@ def lost_at(r) -> float | None:
 
 def metric_row(r, m: dict | None = None) -> dict:
     """The figures of one run for :func:`metrics_lines`, JSON-ready (``m``: its
-    :func:`~fivebar_smc.analysis.summary.summarize`, computed when omitted)."""
-    m = m if m is not None else summarize(r)
+    :func:`report_metrics`, computed when omitted)."""
+    m = m if m is not None else report_metrics(r)
     ch = chattering(r, window=figs.chattering_window(r, CHATTER_WINDOW))
     reach = [x for x in m["reaching_time_s"] if x is not None]
     rereaching = m.get("rereaching_time_s") or []  # none without a disturbance

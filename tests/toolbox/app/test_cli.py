@@ -284,7 +284,9 @@ def test_cli_defaults_are_the_api_defaults():
     summary = inspect.signature(summarize).parameters
     assert simulate["reach_threshold"] == analyze["reach_threshold"] == REACH_THRESHOLD
     assert summary["reach_threshold"].default == REACH_THRESHOLD
-    assert analyze["onset"] == summary["disturbance_onset_s"].default
+    # Without --onset, analyze takes the onset the file records, as summarize does by default.
+    assert summary["disturbance_onset_s"].default == "recorded"
+    assert analyze["onset"] == 3.0  # what recorded_onset assumes where a file records none
     assert analyze["cutoff"] == summary["cutoff_hz"].default
     assert inspect.signature(chattering).parameters["cutoff_hz"].default == analyze["cutoff"]
 

@@ -102,6 +102,7 @@ def _measured(args: argparse.Namespace) -> tuple[object, dict]:
     from fivebar_smc.analysis.chatter import chattering
     from fivebar_smc.analysis.signals import SignalError
     from fivebar_smc.analysis.summary import recorded_usage, summarize
+    from fivebar_smc.analysis.tracking import recorded_onset
 
     from ...errors import InputError
 
@@ -110,8 +111,7 @@ def _measured(args: argparse.Namespace) -> tuple[object, dict]:
         result = _load(args)
         source = "--onset"
         if "onset" not in args.given:  # the run's own scenario, where the file records it
-            args.onset = result.disturbance_onset_s
-            source = getattr(result, "disturbance_onset_from", "assumed")
+            args.onset, source = recorded_onset(result)
         metrics = summarize(result, disturbance_onset_s=args.onset, reach_threshold=args.reach_threshold,
                             cutoff_hz=args.cutoff, window=args.window, detrend=args.detrend)  # fmt: skip
         try:

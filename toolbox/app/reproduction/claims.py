@@ -13,13 +13,12 @@ import numpy as np
 
 from fivebar_smc.analysis.chatter import chattering
 from fivebar_smc.analysis.stability import SlidingDynamics, controller_surfaces
-from fivebar_smc.analysis.summary import summarize
 
 from ...errors import InputError
 from ...sim.run_setup import run_setup
 from ...sim.scenario import BUILTIN
 from ...storage.memo import memo
-from ..report_tables import CHATTER_WINDOW, fmt, window_max
+from ..report_tables import CHATTER_WINDOW, fmt, report_metrics, window_max
 from .runs import SCENARIOS, Runs, continuity_ratios
 
 #: The paper's accuracy claim (end-effector, m): "on the order of 1e-6 - 1e-7".
@@ -214,7 +213,7 @@ def evaluate_claims(runs: Runs, metrics: dict) -> list[Claim]:
     runs : dict
         :func:`~.runs.run_all`'s ``{(scenario, label): result}``.
     metrics : dict
-        ``{(scenario, label): summarize(result)}`` of the same runs.
+        ``{(scenario, label): report_metrics(result)}`` of the same runs.
 
     Returns
     -------
@@ -299,7 +298,7 @@ class Findings:
     Attributes
     ----------
     metrics : dict
-        ``{(scenario, label): summarize(result)}`` of the paper's runs.
+        ``{(scenario, label): report_metrics(result)}`` of the paper's runs.
     claims : list of Claim
         :func:`evaluate_claims`'s.
     sliding : list of SlidingDynamics
@@ -322,7 +321,7 @@ def judge(runs: Runs, functions: dict) -> Findings:
     """The metrics, the claims' verdicts (with their step-halving runs) and the evidence, from
     the paper's runs (:func:`~.runs.run_all`'s) and the five-bar's ``functions`` alone: the
     report judges them while its background sections still run."""
-    metrics = {k: summarize(r) for k, r in runs.items()}
+    metrics = {k: report_metrics(r) for k, r in runs.items()}
     return Findings(
         metrics=metrics,
         claims=evaluate_claims(runs, metrics),
