@@ -9,6 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from ..errors import InputError
+from .outputs import check_namesake, written_by
 
 
 def writable_folder(dest: Path) -> Path:
@@ -66,7 +67,9 @@ def write_text_atomic(path: Path, text: str) -> None:
         raise
 
 
-def check_output_folder(dest: Path, writes: tuple[str, ...] = ()) -> Path:
+def check_output_folder(
+    dest: Path, writes: tuple[str, ...] = (), made_by: str | None = None
+) -> Path:
     """Refuse, before any computation, an output folder that cannot be written.
 
     The check is a trial, not a reading of permission bits (which say yes to root on
@@ -82,7 +85,10 @@ def check_output_folder(dest: Path, writes: tuple[str, ...] = ()) -> Path:
         The output folder a command will write into.
     writes : tuple of str
         What the command writes inside it: file names, and folder names ending in ``/``;
-        one that exists must be of that kind.
+        one that exists must be of that kind, and not written by another command than
+        ``made_by`` (:func:`~fivebar_smc.toolbox.storage.outputs.check_namesake`).
+    made_by : str, optional
+        The command (``"simulate"``, ``"sweep"`` ...).
 
     Returns
     -------
@@ -107,6 +113,7 @@ def check_output_folder(dest: Path, writes: tuple[str, ...] = ()) -> Path:
                                  f"{str(dest)!r} needs a folder there")  # fmt: skip
             if not name.endswith("/") and target.is_dir():
                 raise InputError(f"output {str(target)!r}: is a folder, a file is written there")
+            check_namesake(target, made_by)
         return dest
     probe = dest.absolute().parent
     while not probe.exists() and probe != probe.parent:
@@ -143,8 +150,10 @@ def publish_folder(dest: Path, fill: Callable[[Path], object]) -> list[Path]:
 
     A new ``dest`` appears whole, in one rename. Into an existing ``dest`` each
     file ``fill`` wrote replaces its namesake in one rename (a reader sees the old
-    file or the new one, never half); everything else in ``dest`` is left as it
-    is: nothing this call did not write is ever deleted. A failure in ``fill``
+    file or the new one, never half), unless another command wrote the namesake
+    (:func:`~fivebar_smc.toolbox.storage.outputs.check_namesake`: then nothing is
+    written); everything else in ``dest`` is left as it is: nothing this call did not
+    write is ever deleted. A failure in ``fill``
     removes the temporary folder and leaves ``dest`` as it was.
 
     Parameters
@@ -171,6 +180,8 @@ def publish_folder(dest: Path, fill: Callable[[Path], object]) -> list[Path]:
     tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.new-", dir=parent))
     try:
         fill(tmp)
+        for item in tmp.iterdir():  # a namesake another command wrote is never replaced
+            check_namesake(dest / item.name, written_by(item))
         _public(tmp, folder=True)
         written = sorted(dest / p.name for p in tmp.iterdir())
         if not dest.exists():

@@ -156,3 +156,95 @@ def test_an_unwritable_output_is_refused_before_any_computation(
     assert code == 2 and len(err.strip().splitlines()) == 1 and "output" in err, err
     assert not cache.exists() or not any(cache.iterdir())
     assert blocker.read_text() == "x"
+
+
+def _snapshot(folder: Path) -> dict:
+    return {p.relative_to(folder): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize(
+    "first, second",
+    [("simulate", "sweep"), ("sweep", "simulate"), ("export --controller", "export")],
+    ids=["sweep-over-simulate", "simulate-over-sweep", "export-over-controller-export"],
+)
+def test_a_command_never_replaces_another_commands_file(first, second, capsys, tmp_path):
+    # A sweep's summary.json over a run's would leave the run's result.npz beside another
+    # command's record of something else (and `simulate --from` would run the sweep's law).
+    commands = {**COMMANDS, "export --controller": ["export", "--controller", "ctc"]}
+    out = tmp_path / "out"
+    code, _, err = run(capsys, *commands[first], "--out", str(out))
+    assert code == 0, err
+    before = _snapshot(out)
+    code, _, err = run(capsys, *commands[second], "--out", str(out))
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "was written by " + first in err and f"give {second} another folder" in err, err
+    assert _snapshot(out) == before  # nothing written
+    code, _, err = run(capsys, *commands[second], "--out", str(tmp_path / "elsewhere"))
+    assert code == 0, err
+
+
+def test_publishing_refuses_another_commands_namesake_from_python(tmp_path):
+    # The same rule holds below the command line: the C export of the dynamics, from
+    # Python, into a controller's export folder.
+    from fivebar_smc.toolbox import export_c, load_functions
+    from fivebar_smc.toolbox.errors import InputError
+
+    (tmp_path / "README.md").write_text("# vfive_ctc: a deployable ctc controller\n")
+    (tmp_path / "provenance.json").write_text("{}")
+    with pytest.raises(InputError, match=r"its README\.md was written by export --controller"):
+        export_c(load_functions(), tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["README.md", "provenance.json"]
+    (tmp_path / "README.md").write_text("my own notes\n")  # a file that does not tell: replaced
+    assert export_c(load_functions(), tmp_path)
+
+
+@pytest.mark.parametrize(
+    "name, text, maker",
+    [("summary.json", '{"simulated_s": 1, "integrator": "rk4", "provenance": {}}', "simulate"),
+     ("summary.json", '{"samples": 8, "summary": {}, "provenance": {}}', "sweep"),
+     ("summary.json", '{"mine": 1}', None), ("summary.json", "not json", None),
+     ("summary.json", "[1, 2]", None), ("summary.json", b"\xff\xfe", None),
+     ("README.md", "# fivebar_dynamics: C code of the five-bar's dynamics\n", "export"),
+     ("README.md", "# sta: a deployable sta controller\n", "export --controller"),
+     ("README.md", "# my project\n", None), ("tuning.json", "{}", "tune"),
+     ("result.npz", b"", "simulate"), ("notes.txt", "x", None)],
+)  # fmt: skip
+def test_a_file_tells_which_command_wrote_it(tmp_path, name, text, maker):
+    from fivebar_smc.toolbox.storage.outputs import written_by
+
+    path = tmp_path / name
+    (path.write_bytes if isinstance(text, bytes) else path.write_text)(text)
+    assert written_by(path) == maker
+
+
+@pytest.mark.parametrize(
+    "record, why",
+    [("tuning.json", "a tuning's record"), ("summary.json", "a sweep's record")],
+    ids=["tuning", "sweep"],
+)
+def test_from_refuses_a_record_that_is_not_one_run(record, why, capsys, tmp_path):
+    # A tuning's provenance is its starting law: running it would not run the tuned gains.
+    text = ('{"best": {}, "evaluations": 1, "provenance": {"controller": {"name": "smc"}}}'
+            if record == "tuning.json"
+            else '{"samples": 2, "summary": {}, "provenance": {"controller": {"name": "smc"}}}')  # fmt: skip
+    (tmp_path / record).write_text(text)
+    code, _, err = run(capsys, "simulate", "--from", str(tmp_path / record))
+    assert code == 2 and len(err.strip().splitlines()) == 1 and why in err, err
+    code, _, err = run(capsys, "simulate", "--from", str(tmp_path))  # the folder holds no run
+    assert code == 2 and "a folder without summary.json or result.npz" in err, err
+
+
+def test_from_a_folder_takes_its_run_not_another_commands_record(capsys, tmp_path):
+    # A folder an older version let a sweep write into: the sweep's summary.json beside the
+    # run's result.npz. --from takes the run, as analyze does.
+    out = tmp_path / "out"
+    code, _, err = run(capsys, *COMMANDS["simulate"], "--out", str(out), "--json")
+    assert code == 0, err
+    (out / "summary.json").write_text(
+        '{"samples": 2, "summary": {}, "provenance": {"controller": {"name": "ctc"}}}'
+    )
+    code, again, err = run(capsys, "simulate", "--from", str(out), "--json")
+    assert code == 0, err
+    import json
+
+    assert json.loads(again)["controller"] == "smc"

@@ -112,11 +112,17 @@ def _one_line_warnings() -> Iterator[None]:
         warnings.formatwarning, warnings.showwarning = before_format, before_show
 
 
+def _made_by(args: argparse.Namespace) -> str:
+    """The command as :func:`~fivebar_smc.toolbox.storage.outputs.written_by` names its files."""
+    controller = args.command == "export" and getattr(args, "controller", None) is not None
+    return "export --controller" if controller else args.command
+
+
 def _run(args: argparse.Namespace) -> int:
     """Run the parsed command; an error is one line on stderr and its exit code."""
     try:
         if getattr(args, "out", None):  # every writing command: checked before any computation
-            check_output_folder(Path(args.out), getattr(args, "writes", ()))
+            check_output_folder(Path(args.out), getattr(args, "writes", ()), _made_by(args))
         return args.run(args)
     except FivebarError as exc:
         print(f"fivebar-smc {args.command}: error: {exc}", file=sys.stderr)

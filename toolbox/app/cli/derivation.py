@@ -206,7 +206,7 @@ def _add_export(sub: argparse._SubParsersAction) -> None:
                    help="velocity/acceleration estimator inside the controller (default: the "
                         "scenario's, or difference where its sensors are ideal)")  # fmt: skip
     _add_json(p)
-    p.set_defaults(run=_cmd_export)
+    p.set_defaults(run=_cmd_export, writes=("README.md",))
 
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:

@@ -48,22 +48,35 @@ def _print_params(controller: str, as_json: bool) -> int:
     return 0
 
 
+#: The makers of a record ``--from`` takes, and of those it refuses (why, in words).
+_RUNS = ("simulate", "export --controller")
+_NOT_RUNS = {
+    "tune": "a tuning's record (its provenance is the law at the gains it started from; "
+            "run the tuned gains with the re-run line tune prints)",
+    "sweep": "a sweep's record (its provenance is the sweep's, not one run's)",
+}  # fmt: skip
+
+
 def _provenance_file(path: Path) -> dict:
     """The provenance of a ``simulate --out`` folder (its ``summary.json`` or
     ``result.npz``) or of an ``export --controller`` folder (its ``provenance.json``, the
     scenario as deployed), or of one of those files."""
     from ...errors import InputError
     from ...sim.result import read_npz_metadata
+    from ...storage.outputs import written_by
     from ...storage.reading import parse_json, read_settings_text
 
     made_by = "what simulate --out or export --controller wrote"
     if path.is_dir():  # the first of the files that record a run, in the order they are kept
         found = [path / n for n in ("summary.json", "result.npz", "provenance.json")]
-        path = next((f for f in found if f.is_file()), None)
+        path = next((f for f in found if f.is_file() and written_by(f) in _RUNS), None)
         if path is None:
             raise InputError(f"--from {str(found[0].parent)!r}: a folder without summary.json "
                              "or result.npz (simulate --out's) or provenance.json (export "
                              "--controller's)")  # fmt: skip
+    maker = written_by(path) if path.is_file() else None
+    if maker in _NOT_RUNS:  # its provenance is of the runs it made, not one run to make again
+        raise InputError(f"--from {str(path)!r}: {_NOT_RUNS[maker]}; needs {made_by}")
     what = f"--from {str(path)!r}"
     try:
         if path.suffix == ".npz":

@@ -1,0 +1,68 @@
+"""Which command wrote a file of an output folder, as far as the file itself tells: a
+command never replaces another command's file (its namesake) in a folder the two share,
+so a folder never mixes one command's run with another's record of it."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ..errors import InputError
+
+#: Files only one command writes, by name.
+_BY_NAME = {
+    "result.npz": "simulate", "result.csv": "simulate", "result.png": "simulate",
+    "samples.csv": "sweep", "histograms.png": "sweep", "tuning.json": "tune",
+    "provenance.json": "export --controller", "closed_loop.c": "export --controller",
+}  # fmt: skip
+#: The largest record read to tell its maker (a command's own is a few kB).
+_MAX_RECORD_BYTES = 1 << 22
+
+
+def written_by(path: Path) -> str | None:
+    """The command that wrote ``path`` (``"simulate"``, ``"sweep"``, ``"tune"``, ``"export"``
+    or ``"export --controller"``), told by its name or, for the names two commands write
+    (``summary.json``, ``README.md``), by what it holds; None where it does not tell (a file of
+    the user's, or one no command writes)."""
+    path = Path(path)
+    if path.name in _BY_NAME:
+        return _BY_NAME[path.name]
+    if path.name not in ("summary.json", "README.md") or not path.is_file():
+        return None
+    try:
+        with path.open("rb") as f:
+            text = f.read(_MAX_RECORD_BYTES).decode("utf-8")
+    except (OSError, UnicodeDecodeError):
+        return None
+    if path.name == "README.md":
+        first = text.split("\n", 1)[0]
+        if ": C code of " in first and first.endswith("dynamics"):
+            return "export"
+        return "export --controller" if ": a deployable " in first else None
+    try:
+        record = json.loads(text)
+    except ValueError:
+        return None
+    if not isinstance(record, dict):
+        return None
+    if "simulated_s" in record and "integrator" in record:
+        return "simulate"
+    return "sweep" if "samples" in record and "summary" in record else None
+
+
+def check_namesake(existing: Path, maker: str | None) -> None:
+    """Refuse to replace ``existing`` with a file ``maker`` writes when another command wrote
+    it (:func:`written_by`; a file that does not tell is replaced).
+
+    Raises
+    ------
+    InputError
+        Naming the file, who wrote it and what to do.
+    """
+    found = written_by(existing) if existing.is_file() else None
+    if maker is not None and found is not None and found != maker:
+        raise InputError(
+            f"output {str(existing.parent)!r}: its {existing.name} was written by {found}, and "
+            f"{maker} would replace it; give {maker} another folder (a folder holds one "
+            "command's files)"
+        )
