@@ -200,7 +200,7 @@ def number(
     """``value`` as a finite float within the bounds; else :class:`SignalError` naming it."""
     try:
         v = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # an int too large for a float
         v = math.nan
     ok = math.isfinite(v)
     ok = ok and (low is None or (v > low if low_open else v >= low))

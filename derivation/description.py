@@ -156,9 +156,18 @@ def _name(key: str, value: object) -> str:
 
 
 def _number(key: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise _fail(key, f"{value!r}: needs a finite number")
+    if isinstance(value, bool) or not isinstance(value, int | float) or not _finite(value):
+        shown = repr(value) if len(repr(value)) <= 40 else f"{repr(value)[:12]}... (too large)"
+        raise _fail(key, f"{shown}: needs a finite number")
     return float(value)
+
+
+def _finite(value: float | int) -> bool:
+    """Finite as a float: an integer too large for one (TOML reads digits as an int) is not."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
 
 
 class _Values:

@@ -147,8 +147,8 @@ def coerce(key: str, value: Any, hint: Any) -> Any:
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise InputError(f"{key}={value!r}: needs a number")
-        if not math.isfinite(value):
-            raise InputError(f"{key}={value!r}: must be finite")
+        if not _finite(value):
+            raise InputError(f"{key}={_shown(value)}: must be finite")
         return float(value)
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
@@ -188,6 +188,21 @@ def joint_values(key: str, values: tuple[float, ...], n: int) -> tuple[float, ..
     raise InputError(f"{key}={list(values)!r}: needs {rule}")
 
 
+def _finite(value: float | int) -> bool:
+    """Whether a number is finite as a float: an integer too large for one (TOML reads
+    ``1e400`` written out in digits as an int) is not."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+def _shown(value: object) -> str:
+    """``value`` for a message: an integer of hundreds of digits by its size."""
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:12]}... ({len(text)} digits, beyond a float)"
+
+
 def checked_number(
     key: str, value: object, positive: bool = False, nonnegative: bool = False
 ) -> float:
@@ -205,9 +220,9 @@ def checked_number(
     """
     if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
         raise InputError(f"{key}={value!r}: needs a number")
+    if not _finite(value):
+        raise InputError(f"{key}={_shown(value)}: must be finite")
     value = float(value)
-    if not math.isfinite(value):
-        raise InputError(f"{key}={value!r}: must be finite")
     if positive and value <= 0:
         raise InputError(f"{key}={value!r}: must be > 0")
     if nonnegative and value < 0:
