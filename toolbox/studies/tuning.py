@@ -270,7 +270,9 @@ class TuningResult:
     evaluations : int
         Simulations run, the baseline's included.
     generations : int
-        Generations of the search.
+        Generations of the search that ran, the initial population's included: the budget's
+        ``(budget - 1) // (population x gains)``, or fewer where the search converged first
+        (every member of a population at the same objective).
     wall_s : float
         Wall time (s), the build included.
     seed : int
@@ -501,7 +503,8 @@ def tune(
         None if best is None else dict(zip(names, map(float, best[0]), strict=True)),
         None if best is None else best[1],
         dict(zip(names, map(float, baseline_values), strict=True)), baseline,
-        state["evaluations"], generations, time.perf_counter() - start, seed, provenance,
+        state["evaluations"], state["generation"], time.perf_counter() - start, seed,
+        provenance,
     )  # fmt: skip
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import warnings
 from dataclasses import replace
 
@@ -259,3 +260,19 @@ def test_a_budget_for_the_initial_population_only_says_so_before_the_runs(capsys
         warnings.simplefilter("error", UserWarning)
         code, out, err = tune_sta(61)
     assert code == 0 and json.loads(out)["generations"] == 2
+
+
+@pytest.mark.slow
+def test_a_search_that_converges_early_reports_the_generations_it_ran(capsys):
+    # The trial's case: a budget of 20000 planned 499 generations of smc's two-gain search
+    # (40 runs each); SciPy stopped when the population's objectives were all equal, and
+    # the result said 499 where fewer had run.
+    code, out, err = run(capsys, "tune", "--controller", "smc", "--duration", "1.5",
+                         "--budget", "20000", "--quiet")  # fmt: skip
+    assert code == 0, err
+    head = out.splitlines()[0]
+    evaluations, generations = (
+        int(x) for x in re.findall(r"(\d+) (?:simulations|generations)", head)
+    )
+    assert evaluations == 1 + 40 * generations and generations < 499
+    assert f"converged after {generations} of the 499 generations" in out.splitlines()[1]

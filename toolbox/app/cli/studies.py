@@ -186,6 +186,10 @@ def _print_tuning(args: argparse.Namespace, controller, result, settings, space)
     print(f"{result.controller} on {result.scenario}: {result.evaluations} simulations in "
           f"{result.wall_s:.1f} s ({rate:.0f} sims/s), {result.generations} generation{plural}, "
           f"seed {result.seed}")  # fmt: skip
+    planned = (args.budget - 1) // (args.population * len(space))  # as tune() plans them
+    if result.generations < planned:
+        print(f"  the search converged after {result.generations} of the {planned} generations "
+              f"the budget pays for: every member of its population had the same objective")  # fmt: skip
     limits = [f"peak |u| <= {settings.torque_limit_Nm:g} N m" if settings.torque_limit_Nm else "",
               f"TV(u)/s <= {settings.tv_limit_Nm_s:g} N m/s" if settings.tv_limit_Nm_s else ""]  # fmt: skip
     print(f"  objective: {settings.objective} joint error from {settings.transient_s:g} s (rad); "
