@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import types
 import typing
 from typing import Any, Literal
@@ -186,6 +187,14 @@ def joint_values(key: str, values: tuple[float, ...], n: int) -> tuple[float, ..
         return (values[0],) * n
     rule = "1 value (one joint)" if n == 1 else f"1 value (every joint) or {n} (one per joint)"
     raise InputError(f"{key}={list(values)!r}: needs {rule}")
+
+
+def checked_seed(seed: object, key: str = "seed") -> int:
+    """``seed`` as a random generator's seed: a whole number >= 0 (NumPy's integers too);
+    else :class:`InputError` naming ``key`` (the one check of a sweep's and a tuning's)."""
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise InputError(f"{key}={seed!r}: needs a whole number >= 0")
+    return int(seed)
 
 
 def _finite(value: float | int) -> bool:

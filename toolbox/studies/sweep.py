@@ -80,6 +80,7 @@ from ..sim.scenario import (
     check_uncertainty,
 )
 from ..storage.memo import memo
+from ..storage.records import checked_seed
 from .chunks import arithmetic_taken, chunk_runner, take_arithmetic
 
 #: The signals a sweep keeps from each rollout (the rest of the loop is not stored).
@@ -577,7 +578,7 @@ def run_sweep(
         ``samples`` not a whole number >= 1, a range that cannot be swept, or a
         scheduler that cannot be reached (or Dask not installed).
     """
-    samples = sample_count(samples)
+    samples, seed = sample_count(samples), checked_seed(seed)
     base = as_scenario(base)
     setup = run_setup(base)
     controller = for_joints(as_controller(controller), setup.n)  # gains given for another count

@@ -48,6 +48,7 @@ from ..sim.integration import Integration
 from ..sim.run_setup import check_path, run_identity, run_setup
 from ..sim.scenario import Scenario, as_scenario
 from ..storage.memo import memo
+from ..storage.records import checked_seed
 from .chunks import arithmetic_taken, chunk_runner, take_arithmetic
 
 #: The signals a tuning rollout keeps (the states give the errors).
@@ -357,8 +358,7 @@ def _checked_budget(space: tuple[GainRange, ...], budget: int, seed: int, popula
             f"budget={budget!r}: needs a whole number >= {1 + size} (the baseline and one "
             f"generation of {size} runs: {population} per tuned gain, at least 5)"
         )
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise InputError(f"seed={seed!r}: needs a whole number >= 0")
+    checked_seed(seed)
     return size
 
 

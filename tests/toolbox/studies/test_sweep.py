@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -493,3 +494,14 @@ def test_a_histogram_that_shows_fewer_than_all_the_samples_says_how_many():
     assert panel_title("disturbed_max_joint_error_rad", 2, 8) == (
         "disturbed_max_joint_error_rad\n2 of 8 shown (the rest 0 or no value)"
     )
+
+
+@pytest.mark.parametrize("seed", ["x", -1, 2.5, True, None])
+def test_a_bad_seed_is_refused_naming_it_before_anything_is_drawn(seed):
+    # The trial's case: "x" and -1 raised NumPy's own errors, naming no value.
+    from fivebar_smc.toolbox.errors import InputError
+
+    with pytest.raises(
+        InputError, match=rf"^seed={re.escape(repr(seed))}: needs a whole number >= 0$"
+    ):
+        run_sweep(make_controller("smc"), "nominal", 2, seed=seed)
