@@ -64,6 +64,8 @@ CASES = {
     "nan_duration": (["simulate", "--controller", "smc", "--duration", "nan"], 2, r"--duration: 'nan'"),
     "inf_duration": (["simulate", "--controller", "smc", "--duration", "inf"], 2, r"--duration: 'inf'"),
     "zero_rtol": (["simulate", "--controller", "smc", "--rtol", "0"], 2, r"--rtol: '0'"),
+    "tolerance_of_rk4": (["simulate", "--controller", "smc", "--rtol", "1e-3", "--atol", "1e-9"], 2,
+                         r"error: --rtol 0\.001 and --atol 1e-09: a tolerance of the variable-step integrators \(--integrator cvodes or idas\); rk4 takes a fixed step, --dt$"),
     "unknown_plant": (["simulate", "--controller", "smc", "--plant", "simulink"], 2, r"invalid choice: 'simulink'"),
     "unknown_scenario": (["simulate", "--controller", "smc", "--scenario", "moon"], 2, r"scenario 'moon': allowed"),
     "missing_toml": (["simulate", "--controller", "smc", "--scenario", "nope.toml"], 2, r"cannot be read"),

@@ -126,6 +126,14 @@ def _run_parts(args: argparse.Namespace) -> tuple:
     controller = _controller_of(args, dict(scenario.controller or ()))
     if args.mechanism is not None:
         scenario = _with_mechanism(scenario, args.mechanism)
+    defaults = Integration()
+    tolerances = [f"--{k} {getattr(args, k):g}" for k in ("rtol", "atol")
+                  if getattr(args, k) != getattr(defaults, k)]  # fmt: skip
+    # A tolerance rk4 would ignore (MuJoCo's plant refuses any, naming itself, later).
+    if tolerances and args.integrator == "rk4" and args.plant == "model":
+        raise InputError(f"{' and '.join(tolerances)}: a tolerance of the variable-step "
+                         "integrators (--integrator cvodes or idas); rk4 takes a fixed step, "
+                         "--dt")  # fmt: skip
     integration = Integration(method=args.integrator, dt=args.dt, rtol=args.rtol, atol=args.atol,
                               backend=args.backend, save_every=args.save_every)  # fmt: skip
     return controller, scenario, integration, args.plant
