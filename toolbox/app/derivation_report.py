@@ -25,7 +25,7 @@ from ..dynamics.model import (
 from ..dynamics.parameters import FiveBarParameters
 from ..storage.atomic import writable_folder
 from ..storage.cache import cached_build, hash_key, is_cached
-from ..storage.provenance import package_version, stamp, write_report
+from ..storage.provenance import package_version, regenerate_command, stamp, write_report
 from .mechanism_report import derive_mechanism
 from .mechanism_report import is_derived as mechanism_is_derived
 from .progress import ProgressFn, no_progress
@@ -82,13 +82,13 @@ def _cse_block(block: dict) -> list[str]:
     return lines
 
 
-def render(data: dict, checks: dict, provenance: str) -> str:
-    """The Markdown of the derivation report."""
+def render(data: dict, checks: dict, provenance: str, out: Path = Path("reports")) -> str:
+    """The Markdown of the derivation report (``out``: its folder, ``derive --out``)."""
     params = FiveBarParameters().as_dict()
     lines = [
         "# Five-bar dynamics: symbolic derivation and checks",
         "",
-        f"{provenance} Regenerate with `fivebar-smc derive` "
+        f"{provenance} Regenerate with `{regenerate_command('derive', out=out)}` "
         "(`--force` re-derives). Equations: `derivation/` (sympy); numbers: `toolbox/dynamics/checks.py`.",
         "",
         "## 1. Coordinates",
@@ -222,7 +222,7 @@ def derive(
     checks = json.loads((centry / "checks.json").read_text())
     seconds = time.perf_counter() - start
     note = "derived and checked afresh" if (fbuilt or cbuilt) else "from the cache"
-    written = write_report(path, render(data, checks, stamp(seconds, note)))
+    written = write_report(path, render(data, checks, stamp(seconds, note), out=Path(path).parent))
     judged = verdicts(checks)
     failed = [v.name for v in judged if v.passed is False]
     not_run = [v.name for v in judged if v.passed is None]

@@ -18,7 +18,7 @@ from ..dynamics.mechanism import Mechanism
 from ..dynamics.mechanism_checks import run_all, verdicts
 from ..dynamics.model import SINGULARITY_TOLERANCE
 from ..storage.cache import cached_build, hash_key, is_cached
-from ..storage.provenance import package_version, stamp, write_report
+from ..storage.provenance import package_version, regenerate_command, stamp, write_report
 from .progress import ProgressFn, no_progress
 
 _DYNAMICS = Path(__file__).resolve().parent.parent / "dynamics"
@@ -92,15 +92,19 @@ def _parameters(mechanism: Mechanism, number: int) -> list[str]:
     return lines
 
 
-def render(mechanism: Mechanism, data: dict, checks: dict, provenance: str) -> str:
-    """The Markdown of a described mechanism's derivation report."""
+def render(
+    mechanism: Mechanism, data: dict, checks: dict, provenance: str, out: Path = Path("reports")
+) -> str:
+    """The Markdown of a described mechanism's derivation report (``out``: the folder
+    ``derive --out`` was given, whose ``mechanisms/`` holds it)."""
     closed = bool(mechanism.record.closures)
     flag = mechanism.name if mechanism.source.startswith("built-in") else mechanism.source
+    again = regenerate_command("derive", "--mechanism", flag, out=out)
     lines = [
         f"# {mechanism.name}: symbolic derivation and checks",
         "",
         f"{data['summary'] + '. ' if data['summary'] else ''}{provenance} Regenerate with "
-        f"`fivebar-smc derive --mechanism {flag}` (`--force` re-derives). Equations: "
+        f"`{again}` (`--force` re-derives). Equations: "
         "`derivation/` (sympy); numbers: `toolbox/dynamics/mechanism_checks.py`.",
         "",
         "## 1. The description",
@@ -214,7 +218,8 @@ def derive_mechanism(
     checks = json.loads((centry / "checks.json").read_text())
     seconds = time.perf_counter() - start
     note = "derived and checked afresh" if (fbuilt or cbuilt) else "from the cache"
-    written = write_report(path, render(mechanism, data, checks, stamp(seconds, note)))
+    text = render(mechanism, data, checks, stamp(seconds, note), out=Path(path).parent.parent)
+    written = write_report(path, text)
     judged = verdicts(checks)
     failed = [v.name for v in judged if v.passed is False]
     not_run = [v.name for v in judged if v.passed is None]

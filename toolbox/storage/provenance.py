@@ -7,6 +7,7 @@ import hashlib
 import os
 import platform
 import re
+import shlex
 import subprocess
 import sys
 from datetime import UTC, datetime
@@ -171,6 +172,22 @@ def stamp(seconds: float, note: str = "") -> str:
     return (
         f"{STAMP_PREFIX}{version} on {when}, on {machine_description()}, in {seconds:.2f} s{extra}."
     )
+
+
+def regenerate_command(*words: object, out: Path | str = "reports", **options: object) -> str:
+    """The command that writes a report again: ``fivebar-smc`` and ``words``, then ``--out``
+    unless it is the default folder ``reports``, then each option given (not None), each
+    word quoted for a shell where it needs to be."""
+    argv = ["fivebar-smc", *map(str, words)]
+    if Path(out) != Path("reports"):
+        argv += ["--out", str(out)]
+    for name, value in options.items():
+        if value is not None:
+            argv += [
+                f"--{name.replace('_', '-')}",
+                f"{value:g}" if isinstance(value, float) else str(value),
+            ]
+    return " ".join(shlex.quote(w) for w in argv)
 
 
 def write_report(path: Path, text: str) -> bool:

@@ -71,3 +71,35 @@ def test_dirty_means_the_sources_changed(tmp_path):
     (tmp_path / "toolbox" / "law.py").write_text("x = 2\n")  # a changed source
     assert commit_of(tmp_path) == clean + "+dirty"
     assert commit_of(tmp_path / "toolbox") is None  # no repository there
+
+
+@pytest.mark.parametrize(
+    "args, line",
+    [(["derive", "--quiet"], "`fivebar-smc derive --out OUT`"),
+     (["derive", "--mechanism", "two-link-arm", "--quiet"],
+      "`fivebar-smc derive --mechanism two-link-arm --out OUT`")],
+    ids=["five-bar", "described"],
+)  # fmt: skip
+def test_a_report_names_the_command_that_writes_it_again_with_its_folder(
+    args, line, capsys, tmp_path
+):
+    # The trial's case: a report written with --out said to regenerate it without, which
+    # writes ./reports instead.
+    from cli_runs import run
+
+    out = tmp_path / "my reports"
+    code, _, err = run(capsys, *args, "--out", str(out))
+    assert code == 0, err
+    written = out / ("derivation.md" if "--mechanism" not in args else "mechanisms/two-link-arm.md")
+    assert line.replace("OUT", f"'{out}'") in written.read_text()
+
+
+def test_the_regenerate_command_leaves_out_the_defaults_and_quotes_words():
+    from fivebar_smc.toolbox.storage.provenance import regenerate_command
+
+    assert regenerate_command("report") == "fivebar-smc report"
+    assert regenerate_command("report", out="reports", duration=None) == "fivebar-smc report"
+    assert (
+        regenerate_command("report", out="r 2", duration=3.0)
+        == "fivebar-smc report --out 'r 2' --duration 3"
+    )

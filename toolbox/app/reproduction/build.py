@@ -252,7 +252,7 @@ def build_report(
         stage("writing the derivation and reproduction reports")
         derive(out)
         seconds = time.perf_counter() - start
-        return render(ex, findings, names, stamp(seconds, f"{ex.run_count()} runs")), seconds
+        return render(ex, findings, names, stamp(seconds, f"{ex.run_count()} runs"), out), seconds
 
     path, written, seconds, changed = publish_report(out, draw, finish)
     return {"path": str(path), "written": written, "seconds": seconds, "figures": sorted(names.values()),

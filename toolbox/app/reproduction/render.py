@@ -7,8 +7,11 @@ section, each section of the background studies left out where it did not run.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from fivebar_smc.analysis.tracking import tracking_windows
 
+from ...storage.provenance import regenerate_command
 from .. import beyond_studies, fair_comparison, hardware_matrix, long_horizons, other_mechanisms
 from ..report_tables import (
     ci_text,
@@ -88,12 +91,13 @@ def _plants_table(runs: Runs, mj_runs: Runs | None) -> list[str]:
     return lines
 
 
-def _opening(findings: Findings, provenance: str, T: float) -> list[str]:
-    """Title, what ran, the summary and the claims table."""
+def _opening(findings: Findings, provenance: str, T: float, again: str) -> list[str]:
+    """Title, what ran (``again``: the command that makes it again), the summary and the
+    claims table."""
     return [
         "# Reproduction: Adaptive Neural Integral Full-Order Terminal Sliding Mode Control",
         "",
-        provenance + " Regenerate with `fivebar-smc report`.",
+        provenance + f" Regenerate with `{again}`.",
         "",
         f"Every controller ({', '.join(lb for lb, _, _ in RUNS)}) ran {T:g} s of the experiment at a 1 ms RK4 "
         "step on each built-in scenario: `paper` (Table-1 plant, controllers' model r̂ = 0.9 r, Coulomb + viscous "
@@ -309,8 +313,9 @@ def _closing(ex: Experiments) -> list[str]:
 
 
 def render(
-    experiments: Experiments, findings: Findings, figures: dict[str, str], provenance: str
-) -> str:
+    experiments: Experiments, findings: Findings, figures: dict[str, str], provenance: str,
+    out: Path = Path("reports"),
+) -> str:  # fmt: skip
     """The Markdown of the reproduction report.
 
     Parameters
@@ -325,11 +330,18 @@ def render(
         File name of each figure, by role; linked under ``figures/``.
     provenance : str
         The stamp line's text (:func:`~fivebar_smc.toolbox.storage.provenance.stamp`).
+    out : Path
+        The report's folder (``report --out``), named in the line that regenerates it.
     """
     fig = {k: f"figures/{v}" for k, v in figures.items()}
     T = experiments.duration or 10.0
     lines = [
-        *_opening(findings, provenance, T),
+        *_opening(
+            findings,
+            provenance,
+            T,
+            regenerate_command("report", out=out, duration=experiments.duration),
+        ),
         *_figures(fig),
         *_metrics_and_sliding(experiments.runs, findings, T),
         *_scale(findings.scale),
