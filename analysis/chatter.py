@@ -324,8 +324,30 @@ def high_frequency_fraction(f: np.ndarray, psd: np.ndarray, cutoff_hz: float) ->
     -------
     ndarray, shape (...)
         ``sum(psd[band]) / sum(psd)``; 0 where the total is 0 (a constant control).
+
+    Raises
+    ------
+    SignalError
+        A ``cutoff_hz`` that is not a finite number > 0 below the spectrum's last bin (its
+        Nyquist frequency), or ``f`` and ``psd`` of other lengths.
     """
+    f, psd = _checked_spectrum(f, psd, cutoff_hz)
     return power_share(psd[band_start(f, cutoff_hz) :].sum(axis=0), psd.sum(axis=0))
+
+
+def _checked_spectrum(f, psd, cutoff_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """``f`` (1-D) and ``psd`` (bins along its first axis) of one spectrum, and a cut-off
+    strictly inside it; else :class:`SignalError` naming what is wrong."""
+    f, psd = np.asarray(f, float), np.asarray(psd, float)
+    if f.ndim != 1 or psd.ndim < 1 or len(psd) != len(f) or len(f) < 2:
+        raise SignalError(
+            f"f of shape {f.shape} and psd of shape {psd.shape}: allowed f (F,) with F >= 2 "
+            "and psd (F, ...) of the same spectrum (power_spectrum's)", parameter="psd"
+        )  # fmt: skip
+    top = float(f[-1])
+    number(cutoff_hz, "cutoff_hz", low=0.0, low_open=True, high=top, high_open=True,
+           allowed=f"a finite number > 0 below the spectrum's last bin, {top:g} Hz")  # fmt: skip
+    return f, psd
 
 
 def power_share(high: np.ndarray, total: np.ndarray) -> np.ndarray:
@@ -357,8 +379,9 @@ def dominant_oscillation(
     ----------
     f : ndarray, shape (F,)
         Frequencies (Hz), evenly spaced from 0.
-    psd : ndarray, shape (F,)
-        One column's one-sided power spectral density (units of u squared per Hz).
+    psd : ndarray, shape (F,) or (F, 1)
+        One column's one-sided power spectral density (units of u squared per Hz; a
+        single column of :func:`power_spectrum`'s is taken as it is).
     cutoff_hz : float
         The cut-off (Hz).
     factor : float
@@ -375,7 +398,18 @@ def dominant_oscillation(
         lobe (Hz), and ``sqrt(2 df sum(psd - floor))`` over it, the amplitude of the sine
         whose power ``A^2 / 2`` the lobe holds above the floor (units of u). None: no
         dominant oscillation.
+
+    Raises
+    ------
+    SignalError
+        As :func:`high_frequency_fraction`; or a ``psd`` of more than one column.
     """
+    f, psd = _checked_spectrum(f, psd, cutoff_hz)
+    if psd.ndim == 2 and psd.shape[1] == 1:
+        psd = psd[:, 0]
+    if psd.ndim != 1:
+        raise SignalError(f"psd of shape {psd.shape}: allowed one column, (F,) or (F, 1) "
+                          "(pass psd[:, j] for column j)", parameter="psd")  # fmt: skip
     if len(f) < 3:
         return None
     df = float(f[1] - f[0])

@@ -609,3 +609,30 @@ def test_load_saved_and_analyze_give_figures_or_exit_2(tmp_path_factory, arrays)
     except SignalError:
         return
     assert finite_or_none(m)
+
+
+def test_the_spectrum_figures_take_a_power_spectrum_as_it_comes_and_refuse_a_bad_cutoff():
+    # The trial's cases: power_spectrum of a 1-D u gives psd (F, 1), which crashed
+    # dominant_oscillation; a cut-off above Nyquist, inf or nan gave a share of 0, and a
+    # negative one a share of 1, read as verdicts.
+    from fivebar_smc.analysis.chatter import (
+        dominant_oscillation,
+        high_frequency_fraction,
+        power_spectrum,
+    )
+
+    t = np.arange(0, 2, 1e-3)
+    f, psd = power_spectrum(t, 0.05 * np.sin(2 * np.pi * 150 * t))
+    assert psd.shape == (513, 1)
+    freq, amplitude = dominant_oscillation(f, psd, 50.0)
+    assert abs(freq - 150.0) < 0.01 and abs(amplitude - 0.05) < 1e-4
+    assert dominant_oscillation(f, psd[:, 0], 50.0) == (freq, amplitude)
+    for cutoff in (600.0, 500.0, np.inf, np.nan, -5.0, 0.0):
+        for figure in (high_frequency_fraction, dominant_oscillation):
+            with pytest.raises(SignalError, match=r"^cutoff_hz=.*: allowed a finite number > 0 "
+                                                  r"below the spectrum's last bin, 500 Hz$"):  # fmt: skip
+                figure(f, psd, cutoff)
+    with pytest.raises(SignalError, match=r"^f of shape \(510,\) and psd of shape \(513, 1\)"):
+        dominant_oscillation(f[:-3], psd, 50.0)
+    with pytest.raises(SignalError, match=r"^psd of shape \(513, 2\): allowed one column"):
+        dominant_oscillation(f, np.hstack([psd, psd]), 50.0)
