@@ -124,6 +124,58 @@ def _recorded(path: Path, meta: dict) -> dict:
             "actuator": actuator if isinstance(actuator, dict) else None}  # fmt: skip
 
 
+#: The signals a CSV's columns are read as: ``name``, or ``name_1 …`` / ``name1 …``.
+_SIGNALS = ("t", "u", "s", "e", "theta", "theta_d", "P", "P_d", "u_cmd")
+#: The signals with one column per joint, which must agree in their count.
+_PER_JOINT = ("u", "s", "e", "theta", "theta_d", "u_cmd")
+
+
+def _numbered(names: list[str], prefix: str) -> dict[str, list[int]]:
+    """The numbers of ``prefix``'s columns in ``names``, by separator (``"_"`` or ``""``)."""
+    found: dict[str, list[int]] = {}
+    for n in names:
+        for sep in ("_", ""):
+            rest = n[len(prefix) + len(sep) :] if n.startswith(prefix + sep) else ""
+            if rest.isdigit() and rest[0] != "0":
+                found.setdefault(sep, []).append(int(rest))
+    return found
+
+
+def _check_header(path: Path, names: list[str]) -> None:
+    """Refuse a header the columns would be misread from: a name twice, a signal's columns
+    numbered with a gap, per-joint signals of different counts, or a signal's name in
+    another case (names are case-sensitive: ``U2`` would be left out)."""
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise SavedResultError(f"{str(path)!r}: columns {twice} appear twice; needs each once")
+    counts = {}
+    for prefix in _SIGNALS:
+        for sep, numbers in _numbered(names, prefix).items():
+            if sorted(numbers) != list(range(1, len(numbers) + 1)):
+                shown = ", ".join(f"{prefix}{sep}{k}" for k in sorted(numbers))
+                raise SavedResultError(f"{str(path)!r}: columns {shown}: numbered with a gap; "
+                                       f"needs {prefix}{sep}1 … {prefix}{sep}n")  # fmt: skip
+        idx = _columns(names, prefix)
+        if idx and prefix in _PER_JOINT:
+            counts[prefix] = len(idx)
+    if len(set(counts.values())) > 1:
+        shown = ", ".join(f"{k} {v}" for k, v in counts.items())
+        raise SavedResultError(f"{str(path)!r}: columns per joint differ ({shown}); needs one "
+                               "per joint of each signal")  # fmt: skip
+    known = {names[i] for prefix in _SIGNALS for i in _columns(names, prefix)}
+    for n in names:
+        if n in known:
+            continue
+        for prefix in _SIGNALS:
+            if n.lower() == prefix.lower() or _numbered([n.lower()], prefix.lower()):
+                if n.lower() != n or prefix.lower() != prefix:
+                    named = ("the time column is named t" if prefix == "t" else f"the {prefix} "
+                             f"columns are named {prefix}, or {prefix}_1 …/{prefix}1 …")  # fmt: skip
+                    raise SavedResultError(
+                        f"{str(path)!r}: column {n!r}: names are case-sensitive; {named}"
+                    )
+
+
 def _columns(names: list[str], prefix: str) -> list[int]:
     """Indices of ``prefix`` or ``prefix_1, prefix_2 …`` / ``prefix1, prefix2 …``, in order."""
     if prefix in names:
@@ -169,6 +221,7 @@ def load_csv(path: Path) -> SavedSignals:
     if not lines:
         raise SavedResultError(f"{str(path)!r}: no header row")
     names = [n.strip() for n in lines[0].split(",")]
+    _check_header(path, names)
     try:
         with warnings.catch_warnings():  # no rows: refused just below, without NumPy's warning
             warnings.simplefilter("ignore", UserWarning)

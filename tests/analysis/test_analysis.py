@@ -155,3 +155,31 @@ def test_bad_saved_files_are_clear_errors(tmp_path, content, name, match):
     path.write_text(content)
     with pytest.raises(SavedResultError, match=match):
         load_saved(path)
+
+
+@pytest.mark.parametrize(
+    ("header", "match"),
+    [("t,u1,u1,s1,s1", r"columns \['s1', 'u1'\] appear twice"),
+     ("t,u1,u3,s1,s2", r"columns u1, u3: numbered with a gap; needs u1 … un"),
+     ("t,u1,u2,s1", r"columns per joint differ \(u 2, s 1\)"),
+     ("t,u1,u2,s1,s2,e1", r"columns per joint differ \(u 2, s 2, e 1\)"),
+     ("t,u1,U2,s1", r"column 'U2': names are case-sensitive; the u columns are named u"),
+     ("T,u,s", r"column 'T': names are case-sensitive; the time column is named t"),
+     ("t,u,s,p_1,p_2", r"column 'p_1': names are case-sensitive; the P columns")],
+)  # fmt: skip
+def test_a_csv_whose_columns_would_be_misread_is_refused_naming_them(tmp_path, header, match):
+    # The trial's cases: each was read, a column silently left out or a joint count mixed.
+    names = header.split(",")
+    data = np.column_stack([T] + [np.sin((k + 1) * T) for k in range(len(names) - 1)])
+    path = tmp_path / "mine.csv"
+    np.savetxt(path, data, delimiter=",", header=header, comments="")
+    with pytest.raises(SavedResultError, match=match):
+        load_saved(path)
+
+
+def test_a_csv_of_simulate_keeps_reading(tmp_path):
+    from fivebar_smc.toolbox import make_controller, run_experiment
+
+    r = run_experiment(make_controller("smc"), "nominal", duration=0.3)
+    saved = load_saved(r.to_csv(tmp_path / "result.csv"))
+    assert saved.u.shape == r.u.shape and np.array_equal(saved.e, r.e)
