@@ -18,7 +18,10 @@ nominal at small n (measured: 92 % for the mean of 40 exponential samples, 95 % 
 the tests check 95 % within a binomial band on normal and exponential samples.
 
 An interval that cannot be computed (too few samples for the quantile's exact interval,
-fewer than 2 samples for a bootstrap) is ``None`` with the reason, never a number.
+fewer than :data:`MIN_BOOTSTRAP_SAMPLES` for a bootstrap) is ``None`` with the reason,
+never a number. Below that count the percentile bootstrap's "95 %" interval covers far
+less (measured on normal samples, 400 trials each: 50 % at n = 2, 84 % at 5, 89 % at 10,
+93 % at 20, 95 % at 40): at n = 2 it is about ``[min, max]``.
 """
 
 from __future__ import annotations
@@ -34,6 +37,9 @@ LEVEL = 0.95
 RESAMPLES = 2000
 #: The bootstrap's seed unless one is given: the same data give the same interval.
 SEED = 0
+#: The fewest samples a bootstrap interval (of a mean, or of a difference of means) is
+#: computed from: its coverage is 93 % of the nominal 95 % at 20 normal samples.
+MIN_BOOTSTRAP_SAMPLES = 20
 #: Resamples drawn at once, so memory stays at ``_BATCH * n`` indices.
 _BATCH = 250
 
@@ -87,7 +93,9 @@ def _finite(x, what: str, minimum: int) -> np.ndarray:
         raise IntervalError(f"{what}: {int(np.sum(~np.isfinite(v)))} non-finite values; "
                             "allowed finite numbers only")  # fmt: skip
     if len(v) < minimum:
-        raise IntervalError(f"{what}: {len(v)} samples; needs at least {minimum}")
+        why = (" (a percentile bootstrap covers far less than its level below that)"
+               if minimum == MIN_BOOTSTRAP_SAMPLES else "")  # fmt: skip
+        raise IntervalError(f"{what}: {len(v)} samples; needs at least {minimum}{why}")
     return v
 
 
@@ -129,7 +137,7 @@ def mean_interval(x, *, level: float = LEVEL, resamples: int = RESAMPLES,
     Parameters
     ----------
     x : array_like, shape (n,)
-        Finite samples, n >= 2 (any units; the interval has the same).
+        Finite samples, n >= MIN_BOOTSTRAP_SAMPLES (any units; the interval has the same).
     level : float
         Nominal coverage, default 0.95.
     resamples : int
@@ -144,9 +152,9 @@ def mean_interval(x, *, level: float = LEVEL, resamples: int = RESAMPLES,
     Raises
     ------
     IntervalError
-        Non-finite samples, fewer than 2, or a level outside (0, 1).
+        Non-finite samples, fewer than MIN_BOOTSTRAP_SAMPLES, or a level outside (0, 1).
     """
-    v = _finite(x, "mean interval", 2)
+    v = _finite(x, "mean interval", MIN_BOOTSTRAP_SAMPLES)
     level = _check_level(level)
     boots = _bootstrap_means([v], resamples, seed)
     return _percentile(v.mean(), boots, level,
@@ -276,9 +284,10 @@ def compare_means(a, b, *, names: tuple[str, str] = ("A", "B"), paired: bool = F
     Raises
     ------
     IntervalError
-        Non-finite samples, fewer than 2, or paired samples of unequal lengths.
+        Non-finite samples, fewer than MIN_BOOTSTRAP_SAMPLES, or paired samples of unequal lengths.
     """
-    va, vb = _finite(a, names[0], 2), _finite(b, names[1], 2)
+    va = _finite(a, names[0], MIN_BOOTSTRAP_SAMPLES)
+    vb = _finite(b, names[1], MIN_BOOTSTRAP_SAMPLES)
     level = _check_level(level)
     if paired and len(va) != len(vb):
         raise IntervalError(f"paired samples of {len(va)} and {len(vb)}; needs equal lengths")
@@ -305,7 +314,7 @@ def compare_means(a, b, *, names: tuple[str, str] = ("A", "B"), paired: bool = F
 
 
 def samples_for_width(pilot, width: float, *, level: float = LEVEL, resamples: int = RESAMPLES,
-                      seed: int = SEED) -> tuple[int, str]:  # fmt: skip
+                      seed: int = SEED, at_most: int | None = None) -> tuple[int, str]:  # fmt: skip
     """The sample count whose mean interval should be ``width`` wide, from a pilot.
 
     The interval's width falls as 1/√n, so ``n = ceil(n_pilot (w_pilot / width)²)``, with
@@ -314,9 +323,11 @@ def samples_for_width(pilot, width: float, *, level: float = LEVEL, resamples: i
     Parameters
     ----------
     pilot : array_like, shape (n_pilot,)
-        The pilot's samples, n_pilot >= 2.
+        The pilot's samples, n_pilot >= MIN_BOOTSTRAP_SAMPLES.
     width : float
         The target width of the mean's interval, > 0, in the samples' units.
+    at_most : int, optional
+        A cap on the count: a count above it is given as the cap (said in the reason).
 
     Returns
     -------
@@ -332,9 +343,12 @@ def samples_for_width(pilot, width: float, *, level: float = LEVEL, resamples: i
         raise IntervalError(f"width={width!r}: allowed a finite number > 0")
     ci = mean_interval(pilot, level=level, resamples=resamples, seed=seed)
     n0 = len(np.ravel(pilot))
-    n = max(n0, math.ceil(n0 * (ci.width / width) ** 2))
+    wanted = n0 * (ci.width / width) ** 2  # a float: a tiny width asks for a huge count
+    capped = at_most is not None and wanted > at_most
+    n = at_most if capped else max(n0, math.ceil(wanted))
+    count = f"{wanted:.3g} samples (more than {at_most}: {n})" if capped else f"{n} samples"
     why = (f"{n0} samples gave a {_pct(level)} interval of the mean {ci.width:.3g} wide; "
-           f"the width falls as 1/sqrt(n), so {n} samples for {width:.3g}")  # fmt: skip
+           f"the width falls as 1/sqrt(n), so {count} for {width:.3g}")  # fmt: skip
     return n, why
 
 

@@ -130,13 +130,19 @@ def test_intervals_record_how_they_were_made_and_repeat_with_the_seed():
     assert quantile_interval(x, 0.5).method.startswith("order statistics x_(")
 
 
+TWENTY = [float(k % 7) for k in range(20)]
+
+
 @pytest.mark.parametrize(
     "call, message",
     [(lambda: mean_interval([1.0, np.nan, 2.0]), "1 non-finite values"),
-     (lambda: mean_interval([1.0]), "1 samples; needs at least 2"),
-     (lambda: mean_interval([1.0, 2.0], level=1.5), "allowed 0 < level < 1"),
-     (lambda: compare_means([1.0, 2.0], [1.0, 2.0, 3.0], paired=True), "needs equal lengths"),
-     (lambda: samples_for_width([1.0, 2.0], 0.0), "allowed a finite number > 0")],
+     (lambda: mean_interval([1.0]), "1 samples; needs at least 20"),
+     # The trial's case: 2 samples gave about [min, max] as a "95 %" interval.
+     (lambda: mean_interval([1.0, 2.0]), r"2 samples; needs at least 20 \(a percentile bootstrap covers"),
+     (lambda: compare_means(TWENTY[:19], TWENTY), "19 samples; needs at least 20"),
+     (lambda: mean_interval(TWENTY, level=1.5), "allowed 0 < level < 1"),
+     (lambda: compare_means(TWENTY, [*TWENTY, 3.0], paired=True), "needs equal lengths"),
+     (lambda: samples_for_width(TWENTY, 0.0), "allowed a finite number > 0")],
 )  # fmt: skip
 def test_bad_samples_are_refused_with_the_reason(call, message):
     with pytest.raises(IntervalError, match=message):

@@ -46,7 +46,12 @@ from fivebar_smc.analysis.chatter import (
     power_share,
     welch,
 )
-from fivebar_smc.analysis.intervals import describe, mean_interval, samples_for_width
+from fivebar_smc.analysis.intervals import (
+    MIN_BOOTSTRAP_SAMPLES,
+    describe,
+    mean_interval,
+    samples_for_width,
+)
 from fivebar_smc.analysis.signals import (
     MIN_SPECTRUM_SAMPLES,
     below_nyquist,
@@ -653,7 +658,7 @@ def sweep_for_width(run: Callable[[int], SweepResult], pilot: int, width: float,
     run : callable(samples) -> SweepResult
         One sweep of that many samples (the controller, scenario and seed bound).
     pilot : int
-        The pilot's samples, >= 2.
+        The pilot's samples, >= :data:`~fivebar_smc.analysis.intervals.MIN_BOOTSTRAP_SAMPLES`.
     width : float
         The target width, > 0: in ``metric``'s units, or with ``relative`` a fraction of
         the pilot's mean.
@@ -671,19 +676,21 @@ def sweep_for_width(run: Callable[[int], SweepResult], pilot: int, width: float,
     Raises
     ------
     InputError
-        A sweep that measured ``metric`` fewer than 2 times.
+        A sweep that measured ``metric`` fewer than
+        :data:`~fivebar_smc.analysis.intervals.MIN_BOOTSTRAP_SAMPLES` times.
     """
     result = run(pilot)
     counts, why = [pilot], []
     for k in range(WIDTH_ROUNDS + 1):
         v = result.metric(metric)
-        if len(v) < 2:
+        if len(v) < MIN_BOOTSTRAP_SAMPLES:
             raise InputError(f"--ci-width: a sweep of {result.samples} samples measured {metric} "
-                             f"{len(v)} times; needs at least 2 (raise --samples)")  # fmt: skip
+                             f"{len(v)} times; needs at least {MIN_BOOTSTRAP_SAMPLES} for an "
+                             "interval of its mean (raise --samples)")  # fmt: skip
         if k == 0 and relative:
             width *= abs(float(v.mean()))
         achieved = mean_interval(v, seed=result.seed).width
-        n, reason = samples_for_width(v, width, seed=result.seed)
+        n, reason = samples_for_width(v, width, seed=result.seed, at_most=max_samples)
         n = min(n, max_samples)
         if achieved <= width or n <= result.samples or k == WIDTH_ROUNDS:
             break

@@ -95,9 +95,10 @@ def test_sweep_rows_summary_and_files(local_sweep, tmp_path):
     for m in METRICS:
         st = summary[m]
         assert {"mean", "std", "min", "p50", "p95", "max", "mean_ci", "p50_ci", "p95_ci"} <= set(st)
-        assert st["mean_ci"][0] <= st["mean"] <= st["mean_ci"][1]
+        # 12 samples give no bootstrap interval of the mean (it would cover far less than
+        # 95 %): not a number, the reason; the median's exact interval holds.
+        assert st["mean_ci"] is None and "12 samples; needs at least 20" in st["why_no_ci"]["mean"]
         assert st["p50_ci"][0] <= st["p50"] <= st["p50_ci"][1]
-        assert st["ci"]["mean"] == "bootstrap percentile, 2000 resamples, seed 3"  # the sweep's
         # 12 samples cannot bound the 95 % quantile: not a number, the reason.
         assert (
             st["p95_ci"] is None and "needs at least 72 samples; has 12" in st["why_no_ci"]["p95"]
@@ -236,17 +237,17 @@ def test_sweeps_and_tuning_run_on_one_and_three_joints(tmp_path, mechanism):
 
 
 def test_sweep_chooses_its_sample_count_from_a_target_interval_width(capsys, tmp_path):
-    """A pilot of 4, then the count whose 95 % interval of the mean TV(u)/s is 30 % of the
-    pilot's mean, at most 12; the record's achieved width is the summary's interval's."""
+    """A pilot of 20, then the count whose 95 % interval of the mean TV(u)/s is 30 % of the
+    pilot's mean, at most 40; the record's achieved width is the summary's interval's."""
     path = tmp_path / "short.toml"
     path.write_text('base = "paper"\nduration_s = 1.2\n')
-    code = main(["sweep", "--controller", "smc", "--samples", "4", "--scenario", str(path),
-                 "--ci-width", "30%", "--ci-metric", "tv_per_s", "--max-samples", "12",
+    code = main(["sweep", "--controller", "smc", "--samples", "20", "--scenario", str(path),
+                 "--ci-width", "30%", "--ci-metric", "tv_per_s", "--max-samples", "40",
                  "--quiet", "--json"])  # fmt: skip
     out = json.loads(capsys.readouterr().out)
     chosen = out["samples_chosen"]
-    assert code == 0 and out["samples"] == chosen["samples"] and 4 <= chosen["samples"] <= 12
-    assert chosen["pilot"] == 4 and chosen["rounds"][0] == 4
+    assert code == 0 and out["samples"] == chosen["samples"] and 20 <= chosen["samples"] <= 40
+    assert chosen["pilot"] == 20 and chosen["rounds"][0] == 20
     low, high = out["metrics"]["tv_per_s"]["mean_ci"]
     assert chosen["achieved_width"] == pytest.approx(high - low, rel=1e-12)
     assert chosen["reached"] == (chosen["achieved_width"] <= chosen["width"])
@@ -268,28 +269,34 @@ def test_the_width_search_runs_rounds_until_the_interval_is_narrow_enough():
     """Normal(1, 0.5): a 0.05-wide 95 % interval needs about (2 · 1.96 · 0.5 / 0.05)² = 1537."""
     from fivebar_smc.toolbox.studies.sweep import sweep_for_width
 
-    result, chosen = sweep_for_width(_normal_sweeps(0.5), 10, 0.05, "tv_per_s")
+    result, chosen = sweep_for_width(_normal_sweeps(0.5), 20, 0.05, "tv_per_s")
     assert chosen["reached"] and chosen["achieved_width"] <= 0.05
-    assert chosen["rounds"][0] == 10 and chosen["samples"] == result.samples == chosen["rounds"][-1]
+    assert chosen["rounds"][0] == 20 and chosen["samples"] == result.samples == chosen["rounds"][-1]
     assert 0.75 * 1537 <= result.samples <= 1.3 * 1537
-    assert chosen["why"].startswith("tv_per_s: 10 samples gave a 95 % interval")
+    assert chosen["why"].startswith("tv_per_s: 20 samples gave a 95 % interval")
     # Relative: 5 % of the pilot's mean (about 1), the same order of samples.
-    _, rel = sweep_for_width(_normal_sweeps(0.5), 10, 0.05, "tv_per_s", relative=True)
+    _, rel = sweep_for_width(_normal_sweeps(0.5), 20, 0.05, "tv_per_s", relative=True)
     assert rel["width"] == pytest.approx(
-        0.05 * abs(_normal_sweeps(0.5)(10).metric("tv_per_s").mean())
+        0.05 * abs(_normal_sweeps(0.5)(20).metric("tv_per_s").mean())
     )
 
 
 def test_the_width_search_stops_at_the_cap_and_says_it_fell_short():
     from fivebar_smc.toolbox.studies.sweep import sweep_for_width
 
-    result, chosen = sweep_for_width(_normal_sweeps(0.5), 10, 0.01, "tv_per_s", max_samples=200)
+    result, chosen = sweep_for_width(_normal_sweeps(0.5), 20, 0.01, "tv_per_s", max_samples=200)
     assert result.samples == 200 and not chosen["reached"]
     assert chosen["why"].endswith(f"200 samples give {chosen['achieved_width']:.3g}, not 0.01: "
                                   "--max-samples reached")  # fmt: skip
     # Already narrow enough: the pilot is the sweep.
-    result, chosen = sweep_for_width(_normal_sweeps(1e-3), 10, 1.0, "tv_per_s")
-    assert result.samples == 10 and chosen["rounds"] == [10] and chosen["reached"]
+    result, chosen = sweep_for_width(_normal_sweeps(1e-3), 20, 1.0, "tv_per_s")
+    assert result.samples == 20 and chosen["rounds"] == [20] and chosen["reached"]
+    # A width no count reaches: the count said is the cap, not the 1/sqrt(n) arithmetic's.
+    _, tiny = sweep_for_width(_normal_sweeps(0.5), 20, 1e-30, "tv_per_s", max_samples=200)
+    assert "samples (more than 200: 200) for 1e-30" in tiny["why"] and len(tiny["why"]) < 400
+    # A pilot too small for an interval of its mean is refused, naming the count needed.
+    with pytest.raises(InputError, match=r"measured tv_per_s 10 times; needs at least 20"):
+        sweep_for_width(_normal_sweeps(0.5), 10, 0.05, "tv_per_s")
 
 
 @pytest.mark.parametrize(
@@ -327,13 +334,13 @@ def test_sweep_compare_pairs_two_laws_on_the_same_plants(capsys, tmp_path):
 
     path = tmp_path / "short.toml"
     path.write_text('base = "paper"\nduration_s = 1.2\n')
-    code = main(["sweep", "--controller", "smc", "--compare", "tsmc", "--samples", "6",
+    code = main(["sweep", "--controller", "smc", "--compare", "tsmc", "--samples", "20",
                  "--scenario", str(path), "--seed", "2", "--quiet", "--json"])  # fmt: skip
     out = json.loads(capsys.readouterr().out)
     assert code == 0 and out["compared"]["controller"] == "tsmc"
     sc = load_scenario(str(path))
-    a = run_sweep(make_controller("smc"), sc, 6, seed=2).metric("tv_per_s")
-    b = run_sweep(make_controller("tsmc"), sc, 6, seed=2).metric("tv_per_s")
+    a = run_sweep(make_controller("smc"), sc, 20, seed=2).metric("tv_per_s")
+    b = run_sweep(make_controller("tsmc"), sc, 20, seed=2).metric("tv_per_s")
     want = compare_means(a, b, names=("smc", "tsmc"), paired=True, seed=2).to_json()
     assert out["compared"]["metrics"]["tv_per_s"] == json.loads(json.dumps(want))
 
