@@ -137,7 +137,10 @@ def parse_expression(
         raise ExpressionError(f"{len(text)} characters: at most {MAX_LENGTH} are allowed")
     try:
         tree = ast.parse(text.strip(), mode="eval")
-    except (SyntaxError, ValueError, MemoryError, RecursionError):
+    except (SyntaxError, ValueError, MemoryError, RecursionError) as exc:
+        if "too many nested parentheses" in str(exc):  # Python's parser stops at 200 levels
+            raise ExpressionError("parentheses nested deeper than the parser reads (200 "
+                                  "levels); write it with fewer") from None  # fmt: skip
         raise ExpressionError("not an expression (a syntax error)") from None
     nodes = sum(1 for _ in ast.walk(tree))
     if nodes > MAX_NODES:

@@ -253,3 +253,14 @@ def test_the_built_in_descriptions_read_as_before():
                     else as_expression(value)
                 )
                 assert getattr(link, field) == expected, (path.name, field)
+
+
+def test_parentheses_group_and_add_no_nesting_but_the_parser_has_a_limit_said_as_such():
+    # The trial's cases: 40 parentheses around a name are one level (the 32 levels are of
+    # operations and calls); 240 stop Python's parser, which was said as a syntax error.
+    x = sp.Symbol("x")
+    assert parse_expression("(" * 40 + "x" + ")" * 40, {"x": x}) == x
+    with pytest.raises(ExpressionError, match=r"nested more than 32 deep"):
+        parse_expression("-" * 40 + "x", {"x": x})
+    with pytest.raises(ExpressionError, match=r"^parentheses nested deeper than the parser reads"):
+        parse_expression("(" * 240 + "x" + ")" * 240, {"x": x})
