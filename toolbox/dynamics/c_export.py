@@ -16,6 +16,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from ..codegen.dense import dense_outputs
 from ..storage.atomic import publish_folder
 from .parameters import FiveBarParameters
 from .signatures import SIGNATURES
@@ -269,11 +270,9 @@ def _readme(functions: dict[str, ca.Function], target: CTarget) -> str:
 
 
 def _renamed(fn: ca.Function, name: str) -> ca.Function:
-    """``fn`` under the name ``name``, the same algorithm (an SX function is rebuilt as SX)."""
-    if fn.name() == name:
-        return fn
-    x = fn.sx_in() if fn.is_a("SXFunction") else fn.mx_in()
-    return ca.Function(name, x, fn.call(x), fn.name_in(), fn.name_out())
+    """``fn`` under the name ``name``, the same algorithm, every output dense (the C fills
+    the whole array the README gives: :func:`~fivebar_smc.toolbox.codegen.dense.dense_outputs`)."""
+    return dense_outputs(fn, name)
 
 
 def write_c(

@@ -46,6 +46,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..codegen.dense import dense_outputs
 from ..codegen.hoisting import hoist_parameters
 from ..codegen.passes import lowered
 from ..codegen.replay import output_sources, replay
@@ -296,8 +297,11 @@ def plant_functions(
         "margin": _with_values(cut["margin"], p, f"{plant}_margin", ["theta"], ["margin"]),
         "acceleration": _with_values(cut["acceleration"], p, f"{plant}_acceleration",
                                      ["t", "x", "u"], ["ddtheta"]),
+        # The graph the simulation samples the path with, as it is: CasADi's cse merges its
+        # subexpressions into other operations, off the simulation by an ulp on a path
+        # through a closed-form orientation (a 3R arm's, 6.7e-16 rad/s at t = 0.082 s).
         "reference": ca.Function(f"{plant}_reference", [ts], loop.trajectory(ts)[:3],
-                                 ["t"], ["theta_d", "dtheta_d", "ddtheta_d"], {"cse": True}),
+                                 ["t"], ["theta_d", "dtheta_d", "ddtheta_d"]),
     }  # fmt: skip
 
 
@@ -601,8 +605,12 @@ def export_controller(
     symbol = prefix + c_name(controller.name)
     plant_name = f"{prefix}plant"
     cut = cut_functions(loop, controller.name)
-    law = controller_functions(loop, controller, symbol, cut)
-    plant = plant_functions(loop, cut, plant_name)
+    # Dense, before their work sizes are read: a structural zero of an output (a rate that
+    # is constant by construction) is written, as 0, where the caller's array has its slot.
+    law = {
+        k: dense_outputs(f) for k, f in controller_functions(loop, controller, symbol, cut).items()
+    }
+    plant = {k: dense_outputs(f) for k, f in plant_functions(loop, cut, plant_name).items()}
     nxp = plant["step"].numel_in(1)
     x0 = np.concatenate([theta0, dtheta0, np.zeros(nxp - 2 * loop.n)])
     nc = law["law"].numel_in(2)

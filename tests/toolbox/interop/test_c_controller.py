@@ -477,3 +477,88 @@ def test_a_law_that_reads_time_is_refused(tmp_path, monkeypatch):
     with pytest.raises(InputError, match=r"controller 'user-pid' reads time: a deployed"):
         export_controller(make_controller("timed_laws:PID"), BUILTIN["nominal"], tmp_path / "c")
     assert not (tmp_path / "c").exists()
+
+
+ABSOLUTE_ARM = """name = "absarm"
+summary = "3R vertical arm, absolute angles, the hand's orientation in the task space"
+gravity_m_s2 = [0.0, -9.81]
+
+[parameters]
+l1 = 0.35
+l2 = 0.28
+l3 = 0.12
+c1 = 0.16
+c2 = 0.15
+c3 = 0.09
+m1 = 1.4
+m2 = 0.9
+m3 = 0.7
+I1 = 0.015
+I2 = 0.006
+I3 = 0.0012
+
+[[chains]]
+name = "arm"
+angles = "absolute"
+links = [
+  { name = "1", length = "l1", com = "c1", mass = "m1", inertia = "I1", actuated = true },
+  { name = "2", length = "l2", com = "c2", mass = "m2", inertia = "I2", actuated = true },
+  { name = "3", length = "l3", com = "c3", mass = "m3", inertia = "I3", actuated = true },
+]
+
+[end_effector]
+point = "arm"
+orientation = true
+
+[assembly]
+ik_seed_rad = [0.3, -0.4, -1.2]
+"""
+
+
+@pytest.mark.slow
+def test_the_c_closed_loop_retraces_the_run_to_the_bit_on_a_path_with_a_constant_orientation(
+    tmp_path,
+):
+    # The trial's case: absolute angles and the hand held at -1 rad make the last joint's
+    # desired rate zero by its form. The exported path wrote 2 of its 3 rates (a sparse
+    # output), and its graph, built with CasADi's cse, differed from the one the run samples
+    # by an ulp at t = 0.082 s; the C loop then left the run by 6e-7 rad.
+    (tmp_path / "absarm.toml").write_text(ABSOLUTE_ARM)
+    (tmp_path / "line.toml").write_text(
+        'base = "nominal"\nmechanism = "absarm.toml"\nduration_s = 1.0\n'
+        '[trajectory]\nkind = "line"\nstart_m = [0.55, -0.15]\nend_m = [0.45, 0.10]\n'
+        "period_s = 3.0\norientation_rad = -1.0\n"
+        "[sampling]\ncontrol_rate_hz = 500\n"
+    )
+    from fivebar_smc.toolbox import Integration
+    from fivebar_smc.toolbox.sim.scenario import load_scenario
+
+    sc = load_scenario(str(tmp_path / "line.toml"))
+    exported = export_controller(make_controller("ctc"), sc, tmp_path / "c", estimator="difference")
+    source = (tmp_path / "c" / f"{exported.plant}.c").read_text()
+    assert (
+        "dtheta_d[3x1,2nz]" not in source and "(t)->(theta_d[3],dtheta_d[3],ddtheta_d[3])" in source
+    )
+    c = c_loop(tmp_path / "c", exported, robot_flags=("-O0",))
+    r = run_experiment(
+        make_controller("ctc"), exported.scenario, integration=Integration(backend="vm")
+    )
+    assert np.abs(r.e).max() > 1e-4 and not r.diverged
+    np.testing.assert_array_equal(c[:, 1:4], r.theta)
+    np.testing.assert_array_equal(c[:, 4:7], r.dtheta)
+
+
+def test_the_c_dynamics_fill_every_entry_of_a_jacobian_with_zeros_by_its_form(tmp_path):
+    # The same arm's Jacobian is zero by its form in two entries (the hand's orientation is
+    # the last link's angle): its C wrote the 7 others into the first 7 of the 9 numbers.
+    from fivebar_smc.toolbox import export_c, load_mechanism
+
+    (tmp_path / "absarm.toml").write_text(ABSOLUTE_ARM)
+    mechanism = load_mechanism(str(tmp_path / "absarm.toml"))
+    functions = mechanism.functions()
+    assert functions["jacobian"].sparsity_out(0).nnz() == 7  # the case this test is about
+    export_c(functions, tmp_path / "c", mechanism.c_target())
+    header = next((tmp_path / "c").glob("*.h")).read_text()
+    assert re.search(r"jacobian", header)
+    source = next((tmp_path / "c").glob("*.c")).read_text()
+    assert "J[3x3,7nz]" not in source and re.search(r"->\(J\[3x3\]\)", source), source[:2000]
