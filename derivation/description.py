@@ -58,6 +58,10 @@ from .linkage import Chain, Link, PlanarLinkage
 TOP_KEYS = ("name", "summary", "gravity_m_s2", "parameters", "chains", "closures",
             "end_effector", "assembly")  # fmt: skip
 CHAIN_KEYS = ("name", "base_m", "angles", "links")
+#: The most links a description holds, over all its chains: the symbolic derivation's time
+#: and memory grow steeply with them (an 8-link serial arm: about 17 s; 40 links had not
+#: finished after 300 s at 1.2 GB, measured 2026-12-25).
+MAX_LINKS = 12
 LINK_KEYS = ("name", "length", "com", "mass", "inertia", "actuated")
 CLOSURE_KEYS = ("points", "branch")
 END_EFFECTOR_KEYS = ("point", "orientation")
@@ -310,6 +314,11 @@ def description_from_table(table: dict) -> MechanismDescription:
     chains_table = table.get("chains")
     if not isinstance(chains_table, list) or not chains_table:
         raise _fail("chains", "needs a list of one or more chain tables ([[chains]])")
+    links = sum(len(c.get("links") or ()) for c in chains_table if isinstance(c, dict))
+    if links > MAX_LINKS:  # before sympy: its derivation grows steeply with the links
+        raise _fail("chains", f"{links} links: at most {MAX_LINKS} are allowed (sympy's "
+                    "derivation grows steeply with them: 8 links take about 17 s, 40 did not "
+                    "finish in 300 s)")  # fmt: skip
     values = _Values(defaults, _positive_roles(chains_table))
     chains, actuated = [], []
     for i, c in enumerate(chains_table):

@@ -138,3 +138,18 @@ def test_newton_needs_its_seed():
     text = FOUR_BAR + '\n[assembly]\nsolver = "newton"\n'
     with pytest.raises(DescriptionError, match=r"assembly\.passive_seed_rad: missing"):
         parse_description(text)
+
+
+def test_a_description_of_more_links_than_the_derivation_can_take_is_refused_at_once():
+    # The trial's case: a 40-link arm ran sympy for over 300 s, at 1.2 GB and rising.
+    from fivebar_smc.derivation.description import MAX_LINKS, description_from_table
+
+    link = {"length": 0.1, "com": 0.05, "mass": 0.1, "inertia": 0.001, "actuated": True}
+    table = {"name": "long", "chains": [
+        {"name": "a", "links": [{**link, "name": f"a{k}"} for k in range(8)]},
+        {"name": "b", "links": [{**link, "name": f"b{k}"} for k in range(MAX_LINKS - 7)]},
+    ]}  # fmt: skip
+    with pytest.raises(
+        DescriptionError, match=rf"chains: {MAX_LINKS + 1} links: at most {MAX_LINKS}"
+    ):
+        description_from_table(table)
