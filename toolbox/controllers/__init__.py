@@ -8,12 +8,14 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import importlib
 import inspect
 import json
 import typing
 from collections.abc import Collection
 from dataclasses import fields
+from pathlib import Path
 
 import numpy as np
 
@@ -212,6 +214,47 @@ def controller_record(controller: Controller) -> dict:
     params = getattr(controller, "params", None)
     return {"name": controller_name(controller),
             "params": to_record(params) if params is not None else {}}  # fmt: skip
+
+
+#: The folder holding this package's code: a law defined under it is one of ours (its
+#: source is among the computing sources every key and record holds).
+_PACKAGES = Path(__file__).resolve().parents[2]
+
+
+def law_source_text(controller: Controller) -> str | bool | None:
+    """The source of a user's law: the text of the file its class is defined in; None for
+    a law of this package; False where the file cannot be read (a class defined in
+    ``__main__`` or a notebook)."""
+    path = _law_file(controller)
+    if path is None or path is False:
+        return path
+    try:
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return False
+
+
+def _law_file(controller: Controller) -> Path | bool | None:
+    try:
+        path = inspect.getsourcefile(type(controller))
+    except (OSError, TypeError):  # defined in __main__ or a notebook: no file to read
+        return False
+    if path is None:
+        return False
+    path = Path(path).resolve()
+    return None if path.is_relative_to(_PACKAGES) else path
+
+
+def law_source_record(controller: Controller) -> dict | None:
+    """What a run's provenance records of a user's law's code (None for a law of this
+    package, whose code the package version and commit name): ``{"file", "sha256"}``, the
+    digest None where the file cannot be read."""
+    path = _law_file(controller)
+    if path is None:
+        return None
+    text = law_source_text(controller)
+    digest = hashlib.sha256(text.encode()).hexdigest() if isinstance(text, str) else None
+    return {"file": None if path is False else str(path), "sha256": digest}
 
 
 def law_key(controller: Controller) -> object:

@@ -24,6 +24,7 @@ from ..controllers import (
     controller_from_record,
     controller_record,
     for_joints,
+    law_source_record,
 )
 from ..errors import InputError, ModelWarning, SimulationDivergedError
 from ..storage.provenance import software
@@ -308,9 +309,12 @@ def run_provenance(
 
         path = run_setup(scenario).path
     mechanism = scenario_mechanism(scenario)
+    law = law_source_record(controller)
     return {
         **software(),
         "controller": controller_record(controller),
+        # A user's law's code as it was (its file and digest): a re-run of changed code says so.
+        **({} if law is None else {"law_source": law}),
         "scenario": scenario_record(scenario),
         "integration": to_record(integration),
         "plant": plant,
@@ -381,12 +385,33 @@ def parts_of(
         )
     scenario = _with_recorded_mechanism(scenario_from_record(provenance["scenario"]),
                                         provenance.get("mechanism"))  # fmt: skip
+    controller = controller_from_record(provenance["controller"], allow_import)
+    _check_recorded_law(controller, provenance.get("law_source"))
     return (
-        controller_from_record(provenance["controller"], allow_import),
+        controller,
         scenario,
         from_record(Integration, provenance["integration"], "integration."),
         provenance["plant"],
     )
+
+
+class RecordedLawWarning(UserWarning):
+    """A re-run found a user's law whose code differs from the one its record names."""
+
+
+def _check_recorded_law(controller: Controller, recorded: object) -> None:
+    """Warn (:class:`RecordedLawWarning`) where the law's code here is not the code the run
+    was made with (``provenance.law_source``: its file and digest): the record holds no code
+    (files are data), so the re-run is made with this code, and its result may differ."""
+    if not isinstance(recorded, dict) or recorded.get("sha256") is None:
+        return
+    now = law_source_record(controller)
+    if now is None or now.get("sha256") != recorded["sha256"]:
+        where = (now or {}).get("file") or "this process"
+        warnings.warn(f"law {controller_record(controller)['name']!r}: its code here ({where}) "
+                      f"differs from the code the run was made with ({recorded.get('file')}, "
+                      f"sha256 {recorded['sha256'][:12]}); the re-run runs the code here",
+                      RecordedLawWarning, stacklevel=4)  # fmt: skip
 
 
 class RecordedMechanismWarning(UserWarning):

@@ -18,7 +18,6 @@ class is not in a file that can be hashed.
 
 from __future__ import annotations
 
-import inspect
 import json
 import os
 from dataclasses import replace
@@ -28,7 +27,7 @@ import numpy as np
 
 from ..codegen.rollout import CompiledRollout, RolloutSizes, Validity, compiler_identity
 from ..codegen.toolchain import c_compiler
-from ..controllers import Controller, controller_record, law_key
+from ..controllers import Controller, controller_record, law_key, law_source_text
 from ..storage.cache import cached_build, cached_entry, hash_key
 from ..storage.memo import memo
 from ..storage.provenance import software, sources_digest
@@ -49,7 +48,6 @@ _META = "plan.json"
 PLAN_MAX_BYTES = 64 * 2**20
 #: Loaded plans by key: a second run in a process reads nothing from disk.
 _PLANS = memo("run plans by input key", 32)
-_PACKAGES = Path(__file__).resolve().parents[2]
 
 
 def plan_key(
@@ -84,7 +82,7 @@ _KEYS = memo("run plan keys by their inputs", 64)
 
 def _plan_key(controller: Controller, scenario: Scenario, integration: Integration) -> str | None:
     cc = c_compiler()
-    law_source = _law_source(controller)
+    law_source = law_source_text(controller)
     mechanism = _mechanism_text(scenario)
     if cc is None or law_source is False or mechanism is None:
         return None
@@ -96,24 +94,6 @@ def _plan_key(controller: Controller, scenario: Scenario, integration: Integrati
         "compiler": compiler_identity(cc),
     }  # fmt: skip
     return hash_key(parts)
-
-
-def _law_source(controller: Controller) -> str | bool | None:
-    """None for a law of this package (its source is in the digest), the text of a user's
-    law's file, or False where that file cannot be read."""
-    try:
-        path = inspect.getsourcefile(type(controller))
-    except (OSError, TypeError):  # defined in __main__ or a notebook: no file to hash
-        return False
-    if path is None:
-        return False
-    path = Path(path).resolve()
-    if path.is_relative_to(_PACKAGES):
-        return None
-    try:
-        return path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError):
-        return False
 
 
 def _mechanism_text(scenario: Scenario) -> str | None:

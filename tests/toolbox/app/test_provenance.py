@@ -8,6 +8,7 @@ import shutil
 import numpy as np
 import pytest
 from cli_runs import run
+from user_laws import PD_MODULE
 
 from fivebar_smc.toolbox import SimulationResult
 
@@ -94,3 +95,35 @@ def test_from_refuses_what_it_cannot_rerun(original, tmp_path, capsys):
     assert code == 2 and "omega9" in err
     code, _, err = run(capsys, "simulate")
     assert code == 2 and "--controller" in err
+
+
+LAW = PD_MODULE.replace("SIGNAL", '"s"')
+
+
+def test_a_user_laws_code_is_recorded_and_a_rerun_of_changed_code_says_so(
+    tmp_path, capsys, monkeypatch
+):
+    # The trial's case: a law's file changed between a run and its re-run, which then gave
+    # other figures with nothing to say why (a changed description is warned about).
+    import hashlib
+
+    law = tmp_path / "my_pd49.py"
+    law.write_text(LAW)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    code, _, err = run(capsys, "simulate", "--controller", "my_pd49:PD", "--scenario", "nominal",
+                       "--duration", "0.3", "--out", str(tmp_path / "run"))  # fmt: skip
+    assert code == 0, err
+    prov = json.loads((tmp_path / "run" / "summary.json").read_text())["provenance"]
+    assert prov["law_source"] == {"file": str(law.resolve()),
+                                  "sha256": hashlib.sha256(LAW.encode()).hexdigest()}  # fmt: skip
+    again = ["simulate", "--from", str(tmp_path / "run"), "--allow-import", "my_pd49", "--json"]
+    code, _, err = run(capsys, *again)
+    assert code == 0 and "differs" not in err, err
+    law.write_text(LAW.replace("kp: float = 400.0", "kp: float = 300.0"))
+    with pytest.warns(UserWarning, match=r"law 'my_pd49:PD': its code here .* differs from the "
+                                         r"code the run was made with"):  # fmt: skip
+        code, _, err = run(capsys, *again)
+    assert code == 0, err
+    # A built-in law's code is the package's, which its version and commit name.
+    code, out, err = run(capsys, "simulate", "--controller", "ctc", "--duration", "0.1", "--json")
+    assert code == 0 and "law_source" not in json.loads(out)["provenance"], err
