@@ -27,7 +27,13 @@ import numpy as np
 
 from ..codegen.rollout import CompiledRollout, RolloutSizes, Validity, compiler_identity
 from ..codegen.toolchain import c_compiler
-from ..controllers import Controller, controller_record, law_key, law_source_text
+from ..controllers import (
+    Controller,
+    controller_record,
+    law_key,
+    law_source_record,
+    law_source_text,
+)
 from ..storage.cache import cached_build, cached_entry, hash_key
 from ..storage.memo import memo
 from ..storage.provenance import software, sources_digest
@@ -89,11 +95,23 @@ def _plan_key(controller: Controller, scenario: Scenario, integration: Integrati
     parts = {
         "what": "run plan", "format": PLAN_FORMAT, "controller": controller_record(controller),
         "law": law_source, "scenario": scenario_record(scenario), "mechanism": mechanism,
+        # Where the law and the description are read from, which the run's provenance names:
+        # a plan made from the same text in another folder would name that folder's files.
+        "law_file": (law_source_record(controller) or {}).get("file"),
+        "mechanism_file": _mechanism_file(scenario),
         "integration": to_record(integration), "plant": "model", "sources": sources_digest(),
         "software": {k: v for k, v in software().items() if k != "git_commit"},
         "compiler": compiler_identity(cc),
     }  # fmt: skip
     return hash_key(parts)
+
+
+def _mechanism_file(scenario: Scenario) -> str | None:
+    """The description file a scenario names, resolved (None: a built-in or recorded text)."""
+    name = str(scenario.mechanism)
+    if scenario.mechanism_text is not None or not name.endswith(".toml"):
+        return None
+    return str(Path(name).resolve())
 
 
 def _mechanism_text(scenario: Scenario) -> str | None:
