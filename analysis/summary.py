@@ -99,17 +99,7 @@ def summarize(
         samples, a window that holds none; an option out of its range (the message
         starts with its name).
     """
-    if isinstance(disturbance_onset_s, str) and disturbance_onset_s == RECORDED:
-        disturbance_onset_s = recorded_onset(result)[0]
-    onset = (
-        None
-        if disturbance_onset_s is None
-        else number(
-            disturbance_onset_s,
-            "disturbance_onset_s",
-            allowed='a finite number, None or "recorded"',
-        )
-    )
+    onset = _onset(result, disturbance_onset_s)
     reach_threshold = number(reach_threshold, "reach_threshold", low=0.0)
     if v_threshold is not None:
         v_threshold = number(v_threshold, "v_threshold", low=0.0)
@@ -259,6 +249,16 @@ def recorded_usage(saved, window: tuple[float, float | None] | None = None) -> d
     if known and "lag_s" in actuator:
         out["lag_s"] = actuator["lag_s"]
     return _json_clean(out)
+
+
+def _onset(result, disturbance_onset_s: float | str | None) -> float | None:
+    """The onset :func:`summarize` measures from: the one given, or :data:`RECORDED`'s."""
+    if isinstance(disturbance_onset_s, str) and disturbance_onset_s == RECORDED:
+        return recorded_onset(result)[0]
+    if disturbance_onset_s is None:
+        return None
+    return number(disturbance_onset_s, "disturbance_onset_s",
+                  allowed='a finite number, None or "recorded"')  # fmt: skip
 
 
 def run_summary(

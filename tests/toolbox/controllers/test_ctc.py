@@ -17,7 +17,7 @@ import pytest
 from laws import evaluate, random_values
 from scipy.linalg import expm, solve_continuous_lyapunov
 
-from fivebar_smc.analysis.tracking import tracking_errors
+from fivebar_smc.analysis.tracking import WINDOWS, tracking_errors
 from fivebar_smc.toolbox.controllers.ctc import CTC, CTCParams, pd_lyapunov_matrix
 from fivebar_smc.toolbox.errors import InputError, TheoryWarning
 from fivebar_smc.toolbox.sim.experiment import run_experiment
@@ -217,7 +217,7 @@ def test_exact_model_lyapunov_function_decreases(functions):
 def test_nominal_converges_despite_the_model_error(functions):
     # r_hat = 0.9 r: no longer exact, the error settles to a small bound (UUB).
     r = run_experiment(CTC(), "nominal", functions=functions)
-    w = tracking_errors(r)
+    w = tracking_errors(r, windows=WINDOWS)  # the paper's: the late window [3, end] too
     assert not r.diverged and r.t[-1] == pytest.approx(10.0)
     # Measured: transient 7.1e-2 / 6.9e-2 rad (the 1 cm start), steady 1.68e-4 / 1.67e-4 rad,
     # the same after 3 s (no disturbance in nominal), 2.0e-5 m at the end-effector.

@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from fivebar_smc.analysis.tracking import tracking_errors
+from fivebar_smc.analysis.tracking import WINDOWS, tracking_errors
 from fivebar_smc.toolbox.controllers import make_controller
 from fivebar_smc.toolbox.errors import InputError, SimulationDivergedError, TheoryWarning
 from fivebar_smc.toolbox.sim.experiment import run_experiment
@@ -49,7 +49,7 @@ def test_theorem_1_lyapunov_decrease_while_reaching(functions):
 @pytest.mark.parametrize(("name", "surface"), RUNS)
 def test_each_controller_tracks_on_nominal_with_shrinking_errors(functions, name, surface):
     r = run_experiment(name, "nominal", surface=surface, functions=functions)
-    w = tracking_errors(r)
+    w = tracking_errors(r, windows=WINDOWS)  # the paper's: [3, end] is the late window here
     assert not r.diverged
     assert max(w["steady"].max_joint_error_rad) < max(w["transient"].max_joint_error_rad)
     assert max(w["disturbed"].max_joint_error_rad) <= max(w["steady"].max_joint_error_rad) * 1.5
@@ -57,7 +57,7 @@ def test_each_controller_tracks_on_nominal_with_shrinking_errors(functions, name
 
 def test_full_order_ifotsmc_reaches_1e_7_without_friction_and_disturbance(functions):
     r = run_experiment("ifotsmc", "nominal", surface="full-order", functions=functions)
-    w = tracking_errors(r)
+    w = tracking_errors(r, windows=WINDOWS)
     # Measured 6.3e-8 / 6.5e-8 rad (steady), 7e-9 m at the end-effector.
     assert max(w["steady"].max_joint_error_rad) <= 1e-5
     assert max(w["disturbed"].max_joint_error_rad) <= 1e-5
