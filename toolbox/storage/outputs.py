@@ -41,7 +41,7 @@ def written_by(path: Path) -> str | None:
         return "export --controller" if ": a deployable " in first else None
     try:
         record = json.loads(text)
-    except ValueError:
+    except (ValueError, RecursionError):  # not JSON, or nested too deep to read
         return None
     if not isinstance(record, dict):
         return None
