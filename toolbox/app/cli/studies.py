@@ -94,6 +94,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     )
     if chosen:
         print(f"  samples chosen: {chosen['why']}")
+    if scenario.uncertainty is None:  # documented, but a sweep should not surprise
+        print("  ranges: the defaults, the scenario names none ([uncertainty]): +-10 % on the "
+              "mechanism's masses, inertias and centres of mass, and Coulomb, viscous friction "
+              "and the disturbance over their default spans in place of the scenario's own "
+              "(docs/guide/sweeps.md)")  # fmt: skip
     print(f"  diverged: {out['metrics']['diverged_fraction']:.1%}")
     for m, st in out["metrics"].items():
         if isinstance(st, dict) and st:
