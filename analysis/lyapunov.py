@@ -144,8 +144,9 @@ def lyapunov_decay(
     t1 = float(t[k1] - t[0])
     rate = norm_rate = None
     if t1 > 0 and V0 > 0:
-        rate = float(-np.log(max(V[k1], 1e-300) / V0) / t1)
-        norm_rate = float((np.sqrt(2 * V0) - np.sqrt(2 * V[k1])) / t1)
+        # + 0.0: a V that did not move decays at 0 per s, not -0 (the negated log of 1).
+        rate = float(-np.log(max(V[k1], 1e-300) / V0) / t1) + 0.0
+        norm_rate = float((np.sqrt(2 * V0) - np.sqrt(2 * V[k1])) / t1) + 0.0
     estimate = violations = holds = None
     if varpi is not None:
         with np.errstate(over="ignore"):  # an overflow is refused by finite_figures below

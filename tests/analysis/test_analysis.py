@@ -183,3 +183,11 @@ def test_a_csv_of_simulate_keeps_reading(tmp_path):
     r = run_experiment(make_controller("smc"), "nominal", duration=0.3)
     saved = load_saved(r.to_csv(tmp_path / "result.csv"))
     assert saved.u.shape == r.u.shape and np.array_equal(saved.e, r.e)
+
+
+def test_a_lyapunov_function_that_does_not_move_decays_at_zero_not_minus_zero():
+    import math
+
+    d = lyapunov_decay(t=T, s=np.full((len(T), 2), 0.5))
+    assert d.decay_rate_per_s == 0.0 and math.copysign(1.0, d.decay_rate_per_s) == 1.0
+    assert math.copysign(1.0, d.norm_decay_rate) == 1.0
