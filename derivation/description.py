@@ -191,11 +191,8 @@ class _Values:
         if isinstance(value, bool):
             raise _fail(key, f"{value!r}: needs a number, a parameter or an expression")
         if isinstance(value, int | float):
-            return (
-                sp.Float(_number(key, value))
-                if not float(value).is_integer()
-                else sp.Integer(int(value))
-            )
+            number = _number(key, value)  # finite as a float first (an int may be too large)
+            return sp.Integer(int(value)) if number.is_integer() else sp.Float(number)
         if not isinstance(value, str):
             raise _fail(key, f"{value!r}: needs a number, a parameter or an expression")
         try:

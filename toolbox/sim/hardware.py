@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from ..errors import InputError
+from ..storage.records import shown
 
 #: The longest RK4 step, in time constants, that keeps a first-order lag's decay stable: RK4's
 #: stability polynomial reaches |R(z)| = 1 on the negative real axis at z = -2.78529.
@@ -129,10 +130,11 @@ class Sensors:
     def __post_init__(self) -> None:
         counts = self.encoder_counts_per_rev
         if counts is not None and (
-            isinstance(counts, bool) or not isinstance(counts, int) or counts < 2
+            isinstance(counts, bool) or not isinstance(counts, int) or not 2 <= counts <= 2**53
         ):
             raise InputError(
-                f"sensors.encoder_counts_per_rev={counts!r}: needs a whole number >= 2 (or leave it out)"
+                f"sensors.encoder_counts_per_rev={shown(counts)}: needs a whole number from 2 to 2**53 "
+                "(or leave it out: exact angles)"
             )
         _number("sensors.noise_rad", self.noise_rad)
         if (

@@ -227,6 +227,8 @@ def check_fits(need: float, what: str, fix: str) -> None:
 
 
 def _size(n: float) -> str:
+    if n >= 2**60:  # a huge count's need, an int too large for a float
+        return "2**60 bytes or more"
     if n >= 2**40:
         return f"{n / 2**40:.1f} TiB"
     return f"{n / 2**30:.1f} GiB" if n >= 2**30 else f"{n / 2**20:.0f} MiB"

@@ -149,7 +149,7 @@ def coerce(key: str, value: Any, hint: Any) -> Any:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise InputError(f"{key}={value!r}: needs a number")
         if not _finite(value):
-            raise InputError(f"{key}={_shown(value)}: must be finite")
+            raise InputError(f"{key}={shown(value)}: must be finite")
         return float(value)
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
@@ -206,7 +206,7 @@ def _finite(value: float | int) -> bool:
         return False
 
 
-def _shown(value: object) -> str:
+def shown(value: object) -> str:
     """``value`` for a message: an integer of hundreds of digits by its size."""
     text = repr(value)
     return text if len(text) <= 40 else f"{text[:12]}... ({len(text)} digits, beyond a float)"
@@ -230,7 +230,7 @@ def checked_number(
     if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
         raise InputError(f"{key}={value!r}: needs a number")
     if not _finite(value):
-        raise InputError(f"{key}={_shown(value)}: must be finite")
+        raise InputError(f"{key}={shown(value)}: must be finite")
     value = float(value)
     if positive and value <= 0:
         raise InputError(f"{key}={value!r}: must be > 0")

@@ -85,7 +85,7 @@ from ..sim.scenario import (
     check_uncertainty,
 )
 from ..storage.memo import memo
-from ..storage.records import checked_seed
+from ..storage.records import checked_seed, shown
 from .chunks import arithmetic_taken, chunk_runner, take_arithmetic
 
 #: The signals a sweep keeps from each rollout (the rest of the loop is not stored).
@@ -125,7 +125,7 @@ def sample_count(n: object) -> int:
     """``n`` as a count of samples: a whole number >= 1 (NumPy's integers too); else
     :class:`InputError` naming it."""
     if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
-        raise InputError(f"samples={n!r}: needs a whole number >= 1")
+        raise InputError(f"samples={shown(n)}: needs a whole number >= 1")
     return int(n)
 
 
@@ -154,7 +154,7 @@ def sample_scenarios(
         named by its index and values, before any run.
     """
     n = sample_count(n)
-    check_fits(n * BYTES_PER_SAMPLE, f"samples={n}",
+    check_fits(n * BYTES_PER_SAMPLE, f"samples={shown(n)}",
                "sweep fewer samples (a sweep holds every drawn scenario and its row)")  # fmt: skip
     setup = run_setup(base)
     ranges = sweep_ranges(base, setup)

@@ -512,3 +512,11 @@ def test_a_bad_seed_is_refused_naming_it_before_anything_is_drawn(seed):
         InputError, match=rf"^seed={re.escape(repr(seed))}: needs a whole number >= 0$"
     ):
         run_sweep(make_controller("smc"), "nominal", 2, seed=seed)
+
+
+def test_a_sample_count_too_large_for_a_float_is_refused_in_one_short_line():
+    with pytest.raises(
+        InputError,
+        match=r"^samples=100000000000\.\.\. \(401 digits, beyond a float\): about 2\*\*60 bytes or more",
+    ):
+        run_sweep(make_controller("smc"), "nominal", 10**400)
