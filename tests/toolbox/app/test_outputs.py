@@ -231,7 +231,8 @@ def test_from_refuses_a_record_that_is_not_one_run(record, why, capsys, tmp_path
     code, _, err = run(capsys, "simulate", "--from", str(tmp_path / record))
     assert code == 2 and len(err.strip().splitlines()) == 1 and why in err, err
     code, _, err = run(capsys, "simulate", "--from", str(tmp_path))  # the folder holds no run
-    assert code == 2 and "a folder without summary.json or result.npz" in err, err
+    maker = "tune" if record == "tuning.json" else "sweep"
+    assert code == 2 and f"holds {maker}'s files, {why}" in err, err
 
 
 def test_from_a_folder_takes_its_run_not_another_commands_record(capsys, tmp_path):

@@ -71,7 +71,12 @@ def _provenance_file(path: Path) -> dict:
         found = [path / n for n in ("summary.json", "result.npz", "provenance.json")]
         path = next((f for f in found if f.is_file() and written_by(f) in _RUNS), None)
         if path is None:
-            raise InputError(f"--from {str(found[0].parent)!r}: a folder without summary.json "
+            folder = found[0].parent
+            others = sorted({m for f in folder.iterdir() if (m := written_by(f)) in _NOT_RUNS})
+            if others:  # a folder of another command's: say whose, not that the names are missing
+                raise InputError(f"--from {str(folder)!r}: holds {others[0]}'s files, "
+                                 f"{_NOT_RUNS[others[0]]}; needs {made_by}")  # fmt: skip
+            raise InputError(f"--from {str(folder)!r}: a folder without summary.json "
                              "or result.npz (simulate --out's) or provenance.json (export "
                              "--controller's)")  # fmt: skip
     maker = written_by(path) if path.is_file() else None
