@@ -26,7 +26,7 @@ from ..dynamics.parameters import FiveBarParameters
 from ..storage.atomic import writable_folder
 from ..storage.cache import cached_build, hash_key, is_cached
 from ..storage.provenance import package_version, regenerate_command, stamp, write_report
-from .mechanism_report import derive_mechanism
+from .mechanism_report import derive_mechanism, made_note
 from .mechanism_report import is_derived as mechanism_is_derived
 from .progress import ProgressFn, no_progress
 
@@ -221,7 +221,7 @@ def derive(
     data = json.loads((fentry / "report_data.json").read_text())
     checks = json.loads((centry / "checks.json").read_text())
     seconds = time.perf_counter() - start
-    note = "derived and checked afresh" if (fbuilt or cbuilt) else "from the cache"
+    note = made_note(fbuilt, cbuilt)
     written = write_report(path, render(data, checks, stamp(seconds, note), out=Path(path).parent))
     judged = verdicts(checks)
     failed = [v.name for v in judged if v.passed is False]

@@ -92,6 +92,18 @@ def _parameters(mechanism: Mechanism, number: int) -> list[str]:
     return lines
 
 
+def made_note(derived: bool, checked: bool) -> str:
+    """How a derivation report's two stages were made, for its stamp: each afresh or from
+    the cache (the words ``derive`` prints)."""
+    if derived == checked:
+        return "derived and checked afresh" if derived else "from the cache"
+    return (
+        "derived afresh, checks from the cache"
+        if derived
+        else "derivation from the cache, checks run afresh"
+    )
+
+
 def render(
     mechanism: Mechanism, data: dict, checks: dict, provenance: str, out: Path = Path("reports")
 ) -> str:
@@ -217,7 +229,7 @@ def derive_mechanism(
     data = json.loads((fentry / "report_data.json").read_text())
     checks = json.loads((centry / "checks.json").read_text())
     seconds = time.perf_counter() - start
-    note = "derived and checked afresh" if (fbuilt or cbuilt) else "from the cache"
+    note = made_note(fbuilt, cbuilt)
     text = render(mechanism, data, checks, stamp(seconds, note), out=Path(path).parent.parent)
     written = write_report(path, text)
     judged = verdicts(checks)

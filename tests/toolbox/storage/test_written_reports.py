@@ -103,3 +103,14 @@ def test_the_regenerate_command_leaves_out_the_defaults_and_quotes_words():
         regenerate_command("report", out="r 2", duration=3.0)
         == "fivebar-smc report --out 'r 2' --duration 3"
     )
+
+
+def test_a_derivation_reports_stamp_says_how_each_stage_was_made():
+    # The trial's case: functions from the cache and checks run anew were stamped "derived
+    # and checked afresh".
+    from fivebar_smc.toolbox.app.mechanism_report import made_note
+
+    assert made_note(True, True) == "derived and checked afresh"
+    assert made_note(False, False) == "from the cache"
+    assert made_note(False, True) == "derivation from the cache, checks run afresh"
+    assert made_note(True, False) == "derived afresh, checks from the cache"
