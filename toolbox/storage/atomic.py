@@ -9,7 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from ..errors import InputError
-from .outputs import check_namesake, written_by
+from .outputs import check_folder, check_namesake, written_by
 
 
 def writable_folder(dest: Path) -> Path:
@@ -114,6 +114,7 @@ def check_output_folder(
             if not name.endswith("/") and target.is_dir():
                 raise InputError(f"output {str(target)!r}: is a folder, a file is written there")
             check_namesake(target, made_by)
+        check_folder(dest, made_by)
         return dest
     probe = dest.absolute().parent
     while not probe.exists() and probe != probe.parent:
@@ -180,8 +181,12 @@ def publish_folder(dest: Path, fill: Callable[[Path], object]) -> list[Path]:
     tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.new-", dir=parent))
     try:
         fill(tmp)
+        makers = set()
         for item in tmp.iterdir():  # a namesake another command wrote is never replaced
-            check_namesake(dest / item.name, written_by(item))
+            makers.add(maker := written_by(item))
+            check_namesake(dest / item.name, maker)
+        for maker in makers - {None}:  # nor mixed with another command's files
+            check_folder(dest, maker)
         _public(tmp, folder=True)
         written = sorted(dest / p.name for p in tmp.iterdir())
         if not dest.exists():

@@ -50,19 +50,51 @@ def written_by(path: Path) -> str | None:
     return "sweep" if "samples" in record and "summary" in record else None
 
 
+#: The commands whose files tell their maker (:func:`written_by`).
+TELLING = frozenset(_BY_NAME.values()) | {"export"}
+
+
 def check_namesake(existing: Path, maker: str | None) -> None:
     """Refuse to replace ``existing`` with a file ``maker`` writes when another command wrote
-    it (:func:`written_by`; a file that does not tell is replaced).
+    it, or when it does not tell that a command wrote it at all (:func:`written_by`: a
+    ``README.md`` or ``summary.json`` of the user's own). A file ``maker``'s does not tell
+    (None) replaces its namesake, as does a command's own.
 
     Raises
     ------
     InputError
         Naming the file, who wrote it and what to do.
     """
-    found = written_by(existing) if existing.is_file() else None
-    if maker is not None and found is not None and found != maker:
-        raise InputError(
-            f"output {str(existing.parent)!r}: its {existing.name} was written by {found}, and "
-            f"{maker} would replace it; give {maker} another folder (a folder holds one "
-            "command's files)"
-        )
+    if maker not in TELLING or not existing.is_file():  # files that tell of no maker: replaced
+        return
+    found = written_by(existing)
+    if found == maker:
+        return
+    who = f"was written by {found}" if found else "is not a file a fivebar-smc command wrote"
+    raise InputError(
+        f"output {str(existing.parent)!r}: its {existing.name} {who}, and {maker} would replace "
+        f"it; give {maker} another folder (a folder holds one command's files)"
+    )
+
+
+def check_folder(dest: Path, maker: str | None) -> None:
+    """Refuse to write ``maker``'s files into ``dest`` when it holds another command's (as
+    their files tell, :func:`written_by`): a folder holds one command's files, so
+    ``simulate --from`` and ``analyze`` of it read one run. Files that do not tell (the
+    user's own) are no obstacle.
+
+    Raises
+    ------
+    InputError
+        Naming the folder, the other command and one of its files.
+    """
+    if maker not in TELLING or not Path(dest).is_dir():
+        return
+    for f in sorted(Path(dest).iterdir()):
+        found = written_by(f) if f.is_file() else None
+        if found is not None and found != maker:
+            raise InputError(
+                f"output {str(dest)!r}: holds {found}'s files ({f.name}), and {maker} would "
+                f"mix its own with them; give {maker} another folder (a folder holds one "
+                "command's files)"
+            )

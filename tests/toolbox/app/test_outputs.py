@@ -194,8 +194,16 @@ def test_publishing_refuses_another_commands_namesake_from_python(tmp_path):
     with pytest.raises(InputError, match=r"its README\.md was written by export --controller"):
         export_c(load_functions(), tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["README.md", "provenance.json"]
-    (tmp_path / "README.md").write_text("my own notes\n")  # a file that does not tell: replaced
-    assert export_c(load_functions(), tmp_path)
+    # A README of the user's own, which tells of no command, is not replaced either.
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "README.md").write_text("my own notes\n")
+    with pytest.raises(
+        InputError, match=r"its README\.md is not a file a fivebar-smc command wrote"
+    ):
+        export_c(load_functions(), mine)
+    assert (mine / "README.md").read_text() == "my own notes\n"
+    assert sorted(p.name for p in mine.iterdir()) == ["README.md"]
 
 
 @pytest.mark.parametrize(
@@ -249,3 +257,39 @@ def test_from_a_folder_takes_its_run_not_another_commands_record(capsys, tmp_pat
     import json
 
     assert json.loads(again)["controller"] == "smc"
+
+
+@pytest.mark.parametrize(
+    "first, second",
+    [("export --controller", "simulate"), ("simulate", "export --controller"), ("sweep", "tune")],
+    ids=["run-into-an-export", "export-into-a-run", "tuning-into-a-sweep"],
+)
+def test_a_command_never_mixes_its_files_with_another_commands(first, second, capsys, tmp_path):
+    # The second trial's case: no name collides, but `simulate --from` of an export's folder
+    # then ran the other command's run (the README says it re-runs the deployed loop).
+    commands = {**COMMANDS, "export --controller": ["export", "--controller", "ctc"],
+                "tune": ["tune", "--controller", "smc", "--budget", "11", "--population", "5",
+                         "--duration", "0.3", "--transient", "0.1", "--quiet"]}  # fmt: skip
+    out = tmp_path / "out"
+    code, _, err = run(capsys, *commands[first], "--out", str(out))
+    assert code == 0, err
+    before = _snapshot(out)
+    code, _, err = run(capsys, *commands[second], "--out", str(out))
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert f"holds {first}'s files" in err and f"give {second} another folder" in err, err
+    assert _snapshot(out) == before
+
+
+@pytest.mark.parametrize(
+    "command, name, text",
+    [("export", "README.md", "# My project\n"), ("simulate", "summary.json", '{"my": "config"}')],
+)  # fmt: skip
+def test_a_users_own_file_of_a_commands_name_is_never_replaced(
+    command, name, text, capsys, tmp_path
+):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / name).write_text(text)
+    code, _, err = run(capsys, *COMMANDS[command], "--out", str(out))
+    assert code == 2 and f"its {name} is not a file a fivebar-smc command wrote" in err, err
+    assert (out / name).read_text() == text and sorted(p.name for p in out.iterdir()) == [name]

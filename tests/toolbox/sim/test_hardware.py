@@ -92,7 +92,7 @@ def test_a_motor_lag_the_plant_step_would_integrate_unstably_is_refused(lag, ref
         (lambda: Sampling(control_rate_hz=math.nan), r"control_rate_hz=nan: needs a finite"),
         (lambda: Sampling(delay_samples=2), r"sampling.delay_samples=2: allowed 0, 1"),
         (lambda: Sampling(plant_dt_s=-1e-3), r"sampling.plant_dt_s=-0.001: must be > 0"),
-        (lambda: Sensors(encoder_counts_per_rev=1), r"encoder_counts_per_rev=1: needs a whole number >= 2"),
+        (lambda: Sensors(encoder_counts_per_rev=1), r"encoder_counts_per_rev=1: needs a whole number from 2 to 2\*\*53"),
         (lambda: Sensors(encoder_counts_per_rev=4096.0), r"encoder_counts_per_rev=4096.0"),
         (lambda: Sensors(noise_rad=-1e-6), r"sensors.noise_rad=-1e-06: must be >= 0"),
         (lambda: Sensors(estimator="kalman"), r"sensors.estimator='kalman': allowed ideal"),
