@@ -151,10 +151,11 @@ def publish_folder(dest: Path, fill: Callable[[Path], object]) -> list[Path]:
 
     A new ``dest`` appears whole, in one rename. Into an existing ``dest`` each
     file ``fill`` wrote replaces its namesake in one rename (a reader sees the old
-    file or the new one, never half), unless another command wrote the namesake
-    (:func:`~fivebar_smc.toolbox.storage.outputs.check_namesake`: then nothing is
-    written); everything else in ``dest`` is left as it is: nothing this call did not
-    write is ever deleted. A failure in ``fill``
+    file or the new one, never half), unless the folder holds another command's files or
+    the namesake tells of no command
+    (:func:`~fivebar_smc.toolbox.storage.outputs.check_folder` and ``check_namesake``: then
+    nothing is written); everything else in ``dest`` is left as it is: nothing this call
+    did not write is ever deleted. A failure in ``fill``
     removes the temporary folder and leaves ``dest`` as it was.
 
     Parameters

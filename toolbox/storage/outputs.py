@@ -1,6 +1,7 @@
-"""Which command wrote a file of an output folder, as far as the file itself tells: a
-command never replaces another command's file (its namesake) in a folder the two share,
-so a folder never mixes one command's run with another's record of it."""
+"""Which command wrote a file of an output folder, as far as the file itself tells, so that
+a folder holds one command's files: a command never writes into a folder holding another
+command's files, nor replaces a namesake that tells of no command (the user's own), and a
+folder's run is the one ``simulate --from`` and ``analyze`` read."""
 
 from __future__ import annotations
 
