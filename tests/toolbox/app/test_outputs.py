@@ -162,6 +162,18 @@ def _snapshot(folder: Path) -> dict:
     return {p.relative_to(folder): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
+def _second_refused(capsys, out: Path, first: list[str], second: list[str]) -> str:
+    """Run ``first`` into ``out``, then ``second``: its one line of refusal (exit 2), after
+    checking that it wrote nothing."""
+    code, _, err = run(capsys, *first, "--out", str(out))
+    assert code == 0, err
+    before = _snapshot(out)
+    code, _, err = run(capsys, *second, "--out", str(out))
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert _snapshot(out) == before  # nothing written
+    return err
+
+
 @pytest.mark.parametrize(
     "first, second",
     [("simulate", "sweep"), ("sweep", "simulate"), ("export --controller", "export")],
@@ -171,14 +183,8 @@ def test_a_command_never_replaces_another_commands_file(first, second, capsys, t
     # A sweep's summary.json over a run's would leave the run's result.npz beside another
     # command's record of something else (and `simulate --from` would run the sweep's law).
     commands = {**COMMANDS, "export --controller": ["export", "--controller", "ctc"]}
-    out = tmp_path / "out"
-    code, _, err = run(capsys, *commands[first], "--out", str(out))
-    assert code == 0, err
-    before = _snapshot(out)
-    code, _, err = run(capsys, *commands[second], "--out", str(out))
-    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    err = _second_refused(capsys, tmp_path / "out", commands[first], commands[second])
     assert "was written by " + first in err and f"give {second} another folder" in err, err
-    assert _snapshot(out) == before  # nothing written
     code, _, err = run(capsys, *commands[second], "--out", str(tmp_path / "elsewhere"))
     assert code == 0, err
 
@@ -270,14 +276,8 @@ def test_a_command_never_mixes_its_files_with_another_commands(first, second, ca
     commands = {**COMMANDS, "export --controller": ["export", "--controller", "ctc"],
                 "tune": ["tune", "--controller", "smc", "--budget", "11", "--population", "5",
                          "--duration", "0.3", "--transient", "0.1", "--quiet"]}  # fmt: skip
-    out = tmp_path / "out"
-    code, _, err = run(capsys, *commands[first], "--out", str(out))
-    assert code == 0, err
-    before = _snapshot(out)
-    code, _, err = run(capsys, *commands[second], "--out", str(out))
-    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    err = _second_refused(capsys, tmp_path / "out", commands[first], commands[second])
     assert f"holds {first}'s files" in err and f"give {second} another folder" in err, err
-    assert _snapshot(out) == before
 
 
 @pytest.mark.parametrize(
