@@ -221,20 +221,9 @@ def controller_record(controller: Controller) -> dict:
 _PACKAGES = Path(__file__).resolve().parents[2]
 
 
-def law_source_text(controller: Controller) -> str | bool | None:
-    """The source of a user's law: the text of the file its class is defined in; None for
-    a law of this package; False where the file cannot be read (a class defined in
-    ``__main__`` or a notebook)."""
-    path = _law_file(controller)
-    if path is None or path is False:
-        return path
-    try:
-        return path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError):
-        return False
-
-
 def _law_file(controller: Controller) -> Path | bool | None:
+    """The file a user's law's class is defined in; None for a law of this package; False
+    where there is none (a class defined in ``__main__`` or a notebook)."""
     try:
         path = inspect.getsourcefile(type(controller))
     except (OSError, TypeError):  # defined in __main__ or a notebook: no file to read
@@ -246,14 +235,17 @@ def _law_file(controller: Controller) -> Path | bool | None:
 
 
 def law_source_record(controller: Controller) -> dict | None:
-    """What a run's provenance records of a user's law's code (None for a law of this
-    package, whose code the package version and commit name): ``{"file", "sha256"}``, the
-    digest None where the file cannot be read."""
+    """What identifies a user's law's code (a run's provenance records it, and a run's plan
+    is keyed by it): ``{"file", "sha256"}``, the SHA-256 of the file's bytes, both None where
+    there is no file to read. None for a law of this package, whose code the package's
+    version, commit and sources digest name."""
     path = _law_file(controller)
     if path is None:
         return None
-    text = law_source_text(controller)
-    digest = hashlib.sha256(text.encode()).hexdigest() if isinstance(text, str) else None
+    try:
+        digest = None if path is False else hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        digest = None
     return {"file": None if path is False else str(path), "sha256": digest}
 
 

@@ -4,7 +4,8 @@ A compiled run of :func:`~fivebar_smc.toolbox.sim.experiment.run_experiment` end
 storing its :class:`~fivebar_smc.toolbox.sim.simulation.PreparedRun` in the cache: the
 compiled library's entry, the initial state, the parameters, the sampled desired path, the
 validity rule and the output layout. The key hashes what the run is made from: the
-controller's and the scenario's records (a described mechanism's text included), the
+controller's and the scenario's records (a user's law's file and digest, a described
+mechanism's text and file included), the
 integration settings, the plant, the computing sources
 (:func:`~fivebar_smc.toolbox.storage.provenance.sources_digest`), the library versions and
 the C compiler. A later run with the same key loads the plan and calls the library: no
@@ -32,7 +33,6 @@ from ..controllers import (
     controller_record,
     law_key,
     law_source_record,
-    law_source_text,
 )
 from ..storage.cache import cached_build, cached_entry, hash_key
 from ..storage.memo import memo
@@ -88,16 +88,15 @@ _KEYS = memo("run plan keys by their inputs", 64)
 
 def _plan_key(controller: Controller, scenario: Scenario, integration: Integration) -> str | None:
     cc = c_compiler()
-    law_source = law_source_text(controller)
+    law = law_source_record(controller)  # None for ours: the sources digest holds its code
     mechanism = _mechanism_text(scenario)
-    if cc is None or law_source is False or mechanism is None:
+    if cc is None or (law is not None and law["sha256"] is None) or mechanism is None:
         return None
     parts = {
         "what": "run plan", "format": PLAN_FORMAT, "controller": controller_record(controller),
-        "law": law_source, "scenario": scenario_record(scenario), "mechanism": mechanism,
-        # Where the law and the description are read from, which the run's provenance names:
-        # a plan made from the same text in another folder would name that folder's files.
-        "law_file": (law_source_record(controller) or {}).get("file"),
+        # The law's file and digest, and the description's file beside its text: the run's
+        # provenance names them, and a plan made in another folder would name that folder's.
+        "law": law, "scenario": scenario_record(scenario), "mechanism": mechanism,
         "mechanism_file": _mechanism_file(scenario),
         "integration": to_record(integration), "plant": "model", "sources": sources_digest(),
         "software": {k: v for k, v in software().items() if k != "git_commit"},
