@@ -271,9 +271,9 @@ class TuningResult:
     evaluations : int
         Simulations run, the baseline's included.
     generations : int
-        Generations of the search that ran, the initial population's included: the budget's
-        ``(budget - 1) // (population x gains)``, or fewer where the search converged first
-        (every member of a population at the same objective).
+        Generations of the search that ran, the initial population's included: those the
+        budget pays for (:func:`planned_generations`), or fewer where the search converged
+        first (every member of a population at the same objective).
     wall_s : float
         Wall time (s), the build included.
     seed : int
@@ -320,6 +320,12 @@ def population_size(space: tuple[GainRange, ...], population: int) -> int:
     """Runs per generation: ``population`` per tuned gain (SciPy's ``popsize``), at least 5
     (SciPy's own minimum: its mutation strategies draw up to five distinct members)."""
     return max(5, population * len(space))
+
+
+def planned_generations(space: tuple[GainRange, ...], budget: int, population: int) -> int:
+    """Generations a ``budget`` of simulations pays for, the initial population's included:
+    the baseline takes one, each generation :func:`population_size`."""
+    return (budget - 1) // population_size(space, population)
 
 
 def _checked_space(
@@ -480,7 +486,7 @@ def tune(
             f"duration_s={scenario.duration_s!r}"
         )
     problem = TuningProblem(controller, scenario, space, settings)
-    generations = (budget - 1) // size  # the first is the initial population
+    generations = planned_generations(space, budget, population)
     if generations == 1:  # said before the runs: a budget that buys no evolution
         warnings.warn(
             f"budget={budget} pays for the baseline and the initial population only ({size} "

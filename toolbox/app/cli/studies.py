@@ -185,14 +185,14 @@ def _gain_range(text: str):
 def _print_tuning(args: argparse.Namespace, controller, result, settings, space) -> None:
     """The tuning in words: the search, each gain before and after, and the re-run line."""
     from ...controllers import controller_name
-    from ...studies.tuning import population_size
+    from ...studies.tuning import planned_generations
 
     rate = result.evaluations / result.wall_s
     plural = "s" * (result.generations != 1)
     print(f"{result.controller} on {result.scenario}: {result.evaluations} simulations in "
           f"{result.wall_s:.1f} s ({rate:.0f} sims/s), {result.generations} generation{plural}, "
           f"seed {result.seed}")  # fmt: skip
-    planned = (args.budget - 1) // population_size(space, args.population)  # as tune() plans
+    planned = planned_generations(space, args.budget, args.population)
     if result.generations < planned:
         print(f"  the search converged after {result.generations} of the {planned} generations "
               f"the budget pays for: every member of its population had the same objective")  # fmt: skip
