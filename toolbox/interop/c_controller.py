@@ -297,9 +297,9 @@ def plant_functions(
         "margin": _with_values(cut["margin"], p, f"{plant}_margin", ["theta"], ["margin"]),
         "acceleration": _with_values(cut["acceleration"], p, f"{plant}_acceleration",
                                      ["t", "x", "u"], ["ddtheta"]),
-        # The graph the simulation samples the path with, as it is: CasADi's cse merges its
-        # subexpressions into other operations, off the simulation by an ulp on a path
-        # through a closed-form orientation (a 3R arm's, 6.7e-16 rad/s at t = 0.082 s).
+        # The graph the simulation samples the path with, as it is: with CasADi's cse the
+        # graph was another (1283 instructions against 2354 on a 3R arm holding its hand's
+        # orientation), and its rates left the simulation's by 6.7e-16 rad/s at t = 0.082 s.
         "reference": ca.Function(f"{plant}_reference", [ts], loop.trajectory(ts)[:3],
                                  ["t"], ["theta_d", "dtheta_d", "ddtheta_d"]),
     }  # fmt: skip
