@@ -17,7 +17,8 @@ run 2 to 12 times: they run in CasADi's virtual machine (:data:`INTEGRATION`), w
 of each would cost more than its runs. Each (scenario, controller) group's cells are cached,
 keyed by what they are made from (:func:`cached_group`), so a warm report reads them. The
 groups run in worker processes, one per core (:mod:`fivebar_smc.toolbox.app.workers`: fresh
-``python -m fivebar_smc.toolbox.app.hardware_matrix`` interpreters, one JSON line per group).
+``python -m fivebar_smc.toolbox.app.hardware_matrix`` interpreters, one JSON line per group),
+a law's two scenarios in one worker, which builds their shared loops once.
 """
 
 from __future__ import annotations
@@ -214,7 +215,9 @@ def run_matrix(
     ComputationError
         A worker failed (its last error line is included).
     """
-    groups = [(sc, label) for sc in SCENARIOS for label, _, _ in CONTROLLERS]
+    # A law's scenarios run on the same loops (``nominal`` on those of ``paper``): one worker
+    # runs them one after the other and builds the loops once.
+    groups = [(sc, label) for label, _, _ in CONTROLLERS for sc in SCENARIOS]
     workers = worker_count(len(groups), workers)
     table, lock, finished, made = {}, threading.Lock(), [0], [0]
 
@@ -234,7 +237,8 @@ def run_matrix(
     def on_row(row: dict) -> None:
         collect(row["scenario"], row["label"], _cells_from_json(row["cells"]), row["recomputed"])
 
-    run_in_workers(__name__, groups, {"duration": duration}, on_row, workers)
+    run_in_workers(__name__, groups, {"duration": duration}, on_row, workers,
+                   together=lambda group: group[1])  # fmt: skip
     return Matrix(table, made[0])
 
 
