@@ -168,6 +168,23 @@ def test_sweep_cli_json(capsys):
         and set(out) >= {"samples", "wall_s", "sims_per_s", "metrics"}
         and out["samples"] == 4
     )
+    # The scenario names no ranges: the JSON says the defaults were drawn, and which.
+    assert out["ranges"]["from"] == "defaults"
+    assert {r[0] for r in out["ranges"]["drawn"]} >= {"m11", "disturbance_Nm"}
+
+
+def test_sweep_says_whether_it_drew_the_default_ranges_or_the_scenario_s(capsys, tmp_path):
+    own = tmp_path / "own.toml"
+    own.write_text('base = "nominal"\nduration_s = 2.0\n[uncertainty]\nm11 = [0.7, 0.9]\n')
+    for scenario, source in (("nominal", "defaults"), (str(own), "scenario")):
+        argv = ["sweep", "--controller", "smc", "--samples", "3", "--scenario", scenario, "--quiet"]
+        assert main([*argv, "--json"]) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert out["ranges"]["from"] == source
+        assert main(argv) == 0
+        said = "ranges: the defaults" in capsys.readouterr().out
+        assert said == (source == "defaults")
+    assert out["ranges"]["drawn"] == [["m11", 0.7, 0.9]]
 
 
 ARM = """

@@ -81,7 +81,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         write_sweep(result, Path(args.out))
     out = {"samples": result.samples, "seed": result.seed, "wall_s": result.wall_s,
            "sims_per_s": result.samples / result.wall_s, "metrics": result.summary(),
-           "not_measured": result.not_measured}  # fmt: skip
+           "not_measured": result.not_measured,
+           # Where the ranges came from, as the text says: a sweep should not surprise.
+           "ranges": {"from": "defaults" if scenario.uncertainty is None else "scenario",
+                      "drawn": result.provenance["ranges"]}}  # fmt: skip
     if chosen:
         out["samples_chosen"] = chosen
     if compared:
