@@ -153,7 +153,10 @@ def make_controller(name: str, surface: str | None = None, **params: object) -> 
             f"{name}: unknown parameter(s) {unknown}; allowed: {', '.join(sorted(allowed)) or 'none'}"
         )
     if pcls is not None:  # a group given as a table (a scenario's [controller]) is read as one
-        hints = typing.get_type_hints(pcls)
+        # The hints only where a table needs them: resolving them compiles every annotation.
+        hints = (
+            typing.get_type_hints(pcls) if any(isinstance(v, dict) for v in params.values()) else {}
+        )
         for key, value in params.items():
             if isinstance(value, dict) and dataclasses.is_dataclass(hints[key]):
                 params[key] = from_record(hints[key], value, f"{name}.{key}.")
