@@ -24,6 +24,7 @@ from fivebar_smc.analysis.chatter import chattering, power_spectrum
 from ..errors import InputError
 from ..sim.result import SimulationResult
 from ..storage.atomic import writable_folder
+from ..storage.outputs import png_software
 
 Runs = dict[tuple[str, str], object]
 
@@ -58,7 +59,8 @@ def plot_result(
     result : SimulationResult
         The run.
     path : str or Path, optional
-        Also write the figure there (PNG, 110 dpi).
+        Also write the figure there (PNG, 110 dpi; its ``Software`` text names ``simulate``,
+        whose ``result.png`` it is).
     ax : sequence of 4 matplotlib Axes, optional
         Draw into these (joint errors, end-effector path, control, sliding
         variable) instead of a new figure.
@@ -103,7 +105,8 @@ def plot_result(
     if path is not None:
         path = Path(path)
         writable_folder(path)
-        fig.savefig(path, dpi=110)
+        # Its Software text names simulate, whose result.png it is (storage.outputs).
+        fig.savefig(path, dpi=110, metadata=png_software("simulate"))
     return fig
 
 

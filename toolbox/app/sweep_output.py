@@ -9,6 +9,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..storage.atomic import publish_folder
+from ..storage.outputs import png_software
 from ..studies.sweep import METRIC_UNITS, METRICS, SweepResult
 
 
@@ -41,7 +42,7 @@ def write_sweep(result: SweepResult, out: Path) -> list[Path]:
             ax.set(title=panel_title(m, len(shown), len(v)),
                    xlabel=f"log10 of {m} ({METRIC_UNITS[m]})", ylabel="samples")  # fmt: skip
         fig.suptitle(f"{result.controller}: {result.samples} samples, seed {result.seed}")
-        fig.savefig(folder / "histograms.png", dpi=90)
+        fig.savefig(folder / "histograms.png", dpi=90, metadata=png_software("sweep"))
 
     publish_folder(Path(out), fill)
     return sorted(Path(out).iterdir())

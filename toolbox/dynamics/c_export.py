@@ -8,7 +8,6 @@ so that the object links beside any other code, CasADi-generated or not.
 
 from __future__ import annotations
 
-import os
 import re
 from dataclasses import dataclass, replace
 from itertools import groupby
@@ -18,6 +17,7 @@ import casadi as ca
 
 from ..codegen.dense import dense_outputs
 from ..storage.atomic import publish_folder
+from ..storage.outputs import write_generated_c
 from .parameters import FiveBarParameters
 from .signatures import SIGNATURES
 
@@ -314,7 +314,7 @@ def write_c(
     gen = ca.CodeGenerator(f"{target.basename}.c", opts)
     for name, fn in functions.items():
         gen.add(_renamed(fn, prefix + name))
-    gen.generate(str(folder) + os.sep)
+    write_generated_c(gen.generate, folder, "export")
     (folder / "README.md").write_text(_readme(functions, target))
     return folder / f"{target.basename}.c"
 

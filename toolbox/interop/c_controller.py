@@ -39,7 +39,6 @@ generated: never edit it, export again.
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -61,6 +60,10 @@ from ..sim.run_setup import check_path, run_setup
 from ..sim.sampled_loop import SampledLoop
 from ..sim.scenario import Scenario
 from ..storage.atomic import publish_folder
+from ..storage.outputs import c_header, write_generated_c
+
+#: The command these files tell they were written by (:mod:`~fivebar_smc.toolbox.storage.outputs`).
+EXPORTED_BY = "export --controller"
 
 #: Estimators a deployed controller can run (it reads only the measured angles).
 DEPLOYABLE_ESTIMATORS = tuple(e for e in ESTIMATORS if e != "ideal")
@@ -309,7 +312,7 @@ def _generate(functions: list[ca.Function], folder: Path, basename: str, prefix:
     gen = ca.CodeGenerator(f"{basename}.c", {"with_header": True, "prefix": prefix})
     for fn in functions:
         gen.add(fn)
-    gen.generate(str(folder) + os.sep)
+    write_generated_c(gen.generate, folder, EXPORTED_BY)
 
 
 def _sizes(functions: list[ca.Function]) -> dict[str, int]:
@@ -634,11 +637,11 @@ def export_controller(
         _generate(list(law.values()), folder, f"{symbol}_law", symbol)
         _generate(list(plant.values()), folder, plant_name, plant_name)
         header, source = _wrapper(symbol, loop.n, nc, loop.period, sizes)
-        (folder / f"{symbol}.h").write_text(header)
-        (folder / f"{symbol}.c").write_text(source)
+        (folder / f"{symbol}.h").write_text(c_header(EXPORTED_BY) + header)
+        (folder / f"{symbol}.c").write_text(c_header(EXPORTED_BY) + source)
         loop_c = _closed_loop_c(symbol, plant_name, loop.n, nxp, sc.loop_steps, loop.period,
                                 loop.substeps, x0, tolerance, sliding, all_sizes)  # fmt: skip
-        (folder / "closed_loop.c").write_text(loop_c)
+        (folder / "closed_loop.c").write_text(c_header(EXPORTED_BY) + loop_c)
         (folder / "README.md").write_text(_readme(info))
         (folder / "provenance.json").write_text(json.dumps(provenance, indent=1))
 

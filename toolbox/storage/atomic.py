@@ -9,7 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from ..errors import InputError
-from .outputs import check_folder, check_namesake, written_by
+from .outputs import check_folder, check_namesake, check_report_namesake, written_by
 
 
 def writable_folder(dest: Path) -> Path:
@@ -113,6 +113,8 @@ def check_output_folder(
                                  f"{str(dest)!r} needs a folder there")  # fmt: skip
             if not name.endswith("/") and target.is_dir():
                 raise InputError(f"output {str(target)!r}: is a folder, a file is written there")
+            if name.endswith(".md") and name != "README.md":  # a generated report, stamped
+                check_report_namesake(target)
             check_namesake(target, made_by)
         check_folder(dest, made_by)
         return dest

@@ -14,6 +14,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from .atomic import write_text_atomic
+from .outputs import STAMP, STAMP_PREFIX, check_report_namesake
 
 
 def package_version(dist: str) -> str | None:
@@ -157,13 +158,6 @@ def machine_description() -> str:
     )
 
 
-#: How a report's stamp starts (:func:`stamp`).
-STAMP_PREFIX = "Made by fivebar-smc "
-#: The whole stamp, wherever it stands in a line (a mechanism report's is mid-sentence); the
-#: machine's description has commas of its own, so it ends at the first ", in S s".
-_STAMP = re.compile(re.escape(STAMP_PREFIX) + r".*?, in [0-9.]+ s(?: \([^)]*\))?\.")
-
-
 def stamp(seconds: float, note: str = "") -> str:
     """'Made by fivebar-smc V on DATE, on MACHINE, in S s (note).'"""
     when = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
@@ -210,10 +204,13 @@ def write_report(path: Path, text: str) -> bool:
     Raises
     ------
     InputError
-        ``path`` cannot be written.
+        ``path`` cannot be written, or holds a file that is not a report this package wrote
+        (no stamp line): a file of the user's is never replaced.
     """
+    path = Path(path)
+    check_report_namesake(path)
     try:
-        old = Path(path).read_text(encoding="utf-8")
+        old = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError):
         old = None
     if old is not None and _without_stamp(old) == _without_stamp(text):
@@ -223,4 +220,4 @@ def write_report(path: Path, text: str) -> bool:
 
 
 def _without_stamp(text: str) -> list[str]:
-    return [_STAMP.sub("", line) for line in text.splitlines()]
+    return [STAMP.sub("", line) for line in text.splitlines()]

@@ -19,7 +19,11 @@ from fivebar_smc.toolbox.app import figures as report_figures
 from fivebar_smc.toolbox.app.report_tables import CHATTER_WINDOW
 from fivebar_smc.toolbox.app.reproduction import build, build_report
 from fivebar_smc.toolbox.app.reproduction.build import publish_report
+from fivebar_smc.toolbox.storage.provenance import stamp
 
+#: Reports as the report writes them: stamped (a file without a stamp is the user's, kept).
+OLD_REPORT = f"# reproduction\n\n{stamp(1.0)}\n\nold report\n"
+NEW_REPORT = f"# reproduction\n\n{stamp(2.0)}\n\nnew report\n"
 VERDICTS = ("holds", "does not hold", "holds only")
 
 
@@ -85,7 +89,7 @@ def _previous_report(out: Path) -> dict[Path, bytes]:
         (folder / "a.png").write_bytes(b"old a")
         (folder / "b.png").write_bytes(b"old b")
 
-    publish_report(out, draw, lambda: ("old report", 1.0))
+    publish_report(out, draw, lambda: (OLD_REPORT, 1.0))
     return _files(out)
 
 
@@ -96,16 +100,16 @@ def _files(out: Path) -> dict[Path, bytes]:
 def test_publishing_replaces_the_report_s_files_and_keeps_the_user_s(tmp_path):
     out = tmp_path / "reports"
     before = _previous_report(out)
-    assert before[out / "reproduction.md"] == b"old report"
+    assert before[out / "reproduction.md"] == OLD_REPORT.encode()
     assert before[out / "figures" / "a.png"] == b"old a"
 
     def draw(folder):
         (folder / "a.png").write_bytes(b"new a")
 
-    path, written, seconds, changed = publish_report(out, draw, lambda: ("new report", 2.0))
+    path, written, seconds, changed = publish_report(out, draw, lambda: (NEW_REPORT, 2.0))
     assert (path, written, seconds, changed) == (out / "reproduction.md", True, 2.0, ["a.png"])
     after = _files(out)
-    assert after[out / "reproduction.md"] == b"new report"
+    assert after[out / "reproduction.md"] == NEW_REPORT.encode()
     assert after[out / "figures" / "a.png"] == b"new a"
     # What this publication did not write stays as it was.
     for kept in ("thesis.tex", "figures/my_sketch.png", "figures/b.png"):
@@ -124,7 +128,7 @@ def test_the_same_report_again_is_not_rewritten(tmp_path):
         (folder / "a.png").write_bytes(b"old a")
         (folder / "b.png").write_bytes(b"new b")
 
-    _, written, _, changed = publish_report(out, draw, lambda: ("old report", 1.0))
+    _, written, _, changed = publish_report(out, draw, lambda: (OLD_REPORT, 1.0))
     assert written is False and (out / "reproduction.md").stat().st_mtime_ns == stamp
     assert changed == ["b.png"] and (out / "figures" / "b.png").read_bytes() == b"new b"
     assert (out / "figures" / "a.png").stat().st_mtime_ns == figure  # not rewritten

@@ -7,6 +7,7 @@ import subprocess
 
 import pytest
 
+from fivebar_smc.toolbox.errors import InputError
 from fivebar_smc.toolbox.storage.provenance import commit_of, stamp, write_report
 
 
@@ -44,8 +45,11 @@ def test_a_report_whose_content_changed_is_rewritten(tmp_path):
     write_report(path, _report("figures: 1.5", 3.0))
     assert write_report(path, _report("figures: 1.6", 3.0))
     assert "figures: 1.6" in path.read_text()
-    path.write_bytes(b"\xff\xfe not text")  # a file that is not a report is replaced too
-    assert write_report(path, _report("figures: 1.6", 3.0))
+    for mine in (b"\xff\xfe not text", b"my own notes\n"):  # not a report: the user's, kept
+        path.write_bytes(mine)
+        with pytest.raises(InputError, match="is not a report fivebar-smc wrote"):
+            write_report(path, _report("figures: 1.6", 3.0))
+        assert path.read_bytes() == mine
 
 
 @pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
