@@ -100,6 +100,7 @@ CASES = {
     "theta_nan": (["dynamics", "--theta", "nan,1"], 2, r"--theta: 'nan,1'"),
     "dtheta_one_number": (["dynamics", "--theta", T, "--dtheta", "1"], 2, r"--dtheta 1.0: five-bar has 2 actuated joint\(s\), so 2 number"),
     "r_scale_zero": (["dynamics", "--theta", T, "--r-scale", "0"], 2, r"--r-scale: '0'"),
+    "dtheta_overflows": (["dynamics", "--theta", T, "--dtheta", "1e308,1e308", "--json"], 2, r"--dtheta 1e\+308,1e\+308: C overflow\(s\) the floating-point range there"),
     "singular_configuration": (["dynamics", "--theta", "0.86718,2.27462"], 2, r"--theta: theta=.* type-2 .* singular: measure .* < allowed minimum 0.05"),
     "report_negative_duration": (["report", "--duration", "-1"], 2, r"--duration: '-1'"),
     "bench_zero_repeats": (["bench", "--repeats", "0"], 2, r"--repeats: '0'"),

@@ -64,6 +64,8 @@ def _verdict_line(failed: list[str], not_run: list[str], passed: int) -> str:
 
 
 def _cmd_dynamics(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from ...dynamics.mechanism import load_mechanism
     from ...errors import InputError, SingularConfigurationError, UnreachableConfigurationError
 
@@ -78,6 +80,15 @@ def _cmd_dynamics(args: argparse.Namespace) -> int:
     except (SingularConfigurationError, UnreachableConfigurationError) as exc:
         # The configuration is the user's own --theta: refused like any bad value (exit 2).
         raise InputError(f"--theta: {exc}") from None
+    # Rates far beyond any machine's overflow C_a (|dtheta| ~ 1e308): say so, not inf or NaN.
+    overflowed = [k for k in ("P", "passive", "M", "C", "G")
+                  if k in out and not np.isfinite(np.asarray(out[k], float)).all()]  # fmt: skip
+    if overflowed:
+        raise InputError(
+            f"--theta {','.join(map(repr, out['theta']))} --dtheta "
+            f"{','.join(map(repr, out['dtheta']))}: {', '.join(overflowed)} overflow(s) the "
+            "floating-point range there (not finite); give smaller values"
+        )
     if args.json:
         print(json.dumps(out))
     else:
