@@ -89,7 +89,8 @@ class Chattering:
     hf_power_fraction : list of float or None
         Share of the detrended signal's power in the chattering band (the bins from
         :func:`band_start` on: a tone at or above ``cutoff_hz`` counts whole), in [0, 1];
-        0 for a constant signal (it has no power, none above the cut-off either).
+        None where the detrended signal has no power above round-off (a constant, or a
+        ramp detrended linearly: 0 / 0), which ``spectrum_not_measured`` then names.
     dominant_hf_hz : list of float or None
         Frequency of the dominant oscillation at or above ``cutoff_hz`` (Hz,
         :func:`dominant_oscillation`); None where no peak stands :data:`PEAK_FACTOR`
@@ -109,7 +110,9 @@ class Chattering:
         Length of the analysed window, last sample time minus first (s).
     spectrum_not_measured : str or None
         Why the spectral figures are None (every N-th sample kept, too few samples, uneven
-        steps, a cut-off at or above the Nyquist frequency); None when they are measured.
+        steps, a cut-off at or above the Nyquist frequency), or which signals have no power
+        to share (``u1: no power above round-off ...``: their ``hf_power_fraction`` is
+        None); None when they are all measured.
     save_every : int
         How many of the run's steps each kept sample stands for (1: every sample kept).
     tv_lower_bound : str or None
@@ -595,6 +598,16 @@ def chattering_of(
         dominant = [dominant_oscillation(f, psd[:, j], cutoff_hz,
                                          min_amplitude=PEAK_MIN_RELATIVE * float(top[j]))
                     for j in range(n)]  # fmt: skip
+        # A signal the detrending leaves no power above round-off (a constant; a ramp,
+        # detrended linearly) has no share of it in any band: 0 / 0 is not measured.
+        rms = np.sqrt(psd.sum(axis=0) * float(f[1] - f[0]))
+        silent = [j for j in range(n) if not rms[j] > PEAK_MIN_RELATIVE * top[j]]
+        for j in silent:
+            frac[j] = None
+        if silent:
+            kind = "a constant or linear signal" if detrend == "linear" else "a constant signal"
+            why = (f"{', '.join(f'u{j + 1}' for j in silent)}: no power above round-off once "
+                   f"detrended ({detrend}: {kind}), so no share of it is high")  # fmt: skip
     with np.errstate(over="ignore"):
         tv_per_s = tv / duration
     finite_figures("u", u, tv_per_s, jump, [x for x in frac if x is not None])

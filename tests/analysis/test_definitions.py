@@ -56,6 +56,29 @@ def test_a_tone_below_the_band_edge_counts_not_at_all_and_is_not_dominant(f0):
     assert ch.dominant_hf_hz[0] is None and ch.dominant_hf_amplitude[0] is None
 
 
+@pytest.mark.parametrize(
+    "signal, detrend",
+    [(np.full_like(T, 0.5), "constant"), (np.zeros_like(T), "constant"),
+     (0.1 * T + 0.3, "linear")],
+    ids=["constant", "zero", "ramp-detrended-linearly"],
+)  # fmt: skip
+def test_a_signal_with_no_power_after_detrending_has_no_high_frequency_share(signal, detrend):
+    # 0 / 0: not a share of 0 that reads as "no chattering", but not measured, and said why;
+    # beside it, a tone keeps its share.
+    u = np.column_stack([signal, tone(0.1, 120.0)])
+    ch = chattering(t=T, u=u, cutoff_hz=50.0, detrend=detrend)
+    assert ch.hf_power_fraction[0] is None
+    assert ch.hf_power_fraction[1] == pytest.approx(1.0, abs=5e-4)
+    assert ch.spectrum_not_measured.startswith("u1: no power above round-off")
+    assert ch.tv[0] == pytest.approx(np.abs(np.diff(signal)).sum())
+
+
+def test_a_ramp_detrended_by_its_mean_keeps_its_share():
+    ch = chattering(t=T, u=(0.1 * T)[:, None], cutoff_hz=50.0, detrend="constant")
+    assert ch.hf_power_fraction[0] is not None and ch.hf_power_fraction[0] < 1e-3
+    assert ch.spectrum_not_measured is None
+
+
 def test_the_band_edge_is_the_main_lobe_below_the_cutoff():
     f = np.fft.rfftfreq(1024, 1 / FS)
     k = band_start(f, 50.0)

@@ -175,8 +175,9 @@ def _chattering_lines(ch: dict) -> list[str]:
     step = (_show(ch["max_step_jump"], "N m") + why(ch.get("max_step_not_measured"))
             + why(ch.get("max_step_lower_bound"), "a lower bound: "))  # fmt: skip
     lines = [f"  chattering: TV/s = {tv}, largest step = {step}"]
-    if ch["spectrum_not_measured"] is not None:
-        lines.append(f"  spectrum: not measured ({ch['spectrum_not_measured']})")
+    why_not = ch["spectrum_not_measured"]
+    if why_not is not None and all(x is None for x in ch["hf_power_fraction"]):
+        lines.append(f"  spectrum: not measured ({why_not})")
         return lines
     dominant = [
         "no dominant oscillation" if f is None else f"{f:.4g} Hz of amplitude {a:.4g} N m"
@@ -185,6 +186,8 @@ def _chattering_lines(ch: dict) -> list[str]:
     lines.append(f"  power at and above {ch['cutoff_hz']:g} Hz = {_show(ch['hf_power_fraction'])} "
                  f"(detrend {ch['detrend']}); dominant oscillation = "
                  + (dominant[0] if len(dominant) == 1 else "[" + ", ".join(dominant) + "]"))  # fmt: skip
+    if why_not is not None:  # some signals measured, the others without power to share
+        lines.append(f"  spectrum: not measured for {why_not}")
     return lines
 
 
