@@ -76,8 +76,10 @@ class GainRange:
         return math.log10(value) if self.scale == "log" else value
 
     def from_search(self, x: np.ndarray) -> np.ndarray:
-        """Search coordinates back to gain values."""
-        return 10.0 ** np.asarray(x, float) if self.scale == "log" else np.asarray(x, float)
+        """Search coordinates back to gain values, within the bounds: ``10 ** log10(high)``
+        can round above ``high`` (40.00000000000001 for 40), which is not a gain of the range."""
+        x = np.asarray(x, float)
+        return np.clip(10.0**x if self.scale == "log" else x, self.low, self.high)
 
     def at_bound(self, value: float, fraction: float) -> bool:
         """Whether ``value`` lies within ``fraction`` of the range (in search coordinates)

@@ -260,7 +260,8 @@ class TuningResult:
     space : tuple of GainRange
         The searched gains and bounds.
     best_params : dict of str -> float, or None
-        The best feasible gains (for ``simulate --set``); None: no evaluated run was feasible.
+        The best feasible gains of the space searched (for ``simulate --set``), the baseline
+        among the candidates where it lies in that space; None: no candidate was feasible.
     best : dict, or None
         Their figures (``objective`` rad, ``surrogate`` rad² s, ``peak_abs_u_Nm`` N m,
         ``max_tv_per_s`` N m/s, ``feasible``).
@@ -386,20 +387,25 @@ def _search(
 
     with chunk_runner(scheduler) as run:
 
-        def measure(gains: np.ndarray) -> list[dict]:
+        def measure(gains: np.ndarray, candidates: bool = True) -> list[dict]:
             chunks = [(problem, gains[i : i + 8]) for i in range(0, len(gains), 8)]
             rows = [r for part in run(evaluate_gains, chunks if scheduler else [(problem, gains)])
                     for r in part]  # fmt: skip
             state["evaluations"] += len(rows)
             take_arithmetic(rows, state["arithmetic"])
             for g, r in zip(gains, rows, strict=True):
-                if r["feasible"] and (
-                    state["best"] is None or r["objective"] < state["best"][1]["objective"]
+                if (
+                    candidates
+                    and r["feasible"]
+                    and (state["best"] is None or r["objective"] < state["best"][1]["objective"])
                 ):
                     state["best"] = (g, r)
             return rows
 
-        baseline = measure(baseline_values[None])[0]
+        # The baseline is a candidate where it lies in the space searched: tuned gains are
+        # always gains of that space (a baseline outside it is compared, not returned).
+        inside = all(g.low <= v <= g.high for g, v in zip(space, baseline_values, strict=True))
+        baseline = measure(baseline_values[None], candidates=inside)[0]
 
         def energy(x: np.ndarray) -> np.ndarray:  # x: (dims, S) search coordinates; a generation
             gains = np.column_stack([g.from_search(x[k]) for k, g in enumerate(space)])

@@ -182,8 +182,14 @@ def test_sweep_says_whether_it_drew_the_default_ranges_or_the_scenario_s(capsys,
         out = json.loads(capsys.readouterr().out)
         assert out["ranges"]["from"] == source
         assert main(argv) == 0
-        said = "ranges: the defaults" in capsys.readouterr().out
-        assert said == (source == "defaults")
+        said = capsys.readouterr().out
+        # The text names what the JSON says was drawn, and from where.
+        assert ("ranges: the defaults" in said) == (source == "defaults")
+        assert ("ranges: the scenario's [uncertainty]: m11 [0.7, 0.9]" in said) == (
+            source == "scenario"
+        )
+        assert all(f"{n} [" in said for n, _, _ in out["ranges"]["drawn"])
+        assert ("coulomb_Nm" in said) == any(n == "coulomb_Nm" for n, *_ in out["ranges"]["drawn"])
     assert out["ranges"]["drawn"] == [["m11", 0.7, 0.9]]
 
 

@@ -118,6 +118,19 @@ def test_diverged_and_infeasible_runs_rank_below_every_feasible_one():
     assert INFEASIBLE < values[1] < DIVERGED and values[2] == DIVERGED
 
 
+def test_a_baseline_outside_the_space_searched_is_compared_but_never_returned(capsys):
+    # ctc's Kp of 900 lies outside [20, 40]: the tuned gains are the best of [20, 40] even
+    # where 900 does better, and the printout says so.
+    space = (GainRange("Kp", 20.0, 40.0),)
+    r = tune(make_controller("ctc"), SHORT, space=space, budget=21, population=10)
+    assert r.baseline_params["Kp"] == 900.0 and 20.0 <= r.best_params["Kp"] <= 40.0
+    assert r.baseline["objective"] < r.best["objective"]
+    code, out, _ = run(capsys, "tune", "--controller", "ctc", "--scenario", "nominal", "--gain",
+                       "Kp=20:40", "--budget", "21", "--population", "10", "--quiet")  # fmt: skip
+    assert code == 0
+    assert "the baseline, outside the bounds, beats every tuned candidate" in out
+
+
 def test_a_law_outside_the_budget_is_no_best():
     r = tune(make_controller("ctc"), SHORT, space=(GainRange("Kp", 5e3, 1e4),),
              settings=TuningSettings(torque_limit_Nm=0.5), budget=11, population=10)  # fmt: skip

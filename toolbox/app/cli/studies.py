@@ -97,11 +97,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     )
     if chosen:
         print(f"  samples chosen: {chosen['why']}")
-    if scenario.uncertainty is None:  # documented, but a sweep should not surprise
-        print("  ranges: the defaults, the scenario names none ([uncertainty]): +-10 % on the "
-              "mechanism's masses, inertias and centres of mass, and Coulomb, viscous friction "
-              "and the disturbance over their default spans in place of the scenario's own "
-              "(docs/guide/sweeps.md)")  # fmt: skip
+    # What was drawn, and from where: the defaults are documented, but a sweep should not
+    # surprise (they replace the scenario's own friction and disturbance where it has them).
+    source = ("the defaults, the scenario names none ([uncertainty]; docs/guide/sweeps.md)"
+              if scenario.uncertainty is None else "the scenario's [uncertainty]")  # fmt: skip
+    drawn = ", ".join(f"{n} [{lo:.4g}, {hi:.4g}]" for n, lo, hi in out["ranges"]["drawn"])
+    print(f"  ranges: {source}: {drawn}")
     print(f"  diverged: {out['metrics']['diverged_fraction']:.1%}")
     for m, st in out["metrics"].items():
         if isinstance(st, dict) and st:
@@ -218,6 +219,11 @@ def _print_tuning(args: argparse.Namespace, controller, result, settings, space)
         verdict = "feasible" if fig["feasible"] else "infeasible"
         print(f"  {label:9s} objective {fig['objective']:.4g} rad, peak |u| {fig['peak_abs_u_Nm']:.3g} N m, "
               f"TV(u)/s {fig['max_tv_per_s']:.3g} N m/s ({verdict})")  # fmt: skip
+    base, tuned = result.baseline, result.best
+    if base and tuned and base["feasible"] and base["objective"] < tuned["objective"]:
+        # Only a baseline outside the bounds can beat the best of them (else it is a candidate).
+        print("  the baseline, outside the bounds, beats every tuned candidate inside them: "
+              "widen the bounds (--gain NAME=LOW:HIGH) to search where it lies")  # fmt: skip
     if best:
         sets = " ".join(f"--set {k}={v!r}" for k, v in best.items())
         kept = [x for x in args.set if x.partition("=")[0] not in best]
