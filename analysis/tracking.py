@@ -199,6 +199,10 @@ def _coverage(t: np.ndarray, start: float, end: float | None) -> str | None:
         return f"the data start at t = {first:g} s, after the window ends"
     if last < start:
         return f"the data end at t = {last:g} s, before the window starts"
+    if end is None and len(t) > 1 and last <= start + h / 2:
+        # An open window (to the end) holding only the sample where it starts: a disturbed
+        # window of a run that ends at the onset has no sample of the disturbance acting.
+        return f"the data end at t = {last:g} s, where the window starts"
     said = []
     if first > start + h / 2:
         said.append(f"start at t = {first:g} s")

@@ -370,6 +370,13 @@ def test_a_window_the_data_stop_short_of_says_so_and_how_many_samples_it_has(cap
     assert w["steady"].covers == "the data end at t = 2 s, inside the window"
     whole = np.arange(10001) * 1e-3
     assert all(v.covers is None for v in tracking_errors(t=whole, e=np.ones((10001, 2))).values())
+    # A run that ends at the onset: its "disturbed" window is the one sample where it starts.
+    at_onset = np.arange(3001) * 1e-3
+    w = tracking_errors(t=at_onset, e=np.ones((3001, 2)))["disturbed"]
+    assert (w.samples, w.covers) == (1, "the data end at t = 3 s, where the window starts")
+    assert (
+        tracking_errors(t=np.arange(3002) * 1e-3, e=np.ones((3002, 2)))["disturbed"].covers is None
+    )
     # A 1 s run: its "steady" figure is of one sample, and the line says so.
     code, out, err = run(capsys, "simulate", "--controller", "smc", "--duration", "1")
     assert code == 0, err

@@ -10,6 +10,7 @@ import pytest
 from cli_runs import run
 
 from fivebar_smc.toolbox.errors import InputError
+from fivebar_smc.toolbox.storage.outputs import written_by
 
 FOREIGN = {"notes.txt": "my notes", "thesis.tex": "my thesis", "data/raw.csv": "1,2,3"}
 
@@ -385,3 +386,18 @@ def test_a_report_of_the_user_s_own_is_never_replaced(argv, name, tmp_path, caps
     assert main([*argv, "--out", str(tmp_path)]) == 2
     assert "is not a report fivebar-smc wrote" in capsys.readouterr().err
     assert mine.read_text() == "my own notes\n"
+
+
+@pytest.mark.parametrize(
+    "argv, folder",
+    [(["export"], "build_fivebar_dynamics.c"),
+     (["export", "--controller", "ctc"], "owc_fivebar_plant.c")],
+)  # fmt: skip
+def test_an_export_folder_may_bear_a_generated_file_s_name(argv, folder, tmp_path, capsys):
+    # CasADi's code generator refuses a path that holds one of its file names: it writes in a
+    # folder of its own first.
+    from fivebar_smc.toolbox.app.cli import main
+
+    out = tmp_path / folder
+    assert main([*argv, "--out", str(out)]) == 0, capsys.readouterr().err
+    assert all(written_by(f) is not None for f in out.iterdir())
