@@ -167,6 +167,8 @@ def sample_scenarios(
             )
         # The default ranges on a frictionless scenario: only what has an effect is drawn.
         ranges = tuple(r for r in ranges if r[0] not in friction)
+    if base.uncertainty:
+        _check_disturbance_ranges(base, ranges)
     onset = next((r for r in ranges if r[0] == "onset_s"), None)
     if base.uncertainty is None and onset is not None and onset[1] >= base.duration_s:
         # The default disturbance would start after the horizon in every sample: no effect.
@@ -181,6 +183,33 @@ def sample_scenarios(
     if own & set(names):
         _check_draws(base, setup, out, values, names, seed)
     return out, values, names
+
+
+def _check_disturbance_ranges(base: Scenario, ranges) -> None:
+    """Refuse a user's disturbance range that cannot act, as a friction range on a
+    frictionless scenario is: an onset drawn for a torque of 0, onsets all at or after the
+    horizon, or a torque drawn for a disturbance that starts at or after it. Its samples
+    would all run the same plant and read as a spread of zero.
+
+    Raises
+    ------
+    InputError
+        Naming the range and why it has no effect.
+    """
+    drawn = {name: (lo, hi) for name, lo, hi in ranges}
+    d, horizon = base.disturbance, base.duration_s
+    if "onset_s" in drawn:
+        lo, _ = drawn["onset_s"]
+        if "disturbance_Nm" not in drawn and not any(d.torque_Nm):
+            raise InputError(f"uncertainty.onset_s: has no effect: the disturbance's torque is 0 "
+                             f"in {base.name!r} and disturbance_Nm is not drawn")  # fmt: skip
+        if lo >= horizon:
+            raise InputError(f"uncertainty.onset_s=[{lo:g}, {drawn['onset_s'][1]:g}]: has no "
+                             f"effect: every onset is at or after the {horizon:g} s horizon")  # fmt: skip
+    elif "disturbance_Nm" in drawn and d.onset_s >= horizon:
+        raise InputError(f"uncertainty.disturbance_Nm: has no effect: the disturbance starts at "
+                         f"onset_s = {d.onset_s:g} s in {base.name!r}, at or after its "
+                         f"{horizon:g} s horizon")  # fmt: skip
 
 
 def _check_draws(base: Scenario, setup: RunSetup, drawn: list[Scenario], values: np.ndarray,

@@ -83,6 +83,25 @@ def test_bad_uncertainty_is_an_input_error(tmp_path, text, match):
         scenario_from_toml(path)
 
 
+@pytest.mark.parametrize(
+    ("disturbance", "uncertainty", "match"),
+    [("torque_Nm = 0.0", "onset_s = [1, 2]", r"onset_s: has no effect: the disturbance's torque is 0"),
+     ("torque_Nm = 1.0", "onset_s = [4, 5]", r"onset_s=\[4, 5\]: has no effect: every onset is at or after the 3 s horizon"),
+     ("torque_Nm = 1.0\nonset_s = 3.0", "disturbance_Nm = [0.5, 1]", r"disturbance_Nm: has no effect: the disturbance starts at onset_s = 3 s")],
+    ids=["onset-of-no-torque", "onsets-after-the-horizon", "torque-after-the-horizon"],
+)  # fmt: skip
+def test_a_disturbance_range_that_cannot_act_is_refused_before_any_run(
+    tmp_path, disturbance, uncertainty, match, monkeypatch
+):
+    # As a friction range on a frictionless scenario: every sample would run one plant.
+    path = tmp_path / "u.toml"
+    path.write_text(f'base = "nominal"\nduration_s = 3.0\n[disturbance]\n{disturbance}\n'
+                    f"[uncertainty]\n{uncertainty}\n")  # fmt: skip
+    monkeypatch.setattr("fivebar_smc.toolbox.studies.sweep.build_batch_rollout", None)
+    with pytest.raises(InputError, match=match):
+        run_sweep(make_controller("ctc"), scenario_from_toml(path), samples=3)
+
+
 @pytest.fixture(scope="module")
 def local_sweep():
     return run_sweep(make_controller("smc"), SHORT, samples=12, seed=3, chunk=5)
@@ -212,10 +231,11 @@ def test_a_sweep_runs_on_a_described_mechanism_and_its_rows_are_its_runs(tmp_pat
     from fivebar_smc.toolbox.studies.sweep import sample_scenarios
 
     path = tmp_path / "arm.toml"
-    path.write_text(ARM + "[uncertainty]\nm2 = [0.6, 1.0]\ndisturbance_Nm = [0.0, 0.5]\n")
+    # (A disturbance_Nm range is refused here: the 2 s run ends before the 3 s onset.)
+    path.write_text(ARM + "[uncertainty]\nm2 = [0.6, 1.0]\nm1 = [0.9, 1.1]\n")
     base = scenario_from_toml(path)
     result = run_sweep(make_controller("smc"), base, samples=6, seed=1)
-    assert result.names == ["m2", "disturbance_Nm"] and len(result.rows) == 6
+    assert result.names == ["m2", "m1"] and len(result.rows) == 6
     scenarios, values, _ = sample_scenarios(base, 6, 1)
     assert dict(scenarios[2].parameters)["m2"] == values[2, 0]
     single = run_experiment("smc", scenarios[2])
