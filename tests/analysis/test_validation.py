@@ -455,8 +455,9 @@ def test_analyze_exits_2_with_one_line_on_bad_data(tmp_path, capsys, kind, array
      (["--reach-threshold", "nan"], r"argument --reach-threshold: 'nan': needs a finite number > 0"),
      (["--onset", "2.5"], r"--onset 2\.5: past the end of the data \(t ends at 2 s\); allowed at most 2"),
      (["--onset", "3"], r"--onset 3: past the end of the data"),
-     (["--onset", "nan"], r"--onset nan: allowed a finite number"),
-     (["--onset=-inf"], r"--onset -inf: allowed a finite number")],
+     (["--onset", "nan"], r"argument --onset: 'nan': needs a finite time in s, or none"),
+     (["--onset=-inf"], r"argument --onset: '-inf': needs a finite time in s, or none"),
+     (["--onset", "inf"], r"argument --onset: 'inf': needs a finite time in s, or none")],
 )  # fmt: skip
 def test_analyze_exits_2_on_an_option_out_of_range(tmp_path, capsys, flags, pattern):
     path = write_npz(tmp_path / "run" / "result.npz")

@@ -36,9 +36,12 @@ def _onset(text: str) -> float | None:
     if text.strip().lower() == "none":
         return None
     try:
-        return float(text)
+        value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: needs a time in s, or none") from None
+        value = float("nan")
+    if not math.isfinite(value):  # in the CLI's words (the API's would name None)
+        raise argparse.ArgumentTypeError(f"{text!r}: needs a finite time in s, or none")
+    return value
 
 
 def _window(text: str) -> tuple[float, float | None]:

@@ -93,7 +93,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         print(json.dumps(out))
         return 0
     print(
-        f"{result.controller}: {result.samples} samples in {result.wall_s:.2f} s ({out['sims_per_s']:.1f} sims/s)"
+        f"{result.controller}: {result.samples} sample{'s' * (result.samples != 1)} in "
+        f"{result.wall_s:.2f} s ({out['sims_per_s']:.1f} sims/s)"
     )
     if chosen:
         print(f"  samples chosen: {chosen['why']}")
