@@ -29,8 +29,8 @@ _BY_NAME = {
 }  # fmt: skip
 #: The largest record read to tell its maker (a command's own is a few kB).
 _MAX_RECORD_BYTES = 1 << 22
-#: What a file's first bytes must say to tell its maker: the head of a CSV or a C file, the
-#: text chunks ahead of a PNG's pixels.
+#: What a file's first bytes must say to tell its maker: the text chunks ahead of a PNG's
+#: pixels (a C file's first line is read from its first 512).
 _HEAD_BYTES = 1 << 16
 _SOFTWARE = "fivebar-smc "
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -128,8 +128,9 @@ def _told(path: Path) -> str | None:
             if first.startswith(f"/* Written by {_SOFTWARE}{command}:"):
                 return command
         return None
-    if suffix == ".csv":
-        first = _head(path).decode("utf-8").split("\n", 1)[0]
+    if suffix == ".csv":  # its first line whole: a run's metadata grows with its description
+        with path.open("rb") as f:
+            first = f.readline(_MAX_RECORD_BYTES).decode("utf-8").rstrip("\r\n")
         if first.startswith("# {"):  # a run's CSV: its metadata as JSON on the first line
             record = json.loads(first[2:])
             return "simulate" if isinstance(record, dict) and "integrator" in record else None

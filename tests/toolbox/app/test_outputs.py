@@ -229,6 +229,8 @@ def test_publishing_refuses_another_commands_namesake_from_python(tmp_path):
      # A name one command writes is its file only where the content says so too.
      ("result.npz", b"", None), ("result.csv", "precious\n", None),
      ("result.csv", '# {"n": 2, "integrator": "rk4"}\nt,theta1\n', "simulate"),
+     # A run's metadata line grows with its description: read whole, however long.
+     ("result.csv", '# {"integrator": "rk4", "text": "' + "x" * 200_000 + '"}\nt\n', "simulate"),
      ("samples.csv", "sample,m11,diverged_at_s\n0,1,\n", "sweep"),
      ("samples.csv", "sample,value\n", None), ("result.png", b"\x89PNG\r\n\x1a\n", None),
      ("closed_loop.c", "int main(void) { return 0; }\n", None),
