@@ -741,8 +741,9 @@ def scenario_from_toml(path: str | Path) -> Scenario:
     table = parse_toml(read_settings_text(path, "scenario file"), what)
     if "chains" in table and "base" not in table:  # a mechanism's description, given for a scenario
         raise InputError(
-            f"{what}: is a mechanism description (it has [[chains]]), not a scenario; give it "
-            f'as --mechanism {str(path)!r}, or name it in a scenario (mechanism = "{path.name}")'
+            f"{what}: is a mechanism description (it has [[chains]]), not a scenario; name it "
+            f'in a scenario (mechanism = "{path.name}"), or give it as --mechanism to the '
+            "commands that take one (simulate, derive, dynamics, export)"
         )
     base_name = table.pop("base", "paper")
     if not isinstance(base_name, str) or base_name not in BUILTIN:

@@ -47,7 +47,7 @@ TOML = {
     "three_torque_limits": ("[actuator]\ntorque_limit_Nm = [5, 5, 5]", r"torque_limit_Nm=\[5.0, 5.0, 5.0\]: needs 1 value"),
     "negative_lag": ("[actuator]\nlag_s = -0.002", r"actuator.lag_s=-0.002: must be >= 0"),
     "misspelt_table": ("[sensor]\nnoise_rad = 1e-5", r"unknown scenario key 'sensor'"),
-    "a_mechanism_for_a_scenario": ('name = "arm"\n[[chains]]\nname = "a"', r"is a mechanism description \(it has \[\[chains\]\]\), not a scenario; give it as --mechanism"),
+    "a_mechanism_for_a_scenario": ('name = "arm"\n[[chains]]\nname = "a"', r"is a mechanism description \(it has \[\[chains\]\]\), not a scenario; name it in a scenario \(mechanism = \"a_mechanism_for_a_scenario.toml\"\), or give it as --mechanism to the commands that take one \(simulate, derive, dynamics, export\)"),
     "step_not_dividing_the_horizon": ("dt_s = 0.0007", r"dt_s=0.0007: needs to divide duration_s=10.0 \(a whole number of steps; here 14285.7\)"),
     "default_circle_on_another_mechanism": (
         'mechanism = "two-link-arm"\n[parameters]\nl1 = 0.05\nl2 = 0.05\nr1 = 0.025\nr2 = 0.025',

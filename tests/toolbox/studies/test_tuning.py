@@ -129,6 +129,11 @@ def test_a_baseline_outside_the_space_searched_is_compared_but_never_returned(ca
                        "Kp=20:40", "--budget", "21", "--population", "10", "--quiet")  # fmt: skip
     assert code == 0
     assert "the baseline, outside the bounds, beats every tuned candidate" in out
+    # Where every candidate diverges and there are no budgets, the line says just that.
+    code, out, _ = run(capsys, "tune", "--controller", "ctc", "--gain", "Kp=1:2", "--budget",
+                       "21", "--population", "10", "--quiet")  # fmt: skip
+    assert code == 0
+    assert "tuned     no feasible candidate: each diverged (there are no budgets)" in out
 
 
 def test_a_law_outside_the_budget_is_no_best():

@@ -122,7 +122,9 @@ def _run(args: argparse.Namespace) -> int:
     """Run the parsed command; an error is one line on stderr and its exit code."""
     try:
         if getattr(args, "out", None):  # every writing command: checked before any computation
-            check_output_folder(Path(args.out), getattr(args, "writes", ()), _made_by(args))
+            writes = getattr(args, "writes", ())
+            writes = writes(args) if callable(writes) else writes  # what these options write
+            check_output_folder(Path(args.out), writes, _made_by(args))
         return args.run(args)
     except FivebarError as exc:
         print(f"fivebar-smc {args.command}: error: {exc}", file=sys.stderr)

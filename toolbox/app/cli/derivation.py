@@ -179,7 +179,9 @@ def _add_derive(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     _add_json(p)
-    p.set_defaults(run=_cmd_derive, writes=("derivation.md", "mechanisms/"))
+    # The five-bar's derivation.md, or a named mechanism's mechanisms/NAME.md (only one).
+    p.set_defaults(run=_cmd_derive, writes=lambda args: ("derivation.md",) if args.mechanism is None
+                   else ("mechanisms/",))  # fmt: skip
 
 
 def _add_dynamics(sub: argparse._SubParsersAction) -> None:
