@@ -35,7 +35,9 @@ S_UNITS = {"ifotsmc": "rad/s²", "ifotsmc-model": "rad/s²", "smc": "rad/s", "ts
 
 
 def _save(fig: Figure, path: Path) -> Figure:
-    fig.savefig(path, dpi=100)
+    # Its Software text names the report, whose figure it is (storage.outputs): a report
+    # replaces only its own figures in figures/.
+    fig.savefig(path, dpi=100, metadata=png_software("report"))
     return fig
 
 

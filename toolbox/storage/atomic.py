@@ -114,8 +114,9 @@ def check_output_folder(
             if not name.endswith("/") and target.is_dir():
                 raise InputError(f"output {str(target)!r}: is a folder, a file is written there")
             if name.endswith(".md") and name != "README.md":  # a generated report, stamped
-                check_report_namesake(target)
-            check_namesake(target, made_by)
+                check_report_namesake(target)  # (derive's and report's alike)
+            else:
+                check_namesake(target, made_by)
         check_folder(dest, made_by)
         return dest
     probe = dest.absolute().parent

@@ -93,8 +93,8 @@ def write_generated_c(generate: Callable[[str], object], folder: Path, command: 
 
 
 def written_by(path: Path) -> str | None:
-    """The command that wrote ``path`` (``"simulate"``, ``"sweep"``, ``"tune"``, ``"export"``
-    or ``"export --controller"``), as what it holds tells; None where it does not tell (a
+    """The command that wrote ``path`` (``"simulate"``, ``"sweep"``, ``"tune"``, ``"export"``,
+    ``"export --controller"``, or ``"report"`` for its figures), as what it holds tells; None where it does not tell (a
     file of the user's, whatever its name, or one no such command writes). A file named as
     one command's (``result.csv`` ...) is that command's only where its content says so."""
     path = Path(path)
@@ -194,7 +194,7 @@ def _png_command(head: bytes) -> str | None:
 
 
 #: The commands whose files tell their maker (:func:`written_by`).
-TELLING = frozenset(_BY_NAME.values()) | {"export"}
+TELLING = frozenset(_BY_NAME.values()) | {"export", "report"}
 
 
 def check_namesake(existing: Path, maker: str | None) -> None:

@@ -334,7 +334,8 @@ def test_a_png_tells_its_command_by_its_software_text(tmp_path):
 
     from fivebar_smc.toolbox.storage.outputs import png_software, written_by
 
-    for name, command, metadata in (("result.png", "simulate", png_software("simulate")),
+    for name, command, metadata in (("psd.png", "report", png_software("report")),
+                                    ("result.png", "simulate", png_software("simulate")),
                                     ("histograms.png", "sweep", png_software("sweep")),
                                     ("result.png", None, None),  # Matplotlib's own text
                                     ("histograms.png", None, png_software("simulate"))):  # fmt: skip
@@ -393,7 +394,8 @@ def test_a_report_never_replaces_a_file_of_the_user_s(tmp_path):
 
 @pytest.mark.parametrize(
     "argv, name",
-    [(["report"], "derivation.md"), (["report"], "reproduction.md"), (["derive"], "derivation.md"),
+    [(["report"], "derivation.md"), (["report"], "reproduction.md"), (["report"], "figures/psd.png"),
+     (["derive"], "derivation.md"),
      (["derive", "--mechanism", "two-link-arm"], "mechanisms/two-link-arm.md")],
 )  # fmt: skip
 def test_a_report_of_the_user_s_own_is_never_replaced(argv, name, tmp_path, capsys):
@@ -403,7 +405,9 @@ def test_a_report_of_the_user_s_own_is_never_replaced(argv, name, tmp_path, caps
     mine.parent.mkdir(parents=True, exist_ok=True)
     mine.write_text("my own notes\n")
     assert main([*argv, "--out", str(tmp_path)]) == 2
-    assert "is not a report fivebar-smc wrote" in capsys.readouterr().err
+    told = "is not a file a fivebar-smc command wrote" if name.endswith(".png") else (
+        "is not a report fivebar-smc wrote")  # fmt: skip
+    assert told in capsys.readouterr().err
     assert mine.read_text() == "my own notes\n"
 
 

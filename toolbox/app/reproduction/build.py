@@ -14,6 +14,7 @@ from pathlib import Path
 
 from ...codegen.lanes import lane_isa
 from ...storage.atomic import publish_folder
+from ...storage.outputs import check_namesake
 from ...storage.provenance import stamp, write_report
 from .. import figures as figs
 from .. import hardware_matrix, long_horizons
@@ -205,14 +206,17 @@ def build_report(
     Raises
     ------
     InputError
-        A ``duration`` shorter than :data:`~.claims.MIN_DURATION_S`, or a
-        ``FIVEBAR_SMC_LANES`` that names no instruction set, before anything runs.
+        A ``duration`` shorter than :data:`~.claims.MIN_DURATION_S`, a
+        ``FIVEBAR_SMC_LANES`` that names no instruction set, or a file of the user's in
+        ``out/figures`` that bears a figure's name, before anything runs.
     """
     claims.check_duration(duration)
     # The report's batches (sweeps, tunings) start minutes in: their setting is read now.
     lane_isa()
     start = time.perf_counter()
     out = Path(out)
+    for name in _figure_files(with_reversal=True).values():  # a user's namesake: before any run
+        check_namesake(out / "figures" / name, "report")
     with_mujoco = mujoco_available()
     stage = Stages(stage_count(with_mujoco), progress)
     drawn: list[str] = []
