@@ -188,7 +188,7 @@ def publish_folder(dest: Path, fill: Callable[[Path], object]) -> list[Path]:
         makers = set()
         for item in tmp.iterdir():  # a namesake another command wrote is never replaced
             makers.add(maker := written_by(item))
-            check_namesake(dest / item.name, maker)
+            check_namesake(dest / item.name, maker, new=item)
         for maker in makers - {None}:  # nor mixed with another command's files
             check_folder(dest, maker)
         _public(tmp, folder=True)

@@ -197,11 +197,12 @@ def _png_command(head: bytes) -> str | None:
 TELLING = frozenset(_BY_NAME.values()) | {"export", "report"}
 
 
-def check_namesake(existing: Path, maker: str | None) -> None:
+def check_namesake(existing: Path, maker: str | None, new: Path | None = None) -> None:
     """Refuse to replace ``existing`` with a file ``maker`` writes when another command wrote
     it, or when it does not tell that a command wrote it at all (:func:`written_by`: a file of
     the user's own, whatever its name). A file ``maker``'s does not tell (None) replaces its
-    namesake, as does a command's own.
+    namesake, as does a command's own; but an export's ``README.md`` (given as ``new``)
+    replaces only the README of the same export: a folder holds one export.
 
     Raises
     ------
@@ -211,6 +212,14 @@ def check_namesake(existing: Path, maker: str | None) -> None:
     if maker not in TELLING or not existing.is_file():  # files that tell of no maker: replaced
         return
     found = written_by(existing)
+    if found == maker and new is not None and existing.name == "README.md":
+        theirs, ours = _export_name(existing), _export_name(new)
+        if theirs != ours:
+            raise InputError(
+                f"output {str(existing.parent)!r}: holds the {found} of {theirs}, and {maker} "
+                f"of {ours} would mix its files with them; give it another folder (a folder "
+                "holds one export)"
+            )
     if found == maker:
         return
     who = f"was written by {found}" if found else "is not a file a fivebar-smc command wrote"
@@ -218,6 +227,11 @@ def check_namesake(existing: Path, maker: str | None) -> None:
         f"output {str(existing.parent)!r}: its {existing.name} {who}, and {maker} would replace "
         f"it; give {maker} another folder (a folder holds one command's files)"
     )
+
+
+def _export_name(readme: Path) -> str:
+    """The C basename an export's README is of: its heading's ``# NAME:``."""
+    return _head(readme, 4096).decode("utf-8").split("\n", 1)[0].removeprefix("# ").split(":")[0]
 
 
 def check_folder(dest: Path, maker: str | None) -> None:

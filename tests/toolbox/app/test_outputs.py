@@ -439,3 +439,24 @@ def test_derive_of_a_named_mechanism_leaves_a_derivation_md_it_does_not_write(tm
     assert main(["derive", "--mechanism", "two-link-arm", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "derivation.md").read_text() == "my own notes\n"
     assert (tmp_path / "mechanisms" / "two-link-arm.md").is_file()
+
+
+@pytest.mark.parametrize(
+    "first, second",
+    [(["export", "--mechanism", "two-link-arm"], ["export"]),
+     (["export", "--controller", "ctc"], ["export", "--controller", "smc"])],
+)  # fmt: skip
+def test_a_folder_holds_one_export(first, second, tmp_path, capsys):
+    # Two exports in one folder left both's C files under one README, of the second alone.
+    from fivebar_smc.toolbox.app.cli import main
+
+    out = tmp_path / "c"
+    assert main([*first, "--out", str(out)]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    capsys.readouterr()
+    assert main([*second, "--out", str(out)]) == 2
+    assert "would mix its files with them; give it another folder (a folder holds one export)" in (
+        capsys.readouterr().err
+    )
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert main([*first, "--out", str(out)]) == 0  # the same export again replaces its own
