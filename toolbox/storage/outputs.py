@@ -46,9 +46,10 @@ STAMP_PREFIX = "Made by fivebar-smc "
 STAMP = re.compile(re.escape(STAMP_PREFIX) + r".*?, in [0-9.]+ s(?: \([^)]*\))?\.")
 
 
-def check_report_namesake(path: Path) -> None:
+def check_report_namesake(path: Path, text: str | None = None) -> None:
     """Refuse to replace ``path`` with a generated report (Markdown: ``derive``'s, ``report``'s)
-    unless it is one: a file there without a stamp line is the user's own.
+    unless it is one: a file there without a stamp line is the user's own. ``text``: what the
+    caller already read of it (not read again).
 
     Raises
     ------
@@ -56,13 +57,14 @@ def check_report_namesake(path: Path) -> None:
         Naming the file and what to do.
     """
     path = Path(path)
-    if not path.exists():
+    if text is None and not path.exists():
         return
     try:
-        stamped = path.is_file() and STAMP.search(_head(path, _MAX_RECORD_BYTES).decode("utf-8"))
+        if text is None:
+            text = _head(path, _MAX_RECORD_BYTES).decode("utf-8") if path.is_file() else ""
     except (OSError, UnicodeDecodeError):
-        stamped = None
-    if not stamped:
+        text = ""
+    if not STAMP.search(text):
         raise InputError(
             f"output {str(path)!r}: is not a report fivebar-smc wrote (it has no "
             f"'{STAMP_PREFIX.strip()}' line), and this command would replace it; give another "

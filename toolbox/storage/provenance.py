@@ -208,11 +208,14 @@ def write_report(path: Path, text: str) -> bool:
         (no stamp line): a file of the user's is never replaced.
     """
     path = Path(path)
-    check_report_namesake(path)
     try:
         old = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError):
+    except FileNotFoundError:
         old = None
+    except (OSError, UnicodeDecodeError):
+        old = ""  # there, but not a report's text: refused as a file of the user's
+    if old is not None:
+        check_report_namesake(path, old)
     if old is not None and _without_stamp(old) == _without_stamp(text):
         return False
     write_text_atomic(Path(path), text)

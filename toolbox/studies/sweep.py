@@ -158,21 +158,10 @@ def sample_scenarios(
                "sweep fewer samples (a sweep holds every drawn scenario and its row)")  # fmt: skip
     setup = run_setup(base)
     ranges = sweep_ranges(base, setup)
-    friction = [r[0] for r in ranges if r[0] in ("coulomb_Nm", "viscous_Nms")]
-    if friction and base.friction.model == "none":
-        if base.uncertainty:
-            raise InputError(
-                f"uncertainty.{friction[0]}: has no effect with friction.model='none' in "
-                f"{base.name!r}; set [friction] model = 'sign' or 'tanh'"
-            )
-        # The default ranges on a frictionless scenario: only what has an effect is drawn.
-        ranges = tuple(r for r in ranges if r[0] not in friction)
-    if base.uncertainty:
-        _check_disturbance_ranges(base, ranges)
-    onset = next((r for r in ranges if r[0] == "onset_s"), None)
-    if base.uncertainty is None and onset is not None and onset[1] >= base.duration_s:
-        # The default disturbance would start after the horizon in every sample: no effect.
-        ranges = tuple(r for r in ranges if r[0] not in ("disturbance_Nm", "onset_s"))
+    if base.uncertainty:  # the user's ranges: one that cannot act is refused
+        _check_ranges_act(base, ranges)
+    else:  # the defaults: only what has an effect is drawn
+        ranges = _acting_defaults(base, ranges)
     own = set(setup.mechanism.parameter_names)
     _check_range_ends(base, setup, ranges, own)
     rng = np.random.default_rng(seed)
@@ -185,11 +174,14 @@ def sample_scenarios(
     return out, values, names
 
 
-def _check_disturbance_ranges(base: Scenario, ranges) -> None:
-    """Refuse a user's disturbance range that cannot act, as a friction range on a
-    frictionless scenario is: an onset drawn for a torque of 0, onsets all at or after the
-    horizon, or a torque drawn for a disturbance that starts at or after it. Its samples
-    would all run the same plant and read as a spread of zero.
+_FRICTION_RANGES = ("coulomb_Nm", "viscous_Nms")
+
+
+def _check_ranges_act(base: Scenario, ranges) -> None:
+    """Refuse a user's range that cannot act (what :func:`_acting_defaults` leaves out of the
+    defaults): friction on a frictionless scenario, an onset drawn for a torque of 0, onsets
+    all at or after the horizon, or a torque drawn for a disturbance that starts at or after
+    it. Its samples would all run the same plant and read as a spread of zero.
 
     Raises
     ------
@@ -197,6 +189,12 @@ def _check_disturbance_ranges(base: Scenario, ranges) -> None:
         Naming the range and why it has no effect.
     """
     drawn = {name: (lo, hi) for name, lo, hi in ranges}
+    friction = [n for n in drawn if n in _FRICTION_RANGES]
+    if friction and base.friction.model == "none":
+        raise InputError(
+            f"uncertainty.{friction[0]}: has no effect with friction.model='none' in "
+            f"{base.name!r}; set [friction] model = 'sign' or 'tanh'"
+        )
     d, horizon = base.disturbance, base.duration_s
     if "onset_s" in drawn:
         lo, _ = drawn["onset_s"]
@@ -210,6 +208,17 @@ def _check_disturbance_ranges(base: Scenario, ranges) -> None:
         raise InputError(f"uncertainty.disturbance_Nm: has no effect: the disturbance starts at "
                          f"onset_s = {d.onset_s:g} s in {base.name!r}, at or after its "
                          f"{horizon:g} s horizon")  # fmt: skip
+
+
+def _acting_defaults(base: Scenario, ranges) -> tuple:
+    """The default ``ranges`` less what cannot act on ``base``: no friction on a frictionless
+    scenario, no disturbance where every default onset is at or after the horizon."""
+    if base.friction.model == "none":
+        ranges = tuple(r for r in ranges if r[0] not in _FRICTION_RANGES)
+    onset = next((r for r in ranges if r[0] == "onset_s"), None)
+    if onset is not None and onset[1] >= base.duration_s:
+        ranges = tuple(r for r in ranges if r[0] not in ("disturbance_Nm", "onset_s"))
+    return tuple(ranges)
 
 
 def _check_draws(base: Scenario, setup: RunSetup, drawn: list[Scenario], values: np.ndarray,

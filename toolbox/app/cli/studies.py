@@ -213,11 +213,10 @@ def _print_tuning(args: argparse.Namespace, controller, result, settings, space)
         shown = "-" if tuned is None else f"{tuned:.5g}"
         print(f"  {g.field:10s} {result.baseline_params[g.field]:12.5g} {shown:>12s}   "
               f"[{g.low:g}, {g.high:g}] {g.scale}{edge}")  # fmt: skip
-    budgeted = settings.torque_limit_Nm or settings.tv_limit_Nm_s
     for label, fig in (("baseline", result.baseline), ("tuned", result.best)):
         if fig is None:  # feasible: ran to the end, within the budgets where there are any
             print(f"  {label:9s} no feasible candidate: each diverged"
-                  + (" or broke a budget" if budgeted else " (there are no budgets)"))  # fmt: skip
+                  + (" or broke a budget" if any(limits) else " (there are no budgets)"))  # fmt: skip
             continue
         verdict = "feasible" if fig["feasible"] else "infeasible"
         print(f"  {label:9s} objective {fig['objective']:.4g} rad, peak |u| {fig['peak_abs_u_Nm']:.3g} N m, "
