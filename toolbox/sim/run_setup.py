@@ -25,7 +25,7 @@ from ..storage.records import joint_values
 from .desired_path import Trajectory
 from .joint_trajectory import JointTrajectory, desired_path, validate_path
 from .plant import Plant, environment_values, mechanism_control_model, mechanism_plant
-from .scenario import Scenario, scenario_mechanism
+from .scenario import Scenario, scenario_mechanism, scenario_mechanism_source
 
 
 @dataclass(frozen=True)
@@ -245,7 +245,7 @@ def default_path_note(sc: Scenario) -> str | None:
     InputError
         As :func:`run_setup`.
     """
-    if sc.trajectory is not None or is_papers_mechanism(scenario_mechanism(sc).source):
+    if sc.trajectory is not None or is_papers_mechanism(scenario_mechanism_source(sc)):
         return None
     return f"{_default_path_words(run_setup(sc))} (scenario {sc.name!r} gives no [trajectory])"
 

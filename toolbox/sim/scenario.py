@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
 from fivebar_smc.analysis.tracking import TRACKING_TUBE_RAD, disturbance_onset
+from fivebar_smc.derivation.description_files import DescriptionError, description_text
 
 from ..dynamics.parameters import FiveBarParameters
 from ..errors import InputError
@@ -638,7 +639,26 @@ def scenario_mechanism(sc: Scenario) -> Mechanism:
 
     if sc.mechanism_text is None:
         return load_mechanism(sc.mechanism)
-    return mechanism_from_text(sc.mechanism_text, f"{sc.mechanism} (as recorded)")
+    return mechanism_from_text(sc.mechanism_text, scenario_mechanism_source(sc))
+
+
+def scenario_mechanism_source(sc: Scenario) -> str:
+    """The :attr:`~fivebar_smc.toolbox.dynamics.mechanism.Mechanism.source` of
+    :func:`scenario_mechanism`'s mechanism, without reading its record: enough to tell the
+    paper's five-bar (``is_papers_mechanism``), and it loads no CasADi (a warm ``simulate``
+    printed as text took CasADi's import for this alone, to decide on its path line).
+
+    Raises
+    ------
+    InputError
+        As :func:`scenario_mechanism`: neither a built-in name nor a readable description file.
+    """
+    if sc.mechanism_text is not None:
+        return f"{sc.mechanism} (as recorded)"
+    try:
+        return description_text(sc.mechanism)[1]
+    except DescriptionError as exc:
+        raise InputError(str(exc)) from None
 
 
 def check_uncertainty(ranges, mechanism: Mechanism) -> tuple[tuple[str, float, float], ...]:

@@ -5,6 +5,7 @@ sympy cost up to a second each to import, importlib.metadata 20 ms. Every case r
 import importlib.util
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -199,7 +200,18 @@ def _as_program(args: list[str], in_process: bool = False, cache=None) -> dict:
     return _probe(PROGRAM_PROBE, json.dumps(argv), env=env)
 
 
-def _without_timing(out: str) -> dict:
+#: The text output's timing phrase (a run's wall time and the command's own).
+_TIMING_TEXT = re.compile(
+    r"in [0-9.]+ s wall \(the loop; [0-9.]+ s the command's work, its imports aside\)"
+)
+
+
+def _without_timing(out: str) -> dict | str:
+    """The output without its timings: a JSON record's timing keys, or the text's phrase."""
+    if not out.lstrip().startswith("{"):
+        timed = _TIMING_TEXT.subn("in (timing) s", out)
+        assert timed[1] == 1, out  # the phrase this leaves out is there, once
+        return timed[0]
     record = json.loads(out)
     for timing in ("wall_s", "sims_per_s"):
         record.pop(timing, None)
@@ -208,16 +220,17 @@ def _without_timing(out: str) -> dict:
 
 @pytest.mark.parametrize(
     "args, casadi_runs, cold",
-    [([*RUN, "--json"], False, False), (["dynamics", "--theta=0.3,-0.5", "--json"], True, False),
-     (SWEEP, True, True)],
-    ids=["simulate-warm", "dynamics", "sweep-builds-its-lanes"],
+    [([*RUN, "--json"], False, False), (RUN, False, False),
+     (["dynamics", "--theta=0.3,-0.5", "--json"], True, False), (SWEEP, True, True)],
+    ids=["simulate-warm", "simulate-warm-text", "dynamics", "sweep-builds-its-lanes"],
 )  # fmt: skip
 def test_the_program_runs_casadi_only_where_a_command_uses_it(tmp_path, args, casadi_runs, cold):
     # As a program, CasADi's import is deferred to its first use: a warm run loads its plan
-    # and never uses it; a command that evaluates the dynamics does, and one that builds its
-    # loop and SIMD lanes on an empty cache (their op table is read off dir(casadi) at
-    # import); each prints what it prints when CasADi was imported first (main(argv), as a
-    # script calling it does).
+    # and never uses it (as text too: the paper's five-bar is told by its description's
+    # source, not by its record, whose functions are CasADi's); a command that evaluates the
+    # dynamics does, and one that builds its loop and SIMD lanes on an empty cache (their op
+    # table is read off dir(casadi) at import); each prints what it prints when CasADi was
+    # imported first (main(argv), as a script calling it does).
     if not cold:
         _as_program(args)  # warm: the run's plan is on disk
     program = _as_program(args, cache=tmp_path / "cache" if cold else None)
