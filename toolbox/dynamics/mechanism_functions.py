@@ -278,9 +278,9 @@ def mechanism_record(description: MechanismDescription) -> MechanismRecord:
         closures=len(linkage.closures),
         ik_seed=tuple(description.ik_seed),
         links=shown,
-        link_values=ca.Function("links", [p], [ca.vertcat(*flat)]),
+        link_values_data=ca.Function("links", [p], [ca.vertcat(*flat)]).serialize(),
         frame=tuple((key, texts.get(key, str(e))) for key, e in frame),
-        frame_values=ca.Function("frame", [p], [ca.vertcat(*frame_flat)]),
+        frame_values_data=ca.Function("frame", [p], [ca.vertcat(*frame_flat)]).serialize(),
     )
 
 

@@ -12,6 +12,7 @@ read back with the standard library, NumPy and CasADi alone.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -64,14 +65,14 @@ class MechanismRecord:
         gives none.
     links : tuple of (str, dict of str -> str)
         Each link's key (``chains[i].links[k]``) and its fields' text in the description.
-    link_values : casadi.Function
-        ``p`` (n_p,) -> every link's :data:`LINK_FIELDS` at ``p``, shape (4 n_links,).
+    link_values_data : str
+        :attr:`link_values` serialized by CasADi (``Function.serialize``).
     frame : tuple of (str, str)
         The fixed frame's other values: each chain's base coordinate
         (``chains[i].base_m[j]``) and each component of gravity (``gravity_m_s2[j]``), by key,
         with its text in the description.
-    frame_values : casadi.Function
-        ``p`` (n_p,) -> those values at ``p``, in the order of :attr:`frame`.
+    frame_values_data : str
+        :attr:`frame_values` serialized by CasADi.
     """
 
     name: str
@@ -86,9 +87,22 @@ class MechanismRecord:
     closures: int
     ik_seed: tuple[float, ...]
     links: tuple[tuple[str, dict[str, str]], ...]
-    link_values: ca.Function
+    link_values_data: str
     frame: tuple[tuple[str, str], ...]
-    frame_values: ca.Function
+    frame_values_data: str
+
+    # The functions are read back at their first use, not with the record: a warm run on a
+    # described mechanism reads its record for names and sizes alone, and deserializing them
+    # had been what imported CasADi into it.
+    @functools.cached_property
+    def link_values(self) -> ca.Function:
+        """``p`` (n_p,) -> every link's :data:`LINK_FIELDS` at ``p``, shape (4 n_links,)."""
+        return ca.Function.deserialize(self.link_values_data)
+
+    @functools.cached_property
+    def frame_values(self) -> ca.Function:
+        """``p`` (n_p,) -> the values of :attr:`frame` at ``p``, in its order."""
+        return ca.Function.deserialize(self.frame_values_data)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, MechanismRecord):
@@ -172,9 +186,9 @@ class MechanismRecord:
             "closures": self.closures,
             "ik_seed": list(self.ik_seed),
             "links": [[key, shown] for key, shown in self.links],
-            "link_values": self.link_values.serialize(),
+            "link_values": self.link_values_data,
             "frame": [[key, shown] for key, shown in self.frame],
-            "frame_values": self.frame_values.serialize(),
+            "frame_values": self.frame_values_data,
         }
 
     @classmethod
@@ -205,7 +219,7 @@ class MechanismRecord:
             closures=int(data["closures"]),
             ik_seed=tuple(float(a) for a in data["ik_seed"]),
             links=tuple((str(key), dict(shown)) for key, shown in data["links"]),
-            link_values=ca.Function.deserialize(data["link_values"]),
+            link_values_data=str(data["link_values"]),
             frame=tuple((str(key), str(shown)) for key, shown in data["frame"]),
-            frame_values=ca.Function.deserialize(data["frame_values"]),
+            frame_values_data=str(data["frame_values"]),
         )

@@ -194,10 +194,10 @@ print(json.dumps({"code": code, "out": out.getvalue(), "casadi_ran": "casadi.cas
 """
 
 
-def _as_program(args: list[str], in_process: bool = False, cache=None) -> dict:
+def _as_program(args: list[str], in_process: bool = False, cache=None, cwd=None) -> dict:
     argv = ["--in-process", *args] if in_process else args
     env = {**os.environ, **({} if cache is None else {"FIVEBAR_SMC_CACHE": str(cache)})}
-    return _probe(PROGRAM_PROBE, json.dumps(argv), env=env)
+    return _probe(PROGRAM_PROBE, json.dumps(argv), env=env, cwd=cwd)
 
 
 #: The text output's timing phrase (a run's wall time and the command's own).
@@ -220,9 +220,10 @@ def _without_timing(out: str) -> dict | str:
 
 @pytest.mark.parametrize(
     "args, casadi_runs, cold",
-    [([*RUN, "--json"], False, False), (RUN, False, False),
+    [([*RUN, "--json"], False, False), (RUN, False, False), ([*MINE_RUN, "--json"], False, False),
      (["dynamics", "--theta=0.3,-0.5", "--json"], True, False), (SWEEP, True, True)],
-    ids=["simulate-warm", "simulate-warm-text", "dynamics", "sweep-builds-its-lanes"],
+    ids=["simulate-warm", "simulate-warm-text", "simulate-warm-described", "dynamics",
+         "sweep-builds-its-lanes"],
 )  # fmt: skip
 def test_the_program_runs_casadi_only_where_a_command_uses_it(tmp_path, args, casadi_runs, cold):
     # As a program, CasADi's import is deferred to its first use: a warm run loads its plan
@@ -230,11 +231,15 @@ def test_the_program_runs_casadi_only_where_a_command_uses_it(tmp_path, args, ca
     # source, not by its record, whose functions are CasADi's); a command that evaluates the
     # dynamics does, and one that builds its loop and SIMD lanes on an empty cache (their op
     # table is read off dir(casadi) at import); each prints what it prints when CasADi was
-    # imported first (main(argv), as a script calling it does).
+    # imported first (main(argv), as a script calling it does). A described mechanism's
+    # record is read for its names and sizes; its CasADi functions wait for their first use.
+    (tmp_path / "my-arm.toml").write_text(
+        description_text("two-link-arm")[0].replace('"two-link-arm"', '"my-arm"')
+    )
     if not cold:
-        _as_program(args)  # warm: the run's plan is on disk
-    program = _as_program(args, cache=tmp_path / "cache" if cold else None)
-    in_process = _as_program(args, in_process=True)
+        _as_program(args, cwd=tmp_path)  # warm: the run's plan is on disk
+    program = _as_program(args, cache=tmp_path / "cache" if cold else None, cwd=tmp_path)
+    in_process = _as_program(args, in_process=True, cwd=tmp_path)
     assert program["code"] == in_process["code"] == 0
     assert program["casadi_ran"] is casadi_runs
     assert in_process["casadi_ran"] is True
