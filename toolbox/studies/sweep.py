@@ -197,12 +197,12 @@ def _check_ranges_act(base: Scenario, ranges) -> None:
         )
     d, horizon = base.disturbance, base.duration_s
     if "onset_s" in drawn:
-        lo, _ = drawn["onset_s"]
+        lo, hi = drawn["onset_s"]
         if "disturbance_Nm" not in drawn and not any(d.torque_Nm):
             raise InputError(f"uncertainty.onset_s: has no effect: the disturbance's torque is 0 "
                              f"in {base.name!r} and disturbance_Nm is not drawn")  # fmt: skip
         if lo >= horizon:
-            raise InputError(f"uncertainty.onset_s=[{lo:g}, {drawn['onset_s'][1]:g}]: has no "
+            raise InputError(f"uncertainty.onset_s=[{lo:g}, {hi:g}]: has no "
                              f"effect: every onset is at or after the {horizon:g} s horizon")  # fmt: skip
     elif "disturbance_Nm" in drawn and d.onset_s >= horizon:
         raise InputError(f"uncertainty.disturbance_Nm: has no effect: the disturbance starts at "
